@@ -1,0 +1,339 @@
+"""The augmented plant of Appendix 2, and its stepping with located stick/slip events.
+
+State (SI): link-side slider positions/velocities ``q1, q2, dq1, dq2`` [m, m/s], actuator-side
+``qa1, qa2, dqa1, dqa2`` [m, m/s], and per actuator a friction mode: stuck (velocity held at
+exactly zero) or slipping in direction +1/-1.
+
+* Actuators (eq. 31): ``m_a qa_ddot = Gamma_applied - b qa_dot - Gamma_t - Gamma_f``.
+* Transmission (eq. 32): ``Gamma_t = k_t (qa - q) + b_t (qa_dot - q_dot)``.
+* Stribeck friction (eq. 33): slipping, ``Gamma_f = s [Gamma_fc + (Gamma_fs - Gamma_fc)
+  exp(-(v/v_s)^2)]``; stuck, ``Gamma_f = Gamma_applied - Gamma_t`` while that stays within
+  Gamma_fs. The sign ``s`` is the mode's, not sign(v): a velocity reaching zero is an event,
+  located inside the step, where the actuator sticks (|Gamma - Gamma_t| <= Gamma_fs) or reverses.
+  Break-away (|Gamma - Gamma_t| crossing Gamma_fs while stuck) is located the same way.
+* Linkage and effector (eq. 34): the rigid Biglide driven by Gamma_t, with link-side slider
+  masses m_Li, the payload delta_m added to the end effector's inertia *and* weight (the print
+  puts it in the gravity term only; a carried mass is accelerated too), and no viscous term (it
+  acts on the actuator, eq. 31).
+* Saturation: ``Gamma_applied = clip(Gamma, -Gamma_max, Gamma_max)``.
+
+Integration: classical RK4 on equal sub-steps no longer than :attr:`AugmentedPlant.h_max`
+(chosen from the transmission's frequency), with friction events located by bisection to
+:data:`EVENT_TOL` seconds. Everything on plain floats: the 2x2 algebra of the linkage costs a few
+microseconds this way, about ten times less than with numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .dynamics import RigidBody, joint_accelerations, leg_forces, linkage_body, holding_forces
+from .kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, forward_kinematics,
+                         inverse_kinematics, singularity_distance)
+from .parameters import Parameters
+
+__all__ = ["AugmentedPlant", "PlantError", "InputError", "WorkspaceError", "StepRejected",
+           "STUCK", "EVENT_TOL", "STROKE_MARGIN", "MIN_SINGULARITY_DISTANCE"]
+
+STUCK = 0
+#: Friction events are located to this many seconds.
+EVENT_TOL = 1e-10
+#: The rails' stroke: the paper's workspace box widened by this much on each side [m].
+STROKE_MARGIN = 0.010
+#: Closest allowed approach to a singularity, in end-effector height [m].
+MIN_SINGULARITY_DISTANCE = 0.002
+#: More friction events than this inside one sub-step means chattering: the step is rejected.
+MAX_EVENTS_PER_SUBSTEP = 16
+
+
+class PlantError(Exception):
+    """A step that cannot be taken. ``time`` [s], ``cause`` (text), ``state`` (text summary)."""
+
+    def __init__(self, time: float, cause: str, state: str):
+        super().__init__(f"t={time:.9g} s: {cause} (state: {state})")
+        self.time = time
+        self.cause = cause
+        self.state = state
+
+
+class InputError(PlantError):
+    """A non-finite input force."""
+
+
+class WorkspaceError(PlantError):
+    """The robot left the rails' stroke, or reached a singularity."""
+
+
+class StepRejected(PlantError):
+    """The integrator could not take the step; a smaller communication step may succeed."""
+
+
+def _summary(s, q1, q2) -> str:
+    if s is None:
+        return f"q=({q1:.6g}, {q2:.6g}) m, at rest"
+    return ("q=({:.6g}, {:.6g}) m, dq=({:.6g}, {:.6g}) m/s, qa=({:.6g}, {:.6g}) m, "
+            "dqa=({:.6g}, {:.6g}) m/s").format(*s)
+
+
+def _saturate(G: float, Gmax: float) -> float:
+    return Gmax if G > Gmax else (-Gmax if G < -Gmax else G)
+
+
+class AugmentedPlant:
+    """The Biglide augmented plant, at rest at (x0, y0) at t = 0.
+
+    Attributes after construction and after each :meth:`step` (SI): ``t``, ``q1 q2 dq1 dq2``,
+    ``qa1 qa2 dqa1 dqa2``, ``x y dx dy``, ``lambda1 lambda2`` (leg forces a*lambda [N], from the
+    linkage's own dynamics), ``Gamma1_applied Gamma2_applied`` (of the last step), the friction
+    modes ``mode1 mode2`` (0 stuck, +1/-1 slipping), and the energy accounts ``W_in`` (work of
+    the applied forces on the actuators) and ``E_diss`` (dissipated in b, b_t and friction) [J].
+    """
+
+    def __init__(self, params: Parameters, x0: float, y0: float):
+        self.params = params
+        self.body: RigidBody = linkage_body(params)
+        p = params
+        self._k, self._bt, self._ma = p.k_t, p.b_t, p.m_a
+        self._b1, self._b2 = p.b1, p.b2
+        self._fs, self._fc, self._vs = p.Gamma_fs, p.Gamma_fc, p.v_s
+        self._friction = p.Gamma_fs > 0.0
+        self._Gmax = p.Gamma_max
+        lo1, hi1 = WORKSPACE_Q1
+        lo2, hi2 = WORKSPACE_Q2
+        self.stroke = ((lo1 - STROKE_MARGIN, hi1 + STROKE_MARGIN),
+                       (lo2 - STROKE_MARGIN, hi2 + STROKE_MARGIN))
+        q1, q2 = inverse_kinematics(p.a, x0, y0)
+        self._check_position(0.0, q1, q2, None)
+        # Springs pre-loaded with the static load so that the linkage is in equilibrium.
+        Gt1, Gt2 = holding_forces(self.body, q1, q2)
+        self.h_max = self._max_substep()
+        self._set(0.0, (q1, q2, 0.0, 0.0, q1 + Gt1 / self._k, q2 + Gt2 / self._k, 0.0, 0.0),
+                  STUCK, STUCK, 0.0, 0.0, 0.0, 0.0)
+
+    # -- public API --------------------------------------------------------------------------
+    def applied_forces(self, G1: float, G2: float):
+        """The forces the actuators apply for commanded G [N]: saturated at +-Gamma_max."""
+        return _saturate(G1, self._Gmax), _saturate(G2, self._Gmax)
+
+    def step(self, h: float, G1: float, G2: float) -> None:
+        """Advance by ``h`` [s] with the commanded forces held. On PlantError nothing changes."""
+        t0 = self.t
+        if not (math.isfinite(G1) and math.isfinite(G2)):
+            raise InputError(t0, f"non-finite input force Gamma=({G1!r}, {G2!r}) N", self.summary())
+        if not (h > 0.0 and math.isfinite(h)):
+            raise StepRejected(t0, f"communication step h={h!r} s must be positive and finite",
+                               self.summary())
+        Ga1, Ga2 = self.applied_forces(G1, G2)
+        n = max(1, math.ceil(h / self.h_max - 1e-9))
+        hs = h / n
+        s = self._s
+        m1, m2 = self.mode1, self.mode2
+        W, E = self.W_in, self.E_diss
+        t = t0
+        try:
+            for i in range(n):
+                s, m1, m2, W, E = self._substep(t, hs, s, m1, m2, W, E, Ga1, Ga2)
+                t = t0 + (i + 1) * hs
+                self._check_position(t, s[0], s[1], s)
+        except (ZeroDivisionError, OverflowError, ValueError, KinematicsError) as exc:
+            if isinstance(exc, PlantError):
+                raise
+            raise StepRejected(t, f"integration failed ({exc})", self.summary()) from None
+        if not all(math.isfinite(v) for v in s):
+            raise StepRejected(t, "integration produced a non-finite state", self.summary())
+        self._set(t0 + h, s, m1, m2, W, E, Ga1, Ga2)
+
+    def get_state(self) -> tuple:
+        """The complete state: everything the next step depends on."""
+        return (self.t,) + self._s + (self.mode1, self.mode2, self.W_in, self.E_diss,
+                                       self.Gamma1_applied, self.Gamma2_applied)
+
+    def set_state(self, state) -> None:
+        state = tuple(state)
+        if len(state) != 15:
+            raise ValueError(f"plant state: expected 15 values, got {len(state)}")
+        t = float(state[0])
+        s = tuple(float(v) for v in state[1:9])
+        m1, m2 = int(state[9]), int(state[10])
+        if m1 not in (-1, 0, 1) or m2 not in (-1, 0, 1):
+            raise ValueError(f"plant state: friction modes must be -1, 0 or 1, got {m1}, {m2}")
+        self._set(t, s, m1, m2, float(state[11]), float(state[12]), float(state[13]),
+                  float(state[14]))
+
+    def energy(self):
+        """(stored, W_in, E_diss) [J]: kinetic + gravity + spring energy; work in; dissipated.
+
+        With no friction, ``stored - stored(0) = W_in - E_diss`` up to the integration error.
+        """
+        from .dynamics import energy as rigid_energy
+        T, V = rigid_energy(self.body, self.q1, self.q2, self.dq1, self.dq2)
+        k = self._k
+        d1, d2 = self.qa1 - self.q1, self.qa2 - self.q2
+        Ta = 0.5 * self._ma * (self.dqa1 * self.dqa1 + self.dqa2 * self.dqa2)
+        return T + V + Ta + 0.5 * k * (d1 * d1 + d2 * d2), self.W_in, self.E_diss
+
+    def summary(self) -> str:
+        return (f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "
+                f"qa=({self.qa1:.6g}, {self.qa2:.6g}) m, dqa=({self.dqa1:.6g}, {self.dqa2:.6g}) m/s, "
+                f"modes=({self.mode1}, {self.mode2})")
+
+    # -- internals ---------------------------------------------------------------------------
+    def _max_substep(self) -> float:
+        """Sub-step bound from the fastest transmission mode: h * omega_max <= 1.
+
+        RK4 at that bound keeps the position error below 1e-9 m over 0.3 s of a forced motion
+        (docs/model.md, "Integration"); its stability limit is h * omega = 2.8.
+
+        omega_max^2 <= k_t (1/m_a + 1/mu), mu the smallest eigenvalue of the linkage's
+        joint-space inertia over the stroke (bounded below by its value at the extreme corners).
+        """
+        b = self.body
+        mu = math.inf
+        for q1 in self.stroke[0]:
+            for q2 in self.stroke[1]:
+                c = 0.5 * (q2 - q1)
+                y = math.sqrt(b.a * b.a - c * c)
+                r = c / (2.0 * y)
+                e1, e2 = b.ms1 / (2 * b.a), b.ms2 / (2 * b.a)
+                D2 = b.mX + (b.J1 + b.J2) / (c * c)
+                M11 = b.m1 - 2 * e1 + 0.25 * b.mX + r * r * D2
+                M22 = b.m2 - 2 * e2 + 0.25 * b.mX + r * r * D2
+                M12 = e1 + e2 + 0.25 * b.mX - r * r * D2
+                tr, det = M11 + M22, M11 * M22 - M12 * M12
+                mu = min(mu, 0.5 * (tr - math.sqrt(max(tr * tr - 4 * det, 0.0))))
+        w = math.sqrt(self._k * (1.0 / self._ma + 1.0 / mu)) + self._bt * (1.0 / self._ma + 1.0 / mu)
+        return min(1e-3, 1.0 / w)
+
+    def _set(self, t, s, m1, m2, W, E, Ga1, Ga2):
+        self.t = t
+        self._s = s
+        (self.q1, self.q2, self.dq1, self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2) = s
+        self.mode1, self.mode2 = m1, m2
+        self.W_in, self.E_diss = W, E
+        self.Gamma1_applied, self.Gamma2_applied = Ga1, Ga2
+        a = self.body.a
+        self.x, self.y = forward_kinematics(a, self.q1, self.q2)
+        c = 0.5 * (self.q2 - self.q1)
+        self.dx = 0.5 * (self.dq1 + self.dq2)
+        self.dy = c * (self.dq1 - self.dq2) / (2.0 * self.y)
+        k, bt = self._k, self._bt
+        Gt1 = k * (self.qa1 - self.q1) + bt * (self.dqa1 - self.dq1)
+        Gt2 = k * (self.qa2 - self.q2) + bt * (self.dqa2 - self.dq2)
+        _, _, l1, l2 = joint_accelerations(self.body, self.q1, self.q2, self.dq1, self.dq2, Gt1, Gt2)
+        self.lambda1, self.lambda2 = leg_forces(a, l1, l2)
+
+    def _check_position(self, t, q1, q2, s):
+        (lo1, hi1), (lo2, hi2) = self.stroke
+        if not (lo1 <= q1 <= hi1 and lo2 <= q2 <= hi2):
+            raise WorkspaceError(
+                t, f"left the rails' stroke q1 in [{lo1:.4f}, {hi1:.4f}] m, q2 in "
+                   f"[{lo2:.4f}, {hi2:.4f}] m (q=({q1:.6g}, {q2:.6g}) m)", _summary(s, q1, q2))
+        d = singularity_distance(self.body.a, q1, q2)
+        if d < MIN_SINGULARITY_DISTANCE:
+            raise WorkspaceError(
+                t, f"reached a singularity (distance {d:.3g} m < {MIN_SINGULARITY_DISTANCE} m)",
+                _summary(s, q1, q2))
+
+    def _rhs(self, s, m1, m2, Ga1, Ga2):
+        """Derivatives of the 8 states plus input power and dissipated power."""
+        q1, q2, dq1, dq2, qa1, qa2, v1, v2 = s
+        k, bt = self._k, self._bt
+        Gt1 = k * (qa1 - q1) + bt * (v1 - dq1)
+        Gt2 = k * (qa2 - q2) + bt * (v2 - dq2)
+        qdd1, qdd2, _, _ = joint_accelerations(self.body, q1, q2, dq1, dq2, Gt1, Gt2)
+        fs, fc, vs = self._fs, self._fc, self._vs
+        if m1 == STUCK:
+            a1 = 0.0
+            f1 = 0.0
+        else:
+            f1 = m1 * (fc + (fs - fc) * math.exp(-(v1 / vs) ** 2)) if self._friction else 0.0
+            a1 = (Ga1 - self._b1 * v1 - Gt1 - f1) / self._ma
+        if m2 == STUCK:
+            a2 = 0.0
+            f2 = 0.0
+        else:
+            f2 = m2 * (fc + (fs - fc) * math.exp(-(v2 / vs) ** 2)) if self._friction else 0.0
+            a2 = (Ga2 - self._b2 * v2 - Gt2 - f2) / self._ma
+        w1, w2 = v1 - dq1, v2 - dq2
+        P_in = Ga1 * v1 + Ga2 * v2
+        P_d = bt * (w1 * w1 + w2 * w2) + self._b1 * v1 * v1 + self._b2 * v2 * v2 + f1 * v1 + f2 * v2
+        return (dq1, dq2, qdd1, qdd2, v1, v2, a1, a2), P_in, P_d
+
+    def _rk4(self, s, h, m1, m2, W, E, Ga1, Ga2):
+        k1, p1, d1 = self._rhs(s, m1, m2, Ga1, Ga2)
+        h2 = 0.5 * h
+        s2 = tuple(x + h2 * k for x, k in zip(s, k1))
+        k2, p2, d2 = self._rhs(s2, m1, m2, Ga1, Ga2)
+        s3 = tuple(x + h2 * k for x, k in zip(s, k2))
+        k3, p3, d3 = self._rhs(s3, m1, m2, Ga1, Ga2)
+        s4 = tuple(x + h * k for x, k in zip(s, k3))
+        k4, p4, d4 = self._rhs(s4, m1, m2, Ga1, Ga2)
+        h6 = h / 6.0
+        out = tuple(x + h6 * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(s, k1, k2, k3, k4))
+        return out, W + h6 * (p1 + 2 * p2 + 2 * p3 + p4), E + h6 * (d1 + 2 * d2 + 2 * d3 + d4)
+
+    def _net_force(self, s, i, Ga):
+        """Gamma_applied - Gamma_t on actuator i (0 or 1): what static friction must hold."""
+        k, bt = self._k, self._bt
+        return Ga - (k * (s[4 + i] - s[i]) + bt * (s[6 + i] - s[2 + i]))
+
+    def _modes_at(self, s, m1, m2, Ga1, Ga2):
+        """Mode changes that are due at state s: break-away of a stuck actuator."""
+        if not self._friction:
+            return (m1 or 1), (m2 or 1)
+        fs = self._fs
+        if m1 == STUCK:
+            F = self._net_force(s, 0, Ga1)
+            if abs(F) > fs:
+                m1 = 1 if F > 0 else -1
+        if m2 == STUCK:
+            F = self._net_force(s, 1, Ga2)
+            if abs(F) > fs:
+                m2 = 1 if F > 0 else -1
+        return m1, m2
+
+    def _triggered(self, s, m1, m2, Ga1, Ga2) -> bool:
+        if not self._friction:
+            return False
+        fs = self._fs
+        for i, m, Ga in ((0, m1, Ga1), (1, m2, Ga2)):
+            if m == STUCK:
+                if abs(self._net_force(s, i, Ga)) > fs:
+                    return True
+            elif m * s[6 + i] < 0.0:
+                return True
+        return False
+
+    def _substep(self, t, h, s, m1, m2, W, E, Ga1, Ga2):
+        """One RK4 sub-step of length h with friction events located inside it."""
+        remaining = h
+        for _ in range(MAX_EVENTS_PER_SUBSTEP):
+            m1, m2 = self._modes_at(s, m1, m2, Ga1, Ga2)
+            s1, W1, E1 = self._rk4(s, remaining, m1, m2, W, E, Ga1, Ga2)
+            if not self._triggered(s1, m1, m2, Ga1, Ga2):
+                return s1, m1, m2, W1, E1
+            # Bisection for the earliest event time tau in (lo, hi].
+            lo, hi = 0.0, remaining
+            s_hi, W_hi, E_hi = s1, W1, E1
+            while hi - lo > EVENT_TOL:
+                mid = 0.5 * (lo + hi)
+                sm, Wm, Em = self._rk4(s, mid, m1, m2, W, E, Ga1, Ga2)
+                if self._triggered(sm, m1, m2, Ga1, Ga2):
+                    hi, s_hi, W_hi, E_hi = mid, sm, Wm, Em
+                else:
+                    lo = mid
+            s, W, E = list(s_hi), W_hi, E_hi
+            # Apply the slip -> stick/reversal transitions (break-aways are applied by _modes_at).
+            for i, m, Ga in ((0, m1, Ga1), (1, m2, Ga2)):
+                if m != STUCK and m * s[6 + i] < 0.0:
+                    s[6 + i] = 0.0
+                    F = self._net_force(s, i, Ga)
+                    new = STUCK if abs(F) <= self._fs else (1 if F > 0 else -1)
+                    if i == 0:
+                        m1 = new
+                    else:
+                        m2 = new
+            s = tuple(s)
+            remaining -= hi
+        raise StepRejected(t, f"more than {MAX_EVENTS_PER_SUBSTEP} friction events in one "
+                              f"sub-step of {h:.3g} s (chattering)", self.summary())
