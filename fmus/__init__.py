@@ -1,0 +1,143 @@
+"""The project's FMUs: one catalogue entry per FMU, and :func:`build_all` (``cosim build``).
+
+Adding an FMU is one entry in :data:`CATALOGUE`: the script (under ``fmus/<kind>/``, module name
+unique among our FMUs), the model name (= the script's class name = the FMU's file name), the
+outputs with direct feedthrough and the inputs they depend on, and any extra resource files
+(data, gains) to embed besides the two packages every FMU bundles: ``biglide`` (the model) and
+``biglide_fmu_support`` (the adapter, from ``fmus/support/``). Entries whose script does not
+exist yet are skipped by :func:`build_all` (the FMUs arrive one by one).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+__all__ = ["FmuEntry", "CATALOGUE", "build_all", "entry", "common_resources", "load_class",
+           "FMU_DIR", "SUPPORT_PACKAGE"]
+
+#: This directory (the scripts live in its sub-directories).
+FMU_DIR = Path(__file__).resolve().parent
+#: The shared adapter package bundled into every FMU.
+SUPPORT_PACKAGE = FMU_DIR / "support" / "biglide_fmu_support"
+
+
+@dataclass(frozen=True)
+class FmuEntry:
+    """One FMU of the catalogue (paths relative to ``fmus/``)."""
+
+    model_name: str
+    script: str
+    output_dependencies: Mapping[str, Sequence[str]] = field(default_factory=dict)
+    extra_resources: Sequence[str] = ()
+    description: str = ""
+
+    @property
+    def script_path(self) -> Path:
+        return FMU_DIR / self.script
+
+    def available(self) -> bool:
+        return self.script_path.is_file()
+
+
+CATALOGUE: tuple[FmuEntry, ...] = (
+    FmuEntry(
+        "BiglidePlant", "plant/biglide_plant_fmu.py",
+        output_dependencies={"Gamma1_applied": ("Gamma1",), "Gamma2_applied": ("Gamma2",)},
+        description="augmented plant of Appendix 2",
+    ),
+    FmuEntry(
+        "BiglidePdcController", "pdc_controller/biglide_pdc_controller_fmu.py",
+        # Filled in by the controller's author: e.g. {"Gamma1": ("q1", "q2", ...), ...}.
+        output_dependencies={},
+        description="Takagi-Sugeno PDC with integral action",
+    ),
+    FmuEntry(
+        "BiglideCtcController", "ctc_controller/biglide_ctc_controller_fmu.py",
+        output_dependencies={},
+        description="computed torque control with PID action",
+    ),
+    FmuEntry(
+        "BiglideTrajectory", "trajectory/biglide_trajectory_fmu.py",
+        output_dependencies={},
+        description="circular reference trajectory",
+    ),
+)
+
+
+def entry(model_name: str) -> FmuEntry:
+    """The catalogue entry of ``model_name`` (KeyError if unknown)."""
+    for e in CATALOGUE:
+        if e.model_name == model_name:
+            return e
+    raise KeyError(f"unknown FMU {model_name!r}; known: {', '.join(e.model_name for e in CATALOGUE)}")
+
+
+def common_resources() -> tuple[Path, ...]:
+    """The packages every FMU bundles: the model package ``biglide`` and the adapter package."""
+    import biglide
+
+    return (Path(biglide.__file__).resolve().parent, SUPPORT_PACKAGE)
+
+
+def _spec(e: FmuEntry):
+    from cosim.fmubuild import FmuSpec
+
+    extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)
+    return FmuSpec(model_name=e.model_name, script=e.script_path, resources=common_resources() + extra,
+                   output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
+                   description=e.description)
+
+
+def build_all(output_dir: str | Path = "build/fmus", names: Sequence[str] | None = None,
+              force: bool = False) -> list[Path]:
+    """Build the catalogue's FMUs into ``output_dir``; return their paths (in catalogue order).
+
+    ``names``: only these (KeyError for an unknown name, FileNotFoundError if its script is
+    missing); by default every entry whose script exists. Builds are cached by content digest
+    (see :func:`cosim.fmubuild.build_fmu`): an up-to-date FMU is not rebuilt unless ``force``.
+    Every FMU of one call bundles the same ``biglide`` tree (checked).
+    """
+    from cosim.fmubuild import BuildError, build_fmu, read_build_info
+
+    if names is None:
+        chosen = [e for e in CATALOGUE if e.available()]
+    else:
+        chosen = [entry(n) for n in names]
+        for e in chosen:
+            if not e.available():
+                raise FileNotFoundError(f"{e.model_name}: script {e.script_path} does not exist yet")
+    paths = [build_fmu(_spec(e), output_dir, force=force) for e in chosen]
+    bundles = {}
+    for p in paths:
+        info = read_build_info(p) or {}
+        bundles[p.name] = (info.get("bundled") or {}).get("biglide")
+    if len(set(bundles.values())) > 1:
+        raise BuildError(f"the FMUs bundle different biglide trees: {bundles}")
+    return paths
+
+
+def load_class(model_name: str):
+    """Import an FMU's class in this process (for in-process runs and benchmarks, not for FMI).
+
+    The script is imported under its own module name with the adapter package importable.
+    """
+    e = entry(model_name)
+    support_parent = str(SUPPORT_PACKAGE.parent)
+    if support_parent not in sys.path:
+        sys.path.append(support_parent)
+    name = e.script_path.stem
+    module = sys.modules.get(name)
+    if module is None:
+        spec = importlib.util.spec_from_file_location(name, e.script_path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    return getattr(module, model_name)
