@@ -33,7 +33,7 @@ from .kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, forward_ki
 from .parameters import Parameters
 
 __all__ = ["AugmentedPlant", "PlantError", "InputError", "WorkspaceError", "StepRejected",
-           "STUCK", "EVENT_TOL", "STROKE_MARGIN", "MIN_SINGULARITY_DISTANCE"]
+           "STUCK", "EVENT_TOL", "STROKE_MARGIN", "MIN_SINGULARITY_DISTANCE", "linearised_eigenvalues"]
 
 STUCK = 0
 #: Friction events are located to this many seconds.
@@ -337,3 +337,33 @@ class AugmentedPlant:
             remaining -= hi
         raise StepRejected(t, f"more than {MAX_EVENTS_PER_SUBSTEP} friction events in one "
                               f"sub-step of {h:.3g} s (chattering)", self.summary())
+
+
+def linearised_eigenvalues(params: Parameters, x0: float, y0: float, clamped: bool = False):
+    """Eigenvalues [rad/s] of the plant linearised at rest at (x0, y0) under its holding force.
+
+    Friction is left out (its stick phase has no linearisation); ``clamped=True`` holds the
+    actuators fixed (q_a constant) and returns the 4 link-side eigenvalues, else all 8.
+    Central differences of the right-hand side, numpy for the eigenvalues.
+    """
+    import numpy as np
+
+    p = params.with_(Gamma_fs=0.0, Gamma_fc=0.0)
+    plant = AugmentedPlant(p, x0, y0)
+    s0 = np.array(plant._s)
+    G1 = p.k_t * (s0[4] - s0[0])
+    G2 = p.k_t * (s0[5] - s0[1])
+
+    def f(s):
+        return np.array(plant._rhs(tuple(s), 1, 1, G1, G2)[0])
+
+    J = np.zeros((8, 8))
+    for i in range(8):
+        e = 1e-7 if i in (0, 1, 4, 5) else 1e-6
+        d = np.zeros(8)
+        d[i] = e
+        J[:, i] = (f(s0 + d) - f(s0 - d)) / (2 * e)
+    if clamped:
+        J = J[np.ix_([0, 1, 2, 3], [0, 1, 2, 3])]
+    ev = np.linalg.eigvals(J)
+    return ev[np.argsort(np.abs(ev))]
