@@ -1,30 +1,366 @@
-"""The ``cosim`` command line: a thin layer over the library."""
+"""The ``cosim`` command line: a thin layer over the library.
+
+Exit status: 0 the run completed, 1 the run failed or diverged (partial results kept),
+2 bad input (scenario, FMU, options, output directory).
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import inspect as _pyinspect
+import json
 import sys
+from pathlib import Path
+from typing import Any
 
 from . import __version__
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_SCENARIO = REPO / "scenarios" / "paper.toml"
+DEFAULT_BUILD_DIR = REPO / "build" / "fmus"
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
+    # command: ("module:function", help). The function takes the remaining argv (a list of
+    # strings) and returns an exit status. Imported only when the command is used.
+    "sweep": ("cosim.sweep:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
+                                  "[--output-dir DIR])"),
+    "table1": ("biglide.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
+    "export-ssp": ("cosim.ssp_export:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
+    "design": ("biglide.design:main", "compute the controller gains (LMI design)"),
+}
+
+
+class _Fail(Exception):
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
+def _err(message: str) -> None:
+    print(f"cosim: error: {message}", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------------------
+# parser
+
+
+def _add_system_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("system", nargs="?", metavar="SYSTEM",
+                   help="scenario file (.toml) or SSP file (.ssp/.ssd); default: "
+                        f"{DEFAULT_SCENARIO.relative_to(REPO)}")
+    g = p.add_argument_group("experiment")
+    g.add_argument("-b", "--begin-time", type=float, metavar="SECONDS",
+                   help="start time (keeps the duration unless -d is given)")
+    g.add_argument("-d", "--duration", type=float, metavar="SECONDS",
+                   help="duration of the run (stop = begin + duration)")
+    g.add_argument("--master", choices=("gauss-seidel", "jacobi"),
+                   help="co-simulation algorithm (default: the scenario's)")
+    g.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
+                   help="set a parameter (repeatable), e.g. --set plant.delta_m=0.5")
+    g = p.add_argument_group("scenario presets (defined by the scenario's [options] table)")
+    g.add_argument("--controller", metavar="NAME",
+                   help="select a scenario variant ([options.controller]), e.g. pdc or ctc")
+    g.add_argument("--payload", type=float, metavar="KG",
+                   help="payload mass ([options.payload])")
+    g.add_argument("--eps", type=float, metavar="SECONDS",
+                   help="communication step of the feedback loop, epsilon_t ([options.eps])")
+    g.add_argument("-o", "--option", action="append", default=[], metavar="NAME=VALUE",
+                   help="any other [options.NAME] preset of the scenario (repeatable)")
+    p.add_argument("--no-build", action="store_true",
+                   help="do not build missing FMUs even if the scenario has a [build] hook")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
-        description="Co-simulate the Biglide parallel robot (and any FMI 2.0 co-simulation system).",
+        description="Co-simulate the Biglide parallel robot (and any FMI 2.0 co-simulation "
+                    "system). Exit status: 0 ok, 1 run failed or diverged, 2 bad input.",
     )
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
-    parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run a scenario (TOML) or an SSP system",
+                       description="Run a co-simulation and write results.csv, metrics.json "
+                                   "and the post-processing outputs to --output-dir.")
+    _add_system_options(p)
+    p.add_argument("--output-dir", default="out/run", metavar="DIR",
+                   help="where to write the results (default: out/run)")
+    p.add_argument("--no-plots", action="store_true", help="skip the plot hooks")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.set_defaults(handler=cmd_run)
+
+    p = sub.add_parser("check", help="validate a scenario; show the schedule and the "
+                                     "delay of every connection",
+                       description="Validate without running: instances, steps, order and "
+                                   "the delay each connection gets (epsilon_t).")
+    _add_system_options(p)
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(handler=cmd_check)
+
+    p = sub.add_parser("inspect", help="list an FMU's variables and capabilities")
+    p.add_argument("fmu", metavar="FMU")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(handler=cmd_inspect)
+
+    p = sub.add_parser("build", help="build the project's FMUs")
+    p.add_argument("--output-dir", default=str(DEFAULT_BUILD_DIR), metavar="DIR",
+                   help="default: build/fmus in the repository")
+    p.set_defaults(handler=cmd_build)
+
+    for name, (target, help_text) in PLUGIN_COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, add_help=False)
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+        p.set_defaults(handler=cmd_plugin, plugin=name)
     return parser
 
 
+# --------------------------------------------------------------------------------------
+# preparing a scenario from the command line
+
+
+def prepare(args) -> Any:
+    """Load the scenario and apply every command-line edit; validate. Raises ScenarioError."""
+    from . import scenario as sc
+
+    path = Path(args.system) if args.system else DEFAULT_SCENARIO
+    if not args.system and not path.exists():
+        raise sc.ScenarioError(f"no SYSTEM given and the default scenario {path} does not "
+                               f"exist")
+    s = sc.load(path)
+    generic = []
+    for item in args.option:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise sc.ScenarioError(f"--option {item!r}: expected NAME=VALUE")
+        generic.append((name.strip(), value))
+    # variants first: they replace the scenario
+    if args.controller is not None:
+        s = sc.apply_option(s, "controller", args.controller)
+    for name, value in generic:
+        if name in s.options and s.options[name].variants:
+            s = sc.apply_option(s, name, value)
+    sc.set_times(s, args.begin_time, args.duration)
+    if args.master:
+        sc.set_algorithm(s, args.master)
+    if args.eps is not None:
+        s = sc.apply_option(s, "eps", args.eps)
+    if args.payload is not None:
+        s = sc.apply_option(s, "payload", args.payload)
+    for name, value in generic:
+        if not (name in s.options and s.options[name].variants):
+            s = sc.apply_option(s, name, value)
+    for assignment in args.set:
+        sc.apply_set(s, assignment)
+    if not args.no_build:
+        build_missing(s)
+    sc.validate(s)
+    return s
+
+
+def build_missing(s) -> list[Path]:
+    """Call the scenario's [build] hook if some of its FMUs do not exist."""
+    from . import scenario as sc
+
+    missing = sc.missing_fmus(s)
+    if not missing or not s.build_hook:
+        return []
+    out_dir = s.build_dir or missing[0].parent
+    print(f"cosim: building the missing FMUs ({', '.join(p.name for p in missing)}) into "
+          f"{out_dir} with {s.build_hook}", file=sys.stderr)
+    hook = sc.load_hook(s.build_hook, s.base_dir)
+    try:
+        built = hook(out_dir)
+    except Exception as e:  # noqa: BLE001
+        raise sc.ScenarioError(f"build hook {s.build_hook!r} failed: {type(e).__name__}: {e}") \
+            from None
+    return [Path(p) for p in (built or [])]
+
+
+# --------------------------------------------------------------------------------------
+# commands
+
+
+def cmd_run(args) -> int:
+    from . import master, results
+    from .scenario import ScenarioError, load_hook
+
+    s = prepare(args)
+    out = Path(args.output_dir)
+    try:
+        results.check_writable(out)
+    except OSError as e:
+        raise _Fail(EXIT_BAD_INPUT, str(e)) from None
+    hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
+    if not args.no_plots:
+        hooks += [(h, load_hook(h, s.base_dir)) for h in s.plots]
+
+    bar = None
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        total = s.stop_time - s.start_time
+        bar = tqdm(total=total, unit="s", file=sys.stderr, leave=False,
+                   bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
+
+        def progress(t, t0, t1):
+            bar.n = min(t - t0, total)
+            bar.refresh()
+
+    try:
+        result = master.run(s, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    results.write_result_csv(result, out / results.RESULTS_CSV)
+    results.write_log(out / results.LOG_TXT, result)
+    metrics = result.metrics()
+    results.write_json(out / results.METRICS_JSON, metrics)
+
+    hook_errors = []
+    for spec, hook in hooks:
+        kwargs = _accepted_kwargs(hook, plots=not args.no_plots, scenario=s)
+        try:
+            extra = hook(result, out, **kwargs)
+        except Exception as e:  # noqa: BLE001 - reported, the results stay on disk
+            hook_errors.append(f"{spec}: {type(e).__name__}: {e}")
+            continue
+        if isinstance(extra, dict):
+            for k, v in extra.items():
+                if k not in ("status", "stop_time", "wall_time_s", "steps"):
+                    metrics[k] = v
+    if hook_errors:
+        metrics["postprocess_errors"] = hook_errors
+    results.write_json(out / results.METRICS_JSON, metrics)
+
+    if result.ok and not hook_errors:
+        if not args.quiet:
+            print(f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
+                  f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
+                  f"in {out}")
+        return EXIT_OK
+    if not result.ok:
+        where = f" in {result.failed_instance}" if result.failed_instance else ""
+        _err(f"run {result.status}{where} at t = {result.stop_time:g} s: {result.message}")
+        if result.failed_instance:
+            for line in result.log_lines(result.failed_instance)[-10:]:
+                print(f"  {line}", file=sys.stderr)
+        print(f"cosim: partial results ({len(result.time)} rows) in {out}", file=sys.stderr)
+    for e in hook_errors:
+        _err(f"post-processing hook failed: {e}")
+    return EXIT_FAILED
+
+
+def _accepted_kwargs(func, **candidates) -> dict:
+    try:
+        params = _pyinspect.signature(func).parameters
+    except (TypeError, ValueError):
+        return {}
+    if any(p.kind == p.VAR_KEYWORD for p in params.values()):
+        return candidates
+    return {k: v for k, v in candidates.items() if k in params}
+
+
+def cmd_check(args) -> int:
+    from . import master
+
+    s = prepare(args)
+    delays = master.connection_delays(s)
+    if args.json:
+        print(json.dumps({
+            "source": s.source, "algorithm": s.algorithm, "start_time": s.start_time,
+            "stop_time": s.stop_time, "base_step": s.base_step,
+            "instances": master.schedule_summary(s), "record": s.record,
+            "delays": [d.as_dict() for d in delays]}, indent=2))
+        return EXIT_OK
+    print(f"{s.source}: valid")
+    print(f"  {s.algorithm}, t = {s.start_time:g} .. {s.stop_time:g} s, base step "
+          f"{s.base_step:g} s ({s.n_steps} steps), record every "
+          f"{s.record_multiple * s.base_step:g} s")
+    print("  instances (in order):")
+    for e in master.schedule_summary(s):
+        print(f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
+              f"(x{e['base_steps']})  {s.fmus[e['instance']].path}")
+    print("  connections and their delays:")
+    for d in delays:
+        print(f"    {d}")
+    if s.options:
+        print("  options:")
+        for o in s.options.values():
+            what = (f"sets {', '.join(o.set)}" if o.set else
+                    f"sets the step of {', '.join(o.step)}" if o.step else
+                    f"choices {', '.join(o.variants)}")
+            print(f"    --{o.name}: {what}" + (f"  ({o.help})" if o.help else ""))
+    print(f"  recording {len(s.record)} variables")
+    return EXIT_OK
+
+
+def cmd_inspect(args) -> int:
+    from . import fmuinfo
+
+    info = fmuinfo.describe(args.fmu)
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+    else:
+        print(fmuinfo.format_text(info))
+    return EXIT_OK
+
+
+def cmd_build(args) -> int:
+    try:
+        from fmus import build_all
+    except ImportError as e:
+        raise _Fail(EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: "
+                                    f"{e}") from None
+    paths = build_all(Path(args.output_dir))
+    for p in paths or []:
+        print(p)
+    return EXIT_OK
+
+
+def cmd_plugin(args) -> int:
+    target, _ = PLUGIN_COMMANDS[args.plugin]
+    mod_name, _, func_name = target.partition(":")
+    try:
+        module = importlib.import_module(mod_name)
+    except ModuleNotFoundError as e:
+        if e.name and mod_name.startswith(e.name):
+            raise _Fail(EXIT_BAD_INPUT, f"'cosim {args.plugin}' is not available yet "
+                                        f"({mod_name} not found)") from None
+        raise
+    func = getattr(module, func_name, None)
+    if func is None:
+        raise _Fail(EXIT_BAD_INPUT, f"'cosim {args.plugin}': {mod_name} has no {func_name}()")
+    code = func(list(args.rest))
+    return int(code or 0)
+
+
+# --------------------------------------------------------------------------------------
+
+
 def main(argv: list[str] | None = None) -> int:
+    from .scenario import ScenarioError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
-        return 0
-    return 0
+        return EXIT_OK
+    try:
+        return args.handler(args)
+    except ScenarioError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    except _Fail as e:
+        _err(str(e))
+        return e.code
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -1,0 +1,100 @@
+"""Writing and reading what a run produces: ``results.csv`` and ``metrics.json``.
+
+The CSV has the column ``time`` first, then one column per recorded ``instance.variable``.
+Numbers are written with ``repr`` (the shortest text that reads back as the same float), so
+two identical runs give identical bytes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS_CSV = "results.csv"
+METRICS_JSON = "metrics.json"
+LOG_TXT = "fmu_messages.log"
+
+
+def format_number(x: float) -> str:
+    """Shortest round-trip text; integral values of integer columns stay integral."""
+    return repr(float(x))
+
+
+def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.ndarray) -> Path:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="\n", encoding="utf-8") as f:
+        f.write(",".join(["time", *names]) + "\n")
+        for t, row in zip(np.asarray(time, dtype=float).tolist(),
+                          np.asarray(values, dtype=float).tolist()):
+            f.write(",".join(map(repr, [t, *row])) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def write_result_csv(result, path: str | Path) -> Path:
+    """Write a :class:`cosim.master.RunResult`'s records."""
+    return write_csv(path, result.names, result.time, result.values)
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """``{column name: values}`` of a results.csv (``time`` included)."""
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        rows = [[float(x) for x in row] for row in reader if row]
+    data = np.array(rows, dtype=float).reshape(len(rows), len(header))
+    return {name: data[:, k] for k, name in enumerate(header)}
+
+
+def _clean(value: Any) -> Any:
+    """JSON-safe: NaN/inf become null, numpy scalars and arrays become Python values."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: str | Path, data: dict) -> Path:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_clean(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def write_log(path: str | Path, result) -> Path:
+    path = Path(path)
+    path.write_text("".join(line + "\n" for line in result.log_lines()), encoding="utf-8")
+    return path
+
+
+def check_writable(directory: str | Path) -> Path:
+    """Create ``directory`` if needed and check that files can be written in it.
+
+    Raises ``OSError`` with a readable message otherwise."""
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        probe = directory / ".cosim-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise OSError(f"output directory {directory} is not writable: "
+                      f"{e.strerror or e}") from None
+    return directory

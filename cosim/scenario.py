@@ -1,0 +1,939 @@
+"""Scenario files: what to co-simulate, how, and what to record.
+
+A scenario is a TOML file (see ``docs/master.md`` for the full schema)::
+
+    [simulation]
+    stop_time = 1.0
+    base_step = 1e-3
+    algorithm = "gauss-seidel"
+
+    [fmus.a]
+    path = "A.fmu"          # relative to the scenario file
+    step = 1e-3
+
+    [[connections]]
+    from = "a.y"
+    to = "b.u"
+
+:func:`load` reads and checks the structure (no FMU is opened); :func:`validate` then checks
+every variable name against the FMUs' modelDescription.xml. Both raise :class:`ScenarioError`,
+whose message names the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import importlib
+import importlib.util
+import math
+import re
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+ALL_OUTPUTS = "all outputs"
+STEP_RTOL = 1e-9
+"""Relative tolerance when checking that a step is an integer multiple of the base step."""
+
+_INSTANCE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class ScenarioError(ValueError):
+    """A scenario (or an override of it) is invalid. The CLI maps it to exit status 2."""
+
+
+# --------------------------------------------------------------------------------------
+# data model
+
+
+@dataclass
+class FmuConfig:
+    """One FMU instance of the scenario."""
+
+    name: str
+    path: Path
+    step: float | None = None
+    """Communication step (s); ``None`` means the base step."""
+    parameters: dict[str, Any] = field(default_factory=dict)
+    """Values set before initialization (parameters, or any variable with a start value)."""
+    inputs: dict[str, Any] = field(default_factory=dict)
+    """Constant values of inputs that are not connected."""
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: str
+    """source instance name"""
+    source_var: str
+    target: str
+    target_var: str
+
+    @property
+    def source_name(self) -> str:
+        return f"{self.source}.{self.source_var}"
+
+    @property
+    def target_name(self) -> str:
+        return f"{self.target}.{self.target_var}"
+
+    def __str__(self) -> str:
+        return f"{self.source_name} -> {self.target_name}"
+
+
+@dataclass
+class OptionSpec:
+    """A scenario preset reachable from the command line (``[options.NAME]``)."""
+
+    name: str
+    help: str = ""
+    set: list[str] = field(default_factory=list)
+    """``instance.variable`` names that receive the option's value"""
+    step: list[str] = field(default_factory=list)
+    """instances whose communication step becomes the option's value"""
+    variants: dict[str, Any] = field(default_factory=dict)
+    """choice -> scenario file (str, relative) or table of scenario edits"""
+    default: Any = None
+
+
+@dataclass
+class Scenario:
+    start_time: float
+    stop_time: float
+    base_step: float
+    fmus: dict[str, FmuConfig]
+    connections: list[Connection] = field(default_factory=list)
+    algorithm: str = "gauss-seidel"
+    order: list[str] = field(default_factory=list)
+    record_interval: float | None = None
+    """``None`` means every base step"""
+    tolerance: float | None = None
+    record: list[str] = field(default_factory=list)
+    """``instance.variable`` names; the special entries ``"all outputs"`` and ``"inst.*"``
+    are expanded by :func:`validate`"""
+    stop_condition: str | None = None
+    """``"module:function"`` hook, see :mod:`cosim.master`"""
+    postprocess: list[str] = field(default_factory=list)
+    plots: list[str] = field(default_factory=list)
+    options: dict[str, OptionSpec] = field(default_factory=dict)
+    build_hook: str | None = None
+    build_dir: Path | None = None
+    description: str = ""
+    source: str = "<scenario>"
+    """where the scenario came from (for messages)"""
+    base_dir: Path = field(default_factory=Path.cwd)
+    raw: dict = field(default_factory=dict, repr=False)
+    """the dictionary it was read from (for variants)"""
+    _models: dict = field(default_factory=dict, repr=False, compare=False)
+    """instance -> fmpy ModelDescription, filled by :func:`validate`"""
+
+    # -- derived quantities ----------------------------------------------------------
+    def step_of(self, name: str) -> float:
+        step = self.fmus[name].step
+        return self.base_step if step is None else step
+
+    def steps_multiple(self, name: str) -> int:
+        """Communication step of an instance in base steps."""
+        return _multiple(self.step_of(name), self.base_step)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of base steps from start to stop."""
+        return _multiple(self.stop_time - self.start_time, self.base_step)
+
+    @property
+    def record_multiple(self) -> int:
+        if self.record_interval is None:
+            return 1
+        return _multiple(self.record_interval, self.base_step)
+
+    @property
+    def effective_order(self) -> list[str]:
+        return list(self.order) if self.order else list(self.fmus)
+
+    def copy(self) -> "Scenario":
+        return copy.deepcopy(self)
+
+
+def _multiple(value: float, base: float) -> int:
+    m = round(value / base)
+    return int(m)
+
+
+def is_multiple(value: float, base: float, rtol: float = STEP_RTOL) -> bool:
+    """Whether ``value`` is a positive integer multiple of ``base`` (relative tolerance)."""
+    if not (value > 0 and base > 0):
+        return False
+    m = round(value / base)
+    return m >= 1 and abs(value - m * base) <= rtol * max(abs(value), base)
+
+
+# --------------------------------------------------------------------------------------
+# schema checking helpers
+
+
+def _suggest(word: str, choices) -> str:
+    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean '{match[0]}'?" if match else ""
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+
+
+class _Checker:
+    """Collects problems so that one error lists all of them."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.problems: list[str] = []
+
+    def add(self, where: str, message: str) -> None:
+        self.problems.append(f"{where}: {message}" if where else message)
+
+    def keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
+        for key in table:
+            if key not in allowed:
+                label = f"[{where}]" if where else "the top level"
+                self.add(f"{where}.{key}" if where else key,
+                         f"unknown key '{key}' in {label}{_suggest(key, allowed)}"
+                         f" (allowed: {', '.join(allowed)})")
+
+    def get(self, table: dict, key: str, where: str, types: tuple[type, ...], what: str,
+            default: Any = None, required: bool = False) -> Any:
+        name = f"{where}.{key}" if where else key
+        if key not in table:
+            if required:
+                self.add(name, f"missing; expected {what}")
+            return default
+        value = table[key]
+        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
+        if not ok:
+            self.add(name, f"{_fmt(value)} is a {_type_name(value)}; expected {what}")
+            return default
+        if float in types and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(value, float) and not math.isfinite(value):
+            self.add(name, f"{_fmt(value)} is not finite; expected {what}")
+            return default
+        return value
+
+    def str_list(self, table: dict, key: str, where: str, what: str) -> list[str]:
+        value = self.get(table, key, where, (list,), what, default=[])
+        out = []
+        for i, item in enumerate(value):
+            if not isinstance(item, str):
+                self.add(f"{where}.{key}[{i}]", f"{_fmt(item)} is a {_type_name(item)}; "
+                                                f"expected a string")
+            else:
+                out.append(item)
+        return out
+
+    def raise_if_any(self) -> None:
+        if self.problems:
+            head = f"invalid scenario {self.source}:"
+            raise ScenarioError(head + "\n  " + "\n  ".join(self.problems))
+
+
+_TOP_KEYS = ("description", "simulation", "fmus", "connections", "record", "postprocess",
+             "options", "build")
+_SIM_KEYS = ("start_time", "stop_time", "duration", "base_step", "algorithm", "order",
+             "record_interval", "tolerance", "stop_condition")
+_FMU_KEYS = ("path", "step", "parameters", "inputs")
+_CONN_KEYS = ("from", "to")
+_RECORD_KEYS = ("variables",)
+_POST_KEYS = ("hooks", "plots")
+_OPTION_KEYS = ("help", "set", "step", "variants", "default")
+_BUILD_KEYS = ("hook", "output_dir")
+_VALUE_TYPES = (bool, int, float, str)
+
+
+def split_name(name: str) -> tuple[str, str]:
+    """``"inst.var.with.dots"`` -> ``("inst", "var.with.dots")``; raises ValueError."""
+    inst, sep, var = name.partition(".")
+    if not sep or not inst or not var:
+        raise ValueError(name)
+    return inst, var
+
+
+# --------------------------------------------------------------------------------------
+# loading
+
+
+def load(path: str | Path) -> Scenario:
+    """Read a scenario file (``.toml``, or an SSP ``.ssp``/``.ssd``) and check its structure.
+
+    No FMU is opened; call :func:`validate` for the variable-level checks.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ScenarioError(f"scenario file not found: {path}")
+    if path.is_dir():
+        raise ScenarioError(f"scenario path is a directory, not a file: {path}")
+    if path.suffix.lower() in (".ssp", ".ssd"):
+        from . import ssp
+
+        return ssp.load(path)
+    return from_dict(read_toml(path), base_dir=path.resolve().parent, source=str(path))
+
+
+def read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise ScenarioError(f"cannot read scenario {path}: {e}") from None
+
+
+def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
+    """Build a :class:`Scenario` from a dictionary shaped like the TOML file."""
+    base_dir = Path(base_dir)
+    c = _Checker(source)
+    if not isinstance(data, dict):
+        raise ScenarioError(f"invalid scenario {source}: expected a table at the top level")
+    c.keys(data, "", _TOP_KEYS)
+    description = c.get(data, "description", "", (str,), "a string", default="")
+
+    # [simulation]
+    sim = c.get(data, "simulation", "", (dict,), "a table [simulation]", default={},
+                required=True)
+    c.keys(sim, "simulation", _SIM_KEYS)
+    start = c.get(sim, "start_time", "simulation", (int, float), "a number of seconds",
+                  default=0.0)
+    stop = c.get(sim, "stop_time", "simulation", (int, float), "a number of seconds")
+    duration = c.get(sim, "duration", "simulation", (int, float),
+                     "a positive number of seconds")
+    if stop is not None and duration is not None:
+        c.add("simulation.duration", "give either stop_time or duration, not both")
+    elif stop is None and duration is None and "stop_time" not in sim and "duration" not in sim:
+        c.add("simulation.stop_time", "missing; expected a number of seconds "
+                                      "(or give simulation.duration)")
+    if duration is not None and start is not None:
+        stop = start + duration
+    base = c.get(sim, "base_step", "simulation", (int, float),
+                 "a positive number of seconds", required=True)
+    algorithm = c.get(sim, "algorithm", "simulation", (str,),
+                      f"one of {', '.join(ALGORITHMS)}", default="gauss-seidel")
+    order = c.str_list(sim, "order", "simulation", "a list of instance names")
+    record_interval = c.get(sim, "record_interval", "simulation", (int, float),
+                            "a positive number of seconds (a multiple of base_step)")
+    tolerance = c.get(sim, "tolerance", "simulation", (int, float), "a positive number")
+    stop_condition = c.get(sim, "stop_condition", "simulation", (str,),
+                           "a 'module:function' string")
+
+    # [fmus.*]
+    fmus_table = c.get(data, "fmus", "", (dict,), "a table of FMU instances [fmus.NAME]",
+                       default={}, required=True)
+    fmus: dict[str, FmuConfig] = {}
+    if isinstance(fmus_table, dict) and not fmus_table and "fmus" in data:
+        c.add("fmus", "no FMU instance given; expected at least one [fmus.NAME] table")
+    for name, spec in fmus_table.items():
+        where = f"fmus.{name}"
+        if not _INSTANCE_RE.match(name):
+            c.add(where, f"instance name {name!r} is not allowed; use letters, digits and _ "
+                         f"(no dots), starting with a letter or _")
+        if not isinstance(spec, dict):
+            c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
+            continue
+        c.keys(spec, where, _FMU_KEYS)
+        fpath = c.get(spec, "path", where, (str,), "the path of an .fmu file", required=True)
+        step = c.get(spec, "step", where, (int, float), "a positive number of seconds")
+        params = c.get(spec, "parameters", where, (dict,), "a table of values", default={})
+        inputs = c.get(spec, "inputs", where, (dict,), "a table of values", default={})
+        for tname, table in (("parameters", params), ("inputs", inputs)):
+            for var, value in table.items():
+                if not isinstance(value, _VALUE_TYPES):
+                    c.add(f"{where}.{tname}.{var}",
+                          f"{_fmt(value)} is a {_type_name(value)}; expected a number, "
+                          f"boolean or string")
+        fmus[name] = FmuConfig(name=name, path=_resolve(base_dir, fpath) if fpath else Path(),
+                               step=step, parameters=dict(params), inputs=dict(inputs))
+
+    # [[connections]]
+    conns: list[Connection] = []
+    raw_conns = c.get(data, "connections", "", (list,),
+                      "an array of tables [[connections]] with 'from' and 'to'", default=[])
+    for i, item in enumerate(raw_conns):
+        where = f"connections[{i}]"
+        if not isinstance(item, dict):
+            c.add(where, f"{_fmt(item)} is a {_type_name(item)}; expected a table with "
+                         f"'from' and 'to'")
+            continue
+        c.keys(item, where, _CONN_KEYS)
+        src = c.get(item, "from", where, (str,), "'instance.variable'", required=True)
+        dst = c.get(item, "to", where, (str,), "'instance.variable'", required=True)
+        if src is None or dst is None:
+            continue
+        try:
+            si, sv = split_name(src)
+            di, dv = split_name(dst)
+        except ValueError as e:
+            c.add(where, f"{_fmt(e.args[0])} is not of the form 'instance.variable'")
+            continue
+        conns.append(Connection(si, sv, di, dv))
+
+    # [record]
+    record_table = c.get(data, "record", "", (dict,), "a table [record]", default={})
+    c.keys(record_table, "record", _RECORD_KEYS)
+    record: list[str] = []
+    if "variables" in record_table:
+        rv = record_table["variables"]
+        if isinstance(rv, str):
+            if rv != ALL_OUTPUTS:
+                c.add("record.variables", f"{_fmt(rv)}: expected a list of "
+                                          f"'instance.variable' names or {ALL_OUTPUTS!r}")
+            else:
+                record = [ALL_OUTPUTS]
+        else:
+            record = c.str_list(record_table, "variables", "record",
+                                f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}")
+
+    # [postprocess]
+    post = c.get(data, "postprocess", "", (dict,), "a table [postprocess]", default={})
+    c.keys(post, "postprocess", _POST_KEYS)
+    hooks = c.str_list(post, "hooks", "postprocess", "a list of 'module:function' strings")
+    plots = c.str_list(post, "plots", "postprocess", "a list of 'module:function' strings")
+
+    # [build]
+    build = c.get(data, "build", "", (dict,), "a table [build]", default={})
+    c.keys(build, "build", _BUILD_KEYS)
+    build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
+    build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
+
+    # [options.*]
+    options: dict[str, OptionSpec] = {}
+    opt_table = c.get(data, "options", "", (dict,), "a table of options [options.NAME]",
+                      default={})
+    for oname, spec in opt_table.items():
+        where = f"options.{oname}"
+        if not isinstance(spec, dict):
+            c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
+            continue
+        c.keys(spec, where, _OPTION_KEYS)
+        opt = OptionSpec(
+            name=oname,
+            help=c.get(spec, "help", where, (str,), "a string", default=""),
+            set=c.str_list(spec, "set", where, "a list of 'instance.variable' names"),
+            step=c.str_list(spec, "step", where, "a list of instance names"),
+            variants=c.get(spec, "variants", where, (dict,),
+                           "a table: choice = scenario file or table of edits", default={}),
+            default=spec.get("default"),
+        )
+        for choice, v in opt.variants.items():
+            if not isinstance(v, (str, dict)):
+                c.add(f"{where}.variants.{choice}", f"{_fmt(v)} is a {_type_name(v)}; expected"
+                                                    f" a scenario file name or a table")
+        kinds = sum(bool(x) for x in (opt.set, opt.step, opt.variants))
+        if kinds == 0:
+            c.add(where, "the option does nothing; give 'set', 'step' or 'variants'")
+        if opt.variants and (opt.set or opt.step):
+            c.add(where, "'variants' cannot be combined with 'set' or 'step'")
+        options[oname] = opt
+
+    c.raise_if_any()
+
+    scenario = Scenario(
+        start_time=float(start), stop_time=float(stop), base_step=float(base), fmus=fmus,
+        connections=conns, algorithm=algorithm, order=order,
+        record_interval=record_interval, tolerance=tolerance, record=record,
+        stop_condition=stop_condition, postprocess=hooks, plots=plots, options=options,
+        build_hook=build_hook, build_dir=_resolve(base_dir, build_dir) if build_dir else None,
+        description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
+    )
+    check(scenario)
+    return scenario
+
+
+def _resolve(base_dir: Path, p: str) -> Path:
+    path = Path(p).expanduser()
+    return path if path.is_absolute() else (base_dir / path)
+
+
+# --------------------------------------------------------------------------------------
+# structural checks (no FMU opened)
+
+
+def check(s: Scenario) -> None:
+    """Check times, steps, names and the order (everything that needs no modelDescription)."""
+    c = _Checker(s.source)
+    base_ok = s.base_step > 0
+    if not base_ok:
+        c.add("simulation.base_step", f"{_fmt(s.base_step)}: must be a positive number of "
+                                      f"seconds")
+    if s.algorithm not in ALGORITHMS:
+        c.add("simulation.algorithm", f"{_fmt(s.algorithm)} is not allowed"
+                                      f"{_suggest(s.algorithm, ALGORITHMS)} (allowed: "
+                                      f"{', '.join(ALGORITHMS)})")
+    if not s.stop_time > s.start_time:
+        c.add("simulation.stop_time", f"{_fmt(s.stop_time)}: must be greater than start_time "
+                                      f"({_fmt(s.start_time)})")
+    elif base_ok and not is_multiple(s.stop_time - s.start_time, s.base_step):
+        c.add("simulation.stop_time",
+              f"the duration stop_time - start_time = {_fmt(s.stop_time - s.start_time)} "
+              f"is not an integer multiple of base_step = {_fmt(s.base_step)}")
+    if s.tolerance is not None and not s.tolerance > 0:
+        c.add("simulation.tolerance", f"{_fmt(s.tolerance)}: must be positive")
+    if s.record_interval is not None:
+        if not s.record_interval > 0:
+            c.add("simulation.record_interval", f"{_fmt(s.record_interval)}: must be a "
+                                                f"positive number of seconds")
+        elif base_ok and not is_multiple(s.record_interval, s.base_step):
+            c.add("simulation.record_interval",
+                  f"{_fmt(s.record_interval)} is not an integer multiple of base_step = "
+                  f"{_fmt(s.base_step)}")
+    for name, f in s.fmus.items():
+        if f.step is None:
+            continue
+        if not f.step > 0:
+            c.add(f"fmus.{name}.step", f"{_fmt(f.step)}: must be a positive number of seconds")
+        elif base_ok and not is_multiple(f.step, s.base_step):
+            c.add(f"fmus.{name}.step",
+                  f"{_fmt(f.step)} is not an integer multiple of base_step = "
+                  f"{_fmt(s.base_step)} (ratio {f.step / s.base_step:.6g})")
+    names = list(s.fmus)
+    if s.order:
+        seen = set()
+        for i, inst in enumerate(s.order):
+            if inst not in s.fmus:
+                c.add(f"simulation.order[{i}]", f"unknown instance {inst!r}"
+                                                f"{_suggest(inst, names)} (instances: "
+                                                f"{', '.join(names)})")
+            elif inst in seen:
+                c.add(f"simulation.order[{i}]", f"instance {inst!r} appears twice")
+            seen.add(inst)
+        missing = [n for n in names if n not in seen]
+        if missing:
+            c.add("simulation.order", f"must list every instance once; missing: "
+                                      f"{', '.join(missing)}")
+    targets: dict[str, int] = {}
+    for i, conn in enumerate(s.connections):
+        for end, inst in (("from", conn.source), ("to", conn.target)):
+            if inst not in s.fmus:
+                c.add(f"connections[{i}].{end}",
+                      f"unknown instance {inst!r} in "
+                      f"{_fmt(conn.source_name if end == 'from' else conn.target_name)}"
+                      f"{_suggest(inst, names)} (instances: {', '.join(names)})")
+        if conn.target_name in targets:
+            c.add(f"connections[{i}].to", f"{conn.target_name!r} is already connected "
+                                          f"(connections[{targets[conn.target_name]}]); an "
+                                          f"input takes one connection")
+        targets.setdefault(conn.target_name, i)
+    for i, rname in enumerate(s.record):
+        if rname == ALL_OUTPUTS:
+            continue
+        try:
+            inst, _ = split_name(rname)
+        except ValueError:
+            c.add(f"record.variables[{i}]", f"{_fmt(rname)} is not of the form "
+                                            f"'instance.variable' (or 'instance.*')")
+            continue
+        if inst not in s.fmus:
+            c.add(f"record.variables[{i}]", f"unknown instance {inst!r} in {_fmt(rname)}"
+                                            f"{_suggest(inst, names)}")
+    for oname, opt in s.options.items():
+        for i, inst in enumerate(opt.step):
+            if inst not in s.fmus:
+                c.add(f"options.{oname}.step[{i}]", f"unknown instance {inst!r}"
+                                                    f"{_suggest(inst, names)}")
+        for i, vname in enumerate(opt.set):
+            try:
+                inst, _ = split_name(vname)
+            except ValueError:
+                c.add(f"options.{oname}.set[{i}]", f"{_fmt(vname)} is not of the form "
+                                                   f"'instance.variable'")
+                continue
+            if inst not in s.fmus:
+                c.add(f"options.{oname}.set[{i}]", f"unknown instance {inst!r}"
+                                                   f"{_suggest(inst, names)}")
+    for field_name, hooks in (("simulation.stop_condition",
+                               [s.stop_condition] if s.stop_condition else []),
+                              ("postprocess.hooks", s.postprocess),
+                              ("postprocess.plots", s.plots), ("build.hook",
+                                                                [s.build_hook] if s.build_hook
+                                                                else [])):
+        for h in hooks:
+            if ":" not in h or not h.partition(":")[0] or not h.rpartition(":")[2]:
+                c.add(field_name, f"{_fmt(h)} is not of the form 'module:function'")
+    c.raise_if_any()
+
+
+# --------------------------------------------------------------------------------------
+# overrides and options
+
+
+def parse_value(text: str) -> Any:
+    """Parse a command-line value: TOML literal syntax (``1e-3``, ``true``, ``"s"``), else a
+    bare string."""
+    text = text.strip()
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_set(s: Scenario, assignment: str) -> None:
+    """Apply ``instance.variable=value`` (a ``--set`` option) as a parameter value.
+
+    If the variable is an unconnected input with a constant value, that value is replaced.
+    The variable name is checked by :func:`validate`.
+    """
+    name, sep, text = assignment.partition("=")
+    name = name.strip()
+    if not sep:
+        raise ScenarioError(f"--set {assignment!r}: expected instance.variable=value")
+    try:
+        inst, var = split_name(name)
+    except ValueError:
+        raise ScenarioError(f"--set {assignment!r}: {name!r} is not of the form "
+                            f"instance.variable") from None
+    if inst not in s.fmus:
+        raise ScenarioError(f"--set {assignment!r}: unknown instance {inst!r}"
+                            f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})")
+    value = parse_value(text)
+    if not isinstance(value, _VALUE_TYPES):
+        raise ScenarioError(f"--set {assignment!r}: the value must be a number, a boolean or "
+                            f"a string")
+    set_value(s, inst, var, value)
+
+
+def set_value(s: Scenario, inst: str, var: str, value: Any) -> None:
+    f = s.fmus[inst]
+    if var in f.inputs:
+        f.inputs[var] = value
+    else:
+        f.parameters[var] = value
+
+
+def set_step(s: Scenario, inst: str, step: float, origin: str = "step") -> None:
+    if inst not in s.fmus:
+        raise ScenarioError(f"{origin}: unknown instance {inst!r}{_suggest(inst, s.fmus)}")
+    s.fmus[inst].step = float(step)
+    check(s)
+
+
+def option_names(s: Scenario) -> list[str]:
+    return list(s.options)
+
+
+def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
+    """Apply the preset ``[options.NAME]`` with ``value``; returns the (possibly new) scenario.
+
+    - ``set = ["inst.var", ...]``: each variable receives ``value`` as a parameter;
+    - ``step = ["inst", ...]``: each instance's communication step becomes ``value`` seconds;
+    - ``variants = {choice = "file.toml" | {edits}}``: ``value`` selects a scenario file
+      (relative to this one) or a table deep-merged into this scenario.
+    """
+    opt = s.options.get(name)
+    if opt is None:
+        avail = ", ".join(s.options) or "none"
+        raise ScenarioError(f"option --{name}: the scenario {s.source} does not define "
+                            f"[options.{name}]{_suggest(name, s.options)} "
+                            f"(options it defines: {avail})")
+    label = f"--{name} {value}"
+    if opt.variants:
+        choice = str(value)
+        if choice not in opt.variants:
+            raise ScenarioError(f"{label}: {choice!r} is not a choice of [options.{name}]"
+                                f"{_suggest(choice, opt.variants)} (choices: "
+                                f"{', '.join(opt.variants)})")
+        target = opt.variants[choice]
+        if isinstance(target, str):
+            new = load(_resolve(s.base_dir, target))
+        else:
+            merged = _deep_merge(copy.deepcopy(s.raw), target)
+            new = from_dict(merged, base_dir=s.base_dir, source=f"{s.source} ({label})")
+        return new
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        value = parse_value(str(value))
+    for inst in opt.step:
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ScenarioError(f"{label}: expected a number of seconds")
+        try:
+            set_step(s, inst, float(value), origin=label)
+        except ScenarioError as e:
+            raise ScenarioError(f"{label} (sets the step of {', '.join(opt.step)}): {e}") \
+                from None
+    for vname in opt.set:
+        inst, var = split_name(vname)
+        set_value(s, inst, var, value)
+    return s
+
+
+def _deep_merge(base: dict, edits: dict) -> dict:
+    for k, v in edits.items():
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            _deep_merge(base[k], v)
+        else:
+            base[k] = copy.deepcopy(v)
+    return base
+
+
+def set_times(s: Scenario, begin: float | None = None, duration: float | None = None) -> None:
+    """Apply ``-b/--begin-time`` and ``-d/--duration``."""
+    if begin is not None:
+        length = s.stop_time - s.start_time
+        s.start_time = float(begin)
+        if duration is None:
+            s.stop_time = s.start_time + length
+    if duration is not None:
+        if not duration > 0:
+            raise ScenarioError(f"--duration {duration!r}: must be a positive number of "
+                                f"seconds")
+        s.stop_time = s.start_time + float(duration)
+    check(s)
+
+
+def set_algorithm(s: Scenario, algorithm: str) -> None:
+    s.algorithm = algorithm
+    check(s)
+
+
+# --------------------------------------------------------------------------------------
+# hooks
+
+
+def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
+    """Resolve ``"module:function"`` (or ``"path/to/file.py:function"``, relative to the
+    scenario)."""
+    mod_name, _, func_name = spec.rpartition(":")
+    try:
+        if mod_name.endswith(".py"):
+            p = _resolve(base_dir or Path.cwd(), mod_name)
+            key = f"_cosim_hook_{abs(hash(str(p.resolve())))}"
+            module = sys.modules.get(key)
+            if module is None:
+                loader_spec = importlib.util.spec_from_file_location(key, p)
+                if loader_spec is None:
+                    raise ImportError(f"cannot load {p}")
+                module = importlib.util.module_from_spec(loader_spec)
+                sys.modules[key] = module
+                loader_spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(mod_name)
+    except Exception as e:  # noqa: BLE001 - reported to the user
+        raise ScenarioError(f"hook {spec!r}: cannot import {mod_name!r}: {e}") from None
+    func = getattr(module, func_name, None)
+    if not callable(func):
+        raise ScenarioError(f"hook {spec!r}: module {mod_name!r} has no function "
+                            f"{func_name!r}")
+    return func
+
+
+# --------------------------------------------------------------------------------------
+# validation against the FMUs
+
+
+def read_model(path: Path, origin: str):
+    """Read an FMU's modelDescription.xml; any problem is a ScenarioError naming the file."""
+    from fmpy import read_model_description
+
+    if not path.exists():
+        raise ScenarioError(f"{origin}: FMU file not found: {path}")
+    if not path.is_file():
+        raise ScenarioError(f"{origin}: not a file: {path}")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as e:  # noqa: BLE001 - any failure means a corrupt FMU
+        raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
+                            f"{type(e).__name__}: {e}") from None
+    if not str(md.fmiVersion).startswith("2."):
+        raise ScenarioError(f"{origin}: {path} is an FMI {md.fmiVersion} FMU; only FMI 2.0 is "
+                            f"supported")
+    if md.coSimulation is None:
+        raise ScenarioError(f"{origin}: {path} does not support co-simulation (FMI 2.0 "
+                            f"CoSimulation)")
+    return md
+
+
+def check_binary(path: Path, md, origin: str) -> None:
+    """The FMU must contain a binary for this platform."""
+    import zipfile
+
+    import fmpy
+
+    ident = md.coSimulation.modelIdentifier
+    member = f"binaries/{fmpy.platform}/{ident}{fmpy.sharedLibraryExtension}"
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+    except (OSError, zipfile.BadZipFile) as e:
+        raise ScenarioError(f"{origin}: cannot read FMU {path}: {e}") from None
+    if member not in names:
+        plats = sorted({n.split("/")[1] for n in names
+                        if n.startswith("binaries/") and n.count("/") >= 2})
+        raise ScenarioError(f"{origin}: {path} has no binary for this platform ({member}); "
+                            f"platforms in the FMU: {', '.join(plats) or 'none'}")
+
+
+def missing_fmus(s: Scenario) -> list[Path]:
+    return [f.path for f in s.fmus.values() if not f.path.exists()]
+
+
+_SETTABLE_CAUSALITIES = ("parameter", "input")
+
+
+def _is_settable(v) -> bool:
+    if v.variability == "constant" or v.causality in ("independent", "calculatedParameter"):
+        return False
+    if v.causality in _SETTABLE_CAUSALITIES:
+        return True
+    return v.start is not None and v.initial in (None, "exact", "approx")
+
+
+def _coerce(v, value: Any, where: str) -> Any:
+    t = v.type
+    if t == "Real":
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif t in ("Integer", "Enumeration"):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+    elif t == "Boolean":
+        if isinstance(value, bool):
+            return value
+    elif t == "String":
+        if isinstance(value, str):
+            return value
+    raise ScenarioError(f"{where} = {_fmt(value)}: {_type_name(value)} given, but "
+                        f"{v.name!r} is of type {t}")
+
+
+def variables_of(md) -> dict:
+    return {v.name: v for v in md.modelVariables}
+
+
+def validate(s: Scenario) -> dict:
+    """Check every name against the FMUs' model descriptions; expand the record list.
+
+    Returns ``{instance: fmpy ModelDescription}``. Raises :class:`ScenarioError`.
+    """
+    check(s)
+    models = {}
+    for name, f in s.fmus.items():
+        models[name] = read_model(f.path, f"fmus.{name}.path")
+        check_binary(f.path, models[name], f"fmus.{name}.path")
+    c = _Checker(s.source)
+    vars_ = {name: variables_of(md) for name, md in models.items()}
+
+    def lookup(inst: str, var: str, where: str):
+        table = vars_[inst]
+        v = table.get(var)
+        if v is None:
+            c.add(where, f"{inst!r} ({s.fmus[inst].path.name}) has no variable {var!r}"
+                         f"{_suggest(var, table)}")
+        return v
+
+    for name, f in s.fmus.items():
+        for var, value in list(f.parameters.items()):
+            where = f"fmus.{name}.parameters.{var}"
+            v = lookup(name, var, where)
+            if v is None:
+                continue
+            if not _is_settable(v):
+                c.add(where, f"{name}.{var} cannot be set (causality {v.causality}, "
+                             f"variability {v.variability}); settable: parameters, inputs and "
+                             f"variables with an exact/approx start value")
+                continue
+            try:
+                f.parameters[var] = _coerce(v, value, where)
+            except ScenarioError as e:
+                c.add("", str(e))
+        for var, value in list(f.inputs.items()):
+            where = f"fmus.{name}.inputs.{var}"
+            v = lookup(name, var, where)
+            if v is None:
+                continue
+            if v.causality != "input":
+                c.add(where, f"{name}.{var} is not an input (causality {v.causality}); put "
+                             f"it in [fmus.{name}.parameters]")
+                continue
+            try:
+                f.inputs[var] = _coerce(v, value, where)
+            except ScenarioError as e:
+                c.add("", str(e))
+
+    connected: set[str] = set()
+    for i, conn in enumerate(s.connections):
+        sv = lookup(conn.source, conn.source_var, f"connections[{i}].from")
+        tv = lookup(conn.target, conn.target_var, f"connections[{i}].to")
+        if sv is not None and sv.causality != "output":
+            c.add(f"connections[{i}].from", f"{conn.source_name} is not an output (causality "
+                                            f"{sv.causality})")
+        if tv is not None and tv.causality != "input":
+            c.add(f"connections[{i}].to", f"{conn.target_name} is not an input (causality "
+                                          f"{tv.causality})")
+        if sv is not None and tv is not None:
+            st, tt = _kind(sv.type), _kind(tv.type)
+            if st != tt:
+                c.add(f"connections[{i}]", f"type mismatch: {conn.source_name} is {sv.type}, "
+                                           f"{conn.target_name} is {tv.type}")
+            elif st == "String":
+                c.add(f"connections[{i}]", "String connections are not supported")
+        if tv is not None:
+            if conn.target_var in s.fmus[conn.target].inputs:
+                c.add(f"connections[{i}].to", f"{conn.target_name} is connected and also "
+                                              f"given a constant in [fmus.{conn.target}.inputs]")
+            connected.add(conn.target_name)
+
+    for name, f in s.fmus.items():
+        for v in models[name].modelVariables:
+            if v.causality != "input":
+                continue
+            full = f"{name}.{v.name}"
+            if full in connected or v.name in f.inputs or v.name in f.parameters:
+                continue
+            c.add(f"fmus.{name}", f"input {full} is not connected; connect it "
+                                  f"([[connections]] to = {full!r}) or give it a constant "
+                                  f"value in [fmus.{name}.inputs]")
+
+    # record list
+    expanded: list[str] = []
+    for i, rname in enumerate(s.record):
+        if rname == ALL_OUTPUTS:
+            for name, md in models.items():
+                expanded += [f"{name}.{v.name}" for v in md.modelVariables
+                             if v.causality == "output"]
+            continue
+        inst, var = split_name(rname)
+        if var == "*":
+            expanded += [f"{inst}.{v.name}" for v in models[inst].modelVariables
+                         if v.causality == "output"]
+            continue
+        v = lookup(inst, var, f"record.variables[{i}]")
+        if v is not None:
+            if v.type == "String":
+                c.add(f"record.variables[{i}]", f"{rname} is a String; only numbers can be "
+                                                f"recorded")
+            expanded.append(rname)
+    for oname, opt in s.options.items():
+        for i, vname in enumerate(opt.set):
+            inst, var = split_name(vname)
+            v = lookup(inst, var, f"options.{oname}.set[{i}]")
+            if v is not None and not _is_settable(v):
+                c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
+                                                   f"(causality {v.causality})")
+    c.raise_if_any()
+    seen = set()
+    s.record = [n for n in expanded if not (n in seen or seen.add(n))]
+    s._models = dict(models)
+    return models
+
+
+def _kind(t: str) -> str:
+    return "Integer" if t == "Enumeration" else t
