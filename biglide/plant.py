@@ -260,17 +260,26 @@ class AugmentedPlant:
         return (dq1, dq2, qdd1, qdd2, v1, v2, a1, a2), P_in, P_d
 
     def _rk4(self, s, h, m1, m2, W, E, Ga1, Ga2):
-        k1, p1, d1 = self._rhs(s, m1, m2, Ga1, Ga2)
+        # Unrolled: tuple comprehensions cost as much as the dynamics at this size.
+        rhs = self._rhs
+        (a0, a1, a2, a3, a4, a5, a6, a7), p1, d1 = rhs(s, m1, m2, Ga1, Ga2)
+        x0, x1, x2, x3, x4, x5, x6, x7 = s
         h2 = 0.5 * h
-        s2 = tuple(x + h2 * k for x, k in zip(s, k1))
-        k2, p2, d2 = self._rhs(s2, m1, m2, Ga1, Ga2)
-        s3 = tuple(x + h2 * k for x, k in zip(s, k2))
-        k3, p3, d3 = self._rhs(s3, m1, m2, Ga1, Ga2)
-        s4 = tuple(x + h * k for x, k in zip(s, k3))
-        k4, p4, d4 = self._rhs(s4, m1, m2, Ga1, Ga2)
+        (b0, b1, b2, b3, b4, b5, b6, b7), p2, d2 = rhs(
+            (x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3,
+             x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7), m1, m2, Ga1, Ga2)
+        (c0, c1, c2, c3, c4, c5, c6, c7), p3, d3 = rhs(
+            (x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3,
+             x4 + h2 * b4, x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7), m1, m2, Ga1, Ga2)
+        (e0, e1, e2, e3, e4, e5, e6, e7), p4, d4 = rhs(
+            (x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+             x4 + h * c4, x5 + h * c5, x6 + h * c6, x7 + h * c7), m1, m2, Ga1, Ga2)
         h6 = h / 6.0
-        out = tuple(x + h6 * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(s, k1, k2, k3, k4))
-        return out, W + h6 * (p1 + 2 * p2 + 2 * p3 + p4), E + h6 * (d1 + 2 * d2 + 2 * d3 + d4)
+        out = (x0 + h6 * (a0 + 2.0 * (b0 + c0) + e0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + e1),
+               x2 + h6 * (a2 + 2.0 * (b2 + c2) + e2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + e3),
+               x4 + h6 * (a4 + 2.0 * (b4 + c4) + e4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + e5),
+               x6 + h6 * (a6 + 2.0 * (b6 + c6) + e6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + e7))
+        return out, W + h6 * (p1 + 2.0 * (p2 + p3) + p4), E + h6 * (d1 + 2.0 * (d2 + d3) + d4)
 
     def _net_force(self, s, i, Ga):
         """Gamma_applied - Gamma_t on actuator i (0 or 1): what static friction must hold."""
