@@ -1,0 +1,33 @@
+"""Tracking metrics against analytic values."""
+
+import math
+
+import pytest
+
+from biglide.metrics import circle_metrics
+
+
+def circle(n, T, xc, yc, R, lag=0.0, dr=0.0):
+    t = [T * i / (n - 1) for i in range(n)]
+    ang = [2 * math.pi * ti / T for ti in t]
+    xr = [xc + R * math.cos(a) for a in ang]
+    yr = [yc + R * math.sin(a) for a in ang]
+    x = [xc + (R + dr) * math.cos(a - lag) for a in ang]
+    y = [yc + (R + dr) * math.sin(a - lag) for a in ang]
+    return t, x, y, xr, yr
+
+
+def test_radial_offset_and_lag():
+    T, R = 0.5, 0.007
+    t, x, y, xr, yr = circle(2001, T, 0.1, 0.06, R, dr=1e-4)
+    G = [3.0] * len(t)
+    m = circle_metrics(t, x, y, xr, yr, G, [-4.0] * len(t), 0.1, 0.06, R)
+    assert m["IAE"] == pytest.approx(1e-4 * T, rel=1e-9)
+    assert m["max_radial_error"] == pytest.approx(1e-4, rel=1e-9)
+    assert m["IAE_tracking"] == pytest.approx(1e-4 * T, rel=1e-9)
+    assert m["ISV"] == pytest.approx(25.0 * T, rel=1e-12)
+    # a pure lag along the circle: no radial error, but a tracking error 2 R sin(lag / 2)
+    t, x, y, xr, yr = circle(2001, T, 0.1, 0.06, R, lag=0.1)
+    m = circle_metrics(t, x, y, xr, yr, G, G, 0.1, 0.06, R)
+    assert m["IAE"] < 1e-15
+    assert m["IAE_tracking"] == pytest.approx(2 * R * math.sin(0.05) * T, rel=1e-9)
