@@ -1,0 +1,74 @@
+"""Figures of a Biglide run, like the paper's Figs. 3-8 (``[postprocess] plots``).
+
+Writes into the output directory: ``trajectory.png`` (end effector against the reference
+circle), ``radial_error.png``, ``velocities.png`` (dx, dy and their references), ``forces.png``
+(Gamma1, Gamma2), ``internal_forces.png`` (the plant's leg forces and, for the PDC, the
+controller's lambda_hat). Lengths in mm and forces in N, as in the paper's figures.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from .metrics import _circle_of
+
+__all__ = ["hook"]
+
+
+def hook(result, output_dir, scenario=None, **_):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(output_dir)
+    names = set(result.names)
+    t = result.time
+
+    def col(name):
+        return result[name] if name in names else None
+
+    xc, yc, R = _circle_of(scenario if scenario is not None else result.scenario)
+    title = f"{scenario.description if scenario is not None and scenario.description else ''}"
+    written = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(name)
+
+    x, y = col("plant.x"), col("plant.y")
+    if x is not None and y is not None:
+        fig, ax = plt.subplots(figsize=(5, 5))
+        th = [2 * math.pi * i / 400 for i in range(401)]
+        ax.plot([1e3 * (xc + R * math.cos(a)) for a in th], [1e3 * (yc + R * math.sin(a)) for a in th],
+                "k--", lw=1, label="reference circle")
+        ax.plot(1e3 * x, 1e3 * y, lw=1.2, label="end effector")
+        ax.set_xlabel("x [mm]"); ax.set_ylabel("y [mm]"); ax.set_aspect("equal"); ax.legend()
+        ax.set_title(title or "trajectory")
+        save(fig, "trajectory.png")
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        eps = [1e3 * (math.hypot(xi - xc, yi - yc) - R) for xi, yi in zip(x, y)]
+        ax.plot(t, eps); ax.set_xlabel("t [s]"); ax.set_ylabel("radial error [mm]"); ax.grid(True)
+        save(fig, "radial_error.png")
+
+    panels = [("velocities.png", [("plant.dx", "dx"), ("trajectory.dx_ref", "dx_ref")],
+               [("plant.dy", "dy"), ("trajectory.dy_ref", "dy_ref")], "velocity [mm/s]", 1e3),
+              ("forces.png", [("controller.Gamma1", "Gamma1"), ("plant.Gamma1_applied", "applied")],
+               [("controller.Gamma2", "Gamma2"), ("plant.Gamma2_applied", "applied")], "force [N]", 1.0),
+              ("internal_forces.png", [("plant.lambda1", "plant"), ("controller.lambda1_hat", "lambda_hat")],
+               [("plant.lambda2", "plant"), ("controller.lambda2_hat", "lambda_hat")], "leg force [N]", 1.0)]
+    for fname, left, right, ylabel, scale in panels:
+        if not any(c in names for c, _ in left + right):
+            continue
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        for ax, series, k in ((axes[0], left, 1), (axes[1], right, 2)):
+            for c, label in series:
+                v = col(c)
+                if v is not None:
+                    ax.plot(t, scale * v, lw=1, label=label)
+            ax.set_xlabel("t [s]"); ax.set_ylabel(ylabel); ax.grid(True); ax.legend(fontsize=8)
+            ax.set_title(f"{fname.split('.')[0].replace('_', ' ')} {k}")
+        save(fig, fname)
+    return {"figures": written}
