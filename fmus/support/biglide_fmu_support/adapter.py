@@ -282,6 +282,11 @@ class FmuAdapter(Fmi2Slave):
         self._boolean_get = tables["Boolean"]
 
     # -- logging ------------------------------------------------------------------------------
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        """pythonfmu's log, with ``%`` escaped: FMI loggers treat the message as a printf format
+        (fmpy's and libcosim's proxies call vsnprintf), and pythonfmu passes no arguments."""
+        super().log(str(msg).replace("%", "%%"), status, category)
+
     def _log_error(self, msg: str) -> None:
         try:
             self.log(msg, Fmi2Status.error)
