@@ -115,9 +115,8 @@ def test_low_level_api_variable_steps(plant_fmu):
 
 
 def test_libcosim_runs_the_plant(plant_fmu):
-    from libcosimpy.CosimEnums import CosimLogLevel
     from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import log_output_level
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
