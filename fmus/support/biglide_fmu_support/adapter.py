@@ -532,7 +532,7 @@ class FmuAdapter(Fmi2Slave):
                 why = f"the instance is in error state ({self._fault_message})"
                 advice = "restore a saved FMU state (fmi2SetFMUstate) or reset the instance (fmi2Reset)"
             else:
-                why = f"the instance is in {_MODE_NAMES[self._mode]}"
+                why = f"the instance is not in step mode (it is {_MODE_NAMES[self._mode]})"
                 advice = "call fmi2ExitInitializationMode first" if self._mode < _STEPPING else "it was terminated"
             self._log_error(f"fmi2DoStep refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
         except Exception:

@@ -1,0 +1,169 @@
+"""Run one fault case against an FMU in THIS process and print a JSON report on stdout.
+
+    python tests/fault_cases/run_fault_case.py BiglidePlant.fmu CASE
+
+Run by tests/test_plant_fmu_faults.py in a subprocess, so that a crash of the host (segfault at
+freeInstance, ...) fails that test instead of killing the suite. The last line of stdout is the
+JSON report; the process exits 0 when the script reached its end (instance freed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from tests.conftest_fmus import FmuRun  # noqa: E402
+
+
+def _common(r: FmuRun, report: dict) -> None:
+    report["fault_code"] = r.get("fault_code")[0]
+    report["q"] = r.get("q1", "q2")
+
+
+def case_nan_input(r, report):
+    report["init"] = r.initialize()
+    for _ in range(5):
+        r.step(1e-3)
+    before = r.get("q1", "q2", "dq1", "dq2")
+    r.set(Gamma1=float("nan"))
+    report["step"] = r.step(1e-3)
+    report["unchanged"] = r.get("q1", "q2", "dq1", "dq2") == before
+    _common(r, report)
+    r.set(Gamma1=0.0)
+    report["next_step"] = r.step(1e-3)  # refused: the instance is latched in error
+
+
+def case_inf_input(r, report):
+    report["init"] = r.initialize()
+    r.set(Gamma2=float("-inf"))
+    report["step"] = r.step(1e-3)
+    _common(r, report)
+    report["next_step"] = r.step(1e-3)
+
+
+def _push(r, report, G1, G2, n=200):
+    report["init"] = r.initialize()
+    r.set(Gamma1=G1, Gamma2=G2)
+    status = 0
+    for _ in range(n):
+        status = r.step(1e-3)
+        if status:
+            break
+    report["step"] = status
+    report["t"] = r.t
+    _common(r, report)
+    report["next_step"] = r.step(1e-3)
+
+
+def case_leave_workspace(r, report):
+    _push(r, report, -50.0, 50.0)  # pulls the sliders apart: off the rails' stroke
+
+
+def case_singularity(r, report):
+    _push(r, report, 50.0, -50.0)  # pushes them together: legs vertical (y -> a)
+
+
+def case_integrator_failure(r, report):
+    report["init"] = r.initialize(Gamma_max=1e9)
+    before = r.get("q1", "q2", "qa1", "qa2")
+    r.set(Gamma1=-1e9, Gamma2=1e9)
+    report["step"] = r.step(1e-3)
+    report["unchanged"] = r.get("q1", "q2", "qa1", "qa2") == before
+    _common(r, report)
+    # not latched: the master may retry (smaller step, other input)
+    r.set(Gamma1=0.0, Gamma2=0.0)
+    report["next_step"] = r.step(1e-4)
+    report["fault_code_after_retry"] = r.get("fault_code")[0]
+
+
+def case_invalid_parameter(r, report):
+    report["init"] = r.initialize(k_t=-1.0)
+    report["outputs"] = r.get("q1", "x")
+    report["step"] = r.step(1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+def case_invalid_initial_position(r, report):
+    report["init"] = r.initialize(x0=0.0, y0=0.069)  # outside the rails' stroke / near y = a
+    report["step"] = r.step(1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+def case_inconsistent_masses(r, report):
+    report["init"] = r.initialize(m_a=0.8)  # m1 = m_a + m_L1 no longer holds
+    report["step"] = r.step(1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+def case_bad_value_reference(r, report):
+    report["init"] = r.initialize()
+    report["values"] = [v if not math.isnan(v) else "nan" for v in r.fmu.getReal([r.vr["q1"], 99999])]
+    r.fmu.setReal([r.vr["q1"]], [1.0])  # an output: not settable
+    r.fmu.setReal([r.vr["k_t"]], [10.0])  # a fixed parameter after initialisation
+    report["k_t"] = r.get("k_t")[0]
+    report["step"] = r.step(1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+def case_restore_after_error(r, report):
+    report["init"] = r.initialize()
+    r.step(1e-3)
+    state = r.fmu.getFMUstate()
+    t1 = r.t
+    r.set(Gamma1=float("nan"))
+    report["step"] = r.step(1e-3)
+    r.fmu.setFMUstate(state)
+    r.fmu.freeFMUstate(state)
+    r.t = t1
+    report["fault_code_restored"] = r.get("fault_code")[0]
+    report["gamma1_restored"] = r.get("Gamma1")[0]
+    report["next_step"] = r.step(1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+def case_bad_serialized_state(r, report):
+    report["init"] = r.initialize()
+    st = r.fmu.deSerializeFMUstate(b"\x00not json")
+    r.fmu.setFMUstate(st)
+    r.fmu.freeFMUstate(st)
+    report["step"] = r.step(1e-3)  # unaffected
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+def case_step_before_init(r, report):
+    report["step"] = r.step(1e-3)
+    report["init"] = r.initialize()
+    report["next_step"] = r.step(1e-3)
+
+
+def case_bad_step_size(r, report):
+    report["init"] = r.initialize()
+    report["step"] = r.step(-1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
+CASES = {name[5:]: f for name, f in globals().items() if name.startswith("case_")}
+
+
+def main(argv: list[str]) -> int:
+    fmu, case = Path(argv[1]), argv[2]
+    report: dict = {"case": case}
+    r = FmuRun(fmu)
+    try:
+        CASES[case](r, report)
+    finally:
+        report["terminate"] = r.call("terminate")
+        r.free()
+        report["freed"] = True
+        report["log"] = r.log
+        print(json.dumps(report), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

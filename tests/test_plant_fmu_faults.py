@@ -1,0 +1,107 @@
+"""Faults of BiglidePlant.fmu: each case runs in its own subprocess (tests/fault_cases/), so that a
+crash of the host fails the test instead of killing the suite.
+
+pythonfmu 0.7.0 cannot return fmi2Error from fmi2DoStep (``do_step`` returning False gives
+fmi2Discard, an exception gives fmi2Fatal with an unsafe cleanup): every failed step returns
+fmi2Discard (2); the kind of fault is in the logged message's status ("error" vs "discard") and in
+the ``fault_code`` output (2 error, latched; 1 rejected, a smaller step may succeed; 3 invalid
+initialisation). See docs/fmus.md.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+
+SCRIPT = Path(__file__).parent / "fault_cases" / "run_fault_case.py"
+DISCARD = 2
+
+
+def run_case(fmu: Path, case: str) -> dict:
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(fmu), case], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, f"case {case} crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report["freed"] and report["terminate"] == 0
+    assert not [m for s, _, m in report["log"] if s == "fatal"]
+    return report
+
+
+def messages(report, status):
+    return [m for s, _, m in report["log"] if s == status]
+
+
+def assert_names_time_cause_state(msg: str, cause: str):
+    assert "t=" in msg and cause in msg and "State: " in msg and "q=(" in msg, msg
+
+
+@pytest.mark.parametrize("case,cause", [("nan_input", "non-finite input force"),
+                                        ("inf_input", "non-finite input force"),
+                                        ("leave_workspace", "left the rails' stroke"),
+                                        ("singularity", "reached a singularity")])
+def test_error_faults_latch(plant_fmu, case, cause):
+    r = run_case(plant_fmu, case)
+    assert r["init"] == 0 and r["step"] == DISCARD and r["fault_code"] == 2
+    errors = messages(r, "error")
+    assert_names_time_cause_state(errors[0], cause)
+    assert r["next_step"] == DISCARD and "error state" in errors[1]
+    if "unchanged" in r:
+        assert r["unchanged"]
+
+
+def test_integrator_failure_is_a_discard(plant_fmu):
+    r = run_case(plant_fmu, "integrator_failure")
+    assert r["step"] == DISCARD and r["fault_code"] == 1 and r["unchanged"]
+    (msg,) = messages(r, "discard")
+    assert_names_time_cause_state(msg, "integration failed")
+    assert "smaller communication step may succeed" in msg
+    assert not messages(r, "error")
+    assert r["next_step"] == 0 and r["fault_code_after_retry"] == 0  # not latched
+
+
+@pytest.mark.parametrize("case,cause", [("invalid_parameter", "k_t=-1.0"),
+                                        ("invalid_initial_position", "x0=0.0"),
+                                        ("inconsistent_masses", "m_a + m_L1")])
+def test_invalid_parameters(plant_fmu, case, cause):
+    r = run_case(plant_fmu, case)
+    # pythonfmu ignores exit_initialization_mode's result: the call returns fmi2OK, the error is
+    # logged there and every step is refused with fmi2Discard.
+    assert r["init"] == 0 and r["step"] == DISCARD and r["fault_code"] == 3
+    errors = messages(r, "error")
+    assert errors[0].startswith("exit_initialization_mode: initialisation failed at t=0.0 s")
+    assert cause in errors[0] and "State: " in errors[0]
+    if "outputs" in r:
+        assert all(v is None or v != v for v in r["outputs"])  # NaN (JSON: NaN)
+
+
+def test_bad_value_references_and_fixed_parameters(plant_fmu):
+    r = run_case(plant_fmu, "bad_value_reference")
+    assert r["values"] == [0.072, "nan"] and r["k_t"] == 3880.0
+    assert r["step"] == 0 and r["fault_code"] == 0
+    errors = messages(r, "error")
+    assert len(errors) == 3 and "99999" in errors[0] and "q1" in errors[1] and "k_t is fixed" in errors[2]
+
+
+def test_restoring_a_state_clears_an_error(plant_fmu):
+    r = run_case(plant_fmu, "restore_after_error")
+    assert r["step"] == DISCARD and r["fault_code_restored"] == 0 and r["gamma1_restored"] == 0.0
+    assert r["next_step"] == 0 and r["fault_code"] == 0
+
+
+def test_bad_serialized_state_is_refused(plant_fmu):
+    r = run_case(plant_fmu, "bad_serialized_state")
+    assert r["step"] == 0 and r["fault_code"] == 0
+    assert "fmi2SetFMUstate failed" in messages(r, "error")[0]
+
+
+def test_step_before_initialisation_and_bad_step_size(plant_fmu):
+    r = run_case(plant_fmu, "step_before_init")
+    assert r["step"] == DISCARD and r["next_step"] == 0 and "not in step mode" in messages(r, "error")[0]
+    r = run_case(plant_fmu, "bad_step_size")
+    assert r["step"] == DISCARD and r["fault_code"] == 2 and "invalid communication step size" in messages(r, "error")[0]
