@@ -135,6 +135,50 @@ _SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Enumeration": "fmi2
 _KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 
 
+class _LogRouter:
+    """Routes FMU log messages to their instance.
+
+    fmpy's native proxy (which formats the variadic message) keeps a single global Python
+    logger, so one logger serves every instance and dispatches on the componentEnvironment
+    pointer given to each instance (falling back on the instance name)."""
+
+    def __init__(self):
+        import weakref
+
+        self.by_env: "weakref.WeakValueDictionary[int, Instance]" = weakref.WeakValueDictionary()
+        self.next_env = 1
+        self.cfunc = None
+
+    def register(self, inst: "Instance") -> int:
+        env = self.next_env
+        self.next_env += 1
+        self.by_env[env] = inst
+        return env
+
+    def __call__(self, env, instance_name, status, category, message):
+        try:
+            inst = self.by_env.get(env) if env else None
+            if inst is None and instance_name:
+                name = instance_name.decode("utf-8", "replace")
+                for candidate in list(self.by_env.values()):
+                    if candidate.name == name:
+                        inst = candidate
+            if inst is not None:
+                inst._on_log(env, instance_name, status, category, message)
+        except Exception:  # noqa: BLE001 - never let an exception cross the C boundary
+            pass
+
+    def logger(self):
+        if self.cfunc is None:
+            from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+            self.cfunc = fmi2CallbackLoggerTYPE(self)
+        return self.cfunc
+
+
+_LOG_ROUTER = _LogRouter()
+
+
 class Instance:
     """One FMU instance: an fmpy ``FMU2Slave`` plus raw ctypes entry points for the hot loop."""
 
@@ -184,16 +228,16 @@ class Instance:
     def instantiate(self) -> None:
         from fmpy import calloc, free
         from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
 
         cs = self.md.coSimulation
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=cs.modelIdentifier, instanceName=self.name)
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        cb.logger = _LOG_ROUTER.logger()
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = _LOG_ROUTER.register(self)
         try:
             from fmpy.logging import addLoggerProxy  # formats the variadic message
 

@@ -22,3 +22,18 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
         fmu = Path(FmuBuilder.build_FMU(script, dest=dest))
         out[fmu.stem] = fmu
     return out
+
+
+@pytest.fixture
+def write_scenario(tmp_path, test_fmus):
+    """``write_scenario(text, name="scenario.toml") -> Path``; ``{Model}`` placeholders in the
+    text become the paths of the test FMUs (e.g. ``path = "{CosimTestClock}"``)."""
+
+    def write(text: str, name: str = "scenario.toml") -> Path:
+        for model, fmu in test_fmus.items():
+            text = text.replace("{" + model + "}", fmu.as_posix())
+        path = tmp_path / name
+        path.write_text(text)
+        return path
+
+    return write
