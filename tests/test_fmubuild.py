@@ -1,0 +1,161 @@
+"""cosim.fmubuild (generic builder + modelDescription post-processing) and fmus.build_all."""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
+from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
+
+import fmus
+
+TOY = '''
+from biglide_fmu_support import FmuAdapter, inp, out, par, FAULT_CODE
+
+
+class _Gain:
+    def __init__(self, k):
+        if k < 0:
+            raise ValueError("k must be >= 0")
+        self.k, self.t, self.y = k, 0.0, 0.0
+
+    def step(self, h, u):
+        self.t += h
+        self.y += h * self.k * u
+
+    def get_state(self):
+        return (self.t, self.y)
+
+    def set_state(self, s):
+        self.t, self.y = s
+
+
+class {name}(FmuAdapter):
+    description = "toy integrator"
+    VARIABLES = (inp("u", "N", "input force", 0.0),
+                 out("y", "{yunit}", "integral of k u", "_model.y"),
+                 out("ku", "N", "k u (feedthrough)", lambda s: s._model.k * s.u),
+                 par("k", "1", "gain", 2.0),
+                 FAULT_CODE)
+
+    def _create_model(self):
+        return _Gain(self.k)
+
+    def _advance(self, t, h):
+        self._model.step(h, self.u)
+'''
+
+
+def toy_spec(tmp_path: Path, name="ToyGain", yunit="N.s", deps=None) -> FmuSpec:
+    script = tmp_path / f"toy_{name.lower()}_fmu.py"
+    script.write_text(textwrap.dedent(TOY.format(name=name, yunit=yunit)))
+    return FmuSpec(name, script, (fmus.SUPPORT_PACKAGE,), deps if deps is not None else {"ku": ("u",)})
+
+
+def test_parse_unit():
+    assert parse_unit("N") == (1.0, {"kg": 1, "m": 1, "s": -2})
+    assert parse_unit("N.s/m") == (1.0, {"kg": 1, "s": -1})
+    assert parse_unit("kg.m2") == (1.0, {"kg": 1, "m": 2})
+    assert parse_unit("m/s2") == (1.0, {"m": 1, "s": -2})
+    assert parse_unit("1") == (1.0, {})
+    assert parse_unit("J") == (1.0, {"kg": 1, "m": 2, "s": -2})
+    f, e = parse_unit("mm")
+    assert f == pytest.approx(1e-3) and e == {"m": 1}
+    with pytest.raises(BuildError):
+        parse_unit("furlong")
+    with pytest.raises(BuildError):
+        parse_unit("m/s/s")
+
+
+def test_toy_fmu_build_validate_run(tmp_path):
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    path = build_fmu(toy_spec(tmp_path), tmp_path / "out")
+    assert path == tmp_path / "out" / "ToyGain.fmu"
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    deps = {u.variable.name: [d.name for d in u.dependencies] for u in md.outputs}
+    assert deps == {"y": [], "ku": ["u"], "fault_code": []}
+    assert {u.name for u in md.unitDefinitions} == {"N", "N.s", "1"}
+    with FmuRun(path, instance_name="toy") as r:
+        assert r.initialize(k=3.0) == 0
+        r.set(u=2.0)
+        assert r.get("ku") == [6.0]
+        for _ in range(10):
+            assert r.step(0.1) == 0
+        assert r.get("y")[0] == pytest.approx(6.0)
+
+
+def test_build_removes_the_modules_it_imported(tmp_path):
+    spec = toy_spec(tmp_path, name="ToyClean")
+    build_fmu(spec, tmp_path / "out")
+    assert spec.script.stem not in sys.modules
+    assert str(spec.script.parent) not in sys.path
+
+
+def test_cache_and_force(tmp_path):
+    spec = toy_spec(tmp_path, name="ToyCache")
+    p = build_fmu(spec, tmp_path / "out")
+    info = read_build_info(p)
+    mtime = p.stat().st_mtime_ns
+    assert build_fmu(spec, tmp_path / "out") == p and p.stat().st_mtime_ns == mtime  # cached
+    assert build_fmu(spec, tmp_path / "out", force=True) == p and p.stat().st_mtime_ns != mtime
+    spec2 = FmuSpec(spec.model_name, spec.script, spec.resources, {})  # other dependencies
+    build_fmu(spec2, tmp_path / "out")
+    assert read_build_info(p)["digest"] != info["digest"]
+    assert not list((tmp_path / "out").glob("*.part"))
+
+
+def test_build_errors(tmp_path):
+    with pytest.raises(BuildError, match="not an output"):
+        build_fmu(toy_spec(tmp_path, name="ToyBadDep", deps={"u": ("u",)}), tmp_path / "out")
+    with pytest.raises(BuildError, match="not inputs"):
+        build_fmu(toy_spec(tmp_path, name="ToyBadDep2", deps={"ku": ("k",)}), tmp_path / "out")
+    with pytest.raises(BuildError, match="unknown factor"):
+        build_fmu(toy_spec(tmp_path, name="ToyBadUnit", yunit="parsec"), tmp_path / "out")
+    spec = toy_spec(tmp_path, name="ToyNoDesc")
+    spec.script.write_text(spec.script.read_text().replace('"integral of k u"', '""'))
+    with pytest.raises(BuildError, match="without a description: y"):
+        build_fmu(spec, tmp_path / "out")
+    with pytest.raises(BuildError, match="no script"):
+        build_fmu(FmuSpec("Nope", tmp_path / "nope.py"), tmp_path / "out")
+
+
+def test_build_all_catalogue(plant_fmu, tmp_path):
+    assert plant_fmu.name == "BiglidePlant.fmu"
+    paths = fmus.build_all(tmp_path / "all")
+    names = [p.stem for p in paths]
+    assert names[0] == "BiglidePlant"
+    assert names == [e.model_name for e in fmus.CATALOGUE if e.available()]
+    with zipfile.ZipFile(paths[0]) as zf:
+        files = set(zf.namelist())
+    assert {"resources/biglide/plant.py", "resources/biglide_fmu_support/adapter.py",
+            "resources/biglide_plant_fmu.py", "binaries/linux64/BiglidePlant.so"} <= files
+    bundled = {read_build_info(p)["bundled"]["biglide"] for p in paths}
+    assert len(bundled) == 1  # every FMU bundles the same model package
+    with pytest.raises(KeyError):
+        fmus.build_all(tmp_path / "x", names=["NoSuchFmu"])
+
+
+def test_script_module_names_are_unique():
+    stems = [Path(e.script).stem for e in fmus.CATALOGUE]
+    assert len(set(stems)) == len(stems)
+    assert all(s.startswith("biglide_") and s.endswith("_fmu") for s in stems)
+
+
+def test_load_class_in_process():
+    cls = fmus.load_class("BiglidePlant")
+    plant = cls(instance_name="inproc")
+    plant.setup_experiment(0.0)
+    plant.enter_initialization_mode()
+    plant.exit_initialization_mode()
+    vr = {v.name: v.value_reference for v in plant.vars.values()}
+    plant.set_real([vr["Gamma1"]], [1.0])
+    assert plant.do_step(0.0, 1e-3) is True
+    assert plant.get_real([vr["Gamma1_applied"]]) == [1.0]
