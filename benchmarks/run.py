@@ -1,0 +1,89 @@
+"""The project's benchmarks: one documented entry point.
+
+    .venv/bin/python benchmarks/run.py                # every benchmark
+    .venv/bin/python benchmarks/run.py --list         # their names
+    .venv/bin/python benchmarks/run.py plant_fmu_step --quick --json out/bench.json
+
+Each benchmark is a function ``f(quick: bool) -> dict`` registered in :data:`BENCHMARKS` below
+(add yours there: ``"name": "benchmarks.bench_xxx:function"``). It returns
+``{"figures": {label: (value, unit)}, "notes": str}``; this script prints them as a markdown
+table (paste it into docs/performance.md with the command and the machine) and optionally as
+JSON. Ratios are measured side by side in one run, interleaved: machines are noisy, and no test
+asserts a timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+#: name -> "module:function". Keep one line per benchmark.
+BENCHMARKS: dict[str, str] = {
+    "plant_fmu_step": "benchmarks.bench_plant_fmu:bench_plant_fmu_step",
+}
+
+
+def _load(target: str):
+    module, func = target.split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+def machine() -> str:
+    try:
+        import psutil
+        freq = psutil.cpu_freq()
+        ghz = f", {freq.max / 1000:.1f} GHz" if freq and freq.max else ""
+    except Exception:
+        ghz = ""
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores{ghz}, Python {platform.python_version()}, {platform.system()} {platform.release()}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
+    parser.add_argument("--list", action="store_true", help="list the benchmarks and exit")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions (a smoke run)")
+    parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    args = parser.parse_args(argv)
+    if args.list:
+        for name, target in BENCHMARKS.items():
+            print(f"{name:30s} {target}")
+        return 0
+    unknown = [n for n in args.names if n not in BENCHMARKS]
+    if unknown:
+        print(f"unknown benchmark(s): {', '.join(unknown)}; known: {', '.join(BENCHMARKS)}", file=sys.stderr)
+        return 2
+    names = args.names or list(BENCHMARKS)
+    results = {}
+    print(f"# benchmarks ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})\n")
+    print(f"command: {' '.join([Path(sys.executable).name, 'benchmarks/run.py', *(argv if argv is not None else sys.argv[1:])])}\n")
+    for name in names:
+        t0 = time.perf_counter()
+        res = _load(BENCHMARKS[name])(quick=args.quick)
+        res["wall_s"] = time.perf_counter() - t0
+        results[name] = res
+        print(f"## {name}\n\n| figure | value | unit |\n|---|---:|---|")
+        for label, (value, unit) in res["figures"].items():
+            shown = f"{value:.3g}" if isinstance(value, float) else str(value)
+            print(f"| {label} | {shown} | {unit} |")
+        if res.get("notes"):
+            print(f"\n{res['notes']}")
+        print(f"\n(wall time {res['wall_s']:.1f} s)\n")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"machine": machine(), "results": results}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
