@@ -1,0 +1,279 @@
+"""The two control laws, on plain floats: TS-PDC with integral action and computed torque (CTC).
+
+Both are used in-process (closed-loop tests with :class:`biglide.plant.AugmentedPlant`) and by
+the FMUs (thin adapters). Protocol of one communication step of length h (Gauss-Seidel or
+Jacobi alike)::
+
+    out = ctrl.compute(inputs)      # pure: the outputs for the current inputs (direct feed-through)
+    ...                             # the master applies out.Gamma1/out.Gamma2 to the plant
+    ctrl.commit(h, out)             # advance the controller's own state (integrators) by h
+
+``compute`` never changes the state, so it may be called any number of times per step (the FMU
+getters do); ``commit`` integrates the integral states by explicit Euler with the error of the
+step's start, with conditional-integration anti-windup: an axis whose command is saturated does
+not integrate in the direction that drives it further into saturation.
+
+Sign conventions: the integral state obeys the paper's eq. 28, ``xi_dot = q_ref - q``; the PDC
+feedback is ``u = -sum_i h_i Fbar_i xbar`` (see :mod:`biglide.lmi` for why the minus).
+
+PDC modes (``mode``):
+
+* ``"tracking"`` (default; NOT in the paper): error-state feedback plus the nominal
+  inverse-dynamics feed-forward, ``Gamma = Gamma_ff(q_ref, dq_ref, ddq_ref) - sum h_i Fbar_i
+  [q - q_ref; dq - dq_ref; xi]``. The feed-forward is the same model information the CTC uses
+  (nominal rigid model, no payload).
+* ``"paper"``: eqs. 28-30 as printed, ``Gamma = -sum h_i Fbar_i [q; dq; xi]`` with the absolute
+  state; the reference enters through the integrator only (``xi_dot = q_ref - q``). The
+  integrator starts bumpless: xi(0) such that Gamma(0) equals the nominal holding force at the
+  first measured configuration (otherwise Gamma(0) = -F q would saturate at once).
+
+In both modes the premises are ``lambda_hat`` from the algebraic equation (eq. 17) with the
+nominal model, the measured state and ``Gamma_prev`` (the applied force of the previous
+communication step: that delay is the paper's epsilon_t).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .dynamics import internal_forces, inverse_dynamics, holding_forces, nominal_body
+from .parameters import NOMINAL, Parameters
+from .ts_model import memberships
+
+__all__ = ["PdcGains", "PdcController", "PdcOutput", "CtcController", "CtcOutput", "ControllerError",
+           "ctc_gains", "MODES"]
+
+MODES = ("tracking", "paper")
+
+
+class ControllerError(ValueError):
+    """Invalid controller parameters or inputs."""
+
+
+def _check_inputs(values, names):
+    for v, n in zip(values, names):
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ControllerError(f"input {n}={v!r}: must be a finite real number")
+
+
+_NAMES = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+
+
+def _sat(v: float, vmax: float) -> float:
+    return vmax if v > vmax else (-vmax if v < -vmax else v)
+
+
+# -- PDC -----------------------------------------------------------------------------------------
+
+class PdcGains(NamedTuple):
+    """One PDC design: the premise bounds [N/m] and the four extended gains (rule order of
+    :mod:`biglide.ts_model`), each ``Fbar_i`` a 2x6 matrix as a tuple of two 6-tuples over
+    ``xbar = (q1, q2, dq1, dq2, xi1, xi2)``; sign: ``u = -sum h_i Fbar_i xbar``."""
+
+    omega: float
+    lo1: float
+    hi1: float
+    lo2: float
+    hi2: float
+    F: tuple  # 4 x (2 x 6)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PdcGains":
+        """From one entry of the gains JSON (see :mod:`biglide.pdc_design`)."""
+        lb = d["lambda_bounds"]
+        F = tuple(tuple(tuple(float(v) for v in row) for row in rule["F"]) for rule in d["rules"])
+        if len(F) != 4 or any(len(Fi) != 2 or any(len(row) != 6 for row in Fi) for Fi in F):
+            raise ControllerError("PDC gains: expected 4 rules of 2x6 gains")
+        return cls(float(d["omega"]), float(lb["lo1"]), float(lb["hi1"]), float(lb["lo2"]),
+                   float(lb["hi2"]), F)
+
+
+class PdcOutput(NamedTuple):
+    Gamma1: float
+    Gamma2: float
+    lambda1_hat: float  # leg force a*lambda [N]
+    lambda2_hat: float
+    h1: float
+    h2: float
+    h3: float
+    h4: float
+    premise_violation: bool
+    saturated1: bool
+    saturated2: bool
+    xi1: float  # the integral state used (after a bumpless start, if any)
+    xi2: float
+    e1: float  # q_ref - q
+    e2: float
+    dG1: float  # d Gamma / dt from the integrator, per axis (for anti-windup)
+    dG2: float
+
+
+class PdcController:
+    """TS-PDC controller with integral action (eqs. 26-30), premises from eq. 17.
+
+    ``params``: the controller's model (its ``nominal()`` is used: no payload knowledge);
+    ``gains``: :class:`PdcGains`; ``mode``: ``"tracking"`` or ``"paper"``; ``Gamma_max`` [N].
+    """
+
+    def __init__(self, gains: PdcGains, params: Parameters = NOMINAL, mode: str = "tracking",
+                 Gamma_max: float | None = None):
+        if mode not in MODES:
+            raise ControllerError(f"PDC mode={mode!r}: allowed: {', '.join(MODES)}")
+        self.gains = gains
+        self.mode = mode
+        self.params = params.nominal()
+        self.body = nominal_body(self.params)
+        self.a = self.params.a
+        self.Gamma_max = float(self.params.Gamma_max if Gamma_max is None else Gamma_max)
+        if not (self.Gamma_max > 0 and math.isfinite(self.Gamma_max)):
+            raise ControllerError(f"Gamma_max={Gamma_max!r} N: allowed: > 0 and finite")
+        g = gains
+        if not (g.hi1 > g.lo1 and g.hi2 > g.lo2):
+            raise ControllerError("PDC gains: premise bounds must satisfy lo < hi")
+        self._F = g.F
+        self.reset()
+
+    def reset(self) -> None:
+        self.xi1 = 0.0
+        self.xi2 = 0.0
+        self.started = self.mode != "paper"
+        self.violations = 0  # number of committed steps with a premise outside its bounds
+        self.t = 0.0
+
+    def get_state(self) -> tuple:
+        return (self.t, self.xi1, self.xi2, bool(self.started), int(self.violations))
+
+    def set_state(self, state) -> None:
+        t, xi1, xi2, started, violations = state
+        self.t, self.xi1, self.xi2 = float(t), float(xi1), float(xi2)
+        self.started, self.violations = bool(started), int(violations)
+
+    def _mixed(self, h):
+        """Fbar(h) = sum h_i Fbar_i as two 6-tuples."""
+        F = self._F
+        rows = []
+        for k in range(2):
+            rows.append(tuple(h[0] * F[0][k][j] + h[1] * F[1][k][j] + h[2] * F[2][k][j] + h[3] * F[3][k][j]
+                              for j in range(6)))
+        return rows
+
+    def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
+                Gamma1_prev, Gamma2_prev) -> PdcOutput:
+        _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
+                       Gamma1_prev, Gamma2_prev), _NAMES + ("Gamma1_prev", "Gamma2_prev"))
+        g = self.gains
+        l1, l2 = internal_forces(self.body, q1, q2, dq1, dq2, Gamma1_prev, Gamma2_prev)
+        h1, h2, h3, h4, viol = memberships(l1, l2, g.lo1, g.hi1, g.lo2, g.hi2)
+        hh = (h1, h2, h3, h4)
+        F1, F2 = self._mixed(hh)
+        if self.mode == "tracking":
+            x = (q1 - q1_ref, q2 - q2_ref, dq1 - dq1_ref, dq2 - dq2_ref)
+            ff1, ff2 = inverse_dynamics(self.body, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
+        else:
+            x = (q1, q2, dq1, dq2)
+            ff1 = ff2 = 0.0
+        xi1, xi2 = self.xi1, self.xi2
+        if not self.started:
+            # bumpless start: L(h) xi = -(Gamma_hold + F(h) x)
+            G0 = holding_forces(self.body, q1, q2)
+            r1 = -(G0[0] + sum(F1[j] * x[j] for j in range(4)))
+            r2 = -(G0[1] + sum(F2[j] * x[j] for j in range(4)))
+            L11, L12, L21, L22 = F1[4], F1[5], F2[4], F2[5]
+            det = L11 * L22 - L12 * L21
+            xi1 = (L22 * r1 - L12 * r2) / det
+            xi2 = (L11 * r2 - L21 * r1) / det
+        u1 = ff1 - (F1[0] * x[0] + F1[1] * x[1] + F1[2] * x[2] + F1[3] * x[3] + F1[4] * xi1 + F1[5] * xi2)
+        u2 = ff2 - (F2[0] * x[0] + F2[1] * x[1] + F2[2] * x[2] + F2[3] * x[3] + F2[4] * xi1 + F2[5] * xi2)
+        e1, e2 = q1_ref - q1, q2_ref - q2
+        Gm = self.Gamma_max
+        G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
+        a = self.a
+        return PdcOutput(G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2, xi1, xi2,
+                         e1, e2, -(F1[4] * e1 + F1[5] * e2), -(F2[4] * e1 + F2[5] * e2))
+
+    def commit(self, h: float, out: PdcOutput) -> None:
+        """Advance the integrators by h [s] from the step-start output ``out``."""
+        d1, d2 = out.e1, out.e2
+        # conditional integration: freeze an axis' integration if it pushes a saturated command out
+        if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (out.saturated2 and out.dG2 * out.Gamma2 > 0):
+            # the integrator couples the axes (L is a full 2x2): freeze it as a whole
+            d1 = d2 = 0.0
+        self.xi1 = out.xi1 + h * d1
+        self.xi2 = out.xi2 + h * d2
+        self.started = True
+        if out.premise_violation:
+            self.violations += 1
+        self.t += h
+
+
+# -- CTC -----------------------------------------------------------------------------------------
+
+def ctc_gains(omega: float):
+    """(Kp, Kd, Ki) of the PID action placing a real triple pole at -omega:
+    s^3 + Kd s^2 + Kp s + Ki = (s + omega)^3."""
+    if not (omega > 0 and math.isfinite(omega)):
+        raise ControllerError(f"omega={omega!r} rad/s: allowed: > 0 and finite")
+    return 3.0 * omega * omega, 3.0 * omega, omega ** 3
+
+
+class CtcOutput(NamedTuple):
+    Gamma1: float
+    Gamma2: float
+    saturated1: bool
+    saturated2: bool
+    e1: float
+    e2: float
+    dG1: float
+    dG2: float
+
+
+class CtcController:
+    """Computed torque control on the nominal model (no payload knowledge), PID action:
+
+    ``Gamma = M(q) v + n(q, qdot)`` (:func:`biglide.dynamics.inverse_dynamics`) with
+    ``v = ddq_ref + Kd (dq_ref - dq) + Kp (q_ref - q) + Ki z``, ``z_dot = q_ref - q``; the error
+    dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis.
+    """
+
+    def __init__(self, omega: float, params: Parameters = NOMINAL, Gamma_max: float | None = None):
+        self.omega = float(omega)
+        self.Kp, self.Kd, self.Ki = ctc_gains(self.omega)
+        self.params = params.nominal()
+        self.body = nominal_body(self.params)
+        self.Gamma_max = float(self.params.Gamma_max if Gamma_max is None else Gamma_max)
+        if not (self.Gamma_max > 0 and math.isfinite(self.Gamma_max)):
+            raise ControllerError(f"Gamma_max={Gamma_max!r} N: allowed: > 0 and finite")
+        self.reset()
+
+    def reset(self) -> None:
+        self.z1 = 0.0
+        self.z2 = 0.0
+        self.t = 0.0
+
+    def get_state(self) -> tuple:
+        return (self.t, self.z1, self.z2)
+
+    def set_state(self, state) -> None:
+        self.t, self.z1, self.z2 = (float(v) for v in state)
+
+    def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref) -> CtcOutput:
+        _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES)
+        Kp, Kd, Ki = self.Kp, self.Kd, self.Ki
+        e1, e2 = q1_ref - q1, q2_ref - q2
+        v1 = ddq1_ref + Kd * (dq1_ref - dq1) + Kp * e1 + Ki * self.z1
+        v2 = ddq2_ref + Kd * (dq2_ref - dq2) + Kp * e2 + Ki * self.z2
+        u1, u2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1, v2)
+        # integrator's contribution to dGamma/dt: M(q) Ki e (M = the acceleration-linear part)
+        m1, m2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1 + Ki * e1, v2 + Ki * e2)
+        Gm = self.Gamma_max
+        G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
+        return CtcOutput(G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2)
+
+    def commit(self, h: float, out: CtcOutput) -> None:
+        d1, d2 = out.e1, out.e2
+        if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (out.saturated2 and out.dG2 * out.Gamma2 > 0):
+            d1 = d2 = 0.0
+        self.z1 += h * d1
+        self.z2 += h * d2
+        self.t += h

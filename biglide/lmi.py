@@ -1,0 +1,219 @@
+"""LMI conditions of the PDC design (Theorem 1, eq. 27, with an LMI region and a saturation bound).
+
+One builder, :func:`lmi_blocks`, writes every LMI of the problem as ``(name, matrix)`` with the
+meaning "matrix is negative definite" (or negative semidefinite for the ``sat``/``box`` sets). It
+is called twice: with cvxpy variables (to solve, :func:`solve_pdc_lmis`) and with the numerical
+solution (to re-check it with numpy eigenvalues, :func:`check_lmis`) -- so the checked matrices
+are exactly the solved ones, not a second transcription.
+
+Sign convention: ``u = -sum_i h_i F_i x``, ``F_i = M_i P^-1``. Then the closed loop of rule i
+with gain j is ``A_i - B_i F_j`` and ``(A_i - B_i F_j) P + P (A_i - B_i F_j)^T = Y_ij`` with the
+print's ``Y_ij = A_i P + P A_i^T - B_i M_j - M_j^T B_i^T``. (The print states eq. 26 as
+``u = +sum h_i F_i x`` together with this Y_ij and F_i = M_i P^-1: that pair is sign-inconsistent;
+keeping Y_ij as printed fixes u = -F x.)
+
+Constraint sets (r rules, relaxation of Tuan et al. 2001, which the print's eq. 27 abbreviates):
+
+* ``decay``: ``Y_ii + 2 alpha P < 0`` and ``(2/(r-1)) (Y_ii + 2 alpha P) + (Y_ij + 2 alpha P) +
+  (Y_ji + 2 alpha P) < 0`` for i != j: ``V = x^T P^-1 x`` decreases at least as ``exp(-2 alpha t)``
+  along every trajectory of the fuzzy closed loop (any time-varying memberships): decay rate alpha.
+* ``disk``: D-stability in the disk of centre ``-c`` and radius ``rho``:
+  ``Z_ij = [[-rho P, c P + A_i P - B_i M_j], [(.)^T, -rho P]]``, same relaxation. Every frozen
+  convex combination has its eigenvalues in the disk (this bounds the poles, hence the gains,
+  from the left; the decay set bounds them from the right).
+* ``sat``: ``[[u_max^2, e_k^T M_i], [M_i^T e_k, P]] >= 0`` for every rule i and input k: on the
+  ellipsoid ``E = {x : x^T P^-1 x <= 1}`` every rule's feedback stays within ``|u_k| <= u_max``.
+* ``box``: ``P >= n D^2``: E contains the box ``|x_k| <= d_k`` (the state deviations the
+  saturation bound must cover).
+* ``P``: ``P > 0``.
+
+Every strict inequality is imposed with the margin ``eps`` (``matrix <= -eps I``) so that the
+solution is strictly feasible, and re-checked with numpy.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+__all__ = ["LmiProblemSpec", "LmiSolution", "lmi_blocks", "solve_pdc_lmis", "check_lmis",
+           "LmiSolveError"]
+
+
+class LmiSolveError(RuntimeError):
+    """The solver reports the problem infeasible or failed. ``status``, ``solver``, ``sets``."""
+
+    def __init__(self, message: str, status: str, solver: str, sets: tuple):
+        super().__init__(message)
+        self.status = status
+        self.solver = solver
+        self.sets = sets
+
+
+@dataclass(frozen=True)
+class LmiProblemSpec:
+    """Numerical data of one LMI problem (all numpy arrays, any consistent scaling)."""
+
+    A_list: tuple  # r matrices n x n
+    B_list: tuple  # r matrices n x m (one per rule; equal here)
+    alpha: float | None = None  # decay rate
+    disk: tuple | None = None  # (c, rho): disk centre -c, radius rho
+    u_max: float | None = None  # saturation bound of each input
+    box: tuple | None = None  # d_k, the box the saturation ellipsoid must contain
+    eps: float = 1e-3  # strictness margin
+
+    @property
+    def sets(self) -> tuple:
+        s = ["P"]
+        if self.alpha is not None:
+            s.append("decay")
+        if self.disk is not None:
+            s.append("disk")
+        if self.u_max is not None:
+            s.append("sat")
+        if self.box is not None:
+            s.append("box")
+        return tuple(s)
+
+
+@dataclass
+class LmiSolution:
+    P: object
+    M_list: list
+    solver: str
+    status: str
+    compile_time: float
+    solve_time: float
+    checks: dict = field(default_factory=dict)  # name -> max eigenvalue (numpy)
+
+
+def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
+    """Every LMI as (name, set, matrix, strict); ``matrix`` must be negative (semi)definite.
+
+    ``lib`` is ``"cvxpy"`` (P, M are cvxpy expressions) or ``"numpy"``.
+    """
+    import numpy as np
+    if lib == "cvxpy":
+        import cvxpy as cp
+        bmat = cp.bmat
+    else:
+        bmat = np.block
+    n = spec.A_list[0].shape[0]
+    m = spec.B_list[0].shape[1]
+    r = len(spec.A_list)
+    I = np.eye(n)
+    out = []
+
+    def sym(X):
+        return 0.5 * (X + X.T)
+
+    out.append(("P > 0", "P", -P, True))
+
+    def relaxed(name, set_name, Y):
+        for i in range(r):
+            out.append((f"{name}[{i + 1},{i + 1}]", set_name, Y(i, i), True))
+        if r > 1:
+            for i in range(r):
+                for j in range(r):
+                    if i != j:
+                        out.append((f"{name}[{i + 1},{j + 1}]", set_name,
+                                    (2.0 / (r - 1)) * Y(i, i) + Y(i, j) + Y(j, i), True))
+
+    if spec.alpha is not None:
+        a2 = 2.0 * spec.alpha
+
+        def Y(i, j):
+            AP = spec.A_list[i] @ P - spec.B_list[i] @ M_list[j]
+            return sym(AP + AP.T + a2 * P)
+        relaxed("decay", "decay", Y)
+
+    if spec.disk is not None:
+        c, rho = spec.disk
+
+        def Z(i, j):
+            K = c * P + spec.A_list[i] @ P - spec.B_list[i] @ M_list[j]
+            return sym(bmat([[-rho * P, K], [K.T, -rho * P]]))
+        relaxed("disk", "disk", Z)
+
+    if spec.u_max is not None:
+        u2 = np.array([[spec.u_max ** 2]])
+        for i in range(r):
+            for k in range(m):
+                row = M_list[i][k:k + 1, :]
+                out.append((f"sat[rule {i + 1}, input {k + 1}]", "sat",
+                            -sym(bmat([[u2, row], [row.T, P]])), False))
+    if spec.box is not None:
+        D2 = np.diag(np.asarray(spec.box, float) ** 2)
+        out.append(("box: P >= n D^2", "box", sym(n * D2 - P), False))
+    return out
+
+
+def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS")) -> LmiSolution:
+    """Solve the LMIs with cvxpy (Clarabel, SCS as fallback); raise LmiSolveError if infeasible.
+
+    A feasibility problem with a mild regularising objective (minimise the largest singular value
+    bound of the M_i relative to P is not convex; instead: minimise trace(P)^-... no): the
+    objective is ``minimise t`` with ``||M_i||_F <= t`` so that, among the feasible designs, the
+    gains are the smallest (less noise amplification, farther from saturation).
+    """
+    import cvxpy as cp
+    import numpy as np
+
+    t0 = time.perf_counter()
+    n = spec.A_list[0].shape[0]
+    m = spec.B_list[0].shape[1]
+    r = len(spec.A_list)
+    P = cp.Variable((n, n), symmetric=True)
+    M_list = [cp.Variable((m, n)) for _ in range(r)]
+    t = cp.Variable()
+    cons = []
+    eps = spec.eps
+    for name, _set, X, strict in lmi_blocks(spec, P, M_list, "cvxpy"):
+        k = X.shape[0]
+        cons.append(X << (-eps * np.eye(k) if strict else np.zeros((k, k))))
+    cons += [cp.norm(Mi, "fro") <= t for Mi in M_list]
+    prob = cp.Problem(cp.Minimize(t), cons)
+    last = None
+    installed = set(cp.installed_solvers())
+    for solver in solvers:
+        if solver not in installed:
+            continue
+        t1 = time.perf_counter()
+        try:
+            prob.solve(solver=solver)
+        except cp.error.SolverError as exc:
+            last = (solver, f"solver error: {exc}")
+            continue
+        t2 = time.perf_counter()
+        status = prob.status
+        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and P.value is not None:
+            sol = LmiSolution(np.array(P.value), [np.array(Mi.value) for Mi in M_list], solver, status,
+                              compile_time=t1 - t0, solve_time=t2 - t1)
+            sol.checks = check_lmis(spec, sol.P, sol.M_list)
+            strict_ok = all(v < 0 for name, v in sol.checks.items() if _is_strict(spec, name))
+            loose_ok = all(v <= 1e-7 for name, v in sol.checks.items() if not _is_strict(spec, name))
+            if strict_ok and loose_ok:
+                return sol
+            last = (solver, f"status {status} but the numpy re-check fails "
+                            f"(largest eigenvalue {max(sol.checks.values()):.3g})")
+            continue
+        last = (solver, f"status {status}")
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            break  # a certificate of infeasibility: another solver will not help
+    solver, why = last if last else ("none", "no solver installed (need CLARABEL or SCS)")
+    raise LmiSolveError(f"LMI problem not solved by {solver}: {why}", why, solver, spec.sets)
+
+
+def _is_strict(spec, name: str) -> bool:
+    return not (name.startswith("sat") or name.startswith("box"))
+
+
+def check_lmis(spec: LmiProblemSpec, P, M_list) -> dict:
+    """Largest eigenvalue (numpy ``eigvalsh``) of every LMI matrix at the given solution.
+
+    Negative means satisfied; for the strict ones the solution was asked for ``<= -eps``.
+    """
+    import numpy as np
+    return {name: float(np.linalg.eigvalsh(np.asarray(X, float)).max())
+            for name, _set, X, _strict in lmi_blocks(spec, np.asarray(P, float),
+                                                    [np.asarray(Mi, float) for Mi in M_list], "numpy")}
