@@ -159,3 +159,35 @@ def test_load_class_in_process():
     plant.set_real([vr["Gamma1"]], [1.0])
     assert plant.do_step(0.0, 1e-3) is True
     assert plant.get_real([vr["Gamma1_applied"]]) == [1.0]
+
+
+def test_adapter_in_process_catches_everything(tmp_path):
+    """The adapter class itself (no FMI): a model bug becomes a logged error, never an exception."""
+    import importlib.util
+
+    spec = toy_spec(tmp_path, name="ToyBug")
+    src = spec.script.read_text().replace("self.y += h * self.k * u", "self.y += h * self.k * u / (u - 1.0)")
+    spec.script.write_text(src)
+    if str(fmus.SUPPORT_PACKAGE.parent) not in sys.path:
+        sys.path.append(str(fmus.SUPPORT_PACKAGE.parent))
+    mod_spec = importlib.util.spec_from_file_location("toy_bug_inproc", spec.script)
+    module = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(module)
+    obj = module.ToyBug(instance_name="bug")
+    vr = {v.name: v.value_reference for v in obj.vars.values()}
+    obj.setup_experiment(0.0)
+    obj.enter_initialization_mode()
+    obj.exit_initialization_mode()
+    obj.set_real([vr["u"]], [1.0])
+    assert obj.do_step(0.0, 0.1) is False  # ZeroDivisionError inside the model
+    assert obj.get_integer([vr["fault_code"]]) == [2]
+    (msg,) = [m.msg for m in obj.log_queue]
+    assert "ZeroDivisionError" in msg and "Traceback" in msg and "u=1.0" in msg
+    assert obj.do_step(0.1, 0.1) is False  # latched
+    assert obj.get_real([vr["y"], 12345]) [0] == 0.0  # bad vr -> NaN, logged, no exception
+    obj.set_real([vr["y"]], [3.0])  # output: refused, logged
+    obj._set_fmu_state(("garbage",))  # refused, logged
+    assert len(obj.log_queue) == 5
+    state = obj._get_fmu_state()
+    blob = obj._fmu_state_to_bytes(state)
+    assert obj._fmu_state_from_bytes(blob) == state

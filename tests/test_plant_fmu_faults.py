@@ -105,3 +105,9 @@ def test_step_before_initialisation_and_bad_step_size(plant_fmu):
     assert r["step"] == DISCARD and r["next_step"] == 0 and "not in step mode" in messages(r, "error")[0]
     r = run_case(plant_fmu, "bad_step_size")
     assert r["step"] == DISCARD and r["fault_code"] == 2 and "invalid communication step size" in messages(r, "error")[0]
+
+
+def test_reset_after_error(plant_fmu):
+    r = run_case(plant_fmu, "reset_after_error")
+    assert r["step"] == DISCARD and r["reset"] == 0 and r["delta_m_after_reset"] == 0.0
+    assert r["init_again"] == 0 and r["next_step"] == 0 and r["fault_code"] == 0

@@ -126,6 +126,17 @@ def case_restore_after_error(r, report):
     report["fault_code"] = r.get("fault_code")[0]
 
 
+def case_reset_after_error(r, report):
+    report["init"] = r.initialize(delta_m=0.3)
+    r.set(Gamma1=float("inf"))
+    report["step"] = r.step(1e-3)
+    report["reset"] = r.call("reset")  # pythonfmu re-creates the Python instance
+    report["delta_m_after_reset"] = r.get("delta_m")[0]
+    report["init_again"] = r.initialize()
+    report["next_step"] = r.step(1e-3)
+    report["fault_code"] = r.get("fault_code")[0]
+
+
 def case_bad_serialized_state(r, report):
     report["init"] = r.initialize()
     st = r.fmu.deSerializeFMUstate(b"\x00not json")
