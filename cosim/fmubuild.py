@@ -318,6 +318,9 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                             out.writestr(item, zf.read(item.filename))
                         out.writestr("modelDescription.xml", md)
                         out.writestr(_BUILD_INFO, json.dumps(info, indent=1, sort_keys=True))
+                    umask = os.umask(0o022)
+                    os.umask(umask)
+                    os.chmod(tmp_target, 0o666 & ~umask)  # mkstemp creates 0600
                     os.replace(tmp_target, target)
                 except BaseException:
                     Path(tmp_target).unlink(missing_ok=True)

@@ -110,6 +110,7 @@ def test_cache_and_force(tmp_path):
     build_fmu(spec2, tmp_path / "out")
     assert read_build_info(p)["digest"] != info["digest"]
     assert not list((tmp_path / "out").glob("*.part"))
+    assert p.stat().st_mode & 0o044 == 0o044  # readable by others (not mkstemp's 0600)
 
 
 def test_build_errors(tmp_path):
