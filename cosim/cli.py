@@ -323,19 +323,24 @@ def cmd_build(args) -> int:
 
 
 def cmd_plugin(args) -> int:
-    target, _ = PLUGIN_COMMANDS[args.plugin]
+    return run_plugin(args.plugin, list(args.rest))
+
+
+def run_plugin(command: str, argv: list[str]) -> int:
+    """Import the command's module and call its function with the remaining arguments."""
+    target, _ = PLUGIN_COMMANDS[command]
     mod_name, _, func_name = target.partition(":")
     try:
         module = importlib.import_module(mod_name)
     except ModuleNotFoundError as e:
         if e.name and mod_name.startswith(e.name):
-            raise _Fail(EXIT_BAD_INPUT, f"'cosim {args.plugin}' is not available yet "
+            raise _Fail(EXIT_BAD_INPUT, f"'cosim {command}' is not available yet "
                                         f"({mod_name} not found)") from None
         raise
     func = getattr(module, func_name, None)
     if func is None:
-        raise _Fail(EXIT_BAD_INPUT, f"'cosim {args.plugin}': {mod_name} has no {func_name}()")
-    code = func(list(args.rest))
+        raise _Fail(EXIT_BAD_INPUT, f"'cosim {command}': {mod_name} has no {func_name}()")
+    code = func(argv)
     return int(code or 0)
 
 
@@ -343,14 +348,29 @@ def cmd_plugin(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The console script. Called without ``argv`` (as a program), it ends the process itself
+    once everything is written (see :func:`cosim.master.exit_process`)."""
+    code = _main(sys.argv[1:] if argv is None else list(argv))
+    if argv is None:
+        from .master import exit_process
+
+        exit_process(code)
+    return code
+
+
+def _main(argv: list[str]) -> int:
     from .scenario import ScenarioError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return EXIT_OK
     try:
+        if argv and argv[0] in PLUGIN_COMMANDS:
+            # the command parses its own arguments (argparse.REMAINDER would refuse a
+            # leading option)
+            return run_plugin(argv[0], argv[1:])
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return EXIT_OK
         return args.handler(args)
     except ScenarioError as e:
         _err(str(e))

@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import math
 import shutil
+import sys
 import tempfile
 import time as _time
 from collections import deque
@@ -725,6 +726,40 @@ def _record(plan: _Plan, times, values, r: int, t: float, row_view, hook) -> Non
             err = _Stop(DIVERGED, None, f"{reason} at t = {times[r]!r}")
             err.keep_row = True
             raise err
+
+
+# --------------------------------------------------------------------------------------
+# process exit
+
+
+def fmu_libraries_loaded() -> bool:
+    """Whether an FMU's shared library (``.../binaries/<platform>/*.so``) is mapped in this
+    process (by this master or by anything else)."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            return any("/binaries/linux" in line for line in f)
+    except OSError:
+        return _LOG_ROUTER.next_env > 1
+
+
+def exit_process(code: int) -> None:
+    """Exit at once, without running shared-library destructors, if FMU libraries are loaded.
+
+    pythonfmu 0.7.0's library destructor (``finalizePythonInterpreter``) releases a
+    ``shared_ptr`` that the library's static destructors have already freed: at process exit
+    this is a use-after-free (seen with valgrind) that, depending on the heap layout, aborts
+    the process ("corrupted double-linked list") after all the work is done. Call this last,
+    once every file is written; it flushes stdout and stderr first."""
+    import os
+
+    if not fmu_libraries_loaded():
+        raise SystemExit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001
+            pass
+    os._exit(code)
 
 
 # --------------------------------------------------------------------------------------

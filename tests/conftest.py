@@ -37,3 +37,23 @@ def write_scenario(tmp_path, test_fmus):
         return path
 
     return write
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End the test process without running shared-library destructors if FMU libraries were
+    loaded in it: pythonfmu 0.7.0's destructor is a use-after-free that can abort the process
+    at exit, after every test passed (see cosim.master.exit_process)."""
+    from cosim.master import fmu_libraries_loaded
+
+    if fmu_libraries_loaded():
+        import os
+        import sys
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(int(getattr(config, "_cosim_exitstatus", 0)))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config._cosim_exitstatus = exitstatus
