@@ -1,0 +1,754 @@
+"""Study files: a base scenario and the runs to make of it (``cosim sweep``).
+
+A study is a TOML file (schema in ``docs/sweep.md``)::
+
+    [study]
+    scenario = "../scenarios/paper.toml"   # relative to the study file
+    name = "eps"                           # default: the file name
+
+    [base]                                 # overrides applied to every run
+    "simulation.duration" = 0.2
+
+    [grid]                                 # Cartesian product of these values
+    "options.eps" = [1e-5, 1e-4, 1e-3]
+    "plant.delta_m" = [0.0, 0.816, 1.632]
+
+    [[cases]]                              # optional explicit list, crossed with the grid
+    "options.controller" = "pdc"
+
+    [random]                               # optional random samples, crossed with the rest
+    samples = 8
+    seed = 1
+    parameters = { "plant.k_t" = { loguniform = [1e4, 1e6] } }
+
+Override keys (the same everywhere):
+
+* ``simulation.FIELD`` -- ``start_time``, ``stop_time``, ``duration``, ``base_step``,
+  ``algorithm``, ``record_interval``, ``tolerance``; and ``simulation.macro_step``, which sets
+  the base step *and* every instance's communication step (the macro step H);
+* ``fmus.INST.step`` -- an instance's communication step;
+* ``fmus.INST.parameters.VAR`` / ``fmus.INST.inputs.VAR``, or the short form ``INST.VAR``
+  (as ``cosim run --set``: a constant input if the scenario gives one, else a parameter);
+* ``options.NAME`` -- a preset of the scenario's ``[options]`` table (payload, eps,
+  controller, ...), applied as ``cosim run --NAME VALUE``.
+
+One run = (base scenario, override dict). :func:`apply_overrides` turns it into a
+:class:`~cosim.scenario.Scenario` with the scenario module's own mechanisms (``apply_option``,
+``set_value``, ``check``); :func:`load_study` checks the whole study, every run included,
+against the FMUs' model descriptions before anything runs, and raises :class:`StudyError`
+(the CLI's exit status 2) naming the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import scenario as sc
+from .scenario import Scenario, ScenarioError
+
+__all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
+           "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]
+
+SIM_FIELDS = ("start_time", "stop_time", "duration", "base_step", "algorithm",
+              "record_interval", "tolerance", "macro_step")
+ISOLATIONS = ("subprocess", "worker")
+DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice", "integers")
+
+_TOP_KEYS = ("study", "base", "grid", "cases", "random", "plots", "convergence")
+_STUDY_KEYS = ("scenario", "name", "description", "isolation", "timeout", "retries", "save")
+_RANDOM_KEYS = ("samples", "seed", "parameters")
+_PLOTS_KEYS = ("metrics", "x", "lines", "logx", "logy")
+_CONV_KEYS = ("parameter", "signals", "group", "reference", "metric")
+_VALUE_TYPES = (bool, int, float, str)
+
+
+class StudyError(ValueError):
+    """The study file is invalid. ``cosim sweep`` maps it to exit status 2."""
+
+
+def _suggest(word: str, choices) -> str:
+    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean '{match[0]}'?" if match else ""
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def _tname(value: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+
+
+# --------------------------------------------------------------------------------------
+# data model
+
+
+@dataclass
+class Run:
+    """One co-simulation of the study."""
+
+    index: int
+    """position in the study (rows of sweep.csv are in this order)"""
+    overrides: dict[str, Any]
+    """the full override dict: [base] merged with this run's values"""
+    varied: dict[str, Any]
+    """only the values that vary across the study (grid, cases, random)"""
+    id: str = ""
+
+    def __post_init__(self):
+        if not self.id:
+            self.id = run_id(self.overrides)
+
+
+@dataclass
+class Study:
+    path: Path
+    name: str
+    scenario_path: Path
+    description: str = ""
+    isolation: str = "subprocess"
+    timeout: float | None = 1800.0
+    retries: int = 2
+    save: list[str] = field(default_factory=list)
+    base: dict[str, Any] = field(default_factory=dict)
+    grid: dict[str, list] = field(default_factory=dict)
+    cases: list[dict[str, Any]] = field(default_factory=list)
+    random: dict[str, Any] = field(default_factory=dict)
+    plots: dict[str, Any] = field(default_factory=dict)
+    convergence: dict[str, Any] = field(default_factory=dict)
+    runs: list[Run] = field(default_factory=list)
+    duplicates: int = 0
+    raw: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def parameters(self) -> list[str]:
+        """Every override key, in a stable order: base first, then the varied ones."""
+        keys: list[str] = []
+        for r in self.runs:
+            for k in r.overrides:
+                if k not in keys:
+                    keys.append(k)
+        return keys
+
+    @property
+    def swept(self) -> list[str]:
+        """The keys whose value differs between runs."""
+        out = []
+        for k in self.parameters:
+            values = {_canon(r.overrides.get(k)) for r in self.runs}
+            if len(values) > 1:
+                out.append(k)
+        return out
+
+    def scenario_sha256(self) -> str:
+        return hashlib.sha256(self.scenario_path.read_bytes()).hexdigest()
+
+    def fingerprint(self) -> dict:
+        """What defines the results: the scenario file's content, every run, what is saved.
+
+        Execution settings (isolation, timeout, retries, plots) are left out: changing them
+        does not change a run's result."""
+        return {
+            "scenario": str(self.scenario_path.resolve()),
+            "scenario_sha256": self.scenario_sha256(),
+            "runs": sorted(r.id for r in self.runs),
+            "save": sorted(set(self.save) | set(self.convergence.get("signals", []))),
+        }
+
+    def hash(self) -> str:
+        text = json.dumps(self.fingerprint(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @property
+    def signals(self) -> list[str]:
+        """Recorded signals to keep per run (``[study] save`` and the convergence signals)."""
+        out = list(self.save)
+        for s in self.convergence.get("signals", []):
+            if s not in out:
+                out.append(s)
+        return out
+
+
+# --------------------------------------------------------------------------------------
+# hashing
+
+
+def _canon(value: Any) -> Any:
+    """Canonical form for hashing: integers and floats with the same value hash equally."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, float)):
+        return float(value)
+    return value
+
+
+def run_id(overrides: dict[str, Any]) -> str:
+    """A stable id of a run: a hash of its override dict (key order does not matter)."""
+    text = json.dumps({k: _canon(v) for k, v in sorted(overrides.items())}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+# --------------------------------------------------------------------------------------
+# override keys
+
+
+def classify_key(key: str, s: Scenario | None = None) -> tuple:
+    """``("simulation", field)``, ``("option", name)``, ``("step", inst)``,
+    ``("parameter", inst, var)``, ``("input", inst, var)`` or ``("set", inst, var)``.
+
+    Raises :class:`ScenarioError` for a malformed key (or an unknown instance when ``s`` is
+    given)."""
+    if not isinstance(key, str) or "." not in key:
+        raise ScenarioError(f"{key!r} is not an override key; expected simulation.FIELD, "
+                            f"options.NAME, fmus.INST.step, fmus.INST.parameters.VAR or "
+                            f"INST.VAR")
+    head, _, rest = key.partition(".")
+    if head == "simulation":
+        if rest not in SIM_FIELDS:
+            raise ScenarioError(f"unknown simulation field {rest!r}{_suggest(rest, SIM_FIELDS)}"
+                                f" (allowed: {', '.join(SIM_FIELDS)})")
+        return ("simulation", rest)
+    if head == "options":
+        if s is not None and rest not in s.options:
+            avail = ", ".join(s.options) or "none"
+            raise ScenarioError(f"the scenario {s.source} has no [options.{rest}]"
+                                f"{_suggest(rest, s.options)} (options: {avail})")
+        return ("option", rest)
+    if head == "fmus":
+        inst, _, tail = rest.partition(".")
+        if not inst or not tail:
+            raise ScenarioError(f"{key!r}: expected fmus.INST.step, fmus.INST.parameters.VAR "
+                                f"or fmus.INST.inputs.VAR")
+        _check_instance(inst, s)
+        if tail == "step":
+            return ("step", inst)
+        kind, _, var = tail.partition(".")
+        if kind in ("parameters", "inputs") and var:
+            return ("parameter" if kind == "parameters" else "input", inst, var)
+        raise ScenarioError(f"{key!r}: after fmus.{inst}. expected 'step', 'parameters.VAR' "
+                            f"or 'inputs.VAR'{_suggest(tail.split('.')[0], ('step', 'parameters', 'inputs'))}")
+    inst, var = head, rest
+    _check_instance(inst, s)
+    return ("set", inst, var)
+
+
+def _check_instance(inst: str, s: Scenario | None) -> None:
+    if s is not None and inst not in s.fmus:
+        raise ScenarioError(f"unknown instance {inst!r}{_suggest(inst, s.fmus)} (instances: "
+                            f"{', '.join(s.fmus)}; or simulation.FIELD, options.NAME)")
+
+
+_PHASE = {"option_variant": 0, "simulation": 1, "option": 2, "step": 3, "parameter": 4,
+          "input": 4, "set": 4}
+
+
+def apply_overrides(base: Scenario, overrides: dict[str, Any]) -> Scenario:
+    """A copy of ``base`` with the overrides applied (the base is not modified).
+
+    Order: variant presets (they replace the scenario), simulation fields, other presets,
+    communication steps, then parameter and input values; then the structural check of
+    :func:`cosim.scenario.check`. Raises :class:`ScenarioError` naming the key."""
+    s = base.copy()
+    items = []
+    for key, value in overrides.items():
+        kind = classify_key(key)
+        phase = kind[0]
+        if phase == "option":
+            opt = s.options.get(kind[1])
+            if opt is not None and opt.variants:
+                phase = "option_variant"
+        items.append((_PHASE[phase], key, kind, value))
+    items.sort(key=lambda t: t[0])
+    for _, key, kind, value in items:
+        try:
+            s = _apply_one(s, kind, value)
+        except ScenarioError as e:
+            raise ScenarioError(f"{key} = {_fmt(value)}: {e}") from None
+    try:
+        sc.check(s)
+    except ScenarioError as e:
+        raise ScenarioError(f"with {_describe(overrides)}: {e}") from None
+    return s
+
+
+def _describe(overrides: dict) -> str:
+    return ", ".join(f"{k} = {_fmt(v)}" for k, v in overrides.items()) or "no overrides"
+
+
+def _number(value: Any, what: str, positive: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{_fmt(value)} is a {_tname(value)}; expected {what}")
+    value = float(value)
+    if not math.isfinite(value) or (positive and not value > 0):
+        raise ScenarioError(f"{_fmt(value)}: expected {what}")
+    return value
+
+
+def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
+    what = kind[0]
+    if what == "simulation":
+        f = kind[1]
+        if f == "algorithm":
+            if value not in sc.ALGORITHMS:
+                raise ScenarioError(f"{_fmt(value)} is not allowed"
+                                    f"{_suggest(str(value), sc.ALGORITHMS)} (allowed: "
+                                    f"{', '.join(sc.ALGORITHMS)})")
+            s.algorithm = value
+        elif f == "duration":
+            s.stop_time = s.start_time + _number(value, "a positive number of seconds")
+        elif f == "start_time":
+            length = s.stop_time - s.start_time
+            s.start_time = _number(value, "a number of seconds", positive=False)
+            s.stop_time = s.start_time + length
+        elif f == "stop_time":
+            s.stop_time = _number(value, "a number of seconds", positive=False)
+        elif f == "base_step":
+            s.base_step = _number(value, "a positive number of seconds")
+        elif f == "macro_step":
+            h = _number(value, "a positive number of seconds")
+            s.base_step = h
+            for fc in s.fmus.values():
+                fc.step = h
+        elif f == "record_interval":
+            s.record_interval = _number(value, "a positive number of seconds")
+        elif f == "tolerance":
+            s.tolerance = _number(value, "a positive number")
+        return s
+    if what == "option":
+        return sc.apply_option(s, kind[1], value)
+    if what == "step":
+        inst = kind[1]
+        if inst not in s.fmus:
+            _check_instance(inst, s)
+        s.fmus[inst].step = _number(value, "a positive number of seconds")
+        return s
+    inst, var = kind[1], kind[2]
+    _check_instance(inst, s)
+    if not isinstance(value, _VALUE_TYPES):
+        raise ScenarioError(f"{_fmt(value)} is a {_tname(value)}; expected a number, a "
+                            f"boolean or a string")
+    f = s.fmus[inst]
+    if what == "parameter":
+        f.parameters[var] = value
+    elif what == "input":
+        f.inputs[var] = value
+    else:
+        sc.set_value(s, inst, var, value)
+    return s
+
+
+# --------------------------------------------------------------------------------------
+# loading
+
+
+class _Checker:
+    def __init__(self, source: str):
+        self.source = source
+        self.problems: list[str] = []
+
+    def add(self, where: str, message: str) -> None:
+        self.problems.append(f"{where}: {message}" if where else message)
+
+    def keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
+        for key in table:
+            if key not in allowed:
+                label = f"[{where}]" if where else "the top level"
+                self.add(f"{where}.{key}" if where else key,
+                         f"unknown key {key!r} in {label}{_suggest(key, allowed)} "
+                         f"(allowed: {', '.join(allowed)})")
+
+    def table(self, data: dict, key: str, where: str = "") -> dict:
+        value = data.get(key, {})
+        if not isinstance(value, dict):
+            self.add(f"{where}{key}", f"{_fmt(value)} is a {_tname(value)}; expected a table "
+                                      f"[{where}{key}]")
+            return {}
+        return value
+
+    def str_list(self, table: dict, key: str, where: str) -> list[str]:
+        value = table.get(key, [])
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            self.add(f"{where}.{key}", f"{_fmt(value)}: expected a list of strings")
+            return []
+        return list(value)
+
+    def raise_if_any(self) -> None:
+        if self.problems:
+            raise StudyError(f"invalid study {self.source}:\n  " + "\n  ".join(self.problems))
+
+
+def _check_value(c: _Checker, where: str, value: Any) -> bool:
+    if not isinstance(value, _VALUE_TYPES):
+        c.add(where, f"{_fmt(value)} is a {_tname(value)}; expected a number, a boolean or a "
+                     f"string")
+        return False
+    if isinstance(value, float) and not math.isfinite(value):
+        c.add(where, f"{_fmt(value)} is not finite")
+        return False
+    return True
+
+
+def _check_key(c: _Checker, where: str, key: str, s: Scenario | None) -> bool:
+    try:
+        classify_key(key, s)
+    except ScenarioError as e:
+        c.add(where, str(e))
+        return False
+    return True
+
+
+def load_study(path: str | Path, validate: bool = True) -> Study:
+    """Read a study file, expand its runs and (by default) validate every run against the base
+    scenario and its FMUs. Raises :class:`StudyError`."""
+    path = Path(path)
+    if not path.exists():
+        raise StudyError(f"study file not found: {path}")
+    if path.is_dir():
+        raise StudyError(f"study path is a directory, not a file: {path}")
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise StudyError(f"{path}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise StudyError(f"cannot read study {path}: {e}") from None
+    return study_from_dict(data, path, validate=validate)
+
+
+def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Study:
+    path = Path(path)
+    source = str(path)
+    c = _Checker(source)
+    c.keys(data, "", _TOP_KEYS)
+
+    # [study]
+    st = c.table(data, "study")
+    if "study" not in data:
+        c.add("study", "missing; expected a table [study] with at least scenario = \"FILE\"")
+    c.keys(st, "study", _STUDY_KEYS)
+    scen = st.get("scenario")
+    if "study" in data and scen is None:
+        c.add("study.scenario", "missing; expected the path of the base scenario (TOML), "
+                                "relative to the study file")
+    elif scen is not None and not isinstance(scen, str):
+        c.add("study.scenario", f"{_fmt(scen)} is a {_tname(scen)}; expected a file path")
+        scen = None
+    name = st.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        c.add("study.name", f"{_fmt(name)}: expected a non-empty string")
+        name = path.stem
+    description = st.get("description", "")
+    if not isinstance(description, str):
+        c.add("study.description", f"{_fmt(description)}: expected a string")
+        description = ""
+    isolation = st.get("isolation", "subprocess")
+    if isolation not in ISOLATIONS:
+        c.add("study.isolation", f"{_fmt(isolation)} is not allowed"
+                                 f"{_suggest(str(isolation), ISOLATIONS)} (allowed: "
+                                 f"{', '.join(ISOLATIONS)})")
+        isolation = "subprocess"
+    timeout = st.get("timeout", 1800.0)
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or timeout < 0 \
+            or not math.isfinite(timeout):
+        c.add("study.timeout", f"{_fmt(timeout)}: expected a number of seconds >= 0 (0: none)")
+        timeout = 1800.0
+    retries = st.get("retries", 2)
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        c.add("study.retries", f"{_fmt(retries)}: expected an integer >= 0")
+        retries = 2
+    save = c.str_list(st, "save", "study")
+
+    scenario_path = (path.resolve().parent / scen) if scen else Path()
+    base_scenario = None
+    if scen:
+        try:
+            base_scenario = sc.load(scenario_path)
+        except ScenarioError as e:
+            c.add("study.scenario", f"{scen!r}: {e}")
+
+    # [base]
+    base = c.table(data, "base")
+    for k, v in base.items():
+        if _check_value(c, f"base.{k!r}", v):
+            _check_key(c, f"base.{k!r}", k, base_scenario)
+
+    # [grid]
+    grid_raw = c.table(data, "grid")
+    grid: dict[str, list] = {}
+    if "grid" in data and isinstance(data["grid"], dict) and not grid_raw:
+        c.add("grid", "empty grid; give at least one key = [values] (or remove [grid])")
+    for k, values in grid_raw.items():
+        where = f"grid.{k!r}"
+        if not isinstance(values, list):
+            c.add(where, f"{_fmt(values)} is a {_tname(values)}; expected a non-empty array of "
+                         f"values (a single value belongs in [base])")
+            continue
+        if not values:
+            c.add(where, "empty list of values; give at least one value")
+            continue
+        ok = all(_check_value(c, f"{where}[{i}]", v) for i, v in enumerate(values))
+        if len({json.dumps(_canon(v)) for v in values}) != len(values):
+            c.add(where, f"{_fmt(values)}: the same value appears twice")
+            ok = False
+        if _check_key(c, where, k, base_scenario) and ok:
+            grid[k] = values
+        if k in base:
+            c.add(where, f"{k!r} is also given in [base]; give it in one place")
+
+    # [[cases]]
+    cases_raw = data.get("cases", [])
+    cases: list[dict] = []
+    if not isinstance(cases_raw, list) or not all(isinstance(x, dict) for x in cases_raw):
+        c.add("cases", f"expected an array of tables [[cases]]")
+        cases_raw = []
+    if "cases" in data and isinstance(cases_raw, list) and not cases_raw:
+        c.add("cases", "empty list of cases")
+    for i, case in enumerate(cases_raw):
+        if not case:
+            c.add(f"cases[{i}]", "empty case; give at least one key = value")
+        good = True
+        for k, v in case.items():
+            where = f"cases[{i}].{k!r}"
+            good &= _check_value(c, where, v) and _check_key(c, where, k, base_scenario)
+            if k in grid_raw:
+                c.add(where, f"{k!r} is also a grid key; give it in one place")
+                good = False
+        if good:
+            cases.append(dict(case))
+
+    # [random]
+    rnd = c.table(data, "random")
+    random_spec: dict[str, Any] = {}
+    if rnd:
+        c.keys(rnd, "random", _RANDOM_KEYS)
+        n = rnd.get("samples")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            c.add("random.samples", f"{_fmt(n)}: expected a positive integer (number of "
+                                    f"samples)")
+            n = 0
+        seed = rnd.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            c.add("random.seed", f"{_fmt(seed)}: expected an integer")
+            seed = 0
+        params = rnd.get("parameters", {})
+        if not isinstance(params, dict) or not params:
+            c.add("random.parameters", "expected a non-empty table KEY = {uniform = [lo, hi]}"
+                                       f" ({', '.join(DISTRIBUTIONS)})")
+            params = {}
+        good_params = {}
+        for k, dist in params.items():
+            where = f"random.parameters.{k!r}"
+            if not _check_key(c, where, k, base_scenario):
+                continue
+            if k in grid_raw or k in base or any(k in cs for cs in cases_raw):
+                c.add(where, f"{k!r} is also given elsewhere in the study; give it in one place")
+                continue
+            if _check_distribution(c, where, dist):
+                good_params[k] = dist
+        random_spec = {"samples": n, "seed": seed, "parameters": good_params}
+
+    if not grid_raw and not cases_raw and not rnd and "grid" not in data:
+        c.add("grid", "the study defines no runs; give [grid], [[cases]] or [random]")
+
+    # [plots], [convergence]
+    plots = c.table(data, "plots")
+    c.keys(plots, "plots", _PLOTS_KEYS)
+    for key in ("metrics", "x", "lines"):
+        if key in plots:
+            plots[key] = c.str_list(plots, key, "plots")
+    for key in ("logx", "logy"):
+        if key in plots and not isinstance(plots[key], bool) and plots[key] != "auto":
+            c.add(f"plots.{key}", f"{_fmt(plots[key])}: expected true, false or \"auto\"")
+    conv = c.table(data, "convergence")
+    if conv:
+        c.keys(conv, "convergence", _CONV_KEYS)
+        p = conv.get("parameter")
+        if not isinstance(p, str):
+            c.add("convergence.parameter", f"{_fmt(p)}: expected the swept key of the step, "
+                                           f"e.g. \"simulation.macro_step\"")
+        elif p not in grid_raw:
+            c.add("convergence.parameter", f"{p!r} is not a grid key"
+                                           f"{_suggest(p, grid_raw)} (grid keys: "
+                                           f"{', '.join(grid_raw) or 'none'})")
+        conv["signals"] = c.str_list(conv, "signals", "convergence")
+        if not conv["signals"]:
+            c.add("convergence.signals", "expected a non-empty list of recorded signals, e.g. "
+                                         "[\"plant.x\", \"plant.y\"]")
+        if "group" in conv:
+            conv["group"] = c.str_list(conv, "group", "convergence")
+        ref = conv.get("reference", "finest")
+        if ref != "finest" and (isinstance(ref, bool) or not isinstance(ref, (int, float))):
+            c.add("convergence.reference", f"{_fmt(ref)}: expected \"finest\" or a value of "
+                                           f"the parameter")
+    c.raise_if_any()
+
+    study = Study(path=path, name=name, scenario_path=scenario_path, description=description,
+                  isolation=isolation, timeout=float(timeout) if timeout else None,
+                  retries=retries, save=save, base=dict(base), grid=grid, cases=cases,
+                  random=random_spec, plots=plots, convergence=conv, raw=copy.deepcopy(data))
+    study.runs, study.duplicates = expand(study)
+    if validate:
+        validate_runs(study, base_scenario)
+    return study
+
+
+def _check_distribution(c: _Checker, where: str, dist: Any) -> bool:
+    if not isinstance(dist, dict) or len(dist) != 1:
+        c.add(where, f"{_fmt(dist)}: expected a table with one distribution, e.g. "
+                     f"{{uniform = [lo, hi]}} ({', '.join(DISTRIBUTIONS)})")
+        return False
+    (kind, args), = dist.items()
+    if kind not in DISTRIBUTIONS:
+        c.add(where, f"unknown distribution {kind!r}{_suggest(kind, DISTRIBUTIONS)} "
+                     f"(allowed: {', '.join(DISTRIBUTIONS)})")
+        return False
+    if not isinstance(args, list) or not args:
+        c.add(where, f"{kind} = {_fmt(args)}: expected an array")
+        return False
+    if kind == "choice":
+        return all(_check_value(c, f"{where}.choice[{i}]", v) for i, v in enumerate(args))
+    nums = [a for a in args if isinstance(a, (int, float)) and not isinstance(a, bool)]
+    if len(args) != 2 or len(nums) != 2:
+        c.add(where, f"{kind} = {_fmt(args)}: expected two numbers")
+        return False
+    lo, hi = nums
+    if kind == "normal":
+        if not hi > 0:
+            c.add(where, f"normal = [mean, std]: std {_fmt(hi)} must be positive")
+            return False
+    elif not hi > lo:
+        c.add(where, f"{kind} = [{lo!r}, {hi!r}]: expected lo < hi")
+        return False
+    if kind == "loguniform" and not lo > 0:
+        c.add(where, f"loguniform = [{lo!r}, {hi!r}]: expected 0 < lo < hi")
+        return False
+    if kind == "integers" and not (isinstance(lo, int) and isinstance(hi, int)):
+        c.add(where, f"integers = [{lo!r}, {hi!r}]: expected two integers (hi included)")
+        return False
+    return True
+
+
+def _samples(spec: dict) -> list[dict]:
+    import numpy as np
+
+    if not spec:
+        return [{}]
+    rng = np.random.default_rng(spec["seed"])
+    out = []
+    for _ in range(spec["samples"]):
+        sample = {}
+        for key, dist in spec["parameters"].items():
+            (kind, args), = dist.items()
+            if kind == "uniform":
+                v = float(rng.uniform(args[0], args[1]))
+            elif kind == "loguniform":
+                v = float(math.exp(rng.uniform(math.log(args[0]), math.log(args[1]))))
+            elif kind == "normal":
+                v = float(rng.normal(args[0], args[1]))
+            elif kind == "integers":
+                v = int(rng.integers(args[0], args[1] + 1))
+            else:
+                v = args[int(rng.integers(0, len(args)))]
+            if isinstance(v, float):
+                v = float(f"{v:.12g}")  # stable text, stable run id
+            sample[key] = v
+        out.append(sample)
+    return out
+
+
+def expand(study: Study) -> tuple[list[Run], int]:
+    """The study's runs: cases x grid x random samples, [base] under each; duplicates
+    dropped (their count is returned)."""
+    keys = list(study.grid)
+    grid_points = [dict(zip(keys, combo)) for combo in
+                   itertools.product(*(study.grid[k] for k in keys))] if keys else [{}]
+    cases = study.cases or [{}]
+    samples = _samples(study.random)
+    runs: list[Run] = []
+    seen: set[str] = set()
+    dup = 0
+    for case in cases:
+        for point in grid_points:
+            for sample in samples:
+                varied = {**case, **point, **sample}
+                overrides = {**study.base, **varied}
+                r = Run(index=len(runs), overrides=overrides, varied=varied)
+                if r.id in seen:
+                    dup += 1
+                    continue
+                seen.add(r.id)
+                runs.append(r)
+    return runs, dup
+
+
+# --------------------------------------------------------------------------------------
+# validation of every run
+
+
+MAX_PROBLEMS = 20
+
+
+def validate_runs(study: Study, base: Scenario | None = None) -> None:
+    """Build every run's scenario and validate it against the FMUs (names, types, steps).
+
+    Model descriptions are read once per FMU file. Raises :class:`StudyError` listing the
+    problems (at most :data:`MAX_PROBLEMS`), each with the run's overrides."""
+    if base is None:
+        try:
+            base = sc.load(study.scenario_path)
+        except ScenarioError as e:
+            raise StudyError(f"invalid study {study.path}: study.scenario: {e}") from None
+    _build_missing(base)
+    problems: list[str] = []
+    seen_messages: set[str] = set()
+    bad_runs = 0
+    for r in study.runs:
+        try:
+            s = apply_overrides(base, r.overrides)
+            _build_missing(s)
+            sc.validate(s)
+            _check_signals(study, s)
+        except ScenarioError as e:
+            bad_runs += 1
+            msg = str(e)
+            if msg in seen_messages:
+                continue
+            seen_messages.add(msg)
+            if len(problems) < MAX_PROBLEMS:
+                problems.append(f"run {r.index} ({_describe(r.varied)}): {msg}")
+    if problems:
+        head = (f"invalid study {study.path}: {bad_runs} of {len(study.runs)} runs are invalid "
+                f"(nothing was run):")
+        raise StudyError(head + "\n  " + "\n  ".join(p.replace("\n", "\n    ")
+                                                     for p in problems))
+
+
+def _check_signals(study: Study, s: Scenario) -> None:
+    for name in study.signals:
+        if name not in s.record:
+            raise ScenarioError(f"signal {name!r} (study.save / convergence.signals) is not "
+                                f"recorded by the scenario{_suggest(name, s.record)}; "
+                                f"add it to [record] variables")
+
+
+def _build_missing(s: Scenario) -> None:
+    """Build the scenario's FMUs with its [build] hook if some are missing."""
+    if not sc.missing_fmus(s) or not s.build_hook:
+        return
+    from .cli import build_missing
+
+    build_missing(s)
