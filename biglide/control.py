@@ -42,7 +42,7 @@ from .parameters import NOMINAL, Parameters
 from .ts_model import memberships
 
 __all__ = ["PdcGains", "PdcController", "PdcOutput", "CtcController", "CtcOutput", "ControllerError",
-           "ctc_gains", "MODES"]
+           "ctc_gains", "MODES", "closed_loop", "ClosedLoopResult"]
 
 MODES = ("tracking", "paper")
 
@@ -277,3 +277,62 @@ class CtcController:
         self.z1 += h * d1
         self.z2 += h * d2
         self.t += h
+
+
+# -- in-process closed loop --------------------------------------------------------------------------
+
+class ClosedLoopResult(NamedTuple):
+    t: list
+    radial_error: list  # m, |X - centre| - radius
+    Gamma1: list
+    Gamma2: list
+    memberships: list  # PDC only: (h1, h2, h3, h4) per step
+    premise_violations: int
+    max_radial_error: float
+    IAE: float  # m s, radial
+    ISV: float  # N^2 s
+
+
+def closed_loop(controller, params: Parameters | None = None, trajectory=None, h: float = 1e-3,
+                t_end: float | None = None, plant=None) -> ClosedLoopResult:
+    """Run controller + :class:`biglide.plant.AugmentedPlant` + trajectory in-process.
+
+    Gauss-Seidel order per step of ``h`` [s]: trajectory(t) -> controller (plant outputs at t,
+    ``Gamma_prev`` = the plant's applied force of the previous step) -> plant.step -> commit.
+    The plant starts at rest at the trajectory's initial point. Metrics are sampled at the
+    communication points (IAE and ISV by the rectangle rule).
+    """
+    from .plant import AugmentedPlant
+    from .trajectory import CircleTrajectory
+
+    params = params or NOMINAL
+    trajectory = trajectory or CircleTrajectory(a=params.a)
+    t_end = trajectory.t_end if t_end is None else t_end
+    p0 = trajectory.evaluate(0.0)
+    plant = plant or AugmentedPlant(params, p0.x_ref, p0.y_ref)
+    is_pdc = isinstance(controller, PdcController)
+    n = int(round(t_end / h))
+    ts, er, g1s, g2s, hs = [], [], [], [], []
+    iae = isv = 0.0
+    for k in range(n + 1):
+        t = k * h
+        r = trajectory.evaluate(t)
+        err = math.hypot(plant.x - trajectory.xc, plant.y - trajectory.yc) - trajectory.radius
+        args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref, r.dq2_ref,
+                r.ddq1_ref, r.ddq2_ref)
+        out = controller.compute(*args, plant.Gamma1_applied, plant.Gamma2_applied) if is_pdc \
+            else controller.compute(*args)
+        ts.append(t)
+        er.append(err)
+        g1s.append(out.Gamma1)
+        g2s.append(out.Gamma2)
+        if is_pdc:
+            hs.append((out.h1, out.h2, out.h3, out.h4))
+        if k == n:
+            break
+        iae += abs(err) * h
+        isv += (out.Gamma1 ** 2 + out.Gamma2 ** 2) * h
+        plant.step(h, out.Gamma1, out.Gamma2)
+        controller.commit(h, out)
+    viol = controller.violations if is_pdc else 0
+    return ClosedLoopResult(ts, er, g1s, g2s, hs, viol, max(abs(e) for e in er), iae, isv)

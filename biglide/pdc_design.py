@@ -1,0 +1,488 @@
+"""PDC design: TS model of the legs, integral extension (eqs. 28-29), LMIs of Theorem 1 (eq. 27).
+
+``design_pdc(spec)`` returns a :class:`PdcDesign` (gains, LMI solution, numpy re-checks,
+closed-loop eigenvalues); :func:`write_gains_file` / :func:`load_gains_file` store designs as
+JSON (``biglide/data/pdc_gains.json`` is the file embedded in the PDC FMU);
+:func:`design_main` is the ``cosim design pdc`` command.
+
+Design (all choices are documented in docs/controllers.md):
+
+* Plant: eq. 24 with the constant nominal M_q and N_q = diag(b) (exact, see
+  :mod:`biglide.ts_model`), premises lambda1, lambda2 bounded over the workspace box x
+  ``|qdot| <= 0.428 m/s`` x ``|Gamma| <= 50 N`` x payload ``0 .. 1.632 kg``; 4 rules.
+* Integral extension: ``xbar = (q, qdot, xi)``, ``xi_dot = q_ref - q`` (``C = [I 0]``).
+* Control ``u = -sum h_i Fbar_i xbar``, ``Fbar_i = M_i P^-1`` (see :mod:`biglide.lmi`).
+* Tuning "in the same manner as the CTC" (whose error poles are a triple pole at -omega): every
+  vertex and every convex combination has its poles in the disk of centre ``-omega`` and radius
+  ``disk_ratio * omega`` and the fuzzy closed loop has the decay rate ``decay_ratio * omega``
+  (common quadratic Lyapunov function). Among the feasible gains, the smallest (Frobenius norm
+  of the M_i) are chosen.
+* Saturation: on an ellipsoid containing the error box ``|e_q| <= e_max``,
+  ``|e_qdot| <= omega e_max``, ``|xi| <= e_max / omega``, each rule's feedback stays within
+  ``u_max`` (the rest of Gamma_max is left to the feed-forward).
+* Numerics: the LMIs are solved in scaled coordinates (state / error box, time * omega,
+  input / u_max) so that every matrix is O(1); the gains are mapped back to SI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from .parameters import NOMINAL, Parameters
+from .ts_model import (GAMMA_MAX, QDOT_MAX, LambdaBounds, RULE_NAMES, compute_lambda_bounds,
+                       legs_matrices, ts_vertex_matrices)
+
+__all__ = ["DEFAULT_OMEGA", "EMBEDDED_OMEGAS", "PdcDesignSpec", "PdcDesign", "PdcInfeasibleError",
+           "design_pdc", "gains_to_dict", "write_gains_file", "load_gains_file", "embedded_gains",
+           "GAINS_FILE", "design_main", "report_markdown", "build_embedded_gains"]
+
+#: Default tuning frequency of both controllers [rad/s] (docs/controllers.md, "Choice of omega").
+DEFAULT_OMEGA = 50.0
+#: Designs embedded in the PDC FMU (omega may be set at run time to one of these).
+EMBEDDED_OMEGAS = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0)
+GAINS_FILE = Path(__file__).resolve().parent / "data" / "pdc_gains.json"
+FORMAT = "biglide-pdc-gains/1"
+
+
+class PdcInfeasibleError(RuntimeError):
+    """The LMI design is infeasible. ``failed`` names the culprit constraint set(s), ``advice``
+    says what to relax, ``spec`` is the request."""
+
+    def __init__(self, message: str, failed: tuple, advice: str, spec=None):
+        super().__init__(message)
+        self.failed = failed
+        self.advice = advice
+        self.spec = spec
+
+
+@dataclass(frozen=True)
+class PdcDesignSpec:
+    """Inputs of one PDC design (everything the result depends on)."""
+
+    omega: float = DEFAULT_OMEGA  # rad/s: tuning frequency (the CTC's triple pole)
+    decay_ratio: float | None = 0.5  # decay rate / omega (None: no decay set)
+    disk_ratio: float | None = 0.6  # radius of the pole disk centred at -omega, / omega (None: no disk)
+    u_max: float | None = 40.0  # N: feedback budget per actuator on the error ellipsoid (None: no saturation set)
+    e_max: float = 0.0005  # m: position error box of the saturation set
+    eps: float = 1e-3  # strictness margin of the LMIs (scaled coordinates)
+    qdot_max: float = QDOT_MAX  # m/s: velocity box of the lambda bounds
+    Gamma_max: float = GAMMA_MAX  # N: saturation of the lambda bounds
+    delta_m_max: float | None = None  # kg: worst-case payload of the lambda bounds (None: total mass)
+    bounds_margin: float = 0.02  # relative margin added to the lambda bounds
+    lambda_bounds: tuple | None = None  # (lo1, hi1, lo2, hi2) N/m to impose instead of computing them
+    params: dict = field(default_factory=lambda: NOMINAL.nominal().as_dict())
+
+    def validate(self) -> None:
+        def bad(name, value, allowed):
+            raise ValueError(f"PDC design parameter {name}={value!r}: allowed: {allowed}")
+        for name in ("omega", "e_max", "eps", "qdot_max", "Gamma_max"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                bad(name, v, "a finite number > 0")
+        if self.decay_ratio is not None and not (math.isfinite(self.decay_ratio) and self.decay_ratio > 0):
+            bad("decay_ratio", self.decay_ratio, "> 0, or None (no decay-rate set)")
+        if self.disk_ratio is not None and not (math.isfinite(self.disk_ratio) and self.disk_ratio > 0):
+            bad("disk_ratio", self.disk_ratio, "> 0, or None (no disk)")
+        if self.u_max is not None and not (math.isfinite(self.u_max) and self.u_max > 0):
+            bad("u_max", self.u_max, "> 0 N, or None (no saturation set)")
+        if self.lambda_bounds is not None:
+            lb = self.lambda_bounds
+            if len(lb) != 4 or not all(math.isfinite(v) for v in lb) or not (lb[1] > lb[0] and lb[3] > lb[2]):
+                bad("lambda_bounds", lb, "(lo1, hi1, lo2, hi2) finite with lo < hi")
+        if not (0 <= self.bounds_margin < 1):
+            bad("bounds_margin", self.bounds_margin, "0 <= margin < 1")
+        Parameters(**self.params)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        if d["lambda_bounds"] is not None:
+            d["lambda_bounds"] = list(d["lambda_bounds"])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PdcDesignSpec":
+        d = dict(d)
+        if d.get("lambda_bounds") is not None:
+            d["lambda_bounds"] = tuple(d["lambda_bounds"])
+        return cls(**d)
+
+
+@dataclass
+class PdcDesign:
+    spec: PdcDesignSpec
+    bounds: LambdaBounds
+    F: list  # 4 numpy arrays 2x6 (SI, u = -F xbar)
+    P: object  # numpy 6x6, scaled coordinates
+    P_si: object  # numpy 6x6, SI coordinates (xbar^T P_si^-1 xbar <= 1 is the ellipsoid)
+    solver: str
+    status: str
+    checks: dict  # LMI name -> largest eigenvalue (numpy)
+    eigenvalues: list  # per vertex: closed-loop eigenvalues of Abar_i - Bbar Fbar_i (rad/s)
+    cross_eigenvalues: dict  # "i,j" -> eigenvalues of Abar_i - Bbar Fbar_j
+    times: dict  # s: bounds, lmi (compile+solve), total
+    Mq: tuple
+    b: tuple
+
+    @property
+    def cond_P(self) -> float:
+        import numpy as np
+        return float(np.linalg.cond(self.P))
+
+    @property
+    def cond_P_si(self) -> float:
+        import numpy as np
+        return float(np.linalg.cond(self.P_si))
+
+    def worst_margin(self) -> float:
+        """Largest eigenvalue over the strict LMIs (negative: satisfied)."""
+        return max(v for k, v in self.checks.items() if not (k.startswith("sat") or k.startswith("box")))
+
+    def gains(self):
+        """The design as :class:`biglide.control.PdcGains`."""
+        from .control import PdcGains
+        return PdcGains.from_dict(gains_to_dict(self))
+
+
+def _extended(A_list, B, C):
+    import numpy as np
+    n, m = A_list[0].shape[0], C.shape[0]
+    Abar = []
+    for A in A_list:
+        Ab = np.zeros((n + m, n + m))
+        Ab[:n, :n] = A
+        Ab[n:, :n] = -C
+        Abar.append(Ab)
+    Bbar = np.vstack([B, np.zeros((m, B.shape[1]))])
+    return Abar, Bbar
+
+
+def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, float]:
+    t0 = time.perf_counter()
+    if spec.lambda_bounds is not None:
+        lo1, hi1, lo2, hi2 = spec.lambda_bounds
+        b = LambdaBounds(float(lo1), float(hi1), float(lo2), float(hi2), qdot_max=spec.qdot_max,
+                         Gamma_max=spec.Gamma_max, margin=0.0, raw=tuple(spec.lambda_bounds),
+                         method="imposed by the design request (not computed)")
+    else:
+        b = compute_lambda_bounds(params, qdot_max=spec.qdot_max, Gamma_max=spec.Gamma_max,
+                                  delta_m_max=spec.delta_m_max, margin=spec.bounds_margin)
+    return b, time.perf_counter() - t0
+
+
+_BOUNDS_CACHE: dict = {}  # not mutable state of any FMU: the FMUs never design (they load gains)
+
+
+def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None = None,
+               solvers=("CLARABEL", "SCS")) -> PdcDesign:
+    """Solve the PDC design; raise :class:`PdcInfeasibleError` (with a diagnosis) if infeasible.
+
+    ``bounds``: premise bounds to reuse (e.g. from an earlier design with the same bound
+    settings); computed from ``spec`` otherwise.
+    """
+    import numpy as np
+    from .lmi import LmiProblemSpec, LmiSolveError, solve_pdc_lmis
+
+    spec = spec or PdcDesignSpec()
+    spec.validate()
+    t_start = time.perf_counter()
+    params = Parameters(**spec.params).nominal()
+    t_bounds = 0.0
+    if bounds is None:
+        bounds, t_bounds = _bounds_for(spec, params)
+    A_list, B, C = ts_vertex_matrices(params, bounds)
+    Abar, Bbar = _extended(A_list, B, C)
+    w = spec.omega
+    d = spec.e_max
+    D = np.array([d, d, w * d, w * d, d / w, d / w])
+    T, Ti = np.diag(D), np.diag(1.0 / D)
+    us = spec.u_max if spec.u_max is not None else spec.Gamma_max
+    As = tuple(Ti @ A @ T / w for A in Abar)
+    Bs = tuple(Ti @ Bbar * (us / w) for _ in Abar)
+
+    def problem(decay=True, disk=True, sat=True):
+        return LmiProblemSpec(As, Bs,
+                              alpha=spec.decay_ratio if decay else None,
+                              disk=(1.0, spec.disk_ratio) if (disk and spec.disk_ratio is not None) else None,
+                              u_max=1.0 if (sat and spec.u_max is not None) else None,
+                              box=tuple(np.ones(6)) if (sat and spec.u_max is not None) else None,
+                              eps=spec.eps)
+
+    lmi = problem()
+    t1 = time.perf_counter()
+    try:
+        sol = solve_pdc_lmis(lmi, solvers)
+    except LmiSolveError as exc:
+        raise _diagnose(spec, bounds, problem, exc, solvers) from None
+    t_lmi = time.perf_counter() - t1
+    Pi = np.linalg.inv(sol.P)
+    F = [us * (Mi @ Pi) @ Ti for Mi in sol.M_list]
+    P_si = T @ sol.P @ T
+    eig = [np.linalg.eigvals(Abar[i] - Bbar @ F[i]) for i in range(4)]
+    cross = {f"{i + 1},{j + 1}": np.linalg.eigvals(Abar[i] - Bbar @ F[j])
+             for i in range(4) for j in range(4) if i != j}
+    Mq, b = legs_matrices(params)
+    return PdcDesign(spec, bounds, F, sol.P, P_si, sol.solver, sol.status, sol.checks, eig, cross,
+                     {"bounds": t_bounds, "lmi": t_lmi, "total": time.perf_counter() - t_start}, Mq, b)
+
+
+def _diagnose(spec, bounds, problem, exc, solvers) -> PdcInfeasibleError:
+    """Find which constraint set makes the problem infeasible, by dropping one set at a time."""
+    from .lmi import LmiSolveError, solve_pdc_lmis
+
+    def feasible(**kw):
+        try:
+            solve_pdc_lmis(problem(**kw), solvers)
+            return True
+        except LmiSolveError:
+            return False
+
+    w = spec.omega
+    region = (f"decay rate {spec.decay_ratio} x omega = "
+              f"{(spec.decay_ratio or 0) * w:g} rad/s" if spec.decay_ratio else "no decay set")
+    disk = (f"disk of centre -{w:g} rad/s, radius {spec.disk_ratio} x omega = {(spec.disk_ratio or 0) * w:g} rad/s"
+            if spec.disk_ratio else "no disk")
+    sat = (f"|u_fb| <= u_max = {spec.u_max:g} N on the ellipsoid containing |e_q| <= e_max = {spec.e_max:g} m, "
+           f"|e_dq| <= omega e_max, |xi| <= e_max / omega" if spec.u_max is not None else "no saturation set")
+    lam = (f"premise bounds lambda1 in [{bounds.lo1:.6g}, {bounds.hi1:.6g}], lambda2 in "
+           f"[{bounds.lo2:.6g}, {bounds.hi2:.6g}] N/m")
+    head = (f"PDC design infeasible at omega = {w:g} rad/s ({exc.solver}: {exc.status}). Requested: "
+            f"{region}; {disk}; {sat}; {lam}. ")
+    geometric = (spec.decay_ratio is not None and spec.disk_ratio is not None
+                 and spec.decay_ratio >= 1.0 + spec.disk_ratio)
+    if geometric:
+        return PdcInfeasibleError(
+            head + f"Failed set: 'decay' with 'disk' -- the disk lies entirely right of -decay "
+                   f"(decay_ratio {spec.decay_ratio} >= 1 + disk_ratio {spec.disk_ratio}). Relax: lower "
+                   f"decay_ratio below {1.0 + spec.disk_ratio:g} or enlarge disk_ratio.",
+            ("decay", "disk"), "lower decay_ratio or raise disk_ratio", spec)
+    if spec.u_max is not None and feasible(sat=False):
+        return PdcInfeasibleError(
+            head + "Failed set: 'sat'/'box' (saturation): without it the region is reachable, so the "
+                   "gains that place the poles there exceed the actuator budget. Relax: raise u_max "
+                   f"(<= Gamma_max = {spec.Gamma_max:g} N), shrink e_max, or lower omega / decay_ratio.",
+            ("sat", "box"), "raise u_max, shrink e_max, or lower omega / decay_ratio", spec)
+    if spec.disk_ratio is not None and feasible(disk=False, sat=False):
+        return PdcInfeasibleError(
+            head + "Failed set: 'disk' (pole region): no common Lyapunov matrix places every vertex and "
+                   "cross term in the disk (the premise range is too wide for it). Relax: raise "
+                   "disk_ratio, narrow the premise bounds (smaller Gamma_max / qdot_max / payload in the "
+                   "bounds), or drop the disk.",
+            ("disk",), "raise disk_ratio or narrow the premise bounds", spec)
+    if spec.decay_ratio is not None and feasible(decay=False, disk=False, sat=False):
+        return PdcInfeasibleError(
+            head + "Failed set: 'decay' (decay rate). Relax: lower decay_ratio.",
+            ("decay",), "lower decay_ratio", spec)
+    return PdcInfeasibleError(
+        head + "Even the bare stabilisation conditions of Theorem 1 fail: the premise bounds are "
+               "unusable (check lambda_bounds / the bounding box).",
+        ("P",), "check the premise bounds", spec)
+
+
+# -- gains file ------------------------------------------------------------------------------------
+
+def _c(z):
+    return [float(z.real), float(z.imag)]
+
+
+def gains_to_dict(design: PdcDesign) -> dict:
+    """One design as a JSON-ready dict (the gains and the report's numbers)."""
+    import numpy as np
+    from .ts_model import vertex_lambdas
+    strict = {k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))}
+    loose = {k: v for k, v in design.checks.items() if k not in strict}
+    return {
+        "omega": float(design.spec.omega),
+        "spec": design.spec.as_dict(),
+        "state": ["q1", "q2", "dq1", "dq2", "xi1", "xi2"],
+        "sign_convention": "Gamma = -sum_i h_i F_i xbar (paper mode, xbar = (q, dq, xi)); "
+                           "Gamma = Gamma_ff - sum_i h_i F_i (q - q_ref, dq - dq_ref, xi) (tracking mode); "
+                           "xi_dot = q_ref - q",
+        "units": "F columns: N/m (q), N.s/m (dq), N/(m.s) (xi); lambda in N/m (leg force = a*lambda N)",
+        "lambda_bounds": design.bounds.as_dict(),
+        "M_q": list(design.Mq),
+        "b": list(design.b),
+        "rules": [{"name": RULE_NAMES[i], "lambda": list(vertex_lambdas(design.bounds)[i]),
+                   "F": np.asarray(design.F[i]).tolist()} for i in range(4)],
+        "lmi": {
+            "solver": design.solver, "status": design.status,
+            "max_eig_strict": float(max(strict.values())),
+            "max_eig_nonstrict": float(max(loose.values())) if loose else None,
+            "eigenvalue_checks": {k: float(v) for k, v in design.checks.items()},
+            "cond_P_scaled": design.cond_P, "cond_P_SI": design.cond_P_si,
+            "P_scaled": np.asarray(design.P).tolist(),
+        },
+        "closed_loop_eigenvalues": [[_c(z) for z in sorted(ev, key=lambda z: (z.real, z.imag))]
+                                    for ev in design.eigenvalues],
+        "cross_max_real_part": {k: float(max(ev.real)) for k, ev in design.cross_eigenvalues.items()},
+        "times_s": {k: float(v) for k, v in design.times.items()},
+    }
+
+
+def write_gains_file(designs, path: str | Path, default_omega: float | None = None) -> Path:
+    """Write designs (one or several omegas) as the gains JSON; return the path."""
+    designs = list(designs)
+    if not designs:
+        raise ValueError("write_gains_file: no design")
+    default_omega = float(default_omega if default_omega is not None else designs[0].spec.omega)
+    data = {
+        "format": FORMAT,
+        "default_omega": default_omega,
+        "generated_by": "biglide.pdc_design (cosim design pdc); reproducible from 'spec' of each design",
+        "designs": [gains_to_dict(d) for d in designs],
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    tmp.replace(path)
+    return path
+
+
+def load_gains_file(path: str | Path = GAINS_FILE) -> dict:
+    """Read a gains JSON (checks the format)."""
+    data = json.loads(Path(path).read_text())
+    if data.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} file (format={data.get('format')!r})")
+    return data
+
+
+def embedded_gains(omega: float | None = None, path: str | Path = GAINS_FILE):
+    """The :class:`biglide.control.PdcGains` for ``omega`` from a gains file (default: the
+    embedded one and its default omega). ValueError naming the available omegas otherwise."""
+    from .control import PdcGains
+    data = load_gains_file(path)
+    if omega is None:
+        omega = data["default_omega"]
+    for d in data["designs"]:
+        if abs(d["omega"] - omega) <= 1e-9 * max(1.0, abs(omega)):
+            return PdcGains.from_dict(d)
+    avail = ", ".join(f"{d['omega']:g}" for d in data["designs"])
+    raise ValueError(
+        f"omega={omega!r} rad/s: no PDC design for it in {Path(path).name}; designed for omega in "
+        f"{{{avail}}} rad/s. Pick one of those, or design one with `cosim design pdc --omega {omega:g} "
+        f"--output FILE` and embed it (docs/controllers.md)")
+
+
+def build_embedded_gains(omegas=EMBEDDED_OMEGAS, path: str | Path = GAINS_FILE,
+                         default_omega: float = DEFAULT_OMEGA, **spec_kw) -> Path:
+    """(Re)generate the gains file embedded in the PDC FMU: one design per omega."""
+    base = PdcDesignSpec(omega=default_omega, **spec_kw)
+    first = design_pdc(base)
+    designs = {default_omega: first}
+    for w in omegas:
+        if w not in designs:
+            designs[w] = design_pdc(replace(base, omega=float(w)), bounds=first.bounds)
+    return write_gains_file([designs[w] for w in sorted(designs)], path, default_omega)
+
+
+# -- report ---------------------------------------------------------------------------------------------
+
+def report_markdown(design: PdcDesign) -> str:
+    import numpy as np
+    s, b = design.spec, design.bounds
+    a = Parameters(**s.params).a
+    lines = [f"# PDC design report (omega = {s.omega:g} rad/s)", ""]
+    lines += ["## Inputs", "", "```json", json.dumps(s.as_dict(), indent=1), "```", ""]
+    lines += ["## Premise bounds (lambda, eq. 17)", "",
+              "| premise | lower [N/m] | upper [N/m] | lower, leg force a*lambda [N] | upper [N] |",
+              "|---|---|---|---|---|",
+              f"| lambda1 | {b.lo1:.6g} | {b.hi1:.6g} | {a * b.lo1:.6g} | {a * b.hi1:.6g} |",
+              f"| lambda2 | {b.lo2:.6g} | {b.hi2:.6g} | {a * b.lo2:.6g} | {a * b.hi2:.6g} |", "",
+              f"Before the margin: {tuple(round(float(v), 6) for v in b.raw)} N/m. Method: {b.method}.",
+              f"Arg-extremes (q1, q2, delta_m): {b.where}.", ""]
+    lines += ["## TS model", "",
+              f"M_q = {np.round(np.array(design.Mq).reshape(2, 2), 6).tolist()} kg (constant: exact), "
+              f"N_q = diag{tuple(design.b)} N s/m (exact).", ""]
+    strict = {k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))}
+    loose = {k: v for k, v in design.checks.items() if k not in strict}
+    lines += ["## LMIs", "",
+              f"Solver {design.solver}, status {design.status}; compile+solve {design.times['lmi']:.3f} s, "
+              f"bounds {design.times['bounds']:.3f} s. cond(P) = {design.cond_P:.4g} (scaled coordinates), "
+              f"{design.cond_P_si:.4g} (SI).", "",
+              f"Largest eigenvalue (numpy eigvalsh) over the strict LMIs: {max(strict.values()):.4g} "
+              f"(required <= -eps = {-s.eps:g}); over the saturation/box LMIs: "
+              f"{max(loose.values()) if loose else float('nan'):.4g} (required <= 0).", "",
+              "| LMI | largest eigenvalue |", "|---|---|"]
+    lines += [f"| {k} | {v:.4g} |" for k, v in design.checks.items()]
+    lines += ["", "## Closed-loop eigenvalues per vertex (Abar_i - Bbar Fbar_i) [rad/s]", ""]
+    for i, ev in enumerate(design.eigenvalues):
+        evs = ", ".join(f"{z.real:.2f}{z.imag:+.2f}j" for z in sorted(ev, key=lambda z: (z.real, z.imag)))
+        lines.append(f"- rule {i + 1} {RULE_NAMES[i]}: {evs}  (max Re {max(ev.real):.2f})")
+    lines += ["", "Largest real part of the cross terms Abar_i - Bbar Fbar_j (i != j; not required to "
+              "be stable individually): " + ", ".join(f"{k}: {max(ev.real):.1f}" for k, ev in
+                                                       design.cross_eigenvalues.items()), ""]
+    lines += ["## Gains (u = -sum h_i Fbar_i xbar, xbar = (q1, q2, dq1, dq2, xi1, xi2))", ""]
+    for i, Fi in enumerate(design.F):
+        lines.append(f"- rule {i + 1}: `{np.array2string(np.asarray(Fi), precision=5, max_line_width=200)}`")
+    return "\n".join(lines) + "\n"
+
+
+# -- CLI ---------------------------------------------------------------------------------------------------
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cosim design pdc",
+                                description="Design the TS-PDC gains (LMIs of Theorem 1) and write the report.")
+    p.add_argument("--omega", type=float, action="append",
+                   help=f"tuning frequency [rad/s] (default {DEFAULT_OMEGA:g}); repeat for several designs in one file")
+    p.add_argument("--output", "-o", default="pdc_design.json",
+                   help="gains/report JSON to write (a markdown report is written beside it, .md)")
+    p.add_argument("--decay-ratio", type=float, default=PdcDesignSpec.decay_ratio)
+    p.add_argument("--disk-ratio", type=float, default=PdcDesignSpec.disk_ratio)
+    p.add_argument("--u-max", type=float, default=PdcDesignSpec.u_max, help="feedback budget [N]")
+    p.add_argument("--e-max", type=float, default=PdcDesignSpec.e_max, help="error box of the saturation set [m]")
+    p.add_argument("--delta-m-max", type=float, default=None, help="worst-case payload of the bounds [kg]")
+    p.add_argument("--embedded", action="store_true",
+                   help=f"regenerate the gains file embedded in the PDC FMU ({GAINS_FILE})")
+    return p
+
+
+def design_main(argv=None) -> int:
+    """``cosim design pdc [--omega W] [--output FILE]``: 0 designed, 1 infeasible, 2 bad input."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "pdc":
+        argv = argv[1:]
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:
+        return 0 if exc.code == 0 else 2
+    try:
+        if args.embedded:
+            path = build_embedded_gains()
+            print(f"wrote {path}")
+            return 0
+        omegas = args.omega or [DEFAULT_OMEGA]
+        base = PdcDesignSpec(omega=omegas[0], decay_ratio=args.decay_ratio, disk_ratio=args.disk_ratio,
+                             u_max=args.u_max, e_max=args.e_max, delta_m_max=args.delta_m_max)
+        base.validate()
+    except ValueError as exc:
+        print(f"cosim design pdc: {exc}", file=sys.stderr)
+        return 2
+    try:
+        designs = [design_pdc(base)]
+        for w in omegas[1:]:
+            designs.append(design_pdc(replace(base, omega=w), bounds=designs[0].bounds))
+    except PdcInfeasibleError as exc:
+        print(f"cosim design pdc: {exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
+        print(f"cosim design pdc: {exc}", file=sys.stderr)
+        return 2
+    out = write_gains_file(designs, args.output)
+    md = out.with_suffix(".md")
+    md.write_text("\n".join(report_markdown(d) for d in designs))
+    for d in designs:
+        print(f"omega {d.spec.omega:g} rad/s: {d.solver} {d.status}, worst strict LMI eigenvalue "
+              f"{d.worst_margin():.3g}, cond(P) {d.cond_P:.3g}, vertex max Re "
+              f"{max(max(ev.real) for ev in d.eigenvalues):.2f} rad/s, {d.times['total']:.2f} s")
+    print(f"wrote {out} and {md}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(design_main())

@@ -1,0 +1,96 @@
+"""BiglideCtcController: computed torque control with PID action as an FMI 2.0 CS FMU.
+
+A thin adapter over :class:`biglide.control.CtcController` (nominal model, no payload knowledge,
+gains from the real triple pole at -omega). ``Gamma1``/``Gamma2`` depend directly on every input
+(computed in the getter from the current inputs, saturated at ``Gamma_max``); ``fmi2DoStep``
+advances the integral state by h with the error at the step's start (anti-windup: no
+integration that drives a saturated command further out). Module name
+``biglide_ctc_controller_fmu`` (unique among the project's FMUs).
+"""
+
+from biglide.control import CtcController
+from biglide.kinematics import inverse_kinematics, workspace_centre
+from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters
+from biglide.pdc_design import DEFAULT_OMEGA
+from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
+from pythonfmu import DefaultExperiment
+
+_Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
+_MODEL = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
+_INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+_SPECS = {s.name: s for s in PARAMETER_SPECS}
+
+
+class _Ctc:
+    """CtcController + the outputs for the current inputs (cached)."""
+
+    def __init__(self, ctrl):
+        self.ctrl = ctrl
+        self._key = None
+        self._out = None
+
+    def output(self, fmu):
+        key = tuple(getattr(fmu, n) for n in _INPUTS)
+        if key != self._key:
+            self._out = self.ctrl.compute(*key)
+            self._key = key
+        return self._out
+
+    def get_state(self):
+        return self.ctrl.get_state()
+
+    def set_state(self, state):
+        self.ctrl.set_state(state)
+        self._key = None
+
+    @property
+    def t(self):
+        return self.ctrl.t
+
+
+def _model_params(fmu) -> Parameters:
+    values = {n: getattr(fmu, n) for n in _MODEL}
+    return NOMINAL.with_(m_L1=values["m1"] - NOMINAL.m_a, m_L2=values["m2"] - NOMINAL.m_a, **values)
+
+
+class BiglideCtcController(FmuAdapter):
+    """Computed torque control (nominal model) with PID action, triple pole at -omega."""
+
+    author = "biglide-cosim"
+    version = "0.1.0"
+    description = ("Computed torque controller of the Biglide on the nominal rigid model (no payload knowledge) "
+                   "with PID action: Gamma = M(q) v + n(q, dq), v = ddq_ref + 3 omega de + 3 omega^2 e + "
+                   "omega^3 int e; saturation with anti-windup; SI units")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+
+    VARIABLES = (
+        inp("q1", "m", "measured position of slider 1", _Q1),
+        inp("q2", "m", "measured position of slider 2", _Q2),
+        inp("dq1", "m/s", "measured velocity of slider 1", 0.0),
+        inp("dq2", "m/s", "measured velocity of slider 2", 0.0),
+        inp("q1_ref", "m", "reference position of slider 1", _Q1),
+        inp("q2_ref", "m", "reference position of slider 2", _Q2),
+        inp("dq1_ref", "m/s", "reference velocity of slider 1", 0.0),
+        inp("dq2_ref", "m/s", "reference velocity of slider 2", 0.0),
+        inp("ddq1_ref", "m/s2", "reference acceleration of slider 1", 0.0),
+        inp("ddq2_ref", "m/s2", "reference acceleration of slider 2", 0.0),
+        out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)",
+            lambda f: f._model.output(f).Gamma1),
+        out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)",
+            lambda f: f._model.output(f).Gamma2),
+        out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
+            lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2), type="Integer"),
+        out("z1", "m.s", "integral of the position error q1_ref - q1", "_model.ctrl.z1"),
+        out("z2", "m.s", "integral of the position error q2_ref - q2", "_model.ctrl.z2"),
+        FAULT_CODE,
+        par("omega", "rad/s", "tuning frequency: the error dynamics have a real triple pole at -omega", DEFAULT_OMEGA),
+        par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
+    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n))
+              for n in _MODEL)
+
+    def _create_model(self):
+        return _Ctc(CtcController(self.omega, _model_params(self), Gamma_max=self.Gamma_max))
+
+    def _advance(self, current_time, step_size):
+        m = self._model
+        m.ctrl.commit(step_size, m.output(self))

@@ -1,0 +1,137 @@
+"""BiglidePdcController: Takagi-Sugeno PDC with integral action as an FMI 2.0 CS FMU.
+
+A thin adapter over :class:`biglide.control.PdcController`. The LMI gains are embedded at build
+time (``biglide/data/pdc_gains.json`` inside the bundled ``biglide`` package: one design per
+omega of :data:`biglide.pdc_design.EMBEDDED_OMEGAS`, default 50 rad/s); the run-time ``omega``
+must be one of them, otherwise initialisation fails with a message naming the available values
+(no LMI is solved inside the FMU: cvxpy's import alone exceeds the 1 s budget).
+
+Every output except the counters depends directly on the inputs (computed in the getters from
+the current inputs): ``lambda1_hat``/``lambda2_hat`` [N] are the leg forces a*lambda from the
+algebraic equation (eq. 17) on the nominal model with the measured state and ``Gamma1_prev``/
+``Gamma2_prev`` (the applied force of the previous communication step: epsilon_t);
+``h1..h4`` the memberships (clamped to the premise bounds; ``premise_violation`` = 1 when
+clamped); ``premise_violations`` counts the committed steps with a violation.
+Module name ``biglide_pdc_controller_fmu`` (unique among the project's FMUs).
+"""
+
+from biglide.control import PdcController
+from biglide.kinematics import inverse_kinematics, workspace_centre
+from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters
+from biglide.pdc_design import DEFAULT_OMEGA, embedded_gains
+from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
+from pythonfmu import DefaultExperiment
+
+_Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
+_MODEL = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
+_INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
+           "Gamma1_prev", "Gamma2_prev")
+_SPECS = {s.name: s for s in PARAMETER_SPECS}
+_MODES = ("tracking", "paper")
+
+
+class _Pdc:
+    """PdcController + the outputs for the current inputs (cached)."""
+
+    def __init__(self, ctrl):
+        self.ctrl = ctrl
+        self._key = None
+        self._out = None
+
+    def output(self, fmu):
+        key = tuple(getattr(fmu, n) for n in _INPUTS)
+        if key != self._key:
+            self._out = self.ctrl.compute(*key)
+            self._key = key
+        return self._out
+
+    def get_state(self):
+        return self.ctrl.get_state()
+
+    def set_state(self, state):
+        self.ctrl.set_state(state)
+        self._key = None
+
+    @property
+    def t(self):
+        return self.ctrl.t
+
+
+def _model_params(fmu) -> Parameters:
+    values = {n: getattr(fmu, n) for n in _MODEL}
+    return NOMINAL.with_(m_L1=values["m1"] - NOMINAL.m_a, m_L2=values["m2"] - NOMINAL.m_a, **values)
+
+
+def _o(field):
+    return lambda f, _n=field: getattr(f._model.output(f), _n)
+
+
+class BiglidePdcController(FmuAdapter):
+    """Takagi-Sugeno PDC (4 rules, premises lambda1, lambda2) with integral action."""
+
+    author = "biglide-cosim"
+    version = "0.1.0"
+    description = ("Takagi-Sugeno PDC controller of the Biglide (Allouche et al. 2017, eqs. 22-30): premises = "
+                   "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
+                   "LMI gains embedded for omega in {20, ..., 90} rad/s; integral action, saturation with "
+                   "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
+                   "1 paper (eqs. 28-30 as printed); SI units")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+
+    VARIABLES = (
+        inp("q1", "m", "measured position of slider 1", _Q1),
+        inp("q2", "m", "measured position of slider 2", _Q2),
+        inp("dq1", "m/s", "measured velocity of slider 1", 0.0),
+        inp("dq2", "m/s", "measured velocity of slider 2", 0.0),
+        inp("q1_ref", "m", "reference position of slider 1", _Q1),
+        inp("q2_ref", "m", "reference position of slider 2", _Q2),
+        inp("dq1_ref", "m/s", "reference velocity of slider 1", 0.0),
+        inp("dq2_ref", "m/s", "reference velocity of slider 2", 0.0),
+        inp("ddq1_ref", "m/s2", "reference acceleration of slider 1", 0.0),
+        inp("ddq2_ref", "m/s2", "reference acceleration of slider 2", 0.0),
+        inp("Gamma1_prev", "N", "applied force of actuator 1, one communication step old (epsilon_t)", 0.0),
+        inp("Gamma2_prev", "N", "applied force of actuator 2, one communication step old (epsilon_t)", 0.0),
+        out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)", _o("Gamma1")),
+        out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)", _o("Gamma2")),
+        out("lambda1_hat", "N", "internal (axial) force of leg 1, a*lambda1 from eq. 17 (nominal model, Gamma_prev)",
+            _o("lambda1_hat")),
+        out("lambda2_hat", "N", "internal (axial) force of leg 2, a*lambda2 from eq. 17 (nominal model, Gamma_prev)",
+            _o("lambda2_hat")),
+        out("h1", "1", "membership of rule 1 (lambda1 low, lambda2 low)", _o("h1")),
+        out("h2", "1", "membership of rule 2 (lambda1 low, lambda2 high)", _o("h2")),
+        out("h3", "1", "membership of rule 3 (lambda1 high, lambda2 low)", _o("h3")),
+        out("h4", "1", "membership of rule 4 (lambda1 high, lambda2 high)", _o("h4")),
+        out("premise_violation", "", "1 if lambda_hat is outside the premise bounds at the current inputs "
+                                     "(memberships clamped: the TS model is not exact there), else 0",
+            lambda f: int(f._model.output(f).premise_violation), type="Integer"),
+        out("premise_violations", "", "number of communication steps so far with a premise violation",
+            "_model.ctrl.violations", type="Integer"),
+        out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
+            lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2), type="Integer"),
+        out("xi1", "m.s", "integral state 1 (xi_dot = q1_ref - q1)", _o("xi1")),
+        out("xi2", "m.s", "integral state 2 (xi_dot = q2_ref - q2)", _o("xi2")),
+        out("lambda1_lo", "N", "premise bound: lower leg force of leg 1 (a*lambda1 lower bound)",
+            lambda f: f._model.ctrl.a * f._model.ctrl.gains.lo1),
+        out("lambda1_hi", "N", "premise bound: upper leg force of leg 1", lambda f: f._model.ctrl.a * f._model.ctrl.gains.hi1),
+        out("lambda2_lo", "N", "premise bound: lower leg force of leg 2", lambda f: f._model.ctrl.a * f._model.ctrl.gains.lo2),
+        out("lambda2_hi", "N", "premise bound: upper leg force of leg 2", lambda f: f._model.ctrl.a * f._model.ctrl.gains.hi2),
+        FAULT_CODE,
+        par("omega", "rad/s", "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
+                              "20, 30, ..., 90 rad/s", DEFAULT_OMEGA),
+        par("mode", "", "0 tracking (error-state feedback + nominal inverse-dynamics feed-forward; not in the "
+                        "paper), 1 paper (eqs. 28-30 as printed: absolute state, reference through the integrator)",
+            0, type="Integer"),
+        par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
+    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n))
+              for n in _MODEL)
+
+    def _create_model(self):
+        mode = int(self.mode)
+        if mode not in (0, 1):
+            raise ValueError(f"parameter mode={self.mode!r}: allowed: 0 (tracking) or 1 (paper)")
+        gains = embedded_gains(float(self.omega))
+        return _Pdc(PdcController(gains, _model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max))
+
+    def _advance(self, current_time, step_size):
+        m = self._model
+        m.ctrl.commit(step_size, m.output(self))

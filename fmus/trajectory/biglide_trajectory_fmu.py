@@ -1,0 +1,92 @@
+"""BiglideTrajectory: the circular reference (operational and joint space) as an FMI 2.0 CS FMU.
+
+A thin adapter over :class:`biglide.trajectory.CircleTrajectory`: the outputs are the reference
+at the FMU's current time (``t = start time`` before the first step, ``current_time + h`` after
+a step), exact analytic derivatives, and depend on no input. Parameters are validated at
+``fmi2ExitInitializationMode`` (``TrajectoryError`` names the field, value and allowed range).
+The module name ``biglide_trajectory_fmu`` is unique among the project's FMUs.
+"""
+
+from biglide.kinematics import workspace_centre
+from biglide.parameters import NOMINAL
+from biglide.trajectory import DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory
+from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
+from pythonfmu import DefaultExperiment
+
+_XC, _YC = workspace_centre(NOMINAL.a)
+_FIELDS = ("x_ref", "y_ref", "dx_ref", "dy_ref", "ddx_ref", "ddy_ref", "q1_ref", "q2_ref", "dq1_ref",
+           "dq2_ref", "ddq1_ref", "ddq2_ref")
+
+
+class _Clock:
+    """The trajectory plus the FMU's time: the complete state is ``t``."""
+
+    def __init__(self, trajectory, t):
+        self.trajectory = trajectory
+        self.t = float(t)
+        self._cache_t = None
+        self._cache = None
+
+    def point(self):
+        if self._cache_t != self.t:
+            self._cache = self.trajectory.evaluate(self.t)
+            self._cache_t = self.t
+        return self._cache
+
+    def get_state(self):
+        return (self.t,)
+
+    def set_state(self, state):
+        self.t = float(state[0])
+
+
+def _getter(i):
+    return lambda fmu, _i=i: fmu._model.point()[_i]
+
+
+_UNITS = ("m", "m", "m/s", "m/s", "m/s2", "m/s2", "m", "m", "m/s", "m/s", "m/s2", "m/s2")
+_DESCR = ("reference end-effector position, x", "reference end-effector position, y",
+          "reference end-effector velocity, x", "reference end-effector velocity, y",
+          "reference end-effector acceleration, x", "reference end-effector acceleration, y",
+          "reference position of slider 1 (inverse kinematics)", "reference position of slider 2",
+          "reference velocity of slider 1 (J_q^-1 J_x Xdot)", "reference velocity of slider 2",
+          "reference acceleration of slider 1 (exact derivative)", "reference acceleration of slider 2")
+
+
+class BiglideTrajectory(FmuAdapter):
+    """Circular reference trajectory of the Biglide, rest to rest."""
+
+    author = "biglide-cosim"
+    version = "0.1.0"
+    description = ("Reference source: a circle in operational space (default: centre = workspace centre, "
+                   "radius 7 mm, one revolution in 0.5 s, quintic rest-to-rest angle law) and its joint-space "
+                   "image with exact derivatives; SI units")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+
+    VARIABLES = tuple(out(n, u, d, _getter(i)) for i, (n, u, d) in enumerate(zip(_FIELDS, _UNITS, _DESCR))) + (
+        FAULT_CODE,
+        par("xc", "m", "circle centre, x (default: workspace centre FK(72 mm, 147 mm))", _XC),
+        par("yc", "m", "circle centre, y (default: workspace centre FK(72 mm, 147 mm))", _YC),
+        par("radius", "m", "circle radius", DEFAULT_RADIUS),
+        par("period", "s", "duration of the revolution (rest to rest)", DEFAULT_PERIOD),
+        par("a", "m", "leg length used by the inverse kinematics (Table IA)", NOMINAL.a),
+        par("t_start", "s", "start-up shaping: time at rest before the motion starts", 0.0),
+        par("t_approach", "s", "start-up shaping: duration of a radial approach from the centre to the "
+                               "circle's start point (0: none; the reference then starts on the circle)", 0.0),
+        par("phase0", "rad", "start angle on the circle (0: start at (xc + radius, yc))", 0.0),
+        par("direction", "", "1 counter-clockwise, -1 clockwise", 1, type="Integer"),
+        par("profile", "", "angle law: 5 quintic (zero velocity and acceleration at the ends), 7 septic "
+                           "(zero jerk too)", 5, type="Integer"),
+    )
+
+    def _create_model(self):
+        tr = CircleTrajectory(self.xc, self.yc, self.radius, self.period, a=self.a, t_start=self.t_start,
+                              t_approach=self.t_approach, phase0=self.phase0, direction=int(self.direction),
+                              profile=int(self.profile))
+        return _Clock(tr, self._start_time)
+
+    def _advance(self, current_time, step_size):
+        self._model.t = current_time + step_size
+
+    def _model_time(self):
+        return None if self._model is None else self._model.t - self._start_time
