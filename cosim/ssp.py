@@ -3,18 +3,25 @@
 Supported: one ``ssd:System`` whose elements are FMU components, connections between
 component connectors, parameter bindings (inline ``ssd:ParameterValues`` or ``.ssv`` files,
 with ``prefix``), and ``ssd:DefaultExperiment`` (start and stop time). What SSP 1.0 does not
-say (base step, algorithm, order, steps, recorded variables) may be given by an annotation of
-type ``org.cosim.master`` (see ``docs/master.md``)::
+say is read from the annotations ``cosim export-ssp`` writes (see ``docs/master.md``)::
 
-    <ssc:Annotation type="org.cosim.master">
-      <cosim:Master xmlns:cosim="urn:cosim:master" algorithm="jacobi" baseStep="1e-3"
-                    recordInterval="1e-3" order="a b">
-        <cosim:Step component="b" value="2e-3"/>
-        <cosim:Record variable="a.x"/>
-      </cosim:Master>
-    </ssc:Annotation>
+    <ssd:DefaultExperiment startTime="0" stopTime="0.5">
+      <ssd:Annotations>
+        <ssc:Annotation type="org.biglide-cosim">
+          <cosim:Experiment algorithm="jacobi" baseStep="1e-3" order="a b"
+                            recordInterval="1e-3" tolerance="1e-8" stopCondition="m:f">
+            <cosim:Record variable="a.x"/>
+            <cosim:Postprocess hook="m:metrics"/>
+            <cosim:Plot hook="m:plots"/>
+          </cosim:Experiment>
+    ...
+    <ssd:Component name="b" ...>
+      <ssd:Annotations>
+        <ssc:Annotation type="org.biglide-cosim"><cosim:Step value="2e-3"/></ssc:Annotation>
 
-Without it the base step is the smallest ``stepSize`` of the FMUs' default experiments and
+(``org.cosim.master`` with ``cosim:Master`` is accepted as well, and so are the OSP
+annotations ``osp:FixedStepAlgorithm baseStepSize`` and ``osp:StepSizeHint value``.)
+Without them the base step is the smallest ``stepSize`` of the FMUs' default experiments and
 every output is recorded.
 """
 
@@ -29,7 +36,10 @@ from pathlib import Path
 from .scenario import ALL_OUTPUTS, Scenario, ScenarioError, from_dict
 
 SSD_NAME = "SystemStructure.ssd"
-ANNOTATION_TYPE = "org.cosim.master"
+ANNOTATION_TYPE = "org.biglide-cosim"
+"""the annotation written by ``cosim export-ssp`` (``cosim:Experiment``, ``cosim:Step``)"""
+ANNOTATION_TYPES = (ANNOTATION_TYPE, "org.cosim.master")
+OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 FMU_TYPES = ("application/x-fmu-sharedlibrary", None, "")
 
 
@@ -169,6 +179,9 @@ def to_dict(root, root_dir: Path, source: str) -> dict:
         fmus[name] = {"path": src}
         if params:
             fmus[name]["parameters"] = params
+        step = _component_step(comp, where)
+        if step is not None:
+            fmus[name]["step"] = step
     conns = []
     connections = _child(system, "Connections")
     for c in [] if connections is None else _children(connections, "Connection"):
@@ -189,10 +202,27 @@ def to_dict(root, root_dir: Path, source: str) -> dict:
         if stop is not None:
             sim["stop_time"] = stop
     record = [ALL_OUTPUTS]
+    post: dict = {}
     master = None
-    for elem in root.iter():
-        if _local(elem.tag) == "Annotation" and elem.get("type") == ANNOTATION_TYPE:
-            master = next((m for m in elem.iter() if _local(m.tag) == "Master"), None)
+    osp_base = None
+    if de is not None:
+        for ann in _annotations(de):
+            if ann.get("type") in ANNOTATION_TYPES:
+                master = next((m for m in ann.iter() if _local(m.tag) in ("Experiment",
+                                                                          "Master")), master)
+            elif ann.get("type") == OSP_ANNOTATION_TYPE:
+                fixed = next((m for m in ann.iter() if _local(m.tag) == "FixedStepAlgorithm"),
+                             None)
+                if fixed is not None and fixed.get("baseStepSize"):
+                    osp_base = _float(fixed.get("baseStepSize"),
+                                      f"{source}: osp:FixedStepAlgorithm baseStepSize")
+    if master is None:  # also accepted on the system or the root
+        for elem in root.iter():
+            if _local(elem.tag) == "Annotation" and elem.get("type") in ANNOTATION_TYPES:
+                master = next((m for m in elem.iter() if _local(m.tag) in ("Experiment",
+                                                                           "Master")), None)
+                if master is not None:
+                    break
     if master is not None:
         where = f"{source}: annotation {ANNOTATION_TYPE}"
         if master.get("algorithm"):
@@ -202,6 +232,10 @@ def to_dict(root, root_dir: Path, source: str) -> dict:
         if master.get("recordInterval"):
             sim["record_interval"] = _float(master.get("recordInterval"),
                                             f"{where} recordInterval")
+        if master.get("tolerance"):
+            sim["tolerance"] = _float(master.get("tolerance"), f"{where} tolerance")
+        if master.get("stopCondition"):
+            sim["stop_condition"] = master.get("stopCondition")
         if master.get("order"):
             sim["order"] = master.get("order").split()
         for step in _children(master, "Step"):
@@ -212,12 +246,41 @@ def to_dict(root, root_dir: Path, source: str) -> dict:
         recs = [r.get("variable") for r in _children(master, "Record") if r.get("variable")]
         if recs:
             record = recs
+        hooks = [h.get("hook") for h in _children(master, "Postprocess") if h.get("hook")]
+        plots = [h.get("hook") for h in _children(master, "Plot") if h.get("hook")]
+        if hooks:
+            post["hooks"] = hooks
+        if plots:
+            post["plots"] = plots
+    if "base_step" not in sim and osp_base is not None:
+        sim["base_step"] = osp_base
     if "base_step" not in sim:
         sim["base_step"] = _default_base_step(fmus, root_dir, source)
     if "stop_time" not in sim:
         raise ScenarioError(f"{source}: no stop time (ssd:DefaultExperiment stopTime)")
-    return {"simulation": sim, "fmus": fmus, "connections": conns,
-            "record": {"variables": record if record != [ALL_OUTPUTS] else ALL_OUTPUTS}}
+    out = {"simulation": sim, "fmus": fmus, "connections": conns,
+           "record": {"variables": record if record != [ALL_OUTPUTS] else ALL_OUTPUTS}}
+    if post:
+        out["postprocess"] = post
+    return out
+
+
+def _annotations(elem):
+    anns = _child(elem, "Annotations")
+    return [] if anns is None else _children(anns, "Annotation")
+
+
+def _component_step(comp, where: str) -> float | None:
+    """``cosim:Step value`` (ours) or ``osp:StepSizeHint value`` in a component's
+    annotations."""
+    ours = hint = None
+    for ann in _annotations(comp):
+        for m in ann.iter():
+            if ann.get("type") in ANNOTATION_TYPES and _local(m.tag) == "Step":
+                ours = _float(m.get("value"), f"{where}: cosim:Step value")
+            elif ann.get("type") == OSP_ANNOTATION_TYPE and _local(m.tag) == "StepSizeHint":
+                hint = _float(m.get("value"), f"{where}: osp:StepSizeHint value")
+    return ours if ours is not None else hint
 
 
 def _default_base_step(fmus: dict, root_dir: Path, source: str) -> float:

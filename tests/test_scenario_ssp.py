@@ -148,3 +148,22 @@ def test_ssp_errors(tmp_path):
                                                            "<ssd:Component name=\"b\""))
     with pytest.raises(ScenarioError, match="not supported"):
         scenario.load(tmp_path / "nested.ssd")
+
+
+def test_round_trip_through_export_ssp(tmp_path, write_scenario):
+    """TOML -> cosim export-ssp -> this reader: the same scenario and the same results."""
+    ssp_export = pytest.importorskip("cosim.ssp_export")
+    text = TOML.replace('variables = ["a.x", "b.x"]', 'variables = ["a.x", "b.x", "a.u"]')
+    s = scenario.load(write_scenario(text))
+    scenario.validate(s)
+    for parameters in ("ssv", "inline"):
+        path = ssp_export.export(s, tmp_path / f"rt_{parameters}.ssp", parameters=parameters)
+        back = scenario.load(path)
+        assert back.algorithm == s.algorithm and back.effective_order == s.effective_order
+        assert back.base_step == s.base_step and back.stop_time == s.stop_time
+        assert {n: back.step_of(n) for n in back.fmus} == {n: s.step_of(n) for n in s.fmus}
+        assert {n: f.parameters for n, f in back.fmus.items()} == \
+            {n: f.parameters for n, f in s.fmus.items()}
+        assert back.record == s.record
+        r1, r2 = master.run(s), master.run(back)
+        assert r1.values.tobytes() == r2.values.tobytes()
