@@ -411,10 +411,10 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
         print(f"wrote {path}: {len(s.fmus)} components, {n_conn} connections, "
               f"t = {s.start_time:g} .. {s.stop_time:g} s, base step {s.base_step:g} s, "
               f"{s.algorithm}")
-        if s.algorithm != "jacobi":
-            print("note: libcosim and fmpy run an SSP with a Jacobi (parallel) fixed-step "
-                  "algorithm; for the same results as 'cosim run', export with --master jacobi",
-                  file=sys.stderr)
+    if s.algorithm != "jacobi":
+        print(f"cosim export-ssp: note: the system is {s.algorithm}; libcosim and fmpy run an "
+              f"SSP with a Jacobi fixed-step algorithm: for their results to equal those of "
+              f"'cosim run', export with --master jacobi", file=sys.stderr)
     return EXIT_OK
 
 
