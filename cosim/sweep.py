@@ -232,6 +232,22 @@ def _fork_server_main() -> int:
         except Exception:  # noqa: BLE001 - the child imports it again and reports
             pass
     me = os.getpid()
+    worker = os.getppid()
+    current = {"pid": None}
+
+    def watch():  # the worker is gone (killed): kill the run and exit
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != worker:
+                pid = current["pid"]
+                if pid:
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                    except OSError:
+                        pass
+                os._exit(0)
+
+    threading.Thread(target=watch, daemon=True, name="cosim-worker-watch").start()
     for line in sys.stdin:
         try:
             req = json.loads(line)
@@ -254,8 +270,10 @@ def _fork_server_main() -> int:
                 sys.stdout.flush()
                 sys.stderr.flush()
                 os._exit(code)
+        current["pid"] = pid
         proto.write(json.dumps({"pid": pid}) + "\n")
         _, status = os.waitpid(pid, 0)
+        current["pid"] = None
         code = os.waitstatus_to_exitcode(status)
         proto.write(json.dumps({"pid": pid, "code": code}) + "\n")
     return 0
@@ -994,14 +1012,19 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
                 es.append(rec["error"])
             records.append(rec)
         fine = sorted(zip(hs, es))[:3]
+        href = float(ref_row[p])
         fits[label] = {"order": _fit_order(hs, es),
+                       "reference_ratio": (min(hs) / href) if hs and href > 0 else None,
                        "order_finest3": _fit_order([a for a, _ in fine], [b for _, b in fine]),
                        "reference": {p: float(ref_row[p]), "run_id": ref_row["run_id"]},
                        "points": len(hs), "h": hs, "error": es}
     table = pd.DataFrame.from_records(records)
     _atomic(out / "convergence.csv", lambda q: table.to_csv(q, index=False))
     info = {"parameter": p, "signals": names, "error": "max over time and signals of "
-            "|signal - reference| at the common record times", "groups": fits}
+            "|signal - reference| at the common record times",
+            "note": "reference_ratio = smallest compared step / reference step; with an "
+                    "error e(h) ~ C (h - h_ref) the fitted order is biased upwards unless "
+                    "the ratio is large (8: ~5 %)", "groups": fits}
     _atomic(out / "convergence.json", lambda q: q.write_text(json.dumps(_json_safe(info),
                                                                         indent=1) + "\n"))
     _plot_convergence(fits, p, names, study.name, out / PLOTS_DIR / "convergence.png")
@@ -1034,6 +1057,9 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
             yy = np.array([h0, h1]) ** k
             ax.loglog([h0, h1], yy / yy[-1] * ax.get_ylim()[1] * 0.5, "k" + ls, lw=0.8,
                       alpha=0.6, label=f"slope {k}")
+    from matplotlib.ticker import NullFormatter
+
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel(p)
     ax.set_ylabel(f"max |error| of {', '.join(names)}")
     ax.set_title(f"{title}: convergence against a fine-step reference", fontsize=9)
