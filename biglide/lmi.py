@@ -148,13 +148,15 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
     return out
 
 
-def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS")) -> LmiSolution:
+def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
+                   objective: str = "min_gain") -> LmiSolution:
     """Solve the LMIs with cvxpy (Clarabel, SCS as fallback); raise LmiSolveError if infeasible.
 
-    A feasibility problem with a mild regularising objective (minimise the largest singular value
-    bound of the M_i relative to P is not convex; instead: minimise trace(P)^-... no): the
-    objective is ``minimise t`` with ``||M_i||_F <= t`` so that, among the feasible designs, the
-    gains are the smallest (less noise amplification, farther from saturation).
+    ``objective``: ``"min_gain"`` minimises ``t`` with ``||M_i||_F <= t`` (among the feasible
+    designs, the smallest gains: less noise amplification, farther from saturation; the solution
+    lies on the boundary of the feasible set, where the solver often reports
+    ``optimal_inaccurate``, so the numpy re-check decides); ``"feasibility"`` returns the
+    solver's interior point (larger margins, larger gains).
     """
     import cvxpy as cp
     import numpy as np
@@ -171,8 +173,13 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS")) -> LmiSolu
     for name, _set, X, strict in lmi_blocks(spec, P, M_list, "cvxpy"):
         k = X.shape[0]
         cons.append(X << (-eps * np.eye(k) if strict else np.zeros((k, k))))
-    cons += [cp.norm(Mi, "fro") <= t for Mi in M_list]
-    prob = cp.Problem(cp.Minimize(t), cons)
+    if objective == "min_gain":
+        cons += [cp.norm(Mi, "fro") <= t for Mi in M_list]
+        prob = cp.Problem(cp.Minimize(t), cons)
+    elif objective == "feasibility":
+        prob = cp.Problem(cp.Minimize(0), cons)
+    else:
+        raise ValueError(f"objective={objective!r}: allowed: 'min_gain', 'feasibility'")
     last = None
     installed = set(cp.installed_solvers())
     for solver in solvers:

@@ -76,6 +76,7 @@ class PdcDesignSpec:
     delta_m_max: float | None = None  # kg: worst-case payload of the lambda bounds (None: total mass)
     bounds_margin: float = 0.02  # relative margin added to the lambda bounds
     lambda_bounds: tuple | None = None  # (lo1, hi1, lo2, hi2) N/m to impose instead of computing them
+    objective: str = "min_gain"  # "min_gain" (smallest gains) or "feasibility" (solver's interior point)
     params: dict = field(default_factory=lambda: NOMINAL.nominal().as_dict())
 
     def validate(self) -> None:
@@ -95,6 +96,8 @@ class PdcDesignSpec:
             lb = self.lambda_bounds
             if len(lb) != 4 or not all(math.isfinite(v) for v in lb) or not (lb[1] > lb[0] and lb[3] > lb[2]):
                 bad("lambda_bounds", lb, "(lo1, hi1, lo2, hi2) finite with lo < hi")
+        if self.objective not in ("min_gain", "feasibility"):
+            bad("objective", self.objective, "'min_gain' or 'feasibility'")
         if not (0 <= self.bounds_margin < 1):
             bad("bounds_margin", self.bounds_margin, "0 <= margin < 1")
         Parameters(**self.params)
@@ -216,7 +219,7 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
     lmi = problem()
     t1 = time.perf_counter()
     try:
-        sol = solve_pdc_lmis(lmi, solvers)
+        sol = solve_pdc_lmis(lmi, solvers, spec.objective)
     except LmiSolveError as exc:
         raise _diagnose(spec, bounds, problem, exc, solvers) from None
     t_lmi = time.perf_counter() - t1
@@ -237,7 +240,7 @@ def _diagnose(spec, bounds, problem, exc, solvers) -> PdcInfeasibleError:
 
     def feasible(**kw):
         try:
-            solve_pdc_lmis(problem(**kw), solvers)
+            solve_pdc_lmis(problem(**kw), solvers, spec.objective)
             return True
         except LmiSolveError:
             return False
