@@ -830,36 +830,52 @@ def _ns(seconds: float) -> int:
 
 
 def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """All samples of the started time series (called directly: libcosimpy's wrapper trims
-    the arrays by counting step numbers equal to 0, which drops a sample)."""
+    """All samples of the started time series, one row per base step ``0 .. n-1``.
+
+    A slave with a longer step (``osp:StepSizeHint``) is sampled at its own steps only: its
+    values are held in between (as ``cosim run`` records them). The C function is called
+    directly: libcosimpy's wrapper trims the arrays by counting step numbers equal to 0,
+    which drops a sample."""
     from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
 
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy._internal import libcosimc, wrap_function
 
-    time = None
     values = np.full((n, len(refs)), np.nan)
+    times = np.full(n, -1, dtype=np.int64)
+    last = -1
     for j, (i, vr, vtype) in enumerate(refs):
+        if vtype not in (0, 1):
+            raise TypeError("only Real and Integer variables can be recorded from libcosim "
+                            "time series")
         real = vtype == 0
         ctype = c_double if real else c_int
         fname = ("cosim_observer_slave_get_real_samples" if real else
                  "cosim_observer_slave_get_integer_samples")
-        if vtype not in (0, 1):
-            raise TypeError("only Real and Integer variables can be recorded from libcosim "
-                            "time series")
         f = wrap_function(lib=libcosimc(), funcname=fname, restype=c_int64,
                           argtypes=[POINTER(CosimObserver), c_int, c_uint32, c_int64, c_size_t,
                                     ctype * n, c_int64 * n, c_int64 * n])
-        samples, steps, times = (ctype * n)(), (c_int64 * n)(), (c_int64 * n)()
-        got = f(observer.ptr(), i, vr, 0, n, samples, steps, times)
+        samples, steps, tps = (ctype * n)(), (c_int64 * n)(), (c_int64 * n)()
+        got = f(observer.ptr(), i, vr, 0, n, samples, steps, tps)
         if got < 0:
             raise ImporterError(f"libcosim: cannot read the samples of slave {i} vr {vr}")
-        values[:got, j] = np.frombuffer(samples, dtype=np.float64 if real else np.int32,
-                                        count=got)
-        t = np.array(times[:got], dtype=np.int64)
-        if time is None or len(t) > len(time):
-            time = t
-    if time is None:
-        time = np.zeros(0, dtype=np.int64)
-    k = len(time)
-    return time / NANO, values[:k]
+        step_no = np.frombuffer(steps, dtype=np.int64, count=got)
+        vals = np.frombuffer(samples, dtype=np.float64 if real else np.int32, count=got)
+        ok = (step_no >= 0) & (step_no < n)
+        step_no, vals = step_no[ok], vals[ok]
+        tp = np.frombuffer(tps, dtype=np.int64, count=got)[ok]
+        times[step_no] = tp
+        # hold each sample until the next one
+        col = np.full(n, np.nan)
+        col[step_no] = vals
+        have = np.zeros(n, dtype=bool)
+        have[step_no] = True
+        idx = np.where(have, np.arange(n), 0)
+        np.maximum.accumulate(idx, out=idx)
+        filled = col[idx]
+        filled[: step_no.min() if len(step_no) else n] = np.nan
+        values[:, j] = filled
+        if len(step_no):
+            last = max(last, int(step_no.max()))
+    k = last + 1
+    return times[:k] / NANO, values[:k]

@@ -25,6 +25,7 @@ from cosim import ssp_export as se
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 TOL = 1e-12
+REPO_SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 #: name -> scenario text; {Model} is replaced by the path of that FMU.
 SYSTEMS = {
