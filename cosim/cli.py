@@ -108,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build the project's FMUs")
     p.add_argument("--output-dir", default=str(DEFAULT_BUILD_DIR), metavar="DIR",
                    help="default: build/fmus in the repository")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
     p.set_defaults(handler=cmd_build)
 
     for name, (target, help_text) in PLUGIN_COMMANDS.items():
@@ -316,7 +317,11 @@ def cmd_build(args) -> int:
     except ImportError as e:
         raise _Fail(EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: "
                                     f"{e}") from None
-    paths = build_all(Path(args.output_dir))
+    kwargs = {"force": True} if args.force else {}
+    try:
+        paths = build_all(Path(args.output_dir), **kwargs)
+    except Exception as e:  # noqa: BLE001 - a failed build is reported, not a traceback
+        raise _Fail(EXIT_FAILED, f"build failed: {type(e).__name__}: {e}") from None
     for p in paths or []:
         print(p)
     return EXIT_OK
@@ -381,6 +386,12 @@ def _main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return EXIT_FAILED
+    except BrokenPipeError:  # e.g. `cosim inspect X.fmu | head`
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":
