@@ -372,7 +372,7 @@ class _Plan:
             dst_vrs = (c_uint * n)(*[target.variables[c.target_var].valueReference
                                      for c in ordered])
             self.in_sets[t].append((target.raw(_SET[kind]), target.component, dst_vrs, n, buf,
-                                    kind == "Real"))
+                                    kind == "Real", len(self.in_sets[t])))
             self.in_conns[t].append(ordered)
             offset = 0
             for si in src_order:
@@ -472,7 +472,7 @@ class _Plan:
             st = g(c, vr, k, view)
             if st > FMI2_WARNING:
                 raise _Stop(_status_kind(st), si, f"getting outputs returned {_label(st)}", st)
-        for j, (sf, c, vr, k, buf, real) in enumerate(self.in_sets[i]):
+        for sf, c, vr, k, buf, real, j in self.in_sets[i]:
             st = sf(c, vr, k, buf)
             if st > FMI2_WARNING:
                 raise _Stop(_status_kind(st), i, f"setting inputs returned "
@@ -674,7 +674,7 @@ def _loop(s: Scenario, plan: _Plan, times: np.ndarray, values: np.ndarray,
                         if st > FMI2_WARNING:
                             raise _Stop(_status_kind(st), si, f"getting outputs returned "
                                         f"{_label(st)}", st)
-                for j, (sf, c, vr, k, buf, real) in enumerate(in_sets[i]):
+                for sf, c, vr, k, buf, real, j in in_sets[i]:
                     if real:
                         x = sum(buf)
                         if x - x:  # NaN or inf

@@ -358,3 +358,24 @@ def test_determinism(write_scenario):
     r1, r2 = master.run(s), master.run(s.copy())
     assert r1.values.tobytes() == r2.values.tobytes()
     assert r1.time.tobytes() == r2.time.tobytes()
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(algorithm=st.sampled_from(["gauss-seidel", "jacobi"]), m_clock=st.integers(1, 4),
+       m_probe=st.integers(1, 4), clock_first=st.booleans())
+def test_delays_measured_equal_reported_for_any_steps(write_scenario, algorithm, m_clock,
+                                                      m_probe, clock_first):
+    s = clock_probe(write_scenario, algorithm, m_clock, m_probe, clock_first, n=24)
+    (delay,) = master.connection_delays(s)
+    measured = measured_lags(master.run(s), m_probe)
+    n_full = 24 // m_probe  # probe steps that are not truncated at the stop time
+    period = len(delay.pattern)
+    assert measured[:n_full] == (list(delay.pattern) * 24)[:n_full]
+    assert min(measured[:n_full]) == delay.min_steps
+    assert max(measured[:n_full]) == delay.max_steps
+    assert period >= 1
