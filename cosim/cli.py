@@ -29,7 +29,8 @@ PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
                                   "[--output-dir DIR])"),
     "table1": ("biglide.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
     "export-ssp": ("cosim.ssp_export:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
-    "design": ("biglide.design:main", "compute the controller gains (LMI design)"),
+    "design": ("biglide.pdc_design:design_main", "compute the controller gains (design pdc "
+                                                 "[--omega W] [--output FILE])"),
 }
 
 
