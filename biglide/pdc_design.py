@@ -173,12 +173,19 @@ def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, 
                          Gamma_max=spec.Gamma_max, margin=0.0, raw=tuple(spec.lambda_bounds),
                          method="imposed by the design request (not computed)")
     else:
-        b = compute_lambda_bounds(params, qdot_max=spec.qdot_max, Gamma_max=spec.Gamma_max,
-                                  delta_m_max=spec.delta_m_max, margin=spec.bounds_margin)
+        key = (tuple(sorted(params.as_dict().items())), spec.qdot_max, spec.Gamma_max, spec.delta_m_max,
+               spec.bounds_margin)
+        b = _BOUNDS_CACHE.get(key)
+        if b is None:
+            b = _BOUNDS_CACHE[key] = compute_lambda_bounds(
+                params, qdot_max=spec.qdot_max, Gamma_max=spec.Gamma_max, delta_m_max=spec.delta_m_max,
+                margin=spec.bounds_margin)
     return b, time.perf_counter() - t0
 
 
-_BOUNDS_CACHE: dict = {}  # not mutable state of any FMU: the FMUs never design (they load gains)
+#: Premise bounds computed in this process, by their inputs (a pure cache: the FMUs never design,
+#: they load the embedded gains, so no FMU depends on it).
+_BOUNDS_CACHE: dict = {}
 
 
 def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None = None,
