@@ -36,6 +36,9 @@ class _Ctc:
             self._key = key
         return self._out
 
+    def invalidate(self):
+        self._key = None
+
     def get_state(self):
         return self.ctrl.get_state()
 
@@ -94,3 +97,4 @@ class BiglideCtcController(FmuAdapter):
     def _advance(self, current_time, step_size):
         m = self._model
         m.ctrl.commit(step_size, m.output(self))
+        m.invalidate()  # the state changed: the outputs must be recomputed even for the same inputs

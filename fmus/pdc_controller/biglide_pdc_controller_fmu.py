@@ -45,6 +45,9 @@ class _Pdc:
             self._key = key
         return self._out
 
+    def invalidate(self):
+        self._key = None
+
     def get_state(self):
         return self.ctrl.get_state()
 
@@ -135,3 +138,4 @@ class BiglidePdcController(FmuAdapter):
     def _advance(self, current_time, step_size):
         m = self._model
         m.ctrl.commit(step_size, m.output(self))
+        m.invalidate()  # the state changed: the outputs must be recomputed even for the same inputs
