@@ -30,6 +30,7 @@ if str(ROOT) not in sys.path:
 #: name -> "module:function". Keep one line per benchmark.
 BENCHMARKS: dict[str, str] = {
     "plant_fmu_step": "benchmarks.bench_plant_fmu:bench_plant_fmu_step",
+    "sweep": "benchmarks.bench_sweep:bench_sweep",
 }
 
 
