@@ -248,6 +248,14 @@ def _fork_server_main() -> int:
                 os._exit(0)
 
     threading.Thread(target=watch, daemon=True, name="cosim-worker-watch").start()
+    try:
+        _serve(proto, me, current)
+    except (BrokenPipeError, KeyboardInterrupt):  # the worker is gone
+        pass
+    return 0
+
+
+def _serve(proto, me: int, current: dict) -> None:
     for line in sys.stdin:
         try:
             req = json.loads(line)
@@ -276,7 +284,6 @@ def _fork_server_main() -> int:
         current["pid"] = None
         code = os.waitstatus_to_exitcode(status)
         proto.write(json.dumps({"pid": pid, "code": code}) + "\n")
-    return 0
 
 
 class _ForkServer:
@@ -727,8 +734,7 @@ class _Cluster:
             except (OSError, TimeoutError) as e:
                 raise StudyError(f"--scheduler {self.scheduler}: cannot connect: {e}") from None
             return self.client
-        with dask.config.set({"distributed.worker.daemon": False,
-                              "distributed.scheduler.allowed-failures": 3}):
+        with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                         processes=True, host="127.0.0.1",
                                         dashboard_address=None,
