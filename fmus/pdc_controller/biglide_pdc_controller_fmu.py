@@ -111,8 +111,10 @@ class BiglidePdcController(FmuAdapter):
             "_model.ctrl.violations", type="Integer"),
         out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
             lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2), type="Integer"),
-        out("xi1", "m.s", "integral state 1 (xi_dot = q1_ref - q1)", _o("xi1")),
-        out("xi2", "m.s", "integral state 2 (xi_dot = q2_ref - q2)", _o("xi2")),
+        out("xi1", "m.s", "integral state 1 (xi_dot = q1_ref - q1), as committed by the last step (paper mode: "
+                          "0 until the first step sets the bumpless start value)", "_model.ctrl.xi1"),
+        out("xi2", "m.s", "integral state 2 (xi_dot = q2_ref - q2), as committed by the last step",
+            "_model.ctrl.xi2"),
         out("lambda1_lo", "N", "premise bound: lower leg force of leg 1 (a*lambda1 lower bound)",
             lambda f: f._model.ctrl.a * f._model.ctrl.gains.lo1),
         out("lambda1_hi", "N", "premise bound: upper leg force of leg 1", lambda f: f._model.ctrl.a * f._model.ctrl.gains.hi1),
