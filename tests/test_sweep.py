@@ -450,3 +450,38 @@ signals = ["a.x", "b.x"]
     assert (out / sw.PLOTS_DIR / "convergence.png").exists()
     assert len(list((out / sw.SIGNALS_DIR).glob("*.npz"))) == 12
     assert all(f["reference_ratio"] == 8 for f in info["groups"].values())
+
+
+# --------------------------------------------------------------------------------------
+# the shipped studies
+
+
+STUDIES = sorted((REPO / "studies").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=[p.stem for p in STUDIES])
+def test_shipped_studies_are_valid(path):
+    import tomllib
+
+    scen = (path.parent / tomllib.loads(path.read_text())["study"]["scenario"]).resolve()
+    if not scen.exists():
+        pytest.skip(f"{scen} does not exist yet")
+    s = st.load_study(path)  # validates every run against the FMUs (builds them if missing)
+    assert s.runs
+    if path.stem == "smoke":
+        assert 2 <= len(s.runs) <= 4
+
+
+def test_smoke_study_runs(tmp_path):
+    path = REPO / "studies" / "smoke.toml"
+    if not (REPO / "scenarios" / "paper.toml").exists():
+        pytest.skip("scenarios/paper.toml does not exist yet")
+    t0 = time.monotonic()
+    out = tmp_path / "smoke"
+    assert sw.main([str(path), "--output-dir", str(out), "-q"]) == 0
+    assert time.monotonic() - t0 < 60
+    import pandas as pd
+
+    df = pd.read_parquet(out / sw.SWEEP_PARQUET)
+    assert set(df["status"]) == {"ok"} and 2 <= len(df) <= 4
+    assert df["IAE"].notna().all() and df["ISV"].notna().all()
