@@ -34,6 +34,7 @@ solution is strictly feasible, and re-checked with numpy.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 __all__ = ["LmiProblemSpec", "LmiSolution", "lmi_blocks", "solve_pdc_lmis", "check_lmis",
@@ -187,7 +188,10 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
             continue
         t1 = time.perf_counter()
         try:
-            prob.solve(solver=solver)
+            with warnings.catch_warnings():
+                # "Solution may be inaccurate": the numpy re-check below decides, and the status is reported
+                warnings.simplefilter("ignore", UserWarning)
+                prob.solve(solver=solver)
         except cp.error.SolverError as exc:
             last = (solver, f"solver error: {exc}")
             continue
