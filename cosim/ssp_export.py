@@ -582,8 +582,11 @@ def run_fmpy(ssp: str | Path, names: Iterable[str], *, start_time: float | None 
         raise ValueError(f"{ssp}: no stop time or step size (give them)")
     names = list(names)
     wall = _time.perf_counter()
-    rows = simulate_ssp(str(ssp), start_time=t0, stop_time=t1, step_size=h,
-                        parameter_set=fmpy_parameter_set(ssp))
+    try:
+        rows = simulate_ssp(str(ssp), start_time=t0, stop_time=t1, step_size=h,
+                            parameter_set=fmpy_parameter_set(ssp))
+    except Exception as e:  # noqa: BLE001 - fmpy raises FMICallException, KeyError, ...
+        raise ImporterError(f"fmpy simulate_ssp failed: {type(e).__name__}: {e}") from None
     wall = _time.perf_counter() - wall
     cols = []
     for n in names:
@@ -879,3 +882,78 @@ def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
             last = max(last, int(step_no.max()))
     k = last + 1
     return times[:k] / NANO, values[:k]
+
+
+# --------------------------------------------------------------------------------------
+# one importer in a fresh process
+
+_ISOLATED = r"""
+import json, sys, time
+import numpy as np
+sys.path[:0] = {path!r}
+from cosim import ssp_export as se
+importer, ssp, names, out = {importer!r}, {ssp!r}, {names!r}, {out!r}
+report = {{"importer": importer}}
+t = time.perf_counter()
+try:
+    if importer == "cosim":
+        from cosim import master, scenario
+        s = scenario.load(ssp)
+        s.record = list(names)  # what the other importers record
+        scenario.validate(s)
+        r = master.run(s)
+        if not r.ok:
+            raise se.ImporterError(f"cosim: {{r.status}} at t = {{r.stop_time}}: {{r.message}}")
+        cols = [r.names.index(n) for n in names]
+        time_, values, wall, step = r.time, r.values[:, cols], r.wall_time_s, None
+    elif importer == "libcosim":
+        r = se.run_libcosim(ssp, names)
+        time_, values, wall, step = r.time, r.values, r.wall_time_s, r.step_time_s
+    elif importer == "fmpy":
+        r = se.run_fmpy(ssp, names)
+        time_, values, wall, step = r.time, r.values, r.wall_time_s, None
+    else:
+        raise ValueError(importer)
+    np.savez(out, time=time_, values=values)
+    report.update(ok=True, wall_time_s=wall, step_time_s=step)
+except se.ImporterError as e:
+    report.update(ok=False, message=str(e))
+report["process_time_s"] = time.perf_counter() - t
+print(json.dumps(report))
+"""
+
+
+def run_isolated(importer: str, ssp: str | Path, names: Sequence[str], *,
+                 timeout: float = 600) -> ImporterResult:
+    """Run ``ssp`` with one importer (``"cosim"``: our master on the SSP, ``"libcosim"``,
+    ``"fmpy"``) in a fresh Python process and return its result.
+
+    Why a fresh process: pythonfmu FMUs share the host's interpreter, so the packages an FMU
+    bundles (``biglide``) are imported once per process, from the directory of the first
+    FMU instantiated; an importer that deletes its extracted FMUs after a run leaves later
+    runs in the same process with modules whose files are gone. A fresh process per run also
+    makes wall times comparable. Raises :class:`ImporterError` if the run fails."""
+    import json
+    import subprocess
+
+    names = list(names)
+    with tempfile.TemporaryDirectory(prefix="cosim-isolated-") as tmp:
+        out = str(Path(tmp) / "result.npz")
+        root = str(Path(__file__).resolve().parents[1])
+        code = _ISOLATED.format(path=[root], importer=importer, ssp=str(ssp), names=names,
+                                out=out)
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=timeout)
+        lines = proc.stdout.strip().splitlines()
+        if proc.returncode != 0 or not lines:
+            raise ImporterError(f"{importer}: the process exited with {proc.returncode}: "
+                                f"{proc.stderr.strip()[-2000:]}")
+        report = json.loads(lines[-1])
+        if not report.get("ok"):
+            raise ImporterError(report.get("message", f"{importer} failed"))
+        data = np.load(out)
+        result = ImporterResult(importer, data["time"], names, data["values"],
+                                report["wall_time_s"])
+        result.step_time_s = report.get("step_time_s")
+        result.process_time_s = report.get("process_time_s")
+    return result

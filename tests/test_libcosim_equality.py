@@ -8,7 +8,18 @@ recorded variable at every communication point must agree to 1e-12.
 Why not bit for bit: libcosim keeps time in integer nanoseconds and passes each step size as
 the difference of two converted time points, ``to_double(t + h) - to_double(t)``, which is
 not exactly 1e-3 (e.g. 0.0010000000000000009 at t = 0.032 s); the plant integrates with that h.
-The differences seen are ~1e-17 (tiny FMUs) to ~1e-13 (plant internal forces, in N).
+The differences seen are ~1e-17 (tiny FMUs) to ~1e-13 (plant internal forces, in N); in the
+closed loop with the CTC controller ~1e-16 m on positions and ~2e-12 N on the commands (1e-13
+relative): the tolerance is 1e-12 relative to the variable's scale, max(1, max |value|).
+
+The closed loop with the PDC has an algebraic loop at initialisation (Gamma1 depends directly
+on Gamma1_prev = the plant's saturated Gamma1): libcosim iterates it a fixed number of times
+(one per FMU), our master until the values stop changing; the initial command differs by
+~2e-7 N, an initial-condition difference the controller damps (< 1e-12 after ~0.5 s).
+
+The closed loops run each importer in a fresh process (``ssp_export.run_isolated``): FMUs that
+share an interpreter share the bundled ``biglide`` package, imported from the first FMU's
+directory, which the first importer deletes after its run.
 """
 
 from __future__ import annotations
@@ -58,8 +69,10 @@ def test_libcosim_multirate_equals_ours(tmp_path, fmus):  # noqa: F811
 
 
 def test_paper_scenario_in_libcosim(tmp_path):
-    """The paper's system (scenarios/paper.toml: trajectory, controller, plant), Jacobi, the
-    same FMUs and steps, 0.5 s."""
+    """The paper's system (scenarios/paper.toml: trajectory, PDC controller, plant) exported
+    with the Jacobi algorithm, the same FMUs and steps (0.1 ms), 0.5 s: libcosim's values equal
+    ours to 1e-12 (scaled) except for the damped difference of the initial algebraic loop
+    (see the module docstring), which stays below 1e-6."""
     from cosim import cli
 
     paper = REPO_SCENARIOS / "paper.toml"
@@ -67,12 +80,56 @@ def test_paper_scenario_in_libcosim(tmp_path):
         pytest.skip("scenarios/paper.toml does not exist yet")
     s = scenario.load(paper)
     scenario.set_algorithm(s, "jacobi")
-    scenario.set_times(s, duration=0.5)
     cli.build_missing(s)
     if scenario.missing_fmus(s):
         pytest.skip(f"FMUs not built: {scenario.missing_fmus(s)}")
     scenario.validate(s)
-    ours = master.run(s)
-    theirs = se.run_libcosim(se.export(s, tmp_path / "paper.ssp"), ours.names)
-    diff = _compare(ours, theirs)
-    assert diff <= TOL, f"paper scenario, libcosim vs ours: max |difference| = {diff:.3g}"
+    ssp = se.export(s, tmp_path / "paper.ssp")
+    ours = se.run_isolated("cosim", ssp, s.record)
+    theirs = se.run_isolated("libcosim", ssp, s.record)
+    assert len(ours.time) == len(theirs.time) == s.n_steps + 1
+    assert max_abs_diff(ours.time, theirs.time) < 1e-15
+    d = np.abs(theirs.values - ours.values)
+    scale = np.maximum(1.0, np.nanmax(np.abs(ours.values), axis=0))
+    worst = dict(zip(s.record, (d / scale).max(axis=0)))
+    assert (d / scale).max() < 1e-6, worst
+    late = ours.time >= 0.4
+    assert (d[late] / scale).max() <= TOL, dict(zip(s.record, (d[late] / scale).max(axis=0)))
+
+
+def _scaled_diff(ours, theirs) -> np.ndarray:
+    """max |difference| per variable / max(1, max |our value|)"""
+    d = np.nanmax(np.abs(theirs.values - ours.values), axis=0)
+    return d / np.maximum(1.0, np.nanmax(np.abs(ours.values), axis=0))
+
+
+def _closed_loop(tmp_path, fmus, name):  # noqa: F811
+    s = system(name, tmp_path, fmus)
+    ssp = se.export(s, tmp_path / f"{name}.ssp")
+    ours = se.run_isolated("cosim", ssp, s.record)
+    theirs = se.run_isolated("libcosim", ssp, s.record)
+    assert len(ours.time) == len(theirs.time) == 1001
+    assert max_abs_diff(ours.time, theirs.time) < 1e-15
+    return s, ours, theirs
+
+
+def test_closed_loop_ctc_in_libcosim(tmp_path, fmus):  # noqa: F811
+    s, ours, theirs = _closed_loop(tmp_path, fmus, "closed_loop_ctc")
+    scaled = _scaled_diff(ours, theirs)
+    assert scaled.max() <= TOL, dict(zip(s.record, scaled))
+    positions = [k for k, n in enumerate(s.record) if n.split(".")[1] in ("x", "y", "q1", "q2")]
+    assert max_abs_diff(ours.values[:, positions], theirs.values[:, positions]) <= TOL
+    assert np.ptp(ours["plant.x"]) > 5e-3  # it tracks the circle
+
+
+def test_closed_loop_pdc_in_libcosim(tmp_path, fmus):  # noqa: F811
+    """Equal to 1e-12 once the initial algebraic loop's difference has died out; at t = 0
+    the commands differ by the initialisation iterations only (see the module docstring)."""
+    s, ours, theirs = _closed_loop(tmp_path, fmus, "closed_loop_pdc")
+    d = np.abs(theirs.values - ours.values)
+    g = [s.record.index("controller.Gamma1"), s.record.index("controller.Gamma2")]
+    assert 0 < d[0, g].max() < 1e-6  # the initialisation iterations
+    late = ours.time >= 0.5
+    scale = np.maximum(1.0, np.nanmax(np.abs(ours.values), axis=0))
+    assert (d[late] / scale).max() <= TOL
+    assert (d / scale).max() < 1e-6

@@ -104,6 +104,43 @@ variables = ["plant.*", "fb.x"]
 }
 
 
+def _closed_loop(controller: str, stop: float = 1.0) -> str:
+    """A stand-in for the paper's system until scenarios/paper.toml exists: the trajectory's
+    joint-space reference and the plant's measurements into a controller, its commands into
+    the plant (and, for the PDC, the applied forces back as Gamma_prev), Jacobi, 1 ms."""
+    refs = ("q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+    conns = [(f"trajectory.{r}", f"controller.{r}") for r in refs]
+    conns += [(f"plant.{v}", f"controller.{v}") for v in ("q1", "q2", "dq1", "dq2")]
+    conns += [("controller.Gamma1", "plant.Gamma1"), ("controller.Gamma2", "plant.Gamma2")]
+    if controller == "Pdc":
+        conns += [("plant.Gamma1_applied", "controller.Gamma1_prev"),
+                  ("plant.Gamma2_applied", "controller.Gamma2_prev")]
+    text = f"""
+description = "trajectory -> {controller} controller -> plant (stand-in for the paper's system)"
+[simulation]
+stop_time = {stop}
+base_step = 1e-3
+algorithm = "jacobi"
+[fmus.trajectory]
+path = "{{BiglideTrajectory}}"
+[fmus.controller]
+path = "{{Biglide{controller}Controller}}"
+[fmus.plant]
+path = "{{BiglidePlant}}"
+[record]
+variables = ["plant.x", "plant.y", "plant.q1", "plant.q2", "plant.dq1", "plant.dq2",
+             "plant.lambda1", "plant.lambda2", "plant.mode1", "plant.mode2",
+             "controller.Gamma1", "controller.Gamma2", "trajectory.x_ref", "trajectory.y_ref"]
+"""
+    for a, b in conns:
+        text += f'[[connections]]\nfrom = "{a}"\nto = "{b}"\n'
+    return text
+
+
+SYSTEMS["closed_loop_ctc"] = _closed_loop("Ctc")
+SYSTEMS["closed_loop_pdc"] = _closed_loop("Pdc")
+
+
 def system(name: str, directory: Path, fmus: dict[str, Path], **edits) -> scenario.Scenario:
     """Write ``SYSTEMS[name]`` into ``directory`` and load it validated."""
     text = SYSTEMS[name]
@@ -126,8 +163,8 @@ def max_abs_diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @pytest.fixture(scope="module")
-def fmus(test_fmus, plant_fmu) -> dict[str, Path]:  # noqa: F811
-    return {**test_fmus, "BiglidePlant": plant_fmu}
+def fmus(test_fmus, project_fmus) -> dict[str, Path]:  # noqa: F811
+    return {**test_fmus, **project_fmus}
 
 
 def _ssd(ssp: Path) -> ET.Element:
