@@ -53,7 +53,7 @@ def bench_pdc_design(quick: bool = False) -> dict:
     return {
         "figures": {
             "import cvxpy (fresh process)": (med["import"], "s"),
-            "premise bounds (grid 41x41x5 + L-BFGS-B; cached per process)": (med["bounds"], "s"),
+            "premise bounds (grid 25x25x5 + L-BFGS-B; cached per process)": (med["bounds"], "s"),
             "first LMI design, omega 50 (cvxpy compile + Clarabel)": (med["first"], "s"),
             "second LMI design, omega 70 (new problem: compiled again)": (med["second"], "s"),
             "design from scratch = bounds + first LMI design": (med["bounds"] + med["first"], "s"),

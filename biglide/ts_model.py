@@ -219,7 +219,7 @@ class LambdaBounds:
 
 def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range=WORKSPACE_Q2,
                           qdot_max: float = QDOT_MAX, Gamma_max: float = GAMMA_MAX,
-                          delta_m_max: float | None = None, grid: int = 41, n_payload: int = 5,
+                          delta_m_max: float | None = None, grid: int = 25, n_payload: int = 5,
                           refine: int = 4, margin: float = 0.02) -> LambdaBounds:
     """Bounds of lambda1, lambda2 [N/m] from eq. 17 over the box, for payloads 0 .. delta_m_max.
 
