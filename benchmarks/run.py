@@ -31,6 +31,7 @@ if str(ROOT) not in sys.path:
 BENCHMARKS: dict[str, str] = {
     "plant_fmu_step": "benchmarks.bench_plant_fmu:bench_plant_fmu_step",
     "sweep": "benchmarks.bench_sweep:bench_sweep",
+    "importers": "benchmarks.bench_importers:bench_importers",
 }
 
 

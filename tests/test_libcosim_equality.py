@@ -70,9 +70,8 @@ def test_libcosim_multirate_equals_ours(tmp_path, fmus):  # noqa: F811
 
 def test_paper_scenario_in_libcosim(tmp_path):
     """The paper's system (scenarios/paper.toml: trajectory, PDC controller, plant) exported
-    with the Jacobi algorithm, the same FMUs and steps (0.1 ms), 0.5 s: libcosim's values equal
-    ours to 1e-12 (scaled) except for the damped difference of the initial algebraic loop
-    (see the module docstring), which stays below 1e-6."""
+    with the Jacobi algorithm, the same FMUs and steps (0.1 ms), 0.5 s: every recorded value
+    equals ours to 1e-12 (scaled; reached: 7e-13), the end effector's position to 1e-15 m."""
     from cosim import cli
 
     paper = REPO_SCENARIOS / "paper.toml"
@@ -92,9 +91,9 @@ def test_paper_scenario_in_libcosim(tmp_path):
     d = np.abs(theirs.values - ours.values)
     scale = np.maximum(1.0, np.nanmax(np.abs(ours.values), axis=0))
     worst = dict(zip(s.record, (d / scale).max(axis=0)))
-    assert (d / scale).max() < 1e-6, worst
-    late = ours.time >= 0.4
-    assert (d[late] / scale).max() <= TOL, dict(zip(s.record, (d[late] / scale).max(axis=0)))
+    assert (d / scale).max() <= TOL, worst
+    positions = [k for k, n in enumerate(s.record) if n in ("plant.x", "plant.y")]
+    assert d[:, positions].max() <= 1e-15
 
 
 def _scaled_diff(ours, theirs) -> np.ndarray:
