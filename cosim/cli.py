@@ -293,9 +293,12 @@ def cmd_check(args) -> int:
     if s.options:
         print("  options:")
         for o in s.options.values():
-            what = (f"sets {', '.join(o.set)}" if o.set else
-                    f"sets the step of {', '.join(o.step)}" if o.step else
-                    f"choices {', '.join(o.variants)}")
+            if o.variants:
+                what = f"choices {', '.join(o.variants)}"
+            else:
+                what = "sets " + ", ".join(
+                    [f"simulation.{f}" for f in o.simulation]
+                    + ([f"the step of {', '.join(o.step)}"] if o.step else []) + o.set)
             print(f"    --{o.name}: {what}" + (f"  ({o.help})" if o.help else ""))
     print(f"  recording {len(s.record)} variables")
     return EXIT_OK

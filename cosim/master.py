@@ -13,6 +13,7 @@ The one entry function is :func:`run`::
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import math
 import shutil
@@ -506,6 +507,48 @@ class _RowView(Mapping):
 
 
 # --------------------------------------------------------------------------------------
+# unzipped FMUs
+
+_UNZIPPED: dict[tuple, str] = {}
+_UNZIP_ROOTS: list[Path] = []
+
+
+def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
+    """The directory an FMU is unzipped into, shared by every run of this process.
+
+    An FMU is extracted once per process (keyed by its path, size and modification time) and
+    the directory lives until the process ends (:func:`remove_unzipped`, called by
+    :func:`exit_process` and at normal interpreter exit). It must not be removed after a run:
+    a pythonfmu FMU's Python modules stay imported in the process-wide interpreter after
+    ``fmi2FreeInstance`` and keep reading files (data, lazy imports) from the directory they
+    were first imported from; a second run that unzipped to a new directory and deleted the
+    old one would see those files vanish (the PDC controller's embedded gains did)."""
+    from fmpy import extract
+
+    path = Path(path).resolve()
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    d = _UNZIPPED.get(key)
+    if d is not None and Path(d).is_dir():
+        return d
+    if not _UNZIP_ROOTS:
+        _UNZIP_ROOTS.append(Path(tempfile.mkdtemp(prefix="cosim-fmus-", dir=workdir)))
+        atexit.register(remove_unzipped)
+    target = _UNZIP_ROOTS[0] / f"{len(_UNZIPPED)}_{path.stem}"
+    d = extract(str(path), unzipdir=str(target))
+    _UNZIPPED[key] = d
+    return d
+
+
+def remove_unzipped() -> None:
+    """Remove the process's unzipped FMUs (at exit: the FMU libraries must not be used after)."""
+    for root in _UNZIP_ROOTS:
+        shutil.rmtree(root, ignore_errors=True)
+    _UNZIP_ROOTS.clear()
+    _UNZIPPED.clear()
+
+
+# --------------------------------------------------------------------------------------
 # the entry function
 
 
@@ -524,7 +567,6 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         hook = load_hook(s.stop_condition, s.base_dir)
 
     t_wall = _time.perf_counter()
-    tmp = Path(tempfile.mkdtemp(prefix="cosim-", dir=workdir))
     insts: list[Instance] = []
     status, message, failed, steps = OK, "", None, 0
     t_reached = s.start_time
@@ -532,14 +574,12 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     times = np.zeros(0)
     values = np.zeros((0, len(names)))
     try:
-        from fmpy import extract
-
         unzipped: dict[Path, str] = {}
         for k, name in enumerate(s.fmus):
             path = s.fmus[name].path.resolve()
             if path not in unzipped:
                 try:
-                    unzipped[path] = extract(str(path), unzipdir=str(tmp / f"{k}_{name}"))
+                    unzipped[path] = unzip_fmu(path, workdir)
                 except Exception as e:  # noqa: BLE001
                     raise ScenarioError(f"fmus.{name}.path: cannot extract {path}: {e}") \
                         from None
@@ -574,7 +614,6 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     finally:
         for inst in reversed(insts):
             inst.close()
-        shutil.rmtree(tmp, ignore_errors=True)
     if failed:
         tail = [m for m in insts[[i.name for i in insts].index(failed)].messages
                 if m.status >= FMI2_WARNING][-3:]
@@ -759,6 +798,7 @@ def exit_process(code: int) -> None:
             stream.flush()
         except Exception:  # noqa: BLE001
             pass
+    remove_unzipped()
     os._exit(code)
 
 

@@ -94,6 +94,8 @@ class OptionSpec:
     """``instance.variable`` names that receive the option's value"""
     step: list[str] = field(default_factory=list)
     """instances whose communication step becomes the option's value"""
+    simulation: list[str] = field(default_factory=list)
+    """``[simulation]`` fields (of :data:`OPTION_SIMULATION_FIELDS`) that become the value"""
     variants: dict[str, Any] = field(default_factory=dict)
     """choice -> scenario file (str, relative) or table of scenario edits"""
     default: Any = None
@@ -255,7 +257,9 @@ _FMU_KEYS = ("path", "step", "parameters", "inputs")
 _CONN_KEYS = ("from", "to")
 _RECORD_KEYS = ("variables",)
 _POST_KEYS = ("hooks", "plots")
-_OPTION_KEYS = ("help", "set", "step", "variants", "default")
+_OPTION_KEYS = ("help", "set", "step", "simulation", "variants", "default")
+#: ``[simulation]`` fields an option may set (``[options.NAME] simulation = [...]``).
+OPTION_SIMULATION_FIELDS = ("base_step", "record_interval", "tolerance", "stop_time", "duration")
 _BUILD_KEYS = ("hook", "output_dir")
 _VALUE_TYPES = (bool, int, float, str)
 
@@ -429,6 +433,9 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
             help=c.get(spec, "help", where, (str,), "a string", default=""),
             set=c.str_list(spec, "set", where, "a list of 'instance.variable' names"),
             step=c.str_list(spec, "step", where, "a list of instance names"),
+            simulation=c.str_list(spec, "simulation", where,
+                                  "a list of [simulation] fields ("
+                                  + ", ".join(OPTION_SIMULATION_FIELDS) + ")"),
             variants=c.get(spec, "variants", where, (dict,),
                            "a table: choice = scenario file or table of edits", default={}),
             default=spec.get("default"),
@@ -437,11 +444,18 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
             if not isinstance(v, (str, dict)):
                 c.add(f"{where}.variants.{choice}", f"{_fmt(v)} is a {_type_name(v)}; expected"
                                                     f" a scenario file name or a table")
-        kinds = sum(bool(x) for x in (opt.set, opt.step, opt.variants))
+        for i, fname in enumerate(opt.simulation):
+            if fname not in OPTION_SIMULATION_FIELDS:
+                c.add(f"{where}.simulation[{i}]",
+                      f"{_fmt(fname)} is not a settable [simulation] field"
+                      f"{_suggest(fname, OPTION_SIMULATION_FIELDS)} (allowed: "
+                      f"{', '.join(OPTION_SIMULATION_FIELDS)})")
+        kinds = sum(bool(x) for x in (opt.set, opt.step, opt.simulation, opt.variants))
         if kinds == 0:
-            c.add(where, "the option does nothing; give 'set', 'step' or 'variants'")
-        if opt.variants and (opt.set or opt.step):
-            c.add(where, "'variants' cannot be combined with 'set' or 'step'")
+            c.add(where, "the option does nothing; give 'set', 'step', 'simulation' or "
+                         "'variants'")
+        if opt.variants and (opt.set or opt.step or opt.simulation):
+            c.add(where, "'variants' cannot be combined with 'set', 'step' or 'simulation'")
         options[oname] = opt
 
     c.raise_if_any()
@@ -659,14 +673,34 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
         return new
     if not isinstance(value, (int, float)) or isinstance(value, bool):
         value = parse_value(str(value))
-    for inst in opt.step:
-        if not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise ScenarioError(f"{label}: expected a number of seconds")
+    if opt.step or opt.simulation:
+        # simulation fields first (the base step), then the instances' steps, then one check:
+        # a new base step and steps that are multiples of it are applied together
+        if not isinstance(value, (int, float)) or isinstance(value, bool) \
+                or not math.isfinite(value) or not value > 0:
+            raise ScenarioError(f"{label}: expected a positive number of seconds")
+        for fname in opt.simulation:
+            if fname == "base_step":
+                s.base_step = float(value)
+            elif fname == "record_interval":
+                s.record_interval = float(value)
+            elif fname == "tolerance":
+                s.tolerance = float(value)
+            elif fname == "stop_time":
+                s.stop_time = float(value)
+            elif fname == "duration":
+                s.stop_time = s.start_time + float(value)
+        for inst in opt.step:
+            if inst not in s.fmus:
+                raise ScenarioError(f"{label}: unknown instance {inst!r}"
+                                    f"{_suggest(inst, s.fmus)}")
+            s.fmus[inst].step = float(value)
+        what = [f"simulation.{f}" for f in opt.simulation] + \
+               [f"the step of {i}" for i in opt.step]
         try:
-            set_step(s, inst, float(value), origin=label)
+            check(s)
         except ScenarioError as e:
-            raise ScenarioError(f"{label} (sets the step of {', '.join(opt.step)}): {e}") \
-                from None
+            raise ScenarioError(f"{label} (sets {', '.join(what)}): {e}") from None
     for vname in opt.set:
         inst, var = split_name(vname)
         set_value(s, inst, var, value)
