@@ -93,6 +93,7 @@ def bench_sweep(quick: bool = False) -> dict:
         plan = [("loop", None, None), ("dask1", 1, "subprocess"), ("dask2", 2, "subprocess"),
                 ("dask1_worker", 1, "worker")]
         runs: dict[str, list] = {name: [] for name, _, _ in plan}
+        hw: list[float] = []
         for rep in range(reps):  # interleaved: one of each configuration per round
             for name, workers, iso in plan:
                 r = _timed_sweep(study, tmp / f"out-{name}-{rep}", workers, iso)
@@ -100,6 +101,7 @@ def bench_sweep(quick: bool = False) -> dict:
                 assert counts == {"ok": n}, (name, counts)
                 r["busy"] = _busy_time(tmp / f"out-{name}-{rep}")
                 runs[name].append(r)
+            hw.append(hardware_parallel_efficiency(10_000_000 if quick else 20_000_000))
         res = {name: {"run": statistics.median(x["run"] for x in rs),
                       "startup": statistics.median(x["startup"] for x in rs),
                       "busy": statistics.median(x["busy"] for x in rs)}
@@ -124,6 +126,12 @@ def bench_sweep(quick: bool = False) -> dict:
         "per-run overhead, Dask + subprocess isolation vs plain loop": (
             (t1 - t_loop) / n * 1e3, "ms"),
         "per-run overhead, Dask in-worker vs plain loop": ((t1w - t_loop) / n * 1e3, "ms"),
+        "mean run wall time in the worker, 1 worker / 2 workers": (
+            f"{res['dask1']['busy'] / n:.3f} / {res['dask2']['busy'] / n:.3f}", "s"),
+        "machine ceiling: CPU-bound loop alone / two at once (separate processes)": (
+            statistics.median(hw), ""),
+        "parallel efficiency relative to the machine ceiling": (eff / statistics.median(hw),
+                                                                  ""),
         "worker utilisation, 2 workers: sum of run wall times / (2 T2)": (
             res["dask2"]["busy"] / (2 * t2), ""),
         "LocalCluster start-up (2 workers)": (res["dask2"]["startup"], "s"),
@@ -136,6 +144,21 @@ def bench_sweep(quick: bool = False) -> dict:
              "(fsync) and the table rewrite per finished run, on the client side, and the "
              "fork of a warm run process per run (subprocess isolation).")
     return {"figures": figures, "notes": notes}
+
+
+_SPIN = "import time\nt=time.perf_counter()\nx=0\nfor i in range({n}): x += i*i\nprint(time.perf_counter()-t)"
+
+
+def hardware_parallel_efficiency(n: int = 20_000_000) -> float:
+    """The machine's own ceiling: a CPU-bound Python loop alone, then two copies at once
+    (separate processes); returns t_alone / t_together (1.0 = two truly free cores)."""
+    import subprocess
+
+    cmd = [sys.executable, "-c", _SPIN.format(n=n)]
+    alone = float(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    together = max(float(p.communicate()[0]) for p in procs)
+    return alone / together
 
 
 def _busy_time(out: Path) -> float:
