@@ -30,6 +30,8 @@ if str(ROOT) not in sys.path:
 #: name -> "module:function". Keep one line per benchmark.
 BENCHMARKS: dict[str, str] = {
     "plant_fmu_step": "benchmarks.bench_plant_fmu:bench_plant_fmu_step",
+    "pdc_design": "benchmarks.bench_controllers:bench_pdc_design",
+    "controller_step": "benchmarks.bench_controllers:bench_controller_step",
     "sweep": "benchmarks.bench_sweep:bench_sweep",
     "importers": "benchmarks.bench_importers:bench_importers",
 }

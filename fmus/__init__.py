@@ -43,6 +43,16 @@ class FmuEntry:
         return self.script_path.is_file()
 
 
+_STATE_IN = ("q1", "q2", "dq1", "dq2")
+_REF_IN = ("q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+_PREV_IN = ("Gamma1_prev", "Gamma2_prev")
+#: Direct feedthrough of the controllers: the force command depends on every input; the PDC's
+#: lambda_hat and memberships on the measured state and Gamma_prev only (eq. 17).
+_CTC_DEPS = {k: _STATE_IN + _REF_IN for k in ("Gamma1", "Gamma2", "saturated")}
+_PDC_DEPS = {**{k: _STATE_IN + _REF_IN + _PREV_IN for k in ("Gamma1", "Gamma2", "saturated")},
+             **{k: _STATE_IN + _PREV_IN for k in ("lambda1_hat", "lambda2_hat", "h1", "h2", "h3",
+                                                   "h4", "premise_violation")}}
+
 CATALOGUE: tuple[FmuEntry, ...] = (
     FmuEntry(
         "BiglidePlant", "plant/biglide_plant_fmu.py",
@@ -51,13 +61,12 @@ CATALOGUE: tuple[FmuEntry, ...] = (
     ),
     FmuEntry(
         "BiglidePdcController", "pdc_controller/biglide_pdc_controller_fmu.py",
-        # Filled in by the controller's author: e.g. {"Gamma1": ("q1", "q2", ...), ...}.
-        output_dependencies={},
+        output_dependencies=_PDC_DEPS,
         description="Takagi-Sugeno PDC with integral action",
     ),
     FmuEntry(
         "BiglideCtcController", "ctc_controller/biglide_ctc_controller_fmu.py",
-        output_dependencies={},
+        output_dependencies=_CTC_DEPS,
         description="computed torque control with PID action",
     ),
     FmuEntry(

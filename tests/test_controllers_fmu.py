@@ -1,8 +1,8 @@
 """The controller and trajectory FMUs through fmpy: variables, dependencies, faults, closed loop.
 
-The FMUs are built here from catalogue entries WITH the output dependencies of the controllers
-(``ENTRIES`` below; the same spec is to be copied into ``fmus.CATALOGUE``), so the tests do not
-depend on the state of the catalogue.
+The FMUs are the session's catalogue build (``tests.conftest_fmus.project_fmus``); the expected
+output dependencies below are written out independently of ``fmus.CATALOGUE`` and checked
+against the built modelDescriptions.
 """
 
 import math
@@ -14,7 +14,7 @@ import pytest
 from biglide.control import CtcController, PdcController
 from biglide.pdc_design import embedded_gains
 from biglide.trajectory import CircleTrajectory
-from tests.conftest_fmus import FmuRun
+from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
 
 CTC_IN = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 PDC_IN = CTC_IN + ("Gamma1_prev", "Gamma2_prev")
@@ -24,26 +24,9 @@ PDC_DEPS = {**{k: PDC_IN for k in ("Gamma1", "Gamma2", "saturated")},
 CTC_DEPS = {k: CTC_IN for k in ("Gamma1", "Gamma2", "saturated")}
 
 
-def entries():
-    from fmus import FmuEntry
-    return [
-        FmuEntry("BiglidePdcController", "pdc_controller/biglide_pdc_controller_fmu.py",
-                 output_dependencies=PDC_DEPS, description="Takagi-Sugeno PDC with integral action"),
-        FmuEntry("BiglideCtcController", "ctc_controller/biglide_ctc_controller_fmu.py",
-                 output_dependencies=CTC_DEPS, description="computed torque control with PID action"),
-        FmuEntry("BiglideTrajectory", "trajectory/biglide_trajectory_fmu.py", output_dependencies={},
-                 description="circular reference trajectory"),
-    ]
-
-
 @pytest.fixture(scope="module")
-def fmus_built(tmp_path_factory):
-    from cosim.fmubuild import build_fmu
-    from fmus import _spec, build_all
-    out = tmp_path_factory.mktemp("controller_fmus")
-    paths = {e.model_name: build_fmu(_spec(e), out) for e in entries()}
-    paths["BiglidePlant"] = build_all(out, names=["BiglidePlant"])[0]
-    return paths
+def fmus_built(project_fmus):
+    return project_fmus
 
 
 def model_description(path):
