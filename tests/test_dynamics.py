@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from biglide.dynamics import (RigidBody, dae_solve, energy, holding_forces, internal_forces,
+                              internal_forces_eq17,
                               inverse_dynamics, joint_accelerations, legs_accelerations,
                               nominal_body, operational_model, operational_state)
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2, forward_kinematics
@@ -39,8 +40,9 @@ def test_dae_legs_and_ode_agree_at_random_states(delta_m):
         qdd_dae, Xdd_dae, lam_dae = dae_solve(body, (q1, q2), (dq1, dq2), (G1, G2))
         a_legs = legs_accelerations(body, q1, q2, dq1, dq2, G1, G2)
         a_fast = joint_accelerations(body, q1, q2, dq1, dq2, G1, G2)
-        lam17 = internal_forces(body, q1, q2, dq1, dq2, G1, G2)
+        lam17 = internal_forces_eq17(body, q1, q2, dq1, dq2, G1, G2)
         assert rel(a_legs[:2], qdd_dae) < 1e-9 and rel(a_legs[2:], lam_dae) < 1e-9
+        assert rel(internal_forces(body, q1, q2, dq1, dq2, G1, G2), lam17) < 1e-9
         assert rel(a_fast[:2], qdd_dae) < 1e-9 and rel(a_fast[2:], lam_dae) < 1e-9
         assert rel(lam17, lam_dae) < 1e-9
         # the operational-space ODE (eq. 20) reproduces Gamma from the DAE's Xddot
