@@ -10,50 +10,15 @@ integration that drives a saturated command further out). Module name
 
 from biglide.control import CtcController
 from biglide.kinematics import inverse_kinematics, workspace_centre
-from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters
+from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import DEFAULT_OMEGA
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
+from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL, CachedLaw, nominal_model_params
 from pythonfmu import DefaultExperiment
 
 _Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
-_MODEL = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
-
-
-class _Ctc:
-    """CtcController + the outputs for the current inputs (cached)."""
-
-    def __init__(self, ctrl):
-        self.ctrl = ctrl
-        self._key = None
-        self._out = None
-
-    def output(self, fmu):
-        key = tuple(getattr(fmu, n) for n in _INPUTS)
-        if key != self._key:
-            self._out = self.ctrl.compute(*key)
-            self._key = key
-        return self._out
-
-    def invalidate(self):
-        self._key = None
-
-    def get_state(self):
-        return self.ctrl.get_state()
-
-    def set_state(self, state):
-        self.ctrl.set_state(state)
-        self._key = None
-
-    @property
-    def t(self):
-        return self.ctrl.t
-
-
-def _model_params(fmu) -> Parameters:
-    values = {n: getattr(fmu, n) for n in _MODEL}
-    return NOMINAL.with_(m_L1=values["m1"] - NOMINAL.m_a, m_L2=values["m2"] - NOMINAL.m_a, **values)
 
 
 class BiglideCtcController(FmuAdapter):
@@ -92,7 +57,7 @@ class BiglideCtcController(FmuAdapter):
               for n in _MODEL)
 
     def _create_model(self):
-        return _Ctc(CtcController(self.omega, _model_params(self), Gamma_max=self.Gamma_max))
+        return CachedLaw(CtcController(self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max), _INPUTS)
 
     def _advance(self, current_time, step_size):
         m = self._model

@@ -17,52 +17,17 @@ Module name ``biglide_pdc_controller_fmu`` (unique among the project's FMUs).
 
 from biglide.control import PdcController
 from biglide.kinematics import inverse_kinematics, workspace_centre
-from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters
+from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import DEFAULT_OMEGA, embedded_gains
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
+from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL, CachedLaw, nominal_model_params
 from pythonfmu import DefaultExperiment
 
 _Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
-_MODEL = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
            "Gamma1_prev", "Gamma2_prev")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
-
-
-class _Pdc:
-    """PdcController + the outputs for the current inputs (cached)."""
-
-    def __init__(self, ctrl):
-        self.ctrl = ctrl
-        self._key = None
-        self._out = None
-
-    def output(self, fmu):
-        key = tuple(getattr(fmu, n) for n in _INPUTS)
-        if key != self._key:
-            self._out = self.ctrl.compute(*key)
-            self._key = key
-        return self._out
-
-    def invalidate(self):
-        self._key = None
-
-    def get_state(self):
-        return self.ctrl.get_state()
-
-    def set_state(self, state):
-        self.ctrl.set_state(state)
-        self._key = None
-
-    @property
-    def t(self):
-        return self.ctrl.t
-
-
-def _model_params(fmu) -> Parameters:
-    values = {n: getattr(fmu, n) for n in _MODEL}
-    return NOMINAL.with_(m_L1=values["m1"] - NOMINAL.m_a, m_L2=values["m2"] - NOMINAL.m_a, **values)
 
 
 def _o(field):
@@ -135,7 +100,7 @@ class BiglidePdcController(FmuAdapter):
         if mode not in (0, 1):
             raise ValueError(f"parameter mode={self.mode!r}: allowed: 0 (tracking) or 1 (paper)")
         gains = embedded_gains(float(self.omega))
-        return _Pdc(PdcController(gains, _model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max))
+        return CachedLaw(PdcController(gains, nominal_model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max), _INPUTS)
 
     def _advance(self, current_time, step_size):
         m = self._model

@@ -1,0 +1,55 @@
+"""What the controller FMUs share: a controller law wrapped with its outputs cached per input set.
+
+The FMU getters ask for the outputs one batch at a time, possibly several times per step; the
+law's ``compute`` is pure, so its result is cached on the tuple of current input values and
+recomputed only when an input changed. No mutable module state (pythonfmu shares this module
+across instances and FMU kinds in one process).
+"""
+
+from __future__ import annotations
+
+from biglide.parameters import NOMINAL, Parameters
+
+__all__ = ["CachedLaw", "NOMINAL_MODEL_NAMES", "nominal_model_params"]
+
+#: The nominal-model parameters a controller FMU exposes (eq. 9's model; no payload).
+NOMINAL_MODEL_NAMES = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
+
+
+class CachedLaw:
+    """A control law (``compute(*inputs)``, ``commit``, ``get_state``, ``set_state``, ``t``)
+    whose outputs are cached for the current values of the FMU's inputs ``input_names``."""
+
+    def __init__(self, law, input_names):
+        self.ctrl = law
+        self._names = tuple(input_names)
+        self._key = None
+        self._out = None
+
+    def output(self, fmu):
+        key = tuple(getattr(fmu, n) for n in self._names)
+        if key != self._key:
+            self._out = self.ctrl.compute(*key)
+            self._key = key
+        return self._out
+
+    def invalidate(self):
+        self._key = None
+
+    def get_state(self):
+        return self.ctrl.get_state()
+
+    def set_state(self, state):
+        self.ctrl.set_state(state)
+        self._key = None
+
+    @property
+    def t(self):
+        return self.ctrl.t
+
+
+def nominal_model_params(fmu) -> Parameters:
+    """The controller's nominal model from the FMU's parameters (slider masses split as in
+    Table IA: the actuator mass m_a stays, the link-side masses follow m1, m2)."""
+    values = {n: getattr(fmu, n) for n in NOMINAL_MODEL_NAMES}
+    return NOMINAL.with_(m_L1=values["m1"] - NOMINAL.m_a, m_L2=values["m2"] - NOMINAL.m_a, **values)
