@@ -1,0 +1,103 @@
+"""``cosim table1`` (biglide.table1): the six runs, table1.json / table1.md, figures, diverged rows.
+
+Short runs (``-d``) on a copy of the paper's scenarios pointing at the session-built FMUs.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def cosim(*args, timeout=600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory, project_fmus):  # noqa: F811
+    d = tmp_path_factory.mktemp("table1_scenarios")
+    fmu_dir = Path(next(iter(project_fmus.values()))).parent.as_posix()
+    for name in ("paper.toml", "paper_ctc.toml"):
+        text = (REPO / "scenarios" / name).read_text().replace("../build/fmus", fmu_dir)
+        (d / name).write_text(text)
+    return d / "paper.toml"
+
+
+def test_six_rows_json_md_and_figures(scenario, tmp_path):
+    from biglide.table1 import PAPER
+
+    out = tmp_path / "t1"
+    p = cosim("table1", "--scenario", scenario, "--output-dir", out, "-d", "0.02", "--eps", "1e-3")
+    assert p.returncode == 0, p.stderr
+    data = json.loads((out / "table1.json").read_text())
+    rows = data["rows"]
+    assert [(r["controller"], r["delta_m"]) for r in rows] == [
+        (c, m) for c in ("pdc", "ctc") for m in (0.0, 0.816, 1.632)]
+    for r in rows:
+        for k in ("controller", "delta_m", "IAE", "ISV", "status", "IAE_tracking",
+                  "max_radial_error", "max_tracking_error", "wall_time_s", "verdict"):
+            assert k in r, k
+        assert r["status"] == "ok"
+        assert r["IAE"] >= 0 and r["ISV"] > 0
+        assert r["stop_time"] == pytest.approx(0.02)
+        run = Path(r["output_dir"])
+        assert (run / "results.csv").exists() and (run / "metrics.json").exists()
+        assert (run / "trajectory.png").exists() and (run / "radial_error.png").exists()
+    assert data["paper"]["IAE"] == PAPER["IAE"] and data["paper"]["ISV"] == PAPER["ISV"]
+    assert data["paper"]["IAE"]["pdc"][0] == 0.4287 and data["paper"]["IAE"]["ctc"][0] == 28.06
+    assert data["units"]["IAE"] == "m*s" and data["units"]["ISV"] == "N^2*s"
+    assert data["eps"] == 1e-3
+    md = (out / "table1.md").read_text()
+    assert "0.4287" in md and "28.06" in md and "446.6" in md  # the paper's numbers beside ours
+    assert "um*s" in md and "N^2 s" in md                       # our units stated
+    assert md.count("| TS-PDC |") == 3 and md.count("| CTC |") == 3
+    assert (out / "table1_comparison.png").stat().st_size > 10_000
+
+
+def test_diverged_run_is_a_row(scenario, tmp_path):
+    """20 kg (196 N of weight against 2 x 50 N) makes the plant leave its stroke: the row says
+    so, the command still writes the table and exits 0."""
+    out = tmp_path / "t1"
+    p = cosim("table1", "--scenario", scenario, "--output-dir", out, "-d", "0.12",
+              "--payloads", "0,20", "--controllers", "pdc", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    rows = json.loads((out / "table1.json").read_text())["rows"]
+    assert [r["delta_m"] for r in rows] == [0.0, 20.0]
+    ok, bad = rows
+    assert ok["status"] == "ok" and ok["verdict"] == "tracks"
+    assert bad["status"] == "diverged" and bad["verdict"] == "diverged"
+    assert bad["failed_instance"] == "plant" and 0.05 < bad["stop_time"] < 0.12
+    assert "WorkspaceError" in bad["message"]
+    assert bad["exit_status"] == 1
+    md = (out / "table1.md").read_text()
+    assert "diverged at t = " in md
+    assert not (out / "table1_comparison.png").exists()
+
+
+def test_bad_options(scenario, tmp_path):
+    assert cosim("table1", "--controllers", "pid", "--output-dir", tmp_path).returncode == 2
+    assert cosim("table1", "--eps", "-1", "--output-dir", tmp_path).returncode == 2
+    p = cosim("table1", "--scenario", tmp_path / "nope.toml", "--output-dir", tmp_path)
+    assert p.returncode == 2 and "not found" in p.stderr
+    p = cosim("table1", "--help")
+    assert p.returncode == 0 and "--output-dir" in p.stdout and "--eps" in p.stdout
+
+
+def test_verdict_thresholds():
+    from biglide.table1 import verdict
+
+    R = 0.007
+    assert verdict({"status": "ok", "max_radial_error": 0.0005}, R) == "tracks"
+    assert verdict({"status": "ok", "max_radial_error": 0.002}, R) == "degraded"
+    assert verdict({"status": "ok", "max_radial_error": 0.005}, R) == "loses the path"
+    assert verdict({"status": "diverged", "max_radial_error": 0.001}, R) == "diverged"
+    assert verdict({"status": "error"}, R) == "error"
