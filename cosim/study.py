@@ -63,7 +63,10 @@ SIM_FIELDS = ("start_time", "stop_time", "duration", "base_step", "algorithm",
 ISOLATIONS = ("subprocess", "worker")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice", "integers")
 
-_TOP_KEYS = ("study", "base", "grid", "cases", "random", "plots", "convergence")
+_TOP_KEYS = ("study", "base", "grid", "cases", "random", "metrics", "plots", "convergence")
+SIGNAL_METRICS = {"rms": 1, "max_abs": 1, "mean": 1, "final": 1, "integral_abs": 1,
+                  "rms_increment": 1, "max_abs_increment": 1, "rms_diff": 2, "max_abs_diff": 2}
+"""[metrics] operations on recorded signals and how many signals each takes"""
 _STUDY_KEYS = ("scenario", "name", "description", "isolation", "timeout", "retries", "save")
 _RANDOM_KEYS = ("samples", "seed", "parameters")
 _PLOTS_KEYS = ("metrics", "x", "lines", "logx", "logy")
@@ -128,6 +131,8 @@ class Study:
     random: dict[str, Any] = field(default_factory=dict)
     plots: dict[str, Any] = field(default_factory=dict)
     convergence: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, dict] = field(default_factory=dict)
+    """name -> {"op": ..., "signals": [...], "after": seconds}"""
     runs: list[Run] = field(default_factory=list)
     duplicates: int = 0
     raw: dict = field(default_factory=dict, repr=False)
@@ -165,6 +170,7 @@ class Study:
             "scenario_sha256": self.scenario_sha256(),
             "runs": sorted(r.id for r in self.runs),
             "save": sorted(set(self.save) | set(self.convergence.get("signals", []))),
+            "metrics": {k: self.metrics[k] for k in sorted(self.metrics)},
         }
 
     def hash(self) -> str:
@@ -564,6 +570,35 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     if not grid_raw and not cases_raw and not rnd and "grid" not in data:
         c.add("grid", "the study defines no runs; give [grid], [[cases]] or [random]")
 
+    # [metrics]: signal statistics computed per run
+    mt = c.table(data, "metrics")
+    metrics: dict[str, dict] = {}
+    for mname, spec in mt.items():
+        where = f"metrics.{mname}"
+        if not isinstance(spec, dict):
+            c.add(where, f"{_fmt(spec)}: expected a table such as {{ rms_diff = [\"a.x\", "
+                         f"\"b.x\"], after = 0.05 }} ({', '.join(SIGNAL_METRICS)})")
+            continue
+        ops = [k for k in spec if k != "after"]
+        after = spec.get("after", None)
+        if after is not None and (isinstance(after, bool) or not isinstance(after, (int, float))):
+            c.add(f"{where}.after", f"{_fmt(after)}: expected a number of seconds")
+            after = None
+        if len(ops) != 1 or ops[0] not in SIGNAL_METRICS:
+            bad = ops[0] if ops else ""
+            c.add(where, f"expected one operation{_suggest(bad, SIGNAL_METRICS)} (allowed: "
+                         f"{', '.join(SIGNAL_METRICS)}; and optionally after = SECONDS)")
+            continue
+        op = ops[0]
+        sig = spec[op]
+        sig = [sig] if isinstance(sig, str) else sig
+        if not isinstance(sig, list) or len(sig) != SIGNAL_METRICS[op] or \
+                not all(isinstance(x, str) for x in sig):
+            c.add(f"{where}.{op}", f"{_fmt(spec[op])}: expected {SIGNAL_METRICS[op]} recorded "
+                                   f"signal name(s)")
+            continue
+        metrics[mname] = {"op": op, "signals": list(sig), "after": after}
+
     # [plots], [convergence]
     plots = c.table(data, "plots")
     c.keys(plots, "plots", _PLOTS_KEYS)
@@ -599,7 +634,8 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     study = Study(path=path, name=name, scenario_path=scenario_path, description=description,
                   isolation=isolation, timeout=float(timeout) if timeout else None,
                   retries=retries, save=save, base=dict(base), grid=grid, cases=cases,
-                  random=random_spec, plots=plots, convergence=conv, raw=copy.deepcopy(data))
+                  random=random_spec, plots=plots, convergence=conv, metrics=metrics,
+                  raw=copy.deepcopy(data))
     study.runs, study.duplicates = expand(study)
     if validate:
         validate_runs(study, base_scenario)
@@ -714,6 +750,7 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
             raise StudyError(f"invalid study {study.path}: study.scenario: {e}") from None
     _build_missing(base)
     problems: list[str] = []
+    recorded: list[set] = []
     seen_messages: set[str] = set()
     bad_runs = 0
     for r in study.runs:
@@ -722,6 +759,7 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
             _build_missing(s)
             sc.validate(s)
             _check_signals(study, s)
+            recorded.append(set(s.record))
         except ScenarioError as e:
             bad_runs += 1
             msg = str(e)
@@ -730,7 +768,14 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
             seen_messages.add(msg)
             if len(problems) < MAX_PROBLEMS:
                 problems.append(f"run {r.index} ({_describe(r.varied)}): {msg}")
+    if not problems and study.metrics:
+        for mname, m in study.metrics.items():
+            for sig in m["signals"]:
+                if not any(sig in rec for rec in recorded):
+                    problems.append(f"metrics.{mname}: signal {sig!r} is recorded by no run "
+                                    f"of the study; add it to the scenario's [record]")
     if problems:
+        bad_runs = max(bad_runs, 1)
         head = (f"invalid study {study.path}: {bad_runs} of {len(study.runs)} runs are invalid "
                 f"(nothing was run):")
         raise StudyError(head + "\n  " + "\n  ".join(p.replace("\n", "\n    ")

@@ -159,6 +159,8 @@ def run_in_process(task: dict) -> dict:
             row["message"] = "; ".join(filter(None, [row.get("message"), *errors]))
             if row["status"] == "ok":
                 row["status"] = "error"
+        for mname, m in (task.get("metrics") or {}).items():
+            row[mname] = signal_metric(result, m)
         names = task.get("signals") or []
         if names:
             signals = {"time": result.time.copy()}
@@ -171,6 +173,44 @@ def run_in_process(task: dict) -> dict:
         row["status"], row["message"] = "error", f"{type(e).__name__}: {e}\n{tb}"
     row["wall_time_s"] = time.perf_counter() - t0
     return {"row": row, "signals": signals}
+
+
+def signal_metric(result, spec: dict) -> float | None:
+    """A ``[metrics]`` entry of the study on a run's recorded signals; None if a signal is
+    not recorded in this run (e.g. a variant without it) or nothing is left after ``after``."""
+    import numpy as np
+
+    try:
+        sig = [np.asarray(result[n], dtype=float) for n in spec["signals"]]
+    except KeyError:
+        return None
+    t = np.asarray(result.time, dtype=float)
+    keep = t >= (spec.get("after") or -np.inf) - 1e-12
+    t = t[keep]
+    sig = [s[keep] for s in sig]
+    if len(t) == 0:
+        return None
+    x = sig[0] - sig[1] if len(sig) == 2 else sig[0]
+    op = spec["op"]
+    if op in ("rms", "rms_diff"):
+        if len(t) < 2:
+            return float(abs(x[0]))
+        return float(np.sqrt(np.trapezoid(x * x, t) / (t[-1] - t[0])))
+    if op in ("max_abs", "max_abs_diff"):
+        return float(np.max(np.abs(x)))
+    if op == "mean":
+        return float(np.trapezoid(x, t) / (t[-1] - t[0])) if len(t) > 1 else float(x[0])
+    if op in ("rms_increment", "max_abs_increment"):  # change between record points
+        d = np.diff(x)
+        if len(d) == 0:
+            return None
+        return float(np.sqrt(np.mean(d * d))) if op == "rms_increment" else \
+            float(np.max(np.abs(d)))
+    if op == "final":
+        return float(x[-1])
+    if op == "integral_abs":
+        return float(np.trapezoid(np.abs(x), t))
+    raise ValueError(op)
 
 
 def _watch_parent(ppid: int) -> None:
@@ -426,6 +466,7 @@ def execute_run(task: dict) -> dict:
 def make_task(study: Study, run: Run, isolation: str | None = None) -> dict:
     return {"run_id": run.id, "index": run.index, "scenario": str(study.scenario_path.resolve()),
             "overrides": dict(run.overrides), "signals": study.signals,
+            "metrics": study.metrics,
             "isolation": isolation or study.isolation, "timeout": study.timeout}
 
 
