@@ -163,15 +163,21 @@ def prepare(args) -> Any:
 
 
 def build_missing(s) -> list[Path]:
-    """Call the scenario's [build] hook if some of its FMUs do not exist."""
+    """Call the scenario's [build] hook for FMUs that are missing or out of date.
+
+    With ``[build] output_dir`` the hook runs on every call: a builder that caches by content
+    (``fmus:build_all`` does, ~0.2 s when nothing changed) then rebuilds FMUs whose sources
+    changed, so a run never uses a stale FMU. Without it the hook runs only for missing FMUs.
+    """
     from . import scenario as sc
 
     missing = sc.missing_fmus(s)
-    if not missing or not s.build_hook:
+    if not s.build_hook or (not missing and s.build_dir is None):
         return []
     out_dir = s.build_dir or missing[0].parent
-    print(f"cosim: building the missing FMUs ({', '.join(p.name for p in missing)}) into "
-          f"{out_dir} with {s.build_hook}", file=sys.stderr)
+    if missing:
+        print(f"cosim: building the missing FMUs ({', '.join(p.name for p in missing)}) into "
+              f"{out_dir} with {s.build_hook}", file=sys.stderr)
     hook = sc.load_hook(s.build_hook, s.base_dir)
     try:
         built = hook(out_dir)

@@ -24,6 +24,8 @@ directory, which the first importer deletes after its run.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -132,3 +134,41 @@ def test_closed_loop_pdc_in_libcosim(tmp_path, fmus):  # noqa: F811
     scale = np.maximum(1.0, np.nanmax(np.abs(ours.values), axis=0))
     assert (d[late] / scale).max() <= TOL
     assert (d / scale).max() < 1e-6
+
+
+REUSE_HOST = r"""
+import json, sys
+sys.path.insert(0, {root!r})
+from cosim import ssp_export as se
+rows = []
+for _ in range(2):
+    r = se.run_libcosim({ssp!r}, ["plant.x", "controller.Gamma1"])
+    rows.append([len(r.time), float(r.values[-1, 0]), float(r.values[-1, 1])])
+print(json.dumps(rows))
+"""
+
+
+def test_two_pdc_executions_in_one_libcosim_process(tmp_path):
+    """libcosim deletes an execution's unzipped FMUs when it is destroyed, while the bundled
+    `biglide` package stays imported (from there) in the one embedded interpreter: the PDC must
+    read its gains from its own instance's resources, so a second execution in the same process
+    runs and gives the same answer."""
+    import json
+    import subprocess
+    import sys
+
+    from cosim import cli
+
+    paper = REPO_SCENARIOS / "paper.toml"
+    s = scenario.load(paper)
+    scenario.set_times(s, 0.0, 0.05)
+    scenario.set_algorithm(s, "jacobi")
+    cli.build_missing(s)
+    scenario.validate(s)
+    ssp = se.export(s, tmp_path / "paper.ssp")
+    root = str(Path(__file__).resolve().parents[1])
+    proc = subprocess.run([sys.executable, "-c", REUSE_HOST.format(root=root, ssp=str(ssp))],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    first, second = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert first == second and first[0] > 1

@@ -15,10 +15,12 @@ clamped); ``premise_violations`` counts the committed steps with a violation.
 Module name ``biglide_pdc_controller_fmu`` (unique among the project's FMUs).
 """
 
+from pathlib import Path
+
 from biglide.control import PdcController
 from biglide.kinematics import inverse_kinematics, workspace_centre
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
-from biglide.pdc_design import DEFAULT_OMEGA, embedded_gains
+from biglide.pdc_design import GAINS_FILE, DEFAULT_OMEGA, embedded_gains
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
 from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL, CachedLaw, nominal_model_params
 from pythonfmu import DefaultExperiment
@@ -99,7 +101,11 @@ class BiglidePdcController(FmuAdapter):
         mode = int(self.mode)
         if mode not in (0, 1):
             raise ValueError(f"parameter mode={self.mode!r}: allowed: 0 (tracking) or 1 (paper)")
-        gains = embedded_gains(float(self.omega))
+        # Read the gains from this instance's own resources: in a host that loads several FMUs
+        # into one interpreter, the bundled `biglide` package may have been imported from another
+        # FMU's unzipped folder, which the host may already have deleted (libcosim does).
+        own = Path(self.resources or "") / "biglide" / "data" / GAINS_FILE.name
+        gains = embedded_gains(float(self.omega), own if own.is_file() else GAINS_FILE)
         return CachedLaw(PdcController(gains, nominal_model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max), _INPUTS)
 
     def _advance(self, current_time, step_size):
