@@ -9,6 +9,7 @@ controller's lambda_hat). Lengths in mm and forces in N, as in the paper's figur
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 from .metrics import _circle_of
@@ -46,7 +47,7 @@ def hook(result, output_dir, scenario=None, **_):
                 "k--", lw=1, label="reference circle")
         ax.plot(1e3 * x, 1e3 * y, lw=1.2, label="end effector")
         ax.set_xlabel("x [mm]"); ax.set_ylabel("y [mm]"); ax.set_aspect("equal"); ax.legend()
-        ax.set_title(title or "trajectory")
+        ax.set_title(textwrap.fill(title or "trajectory", 48), fontsize=9)
         save(fig, "trajectory.png")
         fig, ax = plt.subplots(figsize=(6, 3.2))
         eps = [1e3 * (math.hypot(xi - xc, yi - yc) - R) for xi, yi in zip(x, y)]
