@@ -158,6 +158,10 @@ BAD_STUDIES = {
     "bad distribution": ('[random]\nsamples = 2\nparameters = { "a.a" = { unifrom = [1, 2] } }\n',
                          ["did you mean 'uniform'"]),
     "missing scenario": ('[grid]\n"a.a" = [1.0]\n', ["scenario file not found"]),
+    "bad metric op": ('[grid]\n"a.a" = [1.0]\n[metrics]\ne = { rms_dif = ["a.x", "b.x"] }\n',
+                      ["metrics.e", "did you mean 'rms_diff'"]),
+    "metric signal not recorded": ('[grid]\n"a.a" = [1.0]\n[metrics]\ne = { rms = "a.u" }\n',
+                                   ["metrics.e", "'a.u' is recorded by no run"]),
 }
 
 
@@ -173,6 +177,36 @@ def test_bad_study_exits_2_before_any_run(system, tmp_path, capsys, case):
     for e in expected:
         assert e in err, err
     assert not out.exists()  # nothing ran, nothing written
+
+
+def test_signal_metrics(system, tmp_path):
+    import numpy as np
+
+    from cosim import master
+    from cosim import scenario as sc
+
+    p = write_study(system, '''
+[grid]
+"a.a" = [1.0]
+[metrics]
+d_rms = { rms_diff = ["a.x", "b.x"] }
+d_max = { max_abs_diff = ["a.x", "b.x"], after = 0.1 }
+x_final = { final = "a.x" }
+x_mean = { mean = "a.x" }
+x_iae = { integral_abs = "a.x" }
+x_inc = { max_abs_increment = "a.x" }
+''', "metrics.toml")
+    study = st.load_study(p)
+    row = sw.run_in_process(sw.make_task(study, study.runs[0]))["row"]
+    r = master.run(st.apply_overrides(sc.load(system / "lag.toml"), study.runs[0].overrides))
+    t, a, b = r.time, r["a.x"], r["b.x"]
+    d = a - b
+    assert row["d_rms"] == pytest.approx(np.sqrt(np.trapezoid(d * d, t) / (t[-1] - t[0])))
+    assert row["d_max"] == pytest.approx(np.abs(d[t >= 0.1 - 1e-12]).max())
+    assert row["x_final"] == a[-1] == row["x_end"]
+    assert row["x_mean"] == pytest.approx(np.trapezoid(a, t) / (t[-1] - t[0]))
+    assert row["x_iae"] == pytest.approx(np.trapezoid(np.abs(a), t))
+    assert row["x_inc"] == pytest.approx(np.abs(np.diff(a)).max())
 
 
 def test_dry_run_lists_runs(system, capsys):
