@@ -52,8 +52,14 @@ class ControllerError(ValueError):
 
 
 def _check_inputs(values, names):
+    try:
+        total = math.fsum(values)   # fast path: finite reals sum to a finite real
+    except (TypeError, OverflowError, ValueError):
+        total = math.nan
+    if math.isfinite(total) and not any(isinstance(v, bool) for v in values):
+        return
     for v, n in zip(values, names):
-        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):
             raise ControllerError(f"input {n}={v!r}: must be a finite real number")
 
 
@@ -132,6 +138,7 @@ class PdcController:
         if not (g.hi1 > g.lo1 and g.hi2 > g.lo2):
             raise ControllerError("PDC gains: premise bounds must satisfy lo < hi")
         self._F = g.F
+        self._Fflat = tuple(tuple(v for row in Fi for v in row) for Fi in g.F)
         self.reset()
 
     def reset(self) -> None:
@@ -150,13 +157,11 @@ class PdcController:
         self.started, self.violations = bool(started), int(violations)
 
     def _mixed(self, h):
-        """Fbar(h) = sum h_i Fbar_i as two 6-tuples."""
-        F = self._F
-        rows = []
-        for k in range(2):
-            rows.append(tuple(h[0] * F[0][k][j] + h[1] * F[1][k][j] + h[2] * F[2][k][j] + h[3] * F[3][k][j]
-                              for j in range(6)))
-        return rows
+        """Fbar(h) = sum h_i Fbar_i as two 6-tuples (unrolled: this is the PDC's hot path)."""
+        h1, h2, h3, h4 = h
+        A, B, C, D = self._Fflat
+        m = [h1 * a + h2 * b + h3 * c + h4 * d for a, b, c, d in zip(A, B, C, D)]
+        return m[0:6], m[6:12]
 
     def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                 Gamma1_prev, Gamma2_prev) -> PdcOutput:
