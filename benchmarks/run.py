@@ -33,6 +33,7 @@ BENCHMARKS: dict[str, str] = {
     "pdc_design": "benchmarks.bench_controllers:bench_pdc_design",
     "controller_step": "benchmarks.bench_controllers:bench_controller_step",
     "sweep": "benchmarks.bench_sweep:bench_sweep",
+    "cosim_paper": "benchmarks.bench_cosim:bench_cosim",
     "importers": "benchmarks.bench_importers:bench_importers",
 }
 
