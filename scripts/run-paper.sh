@@ -21,8 +21,7 @@ print(f"          status {m.get('status')}, t = {m.get('stop_time')} s, IAE {f('
       f"ISV {f('ISV', 1, ' N^2*s')}, max radial error {f('max_radial_error', 1e3, ' mm')}")
 PY
   echo "results:  out/paper/results.csv (time + plant.*, controller.*, trajectory.*)"
-  figs=$(cd out/paper && ls *.png 2>/dev/null | tr '\n' ' ' || true)
-  [ -n "$figs" ] && echo "figures:  out/paper/{${figs% }}" | sed 's/ /,/g; s/figures:,/figures:  /'
+  for f in out/paper/*.png; do [ -e "$f" ] && echo "figure:   $f"; done
   echo "FMU log:  out/paper/fmu_messages.log"
 fi
 exit $status
