@@ -884,8 +884,12 @@ def _numeric(values) -> bool:
 def _label(key: str, value: Any) -> str:
     short = key.split(".")[-1]
     if isinstance(value, float):
-        return f"{short}={value:g}"
-    return f"{short}={value}"
+        return "" if math.isnan(value) else f"{short}={value:g}"
+    return "" if value is None else f"{short}={value}"
+
+
+def _labels(keys, values) -> str:
+    return ", ".join(filter(None, (_label(k, v) for k, v in zip(keys, values))))
 
 
 def _auto_log(values, ratio: float) -> bool:
@@ -926,13 +930,20 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
             [((), df)]
         for fkey, fdf in facet_groups:
             fkey = fkey if isinstance(fkey, tuple) else (fkey,)
-            fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.0),
+            nm = len(metrics)
+            ncols = 2 if nm == 4 else min(nm, 3)
+            nrows = math.ceil(nm / ncols)
+            fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows),
                                      squeeze=False, dpi=90)
+            flat = list(axes.flat)
+            for ax in flat[nm:]:
+                ax.set_visible(False)
+            axes = [flat[:nm]]
             groups = list(fdf.groupby(lines, dropna=False, sort=False)) if lines else \
                 [((), fdf)]
             for lkey, ldf in groups:
                 lkey = lkey if isinstance(lkey, tuple) else (lkey,)
-                label = ", ".join(_label(k, v) for k, v in zip(lines, lkey)) or None
+                label = _labels(lines, lkey) or None
                 ldf = ldf.sort_values(x)
                 ok = ldf[ldf["status"] == "ok"]
                 bad = ldf[ldf["status"] != "ok"]
@@ -950,21 +961,23 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
                 if logx is True or (logx == "auto" and _auto_log(df[x], 50)):
                     ax.set_xscale("log")
                 logy = cfg.get("logy", "auto")
-                if logy is True or (logy == "auto" and _auto_log(df[m].dropna(), 100)):
+                if logy is True or (logy == "auto" and _auto_log(df[m].dropna(), 30)):
                     ax.set_yscale("log")
                 ax.grid(True, which="both", alpha=0.3)
-            if lines and len(groups) > 1:
-                axes[0][-1].legend(fontsize=7, loc="best")
             title = f"{study.name}: metrics against {x}"
             if facets:
-                title += " (" + ", ".join(_label(k, v) for k, v in zip(facets, fkey)) + ")"
-            fig.suptitle(title + "  (x: not ok)", fontsize=9)
+                title += " (" + _labels(facets, fkey) + ")"
+            fig.suptitle(title + "  (x: run not ok)", fontsize=9)
             fig.tight_layout()
+            if lines and len(groups) > 1:
+                handles, labels = axes[0][0].get_legend_handles_labels()
+                fig.legend(handles, labels, fontsize=7, loc="center left",
+                           bbox_to_anchor=(1.0, 0.5), frameon=False)
             name = f"metrics_vs_{_slug(x)}"
             if facets:
                 name += "_" + "_".join(_slug(_label(k, v)) for k, v in zip(facets, fkey))
             p = directory / f"{name}.png"
-            fig.savefig(p)
+            fig.savefig(p, bbox_inches="tight")
             plt.close(fig)
             paths.append(p)
     return paths
@@ -1034,7 +1047,7 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
     groups = df.groupby(group_keys, dropna=False, sort=False) if group_keys else [((), df)]
     for gkey, gdf in groups:
         gkey = gkey if isinstance(gkey, tuple) else (gkey,)
-        label = ", ".join(_label(k, v) for k, v in zip(group_keys, gkey)) or "all"
+        label = _labels(group_keys, gkey) or "all"
         ok = gdf[gdf["status"] == "ok"].sort_values(p)
         if ok.empty:
             continue
@@ -1087,7 +1100,7 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
     import numpy as np
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(5.2, 3.8), dpi=90)
+    fig, ax = plt.subplots(figsize=(4.8, 3.6), dpi=90)
     allh = []
     for label, f in fits.items():
         pts = sorted((h, e) for h, e in zip(f["h"], f["error"]) if e > 0 and math.isfinite(e))
@@ -1095,9 +1108,10 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
             continue
         h, e = zip(*pts)
         allh += h
-        order = f["order"]
-        ax.loglog(h, e, "o-", ms=4, label=f"{label} (order {order:.2f})" if order is not None
-                  else label)
+        o, o3 = f["order"], f["order_finest3"]
+        tag = "" if o is None else f" (order {o:.2f}" + ("" if o3 is None else
+                                                           f"; finest 3: {o3:.2f}") + ")"
+        ax.loglog(h, e, "o-", ms=4, label=label + tag)
     if allh:
         h0, h1 = min(allh), max(allh)
         for k, ls in ((1, ":"), (2, "--")):
@@ -1111,9 +1125,9 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
     ax.set_ylabel(f"max |error| of {', '.join(names)}")
     ax.set_title(f"{title}: convergence against a fine-step reference", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
 
 
