@@ -176,6 +176,9 @@ class FmuAdapter(Fmi2Slave):
     VARIABLES: tuple[Var, ...] = ()
     DISCARD_EXCEPTIONS: tuple[type[BaseException], ...] = ()
 
+    #: Incremented by every fmi2Set* call: lets a model cache what it computes from the inputs.
+    inputs_version = 0
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._keep_script_globals_alive()
@@ -325,6 +328,7 @@ class FmuAdapter(Fmi2Slave):
 
     def set_real(self, vrs, values):
         try:
+            self.inputs_version += 1
             s = self._real_set
             for vr, value in zip(vrs, values):
                 s[vr](self, value)
@@ -333,6 +337,7 @@ class FmuAdapter(Fmi2Slave):
 
     def set_integer(self, vrs, values):
         try:
+            self.inputs_version += 1
             s = self._integer_set
             for vr, value in zip(vrs, values):
                 s[vr](self, value)
@@ -341,6 +346,7 @@ class FmuAdapter(Fmi2Slave):
 
     def set_boolean(self, vrs, values):
         try:
+            self.inputs_version += 1
             s = self._boolean_set
             for vr, value in zip(vrs, values):
                 s[vr](self, value)

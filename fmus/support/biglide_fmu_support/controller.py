@@ -1,9 +1,10 @@
 """What the controller FMUs share: a controller law wrapped with its outputs cached per input set.
 
-The FMU getters ask for the outputs one batch at a time, possibly several times per step; the
-law's ``compute`` is pure, so its result is cached on the tuple of current input values and
-recomputed only when an input changed. No mutable module state (pythonfmu shares this module
-across instances and FMU kinds in one process).
+Every output getter asks for the law's outputs (up to 14 getters per step when a master
+records them all); the law's ``compute`` is pure, so its result is cached until an input is set
+(the adapter's ``inputs_version`` counts fmi2Set* calls) or the law's state changes
+(:meth:`CachedLaw.invalidate`, after each step and state restore). No mutable module state
+(pythonfmu shares this module across instances and FMU kinds in one process).
 """
 
 from __future__ import annotations
@@ -27,10 +28,9 @@ class CachedLaw:
         self._out = None
 
     def output(self, fmu):
-        key = tuple(getattr(fmu, n) for n in self._names)
-        if key != self._key:
-            self._out = self.ctrl.compute(*key)
-            self._key = key
+        if fmu.inputs_version != self._key:
+            self._out = self.ctrl.compute(*[getattr(fmu, n) for n in self._names])
+            self._key = fmu.inputs_version
         return self._out
 
     def invalidate(self):
