@@ -21,6 +21,9 @@ Usage (one FMU script = one table + a few hooks)::
 See :class:`FmuAdapter` for the contract and docs/fmus.md for the pythonfmu traps it handles.
 """
 
+# Import every submodule now: a later FMU in the same interpreter must not need this package's
+# folder (it belongs to the first FMU loaded, and the host may delete it).
+from . import controller  # noqa: F401
 from .adapter import (
     FAULT_CODE,
     FAULT_DISCARD,
