@@ -100,11 +100,13 @@ def bench_sweep(quick: bool = False) -> dict:
                 counts = r["summary"]["status_counts"]
                 assert counts == {"ok": n}, (name, counts)
                 r["busy"] = _busy_time(tmp / f"out-{name}-{rep}")
+                r["inner"] = _inner_overhead(tmp / f"out-{name}-{rep}")
                 runs[name].append(r)
             hw.append(hardware_parallel_efficiency(10_000_000 if quick else 20_000_000))
         res = {name: {"run": statistics.median(x["run"] for x in rs),
                       "startup": statistics.median(x["startup"] for x in rs),
-                      "busy": statistics.median(x["busy"] for x in rs)}
+                      "busy": statistics.median(x["busy"] for x in rs),
+                      "inner": statistics.median(x["inner"] for x in rs)}
                for name, rs in runs.items()}
         sim_wall = _mean_sim_wall(tmp / "out-loop-0")
     finally:
@@ -132,6 +134,15 @@ def bench_sweep(quick: bool = False) -> dict:
             statistics.median(hw), ""),
         "parallel efficiency relative to the machine ceiling": (eff / statistics.median(hw),
                                                                   ""),
+        "Dask dispatch overhead per run, 1 worker: (T1 - sum of run wall times) / N": (
+            (t1 - res["dask1"]["busy"]) / n * 1e3, "ms"),
+        "Dask dispatch overhead per run, 2 workers: (2 T2 - sum of run wall times) / N": (
+            (2 * t2 - res["dask2"]["busy"]) / n * 1e3, "ms"),
+        "per-run cost around the master, subprocess isolation (fork, FMU load, result)": (
+            res["dask1"]["inner"] * 1e3, "ms"),
+        "per-run cost around the master, in-worker runs (FMU load, result)": (
+            res["dask1_worker"]["inner"] * 1e3, "ms"),
+        "per-run cost around the master, plain loop": (res["loop"]["inner"] * 1e3, "ms"),
         "worker utilisation, 2 workers: sum of run wall times / (2 T2)": (
             res["dask2"]["busy"] / (2 * t2), ""),
         "LocalCluster start-up (2 workers)": (res["dask2"]["startup"], "s"),
@@ -166,6 +177,16 @@ def _busy_time(out: Path) -> float:
     from cosim import sweep as sw
 
     return sum(r.get("wall_time_s") or 0.0 for r in sw.read_journal(out / sw.JOURNAL))
+
+
+def _inner_overhead(out: Path) -> float:
+    """Mean over the runs of (run wall time in the worker - the master's own wall time)."""
+    from cosim import sweep as sw
+
+    rows = sw.read_journal(out / sw.JOURNAL)
+    d = [r["wall_time_s"] - r["sim_wall_time_s"] for r in rows
+         if r.get("sim_wall_time_s") is not None]
+    return sum(d) / len(d) if d else float("nan")
 
 
 def _mean_sim_wall(out: Path) -> float:

@@ -285,6 +285,7 @@ def _fork_server_main() -> int:
                         os.kill(pid, signal.SIGKILL)
                     except OSError:
                         pass
+                _remove_all_unzipped()
                 os._exit(0)
 
     threading.Thread(target=watch, daemon=True, name="cosim-worker-watch").start()
@@ -292,7 +293,56 @@ def _fork_server_main() -> int:
         _serve(proto, me, current)
     except (BrokenPipeError, KeyboardInterrupt):  # the worker is gone
         pass
+    finally:
+        _remove_all_unzipped()
     return 0
+
+
+def _remove_all_unzipped() -> None:
+    try:
+        from . import master
+
+        master.remove_unzipped()
+    except Exception:  # noqa: BLE001
+        pass
+
+
+def _pre_extract(task_file: str) -> None:
+    """In the fork server: unzip the run's FMUs once (cosim.master keeps one directory per FMU
+    for the process), so that the forked runs inherit them instead of unzipping each time."""
+    try:
+        from . import master
+
+        task = json.loads(Path(task_file).read_text())
+        s = apply_overrides(_base_scenario(task["scenario"]), task["overrides"])
+        for f in s.fmus.values():
+            if f.path.exists():
+                master.unzip_fmu(f.path)
+    except Exception:  # noqa: BLE001 - the run itself reports any problem
+        pass
+
+
+_INHERITED: dict = {}
+
+
+def _own_unzipped_only() -> None:
+    """In a forked run: note the unzipped FMUs inherited from the fork server (shared: never
+    removed by the run)."""
+    from . import master
+
+    _INHERITED["roots"] = list(master._UNZIP_ROOTS)
+    _INHERITED["dirs"] = set(master._UNZIPPED.values())
+
+
+def _remove_own_unzipped() -> None:
+    """Before a forked run exits (os._exit skips atexit): remove what it unzipped itself."""
+    from . import master
+
+    for d in set(master._UNZIPPED.values()) - _INHERITED.get("dirs", set()):
+        shutil.rmtree(d, ignore_errors=True)
+    for root in master._UNZIP_ROOTS:
+        if root not in _INHERITED.get("roots", []):
+            shutil.rmtree(root, ignore_errors=True)
 
 
 def _serve(proto, me: int, current: dict) -> None:
@@ -301,10 +351,12 @@ def _serve(proto, me: int, current: dict) -> None:
             req = json.loads(line)
         except json.JSONDecodeError:
             continue
+        _pre_extract(req["task"])
         pid = os.fork()
         if pid == 0:  # the run's process
             code = 70
             try:
+                _own_unzipped_only()
                 fd = os.open(req["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
                 os.dup2(fd, 1)
                 os.dup2(fd, 2)
@@ -315,9 +367,12 @@ def _serve(proto, me: int, current: dict) -> None:
             except BaseException:  # noqa: BLE001
                 traceback.print_exc()
             finally:
-                sys.stdout.flush()
-                sys.stderr.flush()
-                os._exit(code)
+                try:
+                    _remove_own_unzipped()
+                    sys.stdout.flush()
+                    sys.stderr.flush()
+                finally:
+                    os._exit(code)
         current["pid"] = pid
         proto.write(json.dumps({"pid": pid}) + "\n")
         _, status = os.waitpid(pid, 0)
