@@ -70,6 +70,7 @@ def _timed_sweep(study, out: Path, workers: int | None, isolation: str | None) -
         return {"startup": 0.0, "run": time.perf_counter() - t1, "summary": summary}
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       host="127.0.0.1", dashboard_address=None,
+                      scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         client.wait_for_workers(workers)
         startup = time.perf_counter() - t0

@@ -831,9 +831,12 @@ class _Cluster:
                 raise StudyError(f"--scheduler {self.scheduler}: cannot connect: {e}") from None
             return self.client
         with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
+            # dashboard off; the scheduler's HTTP endpoints (health, metrics) on a random
+            # port of 127.0.0.1 instead of the default :8787
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                         processes=True, host="127.0.0.1",
                                         dashboard_address=None,
+                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                         silence_logs=logging.ERROR)
         self.client = Client(self.cluster)
         return self.client

@@ -248,7 +248,8 @@ def dask_cluster(tmp_path_factory):
         logs.append(log)
         procs.append(subprocess.Popen(
             [str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--no-dashboard", "--scheduler-file", str(sched_file)],
+             "--no-dashboard", "--dashboard-address", "127.0.0.1:0",  # its HTTP server too
+             "--scheduler-file", str(sched_file)],
             stdout=log, stderr=log, env=env, start_new_session=True, cwd=d))
         deadline = time.monotonic() + 60
         while not sched_file.exists():
@@ -261,7 +262,8 @@ def dask_cluster(tmp_path_factory):
             logs.append(log)
             procs.append(subprocess.Popen(
                 [str(VENV_BIN / "dask"), "worker", address, "--nthreads", "1", "--host",
-                 "127.0.0.1", "--no-dashboard", "--name", f"w{i}"],
+                 "127.0.0.1", "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                 "--name", f"w{i}"],
                 stdout=log, stderr=log, env=env, start_new_session=True, cwd=d))
         from distributed import Client
 
