@@ -848,6 +848,23 @@ def _coerce(v, value: Any, where: str) -> Any:
                         f"{v.name!r} is of type {t}")
 
 
+def _check_range(v, value: Any, where: str) -> None:
+    """The modelDescription's ``min``/``max`` of a Real or Integer variable (inclusive)."""
+    if v.type not in ("Real", "Integer") or isinstance(value, bool):
+        return
+    lo, hi = getattr(v, "min", None), getattr(v, "max", None)
+    lo = None if lo in (None, "") else float(lo)
+    hi = None if hi in (None, "") else float(hi)
+    x = float(value)
+    if x != x or (lo is not None and x < lo) or (hi is not None and x > hi):
+        allowed = (f"[{lo:g}, {hi:g}]" if lo is not None and hi is not None
+                   else f">= {lo:g}" if lo is not None else f"<= {hi:g}" if hi is not None
+                   else "a number")
+        unit = f" {v.unit}" if getattr(v, "unit", None) else ""
+        raise ScenarioError(f"{where} = {_fmt(value)}{unit}: out of the range the FMU declares "
+                            f"for {v.name!r}: allowed {allowed}")
+
+
 def variables_of(md) -> dict:
     return {v.name: v for v in md.modelVariables}
 
@@ -886,6 +903,7 @@ def validate(s: Scenario) -> dict:
                 continue
             try:
                 f.parameters[var] = _coerce(v, value, where)
+                _check_range(v, f.parameters[var], where)
             except ScenarioError as e:
                 c.add("", str(e))
         for var, value in list(f.inputs.items()):
@@ -899,6 +917,7 @@ def validate(s: Scenario) -> dict:
                 continue
             try:
                 f.inputs[var] = _coerce(v, value, where)
+                _check_range(v, f.inputs[var], where)
             except ScenarioError as e:
                 c.add("", str(e))
 
