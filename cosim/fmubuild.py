@@ -13,6 +13,13 @@ then rewrites ``modelDescription.xml`` with what pythonfmu leaves out or gets wr
   ``canHandleVariableCommunicationStepSize``, ``needsExecutionTool="false"``...);
 * a check that every variable has a description.
 
+The FMU's ``binaries/linux64/<modelIdentifier>.so`` is either pythonfmu's C++ export library or
+(``FmuSpec(binary="native")``) our own FMI 2.0 shim ``fmus/native/biglide_fmi2.c``, compiled here
+with the system C compiler against this interpreter's headers (not linked against libpython);
+``binary="auto"`` takes the native shim when a compiler and the headers are available and falls
+back to pythonfmu's binary with a warning otherwise. ``resources/build_info.json`` records which
+(``"binary"``). pythonfmu's ``binaries/win64`` DLL is kept either way.
+
 The build is cached: a digest of everything that goes into the FMU (script, bundled files, this
 module, pythonfmu's version, the options) is stored in ``resources/build_info.json``; an existing
 FMU with the same digest is not rebuilt (``force=True`` rebuilds). The FMU is written atomically.
@@ -29,8 +36,12 @@ import io
 import json
 import os
 import re
+import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +50,8 @@ from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 __all__ = ["BuildError", "FmuSpec", "build_fmu", "postprocess_model_description", "parse_unit",
-           "read_build_info", "BUILDER_VERSION"]
+           "read_build_info", "BUILDER_VERSION", "BINARIES", "NATIVE_SOURCE", "native_toolchain",
+           "compile_native", "resolve_binary"]
 
 #: Bumped when the post-processing changes (part of the cache digest, with this file's text).
 BUILDER_VERSION = "1"
@@ -55,6 +67,13 @@ DEFAULT_CAPABILITIES = {
 }
 
 _BUILD_INFO = "resources/build_info.json"
+
+#: Values of ``FmuSpec.binary``: pythonfmu's export library, our C shim, or the shim if it can be
+#: compiled here (else pythonfmu's, with a warning).
+BINARIES = ("pythonfmu", "native", "auto")
+#: The native shim's source (with its header next to it).
+NATIVE_SOURCE = Path(__file__).resolve().parents[1] / "fmus" / "native" / "biglide_fmi2.c"
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
 class BuildError(RuntimeError):
@@ -79,6 +98,7 @@ class FmuSpec:
     output_dependencies: Mapping[str, Sequence[str]] = field(default_factory=dict)
     capabilities: Mapping[str, bool] = field(default_factory=dict)
     description: str = ""
+    binary: str = "pythonfmu"  # one of BINARIES: the linux64 binary of the FMU
 
 
 # -- units -----------------------------------------------------------------------------------------
@@ -218,6 +238,62 @@ def _strip_whitespace(elem: ET.Element) -> None:
             e.tail = None
 
 
+# -- the native shim ------------------------------------------------------------------------------
+def native_toolchain() -> tuple[str, str] | None:
+    """(C compiler, Python include directory) to build the native shim, or None if missing."""
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    include = sysconfig.get_paths().get("include")
+    if cc is None or not include or not (Path(include) / "Python.h").is_file() \
+            or not NATIVE_SOURCE.is_file() or not sys.platform.startswith("linux"):
+        return None
+    return cc, include
+
+
+def resolve_binary(binary: str) -> str:
+    """``"native"`` or ``"pythonfmu"`` for a spec's ``binary`` (BuildError if unknown, or native
+    without a toolchain; ``"auto"`` without one falls back to pythonfmu's with a warning)."""
+    if binary not in BINARIES:
+        raise BuildError(f"binary={binary!r}: expected one of {', '.join(BINARIES)}")
+    if binary == "pythonfmu":
+        return binary
+    if native_toolchain() is None:
+        why = (f"no C compiler (cc/gcc, or $CC), no Python.h in {sysconfig.get_paths().get('include')}, "
+               f"or no {NATIVE_SOURCE}")
+        if binary == "native":
+            raise BuildError(f"binary='native' needs a C compiler and the Python headers: {why}")
+        warnings.warn(f"cosim.fmubuild: cannot build the native FMI shim ({why}); the FMUs use "
+                      f"pythonfmu's binary (fmi2Discard for every failed step, can crash at process "
+                      f"exit: see docs/fmus.md)", RuntimeWarning, stacklevel=3)
+        return "pythonfmu"
+    return "native"
+
+
+def compile_native(model_identifier: str, output: Path) -> dict:
+    """Compile the native shim for ``model_identifier`` into ``output`` (a .so); return a record."""
+    toolchain = native_toolchain()
+    if toolchain is None:
+        raise BuildError("no C compiler or Python headers for the native shim")
+    if not _IDENTIFIER.match(model_identifier):
+        raise BuildError(f"model identifier {model_identifier!r} is not a C identifier")
+    cc, include = toolchain
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
+           f"-I{include}", f"-I{NATIVE_SOURCE.parent}",
+           f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(output), str(NATIVE_SOURCE)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the native shim failed ({' '.join(cmd)}):\n{proc.stderr}")
+    return {"compiler": cc, "python": f"{sys.version_info[0]}.{sys.version_info[1]}",
+            "include": include}
+
+
+def _native_digest_part() -> bytes:
+    h = hashlib.sha256()
+    for f in sorted(NATIVE_SOURCE.parent.glob("*.[ch]")):
+        h.update(f.name.encode() + b"\n" + f.read_bytes())
+    h.update(f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]}".encode())
+    return h.hexdigest().encode()
+
+
 # -- caching -------------------------------------------------------------------------------------
 def _files_of(path: Path) -> Iterable[Path]:
     if path.is_dir():
@@ -228,11 +304,14 @@ def _files_of(path: Path) -> Iterable[Path]:
         yield path
 
 
-def _digest(spec: FmuSpec) -> str:
+def _digest(spec: FmuSpec, binary: str = "pythonfmu") -> str:
     import pythonfmu
 
     h = hashlib.sha256()
     h.update(f"builder {BUILDER_VERSION} pythonfmu {pythonfmu.__version__}\n".encode())
+    h.update(f"binary {binary}\n".encode())
+    if binary == "native":
+        h.update(_native_digest_part())
     h.update(Path(__file__).read_bytes())
     h.update(json.dumps({"model": spec.model_name,
                          "deps": {k: list(v) for k, v in sorted(spec.output_dependencies.items())},
@@ -278,12 +357,13 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
     for r in resources:
         if not r.exists():
             raise BuildError(f"{spec.model_name}: no resource {r}")
+    binary = resolve_binary(spec.binary)
     spec = FmuSpec(spec.model_name, script, resources, spec.output_dependencies, spec.capabilities,
-                   spec.description)
+                   spec.description, binary)
     out_dir = Path(output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{spec.model_name}.fmu"
-    digest = _digest(spec)
+    digest = _digest(spec, binary)
     if not force and target.is_file():
         info = read_build_info(target)
         if info and info.get("digest") == digest:
@@ -305,8 +385,17 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
             with zipfile.ZipFile(raw) as zf:
                 md = postprocess_model_description(zf.read("modelDescription.xml"), spec)
                 info = {"digest": digest, "model_name": spec.model_name, "builder": BUILDER_VERSION,
-                        "script": script.name,
+                        "script": script.name, "binary": binary,
                         "bundled": {r.name: tree_digest(r) for r in resources}}
+                identifier = ET.fromstring(md).find("CoSimulation").get("modelIdentifier")
+                linux_so = f"binaries/linux64/{identifier}.so"
+                replacement = None
+                if binary == "native":
+                    so = Path(tmp) / f"{identifier}.so"
+                    info["native"] = compile_native(identifier, so)
+                    replacement = so.read_bytes()
+                    if linux_so not in zf.namelist():
+                        raise BuildError(f"{spec.model_name}: pythonfmu wrote no {linux_so}")
                 fd, tmp_target = tempfile.mkstemp(prefix=f".{spec.model_name}.", suffix=".fmu.part",
                                                   dir=out_dir)
                 os.close(fd)
@@ -314,6 +403,9 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                     with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as out:
                         for item in zf.infolist():
                             if item.filename in ("modelDescription.xml", _BUILD_INFO):
+                                continue
+                            if replacement is not None and item.filename == linux_so:
+                                out.writestr(item, replacement)
                                 continue
                             out.writestr(item, zf.read(item.filename))
                         out.writestr("modelDescription.xml", md)

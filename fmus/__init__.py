@@ -11,18 +11,27 @@ exist yet are skipped by :func:`build_all` (the FMUs arrive one by one).
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
 __all__ = ["FmuEntry", "CATALOGUE", "build_all", "entry", "common_resources", "load_class",
-           "FMU_DIR", "SUPPORT_PACKAGE"]
+           "FMU_DIR", "SUPPORT_PACKAGE", "DEFAULT_BINARY", "BINARY_ENV"]
 
 #: This directory (the scripts live in its sub-directories).
 FMU_DIR = Path(__file__).resolve().parent
 #: The shared adapter package bundled into every FMU.
 SUPPORT_PACKAGE = FMU_DIR / "support" / "biglide_fmu_support"
+
+
+#: The FMUs' linux64 binary when neither ``build_all(binary=...)`` nor ``$BIGLIDE_FMU_BINARY``
+#: says otherwise: ``"auto"`` = our native FMI shim (fmus/native/) if a C compiler and the Python
+#: headers are available, else pythonfmu's binary with a warning; ``"native"``; ``"pythonfmu"``.
+DEFAULT_BINARY = "pythonfmu"
+#: Environment variable overriding :data:`DEFAULT_BINARY` (``cosim build`` honours it too).
+BINARY_ENV = "BIGLIDE_FMU_BINARY"
 
 
 @dataclass(frozen=True)
@@ -92,23 +101,25 @@ def common_resources() -> tuple[Path, ...]:
     return (Path(biglide.__file__).resolve().parent, SUPPORT_PACKAGE)
 
 
-def _spec(e: FmuEntry):
+def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY):
     from cosim.fmubuild import FmuSpec
 
     extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)
     return FmuSpec(model_name=e.model_name, script=e.script_path, resources=common_resources() + extra,
                    output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
-                   description=e.description)
+                   description=e.description, binary=binary)
 
 
 def build_all(output_dir: str | Path = "build/fmus", names: Sequence[str] | None = None,
-              force: bool = False) -> list[Path]:
+              force: bool = False, binary: str | None = None) -> list[Path]:
     """Build the catalogue's FMUs into ``output_dir``; return their paths (in catalogue order).
 
     ``names``: only these (KeyError for an unknown name, FileNotFoundError if its script is
     missing); by default every entry whose script exists. Builds are cached by content digest
     (see :func:`cosim.fmubuild.build_fmu`): an up-to-date FMU is not rebuilt unless ``force``.
-    Every FMU of one call bundles the same ``biglide`` tree (checked).
+    Every FMU of one call bundles the same ``biglide`` tree (checked). ``binary``: the FMUs'
+    linux64 binary (``"auto"``, ``"native"``, ``"pythonfmu"``; default ``$BIGLIDE_FMU_BINARY``
+    or :data:`DEFAULT_BINARY`); see docs/fmus.md.
     """
     from cosim.fmubuild import BuildError, build_fmu, read_build_info
 
@@ -119,7 +130,9 @@ def build_all(output_dir: str | Path = "build/fmus", names: Sequence[str] | None
         for e in chosen:
             if not e.available():
                 raise FileNotFoundError(f"{e.model_name}: script {e.script_path} does not exist yet")
-    paths = [build_fmu(_spec(e), output_dir, force=force) for e in chosen]
+    if binary is None:
+        binary = os.environ.get(BINARY_ENV) or DEFAULT_BINARY
+    paths = [build_fmu(_spec(e, binary), output_dir, force=force) for e in chosen]
     bundles = {}
     for p in paths:
         info = read_build_info(p) or {}
