@@ -276,7 +276,10 @@ def compile_native(model_identifier: str, output: Path) -> dict:
     if not _IDENTIFIER.match(model_identifier):
         raise BuildError(f"model identifier {model_identifier!r} is not a C identifier")
     cc, include = toolchain
+    # -z nodelete: dlclose() leaves it loaded (like pythonfmu's C++ library): hosts such as
+    # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
     cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
+           "-Wl,-z,nodelete",
            f"-I{include}", f"-I{NATIVE_SOURCE.parent}",
            f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(output), str(NATIVE_SOURCE)]
     proc = subprocess.run(cmd, capture_output=True, text=True)

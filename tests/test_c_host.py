@@ -1,8 +1,8 @@
 """Non-Python hosts: a small C host (tests/c_host/fmi2_host.c: dlopen plus the FMI 2 functions),
 compiled here with the system compiler, runs each of the project's FMUs for 100 steps.
 
-pythonfmu's binaries do not link libpython (their Python symbols are undefined): the host
-process must provide them, globally, before it loads the FMU. For a C host that is
+The FMUs' binaries (pythonfmu's, or the project's native FMI shim) do not link libpython (their
+Python symbols are undefined): the host process must provide them, globally, before it loads the FMU. For a C host that is
 ``LD_PRELOAD=<libpython3.X.so>`` (pythonfmu's documentation); the embedded interpreter then
 imports the FMU's script from ``resources/`` (which bundles ``biglide``,
 ``biglide_fmu_support`` and ``pythonfmu``); ``PYTHONPATH`` points at this environment's
@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_native import any_plant_fmu, binary_of, native_fmus, native_plant_fmu  # noqa: F401
 
 SOURCE = Path(__file__).parent / "c_host" / "fmi2_host.c"
 STEPS = 100
@@ -122,15 +123,18 @@ def _parse(stdout: str) -> tuple[dict[int, float], list[str]]:
     return values, logs
 
 
-def test_each_fmu_runs_100_steps_in_the_c_host(host, project_fmus):  # noqa: F811
-    """Every FMU: 100 steps, no error logged, the values of the same calls through fmpy; and
-    no module imported from this environment's site-packages (PYTHONVERBOSE lists every
-    import): the FMUs need only the standard library and what resources/ bundles."""
-    assert project_fmus, "no FMU built"
+@pytest.mark.parametrize("build", ["default", "native"])
+def test_each_fmu_runs_100_steps_in_the_c_host(host, project_fmus, build, request):  # noqa: F811
+    """Every FMU (of the default build, and built with the native FMI shim): 100 steps, no error
+    logged, the values of the same calls through fmpy; and no module imported from this
+    environment's site-packages (PYTHONVERBOSE lists every import): the FMUs need only the
+    standard library and what resources/ bundles."""
+    fmus = project_fmus if build == "default" else request.getfixturevalue("native_fmus")
+    assert fmus, "no FMU built"
     site = sysconfig.get_paths()["purelib"]
     env = host_environment()
     env["PYTHONVERBOSE"] = "1"
-    for name, fmu in project_fmus.items():
+    for name, fmu in fmus.items():
         directory, md = _extract(fmu)
         sets, gets = _plan(md)
         proc = run_host(host, directory, md, sets, gets, env=env)
@@ -161,9 +165,9 @@ def test_plant_moves_in_the_c_host(host, plant_fmu):  # noqa: F811
     assert values[vr["Gamma1_applied"]] == 3.0
 
 
-def test_without_libpython_preloaded_the_fmu_does_not_load(host, plant_fmu):  # noqa: F811
+def test_without_libpython_preloaded_the_fmu_does_not_load(host, any_plant_fmu):  # noqa: F811
     """What a host sees when it does not provide libpython: dlopen fails (exit status 2)."""
-    directory, md = _extract(plant_fmu)
+    directory, md = _extract(any_plant_fmu)
     env = host_environment()
     del env["LD_PRELOAD"]
     proc = run_host(host, directory, md, {}, [], env=env)
@@ -172,12 +176,14 @@ def test_without_libpython_preloaded_the_fmu_does_not_load(host, plant_fmu):  # 
         proc.stderr
 
 
-def test_a_plant_fault_in_the_c_host_is_reported(host, plant_fmu):  # noqa: F811
-    """Driven out of its workspace, the plant's fmi2DoStep returns fmi2Discard with the cause
-    logged; the host terminates cleanly (exit status 1, no signal)."""
-    directory, md = _extract(plant_fmu)
+def test_a_plant_fault_in_the_c_host_is_reported(host, any_plant_fmu):  # noqa: F811
+    """Driven out of its workspace, the plant's fmi2DoStep returns fmi2Discard (pythonfmu's
+    binary) or fmi2Error (the native shim) with the cause logged; the host terminates cleanly
+    (exit status 1, no signal)."""
+    directory, md = _extract(any_plant_fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     proc = run_host(host, directory, md, {vr["Gamma1"]: -50.0, vr["Gamma2"]: 50.0}, [])
     assert proc.returncode == 1, (proc.returncode, proc.stdout, proc.stderr)
-    assert "fail fmi2DoStep discard" in proc.stdout
+    expected = "error" if binary_of(any_plant_fmu) == "native" else "discard"
+    assert f"fail fmi2DoStep {expected}" in proc.stdout
     assert "left the rails' stroke" in proc.stdout

@@ -1,9 +1,13 @@
 """Faults of BiglidePlant.fmu: each case runs in its own subprocess (tests/fault_cases/), so that a
 crash of the host fails the test instead of killing the suite.
 
-pythonfmu 0.7.0 cannot return fmi2Error from fmi2DoStep (``do_step`` returning False gives
-fmi2Discard, an exception gives fmi2Fatal with an unsafe cleanup): every failed step returns
-fmi2Discard (2); the kind of fault is in the logged message's status ("error" vs "discard") and in
+Every case runs against the plant FMU of the default build and against one built with the native
+FMI shim (``any_plant_fmu``). With pythonfmu 0.7.0's binary fmi2DoStep cannot return fmi2Error
+(``do_step`` returning False gives fmi2Discard, an exception gives fmi2Fatal with an unsafe
+cleanup): every failed step returns fmi2Discard (2) and fmi2ExitInitializationMode returns fmi2OK.
+With the native shim a fault that latches the instance (fault_code 2, 3), a refused step and a
+failed initialisation return fmi2Error (3); a rejected step (fault_code 1) stays fmi2Discard.
+Either way the kind of fault is also in the logged message's status ("error" vs "discard") and in
 the ``fault_code`` output (2 error, latched; 1 rejected, a smaller step may succeed; 3 invalid
 initialisation). See docs/fmus.md.
 """
@@ -18,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_native import any_plant_fmu, binary_of, error_status, native_fmus, native_plant_fmu  # noqa: F401
 
 SCRIPT = Path(__file__).parent / "fault_cases" / "run_fault_case.py"
 DISCARD = 2
@@ -45,18 +50,19 @@ def assert_names_time_cause_state(msg: str, cause: str):
                                         ("inf_input", "non-finite input force"),
                                         ("leave_workspace", "left the rails' stroke"),
                                         ("singularity", "reached a singularity")])
-def test_error_faults_latch(plant_fmu, case, cause):
-    r = run_case(plant_fmu, case)
-    assert r["init"] == 0 and r["step"] == DISCARD and r["fault_code"] == 2
+def test_error_faults_latch(any_plant_fmu, case, cause):
+    fmu = any_plant_fmu
+    r = run_case(fmu, case)
+    assert r["init"] == 0 and r["step"] == error_status(fmu) and r["fault_code"] == 2
     errors = messages(r, "error")
     assert_names_time_cause_state(errors[0], cause)
-    assert r["next_step"] == DISCARD and "error state" in errors[1]
+    assert r["next_step"] == error_status(fmu) and "error state" in errors[1]
     if "unchanged" in r:
         assert r["unchanged"]
 
 
-def test_integrator_failure_is_a_discard(plant_fmu):
-    r = run_case(plant_fmu, "integrator_failure")
+def test_integrator_failure_is_a_discard(any_plant_fmu):
+    r = run_case(any_plant_fmu, "integrator_failure")
     assert r["step"] == DISCARD and r["fault_code"] == 1 and r["unchanged"]
     (msg,) = messages(r, "discard")
     assert_names_time_cause_state(msg, "integration failed")
@@ -68,11 +74,14 @@ def test_integrator_failure_is_a_discard(plant_fmu):
 @pytest.mark.parametrize("case,cause", [("invalid_parameter", "k_t=-1.0"),
                                         ("invalid_initial_position", "x0=0.0"),
                                         ("inconsistent_masses", "m_a + m_L1")])
-def test_invalid_parameters(plant_fmu, case, cause):
-    r = run_case(plant_fmu, case)
+def test_invalid_parameters(any_plant_fmu, case, cause):
+    fmu = any_plant_fmu
+    r = run_case(fmu, case)
     # pythonfmu ignores exit_initialization_mode's result: the call returns fmi2OK, the error is
-    # logged there and every step is refused with fmi2Discard.
-    assert r["init"] == 0 and r["step"] == DISCARD and r["fault_code"] == 3
+    # logged there and every step is refused with fmi2Discard. The native shim: fmi2Error, then
+    # every step refused with fmi2Error.
+    native = binary_of(fmu) == "native"
+    assert r["init"] == (3 if native else 0) and r["step"] == error_status(fmu) and r["fault_code"] == 3
     errors = messages(r, "error")
     assert errors[0].startswith("exit_initialization_mode: initialisation failed at t=0.0 s")
     assert cause in errors[0] and "State: " in errors[0]
@@ -80,34 +89,35 @@ def test_invalid_parameters(plant_fmu, case, cause):
         assert all(v is None or v != v for v in r["outputs"])  # NaN (JSON: NaN)
 
 
-def test_bad_value_references_and_fixed_parameters(plant_fmu):
-    r = run_case(plant_fmu, "bad_value_reference")
+def test_bad_value_references_and_fixed_parameters(any_plant_fmu):
+    r = run_case(any_plant_fmu, "bad_value_reference")
     assert r["values"] == [0.072, "nan"] and r["k_t"] == 3880.0
     assert r["step"] == 0 and r["fault_code"] == 0
     errors = messages(r, "error")
     assert len(errors) == 3 and "99999" in errors[0] and "q1" in errors[1] and "k_t is fixed" in errors[2]
 
 
-def test_restoring_a_state_clears_an_error(plant_fmu):
-    r = run_case(plant_fmu, "restore_after_error")
-    assert r["step"] == DISCARD and r["fault_code_restored"] == 0 and r["gamma1_restored"] == 0.0
+def test_restoring_a_state_clears_an_error(any_plant_fmu):
+    r = run_case(any_plant_fmu, "restore_after_error")
+    assert r["step"] == error_status(any_plant_fmu) and r["fault_code_restored"] == 0 and r["gamma1_restored"] == 0.0
     assert r["next_step"] == 0 and r["fault_code"] == 0
 
 
-def test_bad_serialized_state_is_refused(plant_fmu):
-    r = run_case(plant_fmu, "bad_serialized_state")
+def test_bad_serialized_state_is_refused(any_plant_fmu):
+    r = run_case(any_plant_fmu, "bad_serialized_state")
     assert r["step"] == 0 and r["fault_code"] == 0
     assert "fmi2SetFMUstate failed" in messages(r, "error")[0]
 
 
-def test_step_before_initialisation_and_bad_step_size(plant_fmu):
-    r = run_case(plant_fmu, "step_before_init")
-    assert r["step"] == DISCARD and r["next_step"] == 0 and "not in step mode" in messages(r, "error")[0]
-    r = run_case(plant_fmu, "bad_step_size")
-    assert r["step"] == DISCARD and r["fault_code"] == 2 and "invalid communication step size" in messages(r, "error")[0]
+def test_step_before_initialisation_and_bad_step_size(any_plant_fmu):
+    fmu = any_plant_fmu
+    r = run_case(fmu, "step_before_init")
+    assert r["step"] == error_status(fmu) and r["next_step"] == 0 and "not in step mode" in messages(r, "error")[0]
+    r = run_case(fmu, "bad_step_size")
+    assert r["step"] == error_status(fmu) and r["fault_code"] == 2 and "invalid communication step size" in messages(r, "error")[0]
 
 
-def test_reset_after_error(plant_fmu):
-    r = run_case(plant_fmu, "reset_after_error")
-    assert r["step"] == DISCARD and r["reset"] == 0 and r["delta_m_after_reset"] == 0.0
+def test_reset_after_error(any_plant_fmu):
+    r = run_case(any_plant_fmu, "reset_after_error")
+    assert r["step"] == error_status(any_plant_fmu) and r["reset"] == 0 and r["delta_m_after_reset"] == 0.0
     assert r["init_again"] == 0 and r["next_step"] == 0 and r["fault_code"] == 0

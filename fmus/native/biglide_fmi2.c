@@ -15,7 +15,10 @@
  *  - log messages are passed to the host's logger as ("%s", message): no printf escaping.
  *
  * Build (done by cosim/fmubuild.py):
- *     cc -shared -fPIC -O2 -fvisibility=hidden -I<python include> -o M.so biglide_fmi2.c
+ *     cc -shared -fPIC -O2 -fvisibility=hidden -DNDEBUG -pthread -Wl,-z,nodelete \
+ *        -I<python include> -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi2.c
+ * (-z nodelete: the library stays loaded after dlclose, as hosts like fmpy unload it in
+ * fmi2FreeInstance's wrapper and may call it again.)
  * It is NOT linked against libpython: the Python symbols come from the host process (a Python
  * host) or from a preloaded libpython (LD_PRELOAD=libpython3.X.so for a C host).
  */

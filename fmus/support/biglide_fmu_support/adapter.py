@@ -23,6 +23,13 @@ Why every callback catches everything (pythonfmu 0.7.0, checked in its C++ glue
   extra reference per instance (``__fmu_globals_refs__`` in the script module) so that the
   dict can never be freed while in use. It also inserts the resources directory into
   ``sys.path`` once per instance; the adapter removes the duplicates.
+* Under the project's native FMI shim (``fmus/native/biglide_fmi2.c``, the default binary of
+  FMUs built by ``fmus.build_all`` when a C compiler is available), which marks each instance with
+  the attribute ``_fmi2_shim``: ``do_step`` returns an FMI status (3 = ``fmi2Error`` for faults
+  that latch the instance, 2 = ``fmi2Discard`` for rejected steps), ``exit_initialization_mode``
+  returning False gives ``fmi2Error``, an escaping exception gives ``fmi2Error`` (safe), and
+  messages are passed to the host's logger as ``"%s", message`` (no ``%`` escaping). Under
+  pythonfmu's binary everything above holds unchanged.
 * The default FMU-state functions save only the registered variables: here the state is the
   complete tuple (mode, fault, inputs, parameters, the model's own ``get_state()``), and it is
   serialised as JSON (floats round-trip exactly through ``repr``).
@@ -111,7 +118,8 @@ FAULT_CODE = out(
     "0 ok; 1 last step rejected (state unchanged; a smaller communication step may succeed); "
     "2 a step failed (bad input, workspace left, ...): the instance refuses to step until a saved "
     "FMU state is restored or it is reset; 3 initialisation failed (invalid parameters). "
-    "pythonfmu returns fmi2Discard for every failed step, this output tells which kind it was",
+    "fmi2DoStep returns fmi2Error for 2 and 3 (fmi2Discard for 1) with the project's native FMI "
+    "binary, fmi2Discard for every failed step with pythonfmu's; this output tells which kind it was",
     get="_fault", type="Integer", needs_model=False)
 
 
@@ -178,6 +186,9 @@ class FmuAdapter(Fmi2Slave):
 
     #: Incremented by every fmi2Set* call: lets a model cache what it computes from the inputs.
     inputs_version = 0
+    #: Set on the instance by the native FMI shim (its id string) right after construction; None
+    #: under pythonfmu's binary. Decides whether do_step may return fmi2Error.
+    _fmi2_shim = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -288,7 +299,10 @@ class FmuAdapter(Fmi2Slave):
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
         """pythonfmu's log, with ``%`` escaped: FMI loggers treat the message as a printf format
         (fmpy's and libcosim's proxies call vsnprintf), and pythonfmu passes no arguments."""
-        super().log(str(msg).replace("%", "%%"), status, category)
+        text = str(msg)
+        if self._fmi2_shim is None:  # pythonfmu's binary passes the message as the format
+            text = text.replace("%", "%%")
+        super().log(text, status, category)
 
     def _log_error(self, msg: str) -> None:
         try:
@@ -502,9 +516,13 @@ class FmuAdapter(Fmi2Slave):
                 self._fault_message = (
                     f"initialisation failed at t={self._start_time!r} s: {self._describe_exception(exc)}. "
                     f"State: not initialised; {self._parameter_summary()}")
+                if self._fmi2_shim is None:
+                    how = ("(pythonfmu cannot return fmi2Error here: the call itself returns fmi2OK, "
+                           "the first fmi2DoStep returns fmi2Discard)")
+                else:
+                    how = "(fmi2ExitInitializationMode returns fmi2Error)"
                 self._log_error(f"exit_initialization_mode: {self._fault_message}. The instance will "
-                                f"refuse every step (pythonfmu cannot return fmi2Error here: the call "
-                                f"itself returns fmi2OK, the first fmi2DoStep returns fmi2Discard)")
+                                f"refuse every step {how}")
             except Exception:
                 pass
             return False
@@ -532,7 +550,7 @@ class FmuAdapter(Fmi2Slave):
             self._fault = FAULT_NONE
         return True
 
-    def _refuse_step(self, current_time, step_size) -> bool:
+    def _refuse_step(self, current_time, step_size):
         try:
             if self._fault >= FAULT_ERROR:
                 why = f"the instance is in error state ({self._fault_message})"
@@ -543,9 +561,12 @@ class FmuAdapter(Fmi2Slave):
             self._log_error(f"fmi2DoStep refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
         except Exception:
             pass
-        return False
+        # pythonfmu: False = fmi2Discard; native shim: a refused step is an fmi2Error
+        return False if self._fmi2_shim is None else int(Fmi2Status.error)
 
-    def _step_failed(self, current_time, step_size, code: int, exc: BaseException | None, cause: str | None = None) -> bool:
+    def _step_failed(self, current_time, step_size, code: int, exc: BaseException | None, cause: str | None = None):
+        """Log the fault, latch it if it is an error; return do_step's result: False (pythonfmu:
+        fmi2Discard) or, under the native shim, 2 (fmi2Discard) / 3 (fmi2Error, fault_code 2)."""
         try:
             time = getattr(exc, "time", None)
             time = self._start_time + time if isinstance(time, (int, float)) else self._time_for_log()
@@ -564,7 +585,9 @@ class FmuAdapter(Fmi2Slave):
                 status = Fmi2Status.error
                 verdict = "step failed"
                 advice = ("the instance refuses further steps: restore a saved FMU state (fmi2SetFMUstate) "
-                          "or reset it (fmi2Reset); pythonfmu reports this as fmi2Discard, fault_code = 2")
+                          "or reset it (fmi2Reset); " +
+                          ("pythonfmu reports this as fmi2Discard, fault_code = 2" if self._fmi2_shim is None
+                           else "fmi2DoStep returns fmi2Error, fault_code = 2"))
             msg = (f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
                    f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}")
             if not known:
@@ -578,7 +601,9 @@ class FmuAdapter(Fmi2Slave):
             self._fault = max(self._fault, code)
             if code >= FAULT_ERROR:
                 self._blocked = True
-        return False
+        if self._fmi2_shim is None:
+            return False
+        return int(Fmi2Status.discard if code == FAULT_DISCARD else Fmi2Status.error)
 
     # -- FMU state ------------------------------------------------------------------------------------
     def _get_fmu_state(self):
