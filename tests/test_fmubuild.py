@@ -192,3 +192,67 @@ def test_adapter_in_process_catches_everything(tmp_path):
     state = obj._get_fmu_state()
     blob = obj._fmu_state_to_bytes(state)
     assert obj._fmu_state_from_bytes(blob) == state
+
+
+# -- the linux64 binary: pythonfmu's or the native shim ------------------------------------------
+def _linux_so(path: Path, name: str) -> bytes:
+    with zipfile.ZipFile(path) as zf:
+        return zf.read(f"binaries/linux64/{name}.so")
+
+
+def test_binary_option(tmp_path):
+    import dataclasses
+
+    import pythonfmu
+    from cosim.fmubuild import native_toolchain
+
+    theirs = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /
+              "libpythonfmu-export.so").read_bytes()
+    spec = toy_spec(tmp_path, name="ToyBinary")
+    p = build_fmu(spec, tmp_path / "py")  # FmuSpec's default: pythonfmu's
+    assert read_build_info(p)["binary"] == "pythonfmu" and _linux_so(p, "ToyBinary") == theirs
+    if native_toolchain() is None:
+        pytest.skip("no C compiler / Python headers")
+    n = build_fmu(dataclasses.replace(spec, binary="native"), tmp_path / "native")
+    info = read_build_info(n)
+    assert info["binary"] == "native" and info["native"]["python"] == f"{sys.version_info[0]}.{sys.version_info[1]}"
+    assert _linux_so(n, "ToyBinary") != theirs
+    assert info["digest"] != read_build_info(p)["digest"]
+    with FmuRun(n, instance_name="toy") as r:  # the same behaviour through the shim
+        assert r.initialize(k=3.0) == 0
+        r.set(u=2.0)
+        for _ in range(10):
+            assert r.step(0.1) == 0
+        assert r.get("y")[0] == pytest.approx(6.0) and r.get("fault_code") == [0]
+        assert r.step(-0.1) == 3  # native shim: a latched fault (bad step size) is fmi2Error
+        assert r.get("fault_code") == [2] and r.step(0.1) == 3  # refused: still fmi2Error
+    a = build_fmu(dataclasses.replace(spec, binary="auto"), tmp_path / "auto")
+    assert read_build_info(a)["binary"] == "native"
+
+
+def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
+    import dataclasses
+
+    from cosim import fmubuild
+
+    monkeypatch.setattr(fmubuild, "native_toolchain", lambda: None)
+    spec = toy_spec(tmp_path, name="ToyNoCc")
+    with pytest.raises(BuildError, match="needs a C compiler"):
+        build_fmu(dataclasses.replace(spec, binary="native"), tmp_path / "out")
+    with pytest.warns(RuntimeWarning, match="pythonfmu's binary"):
+        p = build_fmu(dataclasses.replace(spec, binary="auto"), tmp_path / "out")
+    assert read_build_info(p)["binary"] == "pythonfmu"
+    with pytest.raises(BuildError, match="expected one of"):
+        build_fmu(dataclasses.replace(spec, binary="fast"), tmp_path / "out")
+
+
+def test_build_all_binary_from_the_environment(tmp_path, monkeypatch):
+    from cosim.fmubuild import native_toolchain
+
+    if native_toolchain() is None:
+        pytest.skip("no C compiler / Python headers")
+    monkeypatch.setenv(fmus.BINARY_ENV, "native")
+    (p,) = fmus.build_all(tmp_path / "env", names=["BiglideTrajectory"])
+    assert read_build_info(p)["binary"] == "native"
+    (q,) = fmus.build_all(tmp_path / "arg", names=["BiglideTrajectory"], binary="pythonfmu")
+    assert read_build_info(q)["binary"] == "pythonfmu"
