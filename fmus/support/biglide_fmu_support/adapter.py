@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import traceback
 from abc import abstractmethod
@@ -74,6 +75,8 @@ _CAUSALITIES = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
                 "parameter": Fmi2Causality.parameter}
 _VARIABILITIES = {v.name: v for v in Fmi2Variability}
 _FAILED_VALUE = {"Real": _NAN, "Integer": 0, "Boolean": False}
+_ATTRIBUTE_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+_FAST_CACHE_SIZE = 32
 
 
 class Var(NamedTuple):
@@ -211,6 +214,7 @@ class FmuAdapter(Fmi2Slave):
         get_init = {t: [None] * n for t in _TYPES}
         setters = {t: [None] * n for t in _TYPES}
         self._names: list[str] = []
+        paths = {t: [None] * n for t in _TYPES}
         for v in cls.VARIABLES:
             if v.type not in _TYPES:
                 raise TypeError(f"variable {v.name}: unsupported type {v.type!r}")
@@ -247,9 +251,16 @@ class FmuAdapter(Fmi2Slave):
             vr = sv.value_reference
             get_run[v.type][vr] = getter
             get_init[v.type][vr] = guarded
+            if v.causality in ("input", "parameter"):
+                paths[v.type][vr] = v.name
+            elif isinstance(v.get, str):
+                paths[v.type][vr] = v.get
             setters[v.type][vr] = setter
             self._names.append(v.name)
         self._get_run = {t: tuple(g) for t, g in get_run.items()}
+        self._paths = {t: tuple(p if p and _ATTRIBUTE_PATH.match(p) else None for p in ps)
+                       for t, ps in paths.items()}
+        self._fast = {}  # (type, vrs tuple) -> compiled getter (step mode only)
         self._get_init = {t: tuple(g) for t, g in get_init.items()}
         self._real_set = tuple(setters["Real"])
         self._integer_set = tuple(setters["Integer"])
@@ -294,6 +305,39 @@ class FmuAdapter(Fmi2Slave):
         self._real_get = tables["Real"]
         self._integer_get = tables["Integer"]
         self._boolean_get = tables["Boolean"]
+        # the compiled getters read the step-mode table: only used while it is the current one
+        self._fast_on = tables is self._get_run
+        self._fast_real_key = self._fast_real = None
+
+    # -- fast getters ---------------------------------------------------------------------------
+    def _compile_getter(self, type_name: str, vrs: tuple):
+        """A function ``f(self) -> list`` equivalent to the getter loop for these value references
+        (one list display of attribute reads and getter calls), or None if a reference is not a
+        variable of that type. Compiled once per distinct tuple (the native shim passes the same
+        tuple while the host passes the same references)."""
+        key = (type_name, vrs)
+        f = self._fast.get(key)
+        if f is not None:
+            return f
+        table, paths = self._get_run[type_name], self._paths[type_name]
+        namespace: dict = {}
+        items = []
+        for i, vr in enumerate(vrs):
+            if type(vr) is not int or not 0 <= vr < len(table) or table[vr] is None:
+                return None
+            if paths[vr] is not None:
+                expr = f"s.{paths[vr]}"
+            else:
+                namespace[f"_g{i}"] = table[vr]
+                expr = f"_g{i}(s)"
+            items.append(f"int({expr})" if type_name == "Integer" else
+                         f"bool({expr})" if type_name == "Boolean" else expr)
+        exec(f"def _get(s):\n    return [{', '.join(items)}]\n", namespace)  # noqa: S102
+        f = namespace["_get"]
+        if len(self._fast) >= _FAST_CACHE_SIZE:
+            self._fast.clear()
+        self._fast[key] = f
+        return f
 
     # -- logging ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
@@ -316,6 +360,19 @@ class FmuAdapter(Fmi2Slave):
 
     # -- getters and setters --------------------------------------------------------------------
     def get_real(self, vrs):
+        if vrs is self._fast_real_key:  # the same tuple as last time, step mode
+            try:
+                return self._fast_real(self)
+            except Exception:
+                pass  # the loop below reports it
+        elif self._fast_on and type(vrs) is tuple:
+            f = self._compile_getter("Real", vrs)
+            if f is not None:
+                self._fast_real_key, self._fast_real = vrs, f
+                try:
+                    return f(self)
+                except Exception:
+                    pass
         try:
             g = self._real_get
             return [g[vr](self) for vr in vrs]
