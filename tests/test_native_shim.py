@@ -76,12 +76,15 @@ def test_native_binary_in_each_built_fmu(native_fmus, tmp_path):  # noqa: F811
 
 
 def test_the_default_build_records_its_binary(project_fmus):  # noqa: F811
-    from fmus import DEFAULT_BINARY
+    import os
 
+    from fmus import BINARY_ENV, DEFAULT_BINARY
+
+    chosen = os.environ.get(BINARY_ENV) or DEFAULT_BINARY
     for fmu in project_fmus.values():
         assert binary_of(fmu) in ("native", "pythonfmu")
-        if DEFAULT_BINARY == "pythonfmu":
-            assert binary_of(fmu) == "pythonfmu"
+        if chosen != "auto":
+            assert binary_of(fmu) == chosen
 
 
 # -- a tiny test FMU whose callbacks misbehave -------------------------------------------------------
