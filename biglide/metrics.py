@@ -23,10 +23,36 @@ import math
 from .kinematics import workspace_centre
 from .parameters import NOMINAL
 
-__all__ = ["circle_metrics", "hook", "DEFAULT_RADIUS"]
+__all__ = ["circle_metrics", "hook", "left_workspace", "DEFAULT_RADIUS", "DIVERGENCE_MARGIN"]
 
 #: Default reference circle radius [m] (the trajectory's default).
 DEFAULT_RADIUS = 0.007
+
+
+#: A run has diverged when a slider comes this close to the end of the plant's rails [m]; the
+#: plant itself fails (fmi2Error) at the end of the rails.
+DIVERGENCE_MARGIN = 0.001
+
+
+def left_workspace(time, values):
+    """``[simulation] stop_condition`` of the paper's scenarios: the robot is lost.
+
+    Stops the run as "diverged" (with this message) when a slider comes within
+    :data:`DIVERGENCE_MARGIN` of the end of the plant's rails (the workspace box widened by
+    ``biglide.plant.STROKE_MARGIN``), before the plant reports leaving them as an error.
+    Needs ``plant.q1`` and ``plant.q2`` recorded.
+    """
+    from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
+    from .plant import STROKE_MARGIN
+
+    m = STROKE_MARGIN - DIVERGENCE_MARGIN
+    for name, (lo, hi) in (("plant.q1", WORKSPACE_Q1), ("plant.q2", WORKSPACE_Q2)):
+        q = values[name]
+        if not (lo - m <= q <= hi + m):
+            return (f"diverged: {name} = {q:.6g} m at t = {time:.6g} s is outside "
+                    f"[{lo - m:.4f}, {hi + m:.4f}] m (the workspace box widened by {m * 1e3:g} mm): "
+                    f"the robot is lost")
+    return None
 
 
 def _trapz(t, f) -> float:

@@ -29,7 +29,7 @@ SUPPORT_PACKAGE = FMU_DIR / "support" / "biglide_fmu_support"
 #: The FMUs' linux64 binary when neither ``build_all(binary=...)`` nor ``$BIGLIDE_FMU_BINARY``
 #: says otherwise: ``"auto"`` = our native FMI shim (fmus/native/) if a C compiler and the Python
 #: headers are available, else pythonfmu's binary with a warning; ``"native"``; ``"pythonfmu"``.
-DEFAULT_BINARY = "pythonfmu"
+DEFAULT_BINARY = "auto"
 #: Environment variable overriding :data:`DEFAULT_BINARY` (``cosim build`` honours it too).
 BINARY_ENV = "BIGLIDE_FMU_BINARY"
 

@@ -161,16 +161,41 @@ def test_default_scenario_no_argument(tmp_path):
     assert "controller.lambda1_hat" in _header(out)  # the PDC is the default
 
 
-def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
+def test_lost_robot_diverges_with_partial_results(scenario_dir, tmp_path):
     """20 kg of payload weigh 196 N, more than the two saturated actuators (50 N each) can
-    hold: the robot sinks and leaves the rails' stroke at t = 0.0825 s (plant fault)."""
-    out = tmp_path / "fault"
+    hold: the robot sinks; the scenario's stop condition (biglide.metrics:left_workspace)
+    stops the run as "diverged" 1 mm before the plant's rails end."""
+    out = tmp_path / "lost"
     p = cosim("run", scenario_dir / "paper.toml", "--payload", "20", "-d", "0.15",
               "--output-dir", out, "--no-plots")
     assert p.returncode == 1, p.stderr
-    assert "diverged" in p.stderr and "plant" in p.stderr and "WorkspaceError" in p.stderr
+    assert "diverged" in p.stderr and "the robot is lost" in p.stderr
     m = _metrics(out)
     assert m["status"] == "diverged"
+    assert 0.05 < m["stop_time"] < 0.15
+    d = _csv(out)
+    assert d["time"][-1] == pytest.approx(m["stop_time"])
+    assert len(d["time"]) == m["steps"] + 1
+    assert all(math.isfinite(v) for v in d["plant.x"])
+    assert m["IAE"] is not None and m["IAE"] > 0  # the metrics cover the time reached
+
+
+def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
+    """Without the stop condition the plant itself fails when it leaves its rails (fmi2Error
+    with the native FMI shim, fmi2Discard + fault_code 2 with pythonfmu's binary): exit 1,
+    status recorded, a readable partial results.csv that ends at the fault time."""
+    text = (scenario_dir / "paper.toml").read_text()
+    assert "stop_condition" in text
+    bare = tmp_path / "paper_no_stop.toml"
+    bare.write_text("\n".join(line for line in text.splitlines()
+                               if not line.startswith("stop_condition")))
+    out = tmp_path / "fault"
+    p = cosim("run", bare, "--payload", "20", "-d", "0.15", "--output-dir", out, "--no-plots")
+    assert p.returncode == 1, p.stderr
+    assert "plant" in p.stderr and "WorkspaceError" in p.stderr
+    m = _metrics(out)
+    assert m["status"] in ("error", "diverged")
+    assert m["status"] == ("error" if _native(scenario_dir) else "diverged")
     assert m["failed_instance"] == "plant"
     assert 0.05 < m["stop_time"] < 0.15
     assert "WorkspaceError" in m["message"]
@@ -178,9 +203,16 @@ def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
     assert d["time"][-1] == pytest.approx(m["stop_time"])
     assert len(d["time"]) == m["steps"] + 1
     assert all(math.isfinite(v) for v in d["plant.x"])
-    assert m["IAE"] is not None and m["IAE"] > 0  # the metrics cover the time reached
-    assert "fault" in (out / "fmu_messages.log").read_text() or \
-        "WorkspaceError" in (out / "fmu_messages.log").read_text()
+    assert "WorkspaceError" in (out / "fmu_messages.log").read_text()
+
+
+def _native(scenario_dir) -> bool:
+    """Whether the session's plant FMU carries the native FMI shim (its build_info says)."""
+    from cosim.fmubuild import read_build_info
+
+    text = (scenario_dir / "paper.toml").read_text()
+    plant = [ln for ln in text.splitlines() if "BiglidePlant.fmu" in ln][0].split('"')[1]
+    return (read_build_info(Path(plant)) or {}).get("binary") == "native"
 
 
 @pytest.mark.parametrize("controller", ["pdc", "ctc"])

@@ -64,8 +64,9 @@ def test_six_rows_json_md_and_figures(scenario, tmp_path):
 
 
 def test_diverged_run_is_a_row(scenario, tmp_path):
-    """20 kg (196 N of weight against 2 x 50 N) makes the plant leave its stroke: the row says
-    so, the command still writes the table and exits 0."""
+    """20 kg (196 N of weight against 2 x 50 N): the robot is lost (the scenario's stop
+    condition fires before the plant leaves its rails): the row says so, the command still
+    writes the table and exits 0."""
     out = tmp_path / "t1"
     p = cosim("table1", "--scenario", scenario, "--output-dir", out, "-d", "0.12",
               "--payloads", "0,20", "--controllers", "pdc", "--no-plots")
@@ -75,8 +76,8 @@ def test_diverged_run_is_a_row(scenario, tmp_path):
     ok, bad = rows
     assert ok["status"] == "ok" and ok["verdict"] == "tracks"
     assert bad["status"] == "diverged" and bad["verdict"] == "diverged"
-    assert bad["failed_instance"] == "plant" and 0.05 < bad["stop_time"] < 0.12
-    assert "WorkspaceError" in bad["message"]
+    assert 0.05 < bad["stop_time"] < 0.12
+    assert "the robot is lost" in bad["message"]
     assert bad["exit_status"] == 1
     md = (out / "table1.md").read_text()
     assert "diverged at t = " in md
