@@ -52,6 +52,8 @@ __all__ = ["add_arguments", "main", "execute_run", "run_in_process", "sweep", "r
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 JOURNAL = "runs.jsonl"
+#: How often a run whose result was lost with its worker is submitted again.
+LOST_RESUBMITS = 3
 MANIFEST = "study.json"
 SWEEP_CSV = "sweep.csv"
 SWEEP_PARQUET = "sweep.parquet"
@@ -796,11 +798,21 @@ def run_dask(tasks: list[dict], sink: _Sink, client) -> None:
         fut = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}",
                             retries=task.get("retries", 0), pure=False)
         futures[fut] = task
+    resubmitted: dict[str, int] = {}
     try:
-        for fut, res in as_completed(list(futures), with_results=True, raise_errors=False):
-            task = futures[fut]
+        ac = as_completed(list(futures), with_results=True, raise_errors=False)
+        for fut, res in ac:
+            task = futures.pop(fut)
             if fut.status == "finished":
                 sink.add(res)
+            elif fut.status == "lost" and resubmitted.get(task["run_id"], 0) < LOST_RESUBMITS:
+                # The run finished, but the worker holding its result died before we fetched
+                # it (a killed worker): the run is deterministic, so run it again.
+                n = resubmitted[task["run_id"]] = resubmitted.get(task["run_id"], 0) + 1
+                again = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}-r{n}",
+                                      retries=task.get("retries", 0), pure=False)
+                futures[again] = task
+                ac.add(again)
             else:
                 exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
                 sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
@@ -912,7 +924,9 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
         progress.close()
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
-        df = write_tables(study, out, sink.rows)
+        # From the journal, not sink.rows: an interrupt can land between a row's journal
+        # append and the in-memory update; the journal is what a resume trusts.
+        df = write_tables(study, out)
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["ran"] = len(sink.done)
     counts = df["status"].value_counts().to_dict() if "status" in df and len(df) else {}

@@ -379,8 +379,8 @@ def test_killed_worker_every_run_exactly_once(system, tmp_path, dask_cluster):
             proc.kill()
             proc.wait()
     output = proc.stdout.read().decode()
-    assert code == 0, output
     rows = journal(out)
+    assert code == 0, (output, [(r["run_id"], r["status"], r.get("message")) for r in rows])
     ids = [r["run_id"] for r in rows]
     study = st.load_study(p)
     assert sorted(ids) == sorted(r.id for r in study.runs)  # every run, exactly once
