@@ -247,3 +247,16 @@ master.exit_process(0)
                        timeout=120)
     assert p.returncode == 0, p.stderr
     assert "same" in p.stdout
+
+
+def test_parameter_out_of_declared_range_is_refused_before_the_run(scenario_dir, tmp_path):
+    """The FMUs declare each parameter's lower bound (modelDescription min); the scenario
+    validation refuses a value below it with exit 2, naming field, value and range, and no
+    result file is written."""
+    out = tmp_path / "bad"
+    p = cosim("run", scenario_dir / "paper.toml", "--set", "plant.k_t=-5", "--output-dir", out)
+    assert p.returncode == 2
+    assert "fmus.plant.parameters.k_t = -5.0 N/m" in p.stderr and "allowed >= 0" in p.stderr
+    assert not (out / "results.csv").exists()
+    p = cosim("run", scenario_dir / "paper.toml", "--set", "controller.m=-0.1", "--output-dir", out)
+    assert p.returncode == 2 and "controller.parameters.m = -0.1 kg" in p.stderr

@@ -53,7 +53,8 @@ class BiglideCtcController(FmuAdapter):
         FAULT_CODE,
         par("omega", "rad/s", "tuning frequency: the error dynamics have a real triple pole at -omega", DEFAULT_OMEGA),
         par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
-    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n))
+    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n),
+                  min=_SPECS[n].lower)
               for n in _MODEL)
 
     def _create_model(self):

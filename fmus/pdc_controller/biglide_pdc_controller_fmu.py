@@ -94,7 +94,8 @@ class BiglidePdcController(FmuAdapter):
                         "paper), 1 paper (eqs. 28-30 as printed: absolute state, reference through the integrator)",
             0, type="Integer"),
         par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
-    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n))
+    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n),
+                  min=_SPECS[n].lower)
               for n in _MODEL)
 
     def _create_model(self):

@@ -76,7 +76,7 @@ class BiglidePlant(FmuAdapter):
         FAULT_CODE,
     ) + tuple(
         par(s.name, s.unit, s.description + " (Table IA)" if s.name not in ("b1", "b2", "delta_m", "Gamma_max")
-            else s.description, getattr(NOMINAL, s.name))
+            else s.description, getattr(NOMINAL, s.name), min=s.lower)
         for s in PARAMETER_SPECS
     ) + (
         par("x0", "m", "initial end-effector position, x; the plant starts at rest there "

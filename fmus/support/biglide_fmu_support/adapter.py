@@ -97,6 +97,8 @@ class Var(NamedTuple):
     type: str = "Real"  # "Real" | "Integer" | "Boolean"
     variability: str | None = None  # default: parameter fixed, Real continuous, else discrete
     needs_model: bool = True
+    min: float | None = None  # Real: the modelDescription's (inclusive) min/max; importers check
+    max: float | None = None
 
 
 def inp(name: str, unit: str, description: str, start: Any = 0.0, type: str = "Real") -> Var:
@@ -110,9 +112,11 @@ def out(name: str, unit: str, description: str, get: str | Callable[[Any], Any],
     return Var(name, "output", unit, description, None, get, type, None, needs_model)
 
 
-def par(name: str, unit: str, description: str, start: Any, type: str = "Real") -> Var:
-    """A fixed parameter (settable until exit_initialization_mode)."""
-    return Var(name, "parameter", unit, description, start, None, type, "fixed")
+def par(name: str, unit: str, description: str, start: Any, type: str = "Real",
+        min: float | None = None, max: float | None = None) -> Var:
+    """A fixed parameter (settable until exit_initialization_mode); ``min``/``max`` (Real) are
+    declared in the modelDescription, so that a master can refuse a bad value before it runs."""
+    return Var(name, "parameter", unit, description, start, None, type, "fixed", True, min, max)
 
 
 #: The standard fault indicator output (add it to an adapter's VARIABLES to expose it).
@@ -129,15 +133,21 @@ FAULT_CODE = out(
 class _UnitReal(Real):
     """A pythonfmu Real that writes its ``unit`` and an exact (``repr``) start value."""
 
-    def __init__(self, name: str, unit: str, start: Any = None, **kwargs):
+    def __init__(self, name: str, unit: str, start: Any = None, min: float | None = None,
+                 max: float | None = None, **kwargs):
         super().__init__(name, start=start, **kwargs)
         self._unit = unit
+        self._min, self._max = min, max
 
     def to_xml(self):
         element = super().to_xml()
         child = element.find("Real")
         if self._unit:
             child.set("unit", self._unit)
+        if self._min is not None:
+            child.set("min", repr(float(self._min)))
+        if self._max is not None:
+            child.set("max", repr(float(self._max)))
         if self.start is not None:
             child.set("start", repr(float(self.start)))
         return element
@@ -242,7 +252,8 @@ class FmuAdapter(Fmi2Slave):
                 raise ValueError(f"variable {v.name}: unsupported causality {v.causality!r}")
             if kind is Real:
                 sv = _UnitReal(v.name, v.unit, causality=causality, description=v.description,
-                               variability=_VARIABILITIES[variability], getter=lambda: None, **extra)
+                               variability=_VARIABILITIES[variability], getter=lambda: None,
+                               min=v.min, max=v.max, **extra)
             else:
                 sv = kind(v.name, causality=causality, description=v.description,
                           variability=_VARIABILITIES[variability], getter=lambda: None, **extra)
