@@ -179,10 +179,12 @@ class AugmentedPlant:
 
     # -- internals ---------------------------------------------------------------------------
     def _max_substep(self) -> float:
-        """Sub-step bound from the fastest transmission mode: h * omega_max <= 1.
+        """Sub-step bound from the fastest transmission mode: h * omega_max <= 1.25.
 
-        RK4 at that bound keeps the position error below 1e-9 m over 0.3 s of a forced motion
-        (docs/model.md, "Integration"); its stability limit is h * omega = 2.8.
+        With the default parameters that admits 1 ms sub-steps (omega_max = 1044 rad/s, a bound:
+        the fastest mode is 277 rad/s), where RK4 keeps the position error below 1e-9 m over
+        0.3 s of a forced motion (docs/model.md, "Integration"); RK4's stability limit is
+        h * omega = 2.8.
 
         omega_max^2 <= k_t (1/m_a + 1/mu), mu the smallest eigenvalue of the linkage's
         joint-space inertia over the stroke (bounded below by its value at the extreme corners).
@@ -202,7 +204,7 @@ class AugmentedPlant:
                 tr, det = M11 + M22, M11 * M22 - M12 * M12
                 mu = min(mu, 0.5 * (tr - math.sqrt(max(tr * tr - 4 * det, 0.0))))
         w = math.sqrt(self._k * (1.0 / self._ma + 1.0 / mu)) + self._bt * (1.0 / self._ma + 1.0 / mu)
-        return min(1e-3, 1.0 / w)
+        return min(1e-3, 1.25 / w)
 
     def _set(self, t, s, m1, m2, W, E, Ga1, Ga2):
         self.t = t

@@ -91,7 +91,9 @@ def test_events_are_located_inside_the_step():
             pl.step(h, G[0] + u, G[1] + 0.5 * u)
         return pl
     a, b = run(1e-2), run(1e-4)
-    assert abs(a.q1 - b.q1) < 1e-9 and abs(a.qa2 - b.qa2) < 1e-9
+    # 3e-9 m: the RK4 error of the 1 ms sub-steps the 10 ms run takes; an event not located
+    # inside the step (taken at the step's end) would cost micrometres
+    assert abs(a.q1 - b.q1) < 3e-9 and abs(a.qa2 - b.qa2) < 3e-9
     assert (a.mode1, a.mode2) == (b.mode1, b.mode2)
 
 
