@@ -12,8 +12,9 @@ the same models), medians over blocks:
   :class:`biglide.trajectory.CircleTrajectory`, :class:`biglide.control.PdcController` /
   :class:`~biglide.control.CtcController` and :class:`biglide.plant.AugmentedPlant`, with the
   co-simulation's data flow (the trajectory at ``t + h``, the plant's outputs and applied force
-  at ``t``, the controller's command applied over ``[t, t + h]``) and the same values kept per
-  step. Its end-effector trajectory is checked against the co-simulation's recorded one.
+  at ``t``, the controller's integrator advanced by its doStep before its command is read, the
+  command applied over ``[t, t + h]``) and the same values kept per step. Its end-effector
+  trajectory is checked against the co-simulation's recorded one (identical: 0.0 m).
 
 Real-time factor = simulated time / wall time (0.5 s of simulated time per run). Overhead =
 co-simulation time / in-process time.
@@ -92,9 +93,13 @@ def _inprocess(controller: str, s):
         r = evaluate(t + h)
         args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref,
                 r.dq2_ref, r.ddq1_ref, r.ddq2_ref)
-        out = compute(*args, plant.Gamma1_applied, plant.Gamma2_applied) if pdc else compute(*args)
+        if pdc:
+            args = args + (plant.Gamma1_applied, plant.Gamma2_applied)
+        # as the controller FMU under Gauss-Seidel: doStep integrates with the output for the
+        # step's inputs, and the command read after it uses the new integrator state
+        commit(h, compute(*args))
+        out = compute(*args)
         step(h, out.Gamma1, out.Gamma2)
-        commit(h, out)
         # keep what the co-simulation records
         rows.append((plant.x, plant.y, plant.dx, plant.dy, plant.q1, plant.q2, plant.dq1,
                      plant.dq2, plant.Gamma1_applied, plant.Gamma2_applied, plant.lambda1,
