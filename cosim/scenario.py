@@ -196,7 +196,11 @@ def _type_name(value: Any) -> str:
 
 
 class _Checker:
-    """Collects problems so that one error lists all of them."""
+    """Collects problems so that one error lists all of them (also the study files' checker)."""
+
+    #: what ``raise_if_any`` raises, and the word its message uses for the file
+    error = ScenarioError
+    kind = "scenario"
 
     def __init__(self, source: str):
         self.source = source
@@ -245,8 +249,8 @@ class _Checker:
 
     def raise_if_any(self) -> None:
         if self.problems:
-            head = f"invalid scenario {self.source}:"
-            raise ScenarioError(head + "\n  " + "\n  ".join(self.problems))
+            head = f"invalid {self.kind} {self.source}:"
+            raise self.error(head + "\n  " + "\n  ".join(self.problems))
 
 
 _TOP_KEYS = ("description", "simulation", "fmus", "connections", "record", "postprocess",

@@ -42,7 +42,6 @@ against the FMUs' model descriptions before anything runs, and raises :class:`St
 from __future__ import annotations
 
 import copy
-import difflib
 import hashlib
 import itertools
 import json
@@ -78,9 +77,7 @@ class StudyError(ValueError):
     """The study file is invalid. ``cosim sweep`` maps it to exit status 2."""
 
 
-def _suggest(word: str, choices) -> str:
-    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f"; did you mean '{match[0]}'?" if match else ""
+_suggest = sc._suggest
 
 
 def _fmt(value: Any) -> str:
@@ -359,21 +356,11 @@ def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
 # loading
 
 
-class _Checker:
-    def __init__(self, source: str):
-        self.source = source
-        self.problems: list[str] = []
+class _Checker(sc._Checker):
+    """The scenario checker, raising StudyError, with the study file's table helpers."""
 
-    def add(self, where: str, message: str) -> None:
-        self.problems.append(f"{where}: {message}" if where else message)
-
-    def keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
-        for key in table:
-            if key not in allowed:
-                label = f"[{where}]" if where else "the top level"
-                self.add(f"{where}.{key}" if where else key,
-                         f"unknown key {key!r} in {label}{_suggest(key, allowed)} "
-                         f"(allowed: {', '.join(allowed)})")
+    error = StudyError
+    kind = "study"
 
     def table(self, data: dict, key: str, where: str = "") -> dict:
         value = data.get(key, {})
@@ -391,10 +378,6 @@ class _Checker:
             self.add(f"{where}.{key}", f"{_fmt(value)}: expected a list of strings")
             return []
         return list(value)
-
-    def raise_if_any(self) -> None:
-        if self.problems:
-            raise StudyError(f"invalid study {self.source}:\n  " + "\n  ".join(self.problems))
 
 
 def _check_value(c: _Checker, where: str, value: Any) -> bool:

@@ -9,14 +9,13 @@ integration that drives a saturated command further out). Module name
 """
 
 from biglide.control import CtcController
-from biglide.kinematics import inverse_kinematics, workspace_centre
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import DEFAULT_OMEGA
-from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
-from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL, CachedLaw, nominal_model_params
+from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
+from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
+                                             CachedLaw, nominal_model_params)
 from pythonfmu import DefaultExperiment
 
-_Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
 
@@ -31,17 +30,7 @@ class BiglideCtcController(FmuAdapter):
                    "omega^3 int e; saturation with anti-windup; SI units")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
 
-    VARIABLES = (
-        inp("q1", "m", "measured position of slider 1", _Q1),
-        inp("q2", "m", "measured position of slider 2", _Q2),
-        inp("dq1", "m/s", "measured velocity of slider 1", 0.0),
-        inp("dq2", "m/s", "measured velocity of slider 2", 0.0),
-        inp("q1_ref", "m", "reference position of slider 1", _Q1),
-        inp("q2_ref", "m", "reference position of slider 2", _Q2),
-        inp("dq1_ref", "m/s", "reference velocity of slider 1", 0.0),
-        inp("dq2_ref", "m/s", "reference velocity of slider 2", 0.0),
-        inp("ddq1_ref", "m/s2", "reference acceleration of slider 1", 0.0),
-        inp("ddq2_ref", "m/s2", "reference acceleration of slider 2", 0.0),
+    VARIABLES = MEASUREMENT_AND_REFERENCE + (
         out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)",
             lambda f: f._model.output(f).Gamma1),
         out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)",

@@ -18,14 +18,13 @@ Module name ``biglide_pdc_controller_fmu`` (unique among the project's FMUs).
 from pathlib import Path
 
 from biglide.control import PdcController
-from biglide.kinematics import inverse_kinematics, workspace_centre
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import GAINS_FILE, DEFAULT_OMEGA, embedded_gains
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
-from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL, CachedLaw, nominal_model_params
+from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
+                                             CachedLaw, nominal_model_params)
 from pythonfmu import DefaultExperiment
 
-_Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
            "Gamma1_prev", "Gamma2_prev")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
@@ -48,17 +47,7 @@ class BiglidePdcController(FmuAdapter):
                    "1 paper (eqs. 28-30 as printed); SI units")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
 
-    VARIABLES = (
-        inp("q1", "m", "measured position of slider 1", _Q1),
-        inp("q2", "m", "measured position of slider 2", _Q2),
-        inp("dq1", "m/s", "measured velocity of slider 1", 0.0),
-        inp("dq2", "m/s", "measured velocity of slider 2", 0.0),
-        inp("q1_ref", "m", "reference position of slider 1", _Q1),
-        inp("q2_ref", "m", "reference position of slider 2", _Q2),
-        inp("dq1_ref", "m/s", "reference velocity of slider 1", 0.0),
-        inp("dq2_ref", "m/s", "reference velocity of slider 2", 0.0),
-        inp("ddq1_ref", "m/s2", "reference acceleration of slider 1", 0.0),
-        inp("ddq2_ref", "m/s2", "reference acceleration of slider 2", 0.0),
+    VARIABLES = MEASUREMENT_AND_REFERENCE + (
         inp("Gamma1_prev", "N", "applied force of actuator 1, one communication step old (epsilon_t)", 0.0),
         inp("Gamma2_prev", "N", "applied force of actuator 2, one communication step old (epsilon_t)", 0.0),
         out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)", _o("Gamma1")),

@@ -38,7 +38,6 @@ Why every callback catches everything (pythonfmu 0.7.0, checked in its C++ glue
 from __future__ import annotations
 
 import json
-import math
 import re
 import sys
 import traceback

@@ -9,9 +9,29 @@ records them all); the law's ``compute`` is pure, so its result is cached until 
 
 from __future__ import annotations
 
+from biglide.kinematics import inverse_kinematics, workspace_centre
 from biglide.parameters import NOMINAL, Parameters
 
-__all__ = ["CachedLaw", "NOMINAL_MODEL_NAMES", "nominal_model_params"]
+from .adapter import inp
+
+__all__ = ["CachedLaw", "NOMINAL_MODEL_NAMES", "nominal_model_params", "MEASUREMENT_AND_REFERENCE"]
+
+_Q1, _Q2 = inverse_kinematics(NOMINAL.a, *workspace_centre(NOMINAL.a))
+
+#: The inputs every controller FMU has (INTERFACE.md), in this order; start values at rest at
+#: the workspace centre.
+MEASUREMENT_AND_REFERENCE = (
+    inp("q1", "m", "measured position of slider 1", _Q1),
+    inp("q2", "m", "measured position of slider 2", _Q2),
+    inp("dq1", "m/s", "measured velocity of slider 1", 0.0),
+    inp("dq2", "m/s", "measured velocity of slider 2", 0.0),
+    inp("q1_ref", "m", "reference position of slider 1", _Q1),
+    inp("q2_ref", "m", "reference position of slider 2", _Q2),
+    inp("dq1_ref", "m/s", "reference velocity of slider 1", 0.0),
+    inp("dq2_ref", "m/s", "reference velocity of slider 2", 0.0),
+    inp("ddq1_ref", "m/s2", "reference acceleration of slider 1", 0.0),
+    inp("ddq2_ref", "m/s2", "reference acceleration of slider 2", 0.0),
+)
 
 #: The nominal-model parameters a controller FMU exposes (eq. 9's model; no payload).
 NOMINAL_MODEL_NAMES = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
