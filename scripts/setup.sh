@@ -1,11 +1,17 @@
 #!/usr/bin/env bash
 # Creates (or refreshes) the project's virtual environment in .venv and installs the project
 # with its test extras. Idempotent: a second call only re-checks the installed packages.
+# pip's output goes to .venv/setup.log; it is printed only if the installation fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[test]"
+log=.venv/setup.log
+if ! { .venv/bin/python -m pip install --quiet --upgrade pip &&
+       .venv/bin/python -m pip install --quiet -e ".[test]"; } >"$log" 2>&1; then
+  cat "$log" >&2
+  echo "scripts/setup.sh: installing the project into .venv failed (log above, and in $log)" >&2
+  exit 1
+fi
