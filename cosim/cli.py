@@ -110,6 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output-dir", default=str(DEFAULT_BUILD_DIR), metavar="DIR",
                    help="default: build/fmus in the repository")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--binary", choices=("auto", "native", "pythonfmu"), default=None,
+                   help="the FMUs' linux64 binary: the project's native FMI shim, pythonfmu's, or "
+                        "auto (native if a C compiler is found; the default, or "
+                        "$BIGLIDE_FMU_BINARY)")
     p.set_defaults(handler=cmd_build)
 
     for name, (target, help_text) in PLUGIN_COMMANDS.items():
@@ -328,6 +332,8 @@ def cmd_build(args) -> int:
         raise _Fail(EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: "
                                     f"{e}") from None
     kwargs = {"force": True} if args.force else {}
+    if args.binary:
+        kwargs["binary"] = args.binary
     try:
         paths = build_all(Path(args.output_dir), **kwargs)
     except Exception as e:  # noqa: BLE001 - a failed build is reported, not a traceback
