@@ -102,7 +102,6 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
     n = spec.A_list[0].shape[0]
     m = spec.B_list[0].shape[1]
     r = len(spec.A_list)
-    I = np.eye(n)
     out = []
 
     def sym(X):

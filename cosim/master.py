@@ -660,7 +660,7 @@ def _loop(s: Scenario, plan: _Plan, times: np.ndarray, values: np.ndarray,
     phases, M, H = plan.phases, plan.M, plan.H
     comps = [inst.component for inst in plan.insts]
     dostep = [inst.raw("fmi2DoStep") for inst in plan.insts]
-    in_sets, rec_reads, rec_copy = plan.in_sets, plan.rec_reads, plan.rec_copy
+    in_sets, rec_reads = plan.in_sets, plan.rec_reads
     refresh = plan.out_refresh if s.algorithm == "jacobi" else plan.in_refresh
     jacobi = s.algorithm == "jacobi"
     row_view = _RowView(plan.names) if hook is not None else None
