@@ -54,7 +54,7 @@ __all__ = ["BuildError", "FmuSpec", "build_fmu", "postprocess_model_description"
            "compile_native", "resolve_binary"]
 
 #: Bumped when the post-processing changes (part of the cache digest, with this file's text).
-BUILDER_VERSION = "1"
+BUILDER_VERSION = "2"
 
 #: Capability flags written to <CoSimulation> unless a spec overrides them.
 DEFAULT_CAPABILITIES = {
@@ -238,13 +238,89 @@ def _strip_whitespace(elem: ET.Element) -> None:
             e.tail = None
 
 
-# -- the native shim ------------------------------------------------------------------------------
+# -- the native binary ----------------------------------------------------------------------------
+#: The runtimes' source (the Python half of the native binary, one build per CPython minor).
+RUNTIME_SOURCE = NATIVE_SOURCE.parent / "biglide_pyrt.c"
+#: Environment variable: more interpreters (executables, ``:``-separated) to compile a runtime
+#: for, besides the building one (each needs its headers; docs/using-the-fmus.md).
+EXTRA_PYTHONS_ENV = "BIGLIDE_FMU_PYTHONS"
+#: The record of the building interpreter, in resources/ (read by the binary, key=value lines).
+PYTHON_RECORD = "resources/biglide_python.txt"
+
+
+@dataclass(frozen=True)
+class PythonTarget:
+    """A CPython installation the native binary gets a runtime for."""
+
+    version: str        # "3.11.7"
+    executable: str     # the installation's own interpreter (not a venv's)
+    prefix: str         # sys.base_prefix: PyConfig.home of the embedded interpreter
+    libpython: str      # its shared library ("" if it has none)
+    include: str        # its Python.h directory
+    gil_disabled: bool
+
+    @property
+    def tag(self) -> str:
+        major, minor = self.version.split(".")[:2]
+        return f"cp{major}{minor}"
+
+    def record(self) -> str:
+        return "".join(f"{k}={v}\n" for k, v in (
+            ("version", self.version), ("executable", self.executable), ("prefix", self.prefix),
+            ("libpython", self.libpython), ("shared", int(bool(self.libpython))),
+            ("gil_disabled", int(self.gil_disabled))))
+
+
+_TARGET_QUERY = r"""
+import json, os, sys, sysconfig
+v = sysconfig.get_config_var
+d = [v('LIBDIR') or '', os.path.join(v('LIBDIR') or '', v('MULTIARCH') or ''), v('LIBPL') or '']
+lib = ''
+for n in (v('INSTSONAME'), v('LDLIBRARY')):
+    if n and '.so' in n and not lib:
+        lib = next((os.path.join(x, n) for x in d if x and os.path.isfile(os.path.join(x, n))), '')
+print(json.dumps({'version': '%d.%d.%d' % sys.version_info[:3],
+                  'executable': getattr(sys, '_base_executable', '') or sys.executable,
+                  'prefix': sys.base_prefix, 'libpython': lib,
+                  'include': sysconfig.get_paths().get('include') or '',
+                  'gil_disabled': bool(v('Py_GIL_DISABLED'))}))
+"""
+
+
+def python_target(executable: str | None = None) -> PythonTarget:
+    """The installation of ``executable`` (default: this interpreter). Raises BuildError."""
+    cmd = [executable or sys.executable, "-S", "-c", _TARGET_QUERY]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        data = json.loads(proc.stdout)
+    except (OSError, ValueError, subprocess.SubprocessError) as exc:
+        raise BuildError(f"cannot query the Python interpreter {cmd[0]!r}: {exc}") from exc
+    return PythonTarget(**data)
+
+
+def python_targets() -> list[PythonTarget]:
+    """This interpreter, then those named in ``$BIGLIDE_FMU_PYTHONS`` (one per minor version)."""
+    targets = [python_target()]
+    for exe in filter(None, os.environ.get(EXTRA_PYTHONS_ENV, "").split(":")):
+        t = python_target(exe)
+        if not (Path(t.include) / "Python.h").is_file():
+            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} (CPython {t.version}) has no Python.h "
+                             f"in {t.include!r}: install its headers or drop it")
+        if t.gil_disabled:
+            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is a free-threaded CPython build, "
+                             f"which the native binary does not support")
+        if all(t.tag != u.tag for u in targets):
+            targets.append(t)
+    return targets
+
+
 def native_toolchain() -> tuple[str, str] | None:
-    """(C compiler, Python include directory) to build the native shim, or None if missing."""
+    """(C compiler, Python include directory) to build the native binary, or None if missing."""
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     include = sysconfig.get_paths().get("include")
     if cc is None or not include or not (Path(include) / "Python.h").is_file() \
-            or not NATIVE_SOURCE.is_file() or not sys.platform.startswith("linux"):
+            or not NATIVE_SOURCE.is_file() or not sys.platform.startswith("linux") \
+            or sysconfig.get_config_var("Py_GIL_DISABLED"):
         return None
     return cc, include
 
@@ -268,32 +344,56 @@ def resolve_binary(binary: str) -> str:
     return "native"
 
 
-def compile_native(model_identifier: str, output: Path) -> dict:
-    """Compile the native shim for ``model_identifier`` into ``output`` (a .so); return a record."""
-    toolchain = native_toolchain()
-    if toolchain is None:
-        raise BuildError("no C compiler or Python headers for the native shim")
-    if not _IDENTIFIER.match(model_identifier):
-        raise BuildError(f"model identifier {model_identifier!r} is not a C identifier")
-    cc, include = toolchain
-    # -z nodelete: dlclose() leaves it loaded (like pythonfmu's C++ library): hosts such as
-    # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
-           "-Wl,-z,nodelete",
-           f"-I{include}", f"-I{NATIVE_SOURCE.parent}",
-           f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(output), str(NATIVE_SOURCE)]
+def _compile(cmd: list[str], what: str) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise BuildError(f"compiling the native shim failed ({' '.join(cmd)}):\n{proc.stderr}")
-    return {"compiler": cc, "python": f"{sys.version_info[0]}.{sys.version_info[1]}",
-            "include": include}
+        raise BuildError(f"compiling {what} failed ({' '.join(cmd)}):\n{proc.stderr}")
+
+
+def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[str, bytes]]:
+    """Compile the native binary of ``model_identifier`` into ``output_dir``.
+
+    Returns (a record for build_info.json, ``{path in the FMU: bytes}``): the loader
+    ``binaries/linux64/<model_identifier>.so`` (no Python symbols), one runtime
+    ``binaries/linux64/biglide_pyrt_cp3XY.so`` per :func:`python_targets` entry, and the
+    record of the building interpreter :data:`PYTHON_RECORD`.
+    """
+    toolchain = native_toolchain()
+    if toolchain is None:
+        raise BuildError("no C compiler or Python headers for the native binary")
+    if not _IDENTIFIER.match(model_identifier):
+        raise BuildError(f"model identifier {model_identifier!r} is not a C identifier")
+    cc, _ = toolchain
+    targets = python_targets()
+    # -z nodelete: dlclose() leaves them loaded (like pythonfmu's C++ library): hosts such as
+    # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
+    common = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
+              "-Wl,-z,nodelete", f"-I{NATIVE_SOURCE.parent}"]
+    files: dict[str, bytes] = {}
+    loader = output_dir / f"{model_identifier}.so"
+    _compile(common + [f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(loader),
+                       str(NATIVE_SOURCE), "-ldl"], "the FMU's binary")
+    files[f"binaries/linux64/{model_identifier}.so"] = loader.read_bytes()
+    for t in targets:
+        rt = output_dir / f"biglide_pyrt_{t.tag}.so"
+        _compile(common + [f"-I{t.include}", "-o", str(rt), str(RUNTIME_SOURCE)],
+                 f"the Python runtime for CPython {t.version}")
+        files[f"binaries/linux64/{rt.name}"] = rt.read_bytes()
+    files[PYTHON_RECORD] = targets[0].record().encode()
+    record = {"compiler": cc, "python": ".".join(targets[0].version.split(".")[:2]),
+              "include": targets[0].include,
+              "runtimes": {t.tag: t.version for t in targets},
+              "interpreter": targets[0].executable}
+    return record, files
 
 
 def _native_digest_part() -> bytes:
     h = hashlib.sha256()
     for f in sorted(NATIVE_SOURCE.parent.glob("*.[ch]")):
         h.update(f.name.encode() + b"\n" + f.read_bytes())
-    h.update(f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]}".encode())
+    h.update(f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]} "
+             f"{sys._base_executable if hasattr(sys, '_base_executable') else sys.executable} "
+             f"{os.environ.get(EXTRA_PYTHONS_ENV, '')}".encode())
     return h.hexdigest().encode()
 
 
@@ -348,6 +448,87 @@ def read_build_info(fmu: Path) -> dict | None:
         return None
 
 
+#: The variables as the native binary reads them (resources/: an importer need not unzip
+#: modelDescription.xml, fmpy's simulate_fmu does not).
+VARIABLES_TABLE = "resources/biglide_variables.txt"
+
+
+def variables_table(model_description: bytes) -> bytes:
+    """``guid GUID`` then ``VR TYPE CAUSALITY VARIABILITY INITIAL NAME`` per ScalarVariable."""
+    root = ET.fromstring(model_description)
+    lines = [f"guid {root.get('guid')}",
+             "# value reference, type, causality, variability, initial, name (from modelDescription.xml)"]
+    for sv in root.iter("ScalarVariable"):
+        kind = next((c.tag for c in sv if c.tag in ("Real", "Integer", "Boolean", "String",
+                                                     "Enumeration")), None)
+        if kind is None or " " in sv.get("name", " "):
+            raise BuildError(f"variable {sv.get('name')!r}: no type element, or a space in its name")
+        lines.append(" ".join((sv.get("valueReference"), kind, sv.get("causality", "local"),
+                               sv.get("variability", "continuous"), sv.get("initial", "-"),
+                               sv.get("name"))))
+    return ("\n".join(lines) + "\n").encode()
+
+
+# -- names unique to a build ------------------------------------------------------------------
+#: Binaries not shipped: pythonfmu's win64 DLL was never run (docs/using-the-fmus.md: ship
+#: nothing that claims more than was tested).
+_DROPPED = ("binaries/win64/", "binaries/win32/", "binaries/darwin64/", "binaries/linux32/")
+
+
+def _unique_names(script: Path, resources: Sequence[Path], bundled: Mapping[str, str]) -> dict[str, str]:
+    """``{name in the sources: name in the FMU}`` for the bundled packages and the script.
+
+    Every Python module is imported once per process under its name, so FMUs of two builds in
+    one process would share the first one's code: the FMU carries its packages and its script
+    under names suffixed with a digest of their contents (same contents, same names, so the
+    FMUs of one build share one copy).
+    """
+    packages = sorted(r.name for r in resources if r.is_dir() and (r / "__init__.py").is_file())
+    pkg_id = hashlib.sha256(json.dumps({n: bundled[n] for n in packages}, sort_keys=True)
+                            .encode()).hexdigest()[:12]
+    names = {n: f"{n}_{pkg_id}" for n in packages}
+    script_id = hashlib.sha256(script.read_bytes() + pkg_id.encode()).hexdigest()[:12]
+    names[script.stem] = f"{script.stem}_{script_id}"
+    return names
+
+
+def _rewrite_imports(source: str, names: Mapping[str, str], where: str) -> str:
+    """``from biglide.x import y`` -> ``from biglide_<id>.x import y``; ``import biglide`` ->
+    ``import biglide_<id> as biglide`` (BuildError for ``import biglide.x`` without ``as``)."""
+    alternatives = "|".join(re.escape(n) for n in sorted(names, key=len, reverse=True))
+    head = re.compile(rf"^(?P<indent>[ \t]*)(?P<kw>from|import)[ \t]+(?P<name>{alternatives})"
+                      rf"(?P<rest>(\.[\w.]+)?)(?P<tail>[ \t]+as[ \t]+\w+)?(?=[ \t,;]|$)", re.M)
+
+    def sub(m: re.Match) -> str:
+        new = names[m["name"]]
+        if m["kw"] == "from":
+            return f"{m['indent']}from {new}{m['rest']}{m['tail'] or ''}"
+        if m["tail"]:
+            return f"{m['indent']}import {new}{m['rest']}{m['tail']}"
+        if m["rest"]:
+            raise BuildError(f"{where}: 'import {m['name']}{m['rest']}' binds {m['name']!r}; write "
+                             f"'from {m['name']} import ...' (the FMU renames the package)")
+        return f"{m['indent']}import {new} as {m['name']}"
+
+    return head.sub(sub, source)
+
+
+def _renamed(arcname: str, data: bytes, names: Mapping[str, str]) -> tuple[str, bytes]:
+    """The FMU's file ``arcname`` under the build-unique names (imports rewritten in .py files)."""
+    parts = arcname.split("/")
+    if len(parts) >= 2 and parts[0] == "resources":
+        if parts[1] == "slavemodule.txt":
+            module = data.decode().strip()
+            return arcname, names.get(module, module).encode()
+        if len(parts) > 2 and parts[1] in names:
+            parts[1] = names[parts[1]]
+        elif len(parts) == 2 and parts[1].endswith(".py") and parts[1][:-3] in names:
+            parts[1] = names[parts[1][:-3]] + ".py"
+        if arcname.endswith(".py"):
+            data = _rewrite_imports(data.decode("utf-8"), names, arcname).encode("utf-8")
+    return "/".join(parts), data
+
+
 # -- building ------------------------------------------------------------------------------------
 def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force: bool = False) -> Path:
     """Build ``spec`` into ``output_dir/<model_name>.fmu`` (cached by content digest); return its path."""
@@ -392,26 +573,30 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                         "bundled": {r.name: tree_digest(r) for r in resources}}
                 identifier = ET.fromstring(md).find("CoSimulation").get("modelIdentifier")
                 linux_so = f"binaries/linux64/{identifier}.so"
-                replacement = None
+                if linux_so not in zf.namelist():
+                    raise BuildError(f"{spec.model_name}: pythonfmu wrote no {linux_so}")
+                native_files: dict[str, bytes] = {}
                 if binary == "native":
-                    so = Path(tmp) / f"{identifier}.so"
-                    info["native"] = compile_native(identifier, so)
-                    replacement = so.read_bytes()
-                    if linux_so not in zf.namelist():
-                        raise BuildError(f"{spec.model_name}: pythonfmu wrote no {linux_so}")
+                    info["native"], native_files = compile_native(identifier, Path(tmp))
+                names = _unique_names(script, resources, info["bundled"])
+                info["module_names"] = names
                 fd, tmp_target = tempfile.mkstemp(prefix=f".{spec.model_name}.", suffix=".fmu.part",
                                                   dir=out_dir)
                 os.close(fd)
                 try:
                     with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as out:
                         for item in zf.infolist():
-                            if item.filename in ("modelDescription.xml", _BUILD_INFO):
+                            if item.filename in ("modelDescription.xml", _BUILD_INFO) \
+                                    or item.filename in native_files \
+                                    or item.filename.startswith(_DROPPED):
                                 continue
-                            if replacement is not None and item.filename == linux_so:
-                                out.writestr(item, replacement)
-                                continue
-                            out.writestr(item, zf.read(item.filename))
+                            data = zf.read(item.filename)
+                            item.filename, data = _renamed(item.filename, data, names)
+                            out.writestr(item, data)
+                        for name, data in native_files.items():
+                            out.writestr(zipfile.ZipInfo(name, date_time=(2000, 1, 1, 0, 0, 0)), data)
                         out.writestr("modelDescription.xml", md)
+                        out.writestr(VARIABLES_TABLE, variables_table(md))
                         out.writestr(_BUILD_INFO, json.dumps(info, indent=1, sort_keys=True))
                     umask = os.umask(0o022)
                     os.umask(umask)

@@ -1,15 +1,15 @@
-"""Non-Python hosts: a small C host (tests/c_host/fmi2_host.c: dlopen plus the FMI 2 functions),
-compiled here with the system compiler, runs each of the project's FMUs for 100 steps.
+"""Non-Python hosts: small C hosts compiled here with the system compiler. tests/c_host/fmi2_host.c
+(dlopen plus the FMI 2 functions) runs each of the project's FMUs for 100 steps;
+tests/c_host/fmi2_loop.c, a Gauss-Seidel master in C, runs the paper's closed loop of four FMUs.
 
-The FMUs' binaries (pythonfmu's, or the project's native FMI shim) do not link libpython (their
-Python symbols are undefined): the host process must provide them, globally, before it loads the FMU. For a C host that is
-``LD_PRELOAD=<libpython3.X.so>`` (pythonfmu's documentation); the embedded interpreter then
-imports the FMU's script from ``resources/`` (which bundles ``biglide``,
-``biglide_fmu_support`` and ``pythonfmu``); ``PYTHONPATH`` points at this environment's
-site-packages for third-party packages (numpy, for FMUs that need it).
+The native binary (the default build) needs nothing from its host: the C hosts run in a
+minimal environment (``env -i`` with only ``PATH``: no ``LD_PRELOAD``, no ``PYTHONHOME``, no
+``PYTHONPATH``), the FMU finds the interpreter recorded at its build and configures its home
+(docs/using-the-fmus.md). pythonfmu's binary does not link libpython: a C host must preload it
+(``LD_PRELOAD=<libpython3.X.so>``), and without it the FMU does not load.
 
-The host's values after 100 steps equal, bit for bit, those of the same calls made from Python
-through fmpy.
+The host's values equal, bit for bit, those of the same calls made from Python through fmpy,
+and the C master's closed loop equals ``cosim run`` of the paper's scenario.
 """
 
 from __future__ import annotations
@@ -25,6 +25,9 @@ import pytest
 
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.conftest_native import any_plant_fmu, binary_of, native_fmus, native_plant_fmu  # noqa: F401
+
+LOOP_SOURCE = Path(__file__).parent / "c_host" / "fmi2_loop.c"
+ROOT = Path(__file__).resolve().parents[1]
 
 SOURCE = Path(__file__).parent / "c_host" / "fmi2_host.c"
 STEPS = 100
@@ -42,8 +45,26 @@ def libpython() -> Path:
     return Path(libdir) / name
 
 
-def host_environment() -> dict[str, str]:
-    """The environment a C host needs for pythonfmu FMUs (see docs/using-the-fmus.md)."""
+def _binary(path: Path) -> str:
+    """The binary of an FMU file or of an unzipped FMU directory."""
+    info = Path(path) / "resources" / "build_info.json"
+    if info.is_file():
+        import json
+
+        return json.loads(info.read_text()).get("binary", "pythonfmu")
+    return binary_of(path)
+
+
+def minimal_environment() -> dict[str, str]:
+    """``env -i PATH=...``: what a C host needs for natively built FMUs (nothing)."""
+    return {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
+
+
+def host_environment(fmu: Path | None = None) -> dict[str, str]:
+    """The environment a C host needs for ``fmu``: nothing for the native binary; for pythonfmu's
+    binary, libpython preloaded (see docs/using-the-fmus.md)."""
+    if fmu is not None and _binary(fmu) == "native":
+        return minimal_environment()
     env = dict(os.environ)
     env["LD_PRELOAD"] = str(libpython())
     site = sysconfig.get_paths()["purelib"]
@@ -86,7 +107,7 @@ def run_host(host: Path, directory: str, md, sets: dict, gets: list, env=None):
     args += [f"set:{vr}={value!r}" for vr, value in sets.items()]
     args += [f"get:{vr}" for vr in gets]
     return subprocess.run(args, capture_output=True, text=True, timeout=120,
-                          env=host_environment() if env is None else env)
+                          env=host_environment(Path(directory)) if env is None else env)
 
 
 def run_fmpy(directory: str, md, sets: dict, gets: list) -> dict[int, float]:
@@ -132,9 +153,9 @@ def test_each_fmu_runs_100_steps_in_the_c_host(host, project_fmus, build, reques
     fmus = project_fmus if build == "default" else request.getfixturevalue("native_fmus")
     assert fmus, "no FMU built"
     site = sysconfig.get_paths()["purelib"]
-    env = host_environment()
-    env["PYTHONVERBOSE"] = "1"
     for name, fmu in fmus.items():
+        env = host_environment(fmu)
+        env["PYTHONVERBOSE"] = "1"
         directory, md = _extract(fmu)
         sets, gets = _plan(md)
         proc = run_host(host, directory, md, sets, gets, env=env)
@@ -165,15 +186,18 @@ def test_plant_moves_in_the_c_host(host, plant_fmu):  # noqa: F811
     assert values[vr["Gamma1_applied"]] == 3.0
 
 
-def test_without_libpython_preloaded_the_fmu_does_not_load(host, any_plant_fmu):  # noqa: F811
-    """What a host sees when it does not provide libpython: dlopen fails (exit status 2)."""
+def test_without_libpython_preloaded_only_pythonfmus_binary_fails_to_load(host, any_plant_fmu):  # noqa: F811
+    """In a minimal environment (no LD_PRELOAD, no PYTHONHOME) the native binary loads, finds its
+    Python and runs; pythonfmu's binary fails at dlopen (exit status 2)."""
     directory, md = _extract(any_plant_fmu)
-    env = host_environment()
-    del env["LD_PRELOAD"]
-    proc = run_host(host, directory, md, {}, [], env=env)
-    assert proc.returncode == 2
-    assert "undefined symbol: _Py" in proc.stderr or "undefined symbol: Py" in proc.stderr, \
-        proc.stderr
+    proc = run_host(host, directory, md, {}, [], env=minimal_environment())
+    if binary_of(any_plant_fmu) == "native":
+        assert proc.returncode == 0, (proc.stdout, proc.stderr)
+        assert proc.stdout.splitlines()[-1] == f"done {STEPS}"
+    else:
+        assert proc.returncode == 2
+        assert "undefined symbol: _Py" in proc.stderr or "undefined symbol: Py" in proc.stderr, \
+            proc.stderr
 
 
 def test_a_plant_fault_in_the_c_host_is_reported(host, any_plant_fmu):  # noqa: F811
@@ -187,3 +211,82 @@ def test_a_plant_fault_in_the_c_host_is_reported(host, any_plant_fmu):  # noqa: 
     expected = "error" if binary_of(any_plant_fmu) == "native" else "discard"
     assert f"fail fmi2DoStep {expected}" in proc.stdout
     assert "left the rails' stroke" in proc.stdout
+
+
+# -- the paper's closed loop in a C master -------------------------------------------------------
+@pytest.fixture(scope="module")
+def loop_host(tmp_path_factory) -> Path:
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc/gcc) on this machine")
+    exe = tmp_path_factory.mktemp("c_loop") / "fmi2_loop"
+    proc = subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
+                           str(LOOP_SOURCE), "-ldl"], capture_output=True, text=True)
+    assert proc.returncode == 0, f"compilation failed:\n{proc.stdout}\n{proc.stderr}"
+    return exe
+
+
+RECORDED = ("plant.x", "plant.y", "plant.Gamma1_applied", "controller.Gamma1", "controller.Gamma2",
+            "controller.lambda1_hat", "trajectory.x_ref")
+
+
+def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, tmp_path):  # noqa: F811
+    """scenarios/paper.toml's four FMUs and connections in a C master, in ``env -i PATH=...``
+    (nothing preloaded, no PYTHONHOME): 5000 steps of 0.1 ms to t = 0.5 s, and the trajectory,
+    forces and internal forces equal ``cosim run``'s bit for bit (same FMUs, same Gauss-Seidel
+    order and initialisation)."""
+    import sys
+    import tomllib
+
+    from fmpy import read_model_description
+
+    if binary_of(project_fmus["BiglidePlant"]) != "native":
+        pytest.skip("pythonfmu's binary needs libpython preloaded in a C host")
+    scenario = tomllib.loads((ROOT / "scenarios" / "paper.toml").read_text())
+    sim = scenario["simulation"]
+    order = sim["order"]
+    steps = round((sim["stop_time"] - sim["start_time"]) / sim["base_step"])
+    model = {"plant": "BiglidePlant", "controller": "BiglidePdcController",
+             "trajectory": "BiglideTrajectory"}
+    mds, args = {}, [str(loop_host), str(steps), repr(sim["base_step"])]
+    for inst in order:
+        fmu = project_fmus[model[inst]]
+        mds[inst] = read_model_description(str(fmu))
+        directory, _ = _extract(fmu)
+        args.append(f"{directory}:{mds[inst].coSimulation.modelIdentifier}:{mds[inst].guid}")
+    args.append("--")
+    vr = {i: {v.name: v.valueReference for v in md.modelVariables} for i, md in mds.items()}
+    for c in scenario["connections"]:
+        (si, sv), (ti, tv) = c["from"].split("."), c["to"].split(".")
+        args.append(f"conn:{order.index(si)}:{vr[si][sv]}:{order.index(ti)}:{vr[ti][tv]}")
+    types = {i: {v.name: v.type for v in md.modelVariables} for i, md in mds.items()}
+    for inst, values in ((i, scenario["fmus"][i].get("parameters", {})) for i in order):
+        args += [f"set:{order.index(inst)}:{vr[inst][k]}={float(v)!r}" if types[inst][k] == "Real"
+                 else f"seti:{order.index(inst)}:{vr[inst][k]}={int(v)}" for k, v in values.items()]
+    for name in RECORDED:
+        inst, var = name.split(".")
+        args.append(f"rec:{order.index(inst)}:{vr[inst][var]}")
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600,
+                          env=minimal_environment())
+    assert proc.returncode == 0, (proc.stdout[-3000:], proc.stderr[-3000:])
+    lines = proc.stdout.splitlines()
+    assert lines[-1] == f"done {steps}"
+    assert not [m for m in lines if m.startswith(("log error", "log fatal"))]
+    rows = [list(map(float, line.split()[3:])) for line in lines if line.startswith("row ")]
+    assert len(rows) == steps + 1
+
+    # the same system through our master
+    fmu_dir = Path(project_fmus["BiglidePlant"]).parent.as_posix()
+    system = tmp_path / "paper.toml"
+    system.write_text((ROOT / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir))
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(system), "--no-plots",
+                        "--output-dir", str(out)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    from cosim.results import read_csv
+
+    ours = read_csv(out / "results.csv")
+    assert len(ours["time"]) == steps + 1
+    for k, name in enumerate(RECORDED):
+        theirs = [r[k] for r in rows]
+        assert list(ours[name]) == theirs, (name, max(abs(a - b) for a, b in zip(ours[name], theirs)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import textwrap
+import re
 import zipfile
 from pathlib import Path
 
@@ -136,10 +137,20 @@ def test_build_all_catalogue(plant_fmu, tmp_path):
     assert names == [e.model_name for e in fmus.CATALOGUE if e.available()]
     with zipfile.ZipFile(paths[0]) as zf:
         files = set(zf.namelist())
-    assert {"resources/biglide/plant.py", "resources/biglide_fmu_support/adapter.py",
-            "resources/biglide_plant_fmu.py", "binaries/linux64/BiglidePlant.so"} <= files
+        slave_module = zf.read("resources/slavemodule.txt").decode()
+    names = read_build_info(paths[0])["module_names"]
+    # the packages and the script under names unique to their contents (two builds, one process)
+    assert set(names) == {"biglide", "biglide_fmu_support", "biglide_plant_fmu"}
+    assert all(re.fullmatch(rf"{k}_[0-9a-f]{{12}}", v) for k, v in names.items())
+    assert slave_module == names["biglide_plant_fmu"]
+    assert {f"resources/{names['biglide']}/plant.py", f"resources/{names['biglide_fmu_support']}/adapter.py",
+            f"resources/{names['biglide_plant_fmu']}.py", "binaries/linux64/BiglidePlant.so",
+            "resources/biglide_variables.txt"} <= files
+    assert not [f for f in files if f.startswith(("resources/biglide/", "resources/biglide_fmu_support/"))]
     bundled = {read_build_info(p)["bundled"]["biglide"] for p in paths}
     assert len(bundled) == 1  # every FMU bundles the same model package
+    # ... under the same name: the FMUs of one build share one copy in a process
+    assert len({read_build_info(p)["module_names"]["biglide"] for p in paths}) == 1
     with pytest.raises(KeyError):
         fmus.build_all(tmp_path / "x", names=["NoSuchFmu"])
 
@@ -224,8 +235,10 @@ def test_binary_option(tmp_path):
         for _ in range(10):
             assert r.step(0.1) == 0
         assert r.get("y")[0] == pytest.approx(6.0) and r.get("fault_code") == [0]
-        assert r.step(-0.1) == 3  # native shim: a latched fault (bad step size) is fmi2Error
-        assert r.get("fault_code") == [2] and r.step(0.1) == 3  # refused: still fmi2Error
+        # the native binary refuses a step <= 0 itself (fmi2Error, the error state: no more
+        # steps; the model never saw it, so its fault_code is still 0)
+        assert r.step(-0.1) == 3
+        assert r.get("fault_code") == [0] and r.step(0.1) == 3
     a = build_fmu(dataclasses.replace(spec, binary="auto"), tmp_path / "auto")
     assert read_build_info(a)["binary"] == "native"
 

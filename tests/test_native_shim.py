@@ -1,7 +1,8 @@
-"""The native FMI 2.0 shim (fmus/native/biglide_fmi2.c) as the FMUs' linux64 binary.
+"""The native FMI 2.0 binary (fmus/native/biglide_fmi2.c and biglide_pyrt.c) in the FMUs.
 
-* it is what a native build puts in ``binaries/linux64/<modelIdentifier>.so`` (exports the FMI 2
-  co-simulation functions, Python symbols undefined, libpython not linked);
+* it is what a native build puts in ``binaries/linux64/``: ``<modelIdentifier>.so`` exports the
+  FMI 2 co-simulation functions and needs no Python symbol; ``biglide_pyrt_cp3XY.so``, the
+  Python runtime it loads, exports one function; neither links libpython;
 * a Python exception escaping a callback of a tiny test FMU (built here, not ours) gives
   fmi2Error with its text logged, and fmi2FreeInstance is safe afterwards (subprocess);
 * do_step's int statuses, exit_initialization_mode returning False, a failing constructor, a
@@ -28,6 +29,7 @@ from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.conftest_native import binary_of, native_fmus, native_plant_fmu  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
+RUNTIME = f"biglide_pyrt_cp{sys.version_info[0]}{sys.version_info[1]}.so"
 FMI2_CS_FUNCTIONS = (
     "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate",
     "fmi2FreeInstance", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
@@ -52,27 +54,39 @@ def test_native_binary_in_each_built_fmu(native_fmus, tmp_path):  # noqa: F811
     for name, fmu in native_fmus.items():
         assert binary_of(fmu) == "native", name
         with zipfile.ZipFile(fmu) as zf:
+            names = zf.namelist()
             so = zf.read(f"binaries/linux64/{name}.so")
-            assert "binaries/win64/" + name + ".dll" in zf.namelist()  # pythonfmu's, kept
-            assert "resources/slavemodule.txt" in zf.namelist()
-        assert so != theirs and so[:4] == b"\x7fELF"
+            runtime = zf.read(f"binaries/linux64/{RUNTIME}")
+            assert "resources/slavemodule.txt" in names and "resources/biglide_python.txt" in names
+            # nothing shipped that was never run: no win64/darwin64 binary
+            assert {n.split("/")[1] for n in names if n.startswith("binaries/")} == {"linux64"}
+        assert so != theirs and so[:4] == b"\x7fELF" and runtime[:4] == b"\x7fELF"
         if nm is None:
             continue
-        path = tmp_path / f"{name}.so"
+        path, rt = tmp_path / f"{name}.so", tmp_path / RUNTIME
         path.write_bytes(so)
+        rt.write_bytes(runtime)
         defined = subprocess.run([nm, "-D", "--defined-only", str(path)], capture_output=True,
                                  text=True, check=True).stdout.split()
         assert set(FMI2_CS_FUNCTIONS) <= set(defined), set(FMI2_CS_FUNCTIONS) - set(defined)
         assert not [s for s in defined if s.startswith("Py")]  # only the FMI functions exported
         undefined = subprocess.run([nm, "-D", "--undefined-only", str(path)], capture_output=True,
-                                   text=True, check=True).stdout
-        assert "PyGILState_Ensure" in undefined and "Py_InitializeEx" in undefined
+                                   text=True, check=True).stdout.split()
+        # the FMU's binary loads in any process: no Python symbol to resolve at load time
+        assert not [s for s in undefined if s.startswith(("Py", "_Py"))], undefined
+        rt_defined = subprocess.run([nm, "-D", "--defined-only", str(rt)], capture_output=True,
+                                    text=True, check=True).stdout.split()
+        rt_undefined = subprocess.run([nm, "-D", "--undefined-only", str(rt)], capture_output=True,
+                                      text=True, check=True).stdout
+        assert "biglide_pyrt_api" in rt_defined and not [s for s in rt_defined if s.startswith("fmi2")]
+        assert "PyGILState_Ensure" in rt_undefined and "Py_InitializeFromConfig" in rt_undefined
         readelf = shutil.which("readelf")
         if readelf:
-            dynamic = subprocess.run([readelf, "-d", str(path)], capture_output=True, text=True,
-                                     check=True).stdout
-            assert "libpython" not in dynamic  # not linked: the host provides Python
-            assert "NODELETE" in dynamic  # survives dlclose (fmpy unloads in freeInstance)
+            for lib in (path, rt):
+                dynamic = subprocess.run([readelf, "-d", str(lib)], capture_output=True, text=True,
+                                         check=True).stdout
+                assert "libpython" not in dynamic  # not linked: found (or the host's) at run time
+                assert "NODELETE" in dynamic  # survives dlclose (fmpy unloads in freeInstance)
 
 
 def test_the_default_build_records_its_binary(project_fmus):  # noqa: F811
@@ -148,7 +162,11 @@ mode = os.environ["SHIMTEST_MODE"]
 report["init"] = r.initialize()
 if mode == "statuses":
     raw = r.fmu.dll.fmi2DoStep  # fmpy's wrapper hides fmi2Warning; argtypes set by fmpy
-    report["steps"] = [raw(r.fmu.component, 0.0, 0.1, 1) for _ in range(7)]
+    start = r.fmu.getFMUstate()  # each step from t = 0: a Discard or an Error ends a run
+    report["steps"] = []
+    for _ in range(7):
+        r.fmu.setFMUstate(start)
+        report["steps"].append(raw(r.fmu.component, 0.0, 0.1, 1))
 else:
     report["step"] = r.call("doStep", 0.0, 0.1)
 report["get"] = r.call("getReal", [r.vr["y"]])
@@ -198,15 +216,18 @@ def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
 def test_an_exception_in_do_step_is_an_error_and_free_is_safe(raiser_fmu):
     r = _run(raiser_fmu, "step_raises")
     assert r["init"] == 0 and r["step"] == 3  # fmi2Error, not fmi2Fatal
-    assert r["freed"] and r["terminate"] == 0
+    # the error state (FMI 2.0): values can still be read, fmi2Terminate is not permitted
+    assert r["freed"] and r["get"] == 0 and r["terminate"] == 3
+    assert any("fmi2Terminate: not permitted in the state error" in m for _, _, m in r["log"])
     statuses = [s for s, _, _ in r["log"]]
     assert "fatal" not in statuses
     (warning,) = [m for s, _, m in r["log"] if s == "warning"]
     assert warning == "about to fail"  # queued before the exception: still forwarded
-    (error,) = [m for s, _, m in r["log"] if s == "error"]
+    error, refused = [m for s, _, m in r["log"] if s == "error"]
+    assert refused.startswith("fmi2Terminate: not permitted")
     assert error.startswith("fmi2DoStep: Python exception (the call returns fmi2Error)")
     assert "RuntimeError: boom in do_step: 100% %s %n" in error and "Traceback" in error
-    assert "shimtest_raiser.py" in error  # the traceback names the script
+    assert "shimtest_raiser_" in error  # the traceback names the script (its build-unique name)
 
 
 def test_an_exception_in_a_getter_is_an_error(raiser_fmu):
@@ -248,10 +269,9 @@ def test_plant_messages_keep_their_percent_signs(native_plant_fmu):  # noqa: F81
     from tests.conftest_fmus import FmuRun
 
     with FmuRun(native_plant_fmu) as r:
-        r.initialize()
-        r.fmu.setReal([99999], [1.0])
-        (msg,) = r.messages("error")
-    assert "99999" in msg and "%%" not in msg
+        r.initialize(Gamma_max=-1.0)  # refused by the model: its message goes to the logger
+        msgs = r.messages("error") + r.messages("warning")
+    assert msgs and any("Gamma_max" in m for m in msgs) and not any("%%" in m for m in msgs), msgs
 
 
 # -- exiting normally ---------------------------------------------------------------------------------

@@ -1,321 +1,150 @@
 /*
- * biglide_fmi2.c - a small FMI 2.0 co-simulation shim that runs a pythonfmu ``Fmi2Slave``
- * subclass in the host process's CPython. Written for this project (biglide-cosim) as the
- * ``binaries/linux64/<modelIdentifier>.so`` of its FMUs, in place of pythonfmu's C++ export
- * library; the Python side (pythonfmu's Fmi2Slave API, resources/slavemodule.txt) is unchanged.
+ * biglide_fmi2.c - the FMI 2.0 co-simulation binary of the project's FMUs
+ * (``binaries/linux64/<modelIdentifier>.so``). Written for this project (biglide-cosim).
  *
- * What it does differently from pythonfmu 0.7.0's binary (see docs/fmus.md):
- *  - do_step may return a bool (True -> fmi2OK, False -> fmi2Discard) or an int status
- *    (0 OK, 1 Warning, 2 Discard, 3 Error); exit_initialization_mode returning False or 3 gives
- *    fmi2Error. A Python exception escaping a callback gives fmi2Error with its text logged
- *    (never fmi2Fatal), and every reference is owned exactly once: fmi2FreeInstance is safe.
- *  - it never finalises the interpreter and has no destructors: no crash at process exit.
- *  - per call: one tuple of value references (cached while the host passes the same ones),
- *    vectorcall of the method, the log queue looked at and flushed only when non-empty.
- *  - log messages are passed to the host's logger as ("%s", message): no printf escaping.
+ * It has no link-time dependency on Python: any FMI importer can dlopen() it with nothing
+ * preloaded. It does three things, and leaves everything that touches Python to the runtime
+ * it loads (biglide_pyrt.c, compiled per CPython minor version as biglide_pyrt_cp3XY.so,
+ * beside this library):
+ *
+ *  1. Finds a compatible CPython at the first fmi2Instantiate (docs/using-the-fmus.md):
+ *       - the process's own interpreter when it has one (a Python host: fmpy, libcosimpy, our
+ *         master), which must then be a version the FMU has a runtime for;
+ *       - else, in this order: $BIGLIDE_FMU_PYTHON (an interpreter executable or a
+ *         libpython3.X.so; when set, nothing else is tried), the interpreter recorded at build
+ *         time in resources/biglide_python.txt, then python3.X (each X the FMU has a runtime
+ *         for) and python3 on PATH. An interpreter must be a shared build (libpython), not
+ *         free-threaded, and of a version the FMU has a runtime for.
+ *     The chosen libpython is loaded with global symbols (its extension modules need them),
+ *     then the runtime, whose interpreter is configured with PyConfig (home = the
+ *     installation's prefix, so that the standard library is found in an ``env -i``
+ *     environment). On failure fmi2Instantiate returns NULL after one message through the
+ *     importer's logger that lists what was tried and how to fix it.
+ *  2. Enforces the FMI 2.0 co-simulation state machine (the table in docs/fmus.md): a call in
+ *     a state where the standard does not permit it returns fmi2Error with a logged message,
+ *     as does a communication point that is not the previous one plus the previous step (but
+ *     after fmi2SetFMUstate, where it must be the restored state's time), a non-positive step,
+ *     a step past the stop time, and any fmi2Error puts the instance into the error state
+ *     (fmi2SetFMUstate or fmi2Reset leave it).
+ *  3. Checks value references against modelDescription.xml before Python sees them: unknown
+ *     references, a getter or setter of the wrong type, and setting a variable the current
+ *     state does not allow (outputs, fixed parameters after initialisation) return fmi2Error.
  *
  * Build (done by cosim/fmubuild.py):
  *     cc -shared -fPIC -O2 -fvisibility=hidden -DNDEBUG -pthread -Wl,-z,nodelete \
- *        -I<python include> -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi2.c
- * (-z nodelete: the library stays loaded after dlclose, as hosts like fmpy unload it in
- * fmi2FreeInstance's wrapper and may call it again.)
- * It is NOT linked against libpython: the Python symbols come from the host process (a Python
- * host) or from a preloaded libpython (LD_PRELOAD=libpython3.X.so for a C host).
+ *        -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi2.c -ldl
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
-
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <math.h>
 #include <pthread.h>
+#include <spawn.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "biglide_fmi2.h"
+#include "biglide_pyrt.h"
+
+extern char **environ;
 
 #define EXPORT __attribute__((visibility("default")))
-#define INSTANCE_MAGIC 0x42474644u /* "BGFD" */
-#define STATE_MAGIC 0x42475354u    /* "BGST" */
-#define SHIM_ID "biglide_fmi2/1"
+#define INSTANCE_MAGIC 0x42474c49u /* "BGLI" */
+#define STATE_MAGIC 0x42474c53u    /* "BGLS" */
+#define SERIAL_MAGIC "BGL2"        /* header of a serialised state: magic, state, time */
+#define SERIAL_HEADER 16
+#define PYTHON_ENV "BIGLIDE_FMU_PYTHON"
+#define PYTHON_RECORD "biglide_python.txt"
+#define MAX_VR 100000
 
-/* The modelIdentifier (= the Fmi2Slave subclass's name), given by the build: -D...="\"Name\"" */
 #ifndef BIGLIDE_MODEL_IDENTIFIER
 #error "compile with -DBIGLIDE_MODEL_IDENTIFIER=\"<modelIdentifier>\""
 #endif
 
-enum { C_GET_REAL, C_GET_INTEGER, C_GET_BOOLEAN, C_GET_STRING,
-       C_SET_REAL, C_SET_INTEGER, C_SET_BOOLEAN, C_SET_STRING, N_CACHES };
+/* ---------------------------------------------------------------------------------------- */
+/* the state machine                                                                          */
 
-/* The value references of the last call of one function, and their Python tuple. */
-typedef struct {
-    fmi2ValueReference *vr;
-    size_t n, cap;
-    PyObject *tuple;
-} VrCache;
+enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INIT = 1 << 1,
+    ST_STEP_COMPLETE = 1 << 2,
+    ST_STEP_FAILED = 1 << 3,
+    ST_STEP_CANCELED = 1 << 4, /* never entered: fmi2DoStep is synchronous */
+    ST_TERMINATED = 1 << 5,
+    ST_ERROR = 1 << 6,
+    ST_STEP_IN_PROGRESS = 1 << 7, /* never entered: fmi2DoStep is synchronous */
+};
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_STEP_CANCELED | \
+                ST_TERMINATED | ST_ERROR)
+/* Where each function is permitted (FMI 2.0.4, section 4.2.4; docs/fmus.md has the table). */
+#define M_SETUP ST_INSTANTIATED
+#define M_ENTER_INIT ST_INSTANTIATED
+#define M_EXIT_INIT ST_INIT
+#define M_TERMINATE (ST_STEP_COMPLETE | ST_STEP_FAILED)
+#define M_RESET ST_ANY
+#define M_GET (ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_STEP_CANCELED | ST_TERMINATED | \
+               ST_ERROR)
+#define M_SET (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
+#define M_STATE ST_ANY
+#define M_DO_STEP ST_STEP_COMPLETE
+#define M_STATUS (ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED)
+#define M_INPUT_DERIVATIVES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
+#define M_OUTPUT_DERIVATIVES (ST_STEP_COMPLETE | ST_STEP_FAILED | ST_STEP_CANCELED | ST_TERMINATED | \
+                              ST_ERROR)
+
+static double dmax(double a, double b) { return a > b ? a : b; } /* no libm needed */
+
+static const char *state_name(int s) {
+    switch (s) {
+    case ST_INSTANTIATED: return "instantiated";
+    case ST_INIT: return "initializationMode";
+    case ST_STEP_COMPLETE: return "stepComplete";
+    case ST_STEP_FAILED: return "stepFailed";
+    case ST_STEP_CANCELED: return "stepCanceled";
+    case ST_TERMINATED: return "terminated";
+    case ST_ERROR: return "error";
+    default: return "unknown";
+    }
+}
+
+/* ---------------------------------------------------------------------------------------- */
+/* the variables of modelDescription.xml                                                      */
+
+enum { T_NONE, T_REAL, T_INTEGER, T_BOOLEAN, T_STRING, T_ENUMERATION };
+enum { C_LOCAL, C_PARAMETER, C_CALCULATED_PARAMETER, C_INPUT, C_OUTPUT, C_INDEPENDENT };
+enum { V_CONTINUOUS, V_CONSTANT, V_FIXED, V_TUNABLE, V_DISCRETE };
+enum { I_NONE, I_EXACT, I_APPROX, I_CALCULATED };
 
 typedef struct {
-    unsigned magic;
+    unsigned char type, causality, variability, initial;
     char *name;
-    fmi2CallbackLogger logger;
-    fmi2ComponentEnvironment env;
-    int logging_on;
-    char **categories; /* fmi2SetDebugLogging's categories (NULL: all) */
-    size_t ncategories;
-    PyObject *cls;     /* the Fmi2Slave subclass */
-    PyObject *kwargs;  /* its constructor's keyword arguments (for fmi2Reset) */
-    PyObject *obj;     /* the instance */
-    PyObject *strings; /* keeps the last fmi2GetString results alive */
-    VrCache cache[N_CACHES];
-    double last_successful_time;
-} Instance;
+} Variable;
 
 typedef struct {
-    unsigned magic;
-    PyObject *state; /* what _get_fmu_state returned */
-    PyObject *bytes; /* its serialisation, once computed */
-} State;
+    Variable *v; /* indexed by value reference, v[vr].type == T_NONE: no such variable */
+    size_t n;
+    int has_strings;
+    char *guid;
+} Variables;
 
-/* Interned method names, created once under the GIL (never freed: the interpreter is never
- * finalised by this library). */
-static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_string,
-    *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
-    *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
-    *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr;
-static int names_ready = 0;
-static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
-
-/* ---------------------------------------------------------------------------------------- */
-/* logging                                                                                    */
-
-static void emit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
-                 fmi2Status status, const char *category, const char *fmt, va_list ap) {
-    if (logger == NULL) return;
-    char small[512];
-    va_list ap2;
-    va_copy(ap2, ap);
-    int n = vsnprintf(small, sizeof small, fmt, ap);
-    if (n < 0) {
-        va_end(ap2);
-        return;
-    }
-    if ((size_t)n < sizeof small) {
-        logger(env, name, status, category, "%s", small);
-    } else {
-        char *big = malloc((size_t)n + 1);
-        if (big != NULL) {
-            vsnprintf(big, (size_t)n + 1, fmt, ap2);
-            logger(env, name, status, category, "%s", big);
-            free(big);
-        } else {
-            logger(env, name, status, category, "%s", small);
-        }
-    }
-    va_end(ap2);
+static const char *type_name(int t) {
+    static const char *names[] = {"(none)", "Real", "Integer", "Boolean", "String",
+                                  "Enumeration"};
+    return (t >= 0 && t <= T_ENUMERATION) ? names[t] : "?";
 }
 
-/* The shim's own messages (they explain an fmi2Error): logged whatever loggingOn says. */
-static void shim_log(Instance *c, fmi2Status status, const char *fmt, ...) {
-    if (c == NULL) return;
-    va_list ap;
-    va_start(ap, fmt);
-    emit(c->logger, c->env, c->name ? c->name : "", status,
-         status >= fmi2Error ? "logStatusError" : status == fmi2Warning ? "logStatusWarning"
-                                                                        : "logAll",
-         fmt, ap);
-    va_end(ap);
-}
-
-static int category_enabled(const Instance *c, const char *category) {
-    if (c->categories == NULL) return 1;
-    for (size_t i = 0; i < c->ncategories; i++) {
-        if (strcmp(c->categories[i], "logAll") == 0 ||
-            (category != NULL && strcmp(c->categories[i], category) == 0))
-            return 1;
-    }
-    return 0;
-}
-
-/* Forward the instance's queued messages (pythonfmu.logmsg.LogMsg: status, category, msg) to
- * the host when loggingOn, and empty the queue. Under the GIL; never leaves an exception set. */
-static void flush_log(Instance *c) {
-    if (c->obj == NULL) return;
-    PyObject *queue = PyObject_GetAttr(c->obj, s_log_queue);
-    if (queue == NULL) {
-        PyErr_Clear();
-        return;
-    }
-    if (PyList_Check(queue) && PyList_GET_SIZE(queue) > 0) {
-        Py_ssize_t n = PyList_GET_SIZE(queue);
-        PyObject *items = PyList_GetSlice(queue, 0, n);
-        if (PyList_SetSlice(queue, 0, n, NULL) < 0) PyErr_Clear();
-        if (items != NULL && c->logging_on && c->logger != NULL) {
-            for (Py_ssize_t i = 0; i < PyList_GET_SIZE(items); i++) {
-                PyObject *item = PyList_GET_ITEM(items, i);
-                long status = fmi2OK;
-                const char *category = "logAll";
-                PyObject *st = PyObject_GetAttr(item, s_status);
-                PyObject *cat = PyObject_GetAttr(item, s_category);
-                PyObject *msg = PyObject_GetAttr(item, s_msg);
-                PyObject *text = msg ? PyObject_Str(msg) : NULL;
-                if (st != NULL) {
-                    status = PyLong_AsLong(st);
-                    if (status == -1 && PyErr_Occurred()) status = fmi2OK;
-                }
-                if (cat != NULL && PyUnicode_Check(cat)) {
-                    const char *s = PyUnicode_AsUTF8(cat);
-                    if (s != NULL) category = s;
-                }
-                PyErr_Clear();
-                const char *s = text ? PyUnicode_AsUTF8(text) : NULL;
-                if (s == NULL) {
-                    PyErr_Clear();
-                    s = "<unprintable log message>";
-                }
-                if (status < fmi2OK || status > fmi2Pending) status = fmi2OK;
-                if (category_enabled(c, category))
-                    c->logger(c->env, c->name, (fmi2Status)status, category, "%s", s);
-                Py_XDECREF(st);
-                Py_XDECREF(cat);
-                Py_XDECREF(msg);
-                Py_XDECREF(text);
-            }
-        }
-        Py_XDECREF(items);
-        PyErr_Clear();
-    }
-    Py_DECREF(queue);
-}
-
-/* Log the pending Python exception (type, message, traceback) as an error and clear it. */
-static void log_exception(Instance *c, const char *function) {
-    PyObject *type, *value, *tb;
-    PyErr_Fetch(&type, &value, &tb);
-    if (type == NULL) return;
-    PyErr_NormalizeException(&type, &value, &tb);
-    if (tb != NULL && value != NULL) PyException_SetTraceback(value, tb);
-    PyObject *text = NULL;
-    PyObject *traceback = PyImport_ImportModule("traceback");
-    if (traceback != NULL) {
-        PyObject *lines = PyObject_CallMethod(traceback, "format_exception", "OOO", type,
-                                              value ? value : Py_None, tb ? tb : Py_None);
-        if (lines != NULL) {
-            PyObject *empty = PyUnicode_FromString("");
-            if (empty != NULL) text = PyUnicode_Join(empty, lines);
-            Py_XDECREF(empty);
-            Py_DECREF(lines);
-        }
-        Py_DECREF(traceback);
-    }
-    if (text == NULL) {
-        PyErr_Clear();
-        text = value ? PyObject_Str(value) : NULL;
-    }
-    const char *s = text ? PyUnicode_AsUTF8(text) : NULL;
-    PyErr_Clear();
-    shim_log(c, fmi2Error, "%s: Python exception (the call returns fmi2Error): %s", function,
-             s ? s : "<unprintable exception>");
-    Py_XDECREF(text);
-    Py_XDECREF(type);
-    Py_XDECREF(value);
-    Py_XDECREF(tb);
-}
-
-/* ---------------------------------------------------------------------------------------- */
-/* helpers                                                                                    */
-
-static Instance *as_instance(fmi2Component c) {
-    Instance *inst = (Instance *)c;
-    return (inst != NULL && inst->magic == INSTANCE_MAGIC) ? inst : NULL;
-}
-
-#define ENTER(c, inst)                              \
-    Instance *inst = as_instance(c);                \
-    if (inst == NULL) return fmi2Error;             \
-    PyGILState_STATE gil_ = PyGILState_Ensure()
-#define LEAVE(status) \
-    do {                                            \
-        fmi2Status s_ = (status);                   \
-        PyGILState_Release(gil_);                   \
-        return s_;                                  \
-    } while (0)
-
-/* Call obj.<name>(*args) (nargs <= 3). Returns a new reference or NULL (exception set). */
-static PyObject *call_method(Instance *c, PyObject *name, PyObject *a, PyObject *b,
-                             PyObject *d, size_t nargs) {
-    PyObject *args[5] = {NULL, c->obj, a, b, d};
-    return PyObject_VectorcallMethod(name, args + 1, (1 + nargs) | PY_VECTORCALL_ARGUMENTS_OFFSET,
-                                     NULL);
-}
-
-/* After a call: flush the log queue; on an exception log it and return fmi2Error. */
-static fmi2Status finish(Instance *c, PyObject *result, const char *function) {
-    if (result == NULL) {
-        PyObject *type, *value, *tb;
-        PyErr_Fetch(&type, &value, &tb);
-        flush_log(c);
-        PyErr_Restore(type, value, tb);
-        log_exception(c, function);
-        return fmi2Error;
-    }
-    flush_log(c);
-    return fmi2OK;
-}
-
-/* A status returned by Python: None/True -> OK, False -> on_false, int 0..3 -> it. */
-static fmi2Status status_of(Instance *c, PyObject *r, fmi2Status on_false, const char *function) {
-    if (r == Py_None || r == Py_True) return fmi2OK;
-    if (r == Py_False) return on_false;
-    if (PyLong_CheckExact(r)) {
-        long v = PyLong_AsLong(r);
-        if (v >= fmi2OK && v <= fmi2Error) return (fmi2Status)v;
-        PyErr_Clear();
-        shim_log(c, fmi2Error, "%s returned the status %ld (expected 0 OK, 1 Warning, 2 Discard "
-                 "or 3 Error)", function, v);
-        return fmi2Error;
-    }
-    if (PyLong_Check(r)) { /* an IntEnum such as pythonfmu's Fmi2Status */
-        long v = PyLong_AsLong(r);
-        if (v >= fmi2OK && v <= fmi2Error) return (fmi2Status)v;
-        PyErr_Clear();
-        return fmi2Error;
-    }
-    int truth = PyObject_IsTrue(r);
-    if (truth < 0) {
-        PyErr_Clear();
-        return fmi2Error;
-    }
-    return truth ? fmi2OK : on_false;
-}
-
-/* The tuple of value references vr[0..n): reused while the host passes the same ones. */
-static PyObject *vr_tuple(VrCache *k, const fmi2ValueReference vr[], size_t n) {
-    if (k->tuple != NULL && k->n == n && (n == 0 || memcmp(k->vr, vr, n * sizeof *vr) == 0)) {
-        Py_INCREF(k->tuple);
-        return k->tuple;
-    }
-    PyObject *t = PyTuple_New((Py_ssize_t)n);
-    if (t == NULL) return NULL;
-    for (size_t i = 0; i < n; i++) {
-        PyObject *v = PyLong_FromUnsignedLong(vr[i]);
-        if (v == NULL) {
-            Py_DECREF(t);
-            return NULL;
-        }
-        PyTuple_SET_ITEM(t, (Py_ssize_t)i, v);
-    }
-    if (n > k->cap) {
-        fmi2ValueReference *p = realloc(k->vr, n * sizeof *vr);
-        if (p == NULL) return t; /* not cached */
-        k->vr = p;
-        k->cap = n;
-    }
-    if (n > 0) memcpy(k->vr, vr, n * sizeof *vr);
-    k->n = n;
-    Py_XDECREF(k->tuple);
-    k->tuple = t;
-    Py_INCREF(t);
-    return t;
+static const char *causality_name(int c) {
+    static const char *names[] = {"local", "parameter", "calculatedParameter", "input", "output",
+                                  "independent"};
+    return (c >= 0 && c <= C_INDEPENDENT) ? names[c] : "?";
 }
 
 static char *copy_string(const char *s) {
@@ -326,31 +155,103 @@ static char *copy_string(const char *s) {
     return d;
 }
 
-static void free_categories(Instance *c) {
-    for (size_t i = 0; i < c->ncategories; i++) free(c->categories[i]);
-    free(c->categories);
-    c->categories = NULL;
-    c->ncategories = 0;
+static int code_of(const char *s, const char *const *names, int n, int fallback) {
+    if (s == NULL) return fallback;
+    for (int i = 0; i < n; i++)
+        if (strcmp(s, names[i]) == 0) return i;
+    return fallback;
 }
 
-static void release_python(Instance *c) { /* under the GIL */
-    Py_CLEAR(c->obj);
-    Py_CLEAR(c->cls);
-    Py_CLEAR(c->kwargs);
-    Py_CLEAR(c->strings);
-    for (int i = 0; i < N_CACHES; i++) {
-        Py_CLEAR(c->cache[i].tuple);
-        free(c->cache[i].vr);
-        c->cache[i].vr = NULL;
-        c->cache[i].n = c->cache[i].cap = 0;
+static void free_variables(Variables *t) {
+    for (size_t i = 0; i < t->n; i++) free(t->v[i].name);
+    free(t->v);
+    free(t->guid);
+    memset(t, 0, sizeof *t);
+}
+
+/* Parse resources/biglide_variables.txt (written by the build from the modelDescription: the
+ * standard does not promise an importer unzips modelDescription.xml): a line "guid GUID", then
+ * one line "VR TYPE CAUSALITY VARIABILITY INITIAL NAME" per variable (INITIAL "-" if none).
+ * 0, or -1 with a message in err. */
+static int parse_variables(const char *text, Variables *t, char *err, size_t errlen) {
+    static const char *types[] = {"", "Real", "Integer", "Boolean", "String", "Enumeration"};
+    static const char *causalities[] = {"local", "parameter", "calculatedParameter", "input",
+                                        "output", "independent"};
+    static const char *variabilities[] = {"continuous", "constant", "fixed", "tunable",
+                                          "discrete"};
+    static const char *initials[] = {"-", "exact", "approx", "calculated"};
+    memset(t, 0, sizeof *t);
+    int lineno = 0;
+    for (const char *line = text; line != NULL && *line;) {
+        const char *nl = strchr(line, '\n');
+        size_t len = nl ? (size_t)(nl - line) : strlen(line);
+        lineno++;
+        char buf[1024];
+        if (len >= sizeof buf) len = sizeof buf - 1;
+        memcpy(buf, line, len);
+        buf[len] = 0;
+        line = nl ? nl + 1 : NULL;
+        if (buf[0] == 0 || buf[0] == '#') continue;
+        if (strncmp(buf, "guid ", 5) == 0) {
+            free(t->guid);
+            t->guid = copy_string(buf + 5);
+            continue;
+        }
+        unsigned long vr;
+        char type[32], causality[32], variability[32], initial[32], name[512];
+        int n = sscanf(buf, "%lu %31s %31s %31s %31s %511s", &vr, type, causality, variability,
+                       initial, name);
+        int ty = n == 6 ? code_of(type, types, 6, T_NONE) : T_NONE;
+        if (n != 6 || ty == T_NONE || vr >= MAX_VR) {
+            snprintf(err, errlen, "resources/biglide_variables.txt, line %d: unreadable (%.200s)",
+                     lineno, buf);
+            free_variables(t);
+            return -1;
+        }
+        if (vr >= t->n) {
+            size_t size = (size_t)vr + 1;
+            Variable *v = realloc(t->v, size * sizeof *v);
+            if (v == NULL) {
+                snprintf(err, errlen, "out of memory");
+                free_variables(t);
+                return -1;
+            }
+            memset(v + t->n, 0, (size - t->n) * sizeof *v);
+            t->v = v;
+            t->n = size;
+        }
+        Variable *v = &t->v[vr];
+        if (v->type != T_NONE) continue; /* an alias: the first declaration decides */
+        v->type = (unsigned char)ty;
+        v->causality = (unsigned char)code_of(causality, causalities, 6, C_LOCAL);
+        v->variability = (unsigned char)code_of(variability, variabilities, 5, V_CONTINUOUS);
+        v->initial = (unsigned char)code_of(initial, initials, 4, I_NONE);
+        v->name = copy_string(name);
+        if (ty == T_STRING) t->has_strings = 1;
     }
+    return 0;
 }
 
-static void free_instance_memory(Instance *c) {
-    free_categories(c);
-    free(c->name);
-    c->magic = 0;
-    free(c);
+/* ---------------------------------------------------------------------------------------- */
+/* files and paths                                                                            */
+
+static char *read_file(const char *path, size_t max) {
+    FILE *f = fopen(path, "rb");
+    if (f == NULL) return NULL;
+    char *buf = malloc(max + 1);
+    if (buf == NULL) {
+        fclose(f);
+        return NULL;
+    }
+    size_t n = fread(buf, 1, max, f);
+    fclose(f);
+    buf[n] = 0;
+    return buf;
+}
+
+static int is_file(const char *path) {
+    struct stat st;
+    return path != NULL && stat(path, &st) == 0 && S_ISREG(st.st_mode);
 }
 
 /* file:///a/b%20c -> /a/b c (file:/a, file://localhost/a and plain paths accepted). */
@@ -384,63 +285,508 @@ static char *uri_to_path(const char *uri) {
     return out;
 }
 
-static char *read_text(const char *path, size_t max) {
-    FILE *f = fopen(path, "rb");
-    if (f == NULL) return NULL;
-    char *buf = malloc(max + 1);
-    if (buf == NULL) {
-        fclose(f);
-        return NULL;
-    }
-    size_t n = fread(buf, 1, max, f);
-    fclose(f);
-    buf[n] = 0;
-    return buf;
-}
-
-static int init_names(void) { /* under the GIL */
-    if (names_ready) return 0;
-#define NAME(var, text) \
-    if ((var = PyUnicode_InternFromString(text)) == NULL) return -1
-    NAME(s_do_step, "do_step");
-    NAME(s_get_real, "get_real");
-    NAME(s_get_integer, "get_integer");
-    NAME(s_get_boolean, "get_boolean");
-    NAME(s_get_string, "get_string");
-    NAME(s_set_real, "set_real");
-    NAME(s_set_integer, "set_integer");
-    NAME(s_set_boolean, "set_boolean");
-    NAME(s_set_string, "set_string");
-    NAME(s_setup_experiment, "setup_experiment");
-    NAME(s_enter_init, "enter_initialization_mode");
-    NAME(s_exit_init, "exit_initialization_mode");
-    NAME(s_terminate, "terminate");
-    NAME(s_reset, "reset");
-    NAME(s_get_state, "_get_fmu_state");
-    NAME(s_set_state, "_set_fmu_state");
-    NAME(s_state_to_bytes, "_fmu_state_to_bytes");
-    NAME(s_state_from_bytes, "_fmu_state_from_bytes");
-    NAME(s_log_queue, "log_queue");
-    NAME(s_status, "status");
-    NAME(s_category, "category");
-    NAME(s_msg, "msg");
-    NAME(s_shim_attr, "_fmi2_shim");
-#undef NAME
-    names_ready = 1;
+/* The directory of this library (binaries/linux64), from dladdr. */
+static int own_directory(char *out, size_t n) {
+    Dl_info info;
+    if (dladdr((void *)&own_directory, &info) == 0 || info.dli_fname == NULL) return -1;
+    char resolved[PATH_MAX];
+    const char *path = realpath(info.dli_fname, resolved) ? resolved : info.dli_fname;
+    const char *slash = strrchr(path, '/');
+    if (slash == NULL) return -1;
+    size_t len = (size_t)(slash - path);
+    if (len + 1 > n) return -1;
+    memcpy(out, path, len);
+    out[len] = 0;
     return 0;
 }
 
-/* A new instance of c->cls(**c->kwargs), marked as run by this shim. */
-static PyObject *create_object(Instance *c) {
-    PyObject *empty = PyTuple_New(0);
-    if (empty == NULL) return NULL;
-    PyObject *obj = PyObject_Call(c->cls, empty, c->kwargs);
-    Py_DECREF(empty);
-    if (obj == NULL) return NULL;
-    PyObject *id = PyUnicode_FromString(SHIM_ID);
-    if (id == NULL || PyObject_SetAttr(obj, s_shim_attr, id) < 0) PyErr_Clear();
-    Py_XDECREF(id);
-    return obj;
+/* ---------------------------------------------------------------------------------------- */
+/* finding and loading Python                                                                 */
+
+typedef struct {
+    char source[160];     /* how it was found, for messages */
+    char executable[PATH_MAX];
+    char prefix[PATH_MAX];
+    char libpython[PATH_MAX];
+    char version[32];
+    int major, minor, shared, gil_disabled;
+} Interpreter;
+
+/* The process-wide result: the runtime, once loaded (never unloaded). */
+static pthread_mutex_t python_lock = PTHREAD_MUTEX_INITIALIZER;
+static const BiglidePyrtApi *runtime = NULL;
+static char runtime_description[PATH_MAX + 256];
+
+/* A growing message buffer. */
+typedef struct {
+    char text[8192];
+    size_t len;
+} Message;
+
+static void say(Message *m, const char *fmt, ...) {
+    if (m->len + 1 >= sizeof m->text) return;
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(m->text + m->len, sizeof m->text - m->len, fmt, ap);
+    va_end(ap);
+    if (n > 0) m->len += (size_t)n;
+    if (m->len >= sizeof m->text) m->len = sizeof m->text - 1;
+}
+
+/* "key=value" lines (the build record, or what the query script prints) into it. */
+static void parse_record(const char *text, Interpreter *it) {
+    for (const char *line = text; line != NULL && *line; ) {
+        const char *nl = strchr(line, '\n');
+        size_t len = nl ? (size_t)(nl - line) : strlen(line);
+        const char *eq = memchr(line, '=', len);
+        if (eq != NULL) {
+            size_t kl = (size_t)(eq - line), vl = len - kl - 1;
+            char value[PATH_MAX];
+            if (vl >= sizeof value) vl = sizeof value - 1;
+            memcpy(value, eq + 1, vl);
+            value[vl] = 0;
+            if (vl > 0 && value[vl - 1] == '\r') value[vl - 1] = 0;
+#define KEY(k) (kl == strlen(k) && strncmp(line, k, kl) == 0)
+            if (KEY("executable")) snprintf(it->executable, sizeof it->executable, "%s", value);
+            else if (KEY("prefix")) snprintf(it->prefix, sizeof it->prefix, "%s", value);
+            else if (KEY("libpython")) snprintf(it->libpython, sizeof it->libpython, "%s", value);
+            else if (KEY("version")) snprintf(it->version, sizeof it->version, "%s", value);
+            else if (KEY("shared")) it->shared = atoi(value);
+            else if (KEY("gil_disabled")) it->gil_disabled = atoi(value);
+#undef KEY
+        }
+        line = nl ? nl + 1 : NULL;
+    }
+    if (sscanf(it->version, "%d.%d", &it->major, &it->minor) != 2) it->major = it->minor = -1;
+}
+
+/* What an interpreter says of itself (run as `exe -S -c SCRIPT`). */
+static const char QUERY[] =
+    "import os, sys, sysconfig\n"
+    "v = sysconfig.get_config_var\n"
+    "lib = ''\n"
+    "dirs = [v('LIBDIR') or '', os.path.join(v('LIBDIR') or '', v('MULTIARCH') or ''), v('LIBPL') or '']\n"
+    "for n in (v('INSTSONAME'), v('LDLIBRARY')):\n"
+    "    if n and '.so' in n and not lib:\n"
+    "        lib = next((os.path.join(d, n) for d in dirs if d and os.path.isfile(os.path.join(d, n))), '')\n"
+    "print('version=%d.%d.%d' % sys.version_info[:3])\n"
+    "print('executable=' + (getattr(sys, '_base_executable', '') or sys.executable))\n"
+    "print('prefix=' + sys.base_prefix)\n"
+    "print('libpython=' + lib)\n"
+    "print('shared=%d' % int(v('Py_ENABLE_SHARED') or 0))\n"
+    "print('gil_disabled=%d' % int(v('Py_GIL_DISABLED') or 0))\n";
+
+/* Run `exe -S -c QUERY` (exe searched on PATH if it has no '/'); 0 and `it` filled, or -1. */
+static int query_interpreter(const char *exe, Interpreter *it, char *why, size_t whylen) {
+    int fd[2];
+    if (pipe(fd) != 0) {
+        snprintf(why, whylen, "pipe: %s", strerror(errno));
+        return -1;
+    }
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addclose(&actions, fd[0]);
+    posix_spawn_file_actions_adddup2(&actions, fd[1], 1);
+    posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+    char *argv[] = {(char *)exe, "-S", "-c", (char *)QUERY, NULL};
+    pid_t pid;
+    int rc = posix_spawnp(&pid, exe, &actions, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&actions);
+    close(fd[1]);
+    if (rc != 0) {
+        close(fd[0]);
+        snprintf(why, whylen, "%s", rc == ENOENT ? "not found" : strerror(rc));
+        return -1;
+    }
+    char out[8192];
+    size_t len = 0;
+    for (;;) {
+        ssize_t n = read(fd[0], out + len, sizeof out - 1 - len);
+        if (n > 0) len += (size_t)n;
+        else if (n < 0 && errno == EINTR) continue;
+        else break;
+        if (len >= sizeof out - 1) break;
+    }
+    out[len] = 0;
+    close(fd[0]);
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || strstr(out, "version=") == NULL) {
+        snprintf(why, whylen, "it did not run as a Python interpreter (exit status %d)",
+                 WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+        return -1;
+    }
+    parse_record(out, it);
+    return 0;
+}
+
+static int have_runtime(const char *bindir, int major, int minor, char *path, size_t n) {
+    snprintf(path, n, "%s/biglide_pyrt_cp%d%d.so", bindir, major, minor);
+    return is_file(path);
+}
+
+/* The runtimes beside this library, as "3.11, 3.12" (for messages). */
+static void list_runtimes(const char *bindir, char *out, size_t n, int *minors, int *count) {
+    out[0] = 0;
+    *count = 0;
+    for (int minor = 8; minor <= 40; minor++) {
+        char path[PATH_MAX];
+        if (have_runtime(bindir, 3, minor, path, sizeof path)) {
+            size_t l = strlen(out);
+            snprintf(out + l, n - l, "%s3.%d", l ? ", " : "", minor);
+            minors[(*count)++] = minor;
+        }
+    }
+    if (out[0] == 0) snprintf(out, n, "none");
+}
+
+/* Is `it` usable? 0, or -1 with the reason in why. */
+static int check_interpreter(const Interpreter *it, const char *bindir, char *why, size_t whylen) {
+    char path[PATH_MAX];
+    if (it->major < 0) {
+        snprintf(why, whylen, "no version");
+        return -1;
+    }
+    if (it->gil_disabled) {
+        snprintf(why, whylen, "CPython %s is a free-threaded build, which this FMU does not "
+                 "support", it->version);
+        return -1;
+    }
+    if (!have_runtime(bindir, it->major, it->minor, path, sizeof path)) {
+        snprintf(why, whylen, "CPython %s: this FMU has no runtime for %d.%d", it->version,
+                 it->major, it->minor);
+        return -1;
+    }
+    if (it->libpython[0] == 0 || !is_file(it->libpython)) {
+        snprintf(why, whylen, "CPython %s has no shared library%s%s%s", it->version,
+                 it->libpython[0] ? " (" : " (not built with --enable-shared)",
+                 it->libpython[0] ? it->libpython : "", it->libpython[0] ? " does not exist)" : "");
+        return -1;
+    }
+    return 0;
+}
+
+/* An override that names a library: version from its name, prefix from its location. */
+static int interpreter_from_library(const char *lib, Interpreter *it, char *why, size_t whylen) {
+    const char *base = strrchr(lib, '/');
+    base = base ? base + 1 : lib;
+    int major, minor;
+    char flags[8] = "";
+    if (sscanf(base, "libpython%d.%d%7[a-z]", &major, &minor, flags) < 2) {
+        snprintf(why, whylen, "%s is not named libpython3.X.so", lib);
+        return -1;
+    }
+    if (!is_file(lib)) {
+        snprintf(why, whylen, "%s does not exist", lib);
+        return -1;
+    }
+    it->major = major;
+    it->minor = minor;
+    it->shared = 1;
+    it->gil_disabled = strchr(flags, 't') != NULL;
+    snprintf(it->version, sizeof it->version, "%d.%d", major, minor);
+    snprintf(it->libpython, sizeof it->libpython, "%s", lib);
+    /* <prefix>/lib/libpython3.X.so or <prefix>/lib/<multiarch>/libpython3.X.so */
+    char dir[PATH_MAX];
+    snprintf(dir, sizeof dir, "%s", lib);
+    for (int up = 0; up < 3; up++) {
+        char *slash = strrchr(dir, '/');
+        if (slash == NULL) break;
+        *slash = 0;
+        char landmark[PATH_MAX + 64];
+        snprintf(landmark, sizeof landmark, "%s/lib/python%d.%d/os.py", dir, major, minor);
+        if (is_file(landmark)) {
+            snprintf(it->prefix, sizeof it->prefix, "%s", dir);
+            break;
+        }
+    }
+    return 0;
+}
+
+/* dlopen the runtime for major.minor (libpython already in the process) and start Python. */
+static int load_runtime(const char *bindir, int major, int minor, const Interpreter *it,
+                        int in_process, char *why, size_t whylen) {
+    char path[PATH_MAX];
+    have_runtime(bindir, major, minor, path, sizeof path);
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (h == NULL) {
+        snprintf(why, whylen, "cannot load the runtime %s: %s", path, dlerror());
+        return -1;
+    }
+    BiglidePyrtApiFunction get = (BiglidePyrtApiFunction)dlsym(h, "biglide_pyrt_api");
+    const BiglidePyrtApi *api = get ? get() : NULL;
+    if (api == NULL || api->api_version != BIGLIDE_PYRT_API_VERSION || api->py_major != major ||
+        api->py_minor != minor) {
+        snprintf(why, whylen, "the runtime %s does not match this FMU's binary", path);
+        return -1;
+    }
+    BiglidePyrtConfig cfg = {it && it->prefix[0] ? it->prefix : NULL,
+                             it && it->executable[0] ? it->executable : NULL};
+    char err[1024] = "";
+    if (api->init(&cfg, err, sizeof err) != 0) {
+        snprintf(why, whylen, "the interpreter did not start: %s", err);
+        return -1;
+    }
+    runtime = api;
+    snprintf(runtime_description, sizeof runtime_description, "CPython %d.%d (%s), runtime %s",
+             major, minor, in_process ? "the process's own interpreter" : it->libpython, path);
+    return 0;
+}
+
+/* The process's own interpreter, if it has one: its version, or -1. */
+static int process_python(int *major, int *minor, char *version, size_t n) {
+    const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+    if (get_version == NULL) return -1;
+    const char *v = get_version();
+    snprintf(version, n, "%s", v ? v : "?");
+    char *sp = strchr(version, ' ');
+    if (sp) *sp = 0;
+    if (v == NULL || sscanf(v, "%d.%d", major, minor) != 2) return -1;
+    return 0;
+}
+
+/* Try one candidate: load its libpython globally, then the runtime. */
+static int try_interpreter(Interpreter *it, const char *bindir, Message *m) {
+    char why[PATH_MAX + 256];
+    if (check_interpreter(it, bindir, why, sizeof why) != 0) {
+        say(m, "\n  - %s: %s", it->source, why);
+        return -1;
+    }
+    void *lib = dlopen(it->libpython, RTLD_NOW | RTLD_GLOBAL);
+    if (lib == NULL) {
+        say(m, "\n  - %s: cannot load %s: %s", it->source, it->libpython, dlerror());
+        return -1;
+    }
+    if (load_runtime(bindir, it->major, it->minor, it, 0, why, sizeof why) != 0) {
+        say(m, "\n  - %s (%s): %s", it->source, it->libpython, why);
+        return -1;
+    }
+    return 0;
+}
+
+/* Make `runtime` usable; 0, or -1 with the whole story in m. Under python_lock. */
+static int ensure_runtime(const char *resources, Message *m) {
+    if (runtime != NULL) return 0;
+    char bindir[PATH_MAX], why[PATH_MAX + 256], available[256];
+    int minors[40], count;
+    if (own_directory(bindir, sizeof bindir) != 0) {
+        say(m, "cannot find the directory of this FMU's binary (dladdr)");
+        return -1;
+    }
+    list_runtimes(bindir, available, sizeof available, minors, &count);
+    Interpreter recorded;
+    memset(&recorded, 0, sizeof recorded);
+    char record_path[PATH_MAX + 64];
+    snprintf(record_path, sizeof record_path, "%s/%s", resources, PYTHON_RECORD);
+    char *record = read_file(record_path, 1 << 16);
+    if (record != NULL) {
+        parse_record(record, &recorded);
+        free(record);
+    }
+
+    /* a Python host: its interpreter or nothing */
+    int major, minor;
+    char version[64];
+    if (process_python(&major, &minor, version, sizeof version) == 0) {
+        char path[PATH_MAX];
+        if (!have_runtime(bindir, major, minor, path, sizeof path)) {
+            say(m, "this process already runs CPython %s, and this FMU has runtimes for CPython "
+                "%s only (a process can hold one interpreter). Run the FMU in a process with "
+                "CPython %s or with no Python, or rebuild the FMU with this Python "
+                "(cosim build)", version, available, available);
+            return -1;
+        }
+        /* its installation (PyConfig.home) only matters if nobody has started it yet */
+        const Interpreter *it = (recorded.major == major && recorded.minor == minor) ? &recorded
+                                                                                     : NULL;
+        if (load_runtime(bindir, major, minor, it, 1, why, sizeof why) != 0) {
+            say(m, "the process's CPython %s: %s", version, why);
+            return -1;
+        }
+        return 0;
+    }
+
+    say(m, "no compatible CPython found: this FMU needs a shared (libpython) CPython %s, not "
+        "free-threaded. Tried:", available);
+    const char *override = getenv(PYTHON_ENV);
+    if (override != NULL && override[0] != 0) {
+        Interpreter it;
+        memset(&it, 0, sizeof it);
+        snprintf(it.source, sizeof it.source, "$" PYTHON_ENV "=%.120s", override);
+        int is_lib = strstr(override, "libpython") != NULL;
+        int ok = is_lib ? interpreter_from_library(override, &it, why, sizeof why)
+                        : query_interpreter(override, &it, why, sizeof why);
+        if (ok != 0) say(m, "\n  - %s: %s", it.source, why);
+        else if (try_interpreter(&it, bindir, m) == 0) return 0;
+        say(m, "\nFix: point $" PYTHON_ENV " at a CPython %s executable or its libpython3.X.so, "
+            "or unset it to let the FMU search (the build's interpreter, then PATH).", available);
+        return -1;
+    }
+    say(m, "\n  - $" PYTHON_ENV ": not set");
+    if (recorded.major >= 0 && recorded.version[0]) {
+        snprintf(recorded.source, sizeof recorded.source, "the build's interpreter %.120s",
+                 recorded.executable);
+        if (try_interpreter(&recorded, bindir, m) == 0) return 0;
+    } else {
+        say(m, "\n  - the build's interpreter: no readable %s", record_path);
+    }
+    for (int i = 0; i <= count; i++) {
+        char exe[32];
+        if (i < count) snprintf(exe, sizeof exe, "python3.%d", minors[i]);
+        else snprintf(exe, sizeof exe, "python3");
+        Interpreter it;
+        memset(&it, 0, sizeof it);
+        snprintf(it.source, sizeof it.source, "%s on PATH", exe);
+        if (query_interpreter(exe, &it, why, sizeof why) != 0) {
+            say(m, "\n  - %s: %s", it.source, why);
+            continue;
+        }
+        snprintf(it.source, sizeof it.source, "%s on PATH (%.100s)", exe, it.executable);
+        if (try_interpreter(&it, bindir, m) == 0) return 0;
+    }
+    say(m, "\nFix: install CPython %s with its shared library (e.g. Debian's python3.X and "
+        "libpython3.X packages) on PATH, or set $" PYTHON_ENV " to such an interpreter or its "
+        "libpython3.X.so, or rebuild the FMU (cosim build) with a Python it can find.", available);
+    return -1;
+}
+
+/* ---------------------------------------------------------------------------------------- */
+/* instances                                                                                  */
+
+typedef struct {
+    unsigned magic;
+    char *name;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    int state;
+    fmi2Component rt; /* the runtime's instance */
+    const BiglidePyrtApi *api;
+    Variables vars;
+    double start_time, stop_time, next_time, last_successful_time;
+    int stop_defined;
+} Instance;
+
+typedef struct {
+    unsigned magic;
+    fmi2FMUstate rt;  /* the runtime's state */
+    int machine;      /* the instance's state when it was saved */
+    double next_time; /* its next communication point */
+} State;
+
+static void vlog(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const char *name,
+                 fmi2Status status, const char *fmt, va_list ap) {
+    if (logger == NULL) return;
+    char small[1024];
+    va_list ap2;
+    va_copy(ap2, ap);
+    int n = vsnprintf(small, sizeof small, fmt, ap);
+    const char *category = status >= fmi2Error ? "logStatusError"
+                           : status == fmi2Warning ? "logStatusWarning" : "logAll";
+    if (n >= 0 && (size_t)n >= sizeof small) {
+        char *big = malloc((size_t)n + 1);
+        if (big != NULL) {
+            vsnprintf(big, (size_t)n + 1, fmt, ap2);
+            logger(env, name ? name : "", status, category, "%s", big);
+            free(big);
+            va_end(ap2);
+            return;
+        }
+    }
+    va_end(ap2);
+    if (n >= 0) logger(env, name ? name : "", status, category, "%s", small);
+}
+
+/* The binary's own messages explain an fmi2Error: logged whatever loggingOn says. */
+static void ilog(Instance *c, fmi2Status status, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c->logger, c->env, c->name, status, fmt, ap);
+    va_end(ap);
+}
+
+static Instance *as_instance(fmi2Component c) {
+    Instance *inst = (Instance *)c;
+    return (inst != NULL && inst->magic == INSTANCE_MAGIC) ? inst : NULL;
+}
+
+/* A status returned by the runtime: fmi2Error and worse put the instance into the error state. */
+static fmi2Status after(Instance *c, fmi2Status st) {
+    if (st >= fmi2Error) c->state = ST_ERROR;
+    return st;
+}
+
+static fmi2Status refuse(Instance *c, const char *function, const char *fmt, ...) {
+    char text[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    ilog(c, fmi2Error, "%s: %s", function, text);
+    c->state = ST_ERROR;
+    return fmi2Error;
+}
+
+static int allowed(Instance *c, int mask, const char *function) {
+    if (c->state & mask) return 1;
+    refuse(c, function, "not permitted in the state %s (FMI 2.0 co-simulation state machine; "
+           "see the table in docs/fmus.md)", state_name(c->state));
+    return 0;
+}
+
+#define BEGIN(component, mask, function)                                      \
+    Instance *c = as_instance(component);                                     \
+    if (c == NULL) return fmi2Error;                                          \
+    if (!allowed(c, (mask), (function))) return fmi2Error
+
+/* Every vr is a variable of `type` (Integer getters and setters also take Enumerations) that
+ * may be accessed now (setters: `set`). */
+static int check_vrs(Instance *c, const fmi2ValueReference vr[], size_t nvr, int type, int set,
+                     const char *function) {
+    if (nvr > 0 && vr == NULL) {
+        refuse(c, function, "NULL value reference array for %zu values", nvr);
+        return 0;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        fmi2ValueReference r = vr[i];
+        const Variable *v = r < c->vars.n ? &c->vars.v[r] : NULL;
+        if (v == NULL || v->type == T_NONE) {
+            if (type == T_STRING && !c->vars.has_strings)
+                refuse(c, function, "this FMU has no String variables (value reference %u)", r);
+            else
+                refuse(c, function, "unknown value reference %u (not in modelDescription.xml)", r);
+            return 0;
+        }
+        if (!(v->type == type || (type == T_INTEGER && v->type == T_ENUMERATION))) {
+            refuse(c, function, "value reference %u (%s) is a %s variable, not %s", r, v->name,
+                   type_name(v->type), type_name(type));
+            return 0;
+        }
+        if (set) {
+            int ok;
+            if (v->causality == C_INPUT) ok = 1;
+            else if (v->variability == V_CONSTANT) ok = 0;
+            else if (c->state & (ST_INSTANTIATED | ST_INIT))
+                ok = v->causality == C_PARAMETER || v->initial == I_EXACT ||
+                     v->initial == I_APPROX;
+            else ok = v->causality == C_PARAMETER && v->variability == V_TUNABLE;
+            if (!ok) {
+                refuse(c, function, "%s (value reference %u, %s%s%s) cannot be set in the state "
+                       "%s: %s", v->name, r, causality_name(v->causality),
+                       v->causality == C_PARAMETER ? ", " : "",
+                       v->causality == C_PARAMETER ? (v->variability == V_FIXED ? "fixed"
+                                                                                : "tunable")
+                                                   : "",
+                       state_name(c->state),
+                       (c->state & (ST_INSTANTIATED | ST_INIT))
+                           ? "only inputs, parameters and variables with a start value can"
+                           : "after initialisation only inputs and tunable parameters can");
+                return 0;
+            }
+        }
+    }
+    return 1;
 }
 
 /* ---------------------------------------------------------------------------------------- */
@@ -449,106 +795,11 @@ static PyObject *create_object(Instance *c) {
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
-/* Everything of fmi2Instantiate that needs the GIL. Returns 0 on success (c->obj set). */
-static int instantiate_python(Instance *c, const char *resources, const char *model,
-                              const char *guid, int visible) {
-    if (init_names() < 0) {
-        log_exception(c, "fmi2Instantiate");
-        return -1;
-    }
-    /* the FMU's resources directory on sys.path (once) */
-    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
-    PyObject *res = PyUnicode_DecodeFSDefault(resources);
-    if (res == NULL || sys_path == NULL || !PyList_Check(sys_path)) {
-        Py_XDECREF(res);
-        shim_log(c, fmi2Error, "fmi2Instantiate: no usable sys.path");
-        PyErr_Clear();
-        return -1;
-    }
-    int present = PySequence_Contains(sys_path, res);
-    if (present == 0 && PyList_Insert(sys_path, 0, res) < 0) present = -1;
-    if (present < 0) {
-        Py_DECREF(res);
-        log_exception(c, "fmi2Instantiate (sys.path)");
-        return -1;
-    }
-    /* the module named in resources/slavemodule.txt */
-    size_t rl = strlen(resources);
-    char *path = malloc(rl + 64);
-    if (path == NULL) {
-        Py_DECREF(res);
-        return -1;
-    }
-    snprintf(path, rl + 64, "%s/slavemodule.txt", resources);
-    char *module_name = read_text(path, 4096);
-    if (module_name == NULL) {
-        shim_log(c, fmi2Error, "fmi2Instantiate: cannot read %s", path);
-        free(path);
-        Py_DECREF(res);
-        return -1;
-    }
-    char *end = module_name + strlen(module_name);
-    while (end > module_name && (end[-1] == '\n' || end[-1] == '\r' || end[-1] == ' ' ||
-                                 end[-1] == '\t'))
-        *--end = 0;
-    /* the GUID of modelDescription.xml (one directory above resources/) */
-    if (guid != NULL) {
-        snprintf(path, rl + 64, "%s/../modelDescription.xml", resources);
-        char *md = read_text(path, 1 << 20);
-        if (md != NULL) {
-            const char *g = strstr(md, " guid=\"");
-            if (g != NULL) {
-                g += 7;
-                const char *e = strchr(g, '"');
-                size_t gl = strlen(guid);
-                if (e != NULL && ((size_t)(e - g) != gl || strncmp(g, guid, gl) != 0)) {
-                    shim_log(c, fmi2Error, "fmi2Instantiate: GUID %s does not match the FMU's "
-                             "modelDescription.xml (%.*s)", guid, (int)(e - g), g);
-                    free(md);
-                    free(module_name);
-                    free(path);
-                    Py_DECREF(res);
-                    return -1;
-                }
-            }
-            free(md);
-        }
-    }
-    free(path);
-    PyObject *module = PyImport_ImportModule(module_name);
-    if (module == NULL) {
-        char what[512];
-        snprintf(what, sizeof what, "fmi2Instantiate (import of %s)", module_name);
-        log_exception(c, what);
-        free(module_name);
-        Py_DECREF(res);
-        return -1;
-    }
-    c->cls = PyObject_GetAttrString(module, model);
-    Py_DECREF(module);
-    if (c->cls == NULL || !PyType_Check(c->cls)) {
-        PyErr_Clear();
-        shim_log(c, fmi2Error, "fmi2Instantiate: module %s has no class %s (the model "
-                 "identifier)", module_name, model);
-        free(module_name);
-        Py_DECREF(res);
-        return -1;
-    }
-    free(module_name);
-    c->kwargs = Py_BuildValue("{s:s,s:O,s:O}", "instance_name", c->name, "resources", res,
-                              "visible", visible ? Py_True : Py_False);
-    Py_DECREF(res);
-    if (c->kwargs == NULL) {
-        log_exception(c, "fmi2Instantiate");
-        return -1;
-    }
-    c->obj = create_object(c);
-    if (c->obj == NULL) {
-        log_exception(c, "fmi2Instantiate (constructor)");
-        return -1;
-    }
-    flush_log(c);
-    return 0;
+static void free_instance_memory(Instance *c) {
+    free_variables(&c->vars);
+    free(c->name);
+    c->magic = 0;
+    free(c);
 }
 
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
@@ -563,353 +814,205 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
         c->logger = functions->logger;
         c->env = functions->componentEnvironment;
     }
-    c->logging_on = loggingOn ? 1 : 0;
     if (c->name == NULL) {
         free_instance_memory(c);
         return NULL;
     }
     if (fmuType != fmi2CoSimulation) {
-        shim_log(c, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
+        ilog(c, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
         free_instance_memory(c);
         return NULL;
     }
     char *resources = uri_to_path(fmuResourceLocation);
     if (resources == NULL) {
-        shim_log(c, fmi2Error, "fmi2Instantiate: fmuResourceLocation %s is not a file:// URI "
-                 "of a local directory", fmuResourceLocation ? fmuResourceLocation : "(null)");
+        ilog(c, fmi2Error, "fmi2Instantiate: fmuResourceLocation %s is not a file:// URI of a "
+             "local directory", fmuResourceLocation ? fmuResourceLocation : "(null)");
         free_instance_memory(c);
         return NULL;
     }
-    const char *identifier = BIGLIDE_MODEL_IDENTIFIER;
-
-    pthread_mutex_lock(&init_lock);
-    if (!Py_IsInitialized()) {
-        Py_InitializeEx(0); /* no signal handlers: the host owns them */
-        PyEval_SaveThread(); /* release the GIL; every call takes it with PyGILState_Ensure */
+    size_t rl = strlen(resources);
+    char *md_path = malloc(rl + 64);
+    char *md = NULL;
+    if (md_path != NULL) {
+        snprintf(md_path, rl + 64, "%s/biglide_variables.txt", resources);
+        md = read_file(md_path, 16u << 20);
     }
-    pthread_mutex_unlock(&init_lock);
+    char err[512] = "";
+    if (md == NULL || parse_variables(md, &c->vars, err, sizeof err) != 0) {
+        ilog(c, fmi2Error, "fmi2Instantiate: %s", md == NULL ? "cannot read the FMU's "
+             "resources/biglide_variables.txt (in fmuResourceLocation)" : err);
+        free(md);
+        free(md_path);
+        free(resources);
+        free_instance_memory(c);
+        return NULL;
+    }
+    free(md);
+    free(md_path);
+    if (fmuGUID != NULL && c->vars.guid != NULL && strcmp(fmuGUID, c->vars.guid) != 0) {
+        ilog(c, fmi2Error, "fmi2Instantiate: GUID %s does not match the FMU's "
+             "modelDescription.xml (%s)", fmuGUID, c->vars.guid);
+        free(resources);
+        free_instance_memory(c);
+        return NULL;
+    }
 
-    PyGILState_STATE gil = PyGILState_Ensure();
-    int rc = instantiate_python(c, resources, identifier, fmuGUID, visible);
-    if (rc != 0) release_python(c);
-    PyGILState_Release(gil);
-    free(resources);
+    Message m;
+    m.len = 0;
+    m.text[0] = 0;
+    pthread_mutex_lock(&python_lock);
+    int rc = ensure_runtime(resources, &m);
+    pthread_mutex_unlock(&python_lock);
     if (rc != 0) {
+        ilog(c, fmi2Error, "fmi2Instantiate: %s", m.text);
+        free(resources);
         free_instance_memory(c);
         return NULL;
     }
+    c->api = runtime;
+    if (loggingOn)
+        ilog(c, fmi2OK, "fmi2Instantiate: %s", runtime_description);
+    c->rt = c->api->instantiate(c->name, resources, BIGLIDE_MODEL_IDENTIFIER, functions,
+                                visible ? 1 : 0, loggingOn ? 1 : 0);
+    free(resources);
+    if (c->rt == NULL) { /* the runtime has logged why */
+        free_instance_memory(c);
+        return NULL;
+    }
+    c->state = ST_INSTANTIATED;
     return c;
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component component) {
     Instance *c = as_instance(component);
     if (c == NULL) return;
-    if (Py_IsInitialized()) {
-        PyGILState_STATE gil = PyGILState_Ensure();
-        release_python(c);
-        PyGILState_Release(gil);
-    }
+    if (c->rt != NULL) c->api->free_instance(c->rt);
     free_instance_memory(c);
 }
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn,
                                       size_t nCategories, const fmi2String categories[]) {
-    Instance *c = as_instance(component);
-    if (c == NULL) return fmi2Error;
-    c->logging_on = loggingOn ? 1 : 0;
-    free_categories(c);
-    if (loggingOn && nCategories > 0 && categories != NULL) {
-        c->categories = calloc(nCategories, sizeof *c->categories);
-        if (c->categories == NULL) return fmi2Error;
-        for (size_t i = 0; i < nCategories; i++) {
-            c->categories[i] = copy_string(categories[i] ? categories[i] : "");
-            if (c->categories[i] == NULL) {
-                c->ncategories = i;
-                free_categories(c);
-                return fmi2Error;
-            }
-        }
-        c->ncategories = nCategories;
-    }
-    return fmi2OK;
+    BEGIN(component, ST_ANY, "fmi2SetDebugLogging");
+    if (nCategories > 0 && categories == NULL)
+        return refuse(c, "fmi2SetDebugLogging", "NULL categories for nCategories = %zu",
+                      nCategories);
+    return after(c, c->api->set_debug_logging(c->rt, loggingOn, nCategories, categories));
 }
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined,
                                       fmi2Real tolerance, fmi2Real startTime,
                                       fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    ENTER(component, c);
-    c->last_successful_time = startTime;
-    PyObject *t0 = PyFloat_FromDouble(startTime);
-    PyObject *t1 = stopTimeDefined ? PyFloat_FromDouble(stopTime) : Py_NewRef(Py_None);
-    PyObject *tol = toleranceDefined ? PyFloat_FromDouble(tolerance) : Py_NewRef(Py_None);
-    PyObject *r = (t0 && t1 && tol) ? call_method(c, s_setup_experiment, t0, t1, tol, 3) : NULL;
-    Py_XDECREF(t0);
-    Py_XDECREF(t1);
-    Py_XDECREF(tol);
-    fmi2Status st = finish(c, r, "fmi2SetupExperiment");
-    if (r != NULL) {
-        st = status_of(c, r, fmi2Error, "setup_experiment");
-        Py_DECREF(r);
+    BEGIN(component, M_SETUP, "fmi2SetupExperiment");
+    if (!isfinite(startTime) || (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)))
+        return refuse(c, "fmi2SetupExperiment", "startTime %.17g, stopTime %.17g%s: expected "
+                      "finite times with stopTime >= startTime", startTime, stopTime,
+                      stopTimeDefined ? "" : " (undefined)");
+    fmi2Status st = after(c, c->api->setup_experiment(c->rt, toleranceDefined, tolerance,
+                                                      startTime, stopTimeDefined, stopTime));
+    if (st <= fmi2Warning) {
+        c->start_time = c->next_time = c->last_successful_time = startTime;
+        c->stop_time = stopTime;
+        c->stop_defined = stopTimeDefined ? 1 : 0;
     }
-    LEAVE(st);
+    return st;
 }
 
-static fmi2Status simple_call(fmi2Component component, PyObject **name, const char *function,
-                              const char *method) {
-    ENTER(component, c);
-    PyObject *r = call_method(c, *name, NULL, NULL, NULL, 0);
-    fmi2Status st = finish(c, r, function);
-    if (r != NULL) {
-        st = status_of(c, r, fmi2Error, method);
-        Py_DECREF(r);
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component component) {
+    BEGIN(component, M_ENTER_INIT, "fmi2EnterInitializationMode");
+    fmi2Status st = after(c, c->api->enter_initialization_mode(c->rt));
+    if (st <= fmi2Warning) c->state = ST_INIT;
+    return st;
+}
+
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
+    BEGIN(component, M_EXIT_INIT, "fmi2ExitInitializationMode");
+    fmi2Status st = after(c, c->api->exit_initialization_mode(c->rt));
+    if (st <= fmi2Warning) {
+        c->state = ST_STEP_COMPLETE;
+        c->next_time = c->last_successful_time = c->start_time;
     }
-    LEAVE(st);
+    return st;
 }
 
-EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    return simple_call(c, &s_enter_init, "fmi2EnterInitializationMode",
-                       "enter_initialization_mode");
-}
-
-EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    return simple_call(c, &s_exit_init, "fmi2ExitInitializationMode",
-                       "exit_initialization_mode");
-}
-
-EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
-    return simple_call(c, &s_terminate, "fmi2Terminate", "terminate");
+EXPORT fmi2Status fmi2Terminate(fmi2Component component) {
+    BEGIN(component, M_TERMINATE, "fmi2Terminate");
+    fmi2Status st = after(c, c->api->terminate(c->rt));
+    if (st <= fmi2Warning) c->state = ST_TERMINATED;
+    return st;
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component component) {
-    ENTER(component, c);
-    int has_reset = PyObject_HasAttr(c->obj, s_reset);
-    if (has_reset) { /* the model's own reset */
-        PyObject *r = call_method(c, s_reset, NULL, NULL, NULL, 0);
-        fmi2Status st = finish(c, r, "fmi2Reset");
-        if (r != NULL) {
-            st = status_of(c, r, fmi2Error, "reset");
-            Py_DECREF(r);
-        }
-        LEAVE(st);
+    BEGIN(component, M_RESET, "fmi2Reset");
+    fmi2Status st = after(c, c->api->reset(c->rt));
+    if (st <= fmi2Warning) {
+        c->state = ST_INSTANTIATED;
+        c->start_time = c->next_time = c->last_successful_time = 0.0;
+        c->stop_defined = 0;
     }
-    /* otherwise, like pythonfmu: a new instance with the same constructor arguments */
-    flush_log(c);
-    PyObject *fresh = create_object(c);
-    if (fresh == NULL) {
-        log_exception(c, "fmi2Reset (constructor; the old instance is kept)");
-        LEAVE(fmi2Error);
-    }
-    Py_SETREF(c->obj, fresh);
-    flush_log(c);
-    c->last_successful_time = 0.0;
-    LEAVE(fmi2OK);
+    return st;
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize,
                              fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    (void)noSetFMUStatePriorToCurrentPoint;
-    ENTER(component, c);
-    PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
-    PyObject *h = PyFloat_FromDouble(communicationStepSize);
-    PyObject *r = (t && h) ? call_method(c, s_do_step, t, h, NULL, 2) : NULL;
-    Py_XDECREF(t);
-    Py_XDECREF(h);
-    fmi2Status st = finish(c, r, "fmi2DoStep");
-    if (r != NULL) {
-        st = status_of(c, r, fmi2Discard, "do_step");
-        Py_DECREF(r);
+    BEGIN(component, M_DO_STEP, "fmi2DoStep");
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    /* the master's communication points are computed (n * H, integer nanoseconds...), not
+     * accumulated: equal within a few ulps of the time */
+    double tol = 1e-9 * dmax(1.0, fabs(c->next_time));
+    if (!isfinite(t) || !isfinite(h) || h <= 0.0)
+        return refuse(c, "fmi2DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
+                      "%.17g: expected finite values and a step > 0", t, h);
+    if (fabs(t - c->next_time) > tol)
+        return refuse(c, "fmi2DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
+                      "previous communication point plus the previous step; only "
+                      "fmi2SetFMUstate may move the time)", t, c->next_time);
+    if (c->stop_defined && t + h > c->stop_time + 1e-9 * dmax(1.0, fabs(c->stop_time)))
+        return refuse(c, "fmi2DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
+                      "given to fmi2SetupExperiment", t, t + h, c->stop_time);
+    fmi2Status st = c->api->do_step(c->rt, t, h, noSetFMUStatePriorToCurrentPoint);
+    if (st <= fmi2Warning) {
+        c->next_time = c->last_successful_time = t + h;
+    } else if (st == fmi2Discard) {
+        c->state = ST_STEP_FAILED;
     }
-    if (st <= fmi2Warning) c->last_successful_time = currentCommunicationPoint + communicationStepSize;
-    LEAVE(st);
+    return after(c, st);
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component component) {
-    Instance *c = as_instance(component);
-    if (c == NULL) return fmi2Error;
-    shim_log(c, fmi2Error, "fmi2CancelStep: fmi2DoStep is synchronous here (never fmi2Pending)");
+    BEGIN(component, ST_STEP_IN_PROGRESS, "fmi2CancelStep");
     return fmi2Error;
 }
 
-/* -- getters ------------------------------------------------------------------------------- */
+/* -- getters and setters ------------------------------------------------------------------- */
 
-/* Call get_<type>(vrs); returns the result as a PySequence_Fast of n items, or NULL with
- * *status set (the error logged). */
-static PyObject *get_values(Instance *c, int which, PyObject *name, const fmi2ValueReference vr[],
-                            size_t nvr, const char *function, fmi2Status *status) {
-    PyObject *vrs = vr_tuple(&c->cache[which], vr, nvr);
-    PyObject *r = vrs ? call_method(c, name, vrs, NULL, NULL, 1) : NULL;
-    Py_XDECREF(vrs);
-    *status = finish(c, r, function);
-    if (r == NULL) return NULL;
-    PyObject *seq = PySequence_Fast(r, "the getter did not return a sequence");
-    Py_DECREF(r);
-    if (seq == NULL) {
-        log_exception(c, function);
-        *status = fmi2Error;
-        return NULL;
+#define GETTER(Name, T, type, field)                                                           \
+    EXPORT fmi2Status fmi2Get##Name(fmi2Component component, const fmi2ValueReference vr[],   \
+                                    size_t nvr, T value[]) {                                  \
+        BEGIN(component, M_GET, "fmi2Get" #Name);                                              \
+        if (!check_vrs(c, vr, nvr, type, 0, "fmi2Get" #Name)) return fmi2Error;               \
+        if (nvr == 0) return fmi2OK;                                                           \
+        if (value == NULL) return refuse(c, "fmi2Get" #Name, "NULL value array");             \
+        return after(c, c->api->field(c->rt, vr, nvr, value));                                 \
     }
-    if ((size_t)PySequence_Fast_GET_SIZE(seq) != nvr) {
-        shim_log(c, fmi2Error, "%s: the getter returned %zd values for %zu value references",
-                 function, PySequence_Fast_GET_SIZE(seq), nvr);
-        Py_DECREF(seq);
-        *status = fmi2Error;
-        return NULL;
-    }
-    return seq;
-}
-
-EXPORT fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                              fmi2Real value[]) {
-    ENTER(component, c);
-    fmi2Status st;
-    PyObject *seq = get_values(c, C_GET_REAL, s_get_real, vr, nvr, "fmi2GetReal", &st);
-    if (seq == NULL) LEAVE(st);
-    PyObject **items = PySequence_Fast_ITEMS(seq);
-    for (size_t i = 0; i < nvr; i++) {
-        PyObject *v = items[i];
-        double d = PyFloat_CheckExact(v) ? PyFloat_AS_DOUBLE(v) : PyFloat_AsDouble(v);
-        if (d == -1.0 && PyErr_Occurred()) {
-            log_exception(c, "fmi2GetReal (value conversion)");
-            st = fmi2Error;
-            break;
-        }
-        value[i] = d;
-    }
-    Py_DECREF(seq);
-    LEAVE(st);
-}
-
-EXPORT fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[],
-                                 size_t nvr, fmi2Integer value[]) {
-    ENTER(component, c);
-    fmi2Status st;
-    PyObject *seq = get_values(c, C_GET_INTEGER, s_get_integer, vr, nvr, "fmi2GetInteger", &st);
-    if (seq == NULL) LEAVE(st);
-    PyObject **items = PySequence_Fast_ITEMS(seq);
-    for (size_t i = 0; i < nvr; i++) {
-        long v = PyLong_AsLong(items[i]);
-        if (v == -1 && PyErr_Occurred()) {
-            log_exception(c, "fmi2GetInteger (value conversion)");
-            st = fmi2Error;
-            break;
-        }
-        value[i] = (fmi2Integer)v;
-    }
-    Py_DECREF(seq);
-    LEAVE(st);
-}
-
-EXPORT fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[],
-                                 size_t nvr, fmi2Boolean value[]) {
-    ENTER(component, c);
-    fmi2Status st;
-    PyObject *seq = get_values(c, C_GET_BOOLEAN, s_get_boolean, vr, nvr, "fmi2GetBoolean", &st);
-    if (seq == NULL) LEAVE(st);
-    PyObject **items = PySequence_Fast_ITEMS(seq);
-    for (size_t i = 0; i < nvr; i++) {
-        int v = PyObject_IsTrue(items[i]);
-        if (v < 0) {
-            log_exception(c, "fmi2GetBoolean (value conversion)");
-            st = fmi2Error;
-            break;
-        }
-        value[i] = v ? fmi2True : fmi2False;
-    }
-    Py_DECREF(seq);
-    LEAVE(st);
-}
-
-EXPORT fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[],
-                                size_t nvr, fmi2String value[]) {
-    ENTER(component, c);
-    fmi2Status st;
-    PyObject *seq = get_values(c, C_GET_STRING, s_get_string, vr, nvr, "fmi2GetString", &st);
-    if (seq == NULL) LEAVE(st);
-    PyObject *keep = PyList_New((Py_ssize_t)nvr); /* the str objects own the UTF-8 buffers */
-    if (keep == NULL) {
-        Py_DECREF(seq);
-        log_exception(c, "fmi2GetString");
-        LEAVE(fmi2Error);
-    }
-    PyObject **items = PySequence_Fast_ITEMS(seq);
-    for (size_t i = 0; i < nvr; i++) {
-        PyObject *s = PyObject_Str(items[i]);
-        const char *u = s ? PyUnicode_AsUTF8(s) : NULL;
-        if (u == NULL) {
-            Py_XDECREF(s);
-            log_exception(c, "fmi2GetString (value conversion)");
-            st = fmi2Error;
-            break;
-        }
-        PyList_SET_ITEM(keep, (Py_ssize_t)i, s);
-        value[i] = u;
-    }
-    Py_DECREF(seq);
-    Py_SETREF(c->strings, keep); /* valid until the next fmi2GetString of this instance */
-    LEAVE(st);
-}
-
-/* -- setters ------------------------------------------------------------------------------- */
-
-static fmi2Status set_values(Instance *c, int which, PyObject *name, const fmi2ValueReference vr[],
-                             size_t nvr, PyObject *values, const char *function) {
-    if (values == NULL) {
-        log_exception(c, function);
-        return fmi2Error;
-    }
-    PyObject *vrs = vr_tuple(&c->cache[which], vr, nvr);
-    PyObject *r = vrs ? call_method(c, name, vrs, values, NULL, 2) : NULL;
-    Py_XDECREF(vrs);
-    Py_DECREF(values);
-    fmi2Status st = finish(c, r, function);
-    if (r != NULL) {
-        st = (r == Py_None) ? fmi2OK : status_of(c, r, fmi2Error, function);
-        Py_DECREF(r);
-    }
-    return st;
-}
-
-#define BUILD_VALUES(expr)                                                   \
-    PyObject *vals = PyTuple_New((Py_ssize_t)nvr);                           \
-    if (vals != NULL) {                                                      \
-        for (size_t i = 0; i < nvr; i++) {                                   \
-            PyObject *v_ = (expr);                                           \
-            if (v_ == NULL) {                                                \
-                Py_CLEAR(vals);                                              \
-                break;                                                       \
-            }                                                                \
-            PyTuple_SET_ITEM(vals, (Py_ssize_t)i, v_);                       \
-        }                                                                    \
+#define SETTER(Name, T, type, field)                                                           \
+    EXPORT fmi2Status fmi2Set##Name(fmi2Component component, const fmi2ValueReference vr[],   \
+                                    size_t nvr, const T value[]) {                            \
+        BEGIN(component, M_SET, "fmi2Set" #Name);                                              \
+        if (!check_vrs(c, vr, nvr, type, 1, "fmi2Set" #Name)) return fmi2Error;               \
+        if (nvr == 0) return fmi2OK;                                                           \
+        if (value == NULL) return refuse(c, "fmi2Set" #Name, "NULL value array");             \
+        return after(c, c->api->field(c->rt, vr, nvr, value));                                 \
     }
 
-EXPORT fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                              const fmi2Real value[]) {
-    ENTER(component, c);
-    BUILD_VALUES(PyFloat_FromDouble(value[i]));
-    LEAVE(set_values(c, C_SET_REAL, s_set_real, vr, nvr, vals, "fmi2SetReal"));
-}
-
-EXPORT fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[],
-                                 size_t nvr, const fmi2Integer value[]) {
-    ENTER(component, c);
-    BUILD_VALUES(PyLong_FromLong(value[i]));
-    LEAVE(set_values(c, C_SET_INTEGER, s_set_integer, vr, nvr, vals, "fmi2SetInteger"));
-}
-
-EXPORT fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[],
-                                 size_t nvr, const fmi2Boolean value[]) {
-    ENTER(component, c);
-    BUILD_VALUES(PyBool_FromLong(value[i]));
-    LEAVE(set_values(c, C_SET_BOOLEAN, s_set_boolean, vr, nvr, vals, "fmi2SetBoolean"));
-}
-
-EXPORT fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
-                                size_t nvr, const fmi2String value[]) {
-    ENTER(component, c);
-    BUILD_VALUES(PyUnicode_FromString(value[i] ? value[i] : ""));
-    LEAVE(set_values(c, C_SET_STRING, s_set_string, vr, nvr, vals, "fmi2SetString"));
-}
+GETTER(Real, fmi2Real, T_REAL, get_real)
+GETTER(Integer, fmi2Integer, T_INTEGER, get_integer)
+GETTER(Boolean, fmi2Boolean, T_BOOLEAN, get_boolean)
+GETTER(String, fmi2String, T_STRING, get_string)
+SETTER(Real, fmi2Real, T_REAL, set_real)
+SETTER(Integer, fmi2Integer, T_INTEGER, set_integer)
+SETTER(Boolean, fmi2Boolean, T_BOOLEAN, set_boolean)
+SETTER(String, fmi2String, T_STRING, set_string)
 
 /* -- FMU state ----------------------------------------------------------------------------- */
 
@@ -919,136 +1022,125 @@ static State *as_state(fmi2FMUstate s) {
 }
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
-    if (FMUstate == NULL) return fmi2Error;
-    ENTER(component, c);
-    PyObject *r = call_method(c, s_get_state, NULL, NULL, NULL, 0);
-    fmi2Status st = finish(c, r, "fmi2GetFMUstate");
-    if (r == NULL) LEAVE(st);
-    State *s = as_state(*FMUstate);
-    if (s == NULL) {
+    BEGIN(component, M_STATE, "fmi2GetFMUstate");
+    if (FMUstate == NULL) return refuse(c, "fmi2GetFMUstate", "NULL FMUstate pointer");
+    State *s = *FMUstate ? as_state(*FMUstate) : NULL;
+    if (*FMUstate != NULL && s == NULL)
+        return refuse(c, "fmi2GetFMUstate", "*FMUstate is neither NULL nor a state of this FMU");
+    int fresh = s == NULL;
+    if (fresh) {
         s = calloc(1, sizeof *s);
-        if (s == NULL) {
-            Py_DECREF(r);
-            LEAVE(fmi2Error);
-        }
+        if (s == NULL) return refuse(c, "fmi2GetFMUstate", "out of memory");
         s->magic = STATE_MAGIC;
-        *FMUstate = s;
     }
-    Py_XSETREF(s->state, r);
-    Py_CLEAR(s->bytes);
-    LEAVE(fmi2OK);
+    fmi2Status st = c->api->get_fmu_state(c->rt, &s->rt);
+    if (st > fmi2Warning) {
+        if (fresh) {
+            s->magic = 0;
+            free(s);
+        }
+        return after(c, st);
+    }
+    s->machine = c->state;
+    s->next_time = c->next_time;
+    *FMUstate = s;
+    return st;
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
-    ENTER(component, c);
+    BEGIN(component, M_STATE, "fmi2SetFMUstate");
     State *s = as_state(FMUstate);
-    if (s == NULL) {
-        shim_log(c, fmi2Error, "fmi2SetFMUstate: not a state of this FMU");
-        LEAVE(fmi2Error);
+    if (s == NULL) return refuse(c, "fmi2SetFMUstate", "not a state of this FMU");
+    fmi2Status st = c->api->set_fmu_state(c->rt, s->rt);
+    if (st <= fmi2Warning) {
+        c->state = s->machine;
+        c->next_time = c->last_successful_time = s->next_time;
     }
-    PyObject *r = call_method(c, s_set_state, s->state, NULL, NULL, 1);
-    fmi2Status st = finish(c, r, "fmi2SetFMUstate");
-    if (r != NULL) {
-        st = status_of(c, r, fmi2Error, "_set_fmu_state");
-        Py_DECREF(r);
-    }
-    LEAVE(st);
+    return after(c, st);
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
+    BEGIN(component, M_STATE, "fmi2FreeFMUstate");
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    ENTER(component, c);
-    (void)c;
     State *s = as_state(*FMUstate);
-    if (s == NULL) LEAVE(fmi2Error);
-    Py_CLEAR(s->state);
-    Py_CLEAR(s->bytes);
+    if (s == NULL) return refuse(c, "fmi2FreeFMUstate", "not a state of this FMU");
+    fmi2Status st = c->api->free_fmu_state(c->rt, &s->rt);
     s->magic = 0;
     free(s);
     *FMUstate = NULL;
-    LEAVE(fmi2OK);
-}
-
-/* The serialised state (cached in the state). Under the GIL; NULL after logging an error. */
-static PyObject *state_bytes(Instance *c, State *s, const char *function) {
-    if (s->bytes != NULL) return s->bytes;
-    PyObject *r = call_method(c, s_state_to_bytes, s->state, NULL, NULL, 1);
-    if (finish(c, r, function) != fmi2OK) return NULL;
-    if (!PyBytes_Check(r)) {
-        PyObject *b = PyBytes_FromObject(r);
-        Py_DECREF(r);
-        if (b == NULL) {
-            log_exception(c, function);
-            return NULL;
-        }
-        r = b;
-    }
-    s->bytes = r;
-    return r;
+    return after(c, st);
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate FMUstate,
                                              size_t *size) {
-    ENTER(component, c);
+    BEGIN(component, M_STATE, "fmi2SerializedFMUstateSize");
     State *s = as_state(FMUstate);
-    if (s == NULL || size == NULL) LEAVE(fmi2Error);
-    PyObject *b = state_bytes(c, s, "fmi2SerializedFMUstateSize");
-    if (b == NULL) LEAVE(fmi2Error);
-    *size = (size_t)PyBytes_GET_SIZE(b);
-    LEAVE(fmi2OK);
+    if (s == NULL || size == NULL)
+        return refuse(c, "fmi2SerializedFMUstateSize", "not a state of this FMU, or NULL size");
+    size_t n = 0;
+    fmi2Status st = c->api->serialized_fmu_state_size(c->rt, s->rt, &n);
+    if (st <= fmi2Warning) *size = n + SERIAL_HEADER;
+    return after(c, st);
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate,
                                         fmi2Byte serializedState[], size_t size) {
-    ENTER(component, c);
+    BEGIN(component, M_STATE, "fmi2SerializeFMUstate");
     State *s = as_state(FMUstate);
-    if (s == NULL) LEAVE(fmi2Error);
-    PyObject *b = state_bytes(c, s, "fmi2SerializeFMUstate");
-    if (b == NULL) LEAVE(fmi2Error);
-    size_t n = (size_t)PyBytes_GET_SIZE(b);
-    if (size < n) {
-        shim_log(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes for a state of %zu",
-                 size, n);
-        LEAVE(fmi2Error);
-    }
-    memcpy(serializedState, PyBytes_AS_STRING(b), n);
-    LEAVE(fmi2OK);
+    if (s == NULL || serializedState == NULL || size < SERIAL_HEADER)
+        return refuse(c, "fmi2SerializeFMUstate", "not a state of this FMU, or a buffer of %zu "
+                      "bytes", size);
+    memcpy(serializedState, SERIAL_MAGIC, 4);
+    int32_t machine = s->machine;
+    memcpy(serializedState + 4, &machine, 4);
+    memcpy(serializedState + 8, &s->next_time, 8);
+    return after(c, c->api->serialize_fmu_state(c->rt, s->rt, serializedState + SERIAL_HEADER,
+                                                size - SERIAL_HEADER));
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component component,
                                           const fmi2Byte serializedState[], size_t size,
                                           fmi2FMUstate *FMUstate) {
-    if (FMUstate == NULL) return fmi2Error;
-    ENTER(component, c);
-    PyObject *b = PyBytes_FromStringAndSize(serializedState, (Py_ssize_t)size);
-    PyObject *r = b ? call_method(c, s_state_from_bytes, b, NULL, NULL, 1) : NULL;
-    fmi2Status st = finish(c, r, "fmi2DeSerializeFMUstate");
-    if (r == NULL) {
-        Py_XDECREF(b);
-        LEAVE(st);
-    }
-    State *s = as_state(*FMUstate);
-    if (s == NULL) {
+    BEGIN(component, M_STATE, "fmi2DeSerializeFMUstate");
+    int32_t machine = 0;
+    if (FMUstate == NULL || serializedState == NULL || size < SERIAL_HEADER ||
+        memcmp(serializedState, SERIAL_MAGIC, 4) != 0)
+        return refuse(c, "fmi2DeSerializeFMUstate", "not a serialised state of this FMU (%zu "
+                      "bytes)", size);
+    memcpy(&machine, serializedState + 4, 4);
+    if (machine == 0 || (machine & ~ST_ANY) != 0 || (machine & (machine - 1)) != 0)
+        return refuse(c, "fmi2DeSerializeFMUstate", "corrupt state header (state %d)",
+                      (int)machine);
+    State *s = *FMUstate ? as_state(*FMUstate) : NULL;
+    if (*FMUstate != NULL && s == NULL)
+        return refuse(c, "fmi2DeSerializeFMUstate", "*FMUstate is neither NULL nor a state of "
+                      "this FMU");
+    int fresh = s == NULL;
+    if (fresh) {
         s = calloc(1, sizeof *s);
-        if (s == NULL) {
-            Py_DECREF(r);
-            Py_DECREF(b);
-            LEAVE(fmi2Error);
-        }
+        if (s == NULL) return refuse(c, "fmi2DeSerializeFMUstate", "out of memory");
         s->magic = STATE_MAGIC;
-        *FMUstate = s;
     }
-    Py_XSETREF(s->state, r);
-    Py_XSETREF(s->bytes, b); /* the same bytes serialise it again */
-    LEAVE(fmi2OK);
+    fmi2Status st = c->api->deserialize_fmu_state(c->rt, serializedState + SERIAL_HEADER,
+                                                  size - SERIAL_HEADER, &s->rt);
+    if (st > fmi2Warning) {
+        if (fresh) {
+            s->magic = 0;
+            free(s);
+        }
+        return after(c, st);
+    }
+    s->machine = machine;
+    memcpy(&s->next_time, serializedState + 8, 8);
+    *FMUstate = s;
+    return st;
 }
 
 /* -- status and unsupported functions ------------------------------------------------------ */
 
 EXPORT fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s,
                                 fmi2Status *value) {
-    Instance *c = as_instance(component);
-    if (c == NULL) return fmi2Error;
+    BEGIN(component, M_STATUS, "fmi2GetStatus");
     (void)s;
     (void)value;
     return fmi2Discard; /* fmi2DoStep never returns fmi2Pending: no asynchronous status */
@@ -1056,8 +1148,7 @@ EXPORT fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s,
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s,
                                     fmi2Real *value) {
-    Instance *c = as_instance(component);
-    if (c == NULL) return fmi2Error;
+    BEGIN(component, M_STATUS, "fmi2GetRealStatus");
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = c->last_successful_time;
         return fmi2OK;
@@ -1067,18 +1158,18 @@ EXPORT fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKin
 
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Integer *value) {
+    BEGIN(component, M_STATUS, "fmi2GetIntegerStatus");
     (void)s;
     (void)value;
-    return as_instance(component) ? fmi2Discard : fmi2Error;
+    return fmi2Discard;
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Boolean *value) {
-    Instance *c = as_instance(component);
-    if (c == NULL) return fmi2Error;
+    BEGIN(component, M_STATUS, "fmi2GetBooleanStatus");
     if (s == fmi2Terminated && value != NULL) {
-        /* A Discard here means "step rejected, retry smaller" (a fault that ends the run
-         * returns fmi2Error): the FMU never asks the master to terminate. */
+        /* A Discard means "step rejected, retry smaller" (a fault that ends the run returns
+         * fmi2Error): the FMU never asks the master to terminate. */
         *value = fmi2False;
         return fmi2OK;
     }
@@ -1087,36 +1178,34 @@ EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2Status
 
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s,
                                       fmi2String *value) {
+    BEGIN(component, M_STATUS, "fmi2GetStringStatus");
     (void)s;
     (void)value;
-    return as_instance(component) ? fmi2Discard : fmi2Error;
+    return fmi2Discard;
 }
 
-static fmi2Status unsupported(fmi2Component component, const char *function, const char *why) {
-    Instance *c = as_instance(component);
-    if (c == NULL) return fmi2Error;
-    shim_log(c, fmi2Error, "%s is not supported by this FMU (%s)", function, why);
-    return fmi2Error;
-}
-
-EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                              size_t nvr, const fmi2Integer order[],
-                                              const fmi2Real value[]) {
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component component,
+                                              const fmi2ValueReference vr[], size_t nvr,
+                                              const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr, (void)nvr, (void)order, (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs=\"false\"");
+    BEGIN(component, M_INPUT_DERIVATIVES, "fmi2SetRealInputDerivatives");
+    return refuse(c, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs=\"false\")");
 }
 
-EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                               size_t nvr, const fmi2Integer order[],
-                                               fmi2Real value[]) {
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component,
+                                               const fmi2ValueReference vr[], size_t nvr,
+                                               const fmi2Integer order[], fmi2Real value[]) {
     (void)vr, (void)nvr, (void)order, (void)value;
-    return unsupported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder=0");
+    BEGIN(component, M_OUTPUT_DERIVATIVES, "fmi2GetRealOutputDerivatives");
+    return refuse(c, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder=0)");
 }
 
-EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
-                                               size_t nu, const fmi2ValueReference z[], size_t nz,
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component component,
+                                               const fmi2ValueReference u[], size_t nu,
+                                               const fmi2ValueReference z[], size_t nz,
                                                const fmi2Real du[], fmi2Real dz[]) {
     (void)u, (void)nu, (void)z, (void)nz, (void)du, (void)dz;
-    return unsupported(c, "fmi2GetDirectionalDerivative",
-                       "providesDirectionalDerivative=\"false\"");
+    BEGIN(component, M_GET, "fmi2GetDirectionalDerivative");
+    return refuse(c, "fmi2GetDirectionalDerivative",
+                  "not supported (providesDirectionalDerivative=\"false\")");
 }
