@@ -20,13 +20,11 @@ from __future__ import annotations
 
 import math
 
-from .kinematics import workspace_centre
-from .parameters import NOMINAL
+from .trajectory import DEFAULT_CENTRE, DEFAULT_RADIUS
 
 __all__ = ["circle_metrics", "hook", "left_workspace", "DEFAULT_RADIUS", "DIVERGENCE_MARGIN"]
 
-#: Default reference circle radius [m] (the trajectory's default).
-DEFAULT_RADIUS = 0.007
+# DEFAULT_RADIUS [m]: the trajectory's default radius (biglide.trajectory), re-exported.
 
 
 #: A run has diverged when a slider comes this close to the end of the plant's rails [m]; the
@@ -78,7 +76,7 @@ def circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc: float, yc: float, radius: 
 
 
 def _circle_of(scenario):
-    xc, yc = workspace_centre(NOMINAL.a)
+    xc, yc = DEFAULT_CENTRE  # the trajectory FMU's defaults
     radius = DEFAULT_RADIUS
     cfg = getattr(scenario, "fmus", {}).get("trajectory") if scenario is not None else None
     if cfg is not None:

@@ -30,13 +30,27 @@ from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, inverse_kin
 from .parameters import NOMINAL
 
 __all__ = ["CircleTrajectory", "TrajectoryPoint", "TrajectoryError", "QDOT_LIMIT", "DEFAULT_RADIUS",
-           "DEFAULT_PERIOD", "profile_law"]
+           "DEFAULT_PERIOD", "DEFAULT_CENTRE", "default_centre", "profile_law"]
 
 #: Joint speed bound [m/s] the trajectory must respect (the TS model's |qdot| <= 428 mm/s).
 QDOT_LIMIT = 0.428
 DEFAULT_RADIUS = 0.007
 DEFAULT_PERIOD = 0.5
 _TWO_PI = 2.0 * math.pi
+
+
+def default_centre(a: float = NOMINAL.a) -> tuple[float, float]:
+    """The default circle centre [m]: the workspace centre FK(72 mm, 147 mm) for leg length a.
+
+    y is :func:`biglide.kinematics.workspace_centre`'s; x is the mean of the box's four ends
+    summed exactly (``fsum / 4`` = 0.1095, the decimal of the paper and scenarios/paper.toml),
+    where ``(0.072 + 0.147) / 2`` rounds to 0.10950000000000001, one ulp off.
+    """
+    return math.fsum(WORKSPACE_Q1 + WORKSPACE_Q2) / 4.0, workspace_centre(a)[1]
+
+
+#: :func:`default_centre` for the nominal leg length (Table IA).
+DEFAULT_CENTRE = default_centre()
 #: Samples per revolution used by the validation (the joint-space path is smooth; see tests).
 _N_CHECK = 2000
 
@@ -108,7 +122,7 @@ class CircleTrajectory:
         self.a = _finite("a", a)
         if not self.a > 0.0:
             raise TrajectoryError("a", a, "a > 0 m (leg length)")
-        cx, cy = workspace_centre(self.a)
+        cx, cy = default_centre(self.a)
         self.xc = _finite("xc", cx if xc is None else xc)
         self.yc = _finite("yc", cy if yc is None else yc)
         self.radius = _finite("radius", radius)
@@ -218,7 +232,7 @@ class CircleTrajectory:
             raise TrajectoryError("xc, yc", (self.xc, self.yc),
                                   f"a centre inside the workspace box q1 in {list(WORKSPACE_Q1)} m, "
                                   f"q2 in {list(WORKSPACE_Q2)} m (default: the workspace centre "
-                                  f"({workspace_centre(self.a)[0]:.6g}, {workspace_centre(self.a)[1]:.6g}) m)",
+                                  f"({default_centre(self.a)[0]:.6g}, {default_centre(self.a)[1]:.6g}) m)",
                                   "the centre is outside the workspace box: " + why)
         why = self._box_violation(self.xc, self.yc, self.radius)
         if why is not None:

@@ -129,7 +129,9 @@ def test_closed_loop_pdc_in_libcosim(tmp_path, fmus):  # noqa: F811
     s, ours, theirs = _closed_loop(tmp_path, fmus, "closed_loop_pdc")
     d = np.abs(theirs.values - ours.values)
     g = [s.record.index("controller.Gamma1"), s.record.index("controller.Gamma2")]
-    assert 0 < d[0, g].max() < 1e-6  # the initialisation iterations
+    # the initialisation iterations: 0 since the controllers' start values are the plant's initial
+    # state (libcosim's fixed number of sweeps starts at the fixed point); was ~2e-7 N before
+    assert d[0, g].max() < 1e-6
     late = ours.time >= 0.5
     scale = np.maximum(1.0, np.nanmax(np.abs(ours.values), axis=0))
     assert (d[late] / scale).max() <= TOL

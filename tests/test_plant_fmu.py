@@ -12,12 +12,15 @@ import numpy as np
 import pytest
 
 from biglide.kinematics import forward_kinematics, workspace_centre
+from biglide.trajectory import CircleTrajectory
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 OUTPUTS = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
            "x", "y", "dx", "dy", "lambda1", "lambda2")
 NO_FRICTION = {"Gamma_fs": 0.0, "Gamma_fc": 0.0}
+#: The workspace centre, where the profile runs start (the plant's default start is the circle's).
+CENTRE = dict(zip(("x0", "y0"), workspace_centre(NOMINAL.a)))
 
 
 def profile(t: float) -> tuple[float, float]:
@@ -27,7 +30,7 @@ def profile(t: float) -> tuple[float, float]:
 
 def run_profile(fmu, h: float, t_end: float, params=None, outputs=OUTPUTS, record=False):
     with FmuRun(fmu) as r:
-        assert r.initialize(**(params or {})) == 0
+        assert r.initialize(**{**CENTRE, **(params or {})}) == 0
         n = round(t_end / h)
         rows = []
         for k in range(n):
@@ -57,7 +60,7 @@ def test_interface_variables(plant_fmu):
         assert v[s.name].causality == "parameter" and v[s.name].variability == "fixed"
         assert v[s.name].unit == s.unit and float(v[s.name].start) == getattr(NOMINAL, s.name)
         assert s.description in v[s.name].description
-    x0, y0 = workspace_centre(NOMINAL.a)
+    x0, y0 = CircleTrajectory().evaluate(0.0)[:2]  # the default trajectory's start point
     assert float(v["x0"].start) == x0 and float(v["y0"].start) == y0  # exact (repr) start values
     assert float(v["delta_m"].start) == 0.0 and float(v["Gamma_max"].start) == 50.0
     assert all(x.description for x in md.modelVariables)
@@ -93,7 +96,7 @@ def test_simulate_fmu_with_output_interval(plant_fmu):
     res = simulate_fmu(str(plant_fmu), stop_time=0.1, step_size=1e-3, output_interval=5e-3, input=signals,
                        output=list(OUTPUTS))
     assert len(res) == 21 and res["time"][-1] == pytest.approx(0.1)
-    x0, y0 = workspace_centre(NOMINAL.a)
+    x0, y0 = CircleTrajectory().evaluate(0.0)[:2]
     assert res["x"][0] == pytest.approx(x0, abs=1e-12) and res["y"][0] == pytest.approx(y0, abs=1e-12)
     assert np.all(np.isfinite(res["q1"])) and res["Gamma1_applied"][0] == 2.0
 

@@ -25,7 +25,8 @@ def fd_check(tr, t, dt=1e-6):
 
 def test_defaults_are_the_papers_circle():
     tr = CircleTrajectory()
-    assert (tr.xc, tr.yc) == workspace_centre(A)
+    assert (tr.xc, tr.yc) == (0.1095, workspace_centre(A)[1])  # x: the paper's 109.5 mm, exactly
+    assert tr.xc == pytest.approx(workspace_centre(A)[0], abs=1e-16)
     assert tr.radius == 0.007 and tr.period == 0.5
     q1, q2 = inverse_kinematics(A, tr.xc, tr.yc)
     assert q1 == pytest.approx(0.072) and q2 == pytest.approx(0.147)

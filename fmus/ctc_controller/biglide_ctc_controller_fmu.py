@@ -4,31 +4,33 @@ A thin adapter over :class:`biglide.control.CtcController` (nominal model, no pa
 gains from the real triple pole at -omega). ``Gamma1``/``Gamma2`` depend directly on every input
 (computed in the getter from the current inputs, saturated at ``Gamma_max``); ``fmi2DoStep``
 advances the integral state by h with the error at the step's start (anti-windup: no
-integration that drives a saturated command further out). Module name
+integration that drives a saturated command further out). Start values and defaults are the paper
+scenario's; position inputs outside the plant's rails give the safe command
+(``biglide_fmu_support.controller``, docs/fmus.md). Module name
 ``biglide_ctc_controller_fmu`` (unique among the project's FMUs).
 """
 
 from biglide.control import CtcController
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import DEFAULT_OMEGA
-from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
+from biglide_fmu_support import FAULT_CODE, out, par
 from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
-                                             CachedLaw, nominal_model_params)
-from pythonfmu import DefaultExperiment
+                                             ControllerFmu, nominal_model_params)
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
 
 
-class BiglideCtcController(FmuAdapter):
+class BiglideCtcController(ControllerFmu):
     """Computed torque control (nominal model) with PID action, triple pole at -omega."""
 
     author = "biglide-cosim"
     version = "0.1.0"
     description = ("Computed torque controller of the Biglide on the nominal rigid model (no payload knowledge) "
                    "with PID action: Gamma = M(q) v + n(q, dq), v = ddq_ref + 3 omega de + 3 omega^2 e + "
-                   "omega^3 int e; saturation with anti-windup; SI units")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+                   "omega^3 int e; saturation with anti-windup; position inputs outside the plant's rails (a "
+                   "loop not closed yet): the safe command, the nominal holding force at the default start "
+                   "point, integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
 
     VARIABLES = MEASUREMENT_AND_REFERENCE + (
         out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)",
@@ -47,9 +49,4 @@ class BiglideCtcController(FmuAdapter):
               for n in _MODEL)
 
     def _create_model(self):
-        return CachedLaw(CtcController(self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max), _INPUTS)
-
-    def _advance(self, current_time, step_size):
-        m = self._model
-        m.ctrl.commit(step_size, m.output(self))
-        m.invalidate()  # the state changed: the outputs must be recomputed even for the same inputs
+        return self._law(CtcController(self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max), _INPUTS)

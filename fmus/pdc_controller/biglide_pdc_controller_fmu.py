@@ -12,7 +12,8 @@ algebraic equation (eq. 17) on the nominal model with the measured state and ``G
 ``Gamma2_prev`` (the applied force of the previous communication step: epsilon_t);
 ``h1..h4`` the memberships (clamped to the premise bounds; ``premise_violation`` = 1 when
 clamped); ``premise_violations`` counts the committed steps with a violation.
-Module name ``biglide_pdc_controller_fmu`` (unique among the project's FMUs).
+Start values and defaults are the paper scenario's; position inputs outside the plant's rails
+give the safe command (``biglide_fmu_support.controller``, docs/fmus.md). Module name ``biglide_pdc_controller_fmu`` (unique among the project's FMUs).
 """
 
 from pathlib import Path
@@ -20,10 +21,9 @@ from pathlib import Path
 from biglide.control import PdcController
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import GAINS_FILE, DEFAULT_OMEGA, embedded_gains
-from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
+from biglide_fmu_support import FAULT_CODE, inp, out, par
 from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
-                                             CachedLaw, nominal_model_params)
-from pythonfmu import DefaultExperiment
+                                             PLANT_COMMAND_START, ControllerFmu, nominal_model_params)
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
            "Gamma1_prev", "Gamma2_prev")
@@ -35,7 +35,7 @@ def _o(field):
     return lambda f, _n=field: getattr(f._model.output(f), _n)
 
 
-class BiglidePdcController(FmuAdapter):
+class BiglidePdcController(ControllerFmu):
     """Takagi-Sugeno PDC (4 rules, premises lambda1, lambda2) with integral action."""
 
     author = "biglide-cosim"
@@ -44,12 +44,15 @@ class BiglidePdcController(FmuAdapter):
                    "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
                    "LMI gains embedded for omega in {20, ..., 90} rad/s; integral action, saturation with "
                    "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
-                   "1 paper (eqs. 28-30 as printed); SI units")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+                   "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
+                   "closed yet): the safe command, the nominal holding force at the default start point, "
+                   "integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
 
     VARIABLES = MEASUREMENT_AND_REFERENCE + (
-        inp("Gamma1_prev", "N", "applied force of actuator 1, one communication step old (epsilon_t)", 0.0),
-        inp("Gamma2_prev", "N", "applied force of actuator 2, one communication step old (epsilon_t)", 0.0),
+        inp("Gamma1_prev", "N", "applied force of actuator 1, one communication step old (epsilon_t) "
+                                "(start: the plant's default applied force at t = 0)", PLANT_COMMAND_START),
+        inp("Gamma2_prev", "N", "applied force of actuator 2, one communication step old (epsilon_t) "
+                                "(start: the plant's default applied force at t = 0)", PLANT_COMMAND_START),
         out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)", _o("Gamma1")),
         out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)", _o("Gamma2")),
         out("lambda1_hat", "N", "internal (axial) force of leg 1, a*lambda1 from eq. 17 (nominal model, Gamma_prev)",
@@ -94,11 +97,8 @@ class BiglidePdcController(FmuAdapter):
         # Read the gains from this instance's own resources: in a host that loads several FMUs
         # into one interpreter, the bundled `biglide` package may have been imported from another
         # FMU's unzipped folder, which the host may already have deleted (libcosim does).
-        own = Path(self.resources or "") / "biglide" / "data" / GAINS_FILE.name
+        # the package directory under its build-unique name in the FMU (biglide_<id>)
+        own = Path(self.resources or "") / embedded_gains.__module__.split(".")[0] / "data" / GAINS_FILE.name
         gains = embedded_gains(float(self.omega), own if own.is_file() else GAINS_FILE)
-        return CachedLaw(PdcController(gains, nominal_model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max), _INPUTS)
-
-    def _advance(self, current_time, step_size):
-        m = self._model
-        m.ctrl.commit(step_size, m.output(self))
-        m.invalidate()  # the state changed: the outputs must be recomputed even for the same inputs
+        return self._law(PdcController(gains, nominal_model_params(self), mode=_MODES[mode],
+                                       Gamma_max=self.Gamma_max), _INPUTS)

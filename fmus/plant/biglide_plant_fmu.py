@@ -12,14 +12,13 @@ Built by ``cosim build`` (``fmus.build_all``) into ``BiglidePlant.fmu``; the mod
 name in the process).
 """
 
-from biglide.kinematics import workspace_centre
 from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters
 from biglide.plant import AugmentedPlant, StepRejected
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
-from pythonfmu import DefaultExperiment
+from biglide_fmu_support.controller import PLANT_COMMAND_START, START, default_experiment
 
 _PARAMETER_NAMES = tuple(s.name for s in PARAMETER_SPECS)
-_X0, _Y0 = workspace_centre(NOMINAL.a)
+_X0, _Y0 = START.x_ref, START.y_ref  # the default trajectory's start point (the paper's scenario)
 
 
 def _applied1(fmu):
@@ -42,11 +41,11 @@ class BiglidePlant(FmuAdapter):
     description = ("Biglide planar parallel robot, augmented plant of Allouche et al. 2017 Appendix 2: "
                    "rigid linkage with payload, elastic transmissions, Stribeck friction and actuator "
                    "saturation; SI units; starts at rest at (x0, y0)")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+    default_experiment = default_experiment()
 
     VARIABLES = (
-        inp("Gamma1", "N", "commanded force of actuator 1", 0.0),
-        inp("Gamma2", "N", "commanded force of actuator 2", 0.0),
+        inp("Gamma1", "N", "commanded force of actuator 1", PLANT_COMMAND_START),
+        inp("Gamma2", "N", "commanded force of actuator 2", PLANT_COMMAND_START),
         out("Gamma1_applied", "N", "force actually applied by actuator 1 (Gamma1 saturated at +-Gamma_max)",
             _applied1),
         out("Gamma2_applied", "N", "force actually applied by actuator 2 (Gamma2 saturated at +-Gamma_max)",
@@ -80,9 +79,9 @@ class BiglidePlant(FmuAdapter):
         for s in PARAMETER_SPECS
     ) + (
         par("x0", "m", "initial end-effector position, x; the plant starts at rest there "
-                       "(default: the workspace centre FK(72 mm, 147 mm))", _X0),
+                       "(default: the trajectory's default start point xc + radius, the paper's scenario)", _X0),
         par("y0", "m", "initial end-effector position, y; the plant starts at rest there "
-                       "(default: the workspace centre FK(72 mm, 147 mm))", _Y0),
+                       "(default: the trajectory's default start point yc, the paper's scenario)", _Y0),
     )
 
     DISCARD_EXCEPTIONS = (StepRejected,)

@@ -7,13 +7,13 @@ a step), exact analytic derivatives, and depend on no input. Parameters are vali
 The module name ``biglide_trajectory_fmu`` is unique among the project's FMUs.
 """
 
-from biglide.kinematics import workspace_centre
-from biglide.parameters import NOMINAL
-from biglide.trajectory import DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory
+from biglide.trajectory import DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
-from pythonfmu import DefaultExperiment
+from biglide_fmu_support.controller import default_experiment
 
-_XC, _YC = workspace_centre(NOMINAL.a)
+_XC, _YC = DEFAULT_CENTRE
+#: CircleTrajectory's keyword defaults (a, t_start, t_approach, phase0, direction, profile): the FMU's
+_KW = CircleTrajectory.__init__.__kwdefaults__
 _FIELDS = ("x_ref", "y_ref", "dx_ref", "dy_ref", "ddx_ref", "ddy_ref", "q1_ref", "q2_ref", "dq1_ref",
            "dq2_ref", "ddq1_ref", "ddq2_ref")
 
@@ -58,25 +58,27 @@ class BiglideTrajectory(FmuAdapter):
 
     author = "biglide-cosim"
     version = "0.1.0"
-    description = ("Reference source: a circle in operational space (default: centre = workspace centre, "
-                   "radius 7 mm, one revolution in 0.5 s, quintic rest-to-rest angle law) and its joint-space "
-                   "image with exact derivatives; SI units")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-3)
+    description = ("Reference source: a circle in operational space (default: the paper's scenario, centre = "
+                   "workspace centre, radius 7 mm, one revolution in 0.5 s from (xc + radius, yc), quintic "
+                   "rest-to-rest angle law) and its joint-space image with exact derivatives; SI units")
+    default_experiment = default_experiment()
 
     VARIABLES = tuple(out(n, u, d, _getter(i)) for i, (n, u, d) in enumerate(zip(_FIELDS, _UNITS, _DESCR))) + (
         FAULT_CODE,
-        par("xc", "m", "circle centre, x (default: workspace centre FK(72 mm, 147 mm))", _XC),
-        par("yc", "m", "circle centre, y (default: workspace centre FK(72 mm, 147 mm))", _YC),
+        par("xc", "m", "circle centre, x (default: workspace centre FK(72 mm, 147 mm), 109.5 mm: the paper's "
+                       "scenario)", _XC),
+        par("yc", "m", "circle centre, y (default: workspace centre FK(72 mm, 147 mm): the paper's scenario)", _YC),
         par("radius", "m", "circle radius", DEFAULT_RADIUS),
         par("period", "s", "duration of the revolution (rest to rest)", DEFAULT_PERIOD),
-        par("a", "m", "leg length used by the inverse kinematics (Table IA)", NOMINAL.a),
-        par("t_start", "s", "start-up shaping: time at rest before the motion starts", 0.0),
+        par("a", "m", "leg length used by the inverse kinematics (Table IA)", _KW["a"]),
+        par("t_start", "s", "start-up shaping: time at rest before the motion starts", _KW["t_start"]),
         par("t_approach", "s", "start-up shaping: duration of a radial approach from the centre to the "
-                               "circle's start point (0: none; the reference then starts on the circle)", 0.0),
-        par("phase0", "rad", "start angle on the circle (0: start at (xc + radius, yc))", 0.0),
-        par("direction", "", "1 counter-clockwise, -1 clockwise", 1, type="Integer"),
+                               "circle's start point (0: none; the reference then starts on the circle)",
+            _KW["t_approach"]),
+        par("phase0", "rad", "start angle on the circle (0: start at (xc + radius, yc))", _KW["phase0"]),
+        par("direction", "", "1 counter-clockwise, -1 clockwise", _KW["direction"], type="Integer"),
         par("profile", "", "angle law: 5 quintic (zero velocity and acceleration at the ends), 7 septic "
-                           "(zero jerk too)", 5, type="Integer"),
+                           "(zero jerk too)", _KW["profile"], type="Integer"),
     )
 
     def _create_model(self):

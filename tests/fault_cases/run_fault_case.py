@@ -17,7 +17,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
+from biglide.kinematics import workspace_centre  # noqa: E402
 from tests.conftest_fmus import FmuRun  # noqa: E402
+
+#: The pushes and the value checks start at the workspace centre (q = (72, 147) mm), not at the
+#: plant's default start (the circle's start point).
+CENTRE = dict(zip(("x0", "y0"), workspace_centre(0.07)))
 
 
 def _common(r: FmuRun, report: dict) -> None:
@@ -47,7 +52,7 @@ def case_inf_input(r, report):
 
 
 def _push(r, report, G1, G2, n=200):
-    report["init"] = r.initialize()
+    report["init"] = r.initialize(**CENTRE)
     r.set(Gamma1=G1, Gamma2=G2)
     status = 0
     for _ in range(n):
@@ -101,7 +106,7 @@ def case_inconsistent_masses(r, report):
 
 
 def case_bad_value_reference(r, report):
-    report["init"] = r.initialize()
+    report["init"] = r.initialize(**CENTRE)
     report["values"] = [v if not math.isnan(v) else "nan" for v in r.fmu.getReal([r.vr["q1"], 99999])]
     r.fmu.setReal([r.vr["q1"]], [1.0])  # an output: not settable
     r.fmu.setReal([r.vr["k_t"]], [10.0])  # a fixed parameter after initialisation
