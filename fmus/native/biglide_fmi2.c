@@ -748,14 +748,15 @@ static int check_vrs(Instance *c, const fmi2ValueReference vr[], size_t nvr, int
         refuse(c, function, "NULL value reference array for %zu values", nvr);
         return 0;
     }
+    if (nvr > 0 && type == T_STRING && !c->vars.has_strings) {
+        refuse(c, function, "this FMU has no String variables (value reference %u)", vr[0]);
+        return 0;
+    }
     for (size_t i = 0; i < nvr; i++) {
         fmi2ValueReference r = vr[i];
         const Variable *v = r < c->vars.n ? &c->vars.v[r] : NULL;
         if (v == NULL || v->type == T_NONE) {
-            if (type == T_STRING && !c->vars.has_strings)
-                refuse(c, function, "this FMU has no String variables (value reference %u)", r);
-            else
-                refuse(c, function, "unknown value reference %u (not in modelDescription.xml)", r);
+            refuse(c, function, "unknown value reference %u (not in modelDescription.xml)", r);
             return 0;
         }
         if (!(v->type == type || (type == T_INTEGER && v->type == T_ENUMERATION))) {
