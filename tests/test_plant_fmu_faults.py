@@ -33,7 +33,8 @@ def run_case(fmu: Path, case: str) -> dict:
                           timeout=300)
     assert proc.returncode == 0, f"case {case} crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     report = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert report["freed"] and report["terminate"] == 0
+    # fmi2Terminate is not permitted in the error state (the native binary's state machine)
+    assert report["freed"] and report["terminate"] in ((0, 3) if report["native"] else (0,))
     assert not [m for s, _, m in report["log"] if s == "fatal"]
     return report
 
@@ -56,7 +57,12 @@ def test_error_faults_latch(any_plant_fmu, case, cause):
     assert r["init"] == 0 and r["step"] == error_status(fmu) and r["fault_code"] == 2
     errors = messages(r, "error")
     assert_names_time_cause_state(errors[0], cause)
-    assert r["next_step"] == error_status(fmu) and "error state" in errors[1]
+    assert r["next_step"] == error_status(fmu)
+    if r["native"]:  # the state machine refuses the set and the step of an instance in error
+        assert r.get("set_after", 3) == 3
+        assert any(m.startswith("fmi2DoStep: not permitted in the state error") for m in errors[1:])
+    else:
+        assert "error state" in errors[1]
     if "unchanged" in r:
         assert r["unchanged"]
 
@@ -90,6 +96,8 @@ def test_invalid_parameters(any_plant_fmu, case, cause):
 
 
 def test_bad_value_references_and_fixed_parameters(any_plant_fmu):
+    if binary_of(any_plant_fmu) == "native":
+        pytest.skip("the native binary refuses these calls itself: tests/test_portable_fmus.py")
     r = run_case(any_plant_fmu, "bad_value_reference")
     assert r["values"] == [0.072, "nan"] and r["k_t"] == 3880.0
     assert r["step"] == 0 and r["fault_code"] == 0
@@ -105,6 +113,10 @@ def test_restoring_a_state_clears_an_error(any_plant_fmu):
 
 def test_bad_serialized_state_is_refused(any_plant_fmu):
     r = run_case(any_plant_fmu, "bad_serialized_state")
+    if r["native"]:
+        assert r["deserialize"] == 3 and r["step"] == 3 and r["fault_code"] == 0
+        assert "not a serialised state of this FMU" in messages(r, "error")[0]
+        return
     assert r["step"] == 0 and r["fault_code"] == 0
     assert "fmi2SetFMUstate failed" in messages(r, "error")[0]
 
@@ -112,9 +124,16 @@ def test_bad_serialized_state_is_refused(any_plant_fmu):
 def test_step_before_initialisation_and_bad_step_size(any_plant_fmu):
     fmu = any_plant_fmu
     r = run_case(fmu, "step_before_init")
-    assert r["step"] == error_status(fmu) and r["next_step"] == 0 and "not in step mode" in messages(r, "error")[0]
+    first = messages(r, "error")[0]
+    assert r["step"] == error_status(fmu) and r["next_step"] == 0
+    assert "fmi2DoStep: not permitted in the state instantiated" in first if r["native"] else "not in step mode" in first
+    assert r.get("reset", 0) == 0
     r = run_case(fmu, "bad_step_size")
-    assert r["step"] == error_status(fmu) and r["fault_code"] == 2 and "invalid communication step size" in messages(r, "error")[0]
+    first = messages(r, "error")[0]
+    if r["native"]:  # refused by the binary: the model never saw it
+        assert r["step"] == 3 and r["fault_code"] == 0 and "a step > 0" in first
+    else:
+        assert r["step"] == error_status(fmu) and r["fault_code"] == 2 and "invalid communication step size" in first
 
 
 def test_reset_after_error(any_plant_fmu):

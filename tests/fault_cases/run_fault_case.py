@@ -25,6 +25,17 @@ from tests.conftest_fmus import FmuRun  # noqa: E402
 CENTRE = dict(zip(("x0", "y0"), workspace_centre(0.07)))
 
 
+#: Whether the FMU has the native binary (set by main): it enforces the FMI 2.0 state machine,
+#: so that after an fmi2Error only getters, fmi2Reset, fmi2SetFMUstate and fmi2FreeInstance
+#: are permitted, and after fmi2Discard a retry starts with fmi2SetFMUstate.
+NATIVE = False
+
+
+def _set(r: FmuRun, **values) -> int:
+    """fmi2SetReal of ``values``; the FMI status (fmpy's exception turned into it)."""
+    return r.call("setReal", [r.vr[k] for k in values], [float(v) for v in values.values()])
+
+
 def _common(r: FmuRun, report: dict) -> None:
     report["fault_code"] = r.get("fault_code")[0]
     report["q"] = r.get("q1", "q2")
@@ -39,7 +50,7 @@ def case_nan_input(r, report):
     report["step"] = r.step(1e-3)
     report["unchanged"] = r.get("q1", "q2", "dq1", "dq2") == before
     _common(r, report)
-    r.set(Gamma1=0.0)
+    report["set_after"] = _set(r, Gamma1=0.0)
     report["next_step"] = r.step(1e-3)  # refused: the instance is latched in error
 
 
@@ -77,10 +88,15 @@ def case_integrator_failure(r, report):
     report["init"] = r.initialize(Gamma_max=1e9)
     before = r.get("q1", "q2", "qa1", "qa2")
     r.set(Gamma1=-1e9, Gamma2=1e9)
+    state = r.fmu.getFMUstate()
     report["step"] = r.step(1e-3)
     report["unchanged"] = r.get("q1", "q2", "qa1", "qa2") == before
     _common(r, report)
-    # not latched: the master may retry (smaller step, other input)
+    # not latched: the master may retry (smaller step, other input), after restoring the state
+    # it saved before the step, as the FMI 2.0 standard asks
+    r.fmu.setFMUstate(state)
+    r.fmu.freeFMUstate(state)
+    r.t = 0.0
     r.set(Gamma1=0.0, Gamma2=0.0)
     report["next_step"] = r.step(1e-4)
     report["fault_code_after_retry"] = r.get("fault_code")[0]
@@ -136,14 +152,19 @@ def case_reset_after_error(r, report):
     r.set(Gamma1=float("inf"))
     report["step"] = r.step(1e-3)
     report["reset"] = r.call("reset")  # pythonfmu re-creates the Python instance
-    report["delta_m_after_reset"] = r.get("delta_m")[0]
     report["init_again"] = r.initialize()
+    report["delta_m_after_reset"] = r.get("delta_m")[0]
     report["next_step"] = r.step(1e-3)
     report["fault_code"] = r.get("fault_code")[0]
 
 
 def case_bad_serialized_state(r, report):
     report["init"] = r.initialize()
+    if NATIVE:  # the binary checks its header: refused before the model sees it
+        report["deserialize"] = r.call("deSerializeFMUstate", b"\x00not json")
+        report["step"] = r.step(1e-3)  # the error state: refused
+        report["fault_code"] = r.get("fault_code")[0]
+        return
     st = r.fmu.deSerializeFMUstate(b"\x00not json")
     r.fmu.setFMUstate(st)
     r.fmu.freeFMUstate(st)
@@ -153,6 +174,8 @@ def case_bad_serialized_state(r, report):
 
 def case_step_before_init(r, report):
     report["step"] = r.step(1e-3)
+    if NATIVE:  # refused by the state machine: the error state, which fmi2Reset leaves
+        report["reset"] = r.call("reset")
     report["init"] = r.initialize()
     report["next_step"] = r.step(1e-3)
 
@@ -167,8 +190,12 @@ CASES = {name[5:]: f for name, f in globals().items() if name.startswith("case_"
 
 
 def main(argv: list[str]) -> int:
+    global NATIVE
+    from cosim.fmubuild import read_build_info
+
     fmu, case = Path(argv[1]), argv[2]
-    report: dict = {"case": case}
+    NATIVE = (read_build_info(fmu) or {}).get("binary") == "native"
+    report: dict = {"case": case, "native": NATIVE}
     r = FmuRun(fmu)
     try:
         CASES[case](r, report)
