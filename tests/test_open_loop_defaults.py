@@ -179,40 +179,31 @@ def test_inputs_outside_the_rails_give_the_safe_command(request, name, build):
 @pytest.mark.parametrize("name", CONTROLLERS)
 @pytest.mark.parametrize("build", ["default-build", "native-build"])
 def test_non_finite_inputs_stay_errors(request, name, build):
+    """fmi2Error from the getter (the native shim returns the worst status logged during a
+    call; pythonfmu's binary: fmi2OK, NaN and the logged error) and from the step."""
     from tests.conftest_native import error_status
 
     fmus = request.getfixturevalue("project_fmus" if build == "default-build" else "native_fmus")
     fmu = fmus[name]
-    for bad in (float("nan"), float("inf")):
+    native = binary_of(fmu) == "native"
+    for bad in (float("nan"), float("inf"), float("-inf")):
         with FmuRun(fmu, "controller") as f:
             assert f.initialize() == 0
             f.set(q1=bad, q2=0.0)  # q2 outside the rails too: non-finite wins
-            assert math.isnan(f.get("Gamma1")[0])  # with a logged error
+            assert _get_status(f, "Gamma1") == (ERROR if native else 0)
             assert any("must be a finite real number" in m for m in f.messages("error"))
+            if native:  # the instance is in the error state: calls are refused
+                assert _status(f, "fmi2DoStep", 0.0, 1e-4, 1) == ERROR
+            else:
+                assert math.isnan(f.get("Gamma1")[0])
+                f.set(q1=0.0)  # finite, outside the rails: the safe command, fmi2OK
+                assert _get_status(f, "Gamma1") == 0
+        with FmuRun(fmu, "controller") as f:
+            assert f.initialize() == 0
+            f.set(q1=bad)
             assert _step(f, 1e-4) == error_status(fmu)
-            assert f.get("fault_code") == [2]
-
-
-def _shim_propagates_logged_status() -> bool:
-    """Has the native shim learnt to return the worst logged status of a call?"""
-    try:
-        text = subprocess.run(["git", "log", "--format=%s%n%b", "-200", "--", "fmus/native"], cwd=REPO,
-                              capture_output=True, text=True, timeout=30).stdout
-    except Exception:  # noqa: BLE001 - no git: assume not
-        return False
-    return bool(re.search(r"(worst|logged)[^\n]*status", text, re.I))
-
-
-@pytest.mark.parametrize("name", CONTROLLERS)
-def test_non_finite_inputs_getter_returns_error_under_the_native_shim(request, name, native_fmus):  # noqa: F811
-    if not _shim_propagates_logged_status():
-        request.applymarker(pytest.mark.xfail(strict=False, reason="needs the shim's logged-status propagation"))
-    with FmuRun(native_fmus[name], "controller") as f:
-        assert f.initialize() == 0
-        f.set(q1=float("nan"))
-        assert _get_status(f, "Gamma1") == ERROR
-        f.set(q1=0.0, q2=0.0)  # finite, outside the rails: the getter stays fmi2OK
-        assert _get_status(f, "Gamma1") == 0
+            if not native:
+                assert f.get("fault_code") == [2]
 
 
 # -- the scenario without parameters is the paper's run ----------------------------------------------
