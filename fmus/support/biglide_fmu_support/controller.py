@@ -65,6 +65,7 @@ def default_experiment() -> DefaultExperiment:
 
 
 _AT_REST = " (start: the plant's default state, at rest at the trajectory's start point)"
+# (+ 0.0: the start values read 0.0, not the trajectory's -0.0, in the modelDescription)
 _REF_START = " (start: the trajectory's default output at t = 0)"
 
 #: The inputs every controller FMU has (INTERFACE.md), in this order; start values: the
@@ -76,10 +77,10 @@ MEASUREMENT_AND_REFERENCE = (
     inp("dq2", "m/s", "measured velocity of slider 2" + _AT_REST, 0.0),
     inp("q1_ref", "m", "reference position of slider 1" + _REF_START, START.q1_ref),
     inp("q2_ref", "m", "reference position of slider 2" + _REF_START, START.q2_ref),
-    inp("dq1_ref", "m/s", "reference velocity of slider 1" + _REF_START, START.dq1_ref),
-    inp("dq2_ref", "m/s", "reference velocity of slider 2" + _REF_START, START.dq2_ref),
-    inp("ddq1_ref", "m/s2", "reference acceleration of slider 1" + _REF_START, START.ddq1_ref),
-    inp("ddq2_ref", "m/s2", "reference acceleration of slider 2" + _REF_START, START.ddq2_ref),
+    inp("dq1_ref", "m/s", "reference velocity of slider 1" + _REF_START, START.dq1_ref + 0.0),
+    inp("dq2_ref", "m/s", "reference velocity of slider 2" + _REF_START, START.dq2_ref + 0.0),
+    inp("ddq1_ref", "m/s2", "reference acceleration of slider 1" + _REF_START, START.ddq1_ref + 0.0),
+    inp("ddq2_ref", "m/s2", "reference acceleration of slider 2" + _REF_START, START.ddq2_ref + 0.0),
 )
 
 #: The nominal-model parameters a controller FMU exposes (eq. 9's model; no payload).
