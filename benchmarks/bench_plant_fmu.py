@@ -13,11 +13,16 @@ side by side (interleaved blocks, medians over blocks):
   does; fmpy builds its ctypes arrays on every call).
 
 The overhead ratio is FMU time / in-process time for one step (set inputs, step, read outputs).
+
+Before/after a change of the FMU's binary: ``BIGLIDE_BENCH_BASELINE=old/BiglidePlant.fmu``
+adds that FMU through raw ctypes, interleaved with the others, and the ratio of today's raw
+step to it (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import tempfile
 import time
@@ -120,6 +125,7 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         obj = cls(instance_name="bench_adapter")
         obj.setup_experiment(0.0)
         obj.enter_initialization_mode()
+        obj.x0, obj.y0 = x0, y0
         obj.exit_initialization_mode()
         s_obj = obj._get_fmu_state()
         # the FMU
@@ -128,10 +134,22 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         slave.instantiate(loggingOn=False)
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
+        slave.setReal([vr["x0"], vr["y0"]], [x0, y0])  # all four from the workspace centre
         slave.exitInitializationMode()
         s_fmu = slave.getFMUstate()
+        baseline = os.environ.get("BIGLIDE_BENCH_BASELINE")
+        if baseline:
+            bmd = read_model_description(baseline)
+            base = FMU2Slave(guid=bmd.guid, unzipDirectory=extract(baseline, unzipdir=Path(tmp) / "b"),
+                             modelIdentifier="BiglidePlant", instanceName="baseline")
+            base.instantiate(loggingOn=False)
+            base.setupExperiment(startTime=0.0)
+            base.enterInitializationMode()
+            base.setReal([vr["x0"], vr["y0"]], [x0, y0])
+            base.exitInitializationMode()
+            s_base = base.getFMUstate()
 
-        times = {"in-process": [], "adapter": [], "raw": [], "fmpy": []}
+        times = {"in-process": [], "adapter": [], "raw": [], "fmpy": [], "baseline": []}
         finals = {}
         for _ in range(blocks):  # interleaved: each block runs all four back to back
             dt, finals["in-process"] = _block_inprocess(plant, s_plant, inputs)
@@ -142,6 +160,9 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
             times["raw"].append(dt)
             dt, finals["fmpy"] = _block_fmpy(slave, s_fmu, inputs, vr_in, vr_out)
             times["fmpy"].append(dt)
+            if baseline:
+                dt, finals["baseline"] = _block_raw(base, s_base, inputs, vr_in, vr_out)
+                times["baseline"].append(dt)
         slave.freeFMUstate(s_fmu)
         slave.terminate()
         slave.freeInstance()
@@ -166,6 +187,12 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         "build of BiglidePlant.fmu (uncached)": (t_build, "s"),
         "identical trajectories in all four": (same, ""),
     }
+    if times["baseline"]:
+        figures["baseline FMU via raw ctypes ($BIGLIDE_BENCH_BASELINE)"] = (
+            statistics.median(times["baseline"]) * 1e6, "us")
+        figures["ratio raw ctypes step / baseline's"] = (
+            statistics.median(a / b for a, b in zip(times["raw"], times["baseline"])), "1")
+        figures["baseline's trajectory identical"] = (finals["baseline"] == finals["raw"], "")
     return {"figures": figures,
             "notes": f"{blocks} interleaved blocks of {n_steps} steps of 1 ms each, medians; "
                      f"ratios are medians of the per-block ratios (target <= 1.10)."}

@@ -18,6 +18,11 @@ from pathlib import Path
 import pytest
 
 _BUILT: dict[str, dict[str, Path]] = {}
+#: Every logger handed to fmpy's logger proxy, kept for the life of the process: the proxy
+#: (fmpy.logging.addLoggerProxy) forwards EVERY fmpy instance's messages, those with fmpy's
+#: default callbacks too, to the logger registered last, so a logger freed with its FmuRun
+#: would be called after it is gone (a segfault at the next logged message).
+_LOGGERS: list = []
 _EXTRACTED: dict[str, str] = {}
 
 STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -80,6 +85,7 @@ class FmuRun:
                              (message or b"").decode("utf-8", "replace")))
 
         self._logger = fmi2CallbackLoggerTYPE(logger)
+        _LOGGERS.append(self._logger)
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)

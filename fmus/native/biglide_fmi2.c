@@ -655,6 +655,14 @@ static int ensure_runtime(const char *resources, Message *m) {
 /* ---------------------------------------------------------------------------------------- */
 /* instances                                                                                  */
 
+/* The value references of the last accepted call of one getter or setter (hosts pass the same
+ * ones every step): checked once, then compared. */
+typedef struct {
+    fmi2ValueReference *vr;
+    size_t n, cap;
+    int state; /* setters: the state they were accepted in (what may be set depends on it) */
+} VrCheck;
+
 typedef struct {
     unsigned magic;
     char *name;
@@ -666,6 +674,7 @@ typedef struct {
     Variables vars;
     double start_time, stop_time, next_time, last_successful_time;
     int stop_defined;
+    VrCheck checked[2 * (T_ENUMERATION + 1)]; /* [2 * type + set] */
 } Instance;
 
 typedef struct {
@@ -742,8 +751,30 @@ static int allowed(Instance *c, int mask, const char *function) {
 
 /* Every vr is a variable of `type` (Integer getters and setters also take Enumerations) that
  * may be accessed now (setters: `set`). */
+static int check_vrs_now(Instance *c, const fmi2ValueReference vr[], size_t nvr, int type,
+                         int set, const char *function);
+
 static int check_vrs(Instance *c, const fmi2ValueReference vr[], size_t nvr, int type, int set,
                      const char *function) {
+    VrCheck *k = &c->checked[2 * type + set];
+    if (vr != NULL && nvr > 0 && k->n == nvr && (!set || k->state == c->state) &&
+        memcmp(k->vr, vr, nvr * sizeof *vr) == 0)
+        return 1;
+    if (!check_vrs_now(c, vr, nvr, type, set, function)) return 0;
+    if (nvr > k->cap) {
+        fmi2ValueReference *p = realloc(k->vr, nvr * sizeof *vr);
+        if (p == NULL) return 1; /* accepted, not remembered */
+        k->vr = p;
+        k->cap = nvr;
+    }
+    if (nvr > 0) memcpy(k->vr, vr, nvr * sizeof *vr);
+    k->n = nvr;
+    k->state = c->state;
+    return 1;
+}
+
+static int check_vrs_now(Instance *c, const fmi2ValueReference vr[], size_t nvr, int type,
+                         int set, const char *function) {
     if (nvr > 0 && vr == NULL) {
         refuse(c, function, "NULL value reference array for %zu values", nvr);
         return 0;
@@ -797,6 +828,7 @@ EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
 static void free_instance_memory(Instance *c) {
+    for (size_t i = 0; i < sizeof c->checked / sizeof c->checked[0]; i++) free(c->checked[i].vr);
     free_variables(&c->vars);
     free(c->name);
     c->magic = 0;
