@@ -182,7 +182,11 @@ def test_plant_moves_in_the_c_host(host, plant_fmu):  # noqa: F811
     sets, gets = _plan(md)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     values, _ = _parse(run_host(host, directory, md, sets, gets).stdout)
-    assert values[vr["q1"]] != pytest.approx(0.072, abs=1e-3)  # Gamma1 = 3 N moved slider 1
+    from biglide.kinematics import inverse_kinematics
+
+    start = {v.name: float(v.start) for v in md.modelVariables if v.name in ("x0", "y0", "a")}
+    q1_start = inverse_kinematics(start["a"], start["x0"], start["y0"])[0]
+    assert abs(values[vr["q1"]] - q1_start) > 1e-3  # Gamma1 = 3 N moved slider 1 by over 1 mm
     assert values[vr["Gamma1_applied"]] == 3.0
 
 
