@@ -244,6 +244,8 @@ RUNTIME_SOURCE = NATIVE_SOURCE.parent / "biglide_pyrt.c"
 #: Environment variable: more interpreters (executables, ``:``-separated) to compile a runtime
 #: for, besides the building one (each needs its headers; docs/using-the-fmus.md).
 EXTRA_PYTHONS_ENV = "BIGLIDE_FMU_PYTHONS"
+#: The oldest CPython the runtime builds for (it uses Py_NewRef, PyConfig as in 3.10).
+MIN_RUNTIME_PYTHON = (3, 10)
 #: The record of the building interpreter, in resources/ (read by the binary, key=value lines).
 PYTHON_RECORD = "resources/biglide_python.txt"
 
@@ -303,6 +305,9 @@ def python_targets() -> list[PythonTarget]:
     targets = [python_target()]
     for exe in filter(None, os.environ.get(EXTRA_PYTHONS_ENV, "").split(":")):
         t = python_target(exe)
+        if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
+            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is CPython {t.version}; the native binary's "
+                             f"runtime needs CPython >= {'.'.join(map(str, MIN_RUNTIME_PYTHON))}")
         if not (Path(t.include) / "Python.h").is_file():
             raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} (CPython {t.version}) has no Python.h "
                              f"in {t.include!r}: install its headers or drop it")
@@ -367,8 +372,10 @@ def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[
     targets = python_targets()
     # -z nodelete: dlclose() leaves them loaded (like pythonfmu's C++ library): hosts such as
     # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
+    # -Werror=implicit-function-declaration: a C API function missing from a CPython version's
+    # headers must fail the build, not become an undefined symbol at run time
     common = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
-              "-Wl,-z,nodelete", f"-I{NATIVE_SOURCE.parent}"]
+              "-Wl,-z,nodelete", "-Werror=implicit-function-declaration", f"-I{NATIVE_SOURCE.parent}"]
     files: dict[str, bytes] = {}
     loader = output_dir / f"{model_identifier}.so"
     _compile(common + [f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(loader),

@@ -400,3 +400,37 @@ def test_two_builds_in_one_process_each_behave_as_built(tmp_path):
     assert alone_a[2] == 9.81 and alone_b[2] == 9.0  # each FMU's own default
     assert together == [alone_a, alone_b]  # bit for bit, as built
     assert alone_a[:2] != alone_b[:2]  # and the two models really differ
+
+
+# -- runtimes for more CPython versions ----------------------------------------------------------
+def test_runtimes_for_other_versions_give_the_same_numbers(host, tmp_path, monkeypatch):  # noqa: F811
+    """``$BIGLIDE_FMU_PYTHONS`` adds a runtime per listed interpreter; the plant FMU then runs
+    under each of them (a C host, ``$BIGLIDE_FMU_PYTHON`` choosing it) with the same values as
+    under the building interpreter, bit for bit. An interpreter older than 3.10 is refused at
+    build time."""
+    import fmus
+    from cosim.fmubuild import EXTRA_PYTHONS_ENV, BuildError, read_build_info
+
+    others = [p for p in (_other_python(m) for m in (10, 12, 13)) if p is not None]
+    if not others:
+        pytest.skip("no CPython 3.10, 3.12 or 3.13 on this machine")
+    monkeypatch.setenv(EXTRA_PYTHONS_ENV, ":".join(map(str, others)))
+    (fmu,) = fmus.build_all(tmp_path / "multi", names=["BiglidePlant"], force=True)
+    runtimes = read_build_info(fmu)["native"]["runtimes"]
+    assert set(runtimes) == {"cp311"} | {f"cp3{p.name.split('.')[1]}" for p in others}
+    directory, md = _extract(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    sets, gets = {vr["Gamma1"]: 3.0, vr["Gamma2"]: -1.0}, [vr["x"], vr["y"], vr["lambda1"]]
+    results = {}
+    for exe in [Path(getattr(sys, "_base_executable", sys.executable))] + others:
+        env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(exe)}
+        proc = run_host(host, directory, md, sets, gets, env=env)
+        assert proc.returncode == 0, (exe, proc.stdout[-2000:], proc.stderr[-2000:])
+        assert f"CPython 3.{exe.name.split('.')[1]} (" in proc.stdout  # the one asked for
+        results[exe.name] = [line for line in proc.stdout.splitlines() if line.startswith("value ")]
+    assert len({tuple(v) for v in results.values()}) == 1, results
+    old = _other_python(9)
+    if old is not None:
+        monkeypatch.setenv(EXTRA_PYTHONS_ENV, str(old))
+        with pytest.raises(BuildError, match="needs CPython >= 3.10"):
+            fmus.build_all(tmp_path / "old", names=["BiglidePlant"], force=True)
