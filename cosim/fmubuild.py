@@ -31,6 +31,7 @@ the FMU imports them from its own resources.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -99,6 +100,10 @@ class FmuSpec:
     capabilities: Mapping[str, bool] = field(default_factory=dict)
     description: str = ""
     binary: str = "pythonfmu"  # one of BINARIES: the linux64 binary of the FMU
+    fmi_version: int = 2  # 2, or 3: an FMI 3.0 FMU of the same adapter (native binary only)
+    #: Integer variables declared UInt32 in an FMI 3.0 FMU (codes, counters, modes >= 0);
+    #: the other Integers are Int32
+    unsigned_integers: tuple[str, ...] = ()
 
 
 # -- units -----------------------------------------------------------------------------------------
@@ -425,7 +430,8 @@ def _digest(spec: FmuSpec, binary: str = "pythonfmu") -> str:
     if binary == "native":
         h.update(_native_digest_part())
     h.update(Path(__file__).read_bytes())
-    h.update(json.dumps({"model": spec.model_name,
+    h.update(json.dumps({"model": spec.model_name, "fmi": spec.fmi_version,
+                         "unsigned": list(spec.unsigned_integers),
                          "deps": {k: list(v) for k, v in sorted(spec.output_dependencies.items())},
                          "caps": {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}},
                         sort_keys=True).encode())
@@ -476,6 +482,107 @@ def variables_table(model_description: bytes) -> bytes:
                                sv.get("variability", "continuous"), sv.get("initial", "-"),
                                sv.get("name"))))
     return ("\n".join(lines) + "\n").encode()
+
+
+# -- FMI 3.0 ----------------------------------------------------------------------------------
+#: The FMI 3.0 binary's front (the loader and the runtime are the FMI 2.0 ones).
+FMI3_SOURCE = NATIVE_SOURCE.parent / "biglide_fmi3.c"
+#: FMI 3.0's name of the platform directory of binaries/.
+FMI3_PLATFORM = "x86_64-linux"
+#: Name of the independent variable FMI 3.0 requires (its value reference: the largest + 1).
+TIME_VARIABLE = "time"
+
+
+def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
+    """The FMI 3.0 modelDescription of the FMU whose (post-processed) FMI 2.0 one is given: the
+    same names, value references, units, causalities, variabilities, start values, bounds,
+    dependencies and default experiment; Real -> Float64, Integer -> Int32 (UInt32 for
+    ``spec.unsigned_integers``), plus the independent variable ``time``."""
+    src = ET.fromstring(model_description)
+    cs2 = src.find("CoSimulation")
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0", "modelName": src.get("modelName"),
+        "instantiationToken": "{" + src.get("guid").strip("{}") + "}",
+        **{k: src.get(k) for k in ("description", "author", "version", "generationDateAndTime",
+                                   "variableNamingConvention") if src.get(k)},
+        "generationTool": "biglide-cosim fmubuild (FMI 3.0 from the FMI 2.0 adapter)"})
+    caps = {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": cs2.get("modelIdentifier"),
+        "needsExecutionTool": "true" if caps["needsExecutionTool"] else "false",
+        "canBeInstantiatedOnlyOncePerProcess":
+            "true" if caps["canBeInstantiatedOnlyOncePerProcess"] else "false",
+        "canGetAndSetFMUState": "true" if caps["canGetAndSetFMUstate"] else "false",
+        "canSerializeFMUState": "true" if caps["canSerializeFMUstate"] else "false",
+        "canHandleVariableCommunicationStepSize":
+            "true" if caps["canHandleVariableCommunicationStepSize"] else "false",
+        "hasEventMode": "false", "providesIntermediateUpdate": "false",
+        "canReturnEarlyAfterIntermediateUpdate": "false", "maxOutputDerivativeOrder": "0"})
+    for tag in ("UnitDefinitions", "LogCategories", "DefaultExperiment"):
+        el = src.find(tag)
+        if el is not None:
+            root.append(el)
+    svs = list(src.find("ModelVariables"))
+    vr_of_index = {i + 1: sv.get("valueReference") for i, sv in enumerate(svs)}
+    variables = ET.SubElement(root, "ModelVariables")
+    time_vr = str(1 + max(int(sv.get("valueReference")) for sv in svs))
+    ET.SubElement(variables, "Float64", {"name": TIME_VARIABLE, "valueReference": time_vr,
+                                         "causality": "independent", "variability": "continuous",
+                                         "description": "simulation time", "unit": "s"})
+    if "s" not in {u.get("name") for u in root.iter("Unit")}:
+        units = root.find("UnitDefinitions")
+        if units is None:
+            units = ET.Element("UnitDefinitions")
+            root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+        ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
+    for sv in svs:
+        kind = next(c for c in sv if c.tag in ("Real", "Integer", "Boolean", "String"))
+        tag = {"Real": "Float64", "Boolean": "Boolean", "String": "String",
+               "Integer": "UInt32" if sv.get("name") in spec.unsigned_integers else "Int32"}[kind.tag]
+        attrs = {k: sv.get(k) for k in ("name", "valueReference", "description", "causality",
+                                        "variability", "initial") if sv.get(k) is not None}
+        attrs.update({k: v for k, v in kind.attrib.items() if k in ("start", "unit", "min", "max")})
+        if tag == "Boolean" and "start" in attrs:
+            attrs["start"] = "true" if attrs["start"] in ("true", "1") else "false"
+        ET.SubElement(variables, tag, attrs)
+    structure = ET.SubElement(root, "ModelStructure")
+    s2 = src.find("ModelStructure")
+    for unknown in s2.find("Outputs") if s2.find("Outputs") is not None else ():
+        deps = unknown.get("dependencies", "")
+        attrs = {"valueReference": vr_of_index[int(unknown.get("index"))],
+                 "dependencies": " ".join(vr_of_index[int(i)] for i in deps.split())}
+        if unknown.get("dependenciesKind"):
+            attrs["dependenciesKind"] = unknown.get("dependenciesKind")
+        ET.SubElement(structure, "Output", attrs)
+    for unknown in s2.find("InitialUnknowns") if s2.find("InitialUnknowns") is not None else ():
+        ET.SubElement(structure, "InitialUnknown",
+                      {"valueReference": vr_of_index[int(unknown.get("index"))]})
+    return _indent(root)
+
+
+def variables_table3(model_description: bytes) -> bytes:
+    """The table of :func:`variables_table` for an FMI 3.0 modelDescription."""
+    root = ET.fromstring(model_description)
+    lines = [f"guid {root.get('instantiationToken')}",
+             "# value reference, type, causality, variability, initial, name (from modelDescription.xml)"]
+    for v in root.find("ModelVariables"):
+        lines.append(" ".join((v.get("valueReference"), v.tag, v.get("causality", "local"),
+                               v.get("variability", "continuous"), v.get("initial", "-"),
+                               v.get("name"))))
+    return ("\n".join(lines) + "\n").encode()
+
+
+def compile_fmi3_binary(model_identifier: str, output_dir: Path) -> bytes:
+    """The FMI 3.0 front + the shared loader for ``model_identifier``, compiled."""
+    toolchain = native_toolchain()
+    if toolchain is None:
+        raise BuildError("no C compiler or Python headers for the native binary")
+    out = output_dir / f"{model_identifier}.fmi3.so"
+    _compile([toolchain[0], "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
+              "-Wl,-z,nodelete", "-Werror=implicit-function-declaration", f"-I{NATIVE_SOURCE.parent}",
+              f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(out), str(FMI3_SOURCE),
+              str(LOADER_SOURCE), "-ldl"], "the FMU's FMI 3.0 binary")
+    return out.read_bytes()
 
 
 # -- names unique to a build ------------------------------------------------------------------
@@ -550,9 +657,13 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
     for r in resources:
         if not r.exists():
             raise BuildError(f"{spec.model_name}: no resource {r}")
+    if spec.fmi_version not in (2, 3):
+        raise BuildError(f"{spec.model_name}: fmi_version={spec.fmi_version!r}: expected 2 or 3")
     binary = resolve_binary(spec.binary)
-    spec = FmuSpec(spec.model_name, script, resources, spec.output_dependencies, spec.capabilities,
-                   spec.description, binary)
+    if spec.fmi_version == 3 and binary != "native":
+        raise BuildError(f"{spec.model_name}: an FMI 3.0 FMU needs the native binary (a C compiler "
+                         f"and the Python headers); pythonfmu 0.7's binary is FMI 2.0 only")
+    spec = dataclasses.replace(spec, script=script, resources=resources, binary=binary)
     out_dir = Path(output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{spec.model_name}.fmu"
@@ -589,6 +700,16 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                     info["native"], native_files = compile_native(identifier, Path(tmp))
                 names = _unique_names(script, resources, info["bundled"])
                 info["module_names"] = names
+                table = variables_table(md)
+                if spec.fmi_version == 3:
+                    md = fmi3_model_description(md, spec)
+                    table = variables_table3(md)
+                    native_files = {(f"binaries/{FMI3_PLATFORM}/" + n.split("/", 2)[2]
+                                     if n.startswith("binaries/linux64/") else n): data
+                                    for n, data in native_files.items()}
+                    native_files[f"binaries/{FMI3_PLATFORM}/{identifier}.so"] = \
+                        compile_fmi3_binary(identifier, Path(tmp))
+                    info["fmi_version"] = 3
                 fd, tmp_target = tempfile.mkstemp(prefix=f".{spec.model_name}.", suffix=".fmu.part",
                                                   dir=out_dir)
                 os.close(fd)
@@ -597,7 +718,8 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                         for item in zf.infolist():
                             if item.filename in ("modelDescription.xml", _BUILD_INFO) \
                                     or item.filename in native_files \
-                                    or item.filename.startswith(_DROPPED):
+                                    or item.filename.startswith(_DROPPED) \
+                                    or (spec.fmi_version == 3 and item.filename.startswith("binaries/")):
                                 continue
                             data = zf.read(item.filename)
                             item.filename, data = _renamed(item.filename, data, names)
@@ -605,7 +727,7 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                         for name, data in native_files.items():
                             out.writestr(zipfile.ZipInfo(name, date_time=(2000, 1, 1, 0, 0, 0)), data)
                         out.writestr("modelDescription.xml", md)
-                        out.writestr(VARIABLES_TABLE, variables_table(md))
+                        out.writestr(VARIABLES_TABLE, table)
                         out.writestr(_BUILD_INFO, json.dumps(info, indent=1, sort_keys=True))
                     umask = os.umask(0o022)
                     os.umask(umask)

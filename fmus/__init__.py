@@ -32,6 +32,12 @@ SUPPORT_PACKAGE = FMU_DIR / "support" / "biglide_fmu_support"
 DEFAULT_BINARY = "auto"
 #: Environment variable overriding :data:`DEFAULT_BINARY` (``cosim build`` honours it too).
 BINARY_ENV = "BIGLIDE_FMU_BINARY"
+#: Integer variables that are codes, counters or modes, never negative: UInt32 in the FMI 3.0
+#: FMUs (the other Integers, the friction modes and the circle's direction, are Int32).
+UNSIGNED_INTEGERS = ("fault_code", "premise_violation", "premise_violations", "saturated", "mode",
+                     "profile")
+#: Where ``build_all`` writes each FMI version's FMUs by default (INTERFACE.md).
+DEFAULT_OUTPUT = {2: "build/fmus", 3: "build/fmus3"}
 
 
 @dataclass(frozen=True)
@@ -101,17 +107,18 @@ def common_resources() -> tuple[Path, ...]:
     return (Path(biglide.__file__).resolve().parent, SUPPORT_PACKAGE)
 
 
-def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY):
+def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2):
     from cosim.fmubuild import FmuSpec
 
     extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)
     return FmuSpec(model_name=e.model_name, script=e.script_path, resources=common_resources() + extra,
                    output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
-                   description=e.description, binary=binary)
+                   description=e.description, binary=binary, fmi_version=fmi_version,
+                   unsigned_integers=UNSIGNED_INTEGERS)
 
 
-def build_all(output_dir: str | Path = "build/fmus", names: Sequence[str] | None = None,
-              force: bool = False, binary: str | None = None) -> list[Path]:
+def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None = None,
+              force: bool = False, binary: str | None = None, fmi_version: int = 2) -> list[Path]:
     """Build the catalogue's FMUs into ``output_dir``; return their paths (in catalogue order).
 
     ``names``: only these (KeyError for an unknown name, FileNotFoundError if its script is
@@ -119,7 +126,8 @@ def build_all(output_dir: str | Path = "build/fmus", names: Sequence[str] | None
     (see :func:`cosim.fmubuild.build_fmu`): an up-to-date FMU is not rebuilt unless ``force``.
     Every FMU of one call bundles the same ``biglide`` tree (checked). ``binary``: the FMUs'
     linux64 binary (``"auto"``, ``"native"``, ``"pythonfmu"``; default ``$BIGLIDE_FMU_BINARY``
-    or :data:`DEFAULT_BINARY`); see docs/fmus.md.
+    or :data:`DEFAULT_BINARY`); see docs/fmus.md. ``fmi_version``: 2, or 3 for FMI 3.0
+    co-simulation FMUs of the same adapters (native binary; default directory build/fmus3).
     """
     from cosim.fmubuild import BuildError, build_fmu, read_build_info
 
@@ -132,7 +140,11 @@ def build_all(output_dir: str | Path = "build/fmus", names: Sequence[str] | None
                 raise FileNotFoundError(f"{e.model_name}: script {e.script_path} does not exist yet")
     if binary is None:
         binary = os.environ.get(BINARY_ENV) or DEFAULT_BINARY
-    paths = [build_fmu(_spec(e, binary), output_dir, force=force) for e in chosen]
+    if fmi_version == 3 and binary == "auto":
+        binary = "native"  # FMI 3.0 has no pythonfmu binary to fall back to
+    if output_dir is None:
+        output_dir = DEFAULT_OUTPUT.get(fmi_version, "build/fmus")
+    paths = [build_fmu(_spec(e, binary, fmi_version), output_dir, force=force) for e in chosen]
     bundles = {}
     for p in paths:
         info = read_build_info(p) or {}

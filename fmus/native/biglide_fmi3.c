@@ -1,0 +1,1003 @@
+/*
+ * biglide_fmi3.c - the FMI 3.0 co-simulation binary of the project's FMUs
+ * (``binaries/x86_64-linux/<modelIdentifier>.so``, linked with biglide_loader.c). Written for
+ * this project (biglide-cosim).
+ *
+ * The same Python runtime (biglide_pyrt.c) and the same pythonfmu adapters as the FMI 2.0
+ * FMUs run behind it: this file maps the FMI 3.0 API onto the runtime's calls.
+ *
+ *  - Types: the FMU's Float64 variables are the adapters' Reals, Int32 and UInt32 their
+ *    Integers, Boolean their Booleans; the independent variable ``time`` is answered here.
+ *    Scalars only: nValues must equal nValueReferences. Other types have no variables.
+ *  - Finding Python: as the FMI 2.0 binary (biglide_loader.c); resourcePath may be a path or a
+ *    file:// URI.
+ *  - The co-simulation state machine of FMI 3.0 (docs/fmus.md): instantiated ->
+ *    initializationMode -> stepMode (or eventMode when the importer asks for event mode; this
+ *    FMU has no events, so fmi3UpdateDiscreteStates reports none) -> terminated; a call in a
+ *    state that does not permit it, a communication point that is not the previous one plus
+ *    the previous step (except after fmi3SetFMUState), a step <= 0 or past the stop time
+ *    returns fmi3Error with a logged message, and any fmi3Error puts the instance into an
+ *    error state that only fmi3SetFMUState and fmi3Reset leave. fmi3Discard from a step (a
+ *    rejected step) leaves it in a failed-step state: retry after fmi3SetFMUState.
+ *  - fmi3DoStep: no events, no early return, never asks to terminate; lastSuccessfulTime is
+ *    the end of the step, or its start when the step failed.
+ *
+ * Build (done by cosim/fmubuild.py):
+ *     cc -shared -fPIC -O2 -fvisibility=hidden -DNDEBUG -pthread -Wl,-z,nodelete \
+ *        -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi3.c biglide_loader.c -ldl
+ */
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "biglide_fmi3.h"
+#include "biglide_loader.h"
+
+#define EXPORT __attribute__((visibility("default")))
+#define INSTANCE_MAGIC 0x42474c33u /* "BGL3" */
+#define STATE_MAGIC 0x42475333u    /* "BGS3" */
+#define SERIAL_MAGIC "BGL3"        /* header of a serialised state: magic, state, time */
+#define SERIAL_HEADER 16
+
+#ifndef BIGLIDE_MODEL_IDENTIFIER
+#error "compile with -DBIGLIDE_MODEL_IDENTIFIER=\"<modelIdentifier>\""
+#endif
+
+/* ---------------------------------------------------------------------------------------- */
+/* the state machine                                                                          */
+
+enum {
+    S_INSTANTIATED = 1 << 0,
+    S_INIT = 1 << 1,
+    S_EVENT = 1 << 2,
+    S_STEP = 1 << 3,
+    S_STEP_FAILED = 1 << 4, /* fmi3DoStep returned fmi3Discard */
+    S_TERMINATED = 1 << 5,
+    S_ERROR = 1 << 6,
+};
+#define S_ANY (S_INSTANTIATED | S_INIT | S_EVENT | S_STEP | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_GET (S_INIT | S_EVENT | S_STEP | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define M_SET (S_INSTANTIATED | S_INIT | S_EVENT | S_STEP)
+#define M_TERMINATE (S_EVENT | S_STEP | S_STEP_FAILED)
+
+static const char *state_name(int s) {
+    switch (s) {
+    case S_INSTANTIATED: return "Instantiated";
+    case S_INIT: return "Initialization Mode";
+    case S_EVENT: return "Event Mode";
+    case S_STEP: return "Step Mode";
+    case S_STEP_FAILED: return "Step Mode after a discarded step";
+    case S_TERMINATED: return "Terminated";
+    case S_ERROR: return "error";
+    default: return "unknown";
+    }
+}
+
+static double dmax(double a, double b) { return a > b ? a : b; }
+
+/* ---------------------------------------------------------------------------------------- */
+/* instances                                                                                  */
+
+typedef struct {
+    fmi3ValueReference *vr;
+    size_t n, cap;
+    int state;
+} VrCheck;
+
+typedef struct {
+    unsigned magic;
+    char *name;
+    fmi3LogMessageCallback log_message;
+    fmi3InstanceEnvironment env;
+    int logging_on, event_mode_used;
+    int state;
+    fmi2Component rt;
+    const BiglidePyrtApi *api;
+    fmi2CallbackFunctions rt_callbacks; /* the runtime logs through them (bridge_logger) */
+    Variables vars;
+    double start_time, stop_time, next_time;
+    int stop_defined;
+    VrCheck checked[D_UINT32 + 1][2]; /* [declared type][set] */
+    void *buffer;                      /* conversions (Int32/UInt32/Boolean), grown as needed */
+    size_t buffer_size;
+} Instance;
+
+typedef struct {
+    unsigned magic;
+    fmi2FMUstate rt;
+    int machine;
+    double next_time;
+} State;
+
+static void ilog(Instance *c, fmi3Status status, const char *fmt, ...) {
+    if (c->log_message == NULL) return;
+    char small[1024];
+    va_list ap, ap2;
+    va_start(ap, fmt);
+    va_copy(ap2, ap);
+    int n = vsnprintf(small, sizeof small, fmt, ap);
+    va_end(ap);
+    const char *category = status >= fmi3Error ? "logStatusError"
+                           : status == fmi3Warning ? "logStatusWarning" : "logAll";
+    if (n >= 0 && (size_t)n >= sizeof small) {
+        char *big = malloc((size_t)n + 1);
+        if (big != NULL) {
+            vsnprintf(big, (size_t)n + 1, fmt, ap2);
+            c->log_message(c->env, status, category, big);
+            free(big);
+            va_end(ap2);
+            return;
+        }
+    }
+    va_end(ap2);
+    if (n >= 0) c->log_message(c->env, status, category, small);
+}
+
+/* The runtime's logger (FMI 2.0's variadic signature): formats, then FMI 3.0's callback. */
+static void bridge_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                          fmi2String category, fmi2String fmt, ...) {
+    Instance *c = (Instance *)env;
+    (void)name;
+    if (c == NULL || c->magic != INSTANCE_MAGIC || c->log_message == NULL) return;
+    char small[1024];
+    va_list ap, ap2;
+    va_start(ap, fmt);
+    va_copy(ap2, ap);
+    int n = vsnprintf(small, sizeof small, fmt, ap);
+    va_end(ap);
+    const char *text = small;
+    char *big = NULL;
+    if (n >= 0 && (size_t)n >= sizeof small && (big = malloc((size_t)n + 1)) != NULL) {
+        vsnprintf(big, (size_t)n + 1, fmt, ap2);
+        text = big;
+    }
+    va_end(ap2);
+    if (n >= 0) c->log_message(c->env, (fmi3Status)status, category, text);
+    free(big);
+}
+
+static Instance *as_instance(fmi3Instance i) {
+    Instance *c = (Instance *)i;
+    return (c != NULL && c->magic == INSTANCE_MAGIC) ? c : NULL;
+}
+
+static fmi3Status after(Instance *c, int st) {
+    if (st >= fmi3Error) c->state = S_ERROR;
+    return (fmi3Status)st;
+}
+
+static fmi3Status refuse(Instance *c, const char *function, const char *fmt, ...) {
+    char text[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    ilog(c, fmi3Error, "%s: %s", function, text);
+    c->state = S_ERROR;
+    return fmi3Error;
+}
+
+static int allowed(Instance *c, int mask, const char *function) {
+    if (c->state & mask) return 1;
+    refuse(c, function, "not permitted in the state %s (FMI 3.0 co-simulation state machine; "
+           "see the table in docs/fmus.md)", state_name(c->state));
+    return 0;
+}
+
+#define BEGIN(instance, mask, function)                                       \
+    Instance *c = as_instance(instance);                                      \
+    if (c == NULL) return fmi3Error;                                          \
+    if (!allowed(c, (mask), (function))) return fmi3Error
+
+static void *scratch(Instance *c, size_t size) {
+    if (size > c->buffer_size) {
+        void *p = realloc(c->buffer, size);
+        if (p == NULL) return NULL;
+        c->buffer = p;
+        c->buffer_size = size;
+    }
+    return c->buffer;
+}
+
+/* Every vr is a variable declared `declared` (the independent variable only for Float64
+ * getters: `*has_time` then) that may be accessed now. */
+static int check_vrs_now(Instance *c, const fmi3ValueReference vr[], size_t nvr, int declared,
+                         int set, const char *function) {
+    for (size_t i = 0; i < nvr; i++) {
+        fmi3ValueReference r = vr[i];
+        const Variable *v = r < c->vars.n ? &c->vars.v[r] : NULL;
+        if (v == NULL || v->type == T_NONE) {
+            refuse(c, function, "unknown value reference %u (not in modelDescription.xml)", r);
+            return 0;
+        }
+        if (v->declared != declared) {
+            refuse(c, function, "value reference %u (%s) is a %s variable, not %s", r, v->name,
+                   declared_name(v->declared), declared_name(declared));
+            return 0;
+        }
+        if (v->causality == C_INDEPENDENT) {
+            if (set) {
+                refuse(c, function, "%s (value reference %u) is the independent variable: it "
+                       "cannot be set", v->name, r);
+                return 0;
+            }
+            continue;
+        }
+        if (set) {
+            int ok;
+            if (v->causality == C_INPUT) ok = 1;
+            else if (v->variability == V_CONSTANT) ok = 0;
+            else if (c->state & (S_INSTANTIATED | S_INIT))
+                ok = v->causality == C_PARAMETER || v->initial == I_EXACT ||
+                     v->initial == I_APPROX;
+            else ok = v->causality == C_PARAMETER && v->variability == V_TUNABLE;
+            if (!ok) {
+                refuse(c, function, "%s (value reference %u, %s) cannot be set in the state %s: "
+                       "%s", v->name, r, causality_name(v->causality), state_name(c->state),
+                       (c->state & (S_INSTANTIATED | S_INIT))
+                           ? "only inputs, parameters and variables with a start value can"
+                           : "after initialisation only inputs and tunable parameters can");
+                return 0;
+            }
+        }
+    }
+    return 1;
+}
+
+static int check_vrs(Instance *c, const fmi3ValueReference vr[], size_t nvr, size_t nvalues,
+                     int declared, int set, const char *function) {
+    if (nvr > 0 && vr == NULL) {
+        refuse(c, function, "NULL value reference array for %zu values", nvr);
+        return 0;
+    }
+    if (nvalues != nvr) {
+        refuse(c, function, "nValues = %zu for %zu value references: this FMU has no array "
+               "variables", nvalues, nvr);
+        return 0;
+    }
+    VrCheck *k = &c->checked[declared][set];
+    if (nvr > 0 && k->n == nvr && (!set || k->state == c->state) &&
+        memcmp(k->vr, vr, nvr * sizeof *vr) == 0)
+        return 1;
+    if (!check_vrs_now(c, vr, nvr, declared, set, function)) return 0;
+    if (nvr > k->cap) {
+        fmi3ValueReference *p = realloc(k->vr, nvr * sizeof *vr);
+        if (p == NULL) return 1;
+        k->vr = p;
+        k->cap = nvr;
+    }
+    if (nvr > 0) memcpy(k->vr, vr, nvr * sizeof *vr);
+    k->n = nvr;
+    k->state = c->state;
+    return 1;
+}
+
+static int is_time(const Instance *c, fmi3ValueReference r) {
+    return r < c->vars.n && c->vars.v[r].causality == C_INDEPENDENT;
+}
+
+/* ---------------------------------------------------------------------------------------- */
+/* FMI 3.0 functions                                                                          */
+
+EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
+
+static void free_instance_memory(Instance *c) {
+    for (int d = 0; d <= D_UINT32; d++)
+        for (int s = 0; s < 2; s++) free(c->checked[d][s].vr);
+    free(c->buffer);
+    free_variables(&c->vars);
+    free(c->name);
+    c->magic = 0;
+    free(c);
+}
+
+/* A resourcePath (a path, with or without the trailing '/', or a file:// URI) as a path. */
+static char *resources_path(const char *p) {
+    if (p == NULL) return NULL;
+    if (strncmp(p, "file:", 5) == 0) return uri_to_path(p);
+    if (p[0] != '/') return NULL;
+    char *out = copy_string(p);
+    if (out == NULL) return NULL;
+    size_t n = strlen(out);
+    while (n > 1 && out[n - 1] == '/') out[--n] = 0;
+    return out;
+}
+
+EXPORT fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+    (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate;
+    Instance *c = calloc(1, sizeof *c);
+    if (c == NULL) return NULL;
+    c->magic = INSTANCE_MAGIC;
+    c->name = copy_string(instanceName ? instanceName : "");
+    c->log_message = logMessage;
+    c->env = instanceEnvironment;
+    c->logging_on = loggingOn ? 1 : 0;
+    c->event_mode_used = eventModeUsed ? 1 : 0;
+    if (c->name == NULL) {
+        free_instance_memory(c);
+        return NULL;
+    }
+    if (nRequiredIntermediateVariables > 0) {
+        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: this FMU provides no intermediate "
+             "updates (providesIntermediateUpdate=\"false\"): requiredIntermediateVariables must "
+             "be empty, not %zu", nRequiredIntermediateVariables);
+        free_instance_memory(c);
+        return NULL;
+    }
+    char *resources = resources_path(resourcePath);
+    if (resources == NULL) {
+        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: resourcePath %s is not the absolute "
+             "path (or file:// URI) of a local directory", resourcePath ? resourcePath : "(null)");
+        free_instance_memory(c);
+        return NULL;
+    }
+    char err[512] = "";
+    if (read_variables(resources, &c->vars, err, sizeof err) != 0) {
+        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: %s", err);
+        free(resources);
+        free_instance_memory(c);
+        return NULL;
+    }
+    if (instantiationToken != NULL && c->vars.guid != NULL &&
+        strcmp(instantiationToken, c->vars.guid) != 0) {
+        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: instantiationToken %s does not match "
+             "the FMU's modelDescription.xml (%s)", instantiationToken, c->vars.guid);
+        free(resources);
+        free_instance_memory(c);
+        return NULL;
+    }
+    const char *description = NULL;
+    char *msg = malloc(8192);
+    c->api = msg ? ensure_runtime(resources, &description, msg, 8192) : NULL;
+    if (c->api == NULL) {
+        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: %s", msg ? msg : "out of memory");
+        free(msg);
+        free(resources);
+        free_instance_memory(c);
+        return NULL;
+    }
+    free(msg);
+    if (loggingOn) ilog(c, fmi3OK, "fmi3InstantiateCoSimulation: %s", description);
+    fmi2CallbackFunctions cb = {bridge_logger, NULL, NULL, NULL, c};
+    memcpy(&c->rt_callbacks, &cb, sizeof cb);
+    c->rt = c->api->instantiate(c->name, resources, BIGLIDE_MODEL_IDENTIFIER, &c->rt_callbacks,
+                                visible ? 1 : 0, loggingOn ? 1 : 0);
+    free(resources);
+    if (c->rt == NULL) {
+        free_instance_memory(c);
+        return NULL;
+    }
+    c->state = S_INSTANTIATED;
+    return c;
+}
+
+EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
+                                                 fmi3String instantiationToken,
+                                                 fmi3String resourcePath, fmi3Boolean visible,
+                                                 fmi3Boolean loggingOn,
+                                                 fmi3InstanceEnvironment instanceEnvironment,
+                                                 fmi3LogMessageCallback logMessage) {
+    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible,
+        (void)loggingOn;
+    if (logMessage != NULL)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateModelExchange: this FMU supports co-simulation only");
+    return NULL;
+}
+
+EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible,
+        (void)loggingOn, (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
+    if (logMessage != NULL)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateScheduledExecution: this FMU supports co-simulation only");
+    return NULL;
+}
+
+EXPORT void fmi3FreeInstance(fmi3Instance instance) {
+    Instance *c = as_instance(instance);
+    if (c == NULL) return;
+    if (c->rt != NULL) c->api->free_instance(c->rt);
+    free_instance_memory(c);
+}
+
+EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
+                                      size_t nCategories, const fmi3String categories[]) {
+    BEGIN(instance, S_ANY, "fmi3SetDebugLogging");
+    if (nCategories > 0 && categories == NULL)
+        return refuse(c, "fmi3SetDebugLogging", "NULL categories for nCategories = %zu",
+                      nCategories);
+    c->logging_on = loggingOn ? 1 : 0;
+    return after(c, c->api->set_debug_logging(c->rt, loggingOn ? 1 : 0, nCategories,
+                                              (const fmi2String *)categories));
+}
+
+EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+                                              fmi3Float64 tolerance, fmi3Float64 startTime,
+                                              fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    BEGIN(instance, S_INSTANTIATED, "fmi3EnterInitializationMode");
+    if (!isfinite(startTime) || (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)))
+        return refuse(c, "fmi3EnterInitializationMode", "startTime %.17g, stopTime %.17g%s: "
+                      "expected finite times with stopTime >= startTime", startTime, stopTime,
+                      stopTimeDefined ? "" : " (undefined)");
+    int st = c->api->setup_experiment(c->rt, toleranceDefined ? 1 : 0, tolerance, startTime,
+                                      stopTimeDefined ? 1 : 0, stopTime);
+    if (st <= fmi3Warning) {
+        int st2 = c->api->enter_initialization_mode(c->rt);
+        st = st2 > st ? st2 : st;
+    }
+    if (st <= fmi3Warning) {
+        c->start_time = c->next_time = startTime;
+        c->stop_time = stopTime;
+        c->stop_defined = stopTimeDefined ? 1 : 0;
+        c->state = S_INIT;
+    }
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    BEGIN(instance, S_INIT, "fmi3ExitInitializationMode");
+    int st = c->api->exit_initialization_mode(c->rt);
+    if (st <= fmi3Warning) {
+        c->state = c->event_mode_used ? S_EVENT : S_STEP;
+        c->next_time = c->start_time;
+    }
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    BEGIN(instance, S_STEP, "fmi3EnterEventMode");
+    if (!c->event_mode_used)
+        return refuse(c, "fmi3EnterEventMode", "the instance was created with eventModeUsed = "
+                      "false");
+    c->state = S_EVENT;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
+                                           fmi3Boolean *discreteStatesNeedUpdate,
+                                           fmi3Boolean *terminateSimulation,
+                                           fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                           fmi3Boolean *valuesOfContinuousStatesChanged,
+                                           fmi3Boolean *nextEventTimeDefined,
+                                           fmi3Float64 *nextEventTime) {
+    BEGIN(instance, S_EVENT, "fmi3UpdateDiscreteStates");
+    /* no events, no discrete states that change at events */
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = false;
+    if (terminateSimulation) *terminateSimulation = false;
+    if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = false;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = false;
+    if (nextEventTimeDefined) *nextEventTimeDefined = false;
+    if (nextEventTime) *nextEventTime = 0.0;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    BEGIN(instance, S_EVENT, "fmi3EnterStepMode");
+    c->state = S_STEP;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3Terminate(fmi3Instance instance) {
+    BEGIN(instance, M_TERMINATE, "fmi3Terminate");
+    int st = c->api->terminate(c->rt);
+    if (st <= fmi3Warning) c->state = S_TERMINATED;
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3Reset(fmi3Instance instance) {
+    BEGIN(instance, S_ANY, "fmi3Reset");
+    int st = c->api->reset(c->rt);
+    if (st <= fmi3Warning) {
+        c->state = S_INSTANTIATED;
+        c->start_time = c->next_time = 0.0;
+        c->stop_defined = 0;
+    }
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                             fmi3Float64 communicationStepSize,
+                             fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                             fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
+                             fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    BEGIN(instance, S_STEP, "fmi3DoStep");
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    if (eventHandlingNeeded) *eventHandlingNeeded = false;
+    if (terminateSimulation) *terminateSimulation = false;
+    if (earlyReturn) *earlyReturn = false;
+    if (lastSuccessfulTime) *lastSuccessfulTime = c->next_time;
+    double tol = 1e-9 * dmax(1.0, fabs(c->next_time));
+    if (!isfinite(t) || !isfinite(h) || h <= 0.0)
+        return refuse(c, "fmi3DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
+                      "%.17g: expected finite values and a step > 0", t, h);
+    if (fabs(t - c->next_time) > tol)
+        return refuse(c, "fmi3DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
+                      "previous communication point plus the previous step; only "
+                      "fmi3SetFMUState may move the time)", t, c->next_time);
+    if (c->stop_defined && t + h > c->stop_time + 1e-9 * dmax(1.0, fabs(c->stop_time)))
+        return refuse(c, "fmi3DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
+                      "given to fmi3EnterInitializationMode", t, t + h, c->stop_time);
+    int st = c->api->do_step(c->rt, t, h, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
+    if (st <= fmi3Warning) {
+        c->next_time = t + h;
+        if (lastSuccessfulTime) *lastSuccessfulTime = t + h;
+    } else if (st == fmi3Discard) {
+        c->state = S_STEP_FAILED;
+    }
+    return after(c, st);
+}
+
+/* -- getters and setters ------------------------------------------------------------------- */
+
+EXPORT fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                 fmi3Float64 values[], size_t nValues) {
+    BEGIN(instance, M_GET, "fmi3GetFloat64");
+    if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 0, "fmi3GetFloat64")) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (values == NULL) return refuse(c, "fmi3GetFloat64", "NULL values array");
+    int has_time = 0;
+    for (size_t i = 0; i < nvr && !has_time; i++) has_time = is_time(c, vr[i]);
+    if (!has_time) return after(c, c->api->get_real(c->rt, vr, nvr, values));
+    int st = fmi3OK;
+    for (size_t i = 0; i < nvr; i++) { /* the time answered here, the rest one by one */
+        if (is_time(c, vr[i])) {
+            values[i] = c->next_time;
+            continue;
+        }
+        int s = c->api->get_real(c->rt, &vr[i], 1, &values[i]);
+        if (s > st) st = s;
+    }
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                 const fmi3Float64 values[], size_t nValues) {
+    BEGIN(instance, M_SET, "fmi3SetFloat64");
+    if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 1, "fmi3SetFloat64")) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (values == NULL) return refuse(c, "fmi3SetFloat64", "NULL values array");
+    return after(c, c->api->set_real(c->rt, vr, nvr, values));
+}
+
+static fmi3Status get_integers(Instance *c, const fmi3ValueReference vr[], size_t nvr,
+                               void *values, size_t nValues, int declared, const char *function) {
+    if (!check_vrs(c, vr, nvr, nValues, declared, 0, function)) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (values == NULL) return refuse(c, function, "NULL values array");
+    int *tmp = scratch(c, nvr * sizeof(int));
+    if (tmp == NULL) return refuse(c, function, "out of memory");
+    int st = c->api->get_integer(c->rt, vr, nvr, tmp);
+    if (st > fmi3Warning) return after(c, st);
+    for (size_t i = 0; i < nvr; i++) {
+        if (declared == D_UINT32) {
+            if (tmp[i] < 0)
+                return refuse(c, function, "%s = %d is negative: not a UInt32",
+                              c->vars.v[vr[i]].name, tmp[i]);
+            ((fmi3UInt32 *)values)[i] = (fmi3UInt32)tmp[i];
+        } else {
+            ((fmi3Int32 *)values)[i] = (fmi3Int32)tmp[i];
+        }
+    }
+    return after(c, st);
+}
+
+static fmi3Status set_integers(Instance *c, const fmi3ValueReference vr[], size_t nvr,
+                               const void *values, size_t nValues, int declared,
+                               const char *function) {
+    if (!check_vrs(c, vr, nvr, nValues, declared, 1, function)) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (values == NULL) return refuse(c, function, "NULL values array");
+    int *tmp = scratch(c, nvr * sizeof(int));
+    if (tmp == NULL) return refuse(c, function, "out of memory");
+    for (size_t i = 0; i < nvr; i++) {
+        if (declared == D_UINT32) {
+            fmi3UInt32 u = ((const fmi3UInt32 *)values)[i];
+            if (u > (fmi3UInt32)INT_MAX)
+                return refuse(c, function, "%s = %u is out of range (at most %d)",
+                              c->vars.v[vr[i]].name, u, INT_MAX);
+            tmp[i] = (int)u;
+        } else {
+            tmp[i] = ((const fmi3Int32 *)values)[i];
+        }
+    }
+    return after(c, c->api->set_integer(c->rt, vr, nvr, tmp));
+}
+
+EXPORT fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               fmi3Int32 values[], size_t nValues) {
+    BEGIN(instance, M_GET, "fmi3GetInt32");
+    return get_integers(c, vr, nvr, values, nValues, D_INT32, "fmi3GetInt32");
+}
+
+EXPORT fmi3Status fmi3GetUInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                fmi3UInt32 values[], size_t nValues) {
+    BEGIN(instance, M_GET, "fmi3GetUInt32");
+    return get_integers(c, vr, nvr, values, nValues, D_UINT32, "fmi3GetUInt32");
+}
+
+EXPORT fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               const fmi3Int32 values[], size_t nValues) {
+    BEGIN(instance, M_SET, "fmi3SetInt32");
+    return set_integers(c, vr, nvr, values, nValues, D_INT32, "fmi3SetInt32");
+}
+
+EXPORT fmi3Status fmi3SetUInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                const fmi3UInt32 values[], size_t nValues) {
+    BEGIN(instance, M_SET, "fmi3SetUInt32");
+    return set_integers(c, vr, nvr, values, nValues, D_UINT32, "fmi3SetUInt32");
+}
+
+EXPORT fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                 fmi3Boolean values[], size_t nValues) {
+    BEGIN(instance, M_GET, "fmi3GetBoolean");
+    if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 0, "fmi3GetBoolean")) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (values == NULL) return refuse(c, "fmi3GetBoolean", "NULL values array");
+    int *tmp = scratch(c, nvr * sizeof(int));
+    if (tmp == NULL) return refuse(c, "fmi3GetBoolean", "out of memory");
+    int st = c->api->get_boolean(c->rt, vr, nvr, tmp);
+    for (size_t i = 0; i < nvr && st <= fmi3Warning; i++) values[i] = tmp[i] != 0;
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                 const fmi3Boolean values[], size_t nValues) {
+    BEGIN(instance, M_SET, "fmi3SetBoolean");
+    if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 1, "fmi3SetBoolean")) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (values == NULL) return refuse(c, "fmi3SetBoolean", "NULL values array");
+    int *tmp = scratch(c, nvr * sizeof(int));
+    if (tmp == NULL) return refuse(c, "fmi3SetBoolean", "out of memory");
+    for (size_t i = 0; i < nvr; i++) tmp[i] = values[i] ? 1 : 0;
+    return after(c, c->api->set_boolean(c->rt, vr, nvr, tmp));
+}
+
+/* Types this FMU has no variable of: any access is an error (none for an empty list). */
+#define NO_VARIABLES(Function, T, mask, what)                                                  \
+    EXPORT fmi3Status Function(fmi3Instance instance, const fmi3ValueReference vr[],          \
+                               size_t nvr, T values[], size_t nValues) {                      \
+        (void)values, (void)nValues;                                                           \
+        BEGIN(instance, mask, #Function);                                                      \
+        if (nvr == 0) return fmi3OK;                                                           \
+        return refuse(c, #Function, "this FMU has no " what " variables (value reference %u)", \
+                      vr ? vr[0] : 0u);                                                        \
+    }
+
+NO_VARIABLES(fmi3GetFloat32, fmi3Float32, M_GET, "Float32")
+NO_VARIABLES(fmi3GetInt8, fmi3Int8, M_GET, "Int8")
+NO_VARIABLES(fmi3GetUInt8, fmi3UInt8, M_GET, "UInt8")
+NO_VARIABLES(fmi3GetInt16, fmi3Int16, M_GET, "Int16")
+NO_VARIABLES(fmi3GetUInt16, fmi3UInt16, M_GET, "UInt16")
+NO_VARIABLES(fmi3GetInt64, fmi3Int64, M_GET, "Int64")
+NO_VARIABLES(fmi3GetUInt64, fmi3UInt64, M_GET, "UInt64")
+NO_VARIABLES(fmi3GetString, fmi3String, M_GET, "String")
+NO_VARIABLES(fmi3SetFloat32, const fmi3Float32, M_SET, "Float32")
+NO_VARIABLES(fmi3SetInt8, const fmi3Int8, M_SET, "Int8")
+NO_VARIABLES(fmi3SetUInt8, const fmi3UInt8, M_SET, "UInt8")
+NO_VARIABLES(fmi3SetInt16, const fmi3Int16, M_SET, "Int16")
+NO_VARIABLES(fmi3SetUInt16, const fmi3UInt16, M_SET, "UInt16")
+NO_VARIABLES(fmi3SetInt64, const fmi3Int64, M_SET, "Int64")
+NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64, M_SET, "UInt64")
+NO_VARIABLES(fmi3SetString, const fmi3String, M_SET, "String")
+
+EXPORT fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                size_t valueSizes[], fmi3Binary values[], size_t nValues) {
+    (void)valueSizes, (void)values, (void)nValues;
+    BEGIN(instance, M_GET, "fmi3GetBinary");
+    if (nvr == 0) return fmi3OK;
+    return refuse(c, "fmi3GetBinary", "this FMU has no Binary variables (value reference %u)",
+                  vr ? vr[0] : 0u);
+}
+
+EXPORT fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                const size_t valueSizes[], const fmi3Binary values[],
+                                size_t nValues) {
+    (void)valueSizes, (void)values, (void)nValues;
+    BEGIN(instance, M_SET, "fmi3SetBinary");
+    if (nvr == 0) return fmi3OK;
+    return refuse(c, "fmi3SetBinary", "this FMU has no Binary variables (value reference %u)",
+                  vr ? vr[0] : 0u);
+}
+
+EXPORT fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               fmi3Clock values[]) {
+    (void)values;
+    BEGIN(instance, M_GET, "fmi3GetClock");
+    if (nvr == 0) return fmi3OK;
+    return refuse(c, "fmi3GetClock", "this FMU has no clocks (value reference %u)",
+                  vr ? vr[0] : 0u);
+}
+
+EXPORT fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               const fmi3Clock values[]) {
+    (void)values;
+    BEGIN(instance, M_SET, "fmi3SetClock");
+    if (nvr == 0) return fmi3OK;
+    return refuse(c, "fmi3SetClock", "this FMU has no clocks (value reference %u)",
+                  vr ? vr[0] : 0u);
+}
+
+/* -- FMU state ----------------------------------------------------------------------------- */
+
+static State *as_state(fmi3FMUState s) {
+    State *st = (State *)s;
+    return (st != NULL && st->magic == STATE_MAGIC) ? st : NULL;
+}
+
+EXPORT fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN(instance, S_ANY, "fmi3GetFMUState");
+    if (FMUState == NULL) return refuse(c, "fmi3GetFMUState", "NULL FMUState pointer");
+    State *s = *FMUState ? as_state(*FMUState) : NULL;
+    if (*FMUState != NULL && s == NULL)
+        return refuse(c, "fmi3GetFMUState", "*FMUState is neither NULL nor a state of this FMU");
+    int fresh = s == NULL;
+    if (fresh) {
+        s = calloc(1, sizeof *s);
+        if (s == NULL) return refuse(c, "fmi3GetFMUState", "out of memory");
+        s->magic = STATE_MAGIC;
+    }
+    int st = c->api->get_fmu_state(c->rt, &s->rt);
+    if (st > fmi3Warning) {
+        if (fresh) {
+            s->magic = 0;
+            free(s);
+        }
+        return after(c, st);
+    }
+    s->machine = c->state;
+    s->next_time = c->next_time;
+    *FMUState = s;
+    return (fmi3Status)st;
+}
+
+EXPORT fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    BEGIN(instance, S_ANY, "fmi3SetFMUState");
+    State *s = as_state(FMUState);
+    if (s == NULL) return refuse(c, "fmi3SetFMUState", "not a state of this FMU");
+    int st = c->api->set_fmu_state(c->rt, s->rt);
+    if (st <= fmi3Warning) {
+        c->state = s->machine;
+        c->next_time = s->next_time;
+    }
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN(instance, S_ANY, "fmi3FreeFMUState");
+    if (FMUState == NULL || *FMUState == NULL) return fmi3OK;
+    State *s = as_state(*FMUState);
+    if (s == NULL) return refuse(c, "fmi3FreeFMUState", "not a state of this FMU");
+    int st = c->api->free_fmu_state(c->rt, &s->rt);
+    s->magic = 0;
+    free(s);
+    *FMUState = NULL;
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
+                                             size_t *size) {
+    BEGIN(instance, S_ANY, "fmi3SerializedFMUStateSize");
+    State *s = as_state(FMUState);
+    if (s == NULL || size == NULL)
+        return refuse(c, "fmi3SerializedFMUStateSize", "not a state of this FMU, or NULL size");
+    size_t n = 0;
+    int st = c->api->serialized_fmu_state_size(c->rt, s->rt, &n);
+    if (st <= fmi3Warning) *size = n + SERIAL_HEADER;
+    return after(c, st);
+}
+
+EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
+                                        fmi3Byte serializedState[], size_t size) {
+    BEGIN(instance, S_ANY, "fmi3SerializeFMUState");
+    State *s = as_state(FMUState);
+    if (s == NULL || serializedState == NULL || size < SERIAL_HEADER)
+        return refuse(c, "fmi3SerializeFMUState", "not a state of this FMU, or a buffer of %zu "
+                      "bytes", size);
+    memcpy(serializedState, SERIAL_MAGIC, 4);
+    int32_t machine = s->machine;
+    memcpy(serializedState + 4, &machine, 4);
+    memcpy(serializedState + 8, &s->next_time, 8);
+    return after(c, c->api->serialize_fmu_state(c->rt, s->rt,
+                                                (fmi2Byte *)serializedState + SERIAL_HEADER,
+                                                size - SERIAL_HEADER));
+}
+
+EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
+                                          size_t size, fmi3FMUState *FMUState) {
+    BEGIN(instance, S_ANY, "fmi3DeserializeFMUState");
+    int32_t machine = 0;
+    if (FMUState == NULL || serializedState == NULL || size < SERIAL_HEADER ||
+        memcmp(serializedState, SERIAL_MAGIC, 4) != 0)
+        return refuse(c, "fmi3DeserializeFMUState", "not a serialised state of this FMU (%zu "
+                      "bytes)", size);
+    memcpy(&machine, serializedState + 4, 4);
+    if (machine == 0 || (machine & ~S_ANY) != 0 || (machine & (machine - 1)) != 0)
+        return refuse(c, "fmi3DeserializeFMUState", "corrupt state header (state %d)",
+                      (int)machine);
+    State *s = *FMUState ? as_state(*FMUState) : NULL;
+    if (*FMUState != NULL && s == NULL)
+        return refuse(c, "fmi3DeserializeFMUState", "*FMUState is neither NULL nor a state of "
+                      "this FMU");
+    int fresh = s == NULL;
+    if (fresh) {
+        s = calloc(1, sizeof *s);
+        if (s == NULL) return refuse(c, "fmi3DeserializeFMUState", "out of memory");
+        s->magic = STATE_MAGIC;
+    }
+    int st = c->api->deserialize_fmu_state(c->rt, (const fmi2Byte *)serializedState + SERIAL_HEADER,
+                                           size - SERIAL_HEADER, &s->rt);
+    if (st > fmi3Warning) {
+        if (fresh) {
+            s->magic = 0;
+            free(s);
+        }
+        return after(c, st);
+    }
+    s->machine = machine;
+    memcpy(&s->next_time, serializedState + 8, 8);
+    *FMUState = s;
+    return (fmi3Status)st;
+}
+
+/* -- unsupported --------------------------------------------------------------------------- */
+
+static fmi3Status unsupported(fmi3Instance instance, const char *function, const char *why) {
+    Instance *c = as_instance(instance);
+    if (c == NULL) return fmi3Error;
+    return refuse(c, function, "not supported (%s)", why);
+}
+
+EXPORT fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
+                                                      fmi3ValueReference valueReference,
+                                                      size_t *nDependencies) {
+    (void)valueReference, (void)nDependencies;
+    return unsupported(instance, "fmi3GetNumberOfVariableDependencies",
+                       "the dependencies are in modelDescription.xml's ModelStructure");
+}
+
+EXPORT fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                              size_t elementIndicesOfDependent[],
+                                              fmi3ValueReference independents[],
+                                              size_t elementIndicesOfIndependents[],
+                                              fmi3DependencyKind dependencyKinds[],
+                                              size_t nDependencies) {
+    (void)dependent, (void)elementIndicesOfDependent, (void)independents,
+        (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies;
+    return unsupported(instance, "fmi3GetVariableDependencies",
+                       "the dependencies are in modelDescription.xml's ModelStructure");
+}
+
+#define DERIVATIVE(Function)                                                                   \
+    EXPORT fmi3Status Function(fmi3Instance instance, const fmi3ValueReference unknowns[],    \
+                               size_t nUnknowns, const fmi3ValueReference knowns[],           \
+                               size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,        \
+                               fmi3Float64 sensitivity[], size_t nSensitivity) {              \
+        (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed, (void)nSeed, \
+            (void)sensitivity, (void)nSensitivity;                                             \
+        return unsupported(instance, #Function, "providesDirectionalDerivatives and "          \
+                           "providesAdjointDerivatives are false");                            \
+    }
+DERIVATIVE(fmi3GetDirectionalDerivative)
+DERIVATIVE(fmi3GetAdjointDerivative)
+
+#define NO_ARGS(Function, why)                                                                 \
+    EXPORT fmi3Status Function(fmi3Instance instance) { return unsupported(instance, #Function, why); }
+NO_ARGS(fmi3EnterConfigurationMode, "this FMU has no structural parameters")
+NO_ARGS(fmi3ExitConfigurationMode, "this FMU has no structural parameters")
+NO_ARGS(fmi3EvaluateDiscreteStates, "co-simulation without clocks")
+NO_ARGS(fmi3EnterContinuousTimeMode, "co-simulation only")
+
+EXPORT fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                         size_t nvr, fmi3Float64 intervals[],
+                                         fmi3IntervalQualifier qualifiers[]) {
+    (void)vr, (void)nvr, (void)intervals, (void)qualifiers;
+    return unsupported(instance, "fmi3GetIntervalDecimal", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                          size_t nvr, fmi3UInt64 counters[],
+                                          fmi3UInt64 resolutions[],
+                                          fmi3IntervalQualifier qualifiers[]) {
+    (void)vr, (void)nvr, (void)counters, (void)resolutions, (void)qualifiers;
+    return unsupported(instance, "fmi3GetIntervalFraction", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                      size_t nvr, fmi3Float64 shifts[]) {
+    (void)vr, (void)nvr, (void)shifts;
+    return unsupported(instance, "fmi3GetShiftDecimal", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                       size_t nvr, fmi3UInt64 counters[],
+                                       fmi3UInt64 resolutions[]) {
+    (void)vr, (void)nvr, (void)counters, (void)resolutions;
+    return unsupported(instance, "fmi3GetShiftFraction", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                         size_t nvr, const fmi3Float64 intervals[]) {
+    (void)vr, (void)nvr, (void)intervals;
+    return unsupported(instance, "fmi3SetIntervalDecimal", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                          size_t nvr, const fmi3UInt64 counters[],
+                                          const fmi3UInt64 resolutions[]) {
+    (void)vr, (void)nvr, (void)counters, (void)resolutions;
+    return unsupported(instance, "fmi3SetIntervalFraction", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                      size_t nvr, const fmi3Float64 shifts[]) {
+    (void)vr, (void)nvr, (void)shifts;
+    return unsupported(instance, "fmi3SetShiftDecimal", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                       size_t nvr, const fmi3UInt64 counters[],
+                                       const fmi3UInt64 resolutions[]) {
+    (void)vr, (void)nvr, (void)counters, (void)resolutions;
+    return unsupported(instance, "fmi3SetShiftFraction", "this FMU has no clocks");
+}
+
+EXPORT fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                              fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                              fmi3Boolean *enterEventMode,
+                                              fmi3Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
+    return unsupported(instance, "fmi3CompletedIntegratorStep", "co-simulation only");
+}
+
+EXPORT fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    (void)time;
+    return unsupported(instance, "fmi3SetTime", "co-simulation only");
+}
+
+#define ME_ARRAY(Function, T)                                                                  \
+    EXPORT fmi3Status Function(fmi3Instance instance, T values[], size_t n) {                 \
+        (void)values, (void)n;                                                                 \
+        return unsupported(instance, #Function, "co-simulation only");                        \
+    }
+ME_ARRAY(fmi3SetContinuousStates, const fmi3Float64)
+ME_ARRAY(fmi3GetContinuousStateDerivatives, fmi3Float64)
+ME_ARRAY(fmi3GetEventIndicators, fmi3Float64)
+ME_ARRAY(fmi3GetContinuousStates, fmi3Float64)
+ME_ARRAY(fmi3GetNominalsOfContinuousStates, fmi3Float64)
+
+EXPORT fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
+    (void)n;
+    return unsupported(instance, "fmi3GetNumberOfEventIndicators", "co-simulation only");
+}
+
+EXPORT fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
+    (void)n;
+    return unsupported(instance, "fmi3GetNumberOfContinuousStates", "co-simulation only");
+}
+
+EXPORT fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
+                                           size_t nvr, const fmi3Int32 orders[],
+                                           fmi3Float64 values[], size_t nValues) {
+    (void)vr, (void)nvr, (void)orders, (void)values, (void)nValues;
+    return unsupported(instance, "fmi3GetOutputDerivatives", "maxOutputDerivativeOrder = 0");
+}
+
+EXPORT fmi3Status fmi3ActivateModelPartition(fmi3Instance instance,
+                                             fmi3ValueReference clockReference,
+                                             fmi3Float64 activationTime) {
+    (void)clockReference, (void)activationTime;
+    return unsupported(instance, "fmi3ActivateModelPartition", "co-simulation only");
+}
