@@ -84,6 +84,32 @@ def _block_raw(slave, state0, inputs, vr_in, vr_out):
     return (time.perf_counter() - t0) / len(inputs), list(yout)
 
 
+def _block_raw3(slave, state0, inputs, vr_in, vr_out):
+    """The FMI 3.0 plant through fmi3SetFloat64 / fmi3DoStep / fmi3GetFloat64 (raw ctypes)."""
+    from ctypes import byref, c_bool
+
+    slave.setFMUState(state0)
+    comp = slave.component
+    set_f, do_step, get_f = slave.fmi3SetFloat64, slave.fmi3DoStep, slave.fmi3GetFloat64
+    vin = (c_uint * 2)(*vr_in)
+    vout = (c_uint * len(vr_out))(*vr_out)
+    uin = (c_double * 2)()
+    yout = (c_double * len(vr_out))()
+    nout = len(vr_out)
+    ev, term, early, last = c_bool(), c_bool(), c_bool(), c_double()
+    pev, pterm, pearly, plast = byref(ev), byref(term), byref(early), byref(last)
+    t = 0.0
+    t0 = time.perf_counter()
+    for G1, G2 in inputs:
+        uin[0] = G1
+        uin[1] = G2
+        set_f(comp, vin, 2, uin, 2)
+        do_step(comp, t, H, True, pev, pterm, pearly, plast)
+        get_f(comp, vout, nout, yout, nout)
+        t += H
+    return (time.perf_counter() - t0) / len(inputs), list(yout)
+
+
 def _block_fmpy(slave, state0, inputs, vr_in, vr_out):
     slave.setFMUstate(state0)
     set_real, do_step, get_real = slave.setReal, slave.doStep, slave.getReal
@@ -149,7 +175,24 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
             base.exitInitializationMode()
             s_base = base.getFMUstate()
 
-        times = {"in-process": [], "adapter": [], "raw": [], "fmpy": [], "baseline": []}
+        # the FMI 3.0 plant (same adapter and model), if it can be built here
+        slave3 = None
+        try:
+            from fmpy.fmi3 import FMU3Slave
+
+            (fmu3,) = fmus.build_all(Path(tmp) / "fmus3", names=["BiglidePlant"], fmi_version=3)
+            md3 = read_model_description(str(fmu3))
+            slave3 = FMU3Slave(guid=md3.guid, unzipDirectory=extract(str(fmu3), unzipdir=Path(tmp) / "x3"),
+                               modelIdentifier="BiglidePlant", instanceName="bench3")
+            slave3.instantiate(loggingOn=False)
+            slave3.enterInitializationMode(startTime=0.0)
+            slave3.setFloat64([vr["x0"], vr["y0"]], [x0, y0])
+            slave3.exitInitializationMode()
+            s_fmu3 = slave3.getFMUState()
+        except Exception as exc:  # noqa: BLE001 - reported, the rest still runs
+            slave3, why3 = None, f"{type(exc).__name__}: {exc}"
+
+        times = {"in-process": [], "adapter": [], "raw": [], "fmpy": [], "baseline": [], "raw3": []}
         finals = {}
         for _ in range(blocks):  # interleaved: each block runs all four back to back
             dt, finals["in-process"] = _block_inprocess(plant, s_plant, inputs)
@@ -163,6 +206,9 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
             if baseline:
                 dt, finals["baseline"] = _block_raw(base, s_base, inputs, vr_in, vr_out)
                 times["baseline"].append(dt)
+            if slave3 is not None:
+                dt, finals["raw3"] = _block_raw3(slave3, s_fmu3, inputs, vr_in, vr_out)
+                times["raw3"].append(dt)
         slave.freeFMUstate(s_fmu)
         slave.terminate()
         slave.freeInstance()
@@ -171,7 +217,7 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
     # same trajectory everywhere (bit-identical final state)
     same = finals["in-process"] == finals["adapter"] and finals["raw"] == finals["fmpy"] and \
         finals["raw"][2] == plant.q1
-    med = {k: statistics.median(v) * 1e6 for k, v in times.items()}
+    med = {k: statistics.median(v) * 1e6 for k, v in times.items() if v}
     ratio_pairs = {k: statistics.median(a / b for a, b in zip(times[k], times["in-process"]))
                    for k in ("adapter", "raw", "fmpy")}
     figures = {
@@ -187,6 +233,14 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         "build of BiglidePlant.fmu (uncached)": (t_build, "s"),
         "identical trajectories in all four": (same, ""),
     }
+    if times["raw3"]:
+        figures["one 1 ms step, FMI 3.0 FMU via raw ctypes (fmi3SetFloat64/DoStep/GetFloat64)"] = (
+            statistics.median(times["raw3"]) * 1e6, "us")
+        figures["ratio FMI 3.0 / FMI 2.0 raw step"] = (
+            statistics.median(a / b for a, b in zip(times["raw3"], times["raw"])), "1")
+        figures["FMI 3.0 trajectory identical to FMI 2.0"] = (finals["raw3"] == finals["raw"], "")
+    else:
+        figures["FMI 3.0 FMU"] = ("not built: " + why3, "")
     if times["baseline"]:
         figures["baseline FMU via raw ctypes ($BIGLIDE_BENCH_BASELINE)"] = (
             statistics.median(times["baseline"]) * 1e6, "us")
