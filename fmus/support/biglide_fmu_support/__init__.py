@@ -31,6 +31,7 @@ from .adapter import (
     FAULT_INIT,
     FAULT_NONE,
     STATE_FORMAT,
+    FaultCode,
     FmuAdapter,
     Var,
     inp,
@@ -40,5 +41,5 @@ from .adapter import (
 
 __all__ = [
     "FAULT_CODE", "FAULT_DISCARD", "FAULT_ERROR", "FAULT_INIT", "FAULT_NONE", "STATE_FORMAT",
-    "FmuAdapter", "Var", "inp", "out", "par",
+    "FaultCode", "FmuAdapter", "Var", "inp", "out", "par",
 ]

@@ -1,7 +1,15 @@
 """The generic pythonfmu adapter: one variable table, one model call per step, no escaping exception.
 
-Why every callback catches everything (pythonfmu 0.7.0, checked in its C++ glue
-``src/pythonfmu/PySlaveInstance.cpp`` and ``fmi2.cpp``):
+The exception policy is stated once, in :func:`_never_raises`: every callback the FMI glue calls
+(:data:`CALLBACKS`) is wrapped by it, so no exception escapes; a failure logs one message with
+status Error ("<FMI function> failed at t=... s: <type>: <message>", or the callback's own, more
+detailed diagnosis) and returns a defined value (getters: one failed value per value reference,
+NaN for Real; setters: nothing; do_step: the status of a failed step; the state functions: an
+unusable state that fmi2SetFMUstate refuses with a logged error). A subclass's override of a
+callback is wrapped the same way when the class is created.
+
+Why (pythonfmu 0.7.0, checked in its C++ glue ``src/pythonfmu/PySlaveInstance.cpp`` and
+``fmi2.cpp``):
 
 * A Python exception escaping ANY callback becomes ``fmi2Fatal`` and the glue's exception handler
   DECREFs the Python instance, class and log queue without clearing its pointers; the destructor
@@ -37,11 +45,14 @@ Why every callback catches everything (pythonfmu 0.7.0, checked in its C++ glue
 
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 import re
 import sys
 import traceback
 from abc import abstractmethod
+from enum import IntEnum
 from operator import attrgetter
 from typing import Any, Callable, NamedTuple
 
@@ -49,25 +60,41 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 __all__ = [
-    "Var", "inp", "out", "par", "FmuAdapter", "FAULT_CODE", "FAULT_NONE", "FAULT_DISCARD",
-    "FAULT_ERROR", "FAULT_INIT", "STATE_FORMAT",
+    "Var", "inp", "out", "par", "FmuAdapter", "FaultCode", "FAULT_CODE", "FAULT_NONE", "FAULT_DISCARD",
+    "FAULT_ERROR", "FAULT_INIT", "STATE_FORMAT", "CALLBACKS",
 ]
 
 _NAN = float("nan")
 _INF = float("inf")
 
-#: ``fault_code`` values.
-FAULT_NONE = 0  #: no fault (the last step succeeded)
-FAULT_DISCARD = 1  #: the last step was rejected, the state is unchanged; a smaller step may succeed
-FAULT_ERROR = 2  #: a step failed (bad input, left the workspace, ...): the instance refuses to go on
-FAULT_INIT = 3  #: exit_initialization_mode failed (invalid parameters): the instance refuses to step
+
+class FaultCode(IntEnum):
+    """The values of the ``fault_code`` output (an FMI Integer: the getters return plain ints)."""
+
+    NONE = 0  #: no fault (the last step succeeded)
+    DISCARD = 1  #: the last step was rejected, the state is unchanged; a smaller step may succeed
+    ERROR = 2  #: a step failed (bad input, left the workspace, ...): the instance refuses to go on
+    INIT = 3  #: exit_initialization_mode failed (invalid parameters): the instance refuses to step
+
+
+# The former names of the fault codes (kept importable).
+FAULT_NONE, FAULT_DISCARD, FAULT_ERROR, FAULT_INIT = FaultCode.NONE, FaultCode.DISCARD, FaultCode.ERROR, FaultCode.INIT
 
 #: Tag of the saved FMU state (first element of the tuple; checked on restore).
 STATE_FORMAT = "biglide-fmu-state/1"
 
-# Instance modes.
-_INSTANTIATED, _INITIALIZING, _STEPPING, _TERMINATED = 0, 1, 2, 3
-_MODE_NAMES = ("instantiated", "initialization mode", "step mode", "terminated")
+
+class _Mode(IntEnum):
+    """The instance's life-cycle mode (saved in the FMU state as its int)."""
+
+    INSTANTIATED = 0
+    INITIALIZING = 1
+    STEPPING = 2
+    TERMINATED = 3
+
+    @property
+    def label(self) -> str:
+        return ("instantiated", "initialization mode", "step mode", "terminated")[self]
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAUSALITIES = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
@@ -177,8 +204,130 @@ def _tuplify(value: Any) -> Any:
     return value
 
 
+# -- the exception policy -------------------------------------------------------------------------
+#: The methods the FMI glue calls (pythonfmu's binary and the native one). Each is wrapped by
+#: :func:`_never_raises` in :class:`FmuAdapter`, and so is a subclass's override of one.
+CALLBACKS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "terminate",
+             "do_step", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
+             "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state",
+             "_fmu_state_to_bytes", "_fmu_state_from_bytes")
+
+
+class _Policy(NamedTuple):
+    what: str
+    fallback: Any
+    recover: Callable[..., Any] | None
+    then: str
+    static: bool
+
+
+def _never_raises(what: str, fallback: Any = None, *, recover: Callable[..., Any] | None = None,
+                  then: str = "", static: bool = False) -> Callable[[Callable], Callable]:
+    """The adapter's exception policy, stated once: a method wrapped by this never raises.
+
+    No Python exception may reach the FMI glue: under pythonfmu 0.7.0's binary one becomes
+    ``fmi2Fatal`` with a double DECREF (the host can crash in fmi2FreeInstance); under the
+    project's native binary it becomes ``fmi2Error`` with the traceback logged (safe, but the
+    importer learns less than the adapter can tell it). When the wrapped method raises an
+    ``Exception``:
+
+    1. ``recover(self, exc, *args)``, if given, handles it: the callback's own diagnosis, which
+       logs its message (status Error) and returns the callback's result;
+    2. otherwise, or if ``recover`` raises in turn, ``"<what> failed at t=<t> s: <ExcType>:
+       <message>[; <then>]"`` is logged with status Error and ``fallback`` is returned
+       (``fallback(self, *args)`` if it is callable; use immutable values, they are shared).
+
+    So every failure leaves one logged message and a defined result. ``what`` names the callback
+    in messages (its FMI function). ``static=True`` wraps a staticmethod's function (there is no
+    instance to log to): ``recover(exc, *args)``, and the result must carry the failure (the
+    state functions return an unusable state, which fmi2SetFMUstate refuses with a logged error).
+    A ``BaseException`` that is no ``Exception`` (KeyboardInterrupt, SystemExit) is not caught.
+
+    Cost: one Python call per callback, 20-30 ns (CPython 3.11: under 0.1 us per plant step of
+    set_real + do_step + get_real, so the per-step callbacks are wrapped too). Methods of one or
+    two plain arguments besides ``self`` (get_real, set_real, do_step, ...) get a wrapper of
+    exactly that arity, called positionally as the glue does: a ``*args`` wrapper costs several
+    times more.
+    """
+    policy = _Policy(what, fallback, recover, then, static)
+    return lambda method: _guard(method, policy)
+
+
+def _guard(method: Callable, policy: _Policy) -> Callable:
+    params = list(inspect.signature(method).parameters.values())
+    plain = all(p.kind is p.POSITIONAL_OR_KEYWORD and p.default is p.empty for p in params)
+    if plain and len(params) == 2:
+        def guarded(obj, a):
+            try:
+                return method(obj, a)
+            except Exception as exc:
+                return _failure(policy, (obj, a), {}, exc)
+    elif plain and len(params) == 3:
+        def guarded(obj, a, b):
+            try:
+                return method(obj, a, b)
+            except Exception as exc:
+                return _failure(policy, (obj, a, b), {}, exc)
+    else:
+        def guarded(*args, **kwargs):
+            try:
+                return method(*args, **kwargs)
+            except Exception as exc:
+                return _failure(policy, args, kwargs, exc)
+    functools.update_wrapper(guarded, method)
+    guarded.__never_raises__ = policy
+    return guarded
+
+
+def _failure(policy: _Policy, args: tuple, kwargs: dict, exc: Exception) -> Any:
+    """What a wrapped method does after ``exc`` (see :func:`_never_raises`)."""
+    head, rest = ((), args) if policy.static else (args[:1], args[1:])
+    note = ""
+    if policy.recover is not None:
+        try:
+            return policy.recover(*head, exc, *rest, **kwargs)
+        except Exception as second:
+            note = f" (its diagnosis failed too: {type(second).__name__})"
+    try:
+        result = policy.fallback(*head, *rest, **kwargs) if callable(policy.fallback) else policy.fallback
+    except Exception:
+        result = None
+    if head:
+        self = head[0]
+        then = f"; {policy.then}" if policy.then else ""
+        try:
+            text = f"{policy.what} failed at t={self._time_for_log()!r} s: {self._describe_exception(exc)}"
+        except Exception:  # str(exc) itself raised
+            text = f"{policy.what} failed: {type(exc).__name__}"
+        self._log_error(text + note + then)
+    return result
+
+
+def _policy_of(cls: type, name: str) -> _Policy | None:
+    """The policy of the nearest base class's ``name`` (None if it has none)."""
+    for base in cls.__mro__[1:]:
+        if name in base.__dict__:
+            attr = base.__dict__[name]
+            return getattr(getattr(attr, "__func__", attr), "__never_raises__", None)
+    return None
+
+
+def _failed_values(type_name: str) -> Callable[[Any, Any], list]:
+    """A getter's fallback: the type's failed value for each value reference."""
+    value = _FAILED_VALUE[type_name]
+    return lambda self, vrs: [value] * len(vrs)
+
+
+def _getter_diagnosis(what: str, type_name: str) -> Callable[..., list]:
+    return lambda self, exc, vrs: self._get_failed(what, type_name, vrs, exc)
+
+
+def _setter_diagnosis(what: str, type_name: str) -> Callable[..., None]:
+    return lambda self, exc, vrs, values: self._set_failed(what, type_name, vrs, values, exc)
+
+
 class FmuAdapter(Fmi2Slave):
-    """Base class of the project's FMUs: registration from ``VARIABLES``, guarded callbacks.
+    """Base class of the project's FMUs: registration from ``VARIABLES``, callbacks that never raise.
 
     Subclasses define ``VARIABLES`` (a tuple of :class:`Var`), :meth:`_create_model` (build the
     model from the current parameter attributes; may raise, e.g. ValueError on invalid
@@ -191,6 +340,9 @@ class FmuAdapter(Fmi2Slave):
     The model must offer ``get_state() -> tuple`` and ``set_state(tuple)`` (complete state, JSON
     types only) for the FMU-state functions; override :meth:`_model_get_state` /
     :meth:`_model_set_state` otherwise.
+
+    Every method in :data:`CALLBACKS` follows :func:`_never_raises`; a subclass that overrides one
+    gets its override wrapped with the same policy when the class is created.
     """
 
     VARIABLES: tuple[Var, ...] = ()
@@ -202,6 +354,20 @@ class FmuAdapter(Fmi2Slave):
     #: under pythonfmu's binary. Decides whether do_step may return fmi2Error.
     _fmi2_shim = None
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        for name in CALLBACKS:
+            attr = cls.__dict__.get(name)
+            func = getattr(attr, "__func__", attr)
+            if not callable(func) or hasattr(func, "__never_raises__"):
+                continue
+            policy = _policy_of(cls, name)
+            static = isinstance(attr, staticmethod)
+            if policy is None or policy.static != static:
+                policy = _Policy(name, None, None, "", static)
+            guarded = _guard(func, policy)
+            setattr(cls, name, staticmethod(guarded) if static else guarded)
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._keep_script_globals_alive()
@@ -210,9 +376,9 @@ class FmuAdapter(Fmi2Slave):
         self._model: Any = None
         self._model_params: tuple | None = None
         self._stale = True
-        self._mode = _INSTANTIATED
+        self._mode = _Mode.INSTANTIATED
         self._blocked = True
-        self._fault = FAULT_NONE
+        self._fault = FaultCode.NONE
         self._fault_message = ""
         self._start_time = 0.0
         self._last_model_error = ""
@@ -361,7 +527,7 @@ class FmuAdapter(Fmi2Slave):
     def _log_error(self, msg: str) -> None:
         try:
             self.log(msg, Fmi2Status.error)
-        except Exception:  # pragma: no cover - logging must never raise into the glue
+        except Exception:  # pragma: no cover - the policy's last resort: nothing left to tell
             pass
 
     def _describe_exception(self, exc: BaseException) -> str:
@@ -369,122 +535,107 @@ class FmuAdapter(Fmi2Slave):
         return text
 
     # -- getters and setters --------------------------------------------------------------------
+    @_never_raises("fmi2GetReal", _failed_values("Real"), recover=_getter_diagnosis("fmi2GetReal", "Real"),
+                   then=f"returned {_FAILED_VALUE['Real']!r} for them")
     def get_real(self, vrs):
         if vrs is self._fast_real_key:  # the same tuple as last time, step mode
-            try:
-                return self._fast_real(self)
-            except Exception:
-                pass  # the loop below reports it
-        elif self._fast_on and type(vrs) is tuple:
+            return self._fast_real(self)
+        if self._fast_on and type(vrs) is tuple:
             f = self._compile_getter("Real", vrs)
             if f is not None:
                 self._fast_real_key, self._fast_real = vrs, f
-                try:
-                    return f(self)
-                except Exception:
-                    pass
-        try:
-            g = self._real_get
-            return [g[vr](self) for vr in vrs]
-        except Exception as exc:
-            return self._get_failed("fmi2GetReal", "Real", vrs, exc)
+                return f(self)
+        g = self._real_get
+        return [g[vr](self) for vr in vrs]
 
+    @_never_raises("fmi2GetInteger", _failed_values("Integer"), recover=_getter_diagnosis("fmi2GetInteger", "Integer"),
+                   then=f"returned {_FAILED_VALUE['Integer']!r} for them")
     def get_integer(self, vrs):
-        try:
-            g = self._integer_get
-            return [int(g[vr](self)) for vr in vrs]
-        except Exception as exc:
-            return self._get_failed("fmi2GetInteger", "Integer", vrs, exc)
+        g = self._integer_get
+        return [int(g[vr](self)) for vr in vrs]
 
+    @_never_raises("fmi2GetBoolean", _failed_values("Boolean"), recover=_getter_diagnosis("fmi2GetBoolean", "Boolean"),
+                   then=f"returned {_FAILED_VALUE['Boolean']!r} for them")
     def get_boolean(self, vrs):
-        try:
-            g = self._boolean_get
-            return [bool(g[vr](self)) for vr in vrs]
-        except Exception as exc:
-            return self._get_failed("fmi2GetBoolean", "Boolean", vrs, exc)
+        g = self._boolean_get
+        return [bool(g[vr](self)) for vr in vrs]
 
+    @_never_raises("fmi2GetString", lambda self, vrs: [""] * len(vrs))
     def get_string(self, vrs):
         self._log_error(f"fmi2GetString: this FMU has no String variables (value references {list(vrs)})")
         return [""] * len(vrs)
 
+    @_never_raises("fmi2SetReal", recover=_setter_diagnosis("fmi2SetReal", "Real"), then="those values were ignored")
     def set_real(self, vrs, values):
-        try:
-            self.inputs_version += 1
-            s = self._real_set
-            for vr, value in zip(vrs, values):
-                s[vr](self, value)
-        except Exception as exc:
-            self._set_failed("fmi2SetReal", "Real", vrs, values, exc)
+        self.inputs_version += 1
+        s = self._real_set
+        for vr, value in zip(vrs, values):
+            s[vr](self, value)
 
+    @_never_raises("fmi2SetInteger", recover=_setter_diagnosis("fmi2SetInteger", "Integer"),
+                   then="those values were ignored")
     def set_integer(self, vrs, values):
-        try:
-            self.inputs_version += 1
-            s = self._integer_set
-            for vr, value in zip(vrs, values):
-                s[vr](self, value)
-        except Exception as exc:
-            self._set_failed("fmi2SetInteger", "Integer", vrs, values, exc)
+        self.inputs_version += 1
+        s = self._integer_set
+        for vr, value in zip(vrs, values):
+            s[vr](self, value)
 
+    @_never_raises("fmi2SetBoolean", recover=_setter_diagnosis("fmi2SetBoolean", "Boolean"),
+                   then="those values were ignored")
     def set_boolean(self, vrs, values):
-        try:
-            self.inputs_version += 1
-            s = self._boolean_set
-            for vr, value in zip(vrs, values):
-                s[vr](self, value)
-        except Exception as exc:
-            self._set_failed("fmi2SetBoolean", "Boolean", vrs, values, exc)
+        self.inputs_version += 1
+        s = self._boolean_set
+        for vr, value in zip(vrs, values):
+            s[vr](self, value)
 
+    @_never_raises("fmi2SetString")
     def set_string(self, vrs, values):
         self._log_error(f"fmi2SetString: this FMU has no String variables (value references {list(vrs)})")
 
     def _name_of(self, vr) -> str:
         try:
             return self._names[vr]
-        except Exception:
+        except (IndexError, TypeError):
             return f"<unknown value reference {vr!r}>"
 
     def _get_failed(self, function: str, type_name: str, vrs, exc: BaseException) -> list:
+        """A getter's diagnosis (its policy's ``recover``): which value references failed and why."""
         failed = _FAILED_VALUE[type_name]
         table = self._get_init[type_name] if self._real_get is self._get_init["Real"] else self._get_run[type_name]
         values, problems = [], []
-        try:
-            for vr in vrs:
-                try:
-                    getter = table[vr] if isinstance(vr, int) and 0 <= vr < len(table) else None
-                    if getter is None:
-                        raise TypeError(f"not a {type_name} variable of this FMU")
-                    value = getter(self)
-                    values.append(int(value) if type_name == "Integer" else
-                                  bool(value) if type_name == "Boolean" else value)
-                except Exception as e:
-                    values.append(failed)
-                    problems.append(f"{self._name_of(vr)} (vr {vr!r}): {self._describe_exception(e)}")
-            self._log_error(f"{function} failed at t={self._time_for_log()!r} s for "
-                            f"{'; '.join(problems) or self._describe_exception(exc)}; "
-                            f"returned {failed!r} for them")
-        except Exception:
-            values = [failed] * len(vrs)
+        for vr in vrs:
+            try:
+                getter = table[vr] if isinstance(vr, int) and 0 <= vr < len(table) else None
+                if getter is None:
+                    raise TypeError(f"not a {type_name} variable of this FMU")
+                value = getter(self)
+                values.append(int(value) if type_name == "Integer" else
+                              bool(value) if type_name == "Boolean" else value)
+            except Exception as e:  # the diagnosis itself: one entry per failing reference
+                values.append(failed)
+                problems.append(f"{self._name_of(vr)} (vr {vr!r}): {self._describe_exception(e)}")
+        self._log_error(f"{function} failed at t={self._time_for_log()!r} s for "
+                        f"{'; '.join(problems) or self._describe_exception(exc)}; "
+                        f"returned {failed!r} for them")
         return values
 
     def _set_failed(self, function: str, type_name: str, vrs, values, exc: BaseException) -> None:
+        """A setter's diagnosis (its policy's ``recover``): sets what it can, names the rest."""
         table = {"Real": self._real_set, "Integer": self._integer_set, "Boolean": self._boolean_set}[type_name]
         problems = []
-        try:
-            for vr, value in zip(vrs, values):
-                try:
-                    setter = table[vr] if isinstance(vr, int) and 0 <= vr < len(table) else None
-                    if setter is None:
-                        raise TypeError(f"not a settable {type_name} variable of this FMU")
-                    setter(self, value)
-                except Exception as e:
-                    problems.append(f"{self._name_of(vr)} (vr {vr!r}) = {value!r}: {self._describe_exception(e)}")
-            self._log_error(f"{function} failed at t={self._time_for_log()!r} s for {'; '.join(problems) or exc}; "
-                            f"those values were ignored")
-        except Exception:
-            pass
+        for vr, value in zip(vrs, values):
+            try:
+                setter = table[vr] if isinstance(vr, int) and 0 <= vr < len(table) else None
+                if setter is None:
+                    raise TypeError(f"not a settable {type_name} variable of this FMU")
+                setter(self, value)
+            except Exception as e:  # the diagnosis itself: one entry per failing reference
+                problems.append(f"{self._name_of(vr)} (vr {vr!r}) = {value!r}: {self._describe_exception(e)}")
+        self._log_error(f"{function} failed at t={self._time_for_log()!r} s for {'; '.join(problems) or exc}; "
+                        f"those values were ignored")
 
     def _set_parameter(self, name: str, value: Any) -> None:
-        if self._mode >= _STEPPING:
+        if self._mode >= _Mode.STEPPING:
             if value != getattr(self, name):
                 self._log_error(f"parameter {name} is fixed: it cannot change after initialisation "
                                 f"(keeps {getattr(self, name)!r}, ignored {value!r})")
@@ -504,45 +655,35 @@ class FmuAdapter(Fmi2Slave):
                 self._model = self._create_model()
                 self._model_params = self._parameter_values()
                 self._last_model_error = ""
-            except Exception as exc:
+            except Exception as exc:  # invalid parameters: the outputs read as NaN (not a failure)
                 self._model = None
                 self._model_params = None
                 text = self._describe_exception(exc)
                 if text != self._last_model_error:
                     self._last_model_error = text
-                    try:
-                        self.log(f"outputs cannot be evaluated with the current parameters ({text}); "
-                                 f"they read as NaN until the parameters are valid", Fmi2Status.warning)
-                    except Exception:
-                        pass
+                    self.log(f"outputs cannot be evaluated with the current parameters ({text}); "
+                             f"they read as NaN until the parameters are valid", Fmi2Status.warning)
         return self._model
 
     def _parameter_summary(self) -> str:
-        try:
-            defaults = {v.name: v.start for v in type(self).VARIABLES if v.causality == "parameter"}
-            changed = [f"{n}={getattr(self, n)!r}" for n in self._param_names if getattr(self, n) != defaults[n]]
-            return ", ".join(changed) if changed else "all parameters at their defaults"
-        except Exception:
-            return "<unavailable>"
+        defaults = {v.name: v.start for v in type(self).VARIABLES if v.causality == "parameter"}
+        changed = [f"{n}={getattr(self, n)!r}" for n in self._param_names if getattr(self, n) != defaults[n]]
+        return ", ".join(changed) if changed else "all parameters at their defaults"
 
     def _state_summary(self) -> str:
         """Inputs and the Real outputs, for fault messages."""
-        parts = []
-        try:
-            for n in self._input_names:
-                parts.append(f"{n}={getattr(self, n)!r}")
-            for v in type(self).VARIABLES:
-                if v.causality == "output" and v.type == "Real":
-                    try:
-                        getter = attrgetter(v.get) if isinstance(v.get, str) else v.get
-                        parts.append(f"{v.name}={getter(self)!r}")
-                    except Exception:
-                        parts.append(f"{v.name}=?")
-        except Exception:
-            pass
+        parts = [f"{n}={getattr(self, n)!r}" for n in self._input_names]
+        for v in type(self).VARIABLES:
+            if v.causality == "output" and v.type == "Real":
+                try:
+                    getter = attrgetter(v.get) if isinstance(v.get, str) else v.get
+                    parts.append(f"{v.name}={getter(self)!r}")
+                except Exception:  # an output the faulty state cannot give
+                    parts.append(f"{v.name}=?")
         return ", ".join(parts)
 
     def _time_for_log(self) -> Any:
+        """The current time for messages (the policy's messages too: must not raise)."""
         try:
             t = self._model_time()
             return self._start_time + t if t is not None else self._start_time
@@ -550,195 +691,194 @@ class FmuAdapter(Fmi2Slave):
             return self._start_time
 
     # -- life cycle -----------------------------------------------------------------------------
+    @_never_raises("fmi2SetupExperiment", recover=lambda self, exc, start_time, *_, **__: self._log_error(
+        f"setup_experiment: bad start time {start_time!r}: {self._describe_exception(exc)}"))
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        try:
-            self._start_time = float(start_time)
-        except Exception as exc:
-            self._log_error(f"setup_experiment: bad start time {start_time!r}: {self._describe_exception(exc)}")
+        self._start_time = float(start_time)
 
+    @_never_raises("fmi2EnterInitializationMode")
     def enter_initialization_mode(self):
-        try:
-            self._mode = _INITIALIZING
-        except Exception:  # pragma: no cover
-            pass
+        self._mode = _Mode.INITIALIZING
 
+    @_never_raises("fmi2ExitInitializationMode", False, recover=lambda self, exc: self._init_failed(exc))
     def exit_initialization_mode(self):
-        try:
-            if self._stale or self._model is None:
-                self._stale = False
-                self._model = self._create_model()
-                self._model_params = self._parameter_values()
-            self._mode = _STEPPING
-            self._fault = FAULT_NONE
-            self._blocked = False
-            self._use_getters(self._get_run)
-            return True
-        except Exception as exc:
-            try:
-                self._model = None
-                self._model_params = None
-                self._mode = _STEPPING
-                self._blocked = True
-                self._fault = FAULT_INIT
-                self._fault_message = (
-                    f"initialisation failed at t={self._start_time!r} s: {self._describe_exception(exc)}. "
-                    f"State: not initialised; {self._parameter_summary()}")
-                if self._fmi2_shim is None:
-                    how = ("(pythonfmu cannot return fmi2Error here: the call itself returns fmi2OK, "
-                           "the first fmi2DoStep returns fmi2Discard)")
-                else:
-                    how = "(fmi2ExitInitializationMode returns fmi2Error)"
-                self._log_error(f"exit_initialization_mode: {self._fault_message}. The instance will "
-                                f"refuse every step {how}")
-            except Exception:
-                pass
-            return False
+        if self._stale or self._model is None:
+            self._stale = False
+            self._model = self._create_model()
+            self._model_params = self._parameter_values()
+        self._mode = _Mode.STEPPING
+        self._fault = FaultCode.NONE
+        self._blocked = False
+        self._use_getters(self._get_run)
+        return True
 
+    def _init_failed(self, exc: BaseException) -> bool:
+        """exit_initialization_mode's diagnosis: latch FaultCode.INIT, log why; False."""
+        self._model = None
+        self._model_params = None
+        self._mode = _Mode.STEPPING
+        self._blocked = True
+        self._fault = FaultCode.INIT
+        self._fault_message = (
+            f"initialisation failed at t={self._start_time!r} s: {self._describe_exception(exc)}. "
+            f"State: not initialised; {self._parameter_summary()}")
+        if self._fmi2_shim is None:
+            how = ("(pythonfmu cannot return fmi2Error here: the call itself returns fmi2OK, "
+                   "the first fmi2DoStep returns fmi2Discard)")
+        else:
+            how = "(fmi2ExitInitializationMode returns fmi2Error)"
+        self._log_error(f"exit_initialization_mode: {self._fault_message}. The instance will "
+                        f"refuse every step {how}")
+        return False
+
+    @_never_raises("fmi2Terminate")
     def terminate(self):
-        try:
-            self._mode = _TERMINATED
-            self._blocked = True
-        except Exception:  # pragma: no cover
-            pass
+        self._mode = _Mode.TERMINATED
+        self._blocked = True
 
+    @_never_raises("fmi2DoStep", lambda self, t, h: self._step_error_result(),
+                   recover=lambda self, exc, t, h: self._step_raised(t, h, exc))
     def do_step(self, current_time, step_size):
         if self._blocked:
             return self._refuse_step(current_time, step_size)
         if not 0.0 < step_size < _INF:
-            return self._step_failed(current_time, step_size, FAULT_ERROR, None,
+            return self._step_failed(current_time, step_size, FaultCode.ERROR, None,
                                      f"invalid communication step size h={step_size!r} s (must be finite and > 0)")
-        try:
-            self._advance(current_time, step_size)
-        except self.DISCARD_EXCEPTIONS as exc:
-            return self._step_failed(current_time, step_size, FAULT_DISCARD, exc)
-        except Exception as exc:
-            return self._step_failed(current_time, step_size, FAULT_ERROR, exc)
+        self._advance(current_time, step_size)  # an exception: _step_raised (the policy's recover)
         if self._fault:
-            self._fault = FAULT_NONE
+            self._fault = FaultCode.NONE
         return True
 
+    def _step_raised(self, current_time, step_size, exc: BaseException):
+        """do_step's diagnosis: a ``DISCARD_EXCEPTIONS`` is a rejected step, anything else an error."""
+        code = FaultCode.DISCARD if isinstance(exc, self.DISCARD_EXCEPTIONS) else FaultCode.ERROR
+        return self._step_failed(current_time, step_size, code, exc)
+
     def _refuse_step(self, current_time, step_size):
-        try:
-            if self._fault >= FAULT_ERROR:
-                why = f"the instance is in error state ({self._fault_message})"
-                advice = "restore a saved FMU state (fmi2SetFMUstate) or reset the instance (fmi2Reset)"
-            else:
-                why = f"the instance is not in step mode (it is {_MODE_NAMES[self._mode]})"
-                advice = "call fmi2ExitInitializationMode first" if self._mode < _STEPPING else "it was terminated"
-            self._log_error(f"fmi2DoStep refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
-        except Exception:
-            pass
+        if self._fault >= FaultCode.ERROR:
+            why = f"the instance is in error state ({self._fault_message})"
+            advice = "restore a saved FMU state (fmi2SetFMUstate) or reset the instance (fmi2Reset)"
+        else:
+            why = f"the instance is not in step mode (it is {self._mode.label})"
+            advice = "call fmi2ExitInitializationMode first" if self._mode < _Mode.STEPPING else "it was terminated"
+        self._log_error(f"fmi2DoStep refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
         # pythonfmu: False = fmi2Discard; native shim: a refused step is an fmi2Error
         return False if self._fmi2_shim is None else int(Fmi2Status.error)
 
-    def _step_failed(self, current_time, step_size, code: int, exc: BaseException | None, cause: str | None = None):
-        """Log the fault, latch it if it is an error; return do_step's result: False (pythonfmu:
-        fmi2Discard) or, under the native shim, 2 (fmi2Discard) / 3 (fmi2Error, fault_code 2)."""
-        try:
-            time = getattr(exc, "time", None)
-            time = self._start_time + time if isinstance(time, (int, float)) else self._time_for_log()
-            if cause is None:
-                model_cause = getattr(exc, "cause", None)
-                cause = f"{type(exc).__name__}: {model_cause}" if model_cause else self._describe_exception(exc)
-            state = getattr(exc, "state", None) or self._state_summary()
-            known = exc is None or (hasattr(exc, "cause") and hasattr(exc, "state")) or \
-                isinstance(exc, self.DISCARD_EXCEPTIONS)
-            if code == FAULT_DISCARD:
-                status = Fmi2Status.discard
-                verdict = "step rejected"
-                advice = ("the model state is unchanged; a smaller communication step may succeed "
-                          "(fmi2Discard)")
-            else:
-                status = Fmi2Status.error
-                verdict = "step failed"
-                advice = ("the instance refuses further steps: restore a saved FMU state (fmi2SetFMUstate) "
-                          "or reset it (fmi2Reset); " +
-                          ("pythonfmu reports this as fmi2Discard, fault_code = 2" if self._fmi2_shim is None
-                           else "fmi2DoStep returns fmi2Error, fault_code = 2"))
-            msg = (f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
-                   f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}")
-            if not known:
-                msg += "\n" + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=-6))
-            self._fault = code
-            if code >= FAULT_ERROR:
-                self._blocked = True
-                self._fault_message = f"{verdict} at t={time!r} s: {cause}"
-            self.log(msg, status)
-        except Exception:
-            self._fault = max(self._fault, code)
-            if code >= FAULT_ERROR:
-                self._blocked = True
+    def _step_failed(self, current_time, step_size, code: FaultCode, exc: BaseException | None,
+                     cause: str | None = None):
+        """Latch the fault (an error blocks the instance), log it; return do_step's result: False
+        (pythonfmu: fmi2Discard) or, under the native shim, 2 (fmi2Discard) / 3 (fmi2Error, fault_code 2)."""
+        self._fault = max(self._fault, code)
+        if code >= FaultCode.ERROR:
+            self._blocked = True
+        self._report_step_fault(current_time, step_size, code, exc, cause)
+        return self._step_result(code)
+
+    def _step_result(self, code: FaultCode):
         if self._fmi2_shim is None:
             return False
-        return int(Fmi2Status.discard if code == FAULT_DISCARD else Fmi2Status.error)
+        return int(Fmi2Status.discard if code == FaultCode.DISCARD else Fmi2Status.error)
+
+    def _step_error_result(self):
+        """do_step's fallback (its diagnosis failed): latch an error."""
+        self._fault = max(self._fault, FaultCode.ERROR)
+        self._blocked = True
+        return self._step_result(FaultCode.ERROR)
+
+    @_never_raises("fmi2DoStep")  # a message that cannot be written is replaced by the policy's
+    def _report_step_fault(self, current_time, step_size, code: FaultCode, exc: BaseException | None,
+                           cause: str | None) -> None:
+        time = getattr(exc, "time", None)
+        time = self._start_time + time if isinstance(time, (int, float)) else self._time_for_log()
+        if cause is None:
+            model_cause = getattr(exc, "cause", None)
+            cause = f"{type(exc).__name__}: {model_cause}" if model_cause else self._describe_exception(exc)
+        state = getattr(exc, "state", None) or self._state_summary()
+        known = exc is None or (hasattr(exc, "cause") and hasattr(exc, "state")) or \
+            isinstance(exc, self.DISCARD_EXCEPTIONS)
+        if code == FaultCode.DISCARD:
+            status = Fmi2Status.discard
+            verdict = "step rejected"
+            advice = ("the model state is unchanged; a smaller communication step may succeed "
+                      "(fmi2Discard)")
+        else:
+            status = Fmi2Status.error
+            verdict = "step failed"
+            advice = ("the instance refuses further steps: restore a saved FMU state (fmi2SetFMUstate) "
+                      "or reset it (fmi2Reset); " +
+                      ("pythonfmu reports this as fmi2Discard, fault_code = 2" if self._fmi2_shim is None
+                       else "fmi2DoStep returns fmi2Error, fault_code = 2"))
+        msg = (f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
+               f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}")
+        if not known:
+            msg += "\n" + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=-6))
+        if code >= FaultCode.ERROR:
+            self._fault_message = f"{verdict} at t={time!r} s: {cause}"
+        self.log(msg, status)
 
     # -- FMU state ------------------------------------------------------------------------------------
+    @_never_raises("fmi2GetFMUstate", then="the saved state is empty and cannot be restored")
     def _get_fmu_state(self):
-        try:
-            model_state = self._model_get_state() if self._model is not None else None
-            return (STATE_FORMAT, self.modelName, self._mode, self._fault, self._fault_message,
-                    self._stale, self._start_time, self._model_params,
-                    tuple(getattr(self, n) for n in self._input_names),
-                    self._parameter_values(), model_state)
-        except Exception as exc:
-            self._log_error(f"fmi2GetFMUstate failed at t={self._time_for_log()!r} s: "
-                            f"{self._describe_exception(exc)}; the saved state is empty and cannot be restored")
-            return None
+        model_state = self._model_get_state() if self._model is not None else None
+        return (STATE_FORMAT, self.modelName, int(self._mode), int(self._fault), self._fault_message,
+                self._stale, self._start_time, self._model_params,
+                tuple(getattr(self, n) for n in self._input_names),
+                self._parameter_values(), model_state)
 
+    @_never_raises("fmi2SetFMUstate", then="the instance is unchanged")
     def _set_fmu_state(self, state):
-        try:
-            if not (isinstance(state, tuple) and len(state) == 11 and state[0] == STATE_FORMAT):
-                detail = state[1] if isinstance(state, tuple) and len(state) == 2 and state[0] == "invalid" else \
-                    f"not a {STATE_FORMAT} state"
-                raise ValueError(f"unusable FMU state ({detail})")
-            (_, model_name, mode, fault, fault_message, stale, start_time, model_params,
-             inputs, params, model_state) = state
-            if model_name != self.modelName:
-                raise ValueError(f"the state belongs to FMU {model_name!r}, not {self.modelName!r}")
-            if len(inputs) != len(self._input_names) or len(params) != len(self._param_names):
-                raise ValueError("the state does not match this FMU's variables")
-        except Exception as exc:
-            self._log_error(f"fmi2SetFMUstate failed at t={self._time_for_log()!r} s: "
-                            f"{self._describe_exception(exc)}; the instance is unchanged")
-            return
-        try:
-            for n, value in zip(self._input_names, inputs):
-                setattr(self, n, value)
-            for n, value in zip(self._param_names, params):
-                setattr(self, n, value)
-            if model_state is None:
-                self._model = None
-                self._model_params = None
-            else:
-                if self._model is None or self._model_params != model_params:
-                    self._model = self._create_model()
-                    self._model_params = model_params
-                self._model_set_state(model_state)
-            self._mode, self._fault, self._fault_message = mode, fault, fault_message
-            self._stale, self._start_time = stale, start_time
-            self._blocked = mode != _STEPPING or fault >= FAULT_ERROR
-            self._use_getters(self._get_run if mode >= _STEPPING and self._model is not None else self._get_init)
-        except Exception as exc:
+        if not (isinstance(state, tuple) and len(state) == 11 and state[0] == STATE_FORMAT):
+            detail = state[1] if isinstance(state, tuple) and len(state) == 2 and state[0] == "invalid" else \
+                f"not a {STATE_FORMAT} state"
+            raise ValueError(f"unusable FMU state ({detail})")
+        (_, model_name, mode, fault, fault_message, stale, start_time, model_params,
+         inputs, params, model_state) = state
+        if model_name != self.modelName:
+            raise ValueError(f"the state belongs to FMU {model_name!r}, not {self.modelName!r}")
+        if len(inputs) != len(self._input_names) or len(params) != len(self._param_names):
+            raise ValueError("the state does not match this FMU's variables")
+        self._restore_fmu_state(_Mode(mode), FaultCode(fault), fault_message, stale, start_time,
+                                model_params, inputs, params, model_state)
+
+    @_never_raises("fmi2SetFMUstate", recover=lambda self, exc, *_: self._restore_failed(exc))
+    def _restore_fmu_state(self, mode, fault, fault_message, stale, start_time, model_params, inputs, params,
+                           model_state) -> None:
+        for n, value in zip(self._input_names, inputs):
+            setattr(self, n, value)
+        for n, value in zip(self._param_names, params):
+            setattr(self, n, value)
+        if model_state is None:
             self._model = None
-            self._blocked = True
-            self._fault = FAULT_ERROR
-            self._fault_message = f"fmi2SetFMUstate failed: {self._describe_exception(exc)}"
-            self._log_error(f"fmi2SetFMUstate failed while restoring: {self._describe_exception(exc)}; "
-                            f"the instance is in error state until a valid state is restored or it is reset")
+            self._model_params = None
+        else:
+            if self._model is None or self._model_params != model_params:
+                self._model = self._create_model()
+                self._model_params = model_params
+            self._model_set_state(model_state)
+        self._mode, self._fault, self._fault_message = mode, fault, fault_message
+        self._stale, self._start_time = stale, start_time
+        self._blocked = mode != _Mode.STEPPING or fault >= FaultCode.ERROR
+        self._use_getters(self._get_run if mode >= _Mode.STEPPING and self._model is not None else self._get_init)
+
+    def _restore_failed(self, exc: BaseException) -> None:
+        """A restore that failed halfway: the instance is latched in error state."""
+        self._model = None
+        self._blocked = True
+        self._fault = FaultCode.ERROR
+        self._fault_message = f"fmi2SetFMUstate failed: {self._describe_exception(exc)}"
+        self._log_error(f"fmi2SetFMUstate failed while restoring: {self._describe_exception(exc)}; "
+                        f"the instance is in error state until a valid state is restored or it is reset")
 
     @staticmethod
+    @_never_raises("fmi2SerializeFMUstate", b"null", static=True, recover=lambda exc, state: json.dumps(
+        ["invalid", f"cannot serialise the FMU state: {exc}"]).encode("utf-8"))
     def _fmu_state_to_bytes(state) -> bytes:
-        try:
-            return json.dumps(state, separators=(",", ":"), allow_nan=True).encode("utf-8")
-        except Exception as exc:
-            try:
-                return json.dumps(["invalid", f"cannot serialise the FMU state: {exc}"]).encode("utf-8")
-            except Exception:  # pragma: no cover
-                return b'null'
+        return json.dumps(state, separators=(",", ":"), allow_nan=True).encode("utf-8")
 
     @staticmethod
+    @_never_raises("fmi2DeSerializeFMUstate", ("invalid", "cannot deserialise the FMU state"), static=True,
+                   recover=lambda exc, data: ("invalid", f"cannot deserialise the FMU state: "
+                                                         f"{type(exc).__name__}: {exc}"))
     def _fmu_state_from_bytes(data) -> Any:
-        try:
-            return _tuplify(json.loads(bytes(data).decode("utf-8")))
-        except Exception as exc:
-            return ("invalid", f"cannot deserialise the FMU state: {type(exc).__name__}: {exc}")
+        return _tuplify(json.loads(bytes(data).decode("utf-8")))
