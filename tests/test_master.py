@@ -379,3 +379,24 @@ def test_delays_measured_equal_reported_for_any_steps(write_scenario, algorithm,
     assert min(measured[:n_full]) == delay.min_steps
     assert max(measured[:n_full]) == delay.max_steps
     assert period >= 1
+
+
+def test_last_step_truncated_at_a_stop_time_off_the_step_grid(write_scenario):
+    """Stop time 10 base steps, b every 3: b steps at 0, 3, 6 and 9, the last one truncated to
+    one base step so that every instance ends exactly at the stop time."""
+    r = master.run(scenario.load(two_lags(write_scenario, "jacobi", step_b=3 * BASE, n=10)))
+    assert r.status == "ok", r.message
+    xa, xb = [1.0], [-0.25]
+    xb_now = held = -0.25
+    for n in range(10):
+        if n % 3 == 0:
+            held = xb_now
+            xb_now = lag_step(xb_now, xa[-1], *PB, min(3, 10 - n) * BASE)
+        xa.append(lag_step(xa[-1], held, *PA, BASE))
+        xb.append(xb_now if (n + 1) % 3 == 0 or n == 9 else xb[-1])
+    assert r["a.x"].tolist() == xa
+    assert r["b.x"].tolist() == xb
+    # measured with a clock: its time after the last step is the stop time, not 12 base steps
+    c = master.run(clock_probe(write_scenario, "gauss-seidel", 3, 1, True, n=10))
+    assert c.status == "ok", c.message
+    assert c["clock.t"][-1] == pytest.approx(10 * BASE, abs=1e-15)

@@ -31,3 +31,19 @@ def test_radial_offset_and_lag():
     m = circle_metrics(t, x, y, xr, yr, G, G, 0.1, 0.06, R)
     assert m["IAE"] < 1e-15
     assert m["IAE_tracking"] == pytest.approx(2 * R * math.sin(0.05) * T, rel=1e-9)
+
+
+def test_iae_of_a_path_that_crosses_the_circle():
+    """Radial error A sin(6 pi t / T): the path crosses the circle six times. The IAE integrates
+    its absolute value, 2 A T / pi; without the absolute value the integral would be 0."""
+    T, R, A, n = 0.5, 0.007, 2e-4, 6001
+    t = [T * i / (n - 1) for i in range(n)]
+    ang = [2 * math.pi * ti / T for ti in t]
+    r = [R + A * math.sin(3 * a) for a in ang]
+    x = [0.1 + ri * math.cos(a) for ri, a in zip(r, ang)]
+    y = [0.06 + ri * math.sin(a) for ri, a in zip(r, ang)]
+    G = [0.0] * n
+    m = circle_metrics(t, x, y, x, y, G, G, 0.1, 0.06, R)
+    assert m["IAE"] == pytest.approx(2 * A * T / math.pi, rel=1e-6)
+    assert m["max_radial_error"] == pytest.approx(A, rel=1e-9)
+    assert m["IAE_tracking"] == 0.0

@@ -199,3 +199,66 @@ def test_bad_step_and_initial_position():
         AugmentedPlant(P, 0.1, 0.08)
     with pytest.raises(WorkspaceError, match="stroke"):
         AugmentedPlant(P, 0.1, 0.069)
+
+
+# -- pinned values: Stribeck curve, payload, integrator order ------------------------------------
+
+@pytest.mark.parametrize("ratio", [0.5, 1.0, 2.0])
+def test_stribeck_friction_while_slipping(ratio):
+    """eq. 33 slipping forwards at v = ratio * v_s: Gamma_f = Gamma_fc + (Gamma_fs - Gamma_fc)
+    exp(-(v/v_s)^2), e.g. Gamma_fc + (Gamma_fs - Gamma_fc)/e at v = v_s and the e^-4 at 2 v_s
+    (a curve exp(-|v/v_s|) meets this one at v = v_s only)."""
+    pl = AugmentedPlant(P, *X0)
+    v = ratio * P.v_s
+    q1, q2 = pl.q1, pl.q2
+    # no transmission force (qa = q, same velocity), no applied force: m_a a = -b v - Gamma_f
+    s = (q1, q2, v, 0.0, q1, q2, v, 0.0)
+    (_, _, _, _, _, _, acc1, _), _, _ = pl._rhs(s, 1, 0, 0.0, 0.0)
+    friction = -P.b1 * v - P.m_a * acc1
+    expected = P.Gamma_fc + (P.Gamma_fs - P.Gamma_fc) * math.exp(-ratio * ratio)
+    assert friction == pytest.approx(expected, rel=1e-12)
+    # slipping backwards: the same magnitude, opposite sign
+    s = (q1, q2, -v, 0.0, q1, q2, -v, 0.0)
+    (_, _, _, _, _, _, acc1, _), _, _ = pl._rhs(s, -1, 0, 0.0, 0.0)
+    assert P.b1 * v - P.m_a * acc1 == pytest.approx(-expected, rel=1e-12)
+
+
+def test_payload_adds_its_weight_to_the_holding_force():
+    """Virtual work: a payload dm at the end effector adds dm g dy/dq_i to the holding force of
+    slider i, dy/dq1 = C/(2y) = -dy/dq2; the plant starts with its springs carrying it."""
+    dm = 0.816
+    p = P.with_(delta_m=dm)
+    q1, q2 = 0.072, 0.147
+    c = 0.5 * (q2 - q1)
+    y = math.sqrt(P.a ** 2 - c ** 2)
+    extra = dm * P.g * c / (2 * y)
+    H0 = holding_forces(linkage_body(P), q1, q2)
+    H1 = holding_forces(linkage_body(p), q1, q2)
+    assert H1[0] - H0[0] == pytest.approx(extra, rel=1e-9)
+    assert H1[1] - H0[1] == pytest.approx(-extra, rel=1e-9)
+    pl0, pl1 = AugmentedPlant(P, *X0), AugmentedPlant(p, *X0)
+    spring0 = (P.k_t * (pl0.qa1 - pl0.q1), P.k_t * (pl0.qa2 - pl0.q2))
+    spring1 = (p.k_t * (pl1.qa1 - pl1.q1), p.k_t * (pl1.qa2 - pl1.q2))
+    assert spring1[0] - spring0[0] == pytest.approx(extra, rel=1e-6)
+    assert spring1[1] - spring0[1] == pytest.approx(-extra, rel=1e-6)
+    # held by the payload-free force, the loaded robot sinks: y decreases, x stays (symmetric)
+    G = holding_forces(linkage_body(P), pl1.q1, pl1.q2)
+    pl1.step(0.01, *G)
+    assert pl1.y < X0[1] - 1e-6
+
+
+def test_integrator_is_fourth_order():
+    """Friction off, forces held: the final state converges as h^4 in the sub-step (RK4)."""
+    p = P.with_(Gamma_fs=0.0, Gamma_fc=0.0)
+    G = [g + d for g, d in zip(hold(p), (3.0, -2.0))]
+
+    def final(n):
+        pl = AugmentedPlant(p, *X0)
+        pl.h_max = 0.01 / n
+        pl.step(0.01, *G)
+        return (pl.q1, pl.q2, pl.qa1, pl.qa2, pl.dqa1, pl.dqa2)
+
+    ref = final(1280)
+    errors = [max(abs(u - v) for u, v in zip(final(n), ref)) for n in (10, 20, 40)]
+    orders = [math.log2(errors[k] / errors[k + 1]) for k in range(2)]
+    assert orders == pytest.approx([4.0, 4.0], abs=0.3), (errors, orders)
