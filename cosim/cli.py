@@ -27,7 +27,7 @@ PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
     # strings) and returns an exit status. Imported only when the command is used.
     "sweep": ("cosim.sweep:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
                                   "[--output-dir DIR])"),
-    "table1": ("biglide.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
+    "table1": ("cosim.experiments.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
     "export-ssp": ("cosim.ssp_export:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
     "design": ("biglide.pdc_design:design_main", "compute the controller gains (design pdc "
                                                  "[--omega W] [--output FILE])"),

@@ -1,4 +1,4 @@
-"""``cosim table1`` (biglide.table1): the six runs, table1.json / table1.md, figures, diverged rows.
+"""``cosim table1`` (cosim.experiments.table1): the six runs, table1.json / table1.md, figures, diverged rows.
 
 Short runs (``-d``) on a copy of the paper's scenarios pointing at the session-built FMUs.
 """
@@ -33,7 +33,7 @@ def scenario(tmp_path_factory, project_fmus):  # noqa: F811
 
 
 def test_six_rows_json_md_and_figures(scenario, tmp_path):
-    from biglide.table1 import PAPER
+    from cosim.experiments.table1 import PAPER
 
     out = tmp_path / "t1"
     p = cosim("table1", "--scenario", scenario, "--output-dir", out, "-d", "0.02", "--eps", "1e-3")
@@ -94,7 +94,7 @@ def test_bad_options(scenario, tmp_path):
 
 
 def test_verdict_thresholds():
-    from biglide.table1 import verdict
+    from cosim.experiments.table1 import verdict
 
     R = 0.007
     assert verdict({"status": "ok", "max_radial_error": 0.0005}, R) == "tracks"

@@ -31,10 +31,10 @@ import sys
 import time
 from pathlib import Path
 
+from ..cli import DEFAULT_SCENARIO, REPO
+
 __all__ = ["main", "PAPER", "PAYLOADS", "CONTROLLERS", "PAPER_IAE_UNIT_GUESS", "verdict"]
 
-REPO = Path(__file__).resolve().parents[1]
-DEFAULT_SCENARIO = REPO / "scenarios" / "paper.toml"
 CONTROLLERS = ("pdc", "ctc")
 #: The paper's payloads [kg]: none, 50 % and 100 % of the robot's global mass.
 PAYLOADS = (0.0, 0.816, 1.632)
