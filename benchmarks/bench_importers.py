@@ -2,7 +2,7 @@
 
 ``scenarios/paper.toml`` (trajectory, PDC controller, plant; base step 0.1 ms, 0.5 s) is
 exported with ``cosim export-ssp`` twice, as written (Gauss-Seidel) and with ``--master
-jacobi``; each run is one fresh Python process (``cosim.ssp_export.run_isolated``), the
+jacobi``; each run is one fresh Python process (``cosim.importers.run_isolated``), the
 importers alternate, repetitions are interleaved and the medians reported:
 
 * ``cosim (jacobi)``: our master, the same algorithm as libcosim's fixed-step one;
@@ -47,8 +47,8 @@ def _paper_or_stand_in(tmp: Path):
 
 
 def bench_importers(quick: bool = False) -> dict:
-    from cosim import scenario
-    from cosim import ssp_export as se
+    from cosim import importers, scenario
+    from cosim.ssp import write as ssp_write
 
     reps = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="bench-importers-") as tmp:
@@ -63,8 +63,8 @@ def bench_importers(quick: bool = False) -> dict:
         jac = s.copy()
         scenario.set_algorithm(jac, "jacobi")
         scenario.validate(jac)
-        ssp_gs = se.export(gs, tmp / "paper_gs.ssp")
-        ssp_jac = se.export(jac, tmp / "paper_jacobi.ssp")
+        ssp_gs = ssp_write.export(gs, tmp / "paper_gs.ssp")
+        ssp_jac = ssp_write.export(jac, tmp / "paper_jacobi.ssp")
         runs = {"cosim (jacobi)": ("cosim", ssp_jac), "cosim (gauss-seidel)": ("cosim", ssp_gs),
                 "libcosim": ("libcosim", ssp_jac)}
         walls = {k: [] for k in runs}
@@ -72,7 +72,7 @@ def bench_importers(quick: bool = False) -> dict:
         results = {}
         for _ in range(reps):
             for label, (importer, ssp) in runs.items():
-                r = se.run_isolated(importer, ssp, names)
+                r = importers.run_isolated(importer, ssp, names)
                 walls[label].append(r.wall_time_s)
                 if importer == "libcosim":
                     steps_only.append(r.step_time_s)

@@ -15,20 +15,20 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_SCENARIO = REPO / "scenarios" / "paper.toml"
 DEFAULT_BUILD_DIR = REPO / "build" / "fmus"
-
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help). The function takes the remaining argv (a list of
     # strings) and returns an exit status. Imported only when the command is used.
     "sweep": ("cosim.sweep:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
                                   "[--output-dir DIR])"),
-    "table1": ("cosim.experiments.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
-    "export-ssp": ("cosim.ssp_export:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
+    "table1": ("cosim.experiments.table1:main", "reproduce the paper's Table 1 "
+                                                "([--output-dir DIR])"),
+    "export-ssp": ("cosim.ssp.write:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
     "design": ("biglide.pdc_design:design_main", "compute the controller gains (design pdc "
                                                  "[--omega W] [--output FILE])"),
 }

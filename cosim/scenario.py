@@ -23,27 +23,27 @@ whose message names the field, the value and what is allowed.
 from __future__ import annotations
 
 import copy
-import difflib
 import importlib
 import importlib.util
 import math
-import re
 import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
-ALL_OUTPUTS = "all outputs"
-STEP_RTOL = 1e-9
-"""Relative tolerance when checking that a step is an integer multiple of the base step."""
+from .schema import (ALGORITHMS, ALL_OUTPUTS, BUILD_KEYS, CONN_KEYS, FMU_KEYS, INSTANCE_RE,
+                     OPTION_KEYS, OPTION_SIMULATION_FIELDS, POST_KEYS, RECORD_KEYS, SIM_KEYS,
+                     STEP_RTOL, TOP_KEYS, VALUE_TYPES, Checker, ScenarioError)
+from .schema import fmt as _fmt, suggest as _suggest, type_name as _type_name
+from .ssp.read import read_system
 
-_INSTANCE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class ScenarioError(ValueError):
-    """A scenario (or an override of it) is invalid. The CLI maps it to exit status 2."""
+__all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
+           "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
+           "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
+           "set_step", "option_names", "apply_option", "set_times", "set_algorithm",
+           "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
+           "validate"]
 
 
 # --------------------------------------------------------------------------------------
@@ -173,101 +173,6 @@ def is_multiple(value: float, base: float, rtol: float = STEP_RTOL) -> bool:
     return m >= 1 and abs(value - m * base) <= rtol * max(abs(value), base)
 
 
-# --------------------------------------------------------------------------------------
-# schema checking helpers
-
-
-def _suggest(word: str, choices) -> str:
-    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f"; did you mean '{match[0]}'?" if match else ""
-
-
-def _fmt(value: Any) -> str:
-    if isinstance(value, str):
-        return repr(value)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
-
-
-def _type_name(value: Any) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
-
-
-class _Checker:
-    """Collects problems so that one error lists all of them (also the study files' checker)."""
-
-    #: what ``raise_if_any`` raises, and the word its message uses for the file
-    error = ScenarioError
-    kind = "scenario"
-
-    def __init__(self, source: str):
-        self.source = source
-        self.problems: list[str] = []
-
-    def add(self, where: str, message: str) -> None:
-        self.problems.append(f"{where}: {message}" if where else message)
-
-    def keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
-        for key in table:
-            if key not in allowed:
-                label = f"[{where}]" if where else "the top level"
-                self.add(f"{where}.{key}" if where else key,
-                         f"unknown key '{key}' in {label}{_suggest(key, allowed)}"
-                         f" (allowed: {', '.join(allowed)})")
-
-    def get(self, table: dict, key: str, where: str, types: tuple[type, ...], what: str,
-            default: Any = None, required: bool = False) -> Any:
-        name = f"{where}.{key}" if where else key
-        if key not in table:
-            if required:
-                self.add(name, f"missing; expected {what}")
-            return default
-        value = table[key]
-        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
-        if not ok:
-            self.add(name, f"{_fmt(value)} is a {_type_name(value)}; expected {what}")
-            return default
-        if float in types and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if isinstance(value, float) and not math.isfinite(value):
-            self.add(name, f"{_fmt(value)} is not finite; expected {what}")
-            return default
-        return value
-
-    def str_list(self, table: dict, key: str, where: str, what: str) -> list[str]:
-        value = self.get(table, key, where, (list,), what, default=[])
-        out = []
-        for i, item in enumerate(value):
-            if not isinstance(item, str):
-                self.add(f"{where}.{key}[{i}]", f"{_fmt(item)} is a {_type_name(item)}; "
-                                                f"expected a string")
-            else:
-                out.append(item)
-        return out
-
-    def raise_if_any(self) -> None:
-        if self.problems:
-            head = f"invalid {self.kind} {self.source}:"
-            raise self.error(head + "\n  " + "\n  ".join(self.problems))
-
-
-_TOP_KEYS = ("description", "simulation", "fmus", "connections", "record", "postprocess",
-             "options", "build")
-_SIM_KEYS = ("start_time", "stop_time", "duration", "base_step", "algorithm", "order",
-             "record_interval", "tolerance", "stop_condition")
-_FMU_KEYS = ("path", "step", "parameters", "inputs")
-_CONN_KEYS = ("from", "to")
-_RECORD_KEYS = ("variables",)
-_POST_KEYS = ("hooks", "plots")
-_OPTION_KEYS = ("help", "set", "step", "simulation", "variants", "default")
-#: ``[simulation]`` fields an option may set (``[options.NAME] simulation = [...]``).
-OPTION_SIMULATION_FIELDS = ("base_step", "record_interval", "tolerance", "stop_time", "duration")
-_BUILD_KEYS = ("hook", "output_dir")
-_VALUE_TYPES = (bool, int, float, str)
-
-
 def split_name(name: str) -> tuple[str, str]:
     """``"inst.var.with.dots"`` -> ``("inst", "var.with.dots")``; raises ValueError."""
     inst, sep, var = name.partition(".")
@@ -291,9 +196,8 @@ def load(path: str | Path) -> Scenario:
     if path.is_dir():
         raise ScenarioError(f"scenario path is a directory, not a file: {path}")
     if path.suffix.lower() in (".ssp", ".ssd"):
-        from . import ssp
-
-        return ssp.load(path)
+        data, root_dir = read_system(path)
+        return from_dict(data, base_dir=root_dir, source=str(path))
     return from_dict(read_toml(path), base_dir=path.resolve().parent, source=str(path))
 
 
@@ -310,16 +214,16 @@ def read_toml(path: Path) -> dict:
 def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
     """Build a :class:`Scenario` from a dictionary shaped like the TOML file."""
     base_dir = Path(base_dir)
-    c = _Checker(source)
+    c = Checker(source)
     if not isinstance(data, dict):
         raise ScenarioError(f"invalid scenario {source}: expected a table at the top level")
-    c.keys(data, "", _TOP_KEYS)
+    c.keys(data, "", TOP_KEYS)
     description = c.get(data, "description", "", (str,), "a string", default="")
 
     # [simulation]
     sim = c.get(data, "simulation", "", (dict,), "a table [simulation]", default={},
                 required=True)
-    c.keys(sim, "simulation", _SIM_KEYS)
+    c.keys(sim, "simulation", SIM_KEYS)
     start = c.get(sim, "start_time", "simulation", (int, float), "a number of seconds",
                   default=0.0)
     stop = c.get(sim, "stop_time", "simulation", (int, float), "a number of seconds")
@@ -351,20 +255,20 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         c.add("fmus", "no FMU instance given; expected at least one [fmus.NAME] table")
     for name, spec in fmus_table.items():
         where = f"fmus.{name}"
-        if not _INSTANCE_RE.match(name):
+        if not INSTANCE_RE.match(name):
             c.add(where, f"instance name {name!r} is not allowed; use letters, digits and _ "
                          f"(no dots), starting with a letter or _")
         if not isinstance(spec, dict):
             c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
             continue
-        c.keys(spec, where, _FMU_KEYS)
+        c.keys(spec, where, FMU_KEYS)
         fpath = c.get(spec, "path", where, (str,), "the path of an .fmu file", required=True)
         step = c.get(spec, "step", where, (int, float), "a positive number of seconds")
         params = c.get(spec, "parameters", where, (dict,), "a table of values", default={})
         inputs = c.get(spec, "inputs", where, (dict,), "a table of values", default={})
         for tname, table in (("parameters", params), ("inputs", inputs)):
             for var, value in table.items():
-                if not isinstance(value, _VALUE_TYPES):
+                if not isinstance(value, VALUE_TYPES):
                     c.add(f"{where}.{tname}.{var}",
                           f"{_fmt(value)} is a {_type_name(value)}; expected a number, "
                           f"boolean or string")
@@ -381,7 +285,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
             c.add(where, f"{_fmt(item)} is a {_type_name(item)}; expected a table with "
                          f"'from' and 'to'")
             continue
-        c.keys(item, where, _CONN_KEYS)
+        c.keys(item, where, CONN_KEYS)
         src = c.get(item, "from", where, (str,), "'instance.variable'", required=True)
         dst = c.get(item, "to", where, (str,), "'instance.variable'", required=True)
         if src is None or dst is None:
@@ -396,7 +300,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
 
     # [record]
     record_table = c.get(data, "record", "", (dict,), "a table [record]", default={})
-    c.keys(record_table, "record", _RECORD_KEYS)
+    c.keys(record_table, "record", RECORD_KEYS)
     record: list[str] = []
     if "variables" in record_table:
         rv = record_table["variables"]
@@ -412,13 +316,13 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
 
     # [postprocess]
     post = c.get(data, "postprocess", "", (dict,), "a table [postprocess]", default={})
-    c.keys(post, "postprocess", _POST_KEYS)
+    c.keys(post, "postprocess", POST_KEYS)
     hooks = c.str_list(post, "hooks", "postprocess", "a list of 'module:function' strings")
     plots = c.str_list(post, "plots", "postprocess", "a list of 'module:function' strings")
 
     # [build]
     build = c.get(data, "build", "", (dict,), "a table [build]", default={})
-    c.keys(build, "build", _BUILD_KEYS)
+    c.keys(build, "build", BUILD_KEYS)
     build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
     build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
 
@@ -431,7 +335,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         if not isinstance(spec, dict):
             c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
             continue
-        c.keys(spec, where, _OPTION_KEYS)
+        c.keys(spec, where, OPTION_KEYS)
         opt = OptionSpec(
             name=oname,
             help=c.get(spec, "help", where, (str,), "a string", default=""),
@@ -487,7 +391,7 @@ def _resolve(base_dir: Path, p: str) -> Path:
 
 def check(s: Scenario) -> None:
     """Check times, steps, names and the order (everything that needs no modelDescription)."""
-    c = _Checker(s.source)
+    c = Checker(s.source)
     base_ok = s.base_step > 0
     if not base_ok:
         c.add("simulation.base_step", f"{_fmt(s.base_step)}: must be a positive number of "
@@ -622,7 +526,7 @@ def apply_set(s: Scenario, assignment: str) -> None:
         raise ScenarioError(f"--set {assignment!r}: unknown instance {inst!r}"
                             f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})")
     value = parse_value(text)
-    if not isinstance(value, _VALUE_TYPES):
+    if not isinstance(value, VALUE_TYPES):
         raise ScenarioError(f"--set {assignment!r}: the value must be a number, a boolean or "
                             f"a string")
     set_value(s, inst, var, value)
@@ -883,7 +787,7 @@ def validate(s: Scenario) -> dict:
     for name, f in s.fmus.items():
         models[name] = read_model(f.path, f"fmus.{name}.path")
         check_binary(f.path, models[name], f"fmus.{name}.path")
-    c = _Checker(s.source)
+    c = Checker(s.source)
     vars_ = {name: variables_of(md) for name, md in models.items()}
 
     def lookup(inst: str, var: str, where: str):

@@ -53,6 +53,8 @@ from typing import Any
 
 from . import scenario as sc
 from .scenario import Scenario, ScenarioError
+from .schema import VALUE_TYPES as _VALUE_TYPES, Checker
+from .schema import fmt as _fmt, suggest as _suggest, type_name as _tname
 
 __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
            "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]
@@ -70,25 +72,10 @@ _STUDY_KEYS = ("scenario", "name", "description", "isolation", "timeout", "retri
 _RANDOM_KEYS = ("samples", "seed", "parameters")
 _PLOTS_KEYS = ("metrics", "x", "lines", "logx", "logy")
 _CONV_KEYS = ("parameter", "signals", "group", "reference", "metric")
-_VALUE_TYPES = (bool, int, float, str)
 
 
 class StudyError(ValueError):
     """The study file is invalid. ``cosim sweep`` maps it to exit status 2."""
-
-
-_suggest = sc._suggest
-
-
-def _fmt(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
-
-
-def _tname(value: Any) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
 
 
 # --------------------------------------------------------------------------------------
@@ -356,7 +343,7 @@ def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
 # loading
 
 
-class _Checker(sc._Checker):
+class _Checker(Checker):
     """The scenario checker, raising StudyError, with the study file's table helpers."""
 
     error = StudyError

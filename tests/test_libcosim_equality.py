@@ -17,7 +17,7 @@ on Gamma1_prev = the plant's saturated Gamma1): libcosim iterates it a fixed num
 (one per FMU), our master until the values stop changing; the initial command differs by
 ~2e-7 N, an initial-condition difference the controller damps (< 1e-12 after ~0.5 s).
 
-The closed loops run each importer in a fresh process (``ssp_export.run_isolated``): FMUs that
+The closed loops run each importer in a fresh process (``importers.run_isolated``): FMUs that
 share an interpreter share the bundled ``biglide`` package, imported from the first FMU's
 directory, which the first importer deletes after its run.
 """
@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master, scenario
-from cosim import ssp_export as se
+from cosim import importers, master, scenario
+from cosim.ssp import write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.test_ssp_export import REPO_SCENARIOS, TOL, fmus, max_abs_diff, system  # noqa: F401
 
@@ -50,8 +50,8 @@ def _compare(ours, theirs) -> float:
 def test_libcosim_equals_ours(tmp_path, fmus, name, how):  # noqa: F811
     s = system(name, tmp_path, fmus)
     ours = master.run(s)
-    target = se.export(s, tmp_path / f"{name}.ssp") if how == "ssp" else s
-    theirs = se.run_libcosim(target, ours.names)
+    target = ssp_write.export(s, tmp_path / f"{name}.ssp") if how == "ssp" else s
+    theirs = importers.run_libcosim(target, ours.names)
     diff = _compare(ours, theirs)
     assert diff <= TOL, f"libcosim ({how}) vs ours: max |difference| = {diff:.3g}"
     if name.startswith("plant"):
@@ -65,7 +65,7 @@ def test_libcosim_multirate_equals_ours(tmp_path, fmus):  # noqa: F811
     s.fmus["fb"].step = 2e-3
     scenario.validate(s)
     ours = master.run(s)
-    theirs = se.run_libcosim(se.export(s, tmp_path / "mr.ssp"), ours.names)
+    theirs = importers.run_libcosim(ssp_write.export(s, tmp_path / "mr.ssp"), ours.names)
     diff = _compare(ours, theirs)
     assert diff <= TOL, f"libcosim multi-rate vs ours: max |difference| = {diff:.3g}"
 
@@ -85,9 +85,9 @@ def test_paper_scenario_in_libcosim(tmp_path):
     if scenario.missing_fmus(s):
         pytest.skip(f"FMUs not built: {scenario.missing_fmus(s)}")
     scenario.validate(s)
-    ssp = se.export(s, tmp_path / "paper.ssp")
-    ours = se.run_isolated("cosim", ssp, s.record)
-    theirs = se.run_isolated("libcosim", ssp, s.record)
+    ssp = ssp_write.export(s, tmp_path / "paper.ssp")
+    ours = importers.run_isolated("cosim", ssp, s.record)
+    theirs = importers.run_isolated("libcosim", ssp, s.record)
     assert len(ours.time) == len(theirs.time) == s.n_steps + 1
     assert max_abs_diff(ours.time, theirs.time) < 1e-15
     d = np.abs(theirs.values - ours.values)
@@ -106,9 +106,9 @@ def _scaled_diff(ours, theirs) -> np.ndarray:
 
 def _closed_loop(tmp_path, fmus, name):  # noqa: F811
     s = system(name, tmp_path, fmus)
-    ssp = se.export(s, tmp_path / f"{name}.ssp")
-    ours = se.run_isolated("cosim", ssp, s.record)
-    theirs = se.run_isolated("libcosim", ssp, s.record)
+    ssp = ssp_write.export(s, tmp_path / f"{name}.ssp")
+    ours = importers.run_isolated("cosim", ssp, s.record)
+    theirs = importers.run_isolated("libcosim", ssp, s.record)
     assert len(ours.time) == len(theirs.time) == 1001
     assert max_abs_diff(ours.time, theirs.time) < 1e-15
     return s, ours, theirs
@@ -139,10 +139,10 @@ def test_closed_loop_pdc_in_libcosim(tmp_path, fmus):  # noqa: F811
 REUSE_HOST = r"""
 import json, sys
 sys.path.insert(0, {root!r})
-from cosim import ssp_export as se
+from cosim import importers
 rows = []
 for _ in range(2):
-    r = se.run_libcosim({ssp!r}, ["plant.x", "controller.Gamma1"])
+    r = importers.run_libcosim({ssp!r}, ["plant.x", "controller.Gamma1"])
     rows.append([len(r.time), float(r.values[-1, 0]), float(r.values[-1, 1])])
 print(json.dumps(rows))
 """
@@ -165,7 +165,7 @@ def test_two_pdc_executions_in_one_libcosim_process(tmp_path):
     scenario.set_algorithm(s, "jacobi")
     cli.build_missing(s)
     scenario.validate(s)
-    ssp = se.export(s, tmp_path / "paper.ssp")
+    ssp = ssp_write.export(s, tmp_path / "paper.ssp")
     root = str(Path(__file__).resolve().parents[1])
     proc = subprocess.run([sys.executable, "-c", REUSE_HOST.format(root=root, ssp=str(ssp))],
                           capture_output=True, text=True, timeout=300)

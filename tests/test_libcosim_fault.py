@@ -17,7 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cosim import ssp_export as se
+from cosim import importers
+from cosim.ssp import write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.conftest_native import any_plant_fmu, binary_of, native_fmus, native_plant_fmu  # noqa: F401
 
@@ -26,18 +27,18 @@ ROOT = Path(__file__).resolve().parents[1]
 HOST = r"""
 import gc, json, sys
 sys.path.insert(0, {root!r})
-from cosim import ssp_export as se
+from cosim import importers
 
 report = {{}}
 try:
-    se.run_libcosim({faulty!r}, ["plant.q1", "plant.fault_code"])
+    importers.run_libcosim({faulty!r}, ["plant.q1", "plant.fault_code"])
     report["raised"] = False
-except se.ImporterError as e:
+except importers.ImporterError as e:
     report.update(raised=True, message=str(e), time=e.time,
                   log="\n".join(e.messages))
 gc.collect()  # the execution, its FMU instances and the libraries are gone by now
 report["teardown"] = True
-ok = se.run_libcosim({healthy!r}, ["plant.q1"])
+ok = importers.run_libcosim({healthy!r}, ["plant.q1"])
 report["second_run_rows"] = len(ok.time)
 print(json.dumps(report))
 """
@@ -73,8 +74,8 @@ def test_plant_fault_in_libcosim_is_an_error_not_a_crash(tmp_path, any_plant_fmu
     ours = master.run(faulty)
     # our master: fmi2Discard -> "diverged", fmi2Error -> "error"
     assert ours.status == ("error" if native else "diverged") and "left the rails' stroke" in ours.message
-    faulty_ssp = se.export(faulty, tmp_path / "faulty.ssp")
-    healthy_ssp = se.export(healthy, tmp_path / "healthy.ssp")
+    faulty_ssp = ssp_write.export(faulty, tmp_path / "faulty.ssp")
+    healthy_ssp = ssp_write.export(healthy, tmp_path / "healthy.ssp")
 
     code = HOST.format(root=str(ROOT), faulty=str(faulty_ssp), healthy=str(healthy_ssp))
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

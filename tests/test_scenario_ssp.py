@@ -152,12 +152,13 @@ def test_ssp_errors(tmp_path):
 
 def test_round_trip_through_export_ssp(tmp_path, write_scenario):
     """TOML -> cosim export-ssp -> this reader: the same scenario and the same results."""
-    ssp_export = pytest.importorskip("cosim.ssp_export")
+    from cosim.ssp import write as ssp_write
+
     text = TOML.replace('variables = ["a.x", "b.x"]', 'variables = ["a.x", "b.x", "a.u"]')
     s = scenario.load(write_scenario(text))
     scenario.validate(s)
     for parameters in ("ssv", "inline"):
-        path = ssp_export.export(s, tmp_path / f"rt_{parameters}.ssp", parameters=parameters)
+        path = ssp_write.export(s, tmp_path / f"rt_{parameters}.ssp", parameters=parameters)
         back = scenario.load(path)
         assert back.algorithm == s.algorithm and back.effective_order == s.effective_order
         assert back.base_step == s.base_step and back.stop_time == s.stop_time

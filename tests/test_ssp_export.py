@@ -20,8 +20,9 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim import master, scenario
-from cosim import ssp_export as se
+from cosim import importers, master, scenario
+from cosim.ssp import SSD_NAME, qualified
+from cosim.ssp import read as ssp_read, write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 TOL = 1e-12
@@ -169,11 +170,11 @@ def fmus(test_fmus, project_fmus) -> dict[str, Path]:  # noqa: F811
 
 def _ssd(ssp: Path) -> ET.Element:
     with zipfile.ZipFile(ssp) as z:
-        return ET.fromstring(z.read(se.SSD_NAME))
+        return ET.fromstring(z.read(SSD_NAME))
 
 
 def _q(tag: str) -> str:
-    return se._q(tag)
+    return qualified(tag)
 
 
 # -- the archive ---------------------------------------------------------------------------
@@ -183,7 +184,7 @@ def test_archive_contents_and_schema(tmp_path, fmus):
     from fmpy.ssp.ssd import read_ssd
 
     s = system("plant_open", tmp_path, fmus)
-    ssp = se.export(s, tmp_path / "out" / "plant_open.ssp")
+    ssp = ssp_write.export(s, tmp_path / "out" / "plant_open.ssp")
     with zipfile.ZipFile(ssp) as z:
         names = set(z.namelist())
         assert names == {"SystemStructure.ssd", "resources/CosimTestClock.fmu",
@@ -211,12 +212,12 @@ def test_parameter_values_default_experiment_and_annotations(tmp_path, fmus):
     s.fmus["plant"].parameters["k_t"] = 1234.5678901234567  # exact round trip of floats
     s.fmus["plant"].step = 2e-3
     s.record_interval = 2e-3
-    ssp = se.export(s, tmp_path / "p.ssp")
-    bindings = {(b.component, b.name): b.value for b in se.read_parameter_bindings(ssp)}
+    ssp = ssp_write.export(s, tmp_path / "p.ssp")
+    bindings = {(b.component, b.name): b.value for b in ssp_read.read_parameter_bindings(ssp)}
     assert bindings == {("drive", "a"): 0.001, ("drive", "b"): 40.0,
                         ("plant", "delta_m"): 0.3, ("plant", "k_t"): 1234.5678901234567,
                         ("plant", "Gamma2"): -1.0}
-    de = se.default_experiment(ssp)
+    de = ssp_read.default_experiment(ssp)
     assert de == {"start_time": 0.0, "stop_time": 0.5, "base_step": 1e-3,
                   "algorithm": "jacobi"}
     root = _ssd(ssp)
@@ -235,18 +236,18 @@ def test_inline_parameters(tmp_path, fmus):
     from fmpy.ssp.ssd import read_ssd
 
     s = system("chain", tmp_path, fmus)
-    ssp = se.export(s, tmp_path / "inline.ssp", parameters="inline")
+    ssp = ssp_write.export(s, tmp_path / "inline.ssp", parameters="inline")
     with zipfile.ZipFile(ssp) as z:
         assert not [n for n in z.namelist() if n.endswith(".ssv")]
     read_ssd(str(ssp), validate=True)
-    bindings = {(b.component, b.name): b.value for b in se.read_parameter_bindings(ssp)}
+    bindings = {(b.component, b.name): b.value for b in ssp_read.read_parameter_bindings(ssp)}
     assert bindings == {("lag1", "a"): 3.0, ("lag1", "b"): 2.0, ("lag2", "a"): 0.5,
                         ("lag2", "b"): 0.1}
 
 
 def test_one_member_per_fmu_file(tmp_path, fmus):
     s = system("chain", tmp_path, fmus)
-    ssp = se.export(s, tmp_path / "chain.ssp")
+    ssp = ssp_write.export(s, tmp_path / "chain.ssp")
     with zipfile.ZipFile(ssp) as z:
         fmu_members = [n for n in z.namelist() if n.endswith(".fmu")]
     assert sorted(fmu_members) == ["resources/CosimTestClock.fmu", "resources/CosimTestLag.fmu"]
@@ -260,29 +261,29 @@ def test_one_member_per_fmu_file(tmp_path, fmus):
 def test_cli_writes_the_archive_with_run_presets(tmp_path, fmus, capsys):
     s = system("plant_open", tmp_path, fmus)
     out = tmp_path / "cli.ssp"
-    code = se.main([str(Path(s.source)), "--output", str(out), "--set", "plant.delta_m=0.7",
+    code = ssp_write.main([str(Path(s.source)), "--output", str(out), "--set", "plant.delta_m=0.7",
                     "-d", "0.25"])
     assert code == 0, capsys.readouterr().err
     assert "wrote" in capsys.readouterr().out
-    bindings = {(b.component, b.name): b.value for b in se.read_parameter_bindings(out)}
+    bindings = {(b.component, b.name): b.value for b in ssp_read.read_parameter_bindings(out)}
     assert bindings[("plant", "delta_m")] == 0.7
-    assert se.default_experiment(out)["stop_time"] == 0.25
+    assert ssp_read.default_experiment(out)["stop_time"] == 0.25
 
 
 def test_cli_notes_that_other_importers_run_jacobi(tmp_path, fmus, capsys):
     s = system("chain", tmp_path, fmus)
-    code = se.main([str(Path(s.source)), "--output", str(tmp_path / "gs.ssp"),
+    code = ssp_write.main([str(Path(s.source)), "--output", str(tmp_path / "gs.ssp"),
                     "--master", "gauss-seidel", "-q"])
     assert code == 0
     assert "Jacobi" in capsys.readouterr().err
-    assert se.default_experiment(tmp_path / "gs.ssp")["algorithm"] == "gauss-seidel"
+    assert ssp_read.default_experiment(tmp_path / "gs.ssp")["algorithm"] == "gauss-seidel"
 
 
 def test_cli_bad_input_is_exit_status_2(tmp_path, fmus, capsys):
-    assert se.main([str(tmp_path / "missing.toml"), "--output", str(tmp_path / "x.ssp")]) == 2
+    assert ssp_write.main([str(tmp_path / "missing.toml"), "--output", str(tmp_path / "x.ssp")]) == 2
     assert "not found" in capsys.readouterr().err
     s = system("chain", tmp_path, fmus)
-    code = se.main([str(Path(s.source)), "--output", str(tmp_path / "x.ssp"),
+    code = ssp_write.main([str(Path(s.source)), "--output", str(tmp_path / "x.ssp"),
                     "--set", "lag1.nope=1"])
     assert code == 2
     assert "no variable 'nope'" in capsys.readouterr().err
@@ -307,9 +308,9 @@ def test_fmpy_simulate_ssp_equals_ours(tmp_path, fmus, name):
     s = system(name, tmp_path, fmus)
     ours = master.run(s)
     assert ours.ok, ours.message
-    ssp = se.export(s, tmp_path / f"{name}.ssp")
+    ssp = ssp_write.export(s, tmp_path / f"{name}.ssp")
     names = [n for n in ours.names]
-    theirs = se.run_fmpy(ssp, names)
+    theirs = importers.run_fmpy(ssp, names)
     assert len(theirs.time) == len(ours.time)
     assert max_abs_diff(theirs.time, ours.time) < 1e-15  # fmpy accumulates t += h
     # row 0 (the initial values) is not reported by fmpy
@@ -325,8 +326,8 @@ def test_fmpy_starts_connections_at_zero(tmp_path, fmus):
     s = system("plant_loop", tmp_path, fmus)
     ours = master.run(s)
     assert ours.ok, ours.message
-    ssp = se.export(s, tmp_path / "loop.ssp")
-    theirs = se.run_fmpy(ssp, ["plant.Gamma1_applied", "plant.q1"])
+    ssp = ssp_write.export(s, tmp_path / "loop.ssp")
+    theirs = importers.run_fmpy(ssp, ["plant.Gamma1_applied", "plant.q1"])
     g = ours["plant.Gamma1_applied"]
     assert g[0] == 5.0 and theirs["plant.Gamma1_applied"][1] != ours["plant.Gamma1_applied"][1]
     assert max_abs_diff(theirs["plant.q1"][1:], ours["plant.q1"][1:]) > 1e-6
@@ -335,27 +336,16 @@ def test_fmpy_starts_connections_at_zero(tmp_path, fmus):
 # -- round trip: cosim run system.ssp ----------------------------------------------------------
 
 
-def _ssp_reader_available() -> bool:
-    try:
-        from cosim import ssp  # noqa: F401 - the scenario owner's SSP reader
-    except ImportError:
-        return False
-    return hasattr(ssp, "load")
-
-
 @pytest.mark.parametrize("name,algorithm", [("chain", "gauss-seidel"), ("plant_open", "jacobi"),
                                             ("plant_loop", "gauss-seidel")])
 def test_round_trip_cosim_run_ssp(tmp_path, fmus, name, algorithm):
     """``cosim run system.ssp`` gives the results of the scenario it was exported from."""
-    if not _ssp_reader_available():
-        pytest.skip("cosim.ssp.load (SSP reading, called by cosim.scenario.load) does not "
-                    "exist yet")
     from cosim import cli, results
 
     s = system(name, tmp_path, fmus, algorithm=algorithm)
     s.fmus[list(s.fmus)[-1]].step = 2e-3
     scenario.validate(s)
-    ssp = se.export(s, tmp_path / f"{name}.ssp")
+    ssp = ssp_write.export(s, tmp_path / f"{name}.ssp")
     ours = master.run(s)
     out = tmp_path / "run"
     assert cli.main(["run", str(ssp), "--output-dir", str(out), "--no-plots", "-q"]) == 0
@@ -364,3 +354,15 @@ def test_round_trip_cosim_run_ssp(tmp_path, fmus, name, algorithm):
     assert np.array_equal(data["time"], ours.time)
     for k, n in enumerate(ours.names):
         assert np.array_equal(data[n], ours.values[:, k]), n
+
+
+def test_the_former_module_keeps_its_names():
+    """docs/using-the-fmus.md and older scripts use cosim.ssp_export.*: the names resolve to
+    the SSP package and the importers."""
+    from cosim import ssp_export
+
+    assert ssp_export.run_libcosim is importers.run_libcosim
+    assert ssp_export.run_fmpy is importers.run_fmpy
+    assert ssp_export.fmpy_parameter_set is importers.fmpy_parameter_set
+    assert ssp_export.export is ssp_write.export and ssp_export.main is ssp_write.main
+    assert ssp_export.read_parameter_bindings is ssp_read.read_parameter_bindings

@@ -105,7 +105,6 @@ def test_the_graph_is_read():
     assert "cosim.scenario" in g["cosim.cli"]
 
 
-@pytest.mark.xfail(strict=True, reason="cosim.scenario <-> cosim.ssp: the SSP package removes it")
 def test_no_import_cycles():
     assert cycles(graph()) == []
 

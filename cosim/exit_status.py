@@ -1,0 +1,19 @@
+"""The exit statuses of every ``cosim`` command (the interface of the project, docs/master.md)."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+__all__ = ["ExitStatus", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
+
+
+class ExitStatus(IntEnum):
+    OK = 0
+    """the run (or the command) completed"""
+    FAILED = 1
+    """the run failed or diverged (partial results kept), or the command could not finish"""
+    BAD_INPUT = 2
+    """bad input, refused before any stepping: nothing written"""
+
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = ExitStatus.OK, ExitStatus.FAILED, ExitStatus.BAD_INPUT
