@@ -330,19 +330,19 @@ _INHERITED: dict = {}
 def _own_unzipped_only() -> None:
     """In a forked run: note the unzipped FMUs inherited from the fork server (shared: never
     removed by the run)."""
-    from . import master
+    from .fmi.files import unzip_roots, unzipped_dirs
 
-    _INHERITED["roots"] = list(master._UNZIP_ROOTS)
-    _INHERITED["dirs"] = set(master._UNZIPPED.values())
+    _INHERITED["roots"] = unzip_roots()
+    _INHERITED["dirs"] = unzipped_dirs()
 
 
 def _remove_own_unzipped() -> None:
     """Before a forked run exits (os._exit skips atexit): remove what it unzipped itself."""
-    from . import master
+    from .fmi.files import unzip_roots, unzipped_dirs
 
-    for d in set(master._UNZIPPED.values()) - _INHERITED.get("dirs", set()):
+    for d in unzipped_dirs() - _INHERITED.get("dirs", set()):
         shutil.rmtree(d, ignore_errors=True)
-    for root in master._UNZIP_ROOTS:
+    for root in unzip_roots():
         if root not in _INHERITED.get("roots", []):
             shutil.rmtree(root, ignore_errors=True)
 

@@ -1,0 +1,152 @@
+"""The data paths between instances, as preallocated ctypes arrays.
+
+Each target has one contiguous input buffer per variable kind (Real, Integer, Boolean),
+written by one ``fmi2Set*`` call; each (source, target, kind) group of connections is one
+``fmi2Get*`` call that reads straight into its slice of that buffer. No value is copied in
+Python: a transfer is one get and one set per group.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from ctypes import c_uint
+from typing import Any, Callable, NamedTuple
+
+from ..fmi.instance import CTYPE, GET, KIND, SET, Instance
+from ..fmi.status import FMI2_WARNING, failure
+
+__all__ = ["Transfer", "InputSet", "Connections"]
+
+
+class Transfer(NamedTuple):
+    """Read ``n`` outputs of instance ``source`` into ``view`` (a slice of a target's input
+    buffer) with ``get(component, vrs, n, view)``."""
+
+    get: Callable
+    component: Any
+    vrs: Any
+    n: int
+    view: Any
+    source: int
+
+
+class InputSet(NamedTuple):
+    """Set ``n`` inputs of one instance from ``buffer`` with ``set(component, vrs, n,
+    buffer)``; ``real`` buffers are checked for NaN/inf first; ``index``: this set's position
+    in the target's list (to name the connection that carries a bad value)."""
+
+    set: Callable
+    component: Any
+    vrs: Any
+    n: int
+    buffer: Any
+    real: bool
+    index: int
+
+
+class Connections:
+    """Per instance index: ``inputs[t]`` (its :class:`InputSet` s), ``into[t]`` (the transfers
+    that fill them) and ``out_of[s]`` (the transfers that read instance s)."""
+
+    def __init__(self, s, insts: list[Instance]):
+        self.insts = insts
+        self.idx = {inst.name: inst.index for inst in insts}
+        n_inst = len(insts)
+        self.inputs: list[list[InputSet]] = [[] for _ in range(n_inst)]
+        self.into: list[list[Transfer]] = [[] for _ in range(n_inst)]
+        self.out_of: list[list[Transfer]] = [[] for _ in range(n_inst)]
+        self.conns: list[list[list]] = [[] for _ in range(n_inst)]
+        """conns[t][j]: the scenario connections behind inputs[t][j], in buffer order"""
+        self.sources_of: list[set[int]] = [set() for _ in range(n_inst)]
+        by_target: dict[tuple[int, str], list] = {}
+        for conn in s.connections:
+            t = self.idx[conn.target]
+            kind = KIND[insts[t].variables[conn.target_var].type]
+            by_target.setdefault((t, kind), []).append(conn)
+            self.sources_of[t].add(self.idx[conn.source])
+        for (t, kind), conns in by_target.items():
+            self._add_buffer(t, kind, conns)
+
+    def _add_buffer(self, t: int, kind: str, conns: list) -> None:
+        idx, insts = self.idx, self.insts
+        # group by source, in a deterministic order (first appearance)
+        src_order: list[int] = []
+        for conn in conns:
+            if idx[conn.source] not in src_order:
+                src_order.append(idx[conn.source])
+        ordered = [c for si in src_order for c in conns if idx[c.source] == si]
+        ctype = CTYPE[kind]
+        n = len(ordered)
+        buf = (ctype * n)()
+        target = insts[t]
+        dst_vrs = (c_uint * n)(*[target.variables[c.target_var].valueReference for c in ordered])
+        self.inputs[t].append(InputSet(target.raw(SET[kind]), target.component, dst_vrs, n, buf,
+                                       kind == "Real", len(self.inputs[t])))
+        self.conns[t].append(ordered)
+        offset = 0
+        for si in src_order:
+            group = [c for c in ordered if idx[c.source] == si]
+            k = len(group)
+            src = insts[si]
+            view = (ctype * k).from_buffer(buf, offset * ctypes.sizeof(ctype))
+            vrs = (c_uint * k)(*[src.variables[c.source_var].valueReference for c in group])
+            op = Transfer(src.raw(GET[kind]), src.component, vrs, k, view, si)
+            self.into[t].append(op)
+            self.out_of[si].append(op)
+            offset += k
+
+    # -- initialization: outputs -> inputs in dependency order ------------------------
+    def init_order(self, order: list[int]) -> list[int]:
+        """Targets in dependency order (Kahn); a cycle is broken by the configured order."""
+        remaining = list(order)
+        done: set[int] = set()
+        out = []
+        while remaining:
+            ready = [i for i in remaining if self.sources_of[i] - {i} <= done]
+            pick = ready[0] if ready else remaining[0]
+            out.append(pick)
+            done.add(pick)
+            remaining.remove(pick)
+        return out
+
+    def propagate_initial(self, order: list[int]) -> None:
+        """Pass the initial outputs to the inputs (in initialization mode): once in dependency
+        order, or, with a cycle, until nothing changes (at most n + 2 sweeps)."""
+        order = self.init_order(order)
+        acyclic = True
+        done: set[int] = set()
+        for i in order:
+            if not self.sources_of[i] - {i} <= done:
+                acyclic = False
+            done.add(i)
+        sweeps = 1 if acyclic else len(order) + 2
+        for _ in range(sweeps):
+            changed = False
+            for i in order:
+                before = [list(op.buffer) for op in self.inputs[i]]
+                self.transfer_into(i)
+                if before != [list(op.buffer) for op in self.inputs[i]]:
+                    changed = True
+            if not changed:
+                break
+
+    def transfer_into(self, i: int) -> None:
+        """Read instance i's connected inputs from their sources and set them."""
+        for get, comp, vrs, k, view, si in self.into[i]:
+            st = get(comp, vrs, k, view)
+            if st > FMI2_WARNING:
+                raise failure(st, si, "getting outputs")
+        for put, comp, vrs, k, buf, _real, _j in self.inputs[i]:
+            st = put(comp, vrs, k, buf)
+            if st > FMI2_WARNING:
+                raise failure(st, i, "setting inputs")
+
+    def nonfinite_input(self, i: int, j: int) -> tuple[int, str]:
+        """Which connection into instance i (buffer j) carries a NaN/inf: (source, text)."""
+        buf = self.inputs[i][j].buffer
+        for pos, conn in enumerate(self.conns[i][j]):
+            if not math.isfinite(buf[pos]):
+                return self.idx[conn.source], f"{conn.source_name} = {buf[pos]!r} (into " \
+                                              f"{conn.target_name})"
+        return i, "non-finite input"

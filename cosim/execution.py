@@ -1,0 +1,240 @@
+"""A run: load the FMUs, initialize them, step them to the stop time with the scenario's
+algorithm, record, and report what happened. The one entry function is :func:`run`::
+
+    from cosim import scenario, execution
+    result = execution.run(scenario.load("system.toml"))
+    result.status, result["plant.x"]
+
+(:mod:`cosim.master` gives the same names.) The pieces: :mod:`cosim.fmi` (the instances),
+:mod:`cosim.algorithm` (schedule, connections, Gauss-Seidel and Jacobi),
+:mod:`cosim.observer` (the recorder). The master knows nothing of what the FMUs model.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .algorithm.connections import Connections
+from .algorithm.fixed_step import ALGORITHMS, stepper
+from .algorithm.schedule import Schedule, schedule
+from .fmi.files import unzip_fmu
+from .fmi.instance import Instance, LogMessage
+from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
+from .observer.recorder import Recorder, StopCondition
+from .scenario import Scenario, ScenarioError, load_hook, validate
+from .timegrid import clean_time
+
+__all__ = ["run", "RunResult", "ProgressCallback", "StopCondition", "OK", "DIVERGED", "ERROR"]
+
+ProgressCallback = Callable[[float, float, float], None]
+"""``progress(time, start_time, stop_time)``"""
+
+
+@dataclass
+class RunResult:
+    """What :func:`run` returns. ``time`` and ``values`` hold what was recorded, also after a
+    failure (up to the last record point before it)."""
+
+    status: str
+    """``"ok"``, ``"diverged"`` (fmi2Discard, NaN/inf, stop condition) or ``"error"``"""
+    message: str
+    failed_instance: str | None
+    start_time: float
+    stop_time: float
+    """the time reached: the stop time, or the communication point where the run stopped"""
+    steps: int
+    """base steps completed"""
+    wall_time_s: float
+    names: list[str]
+    time: np.ndarray
+    values: np.ndarray
+    """shape (len(time), len(names))"""
+    messages: dict[str, list[LogMessage]] = field(default_factory=dict)
+    algorithm: str = ""
+    scenario: Scenario | None = field(default=None, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == OK
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        try:
+            return self.values[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(name) from None
+
+    def metrics(self) -> dict:
+        return {
+            "status": self.status,
+            "stop_time": self.stop_time,
+            "wall_time_s": self.wall_time_s,
+            "steps": self.steps,
+            "start_time": self.start_time,
+            "algorithm": self.algorithm,
+            "message": self.message,
+            "failed_instance": self.failed_instance,
+        }
+
+    def log_lines(self, instance: str | None = None) -> list[str]:
+        names = [instance] if instance else list(self.messages)
+        return [str(m) for n in names for m in self.messages.get(n, [])]
+
+
+def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
+        stop_condition: StopCondition | None = None, progress_every: int | None = None,
+        workdir: str | Path | None = None) -> RunResult:
+    """Run a scenario to its stop time, or until an FMU fails or a stop condition fires.
+
+    Raises :class:`~cosim.scenario.ScenarioError` for bad input (before any FMU is loaded);
+    every failure after that is reported in the returned :class:`RunResult`.
+    """
+    s = scenario
+    models = validate(s)
+    hook = stop_condition
+    if hook is None and s.stop_condition:
+        hook = load_hook(s.stop_condition, s.base_dir)
+
+    t_wall = _time.perf_counter()
+    insts: list[Instance] = []
+    status, message, failed, steps = OK, "", None, 0
+    t_reached = s.start_time
+    recorder = Recorder(s.record, hook)
+    try:
+        insts = _instances(s, models, workdir)
+        try:
+            steps = _initialize_and_step(s, insts, recorder, progress, progress_every)
+            t_reached = s.stop_time
+        except Stop as stop:
+            status, message = stop.status, stop.message
+            if stop.instance is not None:
+                failed = insts[stop.instance].name
+                _mark_failed(insts, stop.instance, stop.fmi_status)
+            steps, t_reached = stop.steps, s.start_time if stop.time is None else stop.time
+            recorder.rows = stop.rows
+    finally:
+        for inst in reversed(insts):
+            inst.close()
+    if failed:
+        tail = [m for m in insts[[i.name for i in insts].index(failed)].messages
+                if m.status >= FMI2_WARNING][-3:]
+        if tail:
+            message += "; FMU said: " + " | ".join(m.message for m in tail)
+    times, values = recorder.result()
+    return RunResult(
+        status=status, message=message, failed_instance=failed, start_time=s.start_time,
+        stop_time=float(clean_time(t_reached)), steps=steps,
+        wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
+        values=values, messages={i.name: list(i.messages) for i in insts},
+        algorithm=s.algorithm, scenario=s)
+
+
+def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:
+    """One :class:`Instance` per scenario instance, its FMU unzipped (once per file)."""
+    unzipped: dict[Path, str] = {}
+    insts = []
+    for k, name in enumerate(s.fmus):
+        path = s.fmus[name].path.resolve()
+        if path not in unzipped:
+            try:
+                unzipped[path] = unzip_fmu(path, workdir)
+            except Exception as e:  # noqa: BLE001
+                raise ScenarioError(f"fmus.{name}.path: cannot extract {path}: {e}") from None
+        insts.append(Instance(name, models[name], unzipped[path], k))
+    return insts
+
+
+def _mark_failed(insts: list[Instance], index: int, fmi_status: int) -> None:
+    insts[index].mark_failed(fmi_status)
+    if fmi_status == FMI2_FATAL:
+        # fmi2Fatal: no further call to any instance of the same FMU
+        bad = insts[index].md.guid
+        for inst in insts:
+            if inst.md.guid == bad:
+                inst.state = "fatal"
+
+
+def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
+                         progress: ProgressCallback | None, progress_every: int | None) -> int:
+    """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time.
+    Returns the base steps done; raises :class:`Stop`."""
+    _initialize(s, insts)
+    recorder.attach(insts)
+    conns = Connections(s, insts)
+    sched = schedule(s, conns.idx, recorder.recorded)
+    conns.propagate_initial(sched.order)
+    for inst in insts:
+        inst.call("fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
+        inst.state = "initialized"
+    recorder.allocate(sched.n_rows)
+    step = stepper(ALGORITHMS[s.algorithm](conns), sched, conns)
+    return _loop(s, sched, step, recorder, progress, progress_every)
+
+
+def _initialize(s: Scenario, insts: list[Instance]) -> None:
+    for inst in insts:
+        try:
+            inst.instantiate()
+        except Stop:
+            raise
+        except Exception as e:  # noqa: BLE001
+            raise Stop(ERROR, inst.index, f"fmi2Instantiate failed: {e}", FMI2_ERROR) from None
+    for inst in insts:
+        f = s.fmus[inst.name]
+        inst.set_values(f.parameters)
+        inst.set_values(f.inputs)
+        inst.call("fmi2SetupExperiment", inst.fmu.setupExperiment, s.tolerance, s.start_time,
+                  s.stop_time)
+    for inst in insts:
+        inst.call("fmi2EnterInitializationMode", inst.fmu.enterInitializationMode)
+        inst.state = "initializing"
+
+
+def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
+          progress: ProgressCallback | None, progress_every: int | None) -> int:
+    """The time loop: at each base step, sample and record what the schedule says, then
+    step the due instances. Returns the base steps done; a :class:`Stop` leaves with
+    ``steps``, ``time`` and ``rows`` filled in."""
+    N, P, base, t0 = sched.n_steps, sched.period, s.base_step, s.start_time
+    phases, order = sched.phases, sched.order
+    sample, record = recorder.sample, recorder.record
+    if progress is not None:
+        every = progress_every or max(1, N // 200)
+        next_progress = 0
+    else:
+        every, next_progress = 0, N + 1
+    n = 0
+    t = t0
+    try:
+        for n in range(N + 1):
+            t = t0 + n * base
+            if n == N:
+                # final communication point: every instance is at the stop time
+                sample(order)
+                record(t)
+                break
+            due, reads, is_rec = phases[n % P]
+            if reads:
+                sample(reads)
+            if is_rec:
+                record(t)
+            if n == next_progress:
+                progress(clean_time(t), t0, s.stop_time)
+                next_progress += every
+            step(n, t, due)
+    except Stop as stop:
+        stop.steps, stop.time = n, clean_time(t)
+        stop.rows = recorder.rows + (1 if stop.keep_row else 0)
+        raise
+    except KeyboardInterrupt:
+        raise Stop(ERROR, None, f"interrupted at t = {clean_time(t)!r}", steps=n,
+                   rows=recorder.rows, time=clean_time(t)) from None
+    if progress is not None:
+        progress(clean_time(s.stop_time), t0, s.stop_time)
+    return N

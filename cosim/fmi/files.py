@@ -1,0 +1,98 @@
+"""FMU files in this process: where each FMU is unzipped (once per process), and how the
+process must end once FMU libraries are loaded."""
+
+from __future__ import annotations
+
+import atexit
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from .instance import log_router
+
+__all__ = ["unzip_fmu", "remove_unzipped", "unzipped_dirs", "unzip_roots",
+           "fmu_libraries_loaded", "exit_process"]
+
+
+_UNZIPPED: dict[tuple, str] = {}
+"""(path, size, mtime) -> the directory it is unzipped into"""
+_UNZIP_ROOTS: list[Path] = []
+"""the process's temporary directory of unzipped FMUs (one, created on first use)"""
+
+
+def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
+    """The directory an FMU is unzipped into, shared by every run of this process.
+
+    An FMU is extracted once per process (keyed by its path, size and modification time) and
+    the directory lives until the process ends (:func:`remove_unzipped`, called by
+    :func:`exit_process` and at normal interpreter exit). It must not be removed after a run:
+    a pythonfmu FMU's Python modules stay imported in the process-wide interpreter after
+    ``fmi2FreeInstance`` and keep reading files (data, lazy imports) from the directory they
+    were first imported from; a second run that unzipped to a new directory and deleted the
+    old one would see those files vanish (the PDC controller's embedded gains did)."""
+    from fmpy import extract
+
+    path = Path(path).resolve()
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    d = _UNZIPPED.get(key)
+    if d is not None and Path(d).is_dir():
+        return d
+    if not _UNZIP_ROOTS:
+        _UNZIP_ROOTS.append(Path(tempfile.mkdtemp(prefix="cosim-fmus-", dir=workdir)))
+        atexit.register(remove_unzipped)
+    target = _UNZIP_ROOTS[0] / f"{len(_UNZIPPED)}_{path.stem}"
+    d = extract(str(path), unzipdir=str(target))
+    _UNZIPPED[key] = d
+    return d
+
+
+def remove_unzipped() -> None:
+    """Remove the process's unzipped FMUs (at exit: the FMU libraries must not be used after)."""
+    for root in _UNZIP_ROOTS:
+        shutil.rmtree(root, ignore_errors=True)
+    _UNZIP_ROOTS.clear()
+    _UNZIPPED.clear()
+
+
+def unzipped_dirs() -> set[str]:
+    """The directories this process has unzipped FMUs into (for a forked run: also those
+    inherited from its parent)."""
+    return set(_UNZIPPED.values())
+
+
+def unzip_roots() -> list[Path]:
+    return list(_UNZIP_ROOTS)
+
+
+
+def fmu_libraries_loaded() -> bool:
+    """Whether an FMU's shared library (``.../binaries/<platform>/*.so``) is mapped in this
+    process (by this master or by anything else)."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            return any("/binaries/linux" in line for line in f)
+    except OSError:
+        return log_router.next_env > 1
+
+
+def exit_process(code: int) -> None:
+    """Exit at once, without running shared-library destructors, if FMU libraries are loaded.
+
+    pythonfmu 0.7.0's library destructor (``finalizePythonInterpreter``) releases a
+    ``shared_ptr`` that the library's static destructors have already freed: at process exit
+    this is a use-after-free (seen with valgrind) that, depending on the heap layout, aborts
+    the process ("corrupted double-linked list") after all the work is done. Call this last,
+    once every file is written; it flushes stdout and stderr first."""
+    import os
+
+    if not fmu_libraries_loaded():
+        raise SystemExit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001
+            pass
+    remove_unzipped()
+    os._exit(code)

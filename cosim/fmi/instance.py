@@ -1,0 +1,226 @@
+"""One FMU instance: fmpy's ``FMU2Slave`` for the life cycle, and the raw ctypes entry points
+(``fmi2GetReal``, ``fmi2DoStep``, ...) for the hot loop, which calls them with preallocated
+arrays (fmpy's wrappers cost about 5 us more per step: docs/performance.md, plant FMU).
+
+The instance follows the FMI 2.0 state machine (:data:`InstanceState`) and knows what it may
+still call after a failure (:meth:`Instance.close`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections import deque
+from ctypes import POINTER, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from dataclasses import dataclass
+from typing import Any, Callable, Literal, Mapping
+
+from .status import (ERROR, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_OK, FMI2_WARNING,
+                     STATUS_LABELS, Stop, failure, label)
+
+__all__ = ["Instance", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
+           "KIND", "LogRouter", "log_router"]
+
+MAX_MESSAGES = 500
+"""Log messages kept per instance (the most recent ones)."""
+
+InstanceState = Literal["new", "instantiated", "initializing", "initialized", "discarded",
+                        "error", "fatal", "freed"]
+"""Where an instance is in the FMI 2.0 state machine, as far as the master needs to know:
+``discarded``/``error``/``fatal`` after a call returned that status (what :meth:`Instance.close`
+may still call depends on it)."""
+
+
+@dataclass
+class LogMessage:
+    """A message an FMU logged (or the master noted) for an instance."""
+
+    instance: str
+    status: int
+    category: str
+    message: str
+
+    def __str__(self) -> str:
+        label = STATUS_LABELS[self.status] if 0 <= self.status < 6 else str(self.status)
+        return f"[{self.instance}] {label} {self.category}: {self.message}"
+
+
+_VR_ARRAY = POINTER(c_uint)
+#: ctypes element, getter, setter and connection kind of each FMI 2.0 variable type
+CTYPE = {"Real": c_double, "Integer": c_int, "Enumeration": c_int, "Boolean": c_int}
+GET = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Enumeration": "fmi2GetInteger",
+        "Boolean": "fmi2GetBoolean"}
+SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Enumeration": "fmi2SetInteger",
+        "Boolean": "fmi2SetBoolean"}
+KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+
+
+class LogRouter:
+    """Routes FMU log messages to their instance.
+
+    fmpy's native proxy (which formats the variadic message) keeps a single global Python
+    logger, so one logger serves every instance and dispatches on the componentEnvironment
+    pointer given to each instance (falling back on the instance name)."""
+
+    def __init__(self):
+        import weakref
+
+        self.by_env: "weakref.WeakValueDictionary[int, Instance]" = weakref.WeakValueDictionary()
+        self.next_env = 1
+        self.cfunc = None
+
+    def register(self, inst: "Instance") -> int:
+        env = self.next_env
+        self.next_env += 1
+        self.by_env[env] = inst
+        return env
+
+    def __call__(self, env, instance_name, status, category, message):
+        try:
+            inst = self.by_env.get(env) if env else None
+            if inst is None and instance_name:
+                name = instance_name.decode("utf-8", "replace")
+                for candidate in list(self.by_env.values()):
+                    if candidate.name == name:
+                        inst = candidate
+            if inst is not None:
+                inst._on_log(env, instance_name, status, category, message)
+        except Exception:  # noqa: BLE001 - never let an exception cross the C boundary
+            pass
+
+    def logger(self):
+        if self.cfunc is None:
+            from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+            self.cfunc = fmi2CallbackLoggerTYPE(self)
+        return self.cfunc
+
+
+log_router = LogRouter()
+"""the one logger callback of the process (see :class:`LogRouter`)"""
+
+
+class Instance:
+    """One FMU instance: an fmpy ``FMU2Slave`` plus raw ctypes entry points for the hot loop."""
+
+    def __init__(self, name: str, md, unzip_dir: str, index: int):
+        self.name = name
+        self.md = md
+        self.unzip_dir = unzip_dir
+        self.index = index
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.messages: deque[LogMessage] = deque(maxlen=MAX_MESSAGES)
+        self.state: InstanceState = "new"
+        self.fmu = None
+        self.component = None
+        self._callbacks = None
+        self._raw: dict[str, Any] = {}
+
+    # -- logging ---------------------------------------------------------------------
+    def _on_log(self, env, instance_name, status, category, message):
+        try:
+            self.messages.append(LogMessage(
+                self.name, int(status),
+                category.decode("utf-8", "replace") if category else "",
+                message.decode("utf-8", "replace") if message else ""))
+        except Exception:  # noqa: BLE001 - never let an exception cross the C boundary
+            pass
+
+    def note(self, text: str, status: int = FMI2_OK) -> None:
+        self.messages.append(LogMessage(self.name, status, "master", text))
+
+    # -- raw functions ---------------------------------------------------------------
+    def raw(self, fname: str):
+        f = self._raw.get(fname)
+        if f is None:
+            f = self.fmu.dll[fname]  # a fresh function object: independent of fmpy's
+            if fname.startswith("fmi2Get") or fname.startswith("fmi2Set"):
+                ctype = c_char_p if "String" in fname else (
+                    c_double if "Real" in fname else c_int)
+                f.argtypes = [c_void_p, _VR_ARRAY, c_size_t, POINTER(ctype)]
+            elif fname == "fmi2DoStep":
+                f.argtypes = [c_void_p, c_double, c_double, c_int]
+            f.restype = c_int
+            self._raw[fname] = f
+        return f
+
+    # -- life cycle ------------------------------------------------------------------
+    def instantiate(self) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
+                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
+
+        cs = self.md.coSimulation
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=cs.modelIdentifier, instanceName=self.name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = log_router.logger()
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = log_router.register(self)
+        try:
+            from fmpy.logging import addLoggerProxy  # formats the variadic message
+
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # noqa: BLE001 - messages are then passed unformatted
+            pass
+        self._callbacks = cb  # keep alive as long as the instance
+        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+        self.component = c_void_p(self.fmu.component)
+        self.state = "instantiated"
+
+    def set_values(self, values: Mapping[str, Any]) -> None:
+        """Set values by name (before/during initialization; not in the hot loop)."""
+        for name, value in values.items():
+            v = self.variables[name]
+            vr = (c_uint * 1)(v.valueReference)
+            if v.type == "String":
+                buf = (c_char_p * 1)(str(value).encode("utf-8"))
+                st = self.raw("fmi2SetString")(self.component, vr, 1, buf)
+            else:
+                buf = (CTYPE[v.type] * 1)(value)
+                st = self.raw(SET[v.type])(self.component, vr, 1, buf)
+            if st > FMI2_WARNING:
+                raise failure(st, self.index,
+                              f"{SET.get(v.type, 'fmi2SetString')}({name} = {value!r})")
+
+    def call(self, what: str, func: Callable, *args) -> None:
+        """Call one of fmpy's FMU2Slave methods, turning an FMI error into :class:`Stop`."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            func(*args)
+        except FMICallException as e:
+            raise failure(e.status, self.index, what) from None
+        except Exception as e:  # noqa: BLE001
+            raise Stop(ERROR, self.index, f"{what} failed: {e}", FMI2_ERROR) from None
+
+    def mark_failed(self, fmi_status: int) -> None:
+        if fmi_status == FMI2_FATAL:
+            self.state = "fatal"
+        elif fmi_status == FMI2_ERROR:
+            self.state = "error"
+        elif fmi_status == FMI2_DISCARD:
+            self.state = "discarded"
+
+    def close(self) -> None:
+        """Terminate and free as the FMI 2.0 state machine allows.
+
+        - after fmi2Fatal (of this or another instance of the same FMU): no call at all;
+        - after fmi2Error: no fmi2Terminate, only fmi2FreeInstance;
+        - after fmi2Discard from a step ("stepFailed"): fmi2Terminate then fmi2FreeInstance;
+        - never initialized: fmi2FreeInstance only.
+        """
+        if self.fmu is None or self.state in ("fatal", "freed", "new"):
+            return
+        if self.state in ("initialized", "discarded"):
+            try:
+                st = self.raw("fmi2Terminate")(self.component)
+                if st > FMI2_WARNING:
+                    self.note(f"fmi2Terminate returned {label(st)}", st)
+            except Exception as e:  # noqa: BLE001
+                self.note(f"fmi2Terminate failed: {e}", FMI2_ERROR)
+        try:
+            self.fmu.freeInstance()
+        except Exception as e:  # noqa: BLE001
+            self.note(f"fmi2FreeInstance failed: {e}", FMI2_ERROR)
+        self.state = "freed"

@@ -1,0 +1,89 @@
+"""FMI 2.0 status codes, and :class:`Stop`, the failure that ends a run.
+
+Every call into an FMU is checked the same way::
+
+    st = fmi2DoStep(...)
+    if st > FMI2_WARNING:
+        raise failure(st, instance, "fmi2DoStep(...)")
+
+The comparison stays inline (the hot loop pays one integer comparison per call);
+:func:`failure` builds the one message and status for every kind of call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+from ..timegrid import clean_time
+
+__all__ = ["Fmi2Status", "FMI2_OK", "FMI2_WARNING", "FMI2_DISCARD", "FMI2_ERROR", "FMI2_FATAL",
+           "FMI2_PENDING", "STATUS_LABELS", "OK", "DIVERGED", "ERROR", "Stop", "failure",
+           "step_failure", "label", "run_status"]
+
+
+class Fmi2Status(IntEnum):
+    """``fmi2Status``"""
+
+    OK = 0
+    WARNING = 1
+    DISCARD = 2
+    ERROR = 3
+    FATAL = 4
+    PENDING = 5
+
+
+# Plain ints for the hot loop: an IntEnum compares as fast, but reads as its name in messages.
+FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_PENDING = map(int, Fmi2Status)
+STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+OK, DIVERGED, ERROR = "ok", "diverged", "error"
+"""a run's status (``RunResult.status``)"""
+
+
+@dataclass
+class Stop(Exception):
+    """Raised inside a run to stop it (never escapes :func:`cosim.execution.run`).
+
+    ``instance`` is the index of the instance at fault (None: none in particular); the loop
+    fills ``steps`` (base steps done), ``time`` (the communication point reached) and
+    ``rows`` (rows recorded). ``keep_row``: the row being recorded is kept (it shows the bad
+    value)."""
+
+    status: str
+    instance: int | None
+    message: str
+    fmi_status: int = FMI2_OK
+    keep_row: bool = False
+    steps: int = 0
+    rows: int = 0
+    time: float | None = None
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def run_status(fmi_status: int) -> str:
+    """The run's status after a failed call: fmi2Discard diverges, the rest are errors."""
+    return DIVERGED if fmi_status == FMI2_DISCARD else ERROR
+
+
+def label(fmi_status: int) -> str:
+    if 0 <= fmi_status < len(STATUS_LABELS):
+        return STATUS_LABELS[fmi_status]
+    return f"illegal status {fmi_status}"
+
+
+def failure(fmi_status: int, instance: int | None, what: str) -> Stop:
+    """The :class:`Stop` for a call ``what`` that returned ``fmi_status`` (> fmi2Warning)."""
+    return Stop(run_status(fmi_status), instance, f"{what} returned {label(fmi_status)}",
+                fmi_status)
+
+
+def step_failure(fmi_status: int, instance: int, t: float, h: float) -> Stop:
+    """The :class:`Stop` for ``fmi2DoStep(t, h)``; fmi2Pending is an error of its own (this
+    master steps synchronously)."""
+    if fmi_status == FMI2_PENDING:
+        return Stop(ERROR, instance, "fmi2DoStep returned Pending (asynchronous stepping is not "
+                                     "supported)", FMI2_ERROR)
+    return failure(fmi_status, instance, f"fmi2DoStep(t={clean_time(t)!r}, h={h!r})")

@@ -1,0 +1,142 @@
+"""The recorder: reads the recorded variables into preallocated buffers and copies them into
+the result's rows at every record point; checks each row for NaN/inf and asks the stop
+condition.
+
+Reading and recording are apart because a slow instance is read when it *steps* (its outputs
+are then held until its next step: zero-order hold), while a row is written at every record
+point (:class:`~cosim.algorithm.schedule.Phase`).
+"""
+
+from __future__ import annotations
+
+import math
+from ctypes import c_uint
+from typing import Any, Callable, Mapping, NamedTuple
+
+import numpy as np
+
+from ..fmi.instance import CTYPE, GET, KIND, Instance
+from ..fmi.status import DIVERGED, FMI2_WARNING, Stop, failure
+from ..timegrid import clean_time
+
+__all__ = ["RecordRead", "Recorder", "RowView", "StopCondition"]
+
+StopCondition = Callable[[float, Mapping[str, float]], Any]
+"""``stop(time, values) -> falsy | True | "reason"``, called at every record point with the
+recorded values; a truthy answer stops the run with status ``"diverged"``."""
+
+
+class RecordRead(NamedTuple):
+    """Read ``n`` recorded variables of one instance into ``buffer``."""
+
+    get: Callable
+    component: Any
+    vrs: Any
+    n: int
+    buffer: Any
+
+
+class RowView(Mapping):
+    """Read-only mapping name -> value of the current record row (for stop conditions)."""
+
+    def __init__(self, names: list[str]):
+        self._index = {n: k for k, n in enumerate(names)}
+        self.row = None
+
+    def __getitem__(self, name: str) -> float:
+        return float(self.row[self._index[name]])
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+
+class Recorder:
+    """Records ``names`` (``instance.variable``); ``times`` and ``values`` (shape
+    ``(n_rows, len(names))``) hold the rows, ``rows`` how many are written. :meth:`attach`
+    to the instances once they are instantiated, :meth:`allocate` the rows, then
+    :meth:`sample` and :meth:`record`."""
+
+    def __init__(self, names: list[str], stop_condition: StopCondition | None = None):
+        self.names = list(names)
+        self.stop_condition = stop_condition
+        self._row_view = RowView(self.names) if stop_condition is not None else None
+        self.reads: list[list[RecordRead]] = []
+        self.copies: list[tuple] = []
+        """(view of a read buffer, its columns in the row: a slice or an index array)"""
+        self.col_instance: list[int] = []
+        self._buffers: list = []  # keeps the ctypes arrays alive as long as their numpy views
+        self.times = np.zeros(0)
+        self.values = np.zeros((0, len(self.names)))
+        self.rows = 0
+
+    def attach(self, insts: list[Instance]) -> None:
+        """Preallocate one read per (instance, variable kind) of the recorded variables."""
+        idx = {inst.name: inst.index for inst in insts}
+        self.reads = [[] for _ in insts]
+        by_inst: dict[tuple[int, str], list[tuple[int, str]]] = {}
+        for col, full in enumerate(self.names):
+            iname, _, var = full.partition(".")
+            i = idx[iname]
+            by_inst.setdefault((i, KIND[insts[i].variables[var].type]), []).append((col, var))
+            self.col_instance.append(i)
+        for (i, kind), cols in by_inst.items():
+            inst = insts[i]
+            k = len(cols)
+            buf = (CTYPE[kind] * k)()
+            vrs = (c_uint * k)(*[inst.variables[var].valueReference for _, var in cols])
+            self.reads[i].append(RecordRead(inst.raw(GET[kind]), inst.component, vrs, k, buf))
+            col_idx = np.array([col for col, _ in cols], dtype=np.intp)
+            # contiguous columns -> a slice (cheaper than fancy indexing)
+            if np.all(np.diff(col_idx) == 1):
+                target = slice(int(col_idx[0]), int(col_idx[-1]) + 1)
+            else:
+                target = col_idx
+            self.copies.append((np.ctypeslib.as_array(buf), target))
+            self._buffers.append(buf)
+
+    @property
+    def recorded(self) -> list[int]:
+        """Instances with recorded variables."""
+        return [i for i, reads in enumerate(self.reads) if reads]
+
+    def allocate(self, n_rows: int) -> None:
+        self.times = np.full(n_rows, np.nan)
+        self.values = np.full((n_rows, len(self.names)), np.nan)
+        self.rows = 0
+
+    def sample(self, instances) -> None:
+        """Read the recorded variables of ``instances`` into the buffers."""
+        reads = self.reads
+        for i in instances:
+            for get, comp, vrs, k, buf in reads[i]:
+                st = get(comp, vrs, k, buf)
+                if st > FMI2_WARNING:
+                    raise failure(st, i, "reading recorded variables")
+
+    def record(self, t: float) -> None:
+        """Write the next row at time t from the buffers; raises :class:`Stop` (the row kept)
+        on a non-finite value or when the stop condition answers."""
+        r = self.rows
+        row = self.values[r]
+        for view, target in self.copies:
+            row[target] = view
+        self.times[r] = clean_time(t)
+        x = row.sum()
+        if x - x:  # NaN or inf somewhere (one sum instead of a test per column)
+            k = next(k for k in range(len(row)) if not math.isfinite(row[k]))
+            raise Stop(DIVERGED, self.col_instance[k], f"non-finite value: {self.names[k]} = "
+                       f"{row[k]!r} at t = {self.times[r]!r}", keep_row=True)
+        if self.stop_condition is not None:
+            self._row_view.row = row
+            answer = self.stop_condition(self.times[r], self._row_view)
+            if answer:
+                reason = answer if isinstance(answer, str) else "stop condition met"
+                raise Stop(DIVERGED, None, f"{reason} at t = {self.times[r]!r}", keep_row=True)
+        self.rows = r + 1
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(time, values)`` of the rows written."""
+        return self.times[:self.rows], self.values[:self.rows]
