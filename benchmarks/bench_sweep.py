@@ -47,7 +47,7 @@ variables = ["plant.x", "plant.y", "plant.q1", "plant.q2"]
 
 
 def _study(directory: Path, fmu: Path, n: int, duration: float):
-    from cosim.study import load_study
+    from cosim.sweep.study import load_study
 
     (directory / "plant.toml").write_text(SCENARIO.format(duration=duration,
                                                           fmu=fmu.as_posix()))

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import inspect as _pyinspect
 import json
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ DEFAULT_BUILD_DIR = REPO / "build" / "fmus"
 PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help). The function takes the remaining argv (a list of
     # strings) and returns an exit status. Imported only when the command is used.
-    "sweep": ("cosim.sweep:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
+    "sweep": ("cosim.sweep.cli:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
                                   "[--output-dir DIR])"),
     "table1": ("cosim.experiments.table1:main", "reproduce the paper's Table 1 "
                                                 "([--output-dir DIR])"),
@@ -197,7 +196,8 @@ def build_missing(s) -> list[Path]:
 
 def cmd_run(args) -> int:
     from . import master, results
-    from .scenario import ScenarioError, load_hook
+    from .postprocess import call_hook
+    from .scenario import load_hook
 
     s = prepare(args)
     out = Path(args.output_dir)
@@ -235,16 +235,10 @@ def cmd_run(args) -> int:
 
     hook_errors = []
     for spec, hook in hooks:
-        kwargs = _accepted_kwargs(hook, plots=not args.no_plots, scenario=s)
         try:
-            extra = hook(result, out, **kwargs)
+            metrics.update(call_hook(hook, result, out, plots=not args.no_plots, scenario=s))
         except Exception as e:  # noqa: BLE001 - reported, the results stay on disk
             hook_errors.append(f"{spec}: {type(e).__name__}: {e}")
-            continue
-        if isinstance(extra, dict):
-            for k, v in extra.items():
-                if k not in ("status", "stop_time", "wall_time_s", "steps"):
-                    metrics[k] = v
     if hook_errors:
         metrics["postprocess_errors"] = hook_errors
     results.write_json(out / results.METRICS_JSON, metrics)
@@ -265,16 +259,6 @@ def cmd_run(args) -> int:
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
     return EXIT_FAILED
-
-
-def _accepted_kwargs(func, **candidates) -> dict:
-    try:
-        params = _pyinspect.signature(func).parameters
-    except (TypeError, ValueError):
-        return {}
-    if any(p.kind == p.VAR_KEYWORD for p in params.values()):
-        return candidates
-    return {k: v for k, v in candidates.items() if k in params}
 
 
 def cmd_check(args) -> int:

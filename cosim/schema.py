@@ -4,7 +4,7 @@ What a scenario file (TOML, or SSP read into the same shape) may say: its tables
 algorithms, the special record entry ``"all outputs"``; :class:`ScenarioError`, raised for
 any bad input; and :class:`Checker`, which collects the problems of one file so that one error
 lists all of them, each naming the field, the value and what is allowed. Shared by
-:mod:`cosim.scenario`, :mod:`cosim.ssp.read` and :mod:`cosim.study`; it imports none of them.
+:mod:`cosim.scenario`, :mod:`cosim.ssp.read` and :mod:`cosim.sweep.study`; it imports none of them.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tests of ``cosim sweep`` (cosim/study.py, cosim/sweep.py) on the master's tiny test FMUs.
+"""Tests of ``cosim sweep`` (cosim/sweep/) on the master's tiny test FMUs.
 
 The system: two first-order lags in a feedback loop (``a`` and ``b``, CosimTestLag), a
 post-processing hook computing two metrics, which also crashes the run's process
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import study as st
+from cosim.sweep import study as st
 from cosim import sweep as sw
 
 REPO = Path(__file__).resolve().parents[1]

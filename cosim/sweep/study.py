@@ -51,10 +51,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import scenario as sc
-from .scenario import Scenario, ScenarioError
-from .schema import VALUE_TYPES as _VALUE_TYPES, Checker
-from .schema import fmt as _fmt, suggest as _suggest, type_name as _tname
+from .. import scenario as sc
+from ..scenario import Scenario, ScenarioError
+from ..schema import VALUE_TYPES as _VALUE_TYPES, Checker
+from ..schema import fmt as _fmt, suggest as _suggest, type_name as _tname
 
 __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
            "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]
@@ -764,6 +764,6 @@ def _build_missing(s: Scenario) -> None:
     """Build the scenario's FMUs with its [build] hook if some are missing."""
     if not sc.missing_fmus(s) or not s.build_hook:
         return
-    from .cli import build_missing
+    from ..cli import build_missing
 
     build_missing(s)

@@ -1,0 +1,120 @@
+"""``cosim sweep SWEEP [options]``: the command line of :func:`cosim.sweep.execution.sweep`.
+
+Exit status: 0 every run finished ``ok`` or ``diverged`` (divergence is a result of a study);
+1 some run ended in ``error``/``crashed``/``timeout``, or the sweep was interrupted; 2 bad
+input (study, scenario, output directory, scheduler address).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from .execution import sweep
+from .journal import FAILED, SWEEP_CSV, SWEEP_PARQUET
+from .study import Study, StudyError, load_study
+
+__all__ = ["add_arguments", "build_parser", "main"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The ``cosim sweep`` options (for the CLI's subcommand)."""
+    parser.add_argument("study", metavar="SWEEP", help="study file (TOML)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="use the Dask scheduler at ADDRESS (e.g. tcp://host:8786) instead "
+                             "of a local cluster")
+    parser.add_argument("--output-dir", metavar="DIR",
+                        help="where to write the results (default: out/sweeps/<study name>)")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="size of the local cluster (default: the machine's cores)")
+    parser.add_argument("--force", action="store_true",
+                        help="the output directory holds a different study: move its results "
+                             "to previous-<time>/ and start afresh")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="re-run the runs that ended in error, crashed or timeout")
+    parser.add_argument("--isolation", choices=("subprocess", "worker"),
+                        help="override the study's isolation: a child process per run "
+                             "(default) or in the worker process")
+    parser.add_argument("--serial", action="store_true",
+                        help="no Dask: run the runs one by one in this process")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="validate the study and list its runs; run nothing")
+    parser.add_argument("--no-plots", action="store_true", help="skip the plots")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    return parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="cosim sweep",
+        description="Run a study (a grid of co-simulations) on Dask; resumable. Exit status: "
+                    "0 every run ok or diverged, 1 some run failed or interrupted, 2 bad input.")
+    return add_arguments(p)
+
+
+def _default_output(study: Study) -> Path:
+    return Path("out") / "sweeps" / study.name
+
+
+def main(args: list[str] | argparse.Namespace | None = None) -> int:
+    """``cosim sweep``: takes the argument list (or a Namespace parsed with
+    :func:`add_arguments`); returns the exit status."""
+    if not isinstance(args, argparse.Namespace):
+        try:
+            args = build_parser().parse_args(args)
+        except SystemExit as e:
+            return int(e.code or 0) if e.code in (0, None) else EXIT_BAD_INPUT
+
+    def err(msg: str) -> None:
+        print(f"cosim sweep: error: {msg}", file=sys.stderr)
+
+    from ..scenario import ScenarioError
+
+    try:
+        study = load_study(args.study)
+    except (StudyError, ScenarioError) as e:
+        err(str(e))
+        return EXIT_BAD_INPUT
+    if args.workers is not None and args.workers < 1:
+        err(f"--workers {args.workers}: expected a positive number")
+        return EXIT_BAD_INPUT
+    if args.dry_run:
+        print(f"{study.path}: valid; {len(study.runs)} runs"
+              + (f" ({study.duplicates} duplicates dropped)" if study.duplicates else "")
+              + f"; swept: {', '.join(study.swept) or 'nothing'}; hash {study.hash()}")
+        for r in study.runs:
+            print(f"  {r.index:4d} {r.id}  " + ", ".join(f"{k}={v!r}" for k, v in
+                                                        r.varied.items()))
+        return EXIT_OK
+    out = Path(args.output_dir) if args.output_dir else _default_output(study)
+    try:
+        summary = sweep(study, out, scheduler=args.scheduler, workers=args.workers,
+                        force=args.force, retry_failed=args.retry_failed,
+                        isolation=args.isolation, serial=args.serial,
+                        plots=not args.no_plots, quiet=args.quiet)
+    except (StudyError, ScenarioError) as e:
+        err(str(e))
+        return EXIT_BAD_INPUT
+    counts = summary["status_counts"]
+    failed = sum(counts.get(s, 0) for s in FAILED)
+    if not args.quiet:
+        parts = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+        print(f"cosim sweep: {summary['ran']} run(s) made in {summary['wall_time_s']:.1f} s, "
+              f"{summary['skipped']} skipped; {len(study.runs)} runs: {parts or 'none'}; "
+              f"results in {out}/{SWEEP_CSV} and {SWEEP_PARQUET}", file=sys.stderr)
+        if summary.get("plot_error"):
+            print(f"cosim sweep: plots failed: {summary['plot_error']}", file=sys.stderr)
+        if summary.get("convergence"):
+            for g, f in summary["convergence"].items():
+                o = f["order"]
+                print(f"  convergence {g}: order {o:.2f}" if o is not None else
+                      f"  convergence {g}: no fit", file=sys.stderr)
+    if summary["interrupted"]:
+        err(f"interrupted: {summary['ran']} finished run(s) are kept in {out}; run the same "
+            f"command again to resume")
+        return EXIT_FAILED
+    if failed or summary["missing"]:
+        return EXIT_FAILED
+    return EXIT_OK

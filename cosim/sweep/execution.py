@@ -1,0 +1,263 @@
+"""Running a study's tasks: on Dask (a LocalCluster, or the scheduler at ``--scheduler``), or
+one by one in this process (``--serial``); every finished run goes to the journal at once.
+
+Killed workers are handled by Dask (their tasks are rescheduled); a run whose result was lost
+with its worker is submitted again (:data:`LOST_RESUBMITS`); the client keeps one row per run
+id. :func:`sweep` is the whole of ``cosim sweep`` but the command line.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from .analysis import convergence_analysis, make_plots
+from .isolation import execute_run
+from .journal import (FAILED, JOURNAL, PLOTS_DIR, RUN_STATUSES, SIGNALS_DIR, Journal,
+                      atomic_write, finished_rows, prepare_output, read_journal, write_tables)
+from .study import Study, StudyError
+from .task import make_task
+
+__all__ = ["sweep", "run_serial", "run_dask", "local_workers", "LOST_RESUBMITS"]
+
+#: How often a run whose result was lost with its worker is submitted again.
+LOST_RESUBMITS = 3
+
+
+def local_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
+
+
+class _Progress:
+    def __init__(self, total: int, quiet: bool):
+        self.counts = {s: 0 for s in RUN_STATUSES}
+        self.bar = None
+        if not quiet and total:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True,
+                            desc="sweep", disable=None)
+
+    def update(self, status: str) -> None:
+        self.counts[status] = self.counts.get(status, 0) + 1
+        if self.bar is not None:
+            failed = sum(self.counts.get(s, 0) for s in FAILED)
+            self.bar.set_postfix_str(f"ok {self.counts['ok']}, diverged "
+                                     f"{self.counts['diverged']}, failed {failed}",
+                                     refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _Sink:
+    """Receives finished runs: journal, signals, periodic table rewrites, progress."""
+
+    def __init__(self, study: Study, out: Path, rows: dict[str, dict], progress: _Progress,
+                 every: float = 1.0):
+        self.study, self.out, self.rows, self.progress = study, Path(out), rows, progress
+        self.journal = Journal(self.out / JOURNAL)
+        self.every = every
+        self.last_write = 0.0
+        self.done: list[str] = []
+
+    def add(self, out: dict) -> None:
+        row = out["row"]
+        sig = out.get("signals")
+        if sig is not None:
+            import numpy as np
+
+            d = self.out / SIGNALS_DIR
+            d.mkdir(exist_ok=True)
+            atomic_write(d / f"{row['run_id']}.npz",
+                    lambda p: np.savez(open(p, "wb"), **sig))
+        self.journal.append(row)
+        self.rows[row["run_id"]] = row
+        self.done.append(row["run_id"])
+        self.progress.update(row.get("status", "error"))
+        now = time.monotonic()
+        if now - self.last_write >= self.every:
+            self.flush()
+
+    def flush(self) -> None:
+        write_tables(self.study, self.out, self.rows)
+        self.last_write = time.monotonic()
+
+
+def _failure_row(task: dict, exc: BaseException | None, what: str) -> dict:
+    msg = f"{what}: {type(exc).__name__}: {exc}" if exc is not None else what
+    row = {"run_id": task["run_id"], "index": task["index"], **task["overrides"],
+           "status": "crashed", "message": msg, "worker": None}
+    return {"row": row, "signals": None}
+
+
+def run_serial(tasks: list[dict], sink: _Sink) -> None:
+    """Run the tasks one by one in this process (``--serial``; no Dask)."""
+    for task in tasks:
+        sink.add(execute_run(task))
+
+
+def run_dask(tasks: list[dict], sink: _Sink, client) -> None:
+    from distributed import as_completed
+
+    import importlib
+
+    # by reference (the workers import it), also when started as python -m cosim.sweep
+    fn = importlib.import_module("cosim.sweep.isolation").execute_run
+    token = f"{os.getpid()}-{time.time_ns() % 10**9}"
+    futures = {}
+    for task in tasks:
+        fut = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}",
+                            retries=task.get("retries", 0), pure=False)
+        futures[fut] = task
+    resubmitted: dict[str, int] = {}
+    try:
+        ac = as_completed(list(futures), with_results=True, raise_errors=False)
+        for fut, res in ac:
+            task = futures.pop(fut)
+            if fut.status == "finished":
+                sink.add(res)
+            elif fut.status == "lost" and resubmitted.get(task["run_id"], 0) < LOST_RESUBMITS:
+                # The run finished, but the worker holding its result died before we fetched
+                # it (a killed worker): the run is deterministic, so run it again.
+                n = resubmitted[task["run_id"]] = resubmitted.get(task["run_id"], 0) + 1
+                again = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}-r{n}",
+                                      retries=task.get("retries", 0), pure=False)
+                futures[again] = task
+                ac.add(again)
+            else:
+                exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
+                sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
+            fut.release()
+    finally:
+        pending = [f for f in futures if f.status == "pending"]
+        if pending:
+            client.cancel(pending)
+
+
+class _Cluster:
+    """A Dask client: on an existing scheduler, or on a LocalCluster of worker processes."""
+
+    def __init__(self, scheduler: str | None, workers: int | None, quiet: bool):
+        self.scheduler, self.workers, self.quiet = scheduler, workers, quiet
+        self.cluster = self.client = None
+
+    def __enter__(self):
+        import logging
+
+        import dask
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            try:
+                self.client = Client(self.scheduler, timeout="20s")
+            except (OSError, TimeoutError) as e:
+                raise StudyError(f"--scheduler {self.scheduler}: cannot connect: {e}") from None
+            return self.client
+        with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
+            # dashboard off; the scheduler's HTTP endpoints (health, metrics) on a random
+            # port of 127.0.0.1 instead of the default :8787
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                        processes=True, host="127.0.0.1",
+                                        dashboard_address=None,
+                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                        silence_logs=logging.ERROR)
+        self.client = Client(self.cluster)
+        return self.client
+
+    def __exit__(self, *exc):
+        try:
+            if self.client is not None:
+                self.client.close(timeout=10)
+        finally:
+            if self.cluster is not None:
+                self.cluster.close(timeout=20)
+        return False
+
+    def describe(self) -> str:
+        if self.scheduler:
+            n = len(self.client.scheduler_info().get("workers", {})) if self.client else 0
+            return f"the cluster at {self.scheduler} ({n} workers)"
+        return f"a local cluster of {self.workers} worker process(es)"
+
+
+def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
+          workers: int | None = None, force: bool = False, retry_failed: bool = False,
+          isolation: str | None = None, serial: bool = False, plots: bool = True,
+          quiet: bool = False, client=None) -> dict:
+    """Run a study into ``out`` (resuming); returns a summary dict.
+
+    ``client``: an existing ``distributed.Client`` to use (else ``scheduler`` or a
+    LocalCluster of ``workers`` processes, default the machine's cores)."""
+    out = Path(out)
+    prepare_output(study, out, force)
+    rows = finished_rows(read_journal(out / JOURNAL))
+    ids = {r.id for r in study.runs}
+    rows = {k: v for k, v in rows.items() if k in ids}
+    skip = {k for k, v in rows.items() if not (retry_failed and v.get("status") in FAILED)}
+    todo = [r for r in study.runs if r.id not in skip]
+    tasks = []
+    for r in todo:
+        t = make_task(study, r, isolation)
+        t["retries"] = study.retries
+        tasks.append(t)
+    summary = {"runs": len(study.runs), "skipped": len(study.runs) - len(todo),
+               "to_run": len(todo), "output_dir": str(out), "interrupted": False}
+    if not quiet:
+        print(f"cosim sweep: study {study.name!r}: {len(study.runs)} runs, "
+              f"{summary['skipped']} already done, {len(todo)} to run -> {out}",
+              file=sys.stderr)
+    progress = _Progress(len(tasks), quiet)
+    sink = _Sink(study, out, rows, progress)
+    t0 = time.perf_counter()
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        def on_term(signum, frame):
+            raise KeyboardInterrupt
+
+        old_term = signal.signal(signal.SIGTERM, on_term)
+    try:
+        if tasks:
+            if serial:
+                run_serial(tasks, sink)
+            elif client is not None:
+                run_dask(tasks, sink, client)
+            else:
+                n = workers or min(local_workers(), len(tasks))
+                with _Cluster(scheduler, n, quiet) as c:
+                    if not quiet:
+                        where = f"the cluster at {scheduler}" if scheduler else \
+                            f"a local cluster of {n} worker process(es)"
+                        print(f"cosim sweep: running on {where}", file=sys.stderr)
+                    run_dask(tasks, sink, c)
+    except KeyboardInterrupt:
+        summary["interrupted"] = True
+    finally:
+        progress.close()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+        # From the journal, not sink.rows: an interrupt can land between a row's journal
+        # append and the in-memory update; the journal is what a resume trusts.
+        df = write_tables(study, out)
+    summary["wall_time_s"] = time.perf_counter() - t0
+    summary["ran"] = len(sink.done)
+    counts = df["status"].value_counts().to_dict() if "status" in df and len(df) else {}
+    summary["status_counts"] = {k: int(v) for k, v in counts.items()}
+    summary["missing"] = len(study.runs) - len(df)
+    if plots and not summary["interrupted"] and len(df):
+        try:
+            summary["plots"] = [str(p) for p in make_plots(df, study, out / PLOTS_DIR)]
+            if study.convergence:
+                summary["convergence"] = convergence_analysis(df, study, out)
+        except Exception as e:  # noqa: BLE001 - plots never lose results
+            summary["plot_error"] = f"{type(e).__name__}: {e}"
+    return summary

@@ -1,0 +1,231 @@
+"""A study's results on disk, and how a sweep resumes.
+
+``runs.jsonl`` (the journal) gets one JSON row per finished run, appended and fsync'ed;
+``sweep.csv`` and ``sweep.parquet`` are rewritten from it; ``study.json`` (the manifest)
+holds the study's hash, so that a changed study is refused unless ``--force`` (which moves
+the old results aside to ``previous-<time>/``). Re-running a study skips the run ids in the
+journal.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterable
+
+from .study import Study, StudyError
+
+__all__ = ["JOURNAL", "MANIFEST", "SWEEP_CSV", "SWEEP_PARQUET", "SIGNALS_DIR", "PLOTS_DIR",
+           "OUTPUT_FILES", "RUN_STATUSES", "FAILED", "Journal", "read_journal",
+           "finished_rows", "write_tables", "prepare_output", "json_safe", "clean_number",
+           "atomic_write"]
+
+JOURNAL = "runs.jsonl"
+MANIFEST = "study.json"
+SWEEP_CSV = "sweep.csv"
+SWEEP_PARQUET = "sweep.parquet"
+SIGNALS_DIR = "runs"
+PLOTS_DIR = "plots"
+OUTPUT_FILES = (JOURNAL, MANIFEST, SWEEP_CSV, SWEEP_PARQUET, "study.toml", SIGNALS_DIR,
+                PLOTS_DIR, "convergence.csv", "convergence.json")
+
+RUN_STATUSES = ("ok", "diverged", "error", "crashed", "timeout")
+FAILED = ("error", "crashed", "timeout")
+"""statuses that count as failures (and are re-run by --retry-failed)"""
+
+_FIRST_COLUMNS = ("run_id", "index")
+_LAST_COLUMNS = ("status", "message", "failed_instance", "stop_time", "steps",
+                 "sim_wall_time_s", "wall_time_s", "worker", "host", "pid", "finished_at")
+
+
+
+
+def clean_number(value: Any) -> Any:
+    """A numpy scalar as a Python one; NaN and inf as None (JSON has neither)."""
+    try:
+        import numpy as np
+
+        if isinstance(value, np.generic):
+            value = value.item()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    value = clean_number(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+class Journal:
+    """``runs.jsonl``: one JSON row per finished run, appended and fsync'ed."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def append(self, row: dict) -> None:
+        line = json.dumps(json_safe(row), allow_nan=False)
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(line + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def read_journal(path: Path) -> list[dict]:
+    """Every row of a journal; a truncated last line (an interrupted write) is ignored."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def finished_rows(rows: Iterable[dict]) -> dict[str, dict]:
+    """run id -> its latest row."""
+    out: dict[str, dict] = {}
+    for r in rows:
+        if r.get("run_id"):
+            out[r["run_id"]] = r
+    return out
+
+
+def _table(study: Study, rows: dict[str, dict]):
+    import pandas as pd
+
+    ids = {r.id: r for r in study.runs}
+    records = [rows[i] for i in ids if i in rows]
+    records += [r for i, r in rows.items() if i not in ids]  # (cannot happen: hash checked)
+    df = pd.DataFrame.from_records(records)
+    if df.empty:
+        df = pd.DataFrame(columns=list(_FIRST_COLUMNS) + study.parameters + ["status"])
+    params = [p for p in study.parameters if p in df.columns]
+    last = [c for c in _LAST_COLUMNS if c in df.columns]
+    first = [c for c in _FIRST_COLUMNS if c in df.columns]
+    metrics = [c for c in df.columns if c not in set(first) | set(params) | set(last)]
+    last_meta = [c for c in last if c not in ("status", "message")]
+    cols = first + params + (["status"] if "status" in df else []) + metrics + \
+        (["message"] if "message" in df else []) + last_meta
+    df = df[cols]
+    if "index" in df and len(df):
+        df = df.sort_values("index", kind="stable").reset_index(drop=True)
+    return df
+
+
+def atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def write_tables(study: Study, out: Path, rows: dict[str, dict] | None = None):
+    """Rewrite ``sweep.csv`` and ``sweep.parquet`` from the journal; returns the DataFrame."""
+    import pandas as pd
+
+    out = Path(out)
+    if rows is None:
+        rows = finished_rows(read_journal(out / JOURNAL))
+    df = _table(study, rows)
+    atomic_write(out / SWEEP_CSV, lambda p: df.to_csv(p, index=False))
+    pq = df.copy()
+    for c in pq.columns:
+        if pq[c].dtype == object:
+            kinds = {type(v) for v in pq[c] if v is not None and not (isinstance(v, float)
+                                                                     and math.isnan(v))}
+            if len(kinds) > 1 or (kinds and not kinds <= {str, bool}):
+                if kinds <= {int, float}:
+                    pq[c] = pd.to_numeric(pq[c])
+                else:
+                    pq[c] = pq[c].map(lambda v: None if v is None else str(v))
+    atomic_write(out / SWEEP_PARQUET, lambda p: pq.to_parquet(p, index=False))
+    return df
+
+
+# --------------------------------------------------------------------------------------
+# the output directory
+
+
+def _describe_change(old: dict, new: dict) -> str:
+    parts = []
+    if old.get("scenario") != new.get("scenario"):
+        parts.append(f"base scenario {old.get('scenario')} -> {new.get('scenario')}")
+    elif old.get("scenario_sha256") != new.get("scenario_sha256"):
+        parts.append(f"the base scenario file {new.get('scenario')} has changed")
+    o, n = set(old.get("runs", [])), set(new.get("runs", []))
+    if o != n:
+        parts.append(f"{len(n - o)} run(s) added, {len(o - n)} removed")
+    if old.get("save") != new.get("save"):
+        parts.append(f"saved signals {old.get('save')} -> {new.get('save')}")
+    return "; ".join(parts) or "the study definition differs"
+
+
+def prepare_output(study: Study, out: Path, force: bool) -> None:
+    """Create the output directory and its manifest; refuse a different study (StudyError)
+    unless ``force``, which moves the old results to ``previous-<time>/``."""
+    from ..results import check_writable
+
+    out = Path(out)
+    try:
+        check_writable(out)
+    except OSError as e:
+        raise StudyError(str(e)) from None
+    manifest = out / MANIFEST
+    fingerprint = study.fingerprint()
+    h = study.hash()
+    old = None
+    if manifest.exists():
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, json.JSONDecodeError):
+            old = {"hash": "unreadable"}
+    elif (out / JOURNAL).exists():
+        old = {"hash": "unknown (no study.json)"}
+    if old is not None and old.get("hash") != h:
+        change = _describe_change(old.get("fingerprint", {}), fingerprint) \
+            if "fingerprint" in old else "the directory's study is unknown"
+        if not force:
+            raise StudyError(
+                f"{out} holds the results of a different study (hash {old.get('hash')}, this "
+                f"study {h}: {change}). Refusing to mix them: choose another --output-dir, or "
+                f"pass --force to move the old results to {out}/previous-<time>/ and start "
+                f"afresh.")
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        dest = out / f"previous-{stamp}"
+        dest.mkdir()
+        for name in OUTPUT_FILES:
+            if (out / name).exists():
+                shutil.move(str(out / name), str(dest / name))
+        print(f"cosim sweep: --force: the previous results moved to {dest}", file=sys.stderr)
+        old = None
+    if old is None:
+        info = {"hash": h, "name": study.name, "study_file": str(study.path.resolve()),
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S"), "n_runs": len(study.runs),
+                "parameters": study.parameters, "swept": study.swept,
+                "fingerprint": fingerprint,
+                "runs": [{"run_id": r.id, "index": r.index, "overrides": r.overrides}
+                         for r in study.runs]}
+        atomic_write(manifest, lambda p: p.write_text(json.dumps(json_safe(info), indent=1) + "\n"))
+        try:
+            shutil.copyfile(study.path, out / "study.toml")
+        except OSError:
+            pass
