@@ -47,7 +47,6 @@ the best grid points, and widened by a relative margin (see :func:`compute_lambd
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 
 from .dynamics import RigidBody, internal_forces, legs_model, nominal_body
@@ -217,6 +216,33 @@ class LambdaBounds:
         return (a * self.lo1, a * self.hi1, a * self.lo2, a * self.hi2)
 
 
+def _refine_extremes(ext, pts, vals, bounds_box, refine: int):
+    """The four extremes (min/max of lambda1, lambda2) over (q1, q2, delta_m): L-BFGS-B from
+    the ``refine`` best grid points ``pts`` (values ``vals``) of each. Returns (the extremes
+    lo1, hi1, lo2, hi2 [N/m], {name: where}, the gain of each over the grid's best)."""
+    import numpy as np
+    from scipy.optimize import minimize
+
+    # objective k: 0 min l1, 1 max l1, 2 min l2, 3 max l2; sign to turn into minimisation
+    signs = (1.0, -1.0, 1.0, -1.0)
+    names = ("lo1", "hi1", "lo2", "hi2")
+    best, where, improvement = [], {}, []
+    for k in range(4):
+        obj = signs[k] * vals[:, k]
+        order = np.argsort(obj)[:refine]
+        b_val, b_pt = obj[order[0]], pts[order[0]]
+        grid_best = b_val
+        for idx in order:
+            res = minimize(lambda z, k=k: signs[k] * ext(z)[k], pts[idx], method="L-BFGS-B",
+                           bounds=bounds_box, options={"ftol": 1e-12, "gtol": 1e-10, "maxiter": 200})
+            if res.fun < b_val:
+                b_val, b_pt = float(res.fun), res.x
+        best.append(signs[k] * b_val)
+        where[names[k]] = tuple(float(v) for v in b_pt)
+        improvement.append(abs(b_val - grid_best))
+    return best, where, improvement
+
+
 def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range=WORKSPACE_Q2,
                           qdot_max: float = QDOT_MAX, Gamma_max: float = GAMMA_MAX,
                           delta_m_max: float | None = None, grid: int = 25, n_payload: int = 5,
@@ -235,7 +261,6 @@ def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range
     ``delta_m_max`` defaults to the robot's total mass (the paper's worst case, 1.632 kg).
     """
     import numpy as np
-    from scipy.optimize import minimize
 
     if delta_m_max is None:
         delta_m_max = params.total_mass
@@ -265,26 +290,9 @@ def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range
             for q2 in q2s:
                 pts.append((q1, q2, dm))
                 vals.append(ext((q1, q2, dm)))
-    vals = np.array(vals)
-    pts = np.array(pts)
-    # objective k: 0 min l1, 1 max l1, 2 min l2, 3 max l2; sign to turn into minimisation
-    signs = (1.0, -1.0, 1.0, -1.0)
-    names = ("lo1", "hi1", "lo2", "hi2")
     bounds_box = [tuple(q1_range), tuple(q2_range), (0.0, delta_m_max)]
-    best, where, improvement = [], {}, []
-    for k in range(4):
-        obj = signs[k] * vals[:, k]
-        order = np.argsort(obj)[:refine]
-        b_val, b_pt = obj[order[0]], pts[order[0]]
-        grid_best = b_val
-        for idx in order:
-            res = minimize(lambda z, k=k: signs[k] * ext(z)[k], pts[idx], method="L-BFGS-B",
-                           bounds=bounds_box, options={"ftol": 1e-12, "gtol": 1e-10, "maxiter": 200})
-            if res.fun < b_val:
-                b_val, b_pt = float(res.fun), res.x
-        best.append(signs[k] * b_val)
-        where[names[k]] = tuple(float(v) for v in b_pt)
-        improvement.append(abs(b_val - grid_best))
+    best, where, improvement = _refine_extremes(ext, np.array(pts), np.array(vals), bounds_box,
+                                                refine)
     lo1, hi1, lo2, hi2 = best
     w1, w2 = hi1 - lo1, hi2 - lo2
     rel_impr = max(improvement[0] / w1, improvement[1] / w1, improvement[2] / w2, improvement[3] / w2)

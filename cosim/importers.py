@@ -193,26 +193,11 @@ def run_libcosim(system, names: Iterable[str], *, stop_time: float | None = None
 
     ``wall_time_s`` covers loading, initialisation, stepping and teardown (like
     ``RunResult.wall_time_s`` of our master); ``step_time_s`` the ``simulate_until`` call."""
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy._internal import get_last_error_message
 
-    if isinstance(system, Scenario):
-        t0, t1, h = system.start_time, system.stop_time, system.base_step
-        if stop_time is not None:
-            t1 = stop_time
-        if step_size is not None:
-            raise ValueError("step_size: give it in the scenario")
-        origin = system.source
-    else:
-        de = default_experiment(system)
-        t0 = de["start_time"] or 0.0
-        t1 = de["stop_time"] if stop_time is None else stop_time
-        h = de["base_step"] if step_size is None else step_size
-        origin = str(system)
-    if t1 is None or h is None:
-        raise ValueError(f"{origin}: no stop time or step size (give them)")
+    t0, t1, h = _libcosim_experiment(system, stop_time, step_size)
     names = list(names)
     log_output_level(CosimLogLevel[log_level.upper()])
     capture = _OutputCapture() if capture_log else None
@@ -229,21 +214,7 @@ def run_libcosim(system, names: Iterable[str], *, stop_time: float | None = None
             execution = _libcosim_execution_from_ssp(system, None if step_size is None else h)
         observer = CosimObserver.create_time_series()
         execution.add_observer(observer)
-        index = {}
-        refs = []
-        for n in names:
-            inst, _, var = n.partition(".")
-            if inst not in index:
-                i = execution.slave_index_from_instance_name(inst)
-                if i is None:
-                    raise KeyError(f"{n}: libcosim has no instance {inst!r}")
-                index[inst] = (i, _libcosim_variables(execution, i))
-            i, table = index[inst]
-            if var not in table:
-                raise KeyError(f"{n}: {inst!r} has no variable {var!r} in libcosim")
-            vr, vtype = table[var]
-            refs.append((i, vr, vtype))
-            observer.start_time_series(i, vr, CosimVariableType(vtype))
+        refs = _libcosim_series(execution, observer, names)
         n_steps = round((t1 - t0) / h)
         step_time = _time.perf_counter()
         ok = execution.simulate_until(target_time=_ns(t0) + n_steps * _ns(h))
@@ -271,6 +242,51 @@ def run_libcosim(system, names: Iterable[str], *, stop_time: float | None = None
     result = ImporterResult("libcosim", time, names, values, wall, log)
     result.step_time_s = step_time
     return result
+
+
+def _libcosim_experiment(system, stop_time: float | None, step_size: float | None
+                         ) -> tuple[float, float, float]:
+    """(start, stop, step) [s] of a run in libcosim: the scenario's, or the SSP's default
+    experiment, with the caller's stop time and step."""
+    if isinstance(system, Scenario):
+        t0, t1, h = system.start_time, system.stop_time, system.base_step
+        if stop_time is not None:
+            t1 = stop_time
+        if step_size is not None:
+            raise ValueError("step_size: give it in the scenario")
+        origin = system.source
+    else:
+        de = default_experiment(system)
+        t0 = de["start_time"] or 0.0
+        t1 = de["stop_time"] if stop_time is None else stop_time
+        h = de["base_step"] if step_size is None else step_size
+        origin = str(system)
+    if t1 is None or h is None:
+        raise ValueError(f"{origin}: no stop time or step size (give them)")
+    return t0, t1, h
+
+
+def _libcosim_series(execution, observer, names: list[str]) -> list[tuple[int, int, int]]:
+    """Start a time series for every ``instance.variable``; returns (slave index, value
+    reference, CosimVariableType value) per name."""
+    from libcosimpy.CosimEnums import CosimVariableType
+
+    index = {}
+    refs = []
+    for n in names:
+        inst, _, var = n.partition(".")
+        if inst not in index:
+            i = execution.slave_index_from_instance_name(inst)
+            if i is None:
+                raise KeyError(f"{n}: libcosim has no instance {inst!r}")
+            index[inst] = (i, _libcosim_variables(execution, i))
+        i, table = index[inst]
+        if var not in table:
+            raise KeyError(f"{n}: {inst!r} has no variable {var!r} in libcosim")
+        vr, vtype = table[var]
+        refs.append((i, vr, vtype))
+        observer.start_time_series(i, vr, CosimVariableType(vtype))
+    return refs
 
 
 def _libcosim_execution_from_ssp(ssp, step_size: float | None):

@@ -212,15 +212,45 @@ def read_toml(path: Path) -> dict:
 
 
 def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
-    """Build a :class:`Scenario` from a dictionary shaped like the TOML file."""
+    """Build a :class:`Scenario` from a dictionary shaped like the TOML file.
+
+    Every problem of the file is collected (one :class:`ScenarioError` lists them all), then
+    the structure is checked (:func:`check`)."""
     base_dir = Path(base_dir)
     c = Checker(source)
     if not isinstance(data, dict):
         raise ScenarioError(f"invalid scenario {source}: expected a table at the top level")
     c.keys(data, "", TOP_KEYS)
     description = c.get(data, "description", "", (str,), "a string", default="")
+    sim = _read_simulation(c, data)
+    fmus = _read_fmus(c, data, base_dir)
+    conns = _read_connections(c, data)
+    record = _read_record(c, data)
+    post = c.get(data, "postprocess", "", (dict,), "a table [postprocess]", default={})
+    c.keys(post, "postprocess", POST_KEYS)
+    hooks = c.str_list(post, "hooks", "postprocess", "a list of 'module:function' strings")
+    plots = c.str_list(post, "plots", "postprocess", "a list of 'module:function' strings")
+    build = c.get(data, "build", "", (dict,), "a table [build]", default={})
+    c.keys(build, "build", BUILD_KEYS)
+    build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
+    build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
+    options = _read_options(c, data)
+    c.raise_if_any()
 
-    # [simulation]
+    for key in ("start_time", "stop_time", "base_step"):  # numbers now (checked above)
+        sim[key] = float(sim[key])
+    scenario = Scenario(
+        fmus=fmus, connections=conns, record=record, postprocess=hooks, plots=plots,
+        options=options, build_hook=build_hook,
+        build_dir=_resolve(base_dir, build_dir) if build_dir else None,
+        description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
+        **sim)
+    check(scenario)
+    return scenario
+
+
+def _read_simulation(c: Checker, data: dict) -> dict:
+    """``[simulation]`` -> the Scenario's time and algorithm fields."""
     sim = c.get(data, "simulation", "", (dict,), "a table [simulation]", default={},
                 required=True)
     c.keys(sim, "simulation", SIM_KEYS)
@@ -246,8 +276,13 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
     tolerance = c.get(sim, "tolerance", "simulation", (int, float), "a positive number")
     stop_condition = c.get(sim, "stop_condition", "simulation", (str,),
                            "a 'module:function' string")
+    return {"start_time": start, "stop_time": stop, "base_step": base, "algorithm": algorithm,
+            "order": order, "record_interval": record_interval, "tolerance": tolerance,
+            "stop_condition": stop_condition}
 
-    # [fmus.*]
+
+def _read_fmus(c: Checker, data: dict, base_dir: Path) -> dict[str, FmuConfig]:
+    """``[fmus.NAME]`` -> one FmuConfig per instance (paths relative to ``base_dir``)."""
     fmus_table = c.get(data, "fmus", "", (dict,), "a table of FMU instances [fmus.NAME]",
                        default={}, required=True)
     fmus: dict[str, FmuConfig] = {}
@@ -274,8 +309,11 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
                           f"boolean or string")
         fmus[name] = FmuConfig(name=name, path=_resolve(base_dir, fpath) if fpath else Path(),
                                step=step, parameters=dict(params), inputs=dict(inputs))
+    return fmus
 
-    # [[connections]]
+
+def _read_connections(c: Checker, data: dict) -> list[Connection]:
+    """``[[connections]]`` -> Connection list (names checked against the FMUs later)."""
     conns: list[Connection] = []
     raw_conns = c.get(data, "connections", "", (list,),
                       "an array of tables [[connections]] with 'from' and 'to'", default=[])
@@ -297,8 +335,11 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
             c.add(where, f"{_fmt(e.args[0])} is not of the form 'instance.variable'")
             continue
         conns.append(Connection(si, sv, di, dv))
+    return conns
 
-    # [record]
+
+def _read_record(c: Checker, data: dict) -> list[str]:
+    """``[record] variables``: a list of names, or "all outputs"."""
     record_table = c.get(data, "record", "", (dict,), "a table [record]", default={})
     c.keys(record_table, "record", RECORD_KEYS)
     record: list[str] = []
@@ -313,20 +354,11 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         else:
             record = c.str_list(record_table, "variables", "record",
                                 f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}")
+    return record
 
-    # [postprocess]
-    post = c.get(data, "postprocess", "", (dict,), "a table [postprocess]", default={})
-    c.keys(post, "postprocess", POST_KEYS)
-    hooks = c.str_list(post, "hooks", "postprocess", "a list of 'module:function' strings")
-    plots = c.str_list(post, "plots", "postprocess", "a list of 'module:function' strings")
 
-    # [build]
-    build = c.get(data, "build", "", (dict,), "a table [build]", default={})
-    c.keys(build, "build", BUILD_KEYS)
-    build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
-    build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
-
-    # [options.*]
+def _read_options(c: Checker, data: dict) -> dict[str, OptionSpec]:
+    """``[options.NAME]``: the presets the command line can apply."""
     options: dict[str, OptionSpec] = {}
     opt_table = c.get(data, "options", "", (dict,), "a table of options [options.NAME]",
                       default={})
@@ -365,19 +397,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         if opt.variants and (opt.set or opt.step or opt.simulation):
             c.add(where, "'variants' cannot be combined with 'set', 'step' or 'simulation'")
         options[oname] = opt
-
-    c.raise_if_any()
-
-    scenario = Scenario(
-        start_time=float(start), stop_time=float(stop), base_step=float(base), fmus=fmus,
-        connections=conns, algorithm=algorithm, order=order,
-        record_interval=record_interval, tolerance=tolerance, record=record,
-        stop_condition=stop_condition, postprocess=hooks, plots=plots, options=options,
-        build_hook=build_hook, build_dir=_resolve(base_dir, build_dir) if build_dir else None,
-        description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
-    )
-    check(scenario)
-    return scenario
+    return options
 
 
 def _resolve(base_dir: Path, p: str) -> Path:
@@ -392,6 +412,16 @@ def _resolve(base_dir: Path, p: str) -> Path:
 def check(s: Scenario) -> None:
     """Check times, steps, names and the order (everything that needs no modelDescription)."""
     c = Checker(s.source)
+    base_ok = _check_times(c, s)
+    _check_steps(c, s, base_ok)
+    _check_names(c, s)
+    _check_hooks(c, s)
+    c.raise_if_any()
+
+
+def _check_times(c: Checker, s: Scenario) -> bool:
+    """Base step, algorithm, start/stop, tolerance, record interval; whether the base step
+    is usable for the checks that divide by it."""
     base_ok = s.base_step > 0
     if not base_ok:
         c.add("simulation.base_step", f"{_fmt(s.base_step)}: must be a positive number of "
@@ -417,6 +447,11 @@ def check(s: Scenario) -> None:
             c.add("simulation.record_interval",
                   f"{_fmt(s.record_interval)} is not an integer multiple of base_step = "
                   f"{_fmt(s.base_step)}")
+    return base_ok
+
+
+def _check_steps(c: Checker, s: Scenario, base_ok: bool) -> None:
+    """Each instance's step: positive, a multiple of the base step."""
     for name, f in s.fmus.items():
         if f.step is None:
             continue
@@ -426,6 +461,11 @@ def check(s: Scenario) -> None:
             c.add(f"fmus.{name}.step",
                   f"{_fmt(f.step)} is not an integer multiple of base_step = "
                   f"{_fmt(s.base_step)} (ratio {f.step / s.base_step:.6g})")
+
+
+def _check_names(c: Checker, s: Scenario) -> None:
+    """The instances named by the order, the connections, the record list and the options
+    exist; an input takes one connection."""
     names = list(s.fmus)
     if s.order:
         seen = set()
@@ -481,16 +521,17 @@ def check(s: Scenario) -> None:
             if inst not in s.fmus:
                 c.add(f"options.{oname}.set[{i}]", f"unknown instance {inst!r}"
                                                    f"{_suggest(inst, names)}")
-    for field_name, hooks in (("simulation.stop_condition",
-                               [s.stop_condition] if s.stop_condition else []),
-                              ("postprocess.hooks", s.postprocess),
-                              ("postprocess.plots", s.plots), ("build.hook",
-                                                                [s.build_hook] if s.build_hook
-                                                                else [])):
+
+
+def _check_hooks(c: Checker, s: Scenario) -> None:
+    """Every hook is a ``module:function`` string (whether it imports: :func:`load_hook`)."""
+    for field_name, hooks in (
+            ("simulation.stop_condition", [s.stop_condition] if s.stop_condition else []),
+            ("postprocess.hooks", s.postprocess), ("postprocess.plots", s.plots),
+            ("build.hook", [s.build_hook] if s.build_hook else [])):
         for h in hooks:
             if ":" not in h or not h.partition(":")[0] or not h.rpartition(":")[2]:
                 c.add(field_name, f"{_fmt(h)} is not of the form 'module:function'")
-    c.raise_if_any()
 
 
 # --------------------------------------------------------------------------------------
@@ -798,6 +839,27 @@ def validate(s: Scenario) -> dict:
                          f"{_suggest(var, table)}")
         return v
 
+    _validate_values(c, s, lookup)
+    connected = _validate_connections(c, s, lookup)
+    _validate_inputs_given(c, s, models, connected)
+    expanded = _expand_record(c, s, models, lookup)
+    for oname, opt in s.options.items():
+        for i, vname in enumerate(opt.set):
+            inst, var = split_name(vname)
+            v = lookup(inst, var, f"options.{oname}.set[{i}]")
+            if v is not None and not _is_settable(v):
+                c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
+                                                   f"(causality {v.causality})")
+    c.raise_if_any()
+    seen = set()
+    s.record = [n for n in expanded if not (n in seen or seen.add(n))]
+    s._models = dict(models)
+    return models
+
+
+def _validate_values(c: Checker, s: Scenario, lookup) -> None:
+    """Parameter and input values: settable, of the variable's type, in its range (the
+    values are coerced to the type in place)."""
     for name, f in s.fmus.items():
         for var, value in list(f.parameters.items()):
             where = f"fmus.{name}.parameters.{var}"
@@ -829,6 +891,9 @@ def validate(s: Scenario) -> dict:
             except ScenarioError as e:
                 c.add("", str(e))
 
+
+def _validate_connections(c: Checker, s: Scenario, lookup) -> set[str]:
+    """Output -> input of one type; returns the connected inputs (``inst.var``)."""
     connected: set[str] = set()
     for i, conn in enumerate(s.connections):
         sv = lookup(conn.source, conn.source_var, f"connections[{i}].from")
@@ -851,7 +916,11 @@ def validate(s: Scenario) -> dict:
                 c.add(f"connections[{i}].to", f"{conn.target_name} is connected and also "
                                               f"given a constant in [fmus.{conn.target}.inputs]")
             connected.add(conn.target_name)
+    return connected
 
+
+def _validate_inputs_given(c: Checker, s: Scenario, models: dict, connected: set[str]) -> None:
+    """Every input is connected or given a value."""
     for name, f in s.fmus.items():
         for v in models[name].modelVariables:
             if v.causality != "input":
@@ -863,7 +932,9 @@ def validate(s: Scenario) -> dict:
                                   f"([[connections]] to = {full!r}) or give it a constant "
                                   f"value in [fmus.{name}.inputs]")
 
-    # record list
+
+def _expand_record(c: Checker, s: Scenario, models: dict, lookup) -> list[str]:
+    """The record list with "all outputs" and ``inst.*`` expanded (numbers only)."""
     expanded: list[str] = []
     for i, rname in enumerate(s.record):
         if rname == ALL_OUTPUTS:
@@ -882,18 +953,7 @@ def validate(s: Scenario) -> dict:
                 c.add(f"record.variables[{i}]", f"{rname} is a String; only numbers can be "
                                                 f"recorded")
             expanded.append(rname)
-    for oname, opt in s.options.items():
-        for i, vname in enumerate(opt.set):
-            inst, var = split_name(vname)
-            v = lookup(inst, var, f"options.{oname}.set[{i}]")
-            if v is not None and not _is_settable(v):
-                c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
-                                                   f"(causality {v.causality})")
-    c.raise_if_any()
-    seen = set()
-    s.record = [n for n in expanded if not (n in seen or seen.add(n))]
-    s._models = dict(models)
-    return models
+    return expanded
 
 
 def _kind(t: str) -> str:

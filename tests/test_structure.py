@@ -117,3 +117,21 @@ def test_the_model_imports_neither_the_master_nor_the_fmus(name):
 
 def test_a_cycle_is_found():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+#: Longer functions allowed, with the reason. cosim/fmubuild.py belongs to the FMU build.
+LONG_FUNCTIONS_ALLOWED = {"cosim/fmubuild.py:build_fmu"}
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_is_longer_than_80_lines():
+    too_long = []
+    for path in modules().values():
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                name = f"{path.relative_to(REPO).as_posix()}:{node.name}"
+                if n > MAX_FUNCTION_LINES and name not in LONG_FUNCTIONS_ALLOWED:
+                    too_long.append(f"{name} ({n} lines)")
+    assert not too_long, "split these: " + ", ".join(too_long)

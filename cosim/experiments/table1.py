@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from ..cli import DEFAULT_SCENARIO, REPO
+from ..exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 
 __all__ = ["main", "PAPER", "PAYLOADS", "CONTROLLERS", "PAPER_IAE_UNIT_GUESS", "verdict"]
 
@@ -253,12 +254,15 @@ def comparison_figure(path: Path, rows: list[dict]) -> None:
     plt.close(fig)
 
 
+class _Refused(Exception):
+    """Bad options or a refused run: exit status 2, with this message."""
+
+
 def _floats(text: str, what: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"cosim table1: error: --{what} {text!r}: expected numbers separated "
-                         f"by commas") from None
+        raise _Refused(f"--{what} {text!r}: expected numbers separated by commas") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -266,32 +270,54 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
     except SystemExit as e:
-        return 0 if e.code in (0, None) else 2
+        return EXIT_OK if e.code in (0, None) else EXIT_BAD_INPUT
+    out = Path(args.output_dir)
+    try:
+        controllers, payloads = _selection(args)
+        eps, stop_time = _check_scenario(args, out)
+        t_all = time.perf_counter()
+        rows = _run_all(args, controllers, payloads, out)
+    except _Refused as e:
+        print(f"cosim table1: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    total = time.perf_counter() - t_all
+    radius = next(((r.get("circle") or {}).get("radius") for r in rows if r.get("circle")), 0.007)
+    command = "cosim table1" + ("" if argv is None and len(sys.argv) <= 1 else
+                                " " + " ".join(sys.argv[1:] if argv is None else argv))
+    meta = {"command": command.strip(), "date": time.strftime("%Y-%m-%d %H:%M"),
+            "scenario": str(Path(args.scenario).resolve().relative_to(REPO))
+            if Path(args.scenario).resolve().is_relative_to(REPO) else args.scenario,
+            "eps": eps, "stop_time": stop_time, "total_wall_s": total, "radius": radius}
+    code = _write(out, rows, meta, args)
+    if code == EXIT_OK and not args.quiet:
+        print((out / "table1.md").read_text())
+        print(f"table1: written to {out} (table1.json, table1.md"
+              + ("" if args.no_plots else ", table1_comparison.png") + f") in {total:.1f} s")
+    return code
+
+
+def _selection(args) -> tuple[list[str], list[float]]:
+    """The controllers and payloads asked for (``--controllers``, ``--payloads``)."""
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad or not controllers:
-        print(f"cosim table1: error: --controllers {args.controllers!r}: allowed: pdc, ctc",
-              file=sys.stderr)
-        return 2
-    try:
-        payloads = _floats(args.payloads, "payloads")
-    except SystemExit as e:
-        print(e, file=sys.stderr)
-        return 2
+        raise _Refused(f"--controllers {args.controllers!r}: allowed: pdc, ctc")
+    payloads = _floats(args.payloads, "payloads")
     if args.eps is not None and not (args.eps > 0 and math.isfinite(args.eps)):
-        print(f"cosim table1: error: --eps {args.eps!r}: must be a positive number of seconds",
-              file=sys.stderr)
-        return 2
-    out = Path(args.output_dir)
+        raise _Refused(f"--eps {args.eps!r}: must be a positive number of seconds")
+    return controllers, payloads
+
+
+def _check_scenario(args, out: Path) -> tuple[float, float]:
+    """The output directory and the scenario's options, checked once before six runs;
+    returns (epsilon_t [s], stop time [s])."""
+    from cosim import scenario as sc
+
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        print(f"cosim table1: error: output directory {out}: {e}", file=sys.stderr)
-        return 2
-
-    from cosim import scenario as sc
-
-    try:  # check the scenario and the options once, before six runs
+        raise _Refused(f"output directory {out}: {e}") from None
+    try:
         s = sc.load(args.scenario)
         for name in ("controller", "payload", "eps"):
             if name not in s.options:
@@ -299,10 +325,12 @@ def main(argv: list[str] | None = None) -> int:
         eps = float(args.eps) if args.eps is not None else s.base_step
         stop_time = s.start_time + args.duration if args.duration is not None else s.stop_time
     except sc.ScenarioError as e:
-        print(f"cosim table1: error: {e}", file=sys.stderr)
-        return 2
+        raise _Refused(str(e)) from None
+    return eps, stop_time
 
-    t_all = time.perf_counter()
+
+def _run_all(args, controllers: list[str], payloads: list[float], out: Path) -> list[dict]:
+    """One run per (controller, payload), in this process; their rows with a verdict."""
     rows = []
     for controller in controllers:
         for m in payloads:
@@ -313,10 +341,8 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             code, err = _run_one(args.scenario, controller, m, run_dir, args)
             row = _row(controller, m, run_dir, code, err, time.perf_counter() - t0)
-            if code == 2:
-                print(f"cosim table1: error: the run {run_dir.name} was refused:\n{err}",
-                      file=sys.stderr)
-                return 2
+            if code == EXIT_BAD_INPUT:
+                raise _Refused(f"the run {run_dir.name} was refused:\n{err}")
             radius = (row.get("circle") or {}).get("radius") or 0.007
             row["verdict"] = verdict(row, radius)
             rows.append(row)
@@ -325,14 +351,13 @@ def main(argv: list[str] | None = None) -> int:
                       f"{_fmt(row.get('ISV'))} N^2*s, max radial error = "
                       f"{_fmt(row.get('max_radial_error'), 1e3, 3)} mm, {row['verdict']}",
                       file=sys.stderr, flush=True)
-    total = time.perf_counter() - t_all
-    radius = next(((r.get("circle") or {}).get("radius") for r in rows if r.get("circle")), 0.007)
-    command = "cosim table1" + ("" if argv is None and len(sys.argv) <= 1 else
-                                " " + " ".join(sys.argv[1:] if argv is None else argv))
-    meta = {"command": command.strip(), "date": time.strftime("%Y-%m-%d %H:%M"),
-            "scenario": str(Path(args.scenario).resolve().relative_to(REPO))
-            if Path(args.scenario).resolve().is_relative_to(REPO) else args.scenario,
-            "eps": eps, "stop_time": stop_time, "total_wall_s": total, "radius": radius}
+    return rows
+
+
+def _write(out: Path, rows: list[dict], meta: dict, args) -> int:
+    """table1.json, table1.md and (unless --no-plots) the comparison figure."""
+    from cosim.results import write_json
+
     data = {
         "rows": rows,
         "paper": PAPER,
@@ -345,26 +370,20 @@ def main(argv: list[str] | None = None) -> int:
                                "loses the path": "above"},
         **meta,
     }
-    from cosim.results import write_json
-
     try:
         write_json(out / "table1.json", data)
         write_markdown(out / "table1.md", rows, meta)
     except OSError as e:
         print(f"cosim table1: error: cannot write the table: {e}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     if not args.no_plots:
         try:
             comparison_figure(out / "table1_comparison.png", rows)
         except Exception as e:  # noqa: BLE001 - the table is written; report the figure
             print(f"cosim table1: error: comparison figure: {type(e).__name__}: {e}",
                   file=sys.stderr)
-            return 1
-    if not args.quiet:
-        print((out / "table1.md").read_text())
-        print(f"table1: written to {out} (table1.json, table1.md"
-              + ("" if args.no_plots else ", table1_comparison.png") + f") in {total:.1f} s")
-    return 0
+            return EXIT_FAILED
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -43,12 +43,6 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     """Every metric against every swept numeric parameter, one line per combination of the
     other swept parameters (e.g. controller and payload). Non-ok runs are marked with x at
     the top of the axes. Returns the PNG paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.transforms as mtransforms
-
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     cfg = study.plots
@@ -72,57 +66,68 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
             [((), df)]
         for fkey, fdf in facet_groups:
             fkey = fkey if isinstance(fkey, tuple) else (fkey,)
-            nm = len(metrics)
-            ncols = 2 if nm == 4 else min(nm, 3)
-            nrows = math.ceil(nm / ncols)
-            fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows),
-                                     squeeze=False, dpi=90)
-            flat = list(axes.flat)
-            for ax in flat[nm:]:
-                ax.set_visible(False)
-            axes = [flat[:nm]]
-            groups = list(fdf.groupby(lines, dropna=False, sort=False)) if lines else \
-                [((), fdf)]
-            for lkey, ldf in groups:
-                lkey = lkey if isinstance(lkey, tuple) else (lkey,)
-                label = _labels(lines, lkey) or None
-                ldf = ldf.sort_values(x)
-                ok = ldf[ldf["status"] == "ok"]
-                bad = ldf[ldf["status"] != "ok"]
-                for ax, m in zip(axes[0], metrics):
-                    line, = ax.plot(ok[x], ok[m], "o-", ms=3, lw=1.2, label=label)
-                    if len(bad):
-                        trans = mtransforms.blended_transform_factory(ax.transData,
-                                                                      ax.transAxes)
-                        ax.plot(bad[x], [0.97] * len(bad), "x", color=line.get_color(),
-                                transform=trans, ms=6, clip_on=False)
-            for ax, m in zip(axes[0], metrics):
-                ax.set_xlabel(x)
-                ax.set_ylabel(m)
-                logx = cfg.get("logx", "auto")
-                if logx is True or (logx == "auto" and _auto_log(df[x], 50)):
-                    ax.set_xscale("log")
-                logy = cfg.get("logy", "auto")
-                if logy is True or (logy == "auto" and _auto_log(df[m].dropna(), 30)):
-                    ax.set_yscale("log")
-                ax.grid(True, which="both", alpha=0.3)
             title = f"{study.name}: metrics against {x}"
-            if facets:
-                title += " (" + _labels(facets, fkey) + ")"
-            fig.suptitle(title + "  (x: run not ok)", fontsize=9)
-            fig.tight_layout()
-            if lines and len(groups) > 1:
-                handles, labels = axes[0][0].get_legend_handles_labels()
-                fig.legend(handles, labels, fontsize=7, loc="center left",
-                           bbox_to_anchor=(1.0, 0.5), frameon=False)
             name = f"metrics_vs_{_slug(x)}"
             if facets:
+                title += " (" + _labels(facets, fkey) + ")"
                 name += "_" + "_".join(_slug(_label(k, v)) for k, v in zip(facets, fkey))
             p = directory / f"{name}.png"
-            fig.savefig(p, bbox_inches="tight")
-            plt.close(fig)
+            _metrics_figure(df, fdf, x, lines, metrics, cfg, title, p)
             paths.append(p)
     return paths
+
+
+def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: dict,
+                    title: str, path: Path) -> None:
+    """One figure: a panel per metric against ``x``, a line per combination of ``lines``;
+    runs that are not ok marked with x at the top. Log axes from ``cfg`` (or "auto" over the
+    whole table ``df``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.transforms as mtransforms
+
+    nm = len(metrics)
+    ncols = 2 if nm == 4 else min(nm, 3)
+    nrows = math.ceil(nm / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows),
+                             squeeze=False, dpi=90)
+    flat = list(axes.flat)
+    for ax in flat[nm:]:
+        ax.set_visible(False)
+    axes = flat[:nm]
+    groups = list(fdf.groupby(lines, dropna=False, sort=False)) if lines else [((), fdf)]
+    for lkey, ldf in groups:
+        lkey = lkey if isinstance(lkey, tuple) else (lkey,)
+        label = _labels(lines, lkey) or None
+        ldf = ldf.sort_values(x)
+        ok = ldf[ldf["status"] == "ok"]
+        bad = ldf[ldf["status"] != "ok"]
+        for ax, m in zip(axes, metrics):
+            line, = ax.plot(ok[x], ok[m], "o-", ms=3, lw=1.2, label=label)
+            if len(bad):
+                trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
+                ax.plot(bad[x], [0.97] * len(bad), "x", color=line.get_color(),
+                        transform=trans, ms=6, clip_on=False)
+    for ax, m in zip(axes, metrics):
+        ax.set_xlabel(x)
+        ax.set_ylabel(m)
+        logx = cfg.get("logx", "auto")
+        if logx is True or (logx == "auto" and _auto_log(df[x], 50)):
+            ax.set_xscale("log")
+        logy = cfg.get("logy", "auto")
+        if logy is True or (logy == "auto" and _auto_log(df[m].dropna(), 30)):
+            ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title + "  (x: run not ok)", fontsize=9)
+    fig.tight_layout()
+    if lines and len(groups) > 1:
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, fontsize=7, loc="center left",
+                   bbox_to_anchor=(1.0, 0.5), frameon=False)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
 
 
 _META = {"start_time", "stop_time", "steps", "sim_wall_time_s", "wall_time_s", "pid", "index"}

@@ -406,12 +406,50 @@ def load_study(path: str | Path, validate: bool = True) -> Study:
 
 
 def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Study:
+    """Build a :class:`Study` from a dictionary shaped like the study file: every problem is
+    collected (one :class:`StudyError` lists them all); the runs are expanded and, with
+    ``validate``, checked against the FMUs."""
     path = Path(path)
-    source = str(path)
-    c = _Checker(source)
+    c = _Checker(str(path))
     c.keys(data, "", _TOP_KEYS)
+    head = _read_study(c, data, path)
+    scen = head.pop("scen")
+    scenario_path = (path.resolve().parent / scen) if scen else Path()
+    base_scenario = None
+    if scen:
+        try:
+            base_scenario = sc.load(scenario_path)
+        except ScenarioError as e:
+            c.add("study.scenario", f"{scen!r}: {e}")
+    base = c.table(data, "base")
+    for k, v in base.items():
+        if _check_value(c, f"base.{k!r}", v):
+            _check_key(c, f"base.{k!r}", k, base_scenario)
+    grid_raw, grid = _read_grid(c, data, base, base_scenario)
+    cases_raw, cases = _read_cases(c, data, grid_raw, base_scenario)
+    rnd, random_spec = _read_random(c, data, base, grid_raw, cases_raw, base_scenario)
+    if not grid_raw and not cases_raw and not rnd and "grid" not in data:
+        c.add("grid", "the study defines no runs; give [grid], [[cases]] or [random]")
 
-    # [study]
+    metrics = _read_metrics(c, data)
+    plots = _read_plots(c, data)
+    conv = _read_convergence(c, data, grid_raw)
+    c.raise_if_any()
+
+    timeout = head.pop("timeout")
+    study = Study(path=path, scenario_path=scenario_path,
+                  timeout=float(timeout) if timeout else None, base=dict(base), grid=grid,
+                  cases=cases, random=random_spec, plots=plots, convergence=conv,
+                  metrics=metrics, raw=copy.deepcopy(data), **head)
+    study.runs, study.duplicates = expand(study)
+    if validate:
+        validate_runs(study, base_scenario)
+    return study
+
+
+def _read_study(c: _Checker, data: dict, path: Path) -> dict:
+    """``[study]``: the base scenario (``scen``, as written), name, description, isolation,
+    timeout, retries, saved signals."""
     st = c.table(data, "study")
     if "study" not in data:
         c.add("study", "missing; expected a table [study] with at least scenario = \"FILE\"")
@@ -447,22 +485,12 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
         c.add("study.retries", f"{_fmt(retries)}: expected an integer >= 0")
         retries = 2
     save = c.str_list(st, "save", "study")
+    return {"scen": scen, "name": name, "description": description, "isolation": isolation,
+            "timeout": timeout, "retries": retries, "save": save}
 
-    scenario_path = (path.resolve().parent / scen) if scen else Path()
-    base_scenario = None
-    if scen:
-        try:
-            base_scenario = sc.load(scenario_path)
-        except ScenarioError as e:
-            c.add("study.scenario", f"{scen!r}: {e}")
 
-    # [base]
-    base = c.table(data, "base")
-    for k, v in base.items():
-        if _check_value(c, f"base.{k!r}", v):
-            _check_key(c, f"base.{k!r}", k, base_scenario)
-
-    # [grid]
+def _read_grid(c: _Checker, data: dict, base: dict, base_scenario) -> tuple[dict, dict]:
+    """``[grid]``: (the table as written, the keys whose values are valid)."""
     grid_raw = c.table(data, "grid")
     grid: dict[str, list] = {}
     if "grid" in data and isinstance(data["grid"], dict) and not grid_raw:
@@ -484,12 +512,16 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
             grid[k] = values
         if k in base:
             c.add(where, f"{k!r} is also given in [base]; give it in one place")
+    return grid_raw, grid
 
-    # [[cases]]
+
+def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario
+                ) -> tuple[list, list[dict]]:
+    """``[[cases]]``: (the list as written, the valid cases)."""
     cases_raw = data.get("cases", [])
     cases: list[dict] = []
     if not isinstance(cases_raw, list) or not all(isinstance(x, dict) for x in cases_raw):
-        c.add("cases", f"expected an array of tables [[cases]]")
+        c.add("cases", "expected an array of tables [[cases]]")
         cases_raw = []
     if "cases" in data and isinstance(cases_raw, list) and not cases_raw:
         c.add("cases", "empty list of cases")
@@ -505,8 +537,12 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
                 good = False
         if good:
             cases.append(dict(case))
+    return cases_raw, cases
 
-    # [random]
+
+def _read_random(c: _Checker, data: dict, base: dict, grid_raw: dict, cases_raw: list,
+                 base_scenario) -> tuple[dict, dict[str, Any]]:
+    """``[random]``: (the table as written, {samples, seed, parameters} or {})."""
     rnd = c.table(data, "random")
     random_spec: dict[str, Any] = {}
     if rnd:
@@ -536,11 +572,11 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
             if _check_distribution(c, where, dist):
                 good_params[k] = dist
         random_spec = {"samples": n, "seed": seed, "parameters": good_params}
+    return rnd, random_spec
 
-    if not grid_raw and not cases_raw and not rnd and "grid" not in data:
-        c.add("grid", "the study defines no runs; give [grid], [[cases]] or [random]")
 
-    # [metrics]: signal statistics computed per run
+def _read_metrics(c: _Checker, data: dict) -> dict[str, dict]:
+    """``[metrics]``: signal statistics computed per run, ``{name: {op, signals, after}}``."""
     mt = c.table(data, "metrics")
     metrics: dict[str, dict] = {}
     for mname, spec in mt.items():
@@ -568,8 +604,10 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
                                    f"signal name(s)")
             continue
         metrics[mname] = {"op": op, "signals": list(sig), "after": after}
+    return metrics
 
-    # [plots], [convergence]
+
+def _read_plots(c: _Checker, data: dict) -> dict:
     plots = c.table(data, "plots")
     c.keys(plots, "plots", _PLOTS_KEYS)
     for key in ("metrics", "x", "lines"):
@@ -578,6 +616,10 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     for key in ("logx", "logy"):
         if key in plots and not isinstance(plots[key], bool) and plots[key] != "auto":
             c.add(f"plots.{key}", f"{_fmt(plots[key])}: expected true, false or \"auto\"")
+    return plots
+
+
+def _read_convergence(c: _Checker, data: dict, grid_raw: dict) -> dict:
     conv = c.table(data, "convergence")
     if conv:
         c.keys(conv, "convergence", _CONV_KEYS)
@@ -599,17 +641,7 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
         if ref != "finest" and (isinstance(ref, bool) or not isinstance(ref, (int, float))):
             c.add("convergence.reference", f"{_fmt(ref)}: expected \"finest\" or a value of "
                                            f"the parameter")
-    c.raise_if_any()
-
-    study = Study(path=path, name=name, scenario_path=scenario_path, description=description,
-                  isolation=isolation, timeout=float(timeout) if timeout else None,
-                  retries=retries, save=save, base=dict(base), grid=grid, cases=cases,
-                  random=random_spec, plots=plots, convergence=conv, metrics=metrics,
-                  raw=copy.deepcopy(data))
-    study.runs, study.duplicates = expand(study)
-    if validate:
-        validate_runs(study, base_scenario)
-    return study
+    return conv
 
 
 def _check_distribution(c: _Checker, where: str, dist: Any) -> bool:
