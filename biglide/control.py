@@ -165,6 +165,32 @@ class PdcController:
 
     def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                 Gamma1_prev, Gamma2_prev) -> PdcOutput:
+        """The command at the start of a step (eqs. 26-30); :meth:`commit` then advances.
+
+        Parameters
+        ----------
+        q1, q2, dq1, dq2 : float
+            Measured slider positions [m] and velocities [m/s].
+        q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref : float
+            The reference in joint space [m, m/s, m/s^2].
+        Gamma1_prev, Gamma2_prev : float
+            The applied forces of the previous communication step [N] (epsilon_t old): the
+            premises lambda_hat are computed from them (eq. 17).
+
+        Returns
+        -------
+        PdcOutput
+            ``Gamma1, Gamma2`` the saturated command [N]; ``lambda1_hat, lambda2_hat`` the
+            legs' axial forces a*lambda [N]; ``h1 .. h4`` the memberships [1] (sum 1);
+            ``premise_violation`` a premise outside its bounds; ``saturated1/2`` the command
+            hit Gamma_max; ``xi1, xi2`` the integral states used [m s]; ``e1, e2`` = q_ref - q
+            [m]; ``dG1, dG2`` the integrator's d Gamma/dt [N/s] (for anti-windup).
+
+        Raises
+        ------
+        ControllerError
+            If an input is not finite (the message names it).
+        """
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                        Gamma1_prev, Gamma2_prev), _NAMES + ("Gamma1_prev", "Gamma2_prev"))
         g = self.gains
@@ -263,6 +289,27 @@ class CtcController:
         self.t, self.z1, self.z2 = (float(v) for v in state)
 
     def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref) -> CtcOutput:
+        """The command at the start of a step; :meth:`commit` then advances the integrator.
+
+        Parameters
+        ----------
+        q1, q2, dq1, dq2 : float
+            Measured slider positions [m] and velocities [m/s].
+        q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref : float
+            The reference in joint space [m, m/s, m/s^2].
+
+        Returns
+        -------
+        CtcOutput
+            ``Gamma1, Gamma2`` the saturated command [N]; ``saturated1/2`` the command hit
+            Gamma_max; ``e1, e2`` = q_ref - q [m]; ``dG1, dG2`` the integrator's
+            d Gamma/dt [N/s] (for anti-windup).
+
+        Raises
+        ------
+        ControllerError
+            If an input is not finite (the message names it).
+        """
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES)
         Kp, Kd, Ki = self.Kp, self.Kd, self.Ki
         e1, e2 = q1_ref - q1, q2_ref - q2

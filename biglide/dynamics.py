@@ -40,7 +40,8 @@ from .kinematics import KinematicsError, forward_kinematics
 from .parameters import Parameters
 
 __all__ = [
-    "RigidBody", "nominal_body", "linkage_body", "joint_accelerations", "dae_solve",
+    "RigidBody", "JointMass", "nominal_body", "linkage_body", "joint_mass_matrix",
+    "joint_accelerations", "dae_solve",
     "legs_model", "LegsModel", "internal_forces", "internal_forces_eq17", "legs_accelerations", "leg_forces", "inverse_dynamics",
     "holding_forces", "energy", "operational_model", "operational_state",
 ]
@@ -90,14 +91,68 @@ def _geometry(a: float, q1: float, q2: float):
     return c, math.sqrt(y2)
 
 
+class JointMass(NamedTuple):
+    """The joint-space mass matrix ``M_J(q) = [[M11, M12], [M12, M22]]`` [kg]."""
+
+    M11: float
+    M12: float
+    M22: float
+
+
+def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
+    """The joint-space mass matrix of the reduced model ``M_J(q) qddot = f`` [kg] at q [m].
+
+    With C = (q2 - q1)/2, r = C/(2y), e_i = ms_i/(2a), D2 = mX + (J1 + J2)/C^2:
+    ``M11 = m1 - 2 e1 + mX/4 + r^2 D2``, ``M22 = m2 - 2 e2 + mX/4 + r^2 D2``,
+    ``M12 = e1 + e2 + mX/4 - r^2 D2``. :func:`joint_accelerations` and
+    :func:`inverse_dynamics` compute the same expressions inline (they are the plant's and
+    the CTC's kernels: a call costs about 0.17 us, 13 % of the kernel); tests/test_dynamics.py
+    checks that the three agree.
+    """
+    a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
+    c, y = _geometry(a, q1, q2)
+    r = c / (2.0 * y)
+    e1 = ms1 / (2.0 * a)
+    e2 = ms2 / (2.0 * a)
+    D2 = mX + (J1 + J2) / (c * c)
+    quarter = 0.25 * mX
+    rrD = r * r * D2
+    return JointMass(m1 - 2.0 * e1 + quarter + rrD, e1 + e2 + quarter - rrD,
+                     m2 - 2.0 * e2 + quarter + rrD)
+
+
 def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                        G1: float, G2: float):
-    """Forward dynamics in joint space: (qddot1, qddot2 [m/s^2], lambda1, lambda2 [N/m]).
+                        G1: float, G2: float) -> tuple[float, float, float, float]:
+    """Forward dynamics in joint space: the accelerations and the internal forces.
 
     The virtual-power projection of eq. 14 onto the independent velocities q_dot (X_dot = R q_dot,
     R = J_x^-1 J_q = [[1/2, 1/2], [r, -r]], r = C / (2y)) eliminates lambda:
-    ``M_J qddot = f``; lambda then follows from the slider equations (first row of eq. 14).
-    ``G1, G2`` are the forces on the sliders [N].
+    ``M_J qddot = f`` (``M_J``: :func:`joint_mass_matrix`); lambda then follows from the slider
+    equations (first row of eq. 14).
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses (the plant's linkage or the controllers' nominal model).
+    q1, q2 : float
+        Slider positions [m], ``0 < q2 - q1 < 2a``.
+    dq1, dq2 : float
+        Slider velocities [m/s].
+    G1, G2 : float
+        Forces on the sliders [N].
+
+    Returns
+    -------
+    qdd1, qdd2 : float
+        Slider accelerations [m/s^2].
+    lambda1, lambda2 : float
+        Lagrange multipliers of the leg constraints [N/m]; the legs' axial forces are
+        ``a * lambda`` [N] (:func:`leg_forces`).
+
+    Raises
+    ------
+    KinematicsError
+        If q is outside the assembly range.
     """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
@@ -131,8 +186,26 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
 
 
 def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                     ddq1: float, ddq2: float):
-    """Slider forces (Gamma1, Gamma2) [N] that produce the joint accelerations ddq [m/s^2]."""
+                     ddq1: float, ddq2: float) -> tuple[float, float]:
+    """Inverse dynamics in joint space: ``Gamma = M_J(q) qddot + n(q, qdot)``.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses (the CTC uses the nominal model, no payload).
+    q1, q2 : float
+        Slider positions [m].
+    dq1, dq2 : float
+        Slider velocities [m/s].
+    ddq1, ddq2 : float
+        The slider accelerations wanted [m/s^2].
+
+    Returns
+    -------
+    Gamma1, Gamma2 : float
+        Forces on the sliders [N] that produce them (the exact inverse of
+        :func:`joint_accelerations`).
+    """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
     r = c / (2.0 * y)
@@ -157,12 +230,13 @@ def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: flo
     return G1, G2
 
 
-def holding_forces(body: RigidBody, q1: float, q2: float):
-    """Static slider forces [N] that hold the robot at rest at q under gravity."""
+def holding_forces(body: RigidBody, q1: float, q2: float) -> tuple[float, float]:
+    """Static slider forces (Gamma1, Gamma2) [N] that hold the robot at rest at q [m] under
+    gravity (:func:`inverse_dynamics` with zero velocity and acceleration)."""
     return inverse_dynamics(body, q1, q2, 0.0, 0.0, 0.0, 0.0)
 
 
-def leg_forces(a: float, lam1: float, lam2: float):
+def leg_forces(a: float, lam1: float, lam2: float) -> tuple[float, float]:
     """Axial compressive forces of the legs [N] from the multipliers lambda [N/m]: f_i = a lambda_i.
 
     The constraint force on slider i is -J_q,ii lambda_i along the rail; leg i's axial force has
@@ -171,7 +245,7 @@ def leg_forces(a: float, lam1: float, lam2: float):
     return a * lam1, a * lam2
 
 
-def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float):
+def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
     """(kinetic, potential) energy [J] of the rigid robot; potential is zero at y = 0."""
     a, m1, m2, ms1, ms2, J1, J2, mX, _b1, _b2, g = body
     c, y = _geometry(a, q1, q2)
@@ -283,8 +357,8 @@ class LegsModel(NamedTuple):
     ``M_q qddot + N_q qdot + J_q^T lambda = Gamma`` and
     ``P lambda + L qdot - Qq - W Gamma = 0`` where ``Qq`` is the vector ``Q q = Q' X``
     (the print's ``Q = Q' g^-1`` is an operator on q: the gravity load mapped through the
-    end-effector model). Units: M_q [kg], N_q [kg/s], J_q [m], P [m^2/kg], L [m/s... ] such that
-    lambda is in N/m.
+    end-effector model). Units: M_q [kg], N_q [kg/s], J_q [m], P [m^2/kg], L [m/s],
+    Qq [m^2/s^2], W [m/kg]: every term of eq. 17 is in m^2/s^2 and lambda in N/m.
     """
 
     M_q: tuple
@@ -344,9 +418,9 @@ def legs_model(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) ->
 
 
 def internal_forces(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                    G1: float, G2: float):
-    """lambda [N/m], the solution of the algebraic equation (eq. 17):
-    ``P lambda + L qdot - Q q - W Gamma = 0``.
+                    G1: float, G2: float) -> tuple[float, float]:
+    """(lambda1, lambda2) [N/m], the solution of the algebraic equation (eq. 17):
+    ``P lambda + L qdot - Q q - W Gamma = 0`` at q [m], qdot [m/s] and Gamma [N].
 
     Evaluated through the joint-space reduction (:func:`joint_accelerations`), which solves the
     same equations in closed form in about 1.6 us instead of 12 us for P, L, Q, W assembled term
@@ -356,7 +430,7 @@ def internal_forces(body: RigidBody, q1: float, q2: float, dq1: float, dq2: floa
 
 
 def internal_forces_eq17(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                         G1: float, G2: float):
+                         G1: float, G2: float) -> tuple[float, float]:
     """lambda [N/m] from eq. 17 literally: ``lambda = P^-1 (W Gamma - L qdot + Q q)``."""
     lm = legs_model(body, q1, q2, dq1, dq2)
     wG = _mv(lm.W, (G1, G2))
@@ -366,8 +440,8 @@ def internal_forces_eq17(body: RigidBody, q1: float, q2: float, dq1: float, dq2:
 
 
 def legs_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                       G1: float, G2: float):
-    """(qddot1, qddot2, lambda1, lambda2) from the legs model: lambda by eq. 17, then
+                       G1: float, G2: float) -> tuple[float, float, float, float]:
+    """(qddot1, qddot2 [m/s^2], lambda1, lambda2 [N/m]) from the legs model: lambda by eq. 17, then
     qddot = M_q^-1 (Gamma - N_q qdot - J_q^T lambda)."""
     lm = legs_model(body, q1, q2, dq1, dq2)
     wG = _mv(lm.W, (G1, G2))
@@ -414,7 +488,8 @@ def operational_model(body: RigidBody, x: float, y: float, dx: float, dy: float)
     return M, N, (gX, -gX)
 
 
-def operational_state(a: float, q1: float, q2: float, dq1: float, dq2: float):
+def operational_state(a: float, q1: float, q2: float, dq1: float, dq2: float
+                      ) -> tuple[float, float, float, float]:
     """(x, y, dx, dy) from the joint state [m, m/s]."""
     x, y = forward_kinematics(a, q1, q2)
     c = 0.5 * (q2 - q1)

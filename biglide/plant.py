@@ -26,16 +26,63 @@ microseconds this way, about ten times less than with numpy.
 from __future__ import annotations
 
 import math
+from enum import IntEnum
+from typing import NamedTuple
 
-from .dynamics import RigidBody, joint_accelerations, leg_forces, linkage_body, holding_forces
+from .dynamics import (RigidBody, holding_forces, joint_accelerations, joint_mass_matrix,
+                       leg_forces, linkage_body)
 from .kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, forward_kinematics,
                          inverse_kinematics, singularity_distance)
 from .parameters import Parameters
 
-__all__ = ["AugmentedPlant", "PlantError", "InputError", "WorkspaceError", "StepRejected",
-           "STUCK", "EVENT_TOL", "STROKE_MARGIN", "MIN_SINGULARITY_DISTANCE", "linearised_eigenvalues"]
+__all__ = ["AugmentedPlant", "PlantState", "FrictionMode", "PlantError", "InputError",
+           "WorkspaceError", "StepRejected", "STUCK", "EVENT_TOL", "STROKE_MARGIN",
+           "MIN_SINGULARITY_DISTANCE", "linearised_eigenvalues"]
 
-STUCK = 0
+
+class FrictionMode(IntEnum):
+    """An actuator's friction mode (eq. 33): stuck, or slipping forwards or backwards. The
+    sign of the Coulomb and Stribeck force is the mode's, not sign(v)."""
+
+    BACKWARD = -1
+    STUCK = 0
+    FORWARD = 1
+
+
+STUCK = FrictionMode.STUCK
+# The integrator works on plain ints (a comparison with an IntEnum member costs more, and
+# _rhs makes eight per sub-step); :meth:`AugmentedPlant._set` names them for the attributes.
+_STUCK = 0
+_MODES = (FrictionMode.BACKWARD, FrictionMode.STUCK, FrictionMode.FORWARD)  # by mode + 1
+
+
+class PlantState(NamedTuple):
+    """The plant's complete state (:meth:`AugmentedPlant.get_state`): everything the next step
+    depends on. SI units."""
+
+    t: float
+    """[s]"""
+    q1: float
+    """link-side slider positions [m] and velocities [m/s]"""
+    q2: float
+    dq1: float
+    dq2: float
+    qa1: float
+    """actuator-side positions [m] and velocities [m/s]"""
+    qa2: float
+    dqa1: float
+    dqa2: float
+    mode1: int
+    """friction modes (:class:`FrictionMode` values)"""
+    mode2: int
+    W_in: float
+    """work of the applied forces since t = 0 [J]"""
+    E_diss: float
+    """energy dissipated since t = 0 [J]"""
+    Gamma1_applied: float
+    """forces applied over the last step [N]"""
+    Gamma2_applied: float
+
 #: Friction events are located to this many seconds.
 EVENT_TOL = 1e-10
 #: The rails' stroke: the paper's workspace box widened by this much on each side [m].
@@ -85,7 +132,7 @@ class AugmentedPlant:
     Attributes after construction and after each :meth:`step` (SI): ``t``, ``q1 q2 dq1 dq2``,
     ``qa1 qa2 dqa1 dqa2``, ``x y dx dy``, ``lambda1 lambda2`` (leg forces a*lambda [N], from the
     linkage's own dynamics), ``Gamma1_applied Gamma2_applied`` (of the last step), the friction
-    modes ``mode1 mode2`` (0 stuck, +1/-1 slipping), and the energy accounts ``W_in`` (work of
+    modes ``mode1 mode2`` (:class:`FrictionMode`: 0 stuck, +1/-1 slipping), and the energy accounts ``W_in`` (work of
     the applied forces on the actuators) and ``E_diss`` (dissipated in b, b_t and friction) [J].
     """
 
@@ -108,7 +155,7 @@ class AugmentedPlant:
         Gt1, Gt2 = holding_forces(self.body, q1, q2)
         self.h_max = self._max_substep()
         self._set(0.0, (q1, q2, 0.0, 0.0, q1 + Gt1 / self._k, q2 + Gt2 / self._k, 0.0, 0.0),
-                  STUCK, STUCK, 0.0, 0.0, 0.0, 0.0)
+                  _STUCK, _STUCK, 0.0, 0.0, 0.0, 0.0)
 
     # -- public API --------------------------------------------------------------------------
     def applied_forces(self, G1: float, G2: float):
@@ -127,7 +174,7 @@ class AugmentedPlant:
         n = max(1, math.ceil(h / self.h_max - 1e-9))
         hs = h / n
         s = self._s
-        m1, m2 = self.mode1, self.mode2
+        m1, m2 = self._modes
         W, E = self.W_in, self.E_diss
         t = t0
         try:
@@ -143,14 +190,16 @@ class AugmentedPlant:
             raise StepRejected(t, "integration produced a non-finite state", self.summary())
         self._set(t0 + h, s, m1, m2, W, E, Ga1, Ga2)
 
-    def get_state(self) -> tuple:
-        """The complete state: everything the next step depends on."""
-        return (self.t,) + self._s + (self.mode1, self.mode2, self.W_in, self.E_diss,
-                                       self.Gamma1_applied, self.Gamma2_applied)
+    def get_state(self) -> PlantState:
+        """The complete state: everything the next step depends on (a tuple of 15 numbers,
+        JSON-able)."""
+        return PlantState(self.t, *self._s, *self._modes, self.W_in, self.E_diss,
+                          self.Gamma1_applied, self.Gamma2_applied)
 
     def set_state(self, state) -> None:
+        """Restore a state from :meth:`get_state` (or any sequence of its 15 values)."""
         state = tuple(state)
-        if len(state) != 15:
+        if len(state) != len(PlantState._fields):
             raise ValueError(f"plant state: expected 15 values, got {len(state)}")
         t = float(state[0])
         s = tuple(float(v) for v in state[1:9])
@@ -189,18 +238,10 @@ class AugmentedPlant:
         omega_max^2 <= k_t (1/m_a + 1/mu), mu the smallest eigenvalue of the linkage's
         joint-space inertia over the stroke (bounded below by its value at the extreme corners).
         """
-        b = self.body
         mu = math.inf
         for q1 in self.stroke[0]:
             for q2 in self.stroke[1]:
-                c = 0.5 * (q2 - q1)
-                y = math.sqrt(b.a * b.a - c * c)
-                r = c / (2.0 * y)
-                e1, e2 = b.ms1 / (2 * b.a), b.ms2 / (2 * b.a)
-                D2 = b.mX + (b.J1 + b.J2) / (c * c)
-                M11 = b.m1 - 2 * e1 + 0.25 * b.mX + r * r * D2
-                M22 = b.m2 - 2 * e2 + 0.25 * b.mX + r * r * D2
-                M12 = e1 + e2 + 0.25 * b.mX - r * r * D2
+                M11, M12, M22 = joint_mass_matrix(self.body, q1, q2)
                 tr, det = M11 + M22, M11 * M22 - M12 * M12
                 mu = min(mu, 0.5 * (tr - math.sqrt(max(tr * tr - 4 * det, 0.0))))
         w = math.sqrt(self._k * (1.0 / self._ma + 1.0 / mu)) + self._bt * (1.0 / self._ma + 1.0 / mu)
@@ -210,7 +251,8 @@ class AugmentedPlant:
         self.t = t
         self._s = s
         (self.q1, self.q2, self.dq1, self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2) = s
-        self.mode1, self.mode2 = m1, m2
+        self._modes = (m1, m2)
+        self.mode1, self.mode2 = _MODES[m1 + 1], _MODES[m2 + 1]
         self.W_in, self.E_diss = W, E
         self.Gamma1_applied, self.Gamma2_applied = Ga1, Ga2
         a = self.body.a
@@ -244,13 +286,13 @@ class AugmentedPlant:
         Gt2 = k * (qa2 - q2) + bt * (v2 - dq2)
         qdd1, qdd2, _, _ = joint_accelerations(self.body, q1, q2, dq1, dq2, Gt1, Gt2)
         fs, fc, vs = self._fs, self._fc, self._vs
-        if m1 == STUCK:
+        if m1 == _STUCK:
             a1 = 0.0
             f1 = 0.0
         else:
             f1 = m1 * (fc + (fs - fc) * math.exp(-(v1 / vs) ** 2)) if self._friction else 0.0
             a1 = (Ga1 - self._b1 * v1 - Gt1 - f1) / self._ma
-        if m2 == STUCK:
+        if m2 == _STUCK:
             a2 = 0.0
             f2 = 0.0
         else:
@@ -293,11 +335,11 @@ class AugmentedPlant:
         if not self._friction:
             return (m1 or 1), (m2 or 1)
         fs = self._fs
-        if m1 == STUCK:
+        if m1 == _STUCK:
             F = self._net_force(s, 0, Ga1)
             if abs(F) > fs:
                 m1 = 1 if F > 0 else -1
-        if m2 == STUCK:
+        if m2 == _STUCK:
             F = self._net_force(s, 1, Ga2)
             if abs(F) > fs:
                 m2 = 1 if F > 0 else -1
@@ -308,7 +350,7 @@ class AugmentedPlant:
             return False
         fs = self._fs
         for i, m, Ga in ((0, m1, Ga1), (1, m2, Ga2)):
-            if m == STUCK:
+            if m == _STUCK:
                 if abs(self._net_force(s, i, Ga)) > fs:
                     return True
             elif m * s[6 + i] < 0.0:
@@ -336,10 +378,10 @@ class AugmentedPlant:
             s, W, E = list(s_hi), W_hi, E_hi
             # Apply the slip -> stick/reversal transitions (break-aways are applied by _modes_at).
             for i, m, Ga in ((0, m1, Ga1), (1, m2, Ga2)):
-                if m != STUCK and m * s[6 + i] < 0.0:
+                if m != _STUCK and m * s[6 + i] < 0.0:
                     s[6 + i] = 0.0
                     F = self._net_force(s, i, Ga)
-                    new = STUCK if abs(F) <= self._fs else (1 if F > 0 else -1)
+                    new = _STUCK if abs(F) <= self._fs else (1 if F > 0 else -1)
                     if i == 0:
                         m1 = new
                     else:

@@ -201,3 +201,22 @@ def test_static_equilibrium_at_workspace_centre():
     weight = p.g * (p.m + p.delta_m + (p.ms1 + p.ms2) / p.a)
     assert math.isclose(y * (lam1 + lam2), weight, rel_tol=1e-12)
     assert lam1 > 0 and lam2 > 0  # legs in compression
+
+
+def test_joint_mass_matrix_is_the_one_inside_the_kernels():
+    """joint_accelerations and inverse_dynamics inline M_J (speed); it is joint_mass_matrix:
+    the columns of inverse_dynamics are M_J's, and M_J qddot = f at rest."""
+    from biglide.dynamics import joint_mass_matrix, linkage_body, nominal_body
+    from biglide.parameters import Parameters
+
+    for body in (nominal_body(Parameters()), linkage_body(Parameters(delta_m=0.816))):
+        for q1, q2 in ((0.072, 0.147), (0.06, 0.13), (0.09, 0.16)):
+            M11, M12, M22 = joint_mass_matrix(body, q1, q2)
+            g0 = inverse_dynamics(body, q1, q2, 0.0, 0.0, 0.0, 0.0)
+            g1 = inverse_dynamics(body, q1, q2, 0.0, 0.0, 1.0, 0.0)
+            g2 = inverse_dynamics(body, q1, q2, 0.0, 0.0, 0.0, 1.0)
+            assert (g1[0] - g0[0], g1[1] - g0[1]) == pytest.approx((M11, M12), rel=1e-12)
+            assert (g2[0] - g0[0], g2[1] - g0[1]) == pytest.approx((M12, M22), rel=1e-12)
+            G = (g0[0] + 2.0 * M11 - 1.0 * M12, g0[1] + 2.0 * M12 - 1.0 * M22)
+            qdd = joint_accelerations(body, q1, q2, 0.0, 0.0, *G)[:2]
+            assert qdd == pytest.approx((2.0, -1.0), rel=1e-10)

@@ -262,3 +262,16 @@ def test_integrator_is_fourth_order():
     errors = [max(abs(u - v) for u, v in zip(final(n), ref)) for n in (10, 20, 40)]
     orders = [math.log2(errors[k] / errors[k + 1]) for k in range(2)]
     assert orders == pytest.approx([4.0, 4.0], abs=0.3), (errors, orders)
+
+
+def test_state_is_named_and_modes_are_friction_modes():
+    from biglide.plant import FrictionMode, PlantState
+
+    pl = AugmentedPlant(P, *X0)
+    G = hold()
+    pl.step(0.02, G[0] + 4.0, G[1])  # actuator 1 breaks away forwards
+    st = pl.get_state()
+    assert isinstance(st, PlantState) and len(st) == 15
+    assert (st.t, st.q1, st.dqa2, st.E_diss) == (pl.t, pl.q1, pl.dqa2, pl.E_diss)
+    assert pl.mode1 is FrictionMode.FORWARD and pl.mode2 is FrictionMode.STUCK
+    assert (st.mode1, st.mode2) == (1, 0) and type(st.mode1) is int  # JSON as before
