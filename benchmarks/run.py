@@ -35,6 +35,8 @@ BENCHMARKS: dict[str, str] = {
     "sweep": "benchmarks.bench_sweep:bench_sweep",
     "cosim_paper": "benchmarks.bench_cosim:bench_cosim",
     "importers": "benchmarks.bench_importers:bench_importers",
+    "dynamics": "benchmarks.bench_dynamics:bench_dynamics",
+    "master_loop": "benchmarks.bench_master:bench_master_loop",
 }
 
 
@@ -91,4 +93,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ends the process without the FMU libraries' destructors when they are loaded (pythonfmu
+    # 0.7.0's is a use-after-free at exit: cosim.master.exit_process)
+    from cosim.master import exit_process
+
+    exit_process(main())

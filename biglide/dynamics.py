@@ -105,9 +105,9 @@ def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
     With C = (q2 - q1)/2, r = C/(2y), e_i = ms_i/(2a), D2 = mX + (J1 + J2)/C^2:
     ``M11 = m1 - 2 e1 + mX/4 + r^2 D2``, ``M22 = m2 - 2 e2 + mX/4 + r^2 D2``,
     ``M12 = e1 + e2 + mX/4 - r^2 D2``. :func:`joint_accelerations` and
-    :func:`inverse_dynamics` compute the same expressions inline (they are the plant's and
-    the CTC's kernels: a call costs about 0.17 us, 13 % of the kernel); tests/test_dynamics.py
-    checks that the three agree.
+    :func:`inverse_dynamics` compute the same expressions inline: they are the plant's and
+    the CTC's kernels, and a helper call would add about a sixth to each (benchmark
+    ``dynamics``, docs/performance.md); tests/test_dynamics.py checks that the three agree.
     """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
@@ -423,7 +423,7 @@ def internal_forces(body: RigidBody, q1: float, q2: float, dq1: float, dq2: floa
     ``P lambda + L qdot - Q q - W Gamma = 0`` at q [m], qdot [m/s] and Gamma [N].
 
     Evaluated through the joint-space reduction (:func:`joint_accelerations`), which solves the
-    same equations in closed form in about 1.6 us instead of 12 us for P, L, Q, W assembled term
+    same equations in closed form about eight times faster than P, L, Q, W assembled term
     by term (:func:`internal_forces_eq17`); the two agree to round-off (tests/test_dynamics.py).
     """
     return joint_accelerations(body, q1, q2, dq1, dq2, G1, G2)[2:]

@@ -60,17 +60,24 @@ def stepper(algorithm: Algorithm, schedule: Schedule, conns: Connections
     N, M, H, base = schedule.n_steps, schedule.multiples, schedule.steps, schedule.base_step
     nonfinite_input = conns.nonfinite_input
 
+    # skip the table an algorithm leaves empty (one test per step instead of a loop per
+    # due instance)
+    any_before_all = any(before_all)
+    any_before_step = any(before_step)
+
     def step(n: int, t: float, due: tuple[int, ...]) -> None:
+        if any_before_all:
+            for i in due:
+                for get, comp, vrs, k, view, si in before_all[i]:
+                    st = get(comp, vrs, k, view)
+                    if st > FMI2_WARNING:
+                        raise failure(st, si, "getting outputs")
         for i in due:
-            for get, comp, vrs, k, view, si in before_all[i]:
-                st = get(comp, vrs, k, view)
-                if st > FMI2_WARNING:
-                    raise failure(st, si, "getting outputs")
-        for i in due:
-            for get, comp, vrs, k, view, si in before_step[i]:
-                st = get(comp, vrs, k, view)
-                if st > FMI2_WARNING:
-                    raise failure(st, si, "getting outputs")
+            if any_before_step:
+                for get, comp, vrs, k, view, si in before_step[i]:
+                    st = get(comp, vrs, k, view)
+                    if st > FMI2_WARNING:
+                        raise failure(st, si, "getting outputs")
             for put, comp, vrs, k, buf, real, j in inputs[i]:
                 if real:
                     x = sum(buf)

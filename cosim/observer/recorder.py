@@ -103,39 +103,56 @@ class Recorder:
         return [i for i, reads in enumerate(self.reads) if reads]
 
     def allocate(self, n_rows: int) -> None:
+        """Room for ``n_rows`` rows; binds :attr:`sample` and :attr:`record` for this run."""
         self.times = np.full(n_rows, np.nan)
         self.values = np.full((n_rows, len(self.names)), np.nan)
         self.rows = 0
+        self.sample, self.record = self._hot_path()
 
     def sample(self, instances) -> None:
-        """Read the recorded variables of ``instances`` into the buffers."""
-        reads = self.reads
-        for i in instances:
-            for get, comp, vrs, k, buf in reads[i]:
-                st = get(comp, vrs, k, buf)
-                if st > FMI2_WARNING:
-                    raise failure(st, i, "reading recorded variables")
+        """Read the recorded variables of ``instances`` into the buffers (replaced by a
+        closure over this run's tables in :meth:`allocate`)."""
+        self._hot_path()[0](instances)
 
     def record(self, t: float) -> None:
         """Write the next row at time t from the buffers; raises :class:`Stop` (the row kept)
-        on a non-finite value or when the stop condition answers."""
-        r = self.rows
-        row = self.values[r]
-        for view, target in self.copies:
-            row[target] = view
-        self.times[r] = clean_time(t)
-        x = row.sum()
-        if x - x:  # NaN or inf somewhere (one sum instead of a test per column)
-            k = next(k for k in range(len(row)) if not math.isfinite(row[k]))
-            raise Stop(DIVERGED, self.col_instance[k], f"non-finite value: {self.names[k]} = "
-                       f"{row[k]!r} at t = {self.times[r]!r}", keep_row=True)
-        if self.stop_condition is not None:
-            self._row_view.row = row
-            answer = self.stop_condition(self.times[r], self._row_view)
-            if answer:
-                reason = answer if isinstance(answer, str) else "stop condition met"
-                raise Stop(DIVERGED, None, f"{reason} at t = {self.times[r]!r}", keep_row=True)
-        self.rows = r + 1
+        on a non-finite value or when the stop condition answers (replaced by a closure over
+        this run's tables in :meth:`allocate`)."""
+        self._hot_path()[1](t)
+
+    def _hot_path(self):
+        """``(sample, record)`` as closures: the loop calls them at every base step, and
+        closure variables are cheaper to read than attributes."""
+        reads, copies, times, values = self.reads, self.copies, self.times, self.values
+        stop_condition, row_view = self.stop_condition, self._row_view
+
+        def sample(instances) -> None:
+            for i in instances:
+                for get, comp, vrs, k, buf in reads[i]:
+                    st = get(comp, vrs, k, buf)
+                    if st > FMI2_WARNING:
+                        raise failure(st, i, "reading recorded variables")
+
+        def record(t: float) -> None:
+            r = self.rows
+            row = values[r]
+            for view, target in copies:
+                row[target] = view
+            times[r] = clean_time(t)
+            x = row.sum()
+            if x - x:  # NaN or inf somewhere (one sum instead of a test per column)
+                k = next(k for k in range(len(row)) if not math.isfinite(row[k]))
+                raise Stop(DIVERGED, self.col_instance[k], f"non-finite value: "
+                           f"{self.names[k]} = {row[k]!r} at t = {times[r]!r}", keep_row=True)
+            if stop_condition is not None:
+                row_view.row = row
+                answer = stop_condition(times[r], row_view)
+                if answer:
+                    reason = answer if isinstance(answer, str) else "stop condition met"
+                    raise Stop(DIVERGED, None, f"{reason} at t = {times[r]!r}", keep_row=True)
+            self.rows = r + 1
+
+        return sample, record
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         """``(time, values)`` of the rows written."""
