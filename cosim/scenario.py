@@ -23,27 +23,27 @@ whose message names the field, the value and what is allowed.
 from __future__ import annotations
 
 import copy
-import difflib
 import importlib
 import importlib.util
 import math
-import re
 import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
-ALL_OUTPUTS = "all outputs"
-STEP_RTOL = 1e-9
-"""Relative tolerance when checking that a step is an integer multiple of the base step."""
+from .schema import (ALGORITHMS, ALL_OUTPUTS, BUILD_KEYS, CONN_KEYS, FMU_KEYS, INSTANCE_RE,
+                     OPTION_KEYS, OPTION_SIMULATION_FIELDS, POST_KEYS, RECORD_KEYS, SIM_KEYS,
+                     STEP_RTOL, TOP_KEYS, VALUE_TYPES, Checker, ScenarioError)
+from .schema import fmt as _fmt, suggest as _suggest, type_name as _type_name
+from .ssp.read import read_system
 
-_INSTANCE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class ScenarioError(ValueError):
-    """A scenario (or an override of it) is invalid. The CLI maps it to exit status 2."""
+__all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
+           "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
+           "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
+           "set_step", "option_names", "apply_option", "set_times", "set_algorithm",
+           "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
+           "validate"]
 
 
 # --------------------------------------------------------------------------------------
@@ -173,101 +173,6 @@ def is_multiple(value: float, base: float, rtol: float = STEP_RTOL) -> bool:
     return m >= 1 and abs(value - m * base) <= rtol * max(abs(value), base)
 
 
-# --------------------------------------------------------------------------------------
-# schema checking helpers
-
-
-def _suggest(word: str, choices) -> str:
-    match = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f"; did you mean '{match[0]}'?" if match else ""
-
-
-def _fmt(value: Any) -> str:
-    if isinstance(value, str):
-        return repr(value)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
-
-
-def _type_name(value: Any) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
-
-
-class _Checker:
-    """Collects problems so that one error lists all of them (also the study files' checker)."""
-
-    #: what ``raise_if_any`` raises, and the word its message uses for the file
-    error = ScenarioError
-    kind = "scenario"
-
-    def __init__(self, source: str):
-        self.source = source
-        self.problems: list[str] = []
-
-    def add(self, where: str, message: str) -> None:
-        self.problems.append(f"{where}: {message}" if where else message)
-
-    def keys(self, table: dict, where: str, allowed: tuple[str, ...]) -> None:
-        for key in table:
-            if key not in allowed:
-                label = f"[{where}]" if where else "the top level"
-                self.add(f"{where}.{key}" if where else key,
-                         f"unknown key '{key}' in {label}{_suggest(key, allowed)}"
-                         f" (allowed: {', '.join(allowed)})")
-
-    def get(self, table: dict, key: str, where: str, types: tuple[type, ...], what: str,
-            default: Any = None, required: bool = False) -> Any:
-        name = f"{where}.{key}" if where else key
-        if key not in table:
-            if required:
-                self.add(name, f"missing; expected {what}")
-            return default
-        value = table[key]
-        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
-        if not ok:
-            self.add(name, f"{_fmt(value)} is a {_type_name(value)}; expected {what}")
-            return default
-        if float in types and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if isinstance(value, float) and not math.isfinite(value):
-            self.add(name, f"{_fmt(value)} is not finite; expected {what}")
-            return default
-        return value
-
-    def str_list(self, table: dict, key: str, where: str, what: str) -> list[str]:
-        value = self.get(table, key, where, (list,), what, default=[])
-        out = []
-        for i, item in enumerate(value):
-            if not isinstance(item, str):
-                self.add(f"{where}.{key}[{i}]", f"{_fmt(item)} is a {_type_name(item)}; "
-                                                f"expected a string")
-            else:
-                out.append(item)
-        return out
-
-    def raise_if_any(self) -> None:
-        if self.problems:
-            head = f"invalid {self.kind} {self.source}:"
-            raise self.error(head + "\n  " + "\n  ".join(self.problems))
-
-
-_TOP_KEYS = ("description", "simulation", "fmus", "connections", "record", "postprocess",
-             "options", "build")
-_SIM_KEYS = ("start_time", "stop_time", "duration", "base_step", "algorithm", "order",
-             "record_interval", "tolerance", "stop_condition")
-_FMU_KEYS = ("path", "step", "parameters", "inputs")
-_CONN_KEYS = ("from", "to")
-_RECORD_KEYS = ("variables",)
-_POST_KEYS = ("hooks", "plots")
-_OPTION_KEYS = ("help", "set", "step", "simulation", "variants", "default")
-#: ``[simulation]`` fields an option may set (``[options.NAME] simulation = [...]``).
-OPTION_SIMULATION_FIELDS = ("base_step", "record_interval", "tolerance", "stop_time", "duration")
-_BUILD_KEYS = ("hook", "output_dir")
-_VALUE_TYPES = (bool, int, float, str)
-
-
 def split_name(name: str) -> tuple[str, str]:
     """``"inst.var.with.dots"`` -> ``("inst", "var.with.dots")``; raises ValueError."""
     inst, sep, var = name.partition(".")
@@ -291,9 +196,8 @@ def load(path: str | Path) -> Scenario:
     if path.is_dir():
         raise ScenarioError(f"scenario path is a directory, not a file: {path}")
     if path.suffix.lower() in (".ssp", ".ssd"):
-        from . import ssp
-
-        return ssp.load(path)
+        data, root_dir = read_system(path)
+        return from_dict(data, base_dir=root_dir, source=str(path))
     return from_dict(read_toml(path), base_dir=path.resolve().parent, source=str(path))
 
 
@@ -308,18 +212,48 @@ def read_toml(path: Path) -> dict:
 
 
 def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
-    """Build a :class:`Scenario` from a dictionary shaped like the TOML file."""
+    """Build a :class:`Scenario` from a dictionary shaped like the TOML file.
+
+    Every problem of the file is collected (one :class:`ScenarioError` lists them all), then
+    the structure is checked (:func:`check`)."""
     base_dir = Path(base_dir)
-    c = _Checker(source)
+    c = Checker(source)
     if not isinstance(data, dict):
         raise ScenarioError(f"invalid scenario {source}: expected a table at the top level")
-    c.keys(data, "", _TOP_KEYS)
+    c.keys(data, "", TOP_KEYS)
     description = c.get(data, "description", "", (str,), "a string", default="")
+    sim = _read_simulation(c, data)
+    fmus = _read_fmus(c, data, base_dir)
+    conns = _read_connections(c, data)
+    record = _read_record(c, data)
+    post = c.get(data, "postprocess", "", (dict,), "a table [postprocess]", default={})
+    c.keys(post, "postprocess", POST_KEYS)
+    hooks = c.str_list(post, "hooks", "postprocess", "a list of 'module:function' strings")
+    plots = c.str_list(post, "plots", "postprocess", "a list of 'module:function' strings")
+    build = c.get(data, "build", "", (dict,), "a table [build]", default={})
+    c.keys(build, "build", BUILD_KEYS)
+    build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
+    build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
+    options = _read_options(c, data)
+    c.raise_if_any()
 
-    # [simulation]
+    for key in ("start_time", "stop_time", "base_step"):  # numbers now (checked above)
+        sim[key] = float(sim[key])
+    scenario = Scenario(
+        fmus=fmus, connections=conns, record=record, postprocess=hooks, plots=plots,
+        options=options, build_hook=build_hook,
+        build_dir=_resolve(base_dir, build_dir) if build_dir else None,
+        description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
+        **sim)
+    check(scenario)
+    return scenario
+
+
+def _read_simulation(c: Checker, data: dict) -> dict:
+    """``[simulation]`` -> the Scenario's time and algorithm fields."""
     sim = c.get(data, "simulation", "", (dict,), "a table [simulation]", default={},
                 required=True)
-    c.keys(sim, "simulation", _SIM_KEYS)
+    c.keys(sim, "simulation", SIM_KEYS)
     start = c.get(sim, "start_time", "simulation", (int, float), "a number of seconds",
                   default=0.0)
     stop = c.get(sim, "stop_time", "simulation", (int, float), "a number of seconds")
@@ -342,8 +276,13 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
     tolerance = c.get(sim, "tolerance", "simulation", (int, float), "a positive number")
     stop_condition = c.get(sim, "stop_condition", "simulation", (str,),
                            "a 'module:function' string")
+    return {"start_time": start, "stop_time": stop, "base_step": base, "algorithm": algorithm,
+            "order": order, "record_interval": record_interval, "tolerance": tolerance,
+            "stop_condition": stop_condition}
 
-    # [fmus.*]
+
+def _read_fmus(c: Checker, data: dict, base_dir: Path) -> dict[str, FmuConfig]:
+    """``[fmus.NAME]`` -> one FmuConfig per instance (paths relative to ``base_dir``)."""
     fmus_table = c.get(data, "fmus", "", (dict,), "a table of FMU instances [fmus.NAME]",
                        default={}, required=True)
     fmus: dict[str, FmuConfig] = {}
@@ -351,27 +290,30 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         c.add("fmus", "no FMU instance given; expected at least one [fmus.NAME] table")
     for name, spec in fmus_table.items():
         where = f"fmus.{name}"
-        if not _INSTANCE_RE.match(name):
+        if not INSTANCE_RE.match(name):
             c.add(where, f"instance name {name!r} is not allowed; use letters, digits and _ "
                          f"(no dots), starting with a letter or _")
         if not isinstance(spec, dict):
             c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
             continue
-        c.keys(spec, where, _FMU_KEYS)
+        c.keys(spec, where, FMU_KEYS)
         fpath = c.get(spec, "path", where, (str,), "the path of an .fmu file", required=True)
         step = c.get(spec, "step", where, (int, float), "a positive number of seconds")
         params = c.get(spec, "parameters", where, (dict,), "a table of values", default={})
         inputs = c.get(spec, "inputs", where, (dict,), "a table of values", default={})
         for tname, table in (("parameters", params), ("inputs", inputs)):
             for var, value in table.items():
-                if not isinstance(value, _VALUE_TYPES):
+                if not isinstance(value, VALUE_TYPES):
                     c.add(f"{where}.{tname}.{var}",
                           f"{_fmt(value)} is a {_type_name(value)}; expected a number, "
                           f"boolean or string")
         fmus[name] = FmuConfig(name=name, path=_resolve(base_dir, fpath) if fpath else Path(),
                                step=step, parameters=dict(params), inputs=dict(inputs))
+    return fmus
 
-    # [[connections]]
+
+def _read_connections(c: Checker, data: dict) -> list[Connection]:
+    """``[[connections]]`` -> Connection list (names checked against the FMUs later)."""
     conns: list[Connection] = []
     raw_conns = c.get(data, "connections", "", (list,),
                       "an array of tables [[connections]] with 'from' and 'to'", default=[])
@@ -381,7 +323,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
             c.add(where, f"{_fmt(item)} is a {_type_name(item)}; expected a table with "
                          f"'from' and 'to'")
             continue
-        c.keys(item, where, _CONN_KEYS)
+        c.keys(item, where, CONN_KEYS)
         src = c.get(item, "from", where, (str,), "'instance.variable'", required=True)
         dst = c.get(item, "to", where, (str,), "'instance.variable'", required=True)
         if src is None or dst is None:
@@ -393,10 +335,13 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
             c.add(where, f"{_fmt(e.args[0])} is not of the form 'instance.variable'")
             continue
         conns.append(Connection(si, sv, di, dv))
+    return conns
 
-    # [record]
+
+def _read_record(c: Checker, data: dict) -> list[str]:
+    """``[record] variables``: a list of names, or "all outputs"."""
     record_table = c.get(data, "record", "", (dict,), "a table [record]", default={})
-    c.keys(record_table, "record", _RECORD_KEYS)
+    c.keys(record_table, "record", RECORD_KEYS)
     record: list[str] = []
     if "variables" in record_table:
         rv = record_table["variables"]
@@ -409,20 +354,11 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         else:
             record = c.str_list(record_table, "variables", "record",
                                 f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}")
+    return record
 
-    # [postprocess]
-    post = c.get(data, "postprocess", "", (dict,), "a table [postprocess]", default={})
-    c.keys(post, "postprocess", _POST_KEYS)
-    hooks = c.str_list(post, "hooks", "postprocess", "a list of 'module:function' strings")
-    plots = c.str_list(post, "plots", "postprocess", "a list of 'module:function' strings")
 
-    # [build]
-    build = c.get(data, "build", "", (dict,), "a table [build]", default={})
-    c.keys(build, "build", _BUILD_KEYS)
-    build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
-    build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
-
-    # [options.*]
+def _read_options(c: Checker, data: dict) -> dict[str, OptionSpec]:
+    """``[options.NAME]``: the presets the command line can apply."""
     options: dict[str, OptionSpec] = {}
     opt_table = c.get(data, "options", "", (dict,), "a table of options [options.NAME]",
                       default={})
@@ -431,7 +367,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         if not isinstance(spec, dict):
             c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
             continue
-        c.keys(spec, where, _OPTION_KEYS)
+        c.keys(spec, where, OPTION_KEYS)
         opt = OptionSpec(
             name=oname,
             help=c.get(spec, "help", where, (str,), "a string", default=""),
@@ -461,19 +397,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         if opt.variants and (opt.set or opt.step or opt.simulation):
             c.add(where, "'variants' cannot be combined with 'set', 'step' or 'simulation'")
         options[oname] = opt
-
-    c.raise_if_any()
-
-    scenario = Scenario(
-        start_time=float(start), stop_time=float(stop), base_step=float(base), fmus=fmus,
-        connections=conns, algorithm=algorithm, order=order,
-        record_interval=record_interval, tolerance=tolerance, record=record,
-        stop_condition=stop_condition, postprocess=hooks, plots=plots, options=options,
-        build_hook=build_hook, build_dir=_resolve(base_dir, build_dir) if build_dir else None,
-        description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
-    )
-    check(scenario)
-    return scenario
+    return options
 
 
 def _resolve(base_dir: Path, p: str) -> Path:
@@ -487,7 +411,17 @@ def _resolve(base_dir: Path, p: str) -> Path:
 
 def check(s: Scenario) -> None:
     """Check times, steps, names and the order (everything that needs no modelDescription)."""
-    c = _Checker(s.source)
+    c = Checker(s.source)
+    base_ok = _check_times(c, s)
+    _check_steps(c, s, base_ok)
+    _check_names(c, s)
+    _check_hooks(c, s)
+    c.raise_if_any()
+
+
+def _check_times(c: Checker, s: Scenario) -> bool:
+    """Base step, algorithm, start/stop, tolerance, record interval; whether the base step
+    is usable for the checks that divide by it."""
     base_ok = s.base_step > 0
     if not base_ok:
         c.add("simulation.base_step", f"{_fmt(s.base_step)}: must be a positive number of "
@@ -513,6 +447,11 @@ def check(s: Scenario) -> None:
             c.add("simulation.record_interval",
                   f"{_fmt(s.record_interval)} is not an integer multiple of base_step = "
                   f"{_fmt(s.base_step)}")
+    return base_ok
+
+
+def _check_steps(c: Checker, s: Scenario, base_ok: bool) -> None:
+    """Each instance's step: positive, a multiple of the base step."""
     for name, f in s.fmus.items():
         if f.step is None:
             continue
@@ -522,6 +461,11 @@ def check(s: Scenario) -> None:
             c.add(f"fmus.{name}.step",
                   f"{_fmt(f.step)} is not an integer multiple of base_step = "
                   f"{_fmt(s.base_step)} (ratio {f.step / s.base_step:.6g})")
+
+
+def _check_names(c: Checker, s: Scenario) -> None:
+    """The instances named by the order, the connections, the record list and the options
+    exist; an input takes one connection."""
     names = list(s.fmus)
     if s.order:
         seen = set()
@@ -577,16 +521,17 @@ def check(s: Scenario) -> None:
             if inst not in s.fmus:
                 c.add(f"options.{oname}.set[{i}]", f"unknown instance {inst!r}"
                                                    f"{_suggest(inst, names)}")
-    for field_name, hooks in (("simulation.stop_condition",
-                               [s.stop_condition] if s.stop_condition else []),
-                              ("postprocess.hooks", s.postprocess),
-                              ("postprocess.plots", s.plots), ("build.hook",
-                                                                [s.build_hook] if s.build_hook
-                                                                else [])):
+
+
+def _check_hooks(c: Checker, s: Scenario) -> None:
+    """Every hook is a ``module:function`` string (whether it imports: :func:`load_hook`)."""
+    for field_name, hooks in (
+            ("simulation.stop_condition", [s.stop_condition] if s.stop_condition else []),
+            ("postprocess.hooks", s.postprocess), ("postprocess.plots", s.plots),
+            ("build.hook", [s.build_hook] if s.build_hook else [])):
         for h in hooks:
             if ":" not in h or not h.partition(":")[0] or not h.rpartition(":")[2]:
                 c.add(field_name, f"{_fmt(h)} is not of the form 'module:function'")
-    c.raise_if_any()
 
 
 # --------------------------------------------------------------------------------------
@@ -622,7 +567,7 @@ def apply_set(s: Scenario, assignment: str) -> None:
         raise ScenarioError(f"--set {assignment!r}: unknown instance {inst!r}"
                             f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})")
     value = parse_value(text)
-    if not isinstance(value, _VALUE_TYPES):
+    if not isinstance(value, VALUE_TYPES):
         raise ScenarioError(f"--set {assignment!r}: the value must be a number, a boolean or "
                             f"a string")
     set_value(s, inst, var, value)
@@ -883,7 +828,7 @@ def validate(s: Scenario) -> dict:
     for name, f in s.fmus.items():
         models[name] = read_model(f.path, f"fmus.{name}.path")
         check_binary(f.path, models[name], f"fmus.{name}.path")
-    c = _Checker(s.source)
+    c = Checker(s.source)
     vars_ = {name: variables_of(md) for name, md in models.items()}
 
     def lookup(inst: str, var: str, where: str):
@@ -894,6 +839,27 @@ def validate(s: Scenario) -> dict:
                          f"{_suggest(var, table)}")
         return v
 
+    _validate_values(c, s, lookup)
+    connected = _validate_connections(c, s, lookup)
+    _validate_inputs_given(c, s, models, connected)
+    expanded = _expand_record(c, s, models, lookup)
+    for oname, opt in s.options.items():
+        for i, vname in enumerate(opt.set):
+            inst, var = split_name(vname)
+            v = lookup(inst, var, f"options.{oname}.set[{i}]")
+            if v is not None and not _is_settable(v):
+                c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
+                                                   f"(causality {v.causality})")
+    c.raise_if_any()
+    seen = set()
+    s.record = [n for n in expanded if not (n in seen or seen.add(n))]
+    s._models = dict(models)
+    return models
+
+
+def _validate_values(c: Checker, s: Scenario, lookup) -> None:
+    """Parameter and input values: settable, of the variable's type, in its range (the
+    values are coerced to the type in place)."""
     for name, f in s.fmus.items():
         for var, value in list(f.parameters.items()):
             where = f"fmus.{name}.parameters.{var}"
@@ -925,6 +891,9 @@ def validate(s: Scenario) -> dict:
             except ScenarioError as e:
                 c.add("", str(e))
 
+
+def _validate_connections(c: Checker, s: Scenario, lookup) -> set[str]:
+    """Output -> input of one type; returns the connected inputs (``inst.var``)."""
     connected: set[str] = set()
     for i, conn in enumerate(s.connections):
         sv = lookup(conn.source, conn.source_var, f"connections[{i}].from")
@@ -947,7 +916,11 @@ def validate(s: Scenario) -> dict:
                 c.add(f"connections[{i}].to", f"{conn.target_name} is connected and also "
                                               f"given a constant in [fmus.{conn.target}.inputs]")
             connected.add(conn.target_name)
+    return connected
 
+
+def _validate_inputs_given(c: Checker, s: Scenario, models: dict, connected: set[str]) -> None:
+    """Every input is connected or given a value."""
     for name, f in s.fmus.items():
         for v in models[name].modelVariables:
             if v.causality != "input":
@@ -959,7 +932,9 @@ def validate(s: Scenario) -> dict:
                                   f"([[connections]] to = {full!r}) or give it a constant "
                                   f"value in [fmus.{name}.inputs]")
 
-    # record list
+
+def _expand_record(c: Checker, s: Scenario, models: dict, lookup) -> list[str]:
+    """The record list with "all outputs" and ``inst.*`` expanded (numbers only)."""
     expanded: list[str] = []
     for i, rname in enumerate(s.record):
         if rname == ALL_OUTPUTS:
@@ -978,18 +953,7 @@ def validate(s: Scenario) -> dict:
                 c.add(f"record.variables[{i}]", f"{rname} is a String; only numbers can be "
                                                 f"recorded")
             expanded.append(rname)
-    for oname, opt in s.options.items():
-        for i, vname in enumerate(opt.set):
-            inst, var = split_name(vname)
-            v = lookup(inst, var, f"options.{oname}.set[{i}]")
-            if v is not None and not _is_settable(v):
-                c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
-                                                   f"(causality {v.causality})")
-    c.raise_if_any()
-    seen = set()
-    s.record = [n for n in expanded if not (n in seen or seen.add(n))]
-    s._models = dict(models)
-    return models
+    return expanded
 
 
 def _kind(t: str) -> str:
