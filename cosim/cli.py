@@ -141,6 +141,7 @@ def prepare(args) -> Any:
         if not sep:
             raise sc.ScenarioError(f"--option {item!r}: expected NAME=VALUE")
         generic.append((name.strip(), value))
+    _check_contradictions(args, generic)
     # variants first: they replace the scenario
     if args.controller is not None:
         s = sc.apply_option(s, "controller", args.controller)
@@ -163,6 +164,48 @@ def prepare(args) -> Any:
         build_missing(s)
     sc.validate(s)
     return s
+
+
+def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:
+    """Refuse options that contradict each other (``--eps`` with ``-o eps=``, the same
+    ``-o NAME`` twice with different values)."""
+    from . import scenario as sc
+
+    own = {"eps": args.eps, "payload": args.payload, "controller": args.controller}
+    seen: dict[str, str] = {}
+    for name, value in generic:
+        if own.get(name) is not None:
+            raise sc.ScenarioError(f"--{name} {own[name]!r} and -o {name}={value}: the same "
+                                   f"option given twice; allowed: one of them")
+        if name in seen and seen[name] != value:
+            raise sc.ScenarioError(f"-o {name}={seen[name]} and -o {name}={value}: "
+                                   f"contradicting values; allowed: one value")
+        seen[name] = value
+
+
+NUMBER_OPTIONS = ("--eps", "--payload", "-b", "--begin-time", "-d", "--duration")
+"""options whose value may be a negative number (then refused with the option's own message,
+not argparse's "expected one argument")"""
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--eps -1e-4`` -> ``--eps=-1e-4``: argparse takes "-1e-4" for an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in NUMBER_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            try:
+                float(argv[i + 1])
+            except ValueError:
+                pass
+            else:
+                out.append(f"{a}={argv[i + 1]}")
+                i += 2
+                continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def build_missing(s) -> list[Path]:
@@ -195,19 +238,53 @@ def build_missing(s) -> list[Path]:
 
 
 def cmd_run(args) -> int:
-    from . import master, results
-    from .postprocess import call_hook
+    from . import checks, locks, results, signals
     from .scenario import load_hook
 
     s = prepare(args)
     out = Path(args.output_dir)
-    try:
-        results.check_writable(out)
-    except OSError as e:
-        raise _Fail(EXIT_BAD_INPUT, str(e)) from None
+    checks.preflight(s, out)  # bad input: refused before anything is written
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     if not args.no_plots:
         hooks += [(h, load_hook(h, s.base_dir)) for h in s.plots]
+    existed = out.exists()
+    try:
+        with locks.locked(out, "cosim run"), signals.deferred() as sig:
+            try:
+                results.check_writable(out)
+            except OSError as e:
+                raise _Fail(EXIT_BAD_INPUT, str(e)) from None
+            return _run_and_write(args, s, out, hooks, sig)
+    except _Fail as e:
+        if e.code == EXIT_BAD_INPUT and not existed:
+            _remove_empty(out)
+        raise
+
+
+def _remove_empty(directory: Path) -> None:
+    try:
+        directory.rmdir()
+    except OSError:
+        pass
+
+
+def _write(path: Path, write) -> None:
+    """``write(path)``; an OSError becomes a :class:`~cosim.results.WriteError` naming
+    ``path``."""
+    from .results import WriteError
+
+    try:
+        write(path)
+    except WriteError:
+        raise
+    except OSError as e:
+        raise WriteError(path, e) from None
+
+
+def _run_and_write(args, s, out: Path, hooks, sig) -> int:
+    from . import master, results, signals
+    from .postprocess import call_hook
+    from .results import WriteError
 
     bar = None
     progress = None
@@ -227,11 +304,18 @@ def cmd_run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
+    if not result.initialized and result.status != signals.INTERRUPTED:
+        # the FMUs refused their parameters or start values: bad input, nothing written
+        where = f"{result.failed_instance}: " if result.failed_instance else ""
+        raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
 
-    results.write_result_csv(result, out / results.RESULTS_CSV)
-    results.write_log(out / results.LOG_TXT, result)
     metrics = result.metrics()
-    results.write_json(out / results.METRICS_JSON, metrics)
+    try:
+        _write(out / results.RESULTS_CSV, lambda p: results.write_result_csv(result, p))
+        _write(out / results.LOG_TXT, lambda p: results.write_log(p, result))
+        _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
+    except WriteError as e:
+        return _write_failed(e, result, metrics, out)
 
     hook_errors = []
     for spec, hook in hooks:
@@ -241,8 +325,16 @@ def cmd_run(args) -> int:
             hook_errors.append(f"{spec}: {type(e).__name__}: {e}")
     if hook_errors:
         metrics["postprocess_errors"] = hook_errors
-    results.write_json(out / results.METRICS_JSON, metrics)
+    try:
+        _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
+    except WriteError as e:
+        return _write_failed(e, result, metrics, out)
 
+    if result.status == signals.INTERRUPTED:
+        signum = sig.signum
+        _err(f"{result.message}; {len(result.time)} rows kept in {out} (metrics.json: status "
+             f"interrupted)")
+        return signals.exit_status(signum)
     if result.ok and not hook_errors:
         if not args.quiet:
             print(f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
@@ -258,6 +350,25 @@ def cmd_run(args) -> int:
         print(f"cosim: partial results ({len(result.time)} rows) in {out}", file=sys.stderr)
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
+    return EXIT_FAILED
+
+
+def _write_failed(error, result, metrics: dict, out: Path) -> int:
+    """An output could not be written: say which and why, and try to leave a metrics.json
+    that says the results are incomplete."""
+    from . import results
+
+    _err(str(error))
+    metrics = dict(metrics, run_status=result.status, results_incomplete=True,
+                   write_error=str(error))
+    if result.status == "ok":
+        metrics["status"] = "error"
+        metrics["message"] = f"results incomplete: {error}"
+    try:
+        results.write_json(out / results.METRICS_JSON, metrics)
+        print(f"cosim: metrics.json in {out} says the results are incomplete", file=sys.stderr)
+    except OSError:
+        pass
     return EXIT_FAILED
 
 
@@ -372,7 +483,7 @@ def _main(argv: list[str]) -> int:
             # the command parses its own arguments (argparse.REMAINDER would refuse a
             # leading option)
             return run_plugin(argv[0], argv[1:])
-        args = parser.parse_args(argv)
+        args = parser.parse_args(_join_negative_values(argv))
         if args.command is None:
             parser.print_help()
             return EXIT_OK
@@ -384,8 +495,10 @@ def _main(argv: list[str]) -> int:
         _err(str(e))
         return e.code
     except KeyboardInterrupt:
+        from .signals import STATE, exit_status
+
         _err("interrupted")
-        return EXIT_FAILED
+        return exit_status(STATE.signum)
     except BrokenPipeError:  # e.g. `cosim inspect X.fmu | head`
         import os
 

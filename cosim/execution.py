@@ -23,10 +23,11 @@ from .algorithm.connections import Connections
 from .algorithm.fixed_step import ALGORITHMS, stepper
 from .algorithm.schedule import Schedule, schedule
 from .fmi.files import unzip_fmu
-from .fmi.instance import Instance, LogMessage
+from .fmi.instance import Instance, LogMessage, instance_class
 from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
 from .observer.recorder import Recorder, StopCondition
 from .scenario import Scenario, ScenarioError, load_hook, validate
+from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from .timegrid import clean_time
 
 __all__ = ["run", "RunResult", "ProgressCallback", "StopCondition", "OK", "DIVERGED", "ERROR"]
@@ -57,6 +58,8 @@ class RunResult:
     messages: dict[str, list[LogMessage]] = field(default_factory=dict)
     algorithm: str = ""
     scenario: Scenario | None = field(default=None, repr=False)
+    initialized: bool = True
+    """False: the run stopped in instantiation or initialization (bad input to the FMUs)"""
 
     @property
     def ok(self) -> bool:
@@ -104,7 +107,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     t_wall = _time.perf_counter()
     insts: list[Instance] = []
     status, message, failed, steps = OK, "", None, 0
-    t_reached = s.start_time
+    t_reached, initialized = s.start_time, True
     recorder = Recorder(s.record, hook)
     try:
         insts = _instances(s, models, workdir)
@@ -117,6 +120,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
                 failed = insts[stop.instance].name
                 _mark_failed(insts, stop.instance, stop.fmi_status)
             steps, t_reached = stop.steps, s.start_time if stop.time is None else stop.time
+            initialized = stop.time is not None
             recorder.rows = stop.rows
     finally:
         for inst in reversed(insts):
@@ -132,7 +136,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_time=float(clean_time(t_reached)), steps=steps,
         wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
         values=values, messages={i.name: list(i.messages) for i in insts},
-        algorithm=s.algorithm, scenario=s)
+        algorithm=s.algorithm, scenario=s, initialized=initialized)
 
 
 def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:
@@ -146,7 +150,7 @@ def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:
                 unzipped[path] = unzip_fmu(path, workdir)
             except Exception as e:  # noqa: BLE001
                 raise ScenarioError(f"fmus.{name}.path: cannot extract {path}: {e}") from None
-        insts.append(Instance(name, models[name], unzipped[path], k))
+        insts.append(instance_class(models[name])(name, models[name], unzipped[path], k))
     return insts
 
 
@@ -214,6 +218,9 @@ def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
     try:
         for n in range(N + 1):
             t = t0 + n * base
+            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop at this point
+                raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
+                                              f"at t = {clean_time(t)!r}")
             if n == N:
                 # final communication point: every instance is at the stop time
                 sample(order)
@@ -233,7 +240,7 @@ def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
         stop.rows = recorder.rows + (1 if stop.keep_row else 0)
         raise
     except KeyboardInterrupt:
-        raise Stop(ERROR, None, f"interrupted at t = {clean_time(t)!r}", steps=n,
+        raise Stop(INTERRUPTED, None, f"interrupted at t = {clean_time(t)!r}", steps=n,
                    rows=recorder.rows, time=clean_time(t)) from None
     if progress is not None:
         progress(clean_time(s.stop_time), t0, s.stop_time)

@@ -29,13 +29,35 @@ def format_number(x: float) -> str:
 def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.ndarray) -> Path:
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="\n", encoding="utf-8") as f:
-        f.write(",".join(["time", *names]) + "\n")
-        for t, row in zip(np.asarray(time, dtype=float).tolist(),
-                          np.asarray(values, dtype=float).tolist()):
-            f.write(",".join(map(repr, [t, *row])) + "\n")
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", newline="\n", encoding="utf-8") as f:
+            f.write(",".join(["time", *names]) + "\n")
+            for t, row in zip(np.asarray(time, dtype=float).tolist(),
+                              np.asarray(values, dtype=float).tolist()):
+                f.write(",".join(map(repr, [t, *row])) + "\n")
+        os.replace(tmp, path)
+    except BaseException:  # a full disk, an I/O error, a signal: no temporary file left
+        _remove(tmp)
+        raise
     return path
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+class WriteError(OSError):
+    """Writing an output failed: ``path`` and ``cause`` (the OSError's text)."""
+
+    def __init__(self, path: Path, error: OSError):
+        self.path, self.cause = Path(path), error.strerror or str(error)
+        super().__init__(error.errno, f"cannot write {path}: {self.cause}")
+
+    def __str__(self) -> str:
+        return f"cannot write {self.path}: {self.cause}"
 
 
 def write_result_csv(result, path: str | Path) -> Path:
@@ -73,14 +95,20 @@ def _clean(value: Any) -> Any:
 def write_json(path: str | Path, data: dict) -> Path:
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_clean(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(json.dumps(_clean(data), indent=2, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        _remove(tmp)
+        raise
     return path
 
 
 def write_log(path: str | Path, result) -> Path:
     path = Path(path)
-    path.write_text("".join(line + "\n" for line in result.log_lines()), encoding="utf-8")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("".join(line + "\n" for line in result.log_lines()))
     return path
 
 

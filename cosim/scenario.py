@@ -207,6 +207,9 @@ def read_toml(path: Path) -> dict:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); a "
+                            f"scenario is a TOML file in UTF-8") from None
     except OSError as e:
         raise ScenarioError(f"cannot read scenario {path}: {e}") from None
 
@@ -733,12 +736,12 @@ def read_model(path: Path, origin: str):
     except Exception as e:  # noqa: BLE001 - any failure means a corrupt FMU
         raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
                             f"{type(e).__name__}: {e}") from None
-    if not str(md.fmiVersion).startswith("2."):
-        raise ScenarioError(f"{origin}: {path} is an FMI {md.fmiVersion} FMU; only FMI 2.0 is "
-                            f"supported")
+    if not str(md.fmiVersion).startswith(("2.", "3.")):
+        raise ScenarioError(f"{origin}: {path} is an FMI {md.fmiVersion} FMU; FMI 2.0 and 3.0 "
+                            f"are supported")
     if md.coSimulation is None:
-        raise ScenarioError(f"{origin}: {path} does not support co-simulation (FMI 2.0 "
-                            f"CoSimulation)")
+        raise ScenarioError(f"{origin}: {path} does not support co-simulation (FMI "
+                            f"{md.fmiVersion} CoSimulation)")
     return md
 
 
@@ -749,7 +752,8 @@ def check_binary(path: Path, md, origin: str) -> None:
     import fmpy
 
     ident = md.coSimulation.modelIdentifier
-    member = f"binaries/{fmpy.platform}/{ident}{fmpy.sharedLibraryExtension}"
+    platform = fmpy.platform_tuple if str(md.fmiVersion).startswith("3.") else fmpy.platform
+    member = f"binaries/{platform}/{ident}{fmpy.sharedLibraryExtension}"
     try:
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
@@ -777,8 +781,13 @@ def _is_settable(v) -> bool:
     return v.start is not None and v.initial in (None, "exact", "approx")
 
 
+#: FMI 3.0's types as the FMI 2.0 ones the scenario checks (FMI 3.0 FMUs, docs/fmus.md)
+_FMI2_TYPE = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "UInt32": "Integer",
+              "Int16": "Integer", "UInt16": "Integer", "Int8": "Integer", "UInt8": "Integer"}
+
+
 def _coerce(v, value: Any, where: str) -> Any:
-    t = v.type
+    t = _FMI2_TYPE.get(v.type, v.type)
     if t == "Real":
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return float(value)
@@ -799,8 +808,11 @@ def _coerce(v, value: Any, where: str) -> Any:
 
 def _check_range(v, value: Any, where: str) -> None:
     """The modelDescription's ``min``/``max`` of a Real or Integer variable (inclusive)."""
-    if v.type not in ("Real", "Integer") or isinstance(value, bool):
+    if _FMI2_TYPE.get(v.type, v.type) not in ("Real", "Integer") or isinstance(value, bool):
         return
+    if v.type == "UInt32" and int(value) != value or v.type == "UInt32" and value < 0:
+        raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is a UInt32: allowed a "
+                            f"whole number >= 0")
     lo, hi = getattr(v, "min", None), getattr(v, "max", None)
     lo = None if lo in (None, "") else float(lo)
     hi = None if hi in (None, "") else float(hi)
@@ -957,4 +969,5 @@ def _expand_record(c: Checker, s: Scenario, models: dict, lookup) -> list[str]:
 
 
 def _kind(t: str) -> str:
+    t = _FMI2_TYPE.get(t, t)
     return "Integer" if t == "Enumeration" else t

@@ -53,6 +53,9 @@ def suggest(word: str, choices) -> str:
 
 
 def fmt(value: Any) -> str:
+    """A value as a message shows it: numbers plainly (0.0338, not np.float64(0.0338))."""
+    if hasattr(value, "item") and hasattr(value, "dtype") and getattr(value, "ndim", 1) == 0:
+        value = value.item()  # a numpy scalar
     if isinstance(value, str):
         return repr(value)
     if isinstance(value, bool):

@@ -17,7 +17,7 @@ from typing import Any, Callable, Literal, Mapping
 from .status import (ERROR, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_OK, FMI2_WARNING,
                      STATUS_LABELS, Stop, failure, label)
 
-__all__ = ["Instance", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
+__all__ = ["Instance", "instance_class", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
            "KIND", "LogRouter", "log_router"]
 
 MAX_MESSAGES = 500
@@ -52,6 +52,9 @@ GET = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Enumeration": "fmi2G
 SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Enumeration": "fmi2SetInteger",
         "Boolean": "fmi2SetBoolean"}
 KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+# FMI 3.0's types, in FMI 2.0's terms (cosim/fmi/instance3.py maps the calls back)
+for _t3, _kind in (("Float64", "Real"), ("Int32", "Integer"), ("UInt32", "Integer")):
+    CTYPE[_t3], GET[_t3], SET[_t3], KIND[_t3] = CTYPE[_kind], GET[_kind], SET[_kind], _kind
 
 
 class LogRouter:
@@ -224,3 +227,12 @@ class Instance:
         except Exception as e:  # noqa: BLE001
             self.note(f"fmi2FreeInstance failed: {e}", FMI2_ERROR)
         self.state = "freed"
+
+
+def instance_class(md) -> type:
+    """:class:`Instance` for an FMI 2.0 model description, ``Instance3`` for FMI 3.0."""
+    if str(md.fmiVersion).startswith("3."):
+        from .instance3 import Instance3
+
+        return Instance3
+    return Instance

@@ -400,6 +400,9 @@ def load_study(path: str | Path, validate: bool = True) -> Study:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise StudyError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); a study is "
+                         f"a TOML file in UTF-8") from None
     except OSError as e:
         raise StudyError(f"cannot read study {path}: {e}") from None
     return study_from_dict(data, path, validate=validate)
@@ -551,6 +554,11 @@ def _read_random(c: _Checker, data: dict, base: dict, grid_raw: dict, cases_raw:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             c.add("random.samples", f"{_fmt(n)}: expected a positive integer (number of "
                                     f"samples)")
+            n = 0
+        elif n > MAX_RANDOM_SAMPLES:
+            c.add("random.samples", f"{n}: at most {MAX_RANDOM_SAMPLES} samples in a study "
+                                    f"(split a larger one into several studies with other "
+                                    f"seeds)")
             n = 0
         seed = rnd.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int):
@@ -738,6 +746,10 @@ def expand(study: Study) -> tuple[list[Run], int]:
 
 
 MAX_PROBLEMS = 20
+
+MAX_RANDOM_SAMPLES = 100_000
+"""the largest ``[random] samples`` (docs/sweep.md): a study's runs are made in memory, and
+the journal and tables hold one row per run"""
 
 
 def validate_runs(study: Study, base: Scenario | None = None) -> None:
