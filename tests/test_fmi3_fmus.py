@@ -251,3 +251,48 @@ def test_state_round_trip_and_replay(fmi3_fmus, name):
 def test_200_instantiate_free_cycles_without_memory_growth(fmi3_fmus):
     r = _case(fmi3_fmus["BiglidePlant"], "cycles")
     assert r["rss_growth_kb"] < 1024, r["rss_growth_kb"]
+
+
+# -- the master runs FMI 3.0 FMUs ----------------------------------------------------------------
+def _paper(fmu_dir: Path, name: str = "paper.toml", tmp: Path | None = None) -> Path:
+    """scenarios/<name> with its FMU paths at ``fmu_dir`` and no [build] hook."""
+    text = (ROOT / "scenarios" / name).read_text().replace("../build/fmus", fmu_dir.as_posix())
+    a, b = text.index("[build]"), text.index("[options.")
+    path = (tmp or Path(tempfile.mkdtemp())) / f"{fmu_dir.name}_{name}"
+    path.write_text(text[:a] + text[b:])
+    return path
+
+
+@pytest.mark.parametrize("scenario", ["paper.toml", "paper_ctc.toml"])
+def test_the_paper_scenario_with_fmi3_fmus_equals_fmi2_bit_for_bit(fmi3_fmus, project_fmus,
+                                                                 scenario, tmp_path):  # noqa: F811
+    """Our master runs the FMI 3.0 FMUs through fmpy's FMU3Slave and the raw fmi3 functions;
+    every recorded value of the paper's run (PDC and CTC) equals the FMI 2.0 run's."""
+    from cosim import scenario as sc
+    from cosim.master import run
+
+    runs = {}
+    for version, fmus_ in ((2, project_fmus), (3, fmi3_fmus)):
+        s = sc.load(_paper(Path(next(iter(fmus_.values()))).parent, scenario, tmp_path))
+        r = run(s)
+        assert r.status == "ok", (version, r.message)
+        runs[version] = r
+    assert runs[2].names == runs[3].names
+    assert len(runs[2].time) == 5001 and (runs[2].time == runs[3].time).all()
+    assert (runs[2].values == runs[3].values).all()
+
+
+def test_a_system_mixing_fmi2_and_fmi3_fmus(fmi3_fmus, project_fmus, tmp_path):  # noqa: F811
+    """The FMI 3.0 plant with the FMI 2.0 controller and trajectory: the same run."""
+    from cosim import scenario as sc
+    from cosim.master import run
+
+    fmu2 = Path(project_fmus["BiglidePlant"]).parent
+    path = _paper(fmu2, "paper.toml", tmp_path)
+    text = path.read_text().replace(f"{fmu2.as_posix()}/BiglidePlant.fmu",
+                                    Path(fmi3_fmus["BiglidePlant"]).as_posix())
+    mixed = tmp_path / "mixed.toml"
+    mixed.write_text(text)
+    r2, r3 = run(sc.load(path)), run(sc.load(mixed))
+    assert r2.status == r3.status == "ok"
+    assert (r2.values == r3.values).all()
