@@ -71,6 +71,9 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
                    help="any other [options.NAME] preset of the scenario (repeatable)")
     p.add_argument("--no-build", action="store_true",
                    help="do not build missing FMUs even if the scenario has a [build] hook")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="run the FMI 3.0 builds of the scenario's FMUs ([build] "
+                        "output_dir_fmi3; built when missing); default 2")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -106,9 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=cmd_inspect)
 
     p = sub.add_parser("build", help="build the project's FMUs")
-    p.add_argument("--output-dir", default=str(DEFAULT_BUILD_DIR), metavar="DIR",
-                   help="default: build/fmus in the repository")
+    p.add_argument("--output-dir", default=None, metavar="DIR",
+                   help="default: build/fmus (build/fmus3 for --fmi-version 3) in the repository")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="FMI 2.0 (default) or FMI 3.0 co-simulation FMUs (default directory "
+                        "build/fmus3)")
     p.add_argument("--binary", choices=("auto", "native", "pythonfmu"), default=None,
                    help="the FMUs' linux64 binary: the project's native FMI shim, pythonfmu's, or "
                         "auto (native if a C compiler is found; the default, or "
@@ -160,6 +166,7 @@ def prepare(args) -> Any:
             s = sc.apply_option(s, name, value)
     for assignment in args.set:
         sc.apply_set(s, assignment)
+    sc.use_fmi_version(s, getattr(args, "fmi_version", 2))
     if not args.no_build:
         build_missing(s)
     sc.validate(s)
@@ -226,7 +233,7 @@ def build_missing(s) -> list[Path]:
               f"{out_dir} with {s.build_hook}", file=sys.stderr)
     hook = sc.load_hook(s.build_hook, s.base_dir)
     try:
-        built = hook(out_dir)
+        built = hook(out_dir, fmi_version=3) if s.build_fmi_version == 3 else hook(out_dir)
     except Exception as e:  # noqa: BLE001
         raise sc.ScenarioError(f"build hook {s.build_hook!r} failed: {type(e).__name__}: {e}") \
             from None
@@ -429,8 +436,12 @@ def cmd_build(args) -> int:
     kwargs = {"force": True} if args.force else {}
     if args.binary:
         kwargs["binary"] = args.binary
+    if args.fmi_version == 3:
+        kwargs["fmi_version"] = 3
+    out = Path(args.output_dir) if args.output_dir else (
+        DEFAULT_BUILD_DIR.parent / "fmus3" if args.fmi_version == 3 else DEFAULT_BUILD_DIR)
     try:
-        paths = build_all(Path(args.output_dir), **kwargs)
+        paths = build_all(out, **kwargs)
     except Exception as e:  # noqa: BLE001 - a failed build is reported, not a traceback
         raise _Fail(EXIT_FAILED, f"build failed: {type(e).__name__}: {e}") from None
     for p in paths or []:

@@ -123,6 +123,10 @@ class Scenario:
     options: dict[str, OptionSpec] = field(default_factory=dict)
     build_hook: str | None = None
     build_dir: Path | None = None
+    build_dir_fmi3: Path | None = None
+    """``[build] output_dir_fmi3``: where the hook writes the FMI 3.0 builds of the same FMUs"""
+    build_fmi_version: int = 2
+    """the FMI version the build hook is asked for (:func:`use_fmi_version`)"""
     description: str = ""
     source: str = "<scenario>"
     """where the scenario came from (for messages)"""
@@ -237,6 +241,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
     c.keys(build, "build", BUILD_KEYS)
     build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
     build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
+    build_dir3 = c.get(build, "output_dir_fmi3", "build", (str,), "a directory path")
     options = _read_options(c, data)
     c.raise_if_any()
 
@@ -246,6 +251,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         fmus=fmus, connections=conns, record=record, postprocess=hooks, plots=plots,
         options=options, build_hook=build_hook,
         build_dir=_resolve(base_dir, build_dir) if build_dir else None,
+        build_dir_fmi3=_resolve(base_dir, build_dir3) if build_dir3 else None,
         description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
         **sim)
     check(scenario)
@@ -784,6 +790,28 @@ def _is_settable(v) -> bool:
 #: FMI 3.0's types as the FMI 2.0 ones the scenario checks (FMI 3.0 FMUs, docs/fmus.md)
 _FMI2_TYPE = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "UInt32": "Integer",
               "Int16": "Integer", "UInt16": "Integer", "Int8": "Integer", "UInt8": "Integer"}
+
+
+def use_fmi_version(s: "Scenario", version: int) -> None:
+    """Run the FMI 3.0 builds of the scenario's FMUs (``version`` 3): every FMU path inside
+    ``[build] output_dir`` moves to the same file name in ``[build] output_dir_fmi3``, and the
+    build hook is asked for FMI 3.0 FMUs there. Raises ScenarioError."""
+    if version == 2:
+        return
+    if version != 3:
+        raise ScenarioError(f"--fmi-version {version!r}: allowed 2 or 3")
+    if s.build_dir is None or s.build_dir_fmi3 is None:
+        raise ScenarioError(f"--fmi-version 3: {s.source} names no FMI 3.0 build of its FMUs "
+                            f"([build] output_dir and output_dir_fmi3)")
+    moved = 0
+    for f in s.fmus.values():
+        if f.path.resolve().parent == s.build_dir.resolve():
+            f.path = s.build_dir_fmi3 / f.path.name
+            moved += 1
+    if not moved:
+        raise ScenarioError(f"--fmi-version 3: no FMU of {s.source} lies in [build] output_dir "
+                            f"{s.build_dir}")
+    s.build_dir, s.build_fmi_version = s.build_dir_fmi3, 3
 
 
 def _coerce(v, value: Any, where: str) -> Any:

@@ -34,7 +34,7 @@ POST_KEYS = ("hooks", "plots")
 OPTION_KEYS = ("help", "set", "step", "simulation", "variants", "default")
 #: ``[simulation]`` fields an option may set (``[options.NAME] simulation = [...]``).
 OPTION_SIMULATION_FIELDS = ("base_step", "record_interval", "tolerance", "stop_time", "duration")
-BUILD_KEYS = ("hook", "output_dir")
+BUILD_KEYS = ("hook", "output_dir", "output_dir_fmi3")
 #: The types a parameter or input value may have in a file.
 VALUE_TYPES = (bool, int, float, str)
 
