@@ -83,7 +83,9 @@ def _text(value: Any) -> str:
 
 
 _TYPE_ELEMENT = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
-                 "Boolean": "Boolean", "String": "String"}
+                 "Boolean": "Boolean", "String": "String",
+                 # FMI 3.0 FMUs: their types as SSP 1.0 connector types
+                 "Float64": "Real", "Int32": "Integer", "UInt32": "Integer"}
 
 
 def _unit_of(v) -> str | None:
@@ -219,7 +221,7 @@ def _components(elements: ET.Element, s, members: dict, parameters: str
             for v in conns:
                 c = _sub(connectors, "ssd:Connector", name=v.name, kind=v.causality,
                          description=v.description or None)
-                unit = _unit_of(v) if v.type == "Real" else None
+                unit = _unit_of(v) if _TYPE_ELEMENT.get(v.type) == "Real" else None
                 _sub(c, f"ssc:{_TYPE_ELEMENT[v.type]}", unit=unit)
                 if unit:
                     units_used[unit] = md
