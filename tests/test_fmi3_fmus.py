@@ -296,3 +296,37 @@ def test_a_system_mixing_fmi2_and_fmi3_fmus(fmi3_fmus, project_fmus, tmp_path): 
     r2, r3 = run(sc.load(path)), run(sc.load(mixed))
     assert r2.status == r3.status == "ok"
     assert (r2.values == r3.values).all()
+
+
+def test_the_cli_builds_runs_inspects_and_exports_fmi3(fmi3_fmus, tmp_path):
+    """``cosim run --fmi-version 3`` builds the FMI 3.0 FMUs where the scenario says
+    ([build] output_dir_fmi3) and gives the FMI 2.0 run's results.csv byte for byte; ``cosim
+    inspect`` describes an FMI 3.0 FMU; ``cosim export-ssp --fmi-version 3`` writes an SSP of
+    the FMI 3.0 FMUs whose run is the same."""
+    text = (ROOT / "scenarios" / "paper.toml").read_text().replace(
+        "../build/fmus", (tmp_path / "fmus").as_posix())
+    system = tmp_path / "paper.toml"
+    system.write_text(text)
+
+    def cosim(*args):
+        return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=600)
+
+    p3 = cosim("run", system, "--fmi-version", "3", "-d", "0.02", "--no-plots", "--output-dir",
+               tmp_path / "r3")
+    assert p3.returncode == 0, p3.stderr
+    assert (tmp_path / "fmus3" / "BiglidePlant.fmu").is_file()
+    p2 = cosim("run", system, "-d", "0.02", "--no-plots", "--output-dir", tmp_path / "r2")
+    assert p2.returncode == 0, p2.stderr
+    assert (tmp_path / "r2" / "results.csv").read_bytes() == (tmp_path / "r3" / "results.csv").read_bytes()
+    info = cosim("inspect", tmp_path / "fmus3" / "BiglidePlant.fmu", "--json")
+    assert info.returncode == 0, info.stderr
+    assert '"3.0"' in info.stdout and "fault_code" in info.stdout
+    ssp = cosim("export-ssp", system, "--fmi-version", "3", "-d", "0.02", "--output", tmp_path / "p3.ssp")
+    assert ssp.returncode == 0, ssp.stderr
+    r = cosim("run", tmp_path / "p3.ssp", "--no-plots", "--output-dir", tmp_path / "rs")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "rs" / "results.csv").read_bytes() == (tmp_path / "r2" / "results.csv").read_bytes()
+    bad = cosim("run", tmp_path / "p3.ssp", "--fmi-version", "3", "--no-plots", "--output-dir",
+                tmp_path / "bad")
+    assert bad.returncode == 2 and "output_dir_fmi3" in bad.stderr
