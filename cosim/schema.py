@@ -123,4 +123,6 @@ class Checker:
     def raise_if_any(self) -> None:
         if self.problems:
             head = f"invalid {self.kind} {self.source}:"
+            if len(self.problems) == 1:  # one problem, one line
+                raise self.error(f"{head} {self.problems[0]}")
             raise self.error(head + "\n  " + "\n  ".join(self.problems))

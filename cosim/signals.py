@@ -27,11 +27,12 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class _State:
     """``signum``: the first signal received while :func:`deferred` was active (0: none)."""
 
-    __slots__ = ("signum", "count")
+    __slots__ = ("signum", "count", "depth")
 
     def __init__(self):
         self.signum = 0
         self.count = 0
+        self.depth = 0
 
 
 STATE = _State()
@@ -48,15 +49,22 @@ def _handler(signum, frame):
 @contextmanager
 def deferred():
     """Install the handlers (main thread only; elsewhere this does nothing) and clear
-    :data:`STATE`; the previous handlers come back on exit."""
-    if threading.current_thread() is not threading.main_thread():
-        yield STATE
+    :data:`STATE`; the previous handlers come back on exit. Nested uses (a ``cosim run``
+    inside ``cosim table1``) share the outer one: a signal stops both."""
+    if threading.current_thread() is not threading.main_thread() or STATE.depth:
+        STATE.depth += 1
+        try:
+            yield STATE
+        finally:
+            STATE.depth -= 1
         return
     STATE.signum = STATE.count = 0
     old = {s: signal.signal(s, _handler) for s in SIGNALS}
+    STATE.depth = 1
     try:
         yield STATE
     finally:
+        STATE.depth = 0
         for s, h in old.items():
             signal.signal(s, h)
 

@@ -421,7 +421,7 @@ def test_interrupt_resume_and_changed_study(system, tmp_path):
             proc.kill()
             proc.wait()
     text = proc.stdout.read().decode()
-    assert code == 1, text
+    assert code == 130, text  # 128 + SIGINT
     assert "interrupted" in text and "resume" in text
     first = journal(out)
     assert 2 <= len(first) < 8

@@ -31,6 +31,7 @@ import sys
 import time
 from pathlib import Path
 
+from .. import signals
 from ..cli import DEFAULT_SCENARIO, REPO
 from ..exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 
@@ -276,7 +277,9 @@ def main(argv: list[str] | None = None) -> int:
         controllers, payloads = _selection(args)
         eps, stop_time = _check_scenario(args, out)
         t_all = time.perf_counter()
-        rows = _run_all(args, controllers, payloads, out)
+        with signals.deferred() as sig:
+            rows = _run_all(args, controllers, payloads, out, sig)
+            interrupted = sig.signum
     except _Refused as e:
         print(f"cosim table1: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -288,6 +291,13 @@ def main(argv: list[str] | None = None) -> int:
             "scenario": str(Path(args.scenario).resolve().relative_to(REPO))
             if Path(args.scenario).resolve().is_relative_to(REPO) else args.scenario,
             "eps": eps, "stop_time": stop_time, "total_wall_s": total, "radius": radius}
+    if interrupted:
+        meta["interrupted"] = signals.signal_name(interrupted)
+        code = _write(out, rows, meta, args)
+        print(f"cosim table1: error: interrupted by {signals.signal_name(interrupted)} after "
+              f"{len(rows)} run(s) (a run stopped early has status interrupted); table1.json "
+              f"says so; run the command again for the whole table", file=sys.stderr)
+        return signals.exit_status(interrupted)
     code = _write(out, rows, meta, args)
     if code == EXIT_OK and not args.quiet:
         print((out / "table1.md").read_text())
@@ -329,11 +339,15 @@ def _check_scenario(args, out: Path) -> tuple[float, float]:
     return eps, stop_time
 
 
-def _run_all(args, controllers: list[str], payloads: list[float], out: Path) -> list[dict]:
-    """One run per (controller, payload), in this process; their rows with a verdict."""
+def _run_all(args, controllers: list[str], payloads: list[float], out: Path,
+             sig=None) -> list[dict]:
+    """One run per (controller, payload), in this process; their rows with a verdict. After
+    SIGINT/SIGTERM (``sig.signum``) the rows so far (the last one interrupted)."""
     rows = []
     for controller in controllers:
         for m in payloads:
+            if sig is not None and sig.signum:
+                return rows
             run_dir = out / run_name(controller, m)
             if not args.quiet:
                 print(f"table1: {controller} delta_m = {m:g} kg -> {run_dir}", file=sys.stderr,

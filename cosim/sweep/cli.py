@@ -1,8 +1,9 @@
 """``cosim sweep SWEEP [options]``: the command line of :func:`cosim.sweep.execution.sweep`.
 
 Exit status: 0 every run finished ``ok`` or ``diverged`` (divergence is a result of a study);
-1 some run ended in ``error``/``crashed``/``timeout``, or the sweep was interrupted; 2 bad
-input (study, scenario, output directory, scheduler address).
+1 some run ended in ``error``/``crashed``/``timeout``; 2 bad input (study, scenario, output
+directory, scheduler address, a directory in use by another command); 130 (SIGINT) or 143
+(SIGTERM) interrupted, the finished runs kept (run again to resume).
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="cosim sweep",
         description="Run a study (a grid of co-simulations) on Dask; resumable. Exit status: "
-                    "0 every run ok or diverged, 1 some run failed or interrupted, 2 bad input.")
+                    "0 every run ok or diverged, 1 some run failed, 2 bad input, 130/143 "
+                    "interrupted by SIGINT/SIGTERM (run again to resume).")
     return add_arguments(p)
 
 
@@ -112,9 +114,12 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
                 print(f"  convergence {g}: order {o:.2f}" if o is not None else
                       f"  convergence {g}: no fit", file=sys.stderr)
     if summary["interrupted"]:
-        err(f"interrupted: {summary['ran']} finished run(s) are kept in {out}; run the same "
-            f"command again to resume")
-        return EXIT_FAILED
+        from ..signals import exit_status, signal_name
+
+        how = f" by {signal_name(summary['signal'])}" if summary.get("signal") else ""
+        err(f"interrupted{how}: {summary['ran']} finished run(s) are kept in {out}; run the "
+            f"same command again to resume")
+        return exit_status(summary.get("signal") or 0)
     if failed or summary["missing"]:
         return EXIT_FAILED
     return EXIT_OK

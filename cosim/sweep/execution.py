@@ -15,6 +15,9 @@ import threading
 import time
 from pathlib import Path
 
+from ..checks import check_output_dir
+from ..locks import locked
+from ..scenario import ScenarioError
 from .analysis import convergence_analysis, make_plots
 from .isolation import execute_run
 from .journal import (FAILED, JOURNAL, PLOTS_DIR, RUN_STATUSES, SIGNALS_DIR, Journal,
@@ -199,6 +202,38 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     ``client``: an existing ``distributed.Client`` to use (else ``scheduler`` or a
     LocalCluster of ``workers`` processes, default the machine's cores)."""
     out = Path(out)
+    if scheduler is not None and client is None:
+        check_scheduler_address(scheduler)
+    try:
+        check_output_dir(out)
+    except ScenarioError as e:
+        raise StudyError(str(e)) from None
+    with locked(out, "cosim sweep"):
+        return _sweep(study, out, scheduler=scheduler, workers=workers, force=force,
+                      retry_failed=retry_failed, isolation=isolation, serial=serial,
+                      plots=plots, quiet=quiet, client=client)
+
+
+def check_scheduler_address(address: str) -> None:
+    """Refuse a scheduler address Dask cannot parse (StudyError), before anything is
+    written."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+
+    allowed = "allowed: SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    if not isinstance(address, str) or not address.strip():
+        raise StudyError(f"--scheduler {address!r}: empty; {allowed}")
+    try:
+        scheme, loc = parse_address(address)
+        get_backend(scheme)
+        if scheme in ("tcp", "tls"):
+            parse_host_port(loc)
+    except (ValueError, TypeError) as e:
+        raise StudyError(f"--scheduler {address!r}: {e}; {allowed}") from None
+
+
+def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, isolation,
+           serial, plots, quiet, client) -> dict:
     prepare_output(study, out, force)
     rows = finished_rows(read_journal(out / JOURNAL))
     ids = {r.id for r in study.runs}
@@ -219,12 +254,15 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     progress = _Progress(len(tasks), quiet)
     sink = _Sink(study, out, rows, progress)
     t0 = time.perf_counter()
-    old_term = None
+    old_handlers = {}
+    summary["signal"] = 0
     if threading.current_thread() is threading.main_thread():
-        def on_term(signum, frame):
+        def on_signal(signum, frame):
+            summary["signal"] = summary["signal"] or signum
             raise KeyboardInterrupt
 
-        old_term = signal.signal(signal.SIGTERM, on_term)
+        old_handlers = {sig: signal.signal(sig, on_signal)
+                        for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if tasks:
             if serial:
@@ -243,8 +281,8 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
         summary["interrupted"] = True
     finally:
         progress.close()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
         # From the journal, not sink.rows: an interrupt can land between a row's journal
         # append and the in-memory update; the journal is what a resume trusts.
         df = write_tables(study, out)
