@@ -37,7 +37,7 @@ from .parameters import Parameters
 
 __all__ = ["AugmentedPlant", "PlantState", "FrictionMode", "PlantError", "InputError",
            "WorkspaceError", "StepRejected", "STUCK", "EVENT_TOL", "STROKE_MARGIN",
-           "MIN_SINGULARITY_DISTANCE", "linearised_eigenvalues"]
+           "MIN_SINGULARITY_DISTANCE", "MAX_SUBSTEPS_PER_STEP", "linearised_eigenvalues"]
 
 
 class FrictionMode(IntEnum):
@@ -91,6 +91,10 @@ STROKE_MARGIN = 0.010
 MIN_SINGULARITY_DISTANCE = 0.002
 #: More friction events than this inside one sub-step means chattering: the step is rejected.
 MAX_EVENTS_PER_SUBSTEP = 16
+#: Bounded work: a step that would need more RK4 sub-steps than this (100 s at the default 1 ms
+#: sub-step) is rejected at once, before any work (StepRejected: fmi2Discard, a smaller step
+#: may succeed).
+MAX_SUBSTEPS_PER_STEP = 100_000
 
 
 class PlantError(Exception):
@@ -170,8 +174,15 @@ class AugmentedPlant:
         if not (h > 0.0 and math.isfinite(h)):
             raise StepRejected(t0, f"communication step h={h!r} s must be positive and finite",
                                self.summary())
+        n_needed = h / self.h_max
+        if n_needed > MAX_SUBSTEPS_PER_STEP:
+            raise StepRejected(t0, f"communication step h={h!r} s needs {math.ceil(n_needed)} "
+                                   f"sub-steps of at most {self.h_max!r} s; allowed at most "
+                                   f"{MAX_SUBSTEPS_PER_STEP} (h <= "
+                                   f"{MAX_SUBSTEPS_PER_STEP * self.h_max!r} s): take a smaller "
+                                   f"step", self.summary())
         Ga1, Ga2 = self.applied_forces(G1, G2)
-        n = max(1, math.ceil(h / self.h_max - 1e-9))
+        n = max(1, math.ceil(n_needed - 1e-9))
         hs = h / n
         s = self._s
         m1, m2 = self._modes

@@ -77,6 +77,16 @@ def test_integrator_failure_is_a_discard(any_plant_fmu):
     assert r["next_step"] == 0 and r["fault_code_after_retry"] == 0  # not latched
 
 
+def test_absurd_step_is_refused_at_once(any_plant_fmu):
+    """Bounded work: h = 1e6 s would need 1e9 sub-steps; refused before any (a Discard: a
+    smaller step may succeed), in well under a second."""
+    r = run_case(any_plant_fmu, "absurd_step")
+    assert r["step"] == DISCARD and r["fault_code"] == 1 and r["wall_s"] < 1.0
+    (msg,) = messages(r, "discard")
+    assert "h=1000000.0 s" in msg and "allowed at most 100000" in msg, msg
+    assert r["next_step"] == 0  # not latched
+
+
 @pytest.mark.parametrize("case,cause", [("invalid_parameter", "k_t=-1.0"),
                                         ("invalid_initial_position", "x0=0.0"),
                                         ("inconsistent_masses", "m_a + m_L1")])

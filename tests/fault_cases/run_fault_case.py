@@ -180,6 +180,22 @@ def case_step_before_init(r, report):
     report["next_step"] = r.step(1e-3)
 
 
+def case_absurd_step(r, report):
+    """h = 1e6 s: more sub-steps than MAX_SUBSTEPS_PER_STEP, refused at once (Discard)."""
+    import time
+
+    report["init"] = r.initialize()
+    state = r.fmu.getFMUstate()
+    t0 = time.perf_counter()
+    report["step"] = r.step(1e6)
+    report["wall_s"] = time.perf_counter() - t0
+    _common(r, report)
+    r.fmu.setFMUstate(state)
+    r.fmu.freeFMUstate(state)
+    r.t = 0.0
+    report["next_step"] = r.step(1e-3)
+
+
 def case_bad_step_size(r, report):
     report["init"] = r.initialize()
     report["step"] = r.step(-1e-3)
