@@ -53,6 +53,15 @@ def left_workspace(time, values):
     return None
 
 
+def _left_workspace_failure(message: str) -> str | None:
+    """A plant step that left the rails (the plant's WorkspaceError, an fmi2Error) is the
+    event :func:`left_workspace` stops: the same status, "diverged"."""
+    return "diverged" if "WorkspaceError" in message else None
+
+
+left_workspace.failure_status = _left_workspace_failure
+
+
 def _trapz(t, f) -> float:
     return float(sum(0.5 * (t[i + 1] - t[i]) * (f[i + 1] + f[i]) for i in range(len(t) - 1)))
 

@@ -49,7 +49,8 @@ def _err(message: str) -> None:
 
 def _add_system_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("system", nargs="?", metavar="SYSTEM",
-                   help="scenario file (.toml) or SSP file (.ssp/.ssd); default: "
+                   help="scenario file (.toml), SSP file (.ssp/.ssd) or one FMU (.fmu, run on its "
+                        "own: its default experiment, every output recorded); default: "
                         f"{DEFAULT_SCENARIO.relative_to(REPO)}")
     g = p.add_argument_group("experiment")
     g.add_argument("-b", "--begin-time", type=float, metavar="SECONDS",
@@ -140,7 +141,12 @@ def prepare(args) -> Any:
     if not args.system and not path.exists():
         raise sc.ScenarioError(f"no SYSTEM given and the default scenario {path} does not "
                                f"exist")
-    s = sc.load(path)
+    if path.suffix.lower() == ".fmu":
+        from .single import scenario_for_fmu
+
+        s = scenario_for_fmu(path)  # one FMU on its own (docs/master.md)
+    else:
+        s = sc.load(path)
     generic = []
     for item in args.option:
         name, sep, value = item.partition("=")

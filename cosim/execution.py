@@ -26,6 +26,7 @@ from .fmi.files import unzip_fmu
 from .fmi.instance import Instance, LogMessage, instance_class
 from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
 from .observer.recorder import Recorder, StopCondition
+from .outcomes import failure_status
 from .scenario import Scenario, ScenarioError, load_hook, validate
 from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from .timegrid import clean_time
@@ -130,6 +131,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
                 if m.status >= FMI2_WARNING][-3:]
         if tail:
             message += "; FMU said: " + " | ".join(m.message for m in tail)
+        status = failure_status(hook, status, message)
     times, values = recorder.result()
     return RunResult(
         status=status, message=message, failed_instance=failed, start_time=s.start_time,

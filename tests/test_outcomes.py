@@ -1,0 +1,71 @@
+"""One event, one status (cosim/outcomes.py) and ``cosim run MODEL.fmu`` (cosim/single.py)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+from biglide.metrics import left_workspace
+from cosim import master, scenario
+from cosim.outcomes import failure_status
+from cosim.results import read_csv
+
+FAULTY = """
+[simulation]
+stop_time = 0.01
+base_step = 0.001
+[fmus.clock]
+path = "{CosimTestClock}"
+[fmus.f]
+path = "{CosimTestFaulty}"
+parameters = { fail_at = 0.005, mode = 2 }
+[record]
+variables = ["clock.t", "f.y"]
+"""
+
+
+def test_workspace_error_is_divergence():
+    msg = ("fmi2DoStep(t=0.0325, h=0.001) returned Error; FMU said: step failed at t=0.0325 s: "
+           "cause: WorkspaceError: left the rails' stroke")
+    assert failure_status(left_workspace, "error", msg) == "diverged"
+    assert failure_status(left_workspace, "error", "cause: InputError: NaN") == "error"
+    assert failure_status(left_workspace, "diverged", msg) == "diverged"
+    assert failure_status(None, "error", msg) == "error"
+
+
+def test_stop_condition_classifies_an_fmu_error(write_scenario):
+    s = scenario.load(write_scenario(FAULTY))
+
+    def stop(t, values):
+        return None
+
+    assert master.run(s, stop_condition=stop).status == "error"
+    stop.failure_status = lambda message: "diverged"
+    r = master.run(s, stop_condition=stop)
+    assert r.status == "diverged" and r.failed_instance == "f"
+
+    def broken(message):
+        raise RuntimeError("classifier bug")
+
+    stop.failure_status = broken
+    assert master.run(s, stop_condition=stop).status == "error"
+
+
+def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(test_fmus["CosimTestLag"]),
+                        "--set", "CosimTestLag.u=1", "--set", "CosimTestLag.a=2", "-q",
+                        "--output-dir", str(out)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    data = read_csv(out / "results.csv")
+    assert list(data) == ["time", "CosimTestLag.x"]  # every output
+    assert data["time"][0] == 0.0 and data["time"][-1] == 1.0 and len(data["time"]) == 501
+    assert math.isclose(data["CosimTestLag.x"][-1], (1 - math.exp(-2)) * 0.5, rel_tol=1e-12)
+    # the input at its start value (0): x stays 0
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(test_fmus["CosimTestLag"]),
+                        "-q", "-d", "0.5", "--output-dir", str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    data = read_csv(out / "results.csv")
+    assert data["time"][-1] == 0.5 and not data["CosimTestLag.x"].any()
