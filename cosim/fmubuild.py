@@ -246,8 +246,10 @@ def _strip_whitespace(elem: ET.Element) -> None:
 # -- the native binary ----------------------------------------------------------------------------
 #: The runtimes' source (the Python half of the native binary, one build per CPython minor).
 RUNTIME_SOURCE = NATIVE_SOURCE.parent / "biglide_pyrt.c"
-#: What the FMI 2.0 and FMI 3.0 binaries share: finding Python, the table of variables.
+#: What the FMI 2.0 and FMI 3.0 binaries share: finding Python, the table of variables...
 LOADER_SOURCE = NATIVE_SOURCE.parent / "biglide_loader.c"
+#: ... and, per instance, the state machine's refusals, the value-reference checks, FMU states.
+FRONT_SOURCE = NATIVE_SOURCE.parent / "biglide_front.c"
 #: Environment variable: more interpreters (executables, ``:``-separated) to compile a runtime
 #: for, besides the building one (each needs its headers; docs/using-the-fmus.md).
 EXTRA_PYTHONS_ENV = "BIGLIDE_FMU_PYTHONS"
@@ -386,7 +388,8 @@ def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[
     files: dict[str, bytes] = {}
     loader = output_dir / f"{model_identifier}.so"
     _compile(common + [f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(loader),
-                       str(NATIVE_SOURCE), str(LOADER_SOURCE), "-ldl"], "the FMU's binary")
+                       str(NATIVE_SOURCE), str(LOADER_SOURCE), str(FRONT_SOURCE), "-ldl"],
+             "the FMU's binary")
     files[f"binaries/linux64/{model_identifier}.so"] = loader.read_bytes()
     for t in targets:
         rt = output_dir / f"biglide_pyrt_{t.tag}.so"
@@ -581,7 +584,7 @@ def compile_fmi3_binary(model_identifier: str, output_dir: Path) -> bytes:
     _compile([toolchain[0], "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
               "-Wl,-z,nodelete", "-Werror=implicit-function-declaration", f"-I{NATIVE_SOURCE.parent}",
               f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(out), str(FMI3_SOURCE),
-              str(LOADER_SOURCE), "-ldl"], "the FMU's FMI 3.0 binary")
+              str(LOADER_SOURCE), str(FRONT_SOURCE), "-ldl"], "the FMU's FMI 3.0 binary")
     return out.read_bytes()
 
 

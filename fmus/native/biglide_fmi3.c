@@ -34,13 +34,12 @@
 #include <string.h>
 
 #include "biglide_fmi3.h"
+#include "biglide_front.h"
 #include "biglide_loader.h"
 
 #define EXPORT __attribute__((visibility("default")))
 #define INSTANCE_MAGIC 0x42474c33u /* "BGL3" */
-#define STATE_MAGIC 0x42475333u    /* "BGS3" */
 #define SERIAL_MAGIC "BGL3"        /* header of a serialised state: magic, state, time */
-#define SERIAL_HEADER 16
 
 #ifndef BIGLIDE_MODEL_IDENTIFIER
 #error "compile with -DBIGLIDE_MODEL_IDENTIFIER=\"<modelIdentifier>\""
@@ -82,58 +81,20 @@ static double dmax(double a, double b) { return a > b ? a : b; }
 /* instances                                                                                  */
 
 typedef struct {
-    fmi3ValueReference *vr;
-    size_t n, cap;
-    int state;
-} VrCheck;
-
-typedef struct {
-    unsigned magic;
-    char *name;
+    Front f; /* first: the shared part (biglide_front.h) */
     fmi3LogMessageCallback log_message;
     fmi3InstanceEnvironment env;
-    int logging_on, event_mode_used;
-    int state;
-    fmi2Component rt;
-    const BiglidePyrtApi *api;
+    int event_mode_used;
     fmi2CallbackFunctions rt_callbacks; /* the runtime logs through them (bridge_logger) */
-    Variables vars;
-    double start_time, stop_time, next_time;
+    double start_time, stop_time;
     int stop_defined;
-    VrCheck checked[D_UINT32 + 1][2]; /* [declared type][set] */
-    void *buffer;                      /* conversions (Int32/UInt32/Boolean), grown as needed */
+    void *buffer; /* conversions (Int32/UInt32/Boolean), grown as needed */
     size_t buffer_size;
 } Instance;
 
-typedef struct {
-    unsigned magic;
-    fmi2FMUstate rt;
-    int machine;
-    double next_time;
-} State;
-
-static void ilog(Instance *c, fmi3Status status, const char *fmt, ...) {
-    if (c->log_message == NULL) return;
-    char small[1024];
-    va_list ap, ap2;
-    va_start(ap, fmt);
-    va_copy(ap2, ap);
-    int n = vsnprintf(small, sizeof small, fmt, ap);
-    va_end(ap);
-    const char *category = status >= fmi3Error ? "logStatusError"
-                           : status == fmi3Warning ? "logStatusWarning" : "logAll";
-    if (n >= 0 && (size_t)n >= sizeof small) {
-        char *big = malloc((size_t)n + 1);
-        if (big != NULL) {
-            vsnprintf(big, (size_t)n + 1, fmt, ap2);
-            c->log_message(c->env, status, category, big);
-            free(big);
-            va_end(ap2);
-            return;
-        }
-    }
-    va_end(ap2);
-    if (n >= 0) c->log_message(c->env, status, category, small);
+static void log_to_host(Front *f, int status, const char *category, const char *text) {
+    Instance *c = (Instance *)f;
+    if (c->log_message != NULL) c->log_message(c->env, (fmi3Status)status, category, text);
 }
 
 /* The runtime's logger (FMI 2.0's variadic signature): formats, then FMI 3.0's callback. */
@@ -141,7 +102,7 @@ static void bridge_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Sta
                           fmi2String category, fmi2String fmt, ...) {
     Instance *c = (Instance *)env;
     (void)name;
-    if (c == NULL || c->magic != INSTANCE_MAGIC || c->log_message == NULL) return;
+    if (c == NULL || c->f.magic != INSTANCE_MAGIC || c->log_message == NULL) return;
     char small[1024];
     va_list ap, ap2;
     va_start(ap, fmt);
@@ -161,36 +122,15 @@ static void bridge_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Sta
 
 static Instance *as_instance(fmi3Instance i) {
     Instance *c = (Instance *)i;
-    return (c != NULL && c->magic == INSTANCE_MAGIC) ? c : NULL;
-}
-
-static fmi3Status after(Instance *c, int st) {
-    if (st >= fmi3Error) c->state = S_ERROR;
-    return (fmi3Status)st;
-}
-
-static fmi3Status refuse(Instance *c, const char *function, const char *fmt, ...) {
-    char text[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(text, sizeof text, fmt, ap);
-    va_end(ap);
-    ilog(c, fmi3Error, "%s: %s", function, text);
-    c->state = S_ERROR;
-    return fmi3Error;
-}
-
-static int allowed(Instance *c, int mask, const char *function) {
-    if (c->state & mask) return 1;
-    refuse(c, function, "not permitted in the state %s (FMI 3.0 co-simulation state machine; "
-           "see the table in docs/fmus.md)", state_name(c->state));
-    return 0;
+    return (c != NULL && c->f.magic == INSTANCE_MAGIC) ? c : NULL;
 }
 
 #define BEGIN(instance, mask, function)                                       \
     Instance *c = as_instance(instance);                                      \
     if (c == NULL) return fmi3Error;                                          \
-    if (!allowed(c, (mask), (function))) return fmi3Error
+    if (!front_allowed(&c->f, (mask), (function))) return fmi3Error
+#define REFUSE(...) ((fmi3Status)front_refuse(&c->f, __VA_ARGS__))
+#define AFTER(status) ((fmi3Status)front_after(&c->f, (status)))
 
 static void *scratch(Instance *c, size_t size) {
     if (size > c->buffer_size) {
@@ -202,81 +142,19 @@ static void *scratch(Instance *c, size_t size) {
     return c->buffer;
 }
 
-/* Every vr is a variable declared `declared` (the independent variable only for Float64
- * getters: `*has_time` then) that may be accessed now. */
-static int check_vrs_now(Instance *c, const fmi3ValueReference vr[], size_t nvr, int declared,
-                         int set, const char *function) {
-    for (size_t i = 0; i < nvr; i++) {
-        fmi3ValueReference r = vr[i];
-        const Variable *v = r < c->vars.n ? &c->vars.v[r] : NULL;
-        if (v == NULL || v->type == T_NONE) {
-            refuse(c, function, "unknown value reference %u (not in modelDescription.xml)", r);
-            return 0;
-        }
-        if (v->declared != declared) {
-            refuse(c, function, "value reference %u (%s) is a %s variable, not %s", r, v->name,
-                   declared_name(v->declared), declared_name(declared));
-            return 0;
-        }
-        if (v->causality == C_INDEPENDENT) {
-            if (set) {
-                refuse(c, function, "%s (value reference %u) is the independent variable: it "
-                       "cannot be set", v->name, r);
-                return 0;
-            }
-            continue;
-        }
-        if (set) {
-            int ok;
-            if (v->causality == C_INPUT) ok = 1;
-            else if (v->variability == V_CONSTANT) ok = 0;
-            else if (c->state & (S_INSTANTIATED | S_INIT))
-                ok = v->causality == C_PARAMETER || v->initial == I_EXACT ||
-                     v->initial == I_APPROX;
-            else ok = v->causality == C_PARAMETER && v->variability == V_TUNABLE;
-            if (!ok) {
-                refuse(c, function, "%s (value reference %u, %s) cannot be set in the state %s: "
-                       "%s", v->name, r, causality_name(v->causality), state_name(c->state),
-                       (c->state & (S_INSTANTIATED | S_INIT))
-                           ? "only inputs, parameters and variables with a start value can"
-                           : "after initialisation only inputs and tunable parameters can");
-                return 0;
-            }
-        }
-    }
-    return 1;
-}
-
+/* Scalars only; then the shared checks by declared type. */
 static int check_vrs(Instance *c, const fmi3ValueReference vr[], size_t nvr, size_t nvalues,
                      int declared, int set, const char *function) {
-    if (nvr > 0 && vr == NULL) {
-        refuse(c, function, "NULL value reference array for %zu values", nvr);
-        return 0;
-    }
     if (nvalues != nvr) {
-        refuse(c, function, "nValues = %zu for %zu value references: this FMU has no array "
-               "variables", nvalues, nvr);
+        front_refuse(&c->f, function, "nValues = %zu for %zu value references: this FMU has no "
+                     "array variables", nvalues, nvr);
         return 0;
     }
-    VrCheck *k = &c->checked[declared][set];
-    if (nvr > 0 && k->n == nvr && (!set || k->state == c->state) &&
-        memcmp(k->vr, vr, nvr * sizeof *vr) == 0)
-        return 1;
-    if (!check_vrs_now(c, vr, nvr, declared, set, function)) return 0;
-    if (nvr > k->cap) {
-        fmi3ValueReference *p = realloc(k->vr, nvr * sizeof *vr);
-        if (p == NULL) return 1;
-        k->vr = p;
-        k->cap = nvr;
-    }
-    if (nvr > 0) memcpy(k->vr, vr, nvr * sizeof *vr);
-    k->n = nvr;
-    k->state = c->state;
-    return 1;
+    return front_check_vrs(&c->f, vr, nvr, declared, 1, set, function);
 }
 
 static int is_time(const Instance *c, fmi3ValueReference r) {
-    return r < c->vars.n && c->vars.v[r].causality == C_INDEPENDENT;
+    return r < c->f.vars.n && c->f.vars.v[r].causality == C_INDEPENDENT;
 }
 
 /* ---------------------------------------------------------------------------------------- */
@@ -285,12 +163,8 @@ static int is_time(const Instance *c, fmi3ValueReference r) {
 EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
 
 static void free_instance_memory(Instance *c) {
-    for (int d = 0; d <= D_UINT32; d++)
-        for (int s = 0; s < 2; s++) free(c->checked[d][s].vr);
     free(c->buffer);
-    free_variables(&c->vars);
-    free(c->name);
-    c->magic = 0;
+    front_free(&c->f);
     free(c);
 }
 
@@ -315,18 +189,25 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate;
     Instance *c = calloc(1, sizeof *c);
     if (c == NULL) return NULL;
-    c->magic = INSTANCE_MAGIC;
-    c->name = copy_string(instanceName ? instanceName : "");
+    Front *f = &c->f;
+    f->magic = INSTANCE_MAGIC;
+    f->name = copy_string(instanceName ? instanceName : "");
+    f->any_state = S_ANY;
+    f->error_state = S_ERROR;
+    f->setup_states = S_INSTANTIATED | S_INIT;
+    f->state_name = state_name;
+    f->standard = "FMI 3.0";
+    f->serial_magic = SERIAL_MAGIC;
+    f->log = log_to_host;
     c->log_message = logMessage;
     c->env = instanceEnvironment;
-    c->logging_on = loggingOn ? 1 : 0;
     c->event_mode_used = eventModeUsed ? 1 : 0;
-    if (c->name == NULL) {
+    if (f->name == NULL) {
         free_instance_memory(c);
         return NULL;
     }
     if (nRequiredIntermediateVariables > 0) {
-        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: this FMU provides no intermediate "
+        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: this FMU provides no intermediate "
              "updates (providesIntermediateUpdate=\"false\"): requiredIntermediateVariables must "
              "be empty, not %zu", nRequiredIntermediateVariables);
         free_instance_memory(c);
@@ -334,48 +215,48 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     }
     char *resources = resources_path(resourcePath);
     if (resources == NULL) {
-        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: resourcePath %s is not the absolute "
+        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: resourcePath %s is not the absolute "
              "path (or file:// URI) of a local directory", resourcePath ? resourcePath : "(null)");
         free_instance_memory(c);
         return NULL;
     }
     char err[512] = "";
-    if (read_variables(resources, &c->vars, err, sizeof err) != 0) {
-        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: %s", err);
+    if (read_variables(resources, &c->f.vars, err, sizeof err) != 0) {
+        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: %s", err);
         free(resources);
         free_instance_memory(c);
         return NULL;
     }
-    if (instantiationToken != NULL && c->vars.guid != NULL &&
-        strcmp(instantiationToken, c->vars.guid) != 0) {
-        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: instantiationToken %s does not match "
-             "the FMU's modelDescription.xml (%s)", instantiationToken, c->vars.guid);
+    if (instantiationToken != NULL && c->f.vars.guid != NULL &&
+        strcmp(instantiationToken, c->f.vars.guid) != 0) {
+        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: instantiationToken %s does not match "
+             "the FMU's modelDescription.xml (%s)", instantiationToken, c->f.vars.guid);
         free(resources);
         free_instance_memory(c);
         return NULL;
     }
     const char *description = NULL;
     char *msg = malloc(8192);
-    c->api = msg ? ensure_runtime(resources, &description, msg, 8192) : NULL;
-    if (c->api == NULL) {
-        ilog(c, fmi3Error, "fmi3InstantiateCoSimulation: %s", msg ? msg : "out of memory");
+    c->f.api = msg ? ensure_runtime(resources, &description, msg, 8192) : NULL;
+    if (c->f.api == NULL) {
+        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: %s", msg ? msg : "out of memory");
         free(msg);
         free(resources);
         free_instance_memory(c);
         return NULL;
     }
     free(msg);
-    if (loggingOn) ilog(c, fmi3OK, "fmi3InstantiateCoSimulation: %s", description);
+    if (loggingOn) front_log(&c->f, fmi3OK, "fmi3InstantiateCoSimulation: %s", description);
     fmi2CallbackFunctions cb = {bridge_logger, NULL, NULL, NULL, c};
     memcpy(&c->rt_callbacks, &cb, sizeof cb);
-    c->rt = c->api->instantiate(c->name, resources, BIGLIDE_MODEL_IDENTIFIER, &c->rt_callbacks,
+    c->f.rt = c->f.api->instantiate(c->f.name, resources, BIGLIDE_MODEL_IDENTIFIER, &c->rt_callbacks,
                                 visible ? 1 : 0, loggingOn ? 1 : 0);
     free(resources);
-    if (c->rt == NULL) {
+    if (c->f.rt == NULL) {
         free_instance_memory(c);
         return NULL;
     }
-    c->state = S_INSTANTIATED;
+    c->f.state = S_INSTANTIATED;
     return c;
 }
 
@@ -409,7 +290,7 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
 EXPORT void fmi3FreeInstance(fmi3Instance instance) {
     Instance *c = as_instance(instance);
     if (c == NULL) return;
-    if (c->rt != NULL) c->api->free_instance(c->rt);
+    if (c->f.rt != NULL) c->f.api->free_instance(c->f.rt);
     free_instance_memory(c);
 }
 
@@ -417,10 +298,9 @@ EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean logging
                                       size_t nCategories, const fmi3String categories[]) {
     BEGIN(instance, S_ANY, "fmi3SetDebugLogging");
     if (nCategories > 0 && categories == NULL)
-        return refuse(c, "fmi3SetDebugLogging", "NULL categories for nCategories = %zu",
+        return REFUSE("fmi3SetDebugLogging", "NULL categories for nCategories = %zu",
                       nCategories);
-    c->logging_on = loggingOn ? 1 : 0;
-    return after(c, c->api->set_debug_logging(c->rt, loggingOn ? 1 : 0, nCategories,
+    return AFTER(c->f.api->set_debug_logging(c->f.rt, loggingOn ? 1 : 0, nCategories,
                                               (const fmi2String *)categories));
 }
 
@@ -429,40 +309,40 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean
                                               fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     BEGIN(instance, S_INSTANTIATED, "fmi3EnterInitializationMode");
     if (!isfinite(startTime) || (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)))
-        return refuse(c, "fmi3EnterInitializationMode", "startTime %.17g, stopTime %.17g%s: "
+        return REFUSE("fmi3EnterInitializationMode", "startTime %.17g, stopTime %.17g%s: "
                       "expected finite times with stopTime >= startTime", startTime, stopTime,
                       stopTimeDefined ? "" : " (undefined)");
-    int st = c->api->setup_experiment(c->rt, toleranceDefined ? 1 : 0, tolerance, startTime,
+    int st = c->f.api->setup_experiment(c->f.rt, toleranceDefined ? 1 : 0, tolerance, startTime,
                                       stopTimeDefined ? 1 : 0, stopTime);
     if (st <= fmi3Warning) {
-        int st2 = c->api->enter_initialization_mode(c->rt);
+        int st2 = c->f.api->enter_initialization_mode(c->f.rt);
         st = st2 > st ? st2 : st;
     }
     if (st <= fmi3Warning) {
-        c->start_time = c->next_time = startTime;
+        c->start_time = c->f.next_time = startTime;
         c->stop_time = stopTime;
         c->stop_defined = stopTimeDefined ? 1 : 0;
-        c->state = S_INIT;
+        c->f.state = S_INIT;
     }
-    return after(c, st);
+    return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN(instance, S_INIT, "fmi3ExitInitializationMode");
-    int st = c->api->exit_initialization_mode(c->rt);
+    int st = c->f.api->exit_initialization_mode(c->f.rt);
     if (st <= fmi3Warning) {
-        c->state = c->event_mode_used ? S_EVENT : S_STEP;
-        c->next_time = c->start_time;
+        c->f.state = c->event_mode_used ? S_EVENT : S_STEP;
+        c->f.next_time = c->start_time;
     }
-    return after(c, st);
+    return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     BEGIN(instance, S_STEP, "fmi3EnterEventMode");
     if (!c->event_mode_used)
-        return refuse(c, "fmi3EnterEventMode", "the instance was created with eventModeUsed = "
+        return REFUSE("fmi3EnterEventMode", "the instance was created with eventModeUsed = "
                       "false");
-    c->state = S_EVENT;
+    c->f.state = S_EVENT;
     return fmi3OK;
 }
 
@@ -486,26 +366,26 @@ EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
 
 EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
     BEGIN(instance, S_EVENT, "fmi3EnterStepMode");
-    c->state = S_STEP;
+    c->f.state = S_STEP;
     return fmi3OK;
 }
 
 EXPORT fmi3Status fmi3Terminate(fmi3Instance instance) {
     BEGIN(instance, M_TERMINATE, "fmi3Terminate");
-    int st = c->api->terminate(c->rt);
-    if (st <= fmi3Warning) c->state = S_TERMINATED;
-    return after(c, st);
+    int st = c->f.api->terminate(c->f.rt);
+    if (st <= fmi3Warning) c->f.state = S_TERMINATED;
+    return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3Reset(fmi3Instance instance) {
     BEGIN(instance, S_ANY, "fmi3Reset");
-    int st = c->api->reset(c->rt);
+    int st = c->f.api->reset(c->f.rt);
     if (st <= fmi3Warning) {
-        c->state = S_INSTANTIATED;
-        c->start_time = c->next_time = 0.0;
+        c->f.state = S_INSTANTIATED;
+        c->start_time = c->f.next_time = 0.0;
         c->stop_defined = 0;
     }
-    return after(c, st);
+    return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
@@ -518,26 +398,26 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
     if (eventHandlingNeeded) *eventHandlingNeeded = false;
     if (terminateSimulation) *terminateSimulation = false;
     if (earlyReturn) *earlyReturn = false;
-    if (lastSuccessfulTime) *lastSuccessfulTime = c->next_time;
-    double tol = 1e-9 * dmax(1.0, fabs(c->next_time));
+    if (lastSuccessfulTime) *lastSuccessfulTime = c->f.next_time;
+    double tol = 1e-9 * dmax(1.0, fabs(c->f.next_time));
     if (!isfinite(t) || !isfinite(h) || h <= 0.0)
-        return refuse(c, "fmi3DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
+        return REFUSE("fmi3DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
                       "%.17g: expected finite values and a step > 0", t, h);
-    if (fabs(t - c->next_time) > tol)
-        return refuse(c, "fmi3DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
+    if (fabs(t - c->f.next_time) > tol)
+        return REFUSE("fmi3DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
                       "previous communication point plus the previous step; only "
-                      "fmi3SetFMUState may move the time)", t, c->next_time);
+                      "fmi3SetFMUState may move the time)", t, c->f.next_time);
     if (c->stop_defined && t + h > c->stop_time + 1e-9 * dmax(1.0, fabs(c->stop_time)))
-        return refuse(c, "fmi3DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
+        return REFUSE("fmi3DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
                       "given to fmi3EnterInitializationMode", t, t + h, c->stop_time);
-    int st = c->api->do_step(c->rt, t, h, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
+    int st = c->f.api->do_step(c->f.rt, t, h, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
     if (st <= fmi3Warning) {
-        c->next_time = t + h;
+        c->f.next_time = t + h;
         if (lastSuccessfulTime) *lastSuccessfulTime = t + h;
     } else if (st == fmi3Discard) {
-        c->state = S_STEP_FAILED;
+        c->f.state = S_STEP_FAILED;
     }
-    return after(c, st);
+    return AFTER(st);
 }
 
 /* -- getters and setters ------------------------------------------------------------------- */
@@ -547,20 +427,20 @@ EXPORT fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference
     BEGIN(instance, M_GET, "fmi3GetFloat64");
     if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 0, "fmi3GetFloat64")) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return refuse(c, "fmi3GetFloat64", "NULL values array");
+    if (values == NULL) return REFUSE("fmi3GetFloat64", "NULL values array");
     int has_time = 0;
     for (size_t i = 0; i < nvr && !has_time; i++) has_time = is_time(c, vr[i]);
-    if (!has_time) return after(c, c->api->get_real(c->rt, vr, nvr, values));
+    if (!has_time) return AFTER(c->f.api->get_real(c->f.rt, vr, nvr, values));
     int st = fmi3OK;
     for (size_t i = 0; i < nvr; i++) { /* the time answered here, the rest one by one */
         if (is_time(c, vr[i])) {
-            values[i] = c->next_time;
+            values[i] = c->f.next_time;
             continue;
         }
-        int s = c->api->get_real(c->rt, &vr[i], 1, &values[i]);
+        int s = c->f.api->get_real(c->f.rt, &vr[i], 1, &values[i]);
         if (s > st) st = s;
     }
-    return after(c, st);
+    return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -568,30 +448,30 @@ EXPORT fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference
     BEGIN(instance, M_SET, "fmi3SetFloat64");
     if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 1, "fmi3SetFloat64")) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return refuse(c, "fmi3SetFloat64", "NULL values array");
-    return after(c, c->api->set_real(c->rt, vr, nvr, values));
+    if (values == NULL) return REFUSE("fmi3SetFloat64", "NULL values array");
+    return AFTER(c->f.api->set_real(c->f.rt, vr, nvr, values));
 }
 
 static fmi3Status get_integers(Instance *c, const fmi3ValueReference vr[], size_t nvr,
                                void *values, size_t nValues, int declared, const char *function) {
     if (!check_vrs(c, vr, nvr, nValues, declared, 0, function)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return refuse(c, function, "NULL values array");
+    if (values == NULL) return REFUSE(function, "NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return refuse(c, function, "out of memory");
-    int st = c->api->get_integer(c->rt, vr, nvr, tmp);
-    if (st > fmi3Warning) return after(c, st);
+    if (tmp == NULL) return REFUSE(function, "out of memory");
+    int st = c->f.api->get_integer(c->f.rt, vr, nvr, tmp);
+    if (st > fmi3Warning) return AFTER(st);
     for (size_t i = 0; i < nvr; i++) {
         if (declared == D_UINT32) {
             if (tmp[i] < 0)
-                return refuse(c, function, "%s = %d is negative: not a UInt32",
-                              c->vars.v[vr[i]].name, tmp[i]);
+                return REFUSE(function, "%s = %d is negative: not a UInt32",
+                              c->f.vars.v[vr[i]].name, tmp[i]);
             ((fmi3UInt32 *)values)[i] = (fmi3UInt32)tmp[i];
         } else {
             ((fmi3Int32 *)values)[i] = (fmi3Int32)tmp[i];
         }
     }
-    return after(c, st);
+    return AFTER(st);
 }
 
 static fmi3Status set_integers(Instance *c, const fmi3ValueReference vr[], size_t nvr,
@@ -599,21 +479,21 @@ static fmi3Status set_integers(Instance *c, const fmi3ValueReference vr[], size_
                                const char *function) {
     if (!check_vrs(c, vr, nvr, nValues, declared, 1, function)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return refuse(c, function, "NULL values array");
+    if (values == NULL) return REFUSE(function, "NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return refuse(c, function, "out of memory");
+    if (tmp == NULL) return REFUSE(function, "out of memory");
     for (size_t i = 0; i < nvr; i++) {
         if (declared == D_UINT32) {
             fmi3UInt32 u = ((const fmi3UInt32 *)values)[i];
             if (u > (fmi3UInt32)INT_MAX)
-                return refuse(c, function, "%s = %u is out of range (at most %d)",
-                              c->vars.v[vr[i]].name, u, INT_MAX);
+                return REFUSE(function, "%s = %u is out of range (at most %d)",
+                              c->f.vars.v[vr[i]].name, u, INT_MAX);
             tmp[i] = (int)u;
         } else {
             tmp[i] = ((const fmi3Int32 *)values)[i];
         }
     }
-    return after(c, c->api->set_integer(c->rt, vr, nvr, tmp));
+    return AFTER(c->f.api->set_integer(c->f.rt, vr, nvr, tmp));
 }
 
 EXPORT fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -645,12 +525,12 @@ EXPORT fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference
     BEGIN(instance, M_GET, "fmi3GetBoolean");
     if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 0, "fmi3GetBoolean")) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return refuse(c, "fmi3GetBoolean", "NULL values array");
+    if (values == NULL) return REFUSE("fmi3GetBoolean", "NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return refuse(c, "fmi3GetBoolean", "out of memory");
-    int st = c->api->get_boolean(c->rt, vr, nvr, tmp);
+    if (tmp == NULL) return REFUSE("fmi3GetBoolean", "out of memory");
+    int st = c->f.api->get_boolean(c->f.rt, vr, nvr, tmp);
     for (size_t i = 0; i < nvr && st <= fmi3Warning; i++) values[i] = tmp[i] != 0;
-    return after(c, st);
+    return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -658,11 +538,11 @@ EXPORT fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference
     BEGIN(instance, M_SET, "fmi3SetBoolean");
     if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 1, "fmi3SetBoolean")) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return refuse(c, "fmi3SetBoolean", "NULL values array");
+    if (values == NULL) return REFUSE("fmi3SetBoolean", "NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return refuse(c, "fmi3SetBoolean", "out of memory");
+    if (tmp == NULL) return REFUSE("fmi3SetBoolean", "out of memory");
     for (size_t i = 0; i < nvr; i++) tmp[i] = values[i] ? 1 : 0;
-    return after(c, c->api->set_boolean(c->rt, vr, nvr, tmp));
+    return AFTER(c->f.api->set_boolean(c->f.rt, vr, nvr, tmp));
 }
 
 /* Types this FMU has no variable of: any access is an error (none for an empty list). */
@@ -672,7 +552,7 @@ EXPORT fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference
         (void)values, (void)nValues;                                                           \
         BEGIN(instance, mask, #Function);                                                      \
         if (nvr == 0) return fmi3OK;                                                           \
-        return refuse(c, #Function, "this FMU has no " what " variables (value reference %u)", \
+        return REFUSE(#Function, "this FMU has no " what " variables (value reference %u)", \
                       vr ? vr[0] : 0u);                                                        \
     }
 
@@ -698,7 +578,7 @@ EXPORT fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference 
     (void)valueSizes, (void)values, (void)nValues;
     BEGIN(instance, M_GET, "fmi3GetBinary");
     if (nvr == 0) return fmi3OK;
-    return refuse(c, "fmi3GetBinary", "this FMU has no Binary variables (value reference %u)",
+    return REFUSE("fmi3GetBinary", "this FMU has no Binary variables (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
@@ -708,7 +588,7 @@ EXPORT fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference 
     (void)valueSizes, (void)values, (void)nValues;
     BEGIN(instance, M_SET, "fmi3SetBinary");
     if (nvr == 0) return fmi3OK;
-    return refuse(c, "fmi3SetBinary", "this FMU has no Binary variables (value reference %u)",
+    return REFUSE("fmi3SetBinary", "this FMU has no Binary variables (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
@@ -717,7 +597,7 @@ EXPORT fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference v
     (void)values;
     BEGIN(instance, M_GET, "fmi3GetClock");
     if (nvr == 0) return fmi3OK;
-    return refuse(c, "fmi3GetClock", "this FMU has no clocks (value reference %u)",
+    return REFUSE("fmi3GetClock", "this FMU has no clocks (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
@@ -726,130 +606,45 @@ EXPORT fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference v
     (void)values;
     BEGIN(instance, M_SET, "fmi3SetClock");
     if (nvr == 0) return fmi3OK;
-    return refuse(c, "fmi3SetClock", "this FMU has no clocks (value reference %u)",
+    return REFUSE("fmi3SetClock", "this FMU has no clocks (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
 /* -- FMU state ----------------------------------------------------------------------------- */
 
-static State *as_state(fmi3FMUState s) {
-    State *st = (State *)s;
-    return (st != NULL && st->magic == STATE_MAGIC) ? st : NULL;
-}
-
 EXPORT fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN(instance, S_ANY, "fmi3GetFMUState");
-    if (FMUState == NULL) return refuse(c, "fmi3GetFMUState", "NULL FMUState pointer");
-    State *s = *FMUState ? as_state(*FMUState) : NULL;
-    if (*FMUState != NULL && s == NULL)
-        return refuse(c, "fmi3GetFMUState", "*FMUState is neither NULL nor a state of this FMU");
-    int fresh = s == NULL;
-    if (fresh) {
-        s = calloc(1, sizeof *s);
-        if (s == NULL) return refuse(c, "fmi3GetFMUState", "out of memory");
-        s->magic = STATE_MAGIC;
-    }
-    int st = c->api->get_fmu_state(c->rt, &s->rt);
-    if (st > fmi3Warning) {
-        if (fresh) {
-            s->magic = 0;
-            free(s);
-        }
-        return after(c, st);
-    }
-    s->machine = c->state;
-    s->next_time = c->next_time;
-    *FMUState = s;
-    return (fmi3Status)st;
+    return (fmi3Status)front_get_state(&c->f, FMUState, "fmi3GetFMUState");
 }
 
 EXPORT fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN(instance, S_ANY, "fmi3SetFMUState");
-    State *s = as_state(FMUState);
-    if (s == NULL) return refuse(c, "fmi3SetFMUState", "not a state of this FMU");
-    int st = c->api->set_fmu_state(c->rt, s->rt);
-    if (st <= fmi3Warning) {
-        c->state = s->machine;
-        c->next_time = s->next_time;
-    }
-    return after(c, st);
+    return (fmi3Status)front_set_state(&c->f, FMUState, "fmi3SetFMUState");
 }
 
 EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN(instance, S_ANY, "fmi3FreeFMUState");
-    if (FMUState == NULL || *FMUState == NULL) return fmi3OK;
-    State *s = as_state(*FMUState);
-    if (s == NULL) return refuse(c, "fmi3FreeFMUState", "not a state of this FMU");
-    int st = c->api->free_fmu_state(c->rt, &s->rt);
-    s->magic = 0;
-    free(s);
-    *FMUState = NULL;
-    return after(c, st);
+    return (fmi3Status)front_free_state(&c->f, FMUState, "fmi3FreeFMUState");
 }
 
 EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                              size_t *size) {
     BEGIN(instance, S_ANY, "fmi3SerializedFMUStateSize");
-    State *s = as_state(FMUState);
-    if (s == NULL || size == NULL)
-        return refuse(c, "fmi3SerializedFMUStateSize", "not a state of this FMU, or NULL size");
-    size_t n = 0;
-    int st = c->api->serialized_fmu_state_size(c->rt, s->rt, &n);
-    if (st <= fmi3Warning) *size = n + SERIAL_HEADER;
-    return after(c, st);
+    return (fmi3Status)front_state_size(&c->f, FMUState, size, "fmi3SerializedFMUStateSize");
 }
 
 EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                         fmi3Byte serializedState[], size_t size) {
     BEGIN(instance, S_ANY, "fmi3SerializeFMUState");
-    State *s = as_state(FMUState);
-    if (s == NULL || serializedState == NULL || size < SERIAL_HEADER)
-        return refuse(c, "fmi3SerializeFMUState", "not a state of this FMU, or a buffer of %zu "
-                      "bytes", size);
-    memcpy(serializedState, SERIAL_MAGIC, 4);
-    int32_t machine = s->machine;
-    memcpy(serializedState + 4, &machine, 4);
-    memcpy(serializedState + 8, &s->next_time, 8);
-    return after(c, c->api->serialize_fmu_state(c->rt, s->rt,
-                                                (fmi2Byte *)serializedState + SERIAL_HEADER,
-                                                size - SERIAL_HEADER));
+    return (fmi3Status)front_serialize(&c->f, FMUState, serializedState, size,
+                                       "fmi3SerializeFMUState");
 }
 
 EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                           size_t size, fmi3FMUState *FMUState) {
     BEGIN(instance, S_ANY, "fmi3DeserializeFMUState");
-    int32_t machine = 0;
-    if (FMUState == NULL || serializedState == NULL || size < SERIAL_HEADER ||
-        memcmp(serializedState, SERIAL_MAGIC, 4) != 0)
-        return refuse(c, "fmi3DeserializeFMUState", "not a serialised state of this FMU (%zu "
-                      "bytes)", size);
-    memcpy(&machine, serializedState + 4, 4);
-    if (machine == 0 || (machine & ~S_ANY) != 0 || (machine & (machine - 1)) != 0)
-        return refuse(c, "fmi3DeserializeFMUState", "corrupt state header (state %d)",
-                      (int)machine);
-    State *s = *FMUState ? as_state(*FMUState) : NULL;
-    if (*FMUState != NULL && s == NULL)
-        return refuse(c, "fmi3DeserializeFMUState", "*FMUState is neither NULL nor a state of "
-                      "this FMU");
-    int fresh = s == NULL;
-    if (fresh) {
-        s = calloc(1, sizeof *s);
-        if (s == NULL) return refuse(c, "fmi3DeserializeFMUState", "out of memory");
-        s->magic = STATE_MAGIC;
-    }
-    int st = c->api->deserialize_fmu_state(c->rt, (const fmi2Byte *)serializedState + SERIAL_HEADER,
-                                           size - SERIAL_HEADER, &s->rt);
-    if (st > fmi3Warning) {
-        if (fresh) {
-            s->magic = 0;
-            free(s);
-        }
-        return after(c, st);
-    }
-    s->machine = machine;
-    memcpy(&s->next_time, serializedState + 8, 8);
-    *FMUState = s;
-    return (fmi3Status)st;
+    return (fmi3Status)front_deserialize(&c->f, serializedState, size, FMUState,
+                                         "fmi3DeserializeFMUState");
 }
 
 /* -- unsupported --------------------------------------------------------------------------- */
@@ -857,7 +652,7 @@ EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte 
 static fmi3Status unsupported(fmi3Instance instance, const char *function, const char *why) {
     Instance *c = as_instance(instance);
     if (c == NULL) return fmi3Error;
-    return refuse(c, function, "not supported (%s)", why);
+    return REFUSE(function, "not supported (%s)", why);
 }
 
 EXPORT fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,

@@ -1,0 +1,70 @@
+/*
+ * biglide_front.h - what the FMI 2.0 front (biglide_fmi2.c) and the FMI 3.0 front
+ * (biglide_fmi3.c) share at the level of an instance (biglide_front.c): the state machine's
+ * refusals, the checks of value references, and the FMU states (wrapping the runtime's, with
+ * the instance's state and time saved beside them). Each front's instance starts with a Front.
+ */
+#ifndef BIGLIDE_FRONT_H
+#define BIGLIDE_FRONT_H
+
+#include <stddef.h>
+
+#include "biglide_loader.h"
+
+#define FRONT_SERIAL_HEADER 16 /* magic (4 bytes), state (int32), next communication point */
+
+typedef struct Front Front;
+
+/* The value references of the last accepted call of one getter or setter (hosts pass the same
+ * ones every step): checked once, then compared. */
+typedef struct {
+    unsigned *vr;
+    size_t n, cap;
+    int state; /* setters: the state they were accepted in (what may be set depends on it) */
+} VrCheck;
+
+struct Front {
+    unsigned magic;
+    char *name;
+    int state;            /* the front's state flags (one bit per state) */
+    int any_state;        /* every flag */
+    int error_state;      /* the flag of the error state */
+    int setup_states;     /* the states before initialisation ends (parameters may be set) */
+    const char *(*state_name)(int state);
+    const char *standard; /* "FMI 2.0" or "FMI 3.0", for messages */
+    const char *serial_magic; /* 4 bytes heading a serialised state */
+    /* the front's logger: status as FMI 2.0/3.0 number it (the same 0..4) */
+    void (*log)(Front *f, int status, const char *category, const char *text);
+    const BiglidePyrtApi *api;
+    void *rt; /* the runtime's instance */
+    Variables vars;
+    double next_time; /* the next communication point */
+    VrCheck checked[D_UINT32 + 1][2];
+};
+
+/* Log a message of the binary's own (whatever loggingOn says: it explains an error). */
+void front_log(Front *f, int status, const char *fmt, ...);
+/* Log "<function>: <text>" as an error, enter the error state, return 3 (Error). */
+int front_refuse(Front *f, const char *function, const char *fmt, ...);
+/* A status from the runtime: Error and worse enter the error state. */
+int front_after(Front *f, int status);
+/* Is the current state in `mask`? Otherwise refuse. */
+int front_allowed(Front *f, int mask, const char *function);
+/* Every vr names a variable of type `want` (declared types when `by_declared`, else the
+ * runtime's; the runtime's Integer also takes Enumerations) that may be accessed now; a setter
+ * (`set`) only what the state permits. The independent variable is accepted by getters. */
+int front_check_vrs(Front *f, const unsigned vr[], size_t nvr, int want, int by_declared,
+                    int set, const char *function);
+void front_free(Front *f);
+
+/* FMU states: the runtime's, plus the instance's state and next communication point. */
+int front_get_state(Front *f, void **FMUstate, const char *function);
+int front_set_state(Front *f, void *FMUstate, const char *function);
+int front_free_state(Front *f, void **FMUstate, const char *function);
+int front_state_size(Front *f, void *FMUstate, size_t *size, const char *function);
+int front_serialize(Front *f, void *FMUstate, unsigned char buffer[], size_t size,
+                    const char *function);
+int front_deserialize(Front *f, const unsigned char buffer[], size_t size, void **FMUstate,
+                      const char *function);
+
+#endif
