@@ -69,3 +69,12 @@ def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
     assert p.returncode == 0, p.stderr
     data = read_csv(out / "results.csv")
     assert data["time"][-1] == 0.5 and not data["CosimTestLag.x"].any()
+
+
+def test_stop_messages_print_numbers_plainly(write_scenario):
+    s = scenario.load(write_scenario(FAULTY.replace("mode = 2", "mode = 1")))
+    r = master.run(s)  # f.y becomes NaN at t = 0.005
+    assert r.status == "diverged" and "np." not in r.message, r.message
+    assert "f.y = nan at t = 0.00" in r.message, r.message
+    r = master.run(s, stop_condition=lambda t, v: "stop" if t >= 0.003 else None)
+    assert r.message.startswith("stop at t = 0.003") and "np." not in r.message, r.message

@@ -97,3 +97,13 @@ def test_refused(tmp_path, case, argv, words):
     assert not out.exists(), sorted(out.rglob("*"))
     assert sorted(p.name for p in tmp_path.iterdir()) == before
     assert not (tmp_path / "a_file").is_dir()
+
+
+def test_numbers_printed_plainly():
+    import numpy as np
+
+    from cosim.schema import fmt
+
+    assert fmt(np.float64(0.0338)) == "0.0338"
+    assert fmt(np.int64(3)) == "3" and fmt(np.bool_(True)) == "true"
+    assert fmt(0.0338) == "0.0338" and fmt("a") == "'a'"

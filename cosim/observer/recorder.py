@@ -143,13 +143,13 @@ class Recorder:
             if x - x:  # NaN or inf somewhere (one sum instead of a test per column)
                 k = next(k for k in range(len(row)) if not math.isfinite(row[k]))
                 raise Stop(DIVERGED, self.col_instance[k], f"non-finite value: "
-                           f"{self.names[k]} = {row[k]!r} at t = {times[r]!r}", keep_row=True)
+                           f"{self.names[k]} = {float(row[k])!r} at t = {float(times[r])!r}", keep_row=True)
             if stop_condition is not None:
                 row_view.row = row
                 answer = stop_condition(times[r], row_view)
                 if answer:
                     reason = answer if isinstance(answer, str) else "stop condition met"
-                    raise Stop(DIVERGED, None, f"{reason} at t = {times[r]!r}", keep_row=True)
+                    raise Stop(DIVERGED, None, f"{reason} at t = {float(times[r])!r}", keep_row=True)
             self.rows = r + 1
 
         return sample, record
