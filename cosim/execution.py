@@ -23,7 +23,8 @@ from .algorithm.connections import Connections
 from .algorithm.fixed_step import ALGORITHMS, stepper
 from .algorithm.schedule import Schedule, schedule
 from .fmi.files import unzip_fmu
-from .fmi.instance import Instance, LogMessage, instance_class
+from .fmi.instance import Instance, LogMessage
+from .fmi.versions import instance_class
 from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
 from .observer.recorder import Recorder, StopCondition
 from .outcomes import failure_status

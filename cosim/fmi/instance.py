@@ -17,7 +17,7 @@ from typing import Any, Callable, Literal, Mapping
 from .status import (ERROR, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_OK, FMI2_WARNING,
                      STATUS_LABELS, Stop, failure, label)
 
-__all__ = ["Instance", "instance_class", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
+__all__ = ["Instance", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
            "KIND", "LogRouter", "log_router"]
 
 MAX_MESSAGES = 500
@@ -228,11 +228,3 @@ class Instance:
             self.note(f"fmi2FreeInstance failed: {e}", FMI2_ERROR)
         self.state = "freed"
 
-
-def instance_class(md) -> type:
-    """:class:`Instance` for an FMI 2.0 model description, ``Instance3`` for FMI 3.0."""
-    if str(md.fmiVersion).startswith("3."):
-        from .instance3 import Instance3
-
-        return Instance3
-    return Instance
