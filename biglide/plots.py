@@ -17,10 +17,18 @@ from .metrics import _circle_of
 __all__ = ["hook"]
 
 
+def _figure(figsize):
+    """A figure on an Agg canvas, without pyplot (no global figure manager, no GUI backend)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def hook(result, output_dir, scenario=None, **_):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import numpy as np
 
     out = Path(output_dir)
     names = set(result.names)
@@ -34,23 +42,25 @@ def hook(result, output_dir, scenario=None, **_):
     written = []
 
     def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        fig.savefig(out / name, dpi=110)  # margins fixed at creation (no tight_layout)
         written.append(name)
 
     x, y = col("plant.x"), col("plant.y")
     if x is not None and y is not None:
-        fig, ax = plt.subplots(figsize=(5, 5))
-        th = [2 * math.pi * i / 400 for i in range(401)]
-        ax.plot([1e3 * (xc + R * math.cos(a)) for a in th], [1e3 * (yc + R * math.sin(a)) for a in th],
-                "k--", lw=1, label="reference circle")
+        fig = _figure((5, 5))
+        fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.9)
+        ax = fig.add_subplot()
+        th = np.linspace(0.0, 2 * math.pi, 401)
+        ax.plot(1e3 * (xc + R * np.cos(th)), 1e3 * (yc + R * np.sin(th)), "k--", lw=1,
+                label="reference circle")
         ax.plot(1e3 * x, 1e3 * y, lw=1.2, label="end effector")
         ax.set_xlabel("x [mm]"); ax.set_ylabel("y [mm]"); ax.set_aspect("equal"); ax.legend()
         ax.set_title(textwrap.fill(title or "trajectory", 48), fontsize=9)
         save(fig, "trajectory.png")
-        fig, ax = plt.subplots(figsize=(6, 3.2))
-        eps = [1e3 * (math.hypot(xi - xc, yi - yc) - R) for xi, yi in zip(x, y)]
+        fig = _figure((6, 3.2))
+        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.16, top=0.95)
+        ax = fig.add_subplot()
+        eps = 1e3 * (np.hypot(np.asarray(x) - xc, np.asarray(y) - yc) - R)
         ax.plot(t, eps); ax.set_xlabel("t [s]"); ax.set_ylabel("radial error [mm]"); ax.grid(True)
         save(fig, "radial_error.png")
 
@@ -63,7 +73,9 @@ def hook(result, output_dir, scenario=None, **_):
     for fname, left, right, ylabel, scale in panels:
         if not any(c in names for c, _ in left + right):
             continue
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        fig = _figure((9, 3.2))
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.16, top=0.9, wspace=0.28)
+        axes = fig.subplots(1, 2)
         for ax, series, k in ((axes[0], left, 1), (axes[1], right, 2)):
             for c, label in series:
                 v = col(c)
