@@ -107,3 +107,22 @@ def test_numbers_printed_plainly():
     assert fmt(np.float64(0.0338)) == "0.0338"
     assert fmt(np.int64(3)) == "3" and fmt(np.bool_(True)) == "true"
     assert fmt(0.0338) == "0.0338" and fmt("a") == "'a'"
+
+
+def test_results_too_large_for_the_disk(tmp_path):
+    """A small tmpfs (where this machine allows mounting one): results.csv would not fit."""
+    disk = tmp_path / "small"
+    disk.mkdir()
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)],
+                       capture_output=True, text=True)
+    if m.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {m.stderr.strip()}")
+    try:
+        out = disk / "out"
+        p = cosim("run", "-d", "1", "-q", "--output-dir", out)
+        assert p.returncode == 2, p.stderr
+        (line,) = p.stderr.strip().splitlines()
+        assert "10001 rows x 36 columns" in line and "free" in line and str(disk) in line
+        assert not out.exists() and not list(disk.iterdir())
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
