@@ -171,6 +171,12 @@ class _FullDisk:
         self.f.close()
         return False
 
+    def flush(self):
+        self.f.flush()
+
+    def fileno(self):
+        return self.f.fileno()
+
 
 def test_disk_full_while_writing_results(tmp_path, monkeypatch, capsys):
     real_open = open
@@ -193,3 +199,35 @@ def test_disk_full_while_writing_results(tmp_path, monkeypatch, capsys):
     assert m["results_incomplete"] is True and m["status"] == "error"
     assert m["run_status"] == "ok" and "No space left" in m["write_error"]
     assert not (out / locks.LOCK_FILE).exists()
+
+
+def test_disk_full_while_writing_the_journal(tmp_path, monkeypatch, capsys):
+    from cosim.sweep import cli as sweep_cli
+    from cosim.sweep import journal
+
+    real_open, appends = open, []
+
+    def full_disk_open(path, mode="r", *args, **kwargs):
+        f = real_open(path, mode, *args, **kwargs)
+        if mode == "a":  # the journal's appends: the second one finds the disk full
+            appends.append(path)
+            return _FullDisk(f, 0 if len(appends) > 1 else 10**6)
+        return f
+
+    monkeypatch.setattr(journal, "open", full_disk_open, raising=False)
+    study = _study(tmp_path, 0.01, n=3)
+    out = tmp_path / "sweep"
+    code = sweep_cli.main([str(study), "--output-dir", str(out), "--serial", "-q",
+                           "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 1
+    errors = [line for line in err.splitlines() if line.startswith("cosim sweep: error:")]
+    assert errors == [f"cosim sweep: error: cannot write {out / 'runs.jsonl'}: "
+                      f"{os.strerror(errno.ENOSPC)}"], err
+    assert "Traceback" not in err and "resume" in err
+    assert not list(out.rglob("*.tmp")) and not (out / locks.LOCK_FILE).exists()
+    assert len(_journal(out)) == 1  # the run recorded before the error is kept
+    monkeypatch.setattr(journal, "open", real_open, raising=False)
+    assert sweep_cli.main([str(study), "--output-dir", str(out), "--serial", "-q",
+                           "--no-plots"]) == 0
+    assert len({r["run_id"] for r in _journal(out)}) == 3

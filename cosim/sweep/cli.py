@@ -99,6 +99,14 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
     except (StudyError, ScenarioError) as e:
         err(str(e))
         return EXIT_BAD_INPUT
+    except OSError as e:  # a write error (WriteError names the file), e.g. a full disk
+        from ..results import WriteError
+
+        err(str(e) if isinstance(e, WriteError) else
+            f"cannot write in {out}: {e.strerror or e}")
+        print(f"cosim sweep: the journal {out}/runs.jsonl keeps every run recorded before the "
+              f"error; run the same command again to resume", file=sys.stderr)
+        return EXIT_FAILED
     counts = summary["status_counts"]
     failed = sum(counts.get(s, 0) for s in FAILED)
     if not args.quiet:

@@ -77,11 +77,18 @@ class Journal:
         self.path = Path(path)
 
     def append(self, row: dict) -> None:
+        from ..results import WriteError
+
         line = json.dumps(json_safe(row), allow_nan=False)
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
+        try:
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(line + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+        except WriteError:
+            raise
+        except OSError as e:  # a full disk, an I/O error: named, one line (docs/master.md)
+            raise WriteError(self.path, e) from None
 
 
 def read_journal(path: Path) -> list[dict]:
@@ -133,9 +140,20 @@ def _table(study: Study, rows: dict[str, dict]):
 
 
 def atomic_write(path: Path, write) -> None:
+    from ..results import WriteError
+
     tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException as e:  # no temporary file left behind
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        if isinstance(e, OSError) and not isinstance(e, WriteError):
+            raise WriteError(path, e) from None
+        raise
 
 
 def write_tables(study: Study, out: Path, rows: dict[str, dict] | None = None):
