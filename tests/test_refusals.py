@@ -35,6 +35,10 @@ def _files(tmp: Path):
     _study(tmp, "[grid]\n\"options.payload\" = [0.0]\n[random]\nsamples = 1000000000\n"
                 "parameters = { \"plant.b1\" = { uniform = [1.0, 2.0] } }\n", "huge.toml")
     (tmp / "latin1_study.toml").write_bytes(b"[study]\nname = \"\xe9\"\n")
+    _study(tmp, '[base]\n"simulation.start_time" = 1e12\n"simulation.duration" = 1.0\n'
+                '[grid]\n"options.payload" = [0.0]\n', "late.toml")
+    _study(tmp, '[base]\n"simulation.duration" = 1e6\n[grid]\n"options.payload" = [0.0]\n',
+           "long_runs.toml")
     _study(tmp, '[base]\n"simulation.duration" = 0.01\n[grid]\n"options.payload" = [0.0]\n',
            "small.toml")
 
@@ -74,6 +78,10 @@ CASES = [
      ["a_file", "is a file"]),
     ("random-samples-huge", ["sweep", "{tmp}/huge.toml"],
      ["random.samples", "1000000000", "at most 100000"]),
+    ("sweep-step-below-time-resolution", ["sweep", "{tmp}/late.toml"],
+     ["run 0", "simulation.base_step = 0.0001", "resolution"]),
+    ("sweep-results-too-large", ["sweep", "{tmp}/long_runs.toml"],
+     ["run 0", "rows x 36 columns", "record_interval"]),
     ("workers-zero", ["sweep", "{tmp}/small.toml", "--workers", "0"], ["--workers 0"]),
 ]
 

@@ -757,6 +757,8 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
 
     Model descriptions are read once per FMU file. Raises :class:`StudyError` listing the
     problems (at most :data:`MAX_PROBLEMS`), each with the run's overrides."""
+    from ..checks import check_result_size, check_time_resolution
+
     if base is None:
         try:
             base = sc.load(study.scenario_path)
@@ -772,6 +774,8 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
             s = apply_overrides(base, r.overrides)
             _build_missing(s)
             sc.validate(s)
+            check_time_resolution(s)
+            check_result_size(s)
             _check_signals(study, s)
             recorded.append(set(s.record))
         except ScenarioError as e:
@@ -792,6 +796,8 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
         bad_runs = max(bad_runs, 1)
         head = (f"invalid study {study.path}: {bad_runs} of {len(study.runs)} runs are invalid "
                 f"(nothing was run):")
+        if len(problems) == 1 and "\n" not in problems[0]:  # one problem, one line
+            raise StudyError(f"{head} {problems[0]}")
         raise StudyError(head + "\n  " + "\n  ".join(p.replace("\n", "\n    ")
                                                      for p in problems))
 
