@@ -70,6 +70,9 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
                    help="communication step of the feedback loop, epsilon_t ([options.eps])")
     g.add_argument("-o", "--option", action="append", default=[], metavar="NAME=VALUE",
                    help="any other [options.NAME] preset of the scenario (repeatable)")
+    p.add_argument("--input", metavar="CSV",
+                   help="with an FMU as SYSTEM: its inputs from this CSV file (header "
+                        "time,NAME,...; linear in time)")
     p.add_argument("--no-build", action="store_true",
                    help="do not build missing FMUs even if the scenario has a [build] hook")
     p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
@@ -144,7 +147,10 @@ def prepare(args) -> Any:
     if path.suffix.lower() == ".fmu":
         from .single import scenario_for_fmu
 
-        s = scenario_for_fmu(path)  # one FMU on its own (docs/master.md)
+        s = scenario_for_fmu(path, args.input)  # one FMU on its own (docs/master.md)
+    elif args.input is not None:
+        raise sc.ScenarioError(f"--input {args.input}: allowed only with an FMU as SYSTEM "
+                               f"(cosim run MODEL.fmu --input FILE.csv)")
     else:
         s = sc.load(path)
     generic = []

@@ -26,7 +26,10 @@ def instance_name(model_name: str) -> str:
     return name if re.match(r"^[A-Za-z_]", name) else f"m_{name}"
 
 
-def scenario_for_fmu(path: str | Path) -> Scenario:
+def scenario_for_fmu(path: str | Path, input_csv: str | Path | None = None) -> Scenario:
+    """The scenario of one FMU; with ``input_csv`` its inputs follow the file's columns
+    (:mod:`cosim.csvsource`; the FMUs then step together, Jacobi: a step from t uses the
+    inputs at t)."""
     path = Path(path)
     md = read_model(path, str(path))
     de = md.defaultExperiment
@@ -48,6 +51,19 @@ def scenario_for_fmu(path: str | Path) -> Scenario:
     data = {"simulation": {"start_time": start, "stop_time": stop, "base_step": step},
             "fmus": {name: {"path": str(path.resolve()), "inputs": inputs}},
             "record": {"variables": ALL_OUTPUTS}}
+    if input_csv is not None:
+        from .csvsource import SOURCE_INSTANCE, build_source_fmu, read_input_csv
+
+        time, columns = read_input_csv(input_csv, list(inputs))
+        source = build_source_fmu(time, columns)
+        data["simulation"]["algorithm"] = "jacobi"
+        data["fmus"] = {SOURCE_INSTANCE: {"path": str(source)}, **data["fmus"]}
+        data["connections"] = [{"from": f"{SOURCE_INSTANCE}.c{k}", "to": f"{name}.{n}"}
+                               for k, (n, _) in enumerate(columns)]
+        for n, _ in columns:
+            inputs.pop(n)
+        data["record"] = {"variables": [f"{name}.{v.name}" for v in md.modelVariables
+                                        if v.causality == "output"]}
     return from_dict(data, base_dir=path.resolve().parent, source=str(path))
 
 

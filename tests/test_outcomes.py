@@ -78,3 +78,23 @@ def test_stop_messages_print_numbers_plainly(write_scenario):
     assert "f.y = nan at t = 0.00" in r.message, r.message
     r = master.run(s, stop_condition=lambda t, v: "stop" if t >= 0.003 else None)
     assert r.message.startswith("stop at t = 0.003") and "np." not in r.message, r.message
+
+
+def test_run_one_fmu_with_inputs_from_a_csv(test_fmus, tmp_path):
+    fmu = str(test_fmus["CosimTestLag"])
+    csv_in = tmp_path / "in.csv"
+    csv_in.write_text("time,u\n0,1\n1,1\n")  # u = 1: x(t) = 1 - exp(-t), exact for a held input
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "cosim.cli", "run", fmu, "-q", "--output-dir", str(out)]
+    p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True,
+                       timeout=180)
+    assert p.returncode == 0, p.stderr
+    data = read_csv(out / "results.csv")
+    assert list(data) == ["time", "CosimTestLag.x"]
+    assert math.isclose(data["CosimTestLag.x"][-1], 1 - math.exp(-1), rel_tol=1e-12)
+    csv_in.write_text("time,v\n0,1\n")
+    p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True,
+                       timeout=180)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        f"cosim: error: --input {csv_in}: column 'v' is not an input of the model; allowed: u"]

@@ -1,0 +1,118 @@
+"""Inputs from a CSV file for ``cosim run MODEL.fmu --input FILE.csv``: the file becomes a
+small source FMU (pythonfmu) whose outputs are its columns, linearly interpolated in time and
+held after the last row, connected to the model's inputs of the same names.
+
+The CSV: a header ``time,NAME,...`` (NAME an input of the model, or ``INSTANCE.NAME``), then
+rows of numbers with increasing times, as ``fmpy simulate --input-file`` reads them.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import math
+import tempfile
+from pathlib import Path
+
+from .scenario import ScenarioError
+
+__all__ = ["read_input_csv", "build_source_fmu", "SOURCE_INSTANCE"]
+
+SOURCE_INSTANCE = "csv_input"
+
+_TEMPLATE = '''\
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+TIME = {time!r}
+COLUMNS = {columns!r}
+
+
+def _at(t, values):
+    if t <= TIME[0]:
+        return values[0]
+    if t >= TIME[-1]:
+        return values[-1]
+    lo, hi = 0, len(TIME) - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if TIME[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    w = (t - TIME[lo]) / (TIME[hi] - TIME[lo])
+    return values[lo] + w * (values[hi] - values[lo])
+
+
+class {cls}(Fmi2Slave):
+    description = "inputs read from a CSV file (cosim run MODEL.fmu --input FILE.csv)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._t = TIME[0]
+        for k, (name, values) in enumerate(COLUMNS):
+            setattr(self, "c%d" % k, values[0])
+            self.register_variable(Real("c%d" % k, causality=Fmi2Causality.output,
+                                        description=name))
+
+    def _update(self, t):
+        for k, (name, values) in enumerate(COLUMNS):
+            setattr(self, "c%d" % k, _at(t, values))
+
+    def exit_initialization_mode(self):
+        self._update(TIME[0] if self._t is None else self._t)
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._t = start_time
+
+    def do_step(self, current_time, step_size):
+        self._update(current_time + step_size)
+        return True
+'''
+
+
+def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], list[tuple]]:
+    """(times, [(input name, values), ...]); refuses (ScenarioError) a bad file."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = [r for r in csv.reader(f) if r]
+    except UnicodeDecodeError:
+        raise ScenarioError(f"--input {path}: not UTF-8 text") from None
+    except OSError as e:
+        raise ScenarioError(f"--input {path}: {e.strerror or e}") from None
+    if len(rows) < 2 or rows[0][0].strip() != "time":
+        raise ScenarioError(f"--input {path}: expected a header 'time,NAME,...' and at least "
+                            f"one row")
+    names = [n.strip().rpartition(".")[2] for n in rows[0][1:]]
+    unknown = [n for n in names if n not in inputs]
+    if unknown:
+        raise ScenarioError(f"--input {path}: column {unknown[0]!r} is not an input of the "
+                            f"model; allowed: {', '.join(inputs) or 'none'}")
+    data = []
+    for i, r in enumerate(rows[1:], start=2):
+        try:
+            values = [float(x) for x in r]
+        except ValueError:
+            raise ScenarioError(f"--input {path}: line {i}: expected numbers") from None
+        if len(values) != len(names) + 1 or not all(math.isfinite(v) for v in values):
+            raise ScenarioError(f"--input {path}: line {i}: expected {len(names) + 1} finite "
+                                f"numbers")
+        data.append(values)
+    time = [r[0] for r in data]
+    if any(b <= a for a, b in zip(time, time[1:])):
+        raise ScenarioError(f"--input {path}: the times must increase")
+    return time, [(n, [r[k + 1] for r in data]) for k, n in enumerate(names)]
+
+
+def build_source_fmu(time: list[float], columns: list[tuple], dest: str | Path | None = None
+                     ) -> Path:
+    """The source FMU of the columns (built with pythonfmu into ``dest`` or a temporary
+    directory); output ``c<k>`` is column k."""
+    from pythonfmu import FmuBuilder
+
+    text_key = repr((time, columns)).encode()
+    cls = "CosimCsvInput_" + hashlib.sha256(text_key).hexdigest()[:12]
+    dest = Path(dest or tempfile.mkdtemp(prefix="cosim-csv-input-"))
+    script = dest / f"{cls.lower()}.py"
+    script.write_text(_TEMPLATE.format(time=time, columns=columns, cls=cls))
+    return Path(FmuBuilder.build_FMU(script, dest=dest))
