@@ -14,6 +14,11 @@ class ExitStatus(IntEnum):
     """the run failed or diverged (partial results kept), or the command could not finish"""
     BAD_INPUT = 2
     """bad input, refused before any stepping: nothing written"""
+    SIGINT = 130
+    """interrupted by SIGINT (128 + 2): stopped at a communication point, rows kept,
+    metrics.json status "interrupted" (cosim.signals)"""
+    SIGTERM = 143
+    """interrupted by SIGTERM (128 + 15), as SIGINT"""
 
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = ExitStatus.OK, ExitStatus.FAILED, ExitStatus.BAD_INPUT
