@@ -113,6 +113,34 @@ def test_sweep_sigterm_then_resume(tmp_path):
     assert len({r["run_id"] for r in rows}) == len(rows) == 4
 
 
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_serial_in_process_sweep_interrupted_blames_no_fmu_then_resumes(tmp_path, sig, code):
+    """``--serial --isolation worker``: the runs execute inside the sweep's own process, so the
+    signal arrives while an FMU computes. The run in progress stops at its next communication
+    point and is not journaled (no FMU is blamed); the finished ones are kept; a resume runs
+    the rest."""
+    study = _study(tmp_path, 2.0)
+    out = tmp_path / "sweep"
+    args = ["sweep", study, "--output-dir", out, "--serial", "--isolation", "worker", "-q",
+            "--no-plots"]
+    proc = _popen(*args)
+    _wait_for(lambda: len(_journal(out)) >= 1, proc, timeout=240)
+    time.sleep(0.3)  # inside the next run
+    proc.send_signal(sig)
+    rc, _, err = _finish(proc)
+    assert rc == code, err
+    assert "Traceback" not in err and "resume" in err
+    first = _journal(out)
+    assert 1 <= len(first) < 4
+    assert all(r["status"] == "ok" for r in first), first  # nothing blamed on an FMU
+    rc, _, err = _finish(_popen(*args), timeout=400)
+    assert rc == 0, err
+    rows = _journal(out)
+    assert rows[:len(first)] == first
+    assert len({r["run_id"] for r in rows}) == len(rows) == 4
+    assert all(r["status"] == "ok" for r in rows)
+
+
 def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
     study = _study(tmp_path, 30.0, n=2)
     out = tmp_path / "sweep"

@@ -104,9 +104,23 @@ def _failure_row(task: dict, exc: BaseException | None, what: str) -> dict:
 
 
 def run_serial(tasks: list[dict], sink: _Sink) -> None:
-    """Run the tasks one by one in this process (``--serial``; no Dask)."""
-    for task in tasks:
-        sink.add(execute_run(task))
+    """Run the tasks one by one in this process (``--serial``; no Dask).
+
+    A SIGINT or SIGTERM only sets :data:`cosim.signals.STATE` here (nothing is raised inside an
+    FMU's callback, where it would read as the FMU's fault): a run in this process stops at its
+    next communication point and is not journaled (a resume runs it again), a run in a child
+    process finishes and is kept; then the sweep stops (KeyboardInterrupt)."""
+    from ..signals import INTERRUPTED, STATE, deferred
+
+    with deferred():
+        for task in tasks:
+            if STATE.signum:
+                break
+            out = execute_run(task)
+            if out["row"].get("status") != INTERRUPTED:
+                sink.add(out)
+    if STATE.signum:
+        raise KeyboardInterrupt
 
 
 def run_dask(tasks: list[dict], sink: _Sink, client) -> None:
@@ -278,7 +292,10 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
                         print(f"cosim sweep: running on {where}", file=sys.stderr)
                     run_dask(tasks, sink, c)
     except KeyboardInterrupt:
+        from ..signals import STATE
+
         summary["interrupted"] = True
+        summary["signal"] = summary["signal"] or STATE.signum
     finally:
         progress.close()
         for sig, handler in old_handlers.items():
