@@ -102,3 +102,24 @@ def test_verdict_thresholds():
     assert verdict({"status": "ok", "max_radial_error": 0.005}, R) == "loses the path"
     assert verdict({"status": "diverged", "max_radial_error": 0.001}, R) == "diverged"
     assert verdict({"status": "error"}, R) == "error"
+
+
+def test_sigterm_stops_table1_with_the_rows_so_far(scenario, tmp_path):
+    """SIGTERM while the six runs go: exit 143, table1.json holds the rows so far and says it
+    was interrupted, no traceback."""
+    import json
+    import signal
+    import time
+
+    out = tmp_path / "t1"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "table1", "--scenario", str(scenario),
+                             "--output-dir", str(out), "-d", "0.5", "--eps", "1e-4"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # the FMUs are built and the first runs go
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "interrupted by SIGTERM" in err
+    data = json.loads((out / "table1.json").read_text())
+    assert data.get("interrupted") == "SIGTERM" or data.get("meta", {}).get("interrupted") == "SIGTERM", data.keys()
+    assert 1 <= len(data["rows"]) <= 6
