@@ -6,9 +6,12 @@
 # Table 1 of the paper (six runs): .venv/bin/cosim table1   (-> out/table1/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+start=$SECONDS
 bash scripts/setup.sh
+echo "run-paper: building the FMUs (if missing or out of date) and running the paper's scenario ($((SECONDS - start)) s)" >&2
 status=0
 .venv/bin/cosim run --output-dir out/paper "$@" || status=$?
+echo "run-paper: done ($((SECONDS - start)) s)" >&2
 if [ -f out/paper/metrics.json ]; then
   echo "metrics:  out/paper/metrics.json"
   .venv/bin/python - <<'PY'
