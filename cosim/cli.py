@@ -58,6 +58,9 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
                    help="duration of the run (stop = begin + duration)")
     g.add_argument("--master", choices=("gauss-seidel", "jacobi"),
                    help="co-simulation algorithm (default: the scenario's)")
+    g.add_argument("--coupling", choices=("delay", "iterate"),
+                   help="algebraic loops: broken by the algorithm's delay, or solved at every "
+                        "communication point (default: the scenario's [coupling])")
     g.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
                    help="set a parameter (repeatable), e.g. --set plant.delta_m=0.5")
     g = p.add_argument_group("scenario presets (defined by the scenario's [options] table)")
@@ -150,6 +153,10 @@ def prepare(args) -> Any:
     sc.set_times(s, args.begin_time, args.duration)
     if args.master:
         sc.set_algorithm(s, args.master)
+    if getattr(args, "coupling", None):
+        from .coupling import set_coupling
+
+        set_coupling(s, args.coupling)
     if args.eps is not None:
         s = sc.apply_option(s, "eps", args.eps)
     if args.payload is not None:
@@ -266,12 +273,17 @@ def cmd_check(args) -> int:
 
     s = prepare(args)
     delays = master.connection_delays(s)
+    from .algorithm.loops import check_loops, loop_summary
+
+    check_loops(s)
+    loops = loop_summary(s)
     if args.json:
         print(json.dumps({
             "source": s.source, "algorithm": s.algorithm, "start_time": s.start_time,
             "stop_time": s.stop_time, "base_step": s.base_step,
             "instances": master.schedule_summary(s), "record": s.record,
-            "delays": [d.as_dict() for d in delays]}, indent=2))
+            "delays": [d.as_dict() for d in delays],
+            "coupling": s.coupling.as_dict(), "algebraic_loops": loops}, indent=2))
         return EXIT_OK
     print(f"{s.source}: valid")
     print(f"  {s.algorithm}, t = {s.start_time:g} .. {s.stop_time:g} s, base step "
@@ -284,6 +296,10 @@ def cmd_check(args) -> int:
     print("  connections and their delays:")
     for d in delays:
         print(f"    {d}")
+    print(f"  algebraic loops ({len(loops)}):" if loops else "  algebraic loops: none")
+    for k, lp in enumerate(loops):
+        print(f"    {k + 1}. {' -> '.join(lp['connections'])}")
+        print(f"       variables {', '.join(lp['variables'])}; {lp['treatment']}")
     if s.options:
         print("  options:")
         for o in s.options.values():

@@ -20,7 +20,8 @@ from typing import Callable
 import numpy as np
 
 from .algorithm.connections import Connections
-from .algorithm.fixed_step import ALGORITHMS, stepper
+from .algorithm.fixed_step import ALGORITHMS, stepper  # noqa: F401
+from .algorithm.loops import LoopStats, check_loops, make_stepper
 from .algorithm.schedule import Schedule, schedule
 from .fmi.files import unzip_fmu
 from .fmi.instance import Instance, LogMessage
@@ -57,6 +58,8 @@ class RunResult:
     messages: dict[str, list[LogMessage]] = field(default_factory=dict)
     algorithm: str = ""
     scenario: Scenario | None = field(default=None, repr=False)
+    loop_stats: LoopStats | None = None
+    """with ``[coupling] algebraic_loops = "iterate"``: loop iterations per communication point"""
 
     @property
     def ok(self) -> bool:
@@ -71,7 +74,7 @@ class RunResult:
             raise KeyError(name) from None
 
     def metrics(self) -> dict:
-        return {
+        return self._loop_metrics({
             "status": self.status,
             "stop_time": self.stop_time,
             "wall_time_s": self.wall_time_s,
@@ -80,7 +83,14 @@ class RunResult:
             "algorithm": self.algorithm,
             "message": self.message,
             "failed_instance": self.failed_instance,
-        }
+        })
+
+    def _loop_metrics(self, d: dict) -> dict:
+        if self.scenario is not None:
+            d["coupling"] = self.scenario.coupling.algebraic_loops
+        if self.loop_stats is not None:
+            d["loop_iterations"] = self.loop_stats.as_dict()
+        return d
 
     def log_lines(self, instance: str | None = None) -> list[str]:
         names = [instance] if instance else list(self.messages)
@@ -97,6 +107,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     """
     s = scenario
     models = validate(s)
+    loop_stats = check_loops(s)
     hook = stop_condition
     if hook is None and s.stop_condition:
         hook = load_hook(s.stop_condition, s.base_dir)
@@ -109,7 +120,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     try:
         insts = _instances(s, models, workdir)
         try:
-            steps = _initialize_and_step(s, insts, recorder, progress, progress_every)
+            steps = _initialize_and_step(s, insts, recorder, progress, progress_every,
+                                         loop_stats)
             t_reached = s.stop_time
         except Stop as stop:
             status, message = stop.status, stop.message
@@ -132,7 +144,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_time=float(clean_time(t_reached)), steps=steps,
         wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
         values=values, messages={i.name: list(i.messages) for i in insts},
-        algorithm=s.algorithm, scenario=s)
+        algorithm=s.algorithm, scenario=s, loop_stats=loop_stats)
 
 
 def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:
@@ -161,7 +173,8 @@ def _mark_failed(insts: list[Instance], index: int, fmi_status: int) -> None:
 
 
 def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
-                         progress: ProgressCallback | None, progress_every: int | None) -> int:
+                         progress: ProgressCallback | None, progress_every: int | None,
+                         loop_stats: LoopStats | None = None) -> int:
     """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time.
     Returns the base steps done; raises :class:`Stop`."""
     _initialize(s, insts)
@@ -173,7 +186,7 @@ def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
         inst.call("fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
         inst.state = "initialized"
     recorder.allocate(sched.n_rows)
-    step = stepper(ALGORITHMS[s.algorithm](conns), sched, conns)
+    step = make_stepper(s, conns, sched, loop_stats)
     return _loop(s, sched, step, recorder, progress, progress_every)
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from .coupling import Coupling, read_coupling
 from .schema import (ALGORITHMS, ALL_OUTPUTS, BUILD_KEYS, CONN_KEYS, FMU_KEYS, INSTANCE_RE,
                      OPTION_KEYS, OPTION_SIMULATION_FIELDS, POST_KEYS, RECORD_KEYS, SIM_KEYS,
                      STEP_RTOL, TOP_KEYS, VALUE_TYPES, Checker, ScenarioError)
@@ -131,6 +132,8 @@ class Scenario:
     """the dictionary it was read from (for variants)"""
     _models: dict = field(default_factory=dict, repr=False, compare=False)
     """instance -> fmpy ModelDescription, filled by :func:`validate`"""
+    coupling: Coupling = field(default_factory=Coupling)
+    """``[coupling]``: how algebraic loops are treated (:mod:`cosim.coupling`)"""
 
     # -- derived quantities ----------------------------------------------------------
     def step_of(self, name: str) -> float:
@@ -235,6 +238,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
     build_hook = c.get(build, "hook", "build", (str,), "a 'module:function' string")
     build_dir = c.get(build, "output_dir", "build", (str,), "a directory path")
     options = _read_options(c, data)
+    coupling = read_coupling(c, data)
     c.raise_if_any()
 
     for key in ("start_time", "stop_time", "base_step"):  # numbers now (checked above)
@@ -244,7 +248,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         options=options, build_hook=build_hook,
         build_dir=_resolve(base_dir, build_dir) if build_dir else None,
         description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
-        **sim)
+        coupling=coupling, **sim)
     check(scenario)
     return scenario
 

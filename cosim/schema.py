@@ -24,7 +24,7 @@ INSTANCE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 #: The keys of each table of a scenario file.
 TOP_KEYS = ("description", "simulation", "fmus", "connections", "record", "postprocess",
-            "options", "build")
+            "options", "build", "coupling")
 SIM_KEYS = ("start_time", "stop_time", "duration", "base_step", "algorithm", "order",
             "record_interval", "tolerance", "stop_condition")
 FMU_KEYS = ("path", "step", "parameters", "inputs")

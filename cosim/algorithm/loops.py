@@ -1,0 +1,488 @@
+"""Algebraic loops: found from the modelDescriptions' output dependencies and the connections,
+and (``[coupling] algebraic_loops = "iterate"``) solved at every communication point by
+``fmi2Set*``/``fmi2Get*`` calls only (no ``fmi2DoStep``).
+
+Finding them
+    A graph of variables ``instance.variable``: an edge from each connection's output to its
+    input, and inside each instance from an input to every output that depends on it directly
+    (``<ModelStructure><Outputs>``; an output without a ``dependencies`` attribute depends on
+    every input, as FMI 2.0 says). A strongly connected component (Tarjan) of more than one
+    variable is an algebraic loop; its *variables* are the inputs of the connections inside it.
+
+Solving one
+    The loop is torn at its feedback connections (source not before the target in the order);
+    for a guess ``u`` of the torn inputs, one *evaluation* ``G(u)`` sets them, passes the
+    values along the loop's forward connections in order (get, set), and gets the torn
+    connections' sources. The solution is a fixed point ``u = G(u)``, reached to
+    ``|G(u) - u| <= tolerance * (1 + |u|)`` (max norms) by fixed-point iteration (with Aitken's
+    dynamic relaxation, Irons-Tuck form) or Newton's method with a forward-difference Jacobian
+    (``method = "auto"``: fixed point first, Newton from the same start when it fails). The
+    start is the delay mode's value (the sources' outputs before the loop is solved).
+
+In a run
+    At a base step where the loop's instances are due, when the first of them in the order is
+    about to step, every instance of the loop reads its inputs as the algorithm says (Gauss-
+    Seidel: the sources' current outputs), the loop is solved, and then each loop instance
+    steps in its turn with those inputs (the loop's own connections are not read again: the
+    values are the solution at the communication point). So, for the paper's PDC,
+    ``controller.Gamma*_prev`` is the force the plant applies over the same step.
+"""
+
+from __future__ import annotations
+
+import math
+from ctypes import c_double, c_uint
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..fmi.status import DIVERGED, ERROR, FMI2_WARNING, Stop, failure, step_failure
+from ..scenario import Connection, Scenario, ScenarioError
+from ..timegrid import clean_time
+from .connections import Connections
+from .fixed_step import ALGORITHMS, stepper
+from .schedule import Schedule
+
+__all__ = ["AlgebraicLoop", "find_loops", "LoopStats", "LoopSolver", "LoopFailed",
+           "make_stepper", "loop_summary", "check_loops", "check_iterable"]
+
+
+# ---------------------------------------------------------------------------------------------
+# finding the loops
+
+
+@dataclass
+class AlgebraicLoop:
+    instances: list[str]
+    """in the scenario's order"""
+    connections: list[Connection]
+    """the connections inside the loop"""
+    torn: list[Connection]
+    """the feedback connections the loop is torn at (their inputs are the unknowns)"""
+
+    @property
+    def variables(self) -> list[str]:
+        """the loop's inputs (``instance.variable``)"""
+        return [c.target_name for c in self.connections]
+
+    def __str__(self) -> str:
+        return " -> ".join(dict.fromkeys(
+            n for c in self.connections for n in (c.source_name, c.target_name)))
+
+    def as_dict(self) -> dict:
+        return {"instances": self.instances, "variables": self.variables,
+                "torn": [c.target_name for c in self.torn],
+                "connections": [f"{c.source_name} -> {c.target_name}" for c in self.connections]}
+
+
+def _feedthrough(md) -> dict[str, list[str]]:
+    """output -> the inputs it depends on directly (FMI 2.0: no attribute = every input)."""
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    out: dict[str, list[str]] = {}
+    for u in md.outputs:
+        deps = inputs if u.dependencies is None else [
+            d.name for d in u.dependencies if d.causality == "input"]
+        out[u.variable.name] = list(deps)
+    return out
+
+
+def _tarjan(nodes: list[str], edges: dict[str, list[str]]) -> list[list[str]]:
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on: set[str] = set()
+    stack: list[str] = []
+    out: list[list[str]] = []
+    counter = 0
+    for root in nodes:
+        if root in index:
+            continue
+        work = [(root, iter(edges.get(root, ())))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, it = work[-1]
+            advanced = False
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(edges.get(w, ()))))
+                    advanced = True
+                    break
+                if w in on:
+                    low[v] = min(low[v], index[w])
+            if advanced:
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                out.append(comp)
+    return out
+
+
+def find_loops(s: Scenario, models: dict | None = None) -> list[AlgebraicLoop]:
+    """The algebraic loops of a validated scenario (``models``: instance -> ModelDescription,
+    default the ones :func:`cosim.scenario.validate` keeps)."""
+    models = models if models is not None else s._models
+    edges: dict[str, list[str]] = {}
+    nodes: list[str] = []
+    for name in s.fmus:
+        md = models[name]
+        for out, deps in _feedthrough(md).items():
+            for d in deps:
+                edges.setdefault(f"{name}.{d}", []).append(f"{name}.{out}")
+                nodes.append(f"{name}.{d}")
+    for c in s.connections:
+        edges.setdefault(c.source_name, []).append(c.target_name)
+        nodes.append(c.source_name)
+    nodes = list(dict.fromkeys(nodes))
+    pos = {n: k for k, n in enumerate(s.effective_order)}
+    loops = []
+    for comp in _tarjan(nodes, edges):
+        members = set(comp)
+        inside = [c for c in s.connections
+                  if c.source_name in members and c.target_name in members]
+        if len(comp) < 2 and not inside:
+            continue
+        instances = sorted({c.target for c in inside} | {c.source for c in inside},
+                           key=pos.get)
+        torn = [c for c in inside if pos[c.source] >= pos[c.target]]
+        loops.append(AlgebraicLoop(instances, inside, torn))
+    loops.sort(key=lambda lp: min(pos[i] for i in lp.instances))
+    return loops
+
+
+def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
+    """Refuse (ScenarioError) loops "iterate" cannot solve: other than Real, or whose
+    instances do not share one communication step."""
+    models = s._models
+    problems = []
+    for lp in loops:
+        for c in lp.connections:
+            v = {x.name: x for x in models[c.target].modelVariables}[c.target_var]
+            if v.type != "Real":
+                problems.append(f"algebraic loop {lp}: {c.target_name} is {v.type}; "
+                                f"coupling.algebraic_loops = \"iterate\" solves Real loops only")
+        steps = {s.steps_multiple(i) for i in lp.instances}
+        if len(steps) > 1:
+            problems.append(f"algebraic loop {lp}: its instances {', '.join(lp.instances)} "
+                            f"have different communication steps; \"iterate\" needs one step")
+    if problems:
+        raise ScenarioError("coupling: " + "; ".join(problems))
+
+
+def check_loops(s: Scenario) -> LoopStats | None:
+    """Before any FMU is loaded: with "iterate", refuse loops it cannot solve; the statistics
+    the run fills (None in delay mode or without loops)."""
+    if not s.coupling.iterate:
+        return None
+    loops = find_loops(s)
+    if not loops:
+        return None
+    check_iterable(s, loops)
+    return LoopStats()
+
+
+def loop_summary(s: Scenario) -> list[dict]:
+    """For ``cosim check``: every loop and how it is treated."""
+    out = []
+    for lp in find_loops(s):
+        d = lp.as_dict()
+        if s.coupling.iterate:
+            d["treatment"] = (f"iterate ({s.coupling.method}, tolerance {s.coupling.tolerance:g}"
+                              f", at most {s.coupling.max_iterations} iterations)")
+        else:
+            d["treatment"] = "delay (broken by the algorithm: see the connections' delays)"
+        out.append(d)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# solving one
+
+
+@dataclass
+class LoopStats:
+    """Loop evaluations per solved communication point."""
+
+    points: int = 0
+    total: int = 0
+    max: int = 0
+    newton_points: int = 0
+
+    def add(self, n: int) -> None:
+        self.points += 1
+        self.total += n
+        if n > self.max:
+            self.max = n
+
+    def as_dict(self) -> dict:
+        return {"points": self.points,
+                "mean": self.total / self.points if self.points else 0.0,
+                "max": self.max, "newton_points": self.newton_points}
+
+
+class LoopFailed(Exception):
+    def __init__(self, residual: float, iterations: int, how: str):
+        super().__init__(how)
+        self.residual, self.iterations, self.how = residual, iterations, how
+
+
+class LoopSolver:
+    """One loop on live instances: ``solve()`` at a communication point (raises
+    :class:`Stop`); ``evaluate(u)`` is G."""
+
+    def __init__(self, loop: AlgebraicLoop, conns: Connections, coupling, stats: LoopStats):
+        self.loop, self.coupling, self.stats = loop, coupling, stats
+        idx = conns.idx
+        self.conns = conns
+        self.members = [idx[n] for n in loop.instances]
+        inside = {(c.source_name, c.target_name) for c in loop.connections}
+        torn = {(c.source_name, c.target_name) for c in loop.torn}
+        # where each connection into a member sits: (buffer j, position)
+        self.u_slots = []  # torn inputs: (target, j, pos)
+        self.torn_sources = []  # (source index, vr)
+        self.forward: list[list[tuple]] = [[] for _ in self.members]
+        """per member (in order): (j, pos, source index, vr) of the forward loop inputs"""
+        self.sets: list[list[int]] = [[] for _ in self.members]
+        """per member: the input buffers j that carry loop inputs"""
+        for m, t in enumerate(self.members):
+            for j, group in enumerate(conns.conns[t]):
+                for pos, c in enumerate(group):
+                    key = (c.source_name, c.target_name)
+                    if key not in inside:
+                        continue
+                    src = idx[c.source]
+                    vr = conns.insts[src].variables[c.source_var].valueReference
+                    if key in torn:
+                        self.u_slots.append((t, j, pos))
+                        self.torn_sources.append((src, vr))
+                    else:
+                        self.forward[m].append((j, pos, src, vr))
+                    if j not in self.sets[m]:
+                        self.sets[m].append(j)
+        self.n = len(self.u_slots)
+        self.names = [c.target_name for c in loop.torn]
+        self._one_vr = (c_uint * 1)()
+        self._one = (c_double * 1)()
+
+    def _get(self, src: int, vr: int) -> float:
+        inst = self.conns.insts[src]
+        self._one_vr[0] = vr
+        st = inst.raw("fmi2GetReal")(inst.component, self._one_vr, 1, self._one)
+        if st > FMI2_WARNING:
+            raise failure(st, src, "getting outputs (algebraic loop)")
+        return self._one[0]
+
+    def current(self) -> np.ndarray:
+        inputs = self.conns.inputs
+        return np.array([inputs[t][j].buffer[pos] for t, j, pos in self.u_slots])
+
+    def evaluate(self, u) -> np.ndarray:
+        """G(u): set the torn inputs to u, pass the values along the loop, get the torn
+        sources' outputs."""
+        inputs = self.conns.inputs
+        for k, (t, j, pos) in enumerate(self.u_slots):
+            inputs[t][j].buffer[pos] = u[k]
+        for m, t in enumerate(self.members):
+            for j, pos, src, vr in self.forward[m]:
+                inputs[t][j].buffer[pos] = self._get(src, vr)
+            for j in self.sets[m]:
+                put, comp, vrs, k, buf, _real, _j = inputs[t][j]
+                st = put(comp, vrs, k, buf)
+                if st > FMI2_WARNING:
+                    raise failure(st, t, "setting inputs (algebraic loop)")
+        return np.array([self._get(src, vr) for src, vr in self.torn_sources])
+
+    # -- the iterations ----------------------------------------------------------------------
+    def _converged(self, r, u) -> bool:
+        return float(np.max(np.abs(r))) <= self.coupling.tolerance * (
+            1.0 + float(np.max(np.abs(u))))
+
+    def fixed_point(self, u, cap: int, aitken: bool) -> tuple[np.ndarray, int]:
+        n_eval = 0
+        omega = 1.0
+        r_prev = None
+        r0 = None
+        while n_eval < cap:
+            g = self.evaluate(u)
+            n_eval += 1
+            r = g - u
+            if not np.all(np.isfinite(r)):
+                raise LoopFailed(math.inf, n_eval, "fixed-point iteration: non-finite values")
+            if self._converged(r, u):
+                return u, n_eval
+            res = float(np.max(np.abs(r)))
+            if r0 is None:
+                r0 = res
+            elif res > 1e6 * (1.0 + r0):
+                raise LoopFailed(res, n_eval, "fixed-point iteration diverges")
+            if aitken and r_prev is not None:
+                dr = r - r_prev
+                den = float(dr @ dr)
+                if den > 0.0:
+                    omega = -omega * float(r_prev @ dr) / den
+            u = u + omega * r
+            r_prev = r
+        raise LoopFailed(res, n_eval, "fixed-point iteration: iteration cap reached")
+
+    def newton(self, u, cap: int) -> tuple[np.ndarray, int]:
+        n_eval = 0
+        n = self.n
+        res = math.inf
+        while n_eval < cap:
+            g = self.evaluate(u)
+            n_eval += 1
+            r = g - u
+            res = float(np.max(np.abs(r)))
+            if not math.isfinite(res):
+                raise LoopFailed(res, n_eval, "Newton: non-finite values")
+            if self._converged(r, u):
+                return u, n_eval
+            if n_eval + n > cap:
+                break
+            J = np.empty((n, n))
+            for j in range(n):
+                d = 1.4901161193847656e-08 * max(1.0, abs(u[j]))
+                up = u.copy()
+                up[j] += d
+                J[:, j] = ((self.evaluate(up) - up) - r) / d
+                n_eval += 1
+            try:
+                du = np.linalg.solve(J, -r)
+            except np.linalg.LinAlgError:
+                raise LoopFailed(res, n_eval, "Newton: singular Jacobian") from None
+            u = u + du
+        raise LoopFailed(res, n_eval, "Newton: iteration cap reached")
+
+    def solve(self, t: float) -> np.ndarray:
+        """Solve the loop at communication point t (its inputs are left set to the solution);
+        raises :class:`Stop` (status error) when it does not converge."""
+        k = self.coupling
+        u0 = self.current()
+        cap = k.max_iterations
+        spent = 0
+        tried = []
+        try:
+            if k.method != "newton":
+                try:
+                    u, used = self.fixed_point(u0, cap, k.acceleration == "aitken")
+                    self.stats.add(used)
+                    return u
+                except LoopFailed as e:
+                    if k.method != "auto":
+                        raise
+                    spent, tried = e.iterations, [e.how]
+            u, used = self.newton(u0, cap)
+            self.stats.newton_points += 1
+            self.stats.add(spent + used)
+            return u
+        except LoopFailed as e:
+            how = "; then ".join(tried + [e.how])
+            raise Stop(ERROR, None,
+                       f"algebraic loop [{', '.join(self.loop.variables)}] did not converge at "
+                       f"t = {clean_time(t)!r}: residual {e.residual:.3g} after "
+                       f"{spent + e.iterations} iterations ({how}; tolerance {k.tolerance:g}, "
+                       f"at most {k.max_iterations} iterations per method, method "
+                       f"{k.method})") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# in a run
+
+
+def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopStats | None
+                 ) -> Callable[[int, float, tuple[int, ...]], None]:
+    """The stepping function of the run: the fixed-step algorithm's own (:func:`stepper`)
+    unless ``[coupling] algebraic_loops = "iterate"`` and the system has loops."""
+    algorithm = ALGORITHMS[s.algorithm](conns)
+    if stats is None:
+        return stepper(algorithm, sched, conns)
+    loops = find_loops(s)
+    solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in loops]
+    return loop_stepper(algorithm, sched, conns, solvers)
+
+
+def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: list[LoopSolver]
+                 ) -> Callable[[int, float, tuple[int, ...]], None]:
+    """:func:`cosim.algorithm.fixed_step.stepper` with the loops solved: the same transfers,
+    checks and ``fmi2DoStep``, but an instance of a loop takes its inputs when the loop is
+    solved (just before the loop's first instance steps), not again before its own step."""
+    before_all, before_step = algorithm.before_all, algorithm.before_step
+    inputs = conns.inputs
+    comps = [inst.component for inst in conns.insts]
+    dostep = [inst.raw("fmi2DoStep") for inst in conns.insts]
+    N, M, H, base = schedule.n_steps, schedule.multiples, schedule.steps, schedule.base_step
+    nonfinite_input = conns.nonfinite_input
+    solver_of: dict[int, LoopSolver] = {}
+    for sv in solvers:
+        for i in sv.members:
+            solver_of[i] = sv
+
+    def read(i: int) -> None:
+        for get, comp, vrs, k, view, si in before_step[i]:
+            st = get(comp, vrs, k, view)
+            if st > FMI2_WARNING:
+                raise failure(st, si, "getting outputs")
+        for put, comp, vrs, k, buf, real, j in inputs[i]:
+            st = put(comp, vrs, k, buf)
+            if st > FMI2_WARNING:
+                raise failure(st, i, "setting inputs")
+
+    def check(i: int) -> None:
+        for put, comp, vrs, k, buf, real, j in inputs[i]:
+            if real:
+                x = sum(buf)
+                if x - x:
+                    src, what = nonfinite_input(i, j)
+                    raise Stop(DIVERGED, src, f"non-finite value: {what}")
+
+    def step(n: int, t: float, due: tuple[int, ...]) -> None:
+        for i in due:
+            for get, comp, vrs, k, view, si in before_all[i]:
+                st = get(comp, vrs, k, view)
+                if st > FMI2_WARNING:
+                    raise failure(st, si, "getting outputs")
+        solved = set()
+        for i in due:
+            sv = solver_of.get(i)
+            if sv is None:
+                for get, comp, vrs, k, view, si in before_step[i]:
+                    st = get(comp, vrs, k, view)
+                    if st > FMI2_WARNING:
+                        raise failure(st, si, "getting outputs")
+                for put, comp, vrs, k, buf, real, j in inputs[i]:
+                    if real:
+                        x = sum(buf)
+                        if x - x:
+                            src, what = nonfinite_input(i, j)
+                            raise Stop(DIVERGED, src, f"non-finite value: {what}")
+                    st = put(comp, vrs, k, buf)
+                    if st > FMI2_WARNING:
+                        raise failure(st, i, "setting inputs")
+            elif id(sv) not in solved:
+                solved.add(id(sv))
+                for m in sv.members:
+                    read(m)
+                sv.solve(t)
+                for m in sv.members:
+                    check(m)
+            h = H[i] if n + M[i] <= N else (N - n) * base
+            st = dostep[i](comps[i], t, h, 1)
+            if st > FMI2_WARNING:
+                raise step_failure(st, i, t, h)
+
+    return step

@@ -1,0 +1,108 @@
+"""The ``[coupling]`` table of a scenario: how algebraic loops are treated.
+
+```toml
+[coupling]
+algebraic_loops = "delay"     # or "iterate": solve every loop at each communication point
+tolerance = 1e-10             # |G(u) - u| <= tolerance * (1 + |u|) (max norms)
+max_iterations = 50           # loop evaluations (set/get rounds) per communication point
+method = "auto"               # "fixed-point", "newton", or "auto": fixed point, then Newton
+acceleration = "aitken"       # of the fixed-point iteration: "aitken" or "none"
+```
+
+Only words and checks live here (imported by :mod:`cosim.scenario`); the loops are found and
+solved by :mod:`cosim.algorithm.loops`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .schema import Checker, ScenarioError, fmt
+
+__all__ = ["Coupling", "COUPLING_KEYS", "LOOP_TREATMENTS", "LOOP_METHODS", "ACCELERATIONS",
+           "read_coupling", "check_coupling", "set_coupling"]
+
+COUPLING_KEYS = ("algebraic_loops", "tolerance", "max_iterations", "method", "acceleration")
+LOOP_TREATMENTS = ("delay", "iterate")
+LOOP_METHODS = ("auto", "fixed-point", "newton")
+ACCELERATIONS = ("aitken", "none")
+
+
+@dataclass
+class Coupling:
+    algebraic_loops: str = "delay"
+    """``"delay"``: a loop is broken by the algorithm's delay (one communication step on the
+    feedback connection); ``"iterate"``: solved at every communication point"""
+    tolerance: float = 1e-10
+    max_iterations: int = 50
+    method: str = "auto"
+    acceleration: str = "aitken"
+
+    @property
+    def iterate(self) -> bool:
+        return self.algebraic_loops == "iterate"
+
+    def as_dict(self) -> dict:
+        return {"algebraic_loops": self.algebraic_loops, "tolerance": self.tolerance,
+                "max_iterations": self.max_iterations, "method": self.method,
+                "acceleration": self.acceleration}
+
+
+def read_coupling(c: Checker, data: dict) -> Coupling:
+    """``[coupling]`` of a scenario file (problems go to ``c``)."""
+    table = c.get(data, "coupling", "", (dict,), "a table [coupling]", default={})
+    c.keys(table, "coupling", COUPLING_KEYS)
+    d = Coupling()
+    loops = c.get(table, "algebraic_loops", "coupling", (str,),
+                  f"one of {', '.join(LOOP_TREATMENTS)}", default=d.algebraic_loops)
+    tol = c.get(table, "tolerance", "coupling", (int, float), "a positive number",
+                default=d.tolerance)
+    cap = c.get(table, "max_iterations", "coupling", (int,), "a positive integer",
+                default=d.max_iterations)
+    method = c.get(table, "method", "coupling", (str,), f"one of {', '.join(LOOP_METHODS)}",
+                   default=d.method)
+    acc = c.get(table, "acceleration", "coupling", (str,),
+                f"one of {', '.join(ACCELERATIONS)}", default=d.acceleration)
+    out = Coupling(loops, float(tol), int(cap), method, acc)
+    for problem in _problems(out):
+        c.add(*problem)
+    return out
+
+
+def _problems(k: Coupling) -> list[tuple[str, str]]:
+    out = []
+    if k.algebraic_loops not in LOOP_TREATMENTS:
+        out.append(("coupling.algebraic_loops", f"{fmt(k.algebraic_loops)} is not allowed "
+                                                f"(allowed: {', '.join(LOOP_TREATMENTS)})"))
+    if not k.tolerance > 0:
+        out.append(("coupling.tolerance", f"{fmt(k.tolerance)}: must be positive"))
+    if not k.max_iterations >= 1:
+        out.append(("coupling.max_iterations", f"{fmt(k.max_iterations)}: must be >= 1"))
+    if k.method not in LOOP_METHODS:
+        out.append(("coupling.method", f"{fmt(k.method)} is not allowed "
+                                       f"(allowed: {', '.join(LOOP_METHODS)})"))
+    if k.acceleration not in ACCELERATIONS:
+        out.append(("coupling.acceleration", f"{fmt(k.acceleration)} is not allowed "
+                                             f"(allowed: {', '.join(ACCELERATIONS)})"))
+    return out
+
+
+def check_coupling(k: Coupling) -> None:
+    problems = _problems(k)
+    if problems:
+        raise ScenarioError("; ".join(f"{w}: {m}" for w, m in problems))
+
+
+def set_coupling(s, algebraic_loops: str | None = None, *, tolerance: float | None = None,
+                 max_iterations: int | None = None, method: str | None = None) -> None:
+    """Like ``--coupling``: change the scenario's treatment of algebraic loops (checked)."""
+    k = s.coupling
+    if algebraic_loops is not None:
+        k.algebraic_loops = algebraic_loops
+    if tolerance is not None:
+        k.tolerance = float(tolerance)
+    if max_iterations is not None:
+        k.max_iterations = int(max_iterations)
+    if method is not None:
+        k.method = method
+    check_coupling(k)
