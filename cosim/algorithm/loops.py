@@ -249,63 +249,103 @@ class LoopSolver:
         self.loop, self.coupling, self.stats = loop, coupling, stats
         idx = conns.idx
         self.conns = conns
+        insts = conns.insts
         self.members = [idx[n] for n in loop.instances]
-        inside = {(c.source_name, c.target_name) for c in loop.connections}
         torn = {(c.source_name, c.target_name) for c in loop.torn}
-        # where each connection into a member sits: (buffer j, position)
-        self.u_slots = []  # torn inputs: (target, j, pos)
-        self.torn_sources = []  # (source index, vr)
-        self.forward: list[list[tuple]] = [[] for _ in self.members]
-        """per member (in order): (j, pos, source index, vr) of the forward loop inputs"""
-        self.sets: list[list[int]] = [[] for _ in self.members]
-        """per member: the input buffers j that carry loop inputs"""
-        for m, t in enumerate(self.members):
+        pos_of = {}  # (target, target_var) -> (j, pos) in the target's input buffers
+        for t in self.members:
             for j, group in enumerate(conns.conns[t]):
                 for pos, c in enumerate(group):
-                    key = (c.source_name, c.target_name)
-                    if key not in inside:
-                        continue
-                    src = idx[c.source]
-                    vr = conns.insts[src].variables[c.source_var].valueReference
-                    if key in torn:
-                        self.u_slots.append((t, j, pos))
-                        self.torn_sources.append((src, vr))
-                    else:
-                        self.forward[m].append((j, pos, src, vr))
-                    if j not in self.sets[m]:
-                        self.sets[m].append(j)
-        self.n = len(self.u_slots)
-        self.names = [c.target_name for c in loop.torn]
-        self._one_vr = (c_uint * 1)()
-        self._one = (c_double * 1)()
-
-    def _get(self, src: int, vr: int) -> float:
-        inst = self.conns.insts[src]
-        self._one_vr[0] = vr
-        st = inst.raw("fmi2GetReal")(inst.component, self._one_vr, 1, self._one)
-        if st > FMI2_WARNING:
-            raise failure(st, src, "getting outputs (algebraic loop)")
-        return self._one[0]
+                    pos_of[(t, c.target_var)] = (j, pos)
+        # per member, in order: one fmi2SetReal of its loop inputs (own arrays), preceded by one
+        # fmi2GetReal per forward source straight into that array; the torn sources are read at
+        # the end, one fmi2GetReal per source into `out` (the value of G)
+        self.u_where: list[tuple[int, int]] = []  # torn input k: (member m, slot in its array)
+        self.plan = []  # per member: (set, comp, vrs, n, values, [(get, comp, vrs, n, view, src)])
+        self.slots: list[list[tuple[int, int, int]]] = []  # per member: (slot, j, pos)
+        loop_conns = [c for c in loop.connections]
+        for m, t in enumerate(self.members):
+            mine = [c for c in loop_conns if idx[c.target] == t]
+            fwd = [c for c in mine if (c.source_name, c.target_name) not in torn]
+            back = [c for c in mine if (c.source_name, c.target_name) in torn]
+            fwd_srcs = list(dict.fromkeys(idx[c.source] for c in fwd))
+            ordered = [c for si in fwd_srcs for c in fwd if idx[c.source] == si] + back
+            k = len(ordered)
+            values = (c_double * k)()
+            vrs = (c_uint * k)(*[insts[t].variables[c.target_var].valueReference
+                                 for c in ordered])
+            gets, off = [], 0
+            for si in fwd_srcs:
+                group = [c for c in fwd if idx[c.source] == si]
+                view = (c_double * len(group)).from_buffer(values, off * 8)
+                svrs = (c_uint * len(group))(*[insts[si].variables[c.source_var].valueReference
+                                               for c in group])
+                gets.append((insts[si].raw("fmi2GetReal"), insts[si].component, svrs,
+                             len(group), view, si))
+                off += len(group)
+            for slot in range(off, k):
+                self.u_where.append((m, slot))
+            self.slots.append([(slot, *pos_of[(t, c.target_var)])
+                               for slot, c in enumerate(ordered)])
+            self.plan.append((insts[t].raw("fmi2SetReal"), insts[t].component, vrs, k, values,
+                              gets, t))
+        self.torn_conns = [c for m, t in enumerate(self.members)
+                           for c in ([c for c in loop_conns if idx[c.target] == t and
+                                      (c.source_name, c.target_name) in torn])]
+        self.n = len(self.u_where)
+        out_srcs = list(dict.fromkeys(idx[c.source] for c in self.torn_conns))
+        self.out = (c_double * self.n)()
+        self.out_gets = []
+        self.out_order = []  # position in `out` of torn input k
+        off = 0
+        for si in out_srcs:
+            group = [k for k, c in enumerate(self.torn_conns) if idx[c.source] == si]
+            view = (c_double * len(group)).from_buffer(self.out, off * 8)
+            svrs = (c_uint * len(group))(*[
+                insts[si].variables[self.torn_conns[k].source_var].valueReference for k in group])
+            self.out_gets.append((insts[si].raw("fmi2GetReal"), insts[si].component, svrs,
+                                  len(group), view, si))
+            self.out_order.extend(group)
+        self.perm = np.argsort(np.array(self.out_order, dtype=int)) if self.n else None
+        self.names = [c.target_name for c in self.torn_conns]
+        self.omega = 1.0
 
     def current(self) -> np.ndarray:
+        """The torn inputs as the algorithm left them (the delay mode's values)."""
         inputs = self.conns.inputs
-        return np.array([inputs[t][j].buffer[pos] for t, j, pos in self.u_slots])
+        u = np.empty(self.n)
+        for k, (m, slot) in enumerate(self.u_where):
+            _slot, j, pos = self.slots[m][slot]
+            u[k] = inputs[self.members[m]][j].buffer[pos]
+        return u
 
     def evaluate(self, u) -> np.ndarray:
-        """G(u): set the torn inputs to u, pass the values along the loop, get the torn
-        sources' outputs."""
-        inputs = self.conns.inputs
-        for k, (t, j, pos) in enumerate(self.u_slots):
-            inputs[t][j].buffer[pos] = u[k]
-        for m, t in enumerate(self.members):
-            for j, pos, src, vr in self.forward[m]:
-                inputs[t][j].buffer[pos] = self._get(src, vr)
-            for j in self.sets[m]:
-                put, comp, vrs, k, buf, _real, _j = inputs[t][j]
-                st = put(comp, vrs, k, buf)
+        """G(u): set the torn inputs to u, pass the values along the loop (get, set, in
+        order), get the torn connections' sources."""
+        plan = self.plan
+        for k, (m, slot) in enumerate(self.u_where):
+            plan[m][4][slot] = u[k]
+        for put, comp, vrs, k, values, gets, t in plan:
+            for get, gcomp, gvrs, gk, view, si in gets:
+                st = get(gcomp, gvrs, gk, view)
                 if st > FMI2_WARNING:
-                    raise failure(st, t, "setting inputs (algebraic loop)")
-        return np.array([self._get(src, vr) for src, vr in self.torn_sources])
+                    raise failure(st, si, "getting outputs (algebraic loop)")
+            st = put(comp, vrs, k, values)
+            if st > FMI2_WARNING:
+                raise failure(st, t, "setting inputs (algebraic loop)")
+        for get, gcomp, gvrs, gk, view, si in self.out_gets:
+            st = get(gcomp, gvrs, gk, view)
+            if st > FMI2_WARNING:
+                raise failure(st, si, "getting outputs (algebraic loop)")
+        return np.frombuffer(self.out, dtype=np.float64)[self.perm]
+
+    def sync(self) -> None:
+        """Copy the values last set into the algorithm's input buffers (checks, reports)."""
+        inputs = self.conns.inputs
+        for m, t in enumerate(self.members):
+            values = self.plan[m][4]
+            for slot, j, pos in self.slots[m]:
+                inputs[t][j].buffer[pos] = values[slot]
 
     # -- the iterations ----------------------------------------------------------------------
     def _converged(self, r, u) -> bool:
@@ -314,7 +354,7 @@ class LoopSolver:
 
     def fixed_point(self, u, cap: int, aitken: bool) -> tuple[np.ndarray, int]:
         n_eval = 0
-        omega = 1.0
+        omega = self.omega if aitken else 1.0  # the last point's relaxation: a warm start
         r_prev = None
         r0 = None
         while n_eval < cap:
@@ -324,6 +364,8 @@ class LoopSolver:
             if not np.all(np.isfinite(r)):
                 raise LoopFailed(math.inf, n_eval, "fixed-point iteration: non-finite values")
             if self._converged(r, u):
+                if aitken and 0.0 < omega < 10.0:
+                    self.omega = omega
                 return u, n_eval
             res = float(np.max(np.abs(r)))
             if r0 is None:
@@ -381,6 +423,7 @@ class LoopSolver:
                 try:
                     u, used = self.fixed_point(u0, cap, k.acceleration == "aitken")
                     self.stats.add(used)
+                    self.sync()
                     return u
                 except LoopFailed as e:
                     if k.method != "auto":
@@ -389,6 +432,7 @@ class LoopSolver:
             u, used = self.newton(u0, cap)
             self.stats.newton_points += 1
             self.stats.add(spent + used)
+            self.sync()
             return u
         except LoopFailed as e:
             how = "; then ".join(tried + [e.how])
