@@ -37,6 +37,7 @@ BENCHMARKS: dict[str, str] = {
     "importers": "benchmarks.bench_importers:bench_importers",
     "dynamics": "benchmarks.bench_dynamics:bench_dynamics",
     "master_loop": "benchmarks.bench_master:bench_master_loop",
+    "coupling": "benchmarks.bench_coupling:bench_coupling",
 }
 
 

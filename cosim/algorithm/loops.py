@@ -309,6 +309,7 @@ class LoopSolver:
         self.perm = np.argsort(np.array(self.out_order, dtype=int)) if self.n else None
         self.names = [c.target_name for c in self.torn_conns]
         self.omega = 1.0
+        self.history: list[np.ndarray] = []
 
     def current(self) -> np.ndarray:
         """The torn inputs as the algorithm left them (the delay mode's values)."""
@@ -318,6 +319,20 @@ class LoopSolver:
             _slot, j, pos = self.slots[m][slot]
             u[k] = inputs[self.members[m]][j].buffer[pos]
         return u
+
+    def start(self) -> np.ndarray:
+        """The first guess: the solutions of the last three points extrapolated (quadratic),
+        or, before there are three, the algorithm's values (the delay mode's)."""
+        h = self.history
+        if len(h) == 3:
+            return 3.0 * h[2] - 3.0 * h[1] + h[0]
+        return self.current()
+
+    def remember(self, u) -> None:
+        h = self.history
+        h.append(u)
+        if len(h) > 3:
+            del h[0]
 
     def evaluate(self, u) -> np.ndarray:
         """G(u): set the torn inputs to u, pass the values along the loop (get, set, in
@@ -414,7 +429,7 @@ class LoopSolver:
         """Solve the loop at communication point t (its inputs are left set to the solution);
         raises :class:`Stop` (status error) when it does not converge."""
         k = self.coupling
-        u0 = self.current()
+        u0 = self.start()
         cap = k.max_iterations
         spent = 0
         tried = []
@@ -424,6 +439,7 @@ class LoopSolver:
                     u, used = self.fixed_point(u0, cap, k.acceleration == "aitken")
                     self.stats.add(used)
                     self.sync()
+                    self.remember(u)
                     return u
                 except LoopFailed as e:
                     if k.method != "auto":
@@ -433,6 +449,7 @@ class LoopSolver:
             self.stats.newton_points += 1
             self.stats.add(spent + used)
             self.sync()
+            self.remember(u)
             return u
         except LoopFailed as e:
             how = "; then ".join(tried + [e.how])
