@@ -61,6 +61,9 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--coupling", choices=("delay", "iterate"),
                    help="algebraic loops: broken by the algorithm's delay, or solved at every "
                         "communication point (default: the scenario's [coupling])")
+    g.add_argument("--record-interval", type=float, metavar="SECONDS",
+                   help="record every SECONDS (a multiple of the base step; default: the "
+                        "scenario's)")
     g.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
                    help="set a parameter (repeatable), e.g. --set plant.delta_m=0.5")
     g = p.add_argument_group("scenario presets (defined by the scenario's [options] table)")
@@ -93,6 +96,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where to write the results (default: out/run)")
     p.add_argument("--no-plots", action="store_true", help="skip the plot hooks")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--stream", action="store_true",
+                   help="write the rows as the run goes (memory bounded); implied by "
+                        "--format parquet and --csv-per-instance")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="results.csv (default) or results.parquet")
+    p.add_argument("--csv-per-instance", action="store_true",
+                   help="also one CSV per instance, <instance>.csv, Time first (OSP cosim-cli "
+                        "style)")
     p.set_defaults(handler=cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario; show the schedule and the "
@@ -153,6 +164,9 @@ def prepare(args) -> Any:
     sc.set_times(s, args.begin_time, args.duration)
     if args.master:
         sc.set_algorithm(s, args.master)
+    if getattr(args, "record_interval", None) is not None:
+        s.record_interval = float(args.record_interval)
+        sc.check(s)
     if getattr(args, "coupling", None):
         from .coupling import set_coupling
 
@@ -229,13 +243,22 @@ def cmd_run(args) -> int:
             bar.n = min(t - t0, total)
             bar.refresh()
 
+    from .observer import stream
+
+    streaming = args.stream or args.format != "csv" or args.csv_per_instance
+    sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
+        if streaming else None
     try:
-        result = master.run(s, progress=progress)
+        result = master.run(s, progress=progress, sinks=sinks)
     finally:
         if bar is not None:
             bar.close()
 
-    results.write_result_csv(result, out / results.RESULTS_CSV)
+    if streaming:
+        stream.load_rows(result, out, args.format) if hooks else None
+    else:
+        results.write_result_csv(result, out / results.RESULTS_CSV)
+    stream.write_units(out / "units.json", s, s.record)
     results.write_log(out / results.LOG_TXT, result)
     metrics = result.metrics()
     results.write_json(out / results.METRICS_JSON, metrics)

@@ -27,6 +27,7 @@ from .fmi.files import unzip_fmu
 from .fmi.instance import Instance, LogMessage
 from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
 from .observer.recorder import Recorder, StopCondition
+from .observer.stream import StreamingRecorder
 from .scenario import Scenario, ScenarioError, load_hook, validate
 from .timegrid import clean_time
 
@@ -99,11 +100,14 @@ class RunResult:
 
 def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_condition: StopCondition | None = None, progress_every: int | None = None,
-        workdir: str | Path | None = None) -> RunResult:
+        workdir: str | Path | None = None, sinks: list | None = None) -> RunResult:
     """Run a scenario to its stop time, or until an FMU fails or a stop condition fires.
 
     Raises :class:`~cosim.scenario.ScenarioError` for bad input (before any FMU is loaded);
     every failure after that is reported in the returned :class:`RunResult`.
+
+    ``sinks`` (:mod:`cosim.observer.stream`): the rows go to them as the run goes (memory
+    bounded), and the result holds none.
     """
     s = scenario
     models = validate(s)
@@ -116,7 +120,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     insts: list[Instance] = []
     status, message, failed, steps = OK, "", None, 0
     t_reached = s.start_time
-    recorder = Recorder(s.record, hook)
+    recorder = Recorder(s.record, hook) if sinks is None else \
+        StreamingRecorder(s.record, hook, sinks)
     try:
         insts = _instances(s, models, workdir)
         try:

@@ -1,0 +1,206 @@
+"""Results written as the run goes: the recorder keeps one chunk of rows in memory and hands
+each full chunk to its sinks, so memory stays bounded whatever the duration.
+
+Sinks (any object with ``write(times, values)`` and ``close()``):
+
+* :class:`CsvSink` -- ``results.csv``, the same bytes as :func:`cosim.results.write_csv`;
+* :class:`InstanceCsvSink` -- one CSV per instance, ``<instance>.csv``, ``Time`` first, then
+  the instance's variables by their own names (as OSP's cosim-cli writes them);
+* :class:`ParquetSink` -- ``results.parquet`` (pyarrow), one row group per chunk, the same
+  columns as the CSV.
+
+:func:`write_units` writes the sidecar ``units.json`` (column -> unit, from the
+modelDescriptions). ``cosim.execution.run(..., sinks=[...])`` streams; without sinks, the run
+keeps every row (the :class:`RunResult` arrays).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .recorder import Recorder
+
+__all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
+           "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS"]
+
+CHUNK_ROWS = 4096
+"""rows kept in memory between two writes"""
+FORMATS = ("csv", "parquet")
+
+
+class StreamingRecorder(Recorder):
+    """A :class:`Recorder` whose rows go to ``sinks`` every ``chunk`` rows. ``rows`` counts
+    the rows of the current chunk (what a :class:`~cosim.fmi.status.Stop` keeps), ``written``
+    those handed to the sinks; :meth:`result` flushes, closes the sinks and returns no rows."""
+
+    def __init__(self, names, stop_condition=None, sinks=(), chunk: int = CHUNK_ROWS):
+        super().__init__(names, stop_condition)
+        self.sinks = list(sinks)
+        self.chunk = max(1, int(chunk))
+        self.written = 0
+        self._closed = False
+
+    def allocate(self, n_rows: int) -> None:
+        super().allocate(min(n_rows, self.chunk))
+        base_record = self.record
+        cap = len(self.times)
+
+        def record(t: float) -> None:
+            if self.rows == cap:
+                self.flush()
+            base_record(t)
+
+        self.record = record
+
+    def flush(self) -> None:
+        n = self.rows
+        if n:
+            t, v = self.times[:n], self.values[:n]
+            for sink in self.sinks:
+                sink.write(t, v)
+            self.written += n
+            self.rows = 0
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self._closed:
+            self._closed = True
+            try:
+                self.flush()
+            finally:
+                for sink in self.sinks:
+                    sink.close()
+        return np.zeros(0), np.zeros((0, len(self.names)))
+
+
+class CsvSink:
+    """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
+    written to ``<name>.tmp`` and renamed on close."""
+
+    def __init__(self, path: str | Path, names: list[str]):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        self.f = open(self.tmp, "w", newline="\n", encoding="utf-8")
+        self.f.write(",".join(["time", *names]) + "\n")
+
+    def write(self, times, values) -> None:
+        self.f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
+                             zip(times.tolist(), values.tolist())))
+
+    def close(self) -> None:
+        if not self.f.closed:
+            self.f.close()
+            os.replace(self.tmp, self.path)
+
+
+class InstanceCsvSink:
+    """One CSV per instance in ``directory``: ``<instance>.csv``, columns ``Time`` and the
+    instance's recorded variables (their names without the instance)."""
+
+    def __init__(self, directory: str | Path, names: list[str]):
+        self.directory = Path(directory)
+        groups: dict[str, list[int]] = {}
+        for k, n in enumerate(names):
+            groups.setdefault(n.partition(".")[0], []).append(k)
+        self.files = []
+        for inst, cols in groups.items():
+            path = self.directory / f"{inst}.csv"
+            f = open(path, "w", newline="\n", encoding="utf-8")
+            f.write(",".join(["Time", *[names[k].partition(".")[2] for k in cols]]) + "\n")
+            self.files.append((f, np.array(cols, dtype=np.intp)))
+
+    def write(self, times, values) -> None:
+        tl = times.tolist()
+        for f, cols in self.files:
+            f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
+                            zip(tl, values[:, cols].tolist())))
+
+    def close(self) -> None:
+        for f, _ in self.files:
+            if not f.closed:
+                f.close()
+
+
+class ParquetSink:
+    """``results.parquet``: columns ``time`` and ``instance.variable`` (float64), one row
+    group per chunk."""
+
+    def __init__(self, path: str | Path, names: list[str]):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.pa = pa
+        self.path = Path(path)
+        self.names = ["time", *names]
+        self.schema = pa.schema([(n, pa.float64()) for n in self.names])
+        self.writer = pq.ParquetWriter(self.path, self.schema)
+
+    def write(self, times, values) -> None:
+        pa = self.pa
+        arrays = [pa.array(np.ascontiguousarray(times))] + [
+            pa.array(np.ascontiguousarray(values[:, k])) for k in range(values.shape[1])]
+        self.writer.write_table(pa.Table.from_arrays(arrays, schema=self.schema))
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+
+def make_sinks(output_dir: str | Path, names: list[str], fmt: str = "csv",
+               per_instance: bool = False) -> list:
+    """The sinks of ``cosim run``: ``results.csv`` or ``results.parquet``, plus one CSV per
+    instance with ``per_instance``."""
+    out = Path(output_dir)
+    if fmt not in FORMATS:
+        raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    sinks = [CsvSink(out / "results.csv", names) if fmt == "csv"
+             else ParquetSink(out / "results.parquet", names)]
+    if per_instance:
+        sinks.append(InstanceCsvSink(out, names))
+    return sinks
+
+
+def load_rows(result, output_dir: str | Path, fmt: str = "csv") -> None:
+    """Read a streamed run's rows back into ``result.time``/``result.values`` (for the
+    post-processing hooks, which take the whole run)."""
+    out = Path(output_dir)
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(out / "results.parquet")
+        data = {n: table.column(n).to_numpy() for n in table.column_names}
+    else:
+        from ..results import read_csv
+
+        data = read_csv(out / "results.csv")
+    result.time = np.asarray(data["time"], dtype=float)
+    result.values = np.column_stack([data[n] for n in result.names]) if result.names else \
+        np.zeros((len(result.time), 0))
+
+
+def units_of(s, names: list[str]) -> dict[str, str]:
+    """column -> unit (``""`` when the FMU gives none), from the modelDescriptions."""
+    out = {"time": "s"}
+    for n in names:
+        inst, _, var = n.partition(".")
+        md = s._models.get(inst)
+        unit = ""
+        if md is not None:
+            v = next((x for x in md.modelVariables if x.name == var), None)
+            if v is not None:
+                unit = getattr(v, "unit", None) or ""
+                if not unit and getattr(v, "declaredType", None) is not None:
+                    unit = getattr(v.declaredType, "unit", None) or ""
+        out[n] = unit
+    return out
+
+
+def write_units(path: str | Path, s, names: list[str]) -> Path:
+    """The sidecar ``units.json``: ``{"time": "s", "plant.x": "m", ...}``."""
+    path = Path(path)
+    path.write_text(json.dumps(units_of(s, names), indent=2) + "\n", encoding="utf-8")
+    return path
