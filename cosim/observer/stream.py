@@ -27,7 +27,7 @@ from .recorder import Recorder
 __all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
            "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS"]
 
-CHUNK_ROWS = 4096
+CHUNK_ROWS = 1024
 """rows kept in memory between two writes"""
 FORMATS = ("csv", "parquet")
 
@@ -37,10 +37,10 @@ class StreamingRecorder(Recorder):
     the rows of the current chunk (what a :class:`~cosim.fmi.status.Stop` keeps), ``written``
     those handed to the sinks; :meth:`result` flushes, closes the sinks and returns no rows."""
 
-    def __init__(self, names, stop_condition=None, sinks=(), chunk: int = CHUNK_ROWS):
+    def __init__(self, names, stop_condition=None, sinks=(), chunk: int | None = None):
         super().__init__(names, stop_condition)
         self.sinks = list(sinks)
-        self.chunk = max(1, int(chunk))
+        self.chunk = max(1, int(CHUNK_ROWS if chunk is None else chunk))
         self.written = 0
         self._closed = False
 
@@ -87,8 +87,9 @@ class CsvSink:
         self.f.write(",".join(["time", *names]) + "\n")
 
     def write(self, times, values) -> None:
-        self.f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
-                             zip(times.tolist(), values.tolist())))
+        for a in range(0, len(times), 256):  # text of 256 rows at a time: little transient
+            self.f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
+                                 zip(times[a:a + 256].tolist(), values[a:a + 256].tolist())))
 
     def close(self) -> None:
         if not self.f.closed:
@@ -113,10 +114,11 @@ class InstanceCsvSink:
             self.files.append((f, np.array(cols, dtype=np.intp)))
 
     def write(self, times, values) -> None:
-        tl = times.tolist()
-        for f, cols in self.files:
-            f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
-                            zip(tl, values[:, cols].tolist())))
+        for a in range(0, len(times), 256):
+            tl = times[a:a + 256].tolist()
+            for f, cols in self.files:
+                f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
+                                zip(tl, values[a:a + 256, cols].tolist())))
 
     def close(self) -> None:
         for f, _ in self.files:

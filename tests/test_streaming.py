@@ -1,0 +1,209 @@
+"""Results written as the run goes (cosim/observer/stream.py).
+
+* CSV, Parquet and one CSV per instance hold the same values as the rows a run keeps in
+  memory; the streamed results.csv has the same bytes as the one written at the end;
+* the peak memory (VmHWM, each run in its own process) of a 20 s run is within 20 MB of a
+  2 s run's when streamed (and is not when the rows are kept: the test measures something);
+* ``cosim run --stream --csv-per-instance --record-interval`` and ``--format parquet``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import master, results, scenario as sc
+from cosim.observer import stream
+
+REPO = Path(__file__).resolve().parents[1]
+N_OUT = 64
+
+WIDE_SCRIPT = f'''
+"""Streaming test FMU: {N_OUT} outputs y_k = sin(k t) + u."""
+import math
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class CosimTestWide(Fmi2Slave):
+    description = "many outputs"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 0.0
+        self.t = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input, start=0.0,
+                                    description="input"))
+        for k in range({N_OUT}):
+            setattr(self, f"y{{k}}", 0.0)
+            self.register_variable(Real(f"y{{k}}", causality=Fmi2Causality.output,
+                                        description=f"output {{k}}"))
+
+    def do_step(self, current_time, step_size):
+        self.t = current_time + step_size
+        for k in range({N_OUT}):
+            setattr(self, f"y{{k}}", math.sin(k * self.t) + self.u)
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def wide_fmu(tmp_path_factory) -> Path:
+    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+
+    if native_toolchain() is None:
+        pytest.skip("no C compiler or Python headers")
+    src = tmp_path_factory.mktemp("wide_src") / "cosimtest_wide.py"
+    src.write_text(textwrap.dedent(WIDE_SCRIPT))
+    return build_fmu(FmuSpec("CosimTestWide", src, binary="native"),
+                     tmp_path_factory.mktemp("wide_fmu"))
+
+
+def wide_text(fmu: Path, duration: float, base: float = 5e-4) -> str:
+    return f'''
+[simulation]
+stop_time = {duration}
+base_step = {base}
+[fmus.a]
+path = "{fmu.as_posix()}"
+[fmus.b]
+path = "{fmu.as_posix()}"
+[[connections]]
+from = "a.y1"
+to = "b.u"
+[[connections]]
+from = "b.y2"
+to = "a.u"
+[record]
+variables = "all outputs"
+'''
+
+
+def wide(fmu: Path, duration: float, base: float = 5e-4) -> sc.Scenario:
+    import tomllib
+
+    s = sc.from_dict(tomllib.loads(wide_text(fmu, duration, base)), fmu.parent, "wide.toml")
+    sc.validate(s)
+    return s
+
+
+def test_formats_hold_the_same_values(wide_fmu, tmp_path):
+    s = wide(wide_fmu, 0.5, 1e-3)  # 501 rows: several chunks below
+    kept = master.run(s)
+    assert kept.ok
+    results.write_result_csv(kept, tmp_path / "kept.csv")
+    d_csv, d_pq = tmp_path / "csv", tmp_path / "pq"
+    d_csv.mkdir()
+    d_pq.mkdir()
+    import cosim.observer.stream as st
+
+    old = st.CHUNK_ROWS
+    st.CHUNK_ROWS = 64
+    try:
+        sinks = stream.make_sinks(d_csv, s.record, "csv", per_instance=True)
+        r1 = master.run(s, sinks=sinks)
+        r2 = master.run(s, sinks=stream.make_sinks(d_pq, s.record, "parquet"))
+    finally:
+        st.CHUNK_ROWS = old
+    assert r1.ok and r2.ok and len(r1.time) == 0  # streamed: nothing kept
+    assert (d_csv / "results.csv").read_bytes() == (tmp_path / "kept.csv").read_bytes()
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(d_pq / "results.parquet")
+    assert table.column_names == ["time", *s.record]
+    assert np.array_equal(table.column("time").to_numpy(), kept.time)
+    for k, name in enumerate(s.record):
+        assert np.array_equal(table.column(name).to_numpy(), kept.values[:, k]), name
+    for inst in ("a", "b"):
+        data = results.read_csv(d_csv / f"{inst}.csv")
+        assert list(data)[0] == "Time"
+        assert np.array_equal(data["Time"], kept.time)
+        for var in list(data)[1:]:
+            assert np.array_equal(data[var], kept[f"{inst}.{var}"]), var
+    assert sorted(list(results.read_csv(d_csv / "a.csv"))[1:]) == sorted(
+        f"y{k}" for k in range(N_OUT))
+
+
+def test_small_chunks_and_a_stop_keep_every_row(wide_fmu, tmp_path):
+    s = wide(wide_fmu, 0.05, 1e-3)
+    kept = master.run(s, stop_condition=lambda t, v: t >= 0.0305)
+    import cosim.observer.stream as st
+
+    old = st.CHUNK_ROWS
+    sink = stream.CsvSink(tmp_path / "results.csv", s.record)
+    try:
+        st.CHUNK_ROWS = 7
+        r = master.run(s, stop_condition=lambda t, v: t >= 0.0305, sinks=[sink])
+    finally:
+        st.CHUNK_ROWS = old
+    assert r.status == kept.status == "diverged"
+    data = results.read_csv(tmp_path / "results.csv")
+    assert np.array_equal(data["time"], kept.time)  # the stopping row kept, as in memory
+
+
+MEASURE = r'''
+import json, sys, tomllib
+sys.path.insert(0, {root!r})
+from pathlib import Path
+from cosim import master, scenario as sc
+from cosim.observer import stream
+s = sc.from_dict(tomllib.loads({text!r}), Path({base!r}), "wide.toml")
+sc.validate(s)
+out = Path({out!r})
+sinks = stream.make_sinks(out, s.record, "csv") if {streamed!r} else None
+r = master.run(s, sinks=sinks)
+# VmHWM: the peak resident set of this program (ru_maxrss would include the parent's
+# memory before exec)
+hwm = next(int(x.split()[1]) for x in open("/proc/self/status") if x.startswith("VmHWM:"))
+print(json.dumps({{"ok": r.ok, "maxrss_kb": hwm}}))
+from cosim.master import exit_process
+exit_process(0)
+'''
+
+
+def _peak_mb(fmu: Path, duration: float, out: Path, streamed: bool) -> float:
+    out.mkdir(parents=True, exist_ok=True)
+    code = MEASURE.format(root=str(REPO), text=wide_text(fmu, duration), base=str(fmu.parent),
+                          out=str(out), streamed=streamed)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    info = json.loads(p.stdout.strip().splitlines()[-1])
+    assert info["ok"]
+    return info["maxrss_kb"] / 1024.0
+
+
+def test_peak_memory_bounded_when_streamed(wide_fmu, tmp_path):
+    short = _peak_mb(wide_fmu, 2.0, tmp_path / "s2", True)
+    long = _peak_mb(wide_fmu, 20.0, tmp_path / "s20", True)
+    assert long - short <= 20.0, (short, long)
+    # kept in memory: 40001 rows x 129 columns x 8 B = 41 MB more
+    kept = _peak_mb(wide_fmu, 20.0, tmp_path / "k20", False)
+    assert kept - short > 30.0, (short, kept)
+    n_rows = len((tmp_path / "s20" / "results.csv").read_text().splitlines()) - 1
+    assert n_rows == 40001
+
+
+def test_cli_stream_options(wide_fmu, tmp_path):
+    from cosim.cli import main
+
+    path = tmp_path / "wide.toml"
+    path.write_text(wide_text(wide_fmu, 0.1, 1e-3))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--output-dir", str(out), "-q", "--csv-per-instance",
+                 "--record-interval", "0.01"]) == 0
+    data = results.read_csv(out / "results.csv")
+    assert len(data["time"]) == 11 and data["time"][1] == 0.01
+    assert (out / "a.csv").is_file() and (out / "b.csv").is_file()
+    units = json.loads((out / "units.json").read_text())
+    assert units["time"] == "s" and "a.y0" in units
+    assert main(["run", str(path), "--output-dir", str(tmp_path / "pq"), "-q", "--format",
+                 "parquet"]) == 0
+    assert (tmp_path / "pq" / "results.parquet").is_file()
+    assert not (tmp_path / "pq" / "results.csv").exists()
+    assert main(["run", str(path), "--output-dir", str(tmp_path / "bad"), "-q",
+                 "--record-interval", "0.0015"]) == 2
