@@ -38,6 +38,7 @@ BENCHMARKS: dict[str, str] = {
     "dynamics": "benchmarks.bench_dynamics:bench_dynamics",
     "master_loop": "benchmarks.bench_master:bench_master_loop",
     "coupling": "benchmarks.bench_coupling:bench_coupling",
+    "stream": "benchmarks.bench_stream:bench_stream",
 }
 
 
