@@ -7,6 +7,8 @@ tolerance = 1e-9              # |G(u) - u| <= tolerance * (1 + |u|) (max norms)
 max_iterations = 50           # loop evaluations (set/get rounds) per communication point
 method = "auto"               # "fixed-point", "newton", or "auto": fixed point, then Newton
 acceleration = "aitken"       # of the fixed-point iteration: "aitken" or "none"
+on_discard = "stop"           # or "retry": roll every FMU back, halve the step, retry
+min_step = 1e-9               # s: the smallest step "retry" tries
 ```
 
 Only words and checks live here (imported by :mod:`cosim.scenario`); the loops are found and
@@ -22,7 +24,9 @@ from .schema import Checker, ScenarioError, fmt
 __all__ = ["Coupling", "COUPLING_KEYS", "LOOP_TREATMENTS", "LOOP_METHODS", "ACCELERATIONS",
            "read_coupling", "check_coupling", "set_coupling"]
 
-COUPLING_KEYS = ("algebraic_loops", "tolerance", "max_iterations", "method", "acceleration")
+COUPLING_KEYS = ("algebraic_loops", "tolerance", "max_iterations", "method", "acceleration",
+                 "on_discard", "min_step")
+ON_DISCARD = ("stop", "retry")
 LOOP_TREATMENTS = ("delay", "iterate")
 LOOP_METHODS = ("auto", "fixed-point", "newton")
 ACCELERATIONS = ("aitken", "none")
@@ -37,6 +41,11 @@ class Coupling:
     max_iterations: int = 50
     method: str = "auto"
     acceleration: str = "aitken"
+    on_discard: str = "stop"
+    """``"stop"``: fmi2Discard from a step stops the run; ``"retry"``: every FMU is rolled back
+    (fmi2SetFMUstate), the step halved and retried down to ``min_step``, then the nominal
+    step resumes (:mod:`cosim.algorithm.rollback`)"""
+    min_step: float = 1e-9
 
     @property
     def iterate(self) -> bool:
@@ -45,7 +54,8 @@ class Coupling:
     def as_dict(self) -> dict:
         return {"algebraic_loops": self.algebraic_loops, "tolerance": self.tolerance,
                 "max_iterations": self.max_iterations, "method": self.method,
-                "acceleration": self.acceleration}
+                "acceleration": self.acceleration, "on_discard": self.on_discard,
+                "min_step": self.min_step}
 
 
 def read_coupling(c: Checker, data: dict) -> Coupling:
@@ -63,7 +73,11 @@ def read_coupling(c: Checker, data: dict) -> Coupling:
                    default=d.method)
     acc = c.get(table, "acceleration", "coupling", (str,),
                 f"one of {', '.join(ACCELERATIONS)}", default=d.acceleration)
-    out = Coupling(loops, float(tol), int(cap), method, acc)
+    on_discard = c.get(table, "on_discard", "coupling", (str,), f"one of {', '.join(ON_DISCARD)}",
+                       default=d.on_discard)
+    min_step = c.get(table, "min_step", "coupling", (int, float), "a positive number of seconds",
+                     default=d.min_step)
+    out = Coupling(loops, float(tol), int(cap), method, acc, on_discard, float(min_step))
     for problem in _problems(out):
         c.add(*problem)
     return out
@@ -84,6 +98,11 @@ def _problems(k: Coupling) -> list[tuple[str, str]]:
     if k.acceleration not in ACCELERATIONS:
         out.append(("coupling.acceleration", f"{fmt(k.acceleration)} is not allowed "
                                              f"(allowed: {', '.join(ACCELERATIONS)})"))
+    if k.on_discard not in ON_DISCARD:
+        out.append(("coupling.on_discard", f"{fmt(k.on_discard)} is not allowed "
+                                           f"(allowed: {', '.join(ON_DISCARD)})"))
+    if not k.min_step > 0:
+        out.append(("coupling.min_step", f"{fmt(k.min_step)}: must be positive"))
     return out
 
 

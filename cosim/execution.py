@@ -90,7 +90,7 @@ class RunResult:
         if self.scenario is not None:
             d["coupling"] = self.scenario.coupling.algebraic_loops
         if self.loop_stats is not None:
-            d["loop_iterations"] = self.loop_stats.as_dict()
+            d.update(self.loop_stats.metrics())
         return d
 
     def log_lines(self, instance: str | None = None) -> list[str]:

@@ -187,13 +187,16 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
 def check_loops(s: Scenario) -> LoopStats | None:
     """Before any FMU is loaded: with "iterate", refuse loops it cannot solve; the statistics
     the run fills (None in delay mode or without loops)."""
-    if not s.coupling.iterate:
+    from .rollback import RollbackStats, check_rollback
+
+    check_rollback(s)
+    loops = find_loops(s) if s.coupling.iterate else []
+    if loops:
+        check_iterable(s, loops)
+    if not loops and s.coupling.on_discard != "retry":
         return None
-    loops = find_loops(s)
-    if not loops:
-        return None
-    check_iterable(s, loops)
-    return LoopStats()
+    return LoopStats(iterated=bool(loops),
+                     rollback=RollbackStats() if s.coupling.on_discard == "retry" else None)
 
 
 def loop_summary(s: Scenario) -> list[dict]:
@@ -222,6 +225,18 @@ class LoopStats:
     total: int = 0
     max: int = 0
     newton_points: int = 0
+    iterated: bool = False
+    """loops are iterated (else only rollback statistics are kept)"""
+    rollback: object = None
+    """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
+
+    def metrics(self) -> dict:
+        out = {}
+        if self.iterated:
+            out["loop_iterations"] = self.as_dict()
+        if self.rollback is not None:
+            out["step_rejection"] = self.rollback.as_dict()
+        return out
 
     def add(self, n: int) -> None:
         self.points += 1
@@ -472,9 +487,16 @@ def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopSt
     algorithm = ALGORITHMS[s.algorithm](conns)
     if stats is None:
         return stepper(algorithm, sched, conns)
-    loops = find_loops(s)
-    solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in loops]
-    return loop_stepper(algorithm, sched, conns, solvers)
+    if stats.iterated:
+        solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in find_loops(s)]
+        step = loop_stepper(algorithm, sched, conns, solvers)
+    else:
+        step = stepper(algorithm, sched, conns)
+    if stats.rollback is not None:
+        from .rollback import with_rollback
+
+        step = with_rollback(step, s, conns, algorithm, stats.rollback)
+    return step
 
 
 def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: list[LoopSolver]
