@@ -96,6 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where to write the results (default: out/run)")
     p.add_argument("--no-plots", action="store_true", help="skip the plot hooks")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--real-time", nargs="?", type=float, const=1.0, default=None,
+                   metavar="FACTOR", help="pace the run to the wall clock (FACTOR simulated "
+                                          "seconds per second, default 1); the lag goes to "
+                                          "metrics.json")
     p.add_argument("--stream", action="store_true",
                    help="write the rows as the run goes (memory bounded); implied by "
                         "--format parquet and --csv-per-instance")
@@ -249,7 +253,7 @@ def cmd_run(args) -> int:
     sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
         if streaming else None
     try:
-        result = master.run(s, progress=progress, sinks=sinks)
+        result = master.run(s, progress=progress, sinks=sinks, real_time=args.real_time)
     finally:
         if bar is not None:
             bar.close()
@@ -277,7 +281,7 @@ def cmd_run(args) -> int:
         if not args.quiet:
             print(f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
                   f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
-                  f"in {out}")
+                  f"in {out}" + (f" ({result.message})" if result.message else ""))
         return EXIT_OK
     if not result.ok:
         where = f" in {result.failed_instance}" if result.failed_instance else ""

@@ -100,18 +100,27 @@ class RunResult:
 
 def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_condition: StopCondition | None = None, progress_every: int | None = None,
-        workdir: str | Path | None = None, sinks: list | None = None) -> RunResult:
+        workdir: str | Path | None = None, sinks: list | None = None,
+        real_time: float | None = None) -> RunResult:
     """Run a scenario to its stop time, or until an FMU fails or a stop condition fires.
 
     Raises :class:`~cosim.scenario.ScenarioError` for bad input (before any FMU is loaded);
     every failure after that is reported in the returned :class:`RunResult`.
 
     ``sinks`` (:mod:`cosim.observer.stream`): the rows go to them as the run goes (memory
-    bounded), and the result holds none.
+    bounded), and the result holds none. ``real_time``: pace the run to the wall clock times
+    this factor (:mod:`cosim.pacing`).
     """
     s = scenario
     models = validate(s)
     loop_stats = check_loops(s)
+    if real_time is not None:
+        from .pacing import Pacing
+
+        if not real_time > 0:
+            raise ScenarioError(f"real time factor {real_time!r}: must be positive")
+        loop_stats = loop_stats or LoopStats()
+        loop_stats.pacing = Pacing(float(real_time))
     hook = stop_condition
     if hook is None and s.stop_condition:
         hook = load_hook(s.stop_condition, s.base_dir)
@@ -144,6 +153,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         if tail:
             message += "; FMU said: " + " | ".join(m.message for m in tail)
     times, values = recorder.result()
+    if loop_stats is not None and loop_stats.pacing is not None and loop_stats.pacing.message():
+        message = "; ".join(m for m in (message, loop_stats.pacing.message()) if m)
     return RunResult(
         status=status, message=message, failed_instance=failed, start_time=s.start_time,
         stop_time=float(clean_time(t_reached)), steps=steps,

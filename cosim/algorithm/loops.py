@@ -229,6 +229,8 @@ class LoopStats:
     """loops are iterated (else only rollback statistics are kept)"""
     rollback: object = None
     """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
+    pacing: object = None
+    """:class:`cosim.pacing.Pacing` of a real-time run"""
 
     def metrics(self) -> dict:
         out = {}
@@ -236,6 +238,8 @@ class LoopStats:
             out["loop_iterations"] = self.as_dict()
         if self.rollback is not None:
             out["step_rejection"] = self.rollback.as_dict()
+        if self.pacing is not None:
+            out["real_time"] = self.pacing.as_dict()
         return out
 
     def add(self, n: int) -> None:
@@ -487,7 +491,9 @@ def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopSt
     algorithm = ALGORITHMS[s.algorithm](conns)
     if stats is None:
         return stepper(algorithm, sched, conns)
-    if stats.iterated:
+    if not stats.iterated and stats.rollback is None:
+        step = stepper(algorithm, sched, conns)
+    elif stats.iterated:
         solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in find_loops(s)]
         step = loop_stepper(algorithm, sched, conns, solvers)
     else:
@@ -496,6 +502,10 @@ def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopSt
         from .rollback import with_rollback
 
         step = with_rollback(step, s, conns, algorithm, stats.rollback)
+    if stats.pacing is not None:
+        from ..pacing import paced
+
+        step = paced(step, stats.pacing, s.start_time, s.base_step)
     return step
 
 
