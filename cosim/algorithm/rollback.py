@@ -59,11 +59,8 @@ def check_rollback(s: Scenario) -> None:
         raise ScenarioError("; ".join(problems))
 
 
-def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: RollbackStats
-                  ) -> Callable[[int, float, tuple[int, ...]], None]:
-    """Wrap ``nominal(n, t, due)`` (the algorithm's step): save every FMU's state before it, and on fmi2Discard from a
-    doStep roll back and cover the base step in halved sub-steps."""
-    insts = conns.insts
+def _states(insts, order: list[int]):
+    """``(save, restore)``: every instance's state to one fmi2FMUstate each (reused), and back."""
     states = [c_void_p() for _ in insts]
     get_state, set_state = [], []
     for inst in insts:  # fresh function objects (Instance.raw types fmi2Get*/fmi2Set* as values)
@@ -73,11 +70,6 @@ def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: Rollb
         get_state.append(g)
         set_state.append(st_)
     comps = [inst.component for inst in insts]
-    dostep = [inst.raw("fmi2DoStep") for inst in insts]
-    before_all, before_step, inputs = algorithm.before_all, algorithm.before_step, conns.inputs
-    nonfinite_input = conns.nonfinite_input
-    order = [conns.idx[n] for n in s.effective_order]
-    base, min_step = s.base_step, s.coupling.min_step
 
     def save() -> None:
         for i in order:
@@ -91,6 +83,17 @@ def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: Rollb
             if st > FMI2_WARNING:
                 raise failure(st, i, "fmi2SetFMUstate (step rejection)")
             insts[i].state = "initialized"
+
+    return save, restore
+
+
+def _substepper(conns, algorithm, order: list[int]) -> Callable[[float, float], None]:
+    """``substep(t, h)``: every instance one step of h from t, with the algorithm's transfers."""
+    insts = conns.insts
+    comps = [inst.component for inst in insts]
+    dostep = [inst.raw("fmi2DoStep") for inst in insts]
+    before_all, before_step, inputs = algorithm.before_all, algorithm.before_step, conns.inputs
+    nonfinite_input = conns.nonfinite_input
 
     def substep(t: float, h: float) -> None:
         for i in order:
@@ -115,6 +118,18 @@ def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: Rollb
             st = dostep[i](comps[i], t, h, 0)
             if st > FMI2_WARNING:
                 raise step_failure(st, i, t, h)
+
+    return substep
+
+
+def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: RollbackStats
+                  ) -> Callable[[int, float, tuple[int, ...]], None]:
+    """Wrap ``nominal(n, t, due)`` (the algorithm's step): save every FMU's state before it,
+    and on fmi2Discard from a doStep roll back and cover the base step in halved sub-steps."""
+    order = [conns.idx[n] for n in s.effective_order]
+    save, restore = _states(conns.insts, order)
+    substep = _substepper(conns, algorithm, order)
+    base, min_step = s.base_step, s.coupling.min_step
 
     def cover(t: float, span: float, h: float) -> None:
         """Cover [t, t + span] in steps of h, halving on a discard (state saved at t)."""
