@@ -321,8 +321,11 @@ def cmd_check(args) -> int:
         print(f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
               f"(x{e['base_steps']})  {s.fmus[e['instance']].path}")
     print("  connections and their delays:")
+    solved = {v for lp in loops for v in lp["variables"]} if s.coupling.iterate else set()
     for d in delays:
-        print(f"    {d}")
+        note = "; with iterate: 0 s (the loop is solved at each communication point)" \
+            if d.connection.target_name in solved else ""
+        print(f"    {d}{note}")
     print(f"  algebraic loops ({len(loops)}):" if loops else "  algebraic loops: none")
     for k, lp in enumerate(loops):
         print(f"    {k + 1}. {' -> '.join(lp['connections'])}")
