@@ -3,7 +3,7 @@
 ```toml
 [coupling]
 algebraic_loops = "delay"     # or "iterate": solve every loop at each communication point
-tolerance = 1e-9              # |G(u) - u| <= tolerance * (1 + |u|) (max norms)
+tolerance = 1e-8              # |G(u) - u| <= tolerance * (1 + |u|) (max norms)
 max_iterations = 50           # loop evaluations (set/get rounds) per communication point
 method = "auto"               # "fixed-point", "newton", or "auto": fixed point, then Newton
 acceleration = "aitken"       # of the fixed-point iteration: "aitken" or "none"
@@ -37,7 +37,7 @@ class Coupling:
     algebraic_loops: str = "delay"
     """``"delay"``: a loop is broken by the algorithm's delay (one communication step on the
     feedback connection); ``"iterate"``: solved at every communication point"""
-    tolerance: float = 1e-9
+    tolerance: float = 1e-8
     max_iterations: int = 50
     method: str = "auto"
     acceleration: str = "aitken"

@@ -325,10 +325,25 @@ class LoopSolver:
             self.out_gets.append((insts[si].raw("fmi2GetReal"), insts[si].component, svrs,
                                   len(group), view, si))
             self.out_order.extend(group)
-        self.perm = np.argsort(np.array(self.out_order, dtype=int)) if self.n else None
+        self.perm_list = [int(k) for k in np.argsort(np.array(self.out_order, dtype=int))] \
+            if self.n else []
         self.names = [c.target_name for c in self.torn_conns]
         self.omega = 1.0
         self.history: list[np.ndarray] = []
+        # transfers the solve makes anyway: the loop's forward connections (reading them before
+        # the solve would only evaluate the source at a value the solve replaces)
+        fwd_vrs: dict[tuple[int, int], set[int]] = {}
+        for c in loop_conns:
+            if (c.source_name, c.target_name) not in torn:
+                key = (idx[c.source], idx[c.target])
+                fwd_vrs.setdefault(key, set()).add(
+                    insts[idx[c.source]].variables[c.source_var].valueReference)
+        self.skip: set[int] = set()
+        for t in self.members:
+            for tr in conns.into[t]:
+                vrs = fwd_vrs.get((tr.source, t))
+                if vrs and set(tr.vrs) <= vrs:
+                    self.skip.add(id(tr))
 
     def current(self) -> np.ndarray:
         """The torn inputs as the algorithm left them (the delay mode's values)."""
@@ -344,18 +359,23 @@ class LoopSolver:
         or, before there are three, the algorithm's values (the delay mode's)."""
         h = self.history
         if len(h) == 3:
-            return 3.0 * h[2] - 3.0 * h[1] + h[0]
-        return self.current()
+            return [3.0 * c - 3.0 * b + a for a, b, c in zip(h[0], h[1], h[2])]
+        return self.current().tolist()
 
     def remember(self, u) -> None:
         h = self.history
-        h.append(u)
+        h.append(list(u))
         if len(h) > 3:
             del h[0]
 
     def evaluate(self, u) -> np.ndarray:
         """G(u): set the torn inputs to u, pass the values along the loop (get, set, in
         order), get the torn connections' sources."""
+        return np.array(self._g(u))
+
+    def _g(self, u) -> list[float]:
+        """:meth:`evaluate` as a list (the fixed point's arithmetic is on lists: the loops
+        are small, and numpy's per-call cost would dominate)."""
         plan = self.plan
         for k, (m, slot) in enumerate(self.u_where):
             plan[m][4][slot] = u[k]
@@ -371,7 +391,8 @@ class LoopSolver:
             st = get(gcomp, gvrs, gk, view)
             if st > FMI2_WARNING:
                 raise failure(st, si, "getting outputs (algebraic loop)")
-        return np.frombuffer(self.out, dtype=np.float64)[self.perm]
+        out = self.out
+        return [out[k] for k in self.perm_list]
 
     def sync(self) -> None:
         """Copy the values last set into the algorithm's input buffers (checks, reports)."""
@@ -386,36 +407,40 @@ class LoopSolver:
         return float(np.max(np.abs(r))) <= self.coupling.tolerance * (
             1.0 + float(np.max(np.abs(u))))
 
-    def fixed_point(self, u, cap: int, aitken: bool) -> tuple[np.ndarray, int]:
+    def fixed_point(self, u, cap: int, aitken: bool) -> tuple[list[float], int]:
         n_eval = 0
         omega = self.omega if aitken else 1.0  # the last point's relaxation: a warm start
+        tol = self.coupling.tolerance
         r_prev = None
         r0 = None
+        res = math.inf
+        fabs, isfinite = math.fabs, math.isfinite
         while n_eval < cap:
-            g = self.evaluate(u)
+            g = self._g(u)
             n_eval += 1
-            r = g - u
-            if not np.all(np.isfinite(r)):
+            r = [a - b for a, b in zip(g, u)]
+            res = max(map(fabs, r))
+            if not isfinite(res):
                 raise LoopFailed(math.inf, n_eval, "fixed-point iteration: non-finite values")
-            if self._converged(r, u):
+            if res <= tol * (1.0 + max(map(fabs, u))):
                 if aitken and 0.0 < omega < 10.0:
                     self.omega = omega
                 return u, n_eval
-            res = float(np.max(np.abs(r)))
             if r0 is None:
                 r0 = res
             elif res > 1e6 * (1.0 + r0):
                 raise LoopFailed(res, n_eval, "fixed-point iteration diverges")
             if aitken and r_prev is not None:
-                dr = r - r_prev
-                den = float(dr @ dr)
+                dr = [a - b for a, b in zip(r, r_prev)]
+                den = sum(d * d for d in dr)
                 if den > 0.0:
-                    omega = -omega * float(r_prev @ dr) / den
-            u = u + omega * r
+                    omega = -omega * sum(a * d for a, d in zip(r_prev, dr)) / den
+            u = [a + omega * b for a, b in zip(u, r)]
             r_prev = r
         raise LoopFailed(res, n_eval, "fixed-point iteration: iteration cap reached")
 
     def newton(self, u, cap: int) -> tuple[np.ndarray, int]:
+        u = np.array(u, dtype=float)
         n_eval = 0
         n = self.n
         res = math.inf
@@ -521,12 +546,16 @@ def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: lis
     N, M, H, base = schedule.n_steps, schedule.multiples, schedule.steps, schedule.base_step
     nonfinite_input = conns.nonfinite_input
     solver_of: dict[int, LoopSolver] = {}
+    skip: set[int] = set()
     for sv in solvers:
+        skip |= sv.skip
         for i in sv.members:
             solver_of[i] = sv
+    before_all = [[tr for tr in trs if id(tr) not in skip] for trs in before_all]
+    read_first = [[tr for tr in trs if id(tr) not in skip] for trs in before_step]
 
     def read(i: int) -> None:
-        for get, comp, vrs, k, view, si in before_step[i]:
+        for get, comp, vrs, k, view, si in read_first[i]:
             st = get(comp, vrs, k, view)
             if st > FMI2_WARNING:
                 raise failure(st, si, "getting outputs")
