@@ -280,3 +280,16 @@ def test_pdc_outputs_follow_gamma_prev_after_a_step(project_fmus):  # noqa: F811
         assert first[2] != second[2] and first[3] != second[3]  # lambda_hat (eq. 17)
         c.set(Gamma1_prev=1.0, Gamma2_prev=2.0)
         assert c.get(*names) == first  # a function of the inputs now, not of the last step
+
+
+def test_ctc_command_follows_its_inputs_after_a_step(project_fmus):  # noqa: F811
+    with FmuRun(project_fmus["BiglideCtcController"], "controller") as c:
+        assert c.initialize() == 0
+        assert c.step(1e-3) <= 1
+        q1, q2 = c.get("q1", "q2")
+        c.set(q1=q1 + 1e-4)
+        moved = c.get("Gamma1", "Gamma2")
+        c.set(q1=q1)
+        back = c.get("Gamma1", "Gamma2")
+        c.set(q1=q1 + 1e-4)
+        assert moved != back and c.get("Gamma1", "Gamma2") == moved
