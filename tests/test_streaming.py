@@ -183,6 +183,7 @@ def test_peak_memory_bounded_when_streamed(wide_fmu, tmp_path):
     assert long - short <= 20.0, (short, long)
     # kept in memory: 40001 rows x 129 columns x 8 B = 41 MB more
     kept = _peak_mb(wide_fmu, 20.0, tmp_path / "k20", False)
+    print(f"peak MB: streamed 2 s {short:.1f}, 20 s {long:.1f}; kept 20 s {kept:.1f}")
     assert kept - short > 30.0, (short, kept)
     n_rows = len((tmp_path / "s20" / "results.csv").read_text().splitlines()) - 1
     assert n_rows == 40001
