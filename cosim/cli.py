@@ -59,6 +59,12 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
                    help="duration of the run (stop = begin + duration)")
     g.add_argument("--master", choices=("gauss-seidel", "jacobi"),
                    help="co-simulation algorithm (default: the scenario's)")
+    g.add_argument("--coupling", choices=("delay", "iterate"),
+                   help="algebraic loops: broken by the algorithm's delay, or solved at every "
+                        "communication point (default: the scenario's [coupling])")
+    g.add_argument("--record-interval", type=float, metavar="SECONDS",
+                   help="record every SECONDS (a multiple of the base step; default: the "
+                        "scenario's)")
     g.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
                    help="set a parameter (repeatable), e.g. --set plant.delta_m=0.5")
     g = p.add_argument_group("scenario presets (defined by the scenario's [options] table)")
@@ -97,6 +103,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where to write the results (default: out/run)")
     p.add_argument("--no-plots", action="store_true", help="skip the plot hooks")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--real-time", nargs="?", type=float, const=1.0, default=None,
+                   metavar="FACTOR", help="pace the run to the wall clock (FACTOR simulated "
+                                          "seconds per second, default 1); the lag goes to "
+                                          "metrics.json")
+    p.add_argument("--stream", action="store_true",
+                   help="write the rows as the run goes (memory bounded); implied by "
+                        "--format parquet and --csv-per-instance")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="results.csv (default) or results.parquet")
+    p.add_argument("--csv-per-instance", action="store_true",
+                   help="also one CSV per instance, <instance>.csv, Time first (OSP cosim-cli "
+                        "style)")
     p.set_defaults(handler=cmd_run)
 
     p = sub.add_parser("check", help="validate a scenario; show the schedule and the "
@@ -169,6 +187,13 @@ def prepare(args) -> Any:
     sc.set_times(s, args.begin_time, args.duration)
     if args.master:
         sc.set_algorithm(s, args.master)
+    if getattr(args, "record_interval", None) is not None:
+        s.record_interval = float(args.record_interval)
+        sc.check(s)
+    if getattr(args, "coupling", None):
+        from .coupling import set_coupling
+
+        set_coupling(s, args.coupling)
     if args.eps is not None:
         s = sc.apply_option(s, "eps", args.eps)
     if args.payload is not None:
@@ -318,8 +343,13 @@ def _run_and_write(args, s, out: Path, hooks, sig) -> int:
             bar.n = min(t - t0, total)
             bar.refresh()
 
+    from .observer import stream
+
+    streaming = args.stream or args.format != "csv" or args.csv_per_instance
+    sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
+        if streaming else None
     try:
-        result = master.run(s, progress=progress)
+        result = master.run(s, progress=progress, sinks=sinks, real_time=args.real_time)
     finally:
         if bar is not None:
             bar.close()
@@ -328,9 +358,13 @@ def _run_and_write(args, s, out: Path, hooks, sig) -> int:
         where = f"{result.failed_instance}: " if result.failed_instance else ""
         raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
 
+    if streaming and hooks:  # the rows are on disk already; the hooks read them back
+        stream.load_rows(result, out, args.format)
     metrics = result.metrics()
     try:
-        _write(out / results.RESULTS_CSV, lambda p: results.write_result_csv(result, p))
+        if not streaming:
+            _write(out / results.RESULTS_CSV, lambda p: results.write_result_csv(result, p))
+        _write(out / "units.json", lambda p: stream.write_units(p, s, s.record))
         _write(out / results.LOG_TXT, lambda p: results.write_log(p, result))
         _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
     except WriteError as e:
@@ -358,7 +392,7 @@ def _run_and_write(args, s, out: Path, hooks, sig) -> int:
         if not args.quiet:
             print(f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
                   f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
-                  f"in {out}")
+                  f"in {out}" + (f" ({result.message})" if result.message else ""))
         return EXIT_OK
     if not result.ok:
         where = f" in {result.failed_instance}" if result.failed_instance else ""
@@ -396,12 +430,17 @@ def cmd_check(args) -> int:
 
     s = prepare(args)
     delays = master.connection_delays(s)
+    from .algorithm.loops import check_loops, loop_summary
+
+    check_loops(s)
+    loops = loop_summary(s)
     if args.json:
         print(json.dumps({
             "source": s.source, "algorithm": s.algorithm, "start_time": s.start_time,
             "stop_time": s.stop_time, "base_step": s.base_step,
             "instances": master.schedule_summary(s), "record": s.record,
-            "delays": [d.as_dict() for d in delays]}, indent=2))
+            "delays": [d.as_dict() for d in delays],
+            "coupling": s.coupling.as_dict(), "algebraic_loops": loops}, indent=2))
         return EXIT_OK
     print(f"{s.source}: valid")
     print(f"  {s.algorithm}, t = {s.start_time:g} .. {s.stop_time:g} s, base step "
@@ -412,8 +451,15 @@ def cmd_check(args) -> int:
         print(f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
               f"(x{e['base_steps']})  {s.fmus[e['instance']].path}")
     print("  connections and their delays:")
+    solved = {v for lp in loops for v in lp["variables"]} if s.coupling.iterate else set()
     for d in delays:
-        print(f"    {d}")
+        note = "; with iterate: 0 s (the loop is solved at each communication point)" \
+            if d.connection.target_name in solved else ""
+        print(f"    {d}{note}")
+    print(f"  algebraic loops ({len(loops)}):" if loops else "  algebraic loops: none")
+    for k, lp in enumerate(loops):
+        print(f"    {k + 1}. {' -> '.join(lp['connections'])}")
+        print(f"       variables {', '.join(lp['variables'])}; {lp['treatment']}")
     if s.options:
         print("  options:")
         for o in s.options.values():

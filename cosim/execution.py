@@ -20,13 +20,15 @@ from typing import Callable
 import numpy as np
 
 from .algorithm.connections import Connections
-from .algorithm.fixed_step import ALGORITHMS, stepper
+from .algorithm.fixed_step import ALGORITHMS, stepper  # noqa: F401
+from .algorithm.loops import LoopStats, check_loops, make_stepper
 from .algorithm.schedule import Schedule, schedule
 from .fmi.files import unzip_fmu
 from .fmi.instance import Instance, LogMessage
 from .fmi.versions import instance_class
 from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
 from .observer.recorder import Recorder, StopCondition
+from .observer.stream import StreamingRecorder
 from .outcomes import failure_status
 from .scenario import Scenario, ScenarioError, load_hook, validate
 from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
@@ -62,6 +64,8 @@ class RunResult:
     scenario: Scenario | None = field(default=None, repr=False)
     initialized: bool = True
     """False: the run stopped in instantiation or initialization (bad input to the FMUs)"""
+    loop_stats: LoopStats | None = None
+    """with ``[coupling] algebraic_loops = "iterate"``: loop iterations per communication point"""
 
     @property
     def ok(self) -> bool:
@@ -76,7 +80,7 @@ class RunResult:
             raise KeyError(name) from None
 
     def metrics(self) -> dict:
-        return {
+        return self._loop_metrics({
             "status": self.status,
             "stop_time": self.stop_time,
             "wall_time_s": self.wall_time_s,
@@ -85,7 +89,14 @@ class RunResult:
             "algorithm": self.algorithm,
             "message": self.message,
             "failed_instance": self.failed_instance,
-        }
+        })
+
+    def _loop_metrics(self, d: dict) -> dict:
+        if self.scenario is not None:
+            d["coupling"] = self.scenario.coupling.algebraic_loops
+        if self.loop_stats is not None:
+            d.update(self.loop_stats.metrics())
+        return d
 
     def log_lines(self, instance: str | None = None) -> list[str]:
         names = [instance] if instance else list(self.messages)
@@ -94,14 +105,27 @@ class RunResult:
 
 def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_condition: StopCondition | None = None, progress_every: int | None = None,
-        workdir: str | Path | None = None) -> RunResult:
+        workdir: str | Path | None = None, sinks: list | None = None,
+        real_time: float | None = None) -> RunResult:
     """Run a scenario to its stop time, or until an FMU fails or a stop condition fires.
 
     Raises :class:`~cosim.scenario.ScenarioError` for bad input (before any FMU is loaded);
     every failure after that is reported in the returned :class:`RunResult`.
+
+    ``sinks`` (:mod:`cosim.observer.stream`): the rows go to them as the run goes (memory
+    bounded), and the result holds none. ``real_time``: pace the run to the wall clock times
+    this factor (:mod:`cosim.pacing`).
     """
     s = scenario
     models = validate(s)
+    loop_stats = check_loops(s)
+    if real_time is not None:
+        from .pacing import Pacing
+
+        if not real_time > 0:
+            raise ScenarioError(f"real time factor {real_time!r}: must be positive")
+        loop_stats = loop_stats or LoopStats()
+        loop_stats.pacing = Pacing(float(real_time))
     hook = stop_condition
     if hook is None and s.stop_condition:
         hook = load_hook(s.stop_condition, s.base_dir)
@@ -110,11 +134,13 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     insts: list[Instance] = []
     status, message, failed, steps = OK, "", None, 0
     t_reached, initialized = s.start_time, True
-    recorder = Recorder(s.record, hook)
+    recorder = Recorder(s.record, hook) if sinks is None else \
+        StreamingRecorder(s.record, hook, sinks)
     try:
         insts = _instances(s, models, workdir)
         try:
-            steps = _initialize_and_step(s, insts, recorder, progress, progress_every)
+            steps = _initialize_and_step(s, insts, recorder, progress, progress_every,
+                                         loop_stats)
             t_reached = s.stop_time
         except Stop as stop:
             status, message = stop.status, stop.message
@@ -134,12 +160,14 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
             message += "; FMU said: " + " | ".join(m.message for m in tail)
         status = failure_status(hook, status, message)
     times, values = recorder.result()
+    if loop_stats is not None and loop_stats.pacing is not None and loop_stats.pacing.message():
+        message = "; ".join(m for m in (message, loop_stats.pacing.message()) if m)
     return RunResult(
         status=status, message=message, failed_instance=failed, start_time=s.start_time,
         stop_time=float(clean_time(t_reached)), steps=steps,
         wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
         values=values, messages={i.name: list(i.messages) for i in insts},
-        algorithm=s.algorithm, scenario=s, initialized=initialized)
+        algorithm=s.algorithm, scenario=s, initialized=initialized, loop_stats=loop_stats)
 
 
 def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:
@@ -168,7 +196,8 @@ def _mark_failed(insts: list[Instance], index: int, fmi_status: int) -> None:
 
 
 def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
-                         progress: ProgressCallback | None, progress_every: int | None) -> int:
+                         progress: ProgressCallback | None, progress_every: int | None,
+                         loop_stats: LoopStats | None = None) -> int:
     """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time.
     Returns the base steps done; raises :class:`Stop`."""
     _initialize(s, insts)
@@ -180,7 +209,7 @@ def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
         inst.call("fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
         inst.state = "initialized"
     recorder.allocate(sched.n_rows)
-    step = stepper(ALGORITHMS[s.algorithm](conns), sched, conns)
+    step = make_stepper(s, conns, sched, loop_stats)
     return _loop(s, sched, step, recorder, progress, progress_every)
 
 
