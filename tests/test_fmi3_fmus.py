@@ -330,3 +330,21 @@ def test_the_cli_builds_runs_inspects_and_exports_fmi3(fmi3_fmus, tmp_path):
     bad = cosim("run", tmp_path / "p3.ssp", "--fmi-version", "3", "--no-plots", "--output-dir",
                 tmp_path / "bad")
     assert bad.returncode == 2 and "output_dir_fmi3" in bad.stderr
+
+
+def test_fmi3_fmus_in_iterate_mode_equal_fmi2(fmi3_fmus, project_fmus, tmp_path):  # noqa: F811
+    """The lambda loop solved at every communication point ([coupling] iterate) with the FMI 3.0
+    FMUs gives the FMI 2.0 FMUs' run bit for bit (Float64 loops are solved like Real ones)."""
+    from cosim import scenario as sc
+    from cosim.master import run
+
+    values = []
+    for fmus_ in (project_fmus, fmi3_fmus):
+        path = _paper(Path(next(iter(fmus_.values()))).parent, "paper.toml", tmp_path)
+        path.write_text(path.read_text() + '\n[coupling]\nalgebraic_loops = "iterate"\n')
+        s = sc.load(path)
+        sc.set_times(s, None, 0.05)
+        r = run(s)
+        assert r.status == "ok", r.message
+        values.append(r.values)
+    assert (values[0] == values[1]).all()

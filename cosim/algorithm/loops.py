@@ -173,7 +173,7 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
     for lp in loops:
         for c in lp.connections:
             v = {x.name: x for x in models[c.target].modelVariables}[c.target_var]
-            if v.type != "Real":
+            if v.type not in ("Real", "Float64"):  # FMI 2.0 Real, FMI 3.0 Float64
                 problems.append(f"algebraic loop {lp}: {c.target_name} is {v.type}; "
                                 f"coupling.algebraic_loops = \"iterate\" solves Real loops only")
         steps = {s.steps_multiple(i) for i in lp.instances}
