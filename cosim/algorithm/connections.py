@@ -14,9 +14,9 @@ from ctypes import c_uint
 from typing import Any, Callable, NamedTuple
 
 from ..fmi.instance import CTYPE, GET, KIND, SET, Instance
-from ..fmi.status import FMI2_WARNING, failure
+from ..fmi.status import DIVERGED, FMI2_WARNING, Stop, failure
 
-__all__ = ["Transfer", "InputSet", "Connections"]
+__all__ = ["Transfer", "InputSet", "Connections", "read", "put", "check_finite"]
 
 
 class Transfer(NamedTuple):
@@ -43,6 +43,37 @@ class InputSet(NamedTuple):
     buffer: Any
     real: bool
     index: int
+
+
+def read(ops: list[Transfer]) -> None:
+    """Do the transfers ``ops``: each reads its source's outputs into its slice of a target's
+    input buffer (one ``fmi2Get*`` call). Raises :class:`Stop` if a source fails."""
+    for get, comp, vrs, k, view, si in ops:
+        st = get(comp, vrs, k, view)
+        if st > FMI2_WARNING:
+            raise failure(st, si, "getting outputs")
+
+
+def check_finite(sets: list[InputSet], i: int, nonfinite_input: Callable) -> None:
+    """Stop the run as diverged if a Real input buffer of instance ``i`` holds a NaN or inf
+    (``nonfinite_input(i, j)`` names the connection)."""
+    for _put, _comp, _vrs, _k, buf, real, j in sets:
+        if real:
+            x = sum(buf)
+            if x - x:  # NaN or inf (cheaper than a test per element)
+                src, what = nonfinite_input(i, j)
+                raise Stop(DIVERGED, src, f"non-finite value: {what}")
+
+
+def put(sets: list[InputSet], i: int, nonfinite_input: Callable | None = None) -> None:
+    """Set instance ``i``'s inputs from their buffers (one ``fmi2Set*`` call each), checked
+    for NaN/inf first when ``nonfinite_input`` is given. Raises :class:`Stop`."""
+    if nonfinite_input is not None:
+        check_finite(sets, i, nonfinite_input)
+    for set_, comp, vrs, k, buf, _real, _j in sets:
+        st = set_(comp, vrs, k, buf)
+        if st > FMI2_WARNING:
+            raise failure(st, i, "setting inputs")
 
 
 class Connections:
@@ -133,14 +164,8 @@ class Connections:
 
     def transfer_into(self, i: int) -> None:
         """Read instance i's connected inputs from their sources and set them."""
-        for get, comp, vrs, k, view, si in self.into[i]:
-            st = get(comp, vrs, k, view)
-            if st > FMI2_WARNING:
-                raise failure(st, si, "getting outputs")
-        for put, comp, vrs, k, buf, _real, _j in self.inputs[i]:
-            st = put(comp, vrs, k, buf)
-            if st > FMI2_WARNING:
-                raise failure(st, i, "setting inputs")
+        read(self.into[i])
+        put(self.inputs[i], i)
 
     def nonfinite_input(self, i: int, j: int) -> tuple[int, str]:
         """Which connection into instance i (buffer j) carries a NaN/inf: (source, text)."""

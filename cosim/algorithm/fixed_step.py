@@ -18,8 +18,8 @@ from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
-from ..fmi.status import DIVERGED, FMI2_WARNING, Stop, failure, step_failure
-from .connections import Connections, Transfer
+from ..fmi.status import FMI2_WARNING, step_failure
+from .connections import Connections, Transfer, put, read
 from .schedule import Schedule
 
 __all__ = ["Algorithm", "gauss_seidel", "jacobi", "ALGORITHMS", "stepper"]
@@ -68,25 +68,11 @@ def stepper(algorithm: Algorithm, schedule: Schedule, conns: Connections
     def step(n: int, t: float, due: tuple[int, ...]) -> None:
         if any_before_all:
             for i in due:
-                for get, comp, vrs, k, view, si in before_all[i]:
-                    st = get(comp, vrs, k, view)
-                    if st > FMI2_WARNING:
-                        raise failure(st, si, "getting outputs")
+                read(before_all[i])
         for i in due:
             if any_before_step:
-                for get, comp, vrs, k, view, si in before_step[i]:
-                    st = get(comp, vrs, k, view)
-                    if st > FMI2_WARNING:
-                        raise failure(st, si, "getting outputs")
-            for put, comp, vrs, k, buf, real, j in inputs[i]:
-                if real:
-                    x = sum(buf)
-                    if x - x:  # NaN or inf (cheaper than a test per element)
-                        src, what = nonfinite_input(i, j)
-                        raise Stop(DIVERGED, src, f"non-finite value: {what}")
-                st = put(comp, vrs, k, buf)
-                if st > FMI2_WARNING:
-                    raise failure(st, i, "setting inputs")
+                read(before_step[i])
+            put(inputs[i], i, nonfinite_input)
             # the last step is cut at the stop time when it is not a multiple of H[i]
             h = H[i] if n + M[i] <= N else (N - n) * base
             st = dostep[i](comps[i], t, h, 1)

@@ -32,15 +32,15 @@ from __future__ import annotations
 
 import math
 from ctypes import c_double, c_uint
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from ..fmi.status import DIVERGED, ERROR, FMI2_WARNING, Stop, failure, step_failure
+from ..fmi.status import ERROR, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Connection, Scenario, ScenarioError
 from ..timegrid import clean_time
-from .connections import Connections
+from .connections import Connections, check_finite, put, read
 from .fixed_step import ALGORITHMS, stepper
 from .schedule import Schedule
 
@@ -379,12 +379,12 @@ class LoopSolver:
         plan = self.plan
         for k, (m, slot) in enumerate(self.u_where):
             plan[m][4][slot] = u[k]
-        for put, comp, vrs, k, values, gets, t in plan:
+        for set_, comp, vrs, k, values, gets, t in plan:
             for get, gcomp, gvrs, gk, view, si in gets:
                 st = get(gcomp, gvrs, gk, view)
                 if st > FMI2_WARNING:
                     raise failure(st, si, "getting outputs (algebraic loop)")
-            st = put(comp, vrs, k, values)
+            st = set_(comp, vrs, k, values)
             if st > FMI2_WARNING:
                 raise failure(st, t, "setting inputs (algebraic loop)")
         for get, gcomp, gvrs, gk, view, si in self.out_gets:
@@ -554,51 +554,26 @@ def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: lis
     before_all = [[tr for tr in trs if id(tr) not in skip] for trs in before_all]
     read_first = [[tr for tr in trs if id(tr) not in skip] for trs in before_step]
 
-    def read(i: int) -> None:
-        for get, comp, vrs, k, view, si in read_first[i]:
-            st = get(comp, vrs, k, view)
-            if st > FMI2_WARNING:
-                raise failure(st, si, "getting outputs")
-        for put, comp, vrs, k, buf, real, j in inputs[i]:
-            st = put(comp, vrs, k, buf)
-            if st > FMI2_WARNING:
-                raise failure(st, i, "setting inputs")
+    def read_and_set(i: int) -> None:
+        read(read_first[i])
+        put(inputs[i], i)
 
     def check(i: int) -> None:
-        for put, comp, vrs, k, buf, real, j in inputs[i]:
-            if real:
-                x = sum(buf)
-                if x - x:
-                    src, what = nonfinite_input(i, j)
-                    raise Stop(DIVERGED, src, f"non-finite value: {what}")
+        check_finite(inputs[i], i, nonfinite_input)
 
     def step(n: int, t: float, due: tuple[int, ...]) -> None:
         for i in due:
-            for get, comp, vrs, k, view, si in before_all[i]:
-                st = get(comp, vrs, k, view)
-                if st > FMI2_WARNING:
-                    raise failure(st, si, "getting outputs")
+            read(before_all[i])
         solved = set()
         for i in due:
             sv = solver_of.get(i)
             if sv is None:
-                for get, comp, vrs, k, view, si in before_step[i]:
-                    st = get(comp, vrs, k, view)
-                    if st > FMI2_WARNING:
-                        raise failure(st, si, "getting outputs")
-                for put, comp, vrs, k, buf, real, j in inputs[i]:
-                    if real:
-                        x = sum(buf)
-                        if x - x:
-                            src, what = nonfinite_input(i, j)
-                            raise Stop(DIVERGED, src, f"non-finite value: {what}")
-                    st = put(comp, vrs, k, buf)
-                    if st > FMI2_WARNING:
-                        raise failure(st, i, "setting inputs")
+                read(before_step[i])
+                put(inputs[i], i, nonfinite_input)
             elif id(sv) not in solved:
                 solved.add(id(sv))
                 for m in sv.members:
-                    read(m)
+                    read_and_set(m)
                 sv.solve(t)
                 for m in sv.members:
                     check(m)

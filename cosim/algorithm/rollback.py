@@ -19,6 +19,7 @@ from typing import Callable
 from ..fmi.status import DIVERGED, FMI2_DISCARD, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Scenario, ScenarioError
 from ..timegrid import clean_time
+from .connections import put, read
 
 __all__ = ["RollbackStats", "check_rollback", "with_rollback"]
 
@@ -97,24 +98,10 @@ def _substepper(conns, algorithm, order: list[int]) -> Callable[[float, float], 
 
     def substep(t: float, h: float) -> None:
         for i in order:
-            for get, comp, vrs, k, view, si in before_all[i]:
-                st = get(comp, vrs, k, view)
-                if st > FMI2_WARNING:
-                    raise failure(st, si, "getting outputs")
+            read(before_all[i])
         for i in order:
-            for get, comp, vrs, k, view, si in before_step[i]:
-                st = get(comp, vrs, k, view)
-                if st > FMI2_WARNING:
-                    raise failure(st, si, "getting outputs")
-            for put, comp, vrs, k, buf, real, j in inputs[i]:
-                if real:
-                    x = sum(buf)
-                    if x - x:
-                        src, what = nonfinite_input(i, j)
-                        raise Stop(DIVERGED, src, f"non-finite value: {what}")
-                st = put(comp, vrs, k, buf)
-                if st > FMI2_WARNING:
-                    raise failure(st, i, "setting inputs")
+            read(before_step[i])
+            put(inputs[i], i, nonfinite_input)
             st = dostep[i](comps[i], t, h, 0)
             if st > FMI2_WARNING:
                 raise step_failure(st, i, t, h)
