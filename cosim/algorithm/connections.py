@@ -68,9 +68,12 @@ def check_finite(sets: list[InputSet], i: int, nonfinite_input: Callable) -> Non
 def put(sets: list[InputSet], i: int, nonfinite_input: Callable | None = None) -> None:
     """Set instance ``i``'s inputs from their buffers (one ``fmi2Set*`` call each), checked
     for NaN/inf first when ``nonfinite_input`` is given. Raises :class:`Stop`."""
-    if nonfinite_input is not None:
-        check_finite(sets, i, nonfinite_input)
-    for set_, comp, vrs, k, buf, _real, _j in sets:
+    for set_, comp, vrs, k, buf, real, j in sets:
+        if real and nonfinite_input is not None:
+            x = sum(buf)
+            if x - x:  # NaN or inf (cheaper than a test per element)
+                src, what = nonfinite_input(i, j)
+                raise Stop(DIVERGED, src, f"non-finite value: {what}")
         st = set_(comp, vrs, k, buf)
         if st > FMI2_WARNING:
             raise failure(st, i, "setting inputs")

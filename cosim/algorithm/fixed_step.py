@@ -68,11 +68,13 @@ def stepper(algorithm: Algorithm, schedule: Schedule, conns: Connections
     def step(n: int, t: float, due: tuple[int, ...]) -> None:
         if any_before_all:
             for i in due:
-                read(before_all[i])
+                if before_all[i]:
+                    read(before_all[i])
         for i in due:
-            if any_before_step:
+            if any_before_step and before_step[i]:
                 read(before_step[i])
-            put(inputs[i], i, nonfinite_input)
+            if inputs[i]:
+                put(inputs[i], i, nonfinite_input)
             # the last step is cut at the stop time when it is not a multiple of H[i]
             h = H[i] if n + M[i] <= N else (N - n) * base
             st = dostep[i](comps[i], t, h, 1)
