@@ -521,3 +521,22 @@ def test_smoke_study_runs(tmp_path):
     df = pd.read_parquet(out / sw.SWEEP_PARQUET)
     assert set(df["status"]) == {"ok"} and 2 <= len(df) <= 4
     assert df["IAE"].notna().all() and df["ISV"].notna().all()
+
+
+def test_the_coupling_study_validates_and_sets_the_coupling():
+    """studies/coupling.toml: the delay (coupling.algebraic_loops) is an axis beside the step."""
+    from cosim import scenario as sc
+    from cosim.sweep.study import apply_overrides, load_study
+
+    study = load_study(Path(__file__).resolve().parents[1] / "studies" / "coupling.toml")
+    assert len(study.runs) == 30
+    modes = {r.overrides["coupling.algebraic_loops"] for r in study.runs}
+    assert modes == {"delay", "iterate"}
+    base = sc.load(Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml")
+    s = apply_overrides(base, {"coupling.algebraic_loops": "iterate", "coupling.tolerance": 1e-10})
+    assert s.coupling.iterate and s.coupling.tolerance == 1e-10
+    assert base.coupling.algebraic_loops == "delay"
+    with pytest.raises(sc.ScenarioError, match="allowed: delay, iterate"):
+        apply_overrides(base, {"coupling.algebraic_loops": "solve"})
+    with pytest.raises(sc.ScenarioError, match="unknown coupling field"):
+        apply_overrides(base, {"coupling.method2": 1})

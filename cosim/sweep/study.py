@@ -41,6 +41,8 @@ against the FMUs' model descriptions before anything runs, and raises :class:`St
 
 from __future__ import annotations
 
+import dataclasses
+
 import copy
 import hashlib
 import itertools
@@ -202,9 +204,15 @@ def classify_key(key: str, s: Scenario | None = None) -> tuple:
     given)."""
     if not isinstance(key, str) or "." not in key:
         raise ScenarioError(f"{key!r} is not an override key; expected simulation.FIELD, "
-                            f"options.NAME, fmus.INST.step, fmus.INST.parameters.VAR or "
-                            f"INST.VAR")
+                            f"coupling.FIELD, options.NAME, fmus.INST.step, "
+                            f"fmus.INST.parameters.VAR or INST.VAR")
     head, _, rest = key.partition(".")
+    if head == "coupling":
+        if rest not in STUDY_COUPLING_FIELDS:
+            raise ScenarioError(f"unknown coupling field {rest!r}"
+                                f"{_suggest(rest, STUDY_COUPLING_FIELDS)} (allowed: "
+                                f"{', '.join(STUDY_COUPLING_FIELDS)})")
+        return ("coupling", rest)
     if head == "simulation":
         if rest not in SIM_FIELDS:
             raise ScenarioError(f"unknown simulation field {rest!r}{_suggest(rest, SIM_FIELDS)}"
@@ -240,8 +248,11 @@ def _check_instance(inst: str, s: Scenario | None) -> None:
                             f"{', '.join(s.fmus)}; or simulation.FIELD, options.NAME)")
 
 
-_PHASE = {"option_variant": 0, "simulation": 1, "option": 2, "step": 3, "parameter": 4,
-          "input": 4, "set": 4}
+_PHASE = {"option_variant": 0, "simulation": 1, "coupling": 1, "option": 2, "step": 3,
+          "parameter": 4, "input": 4, "set": 4}
+#: ``coupling.FIELD`` override keys: the scenario's [coupling] (docs/master.md), e.g. an axis
+#: ``"coupling.algebraic_loops" = ["delay", "iterate"]``
+STUDY_COUPLING_FIELDS = ("algebraic_loops", "tolerance", "max_iterations")
 
 
 def apply_overrides(base: Scenario, overrides: dict[str, Any]) -> Scenario:
@@ -286,8 +297,25 @@ def _number(value: Any, what: str, positive: bool = True) -> float:
     return value
 
 
+def _apply_coupling(s: Scenario, field: str, value: Any) -> Scenario:
+    from ..coupling import LOOP_TREATMENTS
+
+    if field == "algebraic_loops":
+        if value not in LOOP_TREATMENTS:
+            raise ScenarioError(f"{_fmt(value)} is not allowed{_suggest(str(value), LOOP_TREATMENTS)}"
+                                f" (allowed: {', '.join(LOOP_TREATMENTS)})")
+    elif field == "tolerance":
+        value = _number(value, "a positive number")
+    elif isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ScenarioError(f"{_fmt(value)}: expected a positive whole number")
+    s.coupling = dataclasses.replace(s.coupling, **{field: value})
+    return s
+
+
 def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
     what = kind[0]
+    if what == "coupling":
+        return _apply_coupling(s, kind[1], value)
     if what == "simulation":
         f = kind[1]
         if f == "algorithm":
