@@ -25,7 +25,7 @@ __all__ = ["Coupling", "COUPLING_KEYS", "LOOP_TREATMENTS", "LOOP_METHODS", "ACCE
            "read_coupling", "check_coupling", "set_coupling"]
 
 COUPLING_KEYS = ("algebraic_loops", "tolerance", "max_iterations", "method", "acceleration",
-                 "on_discard", "min_step")
+                 "on_discard", "min_step", "waveform")
 ON_DISCARD = ("stop", "retry")
 LOOP_TREATMENTS = ("delay", "iterate")
 LOOP_METHODS = ("auto", "fixed-point", "newton")
@@ -46,6 +46,9 @@ class Coupling:
     (fmi2SetFMUstate), the step halved and retried down to ``min_step``, then the nominal
     step resumes (:mod:`cosim.algorithm.rollback`)"""
     min_step: float = 1e-9
+    waveform: bool = False
+    """repeat each Jacobi macro step from the saved states until its inputs agree with the
+    outputs it produced (:mod:`cosim.algorithm.waveform`)"""
 
     @property
     def iterate(self) -> bool:
@@ -77,7 +80,9 @@ def read_coupling(c: Checker, data: dict) -> Coupling:
                        default=d.on_discard)
     min_step = c.get(table, "min_step", "coupling", (int, float), "a positive number of seconds",
                      default=d.min_step)
-    out = Coupling(loops, float(tol), int(cap), method, acc, on_discard, float(min_step))
+    waveform = c.get(table, "waveform", "coupling", (bool,), "true or false", default=d.waveform)
+    out = Coupling(loops, float(tol), int(cap), method, acc, on_discard, float(min_step),
+                   bool(waveform))
     for problem in _problems(out):
         c.add(*problem)
     return out

@@ -188,15 +188,18 @@ def check_loops(s: Scenario) -> LoopStats | None:
     """Before any FMU is loaded: with "iterate", refuse loops it cannot solve; the statistics
     the run fills (None in delay mode or without loops)."""
     from .rollback import RollbackStats, check_rollback
+    from .waveform import WaveformStats, check_waveform
 
     check_rollback(s)
+    check_waveform(s)
     loops = find_loops(s) if s.coupling.iterate else []
     if loops:
         check_iterable(s, loops)
-    if not loops and s.coupling.on_discard != "retry":
+    if not loops and s.coupling.on_discard != "retry" and not s.coupling.waveform:
         return None
     return LoopStats(iterated=bool(loops),
-                     rollback=RollbackStats() if s.coupling.on_discard == "retry" else None)
+                     rollback=RollbackStats() if s.coupling.on_discard == "retry" else None,
+                     waveform=WaveformStats() if s.coupling.waveform else None)
 
 
 def loop_summary(s: Scenario) -> list[dict]:
@@ -231,9 +234,13 @@ class LoopStats:
     """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
     pacing: object = None
     """:class:`cosim.pacing.Pacing` of a real-time run"""
+    waveform: object = None
+    """:class:`cosim.algorithm.waveform.WaveformStats` with ``waveform = true``"""
 
     def metrics(self) -> dict:
         out = {}
+        if self.waveform is not None:
+            out["waveform_iterations"] = self.waveform.as_dict()
         if self.iterated:
             out["loop_iterations"] = self.as_dict()
         if self.rollback is not None:
@@ -516,7 +523,11 @@ def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopSt
     algorithm = ALGORITHMS[s.algorithm](conns)
     if stats is None:
         return stepper(algorithm, sched, conns)
-    if not stats.iterated and stats.rollback is None:
+    if stats.waveform is not None:
+        from .waveform import waveform_stepper
+
+        step = waveform_stepper(s, conns, sched, algorithm, stats.waveform)
+    elif not stats.iterated and stats.rollback is None:
         step = stepper(algorithm, sched, conns)
     elif stats.iterated:
         solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in find_loops(s)]
