@@ -104,3 +104,36 @@ def test_refused_before_any_work(stiff_fmu):  # noqa: F811
     both = WAVEFORM + '\non_discard = "retry"'
     with pytest.raises(sc.ScenarioError, match="cannot be combined"):
         master.run(system(stiff_fmu, 0.01, "jacobi", True, both))
+
+
+@pytest.fixture(scope="module")
+def stiff_fmu3(tmp_path_factory) -> Path:
+    """The same toy FMU as an FMI 3.0 FMU (the project's FMI 3.0 binary)."""
+    import textwrap
+
+    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+    from tests.test_rollback import STIFF_SCRIPT
+
+    if native_toolchain() is None:
+        pytest.skip("no C compiler or Python headers")
+    src = tmp_path_factory.mktemp("stiff3_src") / "cosimtest_stiff.py"
+    src.write_text(textwrap.dedent(STIFF_SCRIPT))
+    return build_fmu(FmuSpec("CosimTestStiff", src, binary="native", fmi_version=3),
+                     tmp_path_factory.mktemp("stiff3_fmu"))
+
+
+def test_waveform_and_rollback_with_fmi3_fmus(stiff_fmu, stiff_fmu3):  # noqa: F811
+    """The FMU-state calls behind waveform iteration and step rejection work with FMI 3.0 FMUs
+    (fmi3GetFMUState/fmi3SetFMUState): the same rows as with the FMI 2.0 build."""
+    from tests.test_rollback import RETRY, scenario as rollback_scenario
+
+    for fmu_pair in ((stiff_fmu, stiff_fmu3),):
+        r2 = master.run(system(fmu_pair[0], 0.01, "jacobi", True, WAVEFORM))
+        r3 = master.run(system(fmu_pair[1], 0.01, "jacobi", True, WAVEFORM))
+        assert r2.ok and r3.ok, (r2.message, r3.message)
+        assert np.array_equal(r2.values, r3.values)
+        q2 = master.run(rollback_scenario(fmu_pair[0], 0.01, h_max=0.004, coupling=RETRY))
+        q3 = master.run(rollback_scenario(fmu_pair[1], 0.01, h_max=0.004, coupling=RETRY))
+        assert q2.ok and q3.ok, (q2.message, q3.message)
+        assert np.array_equal(q2.values, q3.values)
+        assert q3.metrics()["step_rejection"]["rejected_steps"] > 0

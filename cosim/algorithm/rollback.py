@@ -12,7 +12,7 @@ without rejection.
 
 from __future__ import annotations
 
-from ctypes import POINTER, byref, c_int, c_void_p
+from ctypes import byref, c_void_p
 from dataclasses import dataclass
 from typing import Callable
 
@@ -64,10 +64,8 @@ def _states(insts, order: list[int]):
     """``(save, restore)``: every instance's state to one fmi2FMUstate each (reused), and back."""
     states = [c_void_p() for _ in insts]
     get_state, set_state = [], []
-    for inst in insts:  # fresh function objects (Instance.raw types fmi2Get*/fmi2Set* as values)
-        g, st_ = inst.fmu.dll["fmi2GetFMUstate"], inst.fmu.dll["fmi2SetFMUstate"]
-        g.argtypes, g.restype = [c_void_p, POINTER(c_void_p)], c_int
-        st_.argtypes, st_.restype = [c_void_p, c_void_p], c_int
+    for inst in insts:
+        g, st_ = inst.state_functions()
         get_state.append(g)
         set_state.append(st_)
     comps = [inst.component for inst in insts]

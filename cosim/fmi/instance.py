@@ -146,6 +146,14 @@ class Instance:
             self._raw[fname] = f
         return f
 
+    def state_functions(self):
+        """``(get_state(component, byref(c_void_p)), set_state(component, c_void_p))``: the raw
+        fmi2GetFMUstate and fmi2SetFMUstate (fresh function objects, for rollback)."""
+        g, s = self.fmu.dll["fmi2GetFMUstate"], self.fmu.dll["fmi2SetFMUstate"]
+        g.argtypes, g.restype = [c_void_p, POINTER(c_void_p)], c_int
+        s.argtypes, s.restype = [c_void_p, c_void_p], c_int
+        return g, s
+
     # -- life cycle ------------------------------------------------------------------
     def instantiate(self) -> None:
         from fmpy import calloc, free

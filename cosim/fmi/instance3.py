@@ -97,6 +97,11 @@ class Instance3(Instance):
         self.component = c_void_p(fmu3.component)
         self.state = "instantiated"
 
+    def state_functions(self):
+        """fmi3GetFMUState and fmi3SetFMUState, in the shapes of :meth:`Instance.state_functions`."""
+        return (self._fn("fmi3GetFMUState", [c_void_p, POINTER(c_void_p)]),
+                self._fn("fmi3SetFMUState", [c_void_p, c_void_p]))
+
     # -- raw functions in FMI 2.0's shapes --------------------------------------------
     def _fn(self, name: str, argtypes: list):
         f = self._raw.get(name)
