@@ -268,6 +268,15 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
     progress = _Progress(len(tasks), quiet)
     sink = _Sink(study, out, rows, progress)
     t0 = time.perf_counter()
+    # What the interrupt path needs (the tables from the journal), imported now: the handler
+    # raises KeyboardInterrupt wherever the driver is, and one that lands inside a first
+    # `import pandas` leaves a half-initialised module that the tables could not use.
+    import pandas  # noqa: F401
+    try:
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:  # parquet is optional; the CSV table is still written
+        pass
     old_handlers = {}
     summary["signal"] = 0
     if threading.current_thread() is threading.main_thread():
