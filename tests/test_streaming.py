@@ -208,3 +208,46 @@ def test_cli_stream_options(wide_fmu, tmp_path):
     assert not (tmp_path / "pq" / "results.csv").exists()
     assert main(["run", str(path), "--output-dir", str(tmp_path / "bad"), "-q",
                  "--record-interval", "0.0015"]) == 2
+
+
+def test_the_csv_writer_process_reports_a_write_error(tmp_path):
+    """The CSV text is formatted by a child process; a failure there (here: its directory is
+    gone) reaches the run as a WriteError naming the file, and no temporary file is left."""
+    import shutil
+
+    import numpy as np
+
+    from cosim.observer import stream
+    from cosim.results import WriteError
+
+    d = tmp_path / "out"
+    d.mkdir()
+    sink = stream.CsvSink(d / "results.csv", ["a.x", "a.y"])
+    shutil.rmtree(d)
+    sink.write(np.array([0.0, 0.1]), np.array([[1.0, 2.0], [3.0, 4.0]]))
+    with pytest.raises(WriteError) as e:
+        sink.close()
+    assert "results.csv" in str(e.value) and "FileNotFoundError" in str(e.value)
+    assert not d.exists()
+
+
+def test_the_csv_writer_process_formats_like_write_csv(tmp_path):
+    """Values that stress repr (subnormals, -0.0, 1/3, large exponents, NaN, inf) give the
+    same bytes through the writer process as through cosim.results.write_csv."""
+    import numpy as np
+
+    from cosim import results
+    from cosim.observer import stream
+
+    rng = np.random.default_rng(3)
+    values = np.column_stack([rng.standard_normal(700) * 10.0 ** rng.integers(-300, 300, 700),
+                              np.r_[[5e-324, -0.0, 1 / 3, float("nan"), float("inf")],
+                                    rng.standard_normal(695)]])
+    times = np.arange(700) * 1e-4
+    names = ["p.a", "p.b"]
+    results.write_csv(tmp_path / "kept.csv", names, times, values)
+    sink = stream.CsvSink(tmp_path / "results.csv", names)
+    for a in range(0, 700, 256):
+        sink.write(times[a:a + 256], values[a:a + 256])
+    sink.close()
+    assert (tmp_path / "results.csv").read_bytes() == (tmp_path / "kept.csv").read_bytes()

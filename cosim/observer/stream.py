@@ -28,7 +28,7 @@ __all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "ma
            "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS"]
 
 CHUNK_ROWS = 1024
-"""rows kept in memory between two writes"""
+"""rows kept in memory between two writes, unless the sinks ask for fewer (``chunk_rows``)"""
 FORMATS = ("csv", "parquet")
 
 
@@ -40,7 +40,9 @@ class StreamingRecorder(Recorder):
     def __init__(self, names, stop_condition=None, sinks=(), chunk: int | None = None):
         super().__init__(names, stop_condition)
         self.sinks = list(sinks)
-        self.chunk = max(1, int(CHUNK_ROWS if chunk is None else chunk))
+        if chunk is None:  # the smallest chunk a sink asks for (the CSV writer: short tail)
+            chunk = min([getattr(k, "chunk_rows", CHUNK_ROWS) for k in self.sinks] or [CHUNK_ROWS])
+        self.chunk = max(1, int(chunk))
         self.written = 0
         self._closed = False
 
@@ -78,23 +80,58 @@ class StreamingRecorder(Recorder):
 
 class CsvSink:
     """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
-    written to ``<name>.tmp`` and renamed on close."""
+    written to ``<name>.tmp`` and renamed on close. The header is written here; the rows are
+    formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
+    float64 and turns them into text on another core while the run goes on."""
+
+    #: rows per chunk: the writer formats the last chunk after the run, so a short one
+    chunk_rows = 256
 
     def __init__(self, path: str | Path, names: list[str]):
+        import subprocess
+        import sys
+
         self.path = Path(path)
         self.tmp = self.path.with_name(self.path.name + ".tmp")
-        self.f = open(self.tmp, "w", newline="\n", encoding="utf-8")
-        self.f.write(",".join(["time", *names]) + "\n")
+        with open(self.tmp, "w", newline="\n", encoding="utf-8") as f:
+            f.write(",".join(["time", *names]) + "\n")
+        self.ncols = len(names) + 1
+        writer = Path(__file__).with_name("csv_writer.py")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-S", str(writer), str(self.tmp), str(self.path), str(self.ncols)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
 
     def write(self, times, values) -> None:
-        for a in range(0, len(times), 256):  # text of 256 rows at a time: little transient
-            self.f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
-                                 zip(times[a:a + 256].tolist(), values[a:a + 256].tolist())))
+        import struct
+
+        block = np.empty((len(times), self.ncols))
+        block[:, 0] = times
+        block[:, 1:] = values
+        try:
+            self.proc.stdin.write(struct.pack("<I", len(times)) + block.tobytes())
+        except BrokenPipeError:
+            self.close()  # raises the writer's error
 
     def close(self) -> None:
-        if not self.f.closed:
-            self.f.close()
-            os.replace(self.tmp, self.path)
+        import struct
+
+        from ..results import WriteError
+
+        if self.proc is None:
+            return
+        proc, self.proc = self.proc, None
+        try:
+            proc.stdin.write(struct.pack("<I", 0))
+            proc.stdin.close()
+        except (BrokenPipeError, OSError):
+            pass
+        out = proc.stdout.read().decode("utf-8", "replace").strip()
+        proc.wait()
+        if proc.returncode != 0 or out != "ok":
+            if self.tmp.exists():
+                self.tmp.unlink()
+            raise WriteError(self.path, OSError(out.removeprefix("error ") or
+                                                f"the CSV writer exited with {proc.returncode}"))
 
 
 class InstanceCsvSink:
