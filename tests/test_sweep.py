@@ -317,24 +317,67 @@ def test_sweep_on_dask_cluster_equals_local_runs(system, tmp_path, dask_cluster)
     assert (out / sw.PLOTS_DIR / "metrics_vs_options_gain.png").exists()
 
 
-def test_crashing_and_hanging_runs_fail_alone(system, tmp_path, dask_cluster):
-    address, _ = dask_cluster
-    p = write_study(system, '''
+CRASH_STUDY = '''
 timeout = 3
 retries = 0
 [grid]
-"a.a" = [1.0, 13.0, 14.0, 2.0]
-''', "crash.toml")
-    out = tmp_path / "out"
-    assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q"]) == 1
+"a.a" = [1.0, 13.0, 14.0, 2.0, 3.0, 4.0]
+'''
+
+
+def _check_crash_rows(out: Path, isolation: str) -> dict:
     rows = sw.finished_rows(journal(out))
     by_a = {r["a.a"]: r for r in rows.values()}
-    assert len(journal(out)) == 4
-    assert by_a[1.0]["status"] == by_a[2.0]["status"] == "ok"
+    assert len(journal(out)) == 6  # every run, exactly once
+    for a in (1.0, 2.0, 3.0, 4.0):
+        assert by_a[a]["status"] == "ok", by_a[a]
+        assert by_a[a]["x_end"] == pytest.approx(by_a[a]["x_end"])  # a finite metric
     assert by_a[13.0]["status"] == "crashed" and "SIGSEGV" in by_a[13.0]["message"]
     assert by_a[14.0]["status"] == "timeout"
-    # both workers are still alive and serve further sweeps
+    if isolation == "auto":
+        # the crashing and the hanging run ended in a child process, after their worker died
+        assert by_a[13.0]["isolation"] == by_a[14.0]["isolation"] == "subprocess (fallback)"
+        assert {by_a[a]["isolation"] for a in (1.0, 2.0, 3.0, 4.0)} <= \
+            {"worker", "subprocess (fallback)"}
+        assert any(by_a[a]["isolation"] == "worker" for a in (1.0, 2.0, 3.0, 4.0))
+    else:
+        assert {r["isolation"] for r in rows.values()} == {"subprocess"}
+    return by_a
+
+
+@pytest.mark.parametrize("isolation", ["auto", "subprocess"])
+def test_crashing_and_hanging_runs_fail_alone(system, tmp_path, dask_cluster, isolation):
+    """On a cluster with Dask's default allowed-failures (3): in-worker runs (auto) that crash
+    or hang their worker end up in a child process; no finished run is lost."""
+    address, _ = dask_cluster
+    p = write_study(system, CRASH_STUDY, "crash.toml")
+    out = tmp_path / "out"
+    assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
+                    "--no-plots", "--isolation", isolation]) == 1
+    _check_crash_rows(out, isolation)
+    # both workers are (again) alive and serve further sweeps
+    from distributed import Client
+
+    with Client(address, timeout="30s") as c:
+        c.wait_for_workers(2, timeout=60)
     assert len(worker_pids(address)) == 2
+
+
+def test_auto_isolation_on_a_local_cluster(system, tmp_path):
+    """The default on the sweep's own LocalCluster: the first death of a worker sends its runs
+    to a child process (allowed-failures 0); the ok runs' results equal subprocess runs'."""
+    p = write_study(system, CRASH_STUDY, "crash_local.toml")
+    out = tmp_path / "out"
+    assert sw.main([str(p), "--workers", "2", "--output-dir", str(out), "-q", "--no-plots"]) == 1
+    by_a = _check_crash_rows(out, "auto")
+    study = st.load_study(p)
+    for r in study.runs:
+        a = r.overrides["a.a"]
+        if a in (1.0, 2.0):
+            ref = sw.execute_run(sw.make_task(study, r, "subprocess"))["row"]
+            assert ref["isolation"] == "subprocess"
+            for m in METRICS:
+                assert by_a[a][m] == ref[m], (a, m)
 
 
 def test_worker_isolation_gives_the_same_results(system, tmp_path, dask_cluster):

@@ -14,12 +14,11 @@ re-running the same study into the same directory skips the runs already in the 
 ``study.json`` holds the study's hash: a changed study is refused (exit 2) unless ``--force``,
 which moves the old results aside to ``previous-<time>/``.
 
-Isolation: by default every run is a child process of the worker (``isolation =
-"subprocess"``): a segfaulting FMU or a hung one (``timeout``) fails that run only, and
-pythonfmu's process-wide caches start fresh each run. ``isolation = "worker"`` runs in the
-worker process itself (less overhead; a crash then kills the worker, and Dask reschedules its
-tasks, see docs/sweep.md). Killed workers are handled by Dask: their tasks are rescheduled;
-the client keeps one row per run id.
+Isolation: by default (``isolation = "auto"``) every run executes in the worker process, with
+a watchdog at its timeout; a run that crashes or hangs its worker is run again in a child
+process, where it fails alone (``"subprocess"``: a child process per run, always; ``"worker"``:
+in the worker, no fallback; see docs/sweep.md). Killed workers are handled by Dask: their
+tasks are rescheduled; the client keeps one row per run id.
 
 Exit status: 0 every run finished ``ok`` or ``diverged`` (divergence is a result of a study);
 1 some run ended in ``error``/``crashed``/``timeout``, or the sweep was interrupted; 2 bad

@@ -35,9 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                              "to previous-<time>/ and start afresh")
     parser.add_argument("--retry-failed", action="store_true",
                         help="re-run the runs that ended in error, crashed or timeout")
-    parser.add_argument("--isolation", choices=("subprocess", "worker"),
-                        help="override the study's isolation: a child process per run "
-                             "(default) or in the worker process")
+    parser.add_argument("--isolation", choices=("auto", "subprocess", "worker"),
+                        help="override the study's isolation: auto (default: in the worker, "
+                             "a run that crashes or hangs its worker again in a child "
+                             "process), subprocess (a child process per run) or worker")
     parser.add_argument("--serial", action="store_true",
                         help="no Dask: run the runs one by one in this process")
     parser.add_argument("--dry-run", action="store_true",

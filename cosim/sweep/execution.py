@@ -151,6 +151,15 @@ def run_dask(tasks: list[dict], sink: _Sink, client) -> None:
                                       retries=task.get("retries", 0), pure=False)
                 futures[again] = task
                 ac.add(again)
+            elif _killed_its_worker(fut, res) and task.get("isolation") == "auto":
+                # In-worker runs (the default): a run that crashed or hung its worker, or
+                # was running beside one that did, is run again alone in a child process,
+                # where a crash or a timeout ends that child only.
+                task = dict(task, isolation="subprocess", fallback=True)
+                again = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}-sub",
+                                      retries=task.get("retries", 0), pure=False)
+                futures[again] = task
+                ac.add(again)
             else:
                 exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
                 sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
@@ -161,11 +170,21 @@ def run_dask(tasks: list[dict], sink: _Sink, client) -> None:
             client.cancel(pending)
 
 
+def _killed_its_worker(fut, res) -> bool:
+    """The task failed because its worker died (Dask's KilledWorker)."""
+    from distributed.scheduler import KilledWorker
+
+    exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
+    return fut.status == "error" and isinstance(exc, KilledWorker)
+
+
 class _Cluster:
     """A Dask client: on an existing scheduler, or on a LocalCluster of worker processes."""
 
-    def __init__(self, scheduler: str | None, workers: int | None, quiet: bool):
+    def __init__(self, scheduler: str | None, workers: int | None, quiet: bool,
+                 allowed_failures: int = 3):
         self.scheduler, self.workers, self.quiet = scheduler, workers, quiet
+        self.allowed_failures = allowed_failures
         self.cluster = self.client = None
 
     def __enter__(self):
@@ -180,7 +199,9 @@ class _Cluster:
             except (OSError, TimeoutError) as e:
                 raise StudyError(f"--scheduler {self.scheduler}: cannot connect: {e}") from None
             return self.client
-        with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
+        # In-worker runs (isolation "auto") fall back to a child process on the first death
+        # of their worker: no retry in a worker that just crashed.
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures}):
             # dashboard off; the scheduler's HTTP endpoints (health, metrics) on a random
             # port of 127.0.0.1 instead of the default :8787
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
@@ -294,7 +315,8 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
                 run_dask(tasks, sink, client)
             else:
                 n = workers or min(local_workers(), len(tasks))
-                with _Cluster(scheduler, n, quiet) as c:
+                auto = (isolation or study.isolation) == "auto"
+                with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3) as c:
                     if not quiet:
                         where = f"the cluster at {scheduler}" if scheduler else \
                             f"a local cluster of {n} worker process(es)"

@@ -1,4 +1,4 @@
-"""Running a task isolated from the worker (``isolation = "subprocess"``, the default).
+"""Running a task in the worker or isolated from it in a child process (``isolation``).
 
 Each run is a child process: a segfaulting FMU or a hung one (``timeout``) fails that run
 only, and pythonfmu's process-wide caches start fresh each run. The children are forked by a
@@ -313,14 +313,55 @@ def _run_subprocess(task: dict) -> dict:
         return {"row": row, "signals": None}
 
 
+def _in_dask_worker() -> bool:
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return True
+    except (ImportError, ValueError):
+        return False
+
+
+def _stop_worker(task: dict, timeout: float) -> None:
+    """The in-worker watchdog of ``isolation = "auto"``: a run past its timeout cannot be
+    stopped inside an FMU call, so the worker process ends itself; the client then runs
+    the run again in a child process, where the timeout kills the child only."""
+    print(f"cosim sweep: run {task['run_id']} exceeded the timeout of {timeout:g} s in the "
+          f"worker: stopping the worker; the run is retried in a child process",
+          file=sys.stderr, flush=True)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _run_in_worker(task: dict, watchdog: bool) -> dict:
+    timeout = task.get("timeout") or None
+    timer = None
+    if watchdog and timeout:
+        timer = threading.Timer(timeout, _stop_worker, (task, timeout))
+        timer.daemon = True
+        timer.start()
+    try:
+        return run_in_process(task)
+    finally:
+        if timer is not None:
+            timer.cancel()
+
+
 def execute_run(task: dict) -> dict:
     """The function a Dask worker executes for one run (see :func:`run_in_process`).
 
-    ``task["isolation"]``: ``"subprocess"`` (a child process per run) or ``"worker"``."""
-    if task.get("isolation", "subprocess") == "subprocess":
-        out = _run_subprocess(task)
-    else:
-        out = run_in_process(task)
+    ``task["isolation"]``: ``"subprocess"`` (a child process per run), ``"worker"`` (in the
+    worker process) or ``"auto"`` (the default): in the worker process when called in a Dask
+    worker, with a watchdog that ends the worker at the run's timeout; in a child process
+    otherwise (``--serial``: the driver itself must not crash). A run that crashed or hung its
+    worker is submitted again by the client with ``"subprocess"``
+    (:func:`cosim.sweep.execution.run_dask`). The row's ``isolation`` says where it ran."""
+    iso = task.get("isolation", "auto")
+    auto = iso == "auto"
+    if auto:
+        iso = "worker" if _in_dask_worker() else "subprocess"
+    out = _run_subprocess(task) if iso == "subprocess" else _run_in_worker(task, watchdog=auto)
+    out["row"]["isolation"] = iso + (" (fallback)" if task.get("fallback") else "")
     row = out["row"]
     try:
         from distributed import get_worker

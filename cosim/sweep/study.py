@@ -63,7 +63,7 @@ __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply
 
 SIM_FIELDS = ("start_time", "stop_time", "duration", "base_step", "algorithm",
               "record_interval", "tolerance", "macro_step")
-ISOLATIONS = ("subprocess", "worker")
+ISOLATIONS = ("auto", "subprocess", "worker")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice", "integers")
 
 _TOP_KEYS = ("study", "base", "grid", "cases", "random", "metrics", "plots", "convergence")
@@ -107,7 +107,7 @@ class Study:
     name: str
     scenario_path: Path
     description: str = ""
-    isolation: str = "subprocess"
+    isolation: str = "auto"
     timeout: float | None = 1800.0
     retries: int = 2
     save: list[str] = field(default_factory=list)
@@ -500,12 +500,12 @@ def _read_study(c: _Checker, data: dict, path: Path) -> dict:
     if not isinstance(description, str):
         c.add("study.description", f"{_fmt(description)}: expected a string")
         description = ""
-    isolation = st.get("isolation", "subprocess")
+    isolation = st.get("isolation", "auto")
     if isolation not in ISOLATIONS:
         c.add("study.isolation", f"{_fmt(isolation)} is not allowed"
                                  f"{_suggest(str(isolation), ISOLATIONS)} (allowed: "
                                  f"{', '.join(ISOLATIONS)})")
-        isolation = "subprocess"
+        isolation = "auto"
     timeout = st.get("timeout", 1800.0)
     if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or timeout < 0 \
             or not math.isfinite(timeout):
