@@ -39,6 +39,7 @@ BENCHMARKS: dict[str, str] = {
     "master_loop": "benchmarks.bench_master:bench_master_loop",
     "coupling": "benchmarks.bench_coupling:bench_coupling",
     "stream": "benchmarks.bench_stream:bench_stream",
+    "sweep_scale": "benchmarks.bench_sweep_scale:bench_sweep_scale",
 }
 
 

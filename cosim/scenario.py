@@ -23,6 +23,7 @@ whose message names the field, the value and what is allowed.
 from __future__ import annotations
 
 import copy
+import functools
 import importlib
 import importlib.util
 import math
@@ -733,16 +734,31 @@ def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
 # validation against the FMUs
 
 
-def read_model(path: Path, origin: str):
-    """Read an FMU's modelDescription.xml; any problem is a ScenarioError naming the file."""
+def _file_key(path: Path) -> tuple:
+    """(path, size, mtime): what the caches of this process key an FMU file by (an FMU
+    rebuilt in place has a new mtime)."""
+    st = path.stat()
+    return (str(path), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _model_description(key: tuple):
     from fmpy import read_model_description
 
+    return read_model_description(key[0], validate=False)
+
+
+def read_model(path: Path, origin: str):
+    """Read an FMU's modelDescription.xml; any problem is a ScenarioError naming the file.
+
+    Parsed once per file version and process (a sweep worker validates every run's
+    scenario: the XML parse was a third of a short run); callers must not modify it."""
     if not path.exists():
         raise ScenarioError(f"{origin}: FMU file not found: {path}")
     if not path.is_file():
         raise ScenarioError(f"{origin}: not a file: {path}")
     try:
-        md = read_model_description(str(path), validate=False)
+        md = _model_description(_file_key(path))
     except Exception as e:  # noqa: BLE001 - any failure means a corrupt FMU
         raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
                             f"{type(e).__name__}: {e}") from None
@@ -765,8 +781,7 @@ def check_binary(path: Path, md, origin: str) -> None:
     platform = fmpy.platform_tuple if str(md.fmiVersion).startswith("3.") else fmpy.platform
     member = f"binaries/{platform}/{ident}{fmpy.sharedLibraryExtension}"
     try:
-        with zipfile.ZipFile(path) as z:
-            names = set(z.namelist())
+        names = _zip_names(_file_key(path))
     except (OSError, zipfile.BadZipFile) as e:
         raise ScenarioError(f"{origin}: cannot read FMU {path}: {e}") from None
     if member not in names:
@@ -774,6 +789,14 @@ def check_binary(path: Path, md, origin: str) -> None:
                         if n.startswith("binaries/") and n.count("/") >= 2})
         raise ScenarioError(f"{origin}: {path} has no binary for this platform ({member}); "
                             f"platforms in the FMU: {', '.join(plats) or 'none'}")
+
+
+@functools.lru_cache(maxsize=64)
+def _zip_names(key: tuple) -> frozenset:
+    import zipfile
+
+    with zipfile.ZipFile(key[0]) as z:
+        return frozenset(z.namelist())
 
 
 def missing_fmus(s: Scenario) -> list[Path]:

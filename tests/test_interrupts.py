@@ -206,6 +206,23 @@ class _FullDisk:
         return self.f.fileno()
 
 
+class _FullAfterWrites(_FullDisk):
+    """A file whose first ``n`` writes succeed; the next ones raise ENOSPC."""
+
+    def __init__(self, f, n: int):
+        super().__init__(f, 0)
+        self.n = n
+
+    def write(self, text: str) -> int:
+        self.n -= 1
+        if self.n < 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return self.f.write(text)
+
+    def close(self):
+        self.f.close()
+
+
 def test_disk_full_while_writing_results(tmp_path, monkeypatch, capsys):
     real_open = open
 
@@ -233,13 +250,12 @@ def test_disk_full_while_writing_the_journal(tmp_path, monkeypatch, capsys):
     from cosim.sweep import cli as sweep_cli
     from cosim.sweep import journal
 
-    real_open, appends = open, []
+    real_open = open
 
     def full_disk_open(path, mode="r", *args, **kwargs):
         f = real_open(path, mode, *args, **kwargs)
-        if mode == "a":  # the journal's appends: the second one finds the disk full
-            appends.append(path)
-            return _FullDisk(f, 0 if len(appends) > 1 else 10**6)
+        if mode == "a":  # the journal: its first row is written, then the disk is full
+            return _FullAfterWrites(f, 1)
         return f
 
     monkeypatch.setattr(journal, "open", full_disk_open, raising=False)

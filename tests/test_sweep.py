@@ -363,6 +363,36 @@ def test_crashing_and_hanging_runs_fail_alone(system, tmp_path, dask_cluster, is
     assert len(worker_pids(address)) == 2
 
 
+def test_short_runs_travel_in_batches(system, tmp_path, dask_cluster, monkeypatch):
+    """60 one-step runs: once runs are timed, one task carries several (batches of about
+    BATCH_SECONDS, raised here: the test FMU's instantiation alone takes tens of ms on a
+    loaded machine); every run is in the journal exactly once, with the metrics of the
+    same run made alone."""
+    from cosim.sweep import execution
+
+    monkeypatch.setattr(execution, "BATCH_SECONDS", 5.0)
+    address, _ = dask_cluster
+    gains = ", ".join(f"{-1.0 - 0.01 * k:.2f}" for k in range(60))
+    p = write_study(system, f'''
+[base]
+"simulation.duration" = 1e-3
+[grid]
+"options.gain" = [{gains}]
+''', "short.toml")
+    out = tmp_path / "out"
+    assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
+                    "--no-plots"]) == 0
+    rows = journal(out)
+    study = st.load_study(p)
+    assert sorted(r["run_id"] for r in rows) == sorted(r.id for r in study.runs)
+    assert max(r["batch"] for r in rows) > 1 and min(r["batch"] for r in rows) == 1
+    by_id = {r["run_id"]: r for r in rows}
+    for r in study.runs[::7]:
+        alone = sw.run_in_process(sw.make_task(study, r))["row"]
+        for m in METRICS:
+            assert by_id[r.id][m] == alone[m], (r.varied, m)
+
+
 def test_auto_isolation_on_a_local_cluster(system, tmp_path):
     """The default on the sweep's own LocalCluster: the first death of a worker sends its runs
     to a child process (allowed-failures 0); the ok runs' results equal subprocess runs'."""

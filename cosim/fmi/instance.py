@@ -102,6 +102,33 @@ log_router = LogRouter()
 """the one logger callback of the process (see :class:`LogRouter`)"""
 
 
+_FAST_SLAVES: dict = {}
+
+
+def fast_slave(cls):
+    """``cls`` (fmpy's FMU2Slave or FMU3Slave) with its function prototypes derived once per
+    process: fmpy inspects the signature of each of its ~50 FMI methods on every
+    instantiation (about 6 ms an FMU, a sweep's short runs paid it per instance); here the
+    first instance does it and the next ones reuse the argument and result types."""
+    fast = _FAST_SLAVES.get(cls)
+    if fast is None:
+        def _loadFunctions(self):
+            protos = type(self)._protos
+            if protos is None:
+                cls._loadFunctions(self)
+                type(self)._protos = {n: (f.argnames, f.argtypes, f.restype)
+                                      for n, f in self._functions.items()}
+                return
+            for name, (argnames, argtypes, restype) in protos.items():
+                f = getattr(self.dll, name)
+                f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
+                self._functions[name] = f
+
+        fast = _FAST_SLAVES[cls] = type(cls.__name__, (cls,),
+                                        {"_protos": None, "_loadFunctions": _loadFunctions})
+    return fast
+
+
 class Instance:
     """One FMU instance: an fmpy ``FMU2Slave`` plus raw ctypes entry points for the hot loop."""
 
@@ -161,7 +188,7 @@ class Instance:
                                fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
 
         cs = self.md.coSimulation
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+        self.fmu = fast_slave(FMU2Slave)(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=cs.modelIdentifier, instanceName=self.name)
         cb = fmi2CallbackFunctions()
         cb.logger = log_router.logger()

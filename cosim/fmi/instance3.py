@@ -23,7 +23,7 @@ from __future__ import annotations
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p, addressof
 from typing import Any
 
-from .instance import Instance, LogMessage
+from .instance import Instance, LogMessage, fast_slave
 from .status import ERROR, FMI2_ERROR, FMI2_WARNING, Stop
 
 __all__ = ["Instance3", "FMI3_TYPES"]
@@ -90,7 +90,7 @@ class Instance3(Instance):
         from fmpy.fmi3 import FMU3Slave
 
         cs = self.md.coSimulation
-        fmu3 = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+        fmu3 = fast_slave(FMU3Slave)(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                          modelIdentifier=cs.modelIdentifier, instanceName=self.name)
         self.fmu = _Facade(fmu3)
         fmu3.instantiate(loggingOn=True, logMessage=self._log)

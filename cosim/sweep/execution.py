@@ -8,6 +8,7 @@ id. :func:`sweep` is the whole of ``cosim sweep`` but the command line.
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import sys
@@ -63,7 +64,11 @@ class _Progress:
 
 
 class _Sink:
-    """Receives finished runs: journal, signals, periodic table rewrites, progress."""
+    """Receives finished runs: journal, signals, periodic table rewrites, progress.
+
+    The tables are rewritten from all rows, so a rewrite costs more as the sweep grows: the
+    next one waits at least ``every`` seconds and ten times the last rewrite's duration (the
+    rewrites take at most about a tenth of the driver's time, however many runs)."""
 
     def __init__(self, study: Study, out: Path, rows: dict[str, dict], progress: _Progress,
                  every: float = 1.0):
@@ -71,6 +76,7 @@ class _Sink:
         self.journal = Journal(self.out / JOURNAL)
         self.every = every
         self.last_write = 0.0
+        self.last_cost = 0.0
         self.done: list[str] = []
 
     def add(self, out: dict) -> None:
@@ -88,12 +94,17 @@ class _Sink:
         self.done.append(row["run_id"])
         self.progress.update(row.get("status", "error"))
         now = time.monotonic()
-        if now - self.last_write >= self.every:
+        if now - self.last_write >= max(self.every, 10.0 * self.last_cost):
             self.flush()
 
     def flush(self) -> None:
+        t0 = time.monotonic()
         write_tables(self.study, self.out, self.rows)
         self.last_write = time.monotonic()
+        self.last_cost = self.last_write - t0
+
+    def close(self) -> None:
+        self.journal.close()
 
 
 def _failure_row(task: dict, exc: BaseException | None, what: str) -> dict:
@@ -123,47 +134,128 @@ def run_serial(tasks: list[dict], sink: _Sink) -> None:
         raise KeyboardInterrupt
 
 
-def run_dask(tasks: list[dict], sink: _Sink, client) -> None:
+#: Runs in flight on the cluster per worker (at least MIN_WINDOW): the client submits more as
+#: results arrive, so the scheduler holds a bounded number of tasks whatever the study's size.
+WINDOW_PER_WORKER = 64
+MIN_WINDOW = 256
+#: Short runs go to the cluster in batches (one task, several runs) lasting about this long
+#: [s]: a Dask task costs some milliseconds of scheduling and transfer whatever it does.
+BATCH_SECONDS = 0.2
+MAX_BATCH = 64
+
+
+class _Batcher:
+    """How many runs one task carries: 1 until runs have been timed, then enough runs for
+    about :data:`BATCH_SECONDS` (the median wall time of the finished runs), at most
+    :data:`MAX_BATCH`."""
+
+    def __init__(self):
+        self.times: list[float] = []
+
+    def note(self, row: dict) -> None:
+        t = row.get("wall_time_s")
+        if isinstance(t, (int, float)) and t > 0 and len(self.times) < 1000:
+            self.times.append(float(t))
+
+    def timed(self) -> bool:
+        return len(self.times) >= 4
+
+    def size(self) -> int:
+        if not self.timed():
+            return 1
+        med = sorted(self.times)[len(self.times) // 2]
+        return max(1, min(MAX_BATCH, int(BATCH_SECONDS / med)))
+
+
+def run_dask(tasks: list[dict], sink: _Sink, client, window: int | None = None) -> None:
+    """Run ``tasks`` on the cluster of ``client``, each finished row to ``sink`` as it comes.
+
+    At most ``window`` runs are in flight; short runs travel in batches (:class:`_Batcher`).
+    A run whose worker died is run again: alone in a child process when its isolation is
+    ``auto`` (a crashing or hanging run, or one that was beside it in its batch or its
+    worker), in the same way when its result was lost with a killed worker."""
     from distributed import as_completed
 
     import importlib
 
     # by reference (the workers import it), also when started as python -m cosim.sweep
-    fn = importlib.import_module("cosim.sweep.isolation").execute_run
+    fn = importlib.import_module("cosim.sweep.isolation").execute_runs
     token = f"{os.getpid()}-{time.time_ns() % 10**9}"
-    futures = {}
-    for task in tasks:
-        fut = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}",
-                            retries=task.get("retries", 0), pure=False)
-        futures[fut] = task
+    n_workers = len(client.scheduler_info().get("workers", {})) or 1
+    if window is None:
+        window = max(MIN_WINDOW, WINDOW_PER_WORKER * n_workers)
+    todo = iter(tasks)
+    futures: dict = {}  # future -> the tasks it carries
+    in_flight = 0
+    batcher = _Batcher()
+    ac = as_completed([], with_results=True, raise_errors=False)
+
+    def submit(batch: list[dict], suffix: str = "") -> None:
+        nonlocal in_flight
+        fut = client.submit(fn, batch, retries=batch[0].get("retries", 0), pure=False,
+                            key=f"cosim-run-{batch[0]['run_id']}-{len(batch)}-{token}{suffix}")
+        futures[fut] = batch
+        in_flight += len(batch)
+        ac.add(fut)
+
+    def refill() -> None:
+        nonlocal in_flight
+        # isolation "worker" has no fallback: a crash fails every run of its task, so one each
+        b = 1 if tasks[0].get("isolation") == "worker" else batcher.size()
+        # until runs have been timed, two runs per worker: enough to keep them busy, few
+        # enough that the rest can still go in batches
+        limit = window if batcher.timed() else min(window, 2 * n_workers)
+        batches = []
+        while in_flight + sum(map(len, batches)) < limit:
+            batch = list(itertools.islice(todo, b))
+            if not batch:
+                break
+            batches.append(batch)
+        if len(batches) == 1:
+            submit(batches[0])
+        elif batches:
+            # one client.map for many batches: a submit costs the client about 4 ms
+            futs = client.map(fn, batches, retries=batches[0][0].get("retries", 0), pure=False,
+                              key=[f"cosim-run-{bt[0]['run_id']}-{len(bt)}-{token}"
+                                   for bt in batches])
+            for fut, bt in zip(futs, batches):
+                futures[fut] = bt
+                in_flight += len(bt)
+            ac.update(futs)
+
     resubmitted: dict[str, int] = {}
+    refill()
     try:
-        ac = as_completed(list(futures), with_results=True, raise_errors=False)
         for fut, res in ac:
-            task = futures.pop(fut)
+            batch = futures.pop(fut)
+            in_flight -= len(batch)
             if fut.status == "finished":
-                sink.add(res)
-            elif fut.status == "lost" and resubmitted.get(task["run_id"], 0) < LOST_RESUBMITS:
-                # The run finished, but the worker holding its result died before we fetched
-                # it (a killed worker): the run is deterministic, so run it again.
-                n = resubmitted[task["run_id"]] = resubmitted.get(task["run_id"], 0) + 1
-                again = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}-r{n}",
-                                      retries=task.get("retries", 0), pure=False)
-                futures[again] = task
-                ac.add(again)
-            elif _killed_its_worker(fut, res) and task.get("isolation") == "auto":
-                # In-worker runs (the default): a run that crashed or hung its worker, or
-                # was running beside one that did, is run again alone in a child process,
-                # where a crash or a timeout ends that child only.
-                task = dict(task, isolation="subprocess", fallback=True)
-                again = client.submit(fn, task, key=f"cosim-run-{task['run_id']}-{token}-sub",
-                                      retries=task.get("retries", 0), pure=False)
-                futures[again] = task
-                ac.add(again)
+                for out in res:
+                    batcher.note(out["row"])
+                    sink.add(out)
+            elif fut.status == "lost":
+                # The runs finished, but the worker holding their result died before we
+                # fetched it (a killed worker): the runs are deterministic; run them again.
+                for task in batch:
+                    n = resubmitted[task["run_id"]] = resubmitted.get(task["run_id"], 0) + 1
+                    if n <= LOST_RESUBMITS:
+                        submit([task], f"-r{n}")
+                    else:
+                        sink.add(_failure_row(task, None, "the task lost on the cluster"))
             else:
-                exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
-                sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
+                killed = _killed_its_worker(fut, res)
+                for task in batch:
+                    if killed and task.get("isolation") == "auto":
+                        # In-worker runs (the default): a run that crashed or hung its
+                        # worker, or was beside one that did, runs again alone in a child
+                        # process, where a crash or a timeout ends that child only.
+                        submit([dict(task, isolation="subprocess", fallback=True)], "-sub")
+                    else:
+                        exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
+                        sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
             fut.release()
+            if in_flight <= window // 2 or not batcher.timed():
+                refill()
     finally:
         pending = [f for f in futures if f.status == "pending"]
         if pending:
@@ -331,6 +423,7 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
         progress.close()
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
+        sink.close()
         # From the journal, not sink.rows: an interrupt can land between a row's journal
         # append and the in-memory update; the journal is what a resume trusts.
         df = write_tables(study, out)

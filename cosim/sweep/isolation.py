@@ -25,7 +25,7 @@ from pathlib import Path
 from .study import apply_overrides
 from .task import base_scenario, run_in_process
 
-__all__ = ["execute_run", "fork_server_main", "PRELOAD"]
+__all__ = ["execute_run", "execute_runs", "fork_server_main", "PRELOAD"]
 
 
 def _watch_parent(ppid: int) -> None:
@@ -373,3 +373,12 @@ def execute_run(task: dict) -> dict:
     row["pid"] = os.getpid()
     row["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     return out
+
+
+def execute_runs(tasks: list[dict]) -> list[dict]:
+    """:func:`execute_run` for each of a batch of tasks (the client batches short runs);
+    each row's ``batch`` is the number of runs its task carried."""
+    outs = [execute_run(t) for t in tasks]
+    for out in outs:
+        out["row"]["batch"] = len(tasks)
+    return outs

@@ -9,6 +9,7 @@ journal.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -71,23 +72,60 @@ def json_safe(value: Any) -> Any:
 
 
 class Journal:
-    """``runs.jsonl``: one JSON row per finished run, appended and fsync'ed."""
+    """``runs.jsonl``: one JSON row per finished run, appended.
 
-    def __init__(self, path: Path):
+    Each row is written and flushed to the operating system at once: a crash of the driver,
+    of a worker or of an FMU loses no finished run. ``fsync`` (the disk itself) is grouped:
+    at most once per ``fsync_interval`` seconds and at :meth:`close`, because one fsync per
+    row bounds a sweep of short runs to the disk's sync rate (about 10 ms each on the
+    machines measured, docs/sweep.md "Scale"); a power loss or a kernel crash can lose the
+    rows of the last interval, which a resume runs again."""
+
+    def __init__(self, path: Path, fsync_interval: float = 0.5):
         self.path = Path(path)
+        self.fsync_interval = fsync_interval
+        self._f = None
+        self._synced = time.monotonic()
 
     def append(self, row: dict) -> None:
-        from ..results import WriteError
-
         line = json.dumps(json_safe(row), allow_nan=False)
-        try:
-            with open(self.path, "a", encoding="utf-8") as f:
-                f.write(line + "\n")
+        with self._errors():
+            if self._f is None:
+                self._f = open(self.path, "a", encoding="utf-8")
+            self._f.write(line + "\n")
+            self._f.flush()
+            if time.monotonic() - self._synced >= self.fsync_interval:
+                self._sync()
+
+    def close(self) -> None:
+        """fsync and close (idempotent)."""
+        if self._f is None:
+            return
+        f, self._f = self._f, None
+        with self._errors():
+            try:
                 f.flush()
                 os.fsync(f.fileno())
+            finally:
+                f.close()
+
+    def _sync(self) -> None:
+        os.fsync(self._f.fileno())
+        self._synced = time.monotonic()
+
+    @contextlib.contextmanager
+    def _errors(self):
+        from ..results import WriteError
+
+        try:
+            yield
         except WriteError:
             raise
         except OSError as e:  # a full disk, an I/O error: named, one line (docs/master.md)
+            f, self._f = self._f, None
+            if f is not None:
+                with contextlib.suppress(OSError):
+                    f.close()
             raise WriteError(self.path, e) from None
 
 

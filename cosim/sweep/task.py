@@ -9,6 +9,7 @@ for a failing run.
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import time
 import traceback
@@ -61,7 +62,9 @@ def run_in_process(task: dict) -> dict:
             elif _scalar(v):
                 row[k] = clean_number(v)
         errors = []
-        with tempfile.TemporaryDirectory(prefix="cosim-sweep-run-") as tmp:
+        # a hook may write files: a scratch directory, made only when there are hooks
+        with (tempfile.TemporaryDirectory(prefix="cosim-sweep-run-") if s.postprocess
+              else contextlib.nullcontext("")) as tmp:
             for spec in s.postprocess:
                 try:
                     extra = call_hook(load_hook(spec, s.base_dir), result, Path(tmp),
