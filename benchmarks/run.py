@@ -40,6 +40,7 @@ BENCHMARKS: dict[str, str] = {
     "coupling": "benchmarks.bench_coupling:bench_coupling",
     "stream": "benchmarks.bench_stream:bench_stream",
     "sweep_scale": "benchmarks.bench_sweep_scale:bench_sweep_scale",
+    "cli": "benchmarks.bench_cli:bench_cli",
 }
 
 
