@@ -29,6 +29,17 @@ Constraint sets (r rules, relaxation of Tuan et al. 2001, which the print's eq. 
 
 Every strict inequality is imposed with the margin ``eps`` (``matrix <= -eps I``) so that the
 solution is strictly feasible, and re-checked with numpy.
+
+Objectives (:data:`OBJECTIVES`, the same constraint sets for all three):
+
+* ``min_gain``: ``min t`` with ``||M_i||_F <= t`` (the smallest gains);
+* ``feasibility``: no objective (the solver's interior point);
+* ``matched``: ``min sum_i ||M_i - F_target,i P||_F`` for given target gains ``F_target,i``
+  (the CTC's pole-placement gains of each vertex, :mod:`biglide.pdc_design`). The objective is 0
+  exactly when ``F_i = M_i P^-1 = F_target,i`` is certified by the LMIs with some P; otherwise
+  it is the closest certified design in this (convex) measure. ``F_i - F_target,i =
+  (M_i - F_target,i P) P^-1``, so with the box set (``P >= n D^2``) the gain error is at most
+  the objective divided by the smallest eigenvalue of P.
 """
 
 from __future__ import annotations
@@ -38,7 +49,18 @@ import warnings
 from dataclasses import dataclass, field
 
 __all__ = ["LmiProblemSpec", "LmiSolution", "lmi_blocks", "solve_pdc_lmis", "check_lmis",
-           "LmiSolveError"]
+           "LmiSolveError", "OBJECTIVES", "check_objective", "lmis_satisfied", "certify_gains"]
+
+#: The design objectives of :func:`solve_pdc_lmis` (docs/controllers.md, "One tuning procedure").
+OBJECTIVES = ("min_gain", "feasibility", "matched")
+
+
+def check_objective(objective) -> str:
+    """``objective`` if it is one of :data:`OBJECTIVES`, else ValueError naming it and the allowed."""
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise ValueError(f"PDC design parameter objective={objective!r}: allowed: "
+                         + ", ".join(repr(o) for o in OBJECTIVES))
+    return objective
 
 
 class LmiSolveError(RuntimeError):
@@ -149,22 +171,37 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
 
 
 def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
-                   objective: str = "min_gain") -> LmiSolution:
+                   objective: str = "min_gain", F_target=None) -> LmiSolution:
     """Solve the LMIs with cvxpy (Clarabel, SCS as fallback); raise LmiSolveError if infeasible.
 
     ``objective``: ``"min_gain"`` minimises ``t`` with ``||M_i||_F <= t`` (among the feasible
     designs, the smallest gains: less noise amplification, farther from saturation; the solution
     lies on the boundary of the feasible set, where the solver often reports
     ``optimal_inaccurate``, so the numpy re-check decides); ``"feasibility"`` returns the
-    solver's interior point (larger margins, larger gains).
+    solver's interior point (larger margins, larger gains); ``"matched"`` minimises
+    ``sum_i ||M_i - F_target[i] P||_F`` (``F_target``: r matrices m x n in the coordinates of
+    ``spec``, required for this objective and only for it). Another objective: ValueError
+    naming it and :data:`OBJECTIVES`.
     """
-    import cvxpy as cp
     import numpy as np
 
-    t0 = time.perf_counter()
+    check_objective(objective)
     n = spec.A_list[0].shape[0]
     m = spec.B_list[0].shape[1]
     r = len(spec.A_list)
+    if objective == "matched":
+        if F_target is None or len(F_target) != r:
+            raise ValueError(f"objective='matched' needs F_target: {r} target gains of shape ({m}, {n}) "
+                             f"(got {None if F_target is None else len(F_target)})")
+        F_target = [np.asarray(Ft, float) for Ft in F_target]
+        for i, Ft in enumerate(F_target):
+            if Ft.shape != (m, n) or not np.all(np.isfinite(Ft)):
+                raise ValueError(f"F_target[{i}]: shape {Ft.shape}, must be ({m}, {n}) and finite")
+    elif F_target is not None:
+        raise ValueError(f"F_target is only used by objective='matched' (objective={objective!r})")
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
     P = cp.Variable((n, n), symmetric=True)
     M_list = [cp.Variable((m, n)) for _ in range(r)]
     t = cp.Variable()
@@ -178,8 +215,9 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
         prob = cp.Problem(cp.Minimize(t), cons)
     elif objective == "feasibility":
         prob = cp.Problem(cp.Minimize(0), cons)
-    else:
-        raise ValueError(f"objective={objective!r}: allowed: 'min_gain', 'feasibility'")
+    else:  # matched
+        prob = cp.Problem(cp.Minimize(sum(cp.norm(M_list[i] - F_target[i] @ P, "fro") for i in range(r))),
+                          cons)
     last = None
     installed = set(cp.installed_solvers())
     for solver in solvers:
@@ -200,9 +238,7 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
             sol = LmiSolution(np.array(P.value), [np.array(Mi.value) for Mi in M_list], solver, status,
                               compile_time=t1 - t0, solve_time=t2 - t1)
             sol.checks = check_lmis(spec, sol.P, sol.M_list)
-            strict_ok = all(v < 0 for name, v in sol.checks.items() if _is_strict(spec, name))
-            loose_ok = all(v <= 1e-7 for name, v in sol.checks.items() if not _is_strict(spec, name))
-            if strict_ok and loose_ok:
+            if lmis_satisfied(spec, sol.checks):
                 return sol
             last = (solver, f"status {status} but the numpy re-check fails "
                             f"(largest eigenvalue {max(sol.checks.values()):.3g})")
@@ -212,6 +248,71 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
             break  # a certificate of infeasibility: another solver will not help
     solver, why = last if last else ("none", "no solver installed (need CLARABEL or SCS)")
     raise LmiSolveError(f"LMI problem not solved by {solver}: {why}", why, solver, spec.sets)
+
+
+def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> dict:
+    """Are the given gains ``F_i`` (coordinates of ``spec``) certified by the LMIs with some P?
+
+    Solves for P alone with ``M_i = F_i P`` in every set except ``sat``, and minimises ``s`` with
+    ``[[s, e_k^T F_i P], [(.)^T, P]] >= 0`` in place of ``sat`` (``s`` = the square of the feedback
+    budget these gains need on the ellipsoid). Returns ``{"region": bool`` (P, decay, disk and box
+    feasible), ``"u_required"`` (``sqrt(s)``, None without sat or if the region fails),
+    ``"certified"`` (region feasible and ``u_required <= u_max``), ``"P"``, ``"status"}``.
+    """
+    import cvxpy as cp
+    import numpy as np
+
+    n = spec.A_list[0].shape[0]
+    m = spec.B_list[0].shape[1]
+    F_list = [np.asarray(F, float) for F in F_list]
+    P = cp.Variable((n, n), symmetric=True)
+    M_list = [F @ P for F in F_list]
+    region = LmiProblemSpec(spec.A_list, spec.B_list, spec.alpha, spec.disk, None, spec.box, spec.eps)
+    cons = []
+    for name, _set, X, strict in lmi_blocks(region, P, M_list, "cvxpy"):
+        k = X.shape[0]
+        cons.append(X << (-spec.eps * np.eye(k) if strict else np.zeros((k, k))))
+    s = cp.Variable()
+    if spec.u_max is not None:
+        for M in M_list:
+            for k in range(m):
+                row = M[k:k + 1, :]
+                cons.append(cp.bmat([[cp.reshape(s, (1, 1), order="C"), row], [row.T, P]]) >> 0)
+        prob = cp.Problem(cp.Minimize(s), cons)
+    else:
+        prob = cp.Problem(cp.Minimize(0), cons)
+    installed = set(cp.installed_solvers())
+    status = "no solver"
+    for solver in solvers:
+        if solver not in installed:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                prob.solve(solver=solver)
+        except cp.error.SolverError:
+            continue
+        status = prob.status
+        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and P.value is not None:
+            Pv = np.array(P.value)
+            checks = check_lmis(region, Pv, [F @ Pv for F in F_list])
+            if lmis_satisfied(region, checks):
+                u_req = None
+                if spec.u_max is not None:
+                    u_req = float(np.sqrt(max(float(F[k] @ Pv @ F[k]) for F in F_list for k in range(m))))
+                return {"region": True, "u_required": u_req,
+                        "certified": u_req is None or u_req <= spec.u_max, "P": Pv, "status": status}
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            break
+    return {"region": False, "u_required": None, "certified": False, "P": None, "status": status}
+
+
+def lmis_satisfied(spec: LmiProblemSpec, checks: dict) -> bool:
+    """The acceptance rule of a solution's numpy re-check (:func:`check_lmis`): every strict LMI
+    negative, every saturation/box LMI at most 1e-7."""
+    strict_ok = all(v < 0 for name, v in checks.items() if _is_strict(spec, name))
+    loose_ok = all(v <= 1e-7 for name, v in checks.items() if not _is_strict(spec, name))
+    return strict_ok and loose_ok
 
 
 def _is_strict(spec, name: str) -> bool:

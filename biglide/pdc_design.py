@@ -15,8 +15,12 @@ Design (all choices are documented in docs/controllers.md):
 * Tuning "in the same manner as the CTC" (whose error poles are a triple pole at -omega): every
   vertex and every convex combination has its poles in the disk of centre ``-omega`` and radius
   ``disk_ratio * omega`` and the fuzzy closed loop has the decay rate ``decay_ratio * omega``
-  (common quadratic Lyapunov function). Among the feasible gains, the smallest (Frobenius norm
-  of the M_i) are chosen.
+  (common quadratic Lyapunov function). Among the feasible gains, the objective picks one
+  (``spec.objective``, :data:`biglide.lmi.OBJECTIVES`): ``min_gain`` the smallest (Frobenius
+  norm of the M_i), ``feasibility`` the solver's interior point, ``matched`` the design closest
+  to the CTC's pole placement of each vertex (:func:`ctc_target_gains`: the extended vertex
+  closed loops ``Abar_i - Bbar F_i`` with the CTC's triple pole at -omega per actuator). Every
+  design reports how far its vertex poles are from the CTC's (:func:`ctc_distance`).
 * Saturation: on an ellipsoid containing the error box ``|e_q| <= e_max``,
   ``|e_qdot| <= omega e_max``, ``|xi| <= e_max / omega``, each rule's feedback stays within
   ``u_max`` (the rest of Gamma_max is left to the feed-forward).
@@ -34,18 +38,24 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+from .lmi import OBJECTIVES, check_objective
 from .parameters import NOMINAL, Parameters
 from .ts_model import (GAMMA_MAX, QDOT_MAX, LambdaBounds, RULE_NAMES, compute_lambda_bounds,
                        legs_matrices, ts_vertex_matrices)
 
 __all__ = ["DEFAULT_OMEGA", "EMBEDDED_OMEGAS", "PdcDesignSpec", "PdcDesign", "PdcInfeasibleError",
            "design_pdc", "gains_to_dict", "write_gains_file", "load_gains_file", "embedded_gains",
-           "GAINS_FILE", "design_main", "report_markdown", "build_embedded_gains"]
+           "GAINS_FILE", "design_main", "report_markdown", "build_embedded_gains", "OBJECTIVES",
+           "DESIGN_CODES", "objective_of_code", "ctc_target_gains", "ctc_distance", "infeasible_entry",
+           "embedded_entry"]
 
 #: Default tuning frequency of both controllers [rad/s] (docs/controllers.md, "Choice of omega").
 DEFAULT_OMEGA = 50.0
-#: Designs embedded in the PDC FMU (omega may be set at run time to one of these).
-EMBEDDED_OMEGAS = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0)
+#: Designs embedded in the PDC FMU (omega may be set at run time to one of these), for each of
+#: the objectives :data:`OBJECTIVES` (an infeasible one is stored as such, with its reason).
+EMBEDDED_OMEGAS = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0)
+#: The PDC FMU's Integer parameter ``design``: code -> objective (0 = min_gain, the default).
+DESIGN_CODES = dict(enumerate(OBJECTIVES))
 GAINS_FILE = Path(__file__).resolve().parent / "data" / "pdc_gains.json"
 FORMAT = "biglide-pdc-gains/1"
 
@@ -76,7 +86,8 @@ class PdcDesignSpec:
     delta_m_max: float | None = None  # kg: worst-case payload of the lambda bounds (None: total mass)
     bounds_margin: float = 0.02  # relative margin added to the lambda bounds
     lambda_bounds: tuple | None = None  # (lo1, hi1, lo2, hi2) N/m to impose instead of computing them
-    objective: str = "min_gain"  # "min_gain" (smallest gains) or "feasibility" (solver's interior point)
+    objective: str = "min_gain"  # one of biglide.lmi.OBJECTIVES: "min_gain" (smallest gains),
+    # "feasibility" (solver's interior point), "matched" (closest to the CTC's poles, per vertex)
     params: dict = field(default_factory=lambda: NOMINAL.nominal().as_dict())
 
     def validate(self) -> None:
@@ -96,8 +107,7 @@ class PdcDesignSpec:
             lb = self.lambda_bounds
             if len(lb) != 4 or not all(math.isfinite(v) for v in lb) or not (lb[1] > lb[0] and lb[3] > lb[2]):
                 bad("lambda_bounds", lb, "(lo1, hi1, lo2, hi2) finite with lo < hi")
-        if self.objective not in ("min_gain", "feasibility"):
-            bad("objective", self.objective, "'min_gain' or 'feasibility'")
+        check_objective(self.objective)
         if not (0 <= self.bounds_margin < 1):
             bad("bounds_margin", self.bounds_margin, "0 <= margin < 1")
         Parameters(**self.params)
@@ -131,6 +141,8 @@ class PdcDesign:
     times: dict  # s: bounds, lmi (compile+solve), total
     Mq: tuple
     b: tuple
+    ctc: dict = field(default_factory=dict)  # distance of the vertex poles to the CTC's (ctc_distance)
+    matching: dict = field(default_factory=dict)  # objective "matched" only: exact?, residual, what blocks it
 
     @property
     def cond_P(self) -> float:
@@ -165,6 +177,79 @@ def _extended(A_list, B, C):
     return Abar, Bbar
 
 
+def objective_of_code(code) -> str:
+    """The objective of the PDC FMU's ``design`` code (:data:`DESIGN_CODES`); ValueError naming
+    the value and the allowed codes otherwise."""
+    allowed = ", ".join(f"{k} ({v})" for k, v in DESIGN_CODES.items())
+    if isinstance(code, bool) or not isinstance(code, int) or code not in DESIGN_CODES:
+        raise ValueError(f"parameter design={code!r}: allowed: {allowed}")
+    return DESIGN_CODES[code]
+
+
+def _ctc_closed_loop(omega: float):
+    """The CTC's error dynamics in the extended state xbar = (q, qdot, xi), xi_dot = -q (q_ref = 0):
+    ``qddot = -Kp q - Kd qdot + Ki xi`` per actuator; characteristic polynomial (s + omega)^3 per
+    actuator (:func:`biglide.control.ctc_gains`)."""
+    import numpy as np
+    from .control import ctc_gains
+    Kp, Kd, Ki = ctc_gains(omega)
+    I, Z = np.eye(2), np.zeros((2, 2))
+    return np.block([[Z, I, Z], [-Kp * I, -Kd * I, Ki * I], [-I, Z, Z]])
+
+
+def ctc_target_gains(params: Parameters, bounds: LambdaBounds, omega: float) -> list:
+    """The pole-placement gains of the four extended vertex models that give the CTC's poles.
+
+    ``F_i`` (2x6, SI: N/m, N s/m, N/(m s); ``u = -F_i xbar``) solves
+    ``Abar_i - Bbar F_i = A_ctc`` with ``A_ctc`` the CTC's error dynamics (``qddot = -Kp q -
+    Kd qdot + Ki xi``, ``(Kp, Kd, Ki) = (3 omega^2, 3 omega, omega^3)``): exactly solvable since
+    ``Abar_i - A_ctc`` lies in the range of ``Bbar = [0; M_q^-1; 0]``, so
+    ``F_i = M_q [(Abar_i - A_ctc)]_(qddot rows) = [Kp M_q - psi(lambda_i), Kd M_q - N_q, -Ki M_q]``.
+    All four vertex closed loops are then the same matrix ``A_ctc``, and so is every frozen
+    convex combination (A and F are both affine in psi(lambda), B is constant).
+    """
+    import numpy as np
+    A_list, B, C = ts_vertex_matrices(params.nominal(), bounds)
+    Abar, Bbar = _extended(A_list, B, C)
+    Acl = _ctc_closed_loop(float(omega))
+    Mq = np.linalg.inv(Bbar[2:4, :])
+    F = [Mq @ (Ab - Acl)[2:4, :] for Ab in Abar]
+    for Ab, Fi in zip(Abar, F):  # the residual outside the qddot rows is zero by construction
+        assert np.array_equal((Ab - Bbar @ Fi)[[0, 1, 4, 5]], Acl[[0, 1, 4, 5]])
+    return F
+
+
+def ctc_distance(F_list, params: Parameters, bounds: LambdaBounds, omega: float) -> dict:
+    """How far the vertex closed loops ``Abar_i - Bbar F_i`` are from the CTC's (triple pole at
+    -omega per actuator, :func:`ctc_target_gains`).
+
+    ``max_pole_distance`` [rad/s] = max over vertices and poles of ``|s + omega|`` (a relative
+    figure: ``/ omega`` as ``relative_pole_distance``); ``charpoly_rel_error`` = the largest
+    relative difference of the characteristic polynomial's coefficients from those of
+    ``(s + omega)^6`` (well conditioned, unlike the poles of a triple root: a relative gain error
+    d moves them by about d^(1/3)); ``gain_rel_distance`` = max_i ``||F_i - F_ctc,i||_F /
+    ||F_ctc,i||_F``; ``vertex_poles``: the poles per vertex as [re, im] [rad/s].
+    """
+    import numpy as np
+    from math import comb
+    A_list, B, C = ts_vertex_matrices(params.nominal(), bounds)
+    Abar, Bbar = _extended(A_list, B, C)
+    w = float(omega)
+    Ft = ctc_target_gains(params, bounds, w)
+    target = np.array([comb(6, k) * w ** k for k in range(7)])
+    poles, dist, cp_err, g_err = [], 0.0, 0.0, 0.0
+    for i, Fi in enumerate(F_list):
+        Fi = np.asarray(Fi, float)
+        Acl = Abar[i] - Bbar @ Fi
+        ev = np.linalg.eigvals(Acl)
+        poles.append([_c(z) for z in sorted(ev, key=lambda z: (z.real, z.imag))])
+        dist = max(dist, float(np.max(np.abs(ev + w))))
+        cp_err = max(cp_err, float(np.max(np.abs(np.real(np.poly(Acl)) - target) / target)))
+        g_err = max(g_err, float(np.linalg.norm(Fi - Ft[i]) / np.linalg.norm(Ft[i])))
+    return {"omega": w, "max_pole_distance": dist, "relative_pole_distance": dist / w,
+            "charpoly_rel_error": cp_err, "gain_rel_distance": g_err, "vertex_poles": poles}
+
+
 def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, float]:
     t0 = time.perf_counter()
     if spec.lambda_bounds is not None:
@@ -196,7 +281,7 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
     settings); computed from ``spec`` otherwise.
     """
     import numpy as np
-    from .lmi import LmiProblemSpec, LmiSolveError, solve_pdc_lmis
+    from .lmi import LmiProblemSpec, LmiSolveError, certify_gains, check_lmis, lmis_satisfied, solve_pdc_lmis
 
     spec = spec or PdcDesignSpec()
     spec.validate()
@@ -224,30 +309,57 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
                               eps=spec.eps)
 
     lmi = problem()
+    matched = spec.objective == "matched"
+    F_ctc = ctc_target_gains(params, bounds, w)
+    Fs_ctc = [Fc @ T / us for Fc in F_ctc]  # the targets in the scaled coordinates of the LMIs
     t1 = time.perf_counter()
     try:
-        sol = solve_pdc_lmis(lmi, solvers, spec.objective)
+        sol = solve_pdc_lmis(lmi, solvers, spec.objective, F_target=Fs_ctc if matched else None)
     except LmiSolveError as exc:
         raise _diagnose(spec, bounds, problem, exc, solvers) from None
     t_lmi = time.perf_counter() - t1
     Pi = np.linalg.inv(sol.P)
     F = [us * (Mi @ Pi) @ Ti for Mi in sol.M_list]
+    matching = {}
+    if matched:
+        residual = float(sum(np.linalg.norm(sol.M_list[i] - Fs_ctc[i] @ sol.P) for i in range(4)))
+        # exact matching: the CTC's gains themselves, certified by the solver's P (numpy re-check)
+        M_exact = [Fs @ sol.P for Fs in Fs_ctc]
+        checks = check_lmis(lmi, sol.P, M_exact)
+        exact = lmis_satisfied(lmi, checks)
+        matching = {"exact": exact, "objective_value": residual}
+        if exact:
+            sol.M_list, sol.checks = M_exact, checks
+            F = [np.array(Fc) for Fc in F_ctc]
+        else:
+            # what keeps the CTC's gains out: the region, or the feedback budget they need
+            cert = certify_gains(lmi, Fs_ctc, solvers)
+            u_req = None if cert["u_required"] is None else cert["u_required"] * us
+            matching.update({"region_feasible": cert["region"], "u_required": u_req,
+                             "blocking": ("decay/disk/box" if not cert["region"] else "sat"),
+                             "why": (f"the CTC's vertex gains need a feedback budget of {u_req:.4g} N on the "
+                                     f"error ellipsoid (u_max = {spec.u_max:g} N)" if cert["region"] else
+                                     "no common P puts the CTC's vertex closed loops in the region")})
     P_si = T @ sol.P @ T
     eig = [np.linalg.eigvals(Abar[i] - Bbar @ F[i]) for i in range(4)]
     cross = {f"{i + 1},{j + 1}": np.linalg.eigvals(Abar[i] - Bbar @ F[j])
              for i in range(4) for j in range(4) if i != j}
     Mq, b = legs_matrices(params)
     return PdcDesign(spec, bounds, F, sol.P, P_si, sol.solver, sol.status, sol.checks, eig, cross,
-                     {"bounds": t_bounds, "lmi": t_lmi, "total": time.perf_counter() - t_start}, Mq, b)
+                     {"bounds": t_bounds, "lmi": t_lmi, "total": time.perf_counter() - t_start}, Mq, b,
+                     ctc_distance(F, params, bounds, w), matching)
 
 
 def _diagnose(spec, bounds, problem, exc, solvers) -> PdcInfeasibleError:
     """Find which constraint set makes the problem infeasible, by dropping one set at a time."""
     from .lmi import LmiSolveError, solve_pdc_lmis
 
+    # feasibility does not depend on the objective; "matched" needs targets: ask for a point
+    objective = "feasibility" if spec.objective == "matched" else spec.objective
+
     def feasible(**kw):
         try:
-            solve_pdc_lmis(problem(**kw), solvers, spec.objective)
+            solve_pdc_lmis(problem(**kw), solvers, objective)
             return True
         except LmiSolveError:
             return False
@@ -261,7 +373,8 @@ def _diagnose(spec, bounds, problem, exc, solvers) -> PdcInfeasibleError:
            f"|e_dq| <= omega e_max, |xi| <= e_max / omega" if spec.u_max is not None else "no saturation set")
     lam = (f"premise bounds lambda1 in [{bounds.lo1:.6g}, {bounds.hi1:.6g}], lambda2 in "
            f"[{bounds.lo2:.6g}, {bounds.hi2:.6g}] N/m")
-    head = (f"PDC design infeasible at omega = {w:g} rad/s ({exc.solver}: {exc.status}). Requested: "
+    head = (f"PDC design infeasible at omega = {w:g} rad/s, objective {spec.objective!r} "
+            f"({exc.solver}: {exc.status}). Requested: "
             f"{region}; {disk}; {sat}; {lam}. ")
     geometric = (spec.decay_ratio is not None and spec.disk_ratio is not None
                  and spec.decay_ratio >= 1.0 + spec.disk_ratio)
@@ -331,20 +444,51 @@ def gains_to_dict(design: PdcDesign) -> dict:
                                     for ev in design.eigenvalues],
         "cross_max_real_part": {k: float(max(ev.real)) for k, ev in design.cross_eigenvalues.items()},
         "times_s": {k: float(v) for k, v in design.times.items()},
+        "objective": design.spec.objective,
+        "feasible": True,
+        "ctc_poles": _ctc_summary(design.ctc),
+        **({"ctc_matching": {k: (float(v) if isinstance(v, float) else v) for k, v in design.matching.items()}}
+           if design.matching else {}),
     }
 
 
+def _ctc_summary(ctc: dict) -> dict:
+    return {k: v for k, v in ctc.items() if k != "vertex_poles"}
+
+
+def infeasible_entry(exc: PdcInfeasibleError, bounds: LambdaBounds) -> dict:
+    """A gains-file entry recording that the design of ``exc.spec`` is infeasible: the request
+    (spec, premise bounds), ``feasible: false``, the reason (the diagnosis) and the failed sets.
+    The PDC FMU refuses such a design at initialisation with this reason."""
+    spec = exc.spec
+    return {"omega": float(spec.omega), "spec": spec.as_dict(), "lambda_bounds": bounds.as_dict(),
+            "objective": spec.objective, "feasible": False, "reason": str(exc), "failed": list(exc.failed),
+            "advice": exc.advice}
+
+
+def _entry_objective(d: dict) -> str:
+    return d.get("objective") or d.get("spec", {}).get("objective", "min_gain")
+
+
+def _entry_key(d: dict):
+    return (OBJECTIVES.index(_entry_objective(d)), float(d["omega"]))
+
+
 def write_gains_file(designs, path: str | Path, default_omega: float | None = None) -> Path:
-    """Write designs (one or several omegas) as the gains JSON; return the path."""
-    designs = list(designs)
-    if not designs:
+    """Write designs (one or several omegas; :class:`PdcDesign` objects or entries already as
+    dicts, e.g. :func:`infeasible_entry`) as the gains JSON; return the path. Entries are
+    ordered by (objective in :data:`OBJECTIVES` order, omega): the min_gain designs come first,
+    so a reader that picks the first entry of an omega gets today's default design."""
+    entries = [d if isinstance(d, dict) else gains_to_dict(d) for d in designs]
+    if not entries:
         raise ValueError("write_gains_file: no design")
-    default_omega = float(default_omega if default_omega is not None else designs[0].spec.omega)
+    entries.sort(key=_entry_key)
+    default_omega = float(default_omega if default_omega is not None else entries[0]["omega"])
     data = {
         "format": FORMAT,
         "default_omega": default_omega,
         "generated_by": "biglide.pdc_design (cosim design pdc); reproducible from 'spec' of each design",
-        "designs": [gains_to_dict(d) for d in designs],
+        "designs": entries,
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -362,33 +506,99 @@ def load_gains_file(path: str | Path = GAINS_FILE) -> dict:
     return data
 
 
-def embedded_gains(omega: float | None = None, path: str | Path = GAINS_FILE):
-    """The :class:`biglide.control.PdcGains` for ``omega`` from a gains file (default: the
-    embedded one and its default omega). ValueError naming the available omegas otherwise."""
-    from .control import PdcGains
-    data = load_gains_file(path)
+def embedded_entry(omega: float | None = None, objective: str = "min_gain", path: str | Path = GAINS_FILE,
+                   data: dict | None = None) -> dict:
+    """The gains-file entry (dict) for ``omega`` and ``objective`` (default: the embedded file
+    and its default omega); it may be an infeasible one (``feasible: false``). ValueError
+    naming the omegas available for that objective otherwise."""
+    check_objective(objective)
+    data = load_gains_file(path) if data is None else data
     if omega is None:
         omega = data["default_omega"]
-    for d in data["designs"]:
+    mine = [d for d in data["designs"] if _entry_objective(d) == objective]
+    for d in mine:
         if abs(d["omega"] - omega) <= 1e-9 * max(1.0, abs(omega)):
-            return PdcGains.from_dict(d)
-    avail = ", ".join(f"{d['omega']:g}" for d in data["designs"])
+            return d
+    avail = ", ".join(f"{d['omega']:g}" for d in mine if d.get("feasible", True))
+    bad = ", ".join(f"{d['omega']:g}" for d in mine if not d.get("feasible", True))
     raise ValueError(
-        f"omega={omega!r} rad/s: no PDC design for it in {Path(path).name}; designed for omega in "
-        f"{{{avail}}} rad/s. Pick one of those, or design one with `cosim design pdc --omega {omega:g} "
-        f"--output FILE` and embed it (docs/controllers.md)")
+        f"omega={omega!r} rad/s: no PDC design for it (objective {objective!r}) in {Path(path).name}; "
+        f"designed for omega in {{{avail}}} rad/s" + (f" (stored as infeasible: {bad} rad/s)" if bad else "")
+        + ". Pick one of those, or design one with "
+        f"`cosim design pdc --omega {omega:g} --objective {objective} --output FILE` and embed it "
+        f"(docs/controllers.md)")
+
+
+def embedded_gains(omega: float | None = None, path: str | Path = GAINS_FILE, objective: str = "min_gain"):
+    """The :class:`biglide.control.PdcGains` for ``omega`` and ``objective`` from a gains file
+    (default: the embedded one, its default omega, objective min_gain). ValueError naming the
+    available omegas if there is no design for them, or naming omega, objective and the reason
+    if the stored design is infeasible."""
+    from .control import PdcGains
+    d = embedded_entry(omega, objective, path)
+    if d.get("feasible", True) is False:
+        code = OBJECTIVES.index(objective)
+        raise ValueError(
+            f"omega={d['omega']:g} rad/s, objective {objective!r} (design={code}): the PDC design is "
+            f"infeasible (failed set {'/'.join(d.get('failed', ()))}): {d.get('reason', '')}")
+    return PdcGains.from_dict(d)
 
 
 def build_embedded_gains(omegas=EMBEDDED_OMEGAS, path: str | Path = GAINS_FILE,
-                         default_omega: float = DEFAULT_OMEGA, **spec_kw) -> Path:
-    """(Re)generate the gains file embedded in the PDC FMU: one design per omega."""
-    base = PdcDesignSpec(omega=default_omega, **spec_kw)
-    first = design_pdc(base)
-    designs = {default_omega: first}
-    for w in omegas:
-        if w not in designs:
-            designs[w] = design_pdc(replace(base, omega=float(w)), bounds=first.bounds)
-    return write_gains_file([designs[w] for w in sorted(designs)], path, default_omega)
+                         default_omega: float = DEFAULT_OMEGA, objectives=OBJECTIVES, reuse: bool = True,
+                         log=None, **spec_kw) -> Path:
+    """(Re)generate the gains file embedded in the PDC FMU: one entry per (objective, omega),
+    an infeasible design stored as such (:func:`infeasible_entry`).
+
+    ``reuse``: an entry of the existing file at ``path`` whose ``spec`` equals the request is
+    kept as stored (its gains bit for bit: re-solving a min-gain design reproduces it only to
+    the solver's accuracy, ~1e-5, since its optimum lies on the boundary of the feasible set;
+    the premise bounds are reused likewise, from the stored default design). Entries gain the
+    keys they lack (``objective``, ``feasible``, ``ctc_poles``), computed from the stored gains.
+    ``reuse=False`` designs everything afresh.
+    """
+    for o in objectives:
+        check_objective(o)
+    old = {}
+    if reuse and Path(path).is_file():
+        for d in load_gains_file(path)["designs"]:
+            old[json.dumps(d["spec"], sort_keys=True)] = d
+    base = PdcDesignSpec(omega=float(default_omega), **spec_kw)
+    base.validate()
+
+    def key(spec):
+        return json.dumps(spec.as_dict(), sort_keys=True)
+
+    stored = old.get(key(base))
+    if stored is not None and stored.get("feasible", True):
+        bounds = LambdaBounds.from_dict(stored["lambda_bounds"])
+    else:
+        bounds = design_pdc(base).bounds
+    params = Parameters(**base.params).nominal()
+    entries = []
+    for objective in objectives:
+        for w in sorted(set(float(v) for v in omegas) | {float(default_omega)}):
+            spec = replace(base, omega=w, objective=objective)
+            d = old.get(key(spec))
+            if d is not None and LambdaBounds.from_dict(d["lambda_bounds"]) == bounds:
+                d = dict(d)
+                d.setdefault("objective", objective)
+                d.setdefault("feasible", True)
+                if d["feasible"] and "ctc_poles" not in d:
+                    F = [rule["F"] for rule in d["rules"]]
+                    d["ctc_poles"] = _ctc_summary(ctc_distance(F, params, bounds, w))
+                how = "kept"
+            else:
+                try:
+                    d = gains_to_dict(design_pdc(spec, bounds=bounds))
+                    how = "designed"
+                except PdcInfeasibleError as exc:
+                    d = infeasible_entry(exc, bounds)
+                    how = "infeasible"
+            if log:
+                log(f"{objective} omega {w:g}: {how}")
+            entries.append(d)
+    return write_gains_file(entries, path, default_omega)
 
 
 # -- report ---------------------------------------------------------------------------------------------
@@ -427,6 +637,20 @@ def report_markdown(design: PdcDesign) -> str:
     lines += ["", "Largest real part of the cross terms Abar_i - Bbar Fbar_j (i != j; not required to "
               "be stable individually): " + ", ".join(f"{k}: {max(ev.real):.1f}" for k, ev in
                                                        design.cross_eigenvalues.items()), ""]
+    c = design.ctc
+    if c:
+        lines += [f"## Distance to the CTC's poles (triple pole at -{s.omega:g} rad/s per actuator)", "",
+                  f"Objective {s.objective!r}: max |s + omega| over the vertex poles {c['max_pole_distance']:.4g} "
+                  f"rad/s ({c['relative_pole_distance']:.3g} omega); characteristic polynomial vs "
+                  f"(s + omega)^6: largest relative coefficient error {c['charpoly_rel_error']:.3g}; gains vs the "
+                  f"CTC's pole-placement gains of each vertex: {c['gain_rel_distance']:.3g} (relative, Frobenius).",
+                  ""]
+    if design.matching:
+        m = design.matching
+        lines += [("Exact matching: the PDC's gains are the CTC's pole-placement gains of each vertex, "
+                   "certified by the LMIs." if m["exact"] else
+                   f"Exact matching is not feasible: {m.get('why', '')}; the design minimises "
+                   f"sum_i ||M_i - F_ctc,i P||_F = {m['objective_value']:.4g} (scaled coordinates)."), ""]
     lines += ["## Gains (u = -sum h_i Fbar_i xbar, xbar = (q1, q2, dq1, dq2, xi1, xi2))", ""]
     for i, Fi in enumerate(design.F):
         lines.append(f"- rule {i + 1}: `{np.array2string(np.asarray(Fi), precision=5, max_line_width=200)}`")
@@ -447,8 +671,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--u-max", type=float, default=PdcDesignSpec.u_max, help="feedback budget [N]")
     p.add_argument("--e-max", type=float, default=PdcDesignSpec.e_max, help="error box of the saturation set [m]")
     p.add_argument("--delta-m-max", type=float, default=None, help="worst-case payload of the bounds [kg]")
+    p.add_argument("--objective", default=PdcDesignSpec.objective,
+                   help="LMI objective: " + ", ".join(OBJECTIVES) + " (docs/controllers.md)")
     p.add_argument("--embedded", action="store_true",
-                   help=f"regenerate the gains file embedded in the PDC FMU ({GAINS_FILE})")
+                   help=f"regenerate the gains file embedded in the PDC FMU ({GAINS_FILE}): omega in "
+                        f"{', '.join(f'{w:g}' for w in EMBEDDED_OMEGAS)} rad/s for each objective")
+    p.add_argument("--fresh", action="store_true",
+                   help="with --embedded: design every entry afresh (default: keep the stored entries whose "
+                        "spec is unchanged, bit for bit)")
     return p
 
 
@@ -463,12 +693,13 @@ def design_main(argv=None) -> int:
         return 0 if exc.code == 0 else 2
     try:
         if args.embedded:
-            path = build_embedded_gains()
+            path = build_embedded_gains(reuse=not args.fresh, log=print)
             print(f"wrote {path}")
             return 0
         omegas = args.omega or [DEFAULT_OMEGA]
         base = PdcDesignSpec(omega=omegas[0], decay_ratio=args.decay_ratio, disk_ratio=args.disk_ratio,
-                             u_max=args.u_max, e_max=args.e_max, delta_m_max=args.delta_m_max)
+                             u_max=args.u_max, e_max=args.e_max, delta_m_max=args.delta_m_max,
+                             objective=args.objective)
         base.validate()
     except ValueError as exc:
         print(f"cosim design pdc: {exc}", file=sys.stderr)

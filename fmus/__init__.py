@@ -35,7 +35,7 @@ BINARY_ENV = "BIGLIDE_FMU_BINARY"
 #: Integer variables that are codes, counters or modes, never negative: UInt32 in the FMI 3.0
 #: FMUs (the other Integers, the friction modes and the circle's direction, are Int32).
 UNSIGNED_INTEGERS = ("fault_code", "premise_violation", "premise_violations", "saturated", "mode",
-                     "profile")
+                     "profile", "design")
 #: Where ``build_all`` writes each FMI version's FMUs by default (INTERFACE.md).
 DEFAULT_OUTPUT = {2: "build/fmus", 3: "build/fmus3"}
 

@@ -37,7 +37,7 @@ def model_description(path):
 @pytest.mark.parametrize("name, inputs, outputs, params", [
     ("BiglidePdcController", PDC_IN,
      ("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4", "premise_violation",
-      "premise_violations"), ("omega", "mode", "Gamma_max")),
+      "premise_violations"), ("omega", "mode", "design", "Gamma_max")),
     ("BiglideCtcController", CTC_IN, ("Gamma1", "Gamma2"), ("omega", "Gamma_max")),
     ("BiglideTrajectory", (), ("x_ref", "y_ref", "dx_ref", "dy_ref", "ddx_ref", "ddy_ref", "q1_ref", "q2_ref",
                                "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref"), ("xc", "yc", "radius", "period")),
@@ -99,6 +99,42 @@ def test_pdc_fmu_refuses_omega_not_designed(fmus_built):
         f.initialize(omega=55.0)
         assert f.get("fault_code") == [3]
         assert any("omega=55" in m and "20, 30, 40, 50, 60, 70, 80, 90" in m for m in f.messages())
+
+
+def test_pdc_fmu_design_parameter(fmus_built):
+    md = model_description(fmus_built["BiglidePdcController"])
+    sv = next(v for v in md.iter("ScalarVariable") if v.get("name") == "design")
+    assert sv.find("Integer") is not None and sv.find("Integer").get("start") == "0"
+    assert "0 min_gain" in sv.get("description") and "2 matched" in sv.get("description")
+    omega = next(v for v in md.iter("ScalarVariable") if v.get("name") == "omega")
+    assert "20, 30, 40, 50, 60, 70, 80, 90, 100 rad/s" in omega.get("description")
+
+
+@pytest.mark.parametrize("design, objective", [(0, "min_gain"), (1, "feasibility"), (2, "matched")])
+def test_pdc_fmu_design_selects_embedded_objective(fmus_built, design, objective):
+    args = dict(zip(PDC_IN, (0.071, 0.148, 0.05, -0.02, 0.072, 0.147, 0.01, 0.0, 0.3, -0.2, 1.0, -2.0)))
+    ctrl = PdcController(embedded_gains(60.0, objective=objective))
+    with FmuRun(fmus_built["BiglidePdcController"], "controller") as f:
+        assert f.initialize(omega=60.0, design=design) == 0
+        f.set(**args)
+        out = ctrl.compute(*args.values())
+        assert f.get("Gamma1", "Gamma2") == pytest.approx([out.Gamma1, out.Gamma2], rel=1e-12, abs=1e-12)
+    if design:  # the objectives give different commands (else the parameter would do nothing)
+        other = PdcController(embedded_gains(60.0)).compute(*args.values())
+        assert abs(other.Gamma1 - out.Gamma1) > 1e-3
+
+
+@pytest.mark.parametrize("params, words", [
+    (dict(omega=100.0, design=2), ("omega=100", "'matched'", "infeasible", "sat")),
+    (dict(omega=100.0), ("omega=100", "'min_gain'", "infeasible", "u_max")),
+    (dict(design=3), ("design=3", "allowed: 0 (min_gain), 1 (feasibility), 2 (matched)")),
+])
+def test_pdc_fmu_refuses_infeasible_or_unknown_design(fmus_built, params, words):
+    with FmuRun(fmus_built["BiglidePdcController"], "controller") as f:
+        f.initialize(**params)
+        assert f.get("fault_code") == [3]
+        assert f.step(1e-3) != 0
+        assert any(all(w in m for w in words) for m in f.messages()), f.messages()
 
 
 def test_pdc_fmu_outputs_match_library(fmus_built):

@@ -12,14 +12,18 @@ from biglide.dynamics import internal_forces, nominal_body
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2, forward_kinematics
 from biglide.lmi import LmiProblemSpec, check_lmis, lmi_blocks
 from biglide.parameters import NOMINAL, Parameters
-from biglide.pdc_design import (DEFAULT_OMEGA, EMBEDDED_OMEGAS, GAINS_FILE, PdcDesignSpec, PdcInfeasibleError,
-                                design_main, design_pdc, embedded_gains, load_gains_file)
+from biglide.pdc_design import (DEFAULT_OMEGA, DESIGN_CODES, EMBEDDED_OMEGAS, GAINS_FILE, OBJECTIVES,
+                                PdcDesignSpec, PdcInfeasibleError, ctc_distance, ctc_target_gains, design_main,
+                                design_pdc, embedded_entry, embedded_gains, load_gains_file, objective_of_code)
 from biglide.plant import AugmentedPlant
 from biglide.ts_model import (LambdaBounds, check_constant_legs_matrices, compute_lambda_bounds, lambda_coefficients,
                               lambda_extremes_at, legs_matrices, memberships, ts_vertex_matrices)
 
 P = NOMINAL
 TOTAL = P.total_mass
+#: sha256 of the min_gain designs omega 20..90 as embedded before the feasibility/matched designs
+#: were added (commit 53e2b96 of biglide/data/pdc_gains.json; see test_embedded_min_gain_designs_unchanged)
+MIN_GAIN_DIGEST = "cf99b302dc047bd4e20814753164749abd7e8877f68be0855bcb3fa69e72ada0"
 
 
 @pytest.fixture(scope="module")
@@ -185,23 +189,64 @@ def test_lmi_blocks_numpy_matches_solver_check(design):
     assert checks["P > 0"] > 0 and max(checks.values()) > 0
 
 
-def test_embedded_file_is_reproducible(gains_data):
-    d0 = next(d for d in gains_data["designs"] if d["omega"] == gains_data["default_omega"])
+@pytest.mark.parametrize("objective, omega, rel", [
+    # min_gain: the optimum lies on the boundary of the feasible set (Clarabel: optimal or
+    # optimal_inaccurate); another BLAS build reproduces it to ~5e-5 (measured 4.7e-5 at 50 rad/s)
+    ("min_gain", DEFAULT_OMEGA, 2e-4),
+    ("feasibility", DEFAULT_OMEGA, 2e-4),
+    # matched, exact: the gains are the CTC's pole-placement gains themselves, to round-off
+    ("matched", DEFAULT_OMEGA, 1e-12),
+])
+def test_embedded_file_is_reproducible(gains_data, objective, omega, rel):
+    d0 = embedded_entry(omega, objective, data=gains_data)
     spec = PdcDesignSpec.from_dict(d0["spec"])
+    assert spec.objective == objective
     lb = LambdaBounds.from_dict(d0["lambda_bounds"])
     again = design_pdc(spec, bounds=lb)
+    scale = max(np.abs(np.asarray(r["F"])).max() for r in d0["rules"])
     for i in range(4):
-        assert np.asarray(again.F[i]) == pytest.approx(np.asarray(d0["rules"][i]["F"]), rel=1e-5, abs=1e-6)
+        assert np.asarray(again.F[i]) == pytest.approx(np.asarray(d0["rules"][i]["F"]), rel=rel, abs=rel * scale)
 
 
-def test_embedded_designs_all_omegas(gains_data):
+def test_embedded_designs_all_omegas_and_objectives(gains_data):
     assert gains_data["default_omega"] == DEFAULT_OMEGA
-    assert sorted(d["omega"] for d in gains_data["designs"]) == sorted(EMBEDDED_OMEGAS)
-    for d in gains_data["designs"]:
-        assert d["lmi"]["max_eig_strict"] < 0 and d["lmi"]["max_eig_nonstrict"] <= 1e-6
-        alpha = d["spec"]["decay_ratio"] * d["omega"]
-        for ev in d["closed_loop_eigenvalues"]:
-            assert max(z[0] for z in ev) <= -alpha + 1e-6
+    assert EMBEDDED_OMEGAS == tuple(float(w) for w in range(20, 101, 10))
+    assert [d["objective"] for d in gains_data["designs"][:len(EMBEDDED_OMEGAS)]] == ["min_gain"] * 9
+    for objective in OBJECTIVES:
+        mine = [d for d in gains_data["designs"] if d["objective"] == objective]
+        assert [d["omega"] for d in mine] == list(EMBEDDED_OMEGAS), objective
+        for d in mine:
+            assert d["spec"]["objective"] == objective
+            if not d["feasible"]:
+                assert d["reason"] and "infeasible" in d["reason"] and d["failed"]
+                continue
+            assert d["lmi"]["max_eig_strict"] < 0 and d["lmi"]["max_eig_nonstrict"] <= 1e-6
+            alpha = d["spec"]["decay_ratio"] * d["omega"]
+            for ev in d["closed_loop_eigenvalues"]:
+                assert max(z[0] for z in ev) <= -alpha + 1e-6
+
+
+def test_embedded_min_gain_designs_unchanged(gains_data):
+    """The min_gain designs of omega 20..90 are those embedded before the other objectives were
+    added (their digest, computed here from the stored numbers, is the one of the earlier file)."""
+    import hashlib
+    keys = ("omega", "spec", "lambda_bounds", "rules", "lmi", "closed_loop_eigenvalues", "cross_max_real_part")
+    mine = [d for d in gains_data["designs"] if d["objective"] == "min_gain" and d["omega"] <= 90]
+    digest = hashlib.sha256(json.dumps([{k: d[k] for k in keys} for d in mine]).encode()).hexdigest()
+    assert digest == MIN_GAIN_DIGEST
+
+
+def test_infeasible_embedded_design_is_refused_with_reason(gains_data):
+    for objective in OBJECTIVES:
+        d = embedded_entry(100.0, objective, data=gains_data)
+        assert d["feasible"] is False and tuple(d["failed"]) == ("sat", "box")
+        with pytest.raises(ValueError, match=rf"omega=100 rad/s, objective '{objective}'.*infeasible.*sat"):
+            embedded_gains(100.0, objective=objective)
+    # and the request really is infeasible (not an artefact of the file)
+    lb = LambdaBounds.from_dict(d["lambda_bounds"])
+    with pytest.raises(PdcInfeasibleError) as info:
+        design_pdc(PdcDesignSpec.from_dict(d["spec"]), bounds=lb)
+    assert info.value.failed == ("sat", "box")
 
 
 def test_embedded_gains_lookup():
@@ -210,6 +255,94 @@ def test_embedded_gains_lookup():
     assert embedded_gains(30.0).omega == 30.0
     with pytest.raises(ValueError, match=r"omega=55.*20, 30, 40, 50, 60, 70, 80, 90.*cosim design pdc"):
         embedded_gains(55.0)
+    assert embedded_gains(50.0, objective="min_gain") == g
+    assert embedded_gains(50.0, objective="feasibility").F != g.F
+    with pytest.raises(ValueError, match=r"objective='best'.*'min_gain', 'feasibility', 'matched'"):
+        embedded_gains(50.0, objective="best")
+
+
+def test_design_codes():
+    assert DESIGN_CODES == {0: "min_gain", 1: "feasibility", 2: "matched"}
+    assert [objective_of_code(k) for k in (0, 1, 2)] == list(OBJECTIVES)
+    for bad in (3, -1, True, 1.0, "matched"):
+        with pytest.raises(ValueError, match=r"design=.*allowed: 0 \(min_gain\), 1 \(feasibility\), 2 \(matched\)"):
+            objective_of_code(bad)
+
+
+def test_unknown_objective_is_refused_clearly():
+    from biglide.lmi import solve_pdc_lmis
+    with pytest.raises(ValueError, match=r"objective='minimal'.*allowed: 'min_gain', 'feasibility', 'matched'"):
+        PdcDesignSpec(objective="minimal").validate()
+    spec = LmiProblemSpec((-np.eye(2),), (np.eye(2),), alpha=0.1)
+    with pytest.raises(ValueError, match=r"objective='fast'.*allowed"):
+        solve_pdc_lmis(spec, objective="fast")
+    with pytest.raises(ValueError, match=r"matched.*needs F_target"):
+        solve_pdc_lmis(spec, objective="matched")
+
+
+# -- the CTC-matched objective ----------------------------------------------------------------------
+
+def _vertex_models(lb):
+    from biglide.pdc_design import _extended
+    A_list, B, C = ts_vertex_matrices(P, lb)
+    return _extended(A_list, B, C)
+
+
+def test_ctc_target_gains_place_the_ctc_triple_pole(gains_data):
+    """F_ctc,i of each vertex: independently, [Kp M_q - psi(lambda_i), Kd M_q - N_q, -Ki M_q] (eq. 23's
+    psi), and the characteristic polynomial of Abar_i - Bbar F_ctc,i is (s + omega)^6."""
+    from biglide.control import ctc_gains
+    from biglide.ts_model import vertex_lambdas
+    lb = LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
+    Abar, Bbar = _vertex_models(lb)
+    Mq = np.array(legs_matrices(P)[0]).reshape(2, 2)
+    for w in (20.0, 50.0, 90.0):
+        Kp, Kd, Ki = ctc_gains(w)
+        F = ctc_target_gains(P, lb, w)
+        for i, (l1, l2) in enumerate(vertex_lambdas(lb)):
+            psi = np.array([[-l1 / 2, l1 / 2], [l2 / 2, -l2 / 2]])
+            expected = np.hstack([Kp * Mq - psi, Kd * Mq - np.diag([P.b1, P.b2]), -Ki * Mq])
+            assert F[i] == pytest.approx(expected, rel=1e-12, abs=1e-9 * Ki)
+            coeffs = np.real(np.poly(Abar[i] - Bbar @ F[i]))
+            assert coeffs == pytest.approx(np.poly([-w] * 6), rel=1e-10)
+        # every frozen convex combination has the same closed loop (A and F affine in psi)
+        h = np.array([0.1, 0.2, 0.3, 0.4])
+        Acl = sum(h[i] * Abar[i] for i in range(4)) - Bbar @ sum(h[i] * F[i] for i in range(4))
+        assert np.real(np.poly(Acl)) == pytest.approx(np.poly([-w] * 6), rel=1e-10)
+
+
+def test_matched_design_exact_at_50(gains_data):
+    """At 50 rad/s the CTC's vertex gains satisfy every LMI: the matched design is them, and the
+    numpy re-check of M_i = F_i P (SI gains mapped to the scaled coordinates) passes."""
+    lb = LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
+    d = design_pdc(PdcDesignSpec(objective="matched"), bounds=lb)
+    assert d.matching["exact"] is True
+    for Fi, Ft in zip(d.F, ctc_target_gains(P, lb, 50.0)):
+        assert np.array_equal(Fi, Ft)
+    assert max(v for k, v in d.checks.items() if not k.startswith(("sat", "box"))) < 0
+    # the vertex poles are the triple pole (to the conditioning of a triple root: ~eps^(1/3))
+    for ev in d.eigenvalues:
+        assert np.all(np.abs(ev + 50.0) < 50.0 * 1e-4)
+    assert d.ctc["charpoly_rel_error"] < 1e-12 and d.ctc["gain_rel_distance"] == 0.0
+    # independent of the design code: the distance recomputed from the gains
+    again = ctc_distance(d.F, P, lb, 50.0)
+    assert again["max_pole_distance"] == pytest.approx(d.ctc["max_pole_distance"])
+
+
+def test_matched_design_not_exact_at_70_because_of_saturation(gains_data):
+    """At 70 rad/s the CTC's gains need more feedback than u_max on the error ellipsoid: the matched
+    design is the closest certified one; with a budget above the required one, exact again."""
+    lb = LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
+    d = design_pdc(PdcDesignSpec(omega=70.0, objective="matched"), bounds=lb)
+    m = d.matching
+    assert m["exact"] is False and m["blocking"] == "sat" and m["u_required"] > 40.0
+    assert 0 < d.ctc["relative_pole_distance"] < 1
+    ok = design_pdc(PdcDesignSpec(omega=70.0, objective="matched", u_max=1.01 * m["u_required"]),
+                    bounds=lb)
+    assert ok.matching["exact"] is True
+    # and the min-gain design at 70 is farther from the CTC's poles than the matched one
+    mg = embedded_entry(70.0, "min_gain", data=gains_data)
+    assert mg["ctc_poles"]["relative_pole_distance"] > d.ctc["relative_pole_distance"]
 
 
 @pytest.mark.parametrize("kwargs, failed", [

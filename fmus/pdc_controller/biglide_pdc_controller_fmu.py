@@ -2,9 +2,13 @@
 
 A thin adapter over :class:`biglide.control.PdcController`. The LMI gains are embedded at build
 time (``biglide/data/pdc_gains.json`` inside the bundled ``biglide`` package: one design per
-omega of :data:`biglide.pdc_design.EMBEDDED_OMEGAS`, default 50 rad/s); the run-time ``omega``
-must be one of them, otherwise initialisation fails with a message naming the available values
-(no LMI is solved inside the FMU: cvxpy's import alone exceeds the 1 s budget).
+omega of :data:`biglide.pdc_design.EMBEDDED_OMEGAS` (20, 30, ..., 100 rad/s, default 50 rad/s)
+and per LMI objective, chosen by the Integer parameter ``design``:
+:data:`biglide.pdc_design.DESIGN_CODES`, 0 min_gain (default), 1 feasibility, 2 matched); the
+run-time ``omega`` must be one of them, otherwise initialisation fails with a message naming the
+available values, and a design stored as infeasible (omega = 100 rad/s: the saturation set) is
+refused at initialisation with a message naming omega, the objective and the reason (no LMI is
+solved inside the FMU: cvxpy's import alone exceeds the 1 s budget).
 
 Every output except the counters depends directly on the inputs (computed in the getters from
 the current inputs): ``lambda1_hat``/``lambda2_hat`` [N] are the leg forces a*lambda from the
@@ -20,7 +24,8 @@ from pathlib import Path
 
 from biglide.control import PdcController
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
-from biglide.pdc_design import GAINS_FILE, DEFAULT_OMEGA, embedded_gains
+from biglide.pdc_design import (DEFAULT_OMEGA, DESIGN_CODES, EMBEDDED_OMEGAS, GAINS_FILE, embedded_gains,
+                                objective_of_code)
 from biglide_fmu_support import FAULT_CODE, inp, out, par
 from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
                                              PLANT_COMMAND_START, ControllerFmu, nominal_model_params)
@@ -29,6 +34,8 @@ _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "
            "Gamma1_prev", "Gamma2_prev")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
+_OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
+_DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
 
 
 def _o(field):
@@ -42,7 +49,9 @@ class BiglidePdcController(ControllerFmu):
     version = "0.1.0"
     description = ("Takagi-Sugeno PDC controller of the Biglide (Allouche et al. 2017, eqs. 22-30): premises = "
                    "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
-                   "LMI gains embedded for omega in {20, ..., 90} rad/s; integral action, saturation with "
+                   "LMI gains embedded for omega in {20, 30, ..., 100} rad/s and three LMI objectives (parameter "
+                   "design: 0 min_gain, 1 feasibility, 2 matched to the CTC's poles; a design infeasible at an "
+                   "omega is refused at initialisation); integral action, saturation with "
                    "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
                    "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
                    "closed yet): the safe command, the nominal holding force at the default start point, "
@@ -81,7 +90,12 @@ class BiglidePdcController(ControllerFmu):
         out("lambda2_hi", "N", "premise bound: upper leg force of leg 2", lambda f: f._model.ctrl.a * f._model.ctrl.gains.hi2),
         FAULT_CODE,
         par("omega", "rad/s", "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
-                              "20, 30, ..., 90 rad/s", DEFAULT_OMEGA),
+                              f"{_OMEGAS} rad/s (for the chosen design; an infeasible one is refused at "
+                              "initialisation: at 100 rad/s every objective is)", DEFAULT_OMEGA),
+        par("design", "", f"LMI objective of the embedded PDC design (docs/controllers.md): {_DESIGNS} "
+                          "(0 min_gain: smallest gains, the default; 1 feasibility: the solver's interior point; "
+                          "2 matched: vertex poles equal to the CTC's triple pole at -omega where the LMIs allow "
+                          "it, omega <= 60 rad/s, else the closest design)", 0, type="Integer"),
         par("mode", "", "0 tracking (error-state feedback + nominal inverse-dynamics feed-forward; not in the "
                         "paper), 1 paper (eqs. 28-30 as printed: absolute state, reference through the integrator)",
             0, type="Integer"),
@@ -99,6 +113,7 @@ class BiglidePdcController(ControllerFmu):
         # FMU's unzipped folder, which the host may already have deleted (libcosim does).
         # the package directory under its build-unique name in the FMU (biglide_<id>)
         own = Path(self.resources or "") / embedded_gains.__module__.split(".")[0] / "data" / GAINS_FILE.name
-        gains = embedded_gains(float(self.omega), own if own.is_file() else GAINS_FILE)
+        objective = objective_of_code(int(self.design))
+        gains = embedded_gains(float(self.omega), own if own.is_file() else GAINS_FILE, objective=objective)
         return self._law(PdcController(gains, nominal_model_params(self), mode=_MODES[mode],
                                        Gamma_max=self.Gamma_max), _INPUTS)
