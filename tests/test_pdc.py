@@ -371,6 +371,12 @@ def test_design_main_writes_report(tmp_path, capsys):
     for words in ("Premise bounds", "largest eigenvalue", "cond(P)", "Closed-loop eigenvalues"):
         assert words in md
     assert design_main(["--omega", "-3", "--output", str(out)]) == 2
+    assert design_main(["--omega", "30", "--objective", "matched", "--output", str(out)]) == 0
+    entry = json.loads(out.read_text())["designs"][0]
+    assert entry["objective"] == "matched" and entry["ctc_matching"]["exact"] is True
+    assert "Exact matching" in out.with_suffix(".md").read_text()
+    assert design_main(["--objective", "smallest", "--output", str(out)]) == 2
+    assert "objective='smallest'" in capsys.readouterr().err
     assert design_main(["--omega", "50", "--decay-ratio", "2", "--disk-ratio", "0.5", "--output", str(out)]) == 1
     assert "Failed set" in capsys.readouterr().err
 
