@@ -32,8 +32,7 @@ def test_analytic_linearisation_equals_finite_differences_of_the_code(controller
     scale = np.abs(a["A"]).max(axis=0)
     assert np.max(np.abs(a["A"] - n["A"]) / scale) < 1e-7
     # the equilibrium is one: the code's right-hand side vanishes there
-    res = np.abs(n["residual"])
-    assert res.max() < 1e-9 * max(1.0, np.abs(a["A"]).max() * 1e-6)
+    assert np.abs(n["residual"]).max() < 1e-9  # m/s, m/s^2, m
     assert a["alpha"] == pytest.approx(n["alpha"], rel=2e-3)  # eigenvalues: a triple root is ill-conditioned
 
 
