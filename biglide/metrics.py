@@ -12,6 +12,19 @@ run's result and returns the metrics that go into ``metrics.json``.
 * ``ISV`` [N^2 s]: the paper's J_ISV, the integral of Gamma1^2 + Gamma2^2 (the commanded forces
   when recorded, as the paper's "control"; else the applied ones).
 * ``max_radial_error``, ``max_tracking_error`` [m].
+* ``inside_workspace`` [bool]: the run stayed in the workspace: it reached the scenario's stop
+  time (a run stopped by :func:`left_workspace`, status "diverged", or by any failure did not)
+  **and** every recorded ``plant.q1``, ``plant.q2`` lies in the workspace box
+  ``WORKSPACE_Q1 x WORKSPACE_Q2`` of :mod:`biglide.kinematics` (the box itself, not the rails'
+  stroke: a run can end "ok" with ``inside_workspace`` false, having swung up to 9 mm past it).
+  ``None`` when ``plant.q1``/``q2`` are not recorded.
+* ``workspace_excursion`` [m]: the largest distance of a recorded ``q1`` or ``q2`` outside that
+  box (0 inside it).
+* ``membership_spread`` [1]: how much the Takagi-Sugeno scheduling does in the run: the largest,
+  over the rules i = 1..4, of ``max_t h_i(t) - min_t h_i(t)``, the recorded membership grades
+  ``controller.h1``..``h4`` (in [0, 1]: 0 means one fixed convex blend of the vertex gains,
+  i.e. a linear controller, over the whole run; 1 means some rule went from fully off to fully
+  on). ``None`` when the h_i are not recorded (the CTC has none).
 
 Integrals by the trapezoidal rule over the recorded samples.
 """
@@ -22,7 +35,11 @@ import math
 
 from .trajectory import DEFAULT_CENTRE, DEFAULT_RADIUS
 
-__all__ = ["circle_metrics", "hook", "left_workspace", "DEFAULT_RADIUS", "DIVERGENCE_MARGIN"]
+__all__ = ["circle_metrics", "workspace_metrics", "membership_spread", "hook", "left_workspace",
+           "DEFAULT_RADIUS", "DIVERGENCE_MARGIN", "MEMBERSHIPS"]
+
+#: the recorded membership grades of the PDC's four rules (``membership_spread``)
+MEMBERSHIPS = ("controller.h1", "controller.h2", "controller.h3", "controller.h4")
 
 # DEFAULT_RADIUS [m]: the trajectory's default radius (biglide.trajectory), re-exported.
 
@@ -84,6 +101,39 @@ def circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc: float, yc: float, radius: 
     }
 
 
+def workspace_metrics(q1, q2, reached_stop: bool) -> dict:
+    """``inside_workspace`` and ``workspace_excursion`` [m] from the recorded joint positions
+    (sequences) and whether the run reached its stop time (see the module docstring)."""
+    from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
+
+    excursion = 0.0
+    for q, (lo, hi) in ((q1, WORKSPACE_Q1), (q2, WORKSPACE_Q2)):
+        for v in q:
+            excursion = max(excursion, lo - v, v - hi)
+    return {"inside_workspace": bool(reached_stop and excursion <= 0.0),
+            "workspace_excursion": excursion}
+
+
+def membership_spread(grades) -> float | None:
+    """max over the rules of (max_t h_i - min_t h_i); ``grades``: one sequence per rule
+    (``None`` if there are none, or no samples)."""
+    spreads = [max(h) - min(h) for h in grades if len(h)]
+    return max(spreads) if spreads else None
+
+
+def _reached_stop(result, scenario) -> bool:
+    """The run ran to the scenario's stop time (not stopped early by a divergence or a
+    failure)."""
+    status = getattr(result, "status", "ok")
+    stop = getattr(scenario, "stop_time", None)
+    reached = getattr(result, "stop_time", None)
+    if status != "ok":
+        return False
+    if stop is None or reached is None:
+        return True
+    return abs(float(reached) - float(stop)) <= 1e-9 * max(1.0, abs(float(stop)))
+
+
 def _circle_of(scenario):
     xc, yc = DEFAULT_CENTRE  # the trajectory FMU's defaults
     radius = DEFAULT_RADIUS
@@ -110,9 +160,19 @@ def hook(result, output_dir=None, scenario=None, **_):
     x_ref, y_ref = col("trajectory.x_ref"), col("trajectory.y_ref")
     G1 = col("controller.Gamma1", "plant.Gamma1_applied")
     G2 = col("controller.Gamma2", "plant.Gamma2_applied")
-    xc, yc, radius = _circle_of(scenario if scenario is not None else result.scenario)
+    scen = scenario if scenario is not None else getattr(result, "scenario", None)
+    xc, yc, radius = _circle_of(scen)
     m = circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc, yc, radius)
     m["circle"] = {"xc": xc, "yc": yc, "radius": radius}
+    if "plant.q1" in names and "plant.q2" in names:
+        m.update(workspace_metrics(col("plant.q1"), col("plant.q2"),
+                                   _reached_stop(result, scen)))
+    else:
+        m.update({"inside_workspace": None, "workspace_excursion": None})
+    grades = [col(h) for h in MEMBERSHIPS if h in names]
+    m["membership_spread"] = membership_spread(grades) if len(grades) == len(MEMBERSHIPS) \
+        else None
     m["units"] = {"IAE": "m*s", "IAE_tracking": "m*s", "ISV": "N^2*s", "max_radial_error": "m",
-                  "max_tracking_error": "m"}
+                  "max_tracking_error": "m", "inside_workspace": "bool",
+                  "workspace_excursion": "m", "membership_spread": "1"}
     return m

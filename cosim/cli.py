@@ -74,6 +74,9 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
                    help="payload mass ([options.payload])")
     g.add_argument("--eps", type=float, metavar="SECONDS",
                    help="communication step of the feedback loop, epsilon_t ([options.eps])")
+    g.add_argument("--preview", metavar="on|off",
+                   help="the reference the controller gets over [t, t + eps]: on (the default) "
+                        "at t + eps, a one-step preview; off at t ([options.preview])")
     g.add_argument("-o", "--option", action="append", default=[], metavar="NAME=VALUE",
                    help="any other [options.NAME] preset of the scenario (repeatable)")
     p.add_argument("--input", metavar="CSV",
@@ -178,12 +181,15 @@ def prepare(args) -> Any:
             raise sc.ScenarioError(f"--option {item!r}: expected NAME=VALUE")
         generic.append((name.strip(), value))
     _check_contradictions(args, generic)
-    # variants first: they replace the scenario
-    if args.controller is not None:
-        s = sc.apply_option(s, "controller", args.controller)
-    for name, value in generic:
-        if name in s.options and s.options[name].variants:
-            s = sc.apply_option(s, name, value)
+    # variants first: the ones that replace the scenario by a file, then the ones that edit it
+    variants = [("controller", args.controller)] if args.controller is not None else []
+    variants += [(n, v) for n, v in generic if n in s.options and s.options[n].variants]
+    preview = getattr(args, "preview", None)
+    if preview is not None:
+        variants.append(("preview", preview))
+    variants.sort(key=lambda nv: sc.variant_rank(s, *nv) or 0)
+    for name, value in variants:
+        s = sc.apply_option(s, name, value)
     sc.set_times(s, args.begin_time, args.duration)
     if args.master:
         sc.set_algorithm(s, args.master)
@@ -215,7 +221,8 @@ def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:
     ``-o NAME`` twice with different values)."""
     from . import scenario as sc
 
-    own = {"eps": args.eps, "payload": args.payload, "controller": args.controller}
+    own = {"eps": args.eps, "payload": args.payload, "controller": args.controller,
+           "preview": getattr(args, "preview", None)}
     seen: dict[str, str] = {}
     for name, value in generic:
         if own.get(name) is not None:

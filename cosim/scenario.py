@@ -42,7 +42,7 @@ from .ssp.read import read_system
 __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
            "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
            "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
-           "set_step", "option_names", "apply_option", "set_times", "set_algorithm",
+           "set_step", "option_names", "apply_option", "variant_rank", "set_times", "set_algorithm",
            "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
            "validate"]
 
@@ -667,6 +667,19 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
         inst, var = split_name(vname)
         set_value(s, inst, var, value)
     return s
+
+
+def variant_rank(s: Scenario, name: str, value: Any) -> int | None:
+    """Where the preset ``[options.NAME] = value`` goes among the presets of one run:
+    ``None`` if it is not a variant (a value preset, applied after every variant), ``0`` if
+    the choice is a scenario file (it *replaces* the scenario: applied first), ``1`` if it is
+    a table of edits (merged into the current scenario: applied after the file variants, so
+    that ``--controller ctc -o preview=off`` and ``-o preview=off --controller ctc`` give the
+    same scenario). Unknown options and choices rank 0; :func:`apply_option` refuses them."""
+    opt = s.options.get(name)
+    if opt is None or not opt.variants:
+        return None if opt is not None else 0
+    return 1 if isinstance(opt.variants.get(str(value)), dict) else 0
 
 
 def _deep_merge(base: dict, edits: dict) -> dict:

@@ -248,7 +248,7 @@ def _check_instance(inst: str, s: Scenario | None) -> None:
                             f"{', '.join(s.fmus)}; or simulation.FIELD, options.NAME)")
 
 
-_PHASE = {"option_variant": 0, "simulation": 1, "coupling": 1, "option": 2, "step": 3,
+_PHASE = {"option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 1, "option": 2, "step": 3,
           "parameter": 4, "input": 4, "set": 4}
 #: ``coupling.FIELD`` override keys: the scenario's [coupling] (docs/master.md), e.g. an axis
 #: ``"coupling.algebraic_loops" = ["delay", "iterate"]``
@@ -258,7 +258,8 @@ STUDY_COUPLING_FIELDS = ("algebraic_loops", "tolerance", "max_iterations")
 def apply_overrides(base: Scenario, overrides: dict[str, Any]) -> Scenario:
     """A copy of ``base`` with the overrides applied (the base is not modified).
 
-    Order: variant presets (they replace the scenario), simulation fields, other presets,
+    Order: variant presets (those that choose a scenario file first, as they replace the
+    scenario; then those whose choice is a table of edits), simulation fields, other presets,
     communication steps, then parameter and input values; then the structural check of
     :func:`cosim.scenario.check`. Raises :class:`ScenarioError` naming the key."""
     s = base.copy()
@@ -267,9 +268,9 @@ def apply_overrides(base: Scenario, overrides: dict[str, Any]) -> Scenario:
         kind = classify_key(key)
         phase = kind[0]
         if phase == "option":
-            opt = s.options.get(kind[1])
-            if opt is not None and opt.variants:
-                phase = "option_variant"
+            rank = sc.variant_rank(s, kind[1], value)
+            if rank is not None:  # a variant: a scenario file first, a table of edits after
+                phase = "option_edit" if rank else "option_variant"
         items.append((_PHASE[phase], key, kind, value))
     items.sort(key=lambda t: t[0])
     for _, key, kind, value in items:
