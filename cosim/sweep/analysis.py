@@ -46,7 +46,12 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     cfg = study.plots
-    swept = [k for k in study.swept if k in df.columns]
+    derived = set(getattr(study, "derived", []))
+    sampled = set(getattr(study, "sampled", []))
+    # derived keys follow other keys; sampled keys take one value per sample: neither makes a
+    # line or a facet (a sampled key can still be an x axis: a scatter)
+    swept = [k for k in study.swept if k in df.columns and k not in derived]
+    design = [k for k in swept if k not in sampled]
     metrics = cfg.get("metrics") or [m for m in _DEFAULT_METRICS if m in df.columns] or \
         _metric_columns(df, study)
     metrics = [m for m in metrics if m in df.columns]
@@ -58,7 +63,7 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     for x in xs:
         if x not in df.columns:
             continue
-        others = [k for k in swept if k != x]
+        others = [k for k in design if k != x]
         lines = cfg.get("lines") or others
         lines = [k for k in lines if k in others]
         facets = [k for k in others if k not in lines]
@@ -72,13 +77,14 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
                 title += " (" + _labels(facets, fkey) + ")"
                 name += "_" + "_".join(_slug(_label(k, v)) for k, v in zip(facets, fkey))
             p = directory / f"{name}.png"
-            _metrics_figure(df, fdf, x, lines, metrics, cfg, title, p)
+            _metrics_figure(df, fdf, x, lines, metrics, cfg, title, p,
+                            scatter=x in sampled)
             paths.append(p)
     return paths
 
 
 def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: dict,
-                    title: str, path: Path) -> None:
+                    title: str, path: Path, scatter: bool = False) -> None:
     """One figure: a panel per metric against ``x``, a line per combination of ``lines``;
     runs that are not ok marked with x at the top. Log axes from ``cfg`` (or "auto" over the
     whole table ``df``)."""
@@ -105,7 +111,8 @@ def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: 
         ok = ldf[ldf["status"] == "ok"]
         bad = ldf[ldf["status"] != "ok"]
         for ax, m in zip(axes, metrics):
-            line, = ax.plot(ok[x], ok[m], "o-", ms=3, lw=1.2, label=label)
+            line, = ax.plot(ok[x], ok[m], "o" if scatter else "o-", ms=3, lw=1.2,
+                            label=label)
             if len(bad):
                 trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
                 ax.plot(bad[x], [0.97] * len(bad), "x", color=line.get_color(),

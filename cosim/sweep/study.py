@@ -64,7 +64,12 @@ __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply
 SIM_FIELDS = ("start_time", "stop_time", "duration", "base_step", "algorithm",
               "record_interval", "tolerance", "macro_step")
 ISOLATIONS = ("subprocess", "worker")
-DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice", "integers")
+DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice", "integers", "relative_uniform")
+RELATIVE_DISTRIBUTIONS = ("relative_uniform",)
+"""distributions about the run's own (nominal) value: ``relative_uniform = r`` samples
+``nominal * (1 + U(-r, r))``, 0 < r < 1"""
+EXPRESSION_FUNCTIONS = ("abs", "min", "max")
+"""the functions an ``{expr = "..."}`` value may call"""
 
 _TOP_KEYS = ("study", "base", "grid", "cases", "random", "metrics", "plots", "convergence")
 SIGNAL_METRICS = {"rms": 1, "max_abs": 1, "mean": 1, "final": 1, "integral_abs": 1,
@@ -132,6 +137,19 @@ class Study:
                 if k not in keys:
                     keys.append(k)
         return keys
+
+    @property
+    def derived(self) -> list[str]:
+        """The keys given as ``{expr = "..."}``: they follow other keys, they are no axis."""
+        out = [k for k, v in self.base.items() if isinstance(v, dict)]
+        for case in self.cases:
+            out += [k for k, v in case.items() if isinstance(v, dict) and k not in out]
+        return out
+
+    @property
+    def sampled(self) -> list[str]:
+        """The ``[random]`` keys (one value per sample: no line or facet of the plots)."""
+        return list((self.random or {}).get("parameters", {}))
 
     @property
     def swept(self) -> list[str]:
@@ -202,6 +220,8 @@ def classify_key(key: str, s: Scenario | None = None) -> tuple:
 
     Raises :class:`ScenarioError` for a malformed key (or an unknown instance when ``s`` is
     given)."""
+    if key == CASE_KEY:
+        return ("case",)
     if not isinstance(key, str) or "." not in key:
         raise ScenarioError(f"{key!r} is not an override key; expected simulation.FIELD, "
                             f"coupling.FIELD, options.NAME, fmus.INST.step, "
@@ -248,7 +268,11 @@ def _check_instance(inst: str, s: Scenario | None) -> None:
                             f"{', '.join(s.fmus)}; or simulation.FIELD, options.NAME)")
 
 
-_PHASE = {"option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 1, "option": 2, "step": 3,
+#: ``[[cases]] case = "name"``: a case's label, a column of the tables and a line of the plots;
+#: not applied to the scenario
+CASE_KEY = "case"
+
+_PHASE = {"case": 5, "option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 1, "option": 2, "step": 3,
           "parameter": 4, "input": 4, "set": 4}
 #: ``coupling.FIELD`` override keys: the scenario's [coupling] (docs/master.md), e.g. an axis
 #: ``"coupling.algebraic_loops" = ["delay", "iterate"]``
@@ -315,6 +339,10 @@ def _apply_coupling(s: Scenario, field: str, value: Any) -> Scenario:
 
 def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
     what = kind[0]
+    if what == "case":
+        if not isinstance(value, str) or not value:
+            raise ScenarioError(f"{_fmt(value)}: a case's label is a non-empty string")
+        return s
     if what == "coupling":
         return _apply_coupling(s, kind[1], value)
     if what == "simulation":
@@ -396,7 +424,10 @@ class _Checker(Checker):
         return list(value)
 
 
-def _check_value(c: _Checker, where: str, value: Any) -> bool:
+def _check_value(c: _Checker, where: str, value: Any, expr_ok: bool = False, key: str = "",
+                 scenario: Scenario | None = None) -> bool:
+    if expr_ok and isinstance(value, dict):
+        return _check_expression(c, where, value, key, scenario)
     if not isinstance(value, _VALUE_TYPES):
         c.add(where, f"{_fmt(value)} is a {_tname(value)}; expected a number, a boolean or a "
                      f"string")
@@ -407,7 +438,11 @@ def _check_value(c: _Checker, where: str, value: Any) -> bool:
     return True
 
 
-def _check_key(c: _Checker, where: str, key: str, s: Scenario | None) -> bool:
+def _check_key(c: _Checker, where: str, key: str, s: Scenario | None,
+               case_ok: bool = False) -> bool:
+    if key == CASE_KEY and not case_ok:
+        c.add(where, f"{key!r} is a case's label; give it in [[cases]] (case = \"name\")")
+        return False
     try:
         classify_key(key, s)
     except ScenarioError as e:
@@ -455,7 +490,7 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
             c.add("study.scenario", f"{scen!r}: {e}")
     base = c.table(data, "base")
     for k, v in base.items():
-        if _check_value(c, f"base.{k!r}", v):
+        if _check_value(c, f"base.{k!r}", v, expr_ok=True, key=k, scenario=base_scenario):
             _check_key(c, f"base.{k!r}", k, base_scenario)
     grid_raw, grid = _read_grid(c, data, base, base_scenario)
     cases_raw, cases = _read_cases(c, data, grid_raw, base_scenario)
@@ -473,7 +508,7 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
                   timeout=float(timeout) if timeout else None, base=dict(base), grid=grid,
                   cases=cases, random=random_spec, plots=plots, convergence=conv,
                   metrics=metrics, raw=copy.deepcopy(data), **head)
-    study.runs, study.duplicates = expand(study)
+    study.runs, study.duplicates = expand(study, base_scenario)
     if validate:
         validate_runs(study, base_scenario)
     return study
@@ -563,7 +598,12 @@ def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario
         good = True
         for k, v in case.items():
             where = f"cases[{i}].{k!r}"
-            good &= _check_value(c, where, v) and _check_key(c, where, k, base_scenario)
+            if k == CASE_KEY and (not isinstance(v, str) or not v):
+                c.add(where, f"{_fmt(v)}: a case's label is a non-empty string")
+                good = False
+                continue
+            good &= _check_value(c, where, v, expr_ok=True, key=k, scenario=base_scenario) \
+                and _check_key(c, where, k, base_scenario, case_ok=True)
             if k in grid_raw:
                 c.add(where, f"{k!r} is also a grid key; give it in one place")
                 good = False
@@ -691,6 +731,13 @@ def _check_distribution(c: _Checker, where: str, dist: Any) -> bool:
         c.add(where, f"unknown distribution {kind!r}{_suggest(kind, DISTRIBUTIONS)} "
                      f"(allowed: {', '.join(DISTRIBUTIONS)})")
         return False
+    if kind in RELATIVE_DISTRIBUTIONS:
+        if isinstance(args, bool) or not isinstance(args, (int, float)) \
+                or not math.isfinite(args) or not 0 < args < 1:
+            c.add(where, f"{kind} = {_fmt(args)}: expected a number r with 0 < r < 1 (the "
+                         f"value is nominal * (1 + U(-r, r)), e.g. {kind} = 0.1 for +-10 %)")
+            return False
+        return True
     if not isinstance(args, list) or not args:
         c.add(where, f"{kind} = {_fmt(args)}: expected an array")
         return False
@@ -736,6 +783,9 @@ def _samples(spec: dict) -> list[dict]:
                 v = float(rng.normal(args[0], args[1]))
             elif kind == "integers":
                 v = int(rng.integers(args[0], args[1] + 1))
+            elif kind == "relative_uniform":  # the factor; times the run's nominal later
+                sample[key] = Relative(float(rng.uniform(-args, args)), kind, args)
+                continue
             else:
                 v = args[int(rng.integers(0, len(args)))]
             if isinstance(v, float):
@@ -745,9 +795,13 @@ def _samples(spec: dict) -> list[dict]:
     return out
 
 
-def expand(study: Study) -> tuple[list[Run], int]:
+def expand(study: Study, base: Scenario | None = None) -> tuple[list[Run], int]:
     """The study's runs: cases x grid x random samples, [base] under each; duplicates
-    dropped (their count is returned)."""
+    dropped (their count is returned).
+
+    Relative samples and ``{expr = "..."}`` values are resolved here (:func:`resolve_values`)
+    against ``base`` (loaded from the study's scenario if needed): a run's overrides are plain
+    values, its id their hash."""
     keys = list(study.grid)
     grid_points = [dict(zip(keys, combo)) for combo in
                    itertools.product(*(study.grid[k] for k in keys))] if keys else [{}]
@@ -756,18 +810,331 @@ def expand(study: Study) -> tuple[list[Run], int]:
     runs: list[Run] = []
     seen: set[str] = set()
     dup = 0
+    resolver = _Resolver(study, base)
     for case in cases:
         for point in grid_points:
             for sample in samples:
                 varied = {**case, **point, **sample}
                 overrides = {**study.base, **varied}
+                if resolver.needed(overrides):
+                    overrides = resolver.resolve(overrides, varied)
+                    if overrides is None:  # reported by resolver.raise_if_any()
+                        continue
+                    varied = {k: overrides[k] for k in varied}
                 r = Run(index=len(runs), overrides=overrides, varied=varied)
                 if r.id in seen:
                     dup += 1
                     continue
                 seen.add(r.id)
                 runs.append(r)
+    resolver.raise_if_any()
     return runs, dup
+
+
+# --------------------------------------------------------------------------------------
+# values resolved per run: relative samples and expressions
+
+
+@dataclass(frozen=True)
+class Relative:
+    """A relative sample: the run's value is ``nominal * (1 + offset)``."""
+
+    offset: float
+    kind: str = "relative_uniform"
+    spread: float = 0.0
+
+
+@dataclass(frozen=True)
+class Expr:
+    """An ``{expr = "..."}`` value: computed per run from its other values."""
+
+    text: str
+    names: tuple[str, ...]
+    tree: Any = field(compare=False, repr=False)
+
+
+def _is_marker(v: Any) -> bool:
+    return isinstance(v, (Relative, Expr))
+
+
+def _dotted(node) -> str | None:
+    import ast
+
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if isinstance(node, ast.Name):
+        parts.append(node.id)
+        return ".".join(reversed(parts))
+    return None
+
+
+def parse_expression(text: str) -> Expr:
+    """Parse an expression of override keys (``plant.m_a + plant.m_L1``, ``0.034 +
+    options.payload``): numbers, keys, ``+ - * / **``, parentheses and
+    :data:`EXPRESSION_FUNCTIONS`. Raises :class:`ScenarioError` saying what is allowed."""
+    import ast
+
+    allowed = ("numbers, override keys (INST.VAR, options.NAME, ...), + - * / **, "
+               "parentheses, " + ", ".join(f"{f}()" for f in EXPRESSION_FUNCTIONS))
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as e:
+        raise ScenarioError(f"expr = {text!r}: not an expression ({e.msg}); allowed: "
+                            f"{allowed}") from None
+    names: list[str] = []
+
+    def walk(node):
+        if isinstance(node, ast.Expression):
+            return walk(node.body)
+        if isinstance(node, ast.Constant):
+            if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+                raise ScenarioError(f"expr = {text!r}: {node.value!r} is not a number; "
+                                    f"allowed: {allowed}")
+            return
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult,
+                                                                ast.Div, ast.Pow)):
+            walk(node.left)
+            walk(node.right)
+            return
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.UAdd, ast.USub)):
+            return walk(node.operand)
+        if isinstance(node, ast.Call):
+            fname = node.func.id if isinstance(node.func, ast.Name) else None
+            if fname not in EXPRESSION_FUNCTIONS or node.keywords or not node.args:
+                raise ScenarioError(f"expr = {text!r}: {ast.unparse(node)!r}: allowed "
+                                    f"functions: {', '.join(EXPRESSION_FUNCTIONS)}")
+            for a in node.args:
+                walk(a)
+            return
+        name = _dotted(node)
+        if name is not None and "." in name:
+            if name not in names:
+                names.append(name)
+            return
+        raise ScenarioError(f"expr = {text!r}: {ast.unparse(node)!r} is not allowed; "
+                            f"allowed: {allowed}")
+
+    walk(tree)
+    return Expr(text, tuple(names), tree)
+
+
+def _evaluate(e: Expr, values: dict[str, float]) -> float:
+    import ast
+
+    def ev(node):
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant):
+            return float(node.value)
+        if isinstance(node, ast.BinOp):
+            a, b = ev(node.left), ev(node.right)
+            op = type(node.op)
+            if op is ast.Add:
+                return a + b
+            if op is ast.Sub:
+                return a - b
+            if op is ast.Mult:
+                return a * b
+            if op is ast.Div:
+                return a / b
+            return a ** b
+        if isinstance(node, ast.UnaryOp):
+            v = ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.Call):
+            args = [ev(a) for a in node.args]
+            return {"abs": lambda: abs(args[0]) if len(args) == 1 else None,
+                    "min": lambda: min(args), "max": lambda: max(args)}[node.func.id]()
+        return values[_dotted(node)]
+
+    v = ev(e.tree)
+    if v is None:
+        raise ScenarioError(f"expr = {e.text!r}: abs() takes one argument")
+    return float(v)
+
+
+def _check_expression(c: _Checker, where: str, value: dict, key: str,
+                      scenario: Scenario | None) -> bool:
+    if set(value) != {"expr"} or not isinstance(value["expr"], str):
+        c.add(where, f"{_fmt(value)}: a table value must be {{expr = \"...\"}} (an expression "
+                     f"of other keys, e.g. {{expr = \"plant.m_a + plant.m_L1\"}}); otherwise "
+                     f"expected a number, a boolean or a string")
+        return False
+    try:
+        e = parse_expression(value["expr"])
+    except ScenarioError as err:
+        c.add(where, str(err))
+        return False
+    good = True
+    for name in e.names:
+        if name == key:
+            c.add(where, f"expr = {e.text!r}: the key {key!r} refers to itself")
+            good = False
+        elif not _check_key(c, where, name, scenario):
+            good = False
+    return good
+
+
+def _round(v: float) -> float:
+    return float(f"{v:.12g}")  # stable text, stable run id
+
+
+class _Resolver:
+    """Resolves the relative samples and expressions of each run; collects the problems."""
+
+    def __init__(self, study: Study, base: Scenario | None):
+        self.study = study
+        self.base = base
+        self.problems: list[str] = []
+        self._seen: set[str] = set()
+        self._bad = 0
+        self._scenarios: dict[str, Scenario] = {}
+        self._models: dict[str, dict] = {}
+
+    @staticmethod
+    def needed(overrides: dict) -> bool:
+        return any(_is_marker(v) or isinstance(v, dict) for v in overrides.values())
+
+    def _problem(self, varied: dict, msg: str) -> None:
+        self._bad += 1
+        if msg in self._seen:
+            return
+        self._seen.add(msg)
+        if len(self.problems) < MAX_PROBLEMS:
+            shown = {k: v for k, v in varied.items() if not _is_marker(v)
+                     and not isinstance(v, dict)}
+            self.problems.append(f"({_describe(shown)}): {msg}")
+
+    def raise_if_any(self) -> None:
+        if self.problems:
+            head = (f"invalid study {self.study.path}: {self._bad} run(s) cannot be made "
+                    f"(nothing was run):")
+            if len(self.problems) == 1:
+                raise StudyError(f"{head} run {self.problems[0]}")
+            raise StudyError(head + "\n  run " + "\n  run ".join(self.problems))
+
+    def _scenario(self, plain: dict) -> Scenario:
+        """The run's scenario before its relative and expression values (cached)."""
+        key = run_id(plain)
+        if key not in self._scenarios:
+            if self.base is None:
+                self.base = sc.load(self.study.scenario_path)
+            self._scenarios[key] = apply_overrides(self.base, plain)
+        return self._scenarios[key]
+
+    def _start_value(self, s: Scenario, inst: str, var: str):
+        f = s.fmus[inst]
+        path = str(f.path)
+        if path not in self._models:
+            _build_missing(s)
+            self._models[path] = sc.variables_of(sc.read_model(f.path, f"fmus.{inst}.path"))
+        v = self._models[path].get(var)
+        if v is None:
+            raise ScenarioError(f"{inst!r} ({f.path.name}) has no variable {var!r}"
+                                f"{_suggest(var, self._models[path])}")
+        return v.start
+
+    def value_in(self, s: Scenario, key: str) -> Any:
+        """The value ``key`` has in the scenario ``s`` (a parameter or input set by the
+        scenario, else the FMU's start value; an option: the first variable or field it
+        sets; a simulation field; a step)."""
+        kind = classify_key(key, s)
+        what = kind[0]
+        if what == "simulation":
+            f = kind[1]
+            if f == "duration":
+                return s.stop_time - s.start_time
+            if f == "macro_step":
+                return s.base_step
+            return getattr(s, f)
+        if what == "coupling":
+            return getattr(s.coupling, kind[1])
+        if what == "step":
+            return s.step_of(kind[1])
+        if what == "option":
+            opt = s.options[kind[1]]
+            if opt.set:
+                inst, var = sc.split_name(opt.set[0])
+                return self.value_in(s, f"{inst}.{var}")
+            if opt.simulation:
+                return self.value_in(s, f"simulation.{opt.simulation[0]}")
+            if opt.step:
+                return s.step_of(opt.step[0])
+            raise ScenarioError(f"[options.{kind[1]}] chooses a variant; it has no value")
+        inst, var = kind[1], kind[2]
+        f = s.fmus[inst]
+        if what == "input" or (what == "set" and var in f.inputs):
+            if var in f.inputs:
+                return f.inputs[var]
+        elif var in f.parameters:
+            return f.parameters[var]
+        start = self._start_value(s, inst, var)
+        if start is None:
+            raise ScenarioError(f"{key}: the FMU gives no start value and the scenario sets "
+                                f"none")
+        return start
+
+    def _number_in(self, s: Scenario, key: str, what: str) -> float:
+        v = self.value_in(s, key)
+        if isinstance(v, str):
+            try:
+                v = float(v)
+            except ValueError:
+                pass
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ScenarioError(f"{what}: {key} is {_fmt(v)} in the run's scenario; expected "
+                                f"a finite number")
+        return float(v)
+
+    def resolve(self, overrides: dict, varied: dict) -> dict | None:
+        plain = {k: v for k, v in overrides.items() if not _is_marker(v)
+                 and not isinstance(v, dict)}
+        out = dict(overrides)
+        try:
+            for k, v in overrides.items():  # relative samples: the nominal is the run's value
+                if isinstance(v, Relative):
+                    where = f"random.parameters.{k!r} ({v.kind} = {v.spread:g})"
+                    nominal = self._number_in(self._scenario(plain), k, where)
+                    if nominal == 0.0:
+                        raise ScenarioError(f"{where}: the nominal value of {k} is 0, a "
+                                            f"relative perturbation of it is 0; give "
+                                            f"uniform = [lo, hi] instead")
+                    out[k] = _round(nominal * (1.0 + v.offset))
+            for k, v in overrides.items():  # expressions, from the values above
+                if isinstance(v, dict):
+                    v = parse_expression(v["expr"])
+                if not isinstance(v, Expr):
+                    continue
+                where = f"{k!r} = {{expr = {v.text!r}}}"
+                values = {}
+                for name in v.names:
+                    if name in out and isinstance(overrides[name], dict):
+                        raise ScenarioError(f"{where}: {name!r} is an expression too; an "
+                                            f"expression may use values, not other "
+                                            f"expressions")
+                    if name in out:
+                        x = out[name]
+                        if isinstance(x, bool) or not isinstance(x, (int, float)):
+                            raise ScenarioError(f"{where}: {name} = {_fmt(x)} is not a "
+                                                f"number")
+                        values[name] = float(x)
+                    else:
+                        values[name] = self._number_in(self._scenario(plain), name, where)
+                try:
+                    x = _evaluate(v, values)
+                except (ZeroDivisionError, OverflowError, ValueError) as e:
+                    raise ScenarioError(f"{where}: cannot be computed with "
+                                        f"{_describe(values)}: {e}") from None
+                if not math.isfinite(x):
+                    raise ScenarioError(f"{where} = {x!r} with {_describe(values)}: not "
+                                        f"finite")
+                out[k] = _round(x)
+        except ScenarioError as e:
+            self._problem(varied, str(e))
+            return None
+        return out
 
 
 # --------------------------------------------------------------------------------------
