@@ -746,8 +746,36 @@ def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
 # validation against the FMUs
 
 
+_MODEL_CACHE: dict = {}
+"""(resolved path, mtime_ns, size) -> model description, for :func:`read_model` (a study
+validates hundreds of runs of the same FMUs); a rewritten FMU file is read again"""
+
+
+def _file_key(path: Path):
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+
 def read_model(path: Path, origin: str):
-    """Read an FMU's modelDescription.xml; any problem is a ScenarioError naming the file."""
+    """Read an FMU's modelDescription.xml; any problem is a ScenarioError naming the file.
+
+    The description of an unchanged file (same path, modification time and size) is read once
+    per process."""
+    key = _file_key(path) if path.is_file() else None
+    if key is not None and key in _MODEL_CACHE:
+        return _MODEL_CACHE[key]
+    md = _read_model(path, origin)
+    if key is not None:
+        if len(_MODEL_CACHE) > 64:
+            _MODEL_CACHE.clear()
+        _MODEL_CACHE[key] = md
+    return md
+
+
+def _read_model(path: Path, origin: str):
     from fmpy import read_model_description
 
     if not path.exists():
@@ -768,12 +796,18 @@ def read_model(path: Path, origin: str):
     return md
 
 
+_BINARY_CHECKED: set = set()
+
+
 def check_binary(path: Path, md, origin: str) -> None:
-    """The FMU must contain a binary for this platform."""
+    """The FMU must contain a binary for this platform (checked once per unchanged file)."""
     import zipfile
 
     import fmpy
 
+    key = _file_key(path)
+    if key is not None and key in _BINARY_CHECKED:
+        return
     ident = md.coSimulation.modelIdentifier
     platform = fmpy.platform_tuple if str(md.fmiVersion).startswith("3.") else fmpy.platform
     member = f"binaries/{platform}/{ident}{fmpy.sharedLibraryExtension}"
@@ -787,6 +821,8 @@ def check_binary(path: Path, md, origin: str) -> None:
                         if n.startswith("binaries/") and n.count("/") >= 2})
         raise ScenarioError(f"{origin}: {path} has no binary for this platform ({member}); "
                             f"platforms in the FMU: {', '.join(plats) or 'none'}")
+    if key is not None:
+        _BINARY_CHECKED.add(key)
 
 
 def missing_fmus(s: Scenario) -> list[Path]:
