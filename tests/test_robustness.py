@@ -370,6 +370,18 @@ def test_the_robustness_studies_have_the_planned_runs():
                         else {"controller.omega"})
 
 
+@pytest.mark.parametrize("name", ["robustness_grid_smoke", "robustness_eps_kt_smoke",
+                                  "robustness_mc_smoke"])
+def test_the_smoke_studies_validate_through_the_cli(name, tmp_path, capsys):
+    from cosim import sweep as sw
+
+    assert sw.main([str(STUDIES / f"{name}.toml"), "--dry-run",
+                    "--output-dir", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert f"{name}.toml: valid; " in out
+    assert not (tmp_path / "o").exists()  # nothing written
+
+
 def _smoke(name: str, tmp_path: Path, ctc_at_0kg: bool = True):
     import pandas as pd
 
