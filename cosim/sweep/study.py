@@ -272,8 +272,8 @@ def _check_instance(inst: str, s: Scenario | None) -> None:
 #: not applied to the scenario
 CASE_KEY = "case"
 
-_PHASE = {"case": 5, "option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 1, "option": 2, "step": 3,
-          "parameter": 4, "input": 4, "set": 4}
+_PHASE = {"option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 1, "option": 2,
+          "step": 3, "parameter": 4, "input": 4, "set": 4, "case": 5}
 #: ``coupling.FIELD`` override keys: the scenario's [coupling] (docs/master.md), e.g. an axis
 #: ``"coupling.algebraic_loops" = ["delay", "iterate"]``
 STUDY_COUPLING_FIELDS = ("algebraic_loops", "tolerance", "max_iterations")
