@@ -338,9 +338,14 @@ def test_the_robustness_studies_have_the_planned_runs():
         r.overrides["controller.m"] == pytest.approx(0.034 + r.overrides["options.payload"])
         for r in aware)
 
-    ekt = st.load_study(STUDIES / "robustness_eps_kt.toml")
-    assert len(ekt.runs) == 2 * 2 * 2 * 5 * 3 * 3
-    assert {r.overrides["plant.k_t"] for r in ekt.runs} == {1.94e3, 3.88e3, 1e4, 1e5, 1e6}
+    kt = st.load_study(STUDIES / "robustness_kt.toml")
+    assert len(kt.runs) == 3 * 3 * 5 * 3  # eps x controllers x k_t x payload
+    assert {r.overrides["plant.k_t"] for r in kt.runs} == {1.94e3, 3.88e3, 1e4, 1e5, 1e6}
+    eps = {(r.overrides["case"], r.overrides["options.eps"],
+            r.overrides.get("coupling.algebraic_loops", "delay")) for r in kt.runs}
+    assert eps == {(c, e, loop) for c in ("ctc", "pdc_min_gain", "pdc_min_gain_payload_aware")
+                   for e, loop in ((1e-3, "delay"), (1e-4, "delay"), (1e-4, "iterate"))}
+    assert all(r.overrides["options.preview"] == "off" for r in kt.runs)
 
     mc = st.load_study(STUDIES / "robustness_mc.toml")
     by_case: dict[str, list] = {}
@@ -370,7 +375,7 @@ def test_the_robustness_studies_have_the_planned_runs():
                         else {"controller.omega"})
 
 
-@pytest.mark.parametrize("name", ["robustness_grid_smoke", "robustness_eps_kt_smoke",
+@pytest.mark.parametrize("name", ["robustness_grid_smoke", "robustness_kt_smoke",
                                   "robustness_mc_smoke"])
 def test_the_smoke_studies_validate_through_the_cli(name, tmp_path, capsys):
     from cosim import sweep as sw
@@ -415,8 +420,8 @@ def test_robustness_grid_smoke_runs(tmp_path):
     assert (aw.loc[(50.0, 1.6), "IAE_tracking"] < plain.loc[(50.0, 1.6), "IAE_tracking"])
 
 
-def test_robustness_eps_kt_smoke_runs(tmp_path):
-    df = _smoke("robustness_eps_kt_smoke", tmp_path)
+def test_robustness_kt_smoke_runs(tmp_path):
+    df = _smoke("robustness_kt_smoke", tmp_path)
     assert len(df) == 16
     assert (df["coupling"] == df["coupling.algebraic_loops"]).all()
     # the PDC's loop solved (eps = 0) is another run than the loop delayed by one step
