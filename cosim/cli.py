@@ -62,6 +62,9 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--coupling", choices=("delay", "iterate"),
                    help="algebraic loops: broken by the algorithm's delay, or solved at every "
                         "communication point (default: the scenario's [coupling])")
+    g.add_argument("--step-control", choices=("fixed", "adaptive"),
+                   help="macro step: the base step, or adaptive from a step-doubling error "
+                        "estimate ([coupling] rtol, atol, max_step; default: the scenario's)")
     g.add_argument("--record-interval", type=float, metavar="SECONDS",
                    help="record every SECONDS (a multiple of the base step; default: the "
                         "scenario's)")
@@ -190,10 +193,11 @@ def prepare(args) -> Any:
     if getattr(args, "record_interval", None) is not None:
         s.record_interval = float(args.record_interval)
         sc.check(s)
-    if getattr(args, "coupling", None):
+    if getattr(args, "coupling", None) or getattr(args, "step_control", None):
         from .coupling import set_coupling
 
-        set_coupling(s, args.coupling)
+        set_coupling(s, getattr(args, "coupling", None),
+                     step_control=getattr(args, "step_control", None))
     if args.eps is not None:
         s = sc.apply_option(s, "eps", args.eps)
     if args.payload is not None:

@@ -8,7 +8,13 @@ max_iterations = 50           # loop evaluations (set/get rounds) per communicat
 method = "auto"               # "fixed-point", "newton", or "auto": fixed point, then Newton
 acceleration = "aitken"       # of the fixed-point iteration: "aitken" or "none"
 on_discard = "stop"           # or "retry": roll every FMU back, halve the step, retry
-min_step = 1e-9               # s: the smallest step "retry" tries
+min_step = 1e-9               # s: the smallest step "retry" (and the adaptive step) tries
+step_control = "fixed"        # or "adaptive": the macro step from a step-doubling error estimate
+rtol = 1e-4                   # adaptive step: relative tolerance ...
+atol = 1e-6                   # ... and absolute tolerance of each estimated output
+# max_step = 1e-3             # s: the largest adaptive step (default: the base step)
+# error_outputs = ["plant.q1"]  # the outputs estimated (default: every connected or recorded
+#                               #   Real output)
 ```
 
 Only words and checks live here (imported by :mod:`cosim.scenario`); the loops are found and
@@ -17,19 +23,21 @@ solved by :mod:`cosim.algorithm.loops`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .schema import Checker, ScenarioError, fmt
 
 __all__ = ["Coupling", "COUPLING_KEYS", "LOOP_TREATMENTS", "LOOP_METHODS", "ACCELERATIONS",
-           "read_coupling", "check_coupling", "set_coupling"]
+           "STEP_CONTROLS", "read_coupling", "check_coupling", "set_coupling"]
 
 COUPLING_KEYS = ("algebraic_loops", "tolerance", "max_iterations", "method", "acceleration",
-                 "on_discard", "min_step", "waveform")
+                 "on_discard", "min_step", "waveform", "step_control", "rtol", "atol",
+                 "max_step", "error_outputs")
 ON_DISCARD = ("stop", "retry")
 LOOP_TREATMENTS = ("delay", "iterate")
 LOOP_METHODS = ("auto", "fixed-point", "newton")
 ACCELERATIONS = ("aitken", "none")
+STEP_CONTROLS = ("fixed", "adaptive")
 
 
 @dataclass
@@ -49,6 +57,20 @@ class Coupling:
     waveform: bool = False
     """repeat each Jacobi macro step from the saved states until its inputs agree with the
     outputs it produced (:mod:`cosim.algorithm.waveform`)"""
+    step_control: str = "fixed"
+    """``"fixed"``: every macro step is the base step; ``"adaptive"``: the macro step follows a
+    step-doubling error estimate (:mod:`cosim.algorithm.adaptive`)"""
+    rtol: float = 1e-4
+    atol: float = 1e-6
+    max_step: float | None = None
+    """the largest adaptive step [s]; None: the base step"""
+    error_outputs: list[str] = field(default_factory=list)
+    """``instance.variable`` of the Real outputs whose error the adaptive step estimates;
+    empty: every Real output that is connected or recorded"""
+
+    @property
+    def adaptive(self) -> bool:
+        return self.step_control == "adaptive"
 
     @property
     def iterate(self) -> bool:
@@ -58,7 +80,9 @@ class Coupling:
         return {"algebraic_loops": self.algebraic_loops, "tolerance": self.tolerance,
                 "max_iterations": self.max_iterations, "method": self.method,
                 "acceleration": self.acceleration, "on_discard": self.on_discard,
-                "min_step": self.min_step}
+                "min_step": self.min_step, "waveform": self.waveform,
+                "step_control": self.step_control, "rtol": self.rtol, "atol": self.atol,
+                "max_step": self.max_step, "error_outputs": list(self.error_outputs)}
 
 
 def read_coupling(c: Checker, data: dict) -> Coupling:
@@ -81,8 +105,17 @@ def read_coupling(c: Checker, data: dict) -> Coupling:
     min_step = c.get(table, "min_step", "coupling", (int, float), "a positive number of seconds",
                      default=d.min_step)
     waveform = c.get(table, "waveform", "coupling", (bool,), "true or false", default=d.waveform)
+    control = c.get(table, "step_control", "coupling", (str,),
+                    f"one of {', '.join(STEP_CONTROLS)}", default=d.step_control)
+    rtol = c.get(table, "rtol", "coupling", (int, float), "a number in [0, 1)", default=d.rtol)
+    atol = c.get(table, "atol", "coupling", (int, float), "a number >= 0", default=d.atol)
+    max_step = c.get(table, "max_step", "coupling", (int, float),
+                     "a positive number of seconds", default=None)
+    error_outputs = c.str_list(table, "error_outputs", "coupling",
+                               "a list of \"instance.variable\" (Real outputs)")
     out = Coupling(loops, float(tol), int(cap), method, acc, on_discard, float(min_step),
-                   bool(waveform))
+                   bool(waveform), control, float(rtol), float(atol),
+                   None if max_step is None else float(max_step), error_outputs)
     for problem in _problems(out):
         c.add(*problem)
     return out
@@ -108,6 +141,27 @@ def _problems(k: Coupling) -> list[tuple[str, str]]:
                                            f"(allowed: {', '.join(ON_DISCARD)})"))
     if not k.min_step > 0:
         out.append(("coupling.min_step", f"{fmt(k.min_step)}: must be positive"))
+    return out + _step_control_problems(k)
+
+
+def _step_control_problems(k: Coupling) -> list[tuple[str, str]]:
+    out = []
+    if k.step_control not in STEP_CONTROLS:
+        out.append(("coupling.step_control", f"{fmt(k.step_control)} is not allowed "
+                                             f"(allowed: {', '.join(STEP_CONTROLS)})"))
+    if not 0 <= k.rtol < 1:
+        out.append(("coupling.rtol", f"{fmt(k.rtol)}: must be in [0, 1)"))
+    if not k.atol >= 0:
+        out.append(("coupling.atol", f"{fmt(k.atol)}: must be >= 0"))
+    if k.rtol == 0 and k.atol == 0:
+        out.append(("coupling.atol", "0 with rtol = 0: no error would be accepted; give rtol > 0 "
+                                     "or atol > 0"))
+    if k.max_step is not None and not k.max_step > 0:
+        out.append(("coupling.max_step", f"{fmt(k.max_step)}: must be a positive number of "
+                                         f"seconds"))
+    elif k.max_step is not None and k.min_step > 0 and k.max_step < k.min_step:
+        out.append(("coupling.max_step", f"{fmt(k.max_step)} is below coupling.min_step = "
+                                         f"{fmt(k.min_step)}; allowed: max_step >= min_step"))
     return out
 
 
@@ -118,9 +172,13 @@ def check_coupling(k: Coupling) -> None:
 
 
 def set_coupling(s, algebraic_loops: str | None = None, *, tolerance: float | None = None,
-                 max_iterations: int | None = None, method: str | None = None) -> None:
-    """Like ``--coupling``: change the scenario's treatment of algebraic loops (checked)."""
+                 max_iterations: int | None = None, method: str | None = None,
+                 step_control: str | None = None) -> None:
+    """Like ``--coupling`` (and ``--step-control``): change the scenario's treatment of
+    algebraic loops (or its step control); checked."""
     k = s.coupling
+    if step_control is not None:
+        k.step_control = step_control
     if algebraic_loops is not None:
         k.algebraic_loops = algebraic_loops
     if tolerance is not None:

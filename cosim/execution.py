@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from .algorithm.adaptive import adaptive_loop
 from .algorithm.connections import Connections
 from .algorithm.fixed_step import ALGORITHMS, stepper  # noqa: F401
 from .algorithm.loops import LoopStats, check_loops, make_stepper
@@ -53,7 +54,7 @@ class RunResult:
     stop_time: float
     """the time reached: the stop time, or the communication point where the run stopped"""
     steps: int
-    """base steps completed"""
+    """base steps completed (with the adaptive step: the accepted macro steps)"""
     wall_time_s: float
     names: list[str]
     time: np.ndarray
@@ -124,6 +125,10 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
 
         if not real_time > 0:
             raise ScenarioError(f"real time factor {real_time!r}: must be positive")
+        if s.coupling.adaptive:
+            raise ScenarioError("real-time pacing paces base steps; coupling.step_control = "
+                                "\"adaptive\" cannot be paced (allowed with --real-time: "
+                                "step_control = \"fixed\")")
         loop_stats = loop_stats or LoopStats()
         loop_stats.pacing = Pacing(float(real_time))
     hook = stop_condition
@@ -209,6 +214,8 @@ def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
         inst.call("fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
         inst.state = "initialized"
     recorder.allocate(sched.n_rows)
+    if loop_stats is not None and loop_stats.adaptive is not None:
+        return adaptive_loop(s, conns, sched, recorder, progress, loop_stats.adaptive)
     step = make_stepper(s, conns, sched, loop_stats)
     return _loop(s, sched, step, recorder, progress, progress_every)
 

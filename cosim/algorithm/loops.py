@@ -187,14 +187,19 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
 def check_loops(s: Scenario) -> LoopStats | None:
     """Before any FMU is loaded: with "iterate", refuse loops it cannot solve; the statistics
     the run fills (None in delay mode or without loops)."""
+    from .adaptive import AdaptiveStats, check_adaptive
     from .rollback import RollbackStats, check_rollback
     from .waveform import WaveformStats, check_waveform
 
-    check_rollback(s)
+    check_adaptive(s)
+    if not s.coupling.adaptive:  # the adaptive step handles discards itself
+        check_rollback(s)
     check_waveform(s)
     loops = find_loops(s) if s.coupling.iterate else []
     if loops:
         check_iterable(s, loops)
+    if s.coupling.adaptive:
+        return LoopStats(adaptive=AdaptiveStats())
     if not loops and s.coupling.on_discard != "retry" and not s.coupling.waveform:
         return None
     return LoopStats(iterated=bool(loops),
@@ -236,9 +241,13 @@ class LoopStats:
     """:class:`cosim.pacing.Pacing` of a real-time run"""
     waveform: object = None
     """:class:`cosim.algorithm.waveform.WaveformStats` with ``waveform = true``"""
+    adaptive: object = None
+    """:class:`cosim.algorithm.adaptive.AdaptiveStats` with ``step_control = "adaptive"``"""
 
     def metrics(self) -> dict:
         out = {}
+        if self.adaptive is not None:
+            out["adaptive_step"] = self.adaptive.as_dict()
         if self.waveform is not None:
             out["waveform_iterations"] = self.waveform.as_dict()
         if self.iterated:
