@@ -251,3 +251,61 @@ def test_the_csv_writer_process_formats_like_write_csv(tmp_path):
         sink.write(times[a:a + 256], values[a:a + 256])
     sink.close()
     assert (tmp_path / "results.csv").read_bytes() == (tmp_path / "kept.csv").read_bytes()
+
+
+def test_the_parquet_writer_process_reports_a_write_error(tmp_path):
+    """Parquet is encoded by a child process too; its failure (the directory gone) reaches
+    the run as a WriteError naming the file, and no temporary file is left."""
+    import shutil
+
+    from cosim.results import WriteError
+
+    d = tmp_path / "out"
+    d.mkdir()
+    sink = stream.ParquetSink(d / "results.parquet", ["a.x", "a.y"])
+    shutil.rmtree(d)
+    sink.write(np.array([0.0, 0.1]), np.array([[1.0, 2.0], [3.0, 4.0]]))
+    with pytest.raises(WriteError) as e:
+        sink.close()
+    assert "results.parquet" in str(e.value) and "FileNotFoundError" in str(e.value)
+    assert not d.exists()
+
+
+def test_a_parquet_writer_that_dies_is_a_write_error(tmp_path):
+    """The writer process killed mid-run: the next write or the close raises a WriteError
+    (the broken pipe), and the temporary file is removed."""
+    from cosim.results import WriteError
+
+    sink = stream.ParquetSink(tmp_path / "results.parquet", ["a.x"])
+    sink.write(np.array([0.0]), np.array([[1.0]]))
+    sink.proc.kill()
+    sink.proc.wait()
+    with pytest.raises(WriteError) as e:
+        for _ in range(100):  # past the pipe's buffer
+            sink.write(np.zeros(1024), np.zeros((1024, 1)))
+        sink.close()
+    assert "results.parquet" in str(e.value) and "exited with -9" in str(e.value)
+    assert not (tmp_path / "results.parquet.tmp").exists()
+    assert not (tmp_path / "results.parquet").exists()
+
+
+def test_the_parquet_writer_process_writes_one_row_group_per_chunk(tmp_path):
+    import pyarrow.parquet as pq
+
+    rng = np.random.default_rng(5)
+    values = rng.standard_normal((700, 3))
+    values[3, 1], values[4, 2] = float("nan"), -0.0
+    times = np.arange(700) * 1e-4
+    sink = stream.ParquetSink(tmp_path / "results.parquet", ["p.a", "p.b", "p.c"])
+    for a in range(0, 700, 256):
+        sink.write(times[a:a + 256], values[a:a + 256])
+    sink.close()
+    f = pq.ParquetFile(tmp_path / "results.parquet")
+    assert f.metadata.num_row_groups == 3
+    table = f.read()
+    assert table.column_names == ["time", "p.a", "p.b", "p.c"]
+    assert np.array_equal(table.column("time").to_numpy(), times)
+    got = np.column_stack([table.column(n).to_numpy() for n in ("p.a", "p.b", "p.c")])
+    assert np.array_equal(got, values, equal_nan=True)
+    assert np.signbit(got[4, 2])
+    assert not (tmp_path / "results.parquet.tmp").exists()

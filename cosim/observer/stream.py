@@ -9,6 +9,9 @@ Sinks (any object with ``write(times, values)`` and ``close()``):
 * :class:`ParquetSink` -- ``results.parquet`` (pyarrow), one row group per chunk, the same
   columns as the CSV.
 
+The CSV and Parquet sinks hand the rows as raw float64 to a child process that writes the
+file on another core (:class:`_ChildSink`, :mod:`cosim.observer.writer_io`).
+
 :func:`write_units` writes the sidecar ``units.json`` (column -> unit, from the
 modelDescriptions). ``cosim.execution.run(..., sinks=[...])`` streams; without sinks, the run
 keeps every row (the :class:`RunResult` arrays).
@@ -78,28 +81,36 @@ class StreamingRecorder(Recorder):
         return np.zeros(0), np.zeros((0, len(self.names)))
 
 
-class CsvSink:
-    """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
-    written to ``<name>.tmp`` and renamed on close. The header is written here; the rows are
-    formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
-    float64 and turns them into text on another core while the run goes on."""
+class _ChildSink:
+    """Rows handed as raw float64 to a writer child process (:mod:`cosim.observer.writer_io`)
+    that turns them into the file on another core while the run goes on; the file is written
+    to ``<name>.tmp`` and renamed by the child at the end. An error of the child (reported
+    when the sink is closed, or when the pipe breaks) is raised as a
+    :class:`~cosim.results.WriteError` naming the file, and the temporary file removed."""
 
-    #: rows per chunk: the writer formats the last chunk after the run, so a short one
-    chunk_rows = 256
+    #: the child: a script of this directory, and whether it starts without site (-S)
+    script = ""
+    bare = True
+    what = ""
 
-    def __init__(self, path: str | Path, names: list[str]):
+    def _start(self, path: str | Path, ncols: int) -> None:
         import subprocess
         import sys
 
         self.path = Path(path)
         self.tmp = self.path.with_name(self.path.name + ".tmp")
-        with open(self.tmp, "w", newline="\n", encoding="utf-8") as f:
-            f.write(",".join(["time", *names]) + "\n")
-        self.ncols = len(names) + 1
-        writer = Path(__file__).with_name("csv_writer.py")
+        self.ncols = ncols
+        writer = Path(__file__).with_name(self.script)
         self.proc = subprocess.Popen(
-            [sys.executable, "-S", str(writer), str(self.tmp), str(self.path), str(self.ncols)],
+            [sys.executable, *(["-S"] if self.bare else []), str(writer), str(self.tmp),
+             str(self.path), str(self.ncols)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self.proc.stdin.write(data)
+        except BrokenPipeError:
+            self.close()  # raises the writer's error
 
     def write(self, times, values) -> None:
         import struct
@@ -107,10 +118,7 @@ class CsvSink:
         block = np.empty((len(times), self.ncols))
         block[:, 0] = times
         block[:, 1:] = values
-        try:
-            self.proc.stdin.write(struct.pack("<I", len(times)) + block.tobytes())
-        except BrokenPipeError:
-            self.close()  # raises the writer's error
+        self._send(struct.pack("<I", len(times)) + block.tobytes())
 
     def close(self) -> None:
         import struct
@@ -131,7 +139,25 @@ class CsvSink:
             if self.tmp.exists():
                 self.tmp.unlink()
             raise WriteError(self.path, OSError(out.removeprefix("error ") or
-                                                f"the CSV writer exited with {proc.returncode}"))
+                                                f"the {self.what} writer exited with "
+                                                f"{proc.returncode}"))
+
+
+class CsvSink(_ChildSink):
+    """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
+    written to ``<name>.tmp`` and renamed on close. The header is written here; the rows are
+    formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
+    float64 and turns them into text on another core while the run goes on."""
+
+    #: rows per chunk: the writer formats the last chunk after the run, so a short one
+    chunk_rows = 256
+    script, bare, what = "csv_writer.py", True, "CSV"
+
+    def __init__(self, path: str | Path, names: list[str]):
+        tmp = Path(path).with_name(Path(path).name + ".tmp")
+        with open(tmp, "w", newline="\n", encoding="utf-8") as f:
+            f.write(",".join(["time", *names]) + "\n")
+        self._start(path, len(names) + 1)
 
 
 class InstanceCsvSink:
@@ -163,30 +189,21 @@ class InstanceCsvSink:
                 f.close()
 
 
-class ParquetSink:
+class ParquetSink(_ChildSink):
     """``results.parquet``: columns ``time`` and ``instance.variable`` (float64), one row
-    group per chunk."""
+    group per chunk; encoded by a child process (:mod:`cosim.observer.parquet_writer`, which
+    imports pyarrow: the run does not) from the raw float64 rows, as the CSV writer gets them;
+    written to ``<name>.tmp`` and renamed on close."""
+
+    script, bare, what = "parquet_writer.py", False, "Parquet"
 
     def __init__(self, path: str | Path, names: list[str]):
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import json
+        import struct
 
-        self.pa = pa
-        self.path = Path(path)
-        self.names = ["time", *names]
-        self.schema = pa.schema([(n, pa.float64()) for n in self.names])
-        self.writer = pq.ParquetWriter(self.path, self.schema)
-
-    def write(self, times, values) -> None:
-        pa = self.pa
-        arrays = [pa.array(np.ascontiguousarray(times))] + [
-            pa.array(np.ascontiguousarray(values[:, k])) for k in range(values.shape[1])]
-        self.writer.write_table(pa.Table.from_arrays(arrays, schema=self.schema))
-
-    def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-            self.writer = None
+        self._start(path, len(names) + 1)
+        header = json.dumps(["time", *names]).encode("utf-8")
+        self._send(struct.pack("<I", len(header)) + header)
 
 
 def make_sinks(output_dir: str | Path, names: list[str], fmt: str = "csv",
