@@ -27,12 +27,16 @@ def main(tmp: str, final: str, ncols: int) -> int:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        schema = pa.schema([(n, pa.float64()) for n in names])
+        f64 = pa.float64()
+        schema = pa.schema([(n, f64) for n in names])
         with pq.ParquetWriter(tmp, schema) as writer:
             for n, data in chunks(inp, ncols):
                 columns = np.frombuffer(data, dtype=np.float64).reshape(n, ncols).T.copy()
-                writer.write_table(pa.Table.from_arrays([pa.array(c) for c in columns],
-                                                        schema=schema))
+                # the columns' bytes as they are (pa.array would convert through pandas,
+                # whose first import costs more than the whole file)
+                arrays = [pa.Array.from_buffers(f64, n, [None, pa.py_buffer(c)])
+                          for c in columns]
+                writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
 
     return serve(tmp, final, body)
 
