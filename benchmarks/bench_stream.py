@@ -3,12 +3,16 @@
 
 Interleaved blocks: ``master.run`` keeping the rows (then ``results.write_result_csv``, as
 ``cosim run`` does), and ``master.run`` with a :class:`cosim.observer.stream.CsvSink` (the
-rows written as the run goes: the same bytes). Medians over blocks. The overhead is the
-streamed run against the kept run's stepping loop alone, and against run + write.
+rows written as the run goes: the same bytes) and with a
+:class:`cosim.observer.stream.ParquetSink`. Medians over blocks. The overhead is the streamed
+run against the kept run's stepping loop alone, and against run + write; besides wall times,
+the CPU time of the run's own process (``time.process_time``) and of the writer child
+processes (``RUSAGE_CHILDREN``), which do not depend on how busy the other core is.
 """
 
 from __future__ import annotations
 
+import resource
 import statistics
 import tempfile
 import time
@@ -27,32 +31,46 @@ def _scenario():
     return s
 
 
+def _children_cpu() -> float:
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return c.ru_utime + c.ru_stime
+
+
+def _timed(out: list, run):
+    """``run()``'s result; appends ``(wall, CPU of this process, CPU of the children that
+    ended)`` to ``out``."""
+    c0, p0, t0 = _children_cpu(), time.process_time(), time.perf_counter()
+    r = run()
+    out.append((time.perf_counter() - t0, time.process_time() - p0, _children_cpu() - c0))
+    assert r.ok, r.message
+    return r
+
+
 def bench_stream(quick: bool = False) -> dict:
     from cosim import master, results
     from cosim.observer import stream
 
     blocks = 3 if quick else 9
     s = _scenario()
-    kept, kept_write, streamed, parquet = [], [], [], []
+    runs: dict[str, list[tuple[float, float, float]]] = {"kept": [], "csv": [], "parquet": []}
+    kept_write = []
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         for _ in range(blocks):
             t0 = time.perf_counter()
-            r = master.run(s)
-            t1 = time.perf_counter()
+            r = _timed(runs["kept"], lambda: master.run(s))
             results.write_result_csv(r, d / "kept.csv")
-            t2 = time.perf_counter()
-            kept.append(t1 - t0)
-            kept_write.append(t2 - t0)
-            t0 = time.perf_counter()
-            r2 = master.run(s, sinks=[stream.CsvSink(d / "results.csv", s.record)])
-            streamed.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            master.run(s, sinks=[stream.ParquetSink(d / "results.parquet", s.record)])
-            parquet.append(time.perf_counter() - t0)
-            assert r.ok and r2.ok
+            kept_write.append(time.perf_counter() - t0)
+            _timed(runs["csv"], lambda: master.run(
+                s, sinks=[stream.CsvSink(d / "results.csv", s.record)]))
+            _timed(runs["parquet"], lambda: master.run(
+                s, sinks=[stream.ParquetSink(d / "results.parquet", s.record)]))
         same = (d / "kept.csv").read_bytes() == (d / "results.csv").read_bytes()
-    k, kw, st, pq = (statistics.median(x) for x in (kept, kept_write, streamed, parquet))
+
+    def med(name: str, k: int) -> float:
+        return statistics.median(x[k] for x in runs[name])
+
+    k, kw, st, pq = med("kept", 0), statistics.median(kept_write), med("csv", 0), med("parquet", 0)
     return {
         "figures": {
             "kept: run": (k, "s"),
@@ -61,6 +79,11 @@ def bench_stream(quick: bool = False) -> dict:
             "streamed / kept run": (st / k, "x"),
             "streamed / (kept run + write)": (st / kw, "x"),
             "streamed Parquet / kept run": (pq / k, "x"),
+            "CPU of the run's process: streamed CSV / kept": (med("csv", 1) / med("kept", 1), "x"),
+            "CPU of the run's process: streamed Parquet / kept": (
+                med("parquet", 1) / med("kept", 1), "x"),
+            "CPU of the CSV writer process": (med("csv", 2), "s"),
+            "CPU of the Parquet writer process": (med("parquet", 2), "s"),
             "same bytes": (str(same), ""),
         },
         "notes": f"{blocks} interleaved blocks, medians; scenarios/paper.toml (0.5 s at 0.1 ms)",

@@ -149,7 +149,7 @@ def test_tolerance_not_met_at_the_minimum_step_stops_the_run(stiff_fmu):  # noqa
     assert "minimum step 0.001 s (coupling.min_step)" in r.message
     assert ("a.x = " in r.message or "b.x = " in r.message)
     assert "has the error estimate |y_H - y_H/2| = " in r.message
-    assert "> atol + rtol*|y| = 1e-06" in r.message
+    assert "times atol + rtol*|y| = 1e-06 (rtol 0, atol 1e-06)" in r.message
     assert r.failed_instance in ("a", "b")
     assert 0.5 < r.stop_time < 1.5
     # the rows up to the last record point before it are kept

@@ -90,10 +90,11 @@ def estimated_outputs(s: Scenario) -> list[str]:
 
 
 def _error_output_problems(s: Scenario) -> list[str]:
-    real = set(_real_outputs(s))
+    real = _real_outputs(s)
+    allowed = ", ".join(real[:12]) + (", ..." if len(real) > 12 else "")
     return [f"coupling.error_outputs[{k}]: {name!r} is not a Real output of the scenario's "
-            f"instances (allowed: {', '.join(sorted(real)[:12])}{', ...' if len(real) > 12 else ''})"
-            for k, name in enumerate(s.coupling.error_outputs) if name not in real]
+            f"instances (allowed: {allowed})"
+            for k, name in enumerate(s.coupling.error_outputs) if name not in set(real)]
 
 
 def check_adaptive(s: Scenario) -> None:
@@ -230,8 +231,8 @@ class _Controller:
         return Stop(DIVERGED, self.outputs.instance[worst],
                     f"adaptive step: tolerance not met at t = {clean_time(t)!r} with the minimum "
                     f"step {h!r} s (coupling.min_step): {name} = {y:.6g} has the error estimate "
-                    f"|y_H - y_H/2| = {e:.3g} > atol + rtol*|y| = {tol:.3g} (rtol {self.rtol:g}, "
-                    f"atol {self.atol:g})")
+                    f"|y_H - y_H/2| = {e:.4g}, {err:.4g} times atol + rtol*|y| = {tol:.4g} "
+                    f"(rtol {self.rtol:g}, atol {self.atol:g})")
 
 
 def _next_step(h: float, t: float, t_rec: float) -> tuple[float, bool]:
