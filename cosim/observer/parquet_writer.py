@@ -17,12 +17,43 @@ import sys
 from writer_io import chunks, serve
 
 
+#: chunks read ahead of the encoder (about 300 kB each for the paper's 36 columns)
+READ_AHEAD = 64
+
+
+def _drain(inp, ncols: int, queue) -> None:
+    """Read the chunks into ``queue`` as they come (then None, or the exception)."""
+    try:
+        for item in chunks(inp, ncols):
+            queue.put(item)
+        queue.put(None)
+    except BaseException as e:  # noqa: BLE001 - raised by the encoder
+        queue.put(e)
+
+
+def _received(queue):
+    while True:
+        item = queue.get()
+        if item is None:
+            return
+        if isinstance(item, BaseException):
+            raise item
+        yield item
+
+
 def main(tmp: str, final: str, ncols: int) -> int:
     inp = sys.stdin.buffer
 
     def body() -> None:
+        import queue
+        import threading
+
         (size,) = struct.unpack("<I", inp.read(4))
         names = json.loads(inp.read(size).decode("utf-8"))
+        # the chunks are read while pyarrow is imported (0.3 s): a chunk is larger than the
+        # pipe, so the run would otherwise wait for the import at its first write
+        received = queue.Queue(READ_AHEAD)
+        threading.Thread(target=_drain, args=(inp, ncols, received), daemon=True).start()
         import numpy as np
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -30,7 +61,7 @@ def main(tmp: str, final: str, ncols: int) -> int:
         f64 = pa.float64()
         schema = pa.schema([(n, f64) for n in names])
         with pq.ParquetWriter(tmp, schema) as writer:
-            for n, data in chunks(inp, ncols):
+            for n, data in _received(received):
                 columns = np.frombuffer(data, dtype=np.float64).reshape(n, ncols).T.copy()
                 # the columns' bytes as they are (pa.array would convert through pandas,
                 # whose first import costs more than the whole file)
