@@ -172,7 +172,43 @@ def hook(result, output_dir=None, scenario=None, **_):
     grades = [col(h) for h in MEMBERSHIPS if h in names]
     m["membership_spread"] = membership_spread(grades) if len(grades) == len(MEMBERSHIPS) \
         else None
+    m["stability_margin"] = stability_margin(scen, (xc, yc))
     m["units"] = {"IAE": "m*s", "IAE_tracking": "m*s", "ISV": "N^2*s", "max_radial_error": "m",
                   "max_tracking_error": "m", "inside_workspace": "bool",
-                  "workspace_excursion": "m", "membership_spread": "1"}
+                  "workspace_excursion": "m", "membership_spread": "1",
+                  "stability_margin": "1/s"}
     return m
+
+
+def stability_margin(scenario, centre) -> float | None:
+    """``alpha = -max Re(eig)`` [1/s] of the run's plant and controller linearised at rest at
+    the circle's centre (:func:`biglide.stability.closed_loop_margin`: Coulomb and Stribeck
+    friction and the communication step left out); negative: unstable there. From the
+    scenario's ``plant`` and ``controller`` instances (the controller's own model: its FMU
+    parameters over the nominal values); None when the scenario has no such pair, or for a
+    PDC design that does not exist at that omega."""
+    from .parameters import NOMINAL, Parameters
+    from .pdc_design import objective_of_code
+    from .stability import closed_loop_margin
+
+    fmus = getattr(scenario, "fmus", None) or {}
+    plant, ctrl = fmus.get("plant"), fmus.get("controller")
+    if plant is None or ctrl is None:
+        return None
+    kind = "ctc" if "Ctc" in ctrl.path.name else "pdc" if "Pdc" in ctrl.path.name else None
+    if kind is None:
+        return None
+    fields = set(Parameters.__slots__)
+    params = NOMINAL.with_(**{k: float(v) for k, v in plant.parameters.items() if k in fields})
+    model = NOMINAL.nominal().with_(**{k: float(v) for k, v in ctrl.parameters.items()
+                                       if k in fields and k in NOMINAL.nominal().as_dict()
+                                       and k not in ("Gamma_max", "delta_m")})
+    omega = float(ctrl.parameters.get("omega", 50.0))
+    design = objective_of_code(int(ctrl.parameters.get("design", 0))) if kind == "pdc" \
+        else "min_gain"
+    try:
+        r = closed_loop_margin(kind, omega, design=design, params=params, model=model,
+                               centre=centre)
+    except Exception:  # noqa: BLE001 - no design at this omega, a point out of reach
+        return None
+    return float(r["alpha"])

@@ -1,6 +1,7 @@
 """Tracking metrics against analytic values."""
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -47,3 +48,29 @@ def test_iae_of_a_path_that_crosses_the_circle():
     assert m["IAE"] == pytest.approx(2 * A * T / math.pi, rel=1e-6)
     assert m["max_radial_error"] == pytest.approx(A, rel=1e-9)
     assert m["IAE_tracking"] == 0.0
+
+
+def test_stability_margin_of_a_scenario_is_the_linearised_closed_loop():
+    """The metric reads the plant and the controller (kind, omega, design, its own model) from
+    the scenario and equals biglide.stability.closed_loop_margin on the same inputs."""
+    from biglide.metrics import stability_margin
+    from biglide.parameters import NOMINAL
+    from biglide.stability import closed_loop_margin
+    from cosim.scenario import load
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    centre = (0.1095, 0.05910795208768444)
+    s = load(root / "paper.toml")
+    s.fmus["plant"].parameters.update(delta_m=0.816, k_t=5000.0)
+    s.fmus["controller"].parameters.update(design=1, m=0.85, omega=40.0)
+    want = closed_loop_margin("pdc", 40.0, design="feasibility",
+                              params=NOMINAL.with_(delta_m=0.816, k_t=5000.0),
+                              model=NOMINAL.nominal().with_(m=0.85), centre=centre)["alpha"]
+    assert stability_margin(s, centre) == want
+    c = load(root / "paper_ctc.toml")
+    assert stability_margin(c, centre) == closed_loop_margin("ctc", 50.0, centre=centre)["alpha"]
+    # no design at 100 rad/s, and a scenario without the pair: no margin
+    s.fmus["controller"].parameters.update(omega=100.0)
+    assert stability_margin(s, centre) is None
+    del c.fmus["plant"]
+    assert stability_margin(c, centre) is None
