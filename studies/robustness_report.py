@@ -33,11 +33,20 @@ from pathlib import Path
 #: A run whose maximum radial error exceeds this has lost the path [m] (half the radius).
 LOST_PATH = 0.0035
 DESIGNS = {0: "min_gain", 1: "feasibility", 2: "matched"}
-ORDER = ["CTC", "PDC min_gain", "PDC feasibility", "PDC matched", "PDC payload-aware"]
+ORDER = ["CTC", "PDC min_gain", "PDC feasibility", "PDC matched", "PDC payload-aware",
+         "CTC payload-aware"]
+COLORS = dict(zip(ORDER, ("tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:green",
+                          "tab:brown")))
+
+
+CASES = {"ctc": "CTC", "ctc_payload_aware": "CTC payload-aware", "pdc_min_gain": "PDC min_gain", "pdc_feasibility": "PDC feasibility",
+         "pdc_matched": "PDC matched", "pdc_min_gain_payload_aware": "PDC payload-aware"}
 
 
 def variant(row) -> str:
-    """The controller variant of a run, from its override columns."""
+    """The controller variant of a run: its ``case`` label, else from its override columns."""
+    if row.get("case") in CASES:
+        return CASES[row["case"]]
     if str(row.get("options.controller", "pdc")) == "ctc":
         return "CTC"
     if _truthy(row.get("controller.payload_aware")) or _present(row.get("controller.m")):
@@ -56,8 +65,12 @@ def _truthy(v) -> bool:
 
 
 def lost(row) -> bool:
-    if row.get("status") != "ok":
+    """Diverged, or on the path farther than :data:`LOST_PATH`; a run that did not start
+    (status ``error``: e.g. no PDC design at that omega) is not a lost path (see ``usable``)."""
+    if row.get("status") == "diverged":
         return True
+    if row.get("status") != "ok":
+        return False
     e = row.get("max_radial_error")
     return not _present(e) or e > LOST_PATH
 
@@ -79,6 +92,13 @@ def _load(directory: Path):
     df = pd.read_parquet(Path(directory) / "sweep.parquet")
     df["variant"] = [variant(r) for r in df.to_dict("records")]
     df["lost"] = [lost(r) for r in df.to_dict("records")]
+    # a run that ended in error has no meaningful metrics (an initialization that failed
+    # leaves zero rows, whose integrals are 0): blank them
+    df["usable"] = df["status"].isin(["ok", "diverged"])
+    for c in ("IAE", "IAE_tracking", "ISV", "max_radial_error", "max_tracking_error",
+              "membership_spread", "stability_margin"):
+        if c in df.columns:
+            df.loc[~df["usable"], c] = float("nan")
     return df
 
 
@@ -89,6 +109,18 @@ def _figure(figsize):
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)
     return fig
+
+
+def _panels(n: int):
+    """A figure of n heat-map panels, three per row, room for a colour bar at the right."""
+    rows = max(1, math.ceil(n / 3))
+    fig = _figure((11.5, 3.5 * rows))
+    fig.subplots_adjust(left=0.06, right=0.91, bottom=0.1 / rows + 0.03, top=0.9,
+                        wspace=0.3, hspace=0.45)
+    axes = list(fig.subplots(rows, 3, squeeze=False).flat)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
 
 
 def _grid_axes(df, key_x="controller.omega", key_y="options.payload"):
@@ -114,9 +146,7 @@ def grid_figures(df, figdir: Path) -> dict:
     xs, ys = _grid_axes(df)
     variants = [v for v in ORDER if v in set(df["variant"])]
     summary: dict = {"omega": xs, "payload": ys, "variants": {}}
-    fig = _figure((3.6 * len(variants), 3.6))
-    fig.subplots_adjust(left=0.05, right=0.93, bottom=0.14, top=0.88, wspace=0.25)
-    axes = fig.subplots(1, len(variants), squeeze=False)[0]
+    fig, axes = _panels(len(variants))
     norm = LogNorm(vmin=0.05, vmax=20.0)
     im = None
     for ax, v in zip(axes, variants):
@@ -127,6 +157,9 @@ def grid_figures(df, figdir: Path) -> dict:
                        cmap="viridis", extent=(-0.5, len(xs) - 0.5, -0.5, len(ys) - 0.5))
         yy, xx = np.nonzero(lost_z == 1.0)
         ax.plot(xx, yy, "x", color="red", ms=4, mew=1)
+        nd = _cells(sub.assign(nd=(~sub["usable"]).astype(float)), xs, ys, "nd")
+        ny, nx = np.nonzero(nd == 1.0)
+        ax.plot(nx, ny, "s", color="0.6", ms=5)
         if "stability_margin" in sub.columns:
             m = _cells(sub, xs, ys, "stability_margin")
             if np.isfinite(m).any() and np.nanmin(m) < 0 < np.nanmax(m):
@@ -135,47 +168,46 @@ def grid_figures(df, figdir: Path) -> dict:
         ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
         step = max(1, len(ys) // 6)
         ax.set_yticks(range(0, len(ys), step), [f"{y:g}" for y in ys[::step]], fontsize=7)
-        ax.set_xlabel("omega [rad/s]")
-        if ax is axes[0]:
-            ax.set_ylabel("payload [kg]")
+        ax.set_xlabel("omega [rad/s]", fontsize=8)
+        ax.set_ylabel("payload [kg]", fontsize=8)
         ax.set_title(v, fontsize=9)
         n_lost = int(np.nansum(lost_z == 1.0))
         summary["variants"][v] = {
             "cells": int(np.isfinite(err).sum()), "lost": n_lost,
+            "no_run": int(np.nansum(nd == 1.0)),
             "median_max_radial_error_mm": float(np.nanmedian(err)),
             "lost_cells": [[xs[i], ys[j]] for j, i in zip(yy.tolist(), xx.tolist())]}
-    cax = fig.add_axes((0.94, 0.14, 0.012, 0.74))
+    cax = fig.add_axes((0.93, 0.1, 0.012, 0.78))
     fig.colorbar(im, cax=cax, label="max radial error [mm]")
-    fig.suptitle("max radial error over omega x payload (x: path lost; white: linearised "
-                 "stability boundary)", fontsize=9)
+    fig.suptitle("max radial error over omega x payload (red x: path lost; grey square: no "
+                 "design; white line: linearised stability boundary)", fontsize=9)
     fig.savefig(figdir / "robustness_grid.png", dpi=110)
 
     ctc = df[df["variant"] == "CTC"]
     pdcs = [v for v in variants if v != "CTC"]
     if len(ctc) and pdcs:
-        fig = _figure((3.6 * len(pdcs), 3.6))
-        fig.subplots_adjust(left=0.06, right=0.92, bottom=0.14, top=0.88, wspace=0.25)
-        axes = fig.subplots(1, len(pdcs), squeeze=False)[0]
+        fig, axes = _panels(len(pdcs))
         c = _cells(ctc, xs, ys, "IAE")
         norm = TwoSlopeNorm(vcenter=0.0, vmin=-4.0, vmax=4.0)
         for ax, v in zip(axes, pdcs):
-            ratio = np.log2(_cells(df[df["variant"] == v], xs, ys, "IAE") / c)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.log2(_cells(df[df["variant"] == v], xs, ys, "IAE") / c)
             im = ax.imshow(np.clip(ratio, -4, 4), origin="lower", aspect="auto", norm=norm,
                            cmap="RdBu_r")
             ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
             step = max(1, len(ys) // 6)
             ax.set_yticks(range(0, len(ys), step), [f"{y:g}" for y in ys[::step]], fontsize=7)
-            ax.set_xlabel("omega [rad/s]")
-            if ax is axes[0]:
-                ax.set_ylabel("payload [kg]")
+            ax.set_xlabel("omega [rad/s]", fontsize=8)
+            ax.set_ylabel("payload [kg]", fontsize=8)
             ax.set_title(f"{v} / CTC", fontsize=9)
             fin = ratio[np.isfinite(ratio)]
             summary["variants"][v]["iae_ratio_to_ctc"] = {
                 "median": float(2 ** np.median(fin)) if fin.size else None,
                 "better_cells": int((fin < 0).sum()), "cells": int(fin.size)}
-        cax = fig.add_axes((0.93, 0.14, 0.012, 0.74))
+        cax = fig.add_axes((0.93, 0.1, 0.012, 0.78))
         fig.colorbar(im, cax=cax, label="log2(IAE ratio)")
-        fig.suptitle("radial IAE of the PDC over the CTC's (blue: the PDC better)", fontsize=9)
+        fig.suptitle("radial IAE of each variant over the CTC's, cell by cell (blue: better "
+                     "than the CTC)", fontsize=9)
         fig.savefig(figdir / "robustness_ratio.png", dpi=110)
     return summary
 
@@ -193,15 +225,17 @@ def kt_figure(df, figdir: Path) -> dict:
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.15, top=0.86, wspace=0.25)
     axes = fig.subplots(1, len(payloads), squeeze=False)[0]
     out: dict = {}
+    eps_values = sorted(df[eps_key].unique())
+    styles = dict(zip(eps_values, ("-", "--", ":")))
     for ax, p in zip(axes, payloads):
         for v in variants:
-            for e, ls in zip(sorted(df[eps_key].unique()), ("-", "--", ":")):
+            for e in eps_values:
                 sub = df[(df["variant"] == v) & (df["options.payload"] == p)
                          & (df[eps_key] == e)].sort_values("plant.k_t")
                 if not len(sub):
                     continue
-                ax.plot(sub["plant.k_t"], sub["IAE"] * 1e6, ls, marker="o", ms=3,
-                        label=f"{v}, {e}")
+                ax.plot(sub["plant.k_t"], sub["IAE"] * 1e6, styles[e], marker="o", ms=3,
+                        color=COLORS[v], label=v if e == eps_values[0] else None)
                 out.setdefault(f"{p:g} kg", {}).setdefault(v, {})[e] = {
                     f"{k:g}": (None if not _present(i) else float(i))
                     for k, i in zip(sub["plant.k_t"], sub["IAE"])}
@@ -212,7 +246,11 @@ def kt_figure(df, figdir: Path) -> dict:
         ax.grid(True, which="both", alpha=0.3)
         if ax is axes[0]:
             ax.set_ylabel("radial IAE [um s]")
-    axes[-1].legend(fontsize=6, loc="best")
+    from matplotlib.lines import Line2D
+
+    handles, _ = axes[-1].get_legend_handles_labels()
+    handles += [Line2D([], [], color="k", ls=styles[e], label=f"eps {e}") for e in eps_values]
+    axes[-1].legend(handles=handles, fontsize=6, loc="best")
     fig.suptitle(f"radial IAE against the transmission stiffness (k_t: {kts[0]:g} .. "
                  f"{kts[-1]:g} N/m)", fontsize=9)
     fig.savefig(figdir / "robustness_kt.png", dpi=110)
@@ -230,12 +268,12 @@ def mc_figure(df, figdir: Path) -> dict:
     for k, v in enumerate(variants):
         sub = df[df["variant"] == v]
         e = np.sort(np.where(sub["status"] == "ok", sub["max_radial_error"], np.inf)) * 1e3
-        ax.step(np.minimum(e, 100.0), np.arange(1, len(e) + 1) / len(e), where="post",
-                label=v)
+        ax.step(np.minimum(e, 25.0), np.arange(1, len(e) + 1) / len(e), where="post",
+                label=v, color=COLORS[v])
         n, n_lost = len(sub), int(sub["lost"].sum())
         lo, hi = wilson(n_lost, n)
         bx.bar(k, n_lost / n if n else 0.0, yerr=[[n_lost / n - lo], [hi - n_lost / n]],
-               capsize=3)
+               capsize=3, color=COLORS[v])
         fin = e[np.isfinite(e)]
         out[v] = {"runs": n, "lost": n_lost, "p_lost": n_lost / n if n else None,
                   "p_lost_95": [lo, hi], "diverged": int((sub["status"] != "ok").sum()),
@@ -243,12 +281,12 @@ def mc_figure(df, figdir: Path) -> dict:
                                           for q, p in (("p50", 50), ("p90", 90), ("p99", 99))}}
     ax.axvline(LOST_PATH * 1e3, color="k", ls="--", lw=1)
     ax.set_xscale("log")
-    ax.set_xlabel("max radial error [mm] (runs that left the workspace at the right)")
+    ax.set_xlabel("max radial error [mm] (runs that left the workspace: at 25)")
+    ax.set_xlim(0.08, 30.0)
     ax.set_ylabel("fraction of runs")
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
-    bx.set_xticks(range(len(variants)), [v.replace("PDC ", "PDC\n") for v in variants],
-                  fontsize=7)
+    bx.set_xticks(range(len(variants)), [v.replace(" ", "\n") for v in variants], fontsize=7)
     bx.set_ylabel("P(path lost), 95 % interval")
     fig.suptitle("Monte Carlo: plant parameters perturbed, payload uniform on [0, 1.632] kg",
                  fontsize=9)

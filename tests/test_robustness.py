@@ -326,24 +326,32 @@ def test_bad_relative_samples_and_expressions_are_refused(tmp_path, text, expect
 
 def test_the_robustness_studies_have_the_planned_runs():
     grid = st.load_study(STUDIES / "robustness_grid.toml")
-    assert len(grid.runs) == 3 * 9 * 21
+    assert len(grid.runs) == 6 * 9 * 21  # variants x omega x payload
     assert {r.overrides["controller.omega"] for r in grid.runs} == \
         {float(w) for w in range(20, 101, 10)}
     pay = sorted({r.overrides["options.payload"] for r in grid.runs})
     assert len(pay) == 21 and pay[0] == 0.0 and pay[-1] == 2.0
     assert all(r.overrides["options.eps"] == 1e-3 and r.overrides["options.preview"] == "off"
                for r in grid.runs)
-    aware = [r for r in grid.runs if r.overrides["case"] == "pdc_min_gain_payload_aware"]
-    assert len(aware) == 189 and all(
-        r.overrides["controller.m"] == pytest.approx(0.034 + r.overrides["options.payload"])
-        for r in aware)
+    for case in ("pdc_min_gain_payload_aware", "ctc_payload_aware"):
+        aware = [r for r in grid.runs if r.overrides["case"] == case]
+        assert len(aware) == 189 and all(
+            r.overrides["controller.m"] == pytest.approx(0.034 + r.overrides["options.payload"])
+            for r in aware)
+    designs = {r.overrides["case"]: r.overrides.get("controller.design") for r in grid.runs}
+    assert designs["pdc_feasibility"] == 1 and designs["pdc_matched"] == 2
+    assert designs["pdc_min_gain"] is None  # the default design, 0
 
     kt = st.load_study(STUDIES / "robustness_kt.toml")
-    assert len(kt.runs) == 3 * 3 * 5 * 3  # eps x controllers x k_t x payload
-    assert {r.overrides["plant.k_t"] for r in kt.runs} == {1.94e3, 3.88e3, 1e4, 1e5, 1e6}
+    assert len(kt.runs) == 3 * 5 * 5 * 3  # eps x variants x k_t x payload
+    assert {r.overrides["plant.k_t"] for r in kt.runs} == {1.94e3, 3.88e3, 1e4, 1e5, 1e7}
+    for r in kt.runs:  # the damping at the nominal damping ratio (the rigid limit)
+        assert r.overrides["plant.b_t"] == pytest.approx(17.48 * (r.overrides["plant.k_t"]
+                                                                  / 3880.0) ** 0.5)
     eps = {(r.overrides["case"], r.overrides["options.eps"],
             r.overrides.get("coupling.algebraic_loops", "delay")) for r in kt.runs}
-    assert eps == {(c, e, loop) for c in ("ctc", "pdc_min_gain", "pdc_min_gain_payload_aware")
+    assert eps == {(c, e, loop) for c in ("ctc", "pdc_min_gain", "pdc_min_gain_payload_aware",
+                                          "pdc_feasibility", "pdc_matched")
                    for e, loop in ((1e-3, "delay"), (1e-4, "delay"), (1e-4, "iterate"))}
     assert all(r.overrides["options.preview"] == "off" for r in kt.runs)
 
@@ -351,11 +359,12 @@ def test_the_robustness_studies_have_the_planned_runs():
     by_case: dict[str, list] = {}
     for r in mc.runs:
         by_case.setdefault(r.overrides["case"], []).append(r.overrides)
-    assert set(by_case) == {"ctc", "pdc_min_gain", "pdc_min_gain_payload_aware"}
+    assert set(by_case) == {"ctc", "ctc_payload_aware", "pdc_min_gain",
+                            "pdc_min_gain_payload_aware", "pdc_feasibility", "pdc_matched"}
     keys = list(mc.sampled)
     samples = {c: [tuple(o[k] for k in keys) for o in rows] for c, rows in by_case.items()}
     assert all(len(v) >= 500 for v in samples.values())
-    assert samples["ctc"] == samples["pdc_min_gain"] == samples["pdc_min_gain_payload_aware"]
+    assert all(v == samples["ctc"] for v in samples.values())  # the same plants for each
     from biglide.parameters import NOMINAL, Parameters
 
     for o in by_case["ctc"]:
@@ -371,8 +380,9 @@ def test_the_robustness_studies_have_the_planned_runs():
     # the controllers keep their nominal model: only omega and the aware PDC's m are set
     for c, rows in by_case.items():
         ctrl = {k for o in rows for k in o if k.startswith("controller.")}
-        assert ctrl == ({"controller.omega", "controller.m"} if c.endswith("aware")
-                        else {"controller.omega"})
+        want = {"controller.omega"} | ({"controller.m"} if c.endswith("aware") else set()) \
+            | ({"controller.design"} if c in ("pdc_feasibility", "pdc_matched") else set())
+        assert ctrl == want, c
 
 
 @pytest.mark.parametrize("name", ["robustness_grid_smoke", "robustness_kt_smoke",
