@@ -613,3 +613,22 @@ def test_the_coupling_study_validates_and_sets_the_coupling():
         apply_overrides(base, {"coupling.algebraic_loops": "solve"})
     with pytest.raises(sc.ScenarioError, match="unknown coupling field"):
         apply_overrides(base, {"coupling.method2": 1})
+
+
+def test_adaptive_step_fields_are_override_keys():
+    """coupling.step_control / rtol / atol / max_step as study keys, checked by the scenario's
+    own [coupling] reader (the same messages as in a scenario file)."""
+    from cosim import scenario as sc
+    from cosim.sweep.study import apply_overrides
+
+    base = sc.load(Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml")
+    s = apply_overrides(base, {"coupling.step_control": "adaptive", "coupling.rtol": 1e-3,
+                               "coupling.atol": 1e-5, "coupling.max_step": 1e-3})
+    assert s.coupling.adaptive and (s.coupling.rtol, s.coupling.atol) == (1e-3, 1e-5)
+    assert s.coupling.max_step == 1e-3 and not base.coupling.adaptive
+    with pytest.raises(sc.ScenarioError, match="adaptive"):
+        apply_overrides(base, {"coupling.step_control": "variable"})
+    with pytest.raises(sc.ScenarioError, match="rtol"):
+        apply_overrides(base, {"coupling.rtol": 2.0})
+    with pytest.raises(sc.ScenarioError, match="unknown coupling field"):
+        apply_overrides(base, {"coupling.error_outputs": ["plant.q1"]})

@@ -276,7 +276,9 @@ _PHASE = {"option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 
           "step": 3, "parameter": 4, "input": 4, "set": 4, "case": 5}
 #: ``coupling.FIELD`` override keys: the scenario's [coupling] (docs/master.md), e.g. an axis
 #: ``"coupling.algebraic_loops" = ["delay", "iterate"]``
-STUDY_COUPLING_FIELDS = ("algebraic_loops", "tolerance", "max_iterations")
+STUDY_COUPLING_FIELDS = ("algebraic_loops", "tolerance", "max_iterations", "method",
+                         "acceleration", "on_discard", "min_step", "waveform", "step_control",
+                         "rtol", "atol", "max_step")
 
 
 def apply_overrides(base: Scenario, overrides: dict[str, Any]) -> Scenario:
@@ -323,17 +325,18 @@ def _number(value: Any, what: str, positive: bool = True) -> float:
 
 
 def _apply_coupling(s: Scenario, field: str, value: Any) -> Scenario:
-    from ..coupling import LOOP_TREATMENTS
+    """``[coupling] FIELD = value``, checked as in a scenario file (the same reader)."""
+    from ..coupling import read_coupling
+    from ..schema import Checker
 
-    if field == "algebraic_loops":
-        if value not in LOOP_TREATMENTS:
-            raise ScenarioError(f"{_fmt(value)} is not allowed{_suggest(str(value), LOOP_TREATMENTS)}"
-                                f" (allowed: {', '.join(LOOP_TREATMENTS)})")
-    elif field == "tolerance":
-        value = _number(value, "a positive number")
-    elif isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ScenarioError(f"{_fmt(value)}: expected a positive whole number")
-    s.coupling = dataclasses.replace(s.coupling, **{field: value})
+    table = {k: v for k, v in s.coupling.as_dict().items() if v is not None}
+    table[field] = value
+    c = Checker("override")
+    coupling = read_coupling(c, {"coupling": table})
+    if c.problems:
+        raise ScenarioError("; ".join(p.split(": ", 1)[-1] if p.startswith(f"coupling.{field}")
+                                      else p for p in c.problems))
+    s.coupling = coupling
     return s
 
 
