@@ -167,6 +167,100 @@ class _Batcher:
         return max(1, min(MAX_BATCH, int(BATCH_SECONDS / med)))
 
 
+class _Flight:
+    """The runs on the cluster: which future carries which tasks, how many are in flight,
+    submitting more (in batches) and again (after a worker died)."""
+
+    def __init__(self, tasks: list[dict], client, window: int | None):
+        from distributed import as_completed
+
+        import importlib
+
+        # by reference (the workers import it), also when started as python -m cosim.sweep
+        self.fn = importlib.import_module("cosim.sweep.isolation").execute_runs
+        self.client = client
+        self.token = f"{os.getpid()}-{time.time_ns() % 10**9}"
+        self.n_workers = len(client.scheduler_info().get("workers", {})) or 1
+        self.window = window or max(MIN_WINDOW, WINDOW_PER_WORKER * self.n_workers)
+        self.todo = iter(tasks)
+        # isolation "worker" has no fallback: a crash fails every run of its task, so one each
+        self.single = bool(tasks) and tasks[0].get("isolation") == "worker"
+        self.futures: dict = {}  # future -> the tasks it carries
+        self.in_flight = 0
+        self.batcher = _Batcher()
+        self.resubmitted: dict[str, int] = {}
+        self.completed = as_completed([], with_results=True, raise_errors=False)
+
+    def _key(self, batch: list[dict], suffix: str = "") -> str:
+        return f"cosim-run-{batch[0]['run_id']}-{len(batch)}-{self.token}{suffix}"
+
+    def _track(self, futs, batches) -> None:
+        for fut, batch in zip(futs, batches):
+            self.futures[fut] = batch
+            self.in_flight += len(batch)
+        self.completed.update(futs)
+
+    def submit(self, batch: list[dict], suffix: str = "") -> None:
+        fut = self.client.submit(self.fn, batch, retries=batch[0].get("retries", 0),
+                                 pure=False, key=self._key(batch, suffix))
+        self._track([fut], [batch])
+
+    def refill(self) -> None:
+        size = 1 if self.single else self.batcher.size()
+        # until runs have been timed, two runs per worker: enough to keep them busy, few
+        # enough that the rest can still go in batches
+        limit = self.window if self.batcher.timed() else min(self.window, 2 * self.n_workers)
+        batches: list[list[dict]] = []
+        while self.in_flight + sum(map(len, batches)) < limit:
+            batch = list(itertools.islice(self.todo, size))
+            if not batch:
+                break
+            batches.append(batch)
+        if len(batches) == 1:
+            self.submit(batches[0])
+        elif batches:  # one client.map for many batches: a submit costs the client ~4 ms
+            futs = self.client.map(self.fn, batches, retries=batches[0][0].get("retries", 0),
+                                   pure=False, key=[self._key(bt) for bt in batches])
+            self._track(futs, batches)
+
+    def done(self, fut, res, sink: _Sink) -> None:
+        """One finished future: its rows to the sink, or its runs submitted again."""
+        batch = self.futures.pop(fut)
+        self.in_flight -= len(batch)
+        if fut.status == "finished":
+            for out in res:
+                self.batcher.note(out["row"])
+                sink.add(out)
+        elif fut.status == "lost":
+            # The runs finished, but the worker holding their result died before we
+            # fetched it (a killed worker): the runs are deterministic; run them again.
+            for task in batch:
+                n = self.resubmitted[task["run_id"]] = self.resubmitted.get(task["run_id"], 0) + 1
+                if n <= LOST_RESUBMITS:
+                    self.submit([task], f"-r{n}")
+                else:
+                    sink.add(_failure_row(task, None, "the task lost on the cluster"))
+        else:
+            killed = _killed_its_worker(fut, res)
+            for task in batch:
+                if killed and task.get("isolation") == "auto":
+                    # In-worker runs (the default): a run that crashed or hung its worker,
+                    # or was beside one that did, runs again alone in a child process,
+                    # where a crash or a timeout ends that child only.
+                    self.submit([dict(task, isolation="subprocess", fallback=True)], "-sub")
+                else:
+                    exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
+                    sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
+        fut.release()
+        if self.in_flight <= self.window // 2 or not self.batcher.timed():
+            self.refill()
+
+    def cancel(self) -> None:
+        pending = [f for f in self.futures if f.status == "pending"]
+        if pending:
+            self.client.cancel(pending)
+
+
 def run_dask(tasks: list[dict], sink: _Sink, client, window: int | None = None) -> None:
     """Run ``tasks`` on the cluster of ``client``, each finished row to ``sink`` as it comes.
 
@@ -174,92 +268,13 @@ def run_dask(tasks: list[dict], sink: _Sink, client, window: int | None = None) 
     A run whose worker died is run again: alone in a child process when its isolation is
     ``auto`` (a crashing or hanging run, or one that was beside it in its batch or its
     worker), in the same way when its result was lost with a killed worker."""
-    from distributed import as_completed
-
-    import importlib
-
-    # by reference (the workers import it), also when started as python -m cosim.sweep
-    fn = importlib.import_module("cosim.sweep.isolation").execute_runs
-    token = f"{os.getpid()}-{time.time_ns() % 10**9}"
-    n_workers = len(client.scheduler_info().get("workers", {})) or 1
-    if window is None:
-        window = max(MIN_WINDOW, WINDOW_PER_WORKER * n_workers)
-    todo = iter(tasks)
-    futures: dict = {}  # future -> the tasks it carries
-    in_flight = 0
-    batcher = _Batcher()
-    ac = as_completed([], with_results=True, raise_errors=False)
-
-    def submit(batch: list[dict], suffix: str = "") -> None:
-        nonlocal in_flight
-        fut = client.submit(fn, batch, retries=batch[0].get("retries", 0), pure=False,
-                            key=f"cosim-run-{batch[0]['run_id']}-{len(batch)}-{token}{suffix}")
-        futures[fut] = batch
-        in_flight += len(batch)
-        ac.add(fut)
-
-    def refill() -> None:
-        nonlocal in_flight
-        # isolation "worker" has no fallback: a crash fails every run of its task, so one each
-        b = 1 if tasks[0].get("isolation") == "worker" else batcher.size()
-        # until runs have been timed, two runs per worker: enough to keep them busy, few
-        # enough that the rest can still go in batches
-        limit = window if batcher.timed() else min(window, 2 * n_workers)
-        batches = []
-        while in_flight + sum(map(len, batches)) < limit:
-            batch = list(itertools.islice(todo, b))
-            if not batch:
-                break
-            batches.append(batch)
-        if len(batches) == 1:
-            submit(batches[0])
-        elif batches:
-            # one client.map for many batches: a submit costs the client about 4 ms
-            futs = client.map(fn, batches, retries=batches[0][0].get("retries", 0), pure=False,
-                              key=[f"cosim-run-{bt[0]['run_id']}-{len(bt)}-{token}"
-                                   for bt in batches])
-            for fut, bt in zip(futs, batches):
-                futures[fut] = bt
-                in_flight += len(bt)
-            ac.update(futs)
-
-    resubmitted: dict[str, int] = {}
-    refill()
+    flight = _Flight(tasks, client, window)
+    flight.refill()
     try:
-        for fut, res in ac:
-            batch = futures.pop(fut)
-            in_flight -= len(batch)
-            if fut.status == "finished":
-                for out in res:
-                    batcher.note(out["row"])
-                    sink.add(out)
-            elif fut.status == "lost":
-                # The runs finished, but the worker holding their result died before we
-                # fetched it (a killed worker): the runs are deterministic; run them again.
-                for task in batch:
-                    n = resubmitted[task["run_id"]] = resubmitted.get(task["run_id"], 0) + 1
-                    if n <= LOST_RESUBMITS:
-                        submit([task], f"-r{n}")
-                    else:
-                        sink.add(_failure_row(task, None, "the task lost on the cluster"))
-            else:
-                killed = _killed_its_worker(fut, res)
-                for task in batch:
-                    if killed and task.get("isolation") == "auto":
-                        # In-worker runs (the default): a run that crashed or hung its
-                        # worker, or was beside one that did, runs again alone in a child
-                        # process, where a crash or a timeout ends that child only.
-                        submit([dict(task, isolation="subprocess", fallback=True)], "-sub")
-                    else:
-                        exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
-                        sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
-            fut.release()
-            if in_flight <= window // 2 or not batcher.timed():
-                refill()
+        for fut, res in flight.completed:
+            flight.done(fut, res, sink)
     finally:
-        pending = [f for f in futures if f.status == "pending"]
-        if pending:
-            client.cancel(pending)
+        flight.cancel()
 
 
 def _killed_its_worker(fut, res) -> bool:
@@ -359,6 +374,22 @@ def check_scheduler_address(address: str) -> None:
         raise StudyError(f"--scheduler {address!r}: {e}; {allowed}") from None
 
 
+def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto) -> None:
+    """In this process (``--serial``), on the given client, or on a cluster of our own."""
+    if serial:
+        run_serial(tasks, sink)
+    elif client is not None:
+        run_dask(tasks, sink, client)
+    else:
+        n = workers or min(local_workers(), len(tasks))
+        with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3) as c:
+            if not quiet:
+                where = f"the cluster at {scheduler}" if scheduler else \
+                    f"a local cluster of {n} worker process(es)"
+                print(f"cosim sweep: running on {where}", file=sys.stderr)
+            run_dask(tasks, sink, c)
+
+
 def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, isolation,
            serial, plots, quiet, client) -> dict:
     prepare_output(study, out, force)
@@ -401,19 +432,9 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
                         for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if tasks:
-            if serial:
-                run_serial(tasks, sink)
-            elif client is not None:
-                run_dask(tasks, sink, client)
-            else:
-                n = workers or min(local_workers(), len(tasks))
-                auto = (isolation or study.isolation) == "auto"
-                with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3) as c:
-                    if not quiet:
-                        where = f"the cluster at {scheduler}" if scheduler else \
-                            f"a local cluster of {n} worker process(es)"
-                        print(f"cosim sweep: running on {where}", file=sys.stderr)
-                    run_dask(tasks, sink, c)
+            _run_tasks(tasks, sink, serial=serial, client=client, scheduler=scheduler,
+                       workers=workers, quiet=quiet,
+                       auto=(isolation or study.isolation) == "auto")
     except KeyboardInterrupt:
         from ..signals import STATE
 
