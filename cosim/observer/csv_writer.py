@@ -12,7 +12,7 @@ Plain Python, no import of the project (started with -S, quickly).
 
 import sys
 
-from writer_io import chunks, serve
+from writer_io import chunks, finish, serve
 
 
 def main(tmp: str, final: str, ncols: int) -> int:
@@ -30,4 +30,4 @@ def main(tmp: str, final: str, ncols: int) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], sys.argv[2], int(sys.argv[3])))
+    finish(main(sys.argv[1], sys.argv[2], int(sys.argv[3])))

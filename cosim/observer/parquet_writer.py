@@ -14,7 +14,7 @@ import json
 import struct
 import sys
 
-from writer_io import chunks, serve
+from writer_io import chunks, finish, serve
 
 
 #: chunks read ahead of the encoder (about 300 kB each for the paper's 36 columns)
@@ -73,4 +73,4 @@ def main(tmp: str, final: str, ncols: int) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], sys.argv[2], int(sys.argv[3])))
+    finish(main(sys.argv[1], sys.argv[2], int(sys.argv[3])))

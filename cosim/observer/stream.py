@@ -81,6 +81,19 @@ class StreamingRecorder(Recorder):
         return np.zeros(0), np.zeros((0, len(self.names)))
 
 
+def _widen_pipe(fd: int) -> None:
+    """Let the pipe to a writer hold up to 1 MiB (Linux; the default 64 kB is less than one
+    chunk): the first chunks then wait in the pipe while the writer starts and imports what it
+    needs, instead of blocking the run."""
+    try:
+        import fcntl
+
+        limit = int(Path("/proc/sys/fs/pipe-max-size").read_text())
+        fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, min(limit, 1 << 20))
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass  # another system: the default pipe
+
+
 class _ChildSink:
     """Rows handed as raw float64 to a writer child process (:mod:`cosim.observer.writer_io`)
     that turns them into the file on another core while the run goes on; the file is written
@@ -105,6 +118,7 @@ class _ChildSink:
             [sys.executable, *(["-S"] if self.bare else []), str(writer), str(self.tmp),
              str(self.path), str(self.ncols)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        _widen_pipe(self.proc.stdin.fileno())
 
     def _send(self, data: bytes) -> None:
         try:

@@ -46,3 +46,10 @@ def serve(tmp: str, final: str, body) -> int:
     sys.stdout.write("ok\n")
     sys.stdout.flush()
     return 0
+
+
+def finish(code: int) -> None:
+    """End the writer once its report is out: ``os._exit`` skips the interpreter's teardown
+    (with pyarrow loaded it takes tens of ms, which the run would wait for at close)."""
+    sys.stdout.flush()
+    os._exit(code)
