@@ -79,14 +79,29 @@ def _real_outputs(s: Scenario) -> list[str]:
             if v.causality == "output" and KIND.get(v.type) == "Real"]
 
 
+def _fed_through(s: Scenario) -> set[str]:
+    """``instance.variable`` of the outputs that depend directly on an input (the
+    modelDescription's output dependencies; FMI 2.0 without them: on every input)."""
+    from .loops import _feedthrough
+
+    return {f"{name}.{out}" for name in s.fmus
+            for out, deps in _feedthrough(s._models[name]).items() if deps}
+
+
 def estimated_outputs(s: Scenario) -> list[str]:
     """``instance.variable`` of the outputs whose error is estimated: ``coupling.error_outputs``,
-    or every Real output that is a connection's source or recorded (in the order of the
-    instances, then of the modelDescription)."""
+    or every Real output that is a connection's source or recorded and does not depend
+    directly on an input (in the order of the instances, then of the modelDescription).
+
+    Why not the fed-through ones: after the two half steps such an output is computed from
+    inputs that differ from the single step's by the coupling, not by the step; its
+    difference does not shrink with H, and the step controller drives the step down without
+    end (the paper's scenario with them: a mean step of 6e-6 s at 0.05 s, 5e-7 s at 0.2 s)."""
     if s.coupling.error_outputs:
         return list(dict.fromkeys(s.coupling.error_outputs))
     wanted = {c.source_name for c in s.connections} | set(s.record)
-    return [full for full in _real_outputs(s) if full in wanted]
+    through = _fed_through(s)
+    return [full for full in _real_outputs(s) if full in wanted and full not in through]
 
 
 def _error_output_problems(s: Scenario) -> list[str]:
@@ -119,7 +134,8 @@ def check_adaptive(s: Scenario) -> None:
     problems += _error_output_problems(s)
     if not cannot and not estimated_outputs(s):
         problems.append(f"{what} estimates the error of the Real outputs that are connected or "
-                        f"recorded; this scenario has none")
+                        f"recorded and do not depend directly on an input; this scenario has "
+                        f"none (name them in coupling.error_outputs)")
     if problems:
         raise ScenarioError("; ".join(problems))
 
