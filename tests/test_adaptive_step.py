@@ -305,3 +305,26 @@ def test_the_paper_scenario_runs_adaptive(project_fmus):  # noqa: F811
     mf, ma = bm.hook(fixed, scenario=fixed_s), bm.hook(r, scenario=s)
     for key in ("IAE", "ISV", "max_radial_error"):
         assert ma[key] == pytest.approx(mf[key], rel=0.05), key
+
+
+def test_fed_through_outputs_are_not_estimated_by_default(project_fmus):  # noqa: F811
+    """The default estimate leaves out the outputs that depend directly on an input (their
+    step-doubling difference is the coupling's): on the paper's scenario the controller's
+    outputs and the plant's applied forces; with the rest the step does not collapse."""
+    from cosim.algorithm.adaptive import estimated_outputs
+
+    fmu_dir = Path(next(iter(project_fmus.values()))).parent
+    data = tomllib.loads((REPO / "scenarios" / "paper.toml").read_text()
+                         .replace("../build/fmus", fmu_dir.as_posix()))
+    data["simulation"]["stop_time"] = 0.05
+    data["coupling"] = {"step_control": "adaptive"}
+    s = sc.from_dict(data, REPO / "scenarios", "paper.toml")
+    sc.validate(s)
+    est = estimated_outputs(s)
+    assert "plant.q1" in est and "plant.lambda1" in est and "trajectory.x_ref" in est
+    assert not [n for n in est if n.startswith("controller.")]
+    assert "plant.Gamma1_applied" not in est
+    r = master.run(s)
+    assert r.ok, r.message
+    m = r.metrics()["adaptive_step"]
+    assert m["mean_step"] > 0.5e-4, m  # with the fed-through outputs: 6e-6 s
