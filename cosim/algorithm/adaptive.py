@@ -82,10 +82,10 @@ def _real_outputs(s: Scenario) -> list[str]:
 def _fed_through(s: Scenario) -> set[str]:
     """``instance.variable`` of the outputs that depend directly on an input (the
     modelDescription's output dependencies; FMI 2.0 without them: on every input)."""
-    from .loops import _feedthrough
+    from .connections import feedthrough
 
     return {f"{name}.{out}" for name in s.fmus
-            for out, deps in _feedthrough(s._models[name]).items() if deps}
+            for out, deps in feedthrough(s._models[name]).items() if deps}
 
 
 def estimated_outputs(s: Scenario) -> list[str]:

@@ -16,7 +16,7 @@ from typing import Any, Callable, NamedTuple
 from ..fmi.instance import CTYPE, GET, KIND, SET, Instance
 from ..fmi.status import DIVERGED, FMI2_WARNING, Stop, failure
 
-__all__ = ["Transfer", "InputSet", "Connections", "read", "put", "check_finite"]
+__all__ = ["Transfer", "InputSet", "Connections", "read", "put", "check_finite", "feedthrough"]
 
 
 class Transfer(NamedTuple):
@@ -178,3 +178,14 @@ class Connections:
                 return self.idx[conn.source], f"{conn.source_name} = {buf[pos]!r} (into " \
                                               f"{conn.target_name})"
         return i, "non-finite input"
+
+
+def feedthrough(md) -> dict[str, list[str]]:
+    """output -> the inputs it depends on directly (FMI 2.0: no attribute = every input)."""
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    out: dict[str, list[str]] = {}
+    for u in md.outputs:
+        deps = inputs if u.dependencies is None else [
+            d.name for d in u.dependencies if d.causality == "input"]
+        out[u.variable.name] = list(deps)
+    return out

@@ -40,7 +40,7 @@ import numpy as np
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Connection, Scenario, ScenarioError
 from ..timegrid import clean_time
-from .connections import Connections, check_finite, put, read
+from .connections import Connections, check_finite, feedthrough, put, read
 from .fixed_step import ALGORITHMS, stepper
 from .schedule import Schedule
 
@@ -74,17 +74,6 @@ class AlgebraicLoop:
         return {"instances": self.instances, "variables": self.variables,
                 "torn": [c.target_name for c in self.torn],
                 "connections": [f"{c.source_name} -> {c.target_name}" for c in self.connections]}
-
-
-def _feedthrough(md) -> dict[str, list[str]]:
-    """output -> the inputs it depends on directly (FMI 2.0: no attribute = every input)."""
-    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
-    out: dict[str, list[str]] = {}
-    for u in md.outputs:
-        deps = inputs if u.dependencies is None else [
-            d.name for d in u.dependencies if d.causality == "input"]
-        out[u.variable.name] = list(deps)
-    return out
 
 
 def _tarjan(nodes: list[str], edges: dict[str, list[str]]) -> list[list[str]]:
@@ -141,7 +130,7 @@ def find_loops(s: Scenario, models: dict | None = None) -> list[AlgebraicLoop]:
     nodes: list[str] = []
     for name in s.fmus:
         md = models[name]
-        for out, deps in _feedthrough(md).items():
+        for out, deps in feedthrough(md).items():
             for d in deps:
                 edges.setdefault(f"{name}.{d}", []).append(f"{name}.{out}")
                 nodes.append(f"{name}.{d}")
