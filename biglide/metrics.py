@@ -200,9 +200,10 @@ def stability_margin(scenario, centre) -> float | None:
         return None
     fields = set(Parameters.__slots__)
     params = NOMINAL.with_(**{k: float(v) for k, v in plant.parameters.items() if k in fields})
-    model = NOMINAL.nominal().with_(**{k: float(v) for k, v in ctrl.parameters.items()
-                                       if k in fields and k in NOMINAL.nominal().as_dict()
-                                       and k not in ("Gamma_max", "delta_m")})
+    nominal = NOMINAL.nominal()
+    # the controller's model: its FMU parameters of the nominal model (not its saturation)
+    own = nominal.as_dict().keys() - {"Gamma_max", "delta_m"}
+    model = nominal.with_(**{k: float(v) for k, v in ctrl.parameters.items() if k in own})
     omega = float(ctrl.parameters.get("omega", 50.0))
     design = objective_of_code(int(ctrl.parameters.get("design", 0))) if kind == "pdc" \
         else "min_gain"

@@ -313,14 +313,14 @@ def _run_subprocess(task: dict) -> dict:
         return {"row": row, "signals": None}
 
 
-def _in_dask_worker() -> bool:
+def _worker_address() -> str | None:
+    """The address of the Dask worker running this call; None outside a worker."""
     try:
         from distributed import get_worker
 
-        get_worker()
-        return True
-    except (ImportError, ValueError):
-        return False
+        return get_worker().address
+    except Exception:  # noqa: BLE001 - not in a Dask worker (or no distributed)
+        return None
 
 
 def _stop_worker(task: dict, timeout: float) -> None:
@@ -356,19 +356,15 @@ def execute_run(task: dict) -> dict:
     otherwise (``--serial``: the driver itself must not crash). A run that crashed or hung its
     worker is submitted again by the client with ``"subprocess"``
     (:func:`cosim.sweep.execution.run_dask`). The row's ``isolation`` says where it ran."""
+    worker = _worker_address()
     iso = task.get("isolation", "auto")
     auto = iso == "auto"
     if auto:
-        iso = "worker" if _in_dask_worker() else "subprocess"
+        iso = "worker" if worker is not None else "subprocess"
     out = _run_subprocess(task) if iso == "subprocess" else _run_in_worker(task, watchdog=auto)
-    out["row"]["isolation"] = iso + (" (fallback)" if task.get("fallback") else "")
     row = out["row"]
-    try:
-        from distributed import get_worker
-
-        row["worker"] = get_worker().address
-    except Exception:  # noqa: BLE001 - not in a Dask worker
-        row["worker"] = "local"
+    row["isolation"] = iso + (" (fallback)" if task.get("fallback") else "")
+    row["worker"] = worker or "local"
     row["host"] = socket.gethostname()
     row["pid"] = os.getpid()
     row["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%S")
