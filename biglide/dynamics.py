@@ -36,6 +36,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+try:
+    import cython
+except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
+    from . import cython_shim as cython
+
 from .kinematics import KinematicsError, forward_kinematics
 from .parameters import Parameters
 
@@ -82,6 +87,7 @@ def linkage_body(p: Parameters) -> RigidBody:
     return RigidBody(p.a, p.m_L1, p.m_L2, p.ms1, p.ms2, p.J1, p.J2, p.m + p.delta_m, 0.0, 0.0, p.g)
 
 
+@cython.locals(c=cython.double, y2=cython.double)
 def _geometry(a: float, q1: float, q2: float):
     c = 0.5 * (q2 - q1)
     y2 = a * a - c * c
@@ -99,6 +105,9 @@ class JointMass(NamedTuple):
     M22: float
 
 
+@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
+               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
+               g=cython.double, c=cython.double, y=cython.double)
 def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
     """The joint-space mass matrix of the reduced model ``M_J(q) qddot = f`` [kg] at q [m].
 
@@ -121,6 +130,9 @@ def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
                      m2 - 2.0 * e2 + quarter + rrD)
 
 
+@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
+               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
+               g=cython.double, c=cython.double, y=cython.double)
 def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
                         G1: float, G2: float) -> tuple[float, float, float, float]:
     """Forward dynamics in joint space: the accelerations and the internal forces.
@@ -185,6 +197,9 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     return qdd1, qdd2, lam1, lam2
 
 
+@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
+               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
+               g=cython.double, c=cython.double, y=cython.double)
 def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
                      ddq1: float, ddq2: float) -> tuple[float, float]:
     """Inverse dynamics in joint space: ``Gamma = M_J(q) qddot + n(q, qdot)``.
@@ -245,6 +260,9 @@ def leg_forces(a: float, lam1: float, lam2: float) -> tuple[float, float]:
     return a * lam1, a * lam2
 
 
+@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double,
+               ms2=cython.double, J1=cython.double, J2=cython.double, mX=cython.double, g=cython.double,
+               c=cython.double, y=cython.double)
 def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
     """(kinetic, potential) energy [J] of the rigid robot; potential is zero at y = 0."""
     a, m1, m2, ms1, ms2, J1, J2, mX, _b1, _b2, g = body

@@ -29,6 +29,11 @@ import math
 from enum import IntEnum
 from typing import NamedTuple
 
+try:
+    import cython
+except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
+    from . import cython_shim as cython
+
 from .dynamics import (RigidBody, holding_forces, joint_accelerations, joint_mass_matrix,
                        leg_forces, linkage_body)
 from .kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, forward_kinematics,
@@ -130,6 +135,7 @@ def _saturate(G: float, Gmax: float) -> float:
     return Gmax if G > Gmax else (-Gmax if G < -Gmax else G)
 
 
+@cython.cclass
 class AugmentedPlant:
     """The Biglide augmented plant, at rest at (x0, y0) at t = 0.
 
@@ -139,6 +145,46 @@ class AugmentedPlant:
     modes ``mode1 mode2`` (:class:`FrictionMode`: 0 stuck, +1/-1 slipping), and the energy accounts ``W_in`` (work of
     the applied forces on the actuators) and ``E_diss`` (dissipated in b, b_t and friction) [J].
     """
+
+    # Compiled (docs/performance.md, "Compiled models"), the class is an extension type whose
+    # attributes are C fields: the declarations below; in plain Python they are class defaults.
+    params = cython.declare(object, visibility="public")
+    body = cython.declare(object, visibility="public")
+    stroke = cython.declare(object, visibility="public")
+    h_max = cython.declare(cython.double, visibility="public")
+    t = cython.declare(cython.double, visibility="public")
+    q1 = cython.declare(cython.double, visibility="public")
+    q2 = cython.declare(cython.double, visibility="public")
+    dq1 = cython.declare(cython.double, visibility="public")
+    dq2 = cython.declare(cython.double, visibility="public")
+    qa1 = cython.declare(cython.double, visibility="public")
+    qa2 = cython.declare(cython.double, visibility="public")
+    dqa1 = cython.declare(cython.double, visibility="public")
+    dqa2 = cython.declare(cython.double, visibility="public")
+    x = cython.declare(cython.double, visibility="public")
+    y = cython.declare(cython.double, visibility="public")
+    dx = cython.declare(cython.double, visibility="public")
+    dy = cython.declare(cython.double, visibility="public")
+    lambda1 = cython.declare(cython.double, visibility="public")
+    lambda2 = cython.declare(cython.double, visibility="public")
+    Gamma1_applied = cython.declare(cython.double, visibility="public")
+    Gamma2_applied = cython.declare(cython.double, visibility="public")
+    W_in = cython.declare(cython.double, visibility="public")
+    E_diss = cython.declare(cython.double, visibility="public")
+    mode1 = cython.declare(object, visibility="public")
+    mode2 = cython.declare(object, visibility="public")
+    _s = cython.declare(tuple, visibility="public")
+    _modes = cython.declare(tuple, visibility="public")
+    _k = cython.declare(cython.double, visibility="public")
+    _bt = cython.declare(cython.double, visibility="public")
+    _ma = cython.declare(cython.double, visibility="public")
+    _b1 = cython.declare(cython.double, visibility="public")
+    _b2 = cython.declare(cython.double, visibility="public")
+    _fs = cython.declare(cython.double, visibility="public")
+    _fc = cython.declare(cython.double, visibility="public")
+    _vs = cython.declare(cython.double, visibility="public")
+    _Gmax = cython.declare(cython.double, visibility="public")
+    _friction = cython.declare(cython.bint, visibility="public")
 
     def __init__(self, params: Parameters, x0: float, y0: float):
         self.params = params
@@ -166,6 +212,9 @@ class AugmentedPlant:
         """The forces the actuators apply for commanded G [N]: saturated at +-Gamma_max."""
         return _saturate(G1, self._Gmax), _saturate(G2, self._Gmax)
 
+    @cython.locals(t0=cython.double, n_needed=cython.double, Ga1=cython.double, Ga2=cython.double,
+                   hs=cython.double, W=cython.double, E=cython.double, t=cython.double,
+                   m1=cython.int, m2=cython.int, n=cython.Py_ssize_t, i=cython.Py_ssize_t)
     def step(self, h: float, G1: float, G2: float) -> None:
         """Advance by ``h`` [s] with the commanded forces held. On PlantError nothing changes."""
         t0 = self.t
@@ -258,7 +307,11 @@ class AugmentedPlant:
         w = math.sqrt(self._k * (1.0 / self._ma + 1.0 / mu)) + self._bt * (1.0 / self._ma + 1.0 / mu)
         return min(1e-3, 1.25 / w)
 
-    def _set(self, t, s, m1, m2, W, E, Ga1, Ga2):
+    @cython.cfunc
+    @cython.locals(a=cython.double, c=cython.double, k=cython.double, bt=cython.double,
+                   Gt1=cython.double, Gt2=cython.double, l1=cython.double, l2=cython.double)
+    def _set(self, t: cython.double, s: tuple, m1: cython.int, m2: cython.int, W: cython.double,
+             E: cython.double, Ga1: cython.double, Ga2: cython.double) -> None:
         self.t = t
         self._s = s
         (self.q1, self.q2, self.dq1, self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2) = s
@@ -277,7 +330,10 @@ class AugmentedPlant:
         _, _, l1, l2 = joint_accelerations(self.body, self.q1, self.q2, self.dq1, self.dq2, Gt1, Gt2)
         self.lambda1, self.lambda2 = leg_forces(a, l1, l2)
 
-    def _check_position(self, t, q1, q2, s):
+    @cython.cfunc
+    @cython.locals(lo1=cython.double, hi1=cython.double, lo2=cython.double, hi2=cython.double,
+                   d=cython.double)
+    def _check_position(self, t: cython.double, q1: cython.double, q2: cython.double, s) -> None:
         (lo1, hi1), (lo2, hi2) = self.stroke
         if not (lo1 <= q1 <= hi1 and lo2 <= q2 <= hi2):
             raise WorkspaceError(
@@ -292,11 +348,32 @@ class AugmentedPlant:
     def _rhs(self, s, m1, m2, Ga1, Ga2):
         """Derivatives of the 8 states plus input power and dissipated power."""
         q1, q2, dq1, dq2, qa1, qa2, v1, v2 = s
-        k, bt = self._k, self._bt
-        Gt1 = k * (qa1 - q1) + bt * (v1 - dq1)
-        Gt2 = k * (qa2 - q2) + bt * (v2 - dq2)
+        d = self._derivatives(q1, q2, dq1, dq2, qa1, qa2, v1, v2, m1, m2, Ga1, Ga2)
+        return d[:8], d[8], d[9]
+
+    @cython.cfunc
+    def _derivatives(self, q1: cython.double, q2: cython.double, dq1: cython.double,
+                     dq2: cython.double, qa1: cython.double, qa2: cython.double,
+                     v1: cython.double, v2: cython.double, m1: cython.int, m2: cython.int,
+                     Ga1: cython.double, Ga2: cython.double
+                     ) -> tuple[cython.double, cython.double, cython.double, cython.double,
+                                cython.double, cython.double, cython.double, cython.double,
+                                cython.double, cython.double]:
+        """:meth:`_rhs` on the state's 8 values: the 8 derivatives, P_in, P_d."""
+        k: cython.double = self._k
+        bt: cython.double = self._bt
+        qdd1: cython.double
+        qdd2: cython.double
+        f1: cython.double
+        f2: cython.double
+        a1: cython.double
+        a2: cython.double
+        Gt1: cython.double = k * (qa1 - q1) + bt * (v1 - dq1)
+        Gt2: cython.double = k * (qa2 - q2) + bt * (v2 - dq2)
         qdd1, qdd2, _, _ = joint_accelerations(self.body, q1, q2, dq1, dq2, Gt1, Gt2)
-        fs, fc, vs = self._fs, self._fc, self._vs
+        fs: cython.double = self._fs
+        fc: cython.double = self._fc
+        vs: cython.double = self._vs
         if m1 == _STUCK:
             a1 = 0.0
             f1 = 0.0
@@ -309,26 +386,43 @@ class AugmentedPlant:
         else:
             f2 = m2 * (fc + (fs - fc) * math.exp(-(v2 / vs) ** 2)) if self._friction else 0.0
             a2 = (Ga2 - self._b2 * v2 - Gt2 - f2) / self._ma
-        w1, w2 = v1 - dq1, v2 - dq2
-        P_in = Ga1 * v1 + Ga2 * v2
-        P_d = bt * (w1 * w1 + w2 * w2) + self._b1 * v1 * v1 + self._b2 * v2 * v2 + f1 * v1 + f2 * v2
-        return (dq1, dq2, qdd1, qdd2, v1, v2, a1, a2), P_in, P_d
+        w1: cython.double = v1 - dq1
+        w2: cython.double = v2 - dq2
+        P_in: cython.double = Ga1 * v1 + Ga2 * v2
+        P_d: cython.double = (bt * (w1 * w1 + w2 * w2) + self._b1 * v1 * v1 + self._b2 * v2 * v2
+                              + f1 * v1 + f2 * v2)
+        return dq1, dq2, qdd1, qdd2, v1, v2, a1, a2, P_in, P_d
 
-    def _rk4(self, s, h, m1, m2, W, E, Ga1, Ga2):
-        # Unrolled: tuple comprehensions cost as much as the dynamics at this size.
-        rhs = self._rhs
-        (a0, a1, a2, a3, a4, a5, a6, a7), p1, d1 = rhs(s, m1, m2, Ga1, Ga2)
+    @cython.cfunc
+    @cython.locals(x0=cython.double, x1=cython.double, x2=cython.double, x3=cython.double,
+                   x4=cython.double, x5=cython.double, x6=cython.double, x7=cython.double,
+                   a0=cython.double, a1=cython.double, a2=cython.double, a3=cython.double,
+                   a4=cython.double, a5=cython.double, a6=cython.double, a7=cython.double,
+                   b0=cython.double, b1=cython.double, b2=cython.double, b3=cython.double,
+                   b4=cython.double, b5=cython.double, b6=cython.double, b7=cython.double,
+                   c0=cython.double, c1=cython.double, c2=cython.double, c3=cython.double,
+                   c4=cython.double, c5=cython.double, c6=cython.double, c7=cython.double,
+                   e0=cython.double, e1=cython.double, e2=cython.double, e3=cython.double,
+                   e4=cython.double, e5=cython.double, e6=cython.double, e7=cython.double,
+                   p1=cython.double, p2=cython.double, p3=cython.double, p4=cython.double,
+                   d1=cython.double, d2=cython.double, d3=cython.double, d4=cython.double,
+                   h2=cython.double, h6=cython.double)
+    def _rk4(self, s: tuple, h: cython.double, m1: cython.int, m2: cython.int, W: cython.double,
+             E: cython.double, Ga1: cython.double, Ga2: cython.double) -> tuple:
+        # Unrolled on scalars: tuple comprehensions cost as much as the dynamics at this size.
         x0, x1, x2, x3, x4, x5, x6, x7 = s
+        a0, a1, a2, a3, a4, a5, a6, a7, p1, d1 = self._derivatives(
+            x0, x1, x2, x3, x4, x5, x6, x7, m1, m2, Ga1, Ga2)
         h2 = 0.5 * h
-        (b0, b1, b2, b3, b4, b5, b6, b7), p2, d2 = rhs(
-            (x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3,
-             x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7), m1, m2, Ga1, Ga2)
-        (c0, c1, c2, c3, c4, c5, c6, c7), p3, d3 = rhs(
-            (x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3,
-             x4 + h2 * b4, x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7), m1, m2, Ga1, Ga2)
-        (e0, e1, e2, e3, e4, e5, e6, e7), p4, d4 = rhs(
-            (x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
-             x4 + h * c4, x5 + h * c5, x6 + h * c6, x7 + h * c7), m1, m2, Ga1, Ga2)
+        b0, b1, b2, b3, b4, b5, b6, b7, p2, d2 = self._derivatives(
+            x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3,
+            x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7, m1, m2, Ga1, Ga2)
+        c0, c1, c2, c3, c4, c5, c6, c7, p3, d3 = self._derivatives(
+            x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3,
+            x4 + h2 * b4, x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7, m1, m2, Ga1, Ga2)
+        e0, e1, e2, e3, e4, e5, e6, e7, p4, d4 = self._derivatives(
+            x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+            x4 + h * c4, x5 + h * c5, x6 + h * c6, x7 + h * c7, m1, m2, Ga1, Ga2)
         h6 = h / 6.0
         out = (x0 + h6 * (a0 + 2.0 * (b0 + c0) + e0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + e1),
                x2 + h6 * (a2 + 2.0 * (b2 + c2) + e2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + e3),
@@ -336,16 +430,21 @@ class AugmentedPlant:
                x6 + h6 * (a6 + 2.0 * (b6 + c6) + e6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + e7))
         return out, W + h6 * (p1 + 2.0 * (p2 + p3) + p4), E + h6 * (d1 + 2.0 * (d2 + d3) + d4)
 
-    def _net_force(self, s, i, Ga):
+    @cython.cfunc
+    def _net_force(self, s, i: cython.int, Ga: cython.double) -> cython.double:
         """Gamma_applied - Gamma_t on actuator i (0 or 1): what static friction must hold."""
-        k, bt = self._k, self._bt
+        k: cython.double = self._k
+        bt: cython.double = self._bt
         return Ga - (k * (s[4 + i] - s[i]) + bt * (s[6 + i] - s[2 + i]))
 
-    def _modes_at(self, s, m1, m2, Ga1, Ga2):
+    @cython.cfunc
+    def _modes_at(self, s, m1: cython.int, m2: cython.int, Ga1: cython.double,
+                  Ga2: cython.double) -> tuple[cython.int, cython.int]:
         """Mode changes that are due at state s: break-away of a stuck actuator."""
         if not self._friction:
             return (m1 or 1), (m2 or 1)
-        fs = self._fs
+        fs: cython.double = self._fs
+        F: cython.double
         if m1 == _STUCK:
             F = self._net_force(s, 0, Ga1)
             if abs(F) > fs:
@@ -356,19 +455,31 @@ class AugmentedPlant:
                 m2 = 1 if F > 0 else -1
         return m1, m2
 
-    def _triggered(self, s, m1, m2, Ga1, Ga2) -> bool:
+    @cython.cfunc
+    def _triggered(self, s, m1: cython.int, m2: cython.int, Ga1: cython.double,
+                   Ga2: cython.double) -> cython.bint:
+        """An event inside the last step: a stuck actuator's break-away, a slipping one's
+        velocity against its mode (both actuators, in order)."""
         if not self._friction:
             return False
-        fs = self._fs
-        for i, m, Ga in ((0, m1, Ga1), (1, m2, Ga2)):
-            if m == _STUCK:
-                if abs(self._net_force(s, i, Ga)) > fs:
-                    return True
-            elif m * s[6 + i] < 0.0:
+        fs: cython.double = self._fs
+        if m1 == _STUCK:
+            if abs(self._net_force(s, 0, Ga1)) > fs:
                 return True
+        elif m1 * s[6] < 0.0:
+            return True
+        if m2 == _STUCK:
+            if abs(self._net_force(s, 1, Ga2)) > fs:
+                return True
+        elif m2 * s[7] < 0.0:
+            return True
         return False
 
-    def _substep(self, t, h, s, m1, m2, W, E, Ga1, Ga2):
+    @cython.cfunc
+    @cython.locals(lo=cython.double, hi=cython.double, mid=cython.double, remaining=cython.double)
+    def _substep(self, t: cython.double, h: cython.double, s: tuple, m1: cython.int,
+                 m2: cython.int, W: cython.double, E: cython.double, Ga1: cython.double,
+                 Ga2: cython.double) -> tuple:
         """One RK4 sub-step of length h with friction events located inside it."""
         remaining = h
         for _ in range(MAX_EVENTS_PER_SUBSTEP):
@@ -386,18 +497,19 @@ class AugmentedPlant:
                     hi, s_hi, W_hi, E_hi = mid, sm, Wm, Em
                 else:
                     lo = mid
-            s, W, E = list(s_hi), W_hi, E_hi
+            sl = list(s_hi)
+            W, E = W_hi, E_hi
             # Apply the slip -> stick/reversal transitions (break-aways are applied by _modes_at).
             for i, m, Ga in ((0, m1, Ga1), (1, m2, Ga2)):
-                if m != _STUCK and m * s[6 + i] < 0.0:
-                    s[6 + i] = 0.0
-                    F = self._net_force(s, i, Ga)
+                if m != _STUCK and m * sl[6 + i] < 0.0:
+                    sl[6 + i] = 0.0
+                    F = self._net_force(sl, i, Ga)
                     new = _STUCK if abs(F) <= self._fs else (1 if F > 0 else -1)
                     if i == 0:
                         m1 = new
                     else:
                         m2 = new
-            s = tuple(s)
+            s = tuple(sl)
             remaining -= hi
         raise StepRejected(t, f"more than {MAX_EVENTS_PER_SUBSTEP} friction events in one "
                               f"sub-step of {h:.3g} s (chattering)", self.summary())

@@ -103,6 +103,10 @@ class FmuSpec:
     #: Integer variables declared UInt32 in an FMI 3.0 FMU (codes, counters, modes >= 0);
     #: the other Integers are Int32
     unsigned_integers: tuple[str, ...] = ()
+    #: Modules of the bundled packages (dotted, as in the sources: ``"biglide.plant"``) shipped
+    #: compiled as well (:mod:`cosim.fmucompile`); ``compile``: one of ``COMPILE_MODES``
+    compiled_modules: tuple[str, ...] = ()
+    compile: str = "auto"
 
 
 # -- units -----------------------------------------------------------------------------------------
@@ -431,6 +435,13 @@ def _digest(spec: FmuSpec, binary: str = "pythonfmu") -> str:
     h.update(f"binary {binary}\n".encode())
     if binary == "native":
         h.update(_native_digest_part())
+    if spec.compiled_modules and spec.compile != "off":
+        from . import fmucompile
+
+        h.update(f"compile {spec.compile} {list(spec.compiled_modules)} cython "
+                 f"{fmucompile.cython_version()} {fmucompile.extension_suffix()} "
+                 f"{fmucompile.toolchain()}\n".encode())
+        h.update(Path(fmucompile.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     h.update(json.dumps({"model": spec.model_name, "fmi": spec.fmi_version,
                          "unsigned": list(spec.unsigned_integers),
@@ -647,6 +658,45 @@ def _renamed(arcname: str, data: bytes, names: Mapping[str, str]) -> tuple[str, 
     return "/".join(parts), data
 
 
+# -- compiled modules ----------------------------------------------------------------------------
+def _module_of(arcname: str) -> str | None:
+    """``resources/biglide/plant.py`` -> ``biglide.plant`` (None for anything else)."""
+    parts = arcname.split("/")
+    if len(parts) < 3 or parts[0] != "resources" or not arcname.endswith(".py"):
+        return None
+    return ".".join(parts[1:-1] + [parts[-1][:-3]])
+
+
+def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tuple[str, bytes]]
+                  ) -> dict:
+    """Add the compiled modules of ``sources`` (``{module: (renamed arcname, source)}``) next
+    to their sources in ``out``; returns the build record's ``"compiled"`` entry."""
+    from . import fmucompile
+
+    if not spec.compiled_modules or spec.compile == "off":
+        return {"status": "off"}
+    missing = sorted(set(spec.compiled_modules) - set(sources))
+    if missing:
+        raise BuildError(f"{spec.model_name}: compiled_modules {missing} are not among the "
+                         f"bundled sources")
+    suffix = fmucompile.extension_suffix()
+    renamed = {arc[len("resources/"):-3].replace("/", "."): (arc, src)
+               for arc, src in sources.values()}
+    try:
+        built = fmucompile.compile_sources({m: src for m, (_, src) in renamed.items()})
+    except fmucompile.CompileError as exc:
+        if spec.compile == "on":
+            raise BuildError(f"{spec.model_name}: compile='on': {exc}") from exc
+        warnings.warn(f"cosim.fmubuild: {spec.model_name} ships its model as pure Python "
+                      f"(slower, same results): {exc}", RuntimeWarning, stacklevel=4)
+        return {"status": f"not compiled: {str(exc).splitlines()[0]}"}
+    for module, data in built.items():
+        arc = renamed[module][0][:-3] + suffix
+        out.writestr(zipfile.ZipInfo(arc, date_time=(2000, 1, 1, 0, 0, 0)), data)
+    return {"status": "compiled", "modules": sorted(spec.compiled_modules), "suffix": suffix,
+            "cython": fmucompile.cython_version()}
+
+
 # -- building ------------------------------------------------------------------------------------
 def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force: bool = False) -> Path:
     """Build ``spec`` into ``output_dir/<model_name>.fmu`` (cached by content digest); return its path."""
@@ -661,6 +711,10 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
             raise BuildError(f"{spec.model_name}: no resource {r}")
     if spec.fmi_version not in (2, 3):
         raise BuildError(f"{spec.model_name}: fmi_version={spec.fmi_version!r}: expected 2 or 3")
+    from .fmucompile import COMPILE_MODES
+    if spec.compile not in COMPILE_MODES:
+        raise BuildError(f"{spec.model_name}: compile={spec.compile!r}: expected one of "
+                         f"{', '.join(COMPILE_MODES)}")
     binary = resolve_binary(spec.binary)
     if spec.fmi_version == 3 and binary != "native":
         raise BuildError(f"{spec.model_name}: an FMI 3.0 FMU needs the native binary (a C compiler "
@@ -715,6 +769,7 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                 fd, tmp_target = tempfile.mkstemp(prefix=f".{spec.model_name}.", suffix=".fmu.part",
                                                   dir=out_dir)
                 os.close(fd)
+                to_compile: dict[str, tuple[str, bytes]] = {}
                 try:
                     with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as out:
                         for item in zf.infolist():
@@ -724,8 +779,13 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                                     or (spec.fmi_version == 3 and item.filename.startswith("binaries/")):
                                 continue
                             data = zf.read(item.filename)
+                            original = item.filename
                             item.filename, data = _renamed(item.filename, data, names)
                             out.writestr(item, data)
+                            module = _module_of(original)
+                            if module in spec.compiled_modules:
+                                to_compile[module] = (item.filename, data)
+                        info["compiled"] = _compile_into(out, spec, to_compile)
                         for name, data in native_files.items():
                             out.writestr(zipfile.ZipInfo(name, date_time=(2000, 1, 1, 0, 0, 0)), data)
                         out.writestr("modelDescription.xml", md)

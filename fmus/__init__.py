@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 __all__ = ["FmuEntry", "CATALOGUE", "build_all", "entry", "common_resources", "load_class",
-           "FMU_DIR", "SUPPORT_PACKAGE", "DEFAULT_BINARY", "BINARY_ENV"]
+           "COMPILED_MODULES", "FMU_DIR", "SUPPORT_PACKAGE", "DEFAULT_BINARY", "BINARY_ENV"]
 
 #: This directory (the scripts live in its sub-directories).
 FMU_DIR = Path(__file__).resolve().parent
@@ -36,6 +36,9 @@ BINARY_ENV = "BIGLIDE_FMU_BINARY"
 #: FMUs (the other Integers, the friction modes and the circle's direction, are Int32).
 UNSIGNED_INTEGERS = ("fault_code", "premise_violation", "premise_violations", "saturated", "mode",
                      "profile", "design")
+#: The model's modules that carry Cython declarations: shipped compiled as well as in source
+#: (cosim/fmucompile.py; ``$BIGLIDE_FMU_COMPILE`` = auto | on | off, default auto).
+COMPILED_MODULES = ("biglide.kinematics", "biglide.dynamics", "biglide.plant")
 #: Where ``build_all`` writes each FMI version's FMUs by default (INTERFACE.md).
 DEFAULT_OUTPUT = {2: "build/fmus", 3: "build/fmus3"}
 
@@ -107,18 +110,21 @@ def common_resources() -> tuple[Path, ...]:
     return (Path(biglide.__file__).resolve().parent, SUPPORT_PACKAGE)
 
 
-def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2):
+def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2, compile: str | None = None):
     from cosim.fmubuild import FmuSpec
+    from cosim.fmucompile import COMPILE_ENV
 
     extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)
     return FmuSpec(model_name=e.model_name, script=e.script_path, resources=common_resources() + extra,
                    output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
                    description=e.description, binary=binary, fmi_version=fmi_version,
-                   unsigned_integers=UNSIGNED_INTEGERS)
+                   unsigned_integers=UNSIGNED_INTEGERS, compiled_modules=COMPILED_MODULES,
+                   compile=compile or os.environ.get(COMPILE_ENV) or "auto")
 
 
 def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None = None,
-              force: bool = False, binary: str | None = None, fmi_version: int = 2) -> list[Path]:
+              force: bool = False, binary: str | None = None, fmi_version: int = 2,
+              compile: str | None = None) -> list[Path]:
     """Build the catalogue's FMUs into ``output_dir``; return their paths (in catalogue order).
 
     ``names``: only these (KeyError for an unknown name, FileNotFoundError if its script is
@@ -128,6 +134,8 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
     linux64 binary (``"auto"``, ``"native"``, ``"pythonfmu"``; default ``$BIGLIDE_FMU_BINARY``
     or :data:`DEFAULT_BINARY`); see docs/fmus.md. ``fmi_version``: 2, or 3 for FMI 3.0
     co-simulation FMUs of the same adapters (native binary; default directory build/fmus3).
+    ``compile``: ship the model's hot modules compiled with Cython too (``"auto"``, ``"on"``,
+    ``"off"``; default ``$BIGLIDE_FMU_COMPILE`` or ``"auto"``; cosim/fmucompile.py).
     """
     from cosim.fmubuild import BuildError, build_fmu, read_build_info
 
@@ -144,7 +152,8 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
         binary = "native"  # FMI 3.0 has no pythonfmu binary to fall back to
     if output_dir is None:
         output_dir = DEFAULT_OUTPUT.get(fmi_version, "build/fmus")
-    paths = [build_fmu(_spec(e, binary, fmi_version), output_dir, force=force) for e in chosen]
+    paths = [build_fmu(_spec(e, binary, fmi_version, compile), output_dir, force=force)
+             for e in chosen]
     bundles = {}
     for p in paths:
         info = read_build_info(p) or {}
