@@ -37,6 +37,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+try:
+    import cython
+except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
+    from . import cython_shim as cython
+
 from .dynamics import internal_forces, inverse_dynamics, holding_forces, nominal_body
 from .parameters import NOMINAL, Parameters
 from .ts_model import memberships
@@ -66,7 +71,8 @@ def _check_inputs(values, names):
 _NAMES = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 
 
-def _sat(v: float, vmax: float) -> float:
+@cython.ccall
+def _sat(v: cython.double, vmax: cython.double) -> cython.double:
     return vmax if v > vmax else (-vmax if v < -vmax else v)
 
 
@@ -115,12 +121,33 @@ class PdcOutput(NamedTuple):
     dG2: float
 
 
+#: ``tuple.__new__(Output, values)``: a named tuple without its Python-level ``__new__`` (the
+#: same object, a fifth of the cost: the law runs twice per communication step)
+_new = tuple.__new__
+
+
+@cython.cclass
 class PdcController:
     """TS-PDC controller with integral action (eqs. 26-30), premises from eq. 17.
 
     ``params``: the controller's model (its ``nominal()`` is used: no payload knowledge);
     ``gains``: :class:`PdcGains`; ``mode``: ``"tracking"`` or ``"paper"``; ``Gamma_max`` [N].
     """
+
+    # compiled (cosim/fmucompile.py) these are the extension type's C fields
+    gains = cython.declare(object, visibility="public")
+    mode = cython.declare(object, visibility="public")
+    params = cython.declare(object, visibility="public")
+    body = cython.declare(object, visibility="public")
+    a = cython.declare(cython.double, visibility="public")
+    Gamma_max = cython.declare(cython.double, visibility="public")
+    _F = cython.declare(object, visibility="public")
+    _Fflat = cython.declare(tuple, visibility="public")
+    xi1 = cython.declare(cython.double, visibility="public")
+    xi2 = cython.declare(cython.double, visibility="public")
+    started = cython.declare(cython.bint, visibility="public")
+    violations = cython.declare(cython.Py_ssize_t, visibility="public")
+    t = cython.declare(cython.double, visibility="public")
 
     def __init__(self, gains: PdcGains, params: Parameters = NOMINAL, mode: str = "tracking",
                  Gamma_max: float | None = None):
@@ -156,13 +183,6 @@ class PdcController:
         self.t, self.xi1, self.xi2 = float(t), float(xi1), float(xi2)
         self.started, self.violations = bool(started), int(violations)
 
-    def _mixed(self, h):
-        """Fbar(h) = sum h_i Fbar_i as two 6-tuples (unrolled: this is the PDC's hot path)."""
-        h1, h2, h3, h4 = h
-        A, B, C, D = self._Fflat
-        m = [h1 * a + h2 * b + h3 * c + h4 * d for a, b, c, d in zip(A, B, C, D)]
-        return m[0:6], m[6:12]
-
     def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                 Gamma1_prev, Gamma2_prev) -> PdcOutput:
         """The command at the start of a step (eqs. 26-30); :meth:`commit` then advances.
@@ -193,35 +213,67 @@ class PdcController:
         """
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                        Gamma1_prev, Gamma2_prev), _NAMES + ("Gamma1_prev", "Gamma2_prev"))
+        return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
+                         Gamma1_prev, Gamma2_prev)
+
+    @cython.cfunc
+    @cython.locals(l1=cython.double, l2=cython.double, h1=cython.double, h2=cython.double,
+                   h3=cython.double, h4=cython.double, x0=cython.double, x1=cython.double,
+                   x2=cython.double, x3=cython.double, ff1=cython.double, ff2=cython.double,
+                   xi1=cython.double, xi2=cython.double, r1=cython.double, r2=cython.double,
+                   L11=cython.double, L12=cython.double, L21=cython.double, L22=cython.double,
+                   det=cython.double, u1=cython.double, u2=cython.double, e1=cython.double,
+                   e2=cython.double, Gm=cython.double, G1=cython.double, G2=cython.double,
+                   a=cython.double, f10=cython.double, f20=cython.double, f11=cython.double,
+                   f21=cython.double, f12=cython.double, f22=cython.double, f13=cython.double,
+                   f23=cython.double, f14=cython.double, f24=cython.double, f15=cython.double,
+                   f25=cython.double, A=tuple, B=tuple, C=tuple, D=tuple)
+    def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
+             q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
+             dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double,
+             Gamma1_prev: cython.double, Gamma2_prev: cython.double) -> object:
+        """:meth:`compute` on checked inputs."""
         g = self.gains
         l1, l2 = internal_forces(self.body, q1, q2, dq1, dq2, Gamma1_prev, Gamma2_prev)
         h1, h2, h3, h4, viol = memberships(l1, l2, g.lo1, g.hi1, g.lo2, g.hi2)
-        hh = (h1, h2, h3, h4)
-        F1, F2 = self._mixed(hh)
+        # Fbar(h) = sum h_i Fbar_i, unrolled (rows f1*, f2* over (q1, q2, dq1, dq2, xi1, xi2))
+        A, B, C, D = self._Fflat
+        f10 = h1 * A[0] + h2 * B[0] + h3 * C[0] + h4 * D[0]
+        f20 = h1 * A[6] + h2 * B[6] + h3 * C[6] + h4 * D[6]
+        f11 = h1 * A[1] + h2 * B[1] + h3 * C[1] + h4 * D[1]
+        f21 = h1 * A[7] + h2 * B[7] + h3 * C[7] + h4 * D[7]
+        f12 = h1 * A[2] + h2 * B[2] + h3 * C[2] + h4 * D[2]
+        f22 = h1 * A[8] + h2 * B[8] + h3 * C[8] + h4 * D[8]
+        f13 = h1 * A[3] + h2 * B[3] + h3 * C[3] + h4 * D[3]
+        f23 = h1 * A[9] + h2 * B[9] + h3 * C[9] + h4 * D[9]
+        f14 = h1 * A[4] + h2 * B[4] + h3 * C[4] + h4 * D[4]
+        f24 = h1 * A[10] + h2 * B[10] + h3 * C[10] + h4 * D[10]
+        f15 = h1 * A[5] + h2 * B[5] + h3 * C[5] + h4 * D[5]
+        f25 = h1 * A[11] + h2 * B[11] + h3 * C[11] + h4 * D[11]
         if self.mode == "tracking":
-            x = (q1 - q1_ref, q2 - q2_ref, dq1 - dq1_ref, dq2 - dq2_ref)
+            x0, x1, x2, x3 = q1 - q1_ref, q2 - q2_ref, dq1 - dq1_ref, dq2 - dq2_ref
             ff1, ff2 = inverse_dynamics(self.body, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
         else:
-            x = (q1, q2, dq1, dq2)
+            x0, x1, x2, x3 = q1, q2, dq1, dq2
             ff1 = ff2 = 0.0
         xi1, xi2 = self.xi1, self.xi2
         if not self.started:
-            # bumpless start: L(h) xi = -(Gamma_hold + F(h) x)
+            # bumpless start: L(h) xi = -(Gamma_hold + F(h) x)  (0.0 + ...: the sum() it was)
             G0 = holding_forces(self.body, q1, q2)
-            r1 = -(G0[0] + sum(F1[j] * x[j] for j in range(4)))
-            r2 = -(G0[1] + sum(F2[j] * x[j] for j in range(4)))
-            L11, L12, L21, L22 = F1[4], F1[5], F2[4], F2[5]
+            r1 = -(G0[0] + (0.0 + f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3))
+            r2 = -(G0[1] + (0.0 + f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3))
+            L11, L12, L21, L22 = f14, f15, f24, f25
             det = L11 * L22 - L12 * L21
             xi1 = (L22 * r1 - L12 * r2) / det
             xi2 = (L11 * r2 - L21 * r1) / det
-        u1 = ff1 - (F1[0] * x[0] + F1[1] * x[1] + F1[2] * x[2] + F1[3] * x[3] + F1[4] * xi1 + F1[5] * xi2)
-        u2 = ff2 - (F2[0] * x[0] + F2[1] * x[1] + F2[2] * x[2] + F2[3] * x[3] + F2[4] * xi1 + F2[5] * xi2)
+        u1 = ff1 - (f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3 + f14 * xi1 + f15 * xi2)
+        u2 = ff2 - (f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3 + f24 * xi1 + f25 * xi2)
         e1, e2 = q1_ref - q1, q2_ref - q2
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
         a = self.a
-        return PdcOutput(G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2, xi1, xi2,
-                         e1, e2, -(F1[4] * e1 + F1[5] * e2), -(F2[4] * e1 + F2[5] * e2))
+        return _new(PdcOutput, (G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2,
+                                xi1, xi2, e1, e2, -(f14 * e1 + f15 * e2), -(f24 * e1 + f25 * e2)))
 
     def commit(self, h: float, out: PdcOutput) -> None:
         """Advance the integrators by h [s] from the step-start output ``out``."""
@@ -259,6 +311,7 @@ class CtcOutput(NamedTuple):
     dG2: float
 
 
+@cython.cclass
 class CtcController:
     """Computed torque control on the nominal model (no payload knowledge), PID action:
 
@@ -266,6 +319,17 @@ class CtcController:
     ``v = ddq_ref + Kd (dq_ref - dq) + Kp (q_ref - q) + Ki z``, ``z_dot = q_ref - q``; the error
     dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis.
     """
+
+    omega = cython.declare(cython.double, visibility="public")
+    Kp = cython.declare(cython.double, visibility="public")
+    Kd = cython.declare(cython.double, visibility="public")
+    Ki = cython.declare(cython.double, visibility="public")
+    params = cython.declare(object, visibility="public")
+    body = cython.declare(object, visibility="public")
+    Gamma_max = cython.declare(cython.double, visibility="public")
+    z1 = cython.declare(cython.double, visibility="public")
+    z2 = cython.declare(cython.double, visibility="public")
+    t = cython.declare(cython.double, visibility="public")
 
     def __init__(self, omega: float, params: Parameters = NOMINAL, Gamma_max: float | None = None):
         self.omega = float(omega)
@@ -311,6 +375,17 @@ class CtcController:
             If an input is not finite (the message names it).
         """
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES)
+        return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
+
+    @cython.cfunc
+    @cython.locals(Kp=cython.double, Kd=cython.double, Ki=cython.double, e1=cython.double,
+                   e2=cython.double, v1=cython.double, v2=cython.double, u1=cython.double,
+                   u2=cython.double, m1=cython.double, m2=cython.double, Gm=cython.double,
+                   G1=cython.double, G2=cython.double)
+    def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
+             q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
+             dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double) -> object:
+        """:meth:`compute` on checked inputs."""
         Kp, Kd, Ki = self.Kp, self.Kd, self.Ki
         e1, e2 = q1_ref - q1, q2_ref - q2
         v1 = ddq1_ref + Kd * (dq1_ref - dq1) + Kp * e1 + Ki * self.z1
@@ -320,7 +395,7 @@ class CtcController:
         m1, m2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1 + Ki * e1, v2 + Ki * e2)
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
-        return CtcOutput(G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2)
+        return _new(CtcOutput, (G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2))
 
     def commit(self, h: float, out: CtcOutput) -> None:
         d1, d2 = out.e1, out.e2

@@ -659,6 +659,10 @@ def _renamed(arcname: str, data: bytes, names: Mapping[str, str]) -> tuple[str, 
 
 
 # -- compiled modules ----------------------------------------------------------------------------
+#: Extension-module file endings (any interpreter's): not bundled from a source tree.
+_EXTENSION_SUFFIXES = (".so", ".pyd")
+
+
 def _module_of(arcname: str) -> str | None:
     """``resources/biglide/plant.py`` -> ``biglide.plant`` (None for anything else)."""
     parts = arcname.split("/")
@@ -778,6 +782,12 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                                     or item.filename.startswith(_DROPPED) \
                                     or (spec.fmi_version == 3 and item.filename.startswith("binaries/")):
                                 continue
+                            if spec.compiled_modules and spec.compile != "off" \
+                                    and item.filename.endswith(_EXTENSION_SUFFIXES):
+                                raise BuildError(
+                                    f"{spec.model_name}: {item.filename} is an extension module "
+                                    f"in a bundled package: beside its source it would shadow "
+                                    f"it (the build compiles its own); remove it")
                             data = zf.read(item.filename)
                             original = item.filename
                             item.filename, data = _renamed(item.filename, data, names)

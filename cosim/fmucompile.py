@@ -89,10 +89,18 @@ def cache_dir() -> Path:
     return Path(base) / "biglide-cosim" / "compiled"
 
 
+def _directives(source: bytes) -> tuple[str, ...]:
+    if b"import cython" in source:
+        return DIRECTIVES
+    # a module without declarations is compiled as it is: its annotations are documentation,
+    # not C types (Cython would refuse, e.g., a subclass of ``type`` for ``cls: type``)
+    return DIRECTIVES + ("annotation_typing=False",)
+
+
 def _digest(module: str, source: bytes, cc: str, include: str) -> str:
     h = hashlib.sha256()
     h.update(f"{module}\n{cython_version()}\n{cc}\n{include}\n{extension_suffix()}\n"
-             f"{' '.join(CFLAGS)}\n{' '.join(DIRECTIVES)}\n{sys.version}\n".encode())
+             f"{' '.join(CFLAGS)}\n{' '.join(_directives(source))}\n{sys.version}\n".encode())
     h.update(source)
     return h.hexdigest()
 
@@ -105,7 +113,7 @@ def _compile_one(module: str, source: bytes, cc: str, include: str, work: Path) 
     so = work / f"{stem}.so"
     py.write_bytes(source)
     cmd = [sys.executable, "-m", "cython", "-3", "--module-name", module, "-o", str(c)]
-    for d in DIRECTIVES:
+    for d in _directives(source):
         cmd += ["-X", d]
     _run(cmd + [str(py)], module, "Cython")
     _run([cc, *CFLAGS, f"-I{include}", "-o", str(so), str(c)], module, "the C compiler")

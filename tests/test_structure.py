@@ -40,9 +40,12 @@ def imported(name: str, path: Path, known: set[str]) -> set[str]:
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
-            out.add(target)
-            # ``from pkg import sub`` imports the submodule pkg.sub when there is one
-            out.update(f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in known)
+            subs = {f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in known}
+            # ``from pkg import sub`` imports the submodule pkg.sub when there is one; ``from .
+            # import sub`` of submodules only is an import of those (as ``from .sub import x``)
+            if node.module or len(subs) < len(node.names):
+                out.add(target)
+            out.update(subs)
     return {m for m in out if m.split(".")[0] in PACKAGES + ("fmus",)}
 
 

@@ -1,0 +1,119 @@
+"""The model compiled into the FMUs (cosim/fmucompile.py) against the same model as Python.
+
+The FMUs ship ``biglide``'s hot modules as extension modules built by Cython from the same
+source, next to that source; an interpreter with another extension suffix, or an FMU built
+with ``compile="off"``, runs the ``.py`` files (with :mod:`biglide.cython_shim` where Cython is
+not installed). Both must give the same trajectories bit for bit: the C compiler is told not to
+contract floating point and Cython keeps Python's semantics for ``/`` and ``**``.
+
+The two kinds of FMUs bundle the same ``biglide`` tree, hence the same build-unique package
+name, so each run is its own process (a process imports that package once).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fmus
+from cosim import fmucompile
+from cosim.fmubuild import read_build_info
+from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(fmucompile.cython_version() is None or fmucompile.toolchain() is None,
+                                reason="no Cython or no C compiler: the FMUs ship pure Python")
+
+_RUN = r"""
+import json, sys
+from pathlib import Path
+import numpy as np
+if {hide_cython}:
+    sys.modules["cython"] = None  # an interpreter without Cython: biglide.cython_shim
+from cosim import scenario as sc, master
+s = sc.load({scenario!r})
+for k, v in {options!r}:
+    s = sc.apply_option(s, k, v)
+sc.set_times(s, None, {duration!r})
+for f in s.fmus.values():
+    f.path = Path({fmu_dir!r}) / f.path.name
+sc.validate(s)
+r = master.run(s)
+np.save({out!r}, np.column_stack([r.time, r.values]))
+loaded = {{n: getattr(m, "__file__", "") for n, m in sys.modules.items()
+          if n.startswith("biglide_") and "." in n and "fmu_support" not in n}}
+print(json.dumps({{"status": r.status, "rows": len(r.time), "names": list(r.names),
+                  "modules": loaded, "cython": sys.modules.get("cython") is not None}}))
+"""
+
+
+def _run(fmu_dir: Path, out: Path, options, duration: float, hide_cython: bool = False) -> dict:
+    code = _RUN.format(scenario=str(ROOT / "scenarios" / "paper.toml"), options=list(options),
+                       duration=duration, fmu_dir=str(fmu_dir), out=str(out),
+                       hide_cython=hide_cython)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def pure_fmus(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("pure_fmus")
+    fmus.build_all(out, compile="off")
+    return out
+
+
+def test_fmus_carry_compiled_modules_beside_their_source(project_fmus):
+    suffix = fmucompile.extension_suffix()
+    for name, path in project_fmus.items():
+        info = read_build_info(path)
+        assert info["compiled"]["status"] == "compiled", (name, info["compiled"])
+        assert info["compiled"]["modules"] == sorted(fmus.COMPILED_MODULES)
+        package = info["module_names"]["biglide"]
+        listing = set(zipfile.ZipFile(path).namelist())
+        for module in fmus.COMPILED_MODULES:
+            stem = module.split(".", 1)[1].replace(".", "/")
+            assert f"resources/{package}/{stem}.py" in listing, (name, module)
+            assert f"resources/{package}/{stem}{suffix}" in listing, (name, module)
+
+
+def test_compile_off_ships_the_source_only(pure_fmus):
+    for path in sorted(pure_fmus.glob("*.fmu")):
+        assert read_build_info(path)["compiled"] == {"status": "off"}
+        assert not [n for n in zipfile.ZipFile(path).namelist() if n.endswith(fmucompile.extension_suffix())]
+
+
+@pytest.mark.parametrize("options", [
+    [("controller", "pdc")],
+    [("controller", "ctc")],
+    [("controller", "pdc"), ("payload", 1.632), ("eps", 1e-3)],
+    [("controller", "ctc"), ("payload", 0.816)],
+], ids=["pdc", "ctc", "pdc-payload-1ms", "ctc-payload"])
+def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, tmp_path, options):
+    compiled_dir = next(iter(project_fmus.values())).parent
+    a = _run(compiled_dir, tmp_path / "compiled.npy", options, 0.5)
+    b = _run(pure_fmus, tmp_path / "pure.npy", options, 0.5, hide_cython=True)
+    # the runs did use the two paths
+    suffix = fmucompile.extension_suffix()
+    compiled = {n.split(".", 1)[1]: f.endswith(suffix) for n, f in a["modules"].items()}
+    pure = {n.split(".", 1)[1]: f.endswith(".py") for n, f in b["modules"].items()}
+    for module in fmus.COMPILED_MODULES:
+        name = module.split(".", 1)[1]
+        assert compiled[name], (module, a["modules"])
+        assert pure[name], (module, b["modules"])
+    assert not b["cython"]
+    assert a["status"] == b["status"] and a["rows"] == b["rows"] > 100
+    x, y = np.load(tmp_path / "compiled.npy"), np.load(tmp_path / "pure.npy")
+    assert x.shape == y.shape
+    # bit for bit, every recorded variable at every row (NaN-free: the runs are ok or diverged
+    # by the stop condition, not by a NaN)
+    assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), \
+        f"first difference at row {np.argwhere(x != y)[0].tolist()}: {a['names']}"
