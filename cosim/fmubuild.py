@@ -783,6 +783,7 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                                     or (spec.fmi_version == 3 and item.filename.startswith("binaries/")):
                                 continue
                             if spec.compiled_modules and spec.compile != "off" \
+                                    and _module_of(item.filename[:-3] + ".py") is not None \
                                     and item.filename.endswith(_EXTENSION_SUFFIXES):
                                 raise BuildError(
                                     f"{spec.model_name}: {item.filename} is an extension module "
