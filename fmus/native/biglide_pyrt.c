@@ -23,6 +23,10 @@
  *  - per call: one tuple of value references (cached while the host passes the same ones),
  *    vectorcall of the method, the log queue looked at and flushed only when non-empty.
  *  - log messages are passed to the host's logger as ("%s", message): no printf escaping.
+ *  - the Real outputs are read from Python once per change: the first fmi2GetReal of outputs
+ *    after any other call asks the adapter for all of them (``_native_output_values``, see
+ *    OutCache below); until the next non-get call, fmi2GetReal of outputs copies from that
+ *    buffer without entering Python.
  *
  * Build (done by cosim/fmubuild.py, once per CPython version):
  *     cc -shared -fPIC -O2 -fvisibility=hidden -DNDEBUG -pthread -Wl,-z,nodelete \
@@ -58,6 +62,27 @@ typedef struct {
     PyObject *tuple;
 } VrCache;
 
+/* The Real outputs of the instance, read from Python in one call per change of state.
+ *
+ * The adapter names them once (``_native_outputs()``: a tuple of value references, or None
+ * for no cache) and returns their values on demand (``_native_output_values(vrs)``: a list of
+ * floats, or None when it cannot now, e.g. outside step mode). Every runtime call other than
+ * the getters increments the instance's generation; the buffer is valid for the generation it
+ * was filled in. An fmi2GetReal whose value references are all outputs is served from it
+ * (filling it first if stale); any other, or one whose fill failed, takes the per-call path
+ * (the adapter's get_real, with its error reporting). Filling never logs nor raises to the
+ * host: a failure just leaves the cache empty for that generation. */
+typedef struct {
+    int state;            /* 0 not asked yet, 1 ready, -1 none (the adapter has no cache) */
+    PyObject *tuple;      /* the output value references */
+    size_t n;             /* their number */
+    int *slot;            /* slot[vr]: index in vals, or -1 (vr < nslot) */
+    size_t nslot;
+    double *vals;
+    unsigned long filled; /* the generation vals belong to (valid when == Instance.gen) */
+    int has_values;       /* vals filled at least once for `filled` */
+} OutCache;
+
 typedef struct {
     unsigned magic;
     char *name;
@@ -72,6 +97,8 @@ typedef struct {
     PyObject *strings; /* keeps the last fmi2GetString results alive */
     VrCache cache[N_CACHES];
     double last_successful_time;
+    unsigned long gen; /* incremented by every call but the getters (OutCache) */
+    OutCache out;
 } Instance;
 
 typedef struct {
@@ -86,7 +113,7 @@ static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_
     *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
     *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
     *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr;
+    *s_shim_attr, *s_native_outputs, *s_native_output_values;
 static int names_ready = 0;
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -242,10 +269,15 @@ static Instance *as_instance(fmi2Component c) {
     return (inst != NULL && inst->magic == INSTANCE_MAGIC) ? inst : NULL;
 }
 
-#define ENTER(c, inst)                              \
+/* ENTER: a call that may change the outputs (the output cache's generation moves on);
+ * ENTER_GET: a getter. */
+#define ENTER_GET(c, inst)                          \
     Instance *inst = as_instance(c);                \
     if (inst == NULL) return fmi2Error;             \
     PyGILState_STATE gil_ = PyGILState_Ensure()
+#define ENTER(c, inst) \
+    ENTER_GET(c, inst); \
+    inst->gen++
 #define LEAVE(status) \
     do {                                            \
         fmi2Status s_ = (status);                   \
@@ -348,7 +380,19 @@ static void free_categories(Instance *c) {
     c->ncategories = 0;
 }
 
+static void release_out_cache(OutCache *k) {
+    Py_CLEAR(k->tuple);
+    free(k->slot);
+    free(k->vals);
+    k->slot = NULL;
+    k->vals = NULL;
+    k->n = k->nslot = 0;
+    k->state = 0;
+    k->has_values = 0;
+}
+
 static void release_python(Instance *c) { /* under the GIL */
+    release_out_cache(&c->out);
     Py_CLEAR(c->obj);
     Py_CLEAR(c->cls);
     Py_CLEAR(c->kwargs);
@@ -409,6 +453,8 @@ static int init_names(void) { /* under the GIL */
     NAME(s_category, "category");
     NAME(s_msg, "msg");
     NAME(s_shim_attr, "_fmi2_shim");
+    NAME(s_native_outputs, "_native_outputs");
+    NAME(s_native_output_values, "_native_output_values");
 #undef NAME
     names_ready = 1;
     return 0;
@@ -555,6 +601,7 @@ static fmi2Component rt_Instantiate(fmi2String instanceName, const char *resourc
         c->env = functions->componentEnvironment;
     }
     c->logging_on = loggingOn ? 1 : 0;
+    c->gen = 1;
     if (c->name == NULL || !Py_IsInitialized()) {
         free_instance_memory(c);
         return NULL;
@@ -669,6 +716,7 @@ static fmi2Status rt_Reset(fmi2Component component) {
         LEAVE(fmi2Error);
     }
     Py_SETREF(c->obj, fresh);
+    release_out_cache(&c->out); /* the new object names its outputs again */
     flush_log(c);
     c->last_successful_time = 0.0;
     LEAVE(fmi2OK);
@@ -721,9 +769,90 @@ static PyObject *get_values(Instance *c, int which, PyObject *name, const fmi2Va
     return seq;
 }
 
+/* Ask the adapter which Real outputs it serves through the cache (once per object). */
+static void out_cache_setup(Instance *c) {
+    OutCache *k = &c->out;
+    k->state = -1;
+    PyObject *t = PyObject_HasAttr(c->obj, s_native_outputs)
+                      ? call_method(c, s_native_outputs, NULL, NULL, NULL, 0) : NULL;
+    if (t == NULL || !PyTuple_Check(t) || PyTuple_GET_SIZE(t) == 0) {
+        PyErr_Clear();
+        Py_XDECREF(t);
+        return;
+    }
+    size_t n = (size_t)PyTuple_GET_SIZE(t), nslot = 0;
+    for (size_t i = 0; i < n; i++) {
+        unsigned long v = PyLong_AsUnsignedLong(PyTuple_GET_ITEM(t, (Py_ssize_t)i));
+        if (PyErr_Occurred() || v > 1000000ul) {
+            PyErr_Clear();
+            Py_DECREF(t);
+            return;
+        }
+        if (v + 1 > nslot) nslot = v + 1;
+    }
+    k->slot = malloc(nslot * sizeof *k->slot);
+    k->vals = malloc(n * sizeof *k->vals);
+    if (k->slot == NULL || k->vals == NULL) {
+        free(k->slot);
+        free(k->vals);
+        k->slot = NULL;
+        k->vals = NULL;
+        Py_DECREF(t);
+        return;
+    }
+    for (size_t i = 0; i < nslot; i++) k->slot[i] = -1;
+    for (size_t i = 0; i < n; i++)
+        k->slot[PyLong_AsUnsignedLong(PyTuple_GET_ITEM(t, (Py_ssize_t)i))] = (int)i;
+    k->tuple = t;
+    k->n = n;
+    k->nslot = nslot;
+    k->state = 1;
+}
+
+/* Fill the cache for the current generation; 0 on success, -1 if not possible now. */
+static int out_cache_fill(Instance *c) {
+    OutCache *k = &c->out;
+    if (k->has_values && k->filled == c->gen) return 0;
+    PyObject *r = call_method(c, s_native_output_values, k->tuple, NULL, NULL, 1);
+    if (r == NULL || r == Py_None || !PyList_Check(r) || (size_t)PyList_GET_SIZE(r) != k->n) {
+        PyErr_Clear();
+        Py_XDECREF(r);
+        return -1;
+    }
+    for (size_t i = 0; i < k->n; i++) {
+        PyObject *v = PyList_GET_ITEM(r, (Py_ssize_t)i);
+        double d = PyFloat_CheckExact(v) ? PyFloat_AS_DOUBLE(v) : PyFloat_AsDouble(v);
+        if (d == -1.0 && PyErr_Occurred()) {
+            PyErr_Clear();
+            Py_DECREF(r);
+            k->has_values = 0;
+            return -1;
+        }
+        k->vals[i] = d;
+    }
+    Py_DECREF(r);
+    k->filled = c->gen;
+    k->has_values = 1;
+    return 0;
+}
+
+/* The outputs vr[0..nvr) from the cache: 1 if served, 0 if the per-call path must answer. */
+static int out_cache_get(Instance *c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2Real value[]) {
+    OutCache *k = &c->out;
+    if (k->state == 0) out_cache_setup(c);
+    if (k->state != 1 || nvr == 0) return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= k->nslot || k->slot[vr[i]] < 0) return 0;
+    if (out_cache_fill(c) != 0) return 0;
+    for (size_t i = 0; i < nvr; i++) value[i] = k->vals[k->slot[vr[i]]];
+    return 1;
+}
+
 static fmi2Status rt_GetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
                               fmi2Real value[]) {
-    ENTER(component, c);
+    ENTER_GET(component, c);
+    if (out_cache_get(c, vr, nvr, value)) LEAVE(fmi2OK);
     fmi2Status st;
     PyObject *seq = get_values(c, C_GET_REAL, s_get_real, vr, nvr, "fmi2GetReal", &st);
     if (seq == NULL) LEAVE(st);
@@ -744,7 +873,7 @@ static fmi2Status rt_GetReal(fmi2Component component, const fmi2ValueReference v
 
 static fmi2Status rt_GetInteger(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, fmi2Integer value[]) {
-    ENTER(component, c);
+    ENTER_GET(component, c);
     fmi2Status st;
     PyObject *seq = get_values(c, C_GET_INTEGER, s_get_integer, vr, nvr, "fmi2GetInteger", &st);
     if (seq == NULL) LEAVE(st);
@@ -764,7 +893,7 @@ static fmi2Status rt_GetInteger(fmi2Component component, const fmi2ValueReferenc
 
 static fmi2Status rt_GetBoolean(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, fmi2Boolean value[]) {
-    ENTER(component, c);
+    ENTER_GET(component, c);
     fmi2Status st;
     PyObject *seq = get_values(c, C_GET_BOOLEAN, s_get_boolean, vr, nvr, "fmi2GetBoolean", &st);
     if (seq == NULL) LEAVE(st);
@@ -784,7 +913,7 @@ static fmi2Status rt_GetBoolean(fmi2Component component, const fmi2ValueReferenc
 
 static fmi2Status rt_GetString(fmi2Component component, const fmi2ValueReference vr[],
                                 size_t nvr, fmi2String value[]) {
-    ENTER(component, c);
+    ENTER_GET(component, c);
     fmi2Status st;
     PyObject *seq = get_values(c, C_GET_STRING, s_get_string, vr, nvr, "fmi2GetString", &st);
     if (seq == NULL) LEAVE(st);
