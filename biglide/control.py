@@ -56,12 +56,15 @@ class ControllerError(ValueError):
     """Invalid controller parameters or inputs."""
 
 
+@cython.locals(x=cython.double)
 def _check_inputs(values, names):
-    try:
-        total = math.fsum(values)   # fast path: finite reals sum to a finite real
-    except (TypeError, OverflowError, ValueError):
-        total = math.nan
-    if math.isfinite(total) and not any(isinstance(v, bool) for v in values):
+    for v in values:  # fast path: exact floats, finite (x - x is 0.0 unless x is NaN or inf)
+        if type(v) is not float:
+            break
+        x = v
+        if x - x != 0.0:
+            break
+    else:
         return
     for v, n in zip(values, names):
         if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)):

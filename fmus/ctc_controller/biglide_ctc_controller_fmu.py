@@ -14,7 +14,7 @@ from biglide.control import CtcController
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import DEFAULT_OMEGA
 from biglide_fmu_support import FAULT_CODE, out, par
-from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
+from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, law_output, NOMINAL_MODEL_NAMES as _MODEL,
                                              ControllerFmu, nominal_model_params)
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
@@ -34,9 +34,9 @@ class BiglideCtcController(ControllerFmu):
 
     VARIABLES = MEASUREMENT_AND_REFERENCE + (
         out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)",
-            lambda f: f._model.output(f).Gamma1),
+            law_output("Gamma1")),
         out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)",
-            lambda f: f._model.output(f).Gamma2),
+            law_output("Gamma2")),
         out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
             lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2), type="Integer"),
         out("z1", "m.s", "integral of the position error q1_ref - q1", "_model.ctrl.z1"),

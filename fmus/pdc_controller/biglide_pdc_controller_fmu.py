@@ -28,7 +28,8 @@ from biglide.pdc_design import (DEFAULT_OMEGA, DESIGN_CODES, EMBEDDED_OMEGAS, GA
                                 objective_of_code)
 from biglide_fmu_support import FAULT_CODE, inp, out, par
 from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
-                                             PLANT_COMMAND_START, ControllerFmu, nominal_model_params)
+                                             PLANT_COMMAND_START, ControllerFmu, law_output as _o,
+                                             nominal_model_params)
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
            "Gamma1_prev", "Gamma2_prev")
@@ -36,10 +37,6 @@ _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
 _DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
-
-
-def _o(field):
-    return lambda f, _n=field: getattr(f._model.output(f), _n)
 
 
 class BiglidePdcController(ControllerFmu):

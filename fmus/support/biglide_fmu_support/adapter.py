@@ -492,7 +492,9 @@ class FmuAdapter(Fmi2Slave):
     # -- fast getters ---------------------------------------------------------------------------
     def _compile_getter(self, type_name: str, vrs: tuple):
         """A function ``f(self) -> list`` equivalent to the getter loop for these value references
-        (one list display of attribute reads and getter calls), or None if a reference is not a
+        (one list display of attribute reads and getter calls; getters that read a field of a
+        shared value, ``getter.via = (function, field)``, evaluate ``function`` once), or None
+        if a reference is not a
         variable of that type. Compiled once per distinct tuple (the native shim passes the same
         tuple while the host passes the same references)."""
         key = (type_name, vrs)
@@ -502,17 +504,24 @@ class FmuAdapter(Fmi2Slave):
         table, paths = self._get_run[type_name], self._paths[type_name]
         namespace: dict = {}
         items = []
+        shared: dict = {}  # a getter's ``via`` function -> its name: evaluated once per read
         for i, vr in enumerate(vrs):
             if type(vr) is not int or not 0 <= vr < len(table) or table[vr] is None:
                 return None
+            via = getattr(table[vr], "via", None)
             if paths[vr] is not None:
                 expr = f"s.{paths[vr]}"
+            elif via is not None and _ATTRIBUTE_PATH.match(via[1]):
+                name = shared.setdefault(via[0], f"_v{len(shared)}")
+                namespace[name] = via[0]
+                expr = f"{name}_.{via[1]}"
             else:
                 namespace[f"_g{i}"] = table[vr]
                 expr = f"_g{i}(s)"
             items.append(f"int({expr})" if type_name == "Integer" else
                          f"bool({expr})" if type_name == "Boolean" else expr)
-        exec(f"def _get(s):\n    return [{', '.join(items)}]\n", namespace)  # noqa: S102
+        prelude = "".join(f"    {name}_ = {name}(s)\n" for name in shared.values())
+        exec(f"def _get(s):\n{prelude}    return [{', '.join(items)}]\n", namespace)  # noqa: S102
         f = namespace["_get"]
         if len(self._fast) >= _FAST_CACHE_SIZE:
             self._fast.clear()

@@ -37,7 +37,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .adapter import FmuAdapter, inp
 
-__all__ = ["CachedLaw", "ControllerFmu", "NOMINAL_MODEL_NAMES", "nominal_model_params",
+__all__ = ["CachedLaw", "ControllerFmu", "law_output", "NOMINAL_MODEL_NAMES", "nominal_model_params",
            "MEASUREMENT_AND_REFERENCE", "START", "PLANT_COMMAND_START", "RAILS", "DEFAULT_STEP",
            "DEFAULT_STOP", "default_experiment"]
 
@@ -88,6 +88,20 @@ NOMINAL_MODEL_NAMES = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1"
 
 #: The position inputs checked against :data:`RAILS` (index 0: rail 1, 1: rail 2).
 _CHECKED = (("q1", 0), ("q2", 1), ("q1_ref", 0), ("q2_ref", 1))
+
+
+def _law_outputs(fmu):
+    return fmu._model.output(fmu)
+
+
+def law_output(field: str):
+    """The getter of one field of the law's output (:meth:`CachedLaw.output`). It carries
+    ``via = (function, field)``: a batch read (the adapter's compiled getters) evaluates the
+    law's output once for all the fields it reads."""
+    def get(fmu, _field=field):
+        return getattr(fmu._model.output(fmu), _field)
+    get.via = (_law_outputs, field)
+    return get
 
 
 def _finite(values) -> bool:
