@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import math
-from ctypes import c_uint
+from ctypes import c_size_t, c_uint
 from typing import Any, Callable, NamedTuple
 
 from ..fmi.instance import CTYPE, GET, KIND, SET, Instance
@@ -21,25 +21,26 @@ __all__ = ["Transfer", "InputSet", "Connections", "read", "put", "check_finite",
 
 class Transfer(NamedTuple):
     """Read ``n`` outputs of instance ``source`` into ``view`` (a slice of a target's input
-    buffer) with ``get(component, vrs, n, view)``."""
+    buffer) with ``get(component, vrs, n, view)`` (untyped ctypes: ``n`` a c_size_t)."""
 
     get: Callable
     component: Any
     vrs: Any
-    n: int
+    n: Any
     view: Any
     source: int
 
 
 class InputSet(NamedTuple):
     """Set ``n`` inputs of one instance from ``buffer`` with ``set(component, vrs, n,
-    buffer)``; ``real`` buffers are checked for NaN/inf first; ``index``: this set's position
-    in the target's list (to name the connection that carries a bad value)."""
+    buffer)`` (untyped ctypes: ``n`` a c_size_t); ``real`` buffers are checked for NaN/inf
+    first; ``index``: this set's position in the target's list (to name the connection that
+    carries a bad value)."""
 
     set: Callable
     component: Any
     vrs: Any
-    n: int
+    n: Any
     buffer: Any
     real: bool
     index: int
@@ -115,8 +116,8 @@ class Connections:
         buf = (ctype * n)()
         target = insts[t]
         dst_vrs = (c_uint * n)(*[target.variables[c.target_var].valueReference for c in ordered])
-        self.inputs[t].append(InputSet(target.raw(SET[kind]), target.component, dst_vrs, n, buf,
-                                       kind == "Real", len(self.inputs[t])))
+        self.inputs[t].append(InputSet(target.raw_untyped(SET[kind]), target.component, dst_vrs,
+                                       c_size_t(n), buf, kind == "Real", len(self.inputs[t])))
         self.conns[t].append(ordered)
         offset = 0
         for si in src_order:
@@ -125,7 +126,7 @@ class Connections:
             src = insts[si]
             view = (ctype * k).from_buffer(buf, offset * ctypes.sizeof(ctype))
             vrs = (c_uint * k)(*[src.variables[c.source_var].valueReference for c in group])
-            op = Transfer(src.raw(GET[kind]), src.component, vrs, k, view, si)
+            op = Transfer(src.raw_untyped(GET[kind]), src.component, vrs, c_size_t(k), view, si)
             self.into[t].append(op)
             self.out_of[si].append(op)
             offset += k

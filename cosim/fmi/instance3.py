@@ -120,6 +120,16 @@ class Instance3(Instance):
             self._raw[key] = f
         return f
 
+    def raw_untyped(self, fname: str):
+        """:meth:`raw` with the count as a c_size_t, as ``Instance.raw_untyped`` (the FMI 2.0
+        calling convention of the hot loop; the FMI 3.0 calls keep their argument types)."""
+        key = "untyped:" + fname
+        f = self._raw.get(key)
+        if f is None:
+            g = self.raw(fname)
+            f = self._raw[key] = lambda comp, vrs, n, buf, _g=g: _g(comp, vrs, n.value, buf)
+        return f
+
     def _shape(self, fname: str):
         if fname in ("fmi2GetReal", "fmi2SetReal"):
             get = fname == "fmi2GetReal"

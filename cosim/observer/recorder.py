@@ -10,7 +10,7 @@ point (:class:`~cosim.algorithm.schedule.Phase`).
 from __future__ import annotations
 
 import math
-from ctypes import c_uint
+from ctypes import c_size_t, c_uint
 from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
@@ -27,12 +27,13 @@ recorded values; a truthy answer stops the run with status ``"diverged"``."""
 
 
 class RecordRead(NamedTuple):
-    """Read ``n`` recorded variables of one instance into ``buffer``."""
+    """Read ``n`` recorded variables of one instance into ``buffer`` (untyped ctypes: ``n`` a
+    c_size_t)."""
 
     get: Callable
     component: Any
     vrs: Any
-    n: int
+    n: Any
     buffer: Any
 
 
@@ -87,7 +88,8 @@ class Recorder:
             k = len(cols)
             buf = (CTYPE[kind] * k)()
             vrs = (c_uint * k)(*[inst.variables[var].valueReference for _, var in cols])
-            self.reads[i].append(RecordRead(inst.raw(GET[kind]), inst.component, vrs, k, buf))
+            self.reads[i].append(RecordRead(inst.raw_untyped(GET[kind]), inst.component, vrs,
+                                            c_size_t(k), buf))
             col_idx = np.array([col for col, _ in cols], dtype=np.intp)
             # contiguous columns -> a slice (cheaper than fancy indexing)
             if np.all(np.diff(col_idx) == 1):
