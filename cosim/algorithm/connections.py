@@ -33,16 +33,17 @@ class Transfer(NamedTuple):
 
 class InputSet(NamedTuple):
     """Set ``n`` inputs of one instance from ``buffer`` with ``set(component, vrs, n,
-    buffer)`` (untyped ctypes: ``n`` a c_size_t); ``real`` buffers are checked for NaN/inf
-    first; ``index``: this set's position in the target's list (to name the connection that
-    carries a bad value)."""
+    buffer)`` (untyped ctypes: ``n`` a c_size_t); a Real buffer is checked for NaN/inf first
+    through ``check``, a memoryview of it as doubles (None for other kinds: summing a
+    memoryview is ten times cheaper than summing the ctypes array); ``index``: this set's
+    position in the target's list (to name the connection that carries a bad value)."""
 
     set: Callable
     component: Any
     vrs: Any
     n: Any
     buffer: Any
-    real: bool
+    check: Any
     index: int
 
 
@@ -58,9 +59,9 @@ def read(ops: list[Transfer]) -> None:
 def check_finite(sets: list[InputSet], i: int, nonfinite_input: Callable) -> None:
     """Stop the run as diverged if a Real input buffer of instance ``i`` holds a NaN or inf
     (``nonfinite_input(i, j)`` names the connection)."""
-    for _put, _comp, _vrs, _k, buf, real, j in sets:
-        if real:
-            x = sum(buf)
+    for _put, _comp, _vrs, _k, _buf, check, j in sets:
+        if check is not None:
+            x = sum(check)
             if x - x:  # NaN or inf (cheaper than a test per element)
                 src, what = nonfinite_input(i, j)
                 raise Stop(DIVERGED, src, f"non-finite value: {what}")
@@ -69,9 +70,9 @@ def check_finite(sets: list[InputSet], i: int, nonfinite_input: Callable) -> Non
 def put(sets: list[InputSet], i: int, nonfinite_input: Callable | None = None) -> None:
     """Set instance ``i``'s inputs from their buffers (one ``fmi2Set*`` call each), checked
     for NaN/inf first when ``nonfinite_input`` is given. Raises :class:`Stop`."""
-    for set_, comp, vrs, k, buf, real, j in sets:
-        if real and nonfinite_input is not None:
-            x = sum(buf)
+    for set_, comp, vrs, k, buf, check, j in sets:
+        if check is not None and nonfinite_input is not None:
+            x = sum(check)
             if x - x:  # NaN or inf (cheaper than a test per element)
                 src, what = nonfinite_input(i, j)
                 raise Stop(DIVERGED, src, f"non-finite value: {what}")
@@ -116,8 +117,9 @@ class Connections:
         buf = (ctype * n)()
         target = insts[t]
         dst_vrs = (c_uint * n)(*[target.variables[c.target_var].valueReference for c in ordered])
+        check = memoryview(buf).cast("B").cast("d") if kind == "Real" else None
         self.inputs[t].append(InputSet(target.raw_untyped(SET[kind]), target.component, dst_vrs,
-                                       c_size_t(n), buf, kind == "Real", len(self.inputs[t])))
+                                       c_size_t(n), buf, check, len(self.inputs[t])))
         self.conns[t].append(ordered)
         offset = 0
         for si in src_order:

@@ -241,12 +241,14 @@ class _Flight:
                 else:
                     sink.add(_failure_row(task, None, "the task lost on the cluster"))
         else:
-            killed = _killed_its_worker(fut, res)
             for task in batch:
-                if killed and task.get("isolation") == "auto":
+                if task.get("isolation") == "auto":
                     # In-worker runs (the default): a run that crashed or hung its worker,
                     # or was beside one that did, runs again alone in a child process,
-                    # where a crash or a timeout ends that child only.
+                    # where a crash or a timeout ends that child only. Any failed task is
+                    # such a case: execute_runs returns a run's own failure as its row, so
+                    # the error is the cluster's (KilledWorker; or, with a LocalCluster's
+                    # allowed-failures 0, a connection closed with the dying worker).
                     self.submit([dict(task, isolation="subprocess", fallback=True)], "-sub")
                 else:
                     exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
@@ -275,14 +277,6 @@ def run_dask(tasks: list[dict], sink: _Sink, client, window: int | None = None) 
             flight.done(fut, res, sink)
     finally:
         flight.cancel()
-
-
-def _killed_its_worker(fut, res) -> bool:
-    """The task failed because its worker died (Dask's KilledWorker)."""
-    from distributed.scheduler import KilledWorker
-
-    exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
-    return fut.status == "error" and isinstance(exc, KilledWorker)
 
 
 class _Cluster:
