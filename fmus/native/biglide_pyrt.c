@@ -39,6 +39,7 @@
 
 #include <pthread.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -62,23 +63,26 @@ typedef struct {
     PyObject *tuple;
 } VrCache;
 
-/* The Real outputs of the instance, read from Python in one call per change of state.
+/* The Real (and, apart, the Integer) outputs of the instance, read from Python in one call per
+ * change of state.
  *
- * The adapter names them once (``_native_outputs()``: a tuple of value references, or None
- * for no cache) and returns their values on demand (``_native_output_values(vrs)``: a list of
- * floats, or None when it cannot now, e.g. outside step mode). Every runtime call other than
+ * The adapter names them once (``_native_outputs(kind)``, kind "Real" or "Integer": a tuple of
+ * value references, or None for no cache) and returns their values on demand
+ * (``_native_output_values(kind, vrs)``: a list of numbers, or None when it cannot now, e.g.
+ * outside step mode). Every runtime call other than
  * the getters increments the instance's generation; the buffer is valid for the generation it
  * was filled in. An fmi2GetReal whose value references are all outputs is served from it
  * (filling it first if stale); any other, or one whose fill failed, takes the per-call path
  * (the adapter's get_real, with its error reporting). Filling never logs nor raises to the
  * host: a failure just leaves the cache empty for that generation. */
 typedef struct {
+    PyObject **kind;      /* &s_real or &s_integer: the adapter's name of the variables' type */
     int state;            /* 0 not asked yet, 1 ready, -1 none (the adapter has no cache) */
     PyObject *tuple;      /* the output value references */
     size_t n;             /* their number */
     int *slot;            /* slot[vr]: index in vals, or -1 (vr < nslot) */
     size_t nslot;
-    double *vals;
+    double *vals;         /* Integer values too (int32: exact as doubles) */
     unsigned long filled; /* the generation vals belong to (valid when == Instance.gen) */
     int has_values;       /* vals filled at least once for `filled` */
 } OutCache;
@@ -98,7 +102,7 @@ typedef struct {
     VrCache cache[N_CACHES];
     double last_successful_time;
     unsigned long gen; /* incremented by every call but the getters (OutCache) */
-    OutCache out;
+    OutCache out[2];   /* Real, Integer */
 } Instance;
 
 typedef struct {
@@ -113,7 +117,7 @@ static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_
     *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
     *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
     *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr, *s_native_outputs, *s_native_output_values;
+    *s_shim_attr, *s_native_outputs, *s_native_output_values, *s_real, *s_integer;
 static int names_ready = 0;
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -392,7 +396,8 @@ static void release_out_cache(OutCache *k) {
 }
 
 static void release_python(Instance *c) { /* under the GIL */
-    release_out_cache(&c->out);
+    release_out_cache(&c->out[0]);
+    release_out_cache(&c->out[1]);
     Py_CLEAR(c->obj);
     Py_CLEAR(c->cls);
     Py_CLEAR(c->kwargs);
@@ -455,6 +460,8 @@ static int init_names(void) { /* under the GIL */
     NAME(s_shim_attr, "_fmi2_shim");
     NAME(s_native_outputs, "_native_outputs");
     NAME(s_native_output_values, "_native_output_values");
+    NAME(s_real, "Real");
+    NAME(s_integer, "Integer");
 #undef NAME
     names_ready = 1;
     return 0;
@@ -602,6 +609,8 @@ static fmi2Component rt_Instantiate(fmi2String instanceName, const char *resourc
     }
     c->logging_on = loggingOn ? 1 : 0;
     c->gen = 1;
+    c->out[0].kind = &s_real;
+    c->out[1].kind = &s_integer;
     if (c->name == NULL || !Py_IsInitialized()) {
         free_instance_memory(c);
         return NULL;
@@ -716,7 +725,8 @@ static fmi2Status rt_Reset(fmi2Component component) {
         LEAVE(fmi2Error);
     }
     Py_SETREF(c->obj, fresh);
-    release_out_cache(&c->out); /* the new object names its outputs again */
+    release_out_cache(&c->out[0]); /* the new object names its outputs again */
+    release_out_cache(&c->out[1]);
     flush_log(c);
     c->last_successful_time = 0.0;
     LEAVE(fmi2OK);
@@ -770,11 +780,10 @@ static PyObject *get_values(Instance *c, int which, PyObject *name, const fmi2Va
 }
 
 /* Ask the adapter which Real outputs it serves through the cache (once per object). */
-static void out_cache_setup(Instance *c) {
-    OutCache *k = &c->out;
+static void out_cache_setup(Instance *c, OutCache *k) {
     k->state = -1;
     PyObject *t = PyObject_HasAttr(c->obj, s_native_outputs)
-                      ? call_method(c, s_native_outputs, NULL, NULL, NULL, 0) : NULL;
+                      ? call_method(c, s_native_outputs, *k->kind, NULL, NULL, 1) : NULL;
     if (t == NULL || !PyTuple_Check(t) || PyTuple_GET_SIZE(t) == 0) {
         PyErr_Clear();
         Py_XDECREF(t);
@@ -810,10 +819,9 @@ static void out_cache_setup(Instance *c) {
 }
 
 /* Fill the cache for the current generation; 0 on success, -1 if not possible now. */
-static int out_cache_fill(Instance *c) {
-    OutCache *k = &c->out;
+static int out_cache_fill(Instance *c, OutCache *k) {
     if (k->has_values && k->filled == c->gen) return 0;
-    PyObject *r = call_method(c, s_native_output_values, k->tuple, NULL, NULL, 1);
+    PyObject *r = call_method(c, s_native_output_values, *k->kind, k->tuple, NULL, 2);
     if (r == NULL || r == Py_None || !PyList_Check(r) || (size_t)PyList_GET_SIZE(r) != k->n) {
         PyErr_Clear();
         Py_XDECREF(r);
@@ -821,8 +829,17 @@ static int out_cache_fill(Instance *c) {
     }
     for (size_t i = 0; i < k->n; i++) {
         PyObject *v = PyList_GET_ITEM(r, (Py_ssize_t)i);
-        double d = PyFloat_CheckExact(v) ? PyFloat_AS_DOUBLE(v) : PyFloat_AsDouble(v);
-        if (d == -1.0 && PyErr_Occurred()) {
+        double d;
+        int bad;
+        if (k->kind == &s_real) {
+            d = PyFloat_CheckExact(v) ? PyFloat_AS_DOUBLE(v) : PyFloat_AsDouble(v);
+            bad = d == -1.0 && PyErr_Occurred();
+        } else { /* an fmi2Integer: in int32, else not cached (the per-call path tells) */
+            long l = PyLong_AsLong(v);
+            bad = (l == -1 && PyErr_Occurred()) || l < INT32_MIN || l > INT32_MAX;
+            d = (double)l;
+        }
+        if (bad) {
             PyErr_Clear();
             Py_DECREF(r);
             k->has_values = 0;
@@ -836,16 +853,28 @@ static int out_cache_fill(Instance *c) {
     return 0;
 }
 
-/* The outputs vr[0..nvr) from the cache: 1 if served, 0 if the per-call path must answer. */
-static int out_cache_get(Instance *c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2Real value[]) {
-    OutCache *k = &c->out;
-    if (k->state == 0) out_cache_setup(c);
+/* The outputs vr[0..nvr) of cache k, ready to copy: 1, or 0 if the per-call path must answer. */
+static int out_cache_ready(Instance *c, OutCache *k, const fmi2ValueReference vr[], size_t nvr) {
+    if (k->state == 0) out_cache_setup(c, k);
     if (k->state != 1 || nvr == 0) return 0;
     for (size_t i = 0; i < nvr; i++)
         if (vr[i] >= k->nslot || k->slot[vr[i]] < 0) return 0;
-    if (out_cache_fill(c) != 0) return 0;
+    return out_cache_fill(c, k) == 0;
+}
+
+static int out_cache_get(Instance *c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2Real value[]) {
+    OutCache *k = &c->out[0];
+    if (!out_cache_ready(c, k, vr, nvr)) return 0;
     for (size_t i = 0; i < nvr; i++) value[i] = k->vals[k->slot[vr[i]]];
+    return 1;
+}
+
+static int out_cache_get_integer(Instance *c, const fmi2ValueReference vr[], size_t nvr,
+                                 fmi2Integer value[]) {
+    OutCache *k = &c->out[1];
+    if (!out_cache_ready(c, k, vr, nvr)) return 0;
+    for (size_t i = 0; i < nvr; i++) value[i] = (fmi2Integer)k->vals[k->slot[vr[i]]];
     return 1;
 }
 
@@ -874,6 +903,7 @@ static fmi2Status rt_GetReal(fmi2Component component, const fmi2ValueReference v
 static fmi2Status rt_GetInteger(fmi2Component component, const fmi2ValueReference vr[],
                                  size_t nvr, fmi2Integer value[]) {
     ENTER_GET(component, c);
+    if (out_cache_get_integer(c, vr, nvr, value)) LEAVE(fmi2OK);
     fmi2Status st;
     PyObject *seq = get_values(c, C_GET_INTEGER, s_get_integer, vr, nvr, "fmi2GetInteger", &st);
     if (seq == NULL) LEAVE(st);

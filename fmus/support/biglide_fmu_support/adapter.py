@@ -390,7 +390,7 @@ class FmuAdapter(Fmi2Slave):
         setters = {t: [None] * n for t in _TYPES}
         self._names: list[str] = []
         paths = {t: [None] * n for t in _TYPES}
-        real_outputs: list[int] = []
+        outputs_of: dict[str, list[int]] = {"Real": [], "Integer": []}
         for v in cls.VARIABLES:
             if v.type not in _TYPES:
                 raise TypeError(f"variable {v.name}: unsupported type {v.type!r}")
@@ -434,15 +434,15 @@ class FmuAdapter(Fmi2Slave):
                 paths[v.type][vr] = v.get
             setters[v.type][vr] = setter
             self._names.append(v.name)
-            if v.causality == "output" and v.type == "Real":
-                real_outputs.append(vr)
+            if v.causality == "output" and v.type in ("Real", "Integer"):
+                outputs_of[v.type].append(vr)
         self._get_run = {t: tuple(g) for t, g in get_run.items()}
         self._paths = {t: tuple(p if p and _ATTRIBUTE_PATH.match(p) else None for p in ps)
                        for t, ps in paths.items()}
         self._fast = {}  # (type, vrs tuple) -> compiled getter (step mode only)
         self._get_init = {t: tuple(g) for t, g in get_init.items()}
         self._real_set = tuple(setters["Real"])
-        self._real_outputs = tuple(real_outputs)
+        self._outputs_of = {k: tuple(v) for k, v in outputs_of.items()}
         self._integer_set = tuple(setters["Integer"])
         self._boolean_set = tuple(setters["Boolean"])
         self._use_getters(self._get_init)
@@ -529,18 +529,19 @@ class FmuAdapter(Fmi2Slave):
         return f
 
     # -- the native runtime's output cache (fmus/native/biglide_pyrt.c, OutCache) -------------
-    def _native_outputs(self) -> tuple:
-        """The Real outputs the native runtime reads in one call per change of state."""
-        return self._real_outputs
+    def _native_outputs(self, kind: str = "Real") -> tuple:
+        """The outputs of ``kind`` ("Real" or "Integer") that the native runtime reads in one
+        call per change of state."""
+        return self._outputs_of.get(kind, ())
 
-    def _native_output_values(self, vrs):
-        """The values of ``vrs`` (all Real outputs) now, or None when the runtime must ask
-        :meth:`get_real` instead (outside step mode, or a getter failed: get_real reports it).
-        Never raises nor logs."""
+    def _native_output_values(self, kind: str, vrs):
+        """The values of ``vrs`` (outputs of ``kind``) now, or None when the runtime must ask
+        :meth:`get_real` / :meth:`get_integer` instead (outside step mode, or a getter failed:
+        those report it). Never raises nor logs."""
         if not self._fast_on:
             return None
         try:
-            f = self._compile_getter("Real", vrs)
+            f = self._compile_getter(kind, vrs)
             return None if f is None else f(self)
         except Exception:
             return None
