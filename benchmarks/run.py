@@ -41,6 +41,8 @@ BENCHMARKS: dict[str, str] = {
     "stream": "benchmarks.bench_stream:bench_stream",
     "sweep_scale": "benchmarks.bench_sweep_scale:bench_sweep_scale",
     "cli": "benchmarks.bench_cli:bench_cli",
+    "limit": "benchmarks.bench_limit:bench_limit",
+    "instructions": "benchmarks.bench_instructions:bench_instructions",
 }
 
 

@@ -36,6 +36,7 @@ except ImportError:  # no Cython: the declarations below are no-ops (biglide.cyt
 
 from .dynamics import (RigidBody, holding_forces, joint_accelerations, joint_mass_matrix,
                        leg_forces, linkage_body)
+from .dynamics import energy as rigid_energy
 from .kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, forward_kinematics,
                          inverse_kinematics, singularity_distance)
 from .parameters import Parameters
@@ -274,7 +275,6 @@ class AugmentedPlant:
 
         With no friction, ``stored - stored(0) = W_in - E_diss`` up to the integration error.
         """
-        from .dynamics import energy as rigid_energy
         T, V = rigid_energy(self.body, self.q1, self.q2, self.dq1, self.dq2)
         k = self._k
         d1, d2 = self.qa1 - self.q1, self.qa2 - self.q2

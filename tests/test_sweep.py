@@ -330,7 +330,8 @@ def _check_crash_rows(out: Path, isolation: str) -> dict:
     by_a = {r["a.a"]: r for r in rows.values()}
     assert len(journal(out)) == 6  # every run, exactly once
     for a in (1.0, 2.0, 3.0, 4.0):
-        assert by_a[a]["status"] == "ok", by_a[a]
+        r = by_a[a]
+        assert r["status"] == "ok", (a, r["status"], r.get("isolation"), r.get("message"))
         assert by_a[a]["x_end"] == pytest.approx(by_a[a]["x_end"])  # a finite metric
     assert by_a[13.0]["status"] == "crashed" and "SIGSEGV" in by_a[13.0]["message"]
     assert by_a[14.0]["status"] == "timeout"

@@ -28,7 +28,8 @@ from .task import make_task
 
 __all__ = ["sweep", "run_serial", "run_dask", "local_workers", "LOST_RESUBMITS"]
 
-#: How often a run whose result was lost with its worker is submitted again.
+#: How often a run is submitted again whose worker died under it: its result lost with the
+#: worker, or a child-process run on a worker that another run took down.
 LOST_RESUBMITS = 3
 
 
@@ -235,10 +236,7 @@ class _Flight:
             # The runs finished, but the worker holding their result died before we
             # fetched it (a killed worker): the runs are deterministic; run them again.
             for task in batch:
-                n = self.resubmitted[task["run_id"]] = self.resubmitted.get(task["run_id"], 0) + 1
-                if n <= LOST_RESUBMITS:
-                    self.submit([task], f"-r{n}")
-                else:
+                if not self._again(task):
                     sink.add(_failure_row(task, None, "the task lost on the cluster"))
         else:
             for task in batch:
@@ -250,12 +248,24 @@ class _Flight:
                     # the error is the cluster's (KilledWorker; or, with a LocalCluster's
                     # allowed-failures 0, a connection closed with the dying worker).
                     self.submit([dict(task, isolation="subprocess", fallback=True)], "-sub")
+                elif task.get("isolation") == "subprocess" and self._again(task):
+                    # a run in a child process cannot take its worker down: the worker died
+                    # under it (another run's crash or timeout on it); it runs again
+                    pass
                 else:
                     exc = res[1] if isinstance(res, tuple) and len(res) == 3 else None
                     sink.add(_failure_row(task, exc, f"the task {fut.status} on the cluster"))
         fut.release()
         if self.in_flight <= self.window // 2 or not self.batcher.timed():
             self.refill()
+
+    def _again(self, task: dict) -> bool:
+        """Submit ``task`` once more, unless it was already LOST_RESUBMITS times."""
+        n = self.resubmitted[task["run_id"]] = self.resubmitted.get(task["run_id"], 0) + 1
+        if n > LOST_RESUBMITS:
+            return False
+        self.submit([task], f"-r{n}")
+        return True
 
     def cancel(self) -> None:
         pending = [f for f in self.futures if f.status == "pending"]
