@@ -43,6 +43,7 @@ BENCHMARKS: dict[str, str] = {
     "cli": "benchmarks.bench_cli:bench_cli",
     "limit": "benchmarks.bench_limit:bench_limit",
     "instructions": "benchmarks.bench_instructions:bench_instructions",
+    "builds": "benchmarks.bench_builds:bench_builds",
 }
 
 
