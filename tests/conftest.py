@@ -57,3 +57,10 @@ def pytest_unconfigure(config):
 
 def pytest_sessionfinish(session, exitstatus):
     session.config._cosim_exitstatus = exitstatus
+    # the FMUs unzipped once per process by tests.conftest_fmus.extracted: removed here, since
+    # pytest_unconfigure may end the process without running exit handlers
+    import sys
+
+    helpers = sys.modules.get("tests.conftest_fmus")
+    if helpers is not None:
+        helpers.cleanup_extracted()
