@@ -117,3 +117,22 @@ def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, t
     # by the stop condition, not by a NaN)
     assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), \
         f"first difference at row {np.argwhere(x != y)[0].tolist()}: {a['names']}"
+
+
+def test_without_cython_auto_ships_the_source_with_a_warning_and_on_refuses(tmp_path, monkeypatch):
+    from cosim.fmubuild import BuildError
+
+    monkeypatch.setattr(fmucompile, "cython_version", lambda: None)
+    with pytest.warns(RuntimeWarning, match="ships its model as pure Python.*Cython is not installed"):
+        path, = fmus.build_all(tmp_path / "auto", names=["BiglidePlant"], compile="auto")
+    assert read_build_info(path)["compiled"]["status"].startswith("not compiled: Cython is not installed")
+    assert not [n for n in zipfile.ZipFile(path).namelist() if n.endswith(fmucompile.extension_suffix())]
+    with pytest.raises(BuildError, match="compile='on'.*Cython is not installed"):
+        fmus.build_all(tmp_path / "on", names=["BiglidePlant"], compile="on")
+
+
+def test_an_unknown_compile_mode_is_refused(tmp_path):
+    from cosim.fmubuild import BuildError
+
+    with pytest.raises(BuildError, match="compile='fast': expected one of auto, on, off"):
+        fmus.build_all(tmp_path, names=["BiglidePlant"], compile="fast")
