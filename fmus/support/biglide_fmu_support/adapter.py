@@ -182,6 +182,7 @@ class _UnitReal(Real):
 def _setter_of(name: str) -> Callable[[Any, Any], None]:
     def set_input(adapter, value, _name=name):
         setattr(adapter, _name, value)
+    set_input.input_name = name  # a plain attribute: the compiled setters assign it directly
     return set_input
 
 
@@ -599,9 +600,40 @@ class FmuAdapter(Fmi2Slave):
     @_never_raises("fmi2SetReal", recover=_setter_diagnosis("fmi2SetReal", "Real"), then="those values were ignored")
     def set_real(self, vrs, values):
         self.inputs_version += 1
+        if type(vrs) is tuple and len(vrs) == len(values):
+            f = self._fast.get(("set", vrs))
+            if f is None:
+                f = self._compile_setter(vrs)
+            if f is not False:
+                f(self, values)
+                return
         s = self._real_set
         for vr, value in zip(vrs, values):
             s[vr](self, value)
+
+    def _compile_setter(self, vrs: tuple):
+        """``f(self, values)``: one tuple assignment of the Real inputs ``vrs`` (what their
+        setters do, one after the other), or False if a reference is not a Real input."""
+        table = self._real_set
+        names = []
+        for vr in vrs:
+            setter = table[vr] if type(vr) is int and 0 <= vr < len(table) else None
+            name = getattr(setter, "input_name", None)
+            if name is None or not _ATTRIBUTE_PATH.match(name) or "." in name:
+                names = None
+                break
+            names.append(name)
+        if names:
+            namespace: dict = {}
+            targets = ", ".join(f"s.{n}" for n in names)
+            exec(f"def _set(s, v):\n    {targets}, = v\n", namespace)  # noqa: S102
+            f = namespace["_set"]
+        else:
+            f = False
+        if len(self._fast) >= _FAST_CACHE_SIZE:
+            self._fast.clear()
+        self._fast[("set", vrs)] = f
+        return f
 
     @_never_raises("fmi2SetInteger", recover=_setter_diagnosis("fmi2SetInteger", "Integer"),
                    then="those values were ignored")
