@@ -144,7 +144,6 @@ class PdcController:
     body = cython.declare(object, visibility="public")
     a = cython.declare(cython.double, visibility="public")
     Gamma_max = cython.declare(cython.double, visibility="public")
-    _F = cython.declare(object, visibility="public")
     _Fflat = cython.declare(tuple, visibility="public")
     xi1 = cython.declare(cython.double, visibility="public")
     xi2 = cython.declare(cython.double, visibility="public")
@@ -167,7 +166,6 @@ class PdcController:
         g = gains
         if not (g.hi1 > g.lo1 and g.hi2 > g.lo2):
             raise ControllerError("PDC gains: premise bounds must satisfy lo < hi")
-        self._F = g.F
         self._Fflat = tuple(tuple(v for row in Fi for v in row) for Fi in g.F)
         self.reset()
 

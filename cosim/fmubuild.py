@@ -663,12 +663,17 @@ def _renamed(arcname: str, data: bytes, names: Mapping[str, str]) -> tuple[str, 
 _EXTENSION_SUFFIXES = (".so", ".pyd")
 
 
+def _in_bundled_package(arcname: str) -> bool:
+    """A file of a bundled package (``resources/<package>/...``)."""
+    parts = arcname.split("/")
+    return len(parts) >= 3 and parts[0] == "resources"
+
+
 def _module_of(arcname: str) -> str | None:
     """``resources/biglide/plant.py`` -> ``biglide.plant`` (None for anything else)."""
-    parts = arcname.split("/")
-    if len(parts) < 3 or parts[0] != "resources" or not arcname.endswith(".py"):
+    if not (_in_bundled_package(arcname) and arcname.endswith(".py")):
         return None
-    return ".".join(parts[1:-1] + [parts[-1][:-3]])
+    return ".".join(arcname[:-3].split("/")[1:])
 
 
 def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tuple[str, bytes]]
@@ -783,7 +788,7 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                                     or (spec.fmi_version == 3 and item.filename.startswith("binaries/")):
                                 continue
                             if spec.compiled_modules and spec.compile != "off" \
-                                    and _module_of(item.filename[:-3] + ".py") is not None \
+                                    and _in_bundled_package(item.filename) \
                                     and item.filename.endswith(_EXTENSION_SUFFIXES):
                                 raise BuildError(
                                     f"{spec.model_name}: {item.filename} is an extension module "

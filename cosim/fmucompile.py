@@ -47,7 +47,7 @@ CACHE_ENV = "BIGLIDE_COMPILE_CACHE"
 #: Flags of the C compiler: optimised, position independent, and no floating-point contraction
 #: or reassociation, so that the compiled arithmetic is Python's operation for operation.
 CFLAGS = ("-shared", "-fPIC", "-O2", "-fwrapv", "-fno-strict-aliasing", "-ffp-contract=off",
-          "-DNDEBUG", "-DCYTHON_PROFILE=0")
+          "-DNDEBUG")
 #: Cython directives (Cython 3's defaults, stated): Python semantics for division
 #: (ZeroDivisionError) and for ``**``.
 DIRECTIVES = ("language_level=3", "cdivision=False", "cpow=False")

@@ -123,10 +123,12 @@ class Instance3(Instance):
     def raw_untyped(self, fname: str):
         """:meth:`raw` with the count as a c_size_t, as ``Instance.raw_untyped`` (the FMI 2.0
         calling convention of the hot loop; the FMI 3.0 calls keep their argument types)."""
+        if fname in ("fmi2GetReal", "fmi2SetReal"):
+            return self.raw(fname)  # its c_size_t argument types take the count as it is
         key = "untyped:" + fname
         f = self._raw.get(key)
         if f is None:
-            g = self.raw(fname)
+            g = self.raw(fname)  # the Integer and Boolean shapes read the count as an int
             f = self._raw[key] = lambda comp, vrs, n, buf, _g=g: _g(comp, vrs, n.value, buf)
         return f
 

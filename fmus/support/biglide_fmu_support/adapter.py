@@ -523,11 +523,7 @@ class FmuAdapter(Fmi2Slave):
                          f"bool({expr})" if type_name == "Boolean" else expr)
         prelude = "".join(f"    {name}_ = {name}(s)\n" for name in shared.values())
         exec(f"def _get(s):\n{prelude}    return [{', '.join(items)}]\n", namespace)  # noqa: S102
-        f = namespace["_get"]
-        if len(self._fast) >= _FAST_CACHE_SIZE:
-            self._fast.clear()
-        self._fast[key] = f
-        return f
+        return self._remember(key, namespace["_get"])
 
     # -- the native runtime's output cache (fmus/native/biglide_pyrt.c, OutCache) -------------
     def _native_outputs(self, kind: str = "Real") -> tuple:
@@ -630,9 +626,13 @@ class FmuAdapter(Fmi2Slave):
             f = namespace["_set"]
         else:
             f = False
+        return self._remember(("set", vrs), f)
+
+    def _remember(self, key, f):
+        """Keep a compiled getter or setter (bounded: the cache starts over when full)."""
         if len(self._fast) >= _FAST_CACHE_SIZE:
             self._fast.clear()
-        self._fast[("set", vrs)] = f
+        self._fast[key] = f
         return f
 
     @_never_raises("fmi2SetInteger", recover=_setter_diagnosis("fmi2SetInteger", "Integer"),
