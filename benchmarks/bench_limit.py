@@ -45,7 +45,10 @@ def _compiled_copy(tmp: Path) -> str:
     (pkg / "limit_loop.py").write_text(loop.replace("from biglide import cython_shim",
                                                     "from . import cython_shim"))
     names = [m.split(".", 1)[1] for m in fmus.COMPILED_MODULES] + ["limit_loop"]
-    built = compile_sources({f"{LIMIT_PACKAGE}.{n}": (pkg / f"{n}.py").read_bytes() for n in names})
+    # the FMUs' Cython declarations too (their C calls between modules)
+    declarations = {f"{LIMIT_PACKAGE}.{p.stem}": p.read_bytes() for p in pkg.glob("*.pxd")}
+    built = compile_sources({f"{LIMIT_PACKAGE}.{n}": (pkg / f"{n}.py").read_bytes() for n in names},
+                            declarations)
     for module, data in built.items():
         (pkg / (module.split(".", 1)[1] + extension_suffix())).write_bytes(data)
     return LIMIT_PACKAGE

@@ -35,6 +35,7 @@ communication step: that delay is the paper's epsilon_t).
 from __future__ import annotations
 
 import math
+from array import array
 from typing import NamedTuple
 
 try:
@@ -144,7 +145,7 @@ class PdcController:
     body = cython.declare(object, visibility="public")
     a = cython.declare(cython.double, visibility="public")
     Gamma_max = cython.declare(cython.double, visibility="public")
-    _Fflat = cython.declare(tuple, visibility="public")
+    _F = cython.declare(cython.double[:])
     xi1 = cython.declare(cython.double, visibility="public")
     xi2 = cython.declare(cython.double, visibility="public")
     started = cython.declare(cython.bint, visibility="public")
@@ -166,7 +167,9 @@ class PdcController:
         g = gains
         if not (g.hi1 > g.lo1 and g.hi2 > g.lo2):
             raise ControllerError("PDC gains: premise bounds must satisfy lo < hi")
-        self._Fflat = tuple(tuple(v for row in Fi for v in row) for Fi in g.F)
+        # the four Fbar_i flat, rule i at [12 i, 12 i + 12): doubles, so that the compiled law
+        # multiplies C numbers (a tuple's items are Python floats to unbox)
+        self._F = array("d", [v for Fi in g.F for row in Fi for v in row])
         self.reset()
 
     def reset(self) -> None:
@@ -228,29 +231,30 @@ class PdcController:
                    a=cython.double, f10=cython.double, f20=cython.double, f11=cython.double,
                    f21=cython.double, f12=cython.double, f22=cython.double, f13=cython.double,
                    f23=cython.double, f14=cython.double, f24=cython.double, f15=cython.double,
-                   f25=cython.double, A=tuple, B=tuple, C=tuple, D=tuple)
+                   f25=cython.double, F=cython.double[:], viol=cython.bint,
+                   G01=cython.double, G02=cython.double)
     def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
              q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
              dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double,
              Gamma1_prev: cython.double, Gamma2_prev: cython.double) -> object:
         """:meth:`compute` on checked inputs."""
-        g = self.gains
         l1, l2 = internal_forces(self.body, q1, q2, dq1, dq2, Gamma1_prev, Gamma2_prev)
+        g = self.gains
         h1, h2, h3, h4, viol = memberships(l1, l2, g.lo1, g.hi1, g.lo2, g.hi2)
         # Fbar(h) = sum h_i Fbar_i, unrolled (rows f1*, f2* over (q1, q2, dq1, dq2, xi1, xi2))
-        A, B, C, D = self._Fflat
-        f10 = h1 * A[0] + h2 * B[0] + h3 * C[0] + h4 * D[0]
-        f20 = h1 * A[6] + h2 * B[6] + h3 * C[6] + h4 * D[6]
-        f11 = h1 * A[1] + h2 * B[1] + h3 * C[1] + h4 * D[1]
-        f21 = h1 * A[7] + h2 * B[7] + h3 * C[7] + h4 * D[7]
-        f12 = h1 * A[2] + h2 * B[2] + h3 * C[2] + h4 * D[2]
-        f22 = h1 * A[8] + h2 * B[8] + h3 * C[8] + h4 * D[8]
-        f13 = h1 * A[3] + h2 * B[3] + h3 * C[3] + h4 * D[3]
-        f23 = h1 * A[9] + h2 * B[9] + h3 * C[9] + h4 * D[9]
-        f14 = h1 * A[4] + h2 * B[4] + h3 * C[4] + h4 * D[4]
-        f24 = h1 * A[10] + h2 * B[10] + h3 * C[10] + h4 * D[10]
-        f15 = h1 * A[5] + h2 * B[5] + h3 * C[5] + h4 * D[5]
-        f25 = h1 * A[11] + h2 * B[11] + h3 * C[11] + h4 * D[11]
+        F = self._F
+        f10 = h1 * F[0] + h2 * F[12] + h3 * F[24] + h4 * F[36]
+        f20 = h1 * F[6] + h2 * F[18] + h3 * F[30] + h4 * F[42]
+        f11 = h1 * F[1] + h2 * F[13] + h3 * F[25] + h4 * F[37]
+        f21 = h1 * F[7] + h2 * F[19] + h3 * F[31] + h4 * F[43]
+        f12 = h1 * F[2] + h2 * F[14] + h3 * F[26] + h4 * F[38]
+        f22 = h1 * F[8] + h2 * F[20] + h3 * F[32] + h4 * F[44]
+        f13 = h1 * F[3] + h2 * F[15] + h3 * F[27] + h4 * F[39]
+        f23 = h1 * F[9] + h2 * F[21] + h3 * F[33] + h4 * F[45]
+        f14 = h1 * F[4] + h2 * F[16] + h3 * F[28] + h4 * F[40]
+        f24 = h1 * F[10] + h2 * F[22] + h3 * F[34] + h4 * F[46]
+        f15 = h1 * F[5] + h2 * F[17] + h3 * F[29] + h4 * F[41]
+        f25 = h1 * F[11] + h2 * F[23] + h3 * F[35] + h4 * F[47]
         if self.mode == "tracking":
             x0, x1, x2, x3 = q1 - q1_ref, q2 - q2_ref, dq1 - dq1_ref, dq2 - dq2_ref
             ff1, ff2 = inverse_dynamics(self.body, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
@@ -260,9 +264,9 @@ class PdcController:
         xi1, xi2 = self.xi1, self.xi2
         if not self.started:
             # bumpless start: L(h) xi = -(Gamma_hold + F(h) x)  (0.0 + ...: the sum() it was)
-            G0 = holding_forces(self.body, q1, q2)
-            r1 = -(G0[0] + (0.0 + f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3))
-            r2 = -(G0[1] + (0.0 + f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3))
+            G01, G02 = holding_forces(self.body, q1, q2)
+            r1 = -(G01 + (0.0 + f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3))
+            r2 = -(G02 + (0.0 + f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3))
             L11, L12, L21, L22 = f14, f15, f24, f25
             det = L11 * L22 - L12 * L21
             xi1 = (L22 * r1 - L12 * r2) / det

@@ -18,7 +18,15 @@ __all__ = ["compiled", "double", "int", "bint", "Py_ssize_t", "declare", "locals
 #: False here; True inside a compiled module (Cython substitutes its own constant).
 compiled = False
 
-double = float
+
+
+class double(float):
+    """Cython's C double; ``cython.double[:]`` (a typed memoryview of doubles) is this too."""
+
+    def __class_getitem__(cls, _item: Any) -> type:
+        return cls
+
+
 int = int  # noqa: A001,PLW0127 - Cython's C int; a Python int here
 bint = bool
 Py_ssize_t = int

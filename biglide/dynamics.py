@@ -40,6 +40,10 @@ try:
     import cython
 except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
     from . import cython_shim as cython
+if cython.compiled:  # C's sqrt (the libm function Python's math.sqrt calls, without the call)
+    from cython.cimports.libc.math import sqrt
+else:
+    from math import sqrt
 
 from .kinematics import KinematicsError, forward_kinematics
 from .parameters import Parameters
@@ -94,7 +98,7 @@ def _geometry(a: float, q1: float, q2: float):
     if not (c > 0.0 and y2 > 0.0):
         raise KinematicsError(
             f"q=({q1!r}, {q2!r}) m: q2 - q1 must lie in (0, 2a) = (0, {2 * a!r}) m")
-    return c, math.sqrt(y2)
+    return c, sqrt(y2)  # y2 > 0 here: C's sqrt compiled, the same correctly rounded value
 
 
 class JointMass(NamedTuple):
@@ -444,7 +448,8 @@ def internal_forces(body: RigidBody, q1: float, q2: float, dq1: float, dq2: floa
     same equations in closed form about eight times faster than P, L, Q, W assembled term
     by term (:func:`internal_forces_eq17`); the two agree to round-off (tests/test_dynamics.py).
     """
-    return joint_accelerations(body, q1, q2, dq1, dq2, G1, G2)[2:]
+    _, _, lam1, lam2 = joint_accelerations(body, q1, q2, dq1, dq2, G1, G2)
+    return lam1, lam2
 
 
 def internal_forces_eq17(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,

@@ -15,6 +15,15 @@ from __future__ import annotations
 
 import math
 
+try:
+    import cython
+except ImportError:  # no Cython: biglide.cython_shim's no-op declarations
+    from . import cython_shim as cython
+if cython.compiled:  # C's sqrt (the libm function Python's math.sqrt calls, without the call)
+    from cython.cimports.libc.math import sqrt
+else:
+    from math import sqrt
+
 __all__ = [
     "WORKSPACE_Q1", "WORKSPACE_Q2", "KinematicsError", "C", "inverse_kinematics",
     "forward_kinematics", "jacobians", "passive_angles", "passive_rates", "joint_velocities",
@@ -73,7 +82,7 @@ def forward_kinematics(a: float, q1: float, q2: float) -> tuple[float, float]:
             f"q=({q1!r}, {q2!r}) m: q2 - q1 = {q2 - q1!r} m must lie in (0, 2a) = (0, {2 * a!r}) m, "
             f"away from the singularities (legs vertical at 0, aligned with the rail at 2a)"
         )
-    return 0.5 * (q1 + q2), math.sqrt(a * a - c * c)
+    return 0.5 * (q1 + q2), sqrt(a * a - c * c)  # > 0: checked above
 
 
 def jacobians(q1: float, q2: float, x: float, y: float):

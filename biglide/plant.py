@@ -33,6 +33,10 @@ try:
     import cython
 except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
     from . import cython_shim as cython
+if cython.compiled:  # C's exp (the libm function Python's math.exp calls, without the call)
+    from cython.cimports.libc.math import exp
+else:
+    from math import exp
 
 from .dynamics import (RigidBody, holding_forces, joint_accelerations, joint_mass_matrix,
                        leg_forces, linkage_body)
@@ -378,13 +382,13 @@ class AugmentedPlant:
             a1 = 0.0
             f1 = 0.0
         else:
-            f1 = m1 * (fc + (fs - fc) * math.exp(-(v1 / vs) ** 2)) if self._friction else 0.0
+            f1 = m1 * (fc + (fs - fc) * exp(-(v1 / vs) ** 2)) if self._friction else 0.0
             a1 = (Ga1 - self._b1 * v1 - Gt1 - f1) / self._ma
         if m2 == _STUCK:
             a2 = 0.0
             f2 = 0.0
         else:
-            f2 = m2 * (fc + (fs - fc) * math.exp(-(v2 / vs) ** 2)) if self._friction else 0.0
+            f2 = m2 * (fc + (fs - fc) * exp(-(v2 / vs) ** 2)) if self._friction else 0.0
             a2 = (Ga2 - self._b2 * v2 - Gt2 - f2) / self._ma
         w1: cython.double = v1 - dq1
         w2: cython.double = v2 - dq2

@@ -676,10 +676,11 @@ def _module_of(arcname: str) -> str | None:
     return ".".join(arcname[:-3].split("/")[1:])
 
 
-def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tuple[str, bytes]]
-                  ) -> dict:
+def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tuple[str, bytes]],
+                  declarations: Mapping[str, bytes]) -> dict:
     """Add the compiled modules of ``sources`` (``{module: (renamed arcname, source)}``) next
-    to their sources in ``out``; returns the build record's ``"compiled"`` entry."""
+    to their sources in ``out``; ``declarations``: the bundled packages' Cython ``.pxd``
+    files (``{renamed module: source}``); returns the build record's ``"compiled"`` entry."""
     from . import fmucompile
 
     if not spec.compiled_modules or spec.compile == "off":
@@ -692,7 +693,8 @@ def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tup
     renamed = {arc[len("resources/"):-3].replace("/", "."): (arc, src)
                for arc, src in sources.values()}
     try:
-        built = fmucompile.compile_sources({m: src for m, (_, src) in renamed.items()})
+        built = fmucompile.compile_sources({m: src for m, (_, src) in renamed.items()},
+                                           declarations)
     except fmucompile.CompileError as exc:
         if spec.compile == "on":
             raise BuildError(f"{spec.model_name}: compile='on': {exc}") from exc
@@ -779,6 +781,7 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                                                   dir=out_dir)
                 os.close(fd)
                 to_compile: dict[str, tuple[str, bytes]] = {}
+                declarations: dict[str, bytes] = {}
                 try:
                     with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as out:
                         for item in zf.infolist():
@@ -801,7 +804,11 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                             module = _module_of(original)
                             if module in spec.compiled_modules:
                                 to_compile[module] = (item.filename, data)
-                        info["compiled"] = _compile_into(out, spec, to_compile)
+                            elif _in_bundled_package(item.filename) \
+                                    and item.filename.endswith(".pxd"):
+                                declarations[item.filename[len("resources/"):-4]
+                                             .replace("/", ".")] = data
+                        info["compiled"] = _compile_into(out, spec, to_compile, declarations)
                         for name, data in native_files.items():
                             out.writestr(zipfile.ZipInfo(name, date_time=(2000, 1, 1, 0, 0, 0)), data)
                         out.writestr("modelDescription.xml", md)

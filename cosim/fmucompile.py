@@ -97,22 +97,44 @@ def _directives(source: bytes) -> tuple[str, ...]:
     return DIRECTIVES + ("annotation_typing=False",)
 
 
-def _digest(module: str, source: bytes, cc: str, include: str) -> str:
+def _digest(module: str, source: bytes, declarations: Mapping[str, bytes], cc: str,
+            include: str) -> str:
     h = hashlib.sha256()
     h.update(f"{module}\n{cython_version()}\n{cc}\n{include}\n{extension_suffix()}\n"
              f"{' '.join(CFLAGS)}\n{' '.join(_directives(source))}\n{sys.version}\n".encode())
     h.update(source)
+    # every declaration file: a module's C calls into another depend on that one's .pxd
+    for name in sorted(declarations):
+        h.update(f"\n{name}.pxd\n".encode())
+        h.update(declarations[name])
     return h.hexdigest()
 
 
-def _compile_one(module: str, source: bytes, cc: str, include: str, work: Path) -> bytes:
+def _package_tree(root: Path, module: str, source: bytes,
+                  declarations: Mapping[str, bytes]) -> Path:
+    """Lay ``module`` and the ``.pxd`` files out as their package under ``root`` (Cython
+    resolves a relative ``cimport`` through the package's directories); returns the .py."""
+    files = {f"{m.replace('.', '/')}.pxd": data for m, data in declarations.items()}
+    files[f"{module.replace('.', '/')}.py"] = source
+    for rel, data in files.items():
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        for parent in path.relative_to(root).parents:
+            if parent != Path("."):
+                (root / parent / "__init__.py").touch()
+    return root / f"{module.replace('.', '/')}.py"
+
+
+def _compile_one(module: str, source: bytes, declarations: Mapping[str, bytes], cc: str,
+                 include: str, work: Path) -> bytes:
     """Translate and compile one module; returns the extension module's bytes."""
-    stem = module.replace(".", "_")
-    py = work / f"{stem}.py"
-    c = work / f"{stem}.c"
-    so = work / f"{stem}.so"
-    py.write_bytes(source)
-    cmd = [sys.executable, "-m", "cython", "-3", "--module-name", module, "-o", str(c)]
+    root = work / module  # one tree per module: the modules are compiled in parallel
+    py = _package_tree(root, module, source, declarations)
+    c = root / "module.c"
+    so = root / "module.so"
+    cmd = [sys.executable, "-m", "cython", "-3", "--module-name", module, "-I", str(root),
+           "-o", str(c)]
     for d in _directives(source):
         cmd += ["-X", d]
     _run(cmd + [str(py)], module, "Cython")
@@ -127,10 +149,15 @@ def _run(cmd: list[str], module: str, tool: str) -> None:
                            f"{proc.stdout}{proc.stderr}")
 
 
-def compile_sources(sources: Mapping[str, bytes]) -> dict[str, bytes]:
+def compile_sources(sources: Mapping[str, bytes], declarations: Mapping[str, bytes] | None = None
+                    ) -> dict[str, bytes]:
     """``{dotted module name: source}`` -> ``{dotted module name: extension module bytes}``.
 
-    The names are the ones the modules are imported under (the FMU's renamed package). Raises
+    The names are the ones the modules are imported under (the FMU's renamed package).
+    ``declarations``: ``{dotted module name: .pxd source}`` of the package (Cython's
+    declarations: a module's ``.pxd`` beside its source, and the ones it ``cimport`` s). A
+    module that ``cimport`` s another calls it as C and needs it compiled too: compile the set
+    together. Raises
     :class:`CompileError` without Cython or a C compiler, or when a module does not compile.
     """
     if cython_version() is None:
@@ -140,11 +167,12 @@ def compile_sources(sources: Mapping[str, bytes]) -> dict[str, bytes]:
         raise CompileError(f"no C compiler (cc/gcc, or $CC) or no Python.h in "
                            f"{sysconfig.get_paths().get('include')}")
     cc, include = tc
+    declarations = dict(declarations or {})
     cache = cache_dir()
     out: dict[str, bytes] = {}
     todo: dict[str, bytes] = {}
     for module, source in sources.items():
-        hit = cache / f"{_digest(module, source, cc, include)}.so"
+        hit = cache / f"{_digest(module, source, declarations, cc, include)}.so"
         if hit.is_file():
             out[module] = hit.read_bytes()
         else:
@@ -153,12 +181,13 @@ def compile_sources(sources: Mapping[str, bytes]) -> dict[str, bytes]:
         with tempfile.TemporaryDirectory(prefix="biglide_compile_") as tmp:
             # one module per core: Cython and the compiler are both single-threaded
             with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as ex:
-                futures = {m: ex.submit(_compile_one, m, src, cc, include, Path(tmp))
+                futures = {m: ex.submit(_compile_one, m, src, declarations, cc, include,
+                                        Path(tmp))
                            for m, src in todo.items()}
                 built = {m: f.result() for m, f in futures.items()}
         for module, data in built.items():
             out[module] = data
-            _store(cache, _digest(module, todo[module], cc, include), data)
+            _store(cache, _digest(module, todo[module], declarations, cc, include), data)
     return {m: out[m] for m in sources}
 
 

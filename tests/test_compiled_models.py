@@ -136,3 +136,54 @@ def test_an_unknown_compile_mode_is_refused(tmp_path):
 
     with pytest.raises(BuildError, match="compile='fast': expected one of auto, on, off"):
         fmus.build_all(tmp_path, names=["BiglidePlant"], compile="fast")
+
+
+_CAPI = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import importlib
+pkg = sys.argv[2]
+dyn = importlib.import_module(pkg + ".dynamics")
+control = importlib.import_module(pkg + ".control")
+design = importlib.import_module(pkg + ".pdc_design")
+out = {"dynamics": dyn.__file__, "capi": sorted(getattr(dyn, "__pyx_capi__", {}))}
+body = dyn.nominal_body(importlib.import_module(pkg + ".parameters").NOMINAL)
+out["qdd"] = list(dyn.joint_accelerations(body, -0.03, 0.03, 0.0, 0.0, 1.0, -1.0))
+ctrl = control.PdcController(design.embedded_gains())
+try:  # sliders in the wrong order: the C call chain law -> internal_forces -> _geometry raises
+    ctrl.compute(0.03, -0.03, 0.0, 0.0, 0.03, -0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    out["error"] = None
+except dyn.KinematicsError as e:
+    out["error"] = str(e)
+print(json.dumps(out))
+"""
+
+
+def test_compiled_modules_call_each_other_as_c_and_keep_python_errors(project_fmus, tmp_path):
+    """The .pxd declarations make the calls between the compiled modules C calls (the module
+    exports them through its C API); a KinematicsError raised three C calls deep still reaches
+    the Python caller with its message."""
+    path = project_fmus["BiglidePlant"]
+    with zipfile.ZipFile(path) as zf:
+        zf.extractall(tmp_path)
+    package = read_build_info(path)["module_names"]["biglide"]
+    proc = subprocess.run([sys.executable, "-c", _CAPI, str(tmp_path / "resources"), package],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    assert out["dynamics"].endswith(fmucompile.extension_suffix())
+    assert {"_geometry", "joint_accelerations", "inverse_dynamics", "internal_forces"} <= set(out["capi"])
+    from biglide.dynamics import joint_accelerations, nominal_body
+    from biglide.parameters import NOMINAL
+    assert out["qdd"] == list(joint_accelerations(nominal_body(NOMINAL), -0.03, 0.03, 0.0, 0.0, 1.0, -1.0))
+    assert out["error"] is not None and "q2 - q1 must lie in (0, 2a)" in out["error"]
+
+
+def test_a_changed_declaration_file_is_a_new_cache_entry():
+    """The cache key of a compiled module covers the .pxd files (a C call into another module
+    depends on that module's declarations)."""
+    src = b"import cython\n"
+    a = fmucompile._digest("p.m", src, {"p.d": b"cpdef double f(double x)\n"}, "cc", "inc")
+    b = fmucompile._digest("p.m", src, {"p.d": b"cpdef double f(double y)\n"}, "cc", "inc")
+    c = fmucompile._digest("p.m", src, {}, "cc", "inc")
+    assert len({a, b, c}) == 3
