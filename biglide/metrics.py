@@ -49,6 +49,17 @@ MEMBERSHIPS = ("controller.h1", "controller.h2", "controller.h3", "controller.h4
 DIVERGENCE_MARGIN = 0.001
 
 
+def _workspace_box() -> dict[str, tuple[float, float]]:
+    """``{plant.q1: (lo, hi), plant.q2: (lo, hi)}`` [m]: where :func:`left_workspace` is
+    silent (the workspace box widened by ``STROKE_MARGIN - DIVERGENCE_MARGIN``)."""
+    from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
+    from .plant import STROKE_MARGIN
+
+    m = STROKE_MARGIN - DIVERGENCE_MARGIN
+    return {"plant.q1": (WORKSPACE_Q1[0] - m, WORKSPACE_Q1[1] + m),
+            "plant.q2": (WORKSPACE_Q2[0] - m, WORKSPACE_Q2[1] + m)}
+
+
 def left_workspace(time, values):
     """``[simulation] stop_condition`` of the paper's scenarios: the robot is lost.
 
@@ -57,15 +68,14 @@ def left_workspace(time, values):
     ``biglide.plant.STROKE_MARGIN``), before the plant reports leaving them as an error.
     Needs ``plant.q1`` and ``plant.q2`` recorded.
     """
-    from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
     from .plant import STROKE_MARGIN
 
     m = STROKE_MARGIN - DIVERGENCE_MARGIN
-    for name, (lo, hi) in (("plant.q1", WORKSPACE_Q1), ("plant.q2", WORKSPACE_Q2)):
+    for name, (lo, hi) in _workspace_box().items():
         q = values[name]
-        if not (lo - m <= q <= hi + m):
+        if not (lo <= q <= hi):
             return (f"diverged: {name} = {q:.6g} m at t = {time:.6g} s is outside "
-                    f"[{lo - m:.4f}, {hi + m:.4f}] m (the workspace box widened by {m * 1e3:g} mm): "
+                    f"[{lo:.4f}, {hi:.4f}] m (the workspace box widened by {m * 1e3:g} mm): "
                     f"the robot is lost")
     return None
 
@@ -77,6 +87,9 @@ def _left_workspace_failure(message: str) -> str | None:
 
 
 left_workspace.failure_status = _left_workspace_failure
+# the master tests this box itself and calls left_workspace only for a row outside it
+# (cosim/observer/recorder.py): one call per record point was most of the recorder's cost
+left_workspace.box = _workspace_box
 
 
 def _trapz(t, f) -> float:

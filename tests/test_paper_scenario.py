@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
@@ -260,3 +261,39 @@ def test_parameter_out_of_declared_range_is_refused_before_the_run(scenario_dir,
     assert not (out / "results.csv").exists()
     p = cosim("run", scenario_dir / "paper.toml", "--set", "controller.m=-0.1", "--output-dir", out)
     assert p.returncode == 2 and "controller.parameters.m = -0.1 kg" in p.stderr
+
+
+def test_a_stop_conditions_box_skips_its_calls_and_changes_nothing(scenario_dir):
+    """``left_workspace.box``: the recorder tests the box and calls the stop condition only for
+    a row outside it. The lost robot (20 kg) stops at the same row with the same message and the
+    same rows as with the condition called at every record point; it is called once."""
+    from cosim import master, scenario as sc
+
+    from biglide.metrics import left_workspace
+
+    calls = {"boxed": 0, "plain": 0}
+
+    def boxed(t, values):
+        calls["boxed"] += 1
+        return left_workspace(t, values)
+
+    def plain(t, values):
+        calls["plain"] += 1
+        return left_workspace(t, values)
+
+    boxed.box = left_workspace.box
+    results = {}
+    for name, hook in (("boxed", boxed), ("plain", plain)):
+        s = sc.load(scenario_dir / "paper.toml")
+        s = sc.apply_option(s, "payload", 20.0)
+        sc.set_times(s, None, 0.15)
+        sc.validate(s)
+        results[name] = master.run(s, stop_condition=hook)
+    b, p = results["boxed"], results["plain"]
+    assert b.status == p.status == "diverged"
+    assert b.message == p.message and "the robot is lost" in b.message
+    assert np.array_equal(b.time, p.time) and np.array_equal(b.values, p.values, equal_nan=True)
+    assert calls["boxed"] == 1
+    assert calls["plain"] == len(p.time)
+    lo, hi = left_workspace.box()["plant.q2"]
+    assert lo < 0.147 < hi  # the box is the workspace's, widened (q2's centre 147 mm)

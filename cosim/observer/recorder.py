@@ -23,7 +23,13 @@ __all__ = ["RecordRead", "Recorder", "RowView", "StopCondition"]
 
 StopCondition = Callable[[float, Mapping[str, float]], Any]
 """``stop(time, values) -> falsy | True | "reason"``, called at every record point with the
-recorded values; a truthy answer stops the run with status ``"diverged"``."""
+recorded values; a truthy answer stops the run with status ``"diverged"``.
+
+A stop condition may declare the box it tests: an attribute ``box``, ``{name: (lo, hi)}`` or
+a callable returning that, promising a falsy answer whenever every named value lies in its
+closed interval. The recorder then tests the box itself and calls the condition only for a
+row outside it (or holding a NaN); with a box naming a variable that is not recorded, it is
+called at every record point as without one."""
 
 
 class RecordRead(NamedTuple):
@@ -54,6 +60,28 @@ class RowView(Mapping):
         return len(self._index)
 
 
+def _box_columns(stop_condition, names: list[str]) -> tuple | None:
+    """The stop condition's declared box as ``((column, lo, hi), ...)``, or None (no box, or
+    one naming a variable that is not recorded)."""
+    box = getattr(stop_condition, "box", None)
+    if box is None:
+        return None
+    if callable(box):
+        box = box()
+    index = {n: k for k, n in enumerate(names)}
+    if not box or any(name not in index for name in box):
+        return None
+    return tuple((index[name], float(lo), float(hi)) for name, (lo, hi) in box.items())
+
+
+def _inside(row, box: tuple) -> bool:
+    """Every boxed value of ``row`` in its interval (False for a NaN)."""
+    for k, lo, hi in box:
+        if not lo <= row[k] <= hi:
+            return False
+    return True
+
+
 class Recorder:
     """Records ``names`` (``instance.variable``); ``times`` and ``values`` (shape
     ``(n_rows, len(names))``) hold the rows, ``rows`` how many are written. :meth:`attach`
@@ -64,6 +92,7 @@ class Recorder:
         self.names = list(names)
         self.stop_condition = stop_condition
         self._row_view = RowView(self.names) if stop_condition is not None else None
+        self._box = _box_columns(stop_condition, self.names)
         self.reads: list[list[RecordRead]] = []
         self.copies: list[tuple] = []
         """(view of a read buffer, its columns in the row: a slice or an index array)"""
@@ -126,7 +155,7 @@ class Recorder:
         """``(sample, record)`` as closures: the loop calls them at every base step, and
         closure variables are cheaper to read than attributes."""
         reads, copies, times, values = self.reads, self.copies, self.times, self.values
-        stop_condition, row_view = self.stop_condition, self._row_view
+        stop_condition, row_view, box = self.stop_condition, self._row_view, self._box
 
         def sample(instances) -> None:
             for i in instances:
@@ -146,7 +175,7 @@ class Recorder:
                 k = next(k for k in range(len(row)) if not math.isfinite(row[k]))
                 raise Stop(DIVERGED, self.col_instance[k], f"non-finite value: "
                            f"{self.names[k]} = {float(row[k])!r} at t = {float(times[r])!r}", keep_row=True)
-            if stop_condition is not None:
+            if stop_condition is not None and not (box and _inside(row, box)):
                 row_view.row = row
                 answer = stop_condition(times[r], row_view)
                 if answer:

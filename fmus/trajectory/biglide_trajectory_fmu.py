@@ -40,8 +40,17 @@ class _Clock:
         self.t = float(state[0])
 
 
-def _getter(i):
-    return lambda fmu, _i=i: fmu._model.point()[_i]
+def _point(fmu):
+    return fmu._model.point()
+
+
+def _getter(name):
+    def get(fmu):
+        return getattr(fmu._model.point(), name)
+
+    # a batch read (the adapter's compiled getters) evaluates the point once for all fields
+    get.via = (_point, name)
+    return get
 
 
 _UNITS = ("m", "m", "m/s", "m/s", "m/s2", "m/s2", "m", "m", "m/s", "m/s", "m/s2", "m/s2")
@@ -63,7 +72,7 @@ class BiglideTrajectory(FmuAdapter):
                    "rest-to-rest angle law) and its joint-space image with exact derivatives; SI units")
     default_experiment = default_experiment()
 
-    VARIABLES = tuple(out(n, u, d, _getter(i)) for i, (n, u, d) in enumerate(zip(_FIELDS, _UNITS, _DESCR))) + (
+    VARIABLES = tuple(out(n, u, d, _getter(n)) for n, u, d in zip(_FIELDS, _UNITS, _DESCR)) + (
         FAULT_CODE,
         par("xc", "m", "circle centre, x (default: workspace centre FK(72 mm, 147 mm), 109.5 mm: the paper's "
                        "scenario)", _XC),
