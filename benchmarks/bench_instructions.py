@@ -3,8 +3,9 @@
 Wall-clock figures on a shared 2-core VM move by 50 % from hour to hour; instruction counts do
 not (two runs agree to 0.2 %). This benchmark runs ``scenarios/paper.toml --eps 1e-3`` (0.5 s,
 500 steps; PDC and CTC) under ``valgrind --tool=callgrind`` with the instrumentation switched
-on only inside the stepping loop: a stop-condition hook (``benchmarks/instructions_hook.py``)
-calls ``CALLGRIND_START_INSTRUMENTATION`` at the first record point and stops at the last,
+on only inside the stepping loop: a progress callback (``benchmarks/instructions_hook.py``,
+called at the first base step and at the end) calls ``CALLGRIND_START_INSTRUMENTATION`` at the
+start and stops at the end,
 through a ten-line C library compiled here against ``valgrind/callgrind.h``. So set-up,
 imports and unzipping are not counted; the master's loop, the FMI calls and the FMUs are.
 
@@ -43,9 +44,9 @@ s = sc.apply_option(s, "eps", 1e-3)
 sc.set_times(s, None, duration)
 for f in s.fmus.values():
     f.path = Path(fmu_dir) / f.path.name
-s.stop_condition = "benchmarks.instructions_hook:hook"
 sc.validate(s)
-r = master.run(s)
+from benchmarks.instructions_hook import hook
+r = master.run(s, progress=hook, progress_every=10 ** 9)
 assert r.ok, r.message
 """
 

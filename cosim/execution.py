@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from .algorithm import native
 from .algorithm.adaptive import adaptive_loop
 from .algorithm.connections import Connections
 from .algorithm.fixed_step import ALGORITHMS, stepper  # noqa: F401
@@ -216,6 +217,9 @@ def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
     recorder.allocate(sched.n_rows)
     if loop_stats is not None and loop_stats.adaptive is not None:
         return adaptive_loop(s, conns, sched, recorder, progress, loop_stats.adaptive)
+    plan = native.plan(s, conns, sched, recorder, loop_stats)
+    if plan is not None:  # the same loop in C (cosim/algorithm/native.py)
+        return native.run(plan, s, sched, progress, progress_every)
     step = make_stepper(s, conns, sched, loop_stats)
     return _loop(s, sched, step, recorder, progress, progress_every)
 

@@ -155,7 +155,8 @@ class Recorder:
         """``(sample, record)`` as closures: the loop calls them at every base step, and
         closure variables are cheaper to read than attributes."""
         reads, copies, times, values = self.reads, self.copies, self.times, self.values
-        stop_condition, row_view, box = self.stop_condition, self._row_view, self._box
+        stop_condition, box = self.stop_condition, self._box
+        nonfinite_stop, check_row = self.nonfinite_stop, self.check_row
 
         def sample(instances) -> None:
             for i in instances:
@@ -172,18 +173,32 @@ class Recorder:
             times[r] = clean_time(t)
             x = row.sum()
             if x - x:  # NaN or inf somewhere (one sum instead of a test per column)
-                k = next(k for k in range(len(row)) if not math.isfinite(row[k]))
-                raise Stop(DIVERGED, self.col_instance[k], f"non-finite value: "
-                           f"{self.names[k]} = {float(row[k])!r} at t = {float(times[r])!r}", keep_row=True)
+                stop = nonfinite_stop(r)
+                if stop is not None:  # (else only the sum overflowed)
+                    raise stop
             if stop_condition is not None and not (box and _inside(row, box)):
-                row_view.row = row
-                answer = stop_condition(times[r], row_view)
-                if answer:
-                    reason = answer if isinstance(answer, str) else "stop condition met"
-                    raise Stop(DIVERGED, None, f"{reason} at t = {float(times[r])!r}", keep_row=True)
+                check_row(r)
             self.rows = r + 1
 
         return sample, record
+
+    def nonfinite_stop(self, r: int) -> Stop | None:
+        """The :class:`Stop` (the row kept) for row ``r``'s first NaN/inf, or None."""
+        row = self.values[r]
+        for k in range(len(row)):
+            if not math.isfinite(row[k]):
+                return Stop(DIVERGED, self.col_instance[k], f"non-finite value: {self.names[k]} = "
+                            f"{float(row[k])!r} at t = {float(self.times[r])!r}", keep_row=True)
+        return None
+
+    def check_row(self, r: int) -> None:
+        """Ask the stop condition about the written row ``r``; raises :class:`Stop` (the row
+        kept) when it answers."""
+        self._row_view.row = self.values[r]
+        answer = self.stop_condition(self.times[r], self._row_view)
+        if answer:
+            reason = answer if isinstance(answer, str) else "stop condition met"
+            raise Stop(DIVERGED, None, f"{reason} at t = {float(self.times[r])!r}", keep_row=True)
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         """``(time, values)`` of the rows written."""

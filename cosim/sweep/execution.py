@@ -79,6 +79,9 @@ class _Sink:
         self.last_write = 0.0
         self.last_cost = 0.0
         self.done: list[str] = []
+        #: ``() -> bool``: a signal arrived (checked after each row: the handler's own
+        #: KeyboardInterrupt is lost when it lands in a gc callback or a ``__del__``)
+        self.signalled = lambda: False
 
     def add(self, out: dict) -> None:
         row = out["row"]
@@ -97,6 +100,8 @@ class _Sink:
         now = time.monotonic()
         if now - self.last_write >= max(self.every, 10.0 * self.last_cost):
             self.flush()
+        if self.signalled():
+            raise KeyboardInterrupt
 
     def flush(self) -> None:
         t0 = time.monotonic()
@@ -434,6 +439,7 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
 
         old_handlers = {sig: signal.signal(sig, on_signal)
                         for sig in (signal.SIGINT, signal.SIGTERM)}
+        sink.signalled = lambda: bool(summary["signal"])
     try:
         if tasks:
             _run_tasks(tasks, sink, serial=serial, client=client, scheduler=scheduler,

@@ -1,0 +1,305 @@
+"""The fixed-step loop in C: the same base steps as :func:`cosim.execution._loop` with the
+:func:`~cosim.algorithm.fixed_step.stepper` and the recorder, without Python between the FMI
+calls.
+
+The Python loop spends about as many instructions on itself and on ctypes (13 foreign calls
+per step of the paper's system, each converting its arguments) as the three FMUs spend on
+their models. Here one call of ``cosim_run`` (``native_loop.c``) does a chunk of base steps
+through the FMUs' own function pointers, writing the record rows into the recorder's arrays;
+it returns to Python for what needs Python: a failure's message (built by the same
+functions as in the Python loop), a stop condition's answer, progress, a full chunk of
+streamed rows, and signals (checked between chunks of at most :data:`CHUNK` steps).
+
+Used when the run is plain fixed-step (no iterated loops, rollback, waveform iteration,
+adaptive steps or real-time pacing), every FMU is FMI 2.0, and the stop condition is absent
+or declares its box (:mod:`cosim.observer.recorder`); otherwise, or with ``COSIM_LOOP=python``,
+or where no C compiler built the loop, the Python loop runs. Both give the same rows bit for
+bit (tests/test_native_loop.py).
+
+The loop is compiled once per source and compiler into the user's cache
+(``$COSIM_LOOP_CACHE``, default ``~/.cache/biglide-cosim/loop``), like the FMUs' binaries.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+import numpy as np
+
+from ..fmi.instance import Instance
+from ..fmi.status import DIVERGED, Stop, failure, step_failure
+from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
+from ..timegrid import clean_time
+
+__all__ = ["CHUNK", "LOOP_ENV", "library", "plan", "run"]
+
+#: Base steps per call at most: how late a signal can be noticed (about 10 ms at 1 ms steps).
+CHUNK = 128
+#: ``COSIM_LOOP=python`` runs the Python loop always.
+LOOP_ENV = "COSIM_LOOP"
+_CACHE_ENV = "COSIM_LOOP_CACHE"
+_SOURCE = Path(__file__).with_name("native_loop.c")
+_CFLAGS = ("-shared", "-fPIC", "-O2", "-fno-strict-aliasing", "-ffp-contract=off")
+
+DONE, PAUSED, NEED_FLUSH, ROW_NONFINITE, CHECK_ROW, READ_FAILED, GET_FAILED, \
+    NONFINITE_INPUT, SET_FAILED, STEP_FAILED = range(10)
+
+
+class _Call(Structure):
+    _fields_ = [("fn", c_void_p), ("component", c_void_p), ("vrs", c_void_p), ("n", c_size_t),
+                ("buffer", c_void_p), ("instance", c_int), ("real", c_int)]
+
+
+class _Copy(Structure):
+    _fields_ = [("buffer", c_void_p), ("real", c_int), ("n", c_int), ("columns", c_void_p)]
+
+
+class _Inst(Structure):
+    _fields_ = [("do_step", c_void_p), ("component", c_void_p), ("H", c_double), ("M", c_long),
+                ("all_begin", c_int), ("all_end", c_int), ("step_begin", c_int),
+                ("step_end", c_int), ("set_begin", c_int), ("set_end", c_int),
+                ("read_begin", c_int), ("read_end", c_int)]
+
+
+class _Phase(Structure):
+    _fields_ = [("due_begin", c_int), ("due_end", c_int), ("reads_begin", c_int),
+                ("reads_end", c_int), ("record", c_int)]
+
+
+class _Plan(Structure):
+    _fields_ = [("N", c_long), ("P", c_long), ("t0", c_double), ("base", c_double),
+                ("insts", c_void_p), ("phases", c_void_p), ("due_list", c_void_p),
+                ("reads_list", c_void_p), ("transfers", c_void_p), ("sets", c_void_p),
+                ("reads", c_void_p), ("any_all", c_int), ("any_step", c_int),
+                ("copies", c_void_p), ("n_copies", c_int), ("n_cols", c_int),
+                ("values", c_void_p), ("times", c_void_p), ("capacity", c_long),
+                ("rows", c_long), ("box_cols", c_void_p), ("box_lo", c_void_p),
+                ("box_hi", c_void_p), ("n_box", c_int),
+                ("n", c_long), ("instance", c_int), ("status", c_int), ("index", c_int),
+                ("h", c_double)]
+
+
+def _cache() -> Path:
+    env = os.environ.get(_CACHE_ENV)
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "biglide-cosim" / "loop"
+
+
+_LIB: list = []  # [the loaded library or None], once per process
+
+
+def library():
+    """The compiled loop (ctypes CDLL), or None without a C compiler (then the Python loop
+    runs; compile errors are not hidden: they raise)."""
+    if _LIB:
+        return _LIB[0]
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        _LIB.append(None)
+        return None
+    source = _SOURCE.read_bytes()
+    digest = hashlib.sha256(source + f"\n{cc}\n{' '.join(_CFLAGS)}".encode()).hexdigest()[:16]
+    so = _cache() / f"native_loop_{digest}.so"
+    if not so.is_file():
+        so.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=so.parent, prefix=".native_loop.", suffix=".so")
+        os.close(fd)
+        try:
+            proc = subprocess.run([cc, *_CFLAGS, "-o", tmp, str(_SOURCE), "-lm"],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"cosim: compiling {_SOURCE} failed:\n{proc.stderr}")
+            os.replace(tmp, so)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+    lib = ctypes.CDLL(str(so))
+    lib.cosim_run.argtypes = [POINTER(_Plan), c_long, c_long, c_long, c_int]
+    lib.cosim_run.restype = c_int
+    _LIB.append(lib)
+    return lib
+
+
+def _address(f) -> int:
+    return ctypes.cast(f, c_void_p).value
+
+
+class NativePlan:
+    """The C tables of one run; keeps every array they point into alive."""
+
+    def __init__(self, s, conns, sched, recorder, algorithm):
+        self.keep: list = []
+        self.recorder = recorder
+        self.conns = conns
+        insts = conns.insts
+        transfers, sets, reads = [], [], []
+        rows = []
+        for i, inst in enumerate(insts):
+            a0 = len(transfers)
+            transfers += [self._call(op.get, op.component, op.vrs, op.n, op.view, op.source, 0)
+                          for op in algorithm.before_all[i]]
+            s0 = len(transfers)
+            transfers += [self._call(op.get, op.component, op.vrs, op.n, op.view, op.source, 0)
+                          for op in algorithm.before_step[i]]
+            p0 = len(sets)
+            sets += [self._call(op.set, op.component, op.vrs, op.n, op.buffer, i,
+                                int(op.check is not None)) for op in conns.inputs[i]]
+            r0 = len(reads)
+            reads += [self._call(rd.get, rd.component, rd.vrs, rd.n, rd.buffer, i, 0)
+                      for rd in recorder.reads[i]]
+            rows.append(_Inst(_address(inst.raw("fmi2DoStep")), inst.component.value,
+                              sched.steps[i], sched.multiples[i], a0, s0, s0, len(transfers),
+                              p0, len(sets), r0, len(reads)))
+        due, rds, phases = [], [], []
+        for ph in sched.phases:
+            d0, q0 = len(due), len(rds)
+            due += ph.due
+            rds += ph.reads
+            phases.append(_Phase(d0, len(due), q0, len(rds), int(ph.record)))
+        copies = []
+        for buf, (_view, target) in zip(recorder._buffers, recorder.copies):
+            cols = list(range(target.start, target.stop)) if isinstance(target, slice) \
+                else [int(c) for c in target]
+            carr = self._array(c_int, cols)
+            real = issubclass(buf._type_, c_double)
+            copies.append(_Copy(ctypes.addressof(buf), int(real), len(cols), carr))
+        box = recorder._box or ()
+        p = _Plan()
+        p.N, p.P, p.t0, p.base = sched.n_steps, sched.period, s.start_time, s.base_step
+        p.insts = self._array(_Inst, rows)
+        p.phases = self._array(_Phase, phases)
+        p.due_list = self._array(c_int, due)
+        p.reads_list = self._array(c_int, rds)
+        p.transfers = self._array(_Call, transfers)
+        p.sets = self._array(_Call, sets)
+        p.reads = self._array(_Call, reads)
+        p.any_all = int(any(algorithm.before_all))
+        p.any_step = int(any(algorithm.before_step))
+        p.copies = self._array(_Copy, copies)
+        p.n_copies, p.n_cols = len(copies), len(recorder.names)
+        p.box_cols = self._array(c_int, [k for k, _, _ in box])
+        p.box_lo = self._array(c_double, [lo for _, lo, _ in box])
+        p.box_hi = self._array(c_double, [hi for _, _, hi in box])
+        p.n_box = len(box)
+        self.plan = p
+        self.bind_rows()
+
+    def _array(self, ctype, items) -> int:
+        arr = (ctype * max(1, len(items)))(*items)
+        self.keep.append(arr)
+        return ctypes.addressof(arr)
+
+    def _call(self, fn, component, vrs, n, buffer, instance, real) -> _Call:
+        self.keep.append(fn)
+        return _Call(_address(fn), component.value, ctypes.addressof(vrs), n.value,
+                     ctypes.addressof(buffer), instance, real)
+
+    def bind_rows(self) -> None:
+        """Point the plan at the recorder's row arrays (after its allocate)."""
+        rec, p = self.recorder, self.plan
+        assert rec.values.flags.c_contiguous and rec.values.dtype == np.float64
+        p.values = rec.values.ctypes.data
+        p.times = rec.times.ctypes.data
+        p.capacity = len(rec.times)
+        p.rows = rec.rows
+
+
+def plan(s, conns, sched, recorder, loop_stats) -> NativePlan | None:
+    """The C loop's plan for this run, or None when the Python loop must run it."""
+    if os.environ.get(LOOP_ENV, "").strip().lower() == "python":
+        return None
+    if loop_stats is not None:  # iterated loops, rollback, waveform, adaptive steps, pacing
+        return None
+    if any(type(inst) is not Instance for inst in conns.insts):
+        return None  # FMI 3.0 instances: another calling convention
+    if recorder.stop_condition is not None and not recorder._box:
+        return None  # called at every record point: the Python loop is as fast
+    lib = library()
+    if lib is None:
+        return None
+    from .fixed_step import ALGORITHMS
+
+    return NativePlan(s, conns, sched, recorder, ALGORITHMS[s.algorithm](conns))
+
+
+def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
+    """:func:`cosim.execution._loop` through the C loop; returns the base steps done, raises
+    :class:`Stop` as the Python loop does (``steps``, ``time``, ``rows`` filled in)."""
+    lib, p, rec = library(), np_.plan, np_.recorder
+    N, t0, base = sched.n_steps, s.start_time, s.base_step
+    if progress is not None:
+        every = progress_every or max(1, N // 200)
+        next_progress = 0
+    else:
+        every, next_progress = 0, N + 1
+    n, resume = 0, 0
+    pp = ctypes.byref(p)
+    try:
+        while n < N:
+            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop at this point
+                raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
+                                              f"at t = {clean_time(t0 + n * base)!r}")
+            code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume)
+            n, resume = p.n, 0
+            rec.rows = p.rows
+            if code == DONE:
+                continue
+            if code == PAUSED:
+                progress(clean_time(t0 + n * base), t0, s.stop_time)
+                next_progress += every
+                resume = 1
+            elif code == NEED_FLUSH:
+                rec.flush()
+                np_.bind_rows()
+            else:
+                resume = _handle(np_, code, t0 + n * base)
+        t = t0 + N * base
+        if _SIGNALS.signum:
+            raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
+                                          f"at t = {clean_time(t)!r}")
+        rec.sample(sched.order)  # the final communication point: every instance at the stop time
+        rec.record(t)
+    except Stop as stop:
+        stop.steps, stop.time = n, clean_time(t0 + n * base)
+        stop.rows = rec.rows + (1 if stop.keep_row else 0)
+        raise
+    except KeyboardInterrupt:
+        rec.rows = p.rows
+        raise Stop(INTERRUPTED, None, f"interrupted at t = {clean_time(t0 + p.n * base)!r}",
+                   steps=p.n, rows=rec.rows, time=clean_time(t0 + p.n * base)) from None
+    if progress is not None:
+        progress(clean_time(s.stop_time), t0, s.stop_time)
+    return N
+
+
+def _handle(np_: NativePlan, code: int, t: float) -> int:
+    """A return that needs Python: raise its Stop, or (a row the stop condition lets pass)
+    count the row and return 1 (resume after the record)."""
+    p, rec = np_.plan, np_.recorder
+    if code == ROW_NONFINITE:
+        raise rec.nonfinite_stop(p.rows)
+    if code == CHECK_ROW:
+        rec.check_row(p.rows)  # raises when the stop condition answers
+        p.rows += 1
+        rec.rows = p.rows
+        return 1
+    if code == READ_FAILED:
+        raise failure(p.status, p.instance, "reading recorded variables")
+    if code == GET_FAILED:
+        raise failure(p.status, p.instance, "getting outputs")
+    if code == SET_FAILED:
+        raise failure(p.status, p.instance, "setting inputs")
+    if code == NONFINITE_INPUT:
+        src, what = np_.conns.nonfinite_input(p.instance, p.index)
+        raise Stop(DIVERGED, src, f"non-finite value: {what}")
+    if code == STEP_FAILED:
+        raise step_failure(p.status, p.instance, t, p.h)
+    raise RuntimeError(f"cosim: the C loop returned an unknown code {code}")
