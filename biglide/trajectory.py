@@ -26,6 +26,15 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+try:
+    import cython
+except ImportError:  # no Cython: biglide.cython_shim's no-op declarations
+    from . import cython_shim as cython
+if cython.compiled:  # C's libm functions (the ones Python's math module calls)
+    from cython.cimports.libc.math import cos, sin, sqrt
+else:
+    from math import cos, sin, sqrt
+
 from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, inverse_kinematics, workspace_centre
 from .parameters import NOMINAL
 
@@ -81,7 +90,7 @@ class TrajectoryPoint(NamedTuple):
     ddq2_ref: float
 
 
-def profile_law(profile: int, tau: float):
+def profile_law(profile: cython.int, tau: float):
     """(s, ds/dtau, d2s/dtau2) of the rest-to-rest law at tau (clamped to [0, 1])."""
     if tau <= 0.0:
         return 0.0, 0.0, 0.0
@@ -153,6 +162,11 @@ class CircleTrajectory:
         self._validate()
 
     # -- evaluation ---------------------------------------------------------------------------
+    @cython.locals(t=cython.double, R=cython.double, s=cython.double, ds=cython.double,
+                   dds=cython.double, Ta=cython.double, r=cython.double, dr=cython.double,
+                   ddr=cython.double, ux=cython.double, uy=cython.double, T=cython.double,
+                   k=cython.double, phi=cython.double, w=cython.double, dw=cython.double,
+                   c=cython.double, sn=cython.double)
     def operational(self, t: float):
         """(x, y, dx, dy, ddx, ddy) [m, m/s, m/s^2] at time t [s]."""
         R = self.radius
@@ -171,15 +185,20 @@ class CircleTrajectory:
         phi = self.phase0 + k * s
         w = k * ds / T
         dw = k * dds / (T * T)
-        c, sn = math.cos(phi), math.sin(phi)
+        c, sn = cos(phi), sin(phi)
         return (self.xc + R * c, self.yc + R * sn, -R * sn * w, R * c * w,
                 -R * c * w * w - R * sn * dw, -R * sn * w * w + R * c * dw)
 
+    @cython.locals(t=cython.double, x=cython.double, y=cython.double, dx=cython.double,
+                   dy=cython.double, ddx=cython.double, ddy=cython.double, a=cython.double,
+                   C=cython.double, r=cython.double, dq_y=cython.double, ddq_y=cython.double)
     def evaluate(self, t: float) -> TrajectoryPoint:
         """Operational and joint-space reference at time t [s] (exact derivatives)."""
         x, y, dx, dy, ddx, ddy = self.operational(t)
         a = self.a
-        C = math.sqrt(a * a - y * y)
+        if a * a - y * y < 0.0:  # math.sqrt's ValueError (C's sqrt would return NaN)
+            raise ValueError("math domain error")
+        C = sqrt(a * a - y * y)
         r = y / C
         dq_y = r * dy
         ddq_y = r * ddy + a * a * dy * dy / (C * C * C)

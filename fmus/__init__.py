@@ -39,7 +39,8 @@ UNSIGNED_INTEGERS = ("fault_code", "premise_violation", "premise_violations", "s
 #: The model's modules that carry Cython declarations: shipped compiled as well as in source
 #: (cosim/fmucompile.py; ``$BIGLIDE_FMU_COMPILE`` = auto | on | off, default auto).
 COMPILED_MODULES = ("biglide.kinematics", "biglide.dynamics", "biglide.plant", "biglide.ts_model",
-                    "biglide.control", "biglide.trajectory")
+                    "biglide.control", "biglide.trajectory", "biglide_fmu_support.adapter",
+                    "biglide_fmu_support.controller")
 #: Where ``build_all`` writes each FMI version's FMUs by default (INTERFACE.md).
 DEFAULT_OUTPUT = {2: "build/fmus", 3: "build/fmus3"}
 

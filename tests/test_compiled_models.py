@@ -47,8 +47,10 @@ for f in s.fmus.values():
 sc.validate(s)
 r = master.run(s)
 np.save({out!r}, np.column_stack([r.time, r.values]))
-loaded = {{n: getattr(m, "__file__", "") for n, m in sys.modules.items()
-          if n.startswith("biglide_") and "." in n and "fmu_support" not in n}}
+import re
+# the bundled packages' modules, by their names in the sources (the build-unique suffix dropped)
+loaded = {{re.sub(r"_[0-9a-f]{{12}}[.]", ".", n, count=1): getattr(m, "__file__", "")
+          for n, m in sys.modules.items() if n.startswith("biglide_") and "." in n}}
 print(json.dumps({{"status": r.status, "rows": len(r.time), "names": list(r.names),
                   "modules": loaded, "cython": sys.modules.get("cython") is not None}}))
 """
@@ -77,10 +79,11 @@ def test_fmus_carry_compiled_modules_beside_their_source(project_fmus):
         info = read_build_info(path)
         assert info["compiled"]["status"] == "compiled", (name, info["compiled"])
         assert info["compiled"]["modules"] == sorted(fmus.COMPILED_MODULES)
-        package = info["module_names"]["biglide"]
         listing = set(zipfile.ZipFile(path).namelist())
         for module in fmus.COMPILED_MODULES:
-            stem = module.split(".", 1)[1].replace(".", "/")
+            top, stem = module.split(".", 1)
+            package = info["module_names"][top]  # the FMU's renamed package
+            stem = stem.replace(".", "/")
             assert f"resources/{package}/{stem}.py" in listing, (name, module)
             assert f"resources/{package}/{stem}{suffix}" in listing, (name, module)
 
@@ -103,12 +106,11 @@ def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, t
     b = _run(pure_fmus, tmp_path / "pure.npy", options, 0.5, hide_cython=True)
     # the runs did use the two paths
     suffix = fmucompile.extension_suffix()
-    compiled = {n.split(".", 1)[1]: f.endswith(suffix) for n, f in a["modules"].items()}
-    pure = {n.split(".", 1)[1]: f.endswith(".py") for n, f in b["modules"].items()}
+    compiled = {n: f.endswith(suffix) for n, f in a["modules"].items()}
+    pure = {n: f.endswith(".py") for n, f in b["modules"].items()}
     for module in fmus.COMPILED_MODULES:
-        name = module.split(".", 1)[1]
-        assert compiled[name], (module, a["modules"])
-        assert pure[name], (module, b["modules"])
+        assert compiled[module], (module, a["modules"])
+        assert pure[module], (module, b["modules"])
     assert not b["cython"]
     assert a["status"] == b["status"] and a["rows"] == b["rows"] > 100
     x, y = np.load(tmp_path / "compiled.npy"), np.load(tmp_path / "pure.npy")

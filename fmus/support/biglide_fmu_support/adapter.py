@@ -327,6 +327,19 @@ def _setter_diagnosis(what: str, type_name: str) -> Callable[..., None]:
     return lambda self, exc, vrs, values: self._set_failed(what, type_name, vrs, values, exc)
 
 
+@_never_raises("fmi2SerializeFMUstate", b"null", static=True, recover=lambda exc, state: json.dumps(
+    ["invalid", f"cannot serialise the FMU state: {exc}"]).encode("utf-8"))
+def _state_to_bytes(state) -> bytes:
+    return json.dumps(state, separators=(",", ":"), allow_nan=True).encode("utf-8")
+
+
+@_never_raises("fmi2DeSerializeFMUstate", ("invalid", "cannot deserialise the FMU state"), static=True,
+               recover=lambda exc, data: ("invalid", f"cannot deserialise the FMU state: "
+                                                     f"{type(exc).__name__}: {exc}"))
+def _state_from_bytes(data) -> Any:
+    return _tuplify(json.loads(bytes(data).decode("utf-8")))
+
+
 class FmuAdapter(Fmi2Slave):
     """Base class of the project's FMUs: registration from ``VARIABLES``, callbacks that never raise.
 
@@ -933,15 +946,7 @@ class FmuAdapter(Fmi2Slave):
         self._log_error(f"fmi2SetFMUstate failed while restoring: {self._describe_exception(exc)}; "
                         f"the instance is in error state until a valid state is restored or it is reset")
 
-    @staticmethod
-    @_never_raises("fmi2SerializeFMUstate", b"null", static=True, recover=lambda exc, state: json.dumps(
-        ["invalid", f"cannot serialise the FMU state: {exc}"]).encode("utf-8"))
-    def _fmu_state_to_bytes(state) -> bytes:
-        return json.dumps(state, separators=(",", ":"), allow_nan=True).encode("utf-8")
-
-    @staticmethod
-    @_never_raises("fmi2DeSerializeFMUstate", ("invalid", "cannot deserialise the FMU state"), static=True,
-                   recover=lambda exc, data: ("invalid", f"cannot deserialise the FMU state: "
-                                                         f"{type(exc).__name__}: {exc}"))
-    def _fmu_state_from_bytes(data) -> Any:
-        return _tuplify(json.loads(bytes(data).decode("utf-8")))
+    # staticmethod(...) of the wrapped functions rather than decorators: compiled by Cython,
+    # a @staticmethod above another decorator is lost (the instance would be passed too)
+    _fmu_state_to_bytes = staticmethod(_state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(_state_from_bytes)
