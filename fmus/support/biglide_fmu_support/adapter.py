@@ -502,6 +502,7 @@ class FmuAdapter(Fmi2Slave):
         # the compiled getters read the step-mode table: only used while it is the current one
         self._fast_on = tables is self._get_run
         self._fast_real_key = self._fast_real = None
+        self._fills = {}  # kind -> (vrs, compiled getter) of the runtime's last fill
 
     # -- fast getters ---------------------------------------------------------------------------
     def _compile_getter(self, type_name: str, vrs: tuple):
@@ -519,12 +520,14 @@ class FmuAdapter(Fmi2Slave):
         namespace: dict = {}
         items = []
         shared: dict = {}  # a getter's ``via`` function -> its name: evaluated once per read
+        heads: dict = {}  # the first attribute of a path ("_model") -> its local: read once
         for i, vr in enumerate(vrs):
             if type(vr) is not int or not 0 <= vr < len(table) or table[vr] is None:
                 return None
             via = getattr(table[vr], "via", None)
             if paths[vr] is not None:
-                expr = f"s.{paths[vr]}"
+                head, dot, rest = paths[vr].partition(".")
+                expr = f"{heads.setdefault(head, f'_h{len(heads)}')}.{rest}" if dot else f"s.{head}"
             elif via is not None and _ATTRIBUTE_PATH.match(via[1]):
                 name = shared.setdefault(via[0], f"_v{len(shared)}")
                 namespace[name] = via[0]
@@ -534,7 +537,8 @@ class FmuAdapter(Fmi2Slave):
                 expr = f"_g{i}(s)"
             items.append(f"int({expr})" if type_name == "Integer" else
                          f"bool({expr})" if type_name == "Boolean" else expr)
-        prelude = "".join(f"    {name}_ = {name}(s)\n" for name in shared.values())
+        prelude = "".join(f"    {name}_ = {name}(s)\n" for name in shared.values()) + \
+            "".join(f"    {name} = s.{head}\n" for head, name in heads.items())
         exec(f"def _get(s):\n{prelude}    return [{', '.join(items)}]\n", namespace)  # noqa: S102
         return self._remember(key, namespace["_get"])
 
@@ -551,7 +555,12 @@ class FmuAdapter(Fmi2Slave):
         if not self._fast_on:
             return None
         try:
-            f = self._compile_getter(kind, vrs)
+            last = self._fills.get(kind)
+            if last is not None and last[0] is vrs:  # the runtime passes the same tuple
+                f = last[1]
+            else:
+                f = self._compile_getter(kind, vrs)
+                self._fills[kind] = (vrs, f)
             return None if f is None else f(self)
         except Exception:
             return None
