@@ -161,7 +161,20 @@ class FmuRun:
             self.free()
 
 
+_FRESH: list[str] = []
+
+
+def fresh_extracted(fmu: Path, tag: str) -> str:
+    """Unzip an FMU into a new directory (removed at the end of the session, as the others)."""
+    from fmpy import extract
+
+    d = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix=f"{Path(fmu).stem}_{tag}_"))
+    _FRESH.append(d)
+    return d
+
+
 def cleanup_extracted() -> None:  # pragma: no cover - best effort
-    for d in _EXTRACTED.values():
+    for d in [*_EXTRACTED.values(), *_FRESH]:
         shutil.rmtree(d, ignore_errors=True)
     _EXTRACTED.clear()
+    _FRESH.clear()

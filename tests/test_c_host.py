@@ -18,7 +18,6 @@ import os
 import shutil
 import subprocess
 import sysconfig
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -88,10 +87,12 @@ def host(tmp_path_factory) -> Path:
 
 
 def _extract(fmu: Path) -> tuple[str, object]:
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
+
+    from tests.conftest_fmus import fresh_extracted
 
     md = read_model_description(str(fmu))
-    return str(extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix=f"{fmu.stem}_host_"))), md
+    return str(fresh_extracted(fmu, "host")), md
 
 
 def _plan(md):

@@ -92,9 +92,9 @@ def _compile(source: Path, out: Path) -> Path:
 
 
 def _unzip(fmu: Path) -> str:
-    from fmpy import extract
+    from tests.conftest_fmus import fresh_extracted
 
-    return extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix=f"{fmu.stem}_3_"))
+    return fresh_extracted(fmu, "3")
 
 
 def test_a_c_host_runs_each_fmi3_fmu_with_nothing_preloaded(fmi3_fmus, project_fmus, tmp_path):  # noqa: F811
