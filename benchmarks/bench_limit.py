@@ -44,7 +44,8 @@ def _compiled_copy(tmp: Path) -> str:
     loop = (ROOT / "benchmarks" / "limit_loop.py").read_text()
     (pkg / "limit_loop.py").write_text(loop.replace("from biglide import cython_shim",
                                                     "from . import cython_shim"))
-    names = [m.split(".", 1)[1] for m in fmus.COMPILED_MODULES] + ["limit_loop"]
+    names = [m.split(".", 1)[1] for m in fmus.COMPILED_MODULES
+             if m.startswith("biglide.")] + ["limit_loop"]  # the model (not the adapters)
     # the FMUs' Cython declarations too (their C calls between modules)
     declarations = {f"{LIMIT_PACKAGE}.{p.stem}": p.read_bytes() for p in pkg.glob("*.pxd")}
     built = compile_sources({f"{LIMIT_PACKAGE}.{n}": (pkg / f"{n}.py").read_bytes() for n in names},

@@ -98,6 +98,7 @@ typedef struct {
     PyObject *cls;     /* the Fmi2Slave subclass */
     PyObject *kwargs;  /* its constructor's keyword arguments (for fmi2Reset) */
     PyObject *obj;     /* the instance */
+    PyObject *queue;   /* its log_queue list, read once (pythonfmu's Fmi2Slave makes it once) */
     PyObject *strings; /* keeps the last fmi2GetString results alive */
     VrCache cache[N_CACHES];
     double last_successful_time;
@@ -179,11 +180,14 @@ static int category_enabled(const Instance *c, const char *category) {
 static fmi2Status flush_log(Instance *c) {
     fmi2Status worst = fmi2OK;
     if (c->obj == NULL) return worst;
-    PyObject *queue = PyObject_GetAttr(c->obj, s_log_queue);
-    if (queue == NULL) {
-        PyErr_Clear();
-        return worst;
+    if (c->queue == NULL) { /* once per object: an attribute lookup per call cost ~1k instr */
+        c->queue = PyObject_GetAttr(c->obj, s_log_queue);
+        if (c->queue == NULL) {
+            PyErr_Clear();
+            return worst;
+        }
     }
+    PyObject *queue = c->queue;
     if (PyList_Check(queue) && PyList_GET_SIZE(queue) > 0) {
         Py_ssize_t n = PyList_GET_SIZE(queue);
         PyObject *items = PyList_GetSlice(queue, 0, n);
@@ -227,7 +231,6 @@ static fmi2Status flush_log(Instance *c) {
         Py_XDECREF(items);
         PyErr_Clear();
     }
-    Py_DECREF(queue);
     return worst;
 }
 
@@ -398,6 +401,7 @@ static void release_out_cache(OutCache *k) {
 static void release_python(Instance *c) { /* under the GIL */
     release_out_cache(&c->out[0]);
     release_out_cache(&c->out[1]);
+    Py_CLEAR(c->queue);
     Py_CLEAR(c->obj);
     Py_CLEAR(c->cls);
     Py_CLEAR(c->kwargs);
@@ -725,6 +729,7 @@ static fmi2Status rt_Reset(fmi2Component component) {
         LEAVE(fmi2Error);
     }
     Py_SETREF(c->obj, fresh);
+    Py_CLEAR(c->queue); /* the new object's own list */
     release_out_cache(&c->out[0]); /* the new object names its outputs again */
     release_out_cache(&c->out[1]);
     flush_log(c);

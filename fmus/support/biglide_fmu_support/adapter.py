@@ -454,6 +454,7 @@ class FmuAdapter(Fmi2Slave):
         self._paths = {t: tuple(p if p and _ATTRIBUTE_PATH.match(p) else None for p in ps)
                        for t, ps in paths.items()}
         self._fast = {}  # (type, vrs tuple) -> compiled getter (step mode only)
+        self._last_set = (None, None)  # (vrs, compiled setter) of the last set_real
         self._get_init = {t: tuple(g) for t, g in get_init.items()}
         self._real_set = tuple(setters["Real"])
         self._outputs_of = {k: tuple(v) for k, v in outputs_of.items()}
@@ -619,9 +620,14 @@ class FmuAdapter(Fmi2Slave):
     def set_real(self, vrs, values):
         self.inputs_version += 1
         if type(vrs) is tuple and len(vrs) == len(values):
-            f = self._fast.get(("set", vrs))
-            if f is None:
-                f = self._compile_setter(vrs)
+            last = self._last_set
+            if last[0] is vrs:  # the native runtime passes the same tuple while the host does
+                f = last[1]
+            else:
+                f = self._fast.get(("set", vrs))
+                if f is None:
+                    f = self._compile_setter(vrs)
+                self._last_set = (vrs, f)
             if f is not False:
                 f(self, values)
                 return
