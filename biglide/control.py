@@ -73,6 +73,7 @@ def _check_inputs(values, names):
 
 
 _NAMES = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+_PDC_NAMES = _NAMES + ("Gamma1_prev", "Gamma2_prev")
 
 
 @cython.ccall
@@ -216,7 +217,7 @@ class PdcController:
             If an input is not finite (the message names it).
         """
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
-                       Gamma1_prev, Gamma2_prev), _NAMES + ("Gamma1_prev", "Gamma2_prev"))
+                       Gamma1_prev, Gamma2_prev), _PDC_NAMES)
         return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                          Gamma1_prev, Gamma2_prev)
 

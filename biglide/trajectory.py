@@ -75,6 +75,9 @@ class TrajectoryError(ValueError):
         self.allowed = allowed
 
 
+_new = tuple.__new__
+
+
 class TrajectoryPoint(NamedTuple):
     x_ref: float
     y_ref: float
@@ -202,8 +205,9 @@ class CircleTrajectory:
         r = y / C
         dq_y = r * dy
         ddq_y = r * ddy + a * a * dy * dy / (C * C * C)
-        return TrajectoryPoint(x, y, dx, dy, ddx, ddy, x - C, x + C, dx + dq_y, dx - dq_y,
-                               ddx + ddq_y, ddx - ddq_y)
+        # tuple.__new__: the named tuple without its Python-level __new__ (same object)
+        return _new(TrajectoryPoint, (x, y, dx, dy, ddx, ddy, x - C, x + C, dx + dq_y, dx - dq_y,
+                                      ddx + ddq_y, ddx - ddq_y))
 
     def _segment_peak(self, ta: float, tb: float, n: int) -> float:
         worst = 0.0

@@ -140,7 +140,11 @@ class CachedLaw:
 
     def output(self, fmu):
         if fmu.inputs_version != self._key:
-            values = [getattr(fmu, n) for n in self._names]
+            d = fmu.__dict__  # the inputs are instance attributes: a dict lookup is cheaper
+            try:
+                values = [d[n] for n in self._names]
+            except KeyError:
+                values = [getattr(fmu, n) for n in self._names]
             inside = True
             for _, i, (lo, hi) in self._checked:
                 if not lo <= values[i] <= hi:
