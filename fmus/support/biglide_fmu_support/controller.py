@@ -27,6 +27,11 @@ from __future__ import annotations
 
 import math
 
+try:
+    import cython
+except ImportError:  # no Cython: the declarations are no-ops
+    from biglide import cython_shim as cython
+
 from biglide.control import ControllerError
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2
 from biglide.parameters import NOMINAL, Parameters
@@ -111,6 +116,7 @@ def _finite(values) -> bool:
         return False
 
 
+@cython.cclass
 class CachedLaw:
     """A control law (``compute(*inputs)``, ``commit``, ``get_state``, ``set_state``, ``t``)
     whose outputs are cached for the current values of the FMU's inputs ``input_names``.
@@ -118,6 +124,19 @@ class CachedLaw:
     ``safe_inputs``: the inputs' start values; the law's output there, before any step, is the
     safe output used while a position input is outside :data:`RAILS`.
     """
+
+    # compiled (cosim/fmucompile.py) these are the extension type's C fields: the law's output
+    # is asked for twice per step, and attribute lookups were most of that
+    ctrl = cython.declare(object, visibility="public")
+    _names = cython.declare(tuple)
+    _key = cython.declare(object)
+    _out = cython.declare(object)
+    _checked = cython.declare(tuple)
+    outside = cython.declare(object, visibility="public")
+    _warned = cython.declare(object)
+    held = cython.declare(cython.bint, visibility="public")
+    safe = cython.declare(object, visibility="public")
+    _safe_error = cython.declare(object)
 
     def __init__(self, law, input_names, safe_inputs):
         self.ctrl = law
