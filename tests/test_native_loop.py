@@ -206,3 +206,21 @@ def test_which_loop_runs(write_scenario, monkeypatch):
     it.coupling.algebraic_loops = "iterate"
     r = master.run(it)
     assert r.status == "ok" and ran == [1]
+
+
+def test_an_unwritable_cache_compiles_the_loop_elsewhere(tmp_path):
+    """The loop's cache directory cannot be made (here: under a regular file, which fails even
+    for root): it is compiled into the temporary directory instead; no run fails for it."""
+    import os
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    code = ("import tempfile; from cosim.algorithm import native; lib = native.library(); "
+            "import os; print(lib is not None and os.path.dirname(lib._name) == "
+            "os.path.join(tempfile.gettempdir(), 'biglide-cosim-loop'))")
+    env = dict(os.environ, COSIM_LOOP_CACHE=str(blocker / "cache"))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "True"

@@ -108,24 +108,42 @@ def library():
         return None
     source = _SOURCE.read_bytes()
     digest = hashlib.sha256(source + f"\n{cc}\n{' '.join(_CFLAGS)}".encode()).hexdigest()[:16]
-    so = _cache() / f"native_loop_{digest}.so"
-    if not so.is_file():
-        so.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=so.parent, prefix=".native_loop.", suffix=".so")
-        os.close(fd)
+    so = None
+    # the user's cache, else (not writable) the temporary directory, else the Python loop
+    for cache in (_cache(), Path(tempfile.gettempdir()) / "biglide-cosim-loop"):
         try:
-            proc = subprocess.run([cc, *_CFLAGS, "-o", tmp, str(_SOURCE), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"cosim: compiling {_SOURCE} failed:\n{proc.stderr}")
-            os.replace(tmp, so)
-        finally:
-            Path(tmp).unlink(missing_ok=True)
+            so = _compiled(cc, cache / f"native_loop_{digest}.so")
+            break
+        except OSError:
+            continue
+    if so is None:
+        _LIB.append(None)
+        return None
     lib = ctypes.CDLL(str(so))
     lib.cosim_run.argtypes = [POINTER(_Plan), c_long, c_long, c_long, c_int]
     lib.cosim_run.restype = c_int
     _LIB.append(lib)
     return lib
+
+
+def _compiled(cc: str, so: Path) -> Path:
+    """``so`` compiled from the loop's source unless there already (atomically: concurrent
+    processes may compile it at once). OSError if the directory cannot be written; a compile
+    error raises RuntimeError (not hidden)."""
+    if so.is_file():
+        return so
+    so.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=so.parent, prefix=".native_loop.", suffix=".so")
+    os.close(fd)
+    try:
+        proc = subprocess.run([cc, *_CFLAGS, "-o", tmp, str(_SOURCE), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"cosim: compiling {_SOURCE} failed:\n{proc.stderr}")
+        os.replace(tmp, so)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return so
 
 
 def _address(f) -> int:
