@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -534,6 +535,27 @@ def embedded_gains(omega: float | None = None, path: str | Path = GAINS_FILE, ob
     (default: the embedded one, its default omega, objective min_gain). ValueError naming the
     available omegas if there is no design for them, or naming omega, objective and the reason
     if the stored design is infeasible."""
+    try:  # the file's identity: a changed file is read again
+        st = os.stat(path)
+        key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size, omega, objective)
+    except OSError:
+        key = None
+    if key is not None and key in _GAINS:
+        return _GAINS[key]
+    gains = _embedded_gains(omega, path, objective)
+    if key is not None:
+        if len(_GAINS) >= 64:
+            _GAINS.clear()
+        _GAINS[key] = gains
+    return gains
+
+
+#: embedded_gains' results (immutable PdcGains) by file identity, omega and objective: parsing
+#: the 250 kB gains file took ~4 ms of every PDC FMU's instantiation
+_GAINS: dict = {}
+
+
+def _embedded_gains(omega, path, objective):
     from .control import PdcGains
     d = embedded_entry(omega, objective, path)
     if d.get("feasible", True) is False:

@@ -76,6 +76,9 @@ class TrajectoryError(ValueError):
 
 
 _new = tuple.__new__
+#: parameter sets that passed CircleTrajectory's checks (a pure function of them): the checks
+#: run once per set and process, not at every FMU instantiation
+_VALID: set = set()
 
 
 class TrajectoryPoint(NamedTuple):
@@ -162,7 +165,13 @@ class CircleTrajectory:
         self.t0 = self.t_start + self.t_approach
         self.t_end = self.t0 + self.period
         self._ux, self._uy = math.cos(self.phase0), math.sin(self.phase0)
-        self._validate()
+        key = (self.a, self.xc, self.yc, self.radius, self.period, self.t_start, self.t_approach,
+               self.phase0, self.direction, self.profile, self.qdot_limit)
+        if key not in _VALID:  # the checks sample the whole path: ~5 ms, done once per set
+            self._validate()  # raises for an invalid set (never remembered)
+            if len(_VALID) >= 256:
+                _VALID.clear()
+            _VALID.add(key)
 
     # -- evaluation ---------------------------------------------------------------------------
     @cython.locals(t=cython.double, R=cython.double, s=cython.double, ds=cython.double,
