@@ -44,6 +44,7 @@ BENCHMARKS: dict[str, str] = {
     "limit": "benchmarks.bench_limit:bench_limit",
     "instructions": "benchmarks.bench_instructions:bench_instructions",
     "builds": "benchmarks.bench_builds:bench_builds",
+    "trees": "benchmarks.bench_trees:bench_trees",
 }
 
 
