@@ -21,6 +21,7 @@ give the safe command (``biglide_fmu_support.controller``, docs/fmus.md). Module
 """
 
 from pathlib import Path
+from typing import NamedTuple
 
 from biglide.control import PdcController
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
@@ -37,6 +38,29 @@ _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
 _DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
+
+
+class _Bounds(NamedTuple):
+    """The premise bounds as leg forces [N] (a * lambda bounds)."""
+
+    lambda1_lo: float
+    lambda1_hi: float
+    lambda2_lo: float
+    lambda2_hi: float
+
+
+def _bounds(fmu):
+    c = fmu._model.ctrl
+    a, g = c.a, c.gains
+    return tuple.__new__(_Bounds, (a * g.lo1, a * g.hi1, a * g.lo2, a * g.hi2))
+
+
+def _bound(field: str):
+    def get(fmu):
+        return getattr(_bounds(fmu), field)
+
+    get.via = (_bounds, field)  # a batch read computes the four once
+    return get
 
 
 class BiglidePdcController(ControllerFmu):
@@ -71,7 +95,7 @@ class BiglidePdcController(ControllerFmu):
         out("h4", "1", "membership of rule 4 (lambda1 high, lambda2 high)", _o("h4")),
         out("premise_violation", "", "1 if lambda_hat is outside the premise bounds at the current inputs "
                                      "(memberships clamped: the TS model is not exact there), else 0",
-            lambda f: int(f._model.output(f).premise_violation), type="Integer"),
+            _o("premise_violation"), type="Integer"),
         out("premise_violations", "", "number of communication steps so far with a premise violation",
             "_model.ctrl.violations", type="Integer"),
         out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
@@ -81,10 +105,10 @@ class BiglidePdcController(ControllerFmu):
         out("xi2", "m.s", "integral state 2 (xi_dot = q2_ref - q2), as committed by the last step",
             "_model.ctrl.xi2"),
         out("lambda1_lo", "N", "premise bound: lower leg force of leg 1 (a*lambda1 lower bound)",
-            lambda f: f._model.ctrl.a * f._model.ctrl.gains.lo1),
-        out("lambda1_hi", "N", "premise bound: upper leg force of leg 1", lambda f: f._model.ctrl.a * f._model.ctrl.gains.hi1),
-        out("lambda2_lo", "N", "premise bound: lower leg force of leg 2", lambda f: f._model.ctrl.a * f._model.ctrl.gains.lo2),
-        out("lambda2_hi", "N", "premise bound: upper leg force of leg 2", lambda f: f._model.ctrl.a * f._model.ctrl.gains.hi2),
+            _bound("lambda1_lo")),
+        out("lambda1_hi", "N", "premise bound: upper leg force of leg 1", _bound("lambda1_hi")),
+        out("lambda2_lo", "N", "premise bound: lower leg force of leg 2", _bound("lambda2_lo")),
+        out("lambda2_hi", "N", "premise bound: upper leg force of leg 2", _bound("lambda2_hi")),
         FAULT_CODE,
         par("omega", "rad/s", "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
                               f"{_OMEGAS} rad/s (for the chosen design; an infeasible one is refused at "
