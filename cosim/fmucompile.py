@@ -34,6 +34,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Mapping
 
+from .usercache import user_cache_dir
+
 __all__ = ["COMPILE_MODES", "COMPILE_ENV", "CACHE_ENV", "CFLAGS", "CompileError",
            "cython_version", "toolchain", "extension_suffix", "compile_sources", "cache_dir"]
 
@@ -82,11 +84,7 @@ def extension_suffix() -> str:
 
 def cache_dir() -> Path:
     """Where compiled modules are kept (``$BIGLIDE_COMPILE_CACHE`` or the user's cache)."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "biglide-cosim" / "compiled"
+    return user_cache_dir(CACHE_ENV, "compiled")
 
 
 def _directives(source: bytes) -> tuple[str, ...]:

@@ -37,6 +37,7 @@ from ..fmi.instance import Instance
 from ..fmi.status import DIVERGED, Stop, failure, step_failure
 from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from ..timegrid import clean_time
+from ..usercache import user_cache_dir
 
 __all__ = ["CHUNK", "LOOP_ENV", "library", "plan", "run"]
 
@@ -87,11 +88,7 @@ class _Plan(Structure):
 
 
 def _cache() -> Path:
-    env = os.environ.get(_CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "biglide-cosim" / "loop"
+    return user_cache_dir(_CACHE_ENV, "loop")
 
 
 _LIB: list = []  # [the loaded library or None], once per process
