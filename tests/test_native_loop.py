@@ -224,3 +224,14 @@ def test_an_unwritable_cache_compiles_the_loop_elsewhere(tmp_path):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "True"
+
+
+def test_a_call_that_runs_out_of_time_resumes_where_it_stopped(write_scenario, monkeypatch):
+    """BUDGET = 0: every call of the C loop returns after one base step (as with FMUs slower
+    than the time budget); the run is still the Python loop's, bit for bit."""
+    monkeypatch.setattr(native, "BUDGET", 0.0)
+    s = scenario.load(two_lags(write_scenario, "jacobi", step_b=3e-3, n=10))
+    py, c = _both(monkeypatch, s)
+    _same(py, c)
+    py, c = _both(monkeypatch, faulty(write_scenario, mode=1, fail_at=0.003))
+    _same(py, c)

@@ -34,15 +34,19 @@ from pathlib import Path
 import numpy as np
 
 from ..fmi.instance import Instance
-from ..fmi.status import DIVERGED, Stop, failure, step_failure
+from ..fmi.status import DIVERGED, ERROR, Stop, failure, step_failure
 from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from ..timegrid import clean_time
 from ..usercache import user_cache_dir
 
 __all__ = ["CHUNK", "LOOP_ENV", "library", "plan", "run"]
 
-#: Base steps per call at most: how late a signal can be noticed (about 10 ms at 1 ms steps).
+#: Base steps per call at most, and the wall time after which a call returns early [s]: the loop
+#: holds the GIL (a ctypes.PyDLL call: the Python FMUs then take it without a thread switch,
+#: about 5 % of a step's instructions), so other Python threads and signal handlers wait at
+#: most about this long, whatever the FMUs' speed.
 CHUNK = 128
+BUDGET = 0.005
 #: ``COSIM_LOOP=python`` runs the Python loop always.
 LOOP_ENV = "COSIM_LOOP"
 _CACHE_ENV = "COSIM_LOOP_CACHE"
@@ -116,8 +120,8 @@ def library():
     if so is None:
         _LIB.append(None)
         return None
-    lib = ctypes.CDLL(str(so))
-    lib.cosim_run.argtypes = [POINTER(_Plan), c_long, c_long, c_long, c_int]
+    lib = ctypes.PyDLL(str(so))  # the GIL held during the call (BUDGET)
+    lib.cosim_run.argtypes = [POINTER(_Plan), c_long, c_long, c_long, c_int, c_double]
     lib.cosim_run.restype = c_int
     _LIB.append(lib)
     return lib
@@ -262,7 +266,11 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
             if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop at this point
                 raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
                                               f"at t = {clean_time(t0 + n * base)!r}")
-            code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume)
+            try:
+                code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume, BUDGET)
+            except Exception as e:  # noqa: BLE001 - a Python error an FMU callback left set
+                raise Stop(ERROR, None, f"a Python error was left set by an FMU callback during "
+                                        f"base steps {n} to {p.n}: {type(e).__name__}: {e}") from None
             n, resume = p.n, 0
             rec.rows = p.rows
             if code == DONE:

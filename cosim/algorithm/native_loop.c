@@ -14,6 +14,7 @@
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <time.h>
 
 typedef int (*do_step_fn)(void *, double, double, int);
 typedef int (*values_fn)(void *, const unsigned int *, size_t, void *);
@@ -202,9 +203,18 @@ static int step(Plan *p, long n, double t, const Phase *ph) {
     return DONE;
 }
 
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 /* Base steps n0 .. n_stop - 1 (n_stop <= N: the final point is the driver's). With `resume`
- * the first step's sampling and recording are already done. */
-int cosim_run(Plan *p, long n0, long n_stop, long pause, int resume) {
+ * the first step's sampling and recording are already done. Returns DONE early, `n` the next
+ * step, once `budget` seconds have passed: the caller holds the GIL (and checks for signals)
+ * between calls, so a slow FMU does not keep Python's other threads waiting long. */
+int cosim_run(Plan *p, long n0, long n_stop, long pause, int resume, double budget) {
+    double deadline = now() + budget;
     for (long n = n0; n < n_stop; n++) {
         const Phase *ph = &p->phases[n % p->P];
         double t = p->t0 + (double)n * p->base;
@@ -223,6 +233,10 @@ int cosim_run(Plan *p, long n0, long n_stop, long pause, int resume) {
         resume = 0;
         code = step(p, n, t, ph);
         if (code != DONE) return code;
+        if (n + 1 < n_stop && now() > deadline) {
+            p->n = n + 1;
+            return DONE;
+        }
     }
     p->n = n_stop;
     return DONE;
