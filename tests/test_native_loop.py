@@ -235,3 +235,28 @@ def test_a_call_that_runs_out_of_time_resumes_where_it_stopped(write_scenario, m
     _same(py, c)
     py, c = _both(monkeypatch, faulty(write_scenario, mode=1, fail_at=0.003))
     _same(py, c)
+
+
+def test_progress_at_a_row_the_box_condition_lets_pass(write_scenario, monkeypatch):
+    """A record point outside the box, the condition answering no, and a progress point at the
+    same base step: both happen, as in the Python loop."""
+    seen = {"python": [], "c": []}
+    which = ["python"]
+
+    def stop(t, values):
+        seen[which[0]].append(("stop", t))
+        return None
+
+    stop.box = {"clock.t": (0.0, 0.0055)}
+
+    def progress(t, t0, t1):
+        seen[which[0]].append(("progress", t))
+
+    s = faulty(write_scenario, mode=0, fail_at=1.0)
+    monkeypatch.setenv(native.LOOP_ENV, "python")
+    master.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
+    monkeypatch.delenv(native.LOOP_ENV)
+    which[0] = "c"
+    master.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
+    assert seen["c"] == seen["python"]
+    assert ("progress", 0.006) in seen["c"] and ("stop", 0.006) in seen["c"]

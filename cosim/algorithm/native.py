@@ -278,7 +278,7 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
             if code == PAUSED:
                 progress(clean_time(t0 + n * base), t0, s.stop_time)
                 next_progress += every
-                resume = 1
+                resume = 2  # sampled, recorded and reported: step it
             elif code == NEED_FLUSH:
                 rec.flush()
                 np_.bind_rows()
@@ -305,7 +305,7 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
 
 def _handle(np_: NativePlan, code: int, t: float) -> int:
     """A return that needs Python: raise its Stop, or (a row the stop condition lets pass)
-    count the row and return 1 (resume after the record)."""
+    count the row and return 1 (resume after the record: progress may still be due)."""
     p, rec = np_.plan, np_.recorder
     if code == ROW_NONFINITE:
         raise rec.nonfinite_stop(p.rows)

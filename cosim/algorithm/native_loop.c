@@ -210,7 +210,7 @@ static double now(void) {
 }
 
 /* Base steps n0 .. n_stop - 1 (n_stop <= N: the final point is the driver's). With `resume`
- * the first step's sampling and recording are already done. Returns DONE early, `n` the next
+ * = 1 the first step's sampling and recording are already done, with 2 its pause too. Returns DONE early, `n` the next
  * step, once `budget` seconds have passed: the caller holds the GIL (and checks for signals)
  * between calls, so a slow FMU does not keep Python's other threads waiting long. */
 int cosim_run(Plan *p, long n0, long n_stop, long pause, int resume, double budget) {
@@ -220,7 +220,7 @@ int cosim_run(Plan *p, long n0, long n_stop, long pause, int resume, double budg
         double t = p->t0 + (double)n * p->base;
         int code;
         p->n = n;
-        if (!resume) {
+        if (resume == 0) {
             if (ph->record && p->rows == p->capacity) return NEED_FLUSH;
             code = sample(p, p->reads_list, ph->reads_begin, ph->reads_end);
             if (code != DONE) return code;
@@ -228,8 +228,8 @@ int cosim_run(Plan *p, long n0, long n_stop, long pause, int resume, double budg
                 code = record(p, t);
                 if (code != DONE) return code;
             }
-            if (n == pause) return PAUSED;
         }
+        if (resume < 2 && n == pause) return PAUSED;
         resume = 0;
         code = step(p, n, t, ph);
         if (code != DONE) return code;
