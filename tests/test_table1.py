@@ -112,10 +112,15 @@ def test_sigterm_stops_table1_with_the_rows_so_far(scenario, tmp_path):
     import time
 
     out = tmp_path / "t1"
+    # 50000 steps per run (about a second each): the signal lands while the runs go, after the
+    # first one has written its results (a fixed sleep raced the runs once they got faster)
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "table1", "--scenario", str(scenario),
-                             "--output-dir", str(out), "-d", "0.5", "--eps", "1e-4"],
+                             "--output-dir", str(out), "-d", "0.5", "--eps", "1e-5"],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)  # the FMUs are built and the first runs go
+    deadline = time.monotonic() + 240
+    while not (out / "pdc_0kg" / "metrics.json").exists() and proc.poll() is None \
+            and time.monotonic() < deadline:
+        time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 143, err
