@@ -66,7 +66,9 @@ def _marker(tmp: Path) -> Path | None:
 def count(fmu_dir: Path, controller: str, lib: Path, tmp: Path, duration: float = 0.5) -> float:
     """Instructions per step of the stepping loop (``duration`` s at 1 ms)."""
     out = tmp / f"cg.{controller}.{abs(hash(str(fmu_dir)))}"
+    # a fixed hash seed: with random ones the count moves by ~3 % between runs (dict probes)
     env = dict(os.environ, BIGLIDE_CG_MARKER=str(lib), BIGLIDE_CG_T_END=repr(duration),
+               PYTHONHASHSEED="0",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     cmd = ["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
            sys.executable, "-c", DRIVER.format(root=str(ROOT)), str(fmu_dir), controller,
