@@ -23,21 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 _CHILD = r"""
 import statistics, sys, time
-from pathlib import Path
-from cosim import scenario as sc, master
-
-def scenario(d, duration, controller):
-    s = sc.load(str(Path({root!r}) / "scenarios" / "paper.toml"))
-    s = sc.apply_option(s, "controller", controller)
-    s = sc.apply_option(s, "eps", 1e-3)
-    sc.set_times(s, None, duration)
-    for f in s.fmus.values():
-        f.path = Path(d) / f.path.name
-    sc.validate(s)
-    return s
+from benchmarks.bench_cosim import _scenario
+from cosim import master
 
 d, controller = sys.argv[1], sys.argv[2]
-run, one = scenario(d, 0.5, controller), scenario(d, 1e-3, controller)
+run, one = _scenario(controller, 0.5, fmu_dir=d), _scenario(controller, 1e-3, fmu_dir=d)
 master.run(run)
 loops = []
 for _ in range(7):
@@ -50,7 +40,7 @@ print(statistics.median(loops) / 500)
 
 
 def _per_step(fmu_dir: Path, controller: str) -> float:
-    proc = subprocess.run([sys.executable, "-c", _CHILD.format(root=str(ROOT)), str(fmu_dir),
+    proc = subprocess.run([sys.executable, "-c", _CHILD, str(fmu_dir),
                            controller], capture_output=True, text=True, cwd=ROOT, timeout=600)
     if proc.returncode != 0:
         raise RuntimeError(f"{fmu_dir}: {proc.stderr[-2000:]}")

@@ -31,7 +31,9 @@ EPS = 1e-3
 T = 0.5
 
 
-def _scenario(controller: str, duration: float | None = None):
+def _scenario(controller: str, duration: float | None = None, fmu_dir: str | Path | None = None):
+    """The paper's scenario at EPS, validated; its FMUs built if out of date, or (``fmu_dir``)
+    the ones in that directory, as they are (e.g. built from an older commit)."""
     from cosim import scenario as sc
     from cosim.cli import build_missing
 
@@ -40,7 +42,11 @@ def _scenario(controller: str, duration: float | None = None):
     s = sc.apply_option(s, "eps", EPS)
     if duration is not None:
         sc.set_times(s, None, duration)
-    build_missing(s)
+    if fmu_dir is None:
+        build_missing(s)
+    else:
+        for f in s.fmus.values():
+            f.path = Path(fmu_dir) / f.path.name
     sc.validate(s)
     return s
 

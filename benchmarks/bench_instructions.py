@@ -34,17 +34,11 @@ void cg_start(void) { CALLGRIND_ZERO_STATS; CALLGRIND_START_INSTRUMENTATION; }
 void cg_stop(void) { CALLGRIND_STOP_INSTRUMENTATION; CALLGRIND_DUMP_STATS; }
 """
 DRIVER = r"""
-import os, sys
-from pathlib import Path
-from cosim import scenario as sc, master
+import sys
+from benchmarks.bench_cosim import _scenario
+from cosim import master
 fmu_dir, controller, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
-s = sc.load(os.path.join({root!r}, "scenarios", "paper.toml"))
-s = sc.apply_option(s, "controller", controller)
-s = sc.apply_option(s, "eps", 1e-3)
-sc.set_times(s, None, duration)
-for f in s.fmus.values():
-    f.path = Path(fmu_dir) / f.path.name
-sc.validate(s)
+s = _scenario(controller, duration, fmu_dir=fmu_dir)
 from benchmarks.instructions_hook import hook
 r = master.run(s, progress=hook, progress_every=10 ** 9)
 assert r.ok, r.message
@@ -52,7 +46,9 @@ assert r.ok, r.message
 
 
 def _marker(tmp: Path) -> Path | None:
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    from cosim.buildenv import c_compiler
+
+    cc = c_compiler()
     if cc is None or shutil.which("valgrind") is None:
         return None
     src = tmp / "cgmark.c"
@@ -71,7 +67,7 @@ def count(fmu_dir: Path, controller: str, lib: Path, tmp: Path, duration: float 
                PYTHONHASHSEED="0",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     cmd = ["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
-           sys.executable, "-c", DRIVER.format(root=str(ROOT)), str(fmu_dir), controller,
+           sys.executable, "-c", DRIVER, str(fmu_dir), controller,
            repr(duration)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     if proc.returncode != 0:

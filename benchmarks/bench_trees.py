@@ -23,6 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# self-contained (not bench_cosim._scenario): it runs against the other checkout's code too
 _RUN = r"""
 import json, sys, time
 from pathlib import Path

@@ -31,6 +31,7 @@ Design (all choices are documented in docs/controllers.md):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -537,22 +538,17 @@ def embedded_gains(omega: float | None = None, path: str | Path = GAINS_FILE, ob
     if the stored design is infeasible."""
     try:  # the file's identity: a changed file is read again
         st = os.stat(path)
-        key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size, omega, objective)
     except OSError:
-        key = None
-    if key is not None and key in _GAINS:
-        return _GAINS[key]
-    gains = _embedded_gains(omega, path, objective)
-    if key is not None:
-        if len(_GAINS) >= 64:
-            _GAINS.clear()
-        _GAINS[key] = gains
-    return gains
+        return _embedded_gains(omega, path, objective)
+    return _cached_gains(str(Path(path).resolve()), st.st_mtime_ns, st.st_size, omega, objective)
 
 
-#: embedded_gains' results (immutable PdcGains) by file identity, omega and objective: parsing
-#: the 250 kB gains file took ~4 ms of every PDC FMU's instantiation
-_GAINS: dict = {}
+@functools.lru_cache(maxsize=64)
+def _cached_gains(path: str, _mtime_ns: int, _size: int, omega, objective):
+    """embedded_gains' result (an immutable PdcGains) by file identity, omega and objective:
+    parsing the 250 kB gains file took ~4 ms of every PDC FMU's instantiation (an error is
+    not cached)."""
+    return _embedded_gains(omega, path, objective)
 
 
 def _embedded_gains(omega, path, objective):

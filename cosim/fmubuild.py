@@ -36,7 +36,6 @@ import hashlib
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -48,6 +47,8 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
+
+from .buildenv import c_compiler
 
 __all__ = ["BuildError", "FmuSpec", "build_fmu", "postprocess_model_description", "parse_unit",
            "read_build_info", "BUILDER_VERSION", "BINARIES", "NATIVE_SOURCE", "native_toolchain",
@@ -333,7 +334,7 @@ def python_targets() -> list[PythonTarget]:
 
 def native_toolchain() -> tuple[str, str] | None:
     """(C compiler, Python include directory) to build the native binary, or None if missing."""
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    cc = c_compiler()
     include = sysconfig.get_paths().get("include")
     if cc is None or not include or not (Path(include) / "Python.h").is_file() \
             or not NATIVE_SOURCE.is_file() or not sys.platform.startswith("linux") \

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -34,7 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Mapping
 
-from .usercache import user_cache_dir
+from .buildenv import c_compiler, user_cache_dir
 
 __all__ = ["COMPILE_MODES", "COMPILE_ENV", "CACHE_ENV", "CFLAGS", "CompileError",
            "cython_version", "toolchain", "extension_suffix", "compile_sources", "cache_dir"]
@@ -70,7 +69,7 @@ def cython_version() -> str | None:
 
 def toolchain() -> tuple[str, str] | None:
     """(C compiler, Python include directory) for extension modules, or None if missing."""
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    cc = c_compiler()
     include = sysconfig.get_paths().get("include")
     if cc is None or not include or not (Path(include) / "Python.h").is_file():
         return None

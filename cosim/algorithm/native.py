@@ -25,7 +25,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
@@ -37,7 +36,7 @@ from ..fmi.instance import Instance
 from ..fmi.status import DIVERGED, ERROR, Stop, failure, step_failure
 from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from ..timegrid import clean_time
-from ..usercache import user_cache_dir
+from ..buildenv import c_compiler, user_cache_dir
 
 __all__ = ["CHUNK", "LOOP_ENV", "library", "plan", "run"]
 
@@ -99,11 +98,12 @@ _LIB: list = []  # [the loaded library or None], once per process
 
 
 def library():
-    """The compiled loop (ctypes CDLL), or None without a C compiler (then the Python loop
-    runs; compile errors are not hidden: they raise)."""
+    """The compiled loop (a ctypes.PyDLL: the GIL stays held during its calls), or None
+    without a C compiler (then the Python loop runs; compile errors are not hidden: they
+    raise)."""
     if _LIB:
         return _LIB[0]
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    cc = c_compiler()
     if cc is None:
         _LIB.append(None)
         return None
@@ -264,8 +264,7 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
     try:
         while n < N:
             if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop at this point
-                raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
-                                              f"at t = {clean_time(t0 + n * base)!r}")
+                raise _interrupted(t0 + n * base)
             try:
                 code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume, BUDGET)
             except Exception as e:  # noqa: BLE001 - a Python error an FMU callback left set
@@ -286,8 +285,7 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
                 resume = _handle(np_, code, t0 + n * base)
         t = t0 + N * base
         if _SIGNALS.signum:
-            raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
-                                          f"at t = {clean_time(t)!r}")
+            raise _interrupted(t)
         rec.sample(sched.order)  # the final communication point: every instance at the stop time
         rec.record(t)
     except Stop as stop:
@@ -301,6 +299,11 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
     if progress is not None:
         progress(clean_time(s.stop_time), t0, s.stop_time)
     return N
+
+
+def _interrupted(t: float) -> Stop:
+    return Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
+                                   f"at t = {clean_time(t)!r}")
 
 
 def _handle(np_: NativePlan, code: int, t: float) -> int:
