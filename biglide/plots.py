@@ -4,6 +4,10 @@ Writes into the output directory: ``trajectory.png`` (end effector against the r
 circle), ``radial_error.png``, ``velocities.png`` (dx, dy and their references), ``forces.png``
 (Gamma1, Gamma2), ``internal_forces.png`` (the plant's leg forces and, for the PDC, the
 controller's lambda_hat). Lengths in mm and forces in N, as in the paper's figures.
+
+``cosim run`` draws them in a plotting process (:mod:`cosim.plotting`): :func:`preload`
+imports matplotlib there while the run goes on, and ``part=(k, n)`` draws the k-th of n
+shares of the figures, so that two processes draw them side by side.
 """
 
 from __future__ import annotations
@@ -14,7 +18,13 @@ from pathlib import Path
 
 from .metrics import _circle_of
 
-__all__ = ["hook"]
+__all__ = ["hook", "preload"]
+
+FIGURES = ("trajectory.png", "radial_error.png", "velocities.png", "forces.png",
+           "internal_forces.png")
+"""in the order drawn; ``part`` (k, 2) splits them 3 + 2 (the last two have two axes each,
+like velocities: about the same work in each half)"""
+_SHARES = {2: (FIGURES[:3], FIGURES[3:])}
 
 
 def _figure(figsize):
@@ -27,8 +37,27 @@ def _figure(figsize):
     return fig
 
 
-def hook(result, output_dir, scenario=None, **_):
+def preload() -> None:
+    """Import what drawing needs (about 0.3 s: more than a short run)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+
+def _wanted(part) -> tuple[str, ...]:
+    if part is None:
+        return FIGURES
+    k, n = part
+    if not (isinstance(n, int) and n >= 1 and isinstance(k, int) and 0 <= k < n):
+        raise ValueError(f"part={part!r}: allowed is (k, n) with integers n >= 1, 0 <= k < n")
+    return (_SHARES.get(n) or tuple(FIGURES[i::n] for i in range(n)))[k]
+
+
+def hook(result, output_dir, scenario=None, part=None, **_):
+    """Write the figures (all, or ``part=(k, n)``: the k-th share of n) into ``output_dir``;
+    ``{"figures": [file names written]}``."""
     import numpy as np
+
+    wanted = _wanted(part)
 
     out = Path(output_dir)
     names = set(result.names)
@@ -42,11 +71,13 @@ def hook(result, output_dir, scenario=None, **_):
     written = []
 
     def save(fig, name):
-        fig.savefig(out / name, dpi=110)  # margins fixed at creation (no tight_layout)
+        # margins fixed at creation (no tight_layout); zlib level 1: a fifth of the time of
+        # the default level for a PNG about 1.3x larger
+        fig.savefig(out / name, dpi=110, pil_kwargs={"compress_level": 1})
         written.append(name)
 
     x, y = col("plant.x"), col("plant.y")
-    if x is not None and y is not None:
+    if x is not None and y is not None and "trajectory.png" in wanted:
         fig = _figure((5, 5))
         fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.9)
         ax = fig.add_subplot()
@@ -55,8 +86,10 @@ def hook(result, output_dir, scenario=None, **_):
                 label="reference circle")
         ax.plot(1e3 * x, 1e3 * y, lw=1.2, label="end effector")
         ax.set_xlabel("x [mm]"); ax.set_ylabel("y [mm]"); ax.set_aspect("equal"); ax.legend()
-        ax.set_title(textwrap.fill(title or "trajectory", 48), fontsize=9)
+        # a fixed title position: matplotlib's automatic one measures every tick label again
+        ax.set_title(textwrap.fill(title or "trajectory", 48), fontsize=9, y=1.0)
         save(fig, "trajectory.png")
+    if x is not None and y is not None and "radial_error.png" in wanted:
         fig = _figure((6, 3.2))
         fig.subplots_adjust(left=0.13, right=0.97, bottom=0.16, top=0.95)
         ax = fig.add_subplot()
@@ -71,7 +104,7 @@ def hook(result, output_dir, scenario=None, **_):
               ("internal_forces.png", [("plant.lambda1", "plant"), ("controller.lambda1_hat", "lambda_hat")],
                [("plant.lambda2", "plant"), ("controller.lambda2_hat", "lambda_hat")], "leg force [N]", 1.0)]
     for fname, left, right, ylabel, scale in panels:
-        if not any(c in names for c, _ in left + right):
+        if fname not in wanted or not any(c in names for c, _ in left + right):
             continue
         fig = _figure((9, 3.2))
         fig.subplots_adjust(left=0.08, right=0.98, bottom=0.16, top=0.9, wspace=0.28)
@@ -82,6 +115,9 @@ def hook(result, output_dir, scenario=None, **_):
                 if v is not None:
                     ax.plot(t, scale * v, lw=1, label=label)
             ax.set_xlabel("t [s]"); ax.set_ylabel(ylabel); ax.grid(True); ax.legend(fontsize=8)
-            ax.set_title(f"{fname.split('.')[0].replace('_', ' ')} {k}")
+            ax.set_title(f"{fname.split('.')[0].replace('_', ' ')} {k}", y=1.0)
         save(fig, fname)
     return {"figures": written}
+
+
+hook.preload = preload  # what cosim.plotting calls in the plotting process during the run

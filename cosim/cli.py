@@ -160,8 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
 # preparing a scenario from the command line
 
 
-def prepare(args) -> Any:
-    """Load the scenario and apply every command-line edit; validate. Raises ScenarioError."""
+def prepare(args, build: bool = True) -> Any:
+    """Load the scenario and apply every command-line edit; build what is missing (unless
+    ``build`` is false: then call :func:`finish_prepare`) and validate. Raises
+    ScenarioError."""
     from . import scenario as sc
 
     path = Path(args.system) if args.system else DEFAULT_SCENARIO
@@ -214,6 +216,13 @@ def prepare(args) -> Any:
     for assignment in args.set:
         sc.apply_set(s, assignment)
     sc.use_fmi_version(s, getattr(args, "fmi_version", 2))
+    return finish_prepare(args, s) if build else s
+
+
+def finish_prepare(args, s) -> Any:
+    """What :func:`prepare` leaves for later with ``build=False``."""
+    from . import scenario as sc
+
     if not args.no_build:
         build_missing(s)
     sc.validate(s)
@@ -293,15 +302,31 @@ def build_missing(s) -> list[Path]:
 
 
 def cmd_run(args) -> int:
+    from . import plotting
+    from .scenario import load_hook
+
+    s = prepare(args, build=False)
+    out = Path(args.output_dir)
+    plots = [] if args.no_plots else [(h, load_hook(h, s.base_dir)) for h in s.plots]
+    # forked before the FMUs are checked and loaded: it imports what the plots need on the
+    # other core meanwhile (a scenario refused below only closes it)
+    try:
+        plotter = plotting.start(plots, out, plots=True, scenario=s)
+    except ValueError as e:
+        raise _Fail(EXIT_BAD_INPUT, str(e)) from None
+    try:
+        return _checked_run(args, finish_prepare(args, s), out, plots, plotter)
+    finally:
+        if plotter is not None:
+            plotter.close()
+
+
+def _checked_run(args, s, out: Path, plots, plotter) -> int:
     from . import checks, locks, results, signals
     from .scenario import load_hook
 
-    s = prepare(args)
-    out = Path(args.output_dir)
     checks.preflight(s, out)  # bad input: refused before anything is written
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
-    if not args.no_plots:
-        hooks += [(h, load_hook(h, s.base_dir)) for h in s.plots]
     existed = out.exists()
     try:
         with locks.locked(out, "cosim run"), signals.deferred() as sig:
@@ -309,7 +334,7 @@ def cmd_run(args) -> int:
                 results.check_writable(out)
             except OSError as e:
                 raise _Fail(EXIT_BAD_INPUT, str(e)) from None
-            return _run_and_write(args, s, out, hooks, sig)
+            return _run_and_write(args, s, out, (hooks, plots, plotter), sig)
     except _Fail as e:
         if e.code == EXIT_BAD_INPUT and not existed:
             _remove_empty(out)
@@ -336,11 +361,11 @@ def _write(path: Path, write) -> None:
         raise WriteError(path, e) from None
 
 
-def _run_and_write(args, s, out: Path, hooks, sig) -> int:
+def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     from . import master, results, signals
-    from .postprocess import call_hook
     from .results import WriteError
 
+    hooks, plots, plotter = all_hooks
     bar = None
     progress = None
     if not args.quiet and sys.stderr.isatty():
@@ -369,7 +394,7 @@ def _run_and_write(args, s, out: Path, hooks, sig) -> int:
         where = f"{result.failed_instance}: " if result.failed_instance else ""
         raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
 
-    if streaming and hooks:  # the rows are on disk already; the hooks read them back
+    if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
         stream.load_rows(result, out, args.format)
     metrics = result.metrics()
     try:
@@ -382,11 +407,10 @@ def _run_and_write(args, s, out: Path, hooks, sig) -> int:
         return _write_failed(e, result, metrics, out)
 
     hook_errors = []
-    for spec, hook in hooks:
-        try:
-            metrics.update(call_hook(hook, result, out, plots=not args.no_plots, scenario=s))
-        except Exception as e:  # noqa: BLE001 - reported, the results stay on disk
-            hook_errors.append(f"{spec}: {type(e).__name__}: {e}")
+    for _, extra, error in _call_hooks(args, s, out, result, all_hooks):
+        metrics.update(extra)
+        if error:
+            hook_errors.append(error)
     if hook_errors:
         metrics["postprocess_errors"] = hook_errors
     try:
@@ -415,6 +439,20 @@ def _run_and_write(args, s, out: Path, hooks, sig) -> int:
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
     return EXIT_FAILED
+
+
+def _call_hooks(args, s, out: Path, result, all_hooks) -> list[tuple]:
+    """The post-processing hooks' then the plot hooks' ``(spec, metrics, error)``; the plots
+    are drawn in the plotting process (if there is one) while the others run here."""
+    from .plotting import run_inline
+
+    hooks, plots, plotter = all_hooks
+    if plotter is not None:
+        plotter.submit(result)
+    answers = run_inline(hooks, result, out, plots=not args.no_plots, scenario=s)
+    if plotter is not None:
+        return answers + plotter.collect()
+    return answers + run_inline(plots, result, out, plots=True, scenario=s)
 
 
 def _write_failed(error, result, metrics: dict, out: Path) -> int:
