@@ -633,3 +633,29 @@ def test_adaptive_step_fields_are_override_keys():
         apply_overrides(base, {"coupling.rtol": 2.0})
     with pytest.raises(sc.ScenarioError, match="unknown coupling field"):
         apply_overrides(base, {"coupling.error_outputs": ["plant.q1"]})
+
+
+def test_local_workers_fork_from_a_preloaded_server():
+    """The local cluster's worker processes are forks of a server that imported Dask and the
+    task's modules once (``start_forkserver``): a process started from it has them loaded
+    before it runs anything."""
+    import multiprocessing
+
+    from cosim.sweep import execution as ex
+
+    method = ex.start_forkserver()
+    if method != "forkserver":
+        pytest.skip("no forkserver start method on this platform")
+    with multiprocessing.get_context("forkserver").Pool(1) as pool:
+        loaded = pool.apply(eval, ("[m for m in __import__('sys').modules]",))
+    assert set(ex.FORKSERVER_PRELOAD) <= set(loaded)
+    assert "distributed.nanny" in loaded and "cosim.execution" in loaded
+
+
+def test_a_bad_worker_start_method_is_refused(system, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("COSIM_WORKER_START", "fork")
+    out = tmp_path / "out"
+    assert sw.main([str(REPO / "studies" / "smoke.toml"), "--output-dir", str(out), "-q"]) == 2
+    assert "COSIM_WORKER_START='fork': allowed are 'forkserver', 'spawn'" in \
+        capsys.readouterr().err
+    assert not out.exists()

@@ -33,6 +33,46 @@ __all__ = ["sweep", "run_serial", "run_dask", "local_workers", "LOST_RESUBMITS"]
 LOST_RESUBMITS = 3
 
 
+#: What the local cluster's worker processes are forked with (see :func:`start_forkserver`):
+#: Dask's worker and what a run needs (the master, fmpy), imported once.
+FORKSERVER_PRELOAD = ["distributed", "cosim.sweep.task", "cosim.sweep.isolation",
+                      "cosim.master", "fmpy", "fmpy.fmi2", "fmpy.model_description"]
+
+
+START_METHODS = ("forkserver", "spawn")
+
+
+def worker_start_method() -> str:
+    """How the local cluster starts its workers: ``"forkserver"`` (the default), or
+    ``"spawn"`` (Dask's default: a new interpreter per worker) where there is no forkserver
+    (Windows) or with ``COSIM_WORKER_START=spawn``. Raises StudyError for another value."""
+    import multiprocessing
+
+    method = os.environ.get("COSIM_WORKER_START", "forkserver")
+    if method not in START_METHODS:
+        raise StudyError(f"COSIM_WORKER_START={method!r}: allowed are "
+                         f"{', '.join(map(repr, START_METHODS))}")
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    return method
+
+
+def start_forkserver() -> str:
+    """Start the process that the local cluster's workers are forked from, now (with
+    :func:`worker_start_method` ``"forkserver"``): it imports :data:`FORKSERVER_PRELOAD` on
+    the other core while this process imports the driver's libraries, and each worker is
+    then a fork of it (no interpreter start and import of Dask per worker). Returns the
+    start method."""
+    import multiprocessing
+    import multiprocessing.forkserver
+
+    if worker_start_method() == "spawn":
+        return "spawn"
+    multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+    multiprocessing.forkserver.ensure_running()
+    return "forkserver"
+
+
 def local_workers() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -82,6 +122,8 @@ class _Sink:
         #: ``() -> bool``: a signal arrived (checked after each row: the handler's own
         #: KeyboardInterrupt is lost when it lands in a gc callback or a ``__del__``)
         self.signalled = lambda: False
+        #: ``() -> None``: returns once the tables' libraries are imported
+        self.tables_ready = lambda: None
 
     def add(self, out: dict) -> None:
         row = out["row"]
@@ -105,12 +147,37 @@ class _Sink:
 
     def flush(self) -> None:
         t0 = time.monotonic()
+        self.tables_ready()
         write_tables(self.study, self.out, self.rows)
         self.last_write = time.monotonic()
         self.last_cost = self.last_write - t0
 
     def close(self) -> None:
         self.journal.close()
+
+
+def _import_table_libraries() -> threading.Thread:
+    """Import what the tables need (pandas, pyarrow) in a thread, started now; ``join`` it
+    before the first table is written.
+
+    In a thread for two reasons. Speed: the driver spends most of the local cluster's start
+    waiting for its workers, and the import (about 0.4 s) fills that wait. Safety: the
+    driver's signal handler raises KeyboardInterrupt in the main thread wherever it is, and
+    one that landed inside a first ``import pandas`` there would leave a half-initialised
+    module that the interrupt path's tables could not use; in this thread the import always
+    completes."""
+
+    def work() -> None:
+        import pandas  # noqa: F401
+        try:
+            import pyarrow  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
+        except ImportError:  # parquet is optional; the CSV table is still written
+            pass
+
+    t = threading.Thread(target=work, name="cosim-sweep-imports", daemon=True)
+    t.start()
+    return t
 
 
 def _failure_row(task: dict, exc: BaseException | None, what: str) -> dict:
@@ -298,9 +365,10 @@ class _Cluster:
     """A Dask client: on an existing scheduler, or on a LocalCluster of worker processes."""
 
     def __init__(self, scheduler: str | None, workers: int | None, quiet: bool,
-                 allowed_failures: int = 3):
+                 allowed_failures: int = 3, start_method: str | None = None):
         self.scheduler, self.workers, self.quiet = scheduler, workers, quiet
         self.allowed_failures = allowed_failures
+        self.start_method = start_method or "spawn"
         self.cluster = self.client = None
 
     def __enter__(self):
@@ -317,7 +385,8 @@ class _Cluster:
             return self.client
         # In-worker runs (isolation "auto") fall back to a child process on the first death
         # of their worker: no retry in a worker that just crashed.
-        with dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures}):
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures,
+                              "distributed.worker.multiprocessing-method": self.start_method}):
             # dashboard off; the scheduler's HTTP endpoints (health, metrics) on a random
             # port of 127.0.0.1 instead of the default :8787
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
@@ -355,6 +424,7 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     out = Path(out)
     if scheduler is not None and client is None:
         check_scheduler_address(scheduler)
+    worker_start_method()  # refuses a bad COSIM_WORKER_START before anything is written
     try:
         check_output_dir(out)
     except ScenarioError as e:
@@ -383,7 +453,8 @@ def check_scheduler_address(address: str) -> None:
         raise StudyError(f"--scheduler {address!r}: {e}; {allowed}") from None
 
 
-def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto) -> None:
+def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto,
+               start_method=None) -> None:
     """In this process (``--serial``), on the given client, or on a cluster of our own."""
     if serial:
         run_serial(tasks, sink)
@@ -391,7 +462,8 @@ def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto) 
         run_dask(tasks, sink, client)
     else:
         n = workers or min(local_workers(), len(tasks))
-        with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3) as c:
+        with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3,
+                      start_method=start_method) as c:
             if not quiet:
                 where = f"the cluster at {scheduler}" if scheduler else \
                     f"a local cluster of {n} worker process(es)"
@@ -421,15 +493,9 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
     progress = _Progress(len(tasks), quiet)
     sink = _Sink(study, out, rows, progress)
     t0 = time.perf_counter()
-    # What the interrupt path needs (the tables from the journal), imported now: the handler
-    # raises KeyboardInterrupt wherever the driver is, and one that lands inside a first
-    # `import pandas` leaves a half-initialised module that the tables could not use.
-    import pandas  # noqa: F401
-    try:
-        import pyarrow  # noqa: F401
-        import pyarrow.parquet  # noqa: F401
-    except ImportError:  # parquet is optional; the CSV table is still written
-        pass
+    local = tasks and not serial and client is None and scheduler is None
+    start_method = start_forkserver() if local else None  # before the imports below
+    sink.tables_ready = _import_table_libraries().join
     old_handlers = {}
     summary["signal"] = 0
     if threading.current_thread() is threading.main_thread():
@@ -444,7 +510,7 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
         if tasks:
             _run_tasks(tasks, sink, serial=serial, client=client, scheduler=scheduler,
                        workers=workers, quiet=quiet,
-                       auto=(isolation or study.isolation) == "auto")
+                       auto=(isolation or study.isolation) == "auto", start_method=start_method)
     except KeyboardInterrupt:
         from ..signals import STATE
 
@@ -455,6 +521,7 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
         sink.close()
+        sink.tables_ready()
         # From the journal, not sink.rows: an interrupt can land between a row's journal
         # append and the in-memory update; the journal is what a resume trusts.
         df = write_tables(study, out)
