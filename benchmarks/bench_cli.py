@@ -5,7 +5,8 @@
 Interleaved rounds (5; 2 with --quick), each one process of:
 
 * ``cosim run --eps 1e-3`` (the paper's scenario, five figures) and the same with
-  ``--no-plots``: their ratio is what the plots add to a run;
+  ``--no-plots``: their ratio is what the plots add to a run; also with ``COSIM_PLOTS=inline``
+  (the plots drawn in the run's own process after the run, as before the plotting process);
 * ``cosim run --eps 1e-3 --duration 1e-3 --no-plots`` (one step) against
   ``python -c "import numpy"``: the fixed cost of a run in units of a bare numpy import.
 
@@ -26,9 +27,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _timed(cmd: list[str]) -> float:
+    env = None
+    if cmd[0] == "COSIM_PLOTS=inline":
+        cmd, env = cmd[1:], dict(os.environ, COSIM_PLOTS="inline")
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   cwd=ROOT)
+                   cwd=ROOT, env=env)
     return time.perf_counter() - t0
 
 
@@ -39,6 +43,8 @@ def bench_cli(quick: bool = False) -> dict:
         subprocess.run([cosim, "build"], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
         cmds = {
             "plots": [cosim, "run", "--eps", "1e-3", "--output-dir", f"{tmp}/p"],
+            "inline": ["COSIM_PLOTS=inline", cosim, "run", "--eps", "1e-3", "--output-dir",
+                       f"{tmp}/i"],
             "no_plots": [cosim, "run", "--eps", "1e-3", "--no-plots", "--output-dir",
                          f"{tmp}/n"],
             "one_step": [cosim, "run", "--eps", "1e-3", "--duration", "1e-3", "--no-plots",
@@ -54,6 +60,8 @@ def bench_cli(quick: bool = False) -> dict:
         "cosim run --eps 1e-3 (5 figures)": (med["plots"], "s"),
         "cosim run --eps 1e-3 --no-plots": (med["no_plots"], "s"),
         "**with plots / --no-plots**": (med["plots"] / med["no_plots"], ""),
+        "the same, plots drawn in the run's process (COSIM_PLOTS=inline)": (med["inline"], "s"),
+        "with inline plots / --no-plots": (med["inline"] / med["no_plots"], ""),
         "cosim run, one step, --no-plots": (med["one_step"], "s"),
         'python -c "import numpy"': (med["numpy"], "s"),
         "**fixed cost: one-step run / import numpy**": (med["one_step"] / med["numpy"], ""),
