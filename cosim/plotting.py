@@ -37,20 +37,21 @@ PARTS = 2
 
 def _send(fd: int, obj: Any) -> None:
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    view = memoryview(_LEN.pack(len(data)) + data)
-    while view:
-        view = view[os.write(fd, view):]
+    for part in (_LEN.pack(len(data)), data):  # not joined: a long run's rows, copied once
+        view = memoryview(part)
+        while view:
+            view = view[os.write(fd, view):]
 
 
-def _recv_exact(fd: int, n: int) -> bytes | None:
-    chunks = []
-    while n:
-        b = os.read(fd, min(n, 1 << 20))
-        if not b:
+def _recv_exact(fd: int, n: int) -> bytearray | None:
+    buf = bytearray(n)
+    view, got = memoryview(buf), 0
+    while got < n:
+        k = os.readv(fd, [view[got:got + (1 << 24)]])
+        if not k:
             return None
-        chunks.append(b)
-        n -= len(b)
-    return b"".join(chunks)
+        got += k
+    return buf
 
 
 def _recv(fd: int) -> Any:

@@ -157,3 +157,24 @@ def test_paper_figures_identical_in_both_modes(scenario_dir, tmp_path):  # noqa:
         "internal_forces.png"]
     for f in figures:
         assert (outs["process"] / f).read_bytes() == (outs["inline"] / f).read_bytes(), f
+
+
+def test_the_pipe_carries_a_long_run_and_says_when_the_other_side_is_gone():
+    import threading
+
+    import numpy as np
+
+    from cosim import plotting
+
+    rows = np.random.default_rng(1).random((300_000, 36))  # 86 MB: many pipe buffers
+    r, w = os.pipe()
+    got = []
+    reader = threading.Thread(target=lambda: got.extend([plotting._recv(r), plotting._recv(r)]))
+    reader.start()
+    plotting._send(w, {"rows": rows})
+    os.write(w, plotting._LEN.pack(100) + b"cut")  # a message cut short by a death
+    os.close(w)
+    reader.join(60)
+    os.close(r)
+    assert np.array_equal(got[0]["rows"], rows)
+    assert got[1] is None
