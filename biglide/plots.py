@@ -71,8 +71,8 @@ def hook(result, output_dir, scenario=None, part=None, **_):
     written = []
 
     def save(fig, name):
-        # margins fixed at creation (no tight_layout); zlib level 1: a fifth of the time of
-        # the default level for a PNG about 1.3x larger
+        # margins fixed at creation (no tight_layout); zlib level 1: the five PNGs in 50
+        # instead of 82 ms, 1.1x larger
         fig.savefig(out / name, dpi=110, pil_kwargs={"compress_level": 1})
         written.append(name)
 
