@@ -14,12 +14,15 @@ under a debugger), the hooks run in the master's process after the run, as they 
 
 A hook that raises is reported (``postprocess_errors``), like in the master's process; a
 plotting process that dies (a crash in a hook's C code) is reported with its signal, and the
-run's results, already written, stay. The process ignores SIGINT (the master decides what an
-interrupt means) and ends when the master does: it only ever waits on a pipe from it.
+run's results, already written, stay. The process ignores SIGINT and SIGTERM (the master
+decides what an interrupt means: a run stopped by one still gets its figures, like the
+writer processes of :mod:`cosim.observer.stream`) and ends when the master does: it only ever
+waits on a pipe from it.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import signal
@@ -124,6 +127,17 @@ def _exit(code: int) -> None:
     os._exit(code)
 
 
+def _fork_frozen() -> int:
+    """``os.fork`` with this process's objects moved out of the garbage collector's reach
+    in the child (``gc.freeze``): its collections during the import of matplotlib would
+    otherwise touch every inherited object and copy the pages they are on."""
+    gc.freeze()
+    pid = os.fork()
+    if pid != 0:
+        gc.unfreeze()  # the master's own collections as before
+    return pid
+
+
 def _second_half(hooks, result, output_dir, options, w_ans: int) -> tuple[int, int] | None:
     """Fork the process that draws the splitting hooks' second halves: (pid, read fd)."""
     if not any(_split(hooks)):
@@ -170,8 +184,8 @@ def _join_second_half(hooks, answers: list[tuple], half) -> list[tuple]:
 
 
 def _child(hooks, output_dir, options, r_task: int, w_ans: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the master decides, as for its writers
+        signal.signal(sig, signal.SIG_IGN)
     for _, hook in hooks:
         preload = getattr(hook, "preload", None)
         if callable(preload):
@@ -248,7 +262,7 @@ def start(hooks, output_dir, **options) -> Plotter | None:
     r_task, w_task = os.pipe()
     r_ans, w_ans = os.pipe()
     _flush()
-    pid = os.fork()
+    pid = _fork_frozen()
     if pid == 0:
         code = 0
         try:

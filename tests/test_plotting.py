@@ -178,3 +178,36 @@ def test_the_pipe_carries_a_long_run_and_says_when_the_other_side_is_gone():
     os.close(r)
     assert np.array_equal(got[0]["rows"], rows)
     assert got[1] is None
+
+
+@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGINT", 130)])
+def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_path, sig, code):
+    """A terminal's Ctrl-C (or a SIGTERM to the process group) reaches the plotting process
+    too: it ignores it, and draws the rows the interrupted run kept."""
+    import signal
+    import time
+
+    path = scenario("post.py:halves")
+    path.write_text(path.read_text().replace("stop_time = 0.01", "stop_time = 3000.0"))
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(path),
+                             "--output-dir", str(out), "-q"], start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / ".cosim.lock").exists():
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        time.sleep(0.5)  # stepping now
+        os.killpg(proc.pid, getattr(signal, sig))
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == code, err
+    m = _metrics(out)
+    assert m["status"] == "interrupted" and "postprocess_errors" not in m, m
+    assert m["figures"] == ["part0.txt", "part1.txt"]
+    rows = (out / "part0.txt").read_text()
+    assert int(rows) > 1 and rows == (out / "part1.txt").read_text()
