@@ -22,7 +22,6 @@ waits on a pipe from it.
 
 from __future__ import annotations
 
-import gc
 import os
 import pickle
 import signal
@@ -125,17 +124,6 @@ def _flush() -> None:
 def _exit(code: int) -> None:
     _flush()
     os._exit(code)
-
-
-def _fork_frozen() -> int:
-    """``os.fork`` with this process's objects moved out of the garbage collector's reach
-    in the child (``gc.freeze``): its collections during the import of matplotlib would
-    otherwise touch every inherited object and copy the pages they are on."""
-    gc.freeze()
-    pid = os.fork()
-    if pid != 0:
-        gc.unfreeze()  # the master's own collections as before
-    return pid
 
 
 def _second_half(hooks, result, output_dir, options, w_ans: int) -> tuple[int, int] | None:
@@ -262,7 +250,7 @@ def start(hooks, output_dir, **options) -> Plotter | None:
     r_task, w_task = os.pipe()
     r_ans, w_ans = os.pipe()
     _flush()
-    pid = _fork_frozen()
+    pid = os.fork()
     if pid == 0:
         code = 0
         try:
