@@ -281,6 +281,11 @@ class PdcController:
         return _new(PdcOutput, (G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2,
                                 xi1, xi2, e1, e2, -(f14 * e1 + f15 * e2), -(f24 * e1 + f25 * e2)))
 
+    def premise_bounds(self) -> tuple:
+        """The premise bounds as leg forces a*lambda [N]: (lambda1 low, high, lambda2 low, high)."""
+        a, g = self.a, self.gains
+        return (a * g.lo1, a * g.hi1, a * g.lo2, a * g.hi2)
+
     def commit(self, h: float, out: PdcOutput) -> None:
         """Advance the integrators by h [s] from the step-start output ``out``."""
         d1, d2 = out.e1, out.e2

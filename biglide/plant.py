@@ -47,7 +47,7 @@ from .parameters import Parameters
 
 __all__ = ["AugmentedPlant", "PlantState", "FrictionMode", "PlantError", "InputError",
            "WorkspaceError", "StepRejected", "STUCK", "EVENT_TOL", "STROKE_MARGIN",
-           "MIN_SINGULARITY_DISTANCE", "MAX_SUBSTEPS_PER_STEP", "linearised_eigenvalues"]
+           "MIN_SINGULARITY_DISTANCE", "MAX_SUBSTEPS_PER_STEP", "OUTPUT_NAMES", "linearised_eigenvalues"]
 
 
 class FrictionMode(IntEnum):
@@ -134,6 +134,22 @@ def _summary(s, q1, q2) -> str:
         return f"q=({q1:.6g}, {q2:.6g}) m, at rest"
     return ("q=({:.6g}, {:.6g}) m, dq=({:.6g}, {:.6g}) m/s, qa=({:.6g}, {:.6g}) m, "
             "dqa=({:.6g}, {:.6g}) m/s").format(*s)
+
+
+#: The plant FMU's Real outputs, in the order of :meth:`AugmentedPlant.outputs`.
+OUTPUT_NAMES = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
+                "x", "y", "dx", "dy", "lambda1", "lambda2", "E_stored", "W_in", "E_diss")
+
+
+@cython.cfunc
+@cython.locals(x=cython.double)
+def _all_finite(s: tuple) -> cython.bint:
+    """All the (float) items of s are finite (x - x is 0 exactly for finite x, NaN otherwise):
+    compiled, a C loop where ``all(math.isfinite(v) for v in s)`` was a generator."""
+    for x in s:
+        if not x - x == 0.0:
+            return False
+    return True
 
 
 def _saturate(G: float, Gmax: float) -> float:
@@ -251,9 +267,17 @@ class AugmentedPlant:
             if isinstance(exc, PlantError):
                 raise
             raise StepRejected(t, f"integration failed ({exc})", self.summary()) from None
-        if not all(math.isfinite(v) for v in s):
+        if not _all_finite(s):
             raise StepRejected(t, "integration produced a non-finite state", self.summary())
         self._set(t0 + h, s, m1, m2, W, E, Ga1, Ga2)
+
+    @cython.ccall
+    def outputs(self, G1: cython.double, G2: cython.double) -> list:
+        """The values of :data:`OUTPUT_NAMES` for the commanded forces G [N] (one call for the
+        FMU's batch read of its Real outputs): the applied forces, the state, the energies."""
+        return [_saturate(G1, self._Gmax), _saturate(G2, self._Gmax), self.q1, self.q2, self.dq1,
+                self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2, self.x, self.y, self.dx, self.dy,
+                self.lambda1, self.lambda2, self._stored_energy(), self.W_in, self.E_diss]
 
     def get_state(self) -> PlantState:
         """The complete state: everything the next step depends on (a tuple of 15 numbers,
@@ -279,11 +303,17 @@ class AugmentedPlant:
 
         With no friction, ``stored - stored(0) = W_in - E_diss`` up to the integration error.
         """
+        return self._stored_energy(), self.W_in, self.E_diss
+
+    @cython.cfunc
+    @cython.locals(T=cython.double, V=cython.double, k=cython.double, d1=cython.double,
+                   d2=cython.double, Ta=cython.double)
+    def _stored_energy(self) -> cython.double:
         T, V = rigid_energy(self.body, self.q1, self.q2, self.dq1, self.dq2)
         k = self._k
         d1, d2 = self.qa1 - self.q1, self.qa2 - self.q2
         Ta = 0.5 * self._ma * (self.dqa1 * self.dqa1 + self.dqa2 * self.dqa2)
-        return T + V + Ta + 0.5 * k * (d1 * d1 + d2 * d2), self.W_in, self.E_diss
+        return T + V + Ta + 0.5 * k * (d1 * d1 + d2 * d2)
 
     def summary(self) -> str:
         return (f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "

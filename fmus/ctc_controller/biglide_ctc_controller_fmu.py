@@ -10,15 +10,20 @@ scenario's; position inputs outside the plant's rails give the safe command
 ``biglide_ctc_controller_fmu`` (unique among the project's FMUs).
 """
 
-from biglide.control import CtcController
+from biglide.control import CtcController, CtcOutput
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import DEFAULT_OMEGA
 from biglide_fmu_support import FAULT_CODE, out, par
-from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, law_output, NOMINAL_MODEL_NAMES as _MODEL,
-                                             ControllerFmu, nominal_model_params)
+from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, law_output, law_row,
+                                             NOMINAL_MODEL_NAMES as _MODEL, ControllerFmu, nominal_model_params)
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
+
+
+def _integer_row(fmu):
+    o = fmu._model.output(fmu)
+    return [int(o.saturated1 or o.saturated2), int(fmu._fault)]
 
 
 class BiglideCtcController(ControllerFmu):
@@ -31,6 +36,10 @@ class BiglideCtcController(ControllerFmu):
                    "omega^3 int e; saturation with anti-windup; position inputs outside the plant's rails (a "
                    "loop not closed yet): the safe command, the nominal holding force at the default start "
                    "point, integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
+
+    # the batch reads (FmuAdapter.OUTPUT_ROWS)
+    OUTPUT_ROWS = {"Real": law_row(CtcOutput, ("Gamma1", "Gamma2"), ("z1", "z2")),
+                   "Integer": (("saturated", "fault_code"), _integer_row)}
 
     VARIABLES = MEASUREMENT_AND_REFERENCE + (
         out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)",

@@ -69,7 +69,8 @@ typedef struct {
  * The adapter names them once (``_native_outputs(kind)``, kind "Real" or "Integer": a tuple of
  * value references, or None for no cache) and returns their values on demand
  * (``_native_output_values(kind, vrs)``: a list of numbers, or None when it cannot now, e.g.
- * outside step mode). Every runtime call other than
+ * outside step mode; ``_native_output_rows(real_vrs, integer_vrs)``, if the adapter has it:
+ * both in one call, see out_cache_fill). Every runtime call other than
  * the getters increments the instance's generation; the buffer is valid for the generation it
  * was filled in. An fmi2GetReal whose value references are all outputs is served from it
  * (filling it first if stale); any other, or one whose fill failed, takes the per-call path
@@ -104,6 +105,7 @@ typedef struct {
     double last_successful_time;
     unsigned long gen; /* incremented by every call but the getters (OutCache) */
     OutCache out[2];   /* Real, Integer */
+    int both;          /* the adapter fills both caches in one call: 0 not asked yet, 1 yes, -1 no */
 } Instance;
 
 typedef struct {
@@ -118,7 +120,8 @@ static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_
     *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
     *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
     *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr, *s_native_outputs, *s_native_output_values, *s_real, *s_integer;
+    *s_shim_attr, *s_native_outputs, *s_native_output_values, *s_native_output_rows, *s_real,
+    *s_integer;
 static int names_ready = 0;
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -464,6 +467,7 @@ static int init_names(void) { /* under the GIL */
     NAME(s_shim_attr, "_fmi2_shim");
     NAME(s_native_outputs, "_native_outputs");
     NAME(s_native_output_values, "_native_output_values");
+    NAME(s_native_output_rows, "_native_output_rows");
     NAME(s_real, "Real");
     NAME(s_integer, "Integer");
 #undef NAME
@@ -732,6 +736,7 @@ static fmi2Status rt_Reset(fmi2Component component) {
     Py_CLEAR(c->queue); /* the new object's own list */
     release_out_cache(&c->out[0]); /* the new object names its outputs again */
     release_out_cache(&c->out[1]);
+    c->both = 0;
     flush_log(c);
     c->last_successful_time = 0.0;
     LEAVE(fmi2OK);
@@ -823,15 +828,10 @@ static void out_cache_setup(Instance *c, OutCache *k) {
     k->state = 1;
 }
 
-/* Fill the cache for the current generation; 0 on success, -1 if not possible now. */
-static int out_cache_fill(Instance *c, OutCache *k) {
-    if (k->has_values && k->filled == c->gen) return 0;
-    PyObject *r = call_method(c, s_native_output_values, *k->kind, k->tuple, NULL, 2);
-    if (r == NULL || r == Py_None || !PyList_Check(r) || (size_t)PyList_GET_SIZE(r) != k->n) {
-        PyErr_Clear();
-        Py_XDECREF(r);
-        return -1;
-    }
+/* Store the values r (a list, or anything else for none) in cache k for the current
+ * generation; 0 on success, -1 if they are not usable (the per-call path answers then). */
+static int out_cache_store(Instance *c, OutCache *k, PyObject *r) {
+    if (r == NULL || r == Py_None || !PyList_Check(r) || (size_t)PyList_GET_SIZE(r) != k->n) return -1;
     for (size_t i = 0; i < k->n; i++) {
         PyObject *v = PyList_GET_ITEM(r, (Py_ssize_t)i);
         double d;
@@ -846,16 +846,45 @@ static int out_cache_fill(Instance *c, OutCache *k) {
         }
         if (bad) {
             PyErr_Clear();
-            Py_DECREF(r);
             k->has_values = 0;
             return -1;
         }
         k->vals[i] = d;
     }
-    Py_DECREF(r);
     k->filled = c->gen;
     k->has_values = 1;
     return 0;
+}
+
+static int out_cache_current(const Instance *c, const OutCache *k) {
+    return k->has_values && k->filled == c->gen;
+}
+
+/* Fill the cache for the current generation; 0 on success, -1 if not possible now. When the
+ * other cache is in use and stale too, both are filled in one call into Python
+ * (``_native_output_rows(real_vrs, integer_vrs)``: a pair of what two calls of
+ * ``_native_output_values`` would return), if the adapter has it. */
+static int out_cache_fill(Instance *c, OutCache *k) {
+    if (out_cache_current(c, k)) return 0;
+    OutCache *other = k == &c->out[0] ? &c->out[1] : &c->out[0];
+    if (other->state == 1 && !out_cache_current(c, other) && c->both >= 0) {
+        if (c->both == 0) c->both = PyObject_HasAttr(c->obj, s_native_output_rows) ? 1 : -1;
+        if (c->both == 1) {
+            PyObject *r = call_method(c, s_native_output_rows, c->out[0].tuple, c->out[1].tuple, NULL, 2);
+            if (r != NULL && PyTuple_Check(r) && PyTuple_GET_SIZE(r) == 2) {
+                out_cache_store(c, &c->out[0], PyTuple_GET_ITEM(r, 0));
+                out_cache_store(c, &c->out[1], PyTuple_GET_ITEM(r, 1));
+            }
+            PyErr_Clear();
+            Py_XDECREF(r);
+            return out_cache_current(c, k) ? 0 : -1;
+        }
+    }
+    PyObject *r = call_method(c, s_native_output_values, *k->kind, k->tuple, NULL, 2);
+    PyErr_Clear();
+    int rc = out_cache_store(c, k, r);
+    Py_XDECREF(r);
+    return rc;
 }
 
 /* The outputs vr[0..nvr) of cache k, ready to copy: 1, or 0 if the per-call path must answer. */

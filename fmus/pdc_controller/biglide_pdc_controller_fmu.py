@@ -23,13 +23,13 @@ give the safe command (``biglide_fmu_support.controller``, docs/fmus.md). Module
 from pathlib import Path
 from typing import NamedTuple
 
-from biglide.control import PdcController
+from biglide.control import PdcController, PdcOutput
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import (DEFAULT_OMEGA, DESIGN_CODES, EMBEDDED_OMEGAS, GAINS_FILE, embedded_gains,
                                 objective_of_code)
 from biglide_fmu_support import FAULT_CODE, inp, out, par
 from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
-                                             PLANT_COMMAND_START, ControllerFmu, law_output as _o,
+                                             PLANT_COMMAND_START, ControllerFmu, law_output as _o, law_row,
                                              nominal_model_params)
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
@@ -50,9 +50,7 @@ class _Bounds(NamedTuple):
 
 
 def _bounds(fmu):
-    c = fmu._model.ctrl
-    a, g = c.a, c.gains
-    return tuple.__new__(_Bounds, (a * g.lo1, a * g.hi1, a * g.lo2, a * g.hi2))
+    return tuple.__new__(_Bounds, fmu._model.ctrl.premise_bounds())
 
 
 def _bound(field: str):
@@ -61,6 +59,23 @@ def _bound(field: str):
 
     get.via = (_bounds, field)  # a batch read computes the four once
     return get
+
+
+# The batch reads (FmuAdapter.OUTPUT_ROWS): the law's fields and integral states, then the bounds.
+_LAW_NAMES, _law_row = law_row(PdcOutput, ("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3",
+                                           "h4"), ("xi1", "xi2"))
+
+
+def _real_row(fmu):
+    row = _law_row(fmu)
+    row.extend(fmu._model.ctrl.premise_bounds())
+    return row
+
+
+def _integer_row(fmu):
+    law = fmu._model
+    o = law.output(fmu)
+    return [int(o.premise_violation), int(law.ctrl.violations), int(o.saturated1 or o.saturated2), int(fmu._fault)]
 
 
 class BiglidePdcController(ControllerFmu):
@@ -77,6 +92,9 @@ class BiglidePdcController(ControllerFmu):
                    "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
                    "closed yet): the safe command, the nominal holding force at the default start point, "
                    "integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
+
+    OUTPUT_ROWS = {"Real": (_LAW_NAMES + _Bounds._fields, _real_row),
+                   "Integer": (("premise_violation", "premise_violations", "saturated", "fault_code"), _integer_row)}
 
     VARIABLES = MEASUREMENT_AND_REFERENCE + (
         inp("Gamma1_prev", "N", "applied force of actuator 1, one communication step old (epsilon_t) "

@@ -13,7 +13,7 @@ name in the process).
 """
 
 from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters
-from biglide.plant import AugmentedPlant, StepRejected
+from biglide.plant import OUTPUT_NAMES, AugmentedPlant, StepRejected
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, inp, out, par
 from biglide_fmu_support.controller import PLANT_COMMAND_START, START, default_experiment
 
@@ -31,6 +31,11 @@ def _applied2(fmu):
 
 def _stored(fmu):
     return fmu._model.energy()[0]
+
+
+def _real_row(fmu):
+    """All the Real outputs (OUTPUT_NAMES) in one call into the model."""
+    return fmu._model.outputs(fmu.Gamma1, fmu.Gamma2)
 
 
 class BiglidePlant(FmuAdapter):
@@ -85,6 +90,7 @@ class BiglidePlant(FmuAdapter):
     )
 
     DISCARD_EXCEPTIONS = (StepRejected,)
+    OUTPUT_ROWS = {"Real": (OUTPUT_NAMES, _real_row)}
 
     def _create_model(self):
         params = Parameters(**{n: getattr(self, n) for n in _PARAMETER_NAMES})

@@ -7,15 +7,15 @@ a step), exact analytic derivatives, and depend on no input. Parameters are vali
 The module name ``biglide_trajectory_fmu`` is unique among the project's FMUs.
 """
 
-from biglide.trajectory import DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory
+from biglide.trajectory import DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory, TrajectoryPoint
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
 from biglide_fmu_support.controller import default_experiment
 
 _XC, _YC = DEFAULT_CENTRE
 #: CircleTrajectory's keyword defaults (a, t_start, t_approach, phase0, direction, profile): the FMU's
 _KW = CircleTrajectory.__init__.__kwdefaults__
-_FIELDS = ("x_ref", "y_ref", "dx_ref", "dy_ref", "ddx_ref", "ddy_ref", "q1_ref", "q2_ref", "dq1_ref",
-           "dq2_ref", "ddq1_ref", "ddq2_ref")
+#: The outputs: the fields of the trajectory's point ("x_ref", "y_ref", ..., "ddq2_ref"), in its order.
+_FIELDS = TrajectoryPoint._fields
 
 
 class _Clock:
@@ -42,6 +42,11 @@ class _Clock:
 
 def _point(fmu):
     return fmu._model.point()
+
+
+def _real_row(fmu):
+    """All the Real outputs (the point's fields, in its order) in one read."""
+    return list(fmu._model.point())
 
 
 def _getter(name):
@@ -71,6 +76,7 @@ class BiglideTrajectory(FmuAdapter):
                    "workspace centre, radius 7 mm, one revolution in 0.5 s from (xc + radius, yc), quintic "
                    "rest-to-rest angle law) and its joint-space image with exact derivatives; SI units")
     default_experiment = default_experiment()
+    OUTPUT_ROWS = {"Real": (_FIELDS, _real_row)}
 
     VARIABLES = tuple(out(n, u, d, _getter(n)) for n, u, d in zip(_FIELDS, _UNITS, _DESCR)) + (
         FAULT_CODE,

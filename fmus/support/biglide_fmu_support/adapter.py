@@ -361,6 +361,14 @@ class FmuAdapter(Fmi2Slave):
 
     VARIABLES: tuple[Var, ...] = ()
     DISCARD_EXCEPTIONS: tuple[type[BaseException], ...] = ()
+    #: Optional batch reads of ALL the outputs of one type, ``{"Real": (names, row), ...}``:
+    #: ``row(adapter)`` returns their values as a list in value-reference order (the order of
+    #: ``VARIABLES``), equal to what their getters return; ``names`` lists those outputs, in
+    #: that order (checked when an instance is made: a mismatch is a TypeError). Used in step
+    #: mode for the native runtime's reads of all the outputs of that type
+    #: (:meth:`_native_output_values`) in place of the getters, so that a compiled model can
+    #: give them in one C call; any failure falls back to the getters' path, which reports it.
+    OUTPUT_ROWS: dict = {}
 
     #: Incremented by every fmi2Set* call: lets a model cache what it computes from the inputs.
     inputs_version = 0
@@ -458,6 +466,7 @@ class FmuAdapter(Fmi2Slave):
         self._get_init = {t: tuple(g) for t, g in get_init.items()}
         self._real_set = tuple(setters["Real"])
         self._outputs_of = {k: tuple(v) for k, v in outputs_of.items()}
+        self._rows = self._output_rows()
         self._integer_set = tuple(setters["Integer"])
         self._boolean_set = tuple(setters["Boolean"])
         self._use_getters(self._get_init)
@@ -467,8 +476,10 @@ class FmuAdapter(Fmi2Slave):
     def _create_model(self) -> Any:
         """Build the model from the current parameter attributes (raise on invalid ones)."""
 
-    def _advance(self, current_time: float, step_size: float) -> None:
-        """Advance the model by one communication step (one call into the model)."""
+    def _advance(self, current_time: float, step_size: float) -> Any:
+        """Advance the model by one communication step (one call into the model). Returns None;
+        or, for a step that succeeded with a warning, ``int(Fmi2Status.warning)`` (only when
+        ``_fmi2_shim`` is set: pythonfmu's binary takes a bool), which do_step returns."""
         self._model.step(step_size)
 
     def _model_get_state(self) -> Any:
@@ -543,6 +554,17 @@ class FmuAdapter(Fmi2Slave):
         exec(f"def _get(s):\n{prelude}    return [{', '.join(items)}]\n", namespace)  # noqa: S102
         return self._remember(key, namespace["_get"])
 
+    def _output_rows(self) -> dict:
+        """``OUTPUT_ROWS`` checked against the variable table: {type: row function}."""
+        rows = {}
+        for kind, (names, row) in type(self).OUTPUT_ROWS.items():
+            expected = tuple(self._names[vr] for vr in self._outputs_of.get(kind, ()))
+            if tuple(names) != expected or not callable(row):
+                raise TypeError(f"{type(self).__name__}.OUTPUT_ROWS[{kind!r}] names {tuple(names)}, "
+                                f"expected the {kind} outputs in value-reference order {expected}")
+            rows[kind] = row
+        return rows
+
     # -- the native runtime's output cache (fmus/native/biglide_pyrt.c, OutCache) -------------
     def _native_outputs(self, kind: str = "Real") -> tuple:
         """The outputs of ``kind`` ("Real" or "Integer") that the native runtime reads in one
@@ -560,9 +582,20 @@ class FmuAdapter(Fmi2Slave):
             if last is not None and last[0] is vrs:  # the runtime passes the same tuple
                 f = last[1]
             else:
-                f = self._compile_getter(kind, vrs)
+                f = self._rows.get(kind) if vrs == self._outputs_of.get(kind) else None
+                if f is None:
+                    f = self._compile_getter(kind, vrs)
                 self._fills[kind] = (vrs, f)
             return None if f is None else f(self)
+        except Exception:
+            return None
+
+    def _native_output_rows(self, real_vrs, integer_vrs):
+        """Both reads of the native runtime in one call (it asks so when both of its caches are
+        stale): ``(_native_output_values("Real", real_vrs), _native_output_values("Integer",
+        integer_vrs))``, each a list or None. Never raises nor logs."""
+        try:
+            return self._native_output_values("Real", real_vrs), self._native_output_values("Integer", integer_vrs)
         except Exception:
             return None
 
@@ -835,10 +868,12 @@ class FmuAdapter(Fmi2Slave):
         if not 0.0 < step_size < _INF:
             return self._step_failed(current_time, step_size, FaultCode.ERROR, None,
                                      f"invalid communication step size h={step_size!r} s (must be finite and > 0)")
-        self._advance(current_time, step_size)  # an exception: _step_raised (the policy's recover)
+        # an exception: _step_raised (the policy's recover); a status: a step that succeeded with a
+        # note for the importer (the native shim's fmi2Warning), see _advance
+        status = self._advance(current_time, step_size)
         if self._fault:
             self._fault = FaultCode.NONE
-        return True
+        return True if status is None else status
 
     def _step_raised(self, current_time, step_size, exc: BaseException):
         """do_step's diagnosis: a ``DISCARD_EXCEPTIONS`` is a rejected step, anything else an error."""

@@ -42,7 +42,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .adapter import FmuAdapter, inp
 
-__all__ = ["CachedLaw", "ControllerFmu", "law_output", "NOMINAL_MODEL_NAMES", "nominal_model_params",
+__all__ = ["CachedLaw", "ControllerFmu", "law_output", "law_row", "NOMINAL_MODEL_NAMES", "nominal_model_params",
            "MEASUREMENT_AND_REFERENCE", "START", "PLANT_COMMAND_START", "RAILS", "DEFAULT_STEP",
            "DEFAULT_STOP", "default_experiment"]
 
@@ -62,6 +62,9 @@ DEFAULT_STOP = _DEFAULT_TRAJECTORY.t_end
 RAILS = ((WORKSPACE_Q1[0] - STROKE_MARGIN, WORKSPACE_Q1[1] + STROKE_MARGIN),
          (WORKSPACE_Q2[0] - STROKE_MARGIN, WORKSPACE_Q2[1] + STROKE_MARGIN))
 del _DEFAULT_TRAJECTORY
+
+
+_WARNING = int(Fmi2Status.warning)
 
 
 def default_experiment() -> DefaultExperiment:
@@ -93,6 +96,8 @@ NOMINAL_MODEL_NAMES = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1"
 
 #: The position inputs checked against :data:`RAILS` (index 0: rail 1, 1: rail 2).
 _CHECKED = (("q1", 0), ("q2", 1), ("q1_ref", 0), ("q2_ref", 1))
+# CachedLaw._inside checks them in C with this rail order
+assert tuple(r for _, r in _CHECKED) == (0, 1, 0, 1)
 
 
 def _law_outputs(fmu):
@@ -107,6 +112,18 @@ def law_output(field: str):
         return getattr(fmu._model.output(fmu), _field)
     get.via = (_law_outputs, field)
     return get
+
+
+def law_row(output_type, fields: tuple, state: tuple = ()) -> tuple:
+    """An ``OUTPUT_ROWS`` entry (:class:`biglide_fmu_support.FmuAdapter`) of a controller FMU
+    whose outputs of one type are the fields ``fields`` of the law's output (a named tuple of
+    type ``output_type``), then the law's attributes ``state``, in this order: (names, row).
+    The row reads the law's output once, in compiled code when the FMU ships it compiled."""
+    index = tuple(output_type._fields.index(f) for f in fields)
+
+    def row(fmu, _index=index, _state=tuple(state)):
+        return fmu._model.row(fmu, _index, _state)
+    return tuple(fields) + tuple(state), row
 
 
 def _finite(values) -> bool:
@@ -132,6 +149,15 @@ class CachedLaw:
     _key = cython.declare(object)
     _out = cython.declare(object)
     _checked = cython.declare(tuple)
+    # the rail check in C (compiled): the indices of q1, q2, q1_ref, q2_ref among the inputs, the rails
+    _c0 = cython.declare(cython.Py_ssize_t)
+    _c1 = cython.declare(cython.Py_ssize_t)
+    _c2 = cython.declare(cython.Py_ssize_t)
+    _c3 = cython.declare(cython.Py_ssize_t)
+    _lo1 = cython.declare(cython.double)
+    _hi1 = cython.declare(cython.double)
+    _lo2 = cython.declare(cython.double)
+    _hi2 = cython.declare(cython.double)
     outside = cython.declare(object, visibility="public")
     _warned = cython.declare(object)
     held = cython.declare(cython.bint, visibility="public")
@@ -144,6 +170,8 @@ class CachedLaw:
         self._key = None
         self._out = None
         self._checked = tuple((n, self._names.index(n), RAILS[r]) for n, r in _CHECKED)
+        self._c0, self._c1, self._c2, self._c3 = (i for _, i, _ in self._checked)
+        (self._lo1, self._hi1), (self._lo2, self._hi2) = RAILS
         #: the input values of the current output if it is the safe one, else None
         self.outside = None
         #: the input values last warned about (one message per set of values)
@@ -157,19 +185,17 @@ class CachedLaw:
             self.safe = None
             self._safe_error = f"{type(exc).__name__}: {exc}"
 
+    @cython.ccall
     def output(self, fmu):
+        """The law's output at the FMU's current inputs (cached until an input is set or the
+        law's state changes)."""
         if fmu.inputs_version != self._key:
             d = fmu.__dict__  # the inputs are instance attributes: a dict lookup is cheaper
             try:
                 values = [d[n] for n in self._names]
             except KeyError:
                 values = [getattr(fmu, n) for n in self._names]
-            inside = True
-            for _, i, (lo, hi) in self._checked:
-                if not lo <= values[i] <= hi:
-                    inside = False
-                    break
-            if inside or not _finite(values):
+            if self._inside(values) or not _finite(values):
                 self._out = self.ctrl.compute(*values)  # non-finite: ControllerError
                 self.outside = None
             else:
@@ -180,6 +206,25 @@ class CachedLaw:
                 self.outside = tuple(values)
             self._key = fmu.inputs_version
         return self._out
+
+    @cython.cfunc
+    @cython.locals(a=cython.double, b=cython.double, c=cython.double, d=cython.double)
+    def _inside(self, values: list) -> cython.bint:
+        """The position inputs (``_CHECKED``) are on their rails."""
+        a, b, c, d = values[self._c0], values[self._c1], values[self._c2], values[self._c3]
+        return (self._lo1 <= a <= self._hi1 and self._lo2 <= b <= self._hi2 and self._lo1 <= c <= self._hi1
+                and self._lo2 <= d <= self._hi2)
+
+    @cython.ccall
+    def row(self, fmu, fields: tuple, state: tuple) -> list:
+        """A batch read: the output's items at the indices ``fields``, then the law's attributes
+        ``state`` (see :func:`law_row`)."""
+        out = self.output(fmu)
+        values = [out[i] for i in fields]
+        ctrl = self.ctrl
+        for name in state:
+            values.append(getattr(ctrl, name))
+        return values
 
     def _describe(self, values) -> str:
         bad = [f"{n}={values[i]!r} m" for n, i, (lo, hi) in self._checked if not lo <= values[i] <= hi]
@@ -246,13 +291,11 @@ class ControllerFmu(FmuAdapter):
         return CachedLaw(law, input_names, [starts[n] for n in input_names])
 
     def _advance(self, current_time, step_size):
-        self._model.commit(step_size, self)
-
-    def do_step(self, current_time, step_size):
-        result = super().do_step(current_time, step_size)
-        if result is True and self._fmi2_shim is not None and getattr(self._model, "held", False):
-            return int(Fmi2Status.warning)
-        return result
+        law = self._model
+        law.commit(step_size, self)
+        if law.held and self._fmi2_shim is not None:
+            return _WARNING
+        return None
 
 
 def nominal_model_params(fmu) -> Parameters:
