@@ -124,11 +124,16 @@ int front_check_vrs(Front *f, const unsigned vr[], size_t nvr, int want, int by_
         front_refuse(f, function, "NULL value reference array for %zu values", nvr);
         return 0;
     }
-    VrCheck *k = &f->checked[want][set ? 1 : 0];
-    if (nvr > 0 && k->n == nvr && (!set || k->state == f->state) &&
-        memcmp(k->vr, vr, nvr * sizeof *vr) == 0)
-        return 1;
+    VrChecks *ks = &f->checked[want][set ? 1 : 0];
+    for (int i = 0; i < FRONT_VR_SLOTS; i++) {
+        const VrCheck *s = &ks->slot[i];
+        if (nvr > 0 && s->n == nvr && (!set || s->state == f->state) &&
+            memcmp(s->vr, vr, nvr * sizeof *vr) == 0)
+            return 1;
+    }
     if (!check_now(f, vr, nvr, want, by_declared, set, function)) return 0;
+    VrCheck *k = &ks->slot[ks->next];
+    ks->next = (ks->next + 1) % FRONT_VR_SLOTS;
     if (nvr > k->cap) {
         unsigned *p = realloc(k->vr, nvr * sizeof *vr);
         if (p == NULL) return 1; /* accepted, not remembered */
@@ -143,7 +148,8 @@ int front_check_vrs(Front *f, const unsigned vr[], size_t nvr, int want, int by_
 
 void front_free(Front *f) {
     for (int d = 0; d <= D_UINT32; d++)
-        for (int s = 0; s < 2; s++) free(f->checked[d][s].vr);
+        for (int s = 0; s < 2; s++)
+            for (int i = 0; i < FRONT_VR_SLOTS; i++) free(f->checked[d][s].slot[i].vr);
     free_variables(&f->vars);
     free(f->name);
     f->magic = 0;

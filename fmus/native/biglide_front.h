@@ -15,13 +15,21 @@
 
 typedef struct Front Front;
 
-/* The value references of the last accepted call of one getter or setter (hosts pass the same
- * ones every step): checked once, then compared. */
+/* The value references of an accepted call of one getter or setter (hosts pass the same ones
+ * every step): checked once, then compared. */
 typedef struct {
     unsigned *vr;
     size_t n, cap;
     int state; /* setters: the state they were accepted in (what may be set depends on it) */
 } VrCheck;
+
+/* The last FRONT_VR_SLOTS accepted sets of one getter or setter (a master reads an FMU's
+ * outputs for its connections and for its records: two sets that alternate every step). */
+#define FRONT_VR_SLOTS 4
+typedef struct {
+    VrCheck slot[FRONT_VR_SLOTS];
+    int next; /* the slot the next new set replaces */
+} VrChecks;
 
 struct Front {
     unsigned magic;
@@ -39,7 +47,7 @@ struct Front {
     void *rt; /* the runtime's instance */
     Variables vars;
     double next_time; /* the next communication point */
-    VrCheck checked[D_UINT32 + 1][2];
+    VrChecks checked[D_UINT32 + 1][2];
 };
 
 /* Log a message of the binary's own (whatever loggingOn says: it explains an error). */

@@ -61,17 +61,6 @@ def _bound(field: str):
     return get
 
 
-# The batch reads (FmuAdapter.OUTPUT_ROWS): the law's fields and integral states, then the bounds.
-_LAW_NAMES, _law_row = law_row(PdcOutput, ("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3",
-                                           "h4"), ("xi1", "xi2"))
-
-
-def _real_row(fmu):
-    row = _law_row(fmu)
-    row.extend(fmu._model.ctrl.premise_bounds())
-    return row
-
-
 def _integer_row(fmu):
     law = fmu._model
     o = law.output(fmu)
@@ -93,7 +82,9 @@ class BiglidePdcController(ControllerFmu):
                    "closed yet): the safe command, the nominal holding force at the default start point, "
                    "integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
 
-    OUTPUT_ROWS = {"Real": (_LAW_NAMES + _Bounds._fields, _real_row),
+    # the batch reads (FmuAdapter.OUTPUT_ROWS): the law's fields, its integral states, the bounds
+    OUTPUT_ROWS = {"Real": law_row(PdcOutput, ("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3",
+                                               "h4"), ("xi1", "xi2"), ("premise_bounds", _Bounds._fields)),
                    "Integer": (("premise_violation", "premise_violations", "saturated", "fault_code"), _integer_row)}
 
     VARIABLES = MEASUREMENT_AND_REFERENCE + (

@@ -114,16 +114,18 @@ def law_output(field: str):
     return get
 
 
-def law_row(output_type, fields: tuple, state: tuple = ()) -> tuple:
+def law_row(output_type, fields: tuple, state: tuple = (), more: tuple = ()) -> tuple:
     """An ``OUTPUT_ROWS`` entry (:class:`biglide_fmu_support.FmuAdapter`) of a controller FMU
     whose outputs of one type are the fields ``fields`` of the law's output (a named tuple of
-    type ``output_type``), then the law's attributes ``state``, in this order: (names, row).
+    type ``output_type``), then the law's attributes ``state``, then ``more = (method, names)``:
+    the values of the law's ``method()`` (a sequence, one per name), in this order: (names, row).
     The row reads the law's output once, in compiled code when the FMU ships it compiled."""
     index = tuple(output_type._fields.index(f) for f in fields)
+    method, extra = more if more else (None, ())
 
-    def row(fmu, _index=index, _state=tuple(state)):
-        return fmu._model.row(fmu, _index, _state)
-    return tuple(fields) + tuple(state), row
+    def row(fmu, _index=index, _state=tuple(state), _method=method):
+        return fmu._model.row(fmu, _index, _state, _method)
+    return tuple(fields) + tuple(state) + tuple(extra), row
 
 
 def _finite(values) -> bool:
@@ -216,14 +218,16 @@ class CachedLaw:
                 and self._lo2 <= d <= self._hi2)
 
     @cython.ccall
-    def row(self, fmu, fields: tuple, state: tuple) -> list:
+    def row(self, fmu, fields: tuple, state: tuple, more) -> list:
         """A batch read: the output's items at the indices ``fields``, then the law's attributes
-        ``state`` (see :func:`law_row`)."""
+        ``state``, then the items of the law's method ``more()`` if not None (see :func:`law_row`)."""
         out = self.output(fmu)
         values = [out[i] for i in fields]
         ctrl = self.ctrl
         for name in state:
             values.append(getattr(ctrl, name))
+        if more is not None:
+            values.extend(getattr(ctrl, more)())
         return values
 
     def _describe(self, values) -> str:
