@@ -39,7 +39,7 @@ from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, inverse_kin
 from .parameters import NOMINAL
 
 __all__ = ["CircleTrajectory", "TrajectoryPoint", "TrajectoryError", "QDOT_LIMIT", "DEFAULT_RADIUS",
-           "DEFAULT_PERIOD", "DEFAULT_CENTRE", "default_centre", "profile_law"]
+           "DEFAULT_PERIOD", "DEFAULT_CENTRE", "default_centre", "profile_law", "TrajectoryClock"]
 
 #: Joint speed bound [m/s] the trajectory must respect (the TS model's |qdot| <= 428 mm/s).
 QDOT_LIMIT = 0.428
@@ -293,3 +293,43 @@ class CircleTrajectory:
                                   f"period >= {tmin:.6g} s for radius {self.radius:g} m (profile "
                                   f"{self.profile})",
                                   f"the peak joint speed {peak:.6g} m/s exceeds |dq| <= {self.qdot_limit} m/s")
+
+
+@cython.cclass
+class TrajectoryClock:
+    """A trajectory and a time ``t`` [s]: the complete state of a reference source (the
+    trajectory FMU's model); the point at ``t`` is evaluated once per value of ``t``.
+    Compiled, ``t`` is a C field and :meth:`row` one C call for the FMU's batch read."""
+
+    trajectory = cython.declare(object, visibility="public")
+    t = cython.declare(cython.double, visibility="public")
+    _cache_t = cython.declare(cython.double)
+    _cached = cython.declare(cython.bint)
+    _cache = cython.declare(object)
+
+    def __init__(self, trajectory, t: float):
+        self.trajectory = trajectory
+        self.t = float(t)
+        self._cache_t = 0.0
+        self._cached = False
+        self._cache = None
+
+    @cython.ccall
+    def point(self):
+        """The :class:`TrajectoryPoint` at ``t``."""
+        if not self._cached or self._cache_t != self.t:
+            self._cache = self.trajectory.evaluate(self.t)
+            self._cache_t = self.t
+            self._cached = True
+        return self._cache
+
+    @cython.ccall
+    def row(self) -> list:
+        """The point's fields at ``t`` as a list (in :class:`TrajectoryPoint`'s order)."""
+        return list(self.point())
+
+    def get_state(self) -> tuple:
+        return (self.t,)
+
+    def set_state(self, state) -> None:
+        self.t = float(state[0])

@@ -7,7 +7,8 @@ a step), exact analytic derivatives, and depend on no input. Parameters are vali
 The module name ``biglide_trajectory_fmu`` is unique among the project's FMUs.
 """
 
-from biglide.trajectory import DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory, TrajectoryPoint
+from biglide.trajectory import (DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory, TrajectoryClock,
+                                TrajectoryPoint)
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
 from biglide_fmu_support.controller import default_experiment
 
@@ -18,35 +19,13 @@ _KW = CircleTrajectory.__init__.__kwdefaults__
 _FIELDS = TrajectoryPoint._fields
 
 
-class _Clock:
-    """The trajectory plus the FMU's time: the complete state is ``t``."""
-
-    def __init__(self, trajectory, t):
-        self.trajectory = trajectory
-        self.t = float(t)
-        self._cache_t = None
-        self._cache = None
-
-    def point(self):
-        if self._cache_t != self.t:
-            self._cache = self.trajectory.evaluate(self.t)
-            self._cache_t = self.t
-        return self._cache
-
-    def get_state(self):
-        return (self.t,)
-
-    def set_state(self, state):
-        self.t = float(state[0])
-
-
 def _point(fmu):
     return fmu._model.point()
 
 
 def _real_row(fmu):
     """All the Real outputs (the point's fields, in its order) in one read."""
-    return list(fmu._model.point())
+    return fmu._model.row()
 
 
 def _getter(name):
@@ -100,7 +79,7 @@ class BiglideTrajectory(FmuAdapter):
         tr = CircleTrajectory(self.xc, self.yc, self.radius, self.period, a=self.a, t_start=self.t_start,
                               t_approach=self.t_approach, phase0=self.phase0, direction=int(self.direction),
                               profile=int(self.profile))
-        return _Clock(tr, self._start_time)
+        return TrajectoryClock(tr, self._start_time)
 
     def _advance(self, current_time, step_size):
         self._model.t = current_time + step_size
