@@ -104,3 +104,26 @@ def test_outputs_read_together_or_alone_agree(project_fmus, name):
             together = _batch(run, names)
             alone = {n: run.get(n)[0] for n in names}
             assert together == alone
+
+
+def test_after_a_reset_every_call_reaches_the_new_object(project_fmus):
+    """fmi2Reset makes a new Python object: the runtime's kept methods (do_step, set_real, the
+    batch reads) must be the new object's, so a reset instance steps like a fresh one."""
+    def one_step(run):
+        assert run.initialize() == 0
+        run.set(Gamma1=2.0, Gamma2=-1.0)
+        assert run.step(1e-3) == 0
+        return _batch(run, _outputs(run)), run.get("mode1", "fault_code")
+
+    with FmuRun(project_fmus["BiglidePlant"], instance_name="fresh") as run:
+        fresh = one_step(run)
+    with FmuRun(project_fmus["BiglidePlant"], instance_name="reset") as run:
+        assert run.initialize() == 0
+        for k in range(30):
+            run.set(Gamma1=5.0, Gamma2=-3.0 + 0.2 * k)
+            assert run.step(1e-3) == 0
+        moved = _batch(run, _outputs(run))
+        assert moved["q1"] != fresh[0]["q1"]
+        assert run.call("reset") == 0
+        run.t = 0.0
+        assert one_step(run) == fresh

@@ -21,7 +21,8 @@
  *    program name from the installation the loader found, no signal handlers), is never
  *    finalised, and nothing runs at unload or exit.
  *  - per call: one tuple of value references (cached while the host passes the same ones),
- *    vectorcall of the method, the log queue looked at and flushed only when non-empty.
+ *    vectorcall of the method (the per-step ones, do_step, set_real and the output reads, as
+ *    bound methods kept per object), the log queue looked at and flushed only when non-empty.
  *  - log messages are passed to the host's logger as ("%s", message): no printf escaping.
  *  - the Real outputs are read from Python once per change: the first fmi2GetReal of outputs
  *    after any other call asks the adapter for all of them (``_native_output_values``, see
@@ -55,6 +56,9 @@
 
 enum { C_GET_REAL, C_GET_INTEGER, C_GET_BOOLEAN, C_GET_STRING,
        C_SET_REAL, C_SET_INTEGER, C_SET_BOOLEAN, C_SET_STRING, N_CACHES };
+
+/* The methods called at every step (call_hot): their bound methods are kept. */
+enum { HOT_DO_STEP, HOT_SET_REAL, HOT_OUTPUT_ROWS, HOT_OUTPUT_VALUES, N_HOT };
 
 /* The value references of the last call of one function, and their Python tuple. */
 typedef struct {
@@ -106,6 +110,7 @@ typedef struct {
     unsigned long gen; /* incremented by every call but the getters (OutCache) */
     OutCache out[2];   /* Real, Integer */
     int both;          /* the adapter fills both caches in one call: 0 not asked yet, 1 yes, -1 no */
+    PyObject *hot[N_HOT]; /* the bound methods of the per-step calls, looked up once per object */
 } Instance;
 
 typedef struct {
@@ -303,6 +308,25 @@ static PyObject *call_method(Instance *c, PyObject *name, PyObject *a, PyObject 
                                      NULL);
 }
 
+/* call_method for the per-step methods: the bound method obj.<name> is looked up once per
+ * object (a lookup on an instance of ~100 attributes is most of a call's cost) and kept in
+ * c->hot[slot] until the object goes (fmi2Reset, fmi2FreeInstance). */
+static PyObject *call_hot(Instance *c, int slot, PyObject *name, PyObject *a, PyObject *b,
+                          size_t nargs) {
+    PyObject *m = c->hot[slot];
+    if (m == NULL) {
+        m = PyObject_GetAttr(c->obj, name);
+        if (m == NULL) return NULL;
+        c->hot[slot] = m;
+    }
+    PyObject *args[3] = {NULL, a, b};
+    return PyObject_Vectorcall(m, args + 1, nargs | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+}
+
+static void release_hot(Instance *c) {
+    for (int i = 0; i < N_HOT; i++) Py_CLEAR(c->hot[i]);
+}
+
 /* After a call: flush the log queue and return the worst status logged; on an exception log
  * it and return fmi2Error. */
 static fmi2Status finish(Instance *c, PyObject *result, const char *function) {
@@ -402,6 +426,7 @@ static void release_out_cache(OutCache *k) {
 }
 
 static void release_python(Instance *c) { /* under the GIL */
+    release_hot(c);
     release_out_cache(&c->out[0]);
     release_out_cache(&c->out[1]);
     Py_CLEAR(c->queue);
@@ -736,6 +761,7 @@ static fmi2Status rt_Reset(fmi2Component component) {
     Py_CLEAR(c->queue); /* the new object's own list */
     release_out_cache(&c->out[0]); /* the new object names its outputs again */
     release_out_cache(&c->out[1]);
+    release_hot(c); /* the old object's methods */
     c->both = 0;
     flush_log(c);
     c->last_successful_time = 0.0;
@@ -749,7 +775,7 @@ static fmi2Status rt_DoStep(fmi2Component component, fmi2Real currentCommunicati
     ENTER(component, c);
     PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
-    PyObject *r = (t && h) ? call_method(c, s_do_step, t, h, NULL, 2) : NULL;
+    PyObject *r = (t && h) ? call_hot(c, HOT_DO_STEP, s_do_step, t, h, 2) : NULL;
     Py_XDECREF(t);
     Py_XDECREF(h);
     fmi2Status st = finish(c, r, "fmi2DoStep");
@@ -870,7 +896,8 @@ static int out_cache_fill(Instance *c, OutCache *k) {
     if (other->state == 1 && !out_cache_current(c, other) && c->both >= 0) {
         if (c->both == 0) c->both = PyObject_HasAttr(c->obj, s_native_output_rows) ? 1 : -1;
         if (c->both == 1) {
-            PyObject *r = call_method(c, s_native_output_rows, c->out[0].tuple, c->out[1].tuple, NULL, 2);
+            PyObject *r = call_hot(c, HOT_OUTPUT_ROWS, s_native_output_rows, c->out[0].tuple,
+                                   c->out[1].tuple, 2);
             if (r != NULL && PyTuple_Check(r) && PyTuple_GET_SIZE(r) == 2) {
                 out_cache_store(c, &c->out[0], PyTuple_GET_ITEM(r, 0));
                 out_cache_store(c, &c->out[1], PyTuple_GET_ITEM(r, 1));
@@ -880,7 +907,7 @@ static int out_cache_fill(Instance *c, OutCache *k) {
             return out_cache_current(c, k) ? 0 : -1;
         }
     }
-    PyObject *r = call_method(c, s_native_output_values, *k->kind, k->tuple, NULL, 2);
+    PyObject *r = call_hot(c, HOT_OUTPUT_VALUES, s_native_output_values, *k->kind, k->tuple, 2);
     PyErr_Clear();
     int rc = out_cache_store(c, k, r);
     Py_XDECREF(r);
@@ -1014,7 +1041,9 @@ static fmi2Status set_values(Instance *c, int which, PyObject *name, const fmi2V
         return fmi2Error;
     }
     PyObject *vrs = vr_tuple(&c->cache[which], vr, nvr);
-    PyObject *r = vrs ? call_method(c, name, vrs, values, NULL, 2) : NULL;
+    PyObject *r = vrs == NULL ? NULL
+                  : which == C_SET_REAL ? call_hot(c, HOT_SET_REAL, name, vrs, values, 2)
+                  : call_method(c, name, vrs, values, NULL, 2);
     Py_XDECREF(vrs);
     Py_DECREF(values);
     fmi2Status st = finish(c, r, function);
