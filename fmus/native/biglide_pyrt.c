@@ -21,7 +21,8 @@
  *    program name from the installation the loader found, no signal handlers), is never
  *    finalised, and nothing runs at unload or exit.
  *  - per call: one tuple of value references (cached while the host passes the same ones),
- *    vectorcall of the method, the log queue looked at and flushed only when non-empty.
+ *    vectorcall of the method (the per-step ones, do_step, set_real and the output reads, as
+ *    bound methods kept per object), the log queue looked at and flushed only when non-empty.
  *  - log messages are passed to the host's logger as ("%s", message): no printf escaping.
  *  - the Real outputs are read from Python once per change: the first fmi2GetReal of outputs
  *    after any other call asks the adapter for all of them (``_native_output_values``, see
@@ -56,6 +57,9 @@
 enum { C_GET_REAL, C_GET_INTEGER, C_GET_BOOLEAN, C_GET_STRING,
        C_SET_REAL, C_SET_INTEGER, C_SET_BOOLEAN, C_SET_STRING, N_CACHES };
 
+/* The methods called at every step (call_hot): their bound methods are kept. */
+enum { HOT_DO_STEP, HOT_SET_REAL, HOT_OUTPUT_ROWS, HOT_OUTPUT_VALUES, N_HOT };
+
 /* The value references of the last call of one function, and their Python tuple. */
 typedef struct {
     fmi2ValueReference *vr;
@@ -69,7 +73,8 @@ typedef struct {
  * The adapter names them once (``_native_outputs(kind)``, kind "Real" or "Integer": a tuple of
  * value references, or None for no cache) and returns their values on demand
  * (``_native_output_values(kind, vrs)``: a list of numbers, or None when it cannot now, e.g.
- * outside step mode). Every runtime call other than
+ * outside step mode; ``_native_output_rows(real_vrs, integer_vrs)``, if the adapter has it:
+ * both in one call, see out_cache_fill). Every runtime call other than
  * the getters increments the instance's generation; the buffer is valid for the generation it
  * was filled in. An fmi2GetReal whose value references are all outputs is served from it
  * (filling it first if stale); any other, or one whose fill failed, takes the per-call path
@@ -104,6 +109,8 @@ typedef struct {
     double last_successful_time;
     unsigned long gen; /* incremented by every call but the getters (OutCache) */
     OutCache out[2];   /* Real, Integer */
+    int both;          /* the adapter fills both caches in one call: 0 not asked yet, 1 yes, -1 no */
+    PyObject *hot[N_HOT]; /* the bound methods of the per-step calls, looked up once per object */
 } Instance;
 
 typedef struct {
@@ -118,7 +125,8 @@ static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_
     *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
     *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
     *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr, *s_native_outputs, *s_native_output_values, *s_real, *s_integer;
+    *s_shim_attr, *s_native_outputs, *s_native_output_values, *s_native_output_rows, *s_real,
+    *s_integer;
 static int names_ready = 0;
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -300,6 +308,25 @@ static PyObject *call_method(Instance *c, PyObject *name, PyObject *a, PyObject 
                                      NULL);
 }
 
+/* call_method for the per-step methods: the bound method obj.<name> is looked up once per
+ * object (a lookup on an instance of ~100 attributes is most of a call's cost) and kept in
+ * c->hot[slot] until the object goes (fmi2Reset, fmi2FreeInstance). */
+static PyObject *call_hot(Instance *c, int slot, PyObject *name, PyObject *a, PyObject *b,
+                          size_t nargs) {
+    PyObject *m = c->hot[slot];
+    if (m == NULL) {
+        m = PyObject_GetAttr(c->obj, name);
+        if (m == NULL) return NULL;
+        c->hot[slot] = m;
+    }
+    PyObject *args[3] = {NULL, a, b};
+    return PyObject_Vectorcall(m, args + 1, nargs | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+}
+
+static void release_hot(Instance *c) {
+    for (int i = 0; i < N_HOT; i++) Py_CLEAR(c->hot[i]);
+}
+
 /* After a call: flush the log queue and return the worst status logged; on an exception log
  * it and return fmi2Error. */
 static fmi2Status finish(Instance *c, PyObject *result, const char *function) {
@@ -399,6 +426,7 @@ static void release_out_cache(OutCache *k) {
 }
 
 static void release_python(Instance *c) { /* under the GIL */
+    release_hot(c);
     release_out_cache(&c->out[0]);
     release_out_cache(&c->out[1]);
     Py_CLEAR(c->queue);
@@ -464,6 +492,7 @@ static int init_names(void) { /* under the GIL */
     NAME(s_shim_attr, "_fmi2_shim");
     NAME(s_native_outputs, "_native_outputs");
     NAME(s_native_output_values, "_native_output_values");
+    NAME(s_native_output_rows, "_native_output_rows");
     NAME(s_real, "Real");
     NAME(s_integer, "Integer");
 #undef NAME
@@ -732,6 +761,8 @@ static fmi2Status rt_Reset(fmi2Component component) {
     Py_CLEAR(c->queue); /* the new object's own list */
     release_out_cache(&c->out[0]); /* the new object names its outputs again */
     release_out_cache(&c->out[1]);
+    release_hot(c); /* the old object's methods */
+    c->both = 0;
     flush_log(c);
     c->last_successful_time = 0.0;
     LEAVE(fmi2OK);
@@ -744,7 +775,7 @@ static fmi2Status rt_DoStep(fmi2Component component, fmi2Real currentCommunicati
     ENTER(component, c);
     PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
-    PyObject *r = (t && h) ? call_method(c, s_do_step, t, h, NULL, 2) : NULL;
+    PyObject *r = (t && h) ? call_hot(c, HOT_DO_STEP, s_do_step, t, h, 2) : NULL;
     Py_XDECREF(t);
     Py_XDECREF(h);
     fmi2Status st = finish(c, r, "fmi2DoStep");
@@ -823,15 +854,10 @@ static void out_cache_setup(Instance *c, OutCache *k) {
     k->state = 1;
 }
 
-/* Fill the cache for the current generation; 0 on success, -1 if not possible now. */
-static int out_cache_fill(Instance *c, OutCache *k) {
-    if (k->has_values && k->filled == c->gen) return 0;
-    PyObject *r = call_method(c, s_native_output_values, *k->kind, k->tuple, NULL, 2);
-    if (r == NULL || r == Py_None || !PyList_Check(r) || (size_t)PyList_GET_SIZE(r) != k->n) {
-        PyErr_Clear();
-        Py_XDECREF(r);
-        return -1;
-    }
+/* Store the values r (a list, or anything else for none) in cache k for the current
+ * generation; 0 on success, -1 if they are not usable (the per-call path answers then). */
+static int out_cache_store(Instance *c, OutCache *k, PyObject *r) {
+    if (r == NULL || r == Py_None || !PyList_Check(r) || (size_t)PyList_GET_SIZE(r) != k->n) return -1;
     for (size_t i = 0; i < k->n; i++) {
         PyObject *v = PyList_GET_ITEM(r, (Py_ssize_t)i);
         double d;
@@ -846,16 +872,46 @@ static int out_cache_fill(Instance *c, OutCache *k) {
         }
         if (bad) {
             PyErr_Clear();
-            Py_DECREF(r);
             k->has_values = 0;
             return -1;
         }
         k->vals[i] = d;
     }
-    Py_DECREF(r);
     k->filled = c->gen;
     k->has_values = 1;
     return 0;
+}
+
+static int out_cache_current(const Instance *c, const OutCache *k) {
+    return k->has_values && k->filled == c->gen;
+}
+
+/* Fill the cache for the current generation; 0 on success, -1 if not possible now. When the
+ * other cache is in use and stale too, both are filled in one call into Python
+ * (``_native_output_rows(real_vrs, integer_vrs)``: a pair of what two calls of
+ * ``_native_output_values`` would return), if the adapter has it. */
+static int out_cache_fill(Instance *c, OutCache *k) {
+    if (out_cache_current(c, k)) return 0;
+    OutCache *other = k == &c->out[0] ? &c->out[1] : &c->out[0];
+    if (other->state == 1 && !out_cache_current(c, other) && c->both >= 0) {
+        if (c->both == 0) c->both = PyObject_HasAttr(c->obj, s_native_output_rows) ? 1 : -1;
+        if (c->both == 1) {
+            PyObject *r = call_hot(c, HOT_OUTPUT_ROWS, s_native_output_rows, c->out[0].tuple,
+                                   c->out[1].tuple, 2);
+            if (r != NULL && PyTuple_Check(r) && PyTuple_GET_SIZE(r) == 2) {
+                out_cache_store(c, &c->out[0], PyTuple_GET_ITEM(r, 0));
+                out_cache_store(c, &c->out[1], PyTuple_GET_ITEM(r, 1));
+            }
+            PyErr_Clear();
+            Py_XDECREF(r);
+            return out_cache_current(c, k) ? 0 : -1;
+        }
+    }
+    PyObject *r = call_hot(c, HOT_OUTPUT_VALUES, s_native_output_values, *k->kind, k->tuple, 2);
+    PyErr_Clear();
+    int rc = out_cache_store(c, k, r);
+    Py_XDECREF(r);
+    return rc;
 }
 
 /* The outputs vr[0..nvr) of cache k, ready to copy: 1, or 0 if the per-call path must answer. */
@@ -985,7 +1041,9 @@ static fmi2Status set_values(Instance *c, int which, PyObject *name, const fmi2V
         return fmi2Error;
     }
     PyObject *vrs = vr_tuple(&c->cache[which], vr, nvr);
-    PyObject *r = vrs ? call_method(c, name, vrs, values, NULL, 2) : NULL;
+    PyObject *r = vrs == NULL ? NULL
+                  : which == C_SET_REAL ? call_hot(c, HOT_SET_REAL, name, vrs, values, 2)
+                  : call_method(c, name, vrs, values, NULL, 2);
     Py_XDECREF(vrs);
     Py_DECREF(values);
     fmi2Status st = finish(c, r, function);

@@ -7,41 +7,25 @@ a step), exact analytic derivatives, and depend on no input. Parameters are vali
 The module name ``biglide_trajectory_fmu`` is unique among the project's FMUs.
 """
 
-from biglide.trajectory import DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory
+from biglide.trajectory import (DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory, TrajectoryClock,
+                                TrajectoryPoint)
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
 from biglide_fmu_support.controller import default_experiment
 
 _XC, _YC = DEFAULT_CENTRE
 #: CircleTrajectory's keyword defaults (a, t_start, t_approach, phase0, direction, profile): the FMU's
 _KW = CircleTrajectory.__init__.__kwdefaults__
-_FIELDS = ("x_ref", "y_ref", "dx_ref", "dy_ref", "ddx_ref", "ddy_ref", "q1_ref", "q2_ref", "dq1_ref",
-           "dq2_ref", "ddq1_ref", "ddq2_ref")
-
-
-class _Clock:
-    """The trajectory plus the FMU's time: the complete state is ``t``."""
-
-    def __init__(self, trajectory, t):
-        self.trajectory = trajectory
-        self.t = float(t)
-        self._cache_t = None
-        self._cache = None
-
-    def point(self):
-        if self._cache_t != self.t:
-            self._cache = self.trajectory.evaluate(self.t)
-            self._cache_t = self.t
-        return self._cache
-
-    def get_state(self):
-        return (self.t,)
-
-    def set_state(self, state):
-        self.t = float(state[0])
+#: The outputs: the fields of the trajectory's point ("x_ref", "y_ref", ..., "ddq2_ref"), in its order.
+_FIELDS = TrajectoryPoint._fields
 
 
 def _point(fmu):
     return fmu._model.point()
+
+
+def _real_row(fmu):
+    """All the Real outputs (the point's fields, in its order) in one read."""
+    return fmu._model.row()
 
 
 def _getter(name):
@@ -71,6 +55,7 @@ class BiglideTrajectory(FmuAdapter):
                    "workspace centre, radius 7 mm, one revolution in 0.5 s from (xc + radius, yc), quintic "
                    "rest-to-rest angle law) and its joint-space image with exact derivatives; SI units")
     default_experiment = default_experiment()
+    OUTPUT_ROWS = {"Real": (_FIELDS, _real_row)}
 
     VARIABLES = tuple(out(n, u, d, _getter(n)) for n, u, d in zip(_FIELDS, _UNITS, _DESCR)) + (
         FAULT_CODE,
@@ -94,7 +79,7 @@ class BiglideTrajectory(FmuAdapter):
         tr = CircleTrajectory(self.xc, self.yc, self.radius, self.period, a=self.a, t_start=self.t_start,
                               t_approach=self.t_approach, phase0=self.phase0, direction=int(self.direction),
                               profile=int(self.profile))
-        return _Clock(tr, self._start_time)
+        return TrajectoryClock(tr, self._start_time)
 
     def _advance(self, current_time, step_size):
         self._model.t = current_time + step_size
