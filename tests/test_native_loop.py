@@ -260,3 +260,34 @@ def test_progress_at_a_row_the_box_condition_lets_pass(write_scenario, monkeypat
     master.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
     assert seen["c"] == seen["python"]
     assert ("progress", 0.006) in seen["c"] and ("stop", 0.006) in seen["c"]
+
+
+def test_the_c_loops_clean_time_is_pythons():
+    """The record rows' times: the C loop's shortcut (an integer and one exact power of ten)
+    gives the double that float(f"{t:.15g}") gives, on grids of every kind of step, random
+    times over 40 decades and the edges (powers of ten, ...5 at the 16th digit, negatives)."""
+    import ctypes
+
+    from cosim.timegrid import clean_time
+
+    lib = native.library()
+    if lib is None:
+        pytest.skip("no C compiler: the Python loop runs")
+    f = lib.cosim_clean_time
+    f.argtypes, f.restype = [ctypes.c_double], ctypes.c_double
+    rng = np.random.default_rng(7)
+    times = []
+    for h in (1e-4, 1e-3, 3e-4, 2.5e-5, 1 / 3, 0.1, 7e-6, 1e-7, 0.02, 1.1e-3):
+        for t0 in (0.0, 0.1, -1.0, 12.5):
+            times += [t0 + n * h for n in range(0, 20000, 7)]
+    times += list(10.0 ** rng.uniform(-20, 20, 300_000) * rng.choice([-1, 1], 300_000))
+    times += list(rng.uniform(0, 100, 300_000))
+    for e in range(-25, 25):
+        p = 10.0 ** e
+        times += [p, np.nextafter(p, 0), np.nextafter(p, 2 * p), 0.5 * p, 9.999999999999995 * p,
+                  1.000000000000005 * p, 1.2345678901234550 * p, 1.23456789012345e0 * p]
+    times += [0.0, -0.0, 5e-324, 1.7976931348623157e308, float("inf"), float("-inf")]
+    bad = [(t, f(t), clean_time(t)) for t in times
+           if f(t) != clean_time(t) or np.signbit(f(t)) != np.signbit(clean_time(t))]
+    assert len(times) > 700_000 and not bad[:5], bad[:5]
+    assert np.isnan(f(float("nan")))

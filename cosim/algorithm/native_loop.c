@@ -93,12 +93,42 @@ enum {
 #define FMI2_WARNING 1
 
 /* t rounded to 15 significant digits, as cosim.timegrid.clean_time (float(f"{t:.15g}"):
- * both conversions are correctly rounded in Python and in glibc, so the double is the same) */
-static double clean_time(double t) {
+ * both conversions are correctly rounded in Python and in glibc, so the double is the same).
+ *
+ * The text round trip costs about 3 k instructions, a tenth of a step's own work in the loop,
+ * so it is the fallback of an exact shortcut: with t = m * 10^-k + r, m the 15-digit integer
+ * and |r| well away from half a unit of the last digit, m = nearbyint(t * 10^k) is the digits
+ * "%.15g" prints (the product's own rounding error, <= 0.07 here, cannot cross the .5), and
+ * m / 10^k or m * 10^-k is the double strtod returns: m < 2^53 and 10^|k| (|k| <= 22) are
+ * exact doubles, so the one division or product is correctly rounded (Clinger's fast path).
+ * Anything else (a product within 0.25 of a .5, more than 22 digits of scale, not finite, 0)
+ * takes the round trip. tests/test_native_loop.py compares it with Python's on 10^6 times. */
+static const double POW10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10,
+                                 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+                                 1e21, 1e22};
+
+static double clean_time_text(double t) {
     char text[64];
     snprintf(text, sizeof text, "%.15g", t);
     return strtod(text, NULL);
 }
+
+double cosim_clean_time(double t) {
+    double a = fabs(t);
+    if (!(a > 0.0) || !isfinite(a)) return clean_time_text(t);
+    int e = (int)floor(log10(a));  /* a in [10^e, 10^(e+1)), give or take one at the edges */
+    int k = 14 - e;                /* scale to 15 digits before the point */
+    if (k < -22 || k > 22) return clean_time_text(t);
+    double scaled = k >= 0 ? a * POW10[k] : a / POW10[-k];
+    if (!(scaled >= 1e14 && scaled < 1e15)) return clean_time_text(t);  /* log10's edge */
+    double m = nearbyint(scaled);
+    if (fabs(scaled - floor(scaled) - 0.5) < 0.25) return clean_time_text(t);
+    if (m >= 1e15) return clean_time_text(t);  /* 999...9.6 rounds up to 16 digits */
+    double r = k >= 0 ? m / POW10[k] : m * POW10[-k];
+    return t < 0 ? -r : r;
+}
+
+#define clean_time cosim_clean_time
 
 static int call_all(Plan *p, const Call *c, int begin, int end, int code) {
     for (int k = begin; k < end; k++) {
