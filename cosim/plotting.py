@@ -121,9 +121,23 @@ def _flush() -> None:
             pass
 
 
-def _exit(code: int) -> None:
+def _fork(work, close: tuple[int, ...]) -> int:
+    """Fork a process that closes the file descriptors ``close``, calls ``work()`` and ends
+    (exit status 0, or 1 if it raised: whoever waits for it reports that); the pid here."""
     _flush()
-    os._exit(code)
+    pid = os.fork()
+    if pid == 0:
+        code = 0
+        try:
+            for fd in close:
+                os.close(fd)
+            work()
+        except BaseException:  # noqa: BLE001 - the parent reports the exit status
+            code = 1
+        finally:
+            _flush()
+            os._exit(code)
+    return pid
 
 
 def _second_half(hooks, result, output_dir, options, w_ans: int) -> tuple[int, int] | None:
@@ -131,18 +145,8 @@ def _second_half(hooks, result, output_dir, options, w_ans: int) -> tuple[int, i
     if not any(_split(hooks)):
         return None
     r, w = os.pipe()
-    _flush()
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            os.close(r)
-            os.close(w_ans)
-            _send(w, _run_hooks(hooks, result, output_dir, options, part=1))
-        except BaseException:  # noqa: BLE001 - the parent reports the exit status
-            code = 1
-        finally:
-            _exit(code)
+    pid = _fork(lambda: _send(w, _run_hooks(hooks, result, output_dir, options, part=1)),
+                close=(r, w_ans))
     os.close(w)
     return pid, r
 
@@ -249,18 +253,8 @@ def start(hooks, output_dir, **options) -> Plotter | None:
         return None
     r_task, w_task = os.pipe()
     r_ans, w_ans = os.pipe()
-    _flush()
-    pid = os.fork()
-    if pid == 0:
-        code = 0
-        try:
-            os.close(w_task)
-            os.close(r_ans)
-            _child(hooks, output_dir, options, r_task, w_ans)
-        except BaseException:  # noqa: BLE001 - the master reports the exit status
-            code = 1
-        finally:
-            _exit(code)
+    pid = _fork(lambda: _child(hooks, output_dir, options, r_task, w_ans),
+                close=(w_task, r_ans))
     os.close(r_task)
     os.close(w_ans)
     return Plotter(pid, w_task, r_ans, hooks)
