@@ -6,7 +6,7 @@ it loads the FMUs; the process calls each hook's ``preload`` (if it has one: an 
 matplotlib, say) on the other core while the run goes on, then waits for the result. A hook
 whose signature accepts ``part`` draws half of its figures (``part=(k, 2)``, ``k`` = 0, 1)
 in each of two processes (the second one forked from the first after the preload, so the
-import is paid once). What the hooks return is merged as if they had run in the master's
+import is paid once); a hook that takes only ``**kwargs`` is called once, without it. What the hooks return is merged as if they had run in the master's
 process, in the same order; a list returned under the same key by both halves is joined.
 
 The process needs ``os.fork`` (POSIX). Without it, or with ``COSIM_PLOTS=inline`` (a hook
@@ -22,6 +22,7 @@ waits on a pipe from it.
 
 from __future__ import annotations
 
+import inspect
 import os
 import pickle
 import signal
@@ -29,7 +30,7 @@ import struct
 import sys
 from typing import Any, Callable
 
-from .postprocess import accepted_kwargs, call_hook
+from .postprocess import call_hook
 
 __all__ = ["Plotter", "start"]
 
@@ -95,7 +96,15 @@ def _merge(a: dict, b: dict) -> dict:
 
 
 def _split(hooks) -> list[bool]:
-    return ["part" in accepted_kwargs(h, part=None) for _, h in hooks]
+    """Which hooks draw halves: the ones that name ``part`` (not a ``**kwargs`` hook, which
+    would draw everything twice)."""
+    out = []
+    for _, h in hooks:
+        try:
+            out.append("part" in inspect.signature(h).parameters)
+        except (TypeError, ValueError):
+            out.append(False)
+    return out
 
 
 def _run_hooks(hooks, result, output_dir, options, part: int | None) -> list[tuple]:

@@ -38,6 +38,10 @@ halves.preload = preload
 def whole(result, output_dir, scenario=None):
     return {"whole_pid": os.getpid(), "description": scenario.description}
 
+def kwargs_only(result, output_dir, **options):
+    Path(output_dir, "calls.txt").open("a").write(repr(sorted(options)) + "\\n")
+    return {"kwargs_figures": ["k.png"]}
+
 def broken(result, output_dir):
     raise RuntimeError("plot bug")
 
@@ -86,6 +90,14 @@ def test_halves_in_two_processes_beside_the_master(scenario, tmp_path):
     # the preload ran once, in the first plotting process, before it forked the second
     assert m["preloaded0"] == m["preloaded1"] == [m["pid0"]]
     assert m["description"] == "plots test" and m["status"] == "ok"
+
+
+def test_a_kwargs_hook_is_called_once_without_part(scenario, tmp_path):
+    out = tmp_path / "o"
+    p = cosim("run", scenario("post.py:kwargs_only"), "--output-dir", out)
+    assert p.returncode == 0, p.stderr
+    assert (out / "calls.txt").read_text() == "['plots', 'scenario']\n"
+    assert _metrics(out)["kwargs_figures"] == ["k.png"]
 
 
 def test_inline_gives_the_same_answers_in_the_master(scenario, tmp_path):
