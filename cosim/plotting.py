@@ -169,15 +169,15 @@ def _join_second_half(hooks, answers: list[tuple], half) -> list[tuple]:
     finally:
         os.close(r)
         _, status = os.waitpid(pid, 0)
-    splitting = [spec for (spec, _), split in zip(hooks, _split(hooks)) if split]
+    split = _split(hooks)
     if second is None:
         second = [(spec, {}, f"{spec}: {_died(status)} (second half of its figures)")
-                  for spec in splitting]
-    by_spec = {spec: (m, err) for spec, m, err in second}
+                  for (spec, _), k in zip(hooks, split) if k]
+    halves = iter(second)  # the splitting hooks' second halves, in the hooks' order
     out = []
-    for spec, metrics, err in answers:
-        if spec in by_spec:
-            m2, err2 = by_spec[spec]
+    for (spec, metrics, err), k in zip(answers, split):
+        if k:
+            _, m2, err2 = next(halves)
             metrics = _merge(metrics, m2)
             err = "; ".join(e for e in (err, err2) if e) or None
         out.append((spec, metrics, err))
