@@ -9,8 +9,10 @@ in each of two processes (the second one forked from the first after the preload
 import is paid once); a hook that takes only ``**kwargs`` is called once, without it. What the hooks return is merged as if they had run in the master's
 process, in the same order; a list returned under the same key by both halves is joined.
 
-The process needs ``os.fork`` (POSIX). Without it, or with ``COSIM_PLOTS=inline`` (a hook
-under a debugger), the hooks run in the master's process after the run, as they always can.
+The process needs ``os.fork`` (POSIX) and a caller without other threads (the ``cosim``
+command has none at that point; a notebook or a GUI may, and a lock held by one of them would
+stay held in the fork). Without either, or with ``COSIM_PLOTS=inline`` (a hook under a
+debugger), the hooks run in the master's process after the run, as they always can.
 
 A hook that raises is reported (``postprocess_errors``), like in the master's process; a
 plotting process that dies (a crash in a hook's C code) is reported with its signal, and the
@@ -28,6 +30,7 @@ import pickle
 import signal
 import struct
 import sys
+import threading
 from typing import Any, Callable
 
 from .postprocess import call_hook
@@ -254,11 +257,16 @@ def run_inline(hooks, result, output_dir, **options) -> list[tuple]:
 
 def start(hooks, output_dir, **options) -> Plotter | None:
     """Fork the plotting process for ``hooks`` (``[(spec, hook), ...]``), or None: no hooks,
-    no ``os.fork``, or ``COSIM_PLOTS=inline``."""
+    no ``os.fork``, other threads running, or ``COSIM_PLOTS=inline``. Raises ValueError for
+    another ``COSIM_PLOTS``."""
     mode = os.environ.get("COSIM_PLOTS", "process")
     if mode not in ("process", "inline"):
         raise ValueError(f"COSIM_PLOTS={mode!r}: allowed are 'process' and 'inline'")
     if not hooks or mode == "inline" or not hasattr(os, "fork"):
+        return None
+    if threading.active_count() > 1:
+        # a host with threads (a notebook, a GUI): a lock one of them holds would stay held
+        # forever in the fork, so the plots are drawn here after the run instead
         return None
     r_task, w_task = os.pipe()
     r_ans, w_ans = os.pipe()

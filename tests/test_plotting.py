@@ -223,3 +223,28 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
     assert m["figures"] == ["part0.txt", "part1.txt"]
     rows = (out / "part0.txt").read_text()
     assert int(rows) > 1 and rows == (out / "part1.txt").read_text()
+
+
+def test_no_fork_with_other_threads_running(monkeypatch, tmp_path):
+    import threading
+
+    from cosim import plotting
+
+    hooks = [("x", lambda result, output_dir: {})]
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert plotting.start(hooks, tmp_path) is None  # drawn in the caller after the run
+    finally:
+        stop.set()
+        t.join()
+    monkeypatch.setenv("COSIM_PLOTS", "inline")
+    assert plotting.start(hooks, tmp_path) is None
+    monkeypatch.setenv("COSIM_PLOTS", "bad")
+    with pytest.raises(ValueError, match="COSIM_PLOTS='bad'"):
+        plotting.start(hooks, tmp_path)
+    monkeypatch.setenv("COSIM_PLOTS", "process")
+    p = plotting.start(hooks, tmp_path)
+    assert p is not None
+    p.close()  # ends without drawing: nothing submitted
