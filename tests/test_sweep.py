@@ -659,3 +659,16 @@ def test_a_bad_worker_start_method_is_refused(system, tmp_path, monkeypatch, cap
     assert "COSIM_WORKER_START='fork': allowed are 'forkserver', 'spawn'" in \
         capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_forkserver_that_cannot_start_falls_back_to_spawn(monkeypatch):
+    import multiprocessing.forkserver
+
+    from cosim.sweep import execution as ex
+
+    def refuse():
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.setattr(multiprocessing.forkserver, "ensure_running", refuse)
+    with pytest.warns(RuntimeWarning, match="forkserver did not start.*Too many open files"):
+        assert ex.start_forkserver() == "spawn"

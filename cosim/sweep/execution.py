@@ -62,14 +62,22 @@ def start_forkserver() -> str:
     :func:`worker_start_method` ``"forkserver"``): it imports :data:`FORKSERVER_PRELOAD` on
     the other core while this process imports the driver's libraries, and each worker is
     then a fork of it (no interpreter start and import of Dask per worker). Returns the
-    start method."""
+    start method: ``"spawn"`` also when the server cannot start (its socket, a process
+    limit), with a warning; the sweep then runs as with Dask's default."""
     import multiprocessing
     import multiprocessing.forkserver
+    import warnings
 
     if worker_start_method() == "spawn":
         return "spawn"
-    multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
-    multiprocessing.forkserver.ensure_running()
+    try:
+        multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+        multiprocessing.forkserver.ensure_running()
+    except OSError as e:
+        warnings.warn(f"cosim sweep: the workers' forkserver did not start ({e}); new "
+                      f"interpreters instead (COSIM_WORKER_START=spawn)", RuntimeWarning,
+                      stacklevel=2)
+        return "spawn"
     return "forkserver"
 
 
