@@ -34,6 +34,7 @@ import threading
 from typing import Any, Callable
 
 from .postprocess import call_hook
+from .signals import signal_name
 
 __all__ = ["Plotter", "start"]
 
@@ -72,11 +73,7 @@ def _recv(fd: int) -> Any:
 def _died(status: int) -> str:
     if os.WIFSIGNALED(status):
         sig = os.WTERMSIG(status)
-        try:
-            name = signal.Signals(sig).name
-        except ValueError:
-            name = str(sig)
-        return f"the plotting process died of signal {sig} ({name})"
+        return f"the plotting process died of signal {sig} ({signal_name(sig)})"
     return f"the plotting process ended with exit status {os.waitstatus_to_exitcode(status)}"
 
 
@@ -110,12 +107,14 @@ def _split(hooks) -> list[bool]:
     return out
 
 
-def _run_hooks(hooks, result, output_dir, options, part: int | None) -> list[tuple]:
+def _run_hooks(hooks, split: list[bool], result, output_dir, options,
+               part: int | None) -> list[tuple]:
     """The hooks' answers in this process: with ``part`` set, only the halves of the
-    splitting hooks (the second process); else every hook, the splitting ones' first half."""
+    splitting hooks (``split``: the second process); else every hook, the splitting ones'
+    first half."""
     answers = []
-    for (spec, hook), split in zip(hooks, _split(hooks)):
-        if split:
+    for (spec, hook), k in zip(hooks, split):
+        if k:
             answers.append(_call(spec, hook, result, output_dir,
                                  dict(options, part=(part or 0, PARTS))))
         elif part is None:
@@ -152,18 +151,19 @@ def _fork(work, close: tuple[int, ...]) -> int:
     return pid
 
 
-def _second_half(hooks, result, output_dir, options, w_ans: int) -> tuple[int, int] | None:
+def _second_half(hooks, split, result, output_dir, options,
+                 w_ans: int) -> tuple[int, int] | None:
     """Fork the process that draws the splitting hooks' second halves: (pid, read fd)."""
-    if not any(_split(hooks)):
+    if not any(split):
         return None
     r, w = os.pipe()
-    pid = _fork(lambda: _send(w, _run_hooks(hooks, result, output_dir, options, part=1)),
+    pid = _fork(lambda: _send(w, _run_hooks(hooks, split, result, output_dir, options, part=1)),
                 close=(r, w_ans))
     os.close(w)
     return pid, r
 
 
-def _join_second_half(hooks, answers: list[tuple], half) -> list[tuple]:
+def _join_second_half(hooks, split, answers: list[tuple], half) -> list[tuple]:
     if half is None:
         return answers
     pid, r = half
@@ -172,7 +172,6 @@ def _join_second_half(hooks, answers: list[tuple], half) -> list[tuple]:
     finally:
         os.close(r)
         _, status = os.waitpid(pid, 0)
-    split = _split(hooks)
     if second is None:
         second = [(spec, {}, f"{spec}: {_died(status)} (second half of its figures)")
                   for (spec, _), k in zip(hooks, split) if k]
@@ -202,9 +201,10 @@ def _child(hooks, output_dir, options, r_task: int, w_ans: int) -> None:
         return
     if "scenario" in options:  # the run's, as the master's checks left it
         options = dict(options, scenario=result.scenario)
-    half = _second_half(hooks, result, output_dir, options, w_ans)
-    answers = _run_hooks(hooks, result, output_dir, options, part=None)
-    _send(w_ans, _join_second_half(hooks, answers, half))
+    split = _split(hooks)
+    half = _second_half(hooks, split, result, output_dir, options, w_ans)
+    answers = _run_hooks(hooks, split, result, output_dir, options, part=None)
+    _send(w_ans, _join_second_half(hooks, split, answers, half))
 
 
 class Plotter:

@@ -593,11 +593,8 @@ class FmuAdapter(Fmi2Slave):
     def _native_output_rows(self, real_vrs, integer_vrs):
         """Both reads of the native runtime in one call (it asks so when both of its caches are
         stale): ``(_native_output_values("Real", real_vrs), _native_output_values("Integer",
-        integer_vrs))``, each a list or None. Never raises nor logs."""
-        try:
-            return self._native_output_values("Real", real_vrs), self._native_output_values("Integer", integer_vrs)
-        except Exception:
-            return None
+        integer_vrs))``, each a list or None. Never raises nor logs (as that method)."""
+        return self._native_output_values("Real", real_vrs), self._native_output_values("Integer", integer_vrs)
 
     # -- logging ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
