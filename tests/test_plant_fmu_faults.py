@@ -15,8 +15,10 @@ initialisation). See docs/fmus.md.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -29,8 +31,11 @@ DISCARD = 2
 
 
 def run_case(fmu: Path, case: str) -> dict:
-    proc = subprocess.run([sys.executable, str(SCRIPT), str(fmu), case], capture_output=True, text=True,
-                          timeout=300)
+    # the case's own TMPDIR, removed here: the subprocess unzips the FMU and may crash or exit
+    # before any clean-up of its own
+    with tempfile.TemporaryDirectory(prefix="fault-case-") as tmp:
+        proc = subprocess.run([sys.executable, str(SCRIPT), str(fmu), case], capture_output=True,
+                              text=True, timeout=300, env={**os.environ, "TMPDIR": tmp})
     assert proc.returncode == 0, f"case {case} crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     # fmi2Terminate is not permitted in the error state (the native binary's state machine)
