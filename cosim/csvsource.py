@@ -106,13 +106,18 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
 
 def build_source_fmu(time: list[float], columns: list[tuple], dest: str | Path | None = None
                      ) -> Path:
-    """The source FMU of the columns (built with pythonfmu into ``dest`` or a temporary
-    directory); output ``c<k>`` is column k."""
+    """The source FMU of the columns (built with pythonfmu into ``dest``, or by default into
+    this process's temporary directory, removed when the process ends:
+    :func:`cosim.fmi.files.process_tmp_dir`); output ``c<k>`` is column k."""
     from pythonfmu import FmuBuilder
 
     text_key = repr((time, columns)).encode()
     cls = "CosimCsvInput_" + hashlib.sha256(text_key).hexdigest()[:12]
-    dest = Path(dest or tempfile.mkdtemp(prefix="cosim-csv-input-"))
+    if dest is None:
+        from .fmi.files import process_tmp_dir
+
+        dest = tempfile.mkdtemp(prefix="csv-input-", dir=process_tmp_dir())
+    dest = Path(dest)
     script = dest / f"{cls.lower()}.py"
     script.write_text(_TEMPLATE.format(time=time, columns=columns, cls=cls))
     return Path(FmuBuilder.build_FMU(script, dest=dest))

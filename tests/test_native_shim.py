@@ -18,6 +18,7 @@ import json
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
@@ -206,9 +207,11 @@ def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
                 return md
             fmpy.read_model_description = _patched
             FmuRun_guid = FmuRun'''))
-    env = dict(os.environ, SHIMTEST_MODE=mode)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                          env=env)
+    # the host's own TMPDIR, removed here: it unzips the FMU and may crash before cleaning up
+    with tempfile.TemporaryDirectory(prefix="shim-host-") as tmp:
+        env = dict(os.environ, SHIMTEST_MODE=mode, TMPDIR=tmp)
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=120, env=env)
     assert proc.returncode == 0, f"{mode}: host exited with {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
     return json.loads(proc.stdout.strip().splitlines()[-1])
 

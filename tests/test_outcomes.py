@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 
@@ -86,9 +87,12 @@ def test_run_one_fmu_with_inputs_from_a_csv(test_fmus, tmp_path):
     csv_in.write_text("time,u\n0,1\n1,1\n")  # u = 1: x(t) = 1 - exp(-t), exact for a held input
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cosim.cli", "run", fmu, "-q", "--output-dir", str(out)]
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
     p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True,
-                       timeout=180)
+                       timeout=180, env={**os.environ, "TMPDIR": str(tmp)})
     assert p.returncode == 0, p.stderr
+    assert not list(tmp.iterdir())  # the source FMU built from the CSV is removed at exit
     data = read_csv(out / "results.csv")
     assert list(data) == ["time", "CosimTestLag.x"]
     assert math.isclose(data["CosimTestLag.x"][-1], 1 - math.exp(-1), rel_tol=1e-12)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .instance import log_router
 
-__all__ = ["unzip_fmu", "remove_unzipped", "unzipped_dirs", "unzip_roots",
+__all__ = ["unzip_fmu", "process_tmp_dir", "remove_unzipped", "unzipped_dirs", "unzip_roots",
            "fmu_libraries_loaded", "exit_process"]
 
 
@@ -39,13 +39,21 @@ def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
     d = _UNZIPPED.get(key)
     if d is not None and Path(d).is_dir():
         return d
-    if not _UNZIP_ROOTS:
-        _UNZIP_ROOTS.append(Path(tempfile.mkdtemp(prefix="cosim-fmus-", dir=workdir)))
-        atexit.register(remove_unzipped)
-    target = _UNZIP_ROOTS[0] / f"{len(_UNZIPPED)}_{path.stem}"
+    target = process_tmp_dir(workdir) / f"{len(_UNZIPPED)}_{path.stem}"
     d = extract(str(path), unzipdir=str(target))
     _UNZIPPED[key] = d
     return d
+
+
+def process_tmp_dir(workdir: str | Path | None = None) -> Path:
+    """This process's temporary directory (``cosim-fmus-*``, created on first use in
+    ``workdir`` or the system's temporary directory): the unzipped FMUs, and files made for
+    this process's runs only (the source FMU of ``cosim run FMU --input CSV``). Removed with
+    them (:func:`remove_unzipped`)."""
+    if not _UNZIP_ROOTS:
+        _UNZIP_ROOTS.append(Path(tempfile.mkdtemp(prefix="cosim-fmus-", dir=workdir)))
+        atexit.register(remove_unzipped)
+    return _UNZIP_ROOTS[0]
 
 
 def remove_unzipped() -> None:
