@@ -4,11 +4,18 @@ the user cache that keeps the results (``$<ENV>`` if set, else
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
-__all__ = ["c_compiler", "user_cache_dir"]
+__all__ = ["c_compiler", "user_cache_dir", "compiled_library", "SHARED_CFLAGS"]
+
+#: how the project's C helpers are compiled: no contraction of a*b+c into an FMA, so that the
+#: C arithmetic rounds as Python's does
+SHARED_CFLAGS = ("-shared", "-fPIC", "-O2", "-fno-strict-aliasing", "-ffp-contract=off")
 
 
 def c_compiler() -> str | None:
@@ -23,3 +30,42 @@ def user_cache_dir(env: str, leaf: str) -> Path:
         return Path(value)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "biglide-cosim" / leaf
+
+
+def compiled_library(source: str | Path, leaf: str, env: str,
+                     cflags: tuple[str, ...] = SHARED_CFLAGS) -> Path | None:
+    """The shared library compiled from the C file ``source``: once per source, compiler and
+    flags, into the user cache (:func:`user_cache_dir` of ``env``, ``leaf``), else (not
+    writable) the temporary directory. None without a C compiler or a writable directory; a
+    compile error raises RuntimeError (not hidden)."""
+    cc = c_compiler()
+    if cc is None:
+        return None
+    source = Path(source)
+    key = source.read_bytes() + f"\n{cc}\n{' '.join(cflags)}".encode()
+    name = f"{source.stem}_{hashlib.sha256(key).hexdigest()[:16]}.so"
+    for cache in (user_cache_dir(env, leaf), Path(tempfile.gettempdir()) / f"biglide-cosim-{leaf}"):
+        try:
+            return _compiled(cc, source, cflags, cache / name)
+        except OSError:
+            continue
+    return None
+
+
+def _compiled(cc: str, source: Path, cflags: tuple[str, ...], so: Path) -> Path:
+    """``so`` compiled unless there already (atomically: concurrent processes may compile it
+    at once). OSError if the directory cannot be written."""
+    if so.is_file():
+        return so
+    so.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=so.parent, prefix=f".{source.stem}.", suffix=".so")
+    os.close(fd)
+    try:
+        proc = subprocess.run([cc, *cflags, "-o", tmp, str(source), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"cosim: compiling {source} failed:\n{proc.stderr}")
+        os.replace(tmp, so)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return so

@@ -593,6 +593,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str]) -> int:
+    from .observer import float_text
     from .scenario import ScenarioError
 
     parser = build_parser()
@@ -605,6 +606,10 @@ def _main(argv: list[str]) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_OK
+        try:
+            float_text.choice()
+        except ValueError as e:
+            raise _Fail(EXIT_BAD_INPUT, str(e)) from None
         return args.handler(args)
     except ScenarioError as e:
         _err(str(e))

@@ -26,15 +26,30 @@ def format_number(x: float) -> str:
     return repr(float(x))
 
 
+#: rows formatted at once by :func:`write_csv`
+CSV_CHUNK_ROWS = 4096
+
+
 def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.ndarray) -> Path:
+    """``time`` (n) and ``values`` (n x len(names)) as a CSV, through ``<path>.tmp`` renamed at
+    the end; each number's text is its ``repr`` (made in C where a compiler built
+    :mod:`cosim.observer.float_text`: the same bytes)."""
+    from .observer.float_text import row_formatter
+
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    time = np.asarray(time, dtype=float)
+    values = np.asarray(values, dtype=float).reshape(len(time), len(names))
+    rows = row_formatter(len(names) + 1)
     try:
-        with open(tmp, "w", newline="\n", encoding="utf-8") as f:
-            f.write(",".join(["time", *names]) + "\n")
-            for t, row in zip(np.asarray(time, dtype=float).tolist(),
-                              np.asarray(values, dtype=float).tolist()):
-                f.write(",".join(map(repr, [t, *row])) + "\n")
+        with open(tmp, "wb") as f:
+            f.write((",".join(["time", *names]) + "\n").encode())
+            block = np.empty((min(len(time), CSV_CHUNK_ROWS), len(names) + 1))
+            for a in range(0, len(time), CSV_CHUNK_ROWS):
+                b = min(len(time), a + CSV_CHUNK_ROWS)
+                block[:b - a, 0] = time[a:b]
+                block[:b - a, 1:] = values[a:b]
+                f.write(rows.rows(block, b - a))
         os.replace(tmp, path)
     except BaseException:  # a full disk, an I/O error, a signal: no temporary file left
         _remove(tmp)

@@ -23,10 +23,7 @@ The loop is compiled once per source and compiler into the user's cache
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import subprocess
-import tempfile
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
@@ -36,7 +33,7 @@ from ..fmi.instance import Instance
 from ..fmi.status import DIVERGED, ERROR, Stop, failure, step_failure
 from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from ..timegrid import clean_time
-from ..buildenv import c_compiler, user_cache_dir
+from ..buildenv import compiled_library
 
 __all__ = ["CHUNK", "LOOP_ENV", "library", "plan", "run"]
 
@@ -50,7 +47,6 @@ BUDGET = 0.005
 LOOP_ENV = "COSIM_LOOP"
 _CACHE_ENV = "COSIM_LOOP_CACHE"
 _SOURCE = Path(__file__).with_name("native_loop.c")
-_CFLAGS = ("-shared", "-fPIC", "-O2", "-fno-strict-aliasing", "-ffp-contract=off")
 
 DONE, PAUSED, NEED_FLUSH, ROW_NONFINITE, CHECK_ROW, READ_FAILED, GET_FAILED, \
     NONFINITE_INPUT, SET_FAILED, STEP_FAILED = range(10)
@@ -90,10 +86,6 @@ class _Plan(Structure):
                 ("h", c_double)]
 
 
-def _cache() -> Path:
-    return user_cache_dir(_CACHE_ENV, "loop")
-
-
 _LIB: list = []  # [the loaded library or None], once per process
 
 
@@ -103,20 +95,7 @@ def library():
     raise)."""
     if _LIB:
         return _LIB[0]
-    cc = c_compiler()
-    if cc is None:
-        _LIB.append(None)
-        return None
-    source = _SOURCE.read_bytes()
-    digest = hashlib.sha256(source + f"\n{cc}\n{' '.join(_CFLAGS)}".encode()).hexdigest()[:16]
-    so = None
-    # the user's cache, else (not writable) the temporary directory, else the Python loop
-    for cache in (_cache(), Path(tempfile.gettempdir()) / "biglide-cosim-loop"):
-        try:
-            so = _compiled(cc, cache / f"native_loop_{digest}.so")
-            break
-        except OSError:
-            continue
+    so = compiled_library(_SOURCE, "loop", _CACHE_ENV)
     if so is None:
         _LIB.append(None)
         return None
@@ -125,26 +104,6 @@ def library():
     lib.cosim_run.restype = c_int
     _LIB.append(lib)
     return lib
-
-
-def _compiled(cc: str, so: Path) -> Path:
-    """``so`` compiled from the loop's source unless there already (atomically: concurrent
-    processes may compile it at once). OSError if the directory cannot be written; a compile
-    error raises RuntimeError (not hidden)."""
-    if so.is_file():
-        return so
-    so.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=so.parent, prefix=".native_loop.", suffix=".so")
-    os.close(fd)
-    try:
-        proc = subprocess.run([cc, *_CFLAGS, "-o", tmp, str(_SOURCE), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"cosim: compiling {_SOURCE} failed:\n{proc.stderr}")
-        os.replace(tmp, so)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-    return so
 
 
 def _address(f) -> int:

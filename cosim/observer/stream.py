@@ -106,6 +106,10 @@ class _ChildSink:
     bare = True
     what = ""
 
+    def _args(self) -> list[str]:
+        """The writer's arguments after TMP, FINAL and NCOLS."""
+        return []
+
     def _start(self, path: str | Path, ncols: int) -> None:
         import subprocess
         import sys
@@ -116,7 +120,7 @@ class _ChildSink:
         writer = Path(__file__).with_name(self.script)
         self.proc = subprocess.Popen(
             [sys.executable, *(["-S"] if self.bare else []), str(writer), str(self.tmp),
-             str(self.path), str(self.ncols)],
+             str(self.path), str(self.ncols), *self._args()],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         _widen_pipe(self.proc.stdin.fileno())
 
@@ -173,12 +177,20 @@ class CsvSink(_ChildSink):
             f.write(",".join(["time", *names]) + "\n")
         self._start(path, len(names) + 1)
 
+    def _args(self) -> list[str]:
+        from .float_text import library_path
+
+        lib = library_path()
+        return [] if lib is None else [lib]
+
 
 class InstanceCsvSink:
     """One CSV per instance in ``directory``: ``<instance>.csv``, columns ``Time`` and the
     instance's recorded variables (their names without the instance)."""
 
     def __init__(self, directory: str | Path, names: list[str]):
+        from .float_text import row_formatter
+
         self.directory = Path(directory)
         groups: dict[str, list[int]] = {}
         for k, n in enumerate(names):
@@ -186,19 +198,22 @@ class InstanceCsvSink:
         self.files = []
         for inst, cols in groups.items():
             path = self.directory / f"{inst}.csv"
-            f = open(path, "w", newline="\n", encoding="utf-8")
-            f.write(",".join(["Time", *[names[k].partition(".")[2] for k in cols]]) + "\n")
-            self.files.append((f, np.array(cols, dtype=np.intp)))
+            f = open(path, "wb")
+            f.write((",".join(["Time", *[names[k].partition(".")[2] for k in cols]]) + "\n")
+                    .encode())
+            self.files.append((f, np.array(cols, dtype=np.intp), row_formatter(len(cols) + 1)))
 
     def write(self, times, values) -> None:
         for a in range(0, len(times), 256):
-            tl = times[a:a + 256].tolist()
-            for f, cols in self.files:
-                f.write("".join(",".join(map(repr, [t, *row])) + "\n" for t, row in
-                                zip(tl, values[a:a + 256, cols].tolist())))
+            tl = times[a:a + 256]
+            for f, cols, rows in self.files:
+                block = np.empty((len(tl), len(cols) + 1))
+                block[:, 0] = tl
+                block[:, 1:] = values[a:a + 256, cols]
+                f.write(rows.rows(block, len(block)))
 
     def close(self) -> None:
-        for f, _ in self.files:
+        for f, _, _ in self.files:
             if not f.closed:
                 f.close()
 
