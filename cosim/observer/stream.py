@@ -19,6 +19,7 @@ keeps every row (the :class:`RunResult` arrays).
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 from pathlib import Path
@@ -94,6 +95,21 @@ def _widen_pipe(fd: int) -> None:
         pass  # another system: the default pipe
 
 
+#: writer processes that reported ``ok`` and are still exiting (an exit takes about a ms,
+#: which a run's close need not wait for): reaped when the next writer starts, and at exit
+_EXITING: list = []
+
+
+def _reap(wait: bool = False) -> None:
+    for proc in list(_EXITING):
+        if (proc.wait() if wait else proc.poll()) is not None:
+            _EXITING.remove(proc)
+            proc.stdout.close()
+
+
+atexit.register(_reap, True)
+
+
 class _ChildSink:
     """Rows handed as raw float64 to a writer child process (:mod:`cosim.observer.writer_io`)
     that turns them into the file on another core while the run goes on; the file is written
@@ -118,6 +134,7 @@ class _ChildSink:
         self.tmp = self.path.with_name(self.path.name + ".tmp")
         self.ncols = ncols
         writer = Path(__file__).with_name(self.script)
+        _reap()
         self.proc = subprocess.Popen(
             [sys.executable, *(["-S"] if self.bare else []), str(writer), str(self.tmp),
              str(self.path), str(self.ncols), *self._args()],
@@ -151,7 +168,11 @@ class _ChildSink:
             proc.stdin.close()
         except (BrokenPipeError, OSError):
             pass
-        out = proc.stdout.read().decode("utf-8", "replace").strip()
+        line = proc.stdout.readline()
+        if line == b"ok\n":  # the file is complete and renamed: the writer's exit is not waited for
+            _EXITING.append(proc)
+            return
+        out = (line + proc.stdout.read()).decode("utf-8", "replace").strip()
         proc.wait()
         if proc.returncode != 0 or out != "ok":
             if self.tmp.exists():
