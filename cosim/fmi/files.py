@@ -4,6 +4,8 @@ process must end once FMU libraries are loaded."""
 from __future__ import annotations
 
 import atexit
+import fcntl
+import os
 import shutil
 import sys
 import tempfile
@@ -11,7 +13,7 @@ from pathlib import Path
 
 from .instance import log_router
 
-__all__ = ["unzip_fmu", "process_tmp_dir", "remove_unzipped", "unzipped_dirs", "unzip_roots",
+__all__ = ["unzip_fmu", "process_tmp_dir", "remove_stale", "remove_unzipped", "unzipped_dirs", "unzip_roots",
            "fmu_libraries_loaded", "exit_process"]
 
 
@@ -19,6 +21,10 @@ _UNZIPPED: dict[tuple, str] = {}
 """(path, size, mtime) -> the directory it is unzipped into"""
 _UNZIP_ROOTS: list[Path] = []
 """the process's temporary directory of unzipped FMUs (one, created on first use)"""
+_OWNER_FDS: list[int] = []
+"""the open ``.owner.lock`` of that directory (inherited by forks, closed on exec)"""
+_ROOT_PREFIX = "cosim-fmus-"
+_OWNER_LOCK = ".owner.lock"
 
 
 def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
@@ -49,18 +55,61 @@ def process_tmp_dir(workdir: str | Path | None = None) -> Path:
     """This process's temporary directory (``cosim-fmus-*``, created on first use in
     ``workdir`` or the system's temporary directory): the unzipped FMUs, and files made for
     this process's runs only (the source FMU of ``cosim run FMU --input CSV``). Removed with
-    them (:func:`remove_unzipped`)."""
+    them (:func:`remove_unzipped`).
+
+    A process killed by a signal cannot remove its directory: each one holds a shared
+    ``flock`` on its ``.owner.lock`` for as long as it (or a fork of it) lives, and the
+    directories whose lock nobody holds are removed when the next one is created
+    (:func:`remove_stale`)."""
     if not _UNZIP_ROOTS:
-        _UNZIP_ROOTS.append(Path(tempfile.mkdtemp(prefix="cosim-fmus-", dir=workdir)))
+        base = Path(workdir) if workdir is not None else Path(tempfile.gettempdir())
+        remove_stale(base)
+        root = Path(tempfile.mkdtemp(prefix=_ROOT_PREFIX, dir=base))
+        fd = os.open(root / _OWNER_LOCK, os.O_CREAT | os.O_RDWR, 0o600)
+        fcntl.flock(fd, fcntl.LOCK_SH)  # released when the last process holding fd ends
+        _UNZIP_ROOTS.append(root)
+        _OWNER_FDS.append(fd)
         atexit.register(remove_unzipped)
     return _UNZIP_ROOTS[0]
+
+
+def remove_stale(base: str | Path) -> list[Path]:
+    """Remove the process directories in ``base`` whose owners have ended without removing
+    them (their ``.owner.lock`` is not held); returns those removed. A directory without the
+    lock file (being created, or made by another program) is left alone."""
+    removed = []
+    try:
+        names = [n for n in os.listdir(base) if n.startswith(_ROOT_PREFIX)]
+    except OSError:
+        return removed
+    for name in names:
+        root = Path(base) / name
+        try:
+            fd = os.open(root / _OWNER_LOCK, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # held: its process, or a fork of it, is alive
+            os.close(fd)
+            continue
+        shutil.rmtree(root, ignore_errors=True)
+        os.close(fd)
+        removed.append(root)
+    return removed
 
 
 def remove_unzipped() -> None:
     """Remove the process's unzipped FMUs (at exit: the FMU libraries must not be used after)."""
     for root in _UNZIP_ROOTS:
         shutil.rmtree(root, ignore_errors=True)
+    for fd in _OWNER_FDS:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
     _UNZIP_ROOTS.clear()
+    _OWNER_FDS.clear()
     _UNZIPPED.clear()
 
 

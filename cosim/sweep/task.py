@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from ..fmi.files import process_tmp_dir
 from ..postprocess import call_hook
 from .journal import clean_number
 from .study import Run, Study, apply_overrides
@@ -62,9 +63,10 @@ def run_in_process(task: dict) -> dict:
             elif _scalar(v):
                 row[k] = clean_number(v)
         errors = []
-        # a hook may write files: a scratch directory, made only when there are hooks
-        with (tempfile.TemporaryDirectory(prefix="cosim-sweep-run-") if s.postprocess
-              else contextlib.nullcontext("")) as tmp:
+        # a hook may write files: a scratch directory, made only when there are hooks (in
+        # the process's own directory: removed with it, also when a killed worker leaves it)
+        with (tempfile.TemporaryDirectory(prefix="sweep-run-", dir=process_tmp_dir())
+              if s.postprocess else contextlib.nullcontext("")) as tmp:
             for spec in s.postprocess:
                 try:
                     extra = call_hook(load_hook(spec, s.base_dir), result, Path(tmp),
