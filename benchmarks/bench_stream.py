@@ -37,11 +37,16 @@ def _children_cpu() -> float:
 
 
 def _timed(out: list, run):
-    """``run()``'s result; appends ``(wall, CPU of this process, CPU of the children that
-    ended)`` to ``out``."""
+    """``run()``'s result; appends ``(wall, CPU of this process, CPU of the writer children)``
+    to ``out`` (the writers are reaped after the timing: a run's close does not wait for a
+    writer's exit once it has reported its file complete)."""
+    from cosim.observer import stream
+
     c0, p0, t0 = _children_cpu(), time.process_time(), time.perf_counter()
     r = run()
-    out.append((time.perf_counter() - t0, time.process_time() - p0, _children_cpu() - c0))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - p0
+    stream._reap(wait=True)
+    out.append((wall, cpu, _children_cpu() - c0))
     assert r.ok, r.message
     return r
 

@@ -107,6 +107,7 @@ def test_write_csv_same_bytes_with_and_without_the_c_text(tmp_path, monkeypatch)
     results.write_csv(tmp_path / "py.csv", names, times, values)
     monkeypatch.delenv("COSIM_FLOAT_TEXT")
     monkeypatch.setattr(buildenv, "c_compiler", lambda: None)
+    monkeypatch.setattr(float_text, "_COMPILED", [])  # not the path found before
     assert float_text.library_path() is None
     results.write_csv(tmp_path / "nocc.csv", names, times, values)
     text = (tmp_path / "py.csv").read_bytes()

@@ -53,10 +53,15 @@ def library_path() -> "str | None":
     compiler, or ``COSIM_FLOAT_TEXT=python``. A compile error raises (not hidden)."""
     if choice() == "python":
         return None
-    from cosim.buildenv import compiled_library
+    if not _COMPILED:  # once a process: the cache is keyed by the source's bytes and the compiler
+        from cosim.buildenv import compiled_library
 
-    so = compiled_library(SOURCE, "loop", "COSIM_LOOP_CACHE")
-    return None if so is None else str(so)
+        so = compiled_library(SOURCE, "loop", "COSIM_LOOP_CACHE")
+        _COMPILED.append(None if so is None else str(so))
+    return _COMPILED[0]
+
+
+_COMPILED: list = []  # [the library's path or None], once a process
 
 
 _LIBRARIES: dict = {}  # path -> the loaded library, its tables handed over (once a process)

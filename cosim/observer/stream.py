@@ -153,7 +153,8 @@ class _ChildSink:
         block = np.empty((len(times), self.ncols))
         block[:, 0] = times
         block[:, 1:] = values
-        self._send(struct.pack("<I", len(times)) + block.tobytes())
+        self._send(struct.pack("<I", len(times)))
+        self._send(block.data)  # no copy: the pipe reads the array's memory
 
     def close(self) -> None:
         import struct
