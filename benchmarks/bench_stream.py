@@ -55,7 +55,7 @@ def bench_stream(quick: bool = False) -> dict:
     from cosim import master, results
     from cosim.observer import stream
 
-    blocks = 3 if quick else 9
+    blocks = 3 if quick else 21
     s = _scenario()
     runs: dict[str, list[tuple[float, float, float]]] = {"kept": [], "csv": [], "parquet": []}
     kept_write = []
