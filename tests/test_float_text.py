@@ -39,6 +39,24 @@ def test_random_bit_patterns_like_repr():
                                    endpoint=False).view(np.float64))
 
 
+def test_the_portable_multiplication_gives_the_same_text(tmp_path):
+    """Compiled for a target without 128-bit integers (the 64-bit halves path), the text is
+    the same: random bit patterns and the powers of two with their neighbours."""
+    from cosim.buildenv import SHARED_CFLAGS, c_compiler
+
+    so = tmp_path / "float_text_portable.so"
+    subprocess.run([c_compiler(), *SHARED_CFLAGS, "-DFLOAT_TEXT_PORTABLE", "-o", str(so),
+                    float_text.SOURCE], check=True, capture_output=True)
+    rng = np.random.default_rng(11)
+    p2 = np.ldexp(1.0, np.arange(-1074, 1024))
+    values = np.concatenate([rng.integers(0, 2 ** 64, 300_000, dtype=np.uint64,
+                                          endpoint=False).view(np.float64),
+                             p2, np.nextafter(p2, np.inf), np.nextafter(p2, -np.inf)])
+    portable = float_text.RowFormatter(str(so), 1).rows(values, values.size)
+    assert portable == float_text.row_formatter(1).rows(values, values.size)
+    assert portable.decode().split("\n")[:-1] == [repr(v) for v in values.tolist()]
+
+
 def test_powers_of_two_and_ten_and_their_neighbours_like_repr():
     p2 = np.ldexp(1.0, np.arange(-1074, 1024))
     p10 = np.array([float(f"1e{k}") for k in range(-323, 309)])
@@ -72,7 +90,7 @@ def test_layout_edges_like_repr():
 
 def test_rows_have_the_csv_layout_and_check_their_input():
     f = float_text.row_formatter(3)
-    rows = np.array([[0.0, 1.5, -2.0], [1e-3, float("nan"), 1e30]])
+    rows = np.array([[0.0, 1.5, -2.0], [1e-3, float("nan"), 1e30]])  # float32-safe values
     assert f.rows(rows, 2) == b"0.0,1.5,-2.0\n0.001,nan,1e+30\n"
     assert f.rows(rows.tobytes(), 2) == f.rows(rows, 2)
     assert f.rows(rows, 0) == b""
@@ -80,6 +98,8 @@ def test_rows_have_the_csv_layout_and_check_their_input():
     assert py.rows(rows, 2) == py.rows(rows.tobytes(), 2) == f.rows(rows, 2)
     with pytest.raises(ValueError, match="C-contiguous float64"):
         f.rows(rows.astype(np.float32), 2)
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        f.rows(rows.astype(">f8"), 2)
     with pytest.raises(ValueError, match="C-contiguous float64"):
         f.rows(rows[:, ::2], 2)
     with pytest.raises(ValueError, match="fewer than 3 rows"):

@@ -19,7 +19,6 @@
 #include <stdint.h>
 #include <string.h>
 
-typedef unsigned __int128 u128;
 
 #define MANTISSA_BITS 52
 #define EXPONENT_BIAS 1023
@@ -56,12 +55,35 @@ static inline uint32_t pow5_factor(uint64_t v) { /* v > 0 */
     return n;
 }
 
-/* floor(m * mul / 2^j), mul a 125-bit number, j >= 64 */
+/* floor(m * mul / 2^j): m < 2^55, mul a 125-bit number, 64 < j < 128 */
+#if defined(__SIZEOF_INT128__) && !defined(FLOAT_TEXT_PORTABLE)
+typedef unsigned __int128 u128;
+
 static inline uint64_t mul_shift(uint64_t m, const uint64_t *mul, int32_t j) {
     u128 lo = (u128)m * mul[0];
     u128 hi = (u128)m * mul[1];
     return (uint64_t)(((lo >> 64) + hi) >> (j - 64));
 }
+#else /* no 128-bit integers (32-bit targets): the same with 64-bit halves */
+static inline uint64_t umul128(uint64_t a, uint64_t b, uint64_t *hi) {
+    const uint64_t a_lo = (uint32_t)a, a_hi = a >> 32, b_lo = (uint32_t)b, b_hi = b >> 32;
+    const uint64_t b00 = a_lo * b_lo, b01 = a_lo * b_hi, b10 = a_hi * b_lo, b11 = a_hi * b_hi;
+    const uint64_t mid1 = b10 + (b00 >> 32);
+    const uint64_t mid2 = b01 + (uint32_t)mid1;
+    *hi = b11 + (mid1 >> 32) + (mid2 >> 32);
+    return (mid2 << 32) | (uint32_t)b00;
+}
+
+static inline uint64_t mul_shift(uint64_t m, const uint64_t *mul, int32_t j) {
+    uint64_t hi0, hi1;
+    (void)umul128(m, mul[0], &hi0);
+    const uint64_t lo1 = umul128(m, mul[1], &hi1);
+    const uint64_t sum = lo1 + hi0;
+    const uint64_t carry = hi1 + (sum < hi0);
+    const int s = j - 64;
+    return (sum >> s) | (carry << (64 - s));
+}
+#endif
 
 /* The shortest decimal output * 10^exp10 that reads back to the finite, non-zero double of
  * IEEE fields (mantissa, exponent). */

@@ -111,8 +111,9 @@ class RowFormatter:
                                  f"{self.ncols} float64")
             src = values if isinstance(values, bytes) else bytes(values)
         else:
-            if values.dtype.str != "<f8" or not values.flags.c_contiguous \
-                    or values.size < nrows * self.ncols:
+            dt = values.dtype
+            if (dt.kind, dt.itemsize, dt.isnative) != ("f", 8, True) \
+                    or not values.flags.c_contiguous or values.size < nrows * self.ncols:
                 raise ValueError(f"the rows must be C-contiguous float64, {nrows} x "
                                  f"{self.ncols} at least")
             src = values.ctypes.data
