@@ -4,11 +4,15 @@ the user cache that keeps the results (``$<ENV>`` if set, else
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
+import platform
 import shutil
+import struct
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 
 __all__ = ["c_compiler", "user_cache_dir", "compiled_library", "SHARED_CFLAGS"]
@@ -34,21 +38,33 @@ def user_cache_dir(env: str, leaf: str) -> Path:
 
 def compiled_library(source: str | Path, leaf: str, env: str,
                      cflags: tuple[str, ...] = SHARED_CFLAGS) -> Path | None:
-    """The shared library compiled from the C file ``source``: once per source, compiler and
-    flags, into the user cache (:func:`user_cache_dir` of ``env``, ``leaf``), else (not
-    writable) the temporary directory. None without a C compiler or a writable directory; a
-    compile error raises RuntimeError (not hidden)."""
+    """The shared library compiled from the C file ``source``: once per source, compiler,
+    flags and kind of machine (a home directory's cache may be shared by the nodes of a
+    cluster), into the user cache (:func:`user_cache_dir` of ``env``, ``leaf``), else (not
+    writable) the temporary directory. It is loaded once here to check it.
+
+    None without a C compiler or a writable directory, or with a warning when the library
+    does not load (a damaged file): the callers then do without it. A compile error raises
+    RuntimeError (not hidden)."""
     cc = c_compiler()
     if cc is None:
         return None
     source = Path(source)
-    key = source.read_bytes() + f"\n{cc}\n{' '.join(cflags)}".encode()
+    machine = f"{platform.system()}-{platform.machine()}-{struct.calcsize('P') * 8}bit"
+    key = source.read_bytes() + f"\n{cc}\n{' '.join(cflags)}\n{machine}".encode()
     name = f"{source.stem}_{hashlib.sha256(key).hexdigest()[:16]}.so"
     for cache in (user_cache_dir(env, leaf), Path(tempfile.gettempdir()) / f"biglide-cosim-{leaf}"):
         try:
-            return _compiled(cc, source, cflags, cache / name)
+            so = _compiled(cc, source, cflags, cache / name)
         except OSError:
             continue
+        try:
+            ctypes.CDLL(str(so))
+        except OSError as e:
+            warnings.warn(f"cosim: {so} does not load ({e}); going on without it (remove the "
+                          f"file to have it compiled again)", RuntimeWarning, stacklevel=2)
+            return None
+        return so
     return None
 
 

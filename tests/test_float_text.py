@@ -157,3 +157,31 @@ def test_a_bad_cosim_float_text_is_refused_before_any_work(tmp_path):
     assert p.stderr.strip() == ("cosim: error: COSIM_FLOAT_TEXT='fast': allowed are 'c' (the "
                                 "default) and 'python'")
     assert not out.exists()
+
+
+def test_a_damaged_library_warns_and_the_text_falls_back_to_repr(tmp_path, monkeypatch):
+    """A library in the cache that does not load (damaged, or built for another kind of
+    machine sharing the cache) is not used: a warning, then repr writes the same bytes."""
+    import platform
+
+    from cosim import buildenv, results
+
+    monkeypatch.setenv("COSIM_LOOP_CACHE", str(tmp_path / "cache"))
+    so = buildenv.compiled_library(float_text.SOURCE, "loop", "COSIM_LOOP_CACHE")
+    assert so is not None and so.parent == tmp_path / "cache"
+    monkeypatch.setattr(platform, "machine", lambda: "another-cpu")
+    other = buildenv.compiled_library(float_text.SOURCE, "loop", "COSIM_LOOP_CACHE")
+    assert other is not None and other != so  # one library per kind of machine
+    monkeypatch.undo()
+    damaged = tmp_path / "damaged"  # a new path: dlopen reuses a library loaded by its path
+    damaged.mkdir()
+    (damaged / so.name).write_bytes(b"not a shared library")
+    monkeypatch.setenv("COSIM_LOOP_CACHE", str(damaged))
+    monkeypatch.setattr(float_text, "_COMPILED", [])
+    with pytest.warns(RuntimeWarning, match="does not load"):
+        assert float_text.library_path() is None
+    times, values = _csv_values(np.random.default_rng(8))
+    results.write_csv(tmp_path / "fallback.csv", ["p.a", "p.b"], times, values)
+    monkeypatch.setenv("COSIM_FLOAT_TEXT", "python")
+    results.write_csv(tmp_path / "repr.csv", ["p.a", "p.b"], times, values)
+    assert (tmp_path / "fallback.csv").read_bytes() == (tmp_path / "repr.csv").read_bytes()
