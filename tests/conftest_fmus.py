@@ -10,7 +10,9 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
 import tempfile
 from ctypes import byref
 from pathlib import Path
@@ -171,6 +173,15 @@ def fresh_extracted(fmu: Path, tag: str) -> str:
     d = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix=f"{Path(fmu).stem}_{tag}_"))
     _FRESH.append(d)
     return d
+
+
+def run_isolated(cmd: list[str], env: dict | None = None, **kwargs) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, **kwargs)`` with TMPDIR a new directory, removed afterwards: for a
+    subprocess that unzips FMUs into the temporary directory and exits (or crashes, or is
+    killed) without removing them."""
+    with tempfile.TemporaryDirectory(prefix="test-subprocess-") as tmp:
+        return subprocess.run(cmd, env={**(os.environ if env is None else env), "TMPDIR": tmp},
+                              **kwargs)
 
 
 def cleanup_extracted() -> None:  # pragma: no cover - best effort

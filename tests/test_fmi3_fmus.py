@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import project_fmus, run_isolated  # noqa: F401 (fixtures)
 from tests.conftest_native import binary_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -216,8 +216,8 @@ print(json.dumps(out))
 
 
 def _case(fmu: Path, case: str) -> dict:
-    proc = subprocess.run([sys.executable, "-c", CASE.format(), str(fmu), case],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = run_isolated([sys.executable, "-c", CASE.format(), str(fmu), case],
+                        capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, (case, proc.stdout[-2000:], proc.stderr[-3000:])
     return json.loads(proc.stdout.splitlines()[-1])
 

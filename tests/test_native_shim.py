@@ -18,7 +18,6 @@ import json
 import shutil
 import subprocess
 import sys
-import tempfile
 import textwrap
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
@@ -26,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
 from tests.conftest_native import binary_of, native_fmus, native_plant_fmu  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -207,11 +206,8 @@ def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
                 return md
             fmpy.read_model_description = _patched
             FmuRun_guid = FmuRun'''))
-    # the host's own TMPDIR, removed here: it unzips the FMU and may crash before cleaning up
-    with tempfile.TemporaryDirectory(prefix="shim-host-") as tmp:
-        env = dict(os.environ, SHIMTEST_MODE=mode, TMPDIR=tmp)
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              timeout=120, env=env)
+    proc = run_isolated([sys.executable, "-c", code], env=dict(os.environ, SHIMTEST_MODE=mode),
+                        capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, f"{mode}: host exited with {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -301,7 +297,7 @@ print("done", flush=True)
 
 
 def _exit_check(code: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    return run_isolated([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
 
 
 def test_a_python_host_exits_normally_20_times(native_fmus):  # noqa: F811
@@ -367,8 +363,8 @@ def test_no_invalid_memory_access_in_the_binary_up_to_process_exit(native_plant_
     if valgrind is None:
         pytest.skip("no valgrind")
     code = VG_HOST.format(root=str(ROOT), fmu=str(native_plant_fmu))
-    proc = subprocess.run([valgrind, "--error-exitcode=99", sys.executable, "-c", code],
-                          capture_output=True, text=True, timeout=600)
+    proc = run_isolated([valgrind, "--error-exitcode=99", sys.executable, "-c", code],
+                        capture_output=True, text=True, timeout=600)
     assert "done" in proc.stdout, proc.stderr[-2000:]
     assert proc.returncode in (0, 99), proc.returncode  # 99: valgrind found errors (ld.so's own)
     in_binary = [b for b in proc.stderr.split("== \n") if "binaries/linux64" in b]  # per error

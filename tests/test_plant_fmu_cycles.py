@@ -4,21 +4,17 @@ no crash, and the memory growth is reported and bounded."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
 
 SCRIPT = Path(__file__).parent / "fault_cases" / "instantiate_cycles.py"
 
 
 def test_200_instantiate_free_cycles(plant_fmu, record_property):
-    with tempfile.TemporaryDirectory(prefix="cycles-") as tmp:  # the subprocess's unzipped FMU
-        proc = subprocess.run([sys.executable, str(SCRIPT), str(plant_fmu), "200"], capture_output=True,
-                              text=True, timeout=600, env={**os.environ, "TMPDIR": tmp})
+    proc = run_isolated([sys.executable, str(SCRIPT), str(plant_fmu), "200"], capture_output=True,
+                        text=True, timeout=600)
     assert proc.returncode == 0, f"crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     record_property("rss_growth_mb", report["growth_after_warmup_mb"])

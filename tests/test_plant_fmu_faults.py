@@ -15,15 +15,12 @@ initialisation). See docs/fmus.md.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
 from tests.conftest_native import any_plant_fmu, binary_of, error_status, native_fmus, native_plant_fmu  # noqa: F401
 
 SCRIPT = Path(__file__).parent / "fault_cases" / "run_fault_case.py"
@@ -31,11 +28,8 @@ DISCARD = 2
 
 
 def run_case(fmu: Path, case: str) -> dict:
-    # the case's own TMPDIR, removed here: the subprocess unzips the FMU and may crash or exit
-    # before any clean-up of its own
-    with tempfile.TemporaryDirectory(prefix="fault-case-") as tmp:
-        proc = subprocess.run([sys.executable, str(SCRIPT), str(fmu), case], capture_output=True,
-                              text=True, timeout=300, env={**os.environ, "TMPDIR": tmp})
+    proc = run_isolated([sys.executable, str(SCRIPT), str(fmu), case], capture_output=True,
+                        text=True, timeout=300)
     assert proc.returncode == 0, f"case {case} crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     # fmi2Terminate is not permitted in the error state (the native binary's state machine)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
 from tests.conftest_native import binary_of
 from tests.test_c_host import _extract, host, minimal_environment, run_host  # noqa: F401
 
@@ -329,8 +329,8 @@ MESSAGES = {
 def test_illegal_call_sequences(project_fmus, case):  # noqa: F811
     for name, fmu in sorted(project_fmus.items()):
         code = SEQUENCE.format(root=str(ROOT), fmu=str(fmu), case=case)
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              timeout=120)
+        proc = run_isolated([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=120)
         assert proc.returncode == 0, (name, proc.stdout[-2000:], proc.stderr[-2000:])
         report = json.loads(proc.stdout.splitlines()[-1])
         assert report["statuses"] == SEQUENCES[case], (name, report)
@@ -390,8 +390,8 @@ def test_two_builds_in_one_process_each_behave_as_built(tmp_path):
 
     def run(paths):
         code = RUN_BOTH.format(root=str(ROOT), fmus=list(paths))
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              timeout=300)
+        proc = run_isolated([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=300)
         assert proc.returncode == 0, proc.stderr
         return json.loads(proc.stdout.splitlines()[-1])
 
