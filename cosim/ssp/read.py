@@ -95,17 +95,20 @@ def _float(text: str | None, where: str) -> float | None:
 
 
 def extract_ssp(path: Path) -> Path:
-    """Unpack an .ssp once into a content-addressed directory; returns that directory."""
+    """Unpack an .ssp once per process and content into the process's temporary directory
+    (:func:`cosim.fmi.files.process_tmp_dir`, removed with it); returns that directory."""
+    from ..fmi.files import process_tmp_dir
+
     data = path.read_bytes()
     digest = hashlib.sha1(data).hexdigest()[:16]
-    target = Path(tempfile.gettempdir()) / f"cosim-ssp-{digest}"
+    target = process_tmp_dir() / f"ssp-{digest}"
     if (target / SSD_NAME).exists():
         return target
     try:
         with zipfile.ZipFile(path) as z:
             if SSD_NAME not in z.namelist():
                 raise ScenarioError(f"{path}: not an SSP archive (no {SSD_NAME} inside)")
-            tmp = Path(tempfile.mkdtemp(prefix="cosim-ssp-", dir=target.parent))
+            tmp = Path(tempfile.mkdtemp(prefix="ssp-", dir=target.parent))
             z.extractall(tmp)
     except zipfile.BadZipFile as e:
         raise ScenarioError(f"{path}: not an SSP archive ({e})") from None
