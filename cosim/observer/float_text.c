@@ -85,6 +85,17 @@ static inline uint64_t mul_shift(uint64_t m, const uint64_t *mul, int32_t j) {
 }
 #endif
 
+/* One decimal digit off vr, vp and vm; ``last`` becomes the digit taken from vr, and
+ * ``vr_zeros`` says whether every digit taken from vr before it was a zero. */
+static inline void drop_digit(uint64_t *vr, uint64_t *vp, uint64_t *vm, uint32_t *last,
+                              int *vr_zeros) {
+    *vr_zeros &= *last == 0;
+    *last = (uint32_t)(*vr % 10);
+    *vr /= 10;
+    *vp /= 10;
+    *vm /= 10;
+}
+
 /* The shortest decimal output * 10^exp10 that reads back to the finite, non-zero double of
  * IEEE fields (mantissa, exponent). */
 static void shortest(uint64_t mantissa, uint32_t exponent, uint64_t *output, int32_t *exp10) {
@@ -147,20 +158,12 @@ static void shortest(uint64_t mantissa, uint32_t exponent, uint64_t *output, int
     if (vm_zeros || vr_zeros) {
         while (vp / 10 > vm / 10) {
             vm_zeros &= vm % 10 == 0;
-            vr_zeros &= last == 0;
-            last = (uint32_t)(vr % 10);
-            vr /= 10;
-            vp /= 10;
-            vm /= 10;
+            drop_digit(&vr, &vp, &vm, &last, &vr_zeros);
             removed++;
         }
         if (vm_zeros) {
             while (vm % 10 == 0) {
-                vr_zeros &= last == 0;
-                last = (uint32_t)(vr % 10);
-                vr /= 10;
-                vp /= 10;
-                vm /= 10;
+                drop_digit(&vr, &vp, &vm, &last, &vr_zeros);
                 removed++;
             }
         }
