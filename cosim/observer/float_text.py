@@ -2,9 +2,10 @@
 (``float_text.c``: Ryu's shortest digits, laid out as ``float.__repr__``), about ten times
 faster than ``repr``: the text is what a CSV of results costs.
 
-* :func:`library_path` (in a run's process) compiles the C source once per source and
-  compiler into the user's cache (``$COSIM_LOOP_CACHE``, beside the C loop), or gives None
-  without a C compiler, or with ``COSIM_FLOAT_TEXT=python``.
+* :func:`library_path` (in a run's process) compiles the C source once per source,
+  compiler and kind of machine into the user's cache (``$COSIM_LOOP_CACHE``, beside the C
+  loop: :func:`cosim.buildenv.compiled_library`), or gives None without a C compiler, with
+  ``COSIM_FLOAT_TEXT=python``, or with a warning when the compiled file does not load.
 * :class:`RowFormatter` (anywhere: plain Python, ``ctypes`` only, so that the CSV writer
   process, started with ``-S``, can use it) loads that library and formats rows.
 * :class:`PythonRowFormatter` is the same text through ``repr``: the fallback, and the
@@ -50,10 +51,11 @@ def choice() -> str:
 
 def library_path() -> "str | None":
     """The compiled formatter (compiled now if it is not in the cache yet), or None: no C
-    compiler, or ``COSIM_FLOAT_TEXT=python``. A compile error raises (not hidden)."""
+    compiler, ``COSIM_FLOAT_TEXT=python``, or a file that does not load (with a warning). A
+    compile error raises (not hidden)."""
     if choice() == "python":
         return None
-    if not _COMPILED:  # once a process: the cache is keyed by the source's bytes and the compiler
+    if not _COMPILED:  # once a process
         from cosim.buildenv import compiled_library
 
         so = compiled_library(SOURCE, "loop", "COSIM_LOOP_CACHE")
