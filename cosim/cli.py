@@ -598,6 +598,10 @@ def _main(argv: list[str]) -> int:
 
     parser = build_parser()
     try:
+        try:
+            float_text.choice()  # read where the results are written: refused before any work
+        except ValueError as e:
+            raise _Fail(EXIT_BAD_INPUT, str(e)) from None
         if argv and argv[0] in PLUGIN_COMMANDS:
             # the command parses its own arguments (argparse.REMAINDER would refuse a
             # leading option)
@@ -606,10 +610,6 @@ def _main(argv: list[str]) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_OK
-        try:
-            float_text.choice()
-        except ValueError as e:
-            raise _Fail(EXIT_BAD_INPUT, str(e)) from None
         return args.handler(args)
     except ScenarioError as e:
         _err(str(e))

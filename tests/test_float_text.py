@@ -157,6 +157,10 @@ def test_a_bad_cosim_float_text_is_refused_before_any_work(tmp_path):
     assert p.stderr.strip() == ("cosim: error: COSIM_FLOAT_TEXT='fast': allowed are 'c' (the "
                                 "default) and 'python'")
     assert not out.exists()
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(ROOT / "studies" /
+                        "smoke.toml"), "--output-dir", str(out)], capture_output=True, text=True,
+                       timeout=120, env={**os.environ, "COSIM_FLOAT_TEXT": "fast"})
+    assert p.returncode == 2 and "COSIM_FLOAT_TEXT='fast'" in p.stderr and not out.exists()
 
 
 def test_a_damaged_library_warns_and_the_text_falls_back_to_repr(tmp_path, monkeypatch):
