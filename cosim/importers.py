@@ -467,8 +467,10 @@ def run_isolated(importer: str, ssp: str | Path, names: Sequence[str], *,
     import json
     import subprocess
 
+    from .fmi.files import process_tmp_dir
+
     names = list(names)
-    with tempfile.TemporaryDirectory(prefix="cosim-isolated-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="isolated-", dir=process_tmp_dir()) as tmp:
         out = str(Path(tmp) / "result.npz")
         root = str(Path(__file__).resolve().parents[1])
         code = _ISOLATED.format(path=[root], importer=importer, ssp=str(ssp), names=names,

@@ -277,8 +277,11 @@ _FORK_SERVER = _ForkServer()
 
 
 def _run_subprocess(task: dict) -> dict:
+    from ..fmi.files import process_tmp_dir
+
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="cosim-sweep-") as tmp:
+    # in the worker's own directory: removed with it, also when the worker is killed
+    with tempfile.TemporaryDirectory(prefix="sweep-", dir=process_tmp_dir()) as tmp:
         task_file = os.path.join(tmp, "task.json")
         result_file = os.path.join(tmp, "result.json")
         log_file = os.path.join(tmp, "output.log")
