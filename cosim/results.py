@@ -30,6 +30,15 @@ def format_number(x: float) -> str:
 CSV_CHUNK_ROWS = 4096
 
 
+def rows_with_time(time, values) -> np.ndarray:
+    """CSV rows as one C-contiguous float64 array: ``time`` (n) first, then ``values``
+    (n x m): what :class:`cosim.observer.float_text.RowFormatter` formats."""
+    block = np.empty((len(time), values.shape[1] + 1))
+    block[:, 0] = time
+    block[:, 1:] = values
+    return block
+
+
 def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.ndarray) -> Path:
     """``time`` (n) and ``values`` (n x len(names)) as a CSV, through ``<path>.tmp`` renamed at
     the end; each number's text is its ``repr`` (made in C where a compiler built
@@ -44,12 +53,9 @@ def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.n
     try:
         with open(tmp, "wb") as f:
             f.write((",".join(["time", *names]) + "\n").encode())
-            block = np.empty((min(len(time), CSV_CHUNK_ROWS), len(names) + 1))
             for a in range(0, len(time), CSV_CHUNK_ROWS):
                 b = min(len(time), a + CSV_CHUNK_ROWS)
-                block[:b - a, 0] = time[a:b]
-                block[:b - a, 1:] = values[a:b]
-                f.write(rows.rows(block, b - a))
+                f.write(rows.rows(rows_with_time(time[a:b], values[a:b]), b - a))
         os.replace(tmp, path)
     except BaseException:  # a full disk, an I/O error, a signal: no temporary file left
         _remove(tmp)

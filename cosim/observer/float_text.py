@@ -107,11 +107,11 @@ class RowFormatter:
     def rows(self, values, nrows: int) -> bytes:
         """The text of ``nrows`` rows of ``values``: a bytes object of at least
         nrows * ncols float64 (native byte order), or a C-contiguous float64 numpy array."""
-        if isinstance(values, (bytes, bytearray)):
+        if isinstance(values, bytes):
             if len(values) < 8 * nrows * self.ncols:
                 raise ValueError(f"{len(values)} bytes hold fewer than {nrows} rows of "
                                  f"{self.ncols} float64")
-            src = values if isinstance(values, bytes) else bytes(values)
+            src = values
         else:
             dt = values.dtype
             if (dt.kind, dt.itemsize, dt.isnative) != ("f", 8, True) \
@@ -137,8 +137,7 @@ class PythonRowFormatter:
     def rows(self, values, nrows: int) -> bytes:
         """As :meth:`RowFormatter.rows`."""
         n = nrows * self.ncols
-        flat = memoryview(values).cast("d") if isinstance(values, (bytes, bytearray)) \
-            else values.reshape(-1)
+        flat = memoryview(values).cast("d") if isinstance(values, bytes) else values.reshape(-1)
         if len(flat) < n:
             raise ValueError(f"{len(flat)} values hold fewer than {nrows} rows of {self.ncols}")
         return ((self._fmt * nrows) % tuple(flat[:n].tolist())).encode()

@@ -150,9 +150,9 @@ class _ChildSink:
     def write(self, times, values) -> None:
         import struct
 
-        block = np.empty((len(times), self.ncols))
-        block[:, 0] = times
-        block[:, 1:] = values
+        from ..results import rows_with_time
+
+        block = rows_with_time(times, values)
         self._send(struct.pack("<I", len(times)))
         self._send(block.data)  # no copy: the pipe reads the array's memory
 
@@ -226,13 +226,12 @@ class InstanceCsvSink:
             self.files.append((f, np.array(cols, dtype=np.intp), row_formatter(len(cols) + 1)))
 
     def write(self, times, values) -> None:
+        from ..results import rows_with_time
+
         for a in range(0, len(times), 256):
             tl = times[a:a + 256]
             for f, cols, rows in self.files:
-                block = np.empty((len(tl), len(cols) + 1))
-                block[:, 0] = tl
-                block[:, 1:] = values[a:a + 256, cols]
-                f.write(rows.rows(block, len(block)))
+                f.write(rows.rows(rows_with_time(tl, values[a:a + 256, cols]), len(tl)))
 
     def close(self) -> None:
         for f, _, _ in self.files:
