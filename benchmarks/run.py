@@ -46,6 +46,7 @@ BENCHMARKS: dict[str, str] = {
     "builds": "benchmarks.bench_builds:bench_builds",
     "trees": "benchmarks.bench_trees:bench_trees",
     "sweep_cli": "benchmarks.bench_sweep_cli:bench_sweep_cli",
+    "floors": "benchmarks.bench_floors:bench_floors",
 }
 
 
