@@ -76,6 +76,18 @@ _NAMES = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "d
 _PDC_NAMES = _NAMES + ("Gamma1_prev", "Gamma2_prev")
 
 
+def _not_finite(law: str, results: dict, names, values, body) -> str:
+    """The message of a law whose arithmetic overflowed (or met 0/0) on finite inputs: inputs
+    or model parameters far beyond the robot's (a velocity of 1e155 m/s, a mass of 1e300 kg)."""
+    got = ", ".join(f"{k}={v!r}" for k, v in results.items() if not math.isfinite(v))
+    inputs = ", ".join(f"{n}={v!r}" for n, v in zip(names, values))
+    model = ", ".join(f"{n}={getattr(body, n)!r}" for n in ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2")
+                      if hasattr(body, n))
+    return (f"{law} law: the command is not finite ({got}) at the finite inputs {inputs}, with the nominal "
+            f"model {model}: inputs or parameters beyond what the law's arithmetic can hold (allowed: values of "
+            f"a robot's scale, for which the command is finite)")
+
+
 @cython.ccall
 def _sat(v: cython.double, vmax: cython.double) -> cython.double:
     return vmax if v > vmax else (-vmax if v < -vmax else v)
@@ -274,6 +286,12 @@ class PdcController:
             xi2 = (L11 * r2 - L21 * r1) / det
         u1 = ff1 - (f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3 + f14 * xi1 + f15 * xi2)
         u2 = ff2 - (f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3 + f24 * xi1 + f25 * xi2)
+        if (u1 - u1) + (u2 - u2) + (l1 - l1) + (l2 - l2) != 0.0:  # NaN or inf from finite inputs
+            raise ControllerError(_not_finite(
+                "PDC", {"Gamma1 (unsaturated)": u1, "Gamma2 (unsaturated)": u2, "lambda1_hat": self.a * l1,
+                        "lambda2_hat": self.a * l2},
+                _PDC_NAMES, (q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
+                             Gamma1_prev, Gamma2_prev), self.body))
         e1, e2 = q1_ref - q1, q2_ref - q2
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
@@ -404,6 +422,10 @@ class CtcController:
         u1, u2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1, v2)
         # integrator's contribution to dGamma/dt: M(q) Ki e (M = the acceleration-linear part)
         m1, m2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1 + Ki * e1, v2 + Ki * e2)
+        if (u1 - u1) + (u2 - u2) + (m1 - m1) + (m2 - m2) != 0.0:  # NaN or inf from finite inputs
+            raise ControllerError(_not_finite(
+                "CTC", {"Gamma1 (unsaturated)": u1, "Gamma2 (unsaturated)": u2}, _NAMES,
+                (q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), self.body))
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
         return _new(CtcOutput, (G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2))

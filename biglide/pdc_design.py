@@ -519,7 +519,8 @@ def embedded_entry(omega: float | None = None, objective: str = "min_gain", path
         omega = data["default_omega"]
     mine = [d for d in data["designs"] if _entry_objective(d) == objective]
     for d in mine:
-        if abs(d["omega"] - omega) <= 1e-9 * max(1.0, abs(omega)):
+        # (an infinite omega would match the first entry: inf <= inf)
+        if math.isfinite(omega) and abs(d["omega"] - omega) <= 1e-9 * max(1.0, abs(omega)):
             return d
     avail = ", ".join(f"{d['omega']:g}" for d in mine if d.get("feasible", True))
     bad = ", ".join(f"{d['omega']:g}" for d in mine if not d.get("feasible", True))

@@ -224,6 +224,7 @@ class AugmentedPlant:
         self._check_position(0.0, q1, q2, None)
         # Springs pre-loaded with the static load so that the linkage is in equilibrium.
         Gt1, Gt2 = holding_forces(self.body, q1, q2)
+        self._check_preload(Gt1, Gt2)
         self.h_max = self._max_substep()
         self._set(0.0, (q1, q2, 0.0, 0.0, q1 + Gt1 / self._k, q2 + Gt2 / self._k, 0.0, 0.0),
                   _STUCK, _STUCK, 0.0, 0.0, 0.0, 0.0)
@@ -321,6 +322,17 @@ class AugmentedPlant:
                 f"modes=({self.mode1}, {self.mode2})")
 
     # -- internals ---------------------------------------------------------------------------
+    def _check_preload(self, Gt1: float, Gt2: float) -> None:
+        """The transmission's static deflection under the holding force must stay within a rail's
+        stroke: a softer spring would start the actuators metres (or 1e299 m) away."""
+        for i, Gt in enumerate((Gt1, Gt2)):
+            lo, hi = self.stroke[i]
+            if abs(Gt) > self._k * (hi - lo):
+                raise ValueError(
+                    f"parameter k_t={self._k!r} N/m: the transmission's static deflection under actuator "
+                    f"{i + 1}'s holding force {Gt:.6g} N at the start is {abs(Gt) / self._k:.6g} m, more than "
+                    f"the rail's stroke {hi - lo:.6g} m; allowed: k_t >= {abs(Gt) / (hi - lo):.6g} N/m here")
+
     def _max_substep(self) -> float:
         """Sub-step bound from the fastest transmission mode: h * omega_max <= 1.25.
 
@@ -337,7 +349,15 @@ class AugmentedPlant:
             for q2 in self.stroke[1]:
                 M11, M12, M22 = joint_mass_matrix(self.body, q1, q2)
                 tr, det = M11 + M22, M11 * M22 - M12 * M12
-                mu = min(mu, 0.5 * (tr - math.sqrt(max(tr * tr - 4 * det, 0.0))))
+                mu_here = 0.5 * (tr - math.sqrt(max(tr * tr - 4 * det, 0.0)))
+                if not mu_here > 0.0:  # the legs' inertia cannot carry their first moments
+                    b = self.body
+                    raise ValueError(
+                        f"parameters J1={b.J1!r}, J2={b.J2!r} kg.m2 with ms1={b.ms1!r}, ms2={b.ms2!r} kg.m: the "
+                        f"joint-space mass matrix M_q is not positive definite at q=({q1:.4g}, {q2:.4g}) m "
+                        f"(smallest eigenvalue {mu_here:.6g} kg); allowed: J1, J2 large enough for M_q > 0 over "
+                        f"the stroke, as a physical leg's J_i >= ms_i^2 / (its mass) ensures")
+                mu = min(mu, mu_here)
         w = math.sqrt(self._k * (1.0 / self._ma + 1.0 / mu)) + self._bt * (1.0 / self._ma + 1.0 / mu)
         return min(1e-3, 1.25 / w)
 

@@ -156,10 +156,16 @@ class CircleTrajectory:
             raise TrajectoryError("radius", radius, "radius > 0 m")
         if not self.period > 0.0:
             raise TrajectoryError("period", period, "period > 0 s")
+        if not self.period >= 1e-150:  # below, T^2 can underflow and 1 / T^2 divide by zero
+            raise TrajectoryError("period", period, "period >= 1e-150 s (and long enough for the joint "
+                                                    "speed limit, checked next)")
         if not self.t_start >= 0.0:
             raise TrajectoryError("t_start", t_start, "t_start >= 0 s")
         if not self.t_approach >= 0.0:
             raise TrajectoryError("t_approach", t_approach, "t_approach >= 0 s")
+        if self.t_approach > 0.0 and not self.t_approach >= 1e-150:
+            raise TrajectoryError("t_approach", t_approach, "0 (no approach) or t_approach >= 1e-150 s (and "
+                                                            "long enough for the joint speed limit)")
         if not self.qdot_limit > 0.0:
             raise TrajectoryError("qdot_limit", qdot_limit, "qdot_limit > 0 m/s")
         self.t0 = self.t_start + self.t_approach

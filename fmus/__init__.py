@@ -67,11 +67,14 @@ _STATE_IN = ("q1", "q2", "dq1", "dq2")
 _REF_IN = ("q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 _PREV_IN = ("Gamma1_prev", "Gamma2_prev")
 #: Direct feedthrough of the controllers: the force command depends on every input; the PDC's
-#: lambda_hat and memberships on the measured state and Gamma_prev only (eq. 17).
+#: lambda_hat and memberships on the measured state and Gamma_prev (eq. 17), and on the
+#: reference positions: a q_ref off the rails gives the safe output, those of the start point
+#: (biglide_fmu_support.controller), whatever the state.
 _CTC_DEPS = {k: _STATE_IN + _REF_IN for k in ("Gamma1", "Gamma2", "saturated")}
 _PDC_DEPS = {**{k: _STATE_IN + _REF_IN + _PREV_IN for k in ("Gamma1", "Gamma2", "saturated")},
-             **{k: _STATE_IN + _PREV_IN for k in ("lambda1_hat", "lambda2_hat", "h1", "h2", "h3",
-                                                   "h4", "premise_violation")}}
+             **{k: _STATE_IN + _REF_IN[:2] + _PREV_IN for k in ("lambda1_hat", "lambda2_hat", "h1",
+                                                                  "h2", "h3", "h4",
+                                                                  "premise_violation")}}
 
 CATALOGUE: tuple[FmuEntry, ...] = (
     FmuEntry(

@@ -18,7 +18,9 @@ from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
 
 CTC_IN = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 PDC_IN = CTC_IN + ("Gamma1_prev", "Gamma2_prev")
-LAMBDA_IN = ("q1", "q2", "dq1", "dq2", "Gamma1_prev", "Gamma2_prev")
+# eq. 17 reads the state and Gamma_prev; q_ref off the rails gives the safe output (the start
+# point's lambda_hat and memberships)
+LAMBDA_IN = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "Gamma1_prev", "Gamma2_prev")
 PDC_DEPS = {**{k: PDC_IN for k in ("Gamma1", "Gamma2", "saturated")},
             **{k: LAMBDA_IN for k in ("lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4", "premise_violation")}}
 CTC_DEPS = {k: CTC_IN for k in ("Gamma1", "Gamma2", "saturated")}

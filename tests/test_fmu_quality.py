@@ -104,8 +104,10 @@ def _dependencies_seen(fmu, md, step_first: bool) -> dict[str, set[str]]:
             r.set(**{inputs[0]: point[inputs[0]]})
         base = r.get(*outputs)
         for name in inputs:
-            for dx in PERTURBATIONS:
-                r.set(**{name: point[name] + dx})
+            # and 0: an input not connected yet (a controller's position input then leaves the
+            # rails and the outputs are the safe ones, which must be declared as well)
+            for value in [point[name] + dx for dx in PERTURBATIONS] + [0.0]:
+                r.set(**{name: value})
                 for o, a, b in zip(outputs, base, r.get(*outputs)):
                     if not _same(a, b):
                         seen[o].add(name)

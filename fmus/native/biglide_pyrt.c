@@ -98,6 +98,7 @@ typedef struct {
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
     int logging_on;
+    int log_errors;    /* warnings and errors forwarded with loggingOn off (see flush_log) */
     char **categories; /* fmi2SetDebugLogging's categories (NULL: all) */
     size_t ncategories;
     PyObject *cls;     /* the Fmi2Slave subclass */
@@ -182,7 +183,12 @@ static int category_enabled(const Instance *c, const char *category) {
 }
 
 /* Forward the instance's queued messages (pythonfmu.logmsg.LogMsg: status, category, msg) to
- * the host when loggingOn, and empty the queue. Returns the worst status among them (fmi2OK if
+ * the host, and empty the queue: all of them (in the enabled categories) when loggingOn; with
+ * loggingOn off, those with status fmi2Warning or worse, as the Reference FMUs log errors
+ * whatever loggingOn says at instantiation: they are why a call did not return fmi2OK, and a
+ * host that instantiates with loggingOn off (most C hosts' default) would otherwise get a status
+ * without a reason. fmi2SetDebugLogging(fmi2False) without categories, or naming logAll or
+ * logStatusError, turns them off too. Returns the worst status among them (fmi2OK if
  * none; capped at fmi2Error): the status of the call that logged them. Under the GIL; never
  * leaves an exception set. */
 static fmi2Status flush_log(Instance *c) {
@@ -200,7 +206,7 @@ static fmi2Status flush_log(Instance *c) {
         Py_ssize_t n = PyList_GET_SIZE(queue);
         PyObject *items = PyList_GetSlice(queue, 0, n);
         if (PyList_SetSlice(queue, 0, n, NULL) < 0) PyErr_Clear();
-        int forward = c->logging_on && c->logger != NULL;
+        int forward = c->logger != NULL && (c->logging_on || c->log_errors);
         for (Py_ssize_t i = 0; items != NULL && i < PyList_GET_SIZE(items); i++) {
             PyObject *item = PyList_GET_ITEM(items, i);
             long status = fmi2OK;
@@ -213,7 +219,7 @@ static fmi2Status flush_log(Instance *c) {
             if (status < fmi2OK || status > fmi2Pending) status = fmi2OK;
             fmi2Status capped = status > fmi2Error ? fmi2Error : (fmi2Status)status;
             if (capped > worst) worst = capped;
-            if (forward) {
+            if (forward && (c->logging_on || status >= fmi2Warning)) {
                 const char *category = "logAll";
                 PyObject *cat = PyObject_GetAttr(item, s_category);
                 PyObject *msg = PyObject_GetAttr(item, s_msg);
@@ -228,7 +234,7 @@ static fmi2Status flush_log(Instance *c) {
                     PyErr_Clear();
                     s = "<unprintable log message>";
                 }
-                if (category_enabled(c, category))
+                if (!c->logging_on || category_enabled(c, category))
                     c->logger(c->env, c->name, (fmi2Status)status, category, "%s", s);
                 Py_XDECREF(cat);
                 Py_XDECREF(msg);
@@ -641,6 +647,7 @@ static fmi2Component rt_Instantiate(fmi2String instanceName, const char *resourc
         c->env = functions->componentEnvironment;
     }
     c->logging_on = loggingOn ? 1 : 0;
+    c->log_errors = 1;
     c->gen = 1;
     c->out[0].kind = &s_real;
     c->out[1].kind = &s_integer;
@@ -676,6 +683,11 @@ static fmi2Status rt_SetDebugLogging(fmi2Component component, fmi2Boolean loggin
     if (c == NULL) return fmi2Error;
     c->logging_on = loggingOn ? 1 : 0;
     free_categories(c);
+    if (nCategories == 0 || categories == NULL) c->log_errors = loggingOn ? 1 : 0;
+    for (size_t i = 0; categories != NULL && i < nCategories; i++)
+        if (categories[i] != NULL && (strcmp(categories[i], "logAll") == 0 ||
+                                      strcmp(categories[i], "logStatusError") == 0))
+            c->log_errors = loggingOn ? 1 : 0;
     if (loggingOn && nCategories > 0 && categories != NULL) {
         c->categories = calloc(nCategories, sizeof *c->categories);
         if (c->categories == NULL) return fmi2Error;

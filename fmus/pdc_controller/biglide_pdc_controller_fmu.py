@@ -13,7 +13,8 @@ solved inside the FMU: cvxpy's import alone exceeds the 1 s budget).
 Every output except the counters depends directly on the inputs (computed in the getters from
 the current inputs): ``lambda1_hat``/``lambda2_hat`` [N] are the leg forces a*lambda from the
 algebraic equation (eq. 17) on the nominal model with the measured state and ``Gamma1_prev``/
-``Gamma2_prev`` (the applied force of the previous communication step: epsilon_t);
+``Gamma2_prev`` (the applied force of the previous communication step: epsilon_t), and so
+depend on those inputs and on ``q1_ref``/``q2_ref`` (off the rails: the safe output);
 ``h1..h4`` the memberships (clamped to the premise bounds; ``premise_violation`` = 1 when
 clamped); ``premise_violations`` counts the committed steps with a violation.
 Start values and defaults are the paper scenario's; position inputs outside the plant's rails
