@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution",
+__all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution", "output_dir_argument",
            "check_result_size", "check_output_dir", "preflight"]
 
 MIN_STEP_ULPS = 1000
@@ -41,7 +41,14 @@ def check_time_resolution(s: Scenario) -> None:
 def _memory_bound() -> float:
     env = os.environ.get("COSIM_MAX_RESULT_BYTES")
     if env:
-        return float(env)
+        try:
+            value = float(env)
+        except ValueError:
+            value = math.nan
+        if not value > 0:
+            raise ScenarioError(f"COSIM_MAX_RESULT_BYTES={env!r}: allowed: a positive number of "
+                                f"bytes")
+        return value
     if MAX_RESULT_BYTES is not None:
         return MAX_RESULT_BYTES
     try:
@@ -85,6 +92,15 @@ def check_result_size(s: Scenario, out: Path | None = None) -> tuple[int, int]:
                 f"results of {rows} rows x {cols} columns need about {_size(on_disk)} in "
                 f"results.csv; {probe} has {_size(free)} free: {hint}")
     return rows, cols
+
+
+def output_dir_argument(value: str, option: str = "--output-dir") -> Path:
+    """The directory an option names; ScenarioError for an empty one (``Path("")`` would be
+    the current directory without a word)."""
+    if not str(value).strip():
+        raise ScenarioError(f"{option} {value!r}: empty; allowed: a directory path (\".\" for "
+                            f"the current directory)")
+    return Path(value)
 
 
 def check_output_dir(out: Path, option: str = "--output-dir") -> None:

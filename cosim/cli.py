@@ -305,8 +305,10 @@ def cmd_run(args) -> int:
     from . import plotting
     from .scenario import load_hook
 
+    from .checks import output_dir_argument
+
     s = prepare(args, build=False)
-    out = Path(args.output_dir)
+    out = output_dir_argument(args.output_dir)
     plots = [] if args.no_plots else [(h, load_hook(h, s.base_dir)) for h in s.plots]
     # forked before the FMUs are checked and loaded: it imports what the plots need on the
     # other core meanwhile (a scenario refused below only closes it)
@@ -326,6 +328,9 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
     from .scenario import load_hook
 
     checks.preflight(s, out)  # bad input: refused before anything is written
+    from .execution import check_run
+
+    check_run(s, args.real_time)  # what the run would refuse before loading an FMU
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     existed = out.exists()
     try:
@@ -477,11 +482,18 @@ def _write_failed(error, result, metrics: dict, out: Path) -> int:
 def cmd_check(args) -> int:
     from . import master
 
-    s = prepare(args)
-    delays = master.connection_delays(s)
-    from .algorithm.loops import check_loops, loop_summary
+    from . import checks
+    from .execution import check_run
+    from .scenario import load_hook
 
-    check_loops(s)
+    s = prepare(args)
+    checks.preflight(s)  # what `cosim run` refuses too: no "valid" for a scenario it refuses
+    check_run(s)
+    for h in (*s.postprocess, *s.plots):
+        load_hook(h, s.base_dir)
+    delays = master.connection_delays(s)
+    from .algorithm.loops import loop_summary
+
     loops = loop_summary(s)
     if args.json:
         print(json.dumps({

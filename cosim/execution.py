@@ -12,6 +12,7 @@ algorithm, record, and report what happened. The one entry function is :func:`ru
 
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -105,6 +106,45 @@ class RunResult:
         return [str(m) for n in names for m in self.messages.get(n, [])]
 
 
+def load_stop_condition(s: Scenario, hook: StopCondition | None = None) -> StopCondition | None:
+    """``hook``, or the scenario's ``simulation.stop_condition`` loaded; ScenarioError if the
+    variables of the box it declares (:data:`~cosim.observer.recorder.StopCondition`) are not
+    all recorded: it tests them at every record point."""
+    if hook is None and s.stop_condition:
+        hook = load_hook(s.stop_condition, s.base_dir)
+    box = getattr(hook, "box", None)
+    if box is not None:
+        missing = [n for n in (box() if callable(box) else box) if n not in s.record]
+        if missing:
+            what = repr(s.stop_condition) if s.stop_condition else "the stop condition"
+            raise ScenarioError(
+                f"simulation.stop_condition = {what} tests {', '.join(missing)}, which [record] "
+                f"variables does not hold; allowed: record them, or no stop condition")
+    return hook
+
+
+def check_run(s: Scenario, real_time: float | None = None,
+              stop_condition: StopCondition | None = None) -> tuple:
+    """Every check :func:`run` makes before it loads an FMU (ScenarioError): the scenario, its
+    algebraic loops and coupling, the pacing, the stop condition. Returns ``(models,
+    loop_stats, stop condition)`` for the run; a command calls it before it writes anything."""
+    models = validate(s)
+    loop_stats = check_loops(s)
+    if real_time is not None:
+        from .pacing import Pacing
+
+        if not (real_time > 0 and math.isfinite(real_time)):
+            raise ScenarioError(f"real time factor {real_time!r}: must be a positive, finite "
+                                f"number")
+        if s.coupling.adaptive:
+            raise ScenarioError("real-time pacing paces base steps; coupling.step_control = "
+                                "\"adaptive\" cannot be paced (allowed with --real-time: "
+                                "step_control = \"fixed\")")
+        loop_stats = loop_stats or LoopStats()
+        loop_stats.pacing = Pacing(float(real_time))
+    return models, loop_stats, load_stop_condition(s, stop_condition)
+
+
 def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_condition: StopCondition | None = None, progress_every: int | None = None,
         workdir: str | Path | None = None, sinks: list | None = None,
@@ -119,22 +159,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     this factor (:mod:`cosim.pacing`).
     """
     s = scenario
-    models = validate(s)
-    loop_stats = check_loops(s)
-    if real_time is not None:
-        from .pacing import Pacing
-
-        if not real_time > 0:
-            raise ScenarioError(f"real time factor {real_time!r}: must be positive")
-        if s.coupling.adaptive:
-            raise ScenarioError("real-time pacing paces base steps; coupling.step_control = "
-                                "\"adaptive\" cannot be paced (allowed with --real-time: "
-                                "step_control = \"fixed\")")
-        loop_stats = loop_stats or LoopStats()
-        loop_stats.pacing = Pacing(float(real_time))
-    hook = stop_condition
-    if hook is None and s.stop_condition:
-        hook = load_hook(s.stop_condition, s.base_dir)
+    models, loop_stats, hook = check_run(s, real_time, stop_condition)
 
     t_wall = _time.perf_counter()
     insts: list[Instance] = []

@@ -700,11 +700,18 @@ def _deep_merge(base: dict, edits: dict) -> dict:
 
 def set_times(s: Scenario, begin: float | None = None, duration: float | None = None) -> None:
     """Apply ``-b/--begin-time`` and ``-d/--duration``."""
+    for option, value in (("--begin-time", begin), ("--duration", duration)):
+        if value is not None and not math.isfinite(value):
+            raise ScenarioError(f"{option} {value!r}: must be a finite number of seconds")
     if begin is not None:
         length = s.stop_time - s.start_time
         s.start_time = float(begin)
         if duration is None:
             s.stop_time = s.start_time + length
+            if not s.stop_time > s.start_time:  # begin so large that the length is lost
+                raise ScenarioError(f"--begin-time {begin!r}: the run's length {length!r} s is "
+                                    f"lost at that time in double precision; allowed: a begin "
+                                    f"time with begin + length > begin")
     if duration is not None:
         if not duration > 0:
             raise ScenarioError(f"--duration {duration!r}: must be a positive number of "
@@ -881,6 +888,13 @@ def _coerce(v, value: Any, where: str) -> Any:
                         f"{v.name!r} is of type {t}")
 
 
+#: the C integer types' ranges (FMI 2.0's Integer is a C int: 32 bits), (lo, hi, bits)
+_INTEGER_RANGE = {"Integer": (-2**31, 2**31 - 1, 32), "Int32": (-2**31, 2**31 - 1, 32),
+                  "UInt32": (0, 2**32 - 1, 32), "Int16": (-2**15, 2**15 - 1, 16),
+                  "UInt16": (0, 2**16 - 1, 16), "Int8": (-2**7, 2**7 - 1, 8),
+                  "UInt8": (0, 2**8 - 1, 8)}
+
+
 def _check_range(v, value: Any, where: str) -> None:
     """The modelDescription's ``min``/``max`` of a Real or Integer variable (inclusive)."""
     if _FMI2_TYPE.get(v.type, v.type) not in ("Real", "Integer") or isinstance(value, bool):
@@ -888,6 +902,10 @@ def _check_range(v, value: Any, where: str) -> None:
     if v.type == "UInt32" and int(value) != value or v.type == "UInt32" and value < 0:
         raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is a UInt32: allowed a "
                             f"whole number >= 0")
+    width = _INTEGER_RANGE.get(v.type)
+    if width is not None and not width[0] <= value <= width[1]:  # set as C ints: would wrap
+        raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is of type {v.type} "
+                            f"({width[2]} bits): allowed [{width[0]}, {width[1]}]")
     lo, hi = getattr(v, "min", None), getattr(v, "max", None)
     lo = None if lo in (None, "") else float(lo)
     hi = None if hi in (None, "") else float(hi)

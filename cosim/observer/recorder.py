@@ -16,7 +16,7 @@ from typing import Any, Callable, Mapping, NamedTuple
 import numpy as np
 
 from ..fmi.instance import CTYPE, GET, KIND, Instance
-from ..fmi.status import DIVERGED, FMI2_WARNING, Stop, failure
+from ..fmi.status import DIVERGED, ERROR, FMI2_WARNING, Stop, failure
 from ..timegrid import clean_time
 
 __all__ = ["RecordRead", "Recorder", "RowView", "StopCondition"]
@@ -195,7 +195,11 @@ class Recorder:
         """Ask the stop condition about the written row ``r``; raises :class:`Stop` (the row
         kept) when it answers."""
         self._row_view.row = self.values[r]
-        answer = self.stop_condition(self.times[r], self._row_view)
+        try:
+            answer = self.stop_condition(self.times[r], self._row_view)
+        except Exception as e:  # the hook's own fault: the run stops as an error, rows kept
+            raise Stop(ERROR, None, f"the stop condition raised {type(e).__name__}: {e} at t = "
+                       f"{float(self.times[r])!r}", keep_row=True) from None
         if answer:
             reason = answer if isinstance(answer, str) else "stop condition met"
             raise Stop(DIVERGED, None, f"{reason} at t = {float(self.times[r])!r}", keep_row=True)

@@ -91,7 +91,16 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
             print(f"  {r.index:4d} {r.id}  " + ", ".join(f"{k}={v!r}" for k, v in
                                                         r.varied.items()))
         return EXIT_OK
-    out = Path(args.output_dir) if args.output_dir else _default_output(study)
+    if args.output_dir is not None:
+        from ..checks import output_dir_argument
+
+        try:
+            out = output_dir_argument(args.output_dir)
+        except ScenarioError as e:
+            err(str(e))
+            return EXIT_BAD_INPUT
+    else:
+        out = _default_output(study)
     try:
         summary = sweep(study, out, scheduler=args.scheduler, workers=args.workers,
                         force=args.force, retry_failed=args.retry_failed,

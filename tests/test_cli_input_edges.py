@@ -1,0 +1,119 @@
+"""Command-line and scenario values at the edges: refused with exit 2 before anything is
+written (no output directory), naming the option or field; a stop condition's own failure
+keeps the rows. Each case was a defect (a traceback, a silently wrapped integer, a directory
+left behind, "valid" from `cosim check` for a scenario `cosim run` refuses)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.test_cli import FAULTY, SCENARIO, cosim
+
+HOOKS = '''
+def raises(time, values):
+    raise KeyError("lag.nothing")
+
+def never(time, values):
+    return None
+
+never.box = {"lag.x": (-1e9, 1e9), "lag.missing": (0.0, 1.0)}
+'''
+
+
+def refused(p, out, *fragments):
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr, p.stderr
+    for f in fragments:
+        assert f in p.stderr, p.stderr
+    assert not out.exists(), sorted(out.iterdir())
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+@pytest.mark.parametrize("option, value, fragment", [
+    ("--duration", "inf", "--duration inf: must be a finite"),
+    ("--duration", "nan", "--duration nan"),
+    ("--begin-time", "inf", "--begin-time inf: must be a finite"),
+    ("--begin-time", "1e20", "--begin-time 1e+20: the run's length"),
+])
+def test_non_finite_times_are_refused_by_option(write_scenario, tmp_path, command, option,
+                                                value, fragment):
+    out = tmp_path / "out"
+    extra = ["--output-dir", out] if command == "run" else []
+    refused(cosim(command, write_scenario(SCENARIO), option, value, *extra), out, fragment)
+
+
+def test_an_empty_output_dir_is_refused(write_scenario, tmp_path):
+    p = cosim("run", write_scenario(SCENARIO), "--output-dir", "", cwd=tmp_path)
+    refused(p, tmp_path / "out", "--output-dir '': empty")
+    assert not (tmp_path / "results.csv").exists()
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--real-time", "0"], "real time factor 0.0"),
+    (["--real-time", "nan"], "real time factor nan"),
+    (["--real-time", "1", "--step-control", "adaptive"], "step_control = \"adaptive\""),
+])
+def test_run_options_refused_by_the_run_leave_no_directory(write_scenario, tmp_path, extra,
+                                                           fragment):
+    out = tmp_path / "out"
+    refused(cosim("run", write_scenario(SCENARIO), "--output-dir", out, *extra), out, fragment)
+
+
+def test_an_integer_beyond_32_bits_is_refused_not_wrapped(write_scenario, tmp_path):
+    # 2**32 + 1 used to reach the FMU as 1
+    out = tmp_path / "out"
+    p = cosim("run", write_scenario(FAULTY.replace("MODE", str(2**32 + 1))), "--output-dir", out)
+    refused(p, out, f"mode = {2**32 + 1}", "32 bits", "[-2147483648, 2147483647]")
+
+
+def test_a_stop_condition_on_variables_not_recorded_is_refused(write_scenario, tmp_path):
+    (tmp_path / "hooks.py").write_text(HOOKS)
+    text = SCENARIO.replace("algorithm =", 'stop_condition = "hooks.py:never"\nalgorithm =')
+    out = tmp_path / "out"
+    for command, extra in (("run", ["--output-dir", out]), ("check", [])):
+        refused(cosim(command, write_scenario(text), *extra), out,
+                "stop_condition = 'hooks.py:never' tests lag.missing", "[record]")
+
+
+def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(write_scenario,
+                                                                             tmp_path):
+    (tmp_path / "hooks.py").write_text(HOOKS)
+    text = SCENARIO.replace("algorithm =", 'stop_condition = "hooks.py:raises"\nalgorithm =')
+    out = tmp_path / "out"
+    p = cosim("run", write_scenario(text), "--output-dir", out)
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr and "the stop condition raised KeyError" in p.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "error"
+    assert (out / "results.csv").read_text().count("\n") >= 2  # header and the row it saw
+
+
+def test_check_refuses_what_run_refuses(write_scenario, tmp_path):
+    # a time resolution coarser than the step: run refused it, check said "valid"
+    p = cosim("check", write_scenario(SCENARIO), "--duration", "1e12")
+    assert p.returncode == 2 and "below the resolution of the time" in p.stderr, p.stderr
+
+
+def test_a_bad_memory_bound_in_the_environment_is_refused(write_scenario, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(write_scenario(SCENARIO)),
+                        "--output-dir", str(out)], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "COSIM_MAX_RESULT_BYTES": "abc"})
+    refused(p, out, "COSIM_MAX_RESULT_BYTES='abc'")
+
+
+def test_sweep_refuses_an_empty_output_dir(write_scenario, tmp_path, capsys):
+    from cosim.sweep import cli as sweep_cli
+
+    write_scenario(SCENARIO, "x.toml")
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nscenario = "x.toml"\nname = "edge"\n[grid]\n"lag.a" = [3.0]\n')
+    assert sweep_cli.main([str(study), "--output-dir", "", "--serial", "-q"]) == 2
+    assert "--output-dir '': empty" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "runs.jsonl").exists()
