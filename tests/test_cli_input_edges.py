@@ -117,3 +117,19 @@ def test_sweep_refuses_an_empty_output_dir(write_scenario, tmp_path, capsys):
     assert sweep_cli.main([str(study), "--output-dir", "", "--serial", "-q"]) == 2
     assert "--output-dir '': empty" in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs.jsonl").exists()
+
+
+@pytest.mark.parametrize("setting, culprit, fragment", [
+    ("trajectory.period=0.0", "trajectory", "period=0.0"),
+    ("plant.delta_m=inf", "plant", "delta_m=inf"),
+])
+def test_an_initialization_failure_names_the_instance_whose_parameters_are_bad(
+        tmp_path, setting, culprit, fragment):
+    """The controller's getters fail on the NaN those outputs read as; the message used to
+    name the controller's input (q1_ref=nan), not the parameter."""
+    from pathlib import Path
+
+    paper = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
+    out = tmp_path / "out"
+    p = cosim("run", paper, "--set", setting, "-d", "0.01", "--output-dir", out)
+    refused(p, out, f"{culprit}: initialization failed", fragment)

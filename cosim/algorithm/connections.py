@@ -162,7 +162,10 @@ class Connections:
             changed = False
             for i in order:
                 before = [list(op.buffer) for op in self.inputs[i]]
-                self.transfer_into(i)
+                try:
+                    self.transfer_into(i)
+                except Stop as stop:
+                    raise self._upstream_of(stop) from None
                 if before != [list(op.buffer) for op in self.inputs[i]]:
                     changed = True
             if not changed:
@@ -172,6 +175,23 @@ class Connections:
         """Read instance i's connected inputs from their sources and set them."""
         read(self.into[i])
         put(self.inputs[i], i)
+
+    def _upstream_of(self, stop: Stop) -> Stop:
+        """A source that could not give its initial outputs because its own inputs are not
+        finite: the failure of the instance they came from instead (its messages say why, e.g.
+        parameters it refused), with the source's as context."""
+        si = stop.instance
+        if si is None:
+            return stop
+        for j, op in enumerate(self.inputs[si]):
+            if not all(math.isfinite(x) for x in op.buffer):
+                src, text = self.nonfinite_input(si, j)
+                if src != si:
+                    name = next(n for n, k in self.idx.items() if k == si)
+                    return Stop(stop.status, src, f"its initial output {text} is not finite, "
+                                f"so {name} could not give its outputs ({stop.message})",
+                                stop.fmi_status)
+        return stop
 
     def nonfinite_input(self, i: int, j: int) -> tuple[int, str]:
         """Which connection into instance i (buffer j) carries a NaN/inf: (source, text)."""
