@@ -213,6 +213,7 @@ def prepare(args, build: bool = True) -> Any:
     for name, value in generic:
         if not (name in s.options and s.options[name].variants):
             s = sc.apply_option(s, name, value)
+    _check_set_contradictions(args, generic, s)
     for assignment in args.set:
         sc.apply_set(s, assignment)
     sc.use_fmi_version(s, getattr(args, "fmi_version", 2))
@@ -245,6 +246,31 @@ def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:
             raise sc.ScenarioError(f"-o {name}={seen[name]} and -o {name}={value}: "
                                    f"contradicting values; allowed: one value")
         seen[name] = value
+
+
+def _check_set_contradictions(args, generic: list[tuple[str, str]], s) -> None:
+    """Refuse ``--set NAME=...`` given twice with different values, and a ``--set`` of a
+    variable that an option given on the command line (``--payload``, ``-o NAME=``) also sets:
+    one of them would be dropped without a word."""
+    from . import scenario as sc
+
+    given = {"eps": args.eps, "payload": args.payload, **dict(generic)}
+    by_option = {target: name for name, value in given.items() if value is not None
+                 and name in s.options for target in s.options[name].set}
+    seen: dict[str, str] = {}
+    for assignment in args.set:
+        name, _, value = assignment.partition("=")
+        name = name.strip()
+        if name in seen and seen[name] != value.strip():
+            raise sc.ScenarioError(f"--set {name}={seen[name]} and --set {name}={value.strip()}: "
+                                   f"contradicting values; allowed: one value")
+        seen[name] = value.strip()
+        if name in by_option:
+            option = by_option[name]
+            shown = f"--{option} {given[option]}" if option in ("eps", "payload") else \
+                f"-o {option}={given[option]}"
+            raise sc.ScenarioError(f"{shown} and --set {assignment}: both set {name}; allowed: "
+                                   f"one of them")
 
 
 NUMBER_OPTIONS = ("--eps", "--payload", "-b", "--begin-time", "-d", "--duration")

@@ -133,3 +133,18 @@ def test_an_initialization_failure_names_the_instance_whose_parameters_are_bad(
     out = tmp_path / "out"
     p = cosim("run", paper, "--set", setting, "-d", "0.01", "--output-dir", out)
     refused(p, out, f"{culprit}: initialization failed", fragment)
+
+
+def test_contradicting_set_options_are_refused(write_scenario, tmp_path):
+    from pathlib import Path
+
+    out = tmp_path / "out"
+    p = cosim("run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=2",
+              "--output-dir", out)
+    refused(p, out, "--set lag.a=1 and --set lag.a=2: contradicting values")
+    paper = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
+    p = cosim("run", paper, "--payload", "0.5", "--set", "plant.delta_m=1", "--output-dir", out)
+    refused(p, out, "--payload 0.5 and --set plant.delta_m=1: both set plant.delta_m")
+    p = cosim("run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=1",
+              "--output-dir", out)
+    assert p.returncode == 0, p.stderr  # the same value twice says the same thing
