@@ -585,6 +585,22 @@ def cmd_build(args) -> int:
         kwargs["fmi_version"] = 3
     out = Path(args.output_dir) if args.output_dir else (
         DEFAULT_BUILD_DIR.parent / "fmus3" if args.fmi_version == 3 else DEFAULT_BUILD_DIR)
+    import os
+
+    from fmus import BINARY_ENV
+
+    from .checks import check_output_dir
+    from .fmubuild import BINARIES
+    from .scenario import ScenarioError
+
+    binary = kwargs.get("binary") or os.environ.get(BINARY_ENV) or "auto"
+    if binary not in BINARIES:
+        raise _Fail(EXIT_BAD_INPUT, f"{BINARY_ENV}={binary!r}: allowed are "
+                                    f"{', '.join(map(repr, BINARIES))}")
+    try:
+        check_output_dir(out)
+    except ScenarioError as e:
+        raise _Fail(EXIT_BAD_INPUT, str(e)) from None
     try:
         paths = build_all(out, **kwargs)
     except Exception as e:  # noqa: BLE001 - a failed build is reported, not a traceback
@@ -638,6 +654,9 @@ def _main(argv: list[str]) -> int:
     try:
         try:
             float_text.choice()  # read where the results are written: refused before any work
+            from .algorithm.native import loop_choice
+
+            loop_choice()
         except ValueError as e:
             raise _Fail(EXIT_BAD_INPUT, str(e)) from None
         if argv and argv[0] in PLUGIN_COMMANDS:

@@ -148,3 +148,27 @@ def test_contradicting_set_options_are_refused(write_scenario, tmp_path):
     p = cosim("run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=1",
               "--output-dir", out)
     assert p.returncode == 0, p.stderr  # the same value twice says the same thing
+
+
+@pytest.mark.parametrize("env, args, fragment", [
+    ({"COSIM_LOOP": "bogus"}, ["run", "SCENARIO"], "COSIM_LOOP='bogus': allowed are 'c'"),
+    ({"BIGLIDE_FMU_BINARY": "bogus"}, ["build"], "BIGLIDE_FMU_BINARY='bogus': allowed"),
+    ({}, ["build", "--output-dir", "AFILE"], "is not writable: it is a file"),
+])
+def test_bad_environment_and_build_targets_are_bad_input(write_scenario, tmp_path, env, args,
+                                                         fragment):
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "afile").write_text("")
+    args = [str(write_scenario(SCENARIO)) if a == "SCENARIO" else
+            str(tmp_path / "afile") if a == "AFILE" else a for a in args]
+    out = tmp_path / "out"
+    if args[0] == "run":
+        args += ["--output-dir", str(out)]
+    elif "--output-dir" not in args:
+        args += ["--output-dir", str(out)]
+    p = subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
+                       text=True, timeout=120, env={**os.environ, **env})
+    refused(p, out, fragment)

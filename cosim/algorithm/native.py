@@ -35,7 +35,7 @@ from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from ..timegrid import clean_time
 from ..buildenv import compiled_library
 
-__all__ = ["CHUNK", "LOOP_ENV", "library", "plan", "run"]
+__all__ = ["CHUNK", "LOOP_ENV", "library", "loop_choice", "plan", "run"]
 
 #: Base steps per call at most, and the wall time after which a call returns early [s]: the loop
 #: holds the GIL (a ctypes.PyDLL call: the Python FMUs then take it without a thread switch,
@@ -190,9 +190,19 @@ class NativePlan:
         p.rows = rec.rows
 
 
+def loop_choice() -> str:
+    """``COSIM_LOOP``: ``"c"`` (the default, also when unset or empty) or ``"python"``;
+    ValueError otherwise (the CLI checks it before any work)."""
+    value = os.environ.get(LOOP_ENV, "").strip().lower() or "c"
+    if value not in ("c", "python"):
+        raise ValueError(f"{LOOP_ENV}={os.environ.get(LOOP_ENV)!r}: allowed are 'c' (the default) "
+                         f"and 'python'")
+    return value
+
+
 def plan(s, conns, sched, recorder, loop_stats) -> NativePlan | None:
     """The C loop's plan for this run, or None when the Python loop must run it."""
-    if os.environ.get(LOOP_ENV, "").strip().lower() == "python":
+    if loop_choice() == "python":
         return None
     if loop_stats is not None:  # iterated loops, rollback, waveform, adaptive steps, pacing
         return None
