@@ -172,3 +172,23 @@ def test_bad_environment_and_build_targets_are_bad_input(write_scenario, tmp_pat
     p = subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
                        text=True, timeout=120, env={**os.environ, **env})
     refused(p, out, fragment)
+
+
+def test_export_ssp_file_mode_name_and_replacement(write_scenario, tmp_path):
+    import os
+    import stat
+
+    scenario = write_scenario(SCENARIO)
+    out = tmp_path / "sys.ssp"
+    p = cosim("export-ssp", scenario, "--output", out, "--name", "", "-q")
+    assert p.returncode == 2 and "--name '': empty" in p.stderr and not out.exists(), p.stderr
+    old = os.umask(0o022)
+    try:
+        p = cosim("export-ssp", scenario, "--output", out, "-q")
+    finally:
+        os.umask(old)
+    assert p.returncode == 0, p.stderr
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644  # was mkstemp's 0600
+    assert "replaced" not in p.stderr
+    p = cosim("export-ssp", scenario, "--output", out, "-q")
+    assert p.returncode == 0 and f"replaced the existing {out}" in p.stderr, p.stderr

@@ -337,6 +337,9 @@ def export(s, output: str | Path, *, parameters: str = "ssv", name: str | None =
                 written.add(member)
                 # FMUs are zip files already: store them uncompressed
                 z.write(s.fmus[inst].path, member, compress_type=zipfile.ZIP_STORED)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 otherwise: as any file the user writes
         os.replace(tmp, output)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -377,11 +380,17 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
     """``cosim export-ssp``: ``args`` is an argv list (or a namespace already parsed with
     :func:`add_arguments`). Returns the exit status."""
     from ..cli import prepare
+    from ..execution import check_run
 
     if not isinstance(args, argparse.Namespace):
         args = build_parser().parse_args(list(sys.argv[1:] if args is None else args))
     try:
+        if args.name is not None and not args.name.strip():
+            raise ExportError(f"--name {args.name!r}: empty; allowed: a system name (default: "
+                              f"the scenario file's stem)")
         s = prepare(args)
+        check_run(s)  # a scenario `cosim run` would refuse (its stop condition, its loops)
+        replaced = Path(args.output).exists()
         path = export(s, args.output, parameters=args.parameters, name=args.name)
     except (ScenarioError, ExportError) as e:
         print(f"cosim export-ssp: error: {e}", file=sys.stderr)
@@ -389,6 +398,8 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
     except OSError as e:
         print(f"cosim export-ssp: error: cannot write {args.output}: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if replaced:
+        print(f"cosim export-ssp: note: replaced the existing {path}", file=sys.stderr)
     if not args.quiet:
         n_conn = len(s.connections)
         print(f"wrote {path}: {len(s.fmus)} components, {n_conn} connections, "
