@@ -678,31 +678,123 @@ def report_markdown(design: PdcDesign) -> str:
 
 # -- CLI ---------------------------------------------------------------------------------------------------
 
+DEFAULT_OUTPUT = "pdc_design.json"
+
+#: The options of one design (``dest``, flag): not allowed with ``--embedded``, which designs
+#: the embedded file's fixed set with the default parameters.
+_DESIGN_OPTIONS = (("omega", "--omega"), ("output", "--output"), ("decay_ratio", "--decay-ratio"),
+                   ("disk_ratio", "--disk-ratio"), ("u_max", "--u-max"), ("e_max", "--e-max"),
+                   ("delta_m_max", "--delta-m-max"), ("objective", "--objective"))
+
+
 def _parser() -> argparse.ArgumentParser:
+    s = PdcDesignSpec
     p = argparse.ArgumentParser(prog="cosim design pdc",
                                 description="Design the TS-PDC gains (LMIs of Theorem 1) and write the report.")
     p.add_argument("--omega", type=float, action="append",
-                   help=f"tuning frequency [rad/s] (default {DEFAULT_OMEGA:g}); repeat for several designs in one file")
-    p.add_argument("--output", "-o", default="pdc_design.json",
-                   help="gains/report JSON to write (a markdown report is written beside it, .md)")
-    p.add_argument("--decay-ratio", type=float, default=PdcDesignSpec.decay_ratio)
-    p.add_argument("--disk-ratio", type=float, default=PdcDesignSpec.disk_ratio)
-    p.add_argument("--u-max", type=float, default=PdcDesignSpec.u_max, help="feedback budget [N]")
-    p.add_argument("--e-max", type=float, default=PdcDesignSpec.e_max, help="error box of the saturation set [m]")
+                   help=f"tuning frequency [rad/s] (default {DEFAULT_OMEGA:g}); repeat for several designs in one "
+                        f"file (each omega once)")
+    p.add_argument("--output", "-o", default=None,
+                   help=f"gains/report JSON to write (default {DEFAULT_OUTPUT}; a markdown report is written "
+                        f"beside it, .md)")
+    p.add_argument("--decay-ratio", type=float, default=None, help=f"decay rate / omega (default {s.decay_ratio:g})")
+    p.add_argument("--disk-ratio", type=float, default=None,
+                   help=f"radius of the pole disk / omega (default {s.disk_ratio:g})")
+    p.add_argument("--u-max", type=float, default=None, help=f"feedback budget [N] (default {s.u_max:g})")
+    p.add_argument("--e-max", type=float, default=None,
+                   help=f"error box of the saturation set [m] (default {s.e_max:g})")
     p.add_argument("--delta-m-max", type=float, default=None, help="worst-case payload of the bounds [kg]")
-    p.add_argument("--objective", default=PdcDesignSpec.objective,
-                   help="LMI objective: " + ", ".join(OBJECTIVES) + " (docs/controllers.md)")
+    p.add_argument("--objective", default=None,
+                   help="LMI objective: " + ", ".join(OBJECTIVES) + f" (default {s.objective}; docs/controllers.md)")
     p.add_argument("--embedded", action="store_true",
                    help=f"regenerate the gains file embedded in the PDC FMU ({GAINS_FILE}): omega in "
-                        f"{', '.join(f'{w:g}' for w in EMBEDDED_OMEGAS)} rad/s for each objective")
+                        f"{', '.join(f'{w:g}' for w in EMBEDDED_OMEGAS)} rad/s for each objective, the default "
+                        f"design parameters (no other option but --fresh)")
     p.add_argument("--fresh", action="store_true",
                    help="with --embedded: design every entry afresh (default: keep the stored entries whose "
                         "spec is unchanged, bit for bit)")
     return p
 
 
+def _check_output(text: str) -> Path:
+    """Refuse an ``--output`` the design could not be written to (before designing)."""
+    where, path = f"--output {text!r}", Path(text)
+    if not text.strip():
+        raise ValueError(f"{where}: empty; allowed: a file path, e.g. {DEFAULT_OUTPUT}")
+    if path.is_dir():
+        raise ValueError(f"{where}: is a directory; allowed: a file path, e.g. {path / DEFAULT_OUTPUT}")
+    md, tmp = path.with_suffix(".md"), path.with_suffix(path.suffix + ".tmp")
+    if md == path:
+        raise ValueError(f"{where}: the markdown report is written beside the JSON with the suffix .md, here the "
+                         f"same file; allowed: a path not ending in .md, e.g. {path.with_suffix('.json')}")
+    for p, what in ((md, "the markdown report"), (tmp, "the temporary file")):
+        if p.is_dir():
+            raise ValueError(f"{where}: {what} would be written to {p}, which is a directory; allowed: "
+                             f"another --output")
+    probe = path.parent
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"{where}: cannot be created: {probe} is a file, not a directory; allowed: a path "
+                         f"in a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ValueError(f"{where}: cannot be written: {probe}: permission denied")
+    return path
+
+
+def _check_args(args) -> tuple[list[PdcDesignSpec], Path | None]:
+    """Every option checked before any design (ValueError naming it); the specs and output."""
+    if args.embedded:
+        given = [flag for dest, flag in _DESIGN_OPTIONS if getattr(args, dest) is not None]
+        if given:
+            raise ValueError(f"--embedded with {', '.join(given)}: --embedded regenerates {GAINS_FILE} (the fixed "
+                             f"omegas, every objective, the default parameters) and takes no other option but "
+                             f"--fresh; allowed: --embedded [--fresh], or {', '.join(given)} without --embedded")
+        return [], None
+    if args.fresh:
+        raise ValueError("--fresh: allowed only with --embedded (it re-solves the embedded file's entries)")
+    omegas = args.omega or [DEFAULT_OMEGA]
+    for i, w in enumerate(omegas):
+        if w in omegas[:i]:
+            raise ValueError(f"--omega {w:g} given twice; allowed: each omega once (one design each)")
+    if args.delta_m_max is not None and not (math.isfinite(args.delta_m_max) and args.delta_m_max >= 0):
+        raise ValueError(f"--delta-m-max {args.delta_m_max!r}: allowed: a finite payload >= 0 kg")
+    given = {k: getattr(args, k) for k in ("decay_ratio", "disk_ratio", "u_max", "e_max", "delta_m_max",
+                                           "objective") if getattr(args, k) is not None}
+    specs = [PdcDesignSpec(omega=w, **given) for w in omegas]
+    for spec in specs:
+        spec.validate()
+    return specs, _check_output(DEFAULT_OUTPUT if args.output is None else args.output)
+
+
+def _write_design(designs, out: Path) -> int:
+    """The gains JSON and the markdown report; a failure is a message (exit 1), no temporary file left."""
+    md = out.with_suffix(".md")
+    written = []
+    try:
+        write_gains_file(designs, out)
+        written.append(str(out))
+        md.write_text("\n".join(report_markdown(d) for d in designs))
+    except OSError as exc:
+        try:
+            out.with_suffix(out.suffix + ".tmp").unlink(missing_ok=True)
+        except OSError:
+            pass
+        target = exc.filename or (md if written else out)
+        print(f"cosim design pdc: cannot write {target}: {exc.strerror or exc} (the design was computed; "
+              + (f"{written[0]} was written)" if written else "nothing was written)"), file=sys.stderr)
+        return 1
+    for d in designs:
+        print(f"omega {d.spec.omega:g} rad/s: {d.solver} {d.status}, worst strict LMI eigenvalue "
+              f"{d.worst_margin():.3g}, cond(P) {d.cond_P:.3g}, vertex max Re "
+              f"{max(max(ev.real) for ev in d.eigenvalues):.2f} rad/s, {d.times['total']:.2f} s")
+    print(f"wrote {out} and {md}")
+    return 0
+
+
 def design_main(argv=None) -> int:
-    """``cosim design pdc [--omega W] [--output FILE]``: 0 designed, 1 infeasible, 2 bad input."""
+    """``cosim design pdc [--omega W] [--output FILE]``: 0 designed, 1 infeasible (or the output could not
+    be written), 2 bad input (checked before any design)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "pdc":
         argv = argv[1:]
@@ -711,37 +803,29 @@ def design_main(argv=None) -> int:
     except SystemExit as exc:
         return 0 if exc.code == 0 else 2
     try:
-        if args.embedded:
-            path = build_embedded_gains(reuse=not args.fresh, log=print)
-            print(f"wrote {path}")
-            return 0
-        omegas = args.omega or [DEFAULT_OMEGA]
-        base = PdcDesignSpec(omega=omegas[0], decay_ratio=args.decay_ratio, disk_ratio=args.disk_ratio,
-                             u_max=args.u_max, e_max=args.e_max, delta_m_max=args.delta_m_max,
-                             objective=args.objective)
-        base.validate()
+        specs, out = _check_args(args)
     except ValueError as exc:
         print(f"cosim design pdc: {exc}", file=sys.stderr)
         return 2
     try:
-        designs = [design_pdc(base)]
-        for w in omegas[1:]:
-            designs.append(design_pdc(replace(base, omega=w), bounds=designs[0].bounds))
+        if args.embedded:
+            path = build_embedded_gains(reuse=not args.fresh, log=print)
+            print(f"wrote {path}")
+            return 0
+        designs = [design_pdc(specs[0])]
+        for spec in specs[1:]:
+            designs.append(design_pdc(spec, bounds=designs[0].bounds))
     except PdcInfeasibleError as exc:
         print(f"cosim design pdc: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:
         print(f"cosim design pdc: {exc}", file=sys.stderr)
         return 2
-    out = write_gains_file(designs, args.output)
-    md = out.with_suffix(".md")
-    md.write_text("\n".join(report_markdown(d) for d in designs))
-    for d in designs:
-        print(f"omega {d.spec.omega:g} rad/s: {d.solver} {d.status}, worst strict LMI eigenvalue "
-              f"{d.worst_margin():.3g}, cond(P) {d.cond_P:.3g}, vertex max Re "
-              f"{max(max(ev.real) for ev in d.eigenvalues):.2f} rad/s, {d.times['total']:.2f} s")
-    print(f"wrote {out} and {md}")
-    return 0
+    except OSError as exc:  # --embedded: the gains file could not be written
+        print(f"cosim design pdc: cannot write {exc.filename or GAINS_FILE}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 1
+    return _write_design(designs, out)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,11 @@ does (results.csv, metrics.json, fmu_messages.log and, unless ``--no-plots``, th
 * ``table1_comparison.png``: trajectories and radial errors of the six runs (unless
   ``--no-plots``).
 
+Every row's scenario is built and checked as ``cosim run`` checks it (:func:`_plan`) before
+anything is written: bad options, a payload the plant refuses, a ``--set`` of a misspelled
+variable, a payload or controller given twice, or a ``--set`` of what the table sets per row
+(``plant.delta_m``: use ``--payloads``) are refused with exit status 2 and nothing created.
+
 A run that diverges (a plant fault, a non-finite value) is a row with its status and the
 time it reached, not a failure of the command. Exit status: 0 the table was written (whatever
 the runs' statuses), 1 a run could not be made at all or a table file could not be written,
@@ -100,19 +105,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("-d", "--duration", type=float, metavar="SECONDS",
                    help="shorter runs (default: the paper's T = 0.5 s; for smoke tests)")
     p.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
-                   help="passed to every run (repeatable)")
+                   help="passed to every run (repeatable); refused for what the table sets "
+                        "per row (plant.delta_m: use --payloads)")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
-                   help="subset of pdc,ctc (default: both)")
+                   help="subset of pdc,ctc, each once (default: both)")
     p.add_argument("--payloads", default=",".join(f"{m:g}" for m in PAYLOADS), metavar="LIST",
-                   help="subset of the payloads in kg (default: 0,0.816,1.632)")
+                   help="the payloads in kg, each once (default: 0,0.816,1.632)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     return p
 
 
-def _run_one(scenario: str, controller: str, delta_m: float, out: Path, args) -> tuple[int, str]:
-    """One ``cosim run`` (in this process); returns (exit status, stderr text)."""
-    from cosim import cli
-
+def _run_argv(scenario: str, controller: str, delta_m: float, out: Path, args) -> list[str]:
+    """The ``cosim run`` command line of one row (checked by :func:`_plan`, run by
+    :func:`_run_one`)."""
     argv = ["run", scenario, "--controller", controller, "--payload", repr(float(delta_m)),
             "--output-dir", str(out), "-q"]
     if args.eps is not None:
@@ -122,7 +127,14 @@ def _run_one(scenario: str, controller: str, delta_m: float, out: Path, args) ->
     if args.no_plots:
         argv.append("--no-plots")
     for a in args.set:
-        argv += ["--set", a]
+        argv.append(f"--set={a}")  # (a value starting with "-" is not taken for an option)
+    return argv
+
+
+def _run_one(argv: list[str]) -> tuple[int, str]:
+    """One ``cosim run`` (in this process); returns (exit status, stderr text)."""
+    from cosim import cli
+
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
         code = cli._main(argv)
@@ -261,9 +273,26 @@ class _Refused(Exception):
 
 def _floats(text: str, what: str) -> list[float]:
     try:
-        return [float(v) for v in text.split(",") if v.strip()]
+        values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise _Refused(f"--{what} {text!r}: expected numbers separated by commas") from None
+    bad = [v for v in values if not math.isfinite(v)]
+    if bad:
+        raise _Refused(f"--{what} {text!r}: {bad[0]!r} is not a finite number; allowed: "
+                       f"finite numbers separated by commas")
+    return values
+
+
+def _distinct(items: list, what: str, text: str, name) -> None:
+    """Refuse an item given twice (two rows would write the same run directory)."""
+    seen: dict[str, object] = {}
+    for item in items:
+        key = name(item)
+        if key in seen:
+            detail = f" (as {seen[key]!r} and {item!r})" if seen[key] != item else ""
+            raise _Refused(f"--{what} {text!r}: {key} given twice{detail}: the two rows would "
+                           f"share one run directory; allowed: each value once")
+        seen[key] = item
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -275,10 +304,14 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.output_dir)
     try:
         controllers, payloads = _selection(args)
-        eps, stop_time = _check_scenario(args, out)
+        runs, eps, stop_time = _plan(args, controllers, payloads, out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise _Refused(f"--output-dir {out}: {e}") from None
         t_all = time.perf_counter()
         with signals.deferred() as sig:
-            rows = _run_all(args, controllers, payloads, out, sig)
+            rows = _run_all(args, runs, sig)
             interrupted = sig.signum
     except _Refused as e:
         print(f"cosim table1: error: {e}", file=sys.stderr)
@@ -312,59 +345,124 @@ def _selection(args) -> tuple[list[str], list[float]]:
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad or not controllers:
         raise _Refused(f"--controllers {args.controllers!r}: allowed: pdc, ctc")
+    _distinct(controllers, "controllers", args.controllers, str)
     payloads = _floats(args.payloads, "payloads")
+    if not payloads:
+        raise _Refused(f"--payloads {args.payloads!r}: no payload given; allowed: payloads in "
+                       f"kg separated by commas, e.g. --payloads 0,0.816,1.632")
+    _distinct(payloads, "payloads", args.payloads, lambda m: f"{m:g} kg")
     if args.eps is not None and not (args.eps > 0 and math.isfinite(args.eps)):
         raise _Refused(f"--eps {args.eps!r}: must be a positive number of seconds")
     return controllers, payloads
 
 
-def _check_scenario(args, out: Path) -> tuple[float, float]:
-    """The output directory and the scenario's options, checked once before six runs;
-    returns (epsilon_t [s], stop time [s])."""
-    from cosim import scenario as sc
+#: The scenario options table1 sets itself, and the option of table1 that gives each.
+PER_ROW_OPTIONS = {"controller": "--controllers pdc,ctc", "payload": "--payloads 0,0.816,1.632",
+                   "eps": "--eps 1e-4"}
 
+
+def _per_row_variables(s) -> dict[str, str]:
+    """``instance.variable`` -> the scenario option table1 sets it through."""
+    found = {}
+    for name in PER_ROW_OPTIONS:
+        opt = s.options.get(name)
+        if opt is None:
+            continue
+        found.update({v: name for v in opt.set})
+        for edits in opt.variants.values():  # a variant that is a table of edits
+            fmus = edits.get("fmus", {}) if isinstance(edits, dict) else {}
+            for inst, spec in (fmus.items() if isinstance(fmus, dict) else ()):
+                for table in ("parameters", "inputs"):
+                    values = spec.get(table, {}) if isinstance(spec, dict) else {}
+                    found.update({f"{inst}.{v}": name for v in values})
+    return found
+
+
+def _check_sets(args, s) -> None:
+    """Refuse a ``--set`` of what the table sets per run: it would override every row."""
+    mine = _per_row_variables(s)
+    for a in args.set:
+        name = a.partition("=")[0].strip()
+        if name in mine:
+            opt = mine[name]
+            flag = PER_ROW_OPTIONS[opt].split()[0]
+            raise _Refused(
+                f"--set {a!r}: {name} is set by the table for each row ([options.{opt}] of "
+                f"{s.source}, from {flag}); a --set would override every row's value; "
+                f"allowed: {flag} (e.g. {PER_ROW_OPTIONS[opt]}), and --set of other variables")
+
+
+def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tuple:
+    """Every row's scenario built and checked as ``cosim run`` checks it before it starts
+    (:func:`cosim.cli.prepare`, :func:`cosim.cli.finish_prepare`, the hooks,
+    :func:`cosim.checks.preflight`, the loops), before anything is written. Returns
+    ([(controller, payload, run directory, cosim run argv)], epsilon_t [s], stop time [s])."""
+    from cosim import checks, cli
+    from cosim import scenario as sc
+    from cosim.algorithm.loops import check_loops
+
+    runs, built = [], set()
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise _Refused(f"output directory {out}: {e}") from None
-    try:
-        s = sc.load(args.scenario)
-        for name in ("controller", "payload", "eps"):
-            if name not in s.options:
+        checks.check_output_dir(out, "--output-dir")
+        base = sc.load(args.scenario)
+        for name in PER_ROW_OPTIONS:
+            if name not in base.options:
                 raise sc.ScenarioError(f"{args.scenario} has no [options.{name}]")
-        eps = float(args.eps) if args.eps is not None else s.base_step
-        stop_time = s.start_time + args.duration if args.duration is not None else s.stop_time
+        for controller in controllers:  # a --set of what the table sets: in table1's words
+            _check_sets(args, sc.apply_option(base, "controller", controller))
     except sc.ScenarioError as e:
         raise _Refused(str(e)) from None
-    return eps, stop_time
-
-
-def _run_all(args, controllers: list[str], payloads: list[float], out: Path,
-             sig=None) -> list[dict]:
-    """One run per (controller, payload), in this process; their rows with a verdict. After
-    SIGINT/SIGTERM (``sig.signum``) the rows so far (the last one interrupted)."""
-    rows = []
     for controller in controllers:
         for m in payloads:
-            if sig is not None and sig.signum:
-                return rows
             run_dir = out / run_name(controller, m)
-            if not args.quiet:
-                print(f"table1: {controller} delta_m = {m:g} kg -> {run_dir}", file=sys.stderr,
-                      flush=True)
-            t0 = time.perf_counter()
-            code, err = _run_one(args.scenario, controller, m, run_dir, args)
-            row = _row(controller, m, run_dir, code, err, time.perf_counter() - t0)
-            if code == EXIT_BAD_INPUT:
-                raise _Refused(f"the run {run_dir.name} was refused:\n{err}")
-            radius = (row.get("circle") or {}).get("radius") or 0.007
-            row["verdict"] = verdict(row, radius)
-            rows.append(row)
-            if not args.quiet:
-                print(f"  {row['status']}: IAE = {_fmt(row.get('IAE'))} m*s, ISV = "
-                      f"{_fmt(row.get('ISV'))} N^2*s, max radial error = "
-                      f"{_fmt(row.get('max_radial_error'), 1e3, 3)} mm, {row['verdict']}",
-                      file=sys.stderr, flush=True)
+            argv = _run_argv(args.scenario, controller, m, run_dir, args)
+            try:
+                run_args = cli.build_parser().parse_args(cli._join_negative_values(argv))
+            except SystemExit:
+                raise _Refused(f"the run {run_dir.name}: bad command line {argv}") from None
+            try:
+                s = cli.prepare(run_args, build=False)
+                build_key = (s.build_hook, str(s.build_dir), s.build_fmi_version)
+                run_args.no_build = run_args.no_build or build_key in built  # built once
+                built.add(build_key)
+                s = cli.finish_prepare(run_args, s)
+                for hook in s.postprocess + ([] if args.no_plots else s.plots):
+                    sc.load_hook(hook, s.base_dir)
+                if s.stop_condition:
+                    sc.load_hook(s.stop_condition, s.base_dir)
+                check_loops(s)
+                checks.preflight(s, run_dir)
+            except sc.ScenarioError as e:
+                raise _Refused(f"the run {run_dir.name} ({controller}, delta_m = {m:g} kg): "
+                               f"{e}") from None
+            runs.append((controller, m, run_dir, argv, s))
+    s = runs[0][4]
+    return [r[:4] for r in runs], s.base_step, s.stop_time
+
+
+def _run_all(args, runs: list[tuple], sig=None) -> list[dict]:
+    """The runs of :func:`_plan`, in this process; their rows with a verdict. After
+    SIGINT/SIGTERM (``sig.signum``) the rows so far (the last one interrupted)."""
+    rows = []
+    for controller, m, run_dir, argv in runs:
+        if sig is not None and sig.signum:
+            return rows
+        if not args.quiet:
+            print(f"table1: {controller} delta_m = {m:g} kg -> {run_dir}", file=sys.stderr,
+                  flush=True)
+        t0 = time.perf_counter()
+        code, err = _run_one(argv)
+        row = _row(controller, m, run_dir, code, err, time.perf_counter() - t0)
+        if code == EXIT_BAD_INPUT:
+            raise _Refused(f"the run {run_dir.name} was refused:\n{err}")
+        radius = (row.get("circle") or {}).get("radius") or 0.007
+        row["verdict"] = verdict(row, radius)
+        rows.append(row)
+        if not args.quiet:
+            print(f"  {row['status']}: IAE = {_fmt(row.get('IAE'))} m*s, ISV = "
+                  f"{_fmt(row.get('ISV'))} N^2*s, max radial error = "
+                  f"{_fmt(row.get('max_radial_error'), 1e3, 3)} mm, {row['verdict']}",
+                  file=sys.stderr, flush=True)
     return rows
 
 
