@@ -374,6 +374,10 @@ def _read_record(c: Checker, data: dict) -> list[str]:
         else:
             record = c.str_list(record_table, "variables", "record",
                                 f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}")
+            twice = sorted({n for i, n in enumerate(record) if n in record[:i]})
+            if twice:  # a second column of the same values would be dropped without a word
+                c.add("record.variables", f"{', '.join(map(repr, twice))} listed twice; allowed: "
+                                          f"each variable once")
     return record
 
 

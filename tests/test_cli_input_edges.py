@@ -192,3 +192,11 @@ def test_export_ssp_file_mode_name_and_replacement(write_scenario, tmp_path):
     assert "replaced" not in p.stderr
     p = cosim("export-ssp", scenario, "--output", out, "-q")
     assert p.returncode == 0 and f"replaced the existing {out}" in p.stderr, p.stderr
+
+
+def test_a_variable_recorded_twice_is_refused(write_scenario, tmp_path):
+    text = SCENARIO.replace('variables = ["clock.t", "lag.x", "lag.u"]',
+                            'variables = ["clock.t", "lag.x", "lag.u", "lag.x"]')
+    out = tmp_path / "out"
+    refused(cosim("run", write_scenario(text), "--output-dir", out), out,
+            "record.variables", "'lag.x' listed twice")
