@@ -639,7 +639,11 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
                                 f"{', '.join(opt.variants)})")
         target = opt.variants[choice]
         if isinstance(target, str):
-            new = load(_resolve(s.base_dir, target))
+            try:
+                new = load(_resolve(s.base_dir, target))
+            except ScenarioError as e:  # name where the file is named, for its author
+                raise ScenarioError(f"{label}: options.{name}.variants.{choice} = {target!r} in "
+                                    f"{s.source}: {e}") from None
         else:
             merged = _deep_merge(copy.deepcopy(s.raw), target)
             new = from_dict(merged, base_dir=s.base_dir, source=f"{s.source} ({label})")

@@ -200,3 +200,10 @@ def test_a_variable_recorded_twice_is_refused(write_scenario, tmp_path):
     out = tmp_path / "out"
     refused(cosim("run", write_scenario(text), "--output-dir", out), out,
             "record.variables", "'lag.x' listed twice")
+
+
+def test_a_missing_variant_file_is_named_where_it_is_declared(write_scenario, tmp_path):
+    text = SCENARIO + '\n[options.model]\nvariants = { other = "nope.toml" }\n'
+    out = tmp_path / "out"
+    refused(cosim("run", write_scenario(text), "-o", "model=other", "--output-dir", out), out,
+            "options.model.variants.other = 'nope.toml'", "not found")
