@@ -230,6 +230,22 @@ def finish_prepare(args, s) -> Any:
     return s
 
 
+def check_before_writing(s, out: Path | None = None, real_time: float | None = None,
+                         plots: bool = True) -> None:
+    """Everything a run refuses before its first FMU call, checked before anything is
+    written (ScenarioError): the time grid, the output directory and result size
+    (:func:`cosim.checks.preflight`), the loops, coupling, pacing and stop condition
+    (:func:`cosim.execution.check_run`), the hooks (they import)."""
+    from . import checks
+    from .execution import check_run
+    from .scenario import load_hook
+
+    checks.preflight(s, out)
+    check_run(s, real_time)
+    for h in (*s.postprocess, *(s.plots if plots else ())):
+        load_hook(h, s.base_dir)
+
+
 def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:
     """Refuse options that contradict each other (``--eps`` with ``-o eps=``, the same
     ``-o NAME`` twice with different values)."""
@@ -350,13 +366,10 @@ def cmd_run(args) -> int:
 
 
 def _checked_run(args, s, out: Path, plots, plotter) -> int:
-    from . import checks, locks, results, signals
+    from . import locks, results, signals
     from .scenario import load_hook
 
-    checks.preflight(s, out)  # bad input: refused before anything is written
-    from .execution import check_run
-
-    check_run(s, args.real_time)  # what the run would refuse before loading an FMU
+    check_before_writing(s, out, args.real_time, plots=False)  # bad input: nothing written
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     existed = out.exists()
     try:
@@ -508,15 +521,8 @@ def _write_failed(error, result, metrics: dict, out: Path) -> int:
 def cmd_check(args) -> int:
     from . import master
 
-    from . import checks
-    from .execution import check_run
-    from .scenario import load_hook
-
     s = prepare(args)
-    checks.preflight(s)  # what `cosim run` refuses too: no "valid" for a scenario it refuses
-    check_run(s)
-    for h in (*s.postprocess, *s.plots):
-        load_hook(h, s.base_dir)
+    check_before_writing(s)  # what `cosim run` refuses too: no "valid" for a scenario it refuses
     delays = master.connection_delays(s)
     from .algorithm.loops import loop_summary
 

@@ -394,12 +394,11 @@ def _check_sets(args, s) -> None:
 
 def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tuple:
     """Every row's scenario built and checked as ``cosim run`` checks it before it starts
-    (:func:`cosim.cli.prepare`, :func:`cosim.cli.finish_prepare`, the hooks,
-    :func:`cosim.checks.preflight`, the loops), before anything is written. Returns
+    (:func:`cosim.cli.prepare`, :func:`cosim.cli.finish_prepare`,
+    :func:`cosim.cli.check_before_writing`), before anything is written. Returns
     ([(controller, payload, run directory, cosim run argv)], epsilon_t [s], stop time [s])."""
     from cosim import checks, cli
     from cosim import scenario as sc
-    from cosim.algorithm.loops import check_loops
 
     runs, built = [], set()
     try:
@@ -426,12 +425,7 @@ def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tup
                 run_args.no_build = run_args.no_build or build_key in built  # built once
                 built.add(build_key)
                 s = cli.finish_prepare(run_args, s)
-                for hook in s.postprocess + ([] if args.no_plots else s.plots):
-                    sc.load_hook(hook, s.base_dir)
-                if s.stop_condition:
-                    sc.load_hook(s.stop_condition, s.base_dir)
-                check_loops(s)
-                checks.preflight(s, run_dir)
+                cli.check_before_writing(s, run_dir, plots=not args.no_plots)
             except sc.ScenarioError as e:
                 raise _Refused(f"the run {run_dir.name} ({controller}, delta_m = {m:g} kg): "
                                f"{e}") from None
