@@ -426,6 +426,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     from .observer import stream
 
     streaming = args.stream or args.format != "csv" or args.csv_per_instance
+    earlier = _earlier_files(out)  # read before this run replaces its metrics.json
     sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
         if streaming else None
     try:
@@ -457,10 +458,12 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
             hook_errors.append(error)
     if hook_errors:
         metrics["postprocess_errors"] = hook_errors
+    metrics["files"] = _files_written(args, s, streaming, metrics)
     try:
         _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
     except WriteError as e:
         return _write_failed(e, result, metrics, out)
+    _remove_stale(out, earlier, metrics["files"])
 
     if result.status == signals.INTERRUPTED:
         signum = sig.signum
@@ -483,6 +486,47 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
     return EXIT_FAILED
+
+
+#: what every run writes into its directory, besides its figures (and its streamed files)
+_RUN_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log",
+              "metrics.json")
+
+
+def _earlier_files(out: Path) -> set[str]:
+    """The files an earlier run wrote in ``out``: its metrics.json's ``files`` (older versions:
+    the fixed names and its ``figures``). Empty for a new directory."""
+    try:
+        m = json.loads((out / "metrics.json").read_text())
+    except (OSError, ValueError):
+        m = {}
+    listed = m.get("files") if isinstance(m, dict) else None
+    if not isinstance(listed, list):
+        listed = [*_RUN_FILES, *(m.get("figures") or [] if isinstance(m, dict) else [])]
+    return {f for f in listed if isinstance(f, str) and f and Path(f).name == f}
+
+
+def _files_written(args, s, streaming: bool, metrics: dict) -> list[str]:
+    """The files this run wrote in its directory (metrics.json's ``files``)."""
+    names = {"units.json", "fmu_messages.log", "metrics.json",
+             "results.parquet" if streaming and args.format == "parquet" else "results.csv"}
+    if args.csv_per_instance:
+        names |= {f"{n.partition('.')[0]}.csv" for n in s.record}
+    names |= {f for f in metrics.get("figures") or [] if isinstance(f, str)}
+    return sorted(names)
+
+
+def _remove_stale(out: Path, earlier: set[str], now: list[str]) -> None:
+    """Remove what an earlier run wrote here and this one did not (its figures after a
+    --no-plots run, its results.parquet after a CSV run): they would pass for this run's. Other
+    files are left alone."""
+    for name in sorted(earlier - set(now)):
+        path = out / name
+        try:
+            if path.is_file() and not path.is_symlink():
+                path.unlink()
+        except OSError as e:
+            _err(f"could not remove {path} (an earlier run's, not this one's): {e.strerror or e}")
 
 
 def _call_hooks(args, s, out: Path, result, all_hooks) -> list[tuple]:

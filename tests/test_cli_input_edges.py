@@ -207,3 +207,19 @@ def test_a_missing_variant_file_is_named_where_it_is_declared(write_scenario, tm
     out = tmp_path / "out"
     refused(cosim("run", write_scenario(text), "-o", "model=other", "--output-dir", out), out,
             "options.model.variants.other = 'nope.toml'", "not found")
+
+
+def test_a_run_into_an_earlier_runs_directory_leaves_none_of_its_files(write_scenario,
+                                                                       tmp_path):
+    """An earlier run's results.parquet beside this run's results.csv would pass for this
+    run's; files that are not a run's stay."""
+    scenario = write_scenario(SCENARIO)
+    out = tmp_path / "out"
+    assert cosim("run", scenario, "--output-dir", out, "--format", "parquet").returncode == 0
+    assert (out / "results.parquet").exists()
+    (out / "notes.txt").write_text("mine")
+    p = cosim("run", scenario, "--output-dir", out)
+    assert p.returncode == 0, p.stderr
+    files = json.loads((out / "metrics.json").read_text())["files"]
+    assert "results.csv" in files and "results.parquet" not in files
+    assert sorted(f.name for f in out.iterdir()) == sorted([*files, "notes.txt"])
