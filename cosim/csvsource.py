@@ -70,11 +70,19 @@ class {cls}(Fmi2Slave):
 '''
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], list[tuple]]:
     """(times, [(input name, values), ...]); refuses (ScenarioError) a bad file."""
     path = Path(path)
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:  # (a spreadsheet's BOM)
             rows = [r for r in csv.reader(f) if r]
     except UnicodeDecodeError:
         raise ScenarioError(f"--input {path}: not UTF-8 text") from None
@@ -88,12 +96,20 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     if unknown:
         raise ScenarioError(f"--input {path}: column {unknown[0]!r} is not an input of the "
                             f"model; allowed: {', '.join(inputs) or 'none'}")
+    twice = sorted({n for k, n in enumerate(names) if n in names[:k]})
+    if twice:
+        raise ScenarioError(f"--input {path}: column {twice[0]!r} given twice; allowed: each "
+                            f"input once")
+    header = ["time", *names]
     data = []
     for i, r in enumerate(rows[1:], start=2):
         try:
             values = [float(x) for x in r]
         except ValueError:
-            raise ScenarioError(f"--input {path}: line {i}: expected numbers") from None
+            k = next(k for k, x in enumerate(r) if not _is_number(x))
+            column = header[k] if k < len(header) else f"column {k + 1}"
+            raise ScenarioError(f"--input {path}: line {i}, {column}: {r[k]!r} is not a "
+                                f"number") from None
         if len(values) != len(names) + 1 or not all(math.isfinite(v) for v in values):
             raise ScenarioError(f"--input {path}: line {i}: expected {len(names) + 1} finite "
                                 f"numbers")

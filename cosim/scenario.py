@@ -802,6 +802,11 @@ def read_model(path: Path, origin: str):
     if md.coSimulation is None:
         raise ScenarioError(f"{origin}: {path} does not support co-simulation (FMI "
                             f"{md.fmiVersion} CoSimulation)")
+    names = [v.name for v in md.modelVariables]
+    if len(set(names)) != len(names):  # a lookup by name would find one of them
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ScenarioError(f"{origin}: {path} declares the variable(s) {', '.join(twice)} more "
+                            f"than once; FMI requires unique variable names")
     return md
 
 

@@ -36,6 +36,7 @@ import hashlib
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -106,17 +107,57 @@ def extract_ssp(path: Path) -> Path:
         return target
     try:
         with zipfile.ZipFile(path) as z:
-            if SSD_NAME not in z.namelist():
-                raise ScenarioError(f"{path}: not an SSP archive (no {SSD_NAME} inside)")
+            _check_entries(path, z, len(data), target.parent)
             tmp = Path(tempfile.mkdtemp(prefix="ssp-", dir=target.parent))
             z.extractall(tmp)
     except zipfile.BadZipFile as e:
         raise ScenarioError(f"{path}: not an SSP archive ({e})") from None
+    except (zlib.error, EOFError, RuntimeError, NotImplementedError, ValueError) as e:
+        # a damaged entry (a bad deflate stream, a CRC), an encrypted or unsupported one
+        raise ScenarioError(f"{path}: a damaged SSP archive: {type(e).__name__}: {e}") from None
     try:
         tmp.rename(target)
     except OSError:  # another process was quicker
         pass
     return target if (target / SSD_NAME).exists() else tmp
+
+
+#: An archive unpacks to at most this many times its own size (an SSP stores its FMUs, which are
+#: zip files already: about 1x; a zip bomb, 1000x and more)
+MAX_EXPANSION = 100
+
+
+def _check_entries(path: Path, z: zipfile.ZipFile, size: int, where: Path) -> None:
+    """Refuse what extraction would get wrong without a word: no SSD, an entry name given
+    twice (the last would win), more data than :data:`MAX_EXPANSION` x the archive or than the
+    disk holds."""
+    import shutil
+
+    names = z.namelist()
+    if SSD_NAME not in names:
+        raise ScenarioError(f"{path}: not an SSP archive (no {SSD_NAME} inside)")
+    twice = sorted({n for i, n in enumerate(names) if n in names[:i]})
+    if twice:
+        raise ScenarioError(f"{path}: the archive holds {', '.join(twice)} more than once; "
+                            f"allowed: each entry once")
+    total = sum(i.file_size for i in z.infolist())
+    free = shutil.disk_usage(where).free
+    if total > MAX_EXPANSION * max(size, 1 << 20) or total > free:
+        raise ScenarioError(f"{path}: unpacks to {total} bytes from {size} (free in {where}: "
+                            f"{free}); allowed: at most {MAX_EXPANSION}x the archive's size "
+                            f"(at least {MAX_EXPANSION} MiB), within the free space")
+
+
+def _reference(root_dir: Path, ref: str, where: str, contained: bool) -> str:
+    """A ``source`` of the SSD: in an archive, a path inside it (never an absolute path, a
+    ``..`` out of it, or a URI: they would be read from anywhere on the machine)."""
+    if contained:
+        target = (root_dir / ref).resolve()
+        if Path(ref).is_absolute() or ":" in ref.split("/")[0] or \
+                not target.is_relative_to(root_dir.resolve()):
+            raise ScenarioError(f"{where}: source {ref!r} points outside the archive; allowed: "
+                                f"a relative path inside the .ssp (e.g. resources/model.fmu)")
+    return ref
 
 
 def read_ssd(path: str | Path) -> tuple[ET.Element, Path]:
@@ -138,7 +179,11 @@ def read_ssd(path: str | Path) -> tuple[ET.Element, Path]:
 def read_system(path: str | Path) -> tuple[dict, Path]:
     """``(scenario dictionary, base directory)`` of an ``.ssp`` or ``.ssd`` file."""
     root, root_dir = read_ssd(path)
-    return to_dict(root, root_dir, str(path)), root_dir
+    return to_dict(root, root_dir, str(path), contained=_is_archive(path)), root_dir
+
+
+def _is_archive(path: str | Path) -> bool:
+    return Path(path).suffix.lower() == ".ssp"
 
 
 # --------------------------------------------------------------------------------------
@@ -154,7 +199,10 @@ def _value(kind: str, raw: str | None, where: str) -> Any:
         except (TypeError, ValueError):
             raise ScenarioError(f"{where}: {raw!r} is not an integer") from None
     if kind == "Boolean":
-        return str(raw).strip().lower() in ("true", "1")
+        text = str(raw).strip().lower()
+        if text not in ("true", "1", "false", "0"):
+            raise ScenarioError(f"{where}: {raw!r} is not a Boolean; allowed: true, false, 1, 0")
+        return text in ("true", "1")
     return raw or ""
 
 
@@ -168,16 +216,20 @@ def _parameter_set(pset, component: str, prefix: str, where: str) -> list[Bindin
         if not name or typed is None:
             continue
         kind = _local(typed.tag)
+        if typed.get("value") is None and kind != "String":
+            raise ScenarioError(f"{where}: parameter {name}: ssv:{kind} without a value")
         value = _value(kind, typed.get("value"), f"{where}: parameter {name}")
         if value is None:
             continue
         if prefix and name.startswith(prefix):
             name = name[len(prefix):]
+        if any(b.name == name for b in out):  # the last would win without a word
+            raise ScenarioError(f"{where}: parameter {name} given twice; allowed: once")
         out.append(Binding(component, name, kind, value))
     return out
 
 
-def _component_bindings(comp, root_dir: Path, where: str) -> list[Binding]:
+def _component_bindings(comp, root_dir: Path, where: str, contained: bool = False) -> list[Binding]:
     """Every value bound to a component: SSV files (``source``) and inline values."""
     out: list[Binding] = []
     bindings = _child(comp, "ParameterBindings")
@@ -185,7 +237,7 @@ def _component_bindings(comp, root_dir: Path, where: str) -> list[Binding]:
         if _child(b, "ParameterMapping") is not None:
             raise ScenarioError(f"{where}: ssd:ParameterMapping is not supported")
         if b.get("source"):
-            ssv_path = root_dir / b.get("source")
+            ssv_path = root_dir / _reference(root_dir, b.get("source"), where, contained)
             try:
                 ps = ET.parse(ssv_path).getroot()
             except (ET.ParseError, OSError) as e:
@@ -213,7 +265,8 @@ def read_parameter_bindings(ssp: str | Path) -> list[Binding]:
     out: list[Binding] = []
     for comp in _components(root, root_dir, str(ssp)):
         if _local(comp.tag) == "Component":
-            out += _component_bindings(comp, root_dir, f"{ssp}: component {comp.get('name')!r}")
+            out += _component_bindings(comp, root_dir, f"{ssp}: component {comp.get('name')!r}",
+                                       _is_archive(ssp))
     return out
 
 
@@ -221,7 +274,7 @@ def read_parameter_bindings(ssp: str | Path) -> list[Binding]:
 # the system
 
 
-def _fmus(root, root_dir: Path, source: str) -> dict:
+def _fmus(root, root_dir: Path, source: str, contained: bool = False) -> dict:
     fmus: dict = {}
     for comp in _components(root, root_dir, source):
         kind = _local(comp.tag)
@@ -233,10 +286,14 @@ def _fmus(root, root_dir: Path, source: str) -> dict:
         if comp.get("type") not in FMU_TYPES:
             raise ScenarioError(f"{where}: type {comp.get('type')!r} is not supported "
                                 f"(only application/x-fmu-sharedlibrary)")
+        if name in fmus:  # the first would be replaced without a word
+            raise ScenarioError(f"{where}: a component of that name is declared already; "
+                                f"allowed: each name once")
         src = comp.get("source")
         if not src:
             raise ScenarioError(f"{where}: no source attribute")
-        params = {b.name: b.value for b in _component_bindings(comp, root_dir, where)}
+        src = _reference(root_dir, src, where, contained)
+        params = {b.name: b.value for b in _component_bindings(comp, root_dir, where, contained)}
         fmus[name] = {"path": src}
         if params:
             fmus[name]["parameters"] = params
@@ -250,6 +307,11 @@ def _connections(root, source: str) -> list[dict]:
     conns = []
     connections = _child(_child(root, "System"), "Connections")
     for c in [] if connections is None else _children(connections, "Connection"):
+        for end in ("startConnector", "endConnector"):
+            if not c.get(end):
+                raise ScenarioError(f"{source}: a connection {c.get('startElement')}."
+                                    f"{c.get('startConnector')} -> {c.get('endElement')}."
+                                    f"{c.get('endConnector')} has no {end}")
         if not c.get("startElement") or not c.get("endElement"):
             raise ScenarioError(f"{source}: connections to the system's own connectors are "
                                 f"not supported ({c.get('startConnector')} -> "
@@ -322,12 +384,12 @@ def _master_settings(master, fmus: dict, source: str) -> tuple[dict, list[str], 
     return sim, record, post
 
 
-def to_dict(root, root_dir: Path, source: str) -> dict:
+def to_dict(root, root_dir: Path, source: str, contained: bool = False) -> dict:
     """The scenario dictionary (shaped like a TOML scenario file) of an SSD root element."""
     if _local(root.tag) != "SystemStructureDescription":
         raise ScenarioError(f"{source}: the root element is {_local(root.tag)}, not "
                             f"SystemStructureDescription")
-    fmus = _fmus(root, root_dir, source)
+    fmus = _fmus(root, root_dir, source, contained)
     conns = _connections(root, source)
     sim, master, osp_base = _experiment(root, source)
     record: list[str] = []

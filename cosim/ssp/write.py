@@ -379,6 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
     """``cosim export-ssp``: ``args`` is an argv list (or a namespace already parsed with
     :func:`add_arguments`). Returns the exit status."""
+    from ..checks import check_output_dir
     from ..cli import prepare
     from ..execution import check_run
 
@@ -388,6 +389,11 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
         if args.name is not None and not args.name.strip():
             raise ExportError(f"--name {args.name!r}: empty; allowed: a system name (default: "
                               f"the scenario file's stem)")
+        out = Path(args.output)
+        if out.is_dir() or not str(args.output).strip():
+            raise ExportError(f"--output {args.output!r}: a directory; allowed: the path of "
+                              f"the .ssp file to write")
+        check_output_dir(out.parent, "--output")
         s = prepare(args)
         check_run(s)  # a scenario `cosim run` would refuse (its stop condition, its loops)
         replaced = Path(args.output).exists()
