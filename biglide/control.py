@@ -326,7 +326,11 @@ def ctc_gains(omega: float):
     s^3 + Kd s^2 + Kp s + Ki = (s + omega)^3."""
     if not (omega > 0 and math.isfinite(omega)):
         raise ControllerError(f"omega={omega!r} rad/s: allowed: > 0 and finite")
-    return 3.0 * omega * omega, 3.0 * omega, omega ** 3
+    Ki = omega * omega * omega
+    if not math.isfinite(Ki):  # the gains overflow: every command would be inf or NaN
+        raise ControllerError(f"omega={omega!r} rad/s: the PID gains overflow (Ki = omega^3 = "
+                              f"{Ki!r}); allowed: 0 < omega <= 5e102 rad/s")
+    return 3.0 * omega * omega, 3.0 * omega, Ki
 
 
 class CtcOutput(NamedTuple):

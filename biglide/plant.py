@@ -107,6 +107,11 @@ MAX_EVENTS_PER_SUBSTEP = 16
 MAX_SUBSTEPS_PER_STEP = 100_000
 
 
+#: The smallest RK4 sub-step the plant accepts [s]: 1e6 sub-steps per 1 ms communication step.
+#: A stiffer transmission is refused at construction instead of rejecting every step.
+MIN_SUBSTEP = 1e-9
+
+
 class PlantError(Exception):
     """A step that cannot be taken. ``time`` [s], ``cause`` (text), ``state`` (text summary)."""
 
@@ -358,7 +363,16 @@ class AugmentedPlant:
                         f"(smallest eigenvalue {mu_here:.6g} kg); allowed: J1, J2 large enough for M_q > 0 over "
                         f"the stroke, as a physical leg's J_i >= ms_i^2 / (its mass) ensures")
                 mu = min(mu, mu_here)
-        w = math.sqrt(self._k * (1.0 / self._ma + 1.0 / mu)) + self._bt * (1.0 / self._ma + 1.0 / mu)
+        c = 1.0 / self._ma + 1.0 / mu
+        w = math.sqrt(self._k * c) + self._bt * c
+        if not 1.25 / w >= MIN_SUBSTEP:  # no step could ever be taken: say which parameters
+            w_max = 1.25 / MIN_SUBSTEP
+            hint = (f"with this b_t, k_t <= {(w_max - self._bt * c) ** 2 / c:.6g} N/m" if w_max > self._bt * c
+                    else f"b_t alone exceeds it: b_t < {w_max / c:.6g} N.s/m")
+            raise ValueError(
+                f"parameters k_t={self._k!r} N/m, b_t={self._bt!r} N.s/m: the transmission's fastest mode "
+                f"(omega_max = {w:.6g} rad/s) needs sub-steps under {MIN_SUBSTEP:g} s; allowed: k_t and b_t "
+                f"with omega_max <= {w_max:g} rad/s ({hint})")
         return min(1e-3, 1.25 / w)
 
     @cython.cfunc

@@ -34,7 +34,7 @@ def test_pdc_refuses_an_infinite_omega(project_fmus, omega):  # noqa: F811
     ("BiglidePdcController", {"dq1": 1e155}, {}),
     ("BiglideCtcController", {"dq1": 1e155}, {}),
     ("BiglidePdcController", {"dq1_ref": 1e300}, {}),
-    ("BiglideCtcController", {}, {"omega": 1e200}),
+    ("BiglideCtcController", {}, {"a": 1e300}),
     ("BiglidePdcController", {}, {"m": 1e300}),
 ])
 def test_a_controller_refuses_a_command_that_is_not_finite(project_fmus, name, inputs, params):  # noqa: F811
@@ -113,3 +113,18 @@ def test_errors_reach_a_host_that_turned_logging_off(native_fmus):  # noqa: F811
         f.set(Gamma1=math.nan)
         assert f.step(H) == 3
         assert f.log[before:] == []
+
+
+@pytest.mark.parametrize("name, params, expect", [
+    ("BiglidePlant", {"k_t": 1e300}, ["k_t=1e+300", "needs sub-steps under 1e-09 s", "k_t <="]),
+    ("BiglidePlant", {"b_t": 1e300}, ["b_t=1e+300", "b_t alone exceeds it"]),
+    ("BiglideCtcController", {"omega": 1e300}, ["omega=1e+300", "gains overflow", "allowed"]),
+])
+def test_parameters_no_step_could_work_with_are_refused_at_initialisation(project_fmus, name,
+                                                                          params, expect):  # noqa: F811
+    """k_t = 1e300 used to pass initialisation and then reject every step as 'take a smaller
+    step' (sub-steps of 2e-146 s): a master would halve its step for ever."""
+    with FmuRun(project_fmus[name], "edge") as f:
+        f.initialize(**params)
+        assert f.get("fault_code") == [3]
+        assert any(all(e in m for e in expect) for m in f.messages()), f.messages()
