@@ -63,6 +63,7 @@ class {cls}(Fmi2Slave):
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._t = start_time
+        self._update(start_time)  # the initial outputs, read in initialization mode
 
     def do_step(self, current_time, step_size):
         self._update(current_time + step_size)

@@ -179,3 +179,20 @@ def test_export_ssp_checks_its_output_before_writing(write_scenario, tmp_path):
     p = cosim("export-ssp", write_scenario(SCENARIO), "--output", tmp_path / "dir.ssp")
     assert p.returncode == 2 and "a directory" in p.stderr, p.stderr
     assert list((tmp_path / "dir.ssp").iterdir()) == []
+
+
+def test_csv_inputs_start_interpolated_at_the_start_time(tmp_path, test_fmus):
+    """The initial outputs used to be the file's first row even when the run starts between
+    rows (5 here, not 10): a step from t uses the inputs at t, the first one too."""
+    from cosim.results import read_csv
+
+    (tmp_path / "in.csv").write_text("time,u\n-1,5\n1,15\n")
+    out = tmp_path / "out"
+    p = cosim("run", test_fmus["CosimTestProbe"], "--input", tmp_path / "in.csv",
+              "--output-dir", out, "-d", "0.01")
+    assert p.returncode == 0, p.stderr
+    cols = read_csv(out / "results.csv")
+    seen = next(v for k, v in cols.items() if k.endswith("u_seen"))
+    t = cols["time"]
+    assert seen[1] == pytest.approx(10.0 + 5.0 * t[0], abs=1e-12)  # u(0) = 10
+    assert seen[2] == pytest.approx(10.0 + 5.0 * t[1], abs=1e-12)
