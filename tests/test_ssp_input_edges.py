@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 from tests.test_cli import SCENARIO, cosim
 
 SSD = "SystemStructure.ssd"
@@ -181,18 +182,17 @@ def test_export_ssp_checks_its_output_before_writing(write_scenario, tmp_path):
     assert list((tmp_path / "dir.ssp").iterdir()) == []
 
 
-def test_csv_inputs_start_interpolated_at_the_start_time(tmp_path, test_fmus):
-    """The initial outputs used to be the file's first row even when the run starts between
-    rows (5 here, not 10): a step from t uses the inputs at t, the first one too."""
+def test_csv_inputs_start_interpolated_at_the_start_time(tmp_path, project_fmus):  # noqa: F811
+    """The initial outputs used to come from the file's first row even when the run starts
+    between rows (5 N here, not 10 N): the row at t = 0 of an output with direct feedthrough
+    showed it."""
     from cosim.results import read_csv
 
-    (tmp_path / "in.csv").write_text("time,u\n-1,5\n1,15\n")
+    (tmp_path / "in.csv").write_text("time,Gamma1,Gamma2\n-1,5,-5\n1,15,-15\n")
     out = tmp_path / "out"
-    p = cosim("run", test_fmus["CosimTestProbe"], "--input", tmp_path / "in.csv",
+    p = cosim("run", project_fmus["BiglidePlant"], "--input", tmp_path / "in.csv",
               "--output-dir", out, "-d", "0.01")
     assert p.returncode == 0, p.stderr
     cols = read_csv(out / "results.csv")
-    seen = next(v for k, v in cols.items() if k.endswith("u_seen"))
-    t = cols["time"]
-    assert seen[1] == pytest.approx(10.0 + 5.0 * t[0], abs=1e-12)  # u(0) = 10
-    assert seen[2] == pytest.approx(10.0 + 5.0 * t[1], abs=1e-12)
+    applied = next(v for k, v in cols.items() if k.endswith("Gamma1_applied"))
+    assert cols["time"][0] == 0.0 and applied[0] == 10.0, applied[:3]
