@@ -459,10 +459,9 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     if hook_errors:
         metrics["postprocess_errors"] = hook_errors
     metrics["files"] = _files_written(args, s, streaming, metrics)
-    try:
-        _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
-    except WriteError as e:
-        return _write_failed(e, result, metrics, out)
+    failed = _write_metrics(out, result, metrics)
+    if failed is not None:
+        return failed
     _remove_stale(out, earlier, metrics["files"])
 
     if result.status == signals.INTERRUPTED:
@@ -491,6 +490,18 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 #: what every run writes into its directory, besides its figures (and its streamed files)
 _RUN_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log",
               "metrics.json")
+
+
+def _write_metrics(out: Path, result, metrics: dict) -> int | None:
+    """metrics.json; the exit status if it could not be written, else None."""
+    from . import results
+    from .results import WriteError
+
+    try:
+        _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
+    except WriteError as e:
+        return _write_failed(e, result, metrics, out)
+    return None
 
 
 def _earlier_files(out: Path) -> set[str]:

@@ -536,6 +536,10 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
         el = src.find(tag)
         if el is not None:
             root.append(el)
+    for category in root.findall("LogCategories/Category"):  # pythonfmu's texts name fmi2 statuses
+        status = category.get("name", "").removeprefix("logStatus")
+        if status and status != category.get("name"):
+            category.set("description", f"Log messages with fmi3{status} status.")
     svs = list(src.find("ModelVariables"))
     vr_of_index = {i + 1: sv.get("valueReference") for i, sv in enumerate(svs)}
     variables = ET.SubElement(root, "ModelVariables")

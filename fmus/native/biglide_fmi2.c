@@ -97,8 +97,7 @@ typedef struct {
     Front f; /* first: the shared part (biglide_front.h) */
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
-    double start_time, stop_time, last_successful_time;
-    int stop_defined;
+    double last_successful_time; /* start and stop time: in the Front (saved with a state) */
 } Instance;
 
 static void log_to_host(Front *f, int status, const char *category, const char *text) {
@@ -229,9 +228,9 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toler
     fmi2Status st = AFTER(c->f.api->setup_experiment(c->f.rt, toleranceDefined, tolerance,
                                                      startTime, stopTimeDefined, stopTime));
     if (st <= fmi2Warning) {
-        c->start_time = c->f.next_time = c->last_successful_time = startTime;
-        c->stop_time = stopTime;
-        c->stop_defined = stopTimeDefined ? 1 : 0;
+        c->f.start_time = c->f.next_time = c->last_successful_time = startTime;
+        c->f.stop_time = stopTime;
+        c->f.stop_defined = stopTimeDefined ? 1 : 0;
     }
     return st;
 }
@@ -248,7 +247,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
     fmi2Status st = AFTER(c->f.api->exit_initialization_mode(c->f.rt));
     if (st <= fmi2Warning) {
         c->f.state = ST_STEP_COMPLETE;
-        c->f.next_time = c->last_successful_time = c->start_time;
+        c->f.next_time = c->last_successful_time = c->f.start_time;
     }
     return st;
 }
@@ -265,8 +264,8 @@ EXPORT fmi2Status fmi2Reset(fmi2Component component) {
     fmi2Status st = AFTER(c->f.api->reset(c->f.rt));
     if (st <= fmi2Warning) {
         c->f.state = ST_INSTANTIATED;
-        c->start_time = c->f.next_time = c->last_successful_time = 0.0;
-        c->stop_defined = 0;
+        c->f.start_time = c->f.next_time = c->last_successful_time = 0.0;
+        c->f.stop_defined = 0;
     }
     return st;
 }
@@ -286,9 +285,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicat
         return REFUSE("fmi2DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
                       "previous communication point plus the previous step; only "
                       "fmi2SetFMUstate may move the time)", t, next);
-    if (c->stop_defined && t + h > c->stop_time + 1e-9 * dmax(1.0, fabs(c->stop_time)))
+    if (c->f.stop_defined && t + h > c->f.stop_time + 1e-9 * dmax(1.0, fabs(c->f.stop_time)))
         return REFUSE("fmi2DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
-                      "given to fmi2SetupExperiment", t, t + h, c->stop_time);
+                      "given to fmi2SetupExperiment", t, t + h, c->f.stop_time);
     fmi2Status st = c->f.api->do_step(c->f.rt, t, h, noSetFMUStatePriorToCurrentPoint);
     if (st <= fmi2Warning) c->f.next_time = c->last_successful_time = t + h;
     else if (st == fmi2Discard) c->f.state = ST_STEP_FAILED;

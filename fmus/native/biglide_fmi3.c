@@ -40,6 +40,10 @@
 #define EXPORT __attribute__((visibility("default")))
 #define INSTANCE_MAGIC 0x42474c33u /* "BGL3" */
 #define SERIAL_MAGIC "BGL3"        /* header of a serialised state: magic, state, time */
+/* Added to the runtime's `visible` (0 or 1): the FMI major version of this front, above bit 0
+ * (biglide_pyrt.c, rt_Instantiate). The runtime sets it on the Python instance (_fmi_version),
+ * whose messages then name the FMI 3.0 functions and statuses. */
+#define RT_FMI_VERSION (3 << 1)
 
 #ifndef BIGLIDE_MODEL_IDENTIFIER
 #error "compile with -DBIGLIDE_MODEL_IDENTIFIER=\"<modelIdentifier>\""
@@ -86,8 +90,7 @@ typedef struct {
     fmi3InstanceEnvironment env;
     int event_mode_used;
     fmi2CallbackFunctions rt_callbacks; /* the runtime logs through them (bridge_logger) */
-    double start_time, stop_time;
-    int stop_defined;
+    /* start and stop time: in the Front (saved with a state) */
     void *buffer; /* conversions (Int32/UInt32/Boolean), grown as needed */
     size_t buffer_size;
 } Instance;
@@ -168,6 +171,19 @@ static void free_instance_memory(Instance *c) {
     free(c);
 }
 
+/* Can the file `name` in the directory `dir` be read? */
+static int readable_in(const char *dir, const char *name) {
+    size_t n = strlen(dir) + strlen(name) + 2;
+    char *path = malloc(n);
+    if (path == NULL) return 1;
+    snprintf(path, n, "%s/%s", dir, name);
+    FILE *f = fopen(path, "rb");
+    free(path);
+    if (f == NULL) return 0;
+    fclose(f);
+    return 1;
+}
+
 /* A resourcePath (a path, with or without the trailing '/', or a file:// URI) as a path. */
 static char *resources_path(const char *p) {
     if (p == NULL) return NULL;
@@ -222,6 +238,9 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     }
     char err[512] = "";
     if (read_variables(resources, &c->f.vars, err, sizeof err) != 0) {
+        if (!readable_in(resources, VARIABLES_FILE)) /* the loader's text names FMI 2.0's argument */
+            snprintf(err, sizeof err, "cannot read the FMU's resources/" VARIABLES_FILE
+                     " (in resourcePath)");
         front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: %s", err);
         free(resources);
         free_instance_memory(c);
@@ -250,7 +269,7 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     fmi2CallbackFunctions cb = {bridge_logger, NULL, NULL, NULL, c};
     memcpy(&c->rt_callbacks, &cb, sizeof cb);
     c->f.rt = c->f.api->instantiate(c->f.name, resources, BIGLIDE_MODEL_IDENTIFIER, &c->rt_callbacks,
-                                visible ? 1 : 0, loggingOn ? 1 : 0);
+                                    (visible ? 1 : 0) | RT_FMI_VERSION, loggingOn ? 1 : 0);
     free(resources);
     if (c->f.rt == NULL) {
         free_instance_memory(c);
@@ -319,9 +338,9 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean
         st = st2 > st ? st2 : st;
     }
     if (st <= fmi3Warning) {
-        c->start_time = c->f.next_time = startTime;
-        c->stop_time = stopTime;
-        c->stop_defined = stopTimeDefined ? 1 : 0;
+        c->f.start_time = c->f.next_time = startTime;
+        c->f.stop_time = stopTime;
+        c->f.stop_defined = stopTimeDefined ? 1 : 0;
         c->f.state = S_INIT;
     }
     return AFTER(st);
@@ -332,7 +351,7 @@ EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     int st = c->f.api->exit_initialization_mode(c->f.rt);
     if (st <= fmi3Warning) {
         c->f.state = c->event_mode_used ? S_EVENT : S_STEP;
-        c->f.next_time = c->start_time;
+        c->f.next_time = c->f.start_time;
     }
     return AFTER(st);
 }
@@ -382,8 +401,8 @@ EXPORT fmi3Status fmi3Reset(fmi3Instance instance) {
     int st = c->f.api->reset(c->f.rt);
     if (st <= fmi3Warning) {
         c->f.state = S_INSTANTIATED;
-        c->start_time = c->f.next_time = 0.0;
-        c->stop_defined = 0;
+        c->f.start_time = c->f.next_time = 0.0;
+        c->f.stop_defined = 0;
     }
     return AFTER(st);
 }
@@ -407,9 +426,9 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
         return REFUSE("fmi3DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
                       "previous communication point plus the previous step; only "
                       "fmi3SetFMUState may move the time)", t, c->f.next_time);
-    if (c->stop_defined && t + h > c->stop_time + 1e-9 * dmax(1.0, fabs(c->stop_time)))
+    if (c->f.stop_defined && t + h > c->f.stop_time + 1e-9 * dmax(1.0, fabs(c->f.stop_time)))
         return REFUSE("fmi3DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
-                      "given to fmi3EnterInitializationMode", t, t + h, c->stop_time);
+                      "given to fmi3EnterInitializationMode", t, t + h, c->f.stop_time);
     int st = c->f.api->do_step(c->f.rt, t, h, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
     if (st <= fmi3Warning) {
         c->f.next_time = t + h;
@@ -636,6 +655,16 @@ EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState
 EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                         fmi3Byte serializedState[], size_t size) {
     BEGIN(instance, S_ANY, "fmi3SerializeFMUState");
+    if (FMUState != NULL && serializedState != NULL && size >= FRONT_SERIAL_HEADER) {
+        /* a short buffer refused here: the runtime's message names fmi2SerializeFMUstate and
+         * sizes without the front's header */
+        size_t need = 0;
+        fmi3Status st = (fmi3Status)front_state_size(&c->f, FMUState, &need, "fmi3SerializeFMUState");
+        if (st > fmi3Warning) return st;
+        if (size < need)
+            return REFUSE("fmi3SerializeFMUState", "buffer of %zu bytes for a state of %zu "
+                          "(fmi3SerializedFMUStateSize)", size, need);
+    }
     return (fmi3Status)front_serialize(&c->f, FMUState, serializedState, size,
                                        "fmi3SerializeFMUState");
 }

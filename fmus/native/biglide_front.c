@@ -2,6 +2,7 @@
  * biglide_front.c - what the FMI 2.0 and FMI 3.0 fronts share per instance (biglide_front.h).
  * Written for this project (biglide-cosim). No Python symbol.
  */
+#include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -17,6 +18,8 @@ typedef struct {
     void *rt;         /* the runtime's state */
     int machine;      /* the instance's state when it was saved */
     double next_time; /* its next communication point */
+    double start_time, stop_time;
+    int stop_defined;
 } State;
 
 static void vlog_text(Front *f, int status, const char *fmt, va_list ap) {
@@ -183,6 +186,9 @@ int front_get_state(Front *f, void **FMUstate, const char *function) {
     }
     s->machine = f->state;
     s->next_time = f->next_time;
+    s->start_time = f->start_time;
+    s->stop_time = f->stop_time;
+    s->stop_defined = f->stop_defined;
     *FMUstate = s;
     return st;
 }
@@ -194,6 +200,9 @@ int front_set_state(Front *f, void *FMUstate, const char *function) {
     if (st <= 1) {
         f->state = s->machine;
         f->next_time = s->next_time;
+        f->start_time = s->start_time;
+        f->stop_time = s->stop_time;
+        f->stop_defined = s->stop_defined;
     }
     return front_after(f, st);
 }
@@ -226,9 +235,13 @@ int front_serialize(Front *f, void *FMUstate, unsigned char buffer[], size_t siz
         return front_refuse(f, function, "not a state of this FMU, or a buffer of %zu bytes",
                             size);
     memcpy(buffer, f->serial_magic, 4);
-    int32_t machine = s->machine;
+    int32_t machine = s->machine, defined = s->stop_defined, version = FRONT_SERIAL_VERSION;
     memcpy(buffer + 4, &machine, 4);
     memcpy(buffer + 8, &s->next_time, 8);
+    memcpy(buffer + 16, &s->start_time, 8);
+    memcpy(buffer + 24, &s->stop_time, 8);
+    memcpy(buffer + 32, &defined, 4);
+    memcpy(buffer + 36, &version, 4);
     return front_after(f, f->api->serialize_fmu_state(f->rt, s->rt,
                                                       (char *)buffer + FRONT_SERIAL_HEADER,
                                                       size - FRONT_SERIAL_HEADER));
@@ -243,6 +256,23 @@ int front_deserialize(Front *f, const unsigned char buffer[], size_t size, void 
     memcpy(&machine, buffer + 4, 4);
     if (machine == 0 || (machine & ~f->any_state) != 0 || (machine & (machine - 1)) != 0)
         return front_refuse(f, function, "corrupt state header (state %d)", (int)machine);
+    double next_time, start_time, stop_time;
+    int32_t defined, version;
+    memcpy(&next_time, buffer + 8, 8);
+    memcpy(&start_time, buffer + 16, 8);
+    memcpy(&stop_time, buffer + 24, 8);
+    memcpy(&defined, buffer + 32, 4);
+    memcpy(&version, buffer + 36, 4);
+    if (version != FRONT_SERIAL_VERSION)
+        return front_refuse(f, function, "a state serialised by another version of this FMU "
+                            "(header layout %d, expected %d)", (int)version, FRONT_SERIAL_VERSION);
+    /* a NaN time would pass every later comparison of the communication point */
+    if (!isfinite(next_time) || !isfinite(start_time) || (defined != 0 && defined != 1) ||
+        (defined && !(isfinite(stop_time) && stop_time >= start_time)) ||
+        !(next_time >= start_time - 1e-9 * (fabs(start_time) > 1.0 ? fabs(start_time) : 1.0)))
+        return front_refuse(f, function, "corrupt state header (times %.17g, %.17g, %.17g, "
+                            "stop time defined %d)", next_time, start_time, stop_time,
+                            (int)defined);
     State *s = *FMUstate ? as_state(*FMUstate) : NULL;
     if (*FMUstate != NULL && s == NULL)
         return front_refuse(f, function, "the FMU state is neither NULL nor a state of this FMU");
@@ -262,7 +292,10 @@ int front_deserialize(Front *f, const unsigned char buffer[], size_t size, void 
         return front_after(f, st);
     }
     s->machine = machine;
-    memcpy(&s->next_time, buffer + 8, 8);
+    s->next_time = next_time;
+    s->start_time = start_time;
+    s->stop_time = stop_time;
+    s->stop_defined = defined;
     *FMUstate = s;
     return st;
 }

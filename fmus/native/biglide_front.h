@@ -11,7 +11,10 @@
 
 #include "biglide_loader.h"
 
-#define FRONT_SERIAL_HEADER 16 /* magic (4 bytes), state (int32), next communication point */
+/* A serialised state's header: magic (4 bytes), state (int32), next communication point,
+ * start time, stop time (doubles), stop time defined (int32), layout version (int32). */
+#define FRONT_SERIAL_HEADER 40
+#define FRONT_SERIAL_VERSION 2
 
 typedef struct Front Front;
 
@@ -47,6 +50,8 @@ struct Front {
     void *rt; /* the runtime's instance */
     Variables vars;
     double next_time; /* the next communication point */
+    double start_time, stop_time; /* as the host gave them at initialisation */
+    int stop_defined;
     VrChecks checked[D_UINT32 + 1][2];
 };
 
@@ -65,7 +70,8 @@ int front_check_vrs(Front *f, const unsigned vr[], size_t nvr, int want, int by_
                     int set, const char *function);
 void front_free(Front *f);
 
-/* FMU states: the runtime's, plus the instance's state and next communication point. */
+/* FMU states: the runtime's, plus the instance's state, next communication point, start and
+ * stop time (a state restored into a fresh instance keeps the experiment it was taken in). */
 int front_get_state(Front *f, void **FMUstate, const char *function);
 int front_set_state(Front *f, void *FMUstate, const char *function);
 int front_free_state(Front *f, void **FMUstate, const char *function);

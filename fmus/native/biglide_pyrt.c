@@ -112,6 +112,7 @@ typedef struct {
     OutCache out[2];   /* Real, Integer */
     int both;          /* the adapter fills both caches in one call: 0 not asked yet, 1 yes, -1 no */
     PyObject *hot[N_HOT]; /* the bound methods of the per-step calls, looked up once per object */
+    int fmi_version;      /* of the front that runs it (see rt_Instantiate): _fmi_version */
 } Instance;
 
 typedef struct {
@@ -126,8 +127,8 @@ static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_
     *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
     *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
     *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr, *s_native_outputs, *s_native_output_values, *s_native_output_rows, *s_real,
-    *s_integer;
+    *s_shim_attr, *s_version_attr, *s_native_outputs, *s_native_output_values,
+    *s_native_output_rows, *s_real, *s_integer;
 static int names_ready = 0;
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -496,6 +497,7 @@ static int init_names(void) { /* under the GIL */
     NAME(s_category, "category");
     NAME(s_msg, "msg");
     NAME(s_shim_attr, "_fmi2_shim");
+    NAME(s_version_attr, "_fmi_version");
     NAME(s_native_outputs, "_native_outputs");
     NAME(s_native_output_values, "_native_output_values");
     NAME(s_native_output_rows, "_native_output_rows");
@@ -506,7 +508,7 @@ static int init_names(void) { /* under the GIL */
     return 0;
 }
 
-/* A new instance of c->cls(**c->kwargs), marked as run by this shim. */
+/* A new instance of c->cls(**c->kwargs), marked as run by this shim, under c->fmi_version. */
 static PyObject *create_object(Instance *c) {
     PyObject *empty = PyTuple_New(0);
     if (empty == NULL) return NULL;
@@ -516,6 +518,9 @@ static PyObject *create_object(Instance *c) {
     PyObject *id = PyUnicode_FromString(SHIM_ID);
     if (id == NULL || PyObject_SetAttr(obj, s_shim_attr, id) < 0) PyErr_Clear();
     Py_XDECREF(id);
+    PyObject *version = PyLong_FromLong(c->fmi_version);
+    if (version == NULL || PyObject_SetAttr(obj, s_version_attr, version) < 0) PyErr_Clear();
+    Py_XDECREF(version);
     return obj;
 }
 
@@ -647,6 +652,10 @@ static fmi2Component rt_Instantiate(fmi2String instanceName, const char *resourc
         c->env = functions->componentEnvironment;
     }
     c->logging_on = loggingOn ? 1 : 0;
+    /* `visible` carries the front's FMI major version above bit 0: the FMI 3.0 front
+     * (biglide_fmi3.c) passes visible | 3 << 1, the FMI 2.0 front 0 or 1 (version 2). */
+    c->fmi_version = (visible >> 1) != 0 ? visible >> 1 : 2;
+    visible &= 1;
     c->log_errors = 1;
     c->gen = 1;
     c->out[0].kind = &s_real;

@@ -38,6 +38,9 @@ Why (pythonfmu 0.7.0, checked in its C++ glue ``src/pythonfmu/PySlaveInstance.cp
   returning False gives ``fmi2Error``, an escaping exception gives ``fmi2Error`` (safe), and
   messages are passed to the host's logger as ``"%s", message`` (no ``%`` escaping). Under
   pythonfmu's binary everything above holds unchanged.
+* The project's FMI 3.0 binary (``fmus/native/biglide_fmi3.c``) drives the same runtime and
+  callbacks; the runtime then sets ``_fmi_version = 3`` on the instance as well, and the
+  messages name the FMI 3.0 functions and statuses (:data:`_FMI3_NAMES`, :meth:`FmuAdapter._fmi`).
 * The default FMU-state functions save only the registered variables: here the state is the
   complete tuple (mode, fault, inputs, parameters, the model's own ``get_state()``), and it is
   serialised as JSON (floats round-trip exactly through ``repr``).
@@ -48,6 +51,7 @@ from __future__ import annotations
 import functools
 import inspect
 import json
+import os
 import re
 import sys
 import traceback
@@ -103,6 +107,31 @@ _VARIABILITIES = {v.name: v for v in Fmi2Variability}
 _FAILED_VALUE = {"Real": _NAN, "Integer": 0, "Boolean": False}
 _ATTRIBUTE_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _FAST_CACHE_SIZE = 32
+
+#: The FMI functions and statuses the messages name: the FMI 2.0 name (the one the code uses, and
+#: every message says under FMI 2.0) -> its FMI 3.0 counterpart, for an instance the project's
+#: FMI 3.0 binary runs (``_fmi_version`` 3, see :meth:`FmuAdapter._fmi`). That binary maps its
+#: functions onto the same callbacks (fmus/native/biglide_fmi3.c): Float64 onto the Reals, Int32
+#: and UInt32 onto the Integers (``(name, "UInt32")``: for the variables declared UInt32), and
+#: fmi3EnterInitializationMode onto setup_experiment and enter_initialization_mode.
+_FMI3_NAMES = {
+    "fmi2GetReal": "fmi3GetFloat64", "fmi2SetReal": "fmi3SetFloat64",
+    "fmi2GetInteger": "fmi3GetInt32", "fmi2SetInteger": "fmi3SetInt32",
+    ("fmi2GetInteger", "UInt32"): "fmi3GetUInt32", ("fmi2SetInteger", "UInt32"): "fmi3SetUInt32",
+    "fmi2GetBoolean": "fmi3GetBoolean", "fmi2SetBoolean": "fmi3SetBoolean",
+    "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString",
+    "fmi2SetupExperiment": "fmi3EnterInitializationMode",
+    "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+    "fmi2ExitInitializationMode": "fmi3ExitInitializationMode", "fmi2Terminate": "fmi3Terminate",
+    "fmi2Reset": "fmi3Reset", "fmi2DoStep": "fmi3DoStep",
+    "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState",
+    "fmi2SerializeFMUstate": "fmi3SerializeFMUState", "fmi2DeSerializeFMUstate": "fmi3DeserializeFMUState",
+    "fmi2OK": "fmi3OK", "fmi2Warning": "fmi3Warning", "fmi2Discard": "fmi3Discard",
+    "fmi2Error": "fmi3Error", "fmi2Fatal": "fmi3Fatal",
+}
+#: The table of variables the build writes into an FMU's resources (the binaries read it too):
+#: one line per variable, "<value reference> <declared type> ...".
+_VARIABLES_FILE = "biglide_variables.txt"
 
 
 class Var(NamedTuple):
@@ -296,10 +325,11 @@ def _failure(policy: _Policy, args: tuple, kwargs: dict, exc: Exception) -> Any:
     if head:
         self = head[0]
         then = f"; {policy.then}" if policy.then else ""
+        what = self._fmi(policy.what, *rest[:1])
         try:
-            text = f"{policy.what} failed at t={self._time_for_log()!r} s: {self._describe_exception(exc)}"
+            text = f"{what} failed at t={self._time_for_log()!r} s: {self._describe_exception(exc)}"
         except Exception:  # str(exc) itself raised
-            text = f"{policy.what} failed: {type(exc).__name__}"
+            text = f"{what} failed: {type(exc).__name__}"
         self._log_error(text + note + then)
     return result
 
@@ -375,6 +405,10 @@ class FmuAdapter(Fmi2Slave):
     #: Set on the instance by the native FMI shim (its id string) right after construction; None
     #: under pythonfmu's binary. Decides whether do_step may return fmi2Error.
     _fmi2_shim = None
+    #: The FMI version of the binary that runs the instance: set by the native runtime (3 under
+    #: the FMI 3.0 binary); 2 otherwise. Decides which names the messages use (:meth:`_fmi`).
+    _fmi_version = 2
+    _uint32_vrs = None  # the value references declared UInt32 (FMI 3.0), read once
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -615,6 +649,30 @@ class FmuAdapter(Fmi2Slave):
         text = f"{type(exc).__name__}: {exc}"
         return text
 
+    def _fmi(self, name: str, vrs=()) -> str:
+        """The FMI function or status ``name`` (its FMI 2.0 name) as the importer of this
+        instance calls it: ``name`` itself under FMI 2.0, its :data:`_FMI3_NAMES` entry under
+        FMI 3.0. ``vrs``: the value references of an Integer getter or setter call (its FMI 3.0
+        function is the one of their declared type). Never raises."""
+        if self._fmi_version != 3:
+            return name
+        try:
+            if (name, "UInt32") in _FMI3_NAMES and self._declared_uint32(vrs):
+                return _FMI3_NAMES[name, "UInt32"]
+        except Exception:  # no readable table of variables: the Int32 name
+            pass
+        return _FMI3_NAMES.get(name, name)
+
+    def _declared_uint32(self, vrs) -> bool:
+        """Whether the FMI 3.0 FMU declares the first of ``vrs`` UInt32 (the binary passes one
+        declared type per call), from the resources' table of variables (read once)."""
+        table = self._uint32_vrs
+        if table is None:
+            with open(os.path.join(self.resources, _VARIABLES_FILE), encoding="utf-8") as f:
+                rows = [line.split() for line in f]
+            table = self._uint32_vrs = frozenset(int(r[0]) for r in rows if len(r) > 1 and r[1] == "UInt32")
+        return next(iter(vrs), None) in table
+
     # -- getters and setters --------------------------------------------------------------------
     @_never_raises("fmi2GetReal", _failed_values("Real"), recover=_getter_diagnosis("fmi2GetReal", "Real"),
                    then=f"returned {_FAILED_VALUE['Real']!r} for them")
@@ -643,7 +701,8 @@ class FmuAdapter(Fmi2Slave):
 
     @_never_raises("fmi2GetString", lambda self, vrs: [""] * len(vrs))
     def get_string(self, vrs):
-        self._log_error(f"fmi2GetString: this FMU has no String variables (value references {list(vrs)})")
+        self._log_error(f"{self._fmi('fmi2GetString')}: this FMU has no String variables "
+                        f"(value references {list(vrs)})")
         return [""] * len(vrs)
 
     @_never_raises("fmi2SetReal", recover=_setter_diagnosis("fmi2SetReal", "Real"), then="those values were ignored")
@@ -711,7 +770,8 @@ class FmuAdapter(Fmi2Slave):
 
     @_never_raises("fmi2SetString")
     def set_string(self, vrs, values):
-        self._log_error(f"fmi2SetString: this FMU has no String variables (value references {list(vrs)})")
+        self._log_error(f"{self._fmi('fmi2SetString')}: this FMU has no String variables "
+                        f"(value references {list(vrs)})")
 
     def _name_of(self, vr) -> str:
         try:
@@ -735,7 +795,7 @@ class FmuAdapter(Fmi2Slave):
             except Exception as e:  # the diagnosis itself: one entry per failing reference
                 values.append(failed)
                 problems.append(f"{self._name_of(vr)} (vr {vr!r}): {self._describe_exception(e)}")
-        self._log_error(f"{function} failed at t={self._time_for_log()!r} s for "
+        self._log_error(f"{self._fmi(function, vrs)} failed at t={self._time_for_log()!r} s for "
                         f"{'; '.join(problems) or self._describe_exception(exc)}; "
                         f"returned {failed!r} for them")
         return values
@@ -752,7 +812,8 @@ class FmuAdapter(Fmi2Slave):
                 setter(self, value)
             except Exception as e:  # the diagnosis itself: one entry per failing reference
                 problems.append(f"{self._name_of(vr)} (vr {vr!r}) = {value!r}: {self._describe_exception(e)}")
-        self._log_error(f"{function} failed at t={self._time_for_log()!r} s for {'; '.join(problems) or exc}; "
+        self._log_error(f"{self._fmi(function, vrs)} failed at t={self._time_for_log()!r} s for "
+                        f"{'; '.join(problems) or exc}; "
                         f"those values were ignored")
 
     def _set_parameter(self, name: str, value: Any) -> None:
@@ -847,7 +908,7 @@ class FmuAdapter(Fmi2Slave):
             how = ("(pythonfmu cannot return fmi2Error here: the call itself returns fmi2OK, "
                    "the first fmi2DoStep returns fmi2Discard)")
         else:
-            how = "(fmi2ExitInitializationMode returns fmi2Error)"
+            how = f"({self._fmi('fmi2ExitInitializationMode')} returns {self._fmi('fmi2Error')})"
         self._log_error(f"exit_initialization_mode: {self._fault_message}. The instance will "
                         f"refuse every step {how}")
         return False
@@ -878,13 +939,15 @@ class FmuAdapter(Fmi2Slave):
         return self._step_failed(current_time, step_size, code, exc)
 
     def _refuse_step(self, current_time, step_size):
+        n = self._fmi
         if self._fault >= FaultCode.ERROR:
             why = f"the instance is in error state ({self._fault_message})"
-            advice = "restore a saved FMU state (fmi2SetFMUstate) or reset the instance (fmi2Reset)"
+            advice = f"restore a saved FMU state ({n('fmi2SetFMUstate')}) or reset the instance ({n('fmi2Reset')})"
         else:
             why = f"the instance is not in step mode (it is {self._mode.label})"
-            advice = "call fmi2ExitInitializationMode first" if self._mode < _Mode.STEPPING else "it was terminated"
-        self._log_error(f"fmi2DoStep refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
+            advice = (f"call {n('fmi2ExitInitializationMode')} first" if self._mode < _Mode.STEPPING
+                      else "it was terminated")
+        self._log_error(f"{n('fmi2DoStep')} refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
         # pythonfmu: False = fmi2Discard; native shim: a refused step is an fmi2Error
         return False if self._fmi2_shim is None else int(Fmi2Status.error)
 
@@ -920,18 +983,19 @@ class FmuAdapter(Fmi2Slave):
         state = getattr(exc, "state", None) or self._state_summary()
         known = exc is None or (hasattr(exc, "cause") and hasattr(exc, "state")) or \
             isinstance(exc, self.DISCARD_EXCEPTIONS)
+        n = self._fmi
         if code == FaultCode.DISCARD:
             status = Fmi2Status.discard
             verdict = "step rejected"
             advice = ("the model state is unchanged; a smaller communication step may succeed "
-                      "(fmi2Discard)")
+                      f"({n('fmi2Discard')})")
         else:
             status = Fmi2Status.error
             verdict = "step failed"
-            advice = ("the instance refuses further steps: restore a saved FMU state (fmi2SetFMUstate) "
-                      "or reset it (fmi2Reset); " +
+            advice = (f"the instance refuses further steps: restore a saved FMU state ({n('fmi2SetFMUstate')}) "
+                      f"or reset it ({n('fmi2Reset')}); " +
                       ("pythonfmu reports this as fmi2Discard, fault_code = 2" if self._fmi2_shim is None
-                       else "fmi2DoStep returns fmi2Error, fault_code = 2"))
+                       else f"{n('fmi2DoStep')} returns {n('fmi2Error')}, fault_code = 2"))
         msg = (f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
                f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}")
         if not known:
@@ -989,8 +1053,9 @@ class FmuAdapter(Fmi2Slave):
         self._model = None
         self._blocked = True
         self._fault = FaultCode.ERROR
-        self._fault_message = f"fmi2SetFMUstate failed: {self._describe_exception(exc)}"
-        self._log_error(f"fmi2SetFMUstate failed while restoring: {self._describe_exception(exc)}; "
+        what = self._fmi("fmi2SetFMUstate")
+        self._fault_message = f"{what} failed: {self._describe_exception(exc)}"
+        self._log_error(f"{what} failed while restoring: {self._describe_exception(exc)}; "
                         f"the instance is in error state until a valid state is restored or it is reset")
 
     # staticmethod(...) of the wrapped functions rather than decorators: compiled by Cython,
