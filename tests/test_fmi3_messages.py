@@ -149,6 +149,13 @@ def bad_parameter():
     return [r.init(J1=0.0)]
 
 
+def safe_command():
+    r = Run(controller)
+    r.init()
+    r.set(q1=0.0)  # off the rails: a loop not closed yet, the safe command and a warning
+    return [call(r.s.doStep, 0.0, H)[0]]
+
+
 def getter():
     r = Run(controller)
     r.init()
@@ -190,7 +197,7 @@ def no_variable_table():
 
 
 for name, f in [("nan_input", nan_input), ("rejected_step", rejected_step),
-                ("bad_parameter", bad_parameter), ("getter", getter),
+                ("bad_parameter", bad_parameter), ("safe_command", safe_command), ("getter", getter),
                 ("state", foreign_and_corrupt_state), ("short_buffer", short_buffer),
                 ("no_variable_table", no_variable_table)]:
     case(name, f)
@@ -226,6 +233,7 @@ EXPECTED = {
     "bad_parameter": ([3], [("exit_initialization_mode: initialisation failed at t=0.0 s",
                              "The instance will refuse every step ({ExitInitializationMode} returns "
                              "{Error})")]),
+    "safe_command": ([0], [("step at t=0.0 s", "{DoStep} returns {Warning}. Logged once")]),
     "getter": ([3, 3], [("{GetReal} failed at t=0.0 s for Gamma1", "not finite"),
                         ("{GetUInt32} failed at t=0.0 s for premise_violation", "not finite")]),
     "state": ([3, 3], [("{SetFMUState} failed at t=", "the state belongs to FMU 'NotThisFmu'"),
@@ -236,11 +244,11 @@ EXPECTED = {
 }
 NAMES = {
     2: {"SetFMUState": "fmi2SetFMUstate", "Reset": "fmi2Reset", "DoStep": "fmi2DoStep",
-        "Error": "fmi2Error", "Discard": "fmi2Discard", "GetReal": "fmi2GetReal", "GetUInt32": "fmi2GetInteger",
+        "Error": "fmi2Error", "Discard": "fmi2Discard", "Warning": "fmi2Warning", "GetReal": "fmi2GetReal", "GetUInt32": "fmi2GetInteger",
         "ExitInitializationMode": "fmi2ExitInitializationMode",
         "SerializeFMUState": "fmi2SerializeFMUstate", "ResourceLocation": "in fmuResourceLocation"},
     3: {"SetFMUState": "fmi3SetFMUState", "Reset": "fmi3Reset", "DoStep": "fmi3DoStep",
-        "Error": "fmi3Error", "Discard": "fmi3Discard", "GetReal": "fmi3GetFloat64", "GetUInt32": "fmi3GetUInt32",
+        "Error": "fmi3Error", "Discard": "fmi3Discard", "Warning": "fmi3Warning", "GetReal": "fmi3GetFloat64", "GetUInt32": "fmi3GetUInt32",
         "ExitInitializationMode": "fmi3ExitInitializationMode",
         "SerializeFMUState": "fmi3SerializeFMUState", "ResourceLocation": "in resourcePath"},
 }

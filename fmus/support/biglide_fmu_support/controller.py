@@ -258,12 +258,12 @@ class CachedLaw:
         try:
             s = self.safe
             t = fmu._time_for_log()
-            status = "fmi2Warning" if fmu._fmi2_shim is not None else "fmi2OK (pythonfmu's binary)"
+            status = fmu._fmi("fmi2Warning") if fmu._fmi2_shim is not None else "fmi2OK (pythonfmu's binary)"
             fmu.log(f"step at t={t!r} s (h={h!r} s): {self._describe(self.outside)}: the loop is not closed "
                     f"yet (an importer that starts its connections at 0?). The step used the safe command "
                     f"Gamma1={s.Gamma1!r} N, Gamma2={s.Gamma2!r} N (the nominal holding force at the default "
                     f"start point (x, y) = ({START.x_ref!r}, {START.y_ref!r}) m) with the integral states "
-                    f"frozen; fmi2DoStep returns {status}. Logged once per set of input values.",
+                    f"frozen; {fmu._fmi('fmi2DoStep')} returns {status}. Logged once per set of input values.",
                     Fmi2Status.warning)
         except Exception:  # logging must never fail a step
             pass
