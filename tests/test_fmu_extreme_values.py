@@ -128,3 +128,14 @@ def test_parameters_no_step_could_work_with_are_refused_at_initialisation(projec
         f.initialize(**params)
         assert f.get("fault_code") == [3]
         assert any(all(e in m for e in expect) for m in f.messages()), f.messages()
+
+
+@pytest.mark.parametrize("tolerance", [math.nan, -1e-6, math.inf])
+def test_a_nonsense_tolerance_is_refused(native_fmus, tolerance):  # noqa: F811
+    from fmpy.fmi1 import FMICallException
+
+    with FmuRun(native_fmus["BiglidePlant"], logging_on=False) as f:
+        with pytest.raises(FMICallException):
+            f.fmu.setupExperiment(tolerance=tolerance, startTime=0.0)
+        assert any("fmi2SetupExperiment: tolerance" in m and "expected a finite tolerance" in m
+                   for m in f.messages("error")), f.log

@@ -225,6 +225,9 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toler
         return REFUSE("fmi2SetupExperiment", "startTime %.17g, stopTime %.17g%s: expected "
                       "finite times with stopTime >= startTime", startTime, stopTime,
                       stopTimeDefined ? "" : " (undefined)");
+    if (toleranceDefined && !(isfinite(tolerance) && tolerance >= 0.0))
+        return REFUSE("fmi2SetupExperiment", "tolerance %.17g: expected a finite tolerance >= 0 (or "
+                      "toleranceDefined = false)", tolerance);
     fmi2Status st = AFTER(c->f.api->setup_experiment(c->f.rt, toleranceDefined, tolerance,
                                                      startTime, stopTimeDefined, stopTime));
     if (st <= fmi2Warning) {

@@ -331,6 +331,9 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean
         return REFUSE("fmi3EnterInitializationMode", "startTime %.17g, stopTime %.17g%s: "
                       "expected finite times with stopTime >= startTime", startTime, stopTime,
                       stopTimeDefined ? "" : " (undefined)");
+    if (toleranceDefined && !(isfinite(tolerance) && tolerance >= 0.0))
+        return REFUSE("fmi3EnterInitializationMode", "tolerance %.17g: expected a finite tolerance >= 0 (or "
+                      "toleranceDefined = false)", tolerance);
     int st = c->f.api->setup_experiment(c->f.rt, toleranceDefined ? 1 : 0, tolerance, startTime,
                                       stopTimeDefined ? 1 : 0, stopTime);
     if (st <= fmi3Warning) {
