@@ -37,10 +37,11 @@ def _timed(cmd: list[str]) -> float:
 
 
 def bench_cli(quick: bool = False) -> dict:
-    cosim = str(Path(sys.executable).parent / "cosim")
+    from benchmarks import built_cosim
+
+    cosim = built_cosim()
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
-        subprocess.run([cosim, "build"], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
         cmds = {
             "plots": [cosim, "run", "--eps", "1e-3", "--output-dir", f"{tmp}/p"],
             "inline": ["COSIM_PLOTS=inline", cosim, "run", "--eps", "1e-3", "--output-dir",

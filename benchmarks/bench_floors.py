@@ -44,6 +44,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # (run standalone)
+    sys.path.insert(0, str(ROOT))
 
 IMPORTS = {
     "python": "pass",
@@ -128,8 +130,9 @@ def _measure(cosim: str, tmp: Path, rounds: int) -> dict[str, list]:
 
 
 def bench_floors(quick: bool = False) -> dict:
-    cosim = str(Path(sys.executable).parent / "cosim")
-    subprocess.run([cosim, "build"], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    from benchmarks import built_cosim
+
+    cosim = built_cosim()
     load0 = os.getloadavg()[0]
     rounds = 2 if quick else 5
     with tempfile.TemporaryDirectory(prefix="bench-floors-") as tmp:

@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # (run standalone)
+    sys.path.insert(0, str(ROOT))
 METHODS = ("forkserver", "spawn")
 
 STUDY = """[study]
@@ -60,8 +62,9 @@ def _timed(study: Path, workers: int, out: Path, method: str) -> float:
 
 
 def bench_sweep_cli(quick: bool = False) -> dict:
-    cosim = str(Path(sys.executable).parent / "cosim")
-    subprocess.run([cosim, "build"], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    from benchmarks import built_cosim
+
+    cosim = built_cosim()
     load0 = os.getloadavg()[0]
     rounds = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="bench-sweep-cli-") as tmp:
