@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +55,11 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     design = [k for k in swept if k not in sampled]
     metrics = cfg.get("metrics") or [m for m in _DEFAULT_METRICS if m in df.columns] or \
         _metric_columns(df, study)
+    unknown = [m for m in metrics if m not in df.columns]
+    if unknown:  # the runs' metric names are known only now (a hook gives them)
+        print(f"cosim sweep: plots.metrics: {', '.join(map(repr, unknown))} not in the table, "
+              f"not plotted (metrics of the runs: "
+              f"{', '.join(_metric_columns(df, study)) or 'none'})", file=sys.stderr)
     metrics = [m for m in metrics if m in df.columns]
     if not metrics:
         return []
@@ -206,8 +212,13 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
         if ok.empty:
             continue
         ref_val = cfg.get("reference", "finest")
-        ref_row = ok.iloc[0] if ref_val == "finest" else \
-            ok[np.isclose(ok[p].astype(float), float(ref_val))].iloc[0]
+        refs = ok if ref_val == "finest" else \
+            ok[np.isclose(ok[p].astype(float), float(ref_val), rtol=1e-9, atol=0.0)]
+        if refs.empty:  # the reference run of this group is not ok: no errors to compute
+            print(f"cosim sweep: convergence {label}: the reference run ({p} = {ref_val}) is "
+                  f"not ok; no convergence figures for this group", file=sys.stderr)
+            continue
+        ref_row = refs.iloc[0]
         ref_file = out / SIGNALS_DIR / f"{ref_row['run_id']}.npz"
         if not ref_file.exists():
             continue

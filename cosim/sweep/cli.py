@@ -61,6 +61,24 @@ def _default_output(study: Study) -> Path:
     return Path("out") / "sweeps" / study.name
 
 
+def _print_summary(summary: dict, study: Study, out: Path) -> None:
+    """The summary lines on stderr: runs made, statuses, duplicates dropped, plots, orders."""
+    counts = summary["status_counts"]
+    parts = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    print(f"cosim sweep: {summary['ran']} run(s) made in {summary['wall_time_s']:.1f} s, "
+          f"{summary['skipped']} skipped; {len(study.runs)} runs"
+          + (f" ({study.duplicates} duplicates dropped)" if study.duplicates else "")
+          + f": {parts or 'none'}; "
+          f"results in {out}/{SWEEP_CSV} and {SWEEP_PARQUET}", file=sys.stderr)
+    if summary.get("plot_error"):
+        print(f"cosim sweep: plots failed: {summary['plot_error']}", file=sys.stderr)
+    if summary.get("convergence"):
+        for g, f in summary["convergence"].items():
+            o = f["order"]
+            print(f"  convergence {g}: order {o:.2f}" if o is not None else
+                  f"  convergence {g}: no fit", file=sys.stderr)
+
+
 def main(args: list[str] | argparse.Namespace | None = None) -> int:
     """``cosim sweep``: takes the argument list (or a Namespace parsed with
     :func:`add_arguments`); returns the exit status."""
@@ -120,17 +138,7 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
     counts = summary["status_counts"]
     failed = sum(counts.get(s, 0) for s in FAILED)
     if not args.quiet:
-        parts = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
-        print(f"cosim sweep: {summary['ran']} run(s) made in {summary['wall_time_s']:.1f} s, "
-              f"{summary['skipped']} skipped; {len(study.runs)} runs: {parts or 'none'}; "
-              f"results in {out}/{SWEEP_CSV} and {SWEEP_PARQUET}", file=sys.stderr)
-        if summary.get("plot_error"):
-            print(f"cosim sweep: plots failed: {summary['plot_error']}", file=sys.stderr)
-        if summary.get("convergence"):
-            for g, f in summary["convergence"].items():
-                o = f["order"]
-                print(f"  convergence {g}: order {o:.2f}" if o is not None else
-                      f"  convergence {g}: no fit", file=sys.stderr)
+        _print_summary(summary, study, out)
     if summary["interrupted"]:
         from ..signals import exit_status, signal_name
 

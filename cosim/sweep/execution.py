@@ -22,11 +22,13 @@ from ..scenario import ScenarioError
 from .analysis import convergence_analysis, make_plots
 from .isolation import execute_run
 from .journal import (FAILED, JOURNAL, PLOTS_DIR, RUN_STATUSES, SIGNALS_DIR, Journal,
-                      atomic_write, finished_rows, prepare_output, read_journal, write_tables)
+                      atomic_write, end_fragment, finished_rows, prepare_output, read_journal,
+                      write_tables)
 from .study import Study, StudyError
 from .task import make_task
 
-__all__ = ["sweep", "run_serial", "run_dask", "local_workers", "LOST_RESUBMITS"]
+__all__ = ["sweep", "run_serial", "run_dask", "local_workers", "LOST_RESUBMITS",
+           "check_scheduler_address", "check_workers", "connect_scheduler"]
 
 #: How often a run is submitted again whose worker died under it: its result lost with the
 #: worker, or a child-process run on a worker that another run took down.
@@ -430,17 +432,113 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     ``client``: an existing ``distributed.Client`` to use (else ``scheduler`` or a
     LocalCluster of ``workers`` processes, default the machine's cores)."""
     out = Path(out)
-    if scheduler is not None and client is None:
+    remote = scheduler is not None and client is None and not serial
+    if remote:
         check_scheduler_address(scheduler)
+    check_workers(workers)
     worker_start_method()  # refuses a bad COSIM_WORKER_START before anything is written
     try:
         check_output_dir(out)
     except ScenarioError as e:
         raise StudyError(str(e)) from None
-    with locked(out, "cosim sweep"):
-        return _sweep(study, out, scheduler=scheduler, workers=workers, force=force,
-                      retry_failed=retry_failed, isolation=isolation, serial=serial,
-                      plots=plots, quiet=quiet, client=client)
+    if remote:  # connected (or refused, exit 2) before anything is written
+        client = connect_scheduler(scheduler)
+        if workers is not None:
+            print(f"cosim sweep: --workers {workers} is the size of a local cluster; ignored "
+                  f"with --scheduler (the cluster's own workers run the study)",
+                  file=sys.stderr)
+    try:
+        with locked(out, "cosim sweep"):
+            return _sweep(study, out, scheduler=scheduler, workers=workers, force=force,
+                          retry_failed=retry_failed, isolation=isolation, serial=serial,
+                          plots=plots, quiet=quiet, client=client)
+    finally:
+        if remote:
+            client.close(timeout=10)
+
+
+#: ``--workers N`` is refused above this many times the CPUs this process may use: the runs
+#: are CPU-bound, more local worker processes than that only share the same cores (and each
+#: costs a process and its memory); a larger cluster is started apart and given by --scheduler
+MAX_WORKERS_PER_CPU = 4
+
+
+def check_workers(workers: int | None) -> None:
+    """Refuse a local cluster size below 1 or above :data:`MAX_WORKERS_PER_CPU` x the CPUs
+    (StudyError)."""
+    if workers is None:
+        return
+    cpus = local_workers()
+    limit = MAX_WORKERS_PER_CPU * cpus
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise StudyError(f"--workers {workers!r}: expected a positive integer")
+    if workers > limit:
+        raise StudyError(f"--workers {workers}: at most {limit} local workers ("
+                         f"{MAX_WORKERS_PER_CPU} x the {cpus} CPU(s) this process may use); "
+                         f"for a larger cluster start dask workers and pass --scheduler")
+
+
+#: seconds to connect to a ``--scheduler`` and hear it answer as a Dask scheduler
+SCHEDULER_TIMEOUT = 10.0
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT):
+    """A ``distributed.Client`` on the scheduler at ``address``, or StudyError naming
+    --scheduler, the address and the reason: nothing listening, not a Dask scheduler, no answer
+    within ``timeout`` seconds. Nothing is written."""
+    import concurrent.futures
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    def refuse(reason: str) -> StudyError:
+        return StudyError(f"--scheduler {address}: {reason}")
+
+    host, port = parse_host_port(parse_address(address)[1])
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as e:
+        raise refuse(f"cannot connect: {e.strerror or e}") from None
+    pool = concurrent.futures.ThreadPoolExecutor(1)  # its own event loop, whatever the caller's
+    try:
+        info = pool.submit(_identity, address, timeout).result()
+    except Exception as e:  # noqa: BLE001 - anything but a scheduler's answer: refused
+        what = f"no answer as a Dask scheduler within {timeout:g} s" \
+            if isinstance(e, TimeoutError) else "its answer is not Dask's protocol" \
+            if isinstance(e, MemoryError) else f"{type(e).__name__}: {e}"
+        raise refuse(f"not a Dask scheduler ({what})") from None
+    finally:
+        pool.shutdown(wait=False)
+    if not isinstance(info, dict) or info.get("type") != "Scheduler":
+        kind = info.get("type") if isinstance(info, dict) else type(info).__name__
+        raise refuse(f"answers as {kind!r}, not as a Dask scheduler")
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=f"{timeout:g}s")
+    except Exception as e:  # noqa: BLE001
+        raise refuse(f"cannot connect: {type(e).__name__}: {e}") from None
+    if not client.scheduler_info().get("workers"):
+        print(f"cosim sweep: the scheduler at {address} has no workers yet; the runs wait "
+              f"for some (start dask workers on it)", file=sys.stderr)
+    return client
+
+
+def _identity(address: str, timeout: float) -> dict:
+    """The ``identity`` of the Dask server at ``address``, within ``timeout`` seconds."""
+    import asyncio
+
+    from distributed.core import rpc
+
+    async def ask():
+        r = rpc(address, timeout=timeout)
+        try:
+            return await r.identity()
+        finally:
+            await r.close_rpc()
+
+    return asyncio.run(asyncio.wait_for(ask(), timeout))
 
 
 def check_scheduler_address(address: str) -> None:
@@ -449,16 +547,39 @@ def check_scheduler_address(address: str) -> None:
     from distributed.comm.addressing import parse_address, parse_host_port
     from distributed.comm.registry import get_backend
 
-    allowed = "allowed: SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    allowed = (f"allowed: SCHEME://HOST:PORT with SCHEME {', '.join(SCHEDULER_SCHEMES)} and "
+               f"PORT 1-65535, e.g. tcp://127.0.0.1:8786")
     if not isinstance(address, str) or not address.strip():
         raise StudyError(f"--scheduler {address!r}: empty; {allowed}")
     try:
         scheme, loc = parse_address(address)
+        if scheme not in SCHEDULER_SCHEMES:
+            raise ValueError(f"scheme {scheme!r} cannot reach a scheduler in another process")
         get_backend(scheme)
-        if scheme in ("tcp", "tls"):
-            parse_host_port(loc)
+        host, port = parse_host_port(loc)
+        if not isinstance(port, int) or not 1 <= port <= 65535:
+            raise ValueError(f"port {port} is out of range")
+        _check_host(host)
     except (ValueError, TypeError) as e:
         raise StudyError(f"--scheduler {address!r}: {e}; {allowed}") from None
+
+
+def _check_host(host: str) -> None:
+    """ValueError for a host that is no IP address nor host name."""
+    import ipaddress
+    import re
+
+    if not host:
+        raise ValueError("no host")
+    if ":" in host or re.fullmatch(r"[0-9.]+", host):  # an IPv6 or an IPv4 address
+        try:
+            ipaddress.ip_address(host)
+        except ValueError:
+            raise ValueError(f"{host!r} is not an IP address") from None
+        return
+    label = r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)"
+    if len(host) > 253 or not re.fullmatch(rf"{label}(\.{label})*\.?", host):
+        raise ValueError(f"{host!r} is not a host name")
 
 
 def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto,
@@ -467,9 +588,15 @@ def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto,
     if serial:
         run_serial(tasks, sink)
     elif client is not None:
+        if scheduler and not quiet:
+            print(f"cosim sweep: running on the cluster at {scheduler}", file=sys.stderr)
         run_dask(tasks, sink, client)
     else:
         n = workers or min(local_workers(), len(tasks))
+        if n > len(tasks):
+            print(f"cosim sweep: --workers {n} reduced to {len(tasks)}: no more workers than "
+                  f"runs to do", file=sys.stderr)
+            n = len(tasks)
         with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3,
                       start_method=start_method) as c:
             if not quiet:
@@ -482,6 +609,11 @@ def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto,
 def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, isolation,
            serial, plots, quiet, client) -> dict:
     prepare_output(study, out, force)
+    cut = end_fragment(out / JOURNAL)
+    if cut:
+        print(f"cosim sweep: {out / JOURNAL} ended in a half-written line ({cut} bytes, an "
+              f"interrupted write): ended it with a newline; that line is ignored and its run "
+              f"runs again", file=sys.stderr)
     rows = finished_rows(read_journal(out / JOURNAL))
     ids = {r.id for r in study.runs}
     rows = {k: v for k, v in rows.items() if k in ids}

@@ -23,8 +23,8 @@ from .study import Study, StudyError
 
 __all__ = ["JOURNAL", "MANIFEST", "SWEEP_CSV", "SWEEP_PARQUET", "SIGNALS_DIR", "PLOTS_DIR",
            "OUTPUT_FILES", "RUN_STATUSES", "FAILED", "Journal", "read_journal",
-           "finished_rows", "write_tables", "prepare_output", "json_safe", "clean_number",
-           "atomic_write"]
+           "finished_rows", "write_tables", "prepare_output", "end_fragment", "json_safe",
+           "clean_number", "atomic_write"]
 
 JOURNAL = "runs.jsonl"
 MANIFEST = "study.json"
@@ -91,6 +91,7 @@ class Journal:
         line = json.dumps(json_safe(row), allow_nan=False)
         with self._errors():
             if self._f is None:
+                end_fragment(self.path)  # never append onto a half-written line
                 self._f = open(self.path, "a", encoding="utf-8")
             self._f.write(line + "\n")
             self._f.flush()
@@ -127,6 +128,31 @@ class Journal:
                 with contextlib.suppress(OSError):
                     f.close()
             raise WriteError(self.path, e) from None
+
+
+def end_fragment(path: Path) -> int:
+    """End the journal's half-written last line (a write cut short by a full disk, a power
+    loss, a killed client) with a newline, so that the next row starts a line of its own; the
+    fragment stays in the file and is ignored by :func:`read_journal` (its run runs again).
+    Returns the fragment's length in bytes (0: the file ends in a newline or is absent)."""
+    path = Path(path)
+    try:
+        with open(path, "rb+") as f:
+            size = f.seek(0, os.SEEK_END)
+            if size == 0:
+                return 0
+            f.seek(size - 1)
+            if f.read(1) == b"\n":
+                return 0
+            block = min(size, 1 << 20)
+            f.seek(size - block)
+            tail = f.read(block)
+            f.write(b"\n")
+            f.flush()
+            os.fsync(f.fileno())
+    except FileNotFoundError:
+        return 0
+    return len(tail) - (tail.rfind(b"\n") + 1)
 
 
 def read_journal(path: Path) -> list[dict]:
@@ -235,6 +261,20 @@ def _describe_change(old: dict, new: dict) -> str:
     return "; ".join(parts) or "the study definition differs"
 
 
+def _new_previous(out: Path) -> Path:
+    """A new directory ``out/previous-<time>`` (``-2``, ``-3``, ... when one of that second
+    exists already)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for n in range(1, 10_000):
+        dest = out / (f"previous-{stamp}" if n == 1 else f"previous-{stamp}-{n}")
+        try:
+            dest.mkdir()
+            return dest
+        except FileExistsError:
+            continue
+    raise StudyError(f"{out}: too many previous-{stamp}* directories")
+
+
 def prepare_output(study: Study, out: Path, force: bool) -> None:
     """Create the output directory and its manifest; refuse a different study (StudyError)
     unless ``force``, which moves the old results to ``previous-<time>/``."""
@@ -265,9 +305,7 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
                 f"study {h}: {change}). Refusing to mix them: choose another --output-dir, or "
                 f"pass --force to move the old results to {out}/previous-<time>/ and start "
                 f"afresh.")
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        dest = out / f"previous-{stamp}"
-        dest.mkdir()
+        dest = _new_previous(out)
         for name in OUTPUT_FILES:
             if (out / name).exists():
                 shutil.move(str(out / name), str(dest / name))

@@ -500,10 +500,12 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     rnd, random_spec = _read_random(c, data, base, grid_raw, cases_raw, base_scenario)
     if not grid_raw and not cases_raw and not rnd and "grid" not in data:
         c.add("grid", "the study defines no runs; give [grid], [[cases]] or [random]")
+    _check_run_count(c, grid_raw, cases_raw, rnd)
 
     metrics = _read_metrics(c, data)
     plots = _read_plots(c, data)
     conv = _read_convergence(c, data, grid_raw)
+    _check_metric_names(c, metrics, base, grid_raw, cases_raw, rnd)
     c.raise_if_any()
 
     timeout = head.pop("timeout")
@@ -512,6 +514,7 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
                   cases=cases, random=random_spec, plots=plots, convergence=conv,
                   metrics=metrics, raw=copy.deepcopy(data), **head)
     study.runs, study.duplicates = expand(study, base_scenario)
+    _check_after_expansion(study)
     if validate:
         validate_runs(study, base_scenario)
     return study
@@ -627,14 +630,10 @@ def _read_random(c: _Checker, data: dict, base: dict, grid_raw: dict, cases_raw:
             c.add("random.samples", f"{_fmt(n)}: expected a positive integer (number of "
                                     f"samples)")
             n = 0
-        elif n > MAX_RANDOM_SAMPLES:
-            c.add("random.samples", f"{n}: at most {MAX_RANDOM_SAMPLES} samples in a study "
-                                    f"(split a larger one into several studies with other "
-                                    f"seeds)")
-            n = 0
         seed = rnd.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            c.add("random.seed", f"{_fmt(seed)}: expected an integer")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            c.add("random.seed", f"{_fmt(seed)}: expected an integer >= 0 (numpy's "
+                                 f"default_rng takes non-negative seeds)")
             seed = 0
         params = rnd.get("parameters", {})
         if not isinstance(params, dict) or not params:
@@ -722,6 +721,87 @@ def _read_convergence(c: _Checker, data: dict, grid_raw: dict) -> dict:
             c.add("convergence.reference", f"{_fmt(ref)}: expected \"finest\" or a value of "
                                            f"the parameter")
     return conv
+
+
+#: columns every row of the sweep table has besides its parameters (docs/sweep.md, INTERFACE.md):
+#: a ``[metrics]`` entry may not take one of these names (it would replace the run's own value)
+RUN_COLUMNS = ("status", "IAE", "ISV", "max_radial_error", "stop_time", "wall_time_s", "steps",
+               "run_id", "index", "message", "failed_instance", "start_time", "algorithm",
+               "coupling", "sim_wall_time_s", "isolation", "worker", "host", "pid",
+               "finished_at", "batch", CASE_KEY)
+
+
+def _check_metric_names(c: _Checker, metrics: dict, base: dict, grid_raw: dict,
+                        cases_raw: list, rnd: dict) -> None:
+    """``[metrics]`` names that are a run's own column or an override key are refused."""
+    keys = set(base) | set(grid_raw) | {k for cs in cases_raw for k in cs}
+    params = rnd.get("parameters") if isinstance(rnd, dict) else None
+    keys |= set(params) if isinstance(params, dict) else set()
+    for name in metrics:
+        if name in RUN_COLUMNS:
+            c.add(f"metrics.{name}", f"{name!r} is a column every run already has (the run's "
+                                     f"own metric or record: {', '.join(RUN_COLUMNS)}); "
+                                     f"choose another name")
+        elif name in keys:
+            c.add(f"metrics.{name}", f"{name!r} is an override key of the study; choose "
+                                     f"another name")
+
+
+def _check_run_count(c: _Checker, grid_raw: dict, cases_raw: Any, rnd: dict) -> None:
+    """Refuse a study of more than :data:`MAX_RUNS` runs from the product of its sizes, before
+    anything is expanded."""
+    sizes = [(f"grid {k!r}", len(v)) for k, v in grid_raw.items()
+             if isinstance(v, list) and v]
+    if isinstance(cases_raw, list) and cases_raw:
+        sizes.append(("cases", len(cases_raw)))
+    n = rnd.get("samples") if isinstance(rnd, dict) else None
+    if isinstance(n, int) and not isinstance(n, bool) and n > 0:
+        sizes.append(("random samples", n))
+    total = math.prod(v for _, v in sizes)
+    if total > MAX_RUNS:
+        c.add("grid" if grid_raw else "random.samples" if n else "cases",
+              f"the study makes {' x '.join(str(v) for _, v in sizes)} = {total} runs "
+              f"({', '.join(f'{w}: {v}' for w, v in sizes)}); at most {MAX_RUNS} runs in a "
+              f"study (grid points x cases x random samples): split it into several studies, "
+              f"each with its own --output-dir")
+
+
+def _check_after_expansion(study: Study) -> None:
+    """``[convergence]`` and ``[plots]`` against the study's runs (their keys must be swept,
+    the reference a value of the parameter). Raises StudyError."""
+    c = _Checker(str(study.path))
+    conv = study.convergence
+    plots = study.plots
+    if not conv and not plots.get("x") and not plots.get("lines"):
+        return
+    swept = study.swept
+    if conv:
+        p = conv["parameter"]
+        values = study.grid.get(p, [])
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            c.add("convergence.parameter", f"{p!r} takes the values {_fmt(values)}; expected "
+                                           f"numbers (a step)")
+        ref = conv.get("reference", "finest")
+        if ref != "finest" and values and not any(
+                isinstance(v, (int, float)) and math.isclose(float(v), float(ref),
+                                                             rel_tol=1e-9) for v in values):
+            c.add("convergence.reference", f"{_fmt(ref)} is not a value of {p} (its grid "
+                                           f"values: {_fmt(values)}); allowed: \"finest\" or "
+                                           f"one of them")
+        for g in conv.get("group", []):
+            if g == p or g not in study.parameters:
+                c.add("convergence.group", f"{g!r} is not a key of the study other than {p}"
+                                           f"{_suggest(g, swept)} (swept keys: "
+                                           f"{', '.join(k for k in swept if k != p) or 'none'})")
+    nolines = set(study.derived) | set(study.sampled)
+    for key in ("x", "lines"):
+        for k in plots.get(key, []):
+            ok = k in swept and not (key == "lines" and k in nolines)
+            if not ok:
+                allowed = [x for x in swept if key == "x" or x not in nolines]
+                c.add(f"plots.{key}", f"{k!r} is not a swept key{_suggest(k, allowed)} "
+                                      f"(allowed: {', '.join(allowed) or 'none'})")
+    c.raise_if_any()
 
 
 def _check_distribution(c: _Checker, where: str, dist: Any) -> bool:
@@ -942,7 +1022,11 @@ def _evaluate(e: Expr, values: dict[str, float]) -> float:
                 return a * b
             if op is ast.Div:
                 return a / b
-            return a ** b
+            v = a ** b
+            if isinstance(v, complex):  # a negative number to a fractional power
+                raise ValueError(f"({a!r}) ** {b!r} is not a real number (a negative base "
+                                 f"to a fractional power); allowed: real results only")
+            return v
         if isinstance(node, ast.UnaryOp):
             v = ev(node.operand)
             return -v if isinstance(node.op, ast.USub) else v
@@ -1127,7 +1211,11 @@ class _Resolver:
                         values[name] = self._number_in(self._scenario(plain), name, where)
                 try:
                     x = _evaluate(v, values)
-                except (ZeroDivisionError, OverflowError, ValueError) as e:
+                except OverflowError:
+                    raise ScenarioError(f"{where}: overflow with {_describe(values)}: the "
+                                        f"result is beyond the range of a float (about "
+                                        f"1.8e308)") from None
+                except (ZeroDivisionError, ValueError) as e:
                     raise ScenarioError(f"{where}: cannot be computed with "
                                         f"{_describe(values)}: {e}") from None
                 if not math.isfinite(x):
@@ -1146,9 +1234,13 @@ class _Resolver:
 
 MAX_PROBLEMS = 20
 
-MAX_RANDOM_SAMPLES = 100_000
-"""the largest ``[random] samples`` (docs/sweep.md): a study's runs are made in memory, and
-the journal and tables hold one row per run"""
+MAX_RUNS = 1_000_000
+"""the most runs a study may make: grid points x cases x random samples, checked before the
+runs are expanded (docs/sweep.md, "Validation"): a study's runs are made and validated in
+memory, and the journal and tables hold one row per run"""
+MAX_RANDOM_SAMPLES = MAX_RUNS
+"""the largest ``[random] samples``: the same limit, on the product (kept for callers of the
+old name)"""
 
 
 def validate_runs(study: Study, base: Scenario | None = None) -> None:

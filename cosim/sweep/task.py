@@ -48,7 +48,7 @@ def run_in_process(task: dict) -> dict:
     ``task``: ``{"run_id", "index", "scenario": path, "overrides": {...}, "signals": [...]}``.
     Returns ``{"row": {...}, "signals": {"time": array, name: array, ...} | None}``."""
     from .. import master
-    from ..scenario import ScenarioError, load_hook
+    from ..scenario import ScenarioError
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {"run_id": task["run_id"], "index": task["index"],
@@ -62,31 +62,19 @@ def run_in_process(task: dict) -> dict:
                 row["sim_wall_time_s"] = v
             elif _scalar(v):
                 row[k] = clean_number(v)
-        errors = []
-        # a hook may write files: a scratch directory, made only when there are hooks (in
-        # the process's own directory: removed with it, also when a killed worker leaves it)
-        with (tempfile.TemporaryDirectory(prefix="sweep-run-", dir=process_tmp_dir())
-              if s.postprocess else contextlib.nullcontext("")) as tmp:
-            for spec in s.postprocess:
-                try:
-                    extra = call_hook(load_hook(spec, s.base_dir), result, Path(tmp),
-                                      plots=False, scenario=s)
-                except Exception as e:  # noqa: BLE001 - reported in the row
-                    errors.append(f"postprocess hook {spec}: {type(e).__name__}: {e}")
-                    continue
-                for k, v in extra.items():
-                    # a row is flat: a table of metrics becomes key_subkey (units: text)
-                    if isinstance(v, dict) and k not in ("units",):
-                        for k2, v2 in v.items():
-                            if _scalar(v2):
-                                row[f"{k}_{k2}"] = clean_number(v2)
-                    elif _scalar(v):
-                        row[k] = clean_number(v)
-        if errors:
-            row["message"] = "; ".join(filter(None, [row.get("message"), *errors]))
-            if row["status"] == "ok":
-                row["status"] = "error"
+        if not getattr(result, "initialized", True):
+            # the FMUs refused their values: nothing ran, so no metric (empty in the tables,
+            # not the 0.0 of an empty record, which would read as a perfect run)
+            row["wall_time_s"] = time.perf_counter() - t0
+            return {"row": row, "signals": None}
+        _hook_metrics(s, result, row)
         for mname, m in (task.get("metrics") or {}).items():
+            if mname in row:  # a hook's metric of that name: kept, never replaced
+                row["message"] = "; ".join(filter(None, [
+                    row.get("message"), f"[metrics] {mname}: the scenario's postprocess hook "
+                    f"gives a metric of that name; the hook's value is kept (rename the "
+                    f"study's metric)"]))
+                continue
             row[mname] = signal_metric(result, m)
         names = task.get("signals") or []
         if names:
@@ -100,6 +88,37 @@ def run_in_process(task: dict) -> dict:
         row["status"], row["message"] = "error", f"{type(e).__name__}: {e}\n{tb}"
     row["wall_time_s"] = time.perf_counter() - t0
     return {"row": row, "signals": signals}
+
+
+def _hook_metrics(s, result, row: dict) -> None:
+    """The scenario's postprocess hooks' metrics into ``row`` (flat); a failing hook is
+    reported in the row's message and makes its status error."""
+    from ..scenario import load_hook
+
+    errors = []
+    # a hook may write files: a scratch directory, made only when there are hooks (in
+    # the process's own directory: removed with it, also when a killed worker leaves it)
+    with (tempfile.TemporaryDirectory(prefix="sweep-run-", dir=process_tmp_dir())
+          if s.postprocess else contextlib.nullcontext("")) as tmp:
+        for spec in s.postprocess:
+            try:
+                extra = call_hook(load_hook(spec, s.base_dir), result, Path(tmp),
+                                  plots=False, scenario=s)
+            except Exception as e:  # noqa: BLE001 - reported in the row
+                errors.append(f"postprocess hook {spec}: {type(e).__name__}: {e}")
+                continue
+            for k, v in extra.items():
+                # a row is flat: a table of metrics becomes key_subkey (units: text)
+                if isinstance(v, dict) and k not in ("units",):
+                    for k2, v2 in v.items():
+                        if _scalar(v2):
+                            row[f"{k}_{k2}"] = clean_number(v2)
+                elif _scalar(v):
+                    row[k] = clean_number(v)
+    if errors:
+        row["message"] = "; ".join(filter(None, [row.get("message"), *errors]))
+        if row["status"] == "ok":
+            row["status"] = "error"
 
 
 def signal_metric(result, spec: dict) -> float | None:
