@@ -134,8 +134,8 @@ def check_run(s: Scenario, real_time: float | None = None,
         from .pacing import Pacing
 
         if not (real_time > 0 and math.isfinite(real_time)):
-            raise ScenarioError(f"real time factor {real_time!r}: must be a positive, finite "
-                                f"number")
+            raise ScenarioError(f"real time factor {real_time!r}: must be positive and "
+                                f"finite")
         if s.coupling.adaptive:
             raise ScenarioError("real-time pacing paces base steps; coupling.step_control = "
                                 "\"adaptive\" cannot be paced (allowed with --real-time: "

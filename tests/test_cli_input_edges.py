@@ -52,7 +52,7 @@ def test_an_empty_output_dir_is_refused(write_scenario, tmp_path):
 
 @pytest.mark.parametrize("extra, fragment", [
     (["--real-time", "0"], "real time factor 0.0"),
-    (["--real-time", "nan"], "real time factor nan"),
+    (["--real-time", "nan"], "real time factor nan: must be positive and finite"),
     (["--real-time", "1", "--step-control", "adaptive"], "step_control = \"adaptive\""),
 ])
 def test_run_options_refused_by_the_run_leave_no_directory(write_scenario, tmp_path, extra,

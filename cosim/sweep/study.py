@@ -759,7 +759,9 @@ def _check_run_count(c: _Checker, grid_raw: dict, cases_raw: Any, rnd: dict) -> 
         sizes.append(("random samples", n))
     total = math.prod(v for _, v in sizes)
     if total > MAX_RUNS:
-        c.add("grid" if grid_raw else "random.samples" if n else "cases",
+        biggest = max(sizes, key=lambda wv: wv[1])[0]  # the field to shrink first
+        c.add("random.samples" if biggest == "random samples" else
+              "cases" if biggest == "cases" else "grid",
               f"the study makes {' x '.join(str(v) for _, v in sizes)} = {total} runs "
               f"({', '.join(f'{w}: {v}' for w, v in sizes)}); at most {MAX_RUNS} runs in a "
               f"study (grid points x cases x random samples): split it into several studies, "
