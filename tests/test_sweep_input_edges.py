@@ -28,8 +28,14 @@ scenario = "{REPO / 'scenarios' / 'paper.toml'}"
 "simulation.duration" = 0.02
 """
 
-pytestmark = pytest.mark.skipif(not (REPO / "build" / "fmus" / "BiglidePlant.fmu").exists(),
-                                reason="the paper's FMUs are not built")
+@pytest.fixture(scope="module", autouse=True)
+def paper_fmus_built():
+    """The paper's FMUs in build/fmus (the studies' scenario names them there); built if
+    missing or stale, as `cosim run` would (a clean checkout has none)."""
+    import subprocess
+
+    p = subprocess.run([COSIM, "build"], capture_output=True, text=True, timeout=900, cwd=REPO)
+    assert p.returncode == 0, p.stderr[-2000:]
 
 
 def write(tmp_path: Path, body: str, name: str = "study.toml", base: str = "") -> Path:
