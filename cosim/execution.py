@@ -286,9 +286,6 @@ def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
     try:
         for n in range(N + 1):
             t = t0 + n * base
-            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop at this point
-                raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
-                                              f"at t = {clean_time(t)!r}")
             if n == N:
                 # final communication point: every instance is at the stop time
                 sample(order)
@@ -299,6 +296,9 @@ def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
                 sample(reads)
             if is_rec:
                 record(t)
+            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop here, this point's row kept
+                raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
+                                              f"at t = {clean_time(t)!r}")
             if n == next_progress:
                 progress(clean_time(t), t0, s.stop_time)
                 next_progress += every

@@ -68,8 +68,9 @@ def test_run_interrupted_keeps_rows(tmp_path, sig, code):
     assert m["failed_instance"] is None  # not blamed on an FMU
     assert 0 < m["stop_time"] < 60
     data = read_csv(out / "results.csv")
-    assert len(data["time"]) == m["steps"]  # every row up to the time reached
-    assert data["time"][-1] == pytest.approx(m["stop_time"] - 1e-4)
+    # every row up to the time reached, that one included (its outputs were computed)
+    assert len(data["time"]) == m["steps"] + 1
+    assert data["time"][-1] == m["stop_time"]  # (it was one base step short)
     assert not list(out.glob("*.tmp")) and not (out / locks.LOCK_FILE).exists()
 
 

@@ -183,7 +183,8 @@ def test_an_interrupt_stops_the_c_loop_with_its_rows(write_scenario, monkeypatch
     finally:  # deferred() keeps the signal seen for its caller: clear it for the next runs
         signals.STATE.signum = signals.STATE.count = 0
     assert r.status == "interrupted", r.message
-    assert 0 < r.steps < 200000 and len(r.time) == r.steps
+    # the rows end at the point reached (its row recorded before the loop stopped)
+    assert 0 < r.steps < 200000 and len(r.time) == r.steps + 1 and r.time[-1] == r.stop_time
     assert np.all(np.isfinite(r.values))
 
 

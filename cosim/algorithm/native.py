@@ -232,7 +232,9 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
     pp = ctypes.byref(p)
     try:
         while n < N:
-            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop at this point
+            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop here, this point's row kept
+                if resume == 0:  # (else the C loop recorded this point already)
+                    _record_point(rec, sched, n, t0 + n * base)
                 raise _interrupted(t0 + n * base)
             try:
                 code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume, BUDGET)
@@ -268,6 +270,16 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
     if progress is not None:
         progress(clean_time(s.stop_time), t0, s.stop_time)
     return N
+
+
+def _record_point(rec, sched, n: int, t: float) -> None:
+    """Record the row of base step ``n`` (its phase's reads and record) when the loop stops
+    there before the C loop has: the rows then end where the instances are."""
+    due, reads, is_rec = sched.phases[n % sched.period]
+    if is_rec:
+        if reads:
+            rec.sample(reads)
+        rec.record(t)
 
 
 def _interrupted(t: float) -> Stop:
