@@ -81,8 +81,7 @@ def _not_finite(law: str, results: dict, names, values, body) -> str:
     or model parameters far beyond the robot's (a velocity of 1e155 m/s, a mass of 1e300 kg)."""
     got = ", ".join(f"{k}={v!r}" for k, v in results.items() if not math.isfinite(v))
     inputs = ", ".join(f"{n}={v!r}" for n, v in zip(names, values))
-    model = ", ".join(f"{n}={getattr(body, n)!r}" for n in ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2")
-                      if hasattr(body, n))
+    model = ", ".join(f"{n}={getattr(body, n)!r}" for n in ("a", "m1", "m2", "ms1", "ms2", "J1", "J2"))
     return (f"{law} law: the command is not finite ({got}) at the finite inputs {inputs}, with the nominal "
             f"model {model}: inputs or parameters beyond what the law's arithmetic can hold (allowed: values of "
             f"a robot's scale, for which the command is finite)")

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution", "output_dir_argument",
-           "check_result_size", "check_output_dir", "preflight"]
+__all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution",
+           "output_dir_argument", "check_result_size", "check_output_dir", "preflight"]
 
 MIN_STEP_ULPS = 1000
 """the base step must be at least this many floating-point spacings (ulp) of the largest of

@@ -345,9 +345,8 @@ def build_missing(s) -> list[Path]:
 
 def cmd_run(args) -> int:
     from . import plotting
-    from .scenario import load_hook
-
     from .checks import output_dir_argument
+    from .scenario import load_hook
 
     s = prepare(args, build=False)
     out = output_dir_argument(args.output_dir)

@@ -14,7 +14,7 @@ import math
 import tempfile
 from pathlib import Path
 
-from .scenario import ScenarioError
+from .schema import ScenarioError, repeated
 
 __all__ = ["read_input_csv", "build_source_fmu", "SOURCE_INSTANCE"]
 
@@ -97,7 +97,7 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     if unknown:
         raise ScenarioError(f"--input {path}: column {unknown[0]!r} is not an input of the "
                             f"model; allowed: {', '.join(inputs) or 'none'}")
-    twice = sorted({n for k, n in enumerate(names) if n in names[:k]})
+    twice = repeated(names)
     if twice:
         raise ScenarioError(f"--input {path}: column {twice[0]!r} given twice; allowed: each "
                             f"input once")

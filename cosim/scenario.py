@@ -38,7 +38,7 @@ from .coupling import Coupling, read_coupling
 from .schema import (ALGORITHMS, ALL_OUTPUTS, BUILD_KEYS, CONN_KEYS, FMU_KEYS, INSTANCE_RE,
                      OPTION_KEYS, OPTION_SIMULATION_FIELDS, POST_KEYS, RECORD_KEYS, SIM_KEYS,
                      STEP_RTOL, TOP_KEYS, VALUE_TYPES, Checker, ScenarioError)
-from .schema import fmt as _fmt, suggest as _suggest, type_name as _type_name
+from .schema import fmt as _fmt, repeated, suggest as _suggest, type_name as _type_name
 from .ssp.read import read_system
 
 __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
@@ -374,7 +374,7 @@ def _read_record(c: Checker, data: dict) -> list[str]:
         else:
             record = c.str_list(record_table, "variables", "record",
                                 f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}")
-            twice = sorted({n for i, n in enumerate(record) if n in record[:i]})
+            twice = repeated(record)
             if twice:  # a second column of the same values would be dropped without a word
                 c.add("record.variables", f"{', '.join(map(repr, twice))} listed twice; allowed: "
                                           f"each variable once")
@@ -802,9 +802,8 @@ def read_model(path: Path, origin: str):
     if md.coSimulation is None:
         raise ScenarioError(f"{origin}: {path} does not support co-simulation (FMI "
                             f"{md.fmiVersion} CoSimulation)")
-    names = [v.name for v in md.modelVariables]
-    if len(set(names)) != len(names):  # a lookup by name would find one of them
-        twice = sorted({n for n in names if names.count(n) > 1})
+    twice = repeated(v.name for v in md.modelVariables)
+    if twice:  # a lookup by name would find one of them
         raise ScenarioError(f"{origin}: {path} declares the variable(s) {', '.join(twice)} more "
                             f"than once; FMI requires unique variable names")
     return md

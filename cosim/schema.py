@@ -52,6 +52,13 @@ def suggest(word: str, choices) -> str:
     return f"; did you mean '{match[0]}'?" if match else ""
 
 
+def repeated(items) -> list:
+    """The items that occur more than once in ``items``, sorted (for a "given twice"
+    refusal: a second one would replace the first, or be dropped, without a word)."""
+    seen: set = set()
+    return sorted({x for x in items if x in seen or seen.add(x)})
+
+
 def fmt(value: Any) -> str:
     """A value as a message shows it: numbers plainly (0.0338, not np.float64(0.0338))."""
     if hasattr(value, "item") and hasattr(value, "dtype") and getattr(value, "ndim", 1) == 0:

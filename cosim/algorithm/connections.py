@@ -187,9 +187,9 @@ class Connections:
             if not all(math.isfinite(x) for x in op.buffer):
                 src, text = self.nonfinite_input(si, j)
                 if src != si:
-                    name = next(n for n, k in self.idx.items() if k == si)
                     return Stop(stop.status, src, f"its initial output {text} is not finite, "
-                                f"so {name} could not give its outputs ({stop.message})",
+                                f"so {self.insts[si].name} could not give its outputs "
+                                f"({stop.message})",
                                 stop.fmi_status)
         return stop
 

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..schema import ALL_OUTPUTS, ScenarioError
+from ..schema import ALL_OUTPUTS, ScenarioError, repeated
 from . import ANNOTATION_TYPE, ANNOTATION_TYPES, FMU_TYPES, OSP_ANNOTATION_TYPE, \
     PARAMETER_TYPES, SSD_NAME
 
@@ -136,7 +136,7 @@ def _check_entries(path: Path, z: zipfile.ZipFile, size: int, where: Path) -> No
     names = z.namelist()
     if SSD_NAME not in names:
         raise ScenarioError(f"{path}: not an SSP archive (no {SSD_NAME} inside)")
-    twice = sorted({n for i, n in enumerate(names) if n in names[:i]})
+    twice = repeated(names)
     if twice:
         raise ScenarioError(f"{path}: the archive holds {', '.join(twice)} more than once; "
                             f"allowed: each entry once")

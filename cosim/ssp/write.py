@@ -396,7 +396,7 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
         check_output_dir(out.parent, "--output")
         s = prepare(args)
         check_run(s)  # a scenario `cosim run` would refuse (its stop condition, its loops)
-        replaced = Path(args.output).exists()
+        replaced = out.exists()
         path = export(s, args.output, parameters=args.parameters, name=args.name)
     except (ScenarioError, ExportError) as e:
         print(f"cosim export-ssp: error: {e}", file=sys.stderr)

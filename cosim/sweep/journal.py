@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
-from .study import Study, StudyError
+from .study import FIRST_COLUMNS, LAST_COLUMNS, Study, StudyError
 
 __all__ = ["JOURNAL", "MANIFEST", "SWEEP_CSV", "SWEEP_PARQUET", "SIGNALS_DIR", "PLOTS_DIR",
            "OUTPUT_FILES", "RUN_STATUSES", "FAILED", "Journal", "read_journal",
@@ -39,9 +39,6 @@ RUN_STATUSES = ("ok", "diverged", "error", "crashed", "timeout")
 FAILED = ("error", "crashed", "timeout")
 """statuses that count as failures (and are re-run by --retry-failed)"""
 
-_FIRST_COLUMNS = ("run_id", "index")
-_LAST_COLUMNS = ("status", "message", "failed_instance", "stop_time", "steps",
-                 "sim_wall_time_s", "wall_time_s", "worker", "host", "pid", "finished_at")
 
 
 
@@ -189,10 +186,10 @@ def _table(study: Study, rows: dict[str, dict]):
     records += [r for i, r in rows.items() if i not in ids]  # (cannot happen: hash checked)
     df = pd.DataFrame.from_records(records)
     if df.empty:
-        df = pd.DataFrame(columns=list(_FIRST_COLUMNS) + study.parameters + ["status"])
+        df = pd.DataFrame(columns=list(FIRST_COLUMNS) + study.parameters + ["status"])
     params = [p for p in study.parameters if p in df.columns]
-    last = [c for c in _LAST_COLUMNS if c in df.columns]
-    first = [c for c in _FIRST_COLUMNS if c in df.columns]
+    last = [c for c in LAST_COLUMNS if c in df.columns]
+    first = [c for c in FIRST_COLUMNS if c in df.columns]
     metrics = [c for c in df.columns if c not in set(first) | set(params) | set(last)]
     last_meta = [c for c in last if c not in ("status", "message")]
     cols = first + params + (["status"] if "status" in df else []) + metrics + \

@@ -723,12 +723,14 @@ def _read_convergence(c: _Checker, data: dict, grid_raw: dict) -> dict:
     return conv
 
 
+#: the sweep table's first and last columns (the parameters and metrics between them)
+FIRST_COLUMNS = ("run_id", "index")
+LAST_COLUMNS = ("status", "message", "failed_instance", "stop_time", "steps",
+                "sim_wall_time_s", "wall_time_s", "worker", "host", "pid", "finished_at")
 #: columns every row of the sweep table has besides its parameters (docs/sweep.md, INTERFACE.md):
 #: a ``[metrics]`` entry may not take one of these names (it would replace the run's own value)
-RUN_COLUMNS = ("status", "IAE", "ISV", "max_radial_error", "stop_time", "wall_time_s", "steps",
-               "run_id", "index", "message", "failed_instance", "start_time", "algorithm",
-               "coupling", "sim_wall_time_s", "isolation", "worker", "host", "pid",
-               "finished_at", "batch", CASE_KEY)
+RUN_COLUMNS = (*FIRST_COLUMNS, *LAST_COLUMNS, "IAE", "ISV", "max_radial_error", "start_time",
+               "algorithm", "coupling", "isolation", "batch", CASE_KEY)
 
 
 def _check_metric_names(c: _Checker, metrics: dict, base: dict, grid_raw: dict,
