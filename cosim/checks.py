@@ -14,7 +14,8 @@ from pathlib import Path
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution",
-           "output_dir_argument", "check_result_size", "check_output_dir", "preflight"]
+           "output_dir_argument", "check_result_size", "check_output_dir", "RUN_OUTPUT_FILES",
+           "check_output_files", "preflight"]
 
 MIN_STEP_ULPS = 1000
 """the base step must be at least this many floating-point spacings (ulp) of the largest of
@@ -121,9 +122,38 @@ def check_output_dir(out: Path, option: str = "--output-dir") -> None:
                             f"permission denied")
 
 
+#: the files a run writes in its output directory, besides its figures (``<instance>.csv``
+#: with ``--csv-per-instance``)
+RUN_OUTPUT_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log",
+                    "metrics.json")
+
+
+def check_output_files(out: Path, names, option: str = "--output-dir") -> None:
+    """Refuse an output directory in which one of the files ``names`` exists and is not a
+    regular file (a FIFO would block the writer, a device would be written into, a symbolic
+    link followed or replaced): :func:`cosim.datafiles.check_output_file`. Writes nothing.
+
+    Parameters
+    ----------
+    out
+        The output directory (need not exist).
+    names
+        The file names about to be written there.
+    option
+        How the message names the directory."""
+    from .datafiles import check_output_file
+
+    out = Path(out)
+    if not out.is_dir():
+        return
+    for name in names:
+        check_output_file(out / name, f"{option} {out}: output file")
+
+
 def preflight(s: Scenario, out: Path | None = None) -> None:
     """Every check above, in order."""
     check_time_resolution(s)
     if out is not None:
         check_output_dir(out)
+        check_output_files(out, RUN_OUTPUT_FILES + tuple(f"{name}.csv" for name in s.fmus))
     check_result_size(s, out)

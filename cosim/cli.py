@@ -87,6 +87,11 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
                         "time,NAME,...; linear in time)")
     p.add_argument("--no-build", action="store_true",
                    help="do not build missing FMUs even if the scenario has a [build] hook")
+    p.add_argument("--allow-hooks", action="store_true",
+                   help="run the hooks an SSP names (its stop condition, post-processing and "
+                        "plots: Python code); without it only the hooks installed packages "
+                        "register (entry points cosim.hooks) run. A scenario TOML's hooks "
+                        "always run")
     p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="run the FMI 3.0 builds of the scenario's FMUs ([build] "
                         "output_dir_fmi3; built when missing); default 2")
@@ -166,6 +171,8 @@ def prepare(args, build: bool = True) -> Any:
     ScenarioError."""
     from . import scenario as sc
 
+    # before any file is read: an SSP naming a hook is refused when it is loaded
+    sc.allow_data_file_hooks(bool(getattr(args, "allow_hooks", False)))
     path = Path(args.system) if args.system else DEFAULT_SCENARIO
     if not args.system and not path.exists():
         raise sc.ScenarioError(f"no SYSTEM given and the default scenario {path} does not "

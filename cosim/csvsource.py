@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import math
 import tempfile
 from pathlib import Path
 
+from .datafiles import open_regular
 from .schema import ScenarioError, repeated
 
 __all__ = ["read_input_csv", "build_source_fmu", "SOURCE_INSTANCE"]
@@ -82,8 +84,9 @@ def _is_number(text: str) -> bool:
 def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], list[tuple]]:
     """(times, [(input name, values), ...]); refuses (ScenarioError) a bad file."""
     path = Path(path)
+    raw = open_regular(path, "--input")  # a FIFO or a device: refused, never waited on
     try:
-        with open(path, newline="", encoding="utf-8-sig") as f:  # (a spreadsheet's BOM)
+        with io.TextIOWrapper(raw, newline="", encoding="utf-8-sig") as f:  # (a BOM)
             rows = [r for r in csv.reader(f) if r]
     except UnicodeDecodeError:
         raise ScenarioError(f"--input {path}: not UTF-8 text") from None

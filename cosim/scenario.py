@@ -45,7 +45,8 @@ __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS",
            "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
            "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
            "set_step", "option_names", "apply_option", "variant_rank", "set_times", "set_algorithm",
-           "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
+           "load_hook", "allow_data_file_hooks", "data_file_hooks_allowed", "check_data_file_hooks", "hook_fields",
+           "read_model", "check_binary", "missing_fmus", "variables_of",
            "validate"]
 
 
@@ -211,7 +212,9 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError(f"scenario path is a directory, not a file: {path}")
     if path.suffix.lower() in (".ssp", ".ssd"):
         data, root_dir = read_system(path)
-        return from_dict(data, base_dir=root_dir, source=str(path))
+        s = from_dict(data, base_dir=root_dir, source=str(path))
+        check_data_file_hooks(s)  # a data file: its hooks run only if allowed
+        return s
     return from_dict(read_toml(path), base_dir=path.resolve().parent, source=str(path))
 
 
@@ -736,6 +739,62 @@ def set_algorithm(s: Scenario, algorithm: str) -> None:
 # --------------------------------------------------------------------------------------
 # hooks
 
+#: whether the hooks a data file (an SSP or SSD) names may run: set from the command line's
+#: ``--allow-hooks`` (:func:`allow_data_file_hooks`); a scenario TOML's hooks always run
+_DATA_FILE_HOOKS = {"allowed": False}
+
+
+def allow_data_file_hooks(allowed: bool = True) -> None:
+    """Let the hooks named by data files (SSP, SSD) run in this process, or not (the default).
+
+    Parameters
+    ----------
+    allowed
+        True for ``--allow-hooks``: every hook an SSP names is imported and run, as a scenario
+        TOML's are. False: only the hooks installed packages register
+        (:func:`cosim.datafiles.registered_hooks`)."""
+    _DATA_FILE_HOOKS["allowed"] = bool(allowed)
+
+
+def data_file_hooks_allowed() -> bool:
+    """Whether :func:`allow_data_file_hooks` allowed them (passed on to a sweep's workers)."""
+    return _DATA_FILE_HOOKS["allowed"]
+
+
+def hook_fields(s: Scenario) -> list[tuple[str, str]]:
+    """``[(field, "module:function"), ...]``: every hook the scenario names."""
+    return ([("simulation.stop_condition", s.stop_condition)] if s.stop_condition else []) + \
+        [("postprocess.hooks", h) for h in s.postprocess] + \
+        [("postprocess.plots", h) for h in s.plots] + \
+        ([("build.hook", s.build_hook)] if s.build_hook else [])
+
+
+def check_data_file_hooks(s: Scenario) -> None:
+    """Refuse a scenario read from a data file (an SSP or SSD, which may come from anyone)
+    that names a hook neither registered by an installed package nor allowed on the command
+    line: importing it would run its code (docs/master.md, "What a data file may do").
+
+    Raises
+    ------
+    ScenarioError
+        Naming the hooks, where they are named and the option that allows them."""
+    from .datafiles import ALLOW_HOOKS_OPTION, HOOK_GROUP, registered_hooks
+
+    if _DATA_FILE_HOOKS["allowed"]:
+        return
+    hooks = hook_fields(s)
+    if not hooks:
+        return
+    registered = registered_hooks()
+    foreign = [(f, h) for f, h in hooks if h.replace(" ", "") not in registered]
+    if foreign:
+        named = ", ".join(f"{h!r} ({f})" for f, h in foreign)
+        raise ScenarioError(
+            f"{s.source} names the hook(s) {named}: a data file's hook runs code, so it runs "
+            f"only with {ALLOW_HOOKS_OPTION} on the command line or if an installed package "
+            f"registers it (entry points {HOOK_GROUP}: "
+            f"{', '.join(sorted(registered)) or 'none'}); nothing was run")
+
 
 def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
     """Resolve ``"module:function"`` (or ``"path/to/file.py:function"``, relative to the
@@ -787,10 +846,19 @@ def read_model(path: Path, origin: str):
 
     Parsed once per file version and process (a sweep worker validates every run's
     scenario: the XML parse was a third of a short run); callers must not modify it."""
+    import zipfile
+
     if not path.exists():
         raise ScenarioError(f"{origin}: FMU file not found: {path}")
     if not path.is_file():
         raise ScenarioError(f"{origin}: not a file: {path}")
+    try:  # the archive's directory first: one FMU, that unpacks within bounds
+        _zip_names(_file_key(path))
+    except (OSError, zipfile.BadZipFile) as e:
+        raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
+                            f"{type(e).__name__}: {e}") from None
+    except ScenarioError as e:
+        raise ScenarioError(f"{origin}: {e}") from None
     try:
         md = _model_description(_file_key(path))
     except Exception as e:  # noqa: BLE001 - any failure means a corrupt FMU
@@ -823,6 +891,8 @@ def check_binary(path: Path, md, origin: str) -> None:
         names = _zip_names(_file_key(path))
     except (OSError, zipfile.BadZipFile) as e:
         raise ScenarioError(f"{origin}: cannot read FMU {path}: {e}") from None
+    except ScenarioError as e:
+        raise ScenarioError(f"{origin}: {e}") from None
     if member not in names:
         plats = sorted({n.split("/")[1] for n in names
                         if n.startswith("binaries/") and n.count("/") >= 2})
@@ -832,9 +902,17 @@ def check_binary(path: Path, md, origin: str) -> None:
 
 @functools.lru_cache(maxsize=64)
 def _zip_names(key: tuple) -> frozenset:
+    """The entry names of an FMU, once its directory is checked (one modelDescription.xml, no
+    colliding entries, unpacks within the bounds of :func:`cosim.datafiles.check_zip`);
+    ScenarioError otherwise (not cached: checked again next time)."""
+    import tempfile
     import zipfile
 
-    with zipfile.ZipFile(key[0]) as z:
+    from .datafiles import check_zip, open_regular
+
+    with open_regular(key[0], "FMU") as f, zipfile.ZipFile(f) as z:
+        check_zip(key[0], z, "FMU", "modelDescription.xml", tempfile.gettempdir(),
+                  size=key[1])
         return frozenset(z.namelist())
 
 

@@ -110,6 +110,7 @@ def test_damaged_and_duplicated_archive_entries_are_refused(ssp, tmp_path):
 def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_path,
                                                                       monkeypatch):
     from cosim.schema import ScenarioError
+    from cosim import datafiles
     from cosim.ssp import read
 
     bomb = tmp_path / "bomb.ssp"
@@ -117,7 +118,7 @@ def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_p
         for i in zi.infolist():
             zo.writestr(i.filename, zi.read(i))
         zo.writestr("resources/zeros.bin", bytes(8 << 20))  # 8 MiB of zeros: about 8 kB
-    monkeypatch.setattr(read, "MAX_EXPANSION", 2)  # 2 x max(size, 1 MiB) = 2 MiB here
+    monkeypatch.setattr(datafiles, "MAX_EXPANSION", 2)  # 2 x max(size, 1 MiB) = 2 MiB here
     with pytest.raises(ScenarioError, match="unpacks to .* allowed: at most 2x"):
         read.read_system(bomb)
 

@@ -46,6 +46,14 @@ def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
     if d is not None and Path(d).is_dir():
         return d
     target = process_tmp_dir(workdir) / f"{len(_UNZIPPED)}_{path.stem}"
+    import zipfile
+
+    from ..datafiles import check_zip, open_regular
+
+    # the bounds a scenario's validation checks already (cosim.scenario.read_model), for the
+    # callers that unzip without it: nothing is written for an archive that is not one FMU
+    with open_regular(path, "FMU") as f, zipfile.ZipFile(f) as z:
+        check_zip(path, z, "FMU", "modelDescription.xml", target.parent, size=st.st_size)
     d = extract(str(path), unzipdir=str(target))
     _UNZIPPED[key] = d
     return d

@@ -41,7 +41,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..schema import ALL_OUTPUTS, ScenarioError, repeated
+from ..datafiles import check_zip, open_regular
+from ..schema import ALL_OUTPUTS, ScenarioError
 from . import ANNOTATION_TYPE, ANNOTATION_TYPES, FMU_TYPES, OSP_ANNOTATION_TYPE, \
     PARAMETER_TYPES, SSD_NAME
 
@@ -97,22 +98,30 @@ def _float(text: str | None, where: str) -> float | None:
 
 def extract_ssp(path: Path) -> Path:
     """Unpack an .ssp once per process and content into the process's temporary directory
-    (:func:`cosim.fmi.files.process_tmp_dir`, removed with it); returns that directory."""
+    (:func:`cosim.fmi.files.process_tmp_dir`, removed with it); returns that directory.
+
+    The archive is read only if it is a regular file (a FIFO would block) and unpacked only if
+    its directory passes :func:`cosim.datafiles.check_zip` (nothing is written otherwise)."""
+    import io
+
     from ..fmi.files import process_tmp_dir
 
-    data = path.read_bytes()
+    with open_regular(path, "SSP file") as f:
+        data = f.read()
     digest = hashlib.sha1(data).hexdigest()[:16]
     target = process_tmp_dir() / f"ssp-{digest}"
     if (target / SSD_NAME).exists():
         return target
     try:
-        with zipfile.ZipFile(path) as z:
-            _check_entries(path, z, len(data), target.parent)
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            check_zip(path, z, "SSP", SSD_NAME, target.parent, size=len(data))
             tmp = Path(tempfile.mkdtemp(prefix="ssp-", dir=target.parent))
             z.extractall(tmp)
     except zipfile.BadZipFile as e:
         raise ScenarioError(f"{path}: not an SSP archive ({e})") from None
     except (zlib.error, EOFError, RuntimeError, NotImplementedError, ValueError) as e:
+        if isinstance(e, ScenarioError):
+            raise
         # a damaged entry (a bad deflate stream, a CRC), an encrypted or unsupported one
         raise ScenarioError(f"{path}: a damaged SSP archive: {type(e).__name__}: {e}") from None
     try:
@@ -120,32 +129,6 @@ def extract_ssp(path: Path) -> Path:
     except OSError:  # another process was quicker
         pass
     return target if (target / SSD_NAME).exists() else tmp
-
-
-#: An archive unpacks to at most this many times its own size (an SSP stores its FMUs, which are
-#: zip files already: about 1x; a zip bomb, 1000x and more)
-MAX_EXPANSION = 100
-
-
-def _check_entries(path: Path, z: zipfile.ZipFile, size: int, where: Path) -> None:
-    """Refuse what extraction would get wrong without a word: no SSD, an entry name given
-    twice (the last would win), more data than :data:`MAX_EXPANSION` x the archive or than the
-    disk holds."""
-    import shutil
-
-    names = z.namelist()
-    if SSD_NAME not in names:
-        raise ScenarioError(f"{path}: not an SSP archive (no {SSD_NAME} inside)")
-    twice = repeated(names)
-    if twice:
-        raise ScenarioError(f"{path}: the archive holds {', '.join(twice)} more than once; "
-                            f"allowed: each entry once")
-    total = sum(i.file_size for i in z.infolist())
-    free = shutil.disk_usage(where).free
-    if total > MAX_EXPANSION * max(size, 1 << 20) or total > free:
-        raise ScenarioError(f"{path}: unpacks to {total} bytes from {size} (free in {where}: "
-                            f"{free}); allowed: at most {MAX_EXPANSION}x the archive's size "
-                            f"(at least {MAX_EXPANSION} MiB), within the free space")
 
 
 def _reference(root_dir: Path, ref: str, where: str, contained: bool) -> str:
@@ -171,7 +154,8 @@ def read_ssd(path: str | Path) -> tuple[ET.Element, Path]:
         root_dir = path.resolve().parent
         ssd = path
     try:
-        return ET.parse(ssd).getroot(), root_dir
+        with open_regular(ssd, "system structure") as f:  # a FIFO would block the parser
+            return ET.parse(f).getroot(), root_dir
     except (ET.ParseError, OSError) as e:
         raise ScenarioError(f"{path}: cannot read the system structure: {e}") from None
 
@@ -239,7 +223,8 @@ def _component_bindings(comp, root_dir: Path, where: str, contained: bool = Fals
         if b.get("source"):
             ssv_path = root_dir / _reference(root_dir, b.get("source"), where, contained)
             try:
-                ps = ET.parse(ssv_path).getroot()
+                with open_regular(ssv_path, f"{where}: parameter file") as f:
+                    ps = ET.parse(f).getroot()
             except (ET.ParseError, OSError) as e:
                 raise ScenarioError(f"{where}: cannot read {ssv_path}: {e}") from None
         else:
@@ -441,8 +426,11 @@ def _default_base_step(fmus: dict, root_dir: Path, source: str) -> float:
 
     steps = []
     for name, spec in fmus.items():
+        fmu = root_dir / spec["path"]
+        if not fmu.is_file():  # refused by the validation (a FIFO would block the reader)
+            continue
         try:
-            md = read_model_description(str(root_dir / spec["path"]), validate=False)
+            md = read_model_description(str(fmu), validate=False)
         except Exception:  # noqa: BLE001 - reported later by validation
             continue
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:

@@ -316,10 +316,15 @@ def _xml_bytes(tree: ET.ElementTree) -> bytes:
 def export(s, output: str | Path, *, parameters: str = "ssv", name: str | None = None) -> Path:
     """Write the (validated) scenario ``s`` as an SSP archive at ``output``; return the path.
 
-    The archive is written to a temporary file next to ``output`` and renamed into place.
-    Raises :class:`ExportError` for what SSP (or this exporter) cannot express.
+    The archive is written to a temporary file next to ``output`` and renamed into place;
+    ``output`` must be a new path or a regular file (a FIFO, a device, a symbolic link are
+    refused: :func:`cosim.datafiles.check_output_file`). Raises :class:`ExportError` for what
+    SSP (or this exporter) cannot express, ScenarioError for such an output.
     """
+    from ..datafiles import check_output_file
+
     output = Path(output)
+    check_output_file(output, "output")  # os.replace would put the archive in its place
     tree, ssv_files, members = build_ssd(s, parameters=parameters, name=name)
     output.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=output.name + ".", suffix=".tmp", dir=output.parent)
@@ -381,6 +386,7 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
     :func:`add_arguments`). Returns the exit status."""
     from ..checks import check_output_dir
     from ..cli import prepare
+    from ..datafiles import check_output_file, check_path_name
     from ..execution import check_run
 
     if not isinstance(args, argparse.Namespace):
@@ -389,10 +395,13 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
         if args.name is not None and not args.name.strip():
             raise ExportError(f"--name {args.name!r}: empty; allowed: a system name (default: "
                               f"the scenario file's stem)")
+        if args.name is not None:
+            check_path_name(args.name, "--name")  # a system name, also a file name to others
         out = Path(args.output)
         if out.is_dir() or not str(args.output).strip():
             raise ExportError(f"--output {args.output!r}: a directory; allowed: the path of "
                               f"the .ssp file to write")
+        check_output_file(out, "--output")  # a FIFO, a device, a link: left as they are
         check_output_dir(out.parent, "--output")
         s = prepare(args)
         check_run(s)  # a scenario `cosim run` would refuse (its stop condition, its loops)

@@ -44,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--dry-run", action="store_true",
                         help="validate the study and list its runs; run nothing")
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
+    parser.add_argument("--allow-hooks", action="store_true",
+                        help="run the hooks an SSP base scenario names (Python code); without "
+                             "it only the hooks installed packages register run")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     return parser
 
@@ -91,8 +94,9 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
     def err(msg: str) -> None:
         print(f"cosim sweep: error: {msg}", file=sys.stderr)
 
-    from ..scenario import ScenarioError
+    from ..scenario import ScenarioError, allow_data_file_hooks
 
+    allow_data_file_hooks(bool(getattr(args, "allow_hooks", False)))  # before any file is read
     try:
         study = load_study(args.study)
     except (StudyError, ScenarioError) as e:

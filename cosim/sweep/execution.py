@@ -16,7 +16,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..checks import check_output_dir
+from ..checks import check_output_dir, check_output_files
 from ..locks import locked
 from ..scenario import ScenarioError
 from .analysis import convergence_analysis, make_plots
@@ -24,6 +24,7 @@ from .isolation import execute_run
 from .journal import (FAILED, JOURNAL, PLOTS_DIR, RUN_STATUSES, SIGNALS_DIR, Journal,
                       atomic_write, end_fragment, finished_rows, prepare_output, read_journal,
                       write_tables)
+from .journal import MANIFEST, SWEEP_CSV, SWEEP_PARQUET
 from .study import Study, StudyError
 from .task import make_task
 
@@ -439,6 +440,8 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     worker_start_method()  # refuses a bad COSIM_WORKER_START before anything is written
     try:
         check_output_dir(out)
+        # what the sweep writes or replaces there: never a FIFO, a device or a link
+        check_output_files(out, (JOURNAL, MANIFEST, SWEEP_CSV, SWEEP_PARQUET))
     except ScenarioError as e:
         raise StudyError(str(e)) from None
     if remote:  # connected (or refused, exit 2) before anything is written

@@ -130,7 +130,8 @@ def _pre_extract(task_file: str) -> None:
         from ..fmi.files import unzip_fmu
 
         task = json.loads(Path(task_file).read_text())
-        s = apply_overrides(base_scenario(task["scenario"]), task["overrides"])
+        s = apply_overrides(base_scenario(task["scenario"], task.get("allow_hooks", False)),
+                            task["overrides"])
         for f in s.fmus.values():
             if f.path.exists():
                 unzip_fmu(f.path)

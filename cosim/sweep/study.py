@@ -520,6 +520,19 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     return study
 
 
+def _plain_name(c: _Checker, where: str, value: str) -> bool:
+    """Whether ``value`` can be one component of a path (:func:`cosim.datafiles.
+    check_path_name`); if not, the problem is added to ``c``."""
+    from ..datafiles import check_path_name
+
+    try:
+        check_path_name(value, where)
+    except ScenarioError as e:
+        c.add(where, str(e).partition(" = ")[2] or str(e))
+        return False
+    return True
+
+
 def _read_study(c: _Checker, data: dict, path: Path) -> dict:
     """``[study]``: the base scenario (``scen``, as written), name, description, isolation,
     timeout, retries, saved signals."""
@@ -537,6 +550,8 @@ def _read_study(c: _Checker, data: dict, path: Path) -> dict:
     name = st.get("name", path.stem)
     if not isinstance(name, str) or not name:
         c.add("study.name", f"{_fmt(name)}: expected a non-empty string")
+        name = path.stem
+    elif not _plain_name(c, "study.name", name):  # out/sweeps/NAME: never outside it
         name = path.stem
     description = st.get("description", "")
     if not isinstance(description, str):
@@ -606,6 +621,9 @@ def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario
             where = f"cases[{i}].{k!r}"
             if k == CASE_KEY and (not isinstance(v, str) or not v):
                 c.add(where, f"{_fmt(v)}: a case's label is a non-empty string")
+                good = False
+                continue
+            if k == CASE_KEY and not _plain_name(c, where, v):  # a label names plot files
                 good = False
                 continue
             good &= _check_value(c, where, v, expr_ok=True, key=k, scenario=base_scenario) \

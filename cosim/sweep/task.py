@@ -27,9 +27,12 @@ __all__ = ["make_task", "run_in_process", "signal_metric", "base_scenario"]
 _SCENARIO_CACHE: dict[tuple[str, float], Any] = {}
 
 
-def base_scenario(path: str):
+def base_scenario(path: str, allow_hooks: bool = False):
+    """The study's base scenario, loaded once per file version in this process;
+    ``allow_hooks``: ``cosim sweep --allow-hooks`` (an SSP's hooks allowed)."""
     from .. import scenario as sc
 
+    sc.allow_data_file_hooks(allow_hooks)
     p = Path(path)
     key = (str(p.resolve()), p.stat().st_mtime)
     if key not in _SCENARIO_CACHE:
@@ -55,7 +58,8 @@ def run_in_process(task: dict) -> dict:
                            **task["overrides"], "status": "error", "message": ""}
     signals = None
     try:
-        s = apply_overrides(base_scenario(task["scenario"]), task["overrides"])
+        s = apply_overrides(base_scenario(task["scenario"], task.get("allow_hooks", False)),
+                            task["overrides"])
         result = master.run(s)
         for k, v in result.metrics().items():
             if k == "wall_time_s":
@@ -160,7 +164,11 @@ def signal_metric(result, spec: dict) -> float | None:
 
 
 def make_task(study: Study, run: Run, isolation: str | None = None) -> dict:
+    from ..scenario import data_file_hooks_allowed
+
     return {"run_id": run.id, "index": run.index, "scenario": str(study.scenario_path.resolve()),
             "overrides": dict(run.overrides), "signals": study.signals,
             "metrics": study.metrics,
-            "isolation": isolation or study.isolation, "timeout": study.timeout}
+            "isolation": isolation or study.isolation, "timeout": study.timeout,
+            # `cosim sweep --allow-hooks`: the workers load an SSP's hooks as the parent did
+            "allow_hooks": data_file_hooks_allowed()}
