@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.hostile.corpus import PAPER, REPO, Case, check, cosim
+from tests.hostile.corpus import REPO, Case, check
 
 FMU: dict[str, Path] = {}
 """the test FMUs (tests/fmus_src), filled by the autouse fixture below"""
@@ -217,9 +217,10 @@ def quickly(seconds: float):
 
 
 def registered_ssp(tmp: Path) -> None:
-    """The paper's scenario exported: an SSP naming the project's registered hooks."""
-    p = cosim("export-ssp", PAPER, "--output", tmp / "paper.ssp", "-q", cwd=tmp)
-    assert p.returncode == 0, p.stderr
+    """An SSP naming the hooks this project registers (those its scenarios name, which
+    `cosim export-ssp` writes)."""
+    write_ssp(tmp, ssd(children='<cosim:Postprocess hook="biglide.metrics:hook"/>'
+                                '<cosim:Plot hook="biglide.plots:hook"/>'), "paper.ssp")
 
 
 # --------------------------------------------------------------------------------------
@@ -274,6 +275,11 @@ HOOKS = [
     # registered by an installed package (this project's pyproject.toml): no option needed
     Case("ssp-registered-hooks", ["check", "{tmp}/paper.ssp"], 0, r"valid",
          prepare=registered_ssp),
+    # a module that is importable but not registered: refused (os.system would be called
+    # with the run's results)
+    Case("ssp-unregistered-module-hook", ["check", "{tmp}/x.ssp"], 2, r"'os:system'",
+         prepare=lambda tmp: write_ssp(tmp, ssd(
+             children='<cosim:Postprocess hook="os:system"/>')) and None),
     # a scenario TOML is the user's own configuration: its hooks run without the option
     Case("toml-file-hook-runs", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out", "-q"], 0,
          prepare=lambda tmp: (evil(tmp), scenario(
