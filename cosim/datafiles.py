@@ -232,7 +232,7 @@ def check_path_name(value: str, what: str) -> str:
         bad = "holds a NUL character"
     if bad is not None:
         raise ScenarioError(f"{what} = {text!r}: {bad}; allowed: a plain name without '/', "
-                            f"'\\\\' or '..' (it becomes a file or directory name)")
+                            f"'\\' or '..' (it becomes a file or directory name)")
     return text
 
 

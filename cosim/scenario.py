@@ -859,6 +859,12 @@ def read_model(path: Path, origin: str):
                             f"{type(e).__name__}: {e}") from None
     except ScenarioError as e:
         raise ScenarioError(f"{origin}: {e}") from None
+    root, version = _description_root(_file_key(path))
+    if root != "fmiModelDescription" or not version:  # fmpy: an AttributeError on None
+        raise ScenarioError(f"{origin}: {path}: modelDescription.xml is not an FMI model "
+                            f"description (root element <{root}>"
+                            f"{'' if version else ' without fmiVersion'}); allowed: "
+                            f"<fmiModelDescription fmiVersion=\"2.0\" or \"3.0\" ...>")
     try:
         md = _model_description(_file_key(path))
     except Exception as e:  # noqa: BLE001 - any failure means a corrupt FMU
@@ -898,6 +904,26 @@ def check_binary(path: Path, md, origin: str) -> None:
                         if n.startswith("binaries/") and n.count("/") >= 2})
         raise ScenarioError(f"{origin}: {path} has no binary for this platform ({member}); "
                             f"platforms in the FMU: {', '.join(plats) or 'none'}")
+
+
+@functools.lru_cache(maxsize=64)
+def _description_root(key: tuple) -> tuple[str, str | None]:
+    """(local name of the root element, its ``fmiVersion``) of an FMU's modelDescription.xml,
+    read up to the root's start tag only (no entity in the content is expanded); ``("", None)``
+    when it cannot be read that far (the full parse then says why)."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from .datafiles import open_regular
+
+    try:
+        with open_regular(key[0], "FMU") as f, zipfile.ZipFile(f) as z, \
+                z.open("modelDescription.xml") as xml:
+            for _, elem in ET.iterparse(xml, events=("start",)):
+                return elem.tag.rsplit("}", 1)[-1], elem.get("fmiVersion")
+    except Exception:  # noqa: BLE001 - a damaged XML: reported by the full parse
+        return "fmiModelDescription", "?"
+    return "", None
 
 
 @functools.lru_cache(maxsize=64)

@@ -409,6 +409,13 @@ ARCHIVES = [
          r"'\.\./escape\.txt' points outside",
          prepare=lambda tmp: fmu_variant(tmp, "out.fmu", {"../escape.txt": b"x"}) and None,
          absent=["{tmp}/out", "{tmp}/escape.txt"]),
+    # finding: fmpy's AttributeError as the message ('NoneType' object has no attribute ...)
+    Case("fmu-foreign-model-description", ["inspect", "{tmp}/foreign.fmu"], 2,
+         r"modelDescription\.xml is not an FMI model description \(root element <foo> "
+         r"without fmiVersion\)",
+         prepare=lambda tmp: fmu_variant(tmp, "foreign.fmu", rename={
+             "modelDescription.xml": "resources/original.xml"}, extra={
+             "modelDescription.xml": b"<foo/>"}) and None),
     Case("fmu-nested-one-level", ["run", "{tmp}/nested.fmu", "--output-dir", "{tmp}/out"], 2,
          r"no modelDescription\.xml",
          prepare=lambda tmp: fmu_variant(tmp, "nested.fmu", rename={
