@@ -45,9 +45,9 @@ __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS",
            "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
            "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
            "set_step", "option_names", "apply_option", "variant_rank", "set_times", "set_algorithm",
-           "load_hook", "allow_data_file_hooks", "data_file_hooks_allowed", "check_data_file_hooks", "hook_fields",
-           "read_model", "check_binary", "missing_fmus", "variables_of",
-           "validate"]
+           "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
+           "validate", "allow_data_file_hooks", "data_file_hooks_allowed",
+           "check_data_file_hooks", "hook_fields"]
 
 
 # --------------------------------------------------------------------------------------
@@ -857,8 +857,8 @@ def read_model(path: Path, origin: str):
     except (OSError, zipfile.BadZipFile) as e:
         raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
                             f"{type(e).__name__}: {e}") from None
-    except ScenarioError as e:
-        raise ScenarioError(f"{origin}: {e}") from None
+    except ScenarioError as e:  # it names the file: the origin only if it says more
+        raise ScenarioError(str(e) if origin == str(path) else f"{origin}: {e}") from None
     root, version = _description_root(_file_key(path))
     if root != "fmiModelDescription" or not version:  # fmpy: an AttributeError on None
         raise ScenarioError(f"{origin}: {path}: modelDescription.xml is not an FMI model "

@@ -207,12 +207,12 @@ def bomb_in_ssp(tmp: Path) -> None:
 
 
 def quickly(seconds: float):
+    """after(): the refusal came within ``seconds`` of the input being ready (unpacking 1 GiB
+    and running would take longer; that nothing is unpacked at all:
+    test_an_fmu_out_of_bounds_is_never_unpacked)."""
     def after(tmp: Path, p) -> None:
         took = time.monotonic() - _STARTED["t"]
         assert took < seconds, f"refused after {took:.1f} s"
-        unpacked = sum(f.stat().st_size for f in Path(os.environ.get("TMPDIR", "/tmp")).glob(
-            "cosim-fmus-*/**/zeros.bin"))
-        assert unpacked == 0, f"{unpacked} bytes unpacked"
     return after
 
 
@@ -525,6 +525,30 @@ def test_an_archive_larger_than_the_free_space_is_refused(tmp_path, monkeypatch)
     monkeypatch.setattr(shutil, "disk_usage", lambda where: usage(1 << 30, 0, 1 << 30))
     with zipfile.ZipFile(path) as z:
         assert datafiles.check_zip(path, z, "FMU", "modelDescription.xml", tmp_path) > 10 << 20
+
+
+def test_an_fmu_out_of_bounds_is_never_unpacked(tmp_path, monkeypatch):
+    """The bounds are checked from the zip directory: the unzipper is never called, by the
+    validation nor by the run's own unzipping (for callers that skip the validation)."""
+    import fmpy
+
+    from cosim import scenario as sc
+    from cosim.fmi import files
+    from cosim.schema import ScenarioError
+
+    path = tmp_path / "bomb.fmu"
+    path.write_bytes(bomb_bytes())
+
+    def extract(*args, **kwargs):
+        raise AssertionError("an FMU out of bounds was unpacked")
+
+    monkeypatch.setattr(fmpy, "extract", extract)
+    with pytest.raises(ScenarioError,
+                       match=r"unpacks to 10\d{8} bytes from \d+.*at most 100x"):
+        sc.read_model(path, "fmus.bomb.path")
+    with pytest.raises(ScenarioError, match="at most 100x"):
+        files.unzip_fmu(path, workdir=tmp_path)
+    assert not list(tmp_path.glob("cosim-fmus-*/*/resources"))
 
 
 def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
