@@ -338,6 +338,15 @@ def _device(tmp: Path) -> None:
     os.mknod(tmp / "dev.ssp", 0o600 | stat.S_IFCHR, os.makedev(1, 3))  # as /dev/null
 
 
+def _socket(tmp: Path) -> None:
+    import socket
+
+    scenario(tmp)
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.bind(str(tmp / "sock.ssp"))  # the node stays after the socket is closed
+    s.close()
+
+
 def _run_dir_with(kind: str, name: str):
     def prepare(tmp: Path) -> None:
         scenario(tmp)
@@ -360,6 +369,10 @@ OUTPUTS = [
     Case("export-output-symlink", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/link.ssp"],
          2, r"a symbolic link", prepare=_symlink_to_precious("link.ssp"),
          after=precious_intact("link.ssp")),
+    Case("export-output-socket", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/sock.ssp"],
+         2, r"a socket", prepare=_socket,
+         after=lambda tmp, p: stat.S_ISSOCK(os.lstat(tmp / "sock.ssp").st_mode) or
+         pytest.fail("the socket was replaced")),
     Case("run-output-dir-fifo", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"], 2,
          r"--output-dir", prepare=lambda tmp: (scenario(tmp), fifo(tmp, "out")) and None,
          after=still_fifo("out")),
@@ -376,6 +389,11 @@ OUTPUTS = [
     Case("sweep-output-dir-fifo", ["sweep", "{tmp}/study.toml", "--serial", "-q",
                                    "--output-dir", "{tmp}/out"], 2, r"out",
          prepare=lambda tmp: (study(tmp), fifo(tmp, "out")) and None, after=still_fifo("out")),
+    Case("sweep-output-file-symlink", ["sweep", "{tmp}/study.toml", "--serial", "-q",
+                                       "--output-dir", "{tmp}/out"], 2,
+         r"sweep\.csv.*a symbolic link",
+         prepare=lambda tmp: (_symlink_to_precious("sweep.csv", "out")(tmp), study(tmp)) and None,
+         after=precious_intact("out/sweep.csv")),
     # finding: the sweep's table replaced a FIFO
     Case("sweep-output-file-fifo", ["sweep", "{tmp}/study.toml", "--serial", "-q",
                                     "--output-dir", "{tmp}/out"], 2, r"sweep\.csv.*a FIFO",
