@@ -14,6 +14,7 @@ import math
 import tempfile
 from pathlib import Path
 
+from .limits import csv_number
 from .schema import ScenarioError, repeated
 
 __all__ = ["read_input_csv", "build_source_fmu", "SOURCE_INSTANCE"]
@@ -71,12 +72,50 @@ class {cls}(Fmi2Slave):
 '''
 
 
-def _is_number(text: str) -> bool:
+def _bounded_lines(f, path: Path):
+    """The file's lines, each refused (ScenarioError naming the line and the limit) past
+    :data:`~cosim.limits.MAX_CSV_LINE_CHARS`: never more than that read into one string."""
+    from .limits import MAX_CSV_LINE_CHARS
+
+    n = 0
+    while True:
+        line = f.readline(MAX_CSV_LINE_CHARS + 1)
+        if not line:
+            return
+        n += 1
+        if len(line.rstrip("\r\n")) > MAX_CSV_LINE_CHARS:
+            raise ScenarioError(f"--input {path}: line {n}: longer than {MAX_CSV_LINE_CHARS} "
+                                f"characters; allowed: at most {MAX_CSV_LINE_CHARS} per line")
+        yield line
+
+
+def _read_rows(f, path: Path) -> list[list[str]]:
+    """The non-empty rows of the CSV file ``f``; a field past
+    :data:`~cosim.limits.MAX_CSV_FIELD_CHARS` is refused naming its line (Python's csv reader
+    would stop at 131072 with a bare csv.Error)."""
+    from .limits import MAX_CSV_FIELD_CHARS, MAX_CSV_LINE_CHARS
+
+    reader = csv.reader(_bounded_lines(f, path))
+    rows = []
+    # csv's own limit (a process-wide setting) raised to the line's for this read, so that a
+    # long field gets the message below; put back after
+    previous = csv.field_size_limit(MAX_CSV_LINE_CHARS + 2)
     try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+        for r in reader:
+            long = next((x for x in r if len(x) > MAX_CSV_FIELD_CHARS), None)
+            if long is not None:
+                raise ScenarioError(f"--input {path}: line {reader.line_num}: a field of "
+                                    f"{len(long)} characters; allowed: at most "
+                                    f"{MAX_CSV_FIELD_CHARS}")
+            if r:
+                rows.append(r)
+    except csv.Error as e:  # a quoted field never closed, a field past csv's own limit
+        raise ScenarioError(f"--input {path}: line {reader.line_num}: not CSV ({e}); allowed: "
+                            f"fields of at most {MAX_CSV_FIELD_CHARS} characters, quotes "
+                            f"closed") from None
+    finally:
+        csv.field_size_limit(previous)
+    return rows
 
 
 def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], list[tuple]]:
@@ -84,7 +123,7 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:  # (a spreadsheet's BOM)
-            rows = [r for r in csv.reader(f) if r]
+            rows = _read_rows(f, path)
     except UnicodeDecodeError:
         raise ScenarioError(f"--input {path}: not UTF-8 text") from None
     except OSError as e:
@@ -103,22 +142,41 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
                             f"input once")
     header = ["time", *names]
     data = []
+    lines = []
     for i, r in enumerate(rows[1:], start=2):
-        try:
-            values = [float(x) for x in r]
-        except ValueError:
-            k = next(k for k, x in enumerate(r) if not _is_number(x))
+        # numbers as CSV readers elsewhere read them (cosim.limits.csv_number): float() would
+        # take "1_000", " 1 ", "infinity"
+        values = [csv_number(x) for x in r]
+        if None in values:
+            k = values.index(None)
             column = header[k] if k < len(header) else f"column {k + 1}"
             raise ScenarioError(f"--input {path}: line {i}, {column}: {r[k]!r} is not a "
-                                f"number") from None
-        if len(values) != len(names) + 1 or not all(math.isfinite(v) for v in values):
+                                f"finite number; allowed: decimal numbers such as 1, -0.5, "
+                                f"2.5e-3")
+        if len(values) != len(names) + 1:
             raise ScenarioError(f"--input {path}: line {i}: expected {len(names) + 1} finite "
                                 f"numbers")
         data.append(values)
+        lines.append(i)
     time = [r[0] for r in data]
     if any(b <= a for a, b in zip(time, time[1:])):
         raise ScenarioError(f"--input {path}: the times must increase")
+    _check_interpolation(path, header, data, lines)
     return time, [(n, [r[k + 1] for r in data]) for k, n in enumerate(names)]
+
+
+def _check_interpolation(path: Path, header: list[str], data: list[list[float]],
+                         lines: list[int]) -> None:
+    """Refuse rows whose differences overflow (1.5e308 then -1.5e308): the source FMU
+    interpolates ``v0 + w * (v1 - v0)``, which would turn finite data into inf or NaN."""
+    for j in range(1, len(data)):
+        for k, (a, b) in enumerate(zip(data[j - 1], data[j])):
+            if not math.isfinite(b - a):
+                raise ScenarioError(
+                    f"--input {path}: lines {lines[j - 1]}-{lines[j]}, {header[k]}: {a!r} to "
+                    f"{b!r}: their difference is not finite (beyond about 1.8e308), so "
+                    f"interpolating between them would be; allowed: rows whose differences "
+                    f"are finite")
 
 
 def build_source_fmu(time: list[float], columns: list[tuple], dest: str | Path | None = None

@@ -43,7 +43,7 @@ from .ssp.read import read_system
 
 __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
            "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
-           "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
+           "load", "read_toml", "parse_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
            "set_step", "option_names", "apply_option", "variant_rank", "set_times", "set_algorithm",
            "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
            "validate"]
@@ -218,7 +218,7 @@ def load(path: str | Path) -> Scenario:
 def read_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            return parse_toml(f.read().decode("utf-8"), str(path))
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
     except UnicodeDecodeError as e:
@@ -226,6 +226,21 @@ def read_toml(path: Path) -> dict:
                             f"scenario is a TOML file in UTF-8") from None
     except OSError as e:
         raise ScenarioError(f"cannot read scenario {path}: {e}") from None
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """``tomllib.loads(text)``, its nesting checked first (:func:`cosim.limits.check_toml_nesting`:
+    the reader recurses once per level, a file nested thousands deep would end in a
+    RecursionError). Raises ScenarioError naming ``source`` and the limit, or
+    ``tomllib.TOMLDecodeError``."""
+    from .limits import MAX_NESTING, check_toml_nesting
+
+    check_toml_nesting(text, source)
+    try:
+        return tomllib.loads(text)
+    except RecursionError:  # deeper than the interpreter allows in a way the scan missed
+        raise ScenarioError(f"{source}: nested too deep for the TOML reader; allowed: at most "
+                            f"{MAX_NESTING} levels of arrays and inline tables") from None
 
 
 def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
@@ -567,7 +582,7 @@ def parse_value(text: str) -> Any:
     bare string."""
     text = text.strip()
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        return parse_toml(f"v = {text}", "the value")["v"]
     except tomllib.TOMLDecodeError:
         return text
 
@@ -590,7 +605,11 @@ def apply_set(s: Scenario, assignment: str) -> None:
     if inst not in s.fmus:
         raise ScenarioError(f"--set {assignment!r}: unknown instance {inst!r}"
                             f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})")
-    value = parse_value(text)
+    try:
+        value = parse_value(text)
+    except ScenarioError as e:  # nested too deep: the assignment, cut short, and why
+        shown = assignment if len(assignment) <= 60 else assignment[:60] + "..."
+        raise ScenarioError(f"--set {shown}: {e}") from None
     if not isinstance(value, VALUE_TYPES):
         raise ScenarioError(f"--set {assignment!r}: the value must be a number, a boolean or "
                             f"a string")

@@ -464,7 +464,9 @@ def load_study(path: str | Path, validate: bool = True) -> Study:
         raise StudyError(f"study path is a directory, not a file: {path}")
     try:
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            data = sc.parse_toml(f.read().decode("utf-8"), str(path))
+    except ScenarioError as e:  # nested past the limit
+        raise StudyError(str(e)) from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path}: not valid TOML: {e}") from None
     except UnicodeDecodeError as e:
@@ -963,10 +965,17 @@ def parse_expression(text: str) -> Expr:
     :data:`EXPRESSION_FUNCTIONS`. Raises :class:`ScenarioError` saying what is allowed."""
     import ast
 
+    from ..limits import MAX_EXPRESSION_CHARS, check_expression_length
+
     allowed = ("numbers, override keys (INST.VAR, options.NAME, ...), + - * / **, "
                "parentheses, " + ", ".join(f"{f}()" for f in EXPRESSION_FUNCTIONS))
+    # Python's parser and the walks below recurse once per term: bounded before parsing
+    check_expression_length(text, "expr", MAX_EXPRESSION_CHARS)
     try:
         tree = ast.parse(text.strip(), mode="eval")
+    except (RecursionError, MemoryError):  # deeper than the parser allows within the limit
+        raise ScenarioError(f"expr = {text[:60]!r}...: nested too deep for the parser; "
+                            f"allowed: fewer parentheses or terms") from None
     except SyntaxError as e:
         raise ScenarioError(f"expr = {text!r}: not an expression ({e.msg}); allowed: "
                             f"{allowed}") from None
