@@ -150,8 +150,8 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
         if None in values:
             k = values.index(None)
             column = header[k] if k < len(header) else f"column {k + 1}"
-            raise ScenarioError(f"--input {path}: line {i}, {column}: {r[k]!r} is not a "
-                                f"finite number; allowed: decimal numbers such as 1, -0.5, "
+            raise ScenarioError(f"--input {path}: line {i}, {column}: {r[k]!r} is not a number; "
+                                f"allowed: finite decimal numbers such as 1, -0.5, "
                                 f"2.5e-3")
         if len(values) != len(names) + 1:
             raise ScenarioError(f"--input {path}: line {i}: expected {len(names) + 1} finite "

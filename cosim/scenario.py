@@ -43,10 +43,10 @@ from .ssp.read import read_system
 
 __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
            "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
-           "load", "read_toml", "parse_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
+           "load", "read_toml", "from_dict", "check", "parse_value", "apply_set", "set_value",
            "set_step", "option_names", "apply_option", "variant_rank", "set_times", "set_algorithm",
            "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
-           "validate"]
+           "validate", "parse_toml"]
 
 
 # --------------------------------------------------------------------------------------
@@ -930,6 +930,10 @@ def _check_range(v, value: Any, where: str) -> None:
     """The modelDescription's ``min``/``max`` of a Real or Integer variable (inclusive)."""
     if _FMI2_TYPE.get(v.type, v.type) not in ("Real", "Integer") or isinstance(value, bool):
         return
+    if isinstance(value, float) and not math.isfinite(value):
+        # whatever the FMU declares: a parameter or an input start value NaN or inf is not a
+        # value of the system (TOML and --set take nan and inf; SSP files are read as finite)
+        raise ScenarioError(f"{where} = {_fmt(value)}: not finite; allowed: a finite number")
     if v.type == "UInt32" and int(value) != value or v.type == "UInt32" and value < 0:
         raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is a UInt32: allowed a "
                             f"whole number >= 0")

@@ -121,7 +121,7 @@ def test_sweep_refuses_an_empty_output_dir(write_scenario, tmp_path, capsys):
 
 @pytest.mark.parametrize("setting, culprit, fragment", [
     ("trajectory.period=0.0", "trajectory", "period=0.0"),
-    ("plant.delta_m=inf", "plant", "delta_m=inf"),
+    ("plant.m1=0.9", "plant", "m1=0.9"),  # (inf is refused before any FMU is loaded)
 ])
 def test_an_initialization_failure_names_the_instance_whose_parameters_are_bad(
         tmp_path, setting, culprit, fragment):

@@ -33,6 +33,7 @@ every output is recorded.
 from __future__ import annotations
 
 import hashlib
+import math
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -41,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..limits import xml_double, xml_integer
 from ..schema import ALL_OUTPUTS, ScenarioError, repeated
 from . import ANNOTATION_TYPE, ANNOTATION_TYPES, FMU_TYPES, OSP_ANNOTATION_TYPE, \
     PARAMETER_TYPES, SSD_NAME
@@ -83,12 +85,17 @@ def _annotations(elem):
 
 
 def _float(text: str | None, where: str) -> float | None:
+    """An ``xs:double`` attribute that must be finite (every Real of an SSP the master reads:
+    times, steps, parameter values); float() would also take ``1_000`` or ``infinity``."""
     if text is None:
         return None
-    try:
-        return float(text)
-    except ValueError:
-        raise ScenarioError(f"{where}: {text!r} is not a number") from None
+    value = xml_double(text)
+    if value is None:
+        raise ScenarioError(f"{where}: {text!r} is not a number; allowed: an xs:double such "
+                            f"as 1, -0.5, 2.5e-3")
+    if not math.isfinite(value):
+        raise ScenarioError(f"{where}: {text!r} is not finite; allowed: a finite number")
+    return value
 
 
 # --------------------------------------------------------------------------------------
@@ -194,10 +201,10 @@ def _value(kind: str, raw: str | None, where: str) -> Any:
     if kind == "Real":
         return _float(raw, where)
     if kind in ("Integer", "Enumeration"):
-        try:
-            return int(raw)
-        except (TypeError, ValueError):
-            raise ScenarioError(f"{where}: {raw!r} is not an integer") from None
+        value = None if raw is None else xml_integer(raw)  # int() takes "1_0" too
+        if value is None:
+            raise ScenarioError(f"{where}: {raw!r} is not an integer")
+        return value
     if kind == "Boolean":
         text = str(raw).strip().lower()
         if text not in ("true", "1", "false", "0"):

@@ -1201,7 +1201,12 @@ class _Resolver:
                         raise ScenarioError(f"{where}: the nominal value of {k} is 0, a "
                                             f"relative perturbation of it is 0; give "
                                             f"uniform = [lo, hi] instead")
-                    out[k] = _round(nominal * (1.0 + v.offset))
+                    x = nominal * (1.0 + v.offset)
+                    if not math.isfinite(x):  # a finite nominal near the largest float
+                        raise ScenarioError(f"{where}: {nominal!r} x (1 + {v.offset!r}) is "
+                                            f"not finite (beyond about 1.8e308); allowed: a "
+                                            f"finite result")
+                    out[k] = _round(x)
             for k, v in overrides.items():  # expressions, from the values above
                 if isinstance(v, dict):
                     v = parse_expression(v["expr"])

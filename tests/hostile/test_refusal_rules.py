@@ -84,9 +84,12 @@ def long_expression(tmp):
 
 
 def relative_overflow(tmp):
-    _study(tmp, '[base]\n"simulation.duration" = 0.01\n"plant.k_t" = 1.7e308\n'
-                '[random]\nsamples = 2\nseed = 1\n'
-                'parameters = { "plant.k_t" = { relative_uniform = 0.5 } }\n', "rel.toml")
+    # a finite nominal value near the largest float: nominal * (1 + offset) overflows
+    _scenario(tmp, lambda t: t.replace("delta_m = 0.0 ", "k_t = 1.7e308\ndelta_m = 0.0 "))
+    (tmp / "rel.toml").write_text(
+        '[study]\nscenario = "s.toml"\nname = "t"\n[base]\n"simulation.duration" = 0.01\n'
+        '[random]\nsamples = 4\nseed = 1\n'
+        'parameters = { "plant.k_t" = { relative_uniform = 0.5 } }\n')
 
 
 def _csv(tmp: Path, text: str, name: str = "in.csv") -> None:
@@ -101,7 +104,7 @@ def csv_cases():
         ("csv-line-over-limit", "time,Gamma1\n" + "0," + "1" * (1 << 21) + "\n",
          r"in\.csv: line 2: longer than 1048576 characters; allowed: at most 1048576"),
         ("csv-number-underscore", "time,Gamma1\n0,1_000\n1,2\n",
-         r"line 2, Gamma1: '1_000' is not a finite number; allowed: decimal"),
+         r"line 2, Gamma1: '1_000' is not a number; allowed: finite decimal"),
         ("csv-number-blanks", "time,Gamma1\n0, 1 \n1,2\n", r"line 2, Gamma1: ' 1 ' is not a"),
         ("csv-number-infinity", "time,Gamma1\n0,infinity\n1,2\n",
          r"line 2, Gamma1: 'infinity' is not a"),
@@ -311,9 +314,10 @@ CASES = [
          r"fmus\.plant\.parameters\.x0 = nan.*not finite",
          prepare=lambda tmp: nan_scenario(tmp)),
     Case("set-parameter-inf", ["check", "--set", "controller.omega=inf"], 2,
-         r"controller\.omega.*inf.*not finite"),
+         r"fmus\.controller\.parameters\.omega = inf: not finite; allowed: a finite number"),
     Case("study-relative-overflow", ["sweep", "{tmp}/rel.toml", "--dry-run"], 2,
-         r"plant\.k_t.*not finite", prepare=relative_overflow),
+         r"random\.parameters\.'plant\.k_t' \(relative_uniform = 0\.5\): 1\.7e\+308 x \(1 \+ "
+         r"[0-9.]+\) is not finite", prepare=relative_overflow),
     *csv_cases(),
     *ssp_cases(),
     # ---- lock file and output directory
