@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import stat
 from pathlib import Path
 
 from .scenario import Scenario, ScenarioError
@@ -108,7 +109,11 @@ def check_output_dir(out: Path, option: str = "--output-dir") -> None:
     writable directory. Writes nothing."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ScenarioError(f"{option}: output directory {out} is not writable: it is a file; "
+        from .limits import file_kind
+
+        mode = os.stat(out).st_mode
+        kind = "a file" if stat.S_ISREG(mode) else file_kind(mode)  # a FIFO, a device
+        raise ScenarioError(f"{option}: output directory {out} is not writable: it is {kind}; "
                             f"allowed: a directory or a path that does not exist yet")
     probe = out
     while not probe.exists() and probe != probe.parent:

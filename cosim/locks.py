@@ -8,10 +8,13 @@ whose process is gone (killed, machine restarted) is stale: it is taken over, wi
 from __future__ import annotations
 
 import os
+import re
+import stat
 import sys
 from contextlib import contextmanager
 from pathlib import Path
 
+from .limits import file_kind
 from .scenario import ScenarioError
 
 __all__ = ["LOCK_FILE", "LockedError", "acquire", "release", "locked", "holder"]
@@ -35,13 +38,57 @@ def _alive(pid: int) -> bool:
     return True
 
 
+#: what a lock file holds: "PID COMMAND" and a newline (PIDs are below 2**22 on Linux)
+_LOCK_TEXT = re.compile(r"([0-9]{1,10}) [^\n]{0,200}\n?")
+_LOCK_MAX_BYTES = 256
+
+
 def holder(directory: str | Path) -> int | None:
     """The PID written in the directory's lock file (None: no lock, or unreadable)."""
     try:
-        text = (Path(directory) / LOCK_FILE).read_text(encoding="utf-8").split()
-        return int(text[0]) if text else None
-    except (OSError, ValueError):
+        return _read_lock(Path(directory) / LOCK_FILE)
+    except ScenarioError:
         return None
+
+
+def _read_lock(path: Path) -> int | None:
+    """The PID in the lock file ``path``: None when it is absent or empty (a process killed
+    between creating and writing it). Refused (:class:`LockedError`) when it is not a regular
+    file (a directory, a FIFO: reading one would block), cannot be read, or does not hold what
+    :func:`acquire` writes: such a file is not a lock this program took, and is left as it
+    is."""
+    hint = f"remove it if no cosim command is writing to {path.parent}"
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    except OSError as e:
+        raise LockedError(f"{path}: cannot read the lock file: {e.strerror or e}; {hint}") \
+            from None
+    if not stat.S_ISREG(st.st_mode):
+        raise LockedError(f"{path}: the lock file is {file_kind(st.st_mode)}, not a regular "
+                          f"file; {hint}")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
+        try:
+            data = os.read(fd, _LOCK_MAX_BYTES + 1)
+        finally:
+            os.close(fd)
+    except FileNotFoundError:  # removed meanwhile: released
+        return None
+    except OSError as e:
+        raise LockedError(f"{path}: cannot read the lock file: {e.strerror or e}; {hint}") \
+            from None
+    if not data:
+        return None
+    try:
+        m = _LOCK_TEXT.fullmatch(data.decode("utf-8")) if len(data) <= _LOCK_MAX_BYTES else None
+    except UnicodeDecodeError:
+        m = None
+    if m is None or int(m.group(1)) >= 2**31:
+        raise LockedError(f"{path}: not a lock written by cosim (expected 'PID COMMAND', "
+                          f"found {data[:40]!r}); {hint}")
+    return int(m.group(1))
 
 
 def acquire(directory: str | Path, command: str = "cosim") -> Path:
@@ -55,7 +102,7 @@ def acquire(directory: str | Path, command: str = "cosim") -> Path:
         try:
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
-            pid = holder(directory)
+            pid = _read_lock(path)
             if pid is not None and pid != os.getpid() and _alive(pid):
                 raise LockedError(f"output directory {directory} is in use by process {pid} "
                                   f"(lock {path}); wait for it to finish or choose another "

@@ -189,6 +189,10 @@ def _lock(kind: str):
         elif kind == "symlink":
             (tmp / "elsewhere").write_text("12 cosim run\n")
             lock.symlink_to(tmp / "elsewhere")
+        elif kind == "dead":  # above Linux's largest PID (2**22): no such process
+            lock.write_text("4194304 cosim run\n")
+        elif kind == "empty":  # a process killed between creating and writing it
+            lock.write_text("")
         elif kind == "unreadable":
             lock.write_text(f"{os.getpid()} cosim run\n")
             lock.chmod(0)
@@ -328,6 +332,18 @@ CASES = [
     Case("out-is-a-fifo", ["run", "-d", "0.01", "--output-dir", OUT], 2,
          r"output directory .*out is not writable: it is a FIFO", prepare=out_is("fifo"),
          after=lambda tmp, p: stat.S_ISFIFO(os.lstat(tmp / "out").st_mode) or pytest.fail()),
+    Case("sweep-out-is-a-fifo", ["sweep", "{tmp}/study.toml", "--output-dir", OUT], 2,
+         r"out is not writable: it is a FIFO",
+         prepare=lambda tmp: [out_is("fifo")(tmp), _study(tmp, '[grid]\n"options.payload" = '
+                                                         '[0.0]\n')] and None,
+         after=lambda tmp, p: stat.S_ISFIFO(os.lstat(tmp / "out").st_mode) or pytest.fail()),
+    Case("lock-of-a-dead-process", ["run", "-d", "0.01", "--no-plots", "-q", "--output-dir",
+                                    OUT], 0, r"taking over the stale lock .*process 4194304 is "
+                                             r"gone", prepare=_lock("dead"),
+         absent=["{tmp}/out/.cosim.lock"], exists=["{tmp}/out/metrics.json"]),
+    Case("lock-empty", ["run", "-d", "0.01", "--no-plots", "-q", "--output-dir", OUT], 0,
+         r"taking over the stale lock", prepare=_lock("empty"),
+         absent=["{tmp}/out/.cosim.lock"], exists=["{tmp}/out/metrics.json"]),
     Case("out-under-a-file", ["run", "-d", "0.01", "--output-dir", "{tmp}/f/out"], 2,
          r"f is a file, not a directory", prepare=out_is("parent-file")),
     # ---- the journal
