@@ -614,9 +614,8 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
         print(f"cosim sweep: {out / JOURNAL} ended in a half-written line ({cut} bytes, an "
               f"interrupted write): ended it with a newline; that line is ignored and its run "
               f"runs again", file=sys.stderr)
-    rows = finished_rows(read_journal(out / JOURNAL))
     ids = {r.id for r in study.runs}
-    rows = {k: v for k, v in rows.items() if k in ids}
+    rows = finished_rows(read_journal(out / JOURNAL, ids))  # odd lines reported, not counted
     skip = {k for k, v in rows.items() if not (retry_failed and v.get("status") in FAILED)}
     todo = [r for r in study.runs if r.id not in skip]
     tasks = []

@@ -152,20 +152,46 @@ def end_fragment(path: Path) -> int:
     return len(tail) - (tail.rfind(b"\n") + 1)
 
 
-def read_journal(path: Path) -> list[dict]:
-    """Every row of a journal; a truncated last line (an interrupted write) is ignored."""
+def _say_ignored(path: Path, line: int, why: str) -> None:
+    print(f"cosim sweep: {path}: line {line}: {why}; ignored (not counted: its run, if any, "
+          f"runs again)", file=sys.stderr)
+
+
+def read_journal(path: Path, ids: Iterable[str] | None = None, report=_say_ignored
+                 ) -> list[dict]:
+    """Every row of a journal that can be read: a JSON object with a ``run_id`` string and a
+    ``status`` of :data:`RUN_STATUSES` (and, given the study's run ``ids``, a run of the
+    study). Every other line (a truncated last line from an interrupted write, text that is
+    not JSON, a row of another study) is passed to ``report(path, line number, why)`` (by
+    default one line on stderr) and never counted."""
     path = Path(path)
     if not path.exists():
         return []
+    known = None if ids is None else set(ids)
     rows = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
+    with open(path, encoding="utf-8", errors="replace") as f:  # a bad byte: that line only
+        for n, line in enumerate(f, start=1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                row = json.loads(line)
+            except (json.JSONDecodeError, RecursionError):
+                report(path, n, "not a JSON row (an interrupted write, or not written by "
+                                "cosim sweep)")
+                continue
+            if not isinstance(row, dict) or not isinstance(row.get("run_id"), str) \
+                    or not row["run_id"]:
+                report(path, n, "not a run's row (no run_id)")
+                continue
+            if row.get("status") not in RUN_STATUSES:
+                report(path, n, f"run {row['run_id']}: status {row.get('status')!r} is not "
+                                f"one of {', '.join(RUN_STATUSES)}")
+                continue
+            if known is not None and row["run_id"] not in known:
+                report(path, n, f"run id {row['run_id']!r} is not a run of this study")
+                continue
+            rows.append(row)
     return rows
 
 
@@ -222,8 +248,9 @@ def write_tables(study: Study, out: Path, rows: dict[str, dict] | None = None):
     import pandas as pd
 
     out = Path(out)
-    if rows is None:
-        rows = finished_rows(read_journal(out / JOURNAL))
+    if rows is None:  # (its odd lines were reported when the sweep read it first)
+        rows = finished_rows(read_journal(out / JOURNAL, [r.id for r in study.runs],
+                                          report=lambda *_: None))
     df = _table(study, rows)
     atomic_write(out / SWEEP_CSV, lambda p: df.to_csv(p, index=False))
     pq = df.copy()
