@@ -25,6 +25,10 @@ run's result and returns the metrics that go into ``metrics.json``.
   ``controller.h1``..``h4`` (in [0, 1]: 0 means one fixed convex blend of the vertex gains,
   i.e. a linear controller, over the whole run; 1 means some rule went from fully off to fully
   on). ``None`` when the h_i are not recorded (the CTC has none).
+* ``controller_model``, ``model_mismatch``: the robot as the controller models it, beside
+  the plant's parameters (:func:`model_report`). A controller whose model differs from the
+  plant (``--set controller.m1=0.9``: a robustness study) is a supported case: the metrics
+  above come from the recorded plant whatever the controller believes.
 
 Integrals by the trapezoidal rule over the recorded samples.
 """
@@ -36,6 +40,7 @@ import math
 from .trajectory import DEFAULT_CENTRE, DEFAULT_RADIUS
 
 __all__ = ["circle_metrics", "workspace_metrics", "membership_spread", "hook", "left_workspace",
+           "model_report",
            "DEFAULT_RADIUS", "DIVERGENCE_MARGIN", "MEMBERSHIPS"]
 
 #: the recorded membership grades of the PDC's four rules (``membership_spread``)
@@ -186,6 +191,7 @@ def hook(result, output_dir=None, scenario=None, **_):
     m["membership_spread"] = membership_spread(grades) if len(grades) == len(MEMBERSHIPS) \
         else None
     m["stability_margin"] = stability_margin(scen, (xc, yc))
+    m.update(model_report(scen))
     m["units"] = {"IAE": "m*s", "IAE_tracking": "m*s", "ISV": "N^2*s", "max_radial_error": "m",
                   "max_tracking_error": "m", "inside_workspace": "bool",
                   "workspace_excursion": "m", "membership_spread": "1",
@@ -200,23 +206,13 @@ def stability_margin(scenario, centre) -> float | None:
     scenario's ``plant`` and ``controller`` instances (the controller's own model: its FMU
     parameters over the nominal values); None when the scenario has no such pair, or for a
     PDC design that does not exist at that omega."""
-    from .parameters import NOMINAL, Parameters
     from .pdc_design import objective_of_code
     from .stability import closed_loop_margin
 
-    fmus = getattr(scenario, "fmus", None) or {}
-    plant, ctrl = fmus.get("plant"), fmus.get("controller")
-    if plant is None or ctrl is None:
+    pair = _plant_and_controller(scenario)
+    if pair is None or pair[2] is None:
         return None
-    kind = "ctc" if "Ctc" in ctrl.path.name else "pdc" if "Pdc" in ctrl.path.name else None
-    if kind is None:
-        return None
-    fields = set(Parameters.__slots__)
-    params = NOMINAL.with_(**{k: float(v) for k, v in plant.parameters.items() if k in fields})
-    nominal = NOMINAL.nominal()
-    # the controller's model: its FMU parameters of the nominal model (not its saturation)
-    own = nominal.as_dict().keys() - {"Gamma_max", "delta_m"}
-    model = nominal.with_(**{k: float(v) for k, v in ctrl.parameters.items() if k in own})
+    kind, params, model, ctrl = pair
     omega = float(ctrl.parameters.get("omega", 50.0))
     design = objective_of_code(int(ctrl.parameters.get("design", 0))) if kind == "pdc" \
         else "min_gain"
@@ -226,3 +222,52 @@ def stability_margin(scenario, centre) -> float | None:
     except Exception:  # noqa: BLE001 - no design at this omega, a point out of reach
         return None
     return float(r["alpha"])
+
+
+def _plant_and_controller(scenario):
+    """``(kind, plant parameters, controller model, controller config)`` of a scenario with a
+    ``plant`` and a Biglide ``controller`` instance (the model None when the controller's
+    values make none: its FMU refuses them too), else None. The plant's parameters are its
+    FMU parameters over the nominal values; the controller's model, its FMU parameters of the
+    nominal model (:func:`biglide.parameters.controller_model`: its slider masses m1, m2 may
+    differ from the plant's, a model mismatch)."""
+    from .parameters import MODEL_NAMES, NOMINAL, Parameters, controller_model
+
+    fmus = getattr(scenario, "fmus", None) or {}
+    plant, ctrl = fmus.get("plant"), fmus.get("controller")
+    if plant is None or ctrl is None:
+        return None
+    kind = "ctc" if "Ctc" in ctrl.path.name else "pdc" if "Pdc" in ctrl.path.name else None
+    if kind is None:
+        return None
+    fields = set(Parameters.__slots__)
+    try:
+        params = NOMINAL.with_(**{k: float(v) for k, v in plant.parameters.items()
+                                  if k in fields})
+    except (TypeError, ValueError):  # the plant FMU refuses these: no run got this far
+        return None
+    try:
+        model = controller_model({k: float(v) for k, v in ctrl.parameters.items()
+                                  if k in MODEL_NAMES})
+    except (TypeError, ValueError):
+        model = None
+    return kind, params, model, ctrl
+
+
+def model_report(scenario) -> dict:
+    """The controller's model beside the plant's parameters, for metrics.json:
+    ``controller_model`` (the values of :data:`biglide.parameters.MODEL_NAMES` the controller
+    computes with [SI units]) and ``model_mismatch`` (``{name: {"plant": value, "controller":
+    value}}`` for each that differs from the plant's; ``{}``: the controller knows the robot,
+    save its payload ``delta_m``). Both None without a plant and a Biglide controller. The
+    tracking metrics always come from the recorded plant, whatever the controller's model."""
+    from .parameters import MODEL_NAMES
+
+    pair = _plant_and_controller(scenario)
+    if pair is None or pair[2] is None:
+        return {"controller_model": None, "model_mismatch": None}
+    _, params, model, _ = pair
+    plant, own = params.as_dict(), model.as_dict()
+    return {"controller_model": {n: own[n] for n in MODEL_NAMES},
+            "model_mismatch": {n: {"plant": plant[n], "controller": own[n]}
+                               for n in MODEL_NAMES if own[n] != plant[n]}}

@@ -19,7 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 import math
 
-__all__ = ["Parameters", "ParameterSpec", "PARAMETER_SPECS", "NOMINAL"]
+__all__ = ["Parameters", "ParameterSpec", "PARAMETER_SPECS", "NOMINAL", "MODEL_NAMES",
+           "controller_model"]
 
 
 @dataclass(frozen=True)
@@ -136,3 +137,35 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = tuple(
 )
 PARAMETER_NAMES: tuple[str, ...] = tuple(s.name for s in PARAMETER_SPECS)
 NOMINAL = Parameters()
+
+MODEL_NAMES: tuple[str, ...] = ("a", "m", "m1", "m2", "ms1", "ms2", "J1", "J2", "g", "b1", "b2")
+"""the nominal model's parameters: what a controller knows of the robot (its FMU's
+parameters of the same names)"""
+
+
+def controller_model(values: dict[str, float], base: Parameters | None = None) -> Parameters:
+    """A controller's model of the robot: ``base`` (default the nominal model, no payload) with
+    ``values`` of :data:`MODEL_NAMES` [SI units], the slider masses split as in Table IA: the
+    actuator mass ``m_a`` stays and the link-side masses follow, ``m_Li = m_i - m_a`` (the
+    model has no ``m_a``, ``m_Li`` of its own, so a controller's ``m1`` differing from the
+    plant's is a model mismatch, not an inconsistent robot). The controller FMUs build their
+    model by the same rule.
+
+    Parameters
+    ----------
+    values : dict of str to float
+        Some of :data:`MODEL_NAMES` and their values.
+    base : Parameters, optional
+        The model they change (default ``NOMINAL.nominal()``).
+
+    Raises
+    ------
+    ValueError
+        A value out of its range, or a slider mass not above ``m_a`` [kg].
+    """
+    base = NOMINAL.nominal() if base is None else base
+    changes = dict(values)
+    for i in (1, 2):
+        if f"m{i}" in changes and f"m_L{i}" not in changes:
+            changes[f"m_L{i}"] = changes[f"m{i}"] - changes.get("m_a", base.m_a)
+    return base.with_(**changes)

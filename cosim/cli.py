@@ -433,10 +433,9 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     finally:
         if bar is not None:
             bar.close()
-    if not result.initialized and result.status != signals.INTERRUPTED:
-        # the FMUs refused their parameters or start values: bad input, nothing written
-        where = f"{result.failed_instance}: " if result.failed_instance else ""
-        raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
+    refused = initialization_refusal(result)
+    if refused:  # the FMUs refused their parameters or start values: bad input, nothing written
+        raise _Fail(EXIT_BAD_INPUT, refused)
 
     if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
         stream.load_rows(result, out, args.format)
@@ -484,6 +483,18 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
     return EXIT_FAILED
+
+
+def initialization_refusal(result) -> str | None:
+    """The message of a run the FMUs refused at initialization (their parameters or start
+    values: bad input), None if they accepted it; ``cosim run`` and ``cosim check`` say the
+    same."""
+    from . import signals
+
+    if result.initialized or result.status == signals.INTERRUPTED:
+        return None
+    where = f"{result.failed_instance}: " if result.failed_instance else ""
+    return f"{where}initialization failed: {result.message}"
 
 
 #: what every run writes into its directory, besides its figures (and its streamed files)
@@ -577,6 +588,11 @@ def cmd_check(args) -> int:
 
     s = prepare(args)
     check_before_writing(s)  # what `cosim run` refuses too: no "valid" for a scenario it refuses
+    # and what the FMUs refuse at the start of a run (a parameter they reject): instantiated
+    # and initialized, not stepped, nothing written
+    refused = initialization_refusal(master.run(s, initialize_only=True))
+    if refused:
+        raise _Fail(EXIT_BAD_INPUT, refused)
     delays = master.connection_delays(s)
     from .algorithm.loops import loop_summary
 

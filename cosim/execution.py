@@ -148,7 +148,7 @@ def check_run(s: Scenario, real_time: float | None = None,
 def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_condition: StopCondition | None = None, progress_every: int | None = None,
         workdir: str | Path | None = None, sinks: list | None = None,
-        real_time: float | None = None) -> RunResult:
+        real_time: float | None = None, initialize_only: bool = False) -> RunResult:
     """Run a scenario to its stop time, or until an FMU fails or a stop condition fires.
 
     Raises :class:`~cosim.scenario.ScenarioError` for bad input (before any FMU is loaded);
@@ -156,7 +156,10 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
 
     ``sinks`` (:mod:`cosim.observer.stream`): the rows go to them as the run goes (memory
     bounded), and the result holds none. ``real_time``: pace the run to the wall clock times
-    this factor (:mod:`cosim.pacing`).
+    this factor (:mod:`cosim.pacing`). ``initialize_only``: instantiate and initialize the
+    FMUs (parameters, start values, initial outputs passed along the connections), then stop
+    without a step: what ``cosim check`` asks of the FMUs, so that it refuses whatever they
+    would refuse at the start of a run (``result.initialized`` false).
     """
     s = scenario
     models, loop_stats, hook = check_run(s, real_time, stop_condition)
@@ -171,8 +174,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         insts = _instances(s, models, workdir)
         try:
             steps = _initialize_and_step(s, insts, recorder, progress, progress_every,
-                                         loop_stats)
-            t_reached = s.stop_time
+                                         loop_stats, initialize_only)
+            t_reached = s.start_time if initialize_only else s.stop_time
         except Stop as stop:
             status, message = stop.status, stop.message
             if stop.instance is not None:
@@ -228,9 +231,10 @@ def _mark_failed(insts: list[Instance], index: int, fmi_status: int) -> None:
 
 def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
                          progress: ProgressCallback | None, progress_every: int | None,
-                         loop_stats: LoopStats | None = None) -> int:
-    """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time.
-    Returns the base steps done; raises :class:`Stop`."""
+                         loop_stats: LoopStats | None = None,
+                         initialize_only: bool = False) -> int:
+    """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time
+    (not with ``initialize_only``). Returns the base steps done; raises :class:`Stop`."""
     _initialize(s, insts)
     recorder.attach(insts)
     conns = Connections(s, insts)
@@ -239,6 +243,8 @@ def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
     for inst in insts:
         inst.call("fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
         inst.state = "initialized"
+    if initialize_only:
+        return 0
     recorder.allocate(sched.n_rows)
     if loop_stats is not None and loop_stats.adaptive is not None:
         return adaptive_loop(s, conns, sched, recorder, progress, loop_stats.adaptive)
