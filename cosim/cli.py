@@ -370,7 +370,7 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
 
     check_before_writing(s, out, args.real_time, plots=False)  # bad input: nothing written
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
-    existed = out.exists()
+    created = _missing_dirs(out)
     try:
         with locks.locked(out, "cosim run"), signals.deferred() as sig:
             try:
@@ -379,9 +379,21 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
                 raise _Fail(EXIT_BAD_INPUT, str(e)) from None
             return _run_and_write(args, s, out, (hooks, plots, plotter), sig)
     except _Fail as e:
-        if e.code == EXIT_BAD_INPUT and not existed:
-            _remove_empty(out)
+        if e.code == EXIT_BAD_INPUT:  # a refusal writes nothing: not even the parents
+            for d in created:
+                _remove_empty(d)
         raise
+
+
+def _missing_dirs(out: Path) -> list[Path]:
+    """``out`` and those of its parents that do not exist yet, deepest first (what taking
+    the lock creates)."""
+    missing = []
+    p = Path(out)
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
 
 
 def _remove_empty(directory: Path) -> None:

@@ -377,18 +377,24 @@ REFUSALS = [
 ]
 
 
-def test_a_refusal_writes_nothing(tmp_path):
-    """Several refusals into one output directory: it never appears, and no lock or
-    temporary file is left anywhere in the case's directory."""
+@pytest.mark.parametrize("out", ["out", "new/deeper/out"])
+def test_a_refusal_writes_nothing(tmp_path, out):
+    """Several refusals into one output directory (and one whose parents do not exist
+    either): it never appears, no lock or temporary file is left in the case's directory,
+    and the temporary directory ($TMPDIR) is left empty."""
     _needs_fmus()
     deep_scenario(tmp_path)
     long_expression(tmp_path)
     _csv(tmp_path, "time,Gamma1\n0,1_000\n1,2\n")
     nan_scenario(tmp_path)
+    scratch = tmp_path / "tmpdir"
+    scratch.mkdir()
     before = sorted(p.name for p in tmp_path.iterdir())
     for argv in REFUSALS:
         argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-        p = cosim(*argv, "--output-dir", tmp_path / "out", cwd=tmp_path, timeout=120)
+        p = cosim(*argv, "--output-dir", tmp_path / out, cwd=tmp_path, timeout=120,
+                  env={"TMPDIR": str(scratch)})
         assert p.returncode == 2 and "Traceback" not in p.stderr, (argv, p.stderr[-2000:])
-        assert not (tmp_path / "out").exists(), argv
+        assert not (tmp_path / out).exists(), argv
         assert sorted(p.name for p in tmp_path.iterdir()) == before, argv
+        assert not list(scratch.iterdir()), (argv, list(scratch.iterdir()))
