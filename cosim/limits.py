@@ -19,7 +19,7 @@ from .schema import ScenarioError
 
 __all__ = ["MAX_NESTING", "MAX_EXPRESSION_CHARS", "MAX_CSV_FIELD_CHARS", "MAX_CSV_LINE_CHARS",
            "check_toml_nesting", "check_expression_length", "csv_number", "xml_double",
-           "xml_integer", "finite_product", "CSV_NUMBER_RE", "file_kind"]
+           "xml_integer", "CSV_NUMBER_RE", "file_kind"]
 
 MAX_NESTING = 64
 """the deepest nesting of arrays and inline tables (``[`` and ``{``) a TOML file may have: a
@@ -170,24 +170,6 @@ def xml_integer(text: str) -> int | None:
     """
     t = text.strip(" \t\r\n")
     return int(t) if _XML_INTEGER_RE.fullmatch(t) else None
-
-
-def finite_product(a: float, b: float, what: str) -> float:
-    """``a * b``, refused (ScenarioError naming ``what``) when finite factors give a
-    non-finite product (``1e308 * 10``): a conversion never turns finite data into inf.
-
-    Parameters
-    ----------
-    a, b : float
-        The factors (finite).
-    what : str
-        The quantity, for the message.
-    """
-    v = a * b
-    if not math.isfinite(v):
-        raise ScenarioError(f"{what}: {a!r} x {b!r} is beyond the range of a float (about "
-                            f"1.8e308); allowed: a finite result")
-    return v
 
 
 def file_kind(mode: int) -> str:
