@@ -369,13 +369,14 @@ EXPORT fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s,
                                 fmi2Status *value) {
     BEGIN(component, M_STATUS, "fmi2GetStatus");
     (void)s;
-    (void)value;
+    if (value == NULL) return REFUSE("fmi2GetStatus", "NULL value pointer");
     return fmi2Discard; /* fmi2DoStep never returns fmi2Pending: no asynchronous status */
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s,
                                     fmi2Real *value) {
     BEGIN(component, M_STATUS, "fmi2GetRealStatus");
+    if (value == NULL) return REFUSE("fmi2GetRealStatus", "NULL value pointer");
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = c->last_successful_time;
         return fmi2OK;
@@ -387,13 +388,14 @@ EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2Status
                                        fmi2Integer *value) {
     BEGIN(component, M_STATUS, "fmi2GetIntegerStatus");
     (void)s;
-    (void)value;
+    if (value == NULL) return REFUSE("fmi2GetIntegerStatus", "NULL value pointer");
     return fmi2Discard;
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Boolean *value) {
     BEGIN(component, M_STATUS, "fmi2GetBooleanStatus");
+    if (value == NULL) return REFUSE("fmi2GetBooleanStatus", "NULL value pointer");
     if (s == fmi2Terminated && value != NULL) {
         /* A Discard means "step rejected, retry smaller" (a fault that ends the run returns
          * fmi2Error): the FMU never asks the master to terminate. */
@@ -407,7 +409,7 @@ EXPORT fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusK
                                       fmi2String *value) {
     BEGIN(component, M_STATUS, "fmi2GetStringStatus");
     (void)s;
-    (void)value;
+    if (value == NULL) return REFUSE("fmi2GetStringStatus", "NULL value pointer");
     return fmi2Discard;
 }
 

@@ -417,10 +417,14 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
                              fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     BEGIN(instance, S_STEP, "fmi3DoStep");
     double t = currentCommunicationPoint, h = communicationStepSize;
-    if (eventHandlingNeeded) *eventHandlingNeeded = false;
-    if (terminateSimulation) *terminateSimulation = false;
-    if (earlyReturn) *earlyReturn = false;
-    if (lastSuccessfulTime) *lastSuccessfulTime = c->f.next_time;
+    /* the four are the step's outputs: the standard has the importer pass them all */
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
+        return REFUSE("fmi3DoStep", "NULL eventHandlingNeeded, terminateSimulation, earlyReturn "
+                      "or lastSuccessfulTime; expected a pointer for each of the step's outputs");
+    *eventHandlingNeeded = false;
+    *terminateSimulation = false;
+    *earlyReturn = false;
+    *lastSuccessfulTime = c->f.next_time;
     double tol = 1e-9 * dmax(1.0, fabs(c->f.next_time));
     if (!isfinite(t) || !isfinite(h) || h <= 0.0)
         return REFUSE("fmi3DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
@@ -435,7 +439,7 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
     int st = c->f.api->do_step(c->f.rt, t, h, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
     if (st <= fmi3Warning) {
         c->f.next_time = t + h;
-        if (lastSuccessfulTime) *lastSuccessfulTime = t + h;
+        *lastSuccessfulTime = t + h;
     } else if (st == fmi3Discard) {
         c->f.state = S_STEP_FAILED;
     }

@@ -155,30 +155,66 @@ void front_free(Front *f) {
             for (int i = 0; i < FRONT_VR_SLOTS; i++) free(f->checked[d][s].slot[i].vr);
     free_variables(&f->vars);
     free(f->name);
+    /* the wrappers of the states the host did not free (their runtime states went with the
+     * runtime's instance) */
+    for (size_t i = 0; i < f->n_states; i++) free(f->states[i]);
+    free(f->states);
+    f->states = NULL;
+    f->n_states = f->cap_states = 0;
     f->magic = 0;
 }
 
 /* -- FMU states ---------------------------------------------------------------------------- */
 
-static State *as_state(void *s) {
-    State *st = (State *)s;
-    return (st != NULL && st->magic == STATE_MAGIC) ? st : NULL;
+/* The state `s` if this instance handed it out, else NULL: looked up by address in the
+ * instance's own list, so that a pointer the host made up is never dereferenced. */
+static State *as_state(Front *f, void *s) {
+    if (s == NULL) return NULL;
+    for (size_t i = 0; i < f->n_states; i++)
+        if (f->states[i] == s) return (State *)s;
+    return NULL;
+}
+
+/* Add a new state to the instance's list; 0 when out of memory. */
+static int remember_state(Front *f, State *s) {
+    if (f->n_states == f->cap_states) {
+        size_t cap = f->cap_states ? 2 * f->cap_states : 8;
+        void **grown = realloc(f->states, cap * sizeof *grown);
+        if (grown == NULL) return 0;
+        f->states = grown;
+        f->cap_states = cap;
+    }
+    f->states[f->n_states++] = s;
+    return 1;
+}
+
+static void forget_state(Front *f, State *s) {
+    for (size_t i = 0; i < f->n_states; i++)
+        if (f->states[i] == s) {
+            f->states[i] = f->states[--f->n_states];
+            return;
+        }
 }
 
 int front_get_state(Front *f, void **FMUstate, const char *function) {
     if (FMUstate == NULL) return front_refuse(f, function, "NULL FMU state pointer");
-    State *s = *FMUstate ? as_state(*FMUstate) : NULL;
+    State *s = as_state(f, *FMUstate);
     if (*FMUstate != NULL && s == NULL)
-        return front_refuse(f, function, "the FMU state is neither NULL nor a state of this FMU");
+        return front_refuse(f, function, "the FMU state is neither NULL nor a state this "
+                            "instance handed out");
     int fresh = s == NULL;
     if (fresh) {
         s = calloc(1, sizeof *s);
-        if (s == NULL) return front_refuse(f, function, "out of memory");
+        if (s == NULL || !remember_state(f, s)) {
+            free(s);
+            return front_refuse(f, function, "out of memory");
+        }
         s->magic = STATE_MAGIC;
     }
     int st = f->api->get_fmu_state(f->rt, &s->rt);
     if (st > 1) {
         if (fresh) {
+            forget_state(f, s);
             s->magic = 0;
             free(s);
         }
@@ -194,8 +230,8 @@ int front_get_state(Front *f, void **FMUstate, const char *function) {
 }
 
 int front_set_state(Front *f, void *FMUstate, const char *function) {
-    State *s = as_state(FMUstate);
-    if (s == NULL) return front_refuse(f, function, "not a state of this FMU");
+    State *s = as_state(f, FMUstate);
+    if (s == NULL) return front_refuse(f, function, "not a state this instance handed out");
     int st = f->api->set_fmu_state(f->rt, s->rt);
     if (st <= 1) {
         f->state = s->machine;
@@ -208,10 +244,12 @@ int front_set_state(Front *f, void *FMUstate, const char *function) {
 }
 
 int front_free_state(Front *f, void **FMUstate, const char *function) {
-    if (FMUstate == NULL || *FMUstate == NULL) return 0;
-    State *s = as_state(*FMUstate);
-    if (s == NULL) return front_refuse(f, function, "not a state of this FMU");
+    if (FMUstate == NULL) return front_refuse(f, function, "NULL FMU state pointer");
+    if (*FMUstate == NULL) return 0; /* the standard: a NULL state is ignored */
+    State *s = as_state(f, *FMUstate);
+    if (s == NULL) return front_refuse(f, function, "not a state this instance handed out");
     int st = f->api->free_fmu_state(f->rt, &s->rt);
+    forget_state(f, s);
     s->magic = 0;
     free(s);
     *FMUstate = NULL;
@@ -219,9 +257,9 @@ int front_free_state(Front *f, void **FMUstate, const char *function) {
 }
 
 int front_state_size(Front *f, void *FMUstate, size_t *size, const char *function) {
-    State *s = as_state(FMUstate);
+    State *s = as_state(f, FMUstate);
     if (s == NULL || size == NULL)
-        return front_refuse(f, function, "not a state of this FMU, or NULL size");
+        return front_refuse(f, function, "not a state this instance handed out, or NULL size");
     size_t n = 0;
     int st = f->api->serialized_fmu_state_size(f->rt, s->rt, &n);
     if (st <= 1) *size = n + FRONT_SERIAL_HEADER;
@@ -230,10 +268,10 @@ int front_state_size(Front *f, void *FMUstate, size_t *size, const char *functio
 
 int front_serialize(Front *f, void *FMUstate, unsigned char buffer[], size_t size,
                     const char *function) {
-    State *s = as_state(FMUstate);
+    State *s = as_state(f, FMUstate);
     if (s == NULL || buffer == NULL || size < FRONT_SERIAL_HEADER)
-        return front_refuse(f, function, "not a state of this FMU, or a buffer of %zu bytes",
-                            size);
+        return front_refuse(f, function, "not a state this instance handed out, or a buffer "
+                            "of %zu bytes", size);
     memcpy(buffer, f->serial_magic, 4);
     int32_t machine = s->machine, defined = s->stop_defined, version = FRONT_SERIAL_VERSION;
     memcpy(buffer + 4, &machine, 4);
@@ -273,19 +311,24 @@ int front_deserialize(Front *f, const unsigned char buffer[], size_t size, void 
         return front_refuse(f, function, "corrupt state header (times %.17g, %.17g, %.17g, "
                             "stop time defined %d)", next_time, start_time, stop_time,
                             (int)defined);
-    State *s = *FMUstate ? as_state(*FMUstate) : NULL;
+    State *s = as_state(f, *FMUstate);
     if (*FMUstate != NULL && s == NULL)
-        return front_refuse(f, function, "the FMU state is neither NULL nor a state of this FMU");
+        return front_refuse(f, function, "the FMU state is neither NULL nor a state this "
+                            "instance handed out");
     int fresh = s == NULL;
     if (fresh) {
         s = calloc(1, sizeof *s);
-        if (s == NULL) return front_refuse(f, function, "out of memory");
+        if (s == NULL || !remember_state(f, s)) {
+            free(s);
+            return front_refuse(f, function, "out of memory");
+        }
         s->magic = STATE_MAGIC;
     }
     int st = f->api->deserialize_fmu_state(f->rt, (const char *)buffer + FRONT_SERIAL_HEADER,
                                            size - FRONT_SERIAL_HEADER, &s->rt);
     if (st > 1) {
         if (fresh) {
+            forget_state(f, s);
             s->magic = 0;
             free(s);
         }

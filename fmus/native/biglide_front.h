@@ -53,6 +53,11 @@ struct Front {
     double start_time, stop_time; /* as the host gave them at initialisation */
     int stop_defined;
     VrChecks checked[D_UINT32 + 1][2];
+    /* The FMU states this instance handed out (get or deserialize) and has not freed: a state
+     * pointer from the host is used only when it is one of these, compared by address and
+     * never read before (a pointer of another instance, a freed or a forged one is refused) */
+    void **states;
+    size_t n_states, cap_states;
 };
 
 /* Log a message of the binary's own (whatever loggingOn says: it explains an error). */
