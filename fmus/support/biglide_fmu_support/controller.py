@@ -34,7 +34,7 @@ except ImportError:  # no Cython: the declarations are no-ops
 
 from biglide.control import ControllerError
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2
-from biglide.parameters import NOMINAL, Parameters
+from biglide.parameters import NOMINAL, Parameters, controller_model
 from biglide.plant import STROKE_MARGIN
 from biglide.trajectory import CircleTrajectory
 from pythonfmu import DefaultExperiment
@@ -304,6 +304,6 @@ class ControllerFmu(FmuAdapter):
 
 def nominal_model_params(fmu) -> Parameters:
     """The controller's nominal model from the FMU's parameters (slider masses split as in
-    Table IA: the actuator mass m_a stays, the link-side masses follow m1, m2)."""
-    values = {n: getattr(fmu, n) for n in NOMINAL_MODEL_NAMES}
-    return NOMINAL.with_(m_L1=values["m1"] - NOMINAL.m_a, m_L2=values["m2"] - NOMINAL.m_a, **values)
+    Table IA: the actuator mass m_a stays, the link-side masses follow m1, m2; the rule the
+    metrics use too: biglide.parameters.controller_model)."""
+    return controller_model({n: getattr(fmu, n) for n in NOMINAL_MODEL_NAMES}, NOMINAL)
