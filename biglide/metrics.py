@@ -199,6 +199,13 @@ def hook(result, output_dir=None, scenario=None, **_):
     return m
 
 
+#: the columns :func:`hook` reads (one of each tuple): the master refuses a scenario that runs
+#: the hook without recording them before the run, not after it
+hook.requires = (("plant.x",), ("plant.y",), ("trajectory.x_ref",), ("trajectory.y_ref",),
+                 ("controller.Gamma1", "plant.Gamma1_applied"),
+                 ("controller.Gamma2", "plant.Gamma2_applied"))
+
+
 def stability_margin(scenario, centre) -> float | None:
     """``alpha = -max Re(eig)`` [1/s] of the run's plant and controller linearised at rest at
     the circle's centre (:func:`biglide.stability.closed_loop_margin`: Coulomb and Stribeck

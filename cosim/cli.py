@@ -235,15 +235,18 @@ def check_before_writing(s, out: Path | None = None, real_time: float | None = N
     """Everything a run refuses before its first FMU call, checked before anything is
     written (ScenarioError): the time grid, the output directory and result size
     (:func:`cosim.checks.preflight`), the loops, coupling, pacing and stop condition
-    (:func:`cosim.execution.check_run`), the hooks (they import)."""
+    (:func:`cosim.execution.check_run`), the hooks (they import, and the columns they declare
+    they read are recorded: :func:`cosim.execution.check_hook_columns`)."""
     from . import checks
-    from .execution import check_run
+    from .execution import check_hook_columns, check_run
     from .scenario import load_hook
 
     checks.preflight(s, out)
     check_run(s, real_time)
     for h in (*s.postprocess, *(s.plots if plots else ())):
-        load_hook(h, s.base_dir)
+        hook = load_hook(h, s.base_dir)
+        check_hook_columns(s, h, hook, "postprocess.hooks" if h in s.postprocess else
+                           "postprocess.plots")
 
 
 def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:

@@ -123,6 +123,23 @@ def load_stop_condition(s: Scenario, hook: StopCondition | None = None) -> StopC
     return hook
 
 
+def check_hook_columns(s: Scenario, spec: str, hook, field_name: str = "postprocess.hooks"
+                       ) -> None:
+    """Refuse (ScenarioError) a post-processing hook that declares the columns it reads
+    (an attribute ``requires``: names, or tuples of alternatives of which one must be
+    recorded; or a callable returning them) when ``[record]`` lacks one: it would fail after
+    the whole run, on a combination the run accepted."""
+    req = getattr(hook, "requires", None)
+    if req is None:
+        return
+    for alternatives in (req() if callable(req) else req):
+        names = (alternatives,) if isinstance(alternatives, str) else tuple(alternatives)
+        if not any(n in s.record for n in names):
+            raise ScenarioError(f"{field_name}: {spec!r} reads {' or '.join(names)}, which "
+                                f"[record] does not hold; allowed: record it, or leave the "
+                                f"hook out")
+
+
 def check_run(s: Scenario, real_time: float | None = None,
               stop_condition: StopCondition | None = None) -> tuple:
     """Every check :func:`run` makes before it loads an FMU (ScenarioError): the scenario, its

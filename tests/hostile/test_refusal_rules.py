@@ -73,6 +73,11 @@ def shallow_in_strings(tmp):
               "shallow.toml")
 
 
+def no_x(tmp):
+    # plant.x not recorded (the stop condition's box needs q1, q2 only)
+    _scenario(tmp, lambda t: t.replace('"plant.x", ', ""), "norec.toml")
+
+
 def nan_scenario(tmp):
     _scenario(tmp, lambda t: t.replace("x0 = 0.1165", "x0 = nan"), "nan.toml")
 
@@ -294,6 +299,14 @@ CASES = [
          absent=[OUT]),
     Case("check-controller-mass-below-actuator", ["check", "--set", "controller.m1=0.5"], 2,
          r"controller: initialization failed: .*m_L1"),
+    # a hook that reads columns the scenario does not record failed after the whole run
+    Case("check-metrics-hook-without-its-columns", ["check", "{tmp}/norec.toml"], 2,
+         r"postprocess\.hooks: 'biglide\.metrics:hook' reads plant\.x, which \[record\] does "
+         r"not hold; allowed: record it, or leave the hook out", prepare=lambda tmp: no_x(tmp)),
+    Case("run-metrics-hook-without-its-columns", ["run", "{tmp}/norec.toml", "--output-dir",
+                                                  OUT], 2,
+         r"postprocess\.hooks: 'biglide\.metrics:hook' reads plant\.x",
+         prepare=lambda tmp: no_x(tmp), absent=[OUT]),
     # ---- nesting depth
     Case("scenario-nested-deep-run", ["run", "{tmp}/deep.toml", "--output-dir", OUT], 2,
          r"deep\.toml: line \d+: arrays and inline tables nested more than 64 deep; allowed: "
