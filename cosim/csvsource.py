@@ -89,8 +89,9 @@ def _bounded_lines(f, path: Path):
         yield line
 
 
-def _read_rows(f, path: Path) -> list[list[str]]:
-    """The non-empty rows of the CSV file ``f``; a field past
+def _read_rows(f, path: Path) -> list[tuple[int, list[str]]]:
+    """The non-empty rows of the CSV file ``f``, each with its line number (blank lines
+    skipped are counted); a field past
     :data:`~cosim.limits.MAX_CSV_FIELD_CHARS` is refused naming its line (Python's csv reader
     would stop at 131072 with a bare csv.Error)."""
     from .limits import MAX_CSV_FIELD_CHARS, MAX_CSV_LINE_CHARS
@@ -108,7 +109,7 @@ def _read_rows(f, path: Path) -> list[list[str]]:
                                     f"{len(long)} characters; allowed: at most "
                                     f"{MAX_CSV_FIELD_CHARS}")
             if r:
-                rows.append(r)
+                rows.append((reader.line_num, r))
     except csv.Error as e:  # a quoted field never closed, a field past csv's own limit
         raise ScenarioError(f"--input {path}: line {reader.line_num}: not CSV ({e}); allowed: "
                             f"fields of at most {MAX_CSV_FIELD_CHARS} characters, quotes "
@@ -123,11 +124,12 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:  # (a spreadsheet's BOM)
-            rows = _read_rows(f, path)
+            numbered = _read_rows(f, path)
     except UnicodeDecodeError:
         raise ScenarioError(f"--input {path}: not UTF-8 text") from None
     except OSError as e:
         raise ScenarioError(f"--input {path}: {e.strerror or e}") from None
+    rows = [r for _, r in numbered]
     if len(rows) < 2 or rows[0][0].strip() != "time":
         raise ScenarioError(f"--input {path}: expected a header 'time,NAME,...' and at least "
                             f"one row")
@@ -143,7 +145,7 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     header = ["time", *names]
     data = []
     lines = []
-    for i, r in enumerate(rows[1:], start=2):
+    for i, r in numbered[1:]:
         # numbers as CSV readers elsewhere read them (cosim.limits.csv_number): float() would
         # take "1_000", " 1 ", "infinity"
         values = [csv_number(x) for x in r]

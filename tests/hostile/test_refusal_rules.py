@@ -117,6 +117,8 @@ def csv_cases():
         ("csv-number-nan", "time,Gamma1\n0,nan\n1,2\n", r"line 2, Gamma1: 'nan' is not a"),
         ("csv-number-too-large", "time,Gamma1\n0,1e400\n1,2\n",
          r"line 2, Gamma1: '1e400' is not a"),
+        ("csv-line-numbers-count-blank-lines", "time,Gamma1\n\n0,1\n\n1,x\n",
+         r"in\.csv: line 5, Gamma1: 'x' is not a number"),
         ("csv-time-inf", "time,Gamma1\n0,1\ninf,2\n", r"line 3, time: 'inf' is not a"),
         ("csv-interpolation-overflow", "time,Gamma1\n0,1.5e308\n1,-1.5e308\n",
          r"in\.csv: lines 2-3, Gamma1: .*not finite"),
