@@ -413,3 +413,38 @@ def test_a_refusal_writes_nothing(tmp_path, out):
         assert not (tmp_path / out).exists(), argv
         assert sorted(p.name for p in tmp_path.iterdir()) == before, argv
         assert not list(scratch.iterdir()), (argv, list(scratch.iterdir()))
+
+
+# --------------------------------------------------------------------------------------
+# check equals run: the same refusal, word for word
+
+
+SAME_REFUSAL = [
+    ["--set", "plant.m1=0.9"],            # the plant FMU refuses it at initialization
+    ["--set", "controller.m1=0.5"],       # the controller's model has no slider mass left
+    ["--set", "trajectory.period=0.0"],
+    ["--set", "plant.nope=1"],
+    ["--set", "controller.omega=nan"],
+    ["-d", "-1"],
+    ["{tmp}/deep.toml"],
+    ["{tmp}/nan.toml"],
+    ["{tmp}/norec.toml"],
+]
+
+
+@pytest.mark.parametrize("argv", SAME_REFUSAL, ids=lambda a: " ".join(a)[:40])
+def test_check_refuses_what_run_refuses_with_the_same_message(tmp_path, argv):
+    _needs_fmus()
+    deep_scenario(tmp_path)
+    nan_scenario(tmp_path)
+    no_x(tmp_path)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    checked = cosim("check", *argv, cwd=tmp_path, timeout=120)
+    ran = cosim("run", *argv, "--no-plots", "--output-dir", tmp_path / "out", cwd=tmp_path,
+                timeout=120)
+    for p in (checked, ran):
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    first = [line for line in checked.stderr.splitlines() if line.startswith("cosim: error:")]
+    assert first and first == [line for line in ran.stderr.splitlines()
+                               if line.startswith("cosim: error:")], (checked.stderr, ran.stderr)
+    assert not (tmp_path / "out").exists()
