@@ -125,8 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="validate a scenario; show the schedule and the "
                                      "delay of every connection",
-                       description="Validate without running: instances, steps, order and "
-                                   "the delay each connection gets (epsilon_t).")
+                       description="Validate without running (the FMUs are initialized, not "
+                                   "stepped: what a run refuses, check refuses): instances, "
+                                   "steps, order and the delay each connection gets "
+                                   "(epsilon_t).")
     _add_system_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_check)
