@@ -668,7 +668,11 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
             new = from_dict(merged, base_dir=s.base_dir, source=f"{s.source} ({label})")
         return new
     if not isinstance(value, (int, float)) or isinstance(value, bool):
-        value = parse_value(str(value))
+        try:
+            value = parse_value(str(value))
+        except ScenarioError as e:  # nested too deep: the option, cut short, and why
+            raise ScenarioError(f"{label[:60]}{'...' if len(label) > 60 else ''}: {e}") \
+                from None
     if opt.step or opt.simulation:
         # simulation fields first (the base step), then the instances' steps, then one check:
         # a new base step and steps that are multiples of it are applied together

@@ -324,6 +324,8 @@ CASES = [
          absent=[OUT]),
     Case("set-value-nested-deep", ["check", "--set", "plant.delta_m=" + "[" * DEEP + "]" * DEEP],
          2, r"--set plant\.delta_m=\[\[.*nested more than 64 deep"),
+    Case("option-value-nested-deep", ["check", "-o", "payload=" + "[" * DEEP + "]" * DEEP],
+         2, r"--payload \[\[.*nested more than 64 deep"),
     # ---- expression length
     Case("study-expression-long", ["sweep", "{tmp}/expr.toml", "--output-dir", OUT], 2,
          r"base\.'plant\.k_t'.*expr of \d+ characters; allowed: at most 1000 characters",
@@ -334,6 +336,9 @@ CASES = [
          prepare=lambda tmp: nan_scenario(tmp)),
     Case("set-parameter-inf", ["check", "--set", "controller.omega=inf"], 2,
          r"fmus\.controller\.parameters\.omega = inf: not finite; allowed: a finite number"),
+    Case("study-grid-inf", ["sweep", "{tmp}/study.toml", "--dry-run"], 2,
+         r"grid\.'plant\.k_t'\[1\]: inf is not finite",
+         prepare=lambda tmp: _study(tmp, '[grid]\n"plant.k_t" = [1.0, inf]\n') and None),
     Case("study-relative-overflow", ["sweep", "{tmp}/rel.toml", "--dry-run"], 2,
          r"random\.parameters\.'plant\.k_t' \(relative_uniform = 0\.5\): 1\.7e\+308 x \(1 \+ "
          r"[0-9.]+\) is not finite", prepare=relative_overflow),
