@@ -536,7 +536,7 @@ def _earlier_files(out: Path) -> set[str]:
     the fixed names and its ``figures``). Empty for a new directory."""
     try:
         m = json.loads((out / "metrics.json").read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # (nested past the JSON reader's depth)
         m = {}
     listed = m.get("files") if isinstance(m, dict) else None
     if not isinstance(listed, list):

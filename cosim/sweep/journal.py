@@ -316,7 +316,9 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
     if manifest.exists():
         try:
             old = json.loads(manifest.read_text())
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError, RecursionError):  # (nested past the reader's depth)
+            old = {"hash": "unreadable"}
+        if not isinstance(old, dict):  # JSON, but not a manifest
             old = {"hash": "unreadable"}
     elif (out / JOURNAL).exists():
         old = {"hash": "unknown (no study.json)"}

@@ -78,6 +78,11 @@ def no_x(tmp):
     _scenario(tmp, lambda t: t.replace('"plant.x", ', ""), "norec.toml")
 
 
+def _deep_json(directory: Path, name: str) -> None:
+    directory.mkdir()
+    (directory / name).write_text("[" * DEEP + "]" * DEEP)
+
+
 def nan_scenario(tmp):
     _scenario(tmp, lambda t: t.replace("x0 = 0.1165", "x0 = nan"), "nan.toml")
 
@@ -326,6 +331,19 @@ CASES = [
          2, r"--set plant\.delta_m=\[\[.*nested more than 64 deep"),
     Case("option-value-nested-deep", ["check", "-o", "payload=" + "[" * DEEP + "]" * DEEP],
          2, r"--payload \[\[.*nested more than 64 deep"),
+    # JSON the commands read back from an output directory, nested past the reader's depth
+    Case("earlier-metrics-json-nested-deep", ["run", "-d", "0.01", "--no-plots", "-q",
+                                              "--output-dir", OUT], 0,
+         prepare=lambda tmp: _deep_json(tmp / "out", "metrics.json"),
+         exists=["{tmp}/out/results.csv"]),
+    Case("study-manifest-nested-deep", ["sweep", "{tmp}/study.toml", "--output-dir", OUT], 2,
+         r"holds the results of a different study",
+         prepare=lambda tmp: [_deep_json(tmp / "out", "study.json"),
+                              _study(tmp, '[grid]\n"options.payload" = [0.0]\n')] and None),
+    Case("study-manifest-not-an-object", ["sweep", "{tmp}/study.toml", "--output-dir", OUT],
+         2, r"holds the results of a different study",
+         prepare=lambda tmp: [(tmp / "out").mkdir(), (tmp / "out" / "study.json").write_text(
+             "[1]"), _study(tmp, '[grid]\n"options.payload" = [0.0]\n')] and None),
     # ---- expression length
     Case("study-expression-long", ["sweep", "{tmp}/expr.toml", "--output-dir", OUT], 2,
          r"base\.'plant\.k_t'.*expr of \d+ characters; allowed: at most 1000 characters",
