@@ -471,3 +471,14 @@ def test_check_refuses_what_run_refuses_with_the_same_message(tmp_path, argv):
     assert first and first == [line for line in ran.stderr.splitlines()
                                if line.startswith("cosim: error:")], (checked.stderr, ran.stderr)
     assert not (tmp_path / "out").exists()
+
+
+def test_check_initializes_the_fmus_and_writes_nothing(tmp_path):
+    """`cosim check` loads and initializes the FMUs (so that it refuses what a run would):
+    it leaves no file behind, in the current directory or in $TMPDIR."""
+    _needs_fmus()
+    scratch = tmp_path / "tmpdir"
+    scratch.mkdir()
+    p = cosim("check", cwd=tmp_path, env={"TMPDIR": str(scratch)})
+    assert p.returncode == 0 and "valid" in p.stdout, p.stderr
+    assert [q.name for q in tmp_path.iterdir()] == ["tmpdir"] and not list(scratch.iterdir())
