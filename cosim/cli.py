@@ -130,8 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="validate a scenario; show the schedule and the "
                                      "delay of every connection",
-                       description="Validate without running: instances, steps, order and "
-                                   "the delay each connection gets (epsilon_t).")
+                       description="Validate without running (the FMUs are initialized, not "
+                                   "stepped: what a run refuses, check refuses): instances, "
+                                   "steps, order and the delay each connection gets "
+                                   "(epsilon_t).")
     _add_system_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_check)
@@ -242,15 +244,18 @@ def check_before_writing(s, out: Path | None = None, real_time: float | None = N
     """Everything a run refuses before its first FMU call, checked before anything is
     written (ScenarioError): the time grid, the output directory and result size
     (:func:`cosim.checks.preflight`), the loops, coupling, pacing and stop condition
-    (:func:`cosim.execution.check_run`), the hooks (they import)."""
+    (:func:`cosim.execution.check_run`), the hooks (they import, and the columns they declare
+    they read are recorded: :func:`cosim.execution.check_hook_columns`)."""
     from . import checks
-    from .execution import check_run
+    from .execution import check_hook_columns, check_run
     from .scenario import load_hook
 
     checks.preflight(s, out)
     check_run(s, real_time)
     for h in (*s.postprocess, *(s.plots if plots else ())):
-        load_hook(h, s.base_dir)
+        hook = load_hook(h, s.base_dir)
+        check_hook_columns(s, h, hook, "postprocess.hooks" if h in s.postprocess else
+                           "postprocess.plots")
 
 
 def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:
@@ -377,7 +382,7 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
 
     check_before_writing(s, out, args.real_time, plots=False)  # bad input: nothing written
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
-    existed = out.exists()
+    created = _missing_dirs(out)
     try:
         with locks.locked(out, "cosim run"), signals.deferred() as sig:
             try:
@@ -386,9 +391,21 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
                 raise _Fail(EXIT_BAD_INPUT, str(e)) from None
             return _run_and_write(args, s, out, (hooks, plots, plotter), sig)
     except _Fail as e:
-        if e.code == EXIT_BAD_INPUT and not existed:
-            _remove_empty(out)
+        if e.code == EXIT_BAD_INPUT:  # a refusal writes nothing: not even the parents
+            for d in created:
+                _remove_empty(d)
         raise
+
+
+def _missing_dirs(out: Path) -> list[Path]:
+    """``out`` and those of its parents that do not exist yet, deepest first (what taking
+    the lock creates)."""
+    missing = []
+    p = Path(out)
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
 
 
 def _remove_empty(directory: Path) -> None:
@@ -440,10 +457,9 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     finally:
         if bar is not None:
             bar.close()
-    if not result.initialized and result.status != signals.INTERRUPTED:
-        # the FMUs refused their parameters or start values: bad input, nothing written
-        where = f"{result.failed_instance}: " if result.failed_instance else ""
-        raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
+    refused = initialization_refusal(result)
+    if refused:  # the FMUs refused their parameters or start values: bad input, nothing written
+        raise _Fail(EXIT_BAD_INPUT, refused)
 
     if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
         stream.load_rows(result, out, args.format)
@@ -493,6 +509,18 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     return EXIT_FAILED
 
 
+def initialization_refusal(result) -> str | None:
+    """The message of a run the FMUs refused at initialization (their parameters or start
+    values: bad input), None if they accepted it; ``cosim run`` and ``cosim check`` say the
+    same."""
+    from . import signals
+
+    if result.initialized or result.status == signals.INTERRUPTED:
+        return None
+    where = f"{result.failed_instance}: " if result.failed_instance else ""
+    return f"{where}initialization failed: {result.message}"
+
+
 #: what every run writes into its directory, besides its figures (and its streamed files)
 _RUN_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log",
               "metrics.json")
@@ -515,7 +543,7 @@ def _earlier_files(out: Path) -> set[str]:
     the fixed names and its ``figures``). Empty for a new directory."""
     try:
         m = json.loads((out / "metrics.json").read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # (nested past the JSON reader's depth)
         m = {}
     listed = m.get("files") if isinstance(m, dict) else None
     if not isinstance(listed, list):
@@ -584,6 +612,11 @@ def cmd_check(args) -> int:
 
     s = prepare(args)
     check_before_writing(s)  # what `cosim run` refuses too: no "valid" for a scenario it refuses
+    # and what the FMUs refuse at the start of a run (a parameter they reject): instantiated
+    # and initialized, not stepped, nothing written
+    refused = initialization_refusal(master.run(s, initialize_only=True))
+    if refused:
+        raise _Fail(EXIT_BAD_INPUT, refused)
     delays = master.connection_delays(s)
     from .algorithm.loops import loop_summary
 

@@ -47,7 +47,7 @@ __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS",
            "set_step", "option_names", "apply_option", "variant_rank", "set_times", "set_algorithm",
            "load_hook", "read_model", "check_binary", "missing_fmus", "variables_of",
            "validate", "allow_data_file_hooks", "data_file_hooks_allowed",
-           "check_data_file_hooks", "hook_fields"]
+           "check_data_file_hooks", "hook_fields", "parse_toml"]
 
 
 # --------------------------------------------------------------------------------------
@@ -221,7 +221,7 @@ def load(path: str | Path) -> Scenario:
 def read_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            return parse_toml(f.read().decode("utf-8"), str(path))
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
     except UnicodeDecodeError as e:
@@ -229,6 +229,21 @@ def read_toml(path: Path) -> dict:
                             f"scenario is a TOML file in UTF-8") from None
     except OSError as e:
         raise ScenarioError(f"cannot read scenario {path}: {e}") from None
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """``tomllib.loads(text)``, its nesting checked first (:func:`cosim.limits.check_toml_nesting`:
+    the reader recurses once per level, a file nested thousands deep would end in a
+    RecursionError). Raises ScenarioError naming ``source`` and the limit, or
+    ``tomllib.TOMLDecodeError``."""
+    from .limits import MAX_NESTING, check_toml_nesting
+
+    check_toml_nesting(text, source)
+    try:
+        return tomllib.loads(text)
+    except RecursionError:  # deeper than the interpreter allows in a way the scan missed
+        raise ScenarioError(f"{source}: nested too deep for the TOML reader; allowed: at most "
+                            f"{MAX_NESTING} levels of arrays and inline tables") from None
 
 
 def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
@@ -570,7 +585,7 @@ def parse_value(text: str) -> Any:
     bare string."""
     text = text.strip()
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        return parse_toml(f"v = {text}", "the value")["v"]
     except tomllib.TOMLDecodeError:
         return text
 
@@ -593,7 +608,11 @@ def apply_set(s: Scenario, assignment: str) -> None:
     if inst not in s.fmus:
         raise ScenarioError(f"--set {assignment!r}: unknown instance {inst!r}"
                             f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})")
-    value = parse_value(text)
+    try:
+        value = parse_value(text)
+    except ScenarioError as e:  # nested too deep: the assignment, cut short, and why
+        shown = assignment if len(assignment) <= 60 else assignment[:60] + "..."
+        raise ScenarioError(f"--set {shown}: {e}") from None
     if not isinstance(value, VALUE_TYPES):
         raise ScenarioError(f"--set {assignment!r}: the value must be a number, a boolean or "
                             f"a string")
@@ -652,7 +671,11 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
             new = from_dict(merged, base_dir=s.base_dir, source=f"{s.source} ({label})")
         return new
     if not isinstance(value, (int, float)) or isinstance(value, bool):
-        value = parse_value(str(value))
+        try:
+            value = parse_value(str(value))
+        except ScenarioError as e:  # nested too deep: the option, cut short, and why
+            raise ScenarioError(f"{label[:60]}{'...' if len(label) > 60 else ''}: {e}") \
+                from None
     if opt.step or opt.simulation:
         # simulation fields first (the base step), then the instances' steps, then one check:
         # a new base step and steps that are multiples of it are applied together
@@ -1015,6 +1038,10 @@ def _check_range(v, value: Any, where: str) -> None:
     """The modelDescription's ``min``/``max`` of a Real or Integer variable (inclusive)."""
     if _FMI2_TYPE.get(v.type, v.type) not in ("Real", "Integer") or isinstance(value, bool):
         return
+    if isinstance(value, float) and not math.isfinite(value):
+        # whatever the FMU declares: a parameter or an input start value NaN or inf is not a
+        # value of the system (TOML and --set take nan and inf; SSP files are read as finite)
+        raise ScenarioError(f"{where} = {_fmt(value)}: not finite; allowed: a finite number")
     if v.type == "UInt32" and int(value) != value or v.type == "UInt32" and value < 0:
         raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is a UInt32: allowed a "
                             f"whole number >= 0")
