@@ -7,6 +7,7 @@ Exit status: 0 the run completed, 1 the run failed or diverged (partial results 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import sys
@@ -372,7 +373,7 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     existed = out.exists()
     try:
-        with locks.locked(out, "cosim run"), signals.deferred() as sig:
+        with locks.locked(out, "cosim run"), signals.deferred() as sig, _reserve_released(out):
             try:
                 results.check_writable(out)
             except OSError as e:
@@ -426,6 +427,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 
     streaming = args.stream or args.format != "csv" or args.csv_per_instance
     earlier = _earlier_files(out)  # read before this run replaces its metrics.json
+    _prepare_streamed_dir(out, streaming)
     sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
         if streaming else None
     try:
@@ -438,6 +440,8 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         where = f"{result.failed_instance}: " if result.failed_instance else ""
         raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
 
+    if streaming and result.write_error is not None:
+        return _stream_failed(args, s, out, result, earlier)
     if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
         stream.load_rows(result, out, args.format)
     metrics = result.metrics()
@@ -569,6 +573,82 @@ def _write_failed(error, result, metrics: dict, out: Path) -> int:
         print(f"cosim: metrics.json in {out} says the results are incomplete", file=sys.stderr)
     except OSError:
         pass
+    return EXIT_FAILED
+
+
+def _prepare_streamed_dir(out: Path, streaming: bool) -> None:
+    """Before a run writes into ``out``: say what an earlier run that did not finish left
+    there (its partial rows, moved out of this run's way, never removed: docs/master.md "One
+    writer per output directory"), and keep back the space that a streamed run's own small
+    files need if the disk fills while the rows stream (``.cosim.reserve``)."""
+    from .observer import stream
+
+    for old, new in stream.keep_partials(out):
+        print(f"cosim: {old} is what an earlier run that did not finish wrote "
+              f"({old.stat().st_size if old.exists() else new.stat().st_size} bytes); "
+              f"kept as {new}", file=sys.stderr)
+    if streaming:
+        try:
+            stream.take_reserve(out)
+        except OSError:  # no room even for that: the run goes on, and says so if it fails
+            stream.release_reserve(out)
+
+
+@contextlib.contextmanager
+def _reserve_released(out: Path):
+    """The space :func:`_prepare_streamed_dir` kept back is given back however the run
+    ends."""
+    from .observer import stream
+
+    try:
+        yield
+    finally:
+        try:
+            stream.release_reserve(out)
+        except OSError:
+            pass
+
+
+def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> int:
+    """A streamed run whose rows could not be written (its writer died, the disk is full):
+    one line naming the file, the cause, the time reached and the rows kept; the partial file
+    kept (a CSV's incomplete last line removed), and beside it ``units.json``,
+    ``fmu_messages.log`` and ``metrics.json`` with ``"results_incomplete": true``. The
+    post-processing hooks do not run (they would take a part of the run for the whole).
+    Exit status 1."""
+    from . import results
+    from .observer import stream
+
+    error = result.write_error
+    partial = stream.partial_path(out / ("results.parquet" if args.format == "parquet"
+                                         else "results.csv"))
+    rows = stream.salvage(partial)
+    stream.release_reserve(out)  # the room for what follows, if the disk is full
+    metrics = dict(result.metrics(), run_status=result.status, results_incomplete=True,
+                   write_error=str(error), results_file=partial.name, rows_written=rows)
+    if result.status != "error":
+        metrics["status"] = "error"
+        metrics["message"] = f"results incomplete: {error}"
+    files = ["metrics.json", partial.name]
+    for name, write in (("units.json", lambda p: stream.write_units(p, s, s.record)),
+                        (results.LOG_TXT, lambda p: results.write_log(p, result))):
+        try:
+            write(out / name)
+            files.append(name)
+        except OSError:
+            pass
+    if args.csv_per_instance:
+        files += [f"{n.partition('.')[0]}.csv" for n in s.record]
+    metrics["files"] = sorted(set(files))
+    try:
+        results.write_json(out / results.METRICS_JSON, metrics)
+        said = "metrics.json: results_incomplete"
+    except OSError as e:
+        said = f"metrics.json could not be written either: {e.strerror or e}"
+    _remove_stale(out, earlier, metrics["files"])
+    kept = f"{rows} rows kept in {partial}" if rows is not None else \
+        f"{partial} kept, not readable (its writer was killed before the Parquet footer)"
+    _err(f"{error}; the run stopped at t = {result.stop_time:g} s; {kept} ({said})")
     return EXIT_FAILED
 
 

@@ -69,6 +69,9 @@ class RunResult:
     """False: the run stopped in instantiation or initialization (bad input to the FMUs)"""
     loop_stats: LoopStats | None = None
     """with ``[coupling] algebraic_loops = "iterate"``: loop iterations per communication point"""
+    write_error: OSError | None = None
+    """a streamed run whose rows could not be written (:mod:`cosim.observer.stream`): the
+    :class:`~cosim.results.WriteError` that stopped it, or was found when its file closed"""
 
     @property
     def ok(self) -> bool:
@@ -198,7 +201,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         stop_time=float(clean_time(t_reached)), steps=steps,
         wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
         values=values, messages={i.name: list(i.messages) for i in insts},
-        algorithm=s.algorithm, scenario=s, initialized=initialized, loop_stats=loop_stats)
+        algorithm=s.algorithm, scenario=s, initialized=initialized, loop_stats=loop_stats,
+        write_error=getattr(recorder, "write_error", None))
 
 
 def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:

@@ -6,7 +6,7 @@ compiled formatter of :mod:`cosim.observer.float_text`) the text is made in C, e
 ``repr``.
 
 Input and end: :mod:`cosim.observer.writer_io` (chunks of raw rows; TMP renamed FINAL and
-``ok``, or ``error <text>`` and exit status 1). The rows are appended to TMP exactly as
+``ok``, or ``error <text>`` and exit status 1; TMP is kept in every case). The rows are appended to TMP exactly as
 :func:`cosim.results.write_csv` formats them (``repr`` of each value).
 
 Plain Python, no import of the project (started with -S, quickly).
@@ -25,6 +25,8 @@ def main(tmp: str, final: str, ncols: int, library: str = "") -> int:
         with open(tmp, "ab") as f:
             for n, data in chunks(sys.stdin.buffer, ncols):
                 f.write(rows(data.obj, n))
+                # to the system at once: the lines written stay if this process is killed too
+                f.flush()
 
     return serve(tmp, final, body)
 

@@ -5,7 +5,9 @@ CSV writer) and goes on stepping while this process encodes them on the other co
 Input: first ``<n bytes: uint32><the column names, JSON, UTF-8>``, then the chunks of
 :mod:`cosim.observer.writer_io`; each chunk becomes one row group of TMP (columns float64,
 ``time`` first); the end as in :mod:`cosim.observer.writer_io` (TMP renamed FINAL and ``ok``,
-or ``error <text>`` and exit status 1).
+or ``error <text>`` and exit status 1). When the pipe closes without the end mark (the run
+killed), the writer's close still writes the footer: the row groups received stay readable
+in TMP.
 
 No import of the project; pyarrow and numpy, imported here and not in the run.
 """

@@ -29,7 +29,9 @@ import numpy as np
 from .recorder import Recorder
 
 __all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
-           "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS"]
+           "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS", "partial_path",
+           "keep_partials", "take_reserve", "release_reserve", "salvage", "PARTIAL_NAMES",
+           "RESERVE_BYTES", "RESERVE_FILE"]
 
 CHUNK_ROWS = 1024
 """rows kept in memory between two writes, unless the sinks ask for fewer (``chunk_rows``)"""
@@ -39,7 +41,12 @@ FORMATS = ("csv", "parquet")
 class StreamingRecorder(Recorder):
     """A :class:`Recorder` whose rows go to ``sinks`` every ``chunk`` rows. ``rows`` counts
     the rows of the current chunk (what a :class:`~cosim.fmi.status.Stop` keeps), ``written``
-    those handed to the sinks; :meth:`result` flushes, closes the sinks and returns no rows."""
+    those handed to the sinks; :meth:`result` flushes, closes the sinks and returns no rows.
+
+    A sink that cannot write (its writer died, a full disk) stops the run at the record point
+    where it is found (a :class:`~cosim.fmi.status.Stop`, status ``"error"``: the FMUs are
+    then terminated and freed as after any failure); the error is kept in ``write_error``
+    (a :class:`~cosim.results.WriteError`) and no further row is written."""
 
     def __init__(self, names, stop_condition=None, sinks=(), chunk: int | None = None):
         super().__init__(names, stop_condition)
@@ -48,6 +55,7 @@ class StreamingRecorder(Recorder):
             chunk = min([getattr(k, "chunk_rows", CHUNK_ROWS) for k in self.sinks] or [CHUNK_ROWS])
         self.chunk = max(1, int(chunk))
         self.written = 0
+        self.write_error = None
         self._closed = False
 
     def allocate(self, n_rows: int) -> None:
@@ -63,22 +71,38 @@ class StreamingRecorder(Recorder):
         self.record = record
 
     def flush(self) -> None:
+        from ..fmi.status import ERROR, Stop
+        from ..results import WriteError
+
         n = self.rows
-        if n:
+        if n and self.write_error is None:
             t, v = self.times[:n], self.values[:n]
-            for sink in self.sinks:
-                sink.write(t, v)
+            try:
+                for sink in self.sinks:
+                    sink.write(t, v)
+            except WriteError as e:
+                self.write_error = e
+                raise Stop(ERROR, None, f"stopped: {e}") from None
             self.written += n
             self.rows = 0
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
+        from ..fmi.status import Stop
+        from ..results import WriteError
+
         if not self._closed:
             self._closed = True
             try:
                 self.flush()
+            except Stop:
+                pass  # the error is in write_error
             finally:
                 for sink in self.sinks:
-                    sink.close()
+                    try:
+                        sink.close()
+                    except WriteError as e:  # found at the end (the last chunk, the close)
+                        if self.write_error is None:
+                            self.write_error = e
         return np.zeros(0), np.zeros((0, len(self.names)))
 
 
@@ -110,12 +134,21 @@ def _reap(wait: bool = False) -> None:
 atexit.register(_reap, True)
 
 
+def partial_path(path: str | Path) -> Path:
+    """Where a streamed file is written until it is complete: ``results.partial.csv`` for
+    ``results.csv`` (renamed at the end). A run killed, or whose writer failed, leaves its
+    rows there, under a name that says they are not the whole run."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.partial{path.suffix}")
+
+
 class _ChildSink:
     """Rows handed as raw float64 to a writer child process (:mod:`cosim.observer.writer_io`)
     that turns them into the file on another core while the run goes on; the file is written
-    to ``<name>.tmp`` and renamed by the child at the end. An error of the child (reported
-    when the sink is closed, or when the pipe breaks) is raised as a
-    :class:`~cosim.results.WriteError` naming the file, and the temporary file removed."""
+    to :func:`partial_path` and renamed by the child at the end. An error of the child
+    (reported when the sink is closed, or when the pipe breaks) is raised as a
+    :class:`~cosim.results.WriteError` naming the partial file, which keeps the rows written
+    before the error."""
 
     #: the child: a script of this directory, and whether it starts without site (-S)
     script = ""
@@ -131,7 +164,7 @@ class _ChildSink:
         import sys
 
         self.path = Path(path)
-        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        self.tmp = partial_path(self.path)
         self.ncols = ncols
         writer = Path(__file__).with_name(self.script)
         _reap()
@@ -176,16 +209,15 @@ class _ChildSink:
         out = (line + proc.stdout.read()).decode("utf-8", "replace").strip()
         proc.wait()
         if proc.returncode != 0 or out != "ok":
-            if self.tmp.exists():
-                self.tmp.unlink()
-            raise WriteError(self.path, OSError(out.removeprefix("error ") or
-                                                f"the {self.what} writer exited with "
-                                                f"{proc.returncode}"))
+            # the partial file stays: the rows written before the error are the run's
+            raise WriteError(self.tmp, OSError(out.removeprefix("error ") or
+                                               f"the {self.what} writer exited with "
+                                               f"{proc.returncode}"))
 
 
 class CsvSink(_ChildSink):
     """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
-    written to ``<name>.tmp`` and renamed on close. The header is written here; the rows are
+    written to ``results.partial.csv`` and renamed on close. The header is written here; the rows are
     formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
     float64 and turns them into text on another core while the run goes on."""
 
@@ -194,8 +226,7 @@ class CsvSink(_ChildSink):
     script, bare, what = "csv_writer.py", True, "CSV"
 
     def __init__(self, path: str | Path, names: list[str]):
-        tmp = Path(path).with_name(Path(path).name + ".tmp")
-        with open(tmp, "w", newline="\n", encoding="utf-8") as f:
+        with open(partial_path(path), "w", newline="\n", encoding="utf-8") as f:
             f.write(",".join(["time", *names]) + "\n")
         self._start(path, len(names) + 1)
 
@@ -243,7 +274,7 @@ class ParquetSink(_ChildSink):
     """``results.parquet``: columns ``time`` and ``instance.variable`` (float64), one row
     group per chunk; encoded by a child process (:mod:`cosim.observer.parquet_writer`, which
     imports pyarrow: the run does not) from the raw float64 rows, as the CSV writer gets them;
-    written to ``<name>.tmp`` and renamed on close."""
+    written to ``results.partial.parquet`` and renamed on close."""
 
     script, bare, what = "parquet_writer.py", False, "Parquet"
 
@@ -268,6 +299,89 @@ def make_sinks(output_dir: str | Path, names: list[str], fmt: str = "csv",
     if per_instance:
         sinks.append(InstanceCsvSink(out, names))
     return sinks
+
+
+#: the streamed files' partial names (:func:`partial_path`) a killed run may leave
+PARTIAL_NAMES = ("results.partial.csv", "results.partial.parquet")
+#: space kept back in the output directory while the rows stream [bytes]: freed when a write
+#: fails, so that a full disk still takes metrics.json, units.json and fmu_messages.log
+RESERVE_BYTES = 1 << 20
+RESERVE_FILE = ".cosim.reserve"
+
+
+def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path]]:
+    """Move the partial files an earlier run left in ``output_dir`` (it was killed, or its
+    writer failed) out of this run's way: ``results.partial.csv`` becomes
+    ``results.partial-N.csv``, N one more than any such file's already there (so the numbers
+    follow the runs), never replacing a file. Returns ``[(old, new), ...]``."""
+    out = Path(output_dir)
+    taken = 0
+    for p in out.glob("results.partial-*.*"):
+        number = p.name[len("results.partial-"):].partition(".")[0]
+        if number.isdigit():
+            taken = max(taken, int(number))
+    moved = []
+    for name in PARTIAL_NAMES:
+        old = out / name
+        if not old.is_file() or old.is_symlink():
+            continue
+        taken += 1
+        new = out / f"results.partial-{taken}{old.suffix}"
+        try:
+            os.link(old, new)  # fails if `new` exists: nothing is replaced
+            os.unlink(old)
+        except FileExistsError:
+            continue
+        moved.append((old, new))
+    return moved
+
+
+def take_reserve(output_dir: str | Path) -> None:
+    """Write :data:`RESERVE_BYTES` to ``output_dir/.cosim.reserve`` (a stale one replaced)."""
+    with open(Path(output_dir) / RESERVE_FILE, "wb") as f:
+        f.write(bytes(RESERVE_BYTES))
+
+
+def release_reserve(output_dir: str | Path) -> None:
+    """Remove the reserve (its space free again); nothing if there is none."""
+    try:
+        os.unlink(Path(output_dir) / RESERVE_FILE)
+    except FileNotFoundError:
+        pass
+
+
+def salvage(path: str | Path) -> int | None:
+    """The rows a partial file holds after its writer stopped, made readable: a CSV loses an
+    incomplete last line (a number cut short would read as another number), in one pass of
+    1 MiB blocks; a Parquet file is read for its footer. Returns the data rows, or None when
+    the file is gone or cannot be read (a Parquet file without its footer: the writer was
+    killed before it could write it)."""
+    path = Path(path)
+    if path.suffix == ".parquet":
+        try:
+            import pyarrow.parquet as pq
+
+            return int(pq.ParquetFile(path).metadata.num_rows)
+        except Exception:  # noqa: BLE001 - no footer, no pyarrow: not readable
+            return None
+    try:
+        with open(path, "r+b") as f:
+            lines, last, block = 0, -1, 1 << 20
+            pos = 0
+            while True:
+                data = f.read(block)
+                if not data:
+                    break
+                k = data.rfind(b"\n")
+                if k >= 0:
+                    lines += data.count(b"\n")
+                    last = pos + k
+                pos += len(data)
+            if last + 1 < pos:
+                f.truncate(last + 1)
+    except OSError:
+        return None
+    return max(lines - 1, 0)  # the header
 
 
 def load_rows(result, output_dir: str | Path, fmt: str = "csv") -> None:

@@ -1,0 +1,127 @@
+"""A streamed ``cosim run`` killed with SIGKILL keeps its rows, and the whole streamed command
+runs in bounded memory (docs/master.md "Streaming results").
+
+* ``kill -9`` of the run after 4 s: the writer process sees its pipe close, ends the file
+  (CSV: complete lines; Parquet: the footer) and leaves it as ``results.partial.csv`` /
+  ``results.partial.parquet``: at least 1000 readable rows.
+* peak resident memory of the whole command (the run, its writer, the metrics hook) for
+  ``-d 20`` within 20 MB of ``-d 2``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = REPO / "scenarios" / "paper.toml"
+
+pytestmark = pytest.mark.skipif(not (REPO / "build" / "fmus" / "BiglidePlant.fmu").exists(),
+                                reason="the paper's FMUs are not built (cosim build)")
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rpartition(")")[2].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _gone(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return True
+    return state == "Z"
+
+
+def _kill_after(fmt: str, tmp: Path, seconds: float = 4.0) -> Path:
+    """Start ``cosim run --stream -d 300 --record-interval 1e-3``, SIGKILL it after
+    ``seconds`` and wait for its writer to end; returns the output directory."""
+    out = tmp / "out"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.cli", "run", str(PAPER), "--stream", "-d", "300",
+         "--record-interval", "1e-3", "--no-plots", "-q", "--format", fmt,
+         "--output-dir", str(out)],
+        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    time.sleep(seconds)
+    writers = _children(proc.pid)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    deadline = time.monotonic() + 30
+    while not all(_gone(p) for p in writers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert all(_gone(p) for p in writers), "the writer did not end after the run was killed"
+    return out
+
+
+def test_kill_9_keeps_the_streamed_csv_rows(tmp_path):
+    out = _kill_after("csv", tmp_path)
+    assert not (out / "results.csv").exists()
+    with open(out / "results.partial.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][0] == "time"
+    data = rows[1:]
+    assert len(data) >= 1000, len(data)
+    assert all(len(r) == len(rows[0]) for r in data)
+    times = [float(r[0]) for r in data]
+    assert times == sorted(times) and times[0] == 0.0
+    [float(x) for r in data for x in r]
+
+
+def test_kill_9_keeps_the_streamed_parquet_row_groups(tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = _kill_after("parquet", tmp_path)
+    assert not (out / "results.parquet").exists()
+    table = pq.read_table(out / "results.partial.parquet")
+    assert table.num_rows >= 1000, table.num_rows
+    assert table.column_names[0] == "time"
+
+
+MEASURE = r'''
+import resource, subprocess, sys
+p = subprocess.run(sys.argv[1:], stdin=subprocess.DEVNULL, capture_output=True, text=True)
+if p.returncode != 0:
+    sys.stderr.write(p.stderr)
+    sys.exit(p.returncode)
+# the largest resident set of the command and of every process it waited for (writer)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+'''
+
+
+def peak_rss_mb(duration: float, out: Path, *extra: str) -> float:
+    """Peak resident memory [MB] of ``cosim run scenarios/paper.toml --stream -d DURATION
+    --no-plots`` (the largest of the command's processes: ru_maxrss of the children of a
+    fresh interpreter that only waits for it)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    p = subprocess.run(
+        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim.cli", "run", str(PAPER),
+         "--stream", "-d", str(duration), "--no-plots", "-q", "--output-dir", str(out),
+         *extra], env=env, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return int(p.stdout.split()[-1]) / 1024.0
+
+
+def test_the_whole_streamed_command_runs_in_bounded_memory(tmp_path):
+    short = peak_rss_mb(2, tmp_path / "d2")
+    long = peak_rss_mb(20, tmp_path / "d20")
+    print(f"peak RSS of cosim run --stream --no-plots: -d 2 {short:.1f} MB, -d 20 {long:.1f} MB")
+    m = json.loads((tmp_path / "d20" / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["IAE"] > 0  # the metrics hook ran on the 20 s rows
+    assert long - short <= 20.0, (short, long)
