@@ -212,7 +212,7 @@ def test_cli_stream_options(wide_fmu, tmp_path):
 
 def test_the_csv_writer_process_reports_a_write_error(tmp_path):
     """The CSV text is formatted by a child process; a failure there (here: its directory is
-    gone) reaches the run as a WriteError naming the file, and no temporary file is left."""
+    gone) reaches the run as a WriteError naming the partial file it was writing."""
     import shutil
 
     import numpy as np
@@ -227,7 +227,7 @@ def test_the_csv_writer_process_reports_a_write_error(tmp_path):
     sink.write(np.array([0.0, 0.1]), np.array([[1.0, 2.0], [3.0, 4.0]]))
     with pytest.raises(WriteError) as e:
         sink.close()
-    assert "results.csv" in str(e.value) and "FileNotFoundError" in str(e.value)
+    assert "results.partial.csv" in str(e.value) and "FileNotFoundError" in str(e.value)
     assert not d.exists()
 
 
@@ -255,7 +255,7 @@ def test_the_csv_writer_process_formats_like_write_csv(tmp_path):
 
 def test_the_parquet_writer_process_reports_a_write_error(tmp_path):
     """Parquet is encoded by a child process too; its failure (the directory gone) reaches
-    the run as a WriteError naming the file, and no temporary file is left."""
+    the run as a WriteError naming the partial file it was writing."""
     import shutil
 
     from cosim.results import WriteError
@@ -267,13 +267,14 @@ def test_the_parquet_writer_process_reports_a_write_error(tmp_path):
     sink.write(np.array([0.0, 0.1]), np.array([[1.0, 2.0], [3.0, 4.0]]))
     with pytest.raises(WriteError) as e:
         sink.close()
-    assert "results.parquet" in str(e.value) and "FileNotFoundError" in str(e.value)
+    assert "results.partial.parquet" in str(e.value) and "FileNotFoundError" in str(e.value)
     assert not d.exists()
 
 
 def test_a_parquet_writer_that_dies_is_a_write_error(tmp_path):
     """The writer process killed mid-run: the next write or the close raises a WriteError
-    (the broken pipe), and the temporary file is removed."""
+    (the broken pipe); whatever the writer wrote is never renamed to the complete file's
+    name (here it was killed before it opened the file)."""
     from cosim.results import WriteError
 
     sink = stream.ParquetSink(tmp_path / "results.parquet", ["a.x"])
@@ -284,8 +285,7 @@ def test_a_parquet_writer_that_dies_is_a_write_error(tmp_path):
         for _ in range(100):  # past the pipe's buffer
             sink.write(np.zeros(1024), np.zeros((1024, 1)))
         sink.close()
-    assert "results.parquet" in str(e.value) and "exited with -9" in str(e.value)
-    assert not (tmp_path / "results.parquet.tmp").exists()
+    assert "results.partial.parquet" in str(e.value) and "exited with -9" in str(e.value)
     assert not (tmp_path / "results.parquet").exists()
 
 
@@ -308,4 +308,4 @@ def test_the_parquet_writer_process_writes_one_row_group_per_chunk(tmp_path):
     got = np.column_stack([table.column(n).to_numpy() for n in ("p.a", "p.b", "p.c")])
     assert np.array_equal(got, values, equal_nan=True)
     assert np.signbit(got[4, 2])
-    assert not (tmp_path / "results.parquet.tmp").exists()
+    assert not (tmp_path / "results.partial.parquet").exists()
