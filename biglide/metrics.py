@@ -96,33 +96,86 @@ def _trapz(t, f) -> float:
     return float(sum(0.5 * (t[i + 1] - t[i]) * (f[i + 1] + f[i]) for i in range(len(t) - 1)))
 
 
+class _Running:
+    """The trapezoidal integral, the largest and the smallest value of one signal, fed a
+    chunk of samples at a time (sequences of floats). The sums and comparisons are those of
+    the whole sequence in one go (``sum`` of the trapezoids in order; ``max``/``min`` keep
+    the first of equal values and pass over a NaN the same way), so a run read in chunks has
+    the same metrics, to the bit, as one held in memory."""
+
+    __slots__ = ("integral", "hi", "lo", "_t", "_f")
+
+    def __init__(self) -> None:
+        self.integral = 0.0
+        self.hi = self.lo = self._t = self._f = None
+
+    def add(self, t, f) -> None:
+        if not len(f):
+            return
+        total, pt, pf = self.integral, self._t, self._f
+        hi, lo = (f[0], f[0]) if self.hi is None else (self.hi, self.lo)
+        for ti, fi in zip(t, f):
+            if pt is not None:
+                total += 0.5 * (ti - pt) * (fi + pf)
+            if fi > hi:
+                hi = fi
+            if fi < lo:
+                lo = fi
+            pt, pf = ti, fi
+        self.integral, self.hi, self.lo, self._t, self._f = total, hi, lo, pt, pf
+
+
+class _CircleMetrics:
+    """:func:`circle_metrics` fed chunk by chunk (:meth:`add`), for runs read from a file."""
+
+    def __init__(self, xc: float, yc: float, radius: float) -> None:
+        self.xc, self.yc, self.radius = xc, yc, radius
+        self.radial, self.track, self.power = _Running(), _Running(), _Running()
+        self.n = 0
+
+    def add(self, t, x, y, x_ref, y_ref, G1, G2) -> None:
+        n = len(t)
+        xc, yc, radius = self.xc, self.yc, self.radius
+        hypot = math.hypot
+        self.radial.add(t, [abs(hypot(x[i] - xc, y[i] - yc) - radius) for i in range(n)])
+        self.track.add(t, [hypot(x[i] - x_ref[i], y[i] - y_ref[i]) for i in range(n)])
+        self.power.add(t, [G1[i] * G1[i] + G2[i] * G2[i] for i in range(n)])
+        self.n += n
+
+    def result(self) -> dict:
+        if self.n == 0:
+            return {"IAE": 0.0, "IAE_tracking": 0.0, "ISV": 0.0, "max_radial_error": 0.0,
+                    "max_tracking_error": 0.0}
+        return {"IAE": float(self.radial.integral), "IAE_tracking": float(self.track.integral),
+                "ISV": float(self.power.integral), "max_radial_error": self.radial.hi,
+                "max_tracking_error": self.track.hi}
+
+
 def circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc: float, yc: float, radius: float) -> dict:
     """Metrics of one run from sampled signals (sequences of equal length, SI units)."""
-    n = len(t)
-    if n == 0:
-        return {"IAE": 0.0, "IAE_tracking": 0.0, "ISV": 0.0, "max_radial_error": 0.0,
-                "max_tracking_error": 0.0}
-    radial = [abs(math.hypot(x[i] - xc, y[i] - yc) - radius) for i in range(n)]
-    track = [math.hypot(x[i] - x_ref[i], y[i] - y_ref[i]) for i in range(n)]
-    power = [G1[i] * G1[i] + G2[i] * G2[i] for i in range(n)]
-    return {
-        "IAE": _trapz(t, radial),
-        "IAE_tracking": _trapz(t, track),
-        "ISV": _trapz(t, power),
-        "max_radial_error": max(radial),
-        "max_tracking_error": max(track),
-    }
+    acc = _CircleMetrics(xc, yc, radius)
+    acc.add(t, x, y, x_ref, y_ref, G1, G2)
+    return acc.result()
 
 
-def workspace_metrics(q1, q2, reached_stop: bool) -> dict:
+def _excursion(q, lo: float, hi: float, excursion: float = 0.0) -> float:
+    """The largest of ``excursion`` and the distances [m] of the values ``q`` outside
+    ``[lo, hi]``."""
+    for v in q:
+        excursion = max(excursion, lo - v, v - hi)
+    return excursion
+
+
+def workspace_metrics(q1, q2, reached_stop: bool, excursion: float | None = None) -> dict:
     """``inside_workspace`` and ``workspace_excursion`` [m] from the recorded joint positions
-    (sequences) and whether the run reached its stop time (see the module docstring)."""
+    (sequences) and whether the run reached its stop time (see the module docstring).
+    ``excursion`` [m]: the excursion already found (a run read in chunks: ``q1``, ``q2`` then
+    empty)."""
     from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
 
-    excursion = 0.0
+    excursion = 0.0 if excursion is None else excursion
     for q, (lo, hi) in ((q1, WORKSPACE_Q1), (q2, WORKSPACE_Q2)):
-        for v in q:
-            excursion = max(excursion, lo - v, v - hi)
+        excursion = _excursion(q, lo, hi, excursion)
     return {"inside_workspace": bool(reached_stop and excursion <= 0.0),
             "workspace_excursion": excursion}
 
@@ -158,39 +211,72 @@ def _circle_of(scenario):
     return xc, yc, radius
 
 
+def _chunks(result, columns: list[str]):
+    """``(time, {column: values})`` of the run, as lists of floats: from
+    ``result.chunks(columns)`` when it has it (a streamed run read from its file, a chunk at
+    a time), else in one chunk from the arrays it holds."""
+    chunks = getattr(result, "chunks", None)
+    if callable(chunks):
+        for t, cols in chunks(columns):
+            yield list(map(float, t)), {c: list(map(float, cols[c])) for c in columns}
+    else:
+        yield [float(v) for v in result.time], \
+            {c: [float(v) for v in result[c]] for c in columns}
+
+
 def hook(result, output_dir=None, scenario=None, **_):
-    """``cosim run`` post-processing hook: the metrics above, merged into metrics.json."""
+    """``cosim run`` post-processing hook: the metrics above, merged into metrics.json.
+
+    One pass over the rows (a chunk at a time with a streamed run's ``result.chunks``), so
+    that a run of any length is measured in bounded memory."""
+    from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
+
     names = set(result.names)
 
     def col(*candidates):
         for c in candidates:
             if c in names:
-                return [float(v) for v in result[c]]
+                return c
         raise KeyError(f"none of the columns {candidates} was recorded; add them to [record]")
 
-    t = [float(v) for v in result.time]
-    x, y = col("plant.x"), col("plant.y")
-    x_ref, y_ref = col("trajectory.x_ref"), col("trajectory.y_ref")
-    G1 = col("controller.Gamma1", "plant.Gamma1_applied")
-    G2 = col("controller.Gamma2", "plant.Gamma2_applied")
+    circle = [col("plant.x"), col("plant.y"), col("trajectory.x_ref"), col("trajectory.y_ref"),
+              col("controller.Gamma1", "plant.Gamma1_applied"),
+              col("controller.Gamma2", "plant.Gamma2_applied")]
+    joints = ["plant.q1", "plant.q2"] if "plant.q1" in names and "plant.q2" in names else []
+    grades = [h for h in MEMBERSHIPS if h in names]
     scen = scenario if scenario is not None else getattr(result, "scenario", None)
     xc, yc, radius = _circle_of(scen)
-    m = circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc, yc, radius)
+    acc = _CircleMetrics(xc, yc, radius)
+    excursion = {q: 0.0 for q in joints}
+    spread = {h: _Running() for h in grades}
+    for t, c in _chunks(result, list(dict.fromkeys(circle + joints + grades))):
+        acc.add(t, *[c[n] for n in circle])
+        for q, (lo, hi) in zip(joints, (WORKSPACE_Q1, WORKSPACE_Q2)):
+            excursion[q] = _excursion(c[q], lo, hi, excursion[q])
+        for h in grades:
+            spread[h].add(t, c[h])
+    m = acc.result()
     m["circle"] = {"xc": xc, "yc": yc, "radius": radius}
-    if "plant.q1" in names and "plant.q2" in names:
-        m.update(workspace_metrics(col("plant.q1"), col("plant.q2"),
-                                   _reached_stop(result, scen)))
+    if joints:
+        # the larger excursion of the two, as one pass over q1 then q2 finds it
+        m.update(workspace_metrics([], [], _reached_stop(result, scen),
+                                   max(excursion["plant.q1"], excursion["plant.q2"])))
     else:
         m.update({"inside_workspace": None, "workspace_excursion": None})
-    grades = [col(h) for h in MEMBERSHIPS if h in names]
-    m["membership_spread"] = membership_spread(grades) if len(grades) == len(MEMBERSHIPS) \
-        else None
+    m["membership_spread"] = membership_spread(
+        [[r.hi, r.lo] for r in spread.values() if r.hi is not None]) \
+        if len(grades) == len(MEMBERSHIPS) else None
     m["stability_margin"] = stability_margin(scen, (xc, yc))
     m["units"] = {"IAE": "m*s", "IAE_tracking": "m*s", "ISV": "N^2*s", "max_radial_error": "m",
                   "max_tracking_error": "m", "inside_workspace": "bool",
                   "workspace_excursion": "m", "membership_spread": "1",
                   "stability_margin": "1/s"}
     return m
+
+
+#: the hook reads the rows through ``result.chunks`` only: a streamed run need not be held in
+#: memory for it (cosim's post-processing reads the file a chunk at a time)
+hook.reads_chunks = True
 
 
 def stability_margin(scenario, centre) -> float | None:

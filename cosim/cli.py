@@ -443,7 +443,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     if streaming and result.write_error is not None:
         return _stream_failed(args, s, out, result, earlier)
     if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
-        stream.load_rows(result, out, args.format)
+        _read_back(result, out, args.format, hooks)
     metrics = result.metrics()
     try:
         if not streaming:
@@ -469,7 +469,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 
     if result.status == signals.INTERRUPTED:
         signum = sig.signum
-        _err(f"{result.message}; {len(result.time)} rows kept in {out} (metrics.json: status "
+        _err(f"{result.message}; {_row_count(result)} rows kept in {out} (metrics.json: status "
              f"interrupted)")
         return signals.exit_status(signum)
     if result.ok and not hook_errors:
@@ -484,10 +484,15 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         if result.failed_instance:
             for line in result.log_lines(result.failed_instance)[-10:]:
                 print(f"  {line}", file=sys.stderr)
-        print(f"cosim: partial results ({len(result.time)} rows) in {out}", file=sys.stderr)
+        print(f"cosim: partial results ({_row_count(result)} rows) in {out}", file=sys.stderr)
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
     return EXIT_FAILED
+
+
+def _row_count(result) -> int:
+    """The rows a run recorded (a streamed run's are in its file, not in ``result.time``)."""
+    return result.rows_written if result.rows_written is not None else len(result.time)
 
 
 #: what every run writes into its directory, besides its figures (and its streamed files)
@@ -549,12 +554,41 @@ def _call_hooks(args, s, out: Path, result, all_hooks) -> list[tuple]:
     from .plotting import run_inline
 
     hooks, plots, plotter = all_hooks
+    drawn = _plotted(result) if plots else result
     if plotter is not None:
-        plotter.submit(result)
+        plotter.submit(drawn)
     answers = run_inline(hooks, result, out, plots=not args.no_plots, scenario=s)
     if plotter is not None:
         return answers + plotter.collect()
-    return answers + run_inline(plots, result, out, plots=True, scenario=s)
+    return answers + run_inline(plots, drawn, out, plots=True, scenario=s)
+
+
+#: rows a figure of a streamed run is drawn from at most (evenly strided; far more points
+#: than a figure's pixels)
+PLOT_ROWS = 20_000
+
+
+def _read_back(result, out: Path, fmt: str, hooks) -> None:
+    """A streamed run's rows for its post-processing: its file, read a chunk at a time
+    (``result.chunks``) by the hooks that say they read only that (``hook.reads_chunks``,
+    as ``biglide.metrics:hook``); read whole into ``result.time``/``values`` when another
+    hook needs them (that hook's memory then grows with the run)."""
+    from .observer import stream
+
+    result.rows_file = stream.StreamedRows(out / stream.RESULT_FILES[fmt], result.names)
+    if any(not getattr(h, "reads_chunks", False) for _, h in hooks):
+        result.time, result.values = result.rows_file.load()
+
+
+def _plotted(result):
+    """What the plot hooks draw: the run itself, or for a streamed run not held in memory a
+    decimated read of its file (:data:`PLOT_ROWS` rows at most)."""
+    import dataclasses
+
+    if result.rows_file is None or len(result.time):
+        return result
+    t, v = result.rows_file.decimated(PLOT_ROWS)
+    return dataclasses.replace(result, time=t, values=v)
 
 
 def _write_failed(error, result, metrics: dict, out: Path) -> int:

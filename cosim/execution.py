@@ -16,7 +16,7 @@ import math
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -72,6 +72,11 @@ class RunResult:
     write_error: OSError | None = None
     """a streamed run whose rows could not be written (:mod:`cosim.observer.stream`): the
     :class:`~cosim.results.WriteError` that stopped it, or was found when its file closed"""
+    rows_written: int | None = None
+    """a streamed run: the rows handed to its sinks (``time`` and ``values`` hold none)"""
+    rows_file: Any = field(default=None, repr=False)
+    """a streamed run read back from its file (:class:`cosim.observer.stream.StreamedRows`):
+    what :meth:`chunks` reads while ``time`` and ``values`` are empty"""
 
     @property
     def ok(self) -> bool:
@@ -84,6 +89,19 @@ class RunResult:
             return self.values[:, self.names.index(name)]
         except ValueError:
             raise KeyError(name) from None
+
+    def chunks(self, columns: list[str] | None = None, rows: int = 4096):
+        """The recorded rows a chunk at a time: ``(time, {column: values})``, float64 arrays
+        of at most ``rows`` rows, in order; ``columns``: the columns wanted (default: all).
+        A streamed run's come from its file (``rows_file``), a chunk in memory at a time: a
+        post-processing hook that reads only these measures a run of any length in bounded
+        memory."""
+        if self.rows_file is not None and len(self.time) == 0:
+            yield from self.rows_file.chunks(columns, rows)
+            return
+        columns = list(self.names if columns is None else columns)
+        for a in range(0, len(self.time), rows):
+            yield self.time[a:a + rows], {c: self[c][a:a + rows] for c in columns}
 
     def metrics(self) -> dict:
         return self._loop_metrics({
@@ -202,7 +220,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
         values=values, messages={i.name: list(i.messages) for i in insts},
         algorithm=s.algorithm, scenario=s, initialized=initialized, loop_stats=loop_stats,
-        write_error=getattr(recorder, "write_error", None))
+        write_error=getattr(recorder, "write_error", None),
+        rows_written=getattr(recorder, "written", None))
 
 
 def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:

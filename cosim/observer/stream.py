@@ -31,7 +31,7 @@ from .recorder import Recorder
 __all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
            "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS", "partial_path",
            "keep_partials", "take_reserve", "release_reserve", "salvage", "PARTIAL_NAMES",
-           "RESERVE_BYTES", "RESERVE_FILE"]
+           "RESERVE_BYTES", "RESERVE_FILE", "StreamedRows", "READ_ROWS", "RESULT_FILES"]
 
 CHUNK_ROWS = 1024
 """rows kept in memory between two writes, unless the sinks ask for fewer (``chunk_rows``)"""
@@ -384,22 +384,109 @@ def salvage(path: str | Path) -> int | None:
     return max(lines - 1, 0)  # the header
 
 
+#: rows per chunk when a streamed file is read back (about 1.2 MB for the paper's 36 columns)
+READ_ROWS = 4096
+
+
+class StreamedRows:
+    """The rows of a streamed run's file (``results.csv`` or ``results.parquet``), read back
+    a chunk at a time: what the post-processing reads instead of holding the run in memory.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    names : list of str
+        The recorded columns (without ``time``), in the run's order.
+    """
+
+    def __init__(self, path: str | Path, names: list[str]):
+        self.path, self.names = Path(path), list(names)
+
+    def chunks(self, columns=None, rows: int = READ_ROWS):
+        """``(time, {column: values})`` per chunk of at most ``rows`` rows (float64 arrays),
+        in file order; ``columns``: the columns wanted (default: all recorded)."""
+        columns = list(self.names if columns is None else columns)
+        if self.path.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            f = pq.ParquetFile(self.path)
+            for batch in f.iter_batches(batch_size=rows, columns=["time", *columns]):
+                data = {n: batch.column(n).to_numpy() for n in batch.schema.names}
+                yield data["time"], {c: data[c] for c in columns}
+            return
+        import itertools
+
+        with open(self.path, newline="", encoding="utf-8") as f:
+            header = f.readline().rstrip("\r\n").split(",")
+            index = [header.index(c) for c in ["time", *columns]]
+            while True:
+                lines = list(itertools.islice(f, rows))
+                if not lines:
+                    return
+                # float() of each field, as cosim.results.read_csv reads it (the exact value
+                # of each repr)
+                block = np.array([[float(x) for x in ln.split(",")] for ln in lines if
+                                  ln.strip()], dtype=float).reshape(-1, len(header))
+                yield block[:, index[0]], {c: block[:, k] for c, k in zip(columns, index[1:])}
+
+    def load(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every row: ``(time, values)`` (for a hook that takes the whole run)."""
+        ts, vs = [], []
+        for t, cols in self.chunks():
+            ts.append(t)
+            vs.append(np.column_stack([cols[n] for n in self.names]) if self.names
+                      else np.zeros((len(t), 0)))
+        if not ts:
+            return np.zeros(0), np.zeros((0, len(self.names)))
+        return np.concatenate(ts), np.concatenate(vs)
+
+    def decimated(self, max_rows: int) -> tuple[np.ndarray, np.ndarray]:
+        """At most about ``max_rows`` rows, evenly strided (the first and the last row kept),
+        in one pass: what a figure needs of a long run. The stride is found from the file's
+        size (CSV) or its footer (Parquet) without reading the rows twice."""
+        n = self._count()
+        step = max(1, -(-n // max(1, max_rows)))
+        ts, vs, seen = [], [], 0
+        last = None
+        for t, cols in self.chunks():
+            v = np.column_stack([cols[c] for c in self.names]) if self.names \
+                else np.zeros((len(t), 0))
+            first = (-seen) % step  # the rows of this chunk on the stride
+            ts.append(t[first::step])
+            vs.append(v[first::step])
+            seen += len(t)
+            last = (t[-1:], v[-1:], (seen - 1) % step == 0)
+        if last is not None and not last[2]:
+            ts.append(last[0])
+            vs.append(last[1])
+        if not ts:
+            return np.zeros(0), np.zeros((0, len(self.names)))
+        return np.concatenate(ts), np.concatenate(vs)
+
+    def _count(self) -> int:
+        """The rows of the file (Parquet: its footer; CSV: its lines, counted in 1 MiB
+        blocks)."""
+        if self.path.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            return int(pq.ParquetFile(self.path).metadata.num_rows)
+        lines = 0
+        with open(self.path, "rb") as f:
+            while block := f.read(1 << 20):
+                lines += block.count(b"\n")
+        return max(lines - 1, 0)
+
+
 def load_rows(result, output_dir: str | Path, fmt: str = "csv") -> None:
     """Read a streamed run's rows back into ``result.time``/``result.values`` (for the
-    post-processing hooks, which take the whole run)."""
-    out = Path(output_dir)
-    if fmt == "parquet":
-        import pyarrow.parquet as pq
+    post-processing hooks that take the whole run in memory)."""
+    rows = StreamedRows(Path(output_dir) / RESULT_FILES[fmt], result.names)
+    result.time, result.values = rows.load()
 
-        table = pq.read_table(out / "results.parquet")
-        data = {n: table.column(n).to_numpy() for n in table.column_names}
-    else:
-        from ..results import read_csv
 
-        data = read_csv(out / "results.csv")
-    result.time = np.asarray(data["time"], dtype=float)
-    result.values = np.column_stack([data[n] for n in result.names]) if result.names else \
-        np.zeros((len(result.time), 0))
+#: the streamed results file of each format
+RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
 
 
 def units_of(s, names: list[str]) -> dict[str, str]:
