@@ -105,15 +105,15 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 '''
 
 
-def peak_rss_mb(duration: float, out: Path, *extra: str) -> float:
+def peak_rss_mb(duration: float, out: Path, plots: bool = False) -> float:
     """Peak resident memory [MB] of ``cosim run scenarios/paper.toml --stream -d DURATION
-    --no-plots`` (the largest of the command's processes: ru_maxrss of the children of a
+    [--no-plots]`` (the largest of the command's processes: ru_maxrss of the children of a
     fresh interpreter that only waits for it)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     p = subprocess.run(
         [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim.cli", "run", str(PAPER),
-         "--stream", "-d", str(duration), "--no-plots", "-q", "--output-dir", str(out),
-         *extra], env=env, capture_output=True, text=True, timeout=900)
+         "--stream", "-d", str(duration), *([] if plots else ["--no-plots"]), "-q",
+         "--output-dir", str(out)], env=env, capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
     return int(p.stdout.split()[-1]) / 1024.0
 
@@ -125,3 +125,54 @@ def test_the_whole_streamed_command_runs_in_bounded_memory(tmp_path):
     m = json.loads((tmp_path / "d20" / "metrics.json").read_text())
     assert m["status"] == "ok" and m["IAE"] > 0  # the metrics hook ran on the 20 s rows
     assert long - short <= 20.0, (short, long)
+
+
+def test_the_whole_streamed_command_with_its_figures_runs_in_bounded_memory(tmp_path):
+    """The figures of a streamed run are drawn from a decimated read of its file."""
+    short = peak_rss_mb(2, tmp_path / "d2", plots=True)
+    long = peak_rss_mb(20, tmp_path / "d20", plots=True)
+    print(f"peak RSS of cosim run --stream with figures: -d 2 {short:.1f} MB, "
+          f"-d 20 {long:.1f} MB")
+    m = json.loads((tmp_path / "d20" / "metrics.json").read_text())
+    assert "radial_error.png" in m["figures"] and not m.get("postprocess_errors"), m
+    assert long - short <= 20.0, (short, long)
+
+
+def test_streamed_metrics_are_those_of_the_rows_in_memory(tmp_path):
+    """The metrics hook reads a streamed file a chunk at a time: the same metrics, to the
+    bit, as from the rows kept in memory (CSV and Parquet)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    got = {}
+    for name, extra in (("kept", []), ("csv", ["--stream"]), ("parquet", ["--format", "parquet"])):
+        subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(PAPER), "-q", "--no-plots",
+                        "--output-dir", str(tmp_path / name), *extra], env=env, check=True,
+                       timeout=300)
+        m = json.loads((tmp_path / name / "metrics.json").read_text())
+        got[name] = {k: v for k, v in m.items() if k not in ("wall_time_s", "files")}
+    assert got["csv"] == got["kept"] and got["parquet"] == got["kept"]
+    assert got["kept"]["IAE"] == 3.726467072055705e-05  # the paper's 37.26 um s
+
+
+def test_a_decimated_read_strides_and_keeps_both_ends(tmp_path):
+    import numpy as np
+
+    from cosim.observer import stream
+
+    times = np.arange(10_001) * 1e-3
+    values = np.column_stack([np.sin(times), np.cos(times)])
+    for fmt in ("csv", "parquet"):
+        (tmp_path / fmt).mkdir()
+        sink = stream.make_sinks(tmp_path / fmt, ["a.s", "a.c"], fmt)[0]
+        for a in range(0, len(times), 700):
+            sink.write(times[a:a + 700], values[a:a + 700])
+        sink.close()
+        rows = stream.StreamedRows(tmp_path / fmt / stream.RESULT_FILES[fmt], ["a.s", "a.c"])
+        t, v = rows.decimated(1000)
+        step = 11  # ceil(10001 / 1000)
+        expect = np.r_[times[::step], times[-1]]
+        assert np.array_equal(t, expect), fmt
+        assert np.array_equal(v, np.column_stack([np.sin(expect), np.cos(expect)])), fmt
+        t_all, v_all = rows.load()
+        assert np.array_equal(t_all, times) and np.array_equal(v_all, values), fmt
+        sizes = [len(c[0]) for c in rows.chunks(["a.c"], rows=4096)]
+        assert sizes == [4096, 4096, 1809], (fmt, sizes)

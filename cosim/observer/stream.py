@@ -453,10 +453,11 @@ class StreamedRows:
             v = np.column_stack([cols[c] for c in self.names]) if self.names \
                 else np.zeros((len(t), 0))
             first = (-seen) % step  # the rows of this chunk on the stride
-            ts.append(t[first::step])
-            vs.append(v[first::step])
+            # copies: a strided view would keep the whole chunk it is cut from alive
+            ts.append(t[first::step].copy())
+            vs.append(v[first::step].copy())
             seen += len(t)
-            last = (t[-1:], v[-1:], (seen - 1) % step == 0)
+            last = (t[-1:].copy(), v[-1:].copy(), (seen - 1) % step == 0)
         if last is not None and not last[2]:
             ts.append(last[0])
             vs.append(last[1])
