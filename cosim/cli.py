@@ -373,7 +373,7 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     existed = out.exists()
     try:
-        with locks.locked(out, "cosim run"), signals.deferred() as sig, _reserve_released(out):
+        with locks.locked(out, "cosim run"), signals.deferred() as sig, _streamed_dir(out, args):
             try:
                 results.check_writable(out)
             except OSError as e:
@@ -427,7 +427,6 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 
     streaming = args.stream or args.format != "csv" or args.csv_per_instance
     earlier = _earlier_files(out)  # read before this run replaces its metrics.json
-    _prepare_streamed_dir(out, streaming)
     sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
         if streaming else None
     try:
@@ -440,10 +439,8 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         where = f"{result.failed_instance}: " if result.failed_instance else ""
         raise _Fail(EXIT_BAD_INPUT, f"{where}initialization failed: {result.message}")
 
-    if streaming and result.write_error is not None:
-        return _stream_failed(args, s, out, result, earlier)
-    if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
-        _read_back(result, out, args.format, hooks)
+    if streaming:  # the rows are on disk already (or could not be written): read them back
+        _read_back(args, s, out, result, earlier, hooks, plots)
     metrics = result.metrics()
     try:
         if not streaming:
@@ -568,14 +565,19 @@ def _call_hooks(args, s, out: Path, result, all_hooks) -> list[tuple]:
 PLOT_ROWS = 20_000
 
 
-def _read_back(result, out: Path, fmt: str, hooks) -> None:
+def _read_back(args, s, out: Path, result, earlier: set[str], hooks, plots) -> None:
     """A streamed run's rows for its post-processing: its file, read a chunk at a time
     (``result.chunks``) by the hooks that say they read only that (``hook.reads_chunks``,
     as ``biglide.metrics:hook``); read whole into ``result.time``/``values`` when another
-    hook needs them (that hook's memory then grows with the run)."""
+    hook needs them (that hook's memory then grows with the run). Rows that could not be
+    written end the command here (:func:`_stream_failed`: exit 1)."""
     from .observer import stream
 
-    result.rows_file = stream.StreamedRows(out / stream.RESULT_FILES[fmt], result.names)
+    if result.write_error is not None:
+        raise _Fail(EXIT_FAILED, _stream_failed(args, s, out, result, earlier))
+    if not (hooks or plots):
+        return
+    result.rows_file = stream.StreamedRows(out / stream.RESULT_FILES[args.format], result.names)
     if any(not getattr(h, "reads_chunks", False) for _, h in hooks):
         result.time, result.values = result.rows_file.load()
 
@@ -610,46 +612,45 @@ def _write_failed(error, result, metrics: dict, out: Path) -> int:
     return EXIT_FAILED
 
 
-def _prepare_streamed_dir(out: Path, streaming: bool) -> None:
-    """Before a run writes into ``out``: say what an earlier run that did not finish left
-    there (its partial rows, moved out of this run's way, never removed: docs/master.md "One
-    writer per output directory"), and keep back the space that a streamed run's own small
-    files need if the disk fills while the rows stream (``.cosim.reserve``)."""
+@contextlib.contextmanager
+def _streamed_dir(out: Path, args):
+    """While a run writes into ``out`` (its lock held): first say what an earlier run that
+    did not finish left there (its partial rows, moved out of this run's way, never removed:
+    docs/master.md "One writer per output directory"); a streamed run keeps back the space
+    its own small files need if the disk fills while the rows stream (``.cosim.reserve``),
+    given back however the run ends."""
     from .observer import stream
 
     for old, new in stream.keep_partials(out):
         print(f"cosim: {old} is what an earlier run that did not finish wrote "
-              f"({old.stat().st_size if old.exists() else new.stat().st_size} bytes); "
-              f"kept as {new}", file=sys.stderr)
-    if streaming:
+              f"({new.stat().st_size} bytes); kept as {new}", file=sys.stderr)
+    if args.stream or args.format != "csv" or args.csv_per_instance:
         try:
             stream.take_reserve(out)
-        except OSError:  # no room even for that: the run goes on, and says so if it fails
-            stream.release_reserve(out)
-
-
-@contextlib.contextmanager
-def _reserve_released(out: Path):
-    """The space :func:`_prepare_streamed_dir` kept back is given back however the run
-    ends."""
-    from .observer import stream
-
+        except OSError:  # no room even for that (or no write permission: refused next)
+            _release_reserve(out)
     try:
         yield
     finally:
-        try:
-            stream.release_reserve(out)
-        except OSError:
-            pass
+        _release_reserve(out)
 
 
-def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> int:
+def _release_reserve(out: Path) -> None:
+    from .observer import stream
+
+    try:
+        stream.release_reserve(out)
+    except OSError:
+        pass
+
+
+def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     """A streamed run whose rows could not be written (its writer died, the disk is full):
-    one line naming the file, the cause, the time reached and the rows kept; the partial file
-    kept (a CSV's incomplete last line removed), and beside it ``units.json``,
-    ``fmu_messages.log`` and ``metrics.json`` with ``"results_incomplete": true``. The
-    post-processing hooks do not run (they would take a part of the run for the whole).
-    Exit status 1."""
+    the partial file kept (a CSV's incomplete last line removed), and beside it
+    ``units.json``, ``fmu_messages.log`` and ``metrics.json`` with ``"results_incomplete":
+    true``. The post-processing hooks do not run (they would take a part of the run for the
+    whole). Returns the one line to say: the file, the cause, the time reached, the rows
+    kept."""
     from . import results
     from .observer import stream
 
@@ -682,8 +683,7 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> int:
     _remove_stale(out, earlier, metrics["files"])
     kept = f"{rows} rows kept in {partial}" if rows is not None else \
         f"{partial} kept, not readable (its writer was killed before the Parquet footer)"
-    _err(f"{error}; the run stopped at t = {result.stop_time:g} s; {kept} ({said})")
-    return EXIT_FAILED
+    return f"{error}; the run stopped at t = {result.stop_time:g} s; {kept} ({said})"
 
 
 def cmd_check(args) -> int:

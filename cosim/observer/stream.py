@@ -330,7 +330,7 @@ def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path]]:
         try:
             os.link(old, new)  # fails if `new` exists: nothing is replaced
             os.unlink(old)
-        except FileExistsError:
+        except OSError:  # taken meanwhile, or a directory this run cannot write (refused)
             continue
         moved.append((old, new))
     return moved
