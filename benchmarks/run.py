@@ -47,6 +47,7 @@ BENCHMARKS: dict[str, str] = {
     "trees": "benchmarks.bench_trees:bench_trees",
     "sweep_cli": "benchmarks.bench_sweep_cli:bench_sweep_cli",
     "floors": "benchmarks.bench_floors:bench_floors",
+    "stream_memory": "benchmarks.bench_stream_memory:bench_stream_memory",
 }
 
 

@@ -424,11 +424,12 @@ class StreamedRows:
                 lines = list(itertools.islice(f, rows))
                 if not lines:
                     return
-                # float() of each field, as cosim.results.read_csv reads it (the exact value
-                # of each repr)
-                block = np.array([[float(x) for x in ln.split(",")] for ln in lines if
-                                  ln.strip()], dtype=float).reshape(-1, len(header))
-                yield block[:, index[0]], {c: block[:, k] for c, k in zip(columns, index[1:])}
+                # float() of the wanted fields only, as cosim.results.read_csv reads them (the
+                # exact value of each repr)
+                split = [ln.split(",") for ln in lines if ln.strip()]
+                block = np.array([[float(p[k]) for k in index] for p in split],
+                                 dtype=float).reshape(-1, len(index))
+                yield block[:, 0], {c: block[:, j + 1] for j, c in enumerate(columns)}
 
     def load(self) -> tuple[np.ndarray, np.ndarray]:
         """Every row: ``(time, values)`` (for a hook that takes the whole run)."""
