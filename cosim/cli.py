@@ -622,8 +622,8 @@ def _streamed_dir(out: Path, args):
     from .observer import stream
 
     for old, new in stream.keep_partials(out):
-        print(f"cosim: {old} is what an earlier run that did not finish wrote "
-              f"({new.stat().st_size} bytes); kept as {new}", file=sys.stderr)
+        print(f"cosim: {old} holds the partial rows of an earlier run ({new.stat().st_size} "
+              f"bytes); kept as {new}", file=sys.stderr)
     if args.stream or args.format != "csv" or args.csv_per_instance:
         try:
             stream.take_reserve(out)

@@ -309,3 +309,50 @@ def test_the_parquet_writer_process_writes_one_row_group_per_chunk(tmp_path):
     assert np.array_equal(got, values, equal_nan=True)
     assert np.signbit(got[4, 2])
     assert not (tmp_path / "results.partial.parquet").exists()
+
+
+class _FailingSink:
+    """A sink whose ``write`` fails after ``ok_writes`` chunks (or, with ``at_close``, whose
+    ``close`` fails): what a full disk does to a streamed run."""
+
+    def __init__(self, path, ok_writes: int = 2, at_close: bool = False):
+        self.path, self.ok_writes, self.at_close = Path(path), ok_writes, at_close
+        self.rows = 0
+        self.closed = False
+
+    def write(self, times, values) -> None:
+        import errno
+        import os
+
+        if not self.at_close and self.ok_writes == 0:
+            raise results.WriteError(self.path, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
+        self.ok_writes -= 1
+        self.rows += len(times)
+
+    def close(self) -> None:
+        import errno
+        import os
+
+        self.closed = True
+        if self.at_close:
+            raise results.WriteError(self.path, OSError(errno.EIO, os.strerror(errno.EIO)))
+
+
+def test_a_sink_that_cannot_write_stops_the_run_as_an_error(wide_fmu, tmp_path):
+    """The write error stops the run at the record point where it is found (status "error",
+    the FMUs closed as after any failure), is kept in RunResult.write_error and is not
+    raised; no row is handed to the sinks after it."""
+    s = wide(wide_fmu, 2.0)
+    sink = _FailingSink(tmp_path / "results.partial.csv")
+    r = master.run(s, sinks=[sink])
+    assert r.status == "error" and "No space left on device" in r.message
+    assert isinstance(r.write_error, results.WriteError)
+    assert r.rows_written == sink.rows == 2 * stream.CHUNK_ROWS
+    assert 0 < r.stop_time < 2.0 and sink.closed
+
+
+def test_a_write_error_found_at_close_is_kept(wide_fmu, tmp_path):
+    s = wide(wide_fmu, 0.2)
+    r = master.run(s, sinks=[_FailingSink(tmp_path / "results.partial.csv", at_close=True)])
+    assert r.status == "ok" and r.stop_time == 0.2
+    assert "Input/output error" in str(r.write_error)
