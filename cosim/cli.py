@@ -636,6 +636,7 @@ def _streamed_dir(out: Path, args):
 
 
 def _release_reserve(out: Path) -> None:
+    """Remove ``out/.cosim.reserve`` if it is there (a failure to is not the run's)."""
     from .observer import stream
 
     try:
