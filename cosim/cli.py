@@ -674,7 +674,7 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
         except OSError:
             pass
     if args.csv_per_instance:
-        files += [f"{n.partition('.')[0]}.csv" for n in s.record]
+        files += [f"{n.partition('.')[0]}.partial.csv" for n in s.record]
     metrics["files"] = sorted(set(files))
     try:
         results.write_json(out / results.METRICS_JSON, metrics)

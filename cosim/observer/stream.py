@@ -20,6 +20,7 @@ keeps every row (the :class:`RunResult` arrays).
 from __future__ import annotations
 
 import atexit
+import glob
 import json
 import os
 from pathlib import Path
@@ -99,7 +100,10 @@ class StreamingRecorder(Recorder):
             finally:
                 for sink in self.sinks:
                     try:
-                        sink.close()
+                        if self.write_error is not None:  # no file is complete: none renamed
+                            getattr(sink, "abandon", sink.close)()
+                        else:
+                            sink.close()
                     except WriteError as e:  # found at the end (the last chunk, the close)
                         if self.write_error is None:
                             self.write_error = e
@@ -189,6 +193,21 @@ class _ChildSink:
         self._send(struct.pack("<I", len(times)))
         self._send(block.data)  # no copy: the pipe reads the array's memory
 
+    def abandon(self) -> None:
+        """End the file under its partial name (another sink could not write: the rows are
+        not the whole run): the writer sees its pipe close without the end mark, ends the
+        file as after a killed run, and is waited for."""
+        if self.proc is None:
+            return
+        proc, self.proc = self.proc, None
+        try:
+            proc.stdin.close()
+        except OSError:
+            pass
+        proc.stdout.read()
+        proc.wait()
+        proc.stdout.close()
+
     def close(self) -> None:
         import struct
 
@@ -239,7 +258,10 @@ class CsvSink(_ChildSink):
 
 class InstanceCsvSink:
     """One CSV per instance in ``directory``: ``<instance>.csv``, columns ``Time`` and the
-    instance's recorded variables (their names without the instance)."""
+    instance's recorded variables (their names without the instance); written to
+    ``<instance>.partial.csv`` (each chunk handed to the system at once) and renamed on
+    close, as the results file is. A failed write is a :class:`~cosim.results.WriteError`
+    naming the file."""
 
     def __init__(self, directory: str | Path, names: list[str]):
         from .float_text import row_formatter
@@ -248,26 +270,46 @@ class InstanceCsvSink:
         groups: dict[str, list[int]] = {}
         for k, n in enumerate(names):
             groups.setdefault(n.partition(".")[0], []).append(k)
-        self.files = []
+        self.files, self.paths = [], []
         for inst, cols in groups.items():
             path = self.directory / f"{inst}.csv"
-            f = open(path, "wb")
+            f = open(partial_path(path), "wb")
             f.write((",".join(["Time", *[names[k].partition(".")[2] for k in cols]]) + "\n")
                     .encode())
             self.files.append((f, np.array(cols, dtype=np.intp), row_formatter(len(cols) + 1)))
+            self.paths.append(path)
 
     def write(self, times, values) -> None:
-        from ..results import rows_with_time
+        from ..results import WriteError, rows_with_time
 
-        for a in range(0, len(times), 256):
-            tl = times[a:a + 256]
-            for f, cols, rows in self.files:
-                f.write(rows.rows(rows_with_time(tl, values[a:a + 256, cols]), len(tl)))
+        for f, cols, rows in self.files:
+            try:
+                for a in range(0, len(times), 256):
+                    tl = times[a:a + 256]
+                    f.write(rows.rows(rows_with_time(tl, values[a:a + 256, cols]), len(tl)))
+                f.flush()  # the lines stay if the run is killed
+            except OSError as e:
+                raise WriteError(f.name, e) from None
 
     def close(self) -> None:
+        """Close the files and give them their names: the run's rows are complete."""
+        from ..results import WriteError
+
+        self.abandon()
+        for path in self.paths:
+            try:
+                os.replace(partial_path(path), path)
+            except OSError as e:
+                raise WriteError(path, e) from None
+
+    def abandon(self) -> None:
+        """Close the files under their partial names (the run could not write all its rows)."""
         for f, _, _ in self.files:
             if not f.closed:
-                f.close()
+                try:
+                    f.close()
+                except OSError:
+                    pass
 
 
 class ParquetSink(_ChildSink):
@@ -310,23 +352,23 @@ RESERVE_FILE = ".cosim.reserve"
 
 
 def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path]]:
-    """Move the partial files an earlier run left in ``output_dir`` (it was killed, or its
-    writer failed) out of this run's way: ``results.partial.csv`` becomes
-    ``results.partial-N.csv``, N one more than any such file's already there (so the numbers
-    follow the runs), never replacing a file. Returns ``[(old, new), ...]``."""
+    """Move the partial files an earlier run left in ``output_dir`` (it was killed, or a
+    writer failed: ``results.partial.csv``, ``results.partial.parquet``, ``<instance>.partial.csv``)
+    out of this run's way: ``X.partial.csv`` becomes ``X.partial-N.csv``, N one more than any
+    ``X.partial-K.*``'s already there (so the numbers follow the runs), never replacing a
+    file. Returns ``[(old, new), ...]``."""
     out = Path(output_dir)
-    taken = 0
-    for p in out.glob("results.partial-*.*"):
-        number = p.name[len("results.partial-"):].partition(".")[0]
-        if number.isdigit():
-            taken = max(taken, int(number))
     moved = []
-    for name in PARTIAL_NAMES:
-        old = out / name
+    for old in sorted([*out.glob("*.partial.csv"), *out.glob("*.partial.parquet")]):
         if not old.is_file() or old.is_symlink():
             continue
-        taken += 1
-        new = out / f"results.partial-{taken}{old.suffix}"
+        stem = old.name[:-len(".partial" + old.suffix)]
+        taken = 0
+        for p in out.glob(f"{glob.escape(stem)}.partial-*.*"):
+            number = p.name[len(stem + ".partial-"):].partition(".")[0]
+            if number.isdigit():
+                taken = max(taken, int(number))
+        new = out / f"{stem}.partial-{taken + 1}{old.suffix}"
         try:
             os.link(old, new)  # fails if `new` exists: nothing is replaced
             os.unlink(old)

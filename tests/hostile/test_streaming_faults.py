@@ -173,6 +173,14 @@ CASES = [
                  "{tmp}/out/fmu_messages.log", "{tmp}/out/metrics.json"],
          absent=["{tmp}/out/results.csv", "{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
          after=_incomplete("results.partial.csv")),
+    # the per-instance files are not complete either: they keep their partial names
+    Case("writer-killed-csv-per-instance", [*LONG, "--csv-per-instance"], 1,
+         r"cannot write .*results\.partial\.csv: the CSV writer exited with -9",
+         prepare=_kill_writer,
+         exists=["{tmp}/out/results.partial.csv", "{tmp}/out/plant.partial.csv",
+                 "{tmp}/out/controller.partial.csv", "{tmp}/out/metrics.json"],
+         absent=["{tmp}/out/results.csv", "{tmp}/out/plant.csv", "{tmp}/out/controller.csv"],
+         after=_incomplete("results.partial.csv")),
     # a killed Parquet writer cannot write its footer: the row groups stay on disk, the file
     # is kept (not readable as Parquet) and metrics.json says so
     Case("writer-killed-parquet", [*LONG, "--format", "parquet"], 1,
