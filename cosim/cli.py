@@ -674,7 +674,10 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
         except OSError:
             pass
     if args.csv_per_instance:
-        files += [f"{n.partition('.')[0]}.partial.csv" for n in s.record]
+        instances = sorted({f"{n.partition('.')[0]}.partial.csv" for n in s.record})
+        for name in instances:
+            stream.salvage(out / name)  # their incomplete last lines removed too
+        files += instances
     metrics["files"] = sorted(set(files))
     try:
         results.write_json(out / results.METRICS_JSON, metrics)
@@ -683,7 +686,8 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
         said = f"metrics.json could not be written either: {e.strerror or e}"
     _remove_stale(out, earlier, metrics["files"])
     kept = f"{rows} rows kept in {partial}" if rows is not None else \
-        f"{partial} kept, not readable (its writer was killed before the Parquet footer)"
+        f"{partial} kept, not readable (no Parquet footer: its writer stopped before it " \
+        f"could write one)"
     return f"{error}; the run stopped at t = {result.stop_time:g} s; {kept} ({said})"
 
 
