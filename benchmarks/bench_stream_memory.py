@@ -61,7 +61,7 @@ def _record(rows: list[tuple], long: float, command: str) -> None:
              "| command | -d 2: peak RSS | -d " + f"{long:g}" + ": peak RSS | difference | "
              "wall time (2 s / " + f"{long:g} s) |", "|---|---:|---:|---:|---:|"]
     for label, (a, wa), (b, wb) in rows:
-        lines.append(f"| `cosim run --stream {label}` | {a:.1f} MB | {b:.1f} MB | "
+        lines.append(f"| {label} | {a:.1f} MB | {b:.1f} MB | "
                      f"{b - a:+.1f} MB | {wa:.1f} s / {wb:.1f} s |")
     lines.append(END)
     text = DOC.read_text(encoding="utf-8")
@@ -79,10 +79,11 @@ def bench_stream_memory(quick: bool = False) -> dict:
     long = 20.0 if quick else 200.0
     rows, figures = [], {}
     with tempfile.TemporaryDirectory() as tmp:
-        for label, plots in (("--no-plots", False), ("(with the figures)", True)):
+        for label, plots in (("`cosim run --stream --no-plots`", False),
+                             ("`cosim run --stream` (the figures drawn)", True)):
             a = peak(2.0, plots, Path(tmp) / f"short{plots}")
             b = peak(long, plots, Path(tmp) / f"long{plots}")
-            rows.append((label if not plots else "", a, b))
+            rows.append((label, a, b))
             key = "no plots" if not plots else "with figures"
             figures[f"{key}: peak RSS -d 2"] = (a[0], "MB")
             figures[f"{key}: peak RSS -d {long:g}"] = (b[0], "MB")
