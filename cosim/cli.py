@@ -624,6 +624,7 @@ def _streamed_dir(out: Path, args):
     for old, new in stream.keep_partials(out):
         print(f"cosim: {old} holds the partial rows of an earlier run ({new.stat().st_size} "
               f"bytes); kept as {new}", file=sys.stderr)
+    _release_reserve(out)  # a killed run's: zeros, its own
     if args.stream or args.format != "csv" or args.csv_per_instance:
         try:
             stream.take_reserve(out)

@@ -110,6 +110,7 @@ def _stale(fmt: str):
         (out / ".cosim.lock").write_text("4194305 cosim run\n")
         (out / f"results.partial.{fmt}").write_bytes(b"time,x\n0.0,1.0\n")
         (out / "results.partial-1.csv").write_bytes(b"older\n")
+        (out / ".cosim.reserve").write_bytes(bytes(1 << 20))  # the space it kept back
     return prepare
 
 
@@ -195,17 +196,19 @@ CASES = [
           "--no-plots", "-q", "--output-dir", "{disk}/out"], 1,
          r"cannot write .*results\.partial\.csv: .*No space left on device",
          prepare=_mount_full_disk, after=_full_disk_after),
+    # a run that does not stream keeps them too (and removes the space reserve)
     Case("stale-lock-and-partial-csv-kept",
-         ["run", str(PAPER), "--stream", "-d", "0.02", "--no-plots", "-q",
-          "--output-dir", "{tmp}/out"], 0,
+         ["run", str(PAPER), "-d", "0.02", "--no-plots", "-q", "--output-dir", "{tmp}/out"], 0,
          r"results\.partial\.csv .*kept as .*results\.partial-2\.csv",
          prepare=_stale("csv"), exists=["{tmp}/out/results.csv"],
-         absent=["{tmp}/out/.cosim.lock"], after=_stale_kept("csv")),
+         absent=["{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
+         after=_stale_kept("csv")),
     Case("stale-partial-parquet-kept",
          ["run", str(PAPER), "--format", "parquet", "-d", "0.02", "--no-plots", "-q",
           "--output-dir", "{tmp}/out"], 0,
          r"results\.partial\.parquet .*kept as .*results\.partial-2\.parquet",
          prepare=_stale("parquet"), exists=["{tmp}/out/results.parquet"],
+         absent=["{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
          after=_stale_kept("parquet")),
 ]
 
