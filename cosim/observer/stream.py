@@ -236,8 +236,8 @@ class _ChildSink:
 
 class CsvSink(_ChildSink):
     """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
-    written to ``results.partial.csv`` and renamed on close. The header is written here; the rows are
-    formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
+    written to ``results.partial.csv`` and renamed on close. The header is written here; the
+    rows are formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
     float64 and turns them into text on another core while the run goes on."""
 
     #: rows per chunk: the writer formats the last chunk after the run, so a short one
@@ -353,8 +353,8 @@ RESERVE_FILE = ".cosim.reserve"
 
 def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path]]:
     """Move the partial files an earlier run left in ``output_dir`` (it was killed, or a
-    writer failed: ``results.partial.csv``, ``results.partial.parquet``, ``<instance>.partial.csv``)
-    out of this run's way: ``X.partial.csv`` becomes ``X.partial-N.csv``, N one more than any
+    writer failed: ``results.partial.csv``, ``results.partial.parquet``,
+    ``<instance>.partial.csv``) out of this run's way: ``X.partial.csv`` becomes ``X.partial-N.csv``, N one more than any
     ``X.partial-K.*``'s already there (so the numbers follow the runs), never replacing a
     file. Returns ``[(old, new), ...]``."""
     out = Path(output_dir)
