@@ -65,16 +65,18 @@ def _size(n: float) -> str:
     return f"{n:.3g} PB"  # pragma: no cover
 
 
-def check_result_size(s: Scenario, out: Path | None = None) -> tuple[int, int]:
-    """Rows x columns of the results: refused if they cannot fit in memory (or, with
-    ``out``, on the disk of the output directory). Returns (rows, columns)."""
+def check_result_size(s: Scenario, out: Path | None = None,
+                      streamed: bool = False) -> tuple[int, int]:
+    """Rows x columns of the results: refused if they cannot fit in memory (not with
+    ``streamed``: a streamed run holds one chunk) or, with ``out``, on the disk of the
+    output directory. Returns (rows, columns)."""
     rows = s.n_steps // s.record_multiple + 1
     cols = len(s.record) + 1
     in_memory = 8.0 * rows * cols
     hint = "record less often (simulation.record_interval), record fewer variables, " \
            "or shorten the run"
     bound = _memory_bound()
-    if in_memory > bound:
+    if in_memory > bound and not streamed:
         raise ScenarioError(
             f"results of {rows} rows x {cols} columns need {_size(in_memory)} of memory; "
             f"allowed {_size(bound)}: {hint}")
@@ -121,9 +123,9 @@ def check_output_dir(out: Path, option: str = "--output-dir") -> None:
                             f"permission denied")
 
 
-def preflight(s: Scenario, out: Path | None = None) -> None:
-    """Every check above, in order."""
+def preflight(s: Scenario, out: Path | None = None, streamed: bool = False) -> None:
+    """Every check above, in order (``streamed``: see :func:`check_result_size`)."""
     check_time_resolution(s)
     if out is not None:
         check_output_dir(out)
-    check_result_size(s, out)
+    check_result_size(s, out, streamed)

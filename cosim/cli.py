@@ -232,7 +232,7 @@ def finish_prepare(args, s) -> Any:
 
 
 def check_before_writing(s, out: Path | None = None, real_time: float | None = None,
-                         plots: bool = True) -> None:
+                         plots: bool = True, streamed: bool = False) -> None:
     """Everything a run refuses before its first FMU call, checked before anything is
     written (ScenarioError): the time grid, the output directory and result size
     (:func:`cosim.checks.preflight`), the loops, coupling, pacing and stop condition
@@ -241,7 +241,7 @@ def check_before_writing(s, out: Path | None = None, real_time: float | None = N
     from .execution import check_run
     from .scenario import load_hook
 
-    checks.preflight(s, out)
+    checks.preflight(s, out, streamed)  # a streamed run's rows need not fit in memory
     check_run(s, real_time)
     for h in (*s.postprocess, *(s.plots if plots else ())):
         load_hook(h, s.base_dir)
@@ -369,7 +369,8 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
     from . import locks, results, signals
     from .scenario import load_hook
 
-    check_before_writing(s, out, args.real_time, plots=False)  # bad input: nothing written
+    check_before_writing(s, out, args.real_time, plots=False,  # bad input: nothing written
+                         streamed=args.stream or args.format != "csv" or args.csv_per_instance)
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     existed = out.exists()
     try:
@@ -578,8 +579,32 @@ def _read_back(args, s, out: Path, result, earlier: set[str], hooks, plots) -> N
     if not (hooks or plots):
         return
     result.rows_file = stream.StreamedRows(out / stream.RESULT_FILES[args.format], result.names)
-    if any(not getattr(h, "reads_chunks", False) for _, h in hooks):
-        result.time, result.values = result.rows_file.load()
+    whole = [k for k, (_, h) in enumerate(hooks) if not getattr(h, "reads_chunks", False)]
+    if whole:
+        refusal = _too_large(result)
+        if refusal is None:
+            result.time, result.values = result.rows_file.load()
+        for k in whole if refusal is not None else ():  # reported as these hooks' failures
+            hooks[k] = (hooks[k][0], _refused_hook(refusal))
+
+
+def _too_large(result) -> str | None:
+    """Why a streamed run's rows cannot be read whole into memory (the bound of
+    :func:`cosim.checks.check_result_size`), or None."""
+    from .checks import _memory_bound, _size
+
+    need = 8.0 * _row_count(result) * (len(result.names) + 1)
+    if need <= _memory_bound():
+        return None
+    return (f"it takes the whole run in memory ({_size(need)}; allowed "
+            f"{_size(_memory_bound())}) and does not read it in chunks (hook.reads_chunks)")
+
+
+def _refused_hook(reason: str):
+    """A hook that fails with ``reason`` (a post-processing error: the results stay)."""
+    def refused(result, output_dir, **_):
+        raise MemoryError(reason)
+    return refused
 
 
 def _plotted(result):

@@ -166,6 +166,26 @@ def _unmount():
         subprocess.run(["umount", "-l", str(_MOUNTED.pop())], check=False)
 
 
+def _whole_hook(tmp: Path) -> None:
+    """The paper's scenario with one more post-processing hook, one that takes the whole run
+    in memory (no ``reads_chunks``)."""
+    text = PAPER.read_text(encoding="utf-8").replace('"../build/fmus/', f'"{BUILT}/')
+    text = text.replace('hooks = ["biglide.metrics:hook"]',
+                        'hooks = ["biglide.metrics:hook", "whole.py:hook"]')
+    assert "whole.py:hook" in text
+    (tmp / "paper.toml").write_text(text, encoding="utf-8")
+    (tmp / "whole.py").write_text("def hook(result, output_dir):\n"
+                                  "    return {'rows_seen': len(result.time)}\n")
+
+
+def _whole_hook_metrics(rows_seen, errors: bool):
+    def after(tmp: Path, proc) -> None:
+        m = json.loads((tmp / "out" / "metrics.json").read_text())
+        assert m.get("rows_seen") == rows_seen and m["IAE"] > 0, m
+        assert bool(m.get("postprocess_errors")) == errors, m
+    return after
+
+
 CASES = [
     Case("writer-killed-csv", LONG, 1,
          r"cannot write .*results\.partial\.csv: the CSV writer exited with -9",
@@ -196,6 +216,28 @@ CASES = [
           "--no-plots", "-q", "--output-dir", "{disk}/out"], 1,
          r"cannot write .*results\.partial\.csv: .*No space left on device",
          prepare=_mount_full_disk, after=_full_disk_after),
+    # a streamed run holds one chunk in memory: rows that would not fit in memory are no
+    # reason to refuse it (their disk space still is); kept in memory, they are refused
+    Case("streamed-run-larger-than-memory-runs",
+         ["run", str(PAPER), "--stream", "-d", "5", "--no-plots", "-q",
+          "--output-dir", "{tmp}/out"], 0, env={"COSIM_MAX_RESULT_BYTES": "1e6"},
+         exists=["{tmp}/out/results.csv", "{tmp}/out/metrics.json"]),
+    Case("kept-run-larger-than-memory-refused",
+         ["run", str(PAPER), "-d", "5", "--no-plots", "-q", "--output-dir", "{tmp}/out"], 2,
+         r"need 14\.4 MB of memory; allowed 1 MB", env={"COSIM_MAX_RESULT_BYTES": "1e6"},
+         absent=["{tmp}/out"]),
+    # a hook that takes the whole run gets it read whole, when it fits in memory; when it
+    # does not, that hook fails (the run, its file and the other hooks' metrics are kept)
+    Case("streamed-rows-read-whole-for-a-hook",
+         ["run", "{tmp}/paper.toml", "--stream", "-d", "5", "--no-plots", "-q",
+          "--output-dir", "{tmp}/out"], 0, prepare=_whole_hook,
+         after=_whole_hook_metrics(50001, False)),
+    Case("streamed-rows-too-large-for-a-hook",
+         ["run", "{tmp}/paper.toml", "--stream", "-d", "5", "--no-plots", "-q",
+          "--output-dir", "{tmp}/out"], 1,
+         r"whole\.py:hook.*takes the whole run in memory \(14\.4 MB; allowed 1 MB\)",
+         prepare=_whole_hook, env={"COSIM_MAX_RESULT_BYTES": "1e6"},
+         exists=["{tmp}/out/results.csv"], after=_whole_hook_metrics(None, True)),
     # a run that does not stream keeps them too (and removes the space reserve)
     Case("stale-lock-and-partial-csv-kept",
          ["run", str(PAPER), "-d", "0.02", "--no-plots", "-q", "--output-dir", "{tmp}/out"], 0,
