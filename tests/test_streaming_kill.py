@@ -176,3 +176,62 @@ def test_a_decimated_read_strides_and_keeps_both_ends(tmp_path):
         assert np.array_equal(t_all, times) and np.array_equal(v_all, values), fmt
         sizes = [len(c[0]) for c in rows.chunks(["a.c"], rows=4096)]
         assert sizes == [4096, 4096, 1809], (fmt, sizes)
+
+
+def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
+    """A paced run records 50 rows a second: its first chunk (256 rows) would wait 5 s for
+    the writer; after FLUSH_SECONDS (1 s) the rows go anyway, so ``kill -9`` at about 3 s
+    leaves the rows of the first 2 s at least."""
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.cli", "run", str(PAPER), "--stream", "-d", "8",
+         "--record-interval", "0.02", "--real-time", "1", "--no-plots", "-q",
+         "--output-dir", str(out)],
+        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not _children(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    writers = _children(proc.pid)
+    time.sleep(3.5)  # the writer starts with the run's first row (after the FMUs load)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    while not all(_gone(p) for p in writers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    with open(out / "results.partial.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))[1:]
+    assert len(rows) >= 100, len(rows)  # 2 s of rows at 50 a second
+
+
+def test_the_flush_interval_splits_chunks_without_changing_a_row(tmp_path, monkeypatch):
+    """With FLUSH_SECONDS = 0 the rows go to the sinks at every chance (the C loop between
+    its calls, the Python loop every 16 rows): smaller chunks, the same rows."""
+    import numpy as np
+
+    from cosim import master, scenario as sc
+    from cosim.observer import stream
+
+    class Chunks:
+        def __init__(self):
+            self.sizes, self.t = [], []
+
+        def write(self, times, values):
+            self.sizes.append(len(times))
+            self.t.append(np.array(times))
+
+        def close(self):
+            pass
+
+    s = sc.load(PAPER)
+    s.stop_time = 0.2
+    sc.validate(s)
+    kept = master.run(s)
+    monkeypatch.setattr(stream, "FLUSH_SECONDS", 0.0)
+    for loop in ("c", "python"):
+        monkeypatch.setenv("COSIM_LOOP", loop)
+        sink = Chunks()
+        r = master.run(s, sinks=[sink])
+        assert r.ok and sum(sink.sizes) == len(kept.time), loop
+        assert max(sink.sizes) < stream.CHUNK_ROWS and len(sink.sizes) > 8, (loop, sink.sizes)
+        assert np.array_equal(np.concatenate(sink.t), kept.time), loop

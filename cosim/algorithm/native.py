@@ -244,6 +244,9 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
             n, resume = p.n, 0
             rec.rows = p.rows
             if code == DONE:
+                if rec.rows and getattr(rec, "flush_due", bool)():  # a slow streamed run
+                    rec.flush()
+                    np_.bind_rows()
                 continue
             if code == PAUSED:
                 progress(clean_time(t0 + n * base), t0, s.stop_time)

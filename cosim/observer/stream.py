@@ -23,6 +23,7 @@ import atexit
 import glob
 import json
 import os
+import time as _time
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +33,14 @@ from .recorder import Recorder
 __all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
            "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS", "partial_path",
            "keep_partials", "take_reserve", "release_reserve", "salvage", "PARTIAL_NAMES",
-           "RESERVE_BYTES", "RESERVE_FILE", "StreamedRows", "READ_ROWS", "RESULT_FILES"]
+           "RESERVE_BYTES", "RESERVE_FILE", "StreamedRows", "READ_ROWS", "RESULT_FILES",
+           "FLUSH_SECONDS"]
 
 CHUNK_ROWS = 1024
 """rows kept in memory between two writes, unless the sinks ask for fewer (``chunk_rows``)"""
+FLUSH_SECONDS = 1.0
+"""wall time [s] after which the rows recorded are handed to the sinks even if the chunk is
+not full (a slow or paced run): what a killed run can lose is at most this, or one chunk"""
 FORMATS = ("csv", "parquet")
 
 
@@ -58,18 +63,27 @@ class StreamingRecorder(Recorder):
         self.written = 0
         self.write_error = None
         self._closed = False
+        self._flushed_at = _time.monotonic()
 
     def allocate(self, n_rows: int) -> None:
         super().allocate(min(n_rows, self.chunk))
         base_record = self.record
         cap = len(self.times)
+        self._flushed_at = _time.monotonic()
 
         def record(t: float) -> None:
-            if self.rows == cap:
+            rows = self.rows
+            # the clock read every 16 rows only: a full chunk, or FLUSH_SECONDS gone by
+            if rows == cap or (rows & 15 == 0 and rows and self.flush_due()):
                 self.flush()
             base_record(t)
 
         self.record = record
+
+    def flush_due(self) -> bool:
+        """:data:`FLUSH_SECONDS` have gone by since the last write (the C loop asks between
+        its calls, the Python loops every 16 rows)."""
+        return _time.monotonic() - self._flushed_at >= FLUSH_SECONDS
 
     def flush(self) -> None:
         from ..fmi.status import ERROR, Stop
@@ -86,6 +100,7 @@ class StreamingRecorder(Recorder):
                 raise Stop(ERROR, None, f"stopped: {e}") from None
             self.written += n
             self.rows = 0
+        self._flushed_at = _time.monotonic()
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         from ..fmi.status import Stop
