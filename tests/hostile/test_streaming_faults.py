@@ -133,7 +133,10 @@ def _mount_full_disk(tmp: Path) -> dict:
         pytest.skip("the ENOSPC case mounts a tmpfs: it needs root (id -u is not 0)")
     disk = tmp / "disk"
     disk.mkdir()
-    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)], check=True)
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"the ENOSPC case mounts a tmpfs, which failed here: {done.stderr.strip()}")
     _MOUNTED.append(disk)
 
     def fill() -> None:
