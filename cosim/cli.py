@@ -646,9 +646,10 @@ def _streamed_dir(out: Path, args):
     given back however the run ends."""
     from .observer import stream
 
-    for old, new in stream.keep_partials(out):
+    for old, new, cut in stream.keep_partials(out):
+        trimmed = f", an incomplete last line of {cut} bytes removed" if cut else ""
         print(f"cosim: {old} holds the partial rows of an earlier run ({new.stat().st_size} "
-              f"bytes); kept as {new}", file=sys.stderr)
+              f"bytes{trimmed}); kept as {new}", file=sys.stderr)
     _release_reserve(out)  # a killed run's: zeros, its own
     if args.stream or args.format != "csv" or args.csv_per_instance:
         try:

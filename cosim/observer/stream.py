@@ -32,7 +32,7 @@ from .recorder import Recorder
 
 __all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
            "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS", "partial_path",
-           "keep_partials", "take_reserve", "release_reserve", "salvage", "PARTIAL_NAMES",
+           "keep_partials", "trim_last_line", "take_reserve", "release_reserve", "salvage", "PARTIAL_NAMES",
            "RESERVE_BYTES", "RESERVE_FILE", "StreamedRows", "READ_ROWS", "RESULT_FILES",
            "FLUSH_SECONDS"]
 
@@ -366,12 +366,13 @@ RESERVE_BYTES = 1 << 20
 RESERVE_FILE = ".cosim.reserve"
 
 
-def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path]]:
+def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path, int]]:
     """Move the partial files an earlier run left in ``output_dir`` (it was killed, or a
     writer failed: ``results.partial.csv``, ``results.partial.parquet``,
     ``<instance>.partial.csv``) out of this run's way: ``X.partial.csv`` becomes ``X.partial-N.csv``, N one more than any
     ``X.partial-K.*``'s already there (so the numbers follow the runs), never replacing a
-    file. Returns ``[(old, new), ...]``."""
+    file; a CSV loses an incomplete last line (:func:`trim_last_line`). Returns
+    ``[(old, new, bytes trimmed), ...]``."""
     out = Path(output_dir)
     moved = []
     for old in sorted([*out.glob("*.partial.csv"), *out.glob("*.partial.parquet")]):
@@ -389,8 +390,33 @@ def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path]]:
             os.unlink(old)
         except OSError:  # taken meanwhile, or a directory this run cannot write (refused)
             continue
-        moved.append((old, new))
+        moved.append((old, new, trim_last_line(new) if new.suffix == ".csv" else 0))
     return moved
+
+
+def trim_last_line(path: str | Path) -> int:
+    """Remove a CSV's incomplete last line (its writer killed while writing it: a number cut
+    short reads as another number), reading only the file's tail. Returns the bytes
+    removed (0: the file ends with a complete line, or cannot be changed)."""
+    try:
+        with open(path, "r+b") as f:
+            size = f.seek(0, os.SEEK_END)
+            pos = size
+            while pos > 0:
+                start = max(0, pos - (1 << 16))
+                f.seek(start)
+                k = f.read(pos - start).rfind(b"\n")
+                if k >= 0:
+                    end = start + k + 1
+                    break
+                pos = start
+            else:
+                end = 0
+            if end < size:
+                f.truncate(end)
+            return size - end
+    except OSError:
+        return 0
 
 
 def take_reserve(output_dir: str | Path) -> None:

@@ -108,7 +108,10 @@ def _stale(fmt: str):
         out.mkdir()
         # a PID that cannot be alive (above the kernel's pid_max)
         (out / ".cosim.lock").write_text("4194305 cosim run\n")
-        (out / f"results.partial.{fmt}").write_bytes(b"time,x\n0.0,1.0\n")
+        # a CSV cut short in its last line (the writer killed with the run): "2." is not the
+        # value that was being written
+        (out / f"results.partial.{fmt}").write_bytes(
+            b"time,x\n0.0,1.0\n" + (b"0.1,2." if fmt == "csv" else b""))
         (out / "results.partial-1.csv").write_bytes(b"older\n")
         (out / ".cosim.reserve").write_bytes(bytes(1 << 20))  # the space it kept back
     return prepare
@@ -122,6 +125,7 @@ def _stale_kept(fmt: str):
         assert not (out / f"results.partial.{fmt}").exists()
         said = [x for x in proc.stderr.splitlines() if "partial" in x]
         assert len(said) == 1, proc.stderr
+        assert ("incomplete last line of 6 bytes removed" in said[0]) == (fmt == "csv"), said
     return after
 
 
