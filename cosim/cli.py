@@ -7,6 +7,7 @@ Exit status: 0 the run completed, 1 the run failed or diverged (partial results 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import sys
@@ -136,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(epsilon_t).")
     _add_system_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--stream", action="store_true",
+                   help="check the run as `cosim run --stream` makes it (its rows need not "
+                        "fit in memory)")
     p.set_defaults(handler=cmd_check)
 
     p = sub.add_parser("inspect", help="list an FMU's variables and capabilities")
@@ -240,7 +244,7 @@ def finish_prepare(args, s) -> Any:
 
 
 def check_before_writing(s, out: Path | None = None, real_time: float | None = None,
-                         plots: bool = True) -> None:
+                         plots: bool = True, streamed: bool = False) -> None:
     """Everything a run refuses before its first FMU call, checked before anything is
     written (ScenarioError): the time grid, the output directory and result size
     (:func:`cosim.checks.preflight`), the loops, coupling, pacing and stop condition
@@ -250,7 +254,7 @@ def check_before_writing(s, out: Path | None = None, real_time: float | None = N
     from .execution import check_hook_columns, check_run
     from .scenario import load_hook
 
-    checks.preflight(s, out)
+    checks.preflight(s, out, streamed)  # a streamed run's rows need not fit in memory
     check_run(s, real_time)
     for h in (*s.postprocess, *(s.plots if plots else ())):
         hook = load_hook(h, s.base_dir)
@@ -380,11 +384,12 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
     from . import locks, results, signals
     from .scenario import load_hook
 
-    check_before_writing(s, out, args.real_time, plots=False)  # bad input: nothing written
+    check_before_writing(s, out, args.real_time, plots=False,  # bad input: nothing written
+                         streamed=args.stream or args.format != "csv" or args.csv_per_instance)
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     created = _missing_dirs(out)
     try:
-        with locks.locked(out, "cosim run"), signals.deferred() as sig:
+        with locks.locked(out, "cosim run"), signals.deferred() as sig, _streamed_dir(out, args):
             try:
                 results.check_writable(out)
             except OSError as e:
@@ -461,8 +466,8 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     if refused:  # the FMUs refused their parameters or start values: bad input, nothing written
         raise _Fail(EXIT_BAD_INPUT, refused)
 
-    if streaming and (hooks or plots):  # the rows are on disk already; the hooks read them back
-        stream.load_rows(result, out, args.format)
+    if streaming:  # the rows are on disk already (or could not be written): read them back
+        _read_back(args, s, out, result, earlier, hooks, plots)
     metrics = result.metrics()
     try:
         if not streaming:
@@ -488,7 +493,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 
     if result.status == signals.INTERRUPTED:
         signum = sig.signum
-        _err(f"{result.message}; {len(result.time)} rows kept in {out} (metrics.json: status "
+        _err(f"{result.message}; {_row_count(result)} rows kept in {out} (metrics.json: status "
              f"interrupted)")
         return signals.exit_status(signum)
     if result.ok and not hook_errors:
@@ -503,7 +508,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         if result.failed_instance:
             for line in result.log_lines(result.failed_instance)[-10:]:
                 print(f"  {line}", file=sys.stderr)
-        print(f"cosim: partial results ({len(result.time)} rows) in {out}", file=sys.stderr)
+        print(f"cosim: partial results ({_row_count(result)} rows) in {out}", file=sys.stderr)
     for e in hook_errors:
         _err(f"post-processing hook failed: {e}")
     return EXIT_FAILED
@@ -519,6 +524,11 @@ def initialization_refusal(result) -> str | None:
         return None
     where = f"{result.failed_instance}: " if result.failed_instance else ""
     return f"{where}initialization failed: {result.message}"
+
+
+def _row_count(result) -> int:
+    """The rows a run recorded (a streamed run's are in its file, not in ``result.time``)."""
+    return result.rows_written if result.rows_written is not None else len(result.time)
 
 
 #: what every run writes into its directory, besides its figures (and its streamed files)
@@ -580,12 +590,70 @@ def _call_hooks(args, s, out: Path, result, all_hooks) -> list[tuple]:
     from .plotting import run_inline
 
     hooks, plots, plotter = all_hooks
+    drawn = _plotted(result) if plots else result
     if plotter is not None:
-        plotter.submit(result)
+        plotter.submit(drawn)
     answers = run_inline(hooks, result, out, plots=not args.no_plots, scenario=s)
     if plotter is not None:
         return answers + plotter.collect()
-    return answers + run_inline(plots, result, out, plots=True, scenario=s)
+    return answers + run_inline(plots, drawn, out, plots=True, scenario=s)
+
+
+#: rows a figure of a streamed run is drawn from at most (evenly strided; far more points
+#: than a figure's pixels)
+PLOT_ROWS = 20_000
+
+
+def _read_back(args, s, out: Path, result, earlier: set[str], hooks, plots) -> None:
+    """A streamed run's rows for its post-processing: its file, read a chunk at a time
+    (``result.chunks``) by the hooks that say they read only that (``hook.reads_chunks``,
+    as ``biglide.metrics:hook``); read whole into ``result.time``/``values`` when another
+    hook needs them (that hook's memory then grows with the run). Rows that could not be
+    written end the command here (:func:`_stream_failed`: exit 1)."""
+    from .observer import stream
+
+    if result.write_error is not None:
+        raise _Fail(EXIT_FAILED, _stream_failed(args, s, out, result, earlier))
+    if not (hooks or plots):
+        return
+    result.rows_file = stream.StreamedRows(out / stream.RESULT_FILES[args.format], result.names)
+    whole = [k for k, (_, h) in enumerate(hooks) if not getattr(h, "reads_chunks", False)]
+    if whole:
+        refusal = _too_large(result)
+        if refusal is None:
+            result.time, result.values = result.rows_file.load()
+        for k in whole if refusal is not None else ():  # reported as these hooks' failures
+            hooks[k] = (hooks[k][0], _refused_hook(refusal))
+
+
+def _too_large(result) -> str | None:
+    """Why a streamed run's rows cannot be read whole into memory (the bound of
+    :func:`cosim.checks.check_result_size`), or None."""
+    from .checks import _memory_bound, _size
+
+    need = 8.0 * _row_count(result) * (len(result.names) + 1)
+    if need <= _memory_bound():
+        return None
+    return (f"it takes the whole run in memory ({_size(need)}; allowed "
+            f"{_size(_memory_bound())}) and does not read it in chunks (hook.reads_chunks)")
+
+
+def _refused_hook(reason: str):
+    """A hook that fails with ``reason`` (a post-processing error: the results stay)."""
+    def refused(result, output_dir, **_):
+        raise MemoryError(reason)
+    return refused
+
+
+def _plotted(result):
+    """What the plot hooks draw: the run itself, or for a streamed run not held in memory a
+    decimated read of its file (:data:`PLOT_ROWS` rows at most)."""
+    import dataclasses
+
+    if result.rows_file is None or len(result.time):
+        return result
+    t, v = result.rows_file.decimated(PLOT_ROWS)
+    return dataclasses.replace(result, time=t, values=v)
 
 
 def _write_failed(error, result, metrics: dict, out: Path) -> int:
@@ -607,11 +675,93 @@ def _write_failed(error, result, metrics: dict, out: Path) -> int:
     return EXIT_FAILED
 
 
+@contextlib.contextmanager
+def _streamed_dir(out: Path, args):
+    """While a run writes into ``out`` (its lock held): first say what an earlier run that
+    did not finish left there (its partial rows, moved out of this run's way, never removed:
+    docs/master.md "One writer per output directory"); a streamed run keeps back the space
+    its own small files need if the disk fills while the rows stream (``.cosim.reserve``),
+    given back however the run ends."""
+    from .observer import stream
+
+    for old, new, cut in stream.keep_partials(out):
+        trimmed = f", an incomplete last line of {cut} bytes removed" if cut else ""
+        print(f"cosim: {old} holds the partial rows of an earlier run ({new.stat().st_size} "
+              f"bytes{trimmed}); kept as {new}", file=sys.stderr)
+    _release_reserve(out)  # a killed run's: zeros, its own
+    if args.stream or args.format != "csv" or args.csv_per_instance:
+        try:
+            stream.take_reserve(out)
+        except OSError:  # no room even for that (or no write permission: refused next)
+            _release_reserve(out)
+    try:
+        yield
+    finally:
+        _release_reserve(out)
+
+
+def _release_reserve(out: Path) -> None:
+    """Remove ``out/.cosim.reserve`` if it is there (a failure to is not the run's)."""
+    from .observer import stream
+
+    try:
+        stream.release_reserve(out)
+    except OSError:
+        pass
+
+
+def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
+    """A streamed run whose rows could not be written (its writer died, the disk is full):
+    the partial file kept (a CSV's incomplete last line removed), and beside it
+    ``units.json``, ``fmu_messages.log`` and ``metrics.json`` with ``"results_incomplete":
+    true``. The post-processing hooks do not run (they would take a part of the run for the
+    whole). Returns the one line to say: the file, the cause, the time reached, the rows
+    kept."""
+    from . import results
+    from .observer import stream
+
+    error = result.write_error
+    partial = stream.partial_path(out / ("results.parquet" if args.format == "parquet"
+                                         else "results.csv"))
+    rows = stream.salvage(partial)
+    stream.release_reserve(out)  # the room for what follows, if the disk is full
+    metrics = dict(result.metrics(), run_status=result.status, results_incomplete=True,
+                   write_error=str(error), results_file=partial.name, rows_written=rows)
+    if result.status != "error":
+        metrics["status"] = "error"
+        metrics["message"] = f"results incomplete: {error}"
+    files = ["metrics.json", partial.name]
+    for name, write in (("units.json", lambda p: stream.write_units(p, s, s.record)),
+                        (results.LOG_TXT, lambda p: results.write_log(p, result))):
+        try:
+            write(out / name)
+            files.append(name)
+        except OSError:
+            pass
+    if args.csv_per_instance:
+        instances = sorted({f"{n.partition('.')[0]}.partial.csv" for n in s.record})
+        for name in instances:
+            stream.salvage(out / name)  # their incomplete last lines removed too
+        files += instances
+    metrics["files"] = sorted(set(files))
+    try:
+        results.write_json(out / results.METRICS_JSON, metrics)
+        said = "metrics.json: results_incomplete"
+    except OSError as e:
+        said = f"metrics.json could not be written either: {e.strerror or e}"
+    _remove_stale(out, earlier, metrics["files"])
+    kept = f"{rows} rows kept in {partial}" if rows is not None else \
+        f"{partial} kept, not readable (no Parquet footer: its writer stopped before it " \
+        f"could write one)"
+    return f"{error}; the run stopped at t = {result.stop_time:g} s; {kept} ({said})"
+
+
 def cmd_check(args) -> int:
     from . import master
 
     s = prepare(args)
-    check_before_writing(s)  # what `cosim run` refuses too: no "valid" for a scenario it refuses
+    # what `cosim run` refuses too: no "valid" for a scenario it refuses
+    check_before_writing(s, streamed=args.stream)
     # and what the FMUs refuse at the start of a run (a parameter they reject): instantiated
     # and initialized, not stepped, nothing written
     refused = initialization_refusal(master.run(s, initialize_only=True))
