@@ -219,8 +219,12 @@ def load(path: str | Path) -> Scenario:
 
 
 def read_toml(path: Path) -> dict:
+    """A scenario TOML file's tables (:func:`parse_toml`); ScenarioError for a file that is
+    not a regular file (a FIFO would block the reader), not UTF-8 or not valid TOML."""
+    from .datafiles import open_regular
+
     try:
-        with open(path, "rb") as f:
+        with open_regular(path, "scenario file") as f:
             return parse_toml(f.read().decode("utf-8"), str(path))
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None

@@ -10,6 +10,7 @@ journal.
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import math
 import os
@@ -19,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
+from ..datafiles import open_regular
+from ..schema import ScenarioError
 from .study import FIRST_COLUMNS, LAST_COLUMNS, Study, StudyError
 
 __all__ = ["JOURNAL", "MANIFEST", "SWEEP_CSV", "SWEEP_PARQUET", "SIGNALS_DIR", "PLOTS_DIR",
@@ -169,7 +172,11 @@ def read_journal(path: Path, ids: Iterable[str] | None = None, report=_say_ignor
         return []
     known = None if ids is None else set(ids)
     rows = []
-    with open(path, encoding="utf-8", errors="replace") as f:  # a bad byte: that line only
+    try:
+        raw = open_regular(path, "journal")  # a FIFO in its place: refused, never waited on
+    except ScenarioError as e:
+        raise StudyError(str(e)) from None
+    with io.TextIOWrapper(raw, encoding="utf-8", errors="replace") as f:  # a bad byte: one line
         for n, line in enumerate(f, start=1):
             line = line.strip()
             if not line:

@@ -41,8 +41,6 @@ against the FMUs' model descriptions before anything runs, and raises :class:`St
 
 from __future__ import annotations
 
-import dataclasses
-
 import copy
 import hashlib
 import itertools
@@ -54,6 +52,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import scenario as sc
+from ..datafiles import open_regular
 from ..scenario import Scenario, ScenarioError
 from ..schema import VALUE_TYPES as _VALUE_TYPES, Checker
 from ..schema import fmt as _fmt, suggest as _suggest, type_name as _tname
@@ -463,9 +462,9 @@ def load_study(path: str | Path, validate: bool = True) -> Study:
     if path.is_dir():
         raise StudyError(f"study path is a directory, not a file: {path}")
     try:
-        with open(path, "rb") as f:
+        with open_regular(path, "study file") as f:  # a FIFO: refused, never waited on
             data = sc.parse_toml(f.read().decode("utf-8"), str(path))
-    except ScenarioError as e:  # nested past the limit
+    except ScenarioError as e:  # not a regular file, or nested past the limit
         raise StudyError(str(e)) from None
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path}: not valid TOML: {e}") from None

@@ -313,6 +313,16 @@ CASES = [
                                                   OUT], 2,
          r"postprocess\.hooks: 'biglide\.metrics:hook' reads plant\.x",
          prepare=lambda tmp: no_x(tmp), absent=[OUT]),
+    # ---- a reader refuses a path that is not a regular file, and never blocks
+    Case("scenario-is-a-fifo", ["check", "{tmp}/s.toml"], 2,
+         r"scenario file .*s\.toml: is a FIFO; allowed: a regular file",
+         prepare=lambda tmp: os.mkfifo(tmp / "s.toml"), timeout=20),
+    Case("scenario-is-a-fifo-run", ["run", "{tmp}/s.toml", "--output-dir", OUT], 2,
+         r"scenario file .*s\.toml: is a FIFO", prepare=lambda tmp: os.mkfifo(tmp / "s.toml"),
+         absent=[OUT], timeout=20),
+    Case("study-is-a-fifo", ["sweep", "{tmp}/study.toml", "--output-dir", OUT], 2,
+         r"study file .*study\.toml: is a FIFO; allowed: a regular file",
+         prepare=lambda tmp: os.mkfifo(tmp / "study.toml"), absent=[OUT], timeout=20),
     # ---- nesting depth
     Case("scenario-nested-deep-run", ["run", "{tmp}/deep.toml", "--output-dir", OUT], 2,
          r"deep\.toml: line \d+: arrays and inline tables nested more than 64 deep; allowed: "
