@@ -112,7 +112,7 @@ def check_output_dir(out: Path, option: str = "--output-dir") -> None:
     writable directory. Writes nothing."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        from .limits import file_kind
+        from .datafiles import file_kind
 
         mode = os.stat(out).st_mode
         kind = "a file" if stat.S_ISREG(mode) else file_kind(mode)  # a FIFO, a device

@@ -54,7 +54,14 @@ ALLOW_HOOKS_OPTION = "--allow-hooks"
 
 
 def file_kind(mode: int) -> str:
-    """What a file of ``st_mode`` ``mode`` is, in words (``"a FIFO"``, ``"a directory"``...)."""
+    """What a file of mode ``mode`` (``os.stat``/``os.lstat(path).st_mode``) is, for a
+    message: "a directory", "a FIFO", "a symbolic link", ...
+
+    Parameters
+    ----------
+    mode : int
+        The file's mode bits.
+    """
     for test, name in ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a directory"),
                        (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
                        (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),

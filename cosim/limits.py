@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import math
 import re
-import stat
 
 from .schema import ScenarioError
 
 __all__ = ["MAX_NESTING", "MAX_EXPRESSION_CHARS", "MAX_CSV_FIELD_CHARS", "MAX_CSV_LINE_CHARS",
            "check_toml_nesting", "check_expression_length", "csv_number", "xml_double",
-           "xml_integer", "CSV_NUMBER_RE", "file_kind"]
+           "xml_integer", "CSV_NUMBER_RE"]
 
 MAX_NESTING = 64
 """the deepest nesting of arrays and inline tables (``[`` and ``{``) a TOML file may have: a
@@ -170,21 +169,3 @@ def xml_integer(text: str) -> int | None:
     """
     t = text.strip(" \t\r\n")
     return int(t) if _XML_INTEGER_RE.fullmatch(t) else None
-
-
-def file_kind(mode: int) -> str:
-    """What a file of mode ``mode`` (``os.lstat(path).st_mode``) is, for a message: "a
-    directory", "a FIFO", "a symbolic link", ...
-
-    Parameters
-    ----------
-    mode : int
-        The file's mode bits.
-    """
-    for test, name in ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a directory"),
-                       (stat.S_ISLNK, "a symbolic link"), (stat.S_ISFIFO, "a FIFO"),
-                       (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device")):
-        if test(mode):
-            return name
-    return "not a regular file"

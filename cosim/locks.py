@@ -14,7 +14,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from .limits import file_kind
+from .datafiles import file_kind
 from .scenario import ScenarioError
 
 __all__ = ["LOCK_FILE", "LockedError", "acquire", "release", "locked", "holder"]
