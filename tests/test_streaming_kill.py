@@ -21,11 +21,16 @@ from pathlib import Path
 
 import pytest
 
+from tests.hostile.corpus import ensure_paper_fmus
+
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "scenarios" / "paper.toml"
 
-pytestmark = pytest.mark.skipif(not (REPO / "build" / "fmus" / "BiglidePlant.fmu").exists(),
-                                reason="the paper's FMUs are not built (cosim build)")
+
+@pytest.fixture(autouse=True, scope="module")
+def _paper_fmus():
+    """The paper's FMUs, built if missing (a clean checkout): these tests never skip for it."""
+    ensure_paper_fmus()
 
 
 def _children(pid: int) -> list[int]:

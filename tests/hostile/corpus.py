@@ -52,6 +52,14 @@ def cosim(*args, cwd=None, timeout: float = 300.0, env: dict | None = None
                           stdin=subprocess.DEVNULL)
 
 
+def ensure_paper_fmus() -> None:
+    """Build the paper's FMUs (``cosim build``, into build/fmus) if they are not there: on a
+    clean checkout the tests that need them build them rather than skip."""
+    if not (REPO / "build" / "fmus" / "BiglidePlant.fmu").exists():
+        p = cosim("build", timeout=1800)
+        assert p.returncode == 0, p.stderr[-3000:]
+
+
 def _fill(text: str, subs: dict) -> str:
     for k, v in subs.items():
         text = text.replace("{" + k + "}", str(v))

@@ -217,10 +217,11 @@ def quickly(seconds: float):
 
 
 def registered_ssp(tmp: Path) -> None:
-    """An SSP naming the hooks this project registers (those its scenarios name, which
-    `cosim export-ssp` writes)."""
-    write_ssp(tmp, ssd(children='<cosim:Postprocess hook="biglide.metrics:hook"/>'
-                                '<cosim:Plot hook="biglide.plots:hook"/>'), "paper.ssp")
+    """An SSP naming hooks this project registers (those its scenarios name, which
+    `cosim export-ssp` writes; the metrics hook and the workspace stop condition are left
+    out: they read the robot's columns, which this clock system does not record, and are
+    refused for that, not for running code)."""
+    write_ssp(tmp, ssd(children='<cosim:Plot hook="biglide.plots:hook"/>'), "paper.ssp")
 
 
 # --------------------------------------------------------------------------------------

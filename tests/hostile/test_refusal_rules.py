@@ -17,16 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.hostile.corpus import PAPER, REPO, Case, check, cosim
+from tests.hostile.corpus import PAPER, REPO, Case, check, cosim, ensure_paper_fmus
 
 PLANT_FMU = REPO / "build" / "fmus" / "BiglidePlant.fmu"
 OUT = "{tmp}/out"
-
-
-def _needs_fmus():
-    if not PLANT_FMU.exists():  # the paper's FMUs, built by `cosim build` (scripts/setup.sh)
-        p = cosim("build")
-        assert p.returncode == 0, p.stderr
 
 
 # --------------------------------------------------------------------------------------
@@ -402,7 +396,7 @@ CASES = [
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
 def test_rule(case, tmp_path):
-    _needs_fmus()
+    ensure_paper_fmus()
     if "unreadable" in case.id and os.geteuid() == 0:
         pytest.skip("root reads any file")
     check(case, tmp_path)
@@ -429,7 +423,7 @@ def test_a_refusal_writes_nothing(tmp_path, out):
     """Several refusals into one output directory (and one whose parents do not exist
     either): it never appears, no lock or temporary file is left in the case's directory,
     and the temporary directory ($TMPDIR) is left empty."""
-    _needs_fmus()
+    ensure_paper_fmus()
     deep_scenario(tmp_path)
     long_expression(tmp_path)
     _csv(tmp_path, "time,Gamma1\n0,1_000\n1,2\n")
@@ -466,7 +460,7 @@ SAME_REFUSAL = [
 
 @pytest.mark.parametrize("argv", SAME_REFUSAL, ids=lambda a: " ".join(a)[:40])
 def test_check_refuses_what_run_refuses_with_the_same_message(tmp_path, argv):
-    _needs_fmus()
+    ensure_paper_fmus()
     deep_scenario(tmp_path)
     nan_scenario(tmp_path)
     no_x(tmp_path)
@@ -485,7 +479,7 @@ def test_check_refuses_what_run_refuses_with_the_same_message(tmp_path, argv):
 def test_check_initializes_the_fmus_and_writes_nothing(tmp_path):
     """`cosim check` loads and initializes the FMUs (so that it refuses what a run would):
     it leaves no file behind, in the current directory or in $TMPDIR."""
-    _needs_fmus()
+    ensure_paper_fmus()
     scratch = tmp_path / "tmpdir"
     scratch.mkdir()
     p = cosim("check", cwd=tmp_path, env={"TMPDIR": str(scratch)})

@@ -20,12 +20,16 @@ from pathlib import Path
 
 import pytest
 
-from .corpus import PAPER, REPO, Case, check
+from .corpus import PAPER, REPO, Case, check, ensure_paper_fmus
 
 BUILT = REPO / "build" / "fmus"
 
-pytestmark = pytest.mark.skipif(not (BUILT / "BiglidePlant.fmu").exists(),
-                                reason="the paper's FMUs are not built (cosim build)")
+
+@pytest.fixture(autouse=True, scope="module")
+def _paper_fmus():
+    """The paper's FMUs, built if missing (a clean checkout): these tests never skip for it."""
+    ensure_paper_fmus()
+
 
 #: a streamed paper run long enough to be hit while it runs (it never reaches its end)
 LONG = ["run", str(PAPER), "--stream", "-d", "60", "--record-interval", "1e-3", "--no-plots",
