@@ -64,10 +64,16 @@ def test_one_mask_per_function_named_after_it(version):
     assert wanted - defined == set(), "functions without a mask of their own"
     # no mask shared under another name (the masks of groups of functions that were here)
     assert not re.findall(r"#define\s+(M_\w+)", code)
-    # every check of the state machine names the mask of a function
-    begins = re.findall(r"\bBEGIN\(\s*\w+\s*,\s*([^)]*)\)", code)
-    assert begins and all(re.fullmatch(r"MASK_\w+|MASK_##\w+(\s*##\s*\w+)*", b.strip())
+    # every check of the state machine names the mask of a function (the macros' own
+    # definitions aside)
+    begins = re.findall(r"(?<!define )\bBEGIN\(\s*\w+\s*,\s*([^)]*)\)", code)
+    assert begins and all(re.fullmatch(r"MASK_\w+|MASK_(fmi[23])?##\w+(##\w+)*", b.strip())
                           for b in begins), begins
+    # and a function written out checks its own
+    bodies = re.findall(r"\bEXPORT fmi[23]Status (fmi[23]\w+)\((.*?)\n\}", code, flags=re.S)
+    assert len(bodies) > 20
+    for name, body in bodies:
+        assert re.search(rf"BEGIN\(\w+, MASK_{name}\)", body), name
 
 
 @pytest.mark.parametrize("version", [2, 3])

@@ -47,45 +47,59 @@
 /* ---------------------------------------------------------------------------------------- */
 /* the state machine                                                                          */
 
-enum {
-    ST_INSTANTIATED = 1 << 0,
-    ST_INIT = 1 << 1,
-    ST_STEP_COMPLETE = 1 << 2,
-    ST_STEP_FAILED = 1 << 3,
-    ST_STEP_CANCELED = 1 << 4, /* never entered: fmi2DoStep is synchronous */
-    ST_TERMINATED = 1 << 5,
-    ST_ERROR = 1 << 6,
-    ST_STEP_IN_PROGRESS = 1 << 7, /* never entered: fmi2DoStep is synchronous */
-};
-#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_STEP_CANCELED | \
-                ST_TERMINATED | ST_ERROR)
-/* Where each function is permitted (FMI 2.0.4, section 4.2.4; docs/fmus.md has the table). */
-#define M_SETUP ST_INSTANTIATED
-#define M_ENTER_INIT ST_INSTANTIATED
-#define M_EXIT_INIT ST_INIT
-#define M_TERMINATE (ST_STEP_COMPLETE | ST_STEP_FAILED)
-#define M_RESET ST_ANY
-#define M_GET (ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_STEP_CANCELED | ST_TERMINATED | \
-               ST_ERROR)
-#define M_SET (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
-#define M_STATE ST_ANY
-#define M_DO_STEP ST_STEP_COMPLETE
-#define M_STATUS (ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED)
-#define M_INPUT_DERIVATIVES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
-#define M_OUTPUT_DERIVATIVES (ST_STEP_COMPLETE | ST_STEP_FAILED | ST_STEP_CANCELED | ST_TERMINATED | \
-                              ST_ERROR)
+/* The states of FMI 2.0's co-simulation (FrontState, biglide_front.h). StepInProgress is not
+ * one of them here: fmi2DoStep is synchronous, so no instance is ever in it (and no saved state
+ * may claim it). */
+#define ANY_STATE (Instantiated | InitializationMode | StepComplete | StepFailed | StepCanceled | \
+                   Terminated | Error)
+
+/* Where each function is permitted: FMI 2.0.4, section 4.2.4 (the table in docs/fmus.md),
+ * one mask per function. */
+#define MASK_fmi2SetDebugLogging ANY_STATE
+#define MASK_fmi2SetupExperiment Instantiated
+#define MASK_fmi2EnterInitializationMode Instantiated
+#define MASK_fmi2ExitInitializationMode InitializationMode
+#define MASK_fmi2Terminate (StepComplete | StepFailed)
+#define MASK_fmi2Reset ANY_STATE
+#define MASK_fmi2GetReal (InitializationMode | StepComplete | StepFailed | StepCanceled | \
+                          Terminated | Error)
+#define MASK_fmi2GetInteger MASK_fmi2GetReal
+#define MASK_fmi2GetBoolean MASK_fmi2GetReal
+#define MASK_fmi2GetString MASK_fmi2GetReal
+#define MASK_fmi2SetReal (Instantiated | InitializationMode | StepComplete)
+#define MASK_fmi2SetInteger MASK_fmi2SetReal
+#define MASK_fmi2SetBoolean MASK_fmi2SetReal
+#define MASK_fmi2SetString MASK_fmi2SetReal
+#define MASK_fmi2GetFMUstate ANY_STATE
+#define MASK_fmi2SetFMUstate ANY_STATE
+#define MASK_fmi2FreeFMUstate ANY_STATE
+#define MASK_fmi2SerializedFMUstateSize ANY_STATE
+#define MASK_fmi2SerializeFMUstate ANY_STATE
+#define MASK_fmi2DeSerializeFMUstate ANY_STATE
+#define MASK_fmi2GetDirectionalDerivative MASK_fmi2GetReal
+#define MASK_fmi2SetRealInputDerivatives (Instantiated | InitializationMode | StepComplete)
+#define MASK_fmi2GetRealOutputDerivatives (StepComplete | StepFailed | StepCanceled | \
+                                           Terminated | Error)
+#define MASK_fmi2DoStep StepComplete
+#define MASK_fmi2CancelStep StepInProgress
+#define MASK_fmi2GetStatus (StepComplete | StepFailed | Terminated)
+#define MASK_fmi2GetRealStatus MASK_fmi2GetStatus
+#define MASK_fmi2GetIntegerStatus MASK_fmi2GetStatus
+#define MASK_fmi2GetBooleanStatus MASK_fmi2GetStatus
+#define MASK_fmi2GetStringStatus MASK_fmi2GetStatus
 
 static double dmax(double a, double b) { return a > b ? a : b; } /* no libm needed */
 
+/* The state as FMI 2.0.4's state machine writes it, for messages. */
 static const char *state_name(int s) {
     switch (s) {
-    case ST_INSTANTIATED: return "instantiated";
-    case ST_INIT: return "initializationMode";
-    case ST_STEP_COMPLETE: return "stepComplete";
-    case ST_STEP_FAILED: return "stepFailed";
-    case ST_STEP_CANCELED: return "stepCanceled";
-    case ST_TERMINATED: return "terminated";
-    case ST_ERROR: return "error";
+    case Instantiated: return "instantiated";
+    case InitializationMode: return "initializationMode";
+    case StepComplete: return "stepComplete";
+    case StepFailed: return "stepFailed";
+    case StepCanceled: return "stepCanceled";
+    case Terminated: return "terminated";
+    case Error: return "error";
     default: return "unknown";
     }
 }
@@ -111,11 +125,14 @@ static Instance *as_instance(fmi2Component c) {
     return (inst != NULL && inst->f.magic == INSTANCE_MAGIC) ? inst : NULL;
 }
 
-#define BEGIN(component, mask, function)                                      \
+/* The start of every function with an instance: the instance, and the function's mask
+ * checked; messages name the function by its __func__. */
+#define BEGIN(component, mask)                                                \
     Instance *c = as_instance(component);                                     \
     if (c == NULL) return fmi2Error;                                          \
-    if (!front_allowed(&c->f, (mask), (function))) return fmi2Error
-#define REFUSE(...) ((fmi2Status)front_refuse(&c->f, __VA_ARGS__))
+    if (!front_allowed(&c->f, (mask), __func__)) return fmi2Error
+/* Refuse the call: "<function>: <message>", fmi2Error and the Error state. */
+#define REFUSE(...) ((fmi2Status)front_refuse(&c->f, __func__, __VA_ARGS__))
 #define AFTER(status) ((fmi2Status)front_after(&c->f, (status)))
 
 /* ---------------------------------------------------------------------------------------- */
@@ -135,12 +152,15 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                      fmi2Boolean loggingOn) {
     Instance *c = calloc(1, sizeof *c);
     if (c == NULL) return NULL;
+    /* every failure below goes to `cleanup`, with its message logged */
+    fmi2Component instance = NULL;
+    char *resources = NULL, *msg = NULL;
+    const char *description = NULL;
+    char err[512] = "";
     Front *f = &c->f;
     f->magic = INSTANCE_MAGIC;
     f->name = copy_string(instanceName ? instanceName : "");
-    f->any_state = ST_ANY;
-    f->error_state = ST_ERROR;
-    f->setup_states = ST_INSTANTIATED | ST_INIT;
+    f->any_state = ANY_STATE;
     f->state_name = state_name;
     f->standard = "FMI 2.0";
     f->serial_magic = SERIAL_MAGIC;
@@ -149,57 +169,43 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
         c->logger = functions->logger;
         c->env = functions->componentEnvironment;
     }
-    if (f->name == NULL) {
-        free_instance_memory(c);
-        return NULL;
-    }
+    if (f->name == NULL) goto cleanup;
     if (fmuType != fmi2CoSimulation) {
-        front_log(f, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi2Error, "%s: this FMU supports co-simulation only", __func__);
+        goto cleanup;
     }
-    char *resources = uri_to_path(fmuResourceLocation);
+    resources = uri_to_path(fmuResourceLocation);
     if (resources == NULL) {
-        front_log(f, fmi2Error, "fmi2Instantiate: fmuResourceLocation %s is not a file:// URI "
-                  "of a local directory", fmuResourceLocation ? fmuResourceLocation : "(null)");
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi2Error, "%s: fmuResourceLocation %s is not a file:// URI of a local "
+                  "directory", __func__, fmuResourceLocation ? fmuResourceLocation : "(null)");
+        goto cleanup;
     }
-    char err[512] = "";
     if (read_variables(resources, &f->vars, err, sizeof err) != 0) {
-        front_log(f, fmi2Error, "fmi2Instantiate: %s", err);
-        free(resources);
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi2Error, "%s: %s", __func__, err);
+        goto cleanup;
     }
     if (fmuGUID != NULL && f->vars.guid != NULL && strcmp(fmuGUID, f->vars.guid) != 0) {
-        front_log(f, fmi2Error, "fmi2Instantiate: GUID %s does not match the FMU's "
-                  "modelDescription.xml (%s)", fmuGUID, f->vars.guid);
-        free(resources);
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi2Error, "%s: GUID %s does not match the FMU's modelDescription.xml (%s)",
+                  __func__, fmuGUID, f->vars.guid);
+        goto cleanup;
     }
-    const char *description = NULL;
-    char *msg = malloc(8192);
+    msg = malloc(8192);
     f->api = msg ? ensure_runtime(resources, &description, msg, 8192) : NULL;
     if (f->api == NULL) {
-        front_log(f, fmi2Error, "fmi2Instantiate: %s", msg ? msg : "out of memory");
-        free(msg);
-        free(resources);
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi2Error, "%s: %s", __func__, msg ? msg : "out of memory");
+        goto cleanup;
     }
-    free(msg);
-    if (loggingOn) front_log(f, fmi2OK, "fmi2Instantiate: %s", description);
+    if (loggingOn) front_log(f, fmi2OK, "%s: %s", __func__, description);
     f->rt = f->api->instantiate(f->name, resources, BIGLIDE_MODEL_IDENTIFIER, functions,
                                 visible ? 1 : 0, loggingOn ? 1 : 0);
+    if (f->rt == NULL) goto cleanup; /* the runtime has logged why */
+    f->state = Instantiated;
+    instance = c;
+cleanup:
+    free(msg);
     free(resources);
-    if (f->rt == NULL) { /* the runtime has logged why */
-        free_instance_memory(c);
-        return NULL;
-    }
-    f->state = ST_INSTANTIATED;
-    return c;
+    if (instance == NULL) free_instance_memory(c);
+    return instance;
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component component) {
@@ -211,22 +217,22 @@ EXPORT void fmi2FreeInstance(fmi2Component component) {
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn,
                                       size_t nCategories, const fmi2String categories[]) {
-    BEGIN(component, ST_ANY, "fmi2SetDebugLogging");
+    BEGIN(component, MASK_fmi2SetDebugLogging);
     if (nCategories > 0 && categories == NULL)
-        return REFUSE("fmi2SetDebugLogging", "NULL categories for nCategories = %zu", nCategories);
+        return REFUSE("NULL categories for nCategories = %zu", nCategories);
     return AFTER(c->f.api->set_debug_logging(c->f.rt, loggingOn, nCategories, categories));
 }
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined,
                                       fmi2Real tolerance, fmi2Real startTime,
                                       fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    BEGIN(component, M_SETUP, "fmi2SetupExperiment");
+    BEGIN(component, MASK_fmi2SetupExperiment);
     if (!isfinite(startTime) || (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)))
-        return REFUSE("fmi2SetupExperiment", "startTime %.17g, stopTime %.17g%s: expected "
+        return REFUSE("startTime %.17g, stopTime %.17g%s: expected "
                       "finite times with stopTime >= startTime", startTime, stopTime,
                       stopTimeDefined ? "" : " (undefined)");
     if (toleranceDefined && !(isfinite(tolerance) && tolerance >= 0.0))
-        return REFUSE("fmi2SetupExperiment", "tolerance %.17g: expected a finite tolerance >= 0 (or "
+        return REFUSE("tolerance %.17g: expected a finite tolerance >= 0 (or "
                       "toleranceDefined = false)", tolerance);
     fmi2Status st = AFTER(c->f.api->setup_experiment(c->f.rt, toleranceDefined, tolerance,
                                                      startTime, stopTimeDefined, stopTime));
@@ -239,34 +245,34 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toler
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component component) {
-    BEGIN(component, M_ENTER_INIT, "fmi2EnterInitializationMode");
+    BEGIN(component, MASK_fmi2EnterInitializationMode);
     fmi2Status st = AFTER(c->f.api->enter_initialization_mode(c->f.rt));
-    if (st <= fmi2Warning) c->f.state = ST_INIT;
+    if (st <= fmi2Warning) c->f.state = InitializationMode;
     return st;
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
-    BEGIN(component, M_EXIT_INIT, "fmi2ExitInitializationMode");
+    BEGIN(component, MASK_fmi2ExitInitializationMode);
     fmi2Status st = AFTER(c->f.api->exit_initialization_mode(c->f.rt));
     if (st <= fmi2Warning) {
-        c->f.state = ST_STEP_COMPLETE;
+        c->f.state = StepComplete;
         c->f.next_time = c->last_successful_time = c->f.start_time;
     }
     return st;
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component component) {
-    BEGIN(component, M_TERMINATE, "fmi2Terminate");
+    BEGIN(component, MASK_fmi2Terminate);
     fmi2Status st = AFTER(c->f.api->terminate(c->f.rt));
-    if (st <= fmi2Warning) c->f.state = ST_TERMINATED;
+    if (st <= fmi2Warning) c->f.state = Terminated;
     return st;
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component component) {
-    BEGIN(component, M_RESET, "fmi2Reset");
+    BEGIN(component, MASK_fmi2Reset);
     fmi2Status st = AFTER(c->f.api->reset(c->f.rt));
     if (st <= fmi2Warning) {
-        c->f.state = ST_INSTANTIATED;
+        c->f.state = Instantiated;
         c->f.start_time = c->f.next_time = c->last_successful_time = 0.0;
         c->f.stop_defined = 0;
     }
@@ -276,29 +282,29 @@ EXPORT fmi2Status fmi2Reset(fmi2Component component) {
 EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize,
                              fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    BEGIN(component, M_DO_STEP, "fmi2DoStep");
+    BEGIN(component, MASK_fmi2DoStep);
     double t = currentCommunicationPoint, h = communicationStepSize, next = c->f.next_time;
     /* the master's communication points are computed (n * H, integer nanoseconds...), not
      * accumulated: equal within a few ulps of the time */
     double tol = 1e-9 * dmax(1.0, fabs(next));
     if (!isfinite(t) || !isfinite(h) || h <= 0.0)
-        return REFUSE("fmi2DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
+        return REFUSE("currentCommunicationPoint %.17g, communicationStepSize "
                       "%.17g: expected finite values and a step > 0", t, h);
     if (fabs(t - next) > tol)
-        return REFUSE("fmi2DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
+        return REFUSE("currentCommunicationPoint %.17g, expected %.17g (the "
                       "previous communication point plus the previous step; only "
                       "fmi2SetFMUstate may move the time)", t, next);
     if (c->f.stop_defined && t + h > c->f.stop_time + 1e-9 * dmax(1.0, fabs(c->f.stop_time)))
-        return REFUSE("fmi2DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
+        return REFUSE("a step from %.17g to %.17g passes the stop time %.17g "
                       "given to fmi2SetupExperiment", t, t + h, c->f.stop_time);
     fmi2Status st = c->f.api->do_step(c->f.rt, t, h, noSetFMUStatePriorToCurrentPoint);
     if (st <= fmi2Warning) c->f.next_time = c->last_successful_time = t + h;
-    else if (st == fmi2Discard) c->f.state = ST_STEP_FAILED;
+    else if (st == fmi2Discard) c->f.state = StepFailed;
     return AFTER(st);
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component component) {
-    BEGIN(component, ST_STEP_IN_PROGRESS, "fmi2CancelStep");
+    BEGIN(component, MASK_fmi2CancelStep);
     return fmi2Error;
 }
 
@@ -307,10 +313,10 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component component) {
 #define ACCESSOR(Name, Verb, T, type, field, set)                                              \
     EXPORT fmi2Status fmi2##Verb##Name(fmi2Component component, const fmi2ValueReference vr[], \
                                        size_t nvr, T value[]) {                                \
-        BEGIN(component, set ? M_SET : M_GET, "fmi2" #Verb #Name);                             \
-        if (!front_check_vrs(&c->f, vr, nvr, type, 0, set, "fmi2" #Verb #Name)) return fmi2Error; \
+        BEGIN(component, MASK_fmi2##Verb##Name);                                               \
+        if (!front_check_vrs(&c->f, vr, nvr, type, 0, set, __func__)) return fmi2Error;        \
         if (nvr == 0) return fmi2OK;                                                           \
-        if (value == NULL) return REFUSE("fmi2" #Verb #Name, "NULL value array");             \
+        if (value == NULL) return REFUSE("NULL value array");                                  \
         return AFTER(c->f.api->field(c->f.rt, vr, nvr, value));                               \
     }
 
@@ -326,57 +332,56 @@ ACCESSOR(String, Set, const fmi2String, T_STRING, set_string, 1)
 /* -- FMU state ----------------------------------------------------------------------------- */
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
-    BEGIN(component, M_STATE, "fmi2GetFMUstate");
-    return (fmi2Status)front_get_state(&c->f, FMUstate, "fmi2GetFMUstate");
+    BEGIN(component, MASK_fmi2GetFMUstate);
+    return (fmi2Status)front_get_state(&c->f, FMUstate, __func__);
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
-    BEGIN(component, M_STATE, "fmi2SetFMUstate");
-    fmi2Status st = (fmi2Status)front_set_state(&c->f, FMUstate, "fmi2SetFMUstate");
+    BEGIN(component, MASK_fmi2SetFMUstate);
+    fmi2Status st = (fmi2Status)front_set_state(&c->f, FMUstate, __func__);
     if (st <= fmi2Warning) c->last_successful_time = c->f.next_time;
     return st;
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
-    BEGIN(component, M_STATE, "fmi2FreeFMUstate");
-    return (fmi2Status)front_free_state(&c->f, FMUstate, "fmi2FreeFMUstate");
+    BEGIN(component, MASK_fmi2FreeFMUstate);
+    return (fmi2Status)front_free_state(&c->f, FMUstate, __func__);
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate FMUstate,
                                              size_t *size) {
-    BEGIN(component, M_STATE, "fmi2SerializedFMUstateSize");
-    return (fmi2Status)front_state_size(&c->f, FMUstate, size, "fmi2SerializedFMUstateSize");
+    BEGIN(component, MASK_fmi2SerializedFMUstateSize);
+    return (fmi2Status)front_state_size(&c->f, FMUstate, size, __func__);
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate,
                                         fmi2Byte serializedState[], size_t size) {
-    BEGIN(component, M_STATE, "fmi2SerializeFMUstate");
-    return (fmi2Status)front_serialize(&c->f, FMUstate, (unsigned char *)serializedState, size,
-                                       "fmi2SerializeFMUstate");
+    BEGIN(component, MASK_fmi2SerializeFMUstate);
+    return (fmi2Status)front_serialize(&c->f, FMUstate, (unsigned char *)serializedState, size, __func__);
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component component,
                                           const fmi2Byte serializedState[], size_t size,
                                           fmi2FMUstate *FMUstate) {
-    BEGIN(component, M_STATE, "fmi2DeSerializeFMUstate");
+    BEGIN(component, MASK_fmi2DeSerializeFMUstate);
     return (fmi2Status)front_deserialize(&c->f, (const unsigned char *)serializedState, size,
-                                         FMUstate, "fmi2DeSerializeFMUstate");
+                                         FMUstate, __func__);
 }
 
 /* -- status and unsupported functions ------------------------------------------------------ */
 
 EXPORT fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s,
                                 fmi2Status *value) {
-    BEGIN(component, M_STATUS, "fmi2GetStatus");
+    BEGIN(component, MASK_fmi2GetStatus);
     (void)s;
-    if (value == NULL) return REFUSE("fmi2GetStatus", "NULL value pointer");
+    if (value == NULL) return REFUSE("NULL value pointer");
     return fmi2Discard; /* fmi2DoStep never returns fmi2Pending: no asynchronous status */
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s,
                                     fmi2Real *value) {
-    BEGIN(component, M_STATUS, "fmi2GetRealStatus");
-    if (value == NULL) return REFUSE("fmi2GetRealStatus", "NULL value pointer");
+    BEGIN(component, MASK_fmi2GetRealStatus);
+    if (value == NULL) return REFUSE("NULL value pointer");
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = c->last_successful_time;
         return fmi2OK;
@@ -386,16 +391,16 @@ EXPORT fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKin
 
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Integer *value) {
-    BEGIN(component, M_STATUS, "fmi2GetIntegerStatus");
+    BEGIN(component, MASK_fmi2GetIntegerStatus);
     (void)s;
-    if (value == NULL) return REFUSE("fmi2GetIntegerStatus", "NULL value pointer");
+    if (value == NULL) return REFUSE("NULL value pointer");
     return fmi2Discard;
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s,
                                        fmi2Boolean *value) {
-    BEGIN(component, M_STATUS, "fmi2GetBooleanStatus");
-    if (value == NULL) return REFUSE("fmi2GetBooleanStatus", "NULL value pointer");
+    BEGIN(component, MASK_fmi2GetBooleanStatus);
+    if (value == NULL) return REFUSE("NULL value pointer");
     if (s == fmi2Terminated && value != NULL) {
         /* A Discard means "step rejected, retry smaller" (a fault that ends the run returns
          * fmi2Error): the FMU never asks the master to terminate. */
@@ -407,9 +412,9 @@ EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2Status
 
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s,
                                       fmi2String *value) {
-    BEGIN(component, M_STATUS, "fmi2GetStringStatus");
+    BEGIN(component, MASK_fmi2GetStringStatus);
     (void)s;
-    if (value == NULL) return REFUSE("fmi2GetStringStatus", "NULL value pointer");
+    if (value == NULL) return REFUSE("NULL value pointer");
     return fmi2Discard;
 }
 
@@ -417,16 +422,16 @@ EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component component,
                                               const fmi2ValueReference vr[], size_t nvr,
                                               const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr, (void)nvr, (void)order, (void)value;
-    BEGIN(component, M_INPUT_DERIVATIVES, "fmi2SetRealInputDerivatives");
-    return REFUSE("fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs=\"false\")");
+    BEGIN(component, MASK_fmi2SetRealInputDerivatives);
+    return REFUSE("not supported (canInterpolateInputs=\"false\")");
 }
 
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component component,
                                                const fmi2ValueReference vr[], size_t nvr,
                                                const fmi2Integer order[], fmi2Real value[]) {
     (void)vr, (void)nvr, (void)order, (void)value;
-    BEGIN(component, M_OUTPUT_DERIVATIVES, "fmi2GetRealOutputDerivatives");
-    return REFUSE("fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder=0)");
+    BEGIN(component, MASK_fmi2GetRealOutputDerivatives);
+    return REFUSE("not supported (maxOutputDerivativeOrder=0)");
 }
 
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component component,
@@ -434,7 +439,6 @@ EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component component,
                                                const fmi2ValueReference z[], size_t nz,
                                                const fmi2Real du[], fmi2Real dz[]) {
     (void)u, (void)nu, (void)z, (void)nz, (void)du, (void)dz;
-    BEGIN(component, M_GET, "fmi2GetDirectionalDerivative");
-    return REFUSE("fmi2GetDirectionalDerivative",
-                  "not supported (providesDirectionalDerivative=\"false\")");
+    BEGIN(component, MASK_fmi2GetDirectionalDerivative);
+    return REFUSE("not supported (providesDirectionalDerivative=\"false\")");
 }

@@ -52,29 +52,98 @@
 /* ---------------------------------------------------------------------------------------- */
 /* the state machine                                                                          */
 
-enum {
-    S_INSTANTIATED = 1 << 0,
-    S_INIT = 1 << 1,
-    S_EVENT = 1 << 2,
-    S_STEP = 1 << 3,
-    S_STEP_FAILED = 1 << 4, /* fmi3DoStep returned fmi3Discard */
-    S_TERMINATED = 1 << 5,
-    S_ERROR = 1 << 6,
-};
-#define S_ANY (S_INSTANTIATED | S_INIT | S_EVENT | S_STEP | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_GET (S_INIT | S_EVENT | S_STEP | S_STEP_FAILED | S_TERMINATED | S_ERROR)
-#define M_SET (S_INSTANTIATED | S_INIT | S_EVENT | S_STEP)
-#define M_TERMINATE (S_EVENT | S_STEP | S_STEP_FAILED)
+/* The states of FMI 3.0's co-simulation (FrontState, biglide_front.h); StepDiscarded is Step
+ * Mode after fmi3DoStep returned fmi3Discard, where only getters, fmi3Terminate,
+ * fmi3SetFMUState and fmi3Reset are permitted. */
+#define ANY_STATE (Instantiated | InitializationMode | EventMode | StepMode | StepDiscarded | \
+                   Terminated | Error)
 
+/* Where each function is permitted: FMI 3.0, sections 2.3.5 and 4.2 (co-simulation;
+ * docs/fmus.md), one mask per function. */
+#define MASK_fmi3SetDebugLogging ANY_STATE
+#define MASK_fmi3EnterInitializationMode Instantiated
+#define MASK_fmi3ExitInitializationMode InitializationMode
+#define MASK_fmi3EnterEventMode StepMode
+#define MASK_fmi3UpdateDiscreteStates EventMode
+#define MASK_fmi3EnterStepMode EventMode
+#define MASK_fmi3Terminate (EventMode | StepMode | StepDiscarded)
+#define MASK_fmi3Reset ANY_STATE
+#define MASK_fmi3DoStep StepMode
+#define MASK_fmi3GetFloat32 (InitializationMode | EventMode | StepMode | StepDiscarded | \
+                             Terminated | Error)
+#define MASK_fmi3GetFloat64 MASK_fmi3GetFloat32
+#define MASK_fmi3GetInt8 MASK_fmi3GetFloat32
+#define MASK_fmi3GetUInt8 MASK_fmi3GetFloat32
+#define MASK_fmi3GetInt16 MASK_fmi3GetFloat32
+#define MASK_fmi3GetUInt16 MASK_fmi3GetFloat32
+#define MASK_fmi3GetInt32 MASK_fmi3GetFloat32
+#define MASK_fmi3GetUInt32 MASK_fmi3GetFloat32
+#define MASK_fmi3GetInt64 MASK_fmi3GetFloat32
+#define MASK_fmi3GetUInt64 MASK_fmi3GetFloat32
+#define MASK_fmi3GetBoolean MASK_fmi3GetFloat32
+#define MASK_fmi3GetString MASK_fmi3GetFloat32
+#define MASK_fmi3GetBinary MASK_fmi3GetFloat32
+#define MASK_fmi3GetClock MASK_fmi3GetFloat32
+#define MASK_fmi3SetFloat32 (Instantiated | InitializationMode | EventMode | StepMode)
+#define MASK_fmi3SetFloat64 MASK_fmi3SetFloat32
+#define MASK_fmi3SetInt8 MASK_fmi3SetFloat32
+#define MASK_fmi3SetUInt8 MASK_fmi3SetFloat32
+#define MASK_fmi3SetInt16 MASK_fmi3SetFloat32
+#define MASK_fmi3SetUInt16 MASK_fmi3SetFloat32
+#define MASK_fmi3SetInt32 MASK_fmi3SetFloat32
+#define MASK_fmi3SetUInt32 MASK_fmi3SetFloat32
+#define MASK_fmi3SetInt64 MASK_fmi3SetFloat32
+#define MASK_fmi3SetUInt64 MASK_fmi3SetFloat32
+#define MASK_fmi3SetBoolean MASK_fmi3SetFloat32
+#define MASK_fmi3SetString MASK_fmi3SetFloat32
+#define MASK_fmi3SetBinary MASK_fmi3SetFloat32
+#define MASK_fmi3SetClock MASK_fmi3SetFloat32
+#define MASK_fmi3GetFMUState ANY_STATE
+#define MASK_fmi3SetFMUState ANY_STATE
+#define MASK_fmi3FreeFMUState ANY_STATE
+#define MASK_fmi3SerializedFMUStateSize ANY_STATE
+#define MASK_fmi3SerializeFMUState ANY_STATE
+#define MASK_fmi3DeserializeFMUState ANY_STATE
+/* Not supported: refused as such in every state (the message says why), not by the state
+ * machine. */
+#define MASK_fmi3GetNumberOfVariableDependencies ANY_STATE
+#define MASK_fmi3GetVariableDependencies ANY_STATE
+#define MASK_fmi3GetDirectionalDerivative ANY_STATE
+#define MASK_fmi3GetAdjointDerivative ANY_STATE
+#define MASK_fmi3EnterConfigurationMode ANY_STATE
+#define MASK_fmi3ExitConfigurationMode ANY_STATE
+#define MASK_fmi3GetIntervalDecimal ANY_STATE
+#define MASK_fmi3GetIntervalFraction ANY_STATE
+#define MASK_fmi3GetShiftDecimal ANY_STATE
+#define MASK_fmi3GetShiftFraction ANY_STATE
+#define MASK_fmi3SetIntervalDecimal ANY_STATE
+#define MASK_fmi3SetIntervalFraction ANY_STATE
+#define MASK_fmi3SetShiftDecimal ANY_STATE
+#define MASK_fmi3SetShiftFraction ANY_STATE
+#define MASK_fmi3EvaluateDiscreteStates ANY_STATE
+#define MASK_fmi3EnterContinuousTimeMode ANY_STATE
+#define MASK_fmi3CompletedIntegratorStep ANY_STATE
+#define MASK_fmi3SetTime ANY_STATE
+#define MASK_fmi3SetContinuousStates ANY_STATE
+#define MASK_fmi3GetContinuousStateDerivatives ANY_STATE
+#define MASK_fmi3GetEventIndicators ANY_STATE
+#define MASK_fmi3GetContinuousStates ANY_STATE
+#define MASK_fmi3GetNominalsOfContinuousStates ANY_STATE
+#define MASK_fmi3GetNumberOfEventIndicators ANY_STATE
+#define MASK_fmi3GetNumberOfContinuousStates ANY_STATE
+#define MASK_fmi3GetOutputDerivatives ANY_STATE
+#define MASK_fmi3ActivateModelPartition ANY_STATE
+
+/* The state as FMI 3.0 writes it, for messages. */
 static const char *state_name(int s) {
     switch (s) {
-    case S_INSTANTIATED: return "Instantiated";
-    case S_INIT: return "Initialization Mode";
-    case S_EVENT: return "Event Mode";
-    case S_STEP: return "Step Mode";
-    case S_STEP_FAILED: return "Step Mode after a discarded step";
-    case S_TERMINATED: return "Terminated";
-    case S_ERROR: return "error";
+    case Instantiated: return "Instantiated";
+    case InitializationMode: return "Initialization Mode";
+    case EventMode: return "Event Mode";
+    case StepMode: return "Step Mode";
+    case StepDiscarded: return "Step Mode after a discarded step";
+    case Terminated: return "Terminated";
+    case Error: return "error";
     default: return "unknown";
     }
 }
@@ -128,11 +197,16 @@ static Instance *as_instance(fmi3Instance i) {
     return (c != NULL && c->f.magic == INSTANCE_MAGIC) ? c : NULL;
 }
 
-#define BEGIN(instance, mask, function)                                       \
+/* The start of every function with an instance: the instance, and the function's mask
+ * checked; messages name the function by its __func__. */
+#define BEGIN(instance, mask)                                                 \
     Instance *c = as_instance(instance);                                      \
     if (c == NULL) return fmi3Error;                                          \
-    if (!front_allowed(&c->f, (mask), (function))) return fmi3Error
-#define REFUSE(...) ((fmi3Status)front_refuse(&c->f, __VA_ARGS__))
+    if (!front_allowed(&c->f, (mask), __func__)) return fmi3Error
+/* Refuse the call: "<function>: <message>", fmi3Error and the Error state. */
+#define REFUSE(...) ((fmi3Status)front_refuse(&c->f, __func__, __VA_ARGS__))
+/* The same in a helper of the FMI function `function` (that function's __func__). */
+#define REFUSE_IN(function, ...) ((fmi3Status)front_refuse(&c->f, (function), __VA_ARGS__))
 #define AFTER(status) ((fmi3Status)front_after(&c->f, (status)))
 
 static void *scratch(Instance *c, size_t size) {
@@ -205,12 +279,15 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate;
     Instance *c = calloc(1, sizeof *c);
     if (c == NULL) return NULL;
+    /* every failure below goes to `cleanup`, with its message logged */
+    fmi3Instance instance = NULL;
+    char *resources = NULL, *msg = NULL;
+    const char *description = NULL;
+    char err[512] = "";
     Front *f = &c->f;
     f->magic = INSTANCE_MAGIC;
     f->name = copy_string(instanceName ? instanceName : "");
-    f->any_state = S_ANY;
-    f->error_state = S_ERROR;
-    f->setup_states = S_INSTANTIATED | S_INIT;
+    f->any_state = ANY_STATE;
     f->state_name = state_name;
     f->standard = "FMI 3.0";
     f->serial_magic = SERIAL_MAGIC;
@@ -218,65 +295,61 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     c->log_message = logMessage;
     c->env = instanceEnvironment;
     c->event_mode_used = eventModeUsed ? 1 : 0;
-    if (f->name == NULL) {
-        free_instance_memory(c);
-        return NULL;
-    }
+    /* the runtime logs through FMI 2.0's callbacks: bridge_logger passes its messages on (the
+     * fields are const: copied in whole) */
+    const fmi2CallbackFunctions cb = {bridge_logger, NULL, NULL, NULL, c};
+    memcpy(&c->rt_callbacks, &cb, sizeof cb);
+    if (f->name == NULL) goto cleanup;
     if (nRequiredIntermediateVariables > 0) {
-        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: this FMU provides no intermediate "
-             "updates (providesIntermediateUpdate=\"false\"): requiredIntermediateVariables must "
-             "be empty, not %zu", nRequiredIntermediateVariables);
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi3Error, "%s: this FMU provides no intermediate updates "
+                  "(providesIntermediateUpdate=\"false\"): requiredIntermediateVariables must be "
+                  "empty, not %zu", __func__, nRequiredIntermediateVariables);
+        goto cleanup;
     }
-    char *resources = resources_path(resourcePath);
+    resources = resources_path(resourcePath);
     if (resources == NULL) {
-        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: resourcePath %s is not the absolute "
-             "path (or file:// URI) of a local directory", resourcePath ? resourcePath : "(null)");
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi3Error, "%s: resourcePath %s is not the absolute path (or file:// URI) of "
+                  "a local directory", __func__, resourcePath ? resourcePath : "(null)");
+        goto cleanup;
     }
-    char err[512] = "";
-    if (read_variables(resources, &c->f.vars, err, sizeof err) != 0) {
+    if (read_variables(resources, &f->vars, err, sizeof err) != 0) {
         if (!readable_in(resources, VARIABLES_FILE)) /* the loader's text names FMI 2.0's argument */
             snprintf(err, sizeof err, "cannot read the FMU's resources/" VARIABLES_FILE
                      " (in resourcePath)");
-        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: %s", err);
-        free(resources);
-        free_instance_memory(c);
-        return NULL;
+        front_log(f, fmi3Error, "%s: %s", __func__, err);
+        goto cleanup;
     }
-    if (instantiationToken != NULL && c->f.vars.guid != NULL &&
-        strcmp(instantiationToken, c->f.vars.guid) != 0) {
-        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: instantiationToken %s does not match "
-             "the FMU's modelDescription.xml (%s)", instantiationToken, c->f.vars.guid);
-        free(resources);
-        free_instance_memory(c);
-        return NULL;
+    if (instantiationToken != NULL && f->vars.guid != NULL &&
+        strcmp(instantiationToken, f->vars.guid) != 0) {
+        front_log(f, fmi3Error, "%s: instantiationToken %s does not match the FMU's "
+                  "modelDescription.xml (%s)", __func__, instantiationToken, f->vars.guid);
+        goto cleanup;
     }
-    const char *description = NULL;
-    char *msg = malloc(8192);
-    c->f.api = msg ? ensure_runtime(resources, &description, msg, 8192) : NULL;
-    if (c->f.api == NULL) {
-        front_log(&c->f, fmi3Error, "fmi3InstantiateCoSimulation: %s", msg ? msg : "out of memory");
-        free(msg);
-        free(resources);
-        free_instance_memory(c);
-        return NULL;
+    msg = malloc(8192);
+    f->api = msg ? ensure_runtime(resources, &description, msg, 8192) : NULL;
+    if (f->api == NULL) {
+        front_log(f, fmi3Error, "%s: %s", __func__, msg ? msg : "out of memory");
+        goto cleanup;
     }
+    if (loggingOn) front_log(f, fmi3OK, "%s: %s", __func__, description);
+    f->rt = f->api->instantiate(f->name, resources, BIGLIDE_MODEL_IDENTIFIER, &c->rt_callbacks,
+                                (visible ? 1 : 0) | RT_FMI_VERSION, loggingOn ? 1 : 0);
+    if (f->rt == NULL) goto cleanup; /* the runtime has logged why */
+    f->state = Instantiated;
+    instance = c;
+cleanup:
     free(msg);
-    if (loggingOn) front_log(&c->f, fmi3OK, "fmi3InstantiateCoSimulation: %s", description);
-    fmi2CallbackFunctions cb = {bridge_logger, NULL, NULL, NULL, c};
-    memcpy(&c->rt_callbacks, &cb, sizeof cb);
-    c->f.rt = c->f.api->instantiate(c->f.name, resources, BIGLIDE_MODEL_IDENTIFIER, &c->rt_callbacks,
-                                    (visible ? 1 : 0) | RT_FMI_VERSION, loggingOn ? 1 : 0);
     free(resources);
-    if (c->f.rt == NULL) {
-        free_instance_memory(c);
-        return NULL;
-    }
-    c->f.state = S_INSTANTIATED;
-    return c;
+    if (instance == NULL) free_instance_memory(c);
+    return instance;
+}
+
+/* Another interface type than co-simulation: NULL, with a message. */
+static void only_co_simulation(fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage,
+                               const char *function) {
+    char text[160];
+    snprintf(text, sizeof text, "%s: this FMU supports co-simulation only", function);
+    if (logMessage != NULL) logMessage(env, fmi3Error, "logStatusError", text);
 }
 
 EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
@@ -287,9 +360,7 @@ EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                                  fmi3LogMessageCallback logMessage) {
     (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible,
         (void)loggingOn;
-    if (logMessage != NULL)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: this FMU supports co-simulation only");
+    only_co_simulation(instanceEnvironment, logMessage, __func__);
     return NULL;
 }
 
@@ -300,9 +371,7 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
     fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
     (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible,
         (void)loggingOn, (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
-    if (logMessage != NULL)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateScheduledExecution: this FMU supports co-simulation only");
+    only_co_simulation(instanceEnvironment, logMessage, __func__);
     return NULL;
 }
 
@@ -315,9 +384,9 @@ EXPORT void fmi3FreeInstance(fmi3Instance instance) {
 
 EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
                                       size_t nCategories, const fmi3String categories[]) {
-    BEGIN(instance, S_ANY, "fmi3SetDebugLogging");
+    BEGIN(instance, MASK_fmi3SetDebugLogging);
     if (nCategories > 0 && categories == NULL)
-        return REFUSE("fmi3SetDebugLogging", "NULL categories for nCategories = %zu",
+        return REFUSE("NULL categories for nCategories = %zu",
                       nCategories);
     return AFTER(c->f.api->set_debug_logging(c->f.rt, loggingOn ? 1 : 0, nCategories,
                                               (const fmi2String *)categories));
@@ -326,13 +395,13 @@ EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean logging
 EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                               fmi3Float64 tolerance, fmi3Float64 startTime,
                                               fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    BEGIN(instance, S_INSTANTIATED, "fmi3EnterInitializationMode");
+    BEGIN(instance, MASK_fmi3EnterInitializationMode);
     if (!isfinite(startTime) || (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)))
-        return REFUSE("fmi3EnterInitializationMode", "startTime %.17g, stopTime %.17g%s: "
+        return REFUSE("startTime %.17g, stopTime %.17g%s: "
                       "expected finite times with stopTime >= startTime", startTime, stopTime,
                       stopTimeDefined ? "" : " (undefined)");
     if (toleranceDefined && !(isfinite(tolerance) && tolerance >= 0.0))
-        return REFUSE("fmi3EnterInitializationMode", "tolerance %.17g: expected a finite tolerance >= 0 (or "
+        return REFUSE("tolerance %.17g: expected a finite tolerance >= 0 (or "
                       "toleranceDefined = false)", tolerance);
     int st = c->f.api->setup_experiment(c->f.rt, toleranceDefined ? 1 : 0, tolerance, startTime,
                                       stopTimeDefined ? 1 : 0, stopTime);
@@ -344,27 +413,27 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean
         c->f.start_time = c->f.next_time = startTime;
         c->f.stop_time = stopTime;
         c->f.stop_defined = stopTimeDefined ? 1 : 0;
-        c->f.state = S_INIT;
+        c->f.state = InitializationMode;
     }
     return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    BEGIN(instance, S_INIT, "fmi3ExitInitializationMode");
+    BEGIN(instance, MASK_fmi3ExitInitializationMode);
     int st = c->f.api->exit_initialization_mode(c->f.rt);
     if (st <= fmi3Warning) {
-        c->f.state = c->event_mode_used ? S_EVENT : S_STEP;
+        c->f.state = c->event_mode_used ? EventMode : StepMode;
         c->f.next_time = c->f.start_time;
     }
     return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    BEGIN(instance, S_STEP, "fmi3EnterEventMode");
+    BEGIN(instance, MASK_fmi3EnterEventMode);
     if (!c->event_mode_used)
-        return REFUSE("fmi3EnterEventMode", "the instance was created with eventModeUsed = "
+        return REFUSE("the instance was created with eventModeUsed = "
                       "false");
-    c->f.state = S_EVENT;
+    c->f.state = EventMode;
     return fmi3OK;
 }
 
@@ -375,7 +444,7 @@ EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
                                            fmi3Boolean *valuesOfContinuousStatesChanged,
                                            fmi3Boolean *nextEventTimeDefined,
                                            fmi3Float64 *nextEventTime) {
-    BEGIN(instance, S_EVENT, "fmi3UpdateDiscreteStates");
+    BEGIN(instance, MASK_fmi3UpdateDiscreteStates);
     /* no events, no discrete states that change at events */
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = false;
     if (terminateSimulation) *terminateSimulation = false;
@@ -387,23 +456,23 @@ EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
 }
 
 EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    BEGIN(instance, S_EVENT, "fmi3EnterStepMode");
-    c->f.state = S_STEP;
+    BEGIN(instance, MASK_fmi3EnterStepMode);
+    c->f.state = StepMode;
     return fmi3OK;
 }
 
 EXPORT fmi3Status fmi3Terminate(fmi3Instance instance) {
-    BEGIN(instance, M_TERMINATE, "fmi3Terminate");
+    BEGIN(instance, MASK_fmi3Terminate);
     int st = c->f.api->terminate(c->f.rt);
-    if (st <= fmi3Warning) c->f.state = S_TERMINATED;
+    if (st <= fmi3Warning) c->f.state = Terminated;
     return AFTER(st);
 }
 
 EXPORT fmi3Status fmi3Reset(fmi3Instance instance) {
-    BEGIN(instance, S_ANY, "fmi3Reset");
+    BEGIN(instance, MASK_fmi3Reset);
     int st = c->f.api->reset(c->f.rt);
     if (st <= fmi3Warning) {
-        c->f.state = S_INSTANTIATED;
+        c->f.state = Instantiated;
         c->f.start_time = c->f.next_time = 0.0;
         c->f.stop_defined = 0;
     }
@@ -415,11 +484,11 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
                              fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                              fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                              fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    BEGIN(instance, S_STEP, "fmi3DoStep");
+    BEGIN(instance, MASK_fmi3DoStep);
     double t = currentCommunicationPoint, h = communicationStepSize;
     /* the four are the step's outputs: the standard has the importer pass them all */
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
-        return REFUSE("fmi3DoStep", "NULL eventHandlingNeeded, terminateSimulation, earlyReturn "
+        return REFUSE("NULL eventHandlingNeeded, terminateSimulation, earlyReturn "
                       "or lastSuccessfulTime; expected a pointer for each of the step's outputs");
     *eventHandlingNeeded = false;
     *terminateSimulation = false;
@@ -427,21 +496,21 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
     *lastSuccessfulTime = c->f.next_time;
     double tol = 1e-9 * dmax(1.0, fabs(c->f.next_time));
     if (!isfinite(t) || !isfinite(h) || h <= 0.0)
-        return REFUSE("fmi3DoStep", "currentCommunicationPoint %.17g, communicationStepSize "
+        return REFUSE("currentCommunicationPoint %.17g, communicationStepSize "
                       "%.17g: expected finite values and a step > 0", t, h);
     if (fabs(t - c->f.next_time) > tol)
-        return REFUSE("fmi3DoStep", "currentCommunicationPoint %.17g, expected %.17g (the "
+        return REFUSE("currentCommunicationPoint %.17g, expected %.17g (the "
                       "previous communication point plus the previous step; only "
                       "fmi3SetFMUState may move the time)", t, c->f.next_time);
     if (c->f.stop_defined && t + h > c->f.stop_time + 1e-9 * dmax(1.0, fabs(c->f.stop_time)))
-        return REFUSE("fmi3DoStep", "a step from %.17g to %.17g passes the stop time %.17g "
+        return REFUSE("a step from %.17g to %.17g passes the stop time %.17g "
                       "given to fmi3EnterInitializationMode", t, t + h, c->f.stop_time);
     int st = c->f.api->do_step(c->f.rt, t, h, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
     if (st <= fmi3Warning) {
         c->f.next_time = t + h;
         *lastSuccessfulTime = t + h;
     } else if (st == fmi3Discard) {
-        c->f.state = S_STEP_FAILED;
+        c->f.state = StepDiscarded;
     }
     return AFTER(st);
 }
@@ -450,10 +519,10 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
 
 EXPORT fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                  fmi3Float64 values[], size_t nValues) {
-    BEGIN(instance, M_GET, "fmi3GetFloat64");
-    if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 0, "fmi3GetFloat64")) return fmi3Error;
+    BEGIN(instance, MASK_fmi3GetFloat64);
+    if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 0, __func__)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return REFUSE("fmi3GetFloat64", "NULL values array");
+    if (values == NULL) return REFUSE("NULL values array");
     int has_time = 0;
     for (size_t i = 0; i < nvr && !has_time; i++) has_time = is_time(c, vr[i]);
     if (!has_time) return AFTER(c->f.api->get_real(c->f.rt, vr, nvr, values));
@@ -471,10 +540,10 @@ EXPORT fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference
 
 EXPORT fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                  const fmi3Float64 values[], size_t nValues) {
-    BEGIN(instance, M_SET, "fmi3SetFloat64");
-    if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 1, "fmi3SetFloat64")) return fmi3Error;
+    BEGIN(instance, MASK_fmi3SetFloat64);
+    if (!check_vrs(c, vr, nvr, nValues, D_FLOAT64, 1, __func__)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return REFUSE("fmi3SetFloat64", "NULL values array");
+    if (values == NULL) return REFUSE("NULL values array");
     return AFTER(c->f.api->set_real(c->f.rt, vr, nvr, values));
 }
 
@@ -482,15 +551,15 @@ static fmi3Status get_integers(Instance *c, const fmi3ValueReference vr[], size_
                                void *values, size_t nValues, int declared, const char *function) {
     if (!check_vrs(c, vr, nvr, nValues, declared, 0, function)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return REFUSE(function, "NULL values array");
+    if (values == NULL) return REFUSE_IN(function, "NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return REFUSE(function, "out of memory");
+    if (tmp == NULL) return REFUSE_IN(function, "out of memory");
     int st = c->f.api->get_integer(c->f.rt, vr, nvr, tmp);
     if (st > fmi3Warning) return AFTER(st);
     for (size_t i = 0; i < nvr; i++) {
         if (declared == D_UINT32) {
             if (tmp[i] < 0)
-                return REFUSE(function, "%s = %d is negative: not a UInt32",
+                return REFUSE_IN(function, "%s = %d is negative: not a UInt32",
                               c->f.vars.v[vr[i]].name, tmp[i]);
             ((fmi3UInt32 *)values)[i] = (fmi3UInt32)tmp[i];
         } else {
@@ -505,14 +574,14 @@ static fmi3Status set_integers(Instance *c, const fmi3ValueReference vr[], size_
                                const char *function) {
     if (!check_vrs(c, vr, nvr, nValues, declared, 1, function)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return REFUSE(function, "NULL values array");
+    if (values == NULL) return REFUSE_IN(function, "NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return REFUSE(function, "out of memory");
+    if (tmp == NULL) return REFUSE_IN(function, "out of memory");
     for (size_t i = 0; i < nvr; i++) {
         if (declared == D_UINT32) {
             fmi3UInt32 u = ((const fmi3UInt32 *)values)[i];
             if (u > (fmi3UInt32)INT_MAX)
-                return REFUSE(function, "%s = %u is out of range (at most %d)",
+                return REFUSE_IN(function, "%s = %u is out of range (at most %d)",
                               c->f.vars.v[vr[i]].name, u, INT_MAX);
             tmp[i] = (int)u;
         } else {
@@ -524,36 +593,36 @@ static fmi3Status set_integers(Instance *c, const fmi3ValueReference vr[], size_
 
 EXPORT fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                fmi3Int32 values[], size_t nValues) {
-    BEGIN(instance, M_GET, "fmi3GetInt32");
-    return get_integers(c, vr, nvr, values, nValues, D_INT32, "fmi3GetInt32");
+    BEGIN(instance, MASK_fmi3GetInt32);
+    return get_integers(c, vr, nvr, values, nValues, D_INT32, __func__);
 }
 
 EXPORT fmi3Status fmi3GetUInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                 fmi3UInt32 values[], size_t nValues) {
-    BEGIN(instance, M_GET, "fmi3GetUInt32");
-    return get_integers(c, vr, nvr, values, nValues, D_UINT32, "fmi3GetUInt32");
+    BEGIN(instance, MASK_fmi3GetUInt32);
+    return get_integers(c, vr, nvr, values, nValues, D_UINT32, __func__);
 }
 
 EXPORT fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                const fmi3Int32 values[], size_t nValues) {
-    BEGIN(instance, M_SET, "fmi3SetInt32");
-    return set_integers(c, vr, nvr, values, nValues, D_INT32, "fmi3SetInt32");
+    BEGIN(instance, MASK_fmi3SetInt32);
+    return set_integers(c, vr, nvr, values, nValues, D_INT32, __func__);
 }
 
 EXPORT fmi3Status fmi3SetUInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                 const fmi3UInt32 values[], size_t nValues) {
-    BEGIN(instance, M_SET, "fmi3SetUInt32");
-    return set_integers(c, vr, nvr, values, nValues, D_UINT32, "fmi3SetUInt32");
+    BEGIN(instance, MASK_fmi3SetUInt32);
+    return set_integers(c, vr, nvr, values, nValues, D_UINT32, __func__);
 }
 
 EXPORT fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                  fmi3Boolean values[], size_t nValues) {
-    BEGIN(instance, M_GET, "fmi3GetBoolean");
-    if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 0, "fmi3GetBoolean")) return fmi3Error;
+    BEGIN(instance, MASK_fmi3GetBoolean);
+    if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 0, __func__)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return REFUSE("fmi3GetBoolean", "NULL values array");
+    if (values == NULL) return REFUSE("NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return REFUSE("fmi3GetBoolean", "out of memory");
+    if (tmp == NULL) return REFUSE("out of memory");
     int st = c->f.api->get_boolean(c->f.rt, vr, nvr, tmp);
     for (size_t i = 0; i < nvr && st <= fmi3Warning; i++) values[i] = tmp[i] != 0;
     return AFTER(st);
@@ -561,50 +630,50 @@ EXPORT fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference
 
 EXPORT fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                  const fmi3Boolean values[], size_t nValues) {
-    BEGIN(instance, M_SET, "fmi3SetBoolean");
-    if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 1, "fmi3SetBoolean")) return fmi3Error;
+    BEGIN(instance, MASK_fmi3SetBoolean);
+    if (!check_vrs(c, vr, nvr, nValues, D_BOOLEAN, 1, __func__)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    if (values == NULL) return REFUSE("fmi3SetBoolean", "NULL values array");
+    if (values == NULL) return REFUSE("NULL values array");
     int *tmp = scratch(c, nvr * sizeof(int));
-    if (tmp == NULL) return REFUSE("fmi3SetBoolean", "out of memory");
+    if (tmp == NULL) return REFUSE("out of memory");
     for (size_t i = 0; i < nvr; i++) tmp[i] = values[i] ? 1 : 0;
     return AFTER(c->f.api->set_boolean(c->f.rt, vr, nvr, tmp));
 }
 
 /* Types this FMU has no variable of: any access is an error (none for an empty list). */
-#define NO_VARIABLES(Function, T, mask, what)                                                  \
+#define NO_VARIABLES(Function, T, what)                                                        \
     EXPORT fmi3Status Function(fmi3Instance instance, const fmi3ValueReference vr[],          \
                                size_t nvr, T values[], size_t nValues) {                      \
         (void)values, (void)nValues;                                                           \
-        BEGIN(instance, mask, #Function);                                                      \
+        BEGIN(instance, MASK_##Function);                                                      \
         if (nvr == 0) return fmi3OK;                                                           \
-        return REFUSE(#Function, "this FMU has no " what " variables (value reference %u)", \
+        return REFUSE("this FMU has no " what " variables (value reference %u)",              \
                       vr ? vr[0] : 0u);                                                        \
     }
 
-NO_VARIABLES(fmi3GetFloat32, fmi3Float32, M_GET, "Float32")
-NO_VARIABLES(fmi3GetInt8, fmi3Int8, M_GET, "Int8")
-NO_VARIABLES(fmi3GetUInt8, fmi3UInt8, M_GET, "UInt8")
-NO_VARIABLES(fmi3GetInt16, fmi3Int16, M_GET, "Int16")
-NO_VARIABLES(fmi3GetUInt16, fmi3UInt16, M_GET, "UInt16")
-NO_VARIABLES(fmi3GetInt64, fmi3Int64, M_GET, "Int64")
-NO_VARIABLES(fmi3GetUInt64, fmi3UInt64, M_GET, "UInt64")
-NO_VARIABLES(fmi3GetString, fmi3String, M_GET, "String")
-NO_VARIABLES(fmi3SetFloat32, const fmi3Float32, M_SET, "Float32")
-NO_VARIABLES(fmi3SetInt8, const fmi3Int8, M_SET, "Int8")
-NO_VARIABLES(fmi3SetUInt8, const fmi3UInt8, M_SET, "UInt8")
-NO_VARIABLES(fmi3SetInt16, const fmi3Int16, M_SET, "Int16")
-NO_VARIABLES(fmi3SetUInt16, const fmi3UInt16, M_SET, "UInt16")
-NO_VARIABLES(fmi3SetInt64, const fmi3Int64, M_SET, "Int64")
-NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64, M_SET, "UInt64")
-NO_VARIABLES(fmi3SetString, const fmi3String, M_SET, "String")
+NO_VARIABLES(fmi3GetFloat32, fmi3Float32, "Float32")
+NO_VARIABLES(fmi3GetInt8, fmi3Int8, "Int8")
+NO_VARIABLES(fmi3GetUInt8, fmi3UInt8, "UInt8")
+NO_VARIABLES(fmi3GetInt16, fmi3Int16, "Int16")
+NO_VARIABLES(fmi3GetUInt16, fmi3UInt16, "UInt16")
+NO_VARIABLES(fmi3GetInt64, fmi3Int64, "Int64")
+NO_VARIABLES(fmi3GetUInt64, fmi3UInt64, "UInt64")
+NO_VARIABLES(fmi3GetString, fmi3String, "String")
+NO_VARIABLES(fmi3SetFloat32, const fmi3Float32, "Float32")
+NO_VARIABLES(fmi3SetInt8, const fmi3Int8, "Int8")
+NO_VARIABLES(fmi3SetUInt8, const fmi3UInt8, "UInt8")
+NO_VARIABLES(fmi3SetInt16, const fmi3Int16, "Int16")
+NO_VARIABLES(fmi3SetUInt16, const fmi3UInt16, "UInt16")
+NO_VARIABLES(fmi3SetInt64, const fmi3Int64, "Int64")
+NO_VARIABLES(fmi3SetUInt64, const fmi3UInt64, "UInt64")
+NO_VARIABLES(fmi3SetString, const fmi3String, "String")
 
 EXPORT fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                 size_t valueSizes[], fmi3Binary values[], size_t nValues) {
     (void)valueSizes, (void)values, (void)nValues;
-    BEGIN(instance, M_GET, "fmi3GetBinary");
+    BEGIN(instance, MASK_fmi3GetBinary);
     if (nvr == 0) return fmi3OK;
-    return REFUSE("fmi3GetBinary", "this FMU has no Binary variables (value reference %u)",
+    return REFUSE("this FMU has no Binary variables (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
@@ -612,91 +681,86 @@ EXPORT fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference 
                                 const size_t valueSizes[], const fmi3Binary values[],
                                 size_t nValues) {
     (void)valueSizes, (void)values, (void)nValues;
-    BEGIN(instance, M_SET, "fmi3SetBinary");
+    BEGIN(instance, MASK_fmi3SetBinary);
     if (nvr == 0) return fmi3OK;
-    return REFUSE("fmi3SetBinary", "this FMU has no Binary variables (value reference %u)",
+    return REFUSE("this FMU has no Binary variables (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
 EXPORT fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                fmi3Clock values[]) {
     (void)values;
-    BEGIN(instance, M_GET, "fmi3GetClock");
+    BEGIN(instance, MASK_fmi3GetClock);
     if (nvr == 0) return fmi3OK;
-    return REFUSE("fmi3GetClock", "this FMU has no clocks (value reference %u)",
+    return REFUSE("this FMU has no clocks (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
 EXPORT fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                const fmi3Clock values[]) {
     (void)values;
-    BEGIN(instance, M_SET, "fmi3SetClock");
+    BEGIN(instance, MASK_fmi3SetClock);
     if (nvr == 0) return fmi3OK;
-    return REFUSE("fmi3SetClock", "this FMU has no clocks (value reference %u)",
+    return REFUSE("this FMU has no clocks (value reference %u)",
                   vr ? vr[0] : 0u);
 }
 
 /* -- FMU state ----------------------------------------------------------------------------- */
 
 EXPORT fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN(instance, S_ANY, "fmi3GetFMUState");
-    return (fmi3Status)front_get_state(&c->f, FMUState, "fmi3GetFMUState");
+    BEGIN(instance, MASK_fmi3GetFMUState);
+    return (fmi3Status)front_get_state(&c->f, FMUState, __func__);
 }
 
 EXPORT fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    BEGIN(instance, S_ANY, "fmi3SetFMUState");
-    return (fmi3Status)front_set_state(&c->f, FMUState, "fmi3SetFMUState");
+    BEGIN(instance, MASK_fmi3SetFMUState);
+    return (fmi3Status)front_set_state(&c->f, FMUState, __func__);
 }
 
 EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN(instance, S_ANY, "fmi3FreeFMUState");
-    return (fmi3Status)front_free_state(&c->f, FMUState, "fmi3FreeFMUState");
+    BEGIN(instance, MASK_fmi3FreeFMUState);
+    return (fmi3Status)front_free_state(&c->f, FMUState, __func__);
 }
 
 EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                              size_t *size) {
-    BEGIN(instance, S_ANY, "fmi3SerializedFMUStateSize");
-    return (fmi3Status)front_state_size(&c->f, FMUState, size, "fmi3SerializedFMUStateSize");
+    BEGIN(instance, MASK_fmi3SerializedFMUStateSize);
+    return (fmi3Status)front_state_size(&c->f, FMUState, size, __func__);
 }
 
 EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                         fmi3Byte serializedState[], size_t size) {
-    BEGIN(instance, S_ANY, "fmi3SerializeFMUState");
+    BEGIN(instance, MASK_fmi3SerializeFMUState);
     if (FMUState != NULL && serializedState != NULL && size >= FRONT_SERIAL_HEADER) {
         /* a short buffer refused here: the runtime's message names fmi2SerializeFMUstate and
          * sizes without the front's header */
         size_t need = 0;
-        fmi3Status st = (fmi3Status)front_state_size(&c->f, FMUState, &need, "fmi3SerializeFMUState");
+        fmi3Status st = (fmi3Status)front_state_size(&c->f, FMUState, &need, __func__);
         if (st > fmi3Warning) return st;
         if (size < need)
-            return REFUSE("fmi3SerializeFMUState", "buffer of %zu bytes for a state of %zu "
+            return REFUSE("buffer of %zu bytes for a state of %zu "
                           "(fmi3SerializedFMUStateSize)", size, need);
     }
-    return (fmi3Status)front_serialize(&c->f, FMUState, serializedState, size,
-                                       "fmi3SerializeFMUState");
+    return (fmi3Status)front_serialize(&c->f, FMUState, serializedState, size, __func__);
 }
 
 EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                           size_t size, fmi3FMUState *FMUState) {
-    BEGIN(instance, S_ANY, "fmi3DeserializeFMUState");
-    return (fmi3Status)front_deserialize(&c->f, serializedState, size, FMUState,
-                                         "fmi3DeserializeFMUState");
+    BEGIN(instance, MASK_fmi3DeserializeFMUState);
+    return (fmi3Status)front_deserialize(&c->f, serializedState, size, FMUState, __func__);
 }
 
 /* -- unsupported --------------------------------------------------------------------------- */
 
-static fmi3Status unsupported(fmi3Instance instance, const char *function, const char *why) {
-    Instance *c = as_instance(instance);
-    if (c == NULL) return fmi3Error;
-    return REFUSE(function, "not supported (%s)", why);
-}
+/* After BEGIN: refuse a function this FMU does not support, saying why. */
+#define UNSUPPORTED(why) REFUSE("not supported (%s)", (why))
 
 EXPORT fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                       fmi3ValueReference valueReference,
                                                       size_t *nDependencies) {
     (void)valueReference, (void)nDependencies;
-    return unsupported(instance, "fmi3GetNumberOfVariableDependencies",
-                       "the dependencies are in modelDescription.xml's ModelStructure");
+    BEGIN(instance, MASK_fmi3GetNumberOfVariableDependencies);
+    return UNSUPPORTED("the dependencies are in modelDescription.xml's ModelStructure");
 }
 
 EXPORT fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -707,8 +771,8 @@ EXPORT fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueRe
                                               size_t nDependencies) {
     (void)dependent, (void)elementIndicesOfDependent, (void)independents,
         (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies;
-    return unsupported(instance, "fmi3GetVariableDependencies",
-                       "the dependencies are in modelDescription.xml's ModelStructure");
+    BEGIN(instance, MASK_fmi3GetVariableDependencies);
+    return UNSUPPORTED("the dependencies are in modelDescription.xml's ModelStructure");
 }
 
 #define DERIVATIVE(Function)                                                                   \
@@ -718,14 +782,18 @@ EXPORT fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueRe
                                fmi3Float64 sensitivity[], size_t nSensitivity) {              \
         (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed, (void)nSeed, \
             (void)sensitivity, (void)nSensitivity;                                             \
-        return unsupported(instance, #Function, "providesDirectionalDerivatives and "          \
-                           "providesAdjointDerivatives are false");                            \
+        BEGIN(instance, MASK_##Function);                                                      \
+        return UNSUPPORTED("providesDirectionalDerivatives and providesAdjointDerivatives are " \
+                           "false");                                                           \
     }
 DERIVATIVE(fmi3GetDirectionalDerivative)
 DERIVATIVE(fmi3GetAdjointDerivative)
 
 #define NO_ARGS(Function, why)                                                                 \
-    EXPORT fmi3Status Function(fmi3Instance instance) { return unsupported(instance, #Function, why); }
+    EXPORT fmi3Status Function(fmi3Instance instance) {                                       \
+        BEGIN(instance, MASK_##Function);                                                      \
+        return UNSUPPORTED(why);                                                               \
+    }
 NO_ARGS(fmi3EnterConfigurationMode, "this FMU has no structural parameters")
 NO_ARGS(fmi3ExitConfigurationMode, "this FMU has no structural parameters")
 NO_ARGS(fmi3EvaluateDiscreteStates, "co-simulation without clocks")
@@ -735,7 +803,8 @@ EXPORT fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueR
                                          size_t nvr, fmi3Float64 intervals[],
                                          fmi3IntervalQualifier qualifiers[]) {
     (void)vr, (void)nvr, (void)intervals, (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalDecimal", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3GetIntervalDecimal);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
@@ -743,46 +812,53 @@ EXPORT fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3Value
                                           fmi3UInt64 resolutions[],
                                           fmi3IntervalQualifier qualifiers[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions, (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalFraction", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3GetIntervalFraction);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                       size_t nvr, fmi3Float64 shifts[]) {
     (void)vr, (void)nvr, (void)shifts;
-    return unsupported(instance, "fmi3GetShiftDecimal", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3GetShiftDecimal);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                        size_t nvr, fmi3UInt64 counters[],
                                        fmi3UInt64 resolutions[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions;
-    return unsupported(instance, "fmi3GetShiftFraction", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3GetShiftFraction);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                          size_t nvr, const fmi3Float64 intervals[]) {
     (void)vr, (void)nvr, (void)intervals;
-    return unsupported(instance, "fmi3SetIntervalDecimal", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3SetIntervalDecimal);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                           size_t nvr, const fmi3UInt64 counters[],
                                           const fmi3UInt64 resolutions[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions;
-    return unsupported(instance, "fmi3SetIntervalFraction", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3SetIntervalFraction);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                       size_t nvr, const fmi3Float64 shifts[]) {
     (void)vr, (void)nvr, (void)shifts;
-    return unsupported(instance, "fmi3SetShiftDecimal", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3SetShiftDecimal);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                        size_t nvr, const fmi3UInt64 counters[],
                                        const fmi3UInt64 resolutions[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions;
-    return unsupported(instance, "fmi3SetShiftFraction", "this FMU has no clocks");
+    BEGIN(instance, MASK_fmi3SetShiftFraction);
+    return UNSUPPORTED("this FMU has no clocks");
 }
 
 EXPORT fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
@@ -790,18 +866,21 @@ EXPORT fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                               fmi3Boolean *enterEventMode,
                                               fmi3Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
-    return unsupported(instance, "fmi3CompletedIntegratorStep", "co-simulation only");
+    BEGIN(instance, MASK_fmi3CompletedIntegratorStep);
+    return UNSUPPORTED("co-simulation only");
 }
 
 EXPORT fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
     (void)time;
-    return unsupported(instance, "fmi3SetTime", "co-simulation only");
+    BEGIN(instance, MASK_fmi3SetTime);
+    return UNSUPPORTED("co-simulation only");
 }
 
 #define ME_ARRAY(Function, T)                                                                  \
     EXPORT fmi3Status Function(fmi3Instance instance, T values[], size_t n) {                 \
         (void)values, (void)n;                                                                 \
-        return unsupported(instance, #Function, "co-simulation only");                        \
+        BEGIN(instance, MASK_##Function);                                                      \
+        return UNSUPPORTED("co-simulation only");                                              \
     }
 ME_ARRAY(fmi3SetContinuousStates, const fmi3Float64)
 ME_ARRAY(fmi3GetContinuousStateDerivatives, fmi3Float64)
@@ -811,24 +890,28 @@ ME_ARRAY(fmi3GetNominalsOfContinuousStates, fmi3Float64)
 
 EXPORT fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
     (void)n;
-    return unsupported(instance, "fmi3GetNumberOfEventIndicators", "co-simulation only");
+    BEGIN(instance, MASK_fmi3GetNumberOfEventIndicators);
+    return UNSUPPORTED("co-simulation only");
 }
 
 EXPORT fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
     (void)n;
-    return unsupported(instance, "fmi3GetNumberOfContinuousStates", "co-simulation only");
+    BEGIN(instance, MASK_fmi3GetNumberOfContinuousStates);
+    return UNSUPPORTED("co-simulation only");
 }
 
 EXPORT fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                            size_t nvr, const fmi3Int32 orders[],
                                            fmi3Float64 values[], size_t nValues) {
     (void)vr, (void)nvr, (void)orders, (void)values, (void)nValues;
-    return unsupported(instance, "fmi3GetOutputDerivatives", "maxOutputDerivativeOrder = 0");
+    BEGIN(instance, MASK_fmi3GetOutputDerivatives);
+    return UNSUPPORTED("maxOutputDerivativeOrder = 0");
 }
 
 EXPORT fmi3Status fmi3ActivateModelPartition(fmi3Instance instance,
                                              fmi3ValueReference clockReference,
                                              fmi3Float64 activationTime) {
     (void)clockReference, (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition", "co-simulation only");
+    BEGIN(instance, MASK_fmi3ActivateModelPartition);
+    return UNSUPPORTED("co-simulation only");
 }

@@ -58,12 +58,12 @@ int front_refuse(Front *f, const char *function, const char *fmt, ...) {
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
     front_log(f, 3, "%s: %s", function, text);
-    f->state = f->error_state;
+    f->state = Error;
     return 3;
 }
 
 int front_after(Front *f, int status) {
-    if (status >= 3) f->state = f->error_state;
+    if (status >= 3) f->state = Error;
     return status;
 }
 
@@ -97,7 +97,7 @@ static int check_now(Front *f, const unsigned vr[], size_t nvr, int want, int by
             return 0;
         }
         if (!set) continue;
-        int before_init = (f->state & f->setup_states) != 0;
+        int before_init = (f->state & FRONT_SETUP_STATES) != 0;
         if (v->causality == C_INPUT) ok = 1;
         else if (v->variability == V_CONSTANT || v->causality == C_INDEPENDENT) ok = 0;
         else if (before_init)

@@ -11,10 +11,34 @@
 
 #include "biglide_loader.h"
 
-/* A serialised state's header: magic (4 bytes), state (int32), next communication point,
- * start time, stop time (doubles), stop time defined (int32), layout version (int32). */
+/* A serialised state's header: magic (4 bytes), state (int32, a FrontState), next
+ * communication point, start time, stop time (doubles), stop time defined (int32), layout
+ * version (int32). Version 3: the states as FrontState numbers them (2 had each front's own
+ * numbers), so a state saved by an earlier build is refused by its version, not misread. */
 #define FRONT_SERIAL_HEADER 40
-#define FRONT_SERIAL_VERSION 2
+#define FRONT_SERIAL_VERSION 3
+
+/* The co-simulation states, one bit each so that a mask is a set of them, named as the
+ * standards name them: FMI 2.0.4 section 4.2.4 (instantiated ... stepCanceled) and FMI 3.0
+ * sections 2.3.5 and 4.2 (Event Mode, Step Mode). One vocabulary for both fronts: each uses
+ * its standard's states (its `any_state`) and writes its own masks from them, one per FMI
+ * function (MASK_fmi2DoStep, MASK_fmi3DoStep, ...). */
+typedef enum {
+    Instantiated = 1 << 0,       /* FMI 2.0 and 3.0 */
+    InitializationMode = 1 << 1, /* FMI 2.0 and 3.0 */
+    StepComplete = 1 << 2,       /* FMI 2.0 */
+    StepInProgress = 1 << 3,     /* FMI 2.0; never entered: fmi2DoStep is synchronous */
+    StepFailed = 1 << 4,         /* FMI 2.0: fmi2DoStep returned fmi2Discard */
+    StepCanceled = 1 << 5,       /* FMI 2.0; never entered from a step (no fmi2CancelStep) */
+    EventMode = 1 << 6,          /* FMI 3.0 */
+    StepMode = 1 << 7,           /* FMI 3.0 */
+    StepDiscarded = 1 << 8,      /* FMI 3.0: Step Mode after fmi3DoStep returned fmi3Discard */
+    Terminated = 1 << 9,         /* FMI 2.0 and 3.0 */
+    Error = 1 << 10, /* both: after an Error status, until fmi2SetFMUstate/fmi3SetFMUState (a
+                      * state saved before) or fmi2Reset/fmi3Reset */
+} FrontState;
+/* Before initialisation ends: what may be set is wider (front_check_vrs). */
+#define FRONT_SETUP_STATES (Instantiated | InitializationMode)
 
 typedef struct Front Front;
 
@@ -37,11 +61,9 @@ typedef struct {
 struct Front {
     unsigned magic;
     char *name;
-    int state;            /* the front's state flags (one bit per state) */
-    int any_state;        /* every flag */
-    int error_state;      /* the flag of the error state */
-    int setup_states;     /* the states before initialisation ends (parameters may be set) */
-    const char *(*state_name)(int state);
+    int state;            /* a FrontState */
+    int any_state;        /* the FrontStates of the front's standard */
+    const char *(*state_name)(int state); /* as the front's standard writes it, for messages */
     const char *standard; /* "FMI 2.0" or "FMI 3.0", for messages */
     const char *serial_magic; /* 4 bytes heading a serialised state */
     /* the front's logger: status as FMI 2.0/3.0 number it (the same 0..4) */
@@ -62,11 +84,12 @@ struct Front {
 
 /* Log a message of the binary's own (whatever loggingOn says: it explains an error). */
 void front_log(Front *f, int status, const char *fmt, ...);
-/* Log "<function>: <text>" as an error, enter the error state, return 3 (Error). */
+/* Log "<function>: <text>" as an error, enter the Error state, return 3 (Error). The
+ * `function` arguments here are the calling FMI function's __func__. */
 int front_refuse(Front *f, const char *function, const char *fmt, ...);
-/* A status from the runtime: Error and worse enter the error state. */
+/* A status from the runtime: Error and worse enter the Error state. */
 int front_after(Front *f, int status);
-/* Is the current state in `mask`? Otherwise refuse. */
+/* Is the current state in `mask` (the function's MASK_...)? Otherwise refuse. */
 int front_allowed(Front *f, int mask, const char *function);
 /* Every vr names a variable of type `want` (declared types when `by_declared`, else the
  * runtime's; the runtime's Integer also takes Enumerations) that may be accessed now; a setter
