@@ -1,14 +1,15 @@
 /*
- * biglide_fmi2.c - the FMI 2.0 co-simulation binary of the project's FMUs
- * (``binaries/linux64/<modelIdentifier>.so``, linked with biglide_loader.c). Written for this
- * project (biglide-cosim).
+ * biglide_fmi2.c - the FMI 2.0 front: the FMI 2.0 co-simulation functions of the project's
+ * FMUs, compiled with what the fronts share (biglide_front.c) and the loader
+ * (biglide_loader.c) into ``binaries/linux64/<modelIdentifier>.so``. Written for this project
+ * (biglide-cosim); docs/fmus.md names the parts ("The native binary").
  *
  * It has no link-time dependency on Python: any FMI importer can dlopen() it with nothing
  * preloaded. It does three things, and leaves everything that touches Python to the runtime
- * it loads (biglide_pyrt.c, compiled per CPython minor version as biglide_pyrt_cp3XY.so,
- * beside this library):
+ * the loader starts (biglide_pyrt.c, compiled per CPython minor version as
+ * biglide_pyrt_cp3XY.so, beside this library):
  *
- *  1. Finds a compatible CPython at the first fmi2Instantiate (biglide_loader.c). On failure
+ *  1. Finds a compatible CPython at the first fmi2Instantiate (the loader). On failure
  *     fmi2Instantiate returns NULL after one message through the importer's logger that lists
  *     what was tried and how to fix it.
  *  2. Enforces the FMI 2.0 co-simulation state machine (the table in docs/fmus.md): a call in
@@ -23,7 +24,8 @@
  *
  * Build (done by cosim/fmubuild.py):
  *     cc -shared -fPIC -O2 -fvisibility=hidden -DNDEBUG -pthread -Wl,-z,nodelete \
- *        -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi2.c biglide_loader.c -ldl
+ *        -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi2.c biglide_front.c \
+ *        biglide_loader.c -ldl
  */
 #include <math.h>
 #include <stdarg.h>
@@ -357,7 +359,8 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUsta
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate,
                                         fmi2Byte serializedState[], size_t size) {
     BEGIN(component, MASK_fmi2SerializeFMUstate);
-    return (fmi2Status)front_serialize(&c->f, FMUstate, (unsigned char *)serializedState, size, __func__);
+    return (fmi2Status)front_serialize(&c->f, FMUstate, (unsigned char *)serializedState, size,
+                                       __func__);
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component component,

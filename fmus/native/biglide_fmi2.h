@@ -1,7 +1,7 @@
 /*
  * The FMI 2.0 co-simulation types used by biglide_fmi2.c, written from the FMI 2.0.x
  * standard's definitions of the C API (fmi2TypesPlatform.h, fmi2FunctionTypes.h). Only what
- * the shim needs; the function signatures themselves are in biglide_fmi2.c.
+ * the fronts and the runtime need; the function signatures themselves are in biglide_fmi2.c.
  */
 #ifndef BIGLIDE_FMI2_H
 #define BIGLIDE_FMI2_H

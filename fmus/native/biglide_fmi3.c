@@ -1,7 +1,8 @@
 /*
- * biglide_fmi3.c - the FMI 3.0 co-simulation binary of the project's FMUs
- * (``binaries/x86_64-linux/<modelIdentifier>.so``, linked with biglide_loader.c). Written for
- * this project (biglide-cosim).
+ * biglide_fmi3.c - the FMI 3.0 front: the FMI 3.0 co-simulation functions of the project's
+ * FMUs, compiled with what the fronts share (biglide_front.c) and the loader
+ * (biglide_loader.c) into ``binaries/x86_64-linux/<modelIdentifier>.so``. Written for this
+ * project (biglide-cosim); docs/fmus.md names the parts ("The native binary").
  *
  * The same Python runtime (biglide_pyrt.c) and the same pythonfmu adapters as the FMI 2.0
  * FMUs run behind it: this file maps the FMI 3.0 API onto the runtime's calls.
@@ -9,7 +10,7 @@
  *  - Types: the FMU's Float64 variables are the adapters' Reals, Int32 and UInt32 their
  *    Integers, Boolean their Booleans; the independent variable ``time`` is answered here.
  *    Scalars only: nValues must equal nValueReferences. Other types have no variables.
- *  - Finding Python: as the FMI 2.0 binary (biglide_loader.c); resourcePath may be a path or a
+ *  - Finding Python: as for FMI 2.0 (the loader); resourcePath may be a path or a
  *    file:// URI.
  *  - The co-simulation state machine of FMI 3.0 (docs/fmus.md): instantiated ->
  *    initializationMode -> stepMode (or eventMode when the importer asks for event mode; this
@@ -24,7 +25,8 @@
  *
  * Build (done by cosim/fmubuild.py):
  *     cc -shared -fPIC -O2 -fvisibility=hidden -DNDEBUG -pthread -Wl,-z,nodelete \
- *        -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi3.c biglide_loader.c -ldl
+ *        -DBIGLIDE_MODEL_IDENTIFIER='"Model"' -o Model.so biglide_fmi3.c biglide_front.c \
+ *        biglide_loader.c -ldl
  */
 #include <limits.h>
 #include <math.h>

@@ -1,8 +1,8 @@
 /*
- * biglide_loader.c - what the FMUs' FMI 2.0 binary (biglide_fmi2.c) and FMI 3.0 binary
+ * biglide_loader.c - the loader, which the FMI 2.0 front (biglide_fmi2.c) and the FMI 3.0 front
  * (biglide_fmi3.c) share: finding a compatible CPython and starting it with the runtime
  * (biglide_pyrt.c), and reading the table of variables (docs/fmus.md). Written for this
- * project (biglide-cosim). No Python symbol: linked into each FMU's binary.
+ * project (biglide-cosim). No Python symbol: linked into each FMU's binary with its front.
  *
  * Finding Python, at the first instantiation of a process:
  *   - a process that already has an interpreter (a Python host) keeps it: its version must be

@@ -1,5 +1,5 @@
 /*
- * biglide_loader.h - what the FMUs' FMI 2.0 and FMI 3.0 binaries share (biglide_loader.c):
+ * biglide_loader.h - the loader (biglide_loader.c), shared by the FMI 2.0 and FMI 3.0 fronts:
  * finding and starting a compatible CPython with its runtime (biglide_pyrt.c), and the table of
  * variables the build writes to resources/biglide_variables.txt. No Python symbol here.
  */

@@ -1,12 +1,13 @@
 /*
- * biglide_pyrt.c - the Python half of the project's FMI 2.0 co-simulation binary: runs a
+ * biglide_pyrt.c - the runtime: the Python half of the FMUs' native binary, which runs a
  * pythonfmu ``Fmi2Slave`` subclass (resources/slavemodule.txt names its module) in CPython.
  *
  * It is compiled once per CPython minor version, against that version's headers, into
  * ``binaries/linux64/biglide_pyrt_cp3XY.so``, and it is NOT linked against libpython: it is
- * loaded by the FMU's own binary (biglide_fmi2.c, ``<modelIdentifier>.so``) only after that
- * loader has found a compatible interpreter in the process or loaded one's libpython with
- * global symbols. The loader owns the FMI state machine and the checks of value references;
+ * loaded by the loader (biglide_loader.c, in the FMU's ``<modelIdentifier>.so`` with its
+ * front) only after the loader has found a compatible interpreter in the process or loaded
+ * one's libpython with global symbols. The fronts (biglide_fmi2.c, biglide_fmi3.c) own the FMI
+ * state machine and the checks of value references;
  * this file owns everything that touches Python, and exports one symbol,
  * ``biglide_pyrt_api`` (biglide_pyrt.h).
  *
@@ -51,7 +52,9 @@
 #define EXPORT __attribute__((visibility("default")))
 #define INSTANCE_MAGIC 0x42474644u /* "BGFD" */
 #define STATE_MAGIC 0x42475354u    /* "BGST" */
-#define SHIM_ID "biglide_fmi2/1"
+/* Set on each Python instance as `_fmi2_shim` (the attribute's name is the adapter's): which
+ * binary runs it. */
+#define RUNTIME_ID "biglide_fmi2/1"
 
 
 enum { C_GET_REAL, C_GET_INTEGER, C_GET_BOOLEAN, C_GET_STRING,
@@ -127,7 +130,7 @@ static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_get_
     *s_set_real, *s_set_integer, *s_set_boolean, *s_set_string, *s_setup_experiment,
     *s_enter_init, *s_exit_init, *s_terminate, *s_reset, *s_get_state, *s_set_state,
     *s_state_to_bytes, *s_state_from_bytes, *s_log_queue, *s_status, *s_category, *s_msg,
-    *s_shim_attr, *s_version_attr, *s_native_outputs, *s_native_output_values,
+    *s_runtime_attr, *s_version_attr, *s_native_outputs, *s_native_output_values,
     *s_native_output_rows, *s_real, *s_integer;
 static int names_ready = 0;
 static pthread_mutex_t init_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -161,8 +164,8 @@ static void emit(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const 
     va_end(ap2);
 }
 
-/* The shim's own messages (they explain an fmi2Error): logged whatever loggingOn says. */
-static void shim_log(Instance *c, fmi2Status status, const char *fmt, ...) {
+/* The runtime's own messages (they explain an fmi2Error): logged whatever loggingOn says. */
+static void pyrt_log(Instance *c, fmi2Status status, const char *fmt, ...) {
     if (c == NULL) return;
     va_list ap;
     va_start(ap, fmt);
@@ -275,7 +278,7 @@ static void log_exception(Instance *c, const char *function) {
     }
     const char *s = text ? PyUnicode_AsUTF8(text) : NULL;
     PyErr_Clear();
-    shim_log(c, fmi2Error, "%s: Python exception (the call returns fmi2Error): %s", function,
+    pyrt_log(c, fmi2Error, "%s: Python exception (the call returns fmi2Error): %s", function,
              s ? s : "<unprintable exception>");
     Py_XDECREF(text);
     Py_XDECREF(type);
@@ -358,7 +361,7 @@ static fmi2Status status_of(Instance *c, PyObject *r, fmi2Status on_false, const
         long v = PyLong_AsLong(r);
         if (v >= fmi2OK && v <= fmi2Error) return (fmi2Status)v;
         PyErr_Clear();
-        shim_log(c, fmi2Error, "%s returned the status %ld (expected 0 OK, 1 Warning, 2 Discard "
+        pyrt_log(c, fmi2Error, "%s returned the status %ld (expected 0 OK, 1 Warning, 2 Discard "
                  "or 3 Error)", function, v);
         return fmi2Error;
     }
@@ -496,7 +499,7 @@ static int init_names(void) { /* under the GIL */
     NAME(s_status, "status");
     NAME(s_category, "category");
     NAME(s_msg, "msg");
-    NAME(s_shim_attr, "_fmi2_shim");
+    NAME(s_runtime_attr, "_fmi2_shim");
     NAME(s_version_attr, "_fmi_version");
     NAME(s_native_outputs, "_native_outputs");
     NAME(s_native_output_values, "_native_output_values");
@@ -508,15 +511,15 @@ static int init_names(void) { /* under the GIL */
     return 0;
 }
 
-/* A new instance of c->cls(**c->kwargs), marked as run by this shim, under c->fmi_version. */
+/* A new instance of c->cls(**c->kwargs), marked as run by this runtime, under c->fmi_version. */
 static PyObject *create_object(Instance *c) {
     PyObject *empty = PyTuple_New(0);
     if (empty == NULL) return NULL;
     PyObject *obj = PyObject_Call(c->cls, empty, c->kwargs);
     Py_DECREF(empty);
     if (obj == NULL) return NULL;
-    PyObject *id = PyUnicode_FromString(SHIM_ID);
-    if (id == NULL || PyObject_SetAttr(obj, s_shim_attr, id) < 0) PyErr_Clear();
+    PyObject *id = PyUnicode_FromString(RUNTIME_ID);
+    if (id == NULL || PyObject_SetAttr(obj, s_runtime_attr, id) < 0) PyErr_Clear();
     Py_XDECREF(id);
     PyObject *version = PyLong_FromLong(c->fmi_version);
     if (version == NULL || PyObject_SetAttr(obj, s_version_attr, version) < 0) PyErr_Clear();
@@ -540,7 +543,7 @@ static int instantiate_python(Instance *c, const char *resources, const char *mo
     PyObject *res = PyUnicode_DecodeFSDefault(resources);
     if (res == NULL || sys_path == NULL || !PyList_Check(sys_path)) {
         Py_XDECREF(res);
-        shim_log(c, fmi2Error, "fmi2Instantiate: no usable sys.path");
+        pyrt_log(c, fmi2Error, "fmi2Instantiate: no usable sys.path");
         PyErr_Clear();
         return -1;
     }
@@ -561,7 +564,7 @@ static int instantiate_python(Instance *c, const char *resources, const char *mo
     snprintf(path, rl + 64, "%s/slavemodule.txt", resources);
     char *module_name = read_text(path, 4096);
     if (module_name == NULL) {
-        shim_log(c, fmi2Error, "fmi2Instantiate: cannot read %s", path);
+        pyrt_log(c, fmi2Error, "fmi2Instantiate: cannot read %s", path);
         free(path);
         Py_DECREF(res);
         return -1;
@@ -584,7 +587,7 @@ static int instantiate_python(Instance *c, const char *resources, const char *mo
     Py_DECREF(module);
     if (c->cls == NULL || !PyType_Check(c->cls)) {
         PyErr_Clear();
-        shim_log(c, fmi2Error, "fmi2Instantiate: module %s has no class %s (the model "
+        pyrt_log(c, fmi2Error, "fmi2Instantiate: module %s has no class %s (the model "
                  "identifier)", module_name, model);
         free(module_name);
         Py_DECREF(res);
@@ -827,7 +830,7 @@ static PyObject *get_values(Instance *c, int which, PyObject *name, const fmi2Va
         return NULL;
     }
     if ((size_t)PySequence_Fast_GET_SIZE(seq) != nvr) {
-        shim_log(c, fmi2Error, "%s: the getter returned %zd values for %zu value references",
+        pyrt_log(c, fmi2Error, "%s: the getter returned %zd values for %zu value references",
                  function, PySequence_Fast_GET_SIZE(seq), nvr);
         Py_DECREF(seq);
         *status = fmi2Error;
@@ -1148,7 +1151,7 @@ static fmi2Status rt_SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate)
     ENTER(component, c);
     State *s = as_state(FMUstate);
     if (s == NULL) {
-        shim_log(c, fmi2Error, "fmi2SetFMUstate: not a state of this FMU");
+        pyrt_log(c, fmi2Error, "fmi2SetFMUstate: not a state of this FMU");
         LEAVE(fmi2Error);
     }
     PyObject *r = call_method(c, s_set_state, s->state, NULL, NULL, 1);
@@ -1212,7 +1215,7 @@ static fmi2Status rt_SerializeFMUstate(fmi2Component component, fmi2FMUstate FMU
     if (b == NULL) LEAVE(fmi2Error);
     size_t n = (size_t)PyBytes_GET_SIZE(b);
     if (size < n) {
-        shim_log(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes for a state of %zu",
+        pyrt_log(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes for a state of %zu",
                  size, n);
         LEAVE(fmi2Error);
     }

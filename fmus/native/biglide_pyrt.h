@@ -1,10 +1,11 @@
 /*
- * biglide_pyrt.h - the table of functions between the FMU's binary (biglide_fmi2.c, the
- * loader: no Python symbols) and the Python runtime it loads (biglide_pyrt.c, compiled per
+ * biglide_pyrt.h - the table of functions between the fronts (biglide_fmi2.c, biglide_fmi3.c:
+ * no Python symbol) and the Python runtime the loader starts (biglide_pyrt.c, compiled per
  * CPython minor version as biglide_pyrt_cp3XY.so). The runtime exports one symbol,
- * biglide_pyrt_api(), returning this table; api_version is checked by the loader.
+ * biglide_pyrt_api(), returning this table; api_version is checked by the loader
+ * (biglide_loader.c).
  *
- * The loader has already checked the FMI state machine, the value references and their types;
+ * The front has already checked the FMI state machine, the value references and their types;
  * the runtime functions keep the FMI 2.0 signatures except rt_instantiate, which gets the
  * resources directory as a path and the model identifier (= the Fmi2Slave subclass's name).
  */
