@@ -56,7 +56,8 @@
                    Terminated | Error)
 
 /* Where each function is permitted: FMI 2.0.4, section 4.2.4 (the table in docs/fmus.md),
- * one mask per function. */
+ * one mask per function; fmi2GetTypesPlatform, fmi2GetVersion, fmi2Instantiate and
+ * fmi2FreeInstance have no instance, so no state to check. */
 #define MASK_fmi2SetDebugLogging ANY_STATE
 #define MASK_fmi2SetupExperiment Instantiated
 #define MASK_fmi2EnterInitializationMode Instantiated

@@ -61,7 +61,8 @@
                    Terminated | Error)
 
 /* Where each function is permitted: FMI 3.0, sections 2.3.5 and 4.2 (co-simulation;
- * docs/fmus.md), one mask per function. */
+ * docs/fmus.md), one mask per function; fmi3GetVersion, the fmi3Instantiate* functions and
+ * fmi3FreeInstance have no instance, so no state to check. */
 #define MASK_fmi3SetDebugLogging ANY_STATE
 #define MASK_fmi3EnterInitializationMode Instantiated
 #define MASK_fmi3ExitInitializationMode InitializationMode
