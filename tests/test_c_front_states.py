@@ -232,7 +232,8 @@ def test_every_function_in_every_state(project_fmus, fmi3_fmus, version):  # noq
     table, every = (TABLE2, _ALL2) if version == 2 else (TABLE3, _ALL3)
     r = _permitted(fmu, version, table)
     assert set(r["states"]) == every, r["states"]
-    wrong = {f: {s: ok for s, ok in r["permitted"][f].items() if ok != (s in table[f])}
-             for f in table}
-    assert not {f: w for f, w in wrong.items() if w}, wrong
+    # function -> {state: permitted} where the front differs from the table
+    wrong = {f: w for f in table
+             if (w := {s: ok for s, ok in r["permitted"][f].items() if ok != (s in table[f])})}
+    assert wrong == {}
 
