@@ -27,8 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SCRIPT = r'''
 import json, struct, sys
-from ctypes import (CFUNCTYPE, POINTER, byref, c_bool, c_char, c_char_p, c_double, c_int,
-                    c_size_t, c_uint, c_void_p)
+from ctypes import (POINTER, byref, c_bool, c_char, c_char_p, c_double, c_int, c_size_t,
+                    c_void_p)
 from fmpy import extract, read_model_description
 
 fmu, version, calls = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
@@ -100,7 +100,7 @@ def call(s, name):
     dll, c = s.dll, c_void_p(s.component)  # a Python int would be passed as a C int
     f = getattr(dll, name)
     f.restype = c_int
-    vp, z, dbl = c_void_p, c_size_t(0), c_double
+    z, dbl = c_size_t(0), c_double
     args = {
         "SetDebugLogging": (c, 0, z, None),
         "SetupExperiment": (c, 0, dbl(0), dbl(0), 0, dbl(0)),
@@ -109,7 +109,7 @@ def call(s, name):
                    byref(c_bool()), byref(c_double())),
         "EnterInitializationMode": (c,) if version == 2 else
                                    (c, c_bool(0), dbl(0), dbl(0), c_bool(0), dbl(0)),
-        "UpdateDiscreteStates": (c,) + tuple(byref(c_bool()) for _ in range(5)) + (byref(c_double()),),
+        "UpdateDiscreteStates": (c, *[byref(c_bool()) for _ in range(5)], byref(c_double())),
         "GetFMUstate": (c, None), "GetFMUState": (c, None),
         "SetFMUstate": (c, None), "SetFMUState": (c, None),
         "FreeFMUstate": (c, None), "FreeFMUState": (c, None),
@@ -133,9 +133,9 @@ def call(s, name):
         if short in ("Terminate", "Reset", "ExitInitializationMode", "CancelStep",
                      "EnterEventMode", "EnterStepMode"):
             a = (c,)
-    f.argtypes = None
+    f.argtypes = None  # fmpy's declarations would convert the NULLs and ints differently
     del log[:]
-    f(*[x if not isinstance(x, float) else c_double(x) for x in a])
+    f(*a)
     return any(m.startswith(name + ": not permitted in the state") for m in log)
 
 # which header flags are states of this front, and their names (from a call refused everywhere
@@ -146,8 +146,7 @@ for bit in range(16):
     s = entered(1 << bit)
     if s is None:
         continue
-    del log[:]
-    refused = call(s, probe)
+    call(s, probe)
     names = [m.split("not permitted in the state ", 1)[1].split(" (")[0] for m in log
              if "not permitted in the state" in m]
     states[names[0] if names else "Event Mode"] = 1 << bit
