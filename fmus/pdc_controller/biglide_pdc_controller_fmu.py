@@ -57,8 +57,6 @@ def _bounds(fmu):
 def _bound(field: str):
     def get(fmu):
         return getattr(_bounds(fmu), field)
-
-    get.via = (_bounds, field)  # a batch read computes the four once
     return get
 
 

@@ -19,10 +19,6 @@ _KW = CircleTrajectory.__init__.__kwdefaults__
 _FIELDS = TrajectoryPoint._fields
 
 
-def _point(fmu):
-    return fmu._model.point()
-
-
 def _real_row(fmu):
     """All the Real outputs (the point's fields, in its order) in one read."""
     return fmu._model.row()
@@ -31,9 +27,6 @@ def _real_row(fmu):
 def _getter(name):
     def get(fmu):
         return getattr(fmu._model.point(), name)
-
-    # a batch read (the adapter's compiled getters) evaluates the point once for all fields
-    get.via = (_point, name)
     return get
 
 

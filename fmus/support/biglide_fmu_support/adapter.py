@@ -1,49 +1,36 @@
-"""The generic pythonfmu adapter: one variable table, one model call per step, no escaping exception.
+"""The generic FMU adapter: one variable table per class, one model call per step, no escaping exception.
 
-The exception policy is stated once, in :func:`_never_raises`: every callback the FMI glue calls
-(:data:`CALLBACKS`) is wrapped by it, so no exception escapes; a failure logs one message with
-status Error ("<FMI function> failed at t=... s: <type>: <message>", or the callback's own, more
-detailed diagnosis) and returns a defined value (getters: one failed value per value reference,
-NaN for Real; setters: nothing; do_step: the status of a failed step; the state functions: an
-unusable state that fmi2SetFMUstate refuses with a logged error). A subclass's override of a
-callback is wrapped the same way when the class is created.
+The FMUs are pythonfmu slaves (:class:`pythonfmu.Fmi2Slave`: pythonfmu builds them and writes
+their modelDescription) run by the project's native binary (``fmus/native/``: the loader, the
+FMI 2.0 and 3.0 fronts and the Python runtime ``biglide_pyrt.c``), which calls the callbacks
+below. What the adapter relies on from that runtime:
 
-Why (pythonfmu 0.7.0, checked in its C++ glue ``src/pythonfmu/PySlaveInstance.cpp`` and
-``fmi2.cpp``):
+* ``do_step`` returns an FMI status: ``True`` / None = fmi2OK, 1 = fmi2Warning (a controller's
+  step on the safe command), 2 = fmi2Discard (a rejected step, ``fault_code`` 1), 3 = fmi2Error
+  (a fault that latches the instance, ``fault_code`` 2 or 3); ``exit_initialization_mode``
+  returning False gives fmi2Error;
+* the log queue is flushed to the importer's logger as ``("%s", message)`` (no ``%`` escaping),
+  and a call returns the worst status it logged;
+* an exception escaping a callback would give fmi2Error with its traceback: safe, but the
+  importer learns less than the adapter can tell it. So the exception policy is stated once, in
+  :func:`_never_raises`: every callback (:data:`CALLBACKS`) is wrapped by it, so no exception
+  escapes; a failure logs one message with status Error ("<FMI function> failed at t=... s:
+  <type>: <message>", or the callback's own, more detailed diagnosis) and returns a defined value
+  (getters: one failed value per value reference, NaN for Real; setters: nothing; do_step: the
+  status of a failed step; the state functions: an unusable state that fmi2SetFMUstate refuses
+  with a logged error). A subclass's override of a callback is wrapped the same way when the
+  class is created;
+* under the FMI 3.0 front (``fmus/native/biglide_fmi3.c``) the runtime sets ``_fmi_version = 3``
+  on the instance, and the messages name the FMI 3.0 functions and statuses
+  (:data:`_FMI3_NAMES`, :meth:`FmuAdapter._fmi`);
+* the runtime reads all the outputs of a type in one call per change of state
+  (:meth:`FmuAdapter._native_output_values`): the same reader as the getters' in step mode,
+  :func:`_make_reader` (one fast output path).
 
-* A Python exception escaping ANY callback becomes ``fmi2Fatal`` and the glue's exception handler
-  DECREFs the Python instance, class and log queue without clearing its pointers; the destructor
-  run by ``fmi2FreeInstance`` DECREFs them again (use after free: the host can segfault).
-* ``do_step`` returning ``False`` gives ``fmi2Discard`` (and ``fmi2Terminated = true`` through
-  ``fmi2GetBooleanStatus``); ``True`` gives ``fmi2OK``. There is NO way for Python code to make
-  ``fmi2DoStep`` return ``fmi2Error``: every fault of a step is reported as ``fmi2Discard``.
-  The adapter therefore tells the two kinds apart by the status of the logged message
-  (``fmi2Discard`` category ``logStatusDiscard`` when a smaller step may succeed, ``fmi2Error``
-  category ``logStatusError`` otherwise), by the integer output ``fault_code`` (see
-  :data:`FAULT_CODE`) and by refusing every further step after an error until the state is
-  restored (``fmi2SetFMUstate``) or the instance reset.
-* The return values of ``setup_experiment``, ``enter/exit_initialization_mode``, ``terminate``,
-  the setters and the state functions are ignored (always ``fmi2OK``); getters must return a
-  list of exactly ``len(vrs)`` values (a short list makes the glue read a NULL item).
-* Log messages reach the importer only when it instantiated with ``loggingOn``.
-* Each ``fmi2Instantiate`` re-executes the FMU script's source in a scratch namespace and
-  DECREFs the script module's dict once too often (a borrowed reference); the adapter keeps one
-  extra reference per instance (``__fmu_globals_refs__`` in the script module) so that the
-  dict can never be freed while in use. It also inserts the resources directory into
-  ``sys.path`` once per instance; the adapter removes the duplicates.
-* Under the project's native FMI shim (``fmus/native/biglide_fmi2.c``, the default binary of
-  FMUs built by ``fmus.build_all`` when a C compiler is available), which marks each instance with
-  the attribute ``_fmi2_shim``: ``do_step`` returns an FMI status (3 = ``fmi2Error`` for faults
-  that latch the instance, 2 = ``fmi2Discard`` for rejected steps), ``exit_initialization_mode``
-  returning False gives ``fmi2Error``, an escaping exception gives ``fmi2Error`` (safe), and
-  messages are passed to the host's logger as ``"%s", message`` (no ``%`` escaping). Under
-  pythonfmu's binary everything above holds unchanged.
-* The project's FMI 3.0 binary (``fmus/native/biglide_fmi3.c``) drives the same runtime and
-  callbacks; the runtime then sets ``_fmi_version = 3`` on the instance as well, and the
-  messages name the FMI 3.0 functions and statuses (:data:`_FMI3_NAMES`, :meth:`FmuAdapter._fmi`).
-* The default FMU-state functions save only the registered variables: here the state is the
-  complete tuple (mode, fault, inputs, parameters, the model's own ``get_state()``), and it is
-  serialised as JSON (floats round-trip exactly through ``repr``).
+The variable table (value references, getters, setters, pythonfmu's variables) is built once
+per class, at its first instance (:func:`_build_table`). The FMU-state functions save the
+complete tuple (mode, fault, inputs, parameters, the model's own ``get_state()``), serialised as
+JSON (floats round-trip exactly through ``repr``).
 """
 
 from __future__ import annotations
@@ -180,8 +167,7 @@ FAULT_CODE = out(
     "0 ok; 1 last step rejected (state unchanged; a smaller communication step may succeed); "
     "2 a step failed (bad input, workspace left, ...): the instance refuses to step until a saved "
     "FMU state is restored or it is reset; 3 initialisation failed (invalid parameters). "
-    "fmi2DoStep returns fmi2Error for 2 and 3 (fmi2Discard for 1) with the project's native FMI "
-    "binary, fmi2Discard for every failed step with pythonfmu's; this output tells which kind it was",
+    "fmi2DoStep returns fmi2Error for 2 and 3 (fmi2Discard for 1); this output tells which kind it was",
     get="_fault", type="Integer", needs_model=False)
 
 
@@ -211,7 +197,6 @@ class _UnitReal(Real):
 def _setter_of(name: str) -> Callable[[Any, Any], None]:
     def set_input(adapter, value, _name=name):
         setattr(adapter, _name, value)
-    set_input.input_name = name  # a plain attribute: the compiled setters assign it directly
     return set_input
 
 
@@ -228,6 +213,163 @@ def _model_guarded(getter: Callable[[Any], Any], failed: Any) -> Callable[[Any],
     return get
 
 
+# -- the variable table, built once per class --------------------------------------------------
+class _Table(NamedTuple):
+    """What an adapter class derives from its ``VARIABLES`` (:func:`_build_table`); value
+    references are the positions in ``VARIABLES`` (pythonfmu numbers registered variables so).
+    Per type (``"Real"``, ``"Integer"``, ``"Boolean"``), tuples indexed by value reference, None
+    where the variable is of another type."""
+
+    names: tuple  # of every variable, by value reference
+    input_names: tuple
+    param_names: tuple
+    starts: tuple  # (name, start value) of the inputs and parameters: the instance's attributes
+    scalars: tuple  # (value reference, pythonfmu's variable): shared, each instance's ``vars``
+    get_run: dict  # type -> getters in step mode
+    get_init: dict  # type -> getters before it (outputs evaluated on a model built on demand)
+    paths: dict  # type -> the attribute path a getter reads, or None (a callable)
+    setters: dict  # type -> setter(adapter, value), None for an output
+    input_attrs: tuple  # by value reference: the attribute a Real input sets, else None
+    outputs_of: dict  # "Real"/"Integer" -> the outputs' value references, in order
+    rows: dict  # type -> OUTPUT_ROWS' row function (checked against outputs_of)
+
+
+def _build_table(cls: type) -> _Table:
+    """The :class:`_Table` of adapter class ``cls`` (TypeError/ValueError for a bad table)."""
+    variables = cls.VARIABLES
+    n = len(variables)
+    get_run = {t: [None] * n for t in _TYPES}
+    get_init = {t: [None] * n for t in _TYPES}
+    setters = {t: [None] * n for t in _TYPES}
+    paths = {t: [None] * n for t in _TYPES}
+    input_attrs = [None] * n
+    outputs_of: dict[str, list[int]] = {"Real": [], "Integer": []}
+    starts, scalars = [], []
+    for vr, v in enumerate(variables):
+        if v.type not in _TYPES:
+            raise TypeError(f"variable {v.name}: unsupported type {v.type!r}")
+        kind = _TYPES[v.type]
+        causality = _CAUSALITIES.get(v.causality)
+        variability = v.variability or (
+            "fixed" if v.causality == "parameter" else "continuous" if v.type == "Real" else "discrete")
+        extra = {}
+        if v.causality == "parameter":
+            extra["initial"] = Fmi2Initial.exact
+        if v.causality in ("input", "parameter"):
+            if v.start is None:
+                raise ValueError(f"variable {v.name}: an {v.causality} needs a start value")
+            starts.append((v.name, v.start))
+            getter = guarded = attrgetter(v.name)
+            path = v.name
+            if v.causality == "input":
+                setter = _setter_of(v.name)
+                if v.type == "Real" and _ATTRIBUTE_PATH.match(v.name) and "." not in v.name \
+                        and not hasattr(getattr(cls, v.name, None), "__set__"):
+                    input_attrs[vr] = v.name  # a plain instance attribute: set_real's writer may set it
+            else:
+                setter = _parameter_setter_of(v.name)
+        elif v.causality == "output":
+            if v.get is None:
+                raise ValueError(f"output {v.name}: needs get=")
+            getter = attrgetter(v.get) if isinstance(v.get, str) else v.get
+            path = v.get if isinstance(v.get, str) else None
+            setter = None
+            guarded = _model_guarded(getter, _FAILED_VALUE[v.type]) if v.needs_model else getter
+            if v.type in outputs_of:
+                outputs_of[v.type].append(vr)
+        else:
+            raise ValueError(f"variable {v.name}: unsupported causality {v.causality!r}")
+        if kind is Real:
+            sv = _UnitReal(v.name, v.unit, causality=causality, description=v.description,
+                           variability=_VARIABILITIES[variability], getter=lambda: None,
+                           min=v.min, max=v.max, **extra)
+        else:
+            sv = kind(v.name, causality=causality, description=v.description,
+                      variability=_VARIABILITIES[variability], getter=lambda: None, **extra)
+        sv.setter = lambda value: None  # pythonfmu's own paths are not used (overridden)
+        sv.value_reference = vr  # what pythonfmu's register_variable gives the vr-th variable
+        scalars.append((vr, sv))
+        get_run[v.type][vr] = getter
+        get_init[v.type][vr] = guarded
+        paths[v.type][vr] = path if path and _ATTRIBUTE_PATH.match(path) else None
+        setters[v.type][vr] = setter
+    names = tuple(v.name for v in variables)
+    outputs = {k: tuple(vrs) for k, vrs in outputs_of.items()}
+    rows = {}
+    for kind, (row_names, row) in cls.OUTPUT_ROWS.items():
+        expected = tuple(names[vr] for vr in outputs.get(kind, ()))
+        if tuple(row_names) != expected or not callable(row):
+            raise TypeError(f"{cls.__name__}.OUTPUT_ROWS[{kind!r}] names {tuple(row_names)}, "
+                            f"expected the {kind} outputs in value-reference order {expected}")
+        rows[kind] = row
+    return _Table(
+        names=names,
+        input_names=tuple(v.name for v in variables if v.causality == "input"),
+        param_names=tuple(v.name for v in variables if v.causality == "parameter"),
+        starts=tuple(starts), scalars=tuple(scalars),
+        get_run={t: tuple(g) for t, g in get_run.items()},
+        get_init={t: tuple(g) for t, g in get_init.items()},
+        paths={t: tuple(p) for t, p in paths.items()},
+        setters={t: tuple(g) for t, g in setters.items()},
+        input_attrs=tuple(input_attrs), outputs_of=outputs, rows=rows)
+
+
+#: How a reader converts the values of each type (what the getters' loops do).
+_CONVERT = {"Real": None, "Integer": int, "Boolean": bool}
+
+
+def _make_reader(table: _Table, kind: str, vrs: tuple):
+    """``f(adapter) -> list``: the values of the variables ``vrs`` of ``kind`` in step mode,
+    equal to the getters' loop ``[getter(adapter) for ...]`` (converted by ``int`` / ``bool``
+    for Integer / Boolean), or None if a reference is not a variable of that type.
+
+    All of the type's outputs in order: the class's ``OUTPUT_ROWS`` row if it has one (one call
+    into the model). Otherwise, references that all read attribute paths: one
+    ``operator.attrgetter`` of those paths (the lookups in C); else the getters, one call each.
+    """
+    getters = table.get_run[kind]
+    for vr in vrs:
+        if type(vr) is not int or not 0 <= vr < len(getters) or getters[vr] is None:
+            return None
+    if kind in table.rows and vrs == table.outputs_of.get(kind):
+        return table.rows[kind]
+    convert = _CONVERT[kind]
+    paths = [table.paths[kind][vr] for vr in vrs]
+    if vrs and all(paths):
+        if len(paths) == 1:  # attrgetter of one path returns the value itself, not a tuple
+            one = attrgetter(paths[0])
+            if convert is None:
+                return lambda adapter: [one(adapter)]
+            return lambda adapter: [convert(one(adapter))]
+        many = attrgetter(*paths)
+        if convert is None:
+            return lambda adapter: list(many(adapter))
+        return lambda adapter: list(map(convert, many(adapter)))
+    chosen = tuple(getters[vr] for vr in vrs)
+    if convert is None:
+        return lambda adapter: [g(adapter) for g in chosen]
+    return lambda adapter: [convert(g(adapter)) for g in chosen]
+
+
+def _make_writer(table: _Table, vrs: tuple):
+    """``f(adapter, values)``: what the setters of the Real inputs ``vrs`` do one after the
+    other (a later duplicate reference wins), or False if a reference is not a Real input set
+    as a plain instance attribute (set_real then calls the setters). One ``dict.update`` of the
+    instance's attributes: the inputs are plain attributes (no class descriptor, checked when
+    the table is built), so this is what ``setattr`` does for each, in C."""
+    attrs = table.input_attrs
+    names = []
+    for vr in vrs:
+        name = attrs[vr] if type(vr) is int and 0 <= vr < len(attrs) else None
+        if name is None:
+            return False
+        names.append(name)
+    if not names:
+        return False
+    names = tuple(names)
+    return lambda adapter, values: adapter.__dict__.update(zip(names, values))
+
+
 def _tuplify(value: Any) -> Any:
     if isinstance(value, list):
         return tuple(_tuplify(v) for v in value)
@@ -235,7 +377,7 @@ def _tuplify(value: Any) -> Any:
 
 
 # -- the exception policy -------------------------------------------------------------------------
-#: The methods the FMI glue calls (pythonfmu's binary and the native one). Each is wrapped by
+#: The methods the native runtime calls. Each is wrapped by
 #: :func:`_never_raises` in :class:`FmuAdapter`, and so is a subclass's override of one.
 CALLBACKS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "terminate",
              "do_step", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
@@ -255,11 +397,9 @@ def _never_raises(what: str, fallback: Any = None, *, recover: Callable[..., Any
                   then: str = "", static: bool = False) -> Callable[[Callable], Callable]:
     """The adapter's exception policy, stated once: a method wrapped by this never raises.
 
-    No Python exception may reach the FMI glue: under pythonfmu 0.7.0's binary one becomes
-    ``fmi2Fatal`` with a double DECREF (the host can crash in fmi2FreeInstance); under the
-    project's native binary it becomes ``fmi2Error`` with the traceback logged (safe, but the
-    importer learns less than the adapter can tell it). When the wrapped method raises an
-    ``Exception``:
+    No Python exception reaches the native runtime: there one would become ``fmi2Error`` with the
+    traceback logged (safe, but the importer learns less than the adapter can tell it). When the
+    wrapped method raises an ``Exception``:
 
     1. ``recover(self, exc, *args)``, if given, handles it: the callback's own diagnosis, which
        logs its message (status Error) and returns the callback's result;
@@ -402,9 +542,6 @@ class FmuAdapter(Fmi2Slave):
 
     #: Incremented by every fmi2Set* call: lets a model cache what it computes from the inputs.
     inputs_version = 0
-    #: Set on the instance by the native FMI shim (its id string) right after construction; None
-    #: under pythonfmu's binary. Decides whether do_step may return fmi2Error.
-    _fmi2_shim = None
     #: The FMI version of the binary that runs the instance: set by the native runtime (3 under
     #: the FMI 3.0 binary); 2 otherwise. Decides which names the messages use (:meth:`_fmi`).
     _fmi_version = 2
@@ -426,9 +563,8 @@ class FmuAdapter(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._keep_script_globals_alive()
-        self._dedupe_resources_path()
-        cls = type(self)
+        table = type(self)._variable_table()
+        self._table = table
         self._model: Any = None
         self._model_params: tuple | None = None
         self._stale = True
@@ -438,72 +574,64 @@ class FmuAdapter(Fmi2Slave):
         self._fault_message = ""
         self._start_time = 0.0
         self._last_model_error = ""
-        self._input_names = tuple(v.name for v in cls.VARIABLES if v.causality == "input")
-        self._param_names = tuple(v.name for v in cls.VARIABLES if v.causality == "parameter")
-        n = len(cls.VARIABLES)
-        get_run = {t: [None] * n for t in _TYPES}
-        get_init = {t: [None] * n for t in _TYPES}
-        setters = {t: [None] * n for t in _TYPES}
-        self._names: list[str] = []
-        paths = {t: [None] * n for t in _TYPES}
-        outputs_of: dict[str, list[int]] = {"Real": [], "Integer": []}
-        for v in cls.VARIABLES:
-            if v.type not in _TYPES:
-                raise TypeError(f"variable {v.name}: unsupported type {v.type!r}")
-            kind = _TYPES[v.type]
-            causality = _CAUSALITIES[v.causality]
-            variability = v.variability or (
-                "fixed" if v.causality == "parameter" else "continuous" if v.type == "Real" else "discrete")
-            extra = {}
-            if v.causality == "parameter":
-                extra["initial"] = Fmi2Initial.exact
-            if v.causality in ("input", "parameter"):
-                if v.start is None:
-                    raise ValueError(f"variable {v.name}: an {v.causality} needs a start value")
-                setattr(self, v.name, v.start)
-                getter = attrgetter(v.name)
-                setter = _setter_of(v.name) if v.causality == "input" else _parameter_setter_of(v.name)
-                guarded = getter
-            elif v.causality == "output":
-                if v.get is None:
-                    raise ValueError(f"output {v.name}: needs get=")
-                getter = attrgetter(v.get) if isinstance(v.get, str) else v.get
-                setter = None
-                guarded = _model_guarded(getter, _FAILED_VALUE[v.type]) if v.needs_model else getter
-            else:
-                raise ValueError(f"variable {v.name}: unsupported causality {v.causality!r}")
-            if kind is Real:
-                sv = _UnitReal(v.name, v.unit, causality=causality, description=v.description,
-                               variability=_VARIABILITIES[variability], getter=lambda: None,
-                               min=v.min, max=v.max, **extra)
-            else:
-                sv = kind(v.name, causality=causality, description=v.description,
-                          variability=_VARIABILITIES[variability], getter=lambda: None, **extra)
-            sv.setter = lambda value: None  # pythonfmu's own paths are not used (overridden)
-            self.register_variable(sv, nested=False)
-            vr = sv.value_reference
-            get_run[v.type][vr] = getter
-            get_init[v.type][vr] = guarded
-            if v.causality in ("input", "parameter"):
-                paths[v.type][vr] = v.name
-            elif isinstance(v.get, str):
-                paths[v.type][vr] = v.get
-            setters[v.type][vr] = setter
-            self._names.append(v.name)
-            if v.causality == "output" and v.type in ("Real", "Integer"):
-                outputs_of[v.type].append(vr)
-        self._get_run = {t: tuple(g) for t, g in get_run.items()}
-        self._paths = {t: tuple(p if p and _ATTRIBUTE_PATH.match(p) else None for p in ps)
-                       for t, ps in paths.items()}
-        self._fast = {}  # (type, vrs tuple) -> compiled getter (step mode only)
-        self._last_set = (None, None)  # (vrs, compiled setter) of the last set_real
-        self._get_init = {t: tuple(g) for t, g in get_init.items()}
-        self._real_set = tuple(setters["Real"])
-        self._outputs_of = {k: tuple(v) for k, v in outputs_of.items()}
-        self._rows = self._output_rows()
-        self._integer_set = tuple(setters["Integer"])
-        self._boolean_set = tuple(setters["Boolean"])
-        self._use_getters(self._get_init)
+        # per instance: the variables' values and pythonfmu's registry (the builder writes the
+        # modelDescription from it); everything derived from VARIABLES is the class's table
+        for name, start in table.starts:
+            setattr(self, name, start)
+        # pythonfmu's register_variable, once per class: it numbers a variable (once only) and
+        # would bind pythonfmu's getter and setter paths, which the callbacks below replace
+        self.vars.update(table.scalars)
+        self._readers: dict = {}  # (kind, vrs) -> reader (step mode only), see _reader
+        self._last_read = {kind: (None, None) for kind in _TYPES}  # kind -> (vrs, reader) of the last read
+        self._writers: dict = {}  # vrs -> writer of set_real, see _make_writer
+        self._last_set = (None, None)  # (vrs, writer) of the last set_real
+        self._use_getters(table.get_init)
+
+    @classmethod
+    def _variable_table(cls) -> _Table:
+        """The class's :class:`_Table`, built from ``VARIABLES`` at its first instance and kept on
+        the class (each class its own: looked up in ``cls.__dict__``, not inherited)."""
+        table = cls.__dict__.get("_TABLE")
+        if table is None:
+            table = _build_table(cls)
+            cls._TABLE = table
+        return table
+
+    @property
+    def _input_names(self) -> tuple:
+        return self._table.input_names
+
+    @property
+    def _param_names(self) -> tuple:
+        return self._table.param_names
+
+    @property
+    def _names(self) -> tuple:
+        return self._table.names
+
+    @property
+    def _get_run(self) -> dict:
+        return self._table.get_run
+
+    @property
+    def _get_init(self) -> dict:
+        return self._table.get_init
+
+    @property
+    def _outputs_of(self) -> dict:
+        return self._table.outputs_of
+
+    @property
+    def _real_set(self) -> tuple:
+        return self._table.setters["Real"]
+
+    @property
+    def _integer_set(self) -> tuple:
+        return self._table.setters["Integer"]
+
+    @property
+    def _boolean_set(self) -> tuple:
+        return self._table.setters["Boolean"]
 
     # -- hooks for subclasses ---------------------------------------------------------------
     @abstractmethod
@@ -512,8 +640,8 @@ class FmuAdapter(Fmi2Slave):
 
     def _advance(self, current_time: float, step_size: float) -> Any:
         """Advance the model by one communication step (one call into the model). Returns None;
-        or, for a step that succeeded with a warning, ``int(Fmi2Status.warning)`` (only when
-        ``_fmi2_shim`` is set: pythonfmu's binary takes a bool), which do_step returns."""
+        or, for a step that succeeded with a warning, ``int(Fmi2Status.warning)``, which do_step
+        returns."""
         self._model.step(step_size)
 
     def _model_get_state(self) -> Any:
@@ -525,79 +653,33 @@ class FmuAdapter(Fmi2Slave):
     def _model_time(self) -> float | None:
         return getattr(self._model, "t", None)
 
-    # -- pythonfmu workarounds ----------------------------------------------------------------
-    def _keep_script_globals_alive(self) -> None:
-        module = sys.modules.get(type(self).__module__)
-        if module is not None:
-            namespace = module.__dict__
-            refs = namespace.get("__fmu_globals_refs__")
-            if refs is None:
-                refs = namespace["__fmu_globals_refs__"] = []
-            refs.append(namespace)
-
-    def _dedupe_resources_path(self) -> None:
-        resources = self.resources
-        if resources and sys.path.count(resources) > 1:
-            first = sys.path.index(resources)
-            sys.path[first + 1:] = [p for p in sys.path[first + 1:] if p != resources]
-
     def _use_getters(self, tables: dict) -> None:
         self._real_get = tables["Real"]
         self._integer_get = tables["Integer"]
         self._boolean_get = tables["Boolean"]
-        # the compiled getters read the step-mode table: only used while it is the current one
-        self._fast_on = tables is self._get_run
-        self._fast_real_key = self._fast_real = None
-        self._fills = {}  # kind -> (vrs, compiled getter) of the runtime's last fill
+        # the readers read the step-mode table: only used while it is the current one
+        self._fast_on = tables is self._table.get_run
 
-    # -- fast getters ---------------------------------------------------------------------------
-    def _compile_getter(self, type_name: str, vrs: tuple):
-        """A function ``f(self) -> list`` equivalent to the getter loop for these value references
-        (one list display of attribute reads and getter calls; getters that read a field of a
-        shared value, ``getter.via = (function, field)``, evaluate ``function`` once), or None
-        if a reference is not a
-        variable of that type. Compiled once per distinct tuple (the native shim passes the same
-        tuple while the host passes the same references)."""
-        key = (type_name, vrs)
-        f = self._fast.get(key)
-        if f is not None:
-            return f
-        table, paths = self._get_run[type_name], self._paths[type_name]
-        namespace: dict = {}
-        items = []
-        shared: dict = {}  # a getter's ``via`` function -> its name: evaluated once per read
-        heads: dict = {}  # the first attribute of a path ("_model") -> its local: read once
-        for i, vr in enumerate(vrs):
-            if type(vr) is not int or not 0 <= vr < len(table) or table[vr] is None:
-                return None
-            via = getattr(table[vr], "via", None)
-            if paths[vr] is not None:
-                head, dot, rest = paths[vr].partition(".")
-                expr = f"{heads.setdefault(head, f'_h{len(heads)}')}.{rest}" if dot else f"s.{head}"
-            elif via is not None and _ATTRIBUTE_PATH.match(via[1]):
-                name = shared.setdefault(via[0], f"_v{len(shared)}")
-                namespace[name] = via[0]
-                expr = f"{name}_.{via[1]}"
-            else:
-                namespace[f"_g{i}"] = table[vr]
-                expr = f"_g{i}(s)"
-            items.append(f"int({expr})" if type_name == "Integer" else
-                         f"bool({expr})" if type_name == "Boolean" else expr)
-        prelude = "".join(f"    {name}_ = {name}(s)\n" for name in shared.values()) + \
-            "".join(f"    {name} = s.{head}\n" for head, name in heads.items())
-        exec(f"def _get(s):\n{prelude}    return [{', '.join(items)}]\n", namespace)  # noqa: S102
-        return self._remember(key, namespace["_get"])
-
-    def _output_rows(self) -> dict:
-        """``OUTPUT_ROWS`` checked against the variable table: {type: row function}."""
-        rows = {}
-        for kind, (names, row) in type(self).OUTPUT_ROWS.items():
-            expected = tuple(self._names[vr] for vr in self._outputs_of.get(kind, ()))
-            if tuple(names) != expected or not callable(row):
-                raise TypeError(f"{type(self).__name__}.OUTPUT_ROWS[{kind!r}] names {tuple(names)}, "
-                                f"expected the {kind} outputs in value-reference order {expected}")
-            rows[kind] = row
-        return rows
+    # -- the one fast output path ---------------------------------------------------------------
+    def _reader(self, kind: str, vrs):
+        """The reader of ``vrs`` (a tuple of value references of ``kind``) in step mode: a
+        function ``f(self) -> list`` equal to the getters' loop (:func:`_make_reader`), or None if
+        ``vrs`` is no tuple or a reference is not a variable of that type (the getters' loop then
+        answers, and reports it). Made once per distinct tuple; the last one is found by
+        identity, as the native runtime and most hosts pass the same tuple every step."""
+        last = self._last_read[kind]
+        if last[0] is vrs:
+            return last[1]
+        if type(vrs) is not tuple:
+            return None
+        key = (kind, vrs)
+        f = self._readers.get(key)
+        if f is None:
+            if len(self._readers) >= _FAST_CACHE_SIZE:  # bounded: starts over when full
+                self._readers.clear()
+            f = self._readers[key] = _make_reader(self._table, kind, vrs)
+        self._last_read[kind] = (vrs, f)
+        return f
 
     # -- the native runtime's output cache (fmus/native/biglide_pyrt.c, OutCache) -------------
     def _native_outputs(self, kind: str = "Real") -> tuple:
@@ -612,14 +694,7 @@ class FmuAdapter(Fmi2Slave):
         if not self._fast_on:
             return None
         try:
-            last = self._fills.get(kind)
-            if last is not None and last[0] is vrs:  # the runtime passes the same tuple
-                f = last[1]
-            else:
-                f = self._rows.get(kind) if vrs == self._outputs_of.get(kind) else None
-                if f is None:
-                    f = self._compile_getter(kind, vrs)
-                self._fills[kind] = (vrs, f)
+            f = self._reader(kind, vrs)
             return None if f is None else f(self)
         except Exception:
             return None
@@ -632,12 +707,9 @@ class FmuAdapter(Fmi2Slave):
 
     # -- logging ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
-        """pythonfmu's log, with ``%`` escaped: FMI loggers treat the message as a printf format
-        (fmpy's and libcosim's proxies call vsnprintf), and pythonfmu passes no arguments."""
-        text = str(msg)
-        if self._fmi2_shim is None:  # pythonfmu's binary passes the message as the format
-            text = text.replace("%", "%%")
-        super().log(text, status, category)
+        """pythonfmu's log queue (the native runtime flushes it to the importer's logger as
+        ``("%s", message)``: no ``%`` escaping)."""
+        super().log(str(msg), status, category)
 
     def _log_error(self, msg: str) -> None:
         try:
@@ -677,12 +749,9 @@ class FmuAdapter(Fmi2Slave):
     @_never_raises("fmi2GetReal", _failed_values("Real"), recover=_getter_diagnosis("fmi2GetReal", "Real"),
                    then=f"returned {_FAILED_VALUE['Real']!r} for them")
     def get_real(self, vrs):
-        if vrs is self._fast_real_key:  # the same tuple as last time, step mode
-            return self._fast_real(self)
-        if self._fast_on and type(vrs) is tuple:
-            f = self._compile_getter("Real", vrs)
+        if self._fast_on:
+            f = self._reader("Real", vrs)
             if f is not None:
-                self._fast_real_key, self._fast_real = vrs, f
                 return f(self)
         g = self._real_get
         return [g[vr](self) for vr in vrs]
@@ -690,12 +759,20 @@ class FmuAdapter(Fmi2Slave):
     @_never_raises("fmi2GetInteger", _failed_values("Integer"), recover=_getter_diagnosis("fmi2GetInteger", "Integer"),
                    then=f"returned {_FAILED_VALUE['Integer']!r} for them")
     def get_integer(self, vrs):
+        if self._fast_on:
+            f = self._reader("Integer", vrs)
+            if f is not None:
+                return f(self)
         g = self._integer_get
         return [int(g[vr](self)) for vr in vrs]
 
     @_never_raises("fmi2GetBoolean", _failed_values("Boolean"), recover=_getter_diagnosis("fmi2GetBoolean", "Boolean"),
                    then=f"returned {_FAILED_VALUE['Boolean']!r} for them")
     def get_boolean(self, vrs):
+        if self._fast_on:
+            f = self._reader("Boolean", vrs)
+            if f is not None:
+                return f(self)
         g = self._boolean_get
         return [bool(g[vr](self)) for vr in vrs]
 
@@ -713,9 +790,11 @@ class FmuAdapter(Fmi2Slave):
             if last[0] is vrs:  # the native runtime passes the same tuple while the host does
                 f = last[1]
             else:
-                f = self._fast.get(("set", vrs))
+                f = self._writers.get(vrs)
                 if f is None:
-                    f = self._compile_setter(vrs)
+                    if len(self._writers) >= _FAST_CACHE_SIZE:  # bounded: starts over when full
+                        self._writers.clear()
+                    f = self._writers[vrs] = _make_writer(self._table, vrs)
                 self._last_set = (vrs, f)
             if f is not False:
                 f(self, values)
@@ -723,34 +802,6 @@ class FmuAdapter(Fmi2Slave):
         s = self._real_set
         for vr, value in zip(vrs, values):
             s[vr](self, value)
-
-    def _compile_setter(self, vrs: tuple):
-        """``f(self, values)``: one tuple assignment of the Real inputs ``vrs`` (what their
-        setters do, one after the other), or False if a reference is not a Real input."""
-        table = self._real_set
-        names = []
-        for vr in vrs:
-            setter = table[vr] if type(vr) is int and 0 <= vr < len(table) else None
-            name = getattr(setter, "input_name", None)
-            if name is None or not _ATTRIBUTE_PATH.match(name) or "." in name:
-                names = None
-                break
-            names.append(name)
-        if names:
-            namespace: dict = {}
-            targets = ", ".join(f"s.{n}" for n in names)
-            exec(f"def _set(s, v):\n    {targets}, = v\n", namespace)  # noqa: S102
-            f = namespace["_set"]
-        else:
-            f = False
-        return self._remember(("set", vrs), f)
-
-    def _remember(self, key, f):
-        """Keep a compiled getter or setter (bounded: the cache starts over when full)."""
-        if len(self._fast) >= _FAST_CACHE_SIZE:
-            self._fast.clear()
-        self._fast[key] = f
-        return f
 
     @_never_raises("fmi2SetInteger", recover=_setter_diagnosis("fmi2SetInteger", "Integer"),
                    then="those values were ignored")
@@ -904,11 +955,7 @@ class FmuAdapter(Fmi2Slave):
         self._fault_message = (
             f"initialisation failed at t={self._start_time!r} s: {self._describe_exception(exc)}. "
             f"State: not initialised; {self._parameter_summary()}")
-        if self._fmi2_shim is None:
-            how = ("(pythonfmu cannot return fmi2Error here: the call itself returns fmi2OK, "
-                   "the first fmi2DoStep returns fmi2Discard)")
-        else:
-            how = f"({self._fmi('fmi2ExitInitializationMode')} returns {self._fmi('fmi2Error')})"
+        how = f"({self._fmi('fmi2ExitInitializationMode')} returns {self._fmi('fmi2Error')})"
         self._log_error(f"exit_initialization_mode: {self._fault_message}. The instance will "
                         f"refuse every step {how}")
         return False
@@ -927,7 +974,7 @@ class FmuAdapter(Fmi2Slave):
             return self._step_failed(current_time, step_size, FaultCode.ERROR, None,
                                      f"invalid communication step size h={step_size!r} s (must be finite and > 0)")
         # an exception: _step_raised (the policy's recover); a status: a step that succeeded with a
-        # note for the importer (the native shim's fmi2Warning), see _advance
+        # note for the importer (fmi2Warning), see _advance
         status = self._advance(current_time, step_size)
         if self._fault:
             self._fault = FaultCode.NONE
@@ -948,13 +995,12 @@ class FmuAdapter(Fmi2Slave):
             advice = (f"call {n('fmi2ExitInitializationMode')} first" if self._mode < _Mode.STEPPING
                       else "it was terminated")
         self._log_error(f"{n('fmi2DoStep')} refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
-        # pythonfmu: False = fmi2Discard; native shim: a refused step is an fmi2Error
-        return False if self._fmi2_shim is None else int(Fmi2Status.error)
+        return int(Fmi2Status.error)  # a refused step is an fmi2Error
 
     def _step_failed(self, current_time, step_size, code: FaultCode, exc: BaseException | None,
                      cause: str | None = None):
-        """Latch the fault (an error blocks the instance), log it; return do_step's result: False
-        (pythonfmu: fmi2Discard) or, under the native shim, 2 (fmi2Discard) / 3 (fmi2Error, fault_code 2)."""
+        """Latch the fault (an error blocks the instance), log it; return do_step's result: the
+        status 2 (fmi2Discard, fault_code 1) or 3 (fmi2Error, fault_code 2 or 3)."""
         self._fault = max(self._fault, code)
         if code >= FaultCode.ERROR:
             self._blocked = True
@@ -962,8 +1008,6 @@ class FmuAdapter(Fmi2Slave):
         return self._step_result(code)
 
     def _step_result(self, code: FaultCode):
-        if self._fmi2_shim is None:
-            return False
         return int(Fmi2Status.discard if code == FaultCode.DISCARD else Fmi2Status.error)
 
     def _step_error_result(self):
@@ -993,9 +1037,7 @@ class FmuAdapter(Fmi2Slave):
             status = Fmi2Status.error
             verdict = "step failed"
             advice = (f"the instance refuses further steps: restore a saved FMU state ({n('fmi2SetFMUstate')}) "
-                      f"or reset it ({n('fmi2Reset')}); " +
-                      ("pythonfmu reports this as fmi2Discard, fault_code = 2" if self._fmi2_shim is None
-                       else f"{n('fmi2DoStep')} returns {n('fmi2Error')}, fault_code = 2"))
+                      f"or reset it ({n('fmi2Reset')}); {n('fmi2DoStep')} returns {n('fmi2Error')}, fault_code = 2")
         msg = (f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
                f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}")
         if not known:

@@ -19,7 +19,7 @@ Inputs outside the rails (:data:`RAILS`) that are finite are not a fault but a l
 closed yet (an importer that starts every connection at 0): the outputs are the law's *safe
 output*, its outputs at the inputs' start values before any step (the nominal holding force at
 the start point), a step taken there keeps the integral states frozen, logs one warning per set
-of input values and returns fmi2Warning (native shim; OK under pythonfmu's binary). Non-finite
+of input values and returns fmi2Warning. Non-finite
 inputs stay an error (:class:`biglide.control.ControllerError`).
 """
 
@@ -100,17 +100,11 @@ _CHECKED = (("q1", 0), ("q2", 1), ("q1_ref", 0), ("q2_ref", 1))
 assert tuple(r for _, r in _CHECKED) == (0, 1, 0, 1)
 
 
-def _law_outputs(fmu):
-    return fmu._model.output(fmu)
-
-
 def law_output(field: str):
-    """The getter of one field of the law's output (:meth:`CachedLaw.output`). It carries
-    ``via = (function, field)``: a batch read (the adapter's compiled getters) evaluates the
-    law's output once for all the fields it reads."""
+    """The getter of one field of the law's output (:meth:`CachedLaw.output`; a batch read of
+    all the outputs is the class's ``OUTPUT_ROWS`` row, :func:`law_row`)."""
     def get(fmu, _field=field):
         return getattr(fmu._model.output(fmu), _field)
-    get.via = (_law_outputs, field)
     return get
 
 
@@ -258,7 +252,7 @@ class CachedLaw:
         try:
             s = self.safe
             t = fmu._time_for_log()
-            status = fmu._fmi("fmi2Warning") if fmu._fmi2_shim is not None else "fmi2OK (pythonfmu's binary)"
+            status = fmu._fmi("fmi2Warning")
             fmu.log(f"step at t={t!r} s (h={h!r} s): {self._describe(self.outside)}: the loop is not closed "
                     f"yet (an importer that starts its connections at 0?). The step used the safe command "
                     f"Gamma1={s.Gamma1!r} N, Gamma2={s.Gamma2!r} N (the nominal holding force at the default "
@@ -286,7 +280,7 @@ class CachedLaw:
 
 class ControllerFmu(FmuAdapter):
     """Base of the controller FMUs (abstract): the law is a :class:`CachedLaw` in ``_model``;
-    a step taken with the safe output returns fmi2Warning under the native shim."""
+    a step taken with the safe output returns fmi2Warning."""
 
     default_experiment = default_experiment()
 
@@ -297,7 +291,7 @@ class ControllerFmu(FmuAdapter):
     def _advance(self, current_time, step_size):
         law = self._model
         law.commit(step_size, self)
-        if law.held and self._fmi2_shim is not None:
+        if law.held:
             return _WARNING
         return None
 
