@@ -26,6 +26,10 @@ from biglide_fmu_support import FAULT_CODE, FAULT_DISCARD, FAULT_ERROR, FAULT_IN
 from biglide_fmu_support import FaultCode, FmuAdapter, inp, out, par  # noqa: E402
 from biglide_fmu_support.adapter import CALLBACKS  # noqa: E402
 
+#: do_step's statuses for a failed step (the native runtime returns them as fmi2Error and
+#: fmi2Discard): the adapter runs under that binary only.
+ERROR, DISCARD = int(Fmi2Status.error), int(Fmi2Status.discard)
+
 FMU_CLASSES = ("BiglidePlant", "BiglideTrajectory", "BiglidePdcController", "BiglideCtcController")
 
 
@@ -123,12 +127,12 @@ class BadVrs:
 
 # -- the policy covers every callback ----------------------------------------------------------
 def test_callbacks_are_the_glues_callbacks():
-    """CALLBACKS = every method of pythonfmu's Fmi2Slave that its glue or the native shim calls."""
+    """CALLBACKS = every method of pythonfmu's Fmi2Slave (the slave API the native runtime calls)."""
     not_callbacks = {"__init__", "to_xml", "register_variable", "log", "_get_log_queue",
                      "_Fmi2Slave__apply_start_value"}
     glue = {n for n, a in vars(Fmi2Slave).items() if callable(getattr(a, "__func__", a))} - not_callbacks
     assert glue == set(CALLBACKS)
-    assert not hasattr(FmuAdapter, "reset")  # the native shim calls reset() if it exists: add it to CALLBACKS
+    assert not hasattr(FmuAdapter, "reset")  # the native runtime calls reset() if it exists: add it to CALLBACKS
 
 
 def _policy(cls, name):
@@ -157,7 +161,7 @@ def test_a_subclass_override_is_wrapped():
     obj = stepping()
     obj.__class__ = Override
     assert _policy(Override, "do_step") is _policy(Toy, "do_step")
-    assert obj.do_step(0.5, 0.5) is False
+    assert obj.do_step(0.5, 0.5) == ERROR
     msg = one_error(obj)
     assert msg.startswith("step failed at t=") and "Boom: in the override" in msg
     assert obj._fault == FAULT_ERROR and obj._blocked
@@ -209,11 +213,9 @@ def test_terminate():
     assert one_error(obj) == "fmi2Terminate failed at t=0.5 s: Boom: cannot set _mode"
 
 
-@pytest.mark.parametrize("shim", (None, "native"))
-def test_do_step(shim):
-    error, discard = (False, False) if shim is None else (3, 2)
+def test_do_step():
+    error, discard = ERROR, DISCARD
     obj = stepping()
-    obj._fmi2_shim = shim
     obj._advance = raising(Rejected("try smaller"))
     assert obj.do_step(0.5, 0.5) == discard
     msg = obj.log_queue[0].msg
@@ -235,7 +237,7 @@ def test_do_step_when_its_diagnosis_fails():
     obj = stepping()
     obj._advance = raising(Boom("in the model"))
     obj._step_raised = raising(Boom("in the diagnosis"))
-    assert obj.do_step(0.5, 0.5) is False
+    assert obj.do_step(0.5, 0.5) == ERROR
     msg = one_error(obj)
     assert msg == "fmi2DoStep failed at t=0.5 s: Boom: in the model (its diagnosis failed too: Boom)"
     assert obj._fault == FAULT_ERROR and obj._blocked
@@ -243,7 +245,7 @@ def test_do_step_when_its_diagnosis_fails():
     obj = stepping()
     obj._advance = raising(Boom("in the model"))
     obj._state_summary = raising(Boom("no state"))
-    assert obj.do_step(0.5, 0.5) is False
+    assert obj.do_step(0.5, 0.5) == ERROR
     assert one_error(obj) == "fmi2DoStep failed at t=0.5 s: Boom: no state"
     assert obj._fault == FAULT_ERROR and obj._blocked
 
@@ -267,7 +269,7 @@ def test_getters(name, var, failed):
     obj.log_queue.clear()
     obj._get_failed = raising(Boom("in the diagnosis"))
     obj._real_get = obj._integer_get = obj._boolean_get = None
-    obj._fast_on, obj._fast_real_key = False, None
+    obj._fast_on = False
     values = getattr(obj, name)([vr[var], vr[var]])
     assert len(values) == 2 and all(v != v if name == "get_real" else v == failed for v in values)
     msg = one_error(obj)
@@ -280,8 +282,8 @@ def test_get_real_fast_path_and_unknown_references():
     obj = stepping()
     vr = vr_of(obj)
     vrs = (vr["y"], vr["u"])
-    assert obj.get_real(vrs) == [0.5, 0.0] and obj.get_real(vrs) == [0.5, 0.0]  # compiled, then cached
-    assert obj._fast_real_key is vrs
+    assert obj.get_real(vrs) == [0.5, 0.0] and obj.get_real(vrs) == [0.5, 0.0]  # made, then found by identity
+    assert obj._last_read["Real"][0] is vrs
     obj._model = BrokenModel(1.0)
     values = obj.get_real(vrs)  # the cached fast getter raises: the diagnosis reports it
     assert math.isnan(values[0]) and values[1] == 0.0
@@ -405,7 +407,7 @@ def test_plant_in_process():
     assert obj.exit_initialization_mode() is True
     obj.log_queue.clear()
     obj._model.step = raising(RuntimeError("plant exploded"))
-    assert obj.do_step(0.0, 1e-3) is False
+    assert obj.do_step(0.0, 1e-3) == ERROR
     msg = one_error(obj)
     assert msg.startswith("step failed at t=0.0 s") and "RuntimeError: plant exploded" in msg and "Traceback" in msg
     assert obj.get_integer([vr["fault_code"]]) == [2]
