@@ -154,10 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="FMI 2.0 (default) or FMI 3.0 co-simulation FMUs (default directory "
                         "build/fmus3)")
-    p.add_argument("--binary", choices=("auto", "native", "pythonfmu"), default=None,
-                   help="the FMUs' linux64 binary: the project's native FMI shim, pythonfmu's, or "
-                        "auto (native if a C compiler is found; the default, or "
-                        "$BIGLIDE_FMU_BINARY)")
+    p.add_argument("--binary", choices=("auto", "native"), default=None,
+                   help="the FMUs' binary: the project's native one (auto is the same name for it; "
+                        "default $BIGLIDE_FMU_BINARY, else native)")
     p.set_defaults(handler=cmd_build)
 
     for name, (target, help_text) in PLUGIN_COMMANDS.items():
@@ -837,10 +836,9 @@ def cmd_build(args) -> int:
         DEFAULT_BUILD_DIR.parent / "fmus3" if args.fmi_version == 3 else DEFAULT_BUILD_DIR)
     import os
 
-    from fmus import BINARY_ENV
+    from fmus import BINARIES, BINARY_ENV
 
     from .checks import check_output_dir
-    from .fmubuild import BINARIES
     from .scenario import ScenarioError
 
     binary = kwargs.get("binary") or os.environ.get(BINARY_ENV) or "auto"

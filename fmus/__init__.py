@@ -26,10 +26,12 @@ FMU_DIR = Path(__file__).resolve().parent
 SUPPORT_PACKAGE = FMU_DIR / "support" / "biglide_fmu_support"
 
 
-#: The FMUs' linux64 binary when neither ``build_all(binary=...)`` nor ``$BIGLIDE_FMU_BINARY``
-#: says otherwise: ``"auto"`` = our native FMI shim (fmus/native/) if a C compiler and the Python
-#: headers are available, else pythonfmu's binary with a warning; ``"native"``; ``"pythonfmu"``.
-DEFAULT_BINARY = "auto"
+#: The FMUs' binary: the project's native one (fmus/native/), the only one the adapter runs under
+#: (docs/fmus.md, "The FMUs' binary"); building it needs a C compiler and the Python headers.
+DEFAULT_BINARY = "native"
+#: The values ``build_all(binary=...)`` and ``$BIGLIDE_FMU_BINARY`` accept: ``"auto"`` is kept
+#: as a name of the same (it chose the native binary wherever it could be built).
+BINARIES = ("native", "auto")
 #: Environment variable overriding :data:`DEFAULT_BINARY` (``cosim build`` honours it too).
 BINARY_ENV = "BIGLIDE_FMU_BINARY"
 #: Integer variables that are codes, counters or modes, never negative: UInt32 in the FMI 3.0
@@ -136,8 +138,8 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
     missing); by default every entry whose script exists. Builds are cached by content digest
     (see :func:`cosim.fmubuild.build_fmu`): an up-to-date FMU is not rebuilt unless ``force``.
     Every FMU of one call bundles the same ``biglide`` tree (checked). ``binary``: the FMUs'
-    linux64 binary (``"auto"``, ``"native"``, ``"pythonfmu"``; default ``$BIGLIDE_FMU_BINARY``
-    or :data:`DEFAULT_BINARY`); see docs/fmus.md. ``fmi_version``: 2, or 3 for FMI 3.0
+    binary, one of :data:`BINARIES` (the native one; default ``$BIGLIDE_FMU_BINARY`` or
+    :data:`DEFAULT_BINARY`; ValueError otherwise); see docs/fmus.md. ``fmi_version``: 2, or 3 for FMI 3.0
     co-simulation FMUs of the same adapters (native binary; default directory build/fmus3).
     ``compile``: ship the model's hot modules compiled with Cython too (``"auto"``, ``"on"``,
     ``"off"``; default ``$BIGLIDE_FMU_COMPILE`` or ``"auto"``; cosim/fmucompile.py).
@@ -153,8 +155,11 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
                 raise FileNotFoundError(f"{e.model_name}: script {e.script_path} does not exist yet")
     if binary is None:
         binary = os.environ.get(BINARY_ENV) or DEFAULT_BINARY
-    if fmi_version == 3 and binary == "auto":
-        binary = "native"  # FMI 3.0 has no pythonfmu binary to fall back to
+    if binary not in BINARIES:
+        raise ValueError(f"binary={binary!r}: the project's FMUs have one binary, the native one "
+                         f"(allowed: {', '.join(map(repr, BINARIES))}; pythonfmu's binary is not "
+                         f"supported: docs/fmus.md)")
+    binary = "native"  # "auto" too: without a compiler the build fails, it does not fall back
     if output_dir is None:
         output_dir = DEFAULT_OUTPUT.get(fmi_version, "build/fmus")
     paths = [build_fmu(_spec(e, binary, fmi_version, compile), output_dir, force=force)

@@ -1,13 +1,11 @@
-"""Fixtures for the project's FMUs built with the native FMI shim (``fmus/native/biglide_fmi2.c``)
-whatever ``fmus.DEFAULT_BINARY`` is (import them: ``from tests.conftest_native import ...``).
+"""Fixtures for the project's FMUs and their one binary, the native one (``fmus/native/``).
 
-* ``native_fmus`` (session): ``{model name: path}``, built once per session with
-  ``build_all(..., binary="native")`` (skipped without a C compiler / Python headers).
-* ``native_plant_fmu`` (session): its ``BiglidePlant.fmu``.
-* ``any_plant_fmu``: parametrised over the plant FMU of the default build and the native one
-  (the same one twice is not run: the native case is skipped when the default is native).
-* :func:`binary_of`: ``"native"`` or ``"pythonfmu"``, from the FMU's build record; and the
-  FMI status a fault returns with that binary (:func:`error_status`).
+* ``native_fmus`` (session): ``{model name: path}``, the session's build (``project_fmus``),
+  checked to be the native binary (skipped without a C compiler / Python headers).
+* ``native_plant_fmu`` / ``any_plant_fmu`` (session): its ``BiglidePlant.fmu`` (the second name
+  is the one older tests use).
+* :func:`binary_of`: the binary recorded in the FMU's build record; :func:`error_status`: the
+  FMI status a fault that latches the instance returns (fmi2Error).
 """
 
 from __future__ import annotations
@@ -17,8 +15,6 @@ from pathlib import Path
 import pytest
 
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
-
-_NATIVE: dict[str, Path] = {}
 
 DISCARD, ERROR = 2, 3
 
@@ -31,21 +27,18 @@ def binary_of(fmu: Path) -> str:
 
 def error_status(fmu: Path) -> int:
     """What fmi2DoStep returns for a fault that latches the instance (fault_code 2 or 3)."""
-    return ERROR if binary_of(fmu) == "native" else DISCARD
+    assert binary_of(fmu) == "native", fmu
+    return ERROR
 
 
 @pytest.fixture(scope="session")
-def native_fmus(tmp_path_factory) -> dict[str, Path]:
+def native_fmus(project_fmus) -> dict[str, Path]:  # noqa: F811
     from cosim.fmubuild import native_toolchain
 
     if native_toolchain() is None:
-        pytest.skip("no C compiler or Python headers: the native FMI shim cannot be built")
-    if not _NATIVE:
-        from fmus import build_all
-
-        out = tmp_path_factory.mktemp("native_fmus")
-        _NATIVE.update({p.stem: p for p in build_all(out, binary="native")})
-    return _NATIVE
+        pytest.skip("no C compiler or Python headers: the native binary cannot be built")
+    assert {binary_of(p) for p in project_fmus.values()} == {"native"}
+    return project_fmus
 
 
 @pytest.fixture(scope="session")
@@ -53,10 +46,6 @@ def native_plant_fmu(native_fmus) -> Path:
     return native_fmus["BiglidePlant"]
 
 
-@pytest.fixture(params=["default-build", "native-build"])
-def any_plant_fmu(request, plant_fmu) -> Path:  # noqa: F811
-    if request.param == "default-build":
-        return plant_fmu
-    if binary_of(plant_fmu) == "native":
-        pytest.skip("the default build is the native one already")
-    return request.getfixturevalue("native_plant_fmu")
+@pytest.fixture(scope="session")
+def any_plant_fmu(native_plant_fmu) -> Path:
+    return native_plant_fmu

@@ -330,15 +330,17 @@ def test_plugin_command_receives_its_arguments(monkeypatch, tmp_path):
 
 
 def test_build_chooses_the_binary(tmp_path):
-    """`cosim build --binary` picks the FMUs' linux64 binary; the choice is recorded in each FMU."""
+    """`cosim build --binary`: the FMUs have one binary, the native one (``auto`` names it too);
+    the choice is recorded in each FMU; pythonfmu's binary is refused before any work."""
     from cosim.fmubuild import read_build_info
 
-    for binary in ("pythonfmu", "native"):
-        out = tmp_path / binary
-        p = cosim("build", "--binary", binary, "--output-dir", out)
-        assert p.returncode == 0, p.stderr
-        fmus = sorted(out.glob("*.fmu"))
-        assert len(fmus) == 4
-        assert {read_build_info(f)["binary"] for f in fmus} == {binary}
-    p = cosim("build", "--binary", "java", "--output-dir", tmp_path / "x")
-    assert p.returncode == 2 and "invalid choice" in p.stderr
+    out = tmp_path / "native"
+    p = cosim("build", "--binary", "native", "--output-dir", out)
+    assert p.returncode == 0, p.stderr
+    fmus = sorted(out.glob("*.fmu"))
+    assert len(fmus) == 4
+    assert {read_build_info(f)["binary"] for f in fmus} == {"native"}
+    for binary in ("java", "pythonfmu"):
+        p = cosim("build", "--binary", binary, "--output-dir", tmp_path / "x")
+        assert p.returncode == 2 and "invalid choice" in p.stderr
+        assert not (tmp_path / "x").exists()

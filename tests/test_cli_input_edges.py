@@ -153,6 +153,7 @@ def test_contradicting_set_options_are_refused(write_scenario, tmp_path):
 @pytest.mark.parametrize("env, args, fragment", [
     ({"COSIM_LOOP": "bogus"}, ["run", "SCENARIO"], "COSIM_LOOP='bogus': allowed are 'c'"),
     ({"BIGLIDE_FMU_BINARY": "bogus"}, ["build"], "BIGLIDE_FMU_BINARY='bogus': allowed"),
+    ({"BIGLIDE_FMU_BINARY": "pythonfmu"}, ["build"], "BIGLIDE_FMU_BINARY='pythonfmu': allowed are 'native', 'auto'"),
     ({}, ["build", "--output-dir", "AFILE"], "is not writable: it is a file"),
 ])
 def test_bad_environment_and_build_targets_are_bad_input(write_scenario, tmp_path, env, args,

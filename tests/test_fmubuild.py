@@ -267,5 +267,7 @@ def test_build_all_binary_from_the_environment(tmp_path, monkeypatch):
     monkeypatch.setenv(fmus.BINARY_ENV, "native")
     (p,) = fmus.build_all(tmp_path / "env", names=["BiglideTrajectory"])
     assert read_build_info(p)["binary"] == "native"
-    (q,) = fmus.build_all(tmp_path / "arg", names=["BiglideTrajectory"], binary="pythonfmu")
-    assert read_build_info(q)["binary"] == "pythonfmu"
+    for bad in ("pythonfmu", "bogus"):  # one binary: the native one
+        with pytest.raises(ValueError, match=r"binary='.*': the project's FMUs have one binary, the native one"):
+            fmus.build_all(tmp_path / "arg", names=["BiglideTrajectory"], binary=bad)
+    assert not (tmp_path / "arg").exists()

@@ -264,7 +264,7 @@ def test_messages_reach_the_logger_verbatim(raiser_fmu):
 
 
 def test_plant_messages_keep_their_percent_signs(native_plant_fmu):  # noqa: F811
-    """The adapter escapes % only under pythonfmu's binary (which passes the message as the format)."""
+    """The adapter does not escape % (the binary passes the message as ("%s", message))."""
     from tests.conftest_fmus import FmuRun
 
     with FmuRun(native_plant_fmu) as r:

@@ -1,13 +1,10 @@
 """Faults of BiglidePlant.fmu: each case runs in its own subprocess (tests/fault_cases/), so that a
 crash of the host fails the test instead of killing the suite.
 
-Every case runs against the plant FMU of the default build and against one built with the native
-FMI shim (``any_plant_fmu``). With pythonfmu 0.7.0's binary fmi2DoStep cannot return fmi2Error
-(``do_step`` returning False gives fmi2Discard, an exception gives fmi2Fatal with an unsafe
-cleanup): every failed step returns fmi2Discard (2) and fmi2ExitInitializationMode returns fmi2OK.
-With the native shim a fault that latches the instance (fault_code 2, 3), a refused step and a
-failed initialisation return fmi2Error (3); a rejected step (fault_code 1) stays fmi2Discard.
-Either way the kind of fault is also in the logged message's status ("error" vs "discard") and in
+The plant FMU runs under its one binary, the native one (``any_plant_fmu``): a fault that
+latches the instance (fault_code 2, 3), a refused step and a failed initialisation return
+fmi2Error (3); a rejected step (fault_code 1) stays fmi2Discard.
+The kind of fault is also in the logged message's status ("error" vs "discard") and in
 the ``fault_code`` output (2 error, latched; 1 rejected, a smaller step may succeed; 3 invalid
 initialisation). See docs/fmus.md.
 """
@@ -92,9 +89,7 @@ def test_absurd_step_is_refused_at_once(any_plant_fmu):
 def test_invalid_parameters(any_plant_fmu, case, cause):
     fmu = any_plant_fmu
     r = run_case(fmu, case)
-    # pythonfmu ignores exit_initialization_mode's result: the call returns fmi2OK, the error is
-    # logged there and every step is refused with fmi2Discard. The native shim: fmi2Error, then
-    # every step refused with fmi2Error.
+    # fmi2ExitInitializationMode returns fmi2Error, then every step is refused with fmi2Error
     native = binary_of(fmu) == "native"
     assert r["init"] == (3 if native else 0) and r["step"] == error_status(fmu) and r["fault_code"] == 3
     errors = messages(r, "error")
@@ -102,16 +97,6 @@ def test_invalid_parameters(any_plant_fmu, case, cause):
     assert cause in errors[0] and "State: " in errors[0]
     if "outputs" in r:
         assert all(v is None or v != v for v in r["outputs"])  # NaN (JSON: NaN)
-
-
-def test_bad_value_references_and_fixed_parameters(any_plant_fmu):
-    if binary_of(any_plant_fmu) == "native":
-        pytest.skip("the native binary refuses these calls itself: tests/test_portable_fmus.py")
-    r = run_case(any_plant_fmu, "bad_value_reference")
-    assert r["values"] == [0.072, "nan"] and r["k_t"] == 3880.0
-    assert r["step"] == 0 and r["fault_code"] == 0
-    errors = messages(r, "error")
-    assert len(errors) == 3 and "99999" in errors[0] and "q1" in errors[1] and "k_t is fixed" in errors[2]
 
 
 def test_restoring_a_state_clears_an_error(any_plant_fmu):

@@ -121,16 +121,6 @@ def case_inconsistent_masses(r, report):
     report["fault_code"] = r.get("fault_code")[0]
 
 
-def case_bad_value_reference(r, report):
-    report["init"] = r.initialize(**CENTRE)
-    report["values"] = [v if not math.isnan(v) else "nan" for v in r.fmu.getReal([r.vr["q1"], 99999])]
-    r.fmu.setReal([r.vr["q1"]], [1.0])  # an output: not settable
-    r.fmu.setReal([r.vr["k_t"]], [10.0])  # a fixed parameter after initialisation
-    report["k_t"] = r.get("k_t")[0]
-    report["step"] = r.step(1e-3)
-    report["fault_code"] = r.get("fault_code")[0]
-
-
 def case_restore_after_error(r, report):
     report["init"] = r.initialize()
     r.step(1e-3)
