@@ -65,12 +65,13 @@ def test_rows_equal_the_getters_at_every_step(name):
             get = obj.get_real if kind == "Real" else obj.get_integer
             one_by_one = [get([vr])[0] for vr in vrs]  # a list: each output's own getter
             assert _same(obj._native_output_values(kind, vrs), one_by_one), (kind, k)
-            assert obj._fills[kind][1] is obj._rows[kind]  # the row answered, not the getters
+            assert obj._last_read[kind][1] is obj._table.rows[kind]  # the row answered, not the getters
         real, integer = obj._native_output_rows(obj._native_outputs("Real"), obj._native_outputs("Integer"))
         assert real == obj._native_output_values("Real", obj._native_outputs("Real"))
         assert integer == obj._native_output_values("Integer", obj._native_outputs("Integer"))
-        assert obj.do_step(k * 1e-3, 1e-3) is True
+        status = obj.do_step(k * 1e-3, 1e-3)
         held.append(getattr(obj._model, "held", False))
+        assert status == (int(Fmi2Status.warning) if held[-1] else True)  # a held step: fmi2Warning
     assert not [m.msg for m in obj.log_queue if m.status > Fmi2Status.warning]
     if "q1" in obj._input_names:
         assert held[10:13] == [True] * 3 and not any(held[:10] + held[13:])
@@ -120,7 +121,7 @@ def test_a_row_naming_other_outputs_is_refused():
     for cls in (Swapped, Short):
         with pytest.raises(TypeError, match=r"OUTPUT_ROWS\[.*expected the .* outputs in value-reference order"):
             cls(instance_name="bad")
-    assert RowToy(instance_name="good")._rows["Real"] is _ramp_row
+    assert RowToy(instance_name="good")._table.rows["Real"] is _ramp_row
 
 
 def test_a_failing_row_leaves_the_answer_to_the_getters_which_report_it():

@@ -344,7 +344,7 @@ def _make_reader(table: _Table, kind: str, vrs: tuple):
         many = attrgetter(*paths)
         if convert is None:
             return lambda adapter: list(many(adapter))
-        return lambda adapter: list(map(convert, many(adapter)))
+        return lambda adapter: [convert(x) for x in many(adapter)]
     chosen = tuple(getters[vr] for vr in vrs)
     if convert is None:
         return lambda adapter: [g(adapter) for g in chosen]
@@ -367,7 +367,15 @@ def _make_writer(table: _Table, vrs: tuple):
     if not names:
         return False
     names = tuple(names)
-    return lambda adapter, values: adapter.__dict__.update(zip(names, values))
+    n = len(names)
+
+    # a loop of dict stores (compiled with the adapter: C calls) rather than dict.update(zip()):
+    # set_real runs at every step, and this is about three times cheaper
+    def write(adapter, values):
+        d = adapter.__dict__
+        for i in range(n):
+            d[names[i]] = values[i]
+    return write
 
 
 def _tuplify(value: Any) -> Any:
@@ -694,7 +702,8 @@ class FmuAdapter(Fmi2Slave):
         if not self._fast_on:
             return None
         try:
-            f = self._reader(kind, vrs)
+            last = self._last_read[kind]
+            f = last[1] if last[0] is vrs else self._reader(kind, vrs)
             return None if f is None else f(self)
         except Exception:
             return None
@@ -750,7 +759,8 @@ class FmuAdapter(Fmi2Slave):
                    then=f"returned {_FAILED_VALUE['Real']!r} for them")
     def get_real(self, vrs):
         if self._fast_on:
-            f = self._reader("Real", vrs)
+            last = self._last_read["Real"]
+            f = last[1] if last[0] is vrs else self._reader("Real", vrs)
             if f is not None:
                 return f(self)
         g = self._real_get
