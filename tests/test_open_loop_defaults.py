@@ -6,8 +6,7 @@
 * Finite position inputs outside the plant's rails (an importer that starts its connections
   at 0) give the safe command: the controller's output at its start values (the nominal holding
   force at the start point); a step taken there freezes the integral states, logs one warning
-  per set of input values and returns fmi2Warning under the native shim (fmi2OK under
-  pythonfmu's binary); the getters return fmi2OK (fmucontainer treats anything else from
+  per set of input values and returns fmi2Warning; the getters return fmi2OK (fmucontainer treats anything else from
   fmi2GetReal as an error). Non-finite inputs stay fmi2Error.
 * Every FMU's defaults are the paper scenario's: the scenario without any parameter table gives
   the same results.csv, byte for byte.
@@ -16,7 +15,6 @@
 from __future__ import annotations
 
 import json
-import math
 import re
 import subprocess
 import sys
@@ -29,7 +27,6 @@ from biglide.dynamics import holding_forces, nominal_body
 from biglide.parameters import NOMINAL
 from biglide.trajectory import CircleTrajectory
 from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 - fixture
-from tests.conftest_native import binary_of, native_fmus  # noqa: F401 - fixture
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
@@ -128,11 +125,8 @@ def _warnings(run):
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
-@pytest.mark.parametrize("build", ["default-build", "native-build"])
-def test_inputs_outside_the_rails_give_the_safe_command(request, name, build):
-    fmus = request.getfixturevalue("project_fmus" if build == "default-build" else "native_fmus")
-    fmu = fmus[name]
-    native = binary_of(fmu) == "native"
+def test_inputs_outside_the_rails_give_the_safe_command(project_fmus, name):  # noqa: F811
+    fmu = project_fmus[name]
     integral = ("xi1", "xi2") if name == "BiglidePdcController" else ("z1", "z2")
     off = dict(q1=0.0787, q2=0.1543, dq1=0.001, dq2=-0.002)  # inside the rails, an error to integrate
     with FmuRun(fmu, "controller") as f:
@@ -151,16 +145,16 @@ def test_inputs_outside_the_rails_give_the_safe_command(request, name, build):
         assert f.get("saturated") == [0] and f.get("fault_code") == [0]
         assert _warnings(f) == []  # the getters do not log
         for _ in range(3):  # the same values three steps in a row: one message
-            assert _step(f, 1e-4) == (WARNING if native else 0)
+            assert _step(f, 1e-4) == WARNING
             assert f.get(*integral) == xi  # frozen
             assert f.get("fault_code") == [0]
         (msg,) = _warnings(f)
         for text in ("q1=0.0 m", "q2=0.0 m", "q1_ref=0.0 m", "q2_ref=0.0 m", "[0.0445, 0.0995] m",
                      "[0.1195, 0.1745] m", "safe command", f"Gamma1={before_any_step[0]!r} N",
-                     "integral states frozen", "fmi2Warning" if native else "fmi2OK"):
+                     "integral states frozen", "fmi2Warning"):
             assert text in msg, (text, msg)
         f.set(q1=0.001)  # other values: a second message
-        assert _step(f, 1e-4) == (WARNING if native else 0)
+        assert _step(f, 1e-4) == WARNING
         assert len(_warnings(f)) == 2 and "q1=0.001 m" in _warnings(f)[-1]
         # the loop closes: the law goes on from the frozen state, as if the held steps had not been
         starts = _starts(fmu)
@@ -177,33 +171,23 @@ def test_inputs_outside_the_rails_give_the_safe_command(request, name, build):
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
-@pytest.mark.parametrize("build", ["default-build", "native-build"])
-def test_non_finite_inputs_stay_errors(request, name, build):
-    """fmi2Error from the getter (the native shim returns the worst status logged during a
-    call; pythonfmu's binary: fmi2OK, NaN and the logged error) and from the step."""
-    from tests.conftest_native import error_status
-
-    fmus = request.getfixturevalue("project_fmus" if build == "default-build" else "native_fmus")
-    fmu = fmus[name]
-    native = binary_of(fmu) == "native"
+def test_non_finite_inputs_stay_errors(project_fmus, name):  # noqa: F811
+    """fmi2Error from the getter (the binary returns the worst status logged during a call) and
+    from the step, fault_code 2."""
+    fmu = project_fmus[name]
     for bad in (float("nan"), float("inf"), float("-inf")):
         with FmuRun(fmu, "controller") as f:
             assert f.initialize() == 0
             f.set(q1=bad, q2=0.0)  # q2 outside the rails too: non-finite wins
-            assert _get_status(f, "Gamma1") == (ERROR if native else 0)
+            assert _get_status(f, "Gamma1") == ERROR
             assert any("must be a finite real number" in m for m in f.messages("error"))
-            if native:  # the instance is in the error state: calls are refused
-                assert _status(f, "fmi2DoStep", 0.0, 1e-4, 1) == ERROR
-            else:
-                assert math.isnan(f.get("Gamma1")[0])
-                f.set(q1=0.0)  # finite, outside the rails: the safe command, fmi2OK
-                assert _get_status(f, "Gamma1") == 0
+            # the instance is in the error state: calls are refused
+            assert _status(f, "fmi2DoStep", 0.0, 1e-4, 1) == ERROR
         with FmuRun(fmu, "controller") as f:
             assert f.initialize() == 0
             f.set(q1=bad)
-            assert _step(f, 1e-4) == error_status(fmu)
-            if not native:
-                assert f.get("fault_code") == [2]
+            assert _step(f, 1e-4) == ERROR
+            assert f.get("fault_code") == [2]
 
 
 # -- the scenario without parameters is the paper's run ----------------------------------------------
