@@ -5,8 +5,7 @@ tests/c_host/fmi2_loop.c, a Gauss-Seidel master in C, runs the paper's closed lo
 The native binary (the default build) needs nothing from its host: the C hosts run in a
 minimal environment (``env -i`` with only ``PATH``: no ``LD_PRELOAD``, no ``PYTHONHOME``, no
 ``PYTHONPATH``), the FMU finds the interpreter recorded at its build and configures its home
-(docs/using-the-fmus.md). pythonfmu's binary does not link libpython: a C host must preload it
-(``LD_PRELOAD=<libpython3.X.so>``), and without it the FMU does not load.
+(docs/using-the-fmus.md).
 
 The host's values equal, bit for bit, those of the same calls made from Python through fmpy,
 and the C master's closed loop equals ``cosim run`` of the paper's scenario.
@@ -191,30 +190,23 @@ def test_plant_moves_in_the_c_host(host, plant_fmu):  # noqa: F811
     assert values[vr["Gamma1_applied"]] == 3.0
 
 
-def test_without_libpython_preloaded_only_pythonfmus_binary_fails_to_load(host, any_plant_fmu):  # noqa: F811
-    """In a minimal environment (no LD_PRELOAD, no PYTHONHOME) the native binary loads, finds its
-    Python and runs; pythonfmu's binary fails at dlopen (exit status 2)."""
+def test_without_libpython_preloaded_the_fmu_loads_and_runs(host, any_plant_fmu):  # noqa: F811
+    """In a minimal environment (no LD_PRELOAD, no PYTHONHOME) the binary loads, finds its
+    Python and runs."""
     directory, md = _extract(any_plant_fmu)
     proc = run_host(host, directory, md, {}, [], env=minimal_environment())
-    if binary_of(any_plant_fmu) == "native":
-        assert proc.returncode == 0, (proc.stdout, proc.stderr)
-        assert proc.stdout.splitlines()[-1] == f"done {STEPS}"
-    else:
-        assert proc.returncode == 2
-        assert "undefined symbol: _Py" in proc.stderr or "undefined symbol: Py" in proc.stderr, \
-            proc.stderr
+    assert proc.returncode == 0, (proc.stdout, proc.stderr)
+    assert proc.stdout.splitlines()[-1] == f"done {STEPS}"
 
 
 def test_a_plant_fault_in_the_c_host_is_reported(host, any_plant_fmu):  # noqa: F811
-    """Driven out of its workspace, the plant's fmi2DoStep returns fmi2Discard (pythonfmu's
-    binary) or fmi2Error (the native shim) with the cause logged; the host terminates cleanly
-    (exit status 1, no signal)."""
+    """Driven out of its workspace, the plant's fmi2DoStep returns fmi2Error with the cause
+    logged; the host terminates cleanly (exit status 1, no signal)."""
     directory, md = _extract(any_plant_fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     proc = run_host(host, directory, md, {vr["Gamma1"]: -50.0, vr["Gamma2"]: 50.0}, [])
     assert proc.returncode == 1, (proc.returncode, proc.stdout, proc.stderr)
-    expected = "error" if binary_of(any_plant_fmu) == "native" else "discard"
-    assert f"fail fmi2DoStep {expected}" in proc.stdout
+    assert "fail fmi2DoStep error" in proc.stdout
     assert "left the rails' stroke" in proc.stdout
 
 
@@ -245,8 +237,6 @@ def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, t
 
     from fmpy import read_model_description
 
-    if binary_of(project_fmus["BiglidePlant"]) != "native":
-        pytest.skip("pythonfmu's binary needs libpython preloaded in a C host")
     scenario = tomllib.loads((ROOT / "scenarios" / "paper.toml").read_text())
     sim = scenario["simulation"]
     order = sim["order"]

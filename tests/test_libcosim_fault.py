@@ -3,9 +3,7 @@ error carrying the FMU's message, and the host process does not crash.
 
 The plant is pushed out of its workspace by constant forces (Gamma1 = -50 N, Gamma2 = +50 N):
 after ~32 ms its step fails; the FMU logs the cause with fmi2Error status and returns
-fmi2Discard with pythonfmu's binary (it cannot return fmi2Error from a step, see docs/fmus.md),
-fmi2Error with the native FMI shim; libcosim stops and logs the FMU's message. Run with the
-plant of the default build and with one built with the native shim. The host runs in a subprocess so that a
+fmi2Error; libcosim stops and logs the FMU's message. The host runs in a subprocess so that a
 crash (a signal) fails this test instead of killing the suite; after the fault the same
 process tears the execution down, runs a second, healthy system and exits normally.
 """
@@ -20,7 +18,7 @@ from pathlib import Path
 from cosim import importers
 from cosim.ssp import write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
-from tests.conftest_native import any_plant_fmu, binary_of, native_fmus, native_plant_fmu  # noqa: F401
+from tests.conftest_native import any_plant_fmu, native_fmus, native_plant_fmu  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,12 +66,11 @@ def test_plant_fault_in_libcosim_is_an_error_not_a_crash(tmp_path, any_plant_fmu
     from cosim import master
 
     plant_fmu = any_plant_fmu
-    native = binary_of(plant_fmu) == "native"
     faulty = _scenario(tmp_path, plant_fmu, "faulty", "Gamma1 = -50.0, Gamma2 = 50.0", 1.0)
     healthy = _scenario(tmp_path, plant_fmu, "healthy", "Gamma1 = 0.0, Gamma2 = 0.0", 0.05)
     ours = master.run(faulty)
-    # our master: fmi2Discard -> "diverged", fmi2Error -> "error"
-    assert ours.status == ("error" if native else "diverged") and "left the rails' stroke" in ours.message
+    # our master: fmi2Error -> "error"
+    assert ours.status == "error" and "left the rails' stroke" in ours.message
     faulty_ssp = ssp_write.export(faulty, tmp_path / "faulty.ssp")
     healthy_ssp = ssp_write.export(healthy, tmp_path / "healthy.ssp")
 
@@ -86,9 +83,8 @@ def test_plant_fault_in_libcosim_is_an_error_not_a_crash(tmp_path, any_plant_fmu
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     assert report["raised"], report
     msg = report["message"]
-    # libcosim's own error (fmi2Discard: "Step not complete"; fmi2Error: "Model error: <the FMU's
-    # last error message>") ...
-    assert ("Model error" if native else "Step not complete") in msg and "plant" in msg, msg
+    # libcosim's own error (fmi2Error: "Model error: <the FMU's last error message>") ...
+    assert "Model error" in msg and "plant" in msg, msg
     # ... carrying the FMU's message: cause, time and state
     assert "left the rails' stroke" in msg and "WorkspaceError" in msg and "State: q=(" in msg
     # mid-run, where our master stopped too

@@ -90,15 +90,11 @@ def test_native_binary_in_each_built_fmu(native_fmus, tmp_path):  # noqa: F811
 
 
 def test_the_default_build_records_its_binary(project_fmus):  # noqa: F811
-    import os
+    from fmus import DEFAULT_BINARY
 
-    from fmus import BINARY_ENV, DEFAULT_BINARY
-
-    chosen = os.environ.get(BINARY_ENV) or DEFAULT_BINARY
+    assert DEFAULT_BINARY == "native"  # the one binary
     for fmu in project_fmus.values():
-        assert binary_of(fmu) in ("native", "pythonfmu")
-        if chosen != "auto":
-            assert binary_of(fmu) == chosen
+        assert binary_of(fmu) == "native"
 
 
 # -- a tiny test FMU whose callbacks misbehave -------------------------------------------------------

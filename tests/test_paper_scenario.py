@@ -182,9 +182,8 @@ def test_lost_robot_diverges_with_partial_results(scenario_dir, tmp_path):
 
 
 def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
-    """Without the stop condition the plant itself fails when it leaves its rails (fmi2Error
-    with the native FMI shim, fmi2Discard + fault_code 2 with pythonfmu's binary): exit 1,
-    status recorded, a readable partial results.csv that ends at the fault time."""
+    """Without the stop condition the plant itself fails when it leaves its rails (fmi2Error):
+    exit 1, status recorded, a readable partial results.csv that ends at the fault time."""
     text = (scenario_dir / "paper.toml").read_text()
     assert "stop_condition" in text
     bare = tmp_path / "paper_no_stop.toml"
@@ -195,8 +194,7 @@ def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
     assert p.returncode == 1, p.stderr
     assert "plant" in p.stderr and "WorkspaceError" in p.stderr
     m = _metrics(out)
-    assert m["status"] in ("error", "diverged")
-    assert m["status"] == ("error" if _native(scenario_dir) else "diverged")
+    assert m["status"] == "error"
     assert m["failed_instance"] == "plant"
     assert 0.05 < m["stop_time"] < 0.15
     assert "WorkspaceError" in m["message"]
@@ -205,15 +203,6 @@ def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
     assert len(d["time"]) == m["steps"] + 1
     assert all(math.isfinite(v) for v in d["plant.x"])
     assert "WorkspaceError" in (out / "fmu_messages.log").read_text()
-
-
-def _native(scenario_dir) -> bool:
-    """Whether the session's plant FMU carries the native FMI shim (its build_info says)."""
-    from cosim.fmubuild import read_build_info
-
-    text = (scenario_dir / "paper.toml").read_text()
-    plant = [ln for ln in text.splitlines() if "BiglidePlant.fmu" in ln][0].split('"')[1]
-    return (read_build_info(Path(plant)) or {}).get("binary") == "native"
 
 
 @pytest.mark.parametrize("controller", ["pdc", "ctc"])
