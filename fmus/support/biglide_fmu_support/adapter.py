@@ -354,9 +354,9 @@ def _make_reader(table: _Table, kind: str, vrs: tuple):
 def _make_writer(table: _Table, vrs: tuple):
     """``f(adapter, values)``: what the setters of the Real inputs ``vrs`` do one after the
     other (a later duplicate reference wins), or False if a reference is not a Real input set
-    as a plain instance attribute (set_real then calls the setters). One ``dict.update`` of the
-    instance's attributes: the inputs are plain attributes (no class descriptor, checked when
-    the table is built), so this is what ``setattr`` does for each, in C."""
+    as a plain instance attribute (set_real then calls the setters). Stores into the instance's
+    ``__dict__``: the inputs are plain attributes (no class descriptor, checked when the table is
+    built), so this is what ``setattr`` does for each."""
     attrs = table.input_attrs
     names = []
     for vr in vrs:
@@ -542,10 +542,11 @@ class FmuAdapter(Fmi2Slave):
     #: Optional batch reads of ALL the outputs of one type, ``{"Real": (names, row), ...}``:
     #: ``row(adapter)`` returns their values as a list in value-reference order (the order of
     #: ``VARIABLES``), equal to what their getters return; ``names`` lists those outputs, in
-    #: that order (checked when an instance is made: a mismatch is a TypeError). Used in step
-    #: mode for the native runtime's reads of all the outputs of that type
-    #: (:meth:`_native_output_values`) in place of the getters, so that a compiled model can
-    #: give them in one C call; any failure falls back to the getters' path, which reports it.
+    #: that order (checked when the class's table is built, at its first instance: a mismatch is
+    #: a TypeError). In step mode the reader of all the outputs of that type (every read of
+    #: them: the getters and the native runtime's, :func:`_make_reader`), so that a compiled
+    #: model can give them in one C call; any failure falls back to the getters' loop, which
+    #: reports it.
     OUTPUT_ROWS: dict = {}
 
     #: Incremented by every fmi2Set* call: lets a model cache what it computes from the inputs.
