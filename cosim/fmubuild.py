@@ -732,6 +732,10 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
         raise BuildError(f"{spec.model_name}: compile={spec.compile!r}: expected one of "
                          f"{', '.join(COMPILE_MODES)}")
     binary = resolve_binary(spec.binary)
+    if binary != "native" and any(r.name == "biglide_fmu_support" for r in resources):
+        # its do_step returns FMI statuses (ints), which pythonfmu's glue would read as booleans
+        raise BuildError(f"{spec.model_name}: the project's adapter (biglide_fmu_support) runs under "
+                         f"the native binary only (binary={binary!r}); docs/fmus.md, \"The FMUs' binary\"")
     if spec.fmi_version == 3 and binary != "native":
         raise BuildError(f"{spec.model_name}: an FMI 3.0 FMU needs the native binary (a C compiler "
                          f"and the Python headers); pythonfmu 0.7's binary is FMI 2.0 only")

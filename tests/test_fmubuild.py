@@ -52,10 +52,34 @@ class {name}(FmuAdapter):
 '''
 
 
+#: A plain pythonfmu slave (no adapter): what the generic builder still builds with pythonfmu's
+#: binary.
+PLAIN = """
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class PlainGain(Fmi2Slave):
+    description = "y = 2 u"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 0.0
+        self.y = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input, description="input", start=0.0))
+        self.register_variable(Real("y", causality=Fmi2Causality.output, description="output"))
+
+    def do_step(self, current_time, step_size):
+        self.y = 2.0 * self.u
+        return True
+"""
+
+
 def toy_spec(tmp_path: Path, name="ToyGain", yunit="N.s", deps=None) -> FmuSpec:
     script = tmp_path / f"toy_{name.lower()}_fmu.py"
     script.write_text(textwrap.dedent(TOY.format(name=name, yunit=yunit)))
-    return FmuSpec(name, script, (fmus.SUPPORT_PACKAGE,), deps if deps is not None else {"ku": ("u",)})
+    # the adapter runs under the native binary only (docs/fmus.md, "The FMUs' binary")
+    return FmuSpec(name, script, (fmus.SUPPORT_PACKAGE,), deps if deps is not None else {"ku": ("u",)},
+                   binary="native")
 
 
 def test_parse_unit():
@@ -107,7 +131,7 @@ def test_cache_and_force(tmp_path):
     mtime = p.stat().st_mtime_ns
     assert build_fmu(spec, tmp_path / "out") == p and p.stat().st_mtime_ns == mtime  # cached
     assert build_fmu(spec, tmp_path / "out", force=True) == p and p.stat().st_mtime_ns != mtime
-    spec2 = FmuSpec(spec.model_name, spec.script, spec.resources, {})  # other dependencies
+    spec2 = FmuSpec(spec.model_name, spec.script, spec.resources, {}, binary="native")  # other dependencies
     build_fmu(spec2, tmp_path / "out")
     assert read_build_info(p)["digest"] != info["digest"]
     assert not list((tmp_path / "out").glob("*.part"))
@@ -191,11 +215,11 @@ def test_adapter_in_process_catches_everything(tmp_path):
     obj.enter_initialization_mode()
     obj.exit_initialization_mode()
     obj.set_real([vr["u"]], [1.0])
-    assert obj.do_step(0.0, 0.1) is False  # ZeroDivisionError inside the model
+    assert obj.do_step(0.0, 0.1) == 3  # fmi2Error: a ZeroDivisionError inside the model
     assert obj.get_integer([vr["fault_code"]]) == [2]
     (msg,) = [m.msg for m in obj.log_queue]
     assert "ZeroDivisionError" in msg and "Traceback" in msg and "u=1.0" in msg
-    assert obj.do_step(0.1, 0.1) is False  # latched
+    assert obj.do_step(0.1, 0.1) == 3  # latched
     assert obj.get_real([vr["y"], 12345]) [0] == 0.0  # bad vr -> NaN, logged, no exception
     obj.set_real([vr["y"]], [3.0])  # output: refused, logged
     obj._set_fmu_state(("garbage",))  # refused, logged
@@ -220,15 +244,23 @@ def test_binary_option(tmp_path):
     theirs = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /
               "libpythonfmu-export.so").read_bytes()
     spec = toy_spec(tmp_path, name="ToyBinary")
-    p = build_fmu(spec, tmp_path / "py")  # FmuSpec's default: pythonfmu's
-    assert read_build_info(p)["binary"] == "pythonfmu" and _linux_so(p, "ToyBinary") == theirs
+    # the adapter under pythonfmu's binary: refused before anything is built (its do_step
+    # returns FMI statuses, which pythonfmu's glue would read as booleans)
+    with pytest.raises(BuildError, match=r"ToyBinary: the project's adapter \(biglide_fmu_support\) runs "
+                                         r"under the native binary only \(binary='pythonfmu'\)"):
+        build_fmu(dataclasses.replace(spec, binary="pythonfmu"), tmp_path / "refused")
+    assert not (tmp_path / "refused").exists()
+    # a plain pythonfmu script (no adapter) still gets pythonfmu's binary, FmuSpec's default
+    plain = tmp_path / "plain_gain_fmu.py"
+    plain.write_text(textwrap.dedent(PLAIN))
+    p = build_fmu(FmuSpec("PlainGain", plain), tmp_path / "py")
+    assert read_build_info(p)["binary"] == "pythonfmu" and _linux_so(p, "PlainGain") == theirs
     if native_toolchain() is None:
         pytest.skip("no C compiler / Python headers")
     n = build_fmu(dataclasses.replace(spec, binary="native"), tmp_path / "native")
     info = read_build_info(n)
     assert info["binary"] == "native" and info["native"]["python"] == f"{sys.version_info[0]}.{sys.version_info[1]}"
     assert _linux_so(n, "ToyBinary") != theirs
-    assert info["digest"] != read_build_info(p)["digest"]
     with FmuRun(n, instance_name="toy") as r:  # the same behaviour through the shim
         assert r.initialize(k=3.0) == 0
         r.set(u=2.0)
@@ -252,9 +284,9 @@ def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
     spec = toy_spec(tmp_path, name="ToyNoCc")
     with pytest.raises(BuildError, match="needs a C compiler"):
         build_fmu(dataclasses.replace(spec, binary="native"), tmp_path / "out")
-    with pytest.warns(RuntimeWarning, match="pythonfmu's binary"):
-        p = build_fmu(dataclasses.replace(spec, binary="auto"), tmp_path / "out")
-    assert read_build_info(p)["binary"] == "pythonfmu"
+    with pytest.warns(RuntimeWarning, match="pythonfmu's binary"), \
+            pytest.raises(BuildError, match="runs under the native binary only"):
+        build_fmu(dataclasses.replace(spec, binary="auto"), tmp_path / "out")
     with pytest.raises(BuildError, match="expected one of"):
         build_fmu(dataclasses.replace(spec, binary="fast"), tmp_path / "out")
 
