@@ -1,4 +1,4 @@
-"""Shared adapter code for the project's pythonfmu FMUs.
+"""Shared adapter code for the project's FMUs (pythonfmu slaves run by the native binary).
 
 This package is bundled into the ``resources/`` of every FMU built by :mod:`cosim.fmubuild`
 under the name ``biglide_fmu_support`` (a name unique to this project: pythonfmu caches helper
@@ -18,7 +18,7 @@ Usage (one FMU script = one table + a few hooks)::
         def _create_model(self): return Model(self.k)          # from the current parameters
         def _advance(self, t, h): self._model.step(h, self.u)   # one call into the model
 
-See :class:`FmuAdapter` for the contract and docs/fmus.md for the pythonfmu traps it handles.
+See :class:`FmuAdapter` for the contract and docs/fmus.md for the binary that runs it.
 """
 
 # Import every submodule now: a later FMU in the same interpreter must not need this package's
