@@ -40,7 +40,6 @@ import inspect
 import json
 import os
 import re
-import sys
 import traceback
 from abc import abstractmethod
 from enum import IntEnum
