@@ -24,14 +24,14 @@ ROOT = Path(__file__).resolve().parents[1]
 _CHILD = r"""
 import statistics, sys, time
 from benchmarks.bench_cosim import _scenario
-from cosim import master
+import cosim
 
 d, controller = sys.argv[1], sys.argv[2]
 run, one = _scenario(controller, 0.5, fmu_dir=d), _scenario(controller, 1e-3, fmu_dir=d)
-master.run(run)
+cosim.run(run)
 loops = []
 for _ in range(7):
-    t0 = time.perf_counter(); r = master.run(run); t1 = time.perf_counter(); master.run(one)
+    t0 = time.perf_counter(); r = cosim.run(run); t1 = time.perf_counter(); cosim.run(one)
     t2 = time.perf_counter()
     assert r.ok, r.message
     loops.append((t1 - t0) - (t2 - t1))

@@ -4,7 +4,7 @@ Measured in one run, interleaved (a block = one co-simulation run, then one in-p
 the same models), medians over blocks:
 
 * ``co-simulation``: ``scenarios/paper.toml`` (PDC) or ``paper_ctc.toml`` with ``--eps 1e-3``
-  through :func:`cosim.master.run`, exactly as ``cosim run`` does (3 FMUs, Gauss-Seidel,
+  through :func:`cosim.run`, exactly as ``cosim run`` does (3 FMUs, Gauss-Seidel,
   35 (PDC) or 26 (CTC) recorded variables at every step). The wall time of a run includes
   instantiating and initialising the three FMUs; the stepping loop alone is the run minus a
   one-step run of the same scenario (same set-up cost).
@@ -35,7 +35,7 @@ def _scenario(controller: str, duration: float | None = None, fmu_dir: str | Pat
     """The paper's scenario at EPS, validated; its FMUs built if out of date, or (``fmu_dir``)
     the ones in that directory, as they are (e.g. built from an older commit)."""
     from cosim import scenario as sc
-    from cosim.cli import build_missing
+    from cosim.scenario.prepare import build_missing
 
     s = sc.load(ROOT / "scenarios" / "paper.toml")
     s = sc.apply_option(s, "controller", controller)
@@ -52,11 +52,11 @@ def _scenario(controller: str, duration: float | None = None, fmu_dir: str | Pat
 
 
 def _cosim(controller: str, duration: float | None = None):
-    from cosim import master
+    import cosim
 
     s = _scenario(controller, duration)
     t0 = time.perf_counter()
-    r = master.run(s)
+    r = cosim.run(s)
     wall = time.perf_counter() - t0
     if not r.ok:
         raise RuntimeError(f"co-simulation failed: {r.message}")

@@ -1,7 +1,7 @@
 """Iterated algebraic loops against the delay: the paper's scenario (PDC) at eps = 1 ms.
 
 Interleaved blocks (one ``coupling = "delay"`` run, then one ``"iterate"`` run of
-``scenarios/paper.toml --eps 1e-3`` through :func:`cosim.master.run`), medians over blocks;
+``scenarios/paper.toml --eps 1e-3`` through :func:`cosim.run`), medians over blocks;
 the stepping loop alone is a run minus a one-step run of the same scenario (same set-up).
 Reports the ratio iterate / delay and the loop evaluations per communication point.
 """
@@ -18,8 +18,8 @@ EPS = 1e-3
 
 def _scenario(coupling: str, duration: float | None = None):
     from cosim import scenario as sc
-    from cosim.cli import build_missing
-    from cosim.coupling import set_coupling
+    from cosim.scenario.prepare import build_missing
+    from cosim.scenario.coupling import set_coupling
 
     s = sc.load(ROOT / "scenarios" / "paper.toml")
     s = sc.apply_option(s, "eps", EPS)
@@ -32,11 +32,11 @@ def _scenario(coupling: str, duration: float | None = None):
 
 
 def _run(coupling: str, duration: float | None = None):
-    from cosim import master
+    import cosim
 
     s = _scenario(coupling, duration)
     t0 = time.perf_counter()
-    r = master.run(s)
+    r = cosim.run(s)
     wall = time.perf_counter() - t0
     if not r.ok:
         raise RuntimeError(f"{coupling}: {r.message}")

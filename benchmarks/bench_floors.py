@@ -61,7 +61,7 @@ import sys, time, json
 sys.path.insert(0, sys.argv[1])
 import numpy as np
 from biglide import plots
-from cosim.results import read_csv
+from cosim.observer.results import read_csv
 from cosim.scenario import load
 plots.preload()
 cols = read_csv(sys.argv[2]); t = cols.pop("time")

@@ -2,7 +2,7 @@
 
 ``scenarios/paper.toml`` (trajectory, PDC controller, plant; base step 0.1 ms, 0.5 s) is
 exported with ``cosim export-ssp`` twice, as written (Gauss-Seidel) and with ``--master
-jacobi``; each run is one fresh Python process (``cosim.importers.run_isolated``), the
+jacobi``; each run is one fresh Python process (``cosim.ssp.importers.run_isolated``), the
 importers alternate, repetitions are interleaved and the medians reported:
 
 * ``cosim (jacobi)``: our master, the same algorithm as libcosim's fixed-step one;
@@ -31,12 +31,13 @@ if str(ROOT) not in sys.path:
 
 
 def _paper_or_stand_in(tmp: Path):
-    from cosim import cli, scenario
+    from cosim.scenario.prepare import build_missing
+    from cosim import scenario
 
     paper = ROOT / "scenarios" / "paper.toml"
     if paper.exists():
         s = scenario.load(paper)
-        cli.build_missing(s)
+        build_missing(s)
         scenario.validate(s)
         return s, "scenarios/paper.toml"
     from fmus import build_all
@@ -47,7 +48,8 @@ def _paper_or_stand_in(tmp: Path):
 
 
 def bench_importers(quick: bool = False) -> dict:
-    from cosim import importers, scenario
+    from cosim.ssp import importers
+    from cosim import scenario
     from cosim.ssp import write as ssp_write
 
     reps = 1 if quick else 3

@@ -36,17 +36,17 @@ void cg_stop(void) { CALLGRIND_STOP_INSTRUMENTATION; CALLGRIND_DUMP_STATS; }
 DRIVER = r"""
 import sys
 from benchmarks.bench_cosim import _scenario
-from cosim import master
+import cosim
 fmu_dir, controller, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
 s = _scenario(controller, duration, fmu_dir=fmu_dir)
 from benchmarks.instructions_hook import hook
-r = master.run(s, progress=hook, progress_every=10 ** 9)
+r = cosim.run(s, progress=hook, progress_every=10 ** 9)
 assert r.ok, r.message
 """
 
 
 def _marker(tmp: Path) -> Path | None:
-    from cosim.buildenv import c_compiler
+    from cosim.build.buildenv import c_compiler
 
     cc = c_compiler()
     if cc is None or shutil.which("valgrind") is None:

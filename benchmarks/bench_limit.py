@@ -3,12 +3,12 @@
 Three ways to run the paper's scenario at epsilon_t = 1 ms (PDC and CTC, 0.5 s), timed in
 interleaved blocks (medians):
 
-* ``co-simulation``: ``scenarios/paper.toml --eps 1e-3`` through :func:`cosim.master.run`
+* ``co-simulation``: ``scenarios/paper.toml --eps 1e-3`` through :func:`cosim.run`
   (3 FMUs with their compiled models, Gauss-Seidel, every step recorded); the stepping loop is
   the run minus a one-step run (as ``bench_cosim``).
 * ``pure``: :func:`benchmarks.limit_loop.run` on the pure-Python models (``biglide``).
 * ``limit``: the same function and the same models compiled by Cython from the same source
-  (:mod:`cosim.fmucompile`, the modules the FMUs ship compiled, ``fmus.COMPILED_MODULES``,
+  (:mod:`cosim.build.fmucompile`, the modules the FMUs ship compiled, ``fmus.COMPILED_MODULES``,
   plus the loop), in a copy of the package named ``biglide_limit`` (one process holds both).
 
 The three give the same trajectory bit for bit (checked). The calls between the compiled loop
@@ -36,7 +36,7 @@ def _compiled_copy(tmp: Path) -> str:
     """biglide copied to tmp/biglide_limit, its hot modules and the loop compiled there."""
     import biglide
     import fmus
-    from cosim.fmucompile import compile_sources, extension_suffix
+    from cosim.build.fmucompile import compile_sources, extension_suffix
 
     pkg = tmp / LIMIT_PACKAGE
     shutil.copytree(Path(biglide.__file__).parent, pkg,

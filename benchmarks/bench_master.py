@@ -2,13 +2,13 @@
 
 Four instances of the test FMU ``CosimTestLag`` (tests/fmus_src, one exponential per step) in
 a chain (3 connections), 3 recorded variables, 20 000 base steps, through
-:func:`cosim.master.run` with Gauss-Seidel and with Jacobi; against the same FMI calls (the
+:func:`cosim.run` with Gauss-Seidel and with Jacobi; against the same FMI calls (the
 gets, sets and doSteps the master makes per base step) made raw in a bare Python loop. The
 difference is what the master adds: the schedule, the transfers' bookkeeping, the status
 checks, the NaN checks and the recording.
 
 The FMU is built with pythonfmu's binary into a temporary directory. Interleaved blocks,
-medians. Uses only the public API (``scenario.load``, ``master.run``), so that the same file
+medians. Uses only the public API (``scenario.load``, ``cosim.run``), so that the same file
 measures another checkout of the master (``PYTHONPATH=<checkout>``).
 Register in ``benchmarks/run.py``: ``"master_loop": "benchmarks.bench_master:bench_master_loop"``.
 """
@@ -100,7 +100,8 @@ def bench_master_loop(quick: bool = False) -> dict:
     from fmpy import extract, read_model_description
     from pythonfmu import FmuBuilder
 
-    from cosim import master, scenario
+    from cosim import scenario
+    import cosim
 
     n_steps = 2_000 if quick else N_STEPS
     blocks = 2 if quick else 7
@@ -117,12 +118,12 @@ def bench_master_loop(quick: bool = False) -> dict:
         for _ in range(blocks):
             for alg, (s, s1) in systems.items():
                 t0 = time.perf_counter()
-                r = master.run(s)
+                r = cosim.run(s)
                 wall = time.perf_counter() - t0
                 if not r.ok:
                     raise RuntimeError(f"{alg}: {r.message}")
                 t0 = time.perf_counter()
-                master.run(s1)  # the same set-up, one step: what the loop does not cost
+                cosim.run(s1)  # the same set-up, one step: what the loop does not cost
                 wall -= time.perf_counter() - t0
                 per_step[alg].append(wall / (n_steps - 1))
             per_step["raw"].append(_raw_loop(md, unzip_dir, n_steps))

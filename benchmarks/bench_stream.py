@@ -1,8 +1,8 @@
 """Streaming results against keeping them: the paper's scenario (PDC) at eps = 0.1 ms, 0.5 s,
 5001 rows of 35 variables.
 
-Interleaved blocks: ``master.run`` keeping the rows (then ``results.write_result_csv``, as
-``cosim run`` does), and ``master.run`` with a :class:`cosim.observer.stream.CsvSink` (the
+Interleaved blocks: ``cosim.run`` keeping the rows (then ``results.write_result_csv``, as
+``cosim run`` does), and ``cosim.run`` with a :class:`cosim.observer.stream.CsvSink` (the
 rows written as the run goes: the same bytes) and with a
 :class:`cosim.observer.stream.ParquetSink`. Medians over blocks. The overhead is the streamed
 run against the kept run's stepping loop alone, and against run + write; besides wall times,
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _scenario():
     from cosim import scenario as sc
-    from cosim.cli import build_missing
+    from cosim.scenario.prepare import build_missing
 
     s = sc.load(ROOT / "scenarios" / "paper.toml")
     build_missing(s)
@@ -52,7 +52,8 @@ def _timed(out: list, run):
 
 
 def bench_stream(quick: bool = False) -> dict:
-    from cosim import master, results
+    from cosim.observer import results
+    import cosim
     from cosim.observer import stream
 
     blocks = 3 if quick else 21
@@ -63,12 +64,12 @@ def bench_stream(quick: bool = False) -> dict:
         d = Path(d)
         for _ in range(blocks):
             t0 = time.perf_counter()
-            r = _timed(runs["kept"], lambda: master.run(s))
+            r = _timed(runs["kept"], lambda: cosim.run(s))
             results.write_result_csv(r, d / "kept.csv")
             kept_write.append(time.perf_counter() - t0)
-            _timed(runs["csv"], lambda: master.run(
+            _timed(runs["csv"], lambda: cosim.run(
                 s, sinks=[stream.CsvSink(d / "results.csv", s.record)]))
-            _timed(runs["parquet"], lambda: master.run(
+            _timed(runs["parquet"], lambda: cosim.run(
                 s, sinks=[stream.ParquetSink(d / "results.parquet", s.record)]))
         same = (d / "kept.csv").read_bytes() == (d / "results.csv").read_bytes()
 

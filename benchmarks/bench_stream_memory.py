@@ -43,7 +43,7 @@ def peak(duration: float, plots: bool, out: Path) -> tuple[float, float]:
     --stream -d DURATION`` (``--no-plots`` unless ``plots``)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.run(
-        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim.cli", "run",
+        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim", "run",
          str(ROOT / "scenarios" / "paper.toml"), "--stream", "-d", f"{duration:g}", "-q",
          *([] if plots else ["--no-plots"]), "--output-dir", str(out)],
         env=env, capture_output=True, text=True)

@@ -6,7 +6,7 @@ commit and the FMUs built from it with that tree on ``PYTHONPATH``).
     PYTHONPATH=/tmp/base .venv/bin/python -c "import fmus; fmus.build_all('/tmp/base_fmus')"
     BIGLIDE_BENCH_BASE_TREE=/tmp/base:/tmp/base_fmus .venv/bin/python benchmarks/run.py trees
 
-Each run is one process (``PYTHONPATH`` = its checkout) timing ``master.run`` of
+Each run is one process (``PYTHONPATH`` = its checkout) timing ``cosim.run`` of
 ``scenarios/paper.toml`` (PDC and CTC at 1 ms, PDC at 0.1 ms) for a short and a long duration;
 the per-step cost is their difference over the steps between, so the set-up cancels. The two
 checkouts alternate ``rounds`` times (5; 2 with --quick); medians.
@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 _RUN = r"""
 import json, sys, time
 from pathlib import Path
-from cosim import scenario as sc, master
+from cosim import scenario as sc
+import cosim
 root, controller, eps, duration, fmu_dir = sys.argv[1:6]
 s = sc.load(root + "/scenarios/paper.toml")
 s = sc.apply_option(s, "controller", controller)
@@ -37,7 +38,7 @@ for f in s.fmus.values():
     f.path = Path(fmu_dir) / f.path.name
 sc.validate(s)
 t = time.perf_counter()
-r = master.run(s)
+r = cosim.run(s)
 w = time.perf_counter() - t
 assert r.ok, r.message
 print(json.dumps(w))
@@ -82,7 +83,7 @@ def bench_trees(quick: bool = False) -> dict:
             label = f"{ctrl.upper()} eps={eps:g}: {name}"
             figures[f"{label}, per step"] = (per[name] * 1e6, "us")
             figures[f"{label}, stepping-loop RTF"] = (eps / per[name], "")
-            figures[f"{label}, master.run of {long:g} s, RTF"] = (long / med[(name, ctrl, eps, long)], "")
+            figures[f"{label}, cosim.run of {long:g} s, RTF"] = (long / med[(name, ctrl, eps, long)], "")
         figures[f"{ctrl.upper()} eps={eps:g}: base / this checkout, per step"] = \
             (per["base"] / per["this checkout"], "")
     return {"figures": figures,

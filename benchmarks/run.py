@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     # ends the process without the FMU libraries' destructors when they are loaded (pythonfmu
-    # 0.7.0's is a use-after-free at exit: cosim.master.exit_process)
-    from cosim.master import exit_process
+    # 0.7.0's is a use-after-free at exit: cosim.exit_process)
+    from cosim.fmi.files import exit_process
 
     exit_process(main())

@@ -11,7 +11,6 @@ exist yet are skipped by :func:`build_all` (the FMUs arrive one by one).
 from __future__ import annotations
 
 import importlib.util
-import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +36,7 @@ BINARY_ENV = "BIGLIDE_FMU_BINARY"
 UNSIGNED_INTEGERS = ("fault_code", "premise_violation", "premise_violations", "saturated", "mode",
                      "profile", "design")
 #: The model's modules that carry Cython declarations: shipped compiled as well as in source
-#: (cosim/fmucompile.py; ``$BIGLIDE_FMU_COMPILE`` = auto | on | off, default auto).
+#: (cosim/build/fmucompile.py; ``$BIGLIDE_FMU_COMPILE`` = auto | on | off, default auto).
 COMPILED_MODULES = ("biglide.kinematics", "biglide.dynamics", "biglide.plant", "biglide.ts_model",
                     "biglide.control", "biglide.trajectory", "biglide_fmu_support.adapter",
                     "biglide_fmu_support.controller")
@@ -116,15 +115,16 @@ def common_resources() -> tuple[Path, ...]:
 
 
 def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2, compile: str | None = None):
-    from cosim.fmubuild import FmuSpec
-    from cosim.fmucompile import COMPILE_ENV
+    from cosim.build.fmubuild import FmuSpec
+    from cosim import config
+    from cosim.build.fmucompile import COMPILE_ENV
 
     extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)
     return FmuSpec(model_name=e.model_name, script=e.script_path, resources=common_resources() + extra,
                    output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
                    description=e.description, binary=binary, fmi_version=fmi_version,
                    unsigned_integers=UNSIGNED_INTEGERS, compiled_modules=COMPILED_MODULES,
-                   compile=compile or os.environ.get(COMPILE_ENV) or "auto")
+                   compile=compile or config.value(COMPILE_ENV) or "auto")
 
 
 def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None = None,
@@ -134,15 +134,15 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
 
     ``names``: only these (KeyError for an unknown name, FileNotFoundError if its script is
     missing); by default every entry whose script exists. Builds are cached by content digest
-    (see :func:`cosim.fmubuild.build_fmu`): an up-to-date FMU is not rebuilt unless ``force``.
+    (see :func:`cosim.build.fmubuild.build_fmu`): an up-to-date FMU is not rebuilt unless ``force``.
     Every FMU of one call bundles the same ``biglide`` tree (checked). ``binary``: the FMUs'
     linux64 binary (``"auto"``, ``"native"``, ``"pythonfmu"``; default ``$BIGLIDE_FMU_BINARY``
     or :data:`DEFAULT_BINARY`); see docs/fmus.md. ``fmi_version``: 2, or 3 for FMI 3.0
     co-simulation FMUs of the same adapters (native binary; default directory build/fmus3).
     ``compile``: ship the model's hot modules compiled with Cython too (``"auto"``, ``"on"``,
-    ``"off"``; default ``$BIGLIDE_FMU_COMPILE`` or ``"auto"``; cosim/fmucompile.py).
+    ``"off"``; default ``$BIGLIDE_FMU_COMPILE`` or ``"auto"``; cosim/build/fmucompile.py).
     """
-    from cosim.fmubuild import BuildError, build_fmu, read_build_info
+    from cosim.build.fmubuild import BuildError, build_fmu, read_build_info
 
     if names is None:
         chosen = [e for e in CATALOGUE if e.available()]
@@ -152,7 +152,9 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
             if not e.available():
                 raise FileNotFoundError(f"{e.model_name}: script {e.script_path} does not exist yet")
     if binary is None:
-        binary = os.environ.get(BINARY_ENV) or DEFAULT_BINARY
+        from cosim import config
+
+        binary = config.value(BINARY_ENV) or DEFAULT_BINARY
     if fmi_version == 3 and binary == "auto":
         binary = "native"  # FMI 3.0 has no pythonfmu binary to fall back to
     if output_dir is None:

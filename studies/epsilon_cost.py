@@ -23,9 +23,10 @@ sys.path.insert(0, str(ROOT))
 
 def run(eps: float, payload: float, coupling: str, algorithm: str) -> dict:
     from biglide.metrics import hook
-    from cosim import master, scenario as sc
-    from cosim.cli import build_missing
-    from cosim.coupling import set_coupling
+    from cosim import scenario as sc
+    import cosim
+    from cosim.scenario.prepare import build_missing
+    from cosim.scenario.coupling import set_coupling
 
     s = sc.load(ROOT / "scenarios" / "paper.toml")
     s = sc.apply_option(s, "eps", eps)
@@ -34,7 +35,7 @@ def run(eps: float, payload: float, coupling: str, algorithm: str) -> dict:
     sc.set_algorithm(s, algorithm)
     build_missing(s)
     sc.validate(s)
-    r = master.run(s)
+    r = cosim.run(s)
     m = hook(r, None, scenario=s) if len(r.time) > 1 else {}
     return {"status": r.status, **m, **r.metrics()}
 
@@ -65,6 +66,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cosim.master import exit_process
+    from cosim.fmi.files import exit_process
 
     exit_process(main())

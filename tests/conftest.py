@@ -43,8 +43,8 @@ def write_scenario(tmp_path, test_fmus):
 def pytest_unconfigure(config):
     """End the test process without running shared-library destructors if FMU libraries were
     loaded in it: pythonfmu 0.7.0's destructor is a use-after-free that can abort the process
-    at exit, after every test passed (see cosim.master.exit_process)."""
-    from cosim.master import fmu_libraries_loaded
+    at exit, after every test passed (see cosim.exit_process)."""
+    from cosim.fmi.files import fmu_libraries_loaded
 
     if fmu_libraries_loaded():
         import os

@@ -24,7 +24,7 @@ DISCARD, ERROR = 2, 3
 
 
 def binary_of(fmu: Path) -> str:
-    from cosim.fmubuild import read_build_info
+    from cosim.build.fmubuild import read_build_info
 
     return (read_build_info(fmu) or {}).get("binary", "pythonfmu")
 
@@ -36,7 +36,7 @@ def error_status(fmu: Path) -> int:
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory) -> dict[str, Path]:
-    from cosim.fmubuild import native_toolchain
+    from cosim.build.fmubuild import native_toolchain
 
     if native_toolchain() is None:
         pytest.skip("no C compiler or Python headers: the native FMI shim cannot be built")

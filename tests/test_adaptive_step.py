@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim import master, scenario as sc
+from cosim import scenario as sc
+import cosim
 from cosim.observer import stream
 from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
 from tests.test_rollback import stiff_fmu  # noqa: F401 - fixture
@@ -77,7 +78,7 @@ def global_error(r) -> float:
 
 def test_global_error_within_the_sum_of_the_local_tolerances(stiff_fmu):  # noqa: F811
     tol = 1e-4
-    r = master.run(scenario(stiff_fmu, adaptive(tol)))
+    r = cosim.run(scenario(stiff_fmu, adaptive(tol)))
     assert r.ok, r.message
     m = r.metrics()["adaptive_step"]
     # each accepted step's estimate is within atol + rtol*|y| <= 2 tol (|y| <= 1); the system
@@ -91,15 +92,15 @@ def test_global_error_within_the_sum_of_the_local_tolerances(stiff_fmu):  # noqa
 
 
 def test_rows_stay_on_the_record_grid_and_the_stop_time_is_exact(stiff_fmu):  # noqa: F811
-    r = master.run(scenario(stiff_fmu, adaptive(1e-4)))
-    ref = master.run(scenario(stiff_fmu))
+    r = cosim.run(scenario(stiff_fmu, adaptive(1e-4)))
+    ref = cosim.run(scenario(stiff_fmu))
     assert np.array_equal(r.time, ref.time)
     assert r.time[-1] == 2.0 and r.stop_time == 2.0
 
 
 def test_a_tighter_tolerance_gives_a_smaller_error_and_more_steps(stiff_fmu):  # noqa: F811
-    loose = master.run(scenario(stiff_fmu, adaptive(1e-4)))
-    tight = master.run(scenario(stiff_fmu, adaptive(1e-5)))
+    loose = cosim.run(scenario(stiff_fmu, adaptive(1e-4)))
+    tight = cosim.run(scenario(stiff_fmu, adaptive(1e-5)))
     assert loose.ok and tight.ok
     # first-order coupling, local error control: the global error goes like sqrt(tol)
     assert global_error(tight) < global_error(loose) / 2
@@ -112,9 +113,9 @@ def test_a_tighter_tolerance_gives_a_smaller_error_and_more_steps(stiff_fmu):  #
 def test_the_kept_result_is_the_two_half_steps(stiff_fmu, algorithm):  # noqa: F811
     # a tolerance every step meets at max_step = base step: each step of 0.01 s is two of 0.005
     loose = 'step_control = "adaptive"\nrtol = 0.5\natol = 1.0'
-    r = master.run(scenario(stiff_fmu, loose, record_interval=0.01, algorithm=algorithm))
-    ref = master.run(scenario(stiff_fmu, base=0.005, record_interval=0.01, algorithm=algorithm))
-    full = master.run(scenario(stiff_fmu, record_interval=0.01, algorithm=algorithm))
+    r = cosim.run(scenario(stiff_fmu, loose, record_interval=0.01, algorithm=algorithm))
+    ref = cosim.run(scenario(stiff_fmu, base=0.005, record_interval=0.01, algorithm=algorithm))
+    full = cosim.run(scenario(stiff_fmu, record_interval=0.01, algorithm=algorithm))
     assert r.ok and r.metrics()["adaptive_step"]["rejected_steps"] == 0
     assert np.array_equal(r.time, ref.time)
     np.testing.assert_allclose(r.values, ref.values, rtol=1e-12, atol=1e-15)
@@ -122,16 +123,16 @@ def test_the_kept_result_is_the_two_half_steps(stiff_fmu, algorithm):  # noqa: F
 
 
 def test_fixed_step_control_changes_nothing(stiff_fmu):  # noqa: F811
-    ref = master.run(scenario(stiff_fmu))
-    r = master.run(scenario(stiff_fmu, 'step_control = "fixed"\nrtol = 1e-9\nmax_step = 0.5'))
+    ref = cosim.run(scenario(stiff_fmu))
+    r = cosim.run(scenario(stiff_fmu, 'step_control = "fixed"\nrtol = 1e-9\nmax_step = 0.5'))
     assert np.array_equal(r.values, ref.values) and r.steps == ref.steps == 200
     assert "adaptive_step" not in r.metrics()
 
 
 def test_streamed_rows_equal_the_kept_ones(stiff_fmu, tmp_path):  # noqa: F811
     s = scenario(stiff_fmu, adaptive(1e-4))
-    kept = master.run(s)
-    r = master.run(s, sinks=stream.make_sinks(tmp_path, s.record, "csv"))
+    kept = cosim.run(s)
+    r = cosim.run(s, sinks=stream.make_sinks(tmp_path, s.record, "csv"))
     assert r.ok
     stream.load_rows(r, tmp_path, "csv")
     assert np.array_equal(r.time, kept.time) and np.array_equal(r.values, kept.values)
@@ -143,7 +144,7 @@ def test_tolerance_not_met_at_the_minimum_step_stops_the_run(stiff_fmu):  # noqa
     params = ("a = -1.0, b = 1.0, x0 = 1.0", "a = 1.0, b = 1.0")
     s = scenario(stiff_fmu, 'step_control = "adaptive"\nrtol = 0\natol = 1e-6\n'
                             'min_step = 0.001\nmax_step = 0.05', params=params)
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "diverged"
     assert "adaptive step: tolerance not met at t = " in r.message
     assert "minimum step 0.001 s (coupling.min_step)" in r.message
@@ -159,11 +160,11 @@ def test_tolerance_not_met_at_the_minimum_step_stops_the_run(stiff_fmu):  # noqa
 
 def test_discarded_trial_steps_are_retried_smaller(stiff_fmu):  # noqa: F811
     params = ("a = 5.0, b = 5.0, x0 = 1.0, h_max = 0.004", "a = 2.0, b = -2.0, h_max = 0.004")
-    r = master.run(scenario(stiff_fmu, adaptive(1e-3, 'on_discard = "retry"'), params=params))
+    r = cosim.run(scenario(stiff_fmu, adaptive(1e-3, 'on_discard = "retry"'), params=params))
     assert r.ok, r.message
     m = r.metrics()["adaptive_step"]
     assert m["rejected_steps"] > 0 and m["max_step"] <= 0.004
-    stopped = master.run(scenario(stiff_fmu, adaptive(1e-3), params=params))
+    stopped = cosim.run(scenario(stiff_fmu, adaptive(1e-3), params=params))
     assert stopped.status == "diverged" and "Discard" in stopped.message
 
 
@@ -199,16 +200,16 @@ def test_bad_values_are_refused_naming_the_field(stiff_fmu, coupling, message): 
 def test_unsupported_set_ups_are_refused(stiff_fmu, coupling, step_b, message):  # noqa: F811
     s = scenario(stiff_fmu, coupling, step_b=step_b)
     with pytest.raises(sc.ScenarioError) as e:
-        master.run(s)
+        cosim.run(s)
     assert message in str(e.value)
 
 
 def test_waveform_and_real_time_are_refused(stiff_fmu):  # noqa: F811
     s = scenario(stiff_fmu, 'step_control = "adaptive"\nwaveform = true', algorithm="jacobi")
     with pytest.raises(sc.ScenarioError, match="cannot be combined"):
-        master.run(s)
+        cosim.run(s)
     with pytest.raises(sc.ScenarioError, match="cannot be paced"):
-        master.run(scenario(stiff_fmu, adaptive(1e-3)), real_time=1.0)
+        cosim.run(scenario(stiff_fmu, adaptive(1e-3)), real_time=1.0)
 
 
 def test_fmus_that_cannot_get_and_set_state_are_refused(test_fmus):
@@ -230,21 +231,21 @@ step_control = "adaptive"
     if getattr(s._models["a"].coSimulation, "canGetAndSetFMUstate", False):
         pytest.skip("pythonfmu's FmuBuilder declared canGetAndSetFMUstate")
     with pytest.raises(sc.ScenarioError, match="cannot get and set their state"):
-        master.run(s)
+        cosim.run(s)
 
 
 def test_cli_step_control(stiff_fmu, tmp_path):  # noqa: F811
     path = tmp_path / "loop.toml"
     path.write_text(_scenario_text(stiff_fmu))
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(path), "--step-control",
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--step-control",
                         "adaptive", "--output-dir", str(out), "--no-plots", "-q"],
                        capture_output=True, text=True, timeout=300, cwd=REPO)
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "ok" and m["adaptive_step"]["accepted_steps"] == m["steps"]
     assert m["adaptive_step"]["rtol"] == 1e-4  # the default
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "check", str(path), "--step-control",
+    p = subprocess.run([sys.executable, "-m", "cosim", "check", str(path), "--step-control",
                         "adaptiv"], capture_output=True, text=True, timeout=300, cwd=REPO)
     assert p.returncode == 2 and "adaptiv" in p.stderr
 
@@ -292,11 +293,11 @@ def test_the_paper_scenario_runs_adaptive(project_fmus):  # noqa: F811
         return s
 
     fixed_s = load(None)
-    fixed = master.run(fixed_s)
+    fixed = cosim.run(fixed_s)
     # the plant's states estimated; steps up to 1 ms (ten base steps)
     s = load({"step_control": "adaptive", "rtol": 1e-3, "atol": 1e-5, "max_step": 1e-3,
               "error_outputs": ["plant.q1", "plant.q2", "plant.dq1", "plant.dq2"]})
-    r = master.run(s)
+    r = cosim.run(s)
     assert fixed.ok and r.ok, r.message
     assert r.stop_time == 0.5 and np.array_equal(r.time, fixed.time)
     m = r.metrics()["adaptive_step"]
@@ -324,7 +325,7 @@ def test_fed_through_outputs_are_not_estimated_by_default(project_fmus):  # noqa
     assert "plant.q1" in est and "plant.lambda1" in est and "trajectory.x_ref" in est
     assert not [n for n in est if n.startswith("controller.")]
     assert "plant.Gamma1_applied" not in est
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.ok, r.message
     m = r.metrics()["adaptive_step"]
     assert m["mean_step"] > 0.5e-4, m  # with the fed-through outputs: 6e-6 s

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master, scenario as sc
+from cosim import scenario as sc
+import cosim
 from cosim.algorithm.loops import find_loops
 from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
 
@@ -58,7 +59,7 @@ class CosimTestGain(Fmi2Slave):
 
 @pytest.fixture(scope="module")
 def gain_fmu(tmp_path_factory) -> Path:
-    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+    from cosim.build.fmubuild import FmuSpec, build_fmu, native_toolchain
 
     if native_toolchain() is None:
         pytest.skip("no C compiler or Python headers")
@@ -114,7 +115,7 @@ def test_loop_found_with_its_variables(gain_fmu):
 def test_gain_below_one_converges_to_the_analytic_solution(gain_fmu, k, algorithm):
     s = loop_scenario(gain_fmu, k, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
                                             'tolerance = 1e-14', algorithm=algorithm)
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.ok, r.message
     exact = 1.0 / (1.0 - k)
     # row 0 holds the initial propagation; from row 1 on, the values of the solved loop
@@ -128,7 +129,7 @@ def test_gain_below_one_converges_to_the_analytic_solution(gain_fmu, k, algorith
 
 
 def test_delay_mode_does_not_solve_the_loop(gain_fmu):
-    r = master.run(loop_scenario(gain_fmu, 0.5))
+    r = cosim.run(loop_scenario(gain_fmu, 0.5))
     assert r.ok
     assert abs(r["a.y"][-1] - 2.0) > 1e-6  # one step of delay per step: still on its way
     assert "loop_iterations" not in r.metrics() and r.metrics()["coupling"] == "delay"
@@ -137,7 +138,7 @@ def test_delay_mode_does_not_solve_the_loop(gain_fmu):
 def test_gain_above_one_fixed_point_diverges_and_is_reported(gain_fmu):
     s = loop_scenario(gain_fmu, 2.0, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
                                               'method = "fixed-point"\nacceleration = "none"')
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "error"
     assert "algebraic loop [b.u, a.u] did not converge at t = 0.0" in r.message
     assert "residual" in r.message and "iterations" in r.message
@@ -150,7 +151,7 @@ def test_gain_above_one_newton_converges(gain_fmu, method):
     s = loop_scenario(gain_fmu, 2.0, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
                                               f'method = "{method}"\nacceleration = "none"\n'
                                               'tolerance = 1e-14')
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.ok, r.message
     assert np.max(np.abs(r["a.y"][1:] - (-1.0))) <= 1e-12
     stats = r.metrics()["loop_iterations"]
@@ -161,7 +162,7 @@ def test_gain_above_one_newton_converges(gain_fmu, method):
 def test_aitken_solves_a_linear_loop_whatever_its_gain(gain_fmu):
     s = loop_scenario(gain_fmu, 3.0, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
                                               'method = "fixed-point"\ntolerance = 1e-14')
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.ok, r.message
     assert np.max(np.abs(r["a.y"][1:] - (-0.5))) <= 1e-12
 
@@ -170,7 +171,7 @@ def test_iteration_cap_reported(gain_fmu):
     s = loop_scenario(gain_fmu, 0.99, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
                                                'method = "fixed-point"\nacceleration = "none"\n'
                                                'max_iterations = 5')
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "error"
     assert "after 5 iterations" in r.message and "iteration cap" in r.message
 
@@ -188,7 +189,7 @@ def test_loop_instances_with_different_steps_refused(gain_fmu):
     s = loop_scenario(gain_fmu, 0.5, coupling='[coupling]\nalgebraic_loops = "iterate"')
     sc.set_step(s, "b", 0.02)
     with pytest.raises(sc.ScenarioError, match="different communication steps"):
-        master.run(s)
+        cosim.run(s)
 
 
 # -- the paper's scenarios ---------------------------------------------------------------------
@@ -223,11 +224,11 @@ def test_paper_iterate_gamma_prev_is_the_force_of_the_step(paper):
     sc.set_times(s, duration=0.05)
     s.record += ["controller.Gamma1_prev", "controller.Gamma2_prev", "plant.Gamma1"]
     sc.validate(s)
-    d = master.run(s)
-    from cosim.coupling import set_coupling
+    d = cosim.run(s)
+    from cosim.scenario.coupling import set_coupling
 
     set_coupling(s, "iterate")
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.ok and d.ok, r.message
     # a row holds the inputs as last set: the ones of the step that starts at the row before
     for res, gap in ((r, 1e-8), (d, None)):
@@ -241,7 +242,7 @@ def test_paper_iterate_gamma_prev_is_the_force_of_the_step(paper):
 
 
 def test_cosim_check_lists_the_loops(capsys, project_fmus, tmp_path):  # noqa: F811
-    from cosim.cli import main
+    from cosim.app.cli import main
 
     fmu_dir = Path(next(iter(project_fmus.values()))).parent.as_posix()
     text = (REPO / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir)

@@ -285,10 +285,10 @@ def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, t
     system = tmp_path / "paper.toml"
     system.write_text((ROOT / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir))
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(system), "--no-plots",
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(system), "--no-plots",
                         "--output-dir", str(out)], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
-    from cosim.results import read_csv
+    from cosim.observer.results import read_csv
 
     ours = read_csv(out / "results.csv")
     assert len(ours["time"]) == steps + 1

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim import cli
-from cosim.results import read_csv
+from cosim.app import cli
+from cosim.observer.results import read_csv
 
 SCENARIO = """
 [simulation]
@@ -45,7 +45,7 @@ variables = ["clock.t", "f.y"]
 
 
 def cosim(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -331,7 +331,7 @@ def test_plugin_command_receives_its_arguments(monkeypatch, tmp_path):
 
 def test_build_chooses_the_binary(tmp_path):
     """`cosim build --binary` picks the FMUs' linux64 binary; the choice is recorded in each FMU."""
-    from cosim.fmubuild import read_build_info
+    from cosim.build.fmubuild import read_build_info
 
     for binary in ("pythonfmu", "native"):
         out = tmp_path / binary

@@ -102,14 +102,14 @@ def test_a_bad_memory_bound_in_the_environment_is_refused(write_scenario, tmp_pa
     import sys
 
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(write_scenario(SCENARIO)),
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(write_scenario(SCENARIO)),
                         "--output-dir", str(out)], capture_output=True, text=True, timeout=120,
                        env={**os.environ, "COSIM_MAX_RESULT_BYTES": "abc"})
     refused(p, out, "COSIM_MAX_RESULT_BYTES='abc'")
 
 
 def test_sweep_refuses_an_empty_output_dir(write_scenario, tmp_path, capsys):
-    from cosim.sweep import cli as sweep_cli
+    from cosim.app import sweep as sweep_cli
 
     write_scenario(SCENARIO, "x.toml")
     study = tmp_path / "s.toml"
@@ -169,7 +169,7 @@ def test_bad_environment_and_build_targets_are_bad_input(write_scenario, tmp_pat
         args += ["--output-dir", str(out)]
     elif "--output-dir" not in args:
         args += ["--output-dir", str(out)]
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
                        text=True, timeout=120, env={**os.environ, **env})
     refused(p, out, fragment)
 

@@ -1,4 +1,4 @@
-"""The model compiled into the FMUs (cosim/fmucompile.py) against the same model as Python.
+"""The model compiled into the FMUs (cosim/build/fmucompile.py) against the same model as Python.
 
 The FMUs ship ``biglide``'s hot modules as extension modules built by Cython from the same
 source, next to that source; an interpreter with another extension suffix, or an FMU built
@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 import fmus
-from cosim import fmucompile
-from cosim.fmubuild import read_build_info
+from cosim.build import fmucompile
+from cosim.build.fmubuild import read_build_info
 from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 if {hide_cython}:
     sys.modules["cython"] = None  # an interpreter without Cython: biglide.cython_shim
-from cosim import scenario as sc, master
+from cosim import scenario as sc
+import cosim
 s = sc.load({scenario!r})
 for k, v in {options!r}:
     s = sc.apply_option(s, k, v)
@@ -45,7 +46,7 @@ sc.set_times(s, None, {duration!r})
 for f in s.fmus.values():
     f.path = Path({fmu_dir!r}) / f.path.name
 sc.validate(s)
-r = master.run(s)
+r = cosim.run(s)
 np.save({out!r}, np.column_stack([r.time, r.values]))
 import re
 # the bundled packages' modules, by their names in the sources (the build-unique suffix dropped)
@@ -122,7 +123,7 @@ def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, t
 
 
 def test_without_cython_auto_ships_the_source_with_a_warning_and_on_refuses(tmp_path, monkeypatch):
-    from cosim.fmubuild import BuildError
+    from cosim.build.fmubuild import BuildError
 
     monkeypatch.setattr(fmucompile, "cython_version", lambda: None)
     with pytest.warns(RuntimeWarning, match="ships its model as pure Python.*Cython is not installed"):
@@ -134,7 +135,7 @@ def test_without_cython_auto_ships_the_source_with_a_warning_and_on_refuses(tmp_
 
 
 def test_an_unknown_compile_mode_is_refused(tmp_path):
-    from cosim.fmubuild import BuildError
+    from cosim.build.fmubuild import BuildError
 
     with pytest.raises(BuildError, match="compile='fast': expected one of auto, on, off"):
         fmus.build_all(tmp_path, names=["BiglidePlant"], compile="fast")

@@ -42,7 +42,7 @@ def test_random_bit_patterns_like_repr():
 def test_the_portable_multiplication_gives_the_same_text(tmp_path):
     """Compiled for a target without 128-bit integers (the 64-bit halves path), the text is
     the same: random bit patterns and the powers of two with their neighbours."""
-    from cosim.buildenv import SHARED_CFLAGS, c_compiler
+    from cosim.build.buildenv import SHARED_CFLAGS, c_compiler
 
     so = tmp_path / "float_text_portable.so"
     subprocess.run([c_compiler(), *SHARED_CFLAGS, "-DFLOAT_TEXT_PORTABLE", "-o", str(so),
@@ -116,7 +116,8 @@ def _csv_values(rng) -> tuple[np.ndarray, np.ndarray]:
 def test_write_csv_same_bytes_with_and_without_the_c_text(tmp_path, monkeypatch):
     """write_csv with the C text, with COSIM_FLOAT_TEXT=python, and without a C compiler
     writes the same bytes (over more than one chunk of rows)."""
-    from cosim import buildenv, results
+    from cosim.build import buildenv
+    from cosim.observer import results
 
     monkeypatch.setattr(results, "CSV_CHUNK_ROWS", 256)
     times, values = _csv_values(np.random.default_rng(5))
@@ -150,14 +151,14 @@ def test_the_csv_writer_process_without_the_library_formats_the_same(tmp_path, m
 
 def test_a_bad_cosim_float_text_is_refused_before_any_work(tmp_path):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(ROOT / "scenarios" / "paper.toml"), "-q",
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(ROOT / "scenarios" / "paper.toml"), "-q",
                         "--no-plots", "--output-dir", str(out)], capture_output=True, text=True,
                        timeout=120, env={**os.environ, "COSIM_FLOAT_TEXT": "fast"})
     assert p.returncode == 2
     assert p.stderr.strip() == ("cosim: error: COSIM_FLOAT_TEXT='fast': allowed are 'c' (the "
                                 "default) and 'python'")
     assert not out.exists()
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(ROOT / "studies" /
+    p = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(ROOT / "studies" /
                         "smoke.toml"), "--output-dir", str(out)], capture_output=True, text=True,
                        timeout=120, env={**os.environ, "COSIM_FLOAT_TEXT": "fast"})
     assert p.returncode == 2 and "COSIM_FLOAT_TEXT='fast'" in p.stderr and not out.exists()
@@ -168,7 +169,8 @@ def test_a_damaged_library_warns_and_the_text_falls_back_to_repr(tmp_path, monke
     machine sharing the cache) is not used: a warning, then repr writes the same bytes."""
     import platform
 
-    from cosim import buildenv, results
+    from cosim.build import buildenv
+    from cosim.observer import results
 
     monkeypatch.setenv("COSIM_LOOP_CACHE", str(tmp_path / "cache"))
     so = buildenv.compiled_library(float_text.SOURCE, "loop", "COSIM_LOOP_CACHE")

@@ -34,7 +34,7 @@ _FMI3: dict[str, Path] = {}
 
 @pytest.fixture(scope="module")
 def fmi3_fmus(tmp_path_factory, project_fmus) -> dict[str, Path]:  # noqa: F811
-    from cosim.fmubuild import native_toolchain
+    from cosim.build.fmubuild import native_toolchain
 
     if native_toolchain() is None or binary_of(project_fmus["BiglidePlant"]) != "native":
         pytest.skip("FMI 3.0 FMUs need the native binary (a C compiler and the Python headers)")
@@ -269,7 +269,7 @@ def test_the_paper_scenario_with_fmi3_fmus_equals_fmi2_bit_for_bit(fmi3_fmus, pr
     """Our master runs the FMI 3.0 FMUs through fmpy's FMU3Slave and the raw fmi3 functions;
     every recorded value of the paper's run (PDC and CTC) equals the FMI 2.0 run's."""
     from cosim import scenario as sc
-    from cosim.master import run
+    from cosim.algorithm.execution import run
 
     runs = {}
     for version, fmus_ in ((2, project_fmus), (3, fmi3_fmus)):
@@ -285,7 +285,7 @@ def test_the_paper_scenario_with_fmi3_fmus_equals_fmi2_bit_for_bit(fmi3_fmus, pr
 def test_a_system_mixing_fmi2_and_fmi3_fmus(fmi3_fmus, project_fmus, tmp_path):  # noqa: F811
     """The FMI 3.0 plant with the FMI 2.0 controller and trajectory: the same run."""
     from cosim import scenario as sc
-    from cosim.master import run
+    from cosim.algorithm.execution import run
 
     fmu2 = Path(project_fmus["BiglidePlant"]).parent
     path = _paper(fmu2, "paper.toml", tmp_path)
@@ -309,7 +309,7 @@ def test_the_cli_builds_runs_inspects_and_exports_fmi3(fmi3_fmus, tmp_path):
     system.write_text(text)
 
     def cosim(*args):
-        return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=ROOT,
+        return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=ROOT,
                               capture_output=True, text=True, timeout=600)
 
     p3 = cosim("run", system, "--fmi-version", "3", "-d", "0.02", "--no-plots", "--output-dir",
@@ -336,7 +336,7 @@ def test_fmi3_fmus_in_iterate_mode_equal_fmi2(fmi3_fmus, project_fmus, tmp_path)
     """The lambda loop solved at every communication point ([coupling] iterate) with the FMI 3.0
     FMUs gives the FMI 2.0 FMUs' run bit for bit (Float64 loops are solved like Real ones)."""
     from cosim import scenario as sc
-    from cosim.master import run
+    from cosim.algorithm.execution import run
 
     values = []
     for fmus_ in (project_fmus, fmi3_fmus):

@@ -162,7 +162,7 @@ def test_outputs_are_current_after_a_step(project_fmus, name):  # noqa: F811
 
 @pytest.mark.parametrize("name", NAMES)
 def test_cosim_inspect_shows_units_descriptions_and_dependencies(project_fmus, name, capsys):  # noqa: F811
-    from cosim import cli
+    from cosim.app import cli
 
     md = _model(project_fmus, name)
     if True:

@@ -1,4 +1,4 @@
-"""cosim.fmubuild (generic builder + modelDescription post-processing) and fmus.build_all."""
+"""cosim.build.fmubuild (generic builder + modelDescription post-processing) and fmus.build_all."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
+from cosim.build.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
 from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 import fmus
@@ -215,7 +215,7 @@ def test_binary_option(tmp_path):
     import dataclasses
 
     import pythonfmu
-    from cosim.fmubuild import native_toolchain
+    from cosim.build.fmubuild import native_toolchain
 
     theirs = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /
               "libpythonfmu-export.so").read_bytes()
@@ -246,7 +246,7 @@ def test_binary_option(tmp_path):
 def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
     import dataclasses
 
-    from cosim import fmubuild
+    from cosim.build import fmubuild
 
     monkeypatch.setattr(fmubuild, "native_toolchain", lambda: None)
     spec = toy_spec(tmp_path, name="ToyNoCc")
@@ -260,7 +260,7 @@ def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
 
 
 def test_build_all_binary_from_the_environment(tmp_path, monkeypatch):
-    from cosim.fmubuild import native_toolchain
+    from cosim.build.fmubuild import native_toolchain
 
     if native_toolchain() is None:
         pytest.skip("no C compiler / Python headers")

@@ -53,12 +53,12 @@ def system(tmp_path_factory, project_fmus):  # noqa: F811
     fmu_dir = Path(next(iter(project_fmus.values()))).parent.as_posix()
     text = (REPO / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir)
     (d / "paper.toml").write_text(text)
-    cosim = [sys.executable, "-m", "cosim.cli"]
+    cosim = [sys.executable, "-m", "cosim"]
     _run(cosim + ["export-ssp", str(d / "paper.toml"), "--master", "jacobi", "--output", str(d / "paper.ssp")],
          REPO)
     _run(cosim + ["run", str(d / "paper.toml"), "--master", "jacobi", "--no-plots", "-q", "--no-build",
                   "--output-dir", str(d / "ours")], REPO)
-    from cosim.results import read_csv
+    from cosim.observer.results import read_csv
 
     ours = read_csv(d / "ours" / "results.csv")
     assert len(ours["time"]) == round(T / H) + 1

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim import cli, locks, results
-from cosim.results import read_csv
+from cosim.app import cli
+from cosim.observer import locks, results
+from cosim.observer.results import read_csv
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "scenarios" / "paper.toml"
@@ -24,7 +25,7 @@ ENV = dict(os.environ, PYTHONPATH=str(REPO))
 
 
 def _popen(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "cosim.cli", *map(str, args)], env=ENV,
+    return subprocess.Popen([sys.executable, "-m", "cosim", *map(str, args)], env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -150,7 +151,7 @@ def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
         _wait_for(lambda: (out / locks.LOCK_FILE).exists(), first)
         for argv in (["sweep", study, "--output-dir", out, "-q"],
                      ["run", "-d", "0.01", "--output-dir", out, "-q"]):
-            p = subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, argv)], env=ENV,
+            p = subprocess.run([sys.executable, "-m", "cosim", *map(str, argv)], env=ENV,
                                capture_output=True, text=True, timeout=120)
             assert p.returncode == 2, p.stderr
             assert f"in use by process {first.pid}" in p.stderr, p.stderr
@@ -168,7 +169,7 @@ def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     (run_dir / locks.LOCK_FILE).write_text(f"{dead.pid} cosim run\n")
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "-d", "0.01", "-q",
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", "-d", "0.01", "-q",
                         "--no-plots", "--output-dir", str(run_dir)], env=ENV,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
@@ -248,7 +249,7 @@ def test_disk_full_while_writing_results(tmp_path, monkeypatch, capsys):
 
 
 def test_disk_full_while_writing_the_journal(tmp_path, monkeypatch, capsys):
-    from cosim.sweep import cli as sweep_cli
+    from cosim.app import sweep as sweep_cli
     from cosim.sweep import journal
 
     real_open = open

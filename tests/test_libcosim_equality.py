@@ -29,7 +29,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import importers, master, scenario
+from cosim.ssp import importers
+from cosim import scenario
+import cosim
 from cosim.ssp import write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.test_ssp_export import REPO_SCENARIOS, TOL, fmus, max_abs_diff, system  # noqa: F401
@@ -49,7 +51,7 @@ def _compare(ours, theirs) -> float:
 @pytest.mark.parametrize("name", ["chain", "plant_open", "plant_loop"])
 def test_libcosim_equals_ours(tmp_path, fmus, name, how):  # noqa: F811
     s = system(name, tmp_path, fmus)
-    ours = master.run(s)
+    ours = cosim.run(s)
     target = ssp_write.export(s, tmp_path / f"{name}.ssp") if how == "ssp" else s
     theirs = importers.run_libcosim(target, ours.names)
     diff = _compare(ours, theirs)
@@ -64,7 +66,7 @@ def test_libcosim_multirate_equals_ours(tmp_path, fmus):  # noqa: F811
     s = system("plant_loop", tmp_path, fmus)
     s.fmus["fb"].step = 2e-3
     scenario.validate(s)
-    ours = master.run(s)
+    ours = cosim.run(s)
     theirs = importers.run_libcosim(ssp_write.export(s, tmp_path / "mr.ssp"), ours.names)
     diff = _compare(ours, theirs)
     assert diff <= TOL, f"libcosim multi-rate vs ours: max |difference| = {diff:.3g}"
@@ -74,14 +76,14 @@ def test_paper_scenario_in_libcosim(tmp_path):
     """The paper's system (scenarios/paper.toml: trajectory, PDC controller, plant) exported
     with the Jacobi algorithm, the same FMUs and steps (0.1 ms), 0.5 s: every recorded value
     equals ours to 1e-12 (scaled; reached: 7e-13), the end effector's position to 1e-15 m."""
-    from cosim import cli
+    from cosim.scenario.prepare import build_missing
 
     paper = REPO_SCENARIOS / "paper.toml"
     if not paper.exists():
         pytest.skip("scenarios/paper.toml does not exist yet")
     s = scenario.load(paper)
     scenario.set_algorithm(s, "jacobi")
-    cli.build_missing(s)
+    build_missing(s)
     if scenario.missing_fmus(s):
         pytest.skip(f"FMUs not built: {scenario.missing_fmus(s)}")
     scenario.validate(s)
@@ -141,7 +143,7 @@ def test_closed_loop_pdc_in_libcosim(tmp_path, fmus):  # noqa: F811
 REUSE_HOST = r"""
 import json, sys
 sys.path.insert(0, {root!r})
-from cosim import importers
+from cosim.ssp import importers
 rows = []
 for _ in range(2):
     r = importers.run_libcosim({ssp!r}, ["plant.x", "controller.Gamma1"])
@@ -159,13 +161,13 @@ def test_two_pdc_executions_in_one_libcosim_process(tmp_path):
     import subprocess
     import sys
 
-    from cosim import cli
+    from cosim.scenario.prepare import build_missing
 
     paper = REPO_SCENARIOS / "paper.toml"
     s = scenario.load(paper)
     scenario.set_times(s, 0.0, 0.05)
     scenario.set_algorithm(s, "jacobi")
-    cli.build_missing(s)
+    build_missing(s)
     scenario.validate(s)
     ssp = ssp_write.export(s, tmp_path / "paper.ssp")
     root = str(Path(__file__).resolve().parents[1])

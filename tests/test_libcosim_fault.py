@@ -17,7 +17,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cosim import importers
+from cosim.ssp import importers
 from cosim.ssp import write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.conftest_native import any_plant_fmu, binary_of, native_fmus, native_plant_fmu  # noqa: F401
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HOST = r"""
 import gc, json, sys
 sys.path.insert(0, {root!r})
-from cosim import importers
+from cosim.ssp import importers
 
 report = {{}}
 try:
@@ -65,13 +65,13 @@ variables = ["plant.q1", "plant.fault_code"]
 
 
 def test_plant_fault_in_libcosim_is_an_error_not_a_crash(tmp_path, any_plant_fmu):  # noqa: F811
-    from cosim import master
+    import cosim
 
     plant_fmu = any_plant_fmu
     native = binary_of(plant_fmu) == "native"
     faulty = _scenario(tmp_path, plant_fmu, "faulty", "Gamma1 = -50.0, Gamma2 = 50.0", 1.0)
     healthy = _scenario(tmp_path, plant_fmu, "healthy", "Gamma1 = 0.0, Gamma2 = 0.0", 0.05)
-    ours = master.run(faulty)
+    ours = cosim.run(faulty)
     # our master: fmi2Discard -> "diverged", fmi2Error -> "error"
     assert ours.status == ("error" if native else "diverged") and "left the rails' stroke" in ours.message
     faulty_ssp = ssp_write.export(faulty, tmp_path / "faulty.ssp")

@@ -1,4 +1,4 @@
-"""cosim.limits: the nesting scan counts brackets outside TOML strings and comments only; the
+"""cosim.scenario.limits: the nesting scan counts brackets outside TOML strings and comments only; the
 CSV and XML number readers take what those formats define and nothing float() adds; the
 lock file's reader refuses what cosim did not write."""
 
@@ -9,8 +9,9 @@ import tomllib
 
 import pytest
 
-from cosim import limits, locks
-from cosim.schema import ScenarioError
+from cosim.scenario import limits
+from cosim.observer import locks
+from cosim.scenario.schema import ScenarioError
 
 
 @pytest.mark.parametrize("text", [

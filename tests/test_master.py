@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim import master, scenario
+from cosim import scenario
+import cosim
 
 BASE = 1e-3
 
@@ -52,7 +53,7 @@ PB = (0.5, -3.0)
 
 
 def test_gauss_seidel_equals_hand_sequence(write_scenario):
-    r = master.run(scenario.load(two_lags(write_scenario, "gauss-seidel")))
+    r = cosim.run(scenario.load(two_lags(write_scenario, "gauss-seidel")))
     assert r.status == "ok", r.message
     xa, xb = [1.0], [-0.25]
     for _ in range(10):
@@ -64,7 +65,7 @@ def test_gauss_seidel_equals_hand_sequence(write_scenario):
 
 
 def test_gauss_seidel_order_reversed(write_scenario):
-    r = master.run(scenario.load(two_lags(write_scenario, "gauss-seidel", order='["b", "a"]')))
+    r = cosim.run(scenario.load(two_lags(write_scenario, "gauss-seidel", order='["b", "a"]')))
     xa, xb = [1.0], [-0.25]
     for _ in range(10):
         xb.append(lag_step(xb[-1], xa[-1], *PB, BASE))
@@ -74,7 +75,7 @@ def test_gauss_seidel_order_reversed(write_scenario):
 
 
 def test_jacobi_equals_hand_sequence(write_scenario):
-    r = master.run(scenario.load(two_lags(write_scenario, "jacobi")))
+    r = cosim.run(scenario.load(two_lags(write_scenario, "jacobi")))
     assert r.status == "ok", r.message
     xa, xb = [1.0], [-0.25]
     for _ in range(10):
@@ -85,12 +86,12 @@ def test_jacobi_equals_hand_sequence(write_scenario):
     assert r["a.x"].tolist() == xa
     assert r["b.x"].tolist() == xb
     # Jacobi does not depend on the order
-    r2 = master.run(scenario.load(two_lags(write_scenario, "jacobi", order='["b", "a"]')))
+    r2 = cosim.run(scenario.load(two_lags(write_scenario, "jacobi", order='["b", "a"]')))
     assert r2["a.x"].tolist() == xa
 
 
 def test_initial_inputs_are_sources_initial_outputs(write_scenario):
-    r = master.run(scenario.load(two_lags(write_scenario, "jacobi", n=1)))
+    r = cosim.run(scenario.load(two_lags(write_scenario, "jacobi", n=1)))
     # the first row is read before any step: inputs as propagated during initialization
     assert r["a.u"][0] == -0.25
     assert r["b.u"][0] == 1.0
@@ -99,7 +100,7 @@ def test_initial_inputs_are_sources_initial_outputs(write_scenario):
 def test_multirate_jacobi_zero_order_hold(write_scenario):
     # a every base step, b every 3 base steps: a holds b.x between b's steps, b sees a.x at
     # its own communication points only
-    r = master.run(scenario.load(two_lags(write_scenario, "jacobi", step_b=3 * BASE, n=12)))
+    r = cosim.run(scenario.load(two_lags(write_scenario, "jacobi", step_b=3 * BASE, n=12)))
     assert r.status == "ok", r.message
     xa, xb = [1.0], [-0.25]
     xb_now = held = -0.25
@@ -118,7 +119,7 @@ def test_multirate_jacobi_zero_order_hold(write_scenario):
 
 def test_multirate_gauss_seidel_slow_first(write_scenario):
     # b (slow, 2 base steps) first: a sees b's output at the end of b's current step
-    r = master.run(scenario.load(two_lags(write_scenario, "gauss-seidel", order='["b", "a"]',
+    r = cosim.run(scenario.load(two_lags(write_scenario, "gauss-seidel", order='["b", "a"]',
                                           step_b=2 * BASE, n=6)))
     xa, xb_rec = [1.0], [-0.25]
     xb_now = -0.25
@@ -189,8 +190,8 @@ CASES = [
 def test_connection_delay_measured_equals_reported(write_scenario, algorithm, m_clock, m_probe,
                                                    clock_first, expected):
     s = clock_probe(write_scenario, algorithm, m_clock, m_probe, clock_first)
-    (delay,) = master.connection_delays(s)
-    r = master.run(s)
+    (delay,) = cosim.connection_delays(s)
+    r = cosim.run(s)
     assert r.status == "ok", r.message
     measured = measured_lags(r, m_probe)
     period = len(expected)
@@ -207,15 +208,15 @@ def test_feedback_delay_is_the_communication_step(write_scenario):
     communication step late, for every step."""
     for m in (1, 2, 5):
         s = clock_probe(write_scenario, "gauss-seidel", m, m, clock_first=False, n=10 * m)
-        (d,) = master.connection_delays(s)
+        (d,) = cosim.connection_delays(s)
         assert d.constant and d.min_s == pytest.approx(m * BASE) == s.step_of("probe")
-        assert set(measured_lags(master.run(s), m)) == {m}
+        assert set(measured_lags(cosim.run(s), m)) == {m}
 
 
 def test_record_interval_and_final_point(write_scenario):
     s = clock_probe(write_scenario, "jacobi", 1, 1, True, n=10)
     s.record_interval = 4 * BASE
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.time.tolist() == [0.0, 0.004, 0.008, 0.01]  # the stop time is always recorded
     assert r["clock.t"].tolist() == pytest.approx([0.0, 0.004, 0.008, 0.01], abs=1e-15)
 
@@ -240,7 +241,7 @@ to = "dst.b"
 [record]
 variables = ["src.count", "src.odd", "dst.n_seen", "dst.b_seen", "src.n_seen"]
 """))
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "ok", r.message
     assert r["src.count"].tolist() == [0, 1, 2, 3, 4, 5]
     assert r["src.odd"].tolist() == [0, 1, 0, 1, 0, 1]
@@ -252,7 +253,7 @@ variables = ["src.count", "src.odd", "dst.n_seen", "dst.b_seen", "src.n_seen"]
 def test_parameters_are_applied(write_scenario):
     s = scenario.load(two_lags(write_scenario, "jacobi", n=2))
     scenario.apply_set(s, "a.x0=3")
-    r = master.run(s)
+    r = cosim.run(s)
     assert r["a.x"][0] == 3.0
 
 
@@ -266,7 +267,7 @@ path = "{CosimTestClock}"
 [record]
 variables = "all outputs"
 """))
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.names == ["clock.t", "clock.k"]
 
 
@@ -296,7 +297,7 @@ variables = ["clock.t", "f.y", "probe.u_seen"]
 
 
 def test_discard_stops_the_run_with_partial_results(write_scenario):
-    r = master.run(faulty(write_scenario, mode=0))
+    r = cosim.run(faulty(write_scenario, mode=0))
     assert r.status == "diverged"
     assert r.failed_instance == "f"
     assert r.stop_time == pytest.approx(0.005)
@@ -309,7 +310,7 @@ def test_discard_stops_the_run_with_partial_results(write_scenario):
 
 def test_nan_output_diverges_at_the_connection(write_scenario):
     # Gauss-Seidel: f steps from 0.003 to NaN, the probe (later) picks it up at once
-    r = master.run(faulty(write_scenario, mode=1, fail_at=0.003))
+    r = cosim.run(faulty(write_scenario, mode=1, fail_at=0.003))
     assert r.status == "diverged"
     assert r.failed_instance == "f"
     assert "f.y" in r.message and "probe.u" in r.message
@@ -319,7 +320,7 @@ def test_nan_output_diverges_at_the_connection(write_scenario):
 
 def test_nan_output_diverges_when_recorded(write_scenario):
     # Jacobi: the NaN is first read when recording at t = 0.004; that row is kept
-    r = master.run(faulty(write_scenario, mode=1, fail_at=0.003,
+    r = cosim.run(faulty(write_scenario, mode=1, fail_at=0.003,
                           extra='algorithm = "jacobi"'))
     assert r.status == "diverged" and r.failed_instance == "f"
     assert "f.y" in r.message
@@ -331,7 +332,7 @@ def test_stop_condition_hook(write_scenario):
     def stop(t, values):
         return "clock ran too far" if values["clock.t"] > 0.0025 else None
 
-    r = master.run(faulty(write_scenario, mode=0, fail_at=1.0), stop_condition=stop)
+    r = cosim.run(faulty(write_scenario, mode=0, fail_at=1.0), stop_condition=stop)
     assert r.status == "diverged"
     assert "clock ran too far" in r.message
     assert r.time[-1] == pytest.approx(0.003) and r.failed_instance is None
@@ -342,20 +343,20 @@ def test_stop_condition_from_the_scenario(write_scenario, tmp_path):
         "def late(t, values):\n    return t >= 0.007\n")
     s = faulty(write_scenario, mode=0, fail_at=1.0,
                extra='stop_condition = "stops.py:late"')
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "diverged" and r.stop_time == pytest.approx(0.007)
 
 
 def test_progress_callback(write_scenario):
     seen = []
-    master.run(faulty(write_scenario, mode=0, fail_at=1.0),
+    cosim.run(faulty(write_scenario, mode=0, fail_at=1.0),
                progress=lambda t, t0, t1: seen.append((t, t0, t1)), progress_every=5)
     assert [t for t, _, _ in seen] == pytest.approx([0.0, 0.005, 0.01])
 
 
 def test_determinism(write_scenario):
     s = scenario.load(two_lags(write_scenario, "gauss-seidel", step_b=2 * BASE))
-    r1, r2 = master.run(s), master.run(s.copy())
+    r1, r2 = cosim.run(s), cosim.run(s.copy())
     assert r1.values.tobytes() == r2.values.tobytes()
     assert r1.time.tobytes() == r2.time.tobytes()
 
@@ -371,8 +372,8 @@ from hypothesis import strategies as st  # noqa: E402
 def test_delays_measured_equal_reported_for_any_steps(write_scenario, algorithm, m_clock,
                                                       m_probe, clock_first):
     s = clock_probe(write_scenario, algorithm, m_clock, m_probe, clock_first, n=24)
-    (delay,) = master.connection_delays(s)
-    measured = measured_lags(master.run(s), m_probe)
+    (delay,) = cosim.connection_delays(s)
+    measured = measured_lags(cosim.run(s), m_probe)
     n_full = 24 // m_probe  # probe steps that are not truncated at the stop time
     period = len(delay.pattern)
     assert measured[:n_full] == (list(delay.pattern) * 24)[:n_full]
@@ -384,7 +385,7 @@ def test_delays_measured_equal_reported_for_any_steps(write_scenario, algorithm,
 def test_last_step_truncated_at_a_stop_time_off_the_step_grid(write_scenario):
     """Stop time 10 base steps, b every 3: b steps at 0, 3, 6 and 9, the last one truncated to
     one base step so that every instance ends exactly at the stop time."""
-    r = master.run(scenario.load(two_lags(write_scenario, "jacobi", step_b=3 * BASE, n=10)))
+    r = cosim.run(scenario.load(two_lags(write_scenario, "jacobi", step_b=3 * BASE, n=10)))
     assert r.status == "ok", r.message
     xa, xb = [1.0], [-0.25]
     xb_now = held = -0.25
@@ -397,6 +398,6 @@ def test_last_step_truncated_at_a_stop_time_off_the_step_grid(write_scenario):
     assert r["a.x"].tolist() == xa
     assert r["b.x"].tolist() == xb
     # measured with a clock: its time after the last step is the stop time, not 12 base steps
-    c = master.run(clock_probe(write_scenario, "gauss-seidel", 3, 1, True, n=10))
+    c = cosim.run(clock_probe(write_scenario, "gauss-seidel", 3, 1, True, n=10))
     assert c.status == "ok", c.message
     assert c["clock.t"][-1] == pytest.approx(10 * BASE, abs=1e-15)

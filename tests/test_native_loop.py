@@ -11,7 +11,8 @@ import threading
 import numpy as np
 import pytest
 
-from cosim import master, scenario
+from cosim import scenario
+import cosim
 from cosim.algorithm import native
 from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 from tests.test_master import clock_probe, faulty, two_lags
@@ -30,10 +31,10 @@ def _both(monkeypatch, s, **kwargs):
 
     monkeypatch.setattr(native, "run", counting)
     monkeypatch.setenv(native.LOOP_ENV, "python")
-    py = master.run(s.copy(), **kwargs)
+    py = cosim.run(s.copy(), **kwargs)
     assert ran == []
     monkeypatch.delenv(native.LOOP_ENV)
-    c = master.run(s.copy(), **kwargs)
+    c = cosim.run(s.copy(), **kwargs)
     assert ran == ["c"], "the C loop did not run"
     return py, c
 
@@ -117,10 +118,10 @@ def test_progress_is_called_at_the_same_points(write_scenario, monkeypatch):
 
     s = faulty(write_scenario, mode=0, fail_at=1.0)
     monkeypatch.setenv(native.LOOP_ENV, "python")
-    master.run(s.copy(), progress=progress, progress_every=3)
+    cosim.run(s.copy(), progress=progress, progress_every=3)
     monkeypatch.delenv(native.LOOP_ENV)
     which[0] = "c"
-    master.run(s.copy(), progress=progress, progress_every=3)
+    cosim.run(s.copy(), progress=progress, progress_every=3)
     assert seen["c"] == seen["python"] and len(seen["c"]) == 5  # 0, 3, 6, 9 ms and the end
 
 
@@ -144,9 +145,9 @@ def test_streamed_rows_flush_at_the_same_rows(write_scenario, monkeypatch):
     s = scenario.load(two_lags(write_scenario, "gauss-seidel", step_b=2e-3, n=10))
     sinks = {"python": _Rows(), "c": _Rows()}
     monkeypatch.setenv(native.LOOP_ENV, "python")
-    master.run(s.copy(), sinks=[sinks["python"]])
+    cosim.run(s.copy(), sinks=[sinks["python"]])
     monkeypatch.delenv(native.LOOP_ENV)
-    master.run(s.copy(), sinks=[sinks["c"]])
+    cosim.run(s.copy(), sinks=[sinks["c"]])
     a, b = sinks["python"], sinks["c"]
     assert [len(t) for t in b.times] == [len(t) for t in a.times] == [3, 3, 3, 2]
     assert np.concatenate(b.times).tobytes() == np.concatenate(a.times).tobytes()
@@ -173,12 +174,12 @@ def test_an_interrupt_stops_the_c_loop_with_its_rows(write_scenario, monkeypatch
     steps of two lags: seconds, stopped after 0.3 s)."""
     s = scenario.load(two_lags(write_scenario, "gauss-seidel", n=200000))
     timer = threading.Timer(0.3, signal.raise_signal, (signal.SIGINT,))
-    from cosim import signals
+    from cosim.algorithm import signals
 
     try:
         with signals.deferred():
             timer.start()
-            r = master.run(s)
+            r = cosim.run(s)
         timer.join()
     finally:  # deferred() keeps the signal seen for its caller: clear it for the next runs
         signals.STATE.signum = signals.STATE.count = 0
@@ -195,17 +196,17 @@ def test_which_loop_runs(write_scenario, monkeypatch):
     real_run = native.run
     monkeypatch.setattr(native, "run", lambda *a, **k: (ran.append(1), real_run(*a, **k))[1])
     s = faulty(write_scenario, mode=0, fail_at=1.0)
-    master.run(s.copy())
+    cosim.run(s.copy())
     assert ran == [1]
-    master.run(s.copy(), stop_condition=lambda t, v: None)
+    cosim.run(s.copy(), stop_condition=lambda t, v: None)
     assert ran == [1]
     monkeypatch.setenv(native.LOOP_ENV, "python")
-    master.run(s.copy())
+    cosim.run(s.copy())
     assert ran == [1]
     monkeypatch.delenv(native.LOOP_ENV)
     it = scenario.load(two_lags(write_scenario, "gauss-seidel"))
     it.coupling.algebraic_loops = "iterate"
-    r = master.run(it)
+    r = cosim.run(it)
     assert r.status == "ok" and ran == [1]
 
 
@@ -255,10 +256,10 @@ def test_progress_at_a_row_the_box_condition_lets_pass(write_scenario, monkeypat
 
     s = faulty(write_scenario, mode=0, fail_at=1.0)
     monkeypatch.setenv(native.LOOP_ENV, "python")
-    master.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
+    cosim.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
     monkeypatch.delenv(native.LOOP_ENV)
     which[0] = "c"
-    master.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
+    cosim.run(s.copy(), progress=progress, progress_every=3, stop_condition=stop)
     assert seen["c"] == seen["python"]
     assert ("progress", 0.006) in seen["c"] and ("stop", 0.006) in seen["c"]
 
@@ -269,7 +270,7 @@ def test_the_c_loops_clean_time_is_pythons():
     times over 40 decades and the edges (powers of ten, ...5 at the 16th digit, negatives)."""
     import ctypes
 
-    from cosim.timegrid import clean_time
+    from cosim.algorithm.timegrid import clean_time
 
     lib = native.library()
     if lib is None:

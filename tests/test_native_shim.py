@@ -180,7 +180,7 @@ print(json.dumps(report))
 
 @pytest.fixture(scope="module")
 def raiser_fmu(tmp_path_factory) -> Path:
-    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+    from cosim.build.fmubuild import FmuSpec, build_fmu, native_toolchain
 
     if native_toolchain() is None:
         pytest.skip("no C compiler or Python headers")

@@ -208,7 +208,7 @@ def test_non_finite_inputs_stay_errors(request, name, build):
 
 # -- the scenario without parameters is the paper's run ----------------------------------------------
 def _cosim(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=600)
 
 

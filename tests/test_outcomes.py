@@ -1,4 +1,4 @@
-"""One event, one status (cosim/outcomes.py) and ``cosim run MODEL.fmu`` (cosim/single.py)."""
+"""One event, one status (cosim/algorithm/outcomes.py) and ``cosim run MODEL.fmu`` (cosim/scenario/single.py)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import subprocess
 import sys
 
 from biglide.metrics import left_workspace
-from cosim import master, scenario
-from cosim.outcomes import failure_status
-from cosim.results import read_csv
+from cosim import scenario
+import cosim
+from cosim.algorithm.outcomes import failure_status
+from cosim.observer.results import read_csv
 
 FAULTY = """
 [simulation]
@@ -41,21 +42,21 @@ def test_stop_condition_classifies_an_fmu_error(write_scenario):
     def stop(t, values):
         return None
 
-    assert master.run(s, stop_condition=stop).status == "error"
+    assert cosim.run(s, stop_condition=stop).status == "error"
     stop.failure_status = lambda message: "diverged"
-    r = master.run(s, stop_condition=stop)
+    r = cosim.run(s, stop_condition=stop)
     assert r.status == "diverged" and r.failed_instance == "f"
 
     def broken(message):
         raise RuntimeError("classifier bug")
 
     stop.failure_status = broken
-    assert master.run(s, stop_condition=stop).status == "error"
+    assert cosim.run(s, stop_condition=stop).status == "error"
 
 
 def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(test_fmus["CosimTestLag"]),
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(test_fmus["CosimTestLag"]),
                         "--set", "CosimTestLag.u=1", "--set", "CosimTestLag.a=2", "-q",
                         "--output-dir", str(out)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
@@ -64,7 +65,7 @@ def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
     assert data["time"][0] == 0.0 and data["time"][-1] == 1.0 and len(data["time"]) == 501
     assert math.isclose(data["CosimTestLag.x"][-1], (1 - math.exp(-2)) * 0.5, rel_tol=1e-12)
     # the input at its start value (0): x stays 0
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(test_fmus["CosimTestLag"]),
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(test_fmus["CosimTestLag"]),
                         "-q", "-d", "0.5", "--output-dir", str(out)], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 0, p.stderr
@@ -74,10 +75,10 @@ def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
 
 def test_stop_messages_print_numbers_plainly(write_scenario):
     s = scenario.load(write_scenario(FAULTY.replace("mode = 2", "mode = 1")))
-    r = master.run(s)  # f.y becomes NaN at t = 0.005
+    r = cosim.run(s)  # f.y becomes NaN at t = 0.005
     assert r.status == "diverged" and "np." not in r.message, r.message
     assert "f.y = nan at t = 0.00" in r.message, r.message
-    r = master.run(s, stop_condition=lambda t, v: "stop" if t >= 0.003 else None)
+    r = cosim.run(s, stop_condition=lambda t, v: "stop" if t >= 0.003 else None)
     assert r.message.startswith("stop at t = 0.003") and "np." not in r.message, r.message
 
 
@@ -86,7 +87,7 @@ def test_run_one_fmu_with_inputs_from_a_csv(test_fmus, tmp_path):
     csv_in = tmp_path / "in.csv"
     csv_in.write_text("time,u\n0,1\n1,1\n")  # u = 1: x(t) = 1 - exp(-t), exact for a held input
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "cosim.cli", "run", fmu, "-q", "--output-dir", str(out)]
+    cmd = [sys.executable, "-m", "cosim", "run", fmu, "-q", "--output-dir", str(out)]
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True,

@@ -1,4 +1,4 @@
-"""``--real-time [FACTOR]`` (cosim/pacing.py): a 1 s run takes at least 1 s of wall time and
+"""``--real-time [FACTOR]`` (cosim/algorithm/pacing.py): a 1 s run takes at least 1 s of wall time and
 reports its lag; a run that cannot keep up says so in its status message."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim import master, scenario as sc
+from cosim import scenario as sc
+import cosim
 
 
 def lag_scenario(test_fmus, stop: float = 1.0, base: float = 0.01) -> sc.Scenario:
@@ -33,7 +34,7 @@ variables = ["a.x"]
 def test_one_second_takes_one_second_and_reports_its_lag(test_fmus):
     s = lag_scenario(test_fmus)
     t0 = time.perf_counter()
-    r = master.run(s, real_time=1.0)
+    r = cosim.run(s, real_time=1.0)
     wall = time.perf_counter() - t0
     assert r.ok and r.message == ""
     assert wall >= 1.0
@@ -41,18 +42,18 @@ def test_one_second_takes_one_second_and_reports_its_lag(test_fmus):
     assert rt["factor"] == 1.0 and rt["kept_up"] is True
     assert 0.0 <= rt["max_lag_s"] <= 0.01 and rt["final_lag_s"] <= rt["max_lag_s"]
     assert rt["slept_s"] > 0.5
-    free = master.run(s)
+    free = cosim.run(s)
     assert (free.values == r.values).all()  # pacing changes no value
 
 
 def test_factor_speeds_up(test_fmus):
     t0 = time.perf_counter()
-    r = master.run(lag_scenario(test_fmus), real_time=4.0)
+    r = cosim.run(lag_scenario(test_fmus), real_time=4.0)
     assert r.ok and 0.25 <= time.perf_counter() - t0 < 1.0
 
 
 def test_could_not_keep_up_is_said(test_fmus):
-    r = master.run(lag_scenario(test_fmus, stop=0.5, base=1e-4), real_time=1000.0)
+    r = cosim.run(lag_scenario(test_fmus, stop=0.5, base=1e-4), real_time=1000.0)
     assert r.ok
     rt = r.metrics()["real_time"]
     assert rt["kept_up"] is False and rt["max_lag_s"] > 0.01
@@ -61,11 +62,11 @@ def test_could_not_keep_up_is_said(test_fmus):
 
 def test_bad_factor(test_fmus):
     with pytest.raises(sc.ScenarioError, match="must be positive"):
-        master.run(lag_scenario(test_fmus), real_time=0.0)
+        cosim.run(lag_scenario(test_fmus), real_time=0.0)
 
 
 def test_cli_real_time(test_fmus, tmp_path, capsys):
-    from cosim.cli import main
+    from cosim.app.cli import main
 
     s = lag_scenario(test_fmus, stop=0.3)
     path = tmp_path / "lag.toml"

@@ -25,7 +25,7 @@ CONTRACT_KEYS = ("status", "IAE", "ISV", "max_radial_error", "stop_time", "wall_
 
 
 def cosim(*args, cwd=None, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd or REPO,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd or REPO,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -45,7 +45,7 @@ def _metrics(out: Path) -> dict:
 
 
 def _csv(out: Path):
-    from cosim.results import read_csv
+    from cosim.observer.results import read_csv
 
     return read_csv(out / "results.csv")
 
@@ -209,7 +209,7 @@ def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
 
 def _native(scenario_dir) -> bool:
     """Whether the session's plant FMU carries the native FMI shim (its build_info says)."""
-    from cosim.fmubuild import read_build_info
+    from cosim.build.fmubuild import read_build_info
 
     text = (scenario_dir / "paper.toml").read_text()
     plant = [ln for ln in text.splitlines() if "BiglidePlant.fmu" in ln][0].split('"')[1]
@@ -232,17 +232,18 @@ def test_two_runs_in_one_process(scenario_dir):
     for the process: the PDC's modules keep reading the directory they were imported from)."""
     code = f"""
 import sys, numpy as np
-from cosim import scenario as sc, master
+from cosim import scenario as sc
+import cosim
 def run():
     s = sc.load({str(scenario_dir / 'paper.toml')!r})
     sc.set_times(s, None, 0.01)
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.ok, r.message
     return r.values
 a = run(); b = run()
 assert np.array_equal(a, b)
 print("same")
-master.exit_process(0)
+cosim.exit_process(0)
 """
     p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
                        timeout=120)
@@ -267,7 +268,8 @@ def test_a_stop_conditions_box_skips_its_calls_and_changes_nothing(scenario_dir)
     """``left_workspace.box``: the recorder tests the box and calls the stop condition only for
     a row outside it. The lost robot (20 kg) stops at the same row with the same message and the
     same rows as with the condition called at every record point; it is called once."""
-    from cosim import master, scenario as sc
+    from cosim import scenario as sc
+    import cosim
 
     from biglide.metrics import left_workspace
 
@@ -288,7 +290,7 @@ def test_a_stop_conditions_box_skips_its_calls_and_changes_nothing(scenario_dir)
         s = sc.apply_option(s, "payload", 20.0)
         sc.set_times(s, None, 0.15)
         sc.validate(s)
-        results[name] = master.run(s, stop_condition=hook)
+        results[name] = cosim.run(s, stop_condition=hook)
     b, p = results["boxed"], results["plain"]
     assert b.status == p.status == "diverged"
     assert b.message == p.message and "the robot is lost" in b.message

@@ -1,4 +1,4 @@
-"""The plot hooks in a forked plotting process (cosim/plotting.py), through ``cosim run``:
+"""The plot hooks in a forked plotting process (cosim/observer/plotting.py), through ``cosim run``:
 the same answers as in the master's process, halves drawn side by side, a hook's exception
 and a crash of the plotting process reported with the results kept, bad settings refused."""
 
@@ -56,7 +56,7 @@ def crash_second(result, output_dir, part=None):
 
 
 def cosim(*args, env=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)],
                           capture_output=True, text=True, timeout=120,
                           env=dict(os.environ, **(env or {})))
 
@@ -148,7 +148,7 @@ def test_no_plotting_process_is_left_after_a_refused_run(scenario, tmp_path):
     good = scenario("post.py:whole").read_text()
     path = tmp_path / "bad.toml"
     path.write_text(good.replace('[fmus.lag]\npath = "', '[fmus.lag]\npath = "missing/'))
-    p = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(path), "--output-dir",
+    p = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(path), "--output-dir",
                           str(tmp_path / "o"), "--no-build"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     _, err = p.communicate(timeout=60)  # a plotting child left waiting would hold the pipes
@@ -176,7 +176,7 @@ def test_the_pipe_carries_a_long_run_and_says_when_the_other_side_is_gone():
 
     import numpy as np
 
-    from cosim import plotting
+    from cosim.observer import plotting
 
     rows = np.random.default_rng(1).random((300_000, 36))  # 86 MB: many pipe buffers
     r, w = os.pipe()
@@ -202,7 +202,7 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
     path = scenario("post.py:halves")
     path.write_text(path.read_text().replace("stop_time = 0.01", "stop_time = 3000.0"))
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(path),
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(path),
                              "--output-dir", str(out), "-q"], start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -228,7 +228,7 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
 def test_no_fork_with_other_threads_running(monkeypatch, tmp_path):
     import threading
 
-    from cosim import plotting
+    from cosim.observer import plotting
 
     hooks = [("x", lambda result, output_dir: {})]
     stop = threading.Event()

@@ -346,7 +346,7 @@ from pathlib import Path
 sys.path.insert(0, {tree!r})
 import biglide, fmus
 assert Path(biglide.__file__).resolve().is_relative_to(Path({tree!r}).resolve()), biglide.__file__
-from cosim.fmubuild import build_fmu
+from cosim.build.fmubuild import build_fmu
 print(build_fmu(fmus._spec(fmus.entry("BiglidePlant"), "native"), {out!r}, force=True))
 '''
 
@@ -409,7 +409,7 @@ def test_runtimes_for_other_versions_give_the_same_numbers(host, tmp_path, monke
     under the building interpreter, bit for bit. An interpreter older than 3.10 is refused at
     build time."""
     import fmus
-    from cosim.fmubuild import EXTRA_PYTHONS_ENV, BuildError, read_build_info
+    from cosim.build.fmubuild import EXTRA_PYTHONS_ENV, BuildError, read_build_info
 
     others = [p for p in (_other_python(m) for m in (10, 12, 13)) if p is not None]
     if not others:

@@ -17,7 +17,7 @@ PAPER = REPO / "scenarios" / "paper.toml"
 
 def cosim(*args, cwd=None, timeout=180) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -110,7 +110,7 @@ def test_refused(tmp_path, case, argv, words):
 def test_numbers_printed_plainly():
     import numpy as np
 
-    from cosim.schema import fmt
+    from cosim.scenario.schema import fmt
 
     assert fmt(np.float64(0.0338)) == "0.0338"
     assert fmt(np.int64(3)) == "3" and fmt(np.bool_(True)) == "true"

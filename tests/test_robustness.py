@@ -33,7 +33,7 @@ def _scenario(controller="pdc", preview=None, duration=0.02, eps=1e-3, extra_rec
     s = sc.apply_option(s, "eps", eps)
     sc.set_times(s, None, duration)
     s.record = list(s.record) + [r for r in extra_record if r not in s.record]
-    from cosim.cli import build_missing
+    from cosim.scenario.prepare import build_missing
 
     build_missing(s)
     sc.validate(s)
@@ -41,9 +41,9 @@ def _scenario(controller="pdc", preview=None, duration=0.02, eps=1e-3, extra_rec
 
 
 def _run(s):
-    from cosim import master
+    import cosim
 
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "ok", r.message
     return r
 
@@ -96,7 +96,7 @@ def test_preview_on_is_bit_identical_to_the_scenario_as_it_was(controller):
 def test_preview_with_the_controller_variant_in_any_order():
     """The preview edits the scenario, the controller replaces it by a file: the file variant
     is applied first whatever the order the keys or options are given in."""
-    from cosim import cli
+    from cosim.app import cli
 
     base = sc.load(PAPER)
     for overrides in ({"options.preview": "off", "options.controller": "ctc"},
@@ -195,11 +195,11 @@ def test_hook_adds_the_new_metrics_and_keeps_the_others():
 
 def test_a_lost_robot_is_not_inside_the_workspace():
     """A real run: 20 kg of payload, the robot sinks and the stop condition ends it."""
-    from cosim import master
+    import cosim
 
     s = _scenario("pdc", None, duration=0.2)
     sc.set_value(s, "plant", "delta_m", 20.0)
-    r = master.run(s)
+    r = cosim.run(s)
     assert r.status == "diverged"
     m = bm.hook(r, scenario=s)
     assert m["inside_workspace"] is False

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master, scenario as sc
+from cosim import scenario as sc
+import cosim
 
 STIFF_SCRIPT = '''
 """Rollback test FMU: x' = -a x + b u; fmi2Discard for a step longer than h_max."""
@@ -59,7 +60,7 @@ class CosimTestStiff(Fmi2Slave):
 
 @pytest.fixture(scope="module")
 def stiff_fmu(tmp_path_factory) -> Path:
-    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+    from cosim.build.fmubuild import FmuSpec, build_fmu, native_toolchain
 
     if native_toolchain() is None:
         pytest.skip("no C compiler or Python headers")
@@ -103,9 +104,9 @@ RETRY = '[coupling]\non_discard = "retry"'
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_rejected_steps_are_halved_and_equal_a_run_at_that_step(stiff_fmu, algorithm):
-    ref = master.run(scenario(stiff_fmu, 0.0025, algorithm=algorithm))
+    ref = cosim.run(scenario(stiff_fmu, 0.0025, algorithm=algorithm))
     assert ref.ok
-    r = master.run(scenario(stiff_fmu, 0.01, h_max=0.004, coupling=RETRY,
+    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004, coupling=RETRY,
                             algorithm=algorithm))
     assert r.ok, r.message
     assert np.array_equal(r.time, ref.time)
@@ -118,27 +119,27 @@ def test_rejected_steps_are_halved_and_equal_a_run_at_that_step(stiff_fmu, algor
 
 def test_back_to_the_nominal_step(stiff_fmu):
     # h_max between the nominal and its half: one sub-step pair per base step, nothing smaller
-    r = master.run(scenario(stiff_fmu, 0.01, h_max=0.006, coupling=RETRY))
-    ref = master.run(scenario(stiff_fmu, 0.005))
+    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.006, coupling=RETRY))
+    ref = cosim.run(scenario(stiff_fmu, 0.005))
     assert r.ok and np.array_equal(r.values, ref.values)
     assert r.metrics()["step_rejection"] == {"rejected_steps": 20, "substeps": 40,
                                              "min_step": 0.005}
 
 
 def test_no_rejection_needed_changes_nothing(stiff_fmu):
-    r = master.run(scenario(stiff_fmu, 0.01, coupling=RETRY))
-    ref = master.run(scenario(stiff_fmu, 0.01))
+    r = cosim.run(scenario(stiff_fmu, 0.01, coupling=RETRY))
+    ref = cosim.run(scenario(stiff_fmu, 0.01))
     assert np.array_equal(r.values, ref.values)
     assert r.metrics()["step_rejection"]["rejected_steps"] == 0
 
 
 def test_without_retry_a_discard_stops_the_run(stiff_fmu):
-    r = master.run(scenario(stiff_fmu, 0.01, h_max=0.004))
+    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004))
     assert r.status == "diverged" and "Discard" in r.message
 
 
 def test_minimum_step_reached(stiff_fmu):
-    r = master.run(scenario(stiff_fmu, 0.01, h_max=0.004,
+    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004,
                             coupling=RETRY + "\nmin_step = 0.004"))
     assert r.status == "diverged"
     assert "down to the minimum step 0.004 s" in r.message
@@ -162,4 +163,4 @@ on_discard = "retry"
     if getattr(md.coSimulation, "canGetAndSetFMUstate", False):
         pytest.skip("pythonfmu's FmuBuilder declared canGetAndSetFMUstate")
     with pytest.raises(sc.ScenarioError, match="cannot get and set their state"):
-        master.run(s)
+        cosim.run(s)

@@ -8,8 +8,9 @@ import zipfile
 
 import pytest
 
-from cosim import master, scenario
-from cosim.results import read_csv
+from cosim import scenario
+import cosim
+from cosim.observer.results import read_csv
 from cosim.scenario import ScenarioError
 
 SSD = """<?xml version="1.0" encoding="UTF-8"?>
@@ -111,8 +112,8 @@ def test_ssp_reads_as_the_toml_scenario(ssp_file, write_scenario):
     assert s.fmus["b"].parameters == {"a": 0.5, "b": -3.0, "x0": -0.25}
     assert s.fmus["a"].parameters == {"a": 2.0, "b": 1.5, "x0": 1.0}
     assert s.step_of("b") == 0.003 and s.n_steps == 12
-    r_ssp = master.run(s)
-    r_toml = master.run(scenario.load(write_scenario(TOML)))
+    r_ssp = cosim.run(s)
+    r_toml = cosim.run(scenario.load(write_scenario(TOML)))
     assert r_ssp.status == "ok", r_ssp.message
     assert r_ssp.names == r_toml.names
     assert r_ssp.values.tobytes() == r_toml.values.tobytes()
@@ -130,7 +131,7 @@ def test_bare_ssd(tmp_path, test_fmus):
 
 def test_cli_runs_an_ssp(ssp_file, tmp_path):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(ssp_file),
+    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(ssp_file),
                         "--output-dir", str(out)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert read_csv(out / "results.csv")["time"][-1] == pytest.approx(0.012)
@@ -166,5 +167,5 @@ def test_round_trip_through_export_ssp(tmp_path, write_scenario):
         assert {n: f.parameters for n, f in back.fmus.items()} == \
             {n: f.parameters for n, f in s.fmus.items()}
         assert back.record == s.record
-        r1, r2 = master.run(s), master.run(back)
+        r1, r2 = cosim.run(s), cosim.run(back)
         assert r1.values.tobytes() == r2.values.tobytes()

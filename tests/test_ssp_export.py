@@ -20,7 +20,9 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim import importers, master, scenario
+from cosim.ssp import importers
+from cosim import scenario
+import cosim
 from cosim.ssp import SSD_NAME, qualified
 from cosim.ssp import read as ssp_read, write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
@@ -291,8 +293,8 @@ def test_cli_bad_input_is_exit_status_2(tmp_path, fmus, capsys):
 
 
 def test_cli_entry_through_cosim(tmp_path, fmus):
-    """``cosim export-ssp`` reaches this module (cosim.cli's plugin table)."""
-    from cosim import cli
+    """``cosim export-ssp`` reaches this module (cosim.app.cli's plugin table)."""
+    from cosim.app import cli
 
     s = system("chain", tmp_path, fmus)
     out = tmp_path / "via_cosim.ssp"
@@ -306,7 +308,7 @@ def test_cli_entry_through_cosim(tmp_path, fmus):
 @pytest.mark.parametrize("name", ["chain", "plant_open"])
 def test_fmpy_simulate_ssp_equals_ours(tmp_path, fmus, name):
     s = system(name, tmp_path, fmus)
-    ours = master.run(s)
+    ours = cosim.run(s)
     assert ours.ok, ours.message
     ssp = ssp_write.export(s, tmp_path / f"{name}.ssp")
     names = [n for n in ours.names]
@@ -324,7 +326,7 @@ def test_fmpy_starts_connections_at_zero(tmp_path, fmus):
     """The documented limit: in a loop whose outputs start away from 0, fmpy's first step
     sees 0.0 on every connected input (here plant.Gamma1 = 0 instead of fb.x(0) = 5 N)."""
     s = system("plant_loop", tmp_path, fmus)
-    ours = master.run(s)
+    ours = cosim.run(s)
     assert ours.ok, ours.message
     ssp = ssp_write.export(s, tmp_path / "loop.ssp")
     theirs = importers.run_fmpy(ssp, ["plant.Gamma1_applied", "plant.q1"])
@@ -340,13 +342,14 @@ def test_fmpy_starts_connections_at_zero(tmp_path, fmus):
                                             ("plant_loop", "gauss-seidel")])
 def test_round_trip_cosim_run_ssp(tmp_path, fmus, name, algorithm):
     """``cosim run system.ssp`` gives the results of the scenario it was exported from."""
-    from cosim import cli, results
+    from cosim.app import cli
+    from cosim.observer import results
 
     s = system(name, tmp_path, fmus, algorithm=algorithm)
     s.fmus[list(s.fmus)[-1]].step = 2e-3
     scenario.validate(s)
     ssp = ssp_write.export(s, tmp_path / f"{name}.ssp")
-    ours = master.run(s)
+    ours = cosim.run(s)
     out = tmp_path / "run"
     assert cli.main(["run", str(ssp), "--output-dir", str(out), "--no-plots", "-q"]) == 0
     data = results.read_csv(out / results.RESULTS_CSV)
@@ -354,15 +357,3 @@ def test_round_trip_cosim_run_ssp(tmp_path, fmus, name, algorithm):
     assert np.array_equal(data["time"], ours.time)
     for k, n in enumerate(ours.names):
         assert np.array_equal(data[n], ours.values[:, k]), n
-
-
-def test_the_former_module_keeps_its_names():
-    """docs/using-the-fmus.md and older scripts use cosim.ssp_export.*: the names resolve to
-    the SSP package and the importers."""
-    from cosim import ssp_export
-
-    assert ssp_export.run_libcosim is importers.run_libcosim
-    assert ssp_export.run_fmpy is importers.run_fmpy
-    assert ssp_export.fmpy_parameter_set is importers.fmpy_parameter_set
-    assert ssp_export.export is ssp_write.export and ssp_export.main is ssp_write.main
-    assert ssp_export.read_parameter_bindings is ssp_read.read_parameter_bindings

@@ -109,8 +109,8 @@ def test_damaged_and_duplicated_archive_entries_are_refused(ssp, tmp_path):
 
 def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_path,
                                                                       monkeypatch):
-    from cosim.schema import ScenarioError
-    from cosim import datafiles
+    from cosim.scenario.schema import ScenarioError
+    from cosim.scenario import datafiles
     from cosim.ssp import read
 
     bomb = tmp_path / "bomb.ssp"
@@ -187,7 +187,7 @@ def test_csv_inputs_start_interpolated_at_the_start_time(tmp_path, project_fmus)
     """The initial outputs used to come from the file's first row even when the run starts
     between rows (5 N here, not 10 N): the row at t = 0 of an output with direct feedthrough
     showed it."""
-    from cosim.results import read_csv
+    from cosim.observer.results import read_csv
 
     (tmp_path / "in.csv").write_text("time,Gamma1,Gamma2\n-1,5,-5\n1,15,-15\n")
     out = tmp_path / "out"

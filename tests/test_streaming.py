@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master, results, scenario as sc
+from cosim.observer import results
+from cosim import scenario as sc
+import cosim
 from cosim.observer import stream
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +56,7 @@ class CosimTestWide(Fmi2Slave):
 
 @pytest.fixture(scope="module")
 def wide_fmu(tmp_path_factory) -> Path:
-    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+    from cosim.build.fmubuild import FmuSpec, build_fmu, native_toolchain
 
     if native_toolchain() is None:
         pytest.skip("no C compiler or Python headers")
@@ -94,7 +96,7 @@ def wide(fmu: Path, duration: float, base: float = 5e-4) -> sc.Scenario:
 
 def test_formats_hold_the_same_values(wide_fmu, tmp_path):
     s = wide(wide_fmu, 0.5, 1e-3)  # 501 rows: several chunks below
-    kept = master.run(s)
+    kept = cosim.run(s)
     assert kept.ok
     results.write_result_csv(kept, tmp_path / "kept.csv")
     d_csv, d_pq = tmp_path / "csv", tmp_path / "pq"
@@ -106,8 +108,8 @@ def test_formats_hold_the_same_values(wide_fmu, tmp_path):
     st.CHUNK_ROWS = 64
     try:
         sinks = stream.make_sinks(d_csv, s.record, "csv", per_instance=True)
-        r1 = master.run(s, sinks=sinks)
-        r2 = master.run(s, sinks=stream.make_sinks(d_pq, s.record, "parquet"))
+        r1 = cosim.run(s, sinks=sinks)
+        r2 = cosim.run(s, sinks=stream.make_sinks(d_pq, s.record, "parquet"))
     finally:
         st.CHUNK_ROWS = old
     assert r1.ok and r2.ok and len(r1.time) == 0  # streamed: nothing kept
@@ -131,14 +133,14 @@ def test_formats_hold_the_same_values(wide_fmu, tmp_path):
 
 def test_small_chunks_and_a_stop_keep_every_row(wide_fmu, tmp_path):
     s = wide(wide_fmu, 0.05, 1e-3)
-    kept = master.run(s, stop_condition=lambda t, v: t >= 0.0305)
+    kept = cosim.run(s, stop_condition=lambda t, v: t >= 0.0305)
     import cosim.observer.stream as st
 
     old = st.CHUNK_ROWS
     sink = stream.CsvSink(tmp_path / "results.csv", s.record)
     try:
         st.CHUNK_ROWS = 7
-        r = master.run(s, stop_condition=lambda t, v: t >= 0.0305, sinks=[sink])
+        r = cosim.run(s, stop_condition=lambda t, v: t >= 0.0305, sinks=[sink])
     finally:
         st.CHUNK_ROWS = old
     assert r.status == kept.status == "diverged"
@@ -150,18 +152,19 @@ MEASURE = r'''
 import json, sys, tomllib
 sys.path.insert(0, {root!r})
 from pathlib import Path
-from cosim import master, scenario as sc
+from cosim import scenario as sc
+import cosim
 from cosim.observer import stream
 s = sc.from_dict(tomllib.loads({text!r}), Path({base!r}), "wide.toml")
 sc.validate(s)
 out = Path({out!r})
 sinks = stream.make_sinks(out, s.record, "csv") if {streamed!r} else None
-r = master.run(s, sinks=sinks)
+r = cosim.run(s, sinks=sinks)
 # VmHWM: the peak resident set of this program (ru_maxrss would include the parent's
 # memory before exec)
 hwm = next(int(x.split()[1]) for x in open("/proc/self/status") if x.startswith("VmHWM:"))
 print(json.dumps({{"ok": r.ok, "maxrss_kb": hwm}}))
-from cosim.master import exit_process
+from cosim.fmi.files import exit_process
 exit_process(0)
 '''
 
@@ -190,7 +193,7 @@ def test_peak_memory_bounded_when_streamed(wide_fmu, tmp_path):
 
 
 def test_cli_stream_options(wide_fmu, tmp_path):
-    from cosim.cli import main
+    from cosim.app.cli import main
 
     path = tmp_path / "wide.toml"
     path.write_text(wide_text(wide_fmu, 0.1, 1e-3))
@@ -218,7 +221,7 @@ def test_the_csv_writer_process_reports_a_write_error(tmp_path):
     import numpy as np
 
     from cosim.observer import stream
-    from cosim.results import WriteError
+    from cosim.observer.results import WriteError
 
     d = tmp_path / "out"
     d.mkdir()
@@ -233,10 +236,10 @@ def test_the_csv_writer_process_reports_a_write_error(tmp_path):
 
 def test_the_csv_writer_process_formats_like_write_csv(tmp_path):
     """Values that stress repr (subnormals, -0.0, 1/3, large exponents, NaN, inf) give the
-    same bytes through the writer process as through cosim.results.write_csv."""
+    same bytes through the writer process as through cosim.observer.results.write_csv."""
     import numpy as np
 
-    from cosim import results
+    from cosim.observer import results
     from cosim.observer import stream
 
     rng = np.random.default_rng(3)
@@ -258,7 +261,7 @@ def test_the_parquet_writer_process_reports_a_write_error(tmp_path):
     the run as a WriteError naming the partial file it was writing."""
     import shutil
 
-    from cosim.results import WriteError
+    from cosim.observer.results import WriteError
 
     d = tmp_path / "out"
     d.mkdir()
@@ -275,7 +278,7 @@ def test_a_parquet_writer_that_dies_is_a_write_error(tmp_path):
     """The writer process killed mid-run: the next write or the close raises a WriteError
     (the broken pipe); whatever the writer wrote is never renamed to the complete file's
     name (here it was killed before it opened the file)."""
-    from cosim.results import WriteError
+    from cosim.observer.results import WriteError
 
     sink = stream.ParquetSink(tmp_path / "results.parquet", ["a.x"])
     sink.write(np.array([0.0]), np.array([[1.0]]))
@@ -344,7 +347,7 @@ def test_a_sink_that_cannot_write_stops_the_run_as_an_error(wide_fmu, tmp_path):
     raised; no row is handed to the sinks after it."""
     s = wide(wide_fmu, 2.0)
     sink = _FailingSink(tmp_path / "results.partial.csv")
-    r = master.run(s, sinks=[sink])
+    r = cosim.run(s, sinks=[sink])
     assert r.status == "error" and "No space left on device" in r.message
     assert isinstance(r.write_error, results.WriteError)
     assert r.rows_written == sink.rows == 2 * stream.CHUNK_ROWS
@@ -353,6 +356,6 @@ def test_a_sink_that_cannot_write_stops_the_run_as_an_error(wide_fmu, tmp_path):
 
 def test_a_write_error_found_at_close_is_kept(wide_fmu, tmp_path):
     s = wide(wide_fmu, 0.2)
-    r = master.run(s, sinks=[_FailingSink(tmp_path / "results.partial.csv", at_close=True)])
+    r = cosim.run(s, sinks=[_FailingSink(tmp_path / "results.partial.csv", at_close=True)])
     assert r.status == "ok" and r.stop_time == 0.2
     assert "Input/output error" in str(r.write_error)

@@ -55,7 +55,7 @@ def _kill_after(fmt: str, tmp: Path, seconds: float = 4.0) -> Path:
     out = tmp / "out"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim.cli", "run", str(PAPER), "--stream", "-d", "300",
+        [sys.executable, "-m", "cosim", "run", str(PAPER), "--stream", "-d", "300",
          "--record-interval", "1e-3", "--no-plots", "-q", "--format", fmt,
          "--output-dir", str(out)],
         env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -111,7 +111,7 @@ def peak_rss_mb(duration: float, out: Path, plots: bool = False) -> float:
     fresh interpreter that only waits for it)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     p = subprocess.run(
-        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim.cli", "run", str(PAPER),
+        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim", "run", str(PAPER),
          "--stream", "-d", str(duration), *([] if plots else ["--no-plots"]), "-q",
          "--output-dir", str(out)], env=env, capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
@@ -144,7 +144,7 @@ def test_streamed_metrics_are_those_of_the_rows_in_memory(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     got = {}
     for name, extra in (("kept", []), ("csv", ["--stream"]), ("parquet", ["--format", "parquet"])):
-        subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(PAPER), "-q", "--no-plots",
+        subprocess.run([sys.executable, "-m", "cosim", "run", str(PAPER), "-q", "--no-plots",
                         "--output-dir", str(tmp_path / name), *extra], env=env, check=True,
                        timeout=300)
         m = json.loads((tmp_path / name / "metrics.json").read_text())
@@ -185,7 +185,7 @@ def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim.cli", "run", str(PAPER), "--stream", "-d", "8",
+        [sys.executable, "-m", "cosim", "run", str(PAPER), "--stream", "-d", "8",
          "--record-interval", "0.02", "--real-time", "1", "--no-plots", "-q",
          "--output-dir", str(out)],
         env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -209,7 +209,8 @@ def test_the_flush_interval_splits_chunks_without_changing_a_row(tmp_path, monke
     its calls, the Python loop every 16 rows): smaller chunks, the same rows."""
     import numpy as np
 
-    from cosim import master, scenario as sc
+    from cosim import scenario as sc
+    import cosim
     from cosim.observer import stream
 
     class Chunks:
@@ -226,12 +227,12 @@ def test_the_flush_interval_splits_chunks_without_changing_a_row(tmp_path, monke
     s = sc.load(PAPER)
     s.stop_time = 0.2
     sc.validate(s)
-    kept = master.run(s)
+    kept = cosim.run(s)
     monkeypatch.setattr(stream, "FLUSH_SECONDS", 0.0)
     for loop in ("c", "python"):
         monkeypatch.setenv("COSIM_LOOP", loop)
         sink = Chunks()
-        r = master.run(s, sinks=[sink])
+        r = cosim.run(s, sinks=[sink])
         assert r.ok and sum(sink.sizes) == len(kept.time), loop
         assert max(sink.sizes) < stream.CHUNK_ROWS and len(sink.sizes) > 8, (loop, sink.sizes)
         assert np.array_equal(np.concatenate(sink.t), kept.time), loop

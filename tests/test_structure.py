@@ -105,7 +105,7 @@ def cycles(g: dict[str, set[str]]) -> list[list[str]]:
 def test_the_graph_is_read():
     g = graph()
     assert "biglide.plant" in g["biglide.control"] or "biglide.dynamics" in g["biglide.control"]
-    assert "cosim.scenario" in g["cosim.cli"]
+    assert "cosim.scenario" in g["cosim.app.cli"]
 
 
 def test_no_import_cycles():
@@ -122,8 +122,8 @@ def test_a_cycle_is_found():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
-#: Longer functions allowed, with the reason. cosim/fmubuild.py belongs to the FMU build.
-LONG_FUNCTIONS_ALLOWED = {"cosim/fmubuild.py:build_fmu"}
+#: Longer functions allowed, with the reason. cosim/build/fmubuild.py belongs to the FMU build.
+LONG_FUNCTIONS_ALLOWED = {"cosim/build/fmubuild.py:build_fmu"}
 MAX_FUNCTION_LINES = 80
 
 

@@ -182,7 +182,7 @@ def test_bad_study_exits_2_before_any_run(system, tmp_path, capsys, case):
 def test_signal_metrics(system, tmp_path):
     import numpy as np
 
-    from cosim import master
+    import cosim
     from cosim import scenario as sc
 
     p = write_study(system, '''
@@ -198,7 +198,7 @@ x_inc = { max_abs_increment = "a.x" }
 ''', "metrics.toml")
     study = st.load_study(p)
     row = sw.run_in_process(sw.make_task(study, study.runs[0]))["row"]
-    r = master.run(st.apply_overrides(sc.load(system / "lag.toml"), study.runs[0].overrides))
+    r = cosim.run(st.apply_overrides(sc.load(system / "lag.toml"), study.runs[0].overrides))
     t, a, b = r.time, r["a.x"], r["b.x"]
     d = a - b
     assert row["d_rms"] == pytest.approx(np.sqrt(np.trapezoid(d * d, t) / (t[-1] - t[0])))
@@ -649,7 +649,7 @@ def test_local_workers_fork_from_a_preloaded_server():
     with multiprocessing.get_context("forkserver").Pool(1) as pool:
         loaded = pool.apply(eval, ("[m for m in __import__('sys').modules]",))
     assert set(ex.FORKSERVER_PRELOAD) <= set(loaded)
-    assert "distributed.nanny" in loaded and "cosim.execution" in loaded
+    assert "distributed.nanny" in loaded and "cosim.algorithm.execution" in loaded
 
 
 def test_a_bad_worker_start_method_is_refused(system, tmp_path, monkeypatch, capsys):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.sweep import cli
+from cosim.app import sweep as cli
 from cosim.sweep import execution as ex
 from cosim.sweep import journal as jn
 from cosim.sweep import study as st

@@ -1,4 +1,4 @@
-"""``cosim table1`` (cosim.experiments.table1): the six runs, table1.json / table1.md, figures, diverged rows.
+"""``cosim table1`` (cosim.app.table1): the six runs, table1.json / table1.md, figures, diverged rows.
 
 Short runs (``-d``) on a copy of the paper's scenarios pointing at the session-built FMUs.
 """
@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def cosim(*args, timeout=600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -33,7 +33,7 @@ def scenario(tmp_path_factory, project_fmus):  # noqa: F811
 
 
 def test_six_rows_json_md_and_figures(scenario, tmp_path):
-    from cosim.experiments.table1 import PAPER
+    from cosim.app.table1 import PAPER
 
     out = tmp_path / "t1"
     p = cosim("table1", "--scenario", scenario, "--output-dir", out, "-d", "0.02", "--eps", "1e-3")
@@ -94,7 +94,7 @@ def test_bad_options(scenario, tmp_path):
 
 
 def test_verdict_thresholds():
-    from cosim.experiments.table1 import verdict
+    from cosim.app.table1 import verdict
 
     R = 0.007
     assert verdict({"status": "ok", "max_radial_error": 0.0005}, R) == "tracks"
@@ -114,7 +114,7 @@ def test_sigterm_stops_table1_with_the_rows_so_far(scenario, tmp_path):
     out = tmp_path / "t1"
     # 50000 steps per run (about a second each): the signal lands while the runs go, after the
     # first one has written its results (a fixed sleep raced the runs once they got faster)
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "table1", "--scenario", str(scenario),
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "table1", "--scenario", str(scenario),
                              "--output-dir", str(out), "-d", "0.5", "--eps", "1e-5"],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240

@@ -28,7 +28,7 @@ def scenario(tmp_path_factory, project_fmus):  # noqa: F811
 
 
 def table1(capsys, *args) -> tuple[int, str]:
-    from cosim.experiments.table1 import main
+    from cosim.app.table1 import main
 
     code = main([str(a) for a in args])
     return code, capsys.readouterr().err

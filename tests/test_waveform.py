@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master, scenario as sc
+from cosim import scenario as sc
+import cosim
 from tests.test_rollback import stiff_fmu  # noqa: F401 (fixture)
 
 
@@ -56,9 +57,9 @@ WAVEFORM = "[coupling]\nwaveform = true\ntolerance = 1e-13\nmax_iterations = 200
 
 
 def test_along_a_chain_it_equals_gauss_seidel(stiff_fmu):  # noqa: F811
-    gs = master.run(system(stiff_fmu, 0.01, "gauss-seidel", False))
-    jac = master.run(system(stiff_fmu, 0.01, "jacobi", False))
-    wf = master.run(system(stiff_fmu, 0.01, "jacobi", False, WAVEFORM))
+    gs = cosim.run(system(stiff_fmu, 0.01, "gauss-seidel", False))
+    jac = cosim.run(system(stiff_fmu, 0.01, "jacobi", False))
+    wf = cosim.run(system(stiff_fmu, 0.01, "jacobi", False, WAVEFORM))
     assert gs.ok and jac.ok and wf.ok, (gs.message, jac.message, wf.message)
     assert np.array_equal(wf.values, gs.values)
     assert not np.array_equal(jac.values, gs.values)
@@ -77,7 +78,7 @@ def _exact(t: np.ndarray) -> np.ndarray:
 def test_around_a_loop_it_converges_and_is_first_order(stiff_fmu):  # noqa: F811
     errs = {}
     for h in (0.01, 0.005, 0.0025):
-        runs = {name: master.run(system(stiff_fmu, h, alg, True, extra))
+        runs = {name: cosim.run(system(stiff_fmu, h, alg, True, extra))
                 for name, alg, extra in (("gs", "gauss-seidel", ""), ("jacobi", "jacobi", ""),
                                          ("waveform", "jacobi", WAVEFORM))}
         for name, r in runs.items():
@@ -92,7 +93,7 @@ def test_around_a_loop_it_converges_and_is_first_order(stiff_fmu):  # noqa: F811
 
 def test_a_step_that_does_not_converge_stops_the_run(stiff_fmu):  # noqa: F811
     capped = "[coupling]\nwaveform = true\ntolerance = 1e-14\nmax_iterations = 2"
-    r = master.run(system(stiff_fmu, 0.01, "jacobi", True, capped))
+    r = cosim.run(system(stiff_fmu, 0.01, "jacobi", True, capped))
     assert r.status == "error"
     assert "waveform iteration did not converge at t = 0.0" in r.message
     assert "after 2 iterations" in r.message and "residual" in r.message
@@ -100,10 +101,10 @@ def test_a_step_that_does_not_converge_stops_the_run(stiff_fmu):  # noqa: F811
 
 def test_refused_before_any_work(stiff_fmu):  # noqa: F811
     with pytest.raises(sc.ScenarioError, match="iterates Jacobi macro steps"):
-        master.run(system(stiff_fmu, 0.01, "gauss-seidel", True, WAVEFORM))
+        cosim.run(system(stiff_fmu, 0.01, "gauss-seidel", True, WAVEFORM))
     both = WAVEFORM + '\non_discard = "retry"'
     with pytest.raises(sc.ScenarioError, match="cannot be combined"):
-        master.run(system(stiff_fmu, 0.01, "jacobi", True, both))
+        cosim.run(system(stiff_fmu, 0.01, "jacobi", True, both))
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +112,7 @@ def stiff_fmu3(tmp_path_factory) -> Path:
     """The same toy FMU as an FMI 3.0 FMU (the project's FMI 3.0 binary)."""
     import textwrap
 
-    from cosim.fmubuild import FmuSpec, build_fmu, native_toolchain
+    from cosim.build.fmubuild import FmuSpec, build_fmu, native_toolchain
     from tests.test_rollback import STIFF_SCRIPT
 
     if native_toolchain() is None:
@@ -128,12 +129,12 @@ def test_waveform_and_rollback_with_fmi3_fmus(stiff_fmu, stiff_fmu3):  # noqa: F
     from tests.test_rollback import RETRY, scenario as rollback_scenario
 
     for fmu_pair in ((stiff_fmu, stiff_fmu3),):
-        r2 = master.run(system(fmu_pair[0], 0.01, "jacobi", True, WAVEFORM))
-        r3 = master.run(system(fmu_pair[1], 0.01, "jacobi", True, WAVEFORM))
+        r2 = cosim.run(system(fmu_pair[0], 0.01, "jacobi", True, WAVEFORM))
+        r3 = cosim.run(system(fmu_pair[1], 0.01, "jacobi", True, WAVEFORM))
         assert r2.ok and r3.ok, (r2.message, r3.message)
         assert np.array_equal(r2.values, r3.values)
-        q2 = master.run(rollback_scenario(fmu_pair[0], 0.01, h_max=0.004, coupling=RETRY))
-        q3 = master.run(rollback_scenario(fmu_pair[1], 0.01, h_max=0.004, coupling=RETRY))
+        q2 = cosim.run(rollback_scenario(fmu_pair[0], 0.01, h_max=0.004, coupling=RETRY))
+        q3 = cosim.run(rollback_scenario(fmu_pair[1], 0.01, h_max=0.004, coupling=RETRY))
         assert q2.ok and q3.ok, (q2.message, q3.message)
         assert np.array_equal(q2.values, q3.values)
         assert q3.metrics()["step_rejection"]["rejected_steps"] > 0

@@ -3,5 +3,5 @@ long, and which values are read for recording), the data paths between instances
 (:mod:`.connections`), the fixed-step algorithms Gauss-Seidel and Jacobi
 (:mod:`.fixed_step`), and the delays a configuration implies (:mod:`.delays`).
 
-Nothing here knows what the FMUs model; :mod:`cosim.execution` runs it all.
+Nothing here knows what the FMUs model; :mod:`cosim.algorithm.execution` runs it all.
 """

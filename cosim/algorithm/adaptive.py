@@ -36,8 +36,8 @@ import numpy as np
 from ..fmi.instance import KIND
 from ..fmi.status import DIVERGED, FMI2_DISCARD, FMI2_WARNING, Stop, failure
 from ..scenario import Scenario, ScenarioError
-from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
-from ..timegrid import clean_time
+from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
+from .timegrid import clean_time
 
 __all__ = ["AdaptiveStats", "check_adaptive", "estimated_outputs", "adaptive_loop",
            "SAFETY", "FACTOR_MIN", "FACTOR_MAX"]

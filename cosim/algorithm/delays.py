@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..scenario import Connection, Scenario
-from ..timegrid import clean_time, lcm
+from .timegrid import clean_time, lcm
 
 __all__ = ["ConnectionDelay", "connection_delays", "schedule_summary"]
 

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Connection, Scenario, ScenarioError
-from ..timegrid import clean_time
+from .timegrid import clean_time
 from .connections import Connections, check_finite, feedthrough, put, read
 from .fixed_step import ALGORITHMS, stepper
 from .schedule import Schedule
@@ -227,7 +227,7 @@ class LoopStats:
     rollback: object = None
     """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
     pacing: object = None
-    """:class:`cosim.pacing.Pacing` of a real-time run"""
+    """:class:`cosim.algorithm.pacing.Pacing` of a real-time run"""
     waveform: object = None
     """:class:`cosim.algorithm.waveform.WaveformStats` with ``waveform = true``"""
     adaptive: object = None
@@ -537,7 +537,7 @@ def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopSt
 
         step = with_rollback(step, s, conns, algorithm, stats.rollback)
     if stats.pacing is not None:
-        from ..pacing import paced
+        from .pacing import paced
 
         step = paced(step, stats.pacing, s.start_time, s.base_step)
     return step

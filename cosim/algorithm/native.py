@@ -1,4 +1,4 @@
-"""The fixed-step loop in C: the same base steps as :func:`cosim.execution._loop` with the
+"""The fixed-step loop in C: the same base steps as :func:`cosim.algorithm.execution._loop` with the
 :func:`~cosim.algorithm.fixed_step.stepper` and the recorder, without Python between the FMI
 calls.
 
@@ -23,17 +23,17 @@ The loop is compiled once per source and compiler into the user's cache
 from __future__ import annotations
 
 import ctypes
-import os
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
 import numpy as np
 
+from .. import config
 from ..fmi.instance import Instance
 from ..fmi.status import DIVERGED, ERROR, Stop, failure, step_failure
-from ..signals import INTERRUPTED, STATE as _SIGNALS, signal_name
-from ..timegrid import clean_time
-from ..buildenv import compiled_library
+from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
+from .timegrid import clean_time
+from ..build.buildenv import compiled_library
 
 __all__ = ["CHUNK", "LOOP_ENV", "library", "loop_choice", "plan", "run"]
 
@@ -193,9 +193,10 @@ class NativePlan:
 def loop_choice() -> str:
     """``COSIM_LOOP``: ``"c"`` (the default, also when unset or empty) or ``"python"``;
     ValueError otherwise (the CLI checks it before any work)."""
-    value = os.environ.get(LOOP_ENV, "").strip().lower() or "c"
+    raw = config.value(LOOP_ENV) or ""
+    value = raw.strip().lower() or "c"
     if value not in ("c", "python"):
-        raise ValueError(f"{LOOP_ENV}={os.environ.get(LOOP_ENV)!r}: allowed are 'c' (the default) "
+        raise ValueError(f"{LOOP_ENV}={raw!r}: allowed are 'c' (the default) "
                          f"and 'python'")
     return value
 
@@ -219,7 +220,7 @@ def plan(s, conns, sched, recorder, loop_stats) -> NativePlan | None:
 
 
 def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
-    """:func:`cosim.execution._loop` through the C loop; returns the base steps done, raises
+    """:func:`cosim.algorithm.execution._loop` through the C loop; returns the base steps done, raises
     :class:`Stop` as the Python loop does (``steps``, ``time``, ``rows`` filled in)."""
     lib, p, rec = library(), np_.plan, np_.recorder
     N, t0, base = sched.n_steps, s.start_time, s.base_step
@@ -232,7 +233,7 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
     pp = ctypes.byref(p)
     try:
         while n < N:
-            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop here, this point's row kept
+            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.algorithm.signals): stop here, this point's row kept
                 if resume == 0:  # (else the C loop recorded this point already)
                     _record_point(rec, sched, n, t0 + n * base)
                 raise _interrupted(t0 + n * base)

@@ -18,7 +18,7 @@ from typing import Callable
 
 from ..fmi.status import DIVERGED, FMI2_DISCARD, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Scenario, ScenarioError
-from ..timegrid import clean_time
+from .timegrid import clean_time
 from .connections import put, read
 
 __all__ = ["RollbackStats", "check_rollback", "with_rollback"]

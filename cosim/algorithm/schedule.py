@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple, Sequence
 
-from ..timegrid import lcm
+from .timegrid import lcm
 
 __all__ = ["Phase", "Schedule", "schedule"]
 

@@ -23,7 +23,7 @@ from typing import Callable
 
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, step_failure
 from ..scenario import Scenario, ScenarioError
-from ..timegrid import clean_time
+from .timegrid import clean_time
 from .connections import Connections, put, read
 from .schedule import Schedule
 

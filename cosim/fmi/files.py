@@ -48,7 +48,7 @@ def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
     target = process_tmp_dir(workdir) / f"{len(_UNZIPPED)}_{path.stem}"
     import zipfile
 
-    from ..datafiles import check_zip, open_regular
+    from ..scenario.datafiles import check_zip, open_regular
 
     # the bounds a scenario's validation checks already (cosim.scenario.read_model), for the
     # callers that unzip without it: nothing is written for an archive that is not one FMU

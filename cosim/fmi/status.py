@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
-from ..timegrid import clean_time
+from ..algorithm.timegrid import clean_time
 
 __all__ = ["Fmi2Status", "FMI2_OK", "FMI2_WARNING", "FMI2_DISCARD", "FMI2_ERROR", "FMI2_FATAL",
            "FMI2_PENDING", "STATUS_LABELS", "OK", "DIVERGED", "ERROR", "Stop", "failure",
@@ -43,7 +43,7 @@ OK, DIVERGED, ERROR = "ok", "diverged", "error"
 
 @dataclass
 class Stop(Exception):
-    """Raised inside a run to stop it (never escapes :func:`cosim.execution.run`).
+    """Raised inside a run to stop it (never escapes :func:`cosim.algorithm.execution.run`).
 
     ``instance`` is the index of the instance at fault (None: none in particular); the loop
     fills ``steps`` (base steps done), ``time`` (the communication point reached) and

@@ -7,7 +7,7 @@ compiled formatter of :mod:`cosim.observer.float_text`) the text is made in C, e
 
 Input and end: :mod:`cosim.observer.writer_io` (chunks of raw rows; TMP renamed FINAL and
 ``ok``, or ``error <text>`` and exit status 1; TMP is kept in every case). The rows are
-appended to TMP exactly as :func:`cosim.results.write_csv` formats them (``repr`` of each
+appended to TMP exactly as :func:`cosim.observer.results.write_csv` formats them (``repr`` of each
 value), each chunk handed to the system at once.
 
 Plain Python, no import of the project (started with -S, quickly).

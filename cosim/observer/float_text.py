@@ -4,7 +4,7 @@ faster than ``repr``: the text is what a CSV of results costs.
 
 * :func:`library_path` (in a run's process) compiles the C source once per source,
   compiler and kind of machine into the user's cache (``$COSIM_LOOP_CACHE``, beside the C
-  loop: :func:`cosim.buildenv.compiled_library`), or gives None without a C compiler, with
+  loop: :func:`cosim.build.buildenv.compiled_library`), or gives None without a C compiler, with
   ``COSIM_FLOAT_TEXT=python``, or with a warning when the compiled file does not load.
 * :class:`RowFormatter` (anywhere: plain Python, ``ctypes`` only, so that the CSV writer
   process, started with ``-S``, can use it) loads that library and formats rows.
@@ -14,6 +14,8 @@ faster than ``repr``: the text is what a CSV of results costs.
 
 import ctypes
 import os
+
+from .. import config
 
 #: ``COSIM_FLOAT_TEXT=python`` formats with ``repr`` always.
 FLOAT_TEXT_ENV = "COSIM_FLOAT_TEXT"
@@ -42,7 +44,7 @@ def pow5_tables() -> tuple[list[int], list[int]]:
 def choice() -> str:
     """``COSIM_FLOAT_TEXT``: ``"c"`` (the default) or ``"python"``; ValueError otherwise (the
     CLI checks it before any work)."""
-    value = os.environ.get(FLOAT_TEXT_ENV, "c")
+    value = config.value(FLOAT_TEXT_ENV)
     if value not in ("c", "python"):
         raise ValueError(f"{FLOAT_TEXT_ENV}={value!r}: allowed are 'c' (the default) and "
                          f"'python'")
@@ -56,7 +58,7 @@ def library_path() -> "str | None":
     if choice() == "python":
         return None
     if not _COMPILED:  # once a process
-        from cosim.buildenv import compiled_library
+        from cosim.build.buildenv import compiled_library
 
         so = compiled_library(SOURCE, "loop", "COSIM_LOOP_CACHE")
         _COMPILED.append(None if so is None else str(so))

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..fmi.instance import CTYPE, GET, KIND, Instance
 from ..fmi.status import DIVERGED, ERROR, FMI2_WARNING, Stop, failure
-from ..timegrid import clean_time
+from ..algorithm.timegrid import clean_time
 
 __all__ = ["RecordRead", "Recorder", "RowView", "StopCondition"]
 

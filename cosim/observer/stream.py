@@ -3,7 +3,7 @@ each full chunk to its sinks, so memory stays bounded whatever the duration.
 
 Sinks (any object with ``write(times, values)`` and ``close()``):
 
-* :class:`CsvSink` -- ``results.csv``, the same bytes as :func:`cosim.results.write_csv`;
+* :class:`CsvSink` -- ``results.csv``, the same bytes as :func:`cosim.observer.results.write_csv`;
 * :class:`InstanceCsvSink` -- one CSV per instance, ``<instance>.csv``, ``Time`` first, then
   the instance's variables by their own names (as OSP's cosim-cli writes them);
 * :class:`ParquetSink` -- ``results.parquet`` (pyarrow), one row group per chunk, the same
@@ -13,7 +13,7 @@ The CSV and Parquet sinks hand the rows as raw float64 to a child process that w
 file on another core (:class:`_ChildSink`, :mod:`cosim.observer.writer_io`).
 
 :func:`write_units` writes the sidecar ``units.json`` (column -> unit, from the
-modelDescriptions). ``cosim.execution.run(..., sinks=[...])`` streams; without sinks, the run
+modelDescriptions). ``cosim.algorithm.execution.run(..., sinks=[...])`` streams; without sinks, the run
 keeps every row (the :class:`RunResult` arrays).
 """
 
@@ -52,7 +52,7 @@ class StreamingRecorder(Recorder):
     A sink that cannot write (its writer died, a full disk) stops the run at the record point
     where it is found (a :class:`~cosim.fmi.status.Stop`, status ``"error"``: the FMUs are
     then terminated and freed as after any failure); the error is kept in ``write_error``
-    (a :class:`~cosim.results.WriteError`) and no further row is written."""
+    (a :class:`~cosim.observer.results.WriteError`) and no further row is written."""
 
     def __init__(self, names, stop_condition=None, sinks=(), chunk: int | None = None):
         super().__init__(names, stop_condition)
@@ -87,7 +87,7 @@ class StreamingRecorder(Recorder):
 
     def flush(self) -> None:
         from ..fmi.status import ERROR, Stop
-        from ..results import WriteError
+        from .results import WriteError
 
         n = self.rows
         if n and self.write_error is None:
@@ -104,7 +104,7 @@ class StreamingRecorder(Recorder):
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         from ..fmi.status import Stop
-        from ..results import WriteError
+        from .results import WriteError
 
         if not self._closed:
             self._closed = True
@@ -166,7 +166,7 @@ class _ChildSink:
     that turns them into the file on another core while the run goes on; the file is written
     to :func:`partial_path` and renamed by the child at the end. An error of the child
     (reported when the sink is closed, or when the pipe breaks) is raised as a
-    :class:`~cosim.results.WriteError` naming the partial file, which keeps the rows written
+    :class:`~cosim.observer.results.WriteError` naming the partial file, which keeps the rows written
     before the error."""
 
     #: the child: a script of this directory, and whether it starts without site (-S)
@@ -202,7 +202,7 @@ class _ChildSink:
     def write(self, times, values) -> None:
         import struct
 
-        from ..results import rows_with_time
+        from .results import rows_with_time
 
         block = rows_with_time(times, values)
         self._send(struct.pack("<I", len(times)))
@@ -226,7 +226,7 @@ class _ChildSink:
     def close(self) -> None:
         import struct
 
-        from ..results import WriteError
+        from .results import WriteError
 
         if self.proc is None:
             return
@@ -250,7 +250,7 @@ class _ChildSink:
 
 
 class CsvSink(_ChildSink):
-    """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.results.write_csv`);
+    """``results.csv`` written chunk by chunk (the bytes of :func:`cosim.observer.results.write_csv`);
     written to ``results.partial.csv`` and renamed on close. The header is written here; the
     rows are formatted by a child process (:mod:`cosim.observer.csv_writer`) that gets them as raw
     float64 and turns them into text on another core while the run goes on."""
@@ -275,7 +275,7 @@ class InstanceCsvSink:
     """One CSV per instance in ``directory``: ``<instance>.csv``, columns ``Time`` and the
     instance's recorded variables (their names without the instance); written to
     ``<instance>.partial.csv`` (each chunk handed to the system at once) and renamed on
-    close, as the results file is. A failed write is a :class:`~cosim.results.WriteError`
+    close, as the results file is. A failed write is a :class:`~cosim.observer.results.WriteError`
     naming the file."""
 
     def __init__(self, directory: str | Path, names: list[str]):
@@ -295,7 +295,7 @@ class InstanceCsvSink:
             self.paths.append(path)
 
     def write(self, times, values) -> None:
-        from ..results import WriteError, rows_with_time
+        from .results import WriteError, rows_with_time
 
         for f, cols, rows in self.files:
             try:
@@ -308,7 +308,7 @@ class InstanceCsvSink:
 
     def close(self) -> None:
         """Close the files and give them their names: the run's rows are complete."""
-        from ..results import WriteError
+        from .results import WriteError
 
         self.abandon()
         for path in self.paths:
@@ -507,7 +507,7 @@ class StreamedRows:
                 lines = list(itertools.islice(f, rows))
                 if not lines:
                     return
-                # float() of the wanted fields only, as cosim.results.read_csv reads them (the
+                # float() of the wanted fields only, as cosim.observer.results.read_csv reads them (the
                 # exact value of each repr)
                 split = [ln.split(",") for ln in lines if ln.strip()]
                 block = np.array([[float(p[k]) for k in index] for p in split],

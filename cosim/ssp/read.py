@@ -42,9 +42,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..datafiles import check_zip, open_regular
-from ..limits import xml_double, xml_integer
-from ..schema import ALL_OUTPUTS, ScenarioError
+from ..scenario.datafiles import check_zip, open_regular
+from ..scenario.limits import xml_double, xml_integer
+from ..scenario.schema import ALL_OUTPUTS, ScenarioError
 from . import ANNOTATION_TYPE, ANNOTATION_TYPES, FMU_TYPES, OSP_ANNOTATION_TYPE, \
     PARAMETER_TYPES, SSD_NAME
 
@@ -108,7 +108,7 @@ def extract_ssp(path: Path) -> Path:
     (:func:`cosim.fmi.files.process_tmp_dir`, removed with it); returns that directory.
 
     The archive is read only if it is a regular file (a FIFO would block) and unpacked only if
-    its directory passes :func:`cosim.datafiles.check_zip` (nothing is written otherwise)."""
+    its directory passes :func:`cosim.scenario.datafiles.check_zip` (nothing is written otherwise)."""
     import io
 
     from ..fmi.files import process_tmp_dir

@@ -31,17 +31,17 @@ The package, one module per job:
 * :mod:`.isolation` -- a child process per run, forked by a per-worker fork server;
 * :mod:`.execution` -- Dask (or serial) execution of the tasks, and :func:`sweep`;
 * :mod:`.journal` -- the journal, the tables, the manifest: results and resume;
-* :mod:`.analysis` -- the plots and the convergence analysis;
-* :mod:`.cli` -- ``cosim sweep``.
+* :mod:`.analysis` -- the plots and the convergence analysis.
+
+The command line ``cosim sweep`` is the application's (:mod:`cosim.app.sweep`).
 """
 
 from .analysis import convergence_analysis, make_plots  # noqa: F401
-from .cli import add_arguments, build_parser, main  # noqa: F401
 from .execution import sweep  # noqa: F401
 from .isolation import execute_run  # noqa: F401
 from .journal import (JOURNAL, OUTPUT_FILES, PLOTS_DIR, SIGNALS_DIR, SWEEP_CSV,  # noqa: F401
                       SWEEP_PARQUET, finished_rows, read_journal, write_tables)
 from .task import make_task, run_in_process, signal_metric  # noqa: F401
 
-__all__ = ["add_arguments", "main", "execute_run", "run_in_process", "sweep", "read_journal",
+__all__ = ["execute_run", "run_in_process", "sweep", "read_journal",
            "finished_rows", "write_tables", "make_plots", "convergence_analysis", "OUTPUT_FILES"]

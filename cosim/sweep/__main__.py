@@ -1,5 +1,6 @@
-"""``python -m cosim.sweep [--fork-server | cosim sweep's arguments]``: the fork server a
-worker starts (:mod:`.isolation`), or the command line."""
+"""``python -m cosim.sweep --fork-server``: the fork server a worker starts (:mod:`.isolation`).
+The command line is ``cosim sweep`` (:mod:`cosim.app.sweep`): the library does not import the
+application."""
 
 import sys
 
@@ -8,6 +9,6 @@ if __name__ == "__main__":
         from .isolation import fork_server_main
 
         sys.exit(fork_server_main())
-    from .cli import main
-
-    sys.exit(main(sys.argv[1:]))
+    print("python -m cosim.sweep: only --fork-server (a worker's helper); run a study with "
+          "'cosim sweep' (python -m cosim sweep)", file=sys.stderr)
+    sys.exit(2)

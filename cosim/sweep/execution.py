@@ -16,8 +16,9 @@ import threading
 import time
 from pathlib import Path
 
-from ..checks import check_output_dir, check_output_files
-from ..locks import locked
+from .. import config
+from ..scenario.checks import check_output_dir, check_output_files
+from ..observer.locks import locked
 from ..scenario import ScenarioError
 from .analysis import convergence_analysis, make_plots
 from .isolation import execute_run
@@ -39,7 +40,7 @@ LOST_RESUBMITS = 3
 #: What the local cluster's worker processes are forked with (see :func:`start_forkserver`):
 #: Dask's worker and what a run needs (the master, fmpy), imported once.
 FORKSERVER_PRELOAD = ["distributed", "cosim.sweep.task", "cosim.sweep.isolation",
-                      "cosim.master", "fmpy", "fmpy.fmi2", "fmpy.model_description"]
+                      "cosim.algorithm.execution", "fmpy", "fmpy.fmi2", "fmpy.model_description"]
 
 
 START_METHODS = ("forkserver", "spawn")
@@ -51,7 +52,7 @@ def worker_start_method() -> str:
     (Windows) or with ``COSIM_WORKER_START=spawn``. Raises StudyError for another value."""
     import multiprocessing
 
-    method = os.environ.get("COSIM_WORKER_START", "forkserver")
+    method = config.value("COSIM_WORKER_START")
     if method not in START_METHODS:
         raise StudyError(f"COSIM_WORKER_START={method!r}: allowed are "
                          f"{', '.join(map(repr, START_METHODS))}")
@@ -201,11 +202,11 @@ def _failure_row(task: dict, exc: BaseException | None, what: str) -> dict:
 def run_serial(tasks: list[dict], sink: _Sink) -> None:
     """Run the tasks one by one in this process (``--serial``; no Dask).
 
-    A SIGINT or SIGTERM only sets :data:`cosim.signals.STATE` here (nothing is raised inside an
+    A SIGINT or SIGTERM only sets :data:`cosim.algorithm.signals.STATE` here (nothing is raised inside an
     FMU's callback, where it would read as the FMU's fault): a run in this process stops at its
     next communication point and is not journaled (a resume runs it again), a run in a child
     process finishes and is kept; then the sweep stops (KeyboardInterrupt)."""
-    from ..signals import INTERRUPTED, STATE, deferred
+    from ..algorithm.signals import INTERRUPTED, STATE, deferred
 
     with deferred():
         for task in tasks:
@@ -654,7 +655,7 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
                        workers=workers, quiet=quiet,
                        auto=(isolation or study.isolation) == "auto", start_method=start_method)
     except KeyboardInterrupt:
-        from ..signals import STATE
+        from ..algorithm.signals import STATE
 
         summary["interrupted"] = True
         summary["signal"] = summary["signal"] or STATE.signum

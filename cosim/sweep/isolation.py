@@ -66,8 +66,8 @@ def _describe_exit(code: int) -> str:
     return f"exit status {code}"
 
 
-PRELOAD = ("numpy", "fmpy", "fmpy.fmi2", "cosim.master", "cosim.sweep.study", "cosim.sweep.task",
-           "cosim.results")
+PRELOAD = ("numpy", "fmpy", "fmpy.fmi2", "cosim.algorithm.execution", "cosim.sweep.study", "cosim.sweep.task",
+           "cosim.observer.results")
 """Modules the fork server imports once, so that a run's process starts warm."""
 
 
@@ -124,7 +124,7 @@ def _remove_all_unzipped() -> None:
 
 
 def _pre_extract(task_file: str) -> None:
-    """In the fork server: unzip the run's FMUs once (cosim.master keeps one directory per FMU
+    """In the fork server: unzip the run's FMUs once (cosim keeps one directory per FMU
     for the process), so that the forked runs inherit them instead of unzipping each time."""
     try:
         from ..fmi.files import unzip_fmu

@@ -20,8 +20,8 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
-from ..datafiles import open_regular
-from ..schema import ScenarioError
+from ..scenario.datafiles import open_regular
+from ..scenario.schema import ScenarioError
 from .study import FIRST_COLUMNS, LAST_COLUMNS, Study, StudyError
 
 __all__ = ["JOURNAL", "MANIFEST", "SWEEP_CSV", "SWEEP_PARQUET", "SIGNALS_DIR", "PLOTS_DIR",
@@ -116,7 +116,7 @@ class Journal:
 
     @contextlib.contextmanager
     def _errors(self):
-        from ..results import WriteError
+        from ..observer.results import WriteError
 
         try:
             yield
@@ -234,7 +234,7 @@ def _table(study: Study, rows: dict[str, dict]):
 
 
 def atomic_write(path: Path, write) -> None:
-    from ..results import WriteError
+    from ..observer.results import WriteError
 
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -309,7 +309,7 @@ def _new_previous(out: Path) -> Path:
 def prepare_output(study: Study, out: Path, force: bool) -> None:
     """Create the output directory and its manifest; refuse a different study (StudyError)
     unless ``force``, which moves the old results to ``previous-<time>/``."""
-    from ..results import check_writable
+    from ..observer.results import check_writable
 
     out = Path(out)
     try:

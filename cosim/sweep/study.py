@@ -52,10 +52,10 @@ from pathlib import Path
 from typing import Any
 
 from .. import scenario as sc
-from ..datafiles import open_regular
+from ..scenario.datafiles import open_regular
 from ..scenario import Scenario, ScenarioError
-from ..schema import VALUE_TYPES as _VALUE_TYPES, Checker
-from ..schema import fmt as _fmt, suggest as _suggest, type_name as _tname
+from ..scenario.schema import VALUE_TYPES as _VALUE_TYPES, Checker
+from ..scenario.schema import fmt as _fmt, suggest as _suggest, type_name as _tname
 
 __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
            "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]
@@ -325,8 +325,8 @@ def _number(value: Any, what: str, positive: bool = True) -> float:
 
 def _apply_coupling(s: Scenario, field: str, value: Any) -> Scenario:
     """``[coupling] FIELD = value``, checked as in a scenario file (the same reader)."""
-    from ..coupling import read_coupling
-    from ..schema import Checker
+    from ..scenario.coupling import read_coupling
+    from ..scenario.schema import Checker
 
     table = {k: v for k, v in s.coupling.as_dict().items() if v is not None}
     table[field] = value
@@ -522,9 +522,9 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
 
 
 def _plain_name(c: _Checker, where: str, value: str) -> bool:
-    """Whether ``value`` can be one component of a path (:func:`cosim.datafiles.
+    """Whether ``value`` can be one component of a path (:func:`cosim.scenario.datafiles.
     check_path_name`); if not, the problem is added to ``c``."""
-    from ..datafiles import check_path_name
+    from ..scenario.datafiles import check_path_name
 
     try:
         check_path_name(value, where)
@@ -982,7 +982,7 @@ def parse_expression(text: str) -> Expr:
     :data:`EXPRESSION_FUNCTIONS`. Raises :class:`ScenarioError` saying what is allowed."""
     import ast
 
-    from ..limits import MAX_EXPRESSION_CHARS, check_expression_length
+    from ..scenario.limits import MAX_EXPRESSION_CHARS, check_expression_length
 
     allowed = ("numbers, override keys (INST.VAR, options.NAME, ...), + - * / **, "
                "parentheses, " + ", ".join(f"{f}()" for f in EXPRESSION_FUNCTIONS))
@@ -1283,7 +1283,7 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
 
     Model descriptions are read once per FMU file. Raises :class:`StudyError` listing the
     problems (at most :data:`MAX_PROBLEMS`), each with the run's overrides."""
-    from ..checks import check_result_size, check_time_resolution
+    from ..scenario.checks import check_result_size, check_time_resolution
 
     if base is None:
         try:
@@ -1340,6 +1340,6 @@ def _build_missing(s: Scenario) -> None:
     """Build the scenario's FMUs with its [build] hook if some are missing."""
     if not sc.missing_fmus(s) or not s.build_hook:
         return
-    from ..cli import build_missing
+    from ..scenario.prepare import build_missing
 
     build_missing(s)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..fmi.files import process_tmp_dir
-from ..postprocess import call_hook
+from ..observer.postprocess import call_hook
 from .journal import clean_number
 from .study import Run, Study, apply_overrides
 
@@ -50,7 +50,7 @@ def run_in_process(task: dict) -> dict:
 
     ``task``: ``{"run_id", "index", "scenario": path, "overrides": {...}, "signals": [...]}``.
     Returns ``{"row": {...}, "signals": {"time": array, name: array, ...} | None}``."""
-    from .. import master
+    from ..algorithm import execution
     from ..scenario import ScenarioError
 
     t0 = time.perf_counter()
@@ -60,7 +60,7 @@ def run_in_process(task: dict) -> dict:
     try:
         s = apply_overrides(base_scenario(task["scenario"], task.get("allow_hooks", False)),
                             task["overrides"])
-        result = master.run(s)
+        result = execution.run(s)
         for k, v in result.metrics().items():
             if k == "wall_time_s":
                 row["sim_wall_time_s"] = v

@@ -207,7 +207,7 @@ CASES = {name[5:]: f for name, f in globals().items() if name.startswith("case_"
 
 def main(argv: list[str]) -> int:
     global NATIVE
-    from cosim.fmubuild import read_build_info
+    from cosim.build.fmubuild import read_build_info
 
     fmu, case = Path(argv[1]), argv[2]
     NATIVE = (read_build_info(fmu) or {}).get("binary") == "native"

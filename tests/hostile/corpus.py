@@ -3,7 +3,7 @@ command, the exit status and message it must give, and the files that must and m
 exist afterwards. Each ``test_*.py`` module beside this one holds a table of :class:`Case`
 and parametrises :func:`check` over it.
 
-Every case is run in a subprocess (``python -m cosim.cli``), as a user runs it, and also
+Every case is run in a subprocess (``python -m cosim``), as a user runs it, and also
 asserts what every refusal and failure promises: no Python traceback on stderr.
 """
 
@@ -45,9 +45,9 @@ class Case:
 
 def cosim(*args, cwd=None, timeout: float = 300.0, env: dict | None = None
           ) -> subprocess.CompletedProcess:
-    """``python -m cosim.cli ARGS`` in a subprocess, as a user runs it."""
+    """``python -m cosim ARGS`` in a subprocess, as a user runs it."""
     full = dict(os.environ, PYTHONPATH=str(REPO), **(env or {}))
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout, env=full,
                           stdin=subprocess.DEVNULL)
 

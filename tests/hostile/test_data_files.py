@@ -514,8 +514,8 @@ def test_allowed_hooks_run_in_a_sweep_worker_too(tmp_path):
     (".", False), ("", False), (" ", False), ("a\0b", False),
 ])
 def test_a_name_that_becomes_a_path_is_one_component(name, ok):
-    from cosim.datafiles import check_path_name
-    from cosim.schema import ScenarioError
+    from cosim.scenario.datafiles import check_path_name
+    from cosim.scenario.schema import ScenarioError
 
     if ok:
         assert check_path_name(name, "study.name") == name
@@ -529,8 +529,8 @@ def test_an_archive_larger_than_the_free_space_is_refused(tmp_path, monkeypatch)
     import shutil
     from collections import namedtuple
 
-    from cosim import datafiles
-    from cosim.schema import ScenarioError
+    from cosim.scenario import datafiles
+    from cosim.scenario.schema import ScenarioError
 
     path = tmp_path / "a.zip"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
@@ -552,7 +552,7 @@ def test_an_fmu_out_of_bounds_is_never_unpacked(tmp_path, monkeypatch):
 
     from cosim import scenario as sc
     from cosim.fmi import files
-    from cosim.schema import ScenarioError
+    from cosim.scenario.schema import ScenarioError
 
     path = tmp_path / "bomb.fmu"
     path.write_bytes(bomb_bytes())
@@ -573,8 +573,8 @@ def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
     """:func:`open_regular` never blocks, also when the FIFO appears after the first check."""
     import threading
 
-    from cosim import datafiles
-    from cosim.schema import ScenarioError
+    from cosim.scenario import datafiles
+    from cosim.scenario.schema import ScenarioError
 
     path = fifo(tmp_path, "in.csv")
     outcome = {}
@@ -599,7 +599,7 @@ def test_the_project_registers_the_hooks_its_scenarios_name():
     exported from them runs without --allow-hooks)."""
     import tomllib
 
-    from cosim.datafiles import registered_hooks
+    from cosim.scenario.datafiles import registered_hooks
 
     registered = registered_hooks()
     for path in sorted((REPO / "scenarios").glob("*.toml")):

@@ -1,11 +1,12 @@
 """A run: load the FMUs, initialize them, step them to the stop time with the scenario's
 algorithm, record, and report what happened. The one entry function is :func:`run`::
 
-    from cosim import scenario, execution
+    from cosim import scenario
+    from cosim.algorithm import execution
     result = execution.run(scenario.load("system.toml"))
     result.status, result["plant.x"]
 
-(:mod:`cosim.master` gives the same names.) The pieces: :mod:`cosim.fmi` (the instances),
+(:mod:`cosim` gives the same names.) The pieces: :mod:`cosim.fmi` (the instances),
 :mod:`cosim.algorithm` (schedule, connections, Gauss-Seidel and Jacobi),
 :mod:`cosim.observer` (the recorder). The master knows nothing of what the FMUs model.
 """
@@ -20,20 +21,20 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .algorithm import native
-from .algorithm.adaptive import adaptive_loop
-from .algorithm.connections import Connections
-from .algorithm.fixed_step import ALGORITHMS, stepper  # noqa: F401
-from .algorithm.loops import LoopStats, check_loops, make_stepper
-from .algorithm.schedule import Schedule, schedule
-from .fmi.files import unzip_fmu
-from .fmi.instance import Instance, LogMessage
-from .fmi.versions import instance_class
-from .fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
-from .observer.recorder import Recorder, StopCondition
-from .observer.stream import StreamingRecorder
+from . import native
+from .adaptive import adaptive_loop
+from .connections import Connections
+from .fixed_step import ALGORITHMS, stepper  # noqa: F401
+from .loops import LoopStats, check_loops, make_stepper
+from .schedule import Schedule, schedule
+from ..fmi.files import unzip_fmu
+from ..fmi.instance import Instance, LogMessage
+from ..fmi.versions import instance_class
+from ..fmi.status import DIVERGED, ERROR, FMI2_ERROR, FMI2_FATAL, FMI2_WARNING, OK, Stop
+from ..observer.recorder import Recorder, StopCondition
+from ..observer.stream import StreamingRecorder
 from .outcomes import failure_status
-from .scenario import Scenario, ScenarioError, load_hook, validate
+from ..scenario import Scenario, ScenarioError, load_hook, validate
 from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from .timegrid import clean_time
 
@@ -71,7 +72,7 @@ class RunResult:
     """with ``[coupling] algebraic_loops = "iterate"``: loop iterations per communication point"""
     write_error: OSError | None = None
     """a streamed run whose rows could not be written (:mod:`cosim.observer.stream`): the
-    :class:`~cosim.results.WriteError` that stopped it, or was found when its file closed"""
+    :class:`~cosim.observer.results.WriteError` that stopped it, or was found when its file closed"""
     rows_written: int | None = None
     """a streamed run: the rows handed to its sinks (``time`` and ``values`` hold none)"""
     rows_file: Any = field(default=None, repr=False)
@@ -194,7 +195,7 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
 
     ``sinks`` (:mod:`cosim.observer.stream`): the rows go to them as the run goes (memory
     bounded), and the result holds none. ``real_time``: pace the run to the wall clock times
-    this factor (:mod:`cosim.pacing`). ``initialize_only``: instantiate and initialize the
+    this factor (:mod:`cosim.algorithm.pacing`). ``initialize_only``: instantiate and initialize the
     FMUs (parameters, start values, initial outputs passed along the connections), then stop
     without a step: what ``cosim check`` asks of the FMUs, so that it refuses whatever they
     would refuse at the start of a run (``result.initialized`` false).
@@ -342,7 +343,7 @@ def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
                 sample(reads)
             if is_rec:
                 record(t)
-            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.signals): stop here, this point's row kept
+            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.algorithm.signals): stop here, this point's row kept
                 raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
                                               f"at t = {clean_time(t)!r}")
             if n == next_progress:

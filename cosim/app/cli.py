@@ -14,30 +14,23 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import __version__
+from ..config import VERSION
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 
-REPO = Path(__file__).resolve().parents[1]
-DEFAULT_SCENARIO = REPO / "scenarios" / "paper.toml"
-DEFAULT_BUILD_DIR = REPO / "build" / "fmus"
+from . import robot
+from .exit_status import Fail as _Fail
+from .robot import DEFAULT_SCENARIO, REPO
 
 PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help). The function takes the remaining argv (a list of
-    # strings) and returns an exit status. Imported only when the command is used.
-    "sweep": ("cosim.sweep.cli:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
-                                  "[--output-dir DIR])"),
-    "table1": ("cosim.experiments.table1:main", "reproduce the paper's Table 1 "
-                                                "([--output-dir DIR])"),
-    "export-ssp": ("cosim.ssp.write:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
-    "design": ("biglide.pdc_design:design_main", "compute the controller gains (design pdc "
-                                                 "[--omega W] [--output FILE])"),
+    # strings) and returns an exit status. Imported only when the command is used. The
+    # project's robot adds its own (robot.COMMANDS).
+    "sweep": ("cosim.app.sweep:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
+                                      "[--output-dir DIR])"),
+    "export-ssp": ("cosim.app.export_ssp:main", "write a system as SSP (SYSTEM --output "
+                                                "FILE.ssp)"),
+    **robot.COMMANDS,
 }
-
-
-class _Fail(Exception):
-    def __init__(self, code: int, message: str):
-        super().__init__(message)
-        self.code = code
 
 
 def _err(message: str) -> None:
@@ -101,10 +94,10 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
-        description="Co-simulate the Biglide parallel robot (and any FMI 2.0 co-simulation "
-                    "system). Exit status: 0 ok, 1 run failed or diverged, 2 bad input.",
+        description=f"{robot.DESCRIPTION} Exit status: 0 ok, 1 run failed or diverged, 2 bad "
+                    f"input.",
     )
-    parser.add_argument("--version", action="version", version=f"cosim {__version__}")
+    parser.add_argument("--version", action="version", version=f"cosim {VERSION}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("run", help="run a scenario (TOML) or an SSP system",
@@ -147,18 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_inspect)
 
-    p = sub.add_parser("build", help="build the project's FMUs")
-    p.add_argument("--output-dir", default=None, metavar="DIR",
-                   help="default: build/fmus (build/fmus3 for --fmi-version 3) in the repository")
-    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
-                   help="FMI 2.0 (default) or FMI 3.0 co-simulation FMUs (default directory "
-                        "build/fmus3)")
-    p.add_argument("--binary", choices=("auto", "native", "pythonfmu"), default=None,
-                   help="the FMUs' linux64 binary: the project's native FMI shim, pythonfmu's, or "
-                        "auto (native if a C compiler is found; the default, or "
-                        "$BIGLIDE_FMU_BINARY)")
-    p.set_defaults(handler=cmd_build)
+    robot.add_commands(sub)
 
     for name, (target, help_text) in PLUGIN_COMMANDS.items():
         p = sub.add_parser(name, help=help_text, add_help=False)
@@ -172,137 +154,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def prepare(args, build: bool = True) -> Any:
-    """Load the scenario and apply every command-line edit; build what is missing (unless
-    ``build`` is false: then call :func:`finish_prepare`) and validate. Raises
-    ScenarioError."""
-    from . import scenario as sc
+    """The scenario the command line names (``args``: a namespace of :func:`_add_system_options`;
+    no SYSTEM: the project's default scenario), prepared by
+    :func:`cosim.scenario.prepare.prepare`; built and validated unless ``build`` is false (then
+    call :func:`finish_prepare`). Raises ScenarioError."""
+    from ..scenario import ScenarioError
+    from ..scenario.prepare import prepare as prepare_scenario
 
-    # before any file is read: an SSP naming a hook is refused when it is loaded
-    sc.allow_data_file_hooks(bool(getattr(args, "allow_hooks", False)))
     path = Path(args.system) if args.system else DEFAULT_SCENARIO
     if not args.system and not path.exists():
-        raise sc.ScenarioError(f"no SYSTEM given and the default scenario {path} does not "
-                               f"exist")
-    if path.suffix.lower() == ".fmu":
-        from .single import scenario_for_fmu
-
-        s = scenario_for_fmu(path, args.input)  # one FMU on its own (docs/master.md)
-    elif args.input is not None:
-        raise sc.ScenarioError(f"--input {args.input}: allowed only with an FMU as SYSTEM "
-                               f"(cosim run MODEL.fmu --input FILE.csv)")
-    else:
-        s = sc.load(path)
-    generic = []
-    for item in args.option:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise sc.ScenarioError(f"--option {item!r}: expected NAME=VALUE")
-        generic.append((name.strip(), value))
-    _check_contradictions(args, generic)
-    # variants first: the ones that replace the scenario by a file, then the ones that edit it
-    variants = [("controller", args.controller)] if args.controller is not None else []
-    variants += [(n, v) for n, v in generic if n in s.options and s.options[n].variants]
-    preview = getattr(args, "preview", None)
-    if preview is not None:
-        variants.append(("preview", preview))
-    variants.sort(key=lambda nv: sc.variant_rank(s, *nv) or 0)
-    for name, value in variants:
-        s = sc.apply_option(s, name, value)
-    sc.set_times(s, args.begin_time, args.duration)
-    if args.master:
-        sc.set_algorithm(s, args.master)
-    if getattr(args, "record_interval", None) is not None:
-        s.record_interval = float(args.record_interval)
-        sc.check(s)
-    if getattr(args, "coupling", None) or getattr(args, "step_control", None):
-        from .coupling import set_coupling
-
-        set_coupling(s, getattr(args, "coupling", None),
-                     step_control=getattr(args, "step_control", None))
-    if args.eps is not None:
-        s = sc.apply_option(s, "eps", args.eps)
-    if args.payload is not None:
-        s = sc.apply_option(s, "payload", args.payload)
-    for name, value in generic:
-        if not (name in s.options and s.options[name].variants):
-            s = sc.apply_option(s, name, value)
-    _check_set_contradictions(args, generic, s)
-    for assignment in args.set:
-        sc.apply_set(s, assignment)
-    sc.use_fmi_version(s, getattr(args, "fmi_version", 2))
+        raise ScenarioError(f"no SYSTEM given and the default scenario {path} does not "
+                            f"exist")
+    s = prepare_scenario(
+        path, input_file=args.input, options=args.option, controller=args.controller,
+        payload=args.payload, eps=args.eps, preview=getattr(args, "preview", None),
+        begin_time=args.begin_time, duration=args.duration, algorithm=args.master,
+        record_interval=getattr(args, "record_interval", None),
+        coupling=getattr(args, "coupling", None), step_control=getattr(args, "step_control", None),
+        sets=args.set, fmi_version=getattr(args, "fmi_version", 2),
+        allow_hooks=bool(getattr(args, "allow_hooks", False)), build=False)
     return finish_prepare(args, s) if build else s
 
 
 def finish_prepare(args, s) -> Any:
-    """What :func:`prepare` leaves for later with ``build=False``."""
-    from . import scenario as sc
+    """What :func:`prepare` leaves for later with ``build=False`` (``--no-build``: nothing
+    built)."""
+    from ..scenario.prepare import finish_prepare as finish
 
-    if not args.no_build:
-        build_missing(s)
-    sc.validate(s)
-    return s
-
-
-def check_before_writing(s, out: Path | None = None, real_time: float | None = None,
-                         plots: bool = True, streamed: bool = False) -> None:
-    """Everything a run refuses before its first FMU call, checked before anything is
-    written (ScenarioError): the time grid, the output directory and result size
-    (:func:`cosim.checks.preflight`), the loops, coupling, pacing and stop condition
-    (:func:`cosim.execution.check_run`), the hooks (they import, and the columns they declare
-    they read are recorded: :func:`cosim.execution.check_hook_columns`)."""
-    from . import checks
-    from .execution import check_hook_columns, check_run
-    from .scenario import load_hook
-
-    checks.preflight(s, out, streamed)  # a streamed run's rows need not fit in memory
-    check_run(s, real_time)
-    for h in (*s.postprocess, *(s.plots if plots else ())):
-        hook = load_hook(h, s.base_dir)
-        check_hook_columns(s, h, hook, "postprocess.hooks" if h in s.postprocess else
-                           "postprocess.plots")
-
-
-def _check_contradictions(args, generic: list[tuple[str, str]]) -> None:
-    """Refuse options that contradict each other (``--eps`` with ``-o eps=``, the same
-    ``-o NAME`` twice with different values)."""
-    from . import scenario as sc
-
-    own = {"eps": args.eps, "payload": args.payload, "controller": args.controller,
-           "preview": getattr(args, "preview", None)}
-    seen: dict[str, str] = {}
-    for name, value in generic:
-        if own.get(name) is not None:
-            raise sc.ScenarioError(f"--{name} {own[name]!r} and -o {name}={value}: the same "
-                                   f"option given twice; allowed: one of them")
-        if name in seen and seen[name] != value:
-            raise sc.ScenarioError(f"-o {name}={seen[name]} and -o {name}={value}: "
-                                   f"contradicting values; allowed: one value")
-        seen[name] = value
-
-
-def _check_set_contradictions(args, generic: list[tuple[str, str]], s) -> None:
-    """Refuse ``--set NAME=...`` given twice with different values, and a ``--set`` of a
-    variable that an option given on the command line (``--payload``, ``-o NAME=``) also sets:
-    one of them would be dropped without a word."""
-    from . import scenario as sc
-
-    given = {"eps": args.eps, "payload": args.payload, **dict(generic)}
-    by_option = {target: name for name, value in given.items() if value is not None
-                 and name in s.options for target in s.options[name].set}
-    seen: dict[str, str] = {}
-    for assignment in args.set:
-        name, _, value = assignment.partition("=")
-        name = name.strip()
-        if name in seen and seen[name] != value.strip():
-            raise sc.ScenarioError(f"--set {name}={seen[name]} and --set {name}={value.strip()}: "
-                                   f"contradicting values; allowed: one value")
-        seen[name] = value.strip()
-        if name in by_option:
-            option = by_option[name]
-            shown = f"--{option} {given[option]}" if option in ("eps", "payload") else \
-                f"-o {option}={given[option]}"
-            raise sc.ScenarioError(f"{shown} and --set {assignment}: both set {name}; allowed: "
-                                   f"one of them")
+    return finish(s, build=not args.no_build)
 
 
 NUMBER_OPTIONS = ("--eps", "--payload", "-b", "--begin-time", "-d", "--duration")
@@ -330,39 +209,14 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
-def build_missing(s) -> list[Path]:
-    """Call the scenario's [build] hook for FMUs that are missing or out of date.
-
-    With ``[build] output_dir`` the hook runs on every call: a builder that caches by content
-    (``fmus:build_all`` does, ~0.2 s when nothing changed) then rebuilds FMUs whose sources
-    changed, so a run never uses a stale FMU. Without it the hook runs only for missing FMUs.
-    """
-    from . import scenario as sc
-
-    missing = sc.missing_fmus(s)
-    if not s.build_hook or (not missing and s.build_dir is None):
-        return []
-    out_dir = s.build_dir or missing[0].parent
-    if missing:
-        print(f"cosim: building the missing FMUs ({', '.join(p.name for p in missing)}) into "
-              f"{out_dir} with {s.build_hook}", file=sys.stderr)
-    hook = sc.load_hook(s.build_hook, s.base_dir)
-    try:
-        built = hook(out_dir, fmi_version=3) if s.build_fmi_version == 3 else hook(out_dir)
-    except Exception as e:  # noqa: BLE001
-        raise sc.ScenarioError(f"build hook {s.build_hook!r} failed: {type(e).__name__}: {e}") \
-            from None
-    return [Path(p) for p in (built or [])]
-
-
 # --------------------------------------------------------------------------------------
 # commands
 
 
 def cmd_run(args) -> int:
-    from . import plotting
-    from .checks import output_dir_argument
-    from .scenario import load_hook
+    from ..observer import plotting
+    from ..scenario.checks import output_dir_argument
+    from ..scenario import load_hook
 
     s = prepare(args, build=False)
     out = output_dir_argument(args.output_dir)
@@ -381,8 +235,10 @@ def cmd_run(args) -> int:
 
 
 def _checked_run(args, s, out: Path, plots, plotter) -> int:
-    from . import locks, results, signals
-    from .scenario import load_hook
+    from ..algorithm import signals
+    from ..observer import locks, results
+    from ..scenario import load_hook
+    from ..scenario.prepare import check_before_writing
 
     check_before_writing(s, out, args.real_time, plots=False,  # bad input: nothing written
                          streamed=args.stream or args.format != "csv" or args.csv_per_instance)
@@ -421,9 +277,9 @@ def _remove_empty(directory: Path) -> None:
 
 
 def _write(path: Path, write) -> None:
-    """``write(path)``; an OSError becomes a :class:`~cosim.results.WriteError` naming
+    """``write(path)``; an OSError becomes a :class:`~cosim.observer.results.WriteError` naming
     ``path``."""
-    from .results import WriteError
+    from ..observer.results import WriteError
 
     try:
         write(path)
@@ -434,8 +290,8 @@ def _write(path: Path, write) -> None:
 
 
 def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
-    from . import master, results, signals
-    from .results import WriteError
+    from ..algorithm import execution, signals
+    from ..observer import results
 
     hooks, plots, plotter = all_hooks
     bar = None
@@ -451,14 +307,14 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
             bar.n = min(t - t0, total)
             bar.refresh()
 
-    from .observer import stream
+    from ..observer import stream
 
     streaming = args.stream or args.format != "csv" or args.csv_per_instance
     earlier = _earlier_files(out)  # read before this run replaces its metrics.json
     sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
         if streaming else None
     try:
-        result = master.run(s, progress=progress, sinks=sinks, real_time=args.real_time)
+        result = execution.run(s, progress=progress, sinks=sinks, real_time=args.real_time)
     finally:
         if bar is not None:
             bar.close()
@@ -475,7 +331,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         _write(out / "units.json", lambda p: stream.write_units(p, s, s.record))
         _write(out / results.LOG_TXT, lambda p: results.write_log(p, result))
         _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
-    except WriteError as e:
+    except results.WriteError as e:
         return _write_failed(e, result, metrics, out)
 
     hook_errors = []
@@ -518,7 +374,7 @@ def initialization_refusal(result) -> str | None:
     """The message of a run the FMUs refused at initialization (their parameters or start
     values: bad input), None if they accepted it; ``cosim run`` and ``cosim check`` say the
     same."""
-    from . import signals
+    from ..algorithm import signals
 
     if result.initialized or result.status == signals.INTERRUPTED:
         return None
@@ -538,8 +394,8 @@ _RUN_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log"
 
 def _write_metrics(out: Path, result, metrics: dict) -> int | None:
     """metrics.json; the exit status if it could not be written, else None."""
-    from . import results
-    from .results import WriteError
+    from ..observer import results
+    from ..observer.results import WriteError
 
     try:
         _write(out / results.METRICS_JSON, lambda p: results.write_json(p, metrics))
@@ -587,7 +443,7 @@ def _remove_stale(out: Path, earlier: set[str], now: list[str]) -> None:
 def _call_hooks(args, s, out: Path, result, all_hooks) -> list[tuple]:
     """The post-processing hooks' then the plot hooks' ``(spec, metrics, error)``; the plots
     are drawn in the plotting process (if there is one) while the others run here."""
-    from .plotting import run_inline
+    from ..observer.plotting import run_inline
 
     hooks, plots, plotter = all_hooks
     drawn = _plotted(result) if plots else result
@@ -610,7 +466,7 @@ def _read_back(args, s, out: Path, result, earlier: set[str], hooks, plots) -> N
     as ``biglide.metrics:hook``); read whole into ``result.time``/``values`` when another
     hook needs them (that hook's memory then grows with the run). Rows that could not be
     written end the command here (:func:`_stream_failed`: exit 1)."""
-    from .observer import stream
+    from ..observer import stream
 
     if result.write_error is not None:
         raise _Fail(EXIT_FAILED, _stream_failed(args, s, out, result, earlier))
@@ -628,8 +484,8 @@ def _read_back(args, s, out: Path, result, earlier: set[str], hooks, plots) -> N
 
 def _too_large(result) -> str | None:
     """Why a streamed run's rows cannot be read whole into memory (the bound of
-    :func:`cosim.checks.check_result_size`), or None."""
-    from .checks import _memory_bound, _size
+    :func:`cosim.scenario.checks.check_result_size`), or None."""
+    from ..scenario.checks import _memory_bound, _size
 
     need = 8.0 * _row_count(result) * (len(result.names) + 1)
     if need <= _memory_bound():
@@ -659,7 +515,7 @@ def _plotted(result):
 def _write_failed(error, result, metrics: dict, out: Path) -> int:
     """An output could not be written: say which and why, and try to leave a metrics.json
     that says the results are incomplete."""
-    from . import results
+    from ..observer import results
 
     _err(str(error))
     metrics = dict(metrics, run_status=result.status, results_incomplete=True,
@@ -682,7 +538,7 @@ def _streamed_dir(out: Path, args):
     docs/master.md "One writer per output directory"); a streamed run keeps back the space
     its own small files need if the disk fills while the rows stream (``.cosim.reserve``),
     given back however the run ends."""
-    from .observer import stream
+    from ..observer import stream
 
     for old, new, cut in stream.keep_partials(out):
         trimmed = f", an incomplete last line of {cut} bytes removed" if cut else ""
@@ -702,7 +558,7 @@ def _streamed_dir(out: Path, args):
 
 def _release_reserve(out: Path) -> None:
     """Remove ``out/.cosim.reserve`` if it is there (a failure to is not the run's)."""
-    from .observer import stream
+    from ..observer import stream
 
     try:
         stream.release_reserve(out)
@@ -717,8 +573,8 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     true``. The post-processing hooks do not run (they would take a part of the run for the
     whole). Returns the one line to say: the file, the cause, the time reached, the rows
     kept."""
-    from . import results
-    from .observer import stream
+    from ..observer import results
+    from ..observer import stream
 
     error = result.write_error
     partial = stream.partial_path(out / ("results.parquet" if args.format == "parquet"
@@ -757,25 +613,26 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
 
 
 def cmd_check(args) -> int:
-    from . import master
+    from ..algorithm import delays as master_delays, execution
+    from ..scenario.prepare import check_before_writing
 
     s = prepare(args)
     # what `cosim run` refuses too: no "valid" for a scenario it refuses
     check_before_writing(s, streamed=args.stream)
     # and what the FMUs refuse at the start of a run (a parameter they reject): instantiated
     # and initialized, not stepped, nothing written
-    refused = initialization_refusal(master.run(s, initialize_only=True))
+    refused = initialization_refusal(execution.run(s, initialize_only=True))
     if refused:
         raise _Fail(EXIT_BAD_INPUT, refused)
-    delays = master.connection_delays(s)
-    from .algorithm.loops import loop_summary
+    delays = master_delays.connection_delays(s)
+    from ..algorithm.loops import loop_summary
 
     loops = loop_summary(s)
     if args.json:
         print(json.dumps({
             "source": s.source, "algorithm": s.algorithm, "start_time": s.start_time,
             "stop_time": s.stop_time, "base_step": s.base_step,
-            "instances": master.schedule_summary(s), "record": s.record,
+            "instances": master_delays.schedule_summary(s), "record": s.record,
             "delays": [d.as_dict() for d in delays],
             "coupling": s.coupling.as_dict(), "algebraic_loops": loops}, indent=2))
         return EXIT_OK
@@ -784,7 +641,7 @@ def cmd_check(args) -> int:
           f"{s.base_step:g} s ({s.n_steps} steps), record every "
           f"{s.record_multiple * s.base_step:g} s")
     print("  instances (in order):")
-    for e in master.schedule_summary(s):
+    for e in master_delays.schedule_summary(s):
         print(f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
               f"(x{e['base_steps']})  {s.fmus[e['instance']].path}")
     print("  connections and their delays:")
@@ -812,51 +669,13 @@ def cmd_check(args) -> int:
 
 
 def cmd_inspect(args) -> int:
-    from . import fmuinfo
+    from ..fmi import fmuinfo
 
     info = fmuinfo.describe(args.fmu)
     if args.json:
         print(json.dumps(info, indent=2, default=str))
     else:
         print(fmuinfo.format_text(info))
-    return EXIT_OK
-
-
-def cmd_build(args) -> int:
-    try:
-        from fmus import build_all
-    except ImportError as e:
-        raise _Fail(EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: "
-                                    f"{e}") from None
-    kwargs = {"force": True} if args.force else {}
-    if args.binary:
-        kwargs["binary"] = args.binary
-    if args.fmi_version == 3:
-        kwargs["fmi_version"] = 3
-    out = Path(args.output_dir) if args.output_dir else (
-        DEFAULT_BUILD_DIR.parent / "fmus3" if args.fmi_version == 3 else DEFAULT_BUILD_DIR)
-    import os
-
-    from fmus import BINARY_ENV
-
-    from .checks import check_output_dir
-    from .fmubuild import BINARIES
-    from .scenario import ScenarioError
-
-    binary = kwargs.get("binary") or os.environ.get(BINARY_ENV) or "auto"
-    if binary not in BINARIES:
-        raise _Fail(EXIT_BAD_INPUT, f"{BINARY_ENV}={binary!r}: allowed are "
-                                    f"{', '.join(map(repr, BINARIES))}")
-    try:
-        check_output_dir(out)
-    except ScenarioError as e:
-        raise _Fail(EXIT_BAD_INPUT, str(e)) from None
-    try:
-        paths = build_all(out, **kwargs)
-    except Exception as e:  # noqa: BLE001 - a failed build is reported, not a traceback
-        raise _Fail(EXIT_FAILED, f"build failed: {type(e).__name__}: {e}") from None
-    for p in paths or []:
-        print(p)
     return EXIT_OK
 
 
@@ -887,24 +706,24 @@ def run_plugin(command: str, argv: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """The console script. Called without ``argv`` (as a program), it ends the process itself
-    once everything is written (see :func:`cosim.master.exit_process`)."""
+    once everything is written (see :func:`cosim.exit_process`)."""
     code = _main(sys.argv[1:] if argv is None else list(argv))
     if argv is None:
-        from .master import exit_process
+        from ..fmi.files import exit_process
 
         exit_process(code)
     return code
 
 
 def _main(argv: list[str]) -> int:
-    from .observer import float_text
-    from .scenario import ScenarioError
+    from ..observer import float_text
+    from ..scenario import ScenarioError
 
     parser = build_parser()
     try:
         try:
             float_text.choice()  # read where the results are written: refused before any work
-            from .algorithm.native import loop_choice
+            from ..algorithm.native import loop_choice
 
             loop_choice()
         except ValueError as e:
@@ -925,7 +744,7 @@ def _main(argv: list[str]) -> int:
         _err(str(e))
         return e.code
     except KeyboardInterrupt:
-        from .signals import STATE, exit_status
+        from ..algorithm.signals import STATE, exit_status
 
         _err("interrupted")
         return exit_status(STATE.signum)

@@ -12,10 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from .execution import sweep
-from .journal import FAILED, SWEEP_CSV, SWEEP_PARQUET
-from .study import Study, StudyError, load_study
+from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from ..sweep.execution import sweep
+from ..sweep.journal import FAILED, SWEEP_CSV, SWEEP_PARQUET
+from ..sweep.study import Study, StudyError, load_study
 
 __all__ = ["add_arguments", "build_parser", "main"]
 
@@ -114,7 +114,7 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
                                                         r.varied.items()))
         return EXIT_OK
     if args.output_dir is not None:
-        from ..checks import output_dir_argument
+        from ..scenario.checks import output_dir_argument
 
         try:
             out = output_dir_argument(args.output_dir)
@@ -132,7 +132,7 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
         err(str(e))
         return EXIT_BAD_INPUT
     except OSError as e:  # a write error (WriteError names the file), e.g. a full disk
-        from ..results import WriteError
+        from ..observer.results import WriteError
 
         err(str(e) if isinstance(e, WriteError) else
             f"cannot write in {out}: {e.strerror or e}")
@@ -144,7 +144,7 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
     if not args.quiet:
         _print_summary(summary, study, out)
     if summary["interrupted"]:
-        from ..signals import exit_status, signal_name
+        from ..algorithm.signals import exit_status, signal_name
 
         how = f" by {signal_name(summary['signal'])}" if summary.get("signal") else ""
         err(f"interrupted{how}: {summary['ran']} finished run(s) are kept in {out}; run the "

@@ -36,9 +36,9 @@ import sys
 import time
 from pathlib import Path
 
-from .. import signals
-from ..cli import DEFAULT_SCENARIO, REPO
-from ..exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from ..algorithm import signals
+from .robot import DEFAULT_SCENARIO, REPO
+from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 
 __all__ = ["main", "PAPER", "PAYLOADS", "CONTROLLERS", "PAPER_IAE_UNIT_GUESS", "verdict"]
 
@@ -133,7 +133,7 @@ def _run_argv(scenario: str, controller: str, delta_m: float, out: Path, args) -
 
 def _run_one(argv: list[str]) -> tuple[int, str]:
     """One ``cosim run`` (in this process); returns (exit status, stderr text)."""
-    from cosim import cli
+    from cosim.app import cli
 
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
@@ -222,7 +222,7 @@ def comparison_figure(path: Path, rows: list[dict]) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from cosim.results import read_csv
+    from cosim.observer.results import read_csv
 
     payloads = sorted({r["delta_m"] for r in rows})
     fig, axes = plt.subplots(2, len(payloads), figsize=(4.2 * len(payloads), 7.5), squeeze=False)
@@ -394,11 +394,13 @@ def _check_sets(args, s) -> None:
 
 def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tuple:
     """Every row's scenario built and checked as ``cosim run`` checks it before it starts
-    (:func:`cosim.cli.prepare`, :func:`cosim.cli.finish_prepare`,
-    :func:`cosim.cli.check_before_writing`), before anything is written. Returns
+    (:func:`cosim.app.cli.prepare`, :func:`cosim.app.cli.finish_prepare`,
+    :func:`cosim.scenario.prepare.check_before_writing`), before anything is written. Returns
     ([(controller, payload, run directory, cosim run argv)], epsilon_t [s], stop time [s])."""
-    from cosim import checks, cli
     from cosim import scenario as sc
+    from cosim.app import cli
+    from cosim.scenario import checks
+    from cosim.scenario.prepare import check_before_writing
 
     runs, built = [], set()
     try:
@@ -425,7 +427,7 @@ def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tup
                 run_args.no_build = run_args.no_build or build_key in built  # built once
                 built.add(build_key)
                 s = cli.finish_prepare(run_args, s)
-                cli.check_before_writing(s, run_dir, plots=not args.no_plots)
+                check_before_writing(s, run_dir, plots=not args.no_plots)
             except sc.ScenarioError as e:
                 raise _Refused(f"the run {run_dir.name} ({controller}, delta_m = {m:g} kg): "
                                f"{e}") from None
@@ -462,7 +464,7 @@ def _run_all(args, runs: list[tuple], sig=None) -> list[dict]:
 
 def _write(out: Path, rows: list[dict], meta: dict, args) -> int:
     """table1.json, table1.md and (unless --no-plots) the comparison figure."""
-    from cosim.results import write_json
+    from cosim.observer.results import write_json
 
     data = {
         "rows": rows,

@@ -3,7 +3,7 @@
 An SSP archive, an SSD, an SSV parameter file, a CSV input and an FMU archive are *data*: they
 may come from someone else, and reading them must neither run code nor write anywhere but
 where the user asked. The rules, each a function here that raises
-:class:`~cosim.schema.ScenarioError` (exit status 2) before any work:
+:class:`~cosim.scenario.schema.ScenarioError` (exit status 2) before any work:
 
 * a file is read only if it is a regular file, opened so that a FIFO or a device can never
   block the reader (:func:`require_regular_file`, :func:`open_regular`);
@@ -20,7 +20,7 @@ where the user asked. The rules, each a function here that raises
   command line (``--allow-hooks``): :func:`registered_hooks`. The check itself is in
   :func:`cosim.scenario.load`, where an SSP becomes a scenario.
 
-This module imports only :mod:`cosim.schema`, so that every reader can use it.
+This module imports only :mod:`cosim.scenario.schema`, so that every reader can use it.
 """
 
 from __future__ import annotations

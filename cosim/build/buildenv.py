@@ -15,6 +15,8 @@ import tempfile
 import warnings
 from pathlib import Path
 
+from .. import config
+
 __all__ = ["c_compiler", "user_cache_dir", "compiled_library", "SHARED_CFLAGS"]
 
 #: how the project's C helpers are compiled: no contraction of a*b+c into an FMA, so that the
@@ -24,15 +26,15 @@ SHARED_CFLAGS = ("-shared", "-fPIC", "-O2", "-fno-strict-aliasing", "-ffp-contra
 
 def c_compiler() -> str | None:
     """The C compiler: ``$CC`` (default ``cc``) or ``gcc`` on the PATH, or None."""
-    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    return shutil.which(config.value("CC")) or shutil.which("gcc")
 
 
 def user_cache_dir(env: str, leaf: str) -> Path:
     """The cache directory named by the environment variable ``env``, else the user's one."""
-    value = os.environ.get(env)
+    value = config.value(env)
     if value:
         return Path(value)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    base = config.value("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "biglide-cosim" / leaf
 
 

@@ -43,7 +43,7 @@ def write_csv(path: str | Path, names: list[str], time: np.ndarray, values: np.n
     """``time`` (n) and ``values`` (n x len(names)) as a CSV, through ``<path>.tmp`` renamed at
     the end; each number's text is its ``repr`` (made in C where a compiler built
     :mod:`cosim.observer.float_text`: the same bytes)."""
-    from .observer.float_text import row_formatter
+    from .float_text import row_formatter
 
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -82,7 +82,7 @@ class WriteError(OSError):
 
 
 def write_result_csv(result, path: str | Path) -> Path:
-    """Write a :class:`cosim.master.RunResult`'s records."""
+    """Write a :class:`cosim.RunResult`'s records."""
     return write_csv(path, result.names, result.time, result.values)
 
 

@@ -21,8 +21,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .scenario import Scenario
-from .ssp.read import default_experiment, read_parameter_bindings
+from ..scenario import Scenario
+from .read import default_experiment, read_parameter_bindings
 
 __all__ = ["ImporterResult", "ImporterError", "fmpy_parameter_set", "run_fmpy", "run_libcosim",
            "run_isolated"]
@@ -422,17 +422,18 @@ _ISOLATED = r"""
 import json, sys, time
 import numpy as np
 sys.path[:0] = {path!r}
-from cosim import importers as se
+from cosim.ssp import importers as se
 importer, ssp, names, out = {importer!r}, {ssp!r}, {names!r}, {out!r}
 report = {{"importer": importer}}
 t = time.perf_counter()
 try:
     if importer == "cosim":
-        from cosim import master, scenario
+        from cosim import scenario
+        from cosim.algorithm import execution
         s = scenario.load(ssp)
         s.record = list(names)  # what the other importers record
         scenario.validate(s)
-        r = master.run(s)
+        r = execution.run(s)
         if not r.ok:
             raise se.ImporterError(f"cosim: {{r.status}} at t = {{r.stop_time}}: {{r.message}}")
         cols = [r.names.index(n) for n in names]
@@ -467,12 +468,12 @@ def run_isolated(importer: str, ssp: str | Path, names: Sequence[str], *,
     import json
     import subprocess
 
-    from .fmi.files import process_tmp_dir
+    from ..fmi.files import process_tmp_dir
 
     names = list(names)
     with tempfile.TemporaryDirectory(prefix="isolated-", dir=process_tmp_dir()) as tmp:
         out = str(Path(tmp) / "result.npz")
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])
         code = _ISOLATED.format(path=[root], importer=importer, ssp=str(ssp), names=names,
                                 out=out)
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

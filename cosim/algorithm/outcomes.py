@@ -10,7 +10,7 @@ WorkspaceError, so a robot leaving its rails is ``diverged`` either way (docs/ma
 
 from __future__ import annotations
 
-from .fmi.status import DIVERGED, ERROR
+from ..fmi.status import DIVERGED, ERROR
 
 __all__ = ["failure_status"]
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from .scenario import ALL_OUTPUTS, Scenario, ScenarioError, from_dict, read_model
+from . import ALL_OUTPUTS, Scenario, ScenarioError, from_dict, read_model
 
 __all__ = ["DEFAULT_STEPS", "scenario_for_fmu", "instance_name"]
 
@@ -28,7 +28,7 @@ def instance_name(model_name: str) -> str:
 
 def scenario_for_fmu(path: str | Path, input_csv: str | Path | None = None) -> Scenario:
     """The scenario of one FMU; with ``input_csv`` its inputs follow the file's columns
-    (:mod:`cosim.csvsource`; the FMUs then step together, Jacobi: a step from t uses the
+    (:mod:`cosim.build.csvsource`; the FMUs then step together, Jacobi: a step from t uses the
     inputs at t)."""
     path = Path(path)
     md = read_model(path, str(path))
@@ -52,7 +52,7 @@ def scenario_for_fmu(path: str | Path, input_csv: str | Path | None = None) -> S
             "fmus": {name: {"path": str(path.resolve()), "inputs": inputs}},
             "record": {"variables": ALL_OUTPUTS}}
     if input_csv is not None:
-        from .csvsource import SOURCE_INSTANCE, build_source_fmu, read_input_csv
+        from ..build.csvsource import SOURCE_INSTANCE, build_source_fmu, read_input_csv
 
         time, columns = read_input_csv(input_csv, list(inputs))
         source = build_source_fmu(time, columns)

@@ -39,7 +39,7 @@ from .schema import (ALGORITHMS, ALL_OUTPUTS, BUILD_KEYS, CONN_KEYS, FMU_KEYS, I
                      OPTION_KEYS, OPTION_SIMULATION_FIELDS, POST_KEYS, RECORD_KEYS, SIM_KEYS,
                      STEP_RTOL, TOP_KEYS, VALUE_TYPES, Checker, ScenarioError)
 from .schema import fmt as _fmt, repeated, suggest as _suggest, type_name as _type_name
-from .ssp.read import read_system
+from ..ssp.read import read_system
 
 __all__ = ["ALGORITHMS", "ALL_OUTPUTS", "STEP_RTOL", "OPTION_SIMULATION_FIELDS", "ScenarioError",
            "FmuConfig", "Connection", "OptionSpec", "Scenario", "is_multiple", "split_name",
@@ -121,7 +121,7 @@ class Scenario:
     """``instance.variable`` names; the special entries ``"all outputs"`` and ``"inst.*"``
     are expanded by :func:`validate`"""
     stop_condition: str | None = None
-    """``"module:function"`` hook, see :mod:`cosim.master`"""
+    """``"module:function"`` hook, see :mod:`cosim`"""
     postprocess: list[str] = field(default_factory=list)
     plots: list[str] = field(default_factory=list)
     options: dict[str, OptionSpec] = field(default_factory=dict)
@@ -140,7 +140,7 @@ class Scenario:
     _models: dict = field(default_factory=dict, repr=False, compare=False)
     """instance -> fmpy ModelDescription, filled by :func:`validate`"""
     coupling: Coupling = field(default_factory=Coupling)
-    """``[coupling]``: how algebraic loops are treated (:mod:`cosim.coupling`)"""
+    """``[coupling]``: how algebraic loops are treated (:mod:`cosim.scenario.coupling`)"""
 
     # -- derived quantities ----------------------------------------------------------
     def step_of(self, name: str) -> float:
@@ -236,7 +236,7 @@ def read_toml(path: Path) -> dict:
 
 
 def parse_toml(text: str, source: str) -> dict:
-    """``tomllib.loads(text)``, its nesting checked first (:func:`cosim.limits.check_toml_nesting`:
+    """``tomllib.loads(text)``, its nesting checked first (:func:`cosim.scenario.limits.check_toml_nesting`:
     the reader recurses once per level, a file nested thousands deep would end in a
     RecursionError). Raises ScenarioError naming ``source`` and the limit, or
     ``tomllib.TOMLDecodeError``."""
@@ -779,7 +779,7 @@ def allow_data_file_hooks(allowed: bool = True) -> None:
     allowed
         True for ``--allow-hooks``: every hook an SSP names is imported and run, as a scenario
         TOML's are. False: only the hooks installed packages register
-        (:func:`cosim.datafiles.registered_hooks`)."""
+        (:func:`cosim.scenario.datafiles.registered_hooks`)."""
     _DATA_FILE_HOOKS["allowed"] = bool(allowed)
 
 
@@ -956,7 +956,7 @@ def _description_root(key: tuple) -> tuple[str, str | None]:
 @functools.lru_cache(maxsize=64)
 def _zip_names(key: tuple) -> frozenset:
     """The entry names of an FMU, once its directory is checked (one modelDescription.xml, no
-    colliding entries, unpacks within the bounds of :func:`cosim.datafiles.check_zip`);
+    colliding entries, unpacks within the bounds of :func:`cosim.scenario.datafiles.check_zip`);
     ScenarioError otherwise (not cached: checked again next time)."""
     import tempfile
     import zipfile

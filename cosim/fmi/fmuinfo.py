@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .scenario import read_model
+from ..scenario import read_model
 
 CAPABILITIES = (
     "canHandleVariableCommunicationStepSize", "canInterpolateInputs",

@@ -15,9 +15,9 @@ import math
 import tempfile
 from pathlib import Path
 
-from .datafiles import open_regular
-from .limits import csv_number
-from .schema import ScenarioError, repeated
+from ..scenario.datafiles import open_regular
+from ..scenario.limits import csv_number
+from ..scenario.schema import ScenarioError, repeated
 
 __all__ = ["read_input_csv", "build_source_fmu", "SOURCE_INSTANCE"]
 
@@ -76,8 +76,8 @@ class {cls}(Fmi2Slave):
 
 def _bounded_lines(f, path: Path):
     """The file's lines, each refused (ScenarioError naming the line and the limit) past
-    :data:`~cosim.limits.MAX_CSV_LINE_CHARS`: never more than that read into one string."""
-    from .limits import MAX_CSV_LINE_CHARS
+    :data:`~cosim.scenario.limits.MAX_CSV_LINE_CHARS`: never more than that read into one string."""
+    from ..scenario.limits import MAX_CSV_LINE_CHARS
 
     n = 0
     while True:
@@ -94,9 +94,9 @@ def _bounded_lines(f, path: Path):
 def _read_rows(f, path: Path) -> list[tuple[int, list[str]]]:
     """The non-empty rows of the CSV file ``f``, each with its line number (blank lines
     skipped are counted); a field past
-    :data:`~cosim.limits.MAX_CSV_FIELD_CHARS` is refused naming its line (Python's csv reader
+    :data:`~cosim.scenario.limits.MAX_CSV_FIELD_CHARS` is refused naming its line (Python's csv reader
     would stop at 131072 with a bare csv.Error)."""
-    from .limits import MAX_CSV_FIELD_CHARS, MAX_CSV_LINE_CHARS
+    from ..scenario.limits import MAX_CSV_FIELD_CHARS, MAX_CSV_LINE_CHARS
 
     reader = csv.reader(_bounded_lines(f, path))
     rows = []
@@ -149,7 +149,7 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     data = []
     lines = []
     for i, r in numbered[1:]:
-        # numbers as CSV readers elsewhere read them (cosim.limits.csv_number): float() would
+        # numbers as CSV readers elsewhere read them (cosim.scenario.limits.csv_number): float() would
         # take "1_000", " 1 ", "infinity"
         values = [csv_number(x) for x in r]
         if None in values:
@@ -194,7 +194,7 @@ def build_source_fmu(time: list[float], columns: list[tuple], dest: str | Path |
     text_key = repr((time, columns)).encode()
     cls = "CosimCsvInput_" + hashlib.sha256(text_key).hexdigest()[:12]
     if dest is None:
-        from .fmi.files import process_tmp_dir
+        from ..fmi.files import process_tmp_dir
 
         dest = tempfile.mkdtemp(prefix="csv-input-", dir=process_tmp_dir())
     dest = Path(dest)

@@ -48,6 +48,7 @@ from typing import Iterable, Mapping, Sequence
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
+from .. import config
 from .buildenv import c_compiler
 
 __all__ = ["BuildError", "FmuSpec", "build_fmu", "postprocess_model_description", "parse_unit",
@@ -73,7 +74,7 @@ _BUILD_INFO = "resources/build_info.json"
 #: compiled here (else pythonfmu's, with a warning).
 BINARIES = ("pythonfmu", "native", "auto")
 #: The native shim's source (with its header next to it).
-NATIVE_SOURCE = Path(__file__).resolve().parents[1] / "fmus" / "native" / "biglide_fmi2.c"
+NATIVE_SOURCE = Path(__file__).resolve().parents[2] / "fmus" / "native" / "biglide_fmi2.c"
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -105,7 +106,7 @@ class FmuSpec:
     #: the other Integers are Int32
     unsigned_integers: tuple[str, ...] = ()
     #: Modules of the bundled packages (dotted, as in the sources: ``"biglide.plant"``) shipped
-    #: compiled as well (:mod:`cosim.fmucompile`); ``compile``: one of ``COMPILE_MODES``
+    #: compiled as well (:mod:`cosim.build.fmucompile`); ``compile``: one of ``COMPILE_MODES``
     compiled_modules: tuple[str, ...] = ()
     compile: str = "auto"
 
@@ -316,7 +317,7 @@ def python_target(executable: str | None = None) -> PythonTarget:
 def python_targets() -> list[PythonTarget]:
     """This interpreter, then those named in ``$BIGLIDE_FMU_PYTHONS`` (one per minor version)."""
     targets = [python_target()]
-    for exe in filter(None, os.environ.get(EXTRA_PYTHONS_ENV, "").split(":")):
+    for exe in filter(None, config.value(EXTRA_PYTHONS_ENV).split(":")):
         t = python_target(exe)
         if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
             raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is CPython {t.version}; the native binary's "
@@ -355,7 +356,7 @@ def resolve_binary(binary: str) -> str:
                f"or no {NATIVE_SOURCE}")
         if binary == "native":
             raise BuildError(f"binary='native' needs a C compiler and the Python headers: {why}")
-        warnings.warn(f"cosim.fmubuild: cannot build the native FMI shim ({why}); the FMUs use "
+        warnings.warn(f"cosim.build.fmubuild: cannot build the native FMI shim ({why}); the FMUs use "
                       f"pythonfmu's binary (fmi2Discard for every failed step, can crash at process "
                       f"exit: see docs/fmus.md)", RuntimeWarning, stacklevel=3)
         return "pythonfmu"
@@ -414,7 +415,7 @@ def _native_digest_part() -> bytes:
         h.update(f.name.encode() + b"\n" + f.read_bytes())
     h.update(f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]} "
              f"{sys._base_executable if hasattr(sys, '_base_executable') else sys.executable} "
-             f"{os.environ.get(EXTRA_PYTHONS_ENV, '')}".encode())
+             f"{config.value(EXTRA_PYTHONS_ENV)}".encode())
     return h.hexdigest().encode()
 
 
@@ -703,7 +704,7 @@ def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tup
     except fmucompile.CompileError as exc:
         if spec.compile == "on":
             raise BuildError(f"{spec.model_name}: compile='on': {exc}") from exc
-        warnings.warn(f"cosim.fmubuild: {spec.model_name} ships its model as pure Python "
+        warnings.warn(f"cosim.build.fmubuild: {spec.model_name} ships its model as pure Python "
                       f"(slower, same results): {exc}", RuntimeWarning, stacklevel=4)
         return {"status": f"not compiled: {str(exc).splitlines()[0]}"}
     for module, data in built.items():

@@ -3,7 +3,7 @@ and refusal follows"), and the strict number syntax of the text formats.
 
 Python's own parsers fail on hostile sizes with a ``RecursionError`` (TOML nested thousands
 deep, an expression of thousands of terms) or a bare ``csv.Error`` (a field over 128 KiB);
-these checks refuse such input first, with a :class:`~cosim.schema.ScenarioError` naming the
+these checks refuse such input first, with a :class:`~cosim.scenario.schema.ScenarioError` naming the
 file, the place and the limit. And ``float()`` accepts text no other reader of a CSV or an
 SSV file would (``"1_000"``, ``" 1 "``, ``"infinity"``): :func:`csv_number` and
 :func:`xml_double` read numbers as those formats define them.

@@ -12,7 +12,8 @@ import shutil
 import stat
 from pathlib import Path
 
-from .scenario import Scenario, ScenarioError
+from .. import config
+from . import Scenario, ScenarioError
 
 __all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution",
            "output_dir_argument", "check_result_size", "check_output_dir", "RUN_OUTPUT_FILES",
@@ -41,7 +42,7 @@ def check_time_resolution(s: Scenario) -> None:
 
 
 def _memory_bound() -> float:
-    env = os.environ.get("COSIM_MAX_RESULT_BYTES")
+    env = config.value("COSIM_MAX_RESULT_BYTES")
     if env:
         try:
             value = float(env)
@@ -138,7 +139,7 @@ RUN_OUTPUT_FILES = ("results.csv", "results.parquet", "units.json", "fmu_message
 def check_output_files(out: Path, names, option: str = "--output-dir") -> None:
     """Refuse an output directory in which one of the files ``names`` exists and is not a
     regular file (a FIFO would block the writer, a device would be written into, a symbolic
-    link followed or replaced): :func:`cosim.datafiles.check_output_file`. Writes nothing.
+    link followed or replaced): :func:`cosim.scenario.datafiles.check_output_file`. Writes nothing.
 
     Parameters
     ----------

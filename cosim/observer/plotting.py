@@ -33,8 +33,9 @@ import sys
 import threading
 from typing import Any, Callable
 
+from .. import config
 from .postprocess import call_hook
-from .signals import signal_name
+from ..algorithm.signals import signal_name
 
 __all__ = ["Plotter", "start"]
 
@@ -259,7 +260,7 @@ def start(hooks, output_dir, **options) -> Plotter | None:
     """Fork the plotting process for ``hooks`` (``[(spec, hook), ...]``), or None: no hooks,
     no ``os.fork``, other threads running, or ``COSIM_PLOTS=inline``. Raises ValueError for
     another ``COSIM_PLOTS``."""
-    mode = os.environ.get("COSIM_PLOTS", "process")
+    mode = config.value("COSIM_PLOTS")
     if mode not in ("process", "inline"):
         raise ValueError(f"COSIM_PLOTS={mode!r}: allowed are 'process' and 'inline'")
     if not hooks or mode == "inline" or not hasattr(os, "fork"):
