@@ -138,3 +138,95 @@ def test_no_function_is_longer_than_80_lines():
                 if n > MAX_FUNCTION_LINES and name not in LONG_FUNCTIONS_ALLOWED:
                     too_long.append(f"{name} ({n} lines)")
     assert not too_long, "split these: " + ", ".join(too_long)
+
+
+# --------------------------------------------------------------------------------------
+# the library and the application
+
+
+def _scanned() -> dict[str, Path]:
+    """The modules of biglide/, cosim/ and fmus/ (the FMUs' scripts included)."""
+    out = modules()
+    out.update({module_name(p): p for p in sorted((REPO / "fmus").rglob("*.py"))})
+    return out
+
+
+def test_nothing_outside_the_application_imports_it():
+    """The master library does not know its command line: only cosim/app/ imports cosim.app
+    (and cosim/__main__.py, which is ``python -m cosim``)."""
+    mods = _scanned()
+    known = set(mods)
+    bad = []
+    for name, path in mods.items():
+        if name == "cosim.app" or name.startswith("cosim.app.") or name == "cosim.__main__":
+            continue
+        app = sorted(m for m in imported(name, path, known)
+                     if m == "cosim.app" or m.startswith("cosim.app."))
+        if app:
+            bad.append(f"{name} imports {', '.join(app)}")
+    assert not bad, "; ".join(bad)
+
+
+def test_the_application_check_finds_an_import_of_it():
+    mods = modules()
+    assert "cosim.app.robot" in imported("cosim.app.cli", mods["cosim.app.cli"], set(mods))
+
+
+def test_cosim_has_at_most_three_top_level_modules():
+    """The code is in packages by role; the top level keeps the public API, ``python -m
+    cosim`` and the configuration."""
+    top = sorted(p.name for p in (REPO / "cosim").glob("*.py"))
+    assert len(top) <= 3, f"cosim/ has {len(top)} top-level modules: {top}"
+
+
+#: reads of the environment allowed outside cosim/config.py, with the reason
+ENVIRON_ALLOWED = {
+    "cosim/sweep/isolation.py": "copies the whole environment for a run's child process",
+}
+
+
+def _environ_reads(path: Path) -> list[int]:
+    """Lines of ``path`` that read ``os.environ`` or call ``os.getenv``."""
+    lines = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Attribute) and node.attr in ("environ", "getenv") and \
+                isinstance(node.value, ast.Name) and node.value.id == "os":
+            lines.append(node.lineno)
+    return lines
+
+
+def test_the_environment_is_read_in_config_only():
+    """Every environment variable is read through cosim.config, which documents it."""
+    bad = []
+    for path in _scanned().values():
+        rel = path.relative_to(REPO).as_posix()
+        if rel == "cosim/config.py" or rel in ENVIRON_ALLOWED or rel.startswith("fmus/native"):
+            continue
+        bad += [f"{rel}:{n}" for n in _environ_reads(path)]
+    assert not bad, "read these through cosim.config: " + ", ".join(bad)
+
+
+def test_every_documented_knob_is_read():
+    """No stale entry in cosim.config.KNOBS: each name appears in the code that reads it."""
+    from cosim import config
+
+    text = "\n".join(p.read_text() for n, p in _scanned().items() if n != "cosim.config")
+    unread = [name for name in config.KNOBS if name not in text]
+    assert not unread, f"documented in cosim.config but read nowhere: {unread}"
+
+
+def test_an_undocumented_knob_is_refused():
+    from cosim import config
+
+    with pytest.raises(KeyError):
+        config.value("COSIM_NOT_A_KNOB")
+
+
+def test_the_public_api_resolves():
+    import cosim
+
+    for name in cosim.__all__:
+        assert getattr(cosim, name) is not None, name
+    assert cosim.run is __import__("cosim.algorithm.execution", fromlist=["run"]).run
+    with pytest.raises(AttributeError):
+        cosim.no_such_name  # noqa: B018
