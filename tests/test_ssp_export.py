@@ -20,10 +20,10 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim.ssp import importers
-from cosim import scenario
 import cosim
-from cosim.ssp import SSD_NAME, qualified
+from cosim import scenario
+from cosim.app import export_ssp
+from cosim.ssp import SSD_NAME, importers, qualified
 from cosim.ssp import read as ssp_read, write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
@@ -263,7 +263,7 @@ def test_one_member_per_fmu_file(tmp_path, fmus):
 def test_cli_writes_the_archive_with_run_presets(tmp_path, fmus, capsys):
     s = system("plant_open", tmp_path, fmus)
     out = tmp_path / "cli.ssp"
-    code = ssp_write.main([str(Path(s.source)), "--output", str(out), "--set", "plant.delta_m=0.7",
+    code = export_ssp.main([str(Path(s.source)), "--output", str(out), "--set", "plant.delta_m=0.7",
                     "-d", "0.25"])
     assert code == 0, capsys.readouterr().err
     assert "wrote" in capsys.readouterr().out
@@ -274,7 +274,7 @@ def test_cli_writes_the_archive_with_run_presets(tmp_path, fmus, capsys):
 
 def test_cli_notes_that_other_importers_run_jacobi(tmp_path, fmus, capsys):
     s = system("chain", tmp_path, fmus)
-    code = ssp_write.main([str(Path(s.source)), "--output", str(tmp_path / "gs.ssp"),
+    code = export_ssp.main([str(Path(s.source)), "--output", str(tmp_path / "gs.ssp"),
                     "--master", "gauss-seidel", "-q"])
     assert code == 0
     assert "Jacobi" in capsys.readouterr().err
@@ -282,10 +282,10 @@ def test_cli_notes_that_other_importers_run_jacobi(tmp_path, fmus, capsys):
 
 
 def test_cli_bad_input_is_exit_status_2(tmp_path, fmus, capsys):
-    assert ssp_write.main([str(tmp_path / "missing.toml"), "--output", str(tmp_path / "x.ssp")]) == 2
+    assert export_ssp.main([str(tmp_path / "missing.toml"), "--output", str(tmp_path / "x.ssp")]) == 2
     assert "not found" in capsys.readouterr().err
     s = system("chain", tmp_path, fmus)
-    code = ssp_write.main([str(Path(s.source)), "--output", str(tmp_path / "x.ssp"),
+    code = export_ssp.main([str(Path(s.source)), "--output", str(tmp_path / "x.ssp"),
                     "--set", "lag1.nope=1"])
     assert code == 2
     assert "no variable 'nope'" in capsys.readouterr().err

@@ -1,6 +1,6 @@
 /* The fixed-step stepping loop in C (cosim/algorithm/native.py builds and drives it).
  *
- * It does, base step after base step, exactly what cosim/execution.py's _loop does with the
+ * It does, base step after base step, exactly what cosim/algorithm/execution.py's _loop does with the
  * stepper of cosim/algorithm/fixed_step.py and the recorder of cosim/observer/recorder.py:
  * read the recorded outputs the schedule asks for, write a record row, then for every due
  * instance read its inputs' sources, check the Real inputs for NaN/inf, set them and call
