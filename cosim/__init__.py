@@ -41,6 +41,7 @@ _WHERE = {
     "Scenario": "cosim.scenario",
     "ScenarioError": "cosim.scenario",
     "prepare": "cosim.scenario.prepare",
+    "check": "cosim.scenario.prepare",
     "run": "cosim.algorithm.execution",
     "RunResult": "cosim.algorithm.execution",
     "ProgressCallback": "cosim.algorithm.execution",
@@ -59,37 +60,7 @@ _WHERE = {
     "StopCondition": "cosim.observer.recorder",
 }
 
-__all__ = ["__version__", "check", *_WHERE]
-
-
-def check(s) -> None:
-    """Refuse, before anything is written, what a run of ``s`` refuses before its first step.
-
-    The scenario's time grid, the size of its results, its loops, coupling and stop
-    condition, its hooks (:func:`cosim.scenario.prepare.check_before_writing`), then what its
-    FMUs refuse when they are instantiated and initialized with its parameters (nothing is
-    stepped): what ``cosim check`` checks.
-
-    Parameters
-    ----------
-    s : Scenario
-        A prepared scenario (:func:`prepare`).
-
-    Raises
-    ------
-    ScenarioError
-        The first refusal, in one line.
-    """
-    from .algorithm.execution import run
-    from .algorithm.signals import INTERRUPTED
-    from .scenario import ScenarioError
-    from .scenario.prepare import check_before_writing
-
-    check_before_writing(s)
-    result = run(s, initialize_only=True)
-    if not result.initialized and result.status != INTERRUPTED:
-        where = f"{result.failed_instance}: " if result.failed_instance else ""
-        raise ScenarioError(f"{where}initialization failed: {result.message}")
+__all__ = ["__version__", *_WHERE]
 
 
 def __getattr__(name: str):

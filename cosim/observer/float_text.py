@@ -15,8 +15,6 @@ faster than ``repr``: the text is what a CSV of results costs.
 import ctypes
 import os
 
-from .. import config
-
 #: ``COSIM_FLOAT_TEXT=python`` formats with ``repr`` always.
 FLOAT_TEXT_ENV = "COSIM_FLOAT_TEXT"
 SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "float_text.c")
@@ -44,6 +42,8 @@ def pow5_tables() -> tuple[list[int], list[int]]:
 def choice() -> str:
     """``COSIM_FLOAT_TEXT``: ``"c"`` (the default) or ``"python"``; ValueError otherwise (the
     CLI checks it before any work)."""
+    from cosim import config  # (absolute: the writer processes import this file on its own)
+
     value = config.value(FLOAT_TEXT_ENV)
     if value not in ("c", "python"):
         raise ValueError(f"{FLOAT_TEXT_ENV}={value!r}: allowed are 'c' (the default) and "

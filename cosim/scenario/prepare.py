@@ -17,7 +17,7 @@ from typing import Iterable
 
 from . import Scenario, ScenarioError
 
-__all__ = ["prepare", "finish_prepare", "build_missing", "check_before_writing"]
+__all__ = ["prepare", "finish_prepare", "check", "check_before_writing", "build_missing"]
 
 
 def prepare(system: str | Path, *, input_file: str | Path | None = None,
@@ -143,6 +143,34 @@ def check_before_writing(s: Scenario, out: Path | None = None, real_time: float 
         hook = load_hook(h, s.base_dir)
         check_hook_columns(s, h, hook, "postprocess.hooks" if h in s.postprocess else
                            "postprocess.plots")
+
+
+def check(s: Scenario) -> None:
+    """Refuse, before anything is written, what a run of ``s`` refuses before its first step.
+
+    The scenario's time grid, the size of its results, its loops, coupling and stop
+    condition, its hooks (:func:`check_before_writing`), then what its
+    FMUs refuse when they are instantiated and initialized with its parameters (nothing is
+    stepped): what ``cosim check`` checks.
+
+    Parameters
+    ----------
+    s : Scenario
+        A prepared scenario (:func:`prepare`).
+
+    Raises
+    ------
+    ScenarioError
+        The first refusal, in one line.
+    """
+    from ..algorithm.execution import run
+    from ..algorithm.signals import INTERRUPTED
+
+    check_before_writing(s)
+    result = run(s, initialize_only=True)
+    if not result.initialized and result.status != INTERRUPTED:
+        where = f"{result.failed_instance}: " if result.failed_instance else ""
+        raise ScenarioError(f"{where}initialization failed: {result.message}")
 
 
 def build_missing(s: Scenario) -> list[Path]:
