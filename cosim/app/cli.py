@@ -15,9 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from ..config import VERSION
-from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-
 from . import robot
+from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 from .exit_status import Fail as _Fail
 from .robot import DEFAULT_SCENARIO, REPO
 
@@ -215,8 +214,8 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 def cmd_run(args) -> int:
     from ..observer import plotting
-    from ..scenario.checks import output_dir_argument
     from ..scenario import load_hook
+    from ..scenario.checks import output_dir_argument
 
     s = prepare(args, build=False)
     out = output_dir_argument(args.output_dir)
@@ -573,8 +572,7 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     true``. The post-processing hooks do not run (they would take a part of the run for the
     whole). Returns the one line to say: the file, the cause, the time reached, the rows
     kept."""
-    from ..observer import results
-    from ..observer import stream
+    from ..observer import results, stream
 
     error = result.write_error
     partial = stream.partial_path(out / ("results.parquet" if args.format == "parquet"
@@ -613,7 +611,8 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
 
 
 def cmd_check(args) -> int:
-    from ..algorithm import delays as master_delays, execution
+    from ..algorithm import execution
+    from ..algorithm.delays import connection_delays, schedule_summary
     from ..scenario.prepare import check_before_writing
 
     s = prepare(args)
@@ -624,7 +623,7 @@ def cmd_check(args) -> int:
     refused = initialization_refusal(execution.run(s, initialize_only=True))
     if refused:
         raise _Fail(EXIT_BAD_INPUT, refused)
-    delays = master_delays.connection_delays(s)
+    delays = connection_delays(s)
     from ..algorithm.loops import loop_summary
 
     loops = loop_summary(s)
@@ -632,7 +631,7 @@ def cmd_check(args) -> int:
         print(json.dumps({
             "source": s.source, "algorithm": s.algorithm, "start_time": s.start_time,
             "stop_time": s.stop_time, "base_step": s.base_step,
-            "instances": master_delays.schedule_summary(s), "record": s.record,
+            "instances": schedule_summary(s), "record": s.record,
             "delays": [d.as_dict() for d in delays],
             "coupling": s.coupling.as_dict(), "algebraic_loops": loops}, indent=2))
         return EXIT_OK
@@ -641,7 +640,7 @@ def cmd_check(args) -> int:
           f"{s.base_step:g} s ({s.n_steps} steps), record every "
           f"{s.record_multiple * s.base_step:g} s")
     print("  instances (in order):")
-    for e in master_delays.schedule_summary(s):
+    for e in schedule_summary(s):
         print(f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
               f"(x{e['base_steps']})  {s.fmus[e['instance']].path}")
     print("  connections and their delays:")
