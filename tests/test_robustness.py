@@ -388,9 +388,9 @@ def test_the_robustness_studies_have_the_planned_runs():
 @pytest.mark.parametrize("name", ["robustness_grid_smoke", "robustness_kt_smoke",
                                   "robustness_mc_smoke"])
 def test_the_smoke_studies_validate_through_the_cli(name, tmp_path, capsys):
-    from cosim import sweep as sw
+    from cosim.app import sweep as sweep_cli
 
-    assert sw.main([str(STUDIES / f"{name}.toml"), "--dry-run",
+    assert sweep_cli.main([str(STUDIES / f"{name}.toml"), "--dry-run",
                     "--output-dir", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
     assert f"{name}.toml: valid; " in out
@@ -401,9 +401,10 @@ def _smoke(name: str, tmp_path: Path, ctc_at_0kg: bool = True):
     import pandas as pd
 
     from cosim import sweep as sw
+    from cosim.app import sweep as sweep_cli
 
     out = tmp_path / name
-    assert sw.main([str(STUDIES / f"{name}.toml"), "--output-dir", str(out), "-q"]) == 0
+    assert sweep_cli.main([str(STUDIES / f"{name}.toml"), "--output-dir", str(out), "-q"]) == 0
     df = pd.read_parquet(out / sw.SWEEP_PARQUET)
     assert set(df["status"]) == {"ok"}
     for m in ("IAE", "IAE_tracking", "ISV", "max_radial_error", "max_tracking_error",

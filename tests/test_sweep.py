@@ -21,8 +21,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim.sweep import study as st
 from cosim import sweep as sw
+from cosim.app import sweep as sweep_cli
+from cosim.sweep import study as st
 
 REPO = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
@@ -172,7 +173,7 @@ def test_bad_study_exits_2_before_any_run(system, tmp_path, capsys, case):
     if case == "missing scenario":
         p.write_text(p.read_text().replace('"lag.toml"', '"nowhere.toml"'))
     out = tmp_path / "out"
-    assert sw.main([str(p), "--output-dir", str(out), "-q"]) == 2
+    assert sweep_cli.main([str(p), "--output-dir", str(out), "-q"]) == 2
     err = capsys.readouterr().err
     for e in expected:
         assert e in err, err
@@ -211,7 +212,7 @@ x_inc = { max_abs_increment = "a.x" }
 
 def test_dry_run_lists_runs(system, capsys):
     p = write_study(system, '[grid]\n"a.a" = [1.0, 2.0]\n', "dry.toml")
-    assert sw.main([str(p), "--dry-run"]) == 0
+    assert sweep_cli.main([str(p), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "2 runs" in out and "a.a=1.0" in out
 
@@ -295,7 +296,7 @@ def test_sweep_on_dask_cluster_equals_local_runs(system, tmp_path, dask_cluster)
 "simulation.algorithm" = ["jacobi", "gauss-seidel"]
 ''', "cluster.toml")
     out = tmp_path / "out"
-    assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q"]) == 0
+    assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q"]) == 0
     import pandas as pd
 
     df = pd.read_parquet(out / sw.SWEEP_PARQUET)
@@ -353,7 +354,7 @@ def test_crashing_and_hanging_runs_fail_alone(system, tmp_path, dask_cluster, is
     address, _ = dask_cluster
     p = write_study(system, CRASH_STUDY, "crash.toml")
     out = tmp_path / "out"
-    assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
+    assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
                     "--no-plots", "--isolation", isolation]) == 1
     _check_crash_rows(out, isolation)
     # both workers are (again) alive and serve further sweeps
@@ -381,7 +382,7 @@ def test_short_runs_travel_in_batches(system, tmp_path, dask_cluster, monkeypatc
 "options.gain" = [{gains}]
 ''', "short.toml")
     out = tmp_path / "out"
-    assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
+    assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
                     "--no-plots"]) == 0
     rows = journal(out)
     study = st.load_study(p)
@@ -399,7 +400,7 @@ def test_auto_isolation_on_a_local_cluster(system, tmp_path):
     to a child process (allowed-failures 0); the ok runs' results equal subprocess runs'."""
     p = write_study(system, CRASH_STUDY, "crash_local.toml")
     out = tmp_path / "out"
-    assert sw.main([str(p), "--workers", "2", "--output-dir", str(out), "-q", "--no-plots"]) == 1
+    assert sweep_cli.main([str(p), "--workers", "2", "--output-dir", str(out), "-q", "--no-plots"]) == 1
     by_a = _check_crash_rows(out, "auto")
     study = st.load_study(p)
     for r in study.runs:
@@ -417,7 +418,7 @@ def test_worker_isolation_gives_the_same_results(system, tmp_path, dask_cluster)
     results = {}
     for iso in ("worker", "subprocess"):
         out = tmp_path / iso
-        assert sw.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
+        assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
                         "--no-plots", "--isolation", iso]) == 0
         results[iso] = {i: {m: r[m] for m in METRICS}
                         for i, r in sw.finished_rows(journal(out)).items()}
@@ -551,7 +552,7 @@ parameter = "simulation.macro_step"
 signals = ["a.x", "b.x"]
 ''', "conv.toml")
     out = tmp_path / "out"
-    assert sw.main([str(p), "--output-dir", str(out), "--serial", "-q"]) == 0
+    assert sweep_cli.main([str(p), "--output-dir", str(out), "--serial", "-q"]) == 0
     info = json.loads((out / "convergence.json").read_text())
     orders = {g: f["order"] for g, f in info["groups"].items()}
     assert set(orders) == {"algorithm=jacobi", "algorithm=gauss-seidel"}
@@ -588,7 +589,7 @@ def test_smoke_study_runs(tmp_path):
         pytest.skip("scenarios/paper.toml does not exist yet")
     t0 = time.monotonic()
     out = tmp_path / "smoke"
-    assert sw.main([str(path), "--output-dir", str(out), "-q"]) == 0
+    assert sweep_cli.main([str(path), "--output-dir", str(out), "-q"]) == 0
     assert time.monotonic() - t0 < 60
     import pandas as pd
 
@@ -655,7 +656,7 @@ def test_local_workers_fork_from_a_preloaded_server():
 def test_a_bad_worker_start_method_is_refused(system, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("COSIM_WORKER_START", "fork")
     out = tmp_path / "out"
-    assert sw.main([str(REPO / "studies" / "smoke.toml"), "--output-dir", str(out), "-q"]) == 2
+    assert sweep_cli.main([str(REPO / "studies" / "smoke.toml"), "--output-dir", str(out), "-q"]) == 2
     assert "COSIM_WORKER_START='fork': allowed are 'forkserver', 'spawn'" in \
         capsys.readouterr().err
     assert not out.exists()
