@@ -1,6 +1,7 @@
 """SSP 1.0 systems: :mod:`.read` turns an ``.ssp`` archive or an ``.ssd`` file into a scenario
 (and reads its parameter bindings and default experiment for other importers); :mod:`.write`
-writes a scenario as an ``.ssp`` archive (``cosim export-ssp``).
+writes a scenario as an ``.ssp`` archive (``cosim export-ssp``); :mod:`.importers` runs a
+system in OSP libcosim and fmpy, for cross-checks.
 
 This module holds only the names of the format, shared by both; it imports nothing, so that
 :mod:`cosim.scenario` can read SSP files through :mod:`.read` without an import cycle.
