@@ -5,7 +5,7 @@ circle), ``radial_error.png``, ``velocities.png`` (dx, dy and their references),
 (Gamma1, Gamma2), ``internal_forces.png`` (the plant's leg forces and, for the PDC, the
 controller's lambda_hat). Lengths in mm and forces in N, as in the paper's figures.
 
-``cosim run`` draws them in a plotting process (:mod:`cosim.plotting`): :func:`preload`
+``cosim run`` draws them in a plotting process (:mod:`cosim.observer.plotting`): :func:`preload`
 imports matplotlib there while the run goes on, and ``part=(k, n)`` draws the k-th of n
 shares of the figures, so that two processes draw them side by side.
 """
@@ -120,4 +120,4 @@ def hook(result, output_dir, scenario=None, part=None, **_):
     return {"figures": written}
 
 
-hook.preload = preload  # what cosim.plotting calls in the plotting process during the run
+hook.preload = preload  # what cosim.observer.plotting calls in the plotting process during the run

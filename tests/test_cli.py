@@ -5,12 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from cosim import cli
-from cosim.results import read_csv
+from cosim.app import cli
+from cosim.observer.results import read_csv
 
 SCENARIO = """
 [simulation]
@@ -45,7 +44,7 @@ variables = ["clock.t", "f.y"]
 
 
 def cosim(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -332,7 +331,7 @@ def test_plugin_command_receives_its_arguments(monkeypatch, tmp_path):
 def test_build_chooses_the_binary(tmp_path):
     """`cosim build --binary`: the FMUs have one binary, the native one (``auto`` names it too);
     the choice is recorded in each FMU; pythonfmu's binary is refused before any work."""
-    from cosim.fmubuild import read_build_info
+    from cosim.build.fmubuild import read_build_info
 
     out = tmp_path / "native"
     p = cosim("build", "--binary", "native", "--output-dir", out)

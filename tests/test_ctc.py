@@ -1,7 +1,6 @@
 """Computed torque control with PID action (biglide.control.CtcController)."""
 
 import json
-import math
 
 import numpy as np
 import pytest

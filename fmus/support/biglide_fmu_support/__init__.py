@@ -1,6 +1,6 @@
 """Shared adapter code for the project's FMUs (pythonfmu slaves run by the native binary).
 
-This package is bundled into the ``resources/`` of every FMU built by :mod:`cosim.fmubuild`
+This package is bundled into the ``resources/`` of every FMU built by :mod:`cosim.build.fmubuild`
 under the name ``biglide_fmu_support`` (a name unique to this project: pythonfmu caches helper
 modules process-wide by name, so a generic name could collide with another vendor's FMU loaded
 in the same process). It holds NO mutable module state: everything mutable lives on the
