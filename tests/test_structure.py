@@ -230,3 +230,18 @@ def test_the_public_api_resolves():
     assert cosim.run is __import__("cosim.algorithm.execution", fromlist=["run"]).run
     with pytest.raises(AttributeError):
         cosim.no_such_name  # noqa: B018
+
+
+def test_every_package_directory_is_a_tracked_package():
+    """Each directory of biglide/, cosim/ and fmus/support/ holding modules has an
+    ``__init__.py`` that git tracks: without it the directory is an implicit namespace
+    package, which imports from a checkout but is left out of a wheel (``packages.find``)."""
+    import subprocess
+
+    tracked = set(subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
+                                 check=True).stdout.split())
+    dirs = {p.parent for pkg in (*PACKAGES, "fmus/support") for p in (REPO / pkg).rglob("*.py")
+            if (p.parent / p.name).relative_to(REPO).as_posix() in tracked}
+    missing = sorted(d.relative_to(REPO).as_posix() for d in dirs
+                     if (d / "__init__.py").relative_to(REPO).as_posix() not in tracked)
+    assert not missing, f"package directories without a tracked __init__.py: {missing}"
