@@ -146,9 +146,7 @@ OUTPUT_NAMES = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "q
                 "x", "y", "dx", "dy", "lambda1", "lambda2", "E_stored", "W_in", "E_diss")
 
 
-@cython.cfunc
-@cython.locals(x=cython.double)
-def _all_finite(s: tuple) -> cython.bint:
+def _all_finite(s):
     """All the (float) items of s are finite (x - x is 0 exactly for finite x, NaN otherwise):
     compiled, a C loop where ``all(math.isfinite(v) for v in s)`` was a generator."""
     for x in s:
@@ -161,7 +159,6 @@ def _saturate(G: float, Gmax: float) -> float:
     return Gmax if G > Gmax else (-Gmax if G < -Gmax else G)
 
 
-@cython.cclass
 class AugmentedPlant:
     """The Biglide augmented plant, at rest at (x0, y0) at t = 0.
 
@@ -173,54 +170,19 @@ class AugmentedPlant:
     """
 
     # Compiled (docs/performance.md, "Compiled models"), the class is an extension type whose
-    # attributes are C fields: the declarations below; in plain Python they are class defaults.
-    params = cython.declare(object, visibility="public")
-    body = cython.declare(object, visibility="public")
-    stroke = cython.declare(object, visibility="public")
-    h_max = cython.declare(cython.double, visibility="public")
-    t = cython.declare(cython.double, visibility="public")
-    q1 = cython.declare(cython.double, visibility="public")
-    q2 = cython.declare(cython.double, visibility="public")
-    dq1 = cython.declare(cython.double, visibility="public")
-    dq2 = cython.declare(cython.double, visibility="public")
-    qa1 = cython.declare(cython.double, visibility="public")
-    qa2 = cython.declare(cython.double, visibility="public")
-    dqa1 = cython.declare(cython.double, visibility="public")
-    dqa2 = cython.declare(cython.double, visibility="public")
-    x = cython.declare(cython.double, visibility="public")
-    y = cython.declare(cython.double, visibility="public")
-    dx = cython.declare(cython.double, visibility="public")
-    dy = cython.declare(cython.double, visibility="public")
-    lambda1 = cython.declare(cython.double, visibility="public")
-    lambda2 = cython.declare(cython.double, visibility="public")
-    Gamma1_applied = cython.declare(cython.double, visibility="public")
-    Gamma2_applied = cython.declare(cython.double, visibility="public")
-    W_in = cython.declare(cython.double, visibility="public")
-    E_diss = cython.declare(cython.double, visibility="public")
-    mode1 = cython.declare(object, visibility="public")
-    mode2 = cython.declare(object, visibility="public")
-    _s = cython.declare(tuple, visibility="public")
-    _modes = cython.declare(tuple, visibility="public")
-    _k = cython.declare(cython.double, visibility="public")
-    _bt = cython.declare(cython.double, visibility="public")
-    _ma = cython.declare(cython.double, visibility="public")
-    _b1 = cython.declare(cython.double, visibility="public")
-    _b2 = cython.declare(cython.double, visibility="public")
-    _fs = cython.declare(cython.double, visibility="public")
-    _fc = cython.declare(cython.double, visibility="public")
-    _vs = cython.declare(cython.double, visibility="public")
-    _Gmax = cython.declare(cython.double, visibility="public")
-    _friction = cython.declare(cython.bint, visibility="public")
+    # attributes are C fields, declared in plant.pxd beside this file.
 
     def __init__(self, params: Parameters, x0: float, y0: float):
         self.params = params
         self.body: RigidBody = linkage_body(params)
         p = params
-        self._k, self._bt, self._ma = p.k_t, p.b_t, p.m_a
-        self._b1, self._b2 = p.b1, p.b2
-        self._fs, self._fc, self._vs = p.Gamma_fs, p.Gamma_fc, p.v_s
-        self._friction = p.Gamma_fs > 0.0
-        self._Gmax = p.Gamma_max
+        # the integrator's parameters as the extension type's C fields (plant.pxd): compiled,
+        # reading one is a load, where p.k_t is an attribute look-up and an unboxing
+        self.k_t, self.b_t, self.m_a = p.k_t, p.b_t, p.m_a
+        self.b1, self.b2 = p.b1, p.b2
+        self.Gamma_fs, self.Gamma_fc, self.v_s = p.Gamma_fs, p.Gamma_fc, p.v_s
+        self.friction = p.Gamma_fs > 0.0
+        self.Gamma_max = p.Gamma_max
         lo1, hi1 = WORKSPACE_Q1
         lo2, hi2 = WORKSPACE_Q2
         self.stroke = ((lo1 - STROKE_MARGIN, hi1 + STROKE_MARGIN),
@@ -231,18 +193,15 @@ class AugmentedPlant:
         Gt1, Gt2 = holding_forces(self.body, q1, q2)
         self._check_preload(Gt1, Gt2)
         self.h_max = self._max_substep()
-        self._set(0.0, (q1, q2, 0.0, 0.0, q1 + Gt1 / self._k, q2 + Gt2 / self._k, 0.0, 0.0),
+        self._set(0.0, (q1, q2, 0.0, 0.0, q1 + Gt1 / self.k_t, q2 + Gt2 / self.k_t, 0.0, 0.0),
                   _STUCK, _STUCK, 0.0, 0.0, 0.0, 0.0)
 
     # -- public API --------------------------------------------------------------------------
     def applied_forces(self, G1: float, G2: float):
         """The forces the actuators apply for commanded G [N]: saturated at +-Gamma_max."""
-        return _saturate(G1, self._Gmax), _saturate(G2, self._Gmax)
+        return _saturate(G1, self.Gamma_max), _saturate(G2, self.Gamma_max)
 
-    @cython.locals(t0=cython.double, n_needed=cython.double, Ga1=cython.double, Ga2=cython.double,
-                   hs=cython.double, W=cython.double, E=cython.double, t=cython.double,
-                   m1=cython.int, m2=cython.int, n=cython.Py_ssize_t, i=cython.Py_ssize_t)
-    def step(self, h: float, G1: float, G2: float) -> None:
+    def step(self, h, G1, G2):
         """Advance by ``h`` [s] with the commanded forces held. On PlantError nothing changes."""
         t0 = self.t
         if not (math.isfinite(G1) and math.isfinite(G2)):
@@ -277,11 +236,10 @@ class AugmentedPlant:
             raise StepRejected(t, "integration produced a non-finite state", self.summary())
         self._set(t0 + h, s, m1, m2, W, E, Ga1, Ga2)
 
-    @cython.ccall
-    def outputs(self, G1: cython.double, G2: cython.double) -> list:
+    def outputs(self, G1, G2):
         """The values of :data:`OUTPUT_NAMES` for the commanded forces G [N] (one call for the
         FMU's batch read of its Real outputs): the applied forces, the state, the energies."""
-        return [_saturate(G1, self._Gmax), _saturate(G2, self._Gmax), self.q1, self.q2, self.dq1,
+        return [_saturate(G1, self.Gamma_max), _saturate(G2, self.Gamma_max), self.q1, self.q2, self.dq1,
                 self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2, self.x, self.y, self.dx, self.dy,
                 self.lambda1, self.lambda2, self._stored_energy(), self.W_in, self.E_diss]
 
@@ -311,15 +269,11 @@ class AugmentedPlant:
         """
         return self._stored_energy(), self.W_in, self.E_diss
 
-    @cython.cfunc
-    @cython.locals(T=cython.double, V=cython.double, k=cython.double, d1=cython.double,
-                   d2=cython.double, Ta=cython.double)
-    def _stored_energy(self) -> cython.double:
+    def _stored_energy(self):
         T, V = rigid_energy(self.body, self.q1, self.q2, self.dq1, self.dq2)
-        k = self._k
         d1, d2 = self.qa1 - self.q1, self.qa2 - self.q2
-        Ta = 0.5 * self._ma * (self.dqa1 * self.dqa1 + self.dqa2 * self.dqa2)
-        return T + V + Ta + 0.5 * k * (d1 * d1 + d2 * d2)
+        Ta = 0.5 * self.m_a * (self.dqa1 * self.dqa1 + self.dqa2 * self.dqa2)
+        return T + V + Ta + 0.5 * self.k_t * (d1 * d1 + d2 * d2)
 
     def summary(self) -> str:
         return (f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "
@@ -332,10 +286,10 @@ class AugmentedPlant:
         stroke: a softer spring would start the actuators metres (or 1e299 m) away."""
         for i, Gt in enumerate((Gt1, Gt2)):
             lo, hi = self.stroke[i]
-            if abs(Gt) > self._k * (hi - lo):
+            if abs(Gt) > self.k_t * (hi - lo):
                 raise ValueError(
-                    f"parameter k_t={self._k!r} N/m: the transmission's static deflection under actuator "
-                    f"{i + 1}'s holding force {Gt:.6g} N at the start is {abs(Gt) / self._k:.6g} m, more than "
+                    f"parameter k_t={self.k_t!r} N/m: the transmission's static deflection under actuator "
+                    f"{i + 1}'s holding force {Gt:.6g} N at the start is {abs(Gt) / self.k_t:.6g} m, more than "
                     f"the rail's stroke {hi - lo:.6g} m; allowed: k_t >= {abs(Gt) / (hi - lo):.6g} N/m here")
 
     def _max_substep(self) -> float:
@@ -363,23 +317,19 @@ class AugmentedPlant:
                         f"(smallest eigenvalue {mu_here:.6g} kg); allowed: J1, J2 large enough for M_q > 0 over "
                         f"the stroke, as a physical leg's J_i >= ms_i^2 / (its mass) ensures")
                 mu = min(mu, mu_here)
-        c = 1.0 / self._ma + 1.0 / mu
-        w = math.sqrt(self._k * c) + self._bt * c
+        c = 1.0 / self.m_a + 1.0 / mu
+        w = math.sqrt(self.k_t * c) + self.b_t * c
         if not 1.25 / w >= MIN_SUBSTEP:  # no step could ever be taken: say which parameters
             w_max = 1.25 / MIN_SUBSTEP
-            hint = (f"with this b_t, k_t <= {(w_max - self._bt * c) ** 2 / c:.6g} N/m" if w_max > self._bt * c
+            hint = (f"with this b_t, k_t <= {(w_max - self.b_t * c) ** 2 / c:.6g} N/m" if w_max > self.b_t * c
                     else f"b_t alone exceeds it: b_t < {w_max / c:.6g} N.s/m")
             raise ValueError(
-                f"parameters k_t={self._k!r} N/m, b_t={self._bt!r} N.s/m: the transmission's fastest mode "
+                f"parameters k_t={self.k_t!r} N/m, b_t={self.b_t!r} N.s/m: the transmission's fastest mode "
                 f"(omega_max = {w:.6g} rad/s) needs sub-steps under {MIN_SUBSTEP:g} s; allowed: k_t and b_t "
                 f"with omega_max <= {w_max:g} rad/s ({hint})")
         return min(1e-3, 1.25 / w)
 
-    @cython.cfunc
-    @cython.locals(a=cython.double, c=cython.double, k=cython.double, bt=cython.double,
-                   Gt1=cython.double, Gt2=cython.double, l1=cython.double, l2=cython.double)
-    def _set(self, t: cython.double, s: tuple, m1: cython.int, m2: cython.int, W: cython.double,
-             E: cython.double, Ga1: cython.double, Ga2: cython.double) -> None:
+    def _set(self, t, s, m1, m2, W, E, Ga1, Ga2):
         self.t = t
         self._s = s
         (self.q1, self.q2, self.dq1, self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2) = s
@@ -392,16 +342,12 @@ class AugmentedPlant:
         c = 0.5 * (self.q2 - self.q1)
         self.dx = 0.5 * (self.dq1 + self.dq2)
         self.dy = c * (self.dq1 - self.dq2) / (2.0 * self.y)
-        k, bt = self._k, self._bt
-        Gt1 = k * (self.qa1 - self.q1) + bt * (self.dqa1 - self.dq1)
-        Gt2 = k * (self.qa2 - self.q2) + bt * (self.dqa2 - self.dq2)
+        Gt1 = self.k_t * (self.qa1 - self.q1) + self.b_t * (self.dqa1 - self.dq1)
+        Gt2 = self.k_t * (self.qa2 - self.q2) + self.b_t * (self.dqa2 - self.dq2)
         _, _, l1, l2 = joint_accelerations(self.body, self.q1, self.q2, self.dq1, self.dq2, Gt1, Gt2)
         self.lambda1, self.lambda2 = leg_forces(a, l1, l2)
 
-    @cython.cfunc
-    @cython.locals(lo1=cython.double, hi1=cython.double, lo2=cython.double, hi2=cython.double,
-                   d=cython.double)
-    def _check_position(self, t: cython.double, q1: cython.double, q2: cython.double, s) -> None:
+    def _check_position(self, t, q1, q2, s):
         (lo1, hi1), (lo2, hi2) = self.stroke
         if not (lo1 <= q1 <= hi1 and lo2 <= q2 <= hi2):
             raise WorkspaceError(
@@ -419,64 +365,34 @@ class AugmentedPlant:
         d = self._derivatives(q1, q2, dq1, dq2, qa1, qa2, v1, v2, m1, m2, Ga1, Ga2)
         return d[:8], d[8], d[9]
 
-    @cython.cfunc
-    def _derivatives(self, q1: cython.double, q2: cython.double, dq1: cython.double,
-                     dq2: cython.double, qa1: cython.double, qa2: cython.double,
-                     v1: cython.double, v2: cython.double, m1: cython.int, m2: cython.int,
-                     Ga1: cython.double, Ga2: cython.double
-                     ) -> tuple[cython.double, cython.double, cython.double, cython.double,
-                                cython.double, cython.double, cython.double, cython.double,
-                                cython.double, cython.double]:
+    def _derivatives(self, q1, q2, dq1, dq2, qa1, qa2, v1, v2, m1, m2, Ga1, Ga2):
         """:meth:`_rhs` on the state's 8 values: the 8 derivatives, P_in, P_d."""
-        k: cython.double = self._k
-        bt: cython.double = self._bt
-        qdd1: cython.double
-        qdd2: cython.double
-        f1: cython.double
-        f2: cython.double
-        a1: cython.double
-        a2: cython.double
-        Gt1: cython.double = k * (qa1 - q1) + bt * (v1 - dq1)
-        Gt2: cython.double = k * (qa2 - q2) + bt * (v2 - dq2)
-        qdd1, qdd2, _, _ = joint_accelerations(self.body, q1, q2, dq1, dq2, Gt1, Gt2)
-        fs: cython.double = self._fs
-        fc: cython.double = self._fc
-        vs: cython.double = self._vs
+        # locals: plain Python reads an attribute at each use (this runs four times per RK4 step)
+        k_t, b_t = self.k_t, self.b_t
+        Gt1 = k_t * (qa1 - q1) + b_t * (v1 - dq1)  # eq. 32
+        Gt2 = k_t * (qa2 - q2) + b_t * (v2 - dq2)
+        qdd1, qdd2, _, _ = joint_accelerations(self.body, q1, q2, dq1, dq2, Gt1, Gt2)  # eq. 34
+        fs, fc, vs = self.Gamma_fs, self.Gamma_fc, self.v_s
         if m1 == _STUCK:
             a1 = 0.0
             f1 = 0.0
         else:
-            f1 = m1 * (fc + (fs - fc) * exp(-(v1 / vs) ** 2)) if self._friction else 0.0
-            a1 = (Ga1 - self._b1 * v1 - Gt1 - f1) / self._ma
+            f1 = m1 * (fc + (fs - fc) * exp(-(v1 / vs) ** 2)) if self.friction else 0.0
+            a1 = (Ga1 - self.b1 * v1 - Gt1 - f1) / self.m_a
         if m2 == _STUCK:
             a2 = 0.0
             f2 = 0.0
         else:
-            f2 = m2 * (fc + (fs - fc) * exp(-(v2 / vs) ** 2)) if self._friction else 0.0
-            a2 = (Ga2 - self._b2 * v2 - Gt2 - f2) / self._ma
-        w1: cython.double = v1 - dq1
-        w2: cython.double = v2 - dq2
-        P_in: cython.double = Ga1 * v1 + Ga2 * v2
-        P_d: cython.double = (bt * (w1 * w1 + w2 * w2) + self._b1 * v1 * v1 + self._b2 * v2 * v2
-                              + f1 * v1 + f2 * v2)
+            f2 = m2 * (fc + (fs - fc) * exp(-(v2 / vs) ** 2)) if self.friction else 0.0
+            a2 = (Ga2 - self.b2 * v2 - Gt2 - f2) / self.m_a
+        w1 = v1 - dq1
+        w2 = v2 - dq2
+        P_in = Ga1 * v1 + Ga2 * v2
+        P_d = (b_t * (w1 * w1 + w2 * w2) + self.b1 * v1 * v1 + self.b2 * v2 * v2
+               + f1 * v1 + f2 * v2)
         return dq1, dq2, qdd1, qdd2, v1, v2, a1, a2, P_in, P_d
 
-    @cython.cfunc
-    @cython.locals(x0=cython.double, x1=cython.double, x2=cython.double, x3=cython.double,
-                   x4=cython.double, x5=cython.double, x6=cython.double, x7=cython.double,
-                   a0=cython.double, a1=cython.double, a2=cython.double, a3=cython.double,
-                   a4=cython.double, a5=cython.double, a6=cython.double, a7=cython.double,
-                   b0=cython.double, b1=cython.double, b2=cython.double, b3=cython.double,
-                   b4=cython.double, b5=cython.double, b6=cython.double, b7=cython.double,
-                   c0=cython.double, c1=cython.double, c2=cython.double, c3=cython.double,
-                   c4=cython.double, c5=cython.double, c6=cython.double, c7=cython.double,
-                   e0=cython.double, e1=cython.double, e2=cython.double, e3=cython.double,
-                   e4=cython.double, e5=cython.double, e6=cython.double, e7=cython.double,
-                   p1=cython.double, p2=cython.double, p3=cython.double, p4=cython.double,
-                   d1=cython.double, d2=cython.double, d3=cython.double, d4=cython.double,
-                   h2=cython.double, h6=cython.double)
-    def _rk4(self, s: tuple, h: cython.double, m1: cython.int, m2: cython.int, W: cython.double,
-             E: cython.double, Ga1: cython.double, Ga2: cython.double) -> tuple:
+    def _rk4(self, s, h, m1, m2, W, E, Ga1, Ga2):
         # Unrolled on scalars: tuple comprehensions cost as much as the dynamics at this size.
         x0, x1, x2, x3, x4, x5, x6, x7 = s
         a0, a1, a2, a3, a4, a5, a6, a7, p1, d1 = self._derivatives(
@@ -498,56 +414,42 @@ class AugmentedPlant:
                x6 + h6 * (a6 + 2.0 * (b6 + c6) + e6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + e7))
         return out, W + h6 * (p1 + 2.0 * (p2 + p3) + p4), E + h6 * (d1 + 2.0 * (d2 + d3) + d4)
 
-    @cython.cfunc
-    def _net_force(self, s, i: cython.int, Ga: cython.double) -> cython.double:
+    def _net_force(self, s, i, Ga):
         """Gamma_applied - Gamma_t on actuator i (0 or 1): what static friction must hold."""
-        k: cython.double = self._k
-        bt: cython.double = self._bt
-        return Ga - (k * (s[4 + i] - s[i]) + bt * (s[6 + i] - s[2 + i]))
+        return Ga - (self.k_t * (s[4 + i] - s[i]) + self.b_t * (s[6 + i] - s[2 + i]))
 
-    @cython.cfunc
-    def _modes_at(self, s, m1: cython.int, m2: cython.int, Ga1: cython.double,
-                  Ga2: cython.double) -> tuple[cython.int, cython.int]:
+    def _modes_at(self, s, m1, m2, Ga1, Ga2):
         """Mode changes that are due at state s: break-away of a stuck actuator."""
-        if not self._friction:
+        if not self.friction:
             return (m1 or 1), (m2 or 1)
-        fs: cython.double = self._fs
-        F: cython.double
         if m1 == _STUCK:
             F = self._net_force(s, 0, Ga1)
-            if abs(F) > fs:
+            if abs(F) > self.Gamma_fs:
                 m1 = 1 if F > 0 else -1
         if m2 == _STUCK:
             F = self._net_force(s, 1, Ga2)
-            if abs(F) > fs:
+            if abs(F) > self.Gamma_fs:
                 m2 = 1 if F > 0 else -1
         return m1, m2
 
-    @cython.cfunc
-    def _triggered(self, s, m1: cython.int, m2: cython.int, Ga1: cython.double,
-                   Ga2: cython.double) -> cython.bint:
+    def _triggered(self, s, m1, m2, Ga1, Ga2):
         """An event inside the last step: a stuck actuator's break-away, a slipping one's
         velocity against its mode (both actuators, in order)."""
-        if not self._friction:
+        if not self.friction:
             return False
-        fs: cython.double = self._fs
         if m1 == _STUCK:
-            if abs(self._net_force(s, 0, Ga1)) > fs:
+            if abs(self._net_force(s, 0, Ga1)) > self.Gamma_fs:
                 return True
         elif m1 * s[6] < 0.0:
             return True
         if m2 == _STUCK:
-            if abs(self._net_force(s, 1, Ga2)) > fs:
+            if abs(self._net_force(s, 1, Ga2)) > self.Gamma_fs:
                 return True
         elif m2 * s[7] < 0.0:
             return True
         return False
 
-    @cython.cfunc
-    @cython.locals(lo=cython.double, hi=cython.double, mid=cython.double, remaining=cython.double)
-    def _substep(self, t: cython.double, h: cython.double, s: tuple, m1: cython.int,
-                 m2: cython.int, W: cython.double, E: cython.double, Ga1: cython.double,
-                 Ga2: cython.double) -> tuple:
+    def _substep(self, t, h, s, m1, m2, W, E, Ga1, Ga2):
         """One RK4 sub-step of length h with friction events located inside it."""
         remaining = h
         for _ in range(MAX_EVENTS_PER_SUBSTEP):
@@ -572,7 +474,7 @@ class AugmentedPlant:
                 if m != _STUCK and m * sl[6 + i] < 0.0:
                     sl[6 + i] = 0.0
                     F = self._net_force(sl, i, Ga)
-                    new = _STUCK if abs(F) <= self._fs else (1 if F > 0 else -1)
+                    new = _STUCK if abs(F) <= self.Gamma_fs else (1 if F > 0 else -1)
                     if i == 0:
                         m1 = new
                     else:
