@@ -38,11 +38,6 @@ import math
 from array import array
 from typing import NamedTuple
 
-try:
-    import cython
-except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
-    from . import cython_shim as cython
-
 from .dynamics import internal_forces, inverse_dynamics, holding_forces, nominal_body
 from .parameters import NOMINAL, Parameters
 from .ts_model import memberships
@@ -57,7 +52,6 @@ class ControllerError(ValueError):
     """Invalid controller parameters or inputs."""
 
 
-@cython.locals(x=cython.double)
 def _check_inputs(values, names):
     for v in values:  # fast path: exact floats, finite (x - x is 0.0 unless x is NaN or inf)
         if type(v) is not float:
@@ -87,8 +81,7 @@ def _not_finite(law: str, results: dict, names, values, body) -> str:
             f"a robot's scale, for which the command is finite)")
 
 
-@cython.ccall
-def _sat(v: cython.double, vmax: cython.double) -> cython.double:
+def _sat(v, vmax):
     return vmax if v > vmax else (-vmax if v < -vmax else v)
 
 
@@ -142,7 +135,6 @@ class PdcOutput(NamedTuple):
 _new = tuple.__new__
 
 
-@cython.cclass
 class PdcController:
     """TS-PDC controller with integral action (eqs. 26-30), premises from eq. 17.
 
@@ -150,19 +142,7 @@ class PdcController:
     ``gains``: :class:`PdcGains`; ``mode``: ``"tracking"`` or ``"paper"``; ``Gamma_max`` [N].
     """
 
-    # compiled (cosim/fmucompile.py) these are the extension type's C fields
-    gains = cython.declare(object, visibility="public")
-    mode = cython.declare(object, visibility="public")
-    params = cython.declare(object, visibility="public")
-    body = cython.declare(object, visibility="public")
-    a = cython.declare(cython.double, visibility="public")
-    Gamma_max = cython.declare(cython.double, visibility="public")
-    _F = cython.declare(cython.double[:])
-    xi1 = cython.declare(cython.double, visibility="public")
-    xi2 = cython.declare(cython.double, visibility="public")
-    started = cython.declare(cython.bint, visibility="public")
-    violations = cython.declare(cython.Py_ssize_t, visibility="public")
-    t = cython.declare(cython.double, visibility="public")
+    # compiled (cosim/fmucompile.py), an extension type whose attributes are C fields (control.pxd)
 
     def __init__(self, gains: PdcGains, params: Parameters = NOMINAL, mode: str = "tracking",
                  Gamma_max: float | None = None):
@@ -232,23 +212,8 @@ class PdcController:
         return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                          Gamma1_prev, Gamma2_prev)
 
-    @cython.cfunc
-    @cython.locals(l1=cython.double, l2=cython.double, h1=cython.double, h2=cython.double,
-                   h3=cython.double, h4=cython.double, x0=cython.double, x1=cython.double,
-                   x2=cython.double, x3=cython.double, ff1=cython.double, ff2=cython.double,
-                   xi1=cython.double, xi2=cython.double, r1=cython.double, r2=cython.double,
-                   L11=cython.double, L12=cython.double, L21=cython.double, L22=cython.double,
-                   det=cython.double, u1=cython.double, u2=cython.double, e1=cython.double,
-                   e2=cython.double, Gm=cython.double, G1=cython.double, G2=cython.double,
-                   a=cython.double, f10=cython.double, f20=cython.double, f11=cython.double,
-                   f21=cython.double, f12=cython.double, f22=cython.double, f13=cython.double,
-                   f23=cython.double, f14=cython.double, f24=cython.double, f15=cython.double,
-                   f25=cython.double, F=cython.double[:], viol=cython.bint,
-                   G01=cython.double, G02=cython.double)
-    def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
-             q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
-             dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double,
-             Gamma1_prev: cython.double, Gamma2_prev: cython.double) -> object:
+    def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
+             Gamma1_prev, Gamma2_prev):
         """:meth:`compute` on checked inputs."""
         l1, l2 = internal_forces(self.body, q1, q2, dq1, dq2, Gamma1_prev, Gamma2_prev)
         g = self.gains
@@ -343,7 +308,6 @@ class CtcOutput(NamedTuple):
     dG2: float
 
 
-@cython.cclass
 class CtcController:
     """Computed torque control on the nominal model (no payload knowledge), PID action:
 
@@ -352,16 +316,7 @@ class CtcController:
     dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis.
     """
 
-    omega = cython.declare(cython.double, visibility="public")
-    Kp = cython.declare(cython.double, visibility="public")
-    Kd = cython.declare(cython.double, visibility="public")
-    Ki = cython.declare(cython.double, visibility="public")
-    params = cython.declare(object, visibility="public")
-    body = cython.declare(object, visibility="public")
-    Gamma_max = cython.declare(cython.double, visibility="public")
-    z1 = cython.declare(cython.double, visibility="public")
-    z2 = cython.declare(cython.double, visibility="public")
-    t = cython.declare(cython.double, visibility="public")
+    # compiled, an extension type whose attributes are C fields (control.pxd)
 
     def __init__(self, omega: float, params: Parameters = NOMINAL, Gamma_max: float | None = None):
         self.omega = float(omega)
@@ -409,14 +364,7 @@ class CtcController:
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES)
         return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
 
-    @cython.cfunc
-    @cython.locals(Kp=cython.double, Kd=cython.double, Ki=cython.double, e1=cython.double,
-                   e2=cython.double, v1=cython.double, v2=cython.double, u1=cython.double,
-                   u2=cython.double, m1=cython.double, m2=cython.double, Gm=cython.double,
-                   G1=cython.double, G2=cython.double)
-    def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
-             q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
-             dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double) -> object:
+    def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref):
         """:meth:`compute` on checked inputs."""
         Kp, Kd, Ki = self.Kp, self.Kd, self.Ki
         e1, e2 = q1_ref - q1, q2_ref - q2

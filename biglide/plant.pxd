@@ -28,7 +28,7 @@ cdef class AugmentedPlant:
                    Ga2=cython.double, hs=cython.double, W=cython.double, E=cython.double,
                    t=cython.double, m1=cython.int, m2=cython.int, n=cython.Py_ssize_t,
                    i=cython.Py_ssize_t)
-    cpdef step(self, h, G1, G2)
+    cpdef step(self, double h, double G1, double G2)
 
     cpdef list outputs(self, double G1, double G2)
 
