@@ -91,7 +91,6 @@ def linkage_body(p: Parameters) -> RigidBody:
     return RigidBody(p.a, p.m_L1, p.m_L2, p.ms1, p.ms2, p.J1, p.J2, p.m + p.delta_m, 0.0, 0.0, p.g)
 
 
-@cython.locals(c=cython.double, y2=cython.double)
 def _geometry(a: float, q1: float, q2: float):
     c = 0.5 * (q2 - q1)
     y2 = a * a - c * c
@@ -109,34 +108,34 @@ class JointMass(NamedTuple):
     M22: float
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
-               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
-               g=cython.double, c=cython.double, y=cython.double)
+def _mass(a, m1, m2, ms1, ms2, mX, r, D2):
+    """(M11, M12, M22) of ``M_J(q)`` [kg], written once for the three functions that need it.
+
+    With C = (q2 - q1)/2, r = C/(2y), e_i = ms_i/(2a) (half the print's eta_i) and
+    D2 = mX + (J1 + J2)/C^2 (the end effector's vertical inertia seen through the legs):
+    ``M11 = m1 - 2 e1 + mX/4 + r^2 D2``, ``M22 = m2 - 2 e2 + mX/4 + r^2 D2``,
+    ``M12 = e1 + e2 + mX/4 - r^2 D2``. Compiled, an inline C function (dynamics.pxd): the
+    kernels pay nothing for the call.
+    """
+    e1 = ms1 / (2.0 * a)
+    e2 = ms2 / (2.0 * a)
+    quarter = 0.25 * mX
+    rrD = r * r * D2
+    return m1 - 2.0 * e1 + quarter + rrD, e1 + e2 + quarter - rrD, m2 - 2.0 * e2 + quarter + rrD
+
+
 def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
     """The joint-space mass matrix of the reduced model ``M_J(q) qddot = f`` [kg] at q [m].
 
-    With C = (q2 - q1)/2, r = C/(2y), e_i = ms_i/(2a), D2 = mX + (J1 + J2)/C^2:
-    ``M11 = m1 - 2 e1 + mX/4 + r^2 D2``, ``M22 = m2 - 2 e2 + mX/4 + r^2 D2``,
-    ``M12 = e1 + e2 + mX/4 - r^2 D2``. :func:`joint_accelerations` and
-    :func:`inverse_dynamics` compute the same expressions inline: they are the plant's and
-    the CTC's kernels, and a helper call would add about a sixth to each (benchmark
-    ``dynamics``, docs/performance.md); tests/test_dynamics.py checks that the three agree.
+    ``M_J = [[M11, M12], [M12, M22]]`` (:func:`_mass` gives the entries); the same one
+    :func:`joint_accelerations` inverts and :func:`inverse_dynamics` multiplies.
+    :func:`mass_matrix` is this as a 2x2 array.
     """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
-    r = c / (2.0 * y)
-    e1 = ms1 / (2.0 * a)
-    e2 = ms2 / (2.0 * a)
-    D2 = mX + (J1 + J2) / (c * c)
-    quarter = 0.25 * mX
-    rrD = r * r * D2
-    return JointMass(m1 - 2.0 * e1 + quarter + rrD, e1 + e2 + quarter - rrD,
-                     m2 - 2.0 * e2 + quarter + rrD)
+    return JointMass(*_mass(a, m1, m2, ms1, ms2, mX, c / (2.0 * y), mX + (J1 + J2) / (c * c)))
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
-               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
-               g=cython.double, c=cython.double, y=cython.double)
 def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
                         G1: float, G2: float) -> tuple[float, float, float, float]:
     """Forward dynamics in joint space: the accelerations and the internal forces.
@@ -176,16 +175,10 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     u = dq1 - dq2
     dy = r * u                                # y_dot
     d_y = -a * a * u * u / (4.0 * y * y * y)  # y_ddot = r (qdd1 - qdd2) + d_y
-    e1 = ms1 / (2.0 * a)                      # half the print's eta_1
-    e2 = ms2 / (2.0 * a)
     Jt = J1 + J2
     c2 = c * c
     D2 = mX + Jt / c2                         # (M_x + K_x^T M22 K_x)_22
-    quarter = 0.25 * mX
-    rrD = r * r * D2
-    M11 = m1 - 2.0 * e1 + quarter + rrD
-    M22 = m2 - 2.0 * e2 + quarter + rrD
-    M12 = e1 + e2 + quarter - rrD
+    M11, M12, M22 = _mass(a, m1, m2, ms1, ms2, mX, r, D2)
     cent = a * dy * dy / (c2 * c)             # a ydot^2 / C^3
     k = y * d_y / (a * c)
     w = Jt * y * dy * dy / (c2 * c2) + g * (mX + (ms1 + ms2) / a) + D2 * d_y
@@ -201,9 +194,6 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     return qdd1, qdd2, lam1, lam2
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
-               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
-               g=cython.double, c=cython.double, y=cython.double)
 def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
                      ddq1: float, ddq2: float) -> tuple[float, float]:
     """Inverse dynamics in joint space: ``Gamma = M_J(q) qddot + n(q, qdot)``.
@@ -231,16 +221,10 @@ def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: flo
     u = dq1 - dq2
     dy = r * u
     d_y = -a * a * u * u / (4.0 * y * y * y)
-    e1 = ms1 / (2.0 * a)
-    e2 = ms2 / (2.0 * a)
     Jt = J1 + J2
     c2 = c * c
     D2 = mX + Jt / c2
-    quarter = 0.25 * mX
-    rrD = r * r * D2
-    M11 = m1 - 2.0 * e1 + quarter + rrD
-    M22 = m2 - 2.0 * e2 + quarter + rrD
-    M12 = e1 + e2 + quarter - rrD
+    M11, M12, M22 = _mass(a, m1, m2, ms1, ms2, mX, r, D2)
     cent = a * dy * dy / (c2 * c)
     k = y * d_y / (a * c)
     w = Jt * y * dy * dy / (c2 * c2) + g * (mX + (ms1 + ms2) / a) + D2 * d_y
@@ -264,9 +248,6 @@ def leg_forces(a: float, lam1: float, lam2: float) -> tuple[float, float]:
     return a * lam1, a * lam2
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double,
-               ms2=cython.double, J1=cython.double, J2=cython.double, mX=cython.double, g=cython.double,
-               c=cython.double, y=cython.double)
 def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
     """(kinetic, potential) energy [J] of the rigid robot; potential is zero at y = 0."""
     a, m1, m2, ms1, ms2, J1, J2, mX, _b1, _b2, g = body

@@ -96,7 +96,7 @@ class TrajectoryPoint(NamedTuple):
     ddq2_ref: float
 
 
-def profile_law(profile: cython.int, tau: float):
+def profile_law(profile, tau: float):
     """(s, ds/dtau, d2s/dtau2) of the rest-to-rest law at tau (clamped to [0, 1])."""
     if tau <= 0.0:
         return 0.0, 0.0, 0.0
@@ -301,17 +301,12 @@ class CircleTrajectory:
                                   f"the peak joint speed {peak:.6g} m/s exceeds |dq| <= {self.qdot_limit} m/s")
 
 
-@cython.cclass
 class TrajectoryClock:
     """A trajectory and a time ``t`` [s]: the complete state of a reference source (the
     trajectory FMU's model); the point at ``t`` is evaluated once per value of ``t``.
     Compiled, ``t`` is a C field and :meth:`row` one C call for the FMU's batch read."""
 
-    trajectory = cython.declare(object, visibility="public")
-    t = cython.declare(cython.double, visibility="public")
-    _cache_t = cython.declare(cython.double)
-    _cached = cython.declare(cython.bint)
-    _cache = cython.declare(object)
+    # compiled, an extension type whose attributes are C fields (trajectory.pxd)
 
     def __init__(self, trajectory, t: float):
         self.trajectory = trajectory
@@ -320,7 +315,6 @@ class TrajectoryClock:
         self._cached = False
         self._cache = None
 
-    @cython.ccall
     def point(self):
         """The :class:`TrajectoryPoint` at ``t``."""
         if not self._cached or self._cache_t != self.t:
@@ -329,8 +323,7 @@ class TrajectoryClock:
             self._cached = True
         return self._cache
 
-    @cython.ccall
-    def row(self) -> list:
+    def row(self):
         """The point's fields at ``t`` as a list (in :class:`TrajectoryPoint`'s order)."""
         return list(self.point())
 

@@ -7,6 +7,7 @@ arithmetic, not a second implementation.
 
 from __future__ import annotations
 
+import ast
 import re
 from pathlib import Path
 
@@ -28,13 +29,28 @@ Q = (0.072, 0.147)
 DQ = (0.11, -0.07)
 
 
+def _cython_uses(path: Path) -> list[str]:
+    """``cython.X`` in a module, X other than ``compiled``, except in the decorators of the
+    methods of a plain Python class: a .pxd declares only extension types' methods (Cython's
+    "augmenting .pxd"), so those ``@cython.locals`` can live nowhere else."""
+    tree = ast.parse(path.read_text())
+    allowed: set[int] = set()
+    extension = set(re.findall(r"^cdef class (\w+)", path.with_suffix(".pxd").read_text(), re.M))
+    for cls in ast.walk(tree):
+        if isinstance(cls, ast.ClassDef) and cls.name not in extension:
+            for f in cls.body:
+                if isinstance(f, ast.FunctionDef):
+                    allowed.update(id(n) for d in f.decorator_list for n in ast.walk(d))
+    return sorted({f"cython.{n.attr} (line {n.lineno})" for n in ast.walk(tree)
+                   if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name)
+                   and n.value.id == "cython" and n.attr != "compiled" and id(n) not in allowed})
+
+
 @pytest.mark.parametrize("path", DECLARED, ids=lambda p: p.name)
 def test_c_declarations_live_in_the_pxd(path):
-    """Every C type of a compiled module is in its .pxd: the .py names no Cython type (only
-    ``cython.compiled``, to pick C's libm functions)."""
-    text = path.read_text()
-    found = sorted(set(re.findall(r"cython\.(?!compiled\b)\w+", text)))
-    assert found == [], f"{path.name} still declares {found}"
+    """Every C type of a compiled module that Cython can take from its .pxd is there: the .py
+    names no Cython type (only ``cython.compiled``, to pick C's libm functions)."""
+    assert _cython_uses(path) == [], f"{path.name} still declares C types"
 
 
 def test_the_plant_reads_its_parameters_under_their_own_names():
@@ -53,7 +69,7 @@ def test_the_mass_matrix_is_written_once():
     """M_J's entries are written in one place (joint_mass_matrix's helper), not inline in each
     kernel."""
     text = (MODEL / "dynamics.py").read_text()
-    assert len(re.findall(r"quarter \+ rrD", text)) == 1
+    assert len(re.findall(r"\brrD = ", text)) == 1
 
 
 @pytest.mark.parametrize("body", [nominal_body(Parameters()), linkage_body(Parameters(delta_m=0.816))],
