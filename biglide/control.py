@@ -38,11 +38,12 @@ import math
 from array import array
 from typing import NamedTuple
 
-from .dynamics import internal_forces, inverse_dynamics, holding_forces, nominal_body
+from .dynamics import _vector, holding_forces, internal_forces, inverse_dynamics, nominal_body
 from .parameters import NOMINAL, Parameters
 from .ts_model import memberships
 
-__all__ = ["PdcGains", "PdcController", "PdcOutput", "CtcController", "CtcOutput", "ControllerError",
+__all__ = ["PdcGains", "PdcController", "PdcOutput", "PdcCommand", "CtcController", "CtcOutput",
+           "CtcCommand", "ControllerError",
            "ctc_gains", "MODES", "closed_loop", "ClosedLoopResult"]
 
 MODES = ("tracking", "paper")
@@ -128,6 +129,19 @@ class PdcOutput(NamedTuple):
     e2: float
     dG1: float  # d Gamma / dt from the integrator, per axis (for anti-windup)
     dG2: float
+
+
+class PdcCommand(NamedTuple):
+    """:meth:`PdcController.command`: the law's result as the paper's vectors."""
+
+    Gamma: object
+    """ndarray, shape (2,): the saturated command [N]"""
+    lambda_hat: object
+    """ndarray, shape (2,): the premises, the legs' axial forces a*lambda_hat [N] (eq. 17)"""
+    h: object
+    """ndarray, shape (4,): the rules' memberships [1] (sum 1)"""
+    output: PdcOutput
+    """the scalar result, for :meth:`PdcController.commit`"""
 
 
 #: ``tuple.__new__(Output, values)``: a named tuple without its Python-level ``__new__`` (the
@@ -263,6 +277,41 @@ class PdcController:
         return _new(PdcOutput, (G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2,
                                 xi1, xi2, e1, e2, -(f14 * e1 + f15 * e2), -(f24 * e1 + f25 * e2)))
 
+    def command(self, q, dq, q_ref, dq_ref, ddq_ref, Gamma_prev) -> PdcCommand:
+        """:meth:`compute` on the paper's vectors.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (2,)
+            Measured slider positions [m] and velocities [m/s].
+        q_ref, dq_ref, ddq_ref : array_like, shape (2,)
+            The reference in joint space [m, m/s, m/s^2].
+        Gamma_prev : array_like, shape (2,)
+            The applied forces of the previous communication step [N] (eq. 17's premises).
+
+        Returns
+        -------
+        PdcCommand
+            ``Gamma`` (2,) [N], ``lambda_hat`` (2,) [N], ``h`` (4,) [1], and ``output`` the
+            :class:`PdcOutput` to pass to :meth:`commit`.
+
+        Raises
+        ------
+        ValueError
+            If an argument is not a 2-vector (the message names it).
+        ControllerError
+            If an input is not finite.
+        """
+        import numpy as np
+
+        out = self.compute(*_vector("q", q, "m").tolist(), *_vector("dq", dq, "m/s").tolist(),
+                           *_vector("q_ref", q_ref, "m").tolist(),
+                           *_vector("dq_ref", dq_ref, "m/s").tolist(),
+                           *_vector("ddq_ref", ddq_ref, "m/s^2").tolist(),
+                           *_vector("Gamma_prev", Gamma_prev, "N").tolist())
+        return PdcCommand(np.array((out.Gamma1, out.Gamma2)), np.array((out.lambda1_hat, out.lambda2_hat)),
+                          np.array((out.h1, out.h2, out.h3, out.h4)), out)
+
     def premise_bounds(self) -> tuple:
         """The premise bounds as leg forces a*lambda [N]: (lambda1 low, high, lambda2 low, high)."""
         a, g = self.a, self.gains
@@ -306,6 +355,15 @@ class CtcOutput(NamedTuple):
     e2: float
     dG1: float
     dG2: float
+
+
+class CtcCommand(NamedTuple):
+    """:meth:`CtcController.command`: the law's result as the paper's vectors."""
+
+    Gamma: object
+    """ndarray, shape (2,): the saturated command [N]"""
+    output: CtcOutput
+    """the scalar result, for :meth:`CtcController.commit`"""
 
 
 class CtcController:
@@ -380,6 +438,36 @@ class CtcController:
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
         return _new(CtcOutput, (G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2))
+
+    def command(self, q, dq, q_ref, dq_ref, ddq_ref) -> CtcCommand:
+        """:meth:`compute` on the paper's vectors.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (2,)
+            Measured slider positions [m] and velocities [m/s].
+        q_ref, dq_ref, ddq_ref : array_like, shape (2,)
+            The reference in joint space [m, m/s, m/s^2].
+
+        Returns
+        -------
+        CtcCommand
+            ``Gamma`` (2,) [N], and ``output`` the :class:`CtcOutput` to pass to :meth:`commit`.
+
+        Raises
+        ------
+        ValueError
+            If an argument is not a 2-vector (the message names it).
+        ControllerError
+            If an input is not finite.
+        """
+        import numpy as np
+
+        out = self.compute(*_vector("q", q, "m").tolist(), *_vector("dq", dq, "m/s").tolist(),
+                           *_vector("q_ref", q_ref, "m").tolist(),
+                           *_vector("dq_ref", dq_ref, "m/s").tolist(),
+                           *_vector("ddq_ref", ddq_ref, "m/s^2").tolist())
+        return CtcCommand(np.array((out.Gamma1, out.Gamma2)), out)
 
     def commit(self, h: float, out: CtcOutput) -> None:
         d1, d2 = out.e1, out.e2

@@ -49,7 +49,8 @@ from .kinematics import KinematicsError, forward_kinematics
 from .parameters import Parameters
 
 __all__ = [
-    "RigidBody", "JointMass", "nominal_body", "linkage_body", "joint_mass_matrix",
+    "RigidBody", "JointMass", "nominal_body", "linkage_body", "mass_matrix", "forward_dynamics",
+    "joint_forces", "joint_mass_matrix",
     "joint_accelerations", "dae_solve",
     "legs_model", "LegsModel", "internal_forces", "internal_forces_eq17", "legs_accelerations", "leg_forces", "inverse_dynamics",
     "holding_forces", "energy", "operational_model", "operational_state",
@@ -261,6 +262,128 @@ def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tup
          - ms1 * st * dq1 * w1 - ms2 * st * dq2 * w2 + 0.5 * mX * (dx * dx + dy * dy))
     V = g * y * (mX + (ms1 + ms2) / a)
     return T, V
+
+
+# -- the vector-valued API over the scalar kernels ------------------------------------------------
+# The kernels above take and return scalars (compiled, C doubles: no array is built at each
+# evaluation); these are the same arithmetic on the paper's vectors q, qdot, Gamma, lambda and
+# the matrix M_J, for analysis, tests and notebooks (numpy, imported on use: the FMUs' model
+# runs without it).
+
+def _vector(name: str, v, unit: str):
+    """``v`` as a float array of shape (2,), or ValueError naming it, its unit and its shape."""
+    import numpy as np
+
+    a = np.asarray(v, dtype=float)
+    if a.shape != (2,):
+        raise ValueError(f"{name}: expected shape (2,) [{unit}], got {a.shape}")
+    return a
+
+
+def mass_matrix(body: RigidBody, q):
+    """The joint-space mass matrix ``M_J(q)`` of the reduced model ``M_J qddot = f``.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses (the plant's linkage or the controllers' nominal model).
+    q : array_like, shape (2,)
+        Slider positions [m], ``0 < q2 - q1 < 2a``.
+
+    Returns
+    -------
+    M_J : ndarray, shape (2, 2)
+        Symmetric, positive definite over the workspace [kg]: the legs and the end effector
+        reduced to the sliders (:func:`joint_mass_matrix` as a matrix).
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not a 2-vector.
+    KinematicsError
+        If q is outside the assembly range.
+    """
+    import numpy as np
+
+    q = _vector("q", q, "m")
+    M11, M12, M22 = joint_mass_matrix(body, float(q[0]), float(q[1]))
+    return np.array([[M11, M12], [M12, M22]])
+
+
+def forward_dynamics(body: RigidBody, q, dq, Gamma):
+    """Slider accelerations and leg multipliers for the forces ``Gamma`` (eq. 14 reduced).
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses.
+    q : array_like, shape (2,)
+        Slider positions [m].
+    dq : array_like, shape (2,)
+        Slider velocities [m/s].
+    Gamma : array_like, shape (2,)
+        Forces on the sliders [N].
+
+    Returns
+    -------
+    ddq : ndarray, shape (2,)
+        Slider accelerations [m/s^2].
+    lambda_ : ndarray, shape (2,)
+        Lagrange multipliers of the leg constraints [N/m]; the legs' axial forces are
+        ``a * lambda_`` [N] (:func:`leg_forces`).
+
+    Raises
+    ------
+    ValueError
+        If an argument is not a 2-vector (the message names it).
+    KinematicsError
+        If q is outside the assembly range.
+
+    See Also
+    --------
+    joint_accelerations : the scalar kernel this evaluates, bit for bit.
+    """
+    import numpy as np
+
+    q, dq, Gamma = _vector("q", q, "m"), _vector("dq", dq, "m/s"), _vector("Gamma", Gamma, "N")
+    qdd1, qdd2, lam1, lam2 = joint_accelerations(body, *q.tolist(), *dq.tolist(), *Gamma.tolist())
+    return np.array([qdd1, qdd2]), np.array([lam1, lam2])
+
+
+def joint_forces(body: RigidBody, q, dq, ddq):
+    """Inverse dynamics: the slider forces ``Gamma = M_J(q) qddot + n(q, qdot)``.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses (the CTC uses the nominal model, no payload).
+    q : array_like, shape (2,)
+        Slider positions [m].
+    dq : array_like, shape (2,)
+        Slider velocities [m/s].
+    ddq : array_like, shape (2,)
+        The slider accelerations wanted [m/s^2].
+
+    Returns
+    -------
+    Gamma : ndarray, shape (2,)
+        Forces on the sliders [N], the exact inverse of :func:`forward_dynamics`.
+
+    Raises
+    ------
+    ValueError
+        If an argument is not a 2-vector (the message names it).
+    KinematicsError
+        If q is outside the assembly range.
+
+    See Also
+    --------
+    inverse_dynamics : the scalar kernel this evaluates, bit for bit.
+    """
+    import numpy as np
+
+    q, dq, ddq = _vector("q", q, "m"), _vector("dq", dq, "m/s"), _vector("ddq", ddq, "m/s^2")
+    return np.array(inverse_dynamics(body, *q.tolist(), *dq.tolist(), *ddq.tolist()))
 
 
 # -- the DAE (eq. 14) as one linear system -------------------------------------------------------

@@ -155,6 +155,12 @@ def _all_finite(s):
     return True
 
 
+def _pair(v1: float, v2: float):
+    import numpy as np
+
+    return np.array((v1, v2))
+
+
 def _saturate(G: float, Gmax: float) -> float:
     return Gmax if G > Gmax else (-Gmax if G < -Gmax else G)
 
@@ -274,6 +280,48 @@ class AugmentedPlant:
         d1, d2 = self.qa1 - self.q1, self.qa2 - self.q2
         Ta = 0.5 * self.m_a * (self.dqa1 * self.dqa1 + self.dqa2 * self.dqa2)
         return T + V + Ta + 0.5 * self.k_t * (d1 * d1 + d2 * d2)
+
+    # -- the state as the paper's vectors (numpy, imported on use: the FMU runs without it) ----
+    @property
+    def q(self):
+        """ndarray, shape (2,): link-side slider positions ``(q1, q2)`` [m]."""
+        return _pair(self.q1, self.q2)
+
+    @property
+    def dq(self):
+        """ndarray, shape (2,): link-side slider velocities ``(dq1, dq2)`` [m/s]."""
+        return _pair(self.dq1, self.dq2)
+
+    @property
+    def qa(self):
+        """ndarray, shape (2,): actuator positions ``(qa1, qa2)`` [m]."""
+        return _pair(self.qa1, self.qa2)
+
+    @property
+    def dqa(self):
+        """ndarray, shape (2,): actuator velocities ``(dqa1, dqa2)`` [m/s]."""
+        return _pair(self.dqa1, self.dqa2)
+
+    @property
+    def X(self):
+        """ndarray, shape (2,): end-effector position ``(x, y)`` [m]."""
+        return _pair(self.x, self.y)
+
+    @property
+    def dX(self):
+        """ndarray, shape (2,): end-effector velocity ``(dx, dy)`` [m/s]."""
+        return _pair(self.dx, self.dy)
+
+    @property
+    def lambda_(self):
+        """ndarray, shape (2,): the legs' axial forces ``a * lambda`` [N] (compression
+        positive; the multipliers lambda of eq. 14 are in N/m), ``(lambda1, lambda2)``."""
+        return _pair(self.lambda1, self.lambda2)
+
+    @property
+    def Gamma_applied(self):
+        """ndarray, shape (2,): the forces applied over the last step [N], saturated."""
+        return _pair(self.Gamma1_applied, self.Gamma2_applied)
 
     def summary(self) -> str:
         return (f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "

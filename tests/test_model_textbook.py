@@ -18,6 +18,7 @@ from biglide.control import CtcController, PdcController
 from biglide.dynamics import (forward_dynamics, inverse_dynamics, joint_accelerations,
                               joint_forces, joint_mass_matrix, linkage_body, mass_matrix,
                               nominal_body)
+from biglide.kinematics import workspace_centre
 from biglide.parameters import Parameters
 from biglide.plant import AugmentedPlant
 from biglide.pdc_design import embedded_gains
@@ -59,10 +60,12 @@ def test_the_plant_reads_its_parameters_under_their_own_names():
     text = (MODEL / "plant.py").read_text()
     found = sorted(set(re.findall(r"self\._(?:k|bt|ma|b1|b2|fs|fc|vs|Gmax)\b", text)))
     assert found == []
-    p = Parameters(k_t=2.0e5, b_t=60.0, m_a=1.5, Gamma_fs=1.5, Gamma_fc=1.0, v_s=0.02)
-    plant = AugmentedPlant(p, 0.0, 0.16)
-    assert (plant.k_t, plant.b_t, plant.m_a, plant.Gamma_fs, plant.Gamma_fc, plant.v_s) == \
-        (2.0e5, 60.0, 1.5, 1.5, 1.0, 0.02)
+    p = Parameters(k_t=2.0e5, b_t=60.0, Gamma_fs=1.5, Gamma_fc=1.0, v_s=0.02, b1=3.0, b2=4.0,
+                   Gamma_max=50.0)
+    plant = AugmentedPlant(p, *workspace_centre(p.a))
+    got = {n: getattr(plant, n) for n in ("k_t", "b_t", "m_a", "b1", "b2", "Gamma_fs", "Gamma_fc",
+                                          "v_s", "Gamma_max")}
+    assert got == {n: getattr(p, n) for n in got}
 
 
 def test_the_mass_matrix_is_written_once():
@@ -93,7 +96,7 @@ def test_vector_dynamics_refuses_a_wrong_shape():
 
 
 def test_the_plant_state_as_vectors():
-    plant = AugmentedPlant(Parameters(), 0.0, 0.16)
+    plant = AugmentedPlant(Parameters(), *workspace_centre(Parameters().a))
     plant.step(1e-3, 1.0, -1.0)
     for name, scalars in (("q", ("q1", "q2")), ("dq", ("dq1", "dq2")), ("qa", ("qa1", "qa2")),
                           ("dqa", ("dqa1", "dqa2")), ("X", ("x", "y")), ("dX", ("dx", "dy")),
