@@ -189,3 +189,55 @@ def test_a_changed_declaration_file_is_a_new_cache_entry():
     b = fmucompile._digest("p.m", src, {"p.d": b"cpdef double f(double y)\n"}, "cc", "inc")
     c = fmucompile._digest("p.m", src, {}, "cc", "inc")
     assert len({a, b, c}) == 3
+
+
+_VECTORS = r"""
+import importlib, json, sys
+sys.path.insert(0, sys.argv[1])
+pkg = sys.argv[2]
+dyn = importlib.import_module(pkg + ".dynamics")
+plant_mod = importlib.import_module(pkg + ".plant")
+control = importlib.import_module(pkg + ".control")
+design = importlib.import_module(pkg + ".pdc_design")
+P = importlib.import_module(pkg + ".parameters").NOMINAL
+x0, y0 = importlib.import_module(pkg + ".kinematics").workspace_centre(P.a)
+plant = plant_mod.AugmentedPlant(P, x0, y0)
+plant.step(1e-3, 1.0, -1.0)
+body = dyn.linkage_body(P)
+ddq, lam = dyn.forward_dynamics(body, plant.q, plant.dq, [1.0, -1.0])
+cmd = control.PdcController(design.embedded_gains()).command(plant.q, plant.dq, plant.q, [0, 0], [0, 0],
+                                                              plant.Gamma_applied)
+print(json.dumps({"plant": plant_mod.__file__, "dynamics": dyn.__file__, "control": control.__file__,
+                  "X": plant.X.tolist(), "lambda_": plant.lambda_.tolist(),
+                  "M_J": dyn.mass_matrix(body, plant.q).tolist(), "ddq": ddq.tolist(), "lam": lam.tolist(),
+                  "Gamma": cmd.Gamma.tolist(), "h": cmd.h.tolist()}))
+"""
+
+
+def test_the_vector_api_compiled_is_the_pure_one(project_fmus, tmp_path):
+    """The vector API (biglide.dynamics.mass_matrix, forward_dynamics; the plant's q, X,
+    lambda_; PdcController.command) from the compiled modules gives the pure modules' floats."""
+    path = project_fmus["BiglidePlant"]
+    with zipfile.ZipFile(path) as zf:
+        zf.extractall(tmp_path)
+    package = read_build_info(path)["module_names"]["biglide"]
+    proc = subprocess.run([sys.executable, "-c", _VECTORS, str(tmp_path / "resources"), package],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    for module in ("plant", "dynamics", "control"):
+        assert out.pop(module).endswith(fmucompile.extension_suffix()), module
+    from biglide.control import PdcController
+    from biglide.dynamics import forward_dynamics, linkage_body, mass_matrix
+    from biglide.kinematics import workspace_centre
+    from biglide.parameters import NOMINAL
+    from biglide.pdc_design import embedded_gains
+    from biglide.plant import AugmentedPlant
+    plant = AugmentedPlant(NOMINAL, *workspace_centre(NOMINAL.a))
+    plant.step(1e-3, 1.0, -1.0)
+    body = linkage_body(NOMINAL)
+    ddq, lam = forward_dynamics(body, plant.q, plant.dq, [1.0, -1.0])
+    cmd = PdcController(embedded_gains()).command(plant.q, plant.dq, plant.q, [0, 0], [0, 0], plant.Gamma_applied)
+    assert out == {"X": plant.X.tolist(), "lambda_": plant.lambda_.tolist(),
+                   "M_J": mass_matrix(body, plant.q).tolist(), "ddq": ddq.tolist(), "lam": lam.tolist(),
+                   "Gamma": cmd.Gamma.tolist(), "h": cmd.h.tolist()}
