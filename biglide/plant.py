@@ -173,6 +173,10 @@ class AugmentedPlant:
     linkage's own dynamics), ``Gamma1_applied Gamma2_applied`` (of the last step), the friction
     modes ``mode1 mode2`` (:class:`FrictionMode`: 0 stuck, +1/-1 slipping), and the energy accounts ``W_in`` (work of
     the applied forces on the actuators) and ``E_diss`` (dissipated in b, b_t and friction) [J].
+    The same as the paper's vectors (numpy arrays of shape (2,)): :attr:`q`, :attr:`dq`,
+    :attr:`qa`, :attr:`dqa`, :attr:`X`, :attr:`dX`, :attr:`lambda_`, :attr:`Gamma_applied`. The
+    parameters the integrator reads, under :class:`Parameters`' names: ``k_t b_t m_a b1 b2
+    Gamma_fs Gamma_fc v_s Gamma_max``.
     """
 
     # Compiled (docs/performance.md, "Compiled models"), the class is an extension type whose
@@ -208,7 +212,20 @@ class AugmentedPlant:
         return _saturate(G1, self.Gamma_max), _saturate(G2, self.Gamma_max)
 
     def step(self, h, G1, G2):
-        """Advance by ``h`` [s] with the commanded forces held. On PlantError nothing changes."""
+        """Advance by ``h`` with the commanded forces held (C types in plant.pxd).
+
+        Parameters
+        ----------
+        h : float
+            The communication step [s], > 0 and finite.
+        G1, G2 : float
+            The commanded forces [N], finite; applied saturated at +-Gamma_max.
+
+        Raises
+        ------
+        InputError, WorkspaceError, StepRejected
+            The step cannot be taken (:class:`PlantError`); the state is then unchanged.
+        """
         t0 = self.t
         if not (math.isfinite(G1) and math.isfinite(G2)):
             raise InputError(t0, f"non-finite input force Gamma=({G1!r}, {G2!r}) N", self.summary())
