@@ -20,8 +20,8 @@ from biglide.dynamics import (forward_dynamics, inverse_dynamics, joint_accelera
                               nominal_body)
 from biglide.kinematics import workspace_centre
 from biglide.parameters import Parameters
-from biglide.plant import AugmentedPlant
 from biglide.pdc_design import embedded_gains
+from biglide.plant import AugmentedPlant
 
 MODEL = Path(__file__).resolve().parents[1] / "biglide"
 #: the modules compiled with a declaration file beside them
