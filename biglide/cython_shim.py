@@ -1,11 +1,13 @@
 """The names of Cython's pure-Python mode that the model uses, for an interpreter without Cython.
 
-The model's hot functions carry Cython declarations (``@cython.locals``, ``@cython.cfunc``) so
-that a build with Cython compiles the same source to C arithmetic (docs/performance.md,
-"Compiled models"); ``cosim build`` ships those extension modules inside the FMUs. Where Cython
-is not installed (a bare libpython running an FMU, or the master in a minimal environment)
-``import cython`` fails and the modules import this instead: every declaration is a no-op and
-the source runs as the plain Python it is.
+The model's C types live in the ``.pxd`` files beside its modules (Cython's augmenting
+declarations), so that a build with Cython compiles the same source to C arithmetic
+(docs/performance.md, "Compiled models"); ``cosim build`` ships those extension modules inside
+the FMUs. What stays in the ``.py`` files is ``cython.compiled`` (to pick C's libm functions)
+and the ``@cython.locals`` of a plain Python class's methods, which a ``.pxd`` cannot declare.
+Where Cython is not installed (a bare libpython running an FMU, or the master in a minimal
+environment) ``import cython`` fails and the modules import this instead: every declaration is
+a no-op and the source runs as the plain Python it is.
 """
 
 from __future__ import annotations
