@@ -204,7 +204,7 @@ def test_static_equilibrium_at_workspace_centre():
 
 
 def test_joint_mass_matrix_is_the_one_inside_the_kernels():
-    """joint_accelerations and inverse_dynamics inline M_J (speed); it is joint_mass_matrix:
+    """joint_accelerations, inverse_dynamics and joint_mass_matrix share one M_J (dynamics._mass):
     the columns of inverse_dynamics are M_J's, and M_J qddot = f at rest."""
     from biglide.dynamics import joint_mass_matrix, linkage_body, nominal_body
     from biglide.parameters import Parameters
