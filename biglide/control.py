@@ -38,16 +38,12 @@ import math
 from array import array
 from typing import NamedTuple
 
-try:
-    import cython
-except ImportError:  # no Cython: the declarations below are no-ops (biglide.cython_shim)
-    from . import cython_shim as cython
-
-from .dynamics import internal_forces, inverse_dynamics, holding_forces, nominal_body
+from .dynamics import _vector, holding_forces, internal_forces, inverse_dynamics, nominal_body
 from .parameters import NOMINAL, Parameters
 from .ts_model import memberships
 
-__all__ = ["PdcGains", "PdcController", "PdcOutput", "CtcController", "CtcOutput", "ControllerError",
+__all__ = ["PdcGains", "PdcController", "PdcOutput", "PdcCommand", "CtcController", "CtcOutput",
+           "CtcCommand", "ControllerError",
            "ctc_gains", "MODES", "closed_loop", "ClosedLoopResult"]
 
 MODES = ("tracking", "paper")
@@ -57,7 +53,6 @@ class ControllerError(ValueError):
     """Invalid controller parameters or inputs."""
 
 
-@cython.locals(x=cython.double)
 def _check_inputs(values, names):
     for v in values:  # fast path: exact floats, finite (x - x is 0.0 unless x is NaN or inf)
         if type(v) is not float:
@@ -87,8 +82,7 @@ def _not_finite(law: str, results: dict, names, values, body) -> str:
             f"a robot's scale, for which the command is finite)")
 
 
-@cython.ccall
-def _sat(v: cython.double, vmax: cython.double) -> cython.double:
+def _sat(v, vmax):
     return vmax if v > vmax else (-vmax if v < -vmax else v)
 
 
@@ -137,12 +131,24 @@ class PdcOutput(NamedTuple):
     dG2: float
 
 
+class PdcCommand(NamedTuple):
+    """:meth:`PdcController.command`: the law's result as the paper's vectors."""
+
+    Gamma: object
+    """ndarray, shape (2,): the saturated command [N]"""
+    lambda_hat: object
+    """ndarray, shape (2,): the premises, the legs' axial forces a*lambda_hat [N] (eq. 17)"""
+    h: object
+    """ndarray, shape (4,): the rules' memberships [1] (sum 1)"""
+    output: PdcOutput
+    """the scalar result, for :meth:`PdcController.commit`"""
+
+
 #: ``tuple.__new__(Output, values)``: a named tuple without its Python-level ``__new__`` (the
 #: same object, a fifth of the cost: the law runs twice per communication step)
 _new = tuple.__new__
 
 
-@cython.cclass
 class PdcController:
     """TS-PDC controller with integral action (eqs. 26-30), premises from eq. 17.
 
@@ -150,19 +156,7 @@ class PdcController:
     ``gains``: :class:`PdcGains`; ``mode``: ``"tracking"`` or ``"paper"``; ``Gamma_max`` [N].
     """
 
-    # compiled (cosim/fmucompile.py) these are the extension type's C fields
-    gains = cython.declare(object, visibility="public")
-    mode = cython.declare(object, visibility="public")
-    params = cython.declare(object, visibility="public")
-    body = cython.declare(object, visibility="public")
-    a = cython.declare(cython.double, visibility="public")
-    Gamma_max = cython.declare(cython.double, visibility="public")
-    _F = cython.declare(cython.double[:])
-    xi1 = cython.declare(cython.double, visibility="public")
-    xi2 = cython.declare(cython.double, visibility="public")
-    started = cython.declare(cython.bint, visibility="public")
-    violations = cython.declare(cython.Py_ssize_t, visibility="public")
-    t = cython.declare(cython.double, visibility="public")
+    # compiled (cosim/fmucompile.py), an extension type whose attributes are C fields (control.pxd)
 
     def __init__(self, gains: PdcGains, params: Parameters = NOMINAL, mode: str = "tracking",
                  Gamma_max: float | None = None):
@@ -232,23 +226,8 @@ class PdcController:
         return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
                          Gamma1_prev, Gamma2_prev)
 
-    @cython.cfunc
-    @cython.locals(l1=cython.double, l2=cython.double, h1=cython.double, h2=cython.double,
-                   h3=cython.double, h4=cython.double, x0=cython.double, x1=cython.double,
-                   x2=cython.double, x3=cython.double, ff1=cython.double, ff2=cython.double,
-                   xi1=cython.double, xi2=cython.double, r1=cython.double, r2=cython.double,
-                   L11=cython.double, L12=cython.double, L21=cython.double, L22=cython.double,
-                   det=cython.double, u1=cython.double, u2=cython.double, e1=cython.double,
-                   e2=cython.double, Gm=cython.double, G1=cython.double, G2=cython.double,
-                   a=cython.double, f10=cython.double, f20=cython.double, f11=cython.double,
-                   f21=cython.double, f12=cython.double, f22=cython.double, f13=cython.double,
-                   f23=cython.double, f14=cython.double, f24=cython.double, f15=cython.double,
-                   f25=cython.double, F=cython.double[:], viol=cython.bint,
-                   G01=cython.double, G02=cython.double)
-    def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
-             q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
-             dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double,
-             Gamma1_prev: cython.double, Gamma2_prev: cython.double) -> object:
+    def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
+             Gamma1_prev, Gamma2_prev):
         """:meth:`compute` on checked inputs."""
         l1, l2 = internal_forces(self.body, q1, q2, dq1, dq2, Gamma1_prev, Gamma2_prev)
         g = self.gains
@@ -298,6 +277,41 @@ class PdcController:
         return _new(PdcOutput, (G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2,
                                 xi1, xi2, e1, e2, -(f14 * e1 + f15 * e2), -(f24 * e1 + f25 * e2)))
 
+    def command(self, q, dq, q_ref, dq_ref, ddq_ref, Gamma_prev) -> PdcCommand:
+        """:meth:`compute` on the paper's vectors.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (2,)
+            Measured slider positions [m] and velocities [m/s].
+        q_ref, dq_ref, ddq_ref : array_like, shape (2,)
+            The reference in joint space [m, m/s, m/s^2].
+        Gamma_prev : array_like, shape (2,)
+            The applied forces of the previous communication step [N] (eq. 17's premises).
+
+        Returns
+        -------
+        PdcCommand
+            ``Gamma`` (2,) [N], ``lambda_hat`` (2,) [N], ``h`` (4,) [1], and ``output`` the
+            :class:`PdcOutput` to pass to :meth:`commit`.
+
+        Raises
+        ------
+        ValueError
+            If an argument is not a 2-vector (the message names it).
+        ControllerError
+            If an input is not finite.
+        """
+        import numpy as np
+
+        out = self.compute(*_vector("q", q, "m").tolist(), *_vector("dq", dq, "m/s").tolist(),
+                           *_vector("q_ref", q_ref, "m").tolist(),
+                           *_vector("dq_ref", dq_ref, "m/s").tolist(),
+                           *_vector("ddq_ref", ddq_ref, "m/s^2").tolist(),
+                           *_vector("Gamma_prev", Gamma_prev, "N").tolist())
+        return PdcCommand(np.array((out.Gamma1, out.Gamma2)), np.array((out.lambda1_hat, out.lambda2_hat)),
+                          np.array((out.h1, out.h2, out.h3, out.h4)), out)
+
     def premise_bounds(self) -> tuple:
         """The premise bounds as leg forces a*lambda [N]: (lambda1 low, high, lambda2 low, high)."""
         a, g = self.a, self.gains
@@ -343,7 +357,15 @@ class CtcOutput(NamedTuple):
     dG2: float
 
 
-@cython.cclass
+class CtcCommand(NamedTuple):
+    """:meth:`CtcController.command`: the law's result as the paper's vectors."""
+
+    Gamma: object
+    """ndarray, shape (2,): the saturated command [N]"""
+    output: CtcOutput
+    """the scalar result, for :meth:`CtcController.commit`"""
+
+
 class CtcController:
     """Computed torque control on the nominal model (no payload knowledge), PID action:
 
@@ -352,16 +374,7 @@ class CtcController:
     dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis.
     """
 
-    omega = cython.declare(cython.double, visibility="public")
-    Kp = cython.declare(cython.double, visibility="public")
-    Kd = cython.declare(cython.double, visibility="public")
-    Ki = cython.declare(cython.double, visibility="public")
-    params = cython.declare(object, visibility="public")
-    body = cython.declare(object, visibility="public")
-    Gamma_max = cython.declare(cython.double, visibility="public")
-    z1 = cython.declare(cython.double, visibility="public")
-    z2 = cython.declare(cython.double, visibility="public")
-    t = cython.declare(cython.double, visibility="public")
+    # compiled, an extension type whose attributes are C fields (control.pxd)
 
     def __init__(self, omega: float, params: Parameters = NOMINAL, Gamma_max: float | None = None):
         self.omega = float(omega)
@@ -409,14 +422,7 @@ class CtcController:
         _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES)
         return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
 
-    @cython.cfunc
-    @cython.locals(Kp=cython.double, Kd=cython.double, Ki=cython.double, e1=cython.double,
-                   e2=cython.double, v1=cython.double, v2=cython.double, u1=cython.double,
-                   u2=cython.double, m1=cython.double, m2=cython.double, Gm=cython.double,
-                   G1=cython.double, G2=cython.double)
-    def _law(self, q1: cython.double, q2: cython.double, dq1: cython.double, dq2: cython.double,
-             q1_ref: cython.double, q2_ref: cython.double, dq1_ref: cython.double,
-             dq2_ref: cython.double, ddq1_ref: cython.double, ddq2_ref: cython.double) -> object:
+    def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref):
         """:meth:`compute` on checked inputs."""
         Kp, Kd, Ki = self.Kp, self.Kd, self.Ki
         e1, e2 = q1_ref - q1, q2_ref - q2
@@ -432,6 +438,36 @@ class CtcController:
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
         return _new(CtcOutput, (G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2))
+
+    def command(self, q, dq, q_ref, dq_ref, ddq_ref) -> CtcCommand:
+        """:meth:`compute` on the paper's vectors.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (2,)
+            Measured slider positions [m] and velocities [m/s].
+        q_ref, dq_ref, ddq_ref : array_like, shape (2,)
+            The reference in joint space [m, m/s, m/s^2].
+
+        Returns
+        -------
+        CtcCommand
+            ``Gamma`` (2,) [N], and ``output`` the :class:`CtcOutput` to pass to :meth:`commit`.
+
+        Raises
+        ------
+        ValueError
+            If an argument is not a 2-vector (the message names it).
+        ControllerError
+            If an input is not finite.
+        """
+        import numpy as np
+
+        out = self.compute(*_vector("q", q, "m").tolist(), *_vector("dq", dq, "m/s").tolist(),
+                           *_vector("q_ref", q_ref, "m").tolist(),
+                           *_vector("dq_ref", dq_ref, "m/s").tolist(),
+                           *_vector("ddq_ref", ddq_ref, "m/s^2").tolist())
+        return CtcCommand(np.array((out.Gamma1, out.Gamma2)), out)
 
     def commit(self, h: float, out: CtcOutput) -> None:
         d1, d2 = out.e1, out.e2

@@ -49,7 +49,8 @@ from .kinematics import KinematicsError, forward_kinematics
 from .parameters import Parameters
 
 __all__ = [
-    "RigidBody", "JointMass", "nominal_body", "linkage_body", "joint_mass_matrix",
+    "RigidBody", "JointMass", "nominal_body", "linkage_body", "mass_matrix", "forward_dynamics",
+    "joint_forces", "joint_mass_matrix",
     "joint_accelerations", "dae_solve",
     "legs_model", "LegsModel", "internal_forces", "internal_forces_eq17", "legs_accelerations", "leg_forces", "inverse_dynamics",
     "holding_forces", "energy", "operational_model", "operational_state",
@@ -91,7 +92,6 @@ def linkage_body(p: Parameters) -> RigidBody:
     return RigidBody(p.a, p.m_L1, p.m_L2, p.ms1, p.ms2, p.J1, p.J2, p.m + p.delta_m, 0.0, 0.0, p.g)
 
 
-@cython.locals(c=cython.double, y2=cython.double)
 def _geometry(a: float, q1: float, q2: float):
     c = 0.5 * (q2 - q1)
     y2 = a * a - c * c
@@ -109,34 +109,34 @@ class JointMass(NamedTuple):
     M22: float
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
-               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
-               g=cython.double, c=cython.double, y=cython.double)
+def _mass(a, m1, m2, ms1, ms2, mX, r, D2):
+    """(M11, M12, M22) of ``M_J(q)`` [kg], written once for the three functions that need it.
+
+    With C = (q2 - q1)/2, r = C/(2y), e_i = ms_i/(2a) (half the print's eta_i) and
+    D2 = mX + (J1 + J2)/C^2 (the end effector's vertical inertia seen through the legs):
+    ``M11 = m1 - 2 e1 + mX/4 + r^2 D2``, ``M22 = m2 - 2 e2 + mX/4 + r^2 D2``,
+    ``M12 = e1 + e2 + mX/4 - r^2 D2``. Compiled, an inline C function (dynamics.pxd): the
+    kernels pay nothing for the call.
+    """
+    e1 = ms1 / (2.0 * a)
+    e2 = ms2 / (2.0 * a)
+    quarter = 0.25 * mX
+    rrD = r * r * D2
+    return m1 - 2.0 * e1 + quarter + rrD, e1 + e2 + quarter - rrD, m2 - 2.0 * e2 + quarter + rrD
+
+
 def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
     """The joint-space mass matrix of the reduced model ``M_J(q) qddot = f`` [kg] at q [m].
 
-    With C = (q2 - q1)/2, r = C/(2y), e_i = ms_i/(2a), D2 = mX + (J1 + J2)/C^2:
-    ``M11 = m1 - 2 e1 + mX/4 + r^2 D2``, ``M22 = m2 - 2 e2 + mX/4 + r^2 D2``,
-    ``M12 = e1 + e2 + mX/4 - r^2 D2``. :func:`joint_accelerations` and
-    :func:`inverse_dynamics` compute the same expressions inline: they are the plant's and
-    the CTC's kernels, and a helper call would add about a sixth to each (benchmark
-    ``dynamics``, docs/performance.md); tests/test_dynamics.py checks that the three agree.
+    ``M_J = [[M11, M12], [M12, M22]]`` (:func:`_mass` gives the entries); the same one
+    :func:`joint_accelerations` inverts and :func:`inverse_dynamics` multiplies.
+    :func:`mass_matrix` is this as a 2x2 array.
     """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
-    r = c / (2.0 * y)
-    e1 = ms1 / (2.0 * a)
-    e2 = ms2 / (2.0 * a)
-    D2 = mX + (J1 + J2) / (c * c)
-    quarter = 0.25 * mX
-    rrD = r * r * D2
-    return JointMass(m1 - 2.0 * e1 + quarter + rrD, e1 + e2 + quarter - rrD,
-                     m2 - 2.0 * e2 + quarter + rrD)
+    return JointMass(*_mass(a, m1, m2, ms1, ms2, mX, c / (2.0 * y), mX + (J1 + J2) / (c * c)))
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
-               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
-               g=cython.double, c=cython.double, y=cython.double)
 def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
                         G1: float, G2: float) -> tuple[float, float, float, float]:
     """Forward dynamics in joint space: the accelerations and the internal forces.
@@ -176,16 +176,10 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     u = dq1 - dq2
     dy = r * u                                # y_dot
     d_y = -a * a * u * u / (4.0 * y * y * y)  # y_ddot = r (qdd1 - qdd2) + d_y
-    e1 = ms1 / (2.0 * a)                      # half the print's eta_1
-    e2 = ms2 / (2.0 * a)
     Jt = J1 + J2
     c2 = c * c
     D2 = mX + Jt / c2                         # (M_x + K_x^T M22 K_x)_22
-    quarter = 0.25 * mX
-    rrD = r * r * D2
-    M11 = m1 - 2.0 * e1 + quarter + rrD
-    M22 = m2 - 2.0 * e2 + quarter + rrD
-    M12 = e1 + e2 + quarter - rrD
+    M11, M12, M22 = _mass(a, m1, m2, ms1, ms2, mX, r, D2)
     cent = a * dy * dy / (c2 * c)             # a ydot^2 / C^3
     k = y * d_y / (a * c)
     w = Jt * y * dy * dy / (c2 * c2) + g * (mX + (ms1 + ms2) / a) + D2 * d_y
@@ -201,9 +195,6 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     return qdd1, qdd2, lam1, lam2
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double, ms2=cython.double,
-               J1=cython.double, J2=cython.double, mX=cython.double, b1=cython.double, b2=cython.double,
-               g=cython.double, c=cython.double, y=cython.double)
 def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
                      ddq1: float, ddq2: float) -> tuple[float, float]:
     """Inverse dynamics in joint space: ``Gamma = M_J(q) qddot + n(q, qdot)``.
@@ -231,16 +222,10 @@ def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: flo
     u = dq1 - dq2
     dy = r * u
     d_y = -a * a * u * u / (4.0 * y * y * y)
-    e1 = ms1 / (2.0 * a)
-    e2 = ms2 / (2.0 * a)
     Jt = J1 + J2
     c2 = c * c
     D2 = mX + Jt / c2
-    quarter = 0.25 * mX
-    rrD = r * r * D2
-    M11 = m1 - 2.0 * e1 + quarter + rrD
-    M22 = m2 - 2.0 * e2 + quarter + rrD
-    M12 = e1 + e2 + quarter - rrD
+    M11, M12, M22 = _mass(a, m1, m2, ms1, ms2, mX, r, D2)
     cent = a * dy * dy / (c2 * c)
     k = y * d_y / (a * c)
     w = Jt * y * dy * dy / (c2 * c2) + g * (mX + (ms1 + ms2) / a) + D2 * d_y
@@ -264,9 +249,6 @@ def leg_forces(a: float, lam1: float, lam2: float) -> tuple[float, float]:
     return a * lam1, a * lam2
 
 
-@cython.locals(a=cython.double, m1=cython.double, m2=cython.double, ms1=cython.double,
-               ms2=cython.double, J1=cython.double, J2=cython.double, mX=cython.double, g=cython.double,
-               c=cython.double, y=cython.double)
 def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
     """(kinetic, potential) energy [J] of the rigid robot; potential is zero at y = 0."""
     a, m1, m2, ms1, ms2, J1, J2, mX, _b1, _b2, g = body
@@ -280,6 +262,128 @@ def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tup
          - ms1 * st * dq1 * w1 - ms2 * st * dq2 * w2 + 0.5 * mX * (dx * dx + dy * dy))
     V = g * y * (mX + (ms1 + ms2) / a)
     return T, V
+
+
+# -- the vector-valued API over the scalar kernels ------------------------------------------------
+# The kernels above take and return scalars (compiled, C doubles: no array is built at each
+# evaluation); these are the same arithmetic on the paper's vectors q, qdot, Gamma, lambda and
+# the matrix M_J, for analysis, tests and notebooks (numpy, imported on use: the FMUs' model
+# runs without it).
+
+def _vector(name: str, v, unit: str):
+    """``v`` as a float array of shape (2,), or ValueError naming it, its unit and its shape."""
+    import numpy as np
+
+    a = np.asarray(v, dtype=float)
+    if a.shape != (2,):
+        raise ValueError(f"{name}: expected shape (2,) [{unit}], got {a.shape}")
+    return a
+
+
+def mass_matrix(body: RigidBody, q):
+    """The joint-space mass matrix ``M_J(q)`` of the reduced model ``M_J qddot = f``.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses (the plant's linkage or the controllers' nominal model).
+    q : array_like, shape (2,)
+        Slider positions [m], ``0 < q2 - q1 < 2a``.
+
+    Returns
+    -------
+    M_J : ndarray, shape (2, 2)
+        Symmetric, positive definite over the workspace [kg]: the legs and the end effector
+        reduced to the sliders (:func:`joint_mass_matrix` as a matrix).
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not a 2-vector.
+    KinematicsError
+        If q is outside the assembly range.
+    """
+    import numpy as np
+
+    q = _vector("q", q, "m")
+    M11, M12, M22 = joint_mass_matrix(body, float(q[0]), float(q[1]))
+    return np.array([[M11, M12], [M12, M22]])
+
+
+def forward_dynamics(body: RigidBody, q, dq, Gamma):
+    """Slider accelerations and leg multipliers for the forces ``Gamma`` (eq. 14 reduced).
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses.
+    q : array_like, shape (2,)
+        Slider positions [m].
+    dq : array_like, shape (2,)
+        Slider velocities [m/s].
+    Gamma : array_like, shape (2,)
+        Forces on the sliders [N].
+
+    Returns
+    -------
+    ddq : ndarray, shape (2,)
+        Slider accelerations [m/s^2].
+    lambda_ : ndarray, shape (2,)
+        Lagrange multipliers of the leg constraints [N/m]; the legs' axial forces are
+        ``a * lambda_`` [N] (:func:`leg_forces`).
+
+    Raises
+    ------
+    ValueError
+        If an argument is not a 2-vector (the message names it).
+    KinematicsError
+        If q is outside the assembly range.
+
+    See Also
+    --------
+    joint_accelerations : the scalar kernel this evaluates, bit for bit.
+    """
+    import numpy as np
+
+    q, dq, Gamma = _vector("q", q, "m"), _vector("dq", dq, "m/s"), _vector("Gamma", Gamma, "N")
+    qdd1, qdd2, lam1, lam2 = joint_accelerations(body, *q.tolist(), *dq.tolist(), *Gamma.tolist())
+    return np.array([qdd1, qdd2]), np.array([lam1, lam2])
+
+
+def joint_forces(body: RigidBody, q, dq, ddq):
+    """Inverse dynamics: the slider forces ``Gamma = M_J(q) qddot + n(q, qdot)``.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The masses (the CTC uses the nominal model, no payload).
+    q : array_like, shape (2,)
+        Slider positions [m].
+    dq : array_like, shape (2,)
+        Slider velocities [m/s].
+    ddq : array_like, shape (2,)
+        The slider accelerations wanted [m/s^2].
+
+    Returns
+    -------
+    Gamma : ndarray, shape (2,)
+        Forces on the sliders [N], the exact inverse of :func:`forward_dynamics`.
+
+    Raises
+    ------
+    ValueError
+        If an argument is not a 2-vector (the message names it).
+    KinematicsError
+        If q is outside the assembly range.
+
+    See Also
+    --------
+    inverse_dynamics : the scalar kernel this evaluates, bit for bit.
+    """
+    import numpy as np
+
+    q, dq, ddq = _vector("q", q, "m"), _vector("dq", dq, "m/s"), _vector("ddq", ddq, "m/s^2")
+    return np.array(inverse_dynamics(body, *q.tolist(), *dq.tolist(), *ddq.tolist()))
 
 
 # -- the DAE (eq. 14) as one linear system -------------------------------------------------------
