@@ -14,9 +14,9 @@ then rewrites ``modelDescription.xml`` with what pythonfmu leaves out or gets wr
 * a check that every variable has a description.
 
 The FMU's ``binaries/linux64/<modelIdentifier>.so`` is either pythonfmu's C++ export library or
-(``FmuSpec(binary="native")``) our own FMI 2.0 shim ``fmus/native/biglide_fmi2.c``, compiled here
+(``FmuSpec(binary="native")``) our own native binary (its FMI 2.0 front ``fmus/native/biglide_fmi2.c``), compiled here
 with the system C compiler against this interpreter's headers (not linked against libpython);
-``binary="auto"`` takes the native shim when a compiler and the headers are available and falls
+``binary="auto"`` takes the native binary when a compiler and the headers are available and falls
 back to pythonfmu's binary with a warning otherwise. ``resources/build_info.json`` records which
 (``"binary"``). pythonfmu's ``binaries/win64`` DLL is kept either way.
 
@@ -70,10 +70,10 @@ DEFAULT_CAPABILITIES = {
 
 _BUILD_INFO = "resources/build_info.json"
 
-#: Values of ``FmuSpec.binary``: pythonfmu's export library, our C shim, or the shim if it can be
+#: Values of ``FmuSpec.binary``: pythonfmu's export library, our native binary, or the native one if it can be
 #: compiled here (else pythonfmu's, with a warning).
 BINARIES = ("pythonfmu", "native", "auto")
-#: The native shim's source (with its header next to it).
+#: The native binary's FMI 2.0 front (with its header next to it).
 NATIVE_SOURCE = Path(__file__).resolve().parents[2] / "fmus" / "native" / "biglide_fmi2.c"
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -356,7 +356,7 @@ def resolve_binary(binary: str) -> str:
                f"or no {NATIVE_SOURCE}")
         if binary == "native":
             raise BuildError(f"binary='native' needs a C compiler and the Python headers: {why}")
-        warnings.warn(f"cosim.build.fmubuild: cannot build the native FMI shim ({why}); the FMUs use "
+        warnings.warn(f"cosim.build.fmubuild: cannot build the native FMI binary ({why}); the FMUs use "
                       f"pythonfmu's binary (fmi2Discard for every failed step, can crash at process "
                       f"exit: see docs/fmus.md)", RuntimeWarning, stacklevel=3)
         return "pythonfmu"
