@@ -18,8 +18,8 @@ EPS = 1e-3
 
 def _scenario(coupling: str, duration: float | None = None):
     from cosim import scenario as sc
-    from cosim.scenario.prepare import build_missing
     from cosim.scenario.coupling import set_coupling
+    from cosim.scenario.prepare import build_missing
 
     s = sc.load(ROOT / "scenarios" / "paper.toml")
     s = sc.apply_option(s, "eps", EPS)

@@ -31,8 +31,8 @@ if str(ROOT) not in sys.path:
 
 
 def _paper_or_stand_in(tmp: Path):
-    from cosim.scenario.prepare import build_missing
     from cosim import scenario
+    from cosim.scenario.prepare import build_missing
 
     paper = ROOT / "scenarios" / "paper.toml"
     if paper.exists():
@@ -48,8 +48,8 @@ def _paper_or_stand_in(tmp: Path):
 
 
 def bench_importers(quick: bool = False) -> dict:
-    from cosim.ssp import importers
     from cosim import scenario
+    from cosim.ssp import importers
     from cosim.ssp import write as ssp_write
 
     reps = 1 if quick else 3

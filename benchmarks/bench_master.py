@@ -59,7 +59,7 @@ def _raw_loop(md, unzip_dir: str, n_steps: int) -> float:
     from fmpy.fmi2 import FMU2Slave
 
     insts = []
-    for k, name in enumerate("abcd"):
+    for name in "abcd":
         f = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         f.instantiate()
@@ -100,8 +100,8 @@ def bench_master_loop(quick: bool = False) -> dict:
     from fmpy import extract, read_model_description
     from pythonfmu import FmuBuilder
 
-    from cosim import scenario
     import cosim
+    from cosim import scenario
 
     n_steps = 2_000 if quick else N_STEPS
     blocks = 2 if quick else 7

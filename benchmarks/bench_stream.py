@@ -52,9 +52,8 @@ def _timed(out: list, run):
 
 
 def bench_stream(quick: bool = False) -> dict:
-    from cosim.observer import results
     import cosim
-    from cosim.observer import stream
+    from cosim.observer import results, stream
 
     blocks = 3 if quick else 21
     s = _scenario()

@@ -117,7 +117,7 @@ def bench_sweep(quick: bool = False) -> dict:
     eff = t1 / (2 * t2)
     figures = {
         "runs in the sweep": (n, ""),
-        "one run (plant FMU, %g s simulated at 0.1 ms), master wall time" % duration:
+        f"one run (plant FMU, {duration:g} s simulated at 0.1 ms), master wall time":
             (sim_wall, "s"),
         "plain loop in one process, whole sweep": (t_loop, "s"),
         "Dask, 1 worker (subprocess isolation), whole sweep": (t1, "s"),

@@ -64,7 +64,7 @@ def _timed(study: Path, workers: int, out: Path, method: str) -> float:
 def bench_sweep_cli(quick: bool = False) -> dict:
     from benchmarks import built_cosim
 
-    cosim = built_cosim()
+    built_cosim()  # the FMUs up to date; _timed finds the same command itself
     load0 = os.getloadavg()[0]
     rounds = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="bench-sweep-cli-") as tmp:

@@ -9,7 +9,16 @@ package at the first import makes every later FMU independent of that folder. (D
 read by each FMU from its own resources.) Only standard-library modules are imported here.
 """
 
-from . import parameters, kinematics, dynamics, plant, trajectory, ts_model, control  # noqa: F401
-from . import pdc_design, metrics  # noqa: F401
+from . import (  # noqa: F401  # noqa: F401
+    control,
+    dynamics,
+    kinematics,
+    metrics,
+    parameters,
+    pdc_design,
+    plant,
+    trajectory,
+    ts_model,
+)
 
 __version__ = "0.1.0"

@@ -101,7 +101,7 @@ class PdcGains(NamedTuple):
     F: tuple  # 4 x (2 x 6)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PdcGains":
+    def from_dict(cls, d: dict) -> PdcGains:
         """From one entry of the gains JSON (see :mod:`biglide.pdc_design`)."""
         lb = d["lambda_bounds"]
         F = tuple(tuple(tuple(float(v) for v in row) for row in rule["F"]) for rule in d["rules"])

@@ -12,7 +12,8 @@ a no-op and the source runs as the plain Python it is.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 __all__ = ["compiled", "double", "int", "bint", "Py_ssize_t", "declare", "locals", "cclass",
            "cfunc", "ccall", "inline", "final"]

@@ -207,7 +207,7 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
     t = cp.Variable()
     cons = []
     eps = spec.eps
-    for name, _set, X, strict in lmi_blocks(spec, P, M_list, "cvxpy"):
+    for _name, _set, X, strict in lmi_blocks(spec, P, M_list, "cvxpy"):
         k = X.shape[0]
         cons.append(X << (-eps * np.eye(k) if strict else np.zeros((k, k))))
     if objective == "min_gain":
@@ -269,7 +269,7 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
     M_list = [F @ P for F in F_list]
     region = LmiProblemSpec(spec.A_list, spec.B_list, spec.alpha, spec.disk, None, spec.box, spec.eps)
     cons = []
-    for name, _set, X, strict in lmi_blocks(region, P, M_list, "cvxpy"):
+    for _name, _set, X, strict in lmi_blocks(region, P, M_list, "cvxpy"):
         k = X.shape[0]
         cons.append(X << (-spec.eps * np.eye(k) if strict else np.zeros((k, k))))
     s = cp.Variable()

@@ -16,8 +16,8 @@ Quantities the paper does not give:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
 import math
+from dataclasses import dataclass, field, fields, replace
 
 __all__ = ["Parameters", "ParameterSpec", "PARAMETER_SPECS", "NOMINAL", "MODEL_NAMES",
            "controller_model"]
@@ -115,14 +115,14 @@ class Parameters:
         """Global mass of the robot m + m1 + m2 [kg] (1.632 kg; the paper's 100 % payload)."""
         return self.m + self.m1 + self.m2
 
-    def with_(self, **changes: float) -> "Parameters":
+    def with_(self, **changes: float) -> Parameters:
         """A copy with some values changed (validated)."""
         unknown = sorted(set(changes) - set(PARAMETER_NAMES))
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown}; known: {', '.join(PARAMETER_NAMES)}")
         return replace(self, **changes)
 
-    def nominal(self) -> "Parameters":
+    def nominal(self) -> Parameters:
         """The controllers' model: the same robot with no payload knowledge (delta_m = 0)."""
         return replace(self, delta_m=0.0)
 

@@ -42,8 +42,15 @@ from pathlib import Path
 
 from .lmi import OBJECTIVES, check_objective
 from .parameters import NOMINAL, Parameters
-from .ts_model import (GAMMA_MAX, QDOT_MAX, LambdaBounds, RULE_NAMES, compute_lambda_bounds,
-                       legs_matrices, ts_vertex_matrices)
+from .ts_model import (
+    GAMMA_MAX,
+    QDOT_MAX,
+    RULE_NAMES,
+    LambdaBounds,
+    compute_lambda_bounds,
+    legs_matrices,
+    ts_vertex_matrices,
+)
 
 __all__ = ["DEFAULT_OMEGA", "EMBEDDED_OMEGAS", "PdcDesignSpec", "PdcDesign", "PdcInfeasibleError",
            "design_pdc", "gains_to_dict", "write_gains_file", "load_gains_file", "embedded_gains",
@@ -121,7 +128,7 @@ class PdcDesignSpec:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PdcDesignSpec":
+    def from_dict(cls, d: dict) -> PdcDesignSpec:
         d = dict(d)
         if d.get("lambda_bounds") is not None:
             d["lambda_bounds"] = tuple(d["lambda_bounds"])
@@ -193,6 +200,7 @@ def _ctc_closed_loop(omega: float):
     ``qddot = -Kp q - Kd qdot + Ki xi`` per actuator; characteristic polynomial (s + omega)^3 per
     actuator (:func:`biglide.control.ctc_gains`)."""
     import numpy as np
+
     from .control import ctc_gains
     Kp, Kd, Ki = ctc_gains(omega)
     I, Z = np.eye(2), np.zeros((2, 2))
@@ -232,8 +240,9 @@ def ctc_distance(F_list, params: Parameters, bounds: LambdaBounds, omega: float)
     d moves them by about d^(1/3)); ``gain_rel_distance`` = max_i ``||F_i - F_ctc,i||_F /
     ||F_ctc,i||_F``; ``vertex_poles``: the poles per vertex as [re, im] [rad/s].
     """
-    import numpy as np
     from math import comb
+
+    import numpy as np
     A_list, B, C = ts_vertex_matrices(params.nominal(), bounds)
     Abar, Bbar = _extended(A_list, B, C)
     w = float(omega)
@@ -283,7 +292,15 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
     settings); computed from ``spec`` otherwise.
     """
     import numpy as np
-    from .lmi import LmiProblemSpec, LmiSolveError, certify_gains, check_lmis, lmis_satisfied, solve_pdc_lmis
+
+    from .lmi import (
+        LmiProblemSpec,
+        LmiSolveError,
+        certify_gains,
+        check_lmis,
+        lmis_satisfied,
+        solve_pdc_lmis,
+    )
 
     spec = spec or PdcDesignSpec()
     spec.validate()
@@ -418,6 +435,7 @@ def _c(z):
 def gains_to_dict(design: PdcDesign) -> dict:
     """One design as a JSON-ready dict (the gains and the report's numbers)."""
     import numpy as np
+
     from .ts_model import vertex_lambdas
     strict = {k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))}
     loose = {k: v for k, v in design.checks.items() if k not in strict}

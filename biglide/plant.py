@@ -38,11 +38,23 @@ if cython.compiled:  # C's exp (the libm function Python's math.exp calls, witho
 else:
     from math import exp
 
-from .dynamics import (RigidBody, holding_forces, joint_accelerations, joint_mass_matrix,
-                       leg_forces, linkage_body)
+from .dynamics import (
+    RigidBody,
+    holding_forces,
+    joint_accelerations,
+    joint_mass_matrix,
+    leg_forces,
+    linkage_body,
+)
 from .dynamics import energy as rigid_energy
-from .kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, forward_kinematics,
-                         inverse_kinematics, singularity_distance)
+from .kinematics import (
+    WORKSPACE_Q1,
+    WORKSPACE_Q2,
+    KinematicsError,
+    forward_kinematics,
+    inverse_kinematics,
+    singularity_distance,
+)
 from .parameters import Parameters
 
 __all__ = ["AugmentedPlant", "PlantState", "FrictionMode", "PlantError", "InputError",

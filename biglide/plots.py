@@ -85,7 +85,10 @@ def hook(result, output_dir, scenario=None, part=None, **_):
         ax.plot(1e3 * (xc + R * np.cos(th)), 1e3 * (yc + R * np.sin(th)), "k--", lw=1,
                 label="reference circle")
         ax.plot(1e3 * x, 1e3 * y, lw=1.2, label="end effector")
-        ax.set_xlabel("x [mm]"); ax.set_ylabel("y [mm]"); ax.set_aspect("equal"); ax.legend()
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_aspect("equal")
+        ax.legend()
         # a fixed title position: matplotlib's automatic one measures every tick label again
         ax.set_title(textwrap.fill(title or "trajectory", 48), fontsize=9, y=1.0)
         save(fig, "trajectory.png")
@@ -94,7 +97,10 @@ def hook(result, output_dir, scenario=None, part=None, **_):
         fig.subplots_adjust(left=0.13, right=0.97, bottom=0.16, top=0.95)
         ax = fig.add_subplot()
         eps = 1e3 * (np.hypot(np.asarray(x) - xc, np.asarray(y) - yc) - R)
-        ax.plot(t, eps); ax.set_xlabel("t [s]"); ax.set_ylabel("radial error [mm]"); ax.grid(True)
+        ax.plot(t, eps)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("radial error [mm]")
+        ax.grid(True)
         save(fig, "radial_error.png")
 
     panels = [("velocities.png", [("plant.dx", "dx"), ("trajectory.dx_ref", "dx_ref")],
@@ -114,7 +120,10 @@ def hook(result, output_dir, scenario=None, part=None, **_):
                 v = col(c)
                 if v is not None:
                     ax.plot(t, scale * v, lw=1, label=label)
-            ax.set_xlabel("t [s]"); ax.set_ylabel(ylabel); ax.grid(True); ax.legend(fontsize=8)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(ylabel)
+            ax.grid(True)
+            ax.legend(fontsize=8)
             ax.set_title(f"{fname.split('.')[0].replace('_', ' ')} {k}", y=1.0)
         save(fig, fname)
     return {"figures": written}

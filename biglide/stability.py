@@ -57,8 +57,16 @@ from __future__ import annotations
 
 import math
 
-from .dynamics import RigidBody, holding_forces, inverse_dynamics, joint_accelerations, internal_forces, \
-    joint_mass_matrix, linkage_body, nominal_body
+from .dynamics import (
+    RigidBody,
+    holding_forces,
+    internal_forces,
+    inverse_dynamics,
+    joint_accelerations,
+    joint_mass_matrix,
+    linkage_body,
+    nominal_body,
+)
 from .kinematics import inverse_kinematics
 from .parameters import NOMINAL, Parameters
 
@@ -144,6 +152,7 @@ def _pdc_gains(omega, design, gains):
 def _frozen_pdc(gains, model, q, G):
     """Memberships at the operating point and the mixed gain F(h*) (2x6, numpy)."""
     import numpy as np
+
     from .ts_model import memberships
     body = nominal_body(model.nominal())
     l1, l2 = internal_forces(body, q[0], q[1], 0.0, 0.0, G[0], G[1])
@@ -157,6 +166,7 @@ def _controller_linear(controller, omega, model, q, G, gains):
     """The controller's linearisation: (K_q, K_dq, K_xi) with dGamma = K_q dq_pos + K_dq d(dq) +
     K_xi dxi (2x2 each), the equilibrium integral state, and extra information."""
     import numpy as np
+
     from .control import ctc_gains
     if controller == "ctc":
         Kp, Kd, Ki = ctc_gains(omega)
@@ -224,9 +234,10 @@ def _numeric(controller, omega, params, model, q, G, gains, rigid, xi0):
     controller's ``compute`` (for the PDC with the mixed gain F(h*) in all four rules, so that
     its memberships are frozen)."""
     import numpy as np
+
     from .control import CtcController, PdcController, PdcGains
-    from .plant import AugmentedPlant
     from .kinematics import forward_kinematics
+    from .plant import AugmentedPlant
 
     if controller == "ctc":
         ctrl = CtcController(omega, model, Gamma_max=1e9)  # the unsaturated loop
@@ -316,6 +327,7 @@ def closed_loop_margin(controller: str, omega: float, design: str = "min_gain", 
         Bad input (names the field, its value and what is allowed).
     """
     import numpy as np
+
     from .lmi import OBJECTIVES
 
     if controller not in CONTROLLERS:

@@ -35,7 +35,13 @@ if cython.compiled:  # C's libm functions (the ones Python's math module calls)
 else:
     from math import cos, sin, sqrt
 
-from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, inverse_kinematics, workspace_centre
+from .kinematics import (
+    WORKSPACE_Q1,
+    WORKSPACE_Q2,
+    KinematicsError,
+    inverse_kinematics,
+    workspace_centre,
+)
 from .parameters import NOMINAL
 
 __all__ = ["CircleTrajectory", "TrajectoryPoint", "TrajectoryError", "QDOT_LIMIT", "DEFAULT_RADIUS",

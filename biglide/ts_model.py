@@ -199,7 +199,7 @@ class LambdaBounds:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "LambdaBounds":
+    def from_dict(cls, d: dict) -> LambdaBounds:
         d = dict(d)
         for k in ("q1_range", "q2_range", "delta_m_range", "raw"):
             if k in d:

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
 
 __all__ = ["FmuEntry", "CATALOGUE", "build_all", "entry", "common_resources", "load_class",
            "COMPILED_MODULES", "FMU_DIR", "SUPPORT_PACKAGE", "DEFAULT_BINARY", "BINARY_ENV"]
@@ -117,8 +117,8 @@ def common_resources() -> tuple[Path, ...]:
 
 
 def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2, compile: str | None = None):
-    from cosim.build.fmubuild import FmuSpec
     from cosim import config
+    from cosim.build.fmubuild import FmuSpec
     from cosim.build.fmucompile import COMPILE_ENV
 
     extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)

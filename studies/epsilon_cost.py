@@ -22,11 +22,11 @@ sys.path.insert(0, str(ROOT))
 
 
 def run(eps: float, payload: float, coupling: str, algorithm: str) -> dict:
+    import cosim
     from biglide.metrics import hook
     from cosim import scenario as sc
-    import cosim
-    from cosim.scenario.prepare import build_missing
     from cosim.scenario.coupling import set_coupling
+    from cosim.scenario.prepare import build_missing
 
     s = sc.load(ROOT / "scenarios" / "paper.toml")
     s = sc.apply_option(s, "eps", eps)

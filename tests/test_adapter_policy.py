@@ -22,8 +22,18 @@ import fmus
 if str(fmus.SUPPORT_PACKAGE.parent) not in sys.path:
     sys.path.append(str(fmus.SUPPORT_PACKAGE.parent))
 
-from biglide_fmu_support import FAULT_CODE, FAULT_DISCARD, FAULT_ERROR, FAULT_INIT, FAULT_NONE  # noqa: E402
-from biglide_fmu_support import FaultCode, FmuAdapter, inp, out, par  # noqa: E402
+from biglide_fmu_support import (  # noqa: E402  # noqa: E402
+    FAULT_CODE,
+    FAULT_DISCARD,
+    FAULT_ERROR,
+    FAULT_INIT,
+    FAULT_NONE,
+    FaultCode,
+    FmuAdapter,
+    inp,
+    out,
+    par,
+)
 from biglide_fmu_support.adapter import CALLBACKS  # noqa: E402
 
 #: do_step's statuses for a failed step (the native runtime returns them as fmi2Error and

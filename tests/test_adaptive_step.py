@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim import scenario as sc
 import cosim
+from cosim import scenario as sc
 from cosim.observer import stream
 from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
 from tests.test_rollback import stiff_fmu  # noqa: F401 - fixture

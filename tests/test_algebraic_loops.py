@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import scenario as sc
 import cosim
+from cosim import scenario as sc
 from cosim.algorithm.loops import find_loops
 from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
 

@@ -96,7 +96,7 @@ def test_one_state_vocabulary_named_as_in_the_standards():
     for name in ("Instantiated", "InitializationMode", "StepComplete", "StepInProgress",
                  "StepFailed", "StepCanceled", "Terminated", "EventMode", "StepMode"):
         assert name in names
-    for version, path in FRONTS.items():
+    for path in FRONTS.values():
         code = _code(path)
         assert not re.findall(r"\bS_[A-Z]\w*|\bST_[A-Z]\w*", code), path.name
         assert not re.search(r"\benum\s*\{", code), f"{path.name} declares states of its own"

@@ -145,7 +145,7 @@ def test_pdc_fmu_outputs_match_library(fmus_built):
         ctrl = PdcController(embedded_gains(30.0), mode=name)
         with FmuRun(fmus_built["BiglidePdcController"], "controller") as f:
             assert f.initialize(omega=30.0, mode=mode) == 0
-            for k in range(3):
+            for _ in range(3):
                 f.set(**args)
                 out = ctrl.compute(*args.values())
                 got = f.get_dict("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4")

@@ -48,7 +48,7 @@ def test_error_dynamics_on_the_nominal_model_are_the_triple_pole():
     for k in range(1, 20001):
         out = c.compute(q[0], q[1], dq[0], dq[1], qr[0], qr[1], 0, 0, 0, 0)
         # integrate the rigid nominal model over h (RK2 with the force held)
-        def f(qq, vv):
+        def f(qq, vv, out=out):  # the force of this step, bound now
             a1, a2, _, _ = joint_accelerations(body, qq[0], qq[1], vv[0], vv[1], out.Gamma1, out.Gamma2)
             return vv, [a1, a2]
         v1, a1 = f(q, dq)

@@ -11,10 +11,20 @@ import random
 import numpy as np
 import pytest
 
-from biglide.dynamics import (RigidBody, dae_solve, energy, holding_forces, internal_forces,
-                              internal_forces_eq17,
-                              inverse_dynamics, joint_accelerations, legs_accelerations,
-                              nominal_body, operational_model, operational_state)
+from biglide.dynamics import (
+    RigidBody,
+    dae_solve,
+    energy,
+    holding_forces,
+    internal_forces,
+    internal_forces_eq17,
+    inverse_dynamics,
+    joint_accelerations,
+    legs_accelerations,
+    nominal_body,
+    operational_model,
+    operational_state,
+)
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2, forward_kinematics
 from biglide.parameters import Parameters
 
@@ -72,7 +82,7 @@ def lagrangian_oracle():
 
     T = sp.Rational(1, 2) * mX * (ddt(x) ** 2 + ddt(y) ** 2)
     V = mX * g * y
-    for qi, mi, msi, mbi, Ici, sgn in ((q1, m_1, ms_1, mb1, Ic1, 1), (q2, m_2, ms_2, mb2, Ic2, -1)):
+    for qi, mi, msi, mbi, Ici, _sgn in ((q1, m_1, ms_1, mb1, Ic1, 1), (q2, m_2, ms_2, mb2, Ic2, -1)):
         s = msi / mbi                                # centre of mass distance on the leg
         ux, uy = (x - qi) / a, y / a                 # unit vector slider -> end effector
         px, py = qi + s * ux, s * uy
@@ -167,7 +177,10 @@ def test_free_motion_conserves_energy_and_constraint():
     H0, h = H(z), 1e-4
     worst_phi = 0.0
     for _ in range(5000):  # 0.5 s
-        k1 = f(z); k2 = f(z + h / 2 * k1); k3 = f(z + h / 2 * k2); k4 = f(z + h * k3)
+        k1 = f(z)
+        k2 = f(z + h / 2 * k1)
+        k3 = f(z + h / 2 * k2)
+        k4 = f(z + h * k3)
         z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         q1, q2, x, y = z[0:4]
         phi = max(abs((x - q1) ** 2 + y * y - body.a**2), abs((q2 - x) ** 2 + y * y - body.a**2))

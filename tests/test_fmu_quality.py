@@ -147,7 +147,7 @@ def test_outputs_are_current_after_a_step(project_fmus, name):  # noqa: F811
         assert r.initialize() == 0
         r.set(**point)
         stale = {}
-        for k in range(3):
+        for _ in range(3):
             assert r.step(1e-3) <= 1, r.messages()
             after_step = r.get(*outputs)
             for n in inputs:

@@ -91,7 +91,7 @@ def _native(project_fmus):  # noqa: F811
     import zipfile
 
     names = zipfile.ZipFile(fmu).namelist()
-    if not any(n.endswith("biglide_pyrt_cp%d%d.so" % sys.version_info[:2]) for n in names):
+    if not any(n.endswith("biglide_pyrt_cp{}{}.so".format(*sys.version_info[:2])) for n in names):
         pytest.skip("the FMUs were built with pythonfmu's binary, not the native one")
     return fmu
 

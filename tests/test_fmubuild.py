@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
+import re
 import sys
 import textwrap
-import re
 import zipfile
 from pathlib import Path
 
 import pytest
 
+import fmus
 from cosim.build.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
 from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
-
-import fmus
 
 TOY = '''
 from biglide_fmu_support import FmuAdapter, inp, out, par, FAULT_CODE
@@ -239,6 +238,7 @@ def test_binary_option(tmp_path):
     import dataclasses
 
     import pythonfmu
+
     from cosim.build.fmubuild import native_toolchain
 
     theirs = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /

@@ -173,7 +173,7 @@ def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
                         "--no-plots", "--output-dir", str(run_dir)], env=ENV,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    assert f"taking over the stale lock" in p.stderr and str(dead.pid) in p.stderr
+    assert "taking over the stale lock" in p.stderr and str(dead.pid) in p.stderr
     assert not (run_dir / locks.LOCK_FILE).exists()
     assert json.loads((run_dir / "metrics.json").read_text())["status"] == "ok"
 

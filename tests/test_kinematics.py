@@ -3,12 +3,24 @@
 import math
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from biglide.kinematics import (WORKSPACE_Q1, WORKSPACE_Q2, KinematicsError, check_workspace,
-                                forward_kinematics, inverse_kinematics, jacobians,
-                                joint_velocities, operational_velocities, passive_angles,
-                                passive_rates, singularity_distance, workspace_centre)
+from biglide.kinematics import (
+    WORKSPACE_Q1,
+    WORKSPACE_Q2,
+    KinematicsError,
+    check_workspace,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobians,
+    joint_velocities,
+    operational_velocities,
+    passive_angles,
+    passive_rates,
+    singularity_distance,
+    workspace_centre,
+)
 
 A = 0.07
 q1s = st.floats(*WORKSPACE_Q1)

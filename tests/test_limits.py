@@ -9,8 +9,8 @@ import tomllib
 
 import pytest
 
-from cosim.scenario import limits
 from cosim.observer import locks
+from cosim.scenario import limits
 from cosim.scenario.schema import ScenarioError
 
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim import scenario
 import cosim
+from cosim import scenario
 
 BASE = 1e-3
 

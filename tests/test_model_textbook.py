@@ -15,9 +15,16 @@ import numpy as np
 import pytest
 
 from biglide.control import CtcController, PdcController
-from biglide.dynamics import (forward_dynamics, inverse_dynamics, joint_accelerations,
-                              joint_forces, joint_mass_matrix, linkage_body, mass_matrix,
-                              nominal_body)
+from biglide.dynamics import (
+    forward_dynamics,
+    inverse_dynamics,
+    joint_accelerations,
+    joint_forces,
+    joint_mass_matrix,
+    linkage_body,
+    mass_matrix,
+    nominal_body,
+)
 from biglide.kinematics import workspace_centre
 from biglide.parameters import Parameters
 from biglide.pdc_design import embedded_gains

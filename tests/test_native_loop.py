@@ -11,8 +11,8 @@ import threading
 import numpy as np
 import pytest
 
-from cosim import scenario
 import cosim
+from cosim import scenario
 from cosim.algorithm import native
 from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 from tests.test_master import clock_probe, faulty, two_lags

@@ -7,9 +7,9 @@ import os
 import subprocess
 import sys
 
+import cosim
 from biglide.metrics import left_workspace
 from cosim import scenario
-import cosim
 from cosim.algorithm.outcomes import failure_status
 from cosim.observer.results import read_csv
 

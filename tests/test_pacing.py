@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim import scenario as sc
 import cosim
+from cosim import scenario as sc
 
 
 def lag_scenario(test_fmus, stop: float = 1.0, base: float = 0.01) -> sc.Scenario:

@@ -257,10 +257,9 @@ def test_a_stop_conditions_box_skips_its_calls_and_changes_nothing(scenario_dir)
     """``left_workspace.box``: the recorder tests the box and calls the stop condition only for
     a row outside it. The lost robot (20 kg) stops at the same row with the same message and the
     same rows as with the condition called at every record point; it is called once."""
-    from cosim import scenario as sc
     import cosim
-
     from biglide.metrics import left_workspace
+    from cosim import scenario as sc
 
     calls = {"boxed": 0, "plain": 0}
 

@@ -10,14 +10,35 @@ import pytest
 from biglide.control import PdcController, PdcGains, closed_loop
 from biglide.dynamics import internal_forces, nominal_body
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2, forward_kinematics
-from biglide.lmi import LmiProblemSpec, check_lmis, lmi_blocks
+from biglide.lmi import LmiProblemSpec, check_lmis
 from biglide.parameters import NOMINAL, Parameters
-from biglide.pdc_design import (DEFAULT_OMEGA, DESIGN_CODES, EMBEDDED_OMEGAS, GAINS_FILE, OBJECTIVES,
-                                PdcDesignSpec, PdcInfeasibleError, ctc_distance, ctc_target_gains, design_main,
-                                design_pdc, embedded_entry, embedded_gains, load_gains_file, objective_of_code)
+from biglide.pdc_design import (
+    DEFAULT_OMEGA,
+    DESIGN_CODES,
+    EMBEDDED_OMEGAS,
+    OBJECTIVES,
+    PdcDesignSpec,
+    PdcInfeasibleError,
+    ctc_distance,
+    ctc_target_gains,
+    design_main,
+    design_pdc,
+    embedded_entry,
+    embedded_gains,
+    load_gains_file,
+    objective_of_code,
+)
 from biglide.plant import AugmentedPlant
-from biglide.ts_model import (LambdaBounds, check_constant_legs_matrices, compute_lambda_bounds, lambda_coefficients,
-                              lambda_extremes_at, legs_matrices, memberships, ts_vertex_matrices)
+from biglide.ts_model import (
+    LambdaBounds,
+    check_constant_legs_matrices,
+    compute_lambda_bounds,
+    lambda_coefficients,
+    lambda_extremes_at,
+    legs_matrices,
+    memberships,
+    ts_vertex_matrices,
+)
 
 P = NOMINAL
 TOTAL = P.total_mass
@@ -182,7 +203,6 @@ def test_fuzzy_closed_loop_lyapunov_decay_for_random_memberships(design):
 
 def test_lmi_blocks_numpy_matches_solver_check(design):
     """check_lmis on a perturbed (worse) solution reports a violation: the check is not vacuous."""
-    from biglide.pdc_design import _extended
     bad_P = -np.eye(6)
     spec = LmiProblemSpec((np.zeros((6, 6)),), (np.zeros((6, 2)),), alpha=1.0)
     checks = check_lmis(spec, bad_P, [np.zeros((2, 6))])

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from biglide.kinematics import forward_kinematics, workspace_centre
-from biglide.trajectory import CircleTrajectory
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
+from biglide.trajectory import CircleTrajectory
 from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 OUTPUTS = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
@@ -106,7 +106,7 @@ def test_low_level_api_variable_steps(plant_fmu):
     rng = np.random.default_rng(1)
     with FmuRun(plant_fmu) as r:
         assert r.initialize(delta_m=0.816) == 0
-        for k in range(60):
+        for _ in range(60):
             h = float(10 ** rng.uniform(-5, -2))
             r.set(Gamma1=3.0, Gamma2=-3.0)
             assert r.step(h) == 0, r.messages()

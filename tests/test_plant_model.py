@@ -122,11 +122,13 @@ def rigid_final_state(p, G, n, h):
     for i in range(n):
         G1, G2 = pd(G, s[0], s[1], s[2], s[3], i * h)   # held over the step, as in the plant
 
-        def f(s):
+        def f(s, G1=G1, G2=G2):  # the forces held over this step, bound now
             a1, a2, _, _ = joint_accelerations(body, s[0], s[1], s[2], s[3], G1, G2)
             return (s[2], s[3], a1, a2)
-        k1 = f(s); k2 = f([x + h / 2 * k for x, k in zip(s, k1)])
-        k3 = f([x + h / 2 * k for x, k in zip(s, k2)]); k4 = f([x + h * k for x, k in zip(s, k3)])
+        k1 = f(s)
+        k2 = f([x + h / 2 * k for x, k in zip(s, k1)])
+        k3 = f([x + h / 2 * k for x, k in zip(s, k2)])
+        k4 = f([x + h * k for x, k in zip(s, k3)])
         s = [x + h / 6 * (a + 2 * b + 2 * c + d) for x, a, b, c, d in zip(s, k1, k2, k3, k4)]
     return s
 
@@ -161,10 +163,13 @@ def test_saturation_is_applied_and_reported():
 def test_state_round_trip_replays_bit_identically():
     G = hold()
     pl = AugmentedPlant(P, *X0)
-    for i in range(50):
+    for _ in range(50):
         pl.step(1e-3, G[0] + 2.0, G[1] - 1.8)
     saved = pl.get_state()
-    run = lambda: [pl.step(1e-3, G[0] - 2.0 + 0.01 * i, G[1] + 2.0) or pl.get_state() for i in range(50)]
+
+    def run():
+        return [pl.step(1e-3, G[0] - 2.0 + 0.01 * i, G[1] + 2.0) or pl.get_state() for i in range(50)]
+
     first = run()
     pl.set_state(saved)
     assert run() == first

@@ -85,8 +85,8 @@ def test_directories_of_others_and_without_a_lock_are_left_alone(tmp_path):
 def test_a_normal_exit_removes_the_directory_and_a_new_process_cleans_the_killed(tmp_path):
     proc, d = _holder(tmp_path)
     _kill(proc)
-    code = ("import sys; sys.path.insert(0, %r); from cosim.fmi.files import process_tmp_dir; "
-            "print(process_tmp_dir())" % str(ROOT))
+    code = (f"import sys; sys.path.insert(0, {str(ROOT)!r}); "
+            "from cosim.fmi.files import process_tmp_dir; print(process_tmp_dir())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env={**os.environ, "TMPDIR": str(tmp_path)}, timeout=60, check=True)
     assert not d.exists()  # the stale one, removed by the new process

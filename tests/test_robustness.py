@@ -5,7 +5,6 @@ versions run on a local Dask cluster)."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from types import SimpleNamespace
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import scenario as sc
 import cosim
+from cosim import scenario as sc
 
 STIFF_SCRIPT = '''
 """Rollback test FMU: x' = -a x + b u; fmi2Discard for a step longer than h_max."""

@@ -8,8 +8,8 @@ import zipfile
 
 import pytest
 
-from cosim import scenario
 import cosim
+from cosim import scenario
 from cosim.observer.results import read_csv
 from cosim.scenario import ScenarioError
 

@@ -109,8 +109,8 @@ def test_damaged_and_duplicated_archive_entries_are_refused(ssp, tmp_path):
 
 def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_path,
                                                                       monkeypatch):
-    from cosim.scenario.schema import ScenarioError
     from cosim.scenario import datafiles
+    from cosim.scenario.schema import ScenarioError
     from cosim.ssp import read
 
     bomb = tmp_path / "bomb.ssp"

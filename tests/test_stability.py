@@ -11,8 +11,13 @@ from biglide.kinematics import inverse_kinematics
 from biglide.parameters import NOMINAL
 from biglide.pdc_design import embedded_gains
 from biglide.plant import AugmentedPlant
-from biglide.stability import (RIGID_K_T, StabilityError, closed_loop_margin, operating_point,
-                               stiff_transmission)
+from biglide.stability import (
+    RIGID_K_T,
+    StabilityError,
+    closed_loop_margin,
+    operating_point,
+    stiff_transmission,
+)
 from biglide.trajectory import DEFAULT_CENTRE
 from biglide.ts_model import memberships
 

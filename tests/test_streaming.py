@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.observer import results
-from cosim import scenario as sc
 import cosim
-from cosim.observer import stream
+from cosim import scenario as sc
+from cosim.observer import results, stream
 
 REPO = Path(__file__).resolve().parents[1]
 N_OUT = 64
@@ -239,8 +238,7 @@ def test_the_csv_writer_process_formats_like_write_csv(tmp_path):
     same bytes through the writer process as through cosim.observer.results.write_csv."""
     import numpy as np
 
-    from cosim.observer import results
-    from cosim.observer import stream
+    from cosim.observer import results, stream
 
     rng = np.random.default_rng(3)
     values = np.column_stack([rng.standard_normal(700) * 10.0 ** rng.integers(-300, 300, 700),

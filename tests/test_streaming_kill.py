@@ -214,8 +214,8 @@ def test_the_flush_interval_splits_chunks_without_changing_a_row(tmp_path, monke
     its calls, the Python loop every 16 rows): smaller chunks, the same rows."""
     import numpy as np
 
-    from cosim import scenario as sc
     import cosim
+    from cosim import scenario as sc
     from cosim.observer import stream
 
     class Chunks:

@@ -3,9 +3,16 @@
 import math
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2, inverse_kinematics, joint_velocities, workspace_centre
+from biglide.kinematics import (
+    WORKSPACE_Q1,
+    WORKSPACE_Q2,
+    inverse_kinematics,
+    joint_velocities,
+    workspace_centre,
+)
 from biglide.parameters import NOMINAL
 from biglide.trajectory import QDOT_LIMIT, CircleTrajectory, TrajectoryError, profile_law
 

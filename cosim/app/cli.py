@@ -141,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     robot.add_commands(sub)
 
-    for name, (target, help_text) in PLUGIN_COMMANDS.items():
+    for name, (_target, help_text) in PLUGIN_COMMANDS.items():
         p = sub.add_parser(name, help=help_text, add_help=False)
         p.add_argument("rest", nargs=argparse.REMAINDER)
         p.set_defaults(handler=cmd_plugin, plugin=name)

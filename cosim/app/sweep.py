@@ -12,10 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 from ..sweep.execution import sweep
 from ..sweep.journal import FAILED, SWEEP_CSV, SWEEP_PARQUET
 from ..sweep.study import Study, StudyError, load_study
+from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 
 __all__ = ["add_arguments", "build_parser", "main"]
 

@@ -37,8 +37,8 @@ import time
 from pathlib import Path
 
 from ..algorithm import signals
-from .robot import DEFAULT_SCENARIO, REPO
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from .robot import DEFAULT_SCENARIO, REPO
 
 __all__ = ["main", "PAPER", "PAYLOADS", "CONTROLLERS", "PAPER_IAE_UNIT_GUESS", "verdict"]
 

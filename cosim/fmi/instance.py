@@ -10,12 +10,23 @@ from __future__ import annotations
 
 import ctypes
 from collections import deque
+from collections.abc import Callable, Mapping
 from ctypes import POINTER, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass
-from typing import Any, Callable, Literal, Mapping
+from typing import Any, Literal
 
-from .status import (ERROR, FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL, FMI2_OK, FMI2_WARNING,
-                     STATUS_LABELS, Stop, failure, label)
+from .status import (
+    ERROR,
+    FMI2_DISCARD,
+    FMI2_ERROR,
+    FMI2_FATAL,
+    FMI2_OK,
+    FMI2_WARNING,
+    STATUS_LABELS,
+    Stop,
+    failure,
+    label,
+)
 
 __all__ = ["Instance", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
            "KIND", "LogRouter", "log_router"]
@@ -67,11 +78,11 @@ class LogRouter:
     def __init__(self):
         import weakref
 
-        self.by_env: "weakref.WeakValueDictionary[int, Instance]" = weakref.WeakValueDictionary()
+        self.by_env: weakref.WeakValueDictionary[int, Instance] = weakref.WeakValueDictionary()
         self.next_env = 1
         self.cfunc = None
 
-    def register(self, inst: "Instance") -> int:
+    def register(self, inst: Instance) -> int:
         env = self.next_env
         self.next_env += 1
         self.by_env[env] = inst
@@ -199,8 +210,12 @@ class Instance:
     # -- life cycle ------------------------------------------------------------------
     def instantiate(self) -> None:
         from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+        )
 
         cs = self.md.coSimulation
         self.fmu = fast_slave(FMU2Slave)(guid=self.md.guid, unzipDirectory=self.unzip_dir,

@@ -20,7 +20,7 @@ logger is not variadic: no proxy).
 
 from __future__ import annotations
 
-from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p, addressof
+from ctypes import POINTER, addressof, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
 from typing import Any
 
 from .instance import Instance, LogMessage, fast_slave

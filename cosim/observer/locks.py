@@ -14,8 +14,8 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..scenario.datafiles import file_kind
 from ..scenario import ScenarioError
+from ..scenario.datafiles import file_kind
 
 __all__ = ["LOCK_FILE", "LockedError", "acquire", "release", "locked", "holder"]
 

@@ -18,7 +18,6 @@ import sys
 
 from writer_io import chunks, finish, serve
 
-
 #: chunks read ahead of the encoder (about 300 kB each for the paper's 36 columns)
 READ_AHEAD = 64
 

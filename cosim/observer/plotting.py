@@ -31,11 +31,12 @@ import signal
 import struct
 import sys
 import threading
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from .. import config
-from .postprocess import call_hook
 from ..algorithm.signals import signal_name
+from .postprocess import call_hook
 
 __all__ = ["Plotter", "start"]
 

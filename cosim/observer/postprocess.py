@@ -10,7 +10,8 @@ reports itself (:data:`RESERVED_METRICS`): a hook cannot overwrite a run's statu
 from __future__ import annotations
 
 import inspect
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 __all__ = ["RESERVED_METRICS", "accepted_kwargs", "call_hook"]
 

@@ -10,14 +10,15 @@ point (:class:`~cosim.algorithm.schedule.Phase`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from ctypes import c_size_t, c_uint
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..algorithm.timegrid import clean_time
 from ..fmi.instance import CTYPE, GET, KIND, Instance
 from ..fmi.status import DIVERGED, ERROR, FMI2_WARNING, Stop, failure
-from ..algorithm.timegrid import clean_time
 
 __all__ = ["RecordRead", "Recorder", "RowView", "StopCondition"]
 

@@ -36,16 +36,28 @@ The package, one module per job (this module gathers their public names):
 
 from __future__ import annotations
 
-from .edits import (apply_option, apply_set, option_names, parse_value,  # noqa: F401
-                    set_algorithm, set_step, set_times, set_value, variant_rank)
-from .hooks import (allow_data_file_hooks, check_data_file_hooks,  # noqa: F401
-                    data_file_hooks_allowed, hook_fields, load_hook)
-from .model import (Connection, FmuConfig, OptionSpec, Scenario, is_multiple,  # noqa: F401
-                    split_name)
+from .edits import (  # noqa: F401
+                    apply_option,
+                    apply_set,
+                    option_names,
+                    parse_value,
+                    set_algorithm,
+                    set_step,
+                    set_times,
+                    set_value,
+                    variant_rank,
+)
+from .hooks import (  # noqa: F401
+                    allow_data_file_hooks,
+                    check_data_file_hooks,
+                    data_file_hooks_allowed,
+                    hook_fields,
+                    load_hook,
+)
+from .model import Connection, FmuConfig, OptionSpec, Scenario, is_multiple, split_name  # noqa: F401
 from .modeldesc import check_binary, missing_fmus, read_model  # noqa: F401
 from .read import from_dict, load, parse_toml, read_toml  # noqa: F401
-from .schema import (ALGORITHMS, ALL_OUTPUTS, OPTION_SIMULATION_FIELDS,  # noqa: F401
-                     STEP_RTOL, ScenarioError)
+from .schema import ALGORITHMS, ALL_OUTPUTS, OPTION_SIMULATION_FIELDS, STEP_RTOL, ScenarioError  # noqa: F401
 from .structure import check  # noqa: F401
 from .validate import use_fmi_version, validate, variables_of  # noqa: F401
 

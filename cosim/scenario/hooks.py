@@ -9,12 +9,11 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from .model import Scenario, _resolve
 from .schema import ScenarioError
-
 
 #: whether the hooks a data file (an SSP or SSD) names may run: set from the command line's
 #: ``--allow-hooks`` (:func:`allow_data_file_hooks`); a scenario TOML's hooks always run

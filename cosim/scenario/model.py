@@ -127,7 +127,7 @@ class Scenario:
     def effective_order(self) -> list[str]:
         return list(self.order) if self.order else list(self.fmus)
 
-    def copy(self) -> "Scenario":
+    def copy(self) -> Scenario:
         """A deep copy. Through pickle, 2.5x faster than copy.deepcopy on this plain data (a
         sweep copies the base scenario once per run); deepcopy if something is unpicklable."""
         try:

@@ -10,8 +10,7 @@ import functools
 from pathlib import Path
 
 from .model import Scenario
-from .schema import ScenarioError
-from .schema import repeated
+from .schema import ScenarioError, repeated
 
 
 def _file_key(path: Path) -> tuple:

@@ -12,8 +12,8 @@ keyword arguments are plain values. The refusals name the command-line options (
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from . import Scenario, ScenarioError
 

@@ -14,8 +14,27 @@ from ..ssp.read import read_system
 from .coupling import read_coupling
 from .hooks import check_data_file_hooks
 from .model import Connection, FmuConfig, OptionSpec, Scenario, _resolve, split_name
-from .schema import ALGORITHMS, ALL_OUTPUTS, BUILD_KEYS, CONN_KEYS, FMU_KEYS, INSTANCE_RE, OPTION_KEYS, OPTION_SIMULATION_FIELDS, POST_KEYS, RECORD_KEYS, SIM_KEYS, TOP_KEYS, VALUE_TYPES, Checker, ScenarioError
-from .schema import fmt as _fmt, repeated, suggest as _suggest, type_name as _type_name
+from .schema import (
+    ALGORITHMS,
+    ALL_OUTPUTS,
+    BUILD_KEYS,
+    CONN_KEYS,
+    FMU_KEYS,
+    INSTANCE_RE,
+    OPTION_KEYS,
+    OPTION_SIMULATION_FIELDS,
+    POST_KEYS,
+    RECORD_KEYS,
+    SIM_KEYS,
+    TOP_KEYS,
+    VALUE_TYPES,
+    Checker,
+    ScenarioError,
+    repeated,
+)
+from .schema import fmt as _fmt
+from .schema import suggest as _suggest
+from .schema import type_name as _type_name
 from .structure import check
 
 

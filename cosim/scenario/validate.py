@@ -12,9 +12,10 @@ from typing import Any
 from .model import Scenario, split_name
 from .modeldesc import check_binary, read_model
 from .schema import ALL_OUTPUTS, Checker, ScenarioError
-from .schema import fmt as _fmt, suggest as _suggest, type_name as _type_name
+from .schema import fmt as _fmt
+from .schema import suggest as _suggest
+from .schema import type_name as _type_name
 from .structure import check
-
 
 _SETTABLE_CAUSALITIES = ("parameter", "input")
 
@@ -32,7 +33,7 @@ _FMI2_TYPE = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "UInt32"
               "Int16": "Integer", "UInt16": "Integer", "Int8": "Integer", "UInt8": "Integer"}
 
 
-def use_fmi_version(s: "Scenario", version: int) -> None:
+def use_fmi_version(s: Scenario, version: int) -> None:
     """Run the FMI 3.0 builds of the scenario's FMUs (``version`` 3): every FMU path inside
     ``[build] output_dir`` moves to the same file name in ``[build] output_dir_fmi3``, and the
     build hook is asked for FMI 3.0 FMUs there. Raises ScenarioError."""

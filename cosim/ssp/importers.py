@@ -15,9 +15,9 @@ import os
 import sys
 import tempfile
 import time as _time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -193,9 +193,9 @@ def run_libcosim(system, names: Iterable[str], *, stop_time: float | None = None
 
     ``wall_time_s`` covers loading, initialisation, stepping and teardown (like
     ``RunResult.wall_time_s`` of our master); ``step_time_s`` the ``simulate_until`` call."""
+    from libcosimpy._internal import get_last_error_message
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy._internal import get_last_error_message
 
     t0, t1, h = _libcosim_experiment(system, stop_time, step_size)
     names = list(names)
@@ -290,8 +290,8 @@ def _libcosim_series(execution, observer, names: list[str]) -> list[tuple[int, i
 
 
 def _libcosim_execution_from_ssp(ssp, step_size: float | None):
-    from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy._internal import get_last_error_message
+    from libcosimpy.CosimExecution import CosimExecution
 
     try:
         if step_size is None:
@@ -303,9 +303,9 @@ def _libcosim_execution_from_ssp(ssp, step_size: float | None):
 
 def _libcosim_execution_from_scenario(s):
     """The scenario built with libcosim's API: slaves, initial values, connections."""
+    from libcosimpy._internal import get_last_error_message
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
-    from libcosimpy._internal import get_last_error_message
 
     if not s._models:
         raise ValueError("the scenario must be validated first (cosim.scenario.validate)")
@@ -372,8 +372,8 @@ def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
     which drops a sample."""
     from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
 
-    from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy._internal import libcosimc, wrap_function
+    from libcosimpy.CosimObserver import CosimObserver
 
     values = np.full((n, len(refs)), np.nan)
     times = np.full(n, -1, dtype=np.int64)

@@ -45,8 +45,14 @@ from typing import Any
 from ..scenario.datafiles import check_zip, open_regular
 from ..scenario.limits import xml_double, xml_integer
 from ..scenario.schema import ALL_OUTPUTS, ScenarioError
-from . import ANNOTATION_TYPE, ANNOTATION_TYPES, FMU_TYPES, OSP_ANNOTATION_TYPE, \
-    PARAMETER_TYPES, SSD_NAME
+from . import (
+    ANNOTATION_TYPE,
+    ANNOTATION_TYPES,
+    FMU_TYPES,
+    OSP_ANNOTATION_TYPE,
+    PARAMETER_TYPES,
+    SSD_NAME,
+)
 
 __all__ = ["Binding", "extract_ssp", "read_ssd", "read_system", "to_dict",
            "read_parameter_bindings", "default_experiment"]
@@ -432,7 +438,7 @@ def _default_base_step(fmus: dict, root_dir: Path, source: str) -> float:
     from fmpy import read_model_description
 
     steps = []
-    for name, spec in fmus.items():
+    for spec in fmus.values():
         fmu = root_dir / spec["path"]
         if not fmu.is_file():  # refused by the validation (a FIFO would block the reader)
             continue

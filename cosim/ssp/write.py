@@ -41,14 +41,15 @@ import os
 import re
 import tempfile
 import zipfile
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
 from ..config import VERSION
 from ..scenario import variables_of
-from . import ANNOTATION_TYPE, FMU_TYPE, NS, OSP_ANNOTATION_TYPE, SSD_NAME, qualified as _q
+from . import ANNOTATION_TYPE, FMU_TYPE, NS, OSP_ANNOTATION_TYPE, SSD_NAME
+from . import qualified as _q
 
 __all__ = ["ExportError", "export", "build_ssd"]
 
@@ -160,7 +161,7 @@ def build_ssd(s, *, parameters: str = "ssv", name: str | None = None
     root = ET.Element(_q("ssd:SystemStructureDescription"), {
         "version": "1.0", "name": system_name,
         "generationTool": f"biglide-cosim {VERSION} (cosim export-ssp)",
-        "generationDateAndTime": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "generationDateAndTime": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
     })
     system = _sub(root, "ssd:System", name=system_name, description=s.description or None)
     units_used, ssv_files = _components(_sub(system, "ssd:Elements"), s, members, parameters)

@@ -39,8 +39,17 @@ The command line ``cosim sweep`` is the application's (:mod:`cosim.app.sweep`).
 from .analysis import convergence_analysis, make_plots  # noqa: F401
 from .execution import sweep  # noqa: F401
 from .isolation import execute_run  # noqa: F401
-from .journal import (JOURNAL, OUTPUT_FILES, PLOTS_DIR, SIGNALS_DIR, SWEEP_CSV,  # noqa: F401
-                      SWEEP_PARQUET, finished_rows, read_journal, write_tables)
+from .journal import (  # noqa: F401
+                      JOURNAL,
+                      OUTPUT_FILES,
+                      PLOTS_DIR,
+                      SIGNALS_DIR,
+                      SWEEP_CSV,
+                      SWEEP_PARQUET,
+                      finished_rows,
+                      read_journal,
+                      write_tables,
+)
 from .task import make_task, run_in_process, signal_metric  # noqa: F401
 
 __all__ = ["execute_run", "run_in_process", "sweep", "read_journal",

@@ -17,15 +17,28 @@ import time
 from pathlib import Path
 
 from .. import config
-from ..scenario.checks import check_output_dir, check_output_files
 from ..observer.locks import locked
 from ..scenario import ScenarioError
+from ..scenario.checks import check_output_dir, check_output_files
 from .analysis import convergence_analysis, make_plots
 from .isolation import execute_run
-from .journal import (FAILED, JOURNAL, PLOTS_DIR, RUN_STATUSES, SIGNALS_DIR, Journal,
-                      atomic_write, end_fragment, finished_rows, prepare_output, read_journal,
-                      write_tables)
-from .journal import MANIFEST, SWEEP_CSV, SWEEP_PARQUET
+from .journal import (
+    FAILED,
+    JOURNAL,
+    MANIFEST,
+    PLOTS_DIR,
+    RUN_STATUSES,
+    SIGNALS_DIR,
+    SWEEP_CSV,
+    SWEEP_PARQUET,
+    Journal,
+    atomic_write,
+    end_fragment,
+    finished_rows,
+    prepare_output,
+    read_journal,
+    write_tables,
+)
 from .study import Study, StudyError
 from .task import make_task
 
@@ -257,9 +270,9 @@ class _Flight:
     submitting more (in batches) and again (after a worker died)."""
 
     def __init__(self, tasks: list[dict], client, window: int | None):
-        from distributed import as_completed
-
         import importlib
+
+        from distributed import as_completed
 
         # by reference (the workers import it), also when started as python -m cosim.sweep
         self.fn = importlib.import_module("cosim.sweep.isolation").execute_runs

@@ -17,8 +17,9 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from ..scenario.datafiles import open_regular
 from ..scenario.schema import ScenarioError

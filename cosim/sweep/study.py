@@ -52,10 +52,13 @@ from pathlib import Path
 from typing import Any
 
 from .. import scenario as sc
-from ..scenario.datafiles import open_regular
 from ..scenario import Scenario, ScenarioError
-from ..scenario.schema import VALUE_TYPES as _VALUE_TYPES, Checker
-from ..scenario.schema import fmt as _fmt, suggest as _suggest, type_name as _tname
+from ..scenario.datafiles import open_regular
+from ..scenario.schema import VALUE_TYPES as _VALUE_TYPES
+from ..scenario.schema import Checker
+from ..scenario.schema import fmt as _fmt
+from ..scenario.schema import suggest as _suggest
+from ..scenario.schema import type_name as _tname
 
 __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
            "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]

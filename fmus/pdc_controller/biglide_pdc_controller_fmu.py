@@ -26,12 +26,24 @@ from typing import NamedTuple
 
 from biglide.control import PdcController, PdcOutput
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
-from biglide.pdc_design import (DEFAULT_OMEGA, DESIGN_CODES, EMBEDDED_OMEGAS, GAINS_FILE, embedded_gains,
-                                objective_of_code)
+from biglide.pdc_design import (
+    DEFAULT_OMEGA,
+    DESIGN_CODES,
+    EMBEDDED_OMEGAS,
+    GAINS_FILE,
+    embedded_gains,
+    objective_of_code,
+)
 from biglide_fmu_support import FAULT_CODE, inp, out, par
-from biglide_fmu_support.controller import (MEASUREMENT_AND_REFERENCE, NOMINAL_MODEL_NAMES as _MODEL,
-                                             PLANT_COMMAND_START, ControllerFmu, law_output as _o, law_row,
-                                             nominal_model_params)
+from biglide_fmu_support.controller import (
+    MEASUREMENT_AND_REFERENCE,
+    PLANT_COMMAND_START,
+    ControllerFmu,
+    law_row,
+    nominal_model_params,
+)
+from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL
+from biglide_fmu_support.controller import law_output as _o
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
            "Gamma1_prev", "Gamma2_prev")

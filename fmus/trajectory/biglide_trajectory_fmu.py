@@ -7,8 +7,14 @@ a step), exact analytic derivatives, and depend on no input. Parameters are vali
 The module name ``biglide_trajectory_fmu`` is unique among the project's FMUs.
 """
 
-from biglide.trajectory import (DEFAULT_CENTRE, DEFAULT_PERIOD, DEFAULT_RADIUS, CircleTrajectory, TrajectoryClock,
-                                TrajectoryPoint)
+from biglide.trajectory import (
+    DEFAULT_CENTRE,
+    DEFAULT_PERIOD,
+    DEFAULT_RADIUS,
+    CircleTrajectory,
+    TrajectoryClock,
+    TrajectoryPoint,
+)
 from biglide_fmu_support import FAULT_CODE, FmuAdapter, out, par
 from biglide_fmu_support.controller import default_experiment
 

@@ -42,9 +42,10 @@ import os
 import re
 import traceback
 from abc import abstractmethod
+from collections.abc import Callable
 from enum import IntEnum
 from operator import attrgetter
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status

@@ -32,13 +32,14 @@ try:
 except ImportError:  # no Cython: the declarations are no-ops
     from biglide import cython_shim as cython
 
+from pythonfmu import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
 from biglide.control import ControllerError
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2
 from biglide.parameters import NOMINAL, Parameters, controller_model
 from biglide.plant import STROKE_MARGIN
 from biglide.trajectory import CircleTrajectory
-from pythonfmu import DefaultExperiment
-from pythonfmu.enums import Fmi2Status
 
 from .adapter import FmuAdapter, inp
 
