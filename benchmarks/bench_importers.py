@@ -49,8 +49,7 @@ def _paper_or_stand_in(tmp: Path):
 
 def bench_importers(quick: bool = False) -> dict:
     from cosim import scenario
-    from cosim.ssp import importers
-    from cosim.ssp import write as ssp_write
+    from cosim.ssp import importers, write as ssp_write
 
     reps = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="bench-importers-") as tmp:

@@ -40,13 +40,13 @@ else:
 
 from .dynamics import (
     RigidBody,
+    energy as rigid_energy,
     holding_forces,
     joint_accelerations,
     joint_mass_matrix,
     leg_forces,
     linkage_body,
 )
-from .dynamics import energy as rigid_energy
 from .kinematics import (
     WORKSPACE_Q1,
     WORKSPACE_Q2,

@@ -31,8 +31,7 @@ import pytest
 
 import cosim
 from cosim import scenario
-from cosim.ssp import importers
-from cosim.ssp import write as ssp_write
+from cosim.ssp import importers, write as ssp_write
 from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.test_ssp_export import REPO_SCENARIOS, TOL, fmus, max_abs_diff, system  # noqa: F401
 

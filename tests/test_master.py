@@ -361,8 +361,12 @@ def test_determinism(write_scenario):
     assert r1.time.tobytes() == r2.time.tobytes()
 
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+from hypothesis import (  # noqa: E402
+    HealthCheck,
+    given,
+    settings,
+    strategies as st,  # noqa: E402
+)
 
 
 @settings(max_examples=25, deadline=None, derandomize=True,

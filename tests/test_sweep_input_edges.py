@@ -16,9 +16,7 @@ from pathlib import Path
 import pytest
 
 from cosim.app import sweep as cli
-from cosim.sweep import execution as ex
-from cosim.sweep import journal as jn
-from cosim.sweep import study as st
+from cosim.sweep import execution as ex, journal as jn, study as st
 
 REPO = Path(__file__).resolve().parents[1]
 COSIM = str(REPO / ".venv" / "bin" / "cosim")

@@ -126,8 +126,7 @@ def stiff_fmu3(tmp_path_factory) -> Path:
 def test_waveform_and_rollback_with_fmi3_fmus(stiff_fmu, stiff_fmu3):  # noqa: F811
     """The FMU-state calls behind waveform iteration and step rejection work with FMI 3.0 FMUs
     (fmi3GetFMUState/fmi3SetFMUState): the same rows as with the FMI 2.0 build."""
-    from tests.test_rollback import RETRY
-    from tests.test_rollback import scenario as rollback_scenario
+    from tests.test_rollback import RETRY, scenario as rollback_scenario
 
     for fmu_pair in ((stiff_fmu, stiff_fmu3),):
         r2 = cosim.run(system(fmu_pair[0], 0.01, "jacobi", True, WAVEFORM))

@@ -16,8 +16,7 @@ from typing import Any
 
 from ..config import VERSION
 from . import robot
-from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from .exit_status import Fail as _Fail
+from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Fail as _Fail
 from .robot import DEFAULT_SCENARIO, REPO
 
 PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {

@@ -13,8 +13,7 @@ from typing import Any
 
 from .model import Scenario, _resolve, split_name
 from .read import from_dict, load, parse_toml
-from .schema import VALUE_TYPES, ScenarioError
-from .schema import suggest as _suggest
+from .schema import VALUE_TYPES, ScenarioError, suggest as _suggest
 from .structure import check
 
 

@@ -235,8 +235,7 @@ def _apply_run_edits(s: Scenario, begin_time: float | None, duration: float | No
                      algorithm: str | None, record_interval: float | None,
                      coupling: str | None, step_control: str | None) -> None:
     """The times [s], the algorithm, the record interval [s] and the coupling, in place."""
-    from . import check as check_scenario
-    from . import set_algorithm, set_times
+    from . import check as check_scenario, set_algorithm, set_times
 
     set_times(s, begin_time, duration)
     if algorithm:

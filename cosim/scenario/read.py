@@ -30,11 +30,11 @@ from .schema import (
     VALUE_TYPES,
     Checker,
     ScenarioError,
+    fmt as _fmt,
     repeated,
+    suggest as _suggest,
+    type_name as _type_name,
 )
-from .schema import fmt as _fmt
-from .schema import suggest as _suggest
-from .schema import type_name as _type_name
 from .structure import check
 
 

@@ -6,9 +6,7 @@ Part of :mod:`cosim.scenario`, which gathers the public names.
 from __future__ import annotations
 
 from .model import Scenario, is_multiple, split_name
-from .schema import ALGORITHMS, ALL_OUTPUTS, Checker
-from .schema import fmt as _fmt
-from .schema import suggest as _suggest
+from .schema import ALGORITHMS, ALL_OUTPUTS, Checker, fmt as _fmt, suggest as _suggest
 
 
 def check(s: Scenario) -> None:

@@ -11,10 +11,14 @@ from typing import Any
 
 from .model import Scenario, split_name
 from .modeldesc import check_binary, read_model
-from .schema import ALL_OUTPUTS, Checker, ScenarioError
-from .schema import fmt as _fmt
-from .schema import suggest as _suggest
-from .schema import type_name as _type_name
+from .schema import (
+    ALL_OUTPUTS,
+    Checker,
+    ScenarioError,
+    fmt as _fmt,
+    suggest as _suggest,
+    type_name as _type_name,
+)
 from .structure import check
 
 _SETTABLE_CAUSALITIES = ("parameter", "input")

@@ -48,8 +48,7 @@ from xml.etree import ElementTree as ET
 
 from ..config import VERSION
 from ..scenario import variables_of
-from . import ANNOTATION_TYPE, FMU_TYPE, NS, OSP_ANNOTATION_TYPE, SSD_NAME
-from . import qualified as _q
+from . import ANNOTATION_TYPE, FMU_TYPE, NS, OSP_ANNOTATION_TYPE, SSD_NAME, qualified as _q
 
 __all__ = ["ExportError", "export", "build_ssd"]
 

@@ -54,11 +54,13 @@ from typing import Any
 from .. import scenario as sc
 from ..scenario import Scenario, ScenarioError
 from ..scenario.datafiles import open_regular
-from ..scenario.schema import VALUE_TYPES as _VALUE_TYPES
-from ..scenario.schema import Checker
-from ..scenario.schema import fmt as _fmt
-from ..scenario.schema import suggest as _suggest
-from ..scenario.schema import type_name as _tname
+from ..scenario.schema import (
+    VALUE_TYPES as _VALUE_TYPES,
+    Checker,
+    fmt as _fmt,
+    suggest as _suggest,
+    type_name as _tname,
+)
 
 __all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
            "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]

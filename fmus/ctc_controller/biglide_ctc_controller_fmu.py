@@ -16,12 +16,12 @@ from biglide.pdc_design import DEFAULT_OMEGA
 from biglide_fmu_support import FAULT_CODE, out, par
 from biglide_fmu_support.controller import (
     MEASUREMENT_AND_REFERENCE,
+    NOMINAL_MODEL_NAMES as _MODEL,
     ControllerFmu,
     law_output,
     law_row,
     nominal_model_params,
 )
-from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 _SPECS = {s.name: s for s in PARAMETER_SPECS}

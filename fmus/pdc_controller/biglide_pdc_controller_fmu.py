@@ -37,13 +37,13 @@ from biglide.pdc_design import (
 from biglide_fmu_support import FAULT_CODE, inp, out, par
 from biglide_fmu_support.controller import (
     MEASUREMENT_AND_REFERENCE,
+    NOMINAL_MODEL_NAMES as _MODEL,
     PLANT_COMMAND_START,
     ControllerFmu,
+    law_output as _o,
     law_row,
     nominal_model_params,
 )
-from biglide_fmu_support.controller import NOMINAL_MODEL_NAMES as _MODEL
-from biglide_fmu_support.controller import law_output as _o
 
 _INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
            "Gamma1_prev", "Gamma2_prev")
