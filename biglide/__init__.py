@@ -9,7 +9,7 @@ package at the first import makes every later FMU independent of that folder. (D
 read by each FMU from its own resources.) Only standard-library modules are imported here.
 """
 
-from . import (  # noqa: F401  # noqa: F401
+from . import (  # noqa: F401  (imported for their side effect, see above)
     control,
     dynamics,
     kinematics,

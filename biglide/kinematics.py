@@ -44,7 +44,15 @@ class KinematicsError(ValueError):
 
 
 def C(a: float, y: float) -> float:
-    """C(y) = sqrt(a^2 - y^2) [m] (eq. 2): half the slider spacing."""
+    """C(y) = sqrt(a^2 - y^2) [m] (eq. 2): half the slider spacing.
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    y : float
+        End-effector height above the rail [m].
+    """
     d = a * a - y * y
     if d <= 0.0:
         raise KinematicsError(f"y={y!r} m: |y| must be < a={a!r} m (leg fully stretched)")
@@ -56,6 +64,13 @@ def inverse_kinematics(a: float, x: float, y: float) -> tuple[float, float]:
 
     Raises KinematicsError if y is not in (0, a) (outside the reachable set of this assembly
     mode, or at one of its singularities y = 0 and y = a).
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    x, y : float
+        End-effector position [m].
     """
     if not (math.isfinite(x) and math.isfinite(y)):
         raise KinematicsError(f"X=({x!r}, {y!r}) m: coordinates must be finite")
@@ -73,6 +88,13 @@ def forward_kinematics(a: float, q1: float, q2: float) -> tuple[float, float]:
 
     Raises KinematicsError if the sliders are too far apart (q2 - q1 >= 2a: unreachable) or not
     in order (q2 - q1 <= 0: the other assembly mode / the y = a singularity).
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    q1, q2 : float
+        Slider positions on the rail [m].
     """
     if not (math.isfinite(q1) and math.isfinite(q2)):
         raise KinematicsError(f"q=({q1!r}, {q2!r}) m: coordinates must be finite")
@@ -88,26 +110,64 @@ def forward_kinematics(a: float, q1: float, q2: float) -> tuple[float, float]:
 def jacobians(q1: float, q2: float, x: float, y: float):
     """J_x and J_q of eq. 4, with J_x Xdot = J_q qdot.
 
-    Returns ``((jx11, jx12, jx21, jx22), (jq1, jq2))``: J_x = [[x - q1, y], [x - q2, y]] [m] and
-    J_q = diag(x - q1, x - q2) [m].
+    Parameters
+    ----------
+    q1, q2 : float
+        Slider positions on the rail [m].
+    x, y : float
+        End-effector position [m].
+
+    Returns
+    -------
+    tuple
+        ``((jx11, jx12, jx21, jx22), (jq1, jq2))``: J_x = [[x - q1, y], [x - q2, y]] [m] and
+        J_q = diag(x - q1, x - q2) [m].
     """
     return (x - q1, y, x - q2, y), (x - q1, x - q2)
 
 
 def passive_angles(a: float, x: float, y: float) -> tuple[float, float]:
-    """theta = mu(X) [rad]: theta1 = atan2(y, C), theta2 = pi - theta1 (corrected eq. 7)."""
+    """theta = mu(X) [rad]: theta1 = atan2(y, C), theta2 = pi - theta1 (corrected eq. 7).
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    x, y : float
+        End-effector position [m].
+    """
     th1 = math.atan2(y, C(a, y))
     return th1, math.pi - th1
 
 
 def passive_rates(a: float, y: float, dy: float) -> tuple[float, float]:
-    """theta_dot = K_x(X) X_dot = (dy / C, -dy / C) [rad/s] (eq. 8)."""
+    """theta_dot = K_x(X) X_dot = (dy / C, -dy / C) [rad/s] (eq. 8).
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    y : float
+        End-effector height [m].
+    dy : float
+        End-effector vertical velocity [m/s].
+    """
     w = dy / C(a, y)
     return w, -w
 
 
 def operational_velocities(q1: float, q2: float, x: float, y: float, dq1: float, dq2: float):
-    """X_dot = J_x^-1 J_q q_dot [m/s] (eq. 4)."""
+    """X_dot = J_x^-1 J_q q_dot [m/s] (eq. 4).
+
+    Parameters
+    ----------
+    q1, q2 : float
+        Slider positions on the rail [m].
+    x, y : float
+        End-effector position [m].
+    dq1, dq2 : float
+        Slider velocities [m/s].
+    """
     c1, c2 = x - q1, x - q2
     # J_x = [[c1, y], [c2, y]]: det = y (c1 - c2)
     det = y * (c1 - c2)
@@ -116,7 +176,17 @@ def operational_velocities(q1: float, q2: float, x: float, y: float, dq1: float,
 
 
 def joint_velocities(q1: float, q2: float, x: float, y: float, dx: float, dy: float):
-    """q_dot = J_q^-1 J_x X_dot [m/s] (eq. 4)."""
+    """q_dot = J_q^-1 J_x X_dot [m/s] (eq. 4).
+
+    Parameters
+    ----------
+    q1, q2 : float
+        Slider positions on the rail [m].
+    x, y : float
+        End-effector position [m].
+    dx, dy : float
+        End-effector velocity [m/s].
+    """
     c1, c2 = x - q1, x - q2
     return dx + y * dy / c1, dx + y * dy / c2
 
@@ -128,6 +198,13 @@ def singularity_distance(a: float, q1: float, q2: float) -> float:
     singular, a parallel/type-2 singularity) and y = a (legs vertical, q1 = q2: J_q singular, a
     serial/type-1 singularity). The measure is min(y, a - y) with y from eq. 3; it is negative
     when the configuration is unreachable (|q2 - q1| > 2a) or in the other assembly mode.
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    q1, q2 : float
+        Slider positions on the rail [m].
     """
     c = 0.5 * (q2 - q1)
     if abs(c) >= a:
@@ -139,17 +216,35 @@ def singularity_distance(a: float, q1: float, q2: float) -> float:
 
 
 def in_workspace(q1: float, q2: float) -> bool:
-    """True when q lies in the paper's workspace box."""
+    """True when q lies in the paper's workspace box.
+
+    Parameters
+    ----------
+    q1, q2 : float
+        Slider positions on the rail [m].
+    """
     return WORKSPACE_Q1[0] <= q1 <= WORKSPACE_Q1[1] and WORKSPACE_Q2[0] <= q2 <= WORKSPACE_Q2[1]
 
 
 def check_workspace(q1: float, q2: float) -> None:
-    """Raise KinematicsError naming the coordinate if q is outside the paper's workspace box."""
+    """Raise KinematicsError naming the coordinate if q is outside the paper's workspace box.
+
+    Parameters
+    ----------
+    q1, q2 : float
+        Slider positions on the rail [m].
+    """
     for name, v, (lo, hi) in (("q1", q1, WORKSPACE_Q1), ("q2", q2, WORKSPACE_Q2)):
         if not (lo <= v <= hi):
             raise KinematicsError(f"{name}={v!r} m: allowed range is [{lo}, {hi}] m (workspace box)")
 
 
 def workspace_centre(a: float) -> tuple[float, float]:
-    """End-effector position at the centre of the workspace box, FK(72 mm, 147 mm) [m]."""
+    """End-effector position at the centre of the workspace box, FK(72 mm, 147 mm) [m].
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    """
     return forward_kinematics(a, 0.5 * sum(WORKSPACE_Q1), 0.5 * sum(WORKSPACE_Q2))

@@ -1,0 +1,129 @@
+"""Every public function and class of the public API has a numpydoc docstring.
+
+In the manner of python-control's ``control/tests/docstrings_test.py``: the public API is
+``cosim.__all__`` and the public modules of ``biglide`` (and the modules ``cosim.__all__``'s names
+come from); a public name is one without a leading underscore, defined in the module itself.
+Two rules:
+
+* weak, everywhere: a docstring exists;
+* strong, on :data:`STRONG`: the docstring parses as numpydoc and, for a function (or a class's
+  ``__init__`` / public method) with parameters, has a ``Parameters`` section naming each of
+  them (``*args`` and ``**kwargs`` included, as ``*args`` / ``**kwargs``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import warnings
+
+import pytest
+from numpydoc.docscrape import NumpyDocString
+
+import cosim
+
+#: public modules whose names are checked by the weak rule
+PUBLIC_MODULES = sorted({
+    "biglide.control", "biglide.dynamics", "biglide.kinematics", "biglide.lmi", "biglide.metrics",
+    "biglide.parameters", "biglide.pdc_design", "biglide.plant", "biglide.plots",
+    "biglide.stability", "biglide.trajectory", "biglide.ts_model",
+    *cosim._WHERE.values(),
+})
+
+#: modules held to the strong rule (numpydoc sections naming every parameter)
+STRONG = [
+    "biglide.kinematics",
+]
+
+
+def _public(module_name):
+    """(qualified name, object) of the public functions and classes defined in a module, with
+    the public methods of those classes."""
+    mod = importlib.import_module(module_name)
+    names = getattr(mod, "__all__", None) or [n for n in vars(mod) if not n.startswith("_")]
+    for name in sorted(names):
+        obj = getattr(mod, name)
+        if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+            continue
+        if getattr(obj, "__module__", None) != module_name:
+            continue  # imported from elsewhere: checked where it is defined
+        yield f"{module_name}.{name}", obj
+        if inspect.isclass(obj):
+            for mname, meth in vars(obj).items():
+                if mname.startswith("_") or not inspect.isfunction(meth):
+                    continue
+                yield f"{module_name}.{name}.{mname}", meth
+
+
+def _cosim_api():
+    """The objects of ``cosim.__all__`` (functions and classes)."""
+    for name in cosim.__all__:
+        obj = getattr(cosim, name)
+        if inspect.isfunction(obj) or inspect.isclass(obj):
+            yield f"cosim.{name}", obj
+
+
+def _parameters(obj):
+    """The parameter names a docstring must name (``self``/``cls`` left out)."""
+    target = obj.__init__ if inspect.isclass(obj) else obj
+    if not inspect.isfunction(target):  # a constructor inherited from a builtin (an exception)
+        return []
+    try:
+        sig = inspect.signature(target)
+    except (TypeError, ValueError):  # a builtin or compiled callable without a signature
+        return []
+    out = []
+    for p in sig.parameters.values():
+        if p.name in ("self", "cls"):
+            continue
+        prefix = {p.VAR_POSITIONAL: "*", p.VAR_KEYWORD: "**"}.get(p.kind, "")
+        out.append(prefix + p.name)
+    return out
+
+
+def _documented(doc):
+    """The names of a numpydoc docstring's Parameters and Other Parameters sections."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an unknown section or a malformed one fails
+        parsed = NumpyDocString(doc)
+    names = set()
+    for section in ("Parameters", "Other Parameters"):
+        for p in parsed[section]:
+            for n in p.name.split(","):
+                names.add(n.strip())
+    return names
+
+
+WEAK_CASES = sorted({name: obj for m in PUBLIC_MODULES for name, obj in _public(m)}.items())
+WEAK_CASES += sorted(dict(_cosim_api()).items())
+STRONG_CASES = [(n, o) for m in STRONG for n, o in _public(m)]
+
+
+@pytest.mark.parametrize(("name", "obj"), WEAK_CASES, ids=[n for n, _ in WEAK_CASES])
+def test_public_name_has_a_docstring(name, obj):
+    assert inspect.getdoc(obj), f"{name} has no docstring"
+
+
+@pytest.mark.parametrize(("name", "obj"), STRONG_CASES, ids=[n for n, _ in STRONG_CASES])
+def test_numpydoc_names_every_parameter(name, obj):
+    doc = inspect.getdoc(obj) or ""
+    assert doc, f"{name} has no docstring"
+    # a class documents its constructor's parameters in its own docstring (numpydoc's rule),
+    # or in __init__'s
+    if inspect.isclass(obj) and inspect.isfunction(obj.__init__):
+        doc = doc + "\n\n" + (inspect.getdoc(obj.__init__) or "") if "Parameters" not in doc \
+            else doc
+    params = _parameters(obj)
+    if not params:
+        return
+    documented = _documented(doc)
+    missing = [p for p in params if p not in documented]
+    assert not missing, f"{name}: parameters not in its numpydoc Parameters section: {missing}"
+    # a name the signature does not have: a stale entry, or prose numpydoc read as a parameter
+    extra = sorted(documented - set(params))
+    assert not extra, f"{name}: its Parameters section names what it does not take: {extra}"
+
+
+def test_the_cases_are_not_empty():
+    # a broken collection (an import renamed) must not pass by checking nothing
+    assert len(WEAK_CASES) > 50 and len(STRONG_CASES) > 5
