@@ -179,6 +179,7 @@ class PdcController:
         self.reset()
 
     def reset(self) -> None:
+        """Back to the initial state: integral states, time and premise violations zero."""
         self.xi1 = 0.0
         self.xi2 = 0.0
         self.started = self.mode != "paper"
@@ -186,9 +187,11 @@ class PdcController:
         self.t = 0.0
 
     def get_state(self) -> tuple:
+        """The state ``(t [s], xi1, xi2 [m*s], started, violations)``, for :meth:`set_state`."""
         return (self.t, self.xi1, self.xi2, bool(self.started), int(self.violations))
 
     def set_state(self, state) -> None:
+        """Restore a state from :meth:`get_state`."""
         t, xi1, xi2, started, violations = state
         self.t, self.xi1, self.xi2 = float(t), float(xi1), float(xi2)
         self.started, self.violations = bool(started), int(violations)
@@ -387,14 +390,17 @@ class CtcController:
         self.reset()
 
     def reset(self) -> None:
+        """Back to the initial state: integral states and time zero."""
         self.z1 = 0.0
         self.z2 = 0.0
         self.t = 0.0
 
     def get_state(self) -> tuple:
+        """The state ``(t [s], z1, z2 [m*s])``, for :meth:`set_state`."""
         return (self.t, self.z1, self.z2)
 
     def set_state(self, state) -> None:
+        """Restore a state from :meth:`get_state`."""
         self.t, self.z1, self.z2 = (float(v) for v in state)
 
     def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref) -> CtcOutput:
@@ -470,6 +476,8 @@ class CtcController:
         return CtcCommand(np.array((out.Gamma1, out.Gamma2)), out)
 
     def commit(self, h: float, out: CtcOutput) -> None:
+        """Advance the integral states by one step of ``h`` [s] with the output ``out`` of
+        :meth:`compute` (anti-windup: no integration while a saturated force pushes further)."""
         d1, d2 = out.e1, out.e2
         if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (out.saturated2 and out.dG2 * out.Gamma2 > 0):
             d1 = d2 = 0.0

@@ -127,6 +127,7 @@ class Parameters:
         return replace(self, delta_m=0.0)
 
     def as_dict(self) -> dict[str, float]:
+        """The parameters by field name, as floats (SI units)."""
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}
 
 

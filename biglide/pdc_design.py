@@ -100,6 +100,7 @@ class PdcDesignSpec:
     params: dict = field(default_factory=lambda: NOMINAL.nominal().as_dict())
 
     def validate(self) -> None:
+        """Raise ValueError naming the first field outside its allowed values."""
         def bad(name, value, allowed):
             raise ValueError(f"PDC design parameter {name}={value!r}: allowed: {allowed}")
         for name in ("omega", "e_max", "eps", "qdot_max", "Gamma_max"):
@@ -122,6 +123,7 @@ class PdcDesignSpec:
         Parameters(**self.params)
 
     def as_dict(self) -> dict:
+        """The specification as JSON-ready data (tuples as lists)."""
         d = asdict(self)
         if d["lambda_bounds"] is not None:
             d["lambda_bounds"] = list(d["lambda_bounds"])
@@ -641,6 +643,7 @@ def build_embedded_gains(omegas=EMBEDDED_OMEGAS, path: str | Path = GAINS_FILE,
 # -- report ---------------------------------------------------------------------------------------------
 
 def report_markdown(design: PdcDesign) -> str:
+    """A Markdown report of a design: inputs, premise bounds, gains and checks."""
     import numpy as np
     s, b = design.spec, design.bounds
     a = Parameters(**s.params).a

@@ -353,6 +353,7 @@ class AugmentedPlant:
         return _pair(self.Gamma1_applied, self.Gamma2_applied)
 
     def summary(self) -> str:
+        """One line with the positions, velocities and contact modes, for messages."""
         return (f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "
                 f"qa=({self.qa1:.6g}, {self.qa2:.6g}) m, dqa=({self.dqa1:.6g}, {self.dqa2:.6g}) m/s, "
                 f"modes=({self.mode1}, {self.mode2})")

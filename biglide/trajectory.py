@@ -334,7 +334,9 @@ class TrajectoryClock:
         return list(self.point())
 
     def get_state(self) -> tuple:
+        """The state ``(t [s],)``, for :meth:`set_state`."""
         return (self.t,)
 
     def set_state(self, state) -> None:
+        """Restore a state from :meth:`get_state`."""
         self.t = float(state[0])

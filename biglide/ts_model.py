@@ -192,6 +192,7 @@ class LambdaBounds:
     where: dict = field(default_factory=dict)  # arg-extremes: name -> (q1, q2, delta_m)
 
     def as_dict(self) -> dict:
+        """The bounds as JSON-ready data (tuples as lists)."""
         d = asdict(self)
         for k in ("q1_range", "q2_range", "delta_m_range", "raw"):
             d[k] = list(d[k])
@@ -209,6 +210,7 @@ class LambdaBounds:
         return cls(**d)
 
     def contains(self, lam1: float, lam2: float) -> bool:
+        """True when both premises ``lam1, lam2`` [N/m] lie within the bounds."""
         return self.lo1 <= lam1 <= self.hi1 and self.lo2 <= lam2 <= self.hi2
 
     def leg_forces(self, a: float):

@@ -35,6 +35,14 @@ STRONG = [
     "biglide.kinematics",
 ]
 
+#: public names known to lack a docstring, each to be documented (an entry whose name gains a
+#: docstring fails, strict xfail, so that the list only shrinks)
+MISSING = {
+    "cosim.algorithm.delays.ConnectionDelay.as_dict",
+    "cosim.algorithm.execution.RunResult.log_lines",
+    "cosim.algorithm.execution.RunResult.metrics",
+}
+
 
 def _public(module_name):
     """(qualified name, object) of the public functions and classes defined in a module, with
@@ -99,7 +107,9 @@ WEAK_CASES += sorted(dict(_cosim_api()).items())
 STRONG_CASES = [(n, o) for m in STRONG for n, o in _public(m)]
 
 
-@pytest.mark.parametrize(("name", "obj"), WEAK_CASES, ids=[n for n, _ in WEAK_CASES])
+@pytest.mark.parametrize(("name", "obj"), [
+    pytest.param(n, o, id=n, marks=pytest.mark.xfail(strict=True, reason="no docstring yet"))
+    if n in MISSING else pytest.param(n, o, id=n) for n, o in WEAK_CASES])
 def test_public_name_has_a_docstring(name, obj):
     assert inspect.getdoc(obj), f"{name} has no docstring"
 

@@ -128,6 +128,7 @@ def unzipped_dirs() -> set[str]:
 
 
 def unzip_roots() -> list[Path]:
+    """The directories this process has unzipped FMUs into (a copy of the list)."""
     return list(_UNZIP_ROOTS)
 
 

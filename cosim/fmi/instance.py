@@ -83,6 +83,7 @@ class LogRouter:
         self.cfunc = None
 
     def register(self, inst: Instance) -> int:
+        """Register ``inst`` for the callback; returns its component environment key."""
         env = self.next_env
         self.next_env += 1
         self.by_env[env] = inst
@@ -102,6 +103,7 @@ class LogRouter:
             pass
 
     def logger(self):
+        """The C logger callback routing to the registered instances (made once)."""
         if self.cfunc is None:
             from fmpy.fmi2 import fmi2CallbackLoggerTYPE
 
@@ -167,10 +169,12 @@ class Instance:
             pass
 
     def note(self, text: str, status: int = FMI2_OK) -> None:
+        """Add a message of the master's own about this instance to its log."""
         self.messages.append(LogMessage(self.name, status, "master", text))
 
     # -- raw functions ---------------------------------------------------------------
     def raw(self, fname: str):
+        """The binary's FMI function ``fname`` with its ctypes signature set, cached per name."""
         f = self._raw.get(fname)
         if f is None:
             f = self.fmu.dll[fname]  # a fresh function object: independent of fmpy's
@@ -209,6 +213,7 @@ class Instance:
 
     # -- life cycle ------------------------------------------------------------------
     def instantiate(self) -> None:
+        """Load the FMU's binary and call ``fmi2Instantiate``, with this instance's logger."""
         from fmpy import calloc, free
         from fmpy.fmi2 import (
             FMU2Slave,
@@ -263,6 +268,7 @@ class Instance:
             raise Stop(ERROR, self.index, f"{what} failed: {e}", FMI2_ERROR) from None
 
     def mark_failed(self, fmi_status: int) -> None:
+        """Record the state a failing FMI call with status ``fmi_status`` leaves the instance in."""
         if fmi_status == FMI2_FATAL:
             self.state = "fatal"
         elif fmi_status == FMI2_ERROR:

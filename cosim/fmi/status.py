@@ -69,6 +69,7 @@ def run_status(fmi_status: int) -> str:
 
 
 def label(fmi_status: int) -> str:
+    """The name of an FMI status code (``"OK"``, ``"Error"``, ...), or says it is illegal."""
     if 0 <= fmi_status < len(STATUS_LABELS):
         return STATUS_LABELS[fmi_status]
     return f"illegal status {fmi_status}"
