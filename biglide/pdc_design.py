@@ -40,7 +40,17 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from .lmi import OBJECTIVES, check_objective
+# lmi imports cvxpy and numpy only when a problem is solved: importing it here is cheap
+from .lmi import (
+    OBJECTIVES,
+    LmiProblemSpec,
+    LmiSolveError,
+    certify_gains,
+    check_lmis,
+    check_objective,
+    lmis_satisfied,
+    solve_pdc_lmis,
+)
 from .parameters import NOMINAL, Parameters
 from .ts_model import (
     GAMMA_MAX,
@@ -294,15 +304,6 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
     settings); computed from ``spec`` otherwise.
     """
     import numpy as np
-
-    from .lmi import (
-        LmiProblemSpec,
-        LmiSolveError,
-        certify_gains,
-        check_lmis,
-        lmis_satisfied,
-        solve_pdc_lmis,
-    )
 
     spec = spec or PdcDesignSpec()
     spec.validate()
