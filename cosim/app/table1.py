@@ -439,7 +439,7 @@ def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tup
 def _run_all(args, runs: list[tuple], sig=None) -> list[dict]:
     """The runs of :func:`_plan`, in this process; their rows with a verdict. After
     SIGINT/SIGTERM (``sig.signum``) the rows so far (the last one interrupted)."""
-    rows = []
+    rows: list = []
     for controller, m, run_dir, argv in runs:
         if sig is not None and sig.signum:
             return rows

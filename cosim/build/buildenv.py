@@ -26,7 +26,8 @@ SHARED_CFLAGS = ("-shared", "-fPIC", "-O2", "-fno-strict-aliasing", "-ffp-contra
 
 def c_compiler() -> str | None:
     """The C compiler: ``$CC`` (default ``cc``) or ``gcc`` on the PATH, or None."""
-    return shutil.which(config.value("CC")) or shutil.which("gcc")
+    cc = config.value("CC")
+    return (shutil.which(cc) if cc else None) or shutil.which("gcc")
 
 
 def user_cache_dir(env: str, leaf: str) -> Path:

@@ -85,7 +85,7 @@ def remove_stale(base: str | Path) -> list[Path]:
     """Remove the process directories in ``base`` whose owners have ended without removing
     them (their ``.owner.lock`` is not held); returns those removed. A directory without the
     lock file (being created, or made by another program) is left alone."""
-    removed = []
+    removed: list[Path] = []
     try:
         names = [n for n in os.listdir(base) if n.startswith(_ROOT_PREFIX)]
     except OSError:

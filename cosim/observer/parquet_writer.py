@@ -53,7 +53,7 @@ def main(tmp: str, final: str, ncols: int) -> int:
         names = json.loads(inp.read(size).decode("utf-8"))
         # the chunks are read while pyarrow is imported (0.3 s): a chunk is larger than the
         # pipe, so the run would otherwise wait for the import at its first write
-        received = queue.Queue(READ_AHEAD)
+        received: queue.Queue = queue.Queue(READ_AHEAD)
         threading.Thread(target=_drain, args=(inp, ncols, received), daemon=True).start()
         import numpy as np
         import pyarrow as pa

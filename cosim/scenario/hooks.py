@@ -83,7 +83,7 @@ def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
             module = sys.modules.get(key)
             if module is None:
                 loader_spec = importlib.util.spec_from_file_location(key, p)
-                if loader_spec is None:
+                if loader_spec is None or loader_spec.loader is None:
                     raise ImportError(f"cannot load {p}")
                 module = importlib.util.module_from_spec(loader_spec)
                 sys.modules[key] = module

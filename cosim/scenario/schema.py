@@ -56,7 +56,10 @@ def repeated(items) -> list:
     """The items that occur more than once in ``items``, sorted (for a "given twice"
     refusal: a second one would replace the first, or be dropped, without a word)."""
     seen: set = set()
-    return sorted({x for x in items if x in seen or seen.add(x)})
+    twice: set = set()
+    for x in items:
+        (twice if x in seen else seen).add(x)
+    return sorted(twice)
 
 
 def fmt(value: Any) -> str:

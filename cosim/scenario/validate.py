@@ -151,8 +151,7 @@ def validate(s: Scenario) -> dict:
                 c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
                                                    f"(causality {v.causality})")
     c.raise_if_any()
-    seen = set()
-    s.record = [n for n in expanded if not (n in seen or seen.add(n))]
+    s.record = list(dict.fromkeys(expanded))  # the first of each name, in order
     s._models = dict(models)
     return models
 

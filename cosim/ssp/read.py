@@ -205,7 +205,7 @@ def _value(kind: str, raw: str | None, where: str) -> Any:
 
 def _parameter_set(pset, component: str, prefix: str, where: str) -> list[Binding]:
     """``ssv:ParameterSet`` -> bindings, in file order, with ``prefix`` removed from names."""
-    out = []
+    out: list[Binding] = []
     params = _child(pset, "Parameters")
     for p in [] if params is None else _children(params, "Parameter"):
         name = p.get("name")

@@ -266,7 +266,7 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
 
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(4.8, 3.6), dpi=90)
-    allh = []
+    allh: list[float] = []
     for label, f in fits.items():
         pts = sorted((h, e) for h, e in zip(f["h"], f["error"]) if e > 0 and math.isfinite(e))
         if not pts:
