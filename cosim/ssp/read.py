@@ -233,6 +233,7 @@ def _component_bindings(comp, root_dir: Path, where: str, contained: bool = Fals
     for b in [] if bindings is None else _children(bindings, "ParameterBinding"):
         if _child(b, "ParameterMapping") is not None:
             raise ScenarioError(f"{where}: ssd:ParameterMapping is not supported")
+        ps: ET.Element | None
         if b.get("source"):
             ssv_path = root_dir / _reference(root_dir, b.get("source"), where, contained)
             try:

@@ -449,6 +449,7 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     out = Path(out)
     remote = scheduler is not None and client is None and not serial
     if remote:
+        assert scheduler is not None  # remote says so
         check_scheduler_address(scheduler)
     check_workers(workers)
     worker_start_method()  # refuses a bad COSIM_WORKER_START before anything is written
@@ -459,6 +460,7 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
     except ScenarioError as e:
         raise StudyError(str(e)) from None
     if remote:  # connected (or refused, exit 2) before anything is written
+        assert scheduler is not None
         client = connect_scheduler(scheduler)
         if workers is not None:
             print(f"cosim sweep: --workers {workers} is the size of a local cluster; ignored "
