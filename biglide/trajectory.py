@@ -60,6 +60,11 @@ def default_centre(a: float = NOMINAL.a) -> tuple[float, float]:
     y is :func:`biglide.kinematics.workspace_centre`'s; x is the mean of the box's four ends
     summed exactly (``fsum / 4`` = 0.1095, the decimal of the paper and scenarios/paper.toml),
     where ``(0.072 + 0.147) / 2`` rounds to 0.10950000000000001, one ulp off.
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
     """
     return math.fsum(WORKSPACE_Q1 + WORKSPACE_Q2) / 4.0, workspace_centre(a)[1]
 
@@ -71,7 +76,19 @@ _N_CHECK = 2000
 
 
 class TrajectoryError(ValueError):
-    """Invalid trajectory parameters. ``field``, ``value`` and ``allowed`` name the culprit."""
+    """Invalid trajectory parameters. ``field``, ``value`` and ``allowed`` name the culprit.
+
+    Parameters
+    ----------
+    field : str
+        The parameter's name.
+    value : object
+        The value refused.
+    allowed : str
+        What is allowed.
+    why : str
+        Why the value is refused (empty: ``allowed`` says it).
+    """
 
     def __init__(self, field: str, value, allowed: str, why: str = ""):
         msg = f"trajectory parameter {field}={value!r}: {why + '; ' if why else ''}allowed: {allowed}"
@@ -103,7 +120,15 @@ class TrajectoryPoint(NamedTuple):
 
 
 def profile_law(profile, tau: float):
-    """(s, ds/dtau, d2s/dtau2) of the rest-to-rest law at tau (clamped to [0, 1])."""
+    """(s, ds/dtau, d2s/dtau2) of the rest-to-rest law at tau (clamped to [0, 1]).
+
+    Parameters
+    ----------
+    profile : int
+        5 (quintic) or 7 (septic).
+    tau : float
+        Normalised time, 0 at the start and 1 at the end.
+    """
     if tau <= 0.0:
         return 0.0, 0.0, 0.0
     if tau >= 1.0:
@@ -134,6 +159,29 @@ class CircleTrajectory:
     ``evaluate(t)`` returns a :class:`TrajectoryPoint` (SI). Defaults reproduce the paper's
     reference. ``phase0`` [rad] is the start angle (0: start at (xc + radius, yc)), ``direction``
     +1 (counter-clockwise) or -1, ``profile`` 5 (quintic) or 7 (septic).
+
+    Parameters
+    ----------
+    xc, yc : float or None
+        Circle centre [m]; None: :func:`default_centre` for leg length ``a``.
+    radius : float
+        Circle radius [m].
+    period : float
+        Duration of the revolution [s].
+    a : float
+        Leg length [m] (the joint-space reference and the default centre).
+    t_start : float
+        Time the trajectory starts [s]; at rest before it.
+    t_approach : float
+        Duration of the approach from the centre to the circle [s] (0: none).
+    phase0 : float
+        Start angle on the circle [rad].
+    direction : int
+        +1 counter-clockwise, -1 clockwise.
+    profile : int
+        Degree of the rest-to-rest law: 5 (quintic) or 7 (septic).
+    qdot_limit : float
+        Largest joint speed allowed [m/s]; a faster trajectory is refused.
     """
 
     def __init__(self, xc: float | None = None, yc: float | None = None, radius: float = DEFAULT_RADIUS,
@@ -192,7 +240,13 @@ class CircleTrajectory:
                    k=cython.double, phi=cython.double, w=cython.double, dw=cython.double,
                    c=cython.double, sn=cython.double)
     def operational(self, t: float):
-        """(x, y, dx, dy, ddx, ddy) [m, m/s, m/s^2] at time t [s]."""
+        """(x, y, dx, dy, ddx, ddy) [m, m/s, m/s^2] at time t [s].
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        """
         R = self.radius
         if t < self.t0:
             if self.t_approach > 0.0 and t > self.t_start:
@@ -217,7 +271,13 @@ class CircleTrajectory:
                    dy=cython.double, ddx=cython.double, ddy=cython.double, a=cython.double,
                    C=cython.double, r=cython.double, dq_y=cython.double, ddq_y=cython.double)
     def evaluate(self, t: float) -> TrajectoryPoint:
-        """Operational and joint-space reference at time t [s] (exact derivatives)."""
+        """Operational and joint-space reference at time t [s] (exact derivatives).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        """
         x, y, dx, dy, ddx, ddy = self.operational(t)
         a = self.a
         if a * a - y * y < 0.0:  # math.sqrt's ValueError (C's sqrt would return NaN)
@@ -238,7 +298,13 @@ class CircleTrajectory:
         return worst
 
     def peak_joint_speed(self, n: int = _N_CHECK) -> float:
-        """Largest |dq_i| [m/s] over the whole trajectory (sampled, n points per segment)."""
+        """Largest |dq_i| [m/s] over the whole trajectory (sampled, n points per segment).
+
+        Parameters
+        ----------
+        n : int
+            Samples per segment (approach, revolution).
+        """
         peak = self._segment_peak(self.t0, self.t_end, n)
         if self.t_approach > 0.0:
             peak = max(peak, self._segment_peak(self.t_start, self.t0, n))
@@ -310,7 +376,15 @@ class CircleTrajectory:
 class TrajectoryClock:
     """A trajectory and a time ``t`` [s]: the complete state of a reference source (the
     trajectory FMU's model); the point at ``t`` is evaluated once per value of ``t``.
-    Compiled, ``t`` is a C field and :meth:`row` one C call for the FMU's batch read."""
+    Compiled, ``t`` is a C field and :meth:`row` one C call for the FMU's batch read.
+
+    Parameters
+    ----------
+    trajectory : CircleTrajectory
+        What is evaluated.
+    t : float
+        The current time [s].
+    """
 
     # compiled, an extension type whose attributes are C fields (trajectory.pxd)
 
@@ -338,5 +412,11 @@ class TrajectoryClock:
         return (self.t,)
 
     def set_state(self, state) -> None:
-        """Restore a state from :meth:`get_state`."""
+        """Restore a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : tuple
+            ``(t [s],)``.
+        """
         self.t = float(state[0])

@@ -33,6 +33,7 @@ PUBLIC_MODULES = sorted({
 #: modules held to the strong rule (numpydoc sections naming every parameter)
 STRONG = [
     "biglide.kinematics",
+    "biglide.trajectory",
 ]
 
 #: public names known to lack a docstring, each to be documented (an entry whose name gains a
