@@ -301,7 +301,7 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
                 if spec.u_max is not None:
                     u_req = float(np.sqrt(max(float(F[k] @ Pv @ F[k]) for F in F_list for k in range(m))))
                 return {"region": True, "u_required": u_req,
-                        "certified": u_req is None or u_req <= spec.u_max, "P": Pv, "status": status}
+                        "certified": spec.u_max is None or (u_req is not None and u_req <= spec.u_max), "P": Pv, "status": status}
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             break
     return {"region": False, "u_required": None, "certified": False, "P": None, "status": status}

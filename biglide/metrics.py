@@ -91,10 +91,12 @@ def _left_workspace_failure(message: str) -> str | None:
     return "diverged" if "WorkspaceError" in message else None
 
 
-left_workspace.failure_status = _left_workspace_failure
+# the hook protocol reads attributes of the functions (docs/master.md); a function's type has no
+# such attributes, hence the type: ignore on each
+left_workspace.failure_status = _left_workspace_failure  # type: ignore[attr-defined]
 # the master tests this box itself and calls left_workspace only for a row outside it
 # (cosim/observer/recorder.py): one call per record point was most of the recorder's cost
-left_workspace.box = _workspace_box
+left_workspace.box = _workspace_box  # type: ignore[attr-defined]
 
 
 def _trapz(t, f) -> float:
@@ -282,12 +284,14 @@ def hook(result, output_dir=None, scenario=None, **_):
 
 #: the columns :func:`hook` reads (one of each tuple): the master refuses a scenario that runs
 #: the hook without recording them before the run, not after it
-hook.requires = (("plant.x",), ("plant.y",), ("trajectory.x_ref",), ("trajectory.y_ref",),
-                 ("controller.Gamma1", "plant.Gamma1_applied"),
-                 ("controller.Gamma2", "plant.Gamma2_applied"))
+hook.requires = (  # type: ignore[attr-defined]
+    ("plant.x",), ("plant.y",), ("trajectory.x_ref",), ("trajectory.y_ref",),
+    ("controller.Gamma1", "plant.Gamma1_applied"),
+    ("controller.Gamma2", "plant.Gamma2_applied"),
+)
 #: the hook reads the rows through ``result.chunks`` only: a streamed run need not be held in
 #: memory for it (cosim's post-processing reads the file a chunk at a time)
-hook.reads_chunks = True
+hook.reads_chunks = True  # type: ignore[attr-defined]
 
 
 def stability_margin(scenario, centre) -> float | None:

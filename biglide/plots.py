@@ -129,4 +129,4 @@ def hook(result, output_dir, scenario=None, part=None, **_):
     return {"figures": written}
 
 
-hook.preload = preload  # what cosim.observer.plotting calls in the plotting process during the run
+hook.preload = preload  # type: ignore[attr-defined]  # what cosim.observer.plotting calls in the plotting process during the run

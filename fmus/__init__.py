@@ -188,6 +188,8 @@ def load_class(model_name: str):
     module = sys.modules.get(name)
     if module is None:
         spec = importlib.util.spec_from_file_location(name, e.script_path)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot load the FMU script {e.script_path}")
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
         try:

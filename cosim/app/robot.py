@@ -11,6 +11,7 @@ experiment) and ``design`` (the controller gains). Another robot would replace t
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from .. import config
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Fail
@@ -58,7 +59,7 @@ def cmd_build(args) -> int:
     except ImportError as e:
         raise Fail(EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: "
                                    f"{e}") from None
-    kwargs = {"force": True} if args.force else {}
+    kwargs: dict[str, Any] = {"force": True} if args.force else {}
     if args.binary:
         kwargs["binary"] = args.binary
     if args.fmi_version == 3:

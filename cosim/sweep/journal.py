@@ -85,7 +85,7 @@ class Journal:
     def __init__(self, path: Path, fsync_interval: float = 0.5):
         self.path = Path(path)
         self.fsync_interval = fsync_interval
-        self._f = None
+        self._f: io.TextIOWrapper | None = None
         self._synced = time.monotonic()
 
     def append(self, row: dict) -> None:
@@ -112,6 +112,7 @@ class Journal:
                 f.close()
 
     def _sync(self) -> None:
+        assert self._f is not None  # called by append, after it opened the file
         os.fsync(self._f.fileno())
         self._synced = time.monotonic()
 
