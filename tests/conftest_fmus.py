@@ -1,4 +1,5 @@
-"""Fixtures and helpers for tests of the project's FMUs (import them: ``from tests.conftest_fmus import ...``).
+"""Fixtures and helpers for tests of the project's FMUs: a plugin of tests/conftest.py (tests
+name the fixtures; they import the helpers: ``from tests.conftest_fmus import FmuRun``).
 
 * ``project_fmus`` (session): ``{model name: path}`` of every FMU of ``fmus.CATALOGUE`` whose
   script exists, built once per test session into a temporary directory by ``fmus.build_all``

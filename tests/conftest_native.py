@@ -14,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 DISCARD, ERROR = 2, 3
 

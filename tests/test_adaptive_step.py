@@ -23,7 +23,6 @@ from scipy.linalg import expm
 from cosim import scenario as sc
 import cosim
 from cosim.observer import stream
-from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
 from tests.test_rollback import stiff_fmu  # noqa: F401 - fixture
 
 REPO = Path(__file__).resolve().parents[1]

@@ -22,7 +22,7 @@ import pytest
 from cosim import scenario as sc
 import cosim
 from cosim.algorithm.loops import find_loops
-from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
+from tests.conftest_fmus import FmuRun
 
 REPO = Path(__file__).resolve().parents[1]
 

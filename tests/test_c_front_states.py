@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus, run_isolated  # noqa: F401 (fixture)
+from tests.conftest_fmus import run_isolated
 from tests.conftest_native import binary_of
 from tests.test_fmi3_fmus import fmi3_fmus  # noqa: F401 (fixture)
 

@@ -21,8 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
-from tests.conftest_native import any_plant_fmu, binary_of, native_fmus, native_plant_fmu  # noqa: F401
+from tests.conftest_native import binary_of
 
 LOOP_SOURCE = Path(__file__).parent / "c_host" / "fmi2_loop.c"
 ROOT = Path(__file__).resolve().parents[1]

@@ -24,7 +24,6 @@ import pytest
 import fmus
 from cosim.build import fmucompile
 from cosim.build.fmubuild import read_build_info
-from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 

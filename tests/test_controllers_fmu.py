@@ -14,7 +14,7 @@ import pytest
 from biglide.control import CtcController, PdcController
 from biglide.pdc_design import embedded_gains
 from biglide.trajectory import CircleTrajectory
-from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
+from tests.conftest_fmus import FmuRun
 
 CTC_IN = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
 PDC_IN = CTC_IN + ("Gamma1_prev", "Gamma2_prev")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus, run_isolated  # noqa: F401 (fixtures)
+from tests.conftest_fmus import run_isolated
 from tests.conftest_native import binary_of
 
 ROOT = Path(__file__).resolve().parents[1]

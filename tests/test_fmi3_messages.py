@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus, run_isolated  # noqa: F401 (fixtures)
+from tests.conftest_fmus import run_isolated
 from tests.test_fmi3_fmus import fmi3_fmus  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]

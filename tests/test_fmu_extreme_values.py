@@ -13,8 +13,8 @@ import math
 
 import pytest
 
-from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
-from tests.conftest_native import binary_of, native_fmus  # noqa: F401 (fixture)
+from tests.conftest_fmus import FmuRun
+from tests.conftest_native import binary_of
 
 # the paper's start point in joint space (the controllers' input start values), and 1 ms steps
 H = 1e-3

@@ -19,7 +19,7 @@ import math
 import pytest
 
 import fmus as catalogue
-from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import FmuRun
 
 #: operating point of the inputs (SI): the workspace centre, small forces
 OPERATING_POINT = {"Gamma1": 0.8, "Gamma2": -0.8, "q1": 0.0725, "q2": 0.1465, "dq1": 0.01,

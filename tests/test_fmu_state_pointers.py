@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 

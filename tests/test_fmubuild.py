@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from cosim.build.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
-from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import FmuRun
 
 import fmus
 

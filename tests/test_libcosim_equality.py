@@ -33,7 +33,6 @@ from cosim.ssp import importers
 from cosim import scenario
 import cosim
 from cosim.ssp import write as ssp_write
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 from tests.test_ssp_export import REPO_SCENARIOS, TOL, fmus, max_abs_diff, system  # noqa: F401
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

@@ -17,8 +17,6 @@ from pathlib import Path
 
 from cosim.ssp import importers
 from cosim.ssp import write as ssp_write
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
-from tests.conftest_native import any_plant_fmu, native_fmus, native_plant_fmu  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 

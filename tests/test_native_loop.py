@@ -14,7 +14,6 @@ import pytest
 from cosim import scenario
 import cosim
 from cosim.algorithm import native
-from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 from tests.test_master import clock_probe, faulty, two_lags
 
 pytestmark = pytest.mark.skipif(native.library() is None, reason="no C compiler: the Python loop only")

@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
+from tests.conftest_fmus import FmuRun
 
 
 def _outputs(run: FmuRun) -> list[str]:

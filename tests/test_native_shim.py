@@ -25,8 +25,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
-from tests.conftest_native import binary_of, native_fmus, native_plant_fmu  # noqa: F401
+from tests.conftest_fmus import run_isolated
+from tests.conftest_native import binary_of
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNTIME = f"biglide_pyrt_cp{sys.version_info[0]}{sys.version_info[1]}.so"

@@ -26,7 +26,7 @@ import pytest
 from biglide.dynamics import holding_forces, nominal_body
 from biglide.parameters import NOMINAL
 from biglide.trajectory import CircleTrajectory
-from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 - fixture
+from tests.conftest_fmus import FmuRun
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"

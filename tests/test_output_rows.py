@@ -16,7 +16,7 @@ import pytest
 from pythonfmu.enums import Fmi2Status
 
 import fmus
-from tests.conftest_fmus import FmuRun, project_fmus  # noqa: F401 (fixture)
+from tests.conftest_fmus import FmuRun
 
 if str(fmus.SUPPORT_PACKAGE.parent) not in sys.path:
     sys.path.append(str(fmus.SUPPORT_PACKAGE.parent))

@@ -14,7 +14,7 @@ import pytest
 from biglide.kinematics import forward_kinematics, workspace_centre
 from biglide.trajectory import CircleTrajectory
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
-from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import FmuRun
 
 OUTPUTS = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
            "x", "y", "dx", "dy", "lambda1", "lambda2")

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
+from tests.conftest_fmus import run_isolated
 
 SCRIPT = Path(__file__).parent / "fault_cases" / "instantiate_cycles.py"
 

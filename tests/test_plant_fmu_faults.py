@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
-from tests.conftest_native import any_plant_fmu, binary_of, error_status, native_fmus, native_plant_fmu  # noqa: F401
+from tests.conftest_fmus import run_isolated
+from tests.conftest_native import binary_of, error_status
 
 SCRIPT = Path(__file__).parent / "fault_cases" / "run_fault_case.py"
 DISCARD = 2

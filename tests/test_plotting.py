@@ -14,7 +14,6 @@ import pytest
 
 from tests.test_cli import SCENARIO
 from tests.test_paper_scenario import scenario_dir  # noqa: F401 - fixture
-from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
 
 HOOKS = """
 import os, signal

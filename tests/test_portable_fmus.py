@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import plant_fmu, project_fmus, run_isolated  # noqa: F401 (fixtures)
+from tests.conftest_fmus import run_isolated
 from tests.conftest_native import binary_of
 from tests.test_c_host import _extract, host, minimal_environment, run_host  # noqa: F401
 

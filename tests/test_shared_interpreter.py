@@ -13,7 +13,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 HOST = r"""
 import json, shutil, sys

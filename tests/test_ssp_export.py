@@ -25,7 +25,6 @@ from cosim import scenario
 from cosim.app import export_ssp
 from cosim.ssp import SSD_NAME, importers, qualified
 from cosim.ssp import read as ssp_read, write as ssp_write
-from tests.conftest_fmus import plant_fmu, project_fmus  # noqa: F401 (fixtures)
 
 TOL = 1e-12
 REPO_SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus  # noqa: F401 (fixture)
 from tests.test_cli import SCENARIO, cosim
 
 SSD = "SystemStructure.ssd"

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest_fmus import project_fmus  # noqa: F401 - fixture
 
 REPO = Path(__file__).resolve().parents[1]
 
