@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+from functools import partial
 
 import pytest
 
 from cosim.app import cli
 from cosim.observer.results import read_csv
+from tests.hostile.corpus import cosim as run_cli
 
 SCENARIO = """
 [simulation]
@@ -43,9 +43,7 @@ variables = ["clock.t", "f.y"]
 """
 
 
-def cosim(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+cosim = partial(run_cli, timeout=120)
 
 
 def test_help():

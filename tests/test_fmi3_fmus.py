@@ -18,12 +18,14 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from functools import partial
 from pathlib import Path
 
 import pytest
 
 from tests.conftest_fmus import run_isolated
 from tests.conftest_native import binary_of
+from tests.hostile.corpus import cosim as run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST3 = Path(__file__).parent / "c_host" / "fmi3_host.c"
@@ -307,9 +309,7 @@ def test_the_cli_builds_runs_inspects_and_exports_fmi3(fmi3_fmus, tmp_path):
     system = tmp_path / "paper.toml"
     system.write_text(text)
 
-    def cosim(*args):
-        return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=ROOT,
-                              capture_output=True, text=True, timeout=600)
+    cosim = partial(run_cli, cwd=ROOT, timeout=600)
 
     p3 = cosim("run", system, "--fmi-version", "3", "-d", "0.02", "--no-plots", "--output-dir",
                tmp_path / "r3")

@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 import tomllib
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -27,6 +26,7 @@ from biglide.dynamics import holding_forces, nominal_body
 from biglide.parameters import NOMINAL
 from biglide.trajectory import CircleTrajectory
 from tests.conftest_fmus import FmuRun
+from tests.hostile.corpus import cosim as run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
@@ -191,9 +191,7 @@ def test_non_finite_inputs_stay_errors(project_fmus, name):  # noqa: F811
 
 
 # -- the scenario without parameters is the paper's run ----------------------------------------------
-def _cosim(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=600)
+_cosim = partial(run_cli, cwd=REPO, timeout=600)
 
 
 def _without_parameter_tables(text: str) -> str:

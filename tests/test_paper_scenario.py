@@ -12,10 +12,12 @@ import json
 import math
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.hostile.corpus import cosim as run_cli
 
 
 REPO = Path(__file__).resolve().parents[1]
@@ -23,9 +25,7 @@ SCENARIOS = REPO / "scenarios"
 CONTRACT_KEYS = ("status", "IAE", "ISV", "max_radial_error", "stop_time", "wall_time_s", "steps")
 
 
-def cosim(*args, cwd=None, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd or REPO,
-                          capture_output=True, text=True, timeout=timeout)
+cosim = partial(run_cli, cwd=REPO, timeout=300)
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,12 @@ import json
 import os
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import pytest
 
+from tests.hostile.corpus import cosim as run_cli
 from tests.test_cli import SCENARIO
 from tests.test_paper_scenario import scenario_dir  # noqa: F401 - fixture
 
@@ -54,10 +56,7 @@ def crash_second(result, output_dir, part=None):
 """
 
 
-def cosim(*args, env=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)],
-                          capture_output=True, text=True, timeout=120,
-                          env=dict(os.environ, **(env or {})))
+cosim = partial(run_cli, timeout=120)
 
 
 @pytest.fixture

@@ -4,21 +4,18 @@ allowed, no traceback, and nothing written."""
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
+from functools import partial
 from pathlib import Path
 
 import pytest
+from tests.hostile.corpus import cosim as run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "scenarios" / "paper.toml"
 
 
-def cosim(*args, cwd=None, timeout=180) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout, env=env)
+cosim = partial(run_cli, timeout=180)
 
 
 def _study(tmp: Path, body: str, name: str = "study.toml") -> Path:

@@ -8,17 +8,17 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import pytest
+from tests.hostile.corpus import cosim as run_cli
 
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def cosim(*args, timeout=600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=timeout)
+cosim = partial(run_cli, cwd=REPO, timeout=600)
 
 
 @pytest.fixture(scope="module")
