@@ -11,9 +11,15 @@ from tests.plugins.tiers import MODULE_TIERS, TIERS, collected_tiers
 
 TESTS = Path(__file__).resolve().parent
 
-#: fixtures that build or load FMUs: a test asking for one is not a unit test
+#: fixtures that build or load FMUs: a test asking for one is not a unit test (nor is one
+#: asking for any fixture named ``*_fmu`` or ``*_fmus``, as the modules' own FMU fixtures are)
 FMU_FIXTURES = {"project_fmus", "plant_fmu", "native_fmus", "native_plant_fmu",
                 "any_plant_fmu", "test_fmus", "write_scenario"}
+
+
+def fmu_fixtures(fixtures) -> list[str]:
+    return sorted(f for f in fixtures
+                  if f in FMU_FIXTURES or f.endswith("_fmu") or f.endswith("_fmus"))
 
 
 def test_every_collected_test_has_exactly_one_tier(request):
@@ -27,9 +33,8 @@ def test_every_collected_test_has_exactly_one_tier(request):
 
 def test_no_fast_test_asks_for_an_fmu_fixture(request):
     seen = collected_tiers(request.config)
-    bad = {nodeid: sorted(FMU_FIXTURES & set(fixtures))
-           for nodeid, (tiers, fixtures) in seen.items()
-           if tiers == ("fast",) and FMU_FIXTURES & set(fixtures)}
+    bad = {nodeid: fmu_fixtures(fixtures) for nodeid, (tiers, fixtures) in seen.items()
+           if tiers == ("fast",) and fmu_fixtures(fixtures)}
     assert not bad, bad
 
 

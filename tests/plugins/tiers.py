@@ -115,8 +115,10 @@ def tiers_of(item: pytest.Item) -> list[str]:
 
 
 def module_key(path: Path) -> str:
-    """``path`` relative to tests/, with forward slashes (the key of :data:`MODULE_TIERS`)."""
-    return Path(path).resolve().relative_to(TESTS).as_posix()
+    """``path`` relative to tests/, with forward slashes (the key of :data:`MODULE_TIERS`);
+    a file outside tests/ keeps its full path (it has no tier: an error names it)."""
+    path = Path(path).resolve()
+    return path.relative_to(TESTS).as_posix() if path.is_relative_to(TESTS) else str(path)
 
 
 def pytest_configure(config: pytest.Config) -> None:
