@@ -12,7 +12,7 @@ import pytest
 
 import fmus
 from cosim.build.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
-from tests.conftest_fmus import FmuRun, plant_fmu, project_fmus  # noqa: F401 (fixtures)
+from tests.conftest_fmus import FmuRun
 
 TOY = '''
 from biglide_fmu_support import FmuAdapter, inp, out, par, FAULT_CODE
