@@ -31,6 +31,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_c_front_source.py": "fast",
     "test_ctc.py": "fast",
     "test_design_cli_input.py": "fast",
+    "test_docstrings.py": "fast",
     "test_dynamics.py": "fast",
     "test_fake_instance.py": "fast",
     "test_kinematics.py": "fast",
