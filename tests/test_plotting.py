@@ -208,7 +208,7 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
         while not (out / ".cosim.lock").exists():
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
-        time.sleep(0.5)  # stepping now
+        time.sleep(2.0)  # stepping by now, even on a loaded machine (the FMUs load first)
         os.killpg(proc.pid, getattr(signal, sig))
         _, err = proc.communicate(timeout=60)
     finally:
