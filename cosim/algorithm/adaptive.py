@@ -36,11 +36,11 @@ import numpy as np
 from ..fmi.instance import KIND
 from ..fmi.status import DIVERGED, FMI2_DISCARD, FMI2_WARNING, Stop, failure
 from ..scenario import Scenario, ScenarioError
-from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
+from .algorithm import Algorithm, RunControl
 from .timegrid import clean_time
 
 __all__ = ["AdaptiveStats", "check_adaptive", "estimated_outputs", "adaptive_loop",
-           "SAFETY", "FACTOR_MIN", "FACTOR_MAX"]
+           "AdaptiveLoop", "SAFETY", "FACTOR_MIN", "FACTOR_MAX"]
 
 SAFETY = 0.9
 """the step controller's safety factor"""
@@ -261,7 +261,19 @@ def _next_step(h: float, t: float, t_rec: float) -> tuple[float, bool]:
     return h, False
 
 
-def adaptive_loop(s: Scenario, conns, sched, recorder, progress, stats: AdaptiveStats) -> int:
+class AdaptiveLoop(Algorithm):
+    """The adaptive step (:func:`adaptive_loop`): it chooses its own macro steps between the
+    record points, so it drives them itself."""
+
+    name = "adaptive"
+
+    def run(self, control: RunControl) -> int:
+        return adaptive_loop(self.plan.scenario, self.conns, self.sched, self.recorder,
+                             control, self.stats.adaptive)
+
+
+def adaptive_loop(s: Scenario, conns, sched, recorder, control: RunControl,
+                  stats: AdaptiveStats) -> int:
     """The time loop with the adaptive step: rows at the record points of the fixed-step
     schedule. Returns the accepted steps; a :class:`Stop` leaves with ``steps``, ``time``
     and ``rows`` filled in."""
@@ -279,9 +291,7 @@ def adaptive_loop(s: Scenario, conns, sched, recorder, progress, stats: Adaptive
         for n_rec in points:
             t_rec = t0 + n_rec * base
             while t < t_rec:
-                if _SIGNALS.signum:
-                    raise Stop(INTERRUPTED, None, f"interrupted by "
-                               f"{signal_name(_SIGNALS.signum)} at t = {clean_time(t)!r}")
+                control.check_signal(t)
                 h_try, lands = _next_step(h, t, t_rec)
                 done, proposed = ctl.take(t, h_try)
                 t = t_rec if lands and done == h_try else t + done
@@ -289,13 +299,9 @@ def adaptive_loop(s: Scenario, conns, sched, recorder, progress, stats: Adaptive
                 h = min(h_max, proposed if done < h_try or not lands else max(proposed, h))
             recorder.sample(order)
             recorder.record(t_rec)
-            if progress is not None:
-                progress(clean_time(t_rec), t0, s.stop_time)
+            control.report(t_rec)
     except Stop as stop:
-        stop.steps, stop.time = stats.accepted, clean_time(t)
-        stop.rows = recorder.rows + (1 if stop.keep_row else 0)
-        raise
+        raise control.stopped(stop, stats.accepted, t)
     except KeyboardInterrupt:
-        raise Stop(INTERRUPTED, None, f"interrupted at t = {clean_time(t)!r}",
-                   steps=stats.accepted, rows=recorder.rows, time=clean_time(t)) from None
+        raise control.keyboard(stats.accepted, t) from None
     return stats.accepted

@@ -22,11 +22,13 @@ from typing import Any, Callable
 import numpy as np
 
 from . import native
-from .adaptive import adaptive_loop
+from .adaptive import AdaptiveLoop
+from .algorithm import Algorithm, RunControl, RunPlan
 from .connections import Connections
 from .fixed_step import ALGORITHMS, stepper  # noqa: F401
-from .loops import LoopStats, check_loops, make_stepper
-from .schedule import Schedule, schedule
+from .loops import LoopStats, PythonLoop, new_stats, run_plan
+from .pacing import Pacing
+from .schedule import schedule
 from ..fmi.files import unzip_fmu
 from ..fmi.instance import Instance, LogMessage
 from ..fmi.versions import instance_class
@@ -35,7 +37,6 @@ from ..observer.recorder import Recorder, StopCondition
 from ..observer.stream import StreamingRecorder
 from .outcomes import failure_status
 from ..scenario import Scenario, ScenarioError, load_hook, validate
-from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
 from .timegrid import clean_time
 
 __all__ = ["run", "RunResult", "ProgressCallback", "StopCondition", "OK", "DIVERGED", "ERROR"]
@@ -69,7 +70,10 @@ class RunResult:
     initialized: bool = True
     """False: the run stopped in instantiation or initialization (bad input to the FMUs)"""
     loop_stats: LoopStats | None = None
-    """with ``[coupling] algebraic_loops = "iterate"``: loop iterations per communication point"""
+    """with ``[coupling] algebraic_loops = "iterate"``: loop iterations per communication point
+    (and the statistics of step rejection, waveform iteration, the adaptive step)"""
+    pacing: Pacing | None = None
+    """a real-time run's pacing: how far it lagged behind the wall clock"""
     write_error: OSError | None = None
     """a streamed run whose rows could not be written (:mod:`cosim.observer.stream`): the
     :class:`~cosim.observer.results.WriteError` that stopped it, or was found when its file closed"""
@@ -121,6 +125,8 @@ class RunResult:
             d["coupling"] = self.scenario.coupling.algebraic_loops
         if self.loop_stats is not None:
             d.update(self.loop_stats.metrics())
+        if self.pacing is not None:
+            d["real_time"] = self.pacing.as_dict()
         return d
 
     def log_lines(self, instance: str | None = None) -> list[str]:
@@ -165,13 +171,11 @@ def check_hook_columns(s: Scenario, spec: str, hook, field_name: str = "postproc
 def check_run(s: Scenario, real_time: float | None = None,
               stop_condition: StopCondition | None = None) -> tuple:
     """Every check :func:`run` makes before it loads an FMU (ScenarioError): the scenario, its
-    algebraic loops and coupling, the pacing, the stop condition. Returns ``(models,
-    loop_stats, stop condition)`` for the run; a command calls it before it writes anything."""
+    algebraic loops and coupling, the pacing, the stop condition. Returns ``(models, plan,
+    stop condition)`` for the run (the plan: :class:`~cosim.algorithm.algorithm.RunPlan`); a
+    command calls it before it writes anything."""
     models = validate(s)
-    loop_stats = check_loops(s)
     if real_time is not None:
-        from .pacing import Pacing
-
         if not (real_time > 0 and math.isfinite(real_time)):
             raise ScenarioError(f"real time factor {real_time!r}: must be positive and "
                                 f"finite")
@@ -179,9 +183,9 @@ def check_run(s: Scenario, real_time: float | None = None,
             raise ScenarioError("real-time pacing paces base steps; coupling.step_control = "
                                 "\"adaptive\" cannot be paced (allowed with --real-time: "
                                 "step_control = \"fixed\")")
-        loop_stats = loop_stats or LoopStats()
-        loop_stats.pacing = Pacing(float(real_time))
-    return models, loop_stats, load_stop_condition(s, stop_condition)
+        real_time = float(real_time)
+    plan = run_plan(s, real_time)
+    return models, plan, load_stop_condition(s, stop_condition)
 
 
 def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
@@ -201,7 +205,9 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     would refuse at the start of a run (``result.initialized`` false).
     """
     s = scenario
-    models, loop_stats, hook = check_run(s, real_time, stop_condition)
+    models, plan, hook = check_run(s, real_time, stop_condition)
+    loop_stats = new_stats(plan)
+    pacing = Pacing(plan.real_time) if plan.real_time is not None else None
 
     t_wall = _time.perf_counter()
     insts: list[Instance] = []
@@ -212,8 +218,8 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     try:
         insts = _instances(s, models, workdir)
         try:
-            steps = _initialize_and_step(s, insts, recorder, progress, progress_every,
-                                         loop_stats, initialize_only)
+            steps = _initialize_and_step(plan, loop_stats, insts, recorder,
+                                         progress, progress_every, pacing, initialize_only)
             t_reached = s.start_time if initialize_only else s.stop_time
         except Stop as stop:
             status, message = stop.status, stop.message
@@ -233,15 +239,15 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
             message += "; FMU said: " + " | ".join(m.message for m in tail)
         status = failure_status(hook, status, message)
     times, values = recorder.result()
-    if loop_stats is not None and loop_stats.pacing is not None and loop_stats.pacing.message():
-        message = "; ".join(m for m in (message, loop_stats.pacing.message()) if m)
+    if pacing is not None and pacing.message():
+        message = "; ".join(m for m in (message, pacing.message()) if m)
     return RunResult(
         status=status, message=message, failed_instance=failed, start_time=s.start_time,
         stop_time=float(clean_time(t_reached)), steps=steps,
         wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
         values=values, messages={i.name: list(i.messages) for i in insts},
         algorithm=s.algorithm, scenario=s, initialized=initialized, loop_stats=loop_stats,
-        write_error=getattr(recorder, "write_error", None),
+        pacing=pacing, write_error=getattr(recorder, "write_error", None),
         rows_written=getattr(recorder, "written", None))
 
 
@@ -267,33 +273,41 @@ def _mark_failed(insts: list[Instance], index: int, fmi_status: int) -> None:
         bad = insts[index].md.guid
         for inst in insts:
             if inst.md.guid == bad:
-                inst.state = "fatal"
+                inst.mark_unusable()
 
 
-def _initialize_and_step(s: Scenario, insts: list[Instance], recorder: Recorder,
-                         progress: ProgressCallback | None, progress_every: int | None,
-                         loop_stats: LoopStats | None = None,
+def choose(plan: RunPlan, conns: Connections, sched, recorder) -> Algorithm:
+    """The algorithm that runs the plan: the adaptive step, the C loop (a plain fixed-step
+    run it can take: :func:`cosim.algorithm.native.plan`), or the Python loop."""
+    if plan.adaptive:
+        return AdaptiveLoop()
+    native_plan = native.plan(plan, conns, sched, recorder)
+    if native_plan is not None:  # the same loop in C (cosim/algorithm/native.py)
+        return native.NativeLoop(native_plan)
+    return PythonLoop()
+
+
+def _initialize_and_step(plan: RunPlan, loop_stats: LoopStats | None, insts: list[Instance],
+                         recorder: Recorder, progress: ProgressCallback | None,
+                         progress_every: int | None, pacing: Pacing | None = None,
                          initialize_only: bool = False) -> int:
     """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time
     (not with ``initialize_only``). Returns the base steps done; raises :class:`Stop`."""
+    s = plan.scenario
     _initialize(s, insts)
     recorder.attach(insts)
     conns = Connections(s, insts)
     sched = schedule(s, conns.idx, recorder.recorded)
     conns.propagate_initial(sched.order)
     for inst in insts:
-        inst.call("fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
-        inst.state = "initialized"
+        inst.exit_initialization_mode()
     if initialize_only:
         return 0
     recorder.allocate(sched.n_rows)
-    if loop_stats is not None and loop_stats.adaptive is not None:
-        return adaptive_loop(s, conns, sched, recorder, progress, loop_stats.adaptive)
-    plan = native.plan(s, conns, sched, recorder, loop_stats)
-    if plan is not None:  # the same loop in C (cosim/algorithm/native.py)
-        return native.run(plan, s, sched, progress, progress_every)
-    step = make_stepper(s, conns, sched, loop_stats)
-    return _loop(s, sched, step, recorder, progress, progress_every)
+    algorithm = choose(plan, conns, sched, recorder)
+    algorithm.setup(plan, loop_stats)
+    algorithm.initialize(conns, sched, recorder)
+    return algorithm.run(RunControl(s, sched, recorder, progress, progress_every, pacing))
 
 
 def _initialize(s: Scenario, insts: list[Instance]) -> None:
@@ -308,55 +322,6 @@ def _initialize(s: Scenario, insts: list[Instance]) -> None:
         f = s.fmus[inst.name]
         inst.set_values(f.parameters)
         inst.set_values(f.inputs)
-        inst.call("fmi2SetupExperiment", inst.fmu.setupExperiment, s.tolerance, s.start_time,
-                  s.stop_time)
+        inst.setup_experiment(s.tolerance, s.start_time, s.stop_time)
     for inst in insts:
-        inst.call("fmi2EnterInitializationMode", inst.fmu.enterInitializationMode)
-        inst.state = "initializing"
-
-
-def _loop(s: Scenario, sched: Schedule, step, recorder: Recorder,
-          progress: ProgressCallback | None, progress_every: int | None) -> int:
-    """The time loop: at each base step, sample and record what the schedule says, then
-    step the due instances. Returns the base steps done; a :class:`Stop` leaves with
-    ``steps``, ``time`` and ``rows`` filled in."""
-    N, P, base, t0 = sched.n_steps, sched.period, s.base_step, s.start_time
-    phases, order = sched.phases, sched.order
-    sample, record = recorder.sample, recorder.record
-    if progress is not None:
-        every = progress_every or max(1, N // 200)
-        next_progress = 0
-    else:
-        every, next_progress = 0, N + 1
-    n = 0
-    t = t0
-    try:
-        for n in range(N + 1):
-            t = t0 + n * base
-            if n == N:
-                # final communication point: every instance is at the stop time
-                sample(order)
-                record(t)
-                break
-            due, reads, is_rec = phases[n % P]
-            if reads:
-                sample(reads)
-            if is_rec:
-                record(t)
-            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.algorithm.signals): stop here, this point's row kept
-                raise Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
-                                              f"at t = {clean_time(t)!r}")
-            if n == next_progress:
-                progress(clean_time(t), t0, s.stop_time)
-                next_progress += every
-            step(n, t, due)
-    except Stop as stop:
-        stop.steps, stop.time = n, clean_time(t)
-        stop.rows = recorder.rows + (1 if stop.keep_row else 0)
-        raise
-    except KeyboardInterrupt:
-        raise Stop(INTERRUPTED, None, f"interrupted at t = {clean_time(t)!r}", steps=n,
-                   rows=recorder.rows, time=clean_time(t)) from None
-    if progress is not None:
-        progress(clean_time(s.stop_time), t0, s.stop_time)
-    return N
+        inst.enter_initialization_mode()

@@ -39,13 +39,15 @@ import numpy as np
 
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Connection, Scenario, ScenarioError
+from .algorithm import Algorithm, RunPlan
 from .timegrid import clean_time
 from .connections import Connections, check_finite, feedthrough, put, read
 from .fixed_step import ALGORITHMS, stepper
 from .schedule import Schedule
 
 __all__ = ["AlgebraicLoop", "find_loops", "LoopStats", "LoopSolver", "LoopFailed",
-           "make_stepper", "loop_summary", "check_loops", "check_iterable"]
+           "make_stepper", "PythonLoop", "loop_summary", "check_iterable",
+           "run_plan"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -173,12 +175,13 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
         raise ScenarioError("coupling: " + "; ".join(problems))
 
 
-def check_loops(s: Scenario) -> LoopStats | None:
-    """Before any FMU is loaded: with "iterate", refuse loops it cannot solve; the statistics
-    the run fills (None in delay mode or without loops)."""
-    from .adaptive import AdaptiveStats, check_adaptive
-    from .rollback import RollbackStats, check_rollback
-    from .waveform import WaveformStats, check_waveform
+def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
+    """The plan of a run of scenario s (refuses, ScenarioError, coupling options the system
+    cannot have: loops "iterate" cannot solve, rollback or waveform or the adaptive step
+    without the FMUs' capabilities); ``real_time``: the pacing factor, None: not paced."""
+    from .adaptive import check_adaptive
+    from .rollback import check_rollback
+    from .waveform import check_waveform
 
     check_adaptive(s)
     if not s.coupling.adaptive:  # the adaptive step handles discards itself
@@ -187,13 +190,26 @@ def check_loops(s: Scenario) -> LoopStats | None:
     loops = find_loops(s) if s.coupling.iterate else []
     if loops:
         check_iterable(s, loops)
-    if s.coupling.adaptive:
+    adaptive = bool(s.coupling.adaptive)
+    return RunPlan(scenario=s, loops=() if adaptive else tuple(loops),
+                   rollback=not adaptive and s.coupling.on_discard == "retry",
+                   waveform=not adaptive and bool(s.coupling.waveform), adaptive=adaptive,
+                   real_time=real_time)
+
+
+def new_stats(plan: RunPlan) -> LoopStats | None:
+    """The statistics a run of the plan fills (None: the run keeps none)."""
+    from .adaptive import AdaptiveStats
+    from .rollback import RollbackStats
+    from .waveform import WaveformStats
+
+    if plan.adaptive:
         return LoopStats(adaptive=AdaptiveStats())
-    if not loops and s.coupling.on_discard != "retry" and not s.coupling.waveform:
+    if not (plan.loops or plan.rollback or plan.waveform):
         return None
-    return LoopStats(iterated=bool(loops),
-                     rollback=RollbackStats() if s.coupling.on_discard == "retry" else None,
-                     waveform=WaveformStats() if s.coupling.waveform else None)
+    return LoopStats(iterated=bool(plan.loops),
+                     rollback=RollbackStats() if plan.rollback else None,
+                     waveform=WaveformStats() if plan.waveform else None)
 
 
 def loop_summary(s: Scenario) -> list[dict]:
@@ -226,8 +242,6 @@ class LoopStats:
     """loops are iterated (else only rollback statistics are kept)"""
     rollback: object = None
     """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
-    pacing: object = None
-    """:class:`cosim.algorithm.pacing.Pacing` of a real-time run"""
     waveform: object = None
     """:class:`cosim.algorithm.waveform.WaveformStats` with ``waveform = true``"""
     adaptive: object = None
@@ -243,8 +257,6 @@ class LoopStats:
             out["loop_iterations"] = self.as_dict()
         if self.rollback is not None:
             out["step_rejection"] = self.rollback.as_dict()
-        if self.pacing is not None:
-            out["real_time"] = self.pacing.as_dict()
         return out
 
     def add(self, n: int) -> None:
@@ -514,32 +526,36 @@ class LoopSolver:
 # in a run
 
 
-def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopStats | None
+class PythonLoop(Algorithm):
+    """The fixed-step algorithm (Gauss-Seidel or Jacobi) a base step at a time in Python:
+    with the plan's algebraic loops solved, waveform iteration, or step rejection."""
+
+    name = "python"
+
+    def initialize(self, conns: Connections, sched: Schedule, recorder) -> None:
+        super().initialize(conns, sched, recorder)
+        self.do_step = make_stepper(self.plan, conns, sched, self.stats)
+
+
+def make_stepper(plan: RunPlan, conns: Connections, sched: Schedule, stats: LoopStats | None
                  ) -> Callable[[int, float, tuple[int, ...]], None]:
-    """The stepping function of the run: the fixed-step algorithm's own (:func:`stepper`)
-    unless ``[coupling] algebraic_loops = "iterate"`` and the system has loops."""
+    """The stepping function of the run: the fixed-step algorithm's own (:func:`stepper`),
+    or with the plan's loops solved, waveform iteration, step rejection."""
+    s = plan.scenario
     algorithm = ALGORITHMS[s.algorithm](conns)
-    if stats is None:
-        return stepper(algorithm, sched, conns)
-    if stats.waveform is not None:
+    if plan.waveform:
         from .waveform import waveform_stepper
 
         step = waveform_stepper(s, conns, sched, algorithm, stats.waveform)
-    elif not stats.iterated and stats.rollback is None:
-        step = stepper(algorithm, sched, conns)
-    elif stats.iterated:
-        solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in find_loops(s)]
+    elif plan.loops:
+        solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in plan.loops]
         step = loop_stepper(algorithm, sched, conns, solvers)
     else:
         step = stepper(algorithm, sched, conns)
-    if stats.rollback is not None:
+    if plan.rollback:
         from .rollback import with_rollback
 
         step = with_rollback(step, s, conns, algorithm, stats.rollback)
-    if stats.pacing is not None:
-        from .pacing import paced
-
-        step = paced(step, stats.pacing, s.start_time, s.base_step)
     return step
 
 

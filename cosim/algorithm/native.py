@@ -1,4 +1,5 @@
-"""The fixed-step loop in C: the same base steps as :func:`cosim.algorithm.execution._loop` with the
+"""The fixed-step loop in C: the same base steps as
+:meth:`cosim.algorithm.algorithm.RunControl.base_steps` with the
 :func:`~cosim.algorithm.fixed_step.stepper` and the recorder, without Python between the FMI
 calls.
 
@@ -31,11 +32,10 @@ import numpy as np
 from .. import config
 from ..fmi.instance import Instance
 from ..fmi.status import DIVERGED, ERROR, Stop, failure, step_failure
-from .signals import INTERRUPTED, STATE as _SIGNALS, signal_name
-from .timegrid import clean_time
+from .algorithm import Algorithm, RunControl, RunPlan
 from ..build.buildenv import compiled_library
 
-__all__ = ["CHUNK", "LOOP_ENV", "library", "loop_choice", "plan", "run"]
+__all__ = ["CHUNK", "LOOP_ENV", "library", "loop_choice", "plan", "run", "NativeLoop"]
 
 #: Base steps per call at most, and the wall time after which a call returns early [s]: the loop
 #: holds the GIL (a ctypes.PyDLL call: the Python FMUs then take it without a thread switch,
@@ -201,11 +201,11 @@ def loop_choice() -> str:
     return value
 
 
-def plan(s, conns, sched, recorder, loop_stats) -> NativePlan | None:
+def plan(run_plan: RunPlan, conns, sched, recorder) -> NativePlan | None:
     """The C loop's plan for this run, or None when the Python loop must run it."""
     if loop_choice() == "python":
         return None
-    if loop_stats is not None:  # iterated loops, rollback, waveform, adaptive steps, pacing
+    if not run_plan.plain:  # iterated loops, rollback, waveform, adaptive steps, pacing
         return None
     if any(type(inst) is not Instance for inst in conns.insts):
         return None  # FMI 3.0 instances: another calling convention
@@ -216,27 +216,39 @@ def plan(s, conns, sched, recorder, loop_stats) -> NativePlan | None:
         return None
     from .fixed_step import ALGORITHMS
 
+    s = run_plan.scenario
     return NativePlan(s, conns, sched, recorder, ALGORITHMS[s.algorithm](conns))
 
 
-def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
-    """:func:`cosim.algorithm.execution._loop` through the C loop; returns the base steps done, raises
-    :class:`Stop` as the Python loop does (``steps``, ``time``, ``rows`` filled in)."""
+class NativeLoop(Algorithm):
+    """The fixed-step algorithm's plain loop in C (:func:`run`): the same calls and results
+    as :class:`cosim.algorithm.loops.PythonLoop` without coupling options."""
+
+    name = "c"
+
+    def __init__(self, native_plan: NativePlan):
+        self.native_plan = native_plan
+
+    def run(self, control: RunControl) -> int:
+        return run(self.native_plan, control)
+
+
+def run(np_: NativePlan, control: RunControl) -> int:
+    """:meth:`cosim.algorithm.algorithm.RunControl.base_steps` through the C loop; returns
+    the base steps done, raises :class:`Stop` as the Python loop does (``steps``, ``time``,
+    ``rows`` filled in)."""
     lib, p, rec = library(), np_.plan, np_.recorder
+    s, sched = control.scenario, control.sched
     N, t0, base = sched.n_steps, s.start_time, s.base_step
-    if progress is not None:
-        every = progress_every or max(1, N // 200)
-        next_progress = 0
-    else:
-        every, next_progress = 0, N + 1
+    next_progress = control.next_progress
     n, resume = 0, 0
     pp = ctypes.byref(p)
     try:
         while n < N:
-            if _SIGNALS.signum:  # SIGINT/SIGTERM (cosim.algorithm.signals): stop here, this point's row kept
+            if control.signalled():  # SIGINT/SIGTERM: stop here, this point's row kept
                 if resume == 0:  # (else the C loop recorded this point already)
                     _record_point(rec, sched, n, t0 + n * base)
-                raise _interrupted(t0 + n * base)
+                raise control.interrupted(t0 + n * base)
             try:
                 code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume, BUDGET)
             except Exception as e:  # noqa: BLE001 - a Python error an FMU callback left set
@@ -250,8 +262,8 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
                     np_.bind_rows()
                 continue
             if code == PAUSED:
-                progress(clean_time(t0 + n * base), t0, s.stop_time)
-                next_progress += every
+                control.report(t0 + n * base)
+                next_progress += control.every
                 resume = 2  # sampled, recorded and reported: step it
             elif code == NEED_FLUSH:
                 rec.flush()
@@ -259,20 +271,15 @@ def run(np_: NativePlan, s, sched, progress, progress_every) -> int:
             else:
                 resume = _handle(np_, code, t0 + n * base)
         t = t0 + N * base
-        if _SIGNALS.signum:
-            raise _interrupted(t)
+        control.check_signal(t)
         rec.sample(sched.order)  # the final communication point: every instance at the stop time
         rec.record(t)
     except Stop as stop:
-        stop.steps, stop.time = n, clean_time(t0 + n * base)
-        stop.rows = rec.rows + (1 if stop.keep_row else 0)
-        raise
+        raise control.stopped(stop, n, t0 + n * base)
     except KeyboardInterrupt:
         rec.rows = p.rows
-        raise Stop(INTERRUPTED, None, f"interrupted at t = {clean_time(t0 + p.n * base)!r}",
-                   steps=p.n, rows=rec.rows, time=clean_time(t0 + p.n * base)) from None
-    if progress is not None:
-        progress(clean_time(s.stop_time), t0, s.stop_time)
+        raise control.keyboard(p.n, t0 + p.n * base) from None
+    control.finished()
     return N
 
 
@@ -284,11 +291,6 @@ def _record_point(rec, sched, n: int, t: float) -> None:
         if reads:
             rec.sample(reads)
         rec.record(t)
-
-
-def _interrupted(t: float) -> Stop:
-    return Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
-                                   f"at t = {clean_time(t)!r}")
 
 
 def _handle(np_: NativePlan, code: int, t: float) -> int:

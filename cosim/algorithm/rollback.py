@@ -81,7 +81,7 @@ def _states(insts, order: list[int]):
             st = set_state[i](comps[i], states[i])
             if st > FMI2_WARNING:
                 raise failure(st, i, "fmi2SetFMUstate (step rejection)")
-            insts[i].state = "initialized"
+            insts[i].state_restored()
 
     return save, restore
 

@@ -247,7 +247,33 @@ class Instance:
         except Exception as e:  # noqa: BLE001
             raise Stop(ERROR, self.index, f"{what} failed: {e}", FMI2_ERROR) from None
 
+    def setup_experiment(self, tolerance, start_time: float, stop_time: float) -> None:
+        """fmi2SetupExperiment (times in s; ``tolerance`` None: the FMU's own)."""
+        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, tolerance, start_time,
+                  stop_time)
+
+    def enter_initialization_mode(self) -> None:
+        """fmi2EnterInitializationMode; the instance is then ``"initializing"``."""
+        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        self.state = "initializing"
+
+    def exit_initialization_mode(self) -> None:
+        """fmi2ExitInitializationMode; the instance is then ``"initialized"`` (steps)."""
+        self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        self.state = "initialized"
+
+    def state_restored(self) -> None:
+        """After a successful fmi2SetFMUstate (the raw call, in the hot loop): the instance
+        steps again, whatever a rejected step had left it in (``"discarded"``)."""
+        self.state = "initialized"
+
+    def mark_unusable(self) -> None:
+        """Another instance of the same FMU returned fmi2Fatal: the standard allows no further
+        call to any instance of it (not even fmi2FreeInstance)."""
+        self.state = "fatal"
+
     def mark_failed(self, fmi_status: int) -> None:
+        """The state a failing call left the instance in (``fmi_status``: its FMI status)."""
         if fmi_status == FMI2_FATAL:
             self.state = "fatal"
         elif fmi_status == FMI2_ERROR:
