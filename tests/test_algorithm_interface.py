@@ -22,7 +22,7 @@ def test_every_loop_implements_the_interface():
     adaptive step) are implementations of one Algorithm with setup, initialize, run."""
     from cosim.algorithm.adaptive import AdaptiveLoop
     from cosim.algorithm.algorithm import Algorithm
-    from cosim.algorithm.loops import PythonLoop
+    from cosim.algorithm.python_loop import PythonLoop
     from cosim.algorithm.native import NativeLoop
 
     for cls in (PythonLoop, NativeLoop, AdaptiveLoop):

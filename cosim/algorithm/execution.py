@@ -26,8 +26,9 @@ from .adaptive import AdaptiveLoop
 from .algorithm import Algorithm, RunControl, RunPlan
 from .connections import Connections
 from .fixed_step import ALGORITHMS, stepper  # noqa: F401
-from .loops import LoopStats, PythonLoop, new_stats, run_plan
+from .loops import LoopStats, check_iterable, find_loops
 from .pacing import Pacing
+from .python_loop import PythonLoop
 from .schedule import schedule
 from ..fmi.files import unzip_fmu
 from ..fmi.instance import Instance, LogMessage
@@ -166,6 +167,43 @@ def check_hook_columns(s: Scenario, spec: str, hook, field_name: str = "postproc
             raise ScenarioError(f"{field_name}: {spec!r} reads {' or '.join(names)}, which "
                                 f"[record] does not hold; allowed: record it, or leave the "
                                 f"hook out")
+
+
+def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
+    """The plan of a run of scenario s (refuses, ScenarioError, coupling options the system
+    cannot have: loops "iterate" cannot solve, rollback or waveform or the adaptive step
+    without the FMUs' capabilities); ``real_time``: the pacing factor, None: not paced."""
+    from .adaptive import check_adaptive
+    from .rollback import check_rollback
+    from .waveform import check_waveform
+
+    check_adaptive(s)
+    if not s.coupling.adaptive:  # the adaptive step handles discards itself
+        check_rollback(s)
+    check_waveform(s)
+    loops = find_loops(s) if s.coupling.iterate else []
+    if loops:
+        check_iterable(s, loops)
+    adaptive = bool(s.coupling.adaptive)
+    return RunPlan(scenario=s, loops=() if adaptive else tuple(loops),
+                   rollback=not adaptive and s.coupling.on_discard == "retry",
+                   waveform=not adaptive and bool(s.coupling.waveform), adaptive=adaptive,
+                   real_time=real_time)
+
+
+def new_stats(plan: RunPlan) -> LoopStats | None:
+    """The statistics a run of the plan fills (None: the run keeps none)."""
+    from .adaptive import AdaptiveStats
+    from .rollback import RollbackStats
+    from .waveform import WaveformStats
+
+    if plan.adaptive:
+        return LoopStats(adaptive=AdaptiveStats())
+    if not (plan.loops or plan.rollback or plan.waveform):
+        return None
+    return LoopStats(iterated=bool(plan.loops),
+                     rollback=RollbackStats() if plan.rollback else None,
+                     waveform=WaveformStats() if plan.waveform else None)
 
 
 def check_run(s: Scenario, real_time: float | None = None,

@@ -39,15 +39,12 @@ import numpy as np
 
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Connection, Scenario, ScenarioError
-from .algorithm import Algorithm, RunPlan
 from .timegrid import clean_time
 from .connections import Connections, check_finite, feedthrough, put, read
-from .fixed_step import ALGORITHMS, stepper
 from .schedule import Schedule
 
 __all__ = ["AlgebraicLoop", "find_loops", "LoopStats", "LoopSolver", "LoopFailed",
-           "make_stepper", "PythonLoop", "loop_summary", "check_iterable",
-           "run_plan"]
+           "loop_stepper", "loop_summary", "check_iterable"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -173,43 +170,6 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
                             f"have different communication steps; \"iterate\" needs one step")
     if problems:
         raise ScenarioError("coupling: " + "; ".join(problems))
-
-
-def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
-    """The plan of a run of scenario s (refuses, ScenarioError, coupling options the system
-    cannot have: loops "iterate" cannot solve, rollback or waveform or the adaptive step
-    without the FMUs' capabilities); ``real_time``: the pacing factor, None: not paced."""
-    from .adaptive import check_adaptive
-    from .rollback import check_rollback
-    from .waveform import check_waveform
-
-    check_adaptive(s)
-    if not s.coupling.adaptive:  # the adaptive step handles discards itself
-        check_rollback(s)
-    check_waveform(s)
-    loops = find_loops(s) if s.coupling.iterate else []
-    if loops:
-        check_iterable(s, loops)
-    adaptive = bool(s.coupling.adaptive)
-    return RunPlan(scenario=s, loops=() if adaptive else tuple(loops),
-                   rollback=not adaptive and s.coupling.on_discard == "retry",
-                   waveform=not adaptive and bool(s.coupling.waveform), adaptive=adaptive,
-                   real_time=real_time)
-
-
-def new_stats(plan: RunPlan) -> LoopStats | None:
-    """The statistics a run of the plan fills (None: the run keeps none)."""
-    from .adaptive import AdaptiveStats
-    from .rollback import RollbackStats
-    from .waveform import WaveformStats
-
-    if plan.adaptive:
-        return LoopStats(adaptive=AdaptiveStats())
-    if not (plan.loops or plan.rollback or plan.waveform):
-        return None
-    return LoopStats(iterated=bool(plan.loops),
-                     rollback=RollbackStats() if plan.rollback else None,
-                     waveform=WaveformStats() if plan.waveform else None)
 
 
 def loop_summary(s: Scenario) -> list[dict]:
@@ -524,39 +484,6 @@ class LoopSolver:
 
 # ---------------------------------------------------------------------------------------------
 # in a run
-
-
-class PythonLoop(Algorithm):
-    """The fixed-step algorithm (Gauss-Seidel or Jacobi) a base step at a time in Python:
-    with the plan's algebraic loops solved, waveform iteration, or step rejection."""
-
-    name = "python"
-
-    def initialize(self, conns: Connections, sched: Schedule, recorder) -> None:
-        super().initialize(conns, sched, recorder)
-        self.do_step = make_stepper(self.plan, conns, sched, self.stats)
-
-
-def make_stepper(plan: RunPlan, conns: Connections, sched: Schedule, stats: LoopStats | None
-                 ) -> Callable[[int, float, tuple[int, ...]], None]:
-    """The stepping function of the run: the fixed-step algorithm's own (:func:`stepper`),
-    or with the plan's loops solved, waveform iteration, step rejection."""
-    s = plan.scenario
-    algorithm = ALGORITHMS[s.algorithm](conns)
-    if plan.waveform:
-        from .waveform import waveform_stepper
-
-        step = waveform_stepper(s, conns, sched, algorithm, stats.waveform)
-    elif plan.loops:
-        solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in plan.loops]
-        step = loop_stepper(algorithm, sched, conns, solvers)
-    else:
-        step = stepper(algorithm, sched, conns)
-    if plan.rollback:
-        from .rollback import with_rollback
-
-        step = with_rollback(step, s, conns, algorithm, stats.rollback)
-    return step
 
 
 def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: list[LoopSolver]
