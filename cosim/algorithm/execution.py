@@ -22,13 +22,14 @@ from typing import Any, Callable
 import numpy as np
 
 from . import native
-from .adaptive import AdaptiveLoop
+from .adaptive import AdaptiveLoop, AdaptiveStats, check_adaptive
 from .algorithm import Algorithm, RunControl, RunPlan
 from .connections import Connections
 from .fixed_step import ALGORITHMS, stepper  # noqa: F401
 from .loops import LoopStats, check_iterable, find_loops
 from .pacing import Pacing
 from .python_loop import PythonLoop
+from .rollback import RollbackStats, check_rollback
 from .schedule import schedule
 from ..fmi.files import unzip_fmu
 from ..fmi.instance import Instance, LogMessage
@@ -39,6 +40,7 @@ from ..observer.stream import StreamingRecorder
 from .outcomes import failure_status
 from ..scenario import Scenario, ScenarioError, load_hook, validate
 from .timegrid import clean_time
+from .waveform import WaveformStats, check_waveform
 
 __all__ = ["run", "RunResult", "ProgressCallback", "StopCondition", "OK", "DIVERGED", "ERROR"]
 
@@ -173,10 +175,6 @@ def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
     """The plan of a run of scenario s (refuses, ScenarioError, coupling options the system
     cannot have: loops "iterate" cannot solve, rollback or waveform or the adaptive step
     without the FMUs' capabilities); ``real_time``: the pacing factor, None: not paced."""
-    from .adaptive import check_adaptive
-    from .rollback import check_rollback
-    from .waveform import check_waveform
-
     check_adaptive(s)
     if not s.coupling.adaptive:  # the adaptive step handles discards itself
         check_rollback(s)
@@ -193,10 +191,6 @@ def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
 
 def new_stats(plan: RunPlan) -> LoopStats | None:
     """The statistics a run of the plan fills (None: the run keeps none)."""
-    from .adaptive import AdaptiveStats
-    from .rollback import RollbackStats
-    from .waveform import WaveformStats
-
     if plan.adaptive:
         return LoopStats(adaptive=AdaptiveStats())
     if not (plan.loops or plan.rollback or plan.waveform):
