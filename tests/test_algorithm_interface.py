@@ -75,3 +75,79 @@ def test_only_the_instance_sets_its_state():
                         isinstance(t.value, ast.Name) and t.value.id == "self"):
                     offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert offenders == []
+
+
+class _Recorder:
+    """The recorder's part the time loop uses: counts the rows, keeps their times."""
+
+    def __init__(self):
+        self.rows, self.times = 0, []
+
+    def sample(self, which):
+        pass
+
+    def record(self, t):
+        self.rows += 1
+        self.times.append(t)
+
+
+def _control(n_steps=4, progress=None, progress_every=None):
+    """A RunControl over a one-instance schedule recording every base step of 0.5 s."""
+    from types import SimpleNamespace
+
+    from cosim.algorithm.algorithm import RunControl
+
+    s = SimpleNamespace(start_time=1.0, stop_time=1.0 + 0.5 * n_steps, base_step=0.5)
+    sched = SimpleNamespace(n_steps=n_steps, period=1, phases=[((0,), (0,), True)],
+                            order=(0,))
+    return RunControl(s, sched, _Recorder(), progress, progress_every)
+
+
+def test_the_time_loop_steps_records_and_reports_progress():
+    """RunControl.base_steps: a row per record point and one at the stop time, the due
+    instances stepped at each base step from its communication point, progress at the
+    steps due and at the end."""
+    seen, reports = [], []
+    control = _control(progress=lambda t, t0, t1: reports.append((t, t0, t1)),
+                       progress_every=2)
+    assert control.base_steps(lambda n, t, due: seen.append((n, t, due))) == 4
+    assert seen == [(0, 1.0, (0,)), (1, 1.5, (0,)), (2, 2.0, (0,)), (3, 2.5, (0,))]
+    assert control.recorder.times == [1.0, 1.5, 2.0, 2.5, 3.0]
+    assert reports == [(1.0, 1.0, 3.0), (2.0, 1.0, 3.0), (3.0, 1.0, 3.0)]
+
+
+def test_a_signal_stops_the_time_loop_where_it_is(monkeypatch):
+    """A SIGTERM during base step 1 stops the loop at the next communication point with its
+    row kept, and says which signal and where (the same for every algorithm)."""
+    import signal
+
+    from cosim.algorithm.signals import INTERRUPTED, STATE
+    from cosim.fmi.status import Stop
+
+    monkeypatch.setattr(STATE, "signum", 0)
+
+    def step(n, t, due):
+        if n == 1:
+            STATE.signum = signal.SIGTERM
+
+    control = _control()
+    with pytest.raises(Stop) as e:
+        control.base_steps(step)
+    stop = e.value
+    assert (stop.status, stop.steps, stop.time, stop.rows) == (INTERRUPTED, 2, 2.0, 3)
+    assert stop.message == "interrupted by SIGTERM at t = 2.0"
+
+
+def test_a_failure_in_a_step_says_where_the_loop_stopped():
+    """A Stop raised by an algorithm's step leaves with the base steps done, the time of the
+    communication point and the rows recorded (the bad row kept when the stop asks it)."""
+    from cosim.fmi.status import ERROR, Stop
+
+    def step(n, t, due):
+        if n == 2:
+            raise Stop(ERROR, 0, "fmi2DoStep failed", keep_row=True)
+
+    control = _control()
+    with pytest.raises(Stop) as e:
+        control.base_steps(step)
+    assert (e.value.steps, e.value.time, e.value.rows) == (2, 2.0, 3 + 1)
