@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Callable
 from ctypes import c_size_t, c_uint
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from ..fmi.instance import CTYPE, GET, KIND, SET, Instance
 from ..fmi.status import DIVERGED, FMI2_WARNING, Stop, failure

@@ -16,7 +16,8 @@ this implies are computed by :mod:`cosim.algorithm.delays` from the same rule.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 from ..fmi.status import FMI2_WARNING, step_failure
 from .connections import Connections, Transfer, put, read

@@ -31,21 +31,20 @@ In a run
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from ctypes import c_double, c_uint
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Connection, Scenario, ScenarioError
-from .timegrid import clean_time
 from .connections import Connections, check_finite, feedthrough, put, read
-from .fixed_step import ALGORITHMS, stepper
 from .schedule import Schedule
+from .timegrid import clean_time
 
 __all__ = ["AlgebraicLoop", "find_loops", "LoopStats", "LoopSolver", "LoopFailed",
-           "make_stepper", "loop_summary", "check_loops", "check_iterable"]
+           "loop_stepper", "loop_summary", "check_iterable"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -173,29 +172,6 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
         raise ScenarioError("coupling: " + "; ".join(problems))
 
 
-def check_loops(s: Scenario) -> LoopStats | None:
-    """Before any FMU is loaded: with "iterate", refuse loops it cannot solve; the statistics
-    the run fills (None in delay mode or without loops)."""
-    from .adaptive import AdaptiveStats, check_adaptive
-    from .rollback import RollbackStats, check_rollback
-    from .waveform import WaveformStats, check_waveform
-
-    check_adaptive(s)
-    if not s.coupling.adaptive:  # the adaptive step handles discards itself
-        check_rollback(s)
-    check_waveform(s)
-    loops = find_loops(s) if s.coupling.iterate else []
-    if loops:
-        check_iterable(s, loops)
-    if s.coupling.adaptive:
-        return LoopStats(adaptive=AdaptiveStats())
-    if not loops and s.coupling.on_discard != "retry" and not s.coupling.waveform:
-        return None
-    return LoopStats(iterated=bool(loops),
-                     rollback=RollbackStats() if s.coupling.on_discard == "retry" else None,
-                     waveform=WaveformStats() if s.coupling.waveform else None)
-
-
 def loop_summary(s: Scenario) -> list[dict]:
     """For ``cosim check``: every loop and how it is treated."""
     out = []
@@ -226,8 +202,6 @@ class LoopStats:
     """loops are iterated (else only rollback statistics are kept)"""
     rollback: object = None
     """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
-    pacing: object = None
-    """:class:`cosim.algorithm.pacing.Pacing` of a real-time run"""
     waveform: object = None
     """:class:`cosim.algorithm.waveform.WaveformStats` with ``waveform = true``"""
     adaptive: object = None
@@ -243,8 +217,6 @@ class LoopStats:
             out["loop_iterations"] = self.as_dict()
         if self.rollback is not None:
             out["step_rejection"] = self.rollback.as_dict()
-        if self.pacing is not None:
-            out["real_time"] = self.pacing.as_dict()
         return out
 
     def add(self, n: int) -> None:
@@ -512,35 +484,6 @@ class LoopSolver:
 
 # ---------------------------------------------------------------------------------------------
 # in a run
-
-
-def make_stepper(s: Scenario, conns: Connections, sched: Schedule, stats: LoopStats | None
-                 ) -> Callable[[int, float, tuple[int, ...]], None]:
-    """The stepping function of the run: the fixed-step algorithm's own (:func:`stepper`)
-    unless ``[coupling] algebraic_loops = "iterate"`` and the system has loops."""
-    algorithm = ALGORITHMS[s.algorithm](conns)
-    if stats is None:
-        return stepper(algorithm, sched, conns)
-    if stats.waveform is not None:
-        from .waveform import waveform_stepper
-
-        step = waveform_stepper(s, conns, sched, algorithm, stats.waveform)
-    elif not stats.iterated and stats.rollback is None:
-        step = stepper(algorithm, sched, conns)
-    elif stats.iterated:
-        solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in find_loops(s)]
-        step = loop_stepper(algorithm, sched, conns, solvers)
-    else:
-        step = stepper(algorithm, sched, conns)
-    if stats.rollback is not None:
-        from .rollback import with_rollback
-
-        step = with_rollback(step, s, conns, algorithm, stats.rollback)
-    if stats.pacing is not None:
-        from .pacing import paced
-
-        step = paced(step, stats.pacing, s.start_time, s.base_step)
-    return step
 
 
 def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: list[LoopSolver]

@@ -11,8 +11,8 @@ step is paced at its end, so the stop time is reached no earlier than
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 __all__ = ["Pacing", "paced"]
 

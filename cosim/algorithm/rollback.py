@@ -12,14 +12,14 @@ without rejection.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from ctypes import byref, c_void_p
 from dataclasses import dataclass
-from typing import Callable
 
 from ..fmi.status import DIVERGED, FMI2_DISCARD, FMI2_WARNING, Stop, failure, step_failure
 from ..scenario import Scenario, ScenarioError
-from .timegrid import clean_time
 from .connections import put, read
+from .timegrid import clean_time
 
 __all__ = ["RollbackStats", "check_rollback", "with_rollback"]
 
@@ -81,7 +81,7 @@ def _states(insts, order: list[int]):
             st = set_state[i](comps[i], states[i])
             if st > FMI2_WARNING:
                 raise failure(st, i, "fmi2SetFMUstate (step rejection)")
-            insts[i].state = "initialized"
+            insts[i].state_restored()
 
     return save, restore
 

@@ -7,7 +7,8 @@ Computed once per run from the scenario; the stepping loop only indexes it.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 from .timegrid import lcm
 

@@ -18,14 +18,14 @@ naming the time, the residual and the iterations.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..fmi.status import ERROR, FMI2_WARNING, Stop, step_failure
 from ..scenario import Scenario, ScenarioError
-from .timegrid import clean_time
 from .connections import Connections, put, read
 from .schedule import Schedule
+from .timegrid import clean_time
 
 __all__ = ["WaveformStats", "check_waveform", "waveform_stepper"]
 

@@ -28,6 +28,7 @@ MODULE_TIERS: dict[str, str] = {
     # unit tests: the model, the scenario's logic, the master's algorithms, sources read as text
     "test_adapter_policy.py": "fast",
     "test_adapter_tables.py": "fast",
+    "test_algorithm_interface.py": "fast",
     "test_c_front_source.py": "fast",
     "test_ctc.py": "fast",
     "test_design_cli_input.py": "fast",
