@@ -56,21 +56,34 @@ def load(path: str | Path) -> Scenario:
     return from_dict(read_toml(path), base_dir=path.resolve().parent, source=str(path))
 
 
-def read_toml(path: Path) -> dict:
-    """A scenario TOML file's tables (:func:`parse_toml`); ScenarioError for a file that is
-    not a regular file (a FIFO would block the reader), not UTF-8 or not valid TOML."""
+def read_toml(path: Path, kind: str = "scenario") -> dict:
+    """A TOML file's tables (:func:`parse_toml`).
+
+    Parameters
+    ----------
+    path : Path
+        The file (a scenario, or a study: ``kind``).
+    kind : str
+        What the messages call it: ``"scenario"`` or ``"study"``.
+
+    Raises
+    ------
+    ScenarioError
+        The file is not a regular file (a FIFO would block the reader), is nested past the
+        limit, is not UTF-8 or not valid TOML.
+    """
     from .datafiles import open_regular
 
     try:
-        with open_regular(path, "scenario file") as f:
+        with open_regular(path, f"{kind} file") as f:
             return parse_toml(f.read().decode("utf-8"), str(path))
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
     except UnicodeDecodeError as e:
         raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); a "
-                            f"scenario is a TOML file in UTF-8") from None
+                            f"{kind} is a TOML file in UTF-8") from None
     except OSError as e:
-        raise ScenarioError(f"cannot read scenario {path}: {e}") from None
+        raise ScenarioError(f"cannot read {kind} {path}: {e}") from None
 
 
 def parse_toml(text: str, source: str) -> dict:

@@ -46,14 +46,12 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .. import scenario as sc
 from ..scenario import Scenario, ScenarioError
-from ..scenario.datafiles import open_regular
 from ..scenario.schema import (
     VALUE_TYPES as _VALUE_TYPES,
     Checker,
@@ -467,17 +465,9 @@ def load_study(path: str | Path, validate: bool = True) -> Study:
     if path.is_dir():
         raise StudyError(f"study path is a directory, not a file: {path}")
     try:
-        with open_regular(path, "study file") as f:  # a FIFO: refused, never waited on
-            data = sc.parse_toml(f.read().decode("utf-8"), str(path))
-    except ScenarioError as e:  # not a regular file, or nested past the limit
+        data = sc.read_toml(path, "study")
+    except ScenarioError as e:
         raise StudyError(str(e)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise StudyError(f"{path}: not valid TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise StudyError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); a study is "
-                         f"a TOML file in UTF-8") from None
-    except OSError as e:
-        raise StudyError(f"cannot read study {path}: {e}") from None
     return study_from_dict(data, path, validate=validate)
 
 
