@@ -40,8 +40,13 @@ print(statistics.median(loops) / 500)
 
 
 def _per_step(fmu_dir: Path, controller: str) -> float:
-    proc = subprocess.run([sys.executable, "-c", _CHILD, str(fmu_dir),
-                           controller], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(fmu_dir), controller],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
     if proc.returncode != 0:
         raise RuntimeError(f"{fmu_dir}: {proc.stderr[-2000:]}")
     return float(proc.stdout.strip().splitlines()[-1])
@@ -56,7 +61,10 @@ def bench_builds(quick: bool = False) -> dict:
     try:
         default_dir = _scenario("pdc").fmus["plant"].path.parent  # built if out of date
         fmus.build_all(tmp / "pure", compile="off")
-        dirs = {"default build (compiled models)": default_dir, "compile=off (pure Python)": tmp / "pure"}
+        dirs = {
+            "default build (compiled models)": default_dir,
+            "compile=off (pure Python)": tmp / "pure",
+        }
         for extra in filter(None, os.environ.get("BIGLIDE_BENCH_FMU_DIRS", "").split(os.pathsep)):
             dirs[f"FMUs in {extra}"] = Path(extra)
         figures = {}
@@ -72,7 +80,9 @@ def bench_builds(quick: bool = False) -> dict:
                 figures[f"{L}: {name}, stepping loop per 1 ms step"] = (t * 1e6, "us")
                 figures[f"{L}: {name}, real-time factor"] = (1e-3 / t, "")
                 figures[f"{L}: {name} / default build"] = (t / base, "")
-        return {"figures": figures,
-                "notes": f"one process per FMU set, alternated {rounds} times; medians."}
+        return {
+            "figures": figures,
+            "notes": f"one process per FMU set, alternated {rounds} times; medians.",
+        }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -31,8 +31,9 @@ def _timed(cmd: list[str]) -> float:
     if cmd[0] == "COSIM_PLOTS=inline":
         cmd, env = cmd[1:], dict(os.environ, COSIM_PLOTS="inline")
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   cwd=ROOT, env=env)
+    subprocess.run(
+        cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT, env=env
+    )
     return time.perf_counter() - t0
 
 
@@ -44,17 +45,32 @@ def bench_cli(quick: bool = False) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
         cmds = {
             "plots": [cosim, "run", "--eps", "1e-3", "--output-dir", f"{tmp}/p"],
-            "inline": ["COSIM_PLOTS=inline", cosim, "run", "--eps", "1e-3", "--output-dir",
-                       f"{tmp}/i"],
-            "no_plots": [cosim, "run", "--eps", "1e-3", "--no-plots", "--output-dir",
-                         f"{tmp}/n"],
-            "one_step": [cosim, "run", "--eps", "1e-3", "--duration", "1e-3", "--no-plots",
-                         "--output-dir", f"{tmp}/o"],
+            "inline": [
+                "COSIM_PLOTS=inline",
+                cosim,
+                "run",
+                "--eps",
+                "1e-3",
+                "--output-dir",
+                f"{tmp}/i",
+            ],
+            "no_plots": [cosim, "run", "--eps", "1e-3", "--no-plots", "--output-dir", f"{tmp}/n"],
+            "one_step": [
+                cosim,
+                "run",
+                "--eps",
+                "1e-3",
+                "--duration",
+                "1e-3",
+                "--no-plots",
+                "--output-dir",
+                f"{tmp}/o",
+            ],
             "numpy": [sys.executable, "-c", "import numpy"],
         }
         times: dict[str, list[float]] = {k: [] for k in cmds}
         for r in range(2 if quick else 5):
-            for k in (cmds if r % 2 == 0 else reversed(list(cmds))):
+            for k in cmds if r % 2 == 0 else reversed(list(cmds)):
                 times[k].append(_timed(cmds[k]))
     med = {k: statistics.median(v) for k, v in times.items()}
     figures = {

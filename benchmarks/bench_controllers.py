@@ -46,10 +46,18 @@ def bench_pdc_design(quick: bool = False) -> dict:
     runs = 1 if quick else 3
     res = []
     for _ in range(runs):
-        p = subprocess.run([sys.executable, "-c", _DESIGN_SCRIPT], cwd=ROOT, capture_output=True, text=True,
-                           check=True)
+        p = subprocess.run(
+            [sys.executable, "-c", _DESIGN_SCRIPT],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         res.append(json.loads(p.stdout.strip().splitlines()[-1]))
-    med = {k: statistics.median(r[k] for r in res) for k in ("import", "bounds", "first", "second", "lmi_first")}
+    med = {
+        k: statistics.median(r[k] for r in res)
+        for k in ("import", "bounds", "first", "second", "lmi_first")
+    }
     return {
         "figures": {
             "import cvxpy (fresh process)": (med["import"], "s"),
@@ -60,7 +68,7 @@ def bench_pdc_design(quick: bool = False) -> dict:
             "solver / status": (f"{res[0]['solver']} / {res[0]['status']}", ""),
         },
         "notes": f"median of {runs} fresh processes; target: LMI design < 1 s (the bounds do not depend on omega "
-                 f"and are computed once per process and stored in the gains file).",
+        f"and are computed once per process and stored in the gains file).",
     }
 
 
@@ -70,6 +78,7 @@ def _loop_inputs(n):
     from biglide.parameters import NOMINAL
     from biglide.plant import AugmentedPlant
     from biglide.trajectory import CircleTrajectory
+
     tr = CircleTrajectory()
     p0 = tr.evaluate(0.0)
     plant = AugmentedPlant(NOMINAL, p0.x_ref, p0.y_ref)
@@ -77,8 +86,18 @@ def _loop_inputs(n):
     rows = []
     for k in range(n):
         r = tr.evaluate(k * 1e-3)
-        args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref, r.dq2_ref, r.ddq1_ref,
-                r.ddq2_ref)
+        args = (
+            plant.q1,
+            plant.q2,
+            plant.dq1,
+            plant.dq2,
+            r.q1_ref,
+            r.q2_ref,
+            r.dq1_ref,
+            r.dq2_ref,
+            r.ddq1_ref,
+            r.ddq2_ref,
+        )
         out = c.compute(*args)
         rows.append(args + (plant.Gamma1_applied, plant.Gamma2_applied))
         plant.step(1e-3, out.Gamma1, out.Gamma2)
@@ -105,20 +124,33 @@ def bench_controller_step(quick: bool = False) -> dict:
     times = {k: [] for k in list(inproc) + ["CTC FMU (fmpy)", "PDC FMU (fmpy)"]}
     with tempfile.TemporaryDirectory(prefix="bench_ctrl_") as tmp:
         t0 = time.perf_counter()
-        paths = {p.stem: p for p in fmus.build_all(Path(tmp) / "fmus",
-                                                   names=["BiglideCtcController", "BiglidePdcController"])}
+        paths = {
+            p.stem: p
+            for p in fmus.build_all(
+                Path(tmp) / "fmus", names=["BiglideCtcController", "BiglidePdcController"]
+            )
+        }
         t_build = time.perf_counter() - t0
         slaves = {}
-        for name, nin, label in (("BiglideCtcController", 10, "CTC FMU (fmpy)"),
-                                 ("BiglidePdcController", 12, "PDC FMU (fmpy)")):
+        for name, nin, label in (
+            ("BiglideCtcController", 10, "CTC FMU (fmpy)"),
+            ("BiglidePdcController", 12, "PDC FMU (fmpy)"),
+        ):
             md = read_model_description(str(paths[name]))
             vr = {v.name: v.valueReference for v in md.modelVariables}
             ins = [v.name for v in md.modelVariables if v.causality == "input"]
             assert len(ins) == nin
-            outs = ["Gamma1", "Gamma2"] + (["lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4"]
-                                           if name == "BiglidePdcController" else [])
-            s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(paths[name]), unzipdir=Path(tmp) / name),
-                          modelIdentifier=name, instanceName="bench")
+            outs = ["Gamma1", "Gamma2"] + (
+                ["lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4"]
+                if name == "BiglidePdcController"
+                else []
+            )
+            s = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=extract(str(paths[name]), unzipdir=Path(tmp) / name),
+                modelIdentifier=name,
+                instanceName="bench",
+            )
             s.instantiate(loggingOn=False)
             s.setupExperiment(startTime=0.0)
             s.enterInitializationMode()
@@ -147,13 +179,21 @@ def bench_controller_step(quick: bool = False) -> dict:
             s.terminate()
             s.freeInstance()
             s.freeLibrary()
-    figures = {f"one step, {k} (compute + commit)" if "FMU" not in k else
-               f"one step, {k} (setReal inputs, getReal outputs, doStep)": (statistics.median(v) * 1e6, "us")
-               for k, v in times.items()}
+    figures = {
+        f"one step, {k} (compute + commit)"
+        if "FMU" not in k
+        else f"one step, {k} (setReal inputs, getReal outputs, doStep)": (
+            statistics.median(v) * 1e6,
+            "us",
+        )
+        for k, v in times.items()
+    }
     figures["build of the two controller FMUs"] = (t_build, "s")
-    return {"figures": figures,
-            "notes": f"{blocks} interleaved blocks of {n} steps (inputs of a closed-loop run on the default circle), "
-                     f"medians per step."}
+    return {
+        "figures": figures,
+        "notes": f"{blocks} interleaved blocks of {n} steps (inputs of a closed-loop run on the default circle), "
+        f"medians per step.",
+    }
 
 
 if __name__ == "__main__":

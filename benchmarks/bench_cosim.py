@@ -77,17 +77,27 @@ def _inprocess(controller: str, s):
     h = s.base_step
     n = int(round((s.stop_time - s.start_time) / h))
     t_start = time.perf_counter()
-    tr = CircleTrajectory(tp["xc"], tp["yc"], tp["radius"], tp["period"], phase0=tp["phase0"],
-                          direction=tp["direction"], profile=tp["profile"])
+    tr = CircleTrajectory(
+        tp["xc"],
+        tp["yc"],
+        tp["radius"],
+        tp["period"],
+        phase0=tp["phase0"],
+        direction=tp["direction"],
+        profile=tp["profile"],
+    )
     plant = AugmentedPlant(NOMINAL.with_(delta_m=pp.get("delta_m", 0.0)), pp["x0"], pp["y0"])
     pdc = controller == "pdc"
     # the controller FMUs build their model as m_L = m_i - m_a from their parameters (rounding
     # included), so does this loop
     cparams = NOMINAL.with_(m_L1=NOMINAL.m1 - NOMINAL.m_a, m_L2=NOMINAL.m2 - NOMINAL.m_a)
     if pdc:
-        ctrl = PdcController(embedded_gains(float(cp["omega"])), cparams,
-                             mode=("tracking", "paper")[int(cp.get("mode", 0))],
-                             Gamma_max=cp["Gamma_max"])
+        ctrl = PdcController(
+            embedded_gains(float(cp["omega"])),
+            cparams,
+            mode=("tracking", "paper")[int(cp.get("mode", 0))],
+            Gamma_max=cp["Gamma_max"],
+        )
     else:
         ctrl = CtcController(float(cp["omega"]), cparams, Gamma_max=cp["Gamma_max"])
     compute, commit, step, evaluate = ctrl.compute, ctrl.commit, plant.step, tr.evaluate
@@ -97,8 +107,18 @@ def _inprocess(controller: str, s):
     for k in range(n):
         t = t0 + k * h
         r = evaluate(t + h)
-        args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref,
-                r.dq2_ref, r.ddq1_ref, r.ddq2_ref)
+        args = (
+            plant.q1,
+            plant.q2,
+            plant.dq1,
+            plant.dq2,
+            r.q1_ref,
+            r.q2_ref,
+            r.dq1_ref,
+            r.dq2_ref,
+            r.ddq1_ref,
+            r.ddq2_ref,
+        )
         if pdc:
             args = args + (plant.Gamma1_applied, plant.Gamma2_applied)
         # as the controller FMU under Gauss-Seidel: doStep integrates with the output for the
@@ -107,10 +127,29 @@ def _inprocess(controller: str, s):
         out = compute(*args)
         step(h, out.Gamma1, out.Gamma2)
         # keep what the co-simulation records
-        rows.append((plant.x, plant.y, plant.dx, plant.dy, plant.q1, plant.q2, plant.dq1,
-                     plant.dq2, plant.Gamma1_applied, plant.Gamma2_applied, plant.lambda1,
-                     plant.lambda2, out, r.x_ref, r.y_ref, r.dx_ref, r.dy_ref, r.q1_ref,
-                     r.q2_ref))
+        rows.append(
+            (
+                plant.x,
+                plant.y,
+                plant.dx,
+                plant.dy,
+                plant.q1,
+                plant.q2,
+                plant.dq1,
+                plant.dq2,
+                plant.Gamma1_applied,
+                plant.Gamma2_applied,
+                plant.lambda1,
+                plant.lambda2,
+                out,
+                r.x_ref,
+                r.y_ref,
+                r.dx_ref,
+                r.dy_ref,
+                r.q1_ref,
+                r.q2_ref,
+            )
+        )
         xs.append(plant.x)
     return time.perf_counter() - t_start, xs
 
@@ -150,6 +189,8 @@ def bench_cosim(quick: bool = False) -> dict:
         figures[f"{L}: overhead co-simulation / in-process, loop"] = (loop / i, "")
         figures[f"{L}: max |x_cosim - x_inprocess|"] = (diff, "m")
         notes.append(f"{L}: {blocks} interleaved blocks, medians.")
-    notes.append("Targets: real-time factor >= 20 at eps = 1 ms, overhead <= 1.10. "
-                 "See docs/performance.md for the reading.")
+    notes.append(
+        "Targets: real-time factor >= 20 at eps = 1 ms, overhead <= 1.10. "
+        "See docs/performance.md for the reading."
+    )
     return {"figures": figures, "notes": " ".join(notes)}

@@ -72,5 +72,5 @@ def bench_coupling(quick: bool = False) -> dict:
             "IAE delay / iterate": (f"{d['IAE']:.6e} / {i['IAE']:.6e}", "m*s"),
         },
         "notes": f"{blocks} interleaved blocks, medians; scenarios/paper.toml --eps 1e-3, "
-                 f"500 communication points",
+        f"500 communication points",
     }

@@ -77,8 +77,9 @@ def bench_dynamics(quick: bool = False) -> dict:
         "joint_accelerations": lambda: dyn.joint_accelerations(*state, 3.0, -2.0),
         "joint_accelerations, shared terms in a helper": lambda: factored(*state, 3.0, -2.0),
         "internal_forces (closed form)": lambda: dyn.internal_forces(*state, 3.0, -2.0),
-        "internal_forces_eq17 (P, L, Q, W term by term)":
-            lambda: dyn.internal_forces_eq17(*state, 3.0, -2.0),
+        "internal_forces_eq17 (P, L, Q, W term by term)": lambda: dyn.internal_forces_eq17(
+            *state, 3.0, -2.0
+        ),
         "inverse_dynamics": lambda: dyn.inverse_dynamics(*state, 0.5, -0.5),
         "joint_mass_matrix": lambda: dyn.joint_mass_matrix(body, q1, q2),
     }
@@ -93,6 +94,8 @@ def bench_dynamics(quick: bool = False) -> dict:
     figures = {f"{k}, per call": (v * 1e6, "us") for k, v in med.items()}
     figures["helper call, added to the kernel"] = (extra * 1e6, "us")
     figures["helper call, relative to the kernel"] = (extra / kernel, "")
-    return {"figures": figures,
-            "notes": f"{blocks} interleaved blocks of {number} calls, medians (timeit; the lambda "
-                     f"wrapper's own cost is included in every figure)."}
+    return {
+        "figures": figures,
+        "notes": f"{blocks} interleaved blocks of {number} calls, medians (timeit; the lambda "
+        f"wrapper's own cost is included in every figure).",
+    }

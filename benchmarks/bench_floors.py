@@ -78,16 +78,29 @@ print(json.dumps(out[2:]))
 
 def _timed(cmd: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   cwd=ROOT)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     return time.perf_counter() - t0
 
 
 def _smoke_runs(cosim: str, out: Path) -> tuple[float, list[float]]:
     """The smoke study on one worker: (first run's wall time, the others')."""
-    subprocess.run([cosim, "sweep", "studies/smoke.toml", "--workers", "1", "-q",
-                    "--no-plots", "--output-dir", str(out)], check=True, cwd=ROOT,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [
+            cosim,
+            "sweep",
+            "studies/smoke.toml",
+            "--workers",
+            "1",
+            "-q",
+            "--no-plots",
+            "--output-dir",
+            str(out),
+        ],
+        check=True,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     walls = [r["wall_time_s"] for r in rows]
     return walls[0], walls[1:]
@@ -97,12 +110,28 @@ def _one_second_run(cosim: str, out: Path) -> float:
     """Wall time of a warm worker's 1 s run of the paper at 0.1 ms (the 12-run study's)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     study = out.parent / "two.toml"
-    study.write_text(f'[study]\nscenario = "{(ROOT / "scenarios/paper.toml").as_posix()}"\n'
-                     'name = "two"\n[base]\n"simulation.duration" = 1.0\n'
-                     '[grid]\n"options.payload" = [0.0, 0.816]\n')
-    subprocess.run([cosim, "sweep", str(study), "--workers", "1", "-q", "--no-plots",
-                    "--output-dir", str(out)], check=True, cwd=ROOT,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    study.write_text(
+        f'[study]\nscenario = "{(ROOT / "scenarios/paper.toml").as_posix()}"\n'
+        'name = "two"\n[base]\n"simulation.duration" = 1.0\n'
+        '[grid]\n"options.payload" = [0.0, 0.816]\n'
+    )
+    subprocess.run(
+        [
+            cosim,
+            "sweep",
+            str(study),
+            "--workers",
+            "1",
+            "-q",
+            "--no-plots",
+            "--output-dir",
+            str(out),
+        ],
+        check=True,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     return rows[-1]["wall_time_s"]
 
@@ -111,16 +140,29 @@ def _measure(cosim: str, tmp: Path, rounds: int) -> dict[str, list]:
     py = sys.executable
     cmds = {k: [py, "-c", v] for k, v in IMPORTS.items()}
     cmds["run_plots"] = [cosim, "run", "--eps", "1e-3", "--output-dir", f"{tmp}/p"]
-    cmds["run_no_plots"] = [cosim, "run", "--eps", "1e-3", "--no-plots",
-                            "--output-dir", f"{tmp}/n"]
+    cmds["run_no_plots"] = [cosim, "run", "--eps", "1e-3", "--no-plots", "--output-dir", f"{tmp}/n"]
     times: dict[str, list] = {k: [] for k in cmds}
     times.update(draw=[], first=[], rest=[], one_second=[])
     for r in range(rounds):
-        for k in (cmds if r % 2 == 0 else reversed(list(cmds))):
+        for k in cmds if r % 2 == 0 else reversed(list(cmds)):
             times[k].append(_timed(cmds[k]))
-        halves = json.loads(subprocess.run(
-            [py, "-c", _DRAW, str(ROOT), f"{tmp}/n/results.csv", "scenarios/paper.toml",
-             f"{tmp}/d"], check=True, capture_output=True, text=True, cwd=ROOT).stdout)
+        halves = json.loads(
+            subprocess.run(
+                [
+                    py,
+                    "-c",
+                    _DRAW,
+                    str(ROOT),
+                    f"{tmp}/n/results.csv",
+                    "scenarios/paper.toml",
+                    f"{tmp}/d",
+                ],
+                check=True,
+                capture_output=True,
+                text=True,
+                cwd=ROOT,
+            ).stdout
+        )
         times["draw"].append(max(halves))
         first, rest = _smoke_runs(cosim, tmp / f"smoke{r}")
         times["first"].append(first)
@@ -142,31 +184,41 @@ def bench_floors(quick: bool = False) -> dict:
     m = {k: statistics.median(v) for k, v in times.items() if k != "rest"}
     rest = [statistics.median(x) for x in zip(*times["rest"])]  # the 2nd, 3rd, 4th run
     t_fork = m["python"] + 0.07  # the plotting process is forked once the scenario is read
-    plots_floor = (max(m["run_no_plots"], t_fork + m["matplotlib"]) + m["draw"]) \
-        / m["run_no_plots"]
+    plots_floor = (max(m["run_no_plots"], t_fork + m["matplotlib"]) + m["draw"]) / m["run_no_plots"]
     one = m["numpy"] + m["first"]
     smoke_floor = (one + min(rest)) / (one + sum(rest))
     r = m["one_second"]
 
     def ceiling(f):
         return (f + 12 * r) / (2 * (f + 6 * r))
-    figures = {f"`python -c \"{IMPORTS[k]}\"`": (m[k], "s") for k in IMPORTS}
-    figures.update({
-        "cosim run --eps 1e-3, with plots / --no-plots": (
-            f"{m['run_plots']:.3f} / {m['run_no_plots']:.3f}", "s"),
-        "plots / no plots, measured": (m["run_plots"] / m["run_no_plots"], ""),
-        "drawing half of the five figures, warm (the longer half)": (m["draw"], "s"),
-        "**plots / no plots, floor** (target <= 1.5)": (plots_floor, ""),
-        "smoke on 1 worker: first run / each other run, in the worker": (
-            f"{m['first']:.3f} / " + ", ".join(f"{x:.3f}" for x in rest), "s"),
-        "**smoke, 2 / 1 workers, floor** (target <= 0.7)": (smoke_floor, ""),
-        "one 1 s run at 0.1 ms in a warm worker": (r, "s"),
-        "**12 x 1 s, 2-worker efficiency, ceiling with Dask and pandas** (target >= 0.9)": (
-            ceiling(m["distributed"] + m["pandas"]), ""),
-        "12 x 1 s, 2-worker efficiency, ceiling of a driver without them": (ceiling(one), ""),
-    })
-    notes = (f"{rounds} interleaved rounds, medians; load average {load0:.2f} before, "
-             f"{os.getloadavg()[0]:.2f} after. Floors and ceilings: see the module's text.")
+
+    figures = {f'`python -c "{IMPORTS[k]}"`': (m[k], "s") for k in IMPORTS}
+    figures.update(
+        {
+            "cosim run --eps 1e-3, with plots / --no-plots": (
+                f"{m['run_plots']:.3f} / {m['run_no_plots']:.3f}",
+                "s",
+            ),
+            "plots / no plots, measured": (m["run_plots"] / m["run_no_plots"], ""),
+            "drawing half of the five figures, warm (the longer half)": (m["draw"], "s"),
+            "**plots / no plots, floor** (target <= 1.5)": (plots_floor, ""),
+            "smoke on 1 worker: first run / each other run, in the worker": (
+                f"{m['first']:.3f} / " + ", ".join(f"{x:.3f}" for x in rest),
+                "s",
+            ),
+            "**smoke, 2 / 1 workers, floor** (target <= 0.7)": (smoke_floor, ""),
+            "one 1 s run at 0.1 ms in a warm worker": (r, "s"),
+            "**12 x 1 s, 2-worker efficiency, ceiling with Dask and pandas** (target >= 0.9)": (
+                ceiling(m["distributed"] + m["pandas"]),
+                "",
+            ),
+            "12 x 1 s, 2-worker efficiency, ceiling of a driver without them": (ceiling(one), ""),
+        }
+    )
+    notes = (
+        f"{rounds} interleaved rounds, medians; load average {load0:.2f} before, "
+        f"{os.getloadavg()[0]:.2f} after. Floors and ceilings: see the module's text."
+    )
     return {"figures": figures, "notes": notes}
 
 

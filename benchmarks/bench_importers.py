@@ -66,8 +66,11 @@ def bench_importers(quick: bool = False) -> dict:
         scenario.validate(jac)
         ssp_gs = ssp_write.export(gs, tmp / "paper_gs.ssp")
         ssp_jac = ssp_write.export(jac, tmp / "paper_jacobi.ssp")
-        runs = {"cosim (jacobi)": ("cosim", ssp_jac), "cosim (gauss-seidel)": ("cosim", ssp_gs),
-                "libcosim": ("libcosim", ssp_jac)}
+        runs = {
+            "cosim (jacobi)": ("cosim", ssp_jac),
+            "cosim (gauss-seidel)": ("cosim", ssp_gs),
+            "libcosim": ("libcosim", ssp_jac),
+        }
         walls = {k: [] for k in runs}
         steps_only = []
         results = {}
@@ -90,20 +93,27 @@ def bench_importers(quick: bool = False) -> dict:
         "libcosim wall time": (med["libcosim"], "s"),
         "libcosim simulate_until only": (statistics.median(steps_only), "s"),
         "ratio cosim (jacobi) / libcosim": (med["cosim (jacobi)"] / med["libcosim"], "1"),
-        "ratio cosim (gauss-seidel) / libcosim": (med["cosim (gauss-seidel)"] / med["libcosim"],
-                                                  "1"),
+        "ratio cosim (gauss-seidel) / libcosim": (
+            med["cosim (gauss-seidel)"] / med["libcosim"],
+            "1",
+        ),
         "max |libcosim - cosim (jacobi)| / max(1, |value|)": (diff, "1"),
     }
-    notes = (f"System: {what}, {len(s.fmus)} FMUs, {len(names)} recorded variables, "
-             f"{n_steps} steps; medians of {reps} interleaved fresh-process runs per importer. "
-             f"Wall time includes unzipping, instantiation, initialisation and teardown "
-             f"(libcosim's simulate_until alone is listed too). Target: ratio <= 1.0.")
+    notes = (
+        f"System: {what}, {len(s.fmus)} FMUs, {len(names)} recorded variables, "
+        f"{n_steps} steps; medians of {reps} interleaved fresh-process runs per importer. "
+        f"Wall time includes unzipping, instantiation, initialisation and teardown "
+        f"(libcosim's simulate_until alone is listed too). Target: ratio <= 1.0."
+    )
     return {"figures": figures, "notes": notes}
 
 
 if __name__ == "__main__":
     out = bench_importers(quick="--quick" in sys.argv)
     for label, (value, unit) in out["figures"].items():
-        print(f"{label:55s} {value:.4g} {unit}" if isinstance(value, float) else
-              f"{label:55s} {value} {unit}")
+        print(
+            f"{label:55s} {value:.4g} {unit}"
+            if isinstance(value, float)
+            else f"{label:55s} {value} {unit}"
+        )
     print(out["notes"])

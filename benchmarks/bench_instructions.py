@@ -54,8 +54,9 @@ def _marker(tmp: Path) -> Path | None:
     src = tmp / "cgmark.c"
     src.write_text(MARKER_SOURCE)
     lib = tmp / "libcgmark.so"
-    proc = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-o", str(lib), str(src)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [cc, "-shared", "-fPIC", "-O2", "-o", str(lib), str(src)], capture_output=True, text=True
+    )
     return lib if proc.returncode == 0 else None
 
 
@@ -63,12 +64,25 @@ def count(fmu_dir: Path, controller: str, lib: Path, tmp: Path, duration: float 
     """Instructions per step of the stepping loop (``duration`` s at 1 ms)."""
     out = tmp / f"cg.{controller}.{abs(hash(str(fmu_dir)))}"
     # a fixed hash seed: with random ones the count moves by ~3 % between runs (dict probes)
-    env = dict(os.environ, BIGLIDE_CG_MARKER=str(lib), BIGLIDE_CG_T_END=repr(duration),
-               PYTHONHASHSEED="0",
-               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    cmd = ["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
-           sys.executable, "-c", DRIVER, str(fmu_dir), controller,
-           repr(duration)]
+    env = dict(
+        os.environ,
+        BIGLIDE_CG_MARKER=str(lib),
+        BIGLIDE_CG_T_END=repr(duration),
+        PYTHONHASHSEED="0",
+        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    )
+    cmd = [
+        "valgrind",
+        "--tool=callgrind",
+        "--instr-atstart=no",
+        f"--callgrind-out-file={out}",
+        sys.executable,
+        "-c",
+        DRIVER,
+        str(fmu_dir),
+        controller,
+        repr(duration),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     if proc.returncode != 0:
         raise RuntimeError(f"callgrind run failed: {proc.stderr[-2000:]}")
@@ -88,12 +102,18 @@ def bench_instructions(quick: bool = False) -> dict:
     try:
         lib = _marker(tmp)
         if lib is None:
-            return {"figures": {}, "notes": "skipped: needs valgrind, valgrind/callgrind.h and a C compiler"}
+            return {
+                "figures": {},
+                "notes": "skipped: needs valgrind, valgrind/callgrind.h and a C compiler",
+            }
         s = _scenario("pdc")  # builds the default FMUs if they are out of date
         default_dir = s.fmus["plant"].path.parent
         pure_dir = tmp / "pure"
         fmus.build_all(pure_dir, compile="off")
-        dirs = {"default build (compiled models)": default_dir, "compile=off (pure Python)": pure_dir}
+        dirs = {
+            "default build (compiled models)": default_dir,
+            "compile=off (pure Python)": pure_dir,
+        }
         for extra in filter(None, os.environ.get("BIGLIDE_BENCH_FMU_DIRS", "").split(os.pathsep)):
             dirs[f"FMUs in {extra}"] = Path(extra)
         figures = {}
@@ -101,9 +121,14 @@ def bench_instructions(quick: bool = False) -> dict:
             counts = {name: count(d, controller, lib, tmp) for name, d in dirs.items()}
             base = counts["default build (compiled models)"]
             for name, c in counts.items():
-                figures[f"{controller.upper()}: {name}, instructions per 1 ms step"] = (c / 1e3, "k")
+                figures[f"{controller.upper()}: {name}, instructions per 1 ms step"] = (
+                    c / 1e3,
+                    "k",
+                )
                 figures[f"{controller.upper()}: {name} / default build"] = (c / base, "")
-        return {"figures": figures,
-                "notes": "callgrind, the stepping loop only (500 steps of 1 ms), deterministic to ~0.2 %."}
+        return {
+            "figures": figures,
+            "notes": "callgrind, the stepping loop only (500 steps of 1 ms), deterministic to ~0.2 %.",
+        }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -39,17 +39,21 @@ def _compiled_copy(tmp: Path) -> str:
     from cosim.build.fmucompile import compile_sources, extension_suffix
 
     pkg = tmp / LIMIT_PACKAGE
-    shutil.copytree(Path(biglide.__file__).parent, pkg,
-                    ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    shutil.copytree(
+        Path(biglide.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.so")
+    )
     loop = (ROOT / "benchmarks" / "limit_loop.py").read_text()
-    (pkg / "limit_loop.py").write_text(loop.replace("from biglide import cython_shim",
-                                                    "from . import cython_shim"))
-    names = [m.split(".", 1)[1] for m in fmus.COMPILED_MODULES
-             if m.startswith("biglide.")] + ["limit_loop"]  # the model (not the adapters)
+    (pkg / "limit_loop.py").write_text(
+        loop.replace("from biglide import cython_shim", "from . import cython_shim")
+    )
+    names = [m.split(".", 1)[1] for m in fmus.COMPILED_MODULES if m.startswith("biglide.")] + [
+        "limit_loop"
+    ]  # the model (not the adapters)
     # the FMUs' Cython declarations too (their C calls between modules)
     declarations = {f"{LIMIT_PACKAGE}.{p.stem}": p.read_bytes() for p in pkg.glob("*.pxd")}
-    built = compile_sources({f"{LIMIT_PACKAGE}.{n}": (pkg / f"{n}.py").read_bytes() for n in names},
-                            declarations)
+    built = compile_sources(
+        {f"{LIMIT_PACKAGE}.{n}": (pkg / f"{n}.py").read_bytes() for n in names}, declarations
+    )
     for module, data in built.items():
         (pkg / (module.split(".", 1)[1] + extension_suffix())).write_bytes(data)
     return LIMIT_PACKAGE
@@ -64,15 +68,26 @@ def _models(package: str, controller: str, s):
     design = importlib.import_module(f"{package}.pdc_design")
     NOMINAL = parameters.NOMINAL
     tp, pp, cp = (s.fmus[k].parameters for k in ("trajectory", "plant", "controller"))
-    tr = trajectory.CircleTrajectory(tp["xc"], tp["yc"], tp["radius"], tp["period"],
-                                     phase0=tp["phase0"], direction=tp["direction"],
-                                     profile=tp["profile"])
-    plant = plant_mod.AugmentedPlant(NOMINAL.with_(delta_m=pp.get("delta_m", 0.0)), pp["x0"], pp["y0"])
+    tr = trajectory.CircleTrajectory(
+        tp["xc"],
+        tp["yc"],
+        tp["radius"],
+        tp["period"],
+        phase0=tp["phase0"],
+        direction=tp["direction"],
+        profile=tp["profile"],
+    )
+    plant = plant_mod.AugmentedPlant(
+        NOMINAL.with_(delta_m=pp.get("delta_m", 0.0)), pp["x0"], pp["y0"]
+    )
     cparams = NOMINAL.with_(m_L1=NOMINAL.m1 - NOMINAL.m_a, m_L2=NOMINAL.m2 - NOMINAL.m_a)
     if controller == "pdc":
-        ctrl = control.PdcController(design.embedded_gains(float(cp["omega"])), cparams,
-                                     mode=("tracking", "paper")[int(cp.get("mode", 0))],
-                                     Gamma_max=cp["Gamma_max"])
+        ctrl = control.PdcController(
+            design.embedded_gains(float(cp["omega"])),
+            cparams,
+            mode=("tracking", "paper")[int(cp.get("mode", 0))],
+            Gamma_max=cp["Gamma_max"],
+        )
     else:
         ctrl = control.CtcController(float(cp["omega"]), cparams, Gamma_max=cp["Gamma_max"])
     return tr, ctrl, plant
@@ -103,7 +118,10 @@ def bench_limit(quick: bool = False) -> dict:
         compiled_loop = importlib.import_module(f"{package}.limit_loop")
         if not compiled_loop.__file__.endswith(".so"):
             raise RuntimeError(f"the compiled loop was not loaded: {compiled_loop.__file__}")
-        figures["compiling the limit's modules (Cython + cc; cached after the first time)"] = (build, "s")
+        figures["compiling the limit's modules (Cython + cc; cached after the first time)"] = (
+            build,
+            "s",
+        )
         for controller in ("pdc", "ctc"):
             s = _scenario(controller)
             _cosim(controller)  # warm-up
@@ -125,7 +143,10 @@ def bench_limit(quick: bool = False) -> dict:
             L = controller.upper()
             figures[f"{L}: co-simulation stepping loop, per 1 ms step"] = (loop / n * 1e6, "us")
             figures[f"{L}: pure-Python models in one loop, per step"] = (p / n * 1e6, "us")
-            figures[f"{L}: compiled models in one compiled loop (the limit), per step"] = (li / n * 1e6, "us")
+            figures[f"{L}: compiled models in one compiled loop (the limit), per step"] = (
+                li / n * 1e6,
+                "us",
+            )
             figures[f"{L}: real-time factor of the limit"] = (T / li, "")
             figures[f"{L}: co-simulation / limit"] = (loop / li, "")
             figures[f"{L}: pure loop / limit"] = (p / li, "")
@@ -135,5 +156,7 @@ def bench_limit(quick: bool = False) -> dict:
         if str(tmp) in sys.path:
             sys.path.remove(str(tmp))
         shutil.rmtree(tmp, ignore_errors=True)
-    return {"figures": figures,
-            "notes": f"{blocks} interleaved blocks, medians. Target: co-simulation / limit <= 10."}
+    return {
+        "figures": figures,
+        "notes": f"{blocks} interleaved blocks, medians. Target: co-simulation / limit <= 10.",
+    }

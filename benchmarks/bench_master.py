@@ -39,15 +39,21 @@ variables = ["a.x", "c.x", "d.x"]
 def _write(tmp: Path, fmu: Path, name: str, n_steps: int) -> Path:
     algorithm = name.removesuffix("_1")
     names = "abcd"
-    fmus = "\n".join(f'[fmus.{n}]\npath = "{fmu.as_posix()}"\n'
-                     f"parameters = {{ a = 2.0, b = 1.5, x0 = {0.1 * k!r} }}"
-                     for k, n in enumerate(names))
-    fmus += '\n[fmus.a.inputs]\nu = 1.0'
-    conns = "\n".join(f'[[connections]]\nfrom = "{s}.x"\nto = "{t}.u"'
-                      for s, t in zip(names, names[1:]))
+    fmus = "\n".join(
+        f'[fmus.{n}]\npath = "{fmu.as_posix()}"\n'
+        f"parameters = {{ a = 2.0, b = 1.5, x0 = {0.1 * k!r} }}"
+        for k, n in enumerate(names)
+    )
+    fmus += "\n[fmus.a.inputs]\nu = 1.0"
+    conns = "\n".join(
+        f'[[connections]]\nfrom = "{s}.x"\nto = "{t}.u"' for s, t in zip(names, names[1:])
+    )
     path = tmp / f"chain_{name}.toml"
-    path.write_text(_SCENARIO.format(stop=n_steps * BASE, base=BASE, algorithm=algorithm,
-                                     fmus=fmus, connections=conns))
+    path.write_text(
+        _SCENARIO.format(
+            stop=n_steps * BASE, base=BASE, algorithm=algorithm, fmus=fmus, connections=conns
+        )
+    )
     return path
 
 
@@ -60,8 +66,12 @@ def _raw_loop(md, unzip_dir: str, n_steps: int) -> float:
 
     insts = []
     for name in "abcd":
-        f = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        f = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzip_dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         f.instantiate()
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
@@ -107,13 +117,16 @@ def bench_master_loop(quick: bool = False) -> dict:
     blocks = 2 if quick else 7
     with tempfile.TemporaryDirectory(prefix="bench-master-") as tmp:
         tmp = Path(tmp)
-        fmu = Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmus_src" / "cosimtest_lag.py",
-                                        dest=tmp))
+        fmu = Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmus_src" / "cosimtest_lag.py", dest=tmp))
         md = read_model_description(str(fmu))
         unzip_dir = extract(str(fmu), unzipdir=str(tmp / "raw"))
-        systems = {alg: (scenario.load(_write(tmp, fmu, alg, n_steps)),
-                         scenario.load(_write(tmp, fmu, alg + "_1", 1)))
-                   for alg in ("gauss-seidel", "jacobi")}
+        systems = {
+            alg: (
+                scenario.load(_write(tmp, fmu, alg, n_steps)),
+                scenario.load(_write(tmp, fmu, alg + "_1", 1)),
+            )
+            for alg in ("gauss-seidel", "jacobi")
+        }
         per_step: dict[str, list[float]] = {"gauss-seidel": [], "jacobi": [], "raw": []}
         for _ in range(blocks):
             for alg, (s, s1) in systems.items():
@@ -132,11 +145,15 @@ def bench_master_loop(quick: bool = False) -> dict:
         "master loop, Gauss-Seidel, per base step": (med["gauss-seidel"] * 1e6, "us"),
         "master loop, Jacobi, per base step": (med["jacobi"] * 1e6, "us"),
         "the same FMI calls raw in a bare loop, per base step": (med["raw"] * 1e6, "us"),
-        "master's own cost, Gauss-Seidel, per base step":
-            ((med["gauss-seidel"] - med["raw"]) * 1e6, "us"),
+        "master's own cost, Gauss-Seidel, per base step": (
+            (med["gauss-seidel"] - med["raw"]) * 1e6,
+            "us",
+        ),
     }
-    return {"figures": figures,
-            "notes": f"4 CosimTestLag instances (pythonfmu binary), 3 connections, 3 recorded "
-                     f"variables, {n_steps} base steps; the master's figures are the stepping "
-                     f"loop (a run minus a one-step run of the same system); {blocks} "
-                     f"interleaved blocks, medians."}
+    return {
+        "figures": figures,
+        "notes": f"4 CosimTestLag instances (pythonfmu binary), 3 connections, 3 recorded "
+        f"variables, {n_steps} base steps; the master's figures are the stepping "
+        f"loop (a run minus a one-step run of the same system); {blocks} "
+        f"interleaved blocks, medians.",
+    }

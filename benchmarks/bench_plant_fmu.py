@@ -29,14 +29,35 @@ import time
 from ctypes import c_double, c_uint
 from pathlib import Path
 
-OUTPUTS = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
-           "x", "y", "dx", "dy", "lambda1", "lambda2")
+OUTPUTS = (
+    "Gamma1_applied",
+    "Gamma2_applied",
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "qa1",
+    "qa2",
+    "dqa1",
+    "dqa2",
+    "x",
+    "y",
+    "dx",
+    "dy",
+    "lambda1",
+    "lambda2",
+)
 H = 1e-3
 
 
 def _inputs(n: int) -> list[tuple[float, float]]:
-    return [(0.497 + 5.0 * math.cos(2 * math.pi * 5.0 * k * H), -0.497 + 4.0 * math.cos(2 * math.pi * 4.0 * k * H))
-            for k in range(n)]
+    return [
+        (
+            0.497 + 5.0 * math.cos(2 * math.pi * 5.0 * k * H),
+            -0.497 + 4.0 * math.cos(2 * math.pi * 4.0 * k * H),
+        )
+        for k in range(n)
+    ]
 
 
 def _block_inprocess(plant, state0, inputs):
@@ -45,8 +66,23 @@ def _block_inprocess(plant, state0, inputs):
     t0 = time.perf_counter()
     for G1, G2 in inputs:
         step(H, G1, G2)
-        _ = (applied(G1, G2), plant.q1, plant.q2, plant.dq1, plant.dq2, plant.qa1, plant.qa2, plant.dqa1,
-             plant.dqa2, plant.x, plant.y, plant.dx, plant.dy, plant.lambda1, plant.lambda2)
+        _ = (
+            applied(G1, G2),
+            plant.q1,
+            plant.q2,
+            plant.dq1,
+            plant.dq2,
+            plant.qa1,
+            plant.qa2,
+            plant.dqa1,
+            plant.dqa2,
+            plant.x,
+            plant.y,
+            plant.dx,
+            plant.dy,
+            plant.lambda1,
+            plant.lambda2,
+        )
     return (time.perf_counter() - t0) / len(inputs), plant.get_state()
 
 
@@ -155,8 +191,12 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         obj.exit_initialization_mode()
         s_obj = obj._get_fmu_state()
         # the FMU
-        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=Path(tmp) / "x"),
-                          modelIdentifier="BiglidePlant", instanceName="bench")
+        slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=extract(str(fmu), unzipdir=Path(tmp) / "x"),
+            modelIdentifier="BiglidePlant",
+            instanceName="bench",
+        )
         slave.instantiate(loggingOn=False)
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
@@ -166,8 +206,12 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         baseline = os.environ.get("BIGLIDE_BENCH_BASELINE")
         if baseline:
             bmd = read_model_description(baseline)
-            base = FMU2Slave(guid=bmd.guid, unzipDirectory=extract(baseline, unzipdir=Path(tmp) / "b"),
-                             modelIdentifier="BiglidePlant", instanceName="baseline")
+            base = FMU2Slave(
+                guid=bmd.guid,
+                unzipDirectory=extract(baseline, unzipdir=Path(tmp) / "b"),
+                modelIdentifier="BiglidePlant",
+                instanceName="baseline",
+            )
             base.instantiate(loggingOn=False)
             base.setupExperiment(startTime=0.0)
             base.enterInitializationMode()
@@ -182,8 +226,12 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
 
             (fmu3,) = fmus.build_all(Path(tmp) / "fmus3", names=["BiglidePlant"], fmi_version=3)
             md3 = read_model_description(str(fmu3))
-            slave3 = FMU3Slave(guid=md3.guid, unzipDirectory=extract(str(fmu3), unzipdir=Path(tmp) / "x3"),
-                               modelIdentifier="BiglidePlant", instanceName="bench3")
+            slave3 = FMU3Slave(
+                guid=md3.guid,
+                unzipDirectory=extract(str(fmu3), unzipdir=Path(tmp) / "x3"),
+                modelIdentifier="BiglidePlant",
+                instanceName="bench3",
+            )
             slave3.instantiate(loggingOn=False)
             slave3.enterInitializationMode(startTime=0.0)
             slave3.setFloat64([vr["x0"], vr["y0"]], [x0, y0])
@@ -215,11 +263,16 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
         slave.freeLibrary()
 
     # same trajectory everywhere (bit-identical final state)
-    same = finals["in-process"] == finals["adapter"] and finals["raw"] == finals["fmpy"] and \
-        finals["raw"][2] == plant.q1
+    same = (
+        finals["in-process"] == finals["adapter"]
+        and finals["raw"] == finals["fmpy"]
+        and finals["raw"][2] == plant.q1
+    )
     med = {k: statistics.median(v) * 1e6 for k, v in times.items() if v}
-    ratio_pairs = {k: statistics.median(a / b for a, b in zip(times[k], times["in-process"]))
-                   for k in ("adapter", "raw", "fmpy")}
+    ratio_pairs = {
+        k: statistics.median(a / b for a, b in zip(times[k], times["in-process"]))
+        for k in ("adapter", "raw", "fmpy")
+    }
     figures = {
         "one 1 ms step, in-process model (step + 16 outputs)": (med["in-process"], "us"),
         "one 1 ms step, FMU class in-process (set_real/do_step/get_real)": (med["adapter"], "us"),
@@ -235,18 +288,28 @@ def bench_plant_fmu_step(quick: bool = False) -> dict:
     }
     if times["raw3"]:
         figures["one 1 ms step, FMI 3.0 FMU via raw ctypes (fmi3SetFloat64/DoStep/GetFloat64)"] = (
-            statistics.median(times["raw3"]) * 1e6, "us")
+            statistics.median(times["raw3"]) * 1e6,
+            "us",
+        )
         figures["ratio FMI 3.0 / FMI 2.0 raw step"] = (
-            statistics.median(a / b for a, b in zip(times["raw3"], times["raw"])), "1")
+            statistics.median(a / b for a, b in zip(times["raw3"], times["raw"])),
+            "1",
+        )
         figures["FMI 3.0 trajectory identical to FMI 2.0"] = (finals["raw3"] == finals["raw"], "")
     else:
         figures["FMI 3.0 FMU"] = ("not built: " + why3, "")
     if times["baseline"]:
         figures["baseline FMU via raw ctypes ($BIGLIDE_BENCH_BASELINE)"] = (
-            statistics.median(times["baseline"]) * 1e6, "us")
+            statistics.median(times["baseline"]) * 1e6,
+            "us",
+        )
         figures["ratio raw ctypes step / baseline's"] = (
-            statistics.median(a / b for a, b in zip(times["raw"], times["baseline"])), "1")
+            statistics.median(a / b for a, b in zip(times["raw"], times["baseline"])),
+            "1",
+        )
         figures["baseline's trajectory identical"] = (finals["baseline"] == finals["raw"], "")
-    return {"figures": figures,
-            "notes": f"{blocks} interleaved blocks of {n_steps} steps of 1 ms each, medians; "
-                     f"ratios are medians of the per-block ratios (target <= 1.10)."}
+    return {
+        "figures": figures,
+        "notes": f"{blocks} interleaved blocks of {n_steps} steps of 1 ms each, medians; "
+        f"ratios are medians of the per-block ratios (target <= 1.10).",
+    }

@@ -66,10 +66,14 @@ def bench_stream(quick: bool = False) -> dict:
             r = _timed(runs["kept"], lambda: cosim.run(s))
             results.write_result_csv(r, d / "kept.csv")
             kept_write.append(time.perf_counter() - t0)
-            _timed(runs["csv"], lambda: cosim.run(
-                s, sinks=[stream.CsvSink(d / "results.csv", s.record)]))
-            _timed(runs["parquet"], lambda: cosim.run(
-                s, sinks=[stream.ParquetSink(d / "results.parquet", s.record)]))
+            _timed(
+                runs["csv"],
+                lambda: cosim.run(s, sinks=[stream.CsvSink(d / "results.csv", s.record)]),
+            )
+            _timed(
+                runs["parquet"],
+                lambda: cosim.run(s, sinks=[stream.ParquetSink(d / "results.parquet", s.record)]),
+            )
         same = (d / "kept.csv").read_bytes() == (d / "results.csv").read_bytes()
 
     def med(name: str, k: int) -> float:
@@ -86,7 +90,9 @@ def bench_stream(quick: bool = False) -> dict:
             "streamed Parquet / kept run": (pq / k, "x"),
             "CPU of the run's process: streamed CSV / kept": (med("csv", 1) / med("kept", 1), "x"),
             "CPU of the run's process: streamed Parquet / kept": (
-                med("parquet", 1) / med("kept", 1), "x"),
+                med("parquet", 1) / med("kept", 1),
+                "x",
+            ),
             "CPU of the CSV writer process": (med("csv", 2), "s"),
             "CPU of the Parquet writer process": (med("parquet", 2), "s"),
             "same bytes": (str(same), ""),

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "performance.md"
 BEGIN, END = "<!-- stream_memory: begin -->", "<!-- stream_memory: end -->"
 
-MEASURE = r'''
+MEASURE = r"""
 import resource, subprocess, sys, time
 t0 = time.perf_counter()
 p = subprocess.run(sys.argv[1:], stdin=subprocess.DEVNULL, capture_output=True, text=True)
@@ -35,7 +35,7 @@ if p.returncode != 0:
     sys.stderr.write(p.stderr)
     sys.exit(p.returncode)
 print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, time.perf_counter() - t0)
-'''
+"""
 
 
 def peak(duration: float, plots: bool, out: Path) -> tuple[float, float]:
@@ -43,10 +43,27 @@ def peak(duration: float, plots: bool, out: Path) -> tuple[float, float]:
     --stream -d DURATION`` (``--no-plots`` unless ``plots``)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.run(
-        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim", "run",
-         str(ROOT / "scenarios" / "paper.toml"), "--stream", "-d", f"{duration:g}", "-q",
-         *([] if plots else ["--no-plots"]), "--output-dir", str(out)],
-        env=env, capture_output=True, text=True)
+        [
+            sys.executable,
+            "-c",
+            MEASURE,
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(ROOT / "scenarios" / "paper.toml"),
+            "--stream",
+            "-d",
+            f"{duration:g}",
+            "-q",
+            *([] if plots else ["--no-plots"]),
+            "--output-dir",
+            str(out),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     if p.returncode != 0:
         raise RuntimeError(f"cosim run -d {duration:g} failed: {p.stderr[-2000:]}")
     kb, wall = p.stdout.split()[-2:]
@@ -55,14 +72,19 @@ def peak(duration: float, plots: bool, out: Path) -> tuple[float, float]:
 
 def _record(rows: list[tuple], long: float, command: str) -> None:
     """The table into docs/performance.md between the markers."""
-    lines = [BEGIN,
-             f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `{command}` "
-             f"(written by the benchmark; longest duration run: {long:g} s).", "",
-             "| command | -d 2: peak RSS | -d " + f"{long:g}" + ": peak RSS | difference | "
-             "wall time (2 s / " + f"{long:g} s) |", "|---|---:|---:|---:|---:|"]
+    lines = [
+        BEGIN,
+        f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `{command}` "
+        f"(written by the benchmark; longest duration run: {long:g} s).",
+        "",
+        "| command | -d 2: peak RSS | -d " + f"{long:g}" + ": peak RSS | difference | "
+        "wall time (2 s / " + f"{long:g} s) |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for label, (a, wa), (b, wb) in rows:
-        lines.append(f"| {label} | {a:.1f} MB | {b:.1f} MB | "
-                     f"{b - a:+.1f} MB | {wa:.1f} s / {wb:.1f} s |")
+        lines.append(
+            f"| {label} | {a:.1f} MB | {b:.1f} MB | {b - a:+.1f} MB | {wa:.1f} s / {wb:.1f} s |"
+        )
     lines.append(END)
     text = DOC.read_text(encoding="utf-8")
     if BEGIN in text and END in text:
@@ -79,8 +101,10 @@ def bench_stream_memory(quick: bool = False) -> dict:
     long = 20.0 if quick else 200.0
     rows, figures = [], {}
     with tempfile.TemporaryDirectory() as tmp:
-        for label, plots in (("`cosim run --stream --no-plots`", False),
-                             ("`cosim run --stream` (the figures drawn)", True)):
+        for label, plots in (
+            ("`cosim run --stream --no-plots`", False),
+            ("`cosim run --stream` (the figures drawn)", True),
+        ):
             a = peak(2.0, plots, Path(tmp) / f"short{plots}")
             b = peak(long, plots, Path(tmp) / f"long{plots}")
             rows.append((label, a, b))
@@ -89,6 +113,8 @@ def bench_stream_memory(quick: bool = False) -> dict:
             figures[f"{key}: peak RSS -d {long:g}"] = (b[0], "MB")
             figures[f"{key}: difference"] = (b[0] - a[0], "MB")
     _record(rows, long, "benchmarks/run.py stream_memory" + (" --quick" if quick else ""))
-    return {"figures": figures,
-            "notes": f"promise: -d {long:g} within 30 MB of -d 2 (tested at 20 s: 20 MB); "
-                     f"table written to {DOC.relative_to(ROOT)}"}
+    return {
+        "figures": figures,
+        "notes": f"promise: -d {long:g} within 30 MB of -d 2 (tested at 20 s: 20 MB); "
+        f"table written to {DOC.relative_to(ROOT)}",
+    }

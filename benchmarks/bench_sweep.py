@@ -49,12 +49,11 @@ variables = ["plant.x", "plant.y", "plant.q1", "plant.q2"]
 def _study(directory: Path, fmu: Path, n: int, duration: float):
     from cosim.sweep.study import load_study
 
-    (directory / "plant.toml").write_text(SCENARIO.format(duration=duration,
-                                                          fmu=fmu.as_posix()))
+    (directory / "plant.toml").write_text(SCENARIO.format(duration=duration, fmu=fmu.as_posix()))
     forces = ", ".join(f"{0.5 + 0.05 * k:.2f}" for k in range(n))
     (directory / "bench.toml").write_text(
-        f'[study]\nscenario = "plant.toml"\nname = "bench"\n[grid]\n'
-        f'"plant.Gamma1" = [{forces}]\n')
+        f'[study]\nscenario = "plant.toml"\nname = "bench"\n[grid]\n"plant.Gamma1" = [{forces}]\n'
+    )
     return load_study(directory / "bench.toml")
 
 
@@ -68,15 +67,22 @@ def _timed_sweep(study, out: Path, workers: int | None, isolation: str | None) -
         t1 = time.perf_counter()
         summary = sw.sweep(study, out, serial=True, isolation="worker", plots=False, quiet=True)
         return {"startup": 0.0, "run": time.perf_counter() - t1, "summary": summary}
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      host="127.0.0.1", dashboard_address=None,
-                      scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         client.wait_for_workers(workers)
         startup = time.perf_counter() - t0
         t1 = time.perf_counter()
-        summary = sw.sweep(study, out, client=client, isolation=isolation, plots=False,
-                           quiet=True)
+        summary = sw.sweep(study, out, client=client, isolation=isolation, plots=False, quiet=True)
         run = time.perf_counter() - t1
     return {"startup": startup, "run": run, "summary": summary}
 
@@ -91,8 +97,12 @@ def bench_sweep(quick: bool = False) -> dict:
         fmu = [p for p in build_all(tmp / "fmus", names=["BiglidePlant"])][0]
         study = _study(tmp, fmu, n, duration)
         reps = 1 if quick else 3
-        plan = [("loop", None, None), ("dask1", 1, "subprocess"), ("dask2", 2, "subprocess"),
-                ("dask1_worker", 1, "worker")]
+        plan = [
+            ("loop", None, None),
+            ("dask1", 1, "subprocess"),
+            ("dask2", 2, "subprocess"),
+            ("dask1_worker", 1, "worker"),
+        ]
         runs: dict[str, list] = {name: [] for name, _, _ in plan}
         hw: list[float] = []
         for rep in range(reps):  # interleaved: one of each configuration per round
@@ -104,11 +114,15 @@ def bench_sweep(quick: bool = False) -> dict:
                 r["inner"] = _inner_overhead(tmp / f"out-{name}-{rep}")
                 runs[name].append(r)
             hw.append(hardware_parallel_efficiency(10_000_000 if quick else 20_000_000))
-        res = {name: {"run": statistics.median(x["run"] for x in rs),
-                      "startup": statistics.median(x["startup"] for x in rs),
-                      "busy": statistics.median(x["busy"] for x in rs),
-                      "inner": statistics.median(x["inner"] for x in rs)}
-               for name, rs in runs.items()}
+        res = {
+            name: {
+                "run": statistics.median(x["run"] for x in rs),
+                "startup": statistics.median(x["startup"] for x in rs),
+                "busy": statistics.median(x["busy"] for x in rs),
+                "inner": statistics.median(x["inner"] for x in rs),
+            }
+            for name, rs in runs.items()
+        }
         sim_wall = _mean_sim_wall(tmp / "out-loop-0")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -117,8 +131,10 @@ def bench_sweep(quick: bool = False) -> dict:
     eff = t1 / (2 * t2)
     figures = {
         "runs in the sweep": (n, ""),
-        f"one run (plant FMU, {duration:g} s simulated at 0.1 ms), master wall time":
-            (sim_wall, "s"),
+        f"one run (plant FMU, {duration:g} s simulated at 0.1 ms), master wall time": (
+            sim_wall,
+            "s",
+        ),
         "plain loop in one process, whole sweep": (t_loop, "s"),
         "Dask, 1 worker (subprocess isolation), whole sweep": (t1, "s"),
         "Dask, 2 workers (subprocess isolation), whole sweep": (t2, "s"),
@@ -127,34 +143,50 @@ def bench_sweep(quick: bool = False) -> dict:
         "throughput, 1 worker": (n / t1, "runs/s"),
         "throughput, 2 workers": (n / t2, "runs/s"),
         "per-run overhead, Dask + subprocess isolation vs plain loop": (
-            (t1 - t_loop) / n * 1e3, "ms"),
+            (t1 - t_loop) / n * 1e3,
+            "ms",
+        ),
         "per-run overhead, Dask in-worker vs plain loop": ((t1w - t_loop) / n * 1e3, "ms"),
         "mean run wall time in the worker, 1 worker / 2 workers": (
-            f"{res['dask1']['busy'] / n:.3f} / {res['dask2']['busy'] / n:.3f}", "s"),
+            f"{res['dask1']['busy'] / n:.3f} / {res['dask2']['busy'] / n:.3f}",
+            "s",
+        ),
         "machine ceiling: CPU-bound loop alone / two at once (separate processes)": (
-            statistics.median(hw), ""),
-        "parallel efficiency relative to the machine ceiling": (eff / statistics.median(hw),
-                                                                  ""),
+            statistics.median(hw),
+            "",
+        ),
+        "parallel efficiency relative to the machine ceiling": (eff / statistics.median(hw), ""),
         "Dask dispatch overhead per run, 1 worker: (T1 - sum of run wall times) / N": (
-            (t1 - res["dask1"]["busy"]) / n * 1e3, "ms"),
+            (t1 - res["dask1"]["busy"]) / n * 1e3,
+            "ms",
+        ),
         "Dask dispatch overhead per run, 2 workers: (2 T2 - sum of run wall times) / N": (
-            (2 * t2 - res["dask2"]["busy"]) / n * 1e3, "ms"),
+            (2 * t2 - res["dask2"]["busy"]) / n * 1e3,
+            "ms",
+        ),
         "per-run cost around the master, subprocess isolation (fork, FMU load, result)": (
-            res["dask1"]["inner"] * 1e3, "ms"),
+            res["dask1"]["inner"] * 1e3,
+            "ms",
+        ),
         "per-run cost around the master, in-worker runs (FMU load, result)": (
-            res["dask1_worker"]["inner"] * 1e3, "ms"),
+            res["dask1_worker"]["inner"] * 1e3,
+            "ms",
+        ),
         "per-run cost around the master, plain loop": (res["loop"]["inner"] * 1e3, "ms"),
         "worker utilisation, 2 workers: sum of run wall times / (2 T2)": (
-            res["dask2"]["busy"] / (2 * t2), ""),
+            res["dask2"]["busy"] / (2 * t2),
+            "",
+        ),
         "LocalCluster start-up (2 workers)": (res["dask2"]["startup"], "s"),
-        "load average (1 min) before / after": (f"{load0:.2f} / {os.getloadavg()[0]:.2f}",
-                                                 ""),
+        "load average (1 min) before / after": (f"{load0:.2f} / {os.getloadavg()[0]:.2f}", ""),
     }
-    notes = (f"Medians of {reps} interleaved rounds. Efficiency target >= 0.85 (issue 6); it "
-             "needs an otherwise idle machine (2 workers on 2 cores: any other load shows "
-             "directly; see the load average). The overheads include the journal write "
-             "(fsync) and the table rewrite per finished run, on the client side, and the "
-             "fork of a warm run process per run (subprocess isolation).")
+    notes = (
+        f"Medians of {reps} interleaved rounds. Efficiency target >= 0.85 (issue 6); it "
+        "needs an otherwise idle machine (2 workers on 2 cores: any other load shows "
+        "directly; see the load average). The overheads include the journal write "
+        "(fsync) and the table rewrite per finished run, on the client side, and the "
+        "fork of a warm run process per run (subprocess isolation)."
+    )
     return {"figures": figures, "notes": notes}
 
 
@@ -185,8 +217,11 @@ def _inner_overhead(out: Path) -> float:
     from cosim import sweep as sw
 
     rows = sw.read_journal(out / sw.JOURNAL)
-    d = [r["wall_time_s"] - r["sim_wall_time_s"] for r in rows
-         if r.get("sim_wall_time_s") is not None]
+    d = [
+        r["wall_time_s"] - r["sim_wall_time_s"]
+        for r in rows
+        if r.get("sim_wall_time_s") is not None
+    ]
     return sum(d) / len(d) if d else float("nan")
 
 

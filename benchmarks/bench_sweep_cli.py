@@ -46,18 +46,37 @@ name = "twelve"
 def _study(directory: Path, duration: float) -> Path:
     payloads = ", ".join(f"{1.632 * k / 11:.4f}" for k in range(12))
     path = directory / f"twelve_{duration:g}.toml"
-    path.write_text(STUDY.format(scenario=(ROOT / "scenarios" / "paper.toml").as_posix(),
-                                 duration=duration, payloads=payloads))
+    path.write_text(
+        STUDY.format(
+            scenario=(ROOT / "scenarios" / "paper.toml").as_posix(),
+            duration=duration,
+            payloads=payloads,
+        )
+    )
     return path
 
 
 def _timed(study: Path, workers: int, out: Path, method: str) -> float:
     cosim = str(Path(sys.executable).parent / "cosim")
     t0 = time.perf_counter()
-    subprocess.run([cosim, "sweep", str(study), "--workers", str(workers), "-q", "--no-plots",
-                    "--output-dir", str(out)], check=True, cwd=ROOT,
-                   env=dict(os.environ, COSIM_WORKER_START=method),
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [
+            cosim,
+            "sweep",
+            str(study),
+            "--workers",
+            str(workers),
+            "-q",
+            "--no-plots",
+            "--output-dir",
+            str(out),
+        ],
+        check=True,
+        cwd=ROOT,
+        env=dict(os.environ, COSIM_WORKER_START=method),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     return time.perf_counter() - t0
 
 
@@ -69,14 +88,17 @@ def bench_sweep_cli(quick: bool = False) -> dict:
     rounds = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="bench-sweep-cli-") as tmp:
         tmp = Path(tmp)
-        studies = {"smoke": ROOT / "studies" / "smoke.toml", "12 x 1 s": _study(tmp, 1.0),
-                   "12 x 4 s": _study(tmp, 4.0)}
+        studies = {
+            "smoke": ROOT / "studies" / "smoke.toml",
+            "12 x 1 s": _study(tmp, 1.0),
+            "12 x 4 s": _study(tmp, 4.0),
+        }
         times = {(k, w, m): [] for k in studies for w in (1, 2) for m in METHODS}
         n = 0
         for r in range(rounds):
             for k, study in studies.items():
-                for w in ((1, 2) if r % 2 == 0 else (2, 1)):
-                    for m in (METHODS if r % 2 == 0 else METHODS[::-1]):
+                for w in (1, 2) if r % 2 == 0 else (2, 1):
+                    for m in METHODS if r % 2 == 0 else METHODS[::-1]:
                         n += 1
                         times[k, w, m].append(_timed(study, w, tmp / f"o{n}", m))
     med = {key: statistics.median(v) for key, v in times.items()}
@@ -84,15 +106,22 @@ def bench_sweep_cli(quick: bool = False) -> dict:
     for m in METHODS:
         for k in studies:
             figures[f"{m}: {k}, 1 worker / 2 workers"] = (
-                f"{med[k, 1, m]:.2f} / {med[k, 2, m]:.2f}", "s")
+                f"{med[k, 1, m]:.2f} / {med[k, 2, m]:.2f}",
+                "s",
+            )
     for m in METHODS:
         figures[f"**{m}: smoke, 2 workers / 1 worker**"] = (
-            med["smoke", 2, m] / med["smoke", 1, m], "")
+            med["smoke", 2, m] / med["smoke", 1, m],
+            "",
+        )
         for k in ("12 x 1 s", "12 x 4 s"):
             figures[f"**{m}: {k}, 2-worker efficiency T1 / (2 T2)**"] = (
-                med[k, 1, m] / (2 * med[k, 2, m]), "")
-    notes = (f"{rounds} rounds, medians; load average {load0:.2f} before, "
-             f"{os.getloadavg()[0]:.2f} after")
+                med[k, 1, m] / (2 * med[k, 2, m]),
+                "",
+            )
+    notes = (
+        f"{rounds} rounds, medians; load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after"
+    )
     return {"figures": figures, "notes": notes}
 
 

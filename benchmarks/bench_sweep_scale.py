@@ -48,15 +48,27 @@ def _study(directory: Path, fmu: Path, n: int):
     (directory / "plant.toml").write_text(SCENARIO.format(fmu=fmu.as_posix()))
     values = ", ".join(f"{0.5 + 1e-4 * k:.6f}" for k in range(n))
     (directory / f"s{n}.toml").write_text(
-        f'[study]\nscenario = "plant.toml"\nname = "scale"\n[grid]\n"plant.Gamma1" = [{values}]\n')
+        f'[study]\nscenario = "plant.toml"\nname = "scale"\n[grid]\n"plant.Gamma1" = [{values}]\n'
+    )
     return load_study(directory / f"s{n}.toml")
 
 
 def _row(k: int) -> dict:
-    row = {"run_id": f"{k:012x}", "index": k, "plant.Gamma1": 0.5 + 1e-4 * k, "status": "ok",
-           "message": "", "worker": "tcp://127.0.0.1:40000", "host": "h", "pid": 1,
-           "finished_at": "2026-12-17T00:00:00", "isolation": "worker", "batch": 64,
-           "wall_time_s": 0.003, "sim_wall_time_s": 0.002}
+    row = {
+        "run_id": f"{k:012x}",
+        "index": k,
+        "plant.Gamma1": 0.5 + 1e-4 * k,
+        "status": "ok",
+        "message": "",
+        "worker": "tcp://127.0.0.1:40000",
+        "host": "h",
+        "pid": 1,
+        "finished_at": "2026-12-17T00:00:00",
+        "isolation": "worker",
+        "batch": 64,
+        "wall_time_s": 0.003,
+        "sim_wall_time_s": 0.002,
+    }
     for j in range(27):
         row[f"metric_{j}"] = k * 1e-3 + j
     return row
@@ -113,37 +125,54 @@ def bench_sweep_scale(quick: bool = False) -> dict:
     try:
         fmu = [p for p in build_all(tmp / "fmus", names=["BiglidePlant"])][0]
         _driver_cost(tmp, fmu, 10)  # imports (pandas, pyarrow) and caches, not measured
-        for n in ((100, 1000) if quick else (100, 1000, 10_000)):
+        for n in (100, 1000) if quick else (100, 1000, 10_000):
             d = _driver_cost(tmp, fmu, n)
             figures[f"driver, {n} runs: client time per run (journal, tables, progress)"] = (
-                d["per_run"] * 1e3, "ms")
+                d["per_run"] * 1e3,
+                "ms",
+            )
             figures[f"driver, {n} runs: one rewrite of sweep.csv + sweep.parquet"] = (
-                d["rewrite"], "s")
+                d["rewrite"],
+                "s",
+            )
             if n == 1000:
                 figures["driver: one journal append (write + flush; fsync grouped)"] = (
-                    d["journal"] * 1e6, "us")
+                    d["journal"] * 1e6,
+                    "us",
+                )
         n = 400 if quick else 2000
         study = _study(tmp, fmu, n)
         rounds = 1 if quick else 3
         thr: dict[str, list[float]] = {"batched": [], "single": []}
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          dashboard_address=None,
-                          scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        with (
+            LocalCluster(
+                n_workers=2,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                silence_logs=logging.ERROR,
+            ) as cluster,
+            Client(cluster) as client,
+        ):
             client.wait_for_workers(2)
             for r in range(rounds):
                 order = ("batched", "single") if r % 2 == 0 else ("single", "batched")
                 for mode in order:
-                    thr[mode].append(_throughput(tmp, study, client, mode == "batched",
-                                                 f"{mode}{r}"))
+                    thr[mode].append(
+                        _throughput(tmp, study, client, mode == "batched", f"{mode}{r}")
+                    )
         b, s = statistics.median(thr["batched"]), statistics.median(thr["single"])
         figures[f"{n} one-step runs, 2 workers, batched tasks (default)"] = (b, "runs/s")
         figures[f"{n} one-step runs, 2 workers, one run per task"] = (s, "runs/s")
         figures["batched / one run per task"] = (b / s, "")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    notes = (f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after; the "
-             f"throughput rounds alternate the two modes on one LocalCluster")
+    notes = (
+        f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after; the "
+        f"throughput rounds alternate the two modes on one LocalCluster"
+    )
     return {"figures": figures, "notes": notes}
 
 

@@ -50,8 +50,13 @@ CASES = (("pdc", 1e-3, 0.5, 5.0), ("ctc", 1e-3, 0.5, 5.0), ("pdc", 1e-4, 0.05, 0
 
 def _wall(root: str, fmu_dir: str, controller: str, eps: float, duration: float) -> float:
     env = dict(os.environ, PYTHONPATH=root)
-    p = subprocess.run([sys.executable, "-c", _RUN, root, controller, repr(eps), repr(duration),
-                        fmu_dir], capture_output=True, text=True, env=env, cwd=root)
+    p = subprocess.run(
+        [sys.executable, "-c", _RUN, root, controller, repr(eps), repr(duration), fmu_dir],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=root,
+    )
     if p.returncode != 0:
         raise RuntimeError(f"run in {root} failed: {p.stderr[-1500:]}")
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -67,24 +72,33 @@ def bench_trees(quick: bool = False) -> dict:
     trees = {"this checkout": (str(ROOT), here_fmus), "base": tuple(base.split(":", 1))}
     walls: dict = {}
     for r in range(2 if quick else 5):
-        for name in (list(trees) if r % 2 == 0 else list(reversed(list(trees)))):
+        for name in list(trees) if r % 2 == 0 else list(reversed(list(trees))):
             root, fmu_dir = trees[name]
             for ctrl, eps, short, long in CASES:
                 for d in (short, long):
                     walls.setdefault((name, ctrl, eps, d), []).append(
-                        _wall(root, fmu_dir, ctrl, eps, d))
+                        _wall(root, fmu_dir, ctrl, eps, d)
+                    )
     med = {k: statistics.median(v) for k, v in walls.items()}
     figures = {}
     for ctrl, eps, short, long in CASES:
         per = {}
         for name in trees:
-            per[name] = (med[(name, ctrl, eps, long)] - med[(name, ctrl, eps, short)]) / \
-                ((long - short) / eps)
+            per[name] = (med[(name, ctrl, eps, long)] - med[(name, ctrl, eps, short)]) / (
+                (long - short) / eps
+            )
             label = f"{ctrl.upper()} eps={eps:g}: {name}"
             figures[f"{label}, per step"] = (per[name] * 1e6, "us")
             figures[f"{label}, stepping-loop RTF"] = (eps / per[name], "")
-            figures[f"{label}, cosim.run of {long:g} s, RTF"] = (long / med[(name, ctrl, eps, long)], "")
-        figures[f"{ctrl.upper()} eps={eps:g}: base / this checkout, per step"] = \
-            (per["base"] / per["this checkout"], "")
-    return {"figures": figures,
-            "notes": f"{2 if quick else 5} alternated rounds, one process per run, medians; base = {base}"}
+            figures[f"{label}, cosim.run of {long:g} s, RTF"] = (
+                long / med[(name, ctrl, eps, long)],
+                "",
+            )
+        figures[f"{ctrl.upper()} eps={eps:g}: base / this checkout, per step"] = (
+            per["base"] / per["this checkout"],
+            "",
+        )
+    return {
+        "figures": figures,
+        "notes": f"{2 if quick else 5} alternated rounds, one process per run, medians; base = {base}",
+    }

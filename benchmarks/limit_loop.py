@@ -16,8 +16,9 @@ except ImportError:  # run as plain Python (bench_limit.py times that too)
     from biglide import cython_shim as cython
 
 
-@cython.locals(n=cython.Py_ssize_t, k=cython.Py_ssize_t, t0=cython.double, h=cython.double,
-               t=cython.double)
+@cython.locals(
+    n=cython.Py_ssize_t, k=cython.Py_ssize_t, t0=cython.double, h=cython.double, t=cython.double
+)
 def run(tr, ctrl, plant, n, t0, h, pdc) -> list:
     """``n`` steps of ``h`` [s] from ``t0``; returns the rows kept (plant.x first)."""
     compute, commit, step, evaluate = ctrl.compute, ctrl.commit, plant.step, tr.evaluate
@@ -26,16 +27,58 @@ def run(tr, ctrl, plant, n, t0, h, pdc) -> list:
         t = t0 + k * h
         r = evaluate(t + h)
         if pdc:
-            args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref,
-                    r.dq2_ref, r.ddq1_ref, r.ddq2_ref, plant.Gamma1_applied, plant.Gamma2_applied)
+            args = (
+                plant.q1,
+                plant.q2,
+                plant.dq1,
+                plant.dq2,
+                r.q1_ref,
+                r.q2_ref,
+                r.dq1_ref,
+                r.dq2_ref,
+                r.ddq1_ref,
+                r.ddq2_ref,
+                plant.Gamma1_applied,
+                plant.Gamma2_applied,
+            )
         else:
-            args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref,
-                    r.dq2_ref, r.ddq1_ref, r.ddq2_ref)
+            args = (
+                plant.q1,
+                plant.q2,
+                plant.dq1,
+                plant.dq2,
+                r.q1_ref,
+                r.q2_ref,
+                r.dq1_ref,
+                r.dq2_ref,
+                r.ddq1_ref,
+                r.ddq2_ref,
+            )
         commit(h, compute(*args))
         out = compute(*args)
         step(h, out.Gamma1, out.Gamma2)
-        rows.append((plant.x, plant.y, plant.dx, plant.dy, plant.q1, plant.q2, plant.dq1,
-                     plant.dq2, plant.Gamma1_applied, plant.Gamma2_applied, plant.lambda1,
-                     plant.lambda2, out.Gamma1, out.Gamma2, r.x_ref, r.y_ref, r.dx_ref,
-                     r.dy_ref, r.q1_ref, r.q2_ref))
+        rows.append(
+            (
+                plant.x,
+                plant.y,
+                plant.dx,
+                plant.dy,
+                plant.q1,
+                plant.q2,
+                plant.dq1,
+                plant.dq2,
+                plant.Gamma1_applied,
+                plant.Gamma2_applied,
+                plant.lambda1,
+                plant.lambda2,
+                out.Gamma1,
+                out.Gamma2,
+                r.x_ref,
+                r.y_ref,
+                r.dx_ref,
+                r.dy_ref,
+                r.q1_ref,
+                r.q2_ref,
+            )
+        )
     return rows

@@ -59,6 +59,7 @@ def _load(target: str):
 def machine() -> str:
     try:
         import psutil
+
         freq = psutil.cpu_freq()
         ghz = f", {freq.max / 1000:.1f} GHz" if freq and freq.max else ""
     except Exception:
@@ -79,12 +80,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     unknown = [n for n in args.names if n not in BENCHMARKS]
     if unknown:
-        print(f"unknown benchmark(s): {', '.join(unknown)}; known: {', '.join(BENCHMARKS)}", file=sys.stderr)
+        print(
+            f"unknown benchmark(s): {', '.join(unknown)}; known: {', '.join(BENCHMARKS)}",
+            file=sys.stderr,
+        )
         return 2
     names = args.names or list(BENCHMARKS)
     results = {}
     print(f"# benchmarks ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})\n")
-    print(f"command: {' '.join([Path(sys.executable).name, 'benchmarks/run.py', *(argv if argv is not None else sys.argv[1:])])}\n")
+    print(
+        f"command: {' '.join([Path(sys.executable).name, 'benchmarks/run.py', *(argv if argv is not None else sys.argv[1:])])}\n"
+    )
     for name in names:
         t0 = time.perf_counter()
         res = _load(BENCHMARKS[name])(quick=args.quick)

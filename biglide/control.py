@@ -42,9 +42,20 @@ from .dynamics import _vector, holding_forces, internal_forces, inverse_dynamics
 from .parameters import NOMINAL, Parameters
 from .ts_model import memberships
 
-__all__ = ["PdcGains", "PdcController", "PdcOutput", "PdcCommand", "CtcController", "CtcOutput",
-           "CtcCommand", "ControllerError",
-           "ctc_gains", "MODES", "closed_loop", "ClosedLoopResult"]
+__all__ = [
+    "PdcGains",
+    "PdcController",
+    "PdcOutput",
+    "PdcCommand",
+    "CtcController",
+    "CtcOutput",
+    "CtcCommand",
+    "ControllerError",
+    "ctc_gains",
+    "MODES",
+    "closed_loop",
+    "ClosedLoopResult",
+]
 
 MODES = ("tracking", "paper")
 
@@ -67,7 +78,18 @@ def _check_inputs(values, names):
             raise ControllerError(f"input {n}={v!r}: must be a finite real number")
 
 
-_NAMES = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+_NAMES = (
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "q1_ref",
+    "q2_ref",
+    "dq1_ref",
+    "dq2_ref",
+    "ddq1_ref",
+    "ddq2_ref",
+)
 _PDC_NAMES = _NAMES + ("Gamma1_prev", "Gamma2_prev")
 
 
@@ -76,10 +98,14 @@ def _not_finite(law: str, results: dict, names, values, body) -> str:
     or model parameters far beyond the robot's (a velocity of 1e155 m/s, a mass of 1e300 kg)."""
     got = ", ".join(f"{k}={v!r}" for k, v in results.items() if not math.isfinite(v))
     inputs = ", ".join(f"{n}={v!r}" for n, v in zip(names, values))
-    model = ", ".join(f"{n}={getattr(body, n)!r}" for n in ("a", "m1", "m2", "ms1", "ms2", "J1", "J2"))
-    return (f"{law} law: the command is not finite ({got}) at the finite inputs {inputs}, with the nominal "
-            f"model {model}: inputs or parameters beyond what the law's arithmetic can hold (allowed: values of "
-            f"a robot's scale, for which the command is finite)")
+    model = ", ".join(
+        f"{n}={getattr(body, n)!r}" for n in ("a", "m1", "m2", "ms1", "ms2", "J1", "J2")
+    )
+    return (
+        f"{law} law: the command is not finite ({got}) at the finite inputs {inputs}, with the nominal "
+        f"model {model}: inputs or parameters beyond what the law's arithmetic can hold (allowed: values of "
+        f"a robot's scale, for which the command is finite)"
+    )
 
 
 def _sat(v, vmax):
@@ -87,6 +113,7 @@ def _sat(v, vmax):
 
 
 # -- PDC -----------------------------------------------------------------------------------------
+
 
 class PdcGains(NamedTuple):
     """One PDC design: the premise bounds [N/m] and the four extended gains (rule order of
@@ -107,8 +134,14 @@ class PdcGains(NamedTuple):
         F = tuple(tuple(tuple(float(v) for v in row) for row in rule["F"]) for rule in d["rules"])
         if len(F) != 4 or any(len(Fi) != 2 or any(len(row) != 6 for row in Fi) for Fi in F):
             raise ControllerError("PDC gains: expected 4 rules of 2x6 gains")
-        return cls(float(d["omega"]), float(lb["lo1"]), float(lb["hi1"]), float(lb["lo2"]),
-                   float(lb["hi2"]), F)
+        return cls(
+            float(d["omega"]),
+            float(lb["lo1"]),
+            float(lb["hi1"]),
+            float(lb["lo2"]),
+            float(lb["hi2"]),
+            F,
+        )
 
 
 class PdcOutput(NamedTuple):
@@ -158,8 +191,13 @@ class PdcController:
 
     # compiled (cosim/fmucompile.py), an extension type whose attributes are C fields (control.pxd)
 
-    def __init__(self, gains: PdcGains, params: Parameters = NOMINAL, mode: str = "tracking",
-                 Gamma_max: float | None = None):
+    def __init__(
+        self,
+        gains: PdcGains,
+        params: Parameters = NOMINAL,
+        mode: str = "tracking",
+        Gamma_max: float | None = None,
+    ):
         if mode not in MODES:
             raise ControllerError(f"PDC mode={mode!r}: allowed: {', '.join(MODES)}")
         self.gains = gains
@@ -196,8 +234,21 @@ class PdcController:
         self.t, self.xi1, self.xi2 = float(t), float(xi1), float(xi2)
         self.started, self.violations = bool(started), int(violations)
 
-    def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
-                Gamma1_prev, Gamma2_prev) -> PdcOutput:
+    def compute(
+        self,
+        q1,
+        q2,
+        dq1,
+        dq2,
+        q1_ref,
+        q2_ref,
+        dq1_ref,
+        dq2_ref,
+        ddq1_ref,
+        ddq2_ref,
+        Gamma1_prev,
+        Gamma2_prev,
+    ) -> PdcOutput:
         """The command at the start of a step (eqs. 26-30); :meth:`commit` then advances.
 
         Parameters
@@ -224,13 +275,53 @@ class PdcController:
         ControllerError
             If an input is not finite (the message names it).
         """
-        _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
-                       Gamma1_prev, Gamma2_prev), _PDC_NAMES)
-        return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
-                         Gamma1_prev, Gamma2_prev)
+        _check_inputs(
+            (
+                q1,
+                q2,
+                dq1,
+                dq2,
+                q1_ref,
+                q2_ref,
+                dq1_ref,
+                dq2_ref,
+                ddq1_ref,
+                ddq2_ref,
+                Gamma1_prev,
+                Gamma2_prev,
+            ),
+            _PDC_NAMES,
+        )
+        return self._law(
+            q1,
+            q2,
+            dq1,
+            dq2,
+            q1_ref,
+            q2_ref,
+            dq1_ref,
+            dq2_ref,
+            ddq1_ref,
+            ddq2_ref,
+            Gamma1_prev,
+            Gamma2_prev,
+        )
 
-    def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
-             Gamma1_prev, Gamma2_prev):
+    def _law(
+        self,
+        q1,
+        q2,
+        dq1,
+        dq2,
+        q1_ref,
+        q2_ref,
+        dq1_ref,
+        dq2_ref,
+        ddq1_ref,
+        ddq2_ref,
+        Gamma1_prev,
+        Gamma2_prev,
+    ):
         """:meth:`compute` on checked inputs."""
         l1, l2 = internal_forces(self.body, q1, q2, dq1, dq2, Gamma1_prev, Gamma2_prev)
         g = self.gains
@@ -251,7 +342,9 @@ class PdcController:
         f25 = h1 * F[11] + h2 * F[23] + h3 * F[35] + h4 * F[47]
         if self.mode == "tracking":
             x0, x1, x2, x3 = q1 - q1_ref, q2 - q2_ref, dq1 - dq1_ref, dq2 - dq2_ref
-            ff1, ff2 = inverse_dynamics(self.body, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
+            ff1, ff2 = inverse_dynamics(
+                self.body, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref
+            )
         else:
             x0, x1, x2, x3 = q1, q2, dq1, dq2
             ff1 = ff2 = 0.0
@@ -268,17 +361,59 @@ class PdcController:
         u1 = ff1 - (f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3 + f14 * xi1 + f15 * xi2)
         u2 = ff2 - (f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3 + f24 * xi1 + f25 * xi2)
         if (u1 - u1) + (u2 - u2) + (l1 - l1) + (l2 - l2) != 0.0:  # NaN or inf from finite inputs
-            raise ControllerError(_not_finite(
-                "PDC", {"Gamma1 (unsaturated)": u1, "Gamma2 (unsaturated)": u2, "lambda1_hat": self.a * l1,
-                        "lambda2_hat": self.a * l2},
-                _PDC_NAMES, (q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref,
-                             Gamma1_prev, Gamma2_prev), self.body))
+            raise ControllerError(
+                _not_finite(
+                    "PDC",
+                    {
+                        "Gamma1 (unsaturated)": u1,
+                        "Gamma2 (unsaturated)": u2,
+                        "lambda1_hat": self.a * l1,
+                        "lambda2_hat": self.a * l2,
+                    },
+                    _PDC_NAMES,
+                    (
+                        q1,
+                        q2,
+                        dq1,
+                        dq2,
+                        q1_ref,
+                        q2_ref,
+                        dq1_ref,
+                        dq2_ref,
+                        ddq1_ref,
+                        ddq2_ref,
+                        Gamma1_prev,
+                        Gamma2_prev,
+                    ),
+                    self.body,
+                )
+            )
         e1, e2 = q1_ref - q1, q2_ref - q2
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
         a = self.a
-        return _new(PdcOutput, (G1, G2, a * l1, a * l2, h1, h2, h3, h4, viol, G1 != u1, G2 != u2,
-                                xi1, xi2, e1, e2, -(f14 * e1 + f15 * e2), -(f24 * e1 + f25 * e2)))
+        return _new(
+            PdcOutput,
+            (
+                G1,
+                G2,
+                a * l1,
+                a * l2,
+                h1,
+                h2,
+                h3,
+                h4,
+                viol,
+                G1 != u1,
+                G2 != u2,
+                xi1,
+                xi2,
+                e1,
+                e2,
+                -(f14 * e1 + f15 * e2),
+                -(f24 * e1 + f25 * e2),
+            ),
+        )
 
     def command(self, q, dq, q_ref, dq_ref, ddq_ref, Gamma_prev) -> PdcCommand:
         """:meth:`compute` on the paper's vectors.
@@ -307,13 +442,20 @@ class PdcController:
         """
         import numpy as np
 
-        out = self.compute(*_vector("q", q, "m").tolist(), *_vector("dq", dq, "m/s").tolist(),
-                           *_vector("q_ref", q_ref, "m").tolist(),
-                           *_vector("dq_ref", dq_ref, "m/s").tolist(),
-                           *_vector("ddq_ref", ddq_ref, "m/s^2").tolist(),
-                           *_vector("Gamma_prev", Gamma_prev, "N").tolist())
-        return PdcCommand(np.array((out.Gamma1, out.Gamma2)), np.array((out.lambda1_hat, out.lambda2_hat)),
-                          np.array((out.h1, out.h2, out.h3, out.h4)), out)
+        out = self.compute(
+            *_vector("q", q, "m").tolist(),
+            *_vector("dq", dq, "m/s").tolist(),
+            *_vector("q_ref", q_ref, "m").tolist(),
+            *_vector("dq_ref", dq_ref, "m/s").tolist(),
+            *_vector("ddq_ref", ddq_ref, "m/s^2").tolist(),
+            *_vector("Gamma_prev", Gamma_prev, "N").tolist(),
+        )
+        return PdcCommand(
+            np.array((out.Gamma1, out.Gamma2)),
+            np.array((out.lambda1_hat, out.lambda2_hat)),
+            np.array((out.h1, out.h2, out.h3, out.h4)),
+            out,
+        )
 
     def premise_bounds(self) -> tuple:
         """The premise bounds as leg forces a*lambda [N]: (lambda1 low, high, lambda2 low, high)."""
@@ -324,7 +466,9 @@ class PdcController:
         """Advance the integrators by h [s] from the step-start output ``out``."""
         d1, d2 = out.e1, out.e2
         # conditional integration: freeze an axis' integration if it pushes a saturated command out
-        if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (out.saturated2 and out.dG2 * out.Gamma2 > 0):
+        if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (
+            out.saturated2 and out.dG2 * out.Gamma2 > 0
+        ):
             # the integrator couples the axes (L is a full 2x2): freeze it as a whole
             d1 = d2 = 0.0
         self.xi1 = out.xi1 + h * d1
@@ -337,6 +481,7 @@ class PdcController:
 
 # -- CTC -----------------------------------------------------------------------------------------
 
+
 def ctc_gains(omega: float):
     """(Kp, Kd, Ki) of the PID action placing a real triple pole at -omega:
     s^3 + Kd s^2 + Kp s + Ki = (s + omega)^3."""
@@ -344,8 +489,10 @@ def ctc_gains(omega: float):
         raise ControllerError(f"omega={omega!r} rad/s: allowed: > 0 and finite")
     Ki = omega * omega * omega
     if not math.isfinite(Ki):  # the gains overflow: every command would be inf or NaN
-        raise ControllerError(f"omega={omega!r} rad/s: the PID gains overflow (Ki = omega^3 = "
-                              f"{Ki!r}); allowed: 0 < omega <= 5e102 rad/s")
+        raise ControllerError(
+            f"omega={omega!r} rad/s: the PID gains overflow (Ki = omega^3 = "
+            f"{Ki!r}); allowed: 0 < omega <= 5e102 rad/s"
+        )
     return 3.0 * omega * omega, 3.0 * omega, Ki
 
 
@@ -403,7 +550,9 @@ class CtcController:
         """Restore a state from :meth:`get_state`."""
         self.t, self.z1, self.z2 = (float(v) for v in state)
 
-    def compute(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref) -> CtcOutput:
+    def compute(
+        self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref
+    ) -> CtcOutput:
         """The command at the start of a step; :meth:`commit` then advances the integrator.
 
         Parameters
@@ -425,7 +574,9 @@ class CtcController:
         ControllerError
             If an input is not finite (the message names it).
         """
-        _check_inputs((q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES)
+        _check_inputs(
+            (q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), _NAMES
+        )
         return self._law(q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref)
 
     def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref):
@@ -438,9 +589,15 @@ class CtcController:
         # integrator's contribution to dGamma/dt: M(q) Ki e (M = the acceleration-linear part)
         m1, m2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1 + Ki * e1, v2 + Ki * e2)
         if (u1 - u1) + (u2 - u2) + (m1 - m1) + (m2 - m2) != 0.0:  # NaN or inf from finite inputs
-            raise ControllerError(_not_finite(
-                "CTC", {"Gamma1 (unsaturated)": u1, "Gamma2 (unsaturated)": u2}, _NAMES,
-                (q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref), self.body))
+            raise ControllerError(
+                _not_finite(
+                    "CTC",
+                    {"Gamma1 (unsaturated)": u1, "Gamma2 (unsaturated)": u2},
+                    _NAMES,
+                    (q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref),
+                    self.body,
+                )
+            )
         Gm = self.Gamma_max
         G1, G2 = _sat(u1, Gm), _sat(u2, Gm)
         return _new(CtcOutput, (G1, G2, G1 != u1, G2 != u2, e1, e2, m1 - u1, m2 - u2))
@@ -469,17 +626,22 @@ class CtcController:
         """
         import numpy as np
 
-        out = self.compute(*_vector("q", q, "m").tolist(), *_vector("dq", dq, "m/s").tolist(),
-                           *_vector("q_ref", q_ref, "m").tolist(),
-                           *_vector("dq_ref", dq_ref, "m/s").tolist(),
-                           *_vector("ddq_ref", ddq_ref, "m/s^2").tolist())
+        out = self.compute(
+            *_vector("q", q, "m").tolist(),
+            *_vector("dq", dq, "m/s").tolist(),
+            *_vector("q_ref", q_ref, "m").tolist(),
+            *_vector("dq_ref", dq_ref, "m/s").tolist(),
+            *_vector("ddq_ref", ddq_ref, "m/s^2").tolist(),
+        )
         return CtcCommand(np.array((out.Gamma1, out.Gamma2)), out)
 
     def commit(self, h: float, out: CtcOutput) -> None:
         """Advance the integral states by one step of ``h`` [s] with the output ``out`` of
         :meth:`compute` (anti-windup: no integration while a saturated force pushes further)."""
         d1, d2 = out.e1, out.e2
-        if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (out.saturated2 and out.dG2 * out.Gamma2 > 0):
+        if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (
+            out.saturated2 and out.dG2 * out.Gamma2 > 0
+        ):
             d1 = d2 = 0.0
         self.z1 += h * d1
         self.z2 += h * d2
@@ -487,6 +649,7 @@ class CtcController:
 
 
 # -- in-process closed loop --------------------------------------------------------------------------
+
 
 class ClosedLoopResult(NamedTuple):
     t: list
@@ -500,8 +663,14 @@ class ClosedLoopResult(NamedTuple):
     ISV: float  # N^2 s
 
 
-def closed_loop(controller, params: Parameters | None = None, trajectory=None, h: float = 1e-3,
-                t_end: float | None = None, plant=None) -> ClosedLoopResult:
+def closed_loop(
+    controller,
+    params: Parameters | None = None,
+    trajectory=None,
+    h: float = 1e-3,
+    t_end: float | None = None,
+    plant=None,
+) -> ClosedLoopResult:
     """Run controller + :class:`biglide.plant.AugmentedPlant` + trajectory in-process.
 
     Gauss-Seidel order per step of ``h`` [s]: trajectory(t) -> controller (plant outputs at t,
@@ -525,10 +694,23 @@ def closed_loop(controller, params: Parameters | None = None, trajectory=None, h
         t = k * h
         r = trajectory.evaluate(t)
         err = math.hypot(plant.x - trajectory.xc, plant.y - trajectory.yc) - trajectory.radius
-        args = (plant.q1, plant.q2, plant.dq1, plant.dq2, r.q1_ref, r.q2_ref, r.dq1_ref, r.dq2_ref,
-                r.ddq1_ref, r.ddq2_ref)
-        out = controller.compute(*args, plant.Gamma1_applied, plant.Gamma2_applied) if is_pdc \
+        args = (
+            plant.q1,
+            plant.q2,
+            plant.dq1,
+            plant.dq2,
+            r.q1_ref,
+            r.q2_ref,
+            r.dq1_ref,
+            r.dq2_ref,
+            r.ddq1_ref,
+            r.ddq2_ref,
+        )
+        out = (
+            controller.compute(*args, plant.Gamma1_applied, plant.Gamma2_applied)
+            if is_pdc
             else controller.compute(*args)
+        )
         ts.append(t)
         er.append(err)
         g1s.append(out.Gamma1)
@@ -538,7 +720,7 @@ def closed_loop(controller, params: Parameters | None = None, trajectory=None, h
         if k == n:
             break
         iae += abs(err) * h
-        isv += (out.Gamma1 ** 2 + out.Gamma2 ** 2) * h
+        isv += (out.Gamma1**2 + out.Gamma2**2) * h
         plant.step(h, out.Gamma1, out.Gamma2)
         controller.commit(h, out)
     viol = controller.violations if is_pdc else 0

@@ -15,12 +15,23 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["compiled", "double", "int", "bint", "Py_ssize_t", "declare", "locals", "cclass",
-           "cfunc", "ccall", "inline", "final"]
+__all__ = [
+    "compiled",
+    "double",
+    "int",
+    "bint",
+    "Py_ssize_t",
+    "declare",
+    "locals",
+    "cclass",
+    "cfunc",
+    "ccall",
+    "inline",
+    "final",
+]
 
 #: False here; True inside a compiled module (Cython substitutes its own constant).
 compiled = False
-
 
 
 class double(float):

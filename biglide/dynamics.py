@@ -49,11 +49,27 @@ from .kinematics import KinematicsError, forward_kinematics
 from .parameters import Parameters
 
 __all__ = [
-    "RigidBody", "JointMass", "nominal_body", "linkage_body", "mass_matrix", "forward_dynamics",
-    "joint_forces", "joint_mass_matrix",
-    "joint_accelerations", "dae_solve",
-    "legs_model", "LegsModel", "internal_forces", "internal_forces_eq17", "legs_accelerations", "leg_forces", "inverse_dynamics",
-    "holding_forces", "energy", "operational_model", "operational_state",
+    "RigidBody",
+    "JointMass",
+    "nominal_body",
+    "linkage_body",
+    "mass_matrix",
+    "forward_dynamics",
+    "joint_forces",
+    "joint_mass_matrix",
+    "joint_accelerations",
+    "dae_solve",
+    "legs_model",
+    "LegsModel",
+    "internal_forces",
+    "internal_forces_eq17",
+    "legs_accelerations",
+    "leg_forces",
+    "inverse_dynamics",
+    "holding_forces",
+    "energy",
+    "operational_model",
+    "operational_state",
 ]
 
 
@@ -97,7 +113,8 @@ def _geometry(a: float, q1: float, q2: float):
     y2 = a * a - c * c
     if not (c > 0.0 and y2 > 0.0):
         raise KinematicsError(
-            f"q=({q1!r}, {q2!r}) m: q2 - q1 must lie in (0, 2a) = (0, {2 * a!r}) m")
+            f"q=({q1!r}, {q2!r}) m: q2 - q1 must lie in (0, 2a) = (0, {2 * a!r}) m"
+        )
     return c, sqrt(y2)  # y2 > 0 here: C's sqrt compiled, the same correctly rounded value
 
 
@@ -137,8 +154,9 @@ def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
     return JointMass(*_mass(a, m1, m2, ms1, ms2, mX, c / (2.0 * y), mX + (J1 + J2) / (c * c)))
 
 
-def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                        G1: float, G2: float) -> tuple[float, float, float, float]:
+def joint_accelerations(
+    body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, G1: float, G2: float
+) -> tuple[float, float, float, float]:
     """Forward dynamics in joint space: the accelerations and the internal forces.
 
     The virtual-power projection of eq. 14 onto the independent velocities q_dot (X_dot = R q_dot,
@@ -174,13 +192,13 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     c, y = _geometry(a, q1, q2)
     r = c / (2.0 * y)
     u = dq1 - dq2
-    dy = r * u                                # y_dot
+    dy = r * u  # y_dot
     d_y = -a * a * u * u / (4.0 * y * y * y)  # y_ddot = r (qdd1 - qdd2) + d_y
     Jt = J1 + J2
     c2 = c * c
-    D2 = mX + Jt / c2                         # (M_x + K_x^T M22 K_x)_22
+    D2 = mX + Jt / c2  # (M_x + K_x^T M22 K_x)_22
     M11, M12, M22 = _mass(a, m1, m2, ms1, ms2, mX, r, D2)
-    cent = a * dy * dy / (c2 * c)             # a ydot^2 / C^3
+    cent = a * dy * dy / (c2 * c)  # a ydot^2 / C^3
     k = y * d_y / (a * c)
     w = Jt * y * dy * dy / (c2 * c2) + g * (mX + (ms1 + ms2) / a) + D2 * d_y
     f1 = G1 - b1 * dq1 + ms1 * (cent + k) - r * w
@@ -195,8 +213,9 @@ def joint_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: 
     return qdd1, qdd2, lam1, lam2
 
 
-def inverse_dynamics(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                     ddq1: float, ddq2: float) -> tuple[float, float]:
+def inverse_dynamics(
+    body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, ddq1: float, ddq2: float
+) -> tuple[float, float]:
     """Inverse dynamics in joint space: ``Gamma = M_J(q) qddot + n(q, qdot)``.
 
     Parameters
@@ -256,10 +275,14 @@ def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tup
     dx = 0.5 * (dq1 + dq2)
     dy = c * (dq1 - dq2) / (2.0 * y)
     st = y / a
-    w1 = dy / c          # theta1_dot
-    w2 = -w1             # theta2_dot
-    T = (0.5 * (m1 * dq1 * dq1 + m2 * dq2 * dq2 + J1 * w1 * w1 + J2 * w2 * w2)
-         - ms1 * st * dq1 * w1 - ms2 * st * dq2 * w2 + 0.5 * mX * (dx * dx + dy * dy))
+    w1 = dy / c  # theta1_dot
+    w2 = -w1  # theta2_dot
+    T = (
+        0.5 * (m1 * dq1 * dq1 + m2 * dq2 * dq2 + J1 * w1 * w1 + J2 * w2 * w2)
+        - ms1 * st * dq1 * w1
+        - ms2 * st * dq2 * w2
+        + 0.5 * mX * (dx * dx + dy * dy)
+    )
     V = g * y * (mX + (ms1 + ms2) / a)
     return T, V
 
@@ -269,6 +292,7 @@ def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tup
 # evaluation); these are the same arithmetic on the paper's vectors q, qdot, Gamma, lambda and
 # the matrix M_J, for analysis, tests and notebooks (numpy, imported on use: the FMUs' model
 # runs without it).
+
 
 def _vector(name: str, v, unit: str):
     """``v`` as a float array of shape (2,), or ValueError naming it, its unit and its shape."""
@@ -388,6 +412,7 @@ def joint_forces(body: RigidBody, q, dq, ddq):
 
 # -- the DAE (eq. 14) as one linear system -------------------------------------------------------
 
+
 def dae_solve(body: RigidBody, q, dq, Gamma, X=None, dX=None):
     """Solve eq. 14 (with eq. 15) for (qddot, Xddot, lambda) as one 6x6 linear system.
 
@@ -448,11 +473,16 @@ def dae_solve(body: RigidBody, q, dq, Gamma, X=None, dX=None):
 
 # -- the legs model with the algebraic equation (eqs. 16-17) --------------------------------------
 
+
 def _mul(A, B):
     a11, a12, a21, a22 = A
     b11, b12, b21, b22 = B
-    return (a11 * b11 + a12 * b21, a11 * b12 + a12 * b22,
-            a21 * b11 + a22 * b21, a21 * b12 + a22 * b22)
+    return (
+        a11 * b11 + a12 * b21,
+        a11 * b12 + a12 * b22,
+        a21 * b11 + a22 * b21,
+        a21 * b12 + a22 * b22,
+    )
 
 
 def _add(A, B):
@@ -507,9 +537,9 @@ def legs_model(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) ->
     iJq = _inv(Jq)
     dX = _mv(_mul(iJx, Jq), (dq1, dq2))
     dx, dy = dX
-    st = y / a                        # sin theta_1 = sin theta_2
-    ct1, ct2 = c / a, -c / a          # cos theta_i
-    w1 = dy / c                       # theta_dot_1 = -theta_dot_2
+    st = y / a  # sin theta_1 = sin theta_2
+    ct1, ct2 = c / a, -c / a  # cos theta_i
+    w1 = dy / c  # theta_dot_1 = -theta_dot_2
     Kx = (0.0, 1.0 / c, 0.0, -1.0 / c)
     k = y * dy / (c * c * c)
     dKx = (0.0, k, 0.0, -k)
@@ -517,21 +547,23 @@ def legs_model(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) ->
     M12 = (-ms1 * st, 0.0, 0.0, -ms2 * st)
     M22 = (J1, 0.0, 0.0, J2)
     N11 = (b1, 0.0, 0.0, b2)
-    N12 = (-ms1 * ct1 * w1, 0.0, 0.0, ms2 * ct2 * w1)   # -ms_i cos th_i thdot_i, thdot_2 = -w1
+    N12 = (-ms1 * ct1 * w1, 0.0, 0.0, ms2 * ct2 * w1)  # -ms_i cos th_i thdot_i, thdot_2 = -w1
     Mx = (mX, 0.0, 0.0, mX)
     M12p = _mul(M12, Kx)
     M21p = _mul(_T(Kx), M12)
     M22p = _add(Mx, _mul(_mul(_T(Kx), M22), Kx))
     N12p = _add(_mul(M12, dKx), _mul(N12, Kx))
     N22p = _mul(_mul(_T(Kx), M22), dKx)
-    G22p = (0.0, mX * g + (ms1 * g * ct1 - ms2 * g * ct2) / c)   # G_x X + K_x^T G22 mu
+    G22p = (0.0, mX * g + (ms1 * g * ct1 - ms2 * g * ct2) / c)  # G_x X + K_x^T G22 mu
     dJq = (dx - dq1, 0.0, 0.0, dx - dq2)
     dJx = (dx - dq1, dy, dx - dq2, dy)
-    R = _mul(iJx, Jq)                 # J_x^-1 J_q
-    Rinv = _mul(iJq, Jx)              # J_q^-1 J_x
+    R = _mul(iJx, Jq)  # J_x^-1 J_q
+    Rinv = _mul(iJq, Jx)  # J_q^-1 J_x
     M_q = _add(M11, _mul(M12p, R))
-    N_q = _add(_add(N11, _mul(N12p, R)),
-               _sub(_mul(M12p, _mul(iJx, dJq)), _mul(M12p, _mul(_mul(iJx, dJx), R))))
+    N_q = _add(
+        _add(N11, _mul(N12p, R)),
+        _sub(_mul(M12p, _mul(iJx, dJq)), _mul(M12p, _mul(_mul(iJx, dJx), R))),
+    )
     M_xp = _add(M22p, _mul(M21p, Rinv))
     N_xp = _add(N22p, _sub(_mul(M21p, _mul(iJq, dJx)), _mul(M21p, _mul(_mul(iJq, dJq), Rinv))))
     iMq = _inv(M_q)
@@ -543,8 +575,9 @@ def legs_model(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) ->
     return LegsModel(M_q, N_q, Jq, P, L, Qq, W)
 
 
-def internal_forces(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                    G1: float, G2: float) -> tuple[float, float]:
+def internal_forces(
+    body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, G1: float, G2: float
+) -> tuple[float, float]:
     """(lambda1, lambda2) [N/m], the solution of the algebraic equation (eq. 17):
     ``P lambda + L qdot - Q q - W Gamma = 0`` at q [m], qdot [m/s] and Gamma [N].
 
@@ -556,8 +589,9 @@ def internal_forces(body: RigidBody, q1: float, q2: float, dq1: float, dq2: floa
     return lam1, lam2
 
 
-def internal_forces_eq17(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                         G1: float, G2: float) -> tuple[float, float]:
+def internal_forces_eq17(
+    body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, G1: float, G2: float
+) -> tuple[float, float]:
     """lambda [N/m] from eq. 17 literally: ``lambda = P^-1 (W Gamma - L qdot + Q q)``."""
     lm = legs_model(body, q1, q2, dq1, dq2)
     wG = _mv(lm.W, (G1, G2))
@@ -566,8 +600,9 @@ def internal_forces_eq17(body: RigidBody, q1: float, q2: float, dq1: float, dq2:
     return _mv(_inv(lm.P), rhs)
 
 
-def legs_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float,
-                       G1: float, G2: float) -> tuple[float, float, float, float]:
+def legs_accelerations(
+    body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, G1: float, G2: float
+) -> tuple[float, float, float, float]:
     """(qddot1, qddot2 [m/s^2], lambda1, lambda2 [N/m]) from the legs model: lambda by eq. 17, then
     qddot = M_q^-1 (Gamma - N_q qdot - J_q^T lambda)."""
     lm = legs_model(body, q1, q2, dq1, dq2)
@@ -581,6 +616,7 @@ def legs_accelerations(body: RigidBody, q1: float, q2: float, dq1: float, dq2: f
 
 
 # -- the operational-space ODE (eq. 20) ----------------------------------------------------------
+
 
 def operational_model(body: RigidBody, x: float, y: float, dx: float, dy: float):
     """M(X), N(X, Xdot) (row-major 4-tuples) and the gravity vector G(X) X [N] of eq. 20.
@@ -606,17 +642,26 @@ def operational_model(body: RigidBody, x: float, y: float, dx: float, dy: float)
     Jt = J1 + J2
     k1 = 2.0 * m1 - 3.0 * eta1 - eta2
     k2 = 2.0 * m2 - 3.0 * eta2 - eta1
-    M = (m1 + 0.5 * (mX - eta1 + eta2), (k1 * y * y + mX * c * c + Jt) / (2.0 * y * c),
-         m2 + 0.5 * (mX - eta2 + eta1), -(k2 * y * y + mX * c * c + Jt) / (2.0 * y * c))
+    M = (
+        m1 + 0.5 * (mX - eta1 + eta2),
+        (k1 * y * y + mX * c * c + Jt) / (2.0 * y * c),
+        m2 + 0.5 * (mX - eta2 + eta1),
+        -(k2 * y * y + mX * c * c + Jt) / (2.0 * y * c),
+    )
     c3 = 2.0 * c * c * c
-    N = (b1, b1 * y / c + (k1 * a * a + Jt) * dy / c3,
-         b2, -b2 * y / c - (k2 * a * a + Jt) * dy / c3)
+    N = (
+        b1,
+        b1 * y / c + (k1 * a * a + Jt) * dy / c3,
+        b2,
+        -b2 * y / c - (k2 * a * a + Jt) * dy / c3,
+    )
     gX = g * c * (mX + eta1 + eta2) / (2.0 * y)
     return M, N, (gX, -gX)
 
 
-def operational_state(a: float, q1: float, q2: float, dq1: float, dq2: float
-                      ) -> tuple[float, float, float, float]:
+def operational_state(
+    a: float, q1: float, q2: float, dq1: float, dq2: float
+) -> tuple[float, float, float, float]:
     """(x, y, dx, dy) from the joint state [m, m/s]."""
     x, y = forward_kinematics(a, q1, q2)
     c = 0.5 * (q2 - q1)

@@ -25,9 +25,20 @@ else:
     from math import sqrt
 
 __all__ = [
-    "WORKSPACE_Q1", "WORKSPACE_Q2", "KinematicsError", "C", "inverse_kinematics",
-    "forward_kinematics", "jacobians", "passive_angles", "passive_rates", "joint_velocities",
-    "operational_velocities", "singularity_distance", "in_workspace", "check_workspace",
+    "WORKSPACE_Q1",
+    "WORKSPACE_Q2",
+    "KinematicsError",
+    "C",
+    "inverse_kinematics",
+    "forward_kinematics",
+    "jacobians",
+    "passive_angles",
+    "passive_rates",
+    "joint_velocities",
+    "operational_velocities",
+    "singularity_distance",
+    "in_workspace",
+    "check_workspace",
     "workspace_centre",
 ]
 
@@ -236,7 +247,9 @@ def check_workspace(q1: float, q2: float) -> None:
     """
     for name, v, (lo, hi) in (("q1", q1, WORKSPACE_Q1), ("q2", q2, WORKSPACE_Q2)):
         if not (lo <= v <= hi):
-            raise KinematicsError(f"{name}={v!r} m: allowed range is [{lo}, {hi}] m (workspace box)")
+            raise KinematicsError(
+                f"{name}={v!r} m: allowed range is [{lo}, {hi}] m (workspace box)"
+            )
 
 
 def workspace_centre(a: float) -> tuple[float, float]:

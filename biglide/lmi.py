@@ -48,8 +48,18 @@ import time
 import warnings
 from dataclasses import dataclass, field
 
-__all__ = ["LmiProblemSpec", "LmiSolution", "lmi_blocks", "solve_pdc_lmis", "check_lmis",
-           "LmiSolveError", "OBJECTIVES", "check_objective", "lmis_satisfied", "certify_gains"]
+__all__ = [
+    "LmiProblemSpec",
+    "LmiSolution",
+    "lmi_blocks",
+    "solve_pdc_lmis",
+    "check_lmis",
+    "LmiSolveError",
+    "OBJECTIVES",
+    "check_objective",
+    "lmis_satisfied",
+    "certify_gains",
+]
 
 #: The design objectives of :func:`solve_pdc_lmis` (docs/controllers.md, "One tuning procedure").
 OBJECTIVES = ("min_gain", "feasibility", "matched")
@@ -58,8 +68,10 @@ OBJECTIVES = ("min_gain", "feasibility", "matched")
 def check_objective(objective) -> str:
     """``objective`` if it is one of :data:`OBJECTIVES`, else ValueError naming it and the allowed."""
     if not isinstance(objective, str) or objective not in OBJECTIVES:
-        raise ValueError(f"PDC design parameter objective={objective!r}: allowed: "
-                         + ", ".join(repr(o) for o in OBJECTIVES))
+        raise ValueError(
+            f"PDC design parameter objective={objective!r}: allowed: "
+            + ", ".join(repr(o) for o in OBJECTIVES)
+        )
     return objective
 
 
@@ -116,8 +128,10 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
     ``lib`` is ``"cvxpy"`` (P, M are cvxpy expressions) or ``"numpy"``.
     """
     import numpy as np
+
     if lib == "cvxpy":
         import cvxpy as cp
+
         bmat = cp.bmat
     else:
         bmat = np.block
@@ -138,8 +152,14 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
             for i in range(r):
                 for j in range(r):
                     if i != j:
-                        out.append((f"{name}[{i + 1},{j + 1}]", set_name,
-                                    (2.0 / (r - 1)) * Y(i, i) + Y(i, j) + Y(j, i), True))
+                        out.append(
+                            (
+                                f"{name}[{i + 1},{j + 1}]",
+                                set_name,
+                                (2.0 / (r - 1)) * Y(i, i) + Y(i, j) + Y(j, i),
+                                True,
+                            )
+                        )
 
     if spec.alpha is not None:
         a2 = 2.0 * spec.alpha
@@ -147,6 +167,7 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
         def Y(i, j):
             AP = spec.A_list[i] @ P - spec.B_list[i] @ M_list[j]
             return sym(AP + AP.T + a2 * P)
+
         relaxed("decay", "decay", Y)
 
     if spec.disk is not None:
@@ -155,23 +176,31 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
         def Z(i, j):
             K = c * P + spec.A_list[i] @ P - spec.B_list[i] @ M_list[j]
             return sym(bmat([[-rho * P, K], [K.T, -rho * P]]))
+
         relaxed("disk", "disk", Z)
 
     if spec.u_max is not None:
-        u2 = np.array([[spec.u_max ** 2]])
+        u2 = np.array([[spec.u_max**2]])
         for i in range(r):
             for k in range(m):
-                row = M_list[i][k:k + 1, :]
-                out.append((f"sat[rule {i + 1}, input {k + 1}]", "sat",
-                            -sym(bmat([[u2, row], [row.T, P]])), False))
+                row = M_list[i][k : k + 1, :]
+                out.append(
+                    (
+                        f"sat[rule {i + 1}, input {k + 1}]",
+                        "sat",
+                        -sym(bmat([[u2, row], [row.T, P]])),
+                        False,
+                    )
+                )
     if spec.box is not None:
         D2 = np.diag(np.asarray(spec.box, float) ** 2)
         out.append(("box: P >= n D^2", "box", sym(n * D2 - P), False))
     return out
 
 
-def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
-                   objective: str = "min_gain", F_target=None) -> LmiSolution:
+def solve_pdc_lmis(
+    spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"), objective: str = "min_gain", F_target=None
+) -> LmiSolution:
     """Solve the LMIs with cvxpy (Clarabel, SCS as fallback); raise LmiSolveError if infeasible.
 
     ``objective``: ``"min_gain"`` minimises ``t`` with ``||M_i||_F <= t`` (among the feasible
@@ -191,8 +220,10 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
     r = len(spec.A_list)
     if objective == "matched":
         if F_target is None or len(F_target) != r:
-            raise ValueError(f"objective='matched' needs F_target: {r} target gains of shape ({m}, {n}) "
-                             f"(got {None if F_target is None else len(F_target)})")
+            raise ValueError(
+                f"objective='matched' needs F_target: {r} target gains of shape ({m}, {n}) "
+                f"(got {None if F_target is None else len(F_target)})"
+            )
         F_target = [np.asarray(Ft, float) for Ft in F_target]
         for i, Ft in enumerate(F_target):
             if Ft.shape != (m, n) or not np.all(np.isfinite(Ft)):
@@ -216,8 +247,9 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
     elif objective == "feasibility":
         prob = cp.Problem(cp.Minimize(0), cons)
     else:  # matched
-        prob = cp.Problem(cp.Minimize(sum(cp.norm(M_list[i] - F_target[i] @ P, "fro") for i in range(r))),
-                          cons)
+        prob = cp.Problem(
+            cp.Minimize(sum(cp.norm(M_list[i] - F_target[i] @ P, "fro") for i in range(r))), cons
+        )
     last = None
     installed = set(cp.installed_solvers())
     for solver in solvers:
@@ -235,13 +267,22 @@ def solve_pdc_lmis(spec: LmiProblemSpec, solvers=("CLARABEL", "SCS"),
         t2 = time.perf_counter()
         status = prob.status
         if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and P.value is not None:
-            sol = LmiSolution(np.array(P.value), [np.array(Mi.value) for Mi in M_list], solver, status,
-                              compile_time=t1 - t0, solve_time=t2 - t1)
+            sol = LmiSolution(
+                np.array(P.value),
+                [np.array(Mi.value) for Mi in M_list],
+                solver,
+                status,
+                compile_time=t1 - t0,
+                solve_time=t2 - t1,
+            )
             sol.checks = check_lmis(spec, sol.P, sol.M_list)
             if lmis_satisfied(spec, sol.checks):
                 return sol
-            last = (solver, f"status {status} but the numpy re-check fails "
-                            f"(largest eigenvalue {max(sol.checks.values()):.3g})")
+            last = (
+                solver,
+                f"status {status} but the numpy re-check fails "
+                f"(largest eigenvalue {max(sol.checks.values()):.3g})",
+            )
             continue
         last = (solver, f"status {status}")
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
@@ -267,7 +308,9 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
     F_list = [np.asarray(F, float) for F in F_list]
     P = cp.Variable((n, n), symmetric=True)
     M_list = [F @ P for F in F_list]
-    region = LmiProblemSpec(spec.A_list, spec.B_list, spec.alpha, spec.disk, None, spec.box, spec.eps)
+    region = LmiProblemSpec(
+        spec.A_list, spec.B_list, spec.alpha, spec.disk, None, spec.box, spec.eps
+    )
     cons = []
     for _name, _set, X, strict in lmi_blocks(region, P, M_list, "cvxpy"):
         k = X.shape[0]
@@ -276,7 +319,7 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
     if spec.u_max is not None:
         for M in M_list:
             for k in range(m):
-                row = M[k:k + 1, :]
+                row = M[k : k + 1, :]
                 cons.append(cp.bmat([[cp.reshape(s, (1, 1), order="C"), row], [row.T, P]]) >> 0)
         prob = cp.Problem(cp.Minimize(s), cons)
     else:
@@ -299,9 +342,16 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
             if lmis_satisfied(region, checks):
                 u_req = None
                 if spec.u_max is not None:
-                    u_req = float(np.sqrt(max(float(F[k] @ Pv @ F[k]) for F in F_list for k in range(m))))
-                return {"region": True, "u_required": u_req,
-                        "certified": spec.u_max is None or (u_req is not None and u_req <= spec.u_max), "P": Pv, "status": status}
+                    u_req = float(
+                        np.sqrt(max(float(F[k] @ Pv @ F[k]) for F in F_list for k in range(m)))
+                    )
+                return {
+                    "region": True,
+                    "u_required": u_req,
+                    "certified": spec.u_max is None or (u_req is not None and u_req <= spec.u_max),
+                    "P": Pv,
+                    "status": status,
+                }
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             break
     return {"region": False, "u_required": None, "certified": False, "P": None, "status": status}
@@ -325,6 +375,10 @@ def check_lmis(spec: LmiProblemSpec, P, M_list) -> dict:
     Negative means satisfied; for the strict ones the solution was asked for ``<= -eps``.
     """
     import numpy as np
-    return {name: float(np.linalg.eigvalsh(np.asarray(X, float)).max())
-            for name, _set, X, _strict in lmi_blocks(spec, np.asarray(P, float),
-                                                    [np.asarray(Mi, float) for Mi in M_list], "numpy")}
+
+    return {
+        name: float(np.linalg.eigvalsh(np.asarray(X, float)).max())
+        for name, _set, X, _strict in lmi_blocks(
+            spec, np.asarray(P, float), [np.asarray(Mi, float) for Mi in M_list], "numpy"
+        )
+    }

@@ -39,9 +39,17 @@ import math
 
 from .trajectory import DEFAULT_CENTRE, DEFAULT_RADIUS
 
-__all__ = ["circle_metrics", "workspace_metrics", "membership_spread", "hook", "left_workspace",
-           "model_report",
-           "DEFAULT_RADIUS", "DIVERGENCE_MARGIN", "MEMBERSHIPS"]
+__all__ = [
+    "circle_metrics",
+    "workspace_metrics",
+    "membership_spread",
+    "hook",
+    "left_workspace",
+    "model_report",
+    "DEFAULT_RADIUS",
+    "DIVERGENCE_MARGIN",
+    "MEMBERSHIPS",
+]
 
 #: the recorded membership grades of the PDC's four rules (``membership_spread``)
 MEMBERSHIPS = ("controller.h1", "controller.h2", "controller.h3", "controller.h4")
@@ -61,8 +69,10 @@ def _workspace_box() -> dict[str, tuple[float, float]]:
     from .plant import STROKE_MARGIN
 
     m = STROKE_MARGIN - DIVERGENCE_MARGIN
-    return {"plant.q1": (WORKSPACE_Q1[0] - m, WORKSPACE_Q1[1] + m),
-            "plant.q2": (WORKSPACE_Q2[0] - m, WORKSPACE_Q2[1] + m)}
+    return {
+        "plant.q1": (WORKSPACE_Q1[0] - m, WORKSPACE_Q1[1] + m),
+        "plant.q2": (WORKSPACE_Q2[0] - m, WORKSPACE_Q2[1] + m),
+    }
 
 
 def left_workspace(time, values):
@@ -79,9 +89,11 @@ def left_workspace(time, values):
     for name, (lo, hi) in _workspace_box().items():
         q = values[name]
         if not (lo <= q <= hi):
-            return (f"diverged: {name} = {q:.6g} m at t = {time:.6g} s is outside "
-                    f"[{lo:.4f}, {hi:.4f}] m (the workspace box widened by {m * 1e3:g} mm): "
-                    f"the robot is lost")
+            return (
+                f"diverged: {name} = {q:.6g} m at t = {time:.6g} s is outside "
+                f"[{lo:.4f}, {hi:.4f}] m (the workspace box widened by {m * 1e3:g} mm): "
+                f"the robot is lost"
+            )
     return None
 
 
@@ -151,11 +163,20 @@ class _CircleMetrics:
 
     def result(self) -> dict:
         if self.n == 0:
-            return {"IAE": 0.0, "IAE_tracking": 0.0, "ISV": 0.0, "max_radial_error": 0.0,
-                    "max_tracking_error": 0.0}
-        return {"IAE": float(self.radial.integral), "IAE_tracking": float(self.track.integral),
-                "ISV": float(self.power.integral), "max_radial_error": self.radial.hi,
-                "max_tracking_error": self.track.hi}
+            return {
+                "IAE": 0.0,
+                "IAE_tracking": 0.0,
+                "ISV": 0.0,
+                "max_radial_error": 0.0,
+                "max_tracking_error": 0.0,
+            }
+        return {
+            "IAE": float(self.radial.integral),
+            "IAE_tracking": float(self.track.integral),
+            "ISV": float(self.power.integral),
+            "max_radial_error": self.radial.hi,
+            "max_tracking_error": self.track.hi,
+        }
 
 
 def circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc: float, yc: float, radius: float) -> dict:
@@ -183,8 +204,10 @@ def workspace_metrics(q1, q2, reached_stop: bool, excursion: float | None = None
     excursion = 0.0 if excursion is None else excursion
     for q, (lo, hi) in ((q1, WORKSPACE_Q1), (q2, WORKSPACE_Q2)):
         excursion = _excursion(q, lo, hi, excursion)
-    return {"inside_workspace": bool(reached_stop and excursion <= 0.0),
-            "workspace_excursion": excursion}
+    return {
+        "inside_workspace": bool(reached_stop and excursion <= 0.0),
+        "workspace_excursion": excursion,
+    }
 
 
 def membership_spread(grades) -> float | None:
@@ -227,8 +250,7 @@ def _chunks(result, columns: list[str]):
         for t, cols in chunks(columns):
             yield list(map(float, t)), {c: list(map(float, cols[c])) for c in columns}
     else:
-        yield [float(v) for v in result.time], \
-            {c: [float(v) for v in result[c]] for c in columns}
+        yield [float(v) for v in result.time], {c: [float(v) for v in result[c]] for c in columns}
 
 
 def hook(result, output_dir=None, scenario=None, **_):
@@ -246,9 +268,14 @@ def hook(result, output_dir=None, scenario=None, **_):
                 return c
         raise KeyError(f"none of the columns {candidates} was recorded; add them to [record]")
 
-    circle = [col("plant.x"), col("plant.y"), col("trajectory.x_ref"), col("trajectory.y_ref"),
-              col("controller.Gamma1", "plant.Gamma1_applied"),
-              col("controller.Gamma2", "plant.Gamma2_applied")]
+    circle = [
+        col("plant.x"),
+        col("plant.y"),
+        col("trajectory.x_ref"),
+        col("trajectory.y_ref"),
+        col("controller.Gamma1", "plant.Gamma1_applied"),
+        col("controller.Gamma2", "plant.Gamma2_applied"),
+    ]
     joints = ["plant.q1", "plant.q2"] if "plant.q1" in names and "plant.q2" in names else []
     grades = [h for h in MEMBERSHIPS if h in names]
     scen = scenario if scenario is not None else getattr(result, "scenario", None)
@@ -266,26 +293,44 @@ def hook(result, output_dir=None, scenario=None, **_):
     m["circle"] = {"xc": xc, "yc": yc, "radius": radius}
     if joints:
         # the larger excursion of the two, as one pass over q1 then q2 finds it
-        m.update(workspace_metrics([], [], _reached_stop(result, scen),
-                                   max(excursion["plant.q1"], excursion["plant.q2"])))
+        m.update(
+            workspace_metrics(
+                [],
+                [],
+                _reached_stop(result, scen),
+                max(excursion["plant.q1"], excursion["plant.q2"]),
+            )
+        )
     else:
         m.update({"inside_workspace": None, "workspace_excursion": None})
-    m["membership_spread"] = membership_spread(
-        [[r.hi, r.lo] for r in spread.values() if r.hi is not None]) \
-        if len(grades) == len(MEMBERSHIPS) else None
+    m["membership_spread"] = (
+        membership_spread([[r.hi, r.lo] for r in spread.values() if r.hi is not None])
+        if len(grades) == len(MEMBERSHIPS)
+        else None
+    )
     m["stability_margin"] = stability_margin(scen, (xc, yc))
     m.update(model_report(scen))
-    m["units"] = {"IAE": "m*s", "IAE_tracking": "m*s", "ISV": "N^2*s", "max_radial_error": "m",
-                  "max_tracking_error": "m", "inside_workspace": "bool",
-                  "workspace_excursion": "m", "membership_spread": "1",
-                  "stability_margin": "1/s"}
+    m["units"] = {
+        "IAE": "m*s",
+        "IAE_tracking": "m*s",
+        "ISV": "N^2*s",
+        "max_radial_error": "m",
+        "max_tracking_error": "m",
+        "inside_workspace": "bool",
+        "workspace_excursion": "m",
+        "membership_spread": "1",
+        "stability_margin": "1/s",
+    }
     return m
 
 
 #: the columns :func:`hook` reads (one of each tuple): the master refuses a scenario that runs
 #: the hook without recording them before the run, not after it
 hook.requires = (  # type: ignore[attr-defined]
-    ("plant.x",), ("plant.y",), ("trajectory.x_ref",), ("trajectory.y_ref",),
+    ("plant.x",),
+    ("plant.y",),
+    ("trajectory.x_ref",),
+    ("trajectory.y_ref",),
     ("controller.Gamma1", "plant.Gamma1_applied"),
     ("controller.Gamma2", "plant.Gamma2_applied"),
 )
@@ -309,11 +354,13 @@ def stability_margin(scenario, centre) -> float | None:
         return None
     kind, params, model, ctrl = pair
     omega = float(ctrl.parameters.get("omega", 50.0))
-    design = objective_of_code(int(ctrl.parameters.get("design", 0))) if kind == "pdc" \
-        else "min_gain"
+    design = (
+        objective_of_code(int(ctrl.parameters.get("design", 0))) if kind == "pdc" else "min_gain"
+    )
     try:
-        r = closed_loop_margin(kind, omega, design=design, params=params, model=model,
-                               centre=centre)
+        r = closed_loop_margin(
+            kind, omega, design=design, params=params, model=model, centre=centre
+        )
     except Exception:  # noqa: BLE001 - no design at this omega, a point out of reach
         return None
     return float(r["alpha"])
@@ -337,13 +384,13 @@ def _plant_and_controller(scenario):
         return None
     fields = set(Parameters.__slots__)
     try:
-        params = NOMINAL.with_(**{k: float(v) for k, v in plant.parameters.items()
-                                  if k in fields})
+        params = NOMINAL.with_(**{k: float(v) for k, v in plant.parameters.items() if k in fields})
     except (TypeError, ValueError):  # the plant FMU refuses these: no run got this far
         return None
     try:
-        model = controller_model({k: float(v) for k, v in ctrl.parameters.items()
-                                  if k in MODEL_NAMES})
+        model = controller_model(
+            {k: float(v) for k, v in ctrl.parameters.items() if k in MODEL_NAMES}
+        )
     except (TypeError, ValueError):
         model = None
     return kind, params, model, ctrl
@@ -363,6 +410,9 @@ def model_report(scenario) -> dict:
         return {"controller_model": None, "model_mismatch": None}
     _, params, model, _ = pair
     plant, own = params.as_dict(), model.as_dict()
-    return {"controller_model": {n: own[n] for n in MODEL_NAMES},
-            "model_mismatch": {n: {"plant": plant[n], "controller": own[n]}
-                               for n in MODEL_NAMES if own[n] != plant[n]}}
+    return {
+        "controller_model": {n: own[n] for n in MODEL_NAMES},
+        "model_mismatch": {
+            n: {"plant": plant[n], "controller": own[n]} for n in MODEL_NAMES if own[n] != plant[n]
+        },
+    }

@@ -19,8 +19,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-__all__ = ["Parameters", "ParameterSpec", "PARAMETER_SPECS", "NOMINAL", "MODEL_NAMES",
-           "controller_model"]
+__all__ = [
+    "Parameters",
+    "ParameterSpec",
+    "PARAMETER_SPECS",
+    "NOMINAL",
+    "MODEL_NAMES",
+    "controller_model",
+]
 
 
 @dataclass(frozen=True)
@@ -35,8 +41,10 @@ class ParameterSpec:
 
 
 def _p(default: float, unit: str, description: str, *, lower: float = 0.0, strict: bool = True):
-    return field(default=default, metadata={"unit": unit, "description": description,
-                                            "lower": lower, "strict": strict})
+    return field(
+        default=default,
+        metadata={"unit": unit, "description": description, "lower": lower, "strict": strict},
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,8 +140,13 @@ class Parameters:
 
 
 PARAMETER_SPECS: tuple[ParameterSpec, ...] = tuple(
-    ParameterSpec(f.name, f.metadata["unit"], f.metadata["description"], f.metadata["lower"],
-                  f.metadata["strict"])
+    ParameterSpec(
+        f.name,
+        f.metadata["unit"],
+        f.metadata["description"],
+        f.metadata["lower"],
+        f.metadata["strict"],
+    )
     for f in fields(Parameters)
 )
 PARAMETER_NAMES: tuple[str, ...] = tuple(s.name for s in PARAMETER_SPECS)

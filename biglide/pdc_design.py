@@ -62,11 +62,29 @@ from .ts_model import (
     ts_vertex_matrices,
 )
 
-__all__ = ["DEFAULT_OMEGA", "EMBEDDED_OMEGAS", "PdcDesignSpec", "PdcDesign", "PdcInfeasibleError",
-           "design_pdc", "gains_to_dict", "write_gains_file", "load_gains_file", "embedded_gains",
-           "GAINS_FILE", "design_main", "report_markdown", "build_embedded_gains", "OBJECTIVES",
-           "DESIGN_CODES", "objective_of_code", "ctc_target_gains", "ctc_distance", "infeasible_entry",
-           "embedded_entry"]
+__all__ = [
+    "DEFAULT_OMEGA",
+    "EMBEDDED_OMEGAS",
+    "PdcDesignSpec",
+    "PdcDesign",
+    "PdcInfeasibleError",
+    "design_pdc",
+    "gains_to_dict",
+    "write_gains_file",
+    "load_gains_file",
+    "embedded_gains",
+    "GAINS_FILE",
+    "design_main",
+    "report_markdown",
+    "build_embedded_gains",
+    "OBJECTIVES",
+    "DESIGN_CODES",
+    "objective_of_code",
+    "ctc_target_gains",
+    "ctc_distance",
+    "infeasible_entry",
+    "embedded_entry",
+]
 
 #: Default tuning frequency of both controllers [rad/s] (docs/controllers.md, "Choice of omega").
 DEFAULT_OMEGA = 50.0
@@ -96,36 +114,54 @@ class PdcDesignSpec:
 
     omega: float = DEFAULT_OMEGA  # rad/s: tuning frequency (the CTC's triple pole)
     decay_ratio: float | None = 0.5  # decay rate / omega (None: no decay set)
-    disk_ratio: float | None = 0.6  # radius of the pole disk centred at -omega, / omega (None: no disk)
-    u_max: float | None = 40.0  # N: feedback budget per actuator on the error ellipsoid (None: no saturation set)
+    disk_ratio: float | None = (
+        0.6  # radius of the pole disk centred at -omega, / omega (None: no disk)
+    )
+    u_max: float | None = (
+        40.0  # N: feedback budget per actuator on the error ellipsoid (None: no saturation set)
+    )
     e_max: float = 0.0005  # m: position error box of the saturation set
     eps: float = 1e-3  # strictness margin of the LMIs (scaled coordinates)
     qdot_max: float = QDOT_MAX  # m/s: velocity box of the lambda bounds
     Gamma_max: float = GAMMA_MAX  # N: saturation of the lambda bounds
-    delta_m_max: float | None = None  # kg: worst-case payload of the lambda bounds (None: total mass)
+    delta_m_max: float | None = (
+        None  # kg: worst-case payload of the lambda bounds (None: total mass)
+    )
     bounds_margin: float = 0.02  # relative margin added to the lambda bounds
-    lambda_bounds: tuple | None = None  # (lo1, hi1, lo2, hi2) N/m to impose instead of computing them
+    lambda_bounds: tuple | None = (
+        None  # (lo1, hi1, lo2, hi2) N/m to impose instead of computing them
+    )
     objective: str = "min_gain"  # one of biglide.lmi.OBJECTIVES: "min_gain" (smallest gains),
     # "feasibility" (solver's interior point), "matched" (closest to the CTC's poles, per vertex)
     params: dict = field(default_factory=lambda: NOMINAL.nominal().as_dict())
 
     def validate(self) -> None:
         """Raise ValueError naming the first field outside its allowed values."""
+
         def bad(name, value, allowed):
             raise ValueError(f"PDC design parameter {name}={value!r}: allowed: {allowed}")
+
         for name in ("omega", "e_max", "eps", "qdot_max", "Gamma_max"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 bad(name, v, "a finite number > 0")
-        if self.decay_ratio is not None and not (math.isfinite(self.decay_ratio) and self.decay_ratio > 0):
+        if self.decay_ratio is not None and not (
+            math.isfinite(self.decay_ratio) and self.decay_ratio > 0
+        ):
             bad("decay_ratio", self.decay_ratio, "> 0, or None (no decay-rate set)")
-        if self.disk_ratio is not None and not (math.isfinite(self.disk_ratio) and self.disk_ratio > 0):
+        if self.disk_ratio is not None and not (
+            math.isfinite(self.disk_ratio) and self.disk_ratio > 0
+        ):
             bad("disk_ratio", self.disk_ratio, "> 0, or None (no disk)")
         if self.u_max is not None and not (math.isfinite(self.u_max) and self.u_max > 0):
             bad("u_max", self.u_max, "> 0 N, or None (no saturation set)")
         if self.lambda_bounds is not None:
             lb = self.lambda_bounds
-            if len(lb) != 4 or not all(math.isfinite(v) for v in lb) or not (lb[1] > lb[0] and lb[3] > lb[2]):
+            if (
+                len(lb) != 4
+                or not all(math.isfinite(v) for v in lb)
+                or not (lb[1] > lb[0] and lb[3] > lb[2])
+            ):
                 bad("lambda_bounds", lb, "(lo1, hi1, lo2, hi2) finite with lo < hi")
         check_objective(self.objective)
         if not (0 <= self.bounds_margin < 1):
@@ -162,31 +198,41 @@ class PdcDesign:
     times: dict  # s: bounds, lmi (compile+solve), total
     Mq: tuple
     b: tuple
-    ctc: dict = field(default_factory=dict)  # distance of the vertex poles to the CTC's (ctc_distance)
-    matching: dict = field(default_factory=dict)  # objective "matched" only: exact?, residual, what blocks it
+    ctc: dict = field(
+        default_factory=dict
+    )  # distance of the vertex poles to the CTC's (ctc_distance)
+    matching: dict = field(
+        default_factory=dict
+    )  # objective "matched" only: exact?, residual, what blocks it
 
     @property
     def cond_P(self) -> float:
         import numpy as np
+
         return float(np.linalg.cond(self.P))
 
     @property
     def cond_P_si(self) -> float:
         import numpy as np
+
         return float(np.linalg.cond(self.P_si))
 
     def worst_margin(self) -> float:
         """Largest eigenvalue over the strict LMIs (negative: satisfied)."""
-        return max(v for k, v in self.checks.items() if not (k.startswith("sat") or k.startswith("box")))
+        return max(
+            v for k, v in self.checks.items() if not (k.startswith("sat") or k.startswith("box"))
+        )
 
     def gains(self):
         """The design as :class:`biglide.control.PdcGains`."""
         from .control import PdcGains
+
         return PdcGains.from_dict(gains_to_dict(self))
 
 
 def _extended(A_list, B, C):
     import numpy as np
+
     n, m = A_list[0].shape[0], C.shape[0]
     Abar = []
     for A in A_list:
@@ -214,6 +260,7 @@ def _ctc_closed_loop(omega: float):
     import numpy as np
 
     from .control import ctc_gains
+
     Kp, Kd, Ki = ctc_gains(omega)
     I, Z = np.eye(2), np.zeros((2, 2))
     return np.block([[Z, I, Z], [-Kp * I, -Kd * I, Ki * I], [-I, Z, Z]])
@@ -231,6 +278,7 @@ def ctc_target_gains(params: Parameters, bounds: LambdaBounds, omega: float) -> 
     convex combination (A and F are both affine in psi(lambda), B is constant).
     """
     import numpy as np
+
     A_list, B, C = ts_vertex_matrices(params.nominal(), bounds)
     Abar, Bbar = _extended(A_list, B, C)
     Acl = _ctc_closed_loop(float(omega))
@@ -255,11 +303,12 @@ def ctc_distance(F_list, params: Parameters, bounds: LambdaBounds, omega: float)
     from math import comb
 
     import numpy as np
+
     A_list, B, C = ts_vertex_matrices(params.nominal(), bounds)
     Abar, Bbar = _extended(A_list, B, C)
     w = float(omega)
     Ft = ctc_target_gains(params, bounds, w)
-    target = np.array([comb(6, k) * w ** k for k in range(7)])
+    target = np.array([comb(6, k) * w**k for k in range(7)])
     poles, dist, cp_err, g_err = [], 0.0, 0.0, 0.0
     for i, Fi in enumerate(F_list):
         Fi = np.asarray(Fi, float)
@@ -269,25 +318,48 @@ def ctc_distance(F_list, params: Parameters, bounds: LambdaBounds, omega: float)
         dist = max(dist, float(np.max(np.abs(ev + w))))
         cp_err = max(cp_err, float(np.max(np.abs(np.real(np.poly(Acl)) - target) / target)))
         g_err = max(g_err, float(np.linalg.norm(Fi - Ft[i]) / np.linalg.norm(Ft[i])))
-    return {"omega": w, "max_pole_distance": dist, "relative_pole_distance": dist / w,
-            "charpoly_rel_error": cp_err, "gain_rel_distance": g_err, "vertex_poles": poles}
+    return {
+        "omega": w,
+        "max_pole_distance": dist,
+        "relative_pole_distance": dist / w,
+        "charpoly_rel_error": cp_err,
+        "gain_rel_distance": g_err,
+        "vertex_poles": poles,
+    }
 
 
 def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, float]:
     t0 = time.perf_counter()
     if spec.lambda_bounds is not None:
         lo1, hi1, lo2, hi2 = spec.lambda_bounds
-        b = LambdaBounds(float(lo1), float(hi1), float(lo2), float(hi2), qdot_max=spec.qdot_max,
-                         Gamma_max=spec.Gamma_max, margin=0.0, raw=tuple(spec.lambda_bounds),
-                         method="imposed by the design request (not computed)")
+        b = LambdaBounds(
+            float(lo1),
+            float(hi1),
+            float(lo2),
+            float(hi2),
+            qdot_max=spec.qdot_max,
+            Gamma_max=spec.Gamma_max,
+            margin=0.0,
+            raw=tuple(spec.lambda_bounds),
+            method="imposed by the design request (not computed)",
+        )
     else:
-        key = (tuple(sorted(params.as_dict().items())), spec.qdot_max, spec.Gamma_max, spec.delta_m_max,
-               spec.bounds_margin)
+        key = (
+            tuple(sorted(params.as_dict().items())),
+            spec.qdot_max,
+            spec.Gamma_max,
+            spec.delta_m_max,
+            spec.bounds_margin,
+        )
         b = _BOUNDS_CACHE.get(key)
         if b is None:
             b = _BOUNDS_CACHE[key] = compute_lambda_bounds(
-                params, qdot_max=spec.qdot_max, Gamma_max=spec.Gamma_max, delta_m_max=spec.delta_m_max,
-                margin=spec.bounds_margin)
+                params,
+                qdot_max=spec.qdot_max,
+                Gamma_max=spec.Gamma_max,
+                delta_m_max=spec.delta_m_max,
+                margin=spec.bounds_margin,
+            )
     return b, time.perf_counter() - t0
 
 
@@ -296,8 +368,12 @@ def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, 
 _BOUNDS_CACHE: dict = {}
 
 
-def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None = None,
-               solvers=("CLARABEL", "SCS")) -> PdcDesign:
+def design_pdc(
+    spec: PdcDesignSpec | None = None,
+    *,
+    bounds: LambdaBounds | None = None,
+    solvers=("CLARABEL", "SCS"),
+) -> PdcDesign:
     """Solve the PDC design; raise :class:`PdcInfeasibleError` (with a diagnosis) if infeasible.
 
     ``bounds``: premise bounds to reuse (e.g. from an earlier design with the same bound
@@ -323,12 +399,15 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
     Bs = tuple(Ti @ Bbar * (us / w) for _ in Abar)
 
     def problem(decay=True, disk=True, sat=True):
-        return LmiProblemSpec(As, Bs,
-                              alpha=spec.decay_ratio if decay else None,
-                              disk=(1.0, spec.disk_ratio) if (disk and spec.disk_ratio is not None) else None,
-                              u_max=1.0 if (sat and spec.u_max is not None) else None,
-                              box=tuple(np.ones(6)) if (sat and spec.u_max is not None) else None,
-                              eps=spec.eps)
+        return LmiProblemSpec(
+            As,
+            Bs,
+            alpha=spec.decay_ratio if decay else None,
+            disk=(1.0, spec.disk_ratio) if (disk and spec.disk_ratio is not None) else None,
+            u_max=1.0 if (sat and spec.u_max is not None) else None,
+            box=tuple(np.ones(6)) if (sat and spec.u_max is not None) else None,
+            eps=spec.eps,
+        )
 
     lmi = problem()
     matched = spec.objective == "matched"
@@ -357,19 +436,45 @@ def design_pdc(spec: PdcDesignSpec | None = None, *, bounds: LambdaBounds | None
             # what keeps the CTC's gains out: the region, or the feedback budget they need
             cert = certify_gains(lmi, Fs_ctc, solvers)
             u_req = None if cert["u_required"] is None else cert["u_required"] * us
-            matching.update({"region_feasible": cert["region"], "u_required": u_req,
-                             "blocking": ("decay/disk/box" if not cert["region"] else "sat"),
-                             "why": (f"the CTC's vertex gains need a feedback budget of {u_req:.4g} N on the "
-                                     f"error ellipsoid (u_max = {spec.u_max:g} N)" if cert["region"] else
-                                     "no common P puts the CTC's vertex closed loops in the region")})
+            matching.update(
+                {
+                    "region_feasible": cert["region"],
+                    "u_required": u_req,
+                    "blocking": ("decay/disk/box" if not cert["region"] else "sat"),
+                    "why": (
+                        f"the CTC's vertex gains need a feedback budget of {u_req:.4g} N on the "
+                        f"error ellipsoid (u_max = {spec.u_max:g} N)"
+                        if cert["region"]
+                        else "no common P puts the CTC's vertex closed loops in the region"
+                    ),
+                }
+            )
     P_si = T @ sol.P @ T
     eig = [np.linalg.eigvals(Abar[i] - Bbar @ F[i]) for i in range(4)]
-    cross = {f"{i + 1},{j + 1}": np.linalg.eigvals(Abar[i] - Bbar @ F[j])
-             for i in range(4) for j in range(4) if i != j}
+    cross = {
+        f"{i + 1},{j + 1}": np.linalg.eigvals(Abar[i] - Bbar @ F[j])
+        for i in range(4)
+        for j in range(4)
+        if i != j
+    }
     Mq, b = legs_matrices(params)
-    return PdcDesign(spec, bounds, F, sol.P, P_si, sol.solver, sol.status, sol.checks, eig, cross,
-                     {"bounds": t_bounds, "lmi": t_lmi, "total": time.perf_counter() - t_start}, Mq, b,
-                     ctc_distance(F, params, bounds, w), matching)
+    return PdcDesign(
+        spec,
+        bounds,
+        F,
+        sol.P,
+        P_si,
+        sol.solver,
+        sol.status,
+        sol.checks,
+        eig,
+        cross,
+        {"bounds": t_bounds, "lmi": t_lmi, "total": time.perf_counter() - t_start},
+        Mq,
+        b,
+        ctc_distance(F, params, bounds, w),
+        matching,
+    )
 
 
 def _diagnose(spec, bounds, problem, exc, solvers) -> PdcInfeasibleError:
@@ -387,49 +492,84 @@ def _diagnose(spec, bounds, problem, exc, solvers) -> PdcInfeasibleError:
             return False
 
     w = spec.omega
-    region = (f"decay rate {spec.decay_ratio} x omega = "
-              f"{(spec.decay_ratio or 0) * w:g} rad/s" if spec.decay_ratio else "no decay set")
-    disk = (f"disk of centre -{w:g} rad/s, radius {spec.disk_ratio} x omega = {(spec.disk_ratio or 0) * w:g} rad/s"
-            if spec.disk_ratio else "no disk")
-    sat = (f"|u_fb| <= u_max = {spec.u_max:g} N on the ellipsoid containing |e_q| <= e_max = {spec.e_max:g} m, "
-           f"|e_dq| <= omega e_max, |xi| <= e_max / omega" if spec.u_max is not None else "no saturation set")
-    lam = (f"premise bounds lambda1 in [{bounds.lo1:.6g}, {bounds.hi1:.6g}], lambda2 in "
-           f"[{bounds.lo2:.6g}, {bounds.hi2:.6g}] N/m")
-    head = (f"PDC design infeasible at omega = {w:g} rad/s, objective {spec.objective!r} "
-            f"({exc.solver}: {exc.status}). Requested: "
-            f"{region}; {disk}; {sat}; {lam}. ")
-    geometric = (spec.decay_ratio is not None and spec.disk_ratio is not None
-                 and spec.decay_ratio >= 1.0 + spec.disk_ratio)
+    region = (
+        f"decay rate {spec.decay_ratio} x omega = {(spec.decay_ratio or 0) * w:g} rad/s"
+        if spec.decay_ratio
+        else "no decay set"
+    )
+    disk = (
+        f"disk of centre -{w:g} rad/s, radius {spec.disk_ratio} x omega = {(spec.disk_ratio or 0) * w:g} rad/s"
+        if spec.disk_ratio
+        else "no disk"
+    )
+    sat = (
+        f"|u_fb| <= u_max = {spec.u_max:g} N on the ellipsoid containing |e_q| <= e_max = {spec.e_max:g} m, "
+        f"|e_dq| <= omega e_max, |xi| <= e_max / omega"
+        if spec.u_max is not None
+        else "no saturation set"
+    )
+    lam = (
+        f"premise bounds lambda1 in [{bounds.lo1:.6g}, {bounds.hi1:.6g}], lambda2 in "
+        f"[{bounds.lo2:.6g}, {bounds.hi2:.6g}] N/m"
+    )
+    head = (
+        f"PDC design infeasible at omega = {w:g} rad/s, objective {spec.objective!r} "
+        f"({exc.solver}: {exc.status}). Requested: "
+        f"{region}; {disk}; {sat}; {lam}. "
+    )
+    geometric = (
+        spec.decay_ratio is not None
+        and spec.disk_ratio is not None
+        and spec.decay_ratio >= 1.0 + spec.disk_ratio
+    )
     if geometric:
         return PdcInfeasibleError(
             head + f"Failed set: 'decay' with 'disk' -- the disk lies entirely right of -decay "
-                   f"(decay_ratio {spec.decay_ratio} >= 1 + disk_ratio {spec.disk_ratio}). Relax: lower "
-                   f"decay_ratio below {1.0 + spec.disk_ratio:g} or enlarge disk_ratio.",
-            ("decay", "disk"), "lower decay_ratio or raise disk_ratio", spec)
+            f"(decay_ratio {spec.decay_ratio} >= 1 + disk_ratio {spec.disk_ratio}). Relax: lower "
+            f"decay_ratio below {1.0 + spec.disk_ratio:g} or enlarge disk_ratio.",
+            ("decay", "disk"),
+            "lower decay_ratio or raise disk_ratio",
+            spec,
+        )
     if spec.u_max is not None and feasible(sat=False):
         return PdcInfeasibleError(
-            head + "Failed set: 'sat'/'box' (saturation): without it the region is reachable, so the "
-                   "gains that place the poles there exceed the actuator budget. Relax: raise u_max "
-                   f"(<= Gamma_max = {spec.Gamma_max:g} N), shrink e_max, or lower omega / decay_ratio.",
-            ("sat", "box"), "raise u_max, shrink e_max, or lower omega / decay_ratio", spec)
+            head
+            + "Failed set: 'sat'/'box' (saturation): without it the region is reachable, so the "
+            "gains that place the poles there exceed the actuator budget. Relax: raise u_max "
+            f"(<= Gamma_max = {spec.Gamma_max:g} N), shrink e_max, or lower omega / decay_ratio.",
+            ("sat", "box"),
+            "raise u_max, shrink e_max, or lower omega / decay_ratio",
+            spec,
+        )
     if spec.disk_ratio is not None and feasible(disk=False, sat=False):
         return PdcInfeasibleError(
-            head + "Failed set: 'disk' (pole region): no common Lyapunov matrix places every vertex and "
-                   "cross term in the disk (the premise range is too wide for it). Relax: raise "
-                   "disk_ratio, narrow the premise bounds (smaller Gamma_max / qdot_max / payload in the "
-                   "bounds), or drop the disk.",
-            ("disk",), "raise disk_ratio or narrow the premise bounds", spec)
+            head
+            + "Failed set: 'disk' (pole region): no common Lyapunov matrix places every vertex and "
+            "cross term in the disk (the premise range is too wide for it). Relax: raise "
+            "disk_ratio, narrow the premise bounds (smaller Gamma_max / qdot_max / payload in the "
+            "bounds), or drop the disk.",
+            ("disk",),
+            "raise disk_ratio or narrow the premise bounds",
+            spec,
+        )
     if spec.decay_ratio is not None and feasible(decay=False, disk=False, sat=False):
         return PdcInfeasibleError(
             head + "Failed set: 'decay' (decay rate). Relax: lower decay_ratio.",
-            ("decay",), "lower decay_ratio", spec)
+            ("decay",),
+            "lower decay_ratio",
+            spec,
+        )
     return PdcInfeasibleError(
         head + "Even the bare stabilisation conditions of Theorem 1 fail: the premise bounds are "
-               "unusable (check lambda_bounds / the bounding box).",
-        ("P",), "check the premise bounds", spec)
+        "unusable (check lambda_bounds / the bounding box).",
+        ("P",),
+        "check the premise bounds",
+        spec,
+    )
 
 
 # -- gains file ------------------------------------------------------------------------------------
+
 
 def _c(z):
     return [float(z.real), float(z.imag)]
@@ -440,38 +580,59 @@ def gains_to_dict(design: PdcDesign) -> dict:
     import numpy as np
 
     from .ts_model import vertex_lambdas
-    strict = {k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))}
+
+    strict = {
+        k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))
+    }
     loose = {k: v for k, v in design.checks.items() if k not in strict}
     return {
         "omega": float(design.spec.omega),
         "spec": design.spec.as_dict(),
         "state": ["q1", "q2", "dq1", "dq2", "xi1", "xi2"],
         "sign_convention": "Gamma = -sum_i h_i F_i xbar (paper mode, xbar = (q, dq, xi)); "
-                           "Gamma = Gamma_ff - sum_i h_i F_i (q - q_ref, dq - dq_ref, xi) (tracking mode); "
-                           "xi_dot = q_ref - q",
+        "Gamma = Gamma_ff - sum_i h_i F_i (q - q_ref, dq - dq_ref, xi) (tracking mode); "
+        "xi_dot = q_ref - q",
         "units": "F columns: N/m (q), N.s/m (dq), N/(m.s) (xi); lambda in N/m (leg force = a*lambda N)",
         "lambda_bounds": design.bounds.as_dict(),
         "M_q": list(design.Mq),
         "b": list(design.b),
-        "rules": [{"name": RULE_NAMES[i], "lambda": list(vertex_lambdas(design.bounds)[i]),
-                   "F": np.asarray(design.F[i]).tolist()} for i in range(4)],
+        "rules": [
+            {
+                "name": RULE_NAMES[i],
+                "lambda": list(vertex_lambdas(design.bounds)[i]),
+                "F": np.asarray(design.F[i]).tolist(),
+            }
+            for i in range(4)
+        ],
         "lmi": {
-            "solver": design.solver, "status": design.status,
+            "solver": design.solver,
+            "status": design.status,
             "max_eig_strict": float(max(strict.values())),
             "max_eig_nonstrict": float(max(loose.values())) if loose else None,
             "eigenvalue_checks": {k: float(v) for k, v in design.checks.items()},
-            "cond_P_scaled": design.cond_P, "cond_P_SI": design.cond_P_si,
+            "cond_P_scaled": design.cond_P,
+            "cond_P_SI": design.cond_P_si,
             "P_scaled": np.asarray(design.P).tolist(),
         },
-        "closed_loop_eigenvalues": [[_c(z) for z in sorted(ev, key=lambda z: (z.real, z.imag))]
-                                    for ev in design.eigenvalues],
-        "cross_max_real_part": {k: float(max(ev.real)) for k, ev in design.cross_eigenvalues.items()},
+        "closed_loop_eigenvalues": [
+            [_c(z) for z in sorted(ev, key=lambda z: (z.real, z.imag))] for ev in design.eigenvalues
+        ],
+        "cross_max_real_part": {
+            k: float(max(ev.real)) for k, ev in design.cross_eigenvalues.items()
+        },
         "times_s": {k: float(v) for k, v in design.times.items()},
         "objective": design.spec.objective,
         "feasible": True,
         "ctc_poles": _ctc_summary(design.ctc),
-        **({"ctc_matching": {k: (float(v) if isinstance(v, float) else v) for k, v in design.matching.items()}}
-           if design.matching else {}),
+        **(
+            {
+                "ctc_matching": {
+                    k: (float(v) if isinstance(v, float) else v) for k, v in design.matching.items()
+                }
+            }
+            if design.matching
+            else {}
+        ),
     }
 
 
@@ -484,9 +645,16 @@ def infeasible_entry(exc: PdcInfeasibleError, bounds: LambdaBounds) -> dict:
     (spec, premise bounds), ``feasible: false``, the reason (the diagnosis) and the failed sets.
     The PDC FMU refuses such a design at initialisation with this reason."""
     spec = exc.spec
-    return {"omega": float(spec.omega), "spec": spec.as_dict(), "lambda_bounds": bounds.as_dict(),
-            "objective": spec.objective, "feasible": False, "reason": str(exc), "failed": list(exc.failed),
-            "advice": exc.advice}
+    return {
+        "omega": float(spec.omega),
+        "spec": spec.as_dict(),
+        "lambda_bounds": bounds.as_dict(),
+        "objective": spec.objective,
+        "feasible": False,
+        "reason": str(exc),
+        "failed": list(exc.failed),
+        "advice": exc.advice,
+    }
 
 
 def _entry_objective(d: dict) -> str:
@@ -529,8 +697,12 @@ def load_gains_file(path: str | Path = GAINS_FILE) -> dict:
     return data
 
 
-def embedded_entry(omega: float | None = None, objective: str = "min_gain", path: str | Path = GAINS_FILE,
-                   data: dict | None = None) -> dict:
+def embedded_entry(
+    omega: float | None = None,
+    objective: str = "min_gain",
+    path: str | Path = GAINS_FILE,
+    data: dict | None = None,
+) -> dict:
     """The gains-file entry (dict) for ``omega`` and ``objective`` (default: the embedded file
     and its default omega); it may be an infeasible one (``feasible: false``). ValueError
     naming the omegas available for that objective otherwise."""
@@ -547,13 +719,17 @@ def embedded_entry(omega: float | None = None, objective: str = "min_gain", path
     bad = ", ".join(f"{d['omega']:g}" for d in mine if not d.get("feasible", True))
     raise ValueError(
         f"omega={omega!r} rad/s: no PDC design for it (objective {objective!r}) in {Path(path).name}; "
-        f"designed for omega in {{{avail}}} rad/s" + (f" (stored as infeasible: {bad} rad/s)" if bad else "")
+        f"designed for omega in {{{avail}}} rad/s"
+        + (f" (stored as infeasible: {bad} rad/s)" if bad else "")
         + ". Pick one of those, or design one with "
         f"`cosim design pdc --omega {omega:g} --objective {objective} --output FILE` and embed it "
-        f"(docs/controllers.md)")
+        f"(docs/controllers.md)"
+    )
 
 
-def embedded_gains(omega: float | None = None, path: str | Path = GAINS_FILE, objective: str = "min_gain"):
+def embedded_gains(
+    omega: float | None = None, path: str | Path = GAINS_FILE, objective: str = "min_gain"
+):
     """The :class:`biglide.control.PdcGains` for ``omega`` and ``objective`` from a gains file
     (default: the embedded one, its default omega, objective min_gain). ValueError naming the
     available omegas if there is no design for them, or naming omega, objective and the reason
@@ -575,18 +751,26 @@ def _cached_gains(path: str, _mtime_ns: int, _size: int, omega, objective):
 
 def _embedded_gains(omega, path, objective):
     from .control import PdcGains
+
     d = embedded_entry(omega, objective, path)
     if d.get("feasible", True) is False:
         code = OBJECTIVES.index(objective)
         raise ValueError(
             f"omega={d['omega']:g} rad/s, objective {objective!r} (design={code}): the PDC design is "
-            f"infeasible (failed set {'/'.join(d.get('failed', ()))}): {d.get('reason', '')}")
+            f"infeasible (failed set {'/'.join(d.get('failed', ()))}): {d.get('reason', '')}"
+        )
     return PdcGains.from_dict(d)
 
 
-def build_embedded_gains(omegas=EMBEDDED_OMEGAS, path: str | Path = GAINS_FILE,
-                         default_omega: float = DEFAULT_OMEGA, objectives=OBJECTIVES, reuse: bool = True,
-                         log=None, **spec_kw) -> Path:
+def build_embedded_gains(
+    omegas=EMBEDDED_OMEGAS,
+    path: str | Path = GAINS_FILE,
+    default_omega: float = DEFAULT_OMEGA,
+    objectives=OBJECTIVES,
+    reuse: bool = True,
+    log=None,
+    **spec_kw,
+) -> Path:
     """(Re)generate the gains file embedded in the PDC FMU: one entry per (objective, omega),
     an infeasible design stored as such (:func:`infeasible_entry`).
 
@@ -643,58 +827,94 @@ def build_embedded_gains(omegas=EMBEDDED_OMEGAS, path: str | Path = GAINS_FILE,
 
 # -- report ---------------------------------------------------------------------------------------------
 
+
 def report_markdown(design: PdcDesign) -> str:
     """A Markdown report of a design: inputs, premise bounds, gains and checks."""
     import numpy as np
+
     s, b = design.spec, design.bounds
     a = Parameters(**s.params).a
     lines = [f"# PDC design report (omega = {s.omega:g} rad/s)", ""]
     lines += ["## Inputs", "", "```json", json.dumps(s.as_dict(), indent=1), "```", ""]
-    lines += ["## Premise bounds (lambda, eq. 17)", "",
-              "| premise | lower [N/m] | upper [N/m] | lower, leg force a*lambda [N] | upper [N] |",
-              "|---|---|---|---|---|",
-              f"| lambda1 | {b.lo1:.6g} | {b.hi1:.6g} | {a * b.lo1:.6g} | {a * b.hi1:.6g} |",
-              f"| lambda2 | {b.lo2:.6g} | {b.hi2:.6g} | {a * b.lo2:.6g} | {a * b.hi2:.6g} |", "",
-              f"Before the margin: {tuple(round(float(v), 6) for v in b.raw)} N/m. Method: {b.method}.",
-              f"Arg-extremes (q1, q2, delta_m): {b.where}.", ""]
-    lines += ["## TS model", "",
-              f"M_q = {np.round(np.array(design.Mq).reshape(2, 2), 6).tolist()} kg (constant: exact), "
-              f"N_q = diag{tuple(design.b)} N s/m (exact).", ""]
-    strict = {k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))}
+    lines += [
+        "## Premise bounds (lambda, eq. 17)",
+        "",
+        "| premise | lower [N/m] | upper [N/m] | lower, leg force a*lambda [N] | upper [N] |",
+        "|---|---|---|---|---|",
+        f"| lambda1 | {b.lo1:.6g} | {b.hi1:.6g} | {a * b.lo1:.6g} | {a * b.hi1:.6g} |",
+        f"| lambda2 | {b.lo2:.6g} | {b.hi2:.6g} | {a * b.lo2:.6g} | {a * b.hi2:.6g} |",
+        "",
+        f"Before the margin: {tuple(round(float(v), 6) for v in b.raw)} N/m. Method: {b.method}.",
+        f"Arg-extremes (q1, q2, delta_m): {b.where}.",
+        "",
+    ]
+    lines += [
+        "## TS model",
+        "",
+        f"M_q = {np.round(np.array(design.Mq).reshape(2, 2), 6).tolist()} kg (constant: exact), "
+        f"N_q = diag{tuple(design.b)} N s/m (exact).",
+        "",
+    ]
+    strict = {
+        k: v for k, v in design.checks.items() if not (k.startswith("sat") or k.startswith("box"))
+    }
     loose = {k: v for k, v in design.checks.items() if k not in strict}
-    lines += ["## LMIs", "",
-              f"Solver {design.solver}, status {design.status}; compile+solve {design.times['lmi']:.3f} s, "
-              f"bounds {design.times['bounds']:.3f} s. cond(P) = {design.cond_P:.4g} (scaled coordinates), "
-              f"{design.cond_P_si:.4g} (SI).", "",
-              f"Largest eigenvalue (numpy eigvalsh) over the strict LMIs: {max(strict.values()):.4g} "
-              f"(required <= -eps = {-s.eps:g}); over the saturation/box LMIs: "
-              f"{max(loose.values()) if loose else float('nan'):.4g} (required <= 0).", "",
-              "| LMI | largest eigenvalue |", "|---|---|"]
+    lines += [
+        "## LMIs",
+        "",
+        f"Solver {design.solver}, status {design.status}; compile+solve {design.times['lmi']:.3f} s, "
+        f"bounds {design.times['bounds']:.3f} s. cond(P) = {design.cond_P:.4g} (scaled coordinates), "
+        f"{design.cond_P_si:.4g} (SI).",
+        "",
+        f"Largest eigenvalue (numpy eigvalsh) over the strict LMIs: {max(strict.values()):.4g} "
+        f"(required <= -eps = {-s.eps:g}); over the saturation/box LMIs: "
+        f"{max(loose.values()) if loose else float('nan'):.4g} (required <= 0).",
+        "",
+        "| LMI | largest eigenvalue |",
+        "|---|---|",
+    ]
     lines += [f"| {k} | {v:.4g} |" for k, v in design.checks.items()]
     lines += ["", "## Closed-loop eigenvalues per vertex (Abar_i - Bbar Fbar_i) [rad/s]", ""]
     for i, ev in enumerate(design.eigenvalues):
-        evs = ", ".join(f"{z.real:.2f}{z.imag:+.2f}j" for z in sorted(ev, key=lambda z: (z.real, z.imag)))
+        evs = ", ".join(
+            f"{z.real:.2f}{z.imag:+.2f}j" for z in sorted(ev, key=lambda z: (z.real, z.imag))
+        )
         lines.append(f"- rule {i + 1} {RULE_NAMES[i]}: {evs}  (max Re {max(ev.real):.2f})")
-    lines += ["", "Largest real part of the cross terms Abar_i - Bbar Fbar_j (i != j; not required to "
-              "be stable individually): " + ", ".join(f"{k}: {max(ev.real):.1f}" for k, ev in
-                                                       design.cross_eigenvalues.items()), ""]
+    lines += [
+        "",
+        "Largest real part of the cross terms Abar_i - Bbar Fbar_j (i != j; not required to "
+        "be stable individually): "
+        + ", ".join(f"{k}: {max(ev.real):.1f}" for k, ev in design.cross_eigenvalues.items()),
+        "",
+    ]
     c = design.ctc
     if c:
-        lines += [f"## Distance to the CTC's poles (triple pole at -{s.omega:g} rad/s per actuator)", "",
-                  f"Objective {s.objective!r}: max |s + omega| over the vertex poles {c['max_pole_distance']:.4g} "
-                  f"rad/s ({c['relative_pole_distance']:.3g} omega); characteristic polynomial vs "
-                  f"(s + omega)^6: largest relative coefficient error {c['charpoly_rel_error']:.3g}; gains vs the "
-                  f"CTC's pole-placement gains of each vertex: {c['gain_rel_distance']:.3g} (relative, Frobenius).",
-                  ""]
+        lines += [
+            f"## Distance to the CTC's poles (triple pole at -{s.omega:g} rad/s per actuator)",
+            "",
+            f"Objective {s.objective!r}: max |s + omega| over the vertex poles {c['max_pole_distance']:.4g} "
+            f"rad/s ({c['relative_pole_distance']:.3g} omega); characteristic polynomial vs "
+            f"(s + omega)^6: largest relative coefficient error {c['charpoly_rel_error']:.3g}; gains vs the "
+            f"CTC's pole-placement gains of each vertex: {c['gain_rel_distance']:.3g} (relative, Frobenius).",
+            "",
+        ]
     if design.matching:
         m = design.matching
-        lines += [("Exact matching: the PDC's gains are the CTC's pole-placement gains of each vertex, "
-                   "certified by the LMIs." if m["exact"] else
-                   f"Exact matching is not feasible: {m.get('why', '')}; the design minimises "
-                   f"sum_i ||M_i - F_ctc,i P||_F = {m['objective_value']:.4g} (scaled coordinates)."), ""]
+        lines += [
+            (
+                "Exact matching: the PDC's gains are the CTC's pole-placement gains of each vertex, "
+                "certified by the LMIs."
+                if m["exact"]
+                else f"Exact matching is not feasible: {m.get('why', '')}; the design minimises "
+                f"sum_i ||M_i - F_ctc,i P||_F = {m['objective_value']:.4g} (scaled coordinates)."
+            ),
+            "",
+        ]
     lines += ["## Gains (u = -sum h_i Fbar_i xbar, xbar = (q1, q2, dq1, dq2, xi1, xi2))", ""]
     for i, Fi in enumerate(design.F):
-        lines.append(f"- rule {i + 1}: `{np.array2string(np.asarray(Fi), precision=5, max_line_width=200)}`")
+        lines.append(
+            f"- rule {i + 1}: `{np.array2string(np.asarray(Fi), precision=5, max_line_width=200)}`"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -704,37 +924,82 @@ DEFAULT_OUTPUT = "pdc_design.json"
 
 #: The options of one design (``dest``, flag): not allowed with ``--embedded``, which designs
 #: the embedded file's fixed set with the default parameters.
-_DESIGN_OPTIONS = (("omega", "--omega"), ("output", "--output"), ("decay_ratio", "--decay-ratio"),
-                   ("disk_ratio", "--disk-ratio"), ("u_max", "--u-max"), ("e_max", "--e-max"),
-                   ("delta_m_max", "--delta-m-max"), ("objective", "--objective"))
+_DESIGN_OPTIONS = (
+    ("omega", "--omega"),
+    ("output", "--output"),
+    ("decay_ratio", "--decay-ratio"),
+    ("disk_ratio", "--disk-ratio"),
+    ("u_max", "--u-max"),
+    ("e_max", "--e-max"),
+    ("delta_m_max", "--delta-m-max"),
+    ("objective", "--objective"),
+)
 
 
 def _parser() -> argparse.ArgumentParser:
     s = PdcDesignSpec
-    p = argparse.ArgumentParser(prog="cosim design pdc",
-                                description="Design the TS-PDC gains (LMIs of Theorem 1) and write the report.")
-    p.add_argument("--omega", type=float, action="append",
-                   help=f"tuning frequency [rad/s] (default {DEFAULT_OMEGA:g}); repeat for several designs in one "
-                        f"file (each omega once)")
-    p.add_argument("--output", "-o", default=None,
-                   help=f"gains/report JSON to write (default {DEFAULT_OUTPUT}; a markdown report is written "
-                        f"beside it, .md)")
-    p.add_argument("--decay-ratio", type=float, default=None, help=f"decay rate / omega (default {s.decay_ratio:g})")
-    p.add_argument("--disk-ratio", type=float, default=None,
-                   help=f"radius of the pole disk / omega (default {s.disk_ratio:g})")
-    p.add_argument("--u-max", type=float, default=None, help=f"feedback budget [N] (default {s.u_max:g})")
-    p.add_argument("--e-max", type=float, default=None,
-                   help=f"error box of the saturation set [m] (default {s.e_max:g})")
-    p.add_argument("--delta-m-max", type=float, default=None, help="worst-case payload of the bounds [kg]")
-    p.add_argument("--objective", default=None,
-                   help="LMI objective: " + ", ".join(OBJECTIVES) + f" (default {s.objective}; docs/controllers.md)")
-    p.add_argument("--embedded", action="store_true",
-                   help=f"regenerate the gains file embedded in the PDC FMU ({GAINS_FILE}): omega in "
-                        f"{', '.join(f'{w:g}' for w in EMBEDDED_OMEGAS)} rad/s for each objective, the default "
-                        f"design parameters (no other option but --fresh)")
-    p.add_argument("--fresh", action="store_true",
-                   help="with --embedded: design every entry afresh (default: keep the stored entries whose "
-                        "spec is unchanged, bit for bit)")
+    p = argparse.ArgumentParser(
+        prog="cosim design pdc",
+        description="Design the TS-PDC gains (LMIs of Theorem 1) and write the report.",
+    )
+    p.add_argument(
+        "--omega",
+        type=float,
+        action="append",
+        help=f"tuning frequency [rad/s] (default {DEFAULT_OMEGA:g}); repeat for several designs in one "
+        f"file (each omega once)",
+    )
+    p.add_argument(
+        "--output",
+        "-o",
+        default=None,
+        help=f"gains/report JSON to write (default {DEFAULT_OUTPUT}; a markdown report is written "
+        f"beside it, .md)",
+    )
+    p.add_argument(
+        "--decay-ratio",
+        type=float,
+        default=None,
+        help=f"decay rate / omega (default {s.decay_ratio:g})",
+    )
+    p.add_argument(
+        "--disk-ratio",
+        type=float,
+        default=None,
+        help=f"radius of the pole disk / omega (default {s.disk_ratio:g})",
+    )
+    p.add_argument(
+        "--u-max", type=float, default=None, help=f"feedback budget [N] (default {s.u_max:g})"
+    )
+    p.add_argument(
+        "--e-max",
+        type=float,
+        default=None,
+        help=f"error box of the saturation set [m] (default {s.e_max:g})",
+    )
+    p.add_argument(
+        "--delta-m-max", type=float, default=None, help="worst-case payload of the bounds [kg]"
+    )
+    p.add_argument(
+        "--objective",
+        default=None,
+        help="LMI objective: "
+        + ", ".join(OBJECTIVES)
+        + f" (default {s.objective}; docs/controllers.md)",
+    )
+    p.add_argument(
+        "--embedded",
+        action="store_true",
+        help=f"regenerate the gains file embedded in the PDC FMU ({GAINS_FILE}): omega in "
+        f"{', '.join(f'{w:g}' for w in EMBEDDED_OMEGAS)} rad/s for each objective, the default "
+        f"design parameters (no other option but --fresh)",
+    )
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="with --embedded: design every entry afresh (default: keep the stored entries whose "
+        "spec is unchanged, bit for bit)",
+    )
     return p
 
 
@@ -744,21 +1009,29 @@ def _check_output(text: str) -> Path:
     if not text.strip():
         raise ValueError(f"{where}: empty; allowed: a file path, e.g. {DEFAULT_OUTPUT}")
     if path.is_dir():
-        raise ValueError(f"{where}: is a directory; allowed: a file path, e.g. {path / DEFAULT_OUTPUT}")
+        raise ValueError(
+            f"{where}: is a directory; allowed: a file path, e.g. {path / DEFAULT_OUTPUT}"
+        )
     md, tmp = path.with_suffix(".md"), path.with_suffix(path.suffix + ".tmp")
     if md == path:
-        raise ValueError(f"{where}: the markdown report is written beside the JSON with the suffix .md, here the "
-                         f"same file; allowed: a path not ending in .md, e.g. {path.with_suffix('.json')}")
+        raise ValueError(
+            f"{where}: the markdown report is written beside the JSON with the suffix .md, here the "
+            f"same file; allowed: a path not ending in .md, e.g. {path.with_suffix('.json')}"
+        )
     for p, what in ((md, "the markdown report"), (tmp, "the temporary file")):
         if p.is_dir():
-            raise ValueError(f"{where}: {what} would be written to {p}, which is a directory; allowed: "
-                             f"another --output")
+            raise ValueError(
+                f"{where}: {what} would be written to {p}, which is a directory; allowed: "
+                f"another --output"
+            )
     probe = path.parent
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
     if not probe.is_dir():
-        raise ValueError(f"{where}: cannot be created: {probe} is a file, not a directory; allowed: a path "
-                         f"in a directory")
+        raise ValueError(
+            f"{where}: cannot be created: {probe} is a file, not a directory; allowed: a path "
+            f"in a directory"
+        )
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ValueError(f"{where}: cannot be written: {probe}: permission denied")
     return path
@@ -769,20 +1042,31 @@ def _check_args(args) -> tuple[list[PdcDesignSpec], Path | None]:
     if args.embedded:
         given = [flag for dest, flag in _DESIGN_OPTIONS if getattr(args, dest) is not None]
         if given:
-            raise ValueError(f"--embedded with {', '.join(given)}: --embedded regenerates {GAINS_FILE} (the fixed "
-                             f"omegas, every objective, the default parameters) and takes no other option but "
-                             f"--fresh; allowed: --embedded [--fresh], or {', '.join(given)} without --embedded")
+            raise ValueError(
+                f"--embedded with {', '.join(given)}: --embedded regenerates {GAINS_FILE} (the fixed "
+                f"omegas, every objective, the default parameters) and takes no other option but "
+                f"--fresh; allowed: --embedded [--fresh], or {', '.join(given)} without --embedded"
+            )
         return [], None
     if args.fresh:
-        raise ValueError("--fresh: allowed only with --embedded (it re-solves the embedded file's entries)")
+        raise ValueError(
+            "--fresh: allowed only with --embedded (it re-solves the embedded file's entries)"
+        )
     omegas = args.omega or [DEFAULT_OMEGA]
     for i, w in enumerate(omegas):
         if w in omegas[:i]:
-            raise ValueError(f"--omega {w:g} given twice; allowed: each omega once (one design each)")
-    if args.delta_m_max is not None and not (math.isfinite(args.delta_m_max) and args.delta_m_max >= 0):
+            raise ValueError(
+                f"--omega {w:g} given twice; allowed: each omega once (one design each)"
+            )
+    if args.delta_m_max is not None and not (
+        math.isfinite(args.delta_m_max) and args.delta_m_max >= 0
+    ):
         raise ValueError(f"--delta-m-max {args.delta_m_max!r}: allowed: a finite payload >= 0 kg")
-    given = {k: getattr(args, k) for k in ("decay_ratio", "disk_ratio", "u_max", "e_max", "delta_m_max",
-                                           "objective") if getattr(args, k) is not None}
+    given = {
+        k: getattr(args, k)
+        for k in ("decay_ratio", "disk_ratio", "u_max", "e_max", "delta_m_max", "objective")
+        if getattr(args, k) is not None
+    }
     specs = [PdcDesignSpec(omega=w, **given) for w in omegas]
     for spec in specs:
         spec.validate()
@@ -803,13 +1087,18 @@ def _write_design(designs, out: Path) -> int:
         except OSError:
             pass
         target = exc.filename or (md if written else out)
-        print(f"cosim design pdc: cannot write {target}: {exc.strerror or exc} (the design was computed; "
-              + (f"{written[0]} was written)" if written else "nothing was written)"), file=sys.stderr)
+        print(
+            f"cosim design pdc: cannot write {target}: {exc.strerror or exc} (the design was computed; "
+            + (f"{written[0]} was written)" if written else "nothing was written)"),
+            file=sys.stderr,
+        )
         return 1
     for d in designs:
-        print(f"omega {d.spec.omega:g} rad/s: {d.solver} {d.status}, worst strict LMI eigenvalue "
-              f"{d.worst_margin():.3g}, cond(P) {d.cond_P:.3g}, vertex max Re "
-              f"{max(max(ev.real) for ev in d.eigenvalues):.2f} rad/s, {d.times['total']:.2f} s")
+        print(
+            f"omega {d.spec.omega:g} rad/s: {d.solver} {d.status}, worst strict LMI eigenvalue "
+            f"{d.worst_margin():.3g}, cond(P) {d.cond_P:.3g}, vertex max Re "
+            f"{max(max(ev.real) for ev in d.eigenvalues):.2f} rad/s, {d.times['total']:.2f} s"
+        )
     print(f"wrote {out} and {md}")
     return 0
 
@@ -844,8 +1133,10 @@ def design_main(argv=None) -> int:
         print(f"cosim design pdc: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # --embedded: the gains file could not be written
-        print(f"cosim design pdc: cannot write {exc.filename or GAINS_FILE}: {exc.strerror or exc}",
-              file=sys.stderr)
+        print(
+            f"cosim design pdc: cannot write {exc.filename or GAINS_FILE}: {exc.strerror or exc}",
+            file=sys.stderr,
+        )
         return 1
     return _write_design(designs, out)
 

@@ -57,9 +57,22 @@ from .kinematics import (
 )
 from .parameters import Parameters
 
-__all__ = ["AugmentedPlant", "PlantState", "FrictionMode", "PlantError", "InputError",
-           "WorkspaceError", "StepRejected", "STUCK", "EVENT_TOL", "STROKE_MARGIN",
-           "MIN_SINGULARITY_DISTANCE", "MAX_SUBSTEPS_PER_STEP", "OUTPUT_NAMES", "linearised_eigenvalues"]
+__all__ = [
+    "AugmentedPlant",
+    "PlantState",
+    "FrictionMode",
+    "PlantError",
+    "InputError",
+    "WorkspaceError",
+    "StepRejected",
+    "STUCK",
+    "EVENT_TOL",
+    "STROKE_MARGIN",
+    "MIN_SINGULARITY_DISTANCE",
+    "MAX_SUBSTEPS_PER_STEP",
+    "OUTPUT_NAMES",
+    "linearised_eigenvalues",
+]
 
 
 class FrictionMode(IntEnum):
@@ -105,6 +118,7 @@ class PlantState(NamedTuple):
     """forces applied over the last step [N]"""
     Gamma2_applied: float
 
+
 #: Friction events are located to this many seconds.
 EVENT_TOL = 1e-10
 #: The rails' stroke: the paper's workspace box widened by this much on each side [m].
@@ -149,13 +163,34 @@ class StepRejected(PlantError):
 def _summary(s, q1, q2) -> str:
     if s is None:
         return f"q=({q1:.6g}, {q2:.6g}) m, at rest"
-    return ("q=({:.6g}, {:.6g}) m, dq=({:.6g}, {:.6g}) m/s, qa=({:.6g}, {:.6g}) m, "
-            "dqa=({:.6g}, {:.6g}) m/s").format(*s)
+    return (
+        "q=({:.6g}, {:.6g}) m, dq=({:.6g}, {:.6g}) m/s, qa=({:.6g}, {:.6g}) m, "
+        "dqa=({:.6g}, {:.6g}) m/s"
+    ).format(*s)
 
 
 #: The plant FMU's Real outputs, in the order of :meth:`AugmentedPlant.outputs`.
-OUTPUT_NAMES = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
-                "x", "y", "dx", "dy", "lambda1", "lambda2", "E_stored", "W_in", "E_diss")
+OUTPUT_NAMES = (
+    "Gamma1_applied",
+    "Gamma2_applied",
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "qa1",
+    "qa2",
+    "dqa1",
+    "dqa2",
+    "x",
+    "y",
+    "dx",
+    "dy",
+    "lambda1",
+    "lambda2",
+    "E_stored",
+    "W_in",
+    "E_diss",
+)
 
 
 def _all_finite(s):
@@ -207,16 +242,26 @@ class AugmentedPlant:
         self.Gamma_max = p.Gamma_max
         lo1, hi1 = WORKSPACE_Q1
         lo2, hi2 = WORKSPACE_Q2
-        self.stroke = ((lo1 - STROKE_MARGIN, hi1 + STROKE_MARGIN),
-                       (lo2 - STROKE_MARGIN, hi2 + STROKE_MARGIN))
+        self.stroke = (
+            (lo1 - STROKE_MARGIN, hi1 + STROKE_MARGIN),
+            (lo2 - STROKE_MARGIN, hi2 + STROKE_MARGIN),
+        )
         q1, q2 = inverse_kinematics(p.a, x0, y0)
         self._check_position(0.0, q1, q2, None)
         # Springs pre-loaded with the static load so that the linkage is in equilibrium.
         Gt1, Gt2 = holding_forces(self.body, q1, q2)
         self._check_preload(Gt1, Gt2)
         self.h_max = self._max_substep()
-        self._set(0.0, (q1, q2, 0.0, 0.0, q1 + Gt1 / self.k_t, q2 + Gt2 / self.k_t, 0.0, 0.0),
-                  _STUCK, _STUCK, 0.0, 0.0, 0.0, 0.0)
+        self._set(
+            0.0,
+            (q1, q2, 0.0, 0.0, q1 + Gt1 / self.k_t, q2 + Gt2 / self.k_t, 0.0, 0.0),
+            _STUCK,
+            _STUCK,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
 
     # -- public API --------------------------------------------------------------------------
     def applied_forces(self, G1: float, G2: float):
@@ -242,15 +287,20 @@ class AugmentedPlant:
         if not (math.isfinite(G1) and math.isfinite(G2)):
             raise InputError(t0, f"non-finite input force Gamma=({G1!r}, {G2!r}) N", self.summary())
         if not (h > 0.0 and math.isfinite(h)):
-            raise StepRejected(t0, f"communication step h={h!r} s must be positive and finite",
-                               self.summary())
+            raise StepRejected(
+                t0, f"communication step h={h!r} s must be positive and finite", self.summary()
+            )
         n_needed = h / self.h_max
         if n_needed > MAX_SUBSTEPS_PER_STEP:
-            raise StepRejected(t0, f"communication step h={h!r} s needs {math.ceil(n_needed)} "
-                                   f"sub-steps of at most {self.h_max!r} s; allowed at most "
-                                   f"{MAX_SUBSTEPS_PER_STEP} (h <= "
-                                   f"{MAX_SUBSTEPS_PER_STEP * self.h_max!r} s): take a smaller "
-                                   f"step", self.summary())
+            raise StepRejected(
+                t0,
+                f"communication step h={h!r} s needs {math.ceil(n_needed)} "
+                f"sub-steps of at most {self.h_max!r} s; allowed at most "
+                f"{MAX_SUBSTEPS_PER_STEP} (h <= "
+                f"{MAX_SUBSTEPS_PER_STEP * self.h_max!r} s): take a smaller "
+                f"step",
+                self.summary(),
+            )
         Ga1, Ga2 = self.applied_forces(G1, G2)
         n = max(1, math.ceil(n_needed - 1e-9))
         hs = h / n
@@ -274,15 +324,40 @@ class AugmentedPlant:
     def outputs(self, G1, G2):
         """The values of :data:`OUTPUT_NAMES` for the commanded forces G [N] (one call for the
         FMU's batch read of its Real outputs): the applied forces, the state, the energies."""
-        return [_saturate(G1, self.Gamma_max), _saturate(G2, self.Gamma_max), self.q1, self.q2, self.dq1,
-                self.dq2, self.qa1, self.qa2, self.dqa1, self.dqa2, self.x, self.y, self.dx, self.dy,
-                self.lambda1, self.lambda2, self._stored_energy(), self.W_in, self.E_diss]
+        return [
+            _saturate(G1, self.Gamma_max),
+            _saturate(G2, self.Gamma_max),
+            self.q1,
+            self.q2,
+            self.dq1,
+            self.dq2,
+            self.qa1,
+            self.qa2,
+            self.dqa1,
+            self.dqa2,
+            self.x,
+            self.y,
+            self.dx,
+            self.dy,
+            self.lambda1,
+            self.lambda2,
+            self._stored_energy(),
+            self.W_in,
+            self.E_diss,
+        ]
 
     def get_state(self) -> PlantState:
         """The complete state: everything the next step depends on (a tuple of 15 numbers,
         JSON-able)."""
-        return PlantState(self.t, *self._s, *self._modes, self.W_in, self.E_diss,
-                          self.Gamma1_applied, self.Gamma2_applied)
+        return PlantState(
+            self.t,
+            *self._s,
+            *self._modes,
+            self.W_in,
+            self.E_diss,
+            self.Gamma1_applied,
+            self.Gamma2_applied,
+        )
 
     def set_state(self, state) -> None:
         """Restore a state from :meth:`get_state` (or any sequence of its 15 values)."""
@@ -294,8 +369,9 @@ class AugmentedPlant:
         m1, m2 = int(state[9]), int(state[10])
         if m1 not in (-1, 0, 1) or m2 not in (-1, 0, 1):
             raise ValueError(f"plant state: friction modes must be -1, 0 or 1, got {m1}, {m2}")
-        self._set(t, s, m1, m2, float(state[11]), float(state[12]), float(state[13]),
-                  float(state[14]))
+        self._set(
+            t, s, m1, m2, float(state[11]), float(state[12]), float(state[13]), float(state[14])
+        )
 
     def energy(self):
         """(stored, W_in, E_diss) [J]: kinetic + gravity + spring energy; work in; dissipated.
@@ -354,9 +430,11 @@ class AugmentedPlant:
 
     def summary(self) -> str:
         """One line with the positions, velocities and contact modes, for messages."""
-        return (f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "
-                f"qa=({self.qa1:.6g}, {self.qa2:.6g}) m, dqa=({self.dqa1:.6g}, {self.dqa2:.6g}) m/s, "
-                f"modes=({self.mode1}, {self.mode2})")
+        return (
+            f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "
+            f"qa=({self.qa1:.6g}, {self.qa2:.6g}) m, dqa=({self.dqa1:.6g}, {self.dqa2:.6g}) m/s, "
+            f"modes=({self.mode1}, {self.mode2})"
+        )
 
     # -- internals ---------------------------------------------------------------------------
     def _check_preload(self, Gt1: float, Gt2: float) -> None:
@@ -368,7 +446,8 @@ class AugmentedPlant:
                 raise ValueError(
                     f"parameter k_t={self.k_t!r} N/m: the transmission's static deflection under actuator "
                     f"{i + 1}'s holding force {Gt:.6g} N at the start is {abs(Gt) / self.k_t:.6g} m, more than "
-                    f"the rail's stroke {hi - lo:.6g} m; allowed: k_t >= {abs(Gt) / (hi - lo):.6g} N/m here")
+                    f"the rail's stroke {hi - lo:.6g} m; allowed: k_t >= {abs(Gt) / (hi - lo):.6g} N/m here"
+                )
 
     def _max_substep(self) -> float:
         """Sub-step bound from the fastest transmission mode: h * omega_max <= 1.25.
@@ -393,18 +472,23 @@ class AugmentedPlant:
                         f"parameters J1={b.J1!r}, J2={b.J2!r} kg.m2 with ms1={b.ms1!r}, ms2={b.ms2!r} kg.m: the "
                         f"joint-space mass matrix M_q is not positive definite at q=({q1:.4g}, {q2:.4g}) m "
                         f"(smallest eigenvalue {mu_here:.6g} kg); allowed: J1, J2 large enough for M_q > 0 over "
-                        f"the stroke, as a physical leg's J_i >= ms_i^2 / (its mass) ensures")
+                        f"the stroke, as a physical leg's J_i >= ms_i^2 / (its mass) ensures"
+                    )
                 mu = min(mu, mu_here)
         c = 1.0 / self.m_a + 1.0 / mu
         w = math.sqrt(self.k_t * c) + self.b_t * c
         if not 1.25 / w >= MIN_SUBSTEP:  # no step could ever be taken: say which parameters
             w_max = 1.25 / MIN_SUBSTEP
-            hint = (f"with this b_t, k_t <= {(w_max - self.b_t * c) ** 2 / c:.6g} N/m" if w_max > self.b_t * c
-                    else f"b_t alone exceeds it: b_t < {w_max / c:.6g} N.s/m")
+            hint = (
+                f"with this b_t, k_t <= {(w_max - self.b_t * c) ** 2 / c:.6g} N/m"
+                if w_max > self.b_t * c
+                else f"b_t alone exceeds it: b_t < {w_max / c:.6g} N.s/m"
+            )
             raise ValueError(
                 f"parameters k_t={self.k_t!r} N/m, b_t={self.b_t!r} N.s/m: the transmission's fastest mode "
                 f"(omega_max = {w:.6g} rad/s) needs sub-steps under {MIN_SUBSTEP:g} s; allowed: k_t and b_t "
-                f"with omega_max <= {w_max:g} rad/s ({hint})")
+                f"with omega_max <= {w_max:g} rad/s ({hint})"
+            )
         return min(1e-3, 1.25 / w)
 
     def _set(self, t, s, m1, m2, W, E, Ga1, Ga2):
@@ -422,20 +506,27 @@ class AugmentedPlant:
         self.dy = c * (self.dq1 - self.dq2) / (2.0 * self.y)
         Gt1 = self.k_t * (self.qa1 - self.q1) + self.b_t * (self.dqa1 - self.dq1)
         Gt2 = self.k_t * (self.qa2 - self.q2) + self.b_t * (self.dqa2 - self.dq2)
-        _, _, l1, l2 = joint_accelerations(self.body, self.q1, self.q2, self.dq1, self.dq2, Gt1, Gt2)
+        _, _, l1, l2 = joint_accelerations(
+            self.body, self.q1, self.q2, self.dq1, self.dq2, Gt1, Gt2
+        )
         self.lambda1, self.lambda2 = leg_forces(a, l1, l2)
 
     def _check_position(self, t, q1, q2, s):
         (lo1, hi1), (lo2, hi2) = self.stroke
         if not (lo1 <= q1 <= hi1 and lo2 <= q2 <= hi2):
             raise WorkspaceError(
-                t, f"left the rails' stroke q1 in [{lo1:.4f}, {hi1:.4f}] m, q2 in "
-                   f"[{lo2:.4f}, {hi2:.4f}] m (q=({q1:.6g}, {q2:.6g}) m)", _summary(s, q1, q2))
+                t,
+                f"left the rails' stroke q1 in [{lo1:.4f}, {hi1:.4f}] m, q2 in "
+                f"[{lo2:.4f}, {hi2:.4f}] m (q=({q1:.6g}, {q2:.6g}) m)",
+                _summary(s, q1, q2),
+            )
         d = singularity_distance(self.body.a, q1, q2)
         if d < MIN_SINGULARITY_DISTANCE:
             raise WorkspaceError(
-                t, f"reached a singularity (distance {d:.3g} m < {MIN_SINGULARITY_DISTANCE} m)",
-                _summary(s, q1, q2))
+                t,
+                f"reached a singularity (distance {d:.3g} m < {MIN_SINGULARITY_DISTANCE} m)",
+                _summary(s, q1, q2),
+            )
 
     def _rhs(self, s, m1, m2, Ga1, Ga2):
         """Derivatives of the 8 states plus input power and dissipated power."""
@@ -455,41 +546,80 @@ class AugmentedPlant:
             a1 = 0.0
             f1 = 0.0
         else:
-            f1 = m1 * (fc + (fs - fc) * exp(-(v1 / vs) ** 2)) if self.friction else 0.0
+            f1 = m1 * (fc + (fs - fc) * exp(-((v1 / vs) ** 2))) if self.friction else 0.0
             a1 = (Ga1 - self.b1 * v1 - Gt1 - f1) / self.m_a
         if m2 == _STUCK:
             a2 = 0.0
             f2 = 0.0
         else:
-            f2 = m2 * (fc + (fs - fc) * exp(-(v2 / vs) ** 2)) if self.friction else 0.0
+            f2 = m2 * (fc + (fs - fc) * exp(-((v2 / vs) ** 2))) if self.friction else 0.0
             a2 = (Ga2 - self.b2 * v2 - Gt2 - f2) / self.m_a
         w1 = v1 - dq1
         w2 = v2 - dq2
         P_in = Ga1 * v1 + Ga2 * v2
-        P_d = (b_t * (w1 * w1 + w2 * w2) + self.b1 * v1 * v1 + self.b2 * v2 * v2
-               + f1 * v1 + f2 * v2)
+        P_d = b_t * (w1 * w1 + w2 * w2) + self.b1 * v1 * v1 + self.b2 * v2 * v2 + f1 * v1 + f2 * v2
         return dq1, dq2, qdd1, qdd2, v1, v2, a1, a2, P_in, P_d
 
     def _rk4(self, s, h, m1, m2, W, E, Ga1, Ga2):
         # Unrolled on scalars: tuple comprehensions cost as much as the dynamics at this size.
         x0, x1, x2, x3, x4, x5, x6, x7 = s
         a0, a1, a2, a3, a4, a5, a6, a7, p1, d1 = self._derivatives(
-            x0, x1, x2, x3, x4, x5, x6, x7, m1, m2, Ga1, Ga2)
+            x0, x1, x2, x3, x4, x5, x6, x7, m1, m2, Ga1, Ga2
+        )
         h2 = 0.5 * h
         b0, b1, b2, b3, b4, b5, b6, b7, p2, d2 = self._derivatives(
-            x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3,
-            x4 + h2 * a4, x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7, m1, m2, Ga1, Ga2)
+            x0 + h2 * a0,
+            x1 + h2 * a1,
+            x2 + h2 * a2,
+            x3 + h2 * a3,
+            x4 + h2 * a4,
+            x5 + h2 * a5,
+            x6 + h2 * a6,
+            x7 + h2 * a7,
+            m1,
+            m2,
+            Ga1,
+            Ga2,
+        )
         c0, c1, c2, c3, c4, c5, c6, c7, p3, d3 = self._derivatives(
-            x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3,
-            x4 + h2 * b4, x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7, m1, m2, Ga1, Ga2)
+            x0 + h2 * b0,
+            x1 + h2 * b1,
+            x2 + h2 * b2,
+            x3 + h2 * b3,
+            x4 + h2 * b4,
+            x5 + h2 * b5,
+            x6 + h2 * b6,
+            x7 + h2 * b7,
+            m1,
+            m2,
+            Ga1,
+            Ga2,
+        )
         e0, e1, e2, e3, e4, e5, e6, e7, p4, d4 = self._derivatives(
-            x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
-            x4 + h * c4, x5 + h * c5, x6 + h * c6, x7 + h * c7, m1, m2, Ga1, Ga2)
+            x0 + h * c0,
+            x1 + h * c1,
+            x2 + h * c2,
+            x3 + h * c3,
+            x4 + h * c4,
+            x5 + h * c5,
+            x6 + h * c6,
+            x7 + h * c7,
+            m1,
+            m2,
+            Ga1,
+            Ga2,
+        )
         h6 = h / 6.0
-        out = (x0 + h6 * (a0 + 2.0 * (b0 + c0) + e0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + e1),
-               x2 + h6 * (a2 + 2.0 * (b2 + c2) + e2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + e3),
-               x4 + h6 * (a4 + 2.0 * (b4 + c4) + e4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + e5),
-               x6 + h6 * (a6 + 2.0 * (b6 + c6) + e6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + e7))
+        out = (
+            x0 + h6 * (a0 + 2.0 * (b0 + c0) + e0),
+            x1 + h6 * (a1 + 2.0 * (b1 + c1) + e1),
+            x2 + h6 * (a2 + 2.0 * (b2 + c2) + e2),
+            x3 + h6 * (a3 + 2.0 * (b3 + c3) + e3),
+            x4 + h6 * (a4 + 2.0 * (b4 + c4) + e4),
+            x5 + h6 * (a5 + 2.0 * (b5 + c5) + e5),
+            x6 + h6 * (a6 + 2.0 * (b6 + c6) + e6),
+            x7 + h6 * (a7 + 2.0 * (b7 + c7) + e7),
+        )
         return out, W + h6 * (p1 + 2.0 * (p2 + p3) + p4), E + h6 * (d1 + 2.0 * (d2 + d3) + d4)
 
     def _net_force(self, s, i, Ga):
@@ -559,8 +689,12 @@ class AugmentedPlant:
                         m2 = new
             s = tuple(sl)
             remaining -= hi
-        raise StepRejected(t, f"more than {MAX_EVENTS_PER_SUBSTEP} friction events in one "
-                              f"sub-step of {h:.3g} s (chattering)", self.summary())
+        raise StepRejected(
+            t,
+            f"more than {MAX_EVENTS_PER_SUBSTEP} friction events in one "
+            f"sub-step of {h:.3g} s (chattering)",
+            self.summary(),
+        )
 
 
 def linearised_eigenvalues(params: Parameters, x0: float, y0: float, clamped: bool = False):

@@ -20,8 +20,13 @@ from .metrics import _circle_of
 
 __all__ = ["hook", "preload"]
 
-FIGURES = ("trajectory.png", "radial_error.png", "velocities.png", "forces.png",
-           "internal_forces.png")
+FIGURES = (
+    "trajectory.png",
+    "radial_error.png",
+    "velocities.png",
+    "forces.png",
+    "internal_forces.png",
+)
 """in the order drawn; ``part`` (k, 2) splits them 3 + 2 (the last two have two axes each,
 like velocities: about the same work in each half)"""
 _SHARES = {2: (FIGURES[:3], FIGURES[3:])}
@@ -82,8 +87,13 @@ def hook(result, output_dir, scenario=None, part=None, **_):
         fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.9)
         ax = fig.add_subplot()
         th = np.linspace(0.0, 2 * math.pi, 401)
-        ax.plot(1e3 * (xc + R * np.cos(th)), 1e3 * (yc + R * np.sin(th)), "k--", lw=1,
-                label="reference circle")
+        ax.plot(
+            1e3 * (xc + R * np.cos(th)),
+            1e3 * (yc + R * np.sin(th)),
+            "k--",
+            lw=1,
+            label="reference circle",
+        )
         ax.plot(1e3 * x, 1e3 * y, lw=1.2, label="end effector")
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
@@ -103,12 +113,29 @@ def hook(result, output_dir, scenario=None, part=None, **_):
         ax.grid(True)
         save(fig, "radial_error.png")
 
-    panels = [("velocities.png", [("plant.dx", "dx"), ("trajectory.dx_ref", "dx_ref")],
-               [("plant.dy", "dy"), ("trajectory.dy_ref", "dy_ref")], "velocity [mm/s]", 1e3),
-              ("forces.png", [("controller.Gamma1", "Gamma1"), ("plant.Gamma1_applied", "applied")],
-               [("controller.Gamma2", "Gamma2"), ("plant.Gamma2_applied", "applied")], "force [N]", 1.0),
-              ("internal_forces.png", [("plant.lambda1", "plant"), ("controller.lambda1_hat", "lambda_hat")],
-               [("plant.lambda2", "plant"), ("controller.lambda2_hat", "lambda_hat")], "leg force [N]", 1.0)]
+    panels = [
+        (
+            "velocities.png",
+            [("plant.dx", "dx"), ("trajectory.dx_ref", "dx_ref")],
+            [("plant.dy", "dy"), ("trajectory.dy_ref", "dy_ref")],
+            "velocity [mm/s]",
+            1e3,
+        ),
+        (
+            "forces.png",
+            [("controller.Gamma1", "Gamma1"), ("plant.Gamma1_applied", "applied")],
+            [("controller.Gamma2", "Gamma2"), ("plant.Gamma2_applied", "applied")],
+            "force [N]",
+            1.0,
+        ),
+        (
+            "internal_forces.png",
+            [("plant.lambda1", "plant"), ("controller.lambda1_hat", "lambda_hat")],
+            [("plant.lambda2", "plant"), ("controller.lambda2_hat", "lambda_hat")],
+            "leg force [N]",
+            1.0,
+        ),
+    ]
     for fname, left, right, ylabel, scale in panels:
         if fname not in wanted or not any(c in names for c, _ in left + right):
             continue

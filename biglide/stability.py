@@ -70,8 +70,16 @@ from .dynamics import (
 from .kinematics import inverse_kinematics
 from .parameters import NOMINAL, Parameters
 
-__all__ = ["closed_loop_margin", "StabilityError", "ELASTIC_STATES", "RIGID_STATES", "CONTROLLERS",
-           "RIGID_K_T", "operating_point", "stiff_transmission"]
+__all__ = [
+    "closed_loop_margin",
+    "StabilityError",
+    "ELASTIC_STATES",
+    "RIGID_STATES",
+    "CONTROLLERS",
+    "RIGID_K_T",
+    "operating_point",
+    "stiff_transmission",
+]
 
 ELASTIC_STATES = ("q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2", "xi1", "xi2")
 RIGID_STATES = ("q1", "q2", "dq1", "dq2", "xi1", "xi2")
@@ -94,12 +102,17 @@ def stiff_transmission(params: Parameters, k_t: float = RIGID_K_T) -> Parameters
     """``params`` with the transmission stiffness ``k_t`` [N/m] and the damping ``b_t`` [N s/m]
     scaled by ``sqrt(k_t / params.k_t)``: the transmission's damping ratio is kept (Table IA:
     k_t = 3.88e3 N/m, b_t = 17.48 N s/m), so that its mode recedes as k_t grows."""
-    if isinstance(k_t, bool) or not isinstance(k_t, (int, float)) or not (math.isfinite(k_t) and k_t > 0):
+    if (
+        isinstance(k_t, bool)
+        or not isinstance(k_t, (int, float))
+        or not (math.isfinite(k_t) and k_t > 0)
+    ):
         raise StabilityError(f"stiff_transmission: k_t={k_t!r}: allowed: a finite number > 0 [N/m]")
     return params.with_(k_t=float(k_t), b_t=params.b_t * math.sqrt(k_t / params.k_t))
 
 
 # -- derivatives of the rigid model at rest ---------------------------------------------------------
+
 
 def _mass_and_gravity(body: RigidBody, q1: float, q2: float):
     """At q [m]: M_J (2x2) [kg], dM_J/dq_j (two 2x2) [kg/m], the gravity vector g(q) [N] (the
@@ -110,17 +123,18 @@ def _mass_and_gravity(body: RigidBody, q1: float, q2: float):
     C; ``dr/dC = a^2 / (2 y^3)``, ``dD2/dC = -2 (J1 + J2) / C^3``, ``dC/dq = (-1/2, 1/2)``.
     """
     import numpy as np
+
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c = 0.5 * (q2 - q1)
     y = math.sqrt(a * a - c * c)
     r = c / (2.0 * y)
-    dr = a * a / (2.0 * y ** 3)
+    dr = a * a / (2.0 * y**3)
     Jt = J1 + J2
     D2 = mX + Jt / (c * c)
-    dD2 = -2.0 * Jt / c ** 3
+    dD2 = -2.0 * Jt / c**3
     JM = joint_mass_matrix(body, q1, q2)
     M = np.array([[JM.M11, JM.M12], [JM.M12, JM.M22]])
-    d_rrD = 2.0 * r * dr * D2 + r * r * dD2          # d(r^2 D2)/dC
+    d_rrD = 2.0 * r * dr * D2 + r * r * dD2  # d(r^2 D2)/dC
     dM_dC = d_rrD * np.array([[1.0, -1.0], [-1.0, 1.0]])
     dC = np.array([-0.5, 0.5])
     w_g = g * (mX + (ms1 + ms2) / a)
@@ -134,6 +148,7 @@ def operating_point(params: Parameters, centre=None):
     :data:`biglide.trajectory.DEFAULT_CENTRE`) and the force that holds the plant at rest there
     (the linkage's gravity load; equal to the rigid robot's: the sliders are horizontal)."""
     from .trajectory import DEFAULT_CENTRE
+
     x, y = DEFAULT_CENTRE if centre is None else centre
     q = inverse_kinematics(params.a, x, y)
     G = holding_forces(linkage_body(params), *q)
@@ -142,8 +157,10 @@ def operating_point(params: Parameters, centre=None):
 
 # -- the controller pieces -----------------------------------------------------------------------------
 
+
 def _pdc_gains(omega, design, gains):
     from .pdc_design import embedded_gains
+
     if gains is not None:
         return gains
     return embedded_gains(float(omega), objective=design)
@@ -154,6 +171,7 @@ def _frozen_pdc(gains, model, q, G):
     import numpy as np
 
     from .ts_model import memberships
+
     body = nominal_body(model.nominal())
     l1, l2 = internal_forces(body, q[0], q[1], 0.0, 0.0, G[0], G[1])
     h1, h2, h3, h4, viol = memberships(l1, l2, gains.lo1, gains.hi1, gains.lo2, gains.hi2)
@@ -168,6 +186,7 @@ def _controller_linear(controller, omega, model, q, G, gains):
     import numpy as np
 
     from .control import ctc_gains
+
     if controller == "ctc":
         Kp, Kd, Ki = ctc_gains(omega)
         body = nominal_body(model.nominal())
@@ -184,14 +203,26 @@ def _controller_linear(controller, omega, model, q, G, gains):
     ff = np.array(inverse_dynamics(body, q[0], q[1], 0.0, 0.0, 0.0, 0.0))
     # equilibrium: Gamma* = ff - F_xi xi*
     xi = np.linalg.solve(F[:, 4:6], ff - np.asarray(G))
-    return -F[:, 0:2], -F[:, 2:4], -F[:, 4:6], xi, {
-        "memberships": h, "lambda_hat": lam, "premise_violation": bool(viol), "F_mixed": F.tolist()}
+    return (
+        -F[:, 0:2],
+        -F[:, 2:4],
+        -F[:, 4:6],
+        xi,
+        {
+            "memberships": h,
+            "lambda_hat": lam,
+            "premise_violation": bool(viol),
+            "F_mixed": F.tolist(),
+        },
+    )
 
 
 # -- the closed loop -----------------------------------------------------------------------------------
 
+
 def _analytic(controller, omega, params, model, q, G, gains, rigid):
     import numpy as np
+
     Kq, Kdq, Kxi, xi0, info = _controller_linear(controller, omega, model, q, G, gains)
     I = np.eye(2)
     if rigid:
@@ -244,8 +275,11 @@ def _numeric(controller, omega, params, model, q, G, gains, rigid, xi0):
     else:
         h, F, _lam, _v = _frozen_pdc(gains, model, q, G)
         Fm = tuple(tuple(tuple(float(v) for v in row) for row in F) for _ in range(4))
-        ctrl = PdcController(PdcGains(gains.omega, gains.lo1, gains.hi1, gains.lo2, gains.hi2, Fm), model,
-                             Gamma_max=1e9)
+        ctrl = PdcController(
+            PdcGains(gains.omega, gains.lo1, gains.hi1, gains.lo2, gains.hi2, Fm),
+            model,
+            Gamma_max=1e9,
+        )
 
     def command(qq, dq, xi):
         if controller == "ctc":
@@ -253,7 +287,9 @@ def _numeric(controller, omega, params, model, q, G, gains, rigid, xi0):
             out = ctrl.compute(qq[0], qq[1], dq[0], dq[1], q[0], q[1], 0.0, 0.0, 0.0, 0.0)
         else:
             ctrl.xi1, ctrl.xi2 = xi
-            out = ctrl.compute(qq[0], qq[1], dq[0], dq[1], q[0], q[1], 0.0, 0.0, 0.0, 0.0, G[0], G[1])
+            out = ctrl.compute(
+                qq[0], qq[1], dq[0], dq[1], q[0], q[1], 0.0, 0.0, 0.0, 0.0, G[0], G[1]
+            )
         return out.Gamma1, out.Gamma2
 
     if rigid:
@@ -263,6 +299,7 @@ def _numeric(controller, omega, params, model, q, G, gains, rigid, xi0):
             G1, G2 = command(x[0:2], x[2:4], x[4:6])
             qdd1, qdd2, _, _ = joint_accelerations(body, x[0], x[1], x[2], x[3], G1, G2)
             return np.array([x[2], x[3], qdd1, qdd2, q[0] - x[0], q[1] - x[1]])
+
         x0 = np.array([q[0], q[1], 0.0, 0.0, xi0[0], xi0[1]])
     else:
         p = params.with_(Gamma_fs=0.0, Gamma_fc=0.0, Gamma_max=1e9)
@@ -272,10 +309,15 @@ def _numeric(controller, omega, params, model, q, G, gains, rigid, xi0):
             G1, G2 = command(x[0:2], x[2:4], x[8:10])
             d = plant._rhs(tuple(x[0:8]), 1, 1, G1, G2)[0]
             return np.array([*d, q[0] - x[0], q[1] - x[1]])
+
         x0 = np.array([*plant._s, xi0[0], xi0[1]])
     n = len(x0)
-    scale = np.array([1e-7 if name.startswith(("q", "xi")) else 1e-6
-                      for name in (RIGID_STATES if rigid else ELASTIC_STATES)])
+    scale = np.array(
+        [
+            1e-7 if name.startswith(("q", "xi")) else 1e-6
+            for name in (RIGID_STATES if rigid else ELASTIC_STATES)
+        ]
+    )
     scale[-2:] = 1e-7 / max(1.0, omega)
     J = np.zeros((n, n))
     for i in range(n):
@@ -285,9 +327,17 @@ def _numeric(controller, omega, params, model, q, G, gains, rigid, xi0):
     return J, f(x0)
 
 
-def closed_loop_margin(controller: str, omega: float, design: str = "min_gain", params: Parameters = NOMINAL,
-                       model: Parameters | None = None, centre=None, rigid: bool = False, gains=None,
-                       method: str = "analytic") -> dict:
+def closed_loop_margin(
+    controller: str,
+    omega: float,
+    design: str = "min_gain",
+    params: Parameters = NOMINAL,
+    model: Parameters | None = None,
+    centre=None,
+    rigid: bool = False,
+    gains=None,
+    method: str = "analytic",
+) -> dict:
     """Linearised closed-loop stability margin of plant + controller at rest at the centre.
 
     Parameters
@@ -332,7 +382,11 @@ def closed_loop_margin(controller: str, omega: float, design: str = "min_gain", 
 
     if controller not in CONTROLLERS:
         _bad("controller", controller, "'pdc' or 'ctc'")
-    if isinstance(omega, bool) or not isinstance(omega, (int, float)) or not (math.isfinite(omega) and omega > 0):
+    if (
+        isinstance(omega, bool)
+        or not isinstance(omega, (int, float))
+        or not (math.isfinite(omega) and omega > 0)
+    ):
         _bad("omega", omega, "a finite number > 0 [rad/s]")
     if controller == "pdc" and gains is None and design not in OBJECTIVES:
         _bad("design", design, ", ".join(repr(o) for o in OBJECTIVES))
@@ -346,17 +400,32 @@ def closed_loop_margin(controller: str, omega: float, design: str = "min_gain", 
     omega = float(omega)
     q, G = operating_point(params, centre)
     if max(abs(G[0]), abs(G[1])) >= params.Gamma_max:
-        _bad("params", f"holding force {G} N", f"|Gamma| < Gamma_max = {params.Gamma_max} N at the operating point")
+        _bad(
+            "params",
+            f"holding force {G} N",
+            f"|Gamma| < Gamma_max = {params.Gamma_max} N at the operating point",
+        )
     g = None
     if controller == "pdc":
         try:
             g = _pdc_gains(omega, design, gains)
         except ValueError as exc:
-            raise StabilityError(f"closed_loop_margin: omega={omega!r}, design={design!r}: {exc}") from None
+            raise StabilityError(
+                f"closed_loop_margin: omega={omega!r}, design={design!r}: {exc}"
+            ) from None
     A, xi0, info = _analytic(controller, omega, params, model, q, G, g, rigid)
-    out = {"controller": controller, "omega": omega, "design": design if controller == "pdc" else None,
-           "rigid": bool(rigid), "method": method, "states": RIGID_STATES if rigid else ELASTIC_STATES,
-           "q": tuple(q), "Gamma": tuple(G), "integrator": tuple(float(v) for v in xi0), **info}
+    out = {
+        "controller": controller,
+        "omega": omega,
+        "design": design if controller == "pdc" else None,
+        "rigid": bool(rigid),
+        "method": method,
+        "states": RIGID_STATES if rigid else ELASTIC_STATES,
+        "q": tuple(q),
+        "Gamma": tuple(G),
+        "integrator": tuple(float(v) for v in xi0),
+        **info,
+    }
     if method == "numeric":
         A, res = _numeric(controller, omega, params, model, q, G, g, rigid, xi0)
         out["residual"] = res

@@ -44,8 +44,18 @@ from .kinematics import (
 )
 from .parameters import NOMINAL
 
-__all__ = ["CircleTrajectory", "TrajectoryPoint", "TrajectoryError", "QDOT_LIMIT", "DEFAULT_RADIUS",
-           "DEFAULT_PERIOD", "DEFAULT_CENTRE", "default_centre", "profile_law", "TrajectoryClock"]
+__all__ = [
+    "CircleTrajectory",
+    "TrajectoryPoint",
+    "TrajectoryError",
+    "QDOT_LIMIT",
+    "DEFAULT_RADIUS",
+    "DEFAULT_PERIOD",
+    "DEFAULT_CENTRE",
+    "default_centre",
+    "profile_law",
+    "TrajectoryClock",
+]
 
 #: Joint speed bound [m/s] the trajectory must respect (the TS model's |qdot| <= 428 mm/s).
 QDOT_LIMIT = 0.428
@@ -91,7 +101,9 @@ class TrajectoryError(ValueError):
     """
 
     def __init__(self, field: str, value, allowed: str, why: str = ""):
-        msg = f"trajectory parameter {field}={value!r}: {why + '; ' if why else ''}allowed: {allowed}"
+        msg = (
+            f"trajectory parameter {field}={value!r}: {why + '; ' if why else ''}allowed: {allowed}"
+        )
         super().__init__(msg)
         self.field = field
         self.value = value
@@ -184,10 +196,21 @@ class CircleTrajectory:
         Largest joint speed allowed [m/s]; a faster trajectory is refused.
     """
 
-    def __init__(self, xc: float | None = None, yc: float | None = None, radius: float = DEFAULT_RADIUS,
-                 period: float = DEFAULT_PERIOD, *, a: float = NOMINAL.a, t_start: float = 0.0,
-                 t_approach: float = 0.0, phase0: float = 0.0, direction: int = 1, profile: int = 5,
-                 qdot_limit: float = QDOT_LIMIT):
+    def __init__(
+        self,
+        xc: float | None = None,
+        yc: float | None = None,
+        radius: float = DEFAULT_RADIUS,
+        period: float = DEFAULT_PERIOD,
+        *,
+        a: float = NOMINAL.a,
+        t_start: float = 0.0,
+        t_approach: float = 0.0,
+        phase0: float = 0.0,
+        direction: int = 1,
+        profile: int = 5,
+        qdot_limit: float = QDOT_LIMIT,
+    ):
         self.a = _finite("a", a)
         if not self.a > 0.0:
             raise TrajectoryError("a", a, "a > 0 m (leg length)")
@@ -211,22 +234,40 @@ class CircleTrajectory:
         if not self.period > 0.0:
             raise TrajectoryError("period", period, "period > 0 s")
         if not self.period >= 1e-150:  # below, T^2 can underflow and 1 / T^2 divide by zero
-            raise TrajectoryError("period", period, "period >= 1e-150 s (and long enough for the joint "
-                                                    "speed limit, checked next)")
+            raise TrajectoryError(
+                "period",
+                period,
+                "period >= 1e-150 s (and long enough for the joint speed limit, checked next)",
+            )
         if not self.t_start >= 0.0:
             raise TrajectoryError("t_start", t_start, "t_start >= 0 s")
         if not self.t_approach >= 0.0:
             raise TrajectoryError("t_approach", t_approach, "t_approach >= 0 s")
         if self.t_approach > 0.0 and not self.t_approach >= 1e-150:
-            raise TrajectoryError("t_approach", t_approach, "0 (no approach) or t_approach >= 1e-150 s (and "
-                                                            "long enough for the joint speed limit)")
+            raise TrajectoryError(
+                "t_approach",
+                t_approach,
+                "0 (no approach) or t_approach >= 1e-150 s (and "
+                "long enough for the joint speed limit)",
+            )
         if not self.qdot_limit > 0.0:
             raise TrajectoryError("qdot_limit", qdot_limit, "qdot_limit > 0 m/s")
         self.t0 = self.t_start + self.t_approach
         self.t_end = self.t0 + self.period
         self._ux, self._uy = math.cos(self.phase0), math.sin(self.phase0)
-        key = (self.a, self.xc, self.yc, self.radius, self.period, self.t_start, self.t_approach,
-               self.phase0, self.direction, self.profile, self.qdot_limit)
+        key = (
+            self.a,
+            self.xc,
+            self.yc,
+            self.radius,
+            self.period,
+            self.t_start,
+            self.t_approach,
+            self.phase0,
+            self.direction,
+            self.profile,
+            self.qdot_limit,
+        )
         if key not in _VALID:  # the checks sample the whole path: ~5 ms, done once per set
             self._validate()  # raises for an invalid set (never remembered)
             if len(_VALID) >= 256:
@@ -234,11 +275,26 @@ class CircleTrajectory:
             _VALID.add(key)
 
     # -- evaluation ---------------------------------------------------------------------------
-    @cython.locals(t=cython.double, R=cython.double, s=cython.double, ds=cython.double,
-                   dds=cython.double, Ta=cython.double, r=cython.double, dr=cython.double,
-                   ddr=cython.double, ux=cython.double, uy=cython.double, T=cython.double,
-                   k=cython.double, phi=cython.double, w=cython.double, dw=cython.double,
-                   c=cython.double, sn=cython.double)
+    @cython.locals(
+        t=cython.double,
+        R=cython.double,
+        s=cython.double,
+        ds=cython.double,
+        dds=cython.double,
+        Ta=cython.double,
+        r=cython.double,
+        dr=cython.double,
+        ddr=cython.double,
+        ux=cython.double,
+        uy=cython.double,
+        T=cython.double,
+        k=cython.double,
+        phi=cython.double,
+        w=cython.double,
+        dw=cython.double,
+        c=cython.double,
+        sn=cython.double,
+    )
     def operational(self, t: float):
         """(x, y, dx, dy, ddx, ddy) [m, m/s, m/s^2] at time t [s].
 
@@ -264,12 +320,29 @@ class CircleTrajectory:
         w = k * ds / T
         dw = k * dds / (T * T)
         c, sn = cos(phi), sin(phi)
-        return (self.xc + R * c, self.yc + R * sn, -R * sn * w, R * c * w,
-                -R * c * w * w - R * sn * dw, -R * sn * w * w + R * c * dw)
+        return (
+            self.xc + R * c,
+            self.yc + R * sn,
+            -R * sn * w,
+            R * c * w,
+            -R * c * w * w - R * sn * dw,
+            -R * sn * w * w + R * c * dw,
+        )
 
-    @cython.locals(t=cython.double, x=cython.double, y=cython.double, dx=cython.double,
-                   dy=cython.double, ddx=cython.double, ddy=cython.double, a=cython.double,
-                   C=cython.double, r=cython.double, dq_y=cython.double, ddq_y=cython.double)
+    @cython.locals(
+        t=cython.double,
+        x=cython.double,
+        y=cython.double,
+        dx=cython.double,
+        dy=cython.double,
+        ddx=cython.double,
+        ddy=cython.double,
+        a=cython.double,
+        C=cython.double,
+        r=cython.double,
+        dq_y=cython.double,
+        ddq_y=cython.double,
+    )
     def evaluate(self, t: float) -> TrajectoryPoint:
         """Operational and joint-space reference at time t [s] (exact derivatives).
 
@@ -287,8 +360,10 @@ class CircleTrajectory:
         dq_y = r * dy
         ddq_y = r * ddy + a * a * dy * dy / (C * C * C)
         # tuple.__new__: the named tuple without its Python-level __new__ (same object)
-        return _new(TrajectoryPoint, (x, y, dx, dy, ddx, ddy, x - C, x + C, dx + dq_y, dx - dq_y,
-                                      ddx + ddq_y, ddx - ddq_y))
+        return _new(
+            TrajectoryPoint,
+            (x, y, dx, dy, ddx, ddy, x - C, x + C, dx + dq_y, dx - dq_y, ddx + ddq_y, ddx - ddq_y),
+        )
 
     def _segment_peak(self, ta: float, tb: float, n: int) -> float:
         worst = 0.0
@@ -332,18 +407,24 @@ class CircleTrajectory:
             for name, v, lo, hi in (("q1", q1, lo1, hi1), ("q2", q2, lo2, hi2)):
                 excess = max(lo - v, v - hi)
                 if excess > 0.0 and (worst is None or excess > worst[0]):
-                    worst = (excess, f"{name} reaches {v:.6g} m at (x, y) = ({x:.6g}, {y:.6g}) m; "
-                                     f"the box is {name} in [{lo}, {hi}] m")
+                    worst = (
+                        excess,
+                        f"{name} reaches {v:.6g} m at (x, y) = ({x:.6g}, {y:.6g}) m; "
+                        f"the box is {name} in [{lo}, {hi}] m",
+                    )
         return None if worst is None else worst[1]
 
     def _validate(self) -> None:
         why = self._box_violation(self.xc, self.yc, 0.0)
         if why is not None:
-            raise TrajectoryError("xc, yc", (self.xc, self.yc),
-                                  f"a centre inside the workspace box q1 in {list(WORKSPACE_Q1)} m, "
-                                  f"q2 in {list(WORKSPACE_Q2)} m (default: the workspace centre "
-                                  f"({default_centre(self.a)[0]:.6g}, {default_centre(self.a)[1]:.6g}) m)",
-                                  "the centre is outside the workspace box: " + why)
+            raise TrajectoryError(
+                "xc, yc",
+                (self.xc, self.yc),
+                f"a centre inside the workspace box q1 in {list(WORKSPACE_Q1)} m, "
+                f"q2 in {list(WORKSPACE_Q2)} m (default: the workspace centre "
+                f"({default_centre(self.a)[0]:.6g}, {default_centre(self.a)[1]:.6g}) m)",
+                "the centre is outside the workspace box: " + why,
+            )
         why = self._box_violation(self.xc, self.yc, self.radius)
         if why is not None:
             lo, hi = 0.0, self.radius
@@ -353,24 +434,33 @@ class CircleTrajectory:
                     lo = mid
                 else:
                     hi = mid
-            raise TrajectoryError("radius", self.radius,
-                                  f"0 < radius <= {lo:.6g} m for the centre ({self.xc:.6g}, {self.yc:.6g}) m",
-                                  "the circle leaves the workspace box: " + why)
+            raise TrajectoryError(
+                "radius",
+                self.radius,
+                f"0 < radius <= {lo:.6g} m for the centre ({self.xc:.6g}, {self.yc:.6g}) m",
+                "the circle leaves the workspace box: " + why,
+            )
         if self.t_approach > 0.0:
             pa = self._segment_peak(self.t_start, self.t0, 400)
             if pa > self.qdot_limit:
                 tmin = self.t_approach * pa / self.qdot_limit
-                raise TrajectoryError("t_approach", self.t_approach, f"t_approach >= {tmin:.6g} s, or 0 (no approach)",
-                                      f"the approach segment's peak joint speed {pa:.6g} m/s exceeds "
-                                      f"|dq| <= {self.qdot_limit} m/s")
+                raise TrajectoryError(
+                    "t_approach",
+                    self.t_approach,
+                    f"t_approach >= {tmin:.6g} s, or 0 (no approach)",
+                    f"the approach segment's peak joint speed {pa:.6g} m/s exceeds "
+                    f"|dq| <= {self.qdot_limit} m/s",
+                )
         peak = self._segment_peak(self.t0, self.t_end, _N_CHECK)
         if peak > self.qdot_limit:
             # joint speeds scale as 1 / duration for a fixed path
             tmin = self.period * peak / self.qdot_limit
-            raise TrajectoryError("period", self.period,
-                                  f"period >= {tmin:.6g} s for radius {self.radius:g} m (profile "
-                                  f"{self.profile})",
-                                  f"the peak joint speed {peak:.6g} m/s exceeds |dq| <= {self.qdot_limit} m/s")
+            raise TrajectoryError(
+                "period",
+                self.period,
+                f"period >= {tmin:.6g} s for radius {self.radius:g} m (profile {self.profile})",
+                f"the peak joint speed {peak:.6g} m/s exceeds |dq| <= {self.qdot_limit} m/s",
+            )
 
 
 class TrajectoryClock:

@@ -54,9 +54,18 @@ from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
 from .parameters import Parameters
 
 __all__ = [
-    "QDOT_MAX", "GAMMA_MAX", "LambdaBounds", "legs_matrices", "check_constant_legs_matrices",
-    "lambda_coefficients", "lambda_extremes_at", "compute_lambda_bounds", "vertex_lambdas",
-    "memberships", "ts_vertex_matrices", "RULE_NAMES",
+    "QDOT_MAX",
+    "GAMMA_MAX",
+    "LambdaBounds",
+    "legs_matrices",
+    "check_constant_legs_matrices",
+    "lambda_coefficients",
+    "lambda_extremes_at",
+    "compute_lambda_bounds",
+    "vertex_lambdas",
+    "memberships",
+    "ts_vertex_matrices",
+    "RULE_NAMES",
 ]
 
 #: Velocity bound of the TS model [m/s] (Simulation results: |qdot| <= 428 mm/s).
@@ -80,7 +89,9 @@ def legs_matrices(params: Parameters):
     return tuple(lm.M_q), (lm.N_q[0], lm.N_q[3])
 
 
-def check_constant_legs_matrices(params: Parameters, n: int = 7, qdot_max: float = QDOT_MAX) -> float:
+def check_constant_legs_matrices(
+    params: Parameters, n: int = 7, qdot_max: float = QDOT_MAX
+) -> float:
     """Largest deviation of M_q [kg] and N_q [kg/s] over a grid of the workspace x velocity box
     (and payloads 0 .. total mass) from the constant values of :func:`legs_matrices`."""
     Mq0, b = legs_matrices(params)
@@ -92,15 +103,23 @@ def check_constant_legs_matrices(params: Parameters, n: int = 7, qdot_max: float
             q1 = WORKSPACE_Q1[0] + (WORKSPACE_Q1[1] - WORKSPACE_Q1[0]) * i / (n - 1)
             for j in range(n):
                 q2 = WORKSPACE_Q2[0] + (WORKSPACE_Q2[1] - WORKSPACE_Q2[0]) * j / (n - 1)
-                for dq1, dq2 in ((0.0, 0.0), (qdot_max, qdot_max), (qdot_max, -qdot_max),
-                                 (-qdot_max, 0.3 * qdot_max)):
+                for dq1, dq2 in (
+                    (0.0, 0.0),
+                    (qdot_max, qdot_max),
+                    (qdot_max, -qdot_max),
+                    (-qdot_max, 0.3 * qdot_max),
+                ):
                     lm = legs_model(body, q1, q2, dq1, dq2)
-                    worst = max(worst, max(abs(u - v) for u, v in zip(lm.M_q, Mq0)),
-                                max(abs(u - v) for u, v in zip(lm.N_q, N0)))
+                    worst = max(
+                        worst,
+                        max(abs(u - v) for u, v in zip(lm.M_q, Mq0)),
+                        max(abs(u - v) for u, v in zip(lm.N_q, N0)),
+                    )
     return worst
 
 
 # -- lambda as a polynomial in (qdot, Gamma) at fixed q ------------------------------------------
+
 
 def lambda_coefficients(body: RigidBody, q1: float, q2: float, scale: float = QDOT_MAX):
     """Exact coefficients of ``lambda_i = c0 + K . Gamma + g . qdot + qdot^T H qdot`` at q.
@@ -161,8 +180,9 @@ def _quadratic_extremes(g, H, d):
     return min(cands), max(cands)
 
 
-def lambda_extremes_at(body: RigidBody, q1: float, q2: float, qdot_max: float = QDOT_MAX,
-                       Gamma_max: float = GAMMA_MAX):
+def lambda_extremes_at(
+    body: RigidBody, q1: float, q2: float, qdot_max: float = QDOT_MAX, Gamma_max: float = GAMMA_MAX
+):
     """Exact (min1, max1, min2, max2) of lambda [N/m] at q over the (qdot, Gamma) box."""
     c0, K, g, H = lambda_coefficients(body, q1, q2, qdot_max)
     out = []
@@ -235,8 +255,13 @@ def _refine_extremes(ext, pts, vals, bounds_box, refine: int):
         b_val, b_pt = obj[order[0]], pts[order[0]]
         grid_best = b_val
         for idx in order:
-            res = minimize(lambda z, k=k: signs[k] * ext(z)[k], pts[idx], method="L-BFGS-B",
-                           bounds=bounds_box, options={"ftol": 1e-12, "gtol": 1e-10, "maxiter": 200})
+            res = minimize(
+                lambda z, k=k: signs[k] * ext(z)[k],
+                pts[idx],
+                method="L-BFGS-B",
+                bounds=bounds_box,
+                options={"ftol": 1e-12, "gtol": 1e-10, "maxiter": 200},
+            )
             if res.fun < b_val:
                 b_val, b_pt = float(res.fun), res.x
         best.append(signs[k] * b_val)
@@ -245,10 +270,19 @@ def _refine_extremes(ext, pts, vals, bounds_box, refine: int):
     return best, where, improvement
 
 
-def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range=WORKSPACE_Q2,
-                          qdot_max: float = QDOT_MAX, Gamma_max: float = GAMMA_MAX,
-                          delta_m_max: float | None = None, grid: int = 25, n_payload: int = 5,
-                          refine: int = 4, margin: float = 0.02) -> LambdaBounds:
+def compute_lambda_bounds(
+    params: Parameters,
+    *,
+    q1_range=WORKSPACE_Q1,
+    q2_range=WORKSPACE_Q2,
+    qdot_max: float = QDOT_MAX,
+    Gamma_max: float = GAMMA_MAX,
+    delta_m_max: float | None = None,
+    grid: int = 25,
+    n_payload: int = 5,
+    refine: int = 4,
+    margin: float = 0.02,
+) -> LambdaBounds:
     """Bounds of lambda1, lambda2 [N/m] from eq. 17 over the box, for payloads 0 .. delta_m_max.
 
     * (qdot, Gamma): exact at each (q, delta_m) (:func:`lambda_extremes_at`).
@@ -267,8 +301,10 @@ def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range
     if delta_m_max is None:
         delta_m_max = params.total_mass
     if not (qdot_max > 0 and Gamma_max > 0 and delta_m_max >= 0 and 0 <= margin < 1):
-        raise ValueError(f"lambda bounds: need qdot_max > 0, Gamma_max > 0, delta_m_max >= 0 and "
-                         f"0 <= margin < 1 (got {qdot_max}, {Gamma_max}, {delta_m_max}, {margin})")
+        raise ValueError(
+            f"lambda bounds: need qdot_max > 0, Gamma_max > 0, delta_m_max >= 0 and "
+            f"0 <= margin < 1 (got {qdot_max}, {Gamma_max}, {delta_m_max}, {margin})"
+        )
     base = params.nominal()
     bodies = {}
 
@@ -293,29 +329,51 @@ def compute_lambda_bounds(params: Parameters, *, q1_range=WORKSPACE_Q1, q2_range
                 pts.append((q1, q2, dm))
                 vals.append(ext((q1, q2, dm)))
     bounds_box = [tuple(q1_range), tuple(q2_range), (0.0, delta_m_max)]
-    best, where, improvement = _refine_extremes(ext, np.array(pts), np.array(vals), bounds_box,
-                                                refine)
+    best, where, improvement = _refine_extremes(
+        ext, np.array(pts), np.array(vals), bounds_box, refine
+    )
     lo1, hi1, lo2, hi2 = best
     w1, w2 = hi1 - lo1, hi2 - lo2
-    rel_impr = max(improvement[0] / w1, improvement[1] / w1, improvement[2] / w2, improvement[3] / w2)
-    method = (f"lambda from eq. 17 (biglide.dynamics.internal_forces, nominal model with payload "
-              f"delta_m); exact extremes over |Gamma_k| <= {Gamma_max:g} N (affine: vertex "
-              f"enumeration) and |qdot_k| <= {qdot_max:g} m/s (quadratic: vertices, edge and interior "
-              f"stationary points); grid {grid}x{grid} over q x {len(dms)} payloads in [0, "
-              f"{delta_m_max:g}] kg, refined by L-BFGS-B from the {refine} best grid points of each "
-              f"extreme (largest refinement gain {rel_impr:.2e} of the range); margin "
-              f"{margin:g} x range on each side")
-    return LambdaBounds(lo1 - margin * w1, hi1 + margin * w1, lo2 - margin * w2, hi2 + margin * w2,
-                        tuple(q1_range), tuple(q2_range), qdot_max, Gamma_max, (0.0, delta_m_max),
-                        margin, (lo1, hi1, lo2, hi2), method, where)
+    rel_impr = max(
+        improvement[0] / w1, improvement[1] / w1, improvement[2] / w2, improvement[3] / w2
+    )
+    method = (
+        f"lambda from eq. 17 (biglide.dynamics.internal_forces, nominal model with payload "
+        f"delta_m); exact extremes over |Gamma_k| <= {Gamma_max:g} N (affine: vertex "
+        f"enumeration) and |qdot_k| <= {qdot_max:g} m/s (quadratic: vertices, edge and interior "
+        f"stationary points); grid {grid}x{grid} over q x {len(dms)} payloads in [0, "
+        f"{delta_m_max:g}] kg, refined by L-BFGS-B from the {refine} best grid points of each "
+        f"extreme (largest refinement gain {rel_impr:.2e} of the range); margin "
+        f"{margin:g} x range on each side"
+    )
+    return LambdaBounds(
+        lo1 - margin * w1,
+        hi1 + margin * w1,
+        lo2 - margin * w2,
+        hi2 + margin * w2,
+        tuple(q1_range),
+        tuple(q2_range),
+        qdot_max,
+        Gamma_max,
+        (0.0, delta_m_max),
+        margin,
+        (lo1, hi1, lo2, hi2),
+        method,
+        where,
+    )
 
 
 # -- the TS model ---------------------------------------------------------------------------------
 
+
 def vertex_lambdas(bounds: LambdaBounds):
     """(lambda1, lambda2) of the four rules, in rule order (see the module docstring)."""
-    return ((bounds.lo1, bounds.lo2), (bounds.lo1, bounds.hi2), (bounds.hi1, bounds.lo2),
-            (bounds.hi1, bounds.hi2))
+    return (
+        (bounds.lo1, bounds.lo2),
+        (bounds.lo1, bounds.hi2),
+        (bounds.hi1, bounds.lo2),
+        (bounds.hi1, bounds.hi2),
+    )
 
 
 def memberships(lam1: float, lam2: float, lo1: float, hi1: float, lo2: float, hi2: float):

@@ -37,43 +37,82 @@ class Knob:
     meaning: str
 
 
-KNOBS: dict[str, Knob] = {k.name: k for k in (
-    Knob("COSIM_LOOP", "c",
-         "the fixed-step loop: 'c' (compiled, the default; also when empty) or 'python' "
-         "(cosim.algorithm.native.loop_choice)"),
-    Knob("COSIM_LOOP_CACHE", None,
-         "where the compiled C helpers (the loop, the float formatter) are cached; unset: "
-         "$XDG_CACHE_HOME/biglide-cosim/loop (cosim.build.buildenv.user_cache_dir)"),
-    Knob("COSIM_FLOAT_TEXT", "c",
-         "how the results' numbers are written: 'c' (compiled formatter) or 'python', the same "
-         "text (cosim.observer.float_text.choice)"),
-    Knob("COSIM_PLOTS", "process",
-         "where the plot hooks run: 'process' (a forked process that gets ready during the "
-         "run) or 'inline' (cosim.observer.plotting.start)"),
-    Knob("COSIM_MAX_RESULT_BYTES", None,
-         "the bound of a run's rows held in memory, in bytes (> 0); unset or empty: from the "
-         "machine's memory (cosim.scenario.checks)"),
-    Knob("COSIM_WORKER_START", "forkserver",
-         "how a local Dask cluster starts its workers: 'forkserver' or 'spawn' "
-         "(cosim.sweep.execution)"),
-    Knob("CC", "cc",
-         "the C compiler, looked up on the PATH (gcc if it is not found) "
-         "(cosim.build.buildenv.c_compiler)"),
-    Knob("XDG_CACHE_HOME", None,
-         "the user's cache directory; unset or empty: ~/.cache (cosim.build.buildenv)"),
-    Knob("BIGLIDE_COMPILE_CACHE", None,
-         "where the model's Cython-compiled modules are cached; unset: "
-         "$XDG_CACHE_HOME/biglide-cosim/compiled (cosim.build.fmucompile.cache_dir)"),
-    Knob("BIGLIDE_FMU_COMPILE", None,
-         "whether the FMUs ship the model compiled: 'auto' (when unset or empty), 'on' or "
-         "'off' (fmus.build_all, cosim.build.fmucompile.COMPILE_MODES)"),
-    Knob("BIGLIDE_FMU_BINARY", None,
-         "the FMUs' linux64 binary: 'auto' (when unset or empty), 'native' or 'pythonfmu' "
-         "(cosim build, fmus.build_all)"),
-    Knob("BIGLIDE_FMU_PYTHONS", "",
-         "more CPython interpreters (':'-separated paths) the native binary is built for, one "
-         "per minor version (cosim.build.fmubuild.python_targets)"),
-)}
+KNOBS: dict[str, Knob] = {
+    k.name: k
+    for k in (
+        Knob(
+            "COSIM_LOOP",
+            "c",
+            "the fixed-step loop: 'c' (compiled, the default; also when empty) or 'python' "
+            "(cosim.algorithm.native.loop_choice)",
+        ),
+        Knob(
+            "COSIM_LOOP_CACHE",
+            None,
+            "where the compiled C helpers (the loop, the float formatter) are cached; unset: "
+            "$XDG_CACHE_HOME/biglide-cosim/loop (cosim.build.buildenv.user_cache_dir)",
+        ),
+        Knob(
+            "COSIM_FLOAT_TEXT",
+            "c",
+            "how the results' numbers are written: 'c' (compiled formatter) or 'python', the same "
+            "text (cosim.observer.float_text.choice)",
+        ),
+        Knob(
+            "COSIM_PLOTS",
+            "process",
+            "where the plot hooks run: 'process' (a forked process that gets ready during the "
+            "run) or 'inline' (cosim.observer.plotting.start)",
+        ),
+        Knob(
+            "COSIM_MAX_RESULT_BYTES",
+            None,
+            "the bound of a run's rows held in memory, in bytes (> 0); unset or empty: from the "
+            "machine's memory (cosim.scenario.checks)",
+        ),
+        Knob(
+            "COSIM_WORKER_START",
+            "forkserver",
+            "how a local Dask cluster starts its workers: 'forkserver' or 'spawn' "
+            "(cosim.sweep.execution)",
+        ),
+        Knob(
+            "CC",
+            "cc",
+            "the C compiler, looked up on the PATH (gcc if it is not found) "
+            "(cosim.build.buildenv.c_compiler)",
+        ),
+        Knob(
+            "XDG_CACHE_HOME",
+            None,
+            "the user's cache directory; unset or empty: ~/.cache (cosim.build.buildenv)",
+        ),
+        Knob(
+            "BIGLIDE_COMPILE_CACHE",
+            None,
+            "where the model's Cython-compiled modules are cached; unset: "
+            "$XDG_CACHE_HOME/biglide-cosim/compiled (cosim.build.fmucompile.cache_dir)",
+        ),
+        Knob(
+            "BIGLIDE_FMU_COMPILE",
+            None,
+            "whether the FMUs ship the model compiled: 'auto' (when unset or empty), 'on' or "
+            "'off' (fmus.build_all, cosim.build.fmucompile.COMPILE_MODES)",
+        ),
+        Knob(
+            "BIGLIDE_FMU_BINARY",
+            None,
+            "the FMUs' linux64 binary: 'auto' (when unset or empty), 'native' or 'pythonfmu' "
+            "(cosim build, fmus.build_all)",
+        ),
+        Knob(
+            "BIGLIDE_FMU_PYTHONS",
+            "",
+            "more CPython interpreters (':'-separated paths) the native binary is built for, one "
+            "per minor version (cosim.build.fmubuild.python_targets)",
+        ),
+    )
+}
 """every environment variable the project reads, by name"""
 
 

@@ -16,8 +16,19 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["FmuEntry", "CATALOGUE", "build_all", "entry", "common_resources", "load_class",
-           "COMPILED_MODULES", "FMU_DIR", "SUPPORT_PACKAGE", "DEFAULT_BINARY", "BINARY_ENV"]
+__all__ = [
+    "FmuEntry",
+    "CATALOGUE",
+    "build_all",
+    "entry",
+    "common_resources",
+    "load_class",
+    "COMPILED_MODULES",
+    "FMU_DIR",
+    "SUPPORT_PACKAGE",
+    "DEFAULT_BINARY",
+    "BINARY_ENV",
+]
 
 #: This directory (the scripts live in its sub-directories).
 FMU_DIR = Path(__file__).resolve().parent
@@ -35,13 +46,27 @@ BINARIES = ("native", "auto")
 BINARY_ENV = "BIGLIDE_FMU_BINARY"
 #: Integer variables that are codes, counters or modes, never negative: UInt32 in the FMI 3.0
 #: FMUs (the other Integers, the friction modes and the circle's direction, are Int32).
-UNSIGNED_INTEGERS = ("fault_code", "premise_violation", "premise_violations", "saturated", "mode",
-                     "profile", "design")
+UNSIGNED_INTEGERS = (
+    "fault_code",
+    "premise_violation",
+    "premise_violations",
+    "saturated",
+    "mode",
+    "profile",
+    "design",
+)
 #: The model's modules that carry Cython declarations: shipped compiled as well as in source
 #: (cosim/build/fmucompile.py; ``$BIGLIDE_FMU_COMPILE`` = auto | on | off, default auto).
-COMPILED_MODULES = ("biglide.kinematics", "biglide.dynamics", "biglide.plant", "biglide.ts_model",
-                    "biglide.control", "biglide.trajectory", "biglide_fmu_support.adapter",
-                    "biglide_fmu_support.controller")
+COMPILED_MODULES = (
+    "biglide.kinematics",
+    "biglide.dynamics",
+    "biglide.plant",
+    "biglide.ts_model",
+    "biglide.control",
+    "biglide.trajectory",
+    "biglide_fmu_support.adapter",
+    "biglide_fmu_support.controller",
+)
 #: Where ``build_all`` writes each FMI version's FMUs by default (INTERFACE.md).
 DEFAULT_OUTPUT = {2: "build/fmus", 3: "build/fmus3"}
 
@@ -72,29 +97,36 @@ _PREV_IN = ("Gamma1_prev", "Gamma2_prev")
 #: reference positions: a q_ref off the rails gives the safe output, those of the start point
 #: (biglide_fmu_support.controller), whatever the state.
 _CTC_DEPS = {k: _STATE_IN + _REF_IN for k in ("Gamma1", "Gamma2", "saturated")}
-_PDC_DEPS = {**{k: _STATE_IN + _REF_IN + _PREV_IN for k in ("Gamma1", "Gamma2", "saturated")},
-             **{k: _STATE_IN + _REF_IN[:2] + _PREV_IN for k in ("lambda1_hat", "lambda2_hat", "h1",
-                                                                  "h2", "h3", "h4",
-                                                                  "premise_violation")}}
+_PDC_DEPS = {
+    **{k: _STATE_IN + _REF_IN + _PREV_IN for k in ("Gamma1", "Gamma2", "saturated")},
+    **{
+        k: _STATE_IN + _REF_IN[:2] + _PREV_IN
+        for k in ("lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4", "premise_violation")
+    },
+}
 
 CATALOGUE: tuple[FmuEntry, ...] = (
     FmuEntry(
-        "BiglidePlant", "plant/biglide_plant_fmu.py",
+        "BiglidePlant",
+        "plant/biglide_plant_fmu.py",
         output_dependencies={"Gamma1_applied": ("Gamma1",), "Gamma2_applied": ("Gamma2",)},
         description="augmented plant of Appendix 2",
     ),
     FmuEntry(
-        "BiglidePdcController", "pdc_controller/biglide_pdc_controller_fmu.py",
+        "BiglidePdcController",
+        "pdc_controller/biglide_pdc_controller_fmu.py",
         output_dependencies=_PDC_DEPS,
         description="Takagi-Sugeno PDC with integral action",
     ),
     FmuEntry(
-        "BiglideCtcController", "ctc_controller/biglide_ctc_controller_fmu.py",
+        "BiglideCtcController",
+        "ctc_controller/biglide_ctc_controller_fmu.py",
         output_dependencies=_CTC_DEPS,
         description="computed torque control with PID action",
     ),
     FmuEntry(
-        "BiglideTrajectory", "trajectory/biglide_trajectory_fmu.py",
+        "BiglideTrajectory",
+        "trajectory/biglide_trajectory_fmu.py",
         output_dependencies={},
         description="circular reference trajectory",
     ),
@@ -106,7 +138,9 @@ def entry(model_name: str) -> FmuEntry:
     for e in CATALOGUE:
         if e.model_name == model_name:
             return e
-    raise KeyError(f"unknown FMU {model_name!r}; known: {', '.join(e.model_name for e in CATALOGUE)}")
+    raise KeyError(
+        f"unknown FMU {model_name!r}; known: {', '.join(e.model_name for e in CATALOGUE)}"
+    )
 
 
 def common_resources() -> tuple[Path, ...]:
@@ -116,22 +150,36 @@ def common_resources() -> tuple[Path, ...]:
     return (Path(biglide.__file__).resolve().parent, SUPPORT_PACKAGE)
 
 
-def _spec(e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2, compile: str | None = None):
+def _spec(
+    e: FmuEntry, binary: str = DEFAULT_BINARY, fmi_version: int = 2, compile: str | None = None
+):
     from cosim import config
     from cosim.build.fmubuild import FmuSpec
     from cosim.build.fmucompile import COMPILE_ENV
 
     extra = tuple((FMU_DIR / r).resolve() for r in e.extra_resources)
-    return FmuSpec(model_name=e.model_name, script=e.script_path, resources=common_resources() + extra,
-                   output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
-                   description=e.description, binary=binary, fmi_version=fmi_version,
-                   unsigned_integers=UNSIGNED_INTEGERS, compiled_modules=COMPILED_MODULES,
-                   compile=compile or config.value(COMPILE_ENV) or "auto")
+    return FmuSpec(
+        model_name=e.model_name,
+        script=e.script_path,
+        resources=common_resources() + extra,
+        output_dependencies={k: tuple(v) for k, v in e.output_dependencies.items()},
+        description=e.description,
+        binary=binary,
+        fmi_version=fmi_version,
+        unsigned_integers=UNSIGNED_INTEGERS,
+        compiled_modules=COMPILED_MODULES,
+        compile=compile or config.value(COMPILE_ENV) or "auto",
+    )
 
 
-def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None = None,
-              force: bool = False, binary: str | None = None, fmi_version: int = 2,
-              compile: str | None = None) -> list[Path]:
+def build_all(
+    output_dir: str | Path | None = None,
+    names: Sequence[str] | None = None,
+    force: bool = False,
+    binary: str | None = None,
+    fmi_version: int = 2,
+    compile: str | None = None,
+) -> list[Path]:
     """Build the catalogue's FMUs into ``output_dir``; return their paths (in catalogue order).
 
     ``names``: only these (KeyError for an unknown name, FileNotFoundError if its script is
@@ -152,20 +200,25 @@ def build_all(output_dir: str | Path | None = None, names: Sequence[str] | None 
         chosen = [entry(n) for n in names]
         for e in chosen:
             if not e.available():
-                raise FileNotFoundError(f"{e.model_name}: script {e.script_path} does not exist yet")
+                raise FileNotFoundError(
+                    f"{e.model_name}: script {e.script_path} does not exist yet"
+                )
     if binary is None:
         from cosim import config
 
         binary = config.value(BINARY_ENV) or DEFAULT_BINARY
     if binary not in BINARIES:
-        raise ValueError(f"binary={binary!r}: the project's FMUs have one binary, the native one "
-                         f"(allowed: {', '.join(map(repr, BINARIES))}; pythonfmu's binary is not "
-                         f"supported: docs/fmus.md)")
+        raise ValueError(
+            f"binary={binary!r}: the project's FMUs have one binary, the native one "
+            f"(allowed: {', '.join(map(repr, BINARIES))}; pythonfmu's binary is not "
+            f"supported: docs/fmus.md)"
+        )
     binary = "native"  # "auto" too: without a compiler the build fails, it does not fall back
     if output_dir is None:
         output_dir = DEFAULT_OUTPUT.get(fmi_version, "build/fmus")
-    paths = [build_fmu(_spec(e, binary, fmi_version, compile), output_dir, force=force)
-             for e in chosen]
+    paths = [
+        build_fmu(_spec(e, binary, fmi_version, compile), output_dir, force=force) for e in chosen
+    ]
     bundles = {}
     for p in paths:
         info = read_build_info(p) or {}

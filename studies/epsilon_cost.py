@@ -44,11 +44,17 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--eps", type=float, nargs="*", default=[1e-4, 5e-4, 1e-3, 2e-3])
     p.add_argument("--payload", type=float, nargs="*", default=[0.0, 0.816])
-    p.add_argument("--master", default="jacobi", choices=("jacobi", "gauss-seidel"),
-                   help="jacobi (default): the modes differ by the loop's delay only")
+    p.add_argument(
+        "--master",
+        default="jacobi",
+        choices=("jacobi", "gauss-seidel"),
+        help="jacobi (default): the modes differ by the loop's delay only",
+    )
     a = p.parse_args()
-    print("| payload kg | eps s | IAE delay / iterate [m*s] | max tracking error delay / "
-          "iterate [mm] | ISV delay / iterate [N^2 s] | evaluations per point (mean/max) |")
+    print(
+        "| payload kg | eps s | IAE delay / iterate [m*s] | max tracking error delay / "
+        "iterate [mm] | ISV delay / iterate [N^2 s] | evaluations per point (mean/max) |"
+    )
     print("|---:|---:|---|---|---|---|")
     for payload in a.payload:
         for eps in a.eps:
@@ -57,11 +63,15 @@ def main() -> int:
 
             def f(m, k, scale=1.0, fmt="{:.4e}"):
                 return fmt.format(m[k] * scale) if k in m else m["status"]
-            print(f"| {payload:g} | {eps:g} | {f(d, 'IAE')} / {f(i, 'IAE')} | "
-                  f"{f(d, 'max_tracking_error', 1e3, '{:.4f}')} / "
-                  f"{f(i, 'max_tracking_error', 1e3, '{:.4f}')} | "
-                  f"{f(d, 'ISV', 1, '{:.4f}')} / {f(i, 'ISV', 1, '{:.4f}')} | "
-                  f"{it.get('mean', 0):.2f} / {it.get('max', 0)} |", flush=True)
+
+            print(
+                f"| {payload:g} | {eps:g} | {f(d, 'IAE')} / {f(i, 'IAE')} | "
+                f"{f(d, 'max_tracking_error', 1e3, '{:.4f}')} / "
+                f"{f(i, 'max_tracking_error', 1e3, '{:.4f}')} | "
+                f"{f(d, 'ISV', 1, '{:.4f}')} / {f(i, 'ISV', 1, '{:.4f}')} | "
+                f"{it.get('mean', 0):.2f} / {it.get('max', 0)} |",
+                flush=True,
+            )
     return 0
 
 

@@ -33,14 +33,27 @@ from pathlib import Path
 #: A run whose maximum radial error exceeds this has lost the path [m] (half the radius).
 LOST_PATH = 0.0035
 DESIGNS = {0: "min_gain", 1: "feasibility", 2: "matched"}
-ORDER = ["CTC", "PDC min_gain", "PDC feasibility", "PDC matched", "PDC payload-aware",
-         "CTC payload-aware"]
-COLORS = dict(zip(ORDER, ("tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:green",
-                          "tab:brown")))
+ORDER = [
+    "CTC",
+    "PDC min_gain",
+    "PDC feasibility",
+    "PDC matched",
+    "PDC payload-aware",
+    "CTC payload-aware",
+]
+COLORS = dict(
+    zip(ORDER, ("tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:brown"))
+)
 
 
-CASES = {"ctc": "CTC", "ctc_payload_aware": "CTC payload-aware", "pdc_min_gain": "PDC min_gain", "pdc_feasibility": "PDC feasibility",
-         "pdc_matched": "PDC matched", "pdc_min_gain_payload_aware": "PDC payload-aware"}
+CASES = {
+    "ctc": "CTC",
+    "ctc_payload_aware": "CTC payload-aware",
+    "pdc_min_gain": "PDC min_gain",
+    "pdc_feasibility": "PDC feasibility",
+    "pdc_matched": "PDC matched",
+    "pdc_min_gain_payload_aware": "PDC payload-aware",
+}
 
 
 def variant(row) -> str:
@@ -95,8 +108,15 @@ def _load(directory: Path):
     # a run that ended in error has no meaningful metrics (an initialization that failed
     # leaves zero rows, whose integrals are 0): blank them
     df["usable"] = df["status"].isin(["ok", "diverged"])
-    for c in ("IAE", "IAE_tracking", "ISV", "max_radial_error", "max_tracking_error",
-              "membership_spread", "stability_margin"):
+    for c in (
+        "IAE",
+        "IAE_tracking",
+        "ISV",
+        "max_radial_error",
+        "max_tracking_error",
+        "membership_spread",
+        "stability_margin",
+    ):
         if c in df.columns:
             df.loc[~df["usable"], c] = float("nan")
     return df
@@ -115,8 +135,9 @@ def _panels(n: int):
     """A figure of n heat-map panels, three per row, room for a colour bar at the right."""
     rows = max(1, math.ceil(n / 3))
     fig = _figure((11.5, 3.5 * rows))
-    fig.subplots_adjust(left=0.06, right=0.91, bottom=0.1 / rows + 0.03, top=0.9,
-                        wspace=0.3, hspace=0.45)
+    fig.subplots_adjust(
+        left=0.06, right=0.91, bottom=0.1 / rows + 0.03, top=0.9, wspace=0.3, hspace=0.45
+    )
     axes = list(fig.subplots(rows, 3, squeeze=False).flat)
     for ax in axes[n:]:
         ax.set_visible(False)
@@ -153,8 +174,14 @@ def grid_figures(df, figdir: Path) -> dict:
         sub = df[df["variant"] == v]
         err = _cells(sub, xs, ys, "max_radial_error") * 1e3
         lost_z = _cells(sub.assign(lost_f=sub["lost"].astype(float)), xs, ys, "lost_f")
-        im = ax.imshow(np.clip(err, 0.05, 20.0), origin="lower", aspect="auto", norm=norm,
-                       cmap="viridis", extent=(-0.5, len(xs) - 0.5, -0.5, len(ys) - 0.5))
+        im = ax.imshow(
+            np.clip(err, 0.05, 20.0),
+            origin="lower",
+            aspect="auto",
+            norm=norm,
+            cmap="viridis",
+            extent=(-0.5, len(xs) - 0.5, -0.5, len(ys) - 0.5),
+        )
         yy, xx = np.nonzero(lost_z == 1.0)
         ax.plot(xx, yy, "x", color="red", ms=4, mew=1)
         nd = _cells(sub.assign(nd=(~sub["usable"]).astype(float)), xs, ys, "nd")
@@ -163,8 +190,14 @@ def grid_figures(df, figdir: Path) -> dict:
         if "stability_margin" in sub.columns:
             m = _cells(sub, xs, ys, "stability_margin")
             if np.isfinite(m).any() and np.nanmin(m) < 0 < np.nanmax(m):
-                ax.contour(np.arange(len(xs)), np.arange(len(ys)), m, levels=[0.0],
-                           colors="white", linewidths=1.5)
+                ax.contour(
+                    np.arange(len(xs)),
+                    np.arange(len(ys)),
+                    m,
+                    levels=[0.0],
+                    colors="white",
+                    linewidths=1.5,
+                )
         ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
         step = max(1, len(ys) // 6)
         ax.set_yticks(range(0, len(ys), step), [f"{y:g}" for y in ys[::step]], fontsize=7)
@@ -173,14 +206,19 @@ def grid_figures(df, figdir: Path) -> dict:
         ax.set_title(v, fontsize=9)
         n_lost = int(np.nansum(lost_z == 1.0))
         summary["variants"][v] = {
-            "cells": int(np.isfinite(err).sum()), "lost": n_lost,
+            "cells": int(np.isfinite(err).sum()),
+            "lost": n_lost,
             "no_run": int(np.nansum(nd == 1.0)),
             "median_max_radial_error_mm": float(np.nanmedian(err)),
-            "lost_cells": [[xs[i], ys[j]] for j, i in zip(yy.tolist(), xx.tolist())]}
+            "lost_cells": [[xs[i], ys[j]] for j, i in zip(yy.tolist(), xx.tolist())],
+        }
     cax = fig.add_axes((0.93, 0.1, 0.012, 0.78))
     fig.colorbar(im, cax=cax, label="max radial error [mm]")
-    fig.suptitle("max radial error over omega x payload (red x: path lost; grey square: no "
-                 "design; white line: linearised stability boundary)", fontsize=9)
+    fig.suptitle(
+        "max radial error over omega x payload (red x: path lost; grey square: no "
+        "design; white line: linearised stability boundary)",
+        fontsize=9,
+    )
     fig.savefig(figdir / "robustness_grid.png", dpi=110)
 
     ctc = df[df["variant"] == "CTC"]
@@ -192,8 +230,9 @@ def grid_figures(df, figdir: Path) -> dict:
         for ax, v in zip(axes, pdcs):
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.log2(_cells(df[df["variant"] == v], xs, ys, "IAE") / c)
-            im = ax.imshow(np.clip(ratio, -4, 4), origin="lower", aspect="auto", norm=norm,
-                           cmap="RdBu_r")
+            im = ax.imshow(
+                np.clip(ratio, -4, 4), origin="lower", aspect="auto", norm=norm, cmap="RdBu_r"
+            )
             ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
             step = max(1, len(ys) // 6)
             ax.set_yticks(range(0, len(ys), step), [f"{y:g}" for y in ys[::step]], fontsize=7)
@@ -203,11 +242,15 @@ def grid_figures(df, figdir: Path) -> dict:
             fin = ratio[np.isfinite(ratio)]
             summary["variants"][v]["iae_ratio_to_ctc"] = {
                 "median": float(2 ** np.median(fin)) if fin.size else None,
-                "better_cells": int((fin < 0).sum()), "cells": int(fin.size)}
+                "better_cells": int((fin < 0).sum()),
+                "cells": int(fin.size),
+            }
         cax = fig.add_axes((0.93, 0.1, 0.012, 0.78))
         fig.colorbar(im, cax=cax, label="log2(IAE ratio)")
-        fig.suptitle("radial IAE of each variant over the CTC's, cell by cell (blue: better "
-                     "than the CTC)", fontsize=9)
+        fig.suptitle(
+            "radial IAE of each variant over the CTC's, cell by cell (blue: better than the CTC)",
+            fontsize=9,
+        )
         fig.savefig(figdir / "robustness_ratio.png", dpi=110)
     return summary
 
@@ -217,9 +260,14 @@ def kt_figure(df, figdir: Path) -> dict:
     kts = sorted(df["plant.k_t"].dropna().unique())
     eps_key = "coupling_eps"
     df = df.copy()
-    df[eps_key] = [("0 (iterate)" if r.get("coupling.algebraic_loops") == "iterate"
-                    else f"{r.get('options.eps', float('nan')) * 1e3:g} ms")
-                   for r in df.to_dict("records")]
+    df[eps_key] = [
+        (
+            "0 (iterate)"
+            if r.get("coupling.algebraic_loops") == "iterate"
+            else f"{r.get('options.eps', float('nan')) * 1e3:g} ms"
+        )
+        for r in df.to_dict("records")
+    ]
     payloads = sorted(df["options.payload"].dropna().unique())
     fig = _figure((3.6 * len(payloads), 3.4))
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.15, top=0.86, wspace=0.25)
@@ -230,15 +278,24 @@ def kt_figure(df, figdir: Path) -> dict:
     for ax, p in zip(axes, payloads):
         for v in variants:
             for e in eps_values:
-                sub = df[(df["variant"] == v) & (df["options.payload"] == p)
-                         & (df[eps_key] == e)].sort_values("plant.k_t")
+                sub = df[
+                    (df["variant"] == v) & (df["options.payload"] == p) & (df[eps_key] == e)
+                ].sort_values("plant.k_t")
                 if not len(sub):
                     continue
-                ax.plot(sub["plant.k_t"], sub["IAE"] * 1e6, styles[e], marker="o", ms=3,
-                        color=COLORS[v], label=v if e == eps_values[0] else None)
+                ax.plot(
+                    sub["plant.k_t"],
+                    sub["IAE"] * 1e6,
+                    styles[e],
+                    marker="o",
+                    ms=3,
+                    color=COLORS[v],
+                    label=v if e == eps_values[0] else None,
+                )
                 out.setdefault(f"{p:g} kg", {}).setdefault(v, {})[e] = {
                     f"{k:g}": (None if not _present(i) else float(i))
-                    for k, i in zip(sub["plant.k_t"], sub["IAE"])}
+                    for k, i in zip(sub["plant.k_t"], sub["IAE"])
+                }
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("k_t [N/m]")
@@ -251,8 +308,10 @@ def kt_figure(df, figdir: Path) -> dict:
     handles, _ = axes[-1].get_legend_handles_labels()
     handles += [Line2D([], [], color="k", ls=styles[e], label=f"eps {e}") for e in eps_values]
     axes[-1].legend(handles=handles, fontsize=6, loc="best")
-    fig.suptitle(f"radial IAE against the transmission stiffness (k_t: {kts[0]:g} .. "
-                 f"{kts[-1]:g} N/m)", fontsize=9)
+    fig.suptitle(
+        f"radial IAE against the transmission stiffness (k_t: {kts[0]:g} .. {kts[-1]:g} N/m)",
+        fontsize=9,
+    )
     fig.savefig(figdir / "robustness_kt.png", dpi=110)
     return out
 
@@ -268,17 +327,34 @@ def mc_figure(df, figdir: Path) -> dict:
     for k, v in enumerate(variants):
         sub = df[df["variant"] == v]
         e = np.sort(np.where(sub["status"] == "ok", sub["max_radial_error"], np.inf)) * 1e3
-        ax.step(np.minimum(e, 25.0), np.arange(1, len(e) + 1) / len(e), where="post",
-                label=v, color=COLORS[v])
+        ax.step(
+            np.minimum(e, 25.0),
+            np.arange(1, len(e) + 1) / len(e),
+            where="post",
+            label=v,
+            color=COLORS[v],
+        )
         n, n_lost = len(sub), int(sub["lost"].sum())
         lo, hi = wilson(n_lost, n)
-        bx.bar(k, n_lost / n if n else 0.0, yerr=[[n_lost / n - lo], [hi - n_lost / n]],
-               capsize=3, color=COLORS[v])
+        bx.bar(
+            k,
+            n_lost / n if n else 0.0,
+            yerr=[[n_lost / n - lo], [hi - n_lost / n]],
+            capsize=3,
+            color=COLORS[v],
+        )
         fin = e[np.isfinite(e)]
-        out[v] = {"runs": n, "lost": n_lost, "p_lost": n_lost / n if n else None,
-                  "p_lost_95": [lo, hi], "diverged": int((sub["status"] != "ok").sum()),
-                  "max_radial_error_mm": {q: float(np.percentile(fin, p)) if fin.size else None
-                                          for q, p in (("p50", 50), ("p90", 90), ("p99", 99))}}
+        out[v] = {
+            "runs": n,
+            "lost": n_lost,
+            "p_lost": n_lost / n if n else None,
+            "p_lost_95": [lo, hi],
+            "diverged": int((sub["status"] != "ok").sum()),
+            "max_radial_error_mm": {
+                q: float(np.percentile(fin, p)) if fin.size else None
+                for q, p in (("p50", 50), ("p90", 90), ("p99", 99))
+            },
+        }
     ax.axvline(LOST_PATH * 1e3, color="k", ls="--", lw=1)
     ax.set_xscale("log")
     ax.set_xlabel("max radial error [mm] (runs that left the workspace: at 25)")
@@ -288,8 +364,9 @@ def mc_figure(df, figdir: Path) -> dict:
     ax.grid(True, which="both", alpha=0.3)
     bx.set_xticks(range(len(variants)), [v.replace(" ", "\n") for v in variants], fontsize=7)
     bx.set_ylabel("P(path lost), 95 % interval")
-    fig.suptitle("Monte Carlo: plant parameters perturbed, payload uniform on [0, 1.632] kg",
-                 fontsize=9)
+    fig.suptitle(
+        "Monte Carlo: plant parameters perturbed, payload uniform on [0, 1.632] kg", fontsize=9
+    )
     fig.savefig(figdir / "robustness_mc.png", dpi=110)
     return out
 
@@ -304,13 +381,18 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     a.figures.mkdir(parents=True, exist_ok=True)
     summary = {"lost_path_m": LOST_PATH}
-    for key, d, f in (("grid", a.grid, grid_figures), ("kt", a.kt, kt_figure),
-                      ("mc", a.mc, mc_figure)):
+    for key, d, f in (
+        ("grid", a.grid, grid_figures),
+        ("kt", a.kt, kt_figure),
+        ("mc", a.mc, mc_figure),
+    ):
         if d is None:
             continue
         if not (d / "sweep.parquet").is_file():
-            print(f"robustness_report: --{key} {d}: no sweep.parquet there (run the study "
-                  f"first)", file=sys.stderr)
+            print(
+                f"robustness_report: --{key} {d}: no sweep.parquet there (run the study first)",
+                file=sys.stderr,
+            )
             return 2
         df = _load(d)
         summary[key] = f(df, a.figures)

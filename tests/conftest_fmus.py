@@ -87,9 +87,13 @@ class FmuRun:
         self.log: list[tuple[str, str, str]] = []  # (status, category, message)
 
         def logger(env, instance, status, category, message):
-            self.log.append((STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
-                             (category or b"").decode("utf-8", "replace"),
-                             (message or b"").decode("utf-8", "replace")))
+            self.log.append(
+                (
+                    STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
+                    (category or b"").decode("utf-8", "replace"),
+                    (message or b"").decode("utf-8", "replace"),
+                )
+            )
 
         self._logger = fmi2CallbackLoggerTYPE(logger)
         _LOGGERS.append(self._logger)
@@ -98,8 +102,12 @@ class FmuRun:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extracted(fmu),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=extracted(fmu),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         self.t = 0.0
         self.freed = False
@@ -185,8 +193,9 @@ def run_isolated(cmd: list[str], env: dict | None = None, **kwargs) -> subproces
     subprocess that unzips FMUs into the temporary directory and exits (or crashes, or is
     killed) without removing them."""
     with tempfile.TemporaryDirectory(prefix="test-subprocess-") as tmp:
-        return subprocess.run(cmd, env={**(os.environ if env is None else env), "TMPDIR": tmp},
-                              **kwargs)
+        return subprocess.run(
+            cmd, env={**(os.environ if env is None else env), "TMPDIR": tmp}, **kwargs
+        )
 
 
 def cleanup_extracted() -> None:  # pragma: no cover - best effort

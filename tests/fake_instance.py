@@ -56,8 +56,15 @@ class FakeInstance:
         inputs the step saw.
     """
 
-    def __init__(self, name: str, index: int, inputs=(), outputs: Mapping[str, Callable] = (),
-                 t0: float = 0.0, fail_at: float | None = None):
+    def __init__(
+        self,
+        name: str,
+        index: int,
+        inputs=(),
+        outputs: Mapping[str, Callable] = (),
+        t0: float = 0.0,
+        fail_at: float | None = None,
+    ):
         self.name, self.index = name, index
         self.component = object()
         self.state = "initialized"
@@ -65,8 +72,10 @@ class FakeInstance:
         self.steps: list[tuple[float, float, dict]] = []
         self._functions = dict(outputs)
         names = [*inputs, *self._functions]
-        self.variables = {n: FakeVariable(n, vr, "input" if n in inputs else "output")
-                          for vr, n in enumerate(names)}
+        self.variables = {
+            n: FakeVariable(n, vr, "input" if n in inputs else "output")
+            for vr, n in enumerate(names)
+        }
         self._by_vr = {v.valueReference: v.name for v in self.variables.values()}
         self.values = {n: 0.0 for n in names}
         self._update(t0)

@@ -76,14 +76,16 @@ class BrokenModel(ToyModel):
 class Toy(FmuAdapter):
     """An adapter with every variable type; ``_break`` names attributes whose assignment raises."""
 
-    VARIABLES = (inp("u", "N", "an input", 0.0),
-                 inp("n", "", "an integer input", 0, type="Integer"),
-                 inp("flag", "", "a boolean input", False, type="Boolean"),
-                 out("y", "m", "position", "_model.y"),
-                 out("count", "", "a count", lambda s: s._model.count, type="Integer"),
-                 out("ok", "", "a flag", "_model.ok", type="Boolean"),
-                 par("k", "1", "gain", 1.0),
-                 FAULT_CODE)
+    VARIABLES = (
+        inp("u", "N", "an input", 0.0),
+        inp("n", "", "an integer input", 0, type="Integer"),
+        inp("flag", "", "a boolean input", False, type="Boolean"),
+        out("y", "m", "position", "_model.y"),
+        out("count", "", "a count", lambda s: s._model.count, type="Integer"),
+        out("ok", "", "a flag", "_model.ok", type="Boolean"),
+        par("k", "1", "gain", 1.0),
+        FAULT_CODE,
+    )
     DISCARD_EXCEPTIONS = (Rejected,)
 
     def _create_model(self):
@@ -115,13 +117,16 @@ def stepping(cls=Toy, **attrs):
 
 def one_error(obj) -> str:
     """The single logged message of the call: status Error."""
-    assert [m.status for m in obj.log_queue] == [Fmi2Status.error], [(m.status, m.msg) for m in obj.log_queue]
+    assert [m.status for m in obj.log_queue] == [Fmi2Status.error], [
+        (m.status, m.msg) for m in obj.log_queue
+    ]
     return obj.log_queue[0].msg
 
 
 def raising(exc):
     def f(*args, **kwargs):
         raise exc
+
     return f
 
 
@@ -138,11 +143,21 @@ class BadVrs:
 # -- the policy covers every callback ----------------------------------------------------------
 def test_callbacks_are_the_glues_callbacks():
     """CALLBACKS = every method of pythonfmu's Fmi2Slave (the slave API the native runtime calls)."""
-    not_callbacks = {"__init__", "to_xml", "register_variable", "log", "_get_log_queue",
-                     "_Fmi2Slave__apply_start_value"}
-    glue = {n for n, a in vars(Fmi2Slave).items() if callable(getattr(a, "__func__", a))} - not_callbacks
+    not_callbacks = {
+        "__init__",
+        "to_xml",
+        "register_variable",
+        "log",
+        "_get_log_queue",
+        "_Fmi2Slave__apply_start_value",
+    }
+    glue = {
+        n for n, a in vars(Fmi2Slave).items() if callable(getattr(a, "__func__", a))
+    } - not_callbacks
     assert glue == set(CALLBACKS)
-    assert not hasattr(FmuAdapter, "reset")  # the native runtime calls reset() if it exists: add it to CALLBACKS
+    assert not hasattr(
+        FmuAdapter, "reset"
+    )  # the native runtime calls reset() if it exists: add it to CALLBACKS
 
 
 def _policy(cls, name):
@@ -152,7 +167,13 @@ def _policy(cls, name):
 
 @pytest.mark.parametrize("model_name", (None, "Toy", *FMU_CLASSES))
 def test_every_callback_is_wrapped(model_name):
-    cls = FmuAdapter if model_name is None else Toy if model_name == "Toy" else fmus.load_class(model_name)
+    cls = (
+        FmuAdapter
+        if model_name is None
+        else Toy
+        if model_name == "Toy"
+        else fmus.load_class(model_name)
+    )
     unwrapped = [n for n in CALLBACKS if _policy(cls, n) is None]
     assert not unwrapped, f"{cls.__name__}: not wrapped by _never_raises: {unwrapped}"
     static = [n for n in CALLBACKS if isinstance(inspect.getattr_static(cls, n), staticmethod)]
@@ -177,7 +198,10 @@ def test_a_subclass_override_is_wrapped():
     assert obj._fault == FAULT_ERROR and obj._blocked
     obj.log_queue.clear()
     assert obj.get_real([vr_of(obj)["u"]]) == [0.0]  # the diagnosis reads u itself
-    assert one_error(obj) == "fmi2GetReal failed at t=0.5 s for Boom: in the override; returned nan for them"
+    assert (
+        one_error(obj)
+        == "fmi2GetReal failed at t=0.5 s for Boom: in the override; returned nan for them"
+    )
 
 
 # -- each callback, forced to fail ---------------------------------------------------------------
@@ -203,7 +227,9 @@ def test_exit_initialization_mode():
     obj.log_queue.clear()
     assert obj.exit_initialization_mode() is False
     msg = one_error(obj)
-    assert msg.startswith("exit_initialization_mode: initialisation failed at t=0.0 s: Boom: k must be >= 0")
+    assert msg.startswith(
+        "exit_initialization_mode: initialisation failed at t=0.0 s: Boom: k must be >= 0"
+    )
     assert "k=-1.0" in msg
     assert obj._fault == FAULT_INIT and obj._blocked
     assert obj.get_integer([vr_of(obj)["fault_code"]]) == [3]
@@ -229,13 +255,19 @@ def test_do_step():
     obj._advance = raising(Rejected("try smaller"))
     assert obj.do_step(0.5, 0.5) == discard
     msg = obj.log_queue[0].msg
-    assert obj.log_queue[0].status == Fmi2Status.discard and msg.startswith("step rejected at t=0.5 s")
+    assert obj.log_queue[0].status == Fmi2Status.discard and msg.startswith(
+        "step rejected at t=0.5 s"
+    )
     assert "Rejected: try smaller" in msg and obj._fault == FAULT_DISCARD and not obj._blocked
     obj.log_queue.clear()
     obj._advance = raising(Boom("in the model"))
     assert obj.do_step(0.5, 0.5) == error
     msg = one_error(obj)
-    assert msg.startswith("step failed at t=0.5 s") and "Boom: in the model" in msg and "Traceback" in msg
+    assert (
+        msg.startswith("step failed at t=0.5 s")
+        and "Boom: in the model" in msg
+        and "Traceback" in msg
+    )
     assert obj._fault == FAULT_ERROR and obj._blocked
     assert obj.get_integer([vr_of(obj)["fault_code"]]) == [2]
     obj.log_queue.clear()
@@ -249,7 +281,9 @@ def test_do_step_when_its_diagnosis_fails():
     obj._step_raised = raising(Boom("in the diagnosis"))
     assert obj.do_step(0.5, 0.5) == ERROR
     msg = one_error(obj)
-    assert msg == "fmi2DoStep failed at t=0.5 s: Boom: in the model (its diagnosis failed too: Boom)"
+    assert (
+        msg == "fmi2DoStep failed at t=0.5 s: Boom: in the model (its diagnosis failed too: Boom)"
+    )
     assert obj._fault == FAULT_ERROR and obj._blocked
     # a fault message that cannot be written: the policy's message, the fault is still latched
     obj = stepping()
@@ -260,17 +294,25 @@ def test_do_step_when_its_diagnosis_fails():
     assert obj._fault == FAULT_ERROR and obj._blocked
 
 
-@pytest.mark.parametrize("name,var,failed", [("get_real", "y", math.nan), ("get_integer", "count", 0),
-                                             ("get_boolean", "ok", False)])
+@pytest.mark.parametrize(
+    "name,var,failed",
+    [("get_real", "y", math.nan), ("get_integer", "count", 0), ("get_boolean", "ok", False)],
+)
 def test_getters(name, var, failed):
-    what = {"get_real": "fmi2GetReal", "get_integer": "fmi2GetInteger", "get_boolean": "fmi2GetBoolean"}[name]
+    what = {
+        "get_real": "fmi2GetReal",
+        "get_integer": "fmi2GetInteger",
+        "get_boolean": "fmi2GetBoolean",
+    }[name]
     obj = stepping()
     vr = vr_of(obj)
     get = getattr(obj, name)
     good = get((vr[var],))
     obj._model = BrokenModel(1.0)
     values = get((vr[var],))
-    assert len(values) == 1 and (math.isnan(values[0]) if name == "get_real" else values == [failed])
+    assert len(values) == 1 and (
+        math.isnan(values[0]) if name == "get_real" else values == [failed]
+    )
     msg = one_error(obj)
     assert msg.startswith(f"{what} failed at t=0.0 s for {var} (vr {vr[var]}): Boom: cannot read ")
     assert msg.endswith(f"; returned {failed!r} for them")
@@ -292,7 +334,10 @@ def test_get_real_fast_path_and_unknown_references():
     obj = stepping()
     vr = vr_of(obj)
     vrs = (vr["y"], vr["u"])
-    assert obj.get_real(vrs) == [0.5, 0.0] and obj.get_real(vrs) == [0.5, 0.0]  # made, then found by identity
+    assert obj.get_real(vrs) == [0.5, 0.0] and obj.get_real(vrs) == [
+        0.5,
+        0.0,
+    ]  # made, then found by identity
     assert obj._last_read["Real"][0] is vrs
     obj._model = BrokenModel(1.0)
     values = obj.get_real(vrs)  # the cached fast getter raises: the diagnosis reports it
@@ -301,7 +346,10 @@ def test_get_real_fast_path_and_unknown_references():
     obj.log_queue.clear()
     values = obj.get_real([vr["u"], 12345])
     assert values[0] == 0.0 and math.isnan(values[1])
-    assert "<unknown value reference 12345> (vr 12345): TypeError: not a Real variable" in one_error(obj)
+    assert (
+        "<unknown value reference 12345> (vr 12345): TypeError: not a Real variable"
+        in one_error(obj)
+    )
 
 
 def test_get_string():
@@ -310,33 +358,49 @@ def test_get_string():
     assert one_error(obj).startswith("fmi2GetString: this FMU has no String variables")
     obj.log_queue.clear()
     assert obj.get_string(BadVrs()) == ["", ""]
-    assert one_error(obj) == "fmi2GetString failed at t=0.5 s: Boom: cannot iterate the value references"
+    assert (
+        one_error(obj)
+        == "fmi2GetString failed at t=0.5 s: Boom: cannot iterate the value references"
+    )
 
 
-@pytest.mark.parametrize("name,var,value", [("set_real", "u", 1.0), ("set_integer", "n", 7),
-                                            ("set_boolean", "flag", True)])
+@pytest.mark.parametrize(
+    "name,var,value",
+    [("set_real", "u", 1.0), ("set_integer", "n", 7), ("set_boolean", "flag", True)],
+)
 def test_setters(name, var, value):
-    what = {"set_real": "fmi2SetReal", "set_integer": "fmi2SetInteger", "set_boolean": "fmi2SetBoolean"}[name]
+    what = {
+        "set_real": "fmi2SetReal",
+        "set_integer": "fmi2SetInteger",
+        "set_boolean": "fmi2SetBoolean",
+    }[name]
     obj = stepping()
     vr = vr_of(obj)
     before = getattr(obj, var)
     obj._break = (var,)
     assert getattr(obj, name)([vr[var]], [value]) is None
-    assert one_error(obj) == (f"{what} failed at t=0.5 s for {var} (vr {vr[var]}) = {value!r}: "
-                              f"Boom: cannot set {var}; those values were ignored")
+    assert one_error(obj) == (
+        f"{what} failed at t=0.5 s for {var} (vr {vr[var]}) = {value!r}: "
+        f"Boom: cannot set {var}; those values were ignored"
+    )
     assert getattr(obj, var) == before
     # the diagnosis fails too
     obj.log_queue.clear()
     obj._set_failed = raising(Boom("in the diagnosis"))
     assert getattr(obj, name)([vr[var]], [value]) is None
-    assert one_error(obj) == (f"{what} failed at t=0.5 s: Boom: cannot set {var} "
-                              f"(its diagnosis failed too: Boom); those values were ignored")
+    assert one_error(obj) == (
+        f"{what} failed at t=0.5 s: Boom: cannot set {var} "
+        f"(its diagnosis failed too: Boom); those values were ignored"
+    )
 
 
 def test_set_string():
     obj = stepping()
     assert obj.set_string(BadVrs(), ["a", "b"]) is None
-    assert one_error(obj) == "fmi2SetString failed at t=0.5 s: Boom: cannot iterate the value references"
+    assert (
+        one_error(obj)
+        == "fmi2SetString failed at t=0.5 s: Boom: cannot iterate the value references"
+    )
 
 
 def test_get_fmu_state():
@@ -345,22 +409,28 @@ def test_get_fmu_state():
     assert [type(x) for x in state[2:4]] == [int, int]  # mode, fault_code: plain ints in the state
     obj._model = BrokenModel(1.0)
     assert obj._get_fmu_state() is None
-    assert one_error(obj) == ("fmi2GetFMUstate failed at t=0.0 s: Boom: cannot read get_state; "
-                              "the saved state is empty and cannot be restored")
+    assert one_error(obj) == (
+        "fmi2GetFMUstate failed at t=0.0 s: Boom: cannot read get_state; "
+        "the saved state is empty and cannot be restored"
+    )
 
 
 def test_set_fmu_state():
     obj = stepping()
     state = obj._get_fmu_state()
     assert obj._set_fmu_state(("garbage",)) is None
-    assert one_error(obj) == (f"fmi2SetFMUstate failed at t=0.5 s: ValueError: unusable FMU state "
-                              f"(not a {state[0]} state); the instance is unchanged")
+    assert one_error(obj) == (
+        f"fmi2SetFMUstate failed at t=0.5 s: ValueError: unusable FMU state "
+        f"(not a {state[0]} state); the instance is unchanged"
+    )
     assert obj._fault == FAULT_NONE and not obj._blocked
     obj.log_queue.clear()
     obj._model_set_state = raising(Boom("cannot restore"))
     assert obj._set_fmu_state(state) is None
-    assert one_error(obj).startswith("fmi2SetFMUstate failed while restoring: Boom: cannot restore; "
-                                     "the instance is in error state")
+    assert one_error(obj).startswith(
+        "fmi2SetFMUstate failed while restoring: Boom: cannot restore; "
+        "the instance is in error state"
+    )
     assert obj._fault == FAULT_ERROR and obj._blocked
     del obj._model_set_state
     obj.log_queue.clear()
@@ -372,23 +442,43 @@ def test_set_fmu_state():
 def test_fmu_state_bytes():
     obj = stepping()
     blob = obj._fmu_state_to_bytes(object())  # no instance to log to: the state carries the failure
-    assert json.loads(blob)[0] == "invalid" and "cannot serialise the FMU state: " in json.loads(blob)[1]
+    assert (
+        json.loads(blob)[0] == "invalid"
+        and "cannot serialise the FMU state: " in json.loads(blob)[1]
+    )
     assert not obj.log_queue
     obj._set_fmu_state(obj._fmu_state_from_bytes(blob))
     assert "unusable FMU state (cannot serialise the FMU state: " in one_error(obj)
     bad = obj._fmu_state_from_bytes(b"\xff")
-    assert bad[0] == "invalid" and bad[1].startswith("cannot deserialise the FMU state: UnicodeDecodeError: ")
-    assert Toy._fmu_state_from_bytes(Toy._fmu_state_to_bytes(obj._get_fmu_state())) == obj._get_fmu_state()
+    assert bad[0] == "invalid" and bad[1].startswith(
+        "cannot deserialise the FMU state: UnicodeDecodeError: "
+    )
+    assert (
+        Toy._fmu_state_from_bytes(Toy._fmu_state_to_bytes(obj._get_fmu_state()))
+        == obj._get_fmu_state()
+    )
 
 
 #: callback -> the test above that forces it to fail
-FORCED = {"setup_experiment": test_setup_experiment, "enter_initialization_mode": test_enter_initialization_mode,
-          "exit_initialization_mode": test_exit_initialization_mode, "terminate": test_terminate,
-          "do_step": test_do_step, "get_real": test_getters, "get_integer": test_getters,
-          "get_boolean": test_getters, "get_string": test_get_string, "set_real": test_setters,
-          "set_integer": test_setters, "set_boolean": test_setters, "set_string": test_set_string,
-          "_get_fmu_state": test_get_fmu_state, "_set_fmu_state": test_set_fmu_state,
-          "_fmu_state_to_bytes": test_fmu_state_bytes, "_fmu_state_from_bytes": test_fmu_state_bytes}
+FORCED = {
+    "setup_experiment": test_setup_experiment,
+    "enter_initialization_mode": test_enter_initialization_mode,
+    "exit_initialization_mode": test_exit_initialization_mode,
+    "terminate": test_terminate,
+    "do_step": test_do_step,
+    "get_real": test_getters,
+    "get_integer": test_getters,
+    "get_boolean": test_getters,
+    "get_string": test_get_string,
+    "set_real": test_setters,
+    "set_integer": test_setters,
+    "set_boolean": test_setters,
+    "set_string": test_set_string,
+    "_get_fmu_state": test_get_fmu_state,
+    "_set_fmu_state": test_set_fmu_state,
+    "_fmu_state_to_bytes": test_fmu_state_bytes,
+    "_fmu_state_from_bytes": test_fmu_state_bytes,
+}
 
 
 def test_every_callback_is_forced_to_fail():
@@ -419,7 +509,11 @@ def test_plant_in_process():
     obj._model.step = raising(RuntimeError("plant exploded"))
     assert obj.do_step(0.0, 1e-3) == ERROR
     msg = one_error(obj)
-    assert msg.startswith("step failed at t=0.0 s") and "RuntimeError: plant exploded" in msg and "Traceback" in msg
+    assert (
+        msg.startswith("step failed at t=0.0 s")
+        and "RuntimeError: plant exploded" in msg
+        and "Traceback" in msg
+    )
     assert obj.get_integer([vr["fault_code"]]) == [2]
     obj.log_queue.clear()
     values = obj.get_real([vr["q1"], 99999])

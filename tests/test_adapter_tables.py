@@ -39,7 +39,9 @@ def _stepping(cls, name="tables"):
 
 
 def _same(a, b) -> bool:
-    return len(a) == len(b) and all(type(x) is type(y) and (x == y or (x != x and y != y)) for x, y in zip(a, b))
+    return len(a) == len(b) and all(
+        type(x) is type(y) and (x == y or (x != x and y != y)) for x, y in zip(a, b)
+    )
 
 
 def _loop(obj, kind, vrs):
@@ -81,14 +83,22 @@ def test_a_subclass_has_its_own_table():
 # -- no exec, no branch on the binary -----------------------------------------------------------------
 def _calls_and_names(path: Path):
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    calls = {n.func.id for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
-    names = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)} | \
-        {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+    calls = {
+        n.func.id
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+    }
+    names = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)} | {
+        n.id for n in ast.walk(tree) if isinstance(n, ast.Name)
+    }
     return calls, names
 
 
-@pytest.mark.parametrize("path", sorted(SUPPORT.glob("*.py")) + sorted(Path(fmus.__file__).parent.glob("*/biglide_*_fmu.py")),
-                         ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "path",
+    sorted(SUPPORT.glob("*.py")) + sorted(Path(fmus.__file__).parent.glob("*/biglide_*_fmu.py")),
+    ids=lambda p: p.name,
+)
 def test_no_exec_and_no_branch_on_the_binary(path):
     calls, names = _calls_and_names(path)
     assert not calls & {"exec", "eval", "compile"}, path
@@ -138,7 +148,10 @@ def test_readers_equal_the_getters_loop(name):
             outputs = obj._outputs_of.get(kind, ())
             for vrs in (every, outputs, every[::-1], every[:1], every[1::2], every[:2] * 2, ()):
                 vrs = tuple(vrs)
-                got = getattr(obj, {"Real": "get_real", "Integer": "get_integer", "Boolean": "get_boolean"}[kind])(vrs)
+                got = getattr(
+                    obj,
+                    {"Real": "get_real", "Integer": "get_integer", "Boolean": "get_boolean"}[kind],
+                )(vrs)
                 assert _same(got, _loop(obj, kind, vrs)), (kind, vrs)
                 if kind != "Boolean" and all(vr in outputs for vr in vrs) and vrs:
                     assert _same(obj._native_output_values(kind, vrs), got)
@@ -173,14 +186,20 @@ def test_outside_step_mode_the_getters_answer():
 def test_the_writer_equals_the_setters(name):
     cls = fmus.load_class(name)
     fast, slow = _stepping(cls, "fast"), _stepping(cls, "slow")
-    inputs = tuple(vr for vr, s in enumerate(fast._real_set) if s is not None and cls.VARIABLES[vr].causality == "input")
+    inputs = tuple(
+        vr
+        for vr, s in enumerate(fast._real_set)
+        if s is not None and cls.VARIABLES[vr].causality == "input"
+    )
     for vrs in (inputs, inputs[::-1], inputs[:1] * 3):
         values = [0.001 * (i + 1) + 0.05 for i in range(len(vrs))]
         fast.set_real(vrs, values)
         assert vrs
         for vr, v in zip(vrs, values):
             slow._real_set[vr](slow, v)
-        assert [getattr(fast, n) for n in fast._input_names] == [getattr(slow, n) for n in slow._input_names]
+        assert [getattr(fast, n) for n in fast._input_names] == [
+            getattr(slow, n) for n in slow._input_names
+        ]
         assert fast._last_set[0] is vrs and fast._last_set[1] is not False
 
 
@@ -230,10 +249,14 @@ class _ToyModel:
 
 
 class _Toy(FmuAdapter):
-    VARIABLES = (inp("u", "N", "input", 0.0), out("y", "m", "output", "_model.y"),
-                 out("n", "", "count", lambda s: 7, type="Integer"),
-                 out("ok", "", "flag", lambda s: 1, type="Boolean", needs_model=False),
-                 par("k", "N/m", "stiffness", 1.0), FAULT_CODE)
+    VARIABLES = (
+        inp("u", "N", "input", 0.0),
+        out("y", "m", "output", "_model.y"),
+        out("n", "", "count", lambda s: 7, type="Integer"),
+        out("ok", "", "flag", lambda s: 1, type="Boolean", needs_model=False),
+        par("k", "N/m", "stiffness", 1.0),
+        FAULT_CODE,
+    )
     DISCARD_EXCEPTIONS = (_Rejected,)
 
     def _create_model(self):
@@ -246,7 +269,9 @@ class _Toy(FmuAdapter):
 def _drive(obj, k: int) -> None:
     names = obj._input_names
     if "Gamma1" in names and "q1" not in names:
-        obj.set_real((obj._names.index("Gamma1"), obj._names.index("Gamma2")), [3.0 * math.cos(k), -2.0])
+        obj.set_real(
+            (obj._names.index("Gamma1"), obj._names.index("Gamma2")), [3.0 * math.cos(k), -2.0]
+        )
     elif "q1" in names:
         q1 = START.q1_ref + (0.5 if k == 1 else 1e-4 * math.sin(k))
         obj.set_real((obj._names.index("q1"), obj._names.index("dq1")), [q1, 0.01 * math.cos(k)])

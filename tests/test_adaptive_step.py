@@ -35,9 +35,16 @@ def exact(times) -> np.ndarray:
     return np.array([expm(A * t) @ np.array([1.0, 0.0]) for t in times])
 
 
-def scenario(fmu: Path, coupling: str = "", base: float = 0.01, record_interval: float = 0.1,
-             stop: float = 2.0, params=("a = 5.0, b = 5.0, x0 = 1.0", "a = 2.0, b = -2.0"),
-             step_b: str = "", algorithm: str = "gauss-seidel") -> sc.Scenario:
+def scenario(
+    fmu: Path,
+    coupling: str = "",
+    base: float = 0.01,
+    record_interval: float = 0.1,
+    stop: float = 2.0,
+    params=("a = 5.0, b = 5.0, x0 = 1.0", "a = 2.0, b = -2.0"),
+    step_b: str = "",
+    algorithm: str = "gauss-seidel",
+) -> sc.Scenario:
     text = f'''
 [simulation]
 stop_time = {stop}
@@ -141,13 +148,16 @@ def test_tolerance_not_met_at_the_minimum_step_stops_the_run(stiff_fmu):  # noqa
     # x' = A x with eigenvalues +-sqrt(2): the solution grows, and with an absolute tolerance
     # only, the step needed shrinks until min_step cannot meet it
     params = ("a = -1.0, b = 1.0, x0 = 1.0", "a = 1.0, b = 1.0")
-    s = scenario(stiff_fmu, 'step_control = "adaptive"\nrtol = 0\natol = 1e-6\n'
-                            'min_step = 0.001\nmax_step = 0.05', params=params)
+    s = scenario(
+        stiff_fmu,
+        'step_control = "adaptive"\nrtol = 0\natol = 1e-6\nmin_step = 0.001\nmax_step = 0.05',
+        params=params,
+    )
     r = cosim.run(s)
     assert r.status == "diverged"
     assert "adaptive step: tolerance not met at t = " in r.message
     assert "minimum step 0.001 s (coupling.min_step)" in r.message
-    assert ("a.x = " in r.message or "b.x = " in r.message)
+    assert "a.x = " in r.message or "b.x = " in r.message
     assert "has the error estimate |y_H - y_H/2| = " in r.message
     assert "times atol + rtol*|y| = 1e-06 (rtol 0, atol 1e-06)" in r.message
     assert r.failed_instance in ("a", "b")
@@ -170,32 +180,51 @@ def test_discarded_trial_steps_are_retried_smaller(stiff_fmu):  # noqa: F811
 # -- refusals, before any FMU is loaded -------------------------------------------------------
 
 
-@pytest.mark.parametrize("coupling, message", [
-    ('step_control = "adaptve"', "coupling.step_control: 'adaptve' is not allowed "
-                                 "(allowed: fixed, adaptive)"),
-    ('step_control = "adaptive"\nrtol = -0.1', "coupling.rtol: -0.1: must be in [0, 1)"),
-    ('step_control = "adaptive"\nrtol = 1.5', "coupling.rtol: 1.5: must be in [0, 1)"),
-    ('step_control = "adaptive"\natol = -1e-6', "coupling.atol: -1e-06: must be >= 0"),
-    ('step_control = "adaptive"\nrtol = 0\natol = 0', "coupling.atol: 0 with rtol = 0"),
-    ('step_control = "adaptive"\nmax_step = 0', "coupling.max_step: 0.0: must be a positive"),
-    ('step_control = "adaptive"\nmax_step = 1e-4\nmin_step = 1e-3',
-     "coupling.max_step: 0.0001 is below coupling.min_step = 0.001"),
-    ('step_control = "adaptive"\nrtol = "1e-3"', "coupling.rtol: '1e-3' is a string"),
-])
+@pytest.mark.parametrize(
+    "coupling, message",
+    [
+        (
+            'step_control = "adaptve"',
+            "coupling.step_control: 'adaptve' is not allowed (allowed: fixed, adaptive)",
+        ),
+        ('step_control = "adaptive"\nrtol = -0.1', "coupling.rtol: -0.1: must be in [0, 1)"),
+        ('step_control = "adaptive"\nrtol = 1.5', "coupling.rtol: 1.5: must be in [0, 1)"),
+        ('step_control = "adaptive"\natol = -1e-6', "coupling.atol: -1e-06: must be >= 0"),
+        ('step_control = "adaptive"\nrtol = 0\natol = 0', "coupling.atol: 0 with rtol = 0"),
+        ('step_control = "adaptive"\nmax_step = 0', "coupling.max_step: 0.0: must be a positive"),
+        (
+            'step_control = "adaptive"\nmax_step = 1e-4\nmin_step = 1e-3',
+            "coupling.max_step: 0.0001 is below coupling.min_step = 0.001",
+        ),
+        ('step_control = "adaptive"\nrtol = "1e-3"', "coupling.rtol: '1e-3' is a string"),
+    ],
+)
 def test_bad_values_are_refused_naming_the_field(stiff_fmu, coupling, message):  # noqa: F811
     with pytest.raises(sc.ScenarioError) as e:
         scenario(stiff_fmu, coupling)
     assert message in str(e.value)
 
 
-@pytest.mark.parametrize("coupling, step_b, message", [
-    ('step_control = "adaptive"', "step = 0.02",
-     "needs every instance to step at the base step (single-rate); these do not: b"),
-    ('step_control = "adaptive"\nalgebraic_loops = "iterate"', "",
-     'cannot be combined with algebraic_loops = "iterate" or waveform = true'),
-    ('step_control = "adaptive"\nerror_outputs = ["a.x", "a.u"]', "",
-     "coupling.error_outputs[1]: 'a.u' is not a Real output"),
-])
+@pytest.mark.parametrize(
+    "coupling, step_b, message",
+    [
+        (
+            'step_control = "adaptive"',
+            "step = 0.02",
+            "needs every instance to step at the base step (single-rate); these do not: b",
+        ),
+        (
+            'step_control = "adaptive"\nalgebraic_loops = "iterate"',
+            "",
+            'cannot be combined with algebraic_loops = "iterate" or waveform = true',
+        ),
+        (
+            'step_control = "adaptive"\nerror_outputs = ["a.x", "a.u"]',
+            "",
+            "coupling.error_outputs[1]: 'a.u' is not a Real output",
+        ),
+    ],
+)
 def test_unsupported_set_ups_are_refused(stiff_fmu, coupling, step_b, message):  # noqa: F811
     s = scenario(stiff_fmu, coupling, step_b=step_b)
     with pytest.raises(sc.ScenarioError) as e:
@@ -237,15 +266,36 @@ def test_cli_step_control(stiff_fmu, tmp_path):  # noqa: F811
     path = tmp_path / "loop.toml"
     path.write_text(_scenario_text(stiff_fmu))
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(path), "--step-control",
-                        "adaptive", "--output-dir", str(out), "--no-plots", "-q"],
-                       capture_output=True, text=True, timeout=300, cwd=REPO)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(path),
+            "--step-control",
+            "adaptive",
+            "--output-dir",
+            str(out),
+            "--no-plots",
+            "-q",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+    )
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "ok" and m["adaptive_step"]["accepted_steps"] == m["steps"]
     assert m["adaptive_step"]["rtol"] == 1e-4  # the default
-    p = subprocess.run([sys.executable, "-m", "cosim", "check", str(path), "--step-control",
-                        "adaptiv"], capture_output=True, text=True, timeout=300, cwd=REPO)
+    p = subprocess.run(
+        [sys.executable, "-m", "cosim", "check", str(path), "--step-control", "adaptiv"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+    )
     assert p.returncode == 2 and "adaptiv" in p.stderr
 
 
@@ -279,8 +329,9 @@ def test_the_paper_scenario_runs_adaptive(project_fmus):  # noqa: F811
     import biglide.metrics as bm
 
     fmu_dir = Path(next(iter(project_fmus.values()))).parent
-    text = (REPO / "scenarios" / "paper.toml").read_text().replace("../build/fmus",
-                                                                  fmu_dir.as_posix())
+    text = (
+        (REPO / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir.as_posix())
+    )
 
     def load(coupling: dict | None) -> sc.Scenario:
         data = tomllib.loads(text)
@@ -294,8 +345,15 @@ def test_the_paper_scenario_runs_adaptive(project_fmus):  # noqa: F811
     fixed_s = load(None)
     fixed = cosim.run(fixed_s)
     # the plant's states estimated; steps up to 1 ms (ten base steps)
-    s = load({"step_control": "adaptive", "rtol": 1e-3, "atol": 1e-5, "max_step": 1e-3,
-              "error_outputs": ["plant.q1", "plant.q2", "plant.dq1", "plant.dq2"]})
+    s = load(
+        {
+            "step_control": "adaptive",
+            "rtol": 1e-3,
+            "atol": 1e-5,
+            "max_step": 1e-3,
+            "error_outputs": ["plant.q1", "plant.q2", "plant.dq1", "plant.dq2"],
+        }
+    )
     r = cosim.run(s)
     assert fixed.ok and r.ok, r.message
     assert r.stop_time == 0.5 and np.array_equal(r.time, fixed.time)
@@ -314,8 +372,9 @@ def test_fed_through_outputs_are_not_estimated_by_default(project_fmus):  # noqa
     from cosim.algorithm.adaptive import estimated_outputs
 
     fmu_dir = Path(next(iter(project_fmus.values()))).parent
-    data = tomllib.loads((REPO / "scenarios" / "paper.toml").read_text()
-                         .replace("../build/fmus", fmu_dir.as_posix()))
+    data = tomllib.loads(
+        (REPO / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir.as_posix())
+    )
     data["simulation"]["stop_time"] = 0.05
     data["coupling"] = {"step_control": "adaptive"}
     s = sc.from_dict(data, REPO / "scenarios", "paper.toml")

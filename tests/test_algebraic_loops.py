@@ -65,13 +65,20 @@ def gain_fmu(tmp_path_factory) -> Path:
         pytest.skip("no C compiler or Python headers")
     src = tmp_path_factory.mktemp("gain_src") / "cosimtest_gain.py"
     src.write_text(textwrap.dedent(GAIN_SCRIPT))
-    return build_fmu(FmuSpec("CosimTestGain", src, binary="native",
-                             output_dependencies={"y": ("u",)}),
-                     tmp_path_factory.mktemp("gain_fmu"))
+    return build_fmu(
+        FmuSpec("CosimTestGain", src, binary="native", output_dependencies={"y": ("u",)}),
+        tmp_path_factory.mktemp("gain_fmu"),
+    )
 
 
-def loop_scenario(fmu: Path, k: float, c: float = 1.0, coupling: str = "", n: int = 10,
-                  algorithm: str = "gauss-seidel") -> sc.Scenario:
+def loop_scenario(
+    fmu: Path,
+    k: float,
+    c: float = 1.0,
+    coupling: str = "",
+    n: int = 10,
+    algorithm: str = "gauss-seidel",
+) -> sc.Scenario:
     text = f'''
 [simulation]
 stop_time = {n * 0.01}
@@ -113,8 +120,12 @@ def test_loop_found_with_its_variables(gain_fmu):
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("k", [0.5, -0.9, 0.8])
 def test_gain_below_one_converges_to_the_analytic_solution(gain_fmu, k, algorithm):
-    s = loop_scenario(gain_fmu, k, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
-                                            'tolerance = 1e-14', algorithm=algorithm)
+    s = loop_scenario(
+        gain_fmu,
+        k,
+        coupling='[coupling]\nalgebraic_loops = "iterate"\ntolerance = 1e-14',
+        algorithm=algorithm,
+    )
     r = cosim.run(s)
     assert r.ok, r.message
     exact = 1.0 / (1.0 - k)
@@ -136,8 +147,12 @@ def test_delay_mode_does_not_solve_the_loop(gain_fmu):
 
 
 def test_gain_above_one_fixed_point_diverges_and_is_reported(gain_fmu):
-    s = loop_scenario(gain_fmu, 2.0, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
-                                              'method = "fixed-point"\nacceleration = "none"')
+    s = loop_scenario(
+        gain_fmu,
+        2.0,
+        coupling='[coupling]\nalgebraic_loops = "iterate"\n'
+        'method = "fixed-point"\nacceleration = "none"',
+    )
     r = cosim.run(s)
     assert r.status == "error"
     assert "algebraic loop [b.u, a.u] did not converge at t = 0.0" in r.message
@@ -148,9 +163,13 @@ def test_gain_above_one_fixed_point_diverges_and_is_reported(gain_fmu):
 
 @pytest.mark.parametrize("method", ["newton", "auto"])
 def test_gain_above_one_newton_converges(gain_fmu, method):
-    s = loop_scenario(gain_fmu, 2.0, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
-                                              f'method = "{method}"\nacceleration = "none"\n'
-                                              'tolerance = 1e-14')
+    s = loop_scenario(
+        gain_fmu,
+        2.0,
+        coupling='[coupling]\nalgebraic_loops = "iterate"\n'
+        f'method = "{method}"\nacceleration = "none"\n'
+        "tolerance = 1e-14",
+    )
     r = cosim.run(s)
     assert r.ok, r.message
     assert np.max(np.abs(r["a.y"][1:] - (-1.0))) <= 1e-12
@@ -160,17 +179,25 @@ def test_gain_above_one_newton_converges(gain_fmu, method):
 
 
 def test_aitken_solves_a_linear_loop_whatever_its_gain(gain_fmu):
-    s = loop_scenario(gain_fmu, 3.0, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
-                                              'method = "fixed-point"\ntolerance = 1e-14')
+    s = loop_scenario(
+        gain_fmu,
+        3.0,
+        coupling='[coupling]\nalgebraic_loops = "iterate"\n'
+        'method = "fixed-point"\ntolerance = 1e-14',
+    )
     r = cosim.run(s)
     assert r.ok, r.message
     assert np.max(np.abs(r["a.y"][1:] - (-0.5))) <= 1e-12
 
 
 def test_iteration_cap_reported(gain_fmu):
-    s = loop_scenario(gain_fmu, 0.99, coupling='[coupling]\nalgebraic_loops = "iterate"\n'
-                                               'method = "fixed-point"\nacceleration = "none"\n'
-                                               'max_iterations = 5')
+    s = loop_scenario(
+        gain_fmu,
+        0.99,
+        coupling='[coupling]\nalgebraic_loops = "iterate"\n'
+        'method = "fixed-point"\nacceleration = "none"\n'
+        "max_iterations = 5",
+    )
     r = cosim.run(s)
     assert r.status == "error"
     assert "after 5 iterations" in r.message and "iteration cap" in r.message
@@ -180,7 +207,7 @@ def test_bad_coupling_input(gain_fmu):
     with pytest.raises(sc.ScenarioError, match="coupling.algebraic_loops: 'solve' is not allowed"):
         loop_scenario(gain_fmu, 0.5, coupling='[coupling]\nalgebraic_loops = "solve"')
     with pytest.raises(sc.ScenarioError, match="coupling.tolerance: -1.0: must be positive"):
-        loop_scenario(gain_fmu, 0.5, coupling='[coupling]\ntolerance = -1')
+        loop_scenario(gain_fmu, 0.5, coupling="[coupling]\ntolerance = -1")
     with pytest.raises(sc.ScenarioError, match="unknown key 'methd'"):
         loop_scenario(gain_fmu, 0.5, coupling='[coupling]\nmethd = "newton"')
 
@@ -212,10 +239,16 @@ def paper(project_fmus):  # noqa: F811
 def test_paper_loop_is_the_lambda_loop(paper):
     loops = find_loops(paper())
     assert len(loops) == 1
-    assert sorted(loops[0].variables) == ["controller.Gamma1_prev", "controller.Gamma2_prev",
-                                          "plant.Gamma1", "plant.Gamma2"]
-    assert sorted(c.target_name for c in loops[0].torn) == ["controller.Gamma1_prev",
-                                                            "controller.Gamma2_prev"]
+    assert sorted(loops[0].variables) == [
+        "controller.Gamma1_prev",
+        "controller.Gamma2_prev",
+        "plant.Gamma1",
+        "plant.Gamma2",
+    ]
+    assert sorted(c.target_name for c in loops[0].torn) == [
+        "controller.Gamma1_prev",
+        "controller.Gamma2_prev",
+    ]
     assert find_loops(paper("paper_ctc.toml")) == []  # the CTC has no Gamma_prev
 
 

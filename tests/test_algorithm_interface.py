@@ -40,8 +40,13 @@ def test_the_plan_is_not_the_statistics():
     assert {"scenario", "loops", "rollback", "waveform", "adaptive", "real_time"} <= fields
     assert "pacing" not in LoopStats.__dataclass_fields__
     assert RunPlan(scenario=None).plain
-    for option in ({"rollback": True}, {"waveform": True}, {"adaptive": True},
-                   {"real_time": 1.0}, {"loops": (object(),)}):
+    for option in (
+        {"rollback": True},
+        {"waveform": True},
+        {"adaptive": True},
+        {"real_time": 1.0},
+        {"loops": (object(),)},
+    ):
         assert not RunPlan(scenario=None, **option).plain, option
 
 
@@ -68,11 +73,19 @@ def test_only_the_instance_sets_its_state():
         if path.parent.name == "fmi" and path.name.startswith("instance"):
             continue
         for node in ast.walk(_tree(path)):
-            targets = node.targets if isinstance(node, ast.Assign) else \
-                [node.target] if isinstance(node, (ast.AugAssign, ast.AnnAssign)) else []
+            targets = (
+                node.targets
+                if isinstance(node, ast.Assign)
+                else [node.target]
+                if isinstance(node, (ast.AugAssign, ast.AnnAssign))
+                else []
+            )
             for t in targets:
-                if isinstance(t, ast.Attribute) and t.attr == "state" and not (
-                        isinstance(t.value, ast.Name) and t.value.id == "self"):
+                if (
+                    isinstance(t, ast.Attribute)
+                    and t.attr == "state"
+                    and not (isinstance(t.value, ast.Name) and t.value.id == "self")
+                ):
                     offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert offenders == []
 
@@ -98,8 +111,7 @@ def _control(n_steps=4, progress=None, progress_every=None):
     from cosim.algorithm.algorithm import RunControl
 
     s = SimpleNamespace(start_time=1.0, stop_time=1.0 + 0.5 * n_steps, base_step=0.5)
-    sched = SimpleNamespace(n_steps=n_steps, period=1, phases=[((0,), (0,), True)],
-                            order=(0,))
+    sched = SimpleNamespace(n_steps=n_steps, period=1, phases=[((0,), (0,), True)], order=(0,))
     return RunControl(s, sched, _Recorder(), progress, progress_every)
 
 
@@ -108,8 +120,7 @@ def test_the_time_loop_steps_records_and_reports_progress():
     instances stepped at each base step from its communication point, progress at the
     steps due and at the end."""
     seen, reports = [], []
-    control = _control(progress=lambda t, t0, t1: reports.append((t, t0, t1)),
-                       progress_every=2)
+    control = _control(progress=lambda t, t0, t1: reports.append((t, t0, t1)), progress_every=2)
     assert control.base_steps(lambda n, t, due: seen.append((n, t, due))) == 4
     assert seen == [(0, 1.0, (0,)), (1, 1.5, (0,)), (2, 2.0, (0,)), (3, 2.5, (0,))]
     assert control.recorder.times == [1.0, 1.5, 2.0, 2.5, 3.0]

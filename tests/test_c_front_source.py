@@ -21,9 +21,17 @@ import pytest
 NATIVE = Path(__file__).resolve().parents[1] / "fmus" / "native"
 FRONTS = {2: NATIVE / "biglide_fmi2.c", 3: NATIVE / "biglide_fmi3.c"}
 #: the FMI functions that have no instance to check a state of
-NO_INSTANCE = {"fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate", "fmi2FreeInstance",
-               "fmi3GetVersion", "fmi3InstantiateCoSimulation", "fmi3InstantiateModelExchange",
-               "fmi3InstantiateScheduledExecution", "fmi3FreeInstance"}
+NO_INSTANCE = {
+    "fmi2GetTypesPlatform",
+    "fmi2GetVersion",
+    "fmi2Instantiate",
+    "fmi2FreeInstance",
+    "fmi3GetVersion",
+    "fmi3InstantiateCoSimulation",
+    "fmi3InstantiateModelExchange",
+    "fmi3InstantiateScheduledExecution",
+    "fmi3FreeInstance",
+}
 #: the FMI 2.0 and FMI 3.0 co-simulation functions (FMI 2.0.4 fmi2FunctionTypes.h, FMI 3.0
 #: fmi3FunctionTypes.h, without model exchange's FMI 2.0 functions)
 FMI2 = """GetTypesPlatform GetVersion SetDebugLogging Instantiate FreeInstance SetupExperiment
@@ -67,8 +75,9 @@ def test_one_mask_per_function_named_after_it(version):
     # every check of the state machine names the mask of a function (the macros' own
     # definitions aside)
     begins = re.findall(r"(?<!define )\bBEGIN\(\s*\w+\s*,\s*([^)]*)\)", code)
-    assert begins and all(re.fullmatch(r"MASK_\w+|MASK_(fmi[23])?##\w+(##\w+)*", b.strip())
-                          for b in begins), begins
+    assert begins and all(
+        re.fullmatch(r"MASK_\w+|MASK_(fmi[23])?##\w+(##\w+)*", b.strip()) for b in begins
+    ), begins
     # and a function written out checks its own
     bodies = re.findall(r"\bEXPORT fmi[23]Status (fmi[23]\w+)\((.*?)\n\}", code, flags=re.S)
     assert len(bodies) > 20
@@ -93,8 +102,17 @@ def test_one_state_vocabulary_named_as_in_the_standards():
     assert enum, "the states are one enum, FrontState, in biglide_front.h"
     names = re.findall(r"\b([A-Z]\w*)\s*=", enum.group(1))
     # FMI 2.0.4 section 4.2.4 and FMI 3.0 section 4.2 (co-simulation)
-    for name in ("Instantiated", "InitializationMode", "StepComplete", "StepInProgress",
-                 "StepFailed", "StepCanceled", "Terminated", "EventMode", "StepMode"):
+    for name in (
+        "Instantiated",
+        "InitializationMode",
+        "StepComplete",
+        "StepInProgress",
+        "StepFailed",
+        "StepCanceled",
+        "Terminated",
+        "EventMode",
+        "StepMode",
+    ):
         assert name in names
     for path in FRONTS.values():
         code = _code(path)
@@ -105,10 +123,13 @@ def test_one_state_vocabulary_named_as_in_the_standards():
 @pytest.mark.parametrize("function", ["fmi2Instantiate", "fmi3InstantiateCoSimulation"])
 def test_one_cleanup_exit_in_instantiate(function):
     code = _code(FRONTS[int(function[3])])
-    start = code.index(f"EXPORT fmi{function[3]}Instance " if function[3] == "3"
-                       else f"EXPORT fmi2Component {function}(")
+    start = code.index(
+        f"EXPORT fmi{function[3]}Instance "
+        if function[3] == "3"
+        else f"EXPORT fmi2Component {function}("
+    )
     start = code.index(function, start)
-    body = code[code.index("{", start):code.index("\n}\n", start)]
+    body = code[code.index("{", start) : code.index("\n}\n", start)]
     assert body.count("free_instance_memory(") == 1, "the cleanup is written once"
     labels = re.findall(r"^\s*(\w+):\s*$", body, flags=re.M)
     assert len(labels) == 1 and body.count(f"goto {labels[0]};") >= 5, labels
@@ -125,9 +146,16 @@ def test_one_name_per_part():
         text = path.read_text()
         assert not re.search(r"biglide_fmi2\.c,? the loader|the loader owns", text), path.name
     doc = (NATIVE.parents[1] / "docs" / "fmus.md").read_text()
-    for part, source in (("front", "biglide_fmi2.c"), ("front", "biglide_fmi3.c"),
-                         ("loader", "biglide_loader.c"), ("runtime", "biglide_pyrt.c")):
-        rows = [line for line in doc.splitlines()
-                if line.startswith("|") and source in line and f"**the {part}" in line.lower()]
+    for part, source in (
+        ("front", "biglide_fmi2.c"),
+        ("front", "biglide_fmi3.c"),
+        ("loader", "biglide_loader.c"),
+        ("runtime", "biglide_pyrt.c"),
+    ):
+        rows = [
+            line
+            for line in doc.splitlines()
+            if line.startswith("|") and source in line and f"**the {part}" in line.lower()
+        ]
         assert rows, f"docs/fmus.md names {source} '{part}' in the table of parts"
     assert "**the loader**: the FMI 2.0 functions" not in doc

@@ -160,8 +160,15 @@ for name in calls:
 print(json.dumps({"states": sorted(states), "permitted": out}))
 '''
 
-_ALL2 = {"instantiated", "initializationMode", "stepComplete", "stepFailed", "stepCanceled",
-         "terminated", "error"}
+_ALL2 = {
+    "instantiated",
+    "initializationMode",
+    "stepComplete",
+    "stepFailed",
+    "stepCanceled",
+    "terminated",
+    "error",
+}
 _GET2 = _ALL2 - {"instantiated"}
 _SET2 = {"instantiated", "initializationMode", "stepComplete"}
 _STATUS2 = {"stepComplete", "stepFailed", "terminated"}
@@ -175,9 +182,17 @@ TABLE2 = {
     "fmi2Reset": _ALL2,
     **{f"fmi2Get{t}": _GET2 for t in ("Real", "Integer", "Boolean", "String")},
     **{f"fmi2Set{t}": _SET2 for t in ("Real", "Integer", "Boolean", "String")},
-    **{f"fmi2{f}": _ALL2 for f in ("GetFMUstate", "SetFMUstate", "FreeFMUstate",
-                                   "SerializedFMUstateSize", "SerializeFMUstate",
-                                   "DeSerializeFMUstate")},
+    **{
+        f"fmi2{f}": _ALL2
+        for f in (
+            "GetFMUstate",
+            "SetFMUstate",
+            "FreeFMUstate",
+            "SerializedFMUstateSize",
+            "SerializeFMUstate",
+            "DeSerializeFMUstate",
+        )
+    },
     "fmi2DoStep": {"stepComplete"},
     "fmi2CancelStep": set(),  # only in stepInProgress, never entered: fmi2DoStep is synchronous
     **{f"fmi2Get{t}Status": _STATUS2 for t in ("", "Real", "Integer", "Boolean", "String")},
@@ -186,12 +201,33 @@ TABLE2 = {
     "fmi2GetDirectionalDerivative": _GET2,
 }
 
-_ALL3 = {"Instantiated", "Initialization Mode", "Event Mode", "Step Mode",
-         "Step Mode after a discarded step", "Terminated", "error"}
+_ALL3 = {
+    "Instantiated",
+    "Initialization Mode",
+    "Event Mode",
+    "Step Mode",
+    "Step Mode after a discarded step",
+    "Terminated",
+    "error",
+}
 _GET3 = _ALL3 - {"Instantiated"}
 _SET3 = {"Instantiated", "Initialization Mode", "Event Mode", "Step Mode"}
-_TYPES3 = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
-           "UInt64", "Boolean", "String", "Binary", "Clock")
+_TYPES3 = (
+    "Float32",
+    "Float64",
+    "Int8",
+    "UInt8",
+    "Int16",
+    "UInt16",
+    "Int32",
+    "UInt32",
+    "Int64",
+    "UInt64",
+    "Boolean",
+    "String",
+    "Binary",
+    "Clock",
+)
 #: FMI 3.0, sections 2.3.5 and 4.2 (co-simulation; docs/fmus.md, "FMI 3.0"); the functions this
 #: FMU does not support are refused as such in every state, not by the state machine
 TABLE3 = {
@@ -206,19 +242,39 @@ TABLE3 = {
     "fmi3DoStep": {"Step Mode"},
     **{f"fmi3Get{t}": _GET3 for t in _TYPES3},
     **{f"fmi3Set{t}": _SET3 for t in _TYPES3},
-    **{f"fmi3{f}": _ALL3 for f in ("GetFMUState", "SetFMUState", "FreeFMUState",
-                                   "SerializedFMUStateSize", "SerializeFMUState",
-                                   "DeserializeFMUState")},
-    **{f"fmi3{f}": _ALL3 for f in ("EnterConfigurationMode", "ExitConfigurationMode",
-                                   "EnterContinuousTimeMode", "EvaluateDiscreteStates",
-                                   "GetDirectionalDerivative", "GetAdjointDerivative")},
+    **{
+        f"fmi3{f}": _ALL3
+        for f in (
+            "GetFMUState",
+            "SetFMUState",
+            "FreeFMUState",
+            "SerializedFMUStateSize",
+            "SerializeFMUState",
+            "DeserializeFMUState",
+        )
+    },
+    **{
+        f"fmi3{f}": _ALL3
+        for f in (
+            "EnterConfigurationMode",
+            "ExitConfigurationMode",
+            "EnterContinuousTimeMode",
+            "EvaluateDiscreteStates",
+            "GetDirectionalDerivative",
+            "GetAdjointDerivative",
+        )
+    },
 }
 
 
 def _permitted(fmu: Path, version: int, table: dict) -> dict:
-    p = run_isolated([sys.executable, "-c", SCRIPT, str(fmu), str(version),
-                      json.dumps(sorted(table))], capture_output=True, text=True, timeout=600,
-                     cwd=ROOT)
+    p = run_isolated(
+        [sys.executable, "-c", SCRIPT, str(fmu), str(version), json.dumps(sorted(table))],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     return json.loads(p.stdout.splitlines()[-1])
 
@@ -232,7 +288,9 @@ def test_every_function_in_every_state(project_fmus, fmi3_fmus, version):  # noq
     r = _permitted(fmu, version, table)
     assert set(r["states"]) == every, r["states"]
     # function -> {state: permitted} where the front differs from the table
-    wrong = {f: w for f in table
-             if (w := {s: ok for s, ok in r["permitted"][f].items() if ok != (s in table[f])})}
+    wrong = {
+        f: w
+        for f in table
+        if (w := {s: ok for s, ok in r["permitted"][f].items() if ok != (s in table[f])})
+    }
     assert wrong == {}
-

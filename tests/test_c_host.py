@@ -31,8 +31,7 @@ STEPS = 100
 H = 1e-3
 
 #: plausible inputs for the project's FMUs (SI): the workspace centre, a moving plant
-INPUTS = {"Gamma1": 3.0, "Gamma2": -1.0, "q1": 0.072, "q2": 0.147, "q1_ref": 0.072,
-          "q2_ref": 0.147}
+INPUTS = {"Gamma1": 3.0, "Gamma2": -1.0, "q1": 0.072, "q2": 0.147, "q1_ref": 0.072, "q2_ref": 0.147}
 
 
 def libpython() -> Path:
@@ -75,11 +74,16 @@ def host(tmp_path_factory) -> Path:
     if cc is None:
         pytest.skip("no C compiler (cc/gcc) on this machine")
     if not libpython().exists() or not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        pytest.skip(f"this Python has no shared libpython ({libpython()}): pythonfmu FMUs need "
-                    f"one in a non-Python host")
+        pytest.skip(
+            f"this Python has no shared libpython ({libpython()}): pythonfmu FMUs need "
+            f"one in a non-Python host"
+        )
     exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    proc = subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
-                           str(SOURCE), "-ldl"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(SOURCE), "-ldl"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, f"compilation failed:\n{proc.stdout}\n{proc.stderr}"
     return exe
 
@@ -94,10 +98,14 @@ def _extract(fmu: Path) -> tuple[str, object]:
 
 
 def _plan(md):
-    sets = {v.valueReference: INPUTS[v.name] for v in md.modelVariables
-            if v.causality == "input" and v.type == "Real" and v.name in INPUTS}
-    gets = [v.valueReference for v in md.modelVariables
-            if v.causality == "output" and v.type == "Real"]
+    sets = {
+        v.valueReference: INPUTS[v.name]
+        for v in md.modelVariables
+        if v.causality == "input" and v.type == "Real" and v.name in INPUTS
+    }
+    gets = [
+        v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"
+    ]
     return sets, gets
 
 
@@ -105,16 +113,25 @@ def run_host(host: Path, directory: str, md, sets: dict, gets: list, env=None):
     args = [str(host), directory, md.coSimulation.modelIdentifier, md.guid, str(STEPS), repr(H)]
     args += [f"set:{vr}={value!r}" for vr, value in sets.items()]
     args += [f"get:{vr}" for vr in gets]
-    return subprocess.run(args, capture_output=True, text=True, timeout=120,
-                          env=host_environment(Path(directory)) if env is None else env)
+    return subprocess.run(
+        args,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=host_environment(Path(directory)) if env is None else env,
+    )
 
 
 def run_fmpy(directory: str, md, sets: dict, gets: list) -> dict[int, float]:
     """The same calls as the C host, from Python through fmpy."""
     from fmpy.fmi2 import FMU2Slave
 
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=directory,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="host")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=directory,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="host",
+    )
     fmu.instantiate(loggingOn=True)
     try:
         if sets:
@@ -162,11 +179,13 @@ def test_each_fmu_runs_100_steps_in_the_c_host(host, project_fmus, build, reques
         # what the interpreter's start-up imports (site, .pth files) is not the FMU's
         first = next((k for k, line in enumerate(lines) if directory in line), None)
         assert first is not None, f"{name}: no import from {directory} in the verbose log"
-        from_site = [line for line in lines[first:]
-                     if line.startswith("# code object from") and site in line]
+        from_site = [
+            line for line in lines[first:] if line.startswith("# code object from") and site in line
+        ]
         assert not from_site, f"{name} imports from {site}: {from_site[:5]}"
-        assert proc.returncode == 0, (f"{name}: host exited with {proc.returncode}\n"
-                                      f"{proc.stdout}\n{proc.stderr}")
+        assert proc.returncode == 0, (
+            f"{name}: host exited with {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+        )
         assert proc.stdout.splitlines()[0] == "version 2.0"
         assert proc.stdout.splitlines()[-1] == f"done {STEPS}", proc.stdout
         values, logs = _parse(proc.stdout)
@@ -216,14 +235,35 @@ def loop_host(tmp_path_factory) -> Path:
     if cc is None:
         pytest.skip("no C compiler (cc/gcc) on this machine")
     exe = tmp_path_factory.mktemp("c_loop") / "fmi2_loop"
-    proc = subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
-                           str(LOOP_SOURCE), "-ldl"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            cc,
+            "-std=c99",
+            "-O1",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-o",
+            str(exe),
+            str(LOOP_SOURCE),
+            "-ldl",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, f"compilation failed:\n{proc.stdout}\n{proc.stderr}"
     return exe
 
 
-RECORDED = ("plant.x", "plant.y", "plant.Gamma1_applied", "controller.Gamma1", "controller.Gamma2",
-            "controller.lambda1_hat", "trajectory.x_ref")
+RECORDED = (
+    "plant.x",
+    "plant.y",
+    "plant.Gamma1_applied",
+    "controller.Gamma1",
+    "controller.Gamma2",
+    "controller.lambda1_hat",
+    "trajectory.x_ref",
+)
 
 
 def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, tmp_path):  # noqa: F811
@@ -240,8 +280,11 @@ def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, t
     sim = scenario["simulation"]
     order = sim["order"]
     steps = round((sim["stop_time"] - sim["start_time"]) / sim["base_step"])
-    model = {"plant": "BiglidePlant", "controller": "BiglidePdcController",
-             "trajectory": "BiglideTrajectory"}
+    model = {
+        "plant": "BiglidePlant",
+        "controller": "BiglidePdcController",
+        "trajectory": "BiglideTrajectory",
+    }
     mds, args = {}, [str(loop_host), str(steps), repr(sim["base_step"])]
     for inst in order:
         fmu = project_fmus[model[inst]]
@@ -255,13 +298,18 @@ def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, t
         args.append(f"conn:{order.index(si)}:{vr[si][sv]}:{order.index(ti)}:{vr[ti][tv]}")
     types = {i: {v.name: v.type for v in md.modelVariables} for i, md in mds.items()}
     for inst, values in ((i, scenario["fmus"][i].get("parameters", {})) for i in order):
-        args += [f"set:{order.index(inst)}:{vr[inst][k]}={float(v)!r}" if types[inst][k] == "Real"
-                 else f"seti:{order.index(inst)}:{vr[inst][k]}={int(v)}" for k, v in values.items()]
+        args += [
+            f"set:{order.index(inst)}:{vr[inst][k]}={float(v)!r}"
+            if types[inst][k] == "Real"
+            else f"seti:{order.index(inst)}:{vr[inst][k]}={int(v)}"
+            for k, v in values.items()
+        ]
     for name in RECORDED:
         inst, var = name.split(".")
         args.append(f"rec:{order.index(inst)}:{vr[inst][var]}")
-    proc = subprocess.run(args, capture_output=True, text=True, timeout=600,
-                          env=minimal_environment())
+    proc = subprocess.run(
+        args, capture_output=True, text=True, timeout=600, env=minimal_environment()
+    )
     assert proc.returncode == 0, (proc.stdout[-3000:], proc.stderr[-3000:])
     lines = proc.stdout.splitlines()
     assert lines[-1] == f"done {steps}"
@@ -272,10 +320,16 @@ def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, t
     # the same system through our master
     fmu_dir = Path(project_fmus["BiglidePlant"]).parent.as_posix()
     system = tmp_path / "paper.toml"
-    system.write_text((ROOT / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir))
+    system.write_text(
+        (ROOT / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir)
+    )
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(system), "--no-plots",
-                        "--output-dir", str(out)], capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-m", "cosim", "run", str(system), "--no-plots", "--output-dir", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     from cosim.observer.results import read_csv
 
@@ -283,4 +337,7 @@ def test_the_paper_loop_runs_to_the_end_in_a_c_master(loop_host, project_fmus, t
     assert len(ours["time"]) == steps + 1
     for k, name in enumerate(RECORDED):
         theirs = [r[k] for r in rows]
-        assert list(ours[name]) == theirs, (name, max(abs(a - b) for a, b in zip(ours[name], theirs)))
+        assert list(ours[name]) == theirs, (
+            name,
+            max(abs(a - b) for a, b in zip(ours[name], theirs)),
+        )

@@ -53,8 +53,17 @@ def test_help():
         assert command in p.stdout
     p = cosim("run", "--help")
     assert p.returncode == 0
-    for option in ("--eps", "--payload", "--controller", "--master", "--set", "--duration",
-                   "--output-dir", "--no-plots", "--begin-time"):
+    for option in (
+        "--eps",
+        "--payload",
+        "--controller",
+        "--master",
+        "--set",
+        "--duration",
+        "--output-dir",
+        "--no-plots",
+        "--begin-time",
+    ):
         assert option in p.stdout
 
 
@@ -82,8 +91,18 @@ def test_determinism_identical_bytes(write_scenario, tmp_path):
 
 def test_overrides_from_the_command_line(write_scenario, tmp_path):
     out = tmp_path / "o"
-    p = cosim("run", write_scenario(SCENARIO), "--output-dir", out, "-d", "0.004",
-              "--master", "jacobi", "--set", "lag.x0=5")
+    p = cosim(
+        "run",
+        write_scenario(SCENARIO),
+        "--output-dir",
+        out,
+        "-d",
+        "0.004",
+        "--master",
+        "jacobi",
+        "--set",
+        "lag.x0=5",
+    )
     assert p.returncode == 0, p.stderr
     data = read_csv(out / "results.csv")
     assert data["time"][-1] == pytest.approx(0.004)
@@ -105,28 +124,54 @@ def bad(write_scenario, tmp_path, text, *fragments, extra=()):
 
 
 def test_bad_unknown_key(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO.replace("base_step", "base_stp"),
-        "unknown key 'base_stp'", "did you mean 'base_step'?")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace("base_step", "base_stp"),
+        "unknown key 'base_stp'",
+        "did you mean 'base_step'?",
+    )
 
 
 def test_bad_wrong_type(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO.replace("step = 0.002", 'step = "2ms"'),
-        "fmus.lag.step", "'2ms' is a string")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace("step = 0.002", 'step = "2ms"'),
+        "fmus.lag.step",
+        "'2ms' is a string",
+    )
 
 
 def test_bad_non_positive_step(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO.replace("step = 0.002", "step = 0"),
-        "fmus.lag.step", "must be a positive number")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace("step = 0.002", "step = 0"),
+        "fmus.lag.step",
+        "must be a positive number",
+    )
 
 
 def test_bad_step_not_multiple(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO.replace("step = 0.002", "step = 0.0017"),
-        "fmus.lag.step", "not an integer multiple of base_step")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace("step = 0.002", "step = 0.0017"),
+        "fmus.lag.step",
+        "not an integer multiple of base_step",
+    )
 
 
 def test_bad_unknown_variable(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO.replace('"lag.x",', '"lag.xx",'),
-        "record.variables[1]", "has no variable 'xx'", "did you mean 'x'?")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace('"lag.x",', '"lag.xx",'),
+        "record.variables[1]",
+        "has no variable 'xx'",
+        "did you mean 'x'?",
+    )
 
 
 def test_bad_unconnected_input(write_scenario, tmp_path):
@@ -135,14 +180,25 @@ def test_bad_unconnected_input(write_scenario, tmp_path):
 
 
 def test_bad_missing_fmu(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO.replace("{CosimTestLag}", "Missing.fmu"),
-        "fmus.lag.path", "FMU file not found", "Missing.fmu")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace("{CosimTestLag}", "Missing.fmu"),
+        "fmus.lag.path",
+        "FMU file not found",
+        "Missing.fmu",
+    )
 
 
 def test_bad_corrupt_fmu(write_scenario, tmp_path):
     (tmp_path / "Broken.fmu").write_bytes(b"PK\x03\x04 truncated")
-    bad(write_scenario, tmp_path, SCENARIO.replace("{CosimTestLag}", "Broken.fmu"),
-        "fmus.lag.path", "corrupt or not an FMU")
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO.replace("{CosimTestLag}", "Broken.fmu"),
+        "fmus.lag.path",
+        "corrupt or not an FMU",
+    )
 
 
 def test_bad_unwritable_output_dir(write_scenario, tmp_path):
@@ -154,13 +210,24 @@ def test_bad_unwritable_output_dir(write_scenario, tmp_path):
 
 
 def test_bad_set_override(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO, "has no variable 'aa'", "did you mean 'a'?",
-        extra=("--set", "lag.aa=1"))
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO,
+        "has no variable 'aa'",
+        "did you mean 'a'?",
+        extra=("--set", "lag.aa=1"),
+    )
 
 
 def test_bad_undefined_preset(write_scenario, tmp_path):
-    bad(write_scenario, tmp_path, SCENARIO, "does not define [options.payload]",
-        extra=("--payload", "1.0"))
+    bad(
+        write_scenario,
+        tmp_path,
+        SCENARIO,
+        "does not define [options.payload]",
+        extra=("--payload", "1.0"),
+    )
 
 
 def test_bad_missing_scenario(tmp_path):
@@ -203,7 +270,9 @@ def test_fatal_fmu_is_not_called_again(write_scenario, tmp_path):
 # presets, hooks, building, inspect, check
 
 
-PRESETS = SCENARIO + """
+PRESETS = (
+    SCENARIO
+    + """
 [options.eps]
 step = ["lag"]
 [options.payload]
@@ -211,6 +280,7 @@ set = ["lag.b"]
 [options.controller]
 variants = { slow = { fmus = { clock = { step = 0.005 } } }, file = "alt.toml" }
 """
+)
 
 
 def test_presets(write_scenario, tmp_path):
@@ -224,8 +294,7 @@ def test_presets(write_scenario, tmp_path):
     assert steps == {"clock": 0.001, "lag": 0.005}
     assert info["delays"][0]["min_s"] == pytest.approx(0.004)  # clock first, lag slower
     p = cosim("check", path, "--controller", "slow", "--json")
-    assert {e["instance"]: e["step"] for e in json.loads(p.stdout)["instances"]}["clock"] == \
-        0.005
+    assert {e["instance"]: e["step"] for e in json.loads(p.stdout)["instances"]}["clock"] == 0.005
     p = cosim("run", path, "--controller", "file", "--output-dir", out)
     assert p.returncode == 0, p.stderr
     assert read_csv(out / "results.csv")["time"][-1] == pytest.approx(0.003)
@@ -251,8 +320,9 @@ def broken(result, output_dir):
 
 def test_postprocess_hooks(write_scenario, tmp_path):
     (tmp_path / "post.py").write_text(HOOKS)
-    path = write_scenario(SCENARIO + '[postprocess]\nhooks = ["post.py:metrics"]\n'
-                                     'plots = ["post.py:plot"]\n')
+    path = write_scenario(
+        SCENARIO + '[postprocess]\nhooks = ["post.py:metrics"]\nplots = ["post.py:plot"]\n'
+    )
     out = tmp_path / "o"
     assert cosim("run", path, "--output-dir", out).returncode == 0
     metrics = json.loads((out / "metrics.json").read_text())
@@ -280,9 +350,12 @@ def test_build_hook_builds_missing_fmus(write_scenario, tmp_path, test_fmus):
         f"SRC = {str(test_fmus['CosimTestLag'])!r}\n"
         "def build(output_dir):\n"
         "    Path(output_dir).mkdir(parents=True, exist_ok=True)\n"
-        "    return [shutil.copy(SRC, Path(output_dir) / 'Lag.fmu')]\n")
-    text = SCENARIO.replace("{CosimTestLag}", "built/Lag.fmu") + \
-        '[build]\nhook = "builder.py:build"\noutput_dir = "built"\n'
+        "    return [shutil.copy(SRC, Path(output_dir) / 'Lag.fmu')]\n"
+    )
+    text = (
+        SCENARIO.replace("{CosimTestLag}", "built/Lag.fmu")
+        + '[build]\nhook = "builder.py:build"\noutput_dir = "built"\n'
+    )
     path = write_scenario(text)
     p = cosim("run", path, "--output-dir", tmp_path / "o", "--no-build")
     assert p.returncode == 2 and "FMU file not found" in p.stderr
@@ -294,8 +367,14 @@ def test_build_hook_builds_missing_fmus(write_scenario, tmp_path, test_fmus):
 def test_inspect(test_fmus):
     p = cosim("inspect", test_fmus["CosimTestLag"])
     assert p.returncode == 0, p.stderr
-    for fragment in ("Variables", "causality", "parameter", "canHandleVariableCommunication"
-                     "StepSize", "x <- all inputs", "exp(-a h)"):
+    for fragment in (
+        "Variables",
+        "causality",
+        "parameter",
+        "canHandleVariableCommunicationStepSize",
+        "x <- all inputs",
+        "exp(-a h)",
+    ):
         assert fragment in p.stdout
     info = json.loads(cosim("inspect", test_fmus["CosimTestProbe"], "--json").stdout)
     names = {v["name"]: v for v in info["variables"]}
@@ -317,7 +396,8 @@ def test_unavailable_plugin_command(monkeypatch, capsys):
 
 def test_plugin_command_receives_its_arguments(monkeypatch, tmp_path):
     (tmp_path / "plug_mod_xyz.py").write_text(
-        "seen = []\ndef main(argv):\n    seen.append(argv)\n    return 3\n")
+        "seen = []\ndef main(argv):\n    seen.append(argv)\n    return 3\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setitem(cli.PLUGIN_COMMANDS, "zz-plug", ("plug_mod_xyz:main", "test"))
     assert cli.main(["zz-plug", "A", "--output-dir", "D"]) == 3

@@ -11,7 +11,7 @@ import pytest
 
 from tests.test_cli import FAULTY, SCENARIO, cosim
 
-HOOKS = '''
+HOOKS = """
 def raises(time, values):
     raise KeyError("lag.nothing")
 
@@ -19,7 +19,7 @@ def never(time, values):
     return None
 
 never.box = {"lag.x": (-1e9, 1e9), "lag.missing": (0.0, 1.0)}
-'''
+"""
 
 
 def refused(p, out, *fragments):
@@ -31,14 +31,18 @@ def refused(p, out, *fragments):
 
 
 @pytest.mark.parametrize("command", ["run", "check"])
-@pytest.mark.parametrize("option, value, fragment", [
-    ("--duration", "inf", "--duration inf: must be a finite"),
-    ("--duration", "nan", "--duration nan"),
-    ("--begin-time", "inf", "--begin-time inf: must be a finite"),
-    ("--begin-time", "1e20", "--begin-time 1e+20: the run's length"),
-])
-def test_non_finite_times_are_refused_by_option(write_scenario, tmp_path, command, option,
-                                                value, fragment):
+@pytest.mark.parametrize(
+    "option, value, fragment",
+    [
+        ("--duration", "inf", "--duration inf: must be a finite"),
+        ("--duration", "nan", "--duration nan"),
+        ("--begin-time", "inf", "--begin-time inf: must be a finite"),
+        ("--begin-time", "1e20", "--begin-time 1e+20: the run's length"),
+    ],
+)
+def test_non_finite_times_are_refused_by_option(
+    write_scenario, tmp_path, command, option, value, fragment
+):
     out = tmp_path / "out"
     extra = ["--output-dir", out] if command == "run" else []
     refused(cosim(command, write_scenario(SCENARIO), option, value, *extra), out, fragment)
@@ -50,13 +54,17 @@ def test_an_empty_output_dir_is_refused(write_scenario, tmp_path):
     assert not (tmp_path / "results.csv").exists()
 
 
-@pytest.mark.parametrize("extra, fragment", [
-    (["--real-time", "0"], "real time factor 0.0"),
-    (["--real-time", "nan"], "real time factor nan: must be positive and finite"),
-    (["--real-time", "1", "--step-control", "adaptive"], "step_control = \"adaptive\""),
-])
-def test_run_options_refused_by_the_run_leave_no_directory(write_scenario, tmp_path, extra,
-                                                           fragment):
+@pytest.mark.parametrize(
+    "extra, fragment",
+    [
+        (["--real-time", "0"], "real time factor 0.0"),
+        (["--real-time", "nan"], "real time factor nan: must be positive and finite"),
+        (["--real-time", "1", "--step-control", "adaptive"], 'step_control = "adaptive"'),
+    ],
+)
+def test_run_options_refused_by_the_run_leave_no_directory(
+    write_scenario, tmp_path, extra, fragment
+):
     out = tmp_path / "out"
     refused(cosim("run", write_scenario(SCENARIO), "--output-dir", out, *extra), out, fragment)
 
@@ -73,12 +81,17 @@ def test_a_stop_condition_on_variables_not_recorded_is_refused(write_scenario, t
     text = SCENARIO.replace("algorithm =", 'stop_condition = "hooks.py:never"\nalgorithm =')
     out = tmp_path / "out"
     for command, extra in (("run", ["--output-dir", out]), ("check", [])):
-        refused(cosim(command, write_scenario(text), *extra), out,
-                "stop_condition = 'hooks.py:never' tests lag.missing", "[record]")
+        refused(
+            cosim(command, write_scenario(text), *extra),
+            out,
+            "stop_condition = 'hooks.py:never' tests lag.missing",
+            "[record]",
+        )
 
 
-def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(write_scenario,
-                                                                             tmp_path):
+def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(
+    write_scenario, tmp_path
+):
     (tmp_path / "hooks.py").write_text(HOOKS)
     text = SCENARIO.replace("algorithm =", 'stop_condition = "hooks.py:raises"\nalgorithm =')
     out = tmp_path / "out"
@@ -102,9 +115,21 @@ def test_a_bad_memory_bound_in_the_environment_is_refused(write_scenario, tmp_pa
     import sys
 
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(write_scenario(SCENARIO)),
-                        "--output-dir", str(out)], capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "COSIM_MAX_RESULT_BYTES": "abc"})
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(write_scenario(SCENARIO)),
+            "--output-dir",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "COSIM_MAX_RESULT_BYTES": "abc"},
+    )
     refused(p, out, "COSIM_MAX_RESULT_BYTES='abc'")
 
 
@@ -119,12 +144,16 @@ def test_sweep_refuses_an_empty_output_dir(write_scenario, tmp_path, capsys):
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs.jsonl").exists()
 
 
-@pytest.mark.parametrize("setting, culprit, fragment", [
-    ("trajectory.period=0.0", "trajectory", "period=0.0"),
-    ("plant.m1=0.9", "plant", "m1=0.9"),  # (inf is refused before any FMU is loaded)
-])
+@pytest.mark.parametrize(
+    "setting, culprit, fragment",
+    [
+        ("trajectory.period=0.0", "trajectory", "period=0.0"),
+        ("plant.m1=0.9", "plant", "m1=0.9"),  # (inf is refused before any FMU is loaded)
+    ],
+)
 def test_an_initialization_failure_names_the_instance_whose_parameters_are_bad(
-        tmp_path, setting, culprit, fragment):
+    tmp_path, setting, culprit, fragment
+):
     """The controller's getters fail on the NaN those outputs read as; the message used to
     name the controller's input (q1_ref=nan), not the parameter."""
     from pathlib import Path
@@ -139,39 +168,60 @@ def test_contradicting_set_options_are_refused(write_scenario, tmp_path):
     from pathlib import Path
 
     out = tmp_path / "out"
-    p = cosim("run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=2",
-              "--output-dir", out)
+    p = cosim(
+        "run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=2", "--output-dir", out
+    )
     refused(p, out, "--set lag.a=1 and --set lag.a=2: contradicting values")
     paper = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
     p = cosim("run", paper, "--payload", "0.5", "--set", "plant.delta_m=1", "--output-dir", out)
     refused(p, out, "--payload 0.5 and --set plant.delta_m=1: both set plant.delta_m")
-    p = cosim("run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=1",
-              "--output-dir", out)
+    p = cosim(
+        "run", write_scenario(SCENARIO), "--set", "lag.a=1", "--set", "lag.a=1", "--output-dir", out
+    )
     assert p.returncode == 0, p.stderr  # the same value twice says the same thing
 
 
-@pytest.mark.parametrize("env, args, fragment", [
-    ({"COSIM_LOOP": "bogus"}, ["run", "SCENARIO"], "COSIM_LOOP='bogus': allowed are 'c'"),
-    ({"BIGLIDE_FMU_BINARY": "bogus"}, ["build"], "BIGLIDE_FMU_BINARY='bogus': allowed"),
-    ({"BIGLIDE_FMU_BINARY": "pythonfmu"}, ["build"], "BIGLIDE_FMU_BINARY='pythonfmu': allowed are 'native', 'auto'"),
-    ({}, ["build", "--output-dir", "AFILE"], "is not writable: it is a file"),
-])
-def test_bad_environment_and_build_targets_are_bad_input(write_scenario, tmp_path, env, args,
-                                                         fragment):
+@pytest.mark.parametrize(
+    "env, args, fragment",
+    [
+        ({"COSIM_LOOP": "bogus"}, ["run", "SCENARIO"], "COSIM_LOOP='bogus': allowed are 'c'"),
+        ({"BIGLIDE_FMU_BINARY": "bogus"}, ["build"], "BIGLIDE_FMU_BINARY='bogus': allowed"),
+        (
+            {"BIGLIDE_FMU_BINARY": "pythonfmu"},
+            ["build"],
+            "BIGLIDE_FMU_BINARY='pythonfmu': allowed are 'native', 'auto'",
+        ),
+        ({}, ["build", "--output-dir", "AFILE"], "is not writable: it is a file"),
+    ],
+)
+def test_bad_environment_and_build_targets_are_bad_input(
+    write_scenario, tmp_path, env, args, fragment
+):
     import os
     import subprocess
     import sys
 
     (tmp_path / "afile").write_text("")
-    args = [str(write_scenario(SCENARIO)) if a == "SCENARIO" else
-            str(tmp_path / "afile") if a == "AFILE" else a for a in args]
+    args = [
+        str(write_scenario(SCENARIO))
+        if a == "SCENARIO"
+        else str(tmp_path / "afile")
+        if a == "AFILE"
+        else a
+        for a in args
+    ]
     out = tmp_path / "out"
     if args[0] == "run":
         args += ["--output-dir", str(out)]
     elif "--output-dir" not in args:
         args += ["--output-dir", str(out)]
-    p = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
-                       text=True, timeout=120, env={**os.environ, **env})
+    p = subprocess.run(
+        [sys.executable, "-m", "cosim", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, **env},
+    )
     refused(p, out, fragment)
 
 
@@ -196,22 +246,31 @@ def test_export_ssp_file_mode_name_and_replacement(write_scenario, tmp_path):
 
 
 def test_a_variable_recorded_twice_is_refused(write_scenario, tmp_path):
-    text = SCENARIO.replace('variables = ["clock.t", "lag.x", "lag.u"]',
-                            'variables = ["clock.t", "lag.x", "lag.u", "lag.x"]')
+    text = SCENARIO.replace(
+        'variables = ["clock.t", "lag.x", "lag.u"]',
+        'variables = ["clock.t", "lag.x", "lag.u", "lag.x"]',
+    )
     out = tmp_path / "out"
-    refused(cosim("run", write_scenario(text), "--output-dir", out), out,
-            "record.variables", "'lag.x' listed twice")
+    refused(
+        cosim("run", write_scenario(text), "--output-dir", out),
+        out,
+        "record.variables",
+        "'lag.x' listed twice",
+    )
 
 
 def test_a_missing_variant_file_is_named_where_it_is_declared(write_scenario, tmp_path):
     text = SCENARIO + '\n[options.model]\nvariants = { other = "nope.toml" }\n'
     out = tmp_path / "out"
-    refused(cosim("run", write_scenario(text), "-o", "model=other", "--output-dir", out), out,
-            "options.model.variants.other = 'nope.toml'", "not found")
+    refused(
+        cosim("run", write_scenario(text), "-o", "model=other", "--output-dir", out),
+        out,
+        "options.model.variants.other = 'nope.toml'",
+        "not found",
+    )
 
 
-def test_a_run_into_an_earlier_runs_directory_leaves_none_of_its_files(write_scenario,
-                                                                       tmp_path):
+def test_a_run_into_an_earlier_runs_directory_leaves_none_of_its_files(write_scenario, tmp_path):
     """An earlier run's results.parquet beside this run's results.csv would pass for this
     run's; files that are not a run's stay."""
     scenario = write_scenario(SCENARIO)

@@ -27,8 +27,10 @@ from cosim.build.fmubuild import read_build_info
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.skipif(fmucompile.cython_version() is None or fmucompile.toolchain() is None,
-                                reason="no Cython or no C compiler: the FMUs ship pure Python")
+pytestmark = pytest.mark.skipif(
+    fmucompile.cython_version() is None or fmucompile.toolchain() is None,
+    reason="no Cython or no C compiler: the FMUs ship pure Python",
+)
 
 _RUN = r"""
 import json, sys
@@ -57,11 +59,17 @@ print(json.dumps({{"status": r.status, "rows": len(r.time), "names": list(r.name
 
 
 def _run(fmu_dir: Path, out: Path, options, duration: float, hide_cython: bool = False) -> dict:
-    code = _RUN.format(scenario=str(ROOT / "scenarios" / "paper.toml"), options=list(options),
-                       duration=duration, fmu_dir=str(fmu_dir), out=str(out),
-                       hide_cython=hide_cython)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=ROOT, timeout=600)
+    code = _RUN.format(
+        scenario=str(ROOT / "scenarios" / "paper.toml"),
+        options=list(options),
+        duration=duration,
+        fmu_dir=str(fmu_dir),
+        out=str(out),
+        hide_cython=hide_cython,
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -91,15 +99,21 @@ def test_fmus_carry_compiled_modules_beside_their_source(project_fmus):
 def test_compile_off_ships_the_source_only(pure_fmus):
     for path in sorted(pure_fmus.glob("*.fmu")):
         assert read_build_info(path)["compiled"] == {"status": "off"}
-        assert not [n for n in zipfile.ZipFile(path).namelist() if n.endswith(fmucompile.extension_suffix())]
+        assert not [
+            n for n in zipfile.ZipFile(path).namelist() if n.endswith(fmucompile.extension_suffix())
+        ]
 
 
-@pytest.mark.parametrize("options", [
-    [("controller", "pdc")],
-    [("controller", "ctc")],
-    [("controller", "pdc"), ("payload", 1.632), ("eps", 1e-3)],
-    [("controller", "ctc"), ("payload", 0.816)],
-], ids=["pdc", "ctc", "pdc-payload-1ms", "ctc-payload"])
+@pytest.mark.parametrize(
+    "options",
+    [
+        [("controller", "pdc")],
+        [("controller", "ctc")],
+        [("controller", "pdc"), ("payload", 1.632), ("eps", 1e-3)],
+        [("controller", "ctc"), ("payload", 0.816)],
+    ],
+    ids=["pdc", "ctc", "pdc-payload-1ms", "ctc-payload"],
+)
 def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, tmp_path, options):
     compiled_dir = next(iter(project_fmus.values())).parent
     a = _run(compiled_dir, tmp_path / "compiled.npy", options, 0.5)
@@ -117,18 +131,25 @@ def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, t
     assert x.shape == y.shape
     # bit for bit, every recorded variable at every row (NaN-free: the runs are ok or diverged
     # by the stop condition, not by a NaN)
-    assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), \
+    assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), (
         f"first difference at row {np.argwhere(x != y)[0].tolist()}: {a['names']}"
+    )
 
 
 def test_without_cython_auto_ships_the_source_with_a_warning_and_on_refuses(tmp_path, monkeypatch):
     from cosim.build.fmubuild import BuildError
 
     monkeypatch.setattr(fmucompile, "cython_version", lambda: None)
-    with pytest.warns(RuntimeWarning, match="ships its model as pure Python.*Cython is not installed"):
-        path, = fmus.build_all(tmp_path / "auto", names=["BiglidePlant"], compile="auto")
-    assert read_build_info(path)["compiled"]["status"].startswith("not compiled: Cython is not installed")
-    assert not [n for n in zipfile.ZipFile(path).namelist() if n.endswith(fmucompile.extension_suffix())]
+    with pytest.warns(
+        RuntimeWarning, match="ships its model as pure Python.*Cython is not installed"
+    ):
+        (path,) = fmus.build_all(tmp_path / "auto", names=["BiglidePlant"], compile="auto")
+    assert read_build_info(path)["compiled"]["status"].startswith(
+        "not compiled: Cython is not installed"
+    )
+    assert not [
+        n for n in zipfile.ZipFile(path).namelist() if n.endswith(fmucompile.extension_suffix())
+    ]
     with pytest.raises(BuildError, match="compile='on'.*Cython is not installed"):
         fmus.build_all(tmp_path / "on", names=["BiglidePlant"], compile="on")
 
@@ -169,15 +190,24 @@ def test_compiled_modules_call_each_other_as_c_and_keep_python_errors(project_fm
     with zipfile.ZipFile(path) as zf:
         zf.extractall(tmp_path)
     package = read_build_info(path)["module_names"]["biglide"]
-    proc = subprocess.run([sys.executable, "-c", _CAPI, str(tmp_path / "resources"), package],
-                          capture_output=True, text=True, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-c", _CAPI, str(tmp_path / "resources"), package],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout)
     assert out["dynamics"].endswith(fmucompile.extension_suffix())
-    assert {"_geometry", "joint_accelerations", "inverse_dynamics", "internal_forces"} <= set(out["capi"])
+    assert {"_geometry", "joint_accelerations", "inverse_dynamics", "internal_forces"} <= set(
+        out["capi"]
+    )
     from biglide.dynamics import joint_accelerations, nominal_body
     from biglide.parameters import NOMINAL
-    assert out["qdd"] == list(joint_accelerations(nominal_body(NOMINAL), -0.03, 0.03, 0.0, 0.0, 1.0, -1.0))
+
+    assert out["qdd"] == list(
+        joint_accelerations(nominal_body(NOMINAL), -0.03, 0.03, 0.0, 0.0, 1.0, -1.0)
+    )
     assert out["error"] is not None and "q2 - q1 must lie in (0, 2a)" in out["error"]
 
 
@@ -221,8 +251,12 @@ def test_the_vector_api_compiled_is_the_pure_one(project_fmus, tmp_path):
     with zipfile.ZipFile(path) as zf:
         zf.extractall(tmp_path)
     package = read_build_info(path)["module_names"]["biglide"]
-    proc = subprocess.run([sys.executable, "-c", _VECTORS, str(tmp_path / "resources"), package],
-                          capture_output=True, text=True, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-c", _VECTORS, str(tmp_path / "resources"), package],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout)
     for module in ("plant", "dynamics", "control"):
@@ -233,11 +267,20 @@ def test_the_vector_api_compiled_is_the_pure_one(project_fmus, tmp_path):
     from biglide.parameters import NOMINAL
     from biglide.pdc_design import embedded_gains
     from biglide.plant import AugmentedPlant
+
     plant = AugmentedPlant(NOMINAL, *workspace_centre(NOMINAL.a))
     plant.step(1e-3, 1.0, -1.0)
     body = linkage_body(NOMINAL)
     ddq, lam = forward_dynamics(body, plant.q, plant.dq, [1.0, -1.0])
-    cmd = PdcController(embedded_gains()).command(plant.q, plant.dq, plant.q, [0, 0], [0, 0], plant.Gamma_applied)
-    assert out == {"X": plant.X.tolist(), "lambda_": plant.lambda_.tolist(),
-                   "M_J": mass_matrix(body, plant.q).tolist(), "ddq": ddq.tolist(), "lam": lam.tolist(),
-                   "Gamma": cmd.Gamma.tolist(), "h": cmd.h.tolist()}
+    cmd = PdcController(embedded_gains()).command(
+        plant.q, plant.dq, plant.q, [0, 0], [0, 0], plant.Gamma_applied
+    )
+    assert out == {
+        "X": plant.X.tolist(),
+        "lambda_": plant.lambda_.tolist(),
+        "M_J": mass_matrix(body, plant.q).tolist(),
+        "ddq": ddq.tolist(),
+        "lam": lam.tolist(),
+        "Gamma": cmd.Gamma.tolist(),
+        "h": cmd.h.tolist(),
+    }

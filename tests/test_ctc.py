@@ -28,14 +28,20 @@ def test_output_is_computed_torque():
     args = (0.071, 0.148, 0.05, -0.02, 0.072, 0.147, 0.01, 0.0, 0.3, -0.2)
     out = c.compute(*args)
     Kp, Kd, Ki = ctc_gains(50.0)
-    v = [args[8 + i] + Kd * (args[6 + i] - args[2 + i]) + Kp * (args[4 + i] - args[i]) for i in range(2)]
-    assert (out.Gamma1, out.Gamma2) == pytest.approx(inverse_dynamics(nominal_body(P), *args[:4], *v))
+    v = [
+        args[8 + i] + Kd * (args[6 + i] - args[2 + i]) + Kp * (args[4 + i] - args[i])
+        for i in range(2)
+    ]
+    assert (out.Gamma1, out.Gamma2) == pytest.approx(
+        inverse_dynamics(nominal_body(P), *args[:4], *v)
+    )
 
 
 def test_error_dynamics_on_the_nominal_model_are_the_triple_pole():
     """On the nominal rigid model the error obeys e''' + 3w e'' + 3w^2 e' + w^3 e = 0 exactly
     (up to the Euler integration of the integrator and the sampling)."""
     from scipy.linalg import expm
+
     w = 50.0
     c = CtcController(w, Gamma_max=1e9)
     body = nominal_body(P)
@@ -47,10 +53,14 @@ def test_error_dynamics_on_the_nominal_model_are_the_triple_pole():
     A = np.array([[0, 1, 0], [0, 0, 1], [-Ki, -Kp, -Kd]])  # state (z, e, e')
     for k in range(1, 20001):
         out = c.compute(q[0], q[1], dq[0], dq[1], qr[0], qr[1], 0, 0, 0, 0)
+
         # integrate the rigid nominal model over h (RK2 with the force held)
         def f(qq, vv, out=out):  # the force of this step, bound now
-            a1, a2, _, _ = joint_accelerations(body, qq[0], qq[1], vv[0], vv[1], out.Gamma1, out.Gamma2)
+            a1, a2, _, _ = joint_accelerations(
+                body, qq[0], qq[1], vv[0], vv[1], out.Gamma1, out.Gamma2
+            )
             return vv, [a1, a2]
+
         v1, a1 = f(q, dq)
         qm = [q[i] + 0.5 * h * v1[i] for i in range(2)]
         vm = [dq[i] + 0.5 * h * a1[i] for i in range(2)]

@@ -15,8 +15,10 @@ from biglide import pdc_design
 def no_design(monkeypatch):
     """Any design (or regeneration of the embedded file) fails the test: the command must
     refuse before it."""
+
     def boom(*a, **k):
         raise AssertionError("designed before the input was checked")
+
     monkeypatch.setattr(pdc_design, "design_pdc", boom)
     monkeypatch.setattr(pdc_design, "build_embedded_gains", boom)
 
@@ -63,8 +65,9 @@ def test_embedded_with_output_is_refused(tmp_path, capsys, no_design):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("extra", [["--omega", "40"], ["--objective", "matched"],
-                                   ["--u-max", "30"]])
+@pytest.mark.parametrize(
+    "extra", [["--omega", "40"], ["--objective", "matched"], ["--u-max", "30"]]
+)
 def test_embedded_with_design_options_is_refused(capsys, no_design, extra):
     code, err = run(capsys, "pdc", "--embedded", *extra)
     assert code == 2 and "--embedded" in err and extra[0] in err
@@ -76,8 +79,9 @@ def test_fresh_without_embedded_is_refused(tmp_path, capsys, no_design):
 
 
 def test_duplicate_omega_is_refused(tmp_path, capsys, no_design):
-    code, err = run(capsys, "pdc", "--omega", "50", "--omega", "50.0",
-                    "--output", tmp_path / "x.json")
+    code, err = run(
+        capsys, "pdc", "--omega", "50", "--omega", "50.0", "--output", tmp_path / "x.json"
+    )
     assert code == 2, err
     assert "--omega" in err and "50" in err and "twice" in err
     assert list(tmp_path.iterdir()) == []
@@ -85,8 +89,9 @@ def test_duplicate_omega_is_refused(tmp_path, capsys, no_design):
 
 @pytest.mark.parametrize("bad", ["-3", "nan", "inf", "0"])
 def test_every_omega_checked_before_the_first_design(tmp_path, capsys, no_design, bad):
-    code, err = run(capsys, "pdc", "--omega", "40", f"--omega={bad}",
-                    "--output", tmp_path / "x.json")
+    code, err = run(
+        capsys, "pdc", "--omega", "40", f"--omega={bad}", "--output", tmp_path / "x.json"
+    )
     assert code == 2, err
     assert "omega" in err and "Traceback" not in err
 
@@ -101,6 +106,7 @@ def test_write_failure_after_the_design(tmp_path, capsys, monkeypatch):
         d = real(*a, **k)
         out.mkdir()
         return d
+
     monkeypatch.setattr(pdc_design, "design_pdc", design_then_block)
     code, err = run(capsys, "pdc", "--omega", "50", "--output", out)
     assert code == 1, err

@@ -23,12 +23,23 @@ from numpydoc.docscrape import NumpyDocString
 import cosim
 
 #: public modules whose names are checked by the weak rule
-PUBLIC_MODULES = sorted({
-    "biglide.control", "biglide.dynamics", "biglide.kinematics", "biglide.lmi", "biglide.metrics",
-    "biglide.parameters", "biglide.pdc_design", "biglide.plant", "biglide.plots",
-    "biglide.stability", "biglide.trajectory", "biglide.ts_model",
-    *cosim._WHERE.values(),
-})
+PUBLIC_MODULES = sorted(
+    {
+        "biglide.control",
+        "biglide.dynamics",
+        "biglide.kinematics",
+        "biglide.lmi",
+        "biglide.metrics",
+        "biglide.parameters",
+        "biglide.pdc_design",
+        "biglide.plant",
+        "biglide.plots",
+        "biglide.stability",
+        "biglide.trajectory",
+        "biglide.ts_model",
+        *cosim._WHERE.values(),
+    }
+)
 
 #: modules held to the strong rule (numpydoc sections naming every parameter)
 STRONG = [
@@ -108,9 +119,15 @@ WEAK_CASES += sorted(dict(_cosim_api()).items())
 STRONG_CASES = [(n, o) for m in STRONG for n, o in _public(m)]
 
 
-@pytest.mark.parametrize(("name", "obj"), [
-    pytest.param(n, o, id=n, marks=pytest.mark.xfail(strict=True, reason="no docstring yet"))
-    if n in MISSING else pytest.param(n, o, id=n) for n, o in WEAK_CASES])
+@pytest.mark.parametrize(
+    ("name", "obj"),
+    [
+        pytest.param(n, o, id=n, marks=pytest.mark.xfail(strict=True, reason="no docstring yet"))
+        if n in MISSING
+        else pytest.param(n, o, id=n)
+        for n, o in WEAK_CASES
+    ],
+)
 def test_public_name_has_a_docstring(name, obj):
     assert inspect.getdoc(obj), f"{name} has no docstring"
 
@@ -122,8 +139,9 @@ def test_numpydoc_names_every_parameter(name, obj):
     # a class documents its constructor's parameters in its own docstring (numpydoc's rule),
     # or in __init__'s
     if inspect.isclass(obj) and inspect.isfunction(obj.__init__):
-        doc = doc + "\n\n" + (inspect.getdoc(obj.__init__) or "") if "Parameters" not in doc \
-            else doc
+        doc = (
+            doc + "\n\n" + (inspect.getdoc(obj.__init__) or "") if "Parameters" not in doc else doc
+        )
     params = _parameters(obj)
     if not params:
         return

@@ -34,8 +34,14 @@ P = Parameters()
 def random_states(n, seed, delta_m=0.0):
     rng = random.Random(seed)
     for _ in range(n):
-        yield (rng.uniform(*WORKSPACE_Q1), rng.uniform(*WORKSPACE_Q2), rng.uniform(-0.428, 0.428),
-               rng.uniform(-0.428, 0.428), rng.uniform(-50, 50), rng.uniform(-50, 50))
+        yield (
+            rng.uniform(*WORKSPACE_Q1),
+            rng.uniform(*WORKSPACE_Q2),
+            rng.uniform(-0.428, 0.428),
+            rng.uniform(-0.428, 0.428),
+            rng.uniform(-50, 50),
+            rng.uniform(-50, 50),
+        )
 
 
 def rel(a, b):
@@ -72,7 +78,8 @@ def lagrangian_oracle():
     sp = pytest.importorskip("sympy")
     q1, q2, dq1, dq2 = sp.symbols("q1 q2 dq1 dq2", real=True)
     a, ms_1, ms_2, mb1, mb2, Ic1, Ic2, m_1, m_2, mX, g, b1, b2 = sp.symbols(
-        "a ms1 ms2 mb1 mb2 Ic1 Ic2 m1 m2 mX g b1 b2", positive=True)
+        "a ms1 ms2 mb1 mb2 Ic1 Ic2 m1 m2 mX g b1 b2", positive=True
+    )
     c = (q2 - q1) / 2
     x, y = (q1 + q2) / 2, sp.sqrt(a**2 - c**2)
     qv, dqv = sp.Matrix([q1, q2]), sp.Matrix([dq1, dq2])
@@ -82,17 +89,27 @@ def lagrangian_oracle():
 
     T = sp.Rational(1, 2) * mX * (ddt(x) ** 2 + ddt(y) ** 2)
     V = mX * g * y
-    for qi, mi, msi, mbi, Ici, _sgn in ((q1, m_1, ms_1, mb1, Ic1, 1), (q2, m_2, ms_2, mb2, Ic2, -1)):
-        s = msi / mbi                                # centre of mass distance on the leg
-        ux, uy = (x - qi) / a, y / a                 # unit vector slider -> end effector
+    for qi, mi, msi, mbi, Ici, _sgn in (
+        (q1, m_1, ms_1, mb1, Ic1, 1),
+        (q2, m_2, ms_2, mb2, Ic2, -1),
+    ):
+        s = msi / mbi  # centre of mass distance on the leg
+        ux, uy = (x - qi) / a, y / a  # unit vector slider -> end effector
         px, py = qi + s * ux, s * uy
         th_dot = ddt(sp.atan2(y, x - qi))
-        T += sp.Rational(1, 2) * (mi - mbi) * ddt(qi) ** 2     # slider
-        T += sp.Rational(1, 2) * mbi * (ddt(px) ** 2 + ddt(py) ** 2) + sp.Rational(1, 2) * Ici * th_dot**2
+        T += sp.Rational(1, 2) * (mi - mbi) * ddt(qi) ** 2  # slider
+        T += (
+            sp.Rational(1, 2) * mbi * (ddt(px) ** 2 + ddt(py) ** 2)
+            + sp.Rational(1, 2) * Ici * th_dot**2
+        )
         V += mbi * g * py
     dTdqd = sp.Matrix([T]).jacobian(dqv).T
     M = dTdqd.jacobian(dqv)
-    h = dTdqd.jacobian(qv) * dqv - sp.Matrix([T - V]).jacobian(qv).T + sp.Matrix([b1 * dq1, b2 * dq2])
+    h = (
+        dTdqd.jacobian(qv) * dqv
+        - sp.Matrix([T - V]).jacobian(qv).T
+        + sp.Matrix([b1 * dq1, b2 * dq2])
+    )
     syms = (q1, q2, dq1, dq2, a, ms_1, ms_2, mb1, mb2, Ic1, Ic2, m_1, m_2, mX, g, b1, b2)
     fM, fh = sp.lambdify(syms, M, "numpy"), sp.lambdify(syms, h, "numpy")
 
@@ -100,9 +117,25 @@ def lagrangian_oracle():
         # any split of (m_i, ms_i, J_i) into slider + leg gives the same dynamics; take a leg
         # of mass 0.15 kg: s = ms / 0.15, I_c = J - ms^2 / 0.15
         mb = 0.15
-        args = (q1_, q2_, dq1_, dq2_, body.a, body.ms1, body.ms2, mb, mb,
-                body.J1 - body.ms1**2 / mb, body.J2 - body.ms2**2 / mb,
-                body.m1, body.m2, body.mX, body.g, body.b1, body.b2)
+        args = (
+            q1_,
+            q2_,
+            dq1_,
+            dq2_,
+            body.a,
+            body.ms1,
+            body.ms2,
+            mb,
+            mb,
+            body.J1 - body.ms1**2 / mb,
+            body.J2 - body.ms2**2 / mb,
+            body.m1,
+            body.m2,
+            body.mX,
+            body.g,
+            body.b1,
+            body.b2,
+        )
         Mn = np.array(fM(*args), float)
         hn = np.array(fh(*args), float).ravel()
         return np.linalg.solve(Mn, np.array([G1, G2]) - hn)
@@ -129,8 +162,9 @@ def test_print_sign_of_centrifugal_term_is_wrong(lagrangian_oracle):
     thd = dy / c
     ref = lagrangian_oracle(body, q1, q2, dq1, dq2, 0.0, 0.0)
     G_from_print = np.array(inverse_dynamics(body, q1, q2, dq1, dq2, *ref))
-    G_from_print += 2 * np.array([body.ms1 * (c / body.a) * thd**2,
-                                  body.ms2 * (-c / body.a) * thd**2])
+    G_from_print += 2 * np.array(
+        [body.ms1 * (c / body.a) * thd**2, body.ms2 * (-c / body.a) * thd**2]
+    )
     assert np.max(np.abs(G_from_print)) > 1e-4  # the printed sign would need a non-zero force
 
 
@@ -162,8 +196,9 @@ def test_free_motion_conserves_energy_and_constraint():
     G = np.array(holding_forces(body, *q))  # an unstable equilibrium: it drifts away
     X = np.array(forward_kinematics(body.a, *q))
     dq = np.array([0.004, -0.002])
-    R = np.linalg.solve(np.array([[X[0] - q[0], X[1]], [X[0] - q[1], X[1]]]),
-                        np.diag([X[0] - q[0], X[0] - q[1]]))
+    R = np.linalg.solve(
+        np.array([[X[0] - q[0], X[1]], [X[0] - q[1], X[1]]]), np.diag([X[0] - q[0], X[0] - q[1]])
+    )
     z = np.concatenate([q, X, dq, R @ dq])
 
     def f(z):

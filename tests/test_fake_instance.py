@@ -20,8 +20,9 @@ def clock_and_reader(s: FakeScenario, fail_at=None):
     """``src`` outputs the time its value belongs to (``y = t``); ``dst`` reads it as ``u``."""
     names = list(s.multiples)
     src = FakeInstance("src", names.index("src"), outputs={"y": lambda t, u: t})
-    dst = FakeInstance("dst", names.index("dst"), inputs=["u"],
-                       outputs={"v": lambda t, u: u["u"]}, fail_at=fail_at)
+    dst = FakeInstance(
+        "dst", names.index("dst"), inputs=["u"], outputs={"v": lambda t, u: u["u"]}, fail_at=fail_at
+    )
     return sorted([src, dst], key=lambda i: i.index)
 
 
@@ -44,12 +45,15 @@ def measured_lags(s: FakeScenario, dst: FakeInstance) -> list[int]:
 LINK = [Connection("src", "y", "dst", "u")]
 
 
-@pytest.mark.parametrize("algorithm, order, lag", [
-    ("gauss-seidel", ["src", "dst"], 0),  # the source first: its new output, no delay
-    ("gauss-seidel", ["dst", "src"], 1),  # against the order: one step late
-    ("jacobi", ["src", "dst"], 1),  # one step late whatever the order
-    ("jacobi", ["dst", "src"], 1),
-])
+@pytest.mark.parametrize(
+    "algorithm, order, lag",
+    [
+        ("gauss-seidel", ["src", "dst"], 0),  # the source first: its new output, no delay
+        ("gauss-seidel", ["dst", "src"], 1),  # against the order: one step late
+        ("jacobi", ["src", "dst"], 1),  # one step late whatever the order
+        ("jacobi", ["dst", "src"], 1),
+    ],
+)
 def test_single_rate_delays(algorithm, order, lag):
     s = FakeScenario({"src": 1, "dst": 1}, LINK, algorithm=algorithm, order=order)
     insts = clock_and_reader(s)
@@ -65,8 +69,9 @@ def test_single_rate_delays(algorithm, order, lag):
 @pytest.mark.parametrize("order", [["src", "dst"], ["dst", "src"]])
 @pytest.mark.parametrize("m_src, m_dst", [(2, 1), (1, 2), (3, 2)])
 def test_multi_rate_steps_and_delays_follow_the_schedule(algorithm, order, m_src, m_dst):
-    s = FakeScenario({"src": m_src, "dst": m_dst}, LINK, algorithm=algorithm, order=order,
-                     n_steps=12)
+    s = FakeScenario(
+        {"src": m_src, "dst": m_dst}, LINK, algorithm=algorithm, order=order, n_steps=12
+    )
     insts = clock_and_reader(s)
     run(s, insts)
     src, dst = insts
@@ -79,7 +84,7 @@ def test_multi_rate_steps_and_delays_follow_the_schedule(algorithm, order, m_src
     (d,) = connection_delays(s)
     lags = measured_lags(s, dst)
     assert min(lags) == d.min_steps and max(lags) == d.max_steps
-    assert tuple(lags[:len(d.pattern)]) == d.pattern
+    assert tuple(lags[: len(d.pattern)]) == d.pattern
 
 
 def test_a_failed_step_stops_the_run_naming_the_instance_and_the_time():

@@ -35,8 +35,9 @@ def _assert_like_repr(values: np.ndarray) -> None:
 def test_random_bit_patterns_like_repr():
     """Uniform over all 2^64 patterns: every exponent, subnormals, NaNs with payloads."""
     rng = np.random.default_rng(20261218)
-    _assert_like_repr(rng.integers(0, 2 ** 64, 1_000_000, dtype=np.uint64,
-                                   endpoint=False).view(np.float64))
+    _assert_like_repr(
+        rng.integers(0, 2**64, 1_000_000, dtype=np.uint64, endpoint=False).view(np.float64)
+    )
 
 
 def test_the_portable_multiplication_gives_the_same_text(tmp_path):
@@ -45,13 +46,21 @@ def test_the_portable_multiplication_gives_the_same_text(tmp_path):
     from cosim.build.buildenv import SHARED_CFLAGS, c_compiler
 
     so = tmp_path / "float_text_portable.so"
-    subprocess.run([c_compiler(), *SHARED_CFLAGS, "-DFLOAT_TEXT_PORTABLE", "-o", str(so),
-                    float_text.SOURCE], check=True, capture_output=True)
+    subprocess.run(
+        [c_compiler(), *SHARED_CFLAGS, "-DFLOAT_TEXT_PORTABLE", "-o", str(so), float_text.SOURCE],
+        check=True,
+        capture_output=True,
+    )
     rng = np.random.default_rng(11)
     p2 = np.ldexp(1.0, np.arange(-1074, 1024))
-    values = np.concatenate([rng.integers(0, 2 ** 64, 300_000, dtype=np.uint64,
-                                          endpoint=False).view(np.float64),
-                             p2, np.nextafter(p2, np.inf), np.nextafter(p2, -np.inf)])
+    values = np.concatenate(
+        [
+            rng.integers(0, 2**64, 300_000, dtype=np.uint64, endpoint=False).view(np.float64),
+            p2,
+            np.nextafter(p2, np.inf),
+            np.nextafter(p2, -np.inf),
+        ]
+    )
     portable = float_text.RowFormatter(str(so), 1).rows(values, values.size)
     assert portable == float_text.row_formatter(1).rows(values, values.size)
     assert portable.decode().split("\n")[:-1] == [repr(v) for v in values.tolist()]
@@ -61,8 +70,9 @@ def test_powers_of_two_and_ten_and_their_neighbours_like_repr():
     p2 = np.ldexp(1.0, np.arange(-1074, 1024))
     p10 = np.array([float(f"1e{k}") for k in range(-323, 309)])
     for p in (p2, p10):
-        _assert_like_repr(np.concatenate([p, np.nextafter(p, np.inf), np.nextafter(p, -np.inf),
-                                          -p]))
+        _assert_like_repr(
+            np.concatenate([p, np.nextafter(p, np.inf), np.nextafter(p, -np.inf), -p])
+        )
 
 
 def test_rounded_decimals_and_their_neighbours_like_repr():
@@ -77,15 +87,51 @@ def test_rounded_decimals_and_their_neighbours_like_repr():
 
 def test_layout_edges_like_repr():
     """Where repr switches between positional and exponent form, integers, the extremes."""
-    edges = [0.0, -0.0, float("nan"), -float("nan"), float("inf"), -float("inf"),
-             5e-324, -5e-324, 2.2250738585072014e-308, 2.225073858507201e-308,
-             1.7976931348623157e308, 1e16, 9999999999999998.0, 1e16 + 2, 1e15, 123456789012345.6,
-             1e-4, 9.999999999999999e-05, 1e-5, 0.1, 0.2, 0.30000000000000004, 1 / 3, 2 / 3,
-             2.0 ** 53, 2.0 ** 53 + 2, 2.0 ** 63, 2.0 ** 64, 1e22, 1e23, 5e-310, 1e100, 1e-100]
+    edges = [
+        0.0,
+        -0.0,
+        float("nan"),
+        -float("nan"),
+        float("inf"),
+        -float("inf"),
+        5e-324,
+        -5e-324,
+        2.2250738585072014e-308,
+        2.225073858507201e-308,
+        1.7976931348623157e308,
+        1e16,
+        9999999999999998.0,
+        1e16 + 2,
+        1e15,
+        123456789012345.6,
+        1e-4,
+        9.999999999999999e-05,
+        1e-5,
+        0.1,
+        0.2,
+        0.30000000000000004,
+        1 / 3,
+        2 / 3,
+        2.0**53,
+        2.0**53 + 2,
+        2.0**63,
+        2.0**64,
+        1e22,
+        1e23,
+        5e-310,
+        1e100,
+        1e-100,
+    ]
     _assert_like_repr(np.array(edges + [-v for v in edges]))
     _assert_like_repr(np.arange(-100_000, 100_000, dtype=float) * 0.5)
     assert _c_text(np.array([1e16, 1e-5, 1e100, -1e-300, 1234.5, 5.0])) == [
-        "1e+16", "1e-05", "1e+100", "-1e-300", "1234.5", "5.0"]
+        "1e+16",
+        "1e-05",
+        "1e+100",
+        "-1e-300",
+        "1234.5",
+        "5.0",
+    ]
 
 
 def test_rows_have_the_csv_layout_and_check_their_input():
@@ -107,9 +153,12 @@ def test_rows_have_the_csv_layout_and_check_their_input():
 
 
 def _csv_values(rng) -> tuple[np.ndarray, np.ndarray]:
-    values = np.column_stack([rng.standard_normal(900) * 10.0 ** rng.integers(-300, 300, 900),
-                              np.r_[[5e-324, -0.0, 1 / 3, float("nan"), float("inf")],
-                                    rng.standard_normal(895)]])
+    values = np.column_stack(
+        [
+            rng.standard_normal(900) * 10.0 ** rng.integers(-300, 300, 900),
+            np.r_[[5e-324, -0.0, 1 / 3, float("nan"), float("inf")], rng.standard_normal(895)],
+        ]
+    )
     return np.arange(900) * 1e-4, values
 
 
@@ -144,23 +193,50 @@ def test_the_csv_writer_process_without_the_library_formats_the_same(tmp_path, m
         monkeypatch.setenv("COSIM_FLOAT_TEXT", choice)
         sink = stream.CsvSink(tmp_path / f"{choice}.csv", ["p.a", "p.b"])
         for a in range(0, 900, 256):
-            sink.write(times[a:a + 256], values[a:a + 256])
+            sink.write(times[a : a + 256], values[a : a + 256])
         sink.close()
     assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "python.csv").read_bytes()
 
 
 def test_a_bad_cosim_float_text_is_refused_before_any_work(tmp_path):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(ROOT / "scenarios" / "paper.toml"), "-q",
-                        "--no-plots", "--output-dir", str(out)], capture_output=True, text=True,
-                       timeout=120, env={**os.environ, "COSIM_FLOAT_TEXT": "fast"})
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(ROOT / "scenarios" / "paper.toml"),
+            "-q",
+            "--no-plots",
+            "--output-dir",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "COSIM_FLOAT_TEXT": "fast"},
+    )
     assert p.returncode == 2
-    assert p.stderr.strip() == ("cosim: error: COSIM_FLOAT_TEXT='fast': allowed are 'c' (the "
-                                "default) and 'python'")
+    assert p.stderr.strip() == (
+        "cosim: error: COSIM_FLOAT_TEXT='fast': allowed are 'c' (the default) and 'python'"
+    )
     assert not out.exists()
-    p = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(ROOT / "studies" /
-                        "smoke.toml"), "--output-dir", str(out)], capture_output=True, text=True,
-                       timeout=120, env={**os.environ, "COSIM_FLOAT_TEXT": "fast"})
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "sweep",
+            str(ROOT / "studies" / "smoke.toml"),
+            "--output-dir",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "COSIM_FLOAT_TEXT": "fast"},
+    )
     assert p.returncode == 2 and "COSIM_FLOAT_TEXT='fast'" in p.stderr and not out.exists()
 
 

@@ -61,20 +61,30 @@ def test_fmpy_validation_and_the_same_variables(fmi3_fmus, project_fmus):  # noq
 
     for name, fmu3 in fmi3_fmus.items():
         assert validate_fmu(str(fmu3)) == [], name
-        md3, md2 = read_model_description(str(fmu3)), read_model_description(str(project_fmus[name]))
+        md3, md2 = (
+            read_model_description(str(fmu3)),
+            read_model_description(str(project_fmus[name])),
+        )
         assert md3.fmiVersion == "3.0" and md3.coSimulation.modelIdentifier == name
         v3 = {v.name: v for v in md3.modelVariables}
         (time,) = [v for v in md3.modelVariables if v.causality == "independent"]
         assert time.name == "time" and time.type == "Float64"
         for v in md2.modelVariables:
             w = v3[v.name]
-            assert (w.valueReference, w.causality, w.variability, w.unit, w.description) == \
-                (v.valueReference, v.causality, v.variability, v.unit, v.description), v.name
+            assert (w.valueReference, w.causality, w.variability, w.unit, w.description) == (
+                v.valueReference,
+                v.causality,
+                v.variability,
+                v.unit,
+                v.description,
+            ), v.name
             expected = {"Real": "Float64", "Boolean": "Boolean"}.get(
-                v.type, "UInt32" if v.name in fmus.UNSIGNED_INTEGERS else "Int32")
+                v.type, "UInt32" if v.name in fmus.UNSIGNED_INTEGERS else "Int32"
+            )
             assert w.type == expected, v.name
-            assert (w.start is None) == (v.start is None) and \
-                (w.start is None or float(w.start) == float(v.start)), v.name
+            assert (w.start is None) == (v.start is None) and (
+                w.start is None or float(w.start) == float(v.start)
+            ), v.name
         deps2 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md2.outputs}
         deps3 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md3.outputs}
         assert deps3 == deps2, name
@@ -86,8 +96,11 @@ def _compile(source: Path, out: Path) -> Path:
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
-    proc = subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(out),
-                           str(source), "-ldl"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [cc, "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-o", str(out), str(source), "-ldl"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -110,22 +123,41 @@ def test_a_c_host_runs_each_fmi3_fmu_with_nothing_preloaded(fmi3_fmus, project_f
     for name, fmu3 in fmi3_fmus.items():
         md3 = read_model_description(str(fmu3))
         md2 = read_model_description(str(project_fmus[name]))
-        outs = [v.valueReference for v in md2.modelVariables if v.causality == "output" and v.type == "Real"]
-        sets = [f"set:{v.valueReference}={inputs[v.name]!r}" for v in md2.modelVariables
-                if v.name in inputs and v.causality == "input"]
+        outs = [
+            v.valueReference
+            for v in md2.modelVariables
+            if v.causality == "output" and v.type == "Real"
+        ]
+        sets = [
+            f"set:{v.valueReference}={inputs[v.name]!r}"
+            for v in md2.modelVariables
+            if v.name in inputs and v.causality == "input"
+        ]
         gets = [f"get:{vr}" for vr in outs]
-        p3 = subprocess.run([str(host3), _unzip(fmu3), name, md3.guid, "100", "0.001", *sets, *gets],
-                            capture_output=True, text=True, timeout=120, env=env)
-        p2 = subprocess.run([str(host2), _unzip(project_fmus[name]), name, md2.guid, "100", "0.001",
-                             *sets, *gets], capture_output=True, text=True, timeout=120, env=env)
+        p3 = subprocess.run(
+            [str(host3), _unzip(fmu3), name, md3.guid, "100", "0.001", *sets, *gets],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
+        p2 = subprocess.run(
+            [str(host2), _unzip(project_fmus[name]), name, md2.guid, "100", "0.001", *sets, *gets],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
         assert p3.returncode == 0, (name, p3.stdout[-2000:], p3.stderr[-2000:])
-        assert p3.stdout.splitlines()[0] == "version 3.0" and p3.stdout.splitlines()[-1] == "done 100"
+        assert (
+            p3.stdout.splitlines()[0] == "version 3.0" and p3.stdout.splitlines()[-1] == "done 100"
+        )
         values3 = [line for line in p3.stdout.splitlines() if line.startswith("value ")]
         values2 = [line for line in p2.stdout.splitlines() if line.startswith("value ")]
         assert len(values3) == len(outs) and values3 == values2, name
 
 
-CASE = r'''
+CASE = r"""
 import json, sys, math
 from fmpy import extract, read_model_description
 from fmpy.fmi3 import FMU3Slave, fmi3Error
@@ -213,12 +245,17 @@ if s is not None:
     s.freeInstance()
 out["log"] = log
 print(json.dumps(out))
-'''
+"""
 
 
 def _case(fmu: Path, case: str) -> dict:
-    proc = run_isolated([sys.executable, "-c", CASE.format(), str(fmu), case],
-                        capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = run_isolated(
+        [sys.executable, "-c", CASE.format(), str(fmu), case],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, (case, proc.stdout[-2000:], proc.stderr[-3000:])
     return json.loads(proc.stdout.splitlines()[-1])
 
@@ -233,13 +270,23 @@ def test_nan_input_is_an_error_then_the_error_state(fmi3_fmus):
 
 def test_illegal_call_sequences(fmi3_fmus):
     r = _case(fmi3_fmus["BiglidePlant"], "sequence")
-    assert (r["step_before_init"], r["reset"], r["first"], r["jump"], r["reset2"], r["wrong_type"],
-            r["reset3"], r["set_output"]) == (3, 0, 0, 3, 0, 3, 0, 3)
+    assert (
+        r["step_before_init"],
+        r["reset"],
+        r["first"],
+        r["jump"],
+        r["reset2"],
+        r["wrong_type"],
+        r["reset3"],
+        r["set_output"],
+    ) == (3, 0, 0, 3, 0, 3, 0, 3)
     errors = [m for s, m in r["log"] if s == 3]
     assert errors[0].startswith("fmi3DoStep: not permitted in the state Instantiated")
     assert "currentCommunicationPoint 0.0030000000000000001, expected 0.001" in errors[1]
-    assert "value reference 2 (q1) is a Float64 variable, not Int32" in errors[2] or \
-        "(q1) is a Float64 variable, not Int32" in errors[2]
+    assert (
+        "value reference 2 (q1) is a Float64 variable, not Int32" in errors[2]
+        or "(q1) is a Float64 variable, not Int32" in errors[2]
+    )
     assert "cannot be set in the state Step Mode" in errors[3]
 
 
@@ -265,8 +312,9 @@ def _paper(fmu_dir: Path, name: str = "paper.toml", tmp: Path | None = None) -> 
 
 
 @pytest.mark.parametrize("scenario", ["paper.toml", "paper_ctc.toml"])
-def test_the_paper_scenario_with_fmi3_fmus_equals_fmi2_bit_for_bit(fmi3_fmus, project_fmus,
-                                                                 scenario, tmp_path):  # noqa: F811
+def test_the_paper_scenario_with_fmi3_fmus_equals_fmi2_bit_for_bit(
+    fmi3_fmus, project_fmus, scenario, tmp_path
+):  # noqa: F811
     """Our master runs the FMI 3.0 FMUs through fmpy's FMU3Slave and the raw fmi3 functions;
     every recorded value of the paper's run (PDC and CTC) equals the FMI 2.0 run's."""
     from cosim import scenario as sc
@@ -290,8 +338,9 @@ def test_a_system_mixing_fmi2_and_fmi3_fmus(fmi3_fmus, project_fmus, tmp_path): 
 
     fmu2 = Path(project_fmus["BiglidePlant"]).parent
     path = _paper(fmu2, "paper.toml", tmp_path)
-    text = path.read_text().replace(f"{fmu2.as_posix()}/BiglidePlant.fmu",
-                                    Path(fmi3_fmus["BiglidePlant"]).as_posix())
+    text = path.read_text().replace(
+        f"{fmu2.as_posix()}/BiglidePlant.fmu", Path(fmi3_fmus["BiglidePlant"]).as_posix()
+    )
     mixed = tmp_path / "mixed.toml"
     mixed.write_text(text)
     r2, r3 = run(sc.load(path)), run(sc.load(mixed))
@@ -304,30 +353,55 @@ def test_the_cli_builds_runs_inspects_and_exports_fmi3(fmi3_fmus, tmp_path):
     ([build] output_dir_fmi3) and gives the FMI 2.0 run's results.csv byte for byte; ``cosim
     inspect`` describes an FMI 3.0 FMU; ``cosim export-ssp --fmi-version 3`` writes an SSP of
     the FMI 3.0 FMUs whose run is the same."""
-    text = (ROOT / "scenarios" / "paper.toml").read_text().replace(
-        "../build/fmus", (tmp_path / "fmus").as_posix())
+    text = (
+        (ROOT / "scenarios" / "paper.toml")
+        .read_text()
+        .replace("../build/fmus", (tmp_path / "fmus").as_posix())
+    )
     system = tmp_path / "paper.toml"
     system.write_text(text)
 
     cosim = partial(run_cli, cwd=ROOT, timeout=600)
 
-    p3 = cosim("run", system, "--fmi-version", "3", "-d", "0.02", "--no-plots", "--output-dir",
-               tmp_path / "r3")
+    p3 = cosim(
+        "run",
+        system,
+        "--fmi-version",
+        "3",
+        "-d",
+        "0.02",
+        "--no-plots",
+        "--output-dir",
+        tmp_path / "r3",
+    )
     assert p3.returncode == 0, p3.stderr
     assert (tmp_path / "fmus3" / "BiglidePlant.fmu").is_file()
     p2 = cosim("run", system, "-d", "0.02", "--no-plots", "--output-dir", tmp_path / "r2")
     assert p2.returncode == 0, p2.stderr
-    assert (tmp_path / "r2" / "results.csv").read_bytes() == (tmp_path / "r3" / "results.csv").read_bytes()
+    assert (tmp_path / "r2" / "results.csv").read_bytes() == (
+        tmp_path / "r3" / "results.csv"
+    ).read_bytes()
     info = cosim("inspect", tmp_path / "fmus3" / "BiglidePlant.fmu", "--json")
     assert info.returncode == 0, info.stderr
     assert '"3.0"' in info.stdout and "fault_code" in info.stdout
-    ssp = cosim("export-ssp", system, "--fmi-version", "3", "-d", "0.02", "--output", tmp_path / "p3.ssp")
+    ssp = cosim(
+        "export-ssp", system, "--fmi-version", "3", "-d", "0.02", "--output", tmp_path / "p3.ssp"
+    )
     assert ssp.returncode == 0, ssp.stderr
     r = cosim("run", tmp_path / "p3.ssp", "--no-plots", "--output-dir", tmp_path / "rs")
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "rs" / "results.csv").read_bytes() == (tmp_path / "r2" / "results.csv").read_bytes()
-    bad = cosim("run", tmp_path / "p3.ssp", "--fmi-version", "3", "--no-plots", "--output-dir",
-                tmp_path / "bad")
+    assert (tmp_path / "rs" / "results.csv").read_bytes() == (
+        tmp_path / "r2" / "results.csv"
+    ).read_bytes()
+    bad = cosim(
+        "run",
+        tmp_path / "p3.ssp",
+        "--fmi-version",
+        "3",
+        "--no-plots",
+        "--output-dir",
+        tmp_path / "bad",
+    )
     assert bad.returncode == 2 and "output_dir_fmi3" in bad.stderr
 
 

@@ -206,9 +206,20 @@ print(json.dumps(out))
 
 
 def _messages(version: int, fmus: dict) -> dict:
-    proc = run_isolated([sys.executable, "-c", CASES, str(version), str(fmus["BiglidePlant"]),
-                         str(fmus["BiglidePdcController"])],
-                        capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = run_isolated(
+        [
+            sys.executable,
+            "-c",
+            CASES,
+            str(version),
+            str(fmus["BiglidePlant"]),
+            str(fmus["BiglidePdcController"]),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:])
     return json.loads(proc.stdout.splitlines()[-1])
 
@@ -225,32 +236,80 @@ def messages2(project_fmus, fmi3_fmus) -> dict:  # noqa: F811 (fmi3_fmus: skippe
 
 #: case -> (the expected results, what one of its messages says under FMI 2.0 / FMI 3.0)
 EXPECTED = {
-    "nan_input": ([0, 3], [
-        ("non-finite input force", "restore a saved FMU state ({SetFMUState}) or reset it ({Reset}); "
-                                   "{DoStep} returns {Error}, fault_code = 2")]),
-    "rejected_step": ([2], [("step rejected at t=0.0 s", "a smaller communication step may succeed "
-                                                          "({Discard})")]),
-    "bad_parameter": ([3], [("exit_initialization_mode: initialisation failed at t=0.0 s",
-                             "The instance will refuse every step ({ExitInitializationMode} returns "
-                             "{Error})")]),
+    "nan_input": (
+        [0, 3],
+        [
+            (
+                "non-finite input force",
+                "restore a saved FMU state ({SetFMUState}) or reset it ({Reset}); "
+                "{DoStep} returns {Error}, fault_code = 2",
+            )
+        ],
+    ),
+    "rejected_step": (
+        [2],
+        [("step rejected at t=0.0 s", "a smaller communication step may succeed ({Discard})")],
+    ),
+    "bad_parameter": (
+        [3],
+        [
+            (
+                "exit_initialization_mode: initialisation failed at t=0.0 s",
+                "The instance will refuse every step ({ExitInitializationMode} returns {Error})",
+            )
+        ],
+    ),
     "safe_command": ([0], [("step at t=0.0 s", "{DoStep} returns {Warning}. Logged once")]),
-    "getter": ([3, 3], [("{GetReal} failed at t=0.0 s for Gamma1", "not finite"),
-                        ("{GetUInt32} failed at t=0.0 s for premise_violation", "not finite")]),
-    "state": ([3, 3], [("{SetFMUState} failed at t=", "the state belongs to FMU 'NotThisFmu'"),
-                       ("{SetFMUState} failed while restoring", "plant state: expected 15 values")]),
-    "short_buffer": (None, [("{SerializeFMUState}: buffer of {short} bytes for a state of {size} ", "")]),
-    "no_variable_table": ("refused", [("cannot read the FMU's resources/biglide_variables.txt",
-                                       "({ResourceLocation})")]),
+    "getter": (
+        [3, 3],
+        [
+            ("{GetReal} failed at t=0.0 s for Gamma1", "not finite"),
+            ("{GetUInt32} failed at t=0.0 s for premise_violation", "not finite"),
+        ],
+    ),
+    "state": (
+        [3, 3],
+        [
+            ("{SetFMUState} failed at t=", "the state belongs to FMU 'NotThisFmu'"),
+            ("{SetFMUState} failed while restoring", "plant state: expected 15 values"),
+        ],
+    ),
+    "short_buffer": (
+        None,
+        [("{SerializeFMUState}: buffer of {short} bytes for a state of {size} ", "")],
+    ),
+    "no_variable_table": (
+        "refused",
+        [("cannot read the FMU's resources/biglide_variables.txt", "({ResourceLocation})")],
+    ),
 }
 NAMES = {
-    2: {"SetFMUState": "fmi2SetFMUstate", "Reset": "fmi2Reset", "DoStep": "fmi2DoStep",
-        "Error": "fmi2Error", "Discard": "fmi2Discard", "Warning": "fmi2Warning", "GetReal": "fmi2GetReal", "GetUInt32": "fmi2GetInteger",
+    2: {
+        "SetFMUState": "fmi2SetFMUstate",
+        "Reset": "fmi2Reset",
+        "DoStep": "fmi2DoStep",
+        "Error": "fmi2Error",
+        "Discard": "fmi2Discard",
+        "Warning": "fmi2Warning",
+        "GetReal": "fmi2GetReal",
+        "GetUInt32": "fmi2GetInteger",
         "ExitInitializationMode": "fmi2ExitInitializationMode",
-        "SerializeFMUState": "fmi2SerializeFMUstate", "ResourceLocation": "in fmuResourceLocation"},
-    3: {"SetFMUState": "fmi3SetFMUState", "Reset": "fmi3Reset", "DoStep": "fmi3DoStep",
-        "Error": "fmi3Error", "Discard": "fmi3Discard", "Warning": "fmi3Warning", "GetReal": "fmi3GetFloat64", "GetUInt32": "fmi3GetUInt32",
+        "SerializeFMUState": "fmi2SerializeFMUstate",
+        "ResourceLocation": "in fmuResourceLocation",
+    },
+    3: {
+        "SetFMUState": "fmi3SetFMUState",
+        "Reset": "fmi3Reset",
+        "DoStep": "fmi3DoStep",
+        "Error": "fmi3Error",
+        "Discard": "fmi3Discard",
+        "Warning": "fmi3Warning",
+        "GetReal": "fmi3GetFloat64",
+        "GetUInt32": "fmi3GetUInt32",
         "ExitInitializationMode": "fmi3ExitInitializationMode",
-        "SerializeFMUState": "fmi3SerializeFMUState", "ResourceLocation": "in resourcePath"},
+        "SerializeFMUState": "fmi3SerializeFMUState",
+        "ResourceLocation": "in resourcePath",
+    },
 }
 
 
@@ -260,10 +319,21 @@ def _check(version: int, messages: dict, case: str) -> list[str]:
     if case == "short_buffer":
         size, status = r["result"]
         assert status == 3
-        if version == 2:  # the runtime's message, as it was: its sizes leave out the binary's header
-            found = [m for m in r["log"] if re.match(r"fmi2SerializeFMUstate: buffer of (\d+) bytes for a "
-                                                     r"state of (\d+)$", m)]
-            assert found and all(int(m.split()[3]) + 1 == int(m.split()[-1]) < size for m in found), r["log"]
+        if (
+            version == 2
+        ):  # the runtime's message, as it was: its sizes leave out the binary's header
+            found = [
+                m
+                for m in r["log"]
+                if re.match(
+                    r"fmi2SerializeFMUstate: buffer of (\d+) bytes for a "
+                    r"state of (\d+)$",
+                    m,
+                )
+            ]
+            assert found and all(
+                int(m.split()[3]) + 1 == int(m.split()[-1]) < size for m in found
+            ), r["log"]
             return r["log"]
         names = {**NAMES[version], "size": size, "short": size - 1}  # the sizes the caller sees
     else:

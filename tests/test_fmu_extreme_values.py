@@ -27,16 +27,21 @@ def test_pdc_refuses_an_infinite_omega(project_fmus, omega):  # noqa: F811
         f.initialize(omega=omega)
         assert f.get("fault_code") == [3]
         assert f.step(H) > 1
-        assert any(f"omega={omega!r}" in m and "20, 30, 40" in m for m in f.messages()), f.messages()
+        assert any(f"omega={omega!r}" in m and "20, 30, 40" in m for m in f.messages()), (
+            f.messages()
+        )
 
 
-@pytest.mark.parametrize("name, inputs, params", [
-    ("BiglidePdcController", {"dq1": 1e155}, {}),
-    ("BiglideCtcController", {"dq1": 1e155}, {}),
-    ("BiglidePdcController", {"dq1_ref": 1e300}, {}),
-    ("BiglideCtcController", {}, {"a": 1e300}),
-    ("BiglidePdcController", {}, {"m": 1e300}),
-])
+@pytest.mark.parametrize(
+    "name, inputs, params",
+    [
+        ("BiglidePdcController", {"dq1": 1e155}, {}),
+        ("BiglideCtcController", {"dq1": 1e155}, {}),
+        ("BiglidePdcController", {"dq1_ref": 1e300}, {}),
+        ("BiglideCtcController", {}, {"a": 1e300}),
+        ("BiglidePdcController", {}, {"m": 1e300}),
+    ],
+)
 def test_a_controller_refuses_a_command_that_is_not_finite(project_fmus, name, inputs, params):  # noqa: F811
     """Finite inputs or parameters whose arithmetic overflows: the step and the reads fail with
     a message naming the inputs, instead of a NaN command with fmi2OK."""
@@ -57,7 +62,10 @@ def test_the_law_in_process_raises_the_same(project_fmus):  # noqa: F811
     from fmus.support.biglide_fmu_support.controller import START
 
     ref = (START.q1_ref, START.q2_ref, 0.0, 0.0, START.q1_ref, START.q2_ref, 0.0, 0.0, 0.0, 0.0)
-    for law, extra in ((CtcController(50.0), ()), (PdcController(embedded_gains(50.0)), (0.0, 0.0))):
+    for law, extra in (
+        (CtcController(50.0), ()),
+        (PdcController(embedded_gains(50.0)), (0.0, 0.0)),
+    ):
         law.compute(*ref, *extra)  # finite
         bad = list(ref)
         bad[2] = 1e155
@@ -65,13 +73,16 @@ def test_the_law_in_process_raises_the_same(project_fmus):  # noqa: F811
             law.compute(*bad, *extra)
 
 
-@pytest.mark.parametrize("name, params, expect", [
-    ("BiglidePlant", {"J1": 0.0}, ["J1=0.0", "not positive definite", "allowed"]),
-    ("BiglidePlant", {"k_t": 1e-300}, ["k_t=1e-300", "allowed: k_t >="]),
-    ("BiglidePlant", {"k_t": 1.0}, ["k_t=1.0", "allowed: k_t >="]),
-    ("BiglideTrajectory", {"period": 1e-300}, ["period=1e-300", "allowed: period >= 1e-150"]),
-    ("BiglideTrajectory", {"t_approach": 1e-300}, ["t_approach=1e-300", "allowed"]),
-])
+@pytest.mark.parametrize(
+    "name, params, expect",
+    [
+        ("BiglidePlant", {"J1": 0.0}, ["J1=0.0", "not positive definite", "allowed"]),
+        ("BiglidePlant", {"k_t": 1e-300}, ["k_t=1e-300", "allowed: k_t >="]),
+        ("BiglidePlant", {"k_t": 1.0}, ["k_t=1.0", "allowed: k_t >="]),
+        ("BiglideTrajectory", {"period": 1e-300}, ["period=1e-300", "allowed: period >= 1e-150"]),
+        ("BiglideTrajectory", {"t_approach": 1e-300}, ["t_approach=1e-300", "allowed"]),
+    ],
+)
 def test_parameters_that_break_the_model_are_refused_by_name(project_fmus, name, params, expect):  # noqa: F811
     """They used to fail as 'math domain error', 'float division', or start the actuators
     5e299 m off with an infinite stored energy and fault_code 0."""
@@ -115,13 +126,17 @@ def test_errors_reach_a_host_that_turned_logging_off(native_fmus):  # noqa: F811
         assert f.log[before:] == []
 
 
-@pytest.mark.parametrize("name, params, expect", [
-    ("BiglidePlant", {"k_t": 1e300}, ["k_t=1e+300", "needs sub-steps under 1e-09 s", "k_t <="]),
-    ("BiglidePlant", {"b_t": 1e300}, ["b_t=1e+300", "b_t alone exceeds it"]),
-    ("BiglideCtcController", {"omega": 1e300}, ["omega=1e+300", "gains overflow", "allowed"]),
-])
-def test_parameters_no_step_could_work_with_are_refused_at_initialisation(project_fmus, name,
-                                                                          params, expect):  # noqa: F811
+@pytest.mark.parametrize(
+    "name, params, expect",
+    [
+        ("BiglidePlant", {"k_t": 1e300}, ["k_t=1e+300", "needs sub-steps under 1e-09 s", "k_t <="]),
+        ("BiglidePlant", {"b_t": 1e300}, ["b_t=1e+300", "b_t alone exceeds it"]),
+        ("BiglideCtcController", {"omega": 1e300}, ["omega=1e+300", "gains overflow", "allowed"]),
+    ],
+)
+def test_parameters_no_step_could_work_with_are_refused_at_initialisation(
+    project_fmus, name, params, expect
+):  # noqa: F811
     """k_t = 1e300 used to pass initialisation and then reject every step as 'take a smaller
     step' (sub-steps of 2e-146 s): a master would halve its step for ever."""
     with FmuRun(project_fmus[name], "edge") as f:
@@ -137,5 +152,7 @@ def test_a_nonsense_tolerance_is_refused(native_fmus, tolerance):  # noqa: F811
     with FmuRun(native_fmus["BiglidePlant"], logging_on=False) as f:
         with pytest.raises(FMICallException):
             f.fmu.setupExperiment(tolerance=tolerance, startTime=0.0)
-        assert any("fmi2SetupExperiment: tolerance" in m and "expected a finite tolerance" in m
-                   for m in f.messages("error")), f.log
+        assert any(
+            "fmi2SetupExperiment: tolerance" in m and "expected a finite tolerance" in m
+            for m in f.messages("error")
+        ), f.log

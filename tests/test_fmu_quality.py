@@ -22,10 +22,22 @@ import fmus as catalogue
 from tests.conftest_fmus import FmuRun
 
 #: operating point of the inputs (SI): the workspace centre, small forces
-OPERATING_POINT = {"Gamma1": 0.8, "Gamma2": -0.8, "q1": 0.0725, "q2": 0.1465, "dq1": 0.01,
-                   "dq2": -0.01, "q1_ref": 0.072, "q2_ref": 0.147, "dq1_ref": 0.0,
-                   "dq2_ref": 0.0, "ddq1_ref": 0.0, "ddq2_ref": 0.0, "Gamma1_prev": 0.5,
-                   "Gamma2_prev": -0.5}
+OPERATING_POINT = {
+    "Gamma1": 0.8,
+    "Gamma2": -0.8,
+    "q1": 0.0725,
+    "q2": 0.1465,
+    "dq1": 0.01,
+    "dq2": -0.01,
+    "q1_ref": 0.072,
+    "q2_ref": 0.147,
+    "dq1_ref": 0.0,
+    "dq2_ref": 0.0,
+    "ddq1_ref": 0.0,
+    "ddq2_ref": 0.0,
+    "Gamma1_prev": 0.5,
+    "Gamma2_prev": -0.5,
+}
 PERTURBATIONS = (1e-4, -3e-4, 2e-3)
 NAMES = [e.model_name for e in catalogue.CATALOGUE if e.available()]
 
@@ -58,8 +70,7 @@ def test_descriptions_and_units(project_fmus, name):  # noqa: F811
             assert v.description and v.description.strip(), f"{name}.{v.name}: no description"
             if v.type == "Real":
                 assert v.unit, f"{name}.{v.name}: Real without a unit"
-                assert v.unit in defined, f"{name}.{v.name}: unit {v.unit!r} not in " \
-                                          f"UnitDefinitions"
+                assert v.unit in defined, f"{name}.{v.name}: unit {v.unit!r} not in UnitDefinitions"
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -79,8 +90,11 @@ def test_model_structure_lists_every_output_with_explicit_dependencies(project_f
 
 def _io(md):
     inputs = [v.name for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
-    outputs = [v.name for v in md.modelVariables if v.causality == "output"
-               and v.type in ("Real", "Integer")]
+    outputs = [
+        v.name
+        for v in md.modelVariables
+        if v.causality == "output" and v.type in ("Real", "Integer")
+    ]
     return inputs, outputs
 
 
@@ -126,13 +140,20 @@ def test_declared_dependencies_are_the_true_ones(project_fmus, name, step_first)
     # an undeclared dependency is always wrong (an importer may then read the output before
     # setting the input); a declared one that no perturbation shows is wrong for Real outputs
     # (Integer flags are thresholds: small perturbations need not cross them)
-    wrong = {o: {"declared": sorted(declared[o]), "seen": sorted(deps),
-                 "undeclared": sorted(deps - declared[o]),
-                 "spurious": sorted(declared[o] - deps) if o in real else []}
-             for o, deps in seen.items()
-             if deps - declared[o] or (o in real and declared[o] - deps)}
-    assert not wrong, f"{name}: ModelStructure dependencies differ from the FMU's behaviour:\n" \
-                      + json.dumps(wrong, indent=1)
+    wrong = {
+        o: {
+            "declared": sorted(declared[o]),
+            "seen": sorted(deps),
+            "undeclared": sorted(deps - declared[o]),
+            "spurious": sorted(declared[o] - deps) if o in real else [],
+        }
+        for o, deps in seen.items()
+        if deps - declared[o] or (o in real and declared[o] - deps)
+    }
+    assert not wrong, (
+        f"{name}: ModelStructure dependencies differ from the FMU's behaviour:\n"
+        + json.dumps(wrong, indent=1)
+    )
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -155,8 +176,9 @@ def test_outputs_are_current_after_a_step(project_fmus, name):  # noqa: F811
                 r.get(*outputs)
                 r.set(**{n: point[n]})
             recomputed = r.get(*outputs)
-            stale.update({o: (a, b) for o, a, b in zip(outputs, after_step, recomputed)
-                          if not _same(a, b)})
+            stale.update(
+                {o: (a, b) for o, a, b in zip(outputs, after_step, recomputed) if not _same(a, b)}
+            )
     assert not stale, f"{name}: outputs read after a step are stale (read, recomputed): {stale}"
 
 
@@ -179,6 +201,7 @@ def test_cosim_inspect_shows_units_descriptions_and_dependencies(project_fmus, n
         assert "Output dependencies (ModelStructure)" in text
         for v in md.modelVariables:
             if v.type == "Real" and v.causality in ("input", "output"):
-                line = next(line for line in text.splitlines()
-                            if line.strip().startswith(v.name + " "))
+                line = next(
+                    line for line in text.splitlines() if line.strip().startswith(v.name + " ")
+                )
                 assert f" {v.unit} " in line and v.description[:20] in line, line

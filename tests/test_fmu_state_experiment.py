@@ -16,7 +16,7 @@ from tests.conftest_fmus import run_isolated
 from tests.conftest_native import binary_of
 from tests.test_fmi3_fmus import fmi3_fmus  # noqa: F401 (fixture)
 
-CASE = r'''
+CASE = r"""
 import json, struct, sys
 from fmpy import extract, read_model_description
 fmu, version = sys.argv[1], int(sys.argv[2])
@@ -60,19 +60,24 @@ bad = bytearray(blob); bad[8:16] = struct.pack("<d", float("nan"))
 c = make("c")
 out["nan_header"] = ok(lambda: c.setFMUState(c.deserializeFMUState(bytes(bad))))
 print(json.dumps(out))
-'''
+"""
 
 
 def _case(fmu: Path, version: int) -> dict:
-    p = run_isolated([sys.executable, "-c", CASE, str(fmu), str(version)], capture_output=True,
-                     text=True, timeout=300)
+    p = run_isolated(
+        [sys.executable, "-c", CASE, str(fmu), str(version)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     return json.loads(p.stdout.splitlines()[-1])
 
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_a_restored_state_keeps_its_experiment_and_a_damaged_header_is_refused(
-        project_fmus, fmi3_fmus, version):  # noqa: F811
+    project_fmus, fmi3_fmus, version
+):  # noqa: F811
     fmu = (project_fmus if version == 2 else fmi3_fmus)["BiglideTrajectory"]
     if binary_of(project_fmus["BiglideTrajectory"]) != "native":
         pytest.skip("the native binary's state header")

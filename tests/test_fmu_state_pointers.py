@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-FMI2 = r'''
+FMI2 = r"""
 import json, sys
 sys.path.insert(0, {root!r})
 from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p, cast
@@ -65,7 +65,7 @@ elif case == "null_status":
     statuses = [d.fmi2GetStatus(ca, 0, None)]
 a.free(); b.free()
 print(json.dumps({{"statuses": statuses, "log": a.log + b.log}}))
-'''
+"""
 
 #: case -> (statuses, what the last error message says)
 CASES2 = {
@@ -95,8 +95,9 @@ def _native(project_fmus):  # noqa: F811
 
 
 def _run(code: str) -> dict:
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT
+    )
     assert proc.returncode == 0, (proc.returncode, proc.stdout[-2000:], proc.stderr[-2000:])
     return json.loads(proc.stdout.splitlines()[-1])
 
@@ -114,7 +115,7 @@ def test_fmi2_state_pointers_and_null(project_fmus, case):  # noqa: F811
         assert len(errors) == 1 and message in errors[0], errors
 
 
-FMI3 = r'''
+FMI3 = r"""
 import json, sys
 from ctypes import byref, c_bool, c_double, c_uint, c_void_p, cast
 from fmpy import extract, read_model_description
@@ -156,7 +157,7 @@ elif case == "null_step_outputs":
                 dll.fmi3DoStep(b.component, 0.0, 1e-3, True, byref(e), byref(t), byref(r),
                                None)]
 print(json.dumps({"statuses": statuses, "log": log}))
-'''
+"""
 
 CASES3 = {
     "own_state": ([0], None),
@@ -183,8 +184,13 @@ def fmi3_plant(tmp_path_factory, project_fmus):  # noqa: F811
 
 @pytest.mark.parametrize("case", sorted(CASES3))
 def test_fmi3_state_pointers_and_null(fmi3_plant, case):
-    proc = subprocess.run([sys.executable, "-c", FMI3, str(fmi3_plant), case],
-                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-c", FMI3, str(fmi3_plant), case],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, (proc.returncode, proc.stdout[-2000:], proc.stderr[-2000:])
     report = json.loads(proc.stdout.splitlines()[-1])
     statuses, message = CASES3[case]

@@ -14,7 +14,7 @@ import fmus
 from cosim.build.fmubuild import BuildError, FmuSpec, build_fmu, parse_unit, read_build_info
 from tests.conftest_fmus import FmuRun
 
-TOY = '''
+TOY = """
 from biglide_fmu_support import FmuAdapter, inp, out, par, FAULT_CODE
 
 
@@ -48,7 +48,7 @@ class {name}(FmuAdapter):
 
     def _advance(self, t, h):
         self._model.step(h, self.u)
-'''
+"""
 
 
 #: A plain pythonfmu slave (no adapter): what the generic builder still builds with pythonfmu's
@@ -77,8 +77,13 @@ def toy_spec(tmp_path: Path, name="ToyGain", yunit="N.s", deps=None) -> FmuSpec:
     script = tmp_path / f"toy_{name.lower()}_fmu.py"
     script.write_text(textwrap.dedent(TOY.format(name=name, yunit=yunit)))
     # the adapter runs under the native binary only (docs/fmus.md, "The FMUs' binary")
-    return FmuSpec(name, script, (fmus.SUPPORT_PACKAGE,), deps if deps is not None else {"ku": ("u",)},
-                   binary="native")
+    return FmuSpec(
+        name,
+        script,
+        (fmus.SUPPORT_PACKAGE,),
+        deps if deps is not None else {"ku": ("u",)},
+        binary="native",
+    )
 
 
 def test_parse_unit():
@@ -130,7 +135,9 @@ def test_cache_and_force(tmp_path):
     mtime = p.stat().st_mtime_ns
     assert build_fmu(spec, tmp_path / "out") == p and p.stat().st_mtime_ns == mtime  # cached
     assert build_fmu(spec, tmp_path / "out", force=True) == p and p.stat().st_mtime_ns != mtime
-    spec2 = FmuSpec(spec.model_name, spec.script, spec.resources, {}, binary="native")  # other dependencies
+    spec2 = FmuSpec(
+        spec.model_name, spec.script, spec.resources, {}, binary="native"
+    )  # other dependencies
     build_fmu(spec2, tmp_path / "out")
     assert read_build_info(p)["digest"] != info["digest"]
     assert not list((tmp_path / "out").glob("*.part"))
@@ -166,10 +173,16 @@ def test_build_all_catalogue(plant_fmu, tmp_path):
     assert set(names) == {"biglide", "biglide_fmu_support", "biglide_plant_fmu"}
     assert all(re.fullmatch(rf"{k}_[0-9a-f]{{12}}", v) for k, v in names.items())
     assert slave_module == names["biglide_plant_fmu"]
-    assert {f"resources/{names['biglide']}/plant.py", f"resources/{names['biglide_fmu_support']}/adapter.py",
-            f"resources/{names['biglide_plant_fmu']}.py", "binaries/linux64/BiglidePlant.so",
-            "resources/biglide_variables.txt"} <= files
-    assert not [f for f in files if f.startswith(("resources/biglide/", "resources/biglide_fmu_support/"))]
+    assert {
+        f"resources/{names['biglide']}/plant.py",
+        f"resources/{names['biglide_fmu_support']}/adapter.py",
+        f"resources/{names['biglide_plant_fmu']}.py",
+        "binaries/linux64/BiglidePlant.so",
+        "resources/biglide_variables.txt",
+    } <= files
+    assert not [
+        f for f in files if f.startswith(("resources/biglide/", "resources/biglide_fmu_support/"))
+    ]
     bundled = {read_build_info(p)["bundled"]["biglide"] for p in paths}
     assert len(bundled) == 1  # every FMU bundles the same model package
     # ... under the same name: the FMUs of one build share one copy in a process
@@ -201,7 +214,9 @@ def test_adapter_in_process_catches_everything(tmp_path):
     import importlib.util
 
     spec = toy_spec(tmp_path, name="ToyBug")
-    src = spec.script.read_text().replace("self.y += h * self.k * u", "self.y += h * self.k * u / (u - 1.0)")
+    src = spec.script.read_text().replace(
+        "self.y += h * self.k * u", "self.y += h * self.k * u / (u - 1.0)"
+    )
     spec.script.write_text(src)
     if str(fmus.SUPPORT_PACKAGE.parent) not in sys.path:
         sys.path.append(str(fmus.SUPPORT_PACKAGE.parent))
@@ -219,7 +234,7 @@ def test_adapter_in_process_catches_everything(tmp_path):
     (msg,) = [m.msg for m in obj.log_queue]
     assert "ZeroDivisionError" in msg and "Traceback" in msg and "u=1.0" in msg
     assert obj.do_step(0.1, 0.1) == 3  # latched
-    assert obj.get_real([vr["y"], 12345]) [0] == 0.0  # bad vr -> NaN, logged, no exception
+    assert obj.get_real([vr["y"], 12345])[0] == 0.0  # bad vr -> NaN, logged, no exception
     obj.set_real([vr["y"]], [3.0])  # output: refused, logged
     obj._set_fmu_state(("garbage",))  # refused, logged
     assert len(obj.log_queue) == 5
@@ -241,13 +256,21 @@ def test_binary_option(tmp_path):
 
     from cosim.build.fmubuild import native_toolchain
 
-    theirs = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /
-              "libpythonfmu-export.so").read_bytes()
+    theirs = (
+        Path(pythonfmu.__file__).parent
+        / "resources"
+        / "binaries"
+        / "linux64"
+        / "libpythonfmu-export.so"
+    ).read_bytes()
     spec = toy_spec(tmp_path, name="ToyBinary")
     # the adapter under pythonfmu's binary: refused before anything is built (its do_step
     # returns FMI statuses, which pythonfmu's glue would read as booleans)
-    with pytest.raises(BuildError, match=r"ToyBinary: the project's adapter \(biglide_fmu_support\) runs "
-                                         r"under the native binary only \(binary='pythonfmu'\)"):
+    with pytest.raises(
+        BuildError,
+        match=r"ToyBinary: the project's adapter \(biglide_fmu_support\) runs "
+        r"under the native binary only \(binary='pythonfmu'\)",
+    ):
         build_fmu(dataclasses.replace(spec, binary="pythonfmu"), tmp_path / "refused")
     assert not (tmp_path / "refused").exists()
     # a plain pythonfmu script (no adapter) still gets pythonfmu's binary, FmuSpec's default
@@ -259,7 +282,10 @@ def test_binary_option(tmp_path):
         pytest.skip("no C compiler / Python headers")
     n = build_fmu(dataclasses.replace(spec, binary="native"), tmp_path / "native")
     info = read_build_info(n)
-    assert info["binary"] == "native" and info["native"]["python"] == f"{sys.version_info[0]}.{sys.version_info[1]}"
+    assert (
+        info["binary"] == "native"
+        and info["native"]["python"] == f"{sys.version_info[0]}.{sys.version_info[1]}"
+    )
     assert _linux_so(n, "ToyBinary") != theirs
     with FmuRun(n, instance_name="toy") as r:  # the same behaviour through the shim
         assert r.initialize(k=3.0) == 0
@@ -284,8 +310,10 @@ def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
     spec = toy_spec(tmp_path, name="ToyNoCc")
     with pytest.raises(BuildError, match="needs a C compiler"):
         build_fmu(dataclasses.replace(spec, binary="native"), tmp_path / "out")
-    with pytest.warns(RuntimeWarning, match="pythonfmu's binary"), \
-            pytest.raises(BuildError, match="runs under the native binary only"):
+    with (
+        pytest.warns(RuntimeWarning, match="pythonfmu's binary"),
+        pytest.raises(BuildError, match="runs under the native binary only"),
+    ):
         build_fmu(dataclasses.replace(spec, binary="auto"), tmp_path / "out")
     with pytest.raises(BuildError, match="expected one of"):
         build_fmu(dataclasses.replace(spec, binary="fast"), tmp_path / "out")
@@ -300,6 +328,8 @@ def test_build_all_binary_from_the_environment(tmp_path, monkeypatch):
     (p,) = fmus.build_all(tmp_path / "env", names=["BiglideTrajectory"])
     assert read_build_info(p)["binary"] == "native"
     for bad in ("pythonfmu", "bogus"):  # one binary: the native one
-        with pytest.raises(ValueError, match=r"binary='.*': the project's FMUs have one binary, the native one"):
+        with pytest.raises(
+            ValueError, match=r"binary='.*': the project's FMUs have one binary, the native one"
+        ):
             fmus.build_all(tmp_path / "arg", names=["BiglideTrajectory"], binary=bad)
     assert not (tmp_path / "arg").exists()

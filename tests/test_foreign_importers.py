@@ -52,10 +52,33 @@ def system(tmp_path_factory, project_fmus):  # noqa: F811
     text = (REPO / "scenarios" / "paper.toml").read_text().replace("../build/fmus", fmu_dir)
     (d / "paper.toml").write_text(text)
     cosim = [sys.executable, "-m", "cosim"]
-    _run(cosim + ["export-ssp", str(d / "paper.toml"), "--master", "jacobi", "--output", str(d / "paper.ssp")],
-         REPO)
-    _run(cosim + ["run", str(d / "paper.toml"), "--master", "jacobi", "--no-plots", "-q", "--no-build",
-                  "--output-dir", str(d / "ours")], REPO)
+    _run(
+        cosim
+        + [
+            "export-ssp",
+            str(d / "paper.toml"),
+            "--master",
+            "jacobi",
+            "--output",
+            str(d / "paper.ssp"),
+        ],
+        REPO,
+    )
+    _run(
+        cosim
+        + [
+            "run",
+            str(d / "paper.toml"),
+            "--master",
+            "jacobi",
+            "--no-plots",
+            "-q",
+            "--no-build",
+            "--output-dir",
+            str(d / "ours"),
+        ],
+        REPO,
+    )
     from cosim.observer.results import read_csv
 
     ours = read_csv(d / "ours" / "results.csv")
@@ -65,7 +88,9 @@ def system(tmp_path_factory, project_fmus):  # noqa: F811
 
 def _xy_difference(x, y, ours, offset: int) -> np.ndarray:
     n = len(x)
-    return np.hypot(x - ours["plant.x"][offset:offset + n], y - ours["plant.y"][offset:offset + n])
+    return np.hypot(
+        x - ours["plant.x"][offset : offset + n], y - ours["plant.y"][offset : offset + n]
+    )
 
 
 def test_fmpy_simulate_ssp_runs_the_paper_system(system):
@@ -87,9 +112,11 @@ def test_fmpy_simulate_ssp_runs_the_paper_system(system):
     assert rows["controller.Gamma1"][0] == ours["controller.Gamma1"][0]
     assert rows["plant.Gamma1_applied"][0] == 0.0  # fmpy's zero start of the connection
     diff = _xy_difference(rows["plant.x"][:n], rows["plant.y"][:n], ours, 1)
-    print(f"fmpy simulate_ssp vs cosim --master jacobi: max |dX| = {diff.max():.3g} m "
-          f"at t = {rows['time'][diff.argmax()] + H:.4f} s; forces: "
-          f"{np.abs(rows['controller.Gamma1'][:n] - ours['controller.Gamma1'][1:n + 1]).max():.3g} N")
+    print(
+        f"fmpy simulate_ssp vs cosim --master jacobi: max |dX| = {diff.max():.3g} m "
+        f"at t = {rows['time'][diff.argmax()] + H:.4f} s; forces: "
+        f"{np.abs(rows['controller.Gamma1'][:n] - ours['controller.Gamma1'][1 : n + 1]).max():.3g} N"
+    )
     assert diff.max() <= BOUND
 
 
@@ -123,19 +150,30 @@ def test_fmucontainer_runs_the_paper_system(system, tmp_path):
     assert len(rows) == round(T / H) + 1 and rows["time"][-1] == pytest.approx(T, abs=1e-12)
     # the container logs some of its own progress with status error ("Solver configure...."):
     # what counts is that no embedded FMU and no step failed
-    errors = [m for s, m in json.loads((tmp_path / "messages.json").read_text())
-              if s >= 3 and ("Biglide" in m or "fail" in m.lower() or "cannot" in m.lower())]
+    errors = [
+        m
+        for s, m in json.loads((tmp_path / "messages.json").read_text())
+        if s >= 3 and ("Biglide" in m or "fail" in m.lower() or "cannot" in m.lower())
+    ]
     assert errors == []
     from biglide.kinematics import forward_kinematics
     from biglide.parameters import NOMINAL
 
     # the container exposes the connected variables only: (x, y) from the plant's q, which is
     # how the plant computes its x, y (checked on our run)
-    xy = np.array([forward_kinematics(NOMINAL.a, a, b) for a, b in zip(ours["plant.q1"], ours["plant.q2"])])
+    xy = np.array(
+        [forward_kinematics(NOMINAL.a, a, b) for a, b in zip(ours["plant.q1"], ours["plant.q2"])]
+    )
     assert np.array_equal(xy[:, 0], ours["plant.x"]) and np.array_equal(xy[:, 1], ours["plant.y"])
-    xy = np.array([forward_kinematics(NOMINAL.a, a, b) for a, b in zip(rows["biglideplant.q1"],
-                                                                       rows["biglideplant.q2"])])
+    xy = np.array(
+        [
+            forward_kinematics(NOMINAL.a, a, b)
+            for a, b in zip(rows["biglideplant.q1"], rows["biglideplant.q2"])
+        ]
+    )
     diff = _xy_difference(xy[:, 0], xy[:, 1], ours, 0)
-    print(f"fmucontainer vs cosim --master jacobi: max |dX| = {diff.max():.3g} m; forces: "
-          f"{np.abs(rows['biglidepdccontroller.Gamma1'] - ours['controller.Gamma1']).max():.3g} N")
+    print(
+        f"fmucontainer vs cosim --master jacobi: max |dX| = {diff.max():.3g} m; forces: "
+        f"{np.abs(rows['biglidepdccontroller.Gamma1'] - ours['controller.Gamma1']).max():.3g} N"
+    )
     assert diff.max() <= BOUND

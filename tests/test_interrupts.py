@@ -25,8 +25,13 @@ ENV = dict(os.environ, PYTHONPATH=str(REPO))
 
 
 def _popen(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "cosim", *map(str, args)], env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cosim", *map(str, args)],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_for(predicate, proc, timeout=120.0):
@@ -82,9 +87,11 @@ def test_run_interrupted_keeps_rows(tmp_path, sig, code):
 def _study(tmp: Path, duration: float, n: int = 4) -> Path:
     p = tmp / "long.toml"
     payloads = ", ".join(repr(0.2 * k) for k in range(n))
-    p.write_text(f'[study]\nscenario = "{PAPER}"\nname = "long"\n[base]\n'
-                 f'"simulation.duration" = {duration}\n[grid]\n"options.payload" = '
-                 f'[{payloads}]\n')
+    p.write_text(
+        f'[study]\nscenario = "{PAPER}"\nname = "long"\n[base]\n'
+        f'"simulation.duration" = {duration}\n[grid]\n"options.payload" = '
+        f"[{payloads}]\n"
+    )
     return p
 
 
@@ -111,7 +118,7 @@ def test_sweep_sigterm_then_resume(tmp_path):
     rc, _, err = _finish(_popen(*args), timeout=400)
     assert rc == 0, err
     rows = _journal(out)
-    assert rows[:len(first)] == first
+    assert rows[: len(first)] == first
     assert len({r["run_id"] for r in rows}) == len(rows) == 4
 
 
@@ -123,8 +130,17 @@ def test_serial_in_process_sweep_interrupted_blames_no_fmu_then_resumes(tmp_path
     the rest."""
     study = _study(tmp_path, 2.0)
     out = tmp_path / "sweep"
-    args = ["sweep", study, "--output-dir", out, "--serial", "--isolation", "worker", "-q",
-            "--no-plots"]
+    args = [
+        "sweep",
+        study,
+        "--output-dir",
+        out,
+        "--serial",
+        "--isolation",
+        "worker",
+        "-q",
+        "--no-plots",
+    ]
     proc = _popen(*args)
     _wait_for(lambda: len(_journal(out)) >= 1, proc, timeout=240)
     time.sleep(0.3)  # inside the next run
@@ -138,7 +154,7 @@ def test_serial_in_process_sweep_interrupted_blames_no_fmu_then_resumes(tmp_path
     rc, _, err = _finish(_popen(*args), timeout=400)
     assert rc == 0, err
     rows = _journal(out)
-    assert rows[:len(first)] == first
+    assert rows[: len(first)] == first
     assert len({r["run_id"] for r in rows}) == len(rows) == 4
     assert all(r["status"] == "ok" for r in rows)
 
@@ -149,15 +165,23 @@ def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
     first = _popen("sweep", study, "--output-dir", out, "--workers", "1", "-q", "--no-plots")
     try:
         _wait_for(lambda: (out / locks.LOCK_FILE).exists(), first)
-        for argv in (["sweep", study, "--output-dir", out, "-q"],
-                     ["run", "-d", "0.01", "--output-dir", out, "-q"]):
-            p = subprocess.run([sys.executable, "-m", "cosim", *map(str, argv)], env=ENV,
-                               capture_output=True, text=True, timeout=120)
+        for argv in (
+            ["sweep", study, "--output-dir", out, "-q"],
+            ["run", "-d", "0.01", "--output-dir", out, "-q"],
+        ):
+            p = subprocess.run(
+                [sys.executable, "-m", "cosim", *map(str, argv)],
+                env=ENV,
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
             assert p.returncode == 2, p.stderr
             assert f"in use by process {first.pid}" in p.stderr, p.stderr
             assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
-        assert len(_journal(out)) == 0 or len({r["run_id"] for r in _journal(out)}) == \
-            len(_journal(out))
+        assert len(_journal(out)) == 0 or len({r["run_id"] for r in _journal(out)}) == len(
+            _journal(out)
+        )
     finally:
         first.send_signal(signal.SIGTERM)
         _finish(first)
@@ -169,9 +193,24 @@ def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     (run_dir / locks.LOCK_FILE).write_text(f"{dead.pid} cosim run\n")
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", "-d", "0.01", "-q",
-                        "--no-plots", "--output-dir", str(run_dir)], env=ENV,
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            "-d",
+            "0.01",
+            "-q",
+            "--no-plots",
+            "--output-dir",
+            str(run_dir),
+        ],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert "taking over the stale lock" in p.stderr and str(dead.pid) in p.stderr
     assert not (run_dir / locks.LOCK_FILE).exists()
@@ -238,8 +277,9 @@ def test_disk_full_while_writing_results(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert code == 1
     errors = [line for line in err.splitlines() if line.startswith("cosim: error:")]
-    assert errors == [f"cosim: error: cannot write {out / 'results.csv'}: "
-                      f"{os.strerror(errno.ENOSPC)}"], err
+    assert errors == [
+        f"cosim: error: cannot write {out / 'results.csv'}: {os.strerror(errno.ENOSPC)}"
+    ], err
     assert "Traceback" not in err
     assert not list(out.glob("*.tmp")) and not (out / "results.csv").exists()
     m = json.loads((out / "metrics.json").read_text())
@@ -263,17 +303,18 @@ def test_disk_full_while_writing_the_journal(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(journal, "open", full_disk_open, raising=False)
     study = _study(tmp_path, 0.01, n=3)
     out = tmp_path / "sweep"
-    code = sweep_cli.main([str(study), "--output-dir", str(out), "--serial", "-q",
-                           "--no-plots"])
+    code = sweep_cli.main([str(study), "--output-dir", str(out), "--serial", "-q", "--no-plots"])
     err = capsys.readouterr().err
     assert code == 1
     errors = [line for line in err.splitlines() if line.startswith("cosim sweep: error:")]
-    assert errors == [f"cosim sweep: error: cannot write {out / 'runs.jsonl'}: "
-                      f"{os.strerror(errno.ENOSPC)}"], err
+    assert errors == [
+        f"cosim sweep: error: cannot write {out / 'runs.jsonl'}: {os.strerror(errno.ENOSPC)}"
+    ], err
     assert "Traceback" not in err and "resume" in err
     assert not list(out.rglob("*.tmp")) and not (out / locks.LOCK_FILE).exists()
     assert len(_journal(out)) == 1  # the run recorded before the error is kept
     monkeypatch.setattr(journal, "open", real_open, raising=False)
-    assert sweep_cli.main([str(study), "--output-dir", str(out), "--serial", "-q",
-                           "--no-plots"]) == 0
+    assert (
+        sweep_cli.main([str(study), "--output-dir", str(out), "--serial", "-q", "--no-plots"]) == 0
+    )
     assert len({r["run_id"] for r in _journal(out)}) == 3

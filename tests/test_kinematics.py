@@ -84,12 +84,15 @@ def test_workspace_centre_and_singularity_distance():
     assert singularity_distance(A, 0.0, 0.2) < 0  # unreachable
 
 
-@pytest.mark.parametrize("q1,q2,fragment", [
-    (0.0, 0.15, "must lie in (0, 2a)"),     # too far apart: unreachable
-    (0.10, 0.10, "must lie in (0, 2a)"),    # legs vertical: singular
-    (0.12, 0.10, "must lie in (0, 2a)"),    # sliders crossed
-    (float("nan"), 0.1, "finite"),
-])
+@pytest.mark.parametrize(
+    "q1,q2,fragment",
+    [
+        (0.0, 0.15, "must lie in (0, 2a)"),  # too far apart: unreachable
+        (0.10, 0.10, "must lie in (0, 2a)"),  # legs vertical: singular
+        (0.12, 0.10, "must lie in (0, 2a)"),  # sliders crossed
+        (float("nan"), 0.1, "finite"),
+    ],
+)
 def test_forward_kinematics_errors(q1, q2, fragment):
     with pytest.raises(KinematicsError) as exc:
         forward_kinematics(A, q1, q2)

@@ -169,8 +169,12 @@ def test_two_pdc_executions_in_one_libcosim_process(tmp_path):
     scenario.validate(s)
     ssp = ssp_write.export(s, tmp_path / "paper.ssp")
     root = str(Path(__file__).resolve().parents[1])
-    proc = subprocess.run([sys.executable, "-c", REUSE_HOST.format(root=root, ssp=str(ssp))],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", REUSE_HOST.format(root=root, ssp=str(ssp))],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     first, second = json.loads(proc.stdout.strip().splitlines()[-1])
     assert first == second and first[0] > 1

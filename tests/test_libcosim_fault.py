@@ -72,11 +72,11 @@ def test_plant_fault_in_libcosim_is_an_error_not_a_crash(tmp_path, any_plant_fmu
     healthy_ssp = ssp_write.export(healthy, tmp_path / "healthy.ssp")
 
     code = HOST.format(root=str(ROOT), faulty=str(faulty_ssp), healthy=str(healthy_ssp))
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, (
         f"host exited with {proc.returncode} (negative: killed by signal "
-        f"{-proc.returncode})\n{proc.stdout}\n{proc.stderr}")
+        f"{-proc.returncode})\n{proc.stdout}\n{proc.stderr}"
+    )
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     assert report["raised"], report
     msg = report["message"]

@@ -14,8 +14,14 @@ from cosim import scenario
 BASE = 1e-3
 
 
-def two_lags(write_scenario, algorithm: str, order: str = '["a", "b"]', step_a: float = BASE,
-             step_b: float = BASE, n: int = 10):
+def two_lags(
+    write_scenario,
+    algorithm: str,
+    order: str = '["a", "b"]',
+    step_a: float = BASE,
+    step_b: float = BASE,
+    n: int = 10,
+):
     """a.u <- b.x and b.u <- a.x: two coupled first-order systems."""
     return write_scenario(f"""
 [simulation]
@@ -119,8 +125,11 @@ def test_multirate_jacobi_zero_order_hold(write_scenario):
 
 def test_multirate_gauss_seidel_slow_first(write_scenario):
     # b (slow, 2 base steps) first: a sees b's output at the end of b's current step
-    r = cosim.run(scenario.load(two_lags(write_scenario, "gauss-seidel", order='["b", "a"]',
-                                          step_b=2 * BASE, n=6)))
+    r = cosim.run(
+        scenario.load(
+            two_lags(write_scenario, "gauss-seidel", order='["b", "a"]', step_b=2 * BASE, n=6)
+        )
+    )
     xa, xb_rec = [1.0], [-0.25]
     xb_now = -0.25
     for n in range(6):
@@ -138,7 +147,8 @@ def test_multirate_gauss_seidel_slow_first(write_scenario):
 
 def clock_probe(write_scenario, algorithm, m_clock, m_probe, clock_first, n=24):
     order = '["clock", "probe"]' if clock_first else '["probe", "clock"]'
-    return scenario.load(write_scenario(f"""
+    return scenario.load(
+        write_scenario(f"""
 [simulation]
 stop_time = {n * BASE!r}
 base_step = {BASE!r}
@@ -155,7 +165,8 @@ from = "clock.t"
 to = "probe.u"
 [record]
 variables = ["probe.lag", "probe.steps", "clock.t"]
-"""))
+""")
+    )
 
 
 def measured_lags(result, m_probe) -> list[int]:
@@ -187,16 +198,17 @@ CASES = [
 
 
 @pytest.mark.parametrize("algorithm, m_clock, m_probe, clock_first, expected", CASES)
-def test_connection_delay_measured_equals_reported(write_scenario, algorithm, m_clock, m_probe,
-                                                   clock_first, expected):
+def test_connection_delay_measured_equals_reported(
+    write_scenario, algorithm, m_clock, m_probe, clock_first, expected
+):
     s = clock_probe(write_scenario, algorithm, m_clock, m_probe, clock_first)
     (delay,) = cosim.connection_delays(s)
     r = cosim.run(s)
     assert r.status == "ok", r.message
     measured = measured_lags(r, m_probe)
     period = len(expected)
-    assert measured == (expected * 100)[:len(measured)]
-    assert list(delay.pattern) == (expected * 100)[:len(delay.pattern)]
+    assert measured == (expected * 100)[: len(measured)]
+    assert list(delay.pattern) == (expected * 100)[: len(delay.pattern)]
     assert len(delay.pattern) % period == 0
     assert delay.min_steps == min(measured) and delay.max_steps == max(measured)
     assert delay.min_s == pytest.approx(min(expected) * BASE)
@@ -222,7 +234,8 @@ def test_record_interval_and_final_point(write_scenario):
 
 
 def test_integer_and_boolean_connections(write_scenario):
-    s = scenario.load(write_scenario("""
+    s = scenario.load(
+        write_scenario("""
 [simulation]
 stop_time = 0.005
 base_step = 0.001
@@ -240,7 +253,8 @@ from = "src.odd"
 to = "dst.b"
 [record]
 variables = ["src.count", "src.odd", "dst.n_seen", "dst.b_seen", "src.n_seen"]
-"""))
+""")
+    )
     r = cosim.run(s)
     assert r.status == "ok", r.message
     assert r["src.count"].tolist() == [0, 1, 2, 3, 4, 5]
@@ -258,7 +272,8 @@ def test_parameters_are_applied(write_scenario):
 
 
 def test_all_outputs_recorded(write_scenario):
-    s = scenario.load(write_scenario("""
+    s = scenario.load(
+        write_scenario("""
 [simulation]
 stop_time = 0.002
 base_step = 0.001
@@ -266,7 +281,8 @@ base_step = 0.001
 path = "{CosimTestClock}"
 [record]
 variables = "all outputs"
-"""))
+""")
+    )
     r = cosim.run(s)
     assert r.names == ["clock.t", "clock.k"]
 
@@ -276,7 +292,8 @@ variables = "all outputs"
 
 
 def faulty(write_scenario, mode: int, fail_at: float = 0.005, extra: str = ""):
-    return scenario.load(write_scenario(f"""
+    return scenario.load(
+        write_scenario(f"""
 [simulation]
 stop_time = 0.01
 base_step = 0.001
@@ -293,7 +310,8 @@ from = "f.y"
 to = "probe.u"
 [record]
 variables = ["clock.t", "f.y", "probe.u_seen"]
-"""))
+""")
+    )
 
 
 def test_discard_stops_the_run_with_partial_results(write_scenario):
@@ -320,8 +338,7 @@ def test_nan_output_diverges_at_the_connection(write_scenario):
 
 def test_nan_output_diverges_when_recorded(write_scenario):
     # Jacobi: the NaN is first read when recording at t = 0.004; that row is kept
-    r = cosim.run(faulty(write_scenario, mode=1, fail_at=0.003,
-                          extra='algorithm = "jacobi"'))
+    r = cosim.run(faulty(write_scenario, mode=1, fail_at=0.003, extra='algorithm = "jacobi"'))
     assert r.status == "diverged" and r.failed_instance == "f"
     assert "f.y" in r.message
     assert r.stop_time == pytest.approx(0.004)
@@ -339,18 +356,19 @@ def test_stop_condition_hook(write_scenario):
 
 
 def test_stop_condition_from_the_scenario(write_scenario, tmp_path):
-    (tmp_path / "stops.py").write_text(
-        "def late(t, values):\n    return t >= 0.007\n")
-    s = faulty(write_scenario, mode=0, fail_at=1.0,
-               extra='stop_condition = "stops.py:late"')
+    (tmp_path / "stops.py").write_text("def late(t, values):\n    return t >= 0.007\n")
+    s = faulty(write_scenario, mode=0, fail_at=1.0, extra='stop_condition = "stops.py:late"')
     r = cosim.run(s)
     assert r.status == "diverged" and r.stop_time == pytest.approx(0.007)
 
 
 def test_progress_callback(write_scenario):
     seen = []
-    cosim.run(faulty(write_scenario, mode=0, fail_at=1.0),
-               progress=lambda t, t0, t1: seen.append((t, t0, t1)), progress_every=5)
+    cosim.run(
+        faulty(write_scenario, mode=0, fail_at=1.0),
+        progress=lambda t, t0, t1: seen.append((t, t0, t1)),
+        progress_every=5,
+    )
     assert [t for t, _, _ in seen] == pytest.approx([0.0, 0.005, 0.01])
 
 
@@ -369,12 +387,21 @@ from hypothesis import (  # noqa: E402
 )
 
 
-@settings(max_examples=25, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(algorithm=st.sampled_from(["gauss-seidel", "jacobi"]), m_clock=st.integers(1, 4),
-       m_probe=st.integers(1, 4), clock_first=st.booleans())
-def test_delays_measured_equal_reported_for_any_steps(write_scenario, algorithm, m_clock,
-                                                      m_probe, clock_first):
+@settings(
+    max_examples=25,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(
+    algorithm=st.sampled_from(["gauss-seidel", "jacobi"]),
+    m_clock=st.integers(1, 4),
+    m_probe=st.integers(1, 4),
+    clock_first=st.booleans(),
+)
+def test_delays_measured_equal_reported_for_any_steps(
+    write_scenario, algorithm, m_clock, m_probe, clock_first
+):
     s = clock_probe(write_scenario, algorithm, m_clock, m_probe, clock_first, n=24)
     (delay,) = cosim.connection_delays(s)
     measured = measured_lags(cosim.run(s), m_probe)

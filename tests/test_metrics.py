@@ -63,9 +63,14 @@ def test_stability_margin_of_a_scenario_is_the_linearised_closed_loop():
     s = load(root / "paper.toml")
     s.fmus["plant"].parameters.update(delta_m=0.816, k_t=5000.0)
     s.fmus["controller"].parameters.update(design=1, m=0.85, omega=40.0)
-    want = closed_loop_margin("pdc", 40.0, design="feasibility",
-                              params=NOMINAL.with_(delta_m=0.816, k_t=5000.0),
-                              model=NOMINAL.nominal().with_(m=0.85), centre=centre)["alpha"]
+    want = closed_loop_margin(
+        "pdc",
+        40.0,
+        design="feasibility",
+        params=NOMINAL.with_(delta_m=0.816, k_t=5000.0),
+        model=NOMINAL.nominal().with_(m=0.85),
+        centre=centre,
+    )["alpha"]
     assert stability_margin(s, centre) == want
     c = load(root / "paper_ctc.toml")
     assert stability_margin(c, centre) == closed_loop_margin("ctc", 50.0, centre=centre)["alpha"]

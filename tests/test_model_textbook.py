@@ -49,9 +49,17 @@ def _cython_uses(path: Path) -> list[str]:
             for f in cls.body:
                 if isinstance(f, ast.FunctionDef):
                     allowed.update(id(n) for d in f.decorator_list for n in ast.walk(d))
-    return sorted({f"cython.{n.attr} (line {n.lineno})" for n in ast.walk(tree)
-                   if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name)
-                   and n.value.id == "cython" and n.attr != "compiled" and id(n) not in allowed})
+    return sorted(
+        {
+            f"cython.{n.attr} (line {n.lineno})"
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Attribute)
+            and isinstance(n.value, ast.Name)
+            and n.value.id == "cython"
+            and n.attr != "compiled"
+            and id(n) not in allowed
+        }
+    )
 
 
 @pytest.mark.parametrize("path", DECLARED, ids=lambda p: p.name)
@@ -67,11 +75,14 @@ def test_the_plant_reads_its_parameters_under_their_own_names():
     text = (MODEL / "plant.py").read_text()
     found = sorted(set(re.findall(r"self\._(?:k|bt|ma|b1|b2|fs|fc|vs|Gmax)\b", text)))
     assert found == []
-    p = Parameters(k_t=2.0e5, b_t=60.0, Gamma_fs=1.5, Gamma_fc=1.0, v_s=0.02, b1=3.0, b2=4.0,
-                   Gamma_max=50.0)
+    p = Parameters(
+        k_t=2.0e5, b_t=60.0, Gamma_fs=1.5, Gamma_fc=1.0, v_s=0.02, b1=3.0, b2=4.0, Gamma_max=50.0
+    )
     plant = AugmentedPlant(p, *workspace_centre(p.a))
-    got = {n: getattr(plant, n) for n in ("k_t", "b_t", "m_a", "b1", "b2", "Gamma_fs", "Gamma_fc",
-                                          "v_s", "Gamma_max")}
+    got = {
+        n: getattr(plant, n)
+        for n in ("k_t", "b_t", "m_a", "b1", "b2", "Gamma_fs", "Gamma_fc", "v_s", "Gamma_max")
+    }
     assert got == {n: getattr(p, n) for n in got}
 
 
@@ -82,8 +93,11 @@ def test_the_mass_matrix_is_written_once():
     assert len(re.findall(r"\brrD = ", text)) == 1
 
 
-@pytest.mark.parametrize("body", [nominal_body(Parameters()), linkage_body(Parameters(delta_m=0.816))],
-                         ids=["nominal", "linkage"])
+@pytest.mark.parametrize(
+    "body",
+    [nominal_body(Parameters()), linkage_body(Parameters(delta_m=0.816))],
+    ids=["nominal", "linkage"],
+)
 def test_vector_dynamics_is_the_scalar_kernel(body):
     M = mass_matrix(body, np.array(Q))
     assert M.shape == (2, 2) and M[0, 1] == M[1, 0]
@@ -105,10 +119,16 @@ def test_vector_dynamics_refuses_a_wrong_shape():
 def test_the_plant_state_as_vectors():
     plant = AugmentedPlant(Parameters(), *workspace_centre(Parameters().a))
     plant.step(1e-3, 1.0, -1.0)
-    for name, scalars in (("q", ("q1", "q2")), ("dq", ("dq1", "dq2")), ("qa", ("qa1", "qa2")),
-                          ("dqa", ("dqa1", "dqa2")), ("X", ("x", "y")), ("dX", ("dx", "dy")),
-                          ("lambda_", ("lambda1", "lambda2")),
-                          ("Gamma_applied", ("Gamma1_applied", "Gamma2_applied"))):
+    for name, scalars in (
+        ("q", ("q1", "q2")),
+        ("dq", ("dq1", "dq2")),
+        ("qa", ("qa1", "qa2")),
+        ("dqa", ("dqa1", "dqa2")),
+        ("X", ("x", "y")),
+        ("dX", ("dx", "dy")),
+        ("lambda_", ("lambda1", "lambda2")),
+        ("Gamma_applied", ("Gamma1_applied", "Gamma2_applied")),
+    ):
         v = getattr(plant, name)
         assert isinstance(v, np.ndarray) and v.shape == (2,), name
         assert tuple(v) == tuple(getattr(plant, s) for s in scalars), name
@@ -134,4 +154,6 @@ def test_the_controllers_take_vectors():
 
 def test_a_controller_refuses_a_wrong_shape():
     with pytest.raises(ValueError, match=r"q_ref: expected shape \(2,\) \[m\], got \(2, 1\)"):
-        CtcController(40.0).command(np.array(Q), np.zeros(2), np.zeros((2, 1)), np.zeros(2), np.zeros(2))
+        CtcController(40.0).command(
+            np.array(Q), np.zeros(2), np.zeros((2, 1)), np.zeros(2), np.zeros(2)
+        )

@@ -16,7 +16,9 @@ from cosim import scenario
 from cosim.algorithm import native
 from tests.test_master import clock_probe, faulty, two_lags
 
-pytestmark = pytest.mark.skipif(native.library() is None, reason="no C compiler: the Python loop only")
+pytestmark = pytest.mark.skipif(
+    native.library() is None, reason="no C compiler: the Python loop only"
+)
 
 
 def _both(monkeypatch, s, **kwargs):
@@ -39,8 +41,13 @@ def _both(monkeypatch, s, **kwargs):
 
 
 def _same(py, c):
-    assert (c.status, c.message, c.failed_instance, c.steps, c.stop_time) == \
-        (py.status, py.message, py.failed_instance, py.steps, py.stop_time)
+    assert (c.status, c.message, c.failed_instance, c.steps, c.stop_time) == (
+        py.status,
+        py.message,
+        py.failed_instance,
+        py.steps,
+        py.stop_time,
+    )
     assert c.time.tobytes() == py.time.tobytes()
     assert c.values.tobytes() == py.values.tobytes()
 
@@ -66,13 +73,18 @@ def test_truncated_last_step_and_record_interval(write_scenario, monkeypatch, al
     _same(py, c)
 
 
-@pytest.mark.parametrize("mode, fail_at, extra", [
-    (0, 0.005, ""),                        # fmi2Discard inside a step
-    (1, 0.003, ""),                        # NaN at a connection (Gauss-Seidel)
-    (1, 0.003, 'algorithm = "jacobi"'),    # NaN first seen in a recorded row
-], ids=["discard", "nan-input", "nan-row"])
-def test_failures_stop_at_the_same_point_with_the_same_message(write_scenario, monkeypatch, mode,
-                                                               fail_at, extra):
+@pytest.mark.parametrize(
+    "mode, fail_at, extra",
+    [
+        (0, 0.005, ""),  # fmi2Discard inside a step
+        (1, 0.003, ""),  # NaN at a connection (Gauss-Seidel)
+        (1, 0.003, 'algorithm = "jacobi"'),  # NaN first seen in a recorded row
+    ],
+    ids=["discard", "nan-input", "nan-row"],
+)
+def test_failures_stop_at_the_same_point_with_the_same_message(
+    write_scenario, monkeypatch, mode, fail_at, extra
+):
     py, c = _both(monkeypatch, faulty(write_scenario, mode=mode, fail_at=fail_at, extra=extra))
     assert py.status == "diverged" and py.failed_instance == "f"
     _same(py, c)
@@ -218,9 +230,11 @@ def test_an_unwritable_cache_compiles_the_loop_elsewhere(tmp_path):
 
     blocker = tmp_path / "a-file"
     blocker.write_text("not a directory")
-    code = ("import tempfile; from cosim.algorithm import native; lib = native.library(); "
-            "import os; print(lib is not None and os.path.dirname(lib._name) == "
-            "os.path.join(tempfile.gettempdir(), 'biglide-cosim-loop'))")
+    code = (
+        "import tempfile; from cosim.algorithm import native; lib = native.library(); "
+        "import os; print(lib is not None and os.path.dirname(lib._name) == "
+        "os.path.join(tempfile.gettempdir(), 'biglide-cosim-loop'))"
+    )
     env = dict(os.environ, COSIM_LOOP_CACHE=str(blocker / "cache"))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
@@ -284,11 +298,22 @@ def test_the_c_loops_clean_time_is_pythons():
     times += list(10.0 ** rng.uniform(-20, 20, 300_000) * rng.choice([-1, 1], 300_000))
     times += list(rng.uniform(0, 100, 300_000))
     for e in range(-25, 25):
-        p = 10.0 ** e
-        times += [p, np.nextafter(p, 0), np.nextafter(p, 2 * p), 0.5 * p, 9.999999999999995 * p,
-                  1.000000000000005 * p, 1.2345678901234550 * p, 1.23456789012345e0 * p]
+        p = 10.0**e
+        times += [
+            p,
+            np.nextafter(p, 0),
+            np.nextafter(p, 2 * p),
+            0.5 * p,
+            9.999999999999995 * p,
+            1.000000000000005 * p,
+            1.2345678901234550 * p,
+            1.23456789012345e0 * p,
+        ]
     times += [0.0, -0.0, 5e-324, 1.7976931348623157e308, float("inf"), float("-inf")]
-    bad = [(t, f(t), clean_time(t)) for t in times
-           if f(t) != clean_time(t) or np.signbit(f(t)) != np.signbit(clean_time(t))]
+    bad = [
+        (t, f(t), clean_time(t))
+        for t in times
+        if f(t) != clean_time(t) or np.signbit(f(t)) != np.signbit(clean_time(t))
+    ]
     assert len(times) > 700_000 and not bad[:5], bad[:5]
     assert np.isnan(f(float("nan")))

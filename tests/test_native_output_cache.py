@@ -45,7 +45,12 @@ def test_cached_values_equal_the_per_call_path(project_fmus):
             run.set(Gamma1=0.5 + 5.0 * math.cos(0.3 * k), Gamma2=-0.5 + 4.0 * math.cos(0.2 * k))
             assert run.step(1e-3) == 0
             cached = _batch(run, names)
-            mixed = dict(zip(names + ["Gamma1"], run.fmu.getReal([run.vr[n] for n in names] + [run.vr["Gamma1"]])))
+            mixed = dict(
+                zip(
+                    names + ["Gamma1"],
+                    run.fmu.getReal([run.vr[n] for n in names] + [run.vr["Gamma1"]]),
+                )
+            )
             assert all(cached[n] == mixed[n] for n in names)
             assert run.get("q2") == [cached["q2"]]
 
@@ -109,6 +114,7 @@ def test_outputs_read_together_or_alone_agree(project_fmus, name):
 def test_after_a_reset_every_call_reaches_the_new_object(project_fmus):
     """fmi2Reset makes a new Python object: the runtime's kept methods (do_step, set_real, the
     batch reads) must be the new object's, so a reset instance steps like a fresh one."""
+
     def one_step(run):
         assert run.initialize() == 0
         run.set(Gamma1=2.0, Gamma2=-1.0)

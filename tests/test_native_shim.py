@@ -31,26 +31,61 @@ from tests.conftest_native import binary_of
 ROOT = Path(__file__).resolve().parents[1]
 RUNTIME = f"biglide_pyrt_cp{sys.version_info[0]}{sys.version_info[1]}.so"
 FMI2_CS_FUNCTIONS = (
-    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate",
-    "fmi2FreeInstance", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
-    "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset", "fmi2GetReal", "fmi2GetInteger",
-    "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
-    "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
-    "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
-    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
-    "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-    "fmi2GetBooleanStatus", "fmi2GetStringStatus")
+    "fmi2GetTypesPlatform",
+    "fmi2GetVersion",
+    "fmi2SetDebugLogging",
+    "fmi2Instantiate",
+    "fmi2FreeInstance",
+    "fmi2SetupExperiment",
+    "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode",
+    "fmi2Terminate",
+    "fmi2Reset",
+    "fmi2GetReal",
+    "fmi2GetInteger",
+    "fmi2GetBoolean",
+    "fmi2GetString",
+    "fmi2SetReal",
+    "fmi2SetInteger",
+    "fmi2SetBoolean",
+    "fmi2SetString",
+    "fmi2GetFMUstate",
+    "fmi2SetFMUstate",
+    "fmi2FreeFMUstate",
+    "fmi2SerializedFMUstateSize",
+    "fmi2SerializeFMUstate",
+    "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative",
+    "fmi2SetRealInputDerivatives",
+    "fmi2GetRealOutputDerivatives",
+    "fmi2DoStep",
+    "fmi2CancelStep",
+    "fmi2GetStatus",
+    "fmi2GetRealStatus",
+    "fmi2GetIntegerStatus",
+    "fmi2GetBooleanStatus",
+    "fmi2GetStringStatus",
+)
 
 
 # -- the binary in the FMUs ----------------------------------------------------------------------
 def test_native_binary_in_each_built_fmu(native_fmus, tmp_path):  # noqa: F811
     import pythonfmu
 
-    theirs = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" /
-              "libpythonfmu-export.so").read_bytes()
+    theirs = (
+        Path(pythonfmu.__file__).parent
+        / "resources"
+        / "binaries"
+        / "linux64"
+        / "libpythonfmu-export.so"
+    ).read_bytes()
     nm = shutil.which("nm")
-    assert set(native_fmus) >= {"BiglidePlant", "BiglidePdcController", "BiglideCtcController",
-                                "BiglideTrajectory"}
+    assert set(native_fmus) >= {
+        "BiglidePlant",
+        "BiglidePdcController",
+        "BiglideCtcController",
+        "BiglideTrajectory",
+    }
     for name, fmu in native_fmus.items():
         assert binary_of(fmu) == "native", name
         with zipfile.ZipFile(fmu) as zf:
@@ -66,25 +101,32 @@ def test_native_binary_in_each_built_fmu(native_fmus, tmp_path):  # noqa: F811
         path, rt = tmp_path / f"{name}.so", tmp_path / RUNTIME
         path.write_bytes(so)
         rt.write_bytes(runtime)
-        defined = subprocess.run([nm, "-D", "--defined-only", str(path)], capture_output=True,
-                                 text=True, check=True).stdout.split()
+        defined = subprocess.run(
+            [nm, "-D", "--defined-only", str(path)], capture_output=True, text=True, check=True
+        ).stdout.split()
         assert set(FMI2_CS_FUNCTIONS) <= set(defined), set(FMI2_CS_FUNCTIONS) - set(defined)
         assert not [s for s in defined if s.startswith("Py")]  # only the FMI functions exported
-        undefined = subprocess.run([nm, "-D", "--undefined-only", str(path)], capture_output=True,
-                                   text=True, check=True).stdout.split()
+        undefined = subprocess.run(
+            [nm, "-D", "--undefined-only", str(path)], capture_output=True, text=True, check=True
+        ).stdout.split()
         # the FMU's binary loads in any process: no Python symbol to resolve at load time
         assert not [s for s in undefined if s.startswith(("Py", "_Py"))], undefined
-        rt_defined = subprocess.run([nm, "-D", "--defined-only", str(rt)], capture_output=True,
-                                    text=True, check=True).stdout.split()
-        rt_undefined = subprocess.run([nm, "-D", "--undefined-only", str(rt)], capture_output=True,
-                                      text=True, check=True).stdout
-        assert "biglide_pyrt_api" in rt_defined and not [s for s in rt_defined if s.startswith("fmi2")]
+        rt_defined = subprocess.run(
+            [nm, "-D", "--defined-only", str(rt)], capture_output=True, text=True, check=True
+        ).stdout.split()
+        rt_undefined = subprocess.run(
+            [nm, "-D", "--undefined-only", str(rt)], capture_output=True, text=True, check=True
+        ).stdout
+        assert "biglide_pyrt_api" in rt_defined and not [
+            s for s in rt_defined if s.startswith("fmi2")
+        ]
         assert "PyGILState_Ensure" in rt_undefined and "Py_InitializeFromConfig" in rt_undefined
         readelf = shutil.which("readelf")
         if readelf:
             for lib in (path, rt):
-                dynamic = subprocess.run([readelf, "-d", str(lib)], capture_output=True, text=True,
-                                         check=True).stdout
+                dynamic = subprocess.run(
+                    [readelf, "-d", str(lib)], capture_output=True, text=True, check=True
+                ).stdout
                 assert "libpython" not in dynamic  # not linked: found (or the host's) at run time
                 assert "NODELETE" in dynamic  # survives dlclose (fmpy unloads in freeInstance)
 
@@ -141,7 +183,7 @@ class ShimTestRaiser(Fmi2Slave):
         return True
 '''
 
-HOST = r'''
+HOST = r"""
 import json, os, sys
 sys.path.insert(0, {root!r})
 from pathlib import Path
@@ -171,7 +213,7 @@ r.free()
 report["freed"] = True
 report["log"] = r.log
 print(json.dumps(report))
-'''
+"""
 
 
 @pytest.fixture(scope="module")
@@ -182,8 +224,9 @@ def raiser_fmu(tmp_path_factory) -> Path:
         pytest.skip("no C compiler or Python headers")
     src = tmp_path_factory.mktemp("shimtest_src") / "shimtest_raiser.py"
     src.write_text(textwrap.dedent(TEST_SCRIPT))
-    return build_fmu(FmuSpec("ShimTestRaiser", src, binary="native"),
-                     tmp_path_factory.mktemp("shimtest_fmu"))
+    return build_fmu(
+        FmuSpec("ShimTestRaiser", src, binary="native"), tmp_path_factory.mktemp("shimtest_fmu")
+    )
 
 
 def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
@@ -191,8 +234,10 @@ def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
 
     code = HOST.format(root=str(ROOT), fmu=str(fmu))
     if guid is not None:
-        code = code.replace('FmuRun(Path(', 'FmuRun_guid(Path(')
-        code = code.replace("from tests.conftest_fmus import FmuRun", textwrap.dedent(f'''
+        code = code.replace("FmuRun(Path(", "FmuRun_guid(Path(")
+        code = code.replace(
+            "from tests.conftest_fmus import FmuRun",
+            textwrap.dedent(f"""
             from tests.conftest_fmus import FmuRun
             import fmpy
             _read = fmpy.read_model_description
@@ -201,10 +246,18 @@ def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
                 md.guid = {guid!r}
                 return md
             fmpy.read_model_description = _patched
-            FmuRun_guid = FmuRun'''))
-    proc = run_isolated([sys.executable, "-c", code], env=dict(os.environ, SHIMTEST_MODE=mode),
-                        capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, f"{mode}: host exited with {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+            FmuRun_guid = FmuRun"""),
+        )
+    proc = run_isolated(
+        [sys.executable, "-c", code],
+        env=dict(os.environ, SHIMTEST_MODE=mode),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, (
+        f"{mode}: host exited with {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+    )
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -228,7 +281,9 @@ def test_an_exception_in_do_step_is_an_error_and_free_is_safe(raiser_fmu):
 def test_an_exception_in_a_getter_is_an_error(raiser_fmu):
     r = _run(raiser_fmu, "get_raises")
     assert r["step"] == 0 and r["get"] == 3 and r["freed"]
-    assert any("KeyError" in m and "no such value in get_real" in m for s, _, m in r["log"] if s == "error")
+    assert any(
+        "KeyError" in m and "no such value in get_real" in m for s, _, m in r["log"] if s == "error"
+    )
 
 
 def test_do_step_statuses(raiser_fmu):
@@ -270,7 +325,7 @@ def test_plant_messages_keep_their_percent_signs(native_plant_fmu):  # noqa: F81
 
 
 # -- exiting normally ---------------------------------------------------------------------------------
-PY_HOST = r'''
+PY_HOST = r"""
 import sys
 sys.path.insert(0, {root!r})
 from tests.conftest_fmus import FmuRun
@@ -289,7 +344,7 @@ for r in runs[1:]:
     r.free()
 # runs[0] is left instantiated: the host exits with a live instance
 print("done", flush=True)
-'''
+"""
 
 
 def _exit_check(code: str) -> subprocess.CompletedProcess:
@@ -302,9 +357,14 @@ def test_a_python_host_exits_normally_20_times(native_fmus):  # noqa: F811
     code = PY_HOST.format(root=str(ROOT), fmus=[str(p) for p in native_fmus.values()])
     with ThreadPoolExecutor(max_workers=4) as pool:
         procs = list(pool.map(lambda _: _exit_check(code), range(20)))
-    bad = [(p.returncode, p.stderr[-500:]) for p in procs
-           if p.returncode != 0 or "done" not in p.stdout or "corrupted" in p.stderr
-           or "Aborted" in p.stderr]
+    bad = [
+        (p.returncode, p.stderr[-500:])
+        for p in procs
+        if p.returncode != 0
+        or "done" not in p.stdout
+        or "corrupted" in p.stderr
+        or "Aborted" in p.stderr
+    ]
     assert not bad, f"{len(bad)} of 20 runs failed at exit: {bad[:3]}"
 
 
@@ -329,12 +389,15 @@ def test_the_c_host_exits_normally_20_times(native_plant_fmu):  # noqa: F811
     with ThreadPoolExecutor(max_workers=4) as pool:
         procs = list(pool.map(run, range(20)))
     shutil.rmtree(directory, ignore_errors=True)
-    bad = [(p.returncode, p.stdout[-300:], p.stderr[-300:]) for p in procs
-           if p.returncode != 0 or not p.stdout.rstrip().endswith("done 20")]
+    bad = [
+        (p.returncode, p.stdout[-300:], p.stderr[-300:])
+        for p in procs
+        if p.returncode != 0 or not p.stdout.rstrip().endswith("done 20")
+    ]
     assert not bad, f"{len(bad)} of 20 runs failed: {bad[:3]}"
 
 
-VG_HOST = r'''
+VG_HOST = r"""
 import sys
 sys.path.insert(0, {root!r})
 from pathlib import Path
@@ -347,7 +410,7 @@ for _ in range(10):
 r.call("terminate")
 r.free()
 print("done", flush=True)
-'''
+"""
 
 
 def test_no_invalid_memory_access_in_the_binary_up_to_process_exit(native_plant_fmu):  # noqa: F811
@@ -359,8 +422,12 @@ def test_no_invalid_memory_access_in_the_binary_up_to_process_exit(native_plant_
     if valgrind is None:
         pytest.skip("no valgrind")
     code = VG_HOST.format(root=str(ROOT), fmu=str(native_plant_fmu))
-    proc = run_isolated([valgrind, "--error-exitcode=99", sys.executable, "-c", code],
-                        capture_output=True, text=True, timeout=600)
+    proc = run_isolated(
+        [valgrind, "--error-exitcode=99", sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert "done" in proc.stdout, proc.stderr[-2000:]
     assert proc.returncode in (0, 99), proc.returncode  # 99: valgrind found errors (ld.so's own)
     in_binary = [b for b in proc.stderr.split("== \n") if "binaries/linux64" in b]  # per error

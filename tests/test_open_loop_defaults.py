@@ -44,8 +44,11 @@ def _md(fmu):
 
 
 def _starts(fmu) -> dict:
-    return {v.name: float(v.start) for v in _md(fmu).modelVariables
-            if v.start is not None and v.type == "Real"}
+    return {
+        v.name: float(v.start)
+        for v in _md(fmu).modelVariables
+        if v.start is not None and v.type == "Real"
+    }
 
 
 def _status(f, function: str, *args) -> int:
@@ -80,8 +83,9 @@ def _pdc_extra(name):
 def test_controller_start_values_are_the_default_plant_and_trajectory_at_t0(project_fmus):
     with FmuRun(project_fmus["BiglidePlant"], "plant") as p:
         assert p.initialize() == 0
-        plant = p.get_dict("q1", "q2", "dq1", "dq2", "Gamma1_applied", "Gamma2_applied", "x", "y",
-                           "dx", "dy")
+        plant = p.get_dict(
+            "q1", "q2", "dq1", "dq2", "Gamma1_applied", "Gamma2_applied", "x", "y", "dx", "dy"
+        )
     with FmuRun(project_fmus["BiglideTrajectory"], "trajectory") as tr:
         assert tr.initialize() == 0
         traj = tr.get_dict(*REFERENCE, "x_ref", "y_ref", "dx_ref", "dy_ref")
@@ -104,10 +108,17 @@ def test_default_experiment_and_parameters_are_the_paper_scenarios(project_fmus)
     sim = paper["simulation"]
     for name, fmu in project_fmus.items():
         de = _md(fmu).defaultExperiment
-        assert (float(de.startTime), float(de.stopTime), float(de.stepSize)) == \
-            (sim["start_time"], sim["stop_time"], sim["base_step"]), name
-    instances = {("trajectory", "BiglideTrajectory"): paper, ("plant", "BiglidePlant"): paper,
-                 ("controller", "BiglidePdcController"): paper, ("controller", "BiglideCtcController"): ctc}
+        assert (float(de.startTime), float(de.stopTime), float(de.stepSize)) == (
+            sim["start_time"],
+            sim["stop_time"],
+            sim["base_step"],
+        ), name
+    instances = {
+        ("trajectory", "BiglideTrajectory"): paper,
+        ("plant", "BiglidePlant"): paper,
+        ("controller", "BiglidePdcController"): paper,
+        ("controller", "BiglideCtcController"): ctc,
+    }
     for (inst, name), data in instances.items():
         md = {v.name: v for v in _md(project_fmus[name]).modelVariables}
         for k, value in data["fmus"][inst]["parameters"].items():
@@ -128,7 +139,9 @@ def _warnings(run):
 def test_inputs_outside_the_rails_give_the_safe_command(project_fmus, name):  # noqa: F811
     fmu = project_fmus[name]
     integral = ("xi1", "xi2") if name == "BiglidePdcController" else ("z1", "z2")
-    off = dict(q1=0.0787, q2=0.1543, dq1=0.001, dq2=-0.002)  # inside the rails, an error to integrate
+    off = dict(
+        q1=0.0787, q2=0.1543, dq1=0.001, dq2=-0.002
+    )  # inside the rails, an error to integrate
     with FmuRun(fmu, "controller") as f:
         assert f.initialize() == 0
         before_any_step = f.get("Gamma1", "Gamma2")
@@ -149,9 +162,18 @@ def test_inputs_outside_the_rails_give_the_safe_command(project_fmus, name):  # 
             assert f.get(*integral) == xi  # frozen
             assert f.get("fault_code") == [0]
         (msg,) = _warnings(f)
-        for text in ("q1=0.0 m", "q2=0.0 m", "q1_ref=0.0 m", "q2_ref=0.0 m", "[0.0445, 0.0995] m",
-                     "[0.1195, 0.1745] m", "safe command", f"Gamma1={before_any_step[0]!r} N",
-                     "integral states frozen", "fmi2Warning"):
+        for text in (
+            "q1=0.0 m",
+            "q2=0.0 m",
+            "q1_ref=0.0 m",
+            "q2_ref=0.0 m",
+            "[0.0445, 0.0995] m",
+            "[0.1195, 0.1745] m",
+            "safe command",
+            f"Gamma1={before_any_step[0]!r} N",
+            "integral states frozen",
+            "fmi2Warning",
+        ):
             assert text in msg, (text, msg)
         f.set(q1=0.001)  # other values: a second message
         assert _step(f, 1e-4) == WARNING
@@ -213,8 +235,15 @@ def test_scenario_without_parameters_reproduces_the_paper_run(tmp_path, project_
     (tmp_path / "full.toml").write_text(text)
     (tmp_path / "bare.toml").write_text(bare)
     for which in ("full", "bare"):
-        p = _cosim("run", tmp_path / f"{which}.toml", "--no-plots", "-q", "--no-build",
-                   "--output-dir", tmp_path / which)
+        p = _cosim(
+            "run",
+            tmp_path / f"{which}.toml",
+            "--no-plots",
+            "-q",
+            "--no-build",
+            "--output-dir",
+            tmp_path / which,
+        )
         assert p.returncode == 0, p.stderr
     full, bare_ = ((tmp_path / w / "results.csv").read_bytes() for w in ("full", "bare"))
     assert len(full) > 100_000 and full == bare_

@@ -28,8 +28,10 @@ variables = ["clock.t", "f.y"]
 
 
 def test_workspace_error_is_divergence():
-    msg = ("fmi2DoStep(t=0.0325, h=0.001) returned Error; FMU said: step failed at t=0.0325 s: "
-           "cause: WorkspaceError: left the rails' stroke")
+    msg = (
+        "fmi2DoStep(t=0.0325, h=0.001) returned Error; FMU said: step failed at t=0.0325 s: "
+        "cause: WorkspaceError: left the rails' stroke"
+    )
     assert failure_status(left_workspace, "error", msg) == "diverged"
     assert failure_status(left_workspace, "error", "cause: InputError: NaN") == "error"
     assert failure_status(left_workspace, "diverged", msg) == "diverged"
@@ -56,18 +58,48 @@ def test_stop_condition_classifies_an_fmu_error(write_scenario):
 
 def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(test_fmus["CosimTestLag"]),
-                        "--set", "CosimTestLag.u=1", "--set", "CosimTestLag.a=2", "-q",
-                        "--output-dir", str(out)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(test_fmus["CosimTestLag"]),
+            "--set",
+            "CosimTestLag.u=1",
+            "--set",
+            "CosimTestLag.a=2",
+            "-q",
+            "--output-dir",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     data = read_csv(out / "results.csv")
     assert list(data) == ["time", "CosimTestLag.x"]  # every output
     assert data["time"][0] == 0.0 and data["time"][-1] == 1.0 and len(data["time"]) == 501
     assert math.isclose(data["CosimTestLag.x"][-1], (1 - math.exp(-2)) * 0.5, rel_tol=1e-12)
     # the input at its start value (0): x stays 0
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(test_fmus["CosimTestLag"]),
-                        "-q", "-d", "0.5", "--output-dir", str(out)], capture_output=True,
-                       text=True, timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(test_fmus["CosimTestLag"]),
+            "-q",
+            "-d",
+            "0.5",
+            "--output-dir",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     data = read_csv(out / "results.csv")
     assert data["time"][-1] == 0.5 and not data["CosimTestLag.x"].any()
@@ -90,16 +122,21 @@ def test_run_one_fmu_with_inputs_from_a_csv(test_fmus, tmp_path):
     cmd = [sys.executable, "-m", "cosim", "run", fmu, "-q", "--output-dir", str(out)]
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True,
-                       timeout=180, env={**os.environ, "TMPDIR": str(tmp)})
+    p = subprocess.run(
+        cmd + ["--input", str(csv_in)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        env={**os.environ, "TMPDIR": str(tmp)},
+    )
     assert p.returncode == 0, p.stderr
     assert not list(tmp.iterdir())  # the source FMU built from the CSV is removed at exit
     data = read_csv(out / "results.csv")
     assert list(data) == ["time", "CosimTestLag.x"]
     assert math.isclose(data["CosimTestLag.x"][-1], 1 - math.exp(-1), rel_tol=1e-12)
     csv_in.write_text("time,v\n0,1\n")
-    p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True,
-                       timeout=180)
+    p = subprocess.run(cmd + ["--input", str(csv_in)], capture_output=True, text=True, timeout=180)
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [
-        f"cosim: error: --input {csv_in}: column 'v' is not an input of the model; allowed: u"]
+        f"cosim: error: --input {csv_in}: column 'v' is not an input of the model; allowed: u"
+    ]

@@ -36,8 +36,9 @@ def _stepping(cls):
 
 
 def _same(a, b) -> bool:
-    return len(a) == len(b) and all(type(x) is type(y) and (x == y or (math.isnan(x) and math.isnan(y)))
-                                    for x, y in zip(a, b))
+    return len(a) == len(b) and all(
+        type(x) is type(y) and (x == y or (math.isnan(x) and math.isnan(y))) for x, y in zip(a, b)
+    )
 
 
 def _drive(obj, k: int) -> None:
@@ -45,8 +46,10 @@ def _drive(obj, k: int) -> None:
     the rails for a few steps (the safe output) and comes back."""
     names = obj._input_names
     if "Gamma1" in names and "q1" not in names:
-        obj.set_real([obj._names.index("Gamma1"), obj._names.index("Gamma2")],
-                     [3.0 * math.cos(0.3 * k), -2.0 + math.sin(0.2 * k)])
+        obj.set_real(
+            [obj._names.index("Gamma1"), obj._names.index("Gamma2")],
+            [3.0 * math.cos(0.3 * k), -2.0 + math.sin(0.2 * k)],
+        )
     elif "q1" in names:
         q1 = START.q1_ref + (0.5 if 10 <= k < 13 else 1e-4 * math.sin(k))
         obj.set_real([obj._names.index("q1"), obj._names.index("dq1")], [q1, 0.01 * math.cos(k)])
@@ -65,8 +68,12 @@ def test_rows_equal_the_getters_at_every_step(name):
             get = obj.get_real if kind == "Real" else obj.get_integer
             one_by_one = [get([vr])[0] for vr in vrs]  # a list: each output's own getter
             assert _same(obj._native_output_values(kind, vrs), one_by_one), (kind, k)
-            assert obj._last_read[kind][1] is obj._table.rows[kind]  # the row answered, not the getters
-        real, integer = obj._native_output_rows(obj._native_outputs("Real"), obj._native_outputs("Integer"))
+            assert (
+                obj._last_read[kind][1] is obj._table.rows[kind]
+            )  # the row answered, not the getters
+        real, integer = obj._native_output_rows(
+            obj._native_outputs("Real"), obj._native_outputs("Integer")
+        )
         assert real == obj._native_output_values("Real", obj._native_outputs("Real"))
         assert integer == obj._native_output_values("Integer", obj._native_outputs("Integer"))
         status = obj.do_step(k * 1e-3, 1e-3)
@@ -100,8 +107,12 @@ def _ramp_row(fmu):
 
 
 class RowToy(FmuAdapter):
-    VARIABLES = (inp("u", "1/s", "rate", 1.0), out("y", "1", "ramp", "_model.y"),
-                 out("z", "1", "twice the ramp", lambda f: 2.0 * f._model.y / (f._model.y <= 1.0)), FAULT_CODE)
+    VARIABLES = (
+        inp("u", "1/s", "rate", 1.0),
+        out("y", "1", "ramp", "_model.y"),
+        out("z", "1", "twice the ramp", lambda f: 2.0 * f._model.y / (f._model.y <= 1.0)),
+        FAULT_CODE,
+    )
     OUTPUT_ROWS = {"Real": (("y", "z"), _ramp_row)}
 
     def _create_model(self):
@@ -119,7 +130,9 @@ def test_a_row_naming_other_outputs_is_refused():
         OUTPUT_ROWS = {"Integer": ((), lambda f: [])}
 
     for cls in (Swapped, Short):
-        with pytest.raises(TypeError, match=r"OUTPUT_ROWS\[.*expected the .* outputs in value-reference order"):
+        with pytest.raises(
+            TypeError, match=r"OUTPUT_ROWS\[.*expected the .* outputs in value-reference order"
+        ):
             cls(instance_name="bad")
     assert RowToy(instance_name="good")._table.rows["Real"] is _ramp_row
 
@@ -145,8 +158,12 @@ def test_one_call_fills_both_caches_and_matches_the_per_call_path(project_fmus):
     requests with a parameter in them take the adapter's getters: the same numbers."""
     with FmuRun(project_fmus["BiglidePdcController"], instance_name="pdc") as run:
         assert run.initialize() == 0
-        ints = [v.name for v in run.md.modelVariables if v.causality == "output" and v.type == "Integer"]
-        reals = [v.name for v in run.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        ints = [
+            v.name for v in run.md.modelVariables if v.causality == "output" and v.type == "Integer"
+        ]
+        reals = [
+            v.name for v in run.md.modelVariables if v.causality == "output" and v.type == "Real"
+        ]
         q1 = run.get("q1")[0]
         for k in range(12):
             run.set(q1=q1 + (0.5 if k in (4, 5) else 1e-4 * k))

@@ -80,7 +80,6 @@ path = "{test_fmus["CosimTestLag"].as_posix()}"
 u = 1.0
 ''')
     del s
-    assert main(["run", str(path), "--output-dir", str(tmp_path / "o"), "-q",
-                 "--real-time"]) == 0
+    assert main(["run", str(path), "--output-dir", str(tmp_path / "o"), "-q", "--real-time"]) == 0
     m = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert m["real_time"]["factor"] == 1.0 and m["wall_time_s"] >= 0.3

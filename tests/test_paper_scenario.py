@@ -84,8 +84,15 @@ def test_plant_starts_at_the_circle_start(scenario_dir):
         data = tomllib.loads((scenario_dir / name).read_text())
         tp = data["fmus"]["trajectory"]["parameters"]
         pp = data["fmus"]["plant"]["parameters"]
-        tr = CircleTrajectory(tp["xc"], tp["yc"], tp["radius"], tp["period"], phase0=tp["phase0"],
-                              direction=tp["direction"], profile=tp["profile"])
+        tr = CircleTrajectory(
+            tp["xc"],
+            tp["yc"],
+            tp["radius"],
+            tp["period"],
+            phase0=tp["phase0"],
+            direction=tp["direction"],
+            profile=tp["profile"],
+        )
         p0 = tr.evaluate(0.0)
         assert pp["x0"] == pytest.approx(p0.x_ref, abs=1e-15)
         assert pp["y0"] == pytest.approx(p0.y_ref, abs=1e-15)
@@ -96,8 +103,16 @@ def test_plant_starts_at_the_circle_start(scenario_dir):
 @pytest.mark.parametrize("controller", ["pdc", "ctc"])
 def test_run_metrics_and_columns(scenario_dir, tmp_path, controller):
     out = tmp_path / controller
-    p = cosim("run", scenario_dir / "paper.toml", "--controller", controller, "-d", "0.05",
-              "--output-dir", out)
+    p = cosim(
+        "run",
+        scenario_dir / "paper.toml",
+        "--controller",
+        controller,
+        "-d",
+        "0.05",
+        "--output-dir",
+        out,
+    )
     assert p.returncode == 0, p.stderr
     m = _metrics(out)
     for k in CONTRACT_KEYS + ("IAE_tracking", "max_tracking_error"):
@@ -106,22 +121,42 @@ def test_run_metrics_and_columns(scenario_dir, tmp_path, controller):
     assert m["stop_time"] == pytest.approx(0.05)
     assert m["steps"] == 500
     # in range: the circle starts at rest on the reference; 50 ms of tracking
-    assert 0.0 <= m["IAE"] < 0.05 * 1e-3          # mean radial error below 1 mm
+    assert 0.0 <= m["IAE"] < 0.05 * 1e-3  # mean radial error below 1 mm
     assert 0.0 <= m["max_radial_error"] < 1e-3
-    assert 0.0 < m["ISV"] < 0.05 * 2 * 50.0 ** 2   # below full saturation on both axes
+    assert 0.0 < m["ISV"] < 0.05 * 2 * 50.0**2  # below full saturation on both axes
     assert m["IAE_tracking"] >= 0.0
     header = _header(out)
     assert header[0] == "time"
     inst = {h.split(".", 1)[0] for h in header[1:]}
     assert inst == {"plant", "controller", "trajectory"}
-    needed = ["plant.x", "plant.y", "plant.dx", "plant.dy", "plant.q1", "plant.q2",
-              "plant.Gamma1_applied", "plant.Gamma2_applied", "plant.lambda1", "plant.lambda2",
-              "controller.Gamma1", "controller.Gamma2", "trajectory.x_ref", "trajectory.y_ref",
-              "trajectory.dx_ref", "trajectory.dy_ref"]
+    needed = [
+        "plant.x",
+        "plant.y",
+        "plant.dx",
+        "plant.dy",
+        "plant.q1",
+        "plant.q2",
+        "plant.Gamma1_applied",
+        "plant.Gamma2_applied",
+        "plant.lambda1",
+        "plant.lambda2",
+        "controller.Gamma1",
+        "controller.Gamma2",
+        "trajectory.x_ref",
+        "trajectory.y_ref",
+        "trajectory.dx_ref",
+        "trajectory.dy_ref",
+    ]
     if controller == "pdc":
-        needed += ["controller.lambda1_hat", "controller.lambda2_hat", "controller.h1",
-                   "controller.h2", "controller.h3", "controller.h4",
-                   "controller.premise_violation"]
+        needed += [
+            "controller.lambda1_hat",
+            "controller.lambda2_hat",
+            "controller.h1",
+            "controller.h2",
+            "controller.h3",
+            "controller.h4",
+            "controller.premise_violation",
+        ]
     for name in needed:
         assert name in header, name
     d = _csv(out)
@@ -131,23 +166,40 @@ def test_run_metrics_and_columns(scenario_dir, tmp_path, controller):
     if controller == "pdc":
         s = d["controller.h1"] + d["controller.h2"] + d["controller.h3"] + d["controller.h4"]
         assert max(abs(v - 1.0) for v in s) < 1e-12
-    for f in ("trajectory.png", "radial_error.png", "velocities.png", "forces.png",
-              "internal_forces.png"):
+    for f in (
+        "trajectory.png",
+        "radial_error.png",
+        "velocities.png",
+        "forces.png",
+        "internal_forces.png",
+    ):
         assert (out / f).stat().st_size > 1000, f
 
 
 def test_payload_and_eps_options(scenario_dir, tmp_path):
     out = tmp_path / "o"
-    p = cosim("run", scenario_dir / "paper.toml", "--payload", "0.816", "--eps", "1e-3", "-d",
-              "0.02", "--output-dir", out, "--no-plots")
+    p = cosim(
+        "run",
+        scenario_dir / "paper.toml",
+        "--payload",
+        "0.816",
+        "--eps",
+        "1e-3",
+        "-d",
+        "0.02",
+        "--output-dir",
+        out,
+        "--no-plots",
+    )
     assert p.returncode == 0, p.stderr
     m = _metrics(out)
     assert m["steps"] == 20
     d = _csv(out)
     assert list(d["time"]) == pytest.approx([k * 1e-3 for k in range(21)])
     assert not list(out.glob("*.png"))
-    p = cosim("run", scenario_dir / "paper.toml", "--eps", "3e-4", "-d", "0.01",
-              "--output-dir", out)
+    p = cosim(
+        "run", scenario_dir / "paper.toml", "--eps", "3e-4", "-d", "0.01", "--output-dir", out
+    )
     assert p.returncode == 2 and "not an integer multiple" in p.stderr
 
 
@@ -166,8 +218,17 @@ def test_lost_robot_diverges_with_partial_results(scenario_dir, tmp_path):
     hold: the robot sinks; the scenario's stop condition (biglide.metrics:left_workspace)
     stops the run as "diverged" 1 mm before the plant's rails end."""
     out = tmp_path / "lost"
-    p = cosim("run", scenario_dir / "paper.toml", "--payload", "20", "-d", "0.15",
-              "--output-dir", out, "--no-plots")
+    p = cosim(
+        "run",
+        scenario_dir / "paper.toml",
+        "--payload",
+        "20",
+        "-d",
+        "0.15",
+        "--output-dir",
+        out,
+        "--no-plots",
+    )
     assert p.returncode == 1, p.stderr
     assert "diverged" in p.stderr and "the robot is lost" in p.stderr
     m = _metrics(out)
@@ -186,8 +247,9 @@ def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
     text = (scenario_dir / "paper.toml").read_text()
     assert "stop_condition" in text
     bare = tmp_path / "paper_no_stop.toml"
-    bare.write_text("\n".join(line for line in text.splitlines()
-                               if not line.startswith("stop_condition")))
+    bare.write_text(
+        "\n".join(line for line in text.splitlines() if not line.startswith("stop_condition"))
+    )
     out = tmp_path / "fault"
     p = cosim("run", bare, "--payload", "20", "-d", "0.15", "--output-dir", out, "--no-plots")
     assert p.returncode == 1, p.stderr
@@ -208,8 +270,19 @@ def test_plant_fault_gives_exit_1_and_partial_results(scenario_dir, tmp_path):
 def test_deterministic(scenario_dir, tmp_path, controller):
     outs = [tmp_path / f"{controller}{k}" for k in range(2)]
     for out in outs:
-        p = cosim("run", scenario_dir / "paper.toml", "--controller", controller, "-d", "0.03",
-                  "--payload", "0.816", "--output-dir", out, "--no-plots")
+        p = cosim(
+            "run",
+            scenario_dir / "paper.toml",
+            "--controller",
+            controller,
+            "-d",
+            "0.03",
+            "--payload",
+            "0.816",
+            "--output-dir",
+            out,
+            "--no-plots",
+        )
         assert p.returncode == 0, p.stderr
     a, b = ((o / "results.csv").read_bytes() for o in outs)
     assert a == b
@@ -223,7 +296,7 @@ import sys, numpy as np
 from cosim import scenario as sc
 import cosim
 def run():
-    s = sc.load({str(scenario_dir / 'paper.toml')!r})
+    s = sc.load({str(scenario_dir / "paper.toml")!r})
     sc.set_times(s, None, 0.01)
     r = cosim.run(s)
     assert r.ok, r.message
@@ -233,8 +306,9 @@ assert np.array_equal(a, b)
 print("same")
 cosim.exit_process(0)
 """
-    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
-                       timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
     assert p.returncode == 0, p.stderr
     assert "same" in p.stdout
 

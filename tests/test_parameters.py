@@ -25,20 +25,23 @@ def test_every_parameter_has_unit_and_description():
         assert s.unit and s.description
 
 
-@pytest.mark.parametrize("field,value,fragment", [
-    ("a", -0.07, "allowed range is > 0"),
-    ("m", 0.0, "allowed range is > 0"),
-    ("m_a", -1.0, "allowed range is > 0"),
-    ("J1", -1e-4, "allowed range is >= 0"),
-    ("k_t", -5.0, "allowed range is > 0"),
-    ("b_t", -0.1, "allowed range is >= 0"),
-    ("Gamma_fs", -1.0, "allowed range is >= 0"),
-    ("v_s", 0.0, "allowed range is > 0"),
-    ("delta_m", -0.1, "allowed range is >= 0"),
-    ("Gamma_max", 0.0, "allowed range is > 0"),
-    ("g", float("nan"), "must be finite"),
-    ("b1", "2", "must be a real number"),
-])
+@pytest.mark.parametrize(
+    "field,value,fragment",
+    [
+        ("a", -0.07, "allowed range is > 0"),
+        ("m", 0.0, "allowed range is > 0"),
+        ("m_a", -1.0, "allowed range is > 0"),
+        ("J1", -1e-4, "allowed range is >= 0"),
+        ("k_t", -5.0, "allowed range is > 0"),
+        ("b_t", -0.1, "allowed range is >= 0"),
+        ("Gamma_fs", -1.0, "allowed range is >= 0"),
+        ("v_s", 0.0, "allowed range is > 0"),
+        ("delta_m", -0.1, "allowed range is >= 0"),
+        ("Gamma_max", 0.0, "allowed range is > 0"),
+        ("g", float("nan"), "must be finite"),
+        ("b1", "2", "must be a real number"),
+    ],
+)
 def test_bad_values_name_field_value_and_range(field, value, fragment):
     with pytest.raises(ValueError) as exc:
         Parameters(**{field: value})
@@ -47,7 +50,9 @@ def test_bad_values_name_field_value_and_range(field, value, fragment):
 
 
 def test_coulomb_above_static_friction_is_refused():
-    with pytest.raises(ValueError, match=r"Gamma_fc=1.6 N: allowed range is 0 <= Gamma_fc <= Gamma_fs=1.5"):
+    with pytest.raises(
+        ValueError, match=r"Gamma_fc=1.6 N: allowed range is 0 <= Gamma_fc <= Gamma_fs=1.5"
+    ):
         Parameters(Gamma_fc=1.6)
 
 

@@ -53,8 +53,22 @@ def random_plant_state(rng, p):
     d1, d2 = (rng.uniform(-50, 50) / p.k_t for _ in range(2))
     w1, w2 = rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2)
     mode = (rng.choice((-1, 1)), rng.choice((-1, 1)))
-    return (0.0, q1, q2, dq1, dq2, q1 + d1, q2 + d2, dq1 + w1, dq2 + w2, *mode, 0.0, 0.0,
-            rng.uniform(-50, 50), rng.uniform(-50, 50))
+    return (
+        0.0,
+        q1,
+        q2,
+        dq1,
+        dq2,
+        q1 + d1,
+        q2 + d2,
+        dq1 + w1,
+        dq2 + w2,
+        *mode,
+        0.0,
+        0.0,
+        rng.uniform(-50, 50),
+        rng.uniform(-50, 50),
+    )
 
 
 def test_payload_aware_lambda_equals_plant_leg_forces_at_states_with_payload():
@@ -80,14 +94,20 @@ def test_payload_aware_lambda_equals_plant_leg_forces_at_states_with_payload():
         ctrl = PdcController(gains, payload_aware(p, dm))
         out = ctrl.compute(q1, q2, dq1, dq2, q1, q2, 0.0, 0.0, 0.0, 0.0, *G_eq)
         scale = max(abs(plant.lambda1), abs(plant.lambda2), 1.0)
-        err = max(abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2)) / scale
+        err = (
+            max(abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2)) / scale
+        )
         worst = max(worst, err)
         # the plant's outputs are the linkage's own multipliers (eq. 14) as leg forces a*lambda
-        assert (plant.lambda1, plant.lambda2) == pytest.approx((p.a * lam_dae[0], p.a * lam_dae[1]),
-                                                               rel=1e-10, abs=1e-10)
+        assert (plant.lambda1, plant.lambda2) == pytest.approx(
+            (p.a * lam_dae[0], p.a * lam_dae[1]), rel=1e-10, abs=1e-10
+        )
         # the nominal model (no payload knowledge) does not reproduce them: the test can fail
         blind = PdcController(gains, p).compute(q1, q2, dq1, dq2, q1, q2, 0.0, 0.0, 0.0, 0.0, *G_eq)
-        assert max(abs(blind.lambda1_hat - plant.lambda1), abs(blind.lambda2_hat - plant.lambda2)) > 1e-3 * dm
+        assert (
+            max(abs(blind.lambda1_hat - plant.lambda1), abs(blind.lambda2_hat - plant.lambda2))
+            > 1e-3 * dm
+        )
     assert worst < 1e-12, worst
 
 
@@ -103,7 +123,8 @@ def test_payload_aware_lambda_structural_difference_is_the_transmission_force():
     _, q1, q2, dq1, dq2, qa1, qa2, dqa1, dqa2 = state[:9]
     Gt = (p.k_t * (qa1 - q1) + p.b_t * (dqa1 - dq1), p.k_t * (qa2 - q2) + p.b_t * (dqa2 - dq2))
     out = PdcController(embedded_gains(), payload_aware(p, 0.816)).compute(
-        q1, q2, dq1, dq2, q1, q2, 0.0, 0.0, 0.0, 0.0, *Gt)
+        q1, q2, dq1, dq2, q1, q2, 0.0, 0.0, 0.0, 0.0, *Gt
+    )
     assert max(abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2)) > 1e-2
 
 
@@ -122,9 +143,23 @@ def _rigid_mismatch(h, delta_m, duration=0.1):
         s = math.sin(math.pi * t / 0.1) ** 2 if t < 0.05 else 1.0
         G = (G0[0] + 3.0 * s * math.sin(20 * t), G0[1] - 2.0 * s * math.cos(15 * t) + 2.0 * s)
         plant.step(h, *G)
-        out = ctrl.compute(plant.q1, plant.q2, plant.dq1, plant.dq2, plant.q1, plant.q2, 0, 0, 0, 0,
-                           plant.Gamma1_applied, plant.Gamma2_applied)
-        worst = max(worst, abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2))
+        out = ctrl.compute(
+            plant.q1,
+            plant.q2,
+            plant.dq1,
+            plant.dq2,
+            plant.q1,
+            plant.q2,
+            0,
+            0,
+            0,
+            0,
+            plant.Gamma1_applied,
+            plant.Gamma2_applied,
+        )
+        worst = max(
+            worst, abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2)
+        )
         scale = max(scale, abs(plant.lambda1), abs(plant.lambda2))
     return worst, scale
 

@@ -70,6 +70,7 @@ def random_state(rng, payload=True):
 
 # -- TS model --------------------------------------------------------------------------------------
 
+
 def test_legs_matrices_are_constant_and_as_derived():
     Mq, b = legs_matrices(P)
     e1, e2 = P.ms1 / (2 * P.a), P.ms2 / (2 * P.a)
@@ -81,6 +82,7 @@ def test_legs_matrices_are_constant_and_as_derived():
 def test_ts_model_reproduces_legs_model():
     """xdot of the TS model with the actual lambda equals the legs model's accelerations."""
     from biglide.dynamics import legs_accelerations
+
     rng = random.Random(1)
     lb = LambdaBounds(-1.0, 1.0, -1.0, 1.0)
     body = nominal_body(P)
@@ -104,8 +106,16 @@ def test_lambda_polynomial_is_exact():
         c0, K, g, H = lambda_coefficients(body, q1, q2)
         lam = internal_forces(body, q1, q2, *dq, *G)
         for i in range(2):
-            poly = (c0[i] + K[i][0] * G[0] + K[i][1] * G[1] + g[i][0] * dq[0] + g[i][1] * dq[1]
-                    + H[i][0] * dq[0] ** 2 + 2 * H[i][1] * dq[0] * dq[1] + H[i][2] * dq[1] ** 2)
+            poly = (
+                c0[i]
+                + K[i][0] * G[0]
+                + K[i][1] * G[1]
+                + g[i][0] * dq[0]
+                + g[i][1] * dq[1]
+                + H[i][0] * dq[0] ** 2
+                + 2 * H[i][1] * dq[0] * dq[1]
+                + H[i][2] * dq[1] ** 2
+            )
             assert poly == pytest.approx(lam[i], rel=1e-9, abs=1e-9)
 
 
@@ -121,7 +131,12 @@ def test_pointwise_extremes_are_exact():
                 for d1 in v:
                     for d2 in v:
                         l1, l2 = internal_forces(body, q1, q2, d1, d2, G1, G2)
-                        best = [min(best[0], l1), max(best[1], l1), min(best[2], l2), max(best[3], l2)]
+                        best = [
+                            min(best[0], l1),
+                            max(best[1], l1),
+                            min(best[2], l2),
+                            max(best[3], l2),
+                        ]
         for k in (0, 2):
             assert ext[k] <= best[k] + 1e-9 and ext[k] == pytest.approx(best[k], rel=1e-3, abs=1e-6)
         for k in (1, 3):
@@ -148,7 +163,9 @@ def test_embedded_bounds_contain_random_states(gains_data):
 def test_bounds_recomputed_match_embedded(gains_data):
     lb = LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
     fresh = compute_lambda_bounds(P, grid=21, n_payload=3, refine=2)
-    assert (fresh.lo1, fresh.hi1, fresh.lo2, fresh.hi2) == pytest.approx((lb.lo1, lb.hi1, lb.lo2, lb.hi2), rel=1e-6)
+    assert (fresh.lo1, fresh.hi1, fresh.lo2, fresh.hi2) == pytest.approx(
+        (lb.lo1, lb.hi1, lb.lo2, lb.hi2), rel=1e-6
+    )
 
 
 def test_memberships_convex_and_clamped():
@@ -165,6 +182,7 @@ def test_memberships_convex_and_clamped():
 
 
 # -- LMIs ------------------------------------------------------------------------------------------
+
 
 def test_design_satisfies_every_lmi_rechecked_with_numpy(design):
     assert design.solver in ("CLARABEL", "SCS")
@@ -189,6 +207,7 @@ def test_vertex_closed_loops_stable_with_required_decay_and_in_disk(design):
 def test_fuzzy_closed_loop_lyapunov_decay_for_random_memberships(design):
     """V = x^T P_si^-1 x decays at rate 2 alpha for any convex memberships (frozen or not)."""
     from biglide.pdc_design import _extended
+
     A_list, B, C = ts_vertex_matrices(Parameters(**design.spec.params), design.bounds)
     Abar, Bbar = _extended(A_list, B, C)
     Q = np.linalg.inv(design.P_si)
@@ -196,7 +215,9 @@ def test_fuzzy_closed_loop_lyapunov_decay_for_random_memberships(design):
     rng = np.random.default_rng(5)
     for _ in range(200):
         h = rng.dirichlet(np.ones(4) * 0.5)
-        Acl = sum(h[i] * Abar[i] for i in range(4)) - Bbar @ sum(h[i] * design.F[i] for i in range(4))
+        Acl = sum(h[i] * Abar[i] for i in range(4)) - Bbar @ sum(
+            h[i] * design.F[i] for i in range(4)
+        )
         L = Acl.T @ Q + Q @ Acl + 2 * alpha * Q
         assert np.linalg.eigvalsh(0.5 * (L + L.T)).max() <= 1e-9 * np.abs(Q).max()
 
@@ -209,14 +230,17 @@ def test_lmi_blocks_numpy_matches_solver_check(design):
     assert checks["P > 0"] > 0 and max(checks.values()) > 0
 
 
-@pytest.mark.parametrize("objective, omega, rel", [
-    # min_gain: the optimum lies on the boundary of the feasible set (Clarabel: optimal or
-    # optimal_inaccurate); another BLAS build reproduces it to ~5e-5 (measured 4.7e-5 at 50 rad/s)
-    ("min_gain", DEFAULT_OMEGA, 2e-4),
-    ("feasibility", DEFAULT_OMEGA, 2e-4),
-    # matched, exact: the gains are the CTC's pole-placement gains themselves, to round-off
-    ("matched", DEFAULT_OMEGA, 1e-12),
-])
+@pytest.mark.parametrize(
+    "objective, omega, rel",
+    [
+        # min_gain: the optimum lies on the boundary of the feasible set (Clarabel: optimal or
+        # optimal_inaccurate); another BLAS build reproduces it to ~5e-5 (measured 4.7e-5 at 50 rad/s)
+        ("min_gain", DEFAULT_OMEGA, 2e-4),
+        ("feasibility", DEFAULT_OMEGA, 2e-4),
+        # matched, exact: the gains are the CTC's pole-placement gains themselves, to round-off
+        ("matched", DEFAULT_OMEGA, 1e-12),
+    ],
+)
 def test_embedded_file_is_reproducible(gains_data, objective, omega, rel):
     d0 = embedded_entry(omega, objective, data=gains_data)
     spec = PdcDesignSpec.from_dict(d0["spec"])
@@ -225,13 +249,17 @@ def test_embedded_file_is_reproducible(gains_data, objective, omega, rel):
     again = design_pdc(spec, bounds=lb)
     scale = max(np.abs(np.asarray(r["F"])).max() for r in d0["rules"])
     for i in range(4):
-        assert np.asarray(again.F[i]) == pytest.approx(np.asarray(d0["rules"][i]["F"]), rel=rel, abs=rel * scale)
+        assert np.asarray(again.F[i]) == pytest.approx(
+            np.asarray(d0["rules"][i]["F"]), rel=rel, abs=rel * scale
+        )
 
 
 def test_embedded_designs_all_omegas_and_objectives(gains_data):
     assert gains_data["default_omega"] == DEFAULT_OMEGA
     assert EMBEDDED_OMEGAS == tuple(float(w) for w in range(20, 101, 10))
-    assert [d["objective"] for d in gains_data["designs"][:len(EMBEDDED_OMEGAS)]] == ["min_gain"] * 9
+    assert [d["objective"] for d in gains_data["designs"][: len(EMBEDDED_OMEGAS)]] == [
+        "min_gain"
+    ] * 9
     for objective in OBJECTIVES:
         mine = [d for d in gains_data["designs"] if d["objective"] == objective]
         assert [d["omega"] for d in mine] == list(EMBEDDED_OMEGAS), objective
@@ -250,9 +278,20 @@ def test_embedded_min_gain_designs_unchanged(gains_data):
     """The min_gain designs of omega 20..90 are those embedded before the other objectives were
     added (their digest, computed here from the stored numbers, is the one of the earlier file)."""
     import hashlib
-    keys = ("omega", "spec", "lambda_bounds", "rules", "lmi", "closed_loop_eigenvalues", "cross_max_real_part")
+
+    keys = (
+        "omega",
+        "spec",
+        "lambda_bounds",
+        "rules",
+        "lmi",
+        "closed_loop_eigenvalues",
+        "cross_max_real_part",
+    )
     mine = [d for d in gains_data["designs"] if d["objective"] == "min_gain" and d["omega"] <= 90]
-    digest = hashlib.sha256(json.dumps([{k: d[k] for k in keys} for d in mine]).encode()).hexdigest()
+    digest = hashlib.sha256(
+        json.dumps([{k: d[k] for k in keys} for d in mine]).encode()
+    ).hexdigest()
     assert digest == MIN_GAIN_DIGEST
 
 
@@ -260,7 +299,9 @@ def test_infeasible_embedded_design_is_refused_with_reason(gains_data):
     for objective in OBJECTIVES:
         d = embedded_entry(100.0, objective, data=gains_data)
         assert d["feasible"] is False and tuple(d["failed"]) == ("sat", "box")
-        with pytest.raises(ValueError, match=rf"omega=100 rad/s, objective '{objective}'.*infeasible.*sat"):
+        with pytest.raises(
+            ValueError, match=rf"omega=100 rad/s, objective '{objective}'.*infeasible.*sat"
+        ):
             embedded_gains(100.0, objective=objective)
     # and the request really is infeasible (not an artefact of the file)
     lb = LambdaBounds.from_dict(d["lambda_bounds"])
@@ -273,7 +314,9 @@ def test_embedded_gains_lookup():
     g = embedded_gains()
     assert isinstance(g, PdcGains) and g.omega == DEFAULT_OMEGA
     assert embedded_gains(30.0).omega == 30.0
-    with pytest.raises(ValueError, match=r"omega=55.*20, 30, 40, 50, 60, 70, 80, 90.*cosim design pdc"):
+    with pytest.raises(
+        ValueError, match=r"omega=55.*20, 30, 40, 50, 60, 70, 80, 90.*cosim design pdc"
+    ):
         embedded_gains(55.0)
     assert embedded_gains(50.0, objective="min_gain") == g
     assert embedded_gains(50.0, objective="feasibility").F != g.F
@@ -285,13 +328,18 @@ def test_design_codes():
     assert DESIGN_CODES == {0: "min_gain", 1: "feasibility", 2: "matched"}
     assert [objective_of_code(k) for k in (0, 1, 2)] == list(OBJECTIVES)
     for bad in (3, -1, True, 1.0, "matched"):
-        with pytest.raises(ValueError, match=r"design=.*allowed: 0 \(min_gain\), 1 \(feasibility\), 2 \(matched\)"):
+        with pytest.raises(
+            ValueError, match=r"design=.*allowed: 0 \(min_gain\), 1 \(feasibility\), 2 \(matched\)"
+        ):
             objective_of_code(bad)
 
 
 def test_unknown_objective_is_refused_clearly():
     from biglide.lmi import solve_pdc_lmis
-    with pytest.raises(ValueError, match=r"objective='minimal'.*allowed: 'min_gain', 'feasibility', 'matched'"):
+
+    with pytest.raises(
+        ValueError, match=r"objective='minimal'.*allowed: 'min_gain', 'feasibility', 'matched'"
+    ):
         PdcDesignSpec(objective="minimal").validate()
     spec = LmiProblemSpec((-np.eye(2),), (np.eye(2),), alpha=0.1)
     with pytest.raises(ValueError, match=r"objective='fast'.*allowed"):
@@ -302,8 +350,10 @@ def test_unknown_objective_is_refused_clearly():
 
 # -- the CTC-matched objective ----------------------------------------------------------------------
 
+
 def _vertex_models(lb):
     from biglide.pdc_design import _extended
+
     A_list, B, C = ts_vertex_matrices(P, lb)
     return _extended(A_list, B, C)
 
@@ -313,6 +363,7 @@ def test_ctc_target_gains_place_the_ctc_triple_pole(gains_data):
     psi), and the characteristic polynomial of Abar_i - Bbar F_ctc,i is (s + omega)^6."""
     from biglide.control import ctc_gains
     from biglide.ts_model import vertex_lambdas
+
     lb = LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
     Abar, Bbar = _vertex_models(lb)
     Mq = np.array(legs_matrices(P)[0]).reshape(2, 2)
@@ -357,24 +408,32 @@ def test_matched_design_not_exact_at_70_because_of_saturation(gains_data):
     m = d.matching
     assert m["exact"] is False and m["blocking"] == "sat" and m["u_required"] > 40.0
     assert 0 < d.ctc["relative_pole_distance"] < 1
-    ok = design_pdc(PdcDesignSpec(omega=70.0, objective="matched", u_max=1.01 * m["u_required"]),
-                    bounds=lb)
+    ok = design_pdc(
+        PdcDesignSpec(omega=70.0, objective="matched", u_max=1.01 * m["u_required"]), bounds=lb
+    )
     assert ok.matching["exact"] is True
     # and the min-gain design at 70 is farther from the CTC's poles than the matched one
     mg = embedded_entry(70.0, "min_gain", data=gains_data)
     assert mg["ctc_poles"]["relative_pole_distance"] > d.ctc["relative_pole_distance"]
 
 
-@pytest.mark.parametrize("kwargs, failed", [
-    # a decay rate the actuators cannot deliver on the error box
-    (dict(decay_ratio=6.0, disk_ratio=None), ("sat", "box")),
-    # absurd premise bounds: the rules' gains must differ by more than the budget allows
-    (dict(lambda_bounds=(-1e7, 1e7, -1e7, 1e7)), ("sat", "box")),
-    # a region that cannot exist
-    (dict(decay_ratio=2.0, disk_ratio=0.5), ("decay", "disk")),
-])
+@pytest.mark.parametrize(
+    "kwargs, failed",
+    [
+        # a decay rate the actuators cannot deliver on the error box
+        (dict(decay_ratio=6.0, disk_ratio=None), ("sat", "box")),
+        # absurd premise bounds: the rules' gains must differ by more than the budget allows
+        (dict(lambda_bounds=(-1e7, 1e7, -1e7, 1e7)), ("sat", "box")),
+        # a region that cannot exist
+        (dict(decay_ratio=2.0, disk_ratio=0.5), ("decay", "disk")),
+    ],
+)
 def test_infeasible_requests_raise_clear_error(kwargs, failed, gains_data):
-    lb = None if "lambda_bounds" in kwargs else LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
+    lb = (
+        None
+        if "lambda_bounds" in kwargs
+        else LambdaBounds.from_dict(gains_data["designs"][0]["lambda_bounds"])
+    )
     with pytest.raises(PdcInfeasibleError) as info:
         design_pdc(PdcDesignSpec(**kwargs), bounds=lb)
     assert info.value.failed == failed
@@ -397,11 +456,17 @@ def test_design_main_writes_report(tmp_path, capsys):
     assert "Exact matching" in out.with_suffix(".md").read_text()
     assert design_main(["--objective", "smallest", "--output", str(out)]) == 2
     assert "objective='smallest'" in capsys.readouterr().err
-    assert design_main(["--omega", "50", "--decay-ratio", "2", "--disk-ratio", "0.5", "--output", str(out)]) == 1
+    assert (
+        design_main(
+            ["--omega", "50", "--decay-ratio", "2", "--disk-ratio", "0.5", "--output", str(out)]
+        )
+        == 1
+    )
     assert "Failed set" in capsys.readouterr().err
 
 
 # -- the control law ---------------------------------------------------------------------------------
+
 
 def _lambda_mismatch(h, k_t=1e7, duration=0.1):
     """Largest |lambda_hat - plant lambda| [N] along a smooth forced motion with steps of h."""
@@ -410,17 +475,34 @@ def _lambda_mismatch(h, k_t=1e7, duration=0.1):
     plant = AugmentedPlant(p, x0, y0)
     ctrl = PdcController(embedded_gains())
     from biglide.dynamics import holding_forces
+
     G0 = holding_forces(nominal_body(p), plant.q1, plant.q2)
     worst = scale = 0.0
     for k in range(1, int(round(duration / h)) + 1):
         t = k * h
-        s = math.sin(math.pi * t / 0.1) ** 2 if t < 0.05 else 1.0  # smooth start: no transmission transient
+        s = (
+            math.sin(math.pi * t / 0.1) ** 2 if t < 0.05 else 1.0
+        )  # smooth start: no transmission transient
         G = (G0[0] + 3.0 * s * math.sin(20 * t), G0[1] - 2.0 * s * math.cos(15 * t) + 2.0 * s)
         plant.step(h, *G)
         # Gamma_prev = the force applied over the step just finished (its age is eps_t = h)
-        out = ctrl.compute(plant.q1, plant.q2, plant.dq1, plant.dq2, plant.q1, plant.q2, 0, 0, 0, 0,
-                           plant.Gamma1_applied, plant.Gamma2_applied)
-        worst = max(worst, abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2))
+        out = ctrl.compute(
+            plant.q1,
+            plant.q2,
+            plant.dq1,
+            plant.dq2,
+            plant.q1,
+            plant.q2,
+            0,
+            0,
+            0,
+            0,
+            plant.Gamma1_applied,
+            plant.Gamma2_applied,
+        )
+        worst = max(
+            worst, abs(out.lambda1_hat - plant.lambda1), abs(out.lambda2_hat - plant.lambda2)
+        )
         scale = max(scale, abs(plant.lambda1), abs(plant.lambda2))
     return worst, scale
 
@@ -447,6 +529,7 @@ def test_pdc_output_formulas():
     h = memberships(l1, l2, g.lo1, g.hi1, g.lo2, g.hi2)[:4]
     assert (out.h1, out.h2, out.h3, out.h4) == pytest.approx(h)
     from biglide.dynamics import inverse_dynamics
+
     ff = inverse_dynamics(body, *args[4:10])
     x = np.array([args[0] - args[4], args[1] - args[5], args[2] - args[6], args[3] - args[7], 0, 0])
     F = sum(h[i] * np.array(g.F[i]) for i in range(4))
@@ -478,7 +561,10 @@ def test_pdc_paper_mode_bumpless_start():
     ctrl = PdcController(embedded_gains(), mode="paper")
     out = ctrl.compute(0.079, 0.154, 0, 0, 0.079, 0.154, 0, 0, 0, 0, 0, 0)
     from biglide.dynamics import holding_forces
-    assert (out.Gamma1, out.Gamma2) == pytest.approx(holding_forces(nominal_body(P), 0.079, 0.154), abs=1e-9)
+
+    assert (out.Gamma1, out.Gamma2) == pytest.approx(
+        holding_forces(nominal_body(P), 0.079, 0.154), abs=1e-9
+    )
 
 
 def test_pdc_state_roundtrip():
@@ -493,6 +579,7 @@ def test_pdc_state_roundtrip():
 
 
 # -- closed loop (in-process) --------------------------------------------------------------------------
+
 
 def test_closed_loop_tracking_mode_nominal():
     r = closed_loop(PdcController(embedded_gains()), P)

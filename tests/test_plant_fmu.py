@@ -16,8 +16,24 @@ from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.trajectory import CircleTrajectory
 from tests.conftest_fmus import FmuRun
 
-OUTPUTS = ("Gamma1_applied", "Gamma2_applied", "q1", "q2", "dq1", "dq2", "qa1", "qa2", "dqa1", "dqa2",
-           "x", "y", "dx", "dy", "lambda1", "lambda2")
+OUTPUTS = (
+    "Gamma1_applied",
+    "Gamma2_applied",
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "qa1",
+    "qa2",
+    "dqa1",
+    "dqa2",
+    "x",
+    "y",
+    "dx",
+    "dy",
+    "lambda1",
+    "lambda2",
+)
 NO_FRICTION = {"Gamma_fs": 0.0, "Gamma_fc": 0.0}
 #: The workspace centre, where the profile runs start (the plant's default start is the circle's).
 CENTRE = dict(zip(("x0", "y0"), workspace_centre(NOMINAL.a)))
@@ -25,7 +41,10 @@ CENTRE = dict(zip(("x0", "y0"), workspace_centre(NOMINAL.a)))
 
 def profile(t: float) -> tuple[float, float]:
     """A fixed smooth input profile [N] that moves the robot well inside the workspace."""
-    return (0.497 + 5.0 * math.cos(2 * math.pi * 5.0 * t), -0.497 + 4.0 * math.cos(2 * math.pi * 4.0 * t))
+    return (
+        0.497 + 5.0 * math.cos(2 * math.pi * 5.0 * t),
+        -0.497 + 4.0 * math.cos(2 * math.pi * 4.0 * t),
+    )
 
 
 def run_profile(fmu, h: float, t_end: float, params=None, outputs=OUTPUTS, record=False):
@@ -51,9 +70,24 @@ def test_interface_variables(plant_fmu):
     v = {x.name: x for x in md.modelVariables}
     for n in ("Gamma1", "Gamma2"):
         assert (v[n].causality, v[n].unit, v[n].start) == ("input", "N", "0.0")
-    units = {"Gamma1_applied": "N", "Gamma2_applied": "N", "q1": "m", "q2": "m", "dq1": "m/s", "dq2": "m/s",
-             "qa1": "m", "qa2": "m", "dqa1": "m/s", "dqa2": "m/s", "x": "m", "y": "m", "dx": "m/s", "dy": "m/s",
-             "lambda1": "N", "lambda2": "N"}
+    units = {
+        "Gamma1_applied": "N",
+        "Gamma2_applied": "N",
+        "q1": "m",
+        "q2": "m",
+        "dq1": "m/s",
+        "dq2": "m/s",
+        "qa1": "m",
+        "qa2": "m",
+        "dqa1": "m/s",
+        "dqa2": "m/s",
+        "x": "m",
+        "y": "m",
+        "dx": "m/s",
+        "dy": "m/s",
+        "lambda1": "N",
+        "lambda2": "N",
+    }
     for n, u in units.items():
         assert (v[n].causality, v[n].unit) == ("output", u), n
     for s in PARAMETER_SPECS:
@@ -65,7 +99,11 @@ def test_interface_variables(plant_fmu):
     assert float(v["delta_m"].start) == 0.0 and float(v["Gamma_max"].start) == 50.0
     assert all(x.description for x in md.modelVariables)
     cs = md.coSimulation
-    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
+    assert (
+        cs.canGetAndSetFMUstate
+        and cs.canSerializeFMUstate
+        and cs.canHandleVariableCommunicationStepSize
+    )
     assert not cs.needsExecutionTool
 
 
@@ -91,13 +129,23 @@ def test_output_dependencies(plant_fmu):
 def test_simulate_fmu_with_output_interval(plant_fmu):
     from fmpy import simulate_fmu
 
-    signals = np.array([(0.0, 2.0, -1.0), (0.05, 2.0, -1.0), (0.05, 0.5, 0.5), (0.1, 0.5, 0.5)],
-                       dtype=[("time", float), ("Gamma1", float), ("Gamma2", float)])
-    res = simulate_fmu(str(plant_fmu), stop_time=0.1, step_size=1e-3, output_interval=5e-3, input=signals,
-                       output=list(OUTPUTS))
+    signals = np.array(
+        [(0.0, 2.0, -1.0), (0.05, 2.0, -1.0), (0.05, 0.5, 0.5), (0.1, 0.5, 0.5)],
+        dtype=[("time", float), ("Gamma1", float), ("Gamma2", float)],
+    )
+    res = simulate_fmu(
+        str(plant_fmu),
+        stop_time=0.1,
+        step_size=1e-3,
+        output_interval=5e-3,
+        input=signals,
+        output=list(OUTPUTS),
+    )
     assert len(res) == 21 and res["time"][-1] == pytest.approx(0.1)
     x0, y0 = CircleTrajectory().evaluate(0.0)[:2]
-    assert res["x"][0] == pytest.approx(x0, abs=1e-12) and res["y"][0] == pytest.approx(y0, abs=1e-12)
+    assert res["x"][0] == pytest.approx(x0, abs=1e-12) and res["y"][0] == pytest.approx(
+        y0, abs=1e-12
+    )
     assert np.all(np.isfinite(res["q1"])) and res["Gamma1_applied"][0] == 2.0
 
 
@@ -126,9 +174,13 @@ def test_libcosim_runs_the_plant(plant_fmu):
 
     log_output_level(CosimLogLevel.WARNING)
     execution = CosimExecution.from_step_size(step_size=int(1e6))  # 1 ms in ns
-    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(plant_fmu), instance_name="plant"))
-    vr = {v.name.decode() if isinstance(v.name, bytes) else v.name: v.reference
-          for v in execution.slave_variables(index)}
+    index = execution.add_local_slave(
+        CosimLocalSlave(fmu_path=str(plant_fmu), instance_name="plant")
+    )
+    vr = {
+        v.name.decode() if isinstance(v.name, bytes) else v.name: v.reference
+        for v in execution.slave_variables(index)
+    }
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     manipulator = CosimManipulator.create_override()
@@ -137,7 +189,9 @@ def test_libcosim_runs_the_plant(plant_fmu):
     assert execution.simulate_until(target_time=int(1e7))  # 10 ms
     manipulator.slave_real_values(index, [vr["Gamma1"], vr["Gamma2"]], [3.0, -3.0])
     assert execution.simulate_until(target_time=int(5e7))  # 50 ms
-    q1, q2, x, y, G1 = observer.last_real_values(index, [vr[n] for n in ("q1", "q2", "x", "y", "Gamma1_applied")])
+    q1, q2, x, y, G1 = observer.last_real_values(
+        index, [vr[n] for n in ("q1", "q2", "x", "y", "Gamma1_applied")]
+    )
     assert G1 == 3.0
     xf, yf = forward_kinematics(NOMINAL.a, q1, q2)
     assert (x, y) == pytest.approx((xf, yf), abs=1e-12)
@@ -246,10 +300,13 @@ def test_matches_rigid_model_with_stiff_transmission(plant_fmu):
     ref = np.empty((len(ts), 4))
     ref[0] = s = (0.072, 0.147, 0.0, 0.0)
     for k in range(len(ts) - 1):  # piecewise: the input is held over each communication step
-        sol = solve_ivp(rhs, (ts[k], ts[k + 1]), s, args=profile(ts[k]), rtol=1e-11, atol=1e-13,
-                        method="DOP853")
+        sol = solve_ivp(
+            rhs, (ts[k], ts[k + 1]), s, args=profile(ts[k]), rtol=1e-11, atol=1e-13, method="DOP853"
+        )
         ref[k + 1] = s = sol.y[:, -1]
-    rows, _ = run_profile(plant_fmu, h, T, params=params, outputs=("q1", "q2", "dq1", "dq2"), record=True)
+    rows, _ = run_profile(
+        plant_fmu, h, T, params=params, outputs=("q1", "q2", "dq1", "dq2"), record=True
+    )
     err_q = np.max(np.abs(rows[:, :2] - ref[1:, :2]))
     err_v = np.max(np.abs(rows[:, 2:] - ref[1:, 2:]))
     span = np.max(np.abs(ref[:, :2] - ref[0, :2]))
@@ -263,8 +320,10 @@ def test_convergence_with_the_communication_step(plant_fmu, record_property):
     converges as h shrinks (zero-order hold of the input: first order expected)."""
     T = 0.1
     hs = [1e-2, 5e-3, 2.5e-3, 1.25e-3]
-    finals = {h: run_profile(plant_fmu, h, T, params=NO_FRICTION, outputs=("q1", "q2", "dq1", "dq2"))[1]
-              for h in hs + [1.25e-4]}
+    finals = {
+        h: run_profile(plant_fmu, h, T, params=NO_FRICTION, outputs=("q1", "q2", "dq1", "dq2"))[1]
+        for h in hs + [1.25e-4]
+    }
     ref = finals[1.25e-4]
     scale = np.array([1.0, 1.0, 0.0, 0.0])
     errs = [float(np.max(np.abs(finals[h] - ref) * scale)) for h in hs]

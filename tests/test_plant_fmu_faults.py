@@ -25,9 +25,12 @@ DISCARD = 2
 
 
 def run_case(fmu: Path, case: str) -> dict:
-    proc = run_isolated([sys.executable, str(SCRIPT), str(fmu), case], capture_output=True,
-                        text=True, timeout=300)
-    assert proc.returncode == 0, f"case {case} crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    proc = run_isolated(
+        [sys.executable, str(SCRIPT), str(fmu), case], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, (
+        f"case {case} crashed (rc={proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    )
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     # fmi2Terminate is not permitted in the error state (the native binary's state machine)
     assert report["freed"] and report["terminate"] in ((0, 3) if report["native"] else (0,))
@@ -43,10 +46,15 @@ def assert_names_time_cause_state(msg: str, cause: str):
     assert "t=" in msg and cause in msg and "State: " in msg and "q=(" in msg, msg
 
 
-@pytest.mark.parametrize("case,cause", [("nan_input", "non-finite input force"),
-                                        ("inf_input", "non-finite input force"),
-                                        ("leave_workspace", "left the rails' stroke"),
-                                        ("singularity", "reached a singularity")])
+@pytest.mark.parametrize(
+    "case,cause",
+    [
+        ("nan_input", "non-finite input force"),
+        ("inf_input", "non-finite input force"),
+        ("leave_workspace", "left the rails' stroke"),
+        ("singularity", "reached a singularity"),
+    ],
+)
 def test_error_faults_latch(any_plant_fmu, case, cause):
     fmu = any_plant_fmu
     r = run_case(fmu, case)
@@ -83,15 +91,24 @@ def test_absurd_step_is_refused_at_once(any_plant_fmu):
     assert r["next_step"] == 0  # not latched
 
 
-@pytest.mark.parametrize("case,cause", [("invalid_parameter", "k_t=-1.0"),
-                                        ("invalid_initial_position", "x0=0.0"),
-                                        ("inconsistent_masses", "m_a + m_L1")])
+@pytest.mark.parametrize(
+    "case,cause",
+    [
+        ("invalid_parameter", "k_t=-1.0"),
+        ("invalid_initial_position", "x0=0.0"),
+        ("inconsistent_masses", "m_a + m_L1"),
+    ],
+)
 def test_invalid_parameters(any_plant_fmu, case, cause):
     fmu = any_plant_fmu
     r = run_case(fmu, case)
     # fmi2ExitInitializationMode returns fmi2Error, then every step is refused with fmi2Error
     native = binary_of(fmu) == "native"
-    assert r["init"] == (3 if native else 0) and r["step"] == error_status(fmu) and r["fault_code"] == 3
+    assert (
+        r["init"] == (3 if native else 0)
+        and r["step"] == error_status(fmu)
+        and r["fault_code"] == 3
+    )
     errors = messages(r, "error")
     assert errors[0].startswith("exit_initialization_mode: initialisation failed at t=0.0 s")
     assert cause in errors[0] and "State: " in errors[0]
@@ -101,7 +118,11 @@ def test_invalid_parameters(any_plant_fmu, case, cause):
 
 def test_restoring_a_state_clears_an_error(any_plant_fmu):
     r = run_case(any_plant_fmu, "restore_after_error")
-    assert r["step"] == error_status(any_plant_fmu) and r["fault_code_restored"] == 0 and r["gamma1_restored"] == 0.0
+    assert (
+        r["step"] == error_status(any_plant_fmu)
+        and r["fault_code_restored"] == 0
+        and r["gamma1_restored"] == 0.0
+    )
     assert r["next_step"] == 0 and r["fault_code"] == 0
 
 
@@ -120,17 +141,29 @@ def test_step_before_initialisation_and_bad_step_size(any_plant_fmu):
     r = run_case(fmu, "step_before_init")
     first = messages(r, "error")[0]
     assert r["step"] == error_status(fmu) and r["next_step"] == 0
-    assert "fmi2DoStep: not permitted in the state instantiated" in first if r["native"] else "not in step mode" in first
+    assert (
+        "fmi2DoStep: not permitted in the state instantiated" in first
+        if r["native"]
+        else "not in step mode" in first
+    )
     assert r.get("reset", 0) == 0
     r = run_case(fmu, "bad_step_size")
     first = messages(r, "error")[0]
     if r["native"]:  # refused by the binary: the model never saw it
         assert r["step"] == 3 and r["fault_code"] == 0 and "a step > 0" in first
     else:
-        assert r["step"] == error_status(fmu) and r["fault_code"] == 2 and "invalid communication step size" in first
+        assert (
+            r["step"] == error_status(fmu)
+            and r["fault_code"] == 2
+            and "invalid communication step size" in first
+        )
 
 
 def test_reset_after_error(any_plant_fmu):
     r = run_case(any_plant_fmu, "reset_after_error")
-    assert r["step"] == error_status(any_plant_fmu) and r["reset"] == 0 and r["delta_m_after_reset"] == 0.0
+    assert (
+        r["step"] == error_status(any_plant_fmu)
+        and r["reset"] == 0
+        and r["delta_m_after_reset"] == 0.0
+    )
     assert r["init_again"] == 0 and r["next_step"] == 0 and r["fault_code"] == 0

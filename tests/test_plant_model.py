@@ -63,8 +63,10 @@ def test_friction_force_never_exceeds_static_level_and_sticks_again():
         t = i * 1e-3
         u = 3.0 * math.sin(2 * math.pi * 4 * t) if t < 0.25 else 0.0
         pl.step(1e-3, G[0] + u, G[1] - u)
-        for qa, dqa, q, dq, mode, Gi in ((pl.qa1, pl.dqa1, pl.q1, pl.dq1, pl.mode1, G[0] + u),
-                                          (pl.qa2, pl.dqa2, pl.q2, pl.dq2, pl.mode2, G[1] - u)):
+        for qa, dqa, q, dq, mode, Gi in (
+            (pl.qa1, pl.dqa1, pl.q1, pl.dq1, pl.mode1, G[0] + u),
+            (pl.qa2, pl.dqa2, pl.q2, pl.dq2, pl.mode2, G[1] - u),
+        ):
             Gt = P.k_t * (qa - q) + P.b_t * (dqa - dq)
             if mode == 0:
                 stuck_seen = True
@@ -72,7 +74,7 @@ def test_friction_force_never_exceeds_static_level_and_sticks_again():
                 assert abs(Gi - Gt) <= P.Gamma_fs + 1e-9
             else:
                 slip_seen = True
-                Ff = P.Gamma_fc + (P.Gamma_fs - P.Gamma_fc) * math.exp(-(dqa / P.v_s) ** 2)
+                Ff = P.Gamma_fc + (P.Gamma_fs - P.Gamma_fc) * math.exp(-((dqa / P.v_s) ** 2))
                 assert Ff <= P.Gamma_fs
     assert stuck_seen and slip_seen
     assert (pl.mode1, pl.mode2) == (0, 0) and (pl.dqa1, pl.dqa2) == (0.0, 0.0)
@@ -87,9 +89,10 @@ def test_events_are_located_inside_the_step():
         n = round(0.3 / h)
         for i in range(n):
             t = i * h
-            u = 2.5 if t < 0.1 else -2.5 if t < 0.2 else 0.0   # piecewise constant on 10 ms
+            u = 2.5 if t < 0.1 else -2.5 if t < 0.2 else 0.0  # piecewise constant on 10 ms
             pl.step(h, G[0] + u, G[1] + 0.5 * u)
         return pl
+
     a, b = run(1e-2), run(1e-4)
     # 3e-9 m: the RK4 error of the 1 ms sub-steps the 10 ms run takes; an event not located
     # inside the step (taken at the step's end) would cost micrometres
@@ -99,8 +102,10 @@ def test_events_are_located_inside_the_step():
 
 def pd(G, q1, q2, dq1, dq2, t):
     """A stabilising PD law around the centre plus a forcing (the open loop falls: gravity)."""
-    return (G[0] + 400 * (0.072 - q1) - 20 * dq1 + 3 * math.sin(20 * t),
-            G[1] + 400 * (0.147 - q2) - 20 * dq2 - 2 * math.sin(25 * t))
+    return (
+        G[0] + 400 * (0.072 - q1) - 20 * dq1 + 3 * math.sin(20 * t),
+        G[1] + 400 * (0.147 - q2) - 20 * dq2 - 2 * math.sin(25 * t),
+    )
 
 
 def test_energy_balance_without_friction():
@@ -120,11 +125,12 @@ def rigid_final_state(p, G, n, h):
     body = nominal_body(p)
     s = (0.072, 0.147, 0.0, 0.0)
     for i in range(n):
-        G1, G2 = pd(G, s[0], s[1], s[2], s[3], i * h)   # held over the step, as in the plant
+        G1, G2 = pd(G, s[0], s[1], s[2], s[3], i * h)  # held over the step, as in the plant
 
         def f(s, G1=G1, G2=G2):  # the forces held over this step, bound now
             a1, a2, _, _ = joint_accelerations(body, s[0], s[1], s[2], s[3], G1, G2)
             return (s[2], s[3], a1, a2)
+
         k1 = f(s)
         k2 = f([x + h / 2 * k for x, k in zip(s, k1)])
         k3 = f([x + h / 2 * k for x, k in zip(s, k2)])
@@ -168,7 +174,9 @@ def test_state_round_trip_replays_bit_identically():
     saved = pl.get_state()
 
     def run():
-        return [pl.step(1e-3, G[0] - 2.0 + 0.01 * i, G[1] + 2.0) or pl.get_state() for i in range(50)]
+        return [
+            pl.step(1e-3, G[0] - 2.0 + 0.01 * i, G[1] + 2.0) or pl.get_state() for i in range(50)
+        ]
 
     first = run()
     pl.set_state(saved)
@@ -208,6 +216,7 @@ def test_bad_step_and_initial_position():
 
 # -- pinned values: Stribeck curve, payload, integrator order ------------------------------------
 
+
 @pytest.mark.parametrize("ratio", [0.5, 1.0, 2.0])
 def test_stribeck_friction_while_slipping(ratio):
     """eq. 33 slipping forwards at v = ratio * v_s: Gamma_f = Gamma_fc + (Gamma_fs - Gamma_fc)
@@ -235,7 +244,7 @@ def test_payload_adds_its_weight_to_the_holding_force():
     p = P.with_(delta_m=dm)
     q1, q2 = 0.072, 0.147
     c = 0.5 * (q2 - q1)
-    y = math.sqrt(P.a ** 2 - c ** 2)
+    y = math.sqrt(P.a**2 - c**2)
     extra = dm * P.g * c / (2 * y)
     H0 = holding_forces(linkage_body(P), q1, q2)
     H1 = holding_forces(linkage_body(p), q1, q2)

@@ -16,11 +16,14 @@ def elastic(ev):
     return sorted({round(abs(e.imag), 1) for e in ev if abs(e.imag) > 50})
 
 
-@pytest.mark.parametrize("delta_m,free,clamped", [
-    (0.0, [197.3, 277.4], [182.7, 267.2]),
-    (0.816, [113.8, 151.4], [86.0, 131.3]),
-    (1.632, [98.5, 123.8], [64.5, 97.9]),
-])
+@pytest.mark.parametrize(
+    "delta_m,free,clamped",
+    [
+        (0.0, [197.3, 277.4], [182.7, 267.2]),
+        (0.816, [113.8, 151.4], [86.0, 131.3]),
+        (1.632, [98.5, 123.8], [64.5, 97.9]),
+    ],
+)
 def test_undamped_elastic_modes(delta_m, free, clamped):
     p = P.with_(delta_m=delta_m, b_t=0.0, b1=0.0, b2=0.0)
     assert elastic(linearised_eigenvalues(p, *X0)) == pytest.approx(free, abs=0.2)

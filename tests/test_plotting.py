@@ -65,8 +65,10 @@ def scenario(write_scenario, tmp_path):
 
     def make(*plots: str) -> Path:
         text = 'description = "plots test"\n' + SCENARIO
-        return write_scenario(text + '[postprocess]\nhooks = ["post.py:master_pid"]\n'
-                              f'plots = {json.dumps(list(plots))}\n')
+        return write_scenario(
+            text + '[postprocess]\nhooks = ["post.py:master_pid"]\n'
+            f"plots = {json.dumps(list(plots))}\n"
+        )
 
     return make
 
@@ -117,10 +119,17 @@ def test_an_exception_in_a_plot_hook_is_reported(scenario, tmp_path):
     assert m["description"] == "plots test" and (out / "results.csv").exists()
 
 
-@pytest.mark.parametrize("hook, said", [
-    ("post.py:crash", "post.py:crash: the plotting process died of signal 11 (SIGSEGV)"),
-    ("post.py:crash_second", "post.py:crash_second: the plotting process died of signal 11 "
-                             "(SIGSEGV) (second half of its figures)")])
+@pytest.mark.parametrize(
+    "hook, said",
+    [
+        ("post.py:crash", "post.py:crash: the plotting process died of signal 11 (SIGSEGV)"),
+        (
+            "post.py:crash_second",
+            "post.py:crash_second: the plotting process died of signal 11 "
+            "(SIGSEGV) (second half of its figures)",
+        ),
+    ],
+)
 def test_a_crashed_plotting_process_is_reported(scenario, tmp_path, hook, said):
     out = tmp_path / "o"
     p = cosim("run", scenario(hook), "--output-dir", out)
@@ -134,8 +143,7 @@ def test_a_crashed_plotting_process_is_reported(scenario, tmp_path, hook, said):
 
 def test_a_bad_plots_mode_is_refused(scenario, tmp_path):
     out = tmp_path / "o"
-    p = cosim("run", scenario("post.py:whole"), "--output-dir", out,
-              env={"COSIM_PLOTS": "threads"})
+    p = cosim("run", scenario("post.py:whole"), "--output-dir", out, env={"COSIM_PLOTS": "threads"})
     assert p.returncode == 2
     assert "COSIM_PLOTS='threads': allowed are 'process' and 'inline'" in p.stderr
     assert not out.exists()
@@ -146,9 +154,21 @@ def test_no_plotting_process_is_left_after_a_refused_run(scenario, tmp_path):
     good = scenario("post.py:whole").read_text()
     path = tmp_path / "bad.toml"
     path.write_text(good.replace('[fmus.lag]\npath = "', '[fmus.lag]\npath = "missing/'))
-    p = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(path), "--output-dir",
-                          str(tmp_path / "o"), "--no-build"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(path),
+            "--output-dir",
+            str(tmp_path / "o"),
+            "--no-build",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     _, err = p.communicate(timeout=60)  # a plotting child left waiting would hold the pipes
     assert p.returncode == 2 and "FMU file not found" in err, err
     assert not (tmp_path / "o").exists()
@@ -158,13 +178,30 @@ def test_paper_figures_identical_in_both_modes(scenario_dir, tmp_path):  # noqa:
     outs = {}
     for mode in ("process", "inline"):
         outs[mode] = tmp_path / mode
-        p = cosim("run", scenario_dir / "paper.toml", "--eps", "1e-3", "-d", "0.05",
-                  "--output-dir", outs[mode], env={"COSIM_PLOTS": mode})
+        p = cosim(
+            "run",
+            scenario_dir / "paper.toml",
+            "--eps",
+            "1e-3",
+            "-d",
+            "0.05",
+            "--output-dir",
+            outs[mode],
+            env={"COSIM_PLOTS": mode},
+        )
         assert p.returncode == 0, p.stderr
     figures = _metrics(outs["process"])["figures"]
-    assert figures == _metrics(outs["inline"])["figures"] == [
-        "trajectory.png", "radial_error.png", "velocities.png", "forces.png",
-        "internal_forces.png"]
+    assert (
+        figures
+        == _metrics(outs["inline"])["figures"]
+        == [
+            "trajectory.png",
+            "radial_error.png",
+            "velocities.png",
+            "forces.png",
+            "internal_forces.png",
+        ]
+    )
     for f in figures:
         assert (outs["process"] / f).read_bytes() == (outs["inline"] / f).read_bytes(), f
 
@@ -200,9 +237,13 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
     path = scenario("post.py:halves")
     path.write_text(path.read_text().replace("stop_time = 0.01", "stop_time = 3000.0"))
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(path),
-                             "--output-dir", str(out), "-q"], start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "run", str(path), "--output-dir", str(out), "-q"],
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 60
         while not (out / ".cosim.lock").exists():

@@ -81,8 +81,13 @@ def _refused(proc, errors, *expected):
 
 def test_override_pointing_at_a_missing_interpreter(host, plant_fmu, tmp_path):  # noqa: F811
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(tmp_path / "no" / "python3")}
-    _refused(*_instantiate_in_c_host(host, plant_fmu, env), "BIGLIDE_FMU_PYTHON",
-             str(tmp_path / "no" / "python3"), "not found", "CPython 3.11")
+    _refused(
+        *_instantiate_in_c_host(host, plant_fmu, env),
+        "BIGLIDE_FMU_PYTHON",
+        str(tmp_path / "no" / "python3"),
+        "not found",
+        "CPython 3.11",
+    )
 
 
 def test_override_pointing_at_a_missing_libpython(host, plant_fmu, tmp_path):  # noqa: F811
@@ -97,8 +102,11 @@ def test_override_pointing_at_another_minor_version(host, plant_fmu, minor):  # 
     if exe is None:
         pytest.skip(f"no CPython 3.{minor} on this machine")
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(exe)}
-    _refused(*_instantiate_in_c_host(host, plant_fmu, env), str(exe),
-             f"this FMU has no runtime for 3.{minor}")
+    _refused(
+        *_instantiate_in_c_host(host, plant_fmu, env),
+        str(exe),
+        f"this FMU has no runtime for 3.{minor}",
+    )
 
 
 def _fake_python(tmp_path: Path, **record) -> Path:
@@ -112,15 +120,29 @@ def _fake_python(tmp_path: Path, **record) -> Path:
 
 def test_override_pointing_at_a_free_threaded_build(host, plant_fmu, tmp_path):  # noqa: F811
     real = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    exe = _fake_python(tmp_path, version="3.11.7", executable="/x/python3.11t", prefix="/x",
-                       libpython=real, shared=1, gil_disabled=1)
+    exe = _fake_python(
+        tmp_path,
+        version="3.11.7",
+        executable="/x/python3.11t",
+        prefix="/x",
+        libpython=real,
+        shared=1,
+        gil_disabled=1,
+    )
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(exe)}
     _refused(*_instantiate_in_c_host(host, plant_fmu, env), "free-threaded")
 
 
 def test_override_pointing_at_a_static_build(host, plant_fmu, tmp_path):  # noqa: F811
-    exe = _fake_python(tmp_path, version="3.11.2", executable="/usr/bin/python3.11", prefix="/usr",
-                       libpython="", shared=0, gil_disabled=0)
+    exe = _fake_python(
+        tmp_path,
+        version="3.11.2",
+        executable="/usr/bin/python3.11",
+        prefix="/usr",
+        libpython="",
+        shared=0,
+        gil_disabled=0,
+    )
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(exe)}
     _refused(*_instantiate_in_c_host(host, plant_fmu, env), "no shared library")
 
@@ -138,8 +160,14 @@ def test_no_python_anywhere(host, plant_fmu, tmp_path):  # noqa: F811
     record.write_text(record.read_text().replace(sys.base_prefix, str(tmp_path / "gone")))
     env = {"PATH": str(tmp_path)}  # no python3 there
     proc = run_host(host, directory, md, {}, [], env=env)
-    _refused(proc, _errors(proc.stdout), "$BIGLIDE_FMU_PYTHON: not set", "the build's interpreter",
-             "python3.11 on PATH: not found", "python3 on PATH: not found")
+    _refused(
+        proc,
+        _errors(proc.stdout),
+        "$BIGLIDE_FMU_PYTHON: not set",
+        "the build's interpreter",
+        "python3.11 on PATH: not found",
+        "python3 on PATH: not found",
+    )
 
 
 def test_override_pointing_at_a_compatible_interpreter_or_its_library(host, plant_fmu):  # noqa: F811
@@ -165,7 +193,7 @@ def test_python_on_path_when_the_record_is_gone(host, plant_fmu, tmp_path):  # n
     assert "python3.11 on PATH" not in proc.stdout  # found: no failure listed
 
 
-OTHER_HOST = r'''
+OTHER_HOST = r"""
 import ctypes, json, sys
 lib = ctypes.CDLL(sys.argv[1] + "/binaries/linux64/BiglidePlant.so")
 messages = []
@@ -182,7 +210,7 @@ lib.fmi2Instantiate.restype = ctypes.c_void_p
 c = lib.fmi2Instantiate(b"x", 1, sys.argv[2].encode(), ("file://" + sys.argv[1] + "/resources").encode(),
                         ctypes.byref(cb), 0, 0)
 print(json.dumps({"component": bool(c), "messages": messages}))
-'''
+"""
 
 
 def test_a_python_host_of_another_version_is_refused(plant_fmu, tmp_path):  # noqa: F811
@@ -190,8 +218,9 @@ def test_a_python_host_of_another_version_is_refused(plant_fmu, tmp_path):  # no
     if exe is None:
         pytest.skip("no CPython 3.12 or 3.10 on this machine")
     directory, md = _extract(plant_fmu)
-    proc = subprocess.run([str(exe), "-c", OTHER_HOST, directory, md.guid], capture_output=True,
-                          text=True, timeout=60)
+    proc = subprocess.run(
+        [str(exe), "-c", OTHER_HOST, directory, md.guid], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert not report["component"]
@@ -200,7 +229,7 @@ def test_a_python_host_of_another_version_is_refused(plant_fmu, tmp_path):  # no
 
 
 # -- the FMI 2.0 state machine -------------------------------------------------------------------
-SEQUENCE = r'''
+SEQUENCE = r"""
 import json, sys
 sys.path.insert(0, {root!r})
 from pathlib import Path
@@ -276,7 +305,7 @@ elif case == "rollback_is_legal":
                 d.fmi2SetFMUstate(c, state), step(0.0), step(H), step(3 * H)]
 r.free()
 print(json.dumps({{"statuses": statuses, "log": r.log}}))
-'''
+"""
 
 #: case -> the statuses the calls return (0 OK, 3 Error)
 SEQUENCES = {
@@ -328,18 +357,22 @@ MESSAGES = {
 def test_illegal_call_sequences(project_fmus, case):  # noqa: F811
     for name, fmu in sorted(project_fmus.items()):
         code = SEQUENCE.format(root=str(ROOT), fmu=str(fmu), case=case)
-        proc = run_isolated([sys.executable, "-c", code], capture_output=True, text=True,
-                            timeout=120)
+        proc = run_isolated(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+        )
         assert proc.returncode == 0, (name, proc.stdout[-2000:], proc.stderr[-2000:])
         report = json.loads(proc.stdout.splitlines()[-1])
         assert report["statuses"] == SEQUENCES[case], (name, report)
         errors = [m for s, _, m in report["log"] if s == "error"]
         # one message per refused call, the last one saying why
-        assert len(errors) == SEQUENCES[case].count(3) and MESSAGES[case] in errors[-1], (name, errors)
+        assert len(errors) == SEQUENCES[case].count(3) and MESSAGES[case] in errors[-1], (
+            name,
+            errors,
+        )
 
 
 # -- two builds in one process -------------------------------------------------------------------
-BUILD = r'''
+BUILD = r"""
 import sys
 from pathlib import Path
 sys.path.insert(0, {tree!r})
@@ -347,9 +380,9 @@ import biglide, fmus
 assert Path(biglide.__file__).resolve().is_relative_to(Path({tree!r}).resolve()), biglide.__file__
 from cosim.build.fmubuild import build_fmu
 print(build_fmu(fmus._spec(fmus.entry("BiglidePlant"), "native"), {out!r}, force=True))
-'''
+"""
 
-RUN_BOTH = r'''
+RUN_BOTH = r"""
 import json, sys
 sys.path.insert(0, {root!r})
 from pathlib import Path
@@ -365,14 +398,16 @@ for _ in range(200):
 print(json.dumps([r.get("x", "y", "g") for r in runs]))
 for r in runs:
     r.free()
-'''
+"""
 
 
 def test_two_builds_in_one_process_each_behave_as_built(tmp_path):
     """A second tree whose model differs in one default (g = 9.0 instead of 9.81) builds a second
     plant FMU; both in one process give what each gives alone, and differ from each other."""
     tree = tmp_path / "tree"
-    shutil.copytree(ROOT / "biglide", tree / "biglide", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(
+        ROOT / "biglide", tree / "biglide", ignore=shutil.ignore_patterns("__pycache__")
+    )
     shutil.copytree(ROOT / "fmus", tree / "fmus", ignore=shutil.ignore_patterns("__pycache__"))
     params = tree / "biglide" / "parameters.py"
     text = params.read_text()
@@ -382,15 +417,21 @@ def test_two_builds_in_one_process_each_behave_as_built(tmp_path):
     builds = []
     for n, src in enumerate((ROOT, tree)):
         out = tmp_path / f"build{n}"
-        proc = subprocess.run([sys.executable, "-c", BUILD.format(tree=str(src), out=str(out))],
-                              capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        proc = subprocess.run(
+            [sys.executable, "-c", BUILD.format(tree=str(src), out=str(out))],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            cwd=tmp_path,
+        )
         assert proc.returncode == 0, proc.stderr
         builds.append(proc.stdout.strip().splitlines()[-1])
 
     def run(paths):
         code = RUN_BOTH.format(root=str(ROOT), fmus=list(paths))
-        proc = run_isolated([sys.executable, "-c", code], capture_output=True, text=True,
-                            timeout=300)
+        proc = run_isolated(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=300
+        )
         assert proc.returncode == 0, proc.stderr
         return json.loads(proc.stdout.splitlines()[-1])
 

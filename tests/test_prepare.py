@@ -19,20 +19,37 @@ PAPER = REPO / "scenarios" / "paper.toml"
 
 def _fields(s):
     """What the edits change: the times, the algorithm, the steps, the parameters, the FMUs."""
-    return (s.start_time, s.stop_time, s.base_step, s.algorithm, s.record_interval,
-            {n: (f.path, f.step, dict(f.parameters), dict(f.inputs)) for n, f in s.fmus.items()},
-            list(s.order), s.coupling.as_dict(), s.build_fmi_version)
+    return (
+        s.start_time,
+        s.stop_time,
+        s.base_step,
+        s.algorithm,
+        s.record_interval,
+        {n: (f.path, f.step, dict(f.parameters), dict(f.inputs)) for n, f in s.fmus.items()},
+        list(s.order),
+        s.coupling.as_dict(),
+        s.build_fmi_version,
+    )
 
 
-@pytest.mark.parametrize("argv, kwargs", [
-    (["--eps", "1e-3", "-d", "0.5"], {"eps": 1e-3, "duration": 0.5}),
-    (["--controller", "ctc", "--payload", "0.7", "--master", "jacobi"],
-     {"controller": "ctc", "payload": 0.7, "algorithm": "jacobi"}),
-    (["-o", "preview=off", "--set", "plant.delta_m=0.25", "-b", "0.1"],
-     {"options": ["preview=off"], "sets": ["plant.delta_m=0.25"], "begin_time": 0.1}),
-    (["--coupling", "iterate", "--record-interval", "0.01"],
-     {"coupling": "iterate", "record_interval": 0.01}),
-])
+@pytest.mark.parametrize(
+    "argv, kwargs",
+    [
+        (["--eps", "1e-3", "-d", "0.5"], {"eps": 1e-3, "duration": 0.5}),
+        (
+            ["--controller", "ctc", "--payload", "0.7", "--master", "jacobi"],
+            {"controller": "ctc", "payload": 0.7, "algorithm": "jacobi"},
+        ),
+        (
+            ["-o", "preview=off", "--set", "plant.delta_m=0.25", "-b", "0.1"],
+            {"options": ["preview=off"], "sets": ["plant.delta_m=0.25"], "begin_time": 0.1},
+        ),
+        (
+            ["--coupling", "iterate", "--record-interval", "0.01"],
+            {"coupling": "iterate", "record_interval": 0.01},
+        ),
+    ],
+)
 def test_the_library_prepares_what_the_command_line_prepares(argv, kwargs):
     args = cli.build_parser().parse_args(["run", str(PAPER), "--no-build", *argv])
     ours = cosim.prepare(PAPER, build=False, **kwargs)
@@ -41,8 +58,11 @@ def test_the_library_prepares_what_the_command_line_prepares(argv, kwargs):
 
 
 def test_the_library_refuses_as_the_command_line_does():
-    with pytest.raises(sc.ScenarioError, match=r"--eps 0.001 and -o eps=0.002: the same option "
-                                               r"given twice"):
+    with pytest.raises(
+        sc.ScenarioError,
+        match=r"--eps 0.001 and -o eps=0.002: the same option "
+        r"given twice",
+    ):
         cosim.prepare(PAPER, eps=1e-3, options=["eps=0.002"], build=False)
     with pytest.raises(sc.ScenarioError, match=r"--option 'eps': expected NAME=VALUE"):
         cosim.prepare(PAPER, options=["eps"], build=False)

@@ -31,8 +31,13 @@ time.sleep(60)
 
 def _holder(tmp: Path, fork: bool = False) -> tuple[subprocess.Popen, Path]:
     env = {**os.environ, "TMPDIR": str(tmp), "FORK": "1" if fork else "0"}
-    proc = subprocess.Popen([sys.executable, "-c", HOLDER.format(root=str(ROOT))], env=env,
-                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HOLDER.format(root=str(ROOT))],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     return proc, Path(proc.stdout.readline().strip())
 
 
@@ -85,10 +90,18 @@ def test_directories_of_others_and_without_a_lock_are_left_alone(tmp_path):
 def test_a_normal_exit_removes_the_directory_and_a_new_process_cleans_the_killed(tmp_path):
     proc, d = _holder(tmp_path)
     _kill(proc)
-    code = (f"import sys; sys.path.insert(0, {str(ROOT)!r}); "
-            "from cosim.fmi.files import process_tmp_dir; print(process_tmp_dir())")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={**os.environ, "TMPDIR": str(tmp_path)}, timeout=60, check=True)
+    code = (
+        f"import sys; sys.path.insert(0, {str(ROOT)!r}); "
+        "from cosim.fmi.files import process_tmp_dir; print(process_tmp_dir())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "TMPDIR": str(tmp_path)},
+        timeout=60,
+        check=True,
+    )
     assert not d.exists()  # the stale one, removed by the new process
     assert not Path(out.stdout.strip()).exists()  # the new one, removed at its exit
     assert not list(tmp_path.iterdir())

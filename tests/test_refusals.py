@@ -30,56 +30,110 @@ def _files(tmp: Path):
     bad.write_bytes(b"[simulation]\nstop_time = 1.0 # \xe9t\xe9\n")
     (tmp / "notoml.toml").write_text("[simulation\nstop_time = = 1\n")
     (tmp / "a_file").write_text("not a directory")
-    _study(tmp, "[grid]\n\"options.payload\" = [0.0]\n[random]\nsamples = 1000000000\n"
-                "parameters = { \"plant.b1\" = { uniform = [1.0, 2.0] } }\n", "huge.toml")
-    (tmp / "latin1_study.toml").write_bytes(b"[study]\nname = \"\xe9\"\n")
-    _study(tmp, '[base]\n"simulation.start_time" = 1e12\n"simulation.duration" = 1.0\n'
-                '[grid]\n"options.payload" = [0.0]\n', "late.toml")
-    _study(tmp, '[base]\n"simulation.duration" = 1e6\n[grid]\n"options.payload" = [0.0]\n',
-           "long_runs.toml")
-    _study(tmp, '[base]\n"simulation.duration" = 0.01\n[grid]\n"options.payload" = [0.0]\n',
-           "small.toml")
+    _study(
+        tmp,
+        '[grid]\n"options.payload" = [0.0]\n[random]\nsamples = 1000000000\n'
+        'parameters = { "plant.b1" = { uniform = [1.0, 2.0] } }\n',
+        "huge.toml",
+    )
+    (tmp / "latin1_study.toml").write_bytes(b'[study]\nname = "\xe9"\n')
+    _study(
+        tmp,
+        '[base]\n"simulation.start_time" = 1e12\n"simulation.duration" = 1.0\n'
+        '[grid]\n"options.payload" = [0.0]\n',
+        "late.toml",
+    )
+    _study(
+        tmp,
+        '[base]\n"simulation.duration" = 1e6\n[grid]\n"options.payload" = [0.0]\n',
+        "long_runs.toml",
+    )
+    _study(
+        tmp,
+        '[base]\n"simulation.duration" = 0.01\n[grid]\n"options.payload" = [0.0]\n',
+        "small.toml",
+    )
 
 
 # (id, argv with {tmp} and {out}, words the one line must hold)
 CASES = [
     ("scenario-not-utf8", ["run", "{tmp}/latin1.toml"], ["latin1.toml", "not UTF-8"]),
     ("scenario-not-toml", ["run", "{tmp}/notoml.toml"], ["notoml.toml", "not valid TOML"]),
-    ("study-not-utf8", ["sweep", "{tmp}/latin1_study.toml"], ["latin1_study.toml",
-                                                              "not UTF-8"]),
-    ("results-too-large", ["run", "-d", "1e6"], ["10000000001 rows", "allowed",
-                                                 "record_interval"]),
-    ("step-below-time-resolution", ["run", "-b", "1e12", "-d", "1"],
-     ["simulation.base_step = 0.0001", "resolution", "allowed >="]),
-    ("eps-and-option-eps", ["run", "--eps", "1e-4", "-o", "eps=1e-3"],
-     ["--eps 0.0001", "-o eps=1e-3", "allowed: one of them"]),
-    ("option-twice", ["run", "-o", "eps=1e-4", "-o", "eps=1e-3"],
-     ["-o eps=1e-4", "-o eps=1e-3", "allowed: one value"]),
+    ("study-not-utf8", ["sweep", "{tmp}/latin1_study.toml"], ["latin1_study.toml", "not UTF-8"]),
+    ("results-too-large", ["run", "-d", "1e6"], ["10000000001 rows", "allowed", "record_interval"]),
+    (
+        "step-below-time-resolution",
+        ["run", "-b", "1e12", "-d", "1"],
+        ["simulation.base_step = 0.0001", "resolution", "allowed >="],
+    ),
+    (
+        "eps-and-option-eps",
+        ["run", "--eps", "1e-4", "-o", "eps=1e-3"],
+        ["--eps 0.0001", "-o eps=1e-3", "allowed: one of them"],
+    ),
+    (
+        "option-twice",
+        ["run", "-o", "eps=1e-4", "-o", "eps=1e-3"],
+        ["-o eps=1e-4", "-o eps=1e-3", "allowed: one value"],
+    ),
     ("negative-eps", ["run", "--eps", "-1e-4"], ["--eps -0.0001", "positive number"]),
     ("negative-duration", ["run", "-d", "-1"], ["-1"]),
     ("negative-payload", ["run", "--payload", "-1"], ["delta_m = -1.0", "allowed >= 0"]),
-    ("parameter-out-of-range", ["run", "--set", "plant.a=-1"],
-     ["fmus.plant.parameters.a = -1.0", "allowed >= 0"]),
-    ("eps-not-dividing", ["run", "--eps", "0.0338", "-d", "0.1"],
-     ["base_step = 0.0338", "not an integer multiple"]),
-    ("output-is-a-file", ["run", "-d", "0.01", "--output-dir", "{tmp}/a_file"],
-     ["a_file", "is a file", "allowed"]),
-    ("output-under-a-file", ["run", "-d", "0.01", "--output-dir", "{tmp}/a_file/sub"],
-     ["a_file", "not a directory"]),
-    ("initialization-refused", ["run", "-d", "0.01", "--set", "plant.x0=5"],
-     ["initialization failed"]),
-    ("bad-scheduler-scheme", ["sweep", "{tmp}/small.toml", "--scheduler", "bogus:://x"],
-     ["--scheduler 'bogus:://x'", "allowed: SCHEME://HOST:PORT"]),
-    ("scheduler-without-port", ["sweep", "{tmp}/small.toml", "--scheduler", "tcp://host"],
-     ["--scheduler 'tcp://host'", "port"]),
-    ("sweep-output-is-a-file", ["sweep", "{tmp}/small.toml", "--output-dir", "{tmp}/a_file"],
-     ["a_file", "is a file"]),
-    ("random-samples-huge", ["sweep", "{tmp}/huge.toml"],
-     ["random.samples", "1000000000", "at most 100000"]),
-    ("sweep-step-below-time-resolution", ["sweep", "{tmp}/late.toml"],
-     ["run 0", "simulation.base_step = 0.0001", "resolution"]),
-    ("sweep-results-too-large", ["sweep", "{tmp}/long_runs.toml"],
-     ["run 0", "rows x 36 columns", "record_interval"]),
+    (
+        "parameter-out-of-range",
+        ["run", "--set", "plant.a=-1"],
+        ["fmus.plant.parameters.a = -1.0", "allowed >= 0"],
+    ),
+    (
+        "eps-not-dividing",
+        ["run", "--eps", "0.0338", "-d", "0.1"],
+        ["base_step = 0.0338", "not an integer multiple"],
+    ),
+    (
+        "output-is-a-file",
+        ["run", "-d", "0.01", "--output-dir", "{tmp}/a_file"],
+        ["a_file", "is a file", "allowed"],
+    ),
+    (
+        "output-under-a-file",
+        ["run", "-d", "0.01", "--output-dir", "{tmp}/a_file/sub"],
+        ["a_file", "not a directory"],
+    ),
+    (
+        "initialization-refused",
+        ["run", "-d", "0.01", "--set", "plant.x0=5"],
+        ["initialization failed"],
+    ),
+    (
+        "bad-scheduler-scheme",
+        ["sweep", "{tmp}/small.toml", "--scheduler", "bogus:://x"],
+        ["--scheduler 'bogus:://x'", "allowed: SCHEME://HOST:PORT"],
+    ),
+    (
+        "scheduler-without-port",
+        ["sweep", "{tmp}/small.toml", "--scheduler", "tcp://host"],
+        ["--scheduler 'tcp://host'", "port"],
+    ),
+    (
+        "sweep-output-is-a-file",
+        ["sweep", "{tmp}/small.toml", "--output-dir", "{tmp}/a_file"],
+        ["a_file", "is a file"],
+    ),
+    (
+        "random-samples-huge",
+        ["sweep", "{tmp}/huge.toml"],
+        ["random.samples", "1000000000", "at most 100000"],
+    ),
+    (
+        "sweep-step-below-time-resolution",
+        ["sweep", "{tmp}/late.toml"],
+        ["run 0", "simulation.base_step = 0.0001", "resolution"],
+    ),
+    (
+        "sweep-results-too-large",
+        ["sweep", "{tmp}/long_runs.toml"],
+        ["run 0", "rows x 36 columns", "record_interval"],
+    ),
     ("workers-zero", ["sweep", "{tmp}/small.toml", "--workers", "0"], ["--workers 0"]),
 ]
 
@@ -119,8 +173,11 @@ def test_results_too_large_for_the_disk(tmp_path):
     """A small tmpfs (where this machine allows mounting one): results.csv would not fit."""
     disk = tmp_path / "small"
     disk.mkdir()
-    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)],
-                       capture_output=True, text=True)
+    m = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)],
+        capture_output=True,
+        text=True,
+    )
     if m.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {m.stderr.strip()}")
     try:

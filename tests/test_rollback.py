@@ -66,12 +66,19 @@ def stiff_fmu(tmp_path_factory) -> Path:
         pytest.skip("no C compiler or Python headers")
     src = tmp_path_factory.mktemp("stiff_src") / "cosimtest_stiff.py"
     src.write_text(textwrap.dedent(STIFF_SCRIPT))
-    return build_fmu(FmuSpec("CosimTestStiff", src, binary="native"),
-                     tmp_path_factory.mktemp("stiff_fmu"))
+    return build_fmu(
+        FmuSpec("CosimTestStiff", src, binary="native"), tmp_path_factory.mktemp("stiff_fmu")
+    )
 
 
-def scenario(fmu: Path, base: float, h_max: float = 1.0, coupling: str = "",
-             record_interval: float = 0.01, algorithm: str = "gauss-seidel") -> sc.Scenario:
+def scenario(
+    fmu: Path,
+    base: float,
+    h_max: float = 1.0,
+    coupling: str = "",
+    record_interval: float = 0.01,
+    algorithm: str = "gauss-seidel",
+) -> sc.Scenario:
     text = f'''
 [simulation]
 stop_time = 0.2
@@ -106,8 +113,7 @@ RETRY = '[coupling]\non_discard = "retry"'
 def test_rejected_steps_are_halved_and_equal_a_run_at_that_step(stiff_fmu, algorithm):
     ref = cosim.run(scenario(stiff_fmu, 0.0025, algorithm=algorithm))
     assert ref.ok
-    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004, coupling=RETRY,
-                            algorithm=algorithm))
+    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004, coupling=RETRY, algorithm=algorithm))
     assert r.ok, r.message
     assert np.array_equal(r.time, ref.time)
     assert np.array_equal(r.values, ref.values)  # bit for bit: the same steps
@@ -122,8 +128,11 @@ def test_back_to_the_nominal_step(stiff_fmu):
     r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.006, coupling=RETRY))
     ref = cosim.run(scenario(stiff_fmu, 0.005))
     assert r.ok and np.array_equal(r.values, ref.values)
-    assert r.metrics()["step_rejection"] == {"rejected_steps": 20, "substeps": 40,
-                                             "min_step": 0.005}
+    assert r.metrics()["step_rejection"] == {
+        "rejected_steps": 20,
+        "substeps": 40,
+        "min_step": 0.005,
+    }
 
 
 def test_no_rejection_needed_changes_nothing(stiff_fmu):
@@ -139,8 +148,7 @@ def test_without_retry_a_discard_stops_the_run(stiff_fmu):
 
 
 def test_minimum_step_reached(stiff_fmu):
-    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004,
-                            coupling=RETRY + "\nmin_step = 0.004"))
+    r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004, coupling=RETRY + "\nmin_step = 0.004"))
     assert r.status == "diverged"
     assert "down to the minimum step 0.004 s" in r.message
 

@@ -47,8 +47,13 @@ def test_good_scenario_loads_and_validates(write_scenario):
 
 
 def test_unknown_key_with_suggestion(write_scenario):
-    refused(write_scenario, GOOD.replace("step = 0.002", "stpe = 0.002"),
-            "fmus.probe.stpe", "unknown key 'stpe'", "did you mean 'step'?")
+    refused(
+        write_scenario,
+        GOOD.replace("step = 0.002", "stpe = 0.002"),
+        "fmus.probe.stpe",
+        "unknown key 'stpe'",
+        "did you mean 'step'?",
+    )
 
 
 def test_unknown_top_level_table(write_scenario):
@@ -56,20 +61,39 @@ def test_unknown_top_level_table(write_scenario):
 
 
 def test_wrong_type(write_scenario):
-    refused(write_scenario, GOOD.replace("base_step = 0.001", 'base_step = "1ms"'),
-            "simulation.base_step", "'1ms' is a string", "expected a positive number")
+    refused(
+        write_scenario,
+        GOOD.replace("base_step = 0.001", 'base_step = "1ms"'),
+        "simulation.base_step",
+        "'1ms' is a string",
+        "expected a positive number",
+    )
 
 
 def test_non_positive_step(write_scenario):
-    refused(write_scenario, GOOD.replace("step = 0.002", "step = -0.002"),
-            "fmus.probe.step", "-0.002", "must be a positive")
-    refused(write_scenario, GOOD.replace("base_step = 0.001", "base_step = 0.0"),
-            "simulation.base_step", "must be a positive")
+    refused(
+        write_scenario,
+        GOOD.replace("step = 0.002", "step = -0.002"),
+        "fmus.probe.step",
+        "-0.002",
+        "must be a positive",
+    )
+    refused(
+        write_scenario,
+        GOOD.replace("base_step = 0.001", "base_step = 0.0"),
+        "simulation.base_step",
+        "must be a positive",
+    )
 
 
 def test_step_not_a_multiple_of_the_base_step(write_scenario):
-    refused(write_scenario, GOOD.replace("step = 0.002", "step = 0.0025"),
-            "fmus.probe.step", "0.0025", "not an integer multiple of base_step = 0.001")
+    refused(
+        write_scenario,
+        GOOD.replace("step = 0.002", "step = 0.0025"),
+        "fmus.probe.step",
+        "0.0025",
+        "not an integer multiple of base_step = 0.001",
+    )
 
 
 def test_step_multiple_within_tolerance(write_scenario):
@@ -78,40 +102,62 @@ def test_step_multiple_within_tolerance(write_scenario):
 
 
 def test_duration_not_a_multiple(write_scenario):
-    refused(write_scenario, GOOD.replace("stop_time = 0.01", "stop_time = 0.0105"),
-            "simulation.stop_time", "not an integer multiple of base_step")
+    refused(
+        write_scenario,
+        GOOD.replace("stop_time = 0.01", "stop_time = 0.0105"),
+        "simulation.stop_time",
+        "not an integer multiple of base_step",
+    )
 
 
 def test_bad_algorithm_suggests(write_scenario):
-    refused(write_scenario, GOOD.replace('"gauss-seidel"', '"jacoby"'),
-            "simulation.algorithm", "did you mean 'jacobi'?")
+    refused(
+        write_scenario,
+        GOOD.replace('"gauss-seidel"', '"jacoby"'),
+        "simulation.algorithm",
+        "did you mean 'jacobi'?",
+    )
 
 
 def test_order_must_list_every_instance(write_scenario):
-    text = GOOD.replace('algorithm = "gauss-seidel"',
-                        'algorithm = "gauss-seidel"\norder = ["clock", "prob"]')
-    refused(write_scenario, text, "simulation.order[1]", "did you mean 'probe'?",
-            "missing: probe")
+    text = GOOD.replace(
+        'algorithm = "gauss-seidel"', 'algorithm = "gauss-seidel"\norder = ["clock", "prob"]'
+    )
+    refused(write_scenario, text, "simulation.order[1]", "did you mean 'probe'?", "missing: probe")
 
 
 def test_unknown_variable_in_connection(write_scenario):
-    refused(write_scenario, GOOD.replace('from = "clock.t"', 'from = "clock.tt"'),
-            "connections[0].from", "has no variable 'tt'", "did you mean 't'?")
+    refused(
+        write_scenario,
+        GOOD.replace('from = "clock.t"', 'from = "clock.tt"'),
+        "connections[0].from",
+        "has no variable 'tt'",
+        "did you mean 't'?",
+    )
 
 
 def test_unknown_variable_in_parameters(write_scenario):
-    text = GOOD.replace('step = 0.002', 'step = 0.002\nparameters = { lagg = 1.0 }')
+    text = GOOD.replace("step = 0.002", "step = 0.002\nparameters = { lagg = 1.0 }")
     refused(write_scenario, text, "fmus.probe.parameters.lagg", "did you mean 'lag'?")
 
 
 def test_unknown_variable_in_record(write_scenario):
-    refused(write_scenario, GOOD.replace('"probe.lag"', '"probe.lga"'),
-            "record.variables[1]", "did you mean 'lag'?")
+    refused(
+        write_scenario,
+        GOOD.replace('"probe.lag"', '"probe.lga"'),
+        "record.variables[1]",
+        "did you mean 'lag'?",
+    )
 
 
 def test_unknown_instance(write_scenario):
-    refused(write_scenario, GOOD.replace('to = "probe.u"', 'to = "probes.u"'),
-            "connections[0].to", "unknown instance 'probes'", "did you mean 'probe'?")
+    refused(
+        write_scenario,
+        GOOD.replace('to = "probe.u"', 'to = "probes.u"'),
+        "connections[0].to",
+        "unknown instance 'probes'",
+        "did you mean 'probe'?",
+    )
 
 
 def test_unconnected_input(write_scenario):
@@ -178,8 +224,9 @@ def test_not_toml(write_scenario):
 
 def test_several_problems_reported_together(write_scenario):
     text = GOOD.replace("step = 0.002", "step = -1.0").replace('"gauss-seidel"', '"gs"')
-    message = refused(write_scenario, text, "fmus.probe.step", "simulation.algorithm",
-                      validate=False)
+    message = refused(
+        write_scenario, text, "fmus.probe.step", "simulation.algorithm", validate=False
+    )
     assert message.count("\n") >= 2
 
 
@@ -189,8 +236,9 @@ def test_paths_are_relative_to_the_scenario(tmp_path, test_fmus):
     (tmp_path / "sub").mkdir()
     shutil.copy(test_fmus["CosimTestClock"], tmp_path / "Clock.fmu")
     p = tmp_path / "sub" / "s.toml"
-    p.write_text('[simulation]\nstop_time = 1.0\nbase_step = 0.5\n'
-                 '[fmus.c]\npath = "../Clock.fmu"\n')
+    p.write_text(
+        '[simulation]\nstop_time = 1.0\nbase_step = 0.5\n[fmus.c]\npath = "../Clock.fmu"\n'
+    )
     s = scenario.load(p)
     assert s.fmus["c"].path.resolve() == (tmp_path / "Clock.fmu").resolve()
     scenario.validate(s)
@@ -201,8 +249,10 @@ def test_paths_are_relative_to_the_scenario(tmp_path, test_fmus):
 
 
 def test_set_override_validated(write_scenario):
-    text = GOOD.replace("[fmus.probe]", '[fmus.lag]\npath = "{CosimTestLag}"\n'
-                                        '[fmus.lag.inputs]\nu = 1.0\n[fmus.probe]')
+    text = GOOD.replace(
+        "[fmus.probe]",
+        '[fmus.lag]\npath = "{CosimTestLag}"\n[fmus.lag.inputs]\nu = 1.0\n[fmus.probe]',
+    )
     s = scenario.load(write_scenario(text))
     scenario.apply_set(s, "lag.a=2.5")
     scenario.apply_set(s, "lag.u=3")  # a constant input is replaced
@@ -224,7 +274,9 @@ def test_set_cannot_touch_outputs(write_scenario):
         scenario.validate(s)
 
 
-OPTIONS = GOOD + """
+OPTIONS = (
+    GOOD
+    + """
 [options.eps]
 help = "communication step of the probe"
 step = ["probe"]
@@ -237,6 +289,7 @@ path = "{CosimTestLag}"
 [fmus.lag.inputs]
 u = 0.0
 """
+)
 
 
 def test_step_option(write_scenario):
@@ -256,8 +309,9 @@ def test_set_option(write_scenario):
 def test_variant_options(write_scenario):
     s = scenario.load(write_scenario(OPTIONS))
     assert scenario.apply_option(s, "variant", "jac").algorithm == "jacobi"
-    write_scenario(GOOD.replace('"gauss-seidel"', '"jacobi"').replace("0.01", "0.02"),
-                   name="other.toml")
+    write_scenario(
+        GOOD.replace('"gauss-seidel"', '"jacobi"').replace("0.01", "0.02"), name="other.toml"
+    )
     other = scenario.apply_option(s, "variant", "other")
     assert other.stop_time == 0.02
     with pytest.raises(ScenarioError, match="'jaco' is not a choice.*did you mean 'jac'"):
@@ -271,8 +325,13 @@ def test_undefined_option(write_scenario):
 
 
 def test_option_with_unknown_instance(write_scenario):
-    refused(write_scenario, OPTIONS.replace('step = ["probe"]', 'step = ["prbe"]'),
-            "options.eps.step[0]", "did you mean 'probe'?", validate=False)
+    refused(
+        write_scenario,
+        OPTIONS.replace('step = ["probe"]', 'step = ["prbe"]'),
+        "options.eps.step[0]",
+        "did you mean 'probe'?",
+        validate=False,
+    )
 
 
 def test_times_override(write_scenario):

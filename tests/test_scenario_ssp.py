@@ -131,8 +131,12 @@ def test_bare_ssd(tmp_path, test_fmus):
 
 def test_cli_runs_an_ssp(ssp_file, tmp_path):
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "cosim", "run", str(ssp_file),
-                        "--output-dir", str(out)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "cosim", "run", str(ssp_file), "--output-dir", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert read_csv(out / "results.csv")["time"][-1] == pytest.approx(0.012)
 
@@ -143,10 +147,12 @@ def test_ssp_errors(tmp_path):
         z.writestr("other.txt", "x")
     with pytest.raises(ScenarioError, match="no SystemStructure.ssd"):
         scenario.load(bad)
-    (tmp_path / "nested.ssd").write_text(SSD.replace("<ssd:Component name=\"a\"",
-                                                     "<ssd:System name=\"a\"").replace(
-        "</ssd:Component>\n      <ssd:Component name=\"b\"", "</ssd:System>\n      "
-                                                           "<ssd:Component name=\"b\""))
+    (tmp_path / "nested.ssd").write_text(
+        SSD.replace('<ssd:Component name="a"', '<ssd:System name="a"').replace(
+            '</ssd:Component>\n      <ssd:Component name="b"',
+            '</ssd:System>\n      <ssd:Component name="b"',
+        )
+    )
     with pytest.raises(ScenarioError, match="not supported"):
         scenario.load(tmp_path / "nested.ssd")
 
@@ -164,8 +170,9 @@ def test_round_trip_through_export_ssp(tmp_path, write_scenario):
         assert back.algorithm == s.algorithm and back.effective_order == s.effective_order
         assert back.base_step == s.base_step and back.stop_time == s.stop_time
         assert {n: back.step_of(n) for n in back.fmus} == {n: s.step_of(n) for n in s.fmus}
-        assert {n: f.parameters for n, f in back.fmus.items()} == \
-            {n: f.parameters for n, f in s.fmus.items()}
+        assert {n: f.parameters for n, f in back.fmus.items()} == {
+            n: f.parameters for n, f in s.fmus.items()
+        }
         assert back.record == s.record
         r1, r2 = cosim.run(s), cosim.run(back)
         assert r1.values.tobytes() == r2.values.tobytes()

@@ -54,8 +54,13 @@ def test_fmus_work_after_the_first_fmus_folder_is_deleted(project_fmus):  # noqa
     order = ["BiglideTrajectory", "BiglidePlant", "BiglidePdcController", "BiglideCtcController"]
     paths = [str(project_fmus[n]) for n in order if n in project_fmus]
     assert len(paths) == 4
-    proc = subprocess.run([sys.executable, "-c", HOST, json.dumps(paths)], capture_output=True,
-                          text=True, timeout=300, cwd=Path(__file__).resolve().parents[1] / "tests")
+    proc = subprocess.run(
+        [sys.executable, "-c", HOST, json.dumps(paths)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[1] / "tests",
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     for p, (status, fault) in result.items():

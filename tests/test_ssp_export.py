@@ -114,8 +114,10 @@ def _closed_loop(controller: str, stop: float = 1.0) -> str:
     conns += [(f"plant.{v}", f"controller.{v}") for v in ("q1", "q2", "dq1", "dq2")]
     conns += [("controller.Gamma1", "plant.Gamma1"), ("controller.Gamma2", "plant.Gamma2")]
     if controller == "Pdc":
-        conns += [("plant.Gamma1_applied", "controller.Gamma1_prev"),
-                  ("plant.Gamma2_applied", "controller.Gamma2_prev")]
+        conns += [
+            ("plant.Gamma1_applied", "controller.Gamma1_prev"),
+            ("plant.Gamma2_applied", "controller.Gamma2_prev"),
+        ]
     text = f"""
 description = "trajectory -> {controller} controller -> plant (stand-in for the paper's system)"
 [simulation]
@@ -187,9 +189,14 @@ def test_archive_contents_and_schema(tmp_path, fmus):
     ssp = ssp_write.export(s, tmp_path / "out" / "plant_open.ssp")
     with zipfile.ZipFile(ssp) as z:
         names = set(z.namelist())
-        assert names == {"SystemStructure.ssd", "resources/CosimTestClock.fmu",
-                         "resources/CosimTestLag.fmu", "resources/BiglidePlant.fmu",
-                         "resources/drive.ssv", "resources/plant.ssv"}
+        assert names == {
+            "SystemStructure.ssd",
+            "resources/CosimTestClock.fmu",
+            "resources/CosimTestLag.fmu",
+            "resources/BiglidePlant.fmu",
+            "resources/drive.ssv",
+            "resources/plant.ssv",
+        }
         assert z.read("resources/BiglidePlant.fmu") == fmus["BiglidePlant"].read_bytes()
     # fmpy validates the SSD (and each SSV it reads) against the SSP 1.0 XSD
     ssd = read_ssd(str(ssp), validate=True)
@@ -200,8 +207,10 @@ def test_archive_contents_and_schema(tmp_path, fmus):
     # the connected input and every recorded output; the constant input Gamma2 is a binding
     assert plant_connectors["Gamma1"] == "input" and "Gamma2" not in plant_connectors
     assert plant_connectors["q1"] == "output" and plant_connectors["mode1"] == "output"
-    conns = {(c.startElement, c.startConnector, c.endElement, c.endConnector)
-             for c in ssd.system.connections}
+    conns = {
+        (c.startElement, c.startConnector, c.endElement, c.endConnector)
+        for c in ssd.system.connections
+    }
     assert conns == {("clock", "t", "drive", "u"), ("drive", "x", "plant", "Gamma1")}
     units = {u.name for u in ssd.units}
     assert {"N", "m", "m/s", "J"} <= units
@@ -214,12 +223,15 @@ def test_parameter_values_default_experiment_and_annotations(tmp_path, fmus):
     s.record_interval = 2e-3
     ssp = ssp_write.export(s, tmp_path / "p.ssp")
     bindings = {(b.component, b.name): b.value for b in ssp_read.read_parameter_bindings(ssp)}
-    assert bindings == {("drive", "a"): 0.001, ("drive", "b"): 40.0,
-                        ("plant", "delta_m"): 0.3, ("plant", "k_t"): 1234.5678901234567,
-                        ("plant", "Gamma2"): -1.0}
+    assert bindings == {
+        ("drive", "a"): 0.001,
+        ("drive", "b"): 40.0,
+        ("plant", "delta_m"): 0.3,
+        ("plant", "k_t"): 1234.5678901234567,
+        ("plant", "Gamma2"): -1.0,
+    }
     de = ssp_read.default_experiment(ssp)
-    assert de == {"start_time": 0.0, "stop_time": 0.5, "base_step": 1e-3,
-                  "algorithm": "jacobi"}
+    assert de == {"start_time": 0.0, "stop_time": 0.5, "base_step": 1e-3, "algorithm": "jacobi"}
     root = _ssd(ssp)
     plant = [c for c in root.iter(_q("ssd:Component")) if c.get("name") == "plant"][0]
     hint = plant.find(f".//{_q('osp:StepSizeHint')}")
@@ -241,8 +253,12 @@ def test_inline_parameters(tmp_path, fmus):
         assert not [n for n in z.namelist() if n.endswith(".ssv")]
     read_ssd(str(ssp), validate=True)
     bindings = {(b.component, b.name): b.value for b in ssp_read.read_parameter_bindings(ssp)}
-    assert bindings == {("lag1", "a"): 3.0, ("lag1", "b"): 2.0, ("lag2", "a"): 0.5,
-                        ("lag2", "b"): 0.1}
+    assert bindings == {
+        ("lag1", "a"): 3.0,
+        ("lag1", "b"): 2.0,
+        ("lag2", "a"): 0.5,
+        ("lag2", "b"): 0.1,
+    }
 
 
 def test_one_member_per_fmu_file(tmp_path, fmus):
@@ -261,8 +277,9 @@ def test_one_member_per_fmu_file(tmp_path, fmus):
 def test_cli_writes_the_archive_with_run_presets(tmp_path, fmus, capsys):
     s = system("plant_open", tmp_path, fmus)
     out = tmp_path / "cli.ssp"
-    code = export_ssp.main([str(Path(s.source)), "--output", str(out), "--set", "plant.delta_m=0.7",
-                    "-d", "0.25"])
+    code = export_ssp.main(
+        [str(Path(s.source)), "--output", str(out), "--set", "plant.delta_m=0.7", "-d", "0.25"]
+    )
     assert code == 0, capsys.readouterr().err
     assert "wrote" in capsys.readouterr().out
     bindings = {(b.component, b.name): b.value for b in ssp_read.read_parameter_bindings(out)}
@@ -272,19 +289,30 @@ def test_cli_writes_the_archive_with_run_presets(tmp_path, fmus, capsys):
 
 def test_cli_notes_that_other_importers_run_jacobi(tmp_path, fmus, capsys):
     s = system("chain", tmp_path, fmus)
-    code = export_ssp.main([str(Path(s.source)), "--output", str(tmp_path / "gs.ssp"),
-                    "--master", "gauss-seidel", "-q"])
+    code = export_ssp.main(
+        [
+            str(Path(s.source)),
+            "--output",
+            str(tmp_path / "gs.ssp"),
+            "--master",
+            "gauss-seidel",
+            "-q",
+        ]
+    )
     assert code == 0
     assert "Jacobi" in capsys.readouterr().err
     assert ssp_read.default_experiment(tmp_path / "gs.ssp")["algorithm"] == "gauss-seidel"
 
 
 def test_cli_bad_input_is_exit_status_2(tmp_path, fmus, capsys):
-    assert export_ssp.main([str(tmp_path / "missing.toml"), "--output", str(tmp_path / "x.ssp")]) == 2
+    assert (
+        export_ssp.main([str(tmp_path / "missing.toml"), "--output", str(tmp_path / "x.ssp")]) == 2
+    )
     assert "not found" in capsys.readouterr().err
     s = system("chain", tmp_path, fmus)
-    code = export_ssp.main([str(Path(s.source)), "--output", str(tmp_path / "x.ssp"),
-                    "--set", "lag1.nope=1"])
+    code = export_ssp.main(
+        [str(Path(s.source)), "--output", str(tmp_path / "x.ssp"), "--set", "lag1.nope=1"]
+    )
     assert code == 2
     assert "no variable 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "x.ssp").exists()
@@ -336,8 +364,10 @@ def test_fmpy_starts_connections_at_zero(tmp_path, fmus):
 # -- round trip: cosim run system.ssp ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("name,algorithm", [("chain", "gauss-seidel"), ("plant_open", "jacobi"),
-                                            ("plant_loop", "gauss-seidel")])
+@pytest.mark.parametrize(
+    "name,algorithm",
+    [("chain", "gauss-seidel"), ("plant_open", "jacobi"), ("plant_loop", "gauss-seidel")],
+)
 def test_round_trip_cosim_run_ssp(tmp_path, fmus, name, algorithm):
     """``cosim run system.ssp`` gives the results of the scenario it was exported from."""
     from cosim.app import cli

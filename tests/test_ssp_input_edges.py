@@ -56,13 +56,16 @@ def test_a_component_source_outside_the_archive_is_refused(ssp, tmp_path, where)
     outside = tmp_path / "outside.fmu"
     inside = source_of(ssp, "lag")
     outside.write_bytes(zipfile.ZipFile(ssp).read(inside))  # a real FMU, outside
-    ref = {"absolute": str(outside), "parent": "../" * 12 + str(outside).lstrip("/"),
-           "uri": outside.as_uri()}[where]
-    bad = mutate(ssp, tmp_path / "bad.ssp", lambda t: t.replace(f'source="{inside}"',
-                                                               f'source="{ref}"'))
+    ref = {
+        "absolute": str(outside),
+        "parent": "../" * 12 + str(outside).lstrip("/"),
+        "uri": outside.as_uri(),
+    }[where]
+    bad = mutate(
+        ssp, tmp_path / "bad.ssp", lambda t: t.replace(f'source="{inside}"', f'source="{ref}"')
+    )
     out = tmp_path / "out"
-    refused(cosim("run", bad, "--output-dir", out), out, "points outside the archive",
-            repr(ref))
+    refused(cosim("run", bad, "--output-dir", out), out, "points outside the archive", repr(ref))
 
 
 def test_a_parameter_file_outside_the_archive_is_refused(ssp, tmp_path):
@@ -71,8 +74,11 @@ def test_a_parameter_file_outside_the_archive_is_refused(ssp, tmp_path):
 
     ssv = re.search(r'<ssd:ParameterBinding [^>]*source="([^"]+)"', text).group(1)
     (tmp_path / "outside.ssv").write_bytes(zipfile.ZipFile(ssp).read(ssv))
-    bad = mutate(ssp, tmp_path / "bad.ssp",
-                 lambda t: t.replace(f'source="{ssv}"', f'source="{tmp_path / "outside.ssv"}"'))
+    bad = mutate(
+        ssp,
+        tmp_path / "bad.ssp",
+        lambda t: t.replace(f'source="{ssv}"', f'source="{tmp_path / "outside.ssv"}"'),
+    )
     out = tmp_path / "out"
     refused(cosim("run", bad, "--output-dir", out), out, "points outside the archive")
 
@@ -82,10 +88,10 @@ def test_a_component_declared_twice_is_refused(ssp, tmp_path):
         start = t.index('<ssd:Component name="clock"')
         end = t.index("</ssd:Component>", start) + len("</ssd:Component>")
         return t[:end] + t[start:end] + t[end:]
+
     bad = mutate(ssp, tmp_path / "bad.ssp", twice)
     out = tmp_path / "out"
-    refused(cosim("run", bad, "--output-dir", out), out, "component 'clock'",
-            "declared already")
+    refused(cosim("run", bad, "--output-dir", out), out, "component 'clock'", "declared already")
 
 
 def test_damaged_and_duplicated_archive_entries_are_refused(ssp, tmp_path):
@@ -106,8 +112,7 @@ def test_damaged_and_duplicated_archive_entries_are_refused(ssp, tmp_path):
     refused(cosim("run", damaged, "--output-dir", out), out, "damaged SSP archive")
 
 
-def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_path,
-                                                                      monkeypatch):
+def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_path, monkeypatch):
     from cosim.scenario import datafiles
     from cosim.scenario.schema import ScenarioError
     from cosim.ssp import read
@@ -122,11 +127,20 @@ def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_p
         read.read_system(bomb)
 
 
-@pytest.mark.parametrize("edit, fragment", [
-    (lambda v: v.replace("<ssv:Parameters>", '<ssv:Parameters><ssv:Parameter name="a">'
-                         '<ssv:Real value="1.0"/></ssv:Parameter>', 1), "given twice"),
-    (lambda v: v.replace('<ssv:Real value="3.0" />', "<ssv:Real/>", 1), "without a value"),
-])
+@pytest.mark.parametrize(
+    "edit, fragment",
+    [
+        (
+            lambda v: v.replace(
+                "<ssv:Parameters>",
+                '<ssv:Parameters><ssv:Parameter name="a"><ssv:Real value="1.0"/></ssv:Parameter>',
+                1,
+            ),
+            "given twice",
+        ),
+        (lambda v: v.replace('<ssv:Real value="3.0" />', "<ssv:Real/>", 1), "without a value"),
+    ],
+)
 def test_parameter_values_dropped_or_shadowed_are_refused(ssp, tmp_path, edit, fragment):
     text = zipfile.ZipFile(ssp).read(SSD).decode()
     import re
@@ -138,8 +152,9 @@ def test_parameter_values_dropped_or_shadowed_are_refused(ssp, tmp_path, edit, f
     with zipfile.ZipFile(ssp) as zi, zipfile.ZipFile(bad, "w") as zo:
         for i in zi.infolist():
             data = zi.read(i)
-            zo.writestr(i.filename, edit(data.decode()).encode() if i.filename == m.group(1)
-                        else data)
+            zo.writestr(
+                i.filename, edit(data.decode()).encode() if i.filename == m.group(1) else data
+            )
     out = tmp_path / "out"
     refused(cosim("run", bad, "--output-dir", out), out, "parameter a", fragment)
 
@@ -153,8 +168,7 @@ def test_csv_input_columns_and_cells(write_scenario, tmp_path, test_fmus):
     }
     for name, (text, fragment) in cases.items():
         (tmp_path / name).write_text(text)
-        refused(cosim("run", fmu, "--input", tmp_path / name, "--output-dir", out), out,
-                fragment)
+        refused(cosim("run", fmu, "--input", tmp_path / name, "--output-dir", out), out, fragment)
     (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbftime,u\n0,0\n0.01,1\n")  # a spreadsheet's
     p = cosim("run", fmu, "--input", tmp_path / "bom.csv", "--output-dir", out, "-d", "0.01")
     assert p.returncode == 0, p.stderr
@@ -170,8 +184,12 @@ def test_an_fmu_declaring_a_variable_twice_is_refused(write_scenario, tmp_path, 
                 data = data.decode().replace('name="x"', 'name="u"', 1).encode()
             zo.writestr(i, data)
     out = tmp_path / "out"
-    p = cosim("run", write_scenario(SCENARIO.replace("{CosimTestLag}", bad.as_posix())
-                                    .replace('"lag.x", ', "")), "--output-dir", out)
+    p = cosim(
+        "run",
+        write_scenario(SCENARIO.replace("{CosimTestLag}", bad.as_posix()).replace('"lag.x", ', "")),
+        "--output-dir",
+        out,
+    )
     refused(p, out, "declares the variable(s) u more than once")
 
 
@@ -190,8 +208,16 @@ def test_csv_inputs_start_interpolated_at_the_start_time(tmp_path, project_fmus)
 
     (tmp_path / "in.csv").write_text("time,Gamma1,Gamma2\n-1,5,-5\n1,15,-15\n")
     out = tmp_path / "out"
-    p = cosim("run", project_fmus["BiglidePlant"], "--input", tmp_path / "in.csv",
-              "--output-dir", out, "-d", "0.01")
+    p = cosim(
+        "run",
+        project_fmus["BiglidePlant"],
+        "--input",
+        tmp_path / "in.csv",
+        "--output-dir",
+        out,
+        "-d",
+        "0.01",
+    )
     assert p.returncode == 0, p.stderr
     cols = read_csv(out / "results.csv")
     applied = next(v for k, v in cols.items() if k.endswith("Gamma1_applied"))

@@ -27,18 +27,24 @@ CASES = [("ctc", "min_gain"), ("pdc", "min_gain"), ("pdc", "feasibility"), ("pdc
 @pytest.mark.parametrize("controller, design", CASES)
 @pytest.mark.parametrize("rigid", [False, True])
 @pytest.mark.parametrize("delta_m, aware", [(0.0, False), (0.816, False), (1.632, True)])
-def test_analytic_linearisation_equals_finite_differences_of_the_code(controller, design, rigid, delta_m, aware):
+def test_analytic_linearisation_equals_finite_differences_of_the_code(
+    controller, design, rigid, delta_m, aware
+):
     """The assembled Jacobian equals central differences of the plant's own right-hand side
     (AugmentedPlant._rhs, friction off) and the controller's compute(), column by column."""
     p = NOMINAL.with_(delta_m=delta_m)
     model = p.nominal().with_(m=p.m + delta_m) if aware else None
     a = closed_loop_margin(controller, 50.0, design=design, params=p, model=model, rigid=rigid)
-    n = closed_loop_margin(controller, 50.0, design=design, params=p, model=model, rigid=rigid, method="numeric")
+    n = closed_loop_margin(
+        controller, 50.0, design=design, params=p, model=model, rigid=rigid, method="numeric"
+    )
     scale = np.abs(a["A"]).max(axis=0)
     assert np.max(np.abs(a["A"] - n["A"]) / scale) < 1e-7
     # the equilibrium is one: the code's right-hand side vanishes there
     assert np.abs(n["residual"]).max() < 1e-9  # m/s, m/s^2, m
-    assert a["alpha"] == pytest.approx(n["alpha"], rel=2e-3)  # eigenvalues: a triple root is ill-conditioned
+    assert a["alpha"] == pytest.approx(
+        n["alpha"], rel=2e-3
+    )  # eigenvalues: a triple root is ill-conditioned
 
 
 @pytest.mark.parametrize("omega", [20.0, 50.0, 90.0])
@@ -56,7 +62,9 @@ def test_rigid_nominal_ctc_has_the_triple_pole(omega):
 def test_operating_point_and_frozen_memberships():
     q, G = operating_point(NOMINAL)
     assert q == pytest.approx(inverse_kinematics(NOMINAL.a, *DEFAULT_CENTRE), abs=1e-15)
-    assert G == pytest.approx(holding_forces(nominal_body(NOMINAL), *q), rel=1e-12)  # sliders horizontal
+    assert G == pytest.approx(
+        holding_forces(nominal_body(NOMINAL), *q), rel=1e-12
+    )  # sliders horizontal
     r = closed_loop_margin("pdc", 50.0)
     g = embedded_gains(50.0)
     l1, l2 = internal_forces(nominal_body(NOMINAL), q[0], q[1], 0.0, 0.0, G[0], G[1])
@@ -92,13 +100,16 @@ def _growth_rate(controller, p, omega, design="min_gain", h=1e-4, T=1.0, kick=1e
     errs = []
     for _ in range(int(round(T / h))):
         args = (plant.q1, plant.q2, plant.dq1, plant.dq2, q[0], q[1], 0, 0, 0, 0)
-        out = ctrl.compute(*args, plant.Gamma1_applied, plant.Gamma2_applied) if controller == "pdc" \
+        out = (
+            ctrl.compute(*args, plant.Gamma1_applied, plant.Gamma2_applied)
+            if controller == "pdc"
             else ctrl.compute(*args)
+        )
         plant.step(h, out.Gamma1, out.Gamma2)
         ctrl.commit(h, out)
         errs.append(math.hypot(plant.q1 - q[0], plant.q2 - q[1]))
     win = int(round(0.05 / h))
-    env = np.array([max(errs[i:i + win]) for i in range(0, len(errs) - win + 1, win)])
+    env = np.array([max(errs[i : i + win]) for i in range(0, len(errs) - win + 1, win)])
     t = (np.arange(len(env)) + 0.5) * 0.05
     keep = slice(2, None)  # past the first transient
     return np.polyfit(t[keep], np.log(env[keep]), 1)[0], -r["alpha"]
@@ -117,7 +128,10 @@ def test_linearised_margin_predicts_the_simulated_growth(controller, delta_m):
 def test_stiff_transmission_converges_to_rigid_only_at_constant_damping_ratio():
     p = NOMINAL
     rigid = closed_loop_margin("ctc", 50.0, params=p, rigid=True)["alpha"]
-    scaled = [closed_loop_margin("ctc", 50.0, params=stiff_transmission(p, k))["alpha"] for k in (1e5, 1e6, 1e7, 1e8)]
+    scaled = [
+        closed_loop_margin("ctc", 50.0, params=stiff_transmission(p, k))["alpha"]
+        for k in (1e5, 1e6, 1e7, 1e8)
+    ]
     errs = [abs(a - rigid) for a in scaled]
     assert all(e2 < e1 for e1, e2 in zip(errs, errs[1:]))  # monotone convergence
     assert errs[2] < 0.04 * rigid and errs[3] < 0.02 * rigid
@@ -130,16 +144,22 @@ def test_stiff_transmission_converges_to_rigid_only_at_constant_damping_ratio():
     assert q.b_t / math.sqrt(q.k_t) == pytest.approx(p.b_t / math.sqrt(p.k_t))
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    (dict(controller="lqr", omega=50.0), ("controller='lqr'", "'pdc' or 'ctc'")),
-    (dict(controller="ctc", omega=-5.0), ("omega=-5.0", "> 0")),
-    (dict(controller="ctc", omega=True), ("omega=True",)),
-    (dict(controller="pdc", omega=50.0, design="best"), ("design='best'", "'matched'")),
-    (dict(controller="pdc", omega=55.0), ("omega=55.0", "20, 30, 40")),
-    (dict(controller="pdc", omega=100.0, design="matched"), ("omega=100", "infeasible")),
-    (dict(controller="ctc", omega=50.0, method="exact"), ("method='exact'", "'analytic' or 'numeric'")),
-    (dict(controller="ctc", omega=50.0, params={"k_t": 1}), ("params=",)),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(controller="lqr", omega=50.0), ("controller='lqr'", "'pdc' or 'ctc'")),
+        (dict(controller="ctc", omega=-5.0), ("omega=-5.0", "> 0")),
+        (dict(controller="ctc", omega=True), ("omega=True",)),
+        (dict(controller="pdc", omega=50.0, design="best"), ("design='best'", "'matched'")),
+        (dict(controller="pdc", omega=55.0), ("omega=55.0", "20, 30, 40")),
+        (dict(controller="pdc", omega=100.0, design="matched"), ("omega=100", "infeasible")),
+        (
+            dict(controller="ctc", omega=50.0, method="exact"),
+            ("method='exact'", "'analytic' or 'numeric'"),
+        ),
+        (dict(controller="ctc", omega=50.0, params={"k_t": 1}), ("params=",)),
+    ],
+)
 def test_bad_input_names_field_value_allowed(kwargs, words):
     with pytest.raises(StabilityError) as info:
         closed_loop_margin(**kwargs)

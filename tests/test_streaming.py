@@ -61,8 +61,9 @@ def wide_fmu(tmp_path_factory) -> Path:
         pytest.skip("no C compiler or Python headers")
     src = tmp_path_factory.mktemp("wide_src") / "cosimtest_wide.py"
     src.write_text(textwrap.dedent(WIDE_SCRIPT))
-    return build_fmu(FmuSpec("CosimTestWide", src, binary="native"),
-                     tmp_path_factory.mktemp("wide_fmu"))
+    return build_fmu(
+        FmuSpec("CosimTestWide", src, binary="native"), tmp_path_factory.mktemp("wide_fmu")
+    )
 
 
 def wide_text(fmu: Path, duration: float, base: float = 5e-4) -> str:
@@ -127,7 +128,8 @@ def test_formats_hold_the_same_values(wide_fmu, tmp_path):
         for var in list(data)[1:]:
             assert np.array_equal(data[var], kept[f"{inst}.{var}"]), var
     assert sorted(list(results.read_csv(d_csv / "a.csv"))[1:]) == sorted(
-        f"y{k}" for k in range(N_OUT))
+        f"y{k}" for k in range(N_OUT)
+    )
 
 
 def test_small_chunks_and_a_stop_keep_every_row(wide_fmu, tmp_path):
@@ -147,7 +149,7 @@ def test_small_chunks_and_a_stop_keep_every_row(wide_fmu, tmp_path):
     assert np.array_equal(data["time"], kept.time)  # the stopping row kept, as in memory
 
 
-MEASURE = r'''
+MEASURE = r"""
 import json, sys, tomllib
 sys.path.insert(0, {root!r})
 from pathlib import Path
@@ -165,13 +167,18 @@ hwm = next(int(x.split()[1]) for x in open("/proc/self/status") if x.startswith(
 print(json.dumps({{"ok": r.ok, "maxrss_kb": hwm}}))
 from cosim.fmi.files import exit_process
 exit_process(0)
-'''
+"""
 
 
 def _peak_mb(fmu: Path, duration: float, out: Path, streamed: bool) -> float:
     out.mkdir(parents=True, exist_ok=True)
-    code = MEASURE.format(root=str(REPO), text=wide_text(fmu, duration), base=str(fmu.parent),
-                          out=str(out), streamed=streamed)
+    code = MEASURE.format(
+        root=str(REPO),
+        text=wide_text(fmu, duration),
+        base=str(fmu.parent),
+        out=str(out),
+        streamed=streamed,
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     info = json.loads(p.stdout.strip().splitlines()[-1])
@@ -197,19 +204,46 @@ def test_cli_stream_options(wide_fmu, tmp_path):
     path = tmp_path / "wide.toml"
     path.write_text(wide_text(wide_fmu, 0.1, 1e-3))
     out = tmp_path / "out"
-    assert main(["run", str(path), "--output-dir", str(out), "-q", "--csv-per-instance",
-                 "--record-interval", "0.01"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(path),
+                "--output-dir",
+                str(out),
+                "-q",
+                "--csv-per-instance",
+                "--record-interval",
+                "0.01",
+            ]
+        )
+        == 0
+    )
     data = results.read_csv(out / "results.csv")
     assert len(data["time"]) == 11 and data["time"][1] == 0.01
     assert (out / "a.csv").is_file() and (out / "b.csv").is_file()
     units = json.loads((out / "units.json").read_text())
     assert units["time"] == "s" and "a.y0" in units
-    assert main(["run", str(path), "--output-dir", str(tmp_path / "pq"), "-q", "--format",
-                 "parquet"]) == 0
+    assert (
+        main(["run", str(path), "--output-dir", str(tmp_path / "pq"), "-q", "--format", "parquet"])
+        == 0
+    )
     assert (tmp_path / "pq" / "results.parquet").is_file()
     assert not (tmp_path / "pq" / "results.csv").exists()
-    assert main(["run", str(path), "--output-dir", str(tmp_path / "bad"), "-q",
-                 "--record-interval", "0.0015"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                str(path),
+                "--output-dir",
+                str(tmp_path / "bad"),
+                "-q",
+                "--record-interval",
+                "0.0015",
+            ]
+        )
+        == 2
+    )
 
 
 def test_the_csv_writer_process_reports_a_write_error(tmp_path):
@@ -241,15 +275,18 @@ def test_the_csv_writer_process_formats_like_write_csv(tmp_path):
     from cosim.observer import results, stream
 
     rng = np.random.default_rng(3)
-    values = np.column_stack([rng.standard_normal(700) * 10.0 ** rng.integers(-300, 300, 700),
-                              np.r_[[5e-324, -0.0, 1 / 3, float("nan"), float("inf")],
-                                    rng.standard_normal(695)]])
+    values = np.column_stack(
+        [
+            rng.standard_normal(700) * 10.0 ** rng.integers(-300, 300, 700),
+            np.r_[[5e-324, -0.0, 1 / 3, float("nan"), float("inf")], rng.standard_normal(695)],
+        ]
+    )
     times = np.arange(700) * 1e-4
     names = ["p.a", "p.b"]
     results.write_csv(tmp_path / "kept.csv", names, times, values)
     sink = stream.CsvSink(tmp_path / "results.csv", names)
     for a in range(0, 700, 256):
-        sink.write(times[a:a + 256], values[a:a + 256])
+        sink.write(times[a : a + 256], values[a : a + 256])
     sink.close()
     assert (tmp_path / "results.csv").read_bytes() == (tmp_path / "kept.csv").read_bytes()
 
@@ -299,7 +336,7 @@ def test_the_parquet_writer_process_writes_one_row_group_per_chunk(tmp_path):
     times = np.arange(700) * 1e-4
     sink = stream.ParquetSink(tmp_path / "results.parquet", ["p.a", "p.b", "p.c"])
     for a in range(0, 700, 256):
-        sink.write(times[a:a + 256], values[a:a + 256])
+        sink.write(times[a : a + 256], values[a : a + 256])
     sink.close()
     f = pq.ParquetFile(tmp_path / "results.parquet")
     assert f.metadata.num_row_groups == 3

@@ -60,10 +60,29 @@ def _kill_after(fmt: str, tmp: Path, seconds: float = 4.0) -> Path:
     out = tmp / "out"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "run", str(PAPER), "--stream", "-d", "300",
-         "--record-interval", "1e-3", "--no-plots", "-q", "--format", fmt,
-         "--output-dir", str(out)],
-        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(PAPER),
+            "--stream",
+            "-d",
+            "300",
+            "--record-interval",
+            "1e-3",
+            "--no-plots",
+            "-q",
+            "--format",
+            fmt,
+            "--output-dir",
+            str(out),
+        ],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     time.sleep(seconds)
     writers = _children(proc.pid)
     assert proc.poll() is None, proc.communicate()
@@ -99,7 +118,7 @@ def test_kill_9_keeps_the_streamed_parquet_row_groups(tmp_path):
     assert table.column_names[0] == "time"
 
 
-MEASURE = r'''
+MEASURE = r"""
 import resource, subprocess, sys
 p = subprocess.run(sys.argv[1:], stdin=subprocess.DEVNULL, capture_output=True, text=True)
 if p.returncode != 0:
@@ -107,7 +126,7 @@ if p.returncode != 0:
     sys.exit(p.returncode)
 # the largest resident set of the command and of every process it waited for (writer)
 print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
-'''
+"""
 
 
 def peak_rss_mb(duration: float, out: Path, plots: bool = False) -> float:
@@ -116,9 +135,28 @@ def peak_rss_mb(duration: float, out: Path, plots: bool = False) -> float:
     fresh interpreter that only waits for it)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     p = subprocess.run(
-        [sys.executable, "-c", MEASURE, sys.executable, "-m", "cosim", "run", str(PAPER),
-         "--stream", "-d", str(duration), *([] if plots else ["--no-plots"]), "-q",
-         "--output-dir", str(out)], env=env, capture_output=True, text=True, timeout=900)
+        [
+            sys.executable,
+            "-c",
+            MEASURE,
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(PAPER),
+            "--stream",
+            "-d",
+            str(duration),
+            *([] if plots else ["--no-plots"]),
+            "-q",
+            "--output-dir",
+            str(out),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     return int(p.stdout.split()[-1]) / 1024.0
 
@@ -136,8 +174,7 @@ def test_the_whole_streamed_command_with_its_figures_runs_in_bounded_memory(tmp_
     """The figures of a streamed run are drawn from a decimated read of its file."""
     short = peak_rss_mb(2, tmp_path / "d2", plots=True)
     long = peak_rss_mb(20, tmp_path / "d20", plots=True)
-    print(f"peak RSS of cosim run --stream with figures: -d 2 {short:.1f} MB, "
-          f"-d 20 {long:.1f} MB")
+    print(f"peak RSS of cosim run --stream with figures: -d 2 {short:.1f} MB, -d 20 {long:.1f} MB")
     m = json.loads((tmp_path / "d20" / "metrics.json").read_text())
     assert "radial_error.png" in m["figures"] and not m.get("postprocess_errors"), m
     assert long - short <= 20.0, (short, long)
@@ -149,9 +186,23 @@ def test_streamed_metrics_are_those_of_the_rows_in_memory(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     got = {}
     for name, extra in (("kept", []), ("csv", ["--stream"]), ("parquet", ["--format", "parquet"])):
-        subprocess.run([sys.executable, "-m", "cosim", "run", str(PAPER), "-q", "--no-plots",
-                        "--output-dir", str(tmp_path / name), *extra], env=env, check=True,
-                       timeout=300)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "cosim",
+                "run",
+                str(PAPER),
+                "-q",
+                "--no-plots",
+                "--output-dir",
+                str(tmp_path / name),
+                *extra,
+            ],
+            env=env,
+            check=True,
+            timeout=300,
+        )
         m = json.loads((tmp_path / name / "metrics.json").read_text())
         got[name] = {k: v for k, v in m.items() if k not in ("wall_time_s", "files")}
     assert got["csv"] == got["kept"] and got["parquet"] == got["kept"]
@@ -169,7 +220,7 @@ def test_a_decimated_read_strides_and_keeps_both_ends(tmp_path):
         (tmp_path / fmt).mkdir()
         sink = stream.make_sinks(tmp_path / fmt, ["a.s", "a.c"], fmt)[0]
         for a in range(0, len(times), 700):
-            sink.write(times[a:a + 700], values[a:a + 700])
+            sink.write(times[a : a + 700], values[a : a + 700])
         sink.close()
         rows = stream.StreamedRows(tmp_path / fmt / stream.RESULT_FILES[fmt], ["a.s", "a.c"])
         t, v = rows.decimated(1000)
@@ -190,10 +241,29 @@ def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "run", str(PAPER), "--stream", "-d", "8",
-         "--record-interval", "0.02", "--real-time", "1", "--no-plots", "-q",
-         "--output-dir", str(out)],
-        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "run",
+            str(PAPER),
+            "--stream",
+            "-d",
+            "8",
+            "--record-interval",
+            "0.02",
+            "--real-time",
+            "1",
+            "--no-plots",
+            "-q",
+            "--output-dir",
+            str(out),
+        ],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.monotonic() + 60
     while not _children(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -28,7 +28,7 @@ from cosim.sweep import study as st
 REPO = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
 
-HOOK = '''
+HOOK = """
 import os, signal, time
 
 def metrics(result, output_dir=None, scenario=None, **_):
@@ -40,9 +40,9 @@ def metrics(result, output_dir=None, scenario=None, **_):
     x = result["a.x"]
     return {"x_end": float(x[-1]), "x_abs_max": float(abs(x).max()),
             "units": {"x_end": "1"}}
-'''
+"""
 
-SCENARIO = '''
+SCENARIO = """
 [simulation]
 stop_time = 0.2
 base_step = 1e-3
@@ -69,7 +69,7 @@ help = "feedback gain"
 [options.eps]
 step = ["b"]
 help = "communication step of b"
-'''
+"""
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +96,9 @@ def journal(out: Path) -> list[dict]:
 
 
 def test_expansion_grid_cases_random(system):
-    p = write_study(system, '''
+    p = write_study(
+        system,
+        """
 [base]
 "simulation.duration" = 0.05
 [grid]
@@ -110,7 +112,9 @@ def test_expansion_grid_cases_random(system):
 samples = 3
 seed = 7
 parameters = { "fmus.a.parameters.x0" = { uniform = [0.5, 1.5] } }
-''', "expand.toml")
+""",
+        "expand.toml",
+    )
     s = st.load_study(p)
     assert len(s.runs) == 2 * 2 * 2 * 3
     assert len({r.id for r in s.runs}) == len(s.runs)
@@ -126,9 +130,17 @@ def test_overrides_use_the_scenario_mechanisms(system):
     from cosim import scenario as sc
 
     base = sc.load(system / "lag.toml")
-    s = st.apply_overrides(base, {"options.eps": 4e-3, "options.gain": -3.0,
-                                  "simulation.macro_step": 2e-3, "a.a": 5.0,
-                                  "simulation.duration": 0.1, "fmus.a.step": 4e-3})
+    s = st.apply_overrides(
+        base,
+        {
+            "options.eps": 4e-3,
+            "options.gain": -3.0,
+            "simulation.macro_step": 2e-3,
+            "a.a": 5.0,
+            "simulation.duration": 0.1,
+            "fmus.a.step": 4e-3,
+        },
+    )
     assert s.base_step == 2e-3 and s.fmus["b"].step == 4e-3 and s.fmus["a"].step == 4e-3
     assert s.fmus["b"].parameters["b"] == -3.0 and s.fmus["a"].parameters["a"] == 5.0
     assert s.stop_time == pytest.approx(0.1)
@@ -136,33 +148,47 @@ def test_overrides_use_the_scenario_mechanisms(system):
 
 
 BAD_STUDIES = {
-    "unknown parameter": ('[grid]\n"a.aa" = [1.0, 2.0]\n', ["a.aa = 1.0", "has no variable 'aa'",
-                                                          "did you mean 'a'"]),
+    "unknown parameter": (
+        '[grid]\n"a.aa" = [1.0, 2.0]\n',
+        ["a.aa = 1.0", "has no variable 'aa'", "did you mean 'a'"],
+    ),
     "unknown instance": ('[grid]\n"plant.a" = [1.0, 2.0]\n', ["unknown instance 'plant'"]),
-    "unknown option": ('[grid]\n"options.gian" = [1.0]\n', ["options.gian",
-                                                             "did you mean 'gain'"]),
-    "unknown simulation field": ('[grid]\n"simulation.base_stpe" = [1e-3]\n',
-                                 ["did you mean 'base_step'"]),
+    "unknown option": ('[grid]\n"options.gian" = [1.0]\n', ["options.gian", "did you mean 'gain'"]),
+    "unknown simulation field": (
+        '[grid]\n"simulation.base_stpe" = [1e-3]\n',
+        ["did you mean 'base_step'"],
+    ),
     "unknown table": ('[gird]\n"a.a" = [1.0]\n', ["unknown key 'gird'", "did you mean 'grid'"]),
-    "unknown study key": ('isolaton = "worker"\n[grid]\n"a.a" = [1.0]\n',
-                          ["did you mean 'isolation'"]),
+    "unknown study key": (
+        'isolaton = "worker"\n[grid]\n"a.a" = [1.0]\n',
+        ["did you mean 'isolation'"],
+    ),
     "empty grid list": ('[grid]\n"a.a" = []\n', ["grid.'a.a'", "empty list"]),
-    "empty grid": ('[grid]\n', ["empty grid"]),
+    "empty grid": ("[grid]\n", ["empty grid"]),
     "scalar grid value": ('[grid]\n"a.a" = 1.0\n', ["expected a non-empty array"]),
-    "bad algorithm": ('[grid]\n"simulation.algorithm" = ["jacobi", "jacoby"]\n',
-                      ["'jacoby' is not allowed", "did you mean 'jacobi'"]),
-    "negative step": ('[grid]\n"options.eps" = [1e-3, -1e-3]\n', ["-0.001",
-                                                                   "positive number"]),
-    "step not a multiple": ('[grid]\n"fmus.b.step" = [1e-3, 1.5e-3]\n',
-                            ["not an integer multiple of base_step"]),
+    "bad algorithm": (
+        '[grid]\n"simulation.algorithm" = ["jacobi", "jacoby"]\n',
+        ["'jacoby' is not allowed", "did you mean 'jacobi'"],
+    ),
+    "negative step": ('[grid]\n"options.eps" = [1e-3, -1e-3]\n', ["-0.001", "positive number"]),
+    "step not a multiple": (
+        '[grid]\n"fmus.b.step" = [1e-3, 1.5e-3]\n',
+        ["not an integer multiple of base_step"],
+    ),
     "wrong type": ('[grid]\n"a.a" = [1.0, "fast"]\n', ["'fast'", "type Real"]),
-    "bad distribution": ('[random]\nsamples = 2\nparameters = { "a.a" = { unifrom = [1, 2] } }\n',
-                         ["did you mean 'uniform'"]),
+    "bad distribution": (
+        '[random]\nsamples = 2\nparameters = { "a.a" = { unifrom = [1, 2] } }\n',
+        ["did you mean 'uniform'"],
+    ),
     "missing scenario": ('[grid]\n"a.a" = [1.0]\n', ["scenario file not found"]),
-    "bad metric op": ('[grid]\n"a.a" = [1.0]\n[metrics]\ne = { rms_dif = ["a.x", "b.x"] }\n',
-                      ["metrics.e", "did you mean 'rms_diff'"]),
-    "metric signal not recorded": ('[grid]\n"a.a" = [1.0]\n[metrics]\ne = { rms = "a.u" }\n',
-                                   ["metrics.e", "'a.u' is recorded by no run"]),
+    "bad metric op": (
+        '[grid]\n"a.a" = [1.0]\n[metrics]\ne = { rms_dif = ["a.x", "b.x"] }\n',
+        ["metrics.e", "did you mean 'rms_diff'"],
+    ),
+    "metric signal not recorded": (
+        '[grid]\n"a.a" = [1.0]\n[metrics]\ne = { rms = "a.u" }\n',
+        ["metrics.e", "'a.u' is recorded by no run"],
+    ),
 }
 
 
@@ -186,7 +212,9 @@ def test_signal_metrics(system, tmp_path):
     import cosim
     from cosim import scenario as sc
 
-    p = write_study(system, '''
+    p = write_study(
+        system,
+        """
 [grid]
 "a.a" = [1.0]
 [metrics]
@@ -196,7 +224,9 @@ x_final = { final = "a.x" }
 x_mean = { mean = "a.x" }
 x_iae = { integral_abs = "a.x" }
 x_inc = { max_abs_increment = "a.x" }
-''', "metrics.toml")
+""",
+        "metrics.toml",
+    )
     study = st.load_study(p)
     row = sw.run_in_process(sw.make_task(study, study.runs[0]))["row"]
     r = cosim.run(st.apply_overrides(sc.load(system / "lag.toml"), study.runs[0].overrides))
@@ -247,11 +277,28 @@ def dask_cluster(tmp_path_factory):
     try:
         log = open(d / "scheduler.log", "wb")
         logs.append(log)
-        procs.append(subprocess.Popen(
-            [str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--no-dashboard", "--dashboard-address", "127.0.0.1:0",  # its HTTP server too
-             "--scheduler-file", str(sched_file)],
-            stdout=log, stderr=log, env=env, start_new_session=True, cwd=d))
+        procs.append(
+            subprocess.Popen(
+                [
+                    str(VENV_BIN / "dask"),
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    "0",
+                    "--no-dashboard",
+                    "--dashboard-address",
+                    "127.0.0.1:0",  # its HTTP server too
+                    "--scheduler-file",
+                    str(sched_file),
+                ],
+                stdout=log,
+                stderr=log,
+                env=env,
+                start_new_session=True,
+                cwd=d,
+            )
+        )
         deadline = time.monotonic() + 60
         while not sched_file.exists():
             assert time.monotonic() < deadline, (d / "scheduler.log").read_text()
@@ -261,11 +308,29 @@ def dask_cluster(tmp_path_factory):
         for i in range(2):
             log = open(d / f"worker{i}.log", "wb")
             logs.append(log)
-            procs.append(subprocess.Popen(
-                [str(VENV_BIN / "dask"), "worker", address, "--nthreads", "1", "--host",
-                 "127.0.0.1", "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
-                 "--name", f"w{i}"],
-                stdout=log, stderr=log, env=env, start_new_session=True, cwd=d))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        str(VENV_BIN / "dask"),
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                        "--dashboard-address",
+                        "127.0.0.1:0",
+                        "--name",
+                        f"w{i}",
+                    ],
+                    stdout=log,
+                    stderr=log,
+                    env=env,
+                    start_new_session=True,
+                    cwd=d,
+                )
+            )
         from distributed import Client
 
         with Client(address, timeout="30s") as c:
@@ -290,11 +355,15 @@ METRICS = ["x_end", "x_abs_max", "stop_time", "steps"]
 
 def test_sweep_on_dask_cluster_equals_local_runs(system, tmp_path, dask_cluster):
     address, _ = dask_cluster
-    p = write_study(system, '''
+    p = write_study(
+        system,
+        """
 [grid]
 "options.gain" = [-1.0, -2.0, -4.0]
 "simulation.algorithm" = ["jacobi", "gauss-seidel"]
-''', "cluster.toml")
+""",
+        "cluster.toml",
+    )
     out = tmp_path / "out"
     assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q"]) == 0
     import pandas as pd
@@ -318,12 +387,12 @@ def test_sweep_on_dask_cluster_equals_local_runs(system, tmp_path, dask_cluster)
     assert (out / sw.PLOTS_DIR / "metrics_vs_options_gain.png").exists()
 
 
-CRASH_STUDY = '''
+CRASH_STUDY = """
 timeout = 3
 retries = 0
 [grid]
 "a.a" = [1.0, 13.0, 14.0, 2.0, 3.0, 4.0]
-'''
+"""
 
 
 def _check_crash_rows(out: Path, isolation: str) -> dict:
@@ -339,8 +408,10 @@ def _check_crash_rows(out: Path, isolation: str) -> dict:
     if isolation == "auto":
         # the crashing and the hanging run ended in a child process, after their worker died
         assert by_a[13.0]["isolation"] == by_a[14.0]["isolation"] == "subprocess (fallback)"
-        assert {by_a[a]["isolation"] for a in (1.0, 2.0, 3.0, 4.0)} <= \
-            {"worker", "subprocess (fallback)"}
+        assert {by_a[a]["isolation"] for a in (1.0, 2.0, 3.0, 4.0)} <= {
+            "worker",
+            "subprocess (fallback)",
+        }
         assert any(by_a[a]["isolation"] == "worker" for a in (1.0, 2.0, 3.0, 4.0))
     else:
         assert {r["isolation"] for r in rows.values()} == {"subprocess"}
@@ -354,8 +425,22 @@ def test_crashing_and_hanging_runs_fail_alone(system, tmp_path, dask_cluster, is
     address, _ = dask_cluster
     p = write_study(system, CRASH_STUDY, "crash.toml")
     out = tmp_path / "out"
-    assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
-                    "--no-plots", "--isolation", isolation]) == 1
+    assert (
+        sweep_cli.main(
+            [
+                str(p),
+                "--scheduler",
+                address,
+                "--output-dir",
+                str(out),
+                "-q",
+                "--no-plots",
+                "--isolation",
+                isolation,
+            ]
+        )
+        == 1
+    )
     _check_crash_rows(out, isolation)
     # both workers are (again) alive and serve further sweeps
     from distributed import Client
@@ -375,15 +460,23 @@ def test_short_runs_travel_in_batches(system, tmp_path, dask_cluster, monkeypatc
     monkeypatch.setattr(execution, "BATCH_SECONDS", 5.0)
     address, _ = dask_cluster
     gains = ", ".join(f"{-1.0 - 0.01 * k:.2f}" for k in range(60))
-    p = write_study(system, f'''
+    p = write_study(
+        system,
+        f"""
 [base]
 "simulation.duration" = 1e-3
 [grid]
 "options.gain" = [{gains}]
-''', "short.toml")
+""",
+        "short.toml",
+    )
     out = tmp_path / "out"
-    assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
-                    "--no-plots"]) == 0
+    assert (
+        sweep_cli.main(
+            [str(p), "--scheduler", address, "--output-dir", str(out), "-q", "--no-plots"]
+        )
+        == 0
+    )
     rows = journal(out)
     study = st.load_study(p)
     assert sorted(r["run_id"] for r in rows) == sorted(r.id for r in study.runs)
@@ -400,7 +493,10 @@ def test_auto_isolation_on_a_local_cluster(system, tmp_path):
     to a child process (allowed-failures 0); the ok runs' results equal subprocess runs'."""
     p = write_study(system, CRASH_STUDY, "crash_local.toml")
     out = tmp_path / "out"
-    assert sweep_cli.main([str(p), "--workers", "2", "--output-dir", str(out), "-q", "--no-plots"]) == 1
+    assert (
+        sweep_cli.main([str(p), "--workers", "2", "--output-dir", str(out), "-q", "--no-plots"])
+        == 1
+    )
     by_a = _check_crash_rows(out, "auto")
     study = st.load_study(p)
     for r in study.runs:
@@ -418,26 +514,57 @@ def test_worker_isolation_gives_the_same_results(system, tmp_path, dask_cluster)
     results = {}
     for iso in ("worker", "subprocess"):
         out = tmp_path / iso
-        assert sweep_cli.main([str(p), "--scheduler", address, "--output-dir", str(out), "-q",
-                        "--no-plots", "--isolation", iso]) == 0
-        results[iso] = {i: {m: r[m] for m in METRICS}
-                        for i, r in sw.finished_rows(journal(out)).items()}
+        assert (
+            sweep_cli.main(
+                [
+                    str(p),
+                    "--scheduler",
+                    address,
+                    "--output-dir",
+                    str(out),
+                    "-q",
+                    "--no-plots",
+                    "--isolation",
+                    iso,
+                ]
+            )
+            == 0
+        )
+        results[iso] = {
+            i: {m: r[m] for m in METRICS} for i, r in sw.finished_rows(journal(out)).items()
+        }
     assert results["worker"] == results["subprocess"]
 
 
 def test_killed_worker_every_run_exactly_once(system, tmp_path, dask_cluster):
     address, _ = dask_cluster
-    p = write_study(system, '''
+    p = write_study(
+        system,
+        """
 [base]
 "simulation.duration" = 6.0
 [grid]
 "options.gain" = [-1.0, -1.5, -2.0, -2.5, -3.0, -3.5]
-''', "kill.toml")
+""",
+        "kill.toml",
+    )
     out = tmp_path / "out"
-    proc = subprocess.Popen([str(VENV_BIN / "cosim"), "sweep", str(p), "--scheduler", address,
-                             "--output-dir", str(out), "-q", "--no-plots"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            env=dict(os.environ, PYTHONPATH=str(REPO)))
+    proc = subprocess.Popen(
+        [
+            str(VENV_BIN / "cosim"),
+            "sweep",
+            str(p),
+            "--scheduler",
+            address,
+            "--output-dir",
+            str(out),
+            "-q",
+            "--no-plots",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+    )
     try:
         deadline = time.monotonic() + 120
         while not journal(out):
@@ -470,19 +597,19 @@ def test_killed_worker_every_run_exactly_once(system, tmp_path, dask_cluster):
 
 
 def test_interrupt_resume_and_changed_study(system, tmp_path):
-    body = '''
+    body = """
 [base]
 "simulation.duration" = 3.0
 [grid]
 "options.gain" = [-1.0, -1.5, -2.0, -2.5, -3.0, -3.5, -4.0, -4.5]
-'''
+"""
     p = write_study(system, body, "resume.toml")
     out = tmp_path / "out"
-    cmd = [str(VENV_BIN / "cosim"), "sweep", str(p), "--output-dir", str(out), "-q",
-           "--no-plots"]
+    cmd = [str(VENV_BIN / "cosim"), "sweep", str(p), "--output-dir", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen(cmd + ["--workers", "1"], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        cmd + ["--workers", "1"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
     try:
         deadline = time.monotonic() + 120
         while len(journal(out)) < 2:
@@ -506,29 +633,29 @@ def test_interrupt_resume_and_changed_study(system, tmp_path):
     assert len(pd.read_parquet(out / sw.SWEEP_PARQUET)) == len(first)
 
     # resume: only the remaining runs are made
-    r = subprocess.run(cmd + ["--workers", "1"], env=env, capture_output=True, text=True,
-                       timeout=180)
+    r = subprocess.run(
+        cmd + ["--workers", "1"], env=env, capture_output=True, text=True, timeout=180
+    )
     assert r.returncode == 0, r.stderr
     rows = journal(out)
-    assert rows[:len(first)] == first  # finished runs kept as they were
+    assert rows[: len(first)] == first  # finished runs kept as they were
     ids = [x["run_id"] for x in rows]
     assert len(ids) == len(set(ids)) == 8  # nothing recomputed
     assert len(pd.read_parquet(out / sw.SWEEP_PARQUET)) == 8
     # and once more: nothing to do
-    r = subprocess.run(cmd + ["--serial"], env=env, capture_output=True, text=True,
-                       timeout=60)
+    r = subprocess.run(cmd + ["--serial"], env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and len(journal(out)) == 8
 
     # a changed study into the same directory is refused...
     p.write_text(p.read_text().replace("-4.5]", "-4.5, -5.0]"))
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert "different study" in r.stderr and "--force" in r.stderr and "1 run(s) added" \
-        in r.stderr
+    assert "different study" in r.stderr and "--force" in r.stderr and "1 run(s) added" in r.stderr
     assert len(journal(out)) == 8
     # ... unless --force: the old results are moved aside, nothing is lost
-    r = subprocess.run(cmd + ["--force", "--serial"], env=env, capture_output=True,
-                       text=True, timeout=120)
+    r = subprocess.run(
+        cmd + ["--force", "--serial"], env=env, capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     prev = list(out.glob("previous-*"))
     assert len(prev) == 1 and len(sw.read_journal(prev[0] / sw.JOURNAL)) == 8
@@ -540,7 +667,9 @@ def test_interrupt_resume_and_changed_study(system, tmp_path):
 
 
 def test_convergence_order_of_coupled_lags(system, tmp_path):
-    p = write_study(system, '''
+    p = write_study(
+        system,
+        """
 [base]
 "simulation.duration" = 0.4
 "simulation.record_interval" = 0.04
@@ -550,7 +679,9 @@ def test_convergence_order_of_coupled_lags(system, tmp_path):
 [convergence]
 parameter = "simulation.macro_step"
 signals = ["a.x", "b.x"]
-''', "conv.toml")
+""",
+        "conv.toml",
+    )
     out = tmp_path / "out"
     assert sweep_cli.main([str(p), "--output-dir", str(out), "--serial", "-q"]) == 0
     info = json.loads((out / "convergence.json").read_text())
@@ -624,8 +755,15 @@ def test_adaptive_step_fields_are_override_keys():
     from cosim.sweep.study import apply_overrides
 
     base = sc.load(Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml")
-    s = apply_overrides(base, {"coupling.step_control": "adaptive", "coupling.rtol": 1e-3,
-                               "coupling.atol": 1e-5, "coupling.max_step": 1e-3})
+    s = apply_overrides(
+        base,
+        {
+            "coupling.step_control": "adaptive",
+            "coupling.rtol": 1e-3,
+            "coupling.atol": 1e-5,
+            "coupling.max_step": 1e-3,
+        },
+    )
     assert s.coupling.adaptive and (s.coupling.rtol, s.coupling.atol) == (1e-3, 1e-5)
     assert s.coupling.max_step == 1e-3 and not base.coupling.adaptive
     with pytest.raises(sc.ScenarioError, match="adaptive"):
@@ -656,9 +794,10 @@ def test_local_workers_fork_from_a_preloaded_server():
 def test_a_bad_worker_start_method_is_refused(system, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("COSIM_WORKER_START", "fork")
     out = tmp_path / "out"
-    assert sweep_cli.main([str(REPO / "studies" / "smoke.toml"), "--output-dir", str(out), "-q"]) == 2
-    assert "COSIM_WORKER_START='fork': allowed are 'forkserver', 'spawn'" in \
-        capsys.readouterr().err
+    assert (
+        sweep_cli.main([str(REPO / "studies" / "smoke.toml"), "--output-dir", str(out), "-q"]) == 2
+    )
+    assert "COSIM_WORKER_START='fork': allowed are 'forkserver', 'spawn'" in capsys.readouterr().err
     assert not out.exists()
 
 

@@ -21,10 +21,11 @@ from cosim.sweep import execution as ex, journal as jn, study as st
 REPO = Path(__file__).resolve().parents[1]
 COSIM = str(REPO / ".venv" / "bin" / "cosim")
 HEAD = f"""[study]
-scenario = "{REPO / 'scenarios' / 'paper.toml'}"
+scenario = "{REPO / "scenarios" / "paper.toml"}"
 [base]
 "simulation.duration" = 0.02
 """
+
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus_built():
@@ -57,14 +58,28 @@ def _limit_memory():
 
 # --- 1. run count ------------------------------------------------------------------------
 
+
 def test_a_ten_million_run_grid_is_refused_before_expanding(tmp_path):
-    keys = ["plant.b1", "plant.b2", "plant.k_t", "plant.b_t", "plant.Gamma_max",
-            "options.payload", "plant.delta_m"]
+    keys = [
+        "plant.b1",
+        "plant.b2",
+        "plant.k_t",
+        "plant.b_t",
+        "plant.Gamma_max",
+        "options.payload",
+        "plant.delta_m",
+    ]
     body = "[grid]\n" + "".join(f'"{k}" = {[1.0 + i for i in range(10)]}\n' for k in keys)
     path = write(tmp_path, body)
     t0 = time.monotonic()
-    r = subprocess.run([COSIM, "sweep", str(path), "--dry-run"], capture_output=True,
-                       text=True, timeout=120, preexec_fn=_limit_memory, cwd=tmp_path)
+    r = subprocess.run(
+        [COSIM, "sweep", str(path), "--dry-run"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=_limit_memory,
+        cwd=tmp_path,
+    )
     assert r.returncode == 2, r.stderr[-2000:]
     assert time.monotonic() - t0 < 30
     assert "Traceback" not in r.stderr
@@ -87,6 +102,7 @@ def test_the_limit_is_on_the_product_of_grid_cases_and_samples():
 
 
 # --- 2. workers ----------------------------------------------------------------------------
+
 
 class _FakeCluster:
     sizes: list = []
@@ -117,6 +133,7 @@ def test_workers_are_bounded(tmp_path, monkeypatch, capsys):
 
 # --- 3. a half-written journal line ---------------------------------------------------------
 
+
 def test_resume_after_a_half_written_last_line(tmp_path):
     path = write(tmp_path, '[grid]\n"plant.b1" = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]\n')
     out = tmp_path / "out"
@@ -126,7 +143,9 @@ def test_resume_after_a_half_written_last_line(tmp_path):
     lines = (out / jn.JOURNAL).read_bytes().splitlines(keepends=True)
     n = len(lines)
     assert n == 6
-    (out / jn.JOURNAL).write_bytes(b"".join(lines[:n - 3]) + lines[n - 3][:len(lines[n - 3]) // 2])
+    (out / jn.JOURNAL).write_bytes(
+        b"".join(lines[: n - 3]) + lines[n - 3][: len(lines[n - 3]) // 2]
+    )
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "half-written" in r.stderr and f"{n} runs: {n} ok" in r.stderr
@@ -135,6 +154,7 @@ def test_resume_after_a_half_written_last_line(tmp_path):
 
 
 # --- 4. --scheduler -------------------------------------------------------------------------
+
 
 def _free_port() -> int:
     with socket.socket() as s:
@@ -170,8 +190,11 @@ def not_dask():
     """Two TCP services that are not Dask: one answering HTTP 400, python -m http.server."""
     srv = _http400_server()
     port = _free_port()
-    http = subprocess.Popen([sys.executable, "-m", "http.server", str(port), "--bind",
-                             "127.0.0.1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    http = subprocess.Popen(
+        [sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
         try:
@@ -185,8 +208,7 @@ def not_dask():
     http.wait(10)
 
 
-BAD_ADDRESSES = ["inproc://x", "tcp://127.0.0.1:1", "tcp://localhost:99999",
-                 "tcp://256.1.1.1:8786"]
+BAD_ADDRESSES = ["inproc://x", "tcp://127.0.0.1:1", "tcp://localhost:99999", "tcp://256.1.1.1:8786"]
 
 
 def test_bad_schedulers_are_refused_before_anything_is_written(tmp_path, not_dask):
@@ -194,9 +216,13 @@ def test_bad_schedulers_are_refused_before_anything_is_written(tmp_path, not_das
     for i, address in enumerate(BAD_ADDRESSES + not_dask):
         out = tmp_path / f"out{i}"
         t0 = time.monotonic()
-        r = subprocess.run([COSIM, "sweep", str(path), "--output-dir", str(out), "--scheduler",
-                            address], capture_output=True, text=True, timeout=60,
-                           preexec_fn=_limit_memory)
+        r = subprocess.run(
+            [COSIM, "sweep", str(path), "--output-dir", str(out), "--scheduler", address],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            preexec_fn=_limit_memory,
+        )
         took = time.monotonic() - t0
         assert r.returncode == 2, (address, r.stderr[-2000:])
         assert "Traceback" not in r.stderr and "--scheduler" in r.stderr, r.stderr
@@ -208,28 +234,53 @@ def test_bad_schedulers_are_refused_before_anything_is_written(tmp_path, not_das
 
 # --- 5-9. the study file --------------------------------------------------------------------
 
-@pytest.mark.parametrize("body,words", [
-    ('"plant.b1" = { expr = "(-2) ** 0.5" }\n[grid]\n"plant.b2" = [0.0, 1.0]\n',
-     ["plant.b1", "not a real number"]),
-    ('"plant.b1" = { expr = "10.0 ** 400" }\n[grid]\n"plant.b2" = [0.0, 1.0]\n',
-     ["plant.b1", "overflow"]),
-    ('[grid]\n"plant.b1" = [0.0, 1.0]\n[random]\nsamples = 2\nseed = -1\n'
-     'parameters = { "plant.b2" = { uniform = [0.0, 1.0] } }\n', ["random.seed", ">= 0"]),
-    ('[grid]\n"options.payload" = [0.0, 0.5]\n"simulation.macro_step" = [1e-4, 2e-4]\n'
-     '[convergence]\nparameter = "simulation.macro_step"\nsignals = ["plant.x"]\n'
-     'reference = 5e-5\n', ["convergence.reference", "5e-05", "0.0001"]),
-    ('[grid]\n"options.payload" = [0.0, 0.5]\n"simulation.macro_step" = [1e-4, 2e-4]\n'
-     '[convergence]\nparameter = "simulation.macro_step"\nsignals = ["plant.x"]\n'
-     'group = ["options.nosuch"]\n', ["convergence.group", "options.nosuch"]),
-    ('[grid]\n"plant.b1" = [0.0, 1.0]\n[plots]\nx = ["options.nothing"]\n',
-     ["plots.x", "options.nothing", "plant.b1"]),
-    ('[grid]\n"plant.b1" = [0.0, 1.0]\n[plots]\nlines = ["plant.b2"]\n',
-     ["plots.lines", "plant.b2"]),
-    ('[grid]\n"plant.b1" = [0.0, 1.0]\n[metrics]\nIAE = { rms = "plant.x" }\n',
-     ["metrics.IAE", "column every run already has"]),
-    ('[grid]\n"plant.b1" = [0.0, 1.0]\n[metrics]\nstatus = { rms = "plant.x" }\n',
-     ["metrics.status"]),
-])
+
+@pytest.mark.parametrize(
+    "body,words",
+    [
+        (
+            '"plant.b1" = { expr = "(-2) ** 0.5" }\n[grid]\n"plant.b2" = [0.0, 1.0]\n',
+            ["plant.b1", "not a real number"],
+        ),
+        (
+            '"plant.b1" = { expr = "10.0 ** 400" }\n[grid]\n"plant.b2" = [0.0, 1.0]\n',
+            ["plant.b1", "overflow"],
+        ),
+        (
+            '[grid]\n"plant.b1" = [0.0, 1.0]\n[random]\nsamples = 2\nseed = -1\n'
+            'parameters = { "plant.b2" = { uniform = [0.0, 1.0] } }\n',
+            ["random.seed", ">= 0"],
+        ),
+        (
+            '[grid]\n"options.payload" = [0.0, 0.5]\n"simulation.macro_step" = [1e-4, 2e-4]\n'
+            '[convergence]\nparameter = "simulation.macro_step"\nsignals = ["plant.x"]\n'
+            "reference = 5e-5\n",
+            ["convergence.reference", "5e-05", "0.0001"],
+        ),
+        (
+            '[grid]\n"options.payload" = [0.0, 0.5]\n"simulation.macro_step" = [1e-4, 2e-4]\n'
+            '[convergence]\nparameter = "simulation.macro_step"\nsignals = ["plant.x"]\n'
+            'group = ["options.nosuch"]\n',
+            ["convergence.group", "options.nosuch"],
+        ),
+        (
+            '[grid]\n"plant.b1" = [0.0, 1.0]\n[plots]\nx = ["options.nothing"]\n',
+            ["plots.x", "options.nothing", "plant.b1"],
+        ),
+        (
+            '[grid]\n"plant.b1" = [0.0, 1.0]\n[plots]\nlines = ["plant.b2"]\n',
+            ["plots.lines", "plant.b2"],
+        ),
+        (
+            '[grid]\n"plant.b1" = [0.0, 1.0]\n[metrics]\nIAE = { rms = "plant.x" }\n',
+            ["metrics.IAE", "column every run already has"],
+        ),
+        (
+            '[grid]\n"plant.b1" = [0.0, 1.0]\n[metrics]\nstatus = { rms = "plant.x" }\n',
+            ["metrics.status"],
+        ),
+    ],
+)
 def test_bad_study_is_refused_at_load(tmp_path, capsys, body, words):
     err = refused(capsys, write(tmp_path, body), "--dry-run")
     for w in words:
@@ -241,12 +292,20 @@ def test_unknown_plot_metrics_are_named_at_plot_time(tmp_path, capsys):
 
     from cosim.sweep import analysis
 
-    study = st.load_study(write(tmp_path, '[grid]\n"plant.b1" = [0.0, 1.0]\n'
-                                          '[plots]\nmetrics = ["NOPE", "IAE"]\n'),
-                          validate=False)
-    df = pd.DataFrame({"run_id": ["a", "b"], "index": [0, 1], "plant.b1": [0.0, 1.0],
-                       "simulation.duration": [0.02, 0.02], "status": ["ok", "ok"],
-                       "IAE": [1.0, 2.0]})
+    study = st.load_study(
+        write(tmp_path, '[grid]\n"plant.b1" = [0.0, 1.0]\n[plots]\nmetrics = ["NOPE", "IAE"]\n'),
+        validate=False,
+    )
+    df = pd.DataFrame(
+        {
+            "run_id": ["a", "b"],
+            "index": [0, 1],
+            "plant.b1": [0.0, 1.0],
+            "simulation.duration": [0.02, 0.02],
+            "status": ["ok", "ok"],
+            "IAE": [1.0, 2.0],
+        }
+    )
     paths = analysis.make_plots(df, study, tmp_path / "plots")
     assert paths
     err = capsys.readouterr().err
@@ -255,11 +314,14 @@ def test_unknown_plot_metrics_are_named_at_plot_time(tmp_path, capsys):
 
 # --- 10. --force twice in a second ----------------------------------------------------------
 
+
 def test_force_twice_in_the_same_second(tmp_path, monkeypatch, capsys):
-    a = st.load_study(write(tmp_path, '[grid]\n"plant.b1" = [0.0, 1.0]\n', "a.toml"),
-                      validate=False)
-    b = st.load_study(write(tmp_path, '[grid]\n"plant.b1" = [0.0, 2.0]\n', "b.toml"),
-                      validate=False)
+    a = st.load_study(
+        write(tmp_path, '[grid]\n"plant.b1" = [0.0, 1.0]\n', "a.toml"), validate=False
+    )
+    b = st.load_study(
+        write(tmp_path, '[grid]\n"plant.b1" = [0.0, 2.0]\n', "b.toml"), validate=False
+    )
     out = tmp_path / "out"
     monkeypatch.setattr(jn.time, "strftime", lambda fmt, *a: "20260101-000000")
     jn.prepare_output(a, out, force=False)
@@ -272,15 +334,22 @@ def test_force_twice_in_the_same_second(tmp_path, monkeypatch, capsys):
 
 # --- minor: duplicates said in the summary, rows of runs that failed at initialisation -----
 
+
 def test_duplicates_in_the_summary_and_no_metrics_for_failed_initialisation(tmp_path):
     import pandas as pd
 
-    body = ('[grid]\n"controller.omega" = [50.0, 1e200]\n[[cases]]\n"plant.b1" = 1.0\n'
-            '[[cases]]\n"plant.b1" = 1.0\n')
+    body = (
+        '[grid]\n"controller.omega" = [50.0, 1e200]\n[[cases]]\n"plant.b1" = 1.0\n'
+        '[[cases]]\n"plant.b1" = 1.0\n'
+    )
     path = write(tmp_path, body)
     out = tmp_path / "out"
-    r = subprocess.run([COSIM, "sweep", str(path), "--output-dir", str(out), "--serial",
-                        "--no-plots"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [COSIM, "sweep", str(path), "--output-dir", str(out), "--serial", "--no-plots"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert "2 duplicates dropped" in r.stderr, r.stderr
     df = pd.read_csv(out / jn.SWEEP_CSV)
     bad = df[df["controller.omega"] > 1e100].iloc[0]

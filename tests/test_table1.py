@@ -40,10 +40,21 @@ def test_six_rows_json_md_and_figures(scenario, tmp_path):
     data = json.loads((out / "table1.json").read_text())
     rows = data["rows"]
     assert [(r["controller"], r["delta_m"]) for r in rows] == [
-        (c, m) for c in ("pdc", "ctc") for m in (0.0, 0.816, 1.632)]
+        (c, m) for c in ("pdc", "ctc") for m in (0.0, 0.816, 1.632)
+    ]
     for r in rows:
-        for k in ("controller", "delta_m", "IAE", "ISV", "status", "IAE_tracking",
-                  "max_radial_error", "max_tracking_error", "wall_time_s", "verdict"):
+        for k in (
+            "controller",
+            "delta_m",
+            "IAE",
+            "ISV",
+            "status",
+            "IAE_tracking",
+            "max_radial_error",
+            "max_tracking_error",
+            "wall_time_s",
+            "verdict",
+        ):
             assert k in r, k
         assert r["status"] == "ok"
         assert r["IAE"] >= 0 and r["ISV"] > 0
@@ -57,7 +68,7 @@ def test_six_rows_json_md_and_figures(scenario, tmp_path):
     assert data["eps"] == 1e-3
     md = (out / "table1.md").read_text()
     assert "0.4287" in md and "28.06" in md and "446.6" in md  # the paper's numbers beside ours
-    assert "um*s" in md and "N^2 s" in md                       # our units stated
+    assert "um*s" in md and "N^2 s" in md  # our units stated
     assert md.count("| TS-PDC |") == 3 and md.count("| CTC |") == 3
     assert (out / "table1_comparison.png").stat().st_size > 10_000
 
@@ -67,8 +78,20 @@ def test_diverged_run_is_a_row(scenario, tmp_path):
     condition fires before the plant leaves its rails): the row says so, the command still
     writes the table and exits 0."""
     out = tmp_path / "t1"
-    p = cosim("table1", "--scenario", scenario, "--output-dir", out, "-d", "0.12",
-              "--payloads", "0,20", "--controllers", "pdc", "--no-plots")
+    p = cosim(
+        "table1",
+        "--scenario",
+        scenario,
+        "--output-dir",
+        out,
+        "-d",
+        "0.12",
+        "--payloads",
+        "0,20",
+        "--controllers",
+        "pdc",
+        "--no-plots",
+    )
     assert p.returncode == 0, p.stderr
     rows = json.loads((out / "table1.json").read_text())["rows"]
     assert [r["delta_m"] for r in rows] == [0.0, 20.0]
@@ -113,17 +136,39 @@ def test_sigterm_stops_table1_with_the_rows_so_far(scenario, tmp_path):
     out = tmp_path / "t1"
     # 50000 steps per run (about a second each): the signal lands while the runs go, after the
     # first one has written its results (a fixed sleep raced the runs once they got faster)
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "table1", "--scenario", str(scenario),
-                             "--output-dir", str(out), "-d", "0.5", "--eps", "1e-5"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "table1",
+            "--scenario",
+            str(scenario),
+            "--output-dir",
+            str(out),
+            "-d",
+            "0.5",
+            "--eps",
+            "1e-5",
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 240
-    while not (out / "pdc_0kg" / "metrics.json").exists() and proc.poll() is None \
-            and time.monotonic() < deadline:
+    while (
+        not (out / "pdc_0kg" / "metrics.json").exists()
+        and proc.poll() is None
+        and time.monotonic() < deadline
+    ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 143, err
     assert "Traceback" not in err and "interrupted by SIGTERM" in err
     data = json.loads((out / "table1.json").read_text())
-    assert data.get("interrupted") == "SIGTERM" or data.get("meta", {}).get("interrupted") == "SIGTERM", data.keys()
+    assert (
+        data.get("interrupted") == "SIGTERM" or data.get("meta", {}).get("interrupted") == "SIGTERM"
+    ), data.keys()
     assert 1 <= len(data["rows"]) <= 6

@@ -36,28 +36,41 @@ def listing(directory: Path) -> list[str]:
     return sorted(str(p.relative_to(directory)) for p in directory.rglob("*"))
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["--set", "plant.delta_m=1"], ["--set", "plant.delta_m=1", "--payloads", "for each row"]),
-    (["--set", " plant.delta_m = 2"], ["--set", "plant.delta_m", "--payloads"]),
-    (["--eps", "3e-4"], ["--eps", "multiple"]),
-    (["--payloads", "-1"], ["delta_m", "-1", ">= 0"]),
-    (["--payloads", "0,-1"], ["delta_m", "-1", ">= 0"]),
-    (["--payloads", "nan"], ["--payloads", "nan", "finite"]),
-    (["--payloads", "inf"], ["--payloads", "inf", "finite"]),
-    (["--payloads", ""], ["--payloads", "no payload", "allowed"]),
-    (["--payloads", "0,0"], ["--payloads", "0 kg", "twice"]),
-    (["--payloads", "0.816,0.8160000001"], ["--payloads", "twice"]),
-    (["--controllers", "pdc,pdc"], ["--controllers", "pdc", "twice"]),
-    (["-d", "0"], ["--duration", "positive"]),
-    (["-d", "-1"], ["--duration", "positive"]),
-    (["-d", "1e-5"], ["stop_time", "base_step"]),
-    (["--set", "plant.delta_mm=1"], ["delta_mm", "delta_m"]),
-    (["--set", "plant"], ["--set", "instance.variable=value"]),
-])
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--set", "plant.delta_m=1"], ["--set", "plant.delta_m=1", "--payloads", "for each row"]),
+        (["--set", " plant.delta_m = 2"], ["--set", "plant.delta_m", "--payloads"]),
+        (["--eps", "3e-4"], ["--eps", "multiple"]),
+        (["--payloads", "-1"], ["delta_m", "-1", ">= 0"]),
+        (["--payloads", "0,-1"], ["delta_m", "-1", ">= 0"]),
+        (["--payloads", "nan"], ["--payloads", "nan", "finite"]),
+        (["--payloads", "inf"], ["--payloads", "inf", "finite"]),
+        (["--payloads", ""], ["--payloads", "no payload", "allowed"]),
+        (["--payloads", "0,0"], ["--payloads", "0 kg", "twice"]),
+        (["--payloads", "0.816,0.8160000001"], ["--payloads", "twice"]),
+        (["--controllers", "pdc,pdc"], ["--controllers", "pdc", "twice"]),
+        (["-d", "0"], ["--duration", "positive"]),
+        (["-d", "-1"], ["--duration", "positive"]),
+        (["-d", "1e-5"], ["stop_time", "base_step"]),
+        (["--set", "plant.delta_mm=1"], ["delta_mm", "delta_m"]),
+        (["--set", "plant"], ["--set", "instance.variable=value"]),
+    ],
+)
 def test_refused_before_anything_is_created(scenario, tmp_path, capsys, extra, words):
     out = tmp_path / "new" / "t1"
-    code, err = table1(capsys, "--scenario", scenario, "--output-dir", out, "-d", "0.01",
-                       "--no-plots", "-q", *extra)
+    code, err = table1(
+        capsys,
+        "--scenario",
+        scenario,
+        "--output-dir",
+        out,
+        "-d",
+        "0.01",
+        "--no-plots",
+        "-q",
+        *extra,
+    )
     assert code == 2, err
     assert "Traceback" not in err
     for w in words:
@@ -70,8 +83,19 @@ def test_refused_leaves_an_existing_directory_unchanged(scenario, tmp_path, caps
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     before = listing(out)
-    code, err = table1(capsys, "--scenario", scenario, "--output-dir", out, "-d", "0.01",
-                       "--no-plots", "-q", "--payloads", "0,0.816,-1")
+    code, err = table1(
+        capsys,
+        "--scenario",
+        scenario,
+        "--output-dir",
+        out,
+        "-d",
+        "0.01",
+        "--no-plots",
+        "-q",
+        "--payloads",
+        "0,0.816,-1",
+    )
     assert code == 2, err
     assert listing(out) == before
 
@@ -93,9 +117,23 @@ def test_output_dir_a_file_is_refused(scenario, tmp_path, capsys):
 def test_other_sets_still_reach_every_run(scenario, tmp_path, capsys):
     """--set of a variable the table does not set per row is passed on (not refused)."""
     out = tmp_path / "t1"
-    code, err = table1(capsys, "--scenario", scenario, "--output-dir", out, "-d", "0.002",
-                       "--no-plots", "-q", "--controllers", "pdc", "--payloads", "0.5",
-                       "--set", "plant.Gamma_max=45")
+    code, err = table1(
+        capsys,
+        "--scenario",
+        scenario,
+        "--output-dir",
+        out,
+        "-d",
+        "0.002",
+        "--no-plots",
+        "-q",
+        "--controllers",
+        "pdc",
+        "--payloads",
+        "0.5",
+        "--set",
+        "plant.Gamma_max=45",
+    )
     assert code == 0, err
     rows = json.loads((out / "table1.json").read_text())["rows"]
     assert [(r["controller"], r["delta_m"], r["status"]) for r in rows] == [("pdc", 0.5, "ok")]

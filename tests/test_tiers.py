@@ -13,13 +13,21 @@ TESTS = Path(__file__).resolve().parent
 
 #: fixtures that build or load FMUs: a test asking for one is not a unit test (nor is one
 #: asking for any fixture named ``*_fmu`` or ``*_fmus``, as the modules' own FMU fixtures are)
-FMU_FIXTURES = {"project_fmus", "plant_fmu", "native_fmus", "native_plant_fmu",
-                "any_plant_fmu", "test_fmus", "write_scenario"}
+FMU_FIXTURES = {
+    "project_fmus",
+    "plant_fmu",
+    "native_fmus",
+    "native_plant_fmu",
+    "any_plant_fmu",
+    "test_fmus",
+    "write_scenario",
+}
 
 
 def fmu_fixtures(fixtures) -> list[str]:
-    return sorted(f for f in fixtures
-                  if f in FMU_FIXTURES or f.endswith("_fmu") or f.endswith("_fmus"))
+    return sorted(
+        f for f in fixtures if f in FMU_FIXTURES or f.endswith("_fmu") or f.endswith("_fmus")
+    )
 
 
 def test_every_collected_test_has_exactly_one_tier(request):
@@ -33,14 +41,20 @@ def test_every_collected_test_has_exactly_one_tier(request):
 
 def test_no_fast_test_asks_for_an_fmu_fixture(request):
     seen = collected_tiers(request.config)
-    bad = {nodeid: fmu_fixtures(fixtures) for nodeid, (tiers, fixtures) in seen.items()
-           if tiers == ("fast",) and fmu_fixtures(fixtures)}
+    bad = {
+        nodeid: fmu_fixtures(fixtures)
+        for nodeid, (tiers, fixtures) in seen.items()
+        if tiers == ("fast",) and fmu_fixtures(fixtures)
+    }
     assert not bad, bad
 
 
 def test_every_test_module_is_in_the_table_and_the_table_names_only_modules():
-    modules = {p.relative_to(TESTS).as_posix() for p in TESTS.rglob("test_*.py")
-               if "fmus_src" not in p.parts and "fault_cases" not in p.parts}
+    modules = {
+        p.relative_to(TESTS).as_posix()
+        for p in TESTS.rglob("test_*.py")
+        if "fmus_src" not in p.parts and "fault_cases" not in p.parts
+    }
     assert sorted(modules - set(MODULE_TIERS)) == []
     assert sorted(set(MODULE_TIERS) - modules) == []
     assert set(MODULE_TIERS.values()) <= set(TIERS)

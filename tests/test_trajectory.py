@@ -21,8 +21,16 @@ A = NOMINAL.a
 def fd_check(tr, t, dt=1e-6):
     """Central finite differences of the outputs against the derivative outputs."""
     p, m, c = tr.evaluate(t + dt), tr.evaluate(t - dt), tr.evaluate(t)
-    pairs = [("x_ref", "dx_ref"), ("y_ref", "dy_ref"), ("dx_ref", "ddx_ref"), ("dy_ref", "ddy_ref"),
-             ("q1_ref", "dq1_ref"), ("q2_ref", "dq2_ref"), ("dq1_ref", "ddq1_ref"), ("dq2_ref", "ddq2_ref")]
+    pairs = [
+        ("x_ref", "dx_ref"),
+        ("y_ref", "dy_ref"),
+        ("dx_ref", "ddx_ref"),
+        ("dy_ref", "ddy_ref"),
+        ("q1_ref", "dq1_ref"),
+        ("q2_ref", "dq2_ref"),
+        ("dq1_ref", "ddq1_ref"),
+        ("dq2_ref", "ddq2_ref"),
+    ]
     for f, d in pairs:
         fd = (getattr(p, f) - getattr(m, f)) / (2 * dt)
         # abs: at the segment ends the jerk of the quintic jumps (FD error O(dt) there)
@@ -57,7 +65,16 @@ def test_starts_and_ends_at_rest_on_the_circle():
     tr = CircleTrajectory()
     for t in (0.0, tr.t_end, tr.t_end + 0.1, -0.1):
         p = tr.evaluate(t)
-        for v in (p.dx_ref, p.dy_ref, p.ddx_ref, p.ddy_ref, p.dq1_ref, p.dq2_ref, p.ddq1_ref, p.ddq2_ref):
+        for v in (
+            p.dx_ref,
+            p.dy_ref,
+            p.ddx_ref,
+            p.ddy_ref,
+            p.dq1_ref,
+            p.dq2_ref,
+            p.ddq1_ref,
+            p.ddq2_ref,
+        ):
             assert abs(v) < 1e-12
         assert p.x_ref == pytest.approx(tr.xc + tr.radius, abs=1e-12)
         assert p.y_ref == pytest.approx(tr.yc, abs=1e-12)
@@ -85,11 +102,19 @@ def test_joint_space_is_the_kinematics():
 
 
 @settings(max_examples=40, deadline=None)
-@given(radius=st.floats(0.001, 0.0075), period=st.floats(0.45, 3.0), phase0=st.floats(-3.2, 3.2),
-       direction=st.sampled_from([1, -1]), profile=st.sampled_from([5, 7]), t=st.floats(0.0, 1.0))
+@given(
+    radius=st.floats(0.001, 0.0075),
+    period=st.floats(0.45, 3.0),
+    phase0=st.floats(-3.2, 3.2),
+    direction=st.sampled_from([1, -1]),
+    profile=st.sampled_from([5, 7]),
+    t=st.floats(0.0, 1.0),
+)
 def test_derivatives_consistent_random(radius, period, phase0, direction, profile, t):
     try:
-        tr = CircleTrajectory(radius=radius, period=period, phase0=phase0, direction=direction, profile=profile)
+        tr = CircleTrajectory(
+            radius=radius, period=period, phase0=phase0, direction=direction, profile=profile
+        )
     except TrajectoryError:
         return  # a combination the validation refuses (tested below)
     fd_check(tr, t * tr.t_end)
@@ -134,20 +159,27 @@ def test_approach_segment():
     assert abs(p1.dx_ref) < 1e-12 and abs(p1.ddx_ref) < 1e-9
 
 
-@pytest.mark.parametrize("kwargs, field, words", [
-    (dict(radius=0.02), "radius", ["0 < radius <= 0.0076"]),
-    (dict(radius=-0.001), "radius", ["radius > 0"]),
-    (dict(period=0.2), "period", ["period >= 0.432", "0.428"]),
-    (dict(period=0.0), "period", ["period > 0"]),
-    (dict(xc=0.3), "xc, yc", ["workspace box"]),
-    (dict(yc=0.08), "xc, yc", ["workspace box"]),
-    (dict(profile=3), "profile", ["5 (quintic) or 7"]),
-    (dict(direction=0), "direction", ["1 (counter-clockwise)"]),
-    (dict(t_approach=0.01), "t_approach", ["t_approach >="]),
-    (dict(t_start=-1.0), "t_start", [">= 0"]),
-    (dict(period=float("nan")), "period", ["finite"]),
-    (dict(profile=7), "period", ["period >= 0.503"]),  # septic peaks higher: needs a longer period
-])
+@pytest.mark.parametrize(
+    "kwargs, field, words",
+    [
+        (dict(radius=0.02), "radius", ["0 < radius <= 0.0076"]),
+        (dict(radius=-0.001), "radius", ["radius > 0"]),
+        (dict(period=0.2), "period", ["period >= 0.432", "0.428"]),
+        (dict(period=0.0), "period", ["period > 0"]),
+        (dict(xc=0.3), "xc, yc", ["workspace box"]),
+        (dict(yc=0.08), "xc, yc", ["workspace box"]),
+        (dict(profile=3), "profile", ["5 (quintic) or 7"]),
+        (dict(direction=0), "direction", ["1 (counter-clockwise)"]),
+        (dict(t_approach=0.01), "t_approach", ["t_approach >="]),
+        (dict(t_start=-1.0), "t_start", [">= 0"]),
+        (dict(period=float("nan")), "period", ["finite"]),
+        (
+            dict(profile=7),
+            "period",
+            ["period >= 0.503"],
+        ),  # septic peaks higher: needs a longer period
+    ],
+)
 def test_validation_names_field_value_and_range(kwargs, field, words):
     with pytest.raises(TrajectoryError) as info:
         CircleTrajectory(**kwargs)

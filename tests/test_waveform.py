@@ -25,7 +25,9 @@ from cosim import scenario as sc
 from tests.test_rollback import stiff_fmu  # noqa: F401 (fixture)
 
 
-def system(fmu: Path, base: float, algorithm: str, feedback: bool, coupling: str = "") -> sc.Scenario:
+def system(
+    fmu: Path, base: float, algorithm: str, feedback: bool, coupling: str = ""
+) -> sc.Scenario:
     back = '[[connections]]\nfrom = "b.x"\nto = "a.u"\n' if feedback else ""
     text = f'''
 [simulation]
@@ -78,9 +80,14 @@ def _exact(t: np.ndarray) -> np.ndarray:
 def test_around_a_loop_it_converges_and_is_first_order(stiff_fmu):  # noqa: F811
     errs = {}
     for h in (0.01, 0.005, 0.0025):
-        runs = {name: cosim.run(system(stiff_fmu, h, alg, True, extra))
-                for name, alg, extra in (("gs", "gauss-seidel", ""), ("jacobi", "jacobi", ""),
-                                         ("waveform", "jacobi", WAVEFORM))}
+        runs = {
+            name: cosim.run(system(stiff_fmu, h, alg, True, extra))
+            for name, alg, extra in (
+                ("gs", "gauss-seidel", ""),
+                ("jacobi", "jacobi", ""),
+                ("waveform", "jacobi", WAVEFORM),
+            )
+        }
         for name, r in runs.items():
             assert r.ok, (name, r.message)
             errs.setdefault(name, []).append(np.abs(r.values - _exact(r.time)).max())
@@ -119,8 +126,10 @@ def stiff_fmu3(tmp_path_factory) -> Path:
         pytest.skip("no C compiler or Python headers")
     src = tmp_path_factory.mktemp("stiff3_src") / "cosimtest_stiff.py"
     src.write_text(textwrap.dedent(STIFF_SCRIPT))
-    return build_fmu(FmuSpec("CosimTestStiff", src, binary="native", fmi_version=3),
-                     tmp_path_factory.mktemp("stiff3_fmu"))
+    return build_fmu(
+        FmuSpec("CosimTestStiff", src, binary="native", fmi_version=3),
+        tmp_path_factory.mktemp("stiff3_fmu"),
+    )
 
 
 def test_waveform_and_rollback_with_fmi3_fmus(stiff_fmu, stiff_fmu3):  # noqa: F811

@@ -39,8 +39,16 @@ from ..scenario import Scenario, ScenarioError
 from .algorithm import Algorithm, RunControl
 from .timegrid import clean_time
 
-__all__ = ["AdaptiveStats", "check_adaptive", "estimated_outputs", "adaptive_loop",
-           "AdaptiveLoop", "SAFETY", "FACTOR_MIN", "FACTOR_MAX"]
+__all__ = [
+    "AdaptiveStats",
+    "check_adaptive",
+    "estimated_outputs",
+    "adaptive_loop",
+    "AdaptiveLoop",
+    "SAFETY",
+    "FACTOR_MIN",
+    "FACTOR_MAX",
+]
 
 SAFETY = 0.9
 """the step controller's safety factor"""
@@ -68,15 +76,25 @@ class AdaptiveStats:
 
     def as_dict(self) -> dict:
         n = self.accepted
-        return {"accepted_steps": n, "rejected_steps": self.rejected,
-                "min_step": self.min_step if n else 0.0, "max_step": self.max_step,
-                "mean_step": self.total / n if n else 0.0, "rtol": self.rtol,
-                "atol": self.atol, "estimated_outputs": self.outputs}
+        return {
+            "accepted_steps": n,
+            "rejected_steps": self.rejected,
+            "min_step": self.min_step if n else 0.0,
+            "max_step": self.max_step,
+            "mean_step": self.total / n if n else 0.0,
+            "rtol": self.rtol,
+            "atol": self.atol,
+            "estimated_outputs": self.outputs,
+        }
 
 
 def _real_outputs(s: Scenario) -> list[str]:
-    return [f"{name}.{v.name}" for name in s.fmus for v in s._models[name].modelVariables
-            if v.causality == "output" and KIND.get(v.type) == "Real"]
+    return [
+        f"{name}.{v.name}"
+        for name in s.fmus
+        for v in s._models[name].modelVariables
+        if v.causality == "output" and KIND.get(v.type) == "Real"
+    ]
 
 
 def _fed_through(s: Scenario) -> set[str]:
@@ -84,8 +102,12 @@ def _fed_through(s: Scenario) -> set[str]:
     modelDescription's output dependencies; FMI 2.0 without them: on every input)."""
     from .connections import feedthrough
 
-    return {f"{name}.{out}" for name in s.fmus
-            for out, deps in feedthrough(s._models[name]).items() if deps}
+    return {
+        f"{name}.{out}"
+        for name in s.fmus
+        for out, deps in feedthrough(s._models[name]).items()
+        if deps
+    }
 
 
 def estimated_outputs(s: Scenario) -> list[str]:
@@ -107,9 +129,12 @@ def estimated_outputs(s: Scenario) -> list[str]:
 def _error_output_problems(s: Scenario) -> list[str]:
     real = _real_outputs(s)
     allowed = ", ".join(real[:12]) + (", ..." if len(real) > 12 else "")
-    return [f"coupling.error_outputs[{k}]: {name!r} is not a Real output of the scenario's "
-            f"instances (allowed: {allowed})"
-            for k, name in enumerate(s.coupling.error_outputs) if name not in set(real)]
+    return [
+        f"coupling.error_outputs[{k}]: {name!r} is not a Real output of the scenario's "
+        f"instances (allowed: {allowed})"
+        for k, name in enumerate(s.coupling.error_outputs)
+        if name not in set(real)
+    ]
 
 
 def check_adaptive(s: Scenario) -> None:
@@ -118,24 +143,35 @@ def check_adaptive(s: Scenario) -> None:
         return
     what = 'coupling.step_control = "adaptive"'
     problems = []
-    cannot = [f"{n} ({s.fmus[n].path.name})" for n in s.fmus
-              if not getattr(s._models[n].coSimulation, "canGetAndSetFMUstate", False)]
+    cannot = [
+        f"{n} ({s.fmus[n].path.name})"
+        for n in s.fmus
+        if not getattr(s._models[n].coSimulation, "canGetAndSetFMUstate", False)
+    ]
     if cannot:
-        problems.append(f"{what} repeats each step from the saved FMU states; these cannot get "
-                        f"and set their state (canGetAndSetFMUstate): {', '.join(cannot)}")
+        problems.append(
+            f"{what} repeats each step from the saved FMU states; these cannot get "
+            f"and set their state (canGetAndSetFMUstate): {', '.join(cannot)}"
+        )
     multi = [n for n in s.fmus if s.steps_multiple(n) != 1]
     if multi:
-        problems.append(f"{what} needs every instance to step at the base step (single-rate); "
-                        f"these do not: {', '.join(multi)}")
+        problems.append(
+            f"{what} needs every instance to step at the base step (single-rate); "
+            f"these do not: {', '.join(multi)}"
+        )
     if s.coupling.iterate or s.coupling.waveform:
-        problems.append(f"{what} cannot be combined with algebraic_loops = \"iterate\" or "
-                        f"waveform = true (allowed: algebraic_loops = \"delay\", waveform = "
-                        f"false)")
+        problems.append(
+            f'{what} cannot be combined with algebraic_loops = "iterate" or '
+            f'waveform = true (allowed: algebraic_loops = "delay", waveform = '
+            f"false)"
+        )
     problems += _error_output_problems(s)
     if not cannot and not estimated_outputs(s):
-        problems.append(f"{what} estimates the error of the Real outputs that are connected or "
-                        f"recorded and do not depend directly on an input; this scenario has "
-                        f"none (name them in coupling.error_outputs)")
+        problems.append(
+            f"{what} estimates the error of the Real outputs that are connected or "
+            f"recorded and do not depend directly on an input; this scenario has "
+            f"none (name them in coupling.error_outputs)"
+        )
     if problems:
         raise ScenarioError("; ".join(problems))
 
@@ -156,8 +192,17 @@ class _Outputs:
             inst = insts[i]
             vrs = (c_uint * len(vs))(*[inst.variables[v].valueReference for v in vs])
             buf = (c_double * len(vs))()
-            self.reads.append((inst.raw("fmi2GetReal"), inst.component, vrs, len(vs), buf, i,
-                               np.ctypeslib.as_array(buf)))
+            self.reads.append(
+                (
+                    inst.raw("fmi2GetReal"),
+                    inst.component,
+                    vrs,
+                    len(vs),
+                    buf,
+                    i,
+                    np.ctypeslib.as_array(buf),
+                )
+            )
 
     def values(self) -> np.ndarray:
         for get, comp, vrs, k, buf, i, _ in self.reads:
@@ -170,7 +215,7 @@ class _Outputs:
 def _factor(err: float) -> float:
     if err == 0.0:
         return FACTOR_MAX
-    return min(FACTOR_MAX, max(FACTOR_MIN, SAFETY * err ** -0.5))
+    return min(FACTOR_MAX, max(FACTOR_MIN, SAFETY * err**-0.5))
 
 
 class _Controller:
@@ -235,20 +280,26 @@ class _Controller:
 
     def _discarded(self, t: float, h: float, stop: Stop) -> float:
         if h <= self.min_step:
-            raise Stop(DIVERGED, stop.instance,
-                       f"step rejected at t = {clean_time(t)!r} down to the minimum step "
-                       f"{self.min_step!r} s (coupling.min_step): {stop.message}",
-                       FMI2_DISCARD) from None
+            raise Stop(
+                DIVERGED,
+                stop.instance,
+                f"step rejected at t = {clean_time(t)!r} down to the minimum step "
+                f"{self.min_step!r} s (coupling.min_step): {stop.message}",
+                FMI2_DISCARD,
+            ) from None
         return math.inf
 
     def _too_small(self, t: float, h: float, err: float, worst: int) -> Stop:
         name = self.outputs.names[worst]
         y, e, tol = float(self.y0[worst]), float(self.diff[worst]), float(self.scale[worst])
-        return Stop(DIVERGED, self.outputs.instance[worst],
-                    f"adaptive step: tolerance not met at t = {clean_time(t)!r} with the minimum "
-                    f"step {h!r} s (coupling.min_step): {name} = {y:.6g} has the error estimate "
-                    f"|y_H - y_H/2| = {e:.4g}, {err:.4g} times atol + rtol*|y| = {tol:.4g} "
-                    f"(rtol {self.rtol:g}, atol {self.atol:g})")
+        return Stop(
+            DIVERGED,
+            self.outputs.instance[worst],
+            f"adaptive step: tolerance not met at t = {clean_time(t)!r} with the minimum "
+            f"step {h!r} s (coupling.min_step): {name} = {y:.6g} has the error estimate "
+            f"|y_H - y_H/2| = {e:.4g}, {err:.4g} times atol + rtol*|y| = {tol:.4g} "
+            f"(rtol {self.rtol:g}, atol {self.atol:g})",
+        )
 
 
 def _next_step(h: float, t: float, t_rec: float) -> tuple[float, bool]:
@@ -268,12 +319,14 @@ class AdaptiveLoop(Algorithm):
     name = "adaptive"
 
     def run(self, control: RunControl) -> int:
-        return adaptive_loop(self.plan.scenario, self.conns, self.sched, self.recorder,
-                             control, self.stats.adaptive)
+        return adaptive_loop(
+            self.plan.scenario, self.conns, self.sched, self.recorder, control, self.stats.adaptive
+        )
 
 
-def adaptive_loop(s: Scenario, conns, sched, recorder, control: RunControl,
-                  stats: AdaptiveStats) -> int:
+def adaptive_loop(
+    s: Scenario, conns, sched, recorder, control: RunControl, stats: AdaptiveStats
+) -> int:
     """The time loop with the adaptive step: rows at the record points of the fixed-step
     schedule. Returns the accepted steps; a :class:`Stop` leaves with ``steps``, ``time``
     and ``rows`` filled in."""

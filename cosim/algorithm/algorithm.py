@@ -65,8 +65,13 @@ class RunPlan:
     @property
     def plain(self) -> bool:
         """A fixed-step run with none of the coupling options (what the C loop runs)."""
-        return not (self.loops or self.rollback or self.waveform or self.adaptive
-                    or self.real_time is not None)
+        return not (
+            self.loops
+            or self.rollback
+            or self.waveform
+            or self.adaptive
+            or self.real_time is not None
+        )
 
 
 class Algorithm:
@@ -98,8 +103,15 @@ class Algorithm:
 class RunControl:
     """What the execution owns in every time loop: signals, progress, stops, pacing."""
 
-    def __init__(self, s: Scenario, sched, recorder, progress=None,
-                 progress_every: int | None = None, pacing: Pacing | None = None):
+    def __init__(
+        self,
+        s: Scenario,
+        sched,
+        recorder,
+        progress=None,
+        progress_every: int | None = None,
+        pacing: Pacing | None = None,
+    ):
         self.scenario, self.sched, self.recorder = s, sched, recorder
         self.progress, self.pacing = progress, pacing
         n = sched.n_steps
@@ -117,8 +129,11 @@ class RunControl:
     @staticmethod
     def interrupted(t: float) -> Stop:
         """The stop for a signal at communication point t (s): this point's row is kept."""
-        return Stop(INTERRUPTED, None, f"interrupted by {signal_name(_SIGNALS.signum)} "
-                                       f"at t = {clean_time(t)!r}")
+        return Stop(
+            INTERRUPTED,
+            None,
+            f"interrupted by {signal_name(_SIGNALS.signum)} at t = {clean_time(t)!r}",
+        )
 
     def check_signal(self, t: float) -> None:
         """Raise :meth:`interrupted` when a signal arrived."""
@@ -149,8 +164,14 @@ class RunControl:
 
     def keyboard(self, steps: int, t: float) -> Stop:
         """The stop for a KeyboardInterrupt (no handler installed) at time t (s)."""
-        return Stop(INTERRUPTED, None, f"interrupted at t = {clean_time(t)!r}", steps=steps,
-                    rows=self.recorder.rows, time=clean_time(t))
+        return Stop(
+            INTERRUPTED,
+            None,
+            f"interrupted at t = {clean_time(t)!r}",
+            steps=steps,
+            rows=self.recorder.rows,
+            time=clean_time(t),
+        )
 
     # -- the base-step time loop -------------------------------------------------------------
     def base_steps(self, step: Step) -> int:
@@ -194,4 +215,3 @@ class RunControl:
             raise self.keyboard(n, t) from None
         self.finished()
         return N
-

@@ -119,8 +119,17 @@ class Connections:
         target = insts[t]
         dst_vrs = (c_uint * n)(*[target.variables[c.target_var].valueReference for c in ordered])
         check = memoryview(buf).cast("B").cast("d") if kind == "Real" else None
-        self.inputs[t].append(InputSet(target.raw_untyped(SET[kind]), target.component, dst_vrs,
-                                       c_size_t(n), buf, check, len(self.inputs[t])))
+        self.inputs[t].append(
+            InputSet(
+                target.raw_untyped(SET[kind]),
+                target.component,
+                dst_vrs,
+                c_size_t(n),
+                buf,
+                check,
+                len(self.inputs[t]),
+            )
+        )
         self.conns[t].append(ordered)
         offset = 0
         for si in src_order:
@@ -188,10 +197,14 @@ class Connections:
             if not all(math.isfinite(x) for x in op.buffer):
                 src, text = self.nonfinite_input(si, j)
                 if src != si:
-                    return Stop(stop.status, src, f"its initial output {text} is not finite, "
-                                f"so {self.insts[si].name} could not give its outputs "
-                                f"({stop.message})",
-                                stop.fmi_status)
+                    return Stop(
+                        stop.status,
+                        src,
+                        f"its initial output {text} is not finite, "
+                        f"so {self.insts[si].name} could not give its outputs "
+                        f"({stop.message})",
+                        stop.fmi_status,
+                    )
         return stop
 
     def nonfinite_input(self, i: int, j: int) -> tuple[int, str]:
@@ -199,8 +212,9 @@ class Connections:
         buf = self.inputs[i][j].buffer
         for pos, conn in enumerate(self.conns[i][j]):
             if not math.isfinite(buf[pos]):
-                return self.idx[conn.source], f"{conn.source_name} = {buf[pos]!r} (into " \
-                                              f"{conn.target_name})"
+                return self.idx[
+                    conn.source
+                ], f"{conn.source_name} = {buf[pos]!r} (into {conn.target_name})"
         return i, "non-finite input"
 
 
@@ -209,7 +223,10 @@ def feedthrough(md) -> dict[str, list[str]]:
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     out: dict[str, list[str]] = {}
     for u in md.outputs:
-        deps = inputs if u.dependencies is None else [
-            d.name for d in u.dependencies if d.causality == "input"]
+        deps = (
+            inputs
+            if u.dependencies is None
+            else [d.name for d in u.dependencies if d.causality == "input"]
+        )
         out[u.variable.name] = list(deps)
     return out

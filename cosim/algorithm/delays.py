@@ -51,10 +51,17 @@ class ConnectionDelay:
         return f"{self.connection}: delay {d}"
 
     def as_dict(self) -> dict:
-        return {"from": self.connection.source_name, "to": self.connection.target_name,
-                "min_s": self.min_s, "max_s": self.max_s, "min_base_steps": self.min_steps,
-                "max_base_steps": self.max_steps, "source_step": self.source_step,
-                "target_step": self.target_step, "pattern_base_steps": list(self.pattern)}
+        return {
+            "from": self.connection.source_name,
+            "to": self.connection.target_name,
+            "min_s": self.min_s,
+            "max_s": self.max_s,
+            "min_base_steps": self.min_steps,
+            "max_base_steps": self.max_steps,
+            "source_step": self.source_step,
+            "target_step": self.target_step,
+            "pattern_base_steps": list(self.pattern),
+        }
 
 
 def connection_delays(scenario: Scenario) -> list[ConnectionDelay]:
@@ -86,14 +93,25 @@ def connection_delays(scenario: Scenario) -> list[ConnectionDelay]:
         if not lags:
             lags = [md]
         per = max(1, period // md)
-        out.append(ConnectionDelay(conn, s.algorithm, s.step_of(conn.source),
-                                   s.step_of(conn.target), min(lags), max(lags), s.base_step,
-                                   tuple(lags[:per])))
+        out.append(
+            ConnectionDelay(
+                conn,
+                s.algorithm,
+                s.step_of(conn.source),
+                s.step_of(conn.target),
+                min(lags),
+                max(lags),
+                s.base_step,
+                tuple(lags[:per]),
+            )
+        )
     return out
 
 
 def schedule_summary(scenario: Scenario) -> list[dict]:
     """One entry per instance: its step, its multiple of the base step, its place in order."""
     s = scenario
-    return [{"instance": n, "step": s.step_of(n), "base_steps": s.steps_multiple(n),
-             "order": k} for k, n in enumerate(s.effective_order)]
+    return [
+        {"instance": n, "step": s.step_of(n), "base_steps": s.steps_multiple(n), "order": k}
+        for k, n in enumerate(s.effective_order)
+    ]

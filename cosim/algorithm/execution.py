@@ -110,19 +110,21 @@ class RunResult:
             return
         columns = list(self.names if columns is None else columns)
         for a in range(0, len(self.time), rows):
-            yield self.time[a:a + rows], {c: self[c][a:a + rows] for c in columns}
+            yield self.time[a : a + rows], {c: self[c][a : a + rows] for c in columns}
 
     def metrics(self) -> dict:
-        return self._loop_metrics({
-            "status": self.status,
-            "stop_time": self.stop_time,
-            "wall_time_s": self.wall_time_s,
-            "steps": self.steps,
-            "start_time": self.start_time,
-            "algorithm": self.algorithm,
-            "message": self.message,
-            "failed_instance": self.failed_instance,
-        })
+        return self._loop_metrics(
+            {
+                "status": self.status,
+                "stop_time": self.stop_time,
+                "wall_time_s": self.wall_time_s,
+                "steps": self.steps,
+                "start_time": self.start_time,
+                "algorithm": self.algorithm,
+                "message": self.message,
+                "failed_instance": self.failed_instance,
+            }
+        )
 
     def _loop_metrics(self, d: dict) -> dict:
         if self.scenario is not None:
@@ -151,12 +153,12 @@ def load_stop_condition(s: Scenario, hook: StopCondition | None = None) -> StopC
             what = repr(s.stop_condition) if s.stop_condition else "the stop condition"
             raise ScenarioError(
                 f"simulation.stop_condition = {what} tests {', '.join(missing)}, which [record] "
-                f"variables does not hold; allowed: record them, or no stop condition")
+                f"variables does not hold; allowed: record them, or no stop condition"
+            )
     return hook
 
 
-def check_hook_columns(s: Scenario, spec: str, hook, field_name: str = "postprocess.hooks"
-                       ) -> None:
+def check_hook_columns(s: Scenario, spec: str, hook, field_name: str = "postprocess.hooks") -> None:
     """Refuse (ScenarioError) a post-processing hook that declares the columns it reads
     (an attribute ``requires``: names, or tuples of alternatives of which one must be
     recorded; or a callable returning them) when ``[record]`` lacks one: it would fail after
@@ -164,12 +166,14 @@ def check_hook_columns(s: Scenario, spec: str, hook, field_name: str = "postproc
     req = getattr(hook, "requires", None)
     if req is None:
         return
-    for alternatives in (req() if callable(req) else req):
+    for alternatives in req() if callable(req) else req:
         names = (alternatives,) if isinstance(alternatives, str) else tuple(alternatives)
         if not any(n in s.record for n in names):
-            raise ScenarioError(f"{field_name}: {spec!r} reads {' or '.join(names)}, which "
-                                f"[record] does not hold; allowed: record it, or leave the "
-                                f"hook out")
+            raise ScenarioError(
+                f"{field_name}: {spec!r} reads {' or '.join(names)}, which "
+                f"[record] does not hold; allowed: record it, or leave the "
+                f"hook out"
+            )
 
 
 def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
@@ -184,10 +188,14 @@ def run_plan(s: Scenario, real_time: float | None = None) -> RunPlan:
     if loops:
         check_iterable(s, loops)
     adaptive = bool(s.coupling.adaptive)
-    return RunPlan(scenario=s, loops=() if adaptive else tuple(loops),
-                   rollback=not adaptive and s.coupling.on_discard == "retry",
-                   waveform=not adaptive and bool(s.coupling.waveform), adaptive=adaptive,
-                   real_time=real_time)
+    return RunPlan(
+        scenario=s,
+        loops=() if adaptive else tuple(loops),
+        rollback=not adaptive and s.coupling.on_discard == "retry",
+        waveform=not adaptive and bool(s.coupling.waveform),
+        adaptive=adaptive,
+        real_time=real_time,
+    )
 
 
 def new_stats(plan: RunPlan) -> LoopStats | None:
@@ -196,13 +204,16 @@ def new_stats(plan: RunPlan) -> LoopStats | None:
         return LoopStats(adaptive=AdaptiveStats())
     if not (plan.loops or plan.rollback or plan.waveform):
         return None
-    return LoopStats(iterated=bool(plan.loops),
-                     rollback=RollbackStats() if plan.rollback else None,
-                     waveform=WaveformStats() if plan.waveform else None)
+    return LoopStats(
+        iterated=bool(plan.loops),
+        rollback=RollbackStats() if plan.rollback else None,
+        waveform=WaveformStats() if plan.waveform else None,
+    )
 
 
-def check_run(s: Scenario, real_time: float | None = None,
-              stop_condition: StopCondition | None = None) -> tuple:
+def check_run(
+    s: Scenario, real_time: float | None = None, stop_condition: StopCondition | None = None
+) -> tuple:
     """Every check :func:`run` makes before it loads an FMU (ScenarioError): the scenario, its
     algebraic loops and coupling, the pacing, the stop condition. Returns ``(models, plan,
     stop condition)`` for the run (the plan: :class:`~cosim.algorithm.algorithm.RunPlan`); a
@@ -210,21 +221,29 @@ def check_run(s: Scenario, real_time: float | None = None,
     models = validate(s)
     if real_time is not None:
         if not (real_time > 0 and math.isfinite(real_time)):
-            raise ScenarioError(f"real time factor {real_time!r}: must be positive and "
-                                f"finite")
+            raise ScenarioError(f"real time factor {real_time!r}: must be positive and finite")
         if s.coupling.adaptive:
-            raise ScenarioError("real-time pacing paces base steps; coupling.step_control = "
-                                "\"adaptive\" cannot be paced (allowed with --real-time: "
-                                "step_control = \"fixed\")")
+            raise ScenarioError(
+                "real-time pacing paces base steps; coupling.step_control = "
+                '"adaptive" cannot be paced (allowed with --real-time: '
+                'step_control = "fixed")'
+            )
         real_time = float(real_time)
     plan = run_plan(s, real_time)
     return models, plan, load_stop_condition(s, stop_condition)
 
 
-def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
-        stop_condition: StopCondition | None = None, progress_every: int | None = None,
-        workdir: str | Path | None = None, sinks: list | None = None,
-        real_time: float | None = None, initialize_only: bool = False) -> RunResult:
+def run(
+    scenario: Scenario,
+    *,
+    progress: ProgressCallback | None = None,
+    stop_condition: StopCondition | None = None,
+    progress_every: int | None = None,
+    workdir: str | Path | None = None,
+    sinks: list | None = None,
+    real_time: float | None = None,
+    initialize_only: bool = False,
+) -> RunResult:
     """Run a scenario to its stop time, or until an FMU fails or a stop condition fires.
 
     Raises :class:`~cosim.scenario.ScenarioError` for bad input (before any FMU is loaded);
@@ -246,13 +265,15 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     insts: list[Instance] = []
     status, message, failed, steps = OK, "", None, 0
     t_reached, initialized = s.start_time, True
-    recorder = Recorder(s.record, hook) if sinks is None else \
-        StreamingRecorder(s.record, hook, sinks)
+    recorder = (
+        Recorder(s.record, hook) if sinks is None else StreamingRecorder(s.record, hook, sinks)
+    )
     try:
         insts = _instances(s, models, workdir)
         try:
-            steps = _initialize_and_step(plan, loop_stats, insts, recorder,
-                                         progress, progress_every, pacing, initialize_only)
+            steps = _initialize_and_step(
+                plan, loop_stats, insts, recorder, progress, progress_every, pacing, initialize_only
+            )
             t_reached = s.start_time if initialize_only else s.stop_time
         except Stop as stop:
             status, message = stop.status, stop.message
@@ -266,8 +287,11 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
         for inst in reversed(insts):
             inst.close()
     if failed:
-        tail = [m for m in insts[[i.name for i in insts].index(failed)].messages
-                if m.status >= FMI2_WARNING][-3:]
+        tail = [
+            m
+            for m in insts[[i.name for i in insts].index(failed)].messages
+            if m.status >= FMI2_WARNING
+        ][-3:]
         if tail:
             message += "; FMU said: " + " | ".join(m.message for m in tail)
         status = failure_status(hook, status, message)
@@ -275,13 +299,25 @@ def run(scenario: Scenario, *, progress: ProgressCallback | None = None,
     if pacing is not None and pacing.message():
         message = "; ".join(m for m in (message, pacing.message()) if m)
     return RunResult(
-        status=status, message=message, failed_instance=failed, start_time=s.start_time,
-        stop_time=float(clean_time(t_reached)), steps=steps,
-        wall_time_s=_time.perf_counter() - t_wall, names=list(s.record), time=times,
-        values=values, messages={i.name: list(i.messages) for i in insts},
-        algorithm=s.algorithm, scenario=s, initialized=initialized, loop_stats=loop_stats,
-        pacing=pacing, write_error=getattr(recorder, "write_error", None),
-        rows_written=getattr(recorder, "written", None))
+        status=status,
+        message=message,
+        failed_instance=failed,
+        start_time=s.start_time,
+        stop_time=float(clean_time(t_reached)),
+        steps=steps,
+        wall_time_s=_time.perf_counter() - t_wall,
+        names=list(s.record),
+        time=times,
+        values=values,
+        messages={i.name: list(i.messages) for i in insts},
+        algorithm=s.algorithm,
+        scenario=s,
+        initialized=initialized,
+        loop_stats=loop_stats,
+        pacing=pacing,
+        write_error=getattr(recorder, "write_error", None),
+        rows_written=getattr(recorder, "written", None),
+    )
 
 
 def _instances(s: Scenario, models: dict, workdir) -> list[Instance]:
@@ -320,10 +356,16 @@ def choose(plan: RunPlan, conns: Connections, sched, recorder) -> Algorithm:
     return PythonLoop()
 
 
-def _initialize_and_step(plan: RunPlan, loop_stats: LoopStats | None, insts: list[Instance],
-                         recorder: Recorder, progress: ProgressCallback | None,
-                         progress_every: int | None, pacing: Pacing | None = None,
-                         initialize_only: bool = False) -> int:
+def _initialize_and_step(
+    plan: RunPlan,
+    loop_stats: LoopStats | None,
+    insts: list[Instance],
+    recorder: Recorder,
+    progress: ProgressCallback | None,
+    progress_every: int | None,
+    pacing: Pacing | None = None,
+    initialize_only: bool = False,
+) -> int:
     """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time
     (not with ``initialize_only``). Returns the base steps done; raises :class:`Stop`."""
     s = plan.scenario

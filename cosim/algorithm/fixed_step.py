@@ -45,11 +45,14 @@ def jacobi(conns: Connections) -> Algorithm:
 
 
 ALGORITHMS: dict[str, Callable[[Connections], Algorithm]] = {
-    "gauss-seidel": gauss_seidel, "jacobi": jacobi}
+    "gauss-seidel": gauss_seidel,
+    "jacobi": jacobi,
+}
 
 
-def stepper(algorithm: Algorithm, schedule: Schedule, conns: Connections
-            ) -> Callable[[int, float, tuple[int, ...]], None]:
+def stepper(
+    algorithm: Algorithm, schedule: Schedule, conns: Connections
+) -> Callable[[int, float, tuple[int, ...]], None]:
     """``step(n, t, due)``: one base step from ``t = t0 + n * base_step`` for the instances
     ``due`` (transfers, input checks, ``fmi2DoStep``). Raises :class:`Stop`.
 

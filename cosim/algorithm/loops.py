@@ -43,8 +43,16 @@ from .connections import Connections, check_finite, feedthrough, put, read
 from .schedule import Schedule
 from .timegrid import clean_time
 
-__all__ = ["AlgebraicLoop", "find_loops", "LoopStats", "LoopSolver", "LoopFailed",
-           "loop_stepper", "loop_summary", "check_iterable"]
+__all__ = [
+    "AlgebraicLoop",
+    "find_loops",
+    "LoopStats",
+    "LoopSolver",
+    "LoopFailed",
+    "loop_stepper",
+    "loop_summary",
+    "check_iterable",
+]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -66,13 +74,17 @@ class AlgebraicLoop:
         return [c.target_name for c in self.connections]
 
     def __str__(self) -> str:
-        return " -> ".join(dict.fromkeys(
-            n for c in self.connections for n in (c.source_name, c.target_name)))
+        return " -> ".join(
+            dict.fromkeys(n for c in self.connections for n in (c.source_name, c.target_name))
+        )
 
     def as_dict(self) -> dict:
-        return {"instances": self.instances, "variables": self.variables,
-                "torn": [c.target_name for c in self.torn],
-                "connections": [f"{c.source_name} -> {c.target_name}" for c in self.connections]}
+        return {
+            "instances": self.instances,
+            "variables": self.variables,
+            "torn": [c.target_name for c in self.torn],
+            "connections": [f"{c.source_name} -> {c.target_name}" for c in self.connections],
+        }
 
 
 def _tarjan(nodes: list[str], edges: dict[str, list[str]]) -> list[list[str]]:
@@ -141,12 +153,10 @@ def find_loops(s: Scenario, models: dict | None = None) -> list[AlgebraicLoop]:
     loops = []
     for comp in _tarjan(nodes, edges):
         members = set(comp)
-        inside = [c for c in s.connections
-                  if c.source_name in members and c.target_name in members]
+        inside = [c for c in s.connections if c.source_name in members and c.target_name in members]
         if len(comp) < 2 and not inside:
             continue
-        instances = sorted({c.target for c in inside} | {c.source for c in inside},
-                           key=pos.get)
+        instances = sorted({c.target for c in inside} | {c.source for c in inside}, key=pos.get)
         torn = [c for c in inside if pos[c.source] >= pos[c.target]]
         loops.append(AlgebraicLoop(instances, inside, torn))
     loops.sort(key=lambda lp: min(pos[i] for i in lp.instances))
@@ -162,12 +172,16 @@ def check_iterable(s: Scenario, loops: list[AlgebraicLoop]) -> None:
         for c in lp.connections:
             v = {x.name: x for x in models[c.target].modelVariables}[c.target_var]
             if v.type not in ("Real", "Float64"):  # FMI 2.0 Real, FMI 3.0 Float64
-                problems.append(f"algebraic loop {lp}: {c.target_name} is {v.type}; "
-                                f"coupling.algebraic_loops = \"iterate\" solves Real loops only")
+                problems.append(
+                    f"algebraic loop {lp}: {c.target_name} is {v.type}; "
+                    f'coupling.algebraic_loops = "iterate" solves Real loops only'
+                )
         steps = {s.steps_multiple(i) for i in lp.instances}
         if len(steps) > 1:
-            problems.append(f"algebraic loop {lp}: its instances {', '.join(lp.instances)} "
-                            f"have different communication steps; \"iterate\" needs one step")
+            problems.append(
+                f"algebraic loop {lp}: its instances {', '.join(lp.instances)} "
+                f'have different communication steps; "iterate" needs one step'
+            )
     if problems:
         raise ScenarioError("coupling: " + "; ".join(problems))
 
@@ -178,8 +192,10 @@ def loop_summary(s: Scenario) -> list[dict]:
     for lp in find_loops(s):
         d = lp.as_dict()
         if s.coupling.iterate:
-            d["treatment"] = (f"iterate ({s.coupling.method}, tolerance {s.coupling.tolerance:g}"
-                              f", at most {s.coupling.max_iterations} iterations)")
+            d["treatment"] = (
+                f"iterate ({s.coupling.method}, tolerance {s.coupling.tolerance:g}"
+                f", at most {s.coupling.max_iterations} iterations)"
+            )
         else:
             d["treatment"] = "delay (broken by the algorithm: see the connections' delays)"
         out.append(d)
@@ -226,9 +242,12 @@ class LoopStats:
             self.max = n
 
     def as_dict(self) -> dict:
-        return {"points": self.points,
-                "mean": self.total / self.points if self.points else 0.0,
-                "max": self.max, "newton_points": self.newton_points}
+        return {
+            "points": self.points,
+            "mean": self.total / self.points if self.points else 0.0,
+            "max": self.max,
+            "newton_points": self.newton_points,
+        }
 
 
 class LoopFailed(Exception):
@@ -268,26 +287,37 @@ class LoopSolver:
             ordered = [c for si in fwd_srcs for c in fwd if idx[c.source] == si] + back
             k = len(ordered)
             values = (c_double * k)()
-            vrs = (c_uint * k)(*[insts[t].variables[c.target_var].valueReference
-                                 for c in ordered])
+            vrs = (c_uint * k)(*[insts[t].variables[c.target_var].valueReference for c in ordered])
             gets, off = [], 0
             for si in fwd_srcs:
                 group = [c for c in fwd if idx[c.source] == si]
                 view = (c_double * len(group)).from_buffer(values, off * 8)
-                svrs = (c_uint * len(group))(*[insts[si].variables[c.source_var].valueReference
-                                               for c in group])
-                gets.append((insts[si].raw("fmi2GetReal"), insts[si].component, svrs,
-                             len(group), view, si))
+                svrs = (c_uint * len(group))(
+                    *[insts[si].variables[c.source_var].valueReference for c in group]
+                )
+                gets.append(
+                    (insts[si].raw("fmi2GetReal"), insts[si].component, svrs, len(group), view, si)
+                )
                 off += len(group)
             for slot in range(off, k):
                 self.u_where.append((m, slot))
-            self.slots.append([(slot, *pos_of[(t, c.target_var)])
-                               for slot, c in enumerate(ordered)])
-            self.plan.append((insts[t].raw("fmi2SetReal"), insts[t].component, vrs, k, values,
-                              gets, t))
-        self.torn_conns = [c for m, t in enumerate(self.members)
-                           for c in ([c for c in loop_conns if idx[c.target] == t and
-                                      (c.source_name, c.target_name) in torn])]
+            self.slots.append(
+                [(slot, *pos_of[(t, c.target_var)]) for slot, c in enumerate(ordered)]
+            )
+            self.plan.append(
+                (insts[t].raw("fmi2SetReal"), insts[t].component, vrs, k, values, gets, t)
+            )
+        self.torn_conns = [
+            c
+            for m, t in enumerate(self.members)
+            for c in (
+                [
+                    c
+                    for c in loop_conns
+                    if idx[c.target] == t and (c.source_name, c.target_name) in torn
+                ]
+            )
+        ]
         self.n = len(self.u_where)
         out_srcs = list(dict.fromkeys(idx[c.source] for c in self.torn_conns))
         self.out = (c_double * self.n)()
@@ -297,13 +327,16 @@ class LoopSolver:
         for si in out_srcs:
             group = [k for k, c in enumerate(self.torn_conns) if idx[c.source] == si]
             view = (c_double * len(group)).from_buffer(self.out, off * 8)
-            svrs = (c_uint * len(group))(*[
-                insts[si].variables[self.torn_conns[k].source_var].valueReference for k in group])
-            self.out_gets.append((insts[si].raw("fmi2GetReal"), insts[si].component, svrs,
-                                  len(group), view, si))
+            svrs = (c_uint * len(group))(
+                *[insts[si].variables[self.torn_conns[k].source_var].valueReference for k in group]
+            )
+            self.out_gets.append(
+                (insts[si].raw("fmi2GetReal"), insts[si].component, svrs, len(group), view, si)
+            )
             self.out_order.extend(group)
-        self.perm_list = [int(k) for k in np.argsort(np.array(self.out_order, dtype=int))] \
-            if self.n else []
+        self.perm_list = (
+            [int(k) for k in np.argsort(np.array(self.out_order, dtype=int))] if self.n else []
+        )
         self.names = [c.target_name for c in self.torn_conns]
         self.omega = 1.0
         self.history: list[np.ndarray] = []
@@ -314,7 +347,8 @@ class LoopSolver:
             if (c.source_name, c.target_name) not in torn:
                 key = (idx[c.source], idx[c.target])
                 fwd_vrs.setdefault(key, set()).add(
-                    insts[idx[c.source]].variables[c.source_var].valueReference)
+                    insts[idx[c.source]].variables[c.source_var].valueReference
+                )
         self.skip: set[int] = set()
         for t in self.members:
             for tr in conns.into[t]:
@@ -382,7 +416,8 @@ class LoopSolver:
     # -- the iterations ----------------------------------------------------------------------
     def _converged(self, r, u) -> bool:
         return float(np.max(np.abs(r))) <= self.coupling.tolerance * (
-            1.0 + float(np.max(np.abs(u))))
+            1.0 + float(np.max(np.abs(u)))
+        )
 
     def fixed_point(self, u, cap: int, aitken: bool) -> tuple[list[float], int]:
         n_eval = 0
@@ -474,20 +509,24 @@ class LoopSolver:
             return u
         except LoopFailed as e:
             how = "; then ".join(tried + [e.how])
-            raise Stop(ERROR, None,
-                       f"algebraic loop [{', '.join(self.loop.variables)}] did not converge at "
-                       f"t = {clean_time(t)!r}: residual {e.residual:.3g} after "
-                       f"{spent + e.iterations} iterations ({how}; tolerance {k.tolerance:g}, "
-                       f"at most {k.max_iterations} iterations per method, method "
-                       f"{k.method})") from None
+            raise Stop(
+                ERROR,
+                None,
+                f"algebraic loop [{', '.join(self.loop.variables)}] did not converge at "
+                f"t = {clean_time(t)!r}: residual {e.residual:.3g} after "
+                f"{spent + e.iterations} iterations ({how}; tolerance {k.tolerance:g}, "
+                f"at most {k.max_iterations} iterations per method, method "
+                f"{k.method})",
+            ) from None
 
 
 # ---------------------------------------------------------------------------------------------
 # in a run
 
 
-def loop_stepper(algorithm, schedule: Schedule, conns: Connections, solvers: list[LoopSolver]
-                 ) -> Callable[[int, float, tuple[int, ...]], None]:
+def loop_stepper(
+    algorithm, schedule: Schedule, conns: Connections, solvers: list[LoopSolver]
+) -> Callable[[int, float, tuple[int, ...]], None]:
     """:func:`cosim.algorithm.fixed_step.stepper` with the loops solved: the same transfers,
     checks and ``fmi2DoStep``, but an instance of a loop takes its inputs when the loop is
     solved (just before the loop's first instance steps), not again before its own step."""

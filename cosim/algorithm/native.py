@@ -48,13 +48,30 @@ LOOP_ENV = "COSIM_LOOP"
 _CACHE_ENV = "COSIM_LOOP_CACHE"
 _SOURCE = Path(__file__).with_name("native_loop.c")
 
-DONE, PAUSED, NEED_FLUSH, ROW_NONFINITE, CHECK_ROW, READ_FAILED, GET_FAILED, \
-    NONFINITE_INPUT, SET_FAILED, STEP_FAILED = range(10)
+(
+    DONE,
+    PAUSED,
+    NEED_FLUSH,
+    ROW_NONFINITE,
+    CHECK_ROW,
+    READ_FAILED,
+    GET_FAILED,
+    NONFINITE_INPUT,
+    SET_FAILED,
+    STEP_FAILED,
+) = range(10)
 
 
 class _Call(Structure):
-    _fields_ = [("fn", c_void_p), ("component", c_void_p), ("vrs", c_void_p), ("n", c_size_t),
-                ("buffer", c_void_p), ("instance", c_int), ("real", c_int)]
+    _fields_ = [
+        ("fn", c_void_p),
+        ("component", c_void_p),
+        ("vrs", c_void_p),
+        ("n", c_size_t),
+        ("buffer", c_void_p),
+        ("instance", c_int),
+        ("real", c_int),
+    ]
 
 
 class _Copy(Structure):
@@ -62,28 +79,64 @@ class _Copy(Structure):
 
 
 class _Inst(Structure):
-    _fields_ = [("do_step", c_void_p), ("component", c_void_p), ("H", c_double), ("M", c_long),
-                ("all_begin", c_int), ("all_end", c_int), ("step_begin", c_int),
-                ("step_end", c_int), ("set_begin", c_int), ("set_end", c_int),
-                ("read_begin", c_int), ("read_end", c_int)]
+    _fields_ = [
+        ("do_step", c_void_p),
+        ("component", c_void_p),
+        ("H", c_double),
+        ("M", c_long),
+        ("all_begin", c_int),
+        ("all_end", c_int),
+        ("step_begin", c_int),
+        ("step_end", c_int),
+        ("set_begin", c_int),
+        ("set_end", c_int),
+        ("read_begin", c_int),
+        ("read_end", c_int),
+    ]
 
 
 class _Phase(Structure):
-    _fields_ = [("due_begin", c_int), ("due_end", c_int), ("reads_begin", c_int),
-                ("reads_end", c_int), ("record", c_int)]
+    _fields_ = [
+        ("due_begin", c_int),
+        ("due_end", c_int),
+        ("reads_begin", c_int),
+        ("reads_end", c_int),
+        ("record", c_int),
+    ]
 
 
 class _Plan(Structure):
-    _fields_ = [("N", c_long), ("P", c_long), ("t0", c_double), ("base", c_double),
-                ("insts", c_void_p), ("phases", c_void_p), ("due_list", c_void_p),
-                ("reads_list", c_void_p), ("transfers", c_void_p), ("sets", c_void_p),
-                ("reads", c_void_p), ("any_all", c_int), ("any_step", c_int),
-                ("copies", c_void_p), ("n_copies", c_int), ("n_cols", c_int),
-                ("values", c_void_p), ("times", c_void_p), ("capacity", c_long),
-                ("rows", c_long), ("box_cols", c_void_p), ("box_lo", c_void_p),
-                ("box_hi", c_void_p), ("n_box", c_int),
-                ("n", c_long), ("instance", c_int), ("status", c_int), ("index", c_int),
-                ("h", c_double)]
+    _fields_ = [
+        ("N", c_long),
+        ("P", c_long),
+        ("t0", c_double),
+        ("base", c_double),
+        ("insts", c_void_p),
+        ("phases", c_void_p),
+        ("due_list", c_void_p),
+        ("reads_list", c_void_p),
+        ("transfers", c_void_p),
+        ("sets", c_void_p),
+        ("reads", c_void_p),
+        ("any_all", c_int),
+        ("any_step", c_int),
+        ("copies", c_void_p),
+        ("n_copies", c_int),
+        ("n_cols", c_int),
+        ("values", c_void_p),
+        ("times", c_void_p),
+        ("capacity", c_long),
+        ("rows", c_long),
+        ("box_cols", c_void_p),
+        ("box_lo", c_void_p),
+        ("box_hi", c_void_p),
+        ("n_box", c_int),
+        ("n", c_long),
+        ("instance", c_int),
+        ("status", c_int),
+        ("index", c_int),
+        ("h", c_double),
+    ]
 
 
 _LIB: list = []  # [the loaded library or None], once per process
@@ -122,20 +175,43 @@ class NativePlan:
         rows = []
         for i, inst in enumerate(insts):
             a0 = len(transfers)
-            transfers += [self._call(op.get, op.component, op.vrs, op.n, op.view, op.source, 0)
-                          for op in algorithm.before_all[i]]
+            transfers += [
+                self._call(op.get, op.component, op.vrs, op.n, op.view, op.source, 0)
+                for op in algorithm.before_all[i]
+            ]
             s0 = len(transfers)
-            transfers += [self._call(op.get, op.component, op.vrs, op.n, op.view, op.source, 0)
-                          for op in algorithm.before_step[i]]
+            transfers += [
+                self._call(op.get, op.component, op.vrs, op.n, op.view, op.source, 0)
+                for op in algorithm.before_step[i]
+            ]
             p0 = len(sets)
-            sets += [self._call(op.set, op.component, op.vrs, op.n, op.buffer, i,
-                                int(op.check is not None)) for op in conns.inputs[i]]
+            sets += [
+                self._call(
+                    op.set, op.component, op.vrs, op.n, op.buffer, i, int(op.check is not None)
+                )
+                for op in conns.inputs[i]
+            ]
             r0 = len(reads)
-            reads += [self._call(rd.get, rd.component, rd.vrs, rd.n, rd.buffer, i, 0)
-                      for rd in recorder.reads[i]]
-            rows.append(_Inst(_address(inst.raw("fmi2DoStep")), inst.component.value,
-                              sched.steps[i], sched.multiples[i], a0, s0, s0, len(transfers),
-                              p0, len(sets), r0, len(reads)))
+            reads += [
+                self._call(rd.get, rd.component, rd.vrs, rd.n, rd.buffer, i, 0)
+                for rd in recorder.reads[i]
+            ]
+            rows.append(
+                _Inst(
+                    _address(inst.raw("fmi2DoStep")),
+                    inst.component.value,
+                    sched.steps[i],
+                    sched.multiples[i],
+                    a0,
+                    s0,
+                    s0,
+                    len(transfers),
+                    p0,
+                    len(sets),
+                    r0,
+                    len(reads),
+                )
+            )
         due, rds, phases = [], [], []
         for ph in sched.phases:
             d0, q0 = len(due), len(rds)
@@ -144,8 +220,11 @@ class NativePlan:
             phases.append(_Phase(d0, len(due), q0, len(rds), int(ph.record)))
         copies = []
         for buf, (_view, target) in zip(recorder._buffers, recorder.copies):
-            cols = list(range(target.start, target.stop)) if isinstance(target, slice) \
+            cols = (
+                list(range(target.start, target.stop))
+                if isinstance(target, slice)
                 else [int(c) for c in target]
+            )
             carr = self._array(c_int, cols)
             real = issubclass(buf._type_, c_double)
             copies.append(_Copy(ctypes.addressof(buf), int(real), len(cols), carr))
@@ -177,8 +256,15 @@ class NativePlan:
 
     def _call(self, fn, component, vrs, n, buffer, instance, real) -> _Call:
         self.keep.append(fn)
-        return _Call(_address(fn), component.value, ctypes.addressof(vrs), n.value,
-                     ctypes.addressof(buffer), instance, real)
+        return _Call(
+            _address(fn),
+            component.value,
+            ctypes.addressof(vrs),
+            n.value,
+            ctypes.addressof(buffer),
+            instance,
+            real,
+        )
 
     def bind_rows(self) -> None:
         """Point the plan at the recorder's row arrays (after its allocate)."""
@@ -196,8 +282,7 @@ def loop_choice() -> str:
     raw = config.value(LOOP_ENV) or ""
     value = raw.strip().lower() or "c"
     if value not in ("c", "python"):
-        raise ValueError(f"{LOOP_ENV}={raw!r}: allowed are 'c' (the default) "
-                         f"and 'python'")
+        raise ValueError(f"{LOOP_ENV}={raw!r}: allowed are 'c' (the default) and 'python'")
     return value
 
 
@@ -252,8 +337,12 @@ def run(np_: NativePlan, control: RunControl) -> int:
             try:
                 code = lib.cosim_run(pp, n, min(N, n + CHUNK), next_progress, resume, BUDGET)
             except Exception as e:  # noqa: BLE001 - a Python error an FMU callback left set
-                raise Stop(ERROR, None, f"a Python error was left set by an FMU callback during "
-                                        f"base steps {n} to {p.n}: {type(e).__name__}: {e}") from None
+                raise Stop(
+                    ERROR,
+                    None,
+                    f"a Python error was left set by an FMU callback during "
+                    f"base steps {n} to {p.n}: {type(e).__name__}: {e}",
+                ) from None
             n, resume = p.n, 0
             rec.rows = p.rows
             if code == DONE:

@@ -34,19 +34,26 @@ class Pacing:
         return self.max_lag_s <= LAG_TOLERANCE_S
 
     def as_dict(self) -> dict:
-        return {"factor": self.factor, "max_lag_s": self.max_lag_s,
-                "final_lag_s": self.final_lag_s, "kept_up": self.kept_up,
-                "slept_s": self.slept_s}
+        return {
+            "factor": self.factor,
+            "max_lag_s": self.max_lag_s,
+            "final_lag_s": self.final_lag_s,
+            "kept_up": self.kept_up,
+            "slept_s": self.slept_s,
+        }
 
     def message(self) -> str:
         if self.kept_up:
             return ""
-        return (f"real time x{self.factor:g}: could not keep up (lag max {self.max_lag_s:.3g} s, "
-                f"final {self.final_lag_s:.3g} s)")
+        return (
+            f"real time x{self.factor:g}: could not keep up (lag max {self.max_lag_s:.3g} s, "
+            f"final {self.final_lag_s:.3g} s)"
+        )
 
 
-def paced(step: Callable, pacing: Pacing, t0: float, base: float
-          ) -> Callable[[int, float, tuple[int, ...]], None]:
+def paced(
+    step: Callable, pacing: Pacing, t0: float, base: float
+) -> Callable[[int, float, tuple[int, ...]], None]:
     """``step(n, t, due)`` held back to the wall clock."""
     factor = pacing.factor
     clock, sleep = time.perf_counter, time.sleep

@@ -26,8 +26,9 @@ class PythonLoop(Algorithm):
         self.do_step = make_stepper(self.plan, conns, sched, self.stats)
 
 
-def make_stepper(plan: RunPlan, conns: Connections, sched: Schedule, stats: LoopStats | None
-                 ) -> Callable[[int, float, tuple[int, ...]], None]:
+def make_stepper(
+    plan: RunPlan, conns: Connections, sched: Schedule, stats: LoopStats | None
+) -> Callable[[int, float, tuple[int, ...]], None]:
     """The stepping function of the run: the fixed-step algorithm's own (:func:`stepper`),
     or with the plan's loops solved, waveform iteration, step rejection."""
     s = plan.scenario

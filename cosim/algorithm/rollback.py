@@ -34,8 +34,11 @@ class RollbackStats:
     """the smallest step that succeeded (0: none needed)"""
 
     def as_dict(self) -> dict:
-        return {"rejected_steps": self.rejected, "substeps": self.substeps,
-                "min_step": self.min_step}
+        return {
+            "rejected_steps": self.rejected,
+            "substeps": self.substeps,
+            "min_step": self.min_step,
+        }
 
 
 def check_rollback(s: Scenario) -> None:
@@ -43,19 +46,27 @@ def check_rollback(s: Scenario) -> None:
     if s.coupling.on_discard != "retry":
         return
     problems = []
-    cannot = [f"{n} ({s.fmus[n].path.name})" for n in s.fmus
-              if not getattr(s._models[n].coSimulation, "canGetAndSetFMUstate", False)]
+    cannot = [
+        f"{n} ({s.fmus[n].path.name})"
+        for n in s.fmus
+        if not getattr(s._models[n].coSimulation, "canGetAndSetFMUstate", False)
+    ]
     if cannot:
-        problems.append("coupling.on_discard = \"retry\" rolls every FMU back with "
-                        "fmi2SetFMUstate; these cannot get and set their state "
-                        f"(canGetAndSetFMUstate): {', '.join(cannot)}")
+        problems.append(
+            'coupling.on_discard = "retry" rolls every FMU back with '
+            "fmi2SetFMUstate; these cannot get and set their state "
+            f"(canGetAndSetFMUstate): {', '.join(cannot)}"
+        )
     multi = [n for n in s.fmus if s.steps_multiple(n) != 1]
     if multi:
-        problems.append("coupling.on_discard = \"retry\" needs every instance to step at the "
-                        f"base step; these do not: {', '.join(multi)}")
+        problems.append(
+            'coupling.on_discard = "retry" needs every instance to step at the '
+            f"base step; these do not: {', '.join(multi)}"
+        )
     if s.coupling.iterate:
-        problems.append("coupling.on_discard = \"retry\" cannot be combined with "
-                        "algebraic_loops = \"iterate\" yet")
+        problems.append(
+            'coupling.on_discard = "retry" cannot be combined with algebraic_loops = "iterate" yet'
+        )
     if problems:
         raise ScenarioError("; ".join(problems))
 
@@ -107,8 +118,9 @@ def _substepper(conns, algorithm, order: list[int]) -> Callable[[float, float], 
     return substep
 
 
-def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: RollbackStats
-                  ) -> Callable[[int, float, tuple[int, ...]], None]:
+def with_rollback(
+    nominal: Callable, s: Scenario, conns, algorithm, stats: RollbackStats
+) -> Callable[[int, float, tuple[int, ...]], None]:
     """Wrap ``nominal(n, t, due)`` (the algorithm's step): save every FMU's state before it,
     and on fmi2Discard from a doStep roll back and cover the base step in halved sub-steps."""
     order = [conns.idx[n] for n in s.effective_order]
@@ -133,10 +145,13 @@ def with_rollback(nominal: Callable, s: Scenario, conns, algorithm, stats: Rollb
                     raise
                 restore()
                 if h / 2 < min_step:
-                    raise Stop(DIVERGED, stop.instance,
-                               f"step rejected at t = {clean_time(ts)!r} down to the minimum "
-                               f"step {min_step!r} s (coupling.min_step): {stop.message}",
-                               FMI2_DISCARD) from None
+                    raise Stop(
+                        DIVERGED,
+                        stop.instance,
+                        f"step rejected at t = {clean_time(ts)!r} down to the minimum "
+                        f"step {min_step!r} s (coupling.min_step): {stop.message}",
+                        FMI2_DISCARD,
+                    ) from None
                 cover(ts, h, h / 2)
                 k += 1
 

@@ -61,9 +61,19 @@ def schedule(s, index: dict[str, int], recorded: Sequence[int] = ()) -> Schedule
     phases = []
     for n in range(P):
         due = tuple(i for i in order if n % M[i] == 0)
-        reads = tuple(i for i in due
-                      if i in recorded and any((n + j) % R == 0 for j in range(M[i])))
+        reads = tuple(
+            i for i in due if i in recorded and any((n + j) % R == 0 for j in range(M[i]))
+        )
         phase = Phase(due, reads, n % R == 0)
         phases.append(cache.setdefault(phase, phase))
-    return Schedule(N, s.base_step, M, [m * s.base_step for m in M], R, order, P, phases,
-                    N // R + 1 + (1 if N % R else 0))
+    return Schedule(
+        N,
+        s.base_step,
+        M,
+        [m * s.base_step for m in M],
+        R,
+        order,
+        P,
+        phases,
+        N // R + 1 + (1 if N % R else 0),
+    )

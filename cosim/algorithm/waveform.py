@@ -42,8 +42,11 @@ class WaveformStats:
         self.max = max(self.max, n)
 
     def as_dict(self) -> dict:
-        return {"mean": self.total / self.steps if self.steps else 0.0, "max": self.max,
-                "steps": self.steps}
+        return {
+            "mean": self.total / self.steps if self.steps else 0.0,
+            "max": self.max,
+            "steps": self.steps,
+        }
 
 
 def check_waveform(s: Scenario) -> None:
@@ -52,27 +55,39 @@ def check_waveform(s: Scenario) -> None:
         return
     problems = []
     if s.algorithm != "jacobi":
-        problems.append(f"coupling.waveform iterates Jacobi macro steps; simulation.algorithm is "
-                        f"{s.algorithm!r} (set it to \"jacobi\")")
-    cannot = [f"{n} ({s.fmus[n].path.name})" for n in s.fmus
-              if not getattr(s._models[n].coSimulation, "canGetAndSetFMUstate", False)]
+        problems.append(
+            f"coupling.waveform iterates Jacobi macro steps; simulation.algorithm is "
+            f'{s.algorithm!r} (set it to "jacobi")'
+        )
+    cannot = [
+        f"{n} ({s.fmus[n].path.name})"
+        for n in s.fmus
+        if not getattr(s._models[n].coSimulation, "canGetAndSetFMUstate", False)
+    ]
     if cannot:
-        problems.append("coupling.waveform repeats each step from the saved FMU states; these "
-                        f"cannot get and set their state (canGetAndSetFMUstate): "
-                        f"{', '.join(cannot)}")
+        problems.append(
+            "coupling.waveform repeats each step from the saved FMU states; these "
+            f"cannot get and set their state (canGetAndSetFMUstate): "
+            f"{', '.join(cannot)}"
+        )
     multi = [n for n in s.fmus if s.steps_multiple(n) != 1]
     if multi:
-        problems.append("coupling.waveform needs every instance to step at the base step; these "
-                        f"do not: {', '.join(multi)}")
+        problems.append(
+            "coupling.waveform needs every instance to step at the base step; these "
+            f"do not: {', '.join(multi)}"
+        )
     if s.coupling.iterate or s.coupling.on_discard == "retry":
-        problems.append("coupling.waveform cannot be combined with algebraic_loops = \"iterate\" "
-                        "or on_discard = \"retry\"")
+        problems.append(
+            'coupling.waveform cannot be combined with algebraic_loops = "iterate" '
+            'or on_discard = "retry"'
+        )
     if problems:
         raise ScenarioError("; ".join(problems))
 
 
-def waveform_stepper(s: Scenario, conns: Connections, sched: Schedule, algorithm,
-                     stats: WaveformStats) -> Callable[[int, float, tuple[int, ...]], None]:
+def waveform_stepper(
+    s: Scenario, conns: Connections, sched: Schedule, algorithm, stats: WaveformStats
+) -> Callable[[int, float, tuple[int, ...]], None]:
     """``step(n, t, due)``: one macro step by waveform iteration (see the module docstring)."""
     from .rollback import _states
 
@@ -113,8 +128,12 @@ def waveform_stepper(s: Scenario, conns: Connections, sched: Schedule, algorithm
                 return
             restore()
             u = new
-        raise Stop(ERROR, None, f"waveform iteration did not converge at t = {clean_time(t)!r}: "
-                   f"residual {residual:.3g} after {cap} iterations (coupling.max_iterations; "
-                   f"tolerance {tol:g}; a smaller macro step contracts more)")
+        raise Stop(
+            ERROR,
+            None,
+            f"waveform iteration did not converge at t = {clean_time(t)!r}: "
+            f"residual {residual:.3g} after {cap} iterations (coupling.max_iterations; "
+            f"tolerance {tol:g}; a smaller macro step contracts more)",
+        )
 
     return step

@@ -23,10 +23,11 @@ PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help). The function takes the remaining argv (a list of
     # strings) and returns an exit status. Imported only when the command is used. The
     # project's robot adds its own (robot.COMMANDS).
-    "sweep": ("cosim.app.sweep:main", "run a study on Dask (SWEEP [--scheduler ADDRESS] "
-                                      "[--output-dir DIR])"),
-    "export-ssp": ("cosim.app.export_ssp:main", "write a system as SSP (SYSTEM --output "
-                                                "FILE.ssp)"),
+    "sweep": (
+        "cosim.app.sweep:main",
+        "run a study on Dask (SWEEP [--scheduler ADDRESS] [--output-dir DIR])",
+    ),
+    "export-ssp": ("cosim.app.export_ssp:main", "write a system as SSP (SYSTEM --output FILE.ssp)"),
     **robot.COMMANDS,
 }
 
@@ -40,97 +41,184 @@ def _err(message: str) -> None:
 
 
 def _add_system_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("system", nargs="?", metavar="SYSTEM",
-                   help="scenario file (.toml), SSP file (.ssp/.ssd) or one FMU (.fmu, run on its "
-                        "own: its default experiment, every output recorded); default: "
-                        f"{DEFAULT_SCENARIO.relative_to(REPO)}")
+    p.add_argument(
+        "system",
+        nargs="?",
+        metavar="SYSTEM",
+        help="scenario file (.toml), SSP file (.ssp/.ssd) or one FMU (.fmu, run on its "
+        "own: its default experiment, every output recorded); default: "
+        f"{DEFAULT_SCENARIO.relative_to(REPO)}",
+    )
     g = p.add_argument_group("experiment")
-    g.add_argument("-b", "--begin-time", type=float, metavar="SECONDS",
-                   help="start time (keeps the duration unless -d is given)")
-    g.add_argument("-d", "--duration", type=float, metavar="SECONDS",
-                   help="duration of the run (stop = begin + duration)")
-    g.add_argument("--master", choices=("gauss-seidel", "jacobi"),
-                   help="co-simulation algorithm (default: the scenario's)")
-    g.add_argument("--coupling", choices=("delay", "iterate"),
-                   help="algebraic loops: broken by the algorithm's delay, or solved at every "
-                        "communication point (default: the scenario's [coupling])")
-    g.add_argument("--step-control", choices=("fixed", "adaptive"),
-                   help="macro step: the base step, or adaptive from a step-doubling error "
-                        "estimate ([coupling] rtol, atol, max_step; default: the scenario's)")
-    g.add_argument("--record-interval", type=float, metavar="SECONDS",
-                   help="record every SECONDS (a multiple of the base step; default: the "
-                        "scenario's)")
-    g.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
-                   help="set a parameter (repeatable), e.g. --set plant.delta_m=0.5")
+    g.add_argument(
+        "-b",
+        "--begin-time",
+        type=float,
+        metavar="SECONDS",
+        help="start time (keeps the duration unless -d is given)",
+    )
+    g.add_argument(
+        "-d",
+        "--duration",
+        type=float,
+        metavar="SECONDS",
+        help="duration of the run (stop = begin + duration)",
+    )
+    g.add_argument(
+        "--master",
+        choices=("gauss-seidel", "jacobi"),
+        help="co-simulation algorithm (default: the scenario's)",
+    )
+    g.add_argument(
+        "--coupling",
+        choices=("delay", "iterate"),
+        help="algebraic loops: broken by the algorithm's delay, or solved at every "
+        "communication point (default: the scenario's [coupling])",
+    )
+    g.add_argument(
+        "--step-control",
+        choices=("fixed", "adaptive"),
+        help="macro step: the base step, or adaptive from a step-doubling error "
+        "estimate ([coupling] rtol, atol, max_step; default: the scenario's)",
+    )
+    g.add_argument(
+        "--record-interval",
+        type=float,
+        metavar="SECONDS",
+        help="record every SECONDS (a multiple of the base step; default: the scenario's)",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="INSTANCE.VAR=VALUE",
+        help="set a parameter (repeatable), e.g. --set plant.delta_m=0.5",
+    )
     g = p.add_argument_group("scenario presets (defined by the scenario's [options] table)")
-    g.add_argument("--controller", metavar="NAME",
-                   help="select a scenario variant ([options.controller]), e.g. pdc or ctc")
-    g.add_argument("--payload", type=float, metavar="KG",
-                   help="payload mass ([options.payload])")
-    g.add_argument("--eps", type=float, metavar="SECONDS",
-                   help="communication step of the feedback loop, epsilon_t ([options.eps])")
-    g.add_argument("--preview", metavar="on|off",
-                   help="the reference the controller gets over [t, t + eps]: on (the default) "
-                        "at t + eps, a one-step preview; off at t ([options.preview])")
-    g.add_argument("-o", "--option", action="append", default=[], metavar="NAME=VALUE",
-                   help="any other [options.NAME] preset of the scenario (repeatable)")
-    p.add_argument("--input", metavar="CSV",
-                   help="with an FMU as SYSTEM: its inputs from this CSV file (header "
-                        "time,NAME,...; linear in time)")
-    p.add_argument("--no-build", action="store_true",
-                   help="do not build missing FMUs even if the scenario has a [build] hook")
-    p.add_argument("--allow-hooks", action="store_true",
-                   help="run the hooks an SSP names (its stop condition, post-processing and "
-                        "plots: Python code); without it only the hooks installed packages "
-                        "register (entry points cosim.hooks) run. A scenario TOML's hooks "
-                        "always run")
-    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
-                   help="run the FMI 3.0 builds of the scenario's FMUs ([build] "
-                        "output_dir_fmi3; built when missing); default 2")
+    g.add_argument(
+        "--controller",
+        metavar="NAME",
+        help="select a scenario variant ([options.controller]), e.g. pdc or ctc",
+    )
+    g.add_argument("--payload", type=float, metavar="KG", help="payload mass ([options.payload])")
+    g.add_argument(
+        "--eps",
+        type=float,
+        metavar="SECONDS",
+        help="communication step of the feedback loop, epsilon_t ([options.eps])",
+    )
+    g.add_argument(
+        "--preview",
+        metavar="on|off",
+        help="the reference the controller gets over [t, t + eps]: on (the default) "
+        "at t + eps, a one-step preview; off at t ([options.preview])",
+    )
+    g.add_argument(
+        "-o",
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="any other [options.NAME] preset of the scenario (repeatable)",
+    )
+    p.add_argument(
+        "--input",
+        metavar="CSV",
+        help="with an FMU as SYSTEM: its inputs from this CSV file (header "
+        "time,NAME,...; linear in time)",
+    )
+    p.add_argument(
+        "--no-build",
+        action="store_true",
+        help="do not build missing FMUs even if the scenario has a [build] hook",
+    )
+    p.add_argument(
+        "--allow-hooks",
+        action="store_true",
+        help="run the hooks an SSP names (its stop condition, post-processing and "
+        "plots: Python code); without it only the hooks installed packages "
+        "register (entry points cosim.hooks) run. A scenario TOML's hooks "
+        "always run",
+    )
+    p.add_argument(
+        "--fmi-version",
+        type=int,
+        choices=(2, 3),
+        default=2,
+        help="run the FMI 3.0 builds of the scenario's FMUs ([build] "
+        "output_dir_fmi3; built when missing); default 2",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
         description=f"{robot.DESCRIPTION} Exit status: 0 ok, 1 run failed or diverged, 2 bad "
-                    f"input.",
+        f"input.",
     )
     parser.add_argument("--version", action="version", version=f"cosim {VERSION}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("run", help="run a scenario (TOML) or an SSP system",
-                       description="Run a co-simulation and write results.csv, metrics.json "
-                                   "and the post-processing outputs to --output-dir.")
+    p = sub.add_parser(
+        "run",
+        help="run a scenario (TOML) or an SSP system",
+        description="Run a co-simulation and write results.csv, metrics.json "
+        "and the post-processing outputs to --output-dir.",
+    )
     _add_system_options(p)
-    p.add_argument("--output-dir", default="out/run", metavar="DIR",
-                   help="where to write the results (default: out/run)")
+    p.add_argument(
+        "--output-dir",
+        default="out/run",
+        metavar="DIR",
+        help="where to write the results (default: out/run)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the plot hooks")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
-    p.add_argument("--real-time", nargs="?", type=float, const=1.0, default=None,
-                   metavar="FACTOR", help="pace the run to the wall clock (FACTOR simulated "
-                                          "seconds per second, default 1); the lag goes to "
-                                          "metrics.json")
-    p.add_argument("--stream", action="store_true",
-                   help="write the rows as the run goes (memory bounded); implied by "
-                        "--format parquet and --csv-per-instance")
-    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
-                   help="results.csv (default) or results.parquet")
-    p.add_argument("--csv-per-instance", action="store_true",
-                   help="also one CSV per instance, <instance>.csv, Time first (OSP cosim-cli "
-                        "style)")
+    p.add_argument(
+        "--real-time",
+        nargs="?",
+        type=float,
+        const=1.0,
+        default=None,
+        metavar="FACTOR",
+        help="pace the run to the wall clock (FACTOR simulated "
+        "seconds per second, default 1); the lag goes to "
+        "metrics.json",
+    )
+    p.add_argument(
+        "--stream",
+        action="store_true",
+        help="write the rows as the run goes (memory bounded); implied by "
+        "--format parquet and --csv-per-instance",
+    )
+    p.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="results.csv (default) or results.parquet",
+    )
+    p.add_argument(
+        "--csv-per-instance",
+        action="store_true",
+        help="also one CSV per instance, <instance>.csv, Time first (OSP cosim-cli style)",
+    )
     p.set_defaults(handler=cmd_run)
 
-    p = sub.add_parser("check", help="validate a scenario; show the schedule and the "
-                                     "delay of every connection",
-                       description="Validate without running (the FMUs are initialized, not "
-                                   "stepped: what a run refuses, check refuses): instances, "
-                                   "steps, order and the delay each connection gets "
-                                   "(epsilon_t).")
+    p = sub.add_parser(
+        "check",
+        help="validate a scenario; show the schedule and the delay of every connection",
+        description="Validate without running (the FMUs are initialized, not "
+        "stepped: what a run refuses, check refuses): instances, "
+        "steps, order and the delay each connection gets "
+        "(epsilon_t).",
+    )
     _add_system_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--stream", action="store_true",
-                   help="check the run as `cosim run --stream` makes it (its rows need not "
-                        "fit in memory)")
+    p.add_argument(
+        "--stream",
+        action="store_true",
+        help="check the run as `cosim run --stream` makes it (its rows need not fit in memory)",
+    )
     p.set_defaults(handler=cmd_check)
 
     p = sub.add_parser("inspect", help="list an FMU's variables and capabilities")
@@ -161,16 +249,26 @@ def prepare(args, build: bool = True) -> Any:
 
     path = Path(args.system) if args.system else DEFAULT_SCENARIO
     if not args.system and not path.exists():
-        raise ScenarioError(f"no SYSTEM given and the default scenario {path} does not "
-                            f"exist")
+        raise ScenarioError(f"no SYSTEM given and the default scenario {path} does not exist")
     s = prepare_scenario(
-        path, input_file=args.input, options=args.option, controller=args.controller,
-        payload=args.payload, eps=args.eps, preview=getattr(args, "preview", None),
-        begin_time=args.begin_time, duration=args.duration, algorithm=args.master,
+        path,
+        input_file=args.input,
+        options=args.option,
+        controller=args.controller,
+        payload=args.payload,
+        eps=args.eps,
+        preview=getattr(args, "preview", None),
+        begin_time=args.begin_time,
+        duration=args.duration,
+        algorithm=args.master,
         record_interval=getattr(args, "record_interval", None),
-        coupling=getattr(args, "coupling", None), step_control=getattr(args, "step_control", None),
-        sets=args.set, fmi_version=getattr(args, "fmi_version", 2),
-        allow_hooks=bool(getattr(args, "allow_hooks", False)), build=False)
+        coupling=getattr(args, "coupling", None),
+        step_control=getattr(args, "step_control", None),
+        sets=args.set,
+        fmi_version=getattr(args, "fmi_version", 2),
+        allow_hooks=bool(getattr(args, "allow_hooks", False)),
+        build=False,
+    )
     return finish_prepare(args, s) if build else s
 
 
@@ -238,8 +336,13 @@ def _checked_run(args, s, out: Path, plots, plotter) -> int:
     from ..scenario import load_hook
     from ..scenario.prepare import check_before_writing
 
-    check_before_writing(s, out, args.real_time, plots=False,  # bad input: nothing written
-                         streamed=args.stream or args.format != "csv" or args.csv_per_instance)
+    check_before_writing(
+        s,
+        out,
+        args.real_time,
+        plots=False,  # bad input: nothing written
+        streamed=args.stream or args.format != "csv" or args.csv_per_instance,
+    )
     hooks = [(h, load_hook(h, s.base_dir)) for h in s.postprocess]
     created = _missing_dirs(out)
     try:
@@ -298,8 +401,13 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         from tqdm import tqdm
 
         total = s.stop_time - s.start_time
-        bar = tqdm(total=total, unit="s", file=sys.stderr, leave=False,
-                   bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
+        bar = tqdm(
+            total=total,
+            unit="s",
+            file=sys.stderr,
+            leave=False,
+            bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}<{remaining}]",
+        )
 
         def progress(t, t0, t1):
             bar.n = min(t - t0, total)
@@ -309,8 +417,9 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 
     streaming = args.stream or args.format != "csv" or args.csv_per_instance
     earlier = _earlier_files(out)  # read before this run replaces its metrics.json
-    sinks = stream.make_sinks(out, s.record, args.format, args.csv_per_instance) \
-        if streaming else None
+    sinks = (
+        stream.make_sinks(out, s.record, args.format, args.csv_per_instance) if streaming else None
+    )
     try:
         result = execution.run(s, progress=progress, sinks=sinks, real_time=args.real_time)
     finally:
@@ -347,14 +456,18 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
 
     if result.status == signals.INTERRUPTED:
         signum = sig.signum
-        _err(f"{result.message}; {_row_count(result)} rows kept in {out} (metrics.json: status "
-             f"interrupted)")
+        _err(
+            f"{result.message}; {_row_count(result)} rows kept in {out} (metrics.json: status "
+            f"interrupted)"
+        )
         return signals.exit_status(signum)
     if result.ok and not hook_errors:
         if not args.quiet:
-            print(f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
-                  f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
-                  f"in {out}" + (f" ({result.message})" if result.message else ""))
+            print(
+                f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
+                f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
+                f"in {out}" + (f" ({result.message})" if result.message else "")
+            )
         return EXIT_OK
     if not result.ok:
         where = f" in {result.failed_instance}" if result.failed_instance else ""
@@ -386,8 +499,7 @@ def _row_count(result) -> int:
 
 
 #: what every run writes into its directory, besides its figures (and its streamed files)
-_RUN_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log",
-              "metrics.json")
+_RUN_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log", "metrics.json")
 
 
 def _write_metrics(out: Path, result, metrics: dict) -> int | None:
@@ -417,8 +529,12 @@ def _earlier_files(out: Path) -> set[str]:
 
 def _files_written(args, s, streaming: bool, metrics: dict) -> list[str]:
     """The files this run wrote in its directory (metrics.json's ``files``)."""
-    names = {"units.json", "fmu_messages.log", "metrics.json",
-             "results.parquet" if streaming and args.format == "parquet" else "results.csv"}
+    names = {
+        "units.json",
+        "fmu_messages.log",
+        "metrics.json",
+        "results.parquet" if streaming and args.format == "parquet" else "results.csv",
+    }
     if args.csv_per_instance:
         names |= {f"{n.partition('.')[0]}.csv" for n in s.record}
     names |= {f for f in metrics.get("figures") or [] if isinstance(f, str)}
@@ -488,14 +604,18 @@ def _too_large(result) -> str | None:
     need = 8.0 * _row_count(result) * (len(result.names) + 1)
     if need <= _memory_bound():
         return None
-    return (f"it takes the whole run in memory ({_size(need)}; allowed "
-            f"{_size(_memory_bound())}) and does not read it in chunks (hook.reads_chunks)")
+    return (
+        f"it takes the whole run in memory ({_size(need)}; allowed "
+        f"{_size(_memory_bound())}) and does not read it in chunks (hook.reads_chunks)"
+    )
 
 
 def _refused_hook(reason: str):
     """A hook that fails with ``reason`` (a post-processing error: the results stay)."""
+
     def refused(result, output_dir, **_):
         raise MemoryError(reason)
+
     return refused
 
 
@@ -516,8 +636,9 @@ def _write_failed(error, result, metrics: dict, out: Path) -> int:
     from ..observer import results
 
     _err(str(error))
-    metrics = dict(metrics, run_status=result.status, results_incomplete=True,
-                   write_error=str(error))
+    metrics = dict(
+        metrics, run_status=result.status, results_incomplete=True, write_error=str(error)
+    )
     if result.status == "ok":
         metrics["status"] = "error"
         metrics["message"] = f"results incomplete: {error}"
@@ -540,8 +661,11 @@ def _streamed_dir(out: Path, args):
 
     for old, new, cut in stream.keep_partials(out):
         trimmed = f", an incomplete last line of {cut} bytes removed" if cut else ""
-        print(f"cosim: {old} holds the partial rows of an earlier run ({new.stat().st_size} "
-              f"bytes{trimmed}); kept as {new}", file=sys.stderr)
+        print(
+            f"cosim: {old} holds the partial rows of an earlier run ({new.stat().st_size} "
+            f"bytes{trimmed}); kept as {new}",
+            file=sys.stderr,
+        )
     _release_reserve(out)  # a killed run's: zeros, its own
     if args.stream or args.format != "csv" or args.csv_per_instance:
         try:
@@ -574,18 +698,27 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     from ..observer import results, stream
 
     error = result.write_error
-    partial = stream.partial_path(out / ("results.parquet" if args.format == "parquet"
-                                         else "results.csv"))
+    partial = stream.partial_path(
+        out / ("results.parquet" if args.format == "parquet" else "results.csv")
+    )
     rows = stream.salvage(partial)
     stream.release_reserve(out)  # the room for what follows, if the disk is full
-    metrics = dict(result.metrics(), run_status=result.status, results_incomplete=True,
-                   write_error=str(error), results_file=partial.name, rows_written=rows)
+    metrics = dict(
+        result.metrics(),
+        run_status=result.status,
+        results_incomplete=True,
+        write_error=str(error),
+        results_file=partial.name,
+        rows_written=rows,
+    )
     if result.status != "error":
         metrics["status"] = "error"
         metrics["message"] = f"results incomplete: {error}"
     files = ["metrics.json", partial.name]
-    for name, write in (("units.json", lambda p: stream.write_units(p, s, s.record)),
-                        (results.LOG_TXT, lambda p: results.write_log(p, result))):
+    for name, write in (
+        ("units.json", lambda p: stream.write_units(p, s, s.record)),
+        (results.LOG_TXT, lambda p: results.write_log(p, result)),
+    ):
         try:
             write(out / name)
             files.append(name)
@@ -603,9 +736,12 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     except OSError as e:
         said = f"metrics.json could not be written either: {e.strerror or e}"
     _remove_stale(out, earlier, metrics["files"])
-    kept = f"{rows} rows kept in {partial}" if rows is not None else \
-        f"{partial} kept, not readable (no Parquet footer: its writer stopped before it " \
+    kept = (
+        f"{rows} rows kept in {partial}"
+        if rows is not None
+        else f"{partial} kept, not readable (no Parquet footer: its writer stopped before it "
         f"could write one)"
+    )
     return f"{error}; the run stopped at t = {result.stop_time:g} s; {kept} ({said})"
 
 
@@ -627,26 +763,44 @@ def cmd_check(args) -> int:
 
     loops = loop_summary(s)
     if args.json:
-        print(json.dumps({
-            "source": s.source, "algorithm": s.algorithm, "start_time": s.start_time,
-            "stop_time": s.stop_time, "base_step": s.base_step,
-            "instances": schedule_summary(s), "record": s.record,
-            "delays": [d.as_dict() for d in delays],
-            "coupling": s.coupling.as_dict(), "algebraic_loops": loops}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "source": s.source,
+                    "algorithm": s.algorithm,
+                    "start_time": s.start_time,
+                    "stop_time": s.stop_time,
+                    "base_step": s.base_step,
+                    "instances": schedule_summary(s),
+                    "record": s.record,
+                    "delays": [d.as_dict() for d in delays],
+                    "coupling": s.coupling.as_dict(),
+                    "algebraic_loops": loops,
+                },
+                indent=2,
+            )
+        )
         return EXIT_OK
     print(f"{s.source}: valid")
-    print(f"  {s.algorithm}, t = {s.start_time:g} .. {s.stop_time:g} s, base step "
-          f"{s.base_step:g} s ({s.n_steps} steps), record every "
-          f"{s.record_multiple * s.base_step:g} s")
+    print(
+        f"  {s.algorithm}, t = {s.start_time:g} .. {s.stop_time:g} s, base step "
+        f"{s.base_step:g} s ({s.n_steps} steps), record every "
+        f"{s.record_multiple * s.base_step:g} s"
+    )
     print("  instances (in order):")
     for e in schedule_summary(s):
-        print(f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
-              f"(x{e['base_steps']})  {s.fmus[e['instance']].path}")
+        print(
+            f"    {e['order'] + 1}. {e['instance']:<16} step {e['step']:g} s "
+            f"(x{e['base_steps']})  {s.fmus[e['instance']].path}"
+        )
     print("  connections and their delays:")
     solved = {v for lp in loops for v in lp["variables"]} if s.coupling.iterate else set()
     for d in delays:
-        note = "; with iterate: 0 s (the loop is solved at each communication point)" \
-            if d.connection.target_name in solved else ""
+        note = (
+            "; with iterate: 0 s (the loop is solved at each communication point)"
+            if d.connection.target_name in solved
+            else ""
+        )
         print(f"    {d}{note}")
     print(f"  algebraic loops ({len(loops)}):" if loops else "  algebraic loops: none")
     for k, lp in enumerate(loops):
@@ -660,7 +814,9 @@ def cmd_check(args) -> int:
             else:
                 what = "sets " + ", ".join(
                     [f"simulation.{f}" for f in o.simulation]
-                    + ([f"the step of {', '.join(o.step)}"] if o.step else []) + o.set)
+                    + ([f"the step of {', '.join(o.step)}"] if o.step else [])
+                    + o.set
+                )
             print(f"    --{o.name}: {what}" + (f"  ({o.help})" if o.help else ""))
     print(f"  recording {len(s.record)} variables")
     return EXIT_OK
@@ -689,8 +845,9 @@ def run_plugin(command: str, argv: list[str]) -> int:
         module = importlib.import_module(mod_name)
     except ModuleNotFoundError as e:
         if e.name and mod_name.startswith(e.name):
-            raise _Fail(EXIT_BAD_INPUT, f"'cosim {command}' is not available yet "
-                                        f"({mod_name} not found)") from None
+            raise _Fail(
+                EXIT_BAD_INPUT, f"'cosim {command}' is not available yet ({mod_name} not found)"
+            ) from None
         raise
     func = getattr(module, func_name, None)
     if func is None:

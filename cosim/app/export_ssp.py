@@ -20,13 +20,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     from .cli import _add_system_options
 
     _add_system_options(parser)
-    parser.add_argument("--output", "-O", required=True, metavar="FILE.ssp",
-                        help="the SSP archive to write")
-    parser.add_argument("--parameters", choices=("ssv", "inline"), default="ssv",
-                        help="parameter values as resources/<instance>.ssv files (default) or "
-                             "inline in the SSD")
-    parser.add_argument("--name", metavar="NAME",
-                        help="system name in the SSD (default: the scenario file's stem)")
+    parser.add_argument(
+        "--output", "-O", required=True, metavar="FILE.ssp", help="the SSP archive to write"
+    )
+    parser.add_argument(
+        "--parameters",
+        choices=("ssv", "inline"),
+        default="ssv",
+        help="parameter values as resources/<instance>.ssv files (default) or inline in the SSD",
+    )
+    parser.add_argument(
+        "--name", metavar="NAME", help="system name in the SSD (default: the scenario file's stem)"
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help="no summary")
     return parser
 
@@ -35,8 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim export-ssp",
         description="Write a scenario (TOML, with the presets and edits of 'cosim run') as an "
-                    "SSP 1.0 archive: the FMUs in resources/, the connections, the parameter "
-                    "values and the default experiment. Exit status: 0 written, 2 bad input.")
+        "SSP 1.0 archive: the FMUs in resources/, the connections, the parameter "
+        "values and the default experiment. Exit status: 0 written, 2 bad input.",
+    )
     return add_arguments(parser)
 
 
@@ -52,14 +58,18 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
         args = build_parser().parse_args(list(sys.argv[1:] if args is None else args))
     try:
         if args.name is not None and not args.name.strip():
-            raise ExportError(f"--name {args.name!r}: empty; allowed: a system name (default: "
-                              f"the scenario file's stem)")
+            raise ExportError(
+                f"--name {args.name!r}: empty; allowed: a system name (default: "
+                f"the scenario file's stem)"
+            )
         if args.name is not None:
             check_path_name(args.name, "--name")  # a system name, also a file name to others
         out = Path(args.output)
         if out.is_dir() or not str(args.output).strip():
-            raise ExportError(f"--output {args.output!r}: a directory; allowed: the path of "
-                              f"the .ssp file to write")
+            raise ExportError(
+                f"--output {args.output!r}: a directory; allowed: the path of "
+                f"the .ssp file to write"
+            )
         check_output_file(out, "--output")  # a FIFO, a device, a link: left as they are
         check_output_dir(out.parent, "--output")
         s = prepare(args)
@@ -76,11 +86,16 @@ def main(args: Sequence[str] | argparse.Namespace | None = None) -> int:
         print(f"cosim export-ssp: note: replaced the existing {path}", file=sys.stderr)
     if not args.quiet:
         n_conn = len(s.connections)
-        print(f"wrote {path}: {len(s.fmus)} components, {n_conn} connections, "
-              f"t = {s.start_time:g} .. {s.stop_time:g} s, base step {s.base_step:g} s, "
-              f"{s.algorithm}")
+        print(
+            f"wrote {path}: {len(s.fmus)} components, {n_conn} connections, "
+            f"t = {s.start_time:g} .. {s.stop_time:g} s, base step {s.base_step:g} s, "
+            f"{s.algorithm}"
+        )
     if s.algorithm != "jacobi":
-        print(f"cosim export-ssp: note: the system is {s.algorithm}; libcosim and fmpy run an "
-              f"SSP with a Jacobi fixed-step algorithm: for their results to equal those of "
-              f"'cosim run', export with --master jacobi", file=sys.stderr)
+        print(
+            f"cosim export-ssp: note: the system is {s.algorithm}; libcosim and fmpy run an "
+            f"SSP with a Jacobi fixed-step algorithm: for their results to equal those of "
+            f"'cosim run', export with --master jacobi",
+            file=sys.stderr,
+        )
     return EXIT_OK

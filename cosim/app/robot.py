@@ -16,8 +16,15 @@ from typing import Any
 from .. import config
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Fail
 
-__all__ = ["REPO", "DEFAULT_SCENARIO", "DEFAULT_BUILD_DIR", "DESCRIPTION", "COMMANDS",
-           "add_commands", "cmd_build"]
+__all__ = [
+    "REPO",
+    "DEFAULT_SCENARIO",
+    "DEFAULT_BUILD_DIR",
+    "DESCRIPTION",
+    "COMMANDS",
+    "add_commands",
+    "cmd_build",
+]
 
 REPO = Path(__file__).resolve().parents[2]
 """the repository this package is in"""
@@ -31,8 +38,10 @@ DESCRIPTION = "Co-simulate the Biglide parallel robot (and any FMI 2.0 co-simula
 COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help), as cosim.app.cli.PLUGIN_COMMANDS
     "table1": ("cosim.app.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
-    "design": ("biglide.pdc_design:design_main", "compute the controller gains (design pdc "
-                                                 "[--omega W] [--output FILE])"),
+    "design": (
+        "biglide.pdc_design:design_main",
+        "compute the controller gains (design pdc [--omega W] [--output FILE])",
+    ),
 }
 """the robot's plug-in commands"""
 
@@ -40,15 +49,27 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def add_commands(sub) -> None:
     """Add the robot's own parsed commands (``cosim build``) to the subparsers ``sub``."""
     p = sub.add_parser("build", help="build the project's FMUs")
-    p.add_argument("--output-dir", default=None, metavar="DIR",
-                   help="default: build/fmus (build/fmus3 for --fmi-version 3) in the repository")
+    p.add_argument(
+        "--output-dir",
+        default=None,
+        metavar="DIR",
+        help="default: build/fmus (build/fmus3 for --fmi-version 3) in the repository",
+    )
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
-                   help="FMI 2.0 (default) or FMI 3.0 co-simulation FMUs (default directory "
-                        "build/fmus3)")
-    p.add_argument("--binary", choices=("auto", "native"), default=None,
-                   help="the FMUs' binary: the project's native one (auto is the same name for it; "
-                        "default $BIGLIDE_FMU_BINARY, else native)")
+    p.add_argument(
+        "--fmi-version",
+        type=int,
+        choices=(2, 3),
+        default=2,
+        help="FMI 2.0 (default) or FMI 3.0 co-simulation FMUs (default directory build/fmus3)",
+    )
+    p.add_argument(
+        "--binary",
+        choices=("auto", "native"),
+        default=None,
+        help="the FMUs' binary: the project's native one (auto is the same name for it; "
+        "default $BIGLIDE_FMU_BINARY, else native)",
+    )
     p.set_defaults(handler=cmd_build)
 
 
@@ -57,15 +78,19 @@ def cmd_build(args) -> int:
     try:
         from fmus import build_all
     except ImportError as e:
-        raise Fail(EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: "
-                                   f"{e}") from None
+        raise Fail(
+            EXIT_BAD_INPUT, f"the FMU builder (fmus.build_all) is not available: {e}"
+        ) from None
     kwargs: dict[str, Any] = {"force": True} if args.force else {}
     if args.binary:
         kwargs["binary"] = args.binary
     if args.fmi_version == 3:
         kwargs["fmi_version"] = 3
-    out = Path(args.output_dir) if args.output_dir else (
-        DEFAULT_BUILD_DIR.parent / "fmus3" if args.fmi_version == 3 else DEFAULT_BUILD_DIR)
+    out = (
+        Path(args.output_dir)
+        if args.output_dir
+        else (DEFAULT_BUILD_DIR.parent / "fmus3" if args.fmi_version == 3 else DEFAULT_BUILD_DIR)
+    )
     from fmus import BINARIES, BINARY_ENV
 
     from ..scenario import ScenarioError
@@ -73,8 +98,9 @@ def cmd_build(args) -> int:
 
     binary = kwargs.get("binary") or config.value(BINARY_ENV) or "auto"
     if binary not in BINARIES:
-        raise Fail(EXIT_BAD_INPUT, f"{BINARY_ENV}={binary!r}: allowed are "
-                                   f"{', '.join(map(repr, BINARIES))}")
+        raise Fail(
+            EXIT_BAD_INPUT, f"{BINARY_ENV}={binary!r}: allowed are {', '.join(map(repr, BINARIES))}"
+        )
     try:
         check_output_dir(out)
     except ScenarioError as e:

@@ -91,26 +91,56 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="cosim table1",
         description="Reproduce Table 1 of Allouche et al. 2017: the paper's scenario with the "
-                    "TS-PDC and the CTC for payloads 0, 0.816 and 1.632 kg (six runs).")
-    p.add_argument("--output-dir", default="out/table1", metavar="DIR",
-                   help="where to write table1.json, table1.md, the figures and one "
-                        "directory per run (default: out/table1)")
-    p.add_argument("--eps", type=float, metavar="SECONDS",
-                   help="epsilon_t: the communication step of every FMU (default: the "
-                        "scenario's, 1e-4 s)")
+        "TS-PDC and the CTC for payloads 0, 0.816 and 1.632 kg (six runs).",
+    )
+    p.add_argument(
+        "--output-dir",
+        default="out/table1",
+        metavar="DIR",
+        help="where to write table1.json, table1.md, the figures and one "
+        "directory per run (default: out/table1)",
+    )
+    p.add_argument(
+        "--eps",
+        type=float,
+        metavar="SECONDS",
+        help="epsilon_t: the communication step of every FMU (default: the scenario's, 1e-4 s)",
+    )
     p.add_argument("--no-plots", action="store_true", help="no figures (faster)")
-    p.add_argument("--scenario", default=str(DEFAULT_SCENARIO), metavar="FILE",
-                   help="the scenario (default: scenarios/paper.toml; needs the options "
-                        "controller, payload and eps)")
-    p.add_argument("-d", "--duration", type=float, metavar="SECONDS",
-                   help="shorter runs (default: the paper's T = 0.5 s; for smoke tests)")
-    p.add_argument("--set", action="append", default=[], metavar="INSTANCE.VAR=VALUE",
-                   help="passed to every run (repeatable); refused for what the table sets "
-                        "per row (plant.delta_m: use --payloads)")
-    p.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
-                   help="subset of pdc,ctc, each once (default: both)")
-    p.add_argument("--payloads", default=",".join(f"{m:g}" for m in PAYLOADS), metavar="LIST",
-                   help="the payloads in kg, each once (default: 0,0.816,1.632)")
+    p.add_argument(
+        "--scenario",
+        default=str(DEFAULT_SCENARIO),
+        metavar="FILE",
+        help="the scenario (default: scenarios/paper.toml; needs the options "
+        "controller, payload and eps)",
+    )
+    p.add_argument(
+        "-d",
+        "--duration",
+        type=float,
+        metavar="SECONDS",
+        help="shorter runs (default: the paper's T = 0.5 s; for smoke tests)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="INSTANCE.VAR=VALUE",
+        help="passed to every run (repeatable); refused for what the table sets "
+        "per row (plant.delta_m: use --payloads)",
+    )
+    p.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLERS),
+        metavar="LIST",
+        help="subset of pdc,ctc, each once (default: both)",
+    )
+    p.add_argument(
+        "--payloads",
+        default=",".join(f"{m:g}" for m in PAYLOADS),
+        metavar="LIST",
+        help="the payloads in kg, each once (default: 0,0.816,1.632)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -118,8 +148,17 @@ def _parser() -> argparse.ArgumentParser:
 def _run_argv(scenario: str, controller: str, delta_m: float, out: Path, args) -> list[str]:
     """The ``cosim run`` command line of one row (checked by :func:`_plan`, run by
     :func:`_run_one`)."""
-    argv = ["run", scenario, "--controller", controller, "--payload", repr(float(delta_m)),
-            "--output-dir", str(out), "-q"]
+    argv = [
+        "run",
+        scenario,
+        "--controller",
+        controller,
+        "--payload",
+        repr(float(delta_m)),
+        "--output-dir",
+        str(out),
+        "-q",
+    ]
     if args.eps is not None:
         argv += ["--eps", repr(float(args.eps))]
     if args.duration is not None:
@@ -142,18 +181,42 @@ def _run_one(argv: list[str]) -> tuple[int, str]:
 
 
 def _row(controller: str, delta_m: float, out: Path, code: int, stderr: str, wall: float) -> dict:
-    row = {"controller": controller, "delta_m": float(delta_m), "run": out.name,
-           "output_dir": str(out), "exit_status": code, "wall_time_total_s": wall}
+    row = {
+        "controller": controller,
+        "delta_m": float(delta_m),
+        "run": out.name,
+        "output_dir": str(out),
+        "exit_status": code,
+        "wall_time_total_s": wall,
+    }
     mpath = out / "metrics.json"
     if not mpath.exists():
-        row.update({"status": "error", "IAE": None, "ISV": None,
-                    "message": stderr.strip().splitlines()[-1] if stderr.strip() else
-                    f"cosim run exited with {code} and wrote no metrics"})
+        row.update(
+            {
+                "status": "error",
+                "IAE": None,
+                "ISV": None,
+                "message": stderr.strip().splitlines()[-1]
+                if stderr.strip()
+                else f"cosim run exited with {code} and wrote no metrics",
+            }
+        )
         return row
     m = json.loads(mpath.read_text())
-    for k in ("status", "IAE", "ISV", "IAE_tracking", "max_radial_error", "max_tracking_error",
-              "stop_time", "wall_time_s", "steps", "message", "failed_instance",
-              "postprocess_errors"):
+    for k in (
+        "status",
+        "IAE",
+        "ISV",
+        "IAE_tracking",
+        "max_radial_error",
+        "max_tracking_error",
+        "stop_time",
+        "wall_time_s",
+        "steps",
+        "message",
+        "failed_instance",
+        "postprocess_errors",
+    ):
         if k in m:
             row[k] = m[k]
     row.setdefault("IAE", None)
@@ -200,7 +263,8 @@ def write_markdown(path: Path, rows: list[dict], meta: dict) -> None:
         lines.append(
             f"| {label} | {r['delta_m']:g} | {_fmt(r.get('ISV'))} | {_fmt(p_isv)} | "
             f"{_fmt(ours)} | {_fmt(p_iae)} | {_fmt(ratio, digits=3)} | "
-            f"{_fmt(r.get('max_radial_error'), 1e3, 3)} | {status} | {r.get('verdict', '')} |")
+            f"{_fmt(r.get('max_radial_error'), 1e3, 3)} | {status} | {r.get('verdict', '')} |"
+        )
     lines += [
         "",
         f"Verdict: `tracks` max radial error <= {TRACKS_FRACTION:g} R, `degraded` <= "
@@ -218,6 +282,7 @@ def write_markdown(path: Path, rows: list[dict], meta: dict) -> None:
 def comparison_figure(path: Path, rows: list[dict]) -> None:
     """Trajectories (top) and radial errors (bottom) per payload, PDC and CTC overlaid."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
@@ -244,14 +309,24 @@ def comparison_figure(path: Path, rows: list[dict]) -> None:
                 continue
             if not drawn_ref:
                 th = np.linspace(0, 2 * np.pi, 400)
-                ax_t.plot(1e3 * (xc + R * np.cos(th)), 1e3 * (yc + R * np.sin(th)), "k--", lw=1,
-                          label="reference")
+                ax_t.plot(
+                    1e3 * (xc + R * np.cos(th)),
+                    1e3 * (yc + R * np.sin(th)),
+                    "k--",
+                    lw=1,
+                    label="reference",
+                )
                 drawn_ref = True
             x, y, t = d["plant.x"], d["plant.y"], d["time"]
             tag = labels[r["controller"]] + ("" if r.get("status") == "ok" else f" ({r['status']})")
             ax_t.plot(1e3 * x, 1e3 * y, color=colours[r["controller"]], lw=1.1, label=tag)
-            ax_e.plot(t, 1e3 * (np.hypot(x - xc, y - yc) - R), color=colours[r["controller"]],
-                      lw=1.0, label=tag)
+            ax_e.plot(
+                t,
+                1e3 * (np.hypot(x - xc, y - yc) - R),
+                color=colours[r["controller"]],
+                lw=1.0,
+                label=tag,
+            )
         ax_t.set_title(f"delta_m = {m:g} kg")
         ax_t.set_xlabel("x [mm]")
         ax_t.set_ylabel("y [mm]")
@@ -278,8 +353,10 @@ def _floats(text: str, what: str) -> list[float]:
         raise _Refused(f"--{what} {text!r}: expected numbers separated by commas") from None
     bad = [v for v in values if not math.isfinite(v)]
     if bad:
-        raise _Refused(f"--{what} {text!r}: {bad[0]!r} is not a finite number; allowed: "
-                       f"finite numbers separated by commas")
+        raise _Refused(
+            f"--{what} {text!r}: {bad[0]!r} is not a finite number; allowed: "
+            f"finite numbers separated by commas"
+        )
     return values
 
 
@@ -290,8 +367,10 @@ def _distinct(items: list, what: str, text: str, name) -> None:
         key = name(item)
         if key in seen:
             detail = f" (as {seen[key]!r} and {item!r})" if seen[key] != item else ""
-            raise _Refused(f"--{what} {text!r}: {key} given twice{detail}: the two rows would "
-                           f"share one run directory; allowed: each value once")
+            raise _Refused(
+                f"--{what} {text!r}: {key} given twice{detail}: the two rows would "
+                f"share one run directory; allowed: each value once"
+            )
         seen[key] = item
 
 
@@ -318,24 +397,40 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     total = time.perf_counter() - t_all
     radius = next(((r.get("circle") or {}).get("radius") for r in rows if r.get("circle")), 0.007)
-    command = "cosim table1" + ("" if argv is None and len(sys.argv) <= 1 else
-                                " " + " ".join(sys.argv[1:] if argv is None else argv))
-    meta = {"command": command.strip(), "date": time.strftime("%Y-%m-%d %H:%M"),
-            "scenario": str(Path(args.scenario).resolve().relative_to(REPO))
-            if Path(args.scenario).resolve().is_relative_to(REPO) else args.scenario,
-            "eps": eps, "stop_time": stop_time, "total_wall_s": total, "radius": radius}
+    command = "cosim table1" + (
+        ""
+        if argv is None and len(sys.argv) <= 1
+        else " " + " ".join(sys.argv[1:] if argv is None else argv)
+    )
+    meta = {
+        "command": command.strip(),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "scenario": str(Path(args.scenario).resolve().relative_to(REPO))
+        if Path(args.scenario).resolve().is_relative_to(REPO)
+        else args.scenario,
+        "eps": eps,
+        "stop_time": stop_time,
+        "total_wall_s": total,
+        "radius": radius,
+    }
     if interrupted:
         meta["interrupted"] = signals.signal_name(interrupted)
         code = _write(out, rows, meta, args)
-        print(f"cosim table1: error: interrupted by {signals.signal_name(interrupted)} after "
-              f"{len(rows)} run(s) (a run stopped early has status interrupted); table1.json "
-              f"says so; run the command again for the whole table", file=sys.stderr)
+        print(
+            f"cosim table1: error: interrupted by {signals.signal_name(interrupted)} after "
+            f"{len(rows)} run(s) (a run stopped early has status interrupted); table1.json "
+            f"says so; run the command again for the whole table",
+            file=sys.stderr,
+        )
         return signals.exit_status(interrupted)
     code = _write(out, rows, meta, args)
     if code == EXIT_OK and not args.quiet:
         print((out / "table1.md").read_text())
-        print(f"table1: written to {out} (table1.json, table1.md"
-              + ("" if args.no_plots else ", table1_comparison.png") + f") in {total:.1f} s")
+        print(
+            f"table1: written to {out} (table1.json, table1.md"
+            + ("" if args.no_plots else ", table1_comparison.png")
+            + f") in {total:.1f} s"
+        )
     return code
 
 
@@ -348,8 +443,10 @@ def _selection(args) -> tuple[list[str], list[float]]:
     _distinct(controllers, "controllers", args.controllers, str)
     payloads = _floats(args.payloads, "payloads")
     if not payloads:
-        raise _Refused(f"--payloads {args.payloads!r}: no payload given; allowed: payloads in "
-                       f"kg separated by commas, e.g. --payloads 0,0.816,1.632")
+        raise _Refused(
+            f"--payloads {args.payloads!r}: no payload given; allowed: payloads in "
+            f"kg separated by commas, e.g. --payloads 0,0.816,1.632"
+        )
     _distinct(payloads, "payloads", args.payloads, lambda m: f"{m:g} kg")
     if args.eps is not None and not (args.eps > 0 and math.isfinite(args.eps)):
         raise _Refused(f"--eps {args.eps!r}: must be a positive number of seconds")
@@ -357,8 +454,11 @@ def _selection(args) -> tuple[list[str], list[float]]:
 
 
 #: The scenario options table1 sets itself, and the option of table1 that gives each.
-PER_ROW_OPTIONS = {"controller": "--controllers pdc,ctc", "payload": "--payloads 0,0.816,1.632",
-                   "eps": "--eps 1e-4"}
+PER_ROW_OPTIONS = {
+    "controller": "--controllers pdc,ctc",
+    "payload": "--payloads 0,0.816,1.632",
+    "eps": "--eps 1e-4",
+}
 
 
 def _per_row_variables(s) -> dict[str, str]:
@@ -371,7 +471,7 @@ def _per_row_variables(s) -> dict[str, str]:
         found.update({v: name for v in opt.set})
         for edits in opt.variants.values():  # a variant that is a table of edits
             fmus = edits.get("fmus", {}) if isinstance(edits, dict) else {}
-            for inst, spec in (fmus.items() if isinstance(fmus, dict) else ()):
+            for inst, spec in fmus.items() if isinstance(fmus, dict) else ():
                 for table in ("parameters", "inputs"):
                     values = spec.get(table, {}) if isinstance(spec, dict) else {}
                     found.update({f"{inst}.{v}": name for v in values})
@@ -389,7 +489,8 @@ def _check_sets(args, s) -> None:
             raise _Refused(
                 f"--set {a!r}: {name} is set by the table for each row ([options.{opt}] of "
                 f"{s.source}, from {flag}); a --set would override every row's value; "
-                f"allowed: {flag} (e.g. {PER_ROW_OPTIONS[opt]}), and --set of other variables")
+                f"allowed: {flag} (e.g. {PER_ROW_OPTIONS[opt]}), and --set of other variables"
+            )
 
 
 def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tuple:
@@ -429,8 +530,9 @@ def _plan(args, controllers: list[str], payloads: list[float], out: Path) -> tup
                 s = cli.finish_prepare(run_args, s)
                 check_before_writing(s, run_dir, plots=not args.no_plots)
             except sc.ScenarioError as e:
-                raise _Refused(f"the run {run_dir.name} ({controller}, delta_m = {m:g} kg): "
-                               f"{e}") from None
+                raise _Refused(
+                    f"the run {run_dir.name} ({controller}, delta_m = {m:g} kg): {e}"
+                ) from None
             runs.append((controller, m, run_dir, argv, s))
     s = runs[0][4]
     return [r[:4] for r in runs], s.base_step, s.stop_time
@@ -444,8 +546,9 @@ def _run_all(args, runs: list[tuple], sig=None) -> list[dict]:
         if sig is not None and sig.signum:
             return rows
         if not args.quiet:
-            print(f"table1: {controller} delta_m = {m:g} kg -> {run_dir}", file=sys.stderr,
-                  flush=True)
+            print(
+                f"table1: {controller} delta_m = {m:g} kg -> {run_dir}", file=sys.stderr, flush=True
+            )
         t0 = time.perf_counter()
         code, err = _run_one(argv)
         row = _row(controller, m, run_dir, code, err, time.perf_counter() - t0)
@@ -455,10 +558,13 @@ def _run_all(args, runs: list[tuple], sig=None) -> list[dict]:
         row["verdict"] = verdict(row, radius)
         rows.append(row)
         if not args.quiet:
-            print(f"  {row['status']}: IAE = {_fmt(row.get('IAE'))} m*s, ISV = "
-                  f"{_fmt(row.get('ISV'))} N^2*s, max radial error = "
-                  f"{_fmt(row.get('max_radial_error'), 1e3, 3)} mm, {row['verdict']}",
-                  file=sys.stderr, flush=True)
+            print(
+                f"  {row['status']}: IAE = {_fmt(row.get('IAE'))} m*s, ISV = "
+                f"{_fmt(row.get('ISV'))} N^2*s, max radial error = "
+                f"{_fmt(row.get('max_radial_error'), 1e3, 3)} mm, {row['verdict']}",
+                file=sys.stderr,
+                flush=True,
+            )
     return rows
 
 
@@ -469,13 +575,25 @@ def _write(out: Path, rows: list[dict], meta: dict, args) -> int:
     data = {
         "rows": rows,
         "paper": PAPER,
-        "units": {"IAE": "m*s", "IAE_tracking": "m*s", "ISV": "N^2*s", "max_radial_error": "m",
-                  "max_tracking_error": "m", "delta_m": "kg", "eps": "s"},
-        "paper_units_guess": {"IAE": PAPER_IAE_UNIT_GUESS[0], "ISV": PAPER_ISV_UNIT_GUESS[0],
-                              "IAE_scale_to_SI": PAPER_IAE_UNIT_GUESS[1]},
-        "verdict_thresholds": {"tracks": f"max_radial_error <= {TRACKS_FRACTION} * radius",
-                               "degraded": f"max_radial_error <= {LOSES_FRACTION} * radius",
-                               "loses the path": "above"},
+        "units": {
+            "IAE": "m*s",
+            "IAE_tracking": "m*s",
+            "ISV": "N^2*s",
+            "max_radial_error": "m",
+            "max_tracking_error": "m",
+            "delta_m": "kg",
+            "eps": "s",
+        },
+        "paper_units_guess": {
+            "IAE": PAPER_IAE_UNIT_GUESS[0],
+            "ISV": PAPER_ISV_UNIT_GUESS[0],
+            "IAE_scale_to_SI": PAPER_IAE_UNIT_GUESS[1],
+        },
+        "verdict_thresholds": {
+            "tracks": f"max_radial_error <= {TRACKS_FRACTION} * radius",
+            "degraded": f"max_radial_error <= {LOSES_FRACTION} * radius",
+            "loses the path": "above",
+        },
         **meta,
     }
     try:
@@ -488,8 +606,9 @@ def _write(out: Path, rows: list[dict], meta: dict, args) -> int:
         try:
             comparison_figure(out / "table1_comparison.png", rows)
         except Exception as e:  # noqa: BLE001 - the table is written; report the figure
-            print(f"cosim table1: error: comparison figure: {type(e).__name__}: {e}",
-                  file=sys.stderr)
+            print(
+                f"cosim table1: error: comparison figure: {type(e).__name__}: {e}", file=sys.stderr
+            )
             return EXIT_FAILED
     return EXIT_OK
 

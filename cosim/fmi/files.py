@@ -13,8 +13,16 @@ from pathlib import Path
 
 from .instance import log_router
 
-__all__ = ["unzip_fmu", "process_tmp_dir", "remove_stale", "remove_unzipped", "unzipped_dirs", "unzip_roots",
-           "fmu_libraries_loaded", "exit_process"]
+__all__ = [
+    "unzip_fmu",
+    "process_tmp_dir",
+    "remove_stale",
+    "remove_unzipped",
+    "unzipped_dirs",
+    "unzip_roots",
+    "fmu_libraries_loaded",
+    "exit_process",
+]
 
 
 _UNZIPPED: dict[tuple, str] = {}
@@ -130,7 +138,6 @@ def unzipped_dirs() -> set[str]:
 def unzip_roots() -> list[Path]:
     """The directories this process has unzipped FMUs into (a copy of the list)."""
     return list(_UNZIP_ROOTS)
-
 
 
 def fmu_libraries_loaded() -> bool:

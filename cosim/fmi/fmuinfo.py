@@ -8,10 +8,16 @@ from pathlib import Path
 from ..scenario import read_model
 
 CAPABILITIES = (
-    "canHandleVariableCommunicationStepSize", "canInterpolateInputs",
-    "maxOutputDerivativeOrder", "canRunAsynchronuously", "canBeInstantiatedOnlyOncePerProcess",
-    "canNotUseMemoryManagementFunctions", "canGetAndSetFMUstate", "canSerializeFMUstate",
-    "providesDirectionalDerivative", "needsExecutionTool",
+    "canHandleVariableCommunicationStepSize",
+    "canInterpolateInputs",
+    "maxOutputDerivativeOrder",
+    "canRunAsynchronuously",
+    "canBeInstantiatedOnlyOncePerProcess",
+    "canNotUseMemoryManagementFunctions",
+    "canGetAndSetFMUstate",
+    "canSerializeFMUstate",
+    "providesDirectionalDerivative",
+    "needsExecutionTool",
 )
 
 
@@ -23,18 +29,28 @@ def describe(path: str | Path) -> dict:
     de = md.defaultExperiment
     variables = []
     for v in md.modelVariables:
-        variables.append({
-            "name": v.name, "valueReference": v.valueReference, "type": v.type,
-            "causality": v.causality, "variability": v.variability, "initial": v.initial,
-            "unit": v.unit or (v.declaredType.unit if v.declaredType is not None
-                               and getattr(v.declaredType, "unit", None) else None),
-            "start": v.start, "description": v.description,
-        })
+        variables.append(
+            {
+                "name": v.name,
+                "valueReference": v.valueReference,
+                "type": v.type,
+                "causality": v.causality,
+                "variability": v.variability,
+                "initial": v.initial,
+                "unit": v.unit
+                or (
+                    v.declaredType.unit
+                    if v.declaredType is not None and getattr(v.declaredType, "unit", None)
+                    else None
+                ),
+                "start": v.start,
+                "description": v.description,
+            }
+        )
     outputs = []
     for u in md.outputs:
         deps = None if u.dependencies is None else [d.name for d in u.dependencies]
-        outputs.append({"output": u.variable.name, "depends_on": deps,
-                        "kinds": u.dependenciesKind})
+        outputs.append({"output": u.variable.name, "depends_on": deps, "kinds": u.dependenciesKind})
     return {
         "file": str(path),
         "fmiVersion": md.fmiVersion,
@@ -44,17 +60,25 @@ def describe(path: str | Path) -> dict:
         "description": md.description,
         "generationTool": md.generationTool,
         "capabilities": {k: getattr(cs, k, None) for k in CAPABILITIES},
-        "defaultExperiment": None if de is None else {
-            "startTime": de.startTime, "stopTime": de.stopTime, "stepSize": de.stepSize,
-            "tolerance": de.tolerance},
+        "defaultExperiment": None
+        if de is None
+        else {
+            "startTime": de.startTime,
+            "stopTime": de.stopTime,
+            "stepSize": de.stepSize,
+            "tolerance": de.tolerance,
+        },
         "variables": variables,
         "outputDependencies": outputs,
     }
 
 
 def format_text(info: dict) -> str:
-    lines = [f"{info['file']}", f"  model        {info['modelName']} (FMI {info['fmiVersion']}, "
-                                f"co-simulation, identifier {info['modelIdentifier']})"]
+    lines = [
+        f"{info['file']}",
+        f"  model        {info['modelName']} (FMI {info['fmiVersion']}, "
+        f"co-simulation, identifier {info['modelIdentifier']})",
+    ]
     if info.get("description"):
         lines.append(f"  description  {info['description']}")
     if info.get("generationTool"):
@@ -73,9 +97,18 @@ def format_text(info: dict) -> str:
     lines.append("")
     lines.append("Variables")
     header = ("name", "causality", "variability", "type", "unit", "start", "description")
-    rows = [(v["name"], v["causality"] or "", v["variability"] or "", v["type"] or "",
-             v["unit"] or "", "" if v["start"] is None else str(v["start"]),
-             v["description"] or "") for v in info["variables"]]
+    rows = [
+        (
+            v["name"],
+            v["causality"] or "",
+            v["variability"] or "",
+            v["type"] or "",
+            v["unit"] or "",
+            "" if v["start"] is None else str(v["start"]),
+            v["description"] or "",
+        )
+        for v in info["variables"]
+    ]
     widths = [max([len(h)] + [len(r[k]) for r in rows]) for k, h in enumerate(header)]
     widths[-1] = 0
     lines.append("  " + "  ".join(h.ljust(w) for h, w in zip(header, widths)).rstrip())
@@ -87,7 +120,10 @@ def format_text(info: dict) -> str:
         lines.append("  (no outputs)")
     for o in info["outputDependencies"]:
         deps = o["depends_on"]
-        text = "all inputs and states (not declared)" if deps is None else (
-            ", ".join(deps) if deps else "nothing (no direct feedthrough)")
+        text = (
+            "all inputs and states (not declared)"
+            if deps is None
+            else (", ".join(deps) if deps else "nothing (no direct feedthrough)")
+        )
         lines.append(f"  {o['output']} <- {text}")
     return "\n".join(lines)

@@ -28,14 +28,25 @@ from .status import (
     label,
 )
 
-__all__ = ["Instance", "InstanceState", "LogMessage", "MAX_MESSAGES", "CTYPE", "GET", "SET",
-           "KIND", "LogRouter", "log_router"]
+__all__ = [
+    "Instance",
+    "InstanceState",
+    "LogMessage",
+    "MAX_MESSAGES",
+    "CTYPE",
+    "GET",
+    "SET",
+    "KIND",
+    "LogRouter",
+    "log_router",
+]
 
 MAX_MESSAGES = 500
 """Log messages kept per instance (the most recent ones)."""
 
-InstanceState = Literal["new", "instantiated", "initializing", "initialized", "discarded",
-                        "error", "fatal", "freed"]
+InstanceState = Literal[
+    "new", "instantiated", "initializing", "initialized", "discarded", "error", "fatal", "freed"
+]
 """Where an instance is in the FMI 2.0 state machine, as far as the master needs to know:
 ``discarded``/``error``/``fatal`` after a call returned that status (what :meth:`Instance.close`
 may still call depends on it)."""
@@ -58,10 +69,18 @@ class LogMessage:
 _VR_ARRAY = POINTER(c_uint)
 #: ctypes element, getter, setter and connection kind of each FMI 2.0 variable type
 CTYPE = {"Real": c_double, "Integer": c_int, "Enumeration": c_int, "Boolean": c_int}
-GET = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Enumeration": "fmi2GetInteger",
-        "Boolean": "fmi2GetBoolean"}
-SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Enumeration": "fmi2SetInteger",
-        "Boolean": "fmi2SetBoolean"}
+GET = {
+    "Real": "fmi2GetReal",
+    "Integer": "fmi2GetInteger",
+    "Enumeration": "fmi2GetInteger",
+    "Boolean": "fmi2GetBoolean",
+}
+SET = {
+    "Real": "fmi2SetReal",
+    "Integer": "fmi2SetInteger",
+    "Enumeration": "fmi2SetInteger",
+    "Boolean": "fmi2SetBoolean",
+}
 KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 # FMI 3.0's types, in FMI 2.0's terms (cosim/fmi/instance3.py maps the calls back)
 for _t3, _kind in (("Float64", "Real"), ("Int32", "Integer"), ("UInt32", "Integer")):
@@ -125,20 +144,23 @@ def fast_slave(cls):
     first instance does it and the next ones reuse the argument and result types."""
     fast = _FAST_SLAVES.get(cls)
     if fast is None:
+
         def _loadFunctions(self):
             protos = type(self)._protos
             if protos is None:
                 cls._loadFunctions(self)
-                type(self)._protos = {n: (f.argnames, f.argtypes, f.restype)
-                                      for n, f in self._functions.items()}
+                type(self)._protos = {
+                    n: (f.argnames, f.argtypes, f.restype) for n, f in self._functions.items()
+                }
                 return
             for name, (argnames, argtypes, restype) in protos.items():
                 f = getattr(self.dll, name)
                 f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
                 self._functions[name] = f
 
-        fast = _FAST_SLAVES[cls] = type(cls.__name__, (cls,),
-                                        {"_protos": None, "_loadFunctions": _loadFunctions})
+        fast = _FAST_SLAVES[cls] = type(
+            cls.__name__, (cls,), {"_protos": None, "_loadFunctions": _loadFunctions}
+        )
     return fast
 
 
@@ -161,10 +183,14 @@ class Instance:
     # -- logging ---------------------------------------------------------------------
     def _on_log(self, env, instance_name, status, category, message):
         try:
-            self.messages.append(LogMessage(
-                self.name, int(status),
-                category.decode("utf-8", "replace") if category else "",
-                message.decode("utf-8", "replace") if message else ""))
+            self.messages.append(
+                LogMessage(
+                    self.name,
+                    int(status),
+                    category.decode("utf-8", "replace") if category else "",
+                    message.decode("utf-8", "replace") if message else "",
+                )
+            )
         except Exception:  # noqa: BLE001 - never let an exception cross the C boundary
             pass
 
@@ -179,8 +205,7 @@ class Instance:
         if f is None:
             f = self.fmu.dll[fname]  # a fresh function object: independent of fmpy's
             if fname.startswith("fmi2Get") or fname.startswith("fmi2Set"):
-                ctype = c_char_p if "String" in fname else (
-                    c_double if "Real" in fname else c_int)
+                ctype = c_char_p if "String" in fname else (c_double if "Real" in fname else c_int)
                 f.argtypes = [c_void_p, _VR_ARRAY, c_size_t, POINTER(ctype)]
             elif fname == "fmi2DoStep":
                 f.argtypes = [c_void_p, c_double, c_double, c_int]
@@ -223,8 +248,12 @@ class Instance:
         )
 
         cs = self.md.coSimulation
-        self.fmu = fast_slave(FMU2Slave)(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=cs.modelIdentifier, instanceName=self.name)
+        self.fmu = fast_slave(FMU2Slave)(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip_dir,
+            modelIdentifier=cs.modelIdentifier,
+            instanceName=self.name,
+        )
         cb = fmi2CallbackFunctions()
         cb.logger = log_router.logger()
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -253,8 +282,9 @@ class Instance:
                 buf = (CTYPE[v.type] * 1)(value)
                 st = self.raw(SET[v.type])(self.component, vr, 1, buf)
             if st > FMI2_WARNING:
-                raise failure(st, self.index,
-                              f"{SET.get(v.type, 'fmi2SetString')}({name} = {value!r})")
+                raise failure(
+                    st, self.index, f"{SET.get(v.type, 'fmi2SetString')}({name} = {value!r})"
+                )
 
     def call(self, what: str, func: Callable, *args) -> None:
         """Call one of fmpy's FMU2Slave methods, turning an FMI error into :class:`Stop`."""
@@ -269,8 +299,7 @@ class Instance:
 
     def setup_experiment(self, tolerance, start_time: float, stop_time: float) -> None:
         """fmi2SetupExperiment (times in s; ``tolerance`` None: the FMU's own)."""
-        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, tolerance, start_time,
-                  stop_time)
+        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, tolerance, start_time, stop_time)
 
     def enter_initialization_mode(self) -> None:
         """fmi2EnterInitializationMode; the instance is then ``"initializing"``."""
@@ -323,4 +352,3 @@ class Instance:
         except Exception as e:  # noqa: BLE001
             self.note(f"fmi2FreeInstance failed: {e}", FMI2_ERROR)
         self.state = "freed"
-

@@ -79,10 +79,14 @@ class Instance3(Instance):
 
     def _log(self, env, status, category, message):
         try:
-            self.messages.append(LogMessage(
-                self.name, int(status),
-                category.decode("utf-8", "replace") if category else "",
-                message.decode("utf-8", "replace") if message else ""))
+            self.messages.append(
+                LogMessage(
+                    self.name,
+                    int(status),
+                    category.decode("utf-8", "replace") if category else "",
+                    message.decode("utf-8", "replace") if message else "",
+                )
+            )
         except Exception:  # noqa: BLE001 - never let an exception cross the C boundary
             pass
 
@@ -90,8 +94,12 @@ class Instance3(Instance):
         from fmpy.fmi3 import FMU3Slave
 
         cs = self.md.coSimulation
-        fmu3 = fast_slave(FMU3Slave)(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                         modelIdentifier=cs.modelIdentifier, instanceName=self.name)
+        fmu3 = fast_slave(FMU3Slave)(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip_dir,
+            modelIdentifier=cs.modelIdentifier,
+            instanceName=self.name,
+        )
         self.fmu = _Facade(fmu3)
         fmu3.instantiate(loggingOn=True, logMessage=self._log)
         self.component = c_void_p(fmu3.component)
@@ -99,8 +107,10 @@ class Instance3(Instance):
 
     def state_functions(self):
         """fmi3GetFMUState and fmi3SetFMUState, in the shapes of :meth:`Instance.state_functions`."""
-        return (self._fn("fmi3GetFMUState", [c_void_p, POINTER(c_void_p)]),
-                self._fn("fmi3SetFMUState", [c_void_p, c_void_p]))
+        return (
+            self._fn("fmi3GetFMUState", [c_void_p, POINTER(c_void_p)]),
+            self._fn("fmi3SetFMUState", [c_void_p, c_void_p]),
+        )
 
     # -- raw functions in FMI 2.0's shapes --------------------------------------------
     def _fn(self, name: str, argtypes: list):
@@ -135,16 +145,29 @@ class Instance3(Instance):
     def _shape(self, fname: str):
         if fname in ("fmi2GetReal", "fmi2SetReal"):
             get = fname == "fmi2GetReal"
-            f = self._fn("fmi3GetFloat64" if get else "fmi3SetFloat64",
-                         [c_void_p, _VR, c_size_t, POINTER(c_double), c_size_t])
+            f = self._fn(
+                "fmi3GetFloat64" if get else "fmi3SetFloat64",
+                [c_void_p, _VR, c_size_t, POINTER(c_double), c_size_t],
+            )
             return lambda comp, vrs, n, buf, _f=f: _f(comp, vrs, n, buf, n)
         if fname in ("fmi2GetInteger", "fmi2SetInteger"):
             return self._integers(fname == "fmi2GetInteger")
         if fname in ("fmi2GetBoolean", "fmi2SetBoolean"):
             return self._booleans(fname == "fmi2GetBoolean")
         if fname == "fmi2DoStep":
-            f = self._fn("fmi3DoStep", [c_void_p, c_double, c_double, c_bool, POINTER(c_bool),
-                                        POINTER(c_bool), POINTER(c_bool), POINTER(c_double)])
+            f = self._fn(
+                "fmi3DoStep",
+                [
+                    c_void_p,
+                    c_double,
+                    c_double,
+                    c_bool,
+                    POINTER(c_bool),
+                    POINTER(c_bool),
+                    POINTER(c_bool),
+                    POINTER(c_double),
+                ],
+            )
             flags = (c_bool(), c_bool(), c_bool())
             last = c_double()
             refs = (byref(flags[0]), byref(flags[1]), byref(flags[2]), byref(last))
@@ -152,11 +175,22 @@ class Instance3(Instance):
             def do_step(comp, t, h, no_set_prior, _f=f, _r=refs, _flags=flags):
                 st = _f(comp, t, h, bool(no_set_prior), *_r)
                 if st <= FMI2_WARNING and (_flags[0].value or _flags[1].value or _flags[2].value):
-                    what = ("event handling" if _flags[0].value else "termination"
-                            if _flags[1].value else "an early return")
-                    raise Stop(ERROR, self.index, f"fmi3DoStep at t={t!r} s asked for {what}, "
-                               f"which this master does not handle", FMI2_ERROR)
+                    what = (
+                        "event handling"
+                        if _flags[0].value
+                        else "termination"
+                        if _flags[1].value
+                        else "an early return"
+                    )
+                    raise Stop(
+                        ERROR,
+                        self.index,
+                        f"fmi3DoStep at t={t!r} s asked for {what}, "
+                        f"which this master does not handle",
+                        FMI2_ERROR,
+                    )
                 return st
+
             return do_step
         if fname == "fmi2Terminate":
             return self._fn("fmi3Terminate", [c_void_p])
@@ -166,10 +200,14 @@ class Instance3(Instance):
         raise KeyError(f"{self.name}: no FMI 3.0 counterpart of {fname} in this master")
 
     def _integers(self, get: bool):
-        i32 = self._fn("fmi3GetInt32" if get else "fmi3SetInt32",
-                       [c_void_p, _VR, c_size_t, POINTER(c_int), c_size_t])
-        u32 = self._fn("fmi3GetUInt32" if get else "fmi3SetUInt32",
-                       [c_void_p, _VR, c_size_t, POINTER(c_uint), c_size_t])
+        i32 = self._fn(
+            "fmi3GetInt32" if get else "fmi3SetInt32",
+            [c_void_p, _VR, c_size_t, POINTER(c_int), c_size_t],
+        )
+        u32 = self._fn(
+            "fmi3GetUInt32" if get else "fmi3SetUInt32",
+            [c_void_p, _VR, c_size_t, POINTER(c_uint), c_size_t],
+        )
 
         def call(comp, vrs, n, buf):
             key = addressof(vrs)
@@ -197,11 +235,14 @@ class Instance3(Instance):
                     buf[i] = int(cell[0])
                 worst = max(worst, st)
             return worst
+
         return call
 
     def _booleans(self, get: bool):
-        f = self._fn("fmi3GetBoolean" if get else "fmi3SetBoolean",
-                     [c_void_p, _VR, c_size_t, POINTER(c_bool), c_size_t])
+        f = self._fn(
+            "fmi3GetBoolean" if get else "fmi3SetBoolean",
+            [c_void_p, _VR, c_size_t, POINTER(c_bool), c_size_t],
+        )
         temps: dict[int, Any] = {}
 
         def call(comp, vrs, n, buf):
@@ -216,6 +257,7 @@ class Instance3(Instance):
                 for i in range(n):
                     buf[i] = int(tmp[i])
             return st
+
         return call
 
 

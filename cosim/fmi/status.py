@@ -17,9 +17,24 @@ from enum import IntEnum
 
 from ..algorithm.timegrid import clean_time
 
-__all__ = ["Fmi2Status", "FMI2_OK", "FMI2_WARNING", "FMI2_DISCARD", "FMI2_ERROR", "FMI2_FATAL",
-           "FMI2_PENDING", "STATUS_LABELS", "OK", "DIVERGED", "ERROR", "Stop", "failure",
-           "step_failure", "label", "run_status"]
+__all__ = [
+    "Fmi2Status",
+    "FMI2_OK",
+    "FMI2_WARNING",
+    "FMI2_DISCARD",
+    "FMI2_ERROR",
+    "FMI2_FATAL",
+    "FMI2_PENDING",
+    "STATUS_LABELS",
+    "OK",
+    "DIVERGED",
+    "ERROR",
+    "Stop",
+    "failure",
+    "step_failure",
+    "label",
+    "run_status",
+]
 
 
 class Fmi2Status(IntEnum):
@@ -77,14 +92,19 @@ def label(fmi_status: int) -> str:
 
 def failure(fmi_status: int, instance: int | None, what: str) -> Stop:
     """The :class:`Stop` for a call ``what`` that returned ``fmi_status`` (> fmi2Warning)."""
-    return Stop(run_status(fmi_status), instance, f"{what} returned {label(fmi_status)}",
-                fmi_status)
+    return Stop(
+        run_status(fmi_status), instance, f"{what} returned {label(fmi_status)}", fmi_status
+    )
 
 
 def step_failure(fmi_status: int, instance: int, t: float, h: float) -> Stop:
     """The :class:`Stop` for ``fmi2DoStep(t, h)``; fmi2Pending is an error of its own (this
     master steps synchronously)."""
     if fmi_status == FMI2_PENDING:
-        return Stop(ERROR, instance, "fmi2DoStep returned Pending (asynchronous stepping is not "
-                                     "supported)", FMI2_ERROR)
+        return Stop(
+            ERROR,
+            instance,
+            "fmi2DoStep returned Pending (asynchronous stepping is not supported)",
+            FMI2_ERROR,
+        )
     return failure(fmi_status, instance, f"fmi2DoStep(t={clean_time(t)!r}, h={h!r})")

@@ -28,12 +28,12 @@ def pow5_tables() -> tuple[list[int], list[int]]:
     125 bits (truncated), and 2^(bits(5^i) - 1 + 125) / 5^i rounded up."""
     pow5, inv = [], []
     for i in range(_POW5_COUNT):
-        p = 5 ** i
+        p = 5**i
         shift = p.bit_length() - _POW5_BITS
         v = p >> shift if shift >= 0 else p << -shift
         pow5 += [v & _M64, v >> 64]
     for i in range(_POW5_INV_COUNT):
-        p = 5 ** i
+        p = 5**i
         v = (1 << (p.bit_length() - 1 + _POW5_BITS)) // p + 1
         inv += [v & _M64, v >> 64]
     return pow5, inv
@@ -46,8 +46,7 @@ def choice() -> str:
 
     value = config.value(FLOAT_TEXT_ENV)
     if value not in ("c", "python"):
-        raise ValueError(f"{FLOAT_TEXT_ENV}={value!r}: allowed are 'c' (the default) and "
-                         f"'python'")
+        raise ValueError(f"{FLOAT_TEXT_ENV}={value!r}: allowed are 'c' (the default) and 'python'")
     return value
 
 
@@ -75,10 +74,18 @@ def _load(path: str):
     lib = _LIBRARIES.get(path)
     if lib is None:
         lib = ctypes.CDLL(path)
-        lib.cosim_float_text_init.argtypes = [ctypes.c_void_p, ctypes.c_size_t,
-                                              ctypes.c_void_p, ctypes.c_size_t]
-        lib.cosim_format_rows.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t,
-                                          ctypes.c_void_p]
+        lib.cosim_float_text_init.argtypes = [
+            ctypes.c_void_p,
+            ctypes.c_size_t,
+            ctypes.c_void_p,
+            ctypes.c_size_t,
+        ]
+        lib.cosim_format_rows.argtypes = [
+            ctypes.c_void_p,
+            ctypes.c_size_t,
+            ctypes.c_size_t,
+            ctypes.c_void_p,
+        ]
         lib.cosim_format_rows.restype = ctypes.c_size_t
         lib.cosim_float_text_max.restype = ctypes.c_size_t
         pow5, inv = pow5_tables()
@@ -111,15 +118,20 @@ class RowFormatter:
         nrows * ncols float64 (native byte order), or a C-contiguous float64 numpy array."""
         if isinstance(values, bytes):
             if len(values) < 8 * nrows * self.ncols:
-                raise ValueError(f"{len(values)} bytes hold fewer than {nrows} rows of "
-                                 f"{self.ncols} float64")
+                raise ValueError(
+                    f"{len(values)} bytes hold fewer than {nrows} rows of {self.ncols} float64"
+                )
             src = values
         else:
             dt = values.dtype
-            if (dt.kind, dt.itemsize, dt.isnative) != ("f", 8, True) \
-                    or not values.flags.c_contiguous or values.size < nrows * self.ncols:
-                raise ValueError(f"the rows must be C-contiguous float64, {nrows} x "
-                                 f"{self.ncols} at least")
+            if (
+                (dt.kind, dt.itemsize, dt.isnative) != ("f", 8, True)
+                or not values.flags.c_contiguous
+                or values.size < nrows * self.ncols
+            ):
+                raise ValueError(
+                    f"the rows must be C-contiguous float64, {nrows} x {self.ncols} at least"
+                )
             src = values.ctypes.data
         need = nrows * self._per_row
         if ctypes.sizeof(self._out) < need:

@@ -63,11 +63,11 @@ def _read_lock(path: Path) -> int | None:
     except FileNotFoundError:
         return None
     except OSError as e:
-        raise LockedError(f"{path}: cannot read the lock file: {e.strerror or e}; {hint}") \
-            from None
+        raise LockedError(f"{path}: cannot read the lock file: {e.strerror or e}; {hint}") from None
     if not stat.S_ISREG(st.st_mode):
-        raise LockedError(f"{path}: the lock file is {file_kind(st.st_mode)}, not a regular "
-                          f"file; {hint}")
+        raise LockedError(
+            f"{path}: the lock file is {file_kind(st.st_mode)}, not a regular file; {hint}"
+        )
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
         try:
@@ -77,8 +77,7 @@ def _read_lock(path: Path) -> int | None:
     except FileNotFoundError:  # removed meanwhile: released
         return None
     except OSError as e:
-        raise LockedError(f"{path}: cannot read the lock file: {e.strerror or e}; {hint}") \
-            from None
+        raise LockedError(f"{path}: cannot read the lock file: {e.strerror or e}; {hint}") from None
     if not data:
         return None
     try:
@@ -86,8 +85,10 @@ def _read_lock(path: Path) -> int | None:
     except UnicodeDecodeError:
         m = None
     if m is None or int(m.group(1)) >= 2**31:
-        raise LockedError(f"{path}: not a lock written by cosim (expected 'PID COMMAND', "
-                          f"found {data[:40]!r}); {hint}")
+        raise LockedError(
+            f"{path}: not a lock written by cosim (expected 'PID COMMAND', "
+            f"found {data[:40]!r}); {hint}"
+        )
     return int(m.group(1))
 
 
@@ -104,11 +105,16 @@ def acquire(directory: str | Path, command: str = "cosim") -> Path:
         except FileExistsError:
             pid = _read_lock(path)
             if pid is not None and pid != os.getpid() and _alive(pid):
-                raise LockedError(f"output directory {directory} is in use by process {pid} "
-                                  f"(lock {path}); wait for it to finish or choose another "
-                                  f"--output-dir") from None
-            print(f"cosim: taking over the stale lock {path} (process "
-                  f"{pid if pid is not None else '?'} is gone)", file=sys.stderr)
+                raise LockedError(
+                    f"output directory {directory} is in use by process {pid} "
+                    f"(lock {path}); wait for it to finish or choose another "
+                    f"--output-dir"
+                ) from None
+            print(
+                f"cosim: taking over the stale lock {path} (process "
+                f"{pid if pid is not None else '?'} is gone)",
+                file=sys.stderr,
+            )
             try:
                 path.unlink()
             except FileNotFoundError:

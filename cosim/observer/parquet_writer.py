@@ -66,8 +66,7 @@ def main(tmp: str, final: str, ncols: int) -> int:
                 columns = np.frombuffer(data, dtype=np.float64).reshape(n, ncols).T.copy()
                 # the columns' bytes as they are (pa.array would convert through pandas,
                 # whose first import costs more than the whole file)
-                arrays = [pa.Array.from_buffers(f64, n, [None, pa.py_buffer(c)])
-                          for c in columns]
+                arrays = [pa.Array.from_buffers(f64, n, [None, pa.py_buffer(c)]) for c in columns]
                 writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
 
     return serve(tmp, final, body)

@@ -49,14 +49,14 @@ def _send(fd: int, obj: Any) -> None:
     for part in (_LEN.pack(len(data)), data):  # not joined: a long run's rows, copied once
         view = memoryview(part)
         while view:
-            view = view[os.write(fd, view):]
+            view = view[os.write(fd, view) :]
 
 
 def _recv_exact(fd: int, n: int) -> bytearray | None:
     buf = bytearray(n)
     view, got = memoryview(buf), 0
     while got < n:
-        k = os.readv(fd, [view[got:got + (1 << 24)]])
+        k = os.readv(fd, [view[got : got + (1 << 24)]])
         if not k:
             return None
         got += k
@@ -109,16 +109,18 @@ def _split(hooks) -> list[bool]:
     return out
 
 
-def _run_hooks(hooks, split: list[bool], result, output_dir, options,
-               part: int | None) -> list[tuple]:
+def _run_hooks(
+    hooks, split: list[bool], result, output_dir, options, part: int | None
+) -> list[tuple]:
     """The hooks' answers in this process: with ``part`` set, only the halves of the
     splitting hooks (``split``: the second process); else every hook, the splitting ones'
     first half."""
     answers = []
     for (spec, hook), k in zip(hooks, split):
         if k:
-            answers.append(_call(spec, hook, result, output_dir,
-                                 dict(options, part=(part or 0, PARTS))))
+            answers.append(
+                _call(spec, hook, result, output_dir, dict(options, part=(part or 0, PARTS)))
+            )
         elif part is None:
             answers.append(_call(spec, hook, result, output_dir, options))
     return answers
@@ -153,14 +155,15 @@ def _fork(work, close: tuple[int, ...]) -> int:
     return pid
 
 
-def _second_half(hooks, split, result, output_dir, options,
-                 w_ans: int) -> tuple[int, int] | None:
+def _second_half(hooks, split, result, output_dir, options, w_ans: int) -> tuple[int, int] | None:
     """Fork the process that draws the splitting hooks' second halves: (pid, read fd)."""
     if not any(split):
         return None
     r, w = os.pipe()
-    pid = _fork(lambda: _send(w, _run_hooks(hooks, split, result, output_dir, options, part=1)),
-                close=(r, w_ans))
+    pid = _fork(
+        lambda: _send(w, _run_hooks(hooks, split, result, output_dir, options, part=1)),
+        close=(r, w_ans),
+    )
     os.close(w)
     return pid, r
 
@@ -175,8 +178,11 @@ def _join_second_half(hooks, split, answers: list[tuple], half) -> list[tuple]:
         os.close(r)
         _, status = os.waitpid(pid, 0)
     if second is None:
-        second = [(spec, {}, f"{spec}: {_died(status)} (second half of its figures)")
-                  for (spec, _), k in zip(hooks, split) if k]
+        second = [
+            (spec, {}, f"{spec}: {_died(status)} (second half of its figures)")
+            for (spec, _), k in zip(hooks, split)
+            if k
+        ]
     halves = iter(second)  # the splitting hooks' second halves, in the hooks' order
     out = []
     for (spec, metrics, err), k in zip(answers, split):
@@ -272,8 +278,7 @@ def start(hooks, output_dir, **options) -> Plotter | None:
         return None
     r_task, w_task = os.pipe()
     r_ans, w_ans = os.pipe()
-    pid = _fork(lambda: _child(hooks, output_dir, options, r_task, w_ans),
-                close=(w_task, r_ans))
+    pid = _fork(lambda: _child(hooks, output_dir, options, r_task, w_ans), close=(w_task, r_ans))
     os.close(r_task)
     os.close(w_ans)
     return Plotter(pid, w_task, r_ans, hooks)

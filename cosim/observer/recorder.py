@@ -118,8 +118,9 @@ class Recorder:
             k = len(cols)
             buf = (CTYPE[kind] * k)()
             vrs = (c_uint * k)(*[inst.variables[var].valueReference for _, var in cols])
-            self.reads[i].append(RecordRead(inst.raw_untyped(GET[kind]), inst.component, vrs,
-                                            c_size_t(k), buf))
+            self.reads[i].append(
+                RecordRead(inst.raw_untyped(GET[kind]), inst.component, vrs, c_size_t(k), buf)
+            )
             col_idx = np.array([col for col, _ in cols], dtype=np.intp)
             # contiguous columns -> a slice (cheaper than fancy indexing)
             if np.all(np.diff(col_idx) == 1):
@@ -188,8 +189,13 @@ class Recorder:
         row = self.values[r]
         for k in range(len(row)):
             if not math.isfinite(row[k]):
-                return Stop(DIVERGED, self.col_instance[k], f"non-finite value: {self.names[k]} = "
-                            f"{float(row[k])!r} at t = {float(self.times[r])!r}", keep_row=True)
+                return Stop(
+                    DIVERGED,
+                    self.col_instance[k],
+                    f"non-finite value: {self.names[k]} = "
+                    f"{float(row[k])!r} at t = {float(self.times[r])!r}",
+                    keep_row=True,
+                )
         return None
 
     def check_row(self, r: int) -> None:
@@ -199,12 +205,17 @@ class Recorder:
         try:
             answer = self.stop_condition(self.times[r], self._row_view)
         except Exception as e:  # the hook's own fault: the run stops as an error, rows kept
-            raise Stop(ERROR, None, f"the stop condition raised {type(e).__name__}: {e} at t = "
-                       f"{float(self.times[r])!r}", keep_row=True) from None
+            raise Stop(
+                ERROR,
+                None,
+                f"the stop condition raised {type(e).__name__}: {e} at t = "
+                f"{float(self.times[r])!r}",
+                keep_row=True,
+            ) from None
         if answer:
             reason = answer if isinstance(answer, str) else "stop condition met"
             raise Stop(DIVERGED, None, f"{reason} at t = {float(self.times[r])!r}", keep_row=True)
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         """``(time, values)`` of the rows written."""
-        return self.times[:self.rows], self.values[:self.rows]
+        return self.times[: self.rows], self.values[: self.rows]

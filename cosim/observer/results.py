@@ -144,6 +144,5 @@ def check_writable(directory: str | Path) -> Path:
         probe.write_text("")
         probe.unlink()
     except OSError as e:
-        raise OSError(f"output directory {directory} is not writable: "
-                      f"{e.strerror or e}") from None
+        raise OSError(f"output directory {directory} is not writable: {e.strerror or e}") from None
     return directory

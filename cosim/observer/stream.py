@@ -30,11 +30,31 @@ import numpy as np
 
 from .recorder import Recorder
 
-__all__ = ["StreamingRecorder", "CsvSink", "InstanceCsvSink", "ParquetSink", "make_sinks",
-           "write_units", "load_rows", "units_of", "CHUNK_ROWS", "FORMATS", "partial_path",
-           "keep_partials", "trim_last_line", "take_reserve", "release_reserve", "salvage", "PARTIAL_NAMES",
-           "RESERVE_BYTES", "RESERVE_FILE", "StreamedRows", "READ_ROWS", "RESULT_FILES",
-           "FLUSH_SECONDS"]
+__all__ = [
+    "StreamingRecorder",
+    "CsvSink",
+    "InstanceCsvSink",
+    "ParquetSink",
+    "make_sinks",
+    "write_units",
+    "load_rows",
+    "units_of",
+    "CHUNK_ROWS",
+    "FORMATS",
+    "partial_path",
+    "keep_partials",
+    "trim_last_line",
+    "take_reserve",
+    "release_reserve",
+    "salvage",
+    "PARTIAL_NAMES",
+    "RESERVE_BYTES",
+    "RESERVE_FILE",
+    "StreamedRows",
+    "READ_ROWS",
+    "RESULT_FILES",
+    "FLUSH_SECONDS",
+]
 
 CHUNK_ROWS = 1024
 """rows kept in memory between two writes, unless the sinks ask for fewer (``chunk_rows``)"""
@@ -188,9 +208,19 @@ class _ChildSink:
         writer = Path(__file__).with_name(self.script)
         _reap()
         self.proc = subprocess.Popen(
-            [sys.executable, *(["-S"] if self.bare else []), str(writer), str(self.tmp),
-             str(self.path), str(self.ncols), *self._args()],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+            [
+                sys.executable,
+                *(["-S"] if self.bare else []),
+                str(writer),
+                str(self.tmp),
+                str(self.path),
+                str(self.ncols),
+                *self._args(),
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+        )
         _widen_pipe(self.proc.stdin.fileno())
 
     def _send(self, data: bytes) -> None:
@@ -244,9 +274,13 @@ class _ChildSink:
         proc.wait()
         if proc.returncode != 0 or out != "ok":
             # the partial file stays: the rows written before the error are the run's
-            raise WriteError(self.tmp, OSError(out.removeprefix("error ") or
-                                               f"the {self.what} writer exited with "
-                                               f"{proc.returncode}"))
+            raise WriteError(
+                self.tmp,
+                OSError(
+                    out.removeprefix("error ")
+                    or f"the {self.what} writer exited with {proc.returncode}"
+                ),
+            )
 
 
 class CsvSink(_ChildSink):
@@ -289,8 +323,9 @@ class InstanceCsvSink:
         for inst, cols in groups.items():
             path = self.directory / f"{inst}.csv"
             f = open(partial_path(path), "wb")
-            f.write((",".join(["Time", *[names[k].partition(".")[2] for k in cols]]) + "\n")
-                    .encode())
+            f.write(
+                (",".join(["Time", *[names[k].partition(".")[2] for k in cols]]) + "\n").encode()
+            )
             self.files.append((f, np.array(cols, dtype=np.intp), row_formatter(len(cols) + 1)))
             self.paths.append(path)
 
@@ -300,8 +335,8 @@ class InstanceCsvSink:
         for f, cols, rows in self.files:
             try:
                 for a in range(0, len(times), 256):
-                    tl = times[a:a + 256]
-                    f.write(rows.rows(rows_with_time(tl, values[a:a + 256, cols]), len(tl)))
+                    tl = times[a : a + 256]
+                    f.write(rows.rows(rows_with_time(tl, values[a : a + 256, cols]), len(tl)))
                 f.flush()  # the lines stay if the run is killed
             except OSError as e:
                 raise WriteError(f.name, e) from None
@@ -344,15 +379,19 @@ class ParquetSink(_ChildSink):
         self._send(struct.pack("<I", len(header)) + header)
 
 
-def make_sinks(output_dir: str | Path, names: list[str], fmt: str = "csv",
-               per_instance: bool = False) -> list:
+def make_sinks(
+    output_dir: str | Path, names: list[str], fmt: str = "csv", per_instance: bool = False
+) -> list:
     """The sinks of ``cosim run``: ``results.csv`` or ``results.parquet``, plus one CSV per
     instance with ``per_instance``."""
     out = Path(output_dir)
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    sinks = [CsvSink(out / "results.csv", names) if fmt == "csv"
-             else ParquetSink(out / "results.parquet", names)]
+    sinks = [
+        CsvSink(out / "results.csv", names)
+        if fmt == "csv"
+        else ParquetSink(out / "results.parquet", names)
+    ]
     if per_instance:
         sinks.append(InstanceCsvSink(out, names))
     return sinks
@@ -378,10 +417,10 @@ def keep_partials(output_dir: str | Path) -> list[tuple[Path, Path, int]]:
     for old in sorted([*out.glob("*.partial.csv"), *out.glob("*.partial.parquet")]):
         if not old.is_file() or old.is_symlink():
             continue
-        stem = old.name[:-len(".partial" + old.suffix)]
+        stem = old.name[: -len(".partial" + old.suffix)]
         taken = 0
         for p in out.glob(f"{glob.escape(stem)}.partial-*.*"):
-            number = p.name[len(stem + ".partial-"):].partition(".")[0]
+            number = p.name[len(stem + ".partial-") :].partition(".")[0]
             if number.isdigit():
                 taken = max(taken, int(number))
         new = out / f"{stem}.partial-{taken + 1}{old.suffix}"
@@ -510,8 +549,9 @@ class StreamedRows:
                 # float() of the wanted fields only, as cosim.observer.results.read_csv reads them (the
                 # exact value of each repr)
                 split = [ln.split(",") for ln in lines if ln.strip()]
-                block = np.array([[float(p[k]) for k in index] for p in split],
-                                 dtype=float).reshape(-1, len(index))
+                block = np.array(
+                    [[float(p[k]) for k in index] for p in split], dtype=float
+                ).reshape(-1, len(index))
                 yield block[:, 0], {c: block[:, j + 1] for j, c in enumerate(columns)}
 
     def load(self) -> tuple[np.ndarray, np.ndarray]:
@@ -519,8 +559,11 @@ class StreamedRows:
         ts, vs = [], []
         for t, cols in self.chunks():
             ts.append(t)
-            vs.append(np.column_stack([cols[n] for n in self.names]) if self.names
-                      else np.zeros((len(t), 0)))
+            vs.append(
+                np.column_stack([cols[n] for n in self.names])
+                if self.names
+                else np.zeros((len(t), 0))
+            )
         if not ts:
             return np.zeros(0), np.zeros((0, len(self.names)))
         return np.concatenate(ts), np.concatenate(vs)
@@ -534,8 +577,11 @@ class StreamedRows:
         ts, vs, seen = [], [], 0
         last = None
         for t, cols in self.chunks():
-            v = np.column_stack([cols[c] for c in self.names]) if self.names \
+            v = (
+                np.column_stack([cols[c] for c in self.names])
+                if self.names
                 else np.zeros((len(t), 0))
+            )
             first = (-seen) % step  # the rows of this chunk on the stride
             # copies: a strided view would keep the whole chunk it is cut from alive
             ts.append(t[first::step].copy())

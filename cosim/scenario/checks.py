@@ -15,9 +15,18 @@ from pathlib import Path
 from .. import config
 from . import Scenario, ScenarioError
 
-__all__ = ["MIN_STEP_ULPS", "MAX_RESULT_BYTES", "CSV_BYTES_PER_VALUE", "check_time_resolution",
-           "output_dir_argument", "check_result_size", "check_output_dir", "RUN_OUTPUT_FILES",
-           "check_output_files", "preflight"]
+__all__ = [
+    "MIN_STEP_ULPS",
+    "MAX_RESULT_BYTES",
+    "CSV_BYTES_PER_VALUE",
+    "check_time_resolution",
+    "output_dir_argument",
+    "check_result_size",
+    "check_output_dir",
+    "RUN_OUTPUT_FILES",
+    "check_output_files",
+    "preflight",
+]
 
 MIN_STEP_ULPS = 1000
 """the base step must be at least this many floating-point spacings (ulp) of the largest of
@@ -38,7 +47,8 @@ def check_time_resolution(s: Scenario) -> None:
         raise ScenarioError(
             f"simulation.base_step = {s.base_step!r} s: below the resolution of the time "
             f"{t!r} s (floating-point spacing {ulp!r} s); allowed >= "
-            f"{MIN_STEP_ULPS * ulp!r} s, or start nearer 0")
+            f"{MIN_STEP_ULPS * ulp!r} s, or start nearer 0"
+        )
 
 
 def _memory_bound() -> float:
@@ -49,8 +59,9 @@ def _memory_bound() -> float:
         except ValueError:
             value = math.nan
         if not value > 0:
-            raise ScenarioError(f"COSIM_MAX_RESULT_BYTES={env!r}: allowed: a positive number of "
-                                f"bytes")
+            raise ScenarioError(
+                f"COSIM_MAX_RESULT_BYTES={env!r}: allowed: a positive number of bytes"
+            )
         return value
     if MAX_RESULT_BYTES is not None:
         return MAX_RESULT_BYTES
@@ -68,21 +79,24 @@ def _size(n: float) -> str:
     return f"{n:.3g} PB"  # pragma: no cover
 
 
-def check_result_size(s: Scenario, out: Path | None = None,
-                      streamed: bool = False) -> tuple[int, int]:
+def check_result_size(
+    s: Scenario, out: Path | None = None, streamed: bool = False
+) -> tuple[int, int]:
     """Rows x columns of the results: refused if they cannot fit in memory (not with
     ``streamed``: a streamed run holds one chunk) or, with ``out``, on the disk of the
     output directory. Returns (rows, columns)."""
     rows = s.n_steps // s.record_multiple + 1
     cols = len(s.record) + 1
     in_memory = 8.0 * rows * cols
-    hint = "record less often (simulation.record_interval), record fewer variables, " \
-           "or shorten the run"
+    hint = (
+        "record less often (simulation.record_interval), record fewer variables, or shorten the run"
+    )
     bound = _memory_bound()
     if in_memory > bound and not streamed:
         raise ScenarioError(
             f"results of {rows} rows x {cols} columns need {_size(in_memory)} of memory; "
-            f"allowed {_size(bound)}: {hint}")
+            f"allowed {_size(bound)}: {hint}"
+        )
     if out is not None:
         on_disk = CSV_BYTES_PER_VALUE * rows * cols
         probe = Path(out)
@@ -95,7 +109,8 @@ def check_result_size(s: Scenario, out: Path | None = None,
         if free is not None and on_disk > free:
             raise ScenarioError(
                 f"results of {rows} rows x {cols} columns need about {_size(on_disk)} in "
-                f"results.csv; {probe} has {_size(free)} free: {hint}")
+                f"results.csv; {probe} has {_size(free)} free: {hint}"
+            )
     return rows, cols
 
 
@@ -103,8 +118,9 @@ def output_dir_argument(value: str, option: str = "--output-dir") -> Path:
     """The directory an option names; ScenarioError for an empty one (``Path("")`` would be
     the current directory without a word)."""
     if not str(value).strip():
-        raise ScenarioError(f"{option} {value!r}: empty; allowed: a directory path (\".\" for "
-                            f"the current directory)")
+        raise ScenarioError(
+            f'{option} {value!r}: empty; allowed: a directory path ("." for the current directory)'
+        )
     return Path(value)
 
 
@@ -117,23 +133,34 @@ def check_output_dir(out: Path, option: str = "--output-dir") -> None:
 
         mode = os.stat(out).st_mode
         kind = "a file" if stat.S_ISREG(mode) else file_kind(mode)  # a FIFO, a device
-        raise ScenarioError(f"{option}: output directory {out} is not writable: it is {kind}; "
-                            f"allowed: a directory or a path that does not exist yet")
+        raise ScenarioError(
+            f"{option}: output directory {out} is not writable: it is {kind}; "
+            f"allowed: a directory or a path that does not exist yet"
+        )
     probe = out
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
     if not probe.is_dir():
-        raise ScenarioError(f"{option}: output directory {out} is not writable: {probe} is a "
-                            f"file, not a directory")
+        raise ScenarioError(
+            f"{option}: output directory {out} is not writable: {probe} is a file, not a directory"
+        )
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise ScenarioError(f"{option}: output directory {out} is not writable: {probe}: "
-                            f"permission denied")
+        raise ScenarioError(
+            f"{option}: output directory {out} is not writable: {probe}: permission denied"
+        )
 
 
 #: the files a run writes in its output directory, besides its figures (``<instance>.csv``
 #: with ``--csv-per-instance``)
-RUN_OUTPUT_FILES = ("results.csv", "results.parquet", "units.json", "fmu_messages.log",
-                    "metrics.json", "results.partial.csv", "results.partial.parquet")
+RUN_OUTPUT_FILES = (
+    "results.csv",
+    "results.parquet",
+    "units.json",
+    "fmu_messages.log",
+    "metrics.json",
+    "results.partial.csv",
+    "results.partial.parquet",
+)
 
 
 def check_output_files(out: Path, names, option: str = "--output-dir") -> None:
@@ -163,6 +190,9 @@ def preflight(s: Scenario, out: Path | None = None, streamed: bool = False) -> N
     check_time_resolution(s)
     if out is not None:
         check_output_dir(out)
-        check_output_files(out, RUN_OUTPUT_FILES + tuple(f"{name}{part}.csv" for name in s.fmus
-                                                         for part in ("", ".partial")))
+        check_output_files(
+            out,
+            RUN_OUTPUT_FILES
+            + tuple(f"{name}{part}.csv" for name in s.fmus for part in ("", ".partial")),
+        )
     check_result_size(s, out, streamed)

@@ -36,9 +36,18 @@ from typing import BinaryIO
 
 from .schema import ScenarioError, repeated
 
-__all__ = ["MAX_EXPANSION", "HOOK_GROUP", "ALLOW_HOOKS_OPTION", "file_kind",
-           "require_regular_file", "open_regular", "check_zip", "check_path_name",
-           "check_output_file", "registered_hooks"]
+__all__ = [
+    "MAX_EXPANSION",
+    "HOOK_GROUP",
+    "ALLOW_HOOKS_OPTION",
+    "file_kind",
+    "require_regular_file",
+    "open_regular",
+    "check_zip",
+    "check_path_name",
+    "check_output_file",
+    "registered_hooks",
+]
 
 MAX_EXPANSION = 100
 """An archive unpacks to at most this many times its own size, counted from at least 1 MiB
@@ -62,10 +71,15 @@ def file_kind(mode: int) -> str:
     mode : int
         The file's mode bits.
     """
-    for test, name in ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a directory"),
-                       (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
-                       (stat.S_ISLNK, "a symbolic link")):
+    for test, name in (
+        (stat.S_ISREG, "a regular file"),
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISLNK, "a symbolic link"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
@@ -98,8 +112,7 @@ def require_regular_file(path: str | Path, what: str) -> Path:
     except OSError as e:
         raise ScenarioError(f"{what} {path}: {e.strerror or e}") from None
     if not stat.S_ISREG(st.st_mode):
-        raise ScenarioError(f"{what} {path}: is {file_kind(st.st_mode)}; allowed: a regular "
-                            f"file")
+        raise ScenarioError(f"{what} {path}: is {file_kind(st.st_mode)}; allowed: a regular file")
     return path
 
 
@@ -123,8 +136,7 @@ def open_regular(path: str | Path, what: str) -> BinaryIO:
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode):
         os.close(fd)
-        raise ScenarioError(f"{what} {path}: is {file_kind(st.st_mode)}; allowed: a regular "
-                            f"file")
+        raise ScenarioError(f"{what} {path}: is {file_kind(st.st_mode)}; allowed: a regular file")
     os.set_blocking(fd, True)  # a regular file: reads never block anyway; clear the flag
     return os.fdopen(fd, "rb")
 
@@ -136,8 +148,14 @@ def _normalised(name: str) -> str:
     return posixpath.normpath(text).casefold()
 
 
-def check_zip(path: str | Path, z: zipfile.ZipFile, kind: str, required: str | None = None,
-              where: str | Path | None = None, size: int | None = None) -> int:
+def check_zip(
+    path: str | Path,
+    z: zipfile.ZipFile,
+    kind: str,
+    required: str | None = None,
+    where: str | Path | None = None,
+    size: int | None = None,
+) -> int:
     """Refuse an archive that extraction would get wrong without a word, from its directory
     alone (nothing is unpacked).
 
@@ -177,19 +195,25 @@ def check_zip(path: str | Path, z: zipfile.ZipFile, kind: str, required: str | N
         raise ScenarioError(f"{path}: not an {kind} archive (no {required} inside)")
     twice = repeated(names)
     if twice:
-        raise ScenarioError(f"{path}: the archive holds {', '.join(twice)} more than once; "
-                            f"allowed: each entry once (one {kind})")
+        raise ScenarioError(
+            f"{path}: the archive holds {', '.join(twice)} more than once; "
+            f"allowed: each entry once (one {kind})"
+        )
     seen: dict[str, str] = {}
     for name in names:
         norm = _normalised(name)
         parts = name.replace("\\", "/").split("/")
         if name.startswith(("/", "\\")) or ".." in parts or (len(name) > 1 and name[1] == ":"):
-            raise ScenarioError(f"{path}: entry {name!r} points outside the archive; allowed: "
-                                f"relative names inside it")
+            raise ScenarioError(
+                f"{path}: entry {name!r} points outside the archive; allowed: "
+                f"relative names inside it"
+            )
         if norm in seen and not name.endswith("/"):
-            raise ScenarioError(f"{path}: entries {seen[norm]!r} and {name!r} are the same file "
-                                f"once case and separators are normalised (one would replace "
-                                f"the other); allowed: distinct names (one {kind})")
+            raise ScenarioError(
+                f"{path}: entries {seen[norm]!r} and {name!r} are the same file "
+                f"once case and separators are normalised (one would replace "
+                f"the other); allowed: distinct names (one {kind})"
+            )
         seen.setdefault(norm, name)
     total = sum(i.file_size for i in infos)
     if size is None:
@@ -203,9 +227,11 @@ def check_zip(path: str | Path, z: zipfile.ZipFile, kind: str, required: str | N
             free = None
     if total > limit or (free is not None and total > free):
         room = f"; free in {where}: {free}" if free is not None else ""
-        raise ScenarioError(f"{path}: the {kind} unpacks to {total} bytes from {size}{room}; "
-                            f"allowed: at most {MAX_EXPANSION}x the archive's size (at least "
-                            f"{MAX_EXPANSION} MiB), within the free space")
+        raise ScenarioError(
+            f"{path}: the {kind} unpacks to {total} bytes from {size}{room}; "
+            f"allowed: at most {MAX_EXPANSION}x the archive's size (at least "
+            f"{MAX_EXPANSION} MiB), within the free space"
+        )
     return total
 
 
@@ -238,8 +264,10 @@ def check_path_name(value: str, what: str) -> str:
     elif "\0" in text:
         bad = "holds a NUL character"
     if bad is not None:
-        raise ScenarioError(f"{what} = {text!r}: {bad}; allowed: a plain name without '/', "
-                            f"'\\' or '..' (it becomes a file or directory name)")
+        raise ScenarioError(
+            f"{what} = {text!r}: {bad}; allowed: a plain name without '/', "
+            f"'\\' or '..' (it becomes a file or directory name)"
+        )
     return text
 
 
@@ -268,10 +296,15 @@ def check_output_file(path: str | Path, what: str) -> Path:
     except OSError as e:
         raise ScenarioError(f"{what} {path}: {e.strerror or e}") from None
     if not stat.S_ISREG(st.st_mode):
-        hint = " (give the path it points to, if that is what you mean)" \
-            if stat.S_ISLNK(st.st_mode) else ""
-        raise ScenarioError(f"{what} {path}: exists and is {file_kind(st.st_mode)}; allowed: "
-                            f"a regular file (replaced) or a new path{hint}; left as it is")
+        hint = (
+            " (give the path it points to, if that is what you mean)"
+            if stat.S_ISLNK(st.st_mode)
+            else ""
+        )
+        raise ScenarioError(
+            f"{what} {path}: exists and is {file_kind(st.st_mode)}; allowed: "
+            f"a regular file (replaced) or a new path{hint}; left as it is"
+        )
     return path
 
 

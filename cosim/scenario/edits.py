@@ -40,19 +40,23 @@ def apply_set(s: Scenario, assignment: str) -> None:
     try:
         inst, var = split_name(name)
     except ValueError:
-        raise ScenarioError(f"--set {assignment!r}: {name!r} is not of the form "
-                            f"instance.variable") from None
+        raise ScenarioError(
+            f"--set {assignment!r}: {name!r} is not of the form instance.variable"
+        ) from None
     if inst not in s.fmus:
-        raise ScenarioError(f"--set {assignment!r}: unknown instance {inst!r}"
-                            f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})")
+        raise ScenarioError(
+            f"--set {assignment!r}: unknown instance {inst!r}"
+            f"{_suggest(inst, s.fmus)} (instances: {', '.join(s.fmus)})"
+        )
     try:
         value = parse_value(text)
     except ScenarioError as e:  # nested too deep: the assignment, cut short, and why
         shown = assignment if len(assignment) <= 60 else assignment[:60] + "..."
         raise ScenarioError(f"--set {shown}: {e}") from None
     if not isinstance(value, VALUE_TYPES):
-        raise ScenarioError(f"--set {assignment!r}: the value must be a number, a boolean or "
-                            f"a string")
+        raise ScenarioError(
+            f"--set {assignment!r}: the value must be a number, a boolean or a string"
+        )
     set_value(s, inst, var, value)
 
 
@@ -86,23 +90,28 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
     opt = s.options.get(name)
     if opt is None:
         avail = ", ".join(s.options) or "none"
-        raise ScenarioError(f"option --{name}: the scenario {s.source} does not define "
-                            f"[options.{name}]{_suggest(name, s.options)} "
-                            f"(options it defines: {avail})")
+        raise ScenarioError(
+            f"option --{name}: the scenario {s.source} does not define "
+            f"[options.{name}]{_suggest(name, s.options)} "
+            f"(options it defines: {avail})"
+        )
     label = f"--{name} {value}"
     if opt.variants:
         choice = str(value)
         if choice not in opt.variants:
-            raise ScenarioError(f"{label}: {choice!r} is not a choice of [options.{name}]"
-                                f"{_suggest(choice, opt.variants)} (choices: "
-                                f"{', '.join(opt.variants)})")
+            raise ScenarioError(
+                f"{label}: {choice!r} is not a choice of [options.{name}]"
+                f"{_suggest(choice, opt.variants)} (choices: "
+                f"{', '.join(opt.variants)})"
+            )
         target = opt.variants[choice]
         if isinstance(target, str):
             try:
                 new = load(_resolve(s.base_dir, target))
             except ScenarioError as e:  # name where the file is named, for its author
-                raise ScenarioError(f"{label}: options.{name}.variants.{choice} = {target!r} in "
-                                    f"{s.source}: {e}") from None
+                raise ScenarioError(
+                    f"{label}: options.{name}.variants.{choice} = {target!r} in {s.source}: {e}"
+                ) from None
         else:
             merged = _deep_merge(copy.deepcopy(s.raw), target)
             new = from_dict(merged, base_dir=s.base_dir, source=f"{s.source} ({label})")
@@ -111,13 +120,16 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
         try:
             value = parse_value(str(value))
         except ScenarioError as e:  # nested too deep: the option, cut short, and why
-            raise ScenarioError(f"{label[:60]}{'...' if len(label) > 60 else ''}: {e}") \
-                from None
+            raise ScenarioError(f"{label[:60]}{'...' if len(label) > 60 else ''}: {e}") from None
     if opt.step or opt.simulation:
         # simulation fields first (the base step), then the instances' steps, then one check:
         # a new base step and steps that are multiples of it are applied together
-        if not isinstance(value, (int, float)) or isinstance(value, bool) \
-                or not math.isfinite(value) or not value > 0:
+        if (
+            not isinstance(value, (int, float))
+            or isinstance(value, bool)
+            or not math.isfinite(value)
+            or not value > 0
+        ):
             raise ScenarioError(f"{label}: expected a positive number of seconds")
         for fname in opt.simulation:
             if fname == "base_step":
@@ -132,11 +144,9 @@ def apply_option(s: Scenario, name: str, value: Any) -> Scenario:
                 s.stop_time = s.start_time + float(value)
         for inst in opt.step:
             if inst not in s.fmus:
-                raise ScenarioError(f"{label}: unknown instance {inst!r}"
-                                    f"{_suggest(inst, s.fmus)}")
+                raise ScenarioError(f"{label}: unknown instance {inst!r}{_suggest(inst, s.fmus)}")
             s.fmus[inst].step = float(value)
-        what = [f"simulation.{f}" for f in opt.simulation] + \
-               [f"the step of {i}" for i in opt.step]
+        what = [f"simulation.{f}" for f in opt.simulation] + [f"the step of {i}" for i in opt.step]
         try:
             check(s)
         except ScenarioError as e:
@@ -180,13 +190,14 @@ def set_times(s: Scenario, begin: float | None = None, duration: float | None = 
         if duration is None:
             s.stop_time = s.start_time + length
             if not s.stop_time > s.start_time:  # begin so large that the length is lost
-                raise ScenarioError(f"--begin-time {begin!r}: the run's length {length!r} s is "
-                                    f"lost at that time in double precision; allowed: a begin "
-                                    f"time with begin + length > begin")
+                raise ScenarioError(
+                    f"--begin-time {begin!r}: the run's length {length!r} s is "
+                    f"lost at that time in double precision; allowed: a begin "
+                    f"time with begin + length > begin"
+                )
     if duration is not None:
         if not duration > 0:
-            raise ScenarioError(f"--duration {duration!r}: must be a positive number of "
-                                f"seconds")
+            raise ScenarioError(f"--duration {duration!r}: must be a positive number of seconds")
         s.stop_time = s.start_time + float(duration)
     check(s)
 

@@ -39,10 +39,12 @@ def data_file_hooks_allowed() -> bool:
 
 def hook_fields(s: Scenario) -> list[tuple[str, str]]:
     """``[(field, "module:function"), ...]``: every hook the scenario names."""
-    return ([("simulation.stop_condition", s.stop_condition)] if s.stop_condition else []) + \
-        [("postprocess.hooks", h) for h in s.postprocess] + \
-        [("postprocess.plots", h) for h in s.plots] + \
-        ([("build.hook", s.build_hook)] if s.build_hook else [])
+    return (
+        ([("simulation.stop_condition", s.stop_condition)] if s.stop_condition else [])
+        + [("postprocess.hooks", h) for h in s.postprocess]
+        + [("postprocess.plots", h) for h in s.plots]
+        + ([("build.hook", s.build_hook)] if s.build_hook else [])
+    )
 
 
 def check_data_file_hooks(s: Scenario) -> None:
@@ -69,7 +71,8 @@ def check_data_file_hooks(s: Scenario) -> None:
             f"{s.source} names the hook(s) {named}: a data file's hook runs code, so it runs "
             f"only with {ALLOW_HOOKS_OPTION} on the command line or if an installed package "
             f"registers it (entry points {HOOK_GROUP}: "
-            f"{', '.join(sorted(registered)) or 'none'}); nothing was run")
+            f"{', '.join(sorted(registered)) or 'none'}); nothing was run"
+        )
 
 
 def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
@@ -94,6 +97,5 @@ def load_hook(spec: str, base_dir: Path | None = None) -> Callable:
         raise ScenarioError(f"hook {spec!r}: cannot import {mod_name!r}: {e}") from None
     func = getattr(module, func_name, None)
     if not callable(func):
-        raise ScenarioError(f"hook {spec!r}: module {mod_name!r} has no function "
-                            f"{func_name!r}")
+        raise ScenarioError(f"hook {spec!r}: module {mod_name!r} has no function {func_name!r}")
     return func

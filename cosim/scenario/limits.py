@@ -16,9 +16,18 @@ import re
 
 from .schema import ScenarioError
 
-__all__ = ["MAX_NESTING", "MAX_EXPRESSION_CHARS", "MAX_CSV_FIELD_CHARS", "MAX_CSV_LINE_CHARS",
-           "check_toml_nesting", "check_expression_length", "csv_number", "xml_double",
-           "xml_integer", "CSV_NUMBER_RE"]
+__all__ = [
+    "MAX_NESTING",
+    "MAX_EXPRESSION_CHARS",
+    "MAX_CSV_FIELD_CHARS",
+    "MAX_CSV_LINE_CHARS",
+    "check_toml_nesting",
+    "check_expression_length",
+    "csv_number",
+    "xml_double",
+    "xml_integer",
+    "CSV_NUMBER_RE",
+]
 
 MAX_NESTING = 64
 """the deepest nesting of arrays and inline tables (``[`` and ``{``) a TOML file may have: a
@@ -75,7 +84,8 @@ def check_toml_nesting(text: str, source: str, limit: int = MAX_NESTING) -> None
             if depth > limit:
                 raise ScenarioError(
                     f"{source}: line {_line_of(text, m.start())}: arrays and inline tables "
-                    f"nested more than {limit} deep; allowed: at most {limit} levels")
+                    f"nested more than {limit} deep; allowed: at most {limit} levels"
+                )
         elif tok in "]}":
             depth = max(depth - 1, 0)  # an unbalanced one is the TOML reader's to report
         elif tok == "#":
@@ -113,8 +123,9 @@ def check_expression_length(text: str, where: str, limit: int = MAX_EXPRESSION_C
         The longest expression allowed [characters].
     """
     if len(text) > limit:
-        raise ScenarioError(f"{where}: expr of {len(text)} characters; allowed: at most "
-                            f"{limit} characters")
+        raise ScenarioError(
+            f"{where}: expr of {len(text)} characters; allowed: at most {limit} characters"
+        )
 
 
 CSV_NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
@@ -122,8 +133,10 @@ CSV_NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0
 decimal digits, an optional point and exponent; no blanks, underscores, hexadecimal or
 words (nan, inf, infinity)"""
 
-_XML_DOUBLE_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
-                            r"|[+-]?INF|NaN")
+_XML_DOUBLE_RE = re.compile(
+    r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+    r"|[+-]?INF|NaN"
+)
 _XML_INTEGER_RE = re.compile(r"[+-]?[0-9]+")
 
 

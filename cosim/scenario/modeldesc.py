@@ -41,31 +41,39 @@ def read_model(path: Path, origin: str):
     try:  # the archive's directory first: one FMU, that unpacks within bounds
         _zip_names(_file_key(path))
     except (OSError, zipfile.BadZipFile) as e:
-        raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
-                            f"{type(e).__name__}: {e}") from None
+        raise ScenarioError(
+            f"{origin}: cannot read FMU {path} (corrupt or not an FMU): {type(e).__name__}: {e}"
+        ) from None
     except ScenarioError as e:  # it names the file: the origin only if it says more
         raise ScenarioError(str(e) if origin == str(path) else f"{origin}: {e}") from None
     root, version = _description_root(_file_key(path))
     if root != "fmiModelDescription" or not version:  # fmpy: an AttributeError on None
-        raise ScenarioError(f"{origin}: {path}: modelDescription.xml is not an FMI model "
-                            f"description (root element <{root}>"
-                            f"{'' if version else ' without fmiVersion'}); allowed: "
-                            f"<fmiModelDescription fmiVersion=\"2.0\" or \"3.0\" ...>")
+        raise ScenarioError(
+            f"{origin}: {path}: modelDescription.xml is not an FMI model "
+            f"description (root element <{root}>"
+            f"{'' if version else ' without fmiVersion'}); allowed: "
+            f'<fmiModelDescription fmiVersion="2.0" or "3.0" ...>'
+        )
     try:
         md = _model_description(_file_key(path))
     except Exception as e:  # noqa: BLE001 - any failure means a corrupt FMU
-        raise ScenarioError(f"{origin}: cannot read FMU {path} (corrupt or not an FMU): "
-                            f"{type(e).__name__}: {e}") from None
+        raise ScenarioError(
+            f"{origin}: cannot read FMU {path} (corrupt or not an FMU): {type(e).__name__}: {e}"
+        ) from None
     if not str(md.fmiVersion).startswith(("2.", "3.")):
-        raise ScenarioError(f"{origin}: {path} is an FMI {md.fmiVersion} FMU; FMI 2.0 and 3.0 "
-                            f"are supported")
+        raise ScenarioError(
+            f"{origin}: {path} is an FMI {md.fmiVersion} FMU; FMI 2.0 and 3.0 are supported"
+        )
     if md.coSimulation is None:
-        raise ScenarioError(f"{origin}: {path} does not support co-simulation (FMI "
-                            f"{md.fmiVersion} CoSimulation)")
+        raise ScenarioError(
+            f"{origin}: {path} does not support co-simulation (FMI {md.fmiVersion} CoSimulation)"
+        )
     twice = repeated(v.name for v in md.modelVariables)
     if twice:  # a lookup by name would find one of them
-        raise ScenarioError(f"{origin}: {path} declares the variable(s) {', '.join(twice)} more "
-                            f"than once; FMI requires unique variable names")
+        raise ScenarioError(
+            f"{origin}: {path} declares the variable(s) {', '.join(twice)} more "
+            f"than once; FMI requires unique variable names"
+        )
     return md
 
 
@@ -86,10 +94,13 @@ def check_binary(path: Path, md, origin: str) -> None:
     except ScenarioError as e:
         raise ScenarioError(f"{origin}: {e}") from None
     if member not in names:
-        plats = sorted({n.split("/")[1] for n in names
-                        if n.startswith("binaries/") and n.count("/") >= 2})
-        raise ScenarioError(f"{origin}: {path} has no binary for this platform ({member}); "
-                            f"platforms in the FMU: {', '.join(plats) or 'none'}")
+        plats = sorted(
+            {n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2}
+        )
+        raise ScenarioError(
+            f"{origin}: {path} has no binary for this platform ({member}); "
+            f"platforms in the FMU: {', '.join(plats) or 'none'}"
+        )
 
 
 @functools.lru_cache(maxsize=64)
@@ -103,8 +114,11 @@ def _description_root(key: tuple) -> tuple[str, str | None]:
     from .datafiles import open_regular
 
     try:
-        with open_regular(key[0], "FMU") as f, zipfile.ZipFile(f) as z, \
-                z.open("modelDescription.xml") as xml:
+        with (
+            open_regular(key[0], "FMU") as f,
+            zipfile.ZipFile(f) as z,
+            z.open("modelDescription.xml") as xml,
+        ):
             for _, elem in ET.iterparse(xml, events=("start",)):
                 return elem.tag.rsplit("}", 1)[-1], elem.get("fmiVersion")
     except Exception:  # noqa: BLE001 - a damaged XML: reported by the full parse
@@ -123,8 +137,7 @@ def _zip_names(key: tuple) -> frozenset:
     from .datafiles import check_zip, open_regular
 
     with open_regular(key[0], "FMU") as f, zipfile.ZipFile(f) as z:
-        check_zip(key[0], z, "FMU", "modelDescription.xml", tempfile.gettempdir(),
-                  size=key[1])
+        check_zip(key[0], z, "FMU", "modelDescription.xml", tempfile.gettempdir(), size=key[1])
         return frozenset(z.namelist())
 
 

@@ -20,14 +20,26 @@ from . import Scenario, ScenarioError
 __all__ = ["prepare", "finish_prepare", "check", "check_before_writing", "build_missing"]
 
 
-def prepare(system: str | Path, *, input_file: str | Path | None = None,
-            options: Iterable[str] = (), controller: str | None = None,
-            payload: float | None = None, eps: float | None = None, preview: str | None = None,
-            begin_time: float | None = None, duration: float | None = None,
-            algorithm: str | None = None, record_interval: float | None = None,
-            coupling: str | None = None, step_control: str | None = None,
-            sets: Iterable[str] = (), fmi_version: int = 2, allow_hooks: bool = False,
-            build: bool = True) -> Scenario:
+def prepare(
+    system: str | Path,
+    *,
+    input_file: str | Path | None = None,
+    options: Iterable[str] = (),
+    controller: str | None = None,
+    payload: float | None = None,
+    eps: float | None = None,
+    preview: str | None = None,
+    begin_time: float | None = None,
+    duration: float | None = None,
+    algorithm: str | None = None,
+    record_interval: float | None = None,
+    coupling: str | None = None,
+    step_control: str | None = None,
+    sets: Iterable[str] = (),
+    fmi_version: int = 2,
+    allow_hooks: bool = False,
+    build: bool = True,
+) -> Scenario:
     """Load ``system`` and apply every edit; build what is missing and validate.
 
     Parameters
@@ -83,17 +95,19 @@ def prepare(system: str | Path, *, input_file: str | Path | None = None,
 
         s = scenario_for_fmu(path, input_file)  # one FMU on its own (docs/master.md)
     elif input_file is not None:
-        raise ScenarioError(f"--input {input_file}: allowed only with an FMU as SYSTEM "
-                            f"(cosim run MODEL.fmu --input FILE.csv)")
+        raise ScenarioError(
+            f"--input {input_file}: allowed only with an FMU as SYSTEM "
+            f"(cosim run MODEL.fmu --input FILE.csv)"
+        )
     else:
         s = load(path)
     sets = list(sets)
     generic = _named_values(options)
-    _check_contradictions({"eps": eps, "payload": payload, "controller": controller,
-                           "preview": preview}, generic)
+    _check_contradictions(
+        {"eps": eps, "payload": payload, "controller": controller, "preview": preview}, generic
+    )
     s = _apply_variants(s, controller, preview, generic)
-    _apply_run_edits(s, begin_time, duration, algorithm, record_interval, coupling,
-                     step_control)
+    _apply_run_edits(s, begin_time, duration, algorithm, record_interval, coupling, step_control)
     s = _apply_presets(s, eps, payload, generic)
     _check_set_contradictions({"eps": eps, "payload": payload, **dict(generic)}, sets, s)
     for assignment in sets:
@@ -113,8 +127,13 @@ def finish_prepare(s: Scenario, build: bool = True) -> Scenario:
     return s
 
 
-def check_before_writing(s: Scenario, out: Path | None = None, real_time: float | None = None,
-                         plots: bool = True, streamed: bool = False) -> None:
+def check_before_writing(
+    s: Scenario,
+    out: Path | None = None,
+    real_time: float | None = None,
+    plots: bool = True,
+    streamed: bool = False,
+) -> None:
     """Everything a run refuses before its first FMU call, checked before anything is
     written (ScenarioError): the time grid, the output directory and result size
     (:func:`cosim.scenario.checks.preflight`), the loops, coupling, pacing and stop condition
@@ -141,8 +160,9 @@ def check_before_writing(s: Scenario, out: Path | None = None, real_time: float 
     check_run(s, real_time)
     for h in (*s.postprocess, *(s.plots if plots else ())):
         hook = load_hook(h, s.base_dir)
-        check_hook_columns(s, h, hook, "postprocess.hooks" if h in s.postprocess else
-                           "postprocess.plots")
+        check_hook_columns(
+            s, h, hook, "postprocess.hooks" if h in s.postprocess else "postprocess.plots"
+        )
 
 
 def check(s: Scenario) -> None:
@@ -192,14 +212,18 @@ def build_missing(s: Scenario) -> list[Path]:
         return []
     out_dir = s.build_dir or missing[0].parent
     if missing:
-        print(f"cosim: building the missing FMUs ({', '.join(p.name for p in missing)}) into "
-              f"{out_dir} with {s.build_hook}", file=sys.stderr)
+        print(
+            f"cosim: building the missing FMUs ({', '.join(p.name for p in missing)}) into "
+            f"{out_dir} with {s.build_hook}",
+            file=sys.stderr,
+        )
     hook = load_hook(s.build_hook, s.base_dir)
     try:
         built = hook(out_dir, fmi_version=3) if s.build_fmi_version == 3 else hook(out_dir)
     except Exception as e:  # noqa: BLE001
-        raise ScenarioError(f"build hook {s.build_hook!r} failed: {type(e).__name__}: {e}") \
-            from None
+        raise ScenarioError(
+            f"build hook {s.build_hook!r} failed: {type(e).__name__}: {e}"
+        ) from None
     return [Path(p) for p in (built or [])]
 
 
@@ -215,8 +239,9 @@ def _named_values(options: Iterable[str]) -> list[tuple[str, str]]:
     return generic
 
 
-def _apply_variants(s: Scenario, controller: str | None, preview: str | None,
-                    generic: list[tuple[str, str]]) -> Scenario:
+def _apply_variants(
+    s: Scenario, controller: str | None, preview: str | None, generic: list[tuple[str, str]]
+) -> Scenario:
     """The variant options first: the ones that replace the scenario by a file, then the ones
     that edit it (:func:`cosim.scenario.variant_rank`)."""
     from . import apply_option, variant_rank
@@ -231,9 +256,15 @@ def _apply_variants(s: Scenario, controller: str | None, preview: str | None,
     return s
 
 
-def _apply_run_edits(s: Scenario, begin_time: float | None, duration: float | None,
-                     algorithm: str | None, record_interval: float | None,
-                     coupling: str | None, step_control: str | None) -> None:
+def _apply_run_edits(
+    s: Scenario,
+    begin_time: float | None,
+    duration: float | None,
+    algorithm: str | None,
+    record_interval: float | None,
+    coupling: str | None,
+    step_control: str | None,
+) -> None:
     """The times [s], the algorithm, the record interval [s] and the coupling, in place."""
     from . import check as check_scenario, set_algorithm, set_times
 
@@ -249,8 +280,9 @@ def _apply_run_edits(s: Scenario, begin_time: float | None, duration: float | No
         set_coupling(s, coupling, step_control=step_control)
 
 
-def _apply_presets(s: Scenario, eps: float | None, payload: float | None,
-                   generic: list[tuple[str, str]]) -> Scenario:
+def _apply_presets(
+    s: Scenario, eps: float | None, payload: float | None, generic: list[tuple[str, str]]
+) -> Scenario:
     """The presets that are not variants: ``eps`` [s], ``payload`` [kg], then the ``-o``
     ones."""
     from . import apply_option
@@ -272,11 +304,15 @@ def _check_contradictions(own: dict, generic: list[tuple[str, str]]) -> None:
     seen: dict[str, str] = {}
     for name, value in generic:
         if own.get(name) is not None:
-            raise ScenarioError(f"--{name} {own[name]!r} and -o {name}={value}: the same "
-                                f"option given twice; allowed: one of them")
+            raise ScenarioError(
+                f"--{name} {own[name]!r} and -o {name}={value}: the same "
+                f"option given twice; allowed: one of them"
+            )
         if name in seen and seen[name] != value:
-            raise ScenarioError(f"-o {name}={seen[name]} and -o {name}={value}: "
-                                f"contradicting values; allowed: one value")
+            raise ScenarioError(
+                f"-o {name}={seen[name]} and -o {name}={value}: "
+                f"contradicting values; allowed: one value"
+            )
         seen[name] = value
 
 
@@ -285,19 +321,29 @@ def _check_set_contradictions(given: dict, sets: list[str], s: Scenario) -> None
     variable that an option given on the command line (``--payload``, ``-o NAME=``) also sets:
     one of them would be dropped without a word. ``given``: the options by name (``eps``,
     ``payload`` and the ``-o`` ones)."""
-    by_option = {target: name for name, value in given.items() if value is not None
-                 and name in s.options for target in s.options[name].set}
+    by_option = {
+        target: name
+        for name, value in given.items()
+        if value is not None and name in s.options
+        for target in s.options[name].set
+    }
     seen: dict[str, str] = {}
     for assignment in sets:
         name, _, value = assignment.partition("=")
         name = name.strip()
         if name in seen and seen[name] != value.strip():
-            raise ScenarioError(f"--set {name}={seen[name]} and --set {name}={value.strip()}: "
-                                f"contradicting values; allowed: one value")
+            raise ScenarioError(
+                f"--set {name}={seen[name]} and --set {name}={value.strip()}: "
+                f"contradicting values; allowed: one value"
+            )
         seen[name] = value.strip()
         if name in by_option:
             option = by_option[name]
-            shown = f"--{option} {given[option]}" if option in ("eps", "payload") else \
-                f"-o {option}={given[option]}"
-            raise ScenarioError(f"{shown} and --set {assignment}: both set {name}; allowed: "
-                                f"one of them")
+            shown = (
+                f"--{option} {given[option]}"
+                if option in ("eps", "payload")
+                else f"-o {option}={given[option]}"
+            )
+            raise ScenarioError(
+                f"{shown} and --set {assignment}: both set {name}; allowed: one of them"
+            )

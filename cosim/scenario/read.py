@@ -80,8 +80,9 @@ def read_toml(path: Path, kind: str = "scenario") -> dict:
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
     except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); a "
-                            f"{kind} is a TOML file in UTF-8") from None
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); a {kind} is a TOML file in UTF-8"
+        ) from None
     except OSError as e:
         raise ScenarioError(f"cannot read {kind} {path}: {e}") from None
 
@@ -97,8 +98,10 @@ def parse_toml(text: str, source: str) -> dict:
     try:
         return tomllib.loads(text)
     except RecursionError:  # deeper than the interpreter allows in a way the scan missed
-        raise ScenarioError(f"{source}: nested too deep for the TOML reader; allowed: at most "
-                            f"{MAX_NESTING} levels of arrays and inline tables") from None
+        raise ScenarioError(
+            f"{source}: nested too deep for the TOML reader; allowed: at most "
+            f"{MAX_NESTING} levels of arrays and inline tables"
+        ) from None
 
 
 def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") -> Scenario:
@@ -132,60 +135,93 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
     for key in ("start_time", "stop_time", "base_step"):  # numbers now (checked above)
         sim[key] = float(sim[key])
     scenario = Scenario(
-        fmus=fmus, connections=conns, record=record, postprocess=hooks, plots=plots,
-        options=options, build_hook=build_hook,
+        fmus=fmus,
+        connections=conns,
+        record=record,
+        postprocess=hooks,
+        plots=plots,
+        options=options,
+        build_hook=build_hook,
         build_dir=_resolve(base_dir, build_dir) if build_dir else None,
         build_dir_fmi3=_resolve(base_dir, build_dir3) if build_dir3 else None,
-        description=description, source=source, base_dir=base_dir, raw=copy.deepcopy(data),
-        coupling=coupling, **sim)
+        description=description,
+        source=source,
+        base_dir=base_dir,
+        raw=copy.deepcopy(data),
+        coupling=coupling,
+        **sim,
+    )
     check(scenario)
     return scenario
 
 
 def _read_simulation(c: Checker, data: dict) -> dict:
     """``[simulation]`` -> the Scenario's time and algorithm fields."""
-    sim = c.get(data, "simulation", "", (dict,), "a table [simulation]", default={},
-                required=True)
+    sim = c.get(data, "simulation", "", (dict,), "a table [simulation]", default={}, required=True)
     c.keys(sim, "simulation", SIM_KEYS)
-    start = c.get(sim, "start_time", "simulation", (int, float), "a number of seconds",
-                  default=0.0)
+    start = c.get(sim, "start_time", "simulation", (int, float), "a number of seconds", default=0.0)
     stop = c.get(sim, "stop_time", "simulation", (int, float), "a number of seconds")
-    duration = c.get(sim, "duration", "simulation", (int, float),
-                     "a positive number of seconds")
+    duration = c.get(sim, "duration", "simulation", (int, float), "a positive number of seconds")
     if stop is not None and duration is not None:
         c.add("simulation.duration", "give either stop_time or duration, not both")
     elif stop is None and duration is None and "stop_time" not in sim and "duration" not in sim:
-        c.add("simulation.stop_time", "missing; expected a number of seconds "
-                                      "(or give simulation.duration)")
+        c.add(
+            "simulation.stop_time",
+            "missing; expected a number of seconds (or give simulation.duration)",
+        )
     if duration is not None and start is not None:
         stop = start + duration
-    base = c.get(sim, "base_step", "simulation", (int, float),
-                 "a positive number of seconds", required=True)
-    algorithm = c.get(sim, "algorithm", "simulation", (str,),
-                      f"one of {', '.join(ALGORITHMS)}", default="gauss-seidel")
+    base = c.get(
+        sim, "base_step", "simulation", (int, float), "a positive number of seconds", required=True
+    )
+    algorithm = c.get(
+        sim,
+        "algorithm",
+        "simulation",
+        (str,),
+        f"one of {', '.join(ALGORITHMS)}",
+        default="gauss-seidel",
+    )
     order = c.str_list(sim, "order", "simulation", "a list of instance names")
-    record_interval = c.get(sim, "record_interval", "simulation", (int, float),
-                            "a positive number of seconds (a multiple of base_step)")
+    record_interval = c.get(
+        sim,
+        "record_interval",
+        "simulation",
+        (int, float),
+        "a positive number of seconds (a multiple of base_step)",
+    )
     tolerance = c.get(sim, "tolerance", "simulation", (int, float), "a positive number")
-    stop_condition = c.get(sim, "stop_condition", "simulation", (str,),
-                           "a 'module:function' string")
-    return {"start_time": start, "stop_time": stop, "base_step": base, "algorithm": algorithm,
-            "order": order, "record_interval": record_interval, "tolerance": tolerance,
-            "stop_condition": stop_condition}
+    stop_condition = c.get(
+        sim, "stop_condition", "simulation", (str,), "a 'module:function' string"
+    )
+    return {
+        "start_time": start,
+        "stop_time": stop,
+        "base_step": base,
+        "algorithm": algorithm,
+        "order": order,
+        "record_interval": record_interval,
+        "tolerance": tolerance,
+        "stop_condition": stop_condition,
+    }
 
 
 def _read_fmus(c: Checker, data: dict, base_dir: Path) -> dict[str, FmuConfig]:
     """``[fmus.NAME]`` -> one FmuConfig per instance (paths relative to ``base_dir``)."""
-    fmus_table = c.get(data, "fmus", "", (dict,), "a table of FMU instances [fmus.NAME]",
-                       default={}, required=True)
+    fmus_table = c.get(
+        data, "fmus", "", (dict,), "a table of FMU instances [fmus.NAME]", default={}, required=True
+    )
     fmus: dict[str, FmuConfig] = {}
     if isinstance(fmus_table, dict) and not fmus_table and "fmus" in data:
         c.add("fmus", "no FMU instance given; expected at least one [fmus.NAME] table")
     for name, spec in fmus_table.items():
         where = f"fmus.{name}"
         if not INSTANCE_RE.match(name):
-            c.add(where, f"instance name {name!r} is not allowed; use letters, digits and _ "
-                         f"(no dots), starting with a letter or _")
+            c.add(
+                where,
+                f"instance name {name!r} is not allowed; use letters, digits and _ "
+                f"(no dots), starting with a letter or _",
+            )
         if not isinstance(spec, dict):
             c.add(where, f"{_fmt(spec)} is a {_type_name(spec)}; expected a table")
             continue
@@ -197,24 +233,39 @@ def _read_fmus(c: Checker, data: dict, base_dir: Path) -> dict[str, FmuConfig]:
         for tname, table in (("parameters", params), ("inputs", inputs)):
             for var, value in table.items():
                 if not isinstance(value, VALUE_TYPES):
-                    c.add(f"{where}.{tname}.{var}",
-                          f"{_fmt(value)} is a {_type_name(value)}; expected a number, "
-                          f"boolean or string")
-        fmus[name] = FmuConfig(name=name, path=_resolve(base_dir, fpath) if fpath else Path(),
-                               step=step, parameters=dict(params), inputs=dict(inputs))
+                    c.add(
+                        f"{where}.{tname}.{var}",
+                        f"{_fmt(value)} is a {_type_name(value)}; expected a number, "
+                        f"boolean or string",
+                    )
+        fmus[name] = FmuConfig(
+            name=name,
+            path=_resolve(base_dir, fpath) if fpath else Path(),
+            step=step,
+            parameters=dict(params),
+            inputs=dict(inputs),
+        )
     return fmus
 
 
 def _read_connections(c: Checker, data: dict) -> list[Connection]:
     """``[[connections]]`` -> Connection list (names checked against the FMUs later)."""
     conns: list[Connection] = []
-    raw_conns = c.get(data, "connections", "", (list,),
-                      "an array of tables [[connections]] with 'from' and 'to'", default=[])
+    raw_conns = c.get(
+        data,
+        "connections",
+        "",
+        (list,),
+        "an array of tables [[connections]] with 'from' and 'to'",
+        default=[],
+    )
     for i, item in enumerate(raw_conns):
         where = f"connections[{i}]"
         if not isinstance(item, dict):
-            c.add(where, f"{_fmt(item)} is a {_type_name(item)}; expected a table with "
-                         f"'from' and 'to'")
+            c.add(
+                where,
+                f"{_fmt(item)} is a {_type_name(item)}; expected a table with 'from' and 'to'",
+            )
             continue
         c.keys(item, where, CONN_KEYS)
         src = c.get(item, "from", where, (str,), "'instance.variable'", required=True)
@@ -240,25 +291,32 @@ def _read_record(c: Checker, data: dict) -> list[str]:
         rv = record_table["variables"]
         if isinstance(rv, str):
             if rv != ALL_OUTPUTS:
-                c.add("record.variables", f"{_fmt(rv)}: expected a list of "
-                                          f"'instance.variable' names or {ALL_OUTPUTS!r}")
+                c.add(
+                    "record.variables",
+                    f"{_fmt(rv)}: expected a list of 'instance.variable' names or {ALL_OUTPUTS!r}",
+                )
             else:
                 record = [ALL_OUTPUTS]
         else:
-            record = c.str_list(record_table, "variables", "record",
-                                f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}")
+            record = c.str_list(
+                record_table,
+                "variables",
+                "record",
+                f"a list of 'instance.variable' names or {ALL_OUTPUTS!r}",
+            )
             twice = repeated(record)
             if twice:  # a second column of the same values would be dropped without a word
-                c.add("record.variables", f"{', '.join(map(repr, twice))} listed twice; allowed: "
-                                          f"each variable once")
+                c.add(
+                    "record.variables",
+                    f"{', '.join(map(repr, twice))} listed twice; allowed: each variable once",
+                )
     return record
 
 
 def _read_options(c: Checker, data: dict) -> dict[str, OptionSpec]:
     """``[options.NAME]``: the presets the command line can apply."""
     options: dict[str, OptionSpec] = {}
-    opt_table = c.get(data, "options", "", (dict,), "a table of options [options.NAME]",
-                      default={})
+    opt_table = c.get(data, "options", "", (dict,), "a table of options [options.NAME]", default={})
     for oname, spec in opt_table.items():
         where = f"options.{oname}"
         if not isinstance(spec, dict):
@@ -270,27 +328,39 @@ def _read_options(c: Checker, data: dict) -> dict[str, OptionSpec]:
             help=c.get(spec, "help", where, (str,), "a string", default=""),
             set=c.str_list(spec, "set", where, "a list of 'instance.variable' names"),
             step=c.str_list(spec, "step", where, "a list of instance names"),
-            simulation=c.str_list(spec, "simulation", where,
-                                  "a list of [simulation] fields ("
-                                  + ", ".join(OPTION_SIMULATION_FIELDS) + ")"),
-            variants=c.get(spec, "variants", where, (dict,),
-                           "a table: choice = scenario file or table of edits", default={}),
+            simulation=c.str_list(
+                spec,
+                "simulation",
+                where,
+                "a list of [simulation] fields (" + ", ".join(OPTION_SIMULATION_FIELDS) + ")",
+            ),
+            variants=c.get(
+                spec,
+                "variants",
+                where,
+                (dict,),
+                "a table: choice = scenario file or table of edits",
+                default={},
+            ),
             default=spec.get("default"),
         )
         for choice, v in opt.variants.items():
             if not isinstance(v, (str, dict)):
-                c.add(f"{where}.variants.{choice}", f"{_fmt(v)} is a {_type_name(v)}; expected"
-                                                    f" a scenario file name or a table")
+                c.add(
+                    f"{where}.variants.{choice}",
+                    f"{_fmt(v)} is a {_type_name(v)}; expected a scenario file name or a table",
+                )
         for i, fname in enumerate(opt.simulation):
             if fname not in OPTION_SIMULATION_FIELDS:
-                c.add(f"{where}.simulation[{i}]",
-                      f"{_fmt(fname)} is not a settable [simulation] field"
-                      f"{_suggest(fname, OPTION_SIMULATION_FIELDS)} (allowed: "
-                      f"{', '.join(OPTION_SIMULATION_FIELDS)})")
+                c.add(
+                    f"{where}.simulation[{i}]",
+                    f"{_fmt(fname)} is not a settable [simulation] field"
+                    f"{_suggest(fname, OPTION_SIMULATION_FIELDS)} (allowed: "
+                    f"{', '.join(OPTION_SIMULATION_FIELDS)})",
+                )
         kinds = sum(bool(x) for x in (opt.set, opt.step, opt.simulation, opt.variants))
         if kinds == 0:
-            c.add(where, "the option does nothing; give 'set', 'step', 'simulation' or "
-                         "'variants'")
+            c.add(where, "the option does nothing; give 'set', 'step', 'simulation' or 'variants'")
         if opt.variants and (opt.set or opt.step or opt.simulation):
             c.add(where, "'variants' cannot be combined with 'set', 'step' or 'simulation'")
         options[oname] = opt

@@ -23,10 +23,28 @@ STEP_RTOL = 1e-9
 INSTANCE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 #: The keys of each table of a scenario file.
-TOP_KEYS = ("description", "simulation", "fmus", "connections", "record", "postprocess",
-            "options", "build", "coupling")
-SIM_KEYS = ("start_time", "stop_time", "duration", "base_step", "algorithm", "order",
-            "record_interval", "tolerance", "stop_condition")
+TOP_KEYS = (
+    "description",
+    "simulation",
+    "fmus",
+    "connections",
+    "record",
+    "postprocess",
+    "options",
+    "build",
+    "coupling",
+)
+SIM_KEYS = (
+    "start_time",
+    "stop_time",
+    "duration",
+    "base_step",
+    "algorithm",
+    "order",
+    "record_interval",
+    "tolerance",
+    "stop_condition",
+)
 FMU_KEYS = ("path", "step", "parameters", "inputs")
 CONN_KEYS = ("from", "to")
 RECORD_KEYS = ("variables",)
@@ -74,8 +92,14 @@ def fmt(value: Any) -> str:
 
 
 def type_name(value: Any) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
+    return {
+        bool: "boolean",
+        int: "integer",
+        float: "float",
+        str: "string",
+        list: "array",
+        dict: "table",
+    }.get(type(value), type(value).__name__)
 
 
 class Checker:
@@ -96,12 +120,22 @@ class Checker:
         for key in table:
             if key not in allowed:
                 label = f"[{where}]" if where else "the top level"
-                self.add(f"{where}.{key}" if where else key,
-                         f"unknown key '{key}' in {label}{suggest(key, allowed)}"
-                         f" (allowed: {', '.join(allowed)})")
+                self.add(
+                    f"{where}.{key}" if where else key,
+                    f"unknown key '{key}' in {label}{suggest(key, allowed)}"
+                    f" (allowed: {', '.join(allowed)})",
+                )
 
-    def get(self, table: dict, key: str, where: str, types: tuple[type, ...], what: str,
-            default: Any = None, required: bool = False) -> Any:
+    def get(
+        self,
+        table: dict,
+        key: str,
+        where: str,
+        types: tuple[type, ...],
+        what: str,
+        default: Any = None,
+        required: bool = False,
+    ) -> Any:
         name = f"{where}.{key}" if where else key
         if key not in table:
             if required:
@@ -124,8 +158,9 @@ class Checker:
         out = []
         for i, item in enumerate(value):
             if not isinstance(item, str):
-                self.add(f"{where}.{key}[{i}]", f"{fmt(item)} is a {type_name(item)}; "
-                                                f"expected a string")
+                self.add(
+                    f"{where}.{key}[{i}]", f"{fmt(item)} is a {type_name(item)}; expected a string"
+                )
             else:
                 out.append(item)
         return out

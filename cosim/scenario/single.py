@@ -36,21 +36,25 @@ def scenario_for_fmu(path: str | Path, input_csv: str | Path | None = None) -> S
     start = float(de.startTime) if de is not None and de.startTime is not None else 0.0
     stop = float(de.stopTime) if de is not None and de.stopTime is not None else start + 1.0
     if not stop > start:
-        raise ScenarioError(f"{path}: DefaultExperiment stopTime = {stop!r} s is not after "
-                            f"startTime = {start!r} s")
-    step = float(de.stepSize) if de is not None and de.stepSize else \
-        (stop - start) / DEFAULT_STEPS
+        raise ScenarioError(
+            f"{path}: DefaultExperiment stopTime = {stop!r} s is not after startTime = {start!r} s"
+        )
+    step = float(de.stepSize) if de is not None and de.stepSize else (stop - start) / DEFAULT_STEPS
     name = instance_name(md.modelName)
     inputs = {}
     for v in md.modelVariables:
         if v.causality == "input":
             if v.start is None:
-                raise ScenarioError(f"{path}: input {v.name!r} has no start value; run it in a "
-                                    f"scenario that connects it")
+                raise ScenarioError(
+                    f"{path}: input {v.name!r} has no start value; run it in a "
+                    f"scenario that connects it"
+                )
             inputs[v.name] = _start(v)
-    data = {"simulation": {"start_time": start, "stop_time": stop, "base_step": step},
-            "fmus": {name: {"path": str(path.resolve()), "inputs": inputs}},
-            "record": {"variables": ALL_OUTPUTS}}
+    data = {
+        "simulation": {"start_time": start, "stop_time": stop, "base_step": step},
+        "fmus": {name: {"path": str(path.resolve()), "inputs": inputs}},
+        "record": {"variables": ALL_OUTPUTS},
+    }
     if input_csv is not None:
         from ..build.csvsource import SOURCE_INSTANCE, build_source_fmu, read_input_csv
 
@@ -58,12 +62,15 @@ def scenario_for_fmu(path: str | Path, input_csv: str | Path | None = None) -> S
         source = build_source_fmu(time, columns)
         data["simulation"]["algorithm"] = "jacobi"
         data["fmus"] = {SOURCE_INSTANCE: {"path": str(source)}, **data["fmus"]}
-        data["connections"] = [{"from": f"{SOURCE_INSTANCE}.c{k}", "to": f"{name}.{n}"}
-                               for k, (n, _) in enumerate(columns)]
+        data["connections"] = [
+            {"from": f"{SOURCE_INSTANCE}.c{k}", "to": f"{name}.{n}"}
+            for k, (n, _) in enumerate(columns)
+        ]
         for n, _ in columns:
             inputs.pop(n)
-        data["record"] = {"variables": [f"{name}.{v.name}" for v in md.modelVariables
-                                        if v.causality == "output"]}
+        data["record"] = {
+            "variables": [f"{name}.{v.name}" for v in md.modelVariables if v.causality == "output"]
+        }
     return from_dict(data, base_dir=path.resolve().parent, source=str(path))
 
 

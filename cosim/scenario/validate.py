@@ -33,8 +33,16 @@ def _is_settable(v) -> bool:
 
 
 #: FMI 3.0's types as the FMI 2.0 ones the scenario checks (FMI 3.0 FMUs, docs/fmus.md)
-_FMI2_TYPE = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "UInt32": "Integer",
-              "Int16": "Integer", "UInt16": "Integer", "Int8": "Integer", "UInt8": "Integer"}
+_FMI2_TYPE = {
+    "Float64": "Real",
+    "Float32": "Real",
+    "Int32": "Integer",
+    "UInt32": "Integer",
+    "Int16": "Integer",
+    "UInt16": "Integer",
+    "Int8": "Integer",
+    "UInt8": "Integer",
+}
 
 
 def use_fmi_version(s: Scenario, version: int) -> None:
@@ -46,16 +54,19 @@ def use_fmi_version(s: Scenario, version: int) -> None:
     if version != 3:
         raise ScenarioError(f"--fmi-version {version!r}: allowed 2 or 3")
     if s.build_dir is None or s.build_dir_fmi3 is None:
-        raise ScenarioError(f"--fmi-version 3: {s.source} names no FMI 3.0 build of its FMUs "
-                            f"([build] output_dir and output_dir_fmi3)")
+        raise ScenarioError(
+            f"--fmi-version 3: {s.source} names no FMI 3.0 build of its FMUs "
+            f"([build] output_dir and output_dir_fmi3)"
+        )
     moved = 0
     for f in s.fmus.values():
         if f.path.resolve().parent == s.build_dir.resolve():
             f.path = s.build_dir_fmi3 / f.path.name
             moved += 1
     if not moved:
-        raise ScenarioError(f"--fmi-version 3: no FMU of {s.source} lies in [build] output_dir "
-                            f"{s.build_dir}")
+        raise ScenarioError(
+            f"--fmi-version 3: no FMU of {s.source} lies in [build] output_dir {s.build_dir}"
+        )
     s.build_dir, s.build_fmi_version = s.build_dir_fmi3, 3
 
 
@@ -75,15 +86,21 @@ def _coerce(v, value: Any, where: str) -> Any:
     elif t == "String":
         if isinstance(value, str):
             return value
-    raise ScenarioError(f"{where} = {_fmt(value)}: {_type_name(value)} given, but "
-                        f"{v.name!r} is of type {t}")
+    raise ScenarioError(
+        f"{where} = {_fmt(value)}: {_type_name(value)} given, but {v.name!r} is of type {t}"
+    )
 
 
 #: the C integer types' ranges (FMI 2.0's Integer is a C int: 32 bits), (lo, hi, bits)
-_INTEGER_RANGE = {"Integer": (-2**31, 2**31 - 1, 32), "Int32": (-2**31, 2**31 - 1, 32),
-                  "UInt32": (0, 2**32 - 1, 32), "Int16": (-2**15, 2**15 - 1, 16),
-                  "UInt16": (0, 2**16 - 1, 16), "Int8": (-2**7, 2**7 - 1, 8),
-                  "UInt8": (0, 2**8 - 1, 8)}
+_INTEGER_RANGE = {
+    "Integer": (-(2**31), 2**31 - 1, 32),
+    "Int32": (-(2**31), 2**31 - 1, 32),
+    "UInt32": (0, 2**32 - 1, 32),
+    "Int16": (-(2**15), 2**15 - 1, 16),
+    "UInt16": (0, 2**16 - 1, 16),
+    "Int8": (-(2**7), 2**7 - 1, 8),
+    "UInt8": (0, 2**8 - 1, 8),
+}
 
 
 def _check_range(v, value: Any, where: str) -> None:
@@ -95,23 +112,34 @@ def _check_range(v, value: Any, where: str) -> None:
         # value of the system (TOML and --set take nan and inf; SSP files are read as finite)
         raise ScenarioError(f"{where} = {_fmt(value)}: not finite; allowed: a finite number")
     if v.type == "UInt32" and int(value) != value or v.type == "UInt32" and value < 0:
-        raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is a UInt32: allowed a "
-                            f"whole number >= 0")
+        raise ScenarioError(
+            f"{where} = {_fmt(value)}: {v.name!r} is a UInt32: allowed a whole number >= 0"
+        )
     width = _INTEGER_RANGE.get(v.type)
     if width is not None and not width[0] <= value <= width[1]:  # set as C ints: would wrap
-        raise ScenarioError(f"{where} = {_fmt(value)}: {v.name!r} is of type {v.type} "
-                            f"({width[2]} bits): allowed [{width[0]}, {width[1]}]")
+        raise ScenarioError(
+            f"{where} = {_fmt(value)}: {v.name!r} is of type {v.type} "
+            f"({width[2]} bits): allowed [{width[0]}, {width[1]}]"
+        )
     lo, hi = getattr(v, "min", None), getattr(v, "max", None)
     lo = None if lo in (None, "") else float(lo)
     hi = None if hi in (None, "") else float(hi)
     x = float(value)
     if x != x or (lo is not None and x < lo) or (hi is not None and x > hi):
-        allowed = (f"[{lo:g}, {hi:g}]" if lo is not None and hi is not None
-                   else f">= {lo:g}" if lo is not None else f"<= {hi:g}" if hi is not None
-                   else "a number")
+        allowed = (
+            f"[{lo:g}, {hi:g}]"
+            if lo is not None and hi is not None
+            else f">= {lo:g}"
+            if lo is not None
+            else f"<= {hi:g}"
+            if hi is not None
+            else "a number"
+        )
         unit = f" {v.unit}" if getattr(v, "unit", None) else ""
-        raise ScenarioError(f"{where} = {_fmt(value)}{unit}: out of the range the FMU declares "
-                            f"for {v.name!r}: allowed {allowed}")
+        raise ScenarioError(
+            f"{where} = {_fmt(value)}{unit}: out of the range the FMU declares "
+            f"for {v.name!r}: allowed {allowed}"
+        )
 
 
 def variables_of(md) -> dict:
@@ -135,8 +163,11 @@ def validate(s: Scenario) -> dict:
         table = vars_[inst]
         v = table.get(var)
         if v is None:
-            c.add(where, f"{inst!r} ({s.fmus[inst].path.name}) has no variable {var!r}"
-                         f"{_suggest(var, table)}")
+            c.add(
+                where,
+                f"{inst!r} ({s.fmus[inst].path.name}) has no variable {var!r}"
+                f"{_suggest(var, table)}",
+            )
         return v
 
     _validate_values(c, s, lookup)
@@ -148,8 +179,9 @@ def validate(s: Scenario) -> dict:
             inst, var = split_name(vname)
             v = lookup(inst, var, f"options.{oname}.set[{i}]")
             if v is not None and not _is_settable(v):
-                c.add(f"options.{oname}.set[{i}]", f"{vname} cannot be set "
-                                                   f"(causality {v.causality})")
+                c.add(
+                    f"options.{oname}.set[{i}]", f"{vname} cannot be set (causality {v.causality})"
+                )
     c.raise_if_any()
     s.record = list(dict.fromkeys(expanded))  # the first of each name, in order
     s._models = dict(models)
@@ -166,9 +198,12 @@ def _validate_values(c: Checker, s: Scenario, lookup) -> None:
             if v is None:
                 continue
             if not _is_settable(v):
-                c.add(where, f"{name}.{var} cannot be set (causality {v.causality}, "
-                             f"variability {v.variability}); settable: parameters, inputs and "
-                             f"variables with an exact/approx start value")
+                c.add(
+                    where,
+                    f"{name}.{var} cannot be set (causality {v.causality}, "
+                    f"variability {v.variability}); settable: parameters, inputs and "
+                    f"variables with an exact/approx start value",
+                )
                 continue
             try:
                 f.parameters[var] = _coerce(v, value, where)
@@ -181,8 +216,11 @@ def _validate_values(c: Checker, s: Scenario, lookup) -> None:
             if v is None:
                 continue
             if v.causality != "input":
-                c.add(where, f"{name}.{var} is not an input (causality {v.causality}); put "
-                             f"it in [fmus.{name}.parameters]")
+                c.add(
+                    where,
+                    f"{name}.{var} is not an input (causality {v.causality}); put "
+                    f"it in [fmus.{name}.parameters]",
+                )
                 continue
             try:
                 f.inputs[var] = _coerce(v, value, where)
@@ -198,22 +236,32 @@ def _validate_connections(c: Checker, s: Scenario, lookup) -> set[str]:
         sv = lookup(conn.source, conn.source_var, f"connections[{i}].from")
         tv = lookup(conn.target, conn.target_var, f"connections[{i}].to")
         if sv is not None and sv.causality != "output":
-            c.add(f"connections[{i}].from", f"{conn.source_name} is not an output (causality "
-                                            f"{sv.causality})")
+            c.add(
+                f"connections[{i}].from",
+                f"{conn.source_name} is not an output (causality {sv.causality})",
+            )
         if tv is not None and tv.causality != "input":
-            c.add(f"connections[{i}].to", f"{conn.target_name} is not an input (causality "
-                                          f"{tv.causality})")
+            c.add(
+                f"connections[{i}].to",
+                f"{conn.target_name} is not an input (causality {tv.causality})",
+            )
         if sv is not None and tv is not None:
             st, tt = _kind(sv.type), _kind(tv.type)
             if st != tt:
-                c.add(f"connections[{i}]", f"type mismatch: {conn.source_name} is {sv.type}, "
-                                           f"{conn.target_name} is {tv.type}")
+                c.add(
+                    f"connections[{i}]",
+                    f"type mismatch: {conn.source_name} is {sv.type}, "
+                    f"{conn.target_name} is {tv.type}",
+                )
             elif st == "String":
                 c.add(f"connections[{i}]", "String connections are not supported")
         if tv is not None:
             if conn.target_var in s.fmus[conn.target].inputs:
-                c.add(f"connections[{i}].to", f"{conn.target_name} is connected and also "
-                                              f"given a constant in [fmus.{conn.target}.inputs]")
+                c.add(
+                    f"connections[{i}].to",
+                    f"{conn.target_name} is connected and also "
+                    f"given a constant in [fmus.{conn.target}.inputs]",
+                )
             connected.add(conn.target_name)
     return connected
 
@@ -227,9 +275,12 @@ def _validate_inputs_given(c: Checker, s: Scenario, models: dict, connected: set
             full = f"{name}.{v.name}"
             if full in connected or v.name in f.inputs or v.name in f.parameters:
                 continue
-            c.add(f"fmus.{name}", f"input {full} is not connected; connect it "
-                                  f"([[connections]] to = {full!r}) or give it a constant "
-                                  f"value in [fmus.{name}.inputs]")
+            c.add(
+                f"fmus.{name}",
+                f"input {full} is not connected; connect it "
+                f"([[connections]] to = {full!r}) or give it a constant "
+                f"value in [fmus.{name}.inputs]",
+            )
 
 
 def _expand_record(c: Checker, s: Scenario, models: dict, lookup) -> list[str]:
@@ -238,19 +289,22 @@ def _expand_record(c: Checker, s: Scenario, models: dict, lookup) -> list[str]:
     for i, rname in enumerate(s.record):
         if rname == ALL_OUTPUTS:
             for name, md in models.items():
-                expanded += [f"{name}.{v.name}" for v in md.modelVariables
-                             if v.causality == "output"]
+                expanded += [
+                    f"{name}.{v.name}" for v in md.modelVariables if v.causality == "output"
+                ]
             continue
         inst, var = split_name(rname)
         if var == "*":
-            expanded += [f"{inst}.{v.name}" for v in models[inst].modelVariables
-                         if v.causality == "output"]
+            expanded += [
+                f"{inst}.{v.name}" for v in models[inst].modelVariables if v.causality == "output"
+            ]
             continue
         v = lookup(inst, var, f"record.variables[{i}]")
         if v is not None:
             if v.type == "String":
-                c.add(f"record.variables[{i}]", f"{rname} is a String; only numbers can be "
-                                                f"recorded")
+                c.add(
+                    f"record.variables[{i}]", f"{rname} is a String; only numbers can be recorded"
+                )
             expanded.append(rname)
     return expanded
 

@@ -24,8 +24,14 @@ import numpy as np
 from ..scenario import Scenario
 from .read import default_experiment, read_parameter_bindings
 
-__all__ = ["ImporterResult", "ImporterError", "fmpy_parameter_set", "run_fmpy", "run_libcosim",
-           "run_isolated"]
+__all__ = [
+    "ImporterResult",
+    "ImporterError",
+    "fmpy_parameter_set",
+    "run_fmpy",
+    "run_libcosim",
+    "run_isolated",
+]
 
 NANO = 1_000_000_000
 """libcosim's time unit: nanoseconds"""
@@ -53,8 +59,7 @@ class ImporterResult:
 class ImporterError(RuntimeError):
     """Another importer reported a failure; the message carries what it and the FMUs said."""
 
-    def __init__(self, message: str, time: float | None = None,
-                 messages: Sequence[str] = ()):
+    def __init__(self, message: str, time: float | None = None, messages: Sequence[str] = ()):
         super().__init__(message)
         self.time = time
         self.messages = list(messages)
@@ -78,9 +83,14 @@ def fmpy_parameter_set(ssp: str | Path):
     return pset
 
 
-
-def run_fmpy(ssp: str | Path, names: Iterable[str], *, start_time: float | None = None,
-             stop_time: float | None = None, step_size: float | None = None) -> ImporterResult:
+def run_fmpy(
+    ssp: str | Path,
+    names: Iterable[str],
+    *,
+    start_time: float | None = None,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+) -> ImporterResult:
     """Run an SSP with ``fmpy.ssp.simulation.simulate_ssp`` (Jacobi, fixed step).
 
     The default experiment and the parameter bindings are read from the SSP (fmpy itself does
@@ -100,8 +110,13 @@ def run_fmpy(ssp: str | Path, names: Iterable[str], *, start_time: float | None 
     names = list(names)
     wall = _time.perf_counter()
     try:
-        rows = simulate_ssp(str(ssp), start_time=t0, stop_time=t1, step_size=h,
-                            parameter_set=fmpy_parameter_set(ssp))
+        rows = simulate_ssp(
+            str(ssp),
+            start_time=t0,
+            stop_time=t1,
+            step_size=h,
+            parameter_set=fmpy_parameter_set(ssp),
+        )
     except Exception as e:  # noqa: BLE001 - fmpy raises FMICallException, KeyError, ...
         raise ImporterError(f"fmpy simulate_ssp failed: {type(e).__name__}: {e}") from None
     wall = _time.perf_counter() - wall
@@ -109,8 +124,9 @@ def run_fmpy(ssp: str | Path, names: Iterable[str], *, start_time: float | None 
     for n in names:
         key = n
         if key not in rows.dtype.names:
-            raise KeyError(f"{n}: not a connector of the SSP (fmpy columns: "
-                           f"{', '.join(rows.dtype.names[1:])})")
+            raise KeyError(
+                f"{n}: not a connector of the SSP (fmpy columns: {', '.join(rows.dtype.names[1:])})"
+            )
         cols.append(np.asarray(rows[key], dtype=float))
     n_steps = round((t1 - t0) / h)
     # fmpy loops "while time < stop_time" with an accumulated time: one step too many when the
@@ -173,9 +189,16 @@ class _OutputCapture:
         return False
 
 
-def run_libcosim(system, names: Iterable[str], *, stop_time: float | None = None,
-                 step_size: float | None = None, log_level: str = "warning",
-                 capture_log: bool = True, echo_log: bool = False) -> ImporterResult:
+def run_libcosim(
+    system,
+    names: Iterable[str],
+    *,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+    log_level: str = "warning",
+    capture_log: bool = True,
+    echo_log: bool = False,
+) -> ImporterResult:
     """Run a system in OSP libcosim (libcosimpy) with its fixed-step algorithm (Jacobi: every
     FMU steps from the values transferred at the end of the previous step), in one
     ``simulate_until`` call; the variables ``names`` (``instance.variable``, Real or Integer)
@@ -244,8 +267,9 @@ def run_libcosim(system, names: Iterable[str], *, stop_time: float | None = None
     return result
 
 
-def _libcosim_experiment(system, stop_time: float | None, step_size: float | None
-                         ) -> tuple[float, float, float]:
+def _libcosim_experiment(
+    system, stop_time: float | None, step_size: float | None
+) -> tuple[float, float, float]:
     """(start, stop, step) [s] of a run in libcosim: the scenario's, or the SSP's default
     experiment, with the caller's stop time and step."""
     if isinstance(system, Scenario):
@@ -313,16 +337,20 @@ def _libcosim_execution_from_scenario(s):
         raise ValueError("libcosim's API path starts at t = 0 (use an SSP for another start)")
     for name in s.fmus:
         if not math.isclose(s.step_of(name), s.base_step, rel_tol=1e-12):
-            raise ValueError(f"{name}: libcosim's C API has no per-slave step (multi-rate); "
-                             f"use an SSP (osp:StepSizeHint)")
+            raise ValueError(
+                f"{name}: libcosim's C API has no per-slave step (multi-rate); "
+                f"use an SSP (osp:StepSizeHint)"
+            )
     execution = CosimExecution.from_step_size(step_size=_ns(s.base_step))
     index = {}
     for name, f in s.fmus.items():
-        i = execution.add_local_slave(CosimLocalSlave(fmu_path=str(f.path.resolve()),
-                                                      instance_name=name))
+        i = execution.add_local_slave(
+            CosimLocalSlave(fmu_path=str(f.path.resolve()), instance_name=name)
+        )
         if i < 0:
-            raise ImporterError(f"libcosim cannot add {name} ({f.path}): "
-                                f"{get_last_error_message()}")
+            raise ImporterError(
+                f"libcosim cannot add {name} ({f.path}): {get_last_error_message()}"
+            )
         index[name] = i
     for name, f in s.fmus.items():
         variables = {v.name: v for v in s._models[name].modelVariables}
@@ -338,17 +366,19 @@ def _libcosim_execution_from_scenario(s):
             else:
                 ok = execution.string_initial_value(i, vr, str(value))
             if not ok:
-                raise ImporterError(f"libcosim: cannot set {name}.{var} = {value!r}: "
-                                    f"{get_last_error_message()}")
-    connect = {"Real": execution.connect_real_variables,
-               "Integer": execution.connect_integer_variables,
-               "Boolean": execution.connect_boolean_variables}
+                raise ImporterError(
+                    f"libcosim: cannot set {name}.{var} = {value!r}: {get_last_error_message()}"
+                )
+    connect = {
+        "Real": execution.connect_real_variables,
+        "Integer": execution.connect_integer_variables,
+        "Boolean": execution.connect_boolean_variables,
+    }
     for c in s.connections:
         src = {v.name: v for v in s._models[c.source].modelVariables}[c.source_var]
         dst = {v.name: v for v in s._models[c.target].modelVariables}[c.target_var]
         kind = "Integer" if src.type == "Enumeration" else src.type
-        rc = connect[kind](index[c.source], src.valueReference, index[c.target],
-                           dst.valueReference)
+        rc = connect[kind](index[c.source], src.valueReference, index[c.target], dst.valueReference)
         if rc != 0:
             raise ImporterError(f"libcosim: cannot connect {c}: {get_last_error_message()}")
     return execution
@@ -380,15 +410,31 @@ def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
     last = -1
     for j, (i, vr, vtype) in enumerate(refs):
         if vtype not in (0, 1):
-            raise TypeError("only Real and Integer variables can be recorded from libcosim "
-                            "time series")
+            raise TypeError(
+                "only Real and Integer variables can be recorded from libcosim time series"
+            )
         real = vtype == 0
         ctype = c_double if real else c_int
-        fname = ("cosim_observer_slave_get_real_samples" if real else
-                 "cosim_observer_slave_get_integer_samples")
-        f = wrap_function(lib=libcosimc(), funcname=fname, restype=c_int64,
-                          argtypes=[POINTER(CosimObserver), c_int, c_uint32, c_int64, c_size_t,
-                                    ctype * n, c_int64 * n, c_int64 * n])
+        fname = (
+            "cosim_observer_slave_get_real_samples"
+            if real
+            else "cosim_observer_slave_get_integer_samples"
+        )
+        f = wrap_function(
+            lib=libcosimc(),
+            funcname=fname,
+            restype=c_int64,
+            argtypes=[
+                POINTER(CosimObserver),
+                c_int,
+                c_uint32,
+                c_int64,
+                c_size_t,
+                ctype * n,
+                c_int64 * n,
+                c_int64 * n,
+            ],
+        )
         samples, steps, tps = (ctype * n)(), (c_int64 * n)(), (c_int64 * n)()
         got = f(observer.ptr(), i, vr, 0, n, samples, steps, tps)
         if got < 0:
@@ -455,8 +501,9 @@ print(json.dumps(report))
 """
 
 
-def run_isolated(importer: str, ssp: str | Path, names: Sequence[str], *,
-                 timeout: float = 600) -> ImporterResult:
+def run_isolated(
+    importer: str, ssp: str | Path, names: Sequence[str], *, timeout: float = 600
+) -> ImporterResult:
     """Run ``ssp`` with one importer (``"cosim"``: our master on the SSP, ``"libcosim"``,
     ``"fmpy"``) in a fresh Python process and return its result.
 
@@ -474,20 +521,23 @@ def run_isolated(importer: str, ssp: str | Path, names: Sequence[str], *,
     with tempfile.TemporaryDirectory(prefix="isolated-", dir=process_tmp_dir()) as tmp:
         out = str(Path(tmp) / "result.npz")
         root = str(Path(__file__).resolve().parents[2])
-        code = _ISOLATED.format(path=[root], importer=importer, ssp=str(ssp), names=names,
-                                out=out)
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              timeout=timeout)
+        code = _ISOLATED.format(path=[root], importer=importer, ssp=str(ssp), names=names, out=out)
+        proc = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout
+        )
         lines = proc.stdout.strip().splitlines()
         if proc.returncode != 0 or not lines:
-            raise ImporterError(f"{importer}: the process exited with {proc.returncode}: "
-                                f"{proc.stderr.strip()[-2000:]}")
+            raise ImporterError(
+                f"{importer}: the process exited with {proc.returncode}: "
+                f"{proc.stderr.strip()[-2000:]}"
+            )
         report = json.loads(lines[-1])
         if not report.get("ok"):
             raise ImporterError(report.get("message", f"{importer} failed"))
         data = np.load(out)
-        result = ImporterResult(importer, data["time"], names, data["values"],
-                                report["wall_time_s"])
+        result = ImporterResult(
+            importer, data["time"], names, data["values"], report["wall_time_s"]
+        )
         result.step_time_s = report.get("step_time_s")
         result.process_time_s = report.get("process_time_s")
     return result

@@ -54,8 +54,15 @@ from . import (
     SSD_NAME,
 )
 
-__all__ = ["Binding", "extract_ssp", "read_ssd", "read_system", "to_dict",
-           "read_parameter_bindings", "default_experiment"]
+__all__ = [
+    "Binding",
+    "extract_ssp",
+    "read_ssd",
+    "read_system",
+    "to_dict",
+    "read_parameter_bindings",
+    "default_experiment",
+]
 
 
 @dataclass
@@ -98,8 +105,9 @@ def _float(text: str | None, where: str) -> float | None:
         return None
     value = xml_double(text)
     if value is None:
-        raise ScenarioError(f"{where}: {text!r} is not a number; allowed: an xs:double such "
-                            f"as 1, -0.5, 2.5e-3")
+        raise ScenarioError(
+            f"{where}: {text!r} is not a number; allowed: an xs:double such as 1, -0.5, 2.5e-3"
+        )
     if not math.isfinite(value):
         raise ScenarioError(f"{where}: {text!r} is not finite; allowed: a finite number")
     return value
@@ -149,10 +157,15 @@ def _reference(root_dir: Path, ref: str, where: str, contained: bool) -> str:
     ``..`` out of it, or a URI: they would be read from anywhere on the machine)."""
     if contained:
         target = (root_dir / ref).resolve()
-        if Path(ref).is_absolute() or ":" in ref.split("/")[0] or \
-                not target.is_relative_to(root_dir.resolve()):
-            raise ScenarioError(f"{where}: source {ref!r} points outside the archive; allowed: "
-                                f"a relative path inside the .ssp (e.g. resources/model.fmu)")
+        if (
+            Path(ref).is_absolute()
+            or ":" in ref.split("/")[0]
+            or not target.is_relative_to(root_dir.resolve())
+        ):
+            raise ScenarioError(
+                f"{where}: source {ref!r} points outside the archive; allowed: "
+                f"a relative path inside the .ssp (e.g. resources/model.fmu)"
+            )
     return ref
 
 
@@ -219,7 +232,7 @@ def _parameter_set(pset, component: str, prefix: str, where: str) -> list[Bindin
         if value is None:
             continue
         if prefix and name.startswith(prefix):
-            name = name[len(prefix):]
+            name = name[len(prefix) :]
         if any(b.name == name for b in out):  # the last would win without a word
             raise ScenarioError(f"{where}: parameter {name} given twice; allowed: once")
         out.append(Binding(component, name, kind, value))
@@ -264,8 +277,9 @@ def read_parameter_bindings(ssp: str | Path) -> list[Binding]:
     out: list[Binding] = []
     for comp in _components(root, root_dir, str(ssp)):
         if _local(comp.tag) == "Component":
-            out += _component_bindings(comp, root_dir, f"{ssp}: component {comp.get('name')!r}",
-                                       _is_archive(ssp))
+            out += _component_bindings(
+                comp, root_dir, f"{ssp}: component {comp.get('name')!r}", _is_archive(ssp)
+            )
     return out
 
 
@@ -280,14 +294,19 @@ def _fmus(root, root_dir: Path, source: str, contained: bool = False) -> dict:
         name = comp.get("name")
         where = f"{source}: component {name!r}"
         if kind != "Component":
-            raise ScenarioError(f"{where}: ssd:{kind} elements are not supported (only FMU "
-                                f"components, no nested systems)")
+            raise ScenarioError(
+                f"{where}: ssd:{kind} elements are not supported (only FMU "
+                f"components, no nested systems)"
+            )
         if comp.get("type") not in FMU_TYPES:
-            raise ScenarioError(f"{where}: type {comp.get('type')!r} is not supported "
-                                f"(only application/x-fmu-sharedlibrary)")
+            raise ScenarioError(
+                f"{where}: type {comp.get('type')!r} is not supported "
+                f"(only application/x-fmu-sharedlibrary)"
+            )
         if name in fmus:  # the first would be replaced without a word
-            raise ScenarioError(f"{where}: a component of that name is declared already; "
-                                f"allowed: each name once")
+            raise ScenarioError(
+                f"{where}: a component of that name is declared already; allowed: each name once"
+            )
         src = comp.get("source")
         if not src:
             raise ScenarioError(f"{where}: no source attribute")
@@ -308,15 +327,23 @@ def _connections(root, source: str) -> list[dict]:
     for c in [] if connections is None else _children(connections, "Connection"):
         for end in ("startConnector", "endConnector"):
             if not c.get(end):
-                raise ScenarioError(f"{source}: a connection {c.get('startElement')}."
-                                    f"{c.get('startConnector')} -> {c.get('endElement')}."
-                                    f"{c.get('endConnector')} has no {end}")
+                raise ScenarioError(
+                    f"{source}: a connection {c.get('startElement')}."
+                    f"{c.get('startConnector')} -> {c.get('endElement')}."
+                    f"{c.get('endConnector')} has no {end}"
+                )
         if not c.get("startElement") or not c.get("endElement"):
-            raise ScenarioError(f"{source}: connections to the system's own connectors are "
-                                f"not supported ({c.get('startConnector')} -> "
-                                f"{c.get('endConnector')})")
-        conns.append({"from": f"{c.get('startElement')}.{c.get('startConnector')}",
-                      "to": f"{c.get('endElement')}.{c.get('endConnector')}"})
+            raise ScenarioError(
+                f"{source}: connections to the system's own connectors are "
+                f"not supported ({c.get('startConnector')} -> "
+                f"{c.get('endConnector')})"
+            )
+        conns.append(
+            {
+                "from": f"{c.get('startElement')}.{c.get('startConnector')}",
+                "to": f"{c.get('endElement')}.{c.get('endConnector')}",
+            }
+        )
     return conns
 
 
@@ -342,22 +369,34 @@ def _experiment(root, source: str) -> tuple[dict, Any, float | None]:
                 found = _ours(ann)
                 master = master if found is None else found
             elif ann.get("type") == OSP_ANNOTATION_TYPE:
-                fixed = next((m for m in ann.iter() if _local(m.tag) == "FixedStepAlgorithm"),
-                             None)
+                fixed = next((m for m in ann.iter() if _local(m.tag) == "FixedStepAlgorithm"), None)
                 if fixed is not None and fixed.get("baseStepSize"):
-                    osp_base = _float(fixed.get("baseStepSize"),
-                                      f"{source}: osp:FixedStepAlgorithm baseStepSize")
+                    osp_base = _float(
+                        fixed.get("baseStepSize"), f"{source}: osp:FixedStepAlgorithm baseStepSize"
+                    )
     if master is None:
-        master = next((_ours(e) for e in root.iter() if _local(e.tag) == "Annotation"
-                       and e.get("type") in ANNOTATION_TYPES and _ours(e) is not None), None)
+        master = next(
+            (
+                _ours(e)
+                for e in root.iter()
+                if _local(e.tag) == "Annotation"
+                and e.get("type") in ANNOTATION_TYPES
+                and _ours(e) is not None
+            ),
+            None,
+        )
     return times, master, osp_base
 
 
 #: our annotation's attributes -> [simulation] keys, with how each is read
-_MASTER_FIELDS = (("algorithm", "algorithm", str), ("baseStep", "base_step", float),
-                  ("recordInterval", "record_interval", float),
-                  ("tolerance", "tolerance", float), ("stopCondition", "stop_condition", str),
-                  ("order", "order", str.split))
+_MASTER_FIELDS = (
+    ("algorithm", "algorithm", str),
+    ("baseStep", "base_step", float),
+    ("recordInterval", "record_interval", float),
+    ("tolerance", "tolerance", float),
+    ("stopCondition", "stop_condition", str),
+    ("order", "order", str.split),
+)
 
 
 def _master_settings(master, fmus: dict, source: str) -> tuple[dict, list[str], dict]:
@@ -386,8 +425,9 @@ def _master_settings(master, fmus: dict, source: str) -> tuple[dict, list[str], 
 def to_dict(root, root_dir: Path, source: str, contained: bool = False) -> dict:
     """The scenario dictionary (shaped like a TOML scenario file) of an SSD root element."""
     if _local(root.tag) != "SystemStructureDescription":
-        raise ScenarioError(f"{source}: the root element is {_local(root.tag)}, not "
-                            f"SystemStructureDescription")
+        raise ScenarioError(
+            f"{source}: the root element is {_local(root.tag)}, not SystemStructureDescription"
+        )
     fmus = _fmus(root, root_dir, source, contained)
     conns = _connections(root, source)
     sim, master, osp_base = _experiment(root, source)
@@ -402,8 +442,12 @@ def to_dict(root, root_dir: Path, source: str, contained: bool = False) -> dict:
         sim["base_step"] = _default_base_step(fmus, root_dir, source)
     if "stop_time" not in sim:
         raise ScenarioError(f"{source}: no stop time (ssd:DefaultExperiment stopTime)")
-    out = {"simulation": sim, "fmus": fmus, "connections": conns,
-           "record": {"variables": record or ALL_OUTPUTS}}
+    out = {
+        "simulation": sim,
+        "fmus": fmus,
+        "connections": conns,
+        "record": {"variables": record or ALL_OUTPUTS},
+    }
     if post:
         out["postprocess"] = post
     return out
@@ -418,8 +462,12 @@ def default_experiment(ssp: str | Path) -> dict:
     base = osp_base
     if base is None and master is not None and master.get("baseStep"):
         base = _float(master.get("baseStep"), f"{ssp}: baseStep")
-    return {"start_time": times.get("start_time", 0.0), "stop_time": times.get("stop_time"),
-            "base_step": base, "algorithm": None if master is None else master.get("algorithm")}
+    return {
+        "start_time": times.get("start_time", 0.0),
+        "stop_time": times.get("stop_time"),
+        "base_step": base,
+        "algorithm": None if master is None else master.get("algorithm"),
+    }
 
 
 def _component_step(comp, where: str) -> float | None:
@@ -450,6 +498,8 @@ def _default_base_step(fmus: dict, root_dir: Path, source: str) -> float:
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
             steps.append(float(md.defaultExperiment.stepSize))
     if not steps:
-        raise ScenarioError(f"{source}: no base step: give an {ANNOTATION_TYPE} annotation "
-                            f"with baseStep, or FMUs with a default experiment stepSize")
+        raise ScenarioError(
+            f"{source}: no base step: give an {ANNOTATION_TYPE} annotation "
+            f"with baseStep, or FMUs with a default experiment stepSize"
+        )
     return min(steps)

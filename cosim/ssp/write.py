@@ -63,8 +63,7 @@ def _register_namespaces() -> None:
 
 
 def _sub(parent: ET.Element, tag: str, **attrib: Any) -> ET.Element:
-    return ET.SubElement(parent, _q(tag), {k: _text(v) for k, v in attrib.items()
-                                           if v is not None})
+    return ET.SubElement(parent, _q(tag), {k: _text(v) for k, v in attrib.items() if v is not None})
 
 
 def _text(value: Any) -> str:
@@ -79,10 +78,17 @@ def _text(value: Any) -> str:
 # export
 
 
-_TYPE_ELEMENT = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
-                 "Boolean": "Boolean", "String": "String",
-                 # FMI 3.0 FMUs: their types as SSP 1.0 connector types
-                 "Float64": "Real", "Int32": "Integer", "UInt32": "Integer"}
+_TYPE_ELEMENT = {
+    "Real": "Real",
+    "Integer": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+    # FMI 3.0 FMUs: their types as SSP 1.0 connector types
+    "Float64": "Real",
+    "Int32": "Integer",
+    "UInt32": "Integer",
+}
 
 
 def _unit_of(v) -> str | None:
@@ -120,13 +126,13 @@ def _parameter_set(parent: ET.Element, name: str, values: dict, variables: dict)
         p = _sub(params, "ssv:Parameter", name=var)
         kind = _TYPE_ELEMENT.get(v.type)
         if kind is None:
-            raise ExportError(f"{name}.{var}: type {v.type} cannot be written as an SSP "
-                              f"parameter")
+            raise ExportError(f"{name}.{var}: type {v.type} cannot be written as an SSP parameter")
         if kind == "Real":
             value = float(value)
             if not math.isfinite(value):
-                raise ExportError(f"{name}.{var} = {value!r}: not finite; SSV values must be "
-                                  f"finite numbers")
+                raise ExportError(
+                    f"{name}.{var} = {value!r}: not finite; SSV values must be finite numbers"
+                )
         elif kind == "Integer":
             value = int(value)
         elif kind == "Boolean":
@@ -141,8 +147,9 @@ def _instance_values(f) -> dict:
     return values
 
 
-def build_ssd(s, *, parameters: str = "ssv", name: str | None = None
-              ) -> tuple[ET.ElementTree, dict[str, ET.ElementTree], dict[str, str]]:
+def build_ssd(
+    s, *, parameters: str = "ssv", name: str | None = None
+) -> tuple[ET.ElementTree, dict[str, ET.ElementTree], dict[str, str]]:
     """The SSD of a validated scenario, its SSV files and the FMU members.
 
     Returns ``(ssd tree, {archive member: ssv tree}, {instance: FMU member})``.
@@ -157,18 +164,28 @@ def build_ssd(s, *, parameters: str = "ssv", name: str | None = None
     members = _fmu_resources(s)
     system_name = name or _system_name(s)
 
-    root = ET.Element(_q("ssd:SystemStructureDescription"), {
-        "version": "1.0", "name": system_name,
-        "generationTool": f"biglide-cosim {VERSION} (cosim export-ssp)",
-        "generationDateAndTime": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-    })
+    root = ET.Element(
+        _q("ssd:SystemStructureDescription"),
+        {
+            "version": "1.0",
+            "name": system_name,
+            "generationTool": f"biglide-cosim {VERSION} (cosim export-ssp)",
+            "generationDateAndTime": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        },
+    )
     system = _sub(root, "ssd:System", name=system_name, description=s.description or None)
     units_used, ssv_files = _components(_sub(system, "ssd:Elements"), s, members, parameters)
     if s.connections:
         connections = _sub(system, "ssd:Connections")
         for c in s.connections:
-            _sub(connections, "ssd:Connection", startElement=c.source,
-                 startConnector=c.source_var, endElement=c.target, endConnector=c.target_var)
+            _sub(
+                connections,
+                "ssd:Connection",
+                startElement=c.source,
+                startConnector=c.source_var,
+                endElement=c.target,
+                endConnector=c.target_var,
+            )
     if units_used:
         units = _sub(root, "ssd:Units")
         for unit in sorted(units_used):
@@ -195,8 +212,9 @@ def _exposed(s, variables: dict) -> tuple[set, set]:
     return connected_inputs, exposed_outputs
 
 
-def _components(elements: ET.Element, s, members: dict, parameters: str
-                ) -> tuple[dict[str, Any], dict[str, ET.ElementTree]]:
+def _components(
+    elements: ET.Element, s, members: dict, parameters: str
+) -> tuple[dict[str, Any], dict[str, ET.ElementTree]]:
     """One ``ssd:Component`` per instance: connectors, parameter bindings, step annotations.
     Returns ``(units used: {unit: model description}, {archive member: SSV tree})``."""
     models = s._models
@@ -207,17 +225,25 @@ def _components(elements: ET.Element, s, members: dict, parameters: str
     for inst, f in s.fmus.items():
         comp = _sub(elements, "ssd:Component", name=inst, type=FMU_TYPE, source=members[inst])
         md = models[inst]
-        conns = [v for v in md.modelVariables
-                 if (v.causality == "input" and (inst, v.name) in connected_inputs)
-                 or (v.causality == "output" and (inst, v.name) in exposed_outputs)]
+        conns = [
+            v
+            for v in md.modelVariables
+            if (v.causality == "input" and (inst, v.name) in connected_inputs)
+            or (v.causality == "output" and (inst, v.name) in exposed_outputs)
+        ]
         for v in conns:
             if v.type == "String":
                 raise ExportError(f"{inst}.{v.name}: String connectors are not supported")
         if conns:
             connectors = _sub(comp, "ssd:Connectors")
             for v in conns:
-                c = _sub(connectors, "ssd:Connector", name=v.name, kind=v.causality,
-                         description=v.description or None)
+                c = _sub(
+                    connectors,
+                    "ssd:Connector",
+                    name=v.name,
+                    kind=v.causality,
+                    description=v.description or None,
+                )
                 unit = _unit_of(v) if _TYPE_ELEMENT.get(v.type) == "Real" else None
                 _sub(c, f"ssc:{_TYPE_ELEMENT[v.type]}", unit=unit)
                 if unit:
@@ -234,15 +260,17 @@ def _components(elements: ET.Element, s, members: dict, parameters: str
     return units_used, ssv_files
 
 
-def _bindings(comp: ET.Element, inst: str, values: dict, variables: dict, parameters: str
-              ) -> dict[str, ET.ElementTree]:
+def _bindings(
+    comp: ET.Element, inst: str, values: dict, variables: dict, parameters: str
+) -> dict[str, ET.ElementTree]:
     """The component's ``ssd:ParameterBindings``: an SSV file (returned as ``{member: tree}``)
     or inline values."""
     bindings = _sub(comp, "ssd:ParameterBindings")
     if parameters == "ssv":
         member = f"resources/{inst}.ssv"
-        _sub(bindings, "ssd:ParameterBinding", type="application/x-ssp-parameter-set",
-             source=member)
+        _sub(
+            bindings, "ssd:ParameterBinding", type="application/x-ssp-parameter-set", source=member
+        )
         ssv_root = _parameter_set(ET.Element("holder"), inst, values, variables)
         return {member: ET.ElementTree(ssv_root)}
     binding = _sub(bindings, "ssd:ParameterBinding", type="application/x-ssp-parameter-set")
@@ -253,18 +281,24 @@ def _bindings(comp: ET.Element, inst: str, values: dict, variables: dict, parame
 def _default_experiment(root: ET.Element, s) -> None:
     """``ssd:DefaultExperiment`` with the OSP base step and our annotation (what SSP cannot
     say: the algorithm, the order, the record list and interval, tolerance, hooks)."""
-    de = _sub(root, "ssd:DefaultExperiment", startTime=float(s.start_time),
-              stopTime=float(s.stop_time))
+    de = _sub(
+        root, "ssd:DefaultExperiment", startTime=float(s.start_time), stopTime=float(s.stop_time)
+    )
     ann = _sub(de, "ssd:Annotations")
     a = _sub(ann, "ssc:Annotation", type=OSP_ANNOTATION_TYPE)
     alg = _sub(a, "osp:Algorithm")
     _sub(alg, "osp:FixedStepAlgorithm", baseStepSize=float(s.base_step))
     a = _sub(ann, "ssc:Annotation", type=ANNOTATION_TYPE)
-    exp = _sub(a, "cosim:Experiment", algorithm=s.algorithm, baseStep=float(s.base_step),
-               order=" ".join(s.order) if s.order else None,
-               recordInterval=None if s.record_interval is None else float(s.record_interval),
-               tolerance=None if s.tolerance is None else float(s.tolerance),
-               stopCondition=s.stop_condition)
+    exp = _sub(
+        a,
+        "cosim:Experiment",
+        algorithm=s.algorithm,
+        baseStep=float(s.base_step),
+        order=" ".join(s.order) if s.order else None,
+        recordInterval=None if s.record_interval is None else float(s.record_interval),
+        tolerance=None if s.tolerance is None else float(s.tolerance),
+        stopCondition=s.stop_condition,
+    )
     for rname in s.record:
         _sub(exp, "cosim:Record", variable=rname)
     for hook in s.postprocess:

@@ -40,17 +40,26 @@ from .analysis import convergence_analysis, make_plots  # noqa: F401
 from .execution import sweep  # noqa: F401
 from .isolation import execute_run  # noqa: F401
 from .journal import (  # noqa: F401
-                      JOURNAL,
-                      OUTPUT_FILES,
-                      PLOTS_DIR,
-                      SIGNALS_DIR,
-                      SWEEP_CSV,
-                      SWEEP_PARQUET,
-                      finished_rows,
-                      read_journal,
-                      write_tables,
+    JOURNAL,
+    OUTPUT_FILES,
+    PLOTS_DIR,
+    SIGNALS_DIR,
+    SWEEP_CSV,
+    SWEEP_PARQUET,
+    finished_rows,
+    read_journal,
+    write_tables,
 )
 from .task import make_task, run_in_process, signal_metric  # noqa: F401
 
-__all__ = ["execute_run", "run_in_process", "sweep", "read_journal",
-           "finished_rows", "write_tables", "make_plots", "convergence_analysis", "OUTPUT_FILES"]
+__all__ = [
+    "execute_run",
+    "run_in_process",
+    "sweep",
+    "read_journal",
+    "finished_rows",
+    "write_tables",
+    "make_plots",
+    "convergence_analysis",
+    "OUTPUT_FILES",
+]

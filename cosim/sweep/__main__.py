@@ -9,6 +9,9 @@ if __name__ == "__main__":
         from .isolation import fork_server_main
 
         sys.exit(fork_server_main())
-    print("python -m cosim.sweep: only --fork-server (a worker's helper); run a study with "
-          "'cosim sweep' (python -m cosim sweep)", file=sys.stderr)
+    print(
+        "python -m cosim.sweep: only --fork-server (a worker's helper); run a study with "
+        "'cosim sweep' (python -m cosim sweep)",
+        file=sys.stderr,
+    )
     sys.exit(2)

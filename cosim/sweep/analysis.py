@@ -53,18 +53,25 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     # line or a facet (a sampled key can still be an x axis: a scatter)
     swept = [k for k in study.swept if k in df.columns and k not in derived]
     design = [k for k in swept if k not in sampled]
-    metrics = cfg.get("metrics") or [m for m in _DEFAULT_METRICS if m in df.columns] or \
-        _metric_columns(df, study)
+    metrics = (
+        cfg.get("metrics")
+        or [m for m in _DEFAULT_METRICS if m in df.columns]
+        or _metric_columns(df, study)
+    )
     unknown = [m for m in metrics if m not in df.columns]
     if unknown:  # the runs' metric names are known only now (a hook gives them)
-        print(f"cosim sweep: plots.metrics: {', '.join(map(repr, unknown))} not in the table, "
-              f"not plotted (metrics of the runs: "
-              f"{', '.join(_metric_columns(df, study)) or 'none'})", file=sys.stderr)
+        print(
+            f"cosim sweep: plots.metrics: {', '.join(map(repr, unknown))} not in the table, "
+            f"not plotted (metrics of the runs: "
+            f"{', '.join(_metric_columns(df, study)) or 'none'})",
+            file=sys.stderr,
+        )
     metrics = [m for m in metrics if m in df.columns]
     if not metrics:
         return []
-    xs = cfg.get("x") or [k for k in swept if _numeric(df[k].dropna().unique())
-                          and df[k].nunique() > 1]
+    xs = cfg.get("x") or [
+        k for k in swept if _numeric(df[k].dropna().unique()) and df[k].nunique() > 1
+    ]
     paths = []
     for x in xs:
         if x not in df.columns:
@@ -73,8 +80,7 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
         lines = cfg.get("lines") or others
         lines = [k for k in lines if k in others]
         facets = [k for k in others if k not in lines]
-        facet_groups = df.groupby(facets, dropna=False, sort=False) if facets else \
-            [((), df)]
+        facet_groups = df.groupby(facets, dropna=False, sort=False) if facets else [((), df)]
         for fkey, fdf in facet_groups:
             fkey = fkey if isinstance(fkey, tuple) else (fkey,)
             title = f"{study.name}: metrics against {x}"
@@ -83,14 +89,22 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
                 title += " (" + _labels(facets, fkey) + ")"
                 name += "_" + "_".join(_slug(_label(k, v)) for k, v in zip(facets, fkey))
             p = directory / f"{name}.png"
-            _metrics_figure(df, fdf, x, lines, metrics, cfg, title, p,
-                            scatter=x in sampled)
+            _metrics_figure(df, fdf, x, lines, metrics, cfg, title, p, scatter=x in sampled)
             paths.append(p)
     return paths
 
 
-def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: dict,
-                    title: str, path: Path, scatter: bool = False) -> None:
+def _metrics_figure(
+    df,
+    fdf,
+    x: str,
+    lines: list[str],
+    metrics: list[str],
+    cfg: dict,
+    title: str,
+    path: Path,
+    scatter: bool = False,
+) -> None:
     """One figure: a panel per metric against ``x``, a line per combination of ``lines``;
     runs that are not ok marked with x at the top. Log axes from ``cfg`` (or "auto" over the
     whole table ``df``)."""
@@ -103,8 +117,9 @@ def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: 
     nm = len(metrics)
     ncols = 2 if nm == 4 else min(nm, 3)
     nrows = math.ceil(nm / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows),
-                             squeeze=False, dpi=90)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows), squeeze=False, dpi=90
+    )
     flat = list(axes.flat)
     for ax in flat[nm:]:
         ax.set_visible(False)
@@ -117,12 +132,18 @@ def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: 
         ok = ldf[ldf["status"] == "ok"]
         bad = ldf[ldf["status"] != "ok"]
         for ax, m in zip(axes, metrics):
-            line, = ax.plot(ok[x], ok[m], "o" if scatter else "o-", ms=3, lw=1.2,
-                            label=label)
+            (line,) = ax.plot(ok[x], ok[m], "o" if scatter else "o-", ms=3, lw=1.2, label=label)
             if len(bad):
                 trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
-                ax.plot(bad[x], [0.97] * len(bad), "x", color=line.get_color(),
-                        transform=trans, ms=6, clip_on=False)
+                ax.plot(
+                    bad[x],
+                    [0.97] * len(bad),
+                    "x",
+                    color=line.get_color(),
+                    transform=trans,
+                    ms=6,
+                    clip_on=False,
+                )
     for ax, m in zip(axes, metrics):
         ax.set_xlabel(x)
         ax.set_ylabel(m)
@@ -137,8 +158,9 @@ def _metrics_figure(df, fdf, x: str, lines: list[str], metrics: list[str], cfg: 
     fig.tight_layout()
     if lines and len(groups) > 1:
         handles, labels = axes[0].get_legend_handles_labels()
-        fig.legend(handles, labels, fontsize=7, loc="center left",
-                   bbox_to_anchor=(1.0, 0.5), frameon=False)
+        fig.legend(
+            handles, labels, fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False
+        )
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
 
@@ -150,8 +172,14 @@ def _metric_columns(df, study: Study) -> list[str]:
     import pandas as pd
 
     params = set(study.parameters)
-    return [c for c in df.columns if c not in params and c not in _META
-            and pd.api.types.is_numeric_dtype(df[c]) and df[c].notna().any()]
+    return [
+        c
+        for c in df.columns
+        if c not in params
+        and c not in _META
+        and pd.api.types.is_numeric_dtype(df[c])
+        and df[c].notna().any()
+    ]
 
 
 def _slug(text: str) -> str:
@@ -212,11 +240,17 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
         if ok.empty:
             continue
         ref_val = cfg.get("reference", "finest")
-        refs = ok if ref_val == "finest" else \
-            ok[np.isclose(ok[p].astype(float), float(ref_val), rtol=1e-9, atol=0.0)]
+        refs = (
+            ok
+            if ref_val == "finest"
+            else ok[np.isclose(ok[p].astype(float), float(ref_val), rtol=1e-9, atol=0.0)]
+        )
         if refs.empty:  # the reference run of this group is not ok: no errors to compute
-            print(f"cosim sweep: convergence {label}: the reference run ({p} = {ref_val}) is "
-                  f"not ok; no convergence figures for this group", file=sys.stderr)
+            print(
+                f"cosim sweep: convergence {label}: the reference run ({p} = {ref_val}) is "
+                f"not ok; no convergence figures for this group",
+                file=sys.stderr,
+            )
             continue
         ref_row = refs.iloc[0]
         ref_file = out / SIGNALS_DIR / f"{ref_row['run_id']}.npz"
@@ -226,9 +260,14 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
             ref = {k: z[k] for k in z.files}
         hs, es = [], []
         for _, r in gdf.sort_values(p).iterrows():
-            rec = {**{k: v for k, v in zip(group_keys, gkey)}, p: r[p], "run_id": r["run_id"],
-                   "status": r["status"], "reference": r["run_id"] == ref_row["run_id"],
-                   "error": math.nan}
+            rec = {
+                **{k: v for k, v in zip(group_keys, gkey)},
+                p: r[p],
+                "run_id": r["run_id"],
+                "status": r["status"],
+                "reference": r["run_id"] == ref_row["run_id"],
+                "error": math.nan,
+            }
             f = out / SIGNALS_DIR / f"{r['run_id']}.npz"
             if r["status"] == "ok" and f.exists() and not rec["reference"]:
                 with np.load(f) as z:
@@ -238,23 +277,32 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
             records.append(rec)
         fine = sorted(zip(hs, es))[:3]
         href = float(ref_row[p])
-        fits[label] = {"order": _fit_order(hs, es),
-                       "reference_ratio": (min(hs) / href) if hs and href > 0 else None,
-                       "order_finest3": _fit_order([a for a, _ in fine], [b for _, b in fine]),
-                       "reference": {p: float(ref_row[p]), "run_id": ref_row["run_id"]},
-                       "points": len(hs), "h": hs, "error": es}
+        fits[label] = {
+            "order": _fit_order(hs, es),
+            "reference_ratio": (min(hs) / href) if hs and href > 0 else None,
+            "order_finest3": _fit_order([a for a, _ in fine], [b for _, b in fine]),
+            "reference": {p: float(ref_row[p]), "run_id": ref_row["run_id"]},
+            "points": len(hs),
+            "h": hs,
+            "error": es,
+        }
     table = pd.DataFrame.from_records(records)
     atomic_write(out / "convergence.csv", lambda q: table.to_csv(q, index=False))
-    info = {"parameter": p, "signals": names, "error": "max over time and signals of "
-            "|signal - reference| at the common record times",
-            "note": "reference_ratio = smallest compared step / reference step; with an "
-                    "error e(h) ~ C (h - h_ref) the fitted order is biased upwards unless "
-                    "the ratio is large (8: ~5 %)", "groups": fits}
-    atomic_write(out / "convergence.json", lambda q: q.write_text(json.dumps(json_safe(info),
-                                                                        indent=1) + "\n"))
+    info = {
+        "parameter": p,
+        "signals": names,
+        "error": "max over time and signals of |signal - reference| at the common record times",
+        "note": "reference_ratio = smallest compared step / reference step; with an "
+        "error e(h) ~ C (h - h_ref) the fitted order is biased upwards unless "
+        "the ratio is large (8: ~5 %)",
+        "groups": fits,
+    }
+    atomic_write(
+        out / "convergence.json",
+        lambda q: q.write_text(json.dumps(json_safe(info), indent=1) + "\n"),
+    )
     _plot_convergence(fits, p, names, study.name, out / PLOTS_DIR / "convergence.png")
-    return {k: {"order": v["order"], "order_finest3": v["order_finest3"]}
-            for k, v in fits.items()}
+    return {k: {"order": v["order"], "order_finest3": v["order_finest3"]} for k, v in fits.items()}
 
 
 def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Path) -> None:
@@ -274,15 +322,24 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
         h, e = zip(*pts)
         allh += h
         o, o3 = f["order"], f["order_finest3"]
-        tag = "" if o is None else f" (order {o:.2f}" + ("" if o3 is None else
-                                                           f"; finest 3: {o3:.2f}") + ")"
+        tag = (
+            ""
+            if o is None
+            else f" (order {o:.2f}" + ("" if o3 is None else f"; finest 3: {o3:.2f}") + ")"
+        )
         ax.loglog(h, e, "o-", ms=4, label=label + tag)
     if allh:
         h0, h1 = min(allh), max(allh)
         for k, ls in ((1, ":"), (2, "--")):
             yy = np.array([h0, h1]) ** k
-            ax.loglog([h0, h1], yy / yy[-1] * ax.get_ylim()[1] * 0.5, "k" + ls, lw=0.8,
-                      alpha=0.6, label=f"slope {k}")
+            ax.loglog(
+                [h0, h1],
+                yy / yy[-1] * ax.get_ylim()[1] * 0.5,
+                "k" + ls,
+                lw=0.8,
+                alpha=0.6,
+                label=f"slope {k}",
+            )
     from matplotlib.ticker import NullFormatter
 
     ax.xaxis.set_minor_formatter(NullFormatter())

@@ -42,8 +42,16 @@ from .journal import (
 from .study import Study, StudyError
 from .task import make_task
 
-__all__ = ["sweep", "run_serial", "run_dask", "local_workers", "LOST_RESUBMITS",
-           "check_scheduler_address", "check_workers", "connect_scheduler"]
+__all__ = [
+    "sweep",
+    "run_serial",
+    "run_dask",
+    "local_workers",
+    "LOST_RESUBMITS",
+    "check_scheduler_address",
+    "check_workers",
+    "connect_scheduler",
+]
 
 #: How often a run is submitted again whose worker died under it: its result lost with the
 #: worker, or a child-process run on a worker that another run took down.
@@ -52,8 +60,15 @@ LOST_RESUBMITS = 3
 
 #: What the local cluster's worker processes are forked with (see :func:`start_forkserver`):
 #: Dask's worker and what a run needs (the master, fmpy), imported once.
-FORKSERVER_PRELOAD = ["distributed", "cosim.sweep.task", "cosim.sweep.isolation",
-                      "cosim.algorithm.execution", "fmpy", "fmpy.fmi2", "fmpy.model_description"]
+FORKSERVER_PRELOAD = [
+    "distributed",
+    "cosim.sweep.task",
+    "cosim.sweep.isolation",
+    "cosim.algorithm.execution",
+    "fmpy",
+    "fmpy.fmi2",
+    "fmpy.model_description",
+]
 
 
 START_METHODS = ("forkserver", "spawn")
@@ -67,8 +82,9 @@ def worker_start_method() -> str:
 
     method = config.value("COSIM_WORKER_START")
     if method not in START_METHODS:
-        raise StudyError(f"COSIM_WORKER_START={method!r}: allowed are "
-                         f"{', '.join(map(repr, START_METHODS))}")
+        raise StudyError(
+            f"COSIM_WORKER_START={method!r}: allowed are {', '.join(map(repr, START_METHODS))}"
+        )
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return "spawn"
     return method
@@ -91,9 +107,12 @@ def start_forkserver() -> str:
         multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
         multiprocessing.forkserver.ensure_running()
     except OSError as e:
-        warnings.warn(f"cosim sweep: the workers' forkserver did not start ({e}); new "
-                      f"interpreters instead (COSIM_WORKER_START=spawn)", RuntimeWarning,
-                      stacklevel=2)
+        warnings.warn(
+            f"cosim sweep: the workers' forkserver did not start ({e}); new "
+            f"interpreters instead (COSIM_WORKER_START=spawn)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
         return "spawn"
     return "forkserver"
 
@@ -112,16 +131,23 @@ class _Progress:
         if not quiet and total:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True,
-                            desc="sweep", disable=None)
+            self.bar = tqdm(
+                total=total,
+                unit="run",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                desc="sweep",
+                disable=None,
+            )
 
     def update(self, status: str) -> None:
         self.counts[status] = self.counts.get(status, 0) + 1
         if self.bar is not None:
             failed = sum(self.counts.get(s, 0) for s in FAILED)
-            self.bar.set_postfix_str(f"ok {self.counts['ok']}, diverged "
-                                     f"{self.counts['diverged']}, failed {failed}",
-                                     refresh=False)
+            self.bar.set_postfix_str(
+                f"ok {self.counts['ok']}, diverged {self.counts['diverged']}, failed {failed}",
+                refresh=False,
+            )
             self.bar.update(1)
 
     def close(self) -> None:
@@ -136,8 +162,14 @@ class _Sink:
     next one waits at least ``every`` seconds and ten times the last rewrite's duration (the
     rewrites take at most about a tenth of the driver's time, however many runs)."""
 
-    def __init__(self, study: Study, out: Path, rows: dict[str, dict], progress: _Progress,
-                 every: float = 1.0):
+    def __init__(
+        self,
+        study: Study,
+        out: Path,
+        rows: dict[str, dict],
+        progress: _Progress,
+        every: float = 1.0,
+    ):
         self.study, self.out, self.rows, self.progress = study, Path(out), rows, progress
         self.journal = Journal(self.out / JOURNAL)
         self.every = every
@@ -158,8 +190,7 @@ class _Sink:
 
             d = self.out / SIGNALS_DIR
             d.mkdir(exist_ok=True)
-            atomic_write(d / f"{row['run_id']}.npz",
-                    lambda p: np.savez(open(p, "wb"), **sig))
+            atomic_write(d / f"{row['run_id']}.npz", lambda p: np.savez(open(p, "wb"), **sig))
         self.journal.append(row)
         self.rows[row["run_id"]] = row
         self.done.append(row["run_id"])
@@ -194,6 +225,7 @@ def _import_table_libraries() -> threading.Thread:
 
     def work() -> None:
         import pandas  # noqa: F401
+
         try:
             import pyarrow  # noqa: F401
             import pyarrow.parquet  # noqa: F401
@@ -207,8 +239,14 @@ def _import_table_libraries() -> threading.Thread:
 
 def _failure_row(task: dict, exc: BaseException | None, what: str) -> dict:
     msg = f"{what}: {type(exc).__name__}: {exc}" if exc is not None else what
-    row = {"run_id": task["run_id"], "index": task["index"], **task["overrides"],
-           "status": "crashed", "message": msg, "worker": None}
+    row = {
+        "run_id": task["run_id"],
+        "index": task["index"],
+        **task["overrides"],
+        "status": "crashed",
+        "message": msg,
+        "worker": None,
+    }
     return {"row": row, "signals": None}
 
 
@@ -299,8 +337,13 @@ class _Flight:
         self.completed.update(futs)
 
     def submit(self, batch: list[dict], suffix: str = "") -> None:
-        fut = self.client.submit(self.fn, batch, retries=batch[0].get("retries", 0),
-                                 pure=False, key=self._key(batch, suffix))
+        fut = self.client.submit(
+            self.fn,
+            batch,
+            retries=batch[0].get("retries", 0),
+            pure=False,
+            key=self._key(batch, suffix),
+        )
         self._track([fut], [batch])
 
     def refill(self) -> None:
@@ -317,8 +360,13 @@ class _Flight:
         if len(batches) == 1:
             self.submit(batches[0])
         elif batches:  # one client.map for many batches: a submit costs the client ~4 ms
-            futs = self.client.map(self.fn, batches, retries=batches[0][0].get("retries", 0),
-                                   pure=False, key=[self._key(bt) for bt in batches])
+            futs = self.client.map(
+                self.fn,
+                batches,
+                retries=batches[0][0].get("retries", 0),
+                pure=False,
+                key=[self._key(bt) for bt in batches],
+            )
             self._track(futs, batches)
 
     def done(self, fut, res, sink: _Sink) -> None:
@@ -389,8 +437,14 @@ def run_dask(tasks: list[dict], sink: _Sink, client, window: int | None = None) 
 class _Cluster:
     """A Dask client: on an existing scheduler, or on a LocalCluster of worker processes."""
 
-    def __init__(self, scheduler: str | None, workers: int | None, quiet: bool,
-                 allowed_failures: int = 3, start_method: str | None = None):
+    def __init__(
+        self,
+        scheduler: str | None,
+        workers: int | None,
+        quiet: bool,
+        allowed_failures: int = 3,
+        start_method: str | None = None,
+    ):
         self.scheduler, self.workers, self.quiet = scheduler, workers, quiet
         self.allowed_failures = allowed_failures
         self.start_method = start_method or "spawn"
@@ -410,15 +464,23 @@ class _Cluster:
             return self.client
         # In-worker runs (isolation "auto") fall back to a child process on the first death
         # of their worker: no retry in a worker that just crashed.
-        with dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures,
-                              "distributed.worker.multiprocessing-method": self.start_method}):
+        with dask.config.set(
+            {
+                "distributed.scheduler.allowed-failures": self.allowed_failures,
+                "distributed.worker.multiprocessing-method": self.start_method,
+            }
+        ):
             # dashboard off; the scheduler's HTTP endpoints (health, metrics) on a random
             # port of 127.0.0.1 instead of the default :8787
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                        processes=True, host="127.0.0.1",
-                                        dashboard_address=None,
-                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                        silence_logs=logging.ERROR)
+            self.cluster = LocalCluster(
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                silence_logs=logging.ERROR,
+            )
         self.client = Client(self.cluster)
         return self.client
 
@@ -438,10 +500,20 @@ class _Cluster:
         return f"a local cluster of {self.workers} worker process(es)"
 
 
-def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
-          workers: int | None = None, force: bool = False, retry_failed: bool = False,
-          isolation: str | None = None, serial: bool = False, plots: bool = True,
-          quiet: bool = False, client=None) -> dict:
+def sweep(
+    study: Study,
+    out: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    force: bool = False,
+    retry_failed: bool = False,
+    isolation: str | None = None,
+    serial: bool = False,
+    plots: bool = True,
+    quiet: bool = False,
+    client=None,
+) -> dict:
     """Run a study into ``out`` (resuming); returns a summary dict.
 
     ``client``: an existing ``distributed.Client`` to use (else ``scheduler`` or a
@@ -463,14 +535,26 @@ def sweep(study: Study, out: str | Path, *, scheduler: str | None = None,
         assert scheduler is not None
         client = connect_scheduler(scheduler)
         if workers is not None:
-            print(f"cosim sweep: --workers {workers} is the size of a local cluster; ignored "
-                  f"with --scheduler (the cluster's own workers run the study)",
-                  file=sys.stderr)
+            print(
+                f"cosim sweep: --workers {workers} is the size of a local cluster; ignored "
+                f"with --scheduler (the cluster's own workers run the study)",
+                file=sys.stderr,
+            )
     try:
         with locked(out, "cosim sweep"):
-            return _sweep(study, out, scheduler=scheduler, workers=workers, force=force,
-                          retry_failed=retry_failed, isolation=isolation, serial=serial,
-                          plots=plots, quiet=quiet, client=client)
+            return _sweep(
+                study,
+                out,
+                scheduler=scheduler,
+                workers=workers,
+                force=force,
+                retry_failed=retry_failed,
+                isolation=isolation,
+                serial=serial,
+                plots=plots,
+                quiet=quiet,
+                client=client,
+            )
     finally:
         if remote:
             client.close(timeout=10)
@@ -492,9 +576,11 @@ def check_workers(workers: int | None) -> None:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudyError(f"--workers {workers!r}: expected a positive integer")
     if workers > limit:
-        raise StudyError(f"--workers {workers}: at most {limit} local workers ("
-                         f"{MAX_WORKERS_PER_CPU} x the {cpus} CPU(s) this process may use); "
-                         f"for a larger cluster start dask workers and pass --scheduler")
+        raise StudyError(
+            f"--workers {workers}: at most {limit} local workers ("
+            f"{MAX_WORKERS_PER_CPU} x the {cpus} CPU(s) this process may use); "
+            f"for a larger cluster start dask workers and pass --scheduler"
+        )
 
 
 #: seconds to connect to a ``--scheduler`` and hear it answer as a Dask scheduler
@@ -523,9 +609,13 @@ def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT):
     try:
         info = pool.submit(_identity, address, timeout).result()
     except Exception as e:  # noqa: BLE001 - anything but a scheduler's answer: refused
-        what = f"no answer as a Dask scheduler within {timeout:g} s" \
-            if isinstance(e, TimeoutError) else "its answer is not Dask's protocol" \
-            if isinstance(e, MemoryError) else f"{type(e).__name__}: {e}"
+        what = (
+            f"no answer as a Dask scheduler within {timeout:g} s"
+            if isinstance(e, TimeoutError)
+            else "its answer is not Dask's protocol"
+            if isinstance(e, MemoryError)
+            else f"{type(e).__name__}: {e}"
+        )
         raise refuse(f"not a Dask scheduler ({what})") from None
     finally:
         pool.shutdown(wait=False)
@@ -539,8 +629,11 @@ def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT):
     except Exception as e:  # noqa: BLE001
         raise refuse(f"cannot connect: {type(e).__name__}: {e}") from None
     if not client.scheduler_info().get("workers"):
-        print(f"cosim sweep: the scheduler at {address} has no workers yet; the runs wait "
-              f"for some (start dask workers on it)", file=sys.stderr)
+        print(
+            f"cosim sweep: the scheduler at {address} has no workers yet; the runs wait "
+            f"for some (start dask workers on it)",
+            file=sys.stderr,
+        )
     return client
 
 
@@ -566,8 +659,10 @@ def check_scheduler_address(address: str) -> None:
     from distributed.comm.addressing import parse_address, parse_host_port
     from distributed.comm.registry import get_backend
 
-    allowed = (f"allowed: SCHEME://HOST:PORT with SCHEME {', '.join(SCHEDULER_SCHEMES)} and "
-               f"PORT 1-65535, e.g. tcp://127.0.0.1:8786")
+    allowed = (
+        f"allowed: SCHEME://HOST:PORT with SCHEME {', '.join(SCHEDULER_SCHEMES)} and "
+        f"PORT 1-65535, e.g. tcp://127.0.0.1:8786"
+    )
     if not isinstance(address, str) or not address.strip():
         raise StudyError(f"--scheduler {address!r}: empty; {allowed}")
     try:
@@ -601,8 +696,9 @@ def _check_host(host: str) -> None:
         raise ValueError(f"{host!r} is not a host name")
 
 
-def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto,
-               start_method=None) -> None:
+def _run_tasks(
+    tasks, sink, *, serial, client, scheduler, workers, quiet, auto, start_method=None
+) -> None:
     """In this process (``--serial``), on the given client, or on a cluster of our own."""
     if serial:
         run_serial(tasks, sink)
@@ -613,26 +709,48 @@ def _run_tasks(tasks, sink, *, serial, client, scheduler, workers, quiet, auto,
     else:
         n = workers or min(local_workers(), len(tasks))
         if n > len(tasks):
-            print(f"cosim sweep: --workers {n} reduced to {len(tasks)}: no more workers than "
-                  f"runs to do", file=sys.stderr)
+            print(
+                f"cosim sweep: --workers {n} reduced to {len(tasks)}: no more workers than "
+                f"runs to do",
+                file=sys.stderr,
+            )
             n = len(tasks)
-        with _Cluster(scheduler, n, quiet, allowed_failures=0 if auto else 3,
-                      start_method=start_method) as c:
+        with _Cluster(
+            scheduler, n, quiet, allowed_failures=0 if auto else 3, start_method=start_method
+        ) as c:
             if not quiet:
-                where = f"the cluster at {scheduler}" if scheduler else \
-                    f"a local cluster of {n} worker process(es)"
+                where = (
+                    f"the cluster at {scheduler}"
+                    if scheduler
+                    else f"a local cluster of {n} worker process(es)"
+                )
                 print(f"cosim sweep: running on {where}", file=sys.stderr)
             run_dask(tasks, sink, c)
 
 
-def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, isolation,
-           serial, plots, quiet, client) -> dict:
+def _sweep(
+    study: Study,
+    out: Path,
+    *,
+    scheduler,
+    workers,
+    force,
+    retry_failed,
+    isolation,
+    serial,
+    plots,
+    quiet,
+    client,
+) -> dict:
     prepare_output(study, out, force)
     cut = end_fragment(out / JOURNAL)
     if cut:
-        print(f"cosim sweep: {out / JOURNAL} ended in a half-written line ({cut} bytes, an "
-              f"interrupted write): ended it with a newline; that line is ignored and its run "
-              f"runs again", file=sys.stderr)
+        print(
+            f"cosim sweep: {out / JOURNAL} ended in a half-written line ({cut} bytes, an "
+            f"interrupted write): ended it with a newline; that line is ignored and its run "
+            f"runs again",
+            file=sys.stderr,
+        )
     ids = {r.id for r in study.runs}
     rows = finished_rows(read_journal(out / JOURNAL, ids))  # odd lines reported, not counted
     skip = {k for k, v in rows.items() if not (retry_failed and v.get("status") in FAILED)}
@@ -642,12 +760,19 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
         t = make_task(study, r, isolation)
         t["retries"] = study.retries
         tasks.append(t)
-    summary = {"runs": len(study.runs), "skipped": len(study.runs) - len(todo),
-               "to_run": len(todo), "output_dir": str(out), "interrupted": False}
+    summary = {
+        "runs": len(study.runs),
+        "skipped": len(study.runs) - len(todo),
+        "to_run": len(todo),
+        "output_dir": str(out),
+        "interrupted": False,
+    }
     if not quiet:
-        print(f"cosim sweep: study {study.name!r}: {len(study.runs)} runs, "
-              f"{summary['skipped']} already done, {len(todo)} to run -> {out}",
-              file=sys.stderr)
+        print(
+            f"cosim sweep: study {study.name!r}: {len(study.runs)} runs, "
+            f"{summary['skipped']} already done, {len(todo)} to run -> {out}",
+            file=sys.stderr,
+        )
     progress = _Progress(len(tasks), quiet)
     sink = _Sink(study, out, rows, progress)
     t0 = time.perf_counter()
@@ -657,18 +782,28 @@ def _sweep(study: Study, out: Path, *, scheduler, workers, force, retry_failed, 
     old_handlers = {}
     summary["signal"] = 0
     if threading.current_thread() is threading.main_thread():
+
         def on_signal(signum, frame):
             summary["signal"] = summary["signal"] or signum
             raise KeyboardInterrupt
 
-        old_handlers = {sig: signal.signal(sig, on_signal)
-                        for sig in (signal.SIGINT, signal.SIGTERM)}
+        old_handlers = {
+            sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)
+        }
         sink.signalled = lambda: bool(summary["signal"])
     try:
         if tasks:
-            _run_tasks(tasks, sink, serial=serial, client=client, scheduler=scheduler,
-                       workers=workers, quiet=quiet,
-                       auto=(isolation or study.isolation) == "auto", start_method=start_method)
+            _run_tasks(
+                tasks,
+                sink,
+                serial=serial,
+                client=client,
+                scheduler=scheduler,
+                workers=workers,
+                quiet=quiet,
+                auto=(isolation or study.isolation) == "auto",
+                start_method=start_method,
+            )
     except KeyboardInterrupt:
         from ..algorithm.signals import STATE
 

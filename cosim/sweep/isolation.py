@@ -66,8 +66,15 @@ def _describe_exit(code: int) -> str:
     return f"exit status {code}"
 
 
-PRELOAD = ("numpy", "fmpy", "fmpy.fmi2", "cosim.algorithm.execution", "cosim.sweep.study", "cosim.sweep.task",
-           "cosim.observer.results")
+PRELOAD = (
+    "numpy",
+    "fmpy",
+    "fmpy.fmi2",
+    "cosim.algorithm.execution",
+    "cosim.sweep.study",
+    "cosim.sweep.task",
+    "cosim.observer.results",
+)
 """Modules the fork server imports once, so that a run's process starts warm."""
 
 
@@ -130,8 +137,9 @@ def _pre_extract(task_file: str) -> None:
         from ..fmi.files import unzip_fmu
 
         task = json.loads(Path(task_file).read_text())
-        s = apply_overrides(base_scenario(task["scenario"], task.get("allow_hooks", False)),
-                            task["overrides"])
+        s = apply_overrides(
+            base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
+        )
         for f in s.fmus.values():
             if f.path.exists():
                 unzip_fmu(f.path)
@@ -209,9 +217,14 @@ class _ForkServer:
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
-        self.proc = subprocess.Popen([sys.executable, "-m", "cosim.sweep", "--fork-server"],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     env=env, text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cosim.sweep", "--fork-server"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            text=True,
+            bufsize=1,
+        )
 
     def _read(self, timeout: float | None) -> dict | None:
         import select
@@ -226,16 +239,19 @@ class _ForkServer:
             raise EOFError("the fork server exited")
         return json.loads(line)
 
-    def run(self, task_file: str, result_file: str, log_file: str,
-            timeout: float | None) -> tuple[int | None, bool]:
+    def run(
+        self, task_file: str, result_file: str, log_file: str, timeout: float | None
+    ) -> tuple[int | None, bool]:
         """Run one request; returns (exit code, timed out)."""
         with self.lock:
             for attempt in (0, 1):
                 if self.proc is None or self.proc.poll() is not None:
                     self._start()
                 try:
-                    self.proc.stdin.write(json.dumps({"task": task_file, "result": result_file,
-                                                      "log": log_file}) + "\n")
+                    self.proc.stdin.write(
+                        json.dumps({"task": task_file, "result": result_file, "log": log_file})
+                        + "\n"
+                    )
                     self.proc.stdin.flush()
                     pid = self._read(30.0)["pid"]
                     break
@@ -308,12 +324,21 @@ def _run_subprocess(task: dict) -> dict:
             message = f"the run exceeded the timeout of {timeout:g} s and was killed"
         else:
             status = "crashed"
-            message = ("the run process died (" +
-                       (_describe_exit(code) if code is not None else "fork server lost") + ")")
+            message = (
+                "the run process died ("
+                + (_describe_exit(code) if code is not None else "fork server lost")
+                + ")"
+            )
         if tail:
             message += f"; its last output: {tail}"
-        row = {"run_id": task["run_id"], "index": task["index"], **task["overrides"],
-               "status": status, "message": message, "wall_time_s": time.perf_counter() - t0}
+        row = {
+            "run_id": task["run_id"],
+            "index": task["index"],
+            **task["overrides"],
+            "status": status,
+            "message": message,
+            "wall_time_s": time.perf_counter() - t0,
+        }
         return {"row": row, "signals": None}
 
 
@@ -331,9 +356,12 @@ def _stop_worker(task: dict, timeout: float) -> None:
     """The in-worker watchdog of ``isolation = "auto"``: a run past its timeout cannot be
     stopped inside an FMU call, so the worker process ends itself; the client then runs
     the run again in a child process, where the timeout kills the child only."""
-    print(f"cosim sweep: run {task['run_id']} exceeded the timeout of {timeout:g} s in the "
-          f"worker: stopping the worker; the run is retried in a child process",
-          file=sys.stderr, flush=True)
+    print(
+        f"cosim sweep: run {task['run_id']} exceeded the timeout of {timeout:g} s in the "
+        f"worker: stopping the worker; the run is retried in a child process",
+        file=sys.stderr,
+        flush=True,
+    )
     os.kill(os.getpid(), signal.SIGKILL)
 
 

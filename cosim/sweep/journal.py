@@ -25,10 +25,26 @@ from ..scenario.datafiles import open_regular
 from ..scenario.schema import ScenarioError
 from .study import FIRST_COLUMNS, LAST_COLUMNS, Study, StudyError
 
-__all__ = ["JOURNAL", "MANIFEST", "SWEEP_CSV", "SWEEP_PARQUET", "SIGNALS_DIR", "PLOTS_DIR",
-           "OUTPUT_FILES", "RUN_STATUSES", "FAILED", "Journal", "read_journal",
-           "finished_rows", "write_tables", "prepare_output", "end_fragment", "json_safe",
-           "clean_number", "atomic_write"]
+__all__ = [
+    "JOURNAL",
+    "MANIFEST",
+    "SWEEP_CSV",
+    "SWEEP_PARQUET",
+    "SIGNALS_DIR",
+    "PLOTS_DIR",
+    "OUTPUT_FILES",
+    "RUN_STATUSES",
+    "FAILED",
+    "Journal",
+    "read_journal",
+    "finished_rows",
+    "write_tables",
+    "prepare_output",
+    "end_fragment",
+    "json_safe",
+    "clean_number",
+    "atomic_write",
+]
 
 JOURNAL = "runs.jsonl"
 MANIFEST = "study.json"
@@ -36,15 +52,21 @@ SWEEP_CSV = "sweep.csv"
 SWEEP_PARQUET = "sweep.parquet"
 SIGNALS_DIR = "runs"
 PLOTS_DIR = "plots"
-OUTPUT_FILES = (JOURNAL, MANIFEST, SWEEP_CSV, SWEEP_PARQUET, "study.toml", SIGNALS_DIR,
-                PLOTS_DIR, "convergence.csv", "convergence.json")
+OUTPUT_FILES = (
+    JOURNAL,
+    MANIFEST,
+    SWEEP_CSV,
+    SWEEP_PARQUET,
+    "study.toml",
+    SIGNALS_DIR,
+    PLOTS_DIR,
+    "convergence.csv",
+    "convergence.json",
+)
 
 RUN_STATUSES = ("ok", "diverged", "error", "crashed", "timeout")
 FAILED = ("error", "crashed", "timeout")
 """statuses that count as failures (and are re-run by --retry-failed)"""
-
-
-
 
 
 def clean_number(value: Any) -> Any:
@@ -158,12 +180,14 @@ def end_fragment(path: Path) -> int:
 
 
 def _say_ignored(path: Path, line: int, why: str) -> None:
-    print(f"cosim sweep: {path}: line {line}: {why}; ignored (not counted: its run, if any, "
-          f"runs again)", file=sys.stderr)
+    print(
+        f"cosim sweep: {path}: line {line}: {why}; ignored (not counted: its run, if any, "
+        f"runs again)",
+        file=sys.stderr,
+    )
 
 
-def read_journal(path: Path, ids: Iterable[str] | None = None, report=_say_ignored
-                 ) -> list[dict]:
+def read_journal(path: Path, ids: Iterable[str] | None = None, report=_say_ignored) -> list[dict]:
     """Every row of a journal that can be read: a JSON object with a ``run_id`` string and a
     ``status`` of :data:`RUN_STATUSES` (and, given the study's run ``ids``, a run of the
     study). Every other line (a truncated last line from an interrupted write, text that is
@@ -186,16 +210,24 @@ def read_journal(path: Path, ids: Iterable[str] | None = None, report=_say_ignor
             try:
                 row = json.loads(line)
             except (json.JSONDecodeError, RecursionError):
-                report(path, n, "not a JSON row (an interrupted write, or not written by "
-                                "cosim sweep)")
+                report(
+                    path, n, "not a JSON row (an interrupted write, or not written by cosim sweep)"
+                )
                 continue
-            if not isinstance(row, dict) or not isinstance(row.get("run_id"), str) \
-                    or not row["run_id"]:
+            if (
+                not isinstance(row, dict)
+                or not isinstance(row.get("run_id"), str)
+                or not row["run_id"]
+            ):
                 report(path, n, "not a run's row (no run_id)")
                 continue
             if row.get("status") not in RUN_STATUSES:
-                report(path, n, f"run {row['run_id']}: status {row.get('status')!r} is not "
-                                f"one of {', '.join(RUN_STATUSES)}")
+                report(
+                    path,
+                    n,
+                    f"run {row['run_id']}: status {row.get('status')!r} is not "
+                    f"one of {', '.join(RUN_STATUSES)}",
+                )
                 continue
             if known is not None and row["run_id"] not in known:
                 report(path, n, f"run id {row['run_id']!r} is not a run of this study")
@@ -227,8 +259,14 @@ def _table(study: Study, rows: dict[str, dict]):
     first = [c for c in FIRST_COLUMNS if c in df.columns]
     metrics = [c for c in df.columns if c not in set(first) | set(params) | set(last)]
     last_meta = [c for c in last if c not in ("status", "message")]
-    cols = first + params + (["status"] if "status" in df else []) + metrics + \
-        (["message"] if "message" in df else []) + last_meta
+    cols = (
+        first
+        + params
+        + (["status"] if "status" in df else [])
+        + metrics
+        + (["message"] if "message" in df else [])
+        + last_meta
+    )
     df = df[cols]
     if "index" in df and len(df):
         df = df.sort_values("index", kind="stable").reset_index(drop=True)
@@ -258,15 +296,19 @@ def write_tables(study: Study, out: Path, rows: dict[str, dict] | None = None):
 
     out = Path(out)
     if rows is None:  # (its odd lines were reported when the sweep read it first)
-        rows = finished_rows(read_journal(out / JOURNAL, [r.id for r in study.runs],
-                                          report=lambda *_: None))
+        rows = finished_rows(
+            read_journal(out / JOURNAL, [r.id for r in study.runs], report=lambda *_: None)
+        )
     df = _table(study, rows)
     atomic_write(out / SWEEP_CSV, lambda p: df.to_csv(p, index=False))
     pq = df.copy()
     for c in pq.columns:
         if pq[c].dtype == object:
-            kinds = {type(v) for v in pq[c] if v is not None and not (isinstance(v, float)
-                                                                     and math.isnan(v))}
+            kinds = {
+                type(v)
+                for v in pq[c]
+                if v is not None and not (isinstance(v, float) and math.isnan(v))
+            }
             if len(kinds) > 1 or (kinds and not kinds <= {str, bool}):
                 if kinds <= {int, float}:
                     pq[c] = pd.to_numeric(pq[c])
@@ -332,14 +374,18 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
     elif (out / JOURNAL).exists():
         old = {"hash": "unknown (no study.json)"}
     if old is not None and old.get("hash") != h:
-        change = _describe_change(old.get("fingerprint", {}), fingerprint) \
-            if "fingerprint" in old else "the directory's study is unknown"
+        change = (
+            _describe_change(old.get("fingerprint", {}), fingerprint)
+            if "fingerprint" in old
+            else "the directory's study is unknown"
+        )
         if not force:
             raise StudyError(
                 f"{out} holds the results of a different study (hash {old.get('hash')}, this "
                 f"study {h}: {change}). Refusing to mix them: choose another --output-dir, or "
                 f"pass --force to move the old results to {out}/previous-<time>/ and start "
-                f"afresh.")
+                f"afresh."
+            )
         dest = _new_previous(out)
         for name in OUTPUT_FILES:
             if (out / name).exists():
@@ -347,12 +393,19 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
         print(f"cosim sweep: --force: the previous results moved to {dest}", file=sys.stderr)
         old = None
     if old is None:
-        info = {"hash": h, "name": study.name, "study_file": str(study.path.resolve()),
-                "created": time.strftime("%Y-%m-%dT%H:%M:%S"), "n_runs": len(study.runs),
-                "parameters": study.parameters, "swept": study.swept,
-                "fingerprint": fingerprint,
-                "runs": [{"run_id": r.id, "index": r.index, "overrides": r.overrides}
-                         for r in study.runs]}
+        info = {
+            "hash": h,
+            "name": study.name,
+            "study_file": str(study.path.resolve()),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "n_runs": len(study.runs),
+            "parameters": study.parameters,
+            "swept": study.swept,
+            "fingerprint": fingerprint,
+            "runs": [
+                {"run_id": r.id, "index": r.index, "overrides": r.overrides} for r in study.runs
+            ],
+        }
         atomic_write(manifest, lambda p: p.write_text(json.dumps(json_safe(info), indent=1) + "\n"))
         try:
             shutil.copyfile(study.path, out / "study.toml")

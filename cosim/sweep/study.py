@@ -60,11 +60,29 @@ from ..scenario.schema import (
     type_name as _tname,
 )
 
-__all__ = ["StudyError", "Study", "Run", "load_study", "study_from_dict", "apply_overrides",
-           "run_id", "classify_key", "SIM_FIELDS", "ISOLATIONS"]
+__all__ = [
+    "StudyError",
+    "Study",
+    "Run",
+    "load_study",
+    "study_from_dict",
+    "apply_overrides",
+    "run_id",
+    "classify_key",
+    "SIM_FIELDS",
+    "ISOLATIONS",
+]
 
-SIM_FIELDS = ("start_time", "stop_time", "duration", "base_step", "algorithm",
-              "record_interval", "tolerance", "macro_step")
+SIM_FIELDS = (
+    "start_time",
+    "stop_time",
+    "duration",
+    "base_step",
+    "algorithm",
+    "record_interval",
+    "tolerance",
+    "macro_step",
+)
 ISOLATIONS = ("auto", "subprocess", "worker")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice", "integers", "relative_uniform")
 RELATIVE_DISTRIBUTIONS = ("relative_uniform",)
@@ -74,8 +92,17 @@ EXPRESSION_FUNCTIONS = ("abs", "min", "max")
 """the functions an ``{expr = "..."}`` value may call"""
 
 _TOP_KEYS = ("study", "base", "grid", "cases", "random", "metrics", "plots", "convergence")
-SIGNAL_METRICS = {"rms": 1, "max_abs": 1, "mean": 1, "final": 1, "integral_abs": 1,
-                  "rms_increment": 1, "max_abs_increment": 1, "rms_diff": 2, "max_abs_diff": 2}
+SIGNAL_METRICS = {
+    "rms": 1,
+    "max_abs": 1,
+    "mean": 1,
+    "final": 1,
+    "integral_abs": 1,
+    "rms_increment": 1,
+    "max_abs_increment": 1,
+    "rms_diff": 2,
+    "max_abs_diff": 2,
+}
 """[metrics] operations on recorded signals and how many signals each takes"""
 _STUDY_KEYS = ("scenario", "name", "description", "isolation", "timeout", "retries", "save")
 _RANDOM_KEYS = ("samples", "seed", "parameters")
@@ -225,40 +252,52 @@ def classify_key(key: str, s: Scenario | None = None) -> tuple:
     if key == CASE_KEY:
         return ("case",)
     if not isinstance(key, str) or "." not in key:
-        raise ScenarioError(f"{key!r} is not an override key; expected simulation.FIELD, "
-                            f"coupling.FIELD, options.NAME, fmus.INST.step, "
-                            f"fmus.INST.parameters.VAR or INST.VAR")
+        raise ScenarioError(
+            f"{key!r} is not an override key; expected simulation.FIELD, "
+            f"coupling.FIELD, options.NAME, fmus.INST.step, "
+            f"fmus.INST.parameters.VAR or INST.VAR"
+        )
     head, _, rest = key.partition(".")
     if head == "coupling":
         if rest not in STUDY_COUPLING_FIELDS:
-            raise ScenarioError(f"unknown coupling field {rest!r}"
-                                f"{_suggest(rest, STUDY_COUPLING_FIELDS)} (allowed: "
-                                f"{', '.join(STUDY_COUPLING_FIELDS)})")
+            raise ScenarioError(
+                f"unknown coupling field {rest!r}"
+                f"{_suggest(rest, STUDY_COUPLING_FIELDS)} (allowed: "
+                f"{', '.join(STUDY_COUPLING_FIELDS)})"
+            )
         return ("coupling", rest)
     if head == "simulation":
         if rest not in SIM_FIELDS:
-            raise ScenarioError(f"unknown simulation field {rest!r}{_suggest(rest, SIM_FIELDS)}"
-                                f" (allowed: {', '.join(SIM_FIELDS)})")
+            raise ScenarioError(
+                f"unknown simulation field {rest!r}{_suggest(rest, SIM_FIELDS)}"
+                f" (allowed: {', '.join(SIM_FIELDS)})"
+            )
         return ("simulation", rest)
     if head == "options":
         if s is not None and rest not in s.options:
             avail = ", ".join(s.options) or "none"
-            raise ScenarioError(f"the scenario {s.source} has no [options.{rest}]"
-                                f"{_suggest(rest, s.options)} (options: {avail})")
+            raise ScenarioError(
+                f"the scenario {s.source} has no [options.{rest}]"
+                f"{_suggest(rest, s.options)} (options: {avail})"
+            )
         return ("option", rest)
     if head == "fmus":
         inst, _, tail = rest.partition(".")
         if not inst or not tail:
-            raise ScenarioError(f"{key!r}: expected fmus.INST.step, fmus.INST.parameters.VAR "
-                                f"or fmus.INST.inputs.VAR")
+            raise ScenarioError(
+                f"{key!r}: expected fmus.INST.step, fmus.INST.parameters.VAR "
+                f"or fmus.INST.inputs.VAR"
+            )
         _check_instance(inst, s)
         if tail == "step":
             return ("step", inst)
         kind, _, var = tail.partition(".")
         if kind in ("parameters", "inputs") and var:
             return ("parameter" if kind == "parameters" else "input", inst, var)
-        raise ScenarioError(f"{key!r}: after fmus.{inst}. expected 'step', 'parameters.VAR' "
-                            f"or 'inputs.VAR'{_suggest(tail.split('.')[0], ('step', 'parameters', 'inputs'))}")
+        raise ScenarioError(
+            f"{key!r}: after fmus.{inst}. expected 'step', 'parameters.VAR' "
+            f"or 'inputs.VAR'{_suggest(tail.split('.')[0], ('step', 'parameters', 'inputs'))}"
+        )
     inst, var = head, rest
     _check_instance(inst, s)
     return ("set", inst, var)
@@ -266,21 +305,44 @@ def classify_key(key: str, s: Scenario | None = None) -> tuple:
 
 def _check_instance(inst: str, s: Scenario | None) -> None:
     if s is not None and inst not in s.fmus:
-        raise ScenarioError(f"unknown instance {inst!r}{_suggest(inst, s.fmus)} (instances: "
-                            f"{', '.join(s.fmus)}; or simulation.FIELD, options.NAME)")
+        raise ScenarioError(
+            f"unknown instance {inst!r}{_suggest(inst, s.fmus)} (instances: "
+            f"{', '.join(s.fmus)}; or simulation.FIELD, options.NAME)"
+        )
 
 
 #: ``[[cases]] case = "name"``: a case's label, a column of the tables and a line of the plots;
 #: not applied to the scenario
 CASE_KEY = "case"
 
-_PHASE = {"option_variant": 0, "option_edit": 0.5, "simulation": 1, "coupling": 1, "option": 2,
-          "step": 3, "parameter": 4, "input": 4, "set": 4, "case": 5}
+_PHASE = {
+    "option_variant": 0,
+    "option_edit": 0.5,
+    "simulation": 1,
+    "coupling": 1,
+    "option": 2,
+    "step": 3,
+    "parameter": 4,
+    "input": 4,
+    "set": 4,
+    "case": 5,
+}
 #: ``coupling.FIELD`` override keys: the scenario's [coupling] (docs/master.md), e.g. an axis
 #: ``"coupling.algebraic_loops" = ["delay", "iterate"]``
-STUDY_COUPLING_FIELDS = ("algebraic_loops", "tolerance", "max_iterations", "method",
-                         "acceleration", "on_discard", "min_step", "waveform", "step_control",
-                         "rtol", "atol", "max_step")
+STUDY_COUPLING_FIELDS = (
+    "algebraic_loops",
+    "tolerance",
+    "max_iterations",
+    "method",
+    "acceleration",
+    "on_discard",
+    "min_step",
+    "waveform",
+    "step_control",
+    "rtol",
+    "atol",
+    "max_step",
+)
 
 
 def apply_overrides(base: Scenario, overrides: dict[str, Any]) -> Scenario:
@@ -336,8 +398,11 @@ def _apply_coupling(s: Scenario, field: str, value: Any) -> Scenario:
     c = Checker("override")
     coupling = read_coupling(c, {"coupling": table})
     if c.problems:
-        raise ScenarioError("; ".join(p.split(": ", 1)[-1] if p.startswith(f"coupling.{field}")
-                                      else p for p in c.problems))
+        raise ScenarioError(
+            "; ".join(
+                p.split(": ", 1)[-1] if p.startswith(f"coupling.{field}") else p for p in c.problems
+            )
+        )
     s.coupling = coupling
     return s
 
@@ -354,9 +419,11 @@ def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
         f = kind[1]
         if f == "algorithm":
             if value not in sc.ALGORITHMS:
-                raise ScenarioError(f"{_fmt(value)} is not allowed"
-                                    f"{_suggest(str(value), sc.ALGORITHMS)} (allowed: "
-                                    f"{', '.join(sc.ALGORITHMS)})")
+                raise ScenarioError(
+                    f"{_fmt(value)} is not allowed"
+                    f"{_suggest(str(value), sc.ALGORITHMS)} (allowed: "
+                    f"{', '.join(sc.ALGORITHMS)})"
+                )
             s.algorithm = value
         elif f == "duration":
             s.stop_time = s.start_time + _number(value, "a positive number of seconds")
@@ -389,8 +456,9 @@ def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
     inst, var = kind[1], kind[2]
     _check_instance(inst, s)
     if not isinstance(value, _VALUE_TYPES):
-        raise ScenarioError(f"{_fmt(value)} is a {_tname(value)}; expected a number, a "
-                            f"boolean or a string")
+        raise ScenarioError(
+            f"{_fmt(value)} is a {_tname(value)}; expected a number, a boolean or a string"
+        )
     f = s.fmus[inst]
     if what == "parameter":
         f.parameters[var] = value
@@ -414,8 +482,10 @@ class _Checker(Checker):
     def table(self, data: dict, key: str, where: str = "") -> dict:
         value = data.get(key, {})
         if not isinstance(value, dict):
-            self.add(f"{where}{key}", f"{_fmt(value)} is a {_tname(value)}; expected a table "
-                                      f"[{where}{key}]")
+            self.add(
+                f"{where}{key}",
+                f"{_fmt(value)} is a {_tname(value)}; expected a table [{where}{key}]",
+            )
             return {}
         return value
 
@@ -429,13 +499,20 @@ class _Checker(Checker):
         return list(value)
 
 
-def _check_value(c: _Checker, where: str, value: Any, expr_ok: bool = False, key: str = "",
-                 scenario: Scenario | None = None) -> bool:
+def _check_value(
+    c: _Checker,
+    where: str,
+    value: Any,
+    expr_ok: bool = False,
+    key: str = "",
+    scenario: Scenario | None = None,
+) -> bool:
     if expr_ok and isinstance(value, dict):
         return _check_expression(c, where, value, key, scenario)
     if not isinstance(value, _VALUE_TYPES):
-        c.add(where, f"{_fmt(value)} is a {_tname(value)}; expected a number, a boolean or a "
-                     f"string")
+        c.add(
+            where, f"{_fmt(value)} is a {_tname(value)}; expected a number, a boolean or a string"
+        )
         return False
     if isinstance(value, float) and not math.isfinite(value):
         c.add(where, f"{_fmt(value)} is not finite")
@@ -443,10 +520,11 @@ def _check_value(c: _Checker, where: str, value: Any, expr_ok: bool = False, key
     return True
 
 
-def _check_key(c: _Checker, where: str, key: str, s: Scenario | None,
-               case_ok: bool = False) -> bool:
+def _check_key(
+    c: _Checker, where: str, key: str, s: Scenario | None, case_ok: bool = False
+) -> bool:
     if key == CASE_KEY and not case_ok:
-        c.add(where, f"{key!r} is a case's label; give it in [[cases]] (case = \"name\")")
+        c.add(where, f'{key!r} is a case\'s label; give it in [[cases]] (case = "name")')
         return False
     try:
         classify_key(key, s)
@@ -505,10 +583,20 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     c.raise_if_any()
 
     timeout = head.pop("timeout")
-    study = Study(path=path, scenario_path=scenario_path,
-                  timeout=float(timeout) if timeout else None, base=dict(base), grid=grid,
-                  cases=cases, random=random_spec, plots=plots, convergence=conv,
-                  metrics=metrics, raw=copy.deepcopy(data), **head)
+    study = Study(
+        path=path,
+        scenario_path=scenario_path,
+        timeout=float(timeout) if timeout else None,
+        base=dict(base),
+        grid=grid,
+        cases=cases,
+        random=random_spec,
+        plots=plots,
+        convergence=conv,
+        metrics=metrics,
+        raw=copy.deepcopy(data),
+        **head,
+    )
     study.runs, study.duplicates = expand(study, base_scenario)
     _check_after_expansion(study)
     if validate:
@@ -534,12 +622,14 @@ def _read_study(c: _Checker, data: dict, path: Path) -> dict:
     timeout, retries, saved signals."""
     st = c.table(data, "study")
     if "study" not in data:
-        c.add("study", "missing; expected a table [study] with at least scenario = \"FILE\"")
+        c.add("study", 'missing; expected a table [study] with at least scenario = "FILE"')
     c.keys(st, "study", _STUDY_KEYS)
     scen = st.get("scenario")
     if "study" in data and scen is None:
-        c.add("study.scenario", "missing; expected the path of the base scenario (TOML), "
-                                "relative to the study file")
+        c.add(
+            "study.scenario",
+            "missing; expected the path of the base scenario (TOML), relative to the study file",
+        )
     elif scen is not None and not isinstance(scen, str):
         c.add("study.scenario", f"{_fmt(scen)} is a {_tname(scen)}; expected a file path")
         scen = None
@@ -555,13 +645,20 @@ def _read_study(c: _Checker, data: dict, path: Path) -> dict:
         description = ""
     isolation = st.get("isolation", "auto")
     if isolation not in ISOLATIONS:
-        c.add("study.isolation", f"{_fmt(isolation)} is not allowed"
-                                 f"{_suggest(str(isolation), ISOLATIONS)} (allowed: "
-                                 f"{', '.join(ISOLATIONS)})")
+        c.add(
+            "study.isolation",
+            f"{_fmt(isolation)} is not allowed"
+            f"{_suggest(str(isolation), ISOLATIONS)} (allowed: "
+            f"{', '.join(ISOLATIONS)})",
+        )
         isolation = "auto"
     timeout = st.get("timeout", 1800.0)
-    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or timeout < 0 \
-            or not math.isfinite(timeout):
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, (int, float))
+        or timeout < 0
+        or not math.isfinite(timeout)
+    ):
         c.add("study.timeout", f"{_fmt(timeout)}: expected a number of seconds >= 0 (0: none)")
         timeout = 1800.0
     retries = st.get("retries", 2)
@@ -569,8 +666,15 @@ def _read_study(c: _Checker, data: dict, path: Path) -> dict:
         c.add("study.retries", f"{_fmt(retries)}: expected an integer >= 0")
         retries = 2
     save = c.str_list(st, "save", "study")
-    return {"scen": scen, "name": name, "description": description, "isolation": isolation,
-            "timeout": timeout, "retries": retries, "save": save}
+    return {
+        "scen": scen,
+        "name": name,
+        "description": description,
+        "isolation": isolation,
+        "timeout": timeout,
+        "retries": retries,
+        "save": save,
+    }
 
 
 def _read_grid(c: _Checker, data: dict, base: dict, base_scenario) -> tuple[dict, dict]:
@@ -582,8 +686,11 @@ def _read_grid(c: _Checker, data: dict, base: dict, base_scenario) -> tuple[dict
     for k, values in grid_raw.items():
         where = f"grid.{k!r}"
         if not isinstance(values, list):
-            c.add(where, f"{_fmt(values)} is a {_tname(values)}; expected a non-empty array of "
-                         f"values (a single value belongs in [base])")
+            c.add(
+                where,
+                f"{_fmt(values)} is a {_tname(values)}; expected a non-empty array of "
+                f"values (a single value belongs in [base])",
+            )
             continue
         if not values:
             c.add(where, "empty list of values; give at least one value")
@@ -599,8 +706,7 @@ def _read_grid(c: _Checker, data: dict, base: dict, base_scenario) -> tuple[dict
     return grid_raw, grid
 
 
-def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario
-                ) -> tuple[list, list[dict]]:
+def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario) -> tuple[list, list[dict]]:
     """``[[cases]]``: (the list as written, the valid cases)."""
     cases_raw = data.get("cases", [])
     cases: list[dict] = []
@@ -622,8 +728,9 @@ def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario
             if k == CASE_KEY and not _plain_name(c, where, v):  # a label names plot files
                 good = False
                 continue
-            good &= _check_value(c, where, v, expr_ok=True, key=k, scenario=base_scenario) \
-                and _check_key(c, where, k, base_scenario, case_ok=True)
+            good &= _check_value(
+                c, where, v, expr_ok=True, key=k, scenario=base_scenario
+            ) and _check_key(c, where, k, base_scenario, case_ok=True)
             if k in grid_raw:
                 c.add(where, f"{k!r} is also a grid key; give it in one place")
                 good = False
@@ -632,8 +739,9 @@ def _read_cases(c: _Checker, data: dict, grid_raw: dict, base_scenario
     return cases_raw, cases
 
 
-def _read_random(c: _Checker, data: dict, base: dict, grid_raw: dict, cases_raw: list,
-                 base_scenario) -> tuple[dict, dict[str, Any]]:
+def _read_random(
+    c: _Checker, data: dict, base: dict, grid_raw: dict, cases_raw: list, base_scenario
+) -> tuple[dict, dict[str, Any]]:
     """``[random]``: (the table as written, {samples, seed, parameters} or {})."""
     rnd = c.table(data, "random")
     random_spec: dict[str, Any] = {}
@@ -641,18 +749,23 @@ def _read_random(c: _Checker, data: dict, base: dict, grid_raw: dict, cases_raw:
         c.keys(rnd, "random", _RANDOM_KEYS)
         n = rnd.get("samples")
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            c.add("random.samples", f"{_fmt(n)}: expected a positive integer (number of "
-                                    f"samples)")
+            c.add("random.samples", f"{_fmt(n)}: expected a positive integer (number of samples)")
             n = 0
         seed = rnd.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            c.add("random.seed", f"{_fmt(seed)}: expected an integer >= 0 (numpy's "
-                                 f"default_rng takes non-negative seeds)")
+            c.add(
+                "random.seed",
+                f"{_fmt(seed)}: expected an integer >= 0 (numpy's "
+                f"default_rng takes non-negative seeds)",
+            )
             seed = 0
         params = rnd.get("parameters", {})
         if not isinstance(params, dict) or not params:
-            c.add("random.parameters", "expected a non-empty table KEY = {uniform = [lo, hi]}"
-                                       f" ({', '.join(DISTRIBUTIONS)})")
+            c.add(
+                "random.parameters",
+                "expected a non-empty table KEY = {uniform = [lo, hi]}"
+                f" ({', '.join(DISTRIBUTIONS)})",
+            )
             params = {}
         good_params = {}
         for k, dist in params.items():
@@ -675,8 +788,11 @@ def _read_metrics(c: _Checker, data: dict) -> dict[str, dict]:
     for mname, spec in mt.items():
         where = f"metrics.{mname}"
         if not isinstance(spec, dict):
-            c.add(where, f"{_fmt(spec)}: expected a table such as {{ rms_diff = [\"a.x\", "
-                         f"\"b.x\"], after = 0.05 }} ({', '.join(SIGNAL_METRICS)})")
+            c.add(
+                where,
+                f'{_fmt(spec)}: expected a table such as {{ rms_diff = ["a.x", '
+                f'"b.x"], after = 0.05 }} ({", ".join(SIGNAL_METRICS)})',
+            )
             continue
         ops = [k for k in spec if k != "after"]
         after = spec.get("after", None)
@@ -685,16 +801,24 @@ def _read_metrics(c: _Checker, data: dict) -> dict[str, dict]:
             after = None
         if len(ops) != 1 or ops[0] not in SIGNAL_METRICS:
             bad = ops[0] if ops else ""
-            c.add(where, f"expected one operation{_suggest(bad, SIGNAL_METRICS)} (allowed: "
-                         f"{', '.join(SIGNAL_METRICS)}; and optionally after = SECONDS)")
+            c.add(
+                where,
+                f"expected one operation{_suggest(bad, SIGNAL_METRICS)} (allowed: "
+                f"{', '.join(SIGNAL_METRICS)}; and optionally after = SECONDS)",
+            )
             continue
         op = ops[0]
         sig = spec[op]
         sig = [sig] if isinstance(sig, str) else sig
-        if not isinstance(sig, list) or len(sig) != SIGNAL_METRICS[op] or \
-                not all(isinstance(x, str) for x in sig):
-            c.add(f"{where}.{op}", f"{_fmt(spec[op])}: expected {SIGNAL_METRICS[op]} recorded "
-                                   f"signal name(s)")
+        if (
+            not isinstance(sig, list)
+            or len(sig) != SIGNAL_METRICS[op]
+            or not all(isinstance(x, str) for x in sig)
+        ):
+            c.add(
+                f"{where}.{op}",
+                f"{_fmt(spec[op])}: expected {SIGNAL_METRICS[op]} recorded signal name(s)",
+            )
             continue
         metrics[mname] = {"op": op, "signals": list(sig), "after": after}
     return metrics
@@ -708,7 +832,7 @@ def _read_plots(c: _Checker, data: dict) -> dict:
             plots[key] = c.str_list(plots, key, "plots")
     for key in ("logx", "logy"):
         if key in plots and not isinstance(plots[key], bool) and plots[key] != "auto":
-            c.add(f"plots.{key}", f"{_fmt(plots[key])}: expected true, false or \"auto\"")
+            c.add(f"plots.{key}", f'{_fmt(plots[key])}: expected true, false or "auto"')
     return plots
 
 
@@ -718,56 +842,91 @@ def _read_convergence(c: _Checker, data: dict, grid_raw: dict) -> dict:
         c.keys(conv, "convergence", _CONV_KEYS)
         p = conv.get("parameter")
         if not isinstance(p, str):
-            c.add("convergence.parameter", f"{_fmt(p)}: expected the swept key of the step, "
-                                           f"e.g. \"simulation.macro_step\"")
+            c.add(
+                "convergence.parameter",
+                f'{_fmt(p)}: expected the swept key of the step, e.g. "simulation.macro_step"',
+            )
         elif p not in grid_raw:
-            c.add("convergence.parameter", f"{p!r} is not a grid key"
-                                           f"{_suggest(p, grid_raw)} (grid keys: "
-                                           f"{', '.join(grid_raw) or 'none'})")
+            c.add(
+                "convergence.parameter",
+                f"{p!r} is not a grid key"
+                f"{_suggest(p, grid_raw)} (grid keys: "
+                f"{', '.join(grid_raw) or 'none'})",
+            )
         conv["signals"] = c.str_list(conv, "signals", "convergence")
         if not conv["signals"]:
-            c.add("convergence.signals", "expected a non-empty list of recorded signals, e.g. "
-                                         "[\"plant.x\", \"plant.y\"]")
+            c.add(
+                "convergence.signals",
+                'expected a non-empty list of recorded signals, e.g. ["plant.x", "plant.y"]',
+            )
         if "group" in conv:
             conv["group"] = c.str_list(conv, "group", "convergence")
         ref = conv.get("reference", "finest")
         if ref != "finest" and (isinstance(ref, bool) or not isinstance(ref, (int, float))):
-            c.add("convergence.reference", f"{_fmt(ref)}: expected \"finest\" or a value of "
-                                           f"the parameter")
+            c.add(
+                "convergence.reference",
+                f'{_fmt(ref)}: expected "finest" or a value of the parameter',
+            )
     return conv
 
 
 #: the sweep table's first and last columns (the parameters and metrics between them)
 FIRST_COLUMNS = ("run_id", "index")
-LAST_COLUMNS = ("status", "message", "failed_instance", "stop_time", "steps",
-                "sim_wall_time_s", "wall_time_s", "worker", "host", "pid", "finished_at")
+LAST_COLUMNS = (
+    "status",
+    "message",
+    "failed_instance",
+    "stop_time",
+    "steps",
+    "sim_wall_time_s",
+    "wall_time_s",
+    "worker",
+    "host",
+    "pid",
+    "finished_at",
+)
 #: columns every row of the sweep table has besides its parameters (docs/sweep.md, INTERFACE.md):
 #: a ``[metrics]`` entry may not take one of these names (it would replace the run's own value)
-RUN_COLUMNS = (*FIRST_COLUMNS, *LAST_COLUMNS, "IAE", "ISV", "max_radial_error", "start_time",
-               "algorithm", "coupling", "isolation", "batch", CASE_KEY)
+RUN_COLUMNS = (
+    *FIRST_COLUMNS,
+    *LAST_COLUMNS,
+    "IAE",
+    "ISV",
+    "max_radial_error",
+    "start_time",
+    "algorithm",
+    "coupling",
+    "isolation",
+    "batch",
+    CASE_KEY,
+)
 
 
-def _check_metric_names(c: _Checker, metrics: dict, base: dict, grid_raw: dict,
-                        cases_raw: list, rnd: dict) -> None:
+def _check_metric_names(
+    c: _Checker, metrics: dict, base: dict, grid_raw: dict, cases_raw: list, rnd: dict
+) -> None:
     """``[metrics]`` names that are a run's own column or an override key are refused."""
     keys = set(base) | set(grid_raw) | {k for cs in cases_raw for k in cs}
     params = rnd.get("parameters") if isinstance(rnd, dict) else None
     keys |= set(params) if isinstance(params, dict) else set()
     for name in metrics:
         if name in RUN_COLUMNS:
-            c.add(f"metrics.{name}", f"{name!r} is a column every run already has (the run's "
-                                     f"own metric or record: {', '.join(RUN_COLUMNS)}); "
-                                     f"choose another name")
+            c.add(
+                f"metrics.{name}",
+                f"{name!r} is a column every run already has (the run's "
+                f"own metric or record: {', '.join(RUN_COLUMNS)}); "
+                f"choose another name",
+            )
         elif name in keys:
-            c.add(f"metrics.{name}", f"{name!r} is an override key of the study; choose "
-                                     f"another name")
+            c.add(
+                f"metrics.{name}", f"{name!r} is an override key of the study; choose another name"
+            )
 
 
 def _check_run_count(c: _Checker, grid_raw: dict, cases_raw: Any, rnd: dict) -> None:
     """Refuse a study of more than :data:`MAX_RUNS` runs from the product of its sizes, before
     anything is expanded."""
-    sizes = [(f"grid {k!r}", len(v)) for k, v in grid_raw.items()
-             if isinstance(v, list) and v]
+    sizes = [(f"grid {k!r}", len(v)) for k, v in grid_raw.items() if isinstance(v, list) and v]
     if isinstance(cases_raw, list) and cases_raw:
         sizes.append(("cases", len(cases_raw)))
     n = rnd.get("samples") if isinstance(rnd, dict) else None
@@ -776,12 +935,17 @@ def _check_run_count(c: _Checker, grid_raw: dict, cases_raw: Any, rnd: dict) -> 
     total = math.prod(v for _, v in sizes)
     if total > MAX_RUNS:
         biggest = max(sizes, key=lambda wv: wv[1])[0]  # the field to shrink first
-        c.add("random.samples" if biggest == "random samples" else
-              "cases" if biggest == "cases" else "grid",
-              f"the study makes {' x '.join(str(v) for _, v in sizes)} = {total} runs "
-              f"({', '.join(f'{w}: {v}' for w, v in sizes)}); at most {MAX_RUNS} runs in a "
-              f"study (grid points x cases x random samples): split it into several studies, "
-              f"each with its own --output-dir")
+        c.add(
+            "random.samples"
+            if biggest == "random samples"
+            else "cases"
+            if biggest == "cases"
+            else "grid",
+            f"the study makes {' x '.join(str(v) for _, v in sizes)} = {total} runs "
+            f"({', '.join(f'{w}: {v}' for w, v in sizes)}); at most {MAX_RUNS} runs in a "
+            f"study (grid points x cases x random samples): split it into several studies, "
+            f"each with its own --output-dir",
+        )
 
 
 def _check_after_expansion(study: Study) -> None:
@@ -797,46 +961,75 @@ def _check_after_expansion(study: Study) -> None:
         p = conv["parameter"]
         values = study.grid.get(p, [])
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-            c.add("convergence.parameter", f"{p!r} takes the values {_fmt(values)}; expected "
-                                           f"numbers (a step)")
+            c.add(
+                "convergence.parameter",
+                f"{p!r} takes the values {_fmt(values)}; expected numbers (a step)",
+            )
         ref = conv.get("reference", "finest")
-        if ref != "finest" and values and not any(
-                isinstance(v, (int, float)) and math.isclose(float(v), float(ref),
-                                                             rel_tol=1e-9) for v in values):
-            c.add("convergence.reference", f"{_fmt(ref)} is not a value of {p} (its grid "
-                                           f"values: {_fmt(values)}); allowed: \"finest\" or "
-                                           f"one of them")
+        if (
+            ref != "finest"
+            and values
+            and not any(
+                isinstance(v, (int, float)) and math.isclose(float(v), float(ref), rel_tol=1e-9)
+                for v in values
+            )
+        ):
+            c.add(
+                "convergence.reference",
+                f"{_fmt(ref)} is not a value of {p} (its grid "
+                f'values: {_fmt(values)}); allowed: "finest" or '
+                f"one of them",
+            )
         for g in conv.get("group", []):
             if g == p or g not in study.parameters:
-                c.add("convergence.group", f"{g!r} is not a key of the study other than {p}"
-                                           f"{_suggest(g, swept)} (swept keys: "
-                                           f"{', '.join(k for k in swept if k != p) or 'none'})")
+                c.add(
+                    "convergence.group",
+                    f"{g!r} is not a key of the study other than {p}"
+                    f"{_suggest(g, swept)} (swept keys: "
+                    f"{', '.join(k for k in swept if k != p) or 'none'})",
+                )
     nolines = set(study.derived) | set(study.sampled)
     for key in ("x", "lines"):
         for k in plots.get(key, []):
             ok = k in swept and not (key == "lines" and k in nolines)
             if not ok:
                 allowed = [x for x in swept if key == "x" or x not in nolines]
-                c.add(f"plots.{key}", f"{k!r} is not a swept key{_suggest(k, allowed)} "
-                                      f"(allowed: {', '.join(allowed) or 'none'})")
+                c.add(
+                    f"plots.{key}",
+                    f"{k!r} is not a swept key{_suggest(k, allowed)} "
+                    f"(allowed: {', '.join(allowed) or 'none'})",
+                )
     c.raise_if_any()
 
 
 def _check_distribution(c: _Checker, where: str, dist: Any) -> bool:
     if not isinstance(dist, dict) or len(dist) != 1:
-        c.add(where, f"{_fmt(dist)}: expected a table with one distribution, e.g. "
-                     f"{{uniform = [lo, hi]}} ({', '.join(DISTRIBUTIONS)})")
+        c.add(
+            where,
+            f"{_fmt(dist)}: expected a table with one distribution, e.g. "
+            f"{{uniform = [lo, hi]}} ({', '.join(DISTRIBUTIONS)})",
+        )
         return False
-    (kind, args), = dist.items()
+    ((kind, args),) = dist.items()
     if kind not in DISTRIBUTIONS:
-        c.add(where, f"unknown distribution {kind!r}{_suggest(kind, DISTRIBUTIONS)} "
-                     f"(allowed: {', '.join(DISTRIBUTIONS)})")
+        c.add(
+            where,
+            f"unknown distribution {kind!r}{_suggest(kind, DISTRIBUTIONS)} "
+            f"(allowed: {', '.join(DISTRIBUTIONS)})",
+        )
         return False
     if kind in RELATIVE_DISTRIBUTIONS:
-        if isinstance(args, bool) or not isinstance(args, (int, float)) \
-                or not math.isfinite(args) or not 0 < args < 1:
-            c.add(where, f"{kind} = {_fmt(args)}: expected a number r with 0 < r < 1 (the "
-                         f"value is nominal * (1 + U(-r, r)), e.g. {kind} = 0.1 for +-10 %)")
+        if (
+            isinstance(args, bool)
+            or not isinstance(args, (int, float))
+            or not math.isfinite(args)
+            or not 0 < args < 1
+        ):
+            c.add(
+                where,
+                f"{kind} = {_fmt(args)}: expected a number r with 0 < r < 1 (the "
+                f"value is nominal * (1 + U(-r, r)), e.g. {kind} = 0.1 for +-10 %)",
+            )
             return False
         return True
     if not isinstance(args, list) or not args:
@@ -875,7 +1068,7 @@ def _samples(spec: dict) -> list[dict]:
     for _ in range(spec["samples"]):
         sample = {}
         for key, dist in spec["parameters"].items():
-            (kind, args), = dist.items()
+            ((kind, args),) = dist.items()
             if kind == "uniform":
                 v = float(rng.uniform(args[0], args[1]))
             elif kind == "loguniform":
@@ -904,8 +1097,11 @@ def expand(study: Study, base: Scenario | None = None) -> tuple[list[Run], int]:
     against ``base`` (loaded from the study's scenario if needed): a run's overrides are plain
     values, its id their hash."""
     keys = list(study.grid)
-    grid_points = [dict(zip(keys, combo)) for combo in
-                   itertools.product(*(study.grid[k] for k in keys))] if keys else [{}]
+    grid_points = (
+        [dict(zip(keys, combo)) for combo in itertools.product(*(study.grid[k] for k in keys))]
+        if keys
+        else [{}]
+    )
     cases = study.cases or [{}]
     samples = _samples(study.random)
     runs: list[Run] = []
@@ -979,18 +1175,23 @@ def parse_expression(text: str) -> Expr:
 
     from ..scenario.limits import MAX_EXPRESSION_CHARS, check_expression_length
 
-    allowed = ("numbers, override keys (INST.VAR, options.NAME, ...), + - * / **, "
-               "parentheses, " + ", ".join(f"{f}()" for f in EXPRESSION_FUNCTIONS))
+    allowed = (
+        "numbers, override keys (INST.VAR, options.NAME, ...), + - * / **, "
+        "parentheses, " + ", ".join(f"{f}()" for f in EXPRESSION_FUNCTIONS)
+    )
     # Python's parser and the walks below recurse once per term: bounded before parsing
     check_expression_length(text, "expr", MAX_EXPRESSION_CHARS)
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except (RecursionError, MemoryError):  # deeper than the parser allows within the limit
-        raise ScenarioError(f"expr = {text[:60]!r}...: nested too deep for the parser; "
-                            f"allowed: fewer parentheses or terms") from None
+        raise ScenarioError(
+            f"expr = {text[:60]!r}...: nested too deep for the parser; "
+            f"allowed: fewer parentheses or terms"
+        ) from None
     except SyntaxError as e:
-        raise ScenarioError(f"expr = {text!r}: not an expression ({e.msg}); allowed: "
-                            f"{allowed}") from None
+        raise ScenarioError(
+            f"expr = {text!r}: not an expression ({e.msg}); allowed: {allowed}"
+        ) from None
     names: list[str] = []
 
     def walk(node):
@@ -998,11 +1199,13 @@ def parse_expression(text: str) -> Expr:
             return walk(node.body)
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-                raise ScenarioError(f"expr = {text!r}: {node.value!r} is not a number; "
-                                    f"allowed: {allowed}")
+                raise ScenarioError(
+                    f"expr = {text!r}: {node.value!r} is not a number; allowed: {allowed}"
+                )
             return
-        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult,
-                                                                ast.Div, ast.Pow)):
+        if isinstance(node, ast.BinOp) and isinstance(
+            node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow)
+        ):
             walk(node.left)
             walk(node.right)
             return
@@ -1011,8 +1214,10 @@ def parse_expression(text: str) -> Expr:
         if isinstance(node, ast.Call):
             fname = node.func.id if isinstance(node.func, ast.Name) else None
             if fname not in EXPRESSION_FUNCTIONS or node.keywords or not node.args:
-                raise ScenarioError(f"expr = {text!r}: {ast.unparse(node)!r}: allowed "
-                                    f"functions: {', '.join(EXPRESSION_FUNCTIONS)}")
+                raise ScenarioError(
+                    f"expr = {text!r}: {ast.unparse(node)!r}: allowed "
+                    f"functions: {', '.join(EXPRESSION_FUNCTIONS)}"
+                )
             for a in node.args:
                 walk(a)
             return
@@ -1021,8 +1226,9 @@ def parse_expression(text: str) -> Expr:
             if name not in names:
                 names.append(name)
             return
-        raise ScenarioError(f"expr = {text!r}: {ast.unparse(node)!r} is not allowed; "
-                            f"allowed: {allowed}")
+        raise ScenarioError(
+            f"expr = {text!r}: {ast.unparse(node)!r} is not allowed; allowed: {allowed}"
+        )
 
     walk(tree)
     return Expr(text, tuple(names), tree)
@@ -1047,18 +1253,23 @@ def _evaluate(e: Expr, values: dict[str, float]) -> float:
                 return a * b
             if op is ast.Div:
                 return a / b
-            v = a ** b
+            v = a**b
             if isinstance(v, complex):  # a negative number to a fractional power
-                raise ValueError(f"({a!r}) ** {b!r} is not a real number (a negative base "
-                                 f"to a fractional power); allowed: real results only")
+                raise ValueError(
+                    f"({a!r}) ** {b!r} is not a real number (a negative base "
+                    f"to a fractional power); allowed: real results only"
+                )
             return v
         if isinstance(node, ast.UnaryOp):
             v = ev(node.operand)
             return -v if isinstance(node.op, ast.USub) else v
         if isinstance(node, ast.Call):
             args = [ev(a) for a in node.args]
-            return {"abs": lambda: abs(args[0]) if len(args) == 1 else None,
-                    "min": lambda: min(args), "max": lambda: max(args)}[node.func.id]()
+            return {
+                "abs": lambda: abs(args[0]) if len(args) == 1 else None,
+                "min": lambda: min(args),
+                "max": lambda: max(args),
+            }[node.func.id]()
         return values[_dotted(node)]
 
     v = ev(e.tree)
@@ -1067,12 +1278,16 @@ def _evaluate(e: Expr, values: dict[str, float]) -> float:
     return float(v)
 
 
-def _check_expression(c: _Checker, where: str, value: dict, key: str,
-                      scenario: Scenario | None) -> bool:
+def _check_expression(
+    c: _Checker, where: str, value: dict, key: str, scenario: Scenario | None
+) -> bool:
     if set(value) != {"expr"} or not isinstance(value["expr"], str):
-        c.add(where, f"{_fmt(value)}: a table value must be {{expr = \"...\"}} (an expression "
-                     f"of other keys, e.g. {{expr = \"plant.m_a + plant.m_L1\"}}); otherwise "
-                     f"expected a number, a boolean or a string")
+        c.add(
+            where,
+            f'{_fmt(value)}: a table value must be {{expr = "..."}} (an expression '
+            f'of other keys, e.g. {{expr = "plant.m_a + plant.m_L1"}}); otherwise '
+            f"expected a number, a boolean or a string",
+        )
         return False
     try:
         e = parse_expression(value["expr"])
@@ -1115,14 +1330,17 @@ class _Resolver:
             return
         self._seen.add(msg)
         if len(self.problems) < MAX_PROBLEMS:
-            shown = {k: v for k, v in varied.items() if not _is_marker(v)
-                     and not isinstance(v, dict)}
+            shown = {
+                k: v for k, v in varied.items() if not _is_marker(v) and not isinstance(v, dict)
+            }
             self.problems.append(f"({_describe(shown)}): {msg}")
 
     def raise_if_any(self) -> None:
         if self.problems:
-            head = (f"invalid study {self.study.path}: {self._bad} run(s) cannot be made "
-                    f"(nothing was run):")
+            head = (
+                f"invalid study {self.study.path}: {self._bad} run(s) cannot be made "
+                f"(nothing was run):"
+            )
             if len(self.problems) == 1:
                 raise StudyError(f"{head} run {self.problems[0]}")
             raise StudyError(head + "\n  run " + "\n  run ".join(self.problems))
@@ -1144,8 +1362,10 @@ class _Resolver:
             self._models[path] = sc.variables_of(sc.read_model(f.path, f"fmus.{inst}.path"))
         v = self._models[path].get(var)
         if v is None:
-            raise ScenarioError(f"{inst!r} ({f.path.name}) has no variable {var!r}"
-                                f"{_suggest(var, self._models[path])}")
+            raise ScenarioError(
+                f"{inst!r} ({f.path.name}) has no variable {var!r}"
+                f"{_suggest(var, self._models[path])}"
+            )
         return v.start
 
     def value_in(self, s: Scenario, key: str) -> Any:
@@ -1184,8 +1404,7 @@ class _Resolver:
             return f.parameters[var]
         start = self._start_value(s, inst, var)
         if start is None:
-            raise ScenarioError(f"{key}: the FMU gives no start value and the scenario sets "
-                                f"none")
+            raise ScenarioError(f"{key}: the FMU gives no start value and the scenario sets none")
         return start
 
     def _number_in(self, s: Scenario, key: str, what: str) -> float:
@@ -1196,13 +1415,15 @@ class _Resolver:
             except ValueError:
                 pass
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ScenarioError(f"{what}: {key} is {_fmt(v)} in the run's scenario; expected "
-                                f"a finite number")
+            raise ScenarioError(
+                f"{what}: {key} is {_fmt(v)} in the run's scenario; expected a finite number"
+            )
         return float(v)
 
     def resolve(self, overrides: dict, varied: dict) -> dict | None:
-        plain = {k: v for k, v in overrides.items() if not _is_marker(v)
-                 and not isinstance(v, dict)}
+        plain = {
+            k: v for k, v in overrides.items() if not _is_marker(v) and not isinstance(v, dict)
+        }
         out = dict(overrides)
         try:
             for k, v in overrides.items():  # relative samples: the nominal is the run's value
@@ -1210,14 +1431,18 @@ class _Resolver:
                     where = f"random.parameters.{k!r} ({v.kind} = {v.spread:g})"
                     nominal = self._number_in(self._scenario(plain), k, where)
                     if nominal == 0.0:
-                        raise ScenarioError(f"{where}: the nominal value of {k} is 0, a "
-                                            f"relative perturbation of it is 0; give "
-                                            f"uniform = [lo, hi] instead")
+                        raise ScenarioError(
+                            f"{where}: the nominal value of {k} is 0, a "
+                            f"relative perturbation of it is 0; give "
+                            f"uniform = [lo, hi] instead"
+                        )
                     x = nominal * (1.0 + v.offset)
                     if not math.isfinite(x):  # a finite nominal near the largest float
-                        raise ScenarioError(f"{where}: {nominal!r} x (1 + {v.offset!r}) is "
-                                            f"not finite (beyond about 1.8e308); allowed: a "
-                                            f"finite result")
+                        raise ScenarioError(
+                            f"{where}: {nominal!r} x (1 + {v.offset!r}) is "
+                            f"not finite (beyond about 1.8e308); allowed: a "
+                            f"finite result"
+                        )
                     out[k] = _round(x)
             for k, v in overrides.items():  # expressions, from the values above
                 if isinstance(v, dict):
@@ -1228,29 +1453,32 @@ class _Resolver:
                 values = {}
                 for name in v.names:
                     if name in out and isinstance(overrides[name], dict):
-                        raise ScenarioError(f"{where}: {name!r} is an expression too; an "
-                                            f"expression may use values, not other "
-                                            f"expressions")
+                        raise ScenarioError(
+                            f"{where}: {name!r} is an expression too; an "
+                            f"expression may use values, not other "
+                            f"expressions"
+                        )
                     if name in out:
                         x = out[name]
                         if isinstance(x, bool) or not isinstance(x, (int, float)):
-                            raise ScenarioError(f"{where}: {name} = {_fmt(x)} is not a "
-                                                f"number")
+                            raise ScenarioError(f"{where}: {name} = {_fmt(x)} is not a number")
                         values[name] = float(x)
                     else:
                         values[name] = self._number_in(self._scenario(plain), name, where)
                 try:
                     x = _evaluate(v, values)
                 except OverflowError:
-                    raise ScenarioError(f"{where}: overflow with {_describe(values)}: the "
-                                        f"result is beyond the range of a float (about "
-                                        f"1.8e308)") from None
+                    raise ScenarioError(
+                        f"{where}: overflow with {_describe(values)}: the "
+                        f"result is beyond the range of a float (about "
+                        f"1.8e308)"
+                    ) from None
                 except (ZeroDivisionError, ValueError) as e:
-                    raise ScenarioError(f"{where}: cannot be computed with "
-                                        f"{_describe(values)}: {e}") from None
+                    raise ScenarioError(
+                        f"{where}: cannot be computed with {_describe(values)}: {e}"
+                    ) from None
                 if not math.isfinite(x):
-                    raise ScenarioError(f"{where} = {x!r} with {_describe(values)}: not "
-                                        f"finite")
+                    raise ScenarioError(f"{where} = {x!r} with {_describe(values)}: not finite")
                 out[k] = _round(x)
         except ScenarioError as e:
             self._problem(varied, str(e))
@@ -1311,24 +1539,29 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
         for mname, m in study.metrics.items():
             for sig in m["signals"]:
                 if not any(sig in rec for rec in recorded):
-                    problems.append(f"metrics.{mname}: signal {sig!r} is recorded by no run "
-                                    f"of the study; add it to the scenario's [record]")
+                    problems.append(
+                        f"metrics.{mname}: signal {sig!r} is recorded by no run "
+                        f"of the study; add it to the scenario's [record]"
+                    )
     if problems:
         bad_runs = max(bad_runs, 1)
-        head = (f"invalid study {study.path}: {bad_runs} of {len(study.runs)} runs are invalid "
-                f"(nothing was run):")
+        head = (
+            f"invalid study {study.path}: {bad_runs} of {len(study.runs)} runs are invalid "
+            f"(nothing was run):"
+        )
         if len(problems) == 1 and "\n" not in problems[0]:  # one problem, one line
             raise StudyError(f"{head} {problems[0]}")
-        raise StudyError(head + "\n  " + "\n  ".join(p.replace("\n", "\n    ")
-                                                     for p in problems))
+        raise StudyError(head + "\n  " + "\n  ".join(p.replace("\n", "\n    ") for p in problems))
 
 
 def _check_signals(study: Study, s: Scenario) -> None:
     for name in study.signals:
         if name not in s.record:
-            raise ScenarioError(f"signal {name!r} (study.save / convergence.signals) is not "
-                                f"recorded by the scenario{_suggest(name, s.record)}; "
-                                f"add it to [record] variables")
+            raise ScenarioError(
+                f"signal {name!r} (study.save / convergence.signals) is not "
+                f"recorded by the scenario{_suggest(name, s.record)}; "
+                f"add it to [record] variables"
+            )
 
 
 def _build_missing(s: Scenario) -> None:

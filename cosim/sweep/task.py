@@ -54,12 +54,18 @@ def run_in_process(task: dict) -> dict:
     from ..scenario import ScenarioError
 
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"run_id": task["run_id"], "index": task["index"],
-                           **task["overrides"], "status": "error", "message": ""}
+    row: dict[str, Any] = {
+        "run_id": task["run_id"],
+        "index": task["index"],
+        **task["overrides"],
+        "status": "error",
+        "message": "",
+    }
     signals = None
     try:
-        s = apply_overrides(base_scenario(task["scenario"], task.get("allow_hooks", False)),
-                            task["overrides"])
+        s = apply_overrides(
+            base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
+        )
         result = execution.run(s)
         for k, v in result.metrics().items():
             if k == "wall_time_s":
@@ -74,10 +80,17 @@ def run_in_process(task: dict) -> dict:
         _hook_metrics(s, result, row)
         for mname, m in (task.get("metrics") or {}).items():
             if mname in row:  # a hook's metric of that name: kept, never replaced
-                row["message"] = "; ".join(filter(None, [
-                    row.get("message"), f"[metrics] {mname}: the scenario's postprocess hook "
-                    f"gives a metric of that name; the hook's value is kept (rename the "
-                    f"study's metric)"]))
+                row["message"] = "; ".join(
+                    filter(
+                        None,
+                        [
+                            row.get("message"),
+                            f"[metrics] {mname}: the scenario's postprocess hook "
+                            f"gives a metric of that name; the hook's value is kept (rename the "
+                            f"study's metric)",
+                        ],
+                    )
+                )
                 continue
             row[mname] = signal_metric(result, m)
         names = task.get("signals") or []
@@ -102,12 +115,16 @@ def _hook_metrics(s, result, row: dict) -> None:
     errors = []
     # a hook may write files: a scratch directory, made only when there are hooks (in
     # the process's own directory: removed with it, also when a killed worker leaves it)
-    with (tempfile.TemporaryDirectory(prefix="sweep-run-", dir=process_tmp_dir())
-          if s.postprocess else contextlib.nullcontext("")) as tmp:
+    with (
+        tempfile.TemporaryDirectory(prefix="sweep-run-", dir=process_tmp_dir())
+        if s.postprocess
+        else contextlib.nullcontext("")
+    ) as tmp:
         for spec in s.postprocess:
             try:
-                extra = call_hook(load_hook(spec, s.base_dir), result, Path(tmp),
-                                  plots=False, scenario=s)
+                extra = call_hook(
+                    load_hook(spec, s.base_dir), result, Path(tmp), plots=False, scenario=s
+                )
             except Exception as e:  # noqa: BLE001 - reported in the row
                 errors.append(f"postprocess hook {spec}: {type(e).__name__}: {e}")
                 continue
@@ -154,8 +171,7 @@ def signal_metric(result, spec: dict) -> float | None:
         d = np.diff(x)
         if len(d) == 0:
             return None
-        return float(np.sqrt(np.mean(d * d))) if op == "rms_increment" else \
-            float(np.max(np.abs(d)))
+        return float(np.sqrt(np.mean(d * d))) if op == "rms_increment" else float(np.max(np.abs(d)))
     if op == "final":
         return float(x[-1])
     if op == "integral_abs":
@@ -166,9 +182,15 @@ def signal_metric(result, spec: dict) -> float | None:
 def make_task(study: Study, run: Run, isolation: str | None = None) -> dict:
     from ..scenario import data_file_hooks_allowed
 
-    return {"run_id": run.id, "index": run.index, "scenario": str(study.scenario_path.resolve()),
-            "overrides": dict(run.overrides), "signals": study.signals,
-            "metrics": study.metrics,
-            "isolation": isolation or study.isolation, "timeout": study.timeout,
-            # `cosim sweep --allow-hooks`: the workers load an SSP's hooks as the parent did
-            "allow_hooks": data_file_hooks_allowed()}
+    return {
+        "run_id": run.id,
+        "index": run.index,
+        "scenario": str(study.scenario_path.resolve()),
+        "overrides": dict(run.overrides),
+        "signals": study.signals,
+        "metrics": study.metrics,
+        "isolation": isolation or study.isolation,
+        "timeout": study.timeout,
+        # `cosim sweep --allow-hooks`: the workers load an SSP's hooks as the parent did
+        "allow_hooks": data_file_hooks_allowed(),
+    }

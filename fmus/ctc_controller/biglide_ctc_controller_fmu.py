@@ -23,7 +23,18 @@ from biglide_fmu_support.controller import (
     nominal_model_params,
 )
 
-_INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+_INPUTS = (
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "q1_ref",
+    "q2_ref",
+    "dq1_ref",
+    "dq2_ref",
+    "ddq1_ref",
+    "ddq2_ref",
+)
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
 
 
@@ -37,31 +48,66 @@ class BiglideCtcController(ControllerFmu):
 
     author = "biglide-cosim"
     version = "0.1.0"
-    description = ("Computed torque controller of the Biglide on the nominal rigid model (no payload knowledge) "
-                   "with PID action: Gamma = M(q) v + n(q, dq), v = ddq_ref + 3 omega de + 3 omega^2 e + "
-                   "omega^3 int e; saturation with anti-windup; position inputs outside the plant's rails (a "
-                   "loop not closed yet): the safe command, the nominal holding force at the default start "
-                   "point, integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
+    description = (
+        "Computed torque controller of the Biglide on the nominal rigid model (no payload knowledge) "
+        "with PID action: Gamma = M(q) v + n(q, dq), v = ddq_ref + 3 omega de + 3 omega^2 e + "
+        "omega^3 int e; saturation with anti-windup; position inputs outside the plant's rails (a "
+        "loop not closed yet): the safe command, the nominal holding force at the default start "
+        "point, integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units"
+    )
 
     # the batch reads (FmuAdapter.OUTPUT_ROWS)
-    OUTPUT_ROWS = {"Real": law_row(CtcOutput, ("Gamma1", "Gamma2"), ("z1", "z2")),
-                   "Integer": (("saturated", "fault_code"), _integer_row)}
+    OUTPUT_ROWS = {
+        "Real": law_row(CtcOutput, ("Gamma1", "Gamma2"), ("z1", "z2")),
+        "Integer": (("saturated", "fault_code"), _integer_row),
+    }
 
-    VARIABLES = MEASUREMENT_AND_REFERENCE + (
-        out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)",
-            law_output("Gamma1")),
-        out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)",
-            law_output("Gamma2")),
-        out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
-            lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2), type="Integer"),
-        out("z1", "m.s", "integral of the position error q1_ref - q1", "_model.ctrl.z1"),
-        out("z2", "m.s", "integral of the position error q2_ref - q2", "_model.ctrl.z2"),
-        FAULT_CODE,
-        par("omega", "rad/s", "tuning frequency: the error dynamics have a real triple pole at -omega", DEFAULT_OMEGA),
-        par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
-    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n),
-                  min=_SPECS[n].lower)
-              for n in _MODEL)
+    VARIABLES = (
+        MEASUREMENT_AND_REFERENCE
+        + (
+            out(
+                "Gamma1",
+                "N",
+                "force command of actuator 1 (saturated at +-Gamma_max)",
+                law_output("Gamma1"),
+            ),
+            out(
+                "Gamma2",
+                "N",
+                "force command of actuator 2 (saturated at +-Gamma_max)",
+                law_output("Gamma2"),
+            ),
+            out(
+                "saturated",
+                "",
+                "1 if a command is saturated at the current inputs, else 0",
+                lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2),
+                type="Integer",
+            ),
+            out("z1", "m.s", "integral of the position error q1_ref - q1", "_model.ctrl.z1"),
+            out("z2", "m.s", "integral of the position error q2_ref - q2", "_model.ctrl.z2"),
+            FAULT_CODE,
+            par(
+                "omega",
+                "rad/s",
+                "tuning frequency: the error dynamics have a real triple pole at -omega",
+                DEFAULT_OMEGA,
+            ),
+            par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
+        )
+        + tuple(
+            par(
+                n,
+                _SPECS[n].unit,
+                "controller's nominal model: " + _SPECS[n].description,
+                getattr(NOMINAL, n),
+                min=_SPECS[n].lower,
+            )
+            for n in _MODEL
+        )
+    )
 
     def _create_model(self):
-        return self._law(CtcController(self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max), _INPUTS)
+        return self._law(
+            CtcController(self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max), _INPUTS
+        )

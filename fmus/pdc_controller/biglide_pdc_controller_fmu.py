@@ -45,8 +45,20 @@ from biglide_fmu_support.controller import (
     nominal_model_params,
 )
 
-_INPUTS = ("q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref",
-           "Gamma1_prev", "Gamma2_prev")
+_INPUTS = (
+    "q1",
+    "q2",
+    "dq1",
+    "dq2",
+    "q1_ref",
+    "q2_ref",
+    "dq1_ref",
+    "dq2_ref",
+    "ddq1_ref",
+    "ddq2_ref",
+    "Gamma1_prev",
+    "Gamma2_prev",
+)
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
@@ -69,13 +81,19 @@ def _bounds(fmu):
 def _bound(field: str):
     def get(fmu):
         return getattr(_bounds(fmu), field)
+
     return get
 
 
 def _integer_row(fmu):
     law = fmu._model
     o = law.output(fmu)
-    return [int(o.premise_violation), int(law.ctrl.violations), int(o.saturated1 or o.saturated2), int(fmu._fault)]
+    return [
+        int(o.premise_violation),
+        int(law.ctrl.violations),
+        int(o.saturated1 or o.saturated2),
+        int(fmu._fault),
+    ]
 
 
 class BiglidePdcController(ControllerFmu):
@@ -83,67 +101,161 @@ class BiglidePdcController(ControllerFmu):
 
     author = "biglide-cosim"
     version = "0.1.0"
-    description = ("Takagi-Sugeno PDC controller of the Biglide (Allouche et al. 2017, eqs. 22-30): premises = "
-                   "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
-                   "LMI gains embedded for omega in {20, 30, ..., 100} rad/s and three LMI objectives (parameter "
-                   "design: 0 min_gain, 1 feasibility, 2 matched to the CTC's poles; a design infeasible at an "
-                   "omega is refused at initialisation); integral action, saturation with "
-                   "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
-                   "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
-                   "closed yet): the safe command, the nominal holding force at the default start point, "
-                   "integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units")
+    description = (
+        "Takagi-Sugeno PDC controller of the Biglide (Allouche et al. 2017, eqs. 22-30): premises = "
+        "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
+        "LMI gains embedded for omega in {20, 30, ..., 100} rad/s and three LMI objectives (parameter "
+        "design: 0 min_gain, 1 feasibility, 2 matched to the CTC's poles; a design infeasible at an "
+        "omega is refused at initialisation); integral action, saturation with "
+        "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
+        "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
+        "closed yet): the safe command, the nominal holding force at the default start point, "
+        "integral states frozen, fmi2Warning; defaults = the paper's scenario; SI units"
+    )
 
     # the batch reads (FmuAdapter.OUTPUT_ROWS): the law's fields, its integral states, the bounds
-    OUTPUT_ROWS = {"Real": law_row(PdcOutput, ("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3",
-                                               "h4"), ("xi1", "xi2"), ("premise_bounds", _Bounds._fields)),
-                   "Integer": (("premise_violation", "premise_violations", "saturated", "fault_code"), _integer_row)}
+    OUTPUT_ROWS = {
+        "Real": law_row(
+            PdcOutput,
+            ("Gamma1", "Gamma2", "lambda1_hat", "lambda2_hat", "h1", "h2", "h3", "h4"),
+            ("xi1", "xi2"),
+            ("premise_bounds", _Bounds._fields),
+        ),
+        "Integer": (
+            ("premise_violation", "premise_violations", "saturated", "fault_code"),
+            _integer_row,
+        ),
+    }
 
-    VARIABLES = MEASUREMENT_AND_REFERENCE + (
-        inp("Gamma1_prev", "N", "applied force of actuator 1, one communication step old (epsilon_t) "
-                                "(start: the plant's default applied force at t = 0)", PLANT_COMMAND_START),
-        inp("Gamma2_prev", "N", "applied force of actuator 2, one communication step old (epsilon_t) "
-                                "(start: the plant's default applied force at t = 0)", PLANT_COMMAND_START),
-        out("Gamma1", "N", "force command of actuator 1 (saturated at +-Gamma_max)", _o("Gamma1")),
-        out("Gamma2", "N", "force command of actuator 2 (saturated at +-Gamma_max)", _o("Gamma2")),
-        out("lambda1_hat", "N", "internal (axial) force of leg 1, a*lambda1 from eq. 17 (nominal model, Gamma_prev)",
-            _o("lambda1_hat")),
-        out("lambda2_hat", "N", "internal (axial) force of leg 2, a*lambda2 from eq. 17 (nominal model, Gamma_prev)",
-            _o("lambda2_hat")),
-        out("h1", "1", "membership of rule 1 (lambda1 low, lambda2 low)", _o("h1")),
-        out("h2", "1", "membership of rule 2 (lambda1 low, lambda2 high)", _o("h2")),
-        out("h3", "1", "membership of rule 3 (lambda1 high, lambda2 low)", _o("h3")),
-        out("h4", "1", "membership of rule 4 (lambda1 high, lambda2 high)", _o("h4")),
-        out("premise_violation", "", "1 if lambda_hat is outside the premise bounds at the current inputs "
-                                     "(memberships clamped: the TS model is not exact there), else 0",
-            _o("premise_violation"), type="Integer"),
-        out("premise_violations", "", "number of communication steps so far with a premise violation",
-            "_model.ctrl.violations", type="Integer"),
-        out("saturated", "", "1 if a command is saturated at the current inputs, else 0",
-            lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2), type="Integer"),
-        out("xi1", "m.s", "integral state 1 (xi_dot = q1_ref - q1), as committed by the last step (paper mode: "
-                          "0 until the first step sets the bumpless start value)", "_model.ctrl.xi1"),
-        out("xi2", "m.s", "integral state 2 (xi_dot = q2_ref - q2), as committed by the last step",
-            "_model.ctrl.xi2"),
-        out("lambda1_lo", "N", "premise bound: lower leg force of leg 1 (a*lambda1 lower bound)",
-            _bound("lambda1_lo")),
-        out("lambda1_hi", "N", "premise bound: upper leg force of leg 1", _bound("lambda1_hi")),
-        out("lambda2_lo", "N", "premise bound: lower leg force of leg 2", _bound("lambda2_lo")),
-        out("lambda2_hi", "N", "premise bound: upper leg force of leg 2", _bound("lambda2_hi")),
-        FAULT_CODE,
-        par("omega", "rad/s", "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
-                              f"{_OMEGAS} rad/s (for the chosen design; an infeasible one is refused at "
-                              "initialisation: at 100 rad/s every objective is)", DEFAULT_OMEGA),
-        par("design", "", f"LMI objective of the embedded PDC design (docs/controllers.md): {_DESIGNS} "
-                          "(0 min_gain: smallest gains, the default; 1 feasibility: the solver's interior point; "
-                          "2 matched: vertex poles equal to the CTC's triple pole at -omega where the LMIs allow "
-                          "it, omega <= 60 rad/s, else the closest design)", 0, type="Integer"),
-        par("mode", "", "0 tracking (error-state feedback + nominal inverse-dynamics feed-forward; not in the "
-                        "paper), 1 paper (eqs. 28-30 as printed: absolute state, reference through the integrator)",
-            0, type="Integer"),
-        par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
-    ) + tuple(par(n, _SPECS[n].unit, "controller's nominal model: " + _SPECS[n].description, getattr(NOMINAL, n),
-                  min=_SPECS[n].lower)
-              for n in _MODEL)
+    VARIABLES = (
+        MEASUREMENT_AND_REFERENCE
+        + (
+            inp(
+                "Gamma1_prev",
+                "N",
+                "applied force of actuator 1, one communication step old (epsilon_t) "
+                "(start: the plant's default applied force at t = 0)",
+                PLANT_COMMAND_START,
+            ),
+            inp(
+                "Gamma2_prev",
+                "N",
+                "applied force of actuator 2, one communication step old (epsilon_t) "
+                "(start: the plant's default applied force at t = 0)",
+                PLANT_COMMAND_START,
+            ),
+            out(
+                "Gamma1",
+                "N",
+                "force command of actuator 1 (saturated at +-Gamma_max)",
+                _o("Gamma1"),
+            ),
+            out(
+                "Gamma2",
+                "N",
+                "force command of actuator 2 (saturated at +-Gamma_max)",
+                _o("Gamma2"),
+            ),
+            out(
+                "lambda1_hat",
+                "N",
+                "internal (axial) force of leg 1, a*lambda1 from eq. 17 (nominal model, Gamma_prev)",
+                _o("lambda1_hat"),
+            ),
+            out(
+                "lambda2_hat",
+                "N",
+                "internal (axial) force of leg 2, a*lambda2 from eq. 17 (nominal model, Gamma_prev)",
+                _o("lambda2_hat"),
+            ),
+            out("h1", "1", "membership of rule 1 (lambda1 low, lambda2 low)", _o("h1")),
+            out("h2", "1", "membership of rule 2 (lambda1 low, lambda2 high)", _o("h2")),
+            out("h3", "1", "membership of rule 3 (lambda1 high, lambda2 low)", _o("h3")),
+            out("h4", "1", "membership of rule 4 (lambda1 high, lambda2 high)", _o("h4")),
+            out(
+                "premise_violation",
+                "",
+                "1 if lambda_hat is outside the premise bounds at the current inputs "
+                "(memberships clamped: the TS model is not exact there), else 0",
+                _o("premise_violation"),
+                type="Integer",
+            ),
+            out(
+                "premise_violations",
+                "",
+                "number of communication steps so far with a premise violation",
+                "_model.ctrl.violations",
+                type="Integer",
+            ),
+            out(
+                "saturated",
+                "",
+                "1 if a command is saturated at the current inputs, else 0",
+                lambda f: int(f._model.output(f).saturated1 or f._model.output(f).saturated2),
+                type="Integer",
+            ),
+            out(
+                "xi1",
+                "m.s",
+                "integral state 1 (xi_dot = q1_ref - q1), as committed by the last step (paper mode: "
+                "0 until the first step sets the bumpless start value)",
+                "_model.ctrl.xi1",
+            ),
+            out(
+                "xi2",
+                "m.s",
+                "integral state 2 (xi_dot = q2_ref - q2), as committed by the last step",
+                "_model.ctrl.xi2",
+            ),
+            out(
+                "lambda1_lo",
+                "N",
+                "premise bound: lower leg force of leg 1 (a*lambda1 lower bound)",
+                _bound("lambda1_lo"),
+            ),
+            out("lambda1_hi", "N", "premise bound: upper leg force of leg 1", _bound("lambda1_hi")),
+            out("lambda2_lo", "N", "premise bound: lower leg force of leg 2", _bound("lambda2_lo")),
+            out("lambda2_hi", "N", "premise bound: upper leg force of leg 2", _bound("lambda2_hi")),
+            FAULT_CODE,
+            par(
+                "omega",
+                "rad/s",
+                "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
+                f"{_OMEGAS} rad/s (for the chosen design; an infeasible one is refused at "
+                "initialisation: at 100 rad/s every objective is)",
+                DEFAULT_OMEGA,
+            ),
+            par(
+                "design",
+                "",
+                f"LMI objective of the embedded PDC design (docs/controllers.md): {_DESIGNS} "
+                "(0 min_gain: smallest gains, the default; 1 feasibility: the solver's interior point; "
+                "2 matched: vertex poles equal to the CTC's triple pole at -omega where the LMIs allow "
+                "it, omega <= 60 rad/s, else the closest design)",
+                0,
+                type="Integer",
+            ),
+            par(
+                "mode",
+                "",
+                "0 tracking (error-state feedback + nominal inverse-dynamics feed-forward; not in the "
+                "paper), 1 paper (eqs. 28-30 as printed: absolute state, reference through the integrator)",
+                0,
+                type="Integer",
+            ),
+            par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
+        )
+        + tuple(
+            par(
+                n,
+                _SPECS[n].unit,
+                "controller's nominal model: " + _SPECS[n].description,
+                getattr(NOMINAL, n),
+                min=_SPECS[n].lower,
+            )
+            for n in _MODEL
+        )
+    )
 
     def _create_model(self):
         mode = int(self.mode)
@@ -153,8 +265,19 @@ class BiglidePdcController(ControllerFmu):
         # into one interpreter, the bundled `biglide` package may have been imported from another
         # FMU's unzipped folder, which the host may already have deleted (libcosim does).
         # the package directory under its build-unique name in the FMU (biglide_<id>)
-        own = Path(self.resources or "") / embedded_gains.__module__.split(".")[0] / "data" / GAINS_FILE.name
+        own = (
+            Path(self.resources or "")
+            / embedded_gains.__module__.split(".")[0]
+            / "data"
+            / GAINS_FILE.name
+        )
         objective = objective_of_code(int(self.design))
-        gains = embedded_gains(float(self.omega), own if own.is_file() else GAINS_FILE, objective=objective)
-        return self._law(PdcController(gains, nominal_model_params(self), mode=_MODES[mode],
-                                       Gamma_max=self.Gamma_max), _INPUTS)
+        gains = embedded_gains(
+            float(self.omega), own if own.is_file() else GAINS_FILE, objective=objective
+        )
+        return self._law(
+            PdcController(
+                gains, nominal_model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max
+            ),
+            _INPUTS,
+        )

@@ -43,50 +43,107 @@ class BiglidePlant(FmuAdapter):
 
     author = "biglide-cosim"
     version = "0.1.0"
-    description = ("Biglide planar parallel robot, augmented plant of Allouche et al. 2017 Appendix 2: "
-                   "rigid linkage with payload, elastic transmissions, Stribeck friction and actuator "
-                   "saturation; SI units; starts at rest at (x0, y0)")
+    description = (
+        "Biglide planar parallel robot, augmented plant of Allouche et al. 2017 Appendix 2: "
+        "rigid linkage with payload, elastic transmissions, Stribeck friction and actuator "
+        "saturation; SI units; starts at rest at (x0, y0)"
+    )
     default_experiment = default_experiment()
 
     VARIABLES = (
-        inp("Gamma1", "N", "commanded force of actuator 1", PLANT_COMMAND_START),
-        inp("Gamma2", "N", "commanded force of actuator 2", PLANT_COMMAND_START),
-        out("Gamma1_applied", "N", "force actually applied by actuator 1 (Gamma1 saturated at +-Gamma_max)",
-            _applied1),
-        out("Gamma2_applied", "N", "force actually applied by actuator 2 (Gamma2 saturated at +-Gamma_max)",
-            _applied2),
-        out("q1", "m", "link-side position of slider 1", "_model.q1"),
-        out("q2", "m", "link-side position of slider 2", "_model.q2"),
-        out("dq1", "m/s", "link-side velocity of slider 1", "_model.dq1"),
-        out("dq2", "m/s", "link-side velocity of slider 2", "_model.dq2"),
-        out("qa1", "m", "actuator-side position of actuator 1", "_model.qa1"),
-        out("qa2", "m", "actuator-side position of actuator 2", "_model.qa2"),
-        out("dqa1", "m/s", "actuator-side velocity of actuator 1", "_model.dqa1"),
-        out("dqa2", "m/s", "actuator-side velocity of actuator 2", "_model.dqa2"),
-        out("x", "m", "end-effector position, x (along the rail)", "_model.x"),
-        out("y", "m", "end-effector position, y (height above the rail)", "_model.y"),
-        out("dx", "m/s", "end-effector velocity, x", "_model.dx"),
-        out("dy", "m/s", "end-effector velocity, y", "_model.dy"),
-        out("lambda1", "N", "internal (axial) force in leg 1, from the plant's own dynamics", "_model.lambda1"),
-        out("lambda2", "N", "internal (axial) force in leg 2, from the plant's own dynamics", "_model.lambda2"),
-        out("E_stored", "J", "stored energy: kinetic + gravity + transmission springs", _stored),
-        out("W_in", "J", "work of the applied actuator forces since t = 0", "_model.W_in"),
-        out("E_diss", "J", "energy dissipated since t = 0 (viscous b, transmission damping b_t, friction)",
-            "_model.E_diss"),
-        out("mode1", "", "friction mode of actuator 1: 0 stuck, +1/-1 slipping forwards/backwards",
-            "_model.mode1", type="Integer"),
-        out("mode2", "", "friction mode of actuator 2: 0 stuck, +1/-1 slipping forwards/backwards",
-            "_model.mode2", type="Integer"),
-        FAULT_CODE,
-    ) + tuple(
-        par(s.name, s.unit, s.description + " (Table IA)" if s.name not in ("b1", "b2", "delta_m", "Gamma_max")
-            else s.description, getattr(NOMINAL, s.name), min=s.lower)
-        for s in PARAMETER_SPECS
-    ) + (
-        par("x0", "m", "initial end-effector position, x; the plant starts at rest there "
-                       "(default: the trajectory's default start point xc + radius, the paper's scenario)", _X0),
-        par("y0", "m", "initial end-effector position, y; the plant starts at rest there "
-                       "(default: the trajectory's default start point yc, the paper's scenario)", _Y0),
+        (
+            inp("Gamma1", "N", "commanded force of actuator 1", PLANT_COMMAND_START),
+            inp("Gamma2", "N", "commanded force of actuator 2", PLANT_COMMAND_START),
+            out(
+                "Gamma1_applied",
+                "N",
+                "force actually applied by actuator 1 (Gamma1 saturated at +-Gamma_max)",
+                _applied1,
+            ),
+            out(
+                "Gamma2_applied",
+                "N",
+                "force actually applied by actuator 2 (Gamma2 saturated at +-Gamma_max)",
+                _applied2,
+            ),
+            out("q1", "m", "link-side position of slider 1", "_model.q1"),
+            out("q2", "m", "link-side position of slider 2", "_model.q2"),
+            out("dq1", "m/s", "link-side velocity of slider 1", "_model.dq1"),
+            out("dq2", "m/s", "link-side velocity of slider 2", "_model.dq2"),
+            out("qa1", "m", "actuator-side position of actuator 1", "_model.qa1"),
+            out("qa2", "m", "actuator-side position of actuator 2", "_model.qa2"),
+            out("dqa1", "m/s", "actuator-side velocity of actuator 1", "_model.dqa1"),
+            out("dqa2", "m/s", "actuator-side velocity of actuator 2", "_model.dqa2"),
+            out("x", "m", "end-effector position, x (along the rail)", "_model.x"),
+            out("y", "m", "end-effector position, y (height above the rail)", "_model.y"),
+            out("dx", "m/s", "end-effector velocity, x", "_model.dx"),
+            out("dy", "m/s", "end-effector velocity, y", "_model.dy"),
+            out(
+                "lambda1",
+                "N",
+                "internal (axial) force in leg 1, from the plant's own dynamics",
+                "_model.lambda1",
+            ),
+            out(
+                "lambda2",
+                "N",
+                "internal (axial) force in leg 2, from the plant's own dynamics",
+                "_model.lambda2",
+            ),
+            out(
+                "E_stored", "J", "stored energy: kinetic + gravity + transmission springs", _stored
+            ),
+            out("W_in", "J", "work of the applied actuator forces since t = 0", "_model.W_in"),
+            out(
+                "E_diss",
+                "J",
+                "energy dissipated since t = 0 (viscous b, transmission damping b_t, friction)",
+                "_model.E_diss",
+            ),
+            out(
+                "mode1",
+                "",
+                "friction mode of actuator 1: 0 stuck, +1/-1 slipping forwards/backwards",
+                "_model.mode1",
+                type="Integer",
+            ),
+            out(
+                "mode2",
+                "",
+                "friction mode of actuator 2: 0 stuck, +1/-1 slipping forwards/backwards",
+                "_model.mode2",
+                type="Integer",
+            ),
+            FAULT_CODE,
+        )
+        + tuple(
+            par(
+                s.name,
+                s.unit,
+                s.description + " (Table IA)"
+                if s.name not in ("b1", "b2", "delta_m", "Gamma_max")
+                else s.description,
+                getattr(NOMINAL, s.name),
+                min=s.lower,
+            )
+            for s in PARAMETER_SPECS
+        )
+        + (
+            par(
+                "x0",
+                "m",
+                "initial end-effector position, x; the plant starts at rest there "
+                "(default: the trajectory's default start point xc + radius, the paper's scenario)",
+                _X0,
+            ),
+            par(
+                "y0",
+                "m",
+                "initial end-effector position, y; the plant starts at rest there "
+                "(default: the trajectory's default start point yc, the paper's scenario)",
+                _Y0,
+            ),
+        )
     )
 
     DISCARD_EXCEPTIONS = (StepRejected,)

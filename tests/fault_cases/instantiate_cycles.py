@@ -29,8 +29,12 @@ def main(argv):
 
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=extracted(fmu),
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cycle")
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extracted(fmu),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="cycle",
+    )
     proc = psutil.Process()
     rss = []
     for i in range(n):
@@ -53,10 +57,14 @@ def main(argv):
             rss.append(proc.memory_info().rss)
     slave.freeLibrary()
     warm = rss[min(1, len(rss) - 1)]  # after the first 20 cycles (imports, caches)
-    report = {"cycles": n, "rss_first_mb": rss[0] / 2**20, "rss_last_mb": rss[-1] / 2**20,
-              "growth_after_warmup_mb": (rss[-1] - warm) / 2**20,
-              "growth_per_cycle_kb": (rss[-1] - warm) / 1024 / max(1, n - 20),
-              "sys_path_entries": len(sys.path)}
+    report = {
+        "cycles": n,
+        "rss_first_mb": rss[0] / 2**20,
+        "rss_last_mb": rss[-1] / 2**20,
+        "growth_after_warmup_mb": (rss[-1] - warm) / 2**20,
+        "growth_per_cycle_kb": (rss[-1] - warm) / 1024 / max(1, n - 20),
+        "sys_path_entries": len(sys.path),
+    }
     print(json.dumps(report), flush=True)
     return 0
 

@@ -1,4 +1,5 @@
 """Test FMU: outputs its own time (t after each step) and its step count."""
+
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
@@ -10,8 +11,9 @@ class CosimTestClock(Fmi2Slave):
         self.t = 0.0
         self.k = 0
         self.register_variable(Real("t", causality=Fmi2Causality.output))
-        self.register_variable(Integer("k", causality=Fmi2Causality.output,
-                                       variability=Fmi2Variability.discrete))
+        self.register_variable(
+            Integer("k", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete)
+        )
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self.t = start_time

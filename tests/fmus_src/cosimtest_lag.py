@@ -1,4 +1,5 @@
 """Test FMU: first-order system x' = -a x + b u, discretised exactly for a held input."""
+
 import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
@@ -14,12 +15,15 @@ class CosimTestLag(Fmi2Slave):
         self.x0 = 0.0
         self.x = 0.0
         self.u = 0.0
-        self.register_variable(Real("a", causality=Fmi2Causality.parameter,
-                                    variability=Fmi2Variability.fixed))
-        self.register_variable(Real("b", causality=Fmi2Causality.parameter,
-                                    variability=Fmi2Variability.fixed))
-        self.register_variable(Real("x0", causality=Fmi2Causality.parameter,
-                                    variability=Fmi2Variability.fixed))
+        self.register_variable(
+            Real("a", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        )
+        self.register_variable(
+            Real("b", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        )
+        self.register_variable(
+            Real("x0", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
+        )
         self.register_variable(Real("u", causality=Fmi2Causality.input))
         self.register_variable(Real("x", causality=Fmi2Causality.output))
 

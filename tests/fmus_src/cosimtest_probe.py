@@ -1,4 +1,5 @@
 """Test FMU: measures the delay of its input, fed by a clock (u = source time)."""
+
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
@@ -16,8 +17,9 @@ class CosimTestProbe(Fmi2Slave):
         self.register_variable(Real("u_seen", causality=Fmi2Causality.output))
         self.register_variable(Real("t_end", causality=Fmi2Causality.output))
         self.register_variable(Real("lag", causality=Fmi2Causality.output))
-        self.register_variable(Integer("steps", causality=Fmi2Causality.output,
-                                       variability=Fmi2Variability.discrete))
+        self.register_variable(
+            Integer("steps", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete)
+        )
 
     def do_step(self, current_time, step_size):
         self.u_seen = self.u

@@ -43,13 +43,20 @@ class Case:
     env: dict | None = None
 
 
-def cosim(*args, cwd=None, timeout: float = 300.0, env: dict | None = None
-          ) -> subprocess.CompletedProcess:
+def cosim(
+    *args, cwd=None, timeout: float = 300.0, env: dict | None = None
+) -> subprocess.CompletedProcess:
     """``python -m cosim ARGS`` in a subprocess, as a user runs it."""
     full = dict(os.environ, PYTHONPATH=str(REPO), **(env or {}))
-    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout, env=full,
-                          stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=full,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def ensure_paper_fmus() -> None:
@@ -76,10 +83,12 @@ def check(case: Case, tmp: Path) -> subprocess.CompletedProcess:
     said = p.stderr + p.stdout
     assert "Traceback" not in said, f"{case.id}: a traceback:\n{said[-3000:]}"
     assert p.returncode == case.code, (
-        f"{case.id}: exit {p.returncode}, expected {case.code}\n{said[-3000:]}")
+        f"{case.id}: exit {p.returncode}, expected {case.code}\n{said[-3000:]}"
+    )
     if case.pattern:
         assert re.search(case.pattern, said), (
-            f"{case.id}: {case.pattern!r} not in the output:\n{said[-3000:]}")
+            f"{case.id}: {case.pattern!r} not in the output:\n{said[-3000:]}"
+        )
     for f in case.exists:
         assert Path(_fill(f, subs)).exists(), f"{case.id}: {f} should exist"
     for f in case.absent:

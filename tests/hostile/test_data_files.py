@@ -56,11 +56,18 @@ SSD_HEAD = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def ssd(experiment: str = "", children: str = "", component: str = "clock",
-        source: str = "resources/clock.fmu", bindings: str = "") -> str:
+def ssd(
+    experiment: str = "",
+    children: str = "",
+    component: str = "clock",
+    source: str = "resources/clock.fmu",
+    bindings: str = "",
+) -> str:
     """An SSD of one clock component; ``experiment``: attributes of ``cosim:Experiment``,
     ``children``: its child elements."""
-    return (SSD_HEAD + f"""  <ssd:System name="x"><ssd:Elements>
+    return (
+        SSD_HEAD
+        + f"""  <ssd:System name="x"><ssd:Elements>
     <ssd:Component name="{component}" type="application/x-fmu-sharedlibrary" source="{source}">
       {bindings}
     </ssd:Component>
@@ -73,15 +80,17 @@ def ssd(experiment: str = "", children: str = "", component: str = "clock",
     </ssc:Annotation>
   </ssd:Annotations></ssd:DefaultExperiment>
 </ssd:SystemStructureDescription>
-""")
+"""
+    )
 
 
 def write_ssp(tmp: Path, text: str, name: str = "x.ssp", fmu: bytes | None = None) -> Path:
     path = tmp / name
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("SystemStructure.ssd", text)
-        z.writestr("resources/clock.fmu", fmu if fmu is not None
-                   else FMU["CosimTestClock"].read_bytes())
+        z.writestr(
+            "resources/clock.fmu", fmu if fmu is not None else FMU["CosimTestClock"].read_bytes()
+        )
     return path
 
 
@@ -92,10 +101,15 @@ def evil(tmp: Path) -> Path:
 
 def ssp_naming(experiment: str = "", children: str = "", name: str = "x.ssp"):
     """prepare(): evil.py and an SSP whose annotation names it (``{evil}`` in the text)."""
+
     def prepare(tmp: Path) -> None:
         path = evil(tmp)
-        write_ssp(tmp, ssd(experiment.replace("{evil}", str(path)),
-                           children.replace("{evil}", str(path))), name)
+        write_ssp(
+            tmp,
+            ssd(experiment.replace("{evil}", str(path)), children.replace("{evil}", str(path))),
+            name,
+        )
+
     return prepare
 
 
@@ -142,6 +156,7 @@ def fifo(tmp: Path, name: str) -> Path:
 def still_fifo(name: str):
     def after(tmp: Path, p) -> None:
         assert stat.S_ISFIFO(os.lstat(tmp / name).st_mode), f"{name} was replaced"
+
     return after
 
 
@@ -152,8 +167,13 @@ def marker_written(tmp: Path, p) -> None:
 # -- FMU archives
 
 
-def fmu_variant(tmp: Path, name: str, extra: dict[str, bytes] | None = None,
-                rename: dict[str, str] | None = None, model: str = "CosimTestClock") -> Path:
+def fmu_variant(
+    tmp: Path,
+    name: str,
+    extra: dict[str, bytes] | None = None,
+    rename: dict[str, str] | None = None,
+    model: str = "CosimTestClock",
+) -> Path:
     """A copy of a test FMU with entries renamed and added (entries given twice kept)."""
     path = tmp / name
     with zipfile.ZipFile(FMU[model]) as zi, zipfile.ZipFile(path, "w") as zo:
@@ -180,12 +200,15 @@ def bomb_bytes() -> bytes:
         import io
 
         buf = io.BytesIO()
-        with zipfile.ZipFile(FMU["CosimTestClock"]) as zi, \
-                zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zo:
+        with (
+            zipfile.ZipFile(FMU["CosimTestClock"]) as zi,
+            zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zo,
+        ):
             for i in zi.infolist():
                 zo.writestr(i.filename, zi.read(i))
-            zo.writestr("resources/noise.bin", os.urandom(3 << 20),
-                        compress_type=zipfile.ZIP_STORED)
+            zo.writestr(
+                "resources/noise.bin", os.urandom(3 << 20), compress_type=zipfile.ZIP_STORED
+            )
             chunk = bytes(1 << 20)
             with zo.open("resources/zeros.bin", "w", force_zip64=True) as w:
                 for _ in range(1024):
@@ -210,9 +233,11 @@ def quickly(seconds: float):
     """after(): the refusal came within ``seconds`` of the input being ready (unpacking 1 GiB
     and running would take longer; that nothing is unpacked at all:
     test_an_fmu_out_of_bounds_is_never_unpacked)."""
+
     def after(tmp: Path, p) -> None:
         took = time.monotonic() - _STARTED["t"]
         assert took < seconds, f"refused after {took:.1f} s"
+
     return after
 
 
@@ -233,85 +258,176 @@ by the timeout: a failure)"""
 
 HOOKS = [
     # finding: an SSP's stop condition, a file of any path, was imported and run (exit 0)
-    Case("ssp-stop-condition-file", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"], 2,
-         r"evil\.py:f.*simulation\.stop_condition.*--allow-hooks",
-         prepare=ssp_naming('stopCondition="{evil}:f"'),
-         absent=["{tmp}/ran.marker", "{tmp}/out"]),
-    Case("ssp-postprocess-hook", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"], 2,
-         r"evil\.py:hook.*postprocess\.hooks.*--allow-hooks",
-         prepare=ssp_naming(children='<cosim:Postprocess hook="{evil}:hook"/>'),
-         absent=["{tmp}/ran.marker", "{tmp}/out"]),
-    Case("ssp-plot-hook", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"], 2,
-         r"postprocess\.plots.*--allow-hooks",
-         prepare=ssp_naming(children='<cosim:Plot hook="{evil}:hook"/>'),
-         absent=["{tmp}/ran.marker", "{tmp}/out"]),
+    Case(
+        "ssp-stop-condition-file",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"],
+        2,
+        r"evil\.py:f.*simulation\.stop_condition.*--allow-hooks",
+        prepare=ssp_naming('stopCondition="{evil}:f"'),
+        absent=["{tmp}/ran.marker", "{tmp}/out"],
+    ),
+    Case(
+        "ssp-postprocess-hook",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"],
+        2,
+        r"evil\.py:hook.*postprocess\.hooks.*--allow-hooks",
+        prepare=ssp_naming(children='<cosim:Postprocess hook="{evil}:hook"/>'),
+        absent=["{tmp}/ran.marker", "{tmp}/out"],
+    ),
+    Case(
+        "ssp-plot-hook",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"],
+        2,
+        r"postprocess\.plots.*--allow-hooks",
+        prepare=ssp_naming(children='<cosim:Plot hook="{evil}:hook"/>'),
+        absent=["{tmp}/ran.marker", "{tmp}/out"],
+    ),
     # a module name found on the search path (here the current directory) is code too
-    Case("ssp-module-hook-from-cwd", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"], 2,
-         r"'evil:f'.*--allow-hooks", prepare=ssp_naming('stopCondition="evil:f"'),
-         absent=["{tmp}/ran.marker", "{tmp}/out"]),
-    Case("bare-ssd-hook", ["run", "{tmp}/x.ssd", "--output-dir", "{tmp}/out"], 2,
-         r"--allow-hooks", prepare=bare_ssd_naming, absent=["{tmp}/ran.marker", "{tmp}/out"]),
-    Case("ssp-hook-check", ["check", "{tmp}/x.ssp"], 2, r"--allow-hooks",
-         prepare=ssp_naming(children='<cosim:Postprocess hook="{evil}:hook"/>'),
-         absent=["{tmp}/ran.marker"]),
-    Case("ssp-hook-export", ["export-ssp", "{tmp}/x.ssp", "--output", "{tmp}/y.ssp"], 2,
-         r"--allow-hooks", prepare=ssp_naming('stopCondition="{evil}:f"'),
-         absent=["{tmp}/ran.marker", "{tmp}/y.ssp"]),
-    Case("ssp-hook-sweep", ["sweep", "{tmp}/study.toml", "--serial", "-q", "--output-dir",
-                            "{tmp}/out"], 2, r"--allow-hooks",
-         prepare=lambda tmp: (ssp_naming('stopCondition="{evil}:f"')(tmp),
-                              study(tmp, base="x.ssp")) and None,
-         absent=["{tmp}/ran.marker", "{tmp}/out"]),
+    Case(
+        "ssp-module-hook-from-cwd",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"],
+        2,
+        r"'evil:f'.*--allow-hooks",
+        prepare=ssp_naming('stopCondition="evil:f"'),
+        absent=["{tmp}/ran.marker", "{tmp}/out"],
+    ),
+    Case(
+        "bare-ssd-hook",
+        ["run", "{tmp}/x.ssd", "--output-dir", "{tmp}/out"],
+        2,
+        r"--allow-hooks",
+        prepare=bare_ssd_naming,
+        absent=["{tmp}/ran.marker", "{tmp}/out"],
+    ),
+    Case(
+        "ssp-hook-check",
+        ["check", "{tmp}/x.ssp"],
+        2,
+        r"--allow-hooks",
+        prepare=ssp_naming(children='<cosim:Postprocess hook="{evil}:hook"/>'),
+        absent=["{tmp}/ran.marker"],
+    ),
+    Case(
+        "ssp-hook-export",
+        ["export-ssp", "{tmp}/x.ssp", "--output", "{tmp}/y.ssp"],
+        2,
+        r"--allow-hooks",
+        prepare=ssp_naming('stopCondition="{evil}:f"'),
+        absent=["{tmp}/ran.marker", "{tmp}/y.ssp"],
+    ),
+    Case(
+        "ssp-hook-sweep",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q", "--output-dir", "{tmp}/out"],
+        2,
+        r"--allow-hooks",
+        prepare=lambda tmp: (
+            (ssp_naming('stopCondition="{evil}:f"')(tmp), study(tmp, base="x.ssp")) and None
+        ),
+        absent=["{tmp}/ran.marker", "{tmp}/out"],
+    ),
     # allowed on the command line: it runs
-    Case("ssp-hooks-allowed", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out",
-                               "--allow-hooks", "-q"], 0,
-         prepare=ssp_naming('stopCondition="{evil}:f"',
-                            '<cosim:Postprocess hook="{evil}:hook"/>'),
-         exists=["{tmp}/ran.marker", "{tmp}/out/metrics.json"]),
-    Case("ssp-hooks-allowed-sweep", ["sweep", "{tmp}/study.toml", "--serial", "-q",
-                                     "--allow-hooks", "--output-dir", "{tmp}/out"], 0,
-         prepare=lambda tmp: (ssp_naming(children='<cosim:Postprocess hook="{evil}:hook"/>')(
-             tmp), study(tmp, base="x.ssp")) and None,
-         exists=["{tmp}/ran.marker", "{tmp}/out/sweep.csv"]),
+    Case(
+        "ssp-hooks-allowed",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out", "--allow-hooks", "-q"],
+        0,
+        prepare=ssp_naming('stopCondition="{evil}:f"', '<cosim:Postprocess hook="{evil}:hook"/>'),
+        exists=["{tmp}/ran.marker", "{tmp}/out/metrics.json"],
+    ),
+    Case(
+        "ssp-hooks-allowed-sweep",
+        [
+            "sweep",
+            "{tmp}/study.toml",
+            "--serial",
+            "-q",
+            "--allow-hooks",
+            "--output-dir",
+            "{tmp}/out",
+        ],
+        0,
+        prepare=lambda tmp: (
+            (
+                ssp_naming(children='<cosim:Postprocess hook="{evil}:hook"/>')(tmp),
+                study(tmp, base="x.ssp"),
+            )
+            and None
+        ),
+        exists=["{tmp}/ran.marker", "{tmp}/out/sweep.csv"],
+    ),
     # registered by an installed package (this project's pyproject.toml): no option needed
-    Case("ssp-registered-hooks", ["check", "{tmp}/paper.ssp"], 0, r"valid",
-         prepare=registered_ssp),
+    Case("ssp-registered-hooks", ["check", "{tmp}/paper.ssp"], 0, r"valid", prepare=registered_ssp),
     # a module that is importable but not registered: refused (os.system would be called
     # with the run's results)
-    Case("ssp-unregistered-module-hook", ["check", "{tmp}/x.ssp"], 2, r"'os:system'",
-         prepare=lambda tmp: write_ssp(tmp, ssd(
-             children='<cosim:Postprocess hook="os:system"/>')) and None),
+    Case(
+        "ssp-unregistered-module-hook",
+        ["check", "{tmp}/x.ssp"],
+        2,
+        r"'os:system'",
+        prepare=lambda tmp: (
+            write_ssp(tmp, ssd(children='<cosim:Postprocess hook="os:system"/>')) and None
+        ),
+    ),
     # a scenario TOML is the user's own configuration: its hooks run without the option
-    Case("toml-file-hook-runs", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out", "-q"], 0,
-         prepare=lambda tmp: (evil(tmp), scenario(
-             tmp, 'stop_condition = "evil.py:f"')) and None,
-         exists=["{tmp}/ran.marker"]),
+    Case(
+        "toml-file-hook-runs",
+        ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out", "-q"],
+        0,
+        prepare=lambda tmp: (evil(tmp), scenario(tmp, 'stop_condition = "evil.py:f"')) and None,
+        exists=["{tmp}/ran.marker"],
+    ),
 ]
 
 NAMES = [
     # finding: the study's name became out/sweeps/NAME, outside it with ../
-    Case("study-name-parent", ["sweep", "{tmp}/study.toml", "--serial", "-q"], 2,
-         r"study\.name.*'\.\./\.\./escaped'.*path separator",
-         prepare=lambda tmp: study(tmp, 'name = "../../escaped"') and None,
-         absent=["{tmp}/escaped", "{tmp}/out"]),
-    Case("study-name-absolute", ["sweep", "{tmp}/study.toml", "--serial", "-q"], 2,
-         r"study\.name.*absolute",
-         prepare=lambda tmp: study(tmp, f'name = "{tmp}/abs"') and None,
-         absent=["{tmp}/abs", "{tmp}/out"]),
-    Case("study-name-dotdot", ["sweep", "{tmp}/study.toml", "--serial", "-q"], 2,
-         r"study\.name", prepare=lambda tmp: study(tmp, 'name = ".."') and None,
-         absent=["{tmp}/out"]),
-    Case("case-label-separator", ["sweep", "{tmp}/study.toml", "--dry-run"], 2,
-         r"cases\[0\].*'a/\.\./b'.*path separator",
-         prepare=lambda tmp: study(tmp, cases='[[cases]]\ncase = "a/../b"\n'
-                                              '"simulation.stop_time" = 0.01\n') and None),
-    Case("ssp-instance-name-path", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out",
-                                    "--csv-per-instance"], 2, r"instance name",
-         prepare=lambda tmp: write_ssp(tmp, ssd(component="../clock")) and None,
-         absent=["{tmp}/out", "{tmp}/clock.csv"]),
-    Case("export-name-separator", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/y.ssp",
-                                   "--name", "../x"], 2, r"--name.*path separator",
-         prepare=lambda tmp: scenario(tmp) and None, absent=["{tmp}/y.ssp"]),
+    Case(
+        "study-name-parent",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q"],
+        2,
+        r"study\.name.*'\.\./\.\./escaped'.*path separator",
+        prepare=lambda tmp: study(tmp, 'name = "../../escaped"') and None,
+        absent=["{tmp}/escaped", "{tmp}/out"],
+    ),
+    Case(
+        "study-name-absolute",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q"],
+        2,
+        r"study\.name.*absolute",
+        prepare=lambda tmp: study(tmp, f'name = "{tmp}/abs"') and None,
+        absent=["{tmp}/abs", "{tmp}/out"],
+    ),
+    Case(
+        "study-name-dotdot",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q"],
+        2,
+        r"study\.name",
+        prepare=lambda tmp: study(tmp, 'name = ".."') and None,
+        absent=["{tmp}/out"],
+    ),
+    Case(
+        "case-label-separator",
+        ["sweep", "{tmp}/study.toml", "--dry-run"],
+        2,
+        r"cases\[0\].*'a/\.\./b'.*path separator",
+        prepare=lambda tmp: (
+            study(tmp, cases='[[cases]]\ncase = "a/../b"\n"simulation.stop_time" = 0.01\n') and None
+        ),
+    ),
+    Case(
+        "ssp-instance-name-path",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out", "--csv-per-instance"],
+        2,
+        r"instance name",
+        prepare=lambda tmp: write_ssp(tmp, ssd(component="../clock")) and None,
+        absent=["{tmp}/out", "{tmp}/clock.csv"],
+    ),
+    Case(
+        "export-name-separator",
+        ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/y.ssp", "--name", "../x"],
+        2,
+        r"--name.*path separator",
+        prepare=lambda tmp: scenario(tmp) and None,
+        absent=["{tmp}/y.ssp"],
+    ),
 ]
 
 
@@ -322,6 +438,7 @@ def _symlink_to_precious(name: str, in_dir: str = ""):
         where = tmp / in_dir if in_dir else tmp
         where.mkdir(exist_ok=True)
         (where / name).symlink_to(tmp / "precious.txt")
+
     return prepare
 
 
@@ -329,6 +446,7 @@ def precious_intact(link: str):
     def after(tmp: Path, p) -> None:
         assert (tmp / "precious.txt").read_text() == "precious\n", "the link's target changed"
         assert (tmp / link).is_symlink(), f"{link} was replaced"
+
     return after
 
 
@@ -354,129 +472,283 @@ def _run_dir_with(kind: str, name: str):
         (tmp / "out").mkdir()
         if kind == "fifo":
             fifo(tmp / "out", name)
+
     return prepare
 
 
 OUTPUTS = [
     # finding: export-ssp replaced a FIFO (as root a device) with its archive
-    Case("export-output-fifo", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/out.ssp"], 2,
-         r"--output .*out\.ssp.*a FIFO.*left as it is",
-         prepare=lambda tmp: (scenario(tmp), fifo(tmp, "out.ssp")) and None,
-         after=still_fifo("out.ssp")),
-    Case("export-output-device", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/dev.ssp"],
-         2, r"a character device", prepare=_device,
-         after=lambda tmp, p: stat.S_ISCHR(os.lstat(tmp / "dev.ssp").st_mode) or
-         pytest.fail("the device node was replaced")),
-    Case("export-output-symlink", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/link.ssp"],
-         2, r"a symbolic link", prepare=_symlink_to_precious("link.ssp"),
-         after=precious_intact("link.ssp")),
-    Case("export-output-socket", ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/sock.ssp"],
-         2, r"a socket", prepare=_socket,
-         after=lambda tmp, p: stat.S_ISSOCK(os.lstat(tmp / "sock.ssp").st_mode) or
-         pytest.fail("the socket was replaced")),
-    Case("run-output-dir-fifo", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"], 2,
-         r"--output-dir", prepare=lambda tmp: (scenario(tmp), fifo(tmp, "out")) and None,
-         after=still_fifo("out")),
+    Case(
+        "export-output-fifo",
+        ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/out.ssp"],
+        2,
+        r"--output .*out\.ssp.*a FIFO.*left as it is",
+        prepare=lambda tmp: (scenario(tmp), fifo(tmp, "out.ssp")) and None,
+        after=still_fifo("out.ssp"),
+    ),
+    Case(
+        "export-output-device",
+        ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/dev.ssp"],
+        2,
+        r"a character device",
+        prepare=_device,
+        after=lambda tmp, p: (
+            stat.S_ISCHR(os.lstat(tmp / "dev.ssp").st_mode)
+            or pytest.fail("the device node was replaced")
+        ),
+    ),
+    Case(
+        "export-output-symlink",
+        ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/link.ssp"],
+        2,
+        r"a symbolic link",
+        prepare=_symlink_to_precious("link.ssp"),
+        after=precious_intact("link.ssp"),
+    ),
+    Case(
+        "export-output-socket",
+        ["export-ssp", "{tmp}/s.toml", "--output", "{tmp}/sock.ssp"],
+        2,
+        r"a socket",
+        prepare=_socket,
+        after=lambda tmp, p: (
+            stat.S_ISSOCK(os.lstat(tmp / "sock.ssp").st_mode)
+            or pytest.fail("the socket was replaced")
+        ),
+    ),
+    Case(
+        "run-output-dir-fifo",
+        ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"],
+        2,
+        r"--output-dir",
+        prepare=lambda tmp: (scenario(tmp), fifo(tmp, "out")) and None,
+        after=still_fifo("out"),
+    ),
     # finding: the run wrote its log into a FIFO (blocked) and through a link (its target
     # overwritten)
-    Case("run-output-file-fifo", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"], 2,
-         r"fmu_messages\.log.*a FIFO", prepare=_run_dir_with("fifo", "fmu_messages.log"),
-         after=still_fifo("out/fmu_messages.log"), timeout=FIFO_TIMEOUT,
-         absent=["{tmp}/out/metrics.json"]),
-    Case("run-output-file-symlink", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"], 2,
-         r"fmu_messages\.log.*a symbolic link",
-         prepare=_symlink_to_precious("fmu_messages.log", "out"),
-         after=precious_intact("out/fmu_messages.log"), absent=["{tmp}/out/metrics.json"]),
-    Case("sweep-output-dir-fifo", ["sweep", "{tmp}/study.toml", "--serial", "-q",
-                                   "--output-dir", "{tmp}/out"], 2, r"out",
-         prepare=lambda tmp: (study(tmp), fifo(tmp, "out")) and None, after=still_fifo("out")),
-    Case("sweep-output-file-symlink", ["sweep", "{tmp}/study.toml", "--serial", "-q",
-                                       "--output-dir", "{tmp}/out"], 2,
-         r"sweep\.csv.*a symbolic link",
-         prepare=lambda tmp: (_symlink_to_precious("sweep.csv", "out")(tmp), study(tmp)) and None,
-         after=precious_intact("out/sweep.csv")),
+    Case(
+        "run-output-file-fifo",
+        ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"],
+        2,
+        r"fmu_messages\.log.*a FIFO",
+        prepare=_run_dir_with("fifo", "fmu_messages.log"),
+        after=still_fifo("out/fmu_messages.log"),
+        timeout=FIFO_TIMEOUT,
+        absent=["{tmp}/out/metrics.json"],
+    ),
+    Case(
+        "run-output-file-symlink",
+        ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"],
+        2,
+        r"fmu_messages\.log.*a symbolic link",
+        prepare=_symlink_to_precious("fmu_messages.log", "out"),
+        after=precious_intact("out/fmu_messages.log"),
+        absent=["{tmp}/out/metrics.json"],
+    ),
+    Case(
+        "sweep-output-dir-fifo",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q", "--output-dir", "{tmp}/out"],
+        2,
+        r"out",
+        prepare=lambda tmp: (study(tmp), fifo(tmp, "out")) and None,
+        after=still_fifo("out"),
+    ),
+    Case(
+        "sweep-output-file-symlink",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q", "--output-dir", "{tmp}/out"],
+        2,
+        r"sweep\.csv.*a symbolic link",
+        prepare=lambda tmp: (_symlink_to_precious("sweep.csv", "out")(tmp), study(tmp)) and None,
+        after=precious_intact("out/sweep.csv"),
+    ),
     # finding: the sweep's table replaced a FIFO
-    Case("sweep-output-file-fifo", ["sweep", "{tmp}/study.toml", "--serial", "-q",
-                                    "--output-dir", "{tmp}/out"], 2, r"sweep\.csv.*a FIFO",
-         prepare=lambda tmp: (study(tmp), (tmp / "out").mkdir(),
-                              fifo(tmp / "out", "sweep.csv")) and None,
-         after=still_fifo("out/sweep.csv"), timeout=FIFO_TIMEOUT),
+    Case(
+        "sweep-output-file-fifo",
+        ["sweep", "{tmp}/study.toml", "--serial", "-q", "--output-dir", "{tmp}/out"],
+        2,
+        r"sweep\.csv.*a FIFO",
+        prepare=lambda tmp: (
+            (study(tmp), (tmp / "out").mkdir(), fifo(tmp / "out", "sweep.csv")) and None
+        ),
+        after=still_fifo("out/sweep.csv"),
+        timeout=FIFO_TIMEOUT,
+    ),
 ]
 
 ARCHIVES = [
     # finding: an FMU of 4 MB that unpacks to 1 GiB was unpacked in full and run (exit 0)
-    Case("fmu-bomb", ["run", "{tmp}/bomb.fmu", "--output-dir", "{tmp}/out"], 2,
-         r"bomb\.fmu.*unpacks to \d+ bytes from \d+.*at most 100x", prepare=bomb,
-         absent=["{tmp}/out"], after=quickly(15.0), timeout=120.0),
-    Case("fmu-bomb-in-ssp", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"], 2,
-         r"clock\.fmu.*unpacks to", prepare=bomb_in_ssp, absent=["{tmp}/out"],
-         after=quickly(20.0), timeout=120.0),
+    Case(
+        "fmu-bomb",
+        ["run", "{tmp}/bomb.fmu", "--output-dir", "{tmp}/out"],
+        2,
+        r"bomb\.fmu.*unpacks to \d+ bytes from \d+.*at most 100x",
+        prepare=bomb,
+        absent=["{tmp}/out"],
+        after=quickly(15.0),
+        timeout=120.0,
+    ),
+    Case(
+        "fmu-bomb-in-ssp",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"],
+        2,
+        r"clock\.fmu.*unpacks to",
+        prepare=bomb_in_ssp,
+        absent=["{tmp}/out"],
+        after=quickly(20.0),
+        timeout=120.0,
+    ),
     # finding: an archive that is not one FMU
-    Case("fmu-model-description-twice", ["run", "{tmp}/two.fmu", "--output-dir", "{tmp}/out"],
-         2, r"modelDescription\.xml more than once",
-         prepare=lambda tmp: fmu_variant(tmp, "two.fmu", {
-             "modelDescription.xml": model_description()}) and None, absent=["{tmp}/out"]),
-    Case("fmu-model-description-case", ["run", "{tmp}/case.fmu", "--output-dir", "{tmp}/out"],
-         2, r"'modelDescription\.xml' and 'ModelDescription\.xml' are the same file",
-         prepare=lambda tmp: fmu_variant(tmp, "case.fmu", {
-             "ModelDescription.xml": model_description()}) and None, absent=["{tmp}/out"]),
-    Case("fmu-entries-collide-normalised", ["inspect", "{tmp}/dot.fmu"], 2,
-         r"are the same file",
-         prepare=lambda tmp: fmu_variant(tmp, "dot.fmu", {
-             "./modelDescription.xml": model_description()}) and None),
-    Case("fmu-entry-outside", ["run", "{tmp}/out.fmu", "--output-dir", "{tmp}/out"], 2,
-         r"'\.\./escape\.txt' points outside",
-         prepare=lambda tmp: fmu_variant(tmp, "out.fmu", {"../escape.txt": b"x"}) and None,
-         absent=["{tmp}/out", "{tmp}/escape.txt"]),
+    Case(
+        "fmu-model-description-twice",
+        ["run", "{tmp}/two.fmu", "--output-dir", "{tmp}/out"],
+        2,
+        r"modelDescription\.xml more than once",
+        prepare=lambda tmp: (
+            fmu_variant(tmp, "two.fmu", {"modelDescription.xml": model_description()}) and None
+        ),
+        absent=["{tmp}/out"],
+    ),
+    Case(
+        "fmu-model-description-case",
+        ["run", "{tmp}/case.fmu", "--output-dir", "{tmp}/out"],
+        2,
+        r"'modelDescription\.xml' and 'ModelDescription\.xml' are the same file",
+        prepare=lambda tmp: (
+            fmu_variant(tmp, "case.fmu", {"ModelDescription.xml": model_description()}) and None
+        ),
+        absent=["{tmp}/out"],
+    ),
+    Case(
+        "fmu-entries-collide-normalised",
+        ["inspect", "{tmp}/dot.fmu"],
+        2,
+        r"are the same file",
+        prepare=lambda tmp: (
+            fmu_variant(tmp, "dot.fmu", {"./modelDescription.xml": model_description()}) and None
+        ),
+    ),
+    Case(
+        "fmu-entry-outside",
+        ["run", "{tmp}/out.fmu", "--output-dir", "{tmp}/out"],
+        2,
+        r"'\.\./escape\.txt' points outside",
+        prepare=lambda tmp: fmu_variant(tmp, "out.fmu", {"../escape.txt": b"x"}) and None,
+        absent=["{tmp}/out", "{tmp}/escape.txt"],
+    ),
     # finding: fmpy's AttributeError as the message ('NoneType' object has no attribute ...)
-    Case("fmu-foreign-model-description", ["inspect", "{tmp}/foreign.fmu"], 2,
-         r"modelDescription\.xml is not an FMI model description \(root element <foo> "
-         r"without fmiVersion\)",
-         prepare=lambda tmp: fmu_variant(tmp, "foreign.fmu", rename={
-             "modelDescription.xml": "resources/original.xml"}, extra={
-             "modelDescription.xml": b"<foo/>"}) and None),
-    Case("fmu-nested-one-level", ["run", "{tmp}/nested.fmu", "--output-dir", "{tmp}/out"], 2,
-         r"no modelDescription\.xml",
-         prepare=lambda tmp: fmu_variant(tmp, "nested.fmu", rename={
-             "modelDescription.xml": "model/modelDescription.xml"}) and None,
-         absent=["{tmp}/out"]),
+    Case(
+        "fmu-foreign-model-description",
+        ["inspect", "{tmp}/foreign.fmu"],
+        2,
+        r"modelDescription\.xml is not an FMI model description \(root element <foo> "
+        r"without fmiVersion\)",
+        prepare=lambda tmp: (
+            fmu_variant(
+                tmp,
+                "foreign.fmu",
+                rename={"modelDescription.xml": "resources/original.xml"},
+                extra={"modelDescription.xml": b"<foo/>"},
+            )
+            and None
+        ),
+    ),
+    Case(
+        "fmu-nested-one-level",
+        ["run", "{tmp}/nested.fmu", "--output-dir", "{tmp}/out"],
+        2,
+        r"no modelDescription\.xml",
+        prepare=lambda tmp: (
+            fmu_variant(
+                tmp, "nested.fmu", rename={"modelDescription.xml": "model/modelDescription.xml"}
+            )
+            and None
+        ),
+        absent=["{tmp}/out"],
+    ),
 ]
 
 
 def _bare_ssd_with_ssv_fifo(tmp: Path) -> None:
     (tmp / "resources").mkdir()
     (tmp / "resources" / "clock.fmu").write_bytes(FMU["CosimTestClock"].read_bytes())
-    binding = ('<ssd:ParameterBindings><ssd:ParameterBinding '
-               'type="application/x-ssp-parameter-set" source="p.ssv"/></ssd:ParameterBindings>')
+    binding = (
+        "<ssd:ParameterBindings><ssd:ParameterBinding "
+        'type="application/x-ssp-parameter-set" source="p.ssv"/></ssd:ParameterBindings>'
+    )
     (tmp / "x.ssd").write_text(ssd(bindings=binding))
     fifo(tmp, "p.ssv")
 
 
 READERS = [
     # finding: the readers opened a FIFO and waited for a writer (for ever)
-    Case("ssp-fifo", ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"], 2,
-         r"x\.ssp.*a FIFO; allowed: a regular file",
-         prepare=lambda tmp: fifo(tmp, "x.ssp") and None, timeout=FIFO_TIMEOUT,
-         absent=["{tmp}/out"], after=still_fifo("x.ssp")),
-    Case("ssd-fifo", ["check", "{tmp}/x.ssd"], 2, r"x\.ssd.*a FIFO",
-         prepare=lambda tmp: fifo(tmp, "x.ssd") and None, timeout=FIFO_TIMEOUT),
-    Case("ssv-fifo", ["run", "{tmp}/x.ssd", "--output-dir", "{tmp}/out"], 2,
-         r"p\.ssv.*a FIFO", prepare=_bare_ssd_with_ssv_fifo, timeout=FIFO_TIMEOUT,
-         absent=["{tmp}/out"]),
-    Case("csv-input-fifo", ["run", "{lag}", "--input", "{tmp}/in.csv", "--output-dir",
-                            "{tmp}/out"], 2, r"--input .*in\.csv.*a FIFO",
-         prepare=lambda tmp: (fifo(tmp, "in.csv"), None)[1] or {"lag": FMU["CosimTestLag"]},
-         timeout=FIFO_TIMEOUT, absent=["{tmp}/out"]),
-    Case("fmu-fifo", ["run", "{tmp}/x.fmu", "--output-dir", "{tmp}/out"], 2, r"x\.fmu",
-         prepare=lambda tmp: fifo(tmp, "x.fmu") and None, timeout=FIFO_TIMEOUT,
-         absent=["{tmp}/out"]),
-    Case("fmu-fifo-inspect", ["inspect", "{tmp}/x.fmu"], 2, r"x\.fmu",
-         prepare=lambda tmp: fifo(tmp, "x.fmu") and None, timeout=FIFO_TIMEOUT),
-    Case("fmu-fifo-in-scenario", ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"], 2,
-         r"fmus\.clock\.path",
-         prepare=lambda tmp: (fifo(tmp, "x.fmu"), (tmp / "s.toml").write_text(
-             SCENARIO.format(extra="", clock=tmp / "x.fmu"))) and None,
-         timeout=FIFO_TIMEOUT, absent=["{tmp}/out"]),
+    Case(
+        "ssp-fifo",
+        ["run", "{tmp}/x.ssp", "--output-dir", "{tmp}/out"],
+        2,
+        r"x\.ssp.*a FIFO; allowed: a regular file",
+        prepare=lambda tmp: fifo(tmp, "x.ssp") and None,
+        timeout=FIFO_TIMEOUT,
+        absent=["{tmp}/out"],
+        after=still_fifo("x.ssp"),
+    ),
+    Case(
+        "ssd-fifo",
+        ["check", "{tmp}/x.ssd"],
+        2,
+        r"x\.ssd.*a FIFO",
+        prepare=lambda tmp: fifo(tmp, "x.ssd") and None,
+        timeout=FIFO_TIMEOUT,
+    ),
+    Case(
+        "ssv-fifo",
+        ["run", "{tmp}/x.ssd", "--output-dir", "{tmp}/out"],
+        2,
+        r"p\.ssv.*a FIFO",
+        prepare=_bare_ssd_with_ssv_fifo,
+        timeout=FIFO_TIMEOUT,
+        absent=["{tmp}/out"],
+    ),
+    Case(
+        "csv-input-fifo",
+        ["run", "{lag}", "--input", "{tmp}/in.csv", "--output-dir", "{tmp}/out"],
+        2,
+        r"--input .*in\.csv.*a FIFO",
+        prepare=lambda tmp: (fifo(tmp, "in.csv"), None)[1] or {"lag": FMU["CosimTestLag"]},
+        timeout=FIFO_TIMEOUT,
+        absent=["{tmp}/out"],
+    ),
+    Case(
+        "fmu-fifo",
+        ["run", "{tmp}/x.fmu", "--output-dir", "{tmp}/out"],
+        2,
+        r"x\.fmu",
+        prepare=lambda tmp: fifo(tmp, "x.fmu") and None,
+        timeout=FIFO_TIMEOUT,
+        absent=["{tmp}/out"],
+    ),
+    Case(
+        "fmu-fifo-inspect",
+        ["inspect", "{tmp}/x.fmu"],
+        2,
+        r"x\.fmu",
+        prepare=lambda tmp: fifo(tmp, "x.fmu") and None,
+        timeout=FIFO_TIMEOUT,
+    ),
+    Case(
+        "fmu-fifo-in-scenario",
+        ["run", "{tmp}/s.toml", "--output-dir", "{tmp}/out"],
+        2,
+        r"fmus\.clock\.path",
+        prepare=lambda tmp: (
+            (
+                fifo(tmp, "x.fmu"),
+                (tmp / "s.toml").write_text(SCENARIO.format(extra="", clock=tmp / "x.fmu")),
+            )
+            and None
+        ),
+        timeout=FIFO_TIMEOUT,
+        absent=["{tmp}/out"],
+    ),
 ]
 
 CASES = HOOKS + NAMES + OUTPUTS + ARCHIVES + READERS
@@ -509,11 +781,24 @@ def test_allowed_hooks_run_in_a_sweep_worker_too(tmp_path):
         sc.allow_data_file_hooks(False)
 
 
-@pytest.mark.parametrize("name, ok", [
-    ("eps", True), ("paper run 2", True), ("a.b", True), ("..x", True),
-    ("../x", False), ("a/b", False), ("a\\b", False), ("/abs", False), ("..", False),
-    (".", False), ("", False), (" ", False), ("a\0b", False),
-])
+@pytest.mark.parametrize(
+    "name, ok",
+    [
+        ("eps", True),
+        ("paper run 2", True),
+        ("a.b", True),
+        ("..x", True),
+        ("../x", False),
+        ("a/b", False),
+        ("a\\b", False),
+        ("/abs", False),
+        ("..", False),
+        (".", False),
+        ("", False),
+        (" ", False),
+        ("a\0b", False),
+    ],
+)
 def test_a_name_that_becomes_a_path_is_one_component(name, ok):
     from cosim.scenario.datafiles import check_path_name
     from cosim.scenario.schema import ScenarioError
@@ -562,8 +847,7 @@ def test_an_fmu_out_of_bounds_is_never_unpacked(tmp_path, monkeypatch):
         raise AssertionError("an FMU out of bounds was unpacked")
 
     monkeypatch.setattr(fmpy, "extract", extract)
-    with pytest.raises(ScenarioError,
-                       match=r"unpacks to 10\d{8} bytes from \d+.*at most 100x"):
+    with pytest.raises(ScenarioError, match=r"unpacks to 10\d{8} bytes from \d+.*at most 100x"):
         sc.read_model(path, "fmus.bomb.path")
     with pytest.raises(ScenarioError, match="at most 100x"):
         files.unzip_fmu(path, workdir=tmp_path)
@@ -605,12 +889,16 @@ def test_the_project_registers_the_hooks_its_scenarios_name():
     registered = registered_hooks()
     for path in sorted((REPO / "scenarios").glob("*.toml")):
         data = tomllib.loads(path.read_text())
-        named = [data["simulation"].get("stop_condition")] + \
-            data.get("postprocess", {}).get("hooks", []) + \
-            data.get("postprocess", {}).get("plots", [])
+        named = (
+            [data["simulation"].get("stop_condition")]
+            + data.get("postprocess", {}).get("hooks", [])
+            + data.get("postprocess", {}).get("plots", [])
+        )
         for hook in filter(None, named):
             assert hook in registered, f"{path.name}: {hook} is not registered in cosim.hooks"
-    declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"][
-        "entry-points"]["cosim.hooks"]
-    assert set(declared.values()) <= set(registered), "the editable install is out of date " \
-                                                      "(run scripts/setup.sh)"
+    declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["entry-points"][
+        "cosim.hooks"
+    ]
+    assert set(declared.values()) <= set(registered), (
+        "the editable install is out of date (run scripts/setup.sh)"
+    )

@@ -32,8 +32,19 @@ def _paper_fmus():
 
 
 #: a streamed paper run long enough to be hit while it runs (it never reaches its end)
-LONG = ["run", str(PAPER), "--stream", "-d", "60", "--record-interval", "1e-3", "--no-plots",
-        "-q", "--output-dir", "{tmp}/out"]
+LONG = [
+    "run",
+    str(PAPER),
+    "--stream",
+    "-d",
+    "60",
+    "--record-interval",
+    "1e-3",
+    "--no-plots",
+    "-q",
+    "--output-dir",
+    "{tmp}/out",
+]
 
 
 def _csv_rows(path: Path) -> list[list[str]]:
@@ -63,6 +74,7 @@ def _writers(marker: str) -> list[int]:
 def _when_streaming(tmp: Path, action, after_s: float = 1.5) -> None:
     """Call ``action()`` once a writer process of this case has run ``after_s`` seconds (in
     a thread: the case's command runs meanwhile)."""
+
     def watch() -> None:
         deadline = time.monotonic() + 120
         seen = None
@@ -84,6 +96,7 @@ def _kill_writer(tmp: Path) -> None:
 def _incomplete(name: str, readable: bool = True):
     """After the case: metrics.json says the results are incomplete, where the run stopped
     and how many rows the kept file holds; the file holds them (CSV: complete lines)."""
+
     def after(tmp: Path, proc) -> None:
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1, proc.stderr
@@ -102,11 +115,13 @@ def _incomplete(name: str, readable: bool = True):
 
             assert pq.read_table(tmp / "out" / name).num_rows == m["rows_written"] > 0
         assert "fmu_messages.log" in m["files"] and "units.json" in m["files"], m
+
     return after
 
 
 def _stale(fmt: str):
     """An earlier streamed run's leftovers: its stale lock and its partial rows."""
+
     def prepare(tmp: Path) -> None:
         out = tmp / "out"
         out.mkdir()
@@ -115,9 +130,11 @@ def _stale(fmt: str):
         # a CSV cut short in its last line (the writer killed with the run): "2." is not the
         # value that was being written
         (out / f"results.partial.{fmt}").write_bytes(
-            b"time,x\n0.0,1.0\n" + (b"0.1,2." if fmt == "csv" else b""))
+            b"time,x\n0.0,1.0\n" + (b"0.1,2." if fmt == "csv" else b"")
+        )
         (out / "results.partial-1.csv").write_bytes(b"older\n")
         (out / ".cosim.reserve").write_bytes(bytes(1 << 20))  # the space it kept back
+
     return prepare
 
 
@@ -130,6 +147,7 @@ def _stale_kept(fmt: str):
         said = [x for x in proc.stderr.splitlines() if "partial" in x]
         assert len(said) == 1, proc.stderr
         assert ("incomplete last line of 6 bytes removed" in said[0]) == (fmt == "csv"), said
+
     return after
 
 
@@ -141,8 +159,11 @@ def _mount_full_disk(tmp: Path) -> dict:
         pytest.skip("the ENOSPC case mounts a tmpfs: it needs root (id -u is not 0)")
     disk = tmp / "disk"
     disk.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)],
+        capture_output=True,
+        text=True,
+    )
     if done.returncode != 0:
         pytest.skip(f"the ENOSPC case mounts a tmpfs, which failed here: {done.stderr.strip()}")
     _MOUNTED.append(disk)
@@ -181,12 +202,14 @@ def _whole_hook(tmp: Path) -> None:
     """The paper's scenario with one more post-processing hook, one that takes the whole run
     in memory (no ``reads_chunks``)."""
     text = PAPER.read_text(encoding="utf-8").replace('"../build/fmus/', f'"{BUILT}/')
-    text = text.replace('hooks = ["biglide.metrics:hook"]',
-                        'hooks = ["biglide.metrics:hook", "whole.py:hook"]')
+    text = text.replace(
+        'hooks = ["biglide.metrics:hook"]', 'hooks = ["biglide.metrics:hook", "whole.py:hook"]'
+    )
     assert "whole.py:hook" in text
     (tmp / "paper.toml").write_text(text, encoding="utf-8")
-    (tmp / "whole.py").write_text("def hook(result, output_dir):\n"
-                                  "    return {'rows_seen': len(result.time)}\n")
+    (tmp / "whole.py").write_text(
+        "def hook(result, output_dir):\n    return {'rows_seen': len(result.time)}\n"
+    )
 
 
 def _whole_hook_metrics(rows_seen, errors: bool):
@@ -194,75 +217,167 @@ def _whole_hook_metrics(rows_seen, errors: bool):
         m = json.loads((tmp / "out" / "metrics.json").read_text())
         assert m.get("rows_seen") == rows_seen and m["IAE"] > 0, m
         assert bool(m.get("postprocess_errors")) == errors, m
+
     return after
 
 
 CASES = [
-    Case("writer-killed-csv", LONG, 1,
-         r"cannot write .*results\.partial\.csv: the CSV writer exited with -9",
-         prepare=_kill_writer,
-         exists=["{tmp}/out/results.partial.csv", "{tmp}/out/units.json",
-                 "{tmp}/out/fmu_messages.log", "{tmp}/out/metrics.json"],
-         absent=["{tmp}/out/results.csv", "{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
-         after=_incomplete("results.partial.csv")),
+    Case(
+        "writer-killed-csv",
+        LONG,
+        1,
+        r"cannot write .*results\.partial\.csv: the CSV writer exited with -9",
+        prepare=_kill_writer,
+        exists=[
+            "{tmp}/out/results.partial.csv",
+            "{tmp}/out/units.json",
+            "{tmp}/out/fmu_messages.log",
+            "{tmp}/out/metrics.json",
+        ],
+        absent=["{tmp}/out/results.csv", "{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
+        after=_incomplete("results.partial.csv"),
+    ),
     # the per-instance files are not complete either: they keep their partial names
-    Case("writer-killed-csv-per-instance", [*LONG, "--csv-per-instance"], 1,
-         r"cannot write .*results\.partial\.csv: the CSV writer exited with -9",
-         prepare=_kill_writer,
-         exists=["{tmp}/out/results.partial.csv", "{tmp}/out/plant.partial.csv",
-                 "{tmp}/out/controller.partial.csv", "{tmp}/out/metrics.json"],
-         absent=["{tmp}/out/results.csv", "{tmp}/out/plant.csv", "{tmp}/out/controller.csv"],
-         after=_incomplete("results.partial.csv")),
+    Case(
+        "writer-killed-csv-per-instance",
+        [*LONG, "--csv-per-instance"],
+        1,
+        r"cannot write .*results\.partial\.csv: the CSV writer exited with -9",
+        prepare=_kill_writer,
+        exists=[
+            "{tmp}/out/results.partial.csv",
+            "{tmp}/out/plant.partial.csv",
+            "{tmp}/out/controller.partial.csv",
+            "{tmp}/out/metrics.json",
+        ],
+        absent=["{tmp}/out/results.csv", "{tmp}/out/plant.csv", "{tmp}/out/controller.csv"],
+        after=_incomplete("results.partial.csv"),
+    ),
     # a killed Parquet writer cannot write its footer: the row groups stay on disk, the file
     # is kept (not readable as Parquet) and metrics.json says so
-    Case("writer-killed-parquet", [*LONG, "--format", "parquet"], 1,
-         r"cannot write .*results\.partial\.parquet: the Parquet writer exited with -9",
-         prepare=_kill_writer,
-         exists=["{tmp}/out/results.partial.parquet", "{tmp}/out/units.json",
-                 "{tmp}/out/fmu_messages.log", "{tmp}/out/metrics.json"],
-         absent=["{tmp}/out/results.parquet", "{tmp}/out/.cosim.lock"],
-         after=_incomplete("results.partial.parquet", readable=False)),
-    Case("disk-full-while-streaming",
-         ["run", str(PAPER), "--stream", "-d", "60", "--record-interval", "1e-3",
-          "--no-plots", "-q", "--output-dir", "{disk}/out"], 1,
-         r"cannot write .*results\.partial\.csv: .*No space left on device",
-         prepare=_mount_full_disk, after=_full_disk_after),
+    Case(
+        "writer-killed-parquet",
+        [*LONG, "--format", "parquet"],
+        1,
+        r"cannot write .*results\.partial\.parquet: the Parquet writer exited with -9",
+        prepare=_kill_writer,
+        exists=[
+            "{tmp}/out/results.partial.parquet",
+            "{tmp}/out/units.json",
+            "{tmp}/out/fmu_messages.log",
+            "{tmp}/out/metrics.json",
+        ],
+        absent=["{tmp}/out/results.parquet", "{tmp}/out/.cosim.lock"],
+        after=_incomplete("results.partial.parquet", readable=False),
+    ),
+    Case(
+        "disk-full-while-streaming",
+        [
+            "run",
+            str(PAPER),
+            "--stream",
+            "-d",
+            "60",
+            "--record-interval",
+            "1e-3",
+            "--no-plots",
+            "-q",
+            "--output-dir",
+            "{disk}/out",
+        ],
+        1,
+        r"cannot write .*results\.partial\.csv: .*No space left on device",
+        prepare=_mount_full_disk,
+        after=_full_disk_after,
+    ),
     # a streamed run holds one chunk in memory: rows that would not fit in memory are no
     # reason to refuse it (their disk space still is); kept in memory, they are refused
-    Case("streamed-run-larger-than-memory-runs",
-         ["run", str(PAPER), "--stream", "-d", "5", "--no-plots", "-q",
-          "--output-dir", "{tmp}/out"], 0, env={"COSIM_MAX_RESULT_BYTES": "1e6"},
-         exists=["{tmp}/out/results.csv", "{tmp}/out/metrics.json"]),
-    Case("kept-run-larger-than-memory-refused",
-         ["run", str(PAPER), "-d", "5", "--no-plots", "-q", "--output-dir", "{tmp}/out"], 2,
-         r"need 14\.4 MB of memory; allowed 1 MB", env={"COSIM_MAX_RESULT_BYTES": "1e6"},
-         absent=["{tmp}/out"]),
+    Case(
+        "streamed-run-larger-than-memory-runs",
+        ["run", str(PAPER), "--stream", "-d", "5", "--no-plots", "-q", "--output-dir", "{tmp}/out"],
+        0,
+        env={"COSIM_MAX_RESULT_BYTES": "1e6"},
+        exists=["{tmp}/out/results.csv", "{tmp}/out/metrics.json"],
+    ),
+    Case(
+        "kept-run-larger-than-memory-refused",
+        ["run", str(PAPER), "-d", "5", "--no-plots", "-q", "--output-dir", "{tmp}/out"],
+        2,
+        r"need 14\.4 MB of memory; allowed 1 MB",
+        env={"COSIM_MAX_RESULT_BYTES": "1e6"},
+        absent=["{tmp}/out"],
+    ),
     # a hook that takes the whole run gets it read whole, when it fits in memory; when it
     # does not, that hook fails (the run, its file and the other hooks' metrics are kept)
-    Case("streamed-rows-read-whole-for-a-hook",
-         ["run", "{tmp}/paper.toml", "--stream", "-d", "5", "--no-plots", "-q",
-          "--output-dir", "{tmp}/out"], 0, prepare=_whole_hook,
-         after=_whole_hook_metrics(50001, False)),
-    Case("streamed-rows-too-large-for-a-hook",
-         ["run", "{tmp}/paper.toml", "--stream", "-d", "5", "--no-plots", "-q",
-          "--output-dir", "{tmp}/out"], 1,
-         r"whole\.py:hook.*takes the whole run in memory \(14\.4 MB; allowed 1 MB\)",
-         prepare=_whole_hook, env={"COSIM_MAX_RESULT_BYTES": "1e6"},
-         exists=["{tmp}/out/results.csv"], after=_whole_hook_metrics(None, True)),
+    Case(
+        "streamed-rows-read-whole-for-a-hook",
+        [
+            "run",
+            "{tmp}/paper.toml",
+            "--stream",
+            "-d",
+            "5",
+            "--no-plots",
+            "-q",
+            "--output-dir",
+            "{tmp}/out",
+        ],
+        0,
+        prepare=_whole_hook,
+        after=_whole_hook_metrics(50001, False),
+    ),
+    Case(
+        "streamed-rows-too-large-for-a-hook",
+        [
+            "run",
+            "{tmp}/paper.toml",
+            "--stream",
+            "-d",
+            "5",
+            "--no-plots",
+            "-q",
+            "--output-dir",
+            "{tmp}/out",
+        ],
+        1,
+        r"whole\.py:hook.*takes the whole run in memory \(14\.4 MB; allowed 1 MB\)",
+        prepare=_whole_hook,
+        env={"COSIM_MAX_RESULT_BYTES": "1e6"},
+        exists=["{tmp}/out/results.csv"],
+        after=_whole_hook_metrics(None, True),
+    ),
     # a run that does not stream keeps them too (and removes the space reserve)
-    Case("stale-lock-and-partial-csv-kept",
-         ["run", str(PAPER), "-d", "0.02", "--no-plots", "-q", "--output-dir", "{tmp}/out"], 0,
-         r"results\.partial\.csv .*kept as .*results\.partial-2\.csv",
-         prepare=_stale("csv"), exists=["{tmp}/out/results.csv"],
-         absent=["{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
-         after=_stale_kept("csv")),
-    Case("stale-partial-parquet-kept",
-         ["run", str(PAPER), "--format", "parquet", "-d", "0.02", "--no-plots", "-q",
-          "--output-dir", "{tmp}/out"], 0,
-         r"results\.partial\.parquet .*kept as .*results\.partial-2\.parquet",
-         prepare=_stale("parquet"), exists=["{tmp}/out/results.parquet"],
-         absent=["{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
-         after=_stale_kept("parquet")),
+    Case(
+        "stale-lock-and-partial-csv-kept",
+        ["run", str(PAPER), "-d", "0.02", "--no-plots", "-q", "--output-dir", "{tmp}/out"],
+        0,
+        r"results\.partial\.csv .*kept as .*results\.partial-2\.csv",
+        prepare=_stale("csv"),
+        exists=["{tmp}/out/results.csv"],
+        absent=["{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
+        after=_stale_kept("csv"),
+    ),
+    Case(
+        "stale-partial-parquet-kept",
+        [
+            "run",
+            str(PAPER),
+            "--format",
+            "parquet",
+            "-d",
+            "0.02",
+            "--no-plots",
+            "-q",
+            "--output-dir",
+            "{tmp}/out",
+        ],
+        0,
+        r"results\.partial\.parquet .*kept as .*results\.partial-2\.parquet",
+        prepare=_stale("parquet"),
+        exists=["{tmp}/out/results.parquet"],
+        absent=["{tmp}/out/.cosim.lock", "{tmp}/out/.cosim.reserve"],
+        after=_stale_kept("parquet"),
+    ),
 ]
 
 

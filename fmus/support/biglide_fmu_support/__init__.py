@@ -40,6 +40,16 @@ from .adapter import (
 )
 
 __all__ = [
-    "FAULT_CODE", "FAULT_DISCARD", "FAULT_ERROR", "FAULT_INIT", "FAULT_NONE", "STATE_FORMAT",
-    "FaultCode", "FmuAdapter", "Var", "inp", "out", "par",
+    "FAULT_CODE",
+    "FAULT_DISCARD",
+    "FAULT_ERROR",
+    "FAULT_INIT",
+    "FAULT_NONE",
+    "STATE_FORMAT",
+    "FaultCode",
+    "FmuAdapter",
+    "Var",
+    "inp",
+    "out",
+    "par",
 ]

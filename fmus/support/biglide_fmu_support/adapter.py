@@ -51,8 +51,19 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 __all__ = [
-    "Var", "inp", "out", "par", "FmuAdapter", "FaultCode", "FAULT_CODE", "FAULT_NONE", "FAULT_DISCARD",
-    "FAULT_ERROR", "FAULT_INIT", "STATE_FORMAT", "CALLBACKS",
+    "Var",
+    "inp",
+    "out",
+    "par",
+    "FmuAdapter",
+    "FaultCode",
+    "FAULT_CODE",
+    "FAULT_NONE",
+    "FAULT_DISCARD",
+    "FAULT_ERROR",
+    "FAULT_INIT",
+    "STATE_FORMAT",
+    "CALLBACKS",
 ]
 
 _NAN = float("nan")
@@ -69,7 +80,12 @@ class FaultCode(IntEnum):
 
 
 # The former names of the fault codes (kept importable).
-FAULT_NONE, FAULT_DISCARD, FAULT_ERROR, FAULT_INIT = FaultCode.NONE, FaultCode.DISCARD, FaultCode.ERROR, FaultCode.INIT
+FAULT_NONE, FAULT_DISCARD, FAULT_ERROR, FAULT_INIT = (
+    FaultCode.NONE,
+    FaultCode.DISCARD,
+    FaultCode.ERROR,
+    FaultCode.INIT,
+)
 
 #: Tag of the saved FMU state (first element of the tuple; checked on restore).
 STATE_FORMAT = "biglide-fmu-state/1"
@@ -87,9 +103,13 @@ class _Mode(IntEnum):
     def label(self) -> str:
         return ("instantiated", "initialization mode", "step mode", "terminated")[self]
 
+
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
-_CAUSALITIES = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
-                "parameter": Fmi2Causality.parameter}
+_CAUSALITIES = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+}
 _VARIABILITIES = {v.name: v for v in Fmi2Variability}
 _FAILED_VALUE = {"Real": _NAN, "Integer": 0, "Boolean": False}
 _ATTRIBUTE_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
@@ -102,19 +122,31 @@ _FAST_CACHE_SIZE = 32
 #: and UInt32 onto the Integers (``(name, "UInt32")``: for the variables declared UInt32), and
 #: fmi3EnterInitializationMode onto setup_experiment and enter_initialization_mode.
 _FMI3_NAMES = {
-    "fmi2GetReal": "fmi3GetFloat64", "fmi2SetReal": "fmi3SetFloat64",
-    "fmi2GetInteger": "fmi3GetInt32", "fmi2SetInteger": "fmi3SetInt32",
-    ("fmi2GetInteger", "UInt32"): "fmi3GetUInt32", ("fmi2SetInteger", "UInt32"): "fmi3SetUInt32",
-    "fmi2GetBoolean": "fmi3GetBoolean", "fmi2SetBoolean": "fmi3SetBoolean",
-    "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString",
+    "fmi2GetReal": "fmi3GetFloat64",
+    "fmi2SetReal": "fmi3SetFloat64",
+    "fmi2GetInteger": "fmi3GetInt32",
+    "fmi2SetInteger": "fmi3SetInt32",
+    ("fmi2GetInteger", "UInt32"): "fmi3GetUInt32",
+    ("fmi2SetInteger", "UInt32"): "fmi3SetUInt32",
+    "fmi2GetBoolean": "fmi3GetBoolean",
+    "fmi2SetBoolean": "fmi3SetBoolean",
+    "fmi2GetString": "fmi3GetString",
+    "fmi2SetString": "fmi3SetString",
     "fmi2SetupExperiment": "fmi3EnterInitializationMode",
     "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
-    "fmi2ExitInitializationMode": "fmi3ExitInitializationMode", "fmi2Terminate": "fmi3Terminate",
-    "fmi2Reset": "fmi3Reset", "fmi2DoStep": "fmi3DoStep",
-    "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState",
-    "fmi2SerializeFMUstate": "fmi3SerializeFMUState", "fmi2DeSerializeFMUstate": "fmi3DeserializeFMUState",
-    "fmi2OK": "fmi3OK", "fmi2Warning": "fmi3Warning", "fmi2Discard": "fmi3Discard",
-    "fmi2Error": "fmi3Error", "fmi2Fatal": "fmi3Fatal",
+    "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+    "fmi2Terminate": "fmi3Terminate",
+    "fmi2Reset": "fmi3Reset",
+    "fmi2DoStep": "fmi3DoStep",
+    "fmi2GetFMUstate": "fmi3GetFMUState",
+    "fmi2SetFMUstate": "fmi3SetFMUState",
+    "fmi2SerializeFMUstate": "fmi3SerializeFMUState",
+    "fmi2DeSerializeFMUstate": "fmi3DeserializeFMUState",
+    "fmi2OK": "fmi3OK",
+    "fmi2Warning": "fmi3Warning",
+    "fmi2Discard": "fmi3Discard",
+    "fmi2Error": "fmi3Error",
+    "fmi2Fatal": "fmi3Fatal",
 }
 #: The table of variables the build writes into an FMU's resources (the binaries read it too):
 #: one line per variable, "<value reference> <declared type> ...".
@@ -148,14 +180,27 @@ def inp(name: str, unit: str, description: str, start: Any = 0.0, type: str = "R
     return Var(name, "input", unit, description, start, None, type)
 
 
-def out(name: str, unit: str, description: str, get: str | Callable[[Any], Any], type: str = "Real",
-        needs_model: bool = True) -> Var:
+def out(
+    name: str,
+    unit: str,
+    description: str,
+    get: str | Callable[[Any], Any],
+    type: str = "Real",
+    needs_model: bool = True,
+) -> Var:
     """An output computed by ``get`` (attribute path on the adapter, or callable of the adapter)."""
     return Var(name, "output", unit, description, None, get, type, None, needs_model)
 
 
-def par(name: str, unit: str, description: str, start: Any, type: str = "Real",
-        min: float | None = None, max: float | None = None) -> Var:
+def par(
+    name: str,
+    unit: str,
+    description: str,
+    start: Any,
+    type: str = "Real",
+    min: float | None = None,
+    max: float | None = None,
+) -> Var:
     """A fixed parameter (settable until exit_initialization_mode); ``min``/``max`` (Real) are
     declared in the modelDescription, so that a master can refuse a bad value before it runs."""
     return Var(name, "parameter", unit, description, start, None, type, "fixed", True, min, max)
@@ -163,19 +208,30 @@ def par(name: str, unit: str, description: str, start: Any, type: str = "Real",
 
 #: The standard fault indicator output (add it to an adapter's VARIABLES to expose it).
 FAULT_CODE = out(
-    "fault_code", "",
+    "fault_code",
+    "",
     "0 ok; 1 last step rejected (state unchanged; a smaller communication step may succeed); "
     "2 a step failed (bad input, workspace left, ...): the instance refuses to step until a saved "
     "FMU state is restored or it is reset; 3 initialisation failed (invalid parameters). "
     "fmi2DoStep returns fmi2Error for 2 and 3 (fmi2Discard for 1); this output tells which kind it was",
-    get="_fault", type="Integer", needs_model=False)
+    get="_fault",
+    type="Integer",
+    needs_model=False,
+)
 
 
 class _UnitReal(Real):
     """A pythonfmu Real that writes its ``unit`` and an exact (``repr``) start value."""
 
-    def __init__(self, name: str, unit: str, start: Any = None, min: float | None = None,
-                 max: float | None = None, **kwargs):
+    def __init__(
+        self,
+        name: str,
+        unit: str,
+        start: Any = None,
+        min: float | None = None,
+        max: float | None = None,
+        **kwargs,
+    ):
         super().__init__(name, start=start, **kwargs)
         self._unit = unit
         self._min, self._max = min, max
@@ -197,19 +253,23 @@ class _UnitReal(Real):
 def _setter_of(name: str) -> Callable[[Any, Any], None]:
     def set_input(adapter, value, _name=name):
         setattr(adapter, _name, value)
+
     return set_input
 
 
 def _parameter_setter_of(name: str) -> Callable[[Any, Any], None]:
     def set_parameter(adapter, value, _name=name):
         adapter._set_parameter(_name, value)
+
     return set_parameter
 
 
 def _model_guarded(getter: Callable[[Any], Any], failed: Any) -> Callable[[Any], Any]:
     """Before initialisation: evaluate on a model built from the current parameters (or ``failed``)."""
+
     def get(adapter, _getter=getter, _failed=failed):
         return _getter(adapter) if adapter._ensure_model() is not None else _failed
+
     return get
 
 
@@ -251,7 +311,12 @@ def _build_table(cls: type) -> _Table:
         kind = _TYPES[v.type]
         causality = _CAUSALITIES.get(v.causality)
         variability = v.variability or (
-            "fixed" if v.causality == "parameter" else "continuous" if v.type == "Real" else "discrete")
+            "fixed"
+            if v.causality == "parameter"
+            else "continuous"
+            if v.type == "Real"
+            else "discrete"
+        )
         extra = {}
         if v.causality == "parameter":
             extra["initial"] = Fmi2Initial.exact
@@ -263,9 +328,15 @@ def _build_table(cls: type) -> _Table:
             path = v.name
             if v.causality == "input":
                 setter = _setter_of(v.name)
-                if v.type == "Real" and _ATTRIBUTE_PATH.match(v.name) and "." not in v.name \
-                        and not hasattr(getattr(cls, v.name, None), "__set__"):
-                    input_attrs[vr] = v.name  # a plain instance attribute: set_real's writer may set it
+                if (
+                    v.type == "Real"
+                    and _ATTRIBUTE_PATH.match(v.name)
+                    and "." not in v.name
+                    and not hasattr(getattr(cls, v.name, None), "__set__")
+                ):
+                    input_attrs[vr] = (
+                        v.name
+                    )  # a plain instance attribute: set_real's writer may set it
             else:
                 setter = _parameter_setter_of(v.name)
         elif v.causality == "output":
@@ -280,12 +351,26 @@ def _build_table(cls: type) -> _Table:
         else:
             raise ValueError(f"variable {v.name}: unsupported causality {v.causality!r}")
         if kind is Real:
-            sv = _UnitReal(v.name, v.unit, causality=causality, description=v.description,
-                           variability=_VARIABILITIES[variability], getter=lambda: None,
-                           min=v.min, max=v.max, **extra)
+            sv = _UnitReal(
+                v.name,
+                v.unit,
+                causality=causality,
+                description=v.description,
+                variability=_VARIABILITIES[variability],
+                getter=lambda: None,
+                min=v.min,
+                max=v.max,
+                **extra,
+            )
         else:
-            sv = kind(v.name, causality=causality, description=v.description,
-                      variability=_VARIABILITIES[variability], getter=lambda: None, **extra)
+            sv = kind(
+                v.name,
+                causality=causality,
+                description=v.description,
+                variability=_VARIABILITIES[variability],
+                getter=lambda: None,
+                **extra,
+            )
         sv.setter = lambda value: None  # pythonfmu's own paths are not used (overridden)
         sv.value_reference = vr  # what pythonfmu's register_variable gives the vr-th variable
         scalars.append((vr, sv))
@@ -299,19 +384,25 @@ def _build_table(cls: type) -> _Table:
     for kind, (row_names, row) in cls.OUTPUT_ROWS.items():
         expected = tuple(names[vr] for vr in outputs.get(kind, ()))
         if tuple(row_names) != expected or not callable(row):
-            raise TypeError(f"{cls.__name__}.OUTPUT_ROWS[{kind!r}] names {tuple(row_names)}, "
-                            f"expected the {kind} outputs in value-reference order {expected}")
+            raise TypeError(
+                f"{cls.__name__}.OUTPUT_ROWS[{kind!r}] names {tuple(row_names)}, "
+                f"expected the {kind} outputs in value-reference order {expected}"
+            )
         rows[kind] = row
     return _Table(
         names=names,
         input_names=tuple(v.name for v in variables if v.causality == "input"),
         param_names=tuple(v.name for v in variables if v.causality == "parameter"),
-        starts=tuple(starts), scalars=tuple(scalars),
+        starts=tuple(starts),
+        scalars=tuple(scalars),
         get_run={t: tuple(g) for t, g in get_run.items()},
         get_init={t: tuple(g) for t, g in get_init.items()},
         paths={t: tuple(p) for t, p in paths.items()},
         setters={t: tuple(g) for t, g in setters.items()},
-        input_attrs=tuple(input_attrs), outputs_of=outputs, rows=rows)
+        input_attrs=tuple(input_attrs),
+        outputs_of=outputs,
+        rows=rows,
+    )
 
 
 #: How a reader converts the values of each type (what the getters' loops do).
@@ -375,6 +466,7 @@ def _make_writer(table: _Table, vrs: tuple):
         d = adapter.__dict__
         for i in range(n):
             d[names[i]] = values[i]
+
     return write
 
 
@@ -387,10 +479,25 @@ def _tuplify(value: Any) -> Any:
 # -- the exception policy -------------------------------------------------------------------------
 #: The methods the native runtime calls. Each is wrapped by
 #: :func:`_never_raises` in :class:`FmuAdapter`, and so is a subclass's override of one.
-CALLBACKS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "terminate",
-             "do_step", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
-             "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state",
-             "_fmu_state_to_bytes", "_fmu_state_from_bytes")
+CALLBACKS = (
+    "setup_experiment",
+    "enter_initialization_mode",
+    "exit_initialization_mode",
+    "terminate",
+    "do_step",
+    "get_real",
+    "get_integer",
+    "get_boolean",
+    "get_string",
+    "set_real",
+    "set_integer",
+    "set_boolean",
+    "set_string",
+    "_get_fmu_state",
+    "_set_fmu_state",
+    "_fmu_state_to_bytes",
+    "_fmu_state_from_bytes",
+)
 
 
 class _Policy(NamedTuple):
@@ -401,8 +508,14 @@ class _Policy(NamedTuple):
     static: bool
 
 
-def _never_raises(what: str, fallback: Any = None, *, recover: Callable[..., Any] | None = None,
-                  then: str = "", static: bool = False) -> Callable[[Callable], Callable]:
+def _never_raises(
+    what: str,
+    fallback: Any = None,
+    *,
+    recover: Callable[..., Any] | None = None,
+    then: str = "",
+    static: bool = False,
+) -> Callable[[Callable], Callable]:
     """The adapter's exception policy, stated once: a method wrapped by this never raises.
 
     No Python exception reaches the native runtime: there one would become ``fmi2Error`` with the
@@ -435,23 +548,27 @@ def _guard(method: Callable, policy: _Policy) -> Callable:
     params = list(inspect.signature(method).parameters.values())
     plain = all(p.kind is p.POSITIONAL_OR_KEYWORD and p.default is p.empty for p in params)
     if plain and len(params) == 2:
+
         def guarded(obj, a):
             try:
                 return method(obj, a)
             except Exception as exc:
                 return _failure(policy, (obj, a), {}, exc)
     elif plain and len(params) == 3:
+
         def guarded(obj, a, b):
             try:
                 return method(obj, a, b)
             except Exception as exc:
                 return _failure(policy, (obj, a, b), {}, exc)
     else:
+
         def guarded(*args, **kwargs):
             try:
                 return method(*args, **kwargs)
             except Exception as exc:
                 return _failure(policy, args, kwargs, exc)
+
     functools.update_wrapper(guarded, method)
     guarded.__never_raises__ = policy
     return guarded
@@ -467,7 +584,11 @@ def _failure(policy: _Policy, args: tuple, kwargs: dict, exc: Exception) -> Any:
         except Exception as second:
             note = f" (its diagnosis failed too: {type(second).__name__})"
     try:
-        result = policy.fallback(*head, *rest, **kwargs) if callable(policy.fallback) else policy.fallback
+        result = (
+            policy.fallback(*head, *rest, **kwargs)
+            if callable(policy.fallback)
+            else policy.fallback
+        )
     except Exception:
         result = None
     if head:
@@ -505,15 +626,27 @@ def _setter_diagnosis(what: str, type_name: str) -> Callable[..., None]:
     return lambda self, exc, vrs, values: self._set_failed(what, type_name, vrs, values, exc)
 
 
-@_never_raises("fmi2SerializeFMUstate", b"null", static=True, recover=lambda exc, state: json.dumps(
-    ["invalid", f"cannot serialise the FMU state: {exc}"]).encode("utf-8"))
+@_never_raises(
+    "fmi2SerializeFMUstate",
+    b"null",
+    static=True,
+    recover=lambda exc, state: json.dumps(
+        ["invalid", f"cannot serialise the FMU state: {exc}"]
+    ).encode("utf-8"),
+)
 def _state_to_bytes(state) -> bytes:
     return json.dumps(state, separators=(",", ":"), allow_nan=True).encode("utf-8")
 
 
-@_never_raises("fmi2DeSerializeFMUstate", ("invalid", "cannot deserialise the FMU state"), static=True,
-               recover=lambda exc, data: ("invalid", f"cannot deserialise the FMU state: "
-                                                     f"{type(exc).__name__}: {exc}"))
+@_never_raises(
+    "fmi2DeSerializeFMUstate",
+    ("invalid", "cannot deserialise the FMU state"),
+    static=True,
+    recover=lambda exc, data: (
+        "invalid",
+        f"cannot deserialise the FMU state: {type(exc).__name__}: {exc}",
+    ),
+)
 def _state_from_bytes(data) -> Any:
     return _tuplify(json.loads(bytes(data).decode("utf-8")))
 
@@ -591,7 +724,9 @@ class FmuAdapter(Fmi2Slave):
         # would bind pythonfmu's getter and setter paths, which the callbacks below replace
         self.vars.update(table.scalars)
         self._readers: dict = {}  # (kind, vrs) -> reader (step mode only), see _reader
-        self._last_read = {kind: (None, None) for kind in _TYPES}  # kind -> (vrs, reader) of the last read
+        self._last_read = {
+            kind: (None, None) for kind in _TYPES
+        }  # kind -> (vrs, reader) of the last read
         self._writers: dict = {}  # vrs -> writer of set_real, see _make_writer
         self._last_set = (None, None)  # (vrs, writer) of the last set_real
         self._use_getters(table.get_init)
@@ -713,7 +848,9 @@ class FmuAdapter(Fmi2Slave):
         """Both reads of the native runtime in one call (it asks so when both of its caches are
         stale): ``(_native_output_values("Real", real_vrs), _native_output_values("Integer",
         integer_vrs))``, each a list or None. Never raises nor logs (as that method)."""
-        return self._native_output_values("Real", real_vrs), self._native_output_values("Integer", integer_vrs)
+        return self._native_output_values("Real", real_vrs), self._native_output_values(
+            "Integer", integer_vrs
+        )
 
     # -- logging ------------------------------------------------------------------------------
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
@@ -752,12 +889,18 @@ class FmuAdapter(Fmi2Slave):
         if table is None:
             with open(os.path.join(self.resources, _VARIABLES_FILE), encoding="utf-8") as f:
                 rows = [line.split() for line in f]
-            table = self._uint32_vrs = frozenset(int(r[0]) for r in rows if len(r) > 1 and r[1] == "UInt32")
+            table = self._uint32_vrs = frozenset(
+                int(r[0]) for r in rows if len(r) > 1 and r[1] == "UInt32"
+            )
         return next(iter(vrs), None) in table
 
     # -- getters and setters --------------------------------------------------------------------
-    @_never_raises("fmi2GetReal", _failed_values("Real"), recover=_getter_diagnosis("fmi2GetReal", "Real"),
-                   then=f"returned {_FAILED_VALUE['Real']!r} for them")
+    @_never_raises(
+        "fmi2GetReal",
+        _failed_values("Real"),
+        recover=_getter_diagnosis("fmi2GetReal", "Real"),
+        then=f"returned {_FAILED_VALUE['Real']!r} for them",
+    )
     def get_real(self, vrs):
         if self._fast_on:
             last = self._last_read["Real"]
@@ -767,8 +910,12 @@ class FmuAdapter(Fmi2Slave):
         g = self._real_get
         return [g[vr](self) for vr in vrs]
 
-    @_never_raises("fmi2GetInteger", _failed_values("Integer"), recover=_getter_diagnosis("fmi2GetInteger", "Integer"),
-                   then=f"returned {_FAILED_VALUE['Integer']!r} for them")
+    @_never_raises(
+        "fmi2GetInteger",
+        _failed_values("Integer"),
+        recover=_getter_diagnosis("fmi2GetInteger", "Integer"),
+        then=f"returned {_FAILED_VALUE['Integer']!r} for them",
+    )
     def get_integer(self, vrs):
         if self._fast_on:
             f = self._reader("Integer", vrs)
@@ -777,8 +924,12 @@ class FmuAdapter(Fmi2Slave):
         g = self._integer_get
         return [int(g[vr](self)) for vr in vrs]
 
-    @_never_raises("fmi2GetBoolean", _failed_values("Boolean"), recover=_getter_diagnosis("fmi2GetBoolean", "Boolean"),
-                   then=f"returned {_FAILED_VALUE['Boolean']!r} for them")
+    @_never_raises(
+        "fmi2GetBoolean",
+        _failed_values("Boolean"),
+        recover=_getter_diagnosis("fmi2GetBoolean", "Boolean"),
+        then=f"returned {_FAILED_VALUE['Boolean']!r} for them",
+    )
     def get_boolean(self, vrs):
         if self._fast_on:
             f = self._reader("Boolean", vrs)
@@ -789,11 +940,17 @@ class FmuAdapter(Fmi2Slave):
 
     @_never_raises("fmi2GetString", lambda self, vrs: [""] * len(vrs))
     def get_string(self, vrs):
-        self._log_error(f"{self._fmi('fmi2GetString')}: this FMU has no String variables "
-                        f"(value references {list(vrs)})")
+        self._log_error(
+            f"{self._fmi('fmi2GetString')}: this FMU has no String variables "
+            f"(value references {list(vrs)})"
+        )
         return [""] * len(vrs)
 
-    @_never_raises("fmi2SetReal", recover=_setter_diagnosis("fmi2SetReal", "Real"), then="those values were ignored")
+    @_never_raises(
+        "fmi2SetReal",
+        recover=_setter_diagnosis("fmi2SetReal", "Real"),
+        then="those values were ignored",
+    )
     def set_real(self, vrs, values):
         self.inputs_version += 1
         if type(vrs) is tuple and len(vrs) == len(values):
@@ -814,16 +971,22 @@ class FmuAdapter(Fmi2Slave):
         for vr, value in zip(vrs, values):
             s[vr](self, value)
 
-    @_never_raises("fmi2SetInteger", recover=_setter_diagnosis("fmi2SetInteger", "Integer"),
-                   then="those values were ignored")
+    @_never_raises(
+        "fmi2SetInteger",
+        recover=_setter_diagnosis("fmi2SetInteger", "Integer"),
+        then="those values were ignored",
+    )
     def set_integer(self, vrs, values):
         self.inputs_version += 1
         s = self._integer_set
         for vr, value in zip(vrs, values):
             s[vr](self, value)
 
-    @_never_raises("fmi2SetBoolean", recover=_setter_diagnosis("fmi2SetBoolean", "Boolean"),
-                   then="those values were ignored")
+    @_never_raises(
+        "fmi2SetBoolean",
+        recover=_setter_diagnosis("fmi2SetBoolean", "Boolean"),
+        then="those values were ignored",
+    )
     def set_boolean(self, vrs, values):
         self.inputs_version += 1
         s = self._boolean_set
@@ -832,8 +995,10 @@ class FmuAdapter(Fmi2Slave):
 
     @_never_raises("fmi2SetString")
     def set_string(self, vrs, values):
-        self._log_error(f"{self._fmi('fmi2SetString')}: this FMU has no String variables "
-                        f"(value references {list(vrs)})")
+        self._log_error(
+            f"{self._fmi('fmi2SetString')}: this FMU has no String variables "
+            f"(value references {list(vrs)})"
+        )
 
     def _name_of(self, vr) -> str:
         try:
@@ -844,7 +1009,11 @@ class FmuAdapter(Fmi2Slave):
     def _get_failed(self, function: str, type_name: str, vrs, exc: BaseException) -> list:
         """A getter's diagnosis (its policy's ``recover``): which value references failed and why."""
         failed = _FAILED_VALUE[type_name]
-        table = self._get_init[type_name] if self._real_get is self._get_init["Real"] else self._get_run[type_name]
+        table = (
+            self._get_init[type_name]
+            if self._real_get is self._get_init["Real"]
+            else self._get_run[type_name]
+        )
         values, problems = [], []
         for vr in vrs:
             try:
@@ -852,19 +1021,30 @@ class FmuAdapter(Fmi2Slave):
                 if getter is None:
                     raise TypeError(f"not a {type_name} variable of this FMU")
                 value = getter(self)
-                values.append(int(value) if type_name == "Integer" else
-                              bool(value) if type_name == "Boolean" else value)
+                values.append(
+                    int(value)
+                    if type_name == "Integer"
+                    else bool(value)
+                    if type_name == "Boolean"
+                    else value
+                )
             except Exception as e:  # the diagnosis itself: one entry per failing reference
                 values.append(failed)
                 problems.append(f"{self._name_of(vr)} (vr {vr!r}): {self._describe_exception(e)}")
-        self._log_error(f"{self._fmi(function, vrs)} failed at t={self._time_for_log()!r} s for "
-                        f"{'; '.join(problems) or self._describe_exception(exc)}; "
-                        f"returned {failed!r} for them")
+        self._log_error(
+            f"{self._fmi(function, vrs)} failed at t={self._time_for_log()!r} s for "
+            f"{'; '.join(problems) or self._describe_exception(exc)}; "
+            f"returned {failed!r} for them"
+        )
         return values
 
     def _set_failed(self, function: str, type_name: str, vrs, values, exc: BaseException) -> None:
         """A setter's diagnosis (its policy's ``recover``): sets what it can, names the rest."""
-        table = {"Real": self._real_set, "Integer": self._integer_set, "Boolean": self._boolean_set}[type_name]
+        table = {
+            "Real": self._real_set,
+            "Integer": self._integer_set,
+            "Boolean": self._boolean_set,
+        }[type_name]
         problems = []
         for vr, value in zip(vrs, values):
             try:
@@ -873,16 +1053,22 @@ class FmuAdapter(Fmi2Slave):
                     raise TypeError(f"not a settable {type_name} variable of this FMU")
                 setter(self, value)
             except Exception as e:  # the diagnosis itself: one entry per failing reference
-                problems.append(f"{self._name_of(vr)} (vr {vr!r}) = {value!r}: {self._describe_exception(e)}")
-        self._log_error(f"{self._fmi(function, vrs)} failed at t={self._time_for_log()!r} s for "
-                        f"{'; '.join(problems) or exc}; "
-                        f"those values were ignored")
+                problems.append(
+                    f"{self._name_of(vr)} (vr {vr!r}) = {value!r}: {self._describe_exception(e)}"
+                )
+        self._log_error(
+            f"{self._fmi(function, vrs)} failed at t={self._time_for_log()!r} s for "
+            f"{'; '.join(problems) or exc}; "
+            f"those values were ignored"
+        )
 
     def _set_parameter(self, name: str, value: Any) -> None:
         if self._mode >= _Mode.STEPPING:
             if value != getattr(self, name):
-                self._log_error(f"parameter {name} is fixed: it cannot change after initialisation "
-                                f"(keeps {getattr(self, name)!r}, ignored {value!r})")
+                self._log_error(
+                    f"parameter {name} is fixed: it cannot change after initialisation "
+                    f"(keeps {getattr(self, name)!r}, ignored {value!r})"
+                )
             return
         setattr(self, name, value)
         self._stale = True
@@ -905,13 +1091,20 @@ class FmuAdapter(Fmi2Slave):
                 text = self._describe_exception(exc)
                 if text != self._last_model_error:
                     self._last_model_error = text
-                    self.log(f"outputs cannot be evaluated with the current parameters ({text}); "
-                             f"they read as NaN until the parameters are valid", Fmi2Status.warning)
+                    self.log(
+                        f"outputs cannot be evaluated with the current parameters ({text}); "
+                        f"they read as NaN until the parameters are valid",
+                        Fmi2Status.warning,
+                    )
         return self._model
 
     def _parameter_summary(self) -> str:
         defaults = {v.name: v.start for v in type(self).VARIABLES if v.causality == "parameter"}
-        changed = [f"{n}={getattr(self, n)!r}" for n in self._param_names if getattr(self, n) != defaults[n]]
+        changed = [
+            f"{n}={getattr(self, n)!r}"
+            for n in self._param_names
+            if getattr(self, n) != defaults[n]
+        ]
         return ", ".join(changed) if changed else "all parameters at their defaults"
 
     def _state_summary(self) -> str:
@@ -935,8 +1128,12 @@ class FmuAdapter(Fmi2Slave):
             return self._start_time
 
     # -- life cycle -----------------------------------------------------------------------------
-    @_never_raises("fmi2SetupExperiment", recover=lambda self, exc, start_time, *_, **__: self._log_error(
-        f"setup_experiment: bad start time {start_time!r}: {self._describe_exception(exc)}"))
+    @_never_raises(
+        "fmi2SetupExperiment",
+        recover=lambda self, exc, start_time, *_, **__: self._log_error(
+            f"setup_experiment: bad start time {start_time!r}: {self._describe_exception(exc)}"
+        ),
+    )
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
 
@@ -944,7 +1141,9 @@ class FmuAdapter(Fmi2Slave):
     def enter_initialization_mode(self):
         self._mode = _Mode.INITIALIZING
 
-    @_never_raises("fmi2ExitInitializationMode", False, recover=lambda self, exc: self._init_failed(exc))
+    @_never_raises(
+        "fmi2ExitInitializationMode", False, recover=lambda self, exc: self._init_failed(exc)
+    )
     def exit_initialization_mode(self):
         if self._stale or self._model is None:
             self._stale = False
@@ -965,10 +1164,13 @@ class FmuAdapter(Fmi2Slave):
         self._fault = FaultCode.INIT
         self._fault_message = (
             f"initialisation failed at t={self._start_time!r} s: {self._describe_exception(exc)}. "
-            f"State: not initialised; {self._parameter_summary()}")
+            f"State: not initialised; {self._parameter_summary()}"
+        )
         how = f"({self._fmi('fmi2ExitInitializationMode')} returns {self._fmi('fmi2Error')})"
-        self._log_error(f"exit_initialization_mode: {self._fault_message}. The instance will "
-                        f"refuse every step {how}")
+        self._log_error(
+            f"exit_initialization_mode: {self._fault_message}. The instance will "
+            f"refuse every step {how}"
+        )
         return False
 
     @_never_raises("fmi2Terminate")
@@ -976,14 +1178,22 @@ class FmuAdapter(Fmi2Slave):
         self._mode = _Mode.TERMINATED
         self._blocked = True
 
-    @_never_raises("fmi2DoStep", lambda self, t, h: self._step_error_result(),
-                   recover=lambda self, exc, t, h: self._step_raised(t, h, exc))
+    @_never_raises(
+        "fmi2DoStep",
+        lambda self, t, h: self._step_error_result(),
+        recover=lambda self, exc, t, h: self._step_raised(t, h, exc),
+    )
     def do_step(self, current_time, step_size):
         if self._blocked:
             return self._refuse_step(current_time, step_size)
         if not 0.0 < step_size < _INF:
-            return self._step_failed(current_time, step_size, FaultCode.ERROR, None,
-                                     f"invalid communication step size h={step_size!r} s (must be finite and > 0)")
+            return self._step_failed(
+                current_time,
+                step_size,
+                FaultCode.ERROR,
+                None,
+                f"invalid communication step size h={step_size!r} s (must be finite and > 0)",
+            )
         # an exception: _step_raised (the policy's recover); a status: a step that succeeded with a
         # note for the importer (fmi2Warning), see _advance
         status = self._advance(current_time, step_size)
@@ -1003,13 +1213,24 @@ class FmuAdapter(Fmi2Slave):
             advice = f"restore a saved FMU state ({n('fmi2SetFMUstate')}) or reset the instance ({n('fmi2Reset')})"
         else:
             why = f"the instance is not in step mode (it is {self._mode.label})"
-            advice = (f"call {n('fmi2ExitInitializationMode')} first" if self._mode < _Mode.STEPPING
-                      else "it was terminated")
-        self._log_error(f"{n('fmi2DoStep')} refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}")
+            advice = (
+                f"call {n('fmi2ExitInitializationMode')} first"
+                if self._mode < _Mode.STEPPING
+                else "it was terminated"
+            )
+        self._log_error(
+            f"{n('fmi2DoStep')} refused at t={current_time!r} s (h={step_size!r} s): {why}; {advice}"
+        )
         return int(Fmi2Status.error)  # a refused step is an fmi2Error
 
-    def _step_failed(self, current_time, step_size, code: FaultCode, exc: BaseException | None,
-                     cause: str | None = None):
+    def _step_failed(
+        self,
+        current_time,
+        step_size,
+        code: FaultCode,
+        exc: BaseException | None,
+        cause: str | None = None,
+    ):
         """Latch the fault (an error blocks the instance), log it; return do_step's result: the
         status 2 (fmi2Discard, fault_code 1) or 3 (fmi2Error, fault_code 2 or 3)."""
         self._fault = max(self._fault, code)
@@ -1028,31 +1249,47 @@ class FmuAdapter(Fmi2Slave):
         return self._step_result(FaultCode.ERROR)
 
     @_never_raises("fmi2DoStep")  # a message that cannot be written is replaced by the policy's
-    def _report_step_fault(self, current_time, step_size, code: FaultCode, exc: BaseException | None,
-                           cause: str | None) -> None:
+    def _report_step_fault(
+        self, current_time, step_size, code: FaultCode, exc: BaseException | None, cause: str | None
+    ) -> None:
         time = getattr(exc, "time", None)
         time = self._start_time + time if isinstance(time, (int, float)) else self._time_for_log()
         if cause is None:
             model_cause = getattr(exc, "cause", None)
-            cause = f"{type(exc).__name__}: {model_cause}" if model_cause else self._describe_exception(exc)
+            cause = (
+                f"{type(exc).__name__}: {model_cause}"
+                if model_cause
+                else self._describe_exception(exc)
+            )
         state = getattr(exc, "state", None) or self._state_summary()
-        known = exc is None or (hasattr(exc, "cause") and hasattr(exc, "state")) or \
-            isinstance(exc, self.DISCARD_EXCEPTIONS)
+        known = (
+            exc is None
+            or (hasattr(exc, "cause") and hasattr(exc, "state"))
+            or isinstance(exc, self.DISCARD_EXCEPTIONS)
+        )
         n = self._fmi
         if code == FaultCode.DISCARD:
             status = Fmi2Status.discard
             verdict = "step rejected"
-            advice = ("the model state is unchanged; a smaller communication step may succeed "
-                      f"({n('fmi2Discard')})")
+            advice = (
+                "the model state is unchanged; a smaller communication step may succeed "
+                f"({n('fmi2Discard')})"
+            )
         else:
             status = Fmi2Status.error
             verdict = "step failed"
-            advice = (f"the instance refuses further steps: restore a saved FMU state ({n('fmi2SetFMUstate')}) "
-                      f"or reset it ({n('fmi2Reset')}); {n('fmi2DoStep')} returns {n('fmi2Error')}, fault_code = 2")
-        msg = (f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
-               f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}")
+            advice = (
+                f"the instance refuses further steps: restore a saved FMU state ({n('fmi2SetFMUstate')}) "
+                f"or reset it ({n('fmi2Reset')}); {n('fmi2DoStep')} returns {n('fmi2Error')}, fault_code = 2"
+            )
+        msg = (
+            f"{verdict} at t={time!r} s (communication step from t={current_time!r} s, "
+            f"h={step_size!r} s): cause: {cause}. State: {state}. {advice}"
+        )
         if not known:
-            msg += "\n" + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=-6))
+            msg += "\n" + "".join(
+                traceback.format_exception(type(exc), exc, exc.__traceback__, limit=-6)
+            )
         if code >= FaultCode.ERROR:
             self._fault_message = f"{verdict} at t={time!r} s: {cause}"
         self.log(msg, status)
@@ -1061,29 +1298,71 @@ class FmuAdapter(Fmi2Slave):
     @_never_raises("fmi2GetFMUstate", then="the saved state is empty and cannot be restored")
     def _get_fmu_state(self):
         model_state = self._model_get_state() if self._model is not None else None
-        return (STATE_FORMAT, self.modelName, int(self._mode), int(self._fault), self._fault_message,
-                self._stale, self._start_time, self._model_params,
-                tuple(getattr(self, n) for n in self._input_names),
-                self._parameter_values(), model_state)
+        return (
+            STATE_FORMAT,
+            self.modelName,
+            int(self._mode),
+            int(self._fault),
+            self._fault_message,
+            self._stale,
+            self._start_time,
+            self._model_params,
+            tuple(getattr(self, n) for n in self._input_names),
+            self._parameter_values(),
+            model_state,
+        )
 
     @_never_raises("fmi2SetFMUstate", then="the instance is unchanged")
     def _set_fmu_state(self, state):
         if not (isinstance(state, tuple) and len(state) == 11 and state[0] == STATE_FORMAT):
-            detail = state[1] if isinstance(state, tuple) and len(state) == 2 and state[0] == "invalid" else \
-                f"not a {STATE_FORMAT} state"
+            detail = (
+                state[1]
+                if isinstance(state, tuple) and len(state) == 2 and state[0] == "invalid"
+                else f"not a {STATE_FORMAT} state"
+            )
             raise ValueError(f"unusable FMU state ({detail})")
-        (_, model_name, mode, fault, fault_message, stale, start_time, model_params,
-         inputs, params, model_state) = state
+        (
+            _,
+            model_name,
+            mode,
+            fault,
+            fault_message,
+            stale,
+            start_time,
+            model_params,
+            inputs,
+            params,
+            model_state,
+        ) = state
         if model_name != self.modelName:
             raise ValueError(f"the state belongs to FMU {model_name!r}, not {self.modelName!r}")
         if len(inputs) != len(self._input_names) or len(params) != len(self._param_names):
             raise ValueError("the state does not match this FMU's variables")
-        self._restore_fmu_state(_Mode(mode), FaultCode(fault), fault_message, stale, start_time,
-                                model_params, inputs, params, model_state)
+        self._restore_fmu_state(
+            _Mode(mode),
+            FaultCode(fault),
+            fault_message,
+            stale,
+            start_time,
+            model_params,
+            inputs,
+            params,
+            model_state,
+        )
 
     @_never_raises("fmi2SetFMUstate", recover=lambda self, exc, *_: self._restore_failed(exc))
-    def _restore_fmu_state(self, mode, fault, fault_message, stale, start_time, model_params, inputs, params,
-                           model_state) -> None:
+    def _restore_fmu_state(
+        self,
+        mode,
+        fault,
+        fault_message,
+        stale,
+        start_time,
+        model_params,
+        inputs,
+        params,
+        model_state,
+    ) -> None:
         for n, value in zip(self._input_names, inputs):
             setattr(self, n, value)
         for n, value in zip(self._param_names, params):
@@ -1099,7 +1378,9 @@ class FmuAdapter(Fmi2Slave):
         self._mode, self._fault, self._fault_message = mode, fault, fault_message
         self._stale, self._start_time = stale, start_time
         self._blocked = mode != _Mode.STEPPING or fault >= FaultCode.ERROR
-        self._use_getters(self._get_run if mode >= _Mode.STEPPING and self._model is not None else self._get_init)
+        self._use_getters(
+            self._get_run if mode >= _Mode.STEPPING and self._model is not None else self._get_init
+        )
 
     def _restore_failed(self, exc: BaseException) -> None:
         """A restore that failed halfway: the instance is latched in error state."""
@@ -1108,8 +1389,10 @@ class FmuAdapter(Fmi2Slave):
         self._fault = FaultCode.ERROR
         what = self._fmi("fmi2SetFMUstate")
         self._fault_message = f"{what} failed: {self._describe_exception(exc)}"
-        self._log_error(f"{what} failed while restoring: {self._describe_exception(exc)}; "
-                        f"the instance is in error state until a valid state is restored or it is reset")
+        self._log_error(
+            f"{what} failed while restoring: {self._describe_exception(exc)}; "
+            f"the instance is in error state until a valid state is restored or it is reset"
+        )
 
     # staticmethod(...) of the wrapped functions rather than decorators: compiled by Cython,
     # a @staticmethod above another decorator is lost (the instance would be passed too)

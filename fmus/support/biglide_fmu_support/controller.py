@@ -43,9 +43,21 @@ from biglide.trajectory import CircleTrajectory
 
 from .adapter import FmuAdapter, inp
 
-__all__ = ["CachedLaw", "ControllerFmu", "law_output", "law_row", "NOMINAL_MODEL_NAMES", "nominal_model_params",
-           "MEASUREMENT_AND_REFERENCE", "START", "PLANT_COMMAND_START", "RAILS", "DEFAULT_STEP",
-           "DEFAULT_STOP", "default_experiment"]
+__all__ = [
+    "CachedLaw",
+    "ControllerFmu",
+    "law_output",
+    "law_row",
+    "NOMINAL_MODEL_NAMES",
+    "nominal_model_params",
+    "MEASUREMENT_AND_REFERENCE",
+    "START",
+    "PLANT_COMMAND_START",
+    "RAILS",
+    "DEFAULT_STEP",
+    "DEFAULT_STOP",
+    "default_experiment",
+]
 
 _DEFAULT_TRAJECTORY = CircleTrajectory()
 #: The default trajectory at t = 0 (:class:`biglide.trajectory.TrajectoryPoint`): (xc + radius,
@@ -60,8 +72,10 @@ DEFAULT_STEP = 1e-4
 DEFAULT_STOP = _DEFAULT_TRAJECTORY.t_end
 #: The plant's rails [m]: the paper's workspace box widened by ``biglide.plant.STROKE_MARGIN``
 #: (the plant fails outside them). Positions (measured and reference) outside are not a plant's.
-RAILS = ((WORKSPACE_Q1[0] - STROKE_MARGIN, WORKSPACE_Q1[1] + STROKE_MARGIN),
-         (WORKSPACE_Q2[0] - STROKE_MARGIN, WORKSPACE_Q2[1] + STROKE_MARGIN))
+RAILS = (
+    (WORKSPACE_Q1[0] - STROKE_MARGIN, WORKSPACE_Q1[1] + STROKE_MARGIN),
+    (WORKSPACE_Q2[0] - STROKE_MARGIN, WORKSPACE_Q2[1] + STROKE_MARGIN),
+)
 del _DEFAULT_TRAJECTORY
 
 
@@ -88,8 +102,12 @@ MEASUREMENT_AND_REFERENCE = (
     inp("q2_ref", "m", "reference position of slider 2" + _REF_START, START.q2_ref),
     inp("dq1_ref", "m/s", "reference velocity of slider 1" + _REF_START, START.dq1_ref + 0.0),
     inp("dq2_ref", "m/s", "reference velocity of slider 2" + _REF_START, START.dq2_ref + 0.0),
-    inp("ddq1_ref", "m/s2", "reference acceleration of slider 1" + _REF_START, START.ddq1_ref + 0.0),
-    inp("ddq2_ref", "m/s2", "reference acceleration of slider 2" + _REF_START, START.ddq2_ref + 0.0),
+    inp(
+        "ddq1_ref", "m/s2", "reference acceleration of slider 1" + _REF_START, START.ddq1_ref + 0.0
+    ),
+    inp(
+        "ddq2_ref", "m/s2", "reference acceleration of slider 2" + _REF_START, START.ddq2_ref + 0.0
+    ),
 )
 
 #: The nominal-model parameters a controller FMU exposes (eq. 9's model; no payload).
@@ -104,8 +122,10 @@ assert tuple(r for _, r in _CHECKED) == (0, 1, 0, 1)
 def law_output(field: str):
     """The getter of one field of the law's output (:meth:`CachedLaw.output`; a batch read of
     all the outputs is the class's ``OUTPUT_ROWS`` row, :func:`law_row`)."""
+
     def get(fmu, _field=field):
         return getattr(fmu._model.output(fmu), _field)
+
     return get
 
 
@@ -120,6 +140,7 @@ def law_row(output_type, fields: tuple, state: tuple = (), more: tuple = ()) -> 
 
     def row(fmu, _index=index, _state=tuple(state), _method=method):
         return fmu._model.row(fmu, _index, _state, _method)
+
     return tuple(fields) + tuple(state) + tuple(extra), row
 
 
@@ -197,8 +218,10 @@ class CachedLaw:
                 self.outside = None
             else:
                 if self.safe is None:
-                    raise ControllerError(f"{self._describe(values)}; no safe command for these parameters "
-                                          f"({self._safe_error})")
+                    raise ControllerError(
+                        f"{self._describe(values)}; no safe command for these parameters "
+                        f"({self._safe_error})"
+                    )
                 self._out = self.safe
                 self.outside = tuple(values)
             self._key = fmu.inputs_version
@@ -209,8 +232,12 @@ class CachedLaw:
     def _inside(self, values: list) -> cython.bint:
         """The position inputs (``_CHECKED``) are on their rails."""
         a, b, c, d = values[self._c0], values[self._c1], values[self._c2], values[self._c3]
-        return (self._lo1 <= a <= self._hi1 and self._lo2 <= b <= self._hi2 and self._lo1 <= c <= self._hi1
-                and self._lo2 <= d <= self._hi2)
+        return (
+            self._lo1 <= a <= self._hi1
+            and self._lo2 <= b <= self._hi2
+            and self._lo1 <= c <= self._hi1
+            and self._lo2 <= d <= self._hi2
+        )
 
     @cython.ccall
     def row(self, fmu, fields: tuple, state: tuple, more) -> list:
@@ -226,11 +253,15 @@ class CachedLaw:
         return values
 
     def _describe(self, values) -> str:
-        bad = [f"{n}={values[i]!r} m" for n, i, (lo, hi) in self._checked if not lo <= values[i] <= hi]
+        bad = [
+            f"{n}={values[i]!r} m" for n, i, (lo, hi) in self._checked if not lo <= values[i] <= hi
+        ]
         (l1, h1), (l2, h2) = RAILS
-        return (f"position inputs outside the plant's rails: {', '.join(bad)} (allowed: q1, q1_ref in "
-                f"[{l1:.4f}, {h1:.4f}] m; q2, q2_ref in [{l2:.4f}, {h2:.4f}] m: the workspace box "
-                f"q1 in {list(WORKSPACE_Q1)} m, q2 in {list(WORKSPACE_Q2)} m widened by {STROKE_MARGIN} m)")
+        return (
+            f"position inputs outside the plant's rails: {', '.join(bad)} (allowed: q1, q1_ref in "
+            f"[{l1:.4f}, {h1:.4f}] m; q2, q2_ref in [{l2:.4f}, {h2:.4f}] m: the workspace box "
+            f"q1 in {list(WORKSPACE_Q1)} m, q2 in {list(WORKSPACE_Q2)} m widened by {STROKE_MARGIN} m)"
+        )
 
     def commit(self, h: float, fmu) -> None:
         """Advance the law by one communication step of h [s] from the current inputs; with the
@@ -254,12 +285,14 @@ class CachedLaw:
             s = self.safe
             t = fmu._time_for_log()
             status = fmu._fmi("fmi2Warning")
-            fmu.log(f"step at t={t!r} s (h={h!r} s): {self._describe(self.outside)}: the loop is not closed "
-                    f"yet (an importer that starts its connections at 0?). The step used the safe command "
-                    f"Gamma1={s.Gamma1!r} N, Gamma2={s.Gamma2!r} N (the nominal holding force at the default "
-                    f"start point (x, y) = ({START.x_ref!r}, {START.y_ref!r}) m) with the integral states "
-                    f"frozen; {fmu._fmi('fmi2DoStep')} returns {status}. Logged once per set of input values.",
-                    Fmi2Status.warning)
+            fmu.log(
+                f"step at t={t!r} s (h={h!r} s): {self._describe(self.outside)}: the loop is not closed "
+                f"yet (an importer that starts its connections at 0?). The step used the safe command "
+                f"Gamma1={s.Gamma1!r} N, Gamma2={s.Gamma2!r} N (the nominal holding force at the default "
+                f"start point (x, y) = ({START.x_ref!r}, {START.y_ref!r}) m) with the integral states "
+                f"frozen; {fmu._fmi('fmi2DoStep')} returns {status}. Logged once per set of input values.",
+                Fmi2Status.warning,
+            )
         except Exception:  # logging must never fail a step
             pass
 
