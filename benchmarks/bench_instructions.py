@@ -36,11 +36,14 @@ void cg_stop(void) { CALLGRIND_STOP_INSTRUMENTATION; CALLGRIND_DUMP_STATS; }
 DRIVER = r"""
 import sys
 from benchmarks.bench_cosim import _scenario
-import cosim
+try:
+    from cosim import run
+except ImportError:  # a checkout from before the public API in cosim/__init__.py
+    from cosim.master import run
 fmu_dir, controller, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
 s = _scenario(controller, duration, fmu_dir=fmu_dir)
 from benchmarks.instructions_hook import hook
-r = cosim.run(s, progress=hook, progress_every=10 ** 9)
+r = run(s, progress=hook, progress_every=10 ** 9)
 assert r.ok, r.message
 """
 
@@ -60,8 +63,16 @@ def _marker(tmp: Path) -> Path | None:
     return lib if proc.returncode == 0 else None
 
 
-def count(fmu_dir: Path, controller: str, lib: Path, tmp: Path, duration: float = 0.5) -> float:
-    """Instructions per step of the stepping loop (``duration`` s at 1 ms)."""
+def count(
+    fmu_dir: Path,
+    controller: str,
+    lib: Path,
+    tmp: Path,
+    duration: float = 0.5,
+    root: Path = ROOT,
+) -> float:
+    """Instructions per step of the stepping loop (``duration`` s at 1 ms), with the master's
+    code of the checkout ``root`` (this one by default) on ``PYTHONPATH``."""
     out = tmp / f"cg.{controller}.{abs(hash(str(fmu_dir)))}"
     # a fixed hash seed: with random ones the count moves by ~3 % between runs (dict probes)
     env = dict(
@@ -69,7 +80,7 @@ def count(fmu_dir: Path, controller: str, lib: Path, tmp: Path, duration: float 
         BIGLIDE_CG_MARKER=str(lib),
         BIGLIDE_CG_T_END=repr(duration),
         PYTHONHASHSEED="0",
-        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+        PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
     )
     cmd = [
         "valgrind",
@@ -83,9 +94,9 @@ def count(fmu_dir: Path, controller: str, lib: Path, tmp: Path, duration: float 
         controller,
         repr(duration),
     ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=root)
     if proc.returncode != 0:
-        raise RuntimeError(f"callgrind run failed: {proc.stderr[-2000:]}")
+        raise RuntimeError(f"callgrind run in {root} failed: {proc.stderr[-2000:]}")
     total = 0
     for f in tmp.glob(out.name + "*"):
         m = re.search(r"^totals:\s+(\d+)", f.read_text(errors="replace"), re.M)

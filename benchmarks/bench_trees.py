@@ -102,3 +102,53 @@ def bench_trees(quick: bool = False) -> dict:
         "figures": figures,
         "notes": f"{2 if quick else 5} alternated rounds, one process per run, medians; base = {base}",
     }
+
+
+def bench_trees_instructions(quick: bool = False) -> dict:
+    """The same two checkouts, by callgrind's instruction count per 1 ms step of the paper's
+    co-simulation (PDC and CTC; the stepping loop only, ``bench_instructions.count``): not moved
+    by the machine's load, where the wall-clock comparison above is."""
+    import shutil
+    import tempfile
+
+    from benchmarks.bench_cosim import _scenario
+    from benchmarks.bench_instructions import _marker, count
+
+    base = os.environ.get("BIGLIDE_BENCH_BASE_TREE")
+    if not base or ":" not in base:
+        return {"figures": {}, "notes": "skipped: set BIGLIDE_BENCH_BASE_TREE=checkout_dir:fmu_dir"}
+    base_root, base_fmus = base.split(":", 1)
+    tmp = Path(tempfile.mkdtemp(prefix="bench_trees_instr_"))
+    try:
+        lib = _marker(tmp)
+        if lib is None:
+            return {
+                "figures": {},
+                "notes": "skipped: needs valgrind, valgrind/callgrind.h and a C compiler",
+            }
+        here_fmus = _scenario("pdc").fmus["plant"].path.parent  # builds ours if out of date
+        figures = {}
+        for ctrl in ("pdc", "ctc"):
+            here = count(here_fmus, ctrl, lib, tmp)
+            there = count(Path(base_fmus), ctrl, lib, tmp, root=Path(base_root))
+            figures[f"{ctrl.upper()}: this checkout, instructions per 1 ms step"] = (
+                here / 1e3,
+                "k",
+            )
+            figures[f"{ctrl.upper()}: base, instructions per 1 ms step"] = (there / 1e3, "k")
+            figures[f"{ctrl.upper()}: this checkout / base"] = (here / there, "")
+        return {
+            "figures": figures,
+            "notes": "callgrind, 500 steps of 1 ms, the stepping loop only; base = commit "
+            + _commit(base_root),
+        }
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _commit(root: str) -> str:
+    """The commit checked out in ``root`` (its short hash), or ``"unknown"``."""
+    p = subprocess.run(
+        ["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    )
+    return p.stdout.strip() or "unknown"

@@ -45,6 +45,7 @@ BENCHMARKS: dict[str, str] = {
     "instructions": "benchmarks.bench_instructions:bench_instructions",
     "builds": "benchmarks.bench_builds:bench_builds",
     "trees": "benchmarks.bench_trees:bench_trees",
+    "trees_instructions": "benchmarks.bench_trees:bench_trees_instructions",
     "sweep_cli": "benchmarks.bench_sweep_cli:bench_sweep_cli",
     "floors": "benchmarks.bench_floors:bench_floors",
     "stream_memory": "benchmarks.bench_stream_memory:bench_stream_memory",

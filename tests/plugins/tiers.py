@@ -82,6 +82,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_outcomes.py": "cli",
     "test_plant_fmu_cycles.py": "cli",
     "test_plant_fmu_faults.py": "cli",
+    "test_run_figures.py": "fast",
     "test_plotting.py": "cli",
     "test_process_tmp_dir.py": "cli",
     "test_refusals.py": "cli",
