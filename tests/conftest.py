@@ -8,7 +8,12 @@ import pytest
 
 # the shared fixtures and helpers (the project's FMUs, their binary) and the test tiers, as
 # plugins: a test module names a fixture and gets it, with no import
-pytest_plugins = ["tests.conftest_fmus", "tests.conftest_native", "tests.plugins.tiers"]
+pytest_plugins = [
+    "tests.conftest_fmus",
+    "tests.conftest_native",
+    "tests.plugins.tiers",
+    "tests.plugins.rules",
+]
 
 SRC = Path(__file__).parent / "fmus_src"
 
