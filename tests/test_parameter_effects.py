@@ -39,14 +39,16 @@ PLANT, PDC, CTC, TRAJ = (
 class Row:
     """One parameter (or an indexed family: ``*`` in ``name`` matches any text, ``K[*]``), the
     value it gets (a number, or a function of its default), and its effect: ``"OUTPUT
-    changes|rises|falls"`` against the default run, or ``"refused: WORDS"`` (initialisation
-    fails with an error message holding WORDS and the parameter's name)."""
+    changes|rises|falls"`` against the default run (or a run with ``against`` set: the
+    companions ``also`` alone, where they change the outputs too), or ``"refused: WORDS"``
+    (initialisation fails with an error message holding WORDS)."""
 
     fmu: str
     name: str
     value: float | Callable[[float], float]
     effect: str
     also: dict[str, float] = field(default_factory=dict)
+    against: dict[str, float] = field(default_factory=dict)
 
 
 # the plant at rest at its default start point, pushed by constant forces for 50 ms
@@ -78,16 +80,17 @@ ROWS: tuple[Row, ...] = (
     Row(PLANT, "x0", 0.112, "0:x falls"),
     Row(PLANT, "y0", 0.062, "0:y rises"),
     # -- the trajectory: the circle, its time law, the start-up shaping -------------------------
-    Row(TRAJ, "xc", 0.11, "x_ref rises"),
-    Row(TRAJ, "yc", 0.06, "y_ref rises"),
-    Row(TRAJ, "radius", 0.01, "0:x_ref rises"),
+    Row(TRAJ, "xc", 0.1097, "x_ref rises"),
+    Row(TRAJ, "yc", 0.0593, "y_ref rises"),
+    Row(TRAJ, "radius", 0.006, "0:x_ref falls"),
     Row(TRAJ, "period", 1.0, "y_ref falls"),  # at t = 0.1 s: a slower revolution is less far on
-    Row(TRAJ, "a", 0.075, "q1_ref changes"),
+    Row(TRAJ, "a", 0.0705, "q1_ref changes"),
     Row(TRAJ, "t_start", 0.2, "dy_ref falls"),  # still at rest at t = 0.1 s
     Row(TRAJ, "t_approach", 0.3, "0:x_ref falls"),  # starts at the centre
     Row(TRAJ, "phase0", 1.0, "0:x_ref falls"),  # xc + radius cos(phase0)
     Row(TRAJ, "direction", -1, "y_ref falls"),  # clockwise: downwards first
-    Row(TRAJ, "profile", 7, "y_ref falls"),  # the septic law starts more gently
+    # the septic law starts more gently (and needs a longer revolution within the speed limit)
+    Row(TRAJ, "profile", 7, "y_ref falls", also={"period": 0.6}, against={"period": 0.6}),
     Row(TRAJ, "profile", 6, "refused: profile"),
 )
 
@@ -102,7 +105,7 @@ _MODEL_ROWS = (
     ("J1", 5e-4, "Gamma1 changes"),
     ("J2", 5e-4, "Gamma2 changes"),
     ("g", 20.0, "0:Gamma1 rises"),  # more weight to hold
-    ("b1", 20.0, "Gamma1 rises"),  # viscous friction to overcome (dq1_ref > 0)
+    ("b1", 20.0, "Gamma1 rises"),  # viscous friction to overcome (dq1 > 0)
     ("b2", 20.0, "Gamma2 changes"),
 )
 ROWS += tuple(Row(c, n, v, e) for c in (PDC, CTC) for n, v, e in _MODEL_ROWS)
@@ -145,7 +148,7 @@ def _controller(run: FmuRun) -> dict[str, float]:
     first = _outputs(run, "0:")
     q1, q2 = first["0:q1_ref"], first["0:q2_ref"]
     run.set(q1_ref=q1 + 1e-3, q2_ref=q2 - 1e-3, dq1_ref=0.05, dq2_ref=-0.05)
-    run.set(ddq1_ref=1.0, ddq2_ref=-1.0)
+    run.set(ddq1_ref=1.0, ddq2_ref=-1.0, dq1=0.04, dq2=-0.04)
     for _ in range(5):
         assert run.step(1e-3) <= 1, run.messages()
     return {**first, **_outputs(run, "")}
@@ -196,15 +199,17 @@ def experiment(fmu, model: str, params: dict[str, float]) -> tuple[int, dict, Fm
             run.free()
 
 
-_DEFAULT: dict[str, dict] = {}
+_REFERENCE: dict[tuple, dict] = {}
 
 
-def default_run(fmu, model: str) -> dict[str, float]:
-    if model not in _DEFAULT:
-        status, out, _ = experiment(fmu, model, {})
-        assert status == 0
-        _DEFAULT[model] = out
-    return _DEFAULT[model]
+def reference_run(fmu, model: str, params: dict[str, float]) -> dict[str, float]:
+    """The experiment's outputs with ``params`` (the defaults: none), run once per process."""
+    key = (model, tuple(sorted(params.items())))
+    if key not in _REFERENCE:
+        status, out, run = experiment(fmu, model, params)
+        assert status == 0, run.messages()
+        _REFERENCE[key] = out
+    return _REFERENCE[key]
 
 
 def check_row(fmu, row: Row, name: str, default: float) -> str | None:
@@ -222,14 +227,18 @@ def check_row(fmu, row: Row, name: str, default: float) -> str | None:
     if status != 0:
         return f"{name} = {value!r}: initialisation status {status}: {run.messages()}"
     output, how = row.effect.split()
-    base, got = default_run(fmu, row.fmu)[output], out[output]
+    base, got = reference_run(fmu, row.fmu, row.against)[output], out[output]
     ok = {
         "changes": got != base,
         "rises": got > base,
         "falls": got < base,
     }[how]
     assert math.isfinite(got), (name, output, got)
-    return None if ok else f"{name} = {value!r}: {output} {got!r} against {base!r} by default; expected: {how}"
+    return (
+        None
+        if ok
+        else f"{name} = {value!r}: {output} {got!r} against {base!r} with {row.against or 'the defaults'}; expected: {how}"
+    )
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[f"{r.fmu}.{r.name}={r.value}" for r in ROWS])
@@ -264,6 +273,7 @@ def test_every_row_names_a_parameter(project_fmus):
     stale = [
         r
         for r in ROWS
-        if r.fmu not in project_fmus or not any(matches(r, n) for n in parameters(project_fmus[r.fmu]))
+        if r.fmu not in project_fmus
+        or not any(matches(r, n) for n in parameters(project_fmus[r.fmu]))
     ]
     assert not stale, f"rows of no parameter (renamed or removed?): {stale}"

@@ -71,8 +71,6 @@ def _marker_ids(node: ast.expr) -> list[str]:
     return ids
 
 
-
-
 def tests_naming_rules(root: Path = ROOT) -> dict[str, set[str]]:
     """``{rule id: {"tests/file.py::test", ...}}``: the tests under tests/ that name each id,
     by a ``rule`` marker (on the test, its class, or the module's ``pytestmark``) or as
