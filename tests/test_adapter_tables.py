@@ -52,6 +52,7 @@ def _loop(obj, kind, vrs):
 
 # -- tables once per class ---------------------------------------------------------------------------
 @pytest.mark.parametrize("name", FMU_CLASSES)
+@pytest.mark.rule("fmus-table-once")
 def test_the_table_is_built_once_per_class(name, monkeypatch):
     cls = fmus.load_class(name)
     first = cls(instance_name="a")
@@ -68,6 +69,7 @@ def test_the_table_is_built_once_per_class(name, monkeypatch):
     assert getattr(first, name0) != 123.0
 
 
+@pytest.mark.rule("fmus-table-once")
 def test_a_subclass_has_its_own_table():
     class Base(_Toy):
         pass
@@ -99,6 +101,7 @@ def _calls_and_names(path: Path):
     sorted(SUPPORT.glob("*.py")) + sorted(Path(fmus.__file__).parent.glob("*/biglide_*_fmu.py")),
     ids=lambda p: p.name,
 )
+@pytest.mark.rule("fmus-no-exec")
 def test_no_exec_and_no_branch_on_the_binary(path):
     calls, names = _calls_and_names(path)
     assert not calls & {"exec", "eval", "compile"}, path
@@ -129,6 +132,7 @@ def test_in_process_statuses_are_the_native_binarys():
     assert "(fmi2ExitInitializationMode returns fmi2Error)" in bad.log_queue[-1].msg
 
 
+@pytest.mark.rule("fmus-messages-verbatim")
 def test_a_percent_sign_is_logged_as_is():
     """The native runtime passes messages as ("%s", message): nothing to escape."""
     obj = _stepping(_Toy)

@@ -97,6 +97,7 @@ def test_global_error_within_the_sum_of_the_local_tolerances(stiff_fmu):  # noqa
     assert m["mean_step"] == pytest.approx(2.0 / m["accepted_steps"])
 
 
+@pytest.mark.rule("master-adaptive-rows")
 def test_rows_stay_on_the_record_grid_and_the_stop_time_is_exact(stiff_fmu):  # noqa: F811
     r = cosim.run(scenario(stiff_fmu, adaptive(1e-4)))
     ref = cosim.run(scenario(stiff_fmu))
@@ -116,6 +117,7 @@ def test_a_tighter_tolerance_gives_a_smaller_error_and_more_steps(stiff_fmu):  #
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.rule("master-adaptive-rows")
 def test_the_kept_result_is_the_two_half_steps(stiff_fmu, algorithm):  # noqa: F811
     # a tolerance every step meets at max_step = base step: each step of 0.01 s is two of 0.005
     loose = 'step_control = "adaptive"\nrtol = 0.5\natol = 1.0'
@@ -144,6 +146,7 @@ def test_streamed_rows_equal_the_kept_ones(stiff_fmu, tmp_path):  # noqa: F811
     assert np.array_equal(r.time, kept.time) and np.array_equal(r.values, kept.values)
 
 
+@pytest.mark.rule("master-adaptive-min-step")
 def test_tolerance_not_met_at_the_minimum_step_stops_the_run(stiff_fmu):  # noqa: F811
     # x' = A x with eigenvalues +-sqrt(2): the solution grows, and with an absolute tolerance
     # only, the step needed shrinks until min_step cannot meet it
@@ -199,6 +202,7 @@ def test_discarded_trial_steps_are_retried_smaller(stiff_fmu):  # noqa: F811
         ('step_control = "adaptive"\nrtol = "1e-3"', "coupling.rtol: '1e-3' is a string"),
     ],
 )
+@pytest.mark.rule("master-adaptive-refused")
 def test_bad_values_are_refused_naming_the_field(stiff_fmu, coupling, message):  # noqa: F811
     with pytest.raises(sc.ScenarioError) as e:
         scenario(stiff_fmu, coupling)
@@ -225,6 +229,7 @@ def test_bad_values_are_refused_naming_the_field(stiff_fmu, coupling, message): 
         ),
     ],
 )
+@pytest.mark.rule("master-adaptive-refused")
 def test_unsupported_set_ups_are_refused(stiff_fmu, coupling, step_b, message):  # noqa: F811
     s = scenario(stiff_fmu, coupling, step_b=step_b)
     with pytest.raises(sc.ScenarioError) as e:
@@ -232,6 +237,7 @@ def test_unsupported_set_ups_are_refused(stiff_fmu, coupling, step_b, message): 
     assert message in str(e.value)
 
 
+@pytest.mark.rule("master-adaptive-refused")
 def test_waveform_and_real_time_are_refused(stiff_fmu):  # noqa: F811
     s = scenario(stiff_fmu, 'step_control = "adaptive"\nwaveform = true', algorithm="jacobi")
     with pytest.raises(sc.ScenarioError, match="cannot be combined"):
@@ -240,6 +246,7 @@ def test_waveform_and_real_time_are_refused(stiff_fmu):  # noqa: F811
         cosim.run(scenario(stiff_fmu, adaptive(1e-3)), real_time=1.0)
 
 
+@pytest.mark.rule("master-adaptive-refused")
 def test_fmus_that_cannot_get_and_set_state_are_refused(test_fmus):
     text = f'''
 [simulation]
@@ -365,6 +372,7 @@ def test_the_paper_scenario_runs_adaptive(project_fmus):  # noqa: F811
         assert ma[key] == pytest.approx(mf[key], rel=0.05), key
 
 
+@pytest.mark.rule("master-adaptive-estimated")
 def test_fed_through_outputs_are_not_estimated_by_default(project_fmus):  # noqa: F811
     """The default estimate leaves out the outputs that depend directly on an input (their
     step-doubling difference is the coupling's): on the paper's scenario the controller's

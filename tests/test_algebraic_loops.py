@@ -108,6 +108,7 @@ variables = ["a.y", "a.u", "b.y", "a.x"]
     return s
 
 
+@pytest.mark.rule("master-loops-found")
 def test_loop_found_with_its_variables(gain_fmu):
     loops = find_loops(loop_scenario(gain_fmu, 0.5))
     assert len(loops) == 1
@@ -139,6 +140,7 @@ def test_gain_below_one_converges_to_the_analytic_solution(gain_fmu, k, algorith
     assert m["loop_iterations"]["points"] == 10 and 1 <= m["loop_iterations"]["max"] <= 50
 
 
+@pytest.mark.rule("master-loops-delay")
 def test_delay_mode_does_not_solve_the_loop(gain_fmu):
     r = cosim.run(loop_scenario(gain_fmu, 0.5))
     assert r.ok
@@ -146,6 +148,7 @@ def test_delay_mode_does_not_solve_the_loop(gain_fmu):
     assert "loop_iterations" not in r.metrics() and r.metrics()["coupling"] == "delay"
 
 
+@pytest.mark.rule("master-loops-not-converged")
 def test_gain_above_one_fixed_point_diverges_and_is_reported(gain_fmu):
     s = loop_scenario(
         gain_fmu,
@@ -190,6 +193,7 @@ def test_aitken_solves_a_linear_loop_whatever_its_gain(gain_fmu):
     assert np.max(np.abs(r["a.y"][1:] - (-0.5))) <= 1e-12
 
 
+@pytest.mark.rule("master-loops-not-converged")
 def test_iteration_cap_reported(gain_fmu):
     s = loop_scenario(
         gain_fmu,
@@ -203,6 +207,7 @@ def test_iteration_cap_reported(gain_fmu):
     assert "after 5 iterations" in r.message and "iteration cap" in r.message
 
 
+@pytest.mark.rule("master-loops-refused")
 def test_bad_coupling_input(gain_fmu):
     with pytest.raises(sc.ScenarioError, match="coupling.algebraic_loops: 'solve' is not allowed"):
         loop_scenario(gain_fmu, 0.5, coupling='[coupling]\nalgebraic_loops = "solve"')
@@ -212,6 +217,7 @@ def test_bad_coupling_input(gain_fmu):
         loop_scenario(gain_fmu, 0.5, coupling='[coupling]\nmethd = "newton"')
 
 
+@pytest.mark.rule("master-loops-refused")
 def test_loop_instances_with_different_steps_refused(gain_fmu):
     s = loop_scenario(gain_fmu, 0.5, coupling='[coupling]\nalgebraic_loops = "iterate"')
     sc.set_step(s, "b", 0.02)
@@ -236,6 +242,7 @@ def paper(project_fmus):  # noqa: F811
     return load
 
 
+@pytest.mark.rule("master-loops-found")
 def test_paper_loop_is_the_lambda_loop(paper):
     loops = find_loops(paper())
     assert len(loops) == 1

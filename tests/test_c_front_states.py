@@ -280,6 +280,7 @@ def _permitted(fmu: Path, version: int, table: dict) -> dict:
 
 
 @pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.rule("fmus-unsupported", "fmus-state-machine", "fmus-fmi3-state-machine")
 def test_every_function_in_every_state(project_fmus, fmi3_fmus, version):  # noqa: F811
     if binary_of(project_fmus["BiglideTrajectory"]) != "native":
         pytest.skip("the native binary's state machine")

@@ -80,6 +80,7 @@ def test_run_writes_results_and_metrics(write_scenario, tmp_path):
     assert metrics["stop_time"] == 0.01 and metrics["wall_time_s"] > 0
 
 
+@pytest.mark.rule("master-identical-bytes")
 def test_determinism_identical_bytes(write_scenario, tmp_path):
     path = write_scenario(SCENARIO)
     for name in ("a", "b"):
@@ -239,6 +240,7 @@ def test_bad_missing_scenario(tmp_path):
 # faults: exit 1, partial results kept
 
 
+@pytest.mark.rule("master-fault-keeps-rows")
 def test_fault_mid_run_keeps_partial_results(write_scenario, tmp_path):
     out = tmp_path / "out"
     p = cosim("run", write_scenario(FAULTY.replace("MODE", "0")), "--output-dir", out)
@@ -254,6 +256,7 @@ def test_fault_mid_run_keeps_partial_results(write_scenario, tmp_path):
     assert "deliberate failure" in (out / "fmu_messages.log").read_text()
 
 
+@pytest.mark.rule("master-fault-fatal")
 def test_fatal_fmu_is_not_called_again(write_scenario, tmp_path):
     # an exception escaping the Python FMU makes it return fmi2Fatal: the master must stop
     # calling it (no terminate, no freeInstance) and exit cleanly with status "error"
@@ -334,6 +337,7 @@ def test_postprocess_hooks(write_scenario, tmp_path):
     assert json.loads((out2 / "metrics.json").read_text())["plots_flag"] is False
 
 
+@pytest.mark.rule("master-hook-fails")
 def test_failing_hook_exits_1(write_scenario, tmp_path):
     (tmp_path / "post.py").write_text(HOOKS)
     path = write_scenario(SCENARIO + '[postprocess]\nhooks = ["post.py:broken"]\n')
@@ -406,6 +410,7 @@ def test_plugin_command_receives_its_arguments(monkeypatch, tmp_path):
     assert plug_mod_xyz.seen == [["A", "--output-dir", "D"]]
 
 
+@pytest.mark.rule("fmus-binary-refused")
 def test_build_chooses_the_binary(tmp_path):
     """`cosim build --binary`: the FMUs have one binary, the native one (``auto`` names it too);
     the choice is recorded in each FMU; pythonfmu's binary is refused before any work."""

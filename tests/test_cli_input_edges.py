@@ -89,6 +89,7 @@ def test_a_stop_condition_on_variables_not_recorded_is_refused(write_scenario, t
         )
 
 
+@pytest.mark.rule("master-stop-condition-raises")
 def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(
     write_scenario, tmp_path
 ):
@@ -103,6 +104,7 @@ def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(
     assert (out / "results.csv").read_text().count("\n") >= 2  # header and the row it saw
 
 
+@pytest.mark.rule("reader-check-as-run")
 def test_check_refuses_what_run_refuses(write_scenario, tmp_path):
     # a time resolution coarser than the step: run refused it, check said "valid"
     p = cosim("check", write_scenario(SCENARIO), "--duration", "1e12")
@@ -270,6 +272,7 @@ def test_a_missing_variant_file_is_named_where_it_is_declared(write_scenario, tm
     )
 
 
+@pytest.mark.rule("master-stale-outputs")
 def test_a_run_into_an_earlier_runs_directory_leaves_none_of_its_files(write_scenario, tmp_path):
     """An earlier run's results.parquet beside this run's results.csv would pass for this
     run's; files that are not a run's stay."""

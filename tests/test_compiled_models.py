@@ -114,6 +114,7 @@ def test_compile_off_ships_the_source_only(pure_fmus):
     ],
     ids=["pdc", "ctc", "pdc-payload-1ms", "ctc-payload"],
 )
+@pytest.mark.rule("fmus-compiled-identical")
 def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, tmp_path, options):
     compiled_dir = next(iter(project_fmus.values())).parent
     a = _run(compiled_dir, tmp_path / "compiled.npy", options, 0.5)

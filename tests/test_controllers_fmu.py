@@ -155,6 +155,7 @@ def test_trajectory_fmu_matches_library(fmus_built):
                 assert f.step(1e-3) == 0
 
 
+@pytest.mark.rule("fmus-fault-init")
 def test_trajectory_fmu_invalid_parameters(fmus_built):
     with FmuRun(fmus_built["BiglideTrajectory"], "trajectory") as f:
         f.initialize(radius=0.05)
@@ -234,6 +235,7 @@ def test_pdc_fmu_outputs_match_library(fmus_built):
                 ctrl.commit(1e-3, out)
 
 
+@pytest.mark.rule("fmus-state-replay")
 def test_controller_fmu_state_save_restore(fmus_built):
     args = dict(
         zip(PDC_IN, (0.071, 0.148, 0.05, -0.02, 0.072, 0.147, 0.01, 0.0, 0.3, -0.2, 1.0, -2.0))

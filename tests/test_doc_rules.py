@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.plugins.rules import RULE_DOCS, doc_rules, tests_naming_rules
+from tests.plugins.rules import RULE_DOCS, doc_rules, naming_tests
 
 HOW = (
     "name each rule in a test that states it: @pytest.mark.rule({ids}) on the test (or "
@@ -26,7 +26,7 @@ def untested(root: Path | None = None) -> dict[str, list[str]]:
     """``{rule id: its places in the docs}`` of the rules no test names."""
     kw = {} if root is None else {"root": root}
     rules = doc_rules(**kw)
-    named = tests_naming_rules(**kw)
+    named = naming_tests(**kw)
     return {i: where for i, where in sorted(rules.items()) if not named.get(i)}
 
 
@@ -34,7 +34,7 @@ def unknown(root: Path | None = None) -> dict[str, set[str]]:
     """``{id: the tests naming it}`` of the ids tests name that the docs do not hold."""
     kw = {} if root is None else {"root": root}
     rules = doc_rules(**kw)
-    return {i: t for i, t in sorted(tests_naming_rules(**kw).items()) if i not in rules}
+    return {i: t for i, t in sorted(naming_tests(**kw).items()) if i not in rules}
 
 
 def test_the_docs_state_their_rules_with_ids():

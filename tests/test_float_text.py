@@ -32,6 +32,7 @@ def _assert_like_repr(values: np.ndarray) -> None:
     assert not bad, f"{len(bad)} of {len(expected)} differ from repr, e.g. {bad[:5]}"
 
 
+@pytest.mark.rule("master-csv-repr")
 def test_random_bit_patterns_like_repr():
     """Uniform over all 2^64 patterns: every exponent, subnormals, NaNs with payloads."""
     rng = np.random.default_rng(20261218)
@@ -66,6 +67,7 @@ def test_the_portable_multiplication_gives_the_same_text(tmp_path):
     assert portable.decode().split("\n")[:-1] == [repr(v) for v in values.tolist()]
 
 
+@pytest.mark.rule("master-csv-repr")
 def test_powers_of_two_and_ten_and_their_neighbours_like_repr():
     p2 = np.ldexp(1.0, np.arange(-1074, 1024))
     p10 = np.array([float(f"1e{k}") for k in range(-323, 309)])
@@ -75,6 +77,7 @@ def test_powers_of_two_and_ten_and_their_neighbours_like_repr():
         )
 
 
+@pytest.mark.rule("master-csv-repr")
 def test_rounded_decimals_and_their_neighbours_like_repr():
     """Values with short shortest forms and the doubles next to them (which need 16-17
     digits): where a wrong interval or a wrong rounding of the last digit would show."""
@@ -85,6 +88,7 @@ def test_rounded_decimals_and_their_neighbours_like_repr():
     _assert_like_repr(np.concatenate([r, np.nextafter(r, np.inf), np.nextafter(r, -np.inf)]))
 
 
+@pytest.mark.rule("master-csv-repr")
 def test_layout_edges_like_repr():
     """Where repr switches between positional and exponent form, integers, the extremes."""
     edges = [
@@ -198,6 +202,7 @@ def test_the_csv_writer_process_without_the_library_formats_the_same(tmp_path, m
     assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "python.csv").read_bytes()
 
 
+@pytest.mark.rule("master-float-text-knob")
 def test_a_bad_cosim_float_text_is_refused_before_any_work(tmp_path):
     out = tmp_path / "out"
     p = subprocess.run(

@@ -111,6 +111,7 @@ def _unzip(fmu: Path) -> str:
     return fresh_extracted(fmu, "3")
 
 
+@pytest.mark.rule("fmus-fmi3-equal")
 def test_a_c_host_runs_each_fmi3_fmu_with_nothing_preloaded(fmi3_fmus, project_fmus, tmp_path):  # noqa: F811
     """Each FMI 3.0 FMU, 100 steps of 1 ms in ``env -i PATH=...``, gives the FMI 2.0 FMU's values
     (every Real/Float64 output) bit for bit."""
@@ -268,6 +269,7 @@ def test_nan_input_is_an_error_then_the_error_state(fmi3_fmus):
     assert any(m.startswith("fmi3DoStep: not permitted in the state error") for m in errors[1:])
 
 
+@pytest.mark.rule("fmus-fmi3-state-machine")
 def test_illegal_call_sequences(fmi3_fmus):
     r = _case(fmi3_fmus["BiglidePlant"], "sequence")
     assert (
@@ -296,6 +298,7 @@ def test_state_round_trip_and_replay(fmi3_fmus, name):
     assert r["replay"] and r["time"] == pytest.approx(0.06, abs=1e-12)
 
 
+@pytest.mark.rule("fmus-instantiate-cycles")
 def test_200_instantiate_free_cycles_without_memory_growth(fmi3_fmus):
     r = _case(fmi3_fmus["BiglidePlant"], "cycles")
     assert r["rss_growth_kb"] < 1024, r["rss_growth_kb"]
@@ -312,6 +315,7 @@ def _paper(fmu_dir: Path, name: str = "paper.toml", tmp: Path | None = None) -> 
 
 
 @pytest.mark.parametrize("scenario", ["paper.toml", "paper_ctc.toml"])
+@pytest.mark.rule("fmus-fmi3-equal")
 def test_the_paper_scenario_with_fmi3_fmus_equals_fmi2_bit_for_bit(
     fmi3_fmus, project_fmus, scenario, tmp_path
 ):  # noqa: F811

@@ -54,6 +54,7 @@ def test_catalogue_is_built(project_fmus):  # noqa: F811
 
 
 @pytest.mark.parametrize("name", NAMES)
+@pytest.mark.rule("fmus-valid")
 def test_fmpy_validation_reports_no_problem(project_fmus, name):  # noqa: F811
     from fmpy.validation import validate_fmu
 
@@ -74,6 +75,7 @@ def test_descriptions_and_units(project_fmus, name):  # noqa: F811
 
 
 @pytest.mark.parametrize("name", NAMES)
+@pytest.mark.rule("fmus-output-dependencies")
 def test_model_structure_lists_every_output_with_explicit_dependencies(project_fmus, name):  # noqa: F811
     md = _model(project_fmus, name)
     if True:
@@ -132,6 +134,7 @@ def _dependencies_seen(fmu, md, step_first: bool) -> dict[str, set[str]]:
 
 @pytest.mark.parametrize("step_first", [False, True], ids=["initial", "after-a-step"])
 @pytest.mark.parametrize("name", NAMES)
+@pytest.mark.rule("fmus-output-dependencies")
 def test_declared_dependencies_are_the_true_ones(project_fmus, name, step_first):  # noqa: F811
     md = _model(project_fmus, name)
     declared = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}

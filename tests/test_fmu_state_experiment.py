@@ -75,6 +75,7 @@ def _case(fmu: Path, version: int) -> dict:
 
 
 @pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.rule("fmus-state-header")
 def test_a_restored_state_keeps_its_experiment_and_a_damaged_header_is_refused(
     project_fmus, fmi3_fmus, version
 ):  # noqa: F811

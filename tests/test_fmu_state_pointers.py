@@ -103,6 +103,7 @@ def _run(code: str) -> dict:
 
 
 @pytest.mark.parametrize("case", sorted(CASES2))
+@pytest.mark.rule("reader-fmu-state-pointers")
 def test_fmi2_state_pointers_and_null(project_fmus, case):  # noqa: F811
     fmu = _native(project_fmus)
     report = _run(FMI2.format(root=str(ROOT), fmu=str(fmu), case=case))
@@ -183,6 +184,7 @@ def fmi3_plant(tmp_path_factory, project_fmus):  # noqa: F811
 
 
 @pytest.mark.parametrize("case", sorted(CASES3))
+@pytest.mark.rule("reader-fmu-state-pointers")
 def test_fmi3_state_pointers_and_null(fmi3_plant, case):
     proc = subprocess.run(
         [sys.executable, "-c", FMI3, str(fmi3_plant), case],

@@ -128,6 +128,7 @@ def test_build_removes_the_modules_it_imported(tmp_path):
     assert str(spec.script.parent) not in sys.path
 
 
+@pytest.mark.rule("fmus-build-cache")
 def test_cache_and_force(tmp_path):
     spec = toy_spec(tmp_path, name="ToyCache")
     p = build_fmu(spec, tmp_path / "out")
@@ -249,6 +250,7 @@ def _linux_so(path: Path, name: str) -> bytes:
         return zf.read(f"binaries/linux64/{name}.so")
 
 
+@pytest.mark.rule("fmus-binary-refused")
 def test_binary_option(tmp_path):
     import dataclasses
 
@@ -319,6 +321,7 @@ def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
         build_fmu(dataclasses.replace(spec, binary="fast"), tmp_path / "out")
 
 
+@pytest.mark.rule("fmus-binary-refused")
 def test_build_all_binary_from_the_environment(tmp_path, monkeypatch):
     from cosim.build.fmubuild import native_toolchain
 

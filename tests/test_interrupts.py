@@ -57,6 +57,7 @@ def _finish(proc, timeout=120):
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+@pytest.mark.rule("master-signals")
 def test_run_interrupted_keeps_rows(tmp_path, sig, code):
     out = tmp_path / "out"
     proc = _popen("run", "-d", "60", "--no-plots", "-q", "--output-dir", out)
@@ -159,6 +160,7 @@ def test_serial_in_process_sweep_interrupted_blames_no_fmu_then_resumes(tmp_path
     assert all(r["status"] == "ok" for r in rows)
 
 
+@pytest.mark.rule("master-one-writer")
 def test_second_writer_refused_and_stale_lock_taken_over(tmp_path):
     study = _study(tmp_path, 30.0, n=2)
     out = tmp_path / "sweep"
@@ -264,6 +266,7 @@ class _FullAfterWrites(_FullDisk):
         self.f.close()
 
 
+@pytest.mark.rule("master-write-error")
 def test_disk_full_while_writing_results(tmp_path, monkeypatch, capsys):
     real_open = open
 

@@ -39,6 +39,7 @@ def test_brackets_in_strings_and_comments_are_not_nesting(text):
         ('s = "]]]]"\na = [[[[[1]]]]]', 2),  # closing brackets in a string do not count down
     ],
 )
+@pytest.mark.rule("reader-size-limits")
 def test_nesting_past_the_limit_is_refused_naming_the_line(text, line):
     with pytest.raises(
         ScenarioError,
@@ -60,6 +61,7 @@ def test_the_default_limit_holds_every_scenario_and_study_of_the_project():
     "text, value",
     [("1", 1.0), ("-0.5", -0.5), ("+2.5e-3", 2.5e-3), (".5", 0.5), ("5.", 5.0), ("1E3", 1000.0)],
 )
+@pytest.mark.rule("reader-number-syntax")
 def test_csv_numbers(text, value):
     assert limits.csv_number(text) == value
 
@@ -84,10 +86,12 @@ def test_csv_numbers(text, value):
         "--1",
     ],
 )
+@pytest.mark.rule("reader-number-syntax")
 def test_not_csv_numbers(text):
     assert limits.csv_number(text) is None
 
 
+@pytest.mark.rule("reader-number-syntax")
 def test_xml_double_and_integer():
     assert limits.xml_double(" 0.5 ") == 0.5  # XML Schema collapses the blanks
     assert limits.xml_double("-INF") == float("-inf")
@@ -99,6 +103,7 @@ def test_xml_double_and_integer():
         assert limits.xml_integer(bad) is None, bad
 
 
+@pytest.mark.rule("reader-size-limits")
 def test_expression_length():
     limits.check_expression_length("a.b + 1", "x")
     with pytest.raises(ScenarioError, match=r"x: expr of 1001 characters; allowed: at most 1000"):
@@ -108,6 +113,7 @@ def test_expression_length():
 @pytest.mark.parametrize(
     "content, pid", [(b"123 cosim run\n", 123), (b"", None), (b"7 cosim sweep", 7)]
 )
+@pytest.mark.rule("reader-lock-file")
 def test_a_lock_written_by_cosim_is_read(tmp_path, content, pid):
     (tmp_path / locks.LOCK_FILE).write_bytes(content)
     assert locks.holder(tmp_path) == pid
@@ -117,6 +123,7 @@ def test_a_lock_written_by_cosim_is_read(tmp_path, content, pid):
     "content",
     [b"abc", b"123", b"-1 x\n", b"1 x\n2 y\n", b"9" * 11 + b" x", b"1 " + b"x" * 300, b"\xff\xfe"],
 )
+@pytest.mark.rule("reader-lock-file")
 def test_a_lock_not_written_by_cosim_is_refused_and_left(tmp_path, content):
     lock = tmp_path / locks.LOCK_FILE
     lock.write_bytes(content)
@@ -128,6 +135,7 @@ def test_a_lock_not_written_by_cosim_is_refused_and_left(tmp_path, content):
     assert lock.read_bytes() == content
 
 
+@pytest.mark.rule("reader-lock-file")
 def test_a_fifo_lock_is_refused_without_blocking(tmp_path):
     os.mkfifo(tmp_path / locks.LOCK_FILE)
     with pytest.raises(locks.LockedError, match="the lock file is a FIFO"):

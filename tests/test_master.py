@@ -58,6 +58,7 @@ PA = (2.0, 1.5)
 PB = (0.5, -3.0)
 
 
+@pytest.mark.rule("master-transfers")
 def test_gauss_seidel_equals_hand_sequence(write_scenario):
     r = cosim.run(scenario.load(two_lags(write_scenario, "gauss-seidel")))
     assert r.status == "ok", r.message
@@ -80,6 +81,7 @@ def test_gauss_seidel_order_reversed(write_scenario):
     assert r["b.x"].tolist() == xb
 
 
+@pytest.mark.rule("master-transfers")
 def test_jacobi_equals_hand_sequence(write_scenario):
     r = cosim.run(scenario.load(two_lags(write_scenario, "jacobi")))
     assert r.status == "ok", r.message
@@ -96,6 +98,7 @@ def test_jacobi_equals_hand_sequence(write_scenario):
     assert r2["a.x"].tolist() == xa
 
 
+@pytest.mark.rule("master-initial-propagation")
 def test_initial_inputs_are_sources_initial_outputs(write_scenario):
     r = cosim.run(scenario.load(two_lags(write_scenario, "jacobi", n=1)))
     # the first row is read before any step: inputs as propagated during initialization
@@ -103,6 +106,7 @@ def test_initial_inputs_are_sources_initial_outputs(write_scenario):
     assert r["b.u"][0] == 1.0
 
 
+@pytest.mark.rule("master-transfers")
 def test_multirate_jacobi_zero_order_hold(write_scenario):
     # a every base step, b every 3 base steps: a holds b.x between b's steps, b sees a.x at
     # its own communication points only
@@ -123,6 +127,7 @@ def test_multirate_jacobi_zero_order_hold(write_scenario):
     assert np.all(np.diff(r["b.x"])[[0, 1, 3, 4, 6, 7]] == 0)
 
 
+@pytest.mark.rule("master-transfers")
 def test_multirate_gauss_seidel_slow_first(write_scenario):
     # b (slow, 2 base steps) first: a sees b's output at the end of b's current step
     r = cosim.run(
@@ -198,6 +203,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("algorithm, m_clock, m_probe, clock_first, expected", CASES)
+@pytest.mark.rule("master-delays")
 def test_connection_delay_measured_equals_reported(
     write_scenario, algorithm, m_clock, m_probe, clock_first, expected
 ):
@@ -215,6 +221,7 @@ def test_connection_delay_measured_equals_reported(
     assert delay.max_s == pytest.approx(max(expected) * BASE)
 
 
+@pytest.mark.rule("master-delays")
 def test_feedback_delay_is_the_communication_step(write_scenario):
     """The epsilon_t case: a later-in-order source feeding back to an earlier target is one
     communication step late, for every step."""
@@ -225,6 +232,7 @@ def test_feedback_delay_is_the_communication_step(write_scenario):
         assert set(measured_lags(cosim.run(s), m)) == {m}
 
 
+@pytest.mark.rule("master-time-grid")
 def test_record_interval_and_final_point(write_scenario):
     s = clock_probe(write_scenario, "jacobi", 1, 1, True, n=10)
     s.record_interval = 4 * BASE
@@ -314,6 +322,7 @@ variables = ["clock.t", "f.y", "probe.u_seen"]
     )
 
 
+@pytest.mark.rule("master-fault-discard")
 def test_discard_stops_the_run_with_partial_results(write_scenario):
     r = cosim.run(faulty(write_scenario, mode=0))
     assert r.status == "diverged"
@@ -326,6 +335,7 @@ def test_discard_stops_the_run_with_partial_results(write_scenario):
     assert any("deliberate failure" in m.message for m in r.messages["f"])
 
 
+@pytest.mark.rule("master-fault-nan")
 def test_nan_output_diverges_at_the_connection(write_scenario):
     # Gauss-Seidel: f steps from 0.003 to NaN, the probe (later) picks it up at once
     r = cosim.run(faulty(write_scenario, mode=1, fail_at=0.003))
@@ -336,6 +346,7 @@ def test_nan_output_diverges_at_the_connection(write_scenario):
     assert r.time[-1] == pytest.approx(0.003) and math.isfinite(r["f.y"][-1])
 
 
+@pytest.mark.rule("master-fault-nan")
 def test_nan_output_diverges_when_recorded(write_scenario):
     # Jacobi: the NaN is first read when recording at t = 0.004; that row is kept
     r = cosim.run(faulty(write_scenario, mode=1, fail_at=0.003, extra='algorithm = "jacobi"'))
@@ -345,6 +356,7 @@ def test_nan_output_diverges_when_recorded(write_scenario):
     assert math.isnan(r["f.y"][-1]) and r.time[-1] == pytest.approx(0.004)
 
 
+@pytest.mark.rule("master-fault-stop-condition")
 def test_stop_condition_hook(write_scenario):
     def stop(t, values):
         return "clock ran too far" if values["clock.t"] > 0.0025 else None
@@ -355,6 +367,7 @@ def test_stop_condition_hook(write_scenario):
     assert r.time[-1] == pytest.approx(0.003) and r.failed_instance is None
 
 
+@pytest.mark.rule("master-fault-stop-condition")
 def test_stop_condition_from_the_scenario(write_scenario, tmp_path):
     (tmp_path / "stops.py").write_text("def late(t, values):\n    return t >= 0.007\n")
     s = faulty(write_scenario, mode=0, fail_at=1.0, extra='stop_condition = "stops.py:late"')
@@ -399,6 +412,7 @@ from hypothesis import (  # noqa: E402
     m_probe=st.integers(1, 4),
     clock_first=st.booleans(),
 )
+@pytest.mark.rule("master-delays")
 def test_delays_measured_equal_reported_for_any_steps(
     write_scenario, algorithm, m_clock, m_probe, clock_first
 ):
@@ -413,6 +427,7 @@ def test_delays_measured_equal_reported_for_any_steps(
     assert period >= 1
 
 
+@pytest.mark.rule("master-time-grid")
 def test_last_step_truncated_at_a_stop_time_off_the_step_grid(write_scenario):
     """Stop time 10 base steps, b every 3: b steps at 0, 3, 6 and 9, the last one truncated to
     one base step so that every instance ends exactly at the stop time."""

@@ -54,6 +54,7 @@ def _same(py, c):
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("step_b", [1, 3])
+@pytest.mark.rule("master-c-loop-identical")
 def test_algorithms_and_multirate_holds(write_scenario, monkeypatch, algorithm, step_b):
     s = scenario.load(two_lags(write_scenario, algorithm, step_b=step_b * 1e-3, n=10))
     py, c = _both(monkeypatch, s)
@@ -82,6 +83,7 @@ def test_truncated_last_step_and_record_interval(write_scenario, monkeypatch, al
     ],
     ids=["discard", "nan-input", "nan-row"],
 )
+@pytest.mark.rule("master-c-loop-identical")
 def test_failures_stop_at_the_same_point_with_the_same_message(
     write_scenario, monkeypatch, mode, fail_at, extra
 ):
@@ -90,6 +92,7 @@ def test_failures_stop_at_the_same_point_with_the_same_message(
     _same(py, c)
 
 
+@pytest.mark.rule("master-stop-box")
 def test_a_box_stop_condition_stops_at_the_same_row(write_scenario, monkeypatch):
     calls = []
 
@@ -105,6 +108,7 @@ def test_a_box_stop_condition_stops_at_the_same_row(write_scenario, monkeypatch)
     assert calls == [py.time[-1], c.time[-1]]  # once per run: the row outside the box
 
 
+@pytest.mark.rule("master-stop-box")
 def test_a_box_row_the_condition_lets_pass_is_kept(write_scenario, monkeypatch):
     """Outside the box but the condition answers no: the row counts and the run goes on."""
     calls = []
@@ -165,6 +169,7 @@ def test_streamed_rows_flush_at_the_same_rows(write_scenario, monkeypatch):
     assert np.concatenate(b.values).tobytes() == np.concatenate(a.values).tobytes()
 
 
+@pytest.mark.rule("master-c-loop-identical")
 def test_the_paper_scenario_is_bit_identical(monkeypatch, project_fmus):
     """The three project FMUs at 1 ms with the scenario's stop condition (its box)."""
     from tests.test_paper_scenario import SCENARIOS
@@ -180,6 +185,7 @@ def test_the_paper_scenario_is_bit_identical(monkeypatch, project_fmus):
     _same(py, c)
 
 
+@pytest.mark.rule("master-signals")
 def test_an_interrupt_stops_the_c_loop_with_its_rows(write_scenario, monkeypatch):
     """SIGINT while the C loop runs: interrupted, the rows done kept (a long run: 200000
     steps of two lags: seconds, stopped after 0.3 s)."""

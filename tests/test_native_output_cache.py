@@ -23,6 +23,7 @@ def _batch(run: FmuRun, names) -> dict:
     return dict(zip(names, run.fmu.getReal([run.vr[n] for n in names])))
 
 
+@pytest.mark.rule("fmus-outputs-never-stale")
 def test_a_feedthrough_output_follows_its_input_without_a_step(project_fmus):
     with FmuRun(project_fmus["BiglidePlant"]) as run:
         assert run.initialize() == 0
@@ -55,6 +56,7 @@ def test_cached_values_equal_the_per_call_path(project_fmus):
             assert run.get("q2") == [cached["q2"]]
 
 
+@pytest.mark.rule("fmus-outputs-never-stale")
 def test_restoring_a_state_refreshes_the_outputs(project_fmus):
     with FmuRun(project_fmus["BiglidePlant"]) as run:
         assert run.initialize() == 0
@@ -72,6 +74,7 @@ def test_restoring_a_state_refreshes_the_outputs(project_fmus):
         run.fmu.freeFMUstate(saved)
 
 
+@pytest.mark.rule("fmus-outputs-never-stale")
 def test_a_controller_output_follows_its_inputs(project_fmus):
     with FmuRun(project_fmus["BiglidePdcController"], instance_name="pdc") as run:
         assert run.initialize() == 0

@@ -261,6 +261,7 @@ def _run(fmu: Path, mode: str, guid: str | None = None) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.rule("fmus-exception-error")
 def test_an_exception_in_do_step_is_an_error_and_free_is_safe(raiser_fmu):
     r = _run(raiser_fmu, "step_raises")
     assert r["init"] == 0 and r["step"] == 3  # fmi2Error, not fmi2Fatal
@@ -278,6 +279,7 @@ def test_an_exception_in_do_step_is_an_error_and_free_is_safe(raiser_fmu):
     assert "shimtest_raiser_" in error  # the traceback names the script (its build-unique name)
 
 
+@pytest.mark.rule("fmus-worst-status", "fmus-exception-error")
 def test_an_exception_in_a_getter_is_an_error(raiser_fmu):
     r = _run(raiser_fmu, "get_raises")
     assert r["step"] == 0 and r["get"] == 3 and r["freed"]
@@ -286,6 +288,7 @@ def test_an_exception_in_a_getter_is_an_error(raiser_fmu):
     )
 
 
+@pytest.mark.rule("fmus-worst-status")
 def test_do_step_statuses(raiser_fmu):
     """0, 1, 2, 3, True, False, Fmi2Status.warning -> OK, Warning, Discard, Error, OK, Discard, Warning."""
     r = _run(raiser_fmu, "statuses")
@@ -307,6 +310,7 @@ def test_a_wrong_guid_fails_fmi2Instantiate(raiser_fmu):
     assert "instantiate_failed" in r
 
 
+@pytest.mark.rule("fmus-messages-verbatim")
 def test_messages_reach_the_logger_verbatim(raiser_fmu):
     """The shim passes ("%s", message) to the logger: printf directives in a message are text."""
     r = _run(raiser_fmu, "percent")
@@ -314,6 +318,7 @@ def test_messages_reach_the_logger_verbatim(raiser_fmu):
     assert ["ok", "logAll", "50% done, %s %d %n literally"] in r["log"]
 
 
+@pytest.mark.rule("fmus-messages-verbatim")
 def test_plant_messages_keep_their_percent_signs(native_plant_fmu):  # noqa: F811
     """The adapter does not escape % (the binary passes the message as ("%s", message))."""
     from tests.conftest_fmus import FmuRun

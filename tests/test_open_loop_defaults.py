@@ -80,6 +80,7 @@ def _pdc_extra(name):
 
 
 # -- start values ---------------------------------------------------------------------------------
+@pytest.mark.rule("fmus-start-command")
 def test_controller_start_values_are_the_default_plant_and_trajectory_at_t0(project_fmus):
     with FmuRun(project_fmus["BiglidePlant"], "plant") as p:
         assert p.initialize() == 0
@@ -102,6 +103,7 @@ def test_controller_start_values_are_the_default_plant_and_trajectory_at_t0(proj
             assert s[n] == plant[n.replace("_prev", "_applied")], (name, n)
 
 
+@pytest.mark.rule("fmus-defaults-paper")
 def test_default_experiment_and_parameters_are_the_paper_scenarios(project_fmus):
     paper = tomllib.loads((SCENARIOS / "paper.toml").read_text())
     ctc = tomllib.loads((SCENARIOS / "paper_ctc.toml").read_text())
@@ -136,6 +138,7 @@ def _warnings(run):
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.rule("fmus-safe-command")
 def test_inputs_outside_the_rails_give_the_safe_command(project_fmus, name):  # noqa: F811
     fmu = project_fmus[name]
     integral = ("xi1", "xi2") if name == "BiglidePdcController" else ("z1", "z2")
@@ -193,6 +196,7 @@ def test_inputs_outside_the_rails_give_the_safe_command(project_fmus, name):  # 
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.rule("fmus-non-finite-inputs")
 def test_non_finite_inputs_stay_errors(project_fmus, name):  # noqa: F811
     """fmi2Error from the getter (the binary returns the worst status logged during a call) and
     from the step, fault_code 2."""
@@ -227,6 +231,7 @@ def _without_parameter_tables(text: str) -> str:
 
 
 @pytest.mark.parametrize("scenario", ["paper.toml", "paper_ctc.toml"])
+@pytest.mark.rule("fmus-defaults-paper")
 def test_scenario_without_parameters_reproduces_the_paper_run(tmp_path, project_fmus, scenario):  # noqa: F811
     fmu_dir = Path(next(iter(project_fmus.values()))).parent.as_posix()
     text = (SCENARIOS / scenario).read_text().replace("../build/fmus", fmu_dir)

@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 import cosim
 from biglide.metrics import left_workspace
 from cosim import scenario
@@ -27,6 +29,7 @@ variables = ["clock.t", "f.y"]
 """
 
 
+@pytest.mark.rule("master-fault-classified")
 def test_workspace_error_is_divergence():
     msg = (
         "fmi2DoStep(t=0.0325, h=0.001) returned Error; FMU said: step failed at t=0.0325 s: "
@@ -38,6 +41,7 @@ def test_workspace_error_is_divergence():
     assert failure_status(None, "error", msg) == "error"
 
 
+@pytest.mark.rule("master-fault-classified")
 def test_stop_condition_classifies_an_fmu_error(write_scenario):
     s = scenario.load(write_scenario(FAULTY))
 
@@ -105,6 +109,7 @@ def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
     assert data["time"][-1] == 0.5 and not data["CosimTestLag.x"].any()
 
 
+@pytest.mark.rule("master-plain-numbers")
 def test_stop_messages_print_numbers_plainly(write_scenario):
     s = scenario.load(write_scenario(FAULTY.replace("mode = 2", "mode = 1")))
     r = cosim.run(s)  # f.y becomes NaN at t = 0.005
@@ -114,6 +119,7 @@ def test_stop_messages_print_numbers_plainly(write_scenario):
     assert r.message.startswith("stop at t = 0.003") and "np." not in r.message, r.message
 
 
+@pytest.mark.rule("master-csv-input")
 def test_run_one_fmu_with_inputs_from_a_csv(test_fmus, tmp_path):
     fmu = str(test_fmus["CosimTestLag"])
     csv_in = tmp_path / "in.csv"

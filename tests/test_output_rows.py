@@ -56,6 +56,7 @@ def _drive(obj, k: int) -> None:
 
 
 @pytest.mark.parametrize("name", FMU_CLASSES)
+@pytest.mark.rule("fmus-output-rows")
 def test_rows_equal_the_getters_at_every_step(name):
     obj = _stepping(fmus.load_class(name))
     kinds = type(obj).OUTPUT_ROWS
@@ -153,6 +154,7 @@ def test_a_failing_row_leaves_the_answer_to_the_getters_which_report_it():
     assert "fmi2GetReal failed at t=0.01 s for z (vr 2): ZeroDivisionError" in message.msg
 
 
+@pytest.mark.rule("fmus-output-rows")
 def test_one_call_fills_both_caches_and_matches_the_per_call_path(project_fmus):
     """Through the native runtime: an Integer read after a Real one comes from the same fill;
     requests with a parameter in them take the adapter's getters: the same numbers."""

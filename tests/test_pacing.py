@@ -31,6 +31,7 @@ variables = ["a.x"]
     return s
 
 
+@pytest.mark.rule("master-real-time")
 def test_one_second_takes_one_second_and_reports_its_lag(test_fmus):
     s = lag_scenario(test_fmus)
     t0 = time.perf_counter()
@@ -52,6 +53,7 @@ def test_factor_speeds_up(test_fmus):
     assert r.ok and 0.25 <= time.perf_counter() - t0 < 1.0
 
 
+@pytest.mark.rule("master-real-time")
 def test_could_not_keep_up_is_said(test_fmus):
     r = cosim.run(lag_scenario(test_fmus, stop=0.5, base=1e-4), real_time=1000.0)
     assert r.ok

@@ -107,12 +107,14 @@ def test_interface_variables(plant_fmu):
     assert not cs.needsExecutionTool
 
 
+@pytest.mark.rule("fmus-valid")
 def test_fmpy_validation_zero_problems(plant_fmu):
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(plant_fmu)) == []
 
 
+@pytest.mark.rule("fmus-plant-feedthrough")
 def test_output_dependencies(plant_fmu):
     from fmpy import read_model_description
 
@@ -212,6 +214,7 @@ def test_outputs_kinematically_consistent(plant_fmu):
     assert np.ptp(q1) > 1e-3  # the profile really moves the robot
 
 
+@pytest.mark.rule("fmus-plant-feedthrough")
 def test_saturation_is_direct_feedthrough(plant_fmu):
     with FmuRun(plant_fmu) as r:
         assert r.initialize(Gamma_max=20.0) == 0
@@ -346,6 +349,7 @@ def _drive(r, k0, n, h=1e-3):
     return rows
 
 
+@pytest.mark.rule("fmus-state-replay")
 def test_state_restore_replays_bit_identically(plant_fmu):
     with FmuRun(plant_fmu) as r:
         assert r.initialize(delta_m=0.816) == 0

@@ -7,11 +7,14 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 from tests.conftest_fmus import run_isolated
 
 SCRIPT = Path(__file__).parent / "fault_cases" / "instantiate_cycles.py"
 
 
+@pytest.mark.rule("fmus-instantiate-cycles")
 def test_200_instantiate_free_cycles(plant_fmu, record_property):
     proc = run_isolated(
         [sys.executable, str(SCRIPT), str(plant_fmu), "200"],

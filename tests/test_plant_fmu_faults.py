@@ -55,6 +55,7 @@ def assert_names_time_cause_state(msg: str, cause: str):
         ("singularity", "reached a singularity"),
     ],
 )
+@pytest.mark.rule("fmus-fault-latched", "fmus-free-after-fault")
 def test_error_faults_latch(any_plant_fmu, case, cause):
     fmu = any_plant_fmu
     r = run_case(fmu, case)
@@ -71,6 +72,7 @@ def test_error_faults_latch(any_plant_fmu, case, cause):
         assert r["unchanged"]
 
 
+@pytest.mark.rule("fmus-fault-discard")
 def test_integrator_failure_is_a_discard(any_plant_fmu):
     r = run_case(any_plant_fmu, "integrator_failure")
     assert r["step"] == DISCARD and r["fault_code"] == 1 and r["unchanged"]
@@ -81,6 +83,7 @@ def test_integrator_failure_is_a_discard(any_plant_fmu):
     assert r["next_step"] == 0 and r["fault_code_after_retry"] == 0  # not latched
 
 
+@pytest.mark.rule("master-bounded-substeps")
 def test_absurd_step_is_refused_at_once(any_plant_fmu):
     """Bounded work: h = 1e6 s would need 1e9 sub-steps; refused before any (a Discard: a
     smaller step may succeed), in well under a second."""
@@ -99,6 +102,7 @@ def test_absurd_step_is_refused_at_once(any_plant_fmu):
         ("inconsistent_masses", "m_a + m_L1"),
     ],
 )
+@pytest.mark.rule("fmus-invalid-parameters", "fmus-fault-init")
 def test_invalid_parameters(any_plant_fmu, case, cause):
     fmu = any_plant_fmu
     r = run_case(fmu, case)
@@ -116,6 +120,7 @@ def test_invalid_parameters(any_plant_fmu, case, cause):
         assert all(v is None or v != v for v in r["outputs"])  # NaN (JSON: NaN)
 
 
+@pytest.mark.rule("fmus-state-clears-error")
 def test_restoring_a_state_clears_an_error(any_plant_fmu):
     r = run_case(any_plant_fmu, "restore_after_error")
     assert (
@@ -126,6 +131,7 @@ def test_restoring_a_state_clears_an_error(any_plant_fmu):
     assert r["next_step"] == 0 and r["fault_code"] == 0
 
 
+@pytest.mark.rule("fmus-loader-refusals")
 def test_bad_serialized_state_is_refused(any_plant_fmu):
     r = run_case(any_plant_fmu, "bad_serialized_state")
     if r["native"]:
@@ -136,6 +142,7 @@ def test_bad_serialized_state_is_refused(any_plant_fmu):
     assert "fmi2SetFMUstate failed" in messages(r, "error")[0]
 
 
+@pytest.mark.rule("fmus-loader-refusals")
 def test_step_before_initialisation_and_bad_step_size(any_plant_fmu):
     fmu = any_plant_fmu
     r = run_case(fmu, "step_before_init")

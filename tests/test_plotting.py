@@ -100,6 +100,7 @@ def test_a_kwargs_hook_is_called_once_without_part(scenario, tmp_path):
     assert _metrics(out)["kwargs_figures"] == ["k.png"]
 
 
+@pytest.mark.rule("master-plots-identical")
 def test_inline_gives_the_same_answers_in_the_master(scenario, tmp_path):
     path = scenario("post.py:halves", "post.py:whole")
     out = tmp_path / "o"
@@ -130,6 +131,7 @@ def test_an_exception_in_a_plot_hook_is_reported(scenario, tmp_path):
         ),
     ],
 )
+@pytest.mark.rule("master-plots-crash")
 def test_a_crashed_plotting_process_is_reported(scenario, tmp_path, hook, said):
     out = tmp_path / "o"
     p = cosim("run", scenario(hook), "--output-dir", out)
@@ -141,6 +143,7 @@ def test_a_crashed_plotting_process_is_reported(scenario, tmp_path, hook, said):
         assert m["figures"] == ["first"]  # the first half's answer is kept
 
 
+@pytest.mark.rule("master-plots-knob")
 def test_a_bad_plots_mode_is_refused(scenario, tmp_path):
     out = tmp_path / "o"
     p = cosim("run", scenario("post.py:whole"), "--output-dir", out, env={"COSIM_PLOTS": "threads"})
@@ -174,6 +177,7 @@ def test_no_plotting_process_is_left_after_a_refused_run(scenario, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.rule("master-plots-identical")
 def test_paper_figures_identical_in_both_modes(scenario_dir, tmp_path):  # noqa: F811
     outs = {}
     for mode in ("process", "inline"):

@@ -79,6 +79,7 @@ def _refused(proc, errors, *expected):
     assert "Fix:" in errors[0] or "Run the FMU" in errors[0]
 
 
+@pytest.mark.rule("fmus-python-not-found")
 def test_override_pointing_at_a_missing_interpreter(host, plant_fmu, tmp_path):  # noqa: F811
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(tmp_path / "no" / "python3")}
     _refused(
@@ -152,6 +153,7 @@ def test_override_pointing_at_something_that_is_no_python(host, plant_fmu):  # n
     _refused(*_instantiate_in_c_host(host, plant_fmu, env), "did not run as a Python interpreter")
 
 
+@pytest.mark.rule("fmus-python-not-found")
 def test_no_python_anywhere(host, plant_fmu, tmp_path):  # noqa: F811
     """No override, the build's record pointing nowhere (as on another machine), no python3
     on PATH: every place tried is listed."""
@@ -354,6 +356,7 @@ MESSAGES = {
 
 
 @pytest.mark.parametrize("case", sorted(SEQUENCES))
+@pytest.mark.rule("fmus-fixed-parameters", "fmus-state-machine", "fmus-value-references")
 def test_illegal_call_sequences(project_fmus, case):  # noqa: F811
     for name, fmu in sorted(project_fmus.items()):
         code = SEQUENCE.format(root=str(ROOT), fmu=str(fmu), case=case)
@@ -401,6 +404,7 @@ for r in runs:
 """
 
 
+@pytest.mark.rule("fmus-module-names")
 def test_two_builds_in_one_process_each_behave_as_built(tmp_path):
     """A second tree whose model differs in one default (g = 9.0 instead of 9.81) builds a second
     plant FMU; both in one process give what each gives alone, and differ from each other."""

@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: makes its directory in TMPDIR, forks a child that keeps running (FORK=1), prints the
@@ -49,6 +51,7 @@ def _kill(proc: subprocess.Popen, group: bool = False) -> None:
     proc.wait()
 
 
+@pytest.mark.rule("master-stale-tmp-removed")
 def test_a_killed_process_directory_is_removed_by_the_next_one(tmp_path):
     from cosim.fmi.files import remove_stale
 
@@ -77,6 +80,7 @@ def test_a_directory_is_kept_while_a_fork_of_its_process_lives(tmp_path):
     assert not d.exists()
 
 
+@pytest.mark.rule("master-stale-tmp-removed")
 def test_directories_of_others_and_without_a_lock_are_left_alone(tmp_path):
     from cosim.fmi.files import remove_stale
 

@@ -139,6 +139,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case, argv, words", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.rule("master-refused-exit-2")
 def test_refused(tmp_path, case, argv, words):
     _files(tmp_path)
     out = tmp_path / "out"
@@ -159,6 +160,7 @@ def test_refused(tmp_path, case, argv, words):
     assert not (tmp_path / "a_file").is_dir()
 
 
+@pytest.mark.rule("master-plain-numbers")
 def test_numbers_printed_plainly():
     import numpy as np
 

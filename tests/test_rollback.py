@@ -110,6 +110,7 @@ RETRY = '[coupling]\non_discard = "retry"'
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.rule("master-rollback")
 def test_rejected_steps_are_halved_and_equal_a_run_at_that_step(stiff_fmu, algorithm):
     ref = cosim.run(scenario(stiff_fmu, 0.0025, algorithm=algorithm))
     assert ref.ok
@@ -123,6 +124,7 @@ def test_rejected_steps_are_halved_and_equal_a_run_at_that_step(stiff_fmu, algor
     assert stats["min_step"] == 0.0025
 
 
+@pytest.mark.rule("master-rollback")
 def test_back_to_the_nominal_step(stiff_fmu):
     # h_max between the nominal and its half: one sub-step pair per base step, nothing smaller
     r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.006, coupling=RETRY))
@@ -147,12 +149,14 @@ def test_without_retry_a_discard_stops_the_run(stiff_fmu):
     assert r.status == "diverged" and "Discard" in r.message
 
 
+@pytest.mark.rule("master-rollback")
 def test_minimum_step_reached(stiff_fmu):
     r = cosim.run(scenario(stiff_fmu, 0.01, h_max=0.004, coupling=RETRY + "\nmin_step = 0.004"))
     assert r.status == "diverged"
     assert "down to the minimum step 0.004 s" in r.message
 
 
+@pytest.mark.rule("master-rollback-refused")
 def test_fmus_that_cannot_get_and_set_state_are_refused(test_fmus):
     text = f'''
 [simulation]

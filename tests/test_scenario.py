@@ -222,6 +222,7 @@ def test_not_toml(write_scenario):
     refused(write_scenario, "[simulation\nstop_time = 1", "not valid TOML", validate=False)
 
 
+@pytest.mark.rule("master-validation")
 def test_several_problems_reported_together(write_scenario):
     text = GOOD.replace("step = 0.002", "step = -1.0").replace('"gauss-seidel"', '"gs"')
     message = refused(

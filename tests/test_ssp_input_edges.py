@@ -94,6 +94,7 @@ def test_a_component_declared_twice_is_refused(ssp, tmp_path):
     refused(cosim("run", bad, "--output-dir", out), out, "component 'clock'", "declared already")
 
 
+@pytest.mark.rule("reader-archive")
 def test_damaged_and_duplicated_archive_entries_are_refused(ssp, tmp_path):
     out = tmp_path / "out"
     dup = mutate(ssp, tmp_path / "dup.ssp", extra={SSD: zipfile.ZipFile(ssp).read(SSD)})
@@ -159,6 +160,7 @@ def test_parameter_values_dropped_or_shadowed_are_refused(ssp, tmp_path, edit, f
     refused(cosim("run", bad, "--output-dir", out), out, "parameter a", fragment)
 
 
+@pytest.mark.rule("master-csv-input")
 def test_csv_input_columns_and_cells(write_scenario, tmp_path, test_fmus):
     fmu = test_fmus["CosimTestLag"]
     out = tmp_path / "out"

@@ -94,6 +94,7 @@ def wide(fmu: Path, duration: float, base: float = 5e-4) -> sc.Scenario:
     return s
 
 
+@pytest.mark.rule("master-stream-same-bytes")
 def test_formats_hold_the_same_values(wide_fmu, tmp_path):
     s = wide(wide_fmu, 0.5, 1e-3)  # 501 rows: several chunks below
     kept = cosim.run(s)
@@ -132,6 +133,7 @@ def test_formats_hold_the_same_values(wide_fmu, tmp_path):
     )
 
 
+@pytest.mark.rule("master-stream-stop-row")
 def test_small_chunks_and_a_stop_keep_every_row(wide_fmu, tmp_path):
     s = wide(wide_fmu, 0.05, 1e-3)
     kept = cosim.run(s, stop_condition=lambda t, v: t >= 0.0305)
@@ -376,6 +378,7 @@ class _FailingSink:
             raise results.WriteError(self.path, OSError(errno.EIO, os.strerror(errno.EIO)))
 
 
+@pytest.mark.rule("master-stream-write-error")
 def test_a_sink_that_cannot_write_stops_the_run_as_an_error(wide_fmu, tmp_path):
     """The write error stops the run at the record point where it is found (status "error",
     the FMUs closed as after any failure), is kept in RunResult.write_error and is not

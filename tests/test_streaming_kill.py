@@ -95,6 +95,7 @@ def _kill_after(fmt: str, tmp: Path, seconds: float = 4.0) -> Path:
     return out
 
 
+@pytest.mark.rule("master-stream-killed")
 def test_kill_9_keeps_the_streamed_csv_rows(tmp_path):
     out = _kill_after("csv", tmp_path)
     assert not (out / "results.csv").exists()
@@ -109,6 +110,7 @@ def test_kill_9_keeps_the_streamed_csv_rows(tmp_path):
     [float(x) for r in data for x in r]
 
 
+@pytest.mark.rule("master-stream-killed")
 def test_kill_9_keeps_the_streamed_parquet_row_groups(tmp_path):
     pq = pytest.importorskip("pyarrow.parquet")
     out = _kill_after("parquet", tmp_path)

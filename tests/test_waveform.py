@@ -58,6 +58,7 @@ variables = ["a.x", "b.x"]
 WAVEFORM = "[coupling]\nwaveform = true\ntolerance = 1e-13\nmax_iterations = 200"
 
 
+@pytest.mark.rule("master-waveform")
 def test_along_a_chain_it_equals_gauss_seidel(stiff_fmu):  # noqa: F811
     gs = cosim.run(system(stiff_fmu, 0.01, "gauss-seidel", False))
     jac = cosim.run(system(stiff_fmu, 0.01, "jacobi", False))
@@ -77,6 +78,7 @@ def _exact(t: np.ndarray) -> np.ndarray:
     return np.real(np.array([V @ (c * np.exp(w * ti)) for ti in t]))
 
 
+@pytest.mark.rule("master-waveform")
 def test_around_a_loop_it_converges_and_is_first_order(stiff_fmu):  # noqa: F811
     errs = {}
     for h in (0.01, 0.005, 0.0025):
@@ -98,6 +100,7 @@ def test_around_a_loop_it_converges_and_is_first_order(stiff_fmu):  # noqa: F811
     assert all(0.8 < p < 1.3 for p in order), (order, errs)
 
 
+@pytest.mark.rule("master-waveform-not-converged")
 def test_a_step_that_does_not_converge_stops_the_run(stiff_fmu):  # noqa: F811
     capped = "[coupling]\nwaveform = true\ntolerance = 1e-14\nmax_iterations = 2"
     r = cosim.run(system(stiff_fmu, 0.01, "jacobi", True, capped))
@@ -106,6 +109,7 @@ def test_a_step_that_does_not_converge_stops_the_run(stiff_fmu):  # noqa: F811
     assert "after 2 iterations" in r.message and "residual" in r.message
 
 
+@pytest.mark.rule("master-waveform-refused")
 def test_refused_before_any_work(stiff_fmu):  # noqa: F811
     with pytest.raises(sc.ScenarioError, match="iterates Jacobi macro steps"):
         cosim.run(system(stiff_fmu, 0.01, "gauss-seidel", True, WAVEFORM))

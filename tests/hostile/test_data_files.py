@@ -755,6 +755,7 @@ CASES = HOOKS + NAMES + OUTPUTS + ARCHIVES + READERS
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.rule("reader-archive", "datafile-hooks", "datafile-output-file")
 def test_case(case: Case, tmp_path: Path):
     check(case, tmp_path)
 
@@ -799,6 +800,7 @@ def test_allowed_hooks_run_in_a_sweep_worker_too(tmp_path):
         ("a\0b", False),
     ],
 )
+@pytest.mark.rule("datafile-path-name")
 def test_a_name_that_becomes_a_path_is_one_component(name, ok):
     from cosim.scenario.datafiles import check_path_name
     from cosim.scenario.schema import ScenarioError
@@ -854,6 +856,7 @@ def test_an_fmu_out_of_bounds_is_never_unpacked(tmp_path, monkeypatch):
     assert not list(tmp_path.glob("cosim-fmus-*/*/resources"))
 
 
+@pytest.mark.rule("reader-regular-file")
 def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
     """:func:`open_regular` never blocks, also when the FIFO appears after the first check."""
     import threading
@@ -879,6 +882,7 @@ def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
         assert f.read(9) == b"[build-sy"
 
 
+@pytest.mark.rule("datafile-hooks")
 def test_the_project_registers_the_hooks_its_scenarios_name():
     """The hooks `cosim export-ssp` writes for the shipped scenarios are registered (an SSP
     exported from them runs without --allow-hooks)."""

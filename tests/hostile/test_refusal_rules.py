@@ -668,6 +668,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
+@pytest.mark.rule("reader-finite", "reader-journal", "reader-regular-file")
 def test_rule(case, tmp_path):
     ensure_paper_fmus()
     if "unreadable" in case.id and os.geteuid() == 0:
@@ -692,6 +693,7 @@ REFUSALS = [
 
 
 @pytest.mark.parametrize("out", ["out", "new/deeper/out"])
+@pytest.mark.rule("reader-refusal-writes-nothing")
 def test_a_refusal_writes_nothing(tmp_path, out):
     """Several refusals into one output directory (and one whose parents do not exist
     either): it never appears, no lock or temporary file is left in the case's directory,
@@ -738,6 +740,7 @@ SAME_REFUSAL = [
 
 
 @pytest.mark.parametrize("argv", SAME_REFUSAL, ids=lambda a: " ".join(a)[:40])
+@pytest.mark.rule("reader-check-as-run")
 def test_check_refuses_what_run_refuses_with_the_same_message(tmp_path, argv):
     ensure_paper_fmus()
     deep_scenario(tmp_path)
@@ -757,6 +760,7 @@ def test_check_refuses_what_run_refuses_with_the_same_message(tmp_path, argv):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.rule("reader-check-as-run")
 def test_check_initializes_the_fmus_and_writes_nothing(tmp_path):
     """`cosim check` loads and initializes the FMUs (so that it refuses what a run would):
     it leaves no file behind, in the current directory or in $TMPDIR."""

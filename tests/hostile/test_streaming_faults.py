@@ -382,5 +382,6 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.rule("master-stream-write-error", "master-partial-kept")
 def test_streaming_fault(case, tmp_path):
     check(case, tmp_path)

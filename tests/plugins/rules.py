@@ -5,7 +5,7 @@ as ``[rule: ID]``; a test that states the rule carries the marker with that id (
 in its docstring). ``tests/test_doc_rules.py`` finds every id in the two docs and fails
 naming the rules that no test names, and the ids that tests name but the docs do not hold.
 
-The ids are read from the sources as text (:func:`doc_rules`, :func:`tests_naming_rules`), so
+The ids are read from the sources as text (:func:`doc_rules`, :func:`naming_tests`), so
 that the check runs in the fast tier without importing the FMU tests.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-__all__ = ["RULE_RE", "RULE_DOCS", "doc_rules", "tests_naming_rules"]
+__all__ = ["RULE_RE", "RULE_DOCS", "doc_rules", "naming_tests"]
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 #: the documents whose rules must each have a test
@@ -71,7 +71,7 @@ def _marker_ids(node: ast.expr) -> list[str]:
     return ids
 
 
-def tests_naming_rules(root: Path = ROOT) -> dict[str, set[str]]:
+def naming_tests(root: Path = ROOT) -> dict[str, set[str]]:
     """``{rule id: {"tests/file.py::test", ...}}``: the tests under tests/ that name each id,
     by a ``rule`` marker (on the test, its class, or the module's ``pytestmark``) or as
     ``[rule: ID]`` in the test's docstring."""

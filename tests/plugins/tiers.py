@@ -38,6 +38,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_fake_instance.py": "fast",
     "test_kinematics.py": "fast",
     "test_limits.py": "fast",
+    "test_master_rules.py": "fast",
     "test_metrics.py": "fast",
     "test_model_textbook.py": "fast",
     "test_parameters.py": "fast",
