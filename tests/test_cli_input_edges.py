@@ -76,6 +76,7 @@ def test_an_integer_beyond_32_bits_is_refused_not_wrapped(write_scenario, tmp_pa
     refused(p, out, f"mode = {2**32 + 1}", "32 bits", "[-2147483648, 2147483647]")
 
 
+@pytest.mark.rule("master-record-requirements")
 def test_a_stop_condition_on_variables_not_recorded_is_refused(write_scenario, tmp_path):
     (tmp_path / "hooks.py").write_text(HOOKS)
     text = SCENARIO.replace("algorithm =", 'stop_condition = "hooks.py:never"\nalgorithm =')
@@ -166,6 +167,7 @@ def test_an_initialization_failure_names_the_instance_whose_parameters_are_bad(
     refused(p, out, f"{culprit}: initialization failed", fragment)
 
 
+@pytest.mark.rule("master-contradicting-options")
 def test_contradicting_set_options_are_refused(write_scenario, tmp_path):
     from pathlib import Path
 

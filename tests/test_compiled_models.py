@@ -96,6 +96,7 @@ def test_fmus_carry_compiled_modules_beside_their_source(project_fmus):
             assert f"resources/{package}/{stem}{suffix}" in listing, (name, module)
 
 
+@pytest.mark.rule("fmus-compile-modes")
 def test_compile_off_ships_the_source_only(pure_fmus):
     for path in sorted(pure_fmus.glob("*.fmu")):
         assert read_build_info(path)["compiled"] == {"status": "off"}
@@ -137,6 +138,7 @@ def test_compiled_and_pure_trajectories_are_identical(project_fmus, pure_fmus, t
     )
 
 
+@pytest.mark.rule("fmus-compile-modes")
 def test_without_cython_auto_ships_the_source_with_a_warning_and_on_refuses(tmp_path, monkeypatch):
     from cosim.build.fmubuild import BuildError
 
@@ -155,6 +157,7 @@ def test_without_cython_auto_ships_the_source_with_a_warning_and_on_refuses(tmp_
         fmus.build_all(tmp_path / "on", names=["BiglidePlant"], compile="on")
 
 
+@pytest.mark.rule("fmus-compile-modes")
 def test_an_unknown_compile_mode_is_refused(tmp_path):
     from cosim.build.fmubuild import BuildError
 
@@ -183,6 +186,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.rule("fmus-compiled-errors")
 def test_compiled_modules_call_each_other_as_c_and_keep_python_errors(project_fmus, tmp_path):
     """The .pxd declarations make the calls between the compiled modules C calls (the module
     exports them through its C API); a KinematicsError raised three C calls deep still reaches
@@ -212,6 +216,7 @@ def test_compiled_modules_call_each_other_as_c_and_keep_python_errors(project_fm
     assert out["error"] is not None and "q2 - q1 must lie in (0, 2a)" in out["error"]
 
 
+@pytest.mark.rule("fmus-compile-cache")
 def test_a_changed_declaration_file_is_a_new_cache_entry():
     """The cache key of a compiled module covers the .pxd files (a C call into another module
     depends on that module's declarations)."""

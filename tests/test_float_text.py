@@ -166,6 +166,7 @@ def _csv_values(rng) -> tuple[np.ndarray, np.ndarray]:
     return np.arange(900) * 1e-4, values
 
 
+@pytest.mark.rule("master-float-text-fallback")
 def test_write_csv_same_bytes_with_and_without_the_c_text(tmp_path, monkeypatch):
     """write_csv with the C text, with COSIM_FLOAT_TEXT=python, and without a C compiler
     writes the same bytes (over more than one chunk of rows)."""
@@ -245,6 +246,7 @@ def test_a_bad_cosim_float_text_is_refused_before_any_work(tmp_path):
     assert p.returncode == 2 and "COSIM_FLOAT_TEXT='fast'" in p.stderr and not out.exists()
 
 
+@pytest.mark.rule("master-float-text-fallback")
 def test_a_damaged_library_warns_and_the_text_falls_back_to_repr(tmp_path, monkeypatch):
     """A library in the cache that does not load (damaged, or built for another kind of
     machine sharing the cache) is not used: a warning, then repr writes the same bytes."""

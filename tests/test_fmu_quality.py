@@ -62,6 +62,7 @@ def test_fmpy_validation_reports_no_problem(project_fmus, name):  # noqa: F811
 
 
 @pytest.mark.parametrize("name", NAMES)
+@pytest.mark.rule("fmus-units")
 def test_descriptions_and_units(project_fmus, name):  # noqa: F811
     md = _model(project_fmus, name)
     if True:

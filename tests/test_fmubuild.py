@@ -86,6 +86,7 @@ def toy_spec(tmp_path: Path, name="ToyGain", yunit="N.s", deps=None) -> FmuSpec:
     )
 
 
+@pytest.mark.rule("fmus-units")
 def test_parse_unit():
     assert parse_unit("N") == (1.0, {"kg": 1, "m": 1, "s": -2})
     assert parse_unit("N.s/m") == (1.0, {"kg": 1, "s": -1})
@@ -121,6 +122,7 @@ def test_toy_fmu_build_validate_run(tmp_path):
         assert r.get("y")[0] == pytest.approx(6.0)
 
 
+@pytest.mark.rule("fmus-builder-cleans-imports")
 def test_build_removes_the_modules_it_imported(tmp_path):
     spec = toy_spec(tmp_path, name="ToyClean")
     build_fmu(spec, tmp_path / "out")
@@ -250,7 +252,7 @@ def _linux_so(path: Path, name: str) -> bytes:
         return zf.read(f"binaries/linux64/{name}.so")
 
 
-@pytest.mark.rule("fmus-binary-refused")
+@pytest.mark.rule("fmus-binary-refused", "fmus-adapter-native-only")
 def test_binary_option(tmp_path):
     import dataclasses
 

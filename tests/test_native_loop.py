@@ -206,6 +206,7 @@ def test_an_interrupt_stops_the_c_loop_with_its_rows(write_scenario, monkeypatch
     assert np.all(np.isfinite(r.values))
 
 
+@pytest.mark.rule("master-c-loop-fallback")
 def test_which_loop_runs(write_scenario, monkeypatch):
     """The C loop needs a plain fixed-step run: not with iterated loops, nor a stop condition
     without a box (the Python loop calls it anyway), nor with COSIM_LOOP=python."""
@@ -227,6 +228,7 @@ def test_which_loop_runs(write_scenario, monkeypatch):
     assert r.status == "ok" and ran == [1]
 
 
+@pytest.mark.rule("master-c-loop-fallback")
 def test_an_unwritable_cache_compiles_the_loop_elsewhere(tmp_path):
     """The loop's cache directory cannot be made (here: under a regular file, which fails even
     for root): it is compiled into the temporary directory instead; no run fails for it."""

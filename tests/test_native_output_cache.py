@@ -87,6 +87,7 @@ def test_a_controller_output_follows_its_inputs(project_fmus):
         assert run.get("Gamma1", "Gamma2", "lambda1_hat") == g0
 
 
+@pytest.mark.rule("fmus-failing-output-alone")
 def test_a_failing_output_fails_only_for_its_reader(project_fmus):
     """Non-finite inputs: the law raises. The cache cannot be filled, so each request takes the
     per-call path: xi1 (a state, no law) reads fine with nothing logged, Gamma1 is an error."""

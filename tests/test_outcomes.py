@@ -60,6 +60,7 @@ def test_stop_condition_classifies_an_fmu_error(write_scenario):
     assert cosim.run(s, stop_condition=stop).status == "error"
 
 
+@pytest.mark.rule("master-single-fmu")
 def test_run_one_fmu_on_its_own(test_fmus, tmp_path):
     out = tmp_path / "out"
     p = subprocess.run(

@@ -179,6 +179,7 @@ def test_one_call_fills_both_caches_and_matches_the_per_call_path(project_fmus):
         assert not run.messages("error")
 
 
+@pytest.mark.rule("fmus-failing-output-alone")
 def test_a_failing_law_fails_only_the_outputs_that_need_it(project_fmus):
     """Non-finite inputs: neither row can be read; each Integer request takes the per-call path:
     the step counter reads fine with nothing logged, premise_violation is an error."""

@@ -151,6 +151,7 @@ def test_simulate_fmu_with_output_interval(plant_fmu):
     assert np.all(np.isfinite(res["q1"])) and res["Gamma1_applied"][0] == 2.0
 
 
+@pytest.mark.rule("fmus-plant-variable-step")
 def test_low_level_api_variable_steps(plant_fmu):
     """Any communication step 1e-5 .. 1e-2 s, changing from step to step."""
     rng = np.random.default_rng(1)

@@ -77,6 +77,7 @@ def _metrics(out: Path) -> dict:
     return json.loads((out / "metrics.json").read_text())
 
 
+@pytest.mark.rule("master-plots-parts")
 def test_halves_in_two_processes_beside_the_master(scenario, tmp_path):
     path = scenario("post.py:halves", "post.py:whole")
     out = tmp_path / "o"
@@ -92,6 +93,7 @@ def test_halves_in_two_processes_beside_the_master(scenario, tmp_path):
     assert m["description"] == "plots test" and m["status"] == "ok"
 
 
+@pytest.mark.rule("master-plots-parts")
 def test_a_kwargs_hook_is_called_once_without_part(scenario, tmp_path):
     out = tmp_path / "o"
     p = cosim("run", scenario("post.py:kwargs_only"), "--output-dir", out)
@@ -232,6 +234,7 @@ def test_the_pipe_carries_a_long_run_and_says_when_the_other_side_is_gone():
 
 
 @pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGINT", 130)])
+@pytest.mark.rule("master-plots-interrupted")
 def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_path, sig, code):
     """A terminal's Ctrl-C (or a SIGTERM to the process group) reaches the plotting process
     too: it ignores it, and draws the rows the interrupted run kept."""
@@ -268,6 +271,7 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
     assert int(rows) > 1 and rows == (out / "part1.txt").read_text()
 
 
+@pytest.mark.rule("master-plots-threads")
 def test_no_fork_with_other_threads_running(monkeypatch, tmp_path):
     import threading
 

@@ -215,6 +215,7 @@ print(json.dumps({"component": bool(c), "messages": messages}))
 """
 
 
+@pytest.mark.rule("fmus-host-python-version")
 def test_a_python_host_of_another_version_is_refused(plant_fmu, tmp_path):  # noqa: F811
     exe = _other_python(12) or _other_python(10)
     if exe is None:

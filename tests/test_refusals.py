@@ -139,7 +139,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case, argv, words", CASES, ids=[c[0] for c in CASES])
-@pytest.mark.rule("master-refused-exit-2")
+@pytest.mark.rule("master-refused-exit-2", "master-contradicting-options", "master-negative-option")
 def test_refused(tmp_path, case, argv, words):
     _files(tmp_path)
     out = tmp_path / "out"

@@ -106,6 +106,7 @@ def ssp_file(tmp_path, test_fmus):
     return path
 
 
+@pytest.mark.rule("master-ssp-same-scenario")
 def test_ssp_reads_as_the_toml_scenario(ssp_file, write_scenario):
     s = scenario.load(ssp_file)
     assert s.algorithm == "jacobi" and s.effective_order == ["b", "a"]
@@ -141,6 +142,7 @@ def test_cli_runs_an_ssp(ssp_file, tmp_path):
     assert read_csv(out / "results.csv")["time"][-1] == pytest.approx(0.012)
 
 
+@pytest.mark.rule("master-ssp-unsupported")
 def test_ssp_errors(tmp_path):
     bad = tmp_path / "bad.ssp"
     with zipfile.ZipFile(bad, "w") as z:
@@ -157,6 +159,7 @@ def test_ssp_errors(tmp_path):
         scenario.load(tmp_path / "nested.ssd")
 
 
+@pytest.mark.rule("master-ssp-same-scenario")
 def test_round_trip_through_export_ssp(tmp_path, write_scenario):
     """TOML -> cosim export-ssp -> this reader: the same scenario and the same results."""
     from cosim.ssp import write as ssp_write

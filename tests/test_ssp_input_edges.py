@@ -52,6 +52,7 @@ def refused(p, out: Path, *fragments):
 
 
 @pytest.mark.parametrize("where", ["absolute", "parent", "uri"])
+@pytest.mark.rule("master-ssp-refused")
 def test_a_component_source_outside_the_archive_is_refused(ssp, tmp_path, where):
     outside = tmp_path / "outside.fmu"
     inside = source_of(ssp, "lag")
@@ -68,6 +69,7 @@ def test_a_component_source_outside_the_archive_is_refused(ssp, tmp_path, where)
     refused(cosim("run", bad, "--output-dir", out), out, "points outside the archive", repr(ref))
 
 
+@pytest.mark.rule("master-ssp-refused")
 def test_a_parameter_file_outside_the_archive_is_refused(ssp, tmp_path):
     text = zipfile.ZipFile(ssp).read(SSD).decode()
     import re
@@ -83,6 +85,7 @@ def test_a_parameter_file_outside_the_archive_is_refused(ssp, tmp_path):
     refused(cosim("run", bad, "--output-dir", out), out, "points outside the archive")
 
 
+@pytest.mark.rule("master-ssp-refused")
 def test_a_component_declared_twice_is_refused(ssp, tmp_path):
     def twice(t: str) -> str:
         start = t.index('<ssd:Component name="clock"')
@@ -142,6 +145,7 @@ def test_an_archive_that_unpacks_to_far_more_than_its_size_is_refused(ssp, tmp_p
         (lambda v: v.replace('<ssv:Real value="3.0" />', "<ssv:Real/>", 1), "without a value"),
     ],
 )
+@pytest.mark.rule("master-ssp-refused")
 def test_parameter_values_dropped_or_shadowed_are_refused(ssp, tmp_path, edit, fragment):
     text = zipfile.ZipFile(ssp).read(SSD).decode()
     import re

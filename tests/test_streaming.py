@@ -188,6 +188,7 @@ def _peak_mb(fmu: Path, duration: float, out: Path, streamed: bool) -> float:
     return info["maxrss_kb"] / 1024.0
 
 
+@pytest.mark.rule("master-stream-memory")
 def test_peak_memory_bounded_when_streamed(wide_fmu, tmp_path):
     short = _peak_mb(wide_fmu, 2.0, tmp_path / "s2", True)
     long = _peak_mb(wide_fmu, 20.0, tmp_path / "s20", True)

@@ -163,6 +163,7 @@ def peak_rss_mb(duration: float, out: Path, plots: bool = False) -> float:
     return int(p.stdout.split()[-1]) / 1024.0
 
 
+@pytest.mark.rule("master-stream-memory")
 def test_the_whole_streamed_command_runs_in_bounded_memory(tmp_path):
     short = peak_rss_mb(2, tmp_path / "d2")
     long = peak_rss_mb(20, tmp_path / "d20")
@@ -182,6 +183,7 @@ def test_the_whole_streamed_command_with_its_figures_runs_in_bounded_memory(tmp_
     assert long - short <= 20.0, (short, long)
 
 
+@pytest.mark.rule("master-stream-chunked-hooks")
 def test_streamed_metrics_are_those_of_the_rows_in_memory(tmp_path):
     """The metrics hook reads a streamed file a chunk at a time: the same metrics, to the
     bit, as from the rows kept in memory (CSV and Parquet)."""
@@ -211,6 +213,7 @@ def test_streamed_metrics_are_those_of_the_rows_in_memory(tmp_path):
     assert got["kept"]["IAE"] == 3.726467072055705e-05  # the paper's 37.26 um s
 
 
+@pytest.mark.rule("master-stream-decimated")
 def test_a_decimated_read_strides_and_keeps_both_ends(tmp_path):
     import numpy as np
 
@@ -236,6 +239,7 @@ def test_a_decimated_read_strides_and_keeps_both_ends(tmp_path):
         assert sizes == [4096, 4096, 1809], (fmt, sizes)
 
 
+@pytest.mark.rule("master-stream-flush")
 def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
     """A paced run records 50 rows a second: its first chunk (256 rows) would wait 5 s for
     the writer; after FLUSH_SECONDS (1 s) the rows go anyway, so ``kill -9`` at about 3 s
@@ -281,6 +285,7 @@ def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
     assert len(rows) >= 100, len(rows)  # 2 s of rows at 50 a second
 
 
+@pytest.mark.rule("master-stream-flush")
 def test_the_flush_interval_splits_chunks_without_changing_a_row(tmp_path, monkeypatch):
     """With FLUSH_SECONDS = 0 the rows go to the sinks at every chance (the C loop between
     its calls, the Python loop every 16 rows): smaller chunks, the same rows."""

@@ -668,7 +668,9 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
-@pytest.mark.rule("reader-finite", "reader-journal", "reader-regular-file")
+@pytest.mark.rule(
+    "reader-finite", "reader-journal", "reader-regular-file", "master-record-requirements"
+)
 def test_rule(case, tmp_path):
     ensure_paper_fmus()
     if "unreadable" in case.id and os.geteuid() == 0:
