@@ -59,6 +59,7 @@ ROWS: tuple[Row, ...] = (
     Row(PLANT, "a", 0.075, "0:q1 changes"),  # the same start point, reached with longer legs
     Row(PLANT, "m", 0.3, "disp1 falls"),  # a heavier end effector: slower under the same force
     Row(PLANT, "delta_m", 0.3, "disp1 falls"),  # the payload adds to it
+    # the plant computes with m_a and m_L1; m1 (= m_a + m_L1, checked) moves with m_L1
     Row(PLANT, "m1", 1.604, "disp1 falls", also={"m_L1": 0.904}),
     Row(PLANT, "m2", 1.594, "disp2 falls", also={"m_L2": 0.894}),
     Row(PLANT, "m_L1", 0.2, "refused: m1"),  # m1 = m_a + m_L1 no longer holds
@@ -68,14 +69,14 @@ ROWS: tuple[Row, ...] = (
     Row(PLANT, "ms2", 0.002, "lambda2 changes"),
     Row(PLANT, "J1", 5e-4, "lambda1 changes"),
     Row(PLANT, "J2", 5e-4, "lambda2 changes"),
-    Row(PLANT, "g", 20.0, "0:lambda1 changes"),
+    Row(PLANT, "g", 20.0, "0:lambda1 rises"),  # more weight on the legs at rest
     Row(PLANT, "b1", 20.0, "dqa1 falls"),  # viscous friction slows the slider
     Row(PLANT, "b2", 20.0, "dqa2 falls"),
     Row(PLANT, "k_t", 1e3, "defl1 rises"),  # a softer transmission deflects more
     Row(PLANT, "b_t", 2.0, "E_diss changes"),
     Row(PLANT, "Gamma_fs", 8.0, "disp1 falls"),  # more break-away friction than the push
     Row(PLANT, "Gamma_fc", 1.4, "disp1 falls"),
-    Row(PLANT, "v_s", 1.0, "disp1 changes"),
+    Row(PLANT, "v_s", 1.0, "disp1 falls"),  # friction nearer break-away while sliding
     Row(PLANT, "Gamma_max", 2.0, "Gamma1_applied falls"),  # the push saturated at 2 N
     Row(PLANT, "x0", 0.112, "0:x falls"),
     Row(PLANT, "y0", 0.062, "0:y rises"),
@@ -99,20 +100,20 @@ _MODEL_ROWS = (
     ("a", 0.075, "Gamma1 changes"),
     ("m", 0.3, "0:Gamma1 rises"),  # a heavier end effector needs more holding force
     ("m1", 1.6, "Gamma1 rises"),  # more mass to accelerate (ddq1_ref > 0)
-    ("m2", 1.6, "Gamma2 changes"),
+    ("m2", 1.6, "Gamma2 falls"),  # the same for slider 2 (ddq2_ref < 0)
     ("ms1", 0.002, "Gamma1 changes"),
     ("ms2", 0.002, "Gamma2 changes"),
-    ("J1", 5e-4, "Gamma1 changes"),
-    ("J2", 5e-4, "Gamma2 changes"),
+    ("J1", 5e-4, "Gamma1 rises"),  # more inertia to accelerate
+    ("J2", 5e-4, "Gamma2 falls"),
     ("g", 20.0, "0:Gamma1 rises"),  # more weight to hold
     ("b1", 20.0, "Gamma1 rises"),  # viscous friction to overcome (dq1 > 0)
-    ("b2", 20.0, "Gamma2 changes"),
+    ("b2", 20.0, "Gamma2 falls"),  # dq2 < 0
 )
 ROWS += tuple(Row(c, n, v, e) for c in (PDC, CTC) for n, v, e in _MODEL_ROWS)
 ROWS += (
     Row(CTC, "omega", 80.0, "Gamma1 rises"),  # stiffer error dynamics: more force for the error
     Row(CTC, "Gamma_max", 0.3, "Gamma1 falls"),
-    Row(PDC, "omega", 30.0, "Gamma1 changes"),
+    Row(PDC, "omega", 30.0, "Gamma1 falls"),  # a softer design: less force for the error
     Row(PDC, "omega", 55.0, "refused: omega"),  # not one of the embedded designs
     Row(PDC, "omega", 100.0, "refused: omega"),  # stored as infeasible
     Row(PDC, "design", 1, "Gamma1 changes"),
