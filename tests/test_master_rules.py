@@ -4,17 +4,23 @@
   table: fmi2Discard, fmi2Error, fmi2Fatal);
 * a post-processing hook cannot overwrite the metrics only the master writes;
 * the variant presets of one run: the file variants first, then the table ones, in whatever
-  order they are given.
+  order they are given;
+* step rejection (``on_discard = "retry"``) refused where a rollback cannot work.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+from types import SimpleNamespace
+
 import pytest
 
 from cosim import scenario
+from cosim.algorithm.rollback import check_rollback
 from cosim.fmi.instance import Instance
 from cosim.fmi.status import FMI2_DISCARD, FMI2_ERROR, FMI2_FATAL
 from cosim.observer.postprocess import call_hook
+from cosim.scenario import ScenarioError
 from cosim.scenario.prepare import _apply_variants
 
 
@@ -112,3 +118,37 @@ def test_file_variants_first_then_table_variants_whatever_the_order(tmp_path, co
     s = _apply_variants(scenario.load(tmp_path / "main.toml"), controller, None, generic)
     # the file replaced the scenario (its base step), the table then edited it (Jacobi)
     assert (s.base_step, s.algorithm) == (2e-3, "jacobi")
+
+
+def _retry_scenario(can_save=(True, True), multiples=(1, 1), iterate=False):
+    """What :func:`cosim.algorithm.rollback.check_rollback` reads of a scenario: instances a
+    and b, whether each FMU can save its state, their steps in base steps, the coupling."""
+    names = ("a", "b")
+    return SimpleNamespace(
+        coupling=SimpleNamespace(on_discard="retry", iterate=iterate),
+        fmus={n: SimpleNamespace(path=Path(f"{n}.fmu")) for n in names},
+        _models={
+            n: SimpleNamespace(coSimulation=SimpleNamespace(canGetAndSetFMUstate=c))
+            for n, c in zip(names, can_save)
+        },
+        steps_multiple=dict(zip(names, multiples)).__getitem__,
+    )
+
+
+@pytest.mark.rule("master-rollback-refused")
+@pytest.mark.parametrize(
+    "edits, words",
+    [
+        (
+            {"can_save": (True, False)},
+            "cannot get and set their state (canGetAndSetFMUstate): b (b.fmu)",
+        ),
+        ({"multiples": (1, 2)}, "needs every instance to step at the base step; these do not: b"),
+        ({"iterate": True}, 'cannot be combined with algebraic_loops = "iterate"'),
+    ],
+)
+def test_retry_is_refused_where_a_rollback_cannot_work(edits, words):
+    check_rollback(_retry_scenario())  # every FMU saves its state, one rate, no iteration
+    with pytest.raises(ScenarioError) as err:
+        check_rollback(_retry_scenario(**edits))
+    assert words in str(err.value)
