@@ -177,7 +177,12 @@ def parameters(fmu) -> dict[str, float]:
     from fmpy import read_model_description
 
     md = read_model_description(str(fmu))
-    return {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
+    # a calculated parameter has no start value: NaN, so that any value a row gives differs
+    return {
+        v.name: math.nan if v.start is None else float(v.start)
+        for v in md.modelVariables
+        if v.causality == "parameter"
+    }
 
 
 def matches(row: Row, name: str) -> bool:
