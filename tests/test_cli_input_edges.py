@@ -76,6 +76,7 @@ def test_an_integer_beyond_32_bits_is_refused_not_wrapped(write_scenario, tmp_pa
     refused(p, out, f"mode = {2**32 + 1}", "32 bits", "[-2147483648, 2147483647]")
 
 
+@pytest.mark.rule("master-record-requirements")
 def test_a_stop_condition_on_variables_not_recorded_is_refused(write_scenario, tmp_path):
     (tmp_path / "hooks.py").write_text(HOOKS)
     text = SCENARIO.replace("algorithm =", 'stop_condition = "hooks.py:never"\nalgorithm =')
@@ -89,6 +90,7 @@ def test_a_stop_condition_on_variables_not_recorded_is_refused(write_scenario, t
         )
 
 
+@pytest.mark.rule("master-stop-condition-raises")
 def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(
     write_scenario, tmp_path
 ):
@@ -103,6 +105,7 @@ def test_a_stop_condition_that_raises_ends_the_run_as_an_error_with_its_rows(
     assert (out / "results.csv").read_text().count("\n") >= 2  # header and the row it saw
 
 
+@pytest.mark.rule("reader-check-as-run")
 def test_check_refuses_what_run_refuses(write_scenario, tmp_path):
     # a time resolution coarser than the step: run refused it, check said "valid"
     p = cosim("check", write_scenario(SCENARIO), "--duration", "1e12")
@@ -164,6 +167,7 @@ def test_an_initialization_failure_names_the_instance_whose_parameters_are_bad(
     refused(p, out, f"{culprit}: initialization failed", fragment)
 
 
+@pytest.mark.rule("master-contradicting-options")
 def test_contradicting_set_options_are_refused(write_scenario, tmp_path):
     from pathlib import Path
 
@@ -270,6 +274,7 @@ def test_a_missing_variant_file_is_named_where_it_is_declared(write_scenario, tm
     )
 
 
+@pytest.mark.rule("master-stale-outputs")
 def test_a_run_into_an_earlier_runs_directory_leaves_none_of_its_files(write_scenario, tmp_path):
     """An earlier run's results.parquet beside this run's results.csv would pass for this
     run's; files that are not a run's stay."""

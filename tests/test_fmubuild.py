@@ -86,6 +86,7 @@ def toy_spec(tmp_path: Path, name="ToyGain", yunit="N.s", deps=None) -> FmuSpec:
     )
 
 
+@pytest.mark.rule("fmus-units")
 def test_parse_unit():
     assert parse_unit("N") == (1.0, {"kg": 1, "m": 1, "s": -2})
     assert parse_unit("N.s/m") == (1.0, {"kg": 1, "s": -1})
@@ -121,6 +122,7 @@ def test_toy_fmu_build_validate_run(tmp_path):
         assert r.get("y")[0] == pytest.approx(6.0)
 
 
+@pytest.mark.rule("fmus-builder-cleans-imports")
 def test_build_removes_the_modules_it_imported(tmp_path):
     spec = toy_spec(tmp_path, name="ToyClean")
     build_fmu(spec, tmp_path / "out")
@@ -128,6 +130,7 @@ def test_build_removes_the_modules_it_imported(tmp_path):
     assert str(spec.script.parent) not in sys.path
 
 
+@pytest.mark.rule("fmus-build-cache")
 def test_cache_and_force(tmp_path):
     spec = toy_spec(tmp_path, name="ToyCache")
     p = build_fmu(spec, tmp_path / "out")
@@ -249,6 +252,7 @@ def _linux_so(path: Path, name: str) -> bytes:
         return zf.read(f"binaries/linux64/{name}.so")
 
 
+@pytest.mark.rule("fmus-binary-refused", "fmus-adapter-native-only")
 def test_binary_option(tmp_path):
     import dataclasses
 
@@ -319,6 +323,7 @@ def test_binary_option_without_a_compiler(tmp_path, monkeypatch):
         build_fmu(dataclasses.replace(spec, binary="fast"), tmp_path / "out")
 
 
+@pytest.mark.rule("fmus-binary-refused")
 def test_build_all_binary_from_the_environment(tmp_path, monkeypatch):
     from cosim.build.fmubuild import native_toolchain
 

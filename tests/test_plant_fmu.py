@@ -107,12 +107,14 @@ def test_interface_variables(plant_fmu):
     assert not cs.needsExecutionTool
 
 
+@pytest.mark.rule("fmus-valid")
 def test_fmpy_validation_zero_problems(plant_fmu):
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(plant_fmu)) == []
 
 
+@pytest.mark.rule("fmus-plant-feedthrough")
 def test_output_dependencies(plant_fmu):
     from fmpy import read_model_description
 
@@ -149,6 +151,7 @@ def test_simulate_fmu_with_output_interval(plant_fmu):
     assert np.all(np.isfinite(res["q1"])) and res["Gamma1_applied"][0] == 2.0
 
 
+@pytest.mark.rule("fmus-plant-variable-step")
 def test_low_level_api_variable_steps(plant_fmu):
     """Any communication step 1e-5 .. 1e-2 s, changing from step to step."""
     rng = np.random.default_rng(1)
@@ -212,6 +215,7 @@ def test_outputs_kinematically_consistent(plant_fmu):
     assert np.ptp(q1) > 1e-3  # the profile really moves the robot
 
 
+@pytest.mark.rule("fmus-plant-feedthrough")
 def test_saturation_is_direct_feedthrough(plant_fmu):
     with FmuRun(plant_fmu) as r:
         assert r.initialize(Gamma_max=20.0) == 0
@@ -346,6 +350,7 @@ def _drive(r, k0, n, h=1e-3):
     return rows
 
 
+@pytest.mark.rule("fmus-state-replay")
 def test_state_restore_replays_bit_identically(plant_fmu):
     with FmuRun(plant_fmu) as r:
         assert r.initialize(delta_m=0.816) == 0

@@ -77,6 +77,7 @@ def _metrics(out: Path) -> dict:
     return json.loads((out / "metrics.json").read_text())
 
 
+@pytest.mark.rule("master-plots-parts")
 def test_halves_in_two_processes_beside_the_master(scenario, tmp_path):
     path = scenario("post.py:halves", "post.py:whole")
     out = tmp_path / "o"
@@ -92,6 +93,7 @@ def test_halves_in_two_processes_beside_the_master(scenario, tmp_path):
     assert m["description"] == "plots test" and m["status"] == "ok"
 
 
+@pytest.mark.rule("master-plots-parts")
 def test_a_kwargs_hook_is_called_once_without_part(scenario, tmp_path):
     out = tmp_path / "o"
     p = cosim("run", scenario("post.py:kwargs_only"), "--output-dir", out)
@@ -100,6 +102,7 @@ def test_a_kwargs_hook_is_called_once_without_part(scenario, tmp_path):
     assert _metrics(out)["kwargs_figures"] == ["k.png"]
 
 
+@pytest.mark.rule("master-plots-identical")
 def test_inline_gives_the_same_answers_in_the_master(scenario, tmp_path):
     path = scenario("post.py:halves", "post.py:whole")
     out = tmp_path / "o"
@@ -130,6 +133,7 @@ def test_an_exception_in_a_plot_hook_is_reported(scenario, tmp_path):
         ),
     ],
 )
+@pytest.mark.rule("master-plots-crash")
 def test_a_crashed_plotting_process_is_reported(scenario, tmp_path, hook, said):
     out = tmp_path / "o"
     p = cosim("run", scenario(hook), "--output-dir", out)
@@ -141,6 +145,7 @@ def test_a_crashed_plotting_process_is_reported(scenario, tmp_path, hook, said):
         assert m["figures"] == ["first"]  # the first half's answer is kept
 
 
+@pytest.mark.rule("master-plots-knob")
 def test_a_bad_plots_mode_is_refused(scenario, tmp_path):
     out = tmp_path / "o"
     p = cosim("run", scenario("post.py:whole"), "--output-dir", out, env={"COSIM_PLOTS": "threads"})
@@ -174,6 +179,7 @@ def test_no_plotting_process_is_left_after_a_refused_run(scenario, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.rule("master-plots-identical")
 def test_paper_figures_identical_in_both_modes(scenario_dir, tmp_path):  # noqa: F811
     outs = {}
     for mode in ("process", "inline"):
@@ -228,6 +234,7 @@ def test_the_pipe_carries_a_long_run_and_says_when_the_other_side_is_gone():
 
 
 @pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGINT", 130)])
+@pytest.mark.rule("master-plots-interrupted")
 def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_path, sig, code):
     """A terminal's Ctrl-C (or a SIGTERM to the process group) reaches the plotting process
     too: it ignores it, and draws the rows the interrupted run kept."""
@@ -264,6 +271,7 @@ def test_an_interrupt_of_the_whole_group_still_gets_the_figures(scenario, tmp_pa
     assert int(rows) > 1 and rows == (out / "part1.txt").read_text()
 
 
+@pytest.mark.rule("master-plots-threads")
 def test_no_fork_with_other_threads_running(monkeypatch, tmp_path):
     import threading
 
