@@ -87,6 +87,8 @@ MODULE_TIERS: dict[str, str] = {
     "test_plant_fmu_cycles.py": "cli",
     "test_plant_fmu_faults.py": "cli",
     "test_run_figures.py": "fast",
+    "test_second_signal.py": "fast",
+    "test_fmu_status_functions.py": "fmu",
     "test_plotting.py": "cli",
     "test_process_tmp_dir.py": "cli",
     "test_refusals.py": "cli",
