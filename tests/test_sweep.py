@@ -596,6 +596,7 @@ def test_killed_worker_every_run_exactly_once(system, tmp_path, dask_cluster):
 # interrupt, resume, refuse a changed study
 
 
+@pytest.mark.rule("sweep-grows")
 def test_interrupt_resume_and_changed_study(system, tmp_path):
     body = """
 [base]
@@ -646,19 +647,31 @@ def test_interrupt_resume_and_changed_study(system, tmp_path):
     r = subprocess.run(cmd + ["--serial"], env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and len(journal(out)) == 8
 
-    # a changed study into the same directory is refused...
+    # a grid value added: the study grew, only the new run runs, the finished ones are kept
     p.write_text(p.read_text().replace("-4.5]", "-4.5, -5.0]"))
+    r = subprocess.run(cmd + ["--serial"], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "the study grew by 1 run(s)" in r.stderr
+    grown = journal(out)
+    assert grown[:8] == rows and len(grown) == 9
+    assert len(pd.read_csv(out / sw.SWEEP_CSV)) == 9
+    assert json.loads((out / "study.json").read_text())["n_runs"] == 9
+    # a changed base changes every run: refused, saying what changed...
+    p.write_text(
+        p.read_text().replace('"simulation.duration" = 3.0', '"simulation.duration" = 2.0')
+    )
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert "different study" in r.stderr and "--force" in r.stderr and "1 run(s) added" in r.stderr
-    assert len(journal(out)) == 8
+    assert "different study" in r.stderr and "--force" in r.stderr
+    assert "9 run(s) added, 9 removed" in r.stderr
+    assert len(journal(out)) == 9
     # ... unless --force: the old results are moved aside, nothing is lost
     r = subprocess.run(
         cmd + ["--force", "--serial"], env=env, capture_output=True, text=True, timeout=120
     )
     assert r.returncode == 0, r.stderr
     prev = list(out.glob("previous-*"))
-    assert len(prev) == 1 and len(sw.read_journal(prev[0] / sw.JOURNAL)) == 8
+    assert len(prev) == 1 and len(sw.read_journal(prev[0] / sw.JOURNAL)) == 9
     assert len(journal(out)) == 9
 
 

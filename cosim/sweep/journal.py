@@ -350,9 +350,42 @@ def _new_previous(out: Path) -> Path:
     raise StudyError(f"{out}: too many previous-{stamp}* directories")
 
 
+def _grows(old: dict | None, new: dict) -> bool:
+    """Whether the study ``new`` only adds runs to ``old`` (fingerprints): the same scenario
+    file and content, saved signals and metrics, and every run of ``old`` still in it (a run
+    id is the hash of its overrides, so a run whose values are unchanged keeps its id). Adding
+    grid values, cases or samples grows a study; changing ``[base]`` or a value changes ids."""
+    if not isinstance(old, dict) or not isinstance(old.get("runs"), list):
+        return False
+    same = all(old.get(k) == new.get(k) for k in ("scenario", "scenario_sha256", "save", "metrics"))
+    return same and set(old["runs"]) < set(new["runs"])
+
+
+def _write_manifest(
+    study: Study, manifest: Path, fingerprint: dict, h: str, created: str | None = None
+) -> None:
+    """Write ``study.json`` for ``study`` (``created`` kept from an earlier manifest of a study
+    that grew, with ``grown`` the time of this write)."""
+    info = {
+        "hash": h,
+        "name": study.name,
+        "study_file": str(study.path.resolve()),
+        "created": created or time.strftime("%Y-%m-%dT%H:%M:%S"),
+        **({"grown": time.strftime("%Y-%m-%dT%H:%M:%S")} if created else {}),
+        "n_runs": len(study.runs),
+        "parameters": study.parameters,
+        "swept": study.swept,
+        "fingerprint": fingerprint,
+        "runs": [{"run_id": r.id, "index": r.index, "overrides": r.overrides} for r in study.runs],
+    }
+    atomic_write(manifest, lambda p: p.write_text(json.dumps(json_safe(info), indent=1) + "\n"))
+
+
 def prepare_output(study: Study, out: Path, force: bool) -> None:
     """Create the output directory and its manifest; refuse a different study (StudyError)
-    unless ``force``, which moves the old results to ``previous-<time>/``."""
+    unless ``force``, which moves the old results to ``previous-<time>/``. A study that only
+    adds runs to the one in ``out`` (:func:`_grows`) is the same study grown: its manifest is
+    rewritten and the finished runs are kept (the sweep runs the new ones only)."""
     from ..observer.results import check_writable
 
     out = Path(out)
@@ -373,6 +406,18 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
             old = {"hash": "unreadable"}
     elif (out / JOURNAL).exists():
         old = {"hash": "unknown (no study.json)"}
+    if old is not None and old.get("hash") != h and _grows(old.get("fingerprint"), fingerprint):
+        added = len(set(fingerprint["runs"]) - set(old["fingerprint"]["runs"]))
+        print(
+            f"cosim sweep: the study grew by {added} run(s) (the scenario, the saved signals, "
+            f"the metrics and every run already in {out} unchanged): only the new runs run, "
+            f"the results of the others are kept",
+            file=sys.stderr,
+        )
+        _write_manifest(study, manifest, fingerprint, h, created=old.get("created"))
+        with contextlib.suppress(OSError):
+            shutil.copyfile(study.path, out / "study.toml")
+        old = {"hash": h}
     if old is not None and old.get("hash") != h:
         change = (
             _describe_change(old.get("fingerprint", {}), fingerprint)
@@ -393,20 +438,7 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
         print(f"cosim sweep: --force: the previous results moved to {dest}", file=sys.stderr)
         old = None
     if old is None:
-        info = {
-            "hash": h,
-            "name": study.name,
-            "study_file": str(study.path.resolve()),
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
-            "n_runs": len(study.runs),
-            "parameters": study.parameters,
-            "swept": study.swept,
-            "fingerprint": fingerprint,
-            "runs": [
-                {"run_id": r.id, "index": r.index, "overrides": r.overrides} for r in study.runs
-            ],
-        }
-        atomic_write(manifest, lambda p: p.write_text(json.dumps(json_safe(info), indent=1) + "\n"))
+        _write_manifest(study, manifest, fingerprint, h)
         try:
             shutil.copyfile(study.path, out / "study.toml")
         except OSError:

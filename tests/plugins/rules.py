@@ -21,7 +21,7 @@ __all__ = ["RULE_RE", "RULE_DOCS", "doc_rules", "naming_tests"]
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 #: the documents whose rules must each have a test
-RULE_DOCS = ("docs/master.md", "docs/fmus.md")
+RULE_DOCS = ("docs/master.md", "docs/fmus.md", "docs/sweep.md")
 #: a rule's id as the docs write it: ``[rule: master-faults-keep-rows]``
 RULE_RE = re.compile(r"\[rule: ([a-z0-9]+(?:-[a-z0-9]+)*)\]")
 _ID_RE = re.compile(r"^[a-z0-9]+(?:-[a-z0-9]+)*$")
