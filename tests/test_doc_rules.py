@@ -72,6 +72,7 @@ def _tree(tmp_path: Path, master: str, tests: str) -> Path:
     (tmp_path / "docs").mkdir()
     (tmp_path / "docs" / "master.md").write_text(master)
     (tmp_path / "docs" / "fmus.md").write_text("no rule here\n")
+    (tmp_path / "docs" / "sweep.md").write_text("none here either\n")
     (tmp_path / "tests").mkdir()
     (tmp_path / "tests" / "test_x.py").write_text(tests)
     return tmp_path
