@@ -253,6 +253,21 @@ def _chunks(result, columns: list[str]):
         yield [float(v) for v in result.time], {c: [float(v) for v in result[c]] for c in columns}
 
 
+#: the unit of each metric :func:`hook` returns (also ``hook.units``: what a study's figures and
+#: tables label them with)
+UNITS = {
+    "IAE": "m*s",
+    "IAE_tracking": "m*s",
+    "ISV": "N^2*s",
+    "max_radial_error": "m",
+    "max_tracking_error": "m",
+    "inside_workspace": "bool",
+    "workspace_excursion": "m",
+    "membership_spread": "1",
+    "stability_margin": "1/s",
+}
+
+
 def hook(result, output_dir=None, scenario=None, **_):
     """``cosim run`` post-processing hook: the metrics above, merged into metrics.json.
 
@@ -310,19 +325,11 @@ def hook(result, output_dir=None, scenario=None, **_):
     )
     m["stability_margin"] = stability_margin(scen, (xc, yc))
     m.update(model_report(scen))
-    m["units"] = {
-        "IAE": "m*s",
-        "IAE_tracking": "m*s",
-        "ISV": "N^2*s",
-        "max_radial_error": "m",
-        "max_tracking_error": "m",
-        "inside_workspace": "bool",
-        "workspace_excursion": "m",
-        "membership_spread": "1",
-        "stability_margin": "1/s",
-    }
+    m["units"] = dict(UNITS)
     return m
 
+
+hook.units = UNITS  # type: ignore[attr-defined]
 
 #: the columns :func:`hook` reads (one of each tuple): the master refuses a scenario that runs
 #: the hook without recording them before the run, not after it

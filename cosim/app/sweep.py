@@ -97,9 +97,12 @@ def _print_summary(summary: dict, study: Study, out: Path) -> None:
         f"{summary['skipped']} skipped; {len(study.runs)} runs"
         + (f" ({study.duplicates} duplicates dropped)" if study.duplicates else "")
         + f": {parts or 'none'}; "
-        f"results in {out}/{SWEEP_CSV} and {SWEEP_PARQUET}",
+        f"results in {out}/{SWEEP_CSV} and {SWEEP_PARQUET}"
+        + (", summary in summary.md and summary.html" if summary.get("summary") else ""),
         file=sys.stderr,
     )
+    if summary.get("summary_error"):
+        print(f"cosim sweep: the summary table failed: {summary['summary_error']}", file=sys.stderr)
     if summary.get("plot_error"):
         print(f"cosim sweep: plots failed: {summary['plot_error']}", file=sys.stderr)
     if summary.get("convergence"):

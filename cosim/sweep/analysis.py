@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from .journal import PLOTS_DIR, SIGNALS_DIR, atomic_write, json_safe
+from .labels import axis_labels
 from .study import Study
 
 __all__ = ["make_plots", "convergence_analysis"]
@@ -40,6 +41,16 @@ def _auto_log(values, ratio: float) -> bool:
     return bool(vals) and min(vals) > 0 and max(vals) / min(vals) >= ratio
 
 
+def plotted_metrics(df, study: Study) -> list[str]:
+    """The metrics a study's figures and summary show: ``[plots] metrics``, else the
+    robot's usual four where the table has them, else every numeric metric column."""
+    return (
+        study.plots.get("metrics")
+        or [m for m in _DEFAULT_METRICS if m in df.columns]
+        or _metric_columns(df, study)
+    )
+
+
 def make_plots(df, study: Study, directory: Path) -> list[Path]:
     """Every metric against every swept numeric parameter, one line per combination of the
     other swept parameters (e.g. controller and payload). Non-ok runs are marked with x at
@@ -53,11 +64,7 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     # line or a facet (a sampled key can still be an x axis: a scatter)
     swept = [k for k in study.swept if k in df.columns and k not in derived]
     design = [k for k in swept if k not in sampled]
-    metrics = (
-        cfg.get("metrics")
-        or [m for m in _DEFAULT_METRICS if m in df.columns]
-        or _metric_columns(df, study)
-    )
+    metrics = plotted_metrics(df, study)
     unknown = [m for m in metrics if m not in df.columns]
     if unknown:  # the runs' metric names are known only now (a hook gives them)
         print(
@@ -72,6 +79,7 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
     xs = cfg.get("x") or [
         k for k in swept if _numeric(df[k].dropna().unique()) and df[k].nunique() > 1
     ]
+    labels = axis_labels(study, [x for x in xs if x in df.columns], metrics)
     paths = []
     for x in xs:
         if x not in df.columns:
@@ -83,13 +91,15 @@ def make_plots(df, study: Study, directory: Path) -> list[Path]:
         facet_groups = df.groupby(facets, dropna=False, sort=False) if facets else [((), df)]
         for fkey, fdf in facet_groups:
             fkey = fkey if isinstance(fkey, tuple) else (fkey,)
-            title = f"{study.name}: metrics against {x}"
+            title = f"{study.name}: metrics against {labels[x].rsplit(' [', 1)[0]}"
             name = f"metrics_vs_{_slug(x)}"
             if facets:
                 title += " (" + _labels(facets, fkey) + ")"
                 name += "_" + "_".join(_slug(_label(k, v)) for k, v in zip(facets, fkey))
             p = directory / f"{name}.png"
-            _metrics_figure(df, fdf, x, lines, metrics, cfg, title, p, scatter=x in sampled)
+            _metrics_figure(
+                df, fdf, x, lines, metrics, cfg, title, p, scatter=x in sampled, labels=labels
+            )
             paths.append(p)
     return paths
 
@@ -104,10 +114,15 @@ def _metrics_figure(
     title: str,
     path: Path,
     scatter: bool = False,
+    labels: dict | None = None,
 ) -> None:
     """One figure: a panel per metric against ``x``, a line per combination of ``lines``;
     runs that are not ok marked with x at the top. Log axes from ``cfg`` (or "auto" over the
-    whole table ``df``)."""
+    whole table ``df``); a log x axis asked for where ``x`` has zero or negative values is a
+    symmetric-log one (so that those runs are shown, and the label says so). Axis labels from
+    ``labels`` (words and unit), ticks in engineering notation; a line's colour is fixed by its
+    combination of ``lines`` over the whole table, so that one case has one colour in every
+    figure of the study."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,15 +139,20 @@ def _metrics_figure(
     for ax in flat[nm:]:
         ax.set_visible(False)
     axes = flat[:nm]
+    labels = labels or {}
+    colours = _colours(df, lines)
     groups = list(fdf.groupby(lines, dropna=False, sort=False)) if lines else [((), fdf)]
     for lkey, ldf in groups:
         lkey = lkey if isinstance(lkey, tuple) else (lkey,)
         label = _labels(lines, lkey) or None
+        colour = colours.get(label or "")
         ldf = ldf.sort_values(x)
         ok = ldf[ldf["status"] == "ok"]
         bad = ldf[ldf["status"] != "ok"]
         for ax, m in zip(axes, metrics):
-            (line,) = ax.plot(ok[x], ok[m], "o" if scatter else "o-", ms=3, lw=1.2, label=label)
+            (line,) = ax.plot(
+                ok[x], ok[m], "o" if scatter else "o-", ms=3, lw=1.2, label=label, color=colour
+            )
             if len(bad):
                 trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
                 ax.plot(
@@ -144,15 +164,24 @@ def _metrics_figure(
                     ms=6,
                     clip_on=False,
                 )
+    xlabel = labels.get(x, x)
+    logx = cfg.get("logx", "auto")
+    xscale = "linear"
+    if logx is True or (logx == "auto" and _auto_log(df[x], 50)):
+        xscale = "log" if _auto_log(df[x], 1.0) else "symlog"
+    if xscale == "symlog":
+        xlabel += " (symmetric log: 0 shown)"
     for ax, m in zip(axes, metrics):
-        ax.set_xlabel(x)
-        ax.set_ylabel(m)
-        logx = cfg.get("logx", "auto")
-        if logx is True or (logx == "auto" and _auto_log(df[x], 50)):
+        ax.set_xlabel(xlabel, fontsize=8)
+        ax.set_ylabel(labels.get(m, m), fontsize=8)
+        if xscale == "symlog":
+            ax.set_xscale("symlog", linthresh=_smallest_positive(df[x]))
+        elif xscale == "log":
             ax.set_xscale("log")
         logy = cfg.get("logy", "auto")
         if logy is True or (logy == "auto" and _auto_log(df[m].dropna(), 30)):
             ax.set_yscale("log")
+        _engineering_ticks(ax, xscale, _unit(xlabel))
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(title + "  (x: run not ok)", fontsize=9)
     fig.tight_layout()
@@ -161,8 +190,78 @@ def _metrics_figure(
         fig.legend(
             handles, labels, fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False
         )
-    fig.savefig(path, bbox_inches="tight")
+    fig.savefig(path, bbox_inches="tight", metadata=axes_metadata(fig))
     plt.close(fig)
+
+
+def axes_metadata(fig) -> dict[str, str]:
+    """The PNG text chunk ``Axes``: per visible axis its ``x`` and ``y`` labels, ``xscale``,
+    ``title``, the figure's ``suptitle`` and ``lines`` (JSON), so that what a figure shows can be read
+    without looking at it (``lines``: each labelled line's label and colour)."""
+    from matplotlib.colors import to_hex
+
+    axes = [
+        {
+            "x": ax.get_xlabel(),
+            "y": ax.get_ylabel(),
+            "xscale": ax.get_xscale(),
+            "title": ax.get_title(),
+            "suptitle": fig.get_suptitle(),
+            "lines": [
+                [ln.get_label(), to_hex(ln.get_color())]
+                for ln in ax.get_lines()
+                if not ln.get_label().startswith("_")
+            ],
+        }
+        for ax in fig.axes
+        if ax.get_visible()
+    ]
+    return {"Axes": json.dumps(axes)}
+
+
+def _colours(df, lines: list[str]) -> dict[str, str]:
+    """Line label -> colour, over the whole table (the same case the same colour in every
+    figure and facet); the labels in the order the table first has them."""
+    if not lines:
+        return {}
+    order = []
+    for lkey, _ in df.groupby(lines, dropna=False, sort=False):
+        label = _labels(lines, lkey if isinstance(lkey, tuple) else (lkey,))
+        if label not in order:
+            order.append(label)
+    return {label: f"C{i % 10}" for i, label in enumerate(order)}
+
+
+def _unit(label: str) -> str:
+    """The unit in a label's last brackets ("epsilon_t [s]" -> "s"), "" if none."""
+    head, sep, tail = label.rpartition("[")
+    return tail.split("]", 1)[0] if sep else ""
+
+
+def _smallest_positive(values) -> float:
+    """The smallest positive value (the linear range of a symmetric-log axis), 1 if none."""
+    pos = [float(v) for v in values if isinstance(v, (int, float)) and v == v and v > 0]
+    return min(pos) if pos else 1.0
+
+
+#: units whose SI prefixes read naturally on an axis (100u s, 2k N/m), unlike kg's "500m"
+_PREFIXABLE = {"s", "m", "N", "Hz", "N/m", "rad/s", "m/s", "Pa"}
+
+
+def _engineering_ticks(ax, xscale: str, unit: str = "") -> None:
+    """Tick labels that do not collide: the x axis's major ticks only (minor ticks
+    unlabelled), in engineering notation (1e-4 s as "100u") where the unit takes SI
+    prefixes."""
+    from matplotlib.ticker import EngFormatter, LogFormatterSciNotation, NullFormatter
+
+    if unit in _PREFIXABLE:
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    elif xscale != "linear":
+        ax.xaxis.set_major_formatter(LogFormatterSciNotation())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    if xscale == "linear":
+        ax.xaxis.get_major_locator().set_params(nbins=5)
+    ax.tick_params(axis="both", labelsize=7)
 
 
 _META = {"start_time", "stop_time", "steps", "sim_wall_time_s", "wall_time_s", "pid", "index"}
@@ -301,11 +400,40 @@ def convergence_analysis(df, study: Study, out: Path) -> dict:
         out / "convergence.json",
         lambda q: q.write_text(json.dumps(json_safe(info), indent=1) + "\n"),
     )
-    _plot_convergence(fits, p, names, study.name, out / PLOTS_DIR / "convergence.png")
+    _plot_convergence(
+        fits,
+        p,
+        names,
+        study.name,
+        out / PLOTS_DIR / "convergence.png",
+        signal_labels(study, p, names),
+    )
     return {k: {"order": v["order"], "order_finest3": v["order_finest3"]} for k, v in fits.items()}
 
 
-def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Path) -> None:
+def signal_labels(study: Study, p: str, names: list[str]) -> tuple[str, str]:
+    """The convergence figure's axis labels: the swept step, and the error of the signals in
+    their unit (the one unit they share, else "mixed units")."""
+    from .labels import UNKNOWN, base_scenario, fmu_variables
+
+    scenario = base_scenario(study)
+    variables = fmu_variables(scenario) if scenario is not None else {}
+    units = {
+        variables.get(n.partition(".")[0], {}).get(n.partition(".")[2], ("", ""))[1] for n in names
+    }
+    unit = units.pop() if len(units) == 1 else "mixed units"
+    x = axis_labels(study, [p], [], scenario=scenario)[p]
+    return x, f"max |error| of {', '.join(names)} [{unit or UNKNOWN}]"
+
+
+def _plot_convergence(
+    fits: dict,
+    p: str,
+    names: list[str],
+    title: str,
+    path: Path,
+    labels: tuple[str, str] | None = None,
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -343,11 +471,12 @@ def _plot_convergence(fits: dict, p: str, names: list[str], title: str, path: Pa
     from matplotlib.ticker import NullFormatter
 
     ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel(p)
-    ax.set_ylabel(f"max |error| of {', '.join(names)}")
+    xlabel, ylabel = labels or (p, f"max |error| of {', '.join(names)}")
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel(ylabel, fontsize=8)
     ax.set_title(f"{title}: convergence against a fine-step reference", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-    fig.savefig(path, bbox_inches="tight")
+    fig.savefig(path, bbox_inches="tight", metadata=axes_metadata(fig))
     plt.close(fig)

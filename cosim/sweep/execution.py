@@ -20,7 +20,7 @@ from .. import config
 from ..observer.locks import locked
 from ..scenario import ScenarioError
 from ..scenario.checks import check_output_dir, check_output_files
-from .analysis import convergence_analysis, make_plots
+from .analysis import convergence_analysis, make_plots, plotted_metrics
 from .isolation import execute_run
 from .journal import (
     FAILED,
@@ -40,6 +40,7 @@ from .journal import (
     write_tables,
 )
 from .study import Study, StudyError
+from .summary import write_summary
 from .task import make_task
 
 __all__ = [
@@ -823,6 +824,13 @@ def _sweep(
     counts = df["status"].value_counts().to_dict() if "status" in df and len(df) else {}
     summary["status_counts"] = {k: int(v) for k, v in counts.items()}
     summary["missing"] = len(study.runs) - len(df)
+    if len(df):
+        try:
+            summary["summary"] = [
+                str(p) for p in write_summary(df, study, out, plotted_metrics(df, study))
+            ]
+        except Exception as e:  # noqa: BLE001 - a table never loses results
+            summary["summary_error"] = f"{type(e).__name__}: {e}"
     if plots and not summary["interrupted"] and len(df):
         try:
             summary["plots"] = [str(p) for p in make_plots(df, study, out / PLOTS_DIR)]

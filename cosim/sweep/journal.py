@@ -62,6 +62,8 @@ OUTPUT_FILES = (
     PLOTS_DIR,
     "convergence.csv",
     "convergence.json",
+    "summary.md",
+    "summary.html",
 )
 
 RUN_STATUSES = ("ok", "diverged", "error", "crashed", "timeout")

@@ -90,6 +90,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_second_signal.py": "fast",
     "test_fmu_status_functions.py": "fmu",
     "test_study_grows.py": "cli",
+    "test_study_figures.py": "fast",
     "test_plotting.py": "cli",
     "test_process_tmp_dir.py": "cli",
     "test_refusals.py": "cli",
