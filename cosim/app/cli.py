@@ -150,6 +150,21 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_parameter_sets_option(p: argparse.ArgumentParser, flag: str = "--parameters") -> None:
+    """``--parameters [INSTANCE=]FILE.ssv`` (repeatable): SSP parameter sets for the instances
+    (docs/master.md, "Parameter sets")."""
+    p.add_argument(
+        flag,
+        action="append",
+        default=[],
+        dest="parameter_sets",
+        metavar="[INSTANCE=]FILE.ssv",
+        help="apply an SSP parameter set (repeatable): to INSTANCE, or to the one instance "
+        "whose FMU declares every parameter of the set; stronger than the scenario's "
+        "values, weaker than --set and the presets",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
@@ -166,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
         "and the post-processing outputs to --output-dir.",
     )
     _add_system_options(p)
+    _add_parameter_sets_option(p)
     p.add_argument(
         "--output-dir",
         default="out/run",
@@ -213,6 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(epsilon_t).",
     )
     _add_system_options(p)
+    _add_parameter_sets_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument(
         "--stream",
@@ -265,6 +282,7 @@ def prepare(args, build: bool = True) -> Any:
         coupling=getattr(args, "coupling", None),
         step_control=getattr(args, "step_control", None),
         sets=args.set,
+        parameter_sets=getattr(args, "parameter_sets", None) or (),
         fmi_version=getattr(args, "fmi_version", 2),
         allow_hooks=bool(getattr(args, "allow_hooks", False)),
         build=False,
@@ -324,7 +342,9 @@ def cmd_run(args) -> int:
     except ValueError as e:
         raise _Fail(EXIT_BAD_INPUT, str(e)) from None
     try:
-        return _checked_run(args, finish_prepare(args, s), out, plots, plotter)
+        s = finish_prepare(args, s)
+        _note_replaced_values(s)
+        return _checked_run(args, s, out, plots, plotter)
     finally:
         if plotter is not None:
             plotter.close()
@@ -762,6 +782,8 @@ def cmd_check(args) -> int:
     from ..algorithm.loops import loop_summary
 
     loops = loop_summary(s)
+    from ..scenario.parametersets import describe_sets
+
     if args.json:
         print(
             json.dumps(
@@ -776,6 +798,7 @@ def cmd_check(args) -> int:
                     "delays": [d.as_dict() for d in delays],
                     "coupling": s.coupling.as_dict(),
                     "algebraic_loops": loops,
+                    "parameter_sets": describe_sets(s),
                 },
                 indent=2,
             )
@@ -818,8 +841,55 @@ def cmd_check(args) -> int:
                     + o.set
                 )
             print(f"    --{o.name}: {what}" + (f"  ({o.help})" if o.help else ""))
+    _print_parameter_sets(s)
     print(f"  recording {len(s.record)} variables")
     return EXIT_OK
+
+
+#: the changed values ``cosim check`` lists per parameter set (``--json`` lists them all)
+SHOWN_VALUES = 12
+
+
+def _print_parameter_sets(s) -> None:
+    """``cosim check``'s lines on the parameter sets in use: file, instance, number of values,
+    the values that differ from the FMU's start values, what replaced what."""
+    from ..scenario.parametersets import describe_sets
+
+    sets = describe_sets(s)
+    if not sets:
+        return
+    print(f"  parameter sets ({len(sets)}):")
+    for d in sets:
+        changed = d["changed"]
+        print(
+            f"    {d['instance']} <- {d['origin']} {d['file']}: {d['values']} values, "
+            f"{len(changed)} differ from the FMU's start values"
+        )
+        for name, (start, value) in list(changed.items())[:SHOWN_VALUES]:
+            print(f"      {name} = {value!r} (FMU start {start if start is not None else 'none'})")
+        if len(changed) > SHOWN_VALUES:
+            print(f"      ... and {len(changed) - SHOWN_VALUES} more (--json lists them all)")
+        for name, by in d["replaced"].items():
+            print(f"      {name}: not applied, {by} is stronger")
+        for name, old in d["replaces"].items():
+            print(f"      {name}: replaces fmus.{d['instance']}.parameters.{name} = {old!r}")
+
+
+def _note_replaced_values(s) -> None:
+    """Say on stderr which values of the parameter sets a stronger source replaced, and which
+    scenario values a command-line set replaced (none is replaced without a word)."""
+    for ps in s.parameter_sets:
+        for name, by in ps.replaced.items():
+            print(
+                f"cosim: note: {ps.label}: {ps.instance}.{name} not applied: {by} is stronger",
+                file=sys.stderr,
+            )
+        for name, old in ps.replaces.items():
+            print(
+                f"cosim: note: {ps.label}: {ps.instance}.{name} = {ps.values[name]!r} replaces "
+                f"the scenario's {old!r}",
+                file=sys.stderr,
+            )
 
 
 def cmd_inspect(args) -> int:

@@ -17,9 +17,11 @@ __all__ = ["add_arguments", "build_parser", "main"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``export-ssp``'s arguments: SYSTEM and the same presets as ``cosim run``."""
-    from .cli import _add_system_options
+    from .cli import _add_parameter_sets_option, _add_system_options
 
     _add_system_options(parser)
+    # `--parameters` is the archive's layout here (ssv or inline): the sets are --parameter-set
+    _add_parameter_sets_option(parser, "--parameter-set")
     parser.add_argument(
         "--output", "-O", required=True, metavar="FILE.ssp", help="the SSP archive to write"
     )

@@ -62,6 +62,7 @@ def apply_set(s: Scenario, assignment: str) -> None:
 
 def set_value(s: Scenario, inst: str, var: str, value: Any) -> None:
     f = s.fmus[inst]
+    f.edited.add(var)  # an edit of the scenario: stronger than any parameter set
     if var in f.inputs:
         f.inputs[var] = value
     else:

@@ -27,6 +27,9 @@ class FmuConfig:
     """Values set before initialization (parameters, or any variable with a start value)."""
     inputs: dict[str, Any] = field(default_factory=dict)
     """Constant values of inputs that are not connected."""
+    edited: set[str] = field(default_factory=set)
+    """The variables given a value on the command line (``--set``, a preset, a study's
+    override): they win over every parameter set (:mod:`cosim.scenario.parametersets`)."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,10 @@ class Scenario:
     """instance -> fmpy ModelDescription, filled by :func:`validate`"""
     coupling: Coupling = field(default_factory=Coupling)
     """``[coupling]``: how algebraic loops are treated (:mod:`cosim.scenario.coupling`)"""
+    parameter_sets: list = field(default_factory=list)
+    """the :class:`~cosim.scenario.parametersets.ParameterSet` files applied to the instances
+    (the scenario file's, then the command line's), merged into their parameters by
+    :func:`validate`"""
 
     # -- derived quantities ----------------------------------------------------------
     def step_of(self, name: str) -> float:

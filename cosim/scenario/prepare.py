@@ -36,6 +36,7 @@ def prepare(
     coupling: str | None = None,
     step_control: str | None = None,
     sets: Iterable[str] = (),
+    parameter_sets: Iterable[str] = (),
     fmi_version: int = 2,
     allow_hooks: bool = False,
     build: bool = True,
@@ -68,6 +69,10 @@ def prepare(
         ``--step-control``).
     sets : iterable of str
         ``INSTANCE.VAR=VALUE`` assignments (``--set``), applied last.
+    parameter_sets : iterable of str
+        ``[INSTANCE=]FILE.ssv`` parameter files (``--parameters``), relative to the current
+        directory: stronger than the scenario's values, weaker than ``sets`` and the presets
+        (:mod:`cosim.scenario.parametersets`).
     fmi_version : int
         2, or 3 for the FMI 3.0 builds of the scenario's FMUs (``--fmi-version``).
     allow_hooks : bool
@@ -109,6 +114,7 @@ def prepare(
     s = _apply_variants(s, controller, preview, generic)
     _apply_run_edits(s, begin_time, duration, algorithm, record_interval, coupling, step_control)
     s = _apply_presets(s, eps, payload, generic)
+    _add_parameter_sets(s, parameter_sets)
     _check_set_contradictions({"eps": eps, "payload": payload, **dict(generic)}, sets, s)
     for assignment in sets:
         apply_set(s, assignment)
@@ -225,6 +231,27 @@ def build_missing(s: Scenario) -> list[Path]:
             f"build hook {s.build_hook!r} failed: {type(e).__name__}: {e}"
         ) from None
     return [Path(p) for p in (built or [])]
+
+
+def _add_parameter_sets(s: Scenario, arguments: Iterable[str]) -> None:
+    """Read the ``--parameters [INSTANCE=]FILE`` files into ``s.parameter_sets`` (command-line
+    level; checked against the FMUs by :func:`validate`)."""
+    from .parametersets import (
+        COMMAND_LINE_LEVEL,
+        parse_parameters_argument,
+        read_parameter_set,
+    )
+
+    for text in arguments:
+        instance, path = parse_parameters_argument(text)
+        if instance is not None and instance not in s.fmus:
+            raise ScenarioError(
+                f"--parameters {text}: unknown instance {instance!r} (instances: "
+                f"{', '.join(s.fmus)}); allowed: FILE.ssv or INSTANCE=FILE.ssv"
+            )
+        s.parameter_sets.append(
+            read_parameter_set(path, "--parameters", instance, COMMAND_LINE_LEVEL)
+        )
 
 
 def _named_values(options: Iterable[str]) -> list[tuple[str, str]]:

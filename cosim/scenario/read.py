@@ -130,6 +130,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
     build_dir3 = c.get(build, "output_dir_fmi3", "build", (str,), "a directory path")
     options = _read_options(c, data)
     coupling = read_coupling(c, data)
+    parameter_sets = _read_parameter_sets(c, data, base_dir)
     c.raise_if_any()
 
     for key in ("start_time", "stop_time", "base_step"):  # numbers now (checked above)
@@ -149,6 +150,7 @@ def from_dict(data: dict, base_dir: str | Path = ".", source: str = "<dict>") ->
         base_dir=base_dir,
         raw=copy.deepcopy(data),
         coupling=coupling,
+        parameter_sets=parameter_sets,
         **sim,
     )
     check(scenario)
@@ -228,7 +230,18 @@ def _read_fmus(c: Checker, data: dict, base_dir: Path) -> dict[str, FmuConfig]:
         c.keys(spec, where, FMU_KEYS)
         fpath = c.get(spec, "path", where, (str,), "the path of an .fmu file", required=True)
         step = c.get(spec, "step", where, (int, float), "a positive number of seconds")
-        params = c.get(spec, "parameters", where, (dict,), "a table of values", default={})
+        params = spec.get("parameters", {})
+        if isinstance(params, (str, list)):  # parameter files: read by _read_parameter_sets
+            params = {}
+        else:
+            params = c.get(
+                spec,
+                "parameters",
+                where,
+                (dict,),
+                "a table of values, or parameter files (a path or a list of paths)",
+                default={},
+            )
         inputs = c.get(spec, "inputs", where, (dict,), "a table of values", default={})
         for tname, table in (("parameters", params), ("inputs", inputs)):
             for var, value in table.items():
@@ -246,6 +259,42 @@ def _read_fmus(c: Checker, data: dict, base_dir: Path) -> dict[str, FmuConfig]:
             inputs=dict(inputs),
         )
     return fmus
+
+
+def _read_parameter_sets(c: Checker, data: dict, base_dir: Path) -> list:
+    """``[fmus.NAME] parameters = "FILE.ssv"`` (or a list), and ``parameter_sets`` (the same,
+    beside a ``[fmus.NAME.parameters]`` table): the parameter files, read now (paths relative
+    to ``base_dir``), each bound to its instance."""
+    from .parametersets import read_parameter_set
+
+    out: list = []
+    fmus_table = data.get("fmus")
+    for name, spec in fmus_table.items() if isinstance(fmus_table, dict) else ():
+        if not isinstance(spec, dict):
+            continue
+        keys = [k for k in ("parameters", "parameter_sets") if isinstance(spec.get(k), (str, list))]
+        if "parameter_sets" in spec and "parameter_sets" not in keys:
+            value = spec["parameter_sets"]
+            c.add(
+                f"fmus.{name}.parameter_sets",
+                f"{_fmt(value)} is a {_type_name(value)}; expected a parameter file (.ssv) "
+                f"or a list of them",
+            )
+        for key in keys:
+            where = f"fmus.{name}.{key}"
+            files = spec[key] if isinstance(spec[key], list) else [spec[key]]
+            if not files:
+                c.add(where, "an empty list; expected one or more parameter files (.ssv)")
+            for i, item in enumerate(files):
+                at = f"{where}[{i}]" if isinstance(spec[key], list) else where
+                if not isinstance(item, str) or not item.strip():
+                    c.add(at, f"{_fmt(item)}: expected the path of a parameter file (.ssv)")
+                    continue
+                try:
+                    out.append(read_parameter_set(_resolve(base_dir, item), at, instance=name))
+                except ScenarioError as e:
+                    c.add("", str(e))
+    return out
 
 
 def _read_connections(c: Checker, data: dict) -> list[Connection]:

@@ -45,7 +45,7 @@ SIM_KEYS = (
     "tolerance",
     "stop_condition",
 )
-FMU_KEYS = ("path", "step", "parameters", "inputs")
+FMU_KEYS = ("path", "step", "parameters", "inputs", "parameter_sets")
 CONN_KEYS = ("from", "to")
 RECORD_KEYS = ("variables",)
 POST_KEYS = ("hooks", "plots")

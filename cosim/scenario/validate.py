@@ -170,6 +170,9 @@ def validate(s: Scenario) -> dict:
             )
         return v
 
+    from .parametersets import apply_sets
+
+    apply_sets(s, vars_)  # the parameter files first: merged into the parameters by precedence
     _validate_values(c, s, lookup)
     connected = _validate_connections(c, s, lookup)
     _validate_inputs_given(c, s, models, connected)

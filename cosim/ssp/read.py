@@ -61,6 +61,7 @@ __all__ = [
     "read_system",
     "to_dict",
     "read_parameter_bindings",
+    "parameter_set_bindings",
     "default_experiment",
 ]
 
@@ -237,6 +238,13 @@ def _parameter_set(pset, component: str, prefix: str, where: str) -> list[Bindin
             raise ScenarioError(f"{where}: parameter {name} given twice; allowed: once")
         out.append(Binding(component, name, kind, value))
     return out
+
+
+def parameter_set_bindings(pset, component: str, prefix: str, where: str) -> list[Binding]:
+    """The bindings of an ``ssv:ParameterSet`` element, in file order, ``prefix`` removed from
+    the names (ScenarioError naming ``where`` and the parameter for a value not of its type,
+    a typed element without a value, a name given twice)."""
+    return _parameter_set(pset, component, prefix, where)
 
 
 def _component_bindings(comp, root_dir: Path, where: str, contained: bool = False) -> list[Binding]:
