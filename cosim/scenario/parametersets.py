@@ -194,6 +194,12 @@ def _resolve_instance(ps: ParameterSet, s, variables: dict) -> str:
         return fits[0]
     if not fits:
         best = max(s.fmus, key=lambda inst: len(names & set(variables[inst])))
+        if not names & set(variables[best]):
+            raise ScenarioError(
+                f"{ps.label}: no instance declares any parameter of the set "
+                f"({', '.join(sorted(names)[:5])}{', ...' if len(names) > 5 else ''}); "
+                f"allowed: a set of one instance's parameters (instances: {', '.join(s.fmus)})"
+            )
         missing = sorted(names - set(variables[best]))
         shown = ", ".join(missing[:5]) + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
         raise ScenarioError(

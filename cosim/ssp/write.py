@@ -248,9 +248,10 @@ def _components(
                 _sub(c, f"ssc:{_TYPE_ELEMENT[v.type]}", unit=unit)
                 if unit:
                     units_used[unit] = md
-        values = _instance_values(f)
+        sets, values = _split_sets(s, inst, _instance_values(f))
         if values:
             ssv_files.update(_bindings(comp, inst, values, variables[inst], parameters))
+        ssv_files.update(_set_bindings(comp, inst, sets, variables[inst], parameters))
         if f.step is not None and not math.isclose(f.step, s.base_step, rel_tol=1e-12):
             ann = _sub(comp, "ssd:Annotations")
             a = _sub(ann, "ssc:Annotation", type=OSP_ANNOTATION_TYPE)
@@ -276,6 +277,53 @@ def _bindings(
     binding = _sub(bindings, "ssd:ParameterBinding", type="application/x-ssp-parameter-set")
     _parameter_set(_sub(binding, "ssd:ParameterValues"), inst, values, variables)
     return {}
+
+
+def _split_sets(s, inst: str, values: dict) -> tuple[list[tuple[str, dict]], dict]:
+    """``([(file stem, values)], the rest)``: the instance's values that come from its
+    parameter sets (``s.parameter_sets``: each value where the set's value is the one in
+    effect, once), and the others (the scenario's own values, those a stronger source gave)."""
+    sets = []
+    for ps in s.parameter_sets:
+        if ps.instance != inst:
+            continue
+        mine = {
+            n: v
+            for n, v in ps.values.items()
+            if n in values and n not in s.fmus[inst].inputs and values[n] == v
+        }
+        for n in mine:
+            del values[n]
+        if mine:
+            sets.append((Path(ps.path).stem, mine))
+    return sets, values
+
+
+def _set_bindings(
+    comp: ET.Element, inst: str, sets: list, variables: dict, parameters: str
+) -> dict[str, ET.ElementTree]:
+    """One ``ssd:ParameterBinding`` per parameter set of the instance, before its own values:
+    ``resources/parameter-sets/<instance>/<file stem>.ssv`` (or inline values)."""
+    if not sets:
+        return {}
+    bindings = comp.find(_q("ssd:ParameterBindings"))
+    if bindings is None:
+        bindings = _sub(comp, "ssd:ParameterBindings")
+    out: dict[str, ET.ElementTree] = {}
+    for k, (stem, values) in enumerate(sets):
+        binding = ET.Element(_q("ssd:ParameterBinding"), type="application/x-ssp-parameter-set")
+        bindings.insert(k, binding)
+        if parameters == "inline":
+            _parameter_set(_sub(binding, "ssd:ParameterValues"), stem, values, variables)
+            continue
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", stem) or "set"
+        member, n = f"resources/parameter-sets/{inst}/{safe}.ssv", 1
+        while member in out:
+            n += 1
+            member = f"resources/parameter-sets/{inst}/{safe}_{n}.ssv"
+        binding.set("source", member)
+        out[member] = ET.ElementTree(_parameter_set(ET.Element("holder"), stem, values, variables))
+    return out
 
 
 def _default_experiment(root: ET.Element, s) -> None:
