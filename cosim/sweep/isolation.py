@@ -388,6 +388,12 @@ def execute_run(task: dict) -> dict:
     otherwise (``--serial``: the driver itself must not crash). A run that crashed or hung its
     worker is submitted again by the client with ``"subprocess"``
     (:func:`cosim.sweep.execution.run_dask`). The row's ``isolation`` says where it ran."""
+    if task.get("designs") and "design" not in task:
+        from .designs import designs_for_task
+
+        # designed here, in the process that takes the run (cached across its runs), not in
+        # a child process that would design it again
+        task = dict(task, design=designs_for_task(task))
     worker = _worker_address()
     iso = task.get("isolation", "auto")
     auto = iso == "auto"

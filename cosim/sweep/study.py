@@ -155,6 +155,9 @@ class Study:
     """name -> {"op": ..., "signals": [...], "after": seconds}"""
     runs: list[Run] = field(default_factory=list)
     duplicates: int = 0
+    designs: dict[str, list[dict]] = field(default_factory=dict)
+    """the instances designed in every run, with their providers
+    (:func:`cosim.sweep.designs.designed_instances`)"""
     raw: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -462,6 +465,7 @@ def _apply_one(s: Scenario, kind: tuple, value: Any) -> Scenario:
     f = s.fmus[inst]
     if what == "parameter":
         f.parameters[var] = value
+        f.edited.add(var)  # a run's own value: stronger than any parameter set
     elif what == "input":
         f.inputs[var] = value
     else:
@@ -598,6 +602,10 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
         **head,
     )
     study.runs, study.duplicates = expand(study, base_scenario)
+    if base_scenario is not None:
+        from .designs import designed_instances
+
+        study.designs = designed_instances(study.parameters, base_scenario)
     _check_after_expansion(study)
     if validate:
         validate_runs(study, base_scenario)

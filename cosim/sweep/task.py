@@ -66,7 +66,11 @@ def run_in_process(task: dict) -> dict:
         s = apply_overrides(
             base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
         )
+        if not _with_designs(s, task, row):
+            row["wall_time_s"] = time.perf_counter() - t0
+            return {"row": row, "signals": None}
         result = execution.run(s)
+        _note_replaced(s, row)
         for k, v in result.metrics().items():
             if k == "wall_time_s":
                 row["sim_wall_time_s"] = v
@@ -105,6 +109,37 @@ def run_in_process(task: dict) -> dict:
         row["status"], row["message"] = "error", f"{type(e).__name__}: {e}\n{tb}"
     row["wall_time_s"] = time.perf_counter() - t0
     return {"row": row, "signals": signals}
+
+
+def _with_designs(s, task: dict, row: dict) -> bool:
+    """The run's designs (computed by the process that took the run:
+    :func:`cosim.sweep.designs.designs_for_task`) added to ``s``; False, with the row's
+    status and message, when a design failed (an infeasible specification)."""
+    from .designs import apply_designs, designs_for_task
+
+    if not task.get("designs"):
+        return True
+    found = task.get("design")
+    if found is None:  # not computed by the caller (run_in_process called directly)
+        found = designs_for_task(task)
+    if found.get("error"):
+        row["status"], row["message"] = "error", found["error"]
+        row.update({f"design.{inst}": label for inst, label in found.get("failed", {}).items()})
+        return False
+    apply_designs(s, found.get("values") or {}, row)
+    return True
+
+
+def _note_replaced(s, row: dict) -> None:
+    """The values of a design a run's own override replaced, in the row's message."""
+    notes = [
+        f"{ps.label}: {ps.instance}.{name} not applied, {by} is stronger"
+        for ps in s.parameter_sets
+        if ps.origin == "design"
+        for name, by in ps.replaced.items()
+    ]
+    if notes:
+        row["message"] = "; ".join(filter(None, [row.get("message"), *notes]))
 
 
 def _hook_metrics(s, result, row: dict) -> None:
@@ -193,4 +228,6 @@ def make_task(study: Study, run: Run, isolation: str | None = None) -> dict:
         "timeout": study.timeout,
         # `cosim sweep --allow-hooks`: the workers load an SSP's hooks as the parent did
         "allow_hooks": data_file_hooks_allowed(),
+        # the instances designed per run (docs/sweep.md "Design inputs in a grid")
+        "designs": study.designs,
     }
