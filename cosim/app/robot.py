@@ -24,6 +24,9 @@ __all__ = [
     "COMMANDS",
     "add_commands",
     "cmd_build",
+    "PDC_DESIGN_INPUTS",
+    "pdc_design",
+    "register_designs",
 ]
 
 REPO = Path(__file__).resolve().parents[2]
@@ -44,6 +47,75 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
 }
 """the robot's plug-in commands"""
+
+
+PDC_DESIGN_INPUTS = ("omega", "design", "decay_ratio", "disk_ratio", "u_max", "e_max")
+"""the PDC controller FMU's parameters that make a design's specification in a study
+(docs/sweep.md, "Design inputs in a grid"): the tuning frequency, the objective code and,
+where the FMU declares them, the pole region and saturation ratios"""
+
+
+def pdc_design(spec: dict) -> tuple[str, dict]:
+    """The PDC FMU's parameter set for a study's specification (the design provider ``pdc``).
+
+    Parameters
+    ----------
+    spec : dict
+        The run's values of :data:`PDC_DESIGN_INPUTS` (``omega`` in rad/s, ``design`` the
+        objective code, the ratios dimensionless, ``u_max`` in N, ``e_max`` in m).
+
+    Returns
+    -------
+    tuple
+        ``(label, {parameter: value})``: no values when the FMU's embedded design is the one
+        asked for (an embedded omega, every other input at its default: the run is the run
+        without a provider, bit for bit); else the set of
+        ``biglide.pdc_design.design_parameters``.
+
+    Raises
+    ------
+    Exception
+        An infeasible specification (``PdcInfeasibleError``, naming the failed set), or a
+        value the design refuses; the sweep makes it the run's row.
+    """
+    import dataclasses
+    import math
+
+    from biglide import pdc_design as pd
+
+    omega = float(spec.get("omega", pd.DEFAULT_OMEGA))
+    objective = pd.objective_of_code(int(spec.get("design", 0)))
+    defaults = {f.name: f.default for f in dataclasses.fields(pd.PdcDesignSpec)}
+    others = {k: v for k, v in spec.items() if k not in ("omega", "design")}
+    embedded = any(math.isclose(omega, w, rel_tol=1e-9) for w in pd.EMBEDDED_OMEGAS)
+    label = f"omega={omega:g} {objective}" + "".join(f" {k}={v!r}" for k, v in others.items())
+    if embedded and all(defaults.get(k) == v for k, v in others.items()):
+        return f"embedded {label}", {}
+    design_parameters = getattr(pd, "design_parameters", None)
+    if design_parameters is None:
+        raise RuntimeError(
+            f"{label}: not an embedded design, and this build of biglide has no "
+            f"pdc_design.design_parameters (the PDC FMU taking its design as parameters)"
+        )
+    wanted = pd.PdcDesignSpec(omega=omega, objective=objective, **others)
+    return label, dict(design_parameters(wanted, None))
+
+
+def register_designs() -> None:
+    """Register the robot's design providers with the master's sweep
+    (:mod:`cosim.sweep.designs`): ``pdc``, for the PDC controller FMU. Called by ``cosim
+    sweep`` (:mod:`cosim.app.sweep`) before it reads a study (not at import: the sweep's
+    modules take a third of a second to import, every other command would pay it)."""
+    from ..sweep.designs import DesignProvider, register
+
+    register(
+        DesignProvider(
+            name="pdc",
+            model="BiglidePdcController",
+            inputs=PDC_DESIGN_INPUTS,
+            function="cosim.app.robot:pdc_design",
+        )
+    )
 
 
 def add_commands(sub) -> None:

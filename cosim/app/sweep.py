@@ -128,6 +128,9 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
     from ..scenario import ScenarioError, allow_data_file_hooks
 
     allow_data_file_hooks(bool(getattr(args, "allow_hooks", False)))  # before any file is read
+    from .robot import register_designs
+
+    register_designs()  # a study varying a design input: the robot's providers design it
     try:
         study = load_study(args.study)
     except (StudyError, ScenarioError) as e:

@@ -201,7 +201,9 @@ def _resolve_instance(ps: ParameterSet, s, variables: dict) -> str:
                 f"allowed: a set of one instance's parameters (instances: {', '.join(s.fmus)})"
             )
         missing = sorted(names - set(variables[best]))
-        shown = ", ".join(missing[:5]) + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
+        shown = ", ".join(missing[:5]) + (
+            f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+        )
         raise ScenarioError(
             f"{ps.label}: no instance declares every parameter of the set (closest: {best!r}, "
             f"{s.fmus[best].path.name}, lacks {shown}); allowed: a set of one instance's "
