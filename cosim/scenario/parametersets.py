@@ -16,7 +16,8 @@ preset such as ``--payload``, a study's override). Two sets of the same level th
 variable different values are refused; a value replaced by a stronger level is listed in
 :attr:`ParameterSet.replaced` (``cosim check`` shows it, ``cosim run`` says it on stderr).
 
-This module imports only :mod:`cosim.scenario` modules and :mod:`cosim.ssp.read`.
+It imports :mod:`cosim.scenario.schema`, :mod:`cosim.scenario.datafiles` and
+:mod:`cosim.ssp.read`; the validation gives it its value checks (no import cycle).
 """
 
 from __future__ import annotations
@@ -215,11 +216,10 @@ def _resolve_instance(ps: ParameterSet, s, variables: dict) -> str:
     )
 
 
-def _check_values(ps: ParameterSet, inst: str, s, variables: dict) -> list[str]:
+def _check_values(ps: ParameterSet, inst: str, s, variables: dict, checks) -> list[str]:
     """Every value of the set against the instance's variables (coerced in place); the
     problems, each naming the file, the parameter, the value and what is allowed."""
-    from .validate import _check_range, _coerce, _is_settable
-
+    _checked, _is_settable = checks
     problems = []
     table = variables[inst]
     for name, value in list(ps.values.items()):
@@ -239,15 +239,14 @@ def _check_values(ps: ParameterSet, inst: str, s, variables: dict) -> list[str]:
             )
             continue
         try:
-            ps.values[name] = _coerce(v, value, where)
-            _check_range(v, ps.values[name], where)
+            ps.values[name] = _checked(v, value, where)
         except ScenarioError as e:
             problems.append(str(e))
         ps.defaults[name] = v.start
     return problems
 
 
-def apply_sets(s, variables: dict) -> None:
+def apply_sets(s, variables: dict, checked, settable) -> None:
     """Check the scenario's parameter sets against the FMUs and merge them into the instances'
     parameters by the precedence of this module's docstring.
 
@@ -258,6 +257,11 @@ def apply_sets(s, variables: dict) -> None:
         ``defaults`` filled), and ``s.fmus[...].parameters`` receive the values that win.
     variables : dict
         ``{instance: {name: fmpy ScalarVariable}}``.
+    checked : callable
+        ``checked(variable, value, where)``: the value coerced to the variable's type and
+        checked against its range (ScenarioError otherwise); the validation's own.
+    settable : callable
+        ``settable(variable)``: whether a value may be given to it before initialization.
 
     Raises
     ------
@@ -275,7 +279,7 @@ def apply_sets(s, variables: dict) -> None:
         except ScenarioError as e:
             problems.append(str(e))
             continue
-        problems += _check_values(ps, ps.instance, s, variables)
+        problems += _check_values(ps, ps.instance, s, variables, (checked, settable))
     if not problems:
         problems += _merge(s)
     if problems:

@@ -142,6 +142,14 @@ def _check_range(v, value: Any, where: str) -> None:
         )
 
 
+def _checked_value(v, value: Any, where: str) -> Any:
+    """``value`` coerced to the type of ``v`` and within its range (ScenarioError naming
+    ``where`` otherwise)."""
+    value = _coerce(v, value, where)
+    _check_range(v, value, where)
+    return value
+
+
 def variables_of(md) -> dict:
     return {v.name: v for v in md.modelVariables}
 
@@ -172,7 +180,8 @@ def validate(s: Scenario) -> dict:
 
     from .parametersets import apply_sets
 
-    apply_sets(s, vars_)  # the parameter files first: merged into the parameters by precedence
+    # the parameter files first: merged into the parameters by precedence
+    apply_sets(s, vars_, _checked_value, _is_settable)
     _validate_values(c, s, lookup)
     connected = _validate_connections(c, s, lookup)
     _validate_inputs_given(c, s, models, connected)

@@ -120,15 +120,14 @@ def providers() -> list[DesignProvider]:
     return list(out.values())
 
 
-def designed_instances(keys, base) -> dict[str, list[dict]]:
+def designed_instances(kinds) -> dict[str, list[dict]]:
     """The instances a study designs: those one of its keys names a design input of.
 
     Parameters
     ----------
-    keys : iterable of str
-        The study's override keys (``INST.VAR``, ``fmus.INST.parameters.VAR``, ...).
-    base : Scenario
-        The base scenario (its instances).
+    kinds : iterable of tuple
+        The study's override keys as :func:`cosim.sweep.study.classify_key` gives them
+        (``("set", inst, var)``, ``("parameter", inst, var)``, ...).
 
     Returns
     -------
@@ -136,14 +135,8 @@ def designed_instances(keys, base) -> dict[str, list[dict]]:
         ``{instance: [provider as a dict]}`` (the providers whose inputs the keys name; the
         run takes the one whose ``model`` is its FMU's).
     """
-    from .study import classify_key
-
     named: dict[str, set[str]] = {}
-    for key in keys:
-        try:
-            kind = classify_key(key, base)
-        except Exception:  # noqa: BLE001 - refused by the study's own checks
-            continue
+    for kind in kinds:
         if kind[0] in ("set", "parameter"):
             named.setdefault(kind[1], set()).add(kind[2])
     out: dict[str, list[dict]] = {}
@@ -214,7 +207,7 @@ def _spec(s, inst: str, inputs: list[str]) -> dict:
     return {n: f.parameters[n] for n in inputs if n in f.parameters}
 
 
-def designs_for_task(task: dict) -> dict:
+def designs_for_task(task: dict, s) -> dict:
     """The designs of one run, computed here (in the process that takes the run).
 
     Parameters
@@ -222,6 +215,8 @@ def designs_for_task(task: dict) -> dict:
     task : dict
         The run's task (:func:`cosim.sweep.task.make_task`); its ``designs`` name the
         designed instances and their providers.
+    s : Scenario
+        The run's scenario (its overrides applied).
 
     Returns
     -------
@@ -230,17 +225,9 @@ def designs_for_task(task: dict) -> dict:
         None}``: what :func:`apply_designs` applies in the run's process.
     """
     from ..scenario import read_model
-    from .study import apply_overrides
-    from .task import base_scenario
 
     out: dict[str, Any] = {"values": {}, "error": None}
     if not task.get("designs"):
-        return out
-    try:
-        s = apply_overrides(
-            base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
-        )
-    except Exception:  # noqa: BLE001 - the run reports it itself
         return out
     for inst, candidates in task["designs"].items():
         if inst not in s.fmus:

@@ -379,6 +379,22 @@ def _run_in_worker(task: dict, watchdog: bool) -> dict:
             timer.cancel()
 
 
+def _designed(task: dict) -> dict:
+    """The task with its designs (:func:`cosim.sweep.designs.designs_for_task`), computed
+    here, in the process that takes the run (cached across its runs), not in a child process
+    that would design them again; as it was if its scenario cannot be made (the run says
+    why)."""
+    from .designs import designs_for_task
+
+    try:
+        s = apply_overrides(
+            base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
+        )
+    except Exception:  # noqa: BLE001 - the run reports it itself
+        return task
+    return dict(task, design=designs_for_task(task, s))
+
+
 def execute_run(task: dict) -> dict:
     """The function a Dask worker executes for one run (see :func:`run_in_process`).
 
@@ -389,11 +405,7 @@ def execute_run(task: dict) -> dict:
     worker is submitted again by the client with ``"subprocess"``
     (:func:`cosim.sweep.execution.run_dask`). The row's ``isolation`` says where it ran."""
     if task.get("designs") and "design" not in task:
-        from .designs import designs_for_task
-
-        # designed here, in the process that takes the run (cached across its runs), not in
-        # a child process that would design it again
-        task = dict(task, design=designs_for_task(task))
+        task = _designed(task)
     worker = _worker_address()
     iso = task.get("isolation", "auto")
     auto = iso == "auto"

@@ -605,7 +605,9 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     if base_scenario is not None:
         from .designs import designed_instances
 
-        study.designs = designed_instances(study.parameters, base_scenario)
+        study.designs = designed_instances(
+            classify_key(k, base_scenario) for k in study.parameters if k != CASE_KEY
+        )
     _check_after_expansion(study)
     if validate:
         validate_runs(study, base_scenario)

@@ -121,7 +121,7 @@ def _with_designs(s, task: dict, row: dict) -> bool:
         return True
     found = task.get("design")
     if found is None:  # not computed by the caller (run_in_process called directly)
-        found = designs_for_task(task)
+        found = designs_for_task(task, s)
     if found.get("error"):
         row["status"], row["message"] = "error", found["error"]
         row.update({f"design.{inst}": label for inst, label in found.get("failed", {}).items()})
