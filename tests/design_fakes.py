@@ -9,9 +9,9 @@ INFEASIBLE_OMEGA = 40.0
 
 
 def gamma_for_omega(spec: dict) -> tuple[str, dict]:
-    """``Gamma_max`` (N) = omega / 2 (rad/s), labelled by omega; ValueError at
+    """``Gamma_max`` (N) = omega / 200 (rad/s: a budget small enough to saturate), labelled by omega; ValueError at
     :data:`INFEASIBLE_OMEGA`."""
     omega = float(spec.get("omega", 50.0))
     if omega == INFEASIBLE_OMEGA:
         raise ValueError(f"no design satisfies the LMIs at omega = {omega:g} rad/s")
-    return f"omega={omega:g}", {"Gamma_max": omega / 2}
+    return f"omega={omega:g}", {"Gamma_max": omega / 200}

@@ -292,10 +292,10 @@ def test_describe_lists_values_that_differ_from_the_start_values(tmp_path):
 
 def test_a_design_is_computed_once_per_specification_failures_too():
     fn = "tests.design_fakes:gamma_for_omega"
-    designs.COMPUTED.pop(fn, None)
+    designs.clear()
     for _ in range(3):
-        assert designs.design(fn, {"omega": 65.0}) == ("omega=65", {"Gamma_max": 32.5})
-    assert designs.design(fn, {"omega": 45.0})[1] == {"Gamma_max": 22.5}
+        assert designs.design(fn, {"omega": 65.0}) == ("omega=65", {"Gamma_max": 65.0 / 200})
+    assert designs.design(fn, {"omega": 45.0})[1] == {"Gamma_max": 45.0 / 200}
     for _ in range(2):
         with pytest.raises(RuntimeError, match=r"ValueError: no design satisfies the LMIs"):
             designs.design(fn, {"omega": 40.0})

@@ -40,6 +40,7 @@ __all__ = [
     "providers",
     "designed_instances",
     "design",
+    "clear",
     "designs_for_task",
     "apply_designs",
     "COMPUTED",
@@ -152,6 +153,12 @@ def designed_instances(kinds) -> dict[str, list[dict]]:
                     }
                 )
     return out
+
+
+def clear() -> None:
+    """Forget the designs computed in this process (and their count, :data:`COMPUTED`)."""
+    _CACHE.clear()
+    COMPUTED.clear()
 
 
 def _call(function: str, spec: dict) -> Any:

@@ -59,6 +59,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_native_output_cache.py": "fmu",
     "test_output_rows.py": "fmu",
     "test_pacing.py": "fmu",
+    "test_parameter_sets.py": "fmu",
     "test_plant_fmu.py": "fmu",
     "test_prepare.py": "fmu",
     "test_robustness.py": "fmu",
