@@ -82,6 +82,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_native_loop.py": "cli",
     "test_native_shim.py": "cli",
     "test_outcomes.py": "cli",
+    "test_parameter_sets_cli.py": "cli",
     "test_plant_fmu_cycles.py": "cli",
     "test_plant_fmu_faults.py": "cli",
     "test_plotting.py": "cli",
