@@ -143,7 +143,7 @@ def test_a_grid_over_a_design_input_designs_each_specification_once(tmp_path, fa
     assert by[(50.0, 0.0)]["design.controller"] == "fake:omega=50"
     assert by[(60.0, 0.5)]["design.controller"] == "fake:omega=60"
     bad = by[(40.0, 0.0)]
-    assert bad["status"] == "error" and bad["design.controller"] == "fake: infeasible"
+    assert bad["status"] == "error" and bad["design.controller"] == "fake: failed"
     assert "no design satisfies the LMIs at omega = 40" in bad["message"]
     # the design's set is applied: the run equals the one given Gamma_max = 0.25 N by name
     s, by_name = _run(sets=["controller.omega=50", "controller.Gamma_max=0.25"])

@@ -137,3 +137,45 @@ def test_export_ssp_takes_parameter_sets(tmp_path):
         assert b'name="delta_m"' in z.read("resources/parameter-sets/plant/d.ssv")
     p = cosim("check", "--json", str(tmp_path / "x.ssp"))
     assert p.returncode == 0, p.stderr
+
+
+def _study(tmp: Path) -> Path:
+    from tests.hostile.corpus import PAPER
+
+    path = tmp / "study.toml"
+    path.write_text(
+        f'[study]\nscenario = "{PAPER}"\nname = "sets"\nisolation = "worker"\n'
+        f'[base]\n"simulation.duration" = 0.02\n[grid]\n"options.eps" = [1e-4, 2e-4]\n'
+    )
+    return path
+
+
+def test_sweep_applies_the_sets_to_every_run(tmp_path):
+    import pandas as pd
+
+    study = _study(tmp_path)
+    write_ssv(tmp_path / "payload.ssv", {"delta_m": ("Real", "0.816")})
+    common = ["sweep", str(study), "--serial", "-q", "--no-plots"]
+    p = cosim(*common, "--output-dir", tmp_path / "plain")
+    assert p.returncode == 0, p.stderr
+    p = cosim(
+        *common, "--output-dir", tmp_path / "payload", "--parameters", tmp_path / "payload.ssv"
+    )
+    assert p.returncode == 0, p.stderr
+    plain = pd.read_csv(tmp_path / "plain" / "sweep.csv").sort_values("options.eps")
+    payload = pd.read_csv(tmp_path / "payload" / "sweep.csv").sort_values("options.eps")
+    assert (payload["status"] == "ok").all()
+    assert not (plain["ISV"].to_numpy() == payload["ISV"].to_numpy()).any()
+
+
+def test_sweep_refuses_a_bad_set_before_any_run(tmp_path):
+    study = _study(tmp_path)
+    write_ssv(tmp_path / "bad.ssv", {"k_t": ("Real", "-1")})
+    p = cosim(
+        "sweep", study, "--serial", "-q", "--output-dir", tmp_path / "out",
+        "--parameters", tmp_path / "bad.ssv",
+    )  # fmt: skip
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "--parameters" in p.stderr and "plant.k_t = -1.0" in p.stderr
+    assert "nothing was run" in p.stderr
+    assert not (tmp_path / "out").exists()

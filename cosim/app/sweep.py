@@ -70,6 +70,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="run the hooks an SSP base scenario names (Python code); without "
         "it only the hooks installed packages register run",
     )
+    parser.add_argument(
+        "--parameters",
+        action="append",
+        default=[],
+        dest="parameter_sets",
+        metavar="[INSTANCE=]FILE.ssv",
+        help="apply an SSP parameter set to every run (repeatable; as cosim run --parameters)",
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     return parser
 
@@ -132,7 +140,7 @@ def main(args: list[str] | argparse.Namespace | None = None) -> int:
 
     register_designs()  # a study varying a design input: the robot's providers design it
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, parameter_sets=getattr(args, "parameter_sets", None) or ())
     except (StudyError, ScenarioError) as e:
         err(str(e))
         return EXIT_BAD_INPUT

@@ -252,7 +252,7 @@ def designs_for_task(task: dict, s) -> dict:
             except RuntimeError as e:
                 shown = ", ".join(f"{k}={v!r}" for k, v in spec.items())
                 out["error"] = f"design {p['name']} of {inst} ({shown}) failed: {e}"
-                out["failed"] = {inst: f"{p['name']}: infeasible"}
+                out["failed"] = {inst: f"{p['name']}: failed"}
                 return out
             out["values"][inst] = {
                 "label": f"{p['name']}:{label}",

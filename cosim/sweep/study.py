@@ -155,6 +155,9 @@ class Study:
     """name -> {"op": ..., "signals": [...], "after": seconds}"""
     runs: list[Run] = field(default_factory=list)
     duplicates: int = 0
+    parameter_sets: list[list] = field(default_factory=list)
+    """``cosim sweep --parameters``: ``[instance or None, file, sha256 of its content]``,
+    applied to every run"""
     designs: dict[str, list[dict]] = field(default_factory=dict)
     """the instances designed in every run, with their providers
     (:func:`cosim.sweep.designs.designed_instances`)"""
@@ -207,6 +210,9 @@ class Study:
             "runs": sorted(r.id for r in self.runs),
             "save": sorted(set(self.save) | set(self.convergence.get("signals", []))),
             "metrics": {k: self.metrics[k] for k in sorted(self.metrics)},
+            # the command line's parameter sets, by content (none: the key is absent, so the
+            # fingerprints of studies without sets stay what they were)
+            **({"parameter_sets": self.parameter_sets} if self.parameter_sets else {}),
         }
 
     def hash(self) -> str:
@@ -538,7 +544,7 @@ def _check_key(
     return True
 
 
-def load_study(path: str | Path, validate: bool = True) -> Study:
+def load_study(path: str | Path, validate: bool = True, parameter_sets=()) -> Study:
     """Read a study file, expand its runs and (by default) validate every run against the base
     scenario and its FMUs. Raises :class:`StudyError`."""
     path = Path(path)
@@ -550,13 +556,16 @@ def load_study(path: str | Path, validate: bool = True) -> Study:
         data = sc.read_toml(path, "study")
     except ScenarioError as e:
         raise StudyError(str(e)) from None
-    return study_from_dict(data, path, validate=validate)
+    return study_from_dict(data, path, validate=validate, parameter_sets=parameter_sets)
 
 
-def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Study:
+def study_from_dict(
+    data: dict, path: str | Path, validate: bool = True, parameter_sets=()
+) -> Study:
     """Build a :class:`Study` from a dictionary shaped like the study file: every problem is
     collected (one :class:`StudyError` lists them all); the runs are expanded and, with
-    ``validate``, checked against the FMUs."""
+    ``validate``, checked against the FMUs. ``parameter_sets``: ``[INSTANCE=]FILE.ssv``
+    (``cosim sweep --parameters``), applied to every run."""
     path = Path(path)
     c = _Checker(str(path))
     c.keys(data, "", _TOP_KEYS)
@@ -569,6 +578,7 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
             base_scenario = sc.load(scenario_path)
         except ScenarioError as e:
             c.add("study.scenario", f"{scen!r}: {e}")
+    sets = _read_parameter_sets(c, base_scenario, parameter_sets)
     base = c.table(data, "base")
     for k, v in base.items():
         if _check_value(c, f"base.{k!r}", v, expr_ok=True, key=k, scenario=base_scenario):
@@ -601,6 +611,7 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
         raw=copy.deepcopy(data),
         **head,
     )
+    study.parameter_sets = sets
     study.runs, study.duplicates = expand(study, base_scenario)
     if base_scenario is not None:
         from .designs import designed_instances
@@ -612,6 +623,30 @@ def study_from_dict(data: dict, path: str | Path, validate: bool = True) -> Stud
     if validate:
         validate_runs(study, base_scenario)
     return study
+
+
+def _read_parameter_sets(c: _Checker, base: Scenario | None, arguments) -> list[list]:
+    """``--parameters [INSTANCE=]FILE`` read (a problem naming the file otherwise) and added
+    to the base scenario (every run's, validated with it); ``[instance, file, sha256]``
+    each."""
+    from ..scenario.parametersets import (
+        COMMAND_LINE_LEVEL,
+        parse_parameters_argument,
+        read_parameter_set,
+    )
+
+    out: list[list] = []
+    for text in arguments if base is not None else ():
+        try:
+            instance, path = parse_parameters_argument(text)
+            ps = read_parameter_set(path.resolve(), "--parameters", instance, COMMAND_LINE_LEVEL)
+        except ScenarioError as e:
+            c.add("", str(e))
+            continue
+        base.parameter_sets.append(ps)
+        digest = hashlib.sha256(ps.path.read_bytes()).hexdigest()
+        out.append([instance, str(ps.path), digest])
+    return out
 
 
 def _plain_name(c: _Checker, where: str, value: str) -> bool:
