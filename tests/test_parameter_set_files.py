@@ -314,3 +314,32 @@ def test_designed_instances_are_those_a_key_names_an_input_of():
         assert designs.designed_instances([("set", "controller", "Gamma_max")]) == {}
     finally:
         designs.unregister("fake")
+
+
+# -- the robot's provider ----------------------------------------------------------------------
+
+
+def test_the_robot_provider_gives_no_values_for_an_embedded_design():
+    from cosim.app import robot
+
+    assert robot.pdc_design({"omega": 50.0}) == ("embedded omega=50 min_gain", {})
+    assert robot.pdc_design({"omega": 100.0, "design": 2})[1] == {}  # stored as infeasible
+    assert robot.pdc_design({"omega": 60.0, "u_max": 40.0})[1] == {}  # the default budget
+
+
+def test_the_robot_provider_designs_other_specifications(monkeypatch):
+    from biglide import pdc_design as pd
+    from cosim.app import robot
+
+    asked = []
+
+    def design_parameters(spec, plant):
+        asked.append((spec, plant))
+        return {"omega": spec.omega, "gains_source": 1}
+
+    monkeypatch.setattr(pd, "design_parameters", design_parameters, raising=False)
+    label, values = robot.pdc_design({"omega": 65.0, "design": 1, "decay_ratio": 0.4})
+    assert values == {"omega": 65.0, "gains_source": 1}
+    ((spec, plant),) = asked
+    assert (spec.omega, spec.objective, spec.decay_ratio, plant) == (65.0, "feasibility", 0.4, None)
+    assert label == "omega=65 feasibility decay_ratio=0.4"
