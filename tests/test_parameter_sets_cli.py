@@ -5,6 +5,7 @@ allowed, nothing written), what ``cosim check`` shows, the notes of ``cosim run`
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 from pathlib import Path
 
@@ -89,6 +90,15 @@ CASES = [
         2,
         r"--parameters .*a\.ssv: the root element is <html>; allowed: an SSP 1\.0 parameter set",
         lambda tmp: (tmp / "a.ssv").write_text("<html/>") and None,
+    ),
+    Case(
+        "fifo",
+        [*RUN, "--parameters", "{tmp}/d.ssv"],
+        2,
+        r"--parameters .*d\.ssv: is a FIFO; allowed: a regular file",
+        lambda tmp: os.mkfifo(tmp / "d.ssv"),
+        absent=["{tmp}/out"],
+        timeout=60,
     ),
     Case(
         "missing-file",
