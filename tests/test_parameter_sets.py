@@ -163,3 +163,29 @@ def _metrics(s, result, tmp_path: Path) -> dict:
 def test_a_study_without_a_design_input_is_not_designed(tmp_path, fake_provider):
     study = load_study(_study(tmp_path, '"plant.delta_m" = [0.0, 0.5]'))
     assert study.designs == {}
+
+
+@pytest.mark.slow
+def test_on_a_dask_cluster_each_worker_designs_each_specification_once(
+    tmp_path, fake_provider, monkeypatch
+):
+    from tests.design_fakes import LOG_ENV
+
+    log = tmp_path / "designs.log"
+    monkeypatch.setenv(LOG_ENV, str(log))
+    # subprocess isolation: each run in a child process, its design made in the worker
+    study = load_study(
+        _study(
+            tmp_path,
+            '"controller.omega" = [40.0, 50.0, 60.0]\n"plant.delta_m" = [0.0, 0.5]',
+            isolation="subprocess",
+        )
+    )
+    summary = sweep(study, tmp_path / "out", workers=1, plots=False, quiet=True)
+    assert summary["status_counts"] == {"ok": 4, "error": 2}
+    calls = log.read_text().split()
+    pids, omegas = calls[0::2], calls[1::2]
+    assert sorted(omegas) == ["40", "50", "60"]  # 6 runs, 3 designs, in one worker
+    assert len(set(pids)) == 1
+    df = pd.read_csv(tmp_path / "out" / "sweep.csv")
+    assert set(df["design.controller"]) == {"fake:omega=50", "fake:omega=60", "fake: failed"}
