@@ -28,6 +28,7 @@ The package, one module per job (this module gathers their public names):
 * :mod:`.hooks` -- importing the hooks a scenario names, and which a data file may name;
 * :mod:`.modeldesc` -- the FMUs' model descriptions, read once per file version;
 * :mod:`.validate` -- validation against the FMUs (:func:`validate`);
+* :mod:`.parametersets` -- SSP parameter files applied to instances, and their precedence;
 * :mod:`.schema`, :mod:`.coupling`, :mod:`.limits`, :mod:`.datafiles` -- the vocabulary of a
   scenario file, its ``[coupling]`` table, the readers' limits, what a data file may do;
 * :mod:`.checks` -- the checks before any work (time grid, result size, output directory);

@@ -28,6 +28,7 @@ The package, one module per job:
 
 * :mod:`.study` -- the study file: its schema, the runs it expands to, overrides;
 * :mod:`.task` -- one run as a worker executes it, and its row;
+* :mod:`.designs` -- design providers: the parameter set of each run's design specification;
 * :mod:`.isolation` -- a child process per run, forked by a per-worker fork server;
 * :mod:`.execution` -- Dask (or serial) execution of the tasks, and :func:`sweep`;
 * :mod:`.journal` -- the journal, the tables, the manifest: results and resume;
