@@ -189,3 +189,22 @@ def test_sweep_refuses_a_bad_set_before_any_run(tmp_path):
     assert "--parameters" in p.stderr and "plant.k_t = -1.0" in p.stderr
     assert "nothing was run" in p.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_sweep_checks_the_sets_in_every_variant(tmp_path):
+    from tests.hostile.corpus import PAPER
+
+    study = tmp_path / "variants.toml"
+    study.write_text(
+        f'[study]\nscenario = "{PAPER}"\nname = "v"\n[base]\n"simulation.duration" = 0.01\n'
+        f'[grid]\n"options.controller" = ["pdc", "ctc"]\n'
+    )
+    write_ssv(tmp_path / "pdc.ssv", {"design": ("Integer", "1")})  # the PDC FMU's own
+    p = cosim(
+        "sweep", study, "--serial", "-q", "--output-dir", tmp_path / "out",
+        "--parameters", f"controller={tmp_path}/pdc.ssv",
+    )  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    assert "options.controller = 'ctc'" in p.stderr
+    assert "controller.design: 'controller' (BiglideCtcController.fmu) has no variable" in p.stderr
+    assert not (tmp_path / "out").exists()

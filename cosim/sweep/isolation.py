@@ -22,7 +22,7 @@ import time
 import traceback
 from pathlib import Path
 
-from .study import apply_overrides
+from .study import apply_overrides, with_parameter_sets
 from .task import base_scenario, run_in_process
 
 __all__ = ["execute_run", "execute_runs", "fork_server_main", "PRELOAD"]
@@ -390,6 +390,7 @@ def _designed(task: dict) -> dict:
         s = apply_overrides(
             base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
         )
+        with_parameter_sets(s, task.get("parameter_sets"))
     except Exception:  # noqa: BLE001 - the run reports it itself
         return task
     return dict(task, design=designs_for_task(task, s))

@@ -626,9 +626,9 @@ def study_from_dict(
 
 
 def _read_parameter_sets(c: _Checker, base: Scenario | None, arguments) -> list[list]:
-    """``--parameters [INSTANCE=]FILE`` read (a problem naming the file otherwise) and added
-    to the base scenario (every run's, validated with it); ``[instance, file, sha256]``
-    each."""
+    """``--parameters [INSTANCE=]FILE`` read (a problem naming the file otherwise);
+    ``[instance, file, sha256]`` each (every run adds them to its scenario, after its
+    overrides: :func:`with_parameter_sets`)."""
     from ..scenario.parametersets import (
         COMMAND_LINE_LEVEL,
         parse_parameters_argument,
@@ -643,10 +643,26 @@ def _read_parameter_sets(c: _Checker, base: Scenario | None, arguments) -> list[
         except ScenarioError as e:
             c.add("", str(e))
             continue
-        base.parameter_sets.append(ps)
         digest = hashlib.sha256(ps.path.read_bytes()).hexdigest()
         out.append([instance, str(ps.path), digest])
     return out
+
+
+def with_parameter_sets(s: Scenario, sets: list) -> Scenario:
+    """``s`` with the study's command-line parameter sets (``Study.parameter_sets``: ``[instance,
+    file, sha256]``) added, read again here (ScenarioError if a file changed since the study
+    was checked: the runs would not be those checked)."""
+    from ..scenario.parametersets import COMMAND_LINE_LEVEL, read_parameter_set
+
+    for instance, path, digest in sets or ():
+        ps = read_parameter_set(path, "--parameters", instance, COMMAND_LINE_LEVEL)
+        if hashlib.sha256(Path(path).read_bytes()).hexdigest() != digest:
+            raise ScenarioError(
+                f"--parameters {path}: changed since the study was checked; allowed: the "
+                f"file as it was when the sweep started"
+            )
+        s.parameter_sets.append(ps)
+    return s
 
 
 def _plain_name(c: _Checker, where: str, value: str) -> bool:
@@ -1565,7 +1581,7 @@ def validate_runs(study: Study, base: Scenario | None = None) -> None:
     bad_runs = 0
     for r in study.runs:
         try:
-            s = apply_overrides(base, r.overrides)
+            s = with_parameter_sets(apply_overrides(base, r.overrides), study.parameter_sets)
             _build_missing(s)
             sc.validate(s)
             check_time_resolution(s)

@@ -19,7 +19,7 @@ from typing import Any
 from ..fmi.files import process_tmp_dir
 from ..observer.postprocess import call_hook
 from .journal import clean_number
-from .study import Run, Study, apply_overrides
+from .study import Run, Study, apply_overrides, with_parameter_sets
 
 __all__ = ["make_task", "run_in_process", "signal_metric", "base_scenario"]
 
@@ -66,7 +66,7 @@ def run_in_process(task: dict) -> dict:
         s = apply_overrides(
             base_scenario(task["scenario"], task.get("allow_hooks", False)), task["overrides"]
         )
-        _with_parameter_sets(s, task)
+        with_parameter_sets(s, task.get("parameter_sets"))  # cosim sweep --parameters
         if not _with_designs(s, task, row):
             row["wall_time_s"] = time.perf_counter() - t0
             return {"row": row, "signals": None}
@@ -110,24 +110,6 @@ def run_in_process(task: dict) -> dict:
         row["status"], row["message"] = "error", f"{type(e).__name__}: {e}\n{tb}"
     row["wall_time_s"] = time.perf_counter() - t0
     return {"row": row, "signals": signals}
-
-
-def _with_parameter_sets(s, task: dict) -> None:
-    """``cosim sweep --parameters`` added to the run's scenario (the file read again here;
-    ScenarioError if it changed since the study was checked)."""
-    import hashlib
-
-    from ..scenario import ScenarioError
-    from ..scenario.parametersets import COMMAND_LINE_LEVEL, read_parameter_set
-
-    for instance, path, digest in task.get("parameter_sets") or ():
-        ps = read_parameter_set(path, "--parameters", instance, COMMAND_LINE_LEVEL)
-        if hashlib.sha256(Path(path).read_bytes()).hexdigest() != digest:
-            raise ScenarioError(
-                f"--parameters {path}: changed since the study was checked; allowed: the "
-                f"file as it was when the sweep started"
-            )
-        s.parameter_sets.append(ps)
 
 
 def _with_designs(s, task: dict, row: dict) -> bool:
