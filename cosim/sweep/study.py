@@ -648,7 +648,7 @@ def _read_parameter_sets(c: _Checker, base: Scenario | None, arguments) -> list[
     return out
 
 
-def with_parameter_sets(s: Scenario, sets: list) -> Scenario:
+def with_parameter_sets(s: Scenario, sets: list | None) -> Scenario:
     """``s`` with the study's command-line parameter sets (``Study.parameter_sets``: ``[instance,
     file, sha256]``) added, read again here (ScenarioError if a file changed since the study
     was checked: the runs would not be those checked)."""
