@@ -77,6 +77,12 @@ KNOBS: dict[str, Knob] = {
             "(cosim.sweep.execution)",
         ),
         Knob(
+            "COSIM_OMSIMULATOR",
+            None,
+            "the OMSimulator executable the cross-checks run an exported SSP with; unset or "
+            "empty: OMSimulator on the PATH (cosim.ssp.importers.omsimulator_executable)",
+        ),
+        Knob(
             "CC",
             "cc",
             "the C compiler, looked up on the PATH (gcc if it is not found) "

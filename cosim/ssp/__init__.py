@@ -16,15 +16,19 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "cosim": "urn:biglide-cosim:ssp-annotations:1",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 """The prefixes are part of the format: libcosim's parser (boost property_tree) matches the
-qualified names ``ssd:...``, ``ssc:...``, ``ssv:...``, ``osp:...`` literally."""
+qualified names ``ssd:...``, ``ssc:...``, ``ssv:...``, ``osp:...`` literally, and OMSimulator's
+(pugixml) ``oms:...``."""
 
 ANNOTATION_TYPE = "org.biglide-cosim"
 """the annotation written by ``cosim export-ssp`` (``cosim:Experiment``, ``cosim:Step``)"""
 ANNOTATION_TYPES = (ANNOTATION_TYPE, "org.cosim.master")
 """annotation types read as ours (``org.cosim.master`` with ``cosim:Master``: an older name)"""
 OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
+OMS_ANNOTATION_TYPE = "org.openmodelica"
+"""OMSimulator's annotation (``oms:SimulationInformation`` on the root system: its master)"""
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 FMU_TYPES = (FMU_TYPE, None, "")
 """component types read as FMUs (the attribute is optional)"""

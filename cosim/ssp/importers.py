@@ -1,11 +1,14 @@
-"""Running a system in two other importers, OSP libcosim and fmpy, for cross-checks.
+"""Running a system in other importers, OSP libcosim, fmpy, Ecos and OMSimulator, for
+cross-checks.
 
-:func:`run_libcosim` (an SSP, or a validated Scenario built through libcosim's API) and
-:func:`run_fmpy` (an SSP, with fmpy's ``simulate_ssp``) return the same shape of result as our
-master (time, names, values), so that tests, benchmarks and docs/using-the-fmus.md compare
-them with ``cosim run``; :func:`run_isolated` runs one importer (ours included) in a fresh
-process. Both importers run Jacobi: the same results as ``cosim run`` need ``algorithm =
-"jacobi"`` in the scenario (or ``--master jacobi``).
+:func:`run_libcosim` (an SSP, or a validated Scenario built through libcosim's API),
+:func:`run_fmpy` (an SSP, with fmpy's ``simulate_ssp``), :func:`run_ecos` (an SSP, with
+ecospy) and :func:`run_omsimulator` (an SSP, with OMSimulator's command line) return the same
+shape of result as our master (time, names, values), so that tests, benchmarks and
+docs/using-the-fmus.md compare them with ``cosim run``; :func:`run_isolated` runs one
+importer (ours included) in a fresh process. They run Jacobi: the same results as ``cosim
+run`` need ``algorithm = "jacobi"`` in the scenario (or ``--master jacobi``); OMSimulator
+solves every algebraic loop at every step (it has no delay), as ``--coupling iterate`` does.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import time as _time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 
@@ -31,6 +35,11 @@ __all__ = [
     "run_fmpy",
     "run_libcosim",
     "run_isolated",
+    "ecos_unavailable",
+    "run_ecos",
+    "parameter_set_names",
+    "omsimulator_executable",
+    "run_omsimulator",
 ]
 
 NANO = 1_000_000_000
@@ -462,6 +471,204 @@ def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --------------------------------------------------------------------------------------
+# Ecos (ecospy)
+
+
+def ecos_unavailable() -> str | None:
+    """Why Ecos cannot run here (None when it can): ecospy is not installed, or its library
+    does not load (it needs oneTBB's ``libtbb.so.12``: Debian's package libtbb12)."""
+    try:
+        import ecospy  # noqa: F401
+    except ImportError as e:
+        return f"ecospy is not installed ({e}); pip install ecospy"
+    except OSError as e:  # the ctypes load of libecosc.so
+        return f"ecospy's library does not load ({e}); it needs libtbb.so.12 (apt-get install libtbb12)"
+    return None
+
+
+def parameter_set_names(ssp: str | Path) -> list[str]:
+    """The distinct names of the parameter sets bound in an SSP (``.ssv`` files and inline
+    ``ssd:ParameterValues``), in file order."""
+    from . import qualified
+    from .read import read_ssd
+
+    root, root_dir = read_ssd(ssp)
+    names: list[str] = []
+    for b in root.iter(qualified("ssd:ParameterBinding")):
+        if b.get("source"):
+            # read_ssd extracted the archive after checking it; a source outside it is refused
+            # by the reader of the bindings, not read here
+            target = (root_dir / b.get("source")).resolve()
+            if not target.is_relative_to(root_dir.resolve()) or not target.is_file():
+                continue
+            name = ET.parse(target).getroot().get("name")
+        else:
+            pset = b.find(f"{qualified('ssd:ParameterValues')}/{qualified('ssv:ParameterSet')}")
+            name = None if pset is None else pset.get("name")
+        if name is not None and name not in names:
+            names.append(name)
+    return names
+
+
+def run_ecos(
+    ssp: str | Path,
+    names: Iterable[str],
+    *,
+    parameter_set: str | None = None,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+) -> ImporterResult:
+    """Run an SSP in Ecos (ecospy's ``EcosSimulation``: fixed step, Jacobi, the FMUs in this
+    process) with one named parameter set applied at initialisation.
+
+    ``parameter_set``: the set to apply; by default the one name every set of the SSP has
+    (:func:`cosim.ssp.write.parameter_set_name`): Ecos applies one named set per run, so an
+    SSP whose sets have several names cannot have all of them applied (ValueError).
+    ``names`` (``instance.variable``, Real or Integer) are read after initialisation and
+    after every step; the start, stop time and step are the SSP's default experiment unless
+    given. Run it in a fresh process (:func:`run_isolated`) next to other importers: the FMUs
+    share this process's interpreter."""
+    from ecospy import EcosLib, EcosSimulation
+
+    de = default_experiment(ssp)
+    t0 = de["start_time"] or 0.0
+    t1 = de["stop_time"] if stop_time is None else stop_time
+    h = de["base_step"] if step_size is None else step_size
+    if t1 is None or h is None:
+        raise ValueError(f"{ssp}: no stop time or step size (give them)")
+    if parameter_set is None:
+        sets = parameter_set_names(ssp)
+        if len(sets) > 1:
+            raise ValueError(
+                f"{ssp}: parameter sets named {sets}: Ecos applies one named set per run; "
+                f"give parameter_set (the others are not applied)"
+            )
+        parameter_set = sets[0] if sets else None
+    names = list(names)
+    wall = _time.perf_counter()
+    try:
+        sim = EcosSimulation(ssp_path=str(ssp), step_size=h)
+    except Exception as e:  # noqa: BLE001 - ecospy raises a bare Exception with its message
+        raise ImporterError(f"Ecos cannot load {ssp}: {e}") from None
+    try:
+        if not sim.init(t0, parameter_set):
+            raise ImporterError(f"Ecos: initialisation failed: {EcosLib.get_last_error()}")
+        getters = [_ecos_getter(sim, n) for n in names]
+        n_steps = round((t1 - t0) / h)
+        time = np.empty(n_steps + 1)
+        values = np.empty((n_steps + 1, len(names)))
+        time[0] = sim.get_time()
+        values[0] = [g() for g in getters]
+        for k in range(1, n_steps + 1):
+            time[k] = sim.step(1)
+            values[k] = [g() for g in getters]
+    except ImporterError:
+        raise
+    except Exception as e:  # noqa: BLE001
+        raise ImporterError(f"Ecos: {e}", time=sim.get_time()) from None
+    finally:
+        sim.terminate()
+        sim.free()
+    return ImporterResult("ecos", time, names, values, _time.perf_counter() - wall)
+
+
+def _ecos_getter(sim, name: str):
+    """A function reading ``instance.variable`` (Ecos: ``instance::variable``) as a float:
+    its Real getter, else its Integer getter."""
+    inst, _, var = name.partition(".")
+    ident = f"{inst}::{var}"
+    try:
+        sim.get_real(ident)
+        return lambda: sim.get_real(ident)
+    except Exception:  # noqa: BLE001 - not a Real
+        pass
+    try:
+        sim.get_integer(ident)
+    except Exception as e:  # noqa: BLE001
+        raise KeyError(f"{name}: Ecos cannot read {ident} as Real or Integer: {e}") from None
+    return lambda: float(sim.get_integer(ident))
+
+
+# --------------------------------------------------------------------------------------
+# OMSimulator (its command line)
+
+
+def omsimulator_executable() -> str | None:
+    """The OMSimulator executable: ``COSIM_OMSIMULATOR`` (cosim/config.py) if set, else
+    ``OMSimulator`` on the PATH; None when neither is there."""
+    import shutil
+
+    from ..config import value
+
+    given = value("COSIM_OMSIMULATOR")
+    if given:
+        return given if Path(given).is_file() and os.access(given, os.X_OK) else None
+    return shutil.which("OMSimulator")
+
+
+def run_omsimulator(
+    ssp: str | Path,
+    names: Iterable[str],
+    *,
+    stop_time: float | None = None,
+    executable: str | None = None,
+    options: Sequence[str] = (),
+    timeout: float = 600,
+) -> ImporterResult:
+    """Run an SSP with OMSimulator's command line, ``OMSimulator SSP --stopTime=T
+    --resultFile=...csv``, in a temporary directory, and read its CSV.
+
+    OMSimulator reads its master (fixed step, tolerance) from its own annotation on the root
+    system, which ``cosim export-ssp`` writes; it detects the algebraic loops from the FMUs'
+    declared dependencies and solves them at every step (KINSOL by default; ``options`` such
+    as ``--algLoopSolver=fixedpoint`` are passed on). Its stop time is the command line's
+    (default 1 s, not the SSD's default experiment): the SSP's stop time unless given. Its CSV
+    has two rows per communication point (before and after the inputs' update): the last one
+    is kept. ``names`` are ``instance.variable`` (OMSimulator: ``system.instance.variable``)."""
+    import csv
+    import subprocess
+
+    from ..fmi.files import process_tmp_dir
+    from . import qualified
+    from .read import read_ssd
+
+    exe = executable or omsimulator_executable()
+    if exe is None:
+        raise ImporterError("OMSimulator not found: set COSIM_OMSIMULATOR or put it on the PATH")
+    t1 = default_experiment(ssp)["stop_time"] if stop_time is None else stop_time
+    system = read_ssd(ssp)[0].find(qualified("ssd:System")).get("name")
+    names = list(names)
+    wall = _time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="oms-", dir=process_tmp_dir()) as tmp:
+        cmd = [exe, str(Path(ssp).resolve()), f"--stopTime={t1!r}", "--resultFile=result.csv"]
+        proc = subprocess.run(
+            [*cmd, *options], cwd=tmp, capture_output=True, text=True, timeout=timeout
+        )
+        log = (proc.stdout + proc.stderr).splitlines()
+        result = Path(tmp) / "result.csv"
+        if proc.returncode != 0 or not result.is_file():
+            tail = " | ".join(line for line in log[-5:] if line.strip())
+            raise ImporterError(
+                f"OMSimulator exited with {proc.returncode}: {tail}", messages=log
+            )
+        with result.open(newline="") as f:
+            rows = list(csv.reader(f))
+    header = [h.strip() for h in rows[0]]
+    missing = [n for n in names if f"{system}.{n}" not in header]
+    if missing:
+        raise KeyError(f"OMSimulator's result has no {missing} (columns: {header[:8]} ...)")
+    cols = [header.index(f"{system}.{n}") for n in names]
+    by_time: dict[float, list[str]] = {}
+    for row in rows[1:]:
+        by_time[float(row[0])] = row  # the later row of a communication point wins
+    time = np.array(sorted(by_time))
+    values = np.array([[float(by_time[t][j]) for j in cols] for t in time]).reshape(
+        len(time), len(cols)
+    )
+    return ImporterResult("omsimulator", time, names, values, _time.perf_counter() - wall, log)
+
+
+# --------------------------------------------------------------------------------------
 # one importer in a fresh process
 
 _ISOLATED = r"""
@@ -490,6 +697,9 @@ try:
     elif importer == "fmpy":
         r = se.run_fmpy(ssp, names)
         time_, values, wall, step = r.time, r.values, r.wall_time_s, None
+    elif importer == "ecos":
+        r = se.run_ecos(ssp, names)
+        time_, values, wall, step = r.time, r.values, r.wall_time_s, None
     else:
         raise ValueError(importer)
     np.savez(out, time=time_, values=values)
@@ -505,7 +715,7 @@ def run_isolated(
     importer: str, ssp: str | Path, names: Sequence[str], *, timeout: float = 600
 ) -> ImporterResult:
     """Run ``ssp`` with one importer (``"cosim"``: our master on the SSP, ``"libcosim"``,
-    ``"fmpy"``) in a fresh Python process and return its result.
+    ``"fmpy"``, ``"ecos"``) in a fresh Python process and return its result.
 
     Why a fresh process: pythonfmu FMUs share the host's interpreter, so the packages an FMU
     bundles (``biglide``) are imported once per process, from the directory of the first

@@ -20,7 +20,12 @@ What goes where (SSP 1.0, ``ssd``/``ssc``/``ssv`` namespaces, valid against the 
   scenario connection;
 * ``ssd:ParameterBinding``: one parameter set per instance with the scenario's
   ``parameters`` and the constant values of its unconnected ``inputs``; names are relative
-  to the component (``delta_m``), values exact (``repr`` of the float);
+  to the component (``delta_m``), values exact (``repr`` of the float); every set of the
+  archive carries one name, the system's (:func:`parameter_set_name`), so that a tool that
+  applies one named set per run (Ecos: ``--parameterSet paper``) applies every instance's;
+* ``ssd:System`` annotation ``org.openmodelica`` (``oms:SimulationInformation`` with
+  ``oms:FixedStepMaster stepSize relativeTolerance``): OMSimulator's own description of its
+  master, without which its command line refuses the system;
 * ``ssd:DefaultExperiment startTime stopTime`` with two annotations:
   ``com.opensimulationplatform`` (``osp:FixedStepAlgorithm baseStepSize``, read by libcosim)
   and ``org.biglide-cosim`` (``cosim:Experiment``: what SSP cannot say but a round trip
@@ -29,7 +34,8 @@ What goes where (SSP 1.0, ``ssd``/``ssc``/``ssv`` namespaces, valid against the 
 * a communication step other than the base step: ``osp:StepSizeHint value`` in the
   component's annotations (libcosim's multi-rate) and ``cosim:Step value`` (ours).
 
-Other importers (libcosim, fmpy) run the exported system with *their* algorithm, Jacobi:
+Other importers (libcosim, fmpy, Ecos, OMSimulator) run the exported system with *their*
+algorithm, Jacobi (OMSimulator solving the algebraic loops at every step):
 :mod:`cosim.ssp.importers` runs them; the same results as ``cosim run`` need ``algorithm =
 "jacobi"`` in the scenario (or ``--master jacobi``).
 """
@@ -48,9 +54,17 @@ from xml.etree import ElementTree as ET
 
 from ..config import VERSION
 from ..scenario import variables_of
-from . import ANNOTATION_TYPE, FMU_TYPE, NS, OSP_ANNOTATION_TYPE, SSD_NAME, qualified as _q
+from . import (
+    ANNOTATION_TYPE,
+    FMU_TYPE,
+    NS,
+    OMS_ANNOTATION_TYPE,
+    OSP_ANNOTATION_TYPE,
+    SSD_NAME,
+    qualified as _q,
+)
 
-__all__ = ["ExportError", "export", "build_ssd"]
+__all__ = ["ExportError", "export", "build_ssd", "parameter_set_name"]
 
 
 class ExportError(ValueError):
@@ -186,6 +200,8 @@ def build_ssd(
                 endElement=c.target,
                 endConnector=c.target_var,
             )
+    _omsimulator_annotation(system, s)
+    _name_parameter_sets(root, ssv_files, parameter_set_name(system_name))
     if units_used:
         units = _sub(root, "ssd:Units")
         for unit in sorted(units_used):
@@ -276,6 +292,53 @@ def _bindings(
     binding = _sub(bindings, "ssd:ParameterBinding", type="application/x-ssp-parameter-set")
     _parameter_set(_sub(binding, "ssd:ParameterValues"), inst, values, variables)
     return {}
+
+
+def parameter_set_name(system_name: str) -> str:
+    """The name of every parameter set (``ssv:ParameterSet name``) an exported archive holds.
+
+    One name for all, the system's: an importer that applies one named set per run (Ecos:
+    ``init(parameter_set=...)``, ``ecos simulate --parameterSet``) then applies every
+    instance's values; importers that apply every binding (libcosim, fmpy, OMSimulator, ours)
+    do not read the name. Named after the instance, each set would reach one instance only.
+
+    Parameters
+    ----------
+    system_name : str
+        The SSD's system name (``--name``, default the scenario file's stem).
+
+    Returns
+    -------
+    str
+        The set name.
+    """
+    return system_name
+
+
+def _name_parameter_sets(root: ET.Element, ssv_files: dict, set_name: str) -> None:
+    """Give every parameter set of the archive (SSV files and inline values) ``set_name``."""
+    sets = [t.getroot() for t in ssv_files.values()]
+    sets += list(root.iter(_q("ssv:ParameterSet")))
+    for pset in sets:
+        pset.set("name", set_name)
+
+
+def _omsimulator_annotation(system: ET.Element, s) -> None:
+    """OMSimulator's master on the root system: ``oms:FixedStepMaster`` (``oms-ma``) with the
+    base step and, as ``relativeTolerance``, the tolerance of the algebraic-loop solution
+    (OMSimulator always solves the loops, KINSOL's ``fnormtol``): the scenario's
+    ``[coupling] tolerance``. Its command line refuses an SSP whose root system lacks it;
+    it reads the step from here (its ``--stepSize`` is ignored for an SSP)."""
+    ann = _sub(system, "ssd:Annotations")
+    a = _sub(ann, "ssc:Annotation", type=OMS_ANNOTATION_TYPE)
+    info = _sub(_sub(a, "oms:Annotations"), "oms:SimulationInformation")
+    _sub(
+        info,
+        "oms:FixedStepMaster",
+        description="oms-ma",
+        stepSize=float(s.base_step),
+        relativeTolerance=float(s.coupling.tolerance),
+    )
 
 
 def _default_experiment(root: ET.Element, s) -> None:
