@@ -3,7 +3,7 @@
 Four ways of stepping the same model over the same input sequence from the same state, timed
 side by side (interleaved blocks, medians over blocks):
 
-* ``in-process``: ``AugmentedPlant.step(1e-3, G1, G2)`` and reading the 16 INTERFACE outputs
+* ``in-process``: ``AugmentedPlant.step(1e-3, G1, G2)`` and reading the 16 outputs of docs/interface.md
   as attributes (what a master linking the model package directly would do);
 * ``adapter``: the FMU class itself, called in-process (set_real / do_step / get_real of the
   pythonfmu object, no FMI, no ctypes): the adapter's own overhead;

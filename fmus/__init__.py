@@ -67,7 +67,7 @@ COMPILED_MODULES = (
     "biglide_fmu_support.adapter",
     "biglide_fmu_support.controller",
 )
-#: Where ``build_all`` writes each FMI version's FMUs by default (INTERFACE.md).
+#: Where ``build_all`` writes each FMI version's FMUs by default (docs/interface.md).
 DEFAULT_OUTPUT = {2: "build/fmus", 3: "build/fmus3"}
 
 

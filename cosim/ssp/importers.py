@@ -648,9 +648,7 @@ def run_omsimulator(
         result = Path(tmp) / "result.csv"
         if proc.returncode != 0 or not result.is_file():
             tail = " | ".join(line for line in log[-5:] if line.strip())
-            raise ImporterError(
-                f"OMSimulator exited with {proc.returncode}: {tail}", messages=log
-            )
+            raise ImporterError(f"OMSimulator exited with {proc.returncode}: {tail}", messages=log)
         with result.open(newline="") as f:
             rows = list(csv.reader(f))
     header = [h.strip() for h in rows[0]]

@@ -885,7 +885,7 @@ LAST_COLUMNS = (
     "pid",
     "finished_at",
 )
-#: columns every row of the sweep table has besides its parameters (docs/sweep.md, INTERFACE.md):
+#: columns every row of the sweep table has besides its parameters (docs/sweep.md, docs/interface.md):
 #: a ``[metrics]`` entry may not take one of these names (it would replace the run's own value)
 RUN_COLUMNS = (
     *FIRST_COLUMNS,

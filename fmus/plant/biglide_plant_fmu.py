@@ -1,7 +1,7 @@
 """BiglidePlant: the augmented plant of Appendix 2 as an FMI 2.0 co-simulation FMU (pythonfmu).
 
 A thin adapter over :class:`biglide.plant.AugmentedPlant`: the variables come from one table
-(names, units, descriptions and start values of /work/shared/INTERFACE.md; every Table IA value
+(names, units, descriptions and start values of docs/interface.md; every Table IA value
 of :data:`biglide.parameters.PARAMETER_SPECS` is a parameter), and each communication step is
 one call ``plant.step(h, Gamma1, Gamma2)``. Sub-stepping, friction events, saturation and the
 consistent rest state at (x0, y0) are the model's. Life cycle, fault reporting and the FMU state

@@ -91,7 +91,7 @@ _AT_REST = " (start: the plant's default state, at rest at the trajectory's star
 # (+ 0.0: the start values read 0.0, not the trajectory's -0.0, in the modelDescription)
 _REF_START = " (start: the trajectory's default output at t = 0)"
 
-#: The inputs every controller FMU has (INTERFACE.md), in this order; start values: the
+#: The inputs every controller FMU has (docs/interface.md), in this order; start values: the
 #: plant's default state (at rest at :data:`START`) and the trajectory's default outputs at t = 0.
 MEASUREMENT_AND_REFERENCE = (
     inp("q1", "m", "measured position of slider 1" + _AT_REST, START.q1_ref),
