@@ -111,7 +111,9 @@ def test_an_indexed_family_is_one_row():
     assert k.vr == "1..12"
     assert k.unit == "by k: N/m, N.s/m, N/m.s"
     assert k.start == "by i: 1, 2"
-    assert k.description.startswith("i = 1..2, j = 1..2, k = 1..3 (12 variables, every combination)")
+    assert k.description.startswith(
+        "i = 1..2, j = 1..2, k = 1..3 (12 variables, every combination)"
+    )
     p = rows[2]
     assert p.vr.startswith("13, 15") and p.unit == "1" and "every combination" not in p.description
 

@@ -100,6 +100,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_foreign_importers.py": "slow",
     "test_libcosim_equality.py": "slow",
     "test_libcosim_fault.py": "slow",
+    "test_ssp_omsimulator_ecos.py": "slow",
     "test_open_loop_defaults.py": "slow",
     "test_paper_scenario.py": "slow",
     "test_pdc.py": "slow",  # no FMU, but LMI designs: about 20 s
