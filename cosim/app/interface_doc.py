@@ -111,8 +111,14 @@ def _vr_range(vrs: list[int]) -> str:
     return ", ".join(str(v) for v in vrs[:3]) + f", ... ({len(vrs)} values, {vrs[0]}..{vrs[-1]})"
 
 
+def _indices(name: str) -> tuple[int, ...]:
+    m = _INDEXED.match(name)
+    assert m is not None, name  # a family's members are the names that matched
+    return tuple(int(x) for x in m["index"].split(","))
+
+
 def _family(base: str, members: list) -> Row:
-    indices = [tuple(int(x) for x in _INDEXED.match(v.name)["index"].split(",")) for v in members]
+    indices = [_indices(v.name) for v in members]
     rank = len(indices[0])
     letters = _LETTERS[:rank]
     ranges = []
