@@ -141,7 +141,16 @@ def omsimulator() -> str:
 @pytest.mark.parametrize("sets", [[], SETS], ids=["paper", "payload-1.632"])
 def test_omsimulator_command_line_runs_the_export_unchanged(tmp_path, omsimulator, sets):
     ssp = _export(tmp_path, *sets)
-    theirs = importers.run_omsimulator(ssp, COMPARED, stop_time=0.5, executable=omsimulator)
+    applied = ["plant.delta_m", "controller.omega", "trajectory.period"]
+    theirs = importers.run_omsimulator(
+        ssp,
+        COMPARED + applied,
+        stop_time=0.5,
+        executable=omsimulator,
+        options=["--addParametersToCSV=true"],  # the parameters as columns: what it applied
+    )
+    expected = [1.632, 40.0, 0.55] if sets else [0.0, 50.0, 0.5]
+    assert [float(theirs[n][-1]) for n in applied] == expected
     time, ours = _ours(tmp_path, "--coupling", "iterate", *sets)
     assert len(theirs.time) == len(time) == 501
     assert float(np.max(np.abs(theirs.time - time))) < 1e-12

@@ -624,7 +624,8 @@ def run_omsimulator(
     as ``--algLoopSolver=fixedpoint`` are passed on). Its stop time is the command line's
     (default 1 s, not the SSD's default experiment): the SSP's stop time unless given. Its CSV
     has two rows per communication point (before and after the inputs' update): the last one
-    is kept. ``names`` are ``instance.variable`` (OMSimulator: ``system.instance.variable``)."""
+    is kept. ``names`` are ``instance.variable`` (OMSimulator's columns:
+    ``model.system.instance.variable``)."""
     import csv
     import subprocess
 
@@ -636,7 +637,9 @@ def run_omsimulator(
     if exe is None:
         raise ImporterError("OMSimulator not found: set COSIM_OMSIMULATOR or put it on the PATH")
     t1 = default_experiment(ssp)["stop_time"] if stop_time is None else stop_time
-    system = read_ssd(ssp)[0].find(qualified("ssd:System")).get("name")
+    root = read_ssd(ssp)[0]
+    # its columns are <model>.<root system>.<instance>.<variable>; the model is the SSD's name
+    prefix = f"{root.get('name')}.{root.find(qualified('ssd:System')).get('name')}."
     names = list(names)
     wall = _time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="oms-", dir=process_tmp_dir()) as tmp:
@@ -652,10 +655,10 @@ def run_omsimulator(
         with result.open(newline="") as f:
             rows = list(csv.reader(f))
     header = [h.strip() for h in rows[0]]
-    missing = [n for n in names if f"{system}.{n}" not in header]
+    missing = [n for n in names if prefix + n not in header]
     if missing:
         raise KeyError(f"OMSimulator's result has no {missing} (columns: {header[:8]} ...)")
-    cols = [header.index(f"{system}.{n}") for n in names]
+    cols = [header.index(prefix + n) for n in names]
     by_time: dict[float, list[str]] = {}
     for row in rows[1:]:
         by_time[float(row[0])] = row  # the later row of a communication point wins
