@@ -6,7 +6,8 @@
   ``Gamma_prev`` from the FMUs' declared dependencies and solves it at every step (KINSOL): it
   equals ``cosim run --master jacobi --coupling iterate`` (it has no delay mode). Found through
   ``COSIM_OMSIMULATOR`` (cosim/config.py) or the PATH; built from its sources by
-  ``omsimulator-build.sh`` (docs/using-the-fmus.md, "OMSimulator"). Skipped where it is not.
+  ``scripts/omsimulator-build.sh`` (docs/using-the-fmus.md, "OMSimulator"). Skipped where it
+  is not.
 * Ecos (ecospy) applies one named parameter set per run: every ``.ssv`` of the export carries
   the system's name, so that one set applies every instance's values (here a payload, a
   controller tuning and a trajectory period, none the FMUs' defaults). Ecos is Jacobi with the
@@ -131,9 +132,9 @@ def omsimulator() -> str:
     exe = importers.omsimulator_executable()
     if exe is None:
         pytest.skip(
-            "OMSimulator not found: build it from its sources with omsimulator-build.sh "
-            "(docs/using-the-fmus.md, 'OMSimulator') and set COSIM_OMSIMULATOR to the "
-            "executable, or put it on the PATH"
+            "OMSimulator not found: build it with scripts/omsimulator-build.sh (it prints the "
+            "executable's path; docs/using-the-fmus.md, 'OMSimulator') and set "
+            "COSIM_OMSIMULATOR to it, or put it on the PATH"
         )
     return exe
 
