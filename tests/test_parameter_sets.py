@@ -91,7 +91,9 @@ def test_export_carries_the_set_and_our_reader_applies_it_back(tmp_path):
     with zipfile.ZipFile(ssp) as z:
         assert member in z.namelist()
         own = z.read("resources/plant.ssv").decode()
-    assert "delta_m" not in own  # once, in the set's own file
+    # the instance's own (last) set repeats it: an importer applying one named set per run
+    # keeps only a component's last set of that name
+    assert 'name="delta_m"' in own and "0.816" in own
     ssd = read_ssd(str(ssp), validate=True)  # the SSP 1.0 schema
     (plant,) = [c for c in ssd.system.elements if c.name == "plant"]
     assert [b.source for b in plant.parameterBindings][0] == member

@@ -77,6 +77,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_c_front_states.py": "cli",
     "test_cli.py": "cli",
     "test_cli_input_edges.py": "cli",
+    "test_interface_doc.py": "cli",
     "test_fmi3_messages.py": "cli",
     "test_fmu_rules.py": "cli",
     "test_float_text.py": "cli",
@@ -111,6 +112,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_foreign_importers.py": "slow",
     "test_libcosim_equality.py": "slow",
     "test_libcosim_fault.py": "slow",
+    "test_ssp_omsimulator_ecos.py": "slow",
     "test_open_loop_defaults.py": "slow",
     "test_paper_scenario.py": "slow",
     "test_pdc.py": "slow",  # no FMU, but LMI designs: about 20 s
