@@ -326,7 +326,57 @@ def hook(result, output_dir=None, scenario=None, **_):
     m["stability_margin"] = stability_margin(scen, (xc, yc))
     m.update(model_report(scen))
     m["units"] = dict(UNITS)
+    m["summary"] = summary_line(m, scen)
     return m
+
+
+#: the controller FMUs' names as Table 1 names the controllers
+_TABLE1_CONTROLLERS = {"BiglidePdcController": "pdc", "BiglideCtcController": "ctc"}
+
+
+def summary_line(metrics: dict, scenario) -> str:
+    """The run's headline metrics in one line, with the paper's Table 1 entry beside them
+    when the run is one of the table's (``cosim run`` prints it after the run).
+
+    Parameters
+    ----------
+    metrics : dict
+        The metrics of :func:`hook` (``IAE`` [m*s], ``ISV`` [N^2*s], ``max_radial_error`` [m]).
+    scenario : cosim.scenario.Scenario or None
+        The run's scenario: its controller FMU, the plant's ``delta_m`` [kg] and its duration
+        [s] say which cell of Table 1 it is.
+
+    Returns
+    -------
+    str
+        For example ``"IAE 37.26 um*s, ISV 9.788 N^2*s, max radial error 0.288 mm; the
+        paper's Table 1 (TS, 0 kg): IAE 0.4287 (read as um*s), ISV 50.05"``.
+    """
+    from pathlib import Path
+
+    from .paper import IAE_UNIT_GUESS, table1_cell
+
+    def num(v, scale, unit):
+        return "n/a" if v is None else f"{v * scale:.4g} {unit}"
+
+    line = (
+        f"IAE {num(metrics.get('IAE'), 1e6, 'um*s')}, ISV {num(metrics.get('ISV'), 1.0, 'N^2*s')}, "
+        f"max radial error {num(metrics.get('max_radial_error'), 1e3, 'mm')}"
+    )
+    fmus = getattr(scenario, "fmus", None) or {}
+    if "controller" not in fmus or "plant" not in fmus:
+        return line
+    controller = _TABLE1_CONTROLLERS.get(Path(str(fmus["controller"].path)).stem)
+    delta_m = float(fmus["plant"].parameters.get("delta_m", 0.0))
+    duration = float(scenario.stop_time - scenario.start_time)
+    cell = table1_cell(controller or "", delta_m, duration)
+    if cell is None:
+        return line
+    name = "TS" if controller == "pdc" else "CTC"
+    return (
+        f"{line}; the paper's Table 1 ({name}, {delta_m:g} kg): IAE {cell['IAE']:g} (read as "
+        f"{IAE_UNIT_GUESS[0]}), ISV {cell['ISV']:g} (docs/reproduction.md)"
+    )
 
 
 hook.units = UNITS  # type: ignore[attr-defined]

@@ -488,6 +488,9 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
                 f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
                 f"in {out}" + (f" ({result.message})" if result.message else "")
             )
+            # a hook's one-line summary of the metrics that matter (a robot's headline)
+            if isinstance(metrics.get("summary"), str):
+                print(f"   {metrics['summary']}")
         return EXIT_OK
     if not result.ok:
         where = f" in {result.failed_instance}" if result.failed_instance else ""

@@ -36,30 +36,19 @@ import sys
 import time
 from pathlib import Path
 
+from biglide.paper import CONTROLLERS, IAE_UNIT_GUESS, ISV_UNIT_GUESS, PAYLOADS, TABLE1
+
 from ..algorithm import signals
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 from .robot import DEFAULT_SCENARIO, REPO
 
 __all__ = ["main", "PAPER", "PAYLOADS", "CONTROLLERS", "PAPER_IAE_UNIT_GUESS", "verdict"]
 
-CONTROLLERS = ("pdc", "ctc")
-#: The paper's payloads [kg]: none, 50 % and 100 % of the robot's global mass.
-PAYLOADS = (0.0, 0.816, 1.632)
-
-#: Table 1 of Allouche et al. (2017) as printed (no units given); "pdc" is the paper's "TS".
-PAPER = {
-    "delta_m": list(PAYLOADS),
-    "ISV": {"pdc": [50.05, 58.84, 277.33], "ctc": [55.2, 58.23, 446.6]},
-    "IAE": {"pdc": [0.4287, 0.6281, 1.458], "ctc": [28.06, 253.7, 943.6]},
-    "T": 0.5,
-    "note": "units not given in the paper; ISV presumably N^2*s (forces in N, as its |Gamma| <= 50 N)",
-}
-#: Our reading of the paper's IAE unit (docs/reproduction.md): um*s (1e-6 m*s). In mm*s the
-#: CTC's 28.06 at 0 kg would be a mean radial error of 56 mm over T = 0.5 s, more than the whole
-#: workspace (q in a 35 mm box), for a run the paper calls "good tracking"; in um*s it is 56 um,
-#: and the TS's 0.4287 a mean error of 0.86 um.
-PAPER_IAE_UNIT_GUESS = ("um*s", 1e-6)
-PAPER_ISV_UNIT_GUESS = ("N^2*s", 1.0)
+# Table 1 as printed and our reading of its units: one place, biglide.paper (the run's summary
+# line cites it too)
+PAPER = TABLE1
+PAPER_IAE_UNIT_GUESS = IAE_UNIT_GUESS
+PAPER_ISV_UNIT_GUESS = ISV_UNIT_GUESS
 
 #: Verdict thresholds on the maximum radial error, as fractions of the circle's radius.
 TRACKS_FRACTION = 0.1

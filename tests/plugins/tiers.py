@@ -95,6 +95,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_fmu_status_functions.py": "fmu",
     "test_study_grows.py": "cli",
     "test_study_figures.py": "fast",
+    "test_run_summary.py": "fast",
     "test_plotting.py": "cli",
     "test_process_tmp_dir.py": "cli",
     "test_refusals.py": "cli",
