@@ -319,6 +319,8 @@ class AdaptiveLoop(Algorithm):
     name = "adaptive"
 
     def run(self, control: RunControl) -> int:
+        # new_stats(plan) gives an adaptive plan its AdaptiveStats
+        assert self.stats is not None and isinstance(self.stats.adaptive, AdaptiveStats)
         return adaptive_loop(
             self.plan.scenario, self.conns, self.sched, self.recorder, control, self.stats.adaptive
         )

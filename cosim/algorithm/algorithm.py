@@ -89,7 +89,7 @@ class Algorithm:
         """Bind to the initialized instances' data paths, the schedule and the recorder."""
         self.conns, self.sched, self.recorder = conns, sched, recorder
 
-    def do_step(self, n: int, t: float, due: tuple) -> None:
+    def do_step(self, n: int, t: float, due: tuple[int, ...]) -> None:
         """Base step n from communication point t (s) of the instances ``due``; raises
         :class:`~cosim.fmi.status.Stop`."""
         raise NotImplementedError

@@ -36,7 +36,7 @@ class InputSet(NamedTuple):
     """Set ``n`` inputs of one instance from ``buffer`` with ``set(component, vrs, n,
     buffer)`` (untyped ctypes: ``n`` a c_size_t); a Real buffer is checked for NaN/inf first
     through ``check``, a memoryview of it as doubles (None for other kinds: summing a
-    memoryview is ten times cheaper than summing the ctypes array); ``index``: this set's
+    memoryview is ten times cheaper than summing the ctypes array); ``position``: this set's
     position in the target's list (to name the connection that carries a bad value)."""
 
     set: Callable
@@ -45,7 +45,7 @@ class InputSet(NamedTuple):
     n: Any
     buffer: Any
     check: Any
-    index: int
+    position: int
 
 
 def read(ops: list[Transfer]) -> None:

@@ -34,6 +34,7 @@ import math
 from collections.abc import Callable
 from ctypes import c_double, c_uint
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -42,6 +43,10 @@ from ..scenario import Connection, Scenario, ScenarioError
 from .connections import Connections, check_finite, feedthrough, put, read
 from .schedule import Schedule
 from .timegrid import clean_time
+
+if TYPE_CHECKING:
+    from .rollback import RollbackStats
+    from .waveform import WaveformStats
 
 __all__ = [
     "AlgebraicLoop",
@@ -156,7 +161,9 @@ def find_loops(s: Scenario, models: dict | None = None) -> list[AlgebraicLoop]:
         inside = [c for c in s.connections if c.source_name in members and c.target_name in members]
         if len(comp) < 2 and not inside:
             continue
-        instances = sorted({c.target for c in inside} | {c.source for c in inside}, key=pos.get)
+        instances = sorted(
+            {c.target for c in inside} | {c.source for c in inside}, key=pos.__getitem__
+        )
         torn = [c for c in inside if pos[c.source] >= pos[c.target]]
         loops.append(AlgebraicLoop(instances, inside, torn))
     loops.sort(key=lambda lp: min(pos[i] for i in lp.instances))
@@ -206,6 +213,14 @@ def loop_summary(s: Scenario) -> list[dict]:
 # solving one
 
 
+class _Statistics(Protocol):
+    """What :class:`LoopStats` asks of the adaptive step's statistics (the class itself is not
+    imported here: cosim.algorithm.adaptive imports the algorithm interface, which imports this
+    module)."""
+
+    def as_dict(self) -> dict: ...
+
+
 @dataclass
 class LoopStats:
     """Loop evaluations per solved communication point."""
@@ -216,11 +231,11 @@ class LoopStats:
     newton_points: int = 0
     iterated: bool = False
     """loops are iterated (else only rollback statistics are kept)"""
-    rollback: object = None
+    rollback: RollbackStats | None = None
     """:class:`cosim.algorithm.rollback.RollbackStats` with ``on_discard = "retry"``"""
-    waveform: object = None
+    waveform: WaveformStats | None = None
     """:class:`cosim.algorithm.waveform.WaveformStats` with ``waveform = true``"""
-    adaptive: object = None
+    adaptive: _Statistics | None = None
     """:class:`cosim.algorithm.adaptive.AdaptiveStats` with ``step_control = "adaptive"``"""
 
     def metrics(self) -> dict:
@@ -339,7 +354,7 @@ class LoopSolver:
         )
         self.names = [c.target_name for c in self.torn_conns]
         self.omega = 1.0
-        self.history: list[np.ndarray] = []
+        self.history: list[list[float]] = []
         # transfers the solve makes anyway: the loop's forward connections (reading them before
         # the solve would only evaluate the source at a value the solve replaces)
         fwd_vrs: dict[tuple[int, int], set[int]] = {}
@@ -352,8 +367,8 @@ class LoopSolver:
         self.skip: set[int] = set()
         for t in self.members:
             for tr in conns.into[t]:
-                vrs = fwd_vrs.get((tr.source, t))
-                if vrs and set(tr.vrs) <= vrs:
+                forward = fwd_vrs.get((tr.source, t))
+                if forward and set(tr.vrs) <= forward:
                     self.skip.add(id(tr))
 
     def current(self) -> np.ndarray:
@@ -365,7 +380,7 @@ class LoopSolver:
             u[k] = inputs[self.members[m]][j].buffer[pos]
         return u
 
-    def start(self) -> np.ndarray:
+    def start(self) -> list[float]:
         """The first guess: the solutions of the last three points extrapolated (quadratic),
         or, before there are three, the algorithm's values (the delay mode's)."""
         h = self.history
@@ -481,7 +496,7 @@ class LoopSolver:
             u = u + du
         raise LoopFailed(res, n_eval, "Newton: iteration cap reached")
 
-    def solve(self, t: float) -> np.ndarray:
+    def solve(self, t: float) -> list[float] | np.ndarray:
         """Solve the loop at communication point t (its inputs are left set to the solution);
         raises :class:`Stop` (status error) when it does not converge."""
         k = self.coupling
@@ -489,6 +504,7 @@ class LoopSolver:
         cap = k.max_iterations
         spent = 0
         tried = []
+        u: list[float] | np.ndarray  # the fixed point's list, or Newton's array
         try:
             if k.method != "newton":
                 try:

@@ -159,7 +159,8 @@ def library():
     return lib
 
 
-def _address(f) -> int:
+def _address(f) -> int | None:
+    """The address of ctypes function ``f`` (None: a NULL pointer, as a c_void_p field takes it)."""
     return ctypes.cast(f, c_void_p).value
 
 

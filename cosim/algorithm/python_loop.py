@@ -23,7 +23,11 @@ class PythonLoop(Algorithm):
 
     def initialize(self, conns: Connections, sched: Schedule, recorder) -> None:
         super().initialize(conns, sched, recorder)
-        self.do_step = make_stepper(self.plan, conns, sched, self.stats)
+        # the stepping closure itself replaces the method (not a method that calls it): one
+        # Python call less per base step
+        self.do_step = make_stepper(  # type: ignore[method-assign,assignment]
+            self.plan, conns, sched, self.stats
+        )
 
 
 def make_stepper(
@@ -36,8 +40,12 @@ def make_stepper(
     if plan.waveform:
         from .waveform import waveform_stepper
 
+        # new_stats(plan) gives a waveform plan its WaveformStats (a loop plan its LoopStats,
+        # a rollback plan its RollbackStats)
+        assert stats is not None and stats.waveform is not None
         step = waveform_stepper(s, conns, sched, algorithm, stats.waveform)
     elif plan.loops:
+        assert stats is not None
         solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in plan.loops]
         step = loop_stepper(algorithm, sched, conns, solvers)
     else:
@@ -45,5 +53,6 @@ def make_stepper(
     if plan.rollback:
         from .rollback import with_rollback
 
+        assert stats is not None and stats.rollback is not None
         step = with_rollback(step, s, conns, algorithm, stats.rollback)
     return step

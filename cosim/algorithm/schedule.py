@@ -51,18 +51,18 @@ class Schedule(NamedTuple):
 def schedule(s, index: dict[str, int], recorded: Sequence[int] = ()) -> Schedule:
     """The schedule of scenario ``s``; ``index`` maps instance names to indices,
     ``recorded`` lists the instances with recorded variables."""
-    names = sorted(index, key=index.get)
+    names = sorted(index, key=index.__getitem__)
     N, R = s.n_steps, s.record_multiple
     M = [s.steps_multiple(name) for name in names]
     order = [index[n] for n in s.effective_order]
     P = min(lcm(M + [R]), N) if N > 0 else 1
-    recorded = set(recorded)
+    is_recorded = set(recorded)
     cache: dict[Phase, Phase] = {}
     phases = []
     for n in range(P):
         due = tuple(i for i in order if n % M[i] == 0)
         reads = tuple(
-            i for i in due if i in recorded and any((n + j) % R == 0 for j in range(M[i]))
+            i for i in due if i in is_recorded and any((n + j) % R == 0 for j in range(M[i]))
         )
         phase = Phase(due, reads, n % R == 0)
         phases.append(cache.setdefault(phase, phase))

@@ -68,7 +68,12 @@ class LogMessage:
 
 _VR_ARRAY = POINTER(c_uint)
 #: ctypes element, getter, setter and connection kind of each FMI 2.0 variable type
-CTYPE = {"Real": c_double, "Integer": c_int, "Enumeration": c_int, "Boolean": c_int}
+CTYPE: dict[str, type[c_double] | type[c_int]] = {
+    "Real": c_double,
+    "Integer": c_int,
+    "Enumeration": c_int,
+    "Boolean": c_int,
+}
 GET = {
     "Real": "fmi2GetReal",
     "Integer": "fmi2GetInteger",
@@ -175,10 +180,12 @@ class Instance:
         self.variables = {v.name: v for v in md.modelVariables}
         self.messages: deque[LogMessage] = deque(maxlen=MAX_MESSAGES)
         self.state: InstanceState = "new"
-        self.fmu = None
-        self.component = None
+        # fmpy's FMU2Slave (fmpy has no type information), or Instance3's facade over FMU3Slave
+        self.fmu: Any = None
+        self.component: c_void_p | None = None
         self._callbacks = None
-        self._raw: dict[str, Any] = {}
+        # ctypes function objects by FMI name, the untyped ones by ("untyped", name)
+        self._raw: dict[str | tuple[str, str], Any] = {}
 
     # -- logging ---------------------------------------------------------------------
     def _on_log(self, env, instance_name, status, category, message):
@@ -276,8 +283,8 @@ class Instance:
             v = self.variables[name]
             vr = (c_uint * 1)(v.valueReference)
             if v.type == "String":
-                buf = (c_char_p * 1)(str(value).encode("utf-8"))
-                st = self.raw("fmi2SetString")(self.component, vr, 1, buf)
+                text = (c_char_p * 1)(str(value).encode("utf-8"))
+                st = self.raw("fmi2SetString")(self.component, vr, 1, text)
             else:
                 buf = (CTYPE[v.type] * 1)(value)
                 st = self.raw(SET[v.type])(self.component, vr, 1, buf)
