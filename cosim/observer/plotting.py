@@ -220,10 +220,13 @@ class Plotter:
     returns the hooks' answers; :meth:`close` (also on error paths) lets it end."""
 
     def __init__(self, pid: int, w_task: int, r_ans: int, hooks):
-        self.pid, self._w_task, self._r_ans, self.hooks = pid, w_task, r_ans, hooks
+        self.pid: int | None = pid  # None once waited for
+        self._w_task: int | None = w_task  # None once closed
+        self._r_ans, self.hooks = r_ans, hooks
 
     def submit(self, result) -> None:
         """Start drawing ``result``."""
+        assert self._w_task is not None, "a Plotter takes one result"  # (the pipe then closed)
         try:
             _send(self._w_task, result)
         except OSError:

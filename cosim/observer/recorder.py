@@ -49,7 +49,7 @@ class RowView(Mapping):
 
     def __init__(self, names: list[str]):
         self._index = {n: k for k, n in enumerate(names)}
-        self.row = None
+        self.row: np.ndarray = np.empty(0)  # set to the row asked about (none before)
 
     def __getitem__(self, name: str) -> float:
         return float(self.row[self._index[name]])
@@ -123,6 +123,7 @@ class Recorder:
             )
             col_idx = np.array([col for col, _ in cols], dtype=np.intp)
             # contiguous columns -> a slice (cheaper than fancy indexing)
+            target: slice | np.ndarray
             if np.all(np.diff(col_idx) == 1):
                 target = slice(int(col_idx[0]), int(col_idx[-1]) + 1)
             else:
@@ -140,7 +141,9 @@ class Recorder:
         self.times = np.full(n_rows, np.nan)
         self.values = np.full((n_rows, len(self.names)), np.nan)
         self.rows = 0
-        self.sample, self.record = self._hot_path()
+        # the closures replace the methods (not methods that call them): the loop calls them
+        # at every base step
+        self.sample, self.record = self._hot_path()  # type: ignore[method-assign]
 
     def sample(self, instances) -> None:
         """Read the recorded variables of ``instances`` into the buffers (replaced by a
@@ -201,9 +204,12 @@ class Recorder:
     def check_row(self, r: int) -> None:
         """Ask the stop condition about the written row ``r``; raises :class:`Stop` (the row
         kept) when it answers."""
-        self._row_view.row = self.values[r]
+        view, condition = self._row_view, self.stop_condition
+        # the loops call this only when there is a stop condition (and so a row view)
+        assert view is not None and condition is not None
+        view.row = self.values[r]
         try:
-            answer = self.stop_condition(self.times[r], self._row_view)
+            answer = condition(self.times[r], view)
         except Exception as e:  # the hook's own fault: the run stops as an error, rows kept
             raise Stop(
                 ERROR,

@@ -73,7 +73,7 @@ def _remove(path: Path) -> None:
 class WriteError(OSError):
     """Writing an output failed: ``path`` and ``cause`` (the OSError's text)."""
 
-    def __init__(self, path: Path, error: OSError):
+    def __init__(self, path: str | Path, error: OSError):
         self.path, self.cause = Path(path), error.strerror or str(error)
         super().__init__(error.errno, f"cannot write {path}: {self.cause}")
 

@@ -25,10 +25,16 @@ import json
 import os
 import time as _time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .recorder import Recorder
+
+if TYPE_CHECKING:
+    import subprocess
+
+    from .results import WriteError
 
 __all__ = [
     "StreamingRecorder",
@@ -81,7 +87,7 @@ class StreamingRecorder(Recorder):
             chunk = min([getattr(k, "chunk_rows", CHUNK_ROWS) for k in self.sinks] or [CHUNK_ROWS])
         self.chunk = max(1, int(chunk))
         self.written = 0
-        self.write_error = None
+        self.write_error: WriteError | None = None
         self._closed = False
         self._flushed_at = _time.monotonic()
 
@@ -98,7 +104,9 @@ class StreamingRecorder(Recorder):
                 self.flush()
             base_record(t)
 
-        self.record = record
+        # the closure replaces the method (not a method that calls it): the loop calls it at
+        # every base step
+        self.record = record  # type: ignore[method-assign]
 
     def flush_due(self) -> bool:
         """:data:`FLUSH_SECONDS` have gone by since the last write (the C loop asks between
@@ -193,6 +201,8 @@ class _ChildSink:
     script = ""
     bare = True
     what = ""
+    proc: subprocess.Popen[bytes] | None
+    """the writer process (None once closed)"""
 
     def _args(self) -> list[str]:
         """The writer's arguments after TMP, FINAL and NCOLS."""
@@ -207,7 +217,7 @@ class _ChildSink:
         self.ncols = ncols
         writer = Path(__file__).with_name(self.script)
         _reap()
-        self.proc = subprocess.Popen(
+        proc = subprocess.Popen(
             [
                 sys.executable,
                 *(["-S"] if self.bare else []),
@@ -221,11 +231,14 @@ class _ChildSink:
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
         )
-        _widen_pipe(self.proc.stdin.fileno())
+        # both pipes asked for (PIPE), so neither is None
+        assert proc.stdin is not None and proc.stdout is not None
+        self.proc, self._stdin, self._stdout = proc, proc.stdin, proc.stdout
+        _widen_pipe(proc.stdin.fileno())
 
-    def _send(self, data: bytes) -> None:
+    def _send(self, data: bytes | memoryview) -> None:
         try:
-            self.proc.stdin.write(data)
+            self._stdin.write(data)
         except BrokenPipeError:
             self.close()  # raises the writer's error
 
@@ -246,12 +259,12 @@ class _ChildSink:
             return
         proc, self.proc = self.proc, None
         try:
-            proc.stdin.close()
+            self._stdin.close()
         except OSError:
             pass
-        proc.stdout.read()
+        self._stdout.read()
         proc.wait()
-        proc.stdout.close()
+        self._stdout.close()
 
     def close(self) -> None:
         import struct
@@ -262,15 +275,15 @@ class _ChildSink:
             return
         proc, self.proc = self.proc, None
         try:
-            proc.stdin.write(struct.pack("<I", 0))
-            proc.stdin.close()
+            self._stdin.write(struct.pack("<I", 0))
+            self._stdin.close()
         except (BrokenPipeError, OSError):
             pass
-        line = proc.stdout.readline()
+        line = self._stdout.readline()
         if line == b"ok\n":  # the file is complete and renamed: the writer's exit is not waited for
             _EXITING.append(proc)
             return
-        out = (line + proc.stdout.read()).decode("utf-8", "replace").strip()
+        out = (line + self._stdout.read()).decode("utf-8", "replace").strip()
         proc.wait()
         if proc.returncode != 0 or out != "ok":
             # the partial file stays: the rows written before the error are the run's
@@ -387,7 +400,7 @@ def make_sinks(
     out = Path(output_dir)
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    sinks = [
+    sinks: list[_ChildSink | InstanceCsvSink] = [
         CsvSink(out / "results.csv", names)
         if fmt == "csv"
         else ParquetSink(out / "results.parquet", names)
