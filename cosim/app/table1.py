@@ -35,6 +35,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from ..algorithm import signals
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
@@ -47,7 +48,7 @@ CONTROLLERS = ("pdc", "ctc")
 PAYLOADS = (0.0, 0.816, 1.632)
 
 #: Table 1 of Allouche et al. (2017) as printed (no units given); "pdc" is the paper's "TS".
-PAPER = {
+PAPER: dict[str, Any] = {
     "delta_m": list(PAYLOADS),
     "ISV": {"pdc": [50.05, 58.84, 277.33], "ctc": [55.2, 58.23, 446.6]},
     "IAE": {"pdc": [0.4287, 0.6281, 1.458], "ctc": [28.06, 253.7, 943.6]},

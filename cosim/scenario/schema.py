@@ -106,7 +106,7 @@ class Checker:
     """Collects problems so that one error lists all of them (also the study files' checker)."""
 
     #: what ``raise_if_any`` raises, and the word its message uses for the file
-    error = ScenarioError
+    error: type[Exception] = ScenarioError
     kind = "scenario"
 
     def __init__(self, source: str):

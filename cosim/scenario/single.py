@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 from . import ALL_OUTPUTS, Scenario, ScenarioError, from_dict, read_model
 
@@ -50,7 +51,7 @@ def scenario_for_fmu(path: str | Path, input_csv: str | Path | None = None) -> S
                     f"scenario that connects it"
                 )
             inputs[v.name] = _start(v)
-    data = {
+    data: dict[str, Any] = {
         "simulation": {"start_time": start, "stop_time": stop, "base_step": step},
         "fmus": {name: {"path": str(path.resolve()), "inputs": inputs}},
         "record": {"variables": ALL_OUTPUTS},

@@ -49,6 +49,8 @@ class ImporterResult:
     wall_time_s: float = 0.0
     messages: list[str] = field(default_factory=list)
     step_time_s: float | None = None
+    process_time_s: float | None = None
+    """the whole isolated process's wall time [s] (:func:`run_isolated`; None otherwise)"""
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -439,11 +441,12 @@ def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
         got = f(observer.ptr(), i, vr, 0, n, samples, steps, tps)
         if got < 0:
             raise ImporterError(f"libcosim: cannot read the samples of slave {i} vr {vr}")
-        step_no = np.frombuffer(steps, dtype=np.int64, count=got)
-        vals = np.frombuffer(samples, dtype=np.float64 if real else np.int32, count=got)
+        # (through memoryview: numpy's stubs do not take a ctypes array as a buffer)
+        step_no = np.frombuffer(memoryview(steps), dtype=np.int64, count=got)
+        vals = np.frombuffer(memoryview(samples), dtype=np.float64 if real else np.int32, count=got)
         ok = (step_no >= 0) & (step_no < n)
         step_no, vals = step_no[ok], vals[ok]
-        tp = np.frombuffer(tps, dtype=np.int64, count=got)[ok]
+        tp = np.frombuffer(memoryview(tps), dtype=np.int64, count=got)[ok]
         times[step_no] = tp
         # hold each sample until the next one
         col = np.full(n, np.nan)

@@ -117,10 +117,10 @@ def _metrics_figure(
     nm = len(metrics)
     ncols = 2 if nm == 4 else min(nm, 3)
     nrows = math.ceil(nm / ncols)
-    fig, axes = plt.subplots(
+    fig, grid = plt.subplots(
         nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows), squeeze=False, dpi=90
     )
-    flat = list(axes.flat)
+    flat = list(grid.flat)
     for ax in flat[nm:]:
         ax.set_visible(False)
     axes = flat[:nm]

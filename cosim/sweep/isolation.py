@@ -253,7 +253,10 @@ class _ForkServer:
                         + "\n"
                     )
                     self.proc.stdin.flush()
-                    pid = self._read(30.0)["pid"]
+                    answer = self._read(30.0)
+                    if answer is None:  # (an OSError: the server is restarted, once)
+                        raise TimeoutError("the fork server did not answer in 30 s")
+                    pid = answer["pid"]
                     break
                 except (OSError, EOFError, TypeError, json.JSONDecodeError):
                     self.close()

@@ -489,12 +489,14 @@ class _Checker(Checker):
             return {}
         return value
 
-    def str_list(self, table: dict, key: str, where: str) -> list[str]:
+    def str_list(
+        self, table: dict, key: str, where: str, what: str = "a list of strings"
+    ) -> list[str]:
         value = table.get(key, [])
         if isinstance(value, str):
             value = [value]
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            self.add(f"{where}.{key}", f"{_fmt(value)}: expected a list of strings")
+            self.add(f"{where}.{key}", f"{_fmt(value)}: expected {what}")
             return []
         return list(value)
 
@@ -1066,7 +1068,7 @@ def _samples(spec: dict) -> list[dict]:
     rng = np.random.default_rng(spec["seed"])
     out = []
     for _ in range(spec["samples"]):
-        sample = {}
+        sample: dict[str, Any] = {}
         for key, dist in spec["parameters"].items():
             ((kind, args),) = dist.items()
             if kind == "uniform":
@@ -1114,9 +1116,10 @@ def expand(study: Study, base: Scenario | None = None) -> tuple[list[Run], int]:
                 varied = {**case, **point, **sample}
                 overrides = {**study.base, **varied}
                 if resolver.needed(overrides):
-                    overrides = resolver.resolve(overrides, varied)
-                    if overrides is None:  # reported by resolver.raise_if_any()
+                    resolved = resolver.resolve(overrides, varied)
+                    if resolved is None:  # reported by resolver.raise_if_any()
                         continue
+                    overrides = resolved
                     varied = {k: overrides[k] for k in varied}
                 r = Run(index=len(runs), overrides=overrides, varied=varied)
                 if r.id in seen:
