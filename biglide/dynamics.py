@@ -98,13 +98,34 @@ def nominal_body(p: Parameters) -> RigidBody:
     """The rigid robot of the nominal model: m_i, b_i, end effector m + delta_m.
 
     The controllers' model is ``nominal_body(p.nominal())`` (no payload knowledge).
+
+    Parameters
+    ----------
+    p : Parameters
+        The robot's parameters (for the controllers' model, ``p.nominal()``).
+
+    Returns
+    -------
+    RigidBody
+        Sliders plus legs m_i, viscous friction b_i, end effector m + delta_m.
     """
     return RigidBody(p.a, p.m1, p.m2, p.ms1, p.ms2, p.J1, p.J2, p.m + p.delta_m, p.b1, p.b2, p.g)
 
 
 def linkage_body(p: Parameters) -> RigidBody:
     """The link side of the augmented plant (eq. 34): link-side slider masses m_Li, the payload on
-    the end effector (inertia and weight), no viscous friction (it acts on the actuators, eq. 31)."""
+    the end effector (inertia and weight), no viscous friction (it acts on the actuators, eq. 31).
+
+    Parameters
+    ----------
+    p : Parameters
+        The augmented plant's parameters (link-side masses m_Li, payload delta_m).
+
+    Returns
+    -------
+    RigidBody
+        The linkage: masses m_Li, end effector m + delta_m, b1 = b2 = 0.
+    """
     return RigidBody(p.a, p.m_L1, p.m_L2, p.ms1, p.ms2, p.J1, p.J2, p.m + p.delta_m, 0.0, 0.0, p.g)
 
 
@@ -148,6 +169,18 @@ def joint_mass_matrix(body: RigidBody, q1: float, q2: float) -> JointMass:
     ``M_J = [[M11, M12], [M12, M22]]`` (:func:`_mass` gives the entries); the same one
     :func:`joint_accelerations` inverts and :func:`inverse_dynamics` multiplies.
     :func:`mass_matrix` is this as a 2x2 array.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+
+    Returns
+    -------
+    JointMass
+        (M11, M12, M22) [kg].
     """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
@@ -255,7 +288,20 @@ def inverse_dynamics(
 
 def holding_forces(body: RigidBody, q1: float, q2: float) -> tuple[float, float]:
     """Static slider forces (Gamma1, Gamma2) [N] that hold the robot at rest at q [m] under
-    gravity (:func:`inverse_dynamics` with zero velocity and acceleration)."""
+    gravity (:func:`inverse_dynamics` with zero velocity and acceleration).
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+
+    Returns
+    -------
+    tuple of float
+        (Gamma1, Gamma2) [N].
+    """
     return inverse_dynamics(body, q1, q2, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -264,12 +310,39 @@ def leg_forces(a: float, lam1: float, lam2: float) -> tuple[float, float]:
 
     The constraint force on slider i is -J_q,ii lambda_i along the rail; leg i's axial force has
     that x component times a / C, hence f_i = a lambda_i (positive in compression).
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    lam1, lam2 : float
+        Lagrange multipliers lambda [N/m].
+
+    Returns
+    -------
+    tuple of float
+        (f1, f2), the legs' axial forces [N], positive in compression.
     """
     return a * lam1, a * lam2
 
 
 def energy(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
-    """(kinetic, potential) energy [J] of the rigid robot; potential is zero at y = 0."""
+    """(kinetic, potential) energy [J] of the rigid robot; potential is zero at y = 0.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    dq1, dq2 : float
+        Slider velocities qdot [m/s].
+
+    Returns
+    -------
+    tuple of float
+        (T, V): kinetic and potential energy [J].
+    """
     a, m1, m2, ms1, ms2, J1, J2, mX, _b1, _b2, g = body
     c, y = _geometry(a, q1, q2)
     dx = 0.5 * (dq1 + dq2)
@@ -421,6 +494,30 @@ def dae_solve(body: RigidBody, q, dq, Gamma, X=None, dX=None):
     ``dX`` default to the consistent values FK(q) and J_x^-1 J_q qdot; pass them to integrate the
     DAE in all four coordinates (the constraint is then only kept by eq. 15, and drifts).
     Returns three numpy arrays of shape (2,).
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q : array_like, shape (2,)
+        Slider positions [m].
+    dq : array_like, shape (2,)
+        Slider velocities [m/s].
+    Gamma : array_like, shape (2,)
+        Slider forces [N].
+    X : array_like, shape (2,), optional
+        End-effector position (x, y) [m]; default FK(q).
+    dX : array_like, shape (2,), optional
+        End-effector velocity [m/s]; default J_x^-1 J_q qdot.
+
+    Returns
+    -------
+    qddot : numpy.ndarray, shape (2,)
+        Slider accelerations [m/s^2].
+    Xddot : numpy.ndarray, shape (2,)
+        End-effector acceleration [m/s^2].
+    lambda : numpy.ndarray, shape (2,)
+        Lagrange multipliers [N/m].
     """
     import numpy as np
 
@@ -527,7 +624,22 @@ class LegsModel(NamedTuple):
 
 
 def legs_model(body: RigidBody, q1: float, q2: float, dq1: float, dq2: float) -> LegsModel:
-    """Build M_q, N_q, P, L, Q q and W of eqs. 16-17 term by term as the paper defines them."""
+    """Build M_q, N_q, P, L, Q q and W of eqs. 16-17 term by term as the paper defines them.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    dq1, dq2 : float
+        Slider velocities qdot [m/s].
+
+    Returns
+    -------
+    LegsModel
+        The matrices of eq. 17 at (q, qdot).
+    """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c, y = _geometry(a, q1, q2)
     x = 0.5 * (q1 + q2)
@@ -584,6 +696,22 @@ def internal_forces(
     Evaluated through the joint-space reduction (:func:`joint_accelerations`), which solves the
     same equations in closed form about eight times faster than P, L, Q, W assembled term
     by term (:func:`internal_forces_eq17`); the two agree to round-off (tests/test_dynamics.py).
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    dq1, dq2 : float
+        Slider velocities qdot [m/s].
+    G1, G2 : float
+        Slider forces Gamma [N].
+
+    Returns
+    -------
+    tuple of float
+        (lambda1, lambda2) [N/m].
     """
     _, _, lam1, lam2 = joint_accelerations(body, q1, q2, dq1, dq2, G1, G2)
     return lam1, lam2
@@ -592,7 +720,24 @@ def internal_forces(
 def internal_forces_eq17(
     body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, G1: float, G2: float
 ) -> tuple[float, float]:
-    """lambda [N/m] from eq. 17 literally: ``lambda = P^-1 (W Gamma - L qdot + Q q)``."""
+    """lambda [N/m] from eq. 17 literally: ``lambda = P^-1 (W Gamma - L qdot + Q q)``.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    dq1, dq2 : float
+        Slider velocities qdot [m/s].
+    G1, G2 : float
+        Slider forces Gamma [N].
+
+    Returns
+    -------
+    tuple of float
+        (lambda1, lambda2) [N/m].
+    """
     lm = legs_model(body, q1, q2, dq1, dq2)
     wG = _mv(lm.W, (G1, G2))
     Lq = _mv(lm.L, (dq1, dq2))
@@ -604,7 +749,24 @@ def legs_accelerations(
     body: RigidBody, q1: float, q2: float, dq1: float, dq2: float, G1: float, G2: float
 ) -> tuple[float, float, float, float]:
     """(qddot1, qddot2 [m/s^2], lambda1, lambda2 [N/m]) from the legs model: lambda by eq. 17, then
-    qddot = M_q^-1 (Gamma - N_q qdot - J_q^T lambda)."""
+    qddot = M_q^-1 (Gamma - N_q qdot - J_q^T lambda).
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    dq1, dq2 : float
+        Slider velocities qdot [m/s].
+    G1, G2 : float
+        Slider forces Gamma [N].
+
+    Returns
+    -------
+    tuple of float
+        (qddot1, qddot2, lambda1, lambda2).
+    """
     lm = legs_model(body, q1, q2, dq1, dq2)
     wG = _mv(lm.W, (G1, G2))
     Lq = _mv(lm.L, (dq1, dq2))
@@ -634,6 +796,24 @@ def operational_model(body: RigidBody, x: float, y: float, dx: float, dy: float)
     definition of eta reads "ms/2, a" (OCR); only eta = ms / a makes M and G right, and with it
     the print differs from the derivation only in the sign of the ydot terms of n12 and n22
     (note k1 a^2 = k1 y^2 + k1 C^2, the form the print uses). ``x``, ``dx`` do not enter.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`nominal_body` or :func:`linkage_body`).
+    x, y : float
+        End-effector position X [m] (``x`` does not enter).
+    dx, dy : float
+        End-effector velocity Xdot [m/s] (``dx`` does not enter).
+
+    Returns
+    -------
+    M : tuple of float
+        M(X), row-major 2x2 [kg].
+    N : tuple of float
+        N(X, Xdot), row-major 2x2 [kg/s].
+    GX : tuple of float
+        G(X) X [N].
     """
     a, m1, m2, ms1, ms2, J1, J2, mX, b1, b2, g = body
     c = math.sqrt(a * a - y * y)
@@ -662,7 +842,22 @@ def operational_model(body: RigidBody, x: float, y: float, dx: float, dy: float)
 def operational_state(
     a: float, q1: float, q2: float, dq1: float, dq2: float
 ) -> tuple[float, float, float, float]:
-    """(x, y, dx, dy) from the joint state [m, m/s]."""
+    """(x, y, dx, dy) from the joint state [m, m/s].
+
+    Parameters
+    ----------
+    a : float
+        Leg length [m].
+    q1, q2 : float
+        Slider positions q [m].
+    dq1, dq2 : float
+        Slider velocities qdot [m/s].
+
+    Returns
+    -------
+    tuple of float
+        (x, y) [m] and (dx, dy) [m/s] of the end effector.
+    """
     x, y = forward_kinematics(a, q1, q2)
     c = 0.5 * (q2 - q1)
     return x, y, 0.5 * (dq1 + dq2), c * (dq1 - dq2) / (2.0 * y)

@@ -349,14 +349,17 @@ class AugmentedPlant:
     def get_state(self) -> PlantState:
         """The complete state: everything the next step depends on (a tuple of 15 numbers,
         JSON-able)."""
-        return PlantState(
-            self.t,
-            *self._s,
-            *self._modes,
-            self.W_in,
-            self.E_diss,
-            self.Gamma1_applied,
-            self.Gamma2_applied,
+        # (_make: mypy cannot count the fields two unpacked tuples of unknown length fill)
+        return PlantState._make(
+            (
+                self.t,
+                *self._s,
+                *self._modes,
+                self.W_in,
+                self.E_diss,
+                self.Gamma1_applied,
+                self.Gamma2_applied,
+            )
         )
 
     def set_state(self, state) -> None:

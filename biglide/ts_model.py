@@ -185,7 +185,7 @@ def lambda_extremes_at(
 ):
     """Exact (min1, max1, min2, max2) of lambda [N/m] at q over the (qdot, Gamma) box."""
     c0, K, g, H = lambda_coefficients(body, q1, q2, qdot_max)
-    out = []
+    out: list[float] = []
     for i in range(2):
         gam = Gamma_max * (abs(K[i][0]) + abs(K[i][1]))
         lo, hi = _quadratic_extremes(g[i], H[i], qdot_max)
@@ -306,7 +306,7 @@ def compute_lambda_bounds(
             f"0 <= margin < 1 (got {qdot_max}, {Gamma_max}, {delta_m_max}, {margin})"
         )
     base = params.nominal()
-    bodies = {}
+    bodies: dict[float, RigidBody] = {}
 
     def body_of(dm):
         key = round(float(dm), 12)

@@ -9,12 +9,22 @@ Two rules:
 * strong, on :data:`STRONG`: the docstring parses as numpydoc and, for a function (or a class's
   ``__init__`` / public method) with parameters, has a ``Parameters`` section naming each of
   them (``*args`` and ``**kwargs`` included, as ``*args`` / ``**kwargs``).
+
+The fields of a dataclass or a NamedTuple are documented where they are declared: a field
+followed by its own docstring (the form Sphinx's autodoc reads), or one whose ``field(metadata=
+...)`` carries a ``description`` (:class:`biglide.parameters.Parameters`), needs no line in the
+class's ``Parameters`` section; the others do. An enumeration is not called with its members'
+values by users (``Mode(1)`` looks a member up): its constructor is not checked.
 """
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+import enum
 import importlib
 import inspect
+import textwrap
 import warnings
 
 import pytest
@@ -83,8 +93,51 @@ def _cosim_api():
             yield f"cosim.{name}", obj
 
 
+def _declared_with_docstring(cls) -> set[str]:
+    """The fields of a dataclass or NamedTuple documented where they are declared: an annotated
+    name followed by a string (an attribute docstring), or a dataclass field whose metadata has a
+    ``description``."""
+    out: set[str] = set()
+    if dataclasses.is_dataclass(cls):
+        out |= {f.name for f in dataclasses.fields(cls) if f.metadata.get("description")}
+    try:
+        source = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):  # no source (compiled): the Parameters section must say it all
+        return out
+    body = ast.parse(source).body[0].body  # type: ignore[attr-defined]
+    for stmt, after in zip(body, body[1:]):
+        if (
+            isinstance(stmt, ast.AnnAssign)
+            and isinstance(stmt.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+            and after.value.value.strip()
+        ):
+            out.add(stmt.target.id)
+    return out
+
+
+def _is_record(cls) -> bool:
+    """A dataclass or a NamedTuple (whose constructor's parameters are its fields)."""
+    return dataclasses.is_dataclass(cls) or (issubclass(cls, tuple) and hasattr(cls, "_fields"))
+
+
 def _parameters(obj):
-    """The parameter names a docstring must name (``self``/``cls`` left out)."""
+    """The parameter names a docstring must name (``self``/``cls`` left out; for a dataclass or
+    NamedTuple, the fields not documented where they are declared)."""
+    out = _signature(obj)
+    if inspect.isclass(obj) and _is_record(obj):
+        declared = _declared_with_docstring(obj)
+        out = [p for p in out if p not in declared]
+    return out
+
+
+def _signature(obj):
+    """The parameter names of ``obj`` (its constructor's for a class; ``self``/``cls`` left
+    out)."""
+    if inspect.isclass(obj) and issubclass(obj, enum.Enum):
+        return []  # called with a member's value: a look-up, not a construction
     target = obj.__init__ if inspect.isclass(obj) else obj
     if not inspect.isfunction(target):  # a constructor inherited from a builtin (an exception)
         return []
@@ -149,7 +202,7 @@ def test_numpydoc_names_every_parameter(name, obj):
     missing = [p for p in params if p not in documented]
     assert not missing, f"{name}: parameters not in its numpydoc Parameters section: {missing}"
     # a name the signature does not have: a stale entry, or prose numpydoc read as a parameter
-    extra = sorted(documented - set(params))
+    extra = sorted(documented - set(_signature(obj)))
     assert not extra, f"{name}: its Parameters section names what it does not take: {extra}"
 
 

@@ -476,8 +476,8 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
             for line in result.log_lines(result.failed_instance)[-10:]:
                 print(f"  {line}", file=sys.stderr)
         print(f"cosim: partial results ({_row_count(result)} rows) in {out}", file=sys.stderr)
-    for e in hook_errors:
-        _err(f"post-processing hook failed: {e}")
+    for err in hook_errors:
+        _err(f"post-processing hook failed: {err}")
     return EXIT_FAILED
 
 
@@ -592,8 +592,9 @@ def _read_back(args, s, out: Path, result, earlier: set[str], hooks, plots) -> N
         refusal = _too_large(result)
         if refusal is None:
             result.time, result.values = result.rows_file.load()
-        for k in whole if refusal is not None else ():  # reported as these hooks' failures
-            hooks[k] = (hooks[k][0], _refused_hook(refusal))
+        else:
+            for k in whole:  # reported as these hooks' failures
+                hooks[k] = (hooks[k][0], _refused_hook(refusal))
 
 
 def _too_large(result) -> str | None:
@@ -703,7 +704,7 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     )
     rows = stream.salvage(partial)
     stream.release_reserve(out)  # the room for what follows, if the disk is full
-    metrics = dict(
+    metrics: dict[str, Any] = dict(
         result.metrics(),
         run_status=result.status,
         results_incomplete=True,

@@ -14,6 +14,7 @@ import io
 import math
 import tempfile
 from pathlib import Path
+from typing import cast
 
 from ..scenario.datafiles import open_regular
 from ..scenario.limits import csv_number
@@ -146,7 +147,7 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
         raise ScenarioError(f"--input {path}: column {twice[0]!r} given twice; allowed: each "
                             f"input once")
     header = ["time", *names]
-    data = []
+    data: list[list[float]] = []
     lines = []
     for i, r in numbered[1:]:
         # numbers as CSV readers elsewhere read them (cosim.scenario.limits.csv_number): float() would
@@ -161,7 +162,7 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
         if len(values) != len(names) + 1:
             raise ScenarioError(f"--input {path}: line {i}: expected {len(names) + 1} finite "
                                 f"numbers")
-        data.append(values)
+        data.append(cast("list[float]", values))  # (no None: refused above)
         lines.append(i)
     time = [r[0] for r in data]
     if any(b <= a for a, b in zip(time, time[1:])):

@@ -319,7 +319,7 @@ def _base_unit(md, unit: str) -> dict:
     for u in getattr(md, "unitDefinitions", None) or []:
         if u.name == unit and u.baseUnit is not None:
             bu = u.baseUnit
-            out = {}
+            out: dict[str, int | float] = {}
             for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
                 e = getattr(bu, k, 0) or 0
                 if e:
@@ -341,7 +341,9 @@ def _system_name(s) -> str:
 
 
 def _xml_bytes(tree: ET.ElementTree) -> bytes:
-    return ET.tostring(tree.getroot(), encoding="utf-8", xml_declaration=True) + b"\n"
+    root = tree.getroot()
+    assert root is not None  # (every tree written here is built around its root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
 
 
 def export(s, output: str | Path, *, parameters: str = "ssv", name: str | None = None) -> Path:
