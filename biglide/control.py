@@ -185,8 +185,21 @@ _new = tuple.__new__
 class PdcController:
     """TS-PDC controller with integral action (eqs. 26-30), premises from eq. 17.
 
-    ``params``: the controller's model (its ``nominal()`` is used: no payload knowledge);
-    ``gains``: :class:`PdcGains`; ``mode``: ``"tracking"`` or ``"paper"``; ``Gamma_max`` [N].
+    Parameters
+    ----------
+    gains : PdcGains
+        The four rules' gains Fbar_i and the premise bounds.
+    params : Parameters, optional
+        The controller's model (its ``nominal()`` is used: no payload knowledge).
+    mode : str, optional
+        ``"tracking"`` or ``"paper"``.
+    Gamma_max : float, optional
+        Force saturation [N]; default ``params.Gamma_max``.
+
+    Raises
+    ------
+    ControllerError
+        An unknown mode, a saturation not positive and finite, premise bounds with lo >= hi.
     """
 
     # compiled (cosim/fmucompile.py), an extension type whose attributes are C fields (control.pxd)
@@ -229,7 +242,13 @@ class PdcController:
         return (self.t, self.xi1, self.xi2, bool(self.started), int(self.violations))
 
     def set_state(self, state) -> None:
-        """Restore a state from :meth:`get_state`."""
+        """Restore a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : tuple
+            ``(t, xi1, xi2, started, violations)``.
+        """
         t, xi1, xi2, started, violations = state
         self.t, self.xi1, self.xi2 = float(t), float(xi1), float(xi2)
         self.started, self.violations = bool(started), int(violations)
@@ -463,7 +482,15 @@ class PdcController:
         return (a * g.lo1, a * g.hi1, a * g.lo2, a * g.hi2)
 
     def commit(self, h: float, out: PdcOutput) -> None:
-        """Advance the integrators by h [s] from the step-start output ``out``."""
+        """Advance the integrators by h [s] from the step-start output ``out``.
+
+        Parameters
+        ----------
+        h : float
+            The step [s].
+        out : PdcOutput
+            The output of :meth:`compute` at the step's start.
+        """
         d1, d2 = out.e1, out.e2
         # conditional integration: freeze an axis' integration if it pushes a saturated command out
         if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (
@@ -484,7 +511,23 @@ class PdcController:
 
 def ctc_gains(omega: float):
     """(Kp, Kd, Ki) of the PID action placing a real triple pole at -omega:
-    s^3 + Kd s^2 + Kp s + Ki = (s + omega)^3."""
+    s^3 + Kd s^2 + Kp s + Ki = (s + omega)^3.
+
+    Parameters
+    ----------
+    omega : float
+        The closed-loop pole [rad/s], > 0 and finite.
+
+    Returns
+    -------
+    tuple of float
+        (Kp [1/s^2], Kd [1/s], Ki [1/s^3]).
+
+    Raises
+    ------
+    ControllerError
+        omega not positive and finite, or gains that overflow.
+    """
     if not (omega > 0 and math.isfinite(omega)):
         raise ControllerError(f"omega={omega!r} rad/s: allowed: > 0 and finite")
     Ki = omega * omega * omega
@@ -522,6 +565,20 @@ class CtcController:
     ``Gamma = M(q) v + n(q, qdot)`` (:func:`biglide.dynamics.inverse_dynamics`) with
     ``v = ddq_ref + Kd (dq_ref - dq) + Kp (q_ref - q) + Ki z``, ``z_dot = q_ref - q``; the error
     dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis.
+
+    Parameters
+    ----------
+    omega : float
+        The closed-loop pole [rad/s] (:func:`ctc_gains`).
+    params : Parameters, optional
+        The controller's model (its ``nominal()`` is used: no payload knowledge).
+    Gamma_max : float, optional
+        Force saturation [N]; default ``params.Gamma_max``.
+
+    Raises
+    ------
+    ControllerError
+        omega or the saturation not positive and finite.
     """
 
     # compiled, an extension type whose attributes are C fields (control.pxd)
@@ -547,7 +604,13 @@ class CtcController:
         return (self.t, self.z1, self.z2)
 
     def set_state(self, state) -> None:
-        """Restore a state from :meth:`get_state`."""
+        """Restore a state from :meth:`get_state`.
+
+        Parameters
+        ----------
+        state : tuple
+            ``(t, z1, z2)``.
+        """
         self.t, self.z1, self.z2 = (float(v) for v in state)
 
     def compute(
@@ -637,7 +700,15 @@ class CtcController:
 
     def commit(self, h: float, out: CtcOutput) -> None:
         """Advance the integral states by one step of ``h`` [s] with the output ``out`` of
-        :meth:`compute` (anti-windup: no integration while a saturated force pushes further)."""
+        :meth:`compute` (anti-windup: no integration while a saturated force pushes further).
+
+        Parameters
+        ----------
+        h : float
+            The step [s].
+        out : CtcOutput
+            The output of :meth:`compute` at the step's start.
+        """
         d1, d2 = out.e1, out.e2
         if (out.saturated1 and out.dG1 * out.Gamma1 > 0) or (
             out.saturated2 and out.dG2 * out.Gamma2 > 0
@@ -677,6 +748,25 @@ def closed_loop(
     ``Gamma_prev`` = the plant's applied force of the previous step) -> plant.step -> commit.
     The plant starts at rest at the trajectory's initial point. Metrics are sampled at the
     communication points (IAE and ISV by the rectangle rule).
+
+    Parameters
+    ----------
+    controller : PdcController or CtcController
+        The controller (its state is advanced).
+    params : Parameters, optional
+        The plant's parameters; default the nominal ones.
+    trajectory : CircleTrajectory, optional
+        The reference; default the paper's circle.
+    h : float, optional
+        Communication step [s].
+    t_end : float, optional
+        End time [s]; default the trajectory's.
+    plant : AugmentedPlant, optional
+        The plant; default at rest at the trajectory's start.
+
+    Returns
+    -------
+    ClosedLoopResult
     """
     from .plant import AugmentedPlant
     from .trajectory import CircleTrajectory

@@ -82,6 +82,18 @@ def left_workspace(time, values):
     :data:`DIVERGENCE_MARGIN` of the end of the plant's rails (the workspace box widened by
     ``biglide.plant.STROKE_MARGIN``), before the plant reports leaving them as an error.
     Needs ``plant.q1`` and ``plant.q2`` recorded.
+
+    Parameters
+    ----------
+    time : float
+        The row's time [s].
+    values : Mapping[str, float]
+        The row's recorded values by name (``plant.q1``, ``plant.q2`` [m]).
+
+    Returns
+    -------
+    str or None
+        The reason to stop, or None: the robot is inside.
     """
     from .plant import STROKE_MARGIN
 
@@ -180,7 +192,28 @@ class _CircleMetrics:
 
 
 def circle_metrics(t, x, y, x_ref, y_ref, G1, G2, xc: float, yc: float, radius: float) -> dict:
-    """Metrics of one run from sampled signals (sequences of equal length, SI units)."""
+    """Metrics of one run from sampled signals (sequences of equal length, SI units).
+
+    Parameters
+    ----------
+    t : sequence of float
+        Sample times [s].
+    x, y : sequence of float
+        End-effector position X [m].
+    x_ref, y_ref : sequence of float
+        Reference X_ref [m].
+    G1, G2 : sequence of float
+        Applied forces Gamma [N].
+    xc, yc : float
+        Centre of the reference circle [m].
+    radius : float
+        Its radius [m].
+
+    Returns
+    -------
+    dict
+        ``IAE`` [m s] (radial error), ``ISV`` [N^2 s] and the error maxima [m].
+    """
     acc = _CircleMetrics(xc, yc, radius)
     acc.add(t, x, y, x_ref, y_ref, G1, G2)
     return acc.result()
@@ -198,7 +231,21 @@ def workspace_metrics(q1, q2, reached_stop: bool, excursion: float | None = None
     """``inside_workspace`` and ``workspace_excursion`` [m] from the recorded joint positions
     (sequences) and whether the run reached its stop time (see the module docstring).
     ``excursion`` [m]: the excursion already found (a run read in chunks: ``q1``, ``q2`` then
-    empty)."""
+    empty).
+
+    Parameters
+    ----------
+    q1, q2 : sequence of float
+        Recorded slider positions [m].
+    reached_stop : bool
+        The run reached its stop time.
+    excursion : float, optional
+        Excursion found so far [m].
+
+    Returns
+    -------
+    dict
+    """
     from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
 
     excursion = 0.0 if excursion is None else excursion
@@ -212,7 +259,17 @@ def workspace_metrics(q1, q2, reached_stop: bool, excursion: float | None = None
 
 def membership_spread(grades) -> float | None:
     """max over the rules of (max_t h_i - min_t h_i); ``grades``: one sequence per rule
-    (``None`` if there are none, or no samples)."""
+    (``None`` if there are none, or no samples).
+
+    Parameters
+    ----------
+    grades : sequence of sequence of float
+        Membership grades h_i over time, one sequence per rule.
+
+    Returns
+    -------
+    float or None
+    """
     spreads = [max(h) - min(h) for h in grades if len(h)]
     return max(spreads) if spreads else None
 
@@ -257,7 +314,24 @@ def hook(result, output_dir=None, scenario=None, **_):
     """``cosim run`` post-processing hook: the metrics above, merged into metrics.json.
 
     One pass over the rows (a chunk at a time with a streamed run's ``result.chunks``), so
-    that a run of any length is measured in bounded memory."""
+    that a run of any length is measured in bounded memory.
+
+    Parameters
+    ----------
+    result : cosim.RunResult
+        The run (its rows, or their chunks).
+    output_dir : path, optional
+        The run's output directory (not written to).
+    scenario : cosim.Scenario, optional
+        The run's scenario (the circle, the stop time, the parameters).
+    **_
+        The other options of a hook, ignored.
+
+    Returns
+    -------
+    dict
+        The metrics to merge into metrics.json.
+    """
     from .kinematics import WORKSPACE_Q1, WORKSPACE_Q2
 
     names = set(result.names)
@@ -402,7 +476,18 @@ def model_report(scenario) -> dict:
     computes with [SI units]) and ``model_mismatch`` (``{name: {"plant": value, "controller":
     value}}`` for each that differs from the plant's; ``{}``: the controller knows the robot,
     save its payload ``delta_m``). Both None without a plant and a Biglide controller. The
-    tracking metrics always come from the recorded plant, whatever the controller's model."""
+    tracking metrics always come from the recorded plant, whatever the controller's model.
+
+    Parameters
+    ----------
+    scenario : cosim.Scenario
+        The run's scenario.
+
+    Returns
+    -------
+    dict
+        ``controller_model`` and ``model_mismatch``.
+    """
     from .parameters import MODEL_NAMES
 
     pair = _plant_and_controller(scenario)

@@ -31,7 +31,21 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """Metadata of one parameter: unit, meaning, and the allowed range (``lower`` is exclusive when ``strict``)."""
+    """Metadata of one parameter: unit, meaning, and the allowed range (``lower`` is exclusive when ``strict``).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name (a field of :class:`Parameters`).
+    unit : str
+        Its unit.
+    description : str
+        What it is.
+    lower : float, optional
+        Lower bound of the allowed range.
+    strict : bool, optional
+        True: value > lower; False: value >= lower.
+    """
 
     name: str
     unit: str
@@ -124,7 +138,22 @@ class Parameters:
         return self.m + self.m1 + self.m2
 
     def with_(self, **changes: float) -> Parameters:
-        """A copy with some values changed (validated)."""
+        """A copy with some values changed (validated).
+
+        Parameters
+        ----------
+        **changes : float
+            New values by parameter name (SI units, those of :data:`PARAMETER_SPECS`).
+
+        Returns
+        -------
+        Parameters
+
+        Raises
+        ------
+        ValueError
+            An unknown name, or a value outside its allowed range.
+        """
         unknown = sorted(set(changes) - set(PARAMETER_NAMES))
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown}; known: {', '.join(PARAMETER_NAMES)}")

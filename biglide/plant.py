@@ -142,6 +142,17 @@ class PlantError(Exception):
     """A step that cannot be taken. ``time`` [s], ``cause`` (text), ``state`` (text summary)."""
 
     def __init__(self, time: float, cause: str, state: str):
+        """The error of a step at ``time``.
+
+        Parameters
+        ----------
+        time : float
+            Time the step started from [s].
+        cause : str
+            What went wrong.
+        state : str
+            The plant's state, summarised as text.
+        """
         super().__init__(f"t={time:.9g} s: {cause} (state: {state})")
         self.time = time
         self.cause = cause
@@ -224,6 +235,13 @@ class AugmentedPlant:
     :attr:`qa`, :attr:`dqa`, :attr:`X`, :attr:`dX`, :attr:`lambda_`, :attr:`Gamma_applied`. The
     parameters the integrator reads, under :class:`Parameters`' names: ``k_t b_t m_a b1 b2
     Gamma_fs Gamma_fc v_s Gamma_max``.
+
+    Parameters
+    ----------
+    params : Parameters
+        The plant's parameters (checked: the sub-step they need, m_i = m_a + m_Li).
+    x0, y0 : float
+        End-effector position X at rest at t = 0 [m], inside the workspace.
     """
 
     # Compiled (docs/performance.md, "Compiled models"), the class is an extension type whose
@@ -265,7 +283,18 @@ class AugmentedPlant:
 
     # -- public API --------------------------------------------------------------------------
     def applied_forces(self, G1: float, G2: float):
-        """The forces the actuators apply for commanded G [N]: saturated at +-Gamma_max."""
+        """The forces the actuators apply for commanded G [N]: saturated at +-Gamma_max.
+
+        Parameters
+        ----------
+        G1, G2 : float
+            Commanded forces Gamma [N].
+
+        Returns
+        -------
+        tuple of float
+            The applied forces [N].
+        """
         return _saturate(G1, self.Gamma_max), _saturate(G2, self.Gamma_max)
 
     def step(self, h, G1, G2):
@@ -323,7 +352,18 @@ class AugmentedPlant:
 
     def outputs(self, G1, G2):
         """The values of :data:`OUTPUT_NAMES` for the commanded forces G [N] (one call for the
-        FMU's batch read of its Real outputs): the applied forces, the state, the energies."""
+        FMU's batch read of its Real outputs): the applied forces, the state, the energies.
+
+        Parameters
+        ----------
+        G1, G2 : float
+            Commanded forces Gamma [N] (the outputs give them saturated).
+
+        Returns
+        -------
+        list of float
+            One value per name of :data:`OUTPUT_NAMES`, in its order (SI units).
+        """
         return [
             _saturate(G1, self.Gamma_max),
             _saturate(G2, self.Gamma_max),
@@ -363,7 +403,19 @@ class AugmentedPlant:
         )
 
     def set_state(self, state) -> None:
-        """Restore a state from :meth:`get_state` (or any sequence of its 15 values)."""
+        """Restore a state from :meth:`get_state` (or any sequence of its 15 values).
+
+        Parameters
+        ----------
+        state : sequence of float
+            The 15 values of a :class:`PlantState` (t, q, qdot, q_a, qdot_a, friction modes,
+            W_in, E_diss, the applied forces).
+
+        Raises
+        ------
+        ValueError
+            Not 15 values, or a friction mode other than -1, 0, 1.
+        """
         state = tuple(state)
         if len(state) != len(PlantState._fields):
             raise ValueError(f"plant state: expected 15 values, got {len(state)}")
@@ -706,6 +758,20 @@ def linearised_eigenvalues(params: Parameters, x0: float, y0: float, clamped: bo
     Friction is left out (its stick phase has no linearisation); ``clamped=True`` holds the
     actuators fixed (q_a constant) and returns the 4 link-side eigenvalues, else all 8.
     Central differences of the right-hand side, numpy for the eigenvalues.
+
+    Parameters
+    ----------
+    params : Parameters
+        The plant's parameters (friction set to zero).
+    x0, y0 : float
+        Rest position X of the end effector [m].
+    clamped : bool, optional
+        Hold the actuators fixed: the link side only.
+
+    Returns
+    -------
+    numpy.ndarray
+        The eigenvalues [rad/s], shape (4,) clamped, else (8,).
     """
     import numpy as np
 

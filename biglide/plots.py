@@ -59,7 +59,26 @@ def _wanted(part) -> tuple[str, ...]:
 
 def hook(result, output_dir, scenario=None, part=None, **_):
     """Write the figures (all, or ``part=(k, n)``: the k-th share of n) into ``output_dir``;
-    ``{"figures": [file names written]}``."""
+    ``{"figures": [file names written]}``.
+
+    Parameters
+    ----------
+    result : cosim.RunResult
+        The run's rows.
+    output_dir : path
+        Where the figures are written.
+    scenario : cosim.Scenario, optional
+        The run's scenario (the reference circle).
+    part : tuple of int, optional
+        ``(k, n)``: draw only the k-th of n shares of the figures.
+    **_
+        The other options of a hook, ignored.
+
+    Returns
+    -------
+    dict
+        ``{"figures": [file names]}``.
+    """
     import numpy as np
 
     wanted = _wanted(part)

@@ -101,7 +101,24 @@ def _bad(name, value, allowed):
 def stiff_transmission(params: Parameters, k_t: float = RIGID_K_T) -> Parameters:
     """``params`` with the transmission stiffness ``k_t`` [N/m] and the damping ``b_t`` [N s/m]
     scaled by ``sqrt(k_t / params.k_t)``: the transmission's damping ratio is kept (Table IA:
-    k_t = 3.88e3 N/m, b_t = 17.48 N s/m), so that its mode recedes as k_t grows."""
+    k_t = 3.88e3 N/m, b_t = 17.48 N s/m), so that its mode recedes as k_t grows.
+
+    Parameters
+    ----------
+    params : Parameters
+        The plant's parameters.
+    k_t : float, optional
+        The new stiffness [N/m], finite and > 0.
+
+    Returns
+    -------
+    Parameters
+
+    Raises
+    ------
+    StabilityError
+        k_t not a finite number > 0.
+    """
     if (
         isinstance(k_t, bool)
         or not isinstance(k_t, (int, float))
@@ -146,7 +163,22 @@ def _mass_and_gravity(body: RigidBody, q1: float, q2: float):
 def operating_point(params: Parameters, centre=None):
     """(q* [m], Gamma* [N]): the joint position of ``centre`` (default: the circle's centre,
     :data:`biglide.trajectory.DEFAULT_CENTRE`) and the force that holds the plant at rest there
-    (the linkage's gravity load; equal to the rigid robot's: the sliders are horizontal)."""
+    (the linkage's gravity load; equal to the rigid robot's: the sliders are horizontal).
+
+    Parameters
+    ----------
+    params : Parameters
+        The plant's parameters.
+    centre : tuple of float, optional
+        End-effector position X [m].
+
+    Returns
+    -------
+    q : tuple of float
+        Slider positions [m].
+    Gamma : tuple of float
+        Holding forces [N].
+    """
     from .trajectory import DEFAULT_CENTRE
 
     x, y = DEFAULT_CENTRE if centre is None else centre

@@ -81,6 +81,18 @@ def legs_matrices(params: Parameters):
 
     Taken from :func:`biglide.dynamics.legs_model` at the workspace centre, at rest (it is the
     same everywhere: see the module docstring and :func:`check_constant_legs_matrices`).
+
+    Parameters
+    ----------
+    params : Parameters
+        The robot's parameters (the nominal model is taken from them).
+
+    Returns
+    -------
+    M_q : tuple of float
+        Row-major 2x2 mass matrix [kg].
+    b : tuple of float
+        Viscous friction (b1, b2) [N s/m].
     """
     body = nominal_body(params.nominal())
     q1 = 0.5 * sum(WORKSPACE_Q1)
@@ -93,7 +105,22 @@ def check_constant_legs_matrices(
     params: Parameters, n: int = 7, qdot_max: float = QDOT_MAX
 ) -> float:
     """Largest deviation of M_q [kg] and N_q [kg/s] over a grid of the workspace x velocity box
-    (and payloads 0 .. total mass) from the constant values of :func:`legs_matrices`."""
+    (and payloads 0 .. total mass) from the constant values of :func:`legs_matrices`.
+
+    Parameters
+    ----------
+    params : Parameters
+        The robot's parameters (the nominal model is taken from them).
+    n : int, optional
+        Grid points per slider axis.
+    qdot_max : float, optional
+        Velocity bound of the box [m/s].
+
+    Returns
+    -------
+    float
+        The largest absolute deviation (kg or kg/s).
+    """
     Mq0, b = legs_matrices(params)
     N0 = (b[0], 0.0, 0.0, b[1])
     worst = 0.0
@@ -129,6 +156,20 @@ def lambda_coefficients(body: RigidBody, q1: float, q2: float, scale: float = QD
     ``H[i] = (H_i11, H_i12, H_i22)`` (the quadratic form is H11 dq1^2 + 2 H12 dq1 dq2 + H22 dq2^2).
     Obtained by polarisation from :func:`biglide.dynamics.internal_forces` (exact for a
     function affine in Gamma and quadratic in qdot, up to round-off).
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`biglide.dynamics.nominal_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    scale : float, optional
+        Velocity used for the polarisation [m/s] (the box's bound: well conditioned).
+
+    Returns
+    -------
+    tuple
+        ``(c0, K, g, H)``, as above.
     """
     f = lambda dq1, dq2, G1, G2: internal_forces(body, q1, q2, dq1, dq2, G1, G2)  # noqa: E731
     s = scale
@@ -183,7 +224,24 @@ def _quadratic_extremes(g, H, d):
 def lambda_extremes_at(
     body: RigidBody, q1: float, q2: float, qdot_max: float = QDOT_MAX, Gamma_max: float = GAMMA_MAX
 ):
-    """Exact (min1, max1, min2, max2) of lambda [N/m] at q over the (qdot, Gamma) box."""
+    """Exact (min1, max1, min2, max2) of lambda [N/m] at q over the (qdot, Gamma) box.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Mass data of the robot (:func:`biglide.dynamics.nominal_body`).
+    q1, q2 : float
+        Slider positions q [m].
+    qdot_max : float, optional
+        Bound of |qdot_i| [m/s].
+    Gamma_max : float, optional
+        Bound of |Gamma_i| [N].
+
+    Returns
+    -------
+    tuple of float
+        (min lambda1, max lambda1, min lambda2, max lambda2) [N/m].
+    """
     c0, K, g, H = lambda_coefficients(body, q1, q2, qdot_max)
     out: list[float] = []
     for i in range(2):
@@ -195,7 +253,31 @@ def lambda_extremes_at(
 
 @dataclass(frozen=True)
 class LambdaBounds:
-    """Bounds of the premises lambda1, lambda2 [N/m] and how they were obtained."""
+    """Bounds of the premises lambda1, lambda2 [N/m] and how they were obtained.
+
+    Parameters
+    ----------
+    lo1, hi1 : float
+        Bounds of lambda1 [N/m].
+    lo2, hi2 : float
+        Bounds of lambda2 [N/m].
+    q1_range, q2_range : tuple of float
+        The slider intervals the bounds hold over [m].
+    qdot_max : float
+        Bound of |qdot_i| [m/s].
+    Gamma_max : float
+        Bound of |Gamma_i| [N].
+    delta_m_range : tuple of float
+        Payloads covered [kg].
+    margin : float
+        Relative margin each bound was pushed out by.
+    raw : tuple of float
+        (lo1, hi1, lo2, hi2) before the margin [N/m].
+    method : str
+        How the bounds were computed.
+    where : dict
+        Where each extreme was found: name -> (q1, q2, delta_m).
+    """
 
     lo1: float
     hi1: float
@@ -230,11 +312,32 @@ class LambdaBounds:
         return cls(**d)
 
     def contains(self, lam1: float, lam2: float) -> bool:
-        """True when both premises ``lam1, lam2`` [N/m] lie within the bounds."""
+        """True when both premises ``lam1, lam2`` [N/m] lie within the bounds.
+
+        Parameters
+        ----------
+        lam1, lam2 : float
+            Premises lambda [N/m].
+
+        Returns
+        -------
+        bool
+        """
         return self.lo1 <= lam1 <= self.hi1 and self.lo2 <= lam2 <= self.hi2
 
     def leg_forces(self, a: float):
-        """The bounds as leg forces a*lambda [N]: (lo1, hi1, lo2, hi2)."""
+        """The bounds as leg forces a*lambda [N]: (lo1, hi1, lo2, hi2).
+
+        Parameters
+        ----------
+        a : float
+            Leg length [m].
+
+        Returns
+        -------
+        tuple of float
+            (lo1, hi1, lo2, hi2) times a [N].
+        """
         return (a * self.lo1, a * self.hi1, a * self.lo2, a * self.hi2)
 
 
@@ -295,6 +398,31 @@ def compute_lambda_bounds(
       costs LMI conservatism without a reason.
 
     ``delta_m_max`` defaults to the robot's total mass (the paper's worst case, 1.632 kg).
+
+    Parameters
+    ----------
+    params : Parameters
+        The robot's parameters (the nominal model is taken from them).
+    q1_range, q2_range : tuple of float, optional
+        Slider intervals [m] (the paper's workspace).
+    qdot_max : float, optional
+        Bound of |qdot_i| [m/s].
+    Gamma_max : float, optional
+        Bound of |Gamma_i| [N].
+    delta_m_max : float, optional
+        Largest payload [kg]; default the total mass.
+    grid : int, optional
+        Grid points per slider axis.
+    n_payload : int, optional
+        Payloads on the grid.
+    refine : int, optional
+        Best grid points refined per objective.
+    margin : float, optional
+        Relative margin.
+
+    Returns
+    -------
+    LambdaBounds
     """
     import numpy as np
 
@@ -367,7 +495,18 @@ def compute_lambda_bounds(
 
 
 def vertex_lambdas(bounds: LambdaBounds):
-    """(lambda1, lambda2) of the four rules, in rule order (see the module docstring)."""
+    """(lambda1, lambda2) of the four rules, in rule order (see the module docstring).
+
+    Parameters
+    ----------
+    bounds : LambdaBounds
+        Premise bounds.
+
+    Returns
+    -------
+    tuple of tuple of float
+        Four (lambda1, lambda2) pairs [N/m].
+    """
     return (
         (bounds.lo1, bounds.lo2),
         (bounds.lo1, bounds.hi2),
@@ -381,6 +520,18 @@ def memberships(lam1: float, lam2: float, lo1: float, hi1: float, lo2: float, hi
 
     Outside the premise bounds the lambda is clamped to them (memberships stay in [0, 1] and sum
     to 1) and ``violated`` is True: the TS model is then not exact any more.
+
+    Parameters
+    ----------
+    lam1, lam2 : float
+        Premises lambda [N/m].
+    lo1, hi1, lo2, hi2 : float
+        Their bounds [N/m].
+
+    Returns
+    -------
+    tuple
+        (h1, h2, h3, h4) in [0, 1], summing to 1, and ``violated`` (bool).
     """
     violated = not (lo1 <= lam1 <= hi1 and lo2 <= lam2 <= hi2)
     w11 = (lam1 - lo1) / (hi1 - lo1)
@@ -397,6 +548,22 @@ def ts_vertex_matrices(params: Parameters, bounds: LambdaBounds):
 
     ``A_i = [[0, I], [-M_q^-1 psi(lambda_i), -M_q^-1 diag(b)]]``, ``B = [[0], [M_q^-1]]``,
     ``C = [I, 0]`` (the controlled output is q).
+
+    Parameters
+    ----------
+    params : Parameters
+        The robot's parameters (the nominal model is taken from them).
+    bounds : LambdaBounds
+        Premise bounds (the vertices' lambdas).
+
+    Returns
+    -------
+    A_list : list of numpy.ndarray, shape (4, 4)
+        The vertex state matrices.
+    B : numpy.ndarray, shape (4, 2)
+        Input matrix.
+    C : numpy.ndarray, shape (2, 4)
+        Output matrix.
     """
     import numpy as np
 
