@@ -25,14 +25,21 @@ class ConnectionDelay:
     With multi-rate it can vary from step to step; ``pattern`` lists it over one period."""
 
     connection: Connection
+    """the connection"""
     algorithm: str
+    """the scenario's algorithm (``"gauss-seidel"`` or ``"jacobi"``)"""
     source_step: float
+    """the source instance's communication step [s]"""
     target_step: float
+    """the target instance's communication step [s]"""
     min_steps: int
     """in base steps"""
     max_steps: int
+    """the largest delay, in base steps"""
     base_step: float
+    """the scenario's base step [s]"""
     pattern: tuple[int, ...] = ()
+    """the delay at each of the target's steps over one period, in base steps"""
 
     @property
     def min_s(self) -> float:
@@ -51,6 +58,12 @@ class ConnectionDelay:
         return f"{self.connection}: delay {d}"
 
     def as_dict(self) -> dict:
+        """The delay as JSON-ready data (``from``, ``to``, the delays in s and in base steps).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "from": self.connection.source_name,
             "to": self.connection.target_name,
@@ -67,7 +80,18 @@ class ConnectionDelay:
 def connection_delays(scenario: Scenario) -> list[ConnectionDelay]:
     """For each connection, the delay implied by the algorithm, the order and the steps.
 
-    Computed from the same schedule the stepping loop follows (no FMU is loaded)."""
+    Computed from the same schedule the stepping loop follows (no FMU is loaded).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its connections, steps, order and algorithm).
+
+    Returns
+    -------
+    list of ConnectionDelay
+        One per connection, in the scenario's order.
+    """
     s = scenario
     order = s.effective_order
     pos = {n: k for k, n in enumerate(order)}
@@ -109,7 +133,18 @@ def connection_delays(scenario: Scenario) -> list[ConnectionDelay]:
 
 
 def schedule_summary(scenario: Scenario) -> list[dict]:
-    """One entry per instance: its step, its multiple of the base step, its place in order."""
+    """One entry per instance: its step, its multiple of the base step, its place in order.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    list of dict
+        ``instance``, ``step`` [s], ``base_steps``, ``order``.
+    """
     s = scenario
     return [
         {"instance": n, "step": s.step_of(n), "base_steps": s.steps_multiple(n), "order": k}

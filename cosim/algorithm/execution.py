@@ -57,20 +57,29 @@ class RunResult:
     status: str
     """``"ok"``, ``"diverged"`` (fmi2Discard, NaN/inf, stop condition) or ``"error"``"""
     message: str
+    """what stopped the run ("" when it reached its stop time)"""
     failed_instance: str | None
+    """the instance that failed (None: none, or the master's own stop)"""
     start_time: float
+    """the scenario's start time [s]"""
     stop_time: float
     """the time reached: the stop time, or the communication point where the run stopped"""
     steps: int
     """base steps completed (with the adaptive step: the accepted macro steps)"""
     wall_time_s: float
+    """the run's wall-clock time [s]"""
     names: list[str]
+    """the recorded variables (``instance.variable``), the columns of ``values``"""
     time: np.ndarray
+    """the record points [s], shape (rows,)"""
     values: np.ndarray
     """shape (len(time), len(names))"""
     messages: dict[str, list[LogMessage]] = field(default_factory=dict)
+    """each instance's log messages (the last :data:`~cosim.fmi.instance.MAX_MESSAGES`)"""
     algorithm: str = ""
+    """the scenario's algorithm (``"gauss-seidel"`` or ``"jacobi"``)"""
     scenario: Scenario | None = field(default=None, repr=False)
+    """the scenario run (as the checks left it)"""
     initialized: bool = True
     """False: the run stopped in instantiation or initialization (bad input to the FMUs)"""
     loop_stats: LoopStats | None = None
@@ -104,7 +113,22 @@ class RunResult:
         of at most ``rows`` rows, in order; ``columns``: the columns wanted (default: all).
         A streamed run's come from its file (``rows_file``), a chunk in memory at a time: a
         post-processing hook that reads only these measures a run of any length in bounded
-        memory."""
+        memory.
+
+        Parameters
+        ----------
+        columns : list of str, optional
+            Recorded names (``instance.variable``); default all.
+        rows : int, optional
+            Rows per chunk, at most.
+
+        Yields
+        ------
+        time : numpy.ndarray, shape (n,)
+            The chunk's times [s].
+        values : dict of str to numpy.ndarray, shape (n,)
+            Each column's values.
+        """
         if self.rows_file is not None and len(self.time) == 0:
             yield from self.rows_file.chunks(columns, rows)
             return
@@ -113,6 +137,13 @@ class RunResult:
             yield self.time[a : a + rows], {c: self[c][a : a + rows] for c in columns}
 
     def metrics(self) -> dict:
+        """The run's part of metrics.json: status, times, steps, algorithm, message, the
+        failed instance, and the coupling's, loops' and pacing's statistics when there are any.
+
+        Returns
+        -------
+        dict
+        """
         return self._loop_metrics(
             {
                 "status": self.status,
@@ -136,6 +167,17 @@ class RunResult:
         return d
 
     def log_lines(self, instance: str | None = None) -> list[str]:
+        """The log messages as text lines, in order.
+
+        Parameters
+        ----------
+        instance : str, optional
+            One instance's messages only; default every instance's.
+
+        Returns
+        -------
+        list of str
+        """
         names = [instance] if instance else list(self.messages)
         return [str(m) for n in names for m in self.messages.get(n, [])]
 
@@ -255,6 +297,30 @@ def run(
     FMUs (parameters, start values, initial outputs passed along the connections), then stop
     without a step: what ``cosim check`` asks of the FMUs, so that it refuses whatever they
     would refuse at the start of a run (``result.initialized`` false).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (checked here: :func:`check_run`).
+    progress : callable, optional
+        ``progress(time, start_time, stop_time)`` [s], called every ``progress_every`` base steps.
+    stop_condition : callable, optional
+        ``stop(time, values)`` (:data:`~cosim.observer.recorder.StopCondition`); default the
+        scenario's ``simulation.stop_condition``.
+    progress_every : int, optional
+        Base steps between progress calls; default about 200 calls per run.
+    workdir : path, optional
+        Where the FMUs are unzipped; default the system's temporary directory.
+    sinks : list, optional
+        Where the rows are streamed (:func:`cosim.observer.stream.make_sinks`).
+    real_time : float, optional
+        Pacing factor (simulated s per wall-clock s); default not paced.
+    initialize_only : bool, optional
+        Stop after the initialization.
+
+    Returns
+    -------
+    RunResult
     """
     s = scenario
     models, plan, hook = check_run(s, real_time, stop_condition)

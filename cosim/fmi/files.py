@@ -44,7 +44,20 @@ def unzip_fmu(path: Path, workdir: str | Path | None = None) -> str:
     a pythonfmu FMU's Python modules stay imported in the process-wide interpreter after
     ``fmi2FreeInstance`` and keep reading files (data, lazy imports) from the directory they
     were first imported from; a second run that unzipped to a new directory and deleted the
-    old one would see those files vanish (the PDC controller's embedded gains did)."""
+    old one would see those files vanish (the PDC controller's embedded gains did).
+
+    Parameters
+    ----------
+    path : path
+        The FMU file.
+    workdir : path, optional
+        Where this process's directory is made (:func:`process_tmp_dir`).
+
+    Returns
+    -------
+    str
+        The directory the FMU is unzipped in.
+    """
     from fmpy import extract
 
     path = Path(path).resolve()
@@ -76,7 +89,18 @@ def process_tmp_dir(workdir: str | Path | None = None) -> Path:
     A process killed by a signal cannot remove its directory: each one holds a shared
     ``flock`` on its ``.owner.lock`` for as long as it (or a fork of it) lives, and the
     directories whose lock nobody holds are removed when the next one is created
-    (:func:`remove_stale`)."""
+    (:func:`remove_stale`).
+
+    Parameters
+    ----------
+    workdir : path, optional
+        Where the directory is made on first use; default the system's temporary directory
+        (later calls return the first one).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     if not _UNZIP_ROOTS:
         base = Path(workdir) if workdir is not None else Path(tempfile.gettempdir())
         remove_stale(base)
@@ -92,7 +116,17 @@ def process_tmp_dir(workdir: str | Path | None = None) -> Path:
 def remove_stale(base: str | Path) -> list[Path]:
     """Remove the process directories in ``base`` whose owners have ended without removing
     them (their ``.owner.lock`` is not held); returns those removed. A directory without the
-    lock file (being created, or made by another program) is left alone."""
+    lock file (being created, or made by another program) is left alone.
+
+    Parameters
+    ----------
+    base : path
+        The directory that holds process directories.
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
     removed: list[Path] = []
     try:
         names = [n for n in os.listdir(base) if n.startswith(_ROOT_PREFIX)]
@@ -157,7 +191,13 @@ def exit_process(code: int) -> None:
     ``shared_ptr`` that the library's static destructors have already freed: at process exit
     this is a use-after-free (seen with valgrind) that, depending on the heap layout, aborts
     the process ("corrupted double-linked list") after all the work is done. Call this last,
-    once every file is written; it flushes stdout and stderr first."""
+    once every file is written; it flushes stdout and stderr first.
+
+    Parameters
+    ----------
+    code : int
+        The exit status.
+    """
     import os
 
     if not fmu_libraries_loaded():

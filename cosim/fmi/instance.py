@@ -54,7 +54,19 @@ may still call depends on it)."""
 
 @dataclass
 class LogMessage:
-    """A message an FMU logged (or the master noted) for an instance."""
+    """A message an FMU logged (or the master noted) for an instance.
+
+    Parameters
+    ----------
+    instance : str
+        The instance's name.
+    status : int
+        The FMI status it was logged with.
+    category : str
+        The FMU's log category (``"master"`` for the master's own notes).
+    message : str
+        The text.
+    """
 
     instance: str
     status: int
@@ -107,7 +119,17 @@ class LogRouter:
         self.cfunc = None
 
     def register(self, inst: Instance) -> int:
-        """Register ``inst`` for the callback; returns its component environment key."""
+        """Register ``inst`` for the callback; returns its component environment key.
+
+        Parameters
+        ----------
+        inst : Instance
+            The instance whose messages the key routes.
+
+        Returns
+        -------
+        int
+        """
         env = self.next_env
         self.next_env += 1
         self.by_env[env] = inst
@@ -170,7 +192,19 @@ def fast_slave(cls):
 
 
 class Instance:
-    """One FMU instance: an fmpy ``FMU2Slave`` plus raw ctypes entry points for the hot loop."""
+    """One FMU instance: an fmpy ``FMU2Slave`` plus raw ctypes entry points for the hot loop.
+
+    Parameters
+    ----------
+    name : str
+        The instance's name in the scenario.
+    md : fmpy.model_description.ModelDescription
+        Its FMU's model description.
+    unzip_dir : str
+        Where the FMU is unzipped.
+    index : int
+        Its index in the scenario's instances (the loops' and messages' key).
+    """
 
     def __init__(self, name: str, md, unzip_dir: str, index: int):
         self.name = name
@@ -202,12 +236,30 @@ class Instance:
             pass
 
     def note(self, text: str, status: int = FMI2_OK) -> None:
-        """Add a message of the master's own about this instance to its log."""
+        """Add a message of the master's own about this instance to its log.
+
+        Parameters
+        ----------
+        text : str
+            The message.
+        status : int, optional
+            The FMI status it is logged with.
+        """
         self.messages.append(LogMessage(self.name, status, "master", text))
 
     # -- raw functions ---------------------------------------------------------------
     def raw(self, fname: str):
-        """The binary's FMI function ``fname`` with its ctypes signature set, cached per name."""
+        """The binary's FMI function ``fname`` with its ctypes signature set, cached per name.
+
+        Parameters
+        ----------
+        fname : str
+            An FMI 2.0 function's name (``"fmi2GetReal"``, ...).
+
+        Returns
+        -------
+        ctypes function
+        """
         f = self._raw.get(fname)
         if f is None:
             f = self.fmu.dll[fname]  # a fresh function object: independent of fmpy's
@@ -224,7 +276,22 @@ class Instance:
         """fmi2Get*/fmi2Set* (Real, Integer, Boolean) without argument types: 2.3x cheaper per
         call than :meth:`raw` (ctypes converts nothing), for the hot loop's transfers and
         reads. The caller passes ctypes objects only: ``(component: c_void_p, vrs: c_uint
-        array, n: c_size_t, values: array of the kind's C type)``."""
+        array, n: c_size_t, values: array of the kind's C type)``.
+
+        Parameters
+        ----------
+        fname : str
+            ``fmi2Get*`` or ``fmi2Set*`` of Real, Integer or Boolean.
+
+        Returns
+        -------
+        ctypes function
+
+        Raises
+        ------
+        ValueError
+            Another function.
+        """
         key = ("untyped", fname)
         f = self._raw.get(key)
         if f is None:
@@ -278,7 +345,18 @@ class Instance:
         self.state = "instantiated"
 
     def set_values(self, values: Mapping[str, Any]) -> None:
-        """Set values by name (before/during initialization; not in the hot loop)."""
+        """Set values by name (before/during initialization; not in the hot loop).
+
+        Parameters
+        ----------
+        values : Mapping[str, Any]
+            Values by variable name (Real, Integer, Boolean, Enumeration or String).
+
+        Raises
+        ------
+        Stop
+            A set returned more than fmi2Warning.
+        """
         for name, value in values.items():
             v = self.variables[name]
             vr = (c_uint * 1)(v.valueReference)
@@ -294,7 +372,22 @@ class Instance:
                 )
 
     def call(self, what: str, func: Callable, *args) -> None:
-        """Call one of fmpy's FMU2Slave methods, turning an FMI error into :class:`Stop`."""
+        """Call one of fmpy's FMU2Slave methods, turning an FMI error into :class:`Stop`.
+
+        Parameters
+        ----------
+        what : str
+            The FMI function's name (for the message).
+        func : callable
+            The FMU2Slave method.
+        *args
+            Its arguments.
+
+        Raises
+        ------
+        Stop
+            The call failed.
+        """
         from fmpy.fmi1 import FMICallException
 
         try:
@@ -305,7 +398,15 @@ class Instance:
             raise Stop(ERROR, self.index, f"{what} failed: {e}", FMI2_ERROR) from None
 
     def setup_experiment(self, tolerance, start_time: float, stop_time: float) -> None:
-        """fmi2SetupExperiment (times in s; ``tolerance`` None: the FMU's own)."""
+        """fmi2SetupExperiment (times in s; ``tolerance`` None: the FMU's own).
+
+        Parameters
+        ----------
+        tolerance : float or None
+            Relative tolerance.
+        start_time, stop_time : float
+            The experiment's times [s].
+        """
         self.call("fmi2SetupExperiment", self.fmu.setupExperiment, tolerance, start_time, stop_time)
 
     def enter_initialization_mode(self) -> None:
@@ -329,7 +430,13 @@ class Instance:
         self.state = "fatal"
 
     def mark_failed(self, fmi_status: int) -> None:
-        """Record the state a failing FMI call with status ``fmi_status`` leaves the instance in."""
+        """Record the state a failing FMI call with status ``fmi_status`` leaves the instance in.
+
+        Parameters
+        ----------
+        fmi_status : int
+            The FMI status the call returned.
+        """
         if fmi_status == FMI2_FATAL:
             self.state = "fatal"
         elif fmi_status == FMI2_ERROR:

@@ -63,7 +63,27 @@ class Stop(Exception):
     ``instance`` is the index of the instance at fault (None: none in particular); the loop
     fills ``steps`` (base steps done), ``time`` (the communication point reached) and
     ``rows`` (rows recorded). ``keep_row``: the row being recorded is kept (it shows the bad
-    value)."""
+    value).
+
+    Parameters
+    ----------
+    status : str
+        The run's status: ``"diverged"``, ``"error"`` or ``"interrupted"``.
+    instance : int or None
+        Index of the instance at fault.
+    message : str
+        What happened.
+    fmi_status : int, optional
+        The FMI status of the call that failed (fmi2OK: no call failed).
+    keep_row : bool, optional
+        Keep the row being recorded.
+    steps : int, optional
+        Base steps done (filled by the loop).
+    rows : int, optional
+        Rows recorded (filled by the loop).
+    time : float, optional
+        The communication point reached [s] (None: before the first step).
+    """
 
     status: str
     instance: int | None
@@ -79,19 +99,54 @@ class Stop(Exception):
 
 
 def run_status(fmi_status: int) -> str:
-    """The run's status after a failed call: fmi2Discard diverges, the rest are errors."""
+    """The run's status after a failed call: fmi2Discard diverges, the rest are errors.
+
+    Parameters
+    ----------
+    fmi_status : int
+        An FMI 2.0 status code (fmi2OK = 0 ... fmi2Pending = 5).
+
+    Returns
+    -------
+    str
+        ``"diverged"`` or ``"error"``.
+    """
     return DIVERGED if fmi_status == FMI2_DISCARD else ERROR
 
 
 def label(fmi_status: int) -> str:
-    """The name of an FMI status code (``"OK"``, ``"Error"``, ...), or says it is illegal."""
+    """The name of an FMI status code (``"OK"``, ``"Error"``, ...), or says it is illegal.
+
+    Parameters
+    ----------
+    fmi_status : int
+        An FMI 2.0 status code (fmi2OK = 0 ... fmi2Pending = 5).
+
+    Returns
+    -------
+    str
+    """
     if 0 <= fmi_status < len(STATUS_LABELS):
         return STATUS_LABELS[fmi_status]
     return f"illegal status {fmi_status}"
 
 
 def failure(fmi_status: int, instance: int | None, what: str) -> Stop:
-    """The :class:`Stop` for a call ``what`` that returned ``fmi_status`` (> fmi2Warning)."""
+    """The :class:`Stop` for a call ``what`` that returned ``fmi_status`` (> fmi2Warning).
+
+    Parameters
+    ----------
+    fmi_status : int
+        An FMI 2.0 status code (fmi2OK = 0 ... fmi2Pending = 5).
+    instance : int or None
+        Index of the instance called.
+    what : str
+        The call, as the message names it.
+
+    Returns
+    -------
+    Stop
+    """
     return Stop(
         run_status(fmi_status), instance, f"{what} returned {label(fmi_status)}", fmi_status
     )
@@ -99,7 +154,23 @@ def failure(fmi_status: int, instance: int | None, what: str) -> Stop:
 
 def step_failure(fmi_status: int, instance: int, t: float, h: float) -> Stop:
     """The :class:`Stop` for ``fmi2DoStep(t, h)``; fmi2Pending is an error of its own (this
-    master steps synchronously)."""
+    master steps synchronously).
+
+    Parameters
+    ----------
+    fmi_status : int
+        An FMI 2.0 status code (fmi2OK = 0 ... fmi2Pending = 5).
+    instance : int
+        Index of the instance stepped.
+    t : float
+        Communication point the step started from [s].
+    h : float
+        Its step [s].
+
+    Returns
+    -------
+    Stop
+    """
     if fmi_status == FMI2_PENDING:
         return Stop(
             ERROR,

@@ -45,7 +45,13 @@ class RecordRead(NamedTuple):
 
 
 class RowView(Mapping):
-    """Read-only mapping name -> value of the current record row (for stop conditions)."""
+    """Read-only mapping name -> value of the current record row (for stop conditions).
+
+    Parameters
+    ----------
+    names : list of str
+        The row's columns (``instance.variable``).
+    """
 
     def __init__(self, names: list[str]):
         self._index = {n: k for k, n in enumerate(names)}
@@ -87,7 +93,15 @@ class Recorder:
     """Records ``names`` (``instance.variable``); ``times`` and ``values`` (shape
     ``(n_rows, len(names))``) hold the rows, ``rows`` how many are written. :meth:`attach`
     to the instances once they are instantiated, :meth:`allocate` the rows, then
-    :meth:`sample` and :meth:`record`."""
+    :meth:`sample` and :meth:`record`.
+
+    Parameters
+    ----------
+    names : list of str
+        The recorded variables (``instance.variable``).
+    stop_condition : callable, optional
+        Asked about every row (:data:`StopCondition`).
+    """
 
     def __init__(self, names: list[str], stop_condition: StopCondition | None = None):
         self.names = list(names)
@@ -104,7 +118,13 @@ class Recorder:
         self.rows = 0
 
     def attach(self, insts: list[Instance]) -> None:
-        """Preallocate one read per (instance, variable kind) of the recorded variables."""
+        """Preallocate one read per (instance, variable kind) of the recorded variables.
+
+        Parameters
+        ----------
+        insts : list of Instance
+            The run's instances, instantiated, in index order.
+        """
         idx = {inst.name: inst.index for inst in insts}
         self.reads = [[] for _ in insts]
         by_inst: dict[tuple[int, str], list[tuple[int, str]]] = {}
@@ -137,7 +157,13 @@ class Recorder:
         return [i for i, reads in enumerate(self.reads) if reads]
 
     def allocate(self, n_rows: int) -> None:
-        """Room for ``n_rows`` rows; binds :attr:`sample` and :attr:`record` for this run."""
+        """Room for ``n_rows`` rows; binds :attr:`sample` and :attr:`record` for this run.
+
+        Parameters
+        ----------
+        n_rows : int
+            Rows the run records.
+        """
         self.times = np.full(n_rows, np.nan)
         self.values = np.full((n_rows, len(self.names)), np.nan)
         self.rows = 0
@@ -147,13 +173,35 @@ class Recorder:
 
     def sample(self, instances) -> None:
         """Read the recorded variables of ``instances`` into the buffers (replaced by a
-        closure over this run's tables in :meth:`allocate`)."""
+        closure over this run's tables in :meth:`allocate`).
+
+        Parameters
+        ----------
+        instances : iterable of int
+            Indices of the instances to read.
+
+        Raises
+        ------
+        Stop
+            A read returned more than fmi2Warning.
+        """
         self._hot_path()[0](instances)
 
     def record(self, t: float) -> None:
         """Write the next row at time t from the buffers; raises :class:`Stop` (the row kept)
         on a non-finite value or when the stop condition answers (replaced by a closure over
-        this run's tables in :meth:`allocate`)."""
+        this run's tables in :meth:`allocate`).
+
+        Parameters
+        ----------
+        t : float
+            The record point [s].
+
+        Raises
+        ------
+        Stop
+            A non-finite value, or the stop condition answered.
+        """
         self._hot_path()[1](t)
 
     def _hot_path(self):
@@ -188,7 +236,17 @@ class Recorder:
         return sample, record
 
     def nonfinite_stop(self, r: int) -> Stop | None:
-        """The :class:`Stop` (the row kept) for row ``r``'s first NaN/inf, or None."""
+        """The :class:`Stop` (the row kept) for row ``r``'s first NaN/inf, or None.
+
+        Parameters
+        ----------
+        r : int
+            The row.
+
+        Returns
+        -------
+        Stop or None
+        """
         row = self.values[r]
         for k in range(len(row)):
             if not math.isfinite(row[k]):
@@ -203,7 +261,18 @@ class Recorder:
 
     def check_row(self, r: int) -> None:
         """Ask the stop condition about the written row ``r``; raises :class:`Stop` (the row
-        kept) when it answers."""
+        kept) when it answers.
+
+        Parameters
+        ----------
+        r : int
+            The row, written.
+
+        Raises
+        ------
+        Stop
+            The stop condition answered, or raised.
+        """
         view, condition = self._row_view, self.stop_condition
         # the loops call this only when there is a stop condition (and so a row view)
         assert view is not None and condition is not None

@@ -68,34 +68,54 @@ class OptionSpec:
 
 @dataclass
 class Scenario:
+    """A co-simulation: the system (instances, connections), the experiment (times, algorithm,
+    coupling), what is recorded, the hooks and the build. Read by :func:`cosim.load`, checked
+    against the FMUs by :func:`cosim.validate`, run by :func:`cosim.run`; each field is
+    documented where it is declared."""
+
     start_time: float
+    """``[simulation] start_time`` [s]"""
     stop_time: float
+    """``[simulation] stop_time`` [s]"""
     base_step: float
+    """``[simulation] base_step`` [s]: every instance's step is a multiple of it"""
     fmus: dict[str, FmuConfig]
+    """instance name -> its FMU, step and values (``[fmus.NAME]``)"""
     connections: list[Connection] = field(default_factory=list)
+    """output -> input connections (``[[connections]]``)"""
     algorithm: str = "gauss-seidel"
+    """``"gauss-seidel"`` or ``"jacobi"``"""
     order: list[str] = field(default_factory=list)
+    """the instances' stepping order (empty: as listed in ``fmus``)"""
     record_interval: float | None = None
     """``None`` means every base step"""
     tolerance: float | None = None
+    """the FMUs' relative tolerance for fmi2SetupExperiment (None: their own)"""
     record: list[str] = field(default_factory=list)
     """``instance.variable`` names; the special entries ``"all outputs"`` and ``"inst.*"``
     are expanded by :func:`validate`"""
     stop_condition: str | None = None
     """``"module:function"`` hook, see :mod:`cosim`"""
     postprocess: list[str] = field(default_factory=list)
+    """``"module:function"`` hooks run on the result (``[postprocess] hooks``)"""
     plots: list[str] = field(default_factory=list)
+    """``"module:function"`` hooks that draw figures (``[postprocess] plots``)"""
     options: dict[str, OptionSpec] = field(default_factory=dict)
+    """``[options.NAME]``: the presets the command line can apply"""
     build_hook: str | None = None
+    """``[build] hook``: what builds missing FMUs (``"module:function"``)"""
     build_dir: Path | None = None
+    """``[build] output_dir``: where the hook writes the FMUs"""
     build_dir_fmi3: Path | None = None
     """``[build] output_dir_fmi3``: where the hook writes the FMI 3.0 builds of the same FMUs"""
     build_fmi_version: int = 2
     """the FMI version the build hook is asked for (:func:`use_fmi_version`)"""
     description: str = ""
+    """free text about the scenario"""
     source: str = "<scenario>"
     """where the scenario came from (for messages)"""
     base_dir: Path = field(default_factory=Path.cwd)
+    """the directory relative paths are resolved from (the file's)"""
     raw: dict = field(default_factory=dict, repr=False)
     """the dictionary it was read from (for variants)"""
     _models: dict = field(default_factory=dict, repr=False, compare=False)

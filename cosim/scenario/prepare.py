@@ -118,7 +118,20 @@ def prepare(
 
 def finish_prepare(s: Scenario, build: bool = True) -> Scenario:
     """What :func:`prepare` leaves for later with ``build=False``: build the missing FMUs
-    (unless ``build`` is false: ``--no-build``) and validate ``s`` against them."""
+    (unless ``build`` is false: ``--no-build``) and validate ``s`` against them.
+
+    Parameters
+    ----------
+    s : Scenario
+        A scenario from :func:`prepare` with ``build=False``.
+    build : bool, optional
+        Build the missing FMUs first.
+
+    Returns
+    -------
+    Scenario
+        ``s``, validated.
+    """
     from . import validate
 
     if build:
@@ -199,6 +212,11 @@ def build_missing(s: Scenario) -> list[Path]:
     With ``[build] output_dir`` the hook runs on every call: a builder that caches by content
     (``fmus:build_all`` does, ~0.2 s when nothing changed) then rebuilds FMUs whose sources
     changed, so a run never uses a stale FMU. Without it the hook runs only for missing FMUs.
+
+    Parameters
+    ----------
+    s : Scenario
+        The scenario (its ``[build]`` hook and FMU paths).
 
     Returns
     -------

@@ -42,6 +42,20 @@ def load(path: str | Path) -> Scenario:
     """Read a scenario file (``.toml``, or an SSP ``.ssp``/``.ssd``) and check its structure.
 
     No FMU is opened; call :func:`validate` for the variable-level checks.
+
+    Parameters
+    ----------
+    path : path
+        The scenario file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        The file is missing, unreadable or not a valid scenario.
     """
     path = Path(path)
     if not path.exists():

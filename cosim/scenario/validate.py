@@ -149,7 +149,20 @@ def variables_of(md) -> dict:
 def validate(s: Scenario) -> dict:
     """Check every name against the FMUs' model descriptions; expand the record list.
 
-    Returns ``{instance: fmpy ModelDescription}``. Raises :class:`ScenarioError`.
+    Parameters
+    ----------
+    s : Scenario
+        The scenario (its record list is expanded in place).
+
+    Returns
+    -------
+    dict
+        ``{instance: fmpy ModelDescription}``.
+
+    Raises
+    ------
+    ScenarioError
+        A name the FMUs do not have, or a value they cannot take.
     """
     check(s)
     models = {}
