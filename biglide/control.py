@@ -238,7 +238,12 @@ class PdcController:
         self.t = 0.0
 
     def get_state(self) -> tuple:
-        """The state ``(t [s], xi1, xi2 [m*s], started, violations)``, for :meth:`set_state`."""
+        """The state ``(t [s], xi1, xi2 [m*s], started, violations)``, for :meth:`set_state`.
+
+        Returns
+        -------
+        tuple
+        """
         return (self.t, self.xi1, self.xi2, bool(self.started), int(self.violations))
 
     def set_state(self, state) -> None:
@@ -477,7 +482,13 @@ class PdcController:
         )
 
     def premise_bounds(self) -> tuple:
-        """The premise bounds as leg forces a*lambda [N]: (lambda1 low, high, lambda2 low, high)."""
+        """The premise bounds as leg forces a*lambda [N]: (lambda1 low, high, lambda2 low, high).
+
+        Returns
+        -------
+        tuple of float
+            (lo1, hi1, lo2, hi2) times a [N].
+        """
         a, g = self.a, self.gains
         return (a * g.lo1, a * g.hi1, a * g.lo2, a * g.hi2)
 
@@ -600,7 +611,12 @@ class CtcController:
         self.t = 0.0
 
     def get_state(self) -> tuple:
-        """The state ``(t [s], z1, z2 [m*s])``, for :meth:`set_state`."""
+        """The state ``(t [s], z1, z2 [m*s])``, for :meth:`set_state`.
+
+        Returns
+        -------
+        tuple
+        """
         return (self.t, self.z1, self.z2)
 
     def set_state(self, state) -> None:

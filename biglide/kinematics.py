@@ -63,6 +63,11 @@ def C(a: float, y: float) -> float:
         Leg length [m].
     y : float
         End-effector height above the rail [m].
+
+    Returns
+    -------
+    float
+        C [m].
     """
     d = a * a - y * y
     if d <= 0.0:
@@ -82,6 +87,11 @@ def inverse_kinematics(a: float, x: float, y: float) -> tuple[float, float]:
         Leg length [m].
     x, y : float
         End-effector position [m].
+
+    Returns
+    -------
+    tuple of float
+        q = (q1, q2) [m].
     """
     if not (math.isfinite(x) and math.isfinite(y)):
         raise KinematicsError(f"X=({x!r}, {y!r}) m: coordinates must be finite")
@@ -106,6 +116,11 @@ def forward_kinematics(a: float, q1: float, q2: float) -> tuple[float, float]:
         Leg length [m].
     q1, q2 : float
         Slider positions on the rail [m].
+
+    Returns
+    -------
+    tuple of float
+        X = (x, y) [m].
     """
     if not (math.isfinite(q1) and math.isfinite(q2)):
         raise KinematicsError(f"q=({q1!r}, {q2!r}) m: coordinates must be finite")
@@ -146,6 +161,11 @@ def passive_angles(a: float, x: float, y: float) -> tuple[float, float]:
         Leg length [m].
     x, y : float
         End-effector position [m].
+
+    Returns
+    -------
+    tuple of float
+        (theta1, theta2) [rad].
     """
     th1 = math.atan2(y, C(a, y))
     return th1, math.pi - th1
@@ -162,6 +182,11 @@ def passive_rates(a: float, y: float, dy: float) -> tuple[float, float]:
         End-effector height [m].
     dy : float
         End-effector vertical velocity [m/s].
+
+    Returns
+    -------
+    tuple of float
+        (dtheta1, dtheta2) [rad/s].
     """
     w = dy / C(a, y)
     return w, -w
@@ -178,6 +203,11 @@ def operational_velocities(q1: float, q2: float, x: float, y: float, dq1: float,
         End-effector position [m].
     dq1, dq2 : float
         Slider velocities [m/s].
+
+    Returns
+    -------
+    tuple of float
+        Xdot = (dx, dy) [m/s].
     """
     c1, c2 = x - q1, x - q2
     # J_x = [[c1, y], [c2, y]]: det = y (c1 - c2)
@@ -197,6 +227,11 @@ def joint_velocities(q1: float, q2: float, x: float, y: float, dx: float, dy: fl
         End-effector position [m].
     dx, dy : float
         End-effector velocity [m/s].
+
+    Returns
+    -------
+    tuple of float
+        qdot = (dq1, dq2) [m/s].
     """
     c1, c2 = x - q1, x - q2
     return dx + y * dy / c1, dx + y * dy / c2
@@ -216,6 +251,11 @@ def singularity_distance(a: float, q1: float, q2: float) -> float:
         Leg length [m].
     q1, q2 : float
         Slider positions on the rail [m].
+
+    Returns
+    -------
+    float
+        The distance [m].
     """
     c = 0.5 * (q2 - q1)
     if abs(c) >= a:
@@ -233,6 +273,10 @@ def in_workspace(q1: float, q2: float) -> bool:
     ----------
     q1, q2 : float
         Slider positions on the rail [m].
+
+    Returns
+    -------
+    bool
     """
     return WORKSPACE_Q1[0] <= q1 <= WORKSPACE_Q1[1] and WORKSPACE_Q2[0] <= q2 <= WORKSPACE_Q2[1]
 
@@ -259,5 +303,10 @@ def workspace_centre(a: float) -> tuple[float, float]:
     ----------
     a : float
         Leg length [m].
+
+    Returns
+    -------
+    tuple of float
+        X = (x, y) [m].
     """
     return forward_kinematics(a, 0.5 * sum(WORKSPACE_Q1), 0.5 * sum(WORKSPACE_Q2))

@@ -66,7 +66,17 @@ OBJECTIVES = ("min_gain", "feasibility", "matched")
 
 
 def check_objective(objective) -> str:
-    """``objective`` if it is one of :data:`OBJECTIVES`, else ValueError naming it and the allowed."""
+    """``objective`` if it is one of :data:`OBJECTIVES`, else ValueError naming it and the allowed.
+
+    Parameters
+    ----------
+    objective : str
+        A design objective.
+
+    Returns
+    -------
+    str
+    """
     if not isinstance(objective, str) or objective not in OBJECTIVES:
         raise ValueError(
             f"PDC design parameter objective={objective!r}: allowed: "
@@ -76,7 +86,19 @@ def check_objective(objective) -> str:
 
 
 class LmiSolveError(RuntimeError):
-    """The solver reports the problem infeasible or failed. ``status``, ``solver``, ``sets``."""
+    """The solver reports the problem infeasible or failed. ``status``, ``solver``, ``sets``.
+
+    Parameters
+    ----------
+    message : str
+        What the solvers said.
+    status : str
+        The last solver's status.
+    solver : str
+        The last solver tried.
+    sets : tuple of str
+        The LMI sets of the problem (:attr:`LmiProblemSpec.sets`).
+    """
 
     def __init__(self, message: str, status: str, solver: str, sets: tuple):
         super().__init__(message)
@@ -87,7 +109,25 @@ class LmiSolveError(RuntimeError):
 
 @dataclass(frozen=True)
 class LmiProblemSpec:
-    """Numerical data of one LMI problem (all numpy arrays, any consistent scaling)."""
+    """Numerical data of one LMI problem (all numpy arrays, any consistent scaling).
+
+    Parameters
+    ----------
+    A_list : tuple of numpy.ndarray, shape (n, n)
+        The vertex state matrices, one per rule.
+    B_list : tuple of numpy.ndarray, shape (n, m)
+        The input matrices, one per rule.
+    alpha : float, optional
+        Decay rate [1/s] (the decay set).
+    disk : tuple of float, optional
+        ``(c, rho)``: poles in the disk of centre -c, radius rho [1/s].
+    u_max : float, optional
+        Saturation bound of each input (the sat set).
+    box : tuple, optional
+        ``d_k``: the box the saturation ellipsoid must contain.
+    eps : float, optional
+        Strictness margin of the strict LMIs.
+    """
 
     A_list: tuple  # r matrices n x n
     B_list: tuple  # r matrices n x m (one per rule; equal here)
@@ -113,6 +153,24 @@ class LmiProblemSpec:
 
 @dataclass
 class LmiSolution:
+    """A solution of the LMIs (:func:`solve_pdc_lmis`), in the coordinates of its spec.
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, n)
+        The Lyapunov matrix (symmetric, positive definite).
+    M_list : list of numpy.ndarray, shape (m, n)
+        ``M_i = F_i P``, one per rule (the gains are ``F_i = M_i P^-1``).
+    solver : str
+        The solver that found it.
+    status : str
+        Its status (``"optimal"``, ``"optimal_inaccurate"``).
+    compile_time, solve_time : float
+        Wall times of the problem's compilation and of the solve [s].
+    checks : dict, optional
+        The numpy re-check: LMI name -> largest eigenvalue (:func:`check_lmis`).
+    """
+
     P: object
     M_list: list
     solver: str
@@ -126,6 +184,21 @@ def lmi_blocks(spec: LmiProblemSpec, P, M_list, lib: str):
     """Every LMI as (name, set, matrix, strict); ``matrix`` must be negative (semi)definite.
 
     ``lib`` is ``"cvxpy"`` (P, M are cvxpy expressions) or ``"numpy"``.
+
+    Parameters
+    ----------
+    spec : LmiProblemSpec
+        The problem's data.
+    P : array_like or cvxpy expression, shape (n, n)
+        The Lyapunov matrix.
+    M_list : list
+        ``M_i = F_i P``, shape (m, n) each.
+    lib : str
+        ``"cvxpy"`` or ``"numpy"``.
+
+    Returns
+    -------
+    list of tuple
     """
     import numpy as np
 
@@ -211,6 +284,26 @@ def solve_pdc_lmis(
     ``sum_i ||M_i - F_target[i] P||_F`` (``F_target``: r matrices m x n in the coordinates of
     ``spec``, required for this objective and only for it). Another objective: ValueError
     naming it and :data:`OBJECTIVES`.
+
+    Parameters
+    ----------
+    spec : LmiProblemSpec
+        The problem's data.
+    solvers : tuple of str, optional
+        cvxpy solvers, tried in order.
+    objective : str, optional
+        One of :data:`OBJECTIVES`.
+    F_target : list of numpy.ndarray, shape (m, n), optional
+        Target gains (``"matched"`` only).
+
+    Returns
+    -------
+    LmiSolution
+
+    Raises
+    ------
+    LmiSolveError
+        Infeasible, or no solver succeeded.
     """
     import numpy as np
 
@@ -299,6 +392,19 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
     budget these gains need on the ellipsoid). Returns ``{"region": bool`` (P, decay, disk and box
     feasible), ``"u_required"`` (``sqrt(s)``, None without sat or if the region fails),
     ``"certified"`` (region feasible and ``u_required <= u_max``), ``"P"``, ``"status"}``.
+
+    Parameters
+    ----------
+    spec : LmiProblemSpec
+        The problem's data.
+    F_list : list of array_like, shape (m, n)
+        The gains to certify, one per rule.
+    solvers : tuple of str, optional
+        cvxpy solvers, tried in order.
+
+    Returns
+    -------
+    dict
     """
     import cvxpy as cp
     import numpy as np
@@ -359,7 +465,19 @@ def certify_gains(spec: LmiProblemSpec, F_list, solvers=("CLARABEL", "SCS")) -> 
 
 def lmis_satisfied(spec: LmiProblemSpec, checks: dict) -> bool:
     """The acceptance rule of a solution's numpy re-check (:func:`check_lmis`): every strict LMI
-    negative, every saturation/box LMI at most 1e-7."""
+    negative, every saturation/box LMI at most 1e-7.
+
+    Parameters
+    ----------
+    spec : LmiProblemSpec
+        The problem's data.
+    checks : dict
+        LMI name -> largest eigenvalue (:func:`check_lmis`).
+
+    Returns
+    -------
+    bool
+    """
     strict_ok = all(v < 0 for name, v in checks.items() if _is_strict(spec, name))
     loose_ok = all(v <= 1e-7 for name, v in checks.items() if not _is_strict(spec, name))
     return strict_ok and loose_ok
@@ -373,6 +491,20 @@ def check_lmis(spec: LmiProblemSpec, P, M_list) -> dict:
     """Largest eigenvalue (numpy ``eigvalsh``) of every LMI matrix at the given solution.
 
     Negative means satisfied; for the strict ones the solution was asked for ``<= -eps``.
+
+    Parameters
+    ----------
+    spec : LmiProblemSpec
+        The problem's data.
+    P : array_like, shape (n, n)
+        The Lyapunov matrix.
+    M_list : list of array_like, shape (m, n)
+        ``M_i = F_i P``.
+
+    Returns
+    -------
+    dict
+        LMI name -> largest eigenvalue.
     """
     import numpy as np
 

@@ -160,11 +160,21 @@ class Parameters:
         return replace(self, **changes)
 
     def nominal(self) -> Parameters:
-        """The controllers' model: the same robot with no payload knowledge (delta_m = 0)."""
+        """The controllers' model: the same robot with no payload knowledge (delta_m = 0).
+
+        Returns
+        -------
+        Parameters
+        """
         return replace(self, delta_m=0.0)
 
     def as_dict(self) -> dict[str, float]:
-        """The parameters by field name, as floats (SI units)."""
+        """The parameters by field name, as floats (SI units).
+
+        Returns
+        -------
+        dict of str to float
+        """
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}
 
 
@@ -205,6 +215,10 @@ def controller_model(values: dict[str, float], base: Parameters | None = None) -
     ------
     ValueError
         A value out of its range, or a slider mass not above ``m_a`` [kg].
+
+    Returns
+    -------
+    Parameters
     """
     base = NOMINAL.nominal() if base is None else base
     changes = dict(values)

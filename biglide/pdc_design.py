@@ -99,7 +99,19 @@ FORMAT = "biglide-pdc-gains/1"
 
 class PdcInfeasibleError(RuntimeError):
     """The LMI design is infeasible. ``failed`` names the culprit constraint set(s), ``advice``
-    says what to relax, ``spec`` is the request."""
+    says what to relax, ``spec`` is the request.
+
+    Parameters
+    ----------
+    message : str
+        The diagnosis.
+    failed : tuple of str
+        The constraint sets that fail.
+    advice : str
+        What to relax.
+    spec : PdcDesignSpec, optional
+        The request.
+    """
 
     def __init__(self, message: str, failed: tuple, advice: str, spec=None):
         super().__init__(message)
@@ -110,7 +122,37 @@ class PdcInfeasibleError(RuntimeError):
 
 @dataclass(frozen=True)
 class PdcDesignSpec:
-    """Inputs of one PDC design (everything the result depends on)."""
+    """Inputs of one PDC design (everything the result depends on).
+
+    Parameters
+    ----------
+    omega : float, optional
+        Tuning frequency [rad/s] (the CTC's triple pole).
+    decay_ratio : float or None, optional
+        Decay rate / omega (None: no decay set).
+    disk_ratio : float or None, optional
+        Radius of the pole disk centred at -omega, / omega (None: no disk).
+    u_max : float or None, optional
+        Feedback budget per actuator on the error ellipsoid [N] (None: no saturation set).
+    e_max : float, optional
+        Position error box of the saturation set [m].
+    eps : float, optional
+        Strictness margin of the LMIs (scaled coordinates).
+    qdot_max : float, optional
+        Velocity box of the lambda bounds [m/s].
+    Gamma_max : float, optional
+        Force saturation of the lambda bounds [N].
+    delta_m_max : float or None, optional
+        Worst-case payload of the lambda bounds [kg] (None: the total mass).
+    bounds_margin : float, optional
+        Relative margin added to the lambda bounds.
+    lambda_bounds : tuple of float or None, optional
+        ``(lo1, hi1, lo2, hi2)`` [N/m] imposed instead of computed.
+    objective : str, optional
+        One of :data:`biglide.lmi.OBJECTIVES`.
+    params : dict, optional
+        The controller's model (:meth:`biglide.parameters.Parameters.as_dict`).
+    """
 
     omega: float = DEFAULT_OMEGA  # rad/s: tuning frequency (the CTC's triple pole)
     decay_ratio: float | None = 0.5  # decay rate / omega (None: no decay set)
@@ -169,7 +211,12 @@ class PdcDesignSpec:
         Parameters(**self.params)
 
     def as_dict(self) -> dict:
-        """The specification as JSON-ready data (tuples as lists)."""
+        """The specification as JSON-ready data (tuples as lists).
+
+        Returns
+        -------
+        dict
+        """
         d = asdict(self)
         if d["lambda_bounds"] is not None:
             d["lambda_bounds"] = list(d["lambda_bounds"])
@@ -185,6 +232,42 @@ class PdcDesignSpec:
 
 @dataclass
 class PdcDesign:
+    """A PDC design (:func:`design_pdc`): the gains, the certificate and the report's numbers.
+
+    Parameters
+    ----------
+    spec : PdcDesignSpec
+        The request.
+    bounds : LambdaBounds
+        The premise bounds the design holds over.
+    F : list of numpy.ndarray, shape (2, 6)
+        The gains Fbar_i of the four rules (SI, ``u = -F xbar``).
+    P : numpy.ndarray, shape (6, 6)
+        The Lyapunov matrix, scaled coordinates.
+    P_si : numpy.ndarray, shape (6, 6)
+        The same in SI coordinates (``xbar^T P_si^-1 xbar <= 1`` is the ellipsoid).
+    solver : str
+        The solver that found it.
+    status : str
+        Its status.
+    checks : dict
+        LMI name -> largest eigenvalue (numpy re-check).
+    eigenvalues : list
+        Per vertex, the closed-loop eigenvalues of ``Abar_i - Bbar Fbar_i`` [rad/s].
+    cross_eigenvalues : dict
+        ``"i,j"`` -> the eigenvalues of ``Abar_i - Bbar Fbar_j`` [rad/s].
+    times : dict
+        Wall times [s]: bounds, lmi (compile + solve), total.
+    Mq : tuple of float
+        The legs model's mass matrix M_q, row-major [kg].
+    b : tuple of float
+        Viscous friction (b1, b2) [N s/m].
+    ctc : dict, optional
+        Distance of the vertex poles to the CTC's (:func:`ctc_distance`).
+    matching : dict, optional
+        Objective ``"matched"`` only: exact or not, the residual, what blocks it.
+    """
+
     spec: PdcDesignSpec
     bounds: LambdaBounds
     F: list  # 4 numpy arrays 2x6 (SI, u = -F xbar)
@@ -218,13 +301,23 @@ class PdcDesign:
         return float(np.linalg.cond(self.P_si))
 
     def worst_margin(self) -> float:
-        """Largest eigenvalue over the strict LMIs (negative: satisfied)."""
+        """Largest eigenvalue over the strict LMIs (negative: satisfied).
+
+        Returns
+        -------
+        float
+        """
         return max(
             v for k, v in self.checks.items() if not (k.startswith("sat") or k.startswith("box"))
         )
 
     def gains(self):
-        """The design as :class:`biglide.control.PdcGains`."""
+        """The design as :class:`biglide.control.PdcGains`.
+
+        Returns
+        -------
+        biglide.control.PdcGains
+        """
         from .control import PdcGains
 
         return PdcGains.from_dict(gains_to_dict(self))
@@ -246,7 +339,17 @@ def _extended(A_list, B, C):
 
 def objective_of_code(code) -> str:
     """The objective of the PDC FMU's ``design`` code (:data:`DESIGN_CODES`); ValueError naming
-    the value and the allowed codes otherwise."""
+    the value and the allowed codes otherwise.
+
+    Parameters
+    ----------
+    code : int
+        A design code (:data:`DESIGN_CODES`).
+
+    Returns
+    -------
+    str
+    """
     allowed = ", ".join(f"{k} ({v})" for k, v in DESIGN_CODES.items())
     if isinstance(code, bool) or not isinstance(code, int) or code not in DESIGN_CODES:
         raise ValueError(f"parameter design={code!r}: allowed: {allowed}")
@@ -276,6 +379,19 @@ def ctc_target_gains(params: Parameters, bounds: LambdaBounds, omega: float) -> 
     ``F_i = M_q [(Abar_i - A_ctc)]_(qddot rows) = [Kp M_q - psi(lambda_i), Kd M_q - N_q, -Ki M_q]``.
     All four vertex closed loops are then the same matrix ``A_ctc``, and so is every frozen
     convex combination (A and F are both affine in psi(lambda), B is constant).
+
+    Parameters
+    ----------
+    params : Parameters
+        The controller's model.
+    bounds : LambdaBounds
+        The premise bounds (the vertices' lambdas).
+    omega : float
+        The CTC's pole [rad/s].
+
+    Returns
+    -------
+    list of numpy.ndarray, shape (2, 6)
     """
     import numpy as np
 
@@ -299,6 +415,21 @@ def ctc_distance(F_list, params: Parameters, bounds: LambdaBounds, omega: float)
     ``(s + omega)^6`` (well conditioned, unlike the poles of a triple root: a relative gain error
     d moves them by about d^(1/3)); ``gain_rel_distance`` = max_i ``||F_i - F_ctc,i||_F /
     ||F_ctc,i||_F``; ``vertex_poles``: the poles per vertex as [re, im] [rad/s].
+
+    Parameters
+    ----------
+    F_list : list of array_like, shape (2, 6)
+        The gains of the four rules (SI).
+    params : Parameters
+        The controller's model.
+    bounds : LambdaBounds
+        The premise bounds (the vertices' lambdas).
+    omega : float
+        The CTC's pole [rad/s].
+
+    Returns
+    -------
+    dict
     """
     from math import comb
 
@@ -378,6 +509,19 @@ def design_pdc(
 
     ``bounds``: premise bounds to reuse (e.g. from an earlier design with the same bound
     settings); computed from ``spec`` otherwise.
+
+    Parameters
+    ----------
+    spec : PdcDesignSpec, optional
+        The request; default the default design.
+    bounds : LambdaBounds, optional
+        Premise bounds to reuse.
+    solvers : tuple of str, optional
+        cvxpy solvers, tried in order.
+
+    Returns
+    -------
+    PdcDesign
     """
     import numpy as np
 
@@ -576,7 +720,16 @@ def _c(z):
 
 
 def gains_to_dict(design: PdcDesign) -> dict:
-    """One design as a JSON-ready dict (the gains and the report's numbers)."""
+    """One design as a JSON-ready dict (the gains and the report's numbers).
+
+    Parameters
+    ----------
+    design : PdcDesign
+
+    Returns
+    -------
+    dict
+    """
     import numpy as np
 
     from .ts_model import vertex_lambdas
@@ -643,7 +796,19 @@ def _ctc_summary(ctc: dict) -> dict:
 def infeasible_entry(exc: PdcInfeasibleError, bounds: LambdaBounds) -> dict:
     """A gains-file entry recording that the design of ``exc.spec`` is infeasible: the request
     (spec, premise bounds), ``feasible: false``, the reason (the diagnosis) and the failed sets.
-    The PDC FMU refuses such a design at initialisation with this reason."""
+    The PDC FMU refuses such a design at initialisation with this reason.
+
+    Parameters
+    ----------
+    exc : PdcInfeasibleError
+        The failed design (its ``spec``, ``failed``, ``advice``).
+    bounds : LambdaBounds
+        The premise bounds (the vertices' lambdas).
+
+    Returns
+    -------
+    dict
+    """
     spec = exc.spec
     return {
         "omega": float(spec.omega),
@@ -669,7 +834,21 @@ def write_gains_file(designs, path: str | Path, default_omega: float | None = No
     """Write designs (one or several omegas; :class:`PdcDesign` objects or entries already as
     dicts, e.g. :func:`infeasible_entry`) as the gains JSON; return the path. Entries are
     ordered by (objective in :data:`OBJECTIVES` order, omega): the min_gain designs come first,
-    so a reader that picks the first entry of an omega gets today's default design."""
+    so a reader that picks the first entry of an omega gets today's default design.
+
+    Parameters
+    ----------
+    designs : iterable of PdcDesign or dict
+        The designs, or their entries (at least one).
+    path : path
+        The file written.
+    default_omega : float, optional
+        The file's default omega [rad/s].
+
+    Returns
+    -------
+    pathlib.Path
+    """
     entries = [d if isinstance(d, dict) else gains_to_dict(d) for d in designs]
     if not entries:
         raise ValueError("write_gains_file: no design")
@@ -690,7 +869,17 @@ def write_gains_file(designs, path: str | Path, default_omega: float | None = No
 
 
 def load_gains_file(path: str | Path = GAINS_FILE) -> dict:
-    """Read a gains JSON (checks the format)."""
+    """Read a gains JSON (checks the format).
+
+    Parameters
+    ----------
+    path : path, optional
+        A gains file; default the one embedded in the PDC FMU.
+
+    Returns
+    -------
+    dict
+    """
     data = json.loads(Path(path).read_text())
     if data.get("format") != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} file (format={data.get('format')!r})")
@@ -705,7 +894,23 @@ def embedded_entry(
 ) -> dict:
     """The gains-file entry (dict) for ``omega`` and ``objective`` (default: the embedded file
     and its default omega); it may be an infeasible one (``feasible: false``). ValueError
-    naming the omegas available for that objective otherwise."""
+    naming the omegas available for that objective otherwise.
+
+    Parameters
+    ----------
+    omega : float, optional
+        Tuning frequency [rad/s]; default the file's default.
+    objective : str, optional
+        Design objective.
+    path : path, optional
+        A gains file; default the one embedded in the PDC FMU.
+    data : dict, optional
+        The file's content, already read.
+
+    Returns
+    -------
+    dict
+    """
     check_objective(objective)
     data = load_gains_file(path) if data is None else data
     if omega is None:
@@ -733,7 +938,21 @@ def embedded_gains(
     """The :class:`biglide.control.PdcGains` for ``omega`` and ``objective`` from a gains file
     (default: the embedded one, its default omega, objective min_gain). ValueError naming the
     available omegas if there is no design for them, or naming omega, objective and the reason
-    if the stored design is infeasible."""
+    if the stored design is infeasible.
+
+    Parameters
+    ----------
+    omega : float, optional
+        Tuning frequency [rad/s]; default the file's default.
+    path : path, optional
+        A gains file; default the one embedded in the PDC FMU.
+    objective : str, optional
+        Design objective.
+
+    Returns
+    -------
+    biglide.control.PdcGains
+    """
     try:  # the file's identity: a changed file is read again
         st = os.stat(path)
     except OSError:
@@ -780,6 +999,27 @@ def build_embedded_gains(
     the premise bounds are reused likewise, from the stored default design). Entries gain the
     keys they lack (``objective``, ``feasible``, ``ctc_poles``), computed from the stored gains.
     ``reuse=False`` designs everything afresh.
+
+    Parameters
+    ----------
+    omegas : sequence of float, optional
+        The tuning frequencies designed [rad/s].
+    path : path, optional
+        The gains file written (and read with ``reuse``).
+    default_omega : float, optional
+        The file's default omega [rad/s].
+    objectives : sequence of str, optional
+        The design objectives (:data:`biglide.lmi.OBJECTIVES`).
+    reuse : bool, optional
+        Keep the stored entries whose request is unchanged.
+    log : callable, optional
+        Called with a line of progress text.
+    **spec_kw
+        Further :class:`PdcDesignSpec` fields of every design.
+
+    Returns
+    -------
+    pathlib.Path
     """
     for o in objectives:
         check_objective(o)
@@ -829,7 +1069,16 @@ def build_embedded_gains(
 
 
 def report_markdown(design: PdcDesign) -> str:
-    """A Markdown report of a design: inputs, premise bounds, gains and checks."""
+    """A Markdown report of a design: inputs, premise bounds, gains and checks.
+
+    Parameters
+    ----------
+    design : PdcDesign
+
+    Returns
+    -------
+    str
+    """
     import numpy as np
 
     s, b = design.spec, design.bounds
@@ -1105,7 +1354,18 @@ def _write_design(designs, out: Path) -> int:
 
 def design_main(argv=None) -> int:
     """``cosim design pdc [--omega W] [--output FILE]``: 0 designed, 1 infeasible (or the output could not
-    be written), 2 bad input (checked before any design)."""
+    be written), 2 bad input (checked before any design).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command's arguments; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "pdc":
         argv = argv[1:]

@@ -388,7 +388,12 @@ class AugmentedPlant:
 
     def get_state(self) -> PlantState:
         """The complete state: everything the next step depends on (a tuple of 15 numbers,
-        JSON-able)."""
+        JSON-able).
+
+        Returns
+        -------
+        PlantState
+        """
         # (_make: mypy cannot count the fields two unpacked tuples of unknown length fill)
         return PlantState._make(
             (
@@ -432,6 +437,11 @@ class AugmentedPlant:
         """(stored, W_in, E_diss) [J]: kinetic + gravity + spring energy; work in; dissipated.
 
         With no friction, ``stored - stored(0) = W_in - E_diss`` up to the integration error.
+
+        Returns
+        -------
+        tuple of float
+            (stored, W_in, E_diss) [J].
         """
         return self._stored_energy(), self.W_in, self.E_diss
 
@@ -484,7 +494,12 @@ class AugmentedPlant:
         return _pair(self.Gamma1_applied, self.Gamma2_applied)
 
     def summary(self) -> str:
-        """One line with the positions, velocities and contact modes, for messages."""
+        """One line with the positions, velocities and contact modes, for messages.
+
+        Returns
+        -------
+        str
+        """
         return (
             f"q=({self.q1:.6g}, {self.q2:.6g}) m, dq=({self.dq1:.6g}, {self.dq2:.6g}) m/s, "
             f"qa=({self.qa1:.6g}, {self.qa2:.6g}) m, dqa=({self.dqa1:.6g}, {self.dqa2:.6g}) m/s, "

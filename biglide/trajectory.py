@@ -75,6 +75,11 @@ def default_centre(a: float = NOMINAL.a) -> tuple[float, float]:
     ----------
     a : float
         Leg length [m].
+
+    Returns
+    -------
+    tuple of float
+        (x, y) [m].
     """
     return math.fsum(WORKSPACE_Q1 + WORKSPACE_Q2) / 4.0, workspace_centre(a)[1]
 
@@ -140,6 +145,11 @@ def profile_law(profile, tau: float):
         5 (quintic) or 7 (septic).
     tau : float
         Normalised time, 0 at the start and 1 at the end.
+
+    Returns
+    -------
+    tuple of float
+        (s, ds/dtau, d2s/dtau2).
     """
     if tau <= 0.0:
         return 0.0, 0.0, 0.0
@@ -302,6 +312,11 @@ class CircleTrajectory:
         ----------
         t : float
             Time [s].
+
+        Returns
+        -------
+        tuple of float
+            (x, y) [m], (dx, dy) [m/s], (ddx, ddy) [m/s^2].
         """
         R = self.radius
         if t < self.t0:
@@ -350,6 +365,10 @@ class CircleTrajectory:
         ----------
         t : float
             Time [s].
+
+        Returns
+        -------
+        TrajectoryPoint
         """
         x, y, dx, dy, ddx, ddy = self.operational(t)
         a = self.a
@@ -379,6 +398,11 @@ class CircleTrajectory:
         ----------
         n : int
             Samples per segment (approach, revolution).
+
+        Returns
+        -------
+        float
+            max |dq_i| [m/s].
         """
         peak = self._segment_peak(self.t0, self.t_end, n)
         if self.t_approach > 0.0:
@@ -486,7 +510,12 @@ class TrajectoryClock:
         self._cache = None
 
     def point(self):
-        """The :class:`TrajectoryPoint` at ``t``."""
+        """The :class:`TrajectoryPoint` at ``t``.
+
+        Returns
+        -------
+        TrajectoryPoint
+        """
         if not self._cached or self._cache_t != self.t:
             self._cache = self.trajectory.evaluate(self.t)
             self._cache_t = self.t
@@ -494,11 +523,21 @@ class TrajectoryClock:
         return self._cache
 
     def row(self):
-        """The point's fields at ``t`` as a list (in :class:`TrajectoryPoint`'s order)."""
+        """The point's fields at ``t`` as a list (in :class:`TrajectoryPoint`'s order).
+
+        Returns
+        -------
+        list of float
+        """
         return list(self.point())
 
     def get_state(self) -> tuple:
-        """The state ``(t [s],)``, for :meth:`set_state`."""
+        """The state ``(t [s],)``, for :meth:`set_state`.
+
+        Returns
+        -------
+        tuple
+        """
         return (self.t,)
 
     def set_state(self, state) -> None:

@@ -294,7 +294,12 @@ class LambdaBounds:
     where: dict = field(default_factory=dict)  # arg-extremes: name -> (q1, q2, delta_m)
 
     def as_dict(self) -> dict:
-        """The bounds as JSON-ready data (tuples as lists)."""
+        """The bounds as JSON-ready data (tuples as lists).
+
+        Returns
+        -------
+        dict
+        """
         d = asdict(self)
         for k in ("q1_range", "q2_range", "delta_m_range", "raw"):
             d[k] = list(d[k])

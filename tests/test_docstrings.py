@@ -8,7 +8,9 @@ Two rules:
 * weak, everywhere: a docstring exists;
 * strong, on :data:`STRONG`: the docstring parses as numpydoc and, for a function (or a class's
   ``__init__`` / public method) with parameters, has a ``Parameters`` section naming each of
-  them (``*args`` and ``**kwargs`` included, as ``*args`` / ``**kwargs``).
+  them (``*args`` and ``**kwargs`` included, as ``*args`` / ``**kwargs``); a function that
+  returns a value (its source says so: :func:`_returns_a_value`) has a ``Returns`` (or
+  ``Yields``) section.
 
 The fields of a dataclass or a NamedTuple are documented where they are declared: a field
 followed by its own docstring (the form Sphinx's autodoc reads), or one whose ``field(metadata=
@@ -51,19 +53,12 @@ PUBLIC_MODULES = sorted(
     }
 )
 
-#: modules held to the strong rule (numpydoc sections naming every parameter)
-STRONG = [
-    "biglide.kinematics",
-    "biglide.trajectory",
-]
+#: modules held to the strong rule (numpydoc sections naming every parameter): all of them
+STRONG = PUBLIC_MODULES
 
 #: public names known to lack a docstring, each to be documented (an entry whose name gains a
 #: docstring fails, strict xfail, so that the list only shrinks)
-MISSING = {
-    "cosim.algorithm.delays.ConnectionDelay.as_dict",
-    "cosim.algorithm.execution.RunResult.log_lines",
-    "cosim.algorithm.execution.RunResult.metrics",
-}
+MISSING: set[str] = set()
 
 
 def _public(module_name):
@@ -206,6 +201,46 @@ def test_numpydoc_names_every_parameter(name, obj):
     assert not extra, f"{name}: its Parameters section names what it does not take: {extra}"
 
 
+def _returns_a_value(fn) -> bool:
+    """Whether ``fn``'s source says it returns something: a return annotation other than None,
+    or, without one, a ``return`` of a value or a ``yield`` in its own body (not in a nested
+    function)."""
+    try:
+        node = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+    except (OSError, TypeError):  # no source (compiled): not decided here
+        return False
+    if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        return False
+    if node.returns is not None:
+        return ast.unparse(node.returns) not in ("None", "NoReturn")
+
+    def gives(n) -> bool:
+        for c in ast.iter_child_nodes(n):
+            if isinstance(c, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+                continue
+            if isinstance(c, (ast.Yield, ast.YieldFrom)):
+                return True
+            if isinstance(c, ast.Return) and c.value is not None:
+                if not (isinstance(c.value, ast.Constant) and c.value.value is None):
+                    return True
+            if gives(c):
+                return True
+        return False
+
+    return gives(node)
+
+
+RETURNING_CASES = [(n, o) for n, o in STRONG_CASES if inspect.isfunction(o) and _returns_a_value(o)]
+
+
+@pytest.mark.parametrize(("name", "obj"), RETURNING_CASES, ids=[n for n, _ in RETURNING_CASES])
+def test_numpydoc_says_what_is_returned(name, obj):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parsed = NumpyDocString(inspect.getdoc(obj) or "")
+    assert parsed["Returns"] or parsed["Yields"], f"{name} returns a value: no Returns section"
+
+
 def test_the_cases_are_not_empty():
     # a broken collection (an import renamed) must not pass by checking nothing
-    assert len(WEAK_CASES) > 50 and len(STRONG_CASES) > 5
+    assert len(WEAK_CASES) > 50 and len(STRONG_CASES) > 5 and len(RETURNING_CASES) > 50

@@ -165,18 +165,33 @@ def remove_unzipped() -> None:
 
 def unzipped_dirs() -> set[str]:
     """The directories this process has unzipped FMUs into (for a forked run: also those
-    inherited from its parent)."""
+    inherited from its parent).
+
+    Returns
+    -------
+    set of str
+    """
     return set(_UNZIPPED.values())
 
 
 def unzip_roots() -> list[Path]:
-    """The directories this process has unzipped FMUs into (a copy of the list)."""
+    """The directories this process has unzipped FMUs into (a copy of the list).
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
     return list(_UNZIP_ROOTS)
 
 
 def fmu_libraries_loaded() -> bool:
     """Whether an FMU's shared library (``.../binaries/<platform>/*.so``) is mapped in this
-    process (by this master or by anything else)."""
+    process (by this master or by anything else).
+
+    Returns
+    -------
+    bool
+    """
     try:
         with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
             return any("/binaries/linux" in line for line in f)

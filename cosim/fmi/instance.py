@@ -149,7 +149,12 @@ class LogRouter:
             pass
 
     def logger(self):
-        """The C logger callback routing to the registered instances (made once)."""
+        """The C logger callback routing to the registered instances (made once).
+
+        Returns
+        -------
+        fmpy.fmi2.fmi2CallbackLoggerTYPE
+        """
         if self.cfunc is None:
             from fmpy.fmi2 import fmi2CallbackLoggerTYPE
 
@@ -304,7 +309,13 @@ class Instance:
 
     def state_functions(self):
         """``(get_state(component, byref(c_void_p)), set_state(component, c_void_p))``: the raw
-        fmi2GetFMUstate and fmi2SetFMUstate (fresh function objects, for rollback)."""
+        fmi2GetFMUstate and fmi2SetFMUstate (fresh function objects, for rollback).
+
+        Returns
+        -------
+        tuple of ctypes function
+            (get_state, set_state).
+        """
         g, s = self.fmu.dll["fmi2GetFMUstate"], self.fmu.dll["fmi2SetFMUstate"]
         g.argtypes, g.restype = [c_void_p, POINTER(c_void_p)], c_int
         s.argtypes, s.restype = [c_void_p, c_void_p], c_int

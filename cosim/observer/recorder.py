@@ -292,5 +292,13 @@ class Recorder:
             raise Stop(DIVERGED, None, f"{reason} at t = {float(self.times[r])!r}", keep_row=True)
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(time, values)`` of the rows written."""
+        """``(time, values)`` of the rows written.
+
+        Returns
+        -------
+        time : numpy.ndarray, shape (rows,)
+            The record points [s].
+        values : numpy.ndarray, shape (rows, len(names))
+            The rows.
+        """
         return self.times[: self.rows], self.values[: self.rows]
