@@ -47,6 +47,10 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # (numpy is imported where a problem is solved)
+    import numpy as np
 
 __all__ = [
     "LmiProblemSpec",
@@ -171,7 +175,7 @@ class LmiSolution:
         The numpy re-check: LMI name -> largest eigenvalue (:func:`check_lmis`).
     """
 
-    P: object
+    P: np.ndarray
     M_list: list
     solver: str
     status: str

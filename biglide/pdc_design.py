@@ -39,6 +39,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 # lmi imports cvxpy and numpy only when a problem is solved: importing it here is cheap
 from .lmi import (
@@ -61,6 +62,9 @@ from .ts_model import (
     legs_matrices,
     ts_vertex_matrices,
 )
+
+if TYPE_CHECKING:  # (numpy is imported where a design needs it)
+    import numpy as np
 
 __all__ = [
     "DEFAULT_OMEGA",
@@ -271,8 +275,8 @@ class PdcDesign:
     spec: PdcDesignSpec
     bounds: LambdaBounds
     F: list  # 4 numpy arrays 2x6 (SI, u = -F xbar)
-    P: object  # numpy 6x6, scaled coordinates
-    P_si: object  # numpy 6x6, SI coordinates (xbar^T P_si^-1 xbar <= 1 is the ellipsoid)
+    P: np.ndarray  # numpy 6x6, scaled coordinates
+    P_si: np.ndarray  # numpy 6x6, SI coordinates (xbar^T P_si^-1 xbar <= 1 is the ellipsoid)
     solver: str
     status: str
     checks: dict  # LMI name -> largest eigenvalue (numpy)
@@ -482,21 +486,22 @@ def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, 
             spec.delta_m_max,
             spec.bounds_margin,
         )
-        b = _BOUNDS_CACHE.get(key)
-        if b is None:
-            b = _BOUNDS_CACHE[key] = compute_lambda_bounds(
+        cached = _BOUNDS_CACHE.get(key)
+        if cached is None:
+            cached = _BOUNDS_CACHE[key] = compute_lambda_bounds(
                 params,
                 qdot_max=spec.qdot_max,
                 Gamma_max=spec.Gamma_max,
                 delta_m_max=spec.delta_m_max,
                 margin=spec.bounds_margin,
             )
+        b = cached
     return b, time.perf_counter() - t0
 
 
 #: Premise bounds computed in this process, by their inputs (a pure cache: the FMUs never design,
 #: they load the embedded gains, so no FMU depends on it).
-_BOUNDS_CACHE: dict = {}
+_BOUNDS_CACHE: dict[tuple, LambdaBounds] = {}
 
 
 def design_pdc(
@@ -565,7 +570,7 @@ def design_pdc(
     t_lmi = time.perf_counter() - t1
     Pi = np.linalg.inv(sol.P)
     F = [us * (Mi @ Pi) @ Ti for Mi in sol.M_list]
-    matching = {}
+    matching: dict[str, Any] = {}
     if matched:
         residual = float(sum(np.linalg.norm(sol.M_list[i] - Fs_ctc[i] @ sol.P) for i in range(4)))
         # exact matching: the CTC's gains themselves, certified by the solver's P (numpy re-check)
@@ -1289,12 +1294,12 @@ def _check_output(text: str) -> Path:
 def _check_args(args) -> tuple[list[PdcDesignSpec], Path | None]:
     """Every option checked before any design (ValueError naming it); the specs and output."""
     if args.embedded:
-        given = [flag for dest, flag in _DESIGN_OPTIONS if getattr(args, dest) is not None]
-        if given:
+        flags = [flag for dest, flag in _DESIGN_OPTIONS if getattr(args, dest) is not None]
+        if flags:
             raise ValueError(
-                f"--embedded with {', '.join(given)}: --embedded regenerates {GAINS_FILE} (the fixed "
+                f"--embedded with {', '.join(flags)}: --embedded regenerates {GAINS_FILE} (the fixed "
                 f"omegas, every objective, the default parameters) and takes no other option but "
-                f"--fresh; allowed: --embedded [--fresh], or {', '.join(given)} without --embedded"
+                f"--fresh; allowed: --embedded [--fresh], or {', '.join(flags)} without --embedded"
             )
         return [], None
     if args.fresh:
@@ -1398,6 +1403,7 @@ def design_main(argv=None) -> int:
             file=sys.stderr,
         )
         return 1
+    assert out is not None  # (None only with --embedded, which returned above)
     return _write_design(designs, out)
 
 
