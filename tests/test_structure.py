@@ -280,3 +280,29 @@ def test_every_package_directory_is_a_tracked_package():
         if (d / "__init__.py").relative_to(REPO).as_posix() not in tracked
     )
     assert not missing, f"package directories without a tracked __init__.py: {missing}"
+
+
+def test_mypy_exempts_no_module_and_every_ignore_says_why():
+    """mypy (configured in pyproject.toml) checks every module of biglide/ and cosim/: no
+    override silences one; a ``# type: ignore`` names its error code and says why (a comment
+    after it on its line, or on the line above)."""
+    import re
+    import tomllib
+
+    mypy = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["mypy"]
+    silenced = [o["module"] for o in mypy.get("overrides", []) if o.get("ignore_errors")]
+    assert not silenced, f"mypy ignores the errors of {silenced}"
+    bad = []
+    for pkg in PACKAGES:
+        for path in sorted((REPO / pkg).rglob("*.py")):
+            lines = path.read_text().splitlines()
+            for k, line in enumerate(lines):
+                if "# type: ignore" not in line:
+                    continue
+                m = re.search(r"# type: ignore\[[\w-]+(, ?[\w-]+)*\](.*)$", line)
+                said = m is not None and (
+                    m.group(2).strip().startswith("#") or lines[k - 1].strip().startswith("#")
+                )
+                if not said:
+                    bad.append(f"{path.relative_to(REPO)}:{k + 1}: {line.strip()}")
+    assert not bad, "a type: ignore without its code or its reason:\n" + "\n".join(bad)

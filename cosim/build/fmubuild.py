@@ -157,6 +157,23 @@ def parse_unit(unit: str) -> tuple[float, dict[str, int]]:
 
 
 # -- modelDescription post-processing ------------------------------------------------------------
+def _attr(el: ET.Element, name: str) -> str:
+    """Attribute ``name`` of a modelDescription element; BuildError if it is missing (the
+    description is not one this builder knows how to rewrite)."""
+    value = el.get(name)
+    if value is None:
+        raise BuildError(f"modelDescription: <{el.tag}> without the attribute {name!r}")
+    return value
+
+
+def _child(el: ET.Element, tag: str) -> ET.Element:
+    """The first ``tag`` element under ``el``; BuildError if there is none."""
+    found = el.find(tag)
+    if found is None:
+        raise BuildError(f"modelDescription: <{el.tag}> without a <{tag}> element")
+    return found
+
+
 def _indent(elem: ET.Element) -> bytes:
     raw = ET.tostring(elem, encoding="utf-8")
     return parseString(raw).toprettyxml(indent="  ", encoding="UTF-8")
@@ -179,9 +196,9 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
 
     variables = root.find("ModelVariables")
     svs = list(variables) if variables is not None else []
-    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
-    causality = {sv.get("name"): sv.get("causality", "local") for sv in svs}
-    missing = [sv.get("name") for sv in svs if not (sv.get("description") or "").strip()]
+    index = {_attr(sv, "name"): i + 1 for i, sv in enumerate(svs)}
+    causality = {_attr(sv, "name"): sv.get("causality", "local") for sv in svs}
+    missing = [_attr(sv, "name") for sv in svs if not (sv.get("description") or "").strip()]
     if missing:
         raise BuildError(f"{spec.model_name}: variables without a description: {', '.join(missing)}")
 
@@ -190,7 +207,7 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
     for sv in svs:
         real = sv.find("Real")
         if real is not None and real.get("unit"):
-            u = real.get("unit")
+            u = _attr(real, "unit")
             units.setdefault(u, parse_unit(u))
     old = root.find("UnitDefinitions")
     if old is not None:
@@ -208,7 +225,7 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
 
     # Model structure.
     inputs = {n for n, c in causality.items() if c == "input"}
-    outputs = [sv.get("name") for sv in svs if sv.get("causality") == "output"]
+    outputs = [_attr(sv, "name") for sv in svs if sv.get("causality") == "output"]
     deps = dict(spec.output_dependencies)
     for out_name, in_names in deps.items():
         if causality.get(out_name) != "output":
@@ -232,7 +249,7 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
     for sv in svs:
         c, ini = sv.get("causality"), sv.get("initial")
         if (c == "output" and ini in (None, "approx", "calculated")) or c == "calculatedParameter":
-            initial_unknowns.append(index[sv.get("name")])
+            initial_unknowns.append(index[_attr(sv, "name")])
     if initial_unknowns:
         iu = ET.SubElement(structure, "InitialUnknowns")
         for i in sorted(initial_unknowns):
@@ -317,7 +334,7 @@ def python_target(executable: str | None = None) -> PythonTarget:
 def python_targets() -> list[PythonTarget]:
     """This interpreter, then those named in ``$BIGLIDE_FMU_PYTHONS`` (one per minor version)."""
     targets = [python_target()]
-    for exe in filter(None, config.value(EXTRA_PYTHONS_ENV).split(":")):
+    for exe in filter(None, (config.value(EXTRA_PYTHONS_ENV) or "").split(":")):
         t = python_target(exe)
         if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
             raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is CPython {t.version}; the native binary's "
@@ -493,9 +510,9 @@ def variables_table(model_description: bytes) -> bytes:
                                                      "Enumeration")), None)
         if kind is None or " " in sv.get("name", " "):
             raise BuildError(f"variable {sv.get('name')!r}: no type element, or a space in its name")
-        lines.append(" ".join((sv.get("valueReference"), kind, sv.get("causality", "local"),
+        lines.append(" ".join((_attr(sv, "valueReference"), kind, sv.get("causality", "local"),
                                sv.get("variability", "continuous"), sv.get("initial", "-"),
-                               sv.get("name"))))
+                               _attr(sv, "name"))))
     return ("\n".join(lines) + "\n").encode()
 
 
@@ -514,16 +531,16 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
     dependencies and default experiment; Real -> Float64, Integer -> Int32 (UInt32 for
     ``spec.unsigned_integers``), plus the independent variable ``time``."""
     src = ET.fromstring(model_description)
-    cs2 = src.find("CoSimulation")
+    cs2 = _child(src, "CoSimulation")
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "3.0", "modelName": src.get("modelName"),
-        "instantiationToken": "{" + src.get("guid").strip("{}") + "}",
-        **{k: src.get(k) for k in ("description", "author", "version", "generationDateAndTime",
-                                   "variableNamingConvention") if src.get(k)},
+        "fmiVersion": "3.0", "modelName": _attr(src, "modelName"),
+        "instantiationToken": "{" + _attr(src, "guid").strip("{}") + "}",
+        **{k: _attr(src, k) for k in ("description", "author", "version", "generationDateAndTime",
+                                      "variableNamingConvention") if src.get(k)},
         "generationTool": "biglide-cosim fmubuild (FMI 3.0 from the FMI 2.0 adapter)"})
     caps = {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}
     ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": cs2.get("modelIdentifier"),
+        "modelIdentifier": _attr(cs2, "modelIdentifier"),
         "needsExecutionTool": "true" if caps["needsExecutionTool"] else "false",
         "canBeInstantiatedOnlyOncePerProcess":
             "true" if caps["canBeInstantiatedOnlyOncePerProcess"] else "false",
@@ -541,10 +558,10 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
         status = category.get("name", "").removeprefix("logStatus")
         if status and status != category.get("name"):
             category.set("description", f"Log messages with fmi3{status} status.")
-    svs = list(src.find("ModelVariables"))
-    vr_of_index = {i + 1: sv.get("valueReference") for i, sv in enumerate(svs)}
+    svs = list(_child(src, "ModelVariables"))
+    vr_of_index = {i + 1: _attr(sv, "valueReference") for i, sv in enumerate(svs)}
     variables = ET.SubElement(root, "ModelVariables")
-    time_vr = str(1 + max(int(sv.get("valueReference")) for sv in svs))
+    time_vr = str(1 + max(int(_attr(sv, "valueReference")) for sv in svs))
     ET.SubElement(variables, "Float64", {"name": TIME_VARIABLE, "valueReference": time_vr,
                                          "causality": "independent", "variability": "continuous",
                                          "description": "simulation time", "unit": "s"})
@@ -552,30 +569,31 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
         units = root.find("UnitDefinitions")
         if units is None:
             units = ET.Element("UnitDefinitions")
-            root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+            root.insert(list(root).index(_child(root, "CoSimulation")) + 1, units)
         ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
     for sv in svs:
         kind = next(c for c in sv if c.tag in ("Real", "Integer", "Boolean", "String"))
         tag = {"Real": "Float64", "Boolean": "Boolean", "String": "String",
                "Integer": "UInt32" if sv.get("name") in spec.unsigned_integers else "Int32"}[kind.tag]
-        attrs = {k: sv.get(k) for k in ("name", "valueReference", "description", "causality",
-                                        "variability", "initial") if sv.get(k) is not None}
+        attrs = {k: _attr(sv, k) for k in ("name", "valueReference", "description", "causality",
+                                           "variability", "initial") if sv.get(k) is not None}
         attrs.update({k: v for k, v in kind.attrib.items() if k in ("start", "unit", "min", "max")})
         if tag == "Boolean" and "start" in attrs:
             attrs["start"] = "true" if attrs["start"] in ("true", "1") else "false"
         ET.SubElement(variables, tag, attrs)
     structure = ET.SubElement(root, "ModelStructure")
-    s2 = src.find("ModelStructure")
-    for unknown in s2.find("Outputs") if s2.find("Outputs") is not None else ():
+    s2 = _child(src, "ModelStructure")
+    outputs2, initial2 = s2.find("Outputs"), s2.find("InitialUnknowns")
+    for unknown in outputs2 if outputs2 is not None else ():
         deps = unknown.get("dependencies", "")
-        attrs = {"valueReference": vr_of_index[int(unknown.get("index"))],
+        attrs = {"valueReference": vr_of_index[int(_attr(unknown, "index"))],
                  "dependencies": " ".join(vr_of_index[int(i)] for i in deps.split())}
         if unknown.get("dependenciesKind"):
-            attrs["dependenciesKind"] = unknown.get("dependenciesKind")
+            attrs["dependenciesKind"] = _attr(unknown, "dependenciesKind")
         ET.SubElement(structure, "Output", attrs)
-    for unknown in s2.find("InitialUnknowns") if s2.find("InitialUnknowns") is not None else ():
+    for unknown in initial2 if initial2 is not None else ():
         ET.SubElement(structure, "InitialUnknown",
-                      {"valueReference": vr_of_index[int(unknown.get("index"))]})
+                      {"valueReference": vr_of_index[int(_attr(unknown, "index"))]})
     return _indent(root)
 
 
@@ -584,10 +602,10 @@ def variables_table3(model_description: bytes) -> bytes:
     root = ET.fromstring(model_description)
     lines = [f"guid {root.get('instantiationToken')}",
              "# value reference, type, causality, variability, initial, name (from modelDescription.xml)"]
-    for v in root.find("ModelVariables"):
-        lines.append(" ".join((v.get("valueReference"), v.tag, v.get("causality", "local"),
+    for v in _child(root, "ModelVariables"):
+        lines.append(" ".join((_attr(v, "valueReference"), v.tag, v.get("causality", "local"),
                                v.get("variability", "continuous"), v.get("initial", "-"),
-                               v.get("name"))))
+                               _attr(v, "name"))))
     return ("\n".join(lines) + "\n").encode()
 
 
@@ -768,7 +786,7 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                 info = {"digest": digest, "model_name": spec.model_name, "builder": BUILDER_VERSION,
                         "script": script.name, "binary": binary,
                         "bundled": {r.name: tree_digest(r) for r in resources}}
-                identifier = ET.fromstring(md).find("CoSimulation").get("modelIdentifier")
+                identifier = _attr(_child(ET.fromstring(md), "CoSimulation"), "modelIdentifier")
                 linux_so = f"binaries/linux64/{identifier}.so"
                 if linux_so not in zf.namelist():
                     raise BuildError(f"{spec.model_name}: pythonfmu wrote no {linux_so}")
