@@ -9,6 +9,8 @@ radial error of 56 mm over 0.5 s, more than the whole workspace, for a run the p
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = ["TABLE1", "PAYLOADS", "CONTROLLERS", "IAE_UNIT_GUESS", "ISV_UNIT_GUESS", "table1_cell"]
 
 #: The paper's payloads [kg]: none, 50 % and 100 % of the robot's global mass.
@@ -17,7 +19,7 @@ PAYLOADS = (0.0, 0.816, 1.632)
 CONTROLLERS = ("pdc", "ctc")
 
 #: Table 1 as printed (no units given).
-TABLE1 = {
+TABLE1: dict[str, Any] = {
     "delta_m": list(PAYLOADS),
     "ISV": {"pdc": [50.05, 58.84, 277.33], "ctc": [55.2, 58.23, 446.6]},
     "IAE": {"pdc": [0.4287, 0.6281, 1.458], "ctc": [28.06, 253.7, 943.6]},

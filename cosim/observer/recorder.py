@@ -45,11 +45,17 @@ class RecordRead(NamedTuple):
 
 
 class RowView(Mapping):
-    """Read-only mapping name -> value of the current record row (for stop conditions)."""
+    """Read-only mapping name -> value of the current record row (for stop conditions).
+
+    Parameters
+    ----------
+    names : list of str
+        The row's columns (``instance.variable``).
+    """
 
     def __init__(self, names: list[str]):
         self._index = {n: k for k, n in enumerate(names)}
-        self.row = None
+        self.row: np.ndarray = np.empty(0)  # set to the row asked about (none before)
 
     def __getitem__(self, name: str) -> float:
         return float(self.row[self._index[name]])
@@ -87,7 +93,15 @@ class Recorder:
     """Records ``names`` (``instance.variable``); ``times`` and ``values`` (shape
     ``(n_rows, len(names))``) hold the rows, ``rows`` how many are written. :meth:`attach`
     to the instances once they are instantiated, :meth:`allocate` the rows, then
-    :meth:`sample` and :meth:`record`."""
+    :meth:`sample` and :meth:`record`.
+
+    Parameters
+    ----------
+    names : list of str
+        The recorded variables (``instance.variable``).
+    stop_condition : callable, optional
+        Asked about every row (:data:`StopCondition`).
+    """
 
     def __init__(self, names: list[str], stop_condition: StopCondition | None = None):
         self.names = list(names)
@@ -104,7 +118,13 @@ class Recorder:
         self.rows = 0
 
     def attach(self, insts: list[Instance]) -> None:
-        """Preallocate one read per (instance, variable kind) of the recorded variables."""
+        """Preallocate one read per (instance, variable kind) of the recorded variables.
+
+        Parameters
+        ----------
+        insts : list of Instance
+            The run's instances, instantiated, in index order.
+        """
         idx = {inst.name: inst.index for inst in insts}
         self.reads = [[] for _ in insts]
         by_inst: dict[tuple[int, str], list[tuple[int, str]]] = {}
@@ -123,6 +143,7 @@ class Recorder:
             )
             col_idx = np.array([col for col, _ in cols], dtype=np.intp)
             # contiguous columns -> a slice (cheaper than fancy indexing)
+            target: slice | np.ndarray
             if np.all(np.diff(col_idx) == 1):
                 target = slice(int(col_idx[0]), int(col_idx[-1]) + 1)
             else:
@@ -136,21 +157,51 @@ class Recorder:
         return [i for i, reads in enumerate(self.reads) if reads]
 
     def allocate(self, n_rows: int) -> None:
-        """Room for ``n_rows`` rows; binds :attr:`sample` and :attr:`record` for this run."""
+        """Room for ``n_rows`` rows; binds :attr:`sample` and :attr:`record` for this run.
+
+        Parameters
+        ----------
+        n_rows : int
+            Rows the run records.
+        """
         self.times = np.full(n_rows, np.nan)
         self.values = np.full((n_rows, len(self.names)), np.nan)
         self.rows = 0
-        self.sample, self.record = self._hot_path()
+        # the closures replace the methods (not methods that call them): the loop calls them
+        # at every base step
+        self.sample, self.record = self._hot_path()  # type: ignore[method-assign]
 
     def sample(self, instances) -> None:
         """Read the recorded variables of ``instances`` into the buffers (replaced by a
-        closure over this run's tables in :meth:`allocate`)."""
+        closure over this run's tables in :meth:`allocate`).
+
+        Parameters
+        ----------
+        instances : iterable of int
+            Indices of the instances to read.
+
+        Raises
+        ------
+        Stop
+            A read returned more than fmi2Warning.
+        """
         self._hot_path()[0](instances)
 
     def record(self, t: float) -> None:
         """Write the next row at time t from the buffers; raises :class:`Stop` (the row kept)
         on a non-finite value or when the stop condition answers (replaced by a closure over
-        this run's tables in :meth:`allocate`)."""
+        this run's tables in :meth:`allocate`).
+
+        Parameters
+        ----------
+        t : float
+            The record point [s].
+
+        Raises
+        ------
+        Stop
+            A non-finite value, or the stop condition answered.
+        """
         self._hot_path()[1](t)
 
     def _hot_path(self):
@@ -185,7 +236,17 @@ class Recorder:
         return sample, record
 
     def nonfinite_stop(self, r: int) -> Stop | None:
-        """The :class:`Stop` (the row kept) for row ``r``'s first NaN/inf, or None."""
+        """The :class:`Stop` (the row kept) for row ``r``'s first NaN/inf, or None.
+
+        Parameters
+        ----------
+        r : int
+            The row.
+
+        Returns
+        -------
+        Stop or None
+        """
         row = self.values[r]
         for k in range(len(row)):
             if not math.isfinite(row[k]):
@@ -200,10 +261,24 @@ class Recorder:
 
     def check_row(self, r: int) -> None:
         """Ask the stop condition about the written row ``r``; raises :class:`Stop` (the row
-        kept) when it answers."""
-        self._row_view.row = self.values[r]
+        kept) when it answers.
+
+        Parameters
+        ----------
+        r : int
+            The row, written.
+
+        Raises
+        ------
+        Stop
+            The stop condition answered, or raised.
+        """
+        view, condition = self._row_view, self.stop_condition
+        # the loops call this only when there is a stop condition (and so a row view)
+        assert view is not None and condition is not None
+        view.row = self.values[r]
         try:
-            answer = self.stop_condition(self.times[r], self._row_view)
+            answer = condition(self.times[r], view)
         except Exception as e:  # the hook's own fault: the run stops as an error, rows kept
             raise Stop(
                 ERROR,
@@ -217,5 +292,13 @@ class Recorder:
             raise Stop(DIVERGED, None, f"{reason} at t = {float(self.times[r])!r}", keep_row=True)
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(time, values)`` of the rows written."""
+        """``(time, values)`` of the rows written.
+
+        Returns
+        -------
+        time : numpy.ndarray, shape (rows,)
+            The record points [s].
+        values : numpy.ndarray, shape (rows, len(names))
+            The rows.
+        """
         return self.times[: self.rows], self.values[: self.rows]

@@ -58,6 +58,8 @@ class ImporterResult:
     wall_time_s: float = 0.0
     messages: list[str] = field(default_factory=list)
     step_time_s: float | None = None
+    process_time_s: float | None = None
+    """the whole isolated process's wall time [s] (:func:`run_isolated`; None otherwise)"""
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -448,11 +450,12 @@ def _libcosim_samples(observer, refs, n: int) -> tuple[np.ndarray, np.ndarray]:
         got = f(observer.ptr(), i, vr, 0, n, samples, steps, tps)
         if got < 0:
             raise ImporterError(f"libcosim: cannot read the samples of slave {i} vr {vr}")
-        step_no = np.frombuffer(steps, dtype=np.int64, count=got)
-        vals = np.frombuffer(samples, dtype=np.float64 if real else np.int32, count=got)
+        # (through memoryview: numpy's stubs do not take a ctypes array as a buffer)
+        step_no = np.frombuffer(memoryview(steps), dtype=np.int64, count=got)
+        vals = np.frombuffer(memoryview(samples), dtype=np.float64 if real else np.int32, count=got)
         ok = (step_no >= 0) & (step_no < n)
         step_no, vals = step_no[ok], vals[ok]
-        tp = np.frombuffer(tps, dtype=np.int64, count=got)[ok]
+        tp = np.frombuffer(memoryview(tps), dtype=np.int64, count=got)[ok]
         times[step_no] = tp
         # hold each sample until the next one
         col = np.full(n, np.nan)
@@ -495,10 +498,11 @@ def parameter_set_names(ssp: str | Path) -> list[str]:
     root, root_dir = read_ssd(ssp)
     names: list[str] = []
     for b in root.iter(qualified("ssd:ParameterBinding")):
-        if b.get("source"):
+        source = b.get("source")
+        if source:
             # read_ssd extracted the archive after checking it; a source outside it is refused
             # by the reader of the bindings, not read here
-            target = (root_dir / b.get("source")).resolve()
+            target = (root_dir / source).resolve()
             if not target.is_relative_to(root_dir.resolve()) or not target.is_file():
                 continue
             name = ET.parse(target).getroot().get("name")
@@ -639,7 +643,10 @@ def run_omsimulator(
     t1 = default_experiment(ssp)["stop_time"] if stop_time is None else stop_time
     root = read_ssd(ssp)[0]
     # its columns are <model>.<root system>.<instance>.<variable>; the model is the SSD's name
-    prefix = f"{root.get('name')}.{root.find(qualified('ssd:System')).get('name')}."
+    system = root.find(qualified("ssd:System"))
+    if system is None:  # read_ssd refuses an SSD without its system: not reached
+        raise ImporterError(f"{ssp}: the SSD has no ssd:System")
+    prefix = f"{root.get('name')}.{system.get('name')}."
     names = list(names)
     wall = _time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="oms-", dir=process_tmp_dir()) as tmp:
