@@ -42,6 +42,7 @@ PUBLIC_MODULES = sorted(
         "biglide.kinematics",
         "biglide.lmi",
         "biglide.metrics",
+        "biglide.paper",
         "biglide.parameters",
         "biglide.pdc_design",
         "biglide.plant",

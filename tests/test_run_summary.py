@@ -32,7 +32,7 @@ def test_the_paper_scenario_gets_its_table1_cell():
 
 
 @pytest.mark.parametrize("controller, name", [("pdc", "TS"), ("ctc", "CTC")])
-@pytest.mark.parametrize("i, payload", enumerate(TABLE1["delta_m"]))
+@pytest.mark.parametrize("i, payload", list(enumerate(TABLE1["delta_m"])))
 def test_every_cell(controller, name, i, payload):
     line = summary_line(M, _paper(controller=controller, payload=payload))
     assert f"({name}, {payload:g} kg): IAE {TABLE1['IAE'][controller][i]:g} " in line
