@@ -20,5 +20,3 @@ from . import (  # noqa: F401  (imported for their side effect, see above)
     trajectory,
     ts_model,
 )
-
-__version__ = "0.1.0"

@@ -11,10 +11,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-__all__ = ["VERSION", "Knob", "KNOBS", "value"]
+__all__ = ["__version__", "VERSION", "Knob", "KNOBS", "value"]
 
-VERSION = "0.1.0"
-"""the version of the master and its command line (``cosim --version``)"""
+__version__ = "0.1.0"
+"""the project's version: the one place it is written (pyproject.toml reads it, the FMU
+builds write it into each modelDescription, ``cosim --version`` prints it; CHANGELOG.md)"""
+VERSION = __version__
+"""the same (the name the code has used)"""
 
 
 @dataclass(frozen=True)

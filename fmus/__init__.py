@@ -169,6 +169,7 @@ def _spec(
         unsigned_integers=UNSIGNED_INTEGERS,
         compiled_modules=COMPILED_MODULES,
         compile=compile or config.value(COMPILE_ENV) or "auto",
+        version=config.__version__,
     )
 
 

@@ -86,6 +86,9 @@ class RunResult:
     rows_file: Any = field(default=None, repr=False)
     """a streamed run read back from its file (:class:`cosim.observer.stream.StreamedRows`):
     what :meth:`chunks` reads while ``time`` and ``values`` are empty"""
+    engine: dict = field(default_factory=dict)
+    """the loop that ran: ``{"loop": "c" | "python"}``, with ``"loop_why"`` when not the C
+    loop (:func:`cosim.algorithm.native.refusal`)"""
 
     @property
     def ok(self) -> bool:
@@ -268,11 +271,20 @@ def run(
     recorder = (
         Recorder(s.record, hook) if sinks is None else StreamingRecorder(s.record, hook, sinks)
     )
+    engine: dict = {}
     try:
         insts = _instances(s, models, workdir)
         try:
             steps = _initialize_and_step(
-                plan, loop_stats, insts, recorder, progress, progress_every, pacing, initialize_only
+                plan,
+                loop_stats,
+                insts,
+                recorder,
+                progress,
+                progress_every,
+                pacing,
+                initialize_only,
+                engine,
             )
             t_reached = s.start_time if initialize_only else s.stop_time
         except Stop as stop:
@@ -317,6 +329,7 @@ def run(
         pacing=pacing,
         write_error=getattr(recorder, "write_error", None),
         rows_written=getattr(recorder, "written", None),
+        engine=engine,
     )
 
 
@@ -365,9 +378,11 @@ def _initialize_and_step(
     progress_every: int | None,
     pacing: Pacing | None = None,
     initialize_only: bool = False,
+    engine: dict | None = None,
 ) -> int:
     """Instantiate, initialize (initial outputs passed to the inputs), step to the stop time
-    (not with ``initialize_only``). Returns the base steps done; raises :class:`Stop`."""
+    (not with ``initialize_only``). Returns the base steps done; raises :class:`Stop`.
+    ``engine``: filled with the loop that runs (:attr:`RunResult.engine`)."""
     s = plan.scenario
     _initialize(s, insts)
     recorder.attach(insts)
@@ -380,9 +395,22 @@ def _initialize_and_step(
         return 0
     recorder.allocate(sched.n_rows)
     algorithm = choose(plan, conns, sched, recorder)
+    if engine is not None:
+        _describe_loop(engine, algorithm, plan, conns, recorder)
     algorithm.setup(plan, loop_stats)
     algorithm.initialize(conns, sched, recorder)
     return algorithm.run(RunControl(s, sched, recorder, progress, progress_every, pacing))
+
+
+def _describe_loop(engine: dict, algorithm: Algorithm, plan: RunPlan, conns, recorder) -> None:
+    """``engine["loop"]``: "c" or "python", and why not "c" (nothing falls back silently)."""
+    engine["loop"] = "c" if isinstance(algorithm, native.NativeLoop) else "python"
+    if engine["loop"] == "python":
+        engine["loop_why"] = (
+            "the adaptive step runs in Python"
+            if plan.adaptive
+            else native.refusal(plan, conns, recorder)
+        )
 
 
 def _initialize(s: Scenario, insts: list[Instance]) -> None:

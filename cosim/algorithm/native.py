@@ -35,7 +35,16 @@ from ..fmi.instance import Instance
 from ..fmi.status import DIVERGED, ERROR, Stop, failure, step_failure
 from .algorithm import Algorithm, RunControl, RunPlan
 
-__all__ = ["CHUNK", "LOOP_ENV", "library", "loop_choice", "plan", "run", "NativeLoop"]
+__all__ = [
+    "CHUNK",
+    "LOOP_ENV",
+    "library",
+    "loop_choice",
+    "plan",
+    "refusal",
+    "run",
+    "NativeLoop",
+]
 
 #: Base steps per call at most, and the wall time after which a call returns early [s]: the loop
 #: holds the GIL (a ctypes.PyDLL call: the Python FMUs then take it without a thread switch,
@@ -286,19 +295,34 @@ def loop_choice() -> str:
     return value
 
 
-def plan(run_plan: RunPlan, conns, sched, recorder) -> NativePlan | None:
-    """The C loop's plan for this run, or None when the Python loop must run it."""
+def refusal(run_plan: RunPlan, conns, recorder) -> str | None:
+    """Why the Python loop runs this plan rather than the C loop (None: the C loop can), in
+    words for metrics.json's ``engine.loop_why`` and ``cosim info``."""
     if loop_choice() == "python":
-        return None
-    if not run_plan.plain:  # iterated loops, rollback, waveform, adaptive steps, pacing
-        return None
+        return f"{LOOP_ENV}=python"
+    if not run_plan.plain:
+        return (
+            "the run iterates loops, rolls back, iterates waveforms, adapts its step or is "
+            "paced: the C loop runs plain fixed-step runs"
+        )
     if any(type(inst) is not Instance for inst in conns.insts):
-        return None  # FMI 3.0 instances: another calling convention
+        return "an FMU is FMI 3.0: the C loop calls FMI 2.0 FMUs"
     if recorder.stop_condition is not None and not recorder._box:
-        return None  # called at every record point: the Python loop is as fast
-    lib = library()
-    if lib is None:
+        return "the stop condition declares no box: it is called at every record point"
+    if library() is None:
+        return (
+            "no C compiler (cc or gcc on the PATH, or $CC) compiled "
+            "cosim/algorithm/native_loop.c: install one"
+        )
+    return None
+
+
+def plan(run_plan: RunPlan, conns, sched, recorder) -> NativePlan | None:
+    """The C loop's plan for this run, or None when the Python loop must run it
+    (:func:`refusal` says why)."""
+    if refusal(run_plan, conns, recorder) is not None:
         return None
+    lib = library()
     from .fixed_step import ALGORITHMS
 
     s = run_plan.scenario

@@ -14,10 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..config import VERSION
-from . import robot
+from . import info, robot
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Fail as _Fail
-from .robot import DEFAULT_SCENARIO, REPO
 
 PLUGIN_COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help). The function takes the remaining argv (a list of
@@ -46,8 +44,8 @@ def _add_system_options(p: argparse.ArgumentParser) -> None:
         nargs="?",
         metavar="SYSTEM",
         help="scenario file (.toml), SSP file (.ssp/.ssd) or one FMU (.fmu, run on its "
-        "own: its default experiment, every output recorded); default: "
-        f"{DEFAULT_SCENARIO.relative_to(REPO)}",
+        "own: its default experiment, every output recorded); default: the shipped "
+        f"scenarios/{robot.DEFAULT_SCENARIO_NAME}",
     )
     g = p.add_argument_group("experiment")
     g.add_argument(
@@ -156,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
         description=f"{robot.DESCRIPTION} Exit status: 0 ok, 1 run failed or diverged, 2 bad "
         f"input.",
     )
-    parser.add_argument("--version", action="version", version=f"cosim {VERSION}")
+    parser.add_argument("--version", action=info.VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser(
@@ -227,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=cmd_inspect)
 
     robot.add_commands(sub)
+    info.add_commands(sub)
 
     for name, (_target, help_text) in PLUGIN_COMMANDS.items():
         p = sub.add_parser(name, help=help_text, add_help=False)
@@ -247,7 +246,7 @@ def prepare(args, build: bool = True) -> Any:
     from ..scenario import ScenarioError
     from ..scenario.prepare import prepare as prepare_scenario
 
-    path = Path(args.system) if args.system else DEFAULT_SCENARIO
+    path = Path(args.system) if args.system else robot.default_scenario()
     if not args.system and not path.exists():
         raise ScenarioError(f"no SYSTEM given and the default scenario {path} does not exist")
     s = prepare_scenario(
@@ -432,6 +431,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     if streaming:  # the rows are on disk already (or could not be written): read them back
         _read_back(args, s, out, result, earlier, hooks, plots)
     metrics = result.metrics()
+    metrics["engine"] = info.engine_record(result)  # what ran fast, and what did not
     try:
         if not streaming:
             _write(out / results.RESULTS_CSV, lambda p: results.write_result_csv(result, p))

@@ -38,7 +38,7 @@ from pathlib import Path
 
 from ..algorithm import signals
 from .exit_status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from .robot import DEFAULT_SCENARIO, REPO
+from .robot import REPO, default_scenario
 
 __all__ = ["main", "PAPER", "PAYLOADS", "CONTROLLERS", "PAPER_IAE_UNIT_GUESS", "verdict"]
 
@@ -109,7 +109,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="no figures (faster)")
     p.add_argument(
         "--scenario",
-        default=str(DEFAULT_SCENARIO),
+        default=None,
         metavar="FILE",
         help="the scenario (default: scenarios/paper.toml; needs the options "
         "controller, payload and eps)",
@@ -382,6 +382,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK if e.code in (0, None) else EXIT_BAD_INPUT
     out = Path(args.output_dir)
     try:
+        if args.scenario is None:  # the shipped one (a checkout's, or the package's copy)
+            try:
+                args.scenario = str(default_scenario())
+            except Exception as e:  # noqa: BLE001 - ScenarioError: no scenarios shipped
+                raise _Refused(str(e)) from None
         controllers, payloads = _selection(args)
         runs, eps, stop_time = _plan(args, controllers, payloads, out)
         try:

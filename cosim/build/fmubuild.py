@@ -109,6 +109,9 @@ class FmuSpec:
     #: compiled as well (:mod:`cosim.build.fmucompile`); ``compile``: one of ``COMPILE_MODES``
     compiled_modules: tuple[str, ...] = ()
     compile: str = "auto"
+    #: the modelDescription's ``version`` (the project's version: :data:`cosim.config.__version__`);
+    #: empty: the script's own, if any
+    version: str = ""
 
 
 # -- units -----------------------------------------------------------------------------------------
@@ -170,6 +173,8 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
     if root.get("modelName") != spec.model_name:
         raise BuildError(f"{spec.script}: model name {root.get('modelName')!r}, expected {spec.model_name!r}")
 
+    if spec.version:  # one version source: the builder writes it, the scripts do not repeat it
+        root.set("version", spec.version)
     cosim = root.find("CoSimulation")
     if cosim is None:
         raise BuildError("no <CoSimulation> element")
@@ -445,7 +450,7 @@ def _digest(spec: FmuSpec, binary: str = "pythonfmu") -> str:
                  f"{fmucompile.toolchain()}\n".encode())
         h.update(Path(fmucompile.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
-    h.update(json.dumps({"model": spec.model_name, "fmi": spec.fmi_version,
+    h.update(json.dumps({"model": spec.model_name, "fmi": spec.fmi_version, "version": spec.version,
                          "unsigned": list(spec.unsigned_integers),
                          "deps": {k: list(v) for k, v in sorted(spec.output_dependencies.items())},
                          "caps": {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}},

@@ -47,7 +47,6 @@ class BiglideCtcController(ControllerFmu):
     """Computed torque control (nominal model) with PID action, triple pole at -omega."""
 
     author = "biglide-cosim"
-    version = "0.1.0"
     description = (
         "Computed torque controller of the Biglide on the nominal rigid model (no payload knowledge) "
         "with PID action: Gamma = M(q) v + n(q, dq), v = ddq_ref + 3 omega de + 3 omega^2 e + "

@@ -100,7 +100,6 @@ class BiglidePdcController(ControllerFmu):
     """Takagi-Sugeno PDC (4 rules, premises lambda1, lambda2) with integral action."""
 
     author = "biglide-cosim"
-    version = "0.1.0"
     description = (
         "Takagi-Sugeno PDC controller of the Biglide (Allouche et al. 2017, eqs. 22-30): premises = "
         "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "

@@ -42,7 +42,6 @@ class BiglidePlant(FmuAdapter):
     """Biglide augmented plant (payload, elastic transmission, Stribeck friction, saturation)."""
 
     author = "biglide-cosim"
-    version = "0.1.0"
     description = (
         "Biglide planar parallel robot, augmented plant of Allouche et al. 2017 Appendix 2: "
         "rigid linkage with payload, elastic transmissions, Stribeck friction and actuator "

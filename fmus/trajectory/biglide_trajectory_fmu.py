@@ -58,7 +58,6 @@ class BiglideTrajectory(FmuAdapter):
     """Circular reference trajectory of the Biglide, rest to rest."""
 
     author = "biglide-cosim"
-    version = "0.1.0"
     description = (
         "Reference source: a circle in operational space (default: the paper's scenario, centre = "
         "workspace centre, radius 7 mm, one revolution in 0.5 s from (xc + radius, yc), quintic "
