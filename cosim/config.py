@@ -97,6 +97,13 @@ KNOBS: dict[str, Knob] = {
             "$XDG_CACHE_HOME/biglide-cosim/compiled (cosim.build.fmucompile.cache_dir)",
         ),
         Knob(
+            "BIGLIDE_PROJECT_CACHE",
+            None,
+            "where an installed package keeps its working copy of the default scenarios and "
+            "the FMUs built for them, one folder per content hash of the sources; unset: "
+            "$XDG_CACHE_HOME/biglide-cosim/project (cosim.app.robot.default_scenario)",
+        ),
+        Knob(
             "BIGLIDE_FMU_COMPILE",
             None,
             "whether the FMUs ship the model compiled: 'auto' (when unset or empty), 'on' or "
