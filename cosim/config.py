@@ -117,9 +117,23 @@ KNOBS: dict[str, Knob] = {
         ),
         Knob(
             "BIGLIDE_FMU_PYTHONS",
+            None,
+            "the other CPython interpreters (':'-separated paths) the native binary gets a "
+            "runtime for, one per minor version; unset: every CPython >= 3.10 found on the PATH "
+            "and in pyenv's versions; empty: the building one only "
+            "(cosim.build.fmubuild.python_targets)",
+        ),
+        Knob(
+            "PATH",
             "",
-            "more CPython interpreters (':'-separated paths) the native binary is built for, one "
-            "per minor version (cosim.build.fmubuild.python_targets)",
+            "where the FMU build looks for python3.N interpreters to carry runtimes for "
+            "(cosim.build.fmubuild.discovered_pythons)",
+        ),
+        Knob(
+            "PYENV_ROOT",
+            None,
+            "pyenv's root, whose versions/ the FMU build looks in for interpreters; unset: "
+            "~/.pyenv (cosim.build.fmubuild.discovered_pythons)",
         ),
     )
 }

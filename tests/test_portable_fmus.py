@@ -69,6 +69,20 @@ def _instantiate_in_c_host(host, fmu, env):  # noqa: F811
     return proc, _errors(proc.stdout)
 
 
+@pytest.fixture(scope="session")
+def one_runtime_plant_fmu(tmp_path_factory) -> Path:
+    """A plant FMU with the building interpreter's runtime only (``$BIGLIDE_FMU_PYTHONS``
+    empty): the default build carries one for every CPython >= 3.10 on the machine, so the
+    refusal of another minor version is seen on this one."""
+    import fmus
+    from cosim.build.fmubuild import EXTRA_PYTHONS_ENV
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(EXTRA_PYTHONS_ENV, "")
+        (fmu,) = fmus.build_all(tmp_path_factory.mktemp("one-runtime"), names=["BiglidePlant"])
+    return fmu
+
+
 # -- finding Python ------------------------------------------------------------------------------
 def _refused(proc, errors, *expected):
     assert proc.returncode == 1, (proc.returncode, proc.stdout, proc.stderr)  # not a signal
@@ -97,13 +111,13 @@ def test_override_pointing_at_a_missing_libpython(host, plant_fmu, tmp_path):  #
 
 
 @pytest.mark.parametrize("minor", [12, 9, 13])
-def test_override_pointing_at_another_minor_version(host, plant_fmu, minor):  # noqa: F811
+def test_override_pointing_at_another_minor_version(host, one_runtime_plant_fmu, minor):  # noqa: F811
     exe = _other_python(minor)
     if exe is None:
         pytest.skip(f"no CPython 3.{minor} on this machine")
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(exe)}
     _refused(
-        *_instantiate_in_c_host(host, plant_fmu, env),
+        *_instantiate_in_c_host(host, one_runtime_plant_fmu, env),
         str(exe),
         f"this FMU has no runtime for 3.{minor}",
     )
@@ -213,11 +227,11 @@ print(json.dumps({"component": bool(c), "messages": messages}))
 """
 
 
-def test_a_python_host_of_another_version_is_refused(plant_fmu, tmp_path):  # noqa: F811
+def test_a_python_host_of_another_version_is_refused(one_runtime_plant_fmu, tmp_path):  # noqa: F811
     exe = _other_python(12) or _other_python(10)
     if exe is None:
         pytest.skip("no CPython 3.12 or 3.10 on this machine")
-    directory, md = _extract(plant_fmu)
+    directory, md = _extract(one_runtime_plant_fmu)
     proc = subprocess.run(
         [str(exe), "-c", OTHER_HOST, directory, md.guid], capture_output=True, text=True, timeout=60
     )
@@ -474,3 +488,19 @@ def test_runtimes_for_other_versions_give_the_same_numbers(host, tmp_path, monke
         monkeypatch.setenv(EXTRA_PYTHONS_ENV, str(old))
         with pytest.raises(BuildError, match="needs CPython >= 3.10"):
             fmus.build_all(tmp_path / "old", names=["BiglidePlant"], force=True)
+
+
+def test_the_default_build_carries_a_runtime_for_every_python_found(plant_fmu):  # noqa: F811
+    """With ``$BIGLIDE_FMU_PYTHONS`` unset the build adds a runtime for every CPython >= 3.10
+    it finds (the PATH, pyenv's versions), and ``cosim inspect`` names them."""
+    from cosim.build.fmubuild import EXTRA_PYTHONS_ENV, read_build_info
+    from cosim.fmi.fmuinfo import describe
+
+    if os.environ.get(EXTRA_PYTHONS_ENV) is not None:
+        pytest.skip(f"${EXTRA_PYTHONS_ENV} is set: the build takes those only")
+    others = [m for m in (10, 12, 13, 14) if _other_python(m) is not None]
+    if not others:
+        pytest.skip("no CPython 3.10, 3.12, 3.13 or 3.14 on this machine")
+    runtimes = set(read_build_info(plant_fmu)["native"]["runtimes"])
+    assert {f"cp3{m}" for m in others} | {"cp311"} <= runtimes
+    assert {f"3.{m}" for m in others} <= set(describe(plant_fmu)["pythonRuntimes"])

@@ -260,8 +260,9 @@ RUNTIME_SOURCE = NATIVE_SOURCE.parent / "biglide_pyrt.c"
 LOADER_SOURCE = NATIVE_SOURCE.parent / "biglide_loader.c"
 #: ... and, per instance, the state machine's refusals, the value-reference checks, FMU states.
 FRONT_SOURCE = NATIVE_SOURCE.parent / "biglide_front.c"
-#: Environment variable: more interpreters (executables, ``:``-separated) to compile a runtime
-#: for, besides the building one (each needs its headers; docs/using-the-fmus.md).
+#: Environment variable: the other interpreters (executables, ``:``-separated) to compile a
+#: runtime for, besides the building one (each needs its headers; docs/using-the-fmus.md);
+#: unset: every CPython >= 3.10 found (:func:`discovered_pythons`), empty: none.
 EXTRA_PYTHONS_ENV = "BIGLIDE_FMU_PYTHONS"
 #: The oldest CPython the runtime builds for (it uses Py_NewRef, PyConfig as in 3.10).
 MIN_RUNTIME_PYTHON = (3, 10)
@@ -319,23 +320,78 @@ def python_target(executable: str | None = None) -> PythonTarget:
     return PythonTarget(**data)
 
 
-def python_targets() -> list[PythonTarget]:
-    """This interpreter, then those named in ``$BIGLIDE_FMU_PYTHONS`` (one per minor version)."""
-    targets = [python_target()]
-    for exe in filter(None, config.value(EXTRA_PYTHONS_ENV).split(":")):
-        t = python_target(exe)
-        if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
-            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is CPython {t.version}; the native binary's "
-                             f"runtime needs CPython >= {'.'.join(map(str, MIN_RUNTIME_PYTHON))}")
-        if not (Path(t.include) / "Python.h").is_file():
-            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} (CPython {t.version}) has no Python.h "
-                             f"in {t.include!r}: install its headers or drop it")
-        if t.gil_disabled:
-            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is a free-threaded CPython build, "
-                             f"which the native binary does not support")
-        if all(t.tag != u.tag for u in targets):
-            targets.append(t)
-    return targets
+def _unusable(t: PythonTarget) -> str | None:
+    """Why the native binary cannot carry a runtime for ``t`` (None: it can)."""
+    if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
+        return (f"CPython {t.version}; the native binary's runtime needs CPython >= "
+                f"{'.'.join(map(str, MIN_RUNTIME_PYTHON))}")
+    if not (Path(t.include) / "Python.h").is_file():
+        return f"CPython {t.version} has no Python.h in {t.include!r}: install its headers"
+    if t.gil_disabled:
+        return f"CPython {t.version} is a free-threaded build, which the native binary does not support"
+    return None
+
+
+#: Where :func:`discovered_pythons` looks besides the PATH: pyenv's installations.
+PYENV_ENV = "PYENV_ROOT"
+
+
+def discovered_pythons() -> list[str]:
+    """The CPython executables of this machine that may get a runtime: ``python3.N`` (N >= 10)
+    on the ``PATH``, and each installation in pyenv's ``$PYENV_ROOT/versions`` (default
+    ``~/.pyenv``); in that order, without duplicates (pyenv's shims, which run another
+    version than their name only when pyenv selects it, are left to the installations)."""
+    found: list[str] = []
+    names = [f"python3.{minor}" for minor in range(MIN_RUNTIME_PYTHON[1], 40)]
+    for directory in (config.value("PATH") or "").split(os.pathsep):
+        if not directory or "shims" in Path(directory).parts:
+            continue
+        for name in names:
+            exe = Path(directory) / name
+            if exe.is_file() and os.access(exe, os.X_OK):
+                found.append(str(exe))
+    root = Path(config.value(PYENV_ENV) or Path("~/.pyenv").expanduser())
+    for version in sorted((root / "versions").glob("3.*")) if (root / "versions").is_dir() else ():
+        for name in names:
+            exe = version / "bin" / name
+            if exe.is_file() and os.access(exe, os.X_OK):
+                found.append(str(exe))
+    return list(dict.fromkeys(found))
+
+
+_TARGETS: dict[tuple, tuple[list[PythonTarget], dict[str, str]]] = {}  # once a process
+
+
+def python_targets(skipped: dict[str, str] | None = None) -> list[PythonTarget]:
+    """This interpreter, then one per other CPython minor version: those named in
+    ``$BIGLIDE_FMU_PYTHONS`` (``:``-separated; empty: none; BuildError for one that cannot
+    carry a runtime), or, when it is unset, every one :func:`discovered_pythons` finds that
+    can (``skipped`` gets the others, with the reason: an FMU build records them)."""
+    raw = config.value(EXTRA_PYTHONS_ENV)
+    key = (raw, config.value("PATH"), config.value(PYENV_ENV), sys.executable)
+    if key not in _TARGETS:
+        targets, left_out = [python_target()], {}
+        named = raw is not None
+        for exe in filter(None, raw.split(":")) if named else discovered_pythons():
+            try:
+                t = python_target(exe)
+                why = _unusable(t)
+            except BuildError as e:
+                if named:
+                    raise
+                left_out[exe] = str(e)
+                continue
+            if why and named:
+                raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe}: {why}; drop it")
+            if why:
+                left_out[exe] = why
+            elif all(t.tag != u.tag for u in targets):
+                targets.append(t)
+        _TARGETS[key] = (targets, left_out)
+    targets, left_out = _TARGETS[key]
+    if skipped is not None:
+        skipped.update(left_out)
+    return list(targets)
 
 
 def native_toolchain() -> tuple[str, str] | None:
@@ -388,7 +444,8 @@ def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[
     if not _IDENTIFIER.match(model_identifier):
         raise BuildError(f"model identifier {model_identifier!r} is not a C identifier")
     cc, _ = toolchain
-    targets = python_targets()
+    skipped: dict[str, str] = {}
+    targets = python_targets(skipped)
     # -z nodelete: dlclose() leaves them loaded (like pythonfmu's C++ library): hosts such as
     # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
     # -Werror=implicit-function-declaration: a C API function missing from a CPython version's
@@ -402,16 +459,40 @@ def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[
              "the FMU's binary")
     files[f"binaries/linux64/{model_identifier}.so"] = loader.read_bytes()
     for t in targets:
-        rt = output_dir / f"biglide_pyrt_{t.tag}.so"
-        _compile(common + [f"-I{t.include}", "-o", str(rt), str(RUNTIME_SOURCE)],
-                 f"the Python runtime for CPython {t.version}")
-        files[f"binaries/linux64/{rt.name}"] = rt.read_bytes()
+        rt = _runtime(common + [f"-I{t.include}"], t)
+        files[f"binaries/linux64/biglide_pyrt_{t.tag}.so"] = rt.read_bytes()
     files[PYTHON_RECORD] = targets[0].record().encode()
     record = {"compiler": cc, "python": ".".join(targets[0].version.split(".")[:2]),
               "include": targets[0].include,
               "runtimes": {t.tag: t.version for t in targets},
               "interpreter": targets[0].executable}
+    if skipped:
+        record["runtimes_skipped"] = skipped
     return record, files
+
+
+def _runtime(cmd: list[str], t: PythonTarget) -> Path:
+    """The runtime for ``t`` (the compiler command ``cmd`` without output and source),
+    compiled once per sources, command and headers into the compiled-module cache: the four
+    FMUs of a build, one runtime per CPython each, share the compilations."""
+    from .fmucompile import cache_dir
+
+    h = hashlib.sha256(" ".join(cmd).encode())
+    for f in sorted(NATIVE_SOURCE.parent.glob("*.[ch]")):
+        h.update(f.name.encode() + b"\n" + f.read_bytes())
+    h.update(f"{t.version} {t.prefix} {t.include}".encode())
+    rt = cache_dir() / f"biglide_pyrt_{t.tag}_{h.hexdigest()[:16]}.so"
+    if rt.is_file():
+        return rt
+    rt.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=rt.parent, prefix=".biglide_pyrt.", suffix=".so")
+    os.close(fd)
+    try:
+        _compile(cmd + ["-o", tmp, str(RUNTIME_SOURCE)], f"the Python runtime for CPython {t.version}")
+        os.replace(tmp, rt)  # atomically: builds may run at once
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return rt
 
 
 def _native_digest_part() -> bytes:
@@ -421,6 +502,8 @@ def _native_digest_part() -> bytes:
     h.update(f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]} "
              f"{sys._base_executable if hasattr(sys, '_base_executable') else sys.executable} "
              f"{config.value(EXTRA_PYTHONS_ENV)}".encode())
+    # the runtimes it carries (with $BIGLIDE_FMU_PYTHONS unset: those found on this machine)
+    h.update(json.dumps([t.record() for t in python_targets()]).encode())
     return h.hexdigest().encode()
 
 
