@@ -39,6 +39,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_limits.py": "fast",
     "test_metrics.py": "fast",
     "test_model_textbook.py": "fast",
+    "test_packaging.py": "fast",
     "test_parameters.py": "fast",
     "test_payload_model.py": "fast",
     "test_plant_model.py": "fast",
