@@ -73,6 +73,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_c_front_states.py": "cli",
     "test_cli.py": "cli",
     "test_cli_input_edges.py": "cli",
+    "test_install.py": "cli",
     "test_fmi3_messages.py": "cli",
     "test_float_text.py": "cli",
     "test_fmu_state_experiment.py": "cli",
