@@ -38,7 +38,9 @@ def test_info_says_what_is_active_and_why_not(project_fmus):  # noqa: F811
     assert "C loop: active" in p.stdout and "C number formatter: active" in p.stdout
     assert "BiglidePlant.fmu: native binary (runtimes: " in p.stdout
     assert "cp311" in p.stdout or f"cp3{sys.version_info[1]}" in p.stdout
-    off = cosim("info", "--fmus", fmu_dir, env={"COSIM_LOOP": "python", "COSIM_FLOAT_TEXT": "python"})
+    off = cosim(
+        "info", "--fmus", fmu_dir, env={"COSIM_LOOP": "python", "COSIM_FLOAT_TEXT": "python"}
+    )
     assert off.returncode == 0, off.stderr
     assert "C loop: NOT active (COSIM_LOOP=python" in off.stdout
     assert "C number formatter: NOT active (COSIM_FLOAT_TEXT=python" in off.stdout

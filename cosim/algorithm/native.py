@@ -320,9 +320,8 @@ def refusal(run_plan: RunPlan, conns, recorder) -> str | None:
 def plan(run_plan: RunPlan, conns, sched, recorder) -> NativePlan | None:
     """The C loop's plan for this run, or None when the Python loop must run it
     (:func:`refusal` says why)."""
-    if refusal(run_plan, conns, recorder) is not None:
+    if refusal(run_plan, conns, recorder) is not None:  # (it loaded the library)
         return None
-    lib = library()
     from .fixed_step import ALGORITHMS
 
     s = run_plan.scenario

@@ -72,8 +72,10 @@ class VersionAction(argparse.Action):
     reads the installed packages' metadata)."""
 
     def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, **kw):
-        kw.setdefault("help", "print the versions of the project, Python, fmpy, numpy, "
-                      "pythonfmu and FMI, and exit")
+        kw.setdefault(
+            "help",
+            "print the versions of the project, Python, fmpy, numpy, pythonfmu and FMI, and exit",
+        )
         super().__init__(option_strings, dest=dest, default=default, nargs=0, **kw)
 
     def __call__(self, parser, namespace, values, option_string=None):
@@ -143,18 +145,27 @@ def fmu_engine(path: Path) -> dict[str, Any]:
     except Exception as e:  # noqa: BLE001 - a damaged FMU: said, not raised
         info = {"_error": str(e)}
     if not info.get("binary"):
-        return {"binary": "unknown", "runtimes": [], "compiled": False,
-                "why": "no build record (not built by cosim build)"}
+        return {
+            "binary": "unknown",
+            "runtimes": [],
+            "compiled": False,
+            "why": "no build record (not built by cosim build)",
+        }
     compiled = info.get("compiled") or {}
     native = info.get("native") or {}
-    record: dict[str, Any] = {"binary": info["binary"],
-                              "runtimes": sorted(native.get("runtimes") or {})}
+    record: dict[str, Any] = {
+        "binary": info["binary"],
+        "runtimes": sorted(native.get("runtimes") or {}),
+    }
     suffix = fmucompile.extension_suffix()
     if compiled.get("status") != "compiled":
         record.update(compiled=False, why=f"built {compiled.get('status', 'without compiling')}")
     elif compiled.get("suffix") != suffix:
-        record.update(compiled=False, why=f"compiled for {compiled.get('suffix')}, this Python "
-                      f"loads {suffix}: rebuild with this Python (cosim build --force)")
+        record.update(
+            compiled=False,
+            why=f"compiled for {compiled.get('suffix')}, this Python "
+            f"loads {suffix}: rebuild with this Python (cosim build --force)",
+        )
     else:
         record["compiled"] = True
     return record
@@ -203,13 +214,19 @@ def _fmu_lines(fmu_dir: Path) -> list[str]:
         return [
             f"  FMUs: none built yet in {fmu_dir} (cosim build, or the first cosim run, "
             f"builds them)",
-            "  compiled models: " + ("will be compiled (Cython and a C compiler found)"
-                                     if can_compile else "will NOT be compiled: Cython or a C "
-                                     "compiler (or Python.h) is missing; install them"),
-            "  native FMU binary: " + ("can be built (a C compiler and Python.h found)"
-                                       if native_toolchain() else "cannot be built: a C "
-                                       "compiler and this Python's headers (Python.h) are "
-                                       "needed"),
+            "  compiled models: "
+            + (
+                "will be compiled (Cython and a C compiler found)"
+                if can_compile
+                else "will NOT be compiled: Cython or a C "
+                "compiler (or Python.h) is missing; install them"
+            ),
+            "  native FMU binary: "
+            + (
+                "can be built (a C compiler and Python.h found)"
+                if native_toolchain()
+                else "cannot be built: a C compiler and this Python's headers (Python.h) are needed"
+            ),
         ]
     lines = [f"  FMUs in {fmu_dir}:"]
     tag = f"cp{sys.version_info[0]}{sys.version_info[1]}"
@@ -217,8 +234,11 @@ def _fmu_lines(fmu_dir: Path) -> list[str]:
         r = fmu_engine(f)
         compiled = "compiled model" if r["compiled"] else f"Python model ({r.get('why')})"
         runtimes = ", ".join(r["runtimes"]) or "none"
-        note = "" if tag in r["runtimes"] or r["binary"] != "native" else (
-            f"; not for this Python ({tag}): set BIGLIDE_FMU_PYTHONS or build with it")
+        note = (
+            ""
+            if tag in r["runtimes"] or r["binary"] != "native"
+            else (f"; not for this Python ({tag}): set BIGLIDE_FMU_PYTHONS or build with it")
+        )
         lines.append(f"    {f.name}: {r['binary']} binary (runtimes: {runtimes}{note}), {compiled}")
     return lines
 
@@ -230,8 +250,7 @@ def cmd_info(args) -> int:
 
     print(version_text())
     print("accelerations:")
-    for name, (active, detail) in (("C loop", _c_loop()), ("C number formatter",
-                                                           _c_formatter())):
+    for name, (active, detail) in (("C loop", _c_loop()), ("C number formatter", _c_formatter())):
         print(f"  {name}: {'active' if active else 'NOT active'} ({detail})")
     try:
         fmu_dir = Path(args.fmus) if args.fmus else robot.default_build_dir()

@@ -287,7 +287,9 @@ def cmd_init(args) -> int:
             with open(dest, "xb") as f:  # "x": a file that appeared meanwhile is not replaced
                 f.write(src.read_bytes())
         except FileExistsError:
-            raise Fail(EXIT_BAD_INPUT, f"DIR {out}: {dest} appeared while copying; not replaced") from None
+            raise Fail(
+                EXIT_BAD_INPUT, f"DIR {out}: {dest} appeared while copying; not replaced"
+            ) from None
     print(
         f"copied {len(copies)} files into {out}: run `cosim run {out / 'scenarios' / DEFAULT_SCENARIO_NAME}` "
         f"or `cosim sweep {out / 'studies' / 'smoke.toml'}` (FMUs built into {out / 'build'})"
