@@ -30,7 +30,8 @@ phase build .venv/bin/python -m build --outdir "$work/dist" .
 wheel=$(ls "$work"/dist/*.whl)
 say "installing $(basename "$wheel") into a fresh environment with $("$PY" --version 2>&1)"
 phase venv "$PY" -m venv "$work/venv"
-phase install "$work/venv/bin/python" -m pip install --quiet "$wheel"
+# --no-compile: the bytecode of the dependencies is written when first imported, not at once
+phase install "$work/venv/bin/python" -m pip install --quiet --no-compile "$wheel"
 
 # A user's folder, far from the checkout: nothing of the repository is on the path. The
 # user cache is fresh (the default scenario's working copy and FMUs are made there), except
