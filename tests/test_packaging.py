@@ -160,6 +160,16 @@ def test_an_installed_package_runs_its_scenario_from_a_working_copy(installed, t
     assert second != first and second.read_text().endswith("# changed\n")
 
 
+def test_an_unwritable_cache_is_refused_with_the_way_out(installed, tmp_path, monkeypatch):
+    from cosim.scenario import ScenarioError
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv(robot.CACHE_ENV, str(blocker / "cache"))
+    with pytest.raises(ScenarioError, match="cannot make the working copy.*cosim init DIR"):
+        robot.default_scenario()
+
+
 def test_a_package_without_its_data_says_so(tmp_path, monkeypatch):
     from cosim.scenario import ScenarioError
 

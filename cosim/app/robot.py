@@ -165,9 +165,18 @@ def default_scenario() -> Path:
     """The scenario ``cosim run`` runs without SYSTEM: the repository's
     ``scenarios/paper.toml`` in a checkout, else the working copy's (:func:`_working_copy`).
     Raises ScenarioError (no scenarios shipped)."""
+    from ..scenario import ScenarioError
+
     if in_checkout():
         return REPO / "scenarios" / DEFAULT_SCENARIO_NAME
-    return _working_copy() / "scenarios" / DEFAULT_SCENARIO_NAME
+    try:
+        return _working_copy() / "scenarios" / DEFAULT_SCENARIO_NAME
+    except OSError as e:  # a cache that cannot be written: said, with the way out
+        raise ScenarioError(
+            f"cannot make the working copy of the default scenarios in the user's cache: {e}; "
+            f"allowed: ${CACHE_ENV} or $XDG_CACHE_HOME naming a writable folder, or "
+            f"`cosim init DIR` and `cosim run DIR/scenarios/{DEFAULT_SCENARIO_NAME}`"
+        ) from None
 
 
 def default_build_dir(fmi_version: int = 2) -> Path:
