@@ -159,7 +159,11 @@ def fmu_engine(path: Path) -> dict[str, Any]:
     }
     suffix = fmucompile.extension_suffix()
     if compiled.get("status") != "compiled":
-        record.update(compiled=False, why=f"built {compiled.get('status', 'without compiling')}")
+        record.update(
+            compiled=False,
+            why=f"the model ships as Python source ({compiled.get('status', 'not compiled')}): "
+            f"with Cython and a C compiler installed, cosim build --force compiles it",
+        )
     elif compiled.get("suffix") != suffix:
         record.update(
             compiled=False,
