@@ -94,13 +94,16 @@ def _refused(proc, errors, *expected):
 
 
 def test_override_pointing_at_a_missing_interpreter(host, plant_fmu, tmp_path):  # noqa: F811
+    from cosim.fmi.fmuinfo import describe
+
     env = {**minimal_environment(), "BIGLIDE_FMU_PYTHON": str(tmp_path / "no" / "python3")}
+    carried = describe(plant_fmu)["pythonRuntimes"]  # every CPython >= 3.10 of the build
     _refused(
         *_instantiate_in_c_host(host, plant_fmu, env),
         "BIGLIDE_FMU_PYTHON",
         str(tmp_path / "no" / "python3"),
         "not found",
-        "CPython 3.11",
+        f"CPython {', '.join(carried)}",
     )
 
 
