@@ -11,10 +11,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-__all__ = ["VERSION", "Knob", "KNOBS", "value"]
+__all__ = ["__version__", "VERSION", "Knob", "KNOBS", "value"]
 
-VERSION = "0.1.0"
-"""the version of the master and its command line (``cosim --version``)"""
+__version__ = "0.1.0"
+"""the project's version: the one place it is written (pyproject.toml reads it, the FMU
+builds write it into each modelDescription, ``cosim --version`` prints it; CHANGELOG.md)"""
+VERSION = __version__
+"""the same (the name the code has used)"""
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,13 @@ KNOBS: dict[str, Knob] = {
             "$XDG_CACHE_HOME/biglide-cosim/compiled (cosim.build.fmucompile.cache_dir)",
         ),
         Knob(
+            "BIGLIDE_PROJECT_CACHE",
+            None,
+            "where an installed package keeps its working copy of the default scenarios and "
+            "the FMUs built for them, one folder per content hash of the sources; unset: "
+            "$XDG_CACHE_HOME/biglide-cosim/project (cosim.app.robot.default_scenario)",
+        ),
+        Knob(
             "BIGLIDE_FMU_COMPILE",
             None,
             "whether the FMUs ship the model compiled: 'auto' (when unset or empty), 'on' or "
@@ -113,9 +123,23 @@ KNOBS: dict[str, Knob] = {
         ),
         Knob(
             "BIGLIDE_FMU_PYTHONS",
+            None,
+            "the other CPython interpreters (':'-separated paths) the native binary gets a "
+            "runtime for, one per minor version; unset: every CPython >= 3.10 found on the PATH "
+            "and in pyenv's versions; empty: the building one only "
+            "(cosim.build.fmubuild.python_targets)",
+        ),
+        Knob(
+            "PATH",
             "",
-            "more CPython interpreters (':'-separated paths) the native binary is built for, one "
-            "per minor version (cosim.build.fmubuild.python_targets)",
+            "where the FMU build looks for python3.N interpreters to carry runtimes for "
+            "(cosim.build.fmubuild.discovered_pythons)",
+        ),
+        Knob(
+            "PYENV_ROOT",
+            None,
+            "pyenv's root, whose versions/ the FMU build looks in for interpreters; unset: "
+            "~/.pyenv (cosim.build.fmubuild.discovered_pythons)",
         ),
     )
 }

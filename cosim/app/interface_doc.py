@@ -299,14 +299,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 the document is (now) up to date; 1 ``--check`` found a difference (printed as a
         diff); 2 an FMU or the document is missing or a block has no end.
     """
-    from .robot import DEFAULT_BUILD_DIR, REPO
+    from .robot import REPO
 
     p = argparse.ArgumentParser(
         prog="python -m cosim.app.interface_doc",
         description="Rewrite the generated variable tables of docs/interface.md from the built "
         "FMUs (or, with --check, report whether they differ).",
     )
-    p.add_argument("--fmus", default=str(DEFAULT_BUILD_DIR), metavar="DIR", help="built FMUs")
+    # a tool of the repository (docs/interface.md is in it): its own build folder
+    p.add_argument("--fmus", default=str(REPO / "build" / "fmus"), metavar="DIR", help="built FMUs")
     p.add_argument("--doc", default=str(REPO / "docs" / "interface.md"), metavar="FILE")
     p.add_argument("--check", action="store_true", help="compare only; exit 1 if they differ")
     args = p.parse_args(argv)

@@ -39,8 +39,9 @@ def user_cache_dir(env: str, leaf: str) -> Path:
     return Path(base) / "biglide-cosim" / leaf
 
 
-def compiled_library(source: str | Path, leaf: str, env: str,
-                     cflags: tuple[str, ...] = SHARED_CFLAGS) -> Path | None:
+def compiled_library(
+    source: str | Path, leaf: str, env: str, cflags: tuple[str, ...] = SHARED_CFLAGS
+) -> Path | None:
     """The shared library compiled from the C file ``source``: once per source, compiler,
     flags and kind of machine (a home directory's cache may be shared by the nodes of a
     cluster), into the user cache (:func:`user_cache_dir` of ``env``, ``leaf``), else (not
@@ -64,8 +65,12 @@ def compiled_library(source: str | Path, leaf: str, env: str,
         try:
             ctypes.CDLL(str(so))
         except OSError as e:
-            warnings.warn(f"cosim: {so} does not load ({e}); going on without it (remove the "
-                          f"file to have it compiled again)", RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"cosim: {so} does not load ({e}); going on without it (remove the "
+                f"file to have it compiled again)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
             return None
         return so
     return None
@@ -80,8 +85,9 @@ def _compiled(cc: str, source: Path, cflags: tuple[str, ...], so: Path) -> Path:
     fd, tmp = tempfile.mkstemp(dir=so.parent, prefix=f".{source.stem}.", suffix=".so")
     os.close(fd)
     try:
-        proc = subprocess.run([cc, *cflags, "-o", tmp, str(source), "-lm"],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            [cc, *cflags, "-o", tmp, str(source), "-lm"], capture_output=True, text=True
+        )
         if proc.returncode != 0:
             raise RuntimeError(f"cosim: compiling {source} failed:\n{proc.stderr}")
         os.replace(tmp, so)

@@ -24,7 +24,7 @@ __all__ = ["read_input_csv", "build_source_fmu", "SOURCE_INSTANCE"]
 
 SOURCE_INSTANCE = "csv_input"
 
-_TEMPLATE = '''\
+_TEMPLATE = """\
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
 TIME = {time!r}
@@ -72,7 +72,7 @@ class {cls}(Fmi2Slave):
     def do_step(self, current_time, step_size):
         self._update(current_time + step_size)
         return True
-'''
+"""
 
 
 def _bounded_lines(f, path: Path):
@@ -87,8 +87,10 @@ def _bounded_lines(f, path: Path):
             return
         n += 1
         if len(line.rstrip("\r\n")) > MAX_CSV_LINE_CHARS:
-            raise ScenarioError(f"--input {path}: line {n}: longer than {MAX_CSV_LINE_CHARS} "
-                                f"characters; allowed: at most {MAX_CSV_LINE_CHARS} per line")
+            raise ScenarioError(
+                f"--input {path}: line {n}: longer than {MAX_CSV_LINE_CHARS} "
+                f"characters; allowed: at most {MAX_CSV_LINE_CHARS} per line"
+            )
         yield line
 
 
@@ -108,15 +110,19 @@ def _read_rows(f, path: Path) -> list[tuple[int, list[str]]]:
         for r in reader:
             long = next((x for x in r if len(x) > MAX_CSV_FIELD_CHARS), None)
             if long is not None:
-                raise ScenarioError(f"--input {path}: line {reader.line_num}: a field of "
-                                    f"{len(long)} characters; allowed: at most "
-                                    f"{MAX_CSV_FIELD_CHARS}")
+                raise ScenarioError(
+                    f"--input {path}: line {reader.line_num}: a field of "
+                    f"{len(long)} characters; allowed: at most "
+                    f"{MAX_CSV_FIELD_CHARS}"
+                )
             if r:
                 rows.append((reader.line_num, r))
     except csv.Error as e:  # a quoted field never closed, a field past csv's own limit
-        raise ScenarioError(f"--input {path}: line {reader.line_num}: not CSV ({e}); allowed: "
-                            f"fields of at most {MAX_CSV_FIELD_CHARS} characters, quotes "
-                            f"closed") from None
+        raise ScenarioError(
+            f"--input {path}: line {reader.line_num}: not CSV ({e}); allowed: "
+            f"fields of at most {MAX_CSV_FIELD_CHARS} characters, quotes "
+            f"closed"
+        ) from None
     finally:
         csv.field_size_limit(previous)
     return rows
@@ -135,17 +141,21 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
         raise ScenarioError(f"--input {path}: {e.strerror or e}") from None
     rows = [r for _, r in numbered]
     if len(rows) < 2 or rows[0][0].strip() != "time":
-        raise ScenarioError(f"--input {path}: expected a header 'time,NAME,...' and at least "
-                            f"one row")
+        raise ScenarioError(
+            f"--input {path}: expected a header 'time,NAME,...' and at least one row"
+        )
     names = [n.strip().rpartition(".")[2] for n in rows[0][1:]]
     unknown = [n for n in names if n not in inputs]
     if unknown:
-        raise ScenarioError(f"--input {path}: column {unknown[0]!r} is not an input of the "
-                            f"model; allowed: {', '.join(inputs) or 'none'}")
+        raise ScenarioError(
+            f"--input {path}: column {unknown[0]!r} is not an input of the "
+            f"model; allowed: {', '.join(inputs) or 'none'}"
+        )
     twice = repeated(names)
     if twice:
-        raise ScenarioError(f"--input {path}: column {twice[0]!r} given twice; allowed: each "
-                            f"input once")
+        raise ScenarioError(
+            f"--input {path}: column {twice[0]!r} given twice; allowed: each input once"
+        )
     header = ["time", *names]
     data: list[list[float]] = []
     lines = []
@@ -156,12 +166,15 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
         if None in values:
             k = values.index(None)
             column = header[k] if k < len(header) else f"column {k + 1}"
-            raise ScenarioError(f"--input {path}: line {i}, {column}: {r[k]!r} is not a number; "
-                                f"allowed: finite decimal numbers such as 1, -0.5, "
-                                f"2.5e-3")
+            raise ScenarioError(
+                f"--input {path}: line {i}, {column}: {r[k]!r} is not a number; "
+                f"allowed: finite decimal numbers such as 1, -0.5, "
+                f"2.5e-3"
+            )
         if len(values) != len(names) + 1:
-            raise ScenarioError(f"--input {path}: line {i}: expected {len(names) + 1} finite "
-                                f"numbers")
+            raise ScenarioError(
+                f"--input {path}: line {i}: expected {len(names) + 1} finite numbers"
+            )
         data.append(cast("list[float]", values))  # (no None: refused above)
         lines.append(i)
     time = [r[0] for r in data]
@@ -171,8 +184,9 @@ def read_input_csv(path: str | Path, inputs: list[str]) -> tuple[list[float], li
     return time, [(n, [r[k + 1] for r in data]) for k, n in enumerate(names)]
 
 
-def _check_interpolation(path: Path, header: list[str], data: list[list[float]],
-                         lines: list[int]) -> None:
+def _check_interpolation(
+    path: Path, header: list[str], data: list[list[float]], lines: list[int]
+) -> None:
     """Refuse rows whose differences overflow (1.5e308 then -1.5e308): the source FMU
     interpolates ``v0 + w * (v1 - v0)``, which would turn finite data into inf or NaN."""
     for j in range(1, len(data)):
@@ -182,11 +196,13 @@ def _check_interpolation(path: Path, header: list[str], data: list[list[float]],
                     f"--input {path}: lines {lines[j - 1]}-{lines[j]}, {header[k]}: {a!r} to "
                     f"{b!r}: their difference is not finite (beyond about 1.8e308), so "
                     f"interpolating between them would be; allowed: rows whose differences "
-                    f"are finite")
+                    f"are finite"
+                )
 
 
-def build_source_fmu(time: list[float], columns: list[tuple], dest: str | Path | None = None
-                     ) -> Path:
+def build_source_fmu(
+    time: list[float], columns: list[tuple], dest: str | Path | None = None
+) -> Path:
     """The source FMU of the columns (built with pythonfmu into ``dest``, or by default into
     this process's temporary directory, removed when the process ends:
     :func:`cosim.fmi.files.process_tmp_dir`); output ``c<k>`` is column k."""

@@ -42,18 +42,29 @@ import sysconfig
 import tempfile
 import warnings
 import zipfile
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 from .. import config
 from .buildenv import c_compiler
 
-__all__ = ["BuildError", "FmuSpec", "build_fmu", "postprocess_model_description", "parse_unit",
-           "read_build_info", "BUILDER_VERSION", "BINARIES", "NATIVE_SOURCE", "native_toolchain",
-           "compile_native", "resolve_binary"]
+__all__ = [
+    "BuildError",
+    "FmuSpec",
+    "build_fmu",
+    "postprocess_model_description",
+    "parse_unit",
+    "read_build_info",
+    "BUILDER_VERSION",
+    "BINARIES",
+    "NATIVE_SOURCE",
+    "native_toolchain",
+    "compile_native",
+    "resolve_binary",
+]
 
 #: Bumped when the post-processing changes (part of the cache digest, with this file's text).
 BUILDER_VERSION = "2"
@@ -109,6 +120,9 @@ class FmuSpec:
     #: compiled as well (:mod:`cosim.build.fmucompile`); ``compile``: one of ``COMPILE_MODES``
     compiled_modules: tuple[str, ...] = ()
     compile: str = "auto"
+    #: the modelDescription's ``version`` (the project's version: :data:`cosim.config.__version__`);
+    #: empty: the script's own, if any
+    version: str = ""
 
 
 # -- units -----------------------------------------------------------------------------------------
@@ -148,10 +162,12 @@ def parse_unit(unit: str) -> tuple[float, dict[str, int]]:
                 continue
             m = _FACTOR.match(token)
             if not m or m.group(1) not in _SYMBOLS:
-                raise BuildError(f"unit {unit!r}: unknown factor {token!r} (known: {', '.join(_SYMBOLS)})")
+                raise BuildError(
+                    f"unit {unit!r}: unknown factor {token!r} (known: {', '.join(_SYMBOLS)})"
+                )
             power = sign * int(m.group(2) or 1)
             f, e = _SYMBOLS[m.group(1)]
-            factor *= f ** power
+            factor *= f**power
             exps = [a + power * b for a, b in zip(exps, e)]
     return factor, {b: e for b, e in zip(_BASE, exps) if e}
 
@@ -185,8 +201,12 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
     root = ET.fromstring(xml, parser=parser)
     _strip_whitespace(root)
     if root.get("modelName") != spec.model_name:
-        raise BuildError(f"{spec.script}: model name {root.get('modelName')!r}, expected {spec.model_name!r}")
+        raise BuildError(
+            f"{spec.script}: model name {root.get('modelName')!r}, expected {spec.model_name!r}"
+        )
 
+    if spec.version:  # one version source: the builder writes it, the scripts do not repeat it
+        root.set("version", spec.version)
     cosim = root.find("CoSimulation")
     if cosim is None:
         raise BuildError("no <CoSimulation> element")
@@ -200,7 +220,9 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
     causality = {_attr(sv, "name"): sv.get("causality", "local") for sv in svs}
     missing = [_attr(sv, "name") for sv in svs if not (sv.get("description") or "").strip()]
     if missing:
-        raise BuildError(f"{spec.model_name}: variables without a description: {', '.join(missing)}")
+        raise BuildError(
+            f"{spec.model_name}: variables without a description: {', '.join(missing)}"
+        )
 
     # Units.
     units: dict[str, tuple[float, dict[str, int]]] = {}
@@ -229,7 +251,9 @@ def postprocess_model_description(xml: bytes, spec: FmuSpec) -> bytes:
     deps = dict(spec.output_dependencies)
     for out_name, in_names in deps.items():
         if causality.get(out_name) != "output":
-            raise BuildError(f"{spec.model_name}: output_dependencies names {out_name!r}, not an output")
+            raise BuildError(
+                f"{spec.model_name}: output_dependencies names {out_name!r}, not an output"
+            )
         bad = [n for n in in_names if n not in inputs]
         if bad:
             raise BuildError(f"{spec.model_name}: output {out_name!r} depends on {bad}, not inputs")
@@ -272,8 +296,9 @@ RUNTIME_SOURCE = NATIVE_SOURCE.parent / "biglide_pyrt.c"
 LOADER_SOURCE = NATIVE_SOURCE.parent / "biglide_loader.c"
 #: ... and, per instance, the state machine's refusals, the value-reference checks, FMU states.
 FRONT_SOURCE = NATIVE_SOURCE.parent / "biglide_front.c"
-#: Environment variable: more interpreters (executables, ``:``-separated) to compile a runtime
-#: for, besides the building one (each needs its headers; docs/using-the-fmus.md).
+#: Environment variable: the other interpreters (executables, ``:``-separated) to compile a
+#: runtime for, besides the building one (each needs its headers; docs/using-the-fmus.md);
+#: unset: every CPython >= 3.10 found (:func:`discovered_pythons`), empty: none.
 EXTRA_PYTHONS_ENV = "BIGLIDE_FMU_PYTHONS"
 #: The oldest CPython the runtime builds for (it uses Py_NewRef, PyConfig as in 3.10).
 MIN_RUNTIME_PYTHON = (3, 10)
@@ -285,11 +310,11 @@ PYTHON_RECORD = "resources/biglide_python.txt"
 class PythonTarget:
     """A CPython installation the native binary gets a runtime for."""
 
-    version: str        # "3.11.7"
-    executable: str     # the installation's own interpreter (not a venv's)
-    prefix: str         # sys.base_prefix: PyConfig.home of the embedded interpreter
-    libpython: str      # its shared library ("" if it has none)
-    include: str        # its Python.h directory
+    version: str  # "3.11.7"
+    executable: str  # the installation's own interpreter (not a venv's)
+    prefix: str  # sys.base_prefix: PyConfig.home of the embedded interpreter
+    libpython: str  # its shared library ("" if it has none)
+    include: str  # its Python.h directory
     gil_disabled: bool
 
     @property
@@ -298,10 +323,17 @@ class PythonTarget:
         return f"cp{major}{minor}"
 
     def record(self) -> str:
-        return "".join(f"{k}={v}\n" for k, v in (
-            ("version", self.version), ("executable", self.executable), ("prefix", self.prefix),
-            ("libpython", self.libpython), ("shared", int(bool(self.libpython))),
-            ("gil_disabled", int(self.gil_disabled))))
+        return "".join(
+            f"{k}={v}\n"
+            for k, v in (
+                ("version", self.version),
+                ("executable", self.executable),
+                ("prefix", self.prefix),
+                ("libpython", self.libpython),
+                ("shared", int(bool(self.libpython))),
+                ("gil_disabled", int(self.gil_disabled)),
+            )
+        )
 
 
 _TARGET_QUERY = r"""
@@ -331,32 +363,95 @@ def python_target(executable: str | None = None) -> PythonTarget:
     return PythonTarget(**data)
 
 
-def python_targets() -> list[PythonTarget]:
-    """This interpreter, then those named in ``$BIGLIDE_FMU_PYTHONS`` (one per minor version)."""
-    targets = [python_target()]
-    for exe in filter(None, (config.value(EXTRA_PYTHONS_ENV) or "").split(":")):
-        t = python_target(exe)
-        if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
-            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is CPython {t.version}; the native binary's "
-                             f"runtime needs CPython >= {'.'.join(map(str, MIN_RUNTIME_PYTHON))}")
-        if not (Path(t.include) / "Python.h").is_file():
-            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} (CPython {t.version}) has no Python.h "
-                             f"in {t.include!r}: install its headers or drop it")
-        if t.gil_disabled:
-            raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe} is a free-threaded CPython build, "
-                             f"which the native binary does not support")
-        if all(t.tag != u.tag for u in targets):
-            targets.append(t)
-    return targets
+def _unusable(t: PythonTarget) -> str | None:
+    """Why the native binary cannot carry a runtime for ``t`` (None: it can)."""
+    if tuple(map(int, t.version.split(".")[:2])) < MIN_RUNTIME_PYTHON:
+        return (
+            f"CPython {t.version}; the native binary's runtime needs CPython >= "
+            f"{'.'.join(map(str, MIN_RUNTIME_PYTHON))}"
+        )
+    if not (Path(t.include) / "Python.h").is_file():
+        return f"CPython {t.version} has no Python.h in {t.include!r}: install its headers"
+    if t.gil_disabled:
+        return f"CPython {t.version} is a free-threaded build, which the native binary does not support"
+    return None
+
+
+#: Where :func:`discovered_pythons` looks besides the PATH: pyenv's installations.
+PYENV_ENV = "PYENV_ROOT"
+
+
+def discovered_pythons() -> list[str]:
+    """The CPython executables of this machine that may get a runtime: ``python3.N`` (N >= 10)
+    on the ``PATH``, and each installation in pyenv's ``$PYENV_ROOT/versions`` (default
+    ``~/.pyenv``); in that order, without duplicates (pyenv's shims, which run another
+    version than their name only when pyenv selects it, are left to the installations)."""
+    found: list[str] = []
+    names = [f"python3.{minor}" for minor in range(MIN_RUNTIME_PYTHON[1], 40)]
+    for directory in (config.value("PATH") or "").split(os.pathsep):
+        if not directory or "shims" in Path(directory).parts:
+            continue
+        for name in names:
+            exe = Path(directory) / name
+            if exe.is_file() and os.access(exe, os.X_OK):
+                found.append(str(exe))
+    root = Path(config.value(PYENV_ENV) or Path("~/.pyenv").expanduser())
+    for version in sorted((root / "versions").glob("3.*")) if (root / "versions").is_dir() else ():
+        for name in names:
+            exe = version / "bin" / name
+            if exe.is_file() and os.access(exe, os.X_OK):
+                found.append(str(exe))
+    return list(dict.fromkeys(found))
+
+
+_TARGETS: dict[tuple, tuple[list[PythonTarget], dict[str, str]]] = {}  # once a process
+
+
+def python_targets(skipped: dict[str, str] | None = None) -> list[PythonTarget]:
+    """This interpreter, then one per other CPython minor version: those named in
+    ``$BIGLIDE_FMU_PYTHONS`` (``:``-separated; empty: none; BuildError for one that cannot
+    carry a runtime), or, when it is unset, every one :func:`discovered_pythons` finds that
+    can (``skipped`` gets the others, with the reason: an FMU build records them)."""
+    raw = config.value(EXTRA_PYTHONS_ENV)
+    key = (raw, config.value("PATH"), config.value(PYENV_ENV), sys.executable)
+    if key not in _TARGETS:
+        targets, left_out = [python_target()], {}
+        named = raw is not None
+        candidates = [e for e in raw.split(":") if e] if raw is not None else discovered_pythons()
+        for exe in candidates:
+            try:
+                t = python_target(exe)
+                why = _unusable(t)
+            except BuildError as e:
+                if named:
+                    raise
+                left_out[exe] = str(e)
+                continue
+            if why and named:
+                raise BuildError(f"${EXTRA_PYTHONS_ENV}: {exe}: {why}; drop it")
+            if why:
+                left_out[exe] = why
+            elif all(t.tag != u.tag for u in targets):
+                targets.append(t)
+        _TARGETS[key] = (targets, left_out)
+    targets, left_out = _TARGETS[key]
+    if skipped is not None:
+        skipped.update(left_out)
+    return list(targets)
 
 
 def native_toolchain() -> tuple[str, str] | None:
     """(C compiler, Python include directory) to build the native binary, or None if missing."""
     cc = c_compiler()
     include = sysconfig.get_paths().get("include")
-    if cc is None or not include or not (Path(include) / "Python.h").is_file() \
-            or not NATIVE_SOURCE.is_file() or not sys.platform.startswith("linux") \
-            or sysconfig.get_config_var("Py_GIL_DISABLED"):
+    if (
+        cc is None
+        or not include
+        or not (Path(include) / "Python.h").is_file()
+        or not NATIVE_SOURCE.is_file()
+        or not sys.platform.startswith("linux")
+        or sysconfig.get_config_var("Py_GIL_DISABLED")
+    ):
         return None
     return cc, include
 
@@ -369,13 +464,19 @@ def resolve_binary(binary: str) -> str:
     if binary == "pythonfmu":
         return binary
     if native_toolchain() is None:
-        why = (f"no C compiler (cc/gcc, or $CC), no Python.h in {sysconfig.get_paths().get('include')}, "
-               f"or no {NATIVE_SOURCE}")
+        why = (
+            f"no C compiler (cc/gcc, or $CC), no Python.h in {sysconfig.get_paths().get('include')}, "
+            f"or no {NATIVE_SOURCE}"
+        )
         if binary == "native":
             raise BuildError(f"binary='native' needs a C compiler and the Python headers: {why}")
-        warnings.warn(f"cosim.build.fmubuild: cannot build the native FMI binary ({why}); the FMUs use "
-                      f"pythonfmu's binary (fmi2Discard for every failed step, can crash at process "
-                      f"exit: see docs/fmus.md)", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"cosim.build.fmubuild: cannot build the native FMI binary ({why}); the FMUs use "
+            f"pythonfmu's binary (fmi2Discard for every failed step, can crash at process "
+            f"exit: see docs/fmus.md)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         return "pythonfmu"
     return "native"
 
@@ -400,39 +501,93 @@ def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[
     if not _IDENTIFIER.match(model_identifier):
         raise BuildError(f"model identifier {model_identifier!r} is not a C identifier")
     cc, _ = toolchain
-    targets = python_targets()
+    skipped: dict[str, str] = {}
+    targets = python_targets(skipped)
     # -z nodelete: dlclose() leaves them loaded (like pythonfmu's C++ library): hosts such as
     # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
     # -Werror=implicit-function-declaration: a C API function missing from a CPython version's
     # headers must fail the build, not become an undefined symbol at run time
-    common = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
-              "-Wl,-z,nodelete", "-Werror=implicit-function-declaration", f"-I{NATIVE_SOURCE.parent}"]
+    common = [
+        cc,
+        "-shared",
+        "-fPIC",
+        "-O2",
+        "-fvisibility=hidden",
+        "-DNDEBUG",
+        "-pthread",
+        "-Wl,-z,nodelete",
+        "-Werror=implicit-function-declaration",
+        f"-I{NATIVE_SOURCE.parent}",
+    ]
     files: dict[str, bytes] = {}
     loader = output_dir / f"{model_identifier}.so"
-    _compile(common + [f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(loader),
-                       str(NATIVE_SOURCE), str(LOADER_SOURCE), str(FRONT_SOURCE), "-ldl"],
-             "the FMU's binary")
+    _compile(
+        common
+        + [
+            f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"',
+            "-o",
+            str(loader),
+            str(NATIVE_SOURCE),
+            str(LOADER_SOURCE),
+            str(FRONT_SOURCE),
+            "-ldl",
+        ],
+        "the FMU's binary",
+    )
     files[f"binaries/linux64/{model_identifier}.so"] = loader.read_bytes()
     for t in targets:
-        rt = output_dir / f"biglide_pyrt_{t.tag}.so"
-        _compile(common + [f"-I{t.include}", "-o", str(rt), str(RUNTIME_SOURCE)],
-                 f"the Python runtime for CPython {t.version}")
-        files[f"binaries/linux64/{rt.name}"] = rt.read_bytes()
+        rt = _runtime(common + [f"-I{t.include}"], t)
+        files[f"binaries/linux64/biglide_pyrt_{t.tag}.so"] = rt.read_bytes()
     files[PYTHON_RECORD] = targets[0].record().encode()
-    record = {"compiler": cc, "python": ".".join(targets[0].version.split(".")[:2]),
-              "include": targets[0].include,
-              "runtimes": {t.tag: t.version for t in targets},
-              "interpreter": targets[0].executable}
+    record = {
+        "compiler": cc,
+        "python": ".".join(targets[0].version.split(".")[:2]),
+        "include": targets[0].include,
+        "runtimes": {t.tag: t.version for t in targets},
+        "interpreter": targets[0].executable,
+    }
+    if skipped:
+        record["runtimes_skipped"] = skipped
     return record, files
+
+
+def _runtime(cmd: list[str], t: PythonTarget) -> Path:
+    """The runtime for ``t`` (the compiler command ``cmd`` without output and source),
+    compiled once per sources, command and headers into the compiled-module cache: the four
+    FMUs of a build, one runtime per CPython each, share the compilations."""
+    from .fmucompile import cache_dir
+
+    h = hashlib.sha256(" ".join(cmd).encode())
+    for f in sorted(NATIVE_SOURCE.parent.glob("*.[ch]")):
+        h.update(f.name.encode() + b"\n" + f.read_bytes())
+    h.update(f"{t.version} {t.prefix} {t.include}".encode())
+    rt = cache_dir() / f"biglide_pyrt_{t.tag}_{h.hexdigest()[:16]}.so"
+    if rt.is_file():
+        return rt
+    rt.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=rt.parent, prefix=".biglide_pyrt.", suffix=".so")
+    os.close(fd)
+    try:
+        _compile(
+            cmd + ["-o", tmp, str(RUNTIME_SOURCE)], f"the Python runtime for CPython {t.version}"
+        )
+        os.replace(tmp, rt)  # atomically: builds may run at once
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return rt
 
 
 def _native_digest_part() -> bytes:
     h = hashlib.sha256()
     for f in sorted(NATIVE_SOURCE.parent.glob("*.[ch]")):
         h.update(f.name.encode() + b"\n" + f.read_bytes())
-    h.update(f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]} "
-             f"{sys._base_executable if hasattr(sys, '_base_executable') else sys.executable} "
-             f"{config.value(EXTRA_PYTHONS_ENV)}".encode())
+    h.update(
+        f"{sysconfig.get_paths().get('include')} {sys.version_info[:2]} "
+        f"{sys._base_executable if hasattr(sys, '_base_executable') else sys.executable} "
+        f"{config.value(EXTRA_PYTHONS_ENV)}".encode()
+    )
+    # the runtimes it carries (with $BIGLIDE_FMU_PYTHONS unset: those found on this machine)
+    h.update(json.dumps([t.record() for t in python_targets()]).encode())
     return h.hexdigest().encode()
 
 
@@ -457,16 +612,26 @@ def _digest(spec: FmuSpec, binary: str = "pythonfmu") -> str:
     if spec.compiled_modules and spec.compile != "off":
         from . import fmucompile
 
-        h.update(f"compile {spec.compile} {list(spec.compiled_modules)} cython "
-                 f"{fmucompile.cython_version()} {fmucompile.extension_suffix()} "
-                 f"{fmucompile.toolchain()}\n".encode())
+        h.update(
+            f"compile {spec.compile} {list(spec.compiled_modules)} cython "
+            f"{fmucompile.cython_version()} {fmucompile.extension_suffix()} "
+            f"{fmucompile.toolchain()}\n".encode()
+        )
         h.update(Path(fmucompile.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
-    h.update(json.dumps({"model": spec.model_name, "fmi": spec.fmi_version,
-                         "unsigned": list(spec.unsigned_integers),
-                         "deps": {k: list(v) for k, v in sorted(spec.output_dependencies.items())},
-                         "caps": {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}},
-                        sort_keys=True).encode())
+    h.update(
+        json.dumps(
+            {
+                "model": spec.model_name,
+                "fmi": spec.fmi_version,
+                "version": spec.version,
+                "unsigned": list(spec.unsigned_integers),
+                "deps": {k: list(v) for k, v in sorted(spec.output_dependencies.items())},
+                "caps": {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)},
+            },
+            sort_keys=True,
+        ).encode()
+    )
     for root in (spec.script, *spec.resources):
         root = Path(root)
         for f in _files_of(root):
@@ -503,16 +668,31 @@ VARIABLES_TABLE = "resources/biglide_variables.txt"
 def variables_table(model_description: bytes) -> bytes:
     """``guid GUID`` then ``VR TYPE CAUSALITY VARIABILITY INITIAL NAME`` per ScalarVariable."""
     root = ET.fromstring(model_description)
-    lines = [f"guid {root.get('guid')}",
-             "# value reference, type, causality, variability, initial, name (from modelDescription.xml)"]
+    lines = [
+        f"guid {root.get('guid')}",
+        "# value reference, type, causality, variability, initial, name (from modelDescription.xml)",
+    ]
     for sv in root.iter("ScalarVariable"):
-        kind = next((c.tag for c in sv if c.tag in ("Real", "Integer", "Boolean", "String",
-                                                     "Enumeration")), None)
+        kind = next(
+            (c.tag for c in sv if c.tag in ("Real", "Integer", "Boolean", "String", "Enumeration")),
+            None,
+        )
         if kind is None or " " in sv.get("name", " "):
-            raise BuildError(f"variable {sv.get('name')!r}: no type element, or a space in its name")
-        lines.append(" ".join((_attr(sv, "valueReference"), kind, sv.get("causality", "local"),
-                               sv.get("variability", "continuous"), sv.get("initial", "-"),
-                               _attr(sv, "name"))))
+            raise BuildError(
+                f"variable {sv.get('name')!r}: no type element, or a space in its name"
+            )
+        lines.append(
+            " ".join(
+                (
+                    _attr(sv, "valueReference"),
+                    kind,
+                    sv.get("causality", "local"),
+                    sv.get("variability", "continuous"),
+                    sv.get("initial", "-"),
+                    _attr(sv, "name"),
+                )
+            )
+        )
     return ("\n".join(lines) + "\n").encode()
 
 
@@ -532,24 +712,47 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
     ``spec.unsigned_integers``), plus the independent variable ``time``."""
     src = ET.fromstring(model_description)
     cs2 = _child(src, "CoSimulation")
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "3.0", "modelName": _attr(src, "modelName"),
-        "instantiationToken": "{" + _attr(src, "guid").strip("{}") + "}",
-        **{k: _attr(src, k) for k in ("description", "author", "version", "generationDateAndTime",
-                                      "variableNamingConvention") if src.get(k)},
-        "generationTool": "biglide-cosim fmubuild (FMI 3.0 from the FMI 2.0 adapter)"})
+    root = ET.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "3.0",
+            "modelName": _attr(src, "modelName"),
+            "instantiationToken": "{" + _attr(src, "guid").strip("{}") + "}",
+            **{
+                k: _attr(src, k)
+                for k in (
+                    "description",
+                    "author",
+                    "version",
+                    "generationDateAndTime",
+                    "variableNamingConvention",
+                )
+                if src.get(k)
+            },
+            "generationTool": "biglide-cosim fmubuild (FMI 3.0 from the FMI 2.0 adapter)",
+        },
+    )
     caps = {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}
-    ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": _attr(cs2, "modelIdentifier"),
-        "needsExecutionTool": "true" if caps["needsExecutionTool"] else "false",
-        "canBeInstantiatedOnlyOncePerProcess":
-            "true" if caps["canBeInstantiatedOnlyOncePerProcess"] else "false",
-        "canGetAndSetFMUState": "true" if caps["canGetAndSetFMUstate"] else "false",
-        "canSerializeFMUState": "true" if caps["canSerializeFMUstate"] else "false",
-        "canHandleVariableCommunicationStepSize":
-            "true" if caps["canHandleVariableCommunicationStepSize"] else "false",
-        "hasEventMode": "false", "providesIntermediateUpdate": "false",
-        "canReturnEarlyAfterIntermediateUpdate": "false", "maxOutputDerivativeOrder": "0"})
+    ET.SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": _attr(cs2, "modelIdentifier"),
+            "needsExecutionTool": "true" if caps["needsExecutionTool"] else "false",
+            "canBeInstantiatedOnlyOncePerProcess": "true"
+            if caps["canBeInstantiatedOnlyOncePerProcess"]
+            else "false",
+            "canGetAndSetFMUState": "true" if caps["canGetAndSetFMUstate"] else "false",
+            "canSerializeFMUState": "true" if caps["canSerializeFMUstate"] else "false",
+            "canHandleVariableCommunicationStepSize": "true"
+            if caps["canHandleVariableCommunicationStepSize"]
+            else "false",
+            "hasEventMode": "false",
+            "providesIntermediateUpdate": "false",
+            "canReturnEarlyAfterIntermediateUpdate": "false",
+            "maxOutputDerivativeOrder": "0",
+        },
+    )
     for tag in ("UnitDefinitions", "LogCategories", "DefaultExperiment"):
         el = src.find(tag)
         if el is not None:
@@ -562,9 +765,18 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
     vr_of_index = {i + 1: _attr(sv, "valueReference") for i, sv in enumerate(svs)}
     variables = ET.SubElement(root, "ModelVariables")
     time_vr = str(1 + max(int(_attr(sv, "valueReference")) for sv in svs))
-    ET.SubElement(variables, "Float64", {"name": TIME_VARIABLE, "valueReference": time_vr,
-                                         "causality": "independent", "variability": "continuous",
-                                         "description": "simulation time", "unit": "s"})
+    ET.SubElement(
+        variables,
+        "Float64",
+        {
+            "name": TIME_VARIABLE,
+            "valueReference": time_vr,
+            "causality": "independent",
+            "variability": "continuous",
+            "description": "simulation time",
+            "unit": "s",
+        },
+    )
     if "s" not in {u.get("name") for u in root.iter("Unit")}:
         units = root.find("UnitDefinitions")
         if units is None:
@@ -573,10 +785,24 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
         ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
     for sv in svs:
         kind = next(c for c in sv if c.tag in ("Real", "Integer", "Boolean", "String"))
-        tag = {"Real": "Float64", "Boolean": "Boolean", "String": "String",
-               "Integer": "UInt32" if sv.get("name") in spec.unsigned_integers else "Int32"}[kind.tag]
-        attrs = {k: _attr(sv, k) for k in ("name", "valueReference", "description", "causality",
-                                           "variability", "initial") if sv.get(k) is not None}
+        tag = {
+            "Real": "Float64",
+            "Boolean": "Boolean",
+            "String": "String",
+            "Integer": "UInt32" if sv.get("name") in spec.unsigned_integers else "Int32",
+        }[kind.tag]
+        attrs = {
+            k: _attr(sv, k)
+            for k in (
+                "name",
+                "valueReference",
+                "description",
+                "causality",
+                "variability",
+                "initial",
+            )
+            if sv.get(k) is not None
+        }
         attrs.update({k: v for k, v in kind.attrib.items() if k in ("start", "unit", "min", "max")})
         if tag == "Boolean" and "start" in attrs:
             attrs["start"] = "true" if attrs["start"] in ("true", "1") else "false"
@@ -586,26 +812,42 @@ def fmi3_model_description(model_description: bytes, spec: FmuSpec) -> bytes:
     outputs2, initial2 = s2.find("Outputs"), s2.find("InitialUnknowns")
     for unknown in outputs2 if outputs2 is not None else ():
         deps = unknown.get("dependencies", "")
-        attrs = {"valueReference": vr_of_index[int(_attr(unknown, "index"))],
-                 "dependencies": " ".join(vr_of_index[int(i)] for i in deps.split())}
+        attrs = {
+            "valueReference": vr_of_index[int(_attr(unknown, "index"))],
+            "dependencies": " ".join(vr_of_index[int(i)] for i in deps.split()),
+        }
         if unknown.get("dependenciesKind"):
             attrs["dependenciesKind"] = _attr(unknown, "dependenciesKind")
         ET.SubElement(structure, "Output", attrs)
     for unknown in initial2 if initial2 is not None else ():
-        ET.SubElement(structure, "InitialUnknown",
-                      {"valueReference": vr_of_index[int(_attr(unknown, "index"))]})
+        ET.SubElement(
+            structure,
+            "InitialUnknown",
+            {"valueReference": vr_of_index[int(_attr(unknown, "index"))]},
+        )
     return _indent(root)
 
 
 def variables_table3(model_description: bytes) -> bytes:
     """The table of :func:`variables_table` for an FMI 3.0 modelDescription."""
     root = ET.fromstring(model_description)
-    lines = [f"guid {root.get('instantiationToken')}",
-             "# value reference, type, causality, variability, initial, name (from modelDescription.xml)"]
+    lines = [
+        f"guid {root.get('instantiationToken')}",
+        "# value reference, type, causality, variability, initial, name (from modelDescription.xml)",
+    ]
     for v in _child(root, "ModelVariables"):
-        lines.append(" ".join((_attr(v, "valueReference"), v.tag, v.get("causality", "local"),
-                               v.get("variability", "continuous"), v.get("initial", "-"),
-                               _attr(v, "name"))))
+        lines.append(
+            " ".join(
+                (
+                    _attr(v, "valueReference"),
+                    v.tag,
+                    v.get("causality", "local"),
+                    v.get("variability", "continuous"),
+                    v.get("initial", "-"),
+                    _attr(v, "name"),
+                )
+            )
+        )
     return ("\n".join(lines) + "\n").encode()
 
 
@@ -615,10 +857,28 @@ def compile_fmi3_binary(model_identifier: str, output_dir: Path) -> bytes:
     if toolchain is None:
         raise BuildError("no C compiler or Python headers for the native binary")
     out = output_dir / f"{model_identifier}.fmi3.so"
-    _compile([toolchain[0], "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-DNDEBUG", "-pthread",
-              "-Wl,-z,nodelete", "-Werror=implicit-function-declaration", f"-I{NATIVE_SOURCE.parent}",
-              f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"', "-o", str(out), str(FMI3_SOURCE),
-              str(LOADER_SOURCE), str(FRONT_SOURCE), "-ldl"], "the FMU's FMI 3.0 binary")
+    _compile(
+        [
+            toolchain[0],
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-fvisibility=hidden",
+            "-DNDEBUG",
+            "-pthread",
+            "-Wl,-z,nodelete",
+            "-Werror=implicit-function-declaration",
+            f"-I{NATIVE_SOURCE.parent}",
+            f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"',
+            "-o",
+            str(out),
+            str(FMI3_SOURCE),
+            str(LOADER_SOURCE),
+            str(FRONT_SOURCE),
+            "-ldl",
+        ],
+        "the FMU's FMI 3.0 binary",
+    )
     return out.read_bytes()
 
 
@@ -628,7 +888,9 @@ def compile_fmi3_binary(model_identifier: str, output_dir: Path) -> bytes:
 _DROPPED = ("binaries/win64/", "binaries/win32/", "binaries/darwin64/", "binaries/linux32/")
 
 
-def _unique_names(script: Path, resources: Sequence[Path], bundled: Mapping[str, str]) -> dict[str, str]:
+def _unique_names(
+    script: Path, resources: Sequence[Path], bundled: Mapping[str, str]
+) -> dict[str, str]:
     """``{name in the sources: name in the FMU}`` for the bundled packages and the script.
 
     Every Python module is imported once per process under its name, so FMUs of two builds in
@@ -637,8 +899,9 @@ def _unique_names(script: Path, resources: Sequence[Path], bundled: Mapping[str,
     FMUs of one build share one copy).
     """
     packages = sorted(r.name for r in resources if r.is_dir() and (r / "__init__.py").is_file())
-    pkg_id = hashlib.sha256(json.dumps({n: bundled[n] for n in packages}, sort_keys=True)
-                            .encode()).hexdigest()[:12]
+    pkg_id = hashlib.sha256(
+        json.dumps({n: bundled[n] for n in packages}, sort_keys=True).encode()
+    ).hexdigest()[:12]
     names = {n: f"{n}_{pkg_id}" for n in packages}
     script_id = hashlib.sha256(script.read_bytes() + pkg_id.encode()).hexdigest()[:12]
     names[script.stem] = f"{script.stem}_{script_id}"
@@ -649,8 +912,11 @@ def _rewrite_imports(source: str, names: Mapping[str, str], where: str) -> str:
     """``from biglide.x import y`` -> ``from biglide_<id>.x import y``; ``import biglide`` ->
     ``import biglide_<id> as biglide`` (BuildError for ``import biglide.x`` without ``as``)."""
     alternatives = "|".join(re.escape(n) for n in sorted(names, key=len, reverse=True))
-    head = re.compile(rf"^(?P<indent>[ \t]*)(?P<kw>from|import)[ \t]+(?P<name>{alternatives})"
-                      rf"(?P<rest>(\.[\w.]+)?)(?P<tail>[ \t]+as[ \t]+\w+)?(?=[ \t,;]|$)", re.M)
+    head = re.compile(
+        rf"^(?P<indent>[ \t]*)(?P<kw>from|import)[ \t]+(?P<name>{alternatives})"
+        rf"(?P<rest>(\.[\w.]+)?)(?P<tail>[ \t]+as[ \t]+\w+)?(?=[ \t,;]|$)",
+        re.M,
+    )
 
     def sub(m: re.Match) -> str:
         new = names[m["name"]]
@@ -659,8 +925,10 @@ def _rewrite_imports(source: str, names: Mapping[str, str], where: str) -> str:
         if m["tail"]:
             return f"{m['indent']}import {new}{m['rest']}{m['tail']}"
         if m["rest"]:
-            raise BuildError(f"{where}: 'import {m['name']}{m['rest']}' binds {m['name']!r}; write "
-                             f"'from {m['name']} import ...' (the FMU renames the package)")
+            raise BuildError(
+                f"{where}: 'import {m['name']}{m['rest']}' binds {m['name']!r}; write "
+                f"'from {m['name']} import ...' (the FMU renames the package)"
+            )
         return f"{m['indent']}import {new} as {m['name']}"
 
     return head.sub(sub, source)
@@ -700,8 +968,12 @@ def _module_of(arcname: str) -> str | None:
     return ".".join(arcname[:-3].split("/")[1:])
 
 
-def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tuple[str, bytes]],
-                  declarations: Mapping[str, bytes]) -> dict:
+def _compile_into(
+    out: zipfile.ZipFile,
+    spec: FmuSpec,
+    sources: Mapping[str, tuple[str, bytes]],
+    declarations: Mapping[str, bytes],
+) -> dict:
     """Add the compiled modules of ``sources`` (``{module: (renamed arcname, source)}``) next
     to their sources in ``out``; ``declarations``: the bundled packages' Cython ``.pxd``
     files (``{renamed module: source}``); returns the build record's ``"compiled"`` entry."""
@@ -711,29 +983,42 @@ def _compile_into(out: zipfile.ZipFile, spec: FmuSpec, sources: Mapping[str, tup
         return {"status": "off"}
     missing = sorted(set(spec.compiled_modules) - set(sources))
     if missing:
-        raise BuildError(f"{spec.model_name}: compiled_modules {missing} are not among the "
-                         f"bundled sources")
+        raise BuildError(
+            f"{spec.model_name}: compiled_modules {missing} are not among the bundled sources"
+        )
     suffix = fmucompile.extension_suffix()
-    renamed = {arc[len("resources/"):-3].replace("/", "."): (arc, src)
-               for arc, src in sources.values()}
+    renamed = {
+        arc[len("resources/") : -3].replace("/", "."): (arc, src) for arc, src in sources.values()
+    }
     try:
-        built = fmucompile.compile_sources({m: src for m, (_, src) in renamed.items()},
-                                           declarations)
+        built = fmucompile.compile_sources(
+            {m: src for m, (_, src) in renamed.items()}, declarations
+        )
     except fmucompile.CompileError as exc:
         if spec.compile == "on":
             raise BuildError(f"{spec.model_name}: compile='on': {exc}") from exc
-        warnings.warn(f"cosim.build.fmubuild: {spec.model_name} ships its model as pure Python "
-                      f"(slower, same results): {exc}", RuntimeWarning, stacklevel=4)
+        warnings.warn(
+            f"cosim.build.fmubuild: {spec.model_name} ships its model as pure Python "
+            f"(slower, same results): {exc}",
+            RuntimeWarning,
+            stacklevel=4,
+        )
         return {"status": f"not compiled: {str(exc).splitlines()[0]}"}
     for module, data in built.items():
         arc = renamed[module][0][:-3] + suffix
         out.writestr(zipfile.ZipInfo(arc, date_time=(2000, 1, 1, 0, 0, 0)), data)
-    return {"status": "compiled", "modules": sorted(spec.compiled_modules), "suffix": suffix,
-            "cython": fmucompile.cython_version()}
+    return {
+        "status": "compiled",
+        "modules": sorted(spec.compiled_modules),
+        "suffix": suffix,
+        "cython": fmucompile.cython_version(),
+    }
 
 
 # -- building ------------------------------------------------------------------------------------
-def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force: bool = False) -> Path:
+def build_fmu(
+    spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force: bool = False
+) -> Path:
     """Build ``spec`` into ``output_dir/<model_name>.fmu`` (cached by content digest); return its path."""
     from pythonfmu import FmuBuilder
 
@@ -747,17 +1032,24 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
     if spec.fmi_version not in (2, 3):
         raise BuildError(f"{spec.model_name}: fmi_version={spec.fmi_version!r}: expected 2 or 3")
     from .fmucompile import COMPILE_MODES
+
     if spec.compile not in COMPILE_MODES:
-        raise BuildError(f"{spec.model_name}: compile={spec.compile!r}: expected one of "
-                         f"{', '.join(COMPILE_MODES)}")
+        raise BuildError(
+            f"{spec.model_name}: compile={spec.compile!r}: expected one of "
+            f"{', '.join(COMPILE_MODES)}"
+        )
     binary = resolve_binary(spec.binary)
     if binary != "native" and any(r.name == "biglide_fmu_support" for r in resources):
         # its do_step returns FMI statuses (ints), which pythonfmu's glue would read as booleans
-        raise BuildError(f"{spec.model_name}: the project's adapter (biglide_fmu_support) runs under "
-                         f"the native binary only (binary={binary!r}); docs/fmus.md, \"The FMUs' binary\"")
+        raise BuildError(
+            f"{spec.model_name}: the project's adapter (biglide_fmu_support) runs under "
+            f'the native binary only (binary={binary!r}); docs/fmus.md, "The FMUs\' binary"'
+        )
     if spec.fmi_version == 3 and binary != "native":
-        raise BuildError(f"{spec.model_name}: an FMI 3.0 FMU needs the native binary (a C compiler "
-                         f"and the Python headers); pythonfmu 0.7's binary is FMI 2.0 only")
+        raise BuildError(
+            f"{spec.model_name}: an FMI 3.0 FMU needs the native binary (a C compiler "
+            f"and the Python headers); pythonfmu 0.7's binary is FMI 2.0 only"
+        )
     spec = dataclasses.replace(spec, script=script, resources=resources, binary=binary)
     out_dir = Path(output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -778,14 +1070,26 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
         sys.path.insert(0, p)
     try:
         with tempfile.TemporaryDirectory(prefix=f"fmubuild_{spec.model_name}_") as tmp:
-            raw = Path(FmuBuilder.build_FMU(
-                script, dest=Path(tmp) / f"{spec.model_name}.fmu", project_files=list(resources),
-                **{k: v for k, v in {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}.items()}))
+            raw = Path(
+                FmuBuilder.build_FMU(
+                    script,
+                    dest=Path(tmp) / f"{spec.model_name}.fmu",
+                    project_files=list(resources),
+                    **{
+                        k: v for k, v in {**DEFAULT_CAPABILITIES, **dict(spec.capabilities)}.items()
+                    },
+                )
+            )
             with zipfile.ZipFile(raw) as zf:
                 md = postprocess_model_description(zf.read("modelDescription.xml"), spec)
-                info = {"digest": digest, "model_name": spec.model_name, "builder": BUILDER_VERSION,
-                        "script": script.name, "binary": binary,
-                        "bundled": {r.name: tree_digest(r) for r in resources}}
+                info = {
+                    "digest": digest,
+                    "model_name": spec.model_name,
+                    "builder": BUILDER_VERSION,
+                    "script": script.name,
+                    "binary": binary,
+                    "bundled": {r.name: tree_digest(r) for r in resources},
+                }
                 identifier = _attr(_child(ET.fromstring(md), "CoSimulation"), "modelIdentifier")
                 linux_so = f"binaries/linux64/{identifier}.so"
                 if linux_so not in zf.namelist():
@@ -799,32 +1103,45 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                 if spec.fmi_version == 3:
                     md = fmi3_model_description(md, spec)
                     table = variables_table3(md)
-                    native_files = {(f"binaries/{FMI3_PLATFORM}/" + n.split("/", 2)[2]
-                                     if n.startswith("binaries/linux64/") else n): data
-                                    for n, data in native_files.items()}
-                    native_files[f"binaries/{FMI3_PLATFORM}/{identifier}.so"] = \
-                        compile_fmi3_binary(identifier, Path(tmp))
+                    native_files = {
+                        (
+                            f"binaries/{FMI3_PLATFORM}/" + n.split("/", 2)[2]
+                            if n.startswith("binaries/linux64/")
+                            else n
+                        ): data
+                        for n, data in native_files.items()
+                    }
+                    native_files[f"binaries/{FMI3_PLATFORM}/{identifier}.so"] = compile_fmi3_binary(
+                        identifier, Path(tmp)
+                    )
                     info["fmi_version"] = 3
-                fd, tmp_target = tempfile.mkstemp(prefix=f".{spec.model_name}.", suffix=".fmu.part",
-                                                  dir=out_dir)
+                fd, tmp_target = tempfile.mkstemp(
+                    prefix=f".{spec.model_name}.", suffix=".fmu.part", dir=out_dir
+                )
                 os.close(fd)
                 to_compile: dict[str, tuple[str, bytes]] = {}
                 declarations: dict[str, bytes] = {}
                 try:
                     with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as out:
                         for item in zf.infolist():
-                            if item.filename in ("modelDescription.xml", _BUILD_INFO) \
-                                    or item.filename in native_files \
-                                    or item.filename.startswith(_DROPPED) \
-                                    or (spec.fmi_version == 3 and item.filename.startswith("binaries/")):
+                            if (
+                                item.filename in ("modelDescription.xml", _BUILD_INFO)
+                                or item.filename in native_files
+                                or item.filename.startswith(_DROPPED)
+                                or (spec.fmi_version == 3 and item.filename.startswith("binaries/"))
+                            ):
                                 continue
-                            if spec.compiled_modules and spec.compile != "off" \
-                                    and _in_bundled_package(item.filename) \
-                                    and item.filename.endswith(_EXTENSION_SUFFIXES):
+                            if (
+                                spec.compiled_modules
+                                and spec.compile != "off"
+                                and _in_bundled_package(item.filename)
+                                and item.filename.endswith(_EXTENSION_SUFFIXES)
+                            ):
                                 raise BuildError(
                                     f"{spec.model_name}: {item.filename} is an extension module "
                                     f"in a bundled package: beside its source it would shadow "
-                                    f"it (the build compiles its own); remove it")
+                                    f"it (the build compiles its own); remove it"
+                                )
                             data = zf.read(item.filename)
                             original = item.filename
                             item.filename, data = _renamed(item.filename, data, names)
@@ -832,13 +1149,17 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
                             module = _module_of(original)
                             if module in spec.compiled_modules:
                                 to_compile[module] = (item.filename, data)
-                            elif _in_bundled_package(item.filename) \
-                                    and item.filename.endswith(".pxd"):
-                                declarations[item.filename[len("resources/"):-4]
-                                             .replace("/", ".")] = data
+                            elif _in_bundled_package(item.filename) and item.filename.endswith(
+                                ".pxd"
+                            ):
+                                declarations[
+                                    item.filename[len("resources/") : -4].replace("/", ".")
+                                ] = data
                         info["compiled"] = _compile_into(out, spec, to_compile, declarations)
                         for name, data in native_files.items():
-                            out.writestr(zipfile.ZipInfo(name, date_time=(2000, 1, 1, 0, 0, 0)), data)
+                            out.writestr(
+                                zipfile.ZipInfo(name, date_time=(2000, 1, 1, 0, 0, 0)), data
+                            )
                         out.writestr("modelDescription.xml", md)
                         out.writestr(VARIABLES_TABLE, table)
                         out.writestr(_BUILD_INFO, json.dumps(info, indent=1, sort_keys=True))
@@ -852,7 +1173,9 @@ def build_fmu(spec: FmuSpec, output_dir: str | os.PathLike = "build/fmus", force
     except BuildError:
         raise
     except Exception as exc:
-        raise BuildError(f"{spec.model_name}: pythonfmu build of {script} failed: {type(exc).__name__}: {exc}") from exc
+        raise BuildError(
+            f"{spec.model_name}: pythonfmu build of {script} failed: {type(exc).__name__}: {exc}"
+        ) from exc
     finally:
         sys.path[:] = saved_path
         for name in set(sys.modules) - saved_modules:

@@ -29,14 +29,24 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Mapping
 
 from .buildenv import c_compiler, user_cache_dir
 
-__all__ = ["COMPILE_MODES", "COMPILE_ENV", "CACHE_ENV", "CFLAGS", "CompileError",
-           "cython_version", "toolchain", "extension_suffix", "compile_sources", "cache_dir"]
+__all__ = [
+    "COMPILE_MODES",
+    "COMPILE_ENV",
+    "CACHE_ENV",
+    "CFLAGS",
+    "CompileError",
+    "cython_version",
+    "toolchain",
+    "extension_suffix",
+    "compile_sources",
+    "cache_dir",
+]
 
 #: ``FmuSpec.compile``: compile when Cython and a C compiler are there (else ship the pure
 #: modules, with a warning), always (else BuildError), or never.
@@ -47,8 +57,15 @@ COMPILE_ENV = "BIGLIDE_FMU_COMPILE"
 CACHE_ENV = "BIGLIDE_COMPILE_CACHE"
 #: Flags of the C compiler: optimised, position independent, and no floating-point contraction
 #: or reassociation, so that the compiled arithmetic is Python's operation for operation.
-CFLAGS = ("-shared", "-fPIC", "-O2", "-fwrapv", "-fno-strict-aliasing", "-ffp-contract=off",
-          "-DNDEBUG")
+CFLAGS = (
+    "-shared",
+    "-fPIC",
+    "-O2",
+    "-fwrapv",
+    "-fno-strict-aliasing",
+    "-ffp-contract=off",
+    "-DNDEBUG",
+)
 #: Cython directives (Cython 3's defaults, stated): Python semantics for division
 #: (ZeroDivisionError) and for ``**``.
 DIRECTIVES = ("language_level=3", "cdivision=False", "cpow=False")
@@ -94,11 +111,14 @@ def _directives(source: bytes) -> tuple[str, ...]:
     return DIRECTIVES + ("annotation_typing=False",)
 
 
-def _digest(module: str, source: bytes, declarations: Mapping[str, bytes], cc: str,
-            include: str) -> str:
+def _digest(
+    module: str, source: bytes, declarations: Mapping[str, bytes], cc: str, include: str
+) -> str:
     h = hashlib.sha256()
-    h.update(f"{module}\n{cython_version()}\n{cc}\n{include}\n{extension_suffix()}\n"
-             f"{' '.join(CFLAGS)}\n{' '.join(_directives(source))}\n{sys.version}\n".encode())
+    h.update(
+        f"{module}\n{cython_version()}\n{cc}\n{include}\n{extension_suffix()}\n"
+        f"{' '.join(CFLAGS)}\n{' '.join(_directives(source))}\n{sys.version}\n".encode()
+    )
     h.update(source)
     # every declaration file: a module's C calls into another depend on that one's .pxd
     for name in sorted(declarations):
@@ -107,8 +127,9 @@ def _digest(module: str, source: bytes, declarations: Mapping[str, bytes], cc: s
     return h.hexdigest()
 
 
-def _package_tree(root: Path, module: str, source: bytes,
-                  declarations: Mapping[str, bytes]) -> Path:
+def _package_tree(
+    root: Path, module: str, source: bytes, declarations: Mapping[str, bytes]
+) -> Path:
     """Lay ``module`` and the ``.pxd`` files out as their package under ``root`` (Cython
     resolves a relative ``cimport`` through the package's directories); returns the .py."""
     files = {f"{m.replace('.', '/')}.pxd": data for m, data in declarations.items()}
@@ -123,15 +144,26 @@ def _package_tree(root: Path, module: str, source: bytes,
     return root / f"{module.replace('.', '/')}.py"
 
 
-def _compile_one(module: str, source: bytes, declarations: Mapping[str, bytes], cc: str,
-                 include: str, work: Path) -> bytes:
+def _compile_one(
+    module: str, source: bytes, declarations: Mapping[str, bytes], cc: str, include: str, work: Path
+) -> bytes:
     """Translate and compile one module; returns the extension module's bytes."""
     root = work / module  # one tree per module: the modules are compiled in parallel
     py = _package_tree(root, module, source, declarations)
     c = root / "module.c"
     so = root / "module.so"
-    cmd = [sys.executable, "-m", "cython", "-3", "--module-name", module, "-I", str(root),
-           "-o", str(c)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "cython",
+        "-3",
+        "--module-name",
+        module,
+        "-I",
+        str(root),
+        "-o",
+        str(c),
+    ]
     for d in _directives(source):
         cmd += ["-X", d]
     _run(cmd + [str(py)], module, "Cython")
@@ -142,12 +174,14 @@ def _compile_one(module: str, source: bytes, declarations: Mapping[str, bytes], 
 def _run(cmd: list[str], module: str, tool: str) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise CompileError(f"compiling {module} with {tool} failed ({' '.join(cmd)}):\n"
-                           f"{proc.stdout}{proc.stderr}")
+        raise CompileError(
+            f"compiling {module} with {tool} failed ({' '.join(cmd)}):\n{proc.stdout}{proc.stderr}"
+        )
 
 
-def compile_sources(sources: Mapping[str, bytes], declarations: Mapping[str, bytes] | None = None
-                    ) -> dict[str, bytes]:
+def compile_sources(
+    sources: Mapping[str, bytes], declarations: Mapping[str, bytes] | None = None
+) -> dict[str, bytes]:
     """``{dotted module name: source}`` -> ``{dotted module name: extension module bytes}``.
 
     The names are the ones the modules are imported under (the FMU's renamed package).
@@ -161,8 +195,10 @@ def compile_sources(sources: Mapping[str, bytes], declarations: Mapping[str, byt
         raise CompileError("Cython is not installed (pip install cython)")
     tc = toolchain()
     if tc is None:
-        raise CompileError(f"no C compiler (cc/gcc, or $CC) or no Python.h in "
-                           f"{sysconfig.get_paths().get('include')}")
+        raise CompileError(
+            f"no C compiler (cc/gcc, or $CC) or no Python.h in "
+            f"{sysconfig.get_paths().get('include')}"
+        )
     cc, include = tc
     declarations = dict(declarations or {})
     cache = cache_dir()
@@ -178,9 +214,10 @@ def compile_sources(sources: Mapping[str, bytes], declarations: Mapping[str, byt
         with tempfile.TemporaryDirectory(prefix="biglide_compile_") as tmp:
             # one module per core: Cython and the compiler are both single-threaded
             with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as ex:
-                futures = {m: ex.submit(_compile_one, m, src, declarations, cc, include,
-                                        Path(tmp))
-                           for m, src in todo.items()}
+                futures = {
+                    m: ex.submit(_compile_one, m, src, declarations, cc, include, Path(tmp))
+                    for m, src in todo.items()
+                }
                 built = {m: f.result() for m, f in futures.items()}
         for module, data in built.items():
             out[module] = data
