@@ -41,11 +41,12 @@ cdef class PdcController:
 
 
 cdef class CtcController:
-    cdef public double omega, Kp, Kd, Ki
+    cdef public double omega, Kp, Kd, Ki, Kp2, Kd2, Ki2
     cdef public object params, body
     cdef public double Gamma_max, z1, z2, t
 
-    @cython.locals(Kp=cython.double, Kd=cython.double, Ki=cython.double, e1=cython.double,
+    @cython.locals(Kp=cython.double, Kd=cython.double, Ki=cython.double, Kp2=cython.double,
+                   Kd2=cython.double, Ki2=cython.double, e1=cython.double,
                    e2=cython.double, v1=cython.double, v2=cython.double, u1=cython.double,
                    u2=cython.double, m1=cython.double, m2=cython.double, Gm=cython.double,
                    G1=cython.double, G2=cython.double)

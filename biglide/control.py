@@ -526,9 +526,26 @@ class CtcController:
 
     # compiled, an extension type whose attributes are C fields (control.pxd)
 
-    def __init__(self, omega: float, params: Parameters = NOMINAL, Gamma_max: float | None = None):
+    def __init__(
+        self,
+        omega: float,
+        params: Parameters = NOMINAL,
+        Gamma_max: float | None = None,
+        gains: tuple | None = None,
+    ):
         self.omega = float(omega)
         self.Kp, self.Kd, self.Ki = ctc_gains(self.omega)
+        # axis 2's gains: the same pole placement unless given per axis
+        self.Kp2, self.Kd2, self.Ki2 = self.Kp, self.Kd, self.Ki
+        if gains is not None:
+            given = tuple(float(g) for g in gains)
+            names = ("Kp[1]", "Kd[1]", "Ki[1]", "Kp[2]", "Kd[2]", "Ki[2]")
+            if len(given) != 6:
+                raise ControllerError(f"CTC gains: expected 6 values {names}, got {len(given)}")
+            for name, g in zip(names, given):
+                if not (math.isfinite(g) and g >= 0):
+                    raise ControllerError(f"CTC gain {name}={g!r}: allowed: finite and >= 0")
+            self.Kp, self.Kd, self.Ki, self.Kp2, self.Kd2, self.Ki2 = given
         self.params = params.nominal()
         self.body = nominal_body(self.params)
         self.Gamma_max = float(self.params.Gamma_max if Gamma_max is None else Gamma_max)
@@ -582,12 +599,13 @@ class CtcController:
     def _law(self, q1, q2, dq1, dq2, q1_ref, q2_ref, dq1_ref, dq2_ref, ddq1_ref, ddq2_ref):
         """:meth:`compute` on checked inputs."""
         Kp, Kd, Ki = self.Kp, self.Kd, self.Ki
+        Kp2, Kd2, Ki2 = self.Kp2, self.Kd2, self.Ki2
         e1, e2 = q1_ref - q1, q2_ref - q2
         v1 = ddq1_ref + Kd * (dq1_ref - dq1) + Kp * e1 + Ki * self.z1
-        v2 = ddq2_ref + Kd * (dq2_ref - dq2) + Kp * e2 + Ki * self.z2
+        v2 = ddq2_ref + Kd2 * (dq2_ref - dq2) + Kp2 * e2 + Ki2 * self.z2
         u1, u2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1, v2)
         # integrator's contribution to dGamma/dt: M(q) Ki e (M = the acceleration-linear part)
-        m1, m2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1 + Ki * e1, v2 + Ki * e2)
+        m1, m2 = inverse_dynamics(self.body, q1, q2, dq1, dq2, v1 + Ki * e1, v2 + Ki2 * e2)
         if (u1 - u1) + (u2 - u2) + (m1 - m1) + (m2 - m2) != 0.0:  # NaN or inf from finite inputs
             raise ControllerError(
                 _not_finite(

@@ -39,6 +39,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 # lmi imports cvxpy and numpy only when a problem is solved: importing it here is cheap
 from .lmi import (
@@ -48,10 +49,11 @@ from .lmi import (
     certify_gains,
     check_lmis,
     check_objective,
+    lmi_blocks,
     lmis_satisfied,
     solve_pdc_lmis,
 )
-from .parameters import NOMINAL, Parameters
+from .parameters import MODEL_NAMES, NOMINAL, Parameters, controller_model
 from .ts_model import (
     GAMMA_MAX,
     QDOT_MAX,
@@ -61,6 +63,9 @@ from .ts_model import (
     legs_matrices,
     ts_vertex_matrices,
 )
+
+if TYPE_CHECKING:
+    from .control import PdcGains
 
 __all__ = [
     "DEFAULT_OMEGA",
@@ -84,6 +89,33 @@ __all__ = [
     "ctc_distance",
     "infeasible_entry",
     "embedded_entry",
+    "design_parameters",
+    "ctc_design_parameters",
+    "fmu_parameters",
+    "entry_parameters",
+    "spec_for_plant",
+    "check_parameters",
+    "certificate_violations",
+    "gains_of_parameters",
+    "gain_name",
+    "lyapunov_name",
+    "CertificateViolation",
+    "CertificateError",
+    "STATE",
+    "GAIN_UNITS",
+    "GAIN_NAMES",
+    "LYAPUNOV_NAMES",
+    "PREMISE_NAMES",
+    "SPEC_PARAMETERS",
+    "GAINS_SOURCES",
+    "CERTIFICATE_MODES",
+    "PLANT_NAMES",
+    "CTC_GAIN_NAMES",
+    "CTC_GAIN_UNITS",
+    "ctc_design_main",
+    "certificate_markdown",
+    "certificate_margins",
+    "SSV_SUFFIX",
 ]
 
 #: Default tuning frequency of both controllers [rad/s] (docs/controllers.md, "Choice of omega").
@@ -368,6 +400,46 @@ def _bounds_for(spec: PdcDesignSpec, params: Parameters) -> tuple[LambdaBounds, 
 _BOUNDS_CACHE: dict = {}
 
 
+class _Scaling(NamedTuple):
+    """The scaled coordinates the LMIs are solved (and checked) in: state / error box
+    ``D = (e_max, e_max, omega e_max, omega e_max, e_max / omega, e_max / omega)``, time * omega,
+    input / ``us`` (the feedback budget u_max, or the bounds' Gamma_max without a saturation set):
+    ``A_s = T^-1 Abar T / omega``, ``B_s = T^-1 Bbar us / omega``, ``T = diag(D)``."""
+
+    As: tuple
+    Bs: tuple
+    T: Any
+    Ti: Any
+    us: float
+
+    @classmethod
+    def of(cls, Abar, Bbar, omega: float, e_max: float, us: float) -> _Scaling:
+        import numpy as np
+
+        w, d = omega, e_max
+        D = np.array([d, d, w * d, w * d, d / w, d / w])
+        T, Ti = np.diag(D), np.diag(1.0 / D)
+        As = tuple(Ti @ A @ T / w for A in Abar)
+        Bs = tuple(Ti @ Bbar * (us / w) for _ in Abar)
+        return cls(As, Bs, T, Ti, us)
+
+    def problem(self, decay_ratio, disk_ratio, sat: bool, eps: float) -> LmiProblemSpec:
+        """The LMI problem in these coordinates: decay rate ``decay_ratio`` (None: no decay
+        set), the disk of centre -1 and radius ``disk_ratio`` (None: none), the saturation
+        and box sets if ``sat`` (budget 1, box of ones)."""
+        import numpy as np
+
+        return LmiProblemSpec(
+            self.As,
+            self.Bs,
+            alpha=decay_ratio,
+            disk=(1.0, disk_ratio) if disk_ratio is not None else None,
+            u_max=1.0 if sat else None,
+            box=tuple(np.ones(6)) if sat else None,
+            eps=eps,
+        )
+
+
 def design_pdc(
     spec: PdcDesignSpec | None = None,
     *,
@@ -388,25 +460,18 @@ def design_pdc(
     t_bounds = 0.0
     if bounds is None:
         bounds, t_bounds = _bounds_for(spec, params)
-    A_list, B, C = ts_vertex_matrices(params, bounds)
-    Abar, Bbar = _extended(A_list, B, C)
+    Abar, Bbar = _extended(*ts_vertex_matrices(params, bounds))
     w = spec.omega
-    d = spec.e_max
-    D = np.array([d, d, w * d, w * d, d / w, d / w])
-    T, Ti = np.diag(D), np.diag(1.0 / D)
     us = spec.u_max if spec.u_max is not None else spec.Gamma_max
-    As = tuple(Ti @ A @ T / w for A in Abar)
-    Bs = tuple(Ti @ Bbar * (us / w) for _ in Abar)
+    scaled = _Scaling.of(Abar, Bbar, w, spec.e_max, us)
+    T, Ti = scaled.T, scaled.Ti
 
     def problem(decay=True, disk=True, sat=True):
-        return LmiProblemSpec(
-            As,
-            Bs,
-            alpha=spec.decay_ratio if decay else None,
-            disk=(1.0, spec.disk_ratio) if (disk and spec.disk_ratio is not None) else None,
-            u_max=1.0 if (sat and spec.u_max is not None) else None,
-            box=tuple(np.ones(6)) if (sat and spec.u_max is not None) else None,
-            eps=spec.eps,
+        return scaled.problem(
+            spec.decay_ratio if decay else None,
+            spec.disk_ratio if disk else None,
+            sat and spec.u_max is not None,
+            spec.eps,
         )
 
     lmi = problem()
@@ -825,6 +890,429 @@ def build_embedded_gains(
     return write_gains_file(entries, path, default_omega)
 
 
+# -- the design as FMU parameters, and its certificate ----------------------------------------------
+
+#: The extended state the gains act on: the columns c = 1..6 of ``K[i,r,c]``.
+STATE = ("q1", "q2", "dq1", "dq2", "xi1", "xi2")
+#: The unit of each column of the gains (u = -F xbar in N).
+GAIN_UNITS = ("N/m", "N/m", "N.s/m", "N.s/m", "N/m.s", "N/m.s")
+RULES = 4
+"""the number of rules (premises lambda1, lambda2: low/high each)"""
+
+
+def gain_name(i: int, r: int, c: int) -> str:
+    """The PDC FMU's parameter of rule ``i``'s gain, row ``r`` (actuator), column ``c`` (state), 1-based."""
+    return f"K[{i},{r},{c}]"
+
+
+def lyapunov_name(r: int, c: int) -> str:
+    """The PDC FMU's parameter of the Lyapunov matrix's entry (``r``, ``c``), 1-based."""
+    return f"P[{r},{c}]"
+
+
+#: Every gain parameter, rule by rule, row by row (the FMU declares them in this order).
+GAIN_NAMES = tuple(
+    gain_name(i, r, c) for i in range(1, RULES + 1) for r in (1, 2) for c in range(1, 7)
+)
+#: Every entry of the Lyapunov matrix, row by row.
+LYAPUNOV_NAMES = tuple(lyapunov_name(r, c) for r in range(1, 7) for c in range(1, 7))
+#: The premise bounds [N/m] (lo1, hi1, lo2, hi2) as FMU parameters.
+PREMISE_NAMES = ("lambda_lo[1]", "lambda_hi[1]", "lambda_lo[2]", "lambda_hi[2]")
+#: The design's description the certificate needs: FMU parameter -> (:class:`PdcDesignSpec`
+#: field, unit, meaning); 0 for a set the design does not have.
+SPEC_PARAMETERS = {
+    "lmi.decay_ratio": (
+        "decay_ratio",
+        "1",
+        "decay rate of the fuzzy closed loop / omega (0: no decay set)",
+    ),
+    "lmi.disk_ratio": (
+        "disk_ratio",
+        "1",
+        "radius of the pole disk centred at -omega, / omega (0: no disk)",
+    ),
+    "lmi.u_max": (
+        "u_max",
+        "N",
+        "feedback budget per actuator on the error ellipsoid (0: no saturation set)",
+    ),
+    "lmi.e_max": (
+        "e_max",
+        "m",
+        "position error box of the saturation set; scales the certificate's coordinates",
+    ),
+}
+#: The PDC FMU's Integer parameter ``gains_source``.
+GAINS_SOURCES = {0: "embedded", 1: "given"}
+#: The PDC FMU's Integer parameter ``certificate``: what a violated LMI does at initialisation.
+CERTIFICATE_MODES = {0: "refuse", 1: "warn"}
+#: The plant a design may be made for (``--set plant.NAME=VALUE``): the controllers' nominal
+#: model and the payload range of the premise bounds [kg].
+PLANT_NAMES = (*MODEL_NAMES, "delta_m_max")
+#: The CTC FMU's gains per axis (the PID of :func:`biglide.control.ctc_gains`).
+CTC_GAIN_NAMES = ("Kp[1]", "Kd[1]", "Ki[1]", "Kp[2]", "Kd[2]", "Ki[2]")
+CTC_GAIN_UNITS = ("1/s2", "1/s", "1/s3", "1/s2", "1/s", "1/s3")
+"""units of :data:`CTC_GAIN_NAMES` (they act on the acceleration: v = ddq_ref + Kd de + Kp e + Ki z)"""
+
+
+class CertificateViolation(NamedTuple):
+    """One LMI of Theorem 1 that the given gains and Lyapunov matrix do not satisfy."""
+
+    condition: str  # the LMI's name (biglide.lmi.lmi_blocks): "decay[1,2]", "sat[rule 3, input 1]"
+    meaning: str  # what it guarantees
+    rules: tuple  # the rules (1-based) it involves
+    largest: float  # largest eigenvalue of the matrix that must be negative (semi)definite
+    allowed: float  # the largest eigenvalue allowed (strict: below 0; sat/box: 1e-7)
+
+    @property
+    def margin(self) -> float:
+        """``allowed - largest``: negative, by how much the condition fails."""
+        return self.allowed - self.largest
+
+    def message(self) -> str:
+        """The violation in one sentence (condition, rules, margin)."""
+        rules = (
+            ("rule " if len(self.rules) == 1 else "rules ") + " and ".join(map(str, self.rules))
+            if self.rules
+            else "all rules"
+        )
+        bound = "< 0" if self.allowed == 0.0 else f"<= {self.allowed:g}"
+        return (
+            f"LMI {self.condition} ({self.meaning}; {rules}) violated: largest eigenvalue "
+            f"{self.largest:.4g}, must be {bound} (margin {self.margin:.4g})"
+        )
+
+
+class CertificateError(ValueError):
+    """Given gains that Theorem 1's LMIs do not certify; ``violations``, worst first."""
+
+    def __init__(self, violations: list):
+        self.violations = violations
+        worst = violations[0]
+        more = f"; {len(violations) - 1} more violated" if len(violations) > 1 else ""
+        super().__init__(f"the PDC certificate fails: {worst.message()}{more}")
+
+
+_STRICT_ALLOWED, _LOOSE_ALLOWED = 0.0, 1e-7  # lmis_satisfied's acceptance rule
+
+
+def _meaning(set_name: str, decay_ratio, disk_ratio, u_max) -> str:
+    return {
+        "P": "Lyapunov matrix positive definite",
+        "decay": f"stability with decay rate {decay_ratio:g} omega (Theorem 1, eq. 27)",
+        "disk": f"pole region: disk of centre -omega, radius {disk_ratio:g} omega",
+        "sat": f"saturation: feedback within u_max = {u_max:g} N on the ellipsoid",
+        "box": "saturation: the ellipsoid contains the error box",
+    }[set_name]
+
+
+def _rules_of(name: str) -> tuple:
+    """The rules an LMI's name involves: ``decay[1,2]`` -> (1, 2), ``disk[3,3]`` -> (3,),
+    ``sat[rule 4, input 1]`` -> (4,), ``P > 0`` -> ()."""
+    import re
+
+    pair = re.match(r"^\w+\[(\d+),(\d+)\]$", name)
+    if pair:
+        i, j = int(pair[1]), int(pair[2])
+        return (i,) if i == j else (i, j)
+    rule = re.match(r"^sat\[rule (\d+)", name)
+    return (int(rule[1]),) if rule else ()
+
+
+def certificate_violations(
+    F, P, params: Parameters, bounds, *, omega, e_max, u_max=None, decay_ratio=None, disk_ratio=None
+) -> list:
+    """The LMIs of Theorem 1 that gains ``F`` and Lyapunov matrix ``P`` violate (numpy only).
+
+    Parameters
+    ----------
+    F : array_like, shape (4, 2, 6)
+        The rules' gains [SI, :data:`GAIN_UNITS`], ``u = -sum h_i F_i xbar``.
+    P : array_like, shape (6, 6)
+        The Lyapunov matrix in the design's scaled coordinates (:class:`_Scaling`: state / error
+        box, time * omega, input / u_max), as the design solved it (``lmi.P_scaled``).
+    params : Parameters
+        The controller's nominal model: the TS model is built from it.
+    bounds : tuple of float
+        The premise bounds (lo1, hi1, lo2, hi2) [N/m].
+    omega, e_max : float
+        Tuning frequency [rad/s] and error box [m] (the coordinates).
+    u_max, decay_ratio, disk_ratio : float or None
+        The feedback budget [N] and the region; None: the design has no such set.
+
+    Returns
+    -------
+    list of CertificateViolation
+        Worst first (empty: certified): every rule pair's stability conditions, the pole
+        region, the saturation conditions, and P symmetric and positive definite.
+    """
+    import numpy as np
+
+    F = np.asarray(F, float)
+    P = np.asarray(P, float)
+    if F.shape != (RULES, 2, 6) or P.shape != (6, 6):
+        raise ValueError(f"certificate: F must be 4 x 2 x 6 and P 6 x 6 (got {F.shape}, {P.shape})")
+    asym = float(np.max(np.abs(P - P.T)))
+    if not np.all(np.isfinite(P)) or not np.all(np.isfinite(F)):
+        raise ValueError("certificate: the gains and the Lyapunov matrix must be finite")
+    out = []
+    if asym > 1e-9 * max(1.0, float(np.max(np.abs(P)))):
+        out.append(CertificateViolation("P = P^T", "Lyapunov matrix symmetric", (), asym, 0.0))
+    lb = LambdaBounds(*(float(v) for v in bounds))
+    Abar, Bbar = _extended(*ts_vertex_matrices(params.nominal(), lb))
+    us = float(u_max) if u_max is not None else GAMMA_MAX
+    scaled = _Scaling.of(Abar, Bbar, float(omega), float(e_max), us)
+    lmi = scaled.problem(decay_ratio, disk_ratio, u_max is not None, 0.0)
+    M = [(Fi @ scaled.T / us) @ P for Fi in F]
+    sets = {name: set_name for name, set_name, _X, _strict in lmi_blocks(lmi, P, M, "numpy")}
+    for name, largest in check_lmis(lmi, P, M).items():
+        strict = _is_strict_name(name)
+        allowed = _STRICT_ALLOWED if strict else _LOOSE_ALLOWED
+        if (largest >= allowed) if strict else (largest > allowed):
+            meaning = _meaning(sets[name], decay_ratio, disk_ratio, u_max)
+            out.append(CertificateViolation(name, meaning, _rules_of(name), largest, allowed))
+    return sorted(out, key=lambda v: v.margin)
+
+
+def _is_strict_name(name: str) -> bool:
+    return not (name.startswith("sat") or name.startswith("box"))
+
+
+def _none_if_zero(value) -> float | None:
+    return None if float(value) == 0.0 else float(value)
+
+
+def gains_of_parameters(values) -> PdcGains:
+    """The :class:`biglide.control.PdcGains` of the PDC FMU's given design.
+
+    Parameters
+    ----------
+    values : mapping of str to float
+        At least ``omega``, :data:`PREMISE_NAMES` and :data:`GAIN_NAMES`.
+
+    Returns
+    -------
+    PdcGains
+        The premise bounds [N/m] and the four 2 x 6 gains.
+    """
+    from .control import PdcGains
+
+    F = tuple(
+        tuple(tuple(float(values[gain_name(i, r, c)]) for c in range(1, 7)) for r in (1, 2))
+        for i in range(1, RULES + 1)
+    )
+    lo1, hi1, lo2, hi2 = (float(values[n]) for n in PREMISE_NAMES)
+    return PdcGains(float(values["omega"]), lo1, hi1, lo2, hi2, F)
+
+
+def check_parameters(values, params: Parameters) -> list:
+    """:func:`certificate_violations` of the PDC FMU's given design (its parameter values).
+
+    Parameters
+    ----------
+    values : mapping of str to float
+        ``omega``, :data:`SPEC_PARAMETERS`, :data:`PREMISE_NAMES`, :data:`GAIN_NAMES` and
+        :data:`LYAPUNOV_NAMES`.
+    params : Parameters
+        The controller's nominal model.
+
+    Returns
+    -------
+    list of CertificateViolation
+        Worst first; empty when Theorem 1's LMIs hold.
+
+    Raises
+    ------
+    ValueError
+        A description value outside its range (the message names the parameter).
+    """
+    for name in ("omega", "lmi.e_max"):
+        v = float(values[name])
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"parameter {name}={v!r}: allowed: a finite number > 0")
+    for name in ("lmi.decay_ratio", "lmi.disk_ratio", "lmi.u_max"):
+        v = float(values[name])
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(
+                f"parameter {name}={v!r}: allowed: a finite number >= 0 (0: no such set)"
+            )
+    g = gains_of_parameters(values)
+    P = [[float(values[lyapunov_name(r, c)]) for c in range(1, 7)] for r in range(1, 7)]
+    return certificate_violations(
+        g.F,
+        P,
+        params,
+        (g.lo1, g.hi1, g.lo2, g.hi2),
+        omega=g.omega,
+        e_max=float(values["lmi.e_max"]),
+        u_max=_none_if_zero(values["lmi.u_max"]),
+        decay_ratio=_none_if_zero(values["lmi.decay_ratio"]),
+        disk_ratio=_none_if_zero(values["lmi.disk_ratio"]),
+    )
+
+
+def entry_parameters(entry: dict) -> dict[str, float | int]:
+    """The PDC FMU's parameter values (``gains_source`` = 1) of one feasible gains-file entry.
+
+    Parameters
+    ----------
+    entry : dict
+        A design of the gains JSON (:func:`gains_to_dict`, or one of the embedded file's).
+
+    Returns
+    -------
+    dict of str to float or int
+        ``gains_source``, ``omega``, ``design`` (the objective's code), :data:`SPEC_PARAMETERS`,
+        :data:`PREMISE_NAMES`, :data:`GAIN_NAMES`, :data:`LYAPUNOV_NAMES` and the nominal model
+        (:data:`biglide.parameters.MODEL_NAMES`) the design was made for.
+    """
+    if entry.get("feasible", True) is False:
+        raise ValueError(f"omega={entry['omega']:g} rad/s: the stored design is infeasible")
+    spec = entry["spec"]
+    values: dict[str, float | int] = {
+        "gains_source": 1,
+        "omega": float(entry["omega"]),
+        "design": OBJECTIVES.index(_entry_objective(entry)),
+    }
+    for name, (field_name, _unit, _meaning) in SPEC_PARAMETERS.items():
+        v = spec[field_name]
+        values[name] = 0.0 if v is None else float(v)
+    lb = entry["lambda_bounds"]
+    values.update(zip(PREMISE_NAMES, (float(lb[k]) for k in ("lo1", "hi1", "lo2", "hi2"))))
+    for i, rule in enumerate(entry["rules"], start=1):
+        for r, row in enumerate(rule["F"], start=1):
+            for c, v in enumerate(row, start=1):
+                values[gain_name(i, r, c)] = float(v)
+    for r, row in enumerate(entry["lmi"]["P_scaled"], start=1):
+        for c, v in enumerate(row, start=1):
+            values[lyapunov_name(r, c)] = float(v)
+    model = Parameters(**spec["params"])
+    values.update({n: float(getattr(model, n)) for n in MODEL_NAMES})
+    return values
+
+
+def fmu_parameters(design: PdcDesign) -> dict[str, float | int]:
+    """:func:`entry_parameters` of a design just computed (the same values as its gains-file entry).
+
+    Parameters
+    ----------
+    design : PdcDesign
+        From :func:`design_pdc`.
+
+    Returns
+    -------
+    dict of str to float or int
+        The PDC FMU's parameter values for it.
+    """
+    return entry_parameters(gains_to_dict(design))
+
+
+def spec_for_plant(spec: PdcDesignSpec, plant: dict | None = None) -> PdcDesignSpec:
+    """``spec`` designed for another plant: the nominal model with ``plant``'s values.
+
+    Parameters
+    ----------
+    spec : PdcDesignSpec
+        The design request.
+    plant : dict of str to float, optional
+        Some of :data:`PLANT_NAMES` [SI]: the model's parameters (a slider mass ``m1``, ``m2``
+        keeps the actuator mass and moves the link-side one, as
+        :func:`biglide.parameters.controller_model`) and ``delta_m_max``, the payload range of
+        the premise bounds [kg].
+
+    Returns
+    -------
+    PdcDesignSpec
+        With ``params`` (and ``delta_m_max``) changed.
+
+    Raises
+    ------
+    ValueError
+        An unknown name or a value outside its range (the message names it).
+    """
+    if not plant:
+        return spec
+    for name, value in plant.items():
+        if name not in PLANT_NAMES:
+            raise ValueError(
+                f"plant.{name}={value!r}: unknown plant parameter; allowed: "
+                + ", ".join(f"plant.{n}" for n in PLANT_NAMES)
+            )
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"plant.{name}={value!r}: allowed: a number")
+    model = {k: float(v) for k, v in plant.items() if k in MODEL_NAMES}
+    params = controller_model(model, Parameters(**spec.params)).as_dict()
+    changes: dict[str, Any] = {"params": params}
+    if "delta_m_max" in plant:
+        dm = float(plant["delta_m_max"])
+        if not (math.isfinite(dm) and dm >= 0):
+            raise ValueError(f"plant.delta_m_max={dm!r} kg: allowed: a finite payload >= 0 kg")
+        changes["delta_m_max"] = dm
+    out = replace(spec, **changes)
+    out.validate()
+    return out
+
+
+def design_parameters(
+    spec: PdcDesignSpec, plant: dict[str, float] | None = None
+) -> dict[str, float | int]:
+    """The PDC FMU's parameter values (``gains_source`` = 1 included) for one design.
+
+    Parameters
+    ----------
+    spec : PdcDesignSpec
+        The design request.
+    plant : dict of str to float, optional
+        The plant it is for (:func:`spec_for_plant`); default the spec's own (nominal).
+
+    Returns
+    -------
+    dict of str to float or int
+        FMU parameter name -> value (:func:`entry_parameters`).
+
+    Raises
+    ------
+    PdcInfeasibleError
+        The LMIs are infeasible (as :func:`design_pdc`).
+    ValueError
+        A bad request (the message names the field).
+    """
+    return fmu_parameters(design_pdc(spec_for_plant(spec, plant)))
+
+
+def ctc_design_parameters(
+    omega: float, plant: dict[str, float] | None = None
+) -> dict[str, float | int]:
+    """The CTC FMU's parameter values (``gains_source`` = 1) for tuning frequency ``omega``.
+
+    Parameters
+    ----------
+    omega : float
+        The triple pole at -omega [rad/s] of each axis' error dynamics.
+    plant : dict of str to float, optional
+        The CTC's nominal model (some of :data:`biglide.parameters.MODEL_NAMES`).
+
+    Returns
+    -------
+    dict of str to float or int
+        ``gains_source``, ``omega``, :data:`CTC_GAIN_NAMES` and the nominal model.
+    """
+    from .control import ctc_gains
+
+    Kp, Kd, Ki = ctc_gains(float(omega))
+    values: dict[str, float | int] = {"gains_source": 1, "omega": float(omega)}
+    values.update(zip(CTC_GAIN_NAMES, (Kp, Kd, Ki, Kp, Kd, Ki)))
+    for name, value in (plant or {}).items():
+        if name not in MODEL_NAMES:
+            raise ValueError(
+                f"plant.{name}={value!r}: unknown CTC model parameter; allowed: "
+                + ", ".join(f"plant.{n}" for n in MODEL_NAMES)
+            )
+    model = controller_model({k: float(v) for k, v in (plant or {}).items()})
+    values.update({n: float(getattr(model, n)) for n in MODEL_NAMES})
+    return values
+
+
 # -- report ---------------------------------------------------------------------------------------------
 
 
@@ -933,7 +1421,12 @@ _DESIGN_OPTIONS = (
     ("e_max", "--e-max"),
     ("delta_m_max", "--delta-m-max"),
     ("objective", "--objective"),
+    ("set", "--set"),
 )
+#: The output suffix that writes an SSP parameter set for the FMU instead of the gains JSON.
+SSV_SUFFIX = ".ssv"
+#: The name of the parameter set a ``.ssv`` output holds (the instance it is for).
+SSV_NAME = {"pdc": "controller", "ctc": "controller"}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -954,7 +1447,17 @@ def _parser() -> argparse.ArgumentParser:
         "-o",
         default=None,
         help=f"gains/report JSON to write (default {DEFAULT_OUTPUT}; a markdown report is written "
-        f"beside it, .md)",
+        f"beside it, .md); a path ending in {SSV_SUFFIX}: an SSP 1.0 parameter set of the PDC FMU "
+        "(gains_source = 1, the gains, the Lyapunov matrix, the design's description and plant)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="plant.NAME=VALUE",
+        help="the plant the design is for (repeatable): NAME one of "
+        + ", ".join(PLANT_NAMES)
+        + " [SI]; default the nominal robot",
     )
     p.add_argument(
         "--decay-ratio",
@@ -1012,7 +1515,7 @@ def _check_output(text: str) -> Path:
         raise ValueError(
             f"{where}: is a directory; allowed: a file path, e.g. {path / DEFAULT_OUTPUT}"
         )
-    md, tmp = path.with_suffix(".md"), path.with_suffix(path.suffix + ".tmp")
+    md, tmp = path.with_suffix(".md"), path.with_name(path.name + ".tmp")
     if md == path:
         raise ValueError(
             f"{where}: the markdown report is written beside the JSON with the suffix .md, here the "
@@ -1035,6 +1538,29 @@ def _check_output(text: str) -> Path:
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ValueError(f"{where}: cannot be written: {probe}: permission denied")
     return path
+
+
+def _plant_of(settings, names=PLANT_NAMES) -> dict[str, float]:
+    """The ``--set plant.NAME=VALUE`` options as {NAME: VALUE}; ValueError naming a bad one."""
+    plant: dict[str, float] = {}
+    for text in settings or ():
+        key, eq, value = text.partition("=")
+        name = key.strip().removeprefix("plant.")
+        allowed = ", ".join(f"plant.{n}" for n in names)
+        if not eq or not key.strip().startswith("plant.") or name not in names:
+            raise ValueError(
+                f"--set {text!r}: allowed: plant.NAME=VALUE with NAME one of {allowed}"
+            )
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f"--set {text!r}: {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise ValueError(f"--set {text!r}: allowed: a finite number")
+        if name in plant:
+            raise ValueError(f"--set plant.{name} given twice; allowed: each name once")
+        plant[name] = number
+    return plant
 
 
 def _check_args(args) -> tuple[list[PdcDesignSpec], Path | None]:
@@ -1067,23 +1593,123 @@ def _check_args(args) -> tuple[list[PdcDesignSpec], Path | None]:
         for k in ("decay_ratio", "disk_ratio", "u_max", "e_max", "delta_m_max", "objective")
         if getattr(args, k) is not None
     }
-    specs = [PdcDesignSpec(omega=w, **given) for w in omegas]
+    plant = _plant_of(args.set)
+    if "delta_m_max" in plant and args.delta_m_max is not None:
+        raise ValueError(
+            "--delta-m-max and --set plant.delta_m_max: the same payload range twice; allowed: one"
+        )
+    specs = [spec_for_plant(PdcDesignSpec(omega=w, **given), plant) for w in omegas]
     for spec in specs:
         spec.validate()
-    return specs, _check_output(DEFAULT_OUTPUT if args.output is None else args.output)
+    out = _check_output(DEFAULT_OUTPUT if args.output is None else args.output)
+    if out.suffix == SSV_SUFFIX and len(specs) > 1:
+        raise ValueError(
+            f"--output {str(out)!r} with {len(specs)} values of --omega: a parameter set holds one "
+            f"design; allowed: one --omega, or a .json output"
+        )
+    return specs, out
 
 
-def _write_design(designs, out: Path) -> int:
-    """The gains JSON and the markdown report; a failure is a message (exit 1), no temporary file left."""
+def certificate_markdown(values: dict, params: Parameters) -> str:
+    """The report's section on the certificate the PDC FMU checks at initialisation.
+
+    Parameters
+    ----------
+    values : dict of str to float or int
+        The FMU's parameter values of the design (:func:`fmu_parameters`).
+    params : Parameters
+        The nominal model the FMU builds its TS model from.
+
+    Returns
+    -------
+    str
+        Markdown: the LMIs checked, whether all hold, and the tightest ones.
+    """
+    violations = check_parameters(values, params)
+    g = gains_of_parameters(values)
+    F = g.F
+    P = [[float(values[lyapunov_name(r, c)]) for c in range(1, 7)] for r in range(1, 7)]
+    near = certificate_margins(F, P, params, (g.lo1, g.hi1, g.lo2, g.hi2), values)
+    lines = ["## Certificate (what the PDC FMU checks at initialisation)", ""]
+    lines.append(
+        f"The FMU rebuilds the TS model from its nominal-model parameters and the premise bounds "
+        f"lambda_lo/hi, and evaluates the {len(near)} LMIs of Theorem 1 (every rule pair's decay "
+        f"conditions, the disk, the saturation and box sets, P > 0) for the given K and P "
+        f"with numpy eigenvalues: "
+        + (
+            "all hold."
+            if not violations
+            else f"{len(violations)} FAIL: " + "; ".join(v.message() for v in violations[:3])
+        )
+    )
+    lines += ["", "| tightest LMIs | largest eigenvalue | allowed | margin |", "|---|---|---|---|"]
+    for name, largest, allowed in near[:8]:
+        lines.append(f"| {name} | {largest:.4g} | {allowed:g} | {allowed - largest:.4g} |")
+    return "\n".join(lines) + "\n"
+
+
+def certificate_margins(F, P, params: Parameters, bounds, values: dict) -> list:
+    """Every LMI of the certificate as (name, largest eigenvalue, allowed), tightest first.
+
+    Parameters
+    ----------
+    F, P, params, bounds
+        As :func:`certificate_violations`.
+    values : dict
+        The description parameters (``omega``, :data:`SPEC_PARAMETERS`).
+
+    Returns
+    -------
+    list of tuple
+        ``(name, largest, allowed)`` sorted by the margin ``allowed - largest``.
+    """
+    import numpy as np
+
+    u_max = _none_if_zero(values["lmi.u_max"])
+    Abar, Bbar = _extended(*ts_vertex_matrices(params.nominal(), LambdaBounds(*bounds)))
+    us = u_max if u_max is not None else GAMMA_MAX
+    scaled = _Scaling.of(Abar, Bbar, float(values["omega"]), float(values["lmi.e_max"]), us)
+    lmi = scaled.problem(
+        _none_if_zero(values["lmi.decay_ratio"]),
+        _none_if_zero(values["lmi.disk_ratio"]),
+        u_max is not None,
+        0.0,
+    )
+    Pm = np.asarray(P, float)
+    M = [(np.asarray(Fi, float) @ scaled.T / us) @ Pm for Fi in F]
+    rows = [
+        (k, v, _STRICT_ALLOWED if _is_strict_name(k) else _LOOSE_ALLOWED)
+        for k, v in check_lmis(lmi, Pm, M).items()
+    ]
+    return sorted(rows, key=lambda row: row[2] - row[1])
+
+
+def _write_ssv(designs, out: Path, write_ssv) -> list:
+    """The parameter set and its report; returns what was written."""
+    design = designs[0]
+    values = fmu_parameters(design)
+    write_ssv(out, SSV_NAME["pdc"], values)
+    params = Parameters(**design.spec.params)
+    md = out.with_suffix(".md")
+    md.write_text(report_markdown(design) + "\n" + certificate_markdown(values, params))
+    return [str(out), str(md)]
+
+
+def _write_design(designs, out: Path, write_ssv=None) -> int:
+    """The gains JSON (or the .ssv) and the markdown report; a failure is a message (exit 1), no
+    temporary file left."""
     md = out.with_suffix(".md")
     written = []
     try:
-        write_gains_file(designs, out)
-        written.append(str(out))
-        md.write_text("\n".join(report_markdown(d) for d in designs))
+        if out.suffix == SSV_SUFFIX:
+            written = _write_ssv(designs, out, write_ssv)
+        else:
+            write_gains_file(designs, out)
+            written.append(str(out))
+            md.write_text("\n".join(report_markdown(d) for d in designs))
     except OSError as exc:
         try:
-            out.with_suffix(out.suffix + ".tmp").unlink(missing_ok=True)
+            out.with_name(out.name + ".tmp").unlink(missing_ok=True)
         except OSError:
             pass
         target = exc.filename or (md if written else out)
@@ -1103,10 +1729,27 @@ def _write_design(designs, out: Path) -> int:
     return 0
 
 
-def design_main(argv=None) -> int:
-    """``cosim design pdc [--omega W] [--output FILE]``: 0 designed, 1 infeasible (or the output could not
-    be written), 2 bad input (checked before any design)."""
+def design_main(argv=None, write_ssv=None) -> int:
+    """``cosim design pdc [--omega W] [--output FILE] [--set plant.NAME=VALUE]`` (and ``cosim
+    design ctc``, :func:`ctc_design_main`): 0 designed, 1 infeasible (or the output could not be
+    written), 2 bad input (checked before any design).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``), optionally after ``pdc`` or ``ctc``.
+    write_ssv : callable, optional
+        ``write_ssv(path, name, values)`` writes an SSP parameter set: required for an output
+        ending in ``.ssv`` (the application passes :func:`cosim.ssp.write.write_parameter_set`).
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "ctc":
+        return ctc_design_main(argv[1:], write_ssv)
     if argv and argv[0] == "pdc":
         argv = argv[1:]
     try:
@@ -1115,6 +1758,11 @@ def design_main(argv=None) -> int:
         return 0 if exc.code == 0 else 2
     try:
         specs, out = _check_args(args)
+        if out is not None and out.suffix == SSV_SUFFIX and write_ssv is None:
+            raise ValueError(
+                f"--output {str(out)!r}: writing an SSP parameter set needs the cosim command "
+                f"(`cosim design pdc ... --output {out.name}`)"
+            )
     except ValueError as exc:
         print(f"cosim design pdc: {exc}", file=sys.stderr)
         return 2
@@ -1138,7 +1786,84 @@ def design_main(argv=None) -> int:
             file=sys.stderr,
         )
         return 1
-    return _write_design(designs, out)
+    return _write_design(designs, out, write_ssv)
+
+
+def _ctc_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="cosim design ctc",
+        description="The CTC's PID gains (a real triple pole at -omega per axis) as an SSP "
+        "parameter set of the CTC FMU.",
+    )
+    p.add_argument(
+        "--omega",
+        type=float,
+        default=DEFAULT_OMEGA,
+        help=f"tuning frequency [rad/s] (default {DEFAULT_OMEGA:g})",
+    )
+    p.add_argument(
+        "--output", "-o", required=True, help=f"the parameter set to write (ending in {SSV_SUFFIX})"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="plant.NAME=VALUE",
+        help="the CTC's nominal model (repeatable): NAME one of " + ", ".join(MODEL_NAMES),
+    )
+    return p
+
+
+def ctc_design_main(argv, write_ssv=None) -> int:
+    """``cosim design ctc --omega W --output CTC.ssv [--set plant.NAME=VALUE]``: 0 written,
+    1 the output could not be written, 2 bad input.
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments after ``ctc``.
+    write_ssv : callable, optional
+        As :func:`design_main` (required).
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
+    try:
+        args = _ctc_parser().parse_args(list(argv))
+    except SystemExit as exc:
+        return 0 if exc.code == 0 else 2
+    try:
+        if not (math.isfinite(args.omega) and args.omega > 0):
+            raise ValueError(f"--omega {args.omega!r}: allowed: a finite frequency > 0 rad/s")
+        out = _check_output(args.output)
+        if out.suffix != SSV_SUFFIX or write_ssv is None:
+            raise ValueError(
+                f"--output {args.output!r}: allowed: a path ending in {SSV_SUFFIX}, written by the "
+                "cosim command"
+            )
+        values = ctc_design_parameters(args.omega, _plant_of(args.set, MODEL_NAMES))
+    except ValueError as exc:
+        print(f"cosim design ctc: {exc}", file=sys.stderr)
+        return 2
+    md = out.with_suffix(".md")
+    try:
+        write_ssv(out, SSV_NAME["ctc"], values)
+        md.write_text(
+            f"# CTC design (omega = {args.omega:g} rad/s)\n\nThe error dynamics of the nominal "
+            f"model have a real triple pole at -{args.omega:g} rad/s per axis: (s + omega)^3 = s^3 "
+            "+ Kd s^2 + Kp s + Ki.\n\n| parameter | value |\n|---|---|\n"
+            + "".join(f"| {k} | {v!r} |\n" for k, v in values.items())
+        )
+    except OSError as exc:
+        print(
+            f"cosim design ctc: cannot write {exc.filename or out}: {exc.strerror or exc}",
+            file=sys.stderr,
+        )
+        return 1
+    print(f"wrote {out} and {md}")
+    return 0
 
 
 if __name__ == "__main__":

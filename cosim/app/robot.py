@@ -24,6 +24,7 @@ __all__ = [
     "COMMANDS",
     "add_commands",
     "cmd_build",
+    "design",
 ]
 
 REPO = Path(__file__).resolve().parents[2]
@@ -39,8 +40,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     # command: ("module:function", help), as cosim.app.cli.PLUGIN_COMMANDS
     "table1": ("cosim.app.table1:main", "reproduce the paper's Table 1 ([--output-dir DIR])"),
     "design": (
-        "biglide.pdc_design:design_main",
-        "compute the controller gains (design pdc [--omega W] [--output FILE])",
+        "cosim.app.robot:design",
+        "compute the controller gains (design pdc|ctc [--omega W] [--output FILE.json|FILE.ssv])",
     ),
 }
 """the robot's plug-in commands"""
@@ -112,3 +113,25 @@ def cmd_build(args) -> int:
     for p in paths or []:
         print(p)
     return EXIT_OK
+
+
+def design(argv: list[str]) -> int:
+    """``cosim design pdc|ctc ...``: :func:`biglide.pdc_design.design_main`, with the SSP
+    parameter-set writer for an output ending in ``.ssv`` (the model package does not know
+    the master's formats).
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments after ``design``.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
+    from biglide.pdc_design import design_main
+
+    from ..ssp.write import write_parameter_set
+
+    return design_main(argv, write_ssv=write_parameter_set)

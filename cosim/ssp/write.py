@@ -50,7 +50,7 @@ from ..config import VERSION
 from ..scenario import variables_of
 from . import ANNOTATION_TYPE, FMU_TYPE, NS, OSP_ANNOTATION_TYPE, SSD_NAME, qualified as _q
 
-__all__ = ["ExportError", "export", "build_ssd"]
+__all__ = ["ExportError", "export", "build_ssd", "write_parameter_set"]
 
 
 class ExportError(ValueError):
@@ -381,3 +381,52 @@ def export(s, output: str | Path, *, parameters: str = "ssv", name: str | None =
         tmp.unlink(missing_ok=True)
         raise
     return output
+
+
+# --------------------------------------------------------------------------------------
+# a parameter set on its own
+
+
+def write_parameter_set(path: str | Path, name: str, values: dict) -> Path:
+    """Write ``values`` as an SSP 1.0 parameter set file (``.ssv``); return the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (replaced atomically: written beside it, then renamed).
+    name : str
+        The parameter set's name (the instance it is meant for).
+    values : dict of str to int or float
+        Variable name -> value: an ``int`` becomes ``ssv:Integer``, a ``float`` ``ssv:Real``
+        (written with ``repr``: it reads back bit for bit), a ``bool`` ``ssv:Boolean``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ExportError
+        A value that is not finite or of another type (the message names it).
+    """
+    _register_namespaces()
+    pset = ET.Element(_q("ssv:ParameterSet"), {"version": "1.0", "name": name})
+    params = _sub(pset, "ssv:Parameters")
+    for var, value in values.items():
+        if isinstance(value, bool):
+            kind = "Boolean"
+        elif isinstance(value, int):
+            kind = "Integer"
+        elif isinstance(value, float) and math.isfinite(value):
+            kind = "Real"
+        else:
+            raise ExportError(
+                f"{name}.{var} = {value!r}: allowed: a finite float, an int or a bool"
+            )
+        _sub(_sub(params, "ssv:Parameter", name=var), f"ssv:{kind}", value=value)
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(_xml_bytes(ET.ElementTree(pset)))
+    os.replace(tmp, path)
+    return path

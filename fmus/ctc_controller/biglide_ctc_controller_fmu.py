@@ -12,7 +12,7 @@ scenario's; position inputs outside the plant's rails give the safe command
 
 from biglide.control import CtcController, CtcOutput
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
-from biglide.pdc_design import DEFAULT_OMEGA
+from biglide.pdc_design import CTC_GAIN_NAMES, CTC_GAIN_UNITS, DEFAULT_OMEGA, ctc_design_parameters
 from biglide_fmu_support import FAULT_CODE, out, par
 from biglide_fmu_support.controller import (
     MEASUREMENT_AND_REFERENCE,
@@ -36,6 +36,13 @@ _INPUTS = (
     "ddq2_ref",
 )
 _SPECS = {s.name: s for s in PARAMETER_SPECS}
+#: the given gains' start values: the pole placement at the default omega
+_GIVEN_START = ctc_design_parameters(DEFAULT_OMEGA)
+_GAIN_TEXT = {
+    "Kp": "proportional gain (v = ddq_ref + Kd de + Kp e + Ki z)",
+    "Kd": "derivative gain",
+    "Ki": "integral gain",
+}
 
 
 def _integer_row(fmu):
@@ -105,9 +112,39 @@ class BiglideCtcController(ControllerFmu):
             )
             for n in _MODEL
         )
+        + (
+            par(
+                "gains_source",
+                "",
+                "where the PID gains come from: 0 from omega (the triple pole at -omega, the "
+                "default), 1 given (the parameters Kp[k], Kd[k], Ki[k] of axis k = 1, 2; omega is "
+                "then only the design's description)",
+                0,
+                type="Integer",
+            ),
+        )
+        + tuple(
+            par(
+                name,
+                unit,
+                f"given gains (gains_source = 1): axis {name[3]}'s {_GAIN_TEXT[name[:2]]}",
+                _GIVEN_START[name],
+                min=0.0,
+            )
+            for name, unit in zip(CTC_GAIN_NAMES, CTC_GAIN_UNITS)
+        )
     )
 
     def _create_model(self):
+        source = int(self.gains_source)
+        if source not in (0, 1):
+            raise ValueError(
+                f"parameter gains_source={self.gains_source!r}: allowed: 0 (from omega), 1 (given)"
+            )
+        gains = tuple(getattr(self, n) for n in CTC_GAIN_NAMES) if source == 1 else None
         return self._law(
-            CtcController(self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max), _INPUTS
+            CtcController(
+                self.omega, nominal_model_params(self), Gamma_max=self.Gamma_max, gains=gains
+            ),
+            _INPUTS,
         )

@@ -24,14 +24,31 @@ give the safe command (``biglide_fmu_support.controller``, docs/fmus.md). Module
 from pathlib import Path
 from typing import NamedTuple
 
+from pythonfmu.enums import Fmi2Status
+
 from biglide.control import PdcController, PdcOutput
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import (
+    CERTIFICATE_MODES,
     DEFAULT_OMEGA,
     DESIGN_CODES,
     EMBEDDED_OMEGAS,
+    GAIN_UNITS,
     GAINS_FILE,
+    GAINS_SOURCES,
+    LYAPUNOV_NAMES,
+    PREMISE_NAMES,
+    RULES,
+    SPEC_PARAMETERS,
+    STATE,
+    CertificateError,
+    check_parameters,
+    embedded_entry,
     embedded_gains,
+    entry_parameters,
+    gain_name,
+    gains_of_parameters,
+    lyapunov_name,
     objective_of_code,
 )
 from biglide_fmu_support import FAULT_CODE, inp, out, par
@@ -63,6 +80,66 @@ _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
 _DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
+#: the given design's start values: the default embedded design (omega 50 rad/s, min_gain), so
+#: that gains_source = 1 with nothing else set runs that design, certified
+_GIVEN_START = entry_parameters(embedded_entry())
+_PREMISE_TEXT = (
+    "lower bound of lambda1",
+    "upper bound of lambda1",
+    "lower bound of lambda2",
+    "upper bound of lambda2",
+)
+
+
+def _given_design_variables() -> tuple:
+    """The given design (gains_source = 1) as parameters: generated, one family per loop."""
+    given = "given design (gains_source = 1): "
+    spec = tuple(
+        par(name, unit, given + meaning, _GIVEN_START[name], min=0.0)
+        for name, (_field, unit, meaning) in SPEC_PARAMETERS.items()
+    )
+    premises = tuple(
+        par(
+            name,
+            "N/m",
+            given + "premise bound, " + text + " (eq. 17; leg force = a*lambda)",
+            _GIVEN_START[name],
+        )
+        for name, text in zip(PREMISE_NAMES, _PREMISE_TEXT)
+    )
+    gains = tuple(
+        par(
+            gain_name(i, r, c),
+            GAIN_UNITS[c - 1],
+            given + f"gain of rule {i}, actuator {r}, state {STATE[c - 1]} "
+            "(Gamma = -sum_i h_i K_i xbar; the xi columns are the integral gains)",
+            _GIVEN_START[gain_name(i, r, c)],
+        )
+        for i in range(1, RULES + 1)
+        for r in (1, 2)
+        for c in range(1, 7)
+    )
+    lyapunov = tuple(
+        par(
+            lyapunov_name(r, c),
+            "1",
+            given + f"Lyapunov matrix of the certificate, entry ({r}, {c}), in the design's scaled "
+            "coordinates (state / (e_max, e_max, omega e_max, omega e_max, e_max/omega, "
+            "e_max/omega), time * omega, force / u_max); symmetric",
+            _GIVEN_START[lyapunov_name(r, c)],
+        )
+        for r in range(1, 7)
+        for c in range(1, 7)
+    )
+    return spec + premises + gains + lyapunov
+
+
+#: the parameters of a given design (its description, premise bounds, gains, Lyapunov matrix)
+_GIVEN_NAMES = (
+    ("omega", *SPEC_PARAMETERS, *PREMISE_NAMES)
+    + tuple(gain_name(i, r, c) for i in range(1, RULES + 1) for r in (1, 2) for c in range(1, 7))
+    + LYAPUNOV_NAMES
+)
 
 
 class _Bounds(NamedTuple):
@@ -255,12 +332,50 @@ class BiglidePdcController(ControllerFmu):
             )
             for n in _MODEL
         )
+        + (
+            par(
+                "gains_source",
+                "",
+                "where the gains come from: 0 embedded (the grid chosen by omega and design, the "
+                "default), 1 given (the parameters K[i,r,c], P[r,c], lambda_lo/hi[k], lmi.*: a "
+                "design of `cosim design pdc`, checked against Theorem 1's LMIs at initialisation)",
+                0,
+                type="Integer",
+            ),
+            par(
+                "certificate",
+                "",
+                "gains_source = 1, a design that Theorem 1's LMIs do not certify (for this FMU's "
+                "nominal model and premise bounds): 0 refuse at initialisation (fmi2Error, the "
+                "default), 1 run it with a warning",
+                0,
+                type="Integer",
+            ),
+        )
+        + _given_design_variables()
     )
 
     def _create_model(self):
         mode = int(self.mode)
         if mode not in (0, 1):
             raise ValueError(f"parameter mode={self.mode!r}: allowed: 0 (tracking) or 1 (paper)")
+        source = int(self.gains_source)
+        if source not in GAINS_SOURCES:
+            raise ValueError(
+                f"parameter gains_source={self.gains_source!r}: allowed: 0 (embedded), 1 (given)"
+            )
+        objective = objective_of_code(int(self.design))
+        params = nominal_model_params(self)
+        if source == 1:
+            gains = self._given_gains(params)
+        else:
+            gains = self._embedded_gains(objective)
+        return self._law(
+            PdcController(gains, params, mode=_MODES[mode], Gamma_max=self.Gamma_max),
+            _INPUTS,
+        )
+
+    def _embedded_gains(self, objective):
         # Read the gains from this instance's own resources: in a host that loads several FMUs
         # into one interpreter, the bundled `biglide` package may have been imported from another
         # FMU's unzipped folder, which the host may already have deleted (libcosim does).
@@ -271,13 +386,25 @@ class BiglidePdcController(ControllerFmu):
             / "data"
             / GAINS_FILE.name
         )
-        objective = objective_of_code(int(self.design))
-        gains = embedded_gains(
+        return embedded_gains(
             float(self.omega), own if own.is_file() else GAINS_FILE, objective=objective
         )
-        return self._law(
-            PdcController(
-                gains, nominal_model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max
-            ),
-            _INPUTS,
-        )
+
+    def _given_gains(self, params):
+        """The given design, its certificate checked (Theorem 1's LMIs, numpy eigenvalues)."""
+        check = int(self.certificate)
+        if check not in CERTIFICATE_MODES:
+            raise ValueError(
+                f"parameter certificate={self.certificate!r}: allowed: 0 (refuse), 1 (warn)"
+            )
+        values = {n: getattr(self, n) for n in _GIVEN_NAMES}
+        violations = check_parameters(values, params)
+        if violations:
+            error = CertificateError(violations)
+            if check == 0:
+                raise error
+            self.log(
+                f"{error} (parameter certificate = 1: running it anyway, without the guarantee)",
+                Fmi2Status.warning,
+            )
+        return gains_of_parameters(values)
