@@ -921,22 +921,22 @@ PREMISE_NAMES = ("lambda_lo[1]", "lambda_hi[1]", "lambda_lo[2]", "lambda_hi[2]")
 #: The design's description the certificate needs: FMU parameter -> (:class:`PdcDesignSpec`
 #: field, unit, meaning); 0 for a set the design does not have.
 SPEC_PARAMETERS = {
-    "lmi.decay_ratio": (
+    "decay_ratio": (
         "decay_ratio",
         "1",
         "decay rate of the fuzzy closed loop / omega (0: no decay set)",
     ),
-    "lmi.disk_ratio": (
+    "disk_ratio": (
         "disk_ratio",
         "1",
         "radius of the pole disk centred at -omega, / omega (0: no disk)",
     ),
-    "lmi.u_max": (
+    "u_max": (
         "u_max",
         "N",
         "feedback budget per actuator on the error ellipsoid (0: no saturation set)",
     ),
-    "lmi.e_max": (
+    "e_max": (
         "e_max",
         "m",
         "position error box of the saturation set; scales the certificate's coordinates",
@@ -1126,11 +1126,11 @@ def check_parameters(values, params: Parameters) -> list:
     ValueError
         A description value outside its range (the message names the parameter).
     """
-    for name in ("omega", "lmi.e_max"):
+    for name in ("omega", "e_max"):
         v = float(values[name])
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"parameter {name}={v!r}: allowed: a finite number > 0")
-    for name in ("lmi.decay_ratio", "lmi.disk_ratio", "lmi.u_max"):
+    for name in ("decay_ratio", "disk_ratio", "u_max"):
         v = float(values[name])
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(
@@ -1144,10 +1144,10 @@ def check_parameters(values, params: Parameters) -> list:
         params,
         (g.lo1, g.hi1, g.lo2, g.hi2),
         omega=g.omega,
-        e_max=float(values["lmi.e_max"]),
-        u_max=_none_if_zero(values["lmi.u_max"]),
-        decay_ratio=_none_if_zero(values["lmi.decay_ratio"]),
-        disk_ratio=_none_if_zero(values["lmi.disk_ratio"]),
+        e_max=float(values["e_max"]),
+        u_max=_none_if_zero(values["u_max"]),
+        decay_ratio=_none_if_zero(values["decay_ratio"]),
+        disk_ratio=_none_if_zero(values["disk_ratio"]),
     )
 
 
@@ -1665,13 +1665,13 @@ def certificate_margins(F, P, params: Parameters, bounds, values: dict) -> list:
     """
     import numpy as np
 
-    u_max = _none_if_zero(values["lmi.u_max"])
+    u_max = _none_if_zero(values["u_max"])
     Abar, Bbar = _extended(*ts_vertex_matrices(params.nominal(), LambdaBounds(*bounds)))
     us = u_max if u_max is not None else GAMMA_MAX
-    scaled = _Scaling.of(Abar, Bbar, float(values["omega"]), float(values["lmi.e_max"]), us)
+    scaled = _Scaling.of(Abar, Bbar, float(values["omega"]), float(values["e_max"]), us)
     lmi = scaled.problem(
-        _none_if_zero(values["lmi.decay_ratio"]),
-        _none_if_zero(values["lmi.disk_ratio"]),
+        _none_if_zero(values["decay_ratio"]),
+        _none_if_zero(values["disk_ratio"]),
         u_max is not None,
         0.0,
     )

@@ -427,6 +427,7 @@ def write_parameter_set(path: str | Path, name: str, values: dict) -> Path:
         _sub(_sub(params, "ssv:Parameter", name=var), f"ssv:{kind}", value=value)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    ET.indent(pset)  # one parameter a line: a file a user reads and edits
     tmp.write_bytes(_xml_bytes(ET.ElementTree(pset)))
     os.replace(tmp, path)
     return path

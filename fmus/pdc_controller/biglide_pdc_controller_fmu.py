@@ -134,6 +134,11 @@ def _given_design_variables() -> tuple:
     return spec + premises + gains + lyapunov
 
 
+#: the given design's own families (summarised, not listed, in fault messages)
+_DESIGN_FAMILY = frozenset(
+    (*PREMISE_NAMES, *LYAPUNOV_NAMES)
+    + tuple(gain_name(i, r, c) for i in range(1, RULES + 1) for r in (1, 2) for c in range(1, 7))
+)
 #: the parameters of a given design (its description, premise bounds, gains, Lyapunov matrix)
 _GIVEN_NAMES = (
     ("omega", *SPEC_PARAMETERS, *PREMISE_NAMES)
@@ -389,6 +394,17 @@ class BiglidePdcController(ControllerFmu):
         return embedded_gains(
             float(self.omega), own if own.is_file() else GAINS_FILE, objective=objective
         )
+
+    def _parameter_summary(self) -> str:
+        """The adapter's summary, with a given design's 100 values counted rather than listed
+        (the message that names the violated condition stays readable)."""
+        defaults = {v.name: v.start for v in type(self).VARIABLES if v.causality == "parameter"}
+        changed = [n for n in self._param_names if getattr(self, n) != defaults[n]]
+        shown = [f"{n}={getattr(self, n)!r}" for n in changed if n not in _DESIGN_FAMILY]
+        given = sum(1 for n in changed if n in _DESIGN_FAMILY)
+        if given:
+            shown.append(f"{given} values of the given design (K, P, lambda_lo/hi, ...) changed")
+        return ", ".join(shown) if shown else "all parameters at their defaults"
 
     def _given_gains(self, params):
         """The given design, its certificate checked (Theorem 1's LMIs, numpy eigenvalues)."""

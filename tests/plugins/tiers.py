@@ -102,6 +102,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_open_loop_defaults.py": "slow",
     "test_paper_scenario.py": "slow",
     "test_pdc.py": "slow",  # no FMU, but LMI designs: about 20 s
+    "test_pdc_certificate.py": "fast",
     "test_portable_fmus.py": "slow",
     "test_sweep.py": "slow",
     "test_table1.py": "slow",
