@@ -103,6 +103,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_paper_scenario.py": "slow",
     "test_pdc.py": "slow",  # no FMU, but LMI designs: about 20 s
     "test_pdc_certificate.py": "fast",
+    "test_pdc_given_design.py": "slow",  # two LMI designs, the paper's system run ten times
     "test_portable_fmus.py": "slow",
     "test_sweep.py": "slow",
     "test_table1.py": "slow",
