@@ -72,10 +72,14 @@ def designs(tmp_path_factory) -> dict:
 
 
 def _run(controller: dict, plant: dict | None = None, path: Path = PAPER, **kw):
+    """The paper's system with these controller (and plant) parameters; a plant's link length
+    is the trajectory's too (its inverse kinematics give the joint-space reference)."""
     s = scenario.load(path)
     s.fmus["controller"].parameters.update(controller)
     if plant:
         s.fmus["plant"].parameters.update(plant)
+        if "a" in plant:
+            s.fmus["trajectory"].parameters["a"] = plant["a"]
     scenario.validate(s)
     return cosim.run(s, **kw)
 
@@ -139,6 +143,9 @@ def test_design_for_a_longer_link_tracks_that_plant(designs):
     assert designs["a5"]["a"] == A_PLUS_5
     e_designed, e_nominal = max_radial_error(designed), max_radial_error(nominal)
     e_paper = max_radial_error(_run({}))
+    # measured: 0.302 mm designed for it, 0.306 mm the nominal design (0.288 mm on the nominal
+    # plant); the nominal min_gain design's disk LMIs have a margin of only eps = 1e-3 (scaled),
+    # and on the longer link's TS model they fail (disk[1,1]): the FMU refuses it there
     print(f"a + 5 %: designed {e_designed * 1e3:.4f} mm, nominal design {e_nominal * 1e3:.4f} mm")
     assert e_designed <= 2 * e_paper, (e_designed, e_paper)
     # the nominal design's certificate does not hold on the longer link's TS model
@@ -159,8 +166,23 @@ def test_ctc_design_equals_the_ctc_of_its_omega(designs):
     assert not np.array_equal(slower["plant.q2"], ours["plant.q2"])
 
 
+def test_every_embedded_design_given_to_the_fmu_initialises():
+    """Each feasible embedded design, given as parameters (fmpy start values), passes the FMU's
+    certificate and gives the embedded design's premise bounds."""
+    from biglide.pdc_design import entry_parameters, load_gains_file
+
+    ensure_paper_fmus()
+    designs = [d for d in load_gains_file()["designs"] if d.get("feasible", True)]
+    for d in designs:
+        values = entry_parameters(d)
+        with FmuRun(PDC_FMU, "controller") as f:
+            assert f.initialize(**values) == 0, (d["omega"], d["objective"], f.messages())
+            assert f.get("lambda2_hi")[0] == pytest.approx(values["a"] * values["lambda_hi[2]"])
+
+
 def test_the_fmu_alone_through_fmpy(designs):
-    """fmpy's start values: the design initialises; the check costs milliseconds."""
+    """fmpy's start values: the design initialises (the check adds some 10-40 ms to the
+    instantiation on a loaded 2-core machine); a tampered gain is refused."""
     v = designs["d65"]
     times = {}
     for label, params in (("embedded", {}), ("given", v)):

@@ -91,6 +91,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_structure.py": "cli",  # git ls-files
     "test_sweep_input_edges.py": "cli",
     "hostile/test_data_files.py": "cli",
+    "hostile/test_design_refusals.py": "cli",
     "hostile/test_refusal_rules.py": "cli",
     "hostile/test_streaming_faults.py": "cli",
     # long runs: whole experiments, third-party masters and importers, the C hosts
