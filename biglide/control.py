@@ -521,7 +521,9 @@ class CtcController:
 
     ``Gamma = M(q) v + n(q, qdot)`` (:func:`biglide.dynamics.inverse_dynamics`) with
     ``v = ddq_ref + Kd (dq_ref - dq) + Kp (q_ref - q) + Ki z``, ``z_dot = q_ref - q``; the error
-    dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis.
+    dynamics of the nominal rigid model are ``(s + omega)^3 e = 0`` per axis. ``gains``: the
+    gains per axis ``(Kp1, Kd1, Ki1, Kp2, Kd2, Ki2)`` instead (each finite and >= 0; axis 2's
+    are ``Kp2``, ``Kd2``, ``Ki2``).
     """
 
     # compiled, an extension type whose attributes are C fields (control.pxd)

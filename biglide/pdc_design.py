@@ -787,8 +787,9 @@ def embedded_entry(
         f"designed for omega in {{{avail}}} rad/s"
         + (f" (stored as infeasible: {bad} rad/s)" if bad else "")
         + ". Pick one of those, or design one with "
-        f"`cosim design pdc --omega {omega:g} --objective {objective} --output FILE` and embed it "
-        f"(docs/controllers.md)"
+        f"`cosim design pdc --omega {omega:g} --objective {objective} --output DESIGN.ssv` and "
+        f"give its values as the controller's parameters (gains_source = 1; docs/controllers.md, "
+        f"section 14)"
     )
 
 

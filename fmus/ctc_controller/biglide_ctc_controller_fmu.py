@@ -6,8 +6,10 @@ gains from the real triple pole at -omega). ``Gamma1``/``Gamma2`` depend directl
 advances the integral state by h with the error at the step's start (anti-windup: no
 integration that drives a saturated command further out). Start values and defaults are the paper
 scenario's; position inputs outside the plant's rails give the safe command
-(``biglide_fmu_support.controller``, docs/fmus.md). Module name
-``biglide_ctc_controller_fmu`` (unique among the project's FMUs).
+(``biglide_fmu_support.controller``, docs/fmus.md). ``gains_source`` = 1 takes the PID gains
+per axis from the parameters ``Kp[k]``, ``Kd[k]``, ``Ki[k]`` (``cosim design ctc --output
+X.ssv`` writes them) instead of from ``omega``. Module name ``biglide_ctc_controller_fmu``
+(unique among the project's FMUs).
 """
 
 from biglide.control import CtcController, CtcOutput

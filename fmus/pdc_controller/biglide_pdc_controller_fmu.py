@@ -10,6 +10,15 @@ available values, and a design stored as infeasible (omega = 100 rad/s: the satu
 refused at initialisation with a message naming omega, the objective and the reason (no LMI is
 solved inside the FMU: cvxpy's import alone exceeds the 1 s budget).
 
+Or the design is given as parameters (``gains_source`` = 1, what ``cosim design pdc --output
+X.ssv`` writes): the gains ``K[i,r,c]``, the Lyapunov matrix ``P[r,c]`` (the design's scaled
+coordinates), the premise bounds ``lambda_lo[k]``/``lambda_hi[k]`` and the description
+(``omega``, ``design``, ``decay_ratio``, ``disk_ratio``, ``u_max``, ``e_max``). At
+initialisation the LMIs of Theorem 1 are evaluated for them on the TS model of this FMU's
+nominal model (:func:`biglide.pdc_design.check_parameters`, numpy eigenvalues); a violated one
+refuses the initialisation (fmi2Error, the message names the LMI, the rules and the margin)
+unless ``certificate`` = 1 (a warning). Their start values are the default embedded design.
+
 Every output except the counters depends directly on the inputs (computed in the getters from
 the current inputs): ``lambda1_hat``/``lambda2_hat`` [N] are the leg forces a*lambda from the
 algebraic equation (eq. 17) on the nominal model with the measured state and ``Gamma1_prev``/
@@ -188,7 +197,8 @@ class BiglidePdcController(ControllerFmu):
         "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
         "LMI gains embedded for omega in {20, 30, ..., 100} rad/s and three LMI objectives (parameter "
         "design: 0 min_gain, 1 feasibility, 2 matched to the CTC's poles; a design infeasible at an "
-        "omega is refused at initialisation); integral action, saturation with "
+        "omega is refused at initialisation), or given as parameters (gains_source = 1: K[i,r,c], "
+        "P[r,c], ..., Theorem 1's LMIs checked at initialisation); integral action, saturation with "
         "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
         "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
         "closed yet): the safe command, the nominal holding force at the default start point, "
@@ -302,15 +312,17 @@ class BiglidePdcController(ControllerFmu):
             par(
                 "omega",
                 "rad/s",
-                "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
-                f"{_OMEGAS} rad/s (for the chosen design; an infeasible one is refused at "
-                "initialisation: at 100 rad/s every objective is)",
+                "tuning frequency (the CTC's triple pole); gains_source = 0: must be one of the "
+                f"embedded designs {_OMEGAS} rad/s (for the chosen design; an infeasible one is "
+                "refused at initialisation: at 100 rad/s every objective is); gains_source = 1: "
+                "the given design's omega (any > 0)",
                 DEFAULT_OMEGA,
             ),
             par(
                 "design",
                 "",
-                f"LMI objective of the embedded PDC design (docs/controllers.md): {_DESIGNS} "
+                f"LMI objective of the embedded PDC design (gains_source = 1: of the given "
+                f"design; docs/controllers.md): {_DESIGNS} "
                 "(0 min_gain: smallest gains, the default; 1 feasibility: the solver's interior point; "
                 "2 matched: vertex poles equal to the CTC's triple pole at -omega where the LMIs allow "
                 "it, omega <= 60 rad/s, else the closest design)",
