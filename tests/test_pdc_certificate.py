@@ -139,3 +139,16 @@ def test_write_parameter_set_round_trip(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
     with pytest.raises(ExportError, match=r"controller\.x = nan"):
         write_parameter_set(tmp_path / "e.ssv", "controller", {"x": float("nan")})
+
+
+def test_ctc_given_gains_per_axis():
+    from biglide.control import ControllerError, CtcController, ctc_gains
+
+    x = (0.072, 0.147, 0.01, -0.02, 0.0721, 0.1469, 0.0, 0.0, 0.1, -0.1)
+    Kp, Kd, Ki = ctc_gains(50.0)
+    same = CtcController(50.0, gains=(Kp, Kd, Ki, Kp, Kd, Ki)).compute(*x)
+    assert same == CtcController(50.0).compute(*x)
+    other = CtcController(50.0, gains=(Kp, Kd, Ki, 2 * Kp, Kd, Ki)).compute(*x)
+    assert other.e1 == same.e1 and other.Gamma2 != same.Gamma2
+    with pytest.raises(ControllerError, match=r"CTC gain Kd\[2\]=-1\.0: allowed: finite and >= 0"):
+        CtcController(50.0, gains=(Kp, Kd, Ki, Kp, -1.0, Ki))
