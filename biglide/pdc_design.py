@@ -1059,20 +1059,36 @@ def certificate_violations(
     out = []
     if asym > 1e-9 * max(1.0, float(np.max(np.abs(P)))):
         out.append(CertificateViolation("P = P^T", "Lyapunov matrix symmetric", (), asym, 0.0))
+    rows = _certificate_rows(F, P, params, bounds, omega, e_max, u_max, decay_ratio, disk_ratio)
+    for name, set_name, largest, allowed in rows:
+        if (largest >= allowed) if _is_strict_name(name) else (largest > allowed):
+            meaning = _meaning(set_name, decay_ratio, disk_ratio, u_max)
+            out.append(CertificateViolation(name, meaning, _rules_of(name), largest, allowed))
+    return sorted(out, key=lambda v: v.margin)
+
+
+def _certificate_rows(F, P, params, bounds, omega, e_max, u_max, decay_ratio, disk_ratio) -> list:
+    """(name, set, largest eigenvalue, allowed) of every LMI of :func:`biglide.lmi.lmi_blocks`
+    (the matrices the design solved) for SI gains F and the scaled P: the TS model of
+    ``params`` with premise ``bounds``, in the coordinates of :class:`_Scaling`."""
+    import numpy as np
+
     lb = LambdaBounds(*(float(v) for v in bounds))
     Abar, Bbar = _extended(*ts_vertex_matrices(params.nominal(), lb))
     us = float(u_max) if u_max is not None else GAMMA_MAX
     scaled = _Scaling.of(Abar, Bbar, float(omega), float(e_max), us)
     lmi = scaled.problem(decay_ratio, disk_ratio, u_max is not None, 0.0)
-    M = [(Fi @ scaled.T / us) @ P for Fi in F]
-    sets = {name: set_name for name, set_name, _X, _strict in lmi_blocks(lmi, P, M, "numpy")}
-    for name, largest in check_lmis(lmi, P, M).items():
-        strict = _is_strict_name(name)
-        allowed = _STRICT_ALLOWED if strict else _LOOSE_ALLOWED
-        if (largest >= allowed) if strict else (largest > allowed):
-            meaning = _meaning(sets[name], decay_ratio, disk_ratio, u_max)
-            out.append(CertificateViolation(name, meaning, _rules_of(name), largest, allowed))
-    return sorted(out, key=lambda v: v.margin)
+    P = np.asarray(P, float)
+    M = [(np.asarray(Fi, float) @ scaled.T / us) @ P for Fi in F]
+    return [
+        (
+            name,
+            set_name,
+            float(np.linalg.eigvalsh(np.asarray(X, float)).max()),
+            _STRICT_ALLOWED if strict else _LOOSE_ALLOWED,
+        )
+        for name, set_name, X, strict in lmi_blocks(lmi, P, M, "numpy")
+    ]
 
 
 def _is_strict_name(name: str) -> bool:
@@ -1664,25 +1680,22 @@ def certificate_margins(F, P, params: Parameters, bounds, values: dict) -> list:
     list of tuple
         ``(name, largest, allowed)`` sorted by the margin ``allowed - largest``.
     """
-    import numpy as np
 
-    u_max = _none_if_zero(values["u_max"])
-    Abar, Bbar = _extended(*ts_vertex_matrices(params.nominal(), LambdaBounds(*bounds)))
-    us = u_max if u_max is not None else GAMMA_MAX
-    scaled = _Scaling.of(Abar, Bbar, float(values["omega"]), float(values["e_max"]), us)
-    lmi = scaled.problem(
+    rows = _certificate_rows(
+        F,
+        P,
+        params,
+        bounds,
+        float(values["omega"]),
+        float(values["e_max"]),
+        _none_if_zero(values["u_max"]),
         _none_if_zero(values["decay_ratio"]),
         _none_if_zero(values["disk_ratio"]),
-        u_max is not None,
-        0.0,
     )
-    Pm = np.asarray(P, float)
-    M = [(np.asarray(Fi, float) @ scaled.T / us) @ Pm for Fi in F]
-    rows = [
-        (k, v, _STRICT_ALLOWED if _is_strict_name(k) else _LOOSE_ALLOWED)
-        for k, v in check_lmis(lmi, Pm, M).items()
-    ]
-    return sorted(rows, key=lambda row: row[2] - row[1])
+    return sorted(
+        ((name, largest, allowed) for name, _set, largest, allowed in rows),
+        key=lambda row: row[2] - row[1],
+    )
 
 
 def _write_ssv(designs, out: Path, write_ssv) -> list:

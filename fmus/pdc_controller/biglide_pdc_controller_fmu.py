@@ -42,6 +42,7 @@ from biglide.pdc_design import (
     DEFAULT_OMEGA,
     DESIGN_CODES,
     EMBEDDED_OMEGAS,
+    GAIN_NAMES,
     GAIN_UNITS,
     GAINS_FILE,
     GAINS_SOURCES,
@@ -144,16 +145,9 @@ def _given_design_variables() -> tuple:
 
 
 #: the given design's own families (summarised, not listed, in fault messages)
-_DESIGN_FAMILY = frozenset(
-    (*PREMISE_NAMES, *LYAPUNOV_NAMES)
-    + tuple(gain_name(i, r, c) for i in range(1, RULES + 1) for r in (1, 2) for c in range(1, 7))
-)
+_DESIGN_FAMILY = frozenset((*PREMISE_NAMES, *GAIN_NAMES, *LYAPUNOV_NAMES))
 #: the parameters of a given design (its description, premise bounds, gains, Lyapunov matrix)
-_GIVEN_NAMES = (
-    ("omega", *SPEC_PARAMETERS, *PREMISE_NAMES)
-    + tuple(gain_name(i, r, c) for i in range(1, RULES + 1) for r in (1, 2) for c in range(1, 7))
-    + LYAPUNOV_NAMES
-)
+_GIVEN_NAMES = ("omega", *SPEC_PARAMETERS, *PREMISE_NAMES, *GAIN_NAMES, *LYAPUNOV_NAMES)
 
 
 class _Bounds(NamedTuple):
