@@ -348,8 +348,9 @@ class BiglidePdcController(ControllerFmu):
                 "gains_source",
                 "",
                 "where the gains come from: 0 embedded (the grid chosen by omega and design, the "
-                "default), 1 given (the parameters K[i,r,c], P[r,c], lambda_lo/hi[k], decay_ratio, disk_ratio, u_max, e_max: a "
-                "design of `cosim design pdc`, checked against Theorem 1's LMIs at initialisation)",
+                "default), 1 given (the parameters K[i,r,c], P[r,c], lambda_lo/hi[k], "
+                "decay_ratio, disk_ratio, u_max, e_max: a design of `cosim design pdc`, checked "
+                "against Theorem 1's LMIs at initialisation)",
                 0,
                 type="Integer",
             ),
