@@ -90,9 +90,20 @@ _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
 _DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
+
+
+def _own_gains_file() -> Path:
+    """The gains file of this FMU's own resources (this module's folder): the bundled ``biglide``
+    package may have been imported from another FMU's folder, which its host may have deleted
+    (see ``_embedded_gains``); the source tree's file when the module runs outside an FMU."""
+    package = embedded_gains.__module__.split(".")[0]  # biglide_<id> inside an FMU
+    own = Path(__file__).resolve().parent / package / "data" / GAINS_FILE.name
+    return own if own.is_file() else GAINS_FILE
+
+
 #: the given design's start values: the default embedded design (omega 50 rad/s, min_gain), so
 #: that gains_source = 1 with nothing else set runs that design, certified
-_GIVEN_START = entry_parameters(embedded_entry())
+_GIVEN_START = entry_parameters(embedded_entry(path=_own_gains_file()))
 _PREMISE_TEXT = (
     "lower bound of lambda1",
     "upper bound of lambda1",
