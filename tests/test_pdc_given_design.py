@@ -35,8 +35,20 @@ from tests.hostile.corpus import REPO, cosim as cosim_cli, ensure_paper_fmus
 PAPER = REPO / "scenarios" / "paper.toml"
 PAPER_CTC = REPO / "scenarios" / "paper_ctc.toml"
 PAPER_SHA256 = "fa99de134b0d10077ea0f692697f2cfde771fda17134afbdd7dd5df5c681c079"
-PDC_FMU = REPO / "build" / "fmus" / "BiglidePdcController.fmu"
 A_PLUS_5 = 0.07 * 1.05  # m: the link length + 5 %
+
+
+#: the FMUs of this test session (built from this tree), by model name
+FMUS: dict[str, Path] = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _session_fmus(project_fmus):
+    """The session's FMUs, built before any FMU of this module runs in this process (a build
+    after in-process runs finds the bundled packages already imported); the paper's FMUs in
+    build/fmus for the command line."""
+    FMUS.update(project_fmus)
+    ensure_paper_fmus()
 
 
 def read_ssv(path: Path) -> dict:
@@ -61,7 +73,6 @@ def _design(tmp: Path, name: str, *argv: str) -> dict:
 
 @pytest.fixture(scope="module")
 def designs(tmp_path_factory) -> dict:
-    ensure_paper_fmus()
     tmp = tmp_path_factory.mktemp("designs")
     return {
         "d65": _design(tmp, "d65", "pdc", "--omega", "65"),
@@ -75,6 +86,8 @@ def _run(controller: dict, plant: dict | None = None, path: Path = PAPER, **kw):
     """The paper's system with these controller (and plant) parameters; a plant's link length
     is the trajectory's too (its inverse kinematics give the joint-space reference)."""
     s = scenario.load(path)
+    for f in s.fmus.values():
+        f.path = FMUS[f.path.stem]
     s.fmus["controller"].parameters.update(controller)
     if plant:
         s.fmus["plant"].parameters.update(plant)
@@ -123,7 +136,6 @@ def test_tripled_gains_are_refused_naming_the_lmi(designs):
 
 
 def test_embedded_source_is_todays_fmu_bit_for_bit(tmp_path):
-    ensure_paper_fmus()
     p = cosim_cli("run", str(PAPER), "--no-plots", "--output-dir", str(tmp_path / "paper"))
     assert p.returncode == 0, p.stderr[-3000:]
     digest = hashlib.sha256((tmp_path / "paper" / "results.csv").read_bytes()).hexdigest()
@@ -154,7 +166,6 @@ def test_design_for_a_longer_link_tracks_that_plant(designs):
 
 
 def test_ctc_design_equals_the_ctc_of_its_omega(designs):
-    ensure_paper_fmus()
     v = designs["ctc"]
     assert v["gains_source"] == 1 and v["Kp[2]"] == 3 * 50.0**2
     given = _run(v, path=PAPER_CTC)
@@ -171,11 +182,10 @@ def test_every_embedded_design_given_to_the_fmu_initialises():
     certificate and gives the embedded design's premise bounds."""
     from biglide.pdc_design import entry_parameters, load_gains_file
 
-    ensure_paper_fmus()
     designs = [d for d in load_gains_file()["designs"] if d.get("feasible", True)]
     for d in designs:
         values = entry_parameters(d)
-        with FmuRun(PDC_FMU, "controller") as f:
+        with FmuRun(FMUS["BiglidePdcController"], "controller") as f:
             assert f.initialize(**values) == 0, (d["omega"], d["objective"], f.messages())
             assert f.get("lambda2_hi")[0] == pytest.approx(values["a"] * values["lambda_hi[2]"])
 
@@ -187,13 +197,13 @@ def test_the_fmu_alone_through_fmpy(designs):
     times = {}
     for label, params in (("embedded", {}), ("given", v)):
         t0 = time.perf_counter()
-        with FmuRun(PDC_FMU, "controller") as f:
+        with FmuRun(FMUS["BiglidePdcController"], "controller") as f:
             assert f.initialize(**params) == 0, f.messages()
             times[label] = time.perf_counter() - t0
             assert f.get("lambda1_lo")[0] == pytest.approx(v["a"] * v["lambda_lo[1]"])
     print(f"instantiate + initialise: {times}")
     bad = {**v, "K[2,1,3]": 10 * v["K[2,1,3]"]}
-    with FmuRun(PDC_FMU, "controller") as f:
+    with FmuRun(FMUS["BiglidePdcController"], "controller") as f:
         assert f.initialize(**bad) == 3  # fmi2Error
         assert f.get("fault_code") == [3]
         (error,) = [m for m in f.messages("error") if "certificate" in m]
