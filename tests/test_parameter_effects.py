@@ -113,6 +113,20 @@ ROWS += tuple(Row(c, n, v, e) for c in (PDC, CTC) for n, v, e in _MODEL_ROWS)
 ROWS += (
     Row(CTC, "omega", 80.0, "Gamma1 rises"),  # stiffer error dynamics: more force for the error
     Row(CTC, "Gamma_max", 0.3, "Gamma1 falls"),
+    # the CTC's given gains (their start values: omega = 50's)
+    Row(CTC, "gains_source", 1, "Gamma1 falls", also={"omega": 80.0}, against={"omega": 80.0}),
+    *(
+        Row(
+            CTC,
+            f"{g}[{k}]",
+            lambda d: 2.0 * d + 1.0,
+            f"Gamma{k} changes",
+            also={"gains_source": 1},
+            against={"gains_source": 1},
+        )
+        for g in ("Kp", "Kd", "Ki")
+        for k in (1, 2)
+    ),
     Row(PDC, "omega", 30.0, "Gamma1 falls"),  # a softer design: less force for the error
     Row(PDC, "omega", 55.0, "refused: omega"),  # not one of the embedded designs
     Row(PDC, "omega", 100.0, "refused: omega"),  # stored as infeasible
@@ -122,6 +136,53 @@ ROWS += (
     Row(PDC, "mode", 1, "Gamma1 changes"),
     Row(PDC, "mode", 2, "refused: mode"),
     Row(PDC, "Gamma_max", 0.3, "Gamma1 falls"),
+    # -- a given design (gains_source = 1): its start values are the default embedded design,
+    # so each row compares with a run that gives it too; certificate = 1 (warn) lets a design
+    # the LMIs do not certify run, so that its effect on the command is seen
+    Row(
+        PDC,
+        "gains_source",
+        1,
+        "Gamma1 changes",
+        also={"omega": 30.0, "certificate": 1},
+        against={"omega": 30.0, "certificate": 1},
+    ),  # the given (omega 50) gains, not omega 30's
+    Row(PDC, "certificate", 2, "refused: certificate"),
+    # rule i's gain row r acts on actuator r's command (every rule has weight in the experiment)
+    *(
+        Row(
+            PDC,
+            f"K[{i},{r},{c}]",
+            lambda d: 1.1 * d + 0.1,
+            f"Gamma{r} changes",
+            also={"gains_source": 1, "certificate": 1},
+            against={"gains_source": 1, "certificate": 1},
+        )
+        for i in range(1, 5)
+        for r in (1, 2)
+        for c in range(1, 7)
+    ),
+    Row(PDC, "P[*]", lambda d: 1.1 * d + 0.1, "refused: certificate", also={"gains_source": 1}),
+    Row(
+        PDC,
+        "lambda_lo[*]",
+        lambda d: 0.5 * d - 1.0,
+        "h1 changes",
+        also={"gains_source": 1, "certificate": 1},
+        against={"gains_source": 1, "certificate": 1},
+    ),
+    Row(
+        PDC,
+        "lambda_hi[*]",
+        lambda d: 2.0 * d + 1.0,
+        "h1 changes",
+        also={"gains_source": 1, "certificate": 1},
+        against={"gains_source": 1, "certificate": 1},
+    ),
+    Row(PDC, "decay_ratio", 0.95, "refused: certificate", also={"gains_source": 1}),
+    Row(PDC, "disk_ratio", 0.05, "refused: certificate", also={"gains_source": 1}),
+    Row(PDC, "u_max", 0.5, "refused: certificate", also={"gains_source": 1}),
+    Row(PDC, "e_max", 0.05, "refused: certificate", also={"gains_source": 1}),
 )
 
 

@@ -10,6 +10,15 @@ available values, and a design stored as infeasible (omega = 100 rad/s: the satu
 refused at initialisation with a message naming omega, the objective and the reason (no LMI is
 solved inside the FMU: cvxpy's import alone exceeds the 1 s budget).
 
+Or the design is given as parameters (``gains_source`` = 1, what ``cosim design pdc --output
+X.ssv`` writes): the gains ``K[i,r,c]``, the Lyapunov matrix ``P[r,c]`` (the design's scaled
+coordinates), the premise bounds ``lambda_lo[k]``/``lambda_hi[k]`` and the description
+(``omega``, ``design``, ``decay_ratio``, ``disk_ratio``, ``u_max``, ``e_max``). At
+initialisation the LMIs of Theorem 1 are evaluated for them on the TS model of this FMU's
+nominal model (:func:`biglide.pdc_design.check_parameters`, numpy eigenvalues); a violated one
+refuses the initialisation (fmi2Error, the message names the LMI, the rules and the margin)
+unless ``certificate`` = 1 (a warning). Their start values are the default embedded design.
+
 Every output except the counters depends directly on the inputs (computed in the getters from
 the current inputs): ``lambda1_hat``/``lambda2_hat`` [N] are the leg forces a*lambda from the
 algebraic equation (eq. 17) on the nominal model with the measured state and ``Gamma1_prev``/
@@ -24,14 +33,32 @@ give the safe command (``biglide_fmu_support.controller``, docs/fmus.md). Module
 from pathlib import Path
 from typing import NamedTuple
 
+from pythonfmu.enums import Fmi2Status
+
 from biglide.control import PdcController, PdcOutput
 from biglide.parameters import NOMINAL, PARAMETER_SPECS
 from biglide.pdc_design import (
+    CERTIFICATE_MODES,
     DEFAULT_OMEGA,
     DESIGN_CODES,
     EMBEDDED_OMEGAS,
+    GAIN_NAMES,
+    GAIN_UNITS,
     GAINS_FILE,
+    GAINS_SOURCES,
+    LYAPUNOV_NAMES,
+    PREMISE_NAMES,
+    RULES,
+    SPEC_PARAMETERS,
+    STATE,
+    CertificateError,
+    check_parameters,
+    embedded_entry,
     embedded_gains,
+    entry_parameters,
+    gain_name,
+    gains_of_parameters,
+    lyapunov_name,
     objective_of_code,
 )
 from biglide_fmu_support import FAULT_CODE, inp, out, par
@@ -63,6 +90,75 @@ _SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
 _DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
+
+
+def _own_gains_file() -> Path:
+    """The gains file of this FMU's own resources (this module's folder): the bundled ``biglide``
+    package may have been imported from another FMU's folder, which its host may have deleted
+    (see ``_embedded_gains``); the source tree's file when the module runs outside an FMU."""
+    package = embedded_gains.__module__.split(".")[0]  # biglide_<id> inside an FMU
+    own = Path(__file__).resolve().parent / package / "data" / GAINS_FILE.name
+    return own if own.is_file() else GAINS_FILE
+
+
+#: the given design's start values: the default embedded design (omega 50 rad/s, min_gain), so
+#: that gains_source = 1 with nothing else set runs that design, certified
+_GIVEN_START = entry_parameters(embedded_entry(path=_own_gains_file()))
+_PREMISE_TEXT = (
+    "lower bound of lambda1",
+    "upper bound of lambda1",
+    "lower bound of lambda2",
+    "upper bound of lambda2",
+)
+
+
+def _given_design_variables() -> tuple:
+    """The given design (gains_source = 1) as parameters: generated, one family per loop."""
+    given = "given design (gains_source = 1): "
+    spec = tuple(
+        par(name, unit, given + meaning, _GIVEN_START[name], min=0.0)
+        for name, (_field, unit, meaning) in SPEC_PARAMETERS.items()
+    )
+    premises = tuple(
+        par(
+            name,
+            "N/m",
+            given + "premise bound, " + text + " (eq. 17; leg force = a*lambda)",
+            _GIVEN_START[name],
+        )
+        for name, text in zip(PREMISE_NAMES, _PREMISE_TEXT)
+    )
+    gains = tuple(
+        par(
+            gain_name(i, r, c),
+            GAIN_UNITS[c - 1],
+            given + f"gain of rule {i}, actuator {r}, state {STATE[c - 1]} "
+            "(Gamma = -sum_i h_i K_i xbar; the xi columns are the integral gains)",
+            _GIVEN_START[gain_name(i, r, c)],
+        )
+        for i in range(1, RULES + 1)
+        for r in (1, 2)
+        for c in range(1, 7)
+    )
+    lyapunov = tuple(
+        par(
+            lyapunov_name(r, c),
+            "1",
+            given + f"Lyapunov matrix of the certificate, entry ({r}, {c}), in the design's scaled "
+            "coordinates (state / (e_max, e_max, omega e_max, omega e_max, e_max/omega, "
+            "e_max/omega), time * omega, force / u_max); symmetric",
+            _GIVEN_START[lyapunov_name(r, c)],
+        )
+        for r in range(1, 7)
+        for c in range(1, 7)
+    )
+    return spec + premises + gains + lyapunov
+
+
+#: the given design's own families (summarised, not listed, in fault messages)
+_DESIGN_FAMILY = frozenset((*PREMISE_NAMES, *GAIN_NAMES, *LYAPUNOV_NAMES))
+#: the parameters of a given design (its description, premise bounds, gains, Lyapunov matrix)
+_GIVEN_NAMES = ("omega", *SPEC_PARAMETERS, *PREMISE_NAMES, *GAIN_NAMES, *LYAPUNOV_NAMES)
 
 
 class _Bounds(NamedTuple):
@@ -105,7 +201,8 @@ class BiglidePdcController(ControllerFmu):
         "internal forces from the algebraic equation (eq. 17, nominal model, Gamma_prev), 4 rules, "
         "LMI gains embedded for omega in {20, 30, ..., 100} rad/s and three LMI objectives (parameter "
         "design: 0 min_gain, 1 feasibility, 2 matched to the CTC's poles; a design infeasible at an "
-        "omega is refused at initialisation); integral action, saturation with "
+        "omega is refused at initialisation), or given as parameters (gains_source = 1: K[i,r,c], "
+        "P[r,c], ..., Theorem 1's LMIs checked at initialisation); integral action, saturation with "
         "anti-windup; mode 0 tracking (error feedback + nominal feed-forward, not in the paper), "
         "1 paper (eqs. 28-30 as printed); position inputs outside the plant's rails (a loop not "
         "closed yet): the safe command, the nominal holding force at the default start point, "
@@ -219,15 +316,17 @@ class BiglidePdcController(ControllerFmu):
             par(
                 "omega",
                 "rad/s",
-                "tuning frequency (the CTC's triple pole); must be one of the embedded designs "
-                f"{_OMEGAS} rad/s (for the chosen design; an infeasible one is refused at "
-                "initialisation: at 100 rad/s every objective is)",
+                "tuning frequency (the CTC's triple pole); gains_source = 0: must be one of the "
+                f"embedded designs {_OMEGAS} rad/s (for the chosen design; an infeasible one is "
+                "refused at initialisation: at 100 rad/s every objective is); gains_source = 1: "
+                "the given design's omega (any > 0)",
                 DEFAULT_OMEGA,
             ),
             par(
                 "design",
                 "",
-                f"LMI objective of the embedded PDC design (docs/controllers.md): {_DESIGNS} "
+                f"LMI objective of the embedded PDC design (gains_source = 1: of the given "
+                f"design; docs/controllers.md): {_DESIGNS} "
                 "(0 min_gain: smallest gains, the default; 1 feasibility: the solver's interior point; "
                 "2 matched: vertex poles equal to the CTC's triple pole at -omega where the LMIs allow "
                 "it, omega <= 60 rad/s, else the closest design)",
@@ -254,12 +353,57 @@ class BiglidePdcController(ControllerFmu):
             )
             for n in _MODEL
         )
+        + (
+            par(
+                "gains_source",
+                "",
+                "where the gains come from: 0 embedded (the grid chosen by omega and design, the "
+                "default), 1 given (the parameters K[i,r,c], P[r,c], lambda_lo/hi[k], "
+                "decay_ratio, disk_ratio, u_max, e_max: a design of `cosim design pdc`, checked "
+                "against Theorem 1's LMIs at initialisation)",
+                0,
+                type="Integer",
+            ),
+            par(
+                "certificate",
+                "",
+                "gains_source = 1, a design that Theorem 1's LMIs do not certify (for this FMU's "
+                "nominal model and premise bounds): 0 refuse at initialisation (fmi2Error, the "
+                "default), 1 run it with a warning",
+                0,
+                type="Integer",
+            ),
+        )
+        + _given_design_variables()
     )
 
     def _create_model(self):
         mode = int(self.mode)
         if mode not in (0, 1):
             raise ValueError(f"parameter mode={self.mode!r}: allowed: 0 (tracking) or 1 (paper)")
+        source = int(self.gains_source)
+        if source not in GAINS_SOURCES:
+            raise ValueError(
+                f"parameter gains_source={self.gains_source!r}: allowed: 0 (embedded), 1 (given)"
+            )
+        # checked whatever the source: a mistyped value is refused, not ignored until the day
+        # a given design makes it count
+        if int(self.certificate) not in CERTIFICATE_MODES:
+            raise ValueError(
+                f"parameter certificate={self.certificate!r}: allowed: 0 (refuse), 1 (warn)"
+            )
+        objective = objective_of_code(int(self.design))
+        params = nominal_model_params(self)
+        if source == 1:
+            gains = self._given_gains(params)
+        else:
+            gains = self._embedded_gains(objective)
+        return self._law(
+            PdcController(gains, params, mode=_MODES[mode], Gamma_max=self.Gamma_max),
+            _INPUTS,
+        )
+
+    def _embedded_gains(self, objective):
         # Read the gains from this instance's own resources: in a host that loads several FMUs
         # into one interpreter, the bundled `biglide` package may have been imported from another
         # FMU's unzipped folder, which the host may already have deleted (libcosim does).
@@ -270,13 +414,32 @@ class BiglidePdcController(ControllerFmu):
             / "data"
             / GAINS_FILE.name
         )
-        objective = objective_of_code(int(self.design))
-        gains = embedded_gains(
+        return embedded_gains(
             float(self.omega), own if own.is_file() else GAINS_FILE, objective=objective
         )
-        return self._law(
-            PdcController(
-                gains, nominal_model_params(self), mode=_MODES[mode], Gamma_max=self.Gamma_max
-            ),
-            _INPUTS,
-        )
+
+    def _parameter_summary(self) -> str:
+        """The adapter's summary, with a given design's 100 values counted rather than listed
+        (the message that names the violated condition stays readable)."""
+        defaults = {v.name: v.start for v in type(self).VARIABLES if v.causality == "parameter"}
+        changed = [n for n in self._param_names if getattr(self, n) != defaults[n]]
+        shown = [f"{n}={getattr(self, n)!r}" for n in changed if n not in _DESIGN_FAMILY]
+        given = sum(1 for n in changed if n in _DESIGN_FAMILY)
+        if given:
+            shown.append(f"{given} values of the given design (K, P, lambda_lo/hi, ...) changed")
+        return ", ".join(shown) if shown else "all parameters at their defaults"
+
+    def _given_gains(self, params):
+        """The given design, its certificate checked (Theorem 1's LMIs, numpy eigenvalues)."""
+        check = int(self.certificate)  # (0 or 1: checked by _create_model)
+        values = {n: getattr(self, n) for n in _GIVEN_NAMES}
+        violations = check_parameters(values, params)
+        if violations:
+            error = CertificateError(violations)
+            if check == 0:
+                raise error
+            self.log(
+                f"{error} (parameter certificate = 1: running it anyway, without the guarantee)",
+                Fmi2Status.warning,
+            )
+        return gains_of_parameters(values)

@@ -107,6 +107,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_structure.py": "cli",  # git ls-files
     "test_sweep_input_edges.py": "cli",
     "hostile/test_data_files.py": "cli",
+    "hostile/test_design_refusals.py": "cli",
     "hostile/test_refusal_rules.py": "cli",
     "hostile/test_streaming_faults.py": "cli",
     # long runs: whole experiments, third-party masters and importers, the C hosts
@@ -119,6 +120,8 @@ MODULE_TIERS: dict[str, str] = {
     "test_open_loop_defaults.py": "slow",
     "test_paper_scenario.py": "slow",
     "test_pdc.py": "slow",  # no FMU, but LMI designs: about 20 s
+    "test_pdc_certificate.py": "fast",
+    "test_pdc_given_design.py": "slow",  # two LMI designs, the paper's system run ten times
     "test_portable_fmus.py": "slow",
     "test_sweep.py": "slow",
     "test_table1.py": "slow",
