@@ -1990,14 +1990,75 @@ def certificate_margins(F, P, params: Parameters, bounds, values: dict) -> list:
 
 
 def _write_ssv(designs, out: Path, write_ssv) -> list:
-    """The parameter set and its report; returns what was written."""
+    """The parameter set and its report; returns what was written. For a design made for
+    another plant than the nominal one, the report and a printed line say what the nominal
+    design's certificate says on that plant."""
     design = designs[0]
     values = fmu_parameters(design)
-    write_ssv(out, SSV_NAME["pdc"], values)
     params = Parameters(**design.spec.params)
+    nominal_section = ""
+    if params.nominal() != NOMINAL.nominal():
+        nominal_section = _nominal_on_this_plant(design, params)
+    write_ssv(out, SSV_NAME["pdc"], values)
     md = out.with_suffix(".md")
-    md.write_text(report_markdown(design) + "\n" + certificate_markdown(values, params))
+    md.write_text(
+        report_markdown(design) + "\n" + certificate_markdown(values, params) + nominal_section
+    )
     return [str(out), str(md)]
+
+
+def usability(design: PdcDesign) -> str:
+    """Whether a design can be used, in one line: its certificate (Theorem 1's LMIs for its
+    gains and Lyapunov matrix, on its plant), checked as the PDC FMU checks it at
+    initialisation, whatever the solver's status said (``optimal_inaccurate`` included).
+
+    Parameters
+    ----------
+    design : PdcDesign
+        A design of :func:`design_pdc`.
+
+    Returns
+    -------
+    str
+        ``"usable: ..."`` or ``"NOT usable: the certificate fails: ..."``.
+    """
+    values = fmu_parameters(design)
+    violations = check_parameters(values, Parameters(**design.spec.params))
+    if not violations:
+        return "usable: the certificate holds (Theorem 1's LMIs, checked as the PDC FMU will)"
+    return f"NOT usable: the certificate fails: {violations[0].message()}"
+
+
+def _nominal_on_this_plant(design: PdcDesign, params: Parameters) -> str:
+    """The same request designed for the nominal plant, and its certificate on ``params``'s
+    plant (printed in one line; returned as the report's section): what designing for the
+    plant changes."""
+    nominal_spec = replace(design.spec, params=NOMINAL.nominal().as_dict())
+    try:
+        nominal_values = design_parameters(nominal_spec)
+    except PdcInfeasibleError as exc:
+        line = f"the nominal plant's design is infeasible ({exc})"
+    else:
+        v = check_parameters(nominal_values, params)
+        line = (
+            "the nominal plant's design is certified on this plant too"
+            if not v
+            else f"the nominal plant's design is NOT certified on this plant: {v[0].message()}"
+            + (f"; {len(v) - 1} more violated" if len(v) > 1 else "")
+        )
+    print(f"beside it: {line}")
+    changed = {
+        k: (getattr(NOMINAL.nominal(), k), getattr(params.nominal(), k))
+        for k in NOMINAL.nominal().as_dict()
+        if getattr(NOMINAL.nominal(), k) != getattr(params.nominal(), k)
+    }
+    rows = "".join(f"| {k} | {a!r} | {b!r} |\n" for k, (a, b) in changed.items())
+    return (
+        "\n## The nominal design on this plant\n\n"
+        f"This design is for a plant that differs from the nominal one:\n\n"
+        f"| parameter | nominal | this plant |\n|---|---:|---:|\n{rows}\n"
+        f"The same request designed for the nominal plant, checked on this plant: {line}.\n"
+    )
 
 
 def _write_design(designs, out: Path, write_ssv=None) -> int:
@@ -2030,6 +2091,7 @@ def _write_design(designs, out: Path, write_ssv=None) -> int:
             f"{d.worst_margin():.3g}, cond(P) {d.cond_P:.3g}, vertex max Re "
             f"{max(max(ev.real) for ev in d.eigenvalues):.2f} rad/s, {d.times['total']:.2f} s"
         )
+        print(f"omega {d.spec.omega:g} rad/s: {usability(d)}")
     print(f"wrote {out} and {md}")
     return 0
 

@@ -98,6 +98,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_study_grows.py": "cli",
     "test_study_figures.py": "fast",
     "test_run_summary.py": "fast",
+    "test_design_end_to_end.py": "slow",
     "test_plotting.py": "cli",
     "test_process_tmp_dir.py": "cli",
     "test_refusals.py": "cli",
