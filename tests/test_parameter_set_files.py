@@ -343,3 +343,38 @@ def test_the_robot_provider_designs_other_specifications(monkeypatch):
     ((spec, plant),) = asked
     assert (spec.omega, spec.objective, spec.decay_ratio, plant) == (65.0, "feasibility", 0.4, None)
     assert label == "omega=65 feasibility decay_ratio=0.4"
+
+
+def test_a_computed_design_is_for_the_runs_controller_model(monkeypatch):
+    from biglide import pdc_design as pd
+    from cosim.app import robot
+
+    asked = []
+
+    def design_parameters(spec, plant):
+        asked.append((spec, plant))
+        return {"gains_source": 1}
+
+    monkeypatch.setattr(pd, "design_parameters", design_parameters, raising=False)
+    label, _ = robot.pdc_design({"omega": 65.0, "a": 0.0735, "m": 0.05})
+    ((spec, plant),) = asked
+    assert spec.omega == 65.0 and plant == {"a": 0.0735, "m": 0.05}
+    assert label == "omega=65 min_gain plant a=0.0735,m=0.05"
+    # an embedded design stays the nominal plant's, whatever the run's controller model
+    assert robot.pdc_design({"omega": 50.0, "m": 0.85})[1] == {}
+    assert len(asked) == 1
+
+
+def test_the_plant_parameters_do_not_make_an_instance_designed():
+    from cosim.sweep import designs
+
+    provider = designs.DesignProvider(
+        name="t", model="M", inputs=("omega",), function="x:y", plant=("a",)
+    )
+    designs.register(provider)
+    try:
+        assert designs.designed_instances([("set", "controller", "a")]) == {}
+        (entry,) = designs.designed_instances([("set", "controller", "omega")])["controller"]
+        assert entry["plant"] == ["a"]
+    finally:
+        designs.unregister("t")

@@ -77,7 +77,9 @@ def pdc_design(spec: dict) -> tuple[str, dict]:
     ----------
     spec : dict
         The run's values of :data:`PDC_DESIGN_INPUTS` (``omega`` in rad/s, ``design`` the
-        objective code, the ratios dimensionless, ``u_max`` in N, ``e_max`` in m).
+        objective code, the ratios dimensionless, ``u_max`` in N, ``e_max`` in m) and of the
+        controller's nominal model (:data:`biglide.parameters.MODEL_NAMES`, SI) where the run
+        sets them: a computed design is for that model.
 
     Returns
     -------
@@ -97,11 +99,15 @@ def pdc_design(spec: dict) -> tuple[str, dict]:
     import math
 
     from biglide import pdc_design as pd
+    from biglide.parameters import MODEL_NAMES
 
     omega = float(spec.get("omega", pd.DEFAULT_OMEGA))
     objective = pd.objective_of_code(int(spec.get("design", 0)))
     defaults = {f.name: f.default for f in dataclasses.fields(pd.PdcDesignSpec)}
-    others = {k: v for k, v in spec.items() if k not in ("omega", "design")}
+    # the run's controller model: a computed design is for it (the FMU checks the certificate
+    # on its own nominal model); an embedded design is the nominal plant's, as without a study
+    plant = {k: float(v) for k, v in spec.items() if k in MODEL_NAMES}
+    others = {k: v for k, v in spec.items() if k not in ("omega", "design") and k not in plant}
     embedded = any(math.isclose(omega, w, rel_tol=1e-9) for w in pd.EMBEDDED_OMEGAS)
     label = f"omega={omega:g} {objective}" + "".join(f" {k}={v!r}" for k, v in others.items())
     if embedded and all(defaults.get(k) == v for k, v in others.items()):
@@ -113,7 +119,9 @@ def pdc_design(spec: dict) -> tuple[str, dict]:
             f"pdc_design.design_parameters (the PDC FMU taking its design as parameters)"
         )
     wanted = pd.PdcDesignSpec(omega=omega, objective=objective, **others)
-    return label, dict(design_parameters(wanted, None))
+    if plant:
+        label += " plant " + ",".join(f"{k}={v:g}" for k, v in sorted(plant.items()))
+    return label, dict(design_parameters(wanted, plant or None))
 
 
 def register_designs() -> None:
@@ -121,6 +129,8 @@ def register_designs() -> None:
     (:mod:`cosim.sweep.designs`): ``pdc``, for the PDC controller FMU. Called by ``cosim
     sweep`` (:mod:`cosim.app.sweep`) before it reads a study (not at import: the sweep's
     modules take a third of a second to import, every other command would pay it)."""
+    from biglide.parameters import MODEL_NAMES
+
     from ..sweep.designs import DesignProvider, register
 
     register(
@@ -128,6 +138,7 @@ def register_designs() -> None:
             name="pdc",
             model="BiglidePdcController",
             inputs=PDC_DESIGN_INPUTS,
+            plant=MODEL_NAMES,
             function="cosim.app.robot:pdc_design",
         )
     )

@@ -10,8 +10,10 @@ installed package (entry-point group :data:`DESIGN_GROUP`, the entry point's obj
 * ``inputs``: the parameters of that FMU that make a specification (``omega``, ...): a study
   key ``INST.VAR`` (or ``fmus.INST.parameters.VAR``) with ``VAR`` among them makes ``INST``
   designed in every run of the study;
+* ``plant`` (optional): parameters of that FMU that describe the plant a design is for (a
+  controller's nominal model), given with the inputs but not making an instance designed;
 * ``function``: ``"module:function"``, called as ``function(spec)`` with ``spec`` the run's
-  values of the inputs (those the run's scenario gives: ``{name: value}``); it returns the
+  values of the inputs and of ``plant`` (those the run's scenario gives: ``{name: value}``); it returns the
   parameter set (``{name: value}``), or ``(label, {name: value})``, and raises for an infeasible
   specification (the run is then a row with status ``error`` and the reason, not a crash).
 
@@ -62,6 +64,10 @@ class DesignProvider:
     """the FMU's parameters that make a specification"""
     function: str
     """``"module:function"``: ``function(spec: dict) -> dict | (label, dict)``"""
+    plant: tuple[str, ...] = ()
+    """the FMU's parameters that describe the plant a design is for (a controller's nominal
+    model): given to ``function`` with the inputs when the run sets them, but, unlike the
+    inputs, a study key naming one does not make the instance designed"""
 
 
 _REGISTERED: dict[str, DesignProvider] = {}
@@ -149,6 +155,7 @@ def designed_instances(kinds) -> dict[str, list[dict]]:
                         "name": p.name,
                         "model": p.model,
                         "inputs": list(p.inputs),
+                        "plant": list(p.plant),
                         "function": p.function,
                     }
                 )
@@ -246,7 +253,7 @@ def designs_for_task(task: dict, s) -> dict:
         for p in candidates:
             if p["model"] != model:
                 continue  # e.g. a variant that puts another controller there
-            spec = _spec(s, inst, p["inputs"])
+            spec = _spec(s, inst, [*p["inputs"], *p.get("plant", [])])
             try:
                 label, values = design(p["function"], spec)
             except RuntimeError as e:
