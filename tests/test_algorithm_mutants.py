@@ -335,3 +335,43 @@ def test_the_fixed_step_algorithms_tables_and_names():
     assert j == ("jacobi", [["c"], ["d"]], [[], []])
     for name, make in fixed_step.ALGORITHMS.items():
         assert make(conns).name == name
+
+
+# -- the Python loop ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "algorithm, order, lag",
+    [
+        ("gauss-seidel", ["src", "dst"], 0),
+        ("gauss-seidel", ["dst", "src"], 1),
+        ("jacobi", ["src", "dst"], 1),
+    ],
+)
+def test_the_python_loop_steps_with_the_scenarios_algorithm(algorithm, order, lag):
+    """PythonLoop over fake instances: initialize binds the data paths and builds do_step
+    from the scenario's algorithm; a clock source read by a target shows that algorithm's
+    delay (docs/master.md, "Delays")."""
+    from cosim.algorithm.algorithm import RunPlan
+    from cosim.algorithm.connections import Connections
+    from cosim.algorithm.python_loop import PythonLoop
+    from cosim.algorithm.schedule import schedule
+    from cosim.scenario import Connection
+    from tests.fake_instance import FakeInstance, FakeScenario
+
+    s = FakeScenario(
+        {"src": 1, "dst": 1}, [Connection("src", "y", "dst", "u")], algorithm=algorithm, order=order
+    )
+    src = FakeInstance("src", 0, outputs={"y": lambda t, u: t})
+    dst = FakeInstance("dst", 1, inputs=["u"], outputs={"v": lambda t, u: u["u"]})
+    sched = schedule(s, {"src": 0, "dst": 1})
+    conns = Connections(s, [src, dst])
+    conns.propagate_initial([{"src": 0, "dst": 1}[n] for n in s.effective_order])
+    loop, rec = PythonLoop(), Recorder()
+    loop.setup(RunPlan(s))
+    loop.initialize(conns, sched, rec)
+    assert (loop.conns, loop.sched, loop.recorder) == (conns, sched, rec)
+    for n in range(sched.n_steps):
+        loop.do_step(n, n * s.base_step, sched.phases[n % sched.period].due)
+    assert len(dst.steps) == sched.n_steps
+    assert [round((t + h - u["u"]) / s.base_step) for t, h, u in dst.steps] == [lag] * sched.n_steps

@@ -44,6 +44,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_mutation_survivors.py": "fast",
     "test_model_textbook.py": "fast",
     "test_parameters.py": "fast",
+    "test_parameters_mutants.py": "fast",
     "test_payload_model.py": "fast",
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
