@@ -11,6 +11,15 @@ import pytest
 from cosim.algorithm import outcomes, pacing, signals
 from cosim.fmi.status import DIVERGED, ERROR, OK
 
+
+@pytest.fixture(autouse=True)
+def _no_signal_received(monkeypatch):
+    """Every test starts with no signal recorded and leaves the shared state as it was (the
+    deferred handlers' tests record signals in it)."""
+    monkeypatch.setattr(signals.STATE, "signum", 0)
+    monkeypatch.setattr(signals.STATE, "count", 0)
+
+
 # -- pacing ------------------------------------------------------------------------------------
 
 

@@ -130,3 +130,13 @@ def test_reasons_file_is_a_table_of_reasons():
     for name, entry in data.items():
         assert set(entry) == {"reason"}, name
         assert isinstance(entry["reason"], str) and len(entry["reason"]) > 20, name
+
+
+def test_an_unknown_module_is_refused_with_the_scope(capsys):
+    """``scripts/mutation.sh NAME`` checks NAME first: exit 2, naming it and the modules that
+    are mutated; a module of the scope passes."""
+    assert report.main(["--check-module", "biglide.pdc_design"]) == 2
+    err = capsys.readouterr().err
+    assert "module 'biglide.pdc_design' is not mutated here" in err
+    assert "biglide.kinematics" in err and "cosim.algorithm.delays" in err
+    assert report.main(["--check-module", "biglide.kinematics"]) == 0
