@@ -122,7 +122,10 @@ def test_deferred_records_the_first_signal_and_a_second_raises():
         assert (state.signum, state.count, state.depth) == (0, 0, 1)
         handler = signal.getsignal(signal.SIGTERM)
         assert handler is signal.getsignal(signal.SIGINT) and handler is not before[signal.SIGINT]
-        handler(signal.SIGTERM, None)
+        try:
+            handler(signal.SIGTERM, None)
+        except KeyboardInterrupt:  # a failure of this test, not an interruption of the run
+            pytest.fail("the first signal raised KeyboardInterrupt")
         assert (state.signum, state.count) == (signal.SIGTERM, 1)
         with pytest.raises(KeyboardInterrupt):
             handler(signal.SIGINT, None)

@@ -48,6 +48,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_payload_model.py": "fast",
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
+    "test_schedule_mutants.py": "fast",
     "test_stability.py": "fast",
     "test_tiers.py": "fast",
     "test_trajectory.py": "fast",
