@@ -387,3 +387,142 @@ def test_the_python_loop_steps_with_the_scenarios_algorithm(algorithm, order, la
         loop.do_step(n, n * s.base_step, sched.phases[n % sched.period].due)
     assert len(dst.steps) == sched.n_steps
     assert [round((t + h - u["u"]) / s.base_step) for t, h, u in dst.steps] == [lag] * sched.n_steps
+
+
+def test_make_stepper_picks_the_plans_coupling(monkeypatch):
+    """The plan picks the stepping function: waveform iteration over the loop solver over the
+    plain fixed step, and step rejection wrapping whichever was picked; each builder gets the
+    scenario's algorithm, the schedule, the data paths and its own statistics."""
+    from types import SimpleNamespace
+
+    from cosim.algorithm import python_loop, rollback, waveform
+    from cosim.algorithm.algorithm import RunPlan
+
+    calls = []
+
+    def builder(name):
+        def build(*args):
+            calls.append((name, args))
+            return name
+
+        return build
+
+    class Solver:
+        def __init__(self, *args):
+            calls.append(("solver", args))
+
+    monkeypatch.setattr(python_loop, "stepper", builder("plain"))
+    monkeypatch.setattr(python_loop, "loop_stepper", builder("loops"))
+    monkeypatch.setattr(python_loop, "LoopSolver", Solver)
+    monkeypatch.setattr(waveform, "waveform_stepper", builder("waveform"))
+    monkeypatch.setattr(rollback, "with_rollback", builder("rollback"))
+    s = SimpleNamespace(algorithm="jacobi", coupling="coupling")
+    conns = SimpleNamespace(into=[[]], out_of=[[]])
+    sched, stats = object(), SimpleNamespace(waveform="wstats", rollback="rstats")
+    jacobi = ("jacobi", [[]], [[]])
+
+    assert python_loop.make_stepper(RunPlan(s), conns, sched, stats) == "plain"
+    assert calls == [("plain", (jacobi, sched, conns))]
+
+    calls.clear()
+    plan = RunPlan(s, loops=("loop1", "loop2"))
+    assert python_loop.make_stepper(plan, conns, sched, stats) == "loops"
+    assert calls[:2] == [
+        ("solver", ("loop1", conns, "coupling", stats)),
+        ("solver", ("loop2", conns, "coupling", stats)),
+    ]
+    assert calls[2][0] == "loops" and calls[2][1][:3] == (jacobi, sched, conns)
+    assert [type(x) for x in calls[2][1][3]] == [Solver, Solver]
+
+    calls.clear()
+    plan = RunPlan(s, loops=("loop1",), waveform=True)
+    assert python_loop.make_stepper(plan, conns, sched, stats) == "waveform"
+    assert calls == [("waveform", (s, conns, sched, jacobi, "wstats"))]
+
+    calls.clear()
+    plan = RunPlan(s, rollback=True)
+    assert python_loop.make_stepper(plan, conns, sched, stats) == "rollback"
+    assert calls == [
+        ("plain", (jacobi, sched, conns)),
+        ("rollback", ("plain", s, conns, jacobi, "rstats")),
+    ]
+
+
+def test_the_python_loop_hands_its_statistics_to_the_stepper(monkeypatch):
+    """initialize builds do_step from the plan, the data paths, the schedule and the
+    statistics given at setup."""
+    from cosim.algorithm import python_loop
+    from cosim.algorithm.algorithm import RunPlan
+
+    seen = []
+    monkeypatch.setattr(python_loop, "make_stepper", lambda *a: seen.append(a) or "step")
+    loop, plan, stats = python_loop.PythonLoop(), RunPlan(object()), object()
+    loop.setup(plan, stats)
+    loop.initialize("conns", "sched", "rec")
+    assert loop.do_step == "step" and seen == [(plan, "conns", "sched", stats)]
+    assert (loop.conns, loop.sched, loop.recorder) == ("conns", "sched", "rec")
+
+
+def _fixed_step_run(src_y, n_steps_multiple=(1, 1), stop=None):
+    """A clock-like source and a reader stepped by the Gauss-Seidel stepper; every
+    fmi2DoStep call recorded as (instance, component, t, h, noSetFMUStatePriorToCurrentPoint)."""
+    from cosim.algorithm.connections import Connections
+    from cosim.algorithm.fixed_step import ALGORITHMS, stepper
+    from cosim.algorithm.schedule import schedule
+    from cosim.scenario import Connection
+    from tests.fake_instance import FakeInstance, FakeScenario
+
+    ms, md = n_steps_multiple
+    s = FakeScenario({"src": ms, "dst": md}, [Connection("src", "y", "dst", "u")])
+    if stop is not None:
+        s.n_steps = stop
+    src = FakeInstance("src", 0, outputs={"y": src_y})
+    dst = FakeInstance("dst", 1, inputs=["u"], outputs={"v": lambda t, u: u["u"]})
+    calls = []
+    for inst in (src, dst):
+        raw = inst.raw
+
+        def recording(name, inst=inst, raw=raw):
+            f = raw(name)
+            if name != "fmi2DoStep":
+                return f
+
+            def dostep(comp, t, h, flag):
+                calls.append((inst.name, comp, t, h, flag))
+                return f(comp, t, h, flag)
+
+            return dostep
+
+        inst.raw = recording
+    sched = schedule(s, {"src": 0, "dst": 1})
+    conns = Connections(s, [src, dst])
+    conns.propagate_initial([0, 1])
+    step = stepper(ALGORITHMS["gauss-seidel"](conns), sched, conns)
+    for n in range(sched.n_steps):
+        step(n, n * s.base_step, sched.phases[n % sched.period].due)
+    return s, (src, dst), calls
+
+
+def test_the_stepper_calls_do_step_on_each_component_with_the_cut_last_step():
+    """fmi2DoStep gets the instance's own component, the communication point, the step (the
+    last one cut at the stop time) and noSetFMUStatePriorToCurrentPoint = fmi2True."""
+    s, (src, dst), calls = _fixed_step_run(lambda t, u: t, (2, 1), stop=5)
+    base = s.base_step
+    assert [c[0] for c in calls if c[0] == "src"] == ["src"] * 3
+    for name, comp, _t, _h, flag in calls:
+        inst = src if name == "src" else dst
+        assert comp is inst.component and flag == 1
+    src_steps = [(t, h) for name, _, t, h, _ in calls if name == "src"]
+    assert src_steps == [(0.0, 2 * base), (2 * base, 2 * base), (4 * base, pytest.approx(base))]
+
+
+def test_the_stepper_stops_on_a_non_finite_input_naming_the_source():
+    """A source output that turns NaN stops the run as diverged, at the instance that gave
+    it, before the reader steps with it."""
+    from cosim.fmi.status import Stop
+
+    with pytest.raises(Stop) as e:
+        _fixed_step_run(lambda t, u: float("nan") if t > 0.25 else t)
+    assert e.value.status == DIVERGED and e.value.instance == 0
+    assert e.value.message.startswith("non-finite value: ")
+    assert "src.y" in e.value.message
