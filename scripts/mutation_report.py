@@ -11,7 +11,10 @@ from the results file, and that every survivor in it has a reason.
 
 The score of a module is ``detected / mutants``: detected are the mutants the tests killed
 (a test failed) or timed out on (the mutant made a test hang); every other mutant, those that
-no test covers included, counts against the score.
+no test covers included, counts against the score. A module whose run was stopped before
+every mutant was tried is shown as partial, and kept out of the total and of the survivors'
+list: mutmut tries the mutants with the fewest tests first, so a partial score is not that of
+the module.
 """
 
 from __future__ import annotations
@@ -143,11 +146,15 @@ def merge(old: dict[str, Any], fresh: dict[str, dict[str, Any]], stamp: str) -> 
         entry = summarise(data["verdicts"])
         entry["run"] = stamp
         modules[module] = entry
+        if not entry["complete"]:
+            continue  # a partial run's survivors are not yet examined (see the module doc)
         for name, v in data["verdicts"].items():
             if v not in DETECTED and v != "not checked":
                 survivors[name] = {"verdict": v, "diff": data.get("diffs", {}).get(name, "")}
     every: dict[str, str] = {}
     for module, entry in modules.items():
+        if not entry["complete"]:
+            continue
         for v, n in entry["counts"].items():
             for i in range(n):
                 every[f"{module}.{v}.{i}"] = v
@@ -189,7 +196,8 @@ def render(results: dict[str, Any], why: dict[str, str]) -> str:
         rows.append(
             f"| `{module}` | {e['mutants']} | {e['tried']} | {c.get('killed', 0)} | "
             f"{c.get('timeout', 0)} | {c.get('survived', 0)} | {c.get('no tests', 0)} | "
-            f"{_pct(e['score'])} | {e['run']}{'' if e['complete'] else ' (partial)'} |"
+            f"{_pct(e['score'])} | {e['run']}"
+            f"{'' if e['complete'] else ' (partial: not in the total)'} |"
         )
     a = results["all"]
     c = a["counts"]

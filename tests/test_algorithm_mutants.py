@@ -138,8 +138,11 @@ def test_deferred_nested_shares_the_outer_state():
     """A nested ``deferred`` keeps the outer handlers and state (a signal stops both), and a
     new outer one starts clean."""
     with signals.deferred() as outer:
-        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
         handler = signal.getsignal(signal.SIGINT)
+        try:
+            handler(signal.SIGINT, None)
+        except KeyboardInterrupt:  # a failure of this test, not an interruption of the run
+            pytest.fail("the first signal raised KeyboardInterrupt")
         with signals.deferred() as inner:
             assert inner is outer and inner.depth == 2
             assert inner.signum == signal.SIGINT  # not cleared

@@ -54,8 +54,10 @@ def test_the_recorded_score_is_at_least_90_percent():
         c = e["counts"]
         assert e["detected"] == c.get("killed", 0) + c.get("timeout", 0), module
         assert e["tried"] == sum(n for v, n in c.items() if v != "not checked"), module
-        detected += e["detected"]
-        tried += e["tried"]
+        assert e["complete"] == (e["tried"] == e["mutants"]), module
+        if e["complete"]:  # a partial run is kept out of the total
+            detected += e["detected"]
+            tried += e["tried"]
     assert tried > 0
     assert RESULTS["all"]["detected"] == detected
     assert RESULTS["all"]["tried"] == tried
@@ -71,7 +73,7 @@ def test_the_results_cover_only_the_configured_scope():
     assert "biglide.kinematics" in scope and "cosim.algorithm.delays" in scope
     assert "biglide.pdc_design" not in scope and "biglide.lmi" not in scope
     for name, s in RESULTS["survivors"].items():
-        assert report.module_of(name) in RESULTS["modules"], name
+        assert RESULTS["modules"][report.module_of(name)]["complete"], name
         assert s["verdict"] not in report.DETECTED, name
 
 
@@ -115,8 +117,18 @@ def test_merge_replaces_the_modules_run_and_keeps_the_others():
             "biglide.b.g__mutmut_1": {"verdict": "survived", "diff": ""},
         },
     }
-    fresh = {"biglide.a": {"verdicts": {"biglide.a.f__mutmut_1": "killed"}}}
+    fresh = {
+        "biglide.a": {"verdicts": {"biglide.a.f__mutmut_1": "killed"}},
+        "biglide.c": {
+            "verdicts": {
+                "biglide.c.h__mutmut_1": "survived",
+                "biglide.c.h__mutmut_2": "not checked",
+            }
+        },
+    }
     merged = report.merge(old, fresh, "d1")
+    # the partial run of biglide.c is shown, but neither in the total nor in the survivors
+    assert merged["modules"]["biglide.c"]["complete"] is False
     assert merged["modules"]["biglide.a"]["score"] == 1.0
     assert merged["modules"]["biglide.a"]["run"] == "d1"
     assert merged["modules"]["biglide.b"]["run"] == "d0"

@@ -12,8 +12,9 @@ def test_slider_mass_tolerance_is_relative_above_one_kilogram():
     paper's 0.8 kg sliders, relative for heavier ones."""
     base = dict(m_a=0.7, m_L1=0.104, m_L2=0.094, m2=0.794)
     Parameters(m1=0.804 + 0.8e-9, **base)
-    with pytest.raises(ValueError, match=r"^parameter m1=.* must equal m_a \+ m_L1"):
+    with pytest.raises(ValueError, match=r"^parameter m1=.* must equal m_a \+ m_L1") as e:
         Parameters(m1=0.804 + 1.5e-9, **base)
+    assert f"= 0.7 + 0.104 = {0.7 + 0.104!r} kg (Appendix 2" in str(e.value)
     heavy = dict(m_a=3.0, m_L1=1.0, m_L2=1.0, m2=4.0)
     Parameters(m1=4.0 + 3e-9, **heavy)  # within 1e-9 * 4 kg
     with pytest.raises(ValueError, match="must equal m_a"):
