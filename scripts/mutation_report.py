@@ -114,7 +114,16 @@ def read_mutants(mutants_dir: Path) -> dict[str, dict[str, Any]]:
         meta = mutants_dir / (module.replace(".", "/") + ".py.meta")
         if not meta.exists():
             continue
-        codes = json.loads(meta.read_text(encoding="utf-8"))["exit_code_by_key"]
+        try:
+            codes = json.loads(meta.read_text(encoding="utf-8"))["exit_code_by_key"]
+        except (json.JSONDecodeError, KeyError):
+            # a run stopped while mutmut wrote this file: the module's recorded results stay
+            print(
+                f"mutation: {meta.relative_to(mutants_dir.parent)} is unreadable (a stopped "
+                f"run?): {module} keeps its recorded results; run the command for it again",
+                file=sys.stderr,
+            )
+            continue
         verdicts = {name: verdict(code) for name, code in sorted(codes.items())}
         if not verdicts or all(v == "not checked" for v in verdicts.values()):
             continue

@@ -466,7 +466,7 @@ def test_the_python_loop_hands_its_statistics_to_the_stepper(monkeypatch):
     assert (loop.conns, loop.sched, loop.recorder) == ("conns", "sched", "rec")
 
 
-def _fixed_step_run(src_y, n_steps_multiple=(1, 1), stop=None):
+def _fixed_step_run(src_y, n_steps_multiple=(1, 1), stop=None, statuses=None):
     """A clock-like source and a reader stepped by the Gauss-Seidel stepper; every
     fmi2DoStep call recorded as (instance, component, t, h, noSetFMUStatePriorToCurrentPoint)."""
     from cosim.algorithm.connections import Connections
@@ -492,7 +492,9 @@ def _fixed_step_run(src_y, n_steps_multiple=(1, 1), stop=None):
 
             def dostep(comp, t, h, flag):
                 calls.append((inst.name, comp, t, h, flag))
-                return f(comp, t, h, flag)
+                st = f(comp, t, h, flag)
+                # a status of the test's choosing for (instance, step number)
+                return (statuses or {}).get((inst.name, len(calls) - 1), st)
 
             return dostep
 
@@ -529,3 +531,18 @@ def test_the_stepper_stops_on_a_non_finite_input_naming_the_source():
     assert e.value.status == DIVERGED and e.value.instance == 0
     assert e.value.message.startswith("non-finite value: ")
     assert "src.y" in e.value.message
+
+
+def test_the_stepper_goes_on_after_a_warning_and_stops_on_an_error():
+    """fmi2Warning from fmi2DoStep is not a failure; fmi2Error stops the run at the instance
+    that returned it, saying which call (t and h) failed."""
+    from cosim.fmi.status import ERROR, FMI2_ERROR, FMI2_WARNING, Stop
+
+    s, _, calls = _fixed_step_run(lambda t, u: t, statuses={("src", 0): FMI2_WARNING})
+    assert len(calls) == 2 * s.n_steps
+    with pytest.raises(Stop) as e:
+        _fixed_step_run(lambda t, u: t, statuses={("dst", 3): FMI2_ERROR})
+    assert (e.value.status, e.value.instance, e.value.fmi_status) == (ERROR, 1, FMI2_ERROR)
+    # call 3 is the reader's second step: from t = one base step
+    h = s.base_step
+    assert e.value.message == f"fmi2DoStep(t={h!r}, h={h!r}) returned Error"
