@@ -453,7 +453,7 @@ def summary_line(metrics: dict, scenario) -> str:
     )
 
 
-hook.units = UNITS  # type: ignore[attr-defined]
+hook.units = UNITS  # type: ignore[attr-defined]  # a function attribute the study labels read
 
 #: the columns :func:`hook` reads (one of each tuple): the master refuses a scenario that runs
 #: the hook without recording them before the run, not after it

@@ -153,9 +153,14 @@ def test_a_study_over_omega_designs_each_specification_once(tmp_path):
     )
     register_designs()
     designs.clear()
-    summary = sweep(load_study(study), tmp_path / "out", serial=True, plots=False, quiet=True)
+    try:
+        summary = sweep(load_study(study), tmp_path / "out", serial=True, plots=False, quiet=True)
+        computed = dict(designs.COMPUTED)
+    finally:  # the registry is the process's: the next tests register their own providers
+        designs.unregister("pdc")
+        designs.clear()
     assert summary["status_counts"] == {"ok": 6}
-    assert designs.COMPUTED["cosim.app.robot:pdc_design"] == 3  # 6 runs, 3 designs
+    assert computed["cosim.app.robot:pdc_design"] == 3  # 6 runs, 3 designs
     import pandas as pd
 
     df = pd.read_csv(tmp_path / "out" / "sweep.csv")

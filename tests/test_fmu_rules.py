@@ -24,12 +24,16 @@ def test_a_host_whose_python_has_no_runtime_in_the_fmu_is_refused(plant_fmu, tmp
     from fmpy import read_model_description
 
     own = f"{sys.version_info.major}.{sys.version_info.minor}"
-    other = f"{sys.version_info.major}.{sys.version_info.minor + 1}"
+    # a minor version no build carries: the FMU then holds runtimes for it only
+    other = f"{sys.version_info.major}.{sys.version_info.minor + 20}"
     directory = tmp_path / "plant"
     shutil.copytree(extracted(plant_fmu), directory)
     binaries = directory / "binaries" / "linux64"
-    (runtime,) = binaries.glob("biglide_pyrt_cp*.so")
-    runtime.rename(binaries / f"biglide_pyrt_cp{other.replace('.', '')}.so")
+    runtimes = sorted(binaries.glob("biglide_pyrt_cp*.so"))  # one per CPython the build found
+    assert runtimes
+    for extra in runtimes[1:]:
+        extra.unlink()
+    runtimes[0].rename(binaries / f"biglide_pyrt_cp{other.replace('.', '')}.so")
     guid = read_model_description(str(plant_fmu)).guid
     proc = subprocess.run(
         [sys.executable, "-c", OTHER_HOST, str(directory), guid],

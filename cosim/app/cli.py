@@ -483,14 +483,7 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
         return signals.exit_status(signum)
     if result.ok and not hook_errors:
         if not args.quiet:
-            print(
-                f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
-                f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
-                f"in {out}" + (f" ({result.message})" if result.message else "")
-            )
-            # a hook's one-line summary of the metrics that matter (a robot's headline)
-            if isinstance(metrics.get("summary"), str):
-                print(f"   {metrics['summary']}")
+            _say_ok(result, out, metrics)
         return EXIT_OK
     if not result.ok:
         where = f" in {result.failed_instance}" if result.failed_instance else ""
@@ -502,6 +495,18 @@ def _run_and_write(args, s, out: Path, all_hooks, sig) -> int:
     for err in hook_errors:
         _err(f"post-processing hook failed: {err}")
     return EXIT_FAILED
+
+
+def _say_ok(result, out: Path, metrics: dict) -> None:
+    """The finished run in one line, then a hook's one-line summary of the metrics that
+    matter (``metrics["summary"]``: a robot's headline), if it gave one."""
+    print(
+        f"ok: {result.steps} base steps, t = {result.start_time:g} .. "
+        f"{result.stop_time:g} s in {result.wall_time_s:.3g} s wall time; results "
+        f"in {out}" + (f" ({result.message})" if result.message else "")
+    )
+    if isinstance(metrics.get("summary"), str):
+        print(f"   {metrics['summary']}")
 
 
 def initialization_refusal(result) -> str | None:
