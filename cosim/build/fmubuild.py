@@ -503,22 +503,7 @@ def compile_native(model_identifier: str, output_dir: Path) -> tuple[dict, dict[
     cc, _ = toolchain
     skipped: dict[str, str] = {}
     targets = python_targets(skipped)
-    # -z nodelete: dlclose() leaves them loaded (like pythonfmu's C++ library): hosts such as
-    # fmpy's FMU2Slave unload the library in freeInstance yet may call it again afterwards.
-    # -Werror=implicit-function-declaration: a C API function missing from a CPython version's
-    # headers must fail the build, not become an undefined symbol at run time
-    common = [
-        cc,
-        "-shared",
-        "-fPIC",
-        "-O2",
-        "-fvisibility=hidden",
-        "-DNDEBUG",
-        "-pthread",
-        "-Wl,-z,nodelete",
-        "-Werror=implicit-function-declaration",
-        f"-I{NATIVE_SOURCE.parent}",
-    ]
+    common = _native_flags(cc)
     files: dict[str, bytes] = {}
     loader = output_dir / f"{model_identifier}.so"
     _compile(
@@ -851,6 +836,28 @@ def variables_table3(model_description: bytes) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+def _native_flags(cc: str) -> list[str]:
+    """The compiler and the flags every part of the native binary is built with.
+
+    -z nodelete: dlclose() leaves the libraries loaded (like pythonfmu's C++ library): hosts
+    such as fmpy's FMU2Slave unload the library in freeInstance yet may call it again
+    afterwards. -Werror=implicit-function-declaration: a C API function missing from a CPython
+    version's headers must fail the build, not become an undefined symbol at run time.
+    """
+    return [
+        cc,
+        "-shared",
+        "-fPIC",
+        "-O2",
+        "-fvisibility=hidden",
+        "-DNDEBUG",
+        "-pthread",
+        "-Wl,-z,nodelete",
+        "-Werror=implicit-function-declaration",
+        f"-I{NATIVE_SOURCE.parent}",
+    ]
+
+
 def compile_fmi3_binary(model_identifier: str, output_dir: Path) -> bytes:
     """The FMI 3.0 front + the shared loader for ``model_identifier``, compiled."""
     toolchain = native_toolchain()
@@ -859,16 +866,7 @@ def compile_fmi3_binary(model_identifier: str, output_dir: Path) -> bytes:
     out = output_dir / f"{model_identifier}.fmi3.so"
     _compile(
         [
-            toolchain[0],
-            "-shared",
-            "-fPIC",
-            "-O2",
-            "-fvisibility=hidden",
-            "-DNDEBUG",
-            "-pthread",
-            "-Wl,-z,nodelete",
-            "-Werror=implicit-function-declaration",
-            f"-I{NATIVE_SOURCE.parent}",
+            *_native_flags(toolchain[0]),
             f'-DBIGLIDE_MODEL_IDENTIFIER="{model_identifier}"',
             "-o",
             str(out),
