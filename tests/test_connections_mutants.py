@@ -170,14 +170,18 @@ def test_put_goes_on_after_a_warning_and_stops_at_the_first_failed_set():
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_check_finite_stops_as_diverged_at_the_first_bad_real_buffer(bad):
     calls: list = []
-    good = [input_set([0.0, -1e300, 1e300], position=0), input_set([bad], real=False, position=1)]
+    good = [
+        input_set([0.0, -1e300, 1e300], position=0),  # sums to 0
+        input_set([2.5, -1.0], position=1),  # sums to 1.5: finite, not zero
+        input_set([bad], real=False, position=2),  # not Real: no check
+    ]
     check_finite(good, 2, namer(calls))
     assert calls == []
     with pytest.raises(Stop) as e:
-        check_finite([*good, input_set([1.0, bad], position=2), input_set([bad])], 2, namer(calls))
-    assert calls == [(2, 2)]
+        check_finite([*good, input_set([1.0, bad], position=3), input_set([bad])], 2, namer(calls))
+    assert calls == [(2, 3)]
     assert (e.value.status, e.value.instance) == (DIVERGED, 7)
-    assert e.value.message == "non-finite value: connection 2 of 2"
+    assert e.value.message == "non-finite value: connection 3 of 2"
 
 
 # -- the tables -----------------------------------------------------------------------------
@@ -188,31 +192,49 @@ def test_one_buffer_per_target_and_kind_filled_by_one_get_per_source():
     b = DirectInstance(
         "b", 1, outputs={"z": lambda u: 30.0, "k": lambda u: 4}, kinds={"k": "Integer"}
     )
-    t = DirectInstance("t", 2, inputs=["u1", "u2", "u3", "n"], kinds={"n": "Integer"})
-    c = wire([a, b, t], "b.z -> t.u1", "a.y2 -> t.u2", "b.k -> t.n", "a.y1 -> t.u3")
-    assert [len(c.inputs[i]) for i in range(3)] == [0, 0, 2]
-    assert c.sources_of == [set(), set(), {0, 1}]
-    real, integer = c.inputs[2]
+    d = DirectInstance("d", 2, outputs={"w": lambda u: 500.0})
+    t = DirectInstance("t", 3, inputs=["u1", "u2", "u3", "n", "u4"], kinds={"n": "Integer"})
+    links = ("b.z -> t.u1", "a.y2 -> t.u2", "b.k -> t.n", "d.w -> t.u4", "a.y1 -> t.u3")
+    c = wire([a, b, d, t], *links)
+    assert [len(c.inputs[i]) for i in range(4)] == [0, 0, 0, 2]
+    assert c.sources_of == [set(), set(), set(), {0, 1, 2}]
+    real, integer = c.inputs[3]
     assert (real.position, integer.position) == (0, 1)
     assert real.check is not None and integer.check is None
-    # the Real buffer: the first source to appear (b) first, then a's two, in their order
-    assert [str(x) for x in c.conns[2][0]] == ["b.z -> t.u1", "a.y2 -> t.u2", "a.y1 -> t.u3"]
-    assert [str(x) for x in c.conns[2][1]] == ["b.k -> t.n"]
-    assert list(real.vrs) == [20, 21, 22] and real.n.value == 3
-    assert list(integer.vrs) == [23] and integer.n.value == 1
-    assert [op.source for op in c.into[2]] == [1, 0, 1]
-    assert [op.n.value for op in c.into[2]] == [1, 2, 1]
-    assert [list(op.vrs) for op in c.into[2]] == [[10], [1, 0], [11]]
-    assert c.out_of[0] == [c.into[2][1]] and c.out_of[1] == [c.into[2][0], c.into[2][2]]
-    c.transfer_into(2)
-    assert list(real.buffer) == [30.0, 2.0, 1.0] and list(integer.buffer) == [4]
+    # the Real buffer: the sources in the order they first appear (b, a, d), a's two together
+    assert [str(x) for x in c.conns[3][0]] == [
+        "b.z -> t.u1",
+        "a.y2 -> t.u2",
+        "a.y1 -> t.u3",
+        "d.w -> t.u4",
+    ]
+    assert [str(x) for x in c.conns[3][1]] == ["b.k -> t.n"]
+    assert list(real.vrs) == [30, 31, 32, 34] and real.n.value == 4
+    assert list(integer.vrs) == [33] and integer.n.value == 1
+    assert [op.source for op in c.into[3]] == [1, 0, 2, 1]
+    assert [op.n.value for op in c.into[3]] == [1, 2, 1, 1]
+    assert [list(op.vrs) for op in c.into[3]] == [[10], [1, 0], [20], [11]]
+    assert c.out_of[0] == [c.into[3][1]] and c.out_of[2] == [c.into[3][2]]
+    assert c.out_of[1] == [c.into[3][0], c.into[3][3]]
+    c.transfer_into(3)
+    assert list(real.buffer) == [30.0, 2.0, 1.0, 500.0] and list(integer.buffer) == [4]
     assert a.log == [("fmi2GetReal", ["y2", "y1"])]
     assert b.log == [("fmi2GetReal", ["z"]), ("fmi2GetInteger", ["k"])]
     assert t.log == [
-        ("fmi2SetReal", ["u1", "u2", "u3"], [30.0, 2.0, 1.0]),
+        ("fmi2SetReal", ["u1", "u2", "u3", "u4"], [30.0, 2.0, 1.0, 500.0]),
         ("fmi2SetInteger", ["n"], [4]),
     ]
-    assert t.inputs == {"u1": 30.0, "u2": 2.0, "u3": 1.0, "n": 4}
+    assert t.inputs == {"u1": 30.0, "u2": 2.0, "u3": 1.0, "n": 4, "u4": 500.0}
+
+
+def test_a_target_that_refuses_its_inputs_is_named():
+    a = DirectInstance("a", 0, outputs={"y": lambda u: 1.0})
+    t = DirectInstance("t", 1, inputs=["u"])
+    c = wire([a, t], "a.y -> t.u")
+    t.set_status = FMI2_ERROR
+    with pytest.raises(Stop) as e:
+        c.propagate_initial([0, 1])
+    assert (e.value.instance, e.value.message) == (1, "setting inputs returned Error")
 
 
 def chain(n, cycle=False):

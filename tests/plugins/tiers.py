@@ -44,6 +44,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_limits.py": "fast",
     "test_master_rules.py": "fast",
     "test_metrics.py": "fast",
+    "test_metrics_mutants.py": "fast",
     "test_mutation_survivors.py": "fast",
     "test_model_textbook.py": "fast",
     "test_parameter_set_files.py": "fast",
