@@ -8,7 +8,7 @@ mutation testing, docs/mutation.md)."""
 from __future__ import annotations
 
 import math
-from ctypes import c_double, c_size_t, c_uint
+from ctypes import c_double, c_size_t
 from types import SimpleNamespace
 
 import pytest
