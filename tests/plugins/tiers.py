@@ -62,6 +62,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_tiers.py": "fast",
     "test_trajectory.py": "fast",
     "test_waveform_mutants.py": "fast",
+    "test_waveform_refusal_lists.py": "fast",
     # FMUs built or loaded in the test process
     "test_adaptive_step.py": "fmu",
     "test_algebraic_loops.py": "fmu",
