@@ -24,7 +24,17 @@ REPO = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())
 #: where a version could be typed: the sources, the build files, the FMUs' scripts
 SOURCE_SUFFIXES = {".py", ".toml", ".c", ".h", ".pxd", ".cfg", ".in", ".sh", ".json"}
-SKIPPED_DIRS = {".git", ".venv", "build", "__pycache__", ".mypy_cache", ".ruff_cache", "out"}
+#: what is not the project's source: the environment, build output, caches and mutmut's copies
+SKIPPED_DIRS = {
+    ".git",
+    ".venv",
+    "build",
+    "__pycache__",
+    ".mypy_cache",
+    ".ruff_cache",
+    "out",
+    "mutants",
+}
 
 
 def _tree_files():
