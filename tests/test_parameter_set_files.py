@@ -15,6 +15,19 @@ from cosim.scenario import ScenarioError, parametersets as psets
 from cosim.scenario.validate import _checked_value, _is_settable
 from cosim.sweep import designs
 
+
+@pytest.fixture(autouse=True)
+def _only_this_modules_providers(monkeypatch):
+    """Each test starts with no design provider registered: the registry is the process's,
+    and an in-process ``cosim sweep`` of an earlier test registers the robot's."""
+    from cosim.sweep import designs as _designs
+
+    monkeypatch.setattr(_designs, "_REGISTERED", {})
+    _designs.clear()
+    yield
+    _designs.clear()
+
+
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 
 

@@ -24,6 +24,18 @@ from tests.test_parameter_set_files import write_ssv
 DURATION = 0.02  # s: 200 steps of the paper's system
 
 
+@pytest.fixture(autouse=True)
+def _only_this_modules_providers(monkeypatch):
+    """Each test starts with no design provider registered: the registry is the process's,
+    and an in-process ``cosim sweep`` of an earlier test registers the robot's."""
+    from cosim.sweep import designs as _designs
+
+    monkeypatch.setattr(_designs, "_REGISTERED", {})
+    _designs.clear()
+    yield
+    _designs.clear()
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _paper_fmus():
     ensure_paper_fmus()
