@@ -13,16 +13,16 @@ X.ssv`` writes them) instead of from ``omega``. Module name ``biglide_ctc_contro
 """
 
 from biglide.control import CtcController, CtcOutput
-from biglide.parameters import NOMINAL, PARAMETER_SPECS
+from biglide.parameters import NOMINAL
 from biglide.pdc_design import CTC_GAIN_NAMES, CTC_GAIN_UNITS, DEFAULT_OMEGA, ctc_design_parameters
 from biglide_fmu_support import FAULT_CODE, out, par
 from biglide_fmu_support.controller import (
     MEASUREMENT_AND_REFERENCE,
-    NOMINAL_MODEL_NAMES as _MODEL,
     ControllerFmu,
     law_output,
     law_row,
     nominal_model_params,
+    nominal_model_variables,
 )
 
 _INPUTS = (
@@ -37,7 +37,6 @@ _INPUTS = (
     "ddq1_ref",
     "ddq2_ref",
 )
-_SPECS = {s.name: s for s in PARAMETER_SPECS}
 #: the given gains' start values: the pole placement at the default omega
 _GIVEN_START = ctc_design_parameters(DEFAULT_OMEGA)
 _GAIN_TEXT = {
@@ -103,16 +102,7 @@ class BiglideCtcController(ControllerFmu):
             ),
             par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
         )
-        + tuple(
-            par(
-                n,
-                _SPECS[n].unit,
-                "controller's nominal model: " + _SPECS[n].description,
-                getattr(NOMINAL, n),
-                min=_SPECS[n].lower,
-            )
-            for n in _MODEL
-        )
+        + nominal_model_variables()
         + (
             par(
                 "gains_source",

@@ -36,7 +36,7 @@ from typing import NamedTuple
 from pythonfmu.enums import Fmi2Status
 
 from biglide.control import PdcController, PdcOutput
-from biglide.parameters import NOMINAL, PARAMETER_SPECS
+from biglide.parameters import NOMINAL
 from biglide.pdc_design import (
     CERTIFICATE_MODES,
     DEFAULT_OMEGA,
@@ -64,12 +64,12 @@ from biglide.pdc_design import (
 from biglide_fmu_support import FAULT_CODE, inp, out, par
 from biglide_fmu_support.controller import (
     MEASUREMENT_AND_REFERENCE,
-    NOMINAL_MODEL_NAMES as _MODEL,
     PLANT_COMMAND_START,
     ControllerFmu,
     law_output as _o,
     law_row,
     nominal_model_params,
+    nominal_model_variables,
 )
 
 _INPUTS = (
@@ -86,7 +86,6 @@ _INPUTS = (
     "Gamma1_prev",
     "Gamma2_prev",
 )
-_SPECS = {s.name: s for s in PARAMETER_SPECS}
 _MODES = ("tracking", "paper")
 _OMEGAS = ", ".join(f"{w:g}" for w in EMBEDDED_OMEGAS)
 _DESIGNS = ", ".join(f"{k} {v}" for k, v in DESIGN_CODES.items())
@@ -343,16 +342,7 @@ class BiglidePdcController(ControllerFmu):
             ),
             par("Gamma_max", "N", "actuator saturation of the command", NOMINAL.Gamma_max),
         )
-        + tuple(
-            par(
-                n,
-                _SPECS[n].unit,
-                "controller's nominal model: " + _SPECS[n].description,
-                getattr(NOMINAL, n),
-                min=_SPECS[n].lower,
-            )
-            for n in _MODEL
-        )
+        + nominal_model_variables()
         + (
             par(
                 "gains_source",

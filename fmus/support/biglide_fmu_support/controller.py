@@ -37,13 +37,14 @@ from pythonfmu.enums import Fmi2Status
 
 from biglide.control import ControllerError
 from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2
-from biglide.parameters import NOMINAL, Parameters, controller_model
+from biglide.parameters import NOMINAL, PARAMETER_SPECS, Parameters, controller_model
 from biglide.plant import STROKE_MARGIN
 from biglide.trajectory import CircleTrajectory
 
-from .adapter import FmuAdapter, inp
+from .adapter import FmuAdapter, inp, par
 
 __all__ = [
+    "nominal_model_variables",
     "CachedLaw",
     "ControllerFmu",
     "law_output",
@@ -328,6 +329,23 @@ class ControllerFmu(FmuAdapter):
         if law.held:
             return _WARNING
         return None
+
+
+def nominal_model_variables() -> tuple:
+    """The controller's nominal model as FMU parameters, one per :data:`NOMINAL_MODEL_NAMES`
+    (unit, description and lower bound from ``biglide.parameters``; start: the nominal
+    value), declared alike by both controller FMUs."""
+    specs = {s.name: s for s in PARAMETER_SPECS}
+    return tuple(
+        par(
+            n,
+            specs[n].unit,
+            "controller's nominal model: " + specs[n].description,
+            getattr(NOMINAL, n),
+            min=specs[n].lower,
+        )
+        for n in NOMINAL_MODEL_NAMES
+    )
 
 
 def nominal_model_params(fmu) -> Parameters:
