@@ -164,8 +164,10 @@ def bench_sweep_scale(quick: bool = False) -> dict:
                         _throughput(tmp, study, client, mode == "batched", f"{mode}{r}")
                     )
         b, s = statistics.median(thr["batched"]), statistics.median(thr["single"])
-        figures[f"{n} one-step runs, 2 workers, batched tasks (default)"] = (b, "runs/s")
-        figures[f"{n} one-step runs, 2 workers, one run per task"] = (s, "runs/s")
+        # labels without the count, so that a quick run's figure is the same figure
+        figures["one-step runs timed"] = (n, "runs")
+        figures["one-step runs, 2 workers, batched tasks (default)"] = (b, "runs/s")
+        figures["one-step runs, 2 workers, one run per task"] = (s, "runs/s")
         figures["batched / one run per task"] = (b / s, "")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

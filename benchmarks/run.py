@@ -3,13 +3,17 @@
     .venv/bin/python benchmarks/run.py                # every benchmark
     .venv/bin/python benchmarks/run.py --list         # their names
     .venv/bin/python benchmarks/run.py plant_fmu_step --quick --json out/bench.json
+    .venv/bin/python benchmarks/run.py cosim_paper --markdown docs/performance.md
+    .venv/bin/python benchmarks/run.py --render docs/performance.md
 
 Each benchmark is a function ``f(quick: bool) -> dict`` registered in :data:`BENCHMARKS` below
 (add yours there: ``"name": "benchmarks.bench_xxx:function"``). It returns
 ``{"figures": {label: (value, unit)}, "notes": str}``; this script prints them as a markdown
-table (paste it into docs/performance.md with the command and the machine) and optionally as
-JSON. Ratios are measured side by side in one run, interleaved: machines are noisy, and no test
-asserts a timing.
+table and optionally as JSON. ``--record`` writes each benchmark's result as a record under
+``benchmarks/results/`` (``benchmarks/report.py``); ``--markdown FILE`` does that and then
+rewrites FILE's generated regions (the targets and the current figures) from the newest
+records; ``--render FILE`` only rewrites them. Ratios are measured side by side in one run,
+interleaved: machines are noisy, and no test asserts a timing.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from benchmarks import report  # noqa: E402  (the checkout on the path first)
 
 #: name -> "module:function". Keep one line per benchmark.
 BENCHMARKS: dict[str, str] = {
@@ -68,13 +74,48 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores{ghz}, Python {platform.python_version()}, {platform.system()} {platform.release()}"
 
 
+def render_into(path: Path) -> int:
+    """Rewrite the generated regions of ``path`` from the newest record of each benchmark
+    (``benchmarks/report.py``); 2 when the file or the records are missing."""
+    records = report.latest_records()
+    if not path.is_file():
+        print(f"--render {path}: no such file", file=sys.stderr)
+        return 2
+    if not records:
+        print(f"--render: no records in {report.RESULTS.relative_to(ROOT)}", file=sys.stderr)
+        return 2
+    text = path.read_text(encoding="utf-8")
+    path.write_text(
+        report.replace_regions(text, report.render(records, list(BENCHMARKS))), encoding="utf-8"
+    )
+    print(f"{path}: generated regions rewritten from {len(records)} records")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
     parser.add_argument("--list", action="store_true", help="list the benchmarks and exit")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a smoke run)")
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    parser.add_argument(
+        "--record",
+        action="store_true",
+        help="write each benchmark's result as a record under benchmarks/results/",
+    )
+    parser.add_argument(
+        "--markdown",
+        metavar="FILE",
+        help="record the results, then rewrite FILE's generated regions from the records",
+    )
+    parser.add_argument(
+        "--render",
+        metavar="FILE",
+        help="rewrite FILE's generated regions from the newest records; run nothing",
+    )
     args = parser.parse_args(argv)
+    if args.render:
+        return render_into(Path(args.render))
     if args.list:
         for name, target in BENCHMARKS.items():
             print(f"{name:30s} {target}")
@@ -86,12 +127,16 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    if args.markdown and not Path(args.markdown).is_file():
+        print(f"--markdown {args.markdown}: no such file", file=sys.stderr)
+        return 2
     names = args.names or list(BENCHMARKS)
     results = {}
-    print(f"# benchmarks ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})\n")
-    print(
-        f"command: {' '.join([Path(sys.executable).name, 'benchmarks/run.py', *(argv if argv is not None else sys.argv[1:])])}\n"
+    command = " ".join(
+        [".venv/bin/python", "benchmarks/run.py", *(argv if argv is not None else sys.argv[1:])]
     )
+    print(f"# benchmarks ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})\n")
+    print(f"command: {command}\n")
     for name in names:
         t0 = time.perf_counter()
         res = _load(BENCHMARKS[name])(quick=args.quick)
@@ -104,6 +149,13 @@ def main(argv: list[str] | None = None) -> int:
         if res.get("notes"):
             print(f"\n{res['notes']}")
         print(f"\n(wall time {res['wall_s']:.1f} s)\n")
+        if args.record or args.markdown:
+            path = report.write_record(
+                name, res, quick=args.quick, command=command, machine=machine()
+            )
+            print(f"record: {path.relative_to(ROOT)}\n")
+    if args.markdown:
+        render_into(Path(args.markdown))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps({"machine": machine(), "results": results}, indent=1))

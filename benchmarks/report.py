@@ -1,0 +1,391 @@
+"""The benchmarks' records and the Markdown that docs/performance.md shows from them.
+
+A benchmark run with ``--record`` (or ``--markdown FILE``) writes one JSON file per benchmark
+under ``benchmarks/results/``, named ``<benchmark>-<UTC time stamp>.json``: the benchmark, the
+UTC time, the commit, the machine, the command, whether it was a ``--quick`` run, its figures
+and notes. The page's two generated regions (``benchmark-targets`` and ``benchmark-figures``)
+are rendered from the newest record of each benchmark, so that no figure is typed by hand:
+``benchmarks/run.py --render docs/performance.md`` rewrites them, and a test compares the page
+with a rendering of the records it names.
+
+The targets are declared here, once: each names its benchmark, the figure (by its label in
+the benchmark's output), the comparison and the bound. Past measurements, from before the
+records existed, are in ``benchmarks/results/history.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+#: the command that rewrites the generated regions of a page from the records
+RENDER = ".venv/bin/python benchmarks/run.py --render docs/performance.md"
+REGIONS = ("benchmark-targets", "benchmark-figures")
+_RECORD = re.compile(r"^(?P<name>[a-z0-9_]+)-(?P<stamp>\d{8}T\d{6}Z)\.json$")
+RECORD_REF = re.compile(r"`(benchmarks/results/[a-z0-9_]+-\d{8}T\d{6}Z\.json)`")
+
+
+@dataclass(frozen=True)
+class Target:
+    """A target: ``figure`` of benchmark ``bench`` compared with ``bound`` by ``op``."""
+
+    text: str
+    bench: str
+    figure: str
+    op: str
+    bound: float
+    unit: str = ""
+
+
+#: The project's targets (the issues that set them), the figure of each, its bound.
+TARGETS: tuple[Target, ...] = (
+    Target(
+        "plant FMU through raw FMI calls / the model in-process",
+        "plant_fmu_step",
+        "overhead ratio FMU (raw ctypes) / in-process",
+        "<=",
+        1.10,
+    ),
+    Target(
+        "PDC design, cvxpy compilation included",
+        "pdc_design",
+        "first LMI design, omega 50 (cvxpy compile + Clarabel)",
+        "<",
+        1.0,
+        "s",
+    ),
+    Target(
+        "stepping loop, real-time factor at eps = 1 ms (paper, PDC)",
+        "cosim_paper",
+        "PDC: real-time factor, stepping loop",
+        ">=",
+        50.0,
+    ),
+    Target(
+        "`master.run` with FMU load and initialisation, real-time factor at 1 ms (PDC)",
+        "cosim_paper",
+        "PDC: real-time factor, whole run",
+        ">=",
+        20.0,
+    ),
+    Target(
+        "co-simulation / the same models in one Python loop (PDC)",
+        "cosim_paper",
+        "PDC: overhead co-simulation / in-process, loop",
+        "<=",
+        1.10,
+    ),
+    Target(
+        "co-simulation / the same models compiled in one loop (PDC)",
+        "limit",
+        "PDC: co-simulation / limit",
+        "<=",
+        10.0,
+    ),
+    Target(
+        "iterated algebraic loops / the delay, whole run",
+        "coupling",
+        "ratio iterate / delay, whole run",
+        "<=",
+        1.5,
+    ),
+    Target(
+        "0.5 s of the paper's scenario at 0.1 ms, whole run (real-time factor >= 5)",
+        "stream",
+        "kept: run",
+        "<=",
+        0.1,
+        "s",
+    ),
+    Target("writing results, streamed / kept run", "stream", "streamed / kept run", "<=", 1.05),
+    Target(
+        "peak memory of `cosim run --stream --no-plots`, long run - 2 s run",
+        "stream_memory",
+        "no plots: difference",
+        "<=",
+        30.0,
+        "MB",
+    ),
+    Target(
+        "whole `cosim run` with plots / `--no-plots`",
+        "cli",
+        "**with plots / --no-plots**",
+        "<=",
+        1.5,
+    ),
+    Target(
+        "fixed cost: 1-step `cosim run --no-plots` / `import numpy`",
+        "cli",
+        "**fixed cost: one-step run / import numpy**",
+        "<=",
+        5.0,
+    ),
+    Target(
+        "sweep of the plant FMU, 2 workers vs 1, efficiency",
+        "sweep",
+        "parallel efficiency, 2 workers vs 1: T1 / (2 T2)",
+        ">=",
+        0.85,
+    ),
+    Target(
+        "`studies/smoke.toml`, whole `cosim sweep`, 2 workers / 1 worker",
+        "sweep_cli",
+        "**forkserver: smoke, 2 workers / 1 worker**",
+        "<=",
+        0.7,
+    ),
+    Target(
+        "12 runs of 1 s at 0.1 ms, whole `cosim sweep`, 2-worker efficiency",
+        "sweep_cli",
+        "**forkserver: 12 x 1 s, 2-worker efficiency T1 / (2 T2)**",
+        ">=",
+        0.9,
+    ),
+    Target(
+        "one-step runs through Dask, 2 workers (2000 runs; 400 quick)",
+        "sweep_scale",
+        "one-step runs, 2 workers, batched tasks (default)",
+        ">=",
+        100.0,
+        "runs/s",
+    ),
+    Target(
+        "our master / libcosim, the same FMUs and steps (Jacobi)",
+        "importers",
+        "ratio cosim (jacobi) / libcosim",
+        "<=",
+        1.0,
+    ),
+)
+
+#: benchmark -> the figures the page shows (all the others are in its record); a benchmark
+#: not listed here has all its figures shown
+SHOWN: dict[str, tuple[str, ...]] = {}
+
+_OPS = {
+    "<=": lambda v, b: v <= b,
+    "<": lambda v, b: v < b,
+    ">=": lambda v, b: v >= b,
+    ">": lambda v, b: v > b,
+}
+
+
+def commit() -> str | None:
+    """The checkout's commit (short hash, ``+`` when the tree has changes), or None."""
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        )
+    except OSError:
+        return None
+    if head.returncode != 0:
+        return None
+    return head.stdout.strip() + ("+" if dirty.stdout.strip() else "")
+
+
+def write_record(name: str, result: dict, *, quick: bool, command: str, machine: str) -> Path:
+    """Write one benchmark's result as ``benchmarks/results/<name>-<stamp>.json``.
+
+    Parameters
+    ----------
+    name : str
+        The benchmark's name (a key of ``benchmarks.run.BENCHMARKS``).
+    result : dict
+        What the benchmark returned (``figures``: label -> (value, unit); ``notes``) and its
+        ``wall_s`` [s].
+    quick : bool
+        Whether it ran with ``--quick`` (fewer repetitions).
+    command : str
+        The command line that ran it.
+    machine : str
+        The machine line (processor, cores, Python, system).
+
+    Returns
+    -------
+    pathlib.Path
+        The record written.
+    """
+    now = time.gmtime()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}-{time.strftime('%Y%m%dT%H%M%SZ', now)}.json"
+    record = {
+        "benchmark": name,
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", now),
+        "commit": commit(),
+        "machine": machine,
+        "command": command,
+        "quick": quick,
+        "wall_s": result.get("wall_s"),
+        "figures": {k: [_plain(v), u] for k, (v, u) in result["figures"].items()},
+        "notes": result.get("notes", ""),
+    }
+    path.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+def _plain(v):
+    # numpy scalars and booleans as JSON's own types
+    if hasattr(v, "item"):
+        v = v.item()
+    return v
+
+
+def latest_records(directory: Path = RESULTS) -> dict[str, Path]:
+    """Benchmark -> its newest record in ``directory`` (by the time stamp in the name)."""
+    found: dict[str, tuple[str, Path]] = {}
+    for p in sorted(Path(directory).glob("*.json")):
+        m = _RECORD.match(p.name)
+        if m and (m["name"] not in found or m["stamp"] > found[m["name"]][0]):
+            found[m["name"]] = (m["stamp"], p)
+    return {k: v for k, (_, v) in found.items()}
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def _load(records: dict[str, Path], order: list[str]) -> list[tuple[str, Path, dict]]:
+    known = [n for n in order if n in records] + sorted(set(records) - set(order))
+    return [(n, records[n], json.loads(records[n].read_text(encoding="utf-8"))) for n in known]
+
+
+def _rel(path: Path) -> str:
+    try:
+        return path.resolve().relative_to(ROOT).as_posix()
+    except ValueError:
+        return path.name
+
+
+def render_targets(records: dict[str, Path], order: list[str]) -> str:
+    """The targets table: each target, its bound, the current figure and whether it is met.
+
+    Parameters
+    ----------
+    records : dict
+        Benchmark name -> its record file.
+    order : list of str
+        The benchmarks in the order of ``benchmarks/run.py``.
+
+    Returns
+    -------
+    str
+        Markdown lines (no trailing newline).
+    """
+    data = {n: d for n, _, d in _load(records, order)}
+    lines = [
+        "| target | benchmark | bound | current | |",
+        "|---|---|---:|---:|---|",
+    ]
+    for t in TARGETS:
+        unit = f" {t.unit}" if t.unit else ""
+        rec = data.get(t.bench)
+        fig = rec["figures"].get(t.figure) if rec else None
+        if fig is None or not isinstance(fig[0], (int, float)):
+            current, verdict = "not measured", ""
+        else:
+            current = f"{_value(float(fig[0]))}{unit}"
+            verdict = "met" if _OPS[t.op](float(fig[0]), t.bound) else "**not met**"
+            if rec.get("quick"):
+                current += " (quick)"
+        lines.append(
+            f"| {t.text} | `{t.bench}` | {t.op} {t.bound:g}{unit} | {current} | {verdict} |"
+        )
+    return "\n".join(lines)
+
+
+def render_figures(records: dict[str, Path], order: list[str]) -> str:
+    """Per benchmark: the command, the record file and the figures the page shows.
+
+    Parameters
+    ----------
+    records : dict
+        Benchmark name -> its record file.
+    order : list of str
+        The benchmarks in the order of ``benchmarks/run.py``.
+
+    Returns
+    -------
+    str
+        Markdown lines (no trailing newline).
+    """
+    loaded = _load(records, order)
+    machines = sorted({d["machine"] for _, _, d in loaded})
+    lines = [f"Machine: {m}." for m in machines]
+    for name, path, d in loaded:
+        kind = "quick run" if d.get("quick") else "full run"
+        lines += [
+            "",
+            f"**`{name}`** ({kind}, `{d['command']}`; all figures: `{_rel(path)}`)",
+            "",
+            "| figure | value | unit |",
+            "|---|---:|---|",
+        ]
+        shown = SHOWN.get(name) or tuple(d["figures"])
+        for label in shown:
+            value, unit = d["figures"][label]
+            cell = label.replace("|", "\\|")  # a table cell cannot hold a bare bar
+            lines.append(f"| {cell} | {_value(value)} | {unit} |")
+    return "\n".join(lines)
+
+
+def render(records: dict[str, Path], order: list[str]) -> dict[str, str]:
+    """Region name -> its text, for :func:`replace_regions`."""
+    return {
+        "benchmark-targets": render_targets(records, order),
+        "benchmark-figures": render_figures(records, order),
+    }
+
+
+def _markers(name: str) -> tuple[str, str]:
+    return f"<!-- generated: {name} ({RENDER}) -->", f"<!-- end generated: {name} -->"
+
+
+def regions(text: str) -> dict[str, str]:
+    """Region name -> the text between its markers in ``text`` (regions it lacks are left out)."""
+    out = {}
+    for name in REGIONS:
+        begin, end = _markers(name)
+        if begin in text and end in text:
+            out[name] = text.split(begin, 1)[1].split(end, 1)[0].strip("\n")
+    return out
+
+
+def replace_regions(text: str, rendered: dict[str, str]) -> str:
+    """``text`` with each generated region's content replaced by ``rendered[name]``; a region
+    the text lacks is appended at its end."""
+    for name, body in rendered.items():
+        begin, end = _markers(name)
+        block = f"{begin}\n{body}\n{end}"
+        if begin in text and end in text:
+            head, rest = text.split(begin, 1)
+            text = head + block + rest.split(end, 1)[1]
+        else:
+            text = text.rstrip("\n") + "\n\n" + block + "\n"
+    return text
+
+
+def named_records(text: str) -> dict[str, Path]:
+    """Benchmark -> record file, as the page's figures region names them."""
+    body = regions(text).get("benchmark-figures", "")
+    out = {}
+    for ref in RECORD_REF.findall(body):
+        m = _RECORD.match(Path(ref).name)
+        if m:
+            out[m["name"]] = ROOT / ref
+    return out
