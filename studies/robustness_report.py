@@ -317,14 +317,29 @@ def kt_figure(df, figdir: Path) -> dict:
 
 
 def mc_figure(df, figdir: Path) -> dict:
+    """Draw ``robustness_mc.png`` (see :func:`mc_draw`) into ``figdir``; its PNG text chunk
+    ``Axes`` holds each axis's labels (JSON), so that a test can read what it shows."""
+    from cosim.sweep.analysis import axes_metadata
+
+    fig, out = mc_draw(df)
+    fig.savefig(figdir / "robustness_mc.png", dpi=110, metadata=axes_metadata(fig))
+    return out
+
+
+def mc_draw(df):
+    """The Monte Carlo figure and its summary: the empirical CDF of the maximum radial error
+    [mm] per variant, and the probability of losing the path [%] per variant as horizontal
+    bars (the variants' names never overlap), each with its 95 % (Wilson) interval and its
+    count written beside it, so that a bar of zero is seen and read; each variant in its
+    colour of the report's other figures (:data:`COLORS`)."""
     import numpy as np
 
     variants = [v for v in ORDER if v in set(df["variant"])]
     fig = _figure((10, 3.6))
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.15, top=0.88, wspace=0.3)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.15, top=0.88, wspace=0.55)
     ax, bx = fig.subplots(1, 2)
     out: dict = {}
-    for k, v in enumerate(variants):
+    for v in variants:
         sub = df[df["variant"] == v]
         e = np.sort(np.where(sub["status"] == "ok", sub["max_radial_error"], np.inf)) * 1e3
         ax.step(
@@ -335,40 +350,69 @@ def mc_figure(df, figdir: Path) -> dict:
             color=COLORS[v],
         )
         n, n_lost = len(sub), int(sub["lost"].sum())
-        lo, hi = wilson(n_lost, n)
-        bx.bar(
-            k,
-            n_lost / n if n else 0.0,
-            yerr=[[n_lost / n - lo], [hi - n_lost / n]],
-            capsize=3,
-            color=COLORS[v],
-        )
-        fin = e[np.isfinite(e)]
-        out[v] = {
-            "runs": n,
-            "lost": n_lost,
-            "p_lost": n_lost / n if n else None,
-            "p_lost_95": [lo, hi],
-            "diverged": int((sub["status"] != "ok").sum()),
-            "max_radial_error_mm": {
-                q: float(np.percentile(fin, p)) if fin.size else None
-                for q, p in (("p50", 50), ("p90", 90), ("p99", 99))
-            },
-        }
+        out[v] = _mc_summary(sub, e, n, n_lost)
+    _mc_bars(bx, variants, out)
     ax.axvline(LOST_PATH * 1e3, color="k", ls="--", lw=1)
     ax.set_xscale("log")
     ax.set_xlabel("max radial error [mm] (runs that left the workspace: at 25)")
     ax.set_xlim(0.08, 30.0)
-    ax.set_ylabel("fraction of runs")
+    ax.set_ylabel("fraction of runs [-]")
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
-    bx.set_xticks(range(len(variants)), [v.replace(" ", "\n") for v in variants], fontsize=7)
-    bx.set_ylabel("P(path lost), 95 % interval")
     fig.suptitle(
         "Monte Carlo: plant parameters perturbed, payload uniform on [0, 1.632] kg", fontsize=9
     )
-    fig.savefig(figdir / "robustness_mc.png", dpi=110)
-    return out
+    return fig, out
+
+
+def _mc_summary(sub, e, n: int, n_lost: int) -> dict:
+    import numpy as np
+
+    lo, hi = wilson(n_lost, n)
+    fin = e[np.isfinite(e)]
+    return {
+        "runs": n,
+        "lost": n_lost,
+        "p_lost": n_lost / n if n else None,
+        "p_lost_95": [lo, hi],
+        "diverged": int((sub["status"] != "ok").sum()),
+        "max_radial_error_mm": {
+            q: float(np.percentile(fin, p)) if fin.size else None
+            for q, p in (("p50", 50), ("p90", 90), ("p99", 99))
+        },
+    }
+
+
+def _mc_bars(bx, variants: list[str], out: dict) -> None:
+    """P(path lost) [%] per variant, top to bottom in the report's order: a bar with an
+    outline, a marker at its end (a bar of zero is a marker on the axis) and ``k / n`` written
+    past its interval's end."""
+    ends = [100 * out[v]["p_lost_95"][1] for v in variants if out[v]["runs"]]
+    room = max([1.0, *ends])
+    for k, v in enumerate(variants):
+        o = out[v]
+        if not o["runs"]:
+            continue
+        p, (lo, hi) = 100 * o["p_lost"], (100 * x for x in o["p_lost_95"])
+        y = len(variants) - 1 - k
+        c = COLORS[v]
+        bx.barh(y, p, height=0.6, color=c, alpha=0.6, edgecolor=c, linewidth=1.2)
+        bx.errorbar(p, y, xerr=[[p - lo], [hi - p]], fmt="o", color=c, ms=4, capsize=3)
+        bx.text(
+            hi + 0.03 * room,
+            y,
+            f"{o['lost']} / {o['runs']} ({p:.1f} %)",
+            va="center",
+            fontsize=7,
+            color="k",
+        )
+    bx.set_yticks(range(len(variants)), variants[::-1], fontsize=7)
+    bx.set_ylim(-0.6, len(variants) - 0.4)
+    # a little left of 0: a bar of zero's marker is drawn whole, not cut by the frame
+    bx.set_xlim(-0.03 * room, room * 1.45)
+    bx.set_xlabel("P(path lost) [%] (95 % Wilson interval; k / n runs written)")
+    bx.set_ylabel("controller variant")
+    bx.grid(True, axis="x", alpha=0.3)
 
 
 def main(argv=None) -> int:
