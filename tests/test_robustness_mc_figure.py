@@ -51,8 +51,13 @@ def test_variant_names_do_not_overlap_and_zero_bars_are_written():
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     bx = fig.axes[1]
-    ticks = [t for t in bx.get_yticklabels() if t.get_text()]
-    assert sorted(t.get_text() for t in ticks) == sorted(rr.ORDER)
+    # the variants' names, on whichever axis they are
+    ticks = [
+        t
+        for t in [*bx.get_xticklabels(), *bx.get_yticklabels()]
+        if t.get_text().replace("\n", " ") in rr.ORDER
+    ]
+    assert sorted(t.get_text().replace("\n", " ") for t in ticks) == sorted(rr.ORDER)
     boxes = [t.get_window_extent(renderer) for t in ticks]
     for a, b in itertools.combinations(boxes, 2):
         assert not a.overlaps(b), (a, b)
