@@ -166,7 +166,99 @@ TARGETS: tuple[Target, ...] = (
 
 #: benchmark -> the figures the page shows (all the others are in its record); a benchmark
 #: not listed here has all its figures shown
-SHOWN: dict[str, tuple[str, ...]] = {}
+SHOWN: dict[str, tuple[str, ...]] = {
+    "plant_fmu_step": (
+        "one 1 ms step, in-process model (step + 16 outputs)",
+        "one 1 ms step, FMU via raw ctypes (fmi2SetReal/DoStep/GetReal)",
+        "one 1 ms step, FMU via fmpy FMU2Slave",
+        "overhead ratio FMU (raw ctypes) / in-process",
+        "ratio FMI 3.0 / FMI 2.0 raw step",
+    ),
+    "pdc_design": (
+        "import cvxpy (fresh process)",
+        "premise bounds (grid 25x25x5 + L-BFGS-B; cached per process)",
+        "first LMI design, omega 50 (cvxpy compile + Clarabel)",
+    ),
+    "controller_step": (
+        "one step, CTC (compute + commit)",
+        "one step, PDC tracking (compute + commit)",
+        "one step, CTC FMU (fmpy) (setReal inputs, getReal outputs, doStep)",
+        "one step, PDC FMU (fmpy) (setReal inputs, getReal outputs, doStep)",
+    ),
+    "cosim_paper": (
+        "PDC: real-time factor, stepping loop",
+        "PDC: real-time factor, whole run",
+        "CTC: real-time factor, stepping loop",
+        "CTC: real-time factor, whole run",
+        "PDC: overhead co-simulation / in-process, loop",
+        "PDC: max |x_cosim - x_inprocess|",
+    ),
+    "limit": (
+        "PDC: compiled models in one compiled loop (the limit), per step",
+        "PDC: co-simulation / limit",
+        "CTC: co-simulation / limit",
+    ),
+    "coupling": (
+        "ratio iterate / delay, whole run",
+        "ratio iterate / delay, stepping loop",
+        "loop evaluations per communication point, mean",
+    ),
+    "stream": (
+        "kept: run",
+        "streamed / kept run",
+        "CPU of the run's process: streamed CSV / kept",
+        "CPU of the CSV writer process",
+        "same bytes",
+    ),
+    "cli": (
+        "cosim run --eps 1e-3 --no-plots",
+        "**with plots / --no-plots**",
+        "**fixed cost: one-step run / import numpy**",
+    ),
+    "floors": (
+        "plots / no plots, measured",
+        "**plots / no plots, floor** (target <= 1.5)",
+        "**smoke, 2 / 1 workers, floor** (target <= 0.7)",
+        "**12 x 1 s, 2-worker efficiency, ceiling with Dask and pandas** (target >= 0.9)",
+    ),
+    "sweep": (
+        "parallel efficiency, 2 workers vs 1: T1 / (2 T2)",
+        "machine ceiling: CPU-bound loop alone / two at once (separate processes)",
+    ),
+    "sweep_scale": (
+        "one-step runs timed",
+        "one-step runs, 2 workers, batched tasks (default)",
+    ),
+    "sweep_cli": (
+        "**forkserver: smoke, 2 workers / 1 worker**",
+        "**forkserver: 12 x 1 s, 2-worker efficiency T1 / (2 T2)**",
+        "**forkserver: 12 x 4 s, 2-worker efficiency T1 / (2 T2)**",
+    ),
+    "dynamics": (
+        "joint_accelerations, per call",
+        "internal_forces (closed form), per call",
+        "inverse_dynamics, per call",
+    ),
+    "master_loop": (
+        "master loop, Gauss-Seidel, per base step",
+        "the same FMI calls raw in a bare loop, per base step",
+    ),
+    "importers": (
+        "ratio cosim (jacobi) / libcosim",
+        "ratio cosim (gauss-seidel) / libcosim",
+        "max |libcosim - cosim (jacobi)| / max(1, |value|)",
+    ),
+    "instructions": (
+        "PDC: default build (compiled models), instructions per 1 ms step",
+        "CTC: default build (compiled models), instructions per 1 ms step",
+        "PDC: compile=off (pure Python) / default build",
+    ),
+    "stream_memory": (
+        "long run's duration",
+        "no plots: difference",
+        "with figures: difference",
+    ),
+}
 
 _OPS = {
     "<=": lambda v, b: v <= b,
@@ -310,7 +402,9 @@ def render_targets(records: dict[str, Path], order: list[str]) -> str:
 
 
 def render_figures(records: dict[str, Path], order: list[str]) -> str:
-    """Per benchmark: the command, the record file and the figures the page shows.
+    """One table of every benchmark's figures the page shows, a row per figure; the first row
+    of a benchmark names its record, whether it was a quick run and its command when it was
+    not the plain one.
 
     Parameters
     ----------
@@ -327,20 +421,24 @@ def render_figures(records: dict[str, Path], order: list[str]) -> str:
     loaded = _load(records, order)
     machines = sorted({d["machine"] for _, _, d in loaded})
     lines = [f"Machine: {m}." for m in machines]
+    lines += [
+        "",
+        "Each benchmark ran as `.venv/bin/python benchmarks/run.py NAME`, with `--quick` where "
+        "the table says quick, unless its command is given; its record holds every figure.",
+        "",
+        "| benchmark | figure | value | unit |",
+        "|---|---|---:|---|",
+    ]
     for name, path, d in loaded:
-        kind = "quick run" if d.get("quick") else "full run"
-        lines += [
-            "",
-            f"**`{name}`** ({kind}, `{d['command']}`; all figures: `{_rel(path)}`)",
-            "",
-            "| figure | value | unit |",
-            "|---|---:|---|",
-        ]
-        shown = SHOWN.get(name) or tuple(d["figures"])
-        for label in shown:
+        plain = f".venv/bin/python benchmarks/run.py {name}" + (" --quick" if d["quick"] else "")
+        head = f"**`{name}`**{' (quick)' if d['quick'] else ''}: `{_rel(path)}`"
+        if d["command"] != plain:
+            head += f", `{d['command']}`"
+        for label in SHOWN.get(name) or tuple(d["figures"]):
             value, unit = d["figures"][label]
             cell = label.replace("|", "\\|")  # a table cell cannot hold a bare bar
-            lines.append(f"| {cell} | {_value(value)} | {unit} |")
+            lines.append(f"| {head} | {cell} | {_value(value)} | {unit} |")
+            head = ""
     return "\n".join(lines)
 
 

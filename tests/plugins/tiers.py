@@ -53,6 +53,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_parameters.py": "fast",
     "test_parameters_mutants.py": "fast",
     "test_payload_model.py": "fast",
+    "test_performance_page.py": "fast",
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
     "test_robustness_mc_figure.py": "fast",
