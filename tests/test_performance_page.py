@@ -44,9 +44,10 @@ def test_the_generated_regions_equal_a_rendering_of_their_records():
 def test_a_figure_edited_by_hand_is_found():
     text = PAGE.read_text(encoding="utf-8")
     body = report.regions(text)["benchmark-figures"]
-    row = next(ln for ln in body.splitlines() if re.match(r"\| \| .* \| [0-9.]+ \|", ln))
-    value = row.split(" | ")[2]
-    edited = row.replace(f" | {value} |", f" | {value}1 |")
+    rows = [ln.split(" | ") for ln in body.splitlines() if ln.startswith("| ")]
+    cells = next(c for c in rows if len(c) == 4 and re.fullmatch(r"[0-9.]+", c[2]))
+    row = " | ".join(cells)
+    edited = " | ".join([*cells[:2], cells[2] + "1", cells[3]])
     assert _stale(text.replace(row, edited)) == ["benchmark-figures"]
 
 
