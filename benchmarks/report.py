@@ -237,6 +237,7 @@ SHOWN: dict[str, tuple[str, ...]] = {
     "dynamics": (
         "joint_accelerations, per call",
         "internal_forces (closed form), per call",
+        "internal_forces_eq17 (P, L, Q, W term by term), per call",
         "inverse_dynamics, per call",
     ),
     "master_loop": (
@@ -287,7 +288,15 @@ def commit() -> str | None:
     return head.stdout.strip() + ("+" if dirty.stdout.strip() else "")
 
 
-def write_record(name: str, result: dict, *, quick: bool, command: str, machine: str) -> Path:
+def write_record(
+    name: str,
+    result: dict,
+    *,
+    quick: bool,
+    command: str,
+    machine: str,
+    load: tuple[float, float] | None = None,
+) -> Path:
     """Write one benchmark's result as ``benchmarks/results/<name>-<stamp>.json``.
 
     Parameters
@@ -303,6 +312,9 @@ def write_record(name: str, result: dict, *, quick: bool, command: str, machine:
         The command line that ran it.
     machine : str
         The machine line (processor, cores, Python, system).
+    load : tuple of float, optional
+        The 1-minute load average before and after the benchmark (what else ran on the
+        machine: with 2 cores, above 2 the benchmark shared them).
 
     Returns
     -------
@@ -319,6 +331,7 @@ def write_record(name: str, result: dict, *, quick: bool, command: str, machine:
         "machine": machine,
         "command": command,
         "quick": quick,
+        "load": list(load) if load else None,
         "wall_s": result.get("wall_s"),
         "figures": {k: [_plain(v), u] for k, (v, u) in result["figures"].items()},
         "notes": result.get("notes", ""),
@@ -424,7 +437,9 @@ def render_figures(records: dict[str, Path], order: list[str]) -> str:
     lines += [
         "",
         "Each benchmark ran as `.venv/bin/python benchmarks/run.py NAME`, with `--quick` where "
-        "the table says quick, unless its command is given; its record holds every figure.",
+        "the table says quick, unless its command is given; its record holds every figure. "
+        "Load: the 1-minute load average before and after it (on 2 cores, above 2 it shared "
+        "them with other work).",
         "",
         "| benchmark | figure | value | unit |",
         "|---|---|---:|---|",
@@ -432,6 +447,8 @@ def render_figures(records: dict[str, Path], order: list[str]) -> str:
     for name, path, d in loaded:
         plain = f".venv/bin/python benchmarks/run.py {name}" + (" --quick" if d["quick"] else "")
         head = f"**`{name}`**{' (quick)' if d['quick'] else ''}: `{_rel(path)}`"
+        if d.get("load"):
+            head += ", load {:.1f} -> {:.1f}".format(*d["load"])
         if d["command"] != plain:
             head += f", `{d['command']}`"
         for label in SHOWN.get(name) or tuple(d["figures"]):

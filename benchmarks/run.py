@@ -138,9 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# benchmarks ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})\n")
     print(f"command: {command}\n")
     for name in names:
+        load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
         res = _load(BENCHMARKS[name])(quick=args.quick)
         res["wall_s"] = time.perf_counter() - t0
+        load = (load0, os.getloadavg()[0])
         results[name] = res
         print(f"## {name}\n\n| figure | value | unit |\n|---|---:|---|")
         for label, (value, unit) in res["figures"].items():
@@ -151,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n(wall time {res['wall_s']:.1f} s)\n")
         if args.record or args.markdown:
             path = report.write_record(
-                name, res, quick=args.quick, command=command, machine=machine()
+                name, res, quick=args.quick, command=command, machine=machine(), load=load
             )
             print(f"record: {path.relative_to(ROOT)}\n")
     if args.markdown:
