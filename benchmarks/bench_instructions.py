@@ -125,8 +125,10 @@ def bench_instructions(quick: bool = False) -> dict:
             "default build (compiled models)": default_dir,
             "compile=off (pure Python)": pure_dir,
         }
-        for extra in filter(None, os.environ.get("BIGLIDE_BENCH_FMU_DIRS", "").split(os.pathsep)):
-            dirs[f"FMUs in {extra}"] = Path(extra)
+        extras = filter(None, os.environ.get("BIGLIDE_BENCH_FMU_DIRS", "").split(os.pathsep))
+        for k, extra in enumerate(extras, 1):
+            # named by position and folder name: a record names no path of the machine
+            dirs[f"FMUs {k} of $BIGLIDE_BENCH_FMU_DIRS ({Path(extra).name})"] = Path(extra)
         figures = {}
         for controller in ("pdc", "ctc"):
             counts = {name: count(d, controller, lib, tmp) for name, d in dirs.items()}

@@ -406,8 +406,11 @@ def render_targets(records: dict[str, Path], order: list[str]) -> str:
         else:
             current = f"{_value(float(fig[0]))}{unit}"
             verdict = "met" if _OPS[t.op](float(fig[0]), t.bound) else "**not met**"
-            if rec.get("quick"):
-                current += " (quick)"
+            said = ["quick"] if rec.get("quick") else []
+            if rec.get("load"):
+                said.append(f"load {max(rec['load']):.1f}")
+            if said:
+                current += f" ({', '.join(said)})"
         lines.append(
             f"| {t.text} | `{t.bench}` | {t.op} {t.bound:g}{unit} | {current} | {verdict} |"
         )
@@ -445,11 +448,10 @@ def render_figures(records: dict[str, Path], order: list[str]) -> str:
         "|---|---|---:|---|",
     ]
     for name, path, d in loaded:
-        plain = f".venv/bin/python benchmarks/run.py {name}" + (" --quick" if d["quick"] else "")
         head = f"**`{name}`**{' (quick)' if d['quick'] else ''}: `{_rel(path)}`"
         if d.get("load"):
             head += ", load {:.1f} -> {:.1f}".format(*d["load"])
-        if d["command"] != plain:
+        if not _plain_command(d["command"], order):
             head += f", `{d['command']}`"
         for label in SHOWN.get(name) or tuple(d["figures"]):
             value, unit = d["figures"][label]
@@ -457,6 +459,22 @@ def render_figures(records: dict[str, Path], order: list[str]) -> str:
             lines.append(f"| {head} | {cell} | {_value(value)} | {unit} |")
             head = ""
     return "\n".join(lines)
+
+
+def _plain_command(command: str, names: list[str]) -> bool:
+    """Whether ``command`` is ``benchmarks/run.py`` with nothing but benchmark names,
+    ``--quick``, ``--record``, ``--markdown FILE`` or ``--json FILE``: nothing a reader
+    needs to repeat the measurement beyond the benchmark's name."""
+    words = command.split()
+    if "benchmarks/run.py" not in words:
+        return False
+    rest = iter(words[words.index("benchmarks/run.py") + 1 :])
+    for w in rest:
+        if w in ("--markdown", "--json"):
+            next(rest, None)
+        elif w not in names and w not in ("--quick", "--record"):
+            return False
+    return True
 
 
 def render(records: dict[str, Path], order: list[str]) -> dict[str, str]:

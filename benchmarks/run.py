@@ -74,6 +74,13 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores{ghz}, Python {platform.python_version()}, {platform.system()} {platform.release()}"
 
 
+def _relative(arg: str) -> str:
+    # a file of the checkout by its path in the checkout: a record names no path of a machine
+    if os.path.isabs(arg) and Path(arg).resolve().is_relative_to(ROOT):
+        return Path(arg).resolve().relative_to(ROOT).as_posix()
+    return arg
+
+
 def render_into(path: Path) -> int:
     """Rewrite the generated regions of ``path`` from the newest record of each benchmark
     (``benchmarks/report.py``); 2 when the file or the records are missing."""
@@ -133,7 +140,11 @@ def main(argv: list[str] | None = None) -> int:
     names = args.names or list(BENCHMARKS)
     results = {}
     command = " ".join(
-        [".venv/bin/python", "benchmarks/run.py", *(argv if argv is not None else sys.argv[1:])]
+        [
+            ".venv/bin/python",
+            "benchmarks/run.py",
+            *map(_relative, sys.argv[1:] if argv is None else argv),
+        ]
     )
     print(f"# benchmarks ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})\n")
     print(f"command: {command}\n")
