@@ -165,7 +165,7 @@ TARGETS: tuple[Target, ...] = (
 )
 
 #: benchmark -> the figures the page shows (all the others are in its record); a benchmark
-#: not listed here has all its figures shown
+#: not listed here has its first :data:`FIRST` figures shown
 SHOWN: dict[str, tuple[str, ...]] = {
     "plant_fmu_step": (
         "one 1 ms step, in-process model (step + 16 outputs)",
@@ -254,12 +254,24 @@ SHOWN: dict[str, tuple[str, ...]] = {
         "CTC: default build (compiled models), instructions per 1 ms step",
         "PDC: compile=off (pure Python) / default build",
     ),
+    "trees": (
+        "PDC eps=0.001: base / this checkout, per step",
+        "CTC eps=0.001: base / this checkout, per step",
+        "PDC eps=0.0001: base / this checkout, per step",
+    ),
+    "trees_instructions": ("PDC: this checkout / base", "CTC: this checkout / base"),
+    "builds": (
+        "PDC: compile=off (pure Python) / default build",
+        "CTC: compile=off (pure Python) / default build",
+    ),
     "stream_memory": (
         "long run's duration",
         "no plots: difference",
         "with figures: difference",
     ),
 }
+
+FIRST = 4
 
 _OPS = {
     "<=": lambda v, b: v <= b,
@@ -453,7 +465,7 @@ def render_figures(records: dict[str, Path], order: list[str]) -> str:
             head += ", load {:.1f} -> {:.1f}".format(*d["load"])
         if not _plain_command(d["command"], order):
             head += f", `{d['command']}`"
-        for label in SHOWN.get(name) or tuple(d["figures"]):
+        for label in SHOWN.get(name) or tuple(d["figures"])[:FIRST]:
             value, unit = d["figures"][label]
             cell = label.replace("|", "\\|")  # a table cell cannot hold a bare bar
             lines.append(f"| {head} | {cell} | {_value(value)} | {unit} |")
