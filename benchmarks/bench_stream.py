@@ -95,7 +95,7 @@ def bench_stream(quick: bool = False) -> dict:
             ),
             "CPU of the CSV writer process": (med("csv", 2), "s"),
             "CPU of the Parquet writer process": (med("parquet", 2), "s"),
-            "same bytes": (str(same), ""),
+            "same bytes": (bool(same), ""),
         },
         "notes": f"{blocks} interleaved blocks, medians; scenarios/paper.toml (0.5 s at 0.1 ms)",
     }

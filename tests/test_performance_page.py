@@ -96,3 +96,19 @@ def test_the_history_is_records_of_figures():
         assert r["benchmark"] in BENCHMARKS, r
         assert re.fullmatch(r"20\d\d-\d\d-\d\d(T\d\d:\d\dZ)?", r["date"]), r
         assert isinstance(r["value"], (int, float, str)) and r["figure"], r
+
+
+def test_a_target_is_met_or_not_by_its_bound(tmp_path):
+    t = next(t for t in report.TARGETS if t.op == ">=")
+    rows = {}
+    for value in (t.bound * 2, t.bound / 2):
+        path = tmp_path / f"{t.bench}-2026010{len(rows)}T000000Z.json"
+        rec = {"benchmark": t.bench, "quick": False, "load": [0.5, 3.25], "machine": "m"}
+        path.write_text(json.dumps({**rec, "command": "c", "figures": {t.figure: [value, ""]}}))
+        table = report.render_targets({t.bench: path}, list(BENCHMARKS))
+        rows[value] = next(ln for ln in table.splitlines() if ln.startswith(f"| {t.text} |"))
+    assert rows[t.bound * 2].endswith(" (load 3.2) | met |"), rows
+    assert rows[t.bound / 2].endswith(" (load 3.2) | **not met** |"), rows
+    others = report.render_targets({}, list(BENCHMARKS)).splitlines()[2:]
+    assert len(others) == len(report.TARGETS)
+    assert all(ln.endswith("| not measured |  |") for ln in others)
