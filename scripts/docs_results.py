@@ -1,0 +1,763 @@
+"""The numbers and figures the docs quote from runs and studies, from files that runs write.
+
+    .venv/bin/python scripts/docs_results.py regenerate [--work DIR]
+    .venv/bin/python scripts/docs_results.py render
+    .venv/bin/python scripts/docs_results.py check
+
+``regenerate`` reruns what the pages quote: the studies ``studies/eps.toml``,
+``convergence.toml`` and ``sample_period.toml`` (``cosim sweep``, niced) and the paper's runs
+(``cosim table1`` and a few ``cosim run``), all into the scratch folder DIR (default: a new
+temporary folder; a DIR that exists and is not empty is refused); then it stores the small
+summaries the pages quote in ``docs/results/`` (CSV and JSON, a few kB each), copies the
+studies' figures into ``docs/figures/sensitivity/`` and renders. It writes nothing else.
+
+``render`` rewrites every generated region of the pages in :data:`PAGES` from the stored files
+alone (no run): a region is the text between ``<!-- generated: NAME (COMMAND) -->`` and
+``<!-- end generated: NAME -->``, written by the renderer NAME of :data:`RENDERERS`.
+``check`` exits 1, naming the regions, when a page differs from a rendering (the test
+``tests/test_docs_results.py`` does the same).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+FIGURES = ROOT / "docs" / "figures" / "sensitivity"
+PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md")
+COMMAND = "python scripts/docs_results.py render"
+
+#: the studies rerun, each with the figures copied: {study: {figure in plots/: name in docs}}
+STUDIES = {
+    "eps": {"metrics_vs_options_eps.png": "eps_metrics.png"},
+    "convergence": {"convergence.png": "convergence.png"},
+    "sample_period": {"metrics_vs_fmus_controller_step.png": "sample_period_metrics.png"},
+    "coupling": {},
+}
+#: the columns of a study's rows kept in docs/results/<study>.csv
+KEPT = {
+    "eps": ("options.eps", "controller.m", "IAE", "IAE_tracking", "ISV", "max_radial_error",
+            "lambda1_err_rms", "dGamma1_rms", "sim_wall_time_s"),
+    "convergence": ("simulation.macro_step", "simulation.algorithm", "IAE", "ISV"),
+    "sample_period": ("fmus.controller.step", "IAE", "ISV", "max_tracking_error",
+                      "track_err_end"),
+    "coupling": ("options.eps", "coupling.algebraic_loops", "controller.m", "IAE",
+                 "IAE_tracking", "ISV"),
+}  # fmt: skip
+#: the paper's runs quoted one by one: name -> the arguments of ``cosim run``
+RUNS = {
+    "paper": [],
+    "preview_off": ["--preview", "off"],
+    "eps_1ms": ["--eps", "1e-3"],
+    "eps_1ms_preview_off": ["--eps", "1e-3", "--preview", "off"],
+}
+#: how many times the paper's run is made: its wall time quoted is the best of them (the
+#: other runs of a shared machine only ever slow a run down)
+REPEAT = 3
+#: the metrics kept of each run (metrics.json), SI units
+RUN_METRICS = ("IAE", "IAE_tracking", "ISV", "max_radial_error", "max_tracking_error")
+#: the columns kept of table1.json's rows
+TABLE1_KEYS = ("controller", "delta_m", "status", "verdict", "IAE", "ISV", "IAE_tracking",
+               "max_radial_error")  # fmt: skip
+#: the cases of studies/eps.toml, in its order, by the label the pages give them
+EPS_CASES = ("PDC 0", "PDC 0.816", "PDC 1.632", "PDC 0.816 aware", "PDC 1.632 aware",
+             "CTC 0", "CTC 0.816", "CTC 1.632")  # fmt: skip
+
+
+class RegenerationError(RuntimeError):
+    """A step of the regeneration failed; the message says which and what it printed."""
+
+
+# ---------------------------------------------------------------- running and storing
+
+
+def _cosim(args: list[str], log: Path) -> None:
+    """``nice -n 10 python -m cosim ARGS``, its output appended to ``log``."""
+    cmd = ["nice", "-n", "10", sys.executable, "-m", "cosim", *args]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    with log.open("a", encoding="utf-8") as f:
+        f.write("$ cosim " + " ".join(args) + "\n")
+        f.flush()
+        p = subprocess.run(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=env)
+    if p.returncode != 0:
+        raise RegenerationError(f"cosim {' '.join(args)}: exit {p.returncode} (see {log})")
+
+
+def run_all(work: Path) -> dict[str, float]:
+    """Rerun the studies and the paper's runs into ``work``; ``{step: wall time [s]}``."""
+    log = work / "regenerate.log"
+    times = {}
+    for study in STUDIES:
+        t0 = time.perf_counter()
+        _cosim(["sweep", f"studies/{study}.toml", "--output-dir", str(work / study), "-q"], log)
+        times[study] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    script = work / "margin.py"
+    script.write_text(appendix_script(), encoding="utf-8")
+    with log.open("a", encoding="utf-8") as f:
+        f.write("$ python margin.py linear.json\n")
+        f.flush()
+        cmd = ["nice", "-n", "10", sys.executable, str(script), str(work / "linear.json")]
+        p = subprocess.run(cmd, cwd=work, stdout=f, stderr=subprocess.STDOUT)
+    if p.returncode != 0:
+        raise RegenerationError(f"the appendix script of docs/sensitivity.md: exit {p.returncode}")
+    times["linear analysis"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _cosim(["table1", "--no-plots", "--output-dir", str(work / "table1"), "-q"], log)
+    times["table1"] = time.perf_counter() - t0
+    for name, args in RUNS.items():
+        t0 = time.perf_counter()
+        for i in range(REPEAT if name == "paper" else 1):
+            out = work / "runs" / (name if i == 0 else f"{name}-{i + 1}")
+            _cosim(["run", *args, "--no-plots", "--output-dir", str(out)], log)
+        times[name] = time.perf_counter() - t0
+    return times
+
+
+def appendix_script(root: Path = ROOT) -> str:
+    """The linear analysis: the Python block of docs/sensitivity.md's appendix, as printed."""
+    text = (root / "docs" / "sensitivity.md").read_text(encoding="utf-8")
+    m = re.search(r"## Appendix: the linear analysis.*?```python\n(.*?)```", text, re.DOTALL)
+    if m is None:
+        raise RegenerationError("docs/sensitivity.md has no Python block in its appendix")
+    return m[1]
+
+
+def _number(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def study_rows(study_dir: Path, study: str) -> list[dict]:
+    """The kept columns of a study's ``sweep.csv``, with its ``case`` label and status."""
+    with (study_dir / "sweep.csv").open(encoding="utf-8", newline="") as f:
+        rows = list(csv.DictReader(f))
+    keep = ("options.controller", "options.payload", *KEPT[study], "status", "stop_time")
+    return [{k: r[k] for k in keep if k in r} for r in rows]
+
+
+def run_summary(run_dir: Path, args: list[str]) -> dict:
+    """What a page quotes of one ``cosim run``: its arguments, status, metrics, wall time and
+    the sha256 of its results.csv."""
+    m = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
+    digest = hashlib.sha256((run_dir / "results.csv").read_bytes()).hexdigest()
+    out = {"args": args, "status": m["status"], "stop_time": m["stop_time"]}
+    out.update({k: m[k] for k in RUN_METRICS})
+    out.update({"wall_time_s": m["wall_time_s"], "results_sha256": digest})
+    return out
+
+
+def store(work: Path, results: Path = RESULTS) -> list[Path]:
+    """Write the stored summaries from the runs in ``work`` into ``results``."""
+    results.mkdir(parents=True, exist_ok=True)
+    written = []
+    for study in ("eps", "sample_period", "coupling"):
+        rows = study_rows(work / study, study)
+        path = results / f"{study}.csv"
+        with path.open("w", encoding="utf-8", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+            w.writeheader()
+            w.writerows(rows)
+        written.append(path)
+    conv = json.loads((work / "convergence" / "convergence.json").read_text(encoding="utf-8"))
+    path = results / "convergence.json"
+    path.write_text(json.dumps(conv, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    written.append(path)
+    path = results / "linear.json"
+    shutil.copyfile(work / "linear.json", path)
+    written.append(path)
+    t1 = json.loads((work / "table1" / "table1.json").read_text(encoding="utf-8"))
+    rows = [{k: r.get(k) for k in TABLE1_KEYS} for r in t1["rows"]]
+    path = results / "table1.json"
+    path.write_text(json.dumps({"rows": rows}, indent=1) + "\n", encoding="utf-8")
+    written.append(path)
+    runs = {n: run_summary(work / "runs" / n, a) for n, a in RUNS.items()}
+    repeats = [work / "runs" / f"paper-{i + 1}" for i in range(1, REPEAT)]
+    walls = [runs["paper"]["wall_time_s"]]
+    walls += [run_summary(d, [])["wall_time_s"] for d in repeats if d.is_dir()]
+    runs["paper"]["wall_time_s"] = min(walls)
+    runs["paper"]["repeats"] = len(walls)
+    path = results / "paper_runs.json"
+    path.write_text(json.dumps(runs, indent=1) + "\n", encoding="utf-8")
+    written.append(path)
+    return written
+
+
+def copy_figures(work: Path, figures: Path = FIGURES) -> list[Path]:
+    """Copy the studies' figures into ``figures``."""
+    figures.mkdir(parents=True, exist_ok=True)
+    out = []
+    for study, names in STUDIES.items():
+        for src, dst in names.items():
+            shutil.copyfile(work / study / "plots" / src, figures / dst)
+            out.append(figures / dst)
+    return out
+
+
+def draw_margin(results: Path = RESULTS, figures: Path = FIGURES) -> Path:
+    """``margin.png``: the linear margin against T_s (linear.json) beside the co-simulation's
+    IAE ratio and first divergences (sample_period.csv)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lin = load_json("linear.json", results)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.4))
+    styles = {"pdc dm=0.0": ("pdc, 0 kg", "o-"), "pdc dm=0.0 Gamma_prev frozen": (
+        "pdc, 0 kg, Gamma_prev frozen (no epsilon_t loop)", "x:"), "ctc dm=0.0": ("ctc, 0 kg", "s-")}  # fmt: skip
+    for case, (label, style) in styles.items():
+        pts = [(t, v[0]) for t, v in zip(lin["Ts"], lin["rho"][case], strict=True) if v[0] > 0]
+        a1.plot([t for t, _ in pts], [-math.log(r) / t for t, r in pts], style, ms=4, label=label)
+    a1.axhline(0, color="k", lw=0.8)
+    a1.set(xscale="log", xlabel="controller sample period T_s [s]",
+           ylabel="decay rate sigma = -ln(rho)/T_s [1/s]",
+           title="linearised sampled loop at rest (no Coulomb friction)")  # fmt: skip
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, ((ctrl, p), rs) in enumerate(sorted(_sample_period_cases(results).items())):
+        c = colours[i % len(colours)]
+        base = rs[0]["IAE"]
+        ok = [r for r in rs if _ok(r)]
+        a2.plot([r["fmus.controller.step"] for r in ok], [r["IAE"] / base for r in ok],
+                "o-" if ctrl == "pdc" else "s--", ms=3, color=c, label=f"{ctrl}, {p:g} kg")  # fmt: skip
+        bad = [r for r in rs if not _ok(r)]
+        if bad:
+            a2.plot([bad[0]["fmus.controller.step"]], [60], "x", color=c, ms=8, mew=2)
+    a2.set(xscale="log", yscale="log", xlabel="controller sample period T_s [s]",
+           ylabel="IAE(T_s) / IAE(0.1 ms) [1]",
+           title="co-simulation (studies/sample_period.toml); x: first divergence")  # fmt: skip
+    for ax in (a1, a2):
+        ax.title.set_fontsize(9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, ncol=2 if ax is a2 else 1)
+    fig.tight_layout()
+    figures.mkdir(parents=True, exist_ok=True)
+    path = figures / "margin.png"
+    fig.savefig(path, dpi=100, metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------- reading the stored files
+
+
+def load_csv(name: str, results: Path = RESULTS) -> list[dict]:
+    """A stored CSV, numbers as floats."""
+    with (results / name).open(encoding="utf-8", newline="") as f:
+        return [{k: _number(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def load_json(name: str, results: Path = RESULTS):
+    """A stored JSON file."""
+    return json.loads((results / name).read_text(encoding="utf-8"))
+
+
+def eps_label(row: dict) -> str:
+    """The case label of a row of studies/eps.toml (``PDC 0.816 aware``, ``CTC 0``)."""
+    c = str(row["options.controller"]).upper()
+    p = f"{float(row['options.payload']):g}"
+    aware = " aware" if row.get("controller.m") not in (None, "") else ""
+    return f"{c} {p}{aware}"
+
+
+def _um(v: float) -> str:
+    """A value in m*s (or m) in um*s (um), to four significant digits at most."""
+    return f"{v * 1e6:.1f}"
+
+
+def _sig3(v: float) -> str:
+    """Three significant digits, without an exponent (16.6, 109, 2470)."""
+    return f"{v:.3g}" if abs(v) < 1000 else f"{float(f'{v:.3g}'):.0f}"
+
+
+def _eps(v: float) -> str:
+    """A step in s as a reader writes it: 10 us, 100 us, 1 ms."""
+    us = v * 1e6
+    return f"{us:g} us" if us < 1000 else f"{us / 1000:g} ms"
+
+
+def _ok(row: dict) -> bool:
+    return row.get("status") == "ok"
+
+
+# ---------------------------------------------------------------- renderers
+
+
+def render_eps_iae(results: Path = RESULTS) -> str:
+    """The IAE of studies/eps.toml at the steps the page shows, one column per case."""
+    rows = load_csv("eps.csv", results)
+    shown = (1e-5, 1e-4, 1e-3, 2e-3, 4e-3, 5e-3, 1e-2)
+    by = {(eps_label(r), r["options.eps"]): r for r in rows}
+    head = "| epsilon_t | " + " | ".join(EPS_CASES) + " |"
+    lines = [head, "|---|" + "---:|" * len(EPS_CASES)]
+    for e in shown:
+        cells = []
+        for c in EPS_CASES:
+            r = by[(c, e)]
+            cells.append(_um(r["IAE"]) + ("" if _ok(r) else " x"))
+        lines.append(f"| {_eps(e)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_eps_isv(results: Path = RESULTS) -> str:
+    """One sentence: the ISV of the nominal PDC and the CTC at 10 us, 1 ms and 10 ms."""
+    rows = load_csv("eps.csv", results)
+    by = {(eps_label(r), r["options.eps"]): r for r in rows}
+
+    def isv(ctrl: str, e: float) -> str:
+        cells = []
+        for p in ("0", "0.816", "1.632"):
+            r = by[(f"{ctrl} {p}", e)]
+            cells.append(f"{r['ISV']:.3g}" + ("" if _ok(r) else " x"))
+        return " / ".join(cells)
+
+    return (
+        f"ISV [N^2 s] (0 / 0.816 / 1.632 kg): PDC {isv('PDC', 1e-5)} at 10 us, "
+        f"{isv('PDC', 1e-3)} at 1 ms, {isv('PDC', 1e-2)} at 10 ms; CTC {isv('CTC', 1e-5)}, "
+        f"{isv('CTC', 1e-3)}, {isv('CTC', 1e-2)}."
+    )
+
+
+def render_eps_diverged(results: Path = RESULTS) -> str:
+    """One sentence: which runs of studies/eps.toml diverged, and when."""
+    rows = load_csv("eps.csv", results)
+    bad = [r for r in rows if not _ok(r)]
+    if not bad:
+        return "Every run of the study completes (status ok)."
+    parts = [
+        f"{eps_label(r)} kg at {_eps(r['options.eps'])} (t = {r['stop_time']:.3g} s)"
+        for r in sorted(bad, key=lambda r: (EPS_CASES.index(eps_label(r)), r["options.eps"]))
+    ]
+    return (
+        f"{len(bad)} of the {len(rows)} runs diverge (the robot leaves the workspace): "
+        + ", ".join(parts)
+        + "; every other run completes."
+    )
+
+
+def _group(label: str) -> str:
+    """A convergence group's column label: ``GS PDC 0.816`` from its key."""
+    k = dict(part.split("=", 1) for part in label.split(", "))
+    alg = "GS" if k["algorithm"] == "gauss-seidel" else "J"
+    return f"{alg} {k['controller'].upper()} {float(k['payload']):g}"
+
+
+#: the cases of the feedthrough table, by the label the pages give them: (key in
+#: linear.json's feedthrough, the model's end-effector mass [kg], label)
+FEEDTHROUGH = (
+    ("nominal", 0.034, "nominal (the paper's, and the FMU's default)"),
+    ("aware_0.816", 0.850, "payload-aware, 0.816 kg"),
+    ("aware_1.632", 1.666, "payload-aware, 1.632 kg"),
+)
+
+
+def _norm(v: float) -> str:
+    return f"{v:.2f}" if v >= 0.1 else f"{v:.3f}"
+
+
+def render_feedthrough(results: Path = RESULTS) -> str:
+    """The spectral norm of d(a lambda_hat)/d Gamma around the circle, per controller model."""
+    ft = load_json("linear.json", results)["feedthrough"]
+    lines = [
+        "| controller's model | end-effector mass | ||a P^-1 W|| [N/N] |",
+        "|---|---:|---:|",
+    ]
+    for key, mass, label in FEEDTHROUGH:
+        lo, hi = ft[key]
+        lines.append(f"| {label} | {mass:.3f} kg | {_norm(lo)} - {_norm(hi)} |")
+    return "\n".join(lines)
+
+
+def render_eps_feedthrough(results: Path = RESULTS) -> str:
+    """The delay's bound on lambda_hat's error against the error measured in studies/eps.toml."""
+    ft = load_json("linear.json", results)["feedthrough"]
+    rows = load_csv("eps.csv", results)
+    by = {(eps_label(r), r["options.eps"]): r for r in rows}
+    shown = (("PDC 0", 1e-3), ("PDC 0", 1e-2), ("PDC 0.816", 1e-3), ("PDC 0.816 aware", 1e-3),
+             ("PDC 1.632", 1e-3), ("PDC 1.632 aware", 1e-3), ("PDC 1.632 aware", 5e-3))  # fmt: skip
+    lines = [
+        "| case | epsilon_t | dGamma rms per step | bound on the delay's lambda_hat error | "
+        "measured lambda_hat error (rms) | IAE / IAE(10 us) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for case, e in shown:
+        r, r0 = by[(case, e)], by[(case, 1e-5)]
+        norm = ft["nominal" if not case.endswith("aware") else f"aware_{case.split()[1]}"][1]
+        name = case.replace(" aware", " kg aware") if case.endswith("aware") else f"{case} kg"
+        lines.append(
+            f"| {name} | {_eps(e)} | {r['dGamma1_rms']:.2g} N | "
+            f"{norm * r['dGamma1_rms']:.2g} N | {r['lambda1_err_rms']:.3g} N | "
+            f"{r['IAE'] / r0['IAE']:.3g} |"
+        )
+    return "\n".join(lines)
+
+
+def _rho(case: str, results: Path) -> dict[float, float]:
+    lin = load_json("linear.json", results)
+    return {ts: v[0] for ts, v in zip(lin["Ts"], lin["rho"][case], strict=True)}
+
+
+def render_margin(results: Path = RESULTS) -> str:
+    """The spectral radius and decay rate of the sampled loop at rest, PDC and CTC at 0 kg."""
+    shown = (1e-4, 1e-3, 2e-3, 5e-3, 1e-2, 1.5e-2, 2e-2)
+    lines = ["| T_s | " + " | ".join(_eps(t) for t in shown) + " |", "|---|" + "---:|" * 7]
+    for ctrl in ("pdc", "ctc"):
+        rho = _rho(f"{ctrl} dm=0.0", results)
+        r = [rho[t] for t in shown]
+        cells = [f"{v:.4f}" if v < 1.2 else f"{v:.4g}" for v in r]
+        lines.append(f"| {ctrl.upper()}, 0 kg: rho | " + " | ".join(cells) + " |")
+        sig = [f"{-math.log(v) / t:.1f}" for v, t in zip(r, shown, strict=True)]
+        lines.append(f"| {ctrl.upper()}, 0 kg: sigma [1/s] | " + " | ".join(sig) + " |")
+    return "\n".join(lines)
+
+
+def _crossing(case: str, results: Path) -> float | None:
+    """The first T_s [s] at which the spectral radius reaches 1, interpolated in the grid."""
+    rho = sorted(_rho(case, results).items())
+    for (t0, r0), (t1, r1) in zip(rho, rho[1:]):
+        if r0 < 1 <= r1:
+            return t0 + (1 - r0) / (r1 - r0) * (t1 - t0)
+    return None
+
+
+def render_margin_limits(results: Path = RESULTS) -> str:
+    """One sentence: where the linearised sampled loops lose stability (0 kg)."""
+    pdc, ctc = (_crossing(f"{c} dm=0.0", results) for c in ("pdc", "ctc"))
+
+    def ms(t: float | None) -> str:
+        return "beyond the grid" if t is None else f"T_s ~ {t * 1e3:.1f} ms"
+
+    return (
+        f"Linearised at rest without Coulomb friction (0 kg), the sampled loop loses stability "
+        f"(spectral radius 1, interpolated between the appendix script's values of T_s) at "
+        f"{ms(pdc)} with the PDC and {ms(ctc)} with the CTC."
+    )
+
+
+def render_convergence(results: Path = RESULTS) -> str:
+    """The convergence table: max position error per step and group, and the fitted orders."""
+    groups = load_json("convergence.json", results)["groups"]
+    cols = sorted(
+        ((_group(k), g) for k, g in groups.items()),
+        key=lambda c: (c[0].split()[0] != "GS", c[0].split()[1] != "PDC", c[0]),
+    )
+    steps = sorted({h for _, g in cols for h in g["h"]})
+    lines = [
+        "| H | " + " | ".join(c for c, _ in cols) + " |",
+        "|---|" + "---:|" * len(cols),
+    ]
+    for h in steps:
+        cells = []
+        for _, g in cols:
+            e = dict(zip(g["h"], g["error"], strict=True)).get(h)
+            cells.append("x" if e is None or not math.isfinite(e) else _sig3(e * 1e6))
+        lines.append(f"| {_eps(h)} | " + " | ".join(cells) + " |")
+    for key, what in (("order_finest3", "fitted order, finest 3"), ("order", "fitted order, all")):
+        cells = ["" if g.get(key) is None else f"{g[key]:.2f}" for _, g in cols]
+        lines.append(f"| {what} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _sample_period_cases(results: Path) -> dict[tuple[str, float], list[dict]]:
+    rows = load_csv("sample_period.csv", results)
+    cases: dict[tuple[str, float], list[dict]] = {}
+    for r in rows:
+        key = (str(r["options.controller"]), float(r["options.payload"]))
+        cases.setdefault(key, []).append(r)
+    for v in cases.values():
+        v.sort(key=lambda r: r["fmus.controller.step"])
+    return cases
+
+
+def render_sample_period(results: Path = RESULTS) -> str:
+    """Per case of studies/sample_period.toml: IAE at the finest T_s, where it doubles, the
+    last T_s that completes and the first divergence."""
+    lines = [
+        "| controller, payload | IAE at 0.1 ms [um s] | IAE doubles at | "
+        "last T_s that completes | first divergence |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for (ctrl, p), rs in sorted(_sample_period_cases(results).items(), key=lambda kv: (
+        kv[0][0] != "pdc", kv[0][1])):  # fmt: skip
+        base = rs[0]["IAE"]
+        doubles = next((r for r in rs if _ok(r) and r["IAE"] >= 2 * base), None)
+        bad = [r for r in rs if not _ok(r)]
+        ok = [r for r in rs if _ok(r)]
+        first_bad = bad[0]["fmus.controller.step"] if bad else None
+        last_ok = max(r["fmus.controller.step"] for r in ok) if ok else None
+        below = [r["fmus.controller.step"] for r in ok if first_bad is None
+                 or r["fmus.controller.step"] < first_bad]  # fmt: skip
+        last = _eps(max(below)) if below else "none"
+        if last_ok is not None and below and last_ok > max(below):
+            last += f" (and {_eps(last_ok)})"
+        lines.append(
+            f"| {ctrl.upper()}, {p:g} kg | {_um(base)} | "
+            f"{_eps(doubles['fmus.controller.step']) if doubles else 'not before it diverges'} | "
+            f"{last} | "
+            f"{_eps(first_bad) if first_bad else 'none up to 50 ms'} |"
+        )
+    return "\n".join(lines)
+
+
+def render_coupling(results: Path = RESULTS) -> str:
+    """studies/coupling.toml: each case and step, delayed against solved, and their ratio."""
+    rows = load_csv("coupling.csv", results)
+    cases = (("nominal, 0 kg", 0.0, ""), ("nominal, 0.816 kg", 0.816, ""),
+             ("payload-aware, 0.816 kg", 0.816, 0.85))  # fmt: skip
+    lines = [
+        "| case | eps ms | IAE delay / iterate | ratio | tracking IAE delay / iterate | ratio | "
+        "ISV delay / iterate | ratio |",
+        "|---|---:|---|---:|---|---:|---|---:|",
+    ]
+    for label, p, m in cases:
+        mine = [r for r in rows if r["options.payload"] == p and r["controller.m"] == m]
+        for i, e in enumerate(sorted({r["options.eps"] for r in mine})):
+            d, it = (
+                next(r for r in mine if r["options.eps"] == e
+                     and r["coupling.algebraic_loops"] == mode)
+                for mode in ("delay", "iterate")
+            )  # fmt: skip
+            cells = []
+            for k, scale in (("IAE", 1e6), ("IAE_tracking", 1e6), ("ISV", 1.0)):
+                cells.append(f"{d[k] * scale:.2f} / {it[k] * scale:.2f} | {d[k] / it[k]:.3f}")
+            lines.append(f"| {label if i == 0 else ''} | {e * 1e3:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_table1(results: Path = RESULTS) -> str:
+    """Table 1, ours beside the paper's."""
+    sys.path.insert(0, str(ROOT))
+    from biglide.paper import PAYLOADS, TABLE1
+
+    rows = load_json("table1.json", results)["rows"]
+    lines = [
+        "| | delta_m [kg] | ISV ours [N^2 s] | ISV paper | IAE ours [um s] | IAE paper | "
+        "max radial error [mm] | status | verdict |",
+        "|---|---:|---:|---:|---:|---:|---:|---|---|",
+    ]
+    for r in rows:
+        i = PAYLOADS.index(r["delta_m"])
+        paper = {k: TABLE1[k][r["controller"]][i] for k in ("IAE", "ISV")}
+        name = "TS-PDC" if r["controller"] == "pdc" else "CTC"
+        lines.append(
+            f"| {name} | {r['delta_m']:g} | {r['ISV']:.3g} | {paper['ISV']:g} | "
+            f"{_um(r['IAE'])} | {paper['IAE']:g} | {r['max_radial_error'] * 1e3:.3g} | "
+            f"{r['status']} | {r['verdict']} |"
+        )
+    return "\n".join(lines)
+
+
+def render_table1_tracking(results: Path = RESULTS) -> str:
+    """One sentence: the tracking IAE of the six runs."""
+    rows = load_json("table1.json", results)["rows"]
+
+    def of(ctrl: str) -> str:
+        return " / ".join(f"{r['IAE_tracking'] * 1e6:.4g}" for r in rows
+                          if r["controller"] == ctrl)  # fmt: skip
+
+    return (
+        f"IAE_tracking (|X - X_ref|, 0 / 0.816 / 1.632 kg): {of('pdc')} um s for the PDC and "
+        f"{of('ctc')} um s for the CTC."
+    )
+
+
+def render_preview(results: Path = RESULTS) -> str:
+    """One sentence: the tracking and radial IAE with and without the preview."""
+    r = load_json("paper_runs.json", results)
+
+    def t(n: str) -> str:
+        return f"{r[n]['IAE_tracking'] * 1e6:.1f}"
+
+    def rad(n: str) -> str:
+        return f"{r[n]['IAE'] * 1e6:.1f}"
+
+    def change(a: str, b: str) -> str:
+        return f"{(r[b]['IAE_tracking'] / r[a]['IAE_tracking'] - 1) * 100:+.1f} %"
+
+    return (
+        f"With the preview the tracking IAE of the PDC at 0 kg is {t('paper')} um s at "
+        f"eps = 0.1 ms and {t('eps_1ms')} at 1 ms ({change('paper', 'eps_1ms')}: the "
+        f"reference runs 1 ms ahead); without it, {t('preview_off')} and "
+        f"{t('eps_1ms_preview_off')} ({change('preview_off', 'eps_1ms_preview_off')}). The "
+        f"radial IAE hardly moves: {rad('paper')} / {rad('eps_1ms')} um s with the preview, "
+        f"{rad('preview_off')} / {rad('eps_1ms_preview_off')} without "
+        "(`docs/results/paper_runs.json`)."
+    )
+
+
+def render_reproduction_eps(results: Path = RESULTS) -> str:
+    """IAE and the master's wall time of one run at several eps, from studies/eps.toml."""
+    rows = load_csv("eps.csv", results)
+    by = {(eps_label(r), r["options.eps"]): r for r in rows}
+    cases = ("PDC 0", "PDC 1.632", "CTC 0", "CTC 1.632")
+    lines = [
+        "| eps [s] | " + " | ".join(f"{c} kg" for c in cases) + " | master's wall time of a run |",
+        "|---|" + "---:|" * (len(cases) + 1),
+    ]
+    for e in (1e-5, 1e-4, 1e-3, 2e-3):
+        walls = [by[(c, e)]["sim_wall_time_s"] for c in cases]
+        cells = [f"{by[(c, e)]['IAE'] * 1e6:.4g}" for c in cases]
+        e_txt = f"{e:.0e}".replace("e-0", "e-")
+        e_txt = f"**{e_txt}**" if e == 1e-4 else e_txt
+        lines.append(
+            f"| {e_txt} | " + " | ".join(cells) + f" | {min(walls):.2g}-{max(walls):.2g} s |"
+        )
+    return "\n".join(lines)
+
+
+def render_real_time(results: Path = RESULTS) -> str:
+    """One sentence: how fast the paper's run at 0.1 ms goes against real time."""
+    r = load_json("paper_runs.json", results)["paper"]
+    factor = r["stop_time"] / r["wall_time_s"]
+    speed = f"{factor:.1f}x faster than real time" if factor >= 1 else f"{factor:.2f}x real time"
+    return (
+        f"The paper's scenario at 0.1 ms (`cosim run --eps 1e-4`) takes {r['wall_time_s']:.2f} s "
+        f"of master wall time for its {r['stop_time']:g} s (best of {r.get('repeats', 1)} "
+        f"runs on a 2-core machine, `docs/results/paper_runs.json`): {speed}, so "
+        "`--real-time` keeps up with it there; docs/performance.md has the other costs."
+    )
+
+
+def render_first_divergence(results: Path = RESULTS) -> str:
+    """One sentence: the first T_s of studies/sample_period.toml at which each case diverges."""
+    cases = _sample_period_cases(results)
+
+    def first(ctrl: str) -> str:
+        out = []
+        for p in (0.0, 0.816, 1.632):
+            bad = [r for r in cases[(ctrl, p)] if not _ok(r)]
+            out.append(f"{bad[0]['fmus.controller.step'] * 1e3:g}" if bad else "none")
+        return " / ".join(out)
+
+    return (
+        f"In co-simulation (with friction) the first divergence is at T_s = {first('pdc')} ms "
+        f"for the PDC (0 / 0.816 / 1.632 kg) and {first('ctc')} ms for the CTC."
+    )
+
+
+#: the renderers, by region name
+RENDERERS: dict[str, Callable[..., str]] = {
+    "eps-iae": render_eps_iae,
+    "eps-isv": render_eps_isv,
+    "eps-diverged": render_eps_diverged,
+    "feedthrough": render_feedthrough,
+    "eps-feedthrough": render_eps_feedthrough,
+    "margin": render_margin,
+    "margin-limits": render_margin_limits,
+    "convergence": render_convergence,
+    "sample-period": render_sample_period,
+    "first-divergence": render_first_divergence,
+    "coupling": render_coupling,
+    "table1": render_table1,
+    "table1-tracking": render_table1_tracking,
+    "preview": render_preview,
+    "reproduction-eps": render_reproduction_eps,
+    "real-time": render_real_time,
+}
+
+REGION = re.compile(
+    r"(?P<open><!-- generated: (?P<name>[\w-]+) \((?P<cmd>[^)]*)\) -->\n)"
+    r"(?P<body>.*?)"
+    r"(?P<close>\n?<!-- end generated: (?P=name) -->)",
+    re.DOTALL,
+)
+
+
+def regions(text: str) -> list[tuple[str, str]]:
+    """``[(name, body)]`` of the generated regions of a page, in order."""
+    return [(m["name"], m["body"]) for m in REGION.finditer(text)]
+
+
+def render_page(text: str, results: Path = RESULTS) -> str:
+    """The page with every generated region rewritten from the stored files."""
+
+    def sub(m: re.Match) -> str:
+        name = m["name"]
+        if name not in RENDERERS:
+            raise KeyError(f"generated region {name!r} has no renderer ({', '.join(RENDERERS)})")
+        return f"{m['open']}{RENDERERS[name](results)}\n<!-- end generated: {name} -->"
+
+    return REGION.sub(sub, text)
+
+
+def stale(root: Path = ROOT, results: Path = RESULTS) -> list[str]:
+    """``page: region`` of every generated region that differs from its rendering."""
+    out = []
+    for page in PAGES:
+        text = (root / page).read_text(encoding="utf-8")
+        new = dict(regions(render_page(text, results)))
+        out += [f"{page}: {n}" for n, body in regions(text) if new[n] != body]
+    return out
+
+
+def render_all(root: Path = ROOT, results: Path = RESULTS) -> list[str]:
+    """Rewrite the pages; the pages changed."""
+    changed = []
+    for page in PAGES:
+        path = root / page
+        text = path.read_text(encoding="utf-8")
+        new = render_page(text, results)
+        if new != text:
+            path.write_text(new, encoding="utf-8")
+            changed.append(page)
+    return changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    g = sub.add_parser("regenerate", help="rerun the studies and runs, store, render")
+    g.add_argument("--work", type=Path, help="scratch folder for the runs (new or empty)")
+    sub.add_parser("render", help="rewrite the generated regions from docs/results/")
+    sub.add_parser("check", help="exit 1 if a generated region differs from a rendering")
+    a = p.parse_args(argv)
+    if a.command == "check":
+        bad = stale()
+        for b in bad:
+            print(f"stale: {b} (run: {COMMAND})", file=sys.stderr)
+        return 1 if bad else 0
+    if a.command == "regenerate":
+        work = a.work
+        if work is None:
+            work = Path(tempfile.mkdtemp(prefix="docs-results-"))
+        elif work.exists() and (not work.is_dir() or any(work.iterdir())):
+            print(
+                f"--work {work}: exists and is not an empty folder; give a new one "
+                "(the runs go there, nothing in it is removed)",
+                file=sys.stderr,
+            )
+            return 2
+        work.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        try:
+            times = run_all(work)
+        except RegenerationError as e:
+            print(f"regenerate: {e}; nothing stored", file=sys.stderr)
+            return 1
+        for f in [*store(work), *copy_figures(work), draw_margin()]:
+            print(f"wrote {f.relative_to(ROOT)}")
+        steps = ", ".join(f"{k} {v:.0f} s" for k, v in times.items())
+        print(f"runs in {work}: {steps}; {time.perf_counter() - t0:.0f} s in all")
+    for page in render_all():
+        print(f"rendered {page}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

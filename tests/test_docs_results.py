@@ -1,0 +1,102 @@
+"""The numbers the docs quote from runs and studies are the stored results' (docs/results/).
+
+Every generated region of the pages (``<!-- generated: NAME (COMMAND) -->`` ...
+``<!-- end generated: NAME -->``) must equal what ``scripts/docs_results.py render`` writes from
+the stored files; a region edited by hand, or a stored file changed without rendering, fails.
+The stored files' agreement with a rerun is tests/test_docs_results_source.py's.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("docs_results", ROOT / "scripts" / "docs_results.py")
+docs_results = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(docs_results)
+
+
+def test_every_generated_region_equals_its_rendering_from_the_stored_files():
+    stale = docs_results.stale()
+    assert not stale, (
+        "generated regions differ from docs/results/ (run: python scripts/docs_results.py "
+        "render; never edit a region by hand):\n" + "\n".join(stale)
+    )
+
+
+def test_every_renderer_has_its_region_and_every_region_a_renderer():
+    used = {}
+    for page in docs_results.PAGES:
+        for name, _ in docs_results.regions((ROOT / page).read_text(encoding="utf-8")):
+            used.setdefault(name, []).append(page)
+    assert set(used) == set(docs_results.RENDERERS), (set(used), set(docs_results.RENDERERS))
+    assert all(len(p) == 1 for p in used.values()), used
+
+
+def _copy(tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of the pages and the stored results under ``tmp_path``."""
+    for page in docs_results.PAGES:
+        (tmp_path / page).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(ROOT / page, tmp_path / page)
+    results = tmp_path / "results"
+    shutil.copytree(docs_results.RESULTS, results)
+    return tmp_path, results
+
+
+def test_a_stored_number_changed_makes_its_region_stale(tmp_path):
+    root, results = _copy(tmp_path)
+    assert docs_results.stale(root, results) == []
+    t1 = json.loads((results / "table1.json").read_text())
+    t1["rows"][4]["IAE"] *= 2  # the CTC at 0.816 kg
+    (results / "table1.json").write_text(json.dumps(t1))
+    assert docs_results.stale(root, results) == ["docs/reproduction.md: table1"]
+    # rendering brings the page back to the stored files
+    assert docs_results.render_all(root, results) == ["docs/reproduction.md"]
+    assert docs_results.stale(root, results) == []
+    assert "| CTC | 0.816 | 424 | 58.23 | 856.6 |" in (root / "docs/reproduction.md").read_text()
+
+
+def test_a_region_edited_by_hand_is_stale(tmp_path):
+    root, results = _copy(tmp_path)
+    page = root / "docs" / "sensitivity.md"
+    text = page.read_text()
+    assert "| 5 ms |" in text
+    page.write_text(text.replace("594.2 x", "1332.6", 1))
+    assert docs_results.stale(root, results) == ["docs/sensitivity.md: eps-iae"]
+
+
+def test_the_stale_statements_hold_the_stored_results():
+    """What the pages once said by hand and no longer held, now from the stored runs."""
+    eps = {(docs_results.eps_label(r), r["options.eps"]): r for r in docs_results.load_csv(
+        "eps.csv")}  # fmt: skip
+    # the CTC at 1.632 kg diverges at 4 and 5 ms; the PDC completes everywhere
+    assert eps[("CTC 1.632", 5e-3)]["status"] == "diverged"
+    assert all(r["status"] == "ok" for k, r in eps.items() if k[0].startswith("PDC"))
+    text = (ROOT / "docs" / "sensitivity.md").read_text(encoding="utf-8")
+    assert "| 5 ms | 37.4 | 216.2 | 299.4 | 176.5 | 166.2 | 28.6 | 791.9 | 594.2 x |" in text
+
+
+def test_an_unknown_region_is_refused():
+    text = "<!-- generated: nothing-such (x) -->\nold\n<!-- end generated: nothing-such -->\n"
+    with pytest.raises(KeyError, match="nothing-such"):
+        docs_results.render_page(text)
+
+
+def test_regenerate_refuses_a_work_folder_that_holds_files(tmp_path, capsys):
+    (tmp_path / "keep.txt").write_text("mine")
+    assert docs_results.main(["regenerate", "--work", str(tmp_path)]) == 2
+    assert "not an empty folder" in capsys.readouterr().err
+    assert (tmp_path / "keep.txt").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_check_exits_1_naming_the_stale_region(tmp_path, monkeypatch, capsys):
+    root, results = _copy(tmp_path)
+    monkeypatch.setattr(docs_results, "stale", lambda: ["docs/master.md: real-time"])
+    assert docs_results.main(["check"]) == 1
+    assert "docs/master.md: real-time" in capsys.readouterr().err
