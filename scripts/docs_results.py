@@ -64,7 +64,10 @@ RUNS = {
     "preview_off": ["--preview", "off"],
     "eps_1ms": ["--eps", "1e-3"],
     "eps_1ms_preview_off": ["--eps", "1e-3", "--preview", "off"],
+    "payload_20": ["--payload", "20"],
 }
+#: the runs that end with exit status 1 (diverged), by design
+DIVERGING = ("payload_20",)
 #: how many times the paper's run is made: its wall time quoted is the best of them (the
 #: other runs of a shared machine only ever slow a run down)
 REPEAT = 3
@@ -85,15 +88,16 @@ class RegenerationError(RuntimeError):
 # ---------------------------------------------------------------- running and storing
 
 
-def _cosim(args: list[str], log: Path) -> None:
-    """``nice -n 10 python -m cosim ARGS``, its output appended to ``log``."""
+def _cosim(args: list[str], log: Path, code: int = 0) -> None:
+    """``nice -n 10 python -m cosim ARGS``, its output appended to ``log``; an exit status
+    other than ``code`` is a :class:`RegenerationError`."""
     cmd = ["nice", "-n", "10", sys.executable, "-m", "cosim", *args]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with log.open("a", encoding="utf-8") as f:
         f.write("$ cosim " + " ".join(args) + "\n")
         f.flush()
         p = subprocess.run(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT, env=env)
-    if p.returncode != 0:
+    if p.returncode != code:
         raise RegenerationError(f"cosim {' '.join(args)}: exit {p.returncode} (see {log})")
 
 
@@ -123,7 +127,8 @@ def run_all(work: Path) -> dict[str, float]:
         t0 = time.perf_counter()
         for i in range(REPEAT if name == "paper" else 1):
             out = work / "runs" / (name if i == 0 else f"{name}-{i + 1}")
-            _cosim(["run", *args, "--no-plots", "--output-dir", str(out)], log)
+            code = 1 if name in DIVERGING else 0
+            _cosim(["run", *args, "--no-plots", "--output-dir", str(out)], log, code)
         times[name] = time.perf_counter() - t0
     return times
 
@@ -157,7 +162,12 @@ def run_summary(run_dir: Path, args: list[str]) -> dict:
     the sha256 of its results.csv."""
     m = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
     digest = hashlib.sha256((run_dir / "results.csv").read_bytes()).hexdigest()
-    out = {"args": args, "status": m["status"], "stop_time": m["stop_time"]}
+    out = {
+        "args": args,
+        "status": m["status"],
+        "stop_time": m["stop_time"],
+        "message": m["message"],
+    }
     out.update({k: m[k] for k in RUN_METRICS})
     out.update({"wall_time_s": m["wall_time_s"], "results_sha256": digest})
     return out
@@ -651,6 +661,16 @@ def render_first_divergence(results: Path = RESULTS) -> str:
     )
 
 
+def render_fault(results: Path = RESULTS) -> str:
+    """One sentence: what the run with a payload the actuators cannot hold gives."""
+    r = load_json("paper_runs.json", results)["payload_20"]
+    return (
+        f"A robust trigger: `cosim run {' '.join(r['args'])}` (196 N of weight against two 50 N "
+        f"actuators): the robot sinks, and the run stops at t = {r['stop_time']:g} s with status "
+        f"`{r['status']}` and the message `{r['message']}`."
+    )
+
+
 #: the renderers, by region name
 RENDERERS: dict[str, Callable[..., str]] = {
     "eps-iae": render_eps_iae,
@@ -669,6 +689,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "preview": render_preview,
     "reproduction-eps": render_reproduction_eps,
     "real-time": render_real_time,
+    "fault": render_fault,
 }
 
 REGION = re.compile(

@@ -2,7 +2,7 @@
 
 A few quick runs, each exactly a cell of what ``scripts/docs_results.py regenerate`` reruns,
 made again through the command line and compared with the stored row: the paper's run (its
-results.csv byte for byte), two cells of ``studies/eps.toml`` (one that completes, one that
+results.csv byte for byte) and the one that diverges, two cells of ``studies/eps.toml`` (one that completes, one that
 diverges) and one row of ``cosim table1``. A change of the model, the FMUs or the master that
 moves a number the docs quote fails here until the docs are regenerated.
 """
@@ -41,11 +41,19 @@ def _same(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-12 * max(abs(a), abs(b), 1e-30)
 
 
-def test_the_paper_run_is_the_stored_one(tmp_path):
-    stored = docs_results.load_json("paper_runs.json")["paper"]
+@pytest.mark.parametrize("name", ["paper", "payload_20"])
+def test_a_paper_run_is_the_stored_one(tmp_path, name):
+    """The paper's run (results.csv byte for byte) and the run that diverges (its status,
+    time and message)."""
+    stored = docs_results.load_json("paper_runs.json")[name]
     m = _run(tmp_path, *stored["args"])
     digest = hashlib.sha256((m["_dir"] / "results.csv").read_bytes()).hexdigest()
     assert digest == stored["results_sha256"]
+    assert (m["status"], m["stop_time"], m["message"]) == (
+        stored["status"],
+        stored["stop_time"],
+        stored["message"],
+    )
     for k in docs_results.RUN_METRICS:
         assert _same(m[k], stored[k]), (k, m[k], stored[k])
 
