@@ -38,7 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 FIGURES = ROOT / "docs" / "figures" / "sensitivity"
-PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md")
+PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md", "docs/using-the-fmus.md")
 COMMAND = "python scripts/docs_results.py render"
 
 #: the studies rerun, each with the figures copied: {study: {figure in plots/: name in docs}}
@@ -123,6 +123,16 @@ def run_all(work: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     _cosim(["table1", "--no-plots", "--output-dir", str(work / "table1"), "-q"], log)
     times["table1"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    bench = ["nice", "-n", "10", sys.executable, "benchmarks/run.py", "importers"]
+    with log.open("a", encoding="utf-8") as f:
+        f.write("$ python benchmarks/run.py importers --json importers.json\n")
+        f.flush()
+        cmd = [*bench, "--json", str(work / "importers.json")]
+        p = subprocess.run(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT)
+    if p.returncode != 0:
+        raise RegenerationError(f"benchmarks/run.py importers: exit {p.returncode} (see {log})")
+    times["importers"] = time.perf_counter() - t0
     for name, args in RUNS.items():
         t0 = time.perf_counter()
         for i in range(REPEAT if name == "paper" else 1):
@@ -196,6 +206,10 @@ def store(work: Path, results: Path = RESULTS) -> list[Path]:
     rows = [{k: r.get(k) for k in TABLE1_KEYS} for r in t1["rows"]]
     path = results / "table1.json"
     path.write_text(json.dumps({"rows": rows}, indent=1) + "\n", encoding="utf-8")
+    written.append(path)
+    bench = json.loads((work / "importers.json").read_text(encoding="utf-8"))
+    path = results / "importers.json"
+    path.write_text(json.dumps(bench, indent=1) + "\n", encoding="utf-8")
     written.append(path)
     runs = {n: run_summary(work / "runs" / n, a) for n, a in RUNS.items()}
     repeats = [work / "runs" / f"paper-{i + 1}" for i in range(1, REPEAT)]
@@ -671,6 +685,31 @@ def render_fault(results: Path = RESULTS) -> str:
     )
 
 
+def render_importers(results: Path = RESULTS) -> str:
+    """The paper's scenario in cosim and in libcosim (``benchmarks/run.py importers``)."""
+    bench = load_json("importers.json", results)
+    f = {k: v[0] for k, v in bench["results"]["importers"]["figures"].items()}
+    rows = (
+        ("cosim, Jacobi", f"{f['cosim (jacobi) wall time']:.2f} s"),
+        ("cosim, Gauss-Seidel (the paper's scenario as written)",
+         f"{f['cosim (gauss-seidel) wall time']:.2f} s"),
+        ("libcosim", f"{f['libcosim wall time']:.2f} s"),
+        ("libcosim's `simulate_until` alone", f"{f['libcosim simulate_until only']:.2f} s"),
+        ("**ratio cosim (Jacobi) / libcosim**", f"**{f['ratio cosim (jacobi) / libcosim']:.2f}**"),
+        ("ratio cosim (Gauss-Seidel) / libcosim",
+         f"{f['ratio cosim (gauss-seidel) / libcosim']:.2f}"),
+    )  # fmt: skip
+    diff = f["max |libcosim - cosim (jacobi)| / max(1, |value|)"]
+    lines = ["| | wall time |", "|---|---:|", *(f"| {a} | {b} |" for a, b in rows)]
+    lines += [
+        "",
+        f"(Machine: {bench['machine']}; `docs/results/importers.json`. The ratio, measured side "
+        f"by side, is what to compare on a shared machine; the largest difference of the values "
+        f"was {diff:.1e}.)",
+    ]
+    return "\n".join(lines)
+
+
 #: the renderers, by region name
 RENDERERS: dict[str, Callable[..., str]] = {
     "eps-iae": render_eps_iae,
@@ -690,6 +729,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "reproduction-eps": render_reproduction_eps,
     "real-time": render_real_time,
     "fault": render_fault,
+    "importers": render_importers,
 }
 
 REGION = re.compile(
