@@ -76,8 +76,8 @@ RUN_METRICS = ("IAE", "IAE_tracking", "ISV", "max_radial_error", "max_tracking_e
 #: the columns kept of table1.json's rows
 TABLE1_KEYS = ("controller", "delta_m", "status", "verdict", "IAE", "ISV", "IAE_tracking",
                "max_radial_error")  # fmt: skip
-#: the cases of studies/eps.toml, in its order, by the label the pages give them
-EPS_CASES = ("PDC 0", "PDC 0.816", "PDC 1.632", "PDC 0.816 aware", "PDC 1.632 aware",
+#: the cases of studies/eps.toml, by the label the pages give them, in the tables' order
+EPS_CASES = ("PDC 0", "PDC 0.816", "PDC 0.816 aware", "PDC 1.632", "PDC 1.632 aware",
              "CTC 0", "CTC 0.816", "CTC 1.632")  # fmt: skip
 
 

@@ -78,7 +78,7 @@ def test_the_stale_statements_hold_the_stored_results():
     assert eps[("CTC 1.632", 5e-3)]["status"] == "diverged"
     assert all(r["status"] == "ok" for k, r in eps.items() if k[0].startswith("PDC"))
     text = (ROOT / "docs" / "sensitivity.md").read_text(encoding="utf-8")
-    assert "| 5 ms | 37.4 | 216.2 | 299.4 | 176.5 | 166.2 | 28.6 | 791.9 | 594.2 x |" in text
+    assert "| 5 ms | 37.4 | 216.2 | 176.5 | 299.4 | 166.2 | 28.6 | 791.9 | 594.2 x |" in text
 
 
 def test_an_unknown_region_is_refused():
