@@ -273,7 +273,11 @@ def draw_margin(results: Path = RESULTS, figures: Path = FIGURES) -> Path:
     fig.tight_layout()
     figures.mkdir(parents=True, exist_ok=True)
     path = figures / "margin.png"
-    fig.savefig(path, dpi=100, metadata={"Software": None})
+    # the axes' labels in the PNG's text chunk (what a test reads); no version string, so that a
+    # regeneration with another matplotlib gives the same chunks
+    from cosim.sweep.analysis import axes_metadata
+
+    fig.savefig(path, dpi=100, metadata={"Software": None, **axes_metadata(fig)})
     plt.close(fig)
     return path
 

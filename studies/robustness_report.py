@@ -131,6 +131,13 @@ def _figure(figsize):
     return fig
 
 
+def _axes_chunk(fig) -> dict[str, str]:
+    """The PNG text chunk ``Axes`` (each axis's labels, JSON): a test reads what a figure shows."""
+    from cosim.sweep.analysis import axes_metadata
+
+    return axes_metadata(fig)
+
+
 def _panels(n: int):
     """A figure of n heat-map panels, three per row, room for a colour bar at the right."""
     rows = max(1, math.ceil(n / 3))
@@ -219,7 +226,7 @@ def grid_figures(df, figdir: Path) -> dict:
         "design; white line: linearised stability boundary)",
         fontsize=9,
     )
-    fig.savefig(figdir / "robustness_grid.png", dpi=110)
+    fig.savefig(figdir / "robustness_grid.png", dpi=110, metadata=_axes_chunk(fig))
 
     ctc = df[df["variant"] == "CTC"]
     pdcs = [v for v in variants if v != "CTC"]
@@ -246,12 +253,12 @@ def grid_figures(df, figdir: Path) -> dict:
                 "cells": int(fin.size),
             }
         cax = fig.add_axes((0.93, 0.1, 0.012, 0.78))
-        fig.colorbar(im, cax=cax, label="log2(IAE ratio)")
+        fig.colorbar(im, cax=cax, label="log2(IAE ratio) [-]")
         fig.suptitle(
             "radial IAE of each variant over the CTC's, cell by cell (blue: better than the CTC)",
             fontsize=9,
         )
-        fig.savefig(figdir / "robustness_ratio.png", dpi=110)
+        fig.savefig(figdir / "robustness_ratio.png", dpi=110, metadata=_axes_chunk(fig))
     return summary
 
 
@@ -301,8 +308,8 @@ def kt_figure(df, figdir: Path) -> dict:
         ax.set_xlabel("k_t [N/m]")
         ax.set_title(f"payload {p:g} kg", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-        if ax is axes[0]:
-            ax.set_ylabel("radial IAE [um s]")
+        # every panel its own label: the panels' scales are not shared
+        ax.set_ylabel("radial IAE [um s]")
     from matplotlib.lines import Line2D
 
     handles, _ = axes[-1].get_legend_handles_labels()
@@ -312,7 +319,7 @@ def kt_figure(df, figdir: Path) -> dict:
         f"radial IAE against the transmission stiffness (k_t: {kts[0]:g} .. {kts[-1]:g} N/m)",
         fontsize=9,
     )
-    fig.savefig(figdir / "robustness_kt.png", dpi=110)
+    fig.savefig(figdir / "robustness_kt.png", dpi=110, metadata=_axes_chunk(fig))
     return out
 
 

@@ -196,7 +196,7 @@ def _metrics_figure(
 
 def axes_metadata(fig) -> dict[str, str]:
     """The PNG text chunk ``Axes``: per visible axis its ``x`` and ``y`` labels, ``xscale``,
-    ``title``, the figure's ``suptitle`` and ``lines`` (JSON), so that what a figure shows can be read
+    ``title``, whether it is a ``colorbar``, the figure's ``suptitle`` and ``lines`` (JSON), so that what a figure shows can be read
     without looking at it (``lines``: each labelled line's label and colour)."""
     from matplotlib.colors import to_hex
 
@@ -206,6 +206,8 @@ def axes_metadata(fig) -> dict[str, str]:
             "y": ax.get_ylabel(),
             "xscale": ax.get_xscale(),
             "title": ax.get_title(),
+            # a colour bar has one labelled axis: its scale's
+            "colorbar": hasattr(ax, "_colorbar"),
             "suptitle": fig.get_suptitle(),
             "lines": [
                 [ln.get_label(), to_hex(ln.get_color())]

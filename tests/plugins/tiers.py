@@ -59,6 +59,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
     "test_robustness_mc_figure.py": "fast",
+    "test_figure_units.py": "fast",
     "test_rollback_waveform_edges.py": "fast",
     "test_rollback_mutants.py": "fast",
     "test_schedule_mutants.py": "fast",
