@@ -36,6 +36,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_delays_mutants.py": "fast",
     "test_design_cli_input.py": "fast",
     "test_doc_rules.py": "fast",
+    "test_doc_markers.py": "fast",
     "test_docstrings.py": "fast",
     "test_dynamics.py": "fast",
     "test_fake_instance.py": "fast",
@@ -112,6 +113,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_study_figures.py": "fast",
     "test_run_summary.py": "fast",
     "test_design_end_to_end.py": "slow",
+    "test_doc_commands.py": "slow",  # every marked command block of the docs, run
     "test_plotting.py": "cli",
     "test_process_tmp_dir.py": "cli",
     "test_refusals.py": "cli",

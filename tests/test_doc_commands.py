@@ -1,0 +1,126 @@
+"""Every marked command block of the docs runs, as a user runs it, and does no harm.
+
+Each block marked ``<!-- doc-test -->`` (tests/doc_commands.py says the markers) runs in a
+scratch folder of its own, holding copies of scenarios/ and studies/ and the built FMUs; it
+must give the exit status its marker says (0 by default) with no traceback, print what its
+marked output block shows, and keep data safe: every file the folder held before a command
+still exists after it (unless the marker says ``removes=``), the checkout's ``git status`` is
+unchanged, and nothing is written into the user's home. A block marked ``skip`` is reported
+as skipped, with its reason.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import time
+
+import pytest
+
+from tests.doc_commands import (
+    Block,
+    files_under,
+    git_status,
+    marked_blocks,
+    output_matches,
+    scratch,
+    script,
+)
+from tests.hostile.corpus import REPO, cosim, ensure_paper_fmus
+
+BLOCKS = marked_blocks()
+
+#: wall time of each block run, seconds (printed at the end with -s: the doc commands' cost)
+TIMES: dict[str, float] = {}
+
+
+def _ensure_fmi3_fmus() -> None:
+    """The FMI 3.0 FMUs, built once (build/fmus3) for the blocks that use them."""
+    if not (REPO / "build" / "fmus3" / "BiglidePlant.fmu").exists():
+        p = cosim("build", "--fmi-version", "3", timeout=1800)
+        assert p.returncode == 0, p.stderr[-3000:]
+
+
+def _removed(snaps, n: int) -> set[str]:
+    """The files the listing before command ``n`` holds and the one after it does not."""
+    before = (snaps / str(n - 1)).read_text().splitlines()
+    after = set((snaps / str(n)).read_text().splitlines())
+    return {f for f in before if f not in after}
+
+
+def _allowed(path: str, removes: str) -> bool:
+    """True when ``path`` is under one of the (comma- or space-separated) ``removes=``
+    paths, relative to the scratch folder or to any folder in it."""
+    for item in removes.replace(",", " ").split():
+        if path.startswith(item) or f"/{item}" in f"/{path}":
+            return True
+    return False
+
+
+def _check_removals(block: Block, cmds: list[str], snaps) -> None:
+    removes = (block.marker or {}).get("removes", "")
+    for n in range(1, len(cmds) + 1):
+        if not (snaps / str(n)).exists():
+            break
+        gone = sorted(f for f in _removed(snaps, n) if not _allowed(f, removes))
+        assert not gone, (
+            f"{block.id}: command {n} ({cmds[n - 1]!r}) removed files that existed before it "
+            f"(a documented command must not destroy data; if the page says it removes them, "
+            f'mark the block removes="..."): {gone[:20]}'
+        )
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _print_times():
+    """The wall time of every block run, printed after the module (seen with ``-s``)."""
+    yield
+    for k, v in sorted(TIMES.items(), key=lambda kv: -kv[1]):
+        print(f"doc block {k}: {v:.1f} s")
+
+
+@pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
+def test_marked_block_runs(block: Block, tmp_path):
+    marker = block.marker or {}
+    if "skip" in marker:
+        pytest.skip(f"{block.id}: {marker['reason']}")
+    for program in marker.get("needs", "").replace(",", " ").split():
+        if shutil.which(program) is None:
+            pytest.skip(f"{block.id}: needs {program}, not found on PATH")
+    cmds = block.commands()
+    assert cmds, f"{block.id}: a marked block with no command"
+    ensure_paper_fmus()
+    if any("fmi-version 3" in c or "fmus3" in c for c in cmds):
+        _ensure_fmi3_fmus()
+    work, env = scratch(tmp_path)
+    snaps = tmp_path / "snaps"
+    snaps.mkdir()
+    status = git_status()
+    started = time.perf_counter()
+    p = subprocess.run(
+        ["bash", "-c", script(cmds, snaps, work)],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        stdin=subprocess.DEVNULL,
+    )
+    TIMES[block.id] = time.perf_counter() - started
+    said = f"stdout:\n{p.stdout[-3000:]}\nstderr:\n{p.stderr[-3000:]}"
+    expected = int(marker.get("exit", 0))
+    assert p.returncode == expected, (
+        f"{block.id}: exit {p.returncode}, the page says {expected}\n{said}"
+    )
+    assert "Traceback" not in p.stderr + p.stdout, f"{block.id}: a traceback\n{said}"
+    _check_removals(block, cmds, snaps)
+    assert git_status() == status, (
+        f"{block.id}: the checkout changed (git status), a doc command wrote outside its "
+        f"folder:\n{git_status()}"
+    )
+    home = sorted(files_under(tmp_path / "home"))
+    assert not home, f"{block.id}: files written into the user's home: {home[:20]}"
+    if block.output is not None:
+        diff = output_matches(block.output.lines, p.stdout.splitlines())
+        assert not diff, f"{block.id}: the output shown at {block.output.id} differs: {diff}"
+
+
