@@ -253,7 +253,7 @@ def script(cmds: list[str], snaps: Path, work: Path) -> str:
 
 def scratch(tmp: Path) -> tuple[Path, dict[str, str]]:
     """A scratch folder under ``tmp`` for one block: copies of scenarios/ and studies/ (and
-    the C host's source, tests/c_host/), build/fmus and build/fmus3 linked to the checkout's
+    the C host's source, tests/c_host/), the quick start's ``out/paper/``, build/fmus and build/fmus3 linked to the checkout's
     built FMUs, ``.venv`` linked to this environment; and the environment to run it with:
     this environment's bin first on PATH, HOME an empty folder of its own (so that a write
     into the user's home is seen), the user's cache kept (compiled loops, FMU builds)."""
@@ -262,6 +262,10 @@ def scratch(tmp: Path) -> tuple[Path, dict[str, str]]:
     for name in ("scenarios", "studies"):
         shutil.copytree(REPO / name, work / name, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copytree(REPO / "tests" / "c_host", work / "tests" / "c_host")
+    # what the quick start leaves (scripts/run-paper.sh): a user's results, which no
+    # documented command may remove (fmucontainer's scratch folder once did)
+    (work / "out" / "paper").mkdir(parents=True)
+    (work / "out" / "paper" / "results.csv").write_text("time\n0.0\n")
     (work / "build").mkdir()
     for leaf in ("fmus", "fmus3"):
         if (REPO / "build" / leaf).is_dir():

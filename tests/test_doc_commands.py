@@ -41,11 +41,9 @@ def _ensure_fmi3_fmus() -> None:
         assert p.returncode == 0, p.stderr[-3000:]
 
 
-def _removed(snaps, n: int) -> set[str]:
-    """The files the listing before command ``n`` holds and the one after it does not."""
-    before = (snaps / str(n - 1)).read_text().splitlines()
-    after = set((snaps / str(n)).read_text().splitlines())
-    return {f for f in before if f not in after}
+def _listing(snaps, n: int) -> set[str]:
+    """The files of the scratch folder after command ``n`` (0: before the block)."""
+    return set((snaps / str(n)).read_text().splitlines())
 
 
 def _allowed(path: str, removes: str) -> bool:
@@ -58,15 +56,19 @@ def _allowed(path: str, removes: str) -> bool:
 
 
 def _check_removals(block: Block, cmds: list[str], snaps) -> None:
+    """Every file the scratch folder held before the block is there after each command
+    (a command may replace what an earlier command of the block wrote: a run's output
+    folder is that run's)."""
     removes = (block.marker or {}).get("removes", "")
+    before = _listing(snaps, 0)
     for n in range(1, len(cmds) + 1):
         if not (snaps / str(n)).exists():
             break
-        gone = sorted(f for f in _removed(snaps, n) if not _allowed(f, removes))
+        gone = sorted(f for f in before - _listing(snaps, n) if not _allowed(f, removes))
         assert not gone, (
-            f"{block.id}: command {n} ({cmds[n - 1]!r}) removed files that existed before it "
-            f"(a documented command must not destroy data; if the page says it removes them, "
-            f'mark the block removes="..."): {gone[:20]}'
+            f"{block.id}: command {n} ({cmds[n - 1]!r}) removed files that existed before the "
+            f"block (a documented command must not destroy data; if the page says it removes "
+            f'them, mark the block removes="..."): {gone[:20]}'
         )
 
 
