@@ -210,7 +210,7 @@ def looks_like_command(block: Block) -> bool:
 
 
 def output_matches(expected: list[str], actual: list[str]) -> str:
-    """"" when ``actual`` (stdout's lines) matches ``expected`` (an output block's lines:
+    """ "" when ``actual`` (stdout's lines) matches ``expected`` (an output block's lines:
     trailing blanks stripped, ``...`` any number of lines), else what differs."""
     exp = [ln.rstrip() for ln in expected]
     act = [ln.rstrip() for ln in actual]
@@ -231,7 +231,9 @@ def output_matches(expected: list[str], actual: list[str]) -> str:
             break
         if e != a:
             return f"line {n + 1}: expected {e!r}, printed {a!r}"
-    return "the lines differ (expected, then printed):\n" + "\n".join(exp) + "\n---\n" + "\n".join(act)
+    return (
+        "the lines differ (expected, then printed):\n" + "\n".join(exp) + "\n---\n" + "\n".join(act)
+    )
 
 
 def script(cmds: list[str], snaps: Path, work: Path) -> str:

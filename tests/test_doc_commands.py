@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from tests.doc_commands import (
     Block,
+    blocks_of,
     files_under,
     git_status,
     marked_blocks,
@@ -80,19 +83,13 @@ def _print_times():
         print(f"doc block {k}: {v:.1f} s")
 
 
-@pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
-def test_marked_block_runs(block: Block, tmp_path):
+def run_block(block: Block, tmp_path) -> subprocess.CompletedProcess:
+    """Run ``block`` in a scratch folder under ``tmp_path`` and assert what every marked
+    block promises (exit status, no traceback, no file lost, nothing written outside its
+    folder, its output); AssertionError names the block and what broke."""
     marker = block.marker or {}
-    if "skip" in marker:
-        pytest.skip(f"{block.id}: {marker['reason']}")
-    for program in marker.get("needs", "").replace(",", " ").split():
-        if shutil.which(program) is None:
-            pytest.skip(f"{block.id}: needs {program}, not found on PATH")
     cmds = block.commands()
     assert cmds, f"{block.id}: a marked block with no command"
-    ensure_paper_fmus()
-    if any("fmi-version 3" in c or "fmus3" in c for c in cmds):
-        _ensure_fmi3_fmus()
     work, env = scratch(tmp_path)
     snaps = tmp_path / "snaps"
     snaps.mkdir()
@@ -124,5 +121,64 @@ def test_marked_block_runs(block: Block, tmp_path):
     if block.output is not None:
         diff = output_matches(block.output.lines, p.stdout.splitlines())
         assert not diff, f"{block.id}: the output shown at {block.output.id} differs: {diff}"
+    return p
 
 
+@pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
+def test_marked_block_runs(block: Block, tmp_path):
+    marker = block.marker or {}
+    if "skip" in marker:
+        pytest.skip(f"{block.id}: {marker['reason']}")
+    for program in marker.get("needs", "").replace(",", " ").split():
+        if shutil.which(program) is None:
+            pytest.skip(f"{block.id}: needs {program}, not found on PATH")
+    ensure_paper_fmus()
+    if any("fmi-version 3" in c or "fmus3" in c for c in block.commands()):
+        _ensure_fmi3_fmus()
+    run_block(block, tmp_path)
+
+
+@pytest.mark.parametrize(
+    "page, words",
+    [
+        ("<!-- doc-test -->\n```sh\nrm -r out/paper\n```\n", "command 1 .*removed files"),
+        ("<!-- doc-test -->\n```sh\ntrue\nfalse\ntrue\n```\n", "exit 199"),
+        ("<!-- doc-test: exit=2 -->\n```sh\ntrue\n```\n", "exit 0, the page says 2"),
+        ("<!-- doc-test -->\n```sh\ntouch ~/.somerc\n```\n", "into the user's home"),
+        (
+            "<!-- doc-test -->\n```sh\ncosim --version\n```\n\n<!-- doc-test: output -->\n"
+            "```text\nnot this\n```\n",
+            "output shown at page.md:7 differs",
+        ),
+        (
+            "<!-- doc-test -->\n```sh\npython -c 'raise SystemExit(__import__(\"x_no_such\"))'\n"
+            "```\n",
+            "exit 1",
+        ),
+    ],
+)
+def test_a_harmful_or_wrong_block_fails(page, words, tmp_path):
+    blocks = blocks_of(page, "page.md")
+    with pytest.raises(AssertionError, match=words):
+        run_block(blocks[0], tmp_path)
+
+
+def test_a_block_that_says_what_it_removes_passes(tmp_path):
+    page = '<!-- doc-test: removes="out/paper/" -->\n```sh\nrm -r out/paper\ncosim --version\n```\n'
+    p = run_block(blocks_of(page, "page.md")[0], tmp_path)
+    assert "cosim" in p.stdout
+
+
+def test_the_fmucontainer_form_that_removed_the_quick_start_s_results_is_caught(tmp_path):
+    """``cd out && fmucontainer -container paper.ssp`` (the page's earlier form) removes
+    ``out/paper/``, the quick start's results, as its scratch folder: the guard sees it."""
+    if not (Path(sys.executable).parent / "fmucontainer").exists():
+        pytest.skip("fmucontainer (fmu-manipulation-toolbox) is not installed")
+    ensure_paper_fmus()
+    page = (
+        "<!-- doc-test -->\n```bash\n"
+        ".venv/bin/cosim export-ssp scenarios/paper.toml --master jacobi --output out/paper.ssp\n"
+        "cd out && ../.venv/bin/fmucontainer -container paper.ssp\n```\n"
+    )
+    with pytest.raises(AssertionError, match=r"command 2 .*removed files.*out/paper/results.csv"):
+        run_block(blocks_of(page, "page.md")[0], tmp_path)

@@ -55,7 +55,13 @@ cosim info
 
 def test_a_page_s_blocks_markers_and_outputs():
     blocks = blocks_of(PAGE, "p.md")
-    assert [(b.line, b.lang) for b in blocks] == [(4, "sh"), (11, "text"), (16, "sh"), (20, "toml"), (24, "sh")]
+    assert [(b.line, b.lang) for b in blocks] == [
+        (4, "sh"),
+        (11, "text"),
+        (16, "sh"),
+        (20, "toml"),
+        (24, "sh"),
+    ]
     run, out, skip, toml, bare = blocks
     assert run.marker == {} and run.output is out and out.is_output
     assert run.commands() == ["cosim run --no-plots", "cosim check --eps 1e-3"]
@@ -73,7 +79,10 @@ def marked_blocks_of(text):
     [
         ("<!-- doc-test -->", {}),
         ("<!-- doc-test: exit=2 -->", {"exit": "2"}),
-        ('<!-- doc-test: skip reason="needs a Dask cluster" -->', {"skip": "", "reason": "needs a Dask cluster"}),
+        (
+            '<!-- doc-test: skip reason="needs a Dask cluster" -->',
+            {"skip": "", "reason": "needs a Dask cluster"},
+        ),
         ('<!-- doc-test: removes="paper/" -->', {"removes": "paper/"}),
         ('<!-- doc-test: exit=1 needs="cc unzip" -->', {"exit": "1", "needs": "cc unzip"}),
         ("<!-- doc-test: output -->", {"output": ""}),
