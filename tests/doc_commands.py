@@ -239,13 +239,16 @@ def output_matches(expected: list[str], actual: list[str]) -> str:
 def script(cmds: list[str], snaps: Path, work: Path) -> str:
     """A bash script running ``cmds`` in order in one shell: each but the last must exit 0
     (else the script says which and exits 199); the files under ``work`` are listed into
-    ``snaps/N`` after each command, so that a command that removes a file is named."""
+    ``snaps/N`` after each command, so that a command that removes a file is named, and the
+    time is written to ``snaps/N.time`` (what each command costs)."""
     listing = f'find {shlex.quote(str(work))} -mindepth 1 -type f -printf "%P\\n" | sort'
-    out = ["set -u", f"{listing} > {shlex.quote(str(snaps))}/0"]
+    at = shlex.quote(str(snaps))
+    out = ["set -u", f"{listing} > {at}/0", f"date +%s.%N > {at}/0.time"]
     for n, cmd in enumerate(cmds, 1):
         out.append(f"{{ {cmd}\n}}")
         out.append("rc=$?")
-        out.append(f"{listing} > {shlex.quote(str(snaps))}/{n}")
+        out.append(f"date +%s.%N > {at}/{n}.time")
+        out.append(f"{listing} > {at}/{n}")
         if n < len(cmds):
             say = shlex.quote(f"doc-test: command {n} exited ")
             out.append(f'if [ $rc -ne 0 ]; then echo {say}"$rc" >&2; exit 199; fi')
@@ -283,7 +286,6 @@ def scratch(tmp: Path) -> tuple[Path, dict[str, str]]:
         PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
         HOME=str(home),
         XDG_CACHE_HOME=os.environ.get("XDG_CACHE_HOME") or str(real_home / ".cache"),
-        MPLCONFIGDIR=str(tmp / "mplconfig"),
         PYTHONDONTWRITEBYTECODE="1",
     )
     env.pop("PYTHONPATH", None)

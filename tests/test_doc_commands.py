@@ -35,6 +35,19 @@ BLOCKS = marked_blocks()
 
 #: wall time of each block run, seconds (printed at the end with -s: the doc commands' cost)
 TIMES: dict[str, float] = {}
+#: each block's commands and their wall times, seconds
+COMMAND_TIMES: dict[str, list[tuple[str, float]]] = {}
+
+
+def _command_times(cmds: list[str], snaps) -> list[tuple[str, float]]:
+    """``(command, seconds)`` of each command that ran (from the times the script wrote)."""
+    stamps = []
+    for n in range(len(cmds) + 1):
+        f = snaps / f"{n}.time"
+        if not f.exists():
+            break
+        stamps.append(float(f.read_text()))
+    return [(cmds[n], b - a) for n, (a, b) in enumerate(zip(stamps, stamps[1:]))]
 
 
 def _ensure_fmi3_fmus() -> None:
@@ -81,6 +94,8 @@ def _print_times():
     yield
     for k, v in sorted(TIMES.items(), key=lambda kv: -kv[1]):
         print(f"doc block {k}: {v:.1f} s")
+        for cmd, t in COMMAND_TIMES.get(k, []):
+            print(f"    {t:6.1f} s  {cmd}")
 
 
 def run_block(block: Block, tmp_path) -> subprocess.CompletedProcess:
@@ -105,6 +120,7 @@ def run_block(block: Block, tmp_path) -> subprocess.CompletedProcess:
         stdin=subprocess.DEVNULL,
     )
     TIMES[block.id] = time.perf_counter() - started
+    COMMAND_TIMES[block.id] = _command_times(cmds, snaps)
     said = f"stdout:\n{p.stdout[-3000:]}\nstderr:\n{p.stderr[-3000:]}"
     expected = int(marker.get("exit", 0))
     assert p.returncode == expected, (
