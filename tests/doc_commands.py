@@ -15,7 +15,8 @@ The markers (an HTML comment on the line right before a fenced block, unseen in 
   number of lines.
 
 ``cosim`` and ``.venv/bin/cosim`` both mean this environment's ``cosim``
-(``sys.executable``'s folder); comments (``# ...``) are stripped, a ``$`` prompt too.
+(``sys.executable``'s folder); comments (``# ...``) are stripped; in a transcript (lines
+with a ``$`` prompt) only the prompted lines run.
 """
 
 from __future__ import annotations
@@ -182,13 +183,17 @@ def _strip_comment(line: str) -> str:
 
 
 def commands(lines: list[str]) -> list[str]:
-    """The command lines of a block's ``lines``: a ``$ `` prompt and comments stripped, lines
-    ending in ``\\`` joined with the next, blank lines dropped."""
+    """The command lines of a block's ``lines``: comments stripped, lines ending in ``\\``
+    joined with the next, blank lines dropped. In a block with ``$ `` prompts (a transcript)
+    only the prompted lines are commands (the others are their output), prompt stripped."""
     out: list[str] = []
     pending = ""
+    prompted = any(ln.strip().startswith("$ ") for ln in lines)
     for raw in lines:
         line = raw.strip()
-        if not pending and line.startswith("$ "):
+        if not pending and prompted:
+            if not line.startswith("$ "):
+                continue
             line = line[2:]
         line = _strip_comment(line)
         if line.endswith("\\"):

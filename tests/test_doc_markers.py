@@ -29,7 +29,7 @@ Text.
 <!-- doc-test -->
 ```sh
 cosim run --no-plots   # the paper's scenario
-$ cosim check \\
+cosim check \\
     --eps 1e-3
 ```
 
@@ -112,13 +112,20 @@ def test_comments_prompts_and_continuations():
     assert commands(
         [
             "# a comment line",
-            "$ cosim run   # trailing",
+            "cosim run   # trailing",
             "echo 'a # kept' \\",
             "   more",
             "",
             "GUID=$(sed -n 's/x#y/z/p' f)",
         ]
     ) == ["cosim run", "echo 'a # kept' more", "GUID=$(sed -n 's/x#y/z/p' f)"]
+
+
+def test_in_a_transcript_only_the_prompted_lines_run():
+    assert commands(["$ cosim check --eps 1e-3 \\", "    --json", "schedule: ...", "$ ls out"]) == [
+        "cosim check --eps 1e-3 --json",
+        "ls out",
+    ]
 
 
 @pytest.mark.parametrize(
