@@ -135,6 +135,19 @@ def blocks_of(text: str, page: str) -> list[Block]:
     return found
 
 
+def stray_markers(text: str, page: str) -> list[str]:
+    """``page:line`` of each marker that is not on the line right before a fence (a blank
+    line between them, or no block at all): it would mark nothing."""
+    lines = text.splitlines()
+    return [
+        f"{page}:{n + 1}"
+        for n, line in enumerate(lines)
+        if "doc-test" in line
+        and line.lstrip().startswith("<!--")
+        and not (n + 1 < len(lines) and _FENCE.match(lines[n + 1]))
+    ]
+
+
 def _tie_outputs(found: list[Block]) -> None:
     last_command: Block | None = None
     for block in found:

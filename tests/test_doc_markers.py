@@ -12,6 +12,7 @@ from __future__ import annotations
 import pytest
 
 from tests.doc_commands import (
+    REPO,
     SHELL_LANGS,
     MarkerError,
     all_blocks,
@@ -20,7 +21,9 @@ from tests.doc_commands import (
     looks_like_command,
     marked_blocks,
     output_matches,
+    pages,
     parse_marker,
+    stray_markers,
 )
 
 PAGE = """\
@@ -144,8 +147,18 @@ def test_output_is_compared_line_by_line(expected, printed, same):
     assert (output_matches(expected, printed) == "") is same
 
 
+def test_a_marker_away_from_its_block_is_seen():
+    page = "<!-- doc-test -->\n\n```sh\ncosim run\n```\n<!-- doc-test -->\n```sh\ncosim info\n```\n"
+    assert stray_markers(page, "p.md") == ["p.md:1"]
+
+
 def test_every_marker_of_the_docs_is_well_formed():
     bad = [f"{b.id}: {e}" for b in all_blocks() for e in b.errors]
+    for page in pages():
+        rel = page.relative_to(REPO).as_posix()
+        bad += [
+            f"{w}: a marker not right before a fence" for w in stray_markers(page.read_text(), rel)
+        ]
     assert not bad, "markers that cannot be read:\n  " + "\n  ".join(bad)
     marked = marked_blocks()
     assert len(marked) >= 20, f"only {len(marked)} marked blocks"
