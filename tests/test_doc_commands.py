@@ -119,8 +119,9 @@ def run_block(block: Block, tmp_path) -> subprocess.CompletedProcess:
         timeout=900,
         stdin=subprocess.DEVNULL,
     )
-    TIMES[block.id] = time.perf_counter() - started
-    COMMAND_TIMES[block.id] = _command_times(cmds, snaps)
+    if block.page != "page.md":  # the guard's own test blocks are not the docs' cost
+        TIMES[block.id] = time.perf_counter() - started
+        COMMAND_TIMES[block.id] = _command_times(cmds, snaps)
     said = f"stdout:\n{p.stdout[-3000:]}\nstderr:\n{p.stderr[-3000:]}"
     expected = int(marker.get("exit", 0))
     assert p.returncode == expected, (
