@@ -121,7 +121,8 @@ def blocks_of(text: str, page: str) -> list[Block]:
         j = i + 1
         while j < len(lines) and not close.match(lines[j]):
             j += 1
-        body = [ln[indent:] if ln[:indent].isspace() else ln.lstrip() for ln in lines[i + 1 : j]]
+        # a fence indented in a list item: its lines lose that indent, no more
+        body = [_dedent(ln, indent) for ln in lines[i + 1 : j]]
         block = Block(page, i + 1, m.group("lang").lower(), body)
         if i > 0:
             try:
@@ -133,6 +134,13 @@ def blocks_of(text: str, page: str) -> list[Block]:
         i = j + 1
     _tie_outputs(found)
     return found
+
+
+def _dedent(line: str, indent: int) -> str:
+    """``line`` without the first ``indent`` characters where they are blanks, else without
+    its leading blanks (a line less indented than its fence)."""
+    head = line[:indent]
+    return line[indent:] if not head.strip() else line.lstrip()
 
 
 def stray_markers(text: str, page: str) -> list[str]:

@@ -147,6 +147,12 @@ def test_output_is_compared_line_by_line(expected, printed, same):
     assert (output_matches(expected, printed) == "") is same
 
 
+def test_a_block_keeps_its_lines_indents():
+    page = "```text\n  two\n    four\n```\n\n- item\n\n  ```text\n    two\n  ```\n"
+    top, item = blocks_of(page, "p.md")
+    assert top.lines == ["  two", "    four"] and item.lines == ["  two"]
+
+
 def test_a_marker_away_from_its_block_is_seen():
     page = "<!-- doc-test -->\n\n```sh\ncosim run\n```\n<!-- doc-test -->\n```sh\ncosim info\n```\n"
     assert stray_markers(page, "p.md") == ["p.md:1"]
