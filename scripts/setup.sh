@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Creates (or refreshes) the project's virtual environment in .venv and installs the project
-# with its test extras. Idempotent: a second call only re-checks the installed packages.
+# with its test and docs extras. Idempotent: a second call only re-checks the installed packages.
 # One line per phase on stderr, with the elapsed time; pip's full output goes to
 # .venv/setup.log and is printed only if the installation fails.
 set -euo pipefail
@@ -13,9 +13,9 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 log=.venv/setup.log
-say "installing the project and its test packages (pip; full log in $log)"
+say "installing the project, its test and docs packages (pip; full log in $log)"
 if ! { .venv/bin/python -m pip install --quiet --upgrade pip &&
-       .venv/bin/python -m pip install --quiet -e ".[test]"; } >"$log" 2>&1; then
+       .venv/bin/python -m pip install --quiet -e ".[test,docs]"; } >"$log" 2>&1; then
   cat "$log" >&2
   echo "scripts/setup.sh: installing the project into .venv failed (log above, and in $log)" >&2
   exit 1
