@@ -243,7 +243,7 @@ def singularity_distance(a: float, q1: float, q2: float) -> float:
     The Biglide (this assembly mode) is singular at y = 0 (legs aligned with the rail: J_x
     singular, a parallel/type-2 singularity) and y = a (legs vertical, q1 = q2: J_q singular, a
     serial/type-1 singularity). The measure is min(y, a - y) with y from eq. 3; it is negative
-    when the configuration is unreachable (|q2 - q1| > 2a) or in the other assembly mode.
+    when the configuration is unreachable (``|q2 - q1|`` > 2a) or in the other assembly mode.
 
     Parameters
     ----------

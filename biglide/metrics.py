@@ -5,9 +5,9 @@ reads the recorded columns ``plant.x``, ``plant.y``, ``trajectory.x_ref``, ``tra
 and ``plant.Gamma1_applied``/``Gamma2_applied`` (or ``controller.Gamma1``/``Gamma2``) from the
 run's result and returns the metrics that go into ``metrics.json``.
 
-* ``IAE`` [m s]: the paper's J_IAE, the integral of |radial error|, the radial error being the
+* ``IAE`` [m s]: the paper's J_IAE, the integral of ``|radial error|``, the radial error being the
   distance of the end effector from the reference circle: ``|X - X_c| - R``.
-* ``IAE_tracking`` [m s]: the integral of |X - X_ref|; the radial error hides a lag along the
+* ``IAE_tracking`` [m s]: the integral of ``|X - X_ref|``; the radial error hides a lag along the
   circle, this does not.
 * ``ISV`` [N^2 s]: the paper's J_ISV, the integral of Gamma1^2 + Gamma2^2 (the commanded forces
   when recorded, as the paper's "control"; else the applied ones).

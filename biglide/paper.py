@@ -1,7 +1,7 @@
 """What the paper reports, in one place: Table 1 of Allouche et al. (2017), the ISV and IAE of
 the TS-PDC and the CTC for three payloads over one period of the circle (T = 0.5 s).
 
-The paper gives no units. ISV is presumably N^2*s (forces in N, as its |Gamma| <= 50 N); the
+The paper gives no units. ISV is presumably N^2*s (forces in N, as its ``|Gamma| <= 50 N``); the
 IAE is read as um*s (docs/reproduction.md: in mm*s the CTC's 28.06 at 0 kg would be a mean
 radial error of 56 mm over 0.5 s, more than the whole workspace, for a run the paper calls
 "good tracking"; in um*s it is 56 um).

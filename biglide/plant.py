@@ -9,8 +9,8 @@ exactly zero) or slipping in direction +1/-1.
 * Stribeck friction (eq. 33): slipping, ``Gamma_f = s [Gamma_fc + (Gamma_fs - Gamma_fc)
   exp(-(v/v_s)^2)]``; stuck, ``Gamma_f = Gamma_applied - Gamma_t`` while that stays within
   Gamma_fs. The sign ``s`` is the mode's, not sign(v): a velocity reaching zero is an event,
-  located inside the step, where the actuator sticks (|Gamma - Gamma_t| <= Gamma_fs) or reverses.
-  Break-away (|Gamma - Gamma_t| crossing Gamma_fs while stuck) is located the same way.
+  located in the step, where the actuator sticks (``|Gamma - Gamma_t|`` <= Gamma_fs) or reverses.
+  Break-away (``|Gamma - Gamma_t|`` crossing Gamma_fs while stuck) is located the same way.
 * Linkage and effector (eq. 34): the rigid Biglide driven by Gamma_t, with link-side slider
   masses m_Li, the payload delta_m added to the end effector's inertia *and* weight (the print
   puts it in the gravity term only; a carried mass is accelerated too), and no viscous term (it

@@ -57,7 +57,7 @@ __all__ = [
     "TrajectoryClock",
 ]
 
-#: Joint speed bound [m/s] the trajectory must respect (the TS model's |qdot| <= 428 mm/s).
+#: Joint speed bound [m/s] the trajectory must respect (the TS model's ``|qdot| <= 428 mm/s``).
 QDOT_LIMIT = 0.428
 DEFAULT_RADIUS = 0.007
 DEFAULT_PERIOD = 0.5
@@ -392,7 +392,7 @@ class CircleTrajectory:
         return worst
 
     def peak_joint_speed(self, n: int = _N_CHECK) -> float:
-        """Largest |dq_i| [m/s] over the whole trajectory (sampled, n points per segment).
+        """Largest ``|dq_i|`` [m/s] over the whole trajectory (sampled, n points per segment).
 
         Parameters
         ----------
@@ -402,7 +402,7 @@ class CircleTrajectory:
         Returns
         -------
         float
-            max |dq_i| [m/s].
+            max ``|dq_i|`` [m/s].
         """
         peak = self._segment_peak(self.t0, self.t_end, n)
         if self.t_approach > 0.0:

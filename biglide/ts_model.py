@@ -68,9 +68,9 @@ __all__ = [
     "RULE_NAMES",
 ]
 
-#: Velocity bound of the TS model [m/s] (Simulation results: |qdot| <= 428 mm/s).
+#: Velocity bound of the TS model [m/s] (Simulation results: ``|qdot| <= 428 mm/s``).
 QDOT_MAX = 0.428
-#: Saturation used to bound lambda [N] (Simulation results: |Gamma| <= 50 N).
+#: Saturation used to bound lambda [N] (Simulation results: ``|Gamma| <= 50 N``).
 GAMMA_MAX = 50.0
 
 RULE_NAMES = ("(lo1, lo2)", "(lo1, hi2)", "(hi1, lo2)", "(hi1, hi2)")
@@ -233,9 +233,9 @@ def lambda_extremes_at(
     q1, q2 : float
         Slider positions q [m].
     qdot_max : float, optional
-        Bound of |qdot_i| [m/s].
+        Bound of ``|qdot_i|`` [m/s].
     Gamma_max : float, optional
-        Bound of |Gamma_i| [N].
+        Bound of ``|Gamma_i|`` [N].
 
     Returns
     -------
@@ -264,9 +264,9 @@ class LambdaBounds:
     q1_range, q2_range : tuple of float
         The slider intervals the bounds hold over [m].
     qdot_max : float
-        Bound of |qdot_i| [m/s].
+        Bound of ``|qdot_i|`` [m/s].
     Gamma_max : float
-        Bound of |Gamma_i| [N].
+        Bound of ``|Gamma_i|`` [N].
     delta_m_range : tuple of float
         Payloads covered [kg].
     margin : float
@@ -411,9 +411,9 @@ def compute_lambda_bounds(
     q1_range, q2_range : tuple of float, optional
         Slider intervals [m] (the paper's workspace).
     qdot_max : float, optional
-        Bound of |qdot_i| [m/s].
+        Bound of ``|qdot_i|`` [m/s].
     Gamma_max : float, optional
-        Bound of |Gamma_i| [N].
+        Bound of ``|Gamma_i|`` [N].
     delta_m_max : float, optional
         Largest payload [kg]; default the total mass.
     grid : int, optional

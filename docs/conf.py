@@ -33,6 +33,9 @@ myst_enable_extensions = ["colon_fence"]
 
 # numpydoc: the docstrings' sections; no autosummary tables of members (the API page lists them)
 numpydoc_show_class_members = False
+# numpydoc loads autosummary; the site has no autosummary tables (and no .rst sources to
+# generate them into)
+autosummary_generate = False
 numpydoc_xref_param_type = False
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"

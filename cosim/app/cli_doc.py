@@ -155,7 +155,9 @@ def render() -> str:
     commands = command_parsers()
     lines = [BEGIN, "", _cell(top.description or ""), ""]
     lines += ["| command | what it does |", "|---|---|"]
-    lines += [f"| [`cosim {n}`](#cosim-{n.replace(' ', '-')}) | {_cell(h)} |" for n, h, _ in commands]
+    lines += [
+        f"| [`cosim {n}`](#cosim-{n.replace(' ', '-')}) | {_cell(h)} |" for n, h, _ in commands
+    ]
     lines.append("")
     for name, summary, parser in commands:
         lines += _section(name, summary, parser)

@@ -45,8 +45,7 @@ def scenario_tables() -> list[Table]:
         ``(table, keys, allowed)``: ``allowed`` maps a key to the values the reader accepts,
         where it accepts a fixed set.
     """
-    from ..scenario import coupling as cp
-    from ..scenario import schema as sc
+    from ..scenario import coupling as cp, schema as sc
 
     return [
         ("top level", sc.TOP_KEYS, {}),

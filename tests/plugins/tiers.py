@@ -55,6 +55,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_payload_model.py": "fast",
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
+    "test_reference_docs.py": "fast",
     "test_rollback_waveform_edges.py": "fast",
     "test_rollback_mutants.py": "fast",
     "test_schedule_mutants.py": "fast",
