@@ -106,21 +106,21 @@ def test_the_format_references_are_regenerations_of_the_readers_key_tables(name)
 def test_a_key_the_scenario_reader_accepts_is_in_the_reference(monkeypatch):
     from cosim.scenario import schema
 
-    text = formats_doc.render("scenario")
+    text = formats_doc.render("scenario-keys")
     for key in schema.SIM_KEYS + schema.FMU_KEYS + schema.TOP_KEYS:
         assert f"`{key}`" in text
     monkeypatch.setattr(schema, "SIM_KEYS", (*schema.SIM_KEYS, "new_field"))
-    assert "`new_field`" in formats_doc.render("scenario")
+    assert "`new_field`" in formats_doc.render("scenario-keys")
 
 
 def test_a_key_the_study_reader_accepts_is_in_the_reference(monkeypatch):
     from cosim.sweep import study
 
-    text = formats_doc.render("study")
+    text = formats_doc.render("study-keys")
     for key in study._STUDY_KEYS + study.SIM_FIELDS + tuple(study.SIGNAL_METRICS):
         assert f"`{key}`" in text
     monkeypatch.setattr(study, "_PLOTS_KEYS", (*study._PLOTS_KEYS, "new_plot_key"))
-    assert "`new_plot_key`" in formats_doc.render("study")
+    assert "`new_plot_key`" in formats_doc.render("study-keys")
 
 
 _TOCTREE = re.compile(r"^```\{toctree\}\n(?P<body>.*?)^```", re.S | re.M)

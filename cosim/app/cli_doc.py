@@ -36,8 +36,8 @@ PLUGIN_PARSERS: dict[str, tuple[str, ...]] = {
 }
 """the parsers of the plug-in commands (:data:`cosim.app.cli.PLUGIN_COMMANDS`)"""
 
-BEGIN = f"<!-- generated: cli ({COMMAND}) -->"
-END = "<!-- end generated: cli -->"
+BEGIN = f"<!-- generated: cli-reference ({COMMAND}) -->"
+END = "<!-- end generated: cli-reference -->"
 DOC = Path(__file__).resolve().parents[2] / "docs" / "reference" / "cli.md"
 
 

@@ -25,7 +25,10 @@ COMMAND = "python -m cosim.app.formats_doc"
 """the command that regenerates the pages (named in them and in the test's message)"""
 
 _DOCS = Path(__file__).resolve().parents[2] / "docs" / "reference"
-PAGES = {"scenario": _DOCS / "scenario-format.md", "study": _DOCS / "study-format.md"}
+PAGES = {
+    "scenario-keys": _DOCS / "scenario-format.md",
+    "study-keys": _DOCS / "study-format.md",
+}
 """region name -> the page that holds it"""
 
 #: a table of the reference: (the table as written in a file, its keys, {key: allowed values})
@@ -120,7 +123,7 @@ def _end(name: str) -> str:
 
 
 def render(name: str) -> str:
-    """The generated region ``name`` (``scenario`` or ``study``), its marker lines included.
+    """The generated region ``name`` (``scenario-keys`` or ``study-keys``), its markers included.
 
     Parameters
     ----------
@@ -132,7 +135,7 @@ def render(name: str) -> str:
     str
         The Markdown text, ending in a newline.
     """
-    tables = scenario_tables() if name == "scenario" else study_tables()
+    tables = scenario_tables() if name == "scenario-keys" else study_tables()
     lines = [_begin(name), "", *_table_lines(tables), "", _end(name)]
     return "\n".join(lines) + "\n"
 
