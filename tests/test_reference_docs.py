@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -166,3 +167,19 @@ def test_the_index_lists_every_page_of_the_docs_exactly_once():
 def test_the_toctree_reader_sees_a_page_left_out():
     index = "```{toctree}\n:caption: A\n:maxdepth: 1\n\nmodel\nhowto/x.md\n```\n"
     assert toctree_entries(index) == (["model", "howto/x"], ["A"])
+
+
+def test_ci_builds_the_site_after_the_lint_and_before_the_tests_with_the_docs_extra():
+    ci = (REPO / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    steps = [line.split("#")[0].strip() for line in ci]
+    lint, docs = steps.index("bash scripts/lint.sh"), steps.index("bash scripts/docs.sh")
+    assert lint < docs < steps.index("bash scripts/test.sh -q")
+    script = (REPO / "scripts" / "docs.sh").read_text(encoding="utf-8")
+    assert "sphinx-build -W --keep-going" in script and "docs build/docs" in script
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"
+    ]
+    names = {re.split(r"[<>=;\[ ]", r, maxsplit=1)[0] for r in extras["docs"]}
+    assert {"sphinx", "myst-parser", "numpydoc", "furo"} <= names
+    setup = (REPO / "scripts" / "setup.sh").read_text(encoding="utf-8")
+    assert 'pip install --quiet -e ".[test,docs]"' in setup
