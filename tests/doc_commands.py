@@ -301,9 +301,9 @@ def scratch(tmp: Path) -> tuple[Path, dict[str, str]]:
     for leaf in ("fmus", "fmus3"):
         if (REPO / "build" / leaf).is_dir():
             (work / "build" / leaf).symlink_to(REPO / "build" / leaf, target_is_directory=True)
-    venv = work / ".venv"
-    venv.mkdir()
-    (venv / "bin").symlink_to(Path(sys.executable).parent, target_is_directory=True)
+    # the whole environment, not only its bin/: `.venv/bin/python` must find its packages
+    # (pyvenv.cfg beside bin/)
+    (work / ".venv").symlink_to(Path(sys.executable).parent.parent, target_is_directory=True)
     home = tmp / "home"
     home.mkdir()
     real_home = Path.home()
