@@ -50,3 +50,18 @@ def test_the_smoke_study_grows_by_two_payloads(tmp_path):
     # and again: nothing to run
     third = cosim(*cmd)
     assert third.returncode == 0 and _journal(out) == grown
+
+    # a changed base value is a different study: refused, saying which value changed and that
+    # --force starts afresh; nothing of the finished runs is touched
+    base = '"simulation.duration" = 0.1'
+    assert base in text
+    study.write_text(
+        text.replace(grid, '"options.payload" = [0.0, 0.816, 1.632, 2.0]').replace(
+            base, '"simulation.duration" = 0.2'
+        )
+    )
+    fourth = cosim(*cmd)
+    assert fourth.returncode == 2
+    assert "simulation.duration: 0.1 -> 0.2" in fourth.stderr, fourth.stderr
+    assert "--force" in fourth.stderr
+    assert _journal(out) == grown

@@ -324,7 +324,46 @@ def write_tables(study: Study, out: Path, rows: dict[str, dict] | None = None):
 # the output directory
 
 
-def _describe_change(old: dict, new: dict) -> str:
+def _value_changes(old_runs: list, new_runs: list, limit: int = 4) -> list[str]:
+    """What changed in the runs' values, key by key: ``KEY: 0.1 -> 0.2`` for a key whose set
+    of values differs (a changed ``[base]`` value, a grid axis edited), ``KEY added`` /
+    ``KEY removed``. ``old_runs``: the manifest's runs (``overrides`` each)."""
+
+    def values(runs) -> dict[str, list[str]]:
+        out: dict[str, list[str]] = {}
+        for r in runs:
+            if not isinstance(r, dict) or not isinstance(r.get("overrides"), dict):
+                continue
+            for k, v in r["overrides"].items():
+                text = repr(v)
+                if text not in out.setdefault(k, []):
+                    out[k].append(text)
+        return out
+
+    def shown(vals: list[str]) -> str:
+        return (
+            vals[0]
+            if len(vals) == 1
+            else "[" + ", ".join(vals[:6]) + (", ...]" if len(vals) > 6 else "]")
+        )
+
+    o, n = values(old_runs), values(new_runs)
+    parts = []
+    for k in [*o, *(k for k in n if k not in o)]:
+        if k not in n:
+            parts.append(f"{k} removed")
+        elif k not in o:
+            parts.append(f"{k} added ({shown(n[k])})")
+        elif sorted(o[k]) != sorted(n[k]):
+            parts.append(f"{k}: {shown(o[k])} -> {shown(n[k])}")
+    if len(parts) > limit:
+        parts = [*parts[:limit], f"{len(parts) - limit} more key(s)"]
+    return parts
+
+
+def _describe_change(
+    old: dict, new: dict, old_runs: list | None = None, new_runs: list | None = None
+) -> str:
     parts = []
     if old.get("scenario") != new.get("scenario"):
         parts.append(f"base scenario {old.get('scenario')} -> {new.get('scenario')}")
@@ -333,6 +372,8 @@ def _describe_change(old: dict, new: dict) -> str:
     o, n = set(old.get("runs", [])), set(new.get("runs", []))
     if o != n:
         parts.append(f"{len(n - o)} run(s) added, {len(o - n)} removed")
+        if old_runs is not None and new_runs is not None:
+            parts += _value_changes(old_runs, new_runs)
     if old.get("save") != new.get("save"):
         parts.append(f"saved signals {old.get('save')} -> {new.get('save')}")
     return "; ".join(parts) or "the study definition differs"
@@ -422,7 +463,12 @@ def prepare_output(study: Study, out: Path, force: bool) -> None:
         old = {"hash": h}
     if old is not None and old.get("hash") != h:
         change = (
-            _describe_change(old.get("fingerprint", {}), fingerprint)
+            _describe_change(
+                old.get("fingerprint", {}),
+                fingerprint,
+                old.get("runs") if isinstance(old.get("runs"), list) else None,
+                [{"overrides": r.overrides} for r in study.runs],
+            )
             if "fingerprint" in old
             else "the directory's study is unknown"
         )
