@@ -38,7 +38,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 FIGURES = ROOT / "docs" / "figures" / "sensitivity"
-PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md", "docs/using-the-fmus.md")
+PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md", "docs/using-the-fmus.md",
+         "docs/sweep.md")  # fmt: skip
 COMMAND = "python scripts/docs_results.py render"
 
 #: the studies rerun, each with the figures copied: {study: {figure in plots/: name in docs}}
@@ -714,6 +715,61 @@ def render_importers(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+#: the records of ``benchmarks/run.py``, whose newest record per benchmark the regions
+#: ``bench-NAME`` show (a module attribute, so that a test can point it at a copy)
+BENCHMARK_RESULTS = ROOT / "benchmarks" / "results"
+
+
+def render_benchmark(name: str, records: Path | None = None) -> str:
+    """Every figure of the newest record of benchmark ``name``, as a table with the record's
+    file, command, machine and load.
+
+    Parameters
+    ----------
+    name : str
+        The benchmark (``benchmarks/run.py NAME``).
+    records : pathlib.Path, optional
+        The folder of the records; default :data:`BENCHMARK_RESULTS`.
+
+    Returns
+    -------
+    str
+        Markdown lines (no trailing newline).
+    """
+    sys.path.insert(0, str(ROOT))
+    from benchmarks import report
+
+    folder = BENCHMARK_RESULTS if records is None else records
+    path = report.latest_records(folder).get(name)
+    if path is None:
+        raise KeyError(f"benchmark {name!r}: no record {name}-*.json in {folder}")
+    rec = json.loads(path.read_text(encoding="utf-8"))
+    said = [f"`benchmarks/results/{path.name}`", f"command `{rec['command']}`"]
+    said.append("a quick run" if rec.get("quick") else "a full run")
+    said.append(f"machine: {rec['machine']}")
+    if rec.get("load"):
+        said.append(
+            "load average {:.1f} before, {:.1f} after (above 2, the 2 cores were shared with "
+            "other work)".format(*rec["load"])
+        )
+    lines = ["Newest record: " + "; ".join(said) + ".", "", "| figure | value | unit |"]
+    lines.append("|---|---:|---|")
+    for label, (value, unit) in rec["figures"].items():
+        cell = label.replace("|", "\\|")  # a table cell cannot hold a bare bar
+        lines.append(f"| {cell} | {report._value(value)} | {unit} |")
+    return "\n".join(lines)
+
+
+def render_bench_sweep(results: Path = RESULTS) -> str:
+    """The newest record of ``benchmarks/run.py sweep`` (``results`` is not read)."""
+    return render_benchmark("sweep")
+
+
+def render_bench_sweep_scale(results: Path = RESULTS) -> str:
+    """The newest record of ``benchmarks/run.py sweep_scale`` (``results`` is not read)."""
+    return render_benchmark("sweep_scale")
+
+
 #: the renderers, by region name
 RENDERERS: dict[str, Callable[..., str]] = {
     "eps-iae": render_eps_iae,
@@ -734,6 +790,8 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "real-time": render_real_time,
     "fault": render_fault,
     "importers": render_importers,
+    "bench-sweep": render_bench_sweep,
+    "bench-sweep-scale": render_bench_sweep_scale,
 }
 
 REGION = re.compile(
