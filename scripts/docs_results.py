@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 FIGURES = ROOT / "docs" / "figures" / "sensitivity"
 PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md", "docs/using-the-fmus.md",
-         "docs/sweep.md")  # fmt: skip
+         "docs/sweep.md", "README.md")  # fmt: skip
 COMMAND = "python scripts/docs_results.py render"
 
 #: the studies rerun, each with the figures copied: {study: {figure in plots/: name in docs}}
@@ -715,6 +715,30 @@ def render_importers(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+def render_readme_reproduction(results: Path = RESULTS) -> str:
+    """The README's paragraph on what reproduces: how far the PDC's IAE is from the paper's, and how the two
+    controllers compare at 0 kg, ours against the paper's (table1.json)."""
+    sys.path.insert(0, str(ROOT))
+    from biglide.paper import PAYLOADS, TABLE1
+
+    rows = load_json("table1.json", results)["rows"]
+    ratios = [r["IAE"] * 1e6 / TABLE1["IAE"]["pdc"][PAYLOADS.index(r["delta_m"])]
+              for r in rows if r["controller"] == "pdc"]  # fmt: skip
+    at0 = {r["controller"]: r["IAE"] for r in rows if r["delta_m"] == 0}
+    ours = "better" if at0["ctc"] < at0["pdc"] else "worse"
+    paper = "better" if TABLE1["IAE"]["ctc"][0] < TABLE1["IAE"]["pdc"][0] else "worse"
+    same = "as in the paper" if ours == paper else "the opposite of the paper"
+    return (
+        "What reproduces the paper and what does not ([docs/reproduction.md]"
+        "(docs/reproduction.md)): both controllers track at 0 kg and the TS-PDC stays on the "
+        "path under payload where the CTC loses it, but the paper's headline numbers do not: "
+        f"our PDC's IAE is "
+        f"{min(ratios):.0f}-{max(ratios):.0f}x the paper's TS (read as um*s), and at 0 kg our "
+        f"CTC is {ours} than our PDC (IAE {_um(at0['ctc'])} against {_um(at0['pdc'])} um*s), "
+        f"{same}."
+    )
+
+
 #: the records of ``benchmarks/run.py``, whose newest record per benchmark the regions
 #: ``bench-NAME`` show (a module attribute, so that a test can point it at a copy)
 BENCHMARK_RESULTS = ROOT / "benchmarks" / "results"
@@ -790,6 +814,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "real-time": render_real_time,
     "fault": render_fault,
     "importers": render_importers,
+    "readme-reproduction": render_readme_reproduction,
     "bench-sweep": render_bench_sweep,
     "bench-sweep-scale": render_bench_sweep_scale,
 }
