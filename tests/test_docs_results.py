@@ -100,3 +100,64 @@ def test_check_exits_1_naming_the_stale_region(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(docs_results, "stale", lambda: ["docs/master.md: real-time"])
     assert docs_results.main(["check"]) == 1
     assert "docs/master.md: real-time" in capsys.readouterr().err
+
+
+def _bench_copy(tmp_path: Path, monkeypatch) -> Path:
+    """A copy of the benchmarks' records, which the ``bench-*`` regions then read."""
+    records = tmp_path / "records"
+    shutil.copytree(docs_results.BENCHMARK_RESULTS, records)
+    monkeypatch.setattr(docs_results, "BENCHMARK_RESULTS", records)
+    return records
+
+
+def test_a_benchmark_region_shows_every_figure_of_the_newest_record(tmp_path, monkeypatch):
+    records = _bench_copy(tmp_path, monkeypatch)
+    newest = max(records.glob("sweep-*.json"))
+    rec = json.loads(newest.read_text())
+    body = dict(docs_results.regions((ROOT / "docs" / "sweep.md").read_text()))["bench-sweep"]
+    assert f"`benchmarks/results/{newest.name}`" in body
+    rows = [
+        ln for ln in body.splitlines() if ln.startswith("| ") and ln != "| figure | value | unit |"
+    ]
+    assert len(rows) == len(rec["figures"])
+    label = "parallel efficiency, 2 workers vs 1: T1 / (2 T2)"
+    assert f"| {label} | {rec['figures'][label][0]:.3g} |  |" in body
+
+
+def test_a_newer_benchmark_record_makes_its_region_stale(tmp_path, monkeypatch):
+    root, results = _copy(tmp_path)
+    records = _bench_copy(tmp_path, monkeypatch)
+    assert docs_results.stale(root, results) == []
+    rec = json.loads(max(records.glob("sweep_scale-*.json")).read_text())
+    rec["figures"]["one-step runs, 2 workers, batched tasks (default)"][0] = 1234.5
+    (records / "sweep_scale-29991231T000000Z.json").write_text(json.dumps(rec))
+    assert docs_results.stale(root, results) == ["docs/sweep.md: bench-sweep-scale"]
+    assert docs_results.render_all(root, results) == ["docs/sweep.md"]
+    text = (root / "docs" / "sweep.md").read_text()
+    assert "| one-step runs, 2 workers, batched tasks (default) | 1.23e+03 | runs/s |" in text
+    assert "`benchmarks/results/sweep_scale-29991231T000000Z.json`" in text
+
+
+def test_a_benchmark_without_a_record_is_named(tmp_path, monkeypatch):
+    records = _bench_copy(tmp_path, monkeypatch)
+    for p in records.glob("sweep-*.json"):
+        p.unlink()
+    with pytest.raises(KeyError, match="benchmark 'sweep': no record sweep-"):
+        docs_results.render_bench_sweep()
+
+
+def test_the_readme_says_what_the_stored_table1_says(tmp_path):
+    root, results = _copy(tmp_path)
+    text = docs_results.render_readme_reproduction(results)
+    assert "our PDC's IAE is 87-217x the paper's TS" in text
+    assert (
+        "at 0 kg our CTC is better than our PDC (IAE 22.5 against 37.3 um*s), the opposite" in text
+    )
+    # a CTC worse than the PDC at 0 kg would be the paper's order, and the README would say so
+    t1 = json.loads((results / "table1.json").read_text())
+    ctc0 = next(r for r in t1["rows"] if r["controller"] == "ctc" and r["delta_m"] == 0)
+    ctc0["IAE"] = 50e-6
+    (results / "table1.json").write_text(json.dumps(t1))
+    text = docs_results.render_readme_reproduction(results)
+    assert "our CTC is worse than our PDC (IAE 50.0 against 37.3 um*s), as in the paper." in text
+    assert "README.md: readme-reproduction" in docs_results.stale(root, results)
