@@ -1,6 +1,6 @@
 """The numbers and figures the docs quote from runs and studies, from files that runs write.
 
-    .venv/bin/python scripts/docs_results.py regenerate [--work DIR]
+    .venv/bin/python scripts/docs_results.py regenerate [--work DIR] [--runs NAME ...]
     .venv/bin/python scripts/docs_results.py render
     .venv/bin/python scripts/docs_results.py check
 
@@ -10,10 +10,14 @@
 temporary folder; a DIR that exists and is not empty is refused); then it stores the small
 summaries the pages quote in ``docs/results/`` (CSV and JSON, a few kB each), copies the
 studies' figures into ``docs/figures/sensitivity/`` and renders. It writes nothing else.
+``--runs NAME ...`` reruns only those runs of :data:`RUNS` and replaces only their entries of
+``docs/results/paper_runs.json``.
 
 ``render`` rewrites every generated region of the pages in :data:`PAGES` from the stored files
 alone (no run): a region is the text between ``<!-- generated: NAME (COMMAND) -->`` and
 ``<!-- end generated: NAME -->``, written by the renderer NAME of :data:`RENDERERS`.
+A region ``bench-NAME`` shows the newest record of ``benchmarks/run.py NAME`` in
+``benchmarks/results/`` (written by ``benchmarks/run.py NAME --record``, not by ``regenerate``).
 ``check`` exits 1, naming the regions, when a page differs from a rendering (the test
 ``tests/test_docs_results.py`` does the same).
 """
@@ -39,7 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 FIGURES = ROOT / "docs" / "figures" / "sensitivity"
 PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md", "docs/using-the-fmus.md",
-         "docs/sweep.md", "README.md")  # fmt: skip
+         "docs/sweep.md", "README.md", "docs/controllers.md")  # fmt: skip
 COMMAND = "python scripts/docs_results.py render"
 
 #: the studies rerun, each with the figures copied: {study: {figure in plots/: name in docs}}
@@ -66,6 +70,9 @@ RUNS = {
     "eps_1ms": ["--eps", "1e-3"],
     "eps_1ms_preview_off": ["--eps", "1e-3", "--preview", "off"],
     "payload_20": ["--payload", "20"],
+    "pdc_paper_mode": ["--set", "controller.mode=1"],
+    "pdc_paper_mode_0.816": ["--set", "controller.mode=1", "--payload", "0.816"],
+    "pdc_paper_mode_1.632": ["--set", "controller.mode=1", "--payload", "1.632"],
 }
 #: the runs that end with exit status 1 (diverged), by design
 DIVERGING = ("payload_20",)
@@ -142,6 +149,22 @@ def run_all(work: Path) -> dict[str, float]:
             _cosim(["run", *args, "--no-plots", "--output-dir", str(out)], log, code)
         times[name] = time.perf_counter() - t0
     return times
+
+
+def regenerate_runs(names: list[str], work: Path, results: Path = RESULTS) -> Path:
+    """Rerun only the runs ``names`` of :data:`RUNS` into ``work`` and replace their entries
+    in ``results/paper_runs.json`` (the others are kept as stored); the file written."""
+    log = work / "regenerate.log"
+    for name in names:
+        out = work / "runs" / name
+        _cosim(["run", *RUNS[name], "--no-plots", "--output-dir", str(out)], log,
+               1 if name in DIVERGING else 0)  # fmt: skip
+    path = results / "paper_runs.json"
+    runs = json.loads(path.read_text(encoding="utf-8"))
+    for name in names:
+        runs[name] = run_summary(work / "runs" / name, RUNS[name])
+    path.write_text(json.dumps(runs, indent=1) + "\n", encoding="utf-8")
+    return path
 
 
 def appendix_script(root: Path = ROOT) -> str:
@@ -715,6 +738,27 @@ def render_importers(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+def render_controllers_fine_step(results: Path = RESULTS) -> str:
+    """One sentence: the max radial error and ISV of the CTC, the PDC tracking and the PDC in
+    the paper's mode at 0.1 ms, per payload (table1.json and paper_runs.json)."""
+    t1 = {(r["controller"], r["delta_m"]): r for r in load_json("table1.json", results)["rows"]}
+    runs = load_json("paper_runs.json", results)
+    paper = {0.0: runs["pdc_paper_mode"], 0.816: runs["pdc_paper_mode_0.816"],
+             1.632: runs["pdc_paper_mode_1.632"]}  # fmt: skip
+    err, isv = [], []
+    for p in (0.0, 0.816, 1.632):
+        three = (t1[("ctc", p)], t1[("pdc", p)], paper[p])
+        mark = ["" if r["status"] == "ok" else f" ({r['status']})" for r in three]
+        err.append(" / ".join(f"{r['max_radial_error'] * 1e3:.3f}{m}"
+                              for r, m in zip(three, mark, strict=True)) + f" mm at {p:g} kg")  # fmt: skip
+        isv.append(" / ".join(f"{r['ISV']:.3g}" for r in three))
+    return (
+        "With epsilon_t = 0.1 ms (the base step of `scenarios/paper.toml`) the picture is the "
+        f"same: max radial error CTC / PDC tracking / PDC paper = {', '.join(err)} (ISV "
+        f"{', '.join(isv)} N^2 s; `docs/results/table1.json`, `docs/results/paper_runs.json`)."
+    )
+
+
 def render_readme_reproduction(results: Path = RESULTS) -> str:
     """The README's paragraph on what reproduces: how far the PDC's IAE is from the paper's, and how the two
     controllers compare at 0 kg, ours against the paper's (table1.json)."""
@@ -815,6 +859,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "fault": render_fault,
     "importers": render_importers,
     "readme-reproduction": render_readme_reproduction,
+    "controllers-fine-step": render_controllers_fine_step,
     "bench-sweep": render_bench_sweep,
     "bench-sweep-scale": render_bench_sweep_scale,
 }
@@ -872,6 +917,12 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("regenerate", help="rerun the studies and runs, store, render")
     g.add_argument("--work", type=Path, help="scratch folder for the runs (new or empty)")
+    g.add_argument(
+        "--runs",
+        nargs="+",
+        metavar="NAME",
+        help="rerun only these of the paper's runs (not 'paper') and store them; nothing else",
+    )
     sub.add_parser("render", help="rewrite the generated regions from docs/results/")
     sub.add_parser("check", help="exit 1 if a generated region differs from a rendering")
     a = p.parse_args(argv)
@@ -891,8 +942,25 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
+        if a.runs:
+            allowed = [n for n in RUNS if n != "paper"]
+            bad = [n for n in a.runs if n not in allowed]
+            if bad:
+                print(f"--runs {' '.join(bad)}: not a run of RUNS; allowed: {', '.join(allowed)} "
+                      "('paper' and its repeats only with the whole regeneration)",
+                      file=sys.stderr)  # fmt: skip
+                return 2
         work.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
+        if a.runs:
+            try:
+                print(f"wrote {regenerate_runs(a.runs, work).relative_to(ROOT)}")
+            except RegenerationError as e:
+                print(f"regenerate: {e}; nothing stored", file=sys.stderr)
+                return 1
+            for page in render_all():
+                print(f"rendered {page}")
+            return 0
         try:
             times = run_all(work)
         except RegenerationError as e:

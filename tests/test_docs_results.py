@@ -161,3 +161,26 @@ def test_the_readme_says_what_the_stored_table1_says(tmp_path):
     text = docs_results.render_readme_reproduction(results)
     assert "our CTC is worse than our PDC (IAE 50.0 against 37.3 um*s), as in the paper." in text
     assert "README.md: readme-reproduction" in docs_results.stale(root, results)
+
+
+def test_regenerate_runs_refuses_the_paper_run_and_unknown_names(tmp_path, capsys):
+    work = tmp_path / "work"
+    assert docs_results.main(["regenerate", "--work", str(work), "--runs", "paper", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--runs paper nope: not a run of RUNS; allowed: preview_off" in err
+    assert not work.exists()  # refused before anything is written
+
+
+def test_regenerate_runs_replaces_only_the_runs_named(tmp_path, monkeypatch):
+    root, results = _copy(tmp_path)
+    before = docs_results.load_json("paper_runs.json", results)
+    made = []
+    monkeypatch.setattr(docs_results, "_cosim", lambda args, log, code=0: made.append(args))
+    monkeypatch.setattr(docs_results, "run_summary", lambda d, args: {"args": args, "new": 1})
+    docs_results.regenerate_runs(["pdc_paper_mode"], tmp_path, results)
+    after = docs_results.load_json("paper_runs.json", results)
+    assert [a[:3] for a in made] == [["run", "--set", "controller.mode=1"]]
+    assert after["pdc_paper_mode"] == {"args": ["--set", "controller.mode=1"], "new": 1}
+    assert {k: v for k, v in after.items() if k != "pdc_paper_mode"} == {
+        k: v for k, v in before.items() if k != "pdc_paper_mode"
+    }

@@ -41,7 +41,7 @@ def _same(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-12 * max(abs(a), abs(b), 1e-30)
 
 
-@pytest.mark.parametrize("name", ["paper", "payload_20"])
+@pytest.mark.parametrize("name", ["paper", "payload_20", "pdc_paper_mode_0.816"])
 def test_a_paper_run_is_the_stored_one(tmp_path, name):
     """The paper's run (results.csv byte for byte) and the run that diverges (its status,
     time and message)."""
