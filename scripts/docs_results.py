@@ -1,6 +1,6 @@
 """The numbers and figures the docs quote from runs and studies, from files that runs write.
 
-    .venv/bin/python scripts/docs_results.py regenerate [--work DIR] [--runs NAME ...]
+    .venv/bin/python scripts/docs_results.py regenerate [--work DIR] [--runs NAME ... | --inprocess]
     .venv/bin/python scripts/docs_results.py render
     .venv/bin/python scripts/docs_results.py check
 
@@ -11,7 +11,8 @@ temporary folder; a DIR that exists and is not empty is refused); then it stores
 summaries the pages quote in ``docs/results/`` (CSV and JSON, a few kB each), copies the
 studies' figures into ``docs/figures/sensitivity/`` and renders. It writes nothing else.
 ``--runs NAME ...`` reruns only those runs of :data:`RUNS` and replaces only their entries of
-``docs/results/paper_runs.json``.
+``docs/results/paper_runs.json``; ``--inprocess`` recomputes only docs/controllers.md's
+in-process closed loops (``docs/results/controllers.json``, no FMU, seconds).
 
 ``render`` rewrites every generated region of the pages in :data:`PAGES` from the stored files
 alone (no run): a region is the text between ``<!-- generated: NAME (COMMAND) -->`` and
@@ -164,6 +165,55 @@ def regenerate_runs(names: list[str], work: Path, results: Path = RESULTS) -> Pa
     for name in names:
         runs[name] = run_summary(work / "runs" / name, RUNS[name])
     path.write_text(json.dumps(runs, indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+#: the tuning frequencies [rad/s] of docs/controllers.md's in-process sweep, and the payloads [kg]
+INPROCESS_OMEGAS = (30.0, 40.0, 50.0, 60.0, 70.0, 90.0)
+INPROCESS_PAYLOADS = (0.0, 0.816, 1.632)
+#: its controllers, by the label the page gives them
+INPROCESS_CONTROLLERS = ("CTC", "PDC tracking", "PDC paper")
+
+
+def inprocess_row(omega: float, delta_m: float, controller: str) -> dict:
+    """One closed loop of docs/controllers.md, in-process (``biglide.control.closed_loop``: the
+    default plant, 1 ms, the embedded PDC designs); a run that leaves the rails has status
+    ``fails`` and the time the failing step started from."""
+    sys.path.insert(0, str(ROOT))
+    from biglide.control import CtcController, PdcController, closed_loop
+    from biglide.parameters import Parameters
+    from biglide.pdc_design import embedded_gains
+    from biglide.plant import WorkspaceError
+
+    if controller == "CTC":
+        ctrl = CtcController(omega)
+    else:
+        mode = "paper" if controller == "PDC paper" else "tracking"
+        ctrl = PdcController(embedded_gains(omega), mode=mode)
+    row = {"omega": omega, "delta_m": delta_m, "controller": controller}
+    try:
+        r = closed_loop(ctrl, Parameters().with_(delta_m=delta_m))
+    except WorkspaceError as e:
+        return row | {"status": "fails", "stop_time": e.time}
+    gamma = max(max(map(abs, r.Gamma1)), max(map(abs, r.Gamma2)))
+    return row | {
+        "status": "ok",
+        "max_radial_error": r.max_radial_error,
+        "IAE": r.IAE,
+        "ISV": r.ISV,
+        "premise_violations": r.premise_violations if controller != "CTC" else None,
+        "max_abs_Gamma": gamma,
+        "Gamma_max": ctrl.Gamma_max,
+    }
+
+
+def store_inprocess(results: Path = RESULTS) -> Path:
+    """Compute every closed loop of docs/controllers.md's sweep (seconds) into
+    ``results/controllers.json``."""
+    rows = [inprocess_row(w, p, c) for w in INPROCESS_OMEGAS for p in INPROCESS_PAYLOADS
+            for c in INPROCESS_CONTROLLERS]  # fmt: skip
+    path = results / "controllers.json"
+    path.write_text(json.dumps({"rows": rows}, indent=1) + "\n", encoding="utf-8")
     return path
 
 
@@ -738,6 +788,55 @@ def render_importers(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+def _inprocess(results: Path) -> dict[tuple[float, float, str], dict]:
+    rows = load_json("controllers.json", results)["rows"]
+    return {(r["omega"], r["delta_m"], r["controller"]): r for r in rows}
+
+
+def render_controllers_sweep(results: Path = RESULTS) -> str:
+    """docs/controllers.md's omega sweep: max radial error [mm] / ISV [N^2 s] per case."""
+    by = _inprocess(results)
+    lines = ["| omega | delta_m [kg] | " + " | ".join(INPROCESS_CONTROLLERS) + " |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for w in INPROCESS_OMEGAS:
+        for p in INPROCESS_PAYLOADS:
+            cells = []
+            for c in INPROCESS_CONTROLLERS:
+                r = by[(w, p, c)]
+                if r["status"] != "ok":
+                    cells.append(f"fails (t = {r['stop_time']:.3f} s)")
+                else:
+                    cells.append(f"{r['max_radial_error'] * 1e3:.3f} / {r['ISV']:.1f}")
+            om = f"**{w:g}**" if w == 50 else f"{w:g}"
+            lines.append(f"| {om} | {p:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_controllers_default(results: Path = RESULTS) -> str:
+    """docs/controllers.md's results at omega = 50 rad/s: every metric of the nine runs."""
+    by = _inprocess(results)
+    lines = [
+        "| delta_m [kg] | controller | max radial error [mm] | IAE radial [mm s] | ISV [N^2 s] | "
+        "premise violations | max abs Gamma [N] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in INPROCESS_PAYLOADS:
+        for c in INPROCESS_CONTROLLERS:
+            r = by[(50.0, p, c)]
+            if r["status"] != "ok":
+                lines.append(f"| {p:g} | {c} | fails (t = {r['stop_time']:.3f} s) | | | | |")
+                continue
+            viol = "-" if r["premise_violations"] is None else str(r["premise_violations"])
+            g = f"{r['max_abs_Gamma']:.1f}"
+            if r["max_abs_Gamma"] >= r["Gamma_max"]:
+                g += " (saturates)"
+            lines.append(
+                f"| {p:g} | {c} | {r['max_radial_error'] * 1e3:.3f} | {r['IAE'] * 1e3:.4f} | "
+                f"{r['ISV']:.2f} | {viol} | {g} |"
+            )
+    return "\n".join(lines)
+
+
 def render_controllers_fine_step(results: Path = RESULTS) -> str:
     """One sentence: the max radial error and ISV of the CTC, the PDC tracking and the PDC in
     the paper's mode at 0.1 ms, per payload (table1.json and paper_runs.json)."""
@@ -860,6 +959,8 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "importers": render_importers,
     "readme-reproduction": render_readme_reproduction,
     "controllers-fine-step": render_controllers_fine_step,
+    "controllers-sweep": render_controllers_sweep,
+    "controllers-default": render_controllers_default,
     "bench-sweep": render_bench_sweep,
     "bench-sweep-scale": render_bench_sweep_scale,
 }
@@ -918,6 +1019,11 @@ def main(argv: list[str] | None = None) -> int:
     g = sub.add_parser("regenerate", help="rerun the studies and runs, store, render")
     g.add_argument("--work", type=Path, help="scratch folder for the runs (new or empty)")
     g.add_argument(
+        "--inprocess",
+        action="store_true",
+        help="recompute only docs/controllers.md's in-process closed loops (seconds) and store them",
+    )
+    g.add_argument(
         "--runs",
         nargs="+",
         metavar="NAME",
@@ -950,6 +1056,11 @@ def main(argv: list[str] | None = None) -> int:
                       "('paper' and its repeats only with the whole regeneration)",
                       file=sys.stderr)  # fmt: skip
                 return 2
+        if a.inprocess and not a.runs:
+            print(f"wrote {store_inprocess().relative_to(ROOT)}")
+            for page in render_all():
+                print(f"rendered {page}")
+            return 0
         work.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         if a.runs:
@@ -966,7 +1077,7 @@ def main(argv: list[str] | None = None) -> int:
         except RegenerationError as e:
             print(f"regenerate: {e}; nothing stored", file=sys.stderr)
             return 1
-        for f in [*store(work), *copy_figures(work), draw_margin()]:
+        for f in [*store(work), store_inprocess(), *copy_figures(work), draw_margin()]:
             print(f"wrote {f.relative_to(ROOT)}")
         steps = ", ".join(f"{k} {v:.0f} s" for k, v in times.items())
         print(f"runs in {work}: {steps}; {time.perf_counter() - t0:.0f} s in all")

@@ -184,3 +184,33 @@ def test_regenerate_runs_replaces_only_the_runs_named(tmp_path, monkeypatch):
     assert {k: v for k, v in after.items() if k != "pdc_paper_mode"} == {
         k: v for k, v in before.items() if k != "pdc_paper_mode"
     }
+
+
+@pytest.mark.parametrize(
+    ("omega", "delta_m", "controller"),
+    [(50.0, 0.816, "CTC"), (50.0, 1.632, "PDC paper"), (70.0, 1.632, "CTC")],
+    ids=["ctc-50-0.816kg-saturates", "pdc-paper-50-1.632kg", "ctc-70-1.632kg-fails"],
+)
+def test_an_inprocess_closed_loop_is_the_stored_one(omega, delta_m, controller):
+    """docs/results/controllers.json against a recomputation (in-process, no FMU)."""
+    stored = {(r["omega"], r["delta_m"], r["controller"]): r
+              for r in docs_results.load_json("controllers.json")["rows"]}  # fmt: skip
+    assert (
+        docs_results.inprocess_row(omega, delta_m, controller)
+        == stored[(omega, delta_m, controller)]
+    )
+
+
+def test_the_controllers_tables_say_what_is_stored(tmp_path):
+    root, results = _copy(tmp_path)
+    text = docs_results.render_controllers_default(results)
+    assert "| 0.816 | CTC | 7.260 | 0.5128 | 547.50 | - | 50.0 (saturates) |" in text
+    assert "| 70 | 1.632 | fails (t = 0.373 s) | 5.576 / 666.1 |" in (
+        docs_results.render_controllers_sweep(results)
+    )
+    data = docs_results.load_json("controllers.json", results)
+    row = next(r for r in data["rows"] if (r["omega"], r["delta_m"], r["controller"]) == (
+        50.0, 0.0, "PDC tracking"))  # fmt: skip
+    row["premise_violations"] = 3
+    (results / "controllers.json").write_text(json.dumps(data))
+    assert docs_results.stale(root, results) == ["docs/controllers.md: controllers-default"]
