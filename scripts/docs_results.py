@@ -171,8 +171,11 @@ def regenerate_runs(names: list[str], work: Path, results: Path = RESULTS) -> Pa
 #: the tuning frequencies [rad/s] of docs/controllers.md's in-process sweep, and the payloads [kg]
 INPROCESS_OMEGAS = (30.0, 40.0, 50.0, 60.0, 70.0, 90.0)
 INPROCESS_PAYLOADS = (0.0, 0.816, 1.632)
-#: its controllers, by the label the page gives them
-INPROCESS_CONTROLLERS = ("CTC", "PDC tracking", "PDC paper")
+#: its controllers, by the label the page gives them (the PDC's `min_gain` design, tracking
+#: and paper modes, then the tracking mode with the two other objectives' designs)
+INPROCESS_CONTROLLERS = ("CTC", "PDC tracking", "PDC paper", "PDC feasibility", "PDC matched")
+#: the omegas [rad/s] of the objectives' table
+OBJECTIVE_OMEGAS = (30.0, 50.0, 70.0)
 
 
 def inprocess_row(omega: float, delta_m: float, controller: str) -> dict:
@@ -189,7 +192,9 @@ def inprocess_row(omega: float, delta_m: float, controller: str) -> dict:
         ctrl = CtcController(omega)
     else:
         mode = "paper" if controller == "PDC paper" else "tracking"
-        ctrl = PdcController(embedded_gains(omega), mode=mode)
+        objective = controller.split()[1] if controller.split()[1] in (
+            "feasibility", "matched") else "min_gain"  # fmt: skip
+        ctrl = PdcController(embedded_gains(omega, objective=objective), mode=mode)
     row = {"omega": omega, "delta_m": delta_m, "controller": controller}
     try:
         r = closed_loop(ctrl, Parameters().with_(delta_m=delta_m))
@@ -796,12 +801,12 @@ def _inprocess(results: Path) -> dict[tuple[float, float, str], dict]:
 def render_controllers_sweep(results: Path = RESULTS) -> str:
     """docs/controllers.md's omega sweep: max radial error [mm] / ISV [N^2 s] per case."""
     by = _inprocess(results)
-    lines = ["| omega | delta_m [kg] | " + " | ".join(INPROCESS_CONTROLLERS) + " |",
-             "|---|---|---|---|---|"]  # fmt: skip
+    shown = INPROCESS_CONTROLLERS[:3]
+    lines = ["| omega | delta_m [kg] | " + " | ".join(shown) + " |", "|---|---|---|---|---|"]
     for w in INPROCESS_OMEGAS:
         for p in INPROCESS_PAYLOADS:
             cells = []
-            for c in INPROCESS_CONTROLLERS:
+            for c in shown:
                 r = by[(w, p, c)]
                 if r["status"] != "ok":
                     cells.append(f"fails (t = {r['stop_time']:.3f} s)")
@@ -809,6 +814,25 @@ def render_controllers_sweep(results: Path = RESULTS) -> str:
                     cells.append(f"{r['max_radial_error'] * 1e3:.3f} / {r['ISV']:.1f}")
             om = f"**{w:g}**" if w == 50 else f"{w:g}"
             lines.append(f"| {om} | {p:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_controllers_objectives(results: Path = RESULTS) -> str:
+    """docs/controllers.md's closed loops of the three PDC objectives beside the CTC."""
+    by = _inprocess(results)
+    shown = ("CTC", "PDC tracking", "PDC feasibility", "PDC matched")
+    lines = ["| omega | delta_m [kg] | CTC | PDC `min_gain` | PDC `feasibility` | PDC `matched` |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for w in OBJECTIVE_OMEGAS:
+        for p in INPROCESS_PAYLOADS:
+            cells = []
+            for c in shown:
+                r = by[(w, p, c)]
+                if r["status"] != "ok":
+                    cells.append(f"fails (t = {r['stop_time']:.3f} s)")
+                else:
+                    cells.append(f"{r['max_radial_error'] * 1e3:.3f} / {r['ISV']:.1f}")
+            lines.append(f"| {w:g} | {p:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -821,7 +845,7 @@ def render_controllers_default(results: Path = RESULTS) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for p in INPROCESS_PAYLOADS:
-        for c in INPROCESS_CONTROLLERS:
+        for c in INPROCESS_CONTROLLERS[:3]:
             r = by[(50.0, p, c)]
             if r["status"] != "ok":
                 lines.append(f"| {p:g} | {c} | fails (t = {r['stop_time']:.3f} s) | | | | |")
@@ -961,6 +985,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "controllers-fine-step": render_controllers_fine_step,
     "controllers-sweep": render_controllers_sweep,
     "controllers-default": render_controllers_default,
+    "controllers-objectives": render_controllers_objectives,
     "bench-sweep": render_bench_sweep,
     "bench-sweep-scale": render_bench_sweep_scale,
 }

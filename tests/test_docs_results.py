@@ -214,3 +214,10 @@ def test_the_controllers_tables_say_what_is_stored(tmp_path):
     row["premise_violations"] = 3
     (results / "controllers.json").write_text(json.dumps(data))
     assert docs_results.stale(root, results) == ["docs/controllers.md: controllers-default"]
+
+
+def test_the_objectives_table_shows_the_three_designs(tmp_path):
+    root, results = _copy(tmp_path)
+    text = docs_results.render_controllers_objectives(results)
+    assert "| 50 | 0.816 | 7.260 / 547.5 | 0.906 / 33.7 | 5.782 / 285.1 | 7.022 / 514.5 |" in text
+    assert text.count("\n") == 1 + 3 * 3
