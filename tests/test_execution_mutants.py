@@ -622,6 +622,8 @@ def test_a_paced_run_that_keeps_up_adds_nothing(runs, monkeypatch):
     r = runs(s, insts, real_time=2)
     assert r.pacing.kept_up and r.message == "" and r.ok
     assert r.pacing.slept_s == pytest.approx(0.5) and c.now == pytest.approx(50.5)
+    # the run's wall time is read on the same clock: from before the first load to the end
+    assert r.wall_time_s == pytest.approx(0.5)
 
 
 def test_a_streamed_run_hands_its_rows_to_the_sinks(runs):
@@ -638,6 +640,29 @@ def test_a_streamed_run_hands_its_rows_to_the_sinks(runs):
     r = runs(s, insts, sinks=[Sink()])
     assert r.ok and r.rows_written == 5 and len(r.time) == 0
     assert rows[-1] == (1.0, [2.0, 3.0])
+
+
+def test_a_streamed_run_that_cannot_write_keeps_the_error(runs):
+    """A sink that fails stops the run as an error at that record point; the result holds
+    the WriteError."""
+    from cosim.observer.results import WriteError
+
+    error = WriteError("out/results.csv", OSError(28, "No space left on device"))
+
+    class Full:
+        chunk_rows = 2
+
+        def write(self, times, values):
+            raise error
+
+        def close(self):
+            pass
+
+    s, insts, _ = clock_system()
+    r = runs(s, insts, sinks=[Full()])
+    assert r.status == ERROR and r.write_error is error
+    assert r.message == "stopped: cannot write out/results.csv: No space left on device"
+    assert r.failed_instance is None and r.rows_written == 0
 
 
 def test_instances_unzip_each_fmu_once(monkeypatch):

@@ -405,9 +405,11 @@ class ScriptedLib:
     def __init__(self, *actions):
         self.actions = list(actions)
         self.calls: list[tuple] = []
+        self.rows_in: list[int] = []  # the plan's row count each call starts from
 
     def cosim_run(self, pp, n0, n1, next_progress, resume, budget):
         self.calls.append((n0, n1, next_progress, resume, budget))
+        self.rows_in.append(pp._obj.rows)
         action = self.actions.pop(0)
         if isinstance(action, BaseException):
             raise action
@@ -420,10 +422,11 @@ class ScriptedLib:
 
 
 class Rec:
-    """The recorder's part :func:`native.run` uses."""
+    """The recorder's part :func:`native.run` uses (a streamed one's ``flush_due``: see
+    :class:`StreamRec`)."""
 
-    def __init__(self, flush_due=False):
-        self.rows, self.log, self.due = 0, [], flush_due
+    def __init__(self):
+        self.rows, self.log = 0, []
 
     def sample(self, which):
         self.log.append(("sample", tuple(which)))
@@ -435,14 +438,22 @@ class Rec:
     def flush(self):
         self.log.append(("flush", self.rows))
 
-    def flush_due(self):
-        return self.due
-
     def check_row(self, r):
         self.log.append(("check_row", r))
 
     def nonfinite_stop(self, r):
         return Stop(DIVERGED, 1, f"non-finite in row {r}", keep_row=True)
+
+
+class StreamRec(Rec):
+    """A streamed run's recorder: asked whether a flush is due between calls."""
+
+    def __init__(self, flush_due):
+        super().__init__()
+        self.due = flush_due
+
+    def flush_due(self):
+        return self.due
 
 
 def c_run(monkeypatch, lib, n_steps=4, progress=None, every=None, rec=None, phases=None):
@@ -507,11 +518,14 @@ def test_full_rows_are_flushed_and_rebound(monkeypatch):
     assert rec.log[0] == ("flush", 5) and binds == [5]
     assert lib.calls[1][:4] == (2, 4, 5, 0)
     lib = ScriptedLib((2, 5, native.DONE), (4, 6, native.DONE))
-    _, rec, binds, _ = c_run(monkeypatch, lib, 4, rec=Rec(flush_due=True))
+    _, rec, binds, _ = c_run(monkeypatch, lib, 4, rec=StreamRec(flush_due=True))
     assert [x for x in rec.log if x[0] == "flush"] == [("flush", 5), ("flush", 6)]
     assert binds == [5, 6]
     lib = ScriptedLib((2, 0, native.DONE), (4, 0, native.DONE))
-    _, rec, binds, _ = c_run(monkeypatch, lib, 4, rec=Rec(flush_due=True))
+    _, rec, binds, _ = c_run(monkeypatch, lib, 4, rec=StreamRec(flush_due=True))
+    assert not [x for x in rec.log if x[0] == "flush"] and binds == []
+    lib = ScriptedLib((2, 5, native.DONE), (4, 6, native.DONE))
+    _, rec, binds, _ = c_run(monkeypatch, lib, 4, rec=StreamRec(flush_due=False))
     assert not [x for x in rec.log if x[0] == "flush"] and binds == []
 
 
@@ -521,6 +535,25 @@ def test_a_row_the_stop_condition_lets_pass_is_counted_and_resumed(monkeypatch):
     assert rec.log[0] == ("check_row", 1)
     assert lib.calls[1][:4] == (1, 4, 5, 1)  # resumed after the record
     assert rec.rows == 4 and np_.plan.rows == 3
+    assert lib.rows_in == [0, 2]  # the row let pass counted before the loop goes on
+
+
+def test_a_signal_after_a_row_let_pass_keeps_it(monkeypatch):
+    """The row the stop condition let pass is counted in the recorder too: a signal found
+    right after it stops with that row (and records no second row of the point)."""
+
+    class Signalling(ScriptedLib):
+        def cosim_run(self, pp, *a):
+            code = super().cosim_run(pp, *a)
+            signals.STATE.signum = signal.SIGTERM
+            return code
+
+    lib = Signalling((1, 1, native.CHECK_ROW))
+    rec = Rec()
+    with pytest.raises(Stop) as e:
+        c_run(monkeypatch, lib, 4, rec=rec)
+    assert (e.value.steps, e.value.time, e.value.rows) == (1, 1.5, 2)
+    assert rec.log == [("check_row", 1)]
 
 
 def test_a_stop_condition_answer_stops_where_the_loop_is(monkeypatch):
