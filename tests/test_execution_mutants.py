@@ -138,8 +138,15 @@ def runs(monkeypatch):
     monkeypatch.delenv("COSIM_LOOP", raising=False)
 
     def go(s, insts, **kw):
-        monkeypatch.setattr(execution, "validate", lambda sc: {n: f"md-{n}" for n in sc.fmus})
-        monkeypatch.setattr(execution, "_instances", lambda sc, models, workdir: list(insts))
+        models = {n: f"md-{n}" for n in s.fmus}
+
+        def instances(sc, given, workdir):
+            # the validated scenario's models and the folder asked for
+            assert sc is s and given == models and workdir == kw.get("workdir")
+            return list(insts)
+
+        monkeypatch.setattr(execution, "validate", lambda sc: models)
+        monkeypatch.setattr(execution, "_instances", instances)
         return execution.run(s, **kw)
 
     return go
@@ -326,13 +333,23 @@ def checks(monkeypatch):
     """The coupling checks replaced by ones that log their calls; find_loops gives
     ``found`` (a list the test fills)."""
     log, found = [], []
+    seen = []  # the scenario each check got
+
     for name in ("check_adaptive", "check_rollback", "check_waveform"):
-        monkeypatch.setattr(execution, name, lambda s, name=name: log.append(name))
-    monkeypatch.setattr(execution, "find_loops", lambda s: log.append("find_loops") or found)
+        monkeypatch.setattr(
+            execution, name, lambda s, name=name: seen.append(s) or log.append(name)
+        )
     monkeypatch.setattr(
-        execution, "check_iterable", lambda s, loops: log.append(("check_iterable", loops))
+        execution, "find_loops", lambda s: seen.append(s) or log.append("find_loops") or found
     )
-    return log, found
+    monkeypatch.setattr(
+        execution,
+        "check_iterable",
+        lambda s, loops: seen.append(s) or log.append(("check_iterable", loops)),
+    )
+    yield log, found
+    assert all(x is seen[0] for x in seen)  # every check of a plan: its scenario
+    assert all(hasattr(x, "coupling") for x in seen)
 
 
 def test_run_plan_of_a_plain_run(checks):
@@ -663,6 +680,95 @@ def test_a_streamed_run_that_cannot_write_keeps_the_error(runs):
     assert r.status == ERROR and r.write_error is error
     assert r.message == "stopped: cannot write out/results.csv: No space left on device"
     assert r.failed_instance is None and r.rows_written == 0
+
+
+def test_the_stop_condition_is_asked_at_every_record_point(runs):
+    """A stop condition without a box, in memory or streamed: asked about every row, the run
+    stops diverged at the first it answers, that row kept."""
+
+    def stop(t, row):
+        return "v too high" if row["dst.v"] > 1.9 else None
+
+    for sinks in (None, [SimpleNamespace(write=lambda t, v: None, close=lambda: None)]):
+        s, insts, _ = clock_system()
+        r = runs(s, insts, stop_condition=stop, sinks=sinks)
+        assert (r.status, r.message, r.failed_instance) == (DIVERGED, "v too high at t = 0.5", None)
+        assert (r.steps, r.stop_time, r.initialized) == (2, 0.5, True)
+
+
+def test_a_failure_before_the_instances_exist(runs, monkeypatch):
+    """An FMU that cannot be extracted: its ScenarioError leaves run() as it is."""
+    s, insts, _ = clock_system()
+
+    def bad(*a):
+        raise ScenarioError("fmus.src.path: cannot extract src.fmu: not a zip")
+
+    monkeypatch.setattr(execution, "validate", lambda sc: {})
+    monkeypatch.setattr(execution, "_instances", bad)
+    with pytest.raises(ScenarioError, match="^fmus.src.path: cannot extract"):
+        execution.run(s)
+
+
+def test_the_run_hands_the_algorithm_its_plan_statistics_and_data_paths(runs, monkeypatch, checks):
+    """A plan that keeps statistics (rollback): the Python loop is set up with the very
+    statistics the result reports, and initialized with the run's data paths, schedule and
+    recorder (the stepping here the plain fixed step: the fakes keep no FMU state)."""
+    from cosim.algorithm import python_loop
+    from cosim.algorithm.fixed_step import ALGORITHMS, stepper
+
+    got = {}
+
+    def make_stepper(plan, conns, sched, stats):
+        got.update(plan=plan, stats=stats)
+        return stepper(ALGORITHMS[plan.scenario.algorithm](conns), sched, conns)
+
+    original = PythonLoop.initialize
+
+    def initialize(self, conns, sched, recorder):
+        got.update(conns=conns, sched=sched, recorder=recorder)
+        original(self, conns, sched, recorder)
+
+    monkeypatch.setattr(python_loop, "make_stepper", make_stepper)
+    monkeypatch.setattr(PythonLoop, "initialize", initialize)
+    s, insts, _ = clock_system()
+    s.coupling.on_discard = "retry"
+    r = runs(s, insts, workdir="w")
+    assert r.ok and r["dst.v"].tolist() == [2 * t + 1 for t in r.time]
+    assert got["plan"].rollback and got["plan"].scenario is s
+    assert got["stats"] is r.loop_stats and isinstance(r.loop_stats.rollback, RollbackStats)
+    assert "step_rejection" in r.metrics()
+    assert got["conns"].insts == insts and got["sched"].n_steps == 4
+    assert got["recorder"].names == ["src.y", "dst.v"] and got["recorder"].rows == 5
+    assert r.engine["loop_why"].startswith("the run iterates loops, rolls back")
+
+
+def test_the_c_loop_when_it_takes_the_plan(runs, monkeypatch):
+    """The C loop's plan is asked with the run's data paths, schedule and recorder; the C
+    loop then runs (here a stand-in that drives the time loop) and the result says so."""
+    asked, ran = [], []
+    monkeypatch.setattr(native, "plan", lambda *a: asked.append(a) or "the C plan")
+
+    def c_run(np_, control):
+        ran.append(np_)
+        return control.base_steps(lambda n, t, due: None)
+
+    monkeypatch.setattr(native, "run", c_run)
+    s, insts, _ = clock_system()
+    r = runs(s, insts)
+    assert r.ok and r.engine == {"loop": "c"} and ran == ["the C plan"] and r.steps == 4
+    ((plan, conns, sched, recorder),) = asked
+    assert plan.plain and plan.scenario is s and conns.insts == insts
+    assert sched.n_steps == 4 and sched.n_rows == 5 and recorder.names == s.record
+
+
+def test_why_not_the_c_loop_is_asked_of_the_runs_tables(runs, monkeypatch):
+    asked = []
+    monkeypatch.setattr(native, "refusal", lambda *a: asked.append(a) or "a reason")
+    s, insts, _ = clock_system()
+    r = runs(s, insts)
+    assert r.engine == {"loop": "python", "loop_why": "a reason"}
+    for plan, conns, recorder in asked:
+        assert plan.scenario is s and conns.insts == insts and recorder.names == s.record
 
 
 def test_instances_unzip_each_fmu_once(monkeypatch):

@@ -114,12 +114,14 @@ def test_no_plan_when_refused(monkeypatch):
 
 def test_the_plan_gets_the_scenarios_algorithm(monkeypatch):
     """Accepted: the tables of the scenario's fixed-step algorithm over these data paths."""
-    built = []
-    monkeypatch.setattr(native, "refusal", lambda *a: None)
+    built, asked = [], []
+    monkeypatch.setattr(native, "refusal", lambda *a: asked.append(a) and None)
     monkeypatch.setattr(native, "NativePlan", lambda *a: built.append(a) or "plan")
     s = SimpleNamespace(algorithm="jacobi")
     conns = SimpleNamespace(into=[["t"]], out_of=[["o"]])
-    assert native.plan(RunPlan(s), conns, "sched", "rec") == "plan"
+    plan = RunPlan(s)
+    assert native.plan(plan, conns, "sched", "rec") == "plan"
+    assert asked == [(plan, conns, "rec")]
     ((s_, conns_, sched_, rec_, alg),) = built
     assert (s_, conns_, sched_, rec_) == (s, conns, "sched", "rec")
     assert alg == ("jacobi", [["o"]], [[]])
