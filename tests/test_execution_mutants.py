@@ -423,11 +423,12 @@ def test_check_run_refuses_a_bad_real_time_factor(monkeypatch, checks, factor):
 def test_check_run(monkeypatch, checks):
     """The models validated, the plan (a real-time factor made a float), the stop condition;
     the adaptive step cannot be paced."""
-    monkeypatch.setattr(execution, "validate", lambda s: {"a": "md"})
+    validated = []
+    monkeypatch.setattr(execution, "validate", lambda sc: validated.append(sc) or {"a": "md"})
     s = SimpleNamespace(coupling=coupling(), stop_condition="", record=["a.x"])
     h = box_hook({"a.x": (0, 1)})
     models, plan, hook = execution.check_run(s, 3, h)
-    assert models == {"a": "md"} and hook is h
+    assert models == {"a": "md"} and hook is h and validated == [s]
     assert plan.real_time == 3.0 and type(plan.real_time) is float
     models, plan, hook = execution.check_run(s)
     assert plan.real_time is None and hook is None
