@@ -12,7 +12,11 @@ summaries the pages quote in ``docs/results/`` (CSV and JSON, a few kB each), co
 studies' figures into ``docs/figures/sensitivity/`` and renders. It writes nothing else.
 ``--runs NAME ...`` reruns only those runs of :data:`RUNS` and replaces only their entries of
 ``docs/results/paper_runs.json``; ``--inprocess`` recomputes only docs/controllers.md's
-in-process closed loops (``docs/results/controllers.json``, no FMU, seconds).
+in-process closed loops and linearised margins (``docs/results/controllers.json``,
+``margins.json``, no FMU, seconds); ``--importers``
+reruns only the comparisons of docs/using-the-fmus.md with libcosim, fmpy, Ecos and
+OMSimulator (each one that is installed here; ``docs/results/importers_compare.json``, a
+minute), the exports and runs in DIR.
 
 ``render`` rewrites every generated region of the pages in :data:`PAGES` from the stored files
 alone (no run): a region is the text between ``<!-- generated: NAME (COMMAND) -->`` and
@@ -220,6 +224,177 @@ def store_inprocess(results: Path = RESULTS) -> Path:
     path = results / "controllers.json"
     path.write_text(json.dumps({"rows": rows}, indent=1) + "\n", encoding="utf-8")
     return path
+
+
+#: docs/controllers.md's linearised margins: the tuning frequencies [rad/s], the payloads [kg],
+#: the controllers (by the label the page gives them: the CTC, the PDC's three designs)
+MARGIN_OMEGAS = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0)
+MARGIN_PAYLOADS = (0.0, 0.816, 1.632)
+MARGIN_CONTROLLERS = (("ctc", "min_gain"), ("pdc", "min_gain"), ("pdc", "feasibility"),
+                      ("pdc", "matched"))  # fmt: skip
+
+
+def store_margins(results: Path = RESULTS) -> Path:
+    """The closed loops' linearised margins alpha [1/s] (``biglide.stability``, controllers on
+    the nominal model; the CTC payload-aware at 50 rad/s, 0.816 kg too), elastic and rigid
+    transmission, into ``results/margins.json`` (seconds, no FMU)."""
+    sys.path.insert(0, str(ROOT))
+    from biglide.parameters import Parameters
+    from biglide.stability import closed_loop_margin
+
+    rows = []
+    for omega in MARGIN_OMEGAS:
+        for rigid in (False, True):
+            for dm in MARGIN_PAYLOADS:
+                params = Parameters().with_(delta_m=dm)
+                alphas = [closed_loop_margin(c, omega, d, params, rigid=rigid)["alpha"]
+                          for c, d in MARGIN_CONTROLLERS]  # fmt: skip
+                rows.append({"omega": omega, "rigid": rigid, "delta_m": dm, "alpha": alphas})
+    params = Parameters().with_(delta_m=0.816)
+    aware = params.nominal().with_(m=params.m + params.delta_m)
+    ctc_aware = closed_loop_margin("ctc", 50.0, params=params, model=aware)["alpha"]
+    data = {"unit": "1/s", "controllers": [f"{c} {d}" for c, d in MARGIN_CONTROLLERS],
+            "rows": rows, "ctc_payload_aware_50_0.816": ctc_aware}  # fmt: skip
+    path = results / "margins.json"
+    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    return path
+
+# ---------------------------------------------------------------- the other importers
+
+
+#: the signals compared with the other importers, by group: (names, unit)
+IMPORTER_SIGNALS = {
+    "positions": (("plant.x", "plant.y", "plant.q1", "plant.q2"), "m"),
+    "velocities": (("plant.dq1", "plant.dq2"), "m/s"),
+    "commands": (("controller.Gamma1", "controller.Gamma2"), "N"),
+}
+#: the comparisons of docs/using-the-fmus.md, as the tests make them: name -> (importer,
+#: options of ``cosim export-ssp`` and of our ``cosim run`` on scenarios/paper.toml, the
+#: options of our run only (OMSimulator solves the loop: ours with ``--coupling iterate``))
+IMPORTER_CASES = {
+    "libcosim": ("libcosim", ["--master", "jacobi"], []),
+    "fmpy": ("fmpy", ["--master", "jacobi"], []),
+    "ecos": ("ecos", ["--master", "jacobi"], []),
+    "ecos_1ms_sets": ("ecos", ["--master", "jacobi", "--eps", "1e-3", "--payload", "1.632",
+                               "--set", "controller.omega=40", "--set", "trajectory.period=0.55"],
+                      []),
+    "omsimulator_1ms": ("omsimulator", ["--master", "jacobi", "--eps", "1e-3"],
+                        ["--coupling", "iterate"]),
+    "omsimulator_1ms_sets": ("omsimulator", ["--master", "jacobi", "--eps", "1e-3", "--payload",
+                                             "1.632", "--set", "controller.omega=40", "--set",
+                                             "trajectory.period=0.55"], ["--coupling", "iterate"]),
+}  # fmt: skip
+
+
+def _results_csv(path: Path) -> tuple[list[str], "object"]:
+    """(column names, values array) of a ``results.csv``."""
+    import numpy as np
+
+    with path.open(encoding="utf-8", newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def importer_unavailable(importer: str) -> str | None:
+    """Why ``importer`` cannot run here (None when it can)."""
+    sys.path.insert(0, str(ROOT))
+    from cosim.ssp import importers
+
+    if importer == "ecos":
+        return importers.ecos_unavailable()
+    if importer == "omsimulator":
+        if importers.omsimulator_executable() is None:
+            return "OMSimulator not found (COSIM_OMSIMULATOR unset and none on the PATH)"
+        return None
+    module = {"libcosim": "libcosimpy", "fmpy": "fmpy.ssp.simulation"}[importer]
+    try:
+        __import__(module)
+    except ImportError as e:
+        return f"{module} is not installed ({e})"
+    return None
+
+
+def importer_differences(time, ours: dict, theirs) -> dict:
+    """The largest difference per signal group of :data:`IMPORTER_SIGNALS` between our run
+    (``time`` [s], ``ours``: name -> values) and an importer's result, at the communication
+    points both have (fmpy has no initial values: NaN, left out); a mismatch of the time points
+    is a :class:`RegenerationError`."""
+    import numpy as np
+
+    k = np.searchsorted(time, theirs.time - 1e-9)
+    if np.any(k >= len(time)) or np.max(np.abs(time[np.minimum(k, len(time) - 1)] - theirs.time)) > 1e-9:
+        raise RegenerationError(f"{theirs.importer}: time points unlike ours")
+    out = {"points": int(len(k))}
+    for group, (names, unit) in IMPORTER_SIGNALS.items():
+        d = np.vstack([np.abs(theirs[n] - ours[n][k]) for n in names])
+        out[group] = [float(np.nanmax(d)), unit]
+    return out
+
+
+def compare_importer(case: str, work: Path) -> dict:
+    """One comparison of :data:`IMPORTER_CASES`, as the tests make it: the paper's scenario
+    exported into ``work/CASE``, run there by ``cosim run`` and by the importer (in a fresh
+    process); its entry of ``docs/results/importers_compare.json`` (``status`` "not run" and
+    the reason when the importer is not installed here)."""
+    sys.path.insert(0, str(ROOT))
+    from cosim.ssp import importers
+
+    importer, common, ours_only = IMPORTER_CASES[case]
+    entry = {"importer": importer, "export": ["cosim export-ssp", *common],
+             "ours": ["cosim run", *common, *ours_only]}  # fmt: skip
+    why = importer_unavailable(importer)
+    if why:
+        return entry | {"status": "not run", "reason": why}
+    log, d = work / "regenerate.log", work / case
+    names = [n for group, _ in IMPORTER_SIGNALS.values() for n in group]
+    _cosim(["export-ssp", "scenarios/paper.toml", *common, "-O", str(d / "paper.ssp"), "-q"], log)
+    _cosim(["run", "scenarios/paper.toml", *common, *ours_only, "--no-plots", "-q",
+            "--output-dir", str(d / "ours")], log)  # fmt: skip
+    header, data = _results_csv(d / "ours" / "results.csv")
+    ours = {n: data[:, j] for j, n in enumerate(header)}
+    try:
+        if importer == "omsimulator":
+            theirs = importers.run_omsimulator(d / "paper.ssp", names)
+        else:
+            theirs = importers.run_isolated(importer, d / "paper.ssp", names)
+    except (importers.ImporterError, KeyError) as e:
+        raise RegenerationError(f"{case}: {importer} failed: {e}") from None
+    return entry | {"status": "compared"} | importer_differences(data[:, 0], ours, theirs)
+
+
+def compare_algorithms(work: Path) -> dict:
+    """The paper's scenario in Jacobi against its own Gauss-Seidel (two ``cosim run`` into
+    ``work/algorithms``): the largest distance of the end effector's positions, when, and the
+    two IAE."""
+    import numpy as np
+
+    runs = {}
+    for name, args in (("gauss-seidel", []), ("jacobi", ["--master", "jacobi"])):
+        out = work / "algorithms" / name
+        _cosim(["run", *args, "--no-plots", "-q", "--output-dir", str(out)], work / "regenerate.log")
+        header, data = _results_csv(out / "results.csv")
+        metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+        runs[name] = (header, data, metrics)
+    (hg, g, mg), (hj, j, mj) = runs["gauss-seidel"], runs["jacobi"]
+    dist = np.hypot(g[:, hg.index("plant.x")] - j[:, hj.index("plant.x")],
+                    g[:, hg.index("plant.y")] - j[:, hj.index("plant.y")])  # fmt: skip
+    return {
+        "max_position_difference": [float(dist.max()), "m"],
+        "at_time": [float(g[int(dist.argmax()), 0]), "s"],
+        "IAE_jacobi": [mj["IAE"], "m s"],
+        "IAE_gauss_seidel": [mg["IAE"], "m s"],
+    }
+
+
+def store_importers(work: Path, results: Path = RESULTS) -> Path:
+    """Run every comparison of :data:`IMPORTER_CASES` and :func:`compare_algorithms` into
+    ``work`` and store them in ``results/importers_compare.json``."""
+    data = {"cases": {case: compare_importer(case, work) for case in IMPORTER_CASES},
+            "jacobi_vs_gauss_seidel": compare_algorithms(work)}  # fmt: skip
+    path = results / "importers_compare.json"
+    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    return path
+
 
 
 def appendix_script(root: Path = ROOT) -> str:
@@ -792,6 +967,74 @@ def render_importers(results: Path = RESULTS) -> str:
     ]
     return "\n".join(lines)
 
+#: the systems of the importers' comparisons, by case of :data:`IMPORTER_CASES`, as the table says
+IMPORTER_SYSTEMS = {
+    "libcosim": ("libcosim", "the paper's scenario (PDC, 0.1 ms, 0.5 s)"),
+    "fmpy": ("fmpy `simulate_ssp`", "the paper's scenario (PDC, 0.1 ms, 0.5 s)"),
+    "ecos": ("Ecos", "the paper's scenario (PDC, 0.1 ms, 0.5 s)"),
+    "ecos_1ms_sets": ("Ecos", "1 ms, 1.632 kg, omega 40 rad/s, period 0.55 s (every set applied)"),
+    "omsimulator_1ms": ("OMSimulator (command line)", "1 ms, loop solved"),
+    "omsimulator_1ms_sets": ("OMSimulator (command line)", "1 ms, 1.632 kg, omega 40 rad/s, "
+                             "period 0.55 s, loop solved"),
+}  # fmt: skip
+
+
+def _diff(v: list) -> str:
+    """A stored difference ``[value, unit]``: 0 as "0 (bit for bit)", else two digits."""
+    return "0 (bit for bit)" if v[0] == 0 else f"{v[0]:.2g} {v[1]}"
+
+
+def render_importers_compare(results: Path = RESULTS) -> str:
+    """The largest differences between the other importers' results and ours
+    (``docs/results/importers_compare.json``, ``regenerate --importers``)."""
+    data = load_json("importers_compare.json", results)
+    a = data["jacobi_vs_gauss_seidel"]
+    lines = [
+        "Against the paper's own Gauss-Seidel run the difference is the algorithm: "
+        f"{a['max_position_difference'][0]:.2g} m at t = {a['at_time'][0]:.3g} s; IAE "
+        f"{a['IAE_jacobi'][0]:.5g} (Jacobi) vs {a['IAE_gauss_seidel'][0]:.5g} m s (Gauss-Seidel).",
+        "",
+        "| importer | system | ours | x, y, q1, q2 | dq1, dq2 | commands `controller.Gamma*` |",
+        "|---|---|---|---|---|---|",
+    ]
+    missing = []
+    for case, c in data["cases"].items():
+        name, system = IMPORTER_SYSTEMS[case]
+        ours = "`" + " ".join(c["ours"]) + "`"
+        if c["status"] != "compared":
+            missing.append(f"{name} ({system}): {c['reason']}")
+            lines.append(f"| {name} | {system} | {ours} | not run (below) | | |")
+            continue
+        lines.append(f"| {name} | {system} | {ours} | {_diff(c['positions'])} | "
+                     f"{_diff(c['velocities'])} | {_diff(c['commands'])} |")  # fmt: skip
+    lines += ["", "(The largest absolute difference over every communication point; "
+              "`docs/results/importers_compare.json`, written by "
+              "`python scripts/docs_results.py regenerate --importers`."]  # fmt: skip
+    if missing:
+        lines[-1] += (" Not run when it was written: " + "; ".join(missing) + ". "
+                      "tests/test_ssp_omsimulator_ecos.py checks OMSimulator, bound 1e-9 m, "
+                      "where `COSIM_OMSIMULATOR` names it or it is on the PATH.")  # fmt: skip
+    lines[-1] += ")"
+    return "\n".join(lines)
+
+
+def render_controllers_margins(results: Path = RESULTS) -> str:
+    """docs/controllers.md's table of the linearised margins (``docs/results/margins.json``)."""
+    data = load_json("margins.json", results)
+    by = {(r["omega"], r["rigid"], r["delta_m"]): r["alpha"] for r in data["rows"]}
+    cols = [(rigid, dm) for rigid in (False, True) for dm in MARGIN_PAYLOADS]
+    head = " | ".join(f"{'rigid' if r else 'elastic'}, {dm:g} kg" for r, dm in cols)
+    lines = [f"| omega | {head} |", "|---" * (len(cols) + 1) + "|"]
+    for omega in sorted({r["omega"] for r in data["rows"]}):
+        cells = [" / ".join(f"{a:.1f}" for a in by[(omega, r, dm)]) for r, dm in cols]
+        lines.append(f"| {omega:g} | " + " | ".join(cells) + " |")
+    aware = data["ctc_payload_aware_50_0.816"]
+    lines += ["", f"(`docs/results/margins.json`, `python scripts/docs_results.py regenerate "
+              f"--inprocess`; the CTC with a payload-aware model at 50 rad/s, 0.816 kg, elastic: "
+              f"{aware:.1f} /s.)"]  # fmt: skip
+    return "\n".join(lines)
+
+
 
 def _inprocess(results: Path) -> dict[tuple[float, float, str], dict]:
     rows = load_json("controllers.json", results)["rows"]
@@ -981,11 +1224,13 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "real-time": render_real_time,
     "fault": render_fault,
     "importers": render_importers,
+    "importers-compare": render_importers_compare,
     "readme-reproduction": render_readme_reproduction,
     "controllers-fine-step": render_controllers_fine_step,
     "controllers-sweep": render_controllers_sweep,
     "controllers-default": render_controllers_default,
     "controllers-objectives": render_controllers_objectives,
+    "controllers-margins": render_controllers_margins,
     "bench-sweep": render_bench_sweep,
     "bench-sweep-scale": render_bench_sweep_scale,
 }
@@ -1038,6 +1283,18 @@ def render_all(root: Path = ROOT, results: Path = RESULTS) -> list[str]:
     return changed
 
 
+def _regenerate_importers(work: Path) -> int:
+    """``regenerate --importers``: the comparisons into ``work``, stored, the pages rendered."""
+    try:
+        print(f"wrote {store_importers(work).relative_to(ROOT)}")
+    except RegenerationError as e:
+        print(f"regenerate: {e}; nothing stored", file=sys.stderr)
+        return 1
+    for page in render_all():
+        print(f"rendered {page}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -1053,6 +1310,12 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         metavar="NAME",
         help="rerun only these of the paper's runs (not 'paper') and store them; nothing else",
+    )
+    g.add_argument(
+        "--importers",
+        action="store_true",
+        help="rerun only the comparisons with the other importers (docs/using-the-fmus.md) "
+        "into the scratch folder and store them",
     )
     sub.add_parser("render", help="rewrite the generated regions from docs/results/")
     sub.add_parser("check", help="exit 1 if a generated region differs from a rendering")
@@ -1081,13 +1344,19 @@ def main(argv: list[str] | None = None) -> int:
                       "('paper' and its repeats only with the whole regeneration)",
                       file=sys.stderr)  # fmt: skip
                 return 2
+        if a.importers and (a.runs or a.inprocess):
+            print("--importers: give it alone (not with --runs or --inprocess)", file=sys.stderr)
+            return 2
         if a.inprocess and not a.runs:
             print(f"wrote {store_inprocess().relative_to(ROOT)}")
+            print(f"wrote {store_margins().relative_to(ROOT)}")
             for page in render_all():
                 print(f"rendered {page}")
             return 0
         work.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
+        if a.importers:
+            return _regenerate_importers(work)
         if a.runs:
             try:
                 print(f"wrote {regenerate_runs(a.runs, work).relative_to(ROOT)}")
@@ -1102,7 +1371,8 @@ def main(argv: list[str] | None = None) -> int:
         except RegenerationError as e:
             print(f"regenerate: {e}; nothing stored", file=sys.stderr)
             return 1
-        for f in [*store(work), store_inprocess(), *copy_figures(work), draw_margin()]:
+        for f in [*store(work), store_inprocess(), store_margins(), *copy_figures(work),
+                  draw_margin()]:
             print(f"wrote {f.relative_to(ROOT)}")
         steps = ", ".join(f"{k} {v:.0f} s" for k, v in times.items())
         print(f"runs in {work}: {steps}; {time.perf_counter() - t0:.0f} s in all")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -221,3 +222,103 @@ def test_the_objectives_table_shows_the_three_designs(tmp_path):
     text = docs_results.render_controllers_objectives(results)
     assert "| 50 | 0.816 | 7.260 / 547.5 | 0.906 / 33.7 | 5.782 / 285.1 | 7.022 / 514.5 |" in text
     assert text.count("\n") == 1 + 3 * 3
+
+
+class _Result:
+    """What an importer returns (``cosim.ssp.importers.ImporterResult``'s shape)."""
+
+    def __init__(self, time, values: dict):
+        self.importer, self.time, self._values = "fake", time, values
+
+    def __getitem__(self, name):
+        return self._values[name]
+
+
+def _signals(time, shift: float = 0.0) -> dict:
+    import numpy as np
+
+    names = [n for group, _ in docs_results.IMPORTER_SIGNALS.values() for n in group]
+    return {n: np.sin(time * (k + 1)) + shift for k, n in enumerate(names)}
+
+
+def test_importer_differences_are_the_largest_per_group_at_the_common_points():
+    import numpy as np
+
+    time = np.arange(11) * 0.1
+    ours = _signals(time)
+    theirs = _signals(time)
+    theirs["plant.q2"] = theirs["plant.q2"] + np.where(time > 0.45, 3e-9, 1e-12)
+    theirs["controller.Gamma1"] = theirs["controller.Gamma1"] + 0.25
+    theirs["plant.dq1"][0] = np.nan  # fmpy's missing initial values are left out
+    d = docs_results.importer_differences(time, ours, _Result(time, theirs))
+    assert d["points"] == 11
+    assert d["positions"] == [pytest.approx(3e-9, rel=1e-6), "m"]
+    assert d["velocities"] == [0.0, "m/s"]
+    assert d["commands"] == [pytest.approx(0.25), "N"]
+
+
+def test_importer_differences_refuse_time_points_unlike_ours():
+    import numpy as np
+
+    time = np.arange(11) * 0.1
+    shifted = time + 0.05
+    with pytest.raises(docs_results.RegenerationError, match="time points unlike ours"):
+        docs_results.importer_differences(time, _signals(time), _Result(shifted, _signals(shifted)))
+
+
+def test_the_importers_table_says_what_is_stored(tmp_path):
+    root, results = _copy(tmp_path)
+    data = docs_results.load_json("importers_compare.json", results)
+    c = data["cases"]["libcosim"]
+    assert c["status"] == "compared" and c["positions"][1] == "m"
+    text = docs_results.render_importers_compare(results)
+    assert f"| {docs_results._diff(c['positions'])} |" in text
+    c["positions"][0] = 1e-3
+    (results / "importers_compare.json").write_text(json.dumps(data))
+    assert docs_results.stale(root, results) == ["docs/using-the-fmus.md: importers-compare"]
+    assert "| 0.001 m |" in docs_results.render_importers_compare(results)
+
+
+def test_an_importer_not_run_is_said_so_with_the_test_that_checks_it(tmp_path):
+    root, results = _copy(tmp_path)
+    data = docs_results.load_json("importers_compare.json", results)
+    data["cases"]["omsimulator_1ms"] = {**data["cases"]["omsimulator_1ms"], "status": "not run",
+                                        "reason": "OMSimulator not found"}  # fmt: skip
+    (results / "importers_compare.json").write_text(json.dumps(data))
+    text = docs_results.render_importers_compare(results)
+    assert "| OMSimulator (command line) | 1 ms, loop solved |" in text
+    assert "not run (below)" in text and "OMSimulator not found" in text
+    assert "tests/test_ssp_omsimulator_ecos.py checks OMSimulator" in text
+
+
+def test_regenerate_importers_is_given_alone(tmp_path, capsys):
+    assert docs_results.main(["regenerate", "--importers", "--inprocess",
+                              "--work", str(tmp_path / "w")]) == 2  # fmt: skip
+    assert "--importers: give it alone" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("omega", "rigid", "delta_m"), [(50.0, False, 0.816), (30.0, True, 1.632)])
+def test_a_stored_margin_is_a_recomputation(omega, rigid, delta_m):
+    """docs/results/margins.json against ``biglide.stability`` (in-process, no FMU)."""
+    sys.path.insert(0, str(ROOT))
+    from biglide.parameters import Parameters
+    from biglide.stability import closed_loop_margin
+
+    stored = {(r["omega"], r["rigid"], r["delta_m"]): r["alpha"]
+              for r in docs_results.load_json("margins.json")["rows"]}  # fmt: skip
+    params = Parameters().with_(delta_m=delta_m)
+    assert stored[(omega, rigid, delta_m)] == [
+        closed_loop_margin(c, omega, d, params, rigid=rigid)["alpha"]
+        for c, d in docs_results.MARGIN_CONTROLLERS
+    ]
+
+
+def test_the_margins_table_says_what_is_stored(tmp_path):
+    root, results = _copy(tmp_path)
+    text = docs_results.render_controllers_margins(results)
+    assert text.count("\n| ") == len(docs_results.MARGIN_OMEGAS)
+    data = docs_results.load_json("margins.json", results)
+    data["rows"][0]["alpha"][0] = 99.0
+    (results / "margins.json").write_text(json.dumps(data))
+    assert docs_results.stale(root, results) == ["docs/controllers.md: controllers-margins"]
+    assert "| 20 | 99.0 / " in docs_results.render_controllers_margins(results)

@@ -94,3 +94,15 @@ def test_a_row_of_table1_is_the_stored_one(tmp_path):
     for k in docs_results.TABLE1_KEYS:
         v = new[k]
         assert _same(v, row[k]) if isinstance(v, float) else v == row[k], (k, v, row[k])
+
+
+def test_the_libcosim_comparison_is_the_stored_one(tmp_path):
+    """One comparison of docs/using-the-fmus.md's importers table made again (the paper's
+    scenario exported, run by ``cosim run --master jacobi`` and by libcosim)."""
+    stored = docs_results.load_json("importers_compare.json")["cases"]["libcosim"]
+    if stored["status"] != "compared":
+        pytest.skip(f"libcosim was not run for the stored table: {stored['reason']}")
+    why = docs_results.importer_unavailable("libcosim")
+    if why:
+        pytest.skip(f"libcosim cannot run here: {why}")
+    assert docs_results.compare_importer("libcosim", tmp_path) == stored
