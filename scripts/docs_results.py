@@ -234,6 +234,37 @@ MARGIN_CONTROLLERS = (("ctc", "min_gain"), ("pdc", "min_gain"), ("pdc", "feasibi
                       ("pdc", "matched"))  # fmt: skip
 
 
+#: the transmission stiffnesses [N/m] of docs/controllers.md's "rigid transmission for a study"
+STIFF_K_TS = (1e4, 1e5, 1e6, 1e7, 1e8)
+
+
+def stiff_row(k_t: float) -> dict:
+    """At the stiffness ``k_t`` [N/m]: the CTC's margin at 50 rad/s [1/s] with ``b_t`` left at
+    its default (0 and 1.632 kg), and with ``b_t`` scaled (``stiff_transmission``) the worst
+    relative distance of every margin of :data:`MARGIN_CONTROLLERS` x :data:`MARGIN_OMEGAS` x
+    :data:`MARGIN_PAYLOADS` to its rigid limit (and where), the plant's RK4 sub-step [s]."""
+    sys.path.insert(0, str(ROOT))
+    from biglide.parameters import Parameters
+    from biglide.plant import AugmentedPlant
+    from biglide.stability import closed_loop_margin, stiff_transmission
+    from biglide.trajectory import DEFAULT_CENTRE
+
+    fixed = [closed_loop_margin("ctc", 50.0, params=Parameters().with_(delta_m=dm, k_t=k_t))[
+        "alpha"] for dm in (0.0, 1.632)]  # fmt: skip
+    worst, at = 0.0, None
+    for omega in MARGIN_OMEGAS:
+        for dm in MARGIN_PAYLOADS:
+            params = Parameters().with_(delta_m=dm)
+            for c, d in MARGIN_CONTROLLERS:
+                rigid = closed_loop_margin(c, omega, d, params, rigid=True)["alpha"]
+                stiff = closed_loop_margin(c, omega, d, stiff_transmission(params, k_t))["alpha"]
+                if abs(stiff - rigid) / abs(rigid) > worst:
+                    worst, at = abs(stiff - rigid) / abs(rigid), [f"{c} {d}", omega, dm]
+    stiff_params = stiff_transmission(Parameters(), k_t)
+    return {"k_t": k_t, "ctc_50_fixed_b_t": fixed, "worst_distance_to_rigid": worst, "at": at,
+            "b_t": stiff_params.b_t, "h_max": AugmentedPlant(stiff_params, *DEFAULT_CENTRE).h_max}  # fmt: skip
+
+
 def store_margins(results: Path = RESULTS) -> Path:
     """The closed loops' linearised margins alpha [1/s] (``biglide.stability``, controllers on
     the nominal model; the CTC payload-aware at 50 rad/s, 0.816 kg too), elastic and rigid
@@ -254,7 +285,8 @@ def store_margins(results: Path = RESULTS) -> Path:
     aware = params.nominal().with_(m=params.m + params.delta_m)
     ctc_aware = closed_loop_margin("ctc", 50.0, params=params, model=aware)["alpha"]
     data = {"unit": "1/s", "controllers": [f"{c} {d}" for c, d in MARGIN_CONTROLLERS],
-            "rows": rows, "ctc_payload_aware_50_0.816": ctc_aware}  # fmt: skip
+            "rows": rows, "ctc_payload_aware_50_0.816": ctc_aware,
+            "stiff": [stiff_row(k_t) for k_t in STIFF_K_TS]}  # fmt: skip
     path = results / "margins.json"
     path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     return path
@@ -979,9 +1011,15 @@ IMPORTER_SYSTEMS = {
 }  # fmt: skip
 
 
+def _sci(v: float, digits: int) -> str:
+    """``v`` with ``digits`` significant digits, the exponent without its zeros (1.5e-5)."""
+    text = f"{v:.{digits}g}" if digits < 3 else f"{v:.{digits - 1}e}"
+    return re.sub(r"e([+-])0*(\d)", lambda m: f"e{'-' if m[1] == '-' else ''}{m[2]}", text)
+
+
 def _diff(v: list) -> str:
     """A stored difference ``[value, unit]``: 0 as "0 (bit for bit)", else two digits."""
-    return "0 (bit for bit)" if v[0] == 0 else f"{v[0]:.2g} {v[1]}"
+    return "0 (bit for bit)" if v[0] == 0 else f"{_sci(v[0], 2)} {v[1]}"
 
 
 def render_importers_compare(results: Path = RESULTS) -> str:
@@ -991,8 +1029,9 @@ def render_importers_compare(results: Path = RESULTS) -> str:
     a = data["jacobi_vs_gauss_seidel"]
     lines = [
         "Against the paper's own Gauss-Seidel run the difference is the algorithm: "
-        f"{a['max_position_difference'][0]:.2g} m at t = {a['at_time'][0]:.3g} s; IAE "
-        f"{a['IAE_jacobi'][0]:.5g} (Jacobi) vs {a['IAE_gauss_seidel'][0]:.5g} m s (Gauss-Seidel).",
+        f"{_sci(a['max_position_difference'][0], 2)} m at t = {a['at_time'][0]:.3g} s; IAE "
+        f"{_sci(a['IAE_jacobi'][0], 5)} m s (Jacobi) vs {_sci(a['IAE_gauss_seidel'][0], 5)} m s "
+        "(Gauss-Seidel, the paper's run).",
         "",
         "| importer | system | ours | x, y, q1, q2 | dq1, dq2 | commands `controller.Gamma*` |",
         "|---|---|---|---|---|---|",
@@ -1002,7 +1041,8 @@ def render_importers_compare(results: Path = RESULTS) -> str:
         name, system = IMPORTER_SYSTEMS[case]
         ours = "`" + " ".join(c["ours"]) + "`"
         if c["status"] != "compared":
-            missing.append(f"{name} ({system}): {c['reason']}")
+            if f"{name}: {c['reason']}" not in missing:
+                missing.append(f"{name}: {c['reason']}")
             lines.append(f"| {name} | {system} | {ours} | not run (below) | | |")
             continue
         lines.append(f"| {name} | {system} | {ours} | {_diff(c['positions'])} | "
@@ -1015,6 +1055,25 @@ def render_importers_compare(results: Path = RESULTS) -> str:
                       "tests/test_ssp_omsimulator_ecos.py checks OMSimulator, bound 1e-9 m, "
                       "where `COSIM_OMSIMULATOR` names it or it is on the PATH.")  # fmt: skip
     lines[-1] += ")"
+    return "\n".join(lines)
+
+
+def render_controllers_stiff(results: Path = RESULTS) -> str:
+    """docs/controllers.md's stiff transmissions (``docs/results/margins.json``, "stiff")."""
+    rows = load_json("margins.json", results)["stiff"]
+    lines = ["| k_t [N/m] | CTC 50 rad/s, b_t = 17.48 N s/m: alpha at 0 / 1.632 kg [1/s] | "
+             "b_t scaled [N s/m] | its RK4 sub-step | worst distance of the margins to the rigid "
+             "limit (where) |", "|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        c, omega, dm = r["at"]
+        pct = 100 * r["worst_distance_to_rigid"]
+        pct_text = f"{pct:.2g}" if pct < 10 else f"{pct:.0f}"
+        alpha = " / ".join(f"{a:.1f}" for a in r["ctc_50_fixed_b_t"])
+        lines.append(f"| 1e{math.log10(r['k_t']):.0f} | {alpha} | {r['b_t']:.0f} | "
+                     f"{r['h_max'] * 1e6:.3g} us | {pct_text} % ({c}, {omega:g} rad/s, "
+                     f"{dm:g} kg) |")  # fmt: skip
+    lines += ["", "(`docs/results/margins.json`, `python scripts/docs_results.py regenerate "
+              "--inprocess`.)"]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -1231,6 +1290,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "controllers-default": render_controllers_default,
     "controllers-objectives": render_controllers_objectives,
     "controllers-margins": render_controllers_margins,
+    "controllers-stiff": render_controllers_stiff,
     "bench-sweep": render_bench_sweep,
     "bench-sweep-scale": render_bench_sweep_scale,
 }
