@@ -43,6 +43,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -291,6 +292,7 @@ def store_margins(results: Path = RESULTS) -> Path:
     path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     return path
 
+
 # ---------------------------------------------------------------- the other importers
 
 
@@ -318,7 +320,7 @@ IMPORTER_CASES = {
 }  # fmt: skip
 
 
-def _results_csv(path: Path) -> tuple[list[str], "object"]:
+def _results_csv(path: Path) -> tuple[list[str], Any]:
     """(column names, values array) of a ``results.csv``."""
     import numpy as np
 
@@ -354,7 +356,10 @@ def importer_differences(time, ours: dict, theirs) -> dict:
     import numpy as np
 
     k = np.searchsorted(time, theirs.time - 1e-9)
-    if np.any(k >= len(time)) or np.max(np.abs(time[np.minimum(k, len(time) - 1)] - theirs.time)) > 1e-9:
+    if (
+        np.any(k >= len(time))
+        or np.max(np.abs(time[np.minimum(k, len(time) - 1)] - theirs.time)) > 1e-9
+    ):
         raise RegenerationError(f"{theirs.importer}: time points unlike ours")
     out = {"points": int(len(k))}
     for group, (names, unit) in IMPORTER_SIGNALS.items():
@@ -403,7 +408,9 @@ def compare_algorithms(work: Path) -> dict:
     runs = {}
     for name, args in (("gauss-seidel", []), ("jacobi", ["--master", "jacobi"])):
         out = work / "algorithms" / name
-        _cosim(["run", *args, "--no-plots", "-q", "--output-dir", str(out)], work / "regenerate.log")
+        _cosim(
+            ["run", *args, "--no-plots", "-q", "--output-dir", str(out)], work / "regenerate.log"
+        )
         header, data = _results_csv(out / "results.csv")
         metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
         runs[name] = (header, data, metrics)
@@ -426,7 +433,6 @@ def store_importers(work: Path, results: Path = RESULTS) -> Path:
     path = results / "importers_compare.json"
     path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     return path
-
 
 
 def appendix_script(root: Path = ROOT) -> str:
@@ -999,6 +1005,7 @@ def render_importers(results: Path = RESULTS) -> str:
     ]
     return "\n".join(lines)
 
+
 #: the systems of the importers' comparisons, by case of :data:`IMPORTER_CASES`, as the table says
 IMPORTER_SYSTEMS = {
     "libcosim": ("libcosim", "the paper's scenario (PDC, 0.1 ms, 0.5 s)"),
@@ -1092,7 +1099,6 @@ def render_controllers_margins(results: Path = RESULTS) -> str:
               f"--inprocess`; the CTC with a payload-aware model at 50 rad/s, 0.816 kg, elastic: "
               f"{aware:.1f} /s.)"]  # fmt: skip
     return "\n".join(lines)
-
 
 
 def _inprocess(results: Path) -> dict[tuple[float, float, str], dict]:
@@ -1431,8 +1437,13 @@ def main(argv: list[str] | None = None) -> int:
         except RegenerationError as e:
             print(f"regenerate: {e}; nothing stored", file=sys.stderr)
             return 1
-        for f in [*store(work), store_inprocess(), store_margins(), *copy_figures(work),
-                  draw_margin()]:
+        for f in [
+            *store(work),
+            store_inprocess(),
+            store_margins(),
+            *copy_figures(work),
+            draw_margin(),
+        ]:
             print(f"wrote {f.relative_to(ROOT)}")
         steps = ", ".join(f"{k} {v:.0f} s" for k, v in times.items())
         print(f"runs in {work}: {steps}; {time.perf_counter() - t0:.0f} s in all")

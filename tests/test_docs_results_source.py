@@ -3,7 +3,8 @@
 A few quick runs, each exactly a cell of what ``scripts/docs_results.py regenerate`` reruns,
 made again through the command line and compared with the stored row: the paper's run (its
 results.csv byte for byte) and the one that diverges, two cells of ``studies/eps.toml`` (one that completes, one that
-diverges) and one row of ``cosim table1``. A change of the model, the FMUs or the master that
+diverges), one row of ``cosim table1`` and the comparison with libcosim of
+docs/using-the-fmus.md (``regenerate --importers``). A change of the model, the FMUs or the master that
 moves a number the docs quote fails here until the docs are regenerated.
 """
 

@@ -119,7 +119,7 @@ def test_design_at_65_tracks(designs):
     r60 = _run({"omega": 60.0})
     assert r60.ok, r60.message
     e65, e60 = max_radial_error(r), max_radial_error(r60)
-    # measured: 0.204 mm (omega 65, designed) vs 0.230 mm (omega 60, embedded)
+    print(f"max radial error: omega 65 designed {e65 * 1e3:.4f} mm, 60 embedded {e60 * 1e3:.4f} mm")
     assert e65 <= 2 * e60, (e65, e60)
 
 
@@ -155,8 +155,7 @@ def test_design_for_a_longer_link_tracks_that_plant(designs):
     assert designs["a5"]["a"] == A_PLUS_5
     e_designed, e_nominal = max_radial_error(designed), max_radial_error(nominal)
     e_paper = max_radial_error(_run({}))
-    # measured: 0.302 mm designed for it, 0.306 mm the nominal design (0.288 mm on the nominal
-    # plant); the nominal min_gain design's disk LMIs have a margin of only eps = 1e-3 (scaled),
+    # the nominal min_gain design's disk LMIs have a margin of only eps = 1e-3 (scaled),
     # and on the longer link's TS model they fail (disk[1,1]): the FMU refuses it there
     print(f"a + 5 %: designed {e_designed * 1e3:.4f} mm, nominal design {e_nominal * 1e3:.4f} mm")
     assert e_designed <= 2 * e_paper, (e_designed, e_paper)
