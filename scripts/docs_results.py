@@ -1058,7 +1058,7 @@ def render_importers_compare(results: Path = RESULTS) -> str:
               "`docs/results/importers_compare.json`, written by "
               "`python scripts/docs_results.py regenerate --importers`."]  # fmt: skip
     if missing:
-        lines[-1] += (" Not run when it was written: " + "; ".join(missing) + ". "
+        lines[-1] += (" Not run for the stored table: " + "; ".join(missing) + ". "
                       "tests/test_ssp_omsimulator_ecos.py checks OMSimulator, bound 1e-9 m, "
                       "where `COSIM_OMSIMULATOR` names it or it is on the PATH.")  # fmt: skip
     lines[-1] += ")"
