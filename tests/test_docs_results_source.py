@@ -3,7 +3,8 @@
 A few quick runs, each exactly a cell of what ``scripts/docs_results.py regenerate`` reruns,
 made again through the command line and compared with the stored row: the paper's run (its
 results.csv byte for byte) and the one that diverges, two cells of ``studies/eps.toml`` (one that completes, one that
-diverges) and one row of ``cosim table1``. A change of the model, the FMUs or the master that
+diverges), one row of ``cosim table1`` and the comparison with libcosim of
+docs/using-the-fmus.md (``regenerate --importers``). A change of the model, the FMUs or the master that
 moves a number the docs quote fails here until the docs are regenerated.
 """
 
@@ -94,3 +95,15 @@ def test_a_row_of_table1_is_the_stored_one(tmp_path):
     for k in docs_results.TABLE1_KEYS:
         v = new[k]
         assert _same(v, row[k]) if isinstance(v, float) else v == row[k], (k, v, row[k])
+
+
+def test_the_libcosim_comparison_is_the_stored_one(tmp_path):
+    """One comparison of docs/using-the-fmus.md's importers table made again (the paper's
+    scenario exported, run by ``cosim run --master jacobi`` and by libcosim)."""
+    stored = docs_results.load_json("importers_compare.json")["cases"]["libcosim"]
+    if stored["status"] != "compared":
+        pytest.skip(f"libcosim was not run for the stored table: {stored['reason']}")
+    why = docs_results.importer_unavailable("libcosim")
+    if why:
+        pytest.skip(f"libcosim cannot run here: {why}")
+    assert docs_results.compare_importer("libcosim", tmp_path) == stored
