@@ -10,6 +10,10 @@
 temporary folder; a DIR that exists and is not empty is refused); then it stores the small
 summaries the pages quote in ``docs/results/`` (CSV and JSON, a few kB each), copies the
 studies' figures into ``docs/figures/sensitivity/`` and renders. It writes nothing else.
+``regenerate --robustness`` does the same for docs/robustness.md: it reruns the studies
+``studies/robustness_{grid,kt,mc,preview}.toml`` into DIR, stores ``robustness.json`` and
+``robustness_cells.csv`` in ``docs/results/``, draws ``docs/figures/robustness_*.png`` with
+``studies/robustness_report.py`` and renders.
 
 ``render`` rewrites every generated region of the pages in :data:`PAGES` from the stored files
 alone (no run): a region is the text between ``<!-- generated: NAME (COMMAND) -->`` and
@@ -38,7 +42,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 FIGURES = ROOT / "docs" / "figures" / "sensitivity"
-PAGES = ("docs/sensitivity.md", "docs/reproduction.md", "docs/master.md", "docs/using-the-fmus.md")
+PAGES = (
+    "docs/sensitivity.md",
+    "docs/reproduction.md",
+    "docs/master.md",
+    "docs/using-the-fmus.md",
+    "docs/robustness.md",
+)
 COMMAND = "python scripts/docs_results.py render"
 
 #: the studies rerun, each with the figures copied: {study: {figure in plots/: name in docs}}
@@ -714,6 +724,462 @@ def render_importers(results: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- the robustness studies
+
+#: the studies docs/robustness.md quotes, rerun by ``regenerate --robustness``
+ROBUSTNESS = ("robustness_grid", "robustness_kt", "robustness_mc", "robustness_preview")
+#: the columns of the rows kept in docs/results/robustness_cells.csv (the page's tables' cells
+#: and the cells the quick source check reruns), after the study, the variant and ``lost``
+ROBUSTNESS_KEPT = ("run_id", "index", "case", "options.controller", "controller.omega",
+                   "options.payload", "plant.k_t", "options.eps", "coupling.algebraic_loops",
+                   "options.preview", "status", "stop_time", "IAE", "IAE_tracking", "ISV",
+                   "max_radial_error", "membership_spread", "stability_margin")  # fmt: skip
+#: the grid's cells rerun by the quick source check (tests/test_docs_results_source.py):
+#: (case, omega [rad/s], payload [kg]): one that tracks, one that loses the path
+ROBUSTNESS_CHECK_CELLS = (("pdc_min_gain", 50.0, 0.8), ("ctc", 60.0, 1.6))
+#: the variants' labels in docs/robustness.md's order (studies/robustness_report.py's ORDER)
+VARIANTS = ("CTC", "PDC min_gain", "PDC feasibility", "PDC matched", "PDC payload-aware",
+            "CTC payload-aware")  # fmt: skip
+#: a payload above this [kg] is "heavy" in the Monte Carlo's payload sentence
+MC_HEAVY = 0.4
+
+
+def robustness_report():
+    """studies/robustness_report.py as a module (the figures and the summary of the studies)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "robustness_report", ROOT / "studies" / "robustness_report.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def run_robustness(work: Path) -> dict[str, float]:
+    """Rerun the robustness studies into ``work`` (niced); ``{study: wall time [s]}``. A sweep
+    exits 1 when some run ends in ``error`` (the PDC has no design at omega = 100): a result."""
+    log = work / "regenerate.log"
+    times = {}
+    for study in ROBUSTNESS:
+        t0 = time.perf_counter()
+        args = ["sweep", f"studies/{study}.toml", "--output-dir", str(work / study), "-q"]
+        try:
+            _cosim([*args, "--no-plots"], log, 0)
+        except RegenerationError:
+            if not (work / study / "sweep.parquet").is_file():
+                raise
+        times[study] = time.perf_counter() - t0
+    return times
+
+
+def _robustness_rows(work: Path, rep) -> tuple[dict, list[dict]]:
+    """The report's summary of the studies in ``work`` and the rows kept of them."""
+    out: dict = {"lost_path_m": rep.LOST_PATH}
+    kept: list[dict] = []
+    for key in ("grid", "kt", "mc", "preview"):
+        df = rep._load(work / f"robustness_{key}")
+        out[key + "_runs"] = {
+            "runs": len(df),
+            "status": {k: int(v) for k, v in df["status"].value_counts().items()},
+        }
+        rows = df.to_dict("records")
+        if key == "grid":
+            chosen = [r for r in rows if r["options.payload"] == 0.0 or any(
+                (r["case"], r["controller.omega"], r["options.payload"]) == c
+                for c in ROBUSTNESS_CHECK_CELLS)]  # fmt: skip
+            out["grid_membership_spread"] = _spread(df)
+            out["grid_lost_region_omega"] = _lost_region(df)
+        elif key == "mc":
+            first = df.groupby("case")["index"].min().to_dict()  # sample 0 of each case
+            chosen = [r for r in rows if r["index"] == first[r["case"]]]
+            out["mc_payload"] = _mc_payload(df)
+        else:
+            chosen = rows
+        for r in chosen:
+            row = {"study": key, "variant": r["variant"], "lost": bool(r["lost"])}
+            for k in ROBUSTNESS_KEPT:
+                v = r.get(k)
+                row[k] = "" if v is None or (isinstance(v, float) and math.isnan(v)) else v
+            kept.append(row)
+    return out, kept
+
+
+def _lost_region(df) -> dict:
+    """Per variant: the lowest omega [rad/s] from which every omega of the grid where the
+    variant runs (no design: no run), up to the largest, has a lost cell (the lost region;
+    isolated lost cells below it are not counted); None if the largest has none."""
+    out = {}
+    for v in VARIANTS:
+        sub = df[(df["variant"] == v) & df["usable"]]
+        lost = set(sub[sub["lost"]]["controller.omega"])
+        start = None
+        for w in sorted(sub["controller.omega"].unique(), reverse=True):
+            if w not in lost:
+                break
+            start = float(w)
+        out[v] = start
+    return out
+
+
+def _spread(df) -> dict:
+    """Per PDC variant: the median and the largest membership spread over the grid's runs."""
+    out = {}
+    for v in VARIANTS:
+        s = df[(df["variant"] == v) & df["usable"]]["membership_spread"].dropna()
+        if len(s):
+            out[v] = {"median": float(s.median()), "max": float(s.max())}
+    return out
+
+
+def _mc_payload(df) -> dict:
+    """Per variant of the Monte Carlo: the lightest payload of a plant whose path is lost, and
+    how many plants heavier than :data:`MC_HEAVY` keep the path."""
+    out = {}
+    for v in VARIANTS:
+        sub = df[df["variant"] == v]
+        lost = sub[sub["lost"]]
+        heavy = sub[sub["options.payload"] > MC_HEAVY]
+        out[v] = {
+            "lightest_lost_kg": float(lost["options.payload"].min()) if len(lost) else None,
+            "heavy": len(heavy),
+            "heavy_kept": int((~heavy["lost"]).sum()),
+        }
+    return out
+
+
+def store_robustness(
+    work: Path, times: dict[str, float], results: Path = RESULTS, figures: Path | None = None
+) -> list[Path]:
+    """Write docs/results/robustness.json (the report's summary, the studies' run counts,
+    statuses and wall times, the page's derived numbers) and robustness_cells.csv (the rows
+    the page's tables quote) from the studies in ``work``, and the report's four figures."""
+    rep = robustness_report()
+    figures = ROOT / "docs" / "figures" if figures is None else figures
+    figures.mkdir(parents=True, exist_ok=True)
+    summary, kept = _robustness_rows(work, rep)
+    summary["grid"] = rep.grid_figures(rep._load(work / "robustness_grid"), figures)
+    summary["kt"] = rep.kt_figure(rep._load(work / "robustness_kt"), figures)
+    summary["mc"] = rep.mc_figure(rep._load(work / "robustness_mc"), figures)
+    summary["wall_time_s"] = {k: round(v, 1) for k, v in times.items()}
+    results.mkdir(parents=True, exist_ok=True)
+    path = results / "robustness.json"
+    path.write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    cells = results / "robustness_cells.csv"
+    with cells.open("w", encoding="utf-8", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(kept[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(kept)
+    names = ("grid", "ratio", "kt", "mc")
+    return [path, cells, *(figures / f"robustness_{n}.png" for n in names)]
+
+
+def _cells(study: str, results: Path) -> list[dict]:
+    return [r for r in load_csv("robustness_cells.csv", results) if r["study"] == study]
+
+
+def _mm(v) -> str:
+    """A length in m in mm, two decimals below 10 mm, three digits above."""
+    if v in ("", None):
+        return "-"
+    mm = v * 1e3
+    return f"{mm:.2f}" if mm < 10 else f"{mm:.3g}"
+
+
+def _span(values, fmt=_mm) -> str:
+    """``lo-hi`` of values (one value when they agree to the format)."""
+    lo, hi = fmt(min(values)), fmt(max(values))
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def render_robustness_studies(results: Path = RESULTS) -> str:
+    """The three studies: runs, wall time and statuses."""
+    s = load_json("robustness.json", results)
+    what = {
+        "grid": "`studies/robustness_grid.toml`: omega 20, 30, ..., 100 rad/s x payload 0, "
+        "0.1, ..., 2 kg x 6 variants",
+        "kt": "`studies/robustness_kt.toml`: eps {0 (the loop iterated), 0.1 ms, 1 ms} x k_t "
+        "{1.94e3, 3.88e3, 1e4, 1e5, 1e7} N/m x payload {0, 0.816, 1.632} kg x 5 variants, "
+        "omega 50",
+        "mc": "`studies/robustness_mc.toml`: 500 perturbed plants x 6 variants, omega 50",
+        "preview": "`studies/robustness_preview.toml`: preview on / off x eps {1 ms, 0.1 ms} x "
+        "payload {0, 0.816, 1.632} kg x CTC, PDC min_gain",
+    }
+    lines = ["| study | runs | wall time | statuses |", "|---|---:|---:|---|"]
+    for key, text in what.items():
+        r = s[f"{key}_runs"]
+        st = ", ".join(f"{n} {k}" for k, n in sorted(r["status"].items(), key=lambda kv: -kv[1]))
+        if key == "grid" and r["status"].get("error"):
+            st += " (no PDC design at 100 rad/s)"
+        lines.append(f"| {text} | {r['runs']} | {s['wall_time_s'][f'robustness_{key}']:.0f} s "
+                     f"| {st} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _grid_variant(v: str, results: Path) -> dict:
+    return load_json("robustness.json", results)["grid"]["variants"][v]
+
+
+def render_robustness_grid(results: Path = RESULTS) -> str:
+    """Three bullets: the grid's nominal robot, its lost regions and its lost cells at low
+    omega."""
+    return "\n".join(
+        f(results)
+        for f in (render_robustness_nominal, render_robustness_lost, render_robustness_low_omega)
+    )
+
+
+def render_robustness_nominal(results: Path = RESULTS) -> str:
+    """One bullet: the grid's nominal robot (payload 0), every variant."""
+    rows = [r for r in _cells("grid", results) if r["options.payload"] == 0.0 and _ok(r)]
+    mid = [r["max_radial_error"] for r in rows if 40 <= r["controller.omega"] <= 70]
+    at30 = [r["max_radial_error"] for r in rows if r["controller.omega"] == 30]
+    low = [r["max_radial_error"] for r in rows if r["controller.omega"] == 20]
+    fast = [r for r in rows if r["controller.omega"] >= 80]
+    ctc = [r["max_radial_error"] for r in fast if r["variant"] == "CTC"]
+    pdc = [r["max_radial_error"] for r in fast if r["variant"].startswith("PDC")
+           and r["variant"] != "PDC payload-aware"]  # fmt: skip
+    return (
+        f"* The nominal robot (payload 0): every variant within {_mm(max(mid))} mm from omega = "
+        f"40 to 70 rad/s ({_span(at30)} mm at 30, {_span(low)} mm at 20); the CTC reaches "
+        f"{_span(ctc)} mm at omega >= "
+        f"80, the nominal-model PDCs stay at {_span(pdc)} mm there (up to 90 rad/s: no design "
+        "at 100)."
+    )
+
+
+def render_robustness_lost(results: Path = RESULTS) -> str:
+    """One sentence: where each variant's lost region starts in omega, and its lost cells."""
+    s = load_json("robustness.json", results)
+    first = s["grid_lost_region_omega"]
+    by: dict[float, list[str]] = {}
+    for v in VARIANTS:
+        by.setdefault(first[v], []).append(v)
+    starts = "; ".join(f"at omega = {w:g} for {', '.join(vs)}" for w, vs in sorted(by.items()))
+    counts = ", ".join(
+        f"{v} {_grid_variant(v, results)['lost']} of {_grid_variant(v, results)['cells']}"
+        for v in VARIANTS
+    )
+    return (
+        f"* The lost region (red crosses, up to omega = 100) starts {starts}. Lost cells: {counts}."
+    )
+
+
+def render_robustness_low_omega(results: Path = RESULTS) -> str:
+    """One sentence: the lost cells at omega <= 40 rad/s, per variant."""
+    parts = []
+    for v in VARIANTS:
+        cells = [c for c in _grid_variant(v, results)["lost_cells"] if c[0] <= 40]
+        if not cells:
+            parts.append(f"{v}: none")
+            continue
+        by: dict[float, list[float]] = {}
+        for w, p in cells:
+            by.setdefault(w, []).append(p)
+        txt = ", ".join(f"{_span(ps, lambda x: f'{x:g}')} kg at {w:g}"
+                        for w, ps in sorted(by.items()))  # fmt: skip
+        parts.append(f"{v}: {len(cells)} ({txt})")
+    return "* Lost cells at omega <= 40 rad/s: " + "; ".join(parts) + "."
+
+
+def render_robustness_ratio(results: Path = RESULTS) -> str:
+    """One sentence: the median radial IAE ratio to the CTC and the cells where it is < 1."""
+    parts = []
+    for v in VARIANTS[1:]:
+        r = _grid_variant(v, results)["iae_ratio_to_ctc"]
+        parts.append(f"{v} {r['median']:.2f} (better in {r['better_cells']} of {r['cells']})")
+    return "Median over the cells of the radial IAE over the CTC's: " + ", ".join(parts) + "."
+
+
+def render_robustness_answer(results: Path = RESULTS) -> str:
+    """The answer's table: per variant, the grid's lost cells and median IAE ratio, the Monte
+    Carlo's probability of losing the path, the stiff transmission's error, the memberships'
+    spread."""
+    s = load_json("robustness.json", results)
+    kt = _kt(results)
+    lines = [
+        "| variant | grid: cells lost | grid: median radial IAE / CTC's | Monte Carlo: P(path "
+        "lost) [95 %] | Monte Carlo: left the workspace | k_t = 1e4 N/m, 1.632 kg: max radial "
+        "error [mm] | membership spread: median (max) [-] |",
+        "|---|---:|---:|---|---:|---:|---:|",
+    ]
+    for v in VARIANTS:
+        g, m = s["grid"]["variants"][v], s["mc"][v]
+        ratio = g.get("iae_ratio_to_ctc", {}).get("median")
+        r = kt.get((v, 1.632, 1e4, "1 ms"))
+        spread = s["grid_membership_spread"].get(v)
+        lo, hi = m["p_lost_95"]
+        sp = "-" if spread is None else f"{spread['median']:.2g} ({spread['max']:.2g})"
+        lines.append(
+            f"| {v} | {g['lost']} of {g['cells']} | {'1' if ratio is None else f'{ratio:.2f}'} "
+            f"| {100 * m['p_lost']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}] | {m['diverged']} "
+            f"| {'-' if r is None else _mm(r['max_radial_error'])} | {sp} |"
+        )
+    return "\n".join(lines)
+
+
+def render_robustness_spread(results: Path = RESULTS) -> str:
+    """One sentence: the membership spread over the grid's runs, per PDC variant."""
+    s = load_json("robustness.json", results)["grid_membership_spread"]
+    parts = [f"{v} {d['median']:.2g} (at most {d['max']:.2g})" for v, d in s.items()]
+    return (
+        "Membership spread (the largest range of a rule's grade h_i over a run), median over "
+        "the grid's runs: " + ", ".join(parts) + "."
+    )
+
+
+def _kt_label(r: dict) -> str:
+    if r.get("coupling.algebraic_loops") == "iterate":
+        return "0"
+    return f"{r['options.eps'] * 1e3:g} ms"
+
+
+def _kt(results: Path) -> dict[tuple, dict]:
+    return {(r["variant"], r["options.payload"], r["plant.k_t"], _kt_label(r)): r
+            for r in _cells("kt", results)}  # fmt: skip
+
+
+def render_robustness_kt(results: Path = RESULTS) -> str:
+    """The k_t table: max radial error [mm] at eps = 1 ms (x: path lost)."""
+    by = _kt(results)
+    variants = VARIANTS[:5]
+    names = {3880.0: "3.88e3 (nominal)", 1e7: "1e7 (rigid)"}
+    shown = ((0.0, 3880.0), (0.816, 1940.0), (0.816, 3880.0), (0.816, 1e4), (0.816, 1e7),
+             (1.632, 3880.0), (1.632, 1e4), (1.632, 1e7))  # fmt: skip
+    head = "| payload | k_t [N/m] | " + " | ".join(v.replace("PDC ", "PDC ") for v in variants)
+    lines = [head + " |", "|---|---:|" + "---:|" * len(variants)]
+    for p, k in shown:
+        cells = []
+        for v in variants:
+            r = by[(v, p, k, "1 ms")]
+            cells.append(_mm(r["max_radial_error"]) + (" x" if r["lost"] == "True" else ""))
+        lines.append(f"| {p:g} | {names.get(k, f'{k:g}')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_robustness_kt_text(results: Path = RESULTS) -> str:
+    """Two sentences: the k_t extremes and the three eps of the min-gain PDC and the CTC."""
+    by = _kt(results)
+    soft = [r["max_radial_error"] for (v, p, k, e), r in by.items()
+            if k == 1940.0 and p > 0 and e == "1 ms" and r["max_radial_error"] != ""]  # fmt: skip
+    ratio = [by[("PDC min_gain", p, k, "1 ms")]["max_radial_error"]
+             / by[("CTC", p, k, "1 ms")]["max_radial_error"]
+             for p in (0.816, 1.632) for k in (1e4, 1e5, 1e7)]  # fmt: skip
+
+    def eps3(v: str, p: float) -> str:
+        return " / ".join(_mm(by[(v, p, 3880.0, e)]["max_radial_error"])
+                          for e in ("0", "0.1 ms", "1 ms"))  # fmt: skip
+
+    return (
+        f"At half the nominal stiffness the variants reach {_span(soft)} mm with a payload; "
+        f"from 1e4 N/m up the min-gain PDC's maximum radial error is {min(ratio):.2f}-"
+        f"{max(ratio):.2f} times the CTC's (0.816 and 1.632 kg). Max radial error [mm] at the "
+        f"nominal k_t for eps = 0 / 0.1 ms / 1 ms: the min-gain PDC {eps3('PDC min_gain', 0.816)}"
+        f" at 0.816 kg and {eps3('PDC min_gain', 1.632)} at 1.632 kg, the CTC "
+        f"{eps3('CTC', 0.816)} and {eps3('CTC', 1.632)}."
+    )
+
+
+def render_robustness_margin(results: Path = RESULTS) -> str:
+    """One sentence: the linearised margin alpha at omega = 50, 0.816 kg, nominal k_t."""
+    by = _kt(results)
+    a = {v: by[(v, 0.816, 3880.0, "1 ms")]["stability_margin"] for v in ("PDC min_gain", "CTC")}
+    e = by[("PDC min_gain", 0.816, 3880.0, "1 ms")]["max_radial_error"]
+    return (
+        f"Example: the min-gain PDC at omega = 50 and 0.816 kg has `alpha = "
+        f"{a['PDC min_gain']:.2g} 1/s` (the CTC: `{a['CTC']:.2g} 1/s`) and a maximum radial "
+        f"error of {_mm(e)} mm over the 0.5 s run."
+    )
+
+
+def render_robustness_mc(results: Path = RESULTS) -> str:
+    """The Monte Carlo table, per variant."""
+    mc = load_json("robustness.json", results)["mc"]
+    lines = [
+        "| variant | P(path lost) [95 % interval] | max radial error p50 / p90 / p99 [mm] | "
+        "left the workspace |",
+        "|---|---|---|---:|",
+    ]
+    for v in VARIANTS:
+        o = mc[v]
+        lo, hi = o["p_lost_95"]
+        q = " / ".join(f"{o['max_radial_error_mm'][k]:.3g}" for k in ("p50", "p90", "p99"))
+        lines.append(f"| {v} | {o['p_lost']:.3g} [{lo:.3f}, {hi:.3f}] | {q} | {o['diverged']} |")
+    return "\n".join(lines)
+
+
+def render_robustness_mc_payload(results: Path = RESULTS) -> str:
+    """One sentence: the lightest payload lost and the heavy plants kept, per variant."""
+    mp = load_json("robustness.json", results)["mc_payload"]
+    parts = []
+    for v in VARIANTS:
+        o = mp[v]
+        if o["lightest_lost_kg"] is None:
+            continue
+        parts.append(
+            f"{v} from {o['lightest_lost_kg']:.2f} kg, {o['heavy_kept']} of its {o['heavy']} "
+            f"plants above {MC_HEAVY:g} kg kept"
+        )
+    return "Plants whose path is lost, by payload: " + "; ".join(parts) + "."
+
+
+def _preview(results: Path) -> dict[tuple, dict]:
+    return {(r["options.controller"], r["options.eps"], r["options.payload"],
+             r["options.preview"]): r for r in _cells("preview", results)}  # fmt: skip
+
+
+def render_robustness_preview(results: Path = RESULTS) -> str:
+    """The preview table: radial / tracking IAE at 0 kg, on and off."""
+    by = _preview(results)
+    lines = ["| controller | eps | preview on | preview off |", "|---|---|---:|---:|"]
+    for c in ("pdc", "ctc"):
+        for e in (1e-3, 1e-4):
+            cells = [f"{_um(by[(c, e, 0.0, p)]['IAE'])} / {_um(by[(c, e, 0.0, p)]['IAE_tracking'])}"
+                     for p in ("on", "off")]  # fmt: skip
+            lines.append(f"| {c.upper()} | {_eps(e)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_robustness_preview_text(results: Path = RESULTS) -> str:
+    """One sentence: what the preview changes, tracking IAE at 0 kg and the payloads' errors."""
+    by = _preview(results)
+
+    def change(c: str, p: str) -> float:
+        return by[(c, 1e-3, 0.0, p)]["IAE_tracking"] / by[(c, 1e-4, 0.0, p)]["IAE_tracking"] - 1
+
+    def moved(c: str) -> float:
+        return max(abs(by[(c, e, m, "on")]["max_radial_error"]
+                       / by[(c, e, m, "off")]["max_radial_error"] - 1)
+                   for e in (1e-3, 1e-4) for m in (0.816, 1.632))  # fmt: skip
+
+    ctc_on, ctc_off = (by[("ctc", 1e-3, 1.632, p)]["max_radial_error"] for p in ("on", "off"))
+    return (
+        f"Between 1 ms and 0.1 ms the PDC's tracking IAE at 0 kg changes by "
+        f"{change('pdc', 'on') * 100:.1f} % with the preview and {change('pdc', 'off') * 100:.1f}"
+        f" % without it (the CTC: {change('ctc', 'on') * 100:.1f} % and "
+        f"{change('ctc', 'off') * 100:.1f} %). With a payload the preview moves the maximum "
+        f"radial error by at most {moved('ctc') * 100:.1f} % for the CTC (1.632 kg, 1 ms: "
+        f"{_mm(ctc_on)} mm with it, {_mm(ctc_off)} mm without) and {moved('pdc') * 100:.1f} % "
+        "for the PDC."
+    )
+
+
+#: the renderers of docs/robustness.md, by region name
+ROBUSTNESS_RENDERERS: dict[str, Callable[..., str]] = {
+    "robustness-studies": render_robustness_studies,
+    "robustness-grid": render_robustness_grid,
+    "robustness-ratio": render_robustness_ratio,
+    "robustness-answer": render_robustness_answer,
+    "robustness-margin": render_robustness_margin,
+    "robustness-kt": render_robustness_kt,
+    "robustness-kt-text": render_robustness_kt_text,
+    "robustness-mc": render_robustness_mc,
+    "robustness-mc-payload": render_robustness_mc_payload,
+    "robustness-preview": render_robustness_preview,
+    "robustness-preview-text": render_robustness_preview_text,
+}
+
+
 #: the renderers, by region name
 RENDERERS: dict[str, Callable[..., str]] = {
     "eps-iae": render_eps_iae,
@@ -734,6 +1200,7 @@ RENDERERS: dict[str, Callable[..., str]] = {
     "real-time": render_real_time,
     "fault": render_fault,
     "importers": render_importers,
+    **ROBUSTNESS_RENDERERS,
 }
 
 REGION = re.compile(
@@ -789,6 +1256,13 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("regenerate", help="rerun the studies and runs, store, render")
     g.add_argument("--work", type=Path, help="scratch folder for the runs (new or empty)")
+    g.add_argument(
+        "--robustness",
+        action="store_true",
+        help="rerun the robustness studies instead (docs/robustness.md; 4383 runs, about 10 "
+        "min on 2 idle cores): store robustness.json and robustness_cells.csv, draw the "
+        "report's figures into docs/figures/, render",
+    )
     sub.add_parser("render", help="rewrite the generated regions from docs/results/")
     sub.add_parser("check", help="exit 1 if a generated region differs from a rendering")
     a = p.parse_args(argv)
@@ -811,11 +1285,15 @@ def main(argv: list[str] | None = None) -> int:
         work.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         try:
-            times = run_all(work)
+            times = run_robustness(work) if a.robustness else run_all(work)
         except RegenerationError as e:
             print(f"regenerate: {e}; nothing stored", file=sys.stderr)
             return 1
-        for f in [*store(work), *copy_figures(work), draw_margin()]:
+        if a.robustness:
+            written = store_robustness(work, times)
+        else:
+            written = [*store(work), *copy_figures(work), draw_margin()]
+        for f in written:
             print(f"wrote {f.relative_to(ROOT)}")
         steps = ", ".join(f"{k} {v:.0f} s" for k, v in times.items())
         print(f"runs in {work}: {steps}; {time.perf_counter() - t0:.0f} s in all")
