@@ -757,19 +757,23 @@ def robustness_report():
 
 
 def run_robustness(work: Path) -> dict[str, float]:
-    """Rerun the robustness studies into ``work`` (niced); ``{study: wall time [s]}``. A sweep
-    exits 1 when some run ends in ``error`` (the PDC has no design at omega = 100): a result."""
+    """Rerun the robustness studies into ``work`` (niced); ``{study: wall time [s]}``, the time
+    its summary line gives for making the runs (the start-up, which expands and validates the
+    runs, not counted). A sweep exits 1 when some run ends in ``error`` (the PDC has no design
+    at omega = 100): a result."""
     log = work / "regenerate.log"
     times = {}
     for study in ROBUSTNESS:
-        t0 = time.perf_counter()
-        args = ["sweep", f"studies/{study}.toml", "--output-dir", str(work / study), "-q"]
+        args = ["sweep", f"studies/{study}.toml", "--output-dir", str(work / study)]
         try:
             _cosim([*args, "--no-plots"], log, 0)
         except RegenerationError:
             if not (work / study / "sweep.parquet").is_file():
                 raise
-        times[study] = time.perf_counter() - t0
+        made = re.findall(r"run\(s\) made in ([0-9.]+) s", log.read_text(encoding="utf-8"))
+        if not made:
+            raise RegenerationError(f"cosim sweep {study}: no summary line in {log}")
+        times[study] = float(made[-1])
     return times
 
 
@@ -797,10 +801,24 @@ def _robustness_rows(work: Path, rep) -> tuple[dict, list[dict]]:
         else:
             chosen = rows
         for r in chosen:
+            # the rows the quick source check reruns keep every digit; the others six, which
+            # is more than the page shows (a stored file of a few tens of kB)
+            exact = (
+                key == "mc"
+                or key == "grid"
+                and any(
+                    (r["case"], r["controller.omega"], r["options.payload"]) == c
+                    for c in ROBUSTNESS_CHECK_CELLS
+                )
+            )
             row = {"study": key, "variant": r["variant"], "lost": bool(r["lost"])}
             for k in ROBUSTNESS_KEPT:
                 v = r.get(k)
-                row[k] = "" if v is None or (isinstance(v, float) and math.isnan(v)) else v
+                if v is None or (isinstance(v, float) and math.isnan(v)):
+                    v = ""
+                elif isinstance(v, float) and not exact:
+                    v = float(f"{v:.6g}")
+                row[k] = v
             kept.append(row)
     return out, kept
 
@@ -1043,7 +1061,7 @@ def render_robustness_kt(results: Path = RESULTS) -> str:
     """The k_t table: max radial error [mm] at eps = 1 ms (x: path lost)."""
     by = _kt(results)
     variants = VARIANTS[:5]
-    names = {3880.0: "3.88e3 (nominal)", 1e7: "1e7 (rigid)"}
+    names = {1940.0: "1.94e3", 3880.0: "3.88e3 (nominal)", 1e4: "1e4", 1e7: "1e7 (rigid)"}
     shown = ((0.0, 3880.0), (0.816, 1940.0), (0.816, 3880.0), (0.816, 1e4), (0.816, 1e7),
              (1.632, 3880.0), (1.632, 1e4), (1.632, 1e7))  # fmt: skip
     head = "| payload | k_t [N/m] | " + " | ".join(v.replace("PDC ", "PDC ") for v in variants)
@@ -1058,13 +1076,20 @@ def render_robustness_kt(results: Path = RESULTS) -> str:
 
 
 def render_robustness_kt_text(results: Path = RESULTS) -> str:
-    """Two sentences: the k_t extremes and the three eps of the min-gain PDC and the CTC."""
+    """Three sentences: the k_t extremes, the three eps of the min-gain PDC and the CTC, and
+    how far eps = 0 (the loop iterated) is from 0.1 ms."""
     by = _kt(results)
     soft = [r["max_radial_error"] for (v, p, k, e), r in by.items()
             if k == 1940.0 and p > 0 and e == "1 ms" and r["max_radial_error"] != ""]  # fmt: skip
     ratio = [by[("PDC min_gain", p, k, "1 ms")]["max_radial_error"]
              / by[("CTC", p, k, "1 ms")]["max_radial_error"]
              for p in (0.816, 1.632) for k in (1e4, 1e5, 1e7)]  # fmt: skip
+
+    iterate = max(
+        abs(r["max_radial_error"] / by[(v, p, k, "0.1 ms")]["max_radial_error"] - 1)
+        for (v, p, k, e), r in by.items()
+        if e == "0"
+    )
 
     def eps3(v: str, p: float) -> str:
         return " / ".join(_mm(by[(v, p, 3880.0, e)]["max_radial_error"])
@@ -1076,7 +1101,8 @@ def render_robustness_kt_text(results: Path = RESULTS) -> str:
         f"{max(ratio):.2f} times the CTC's (0.816 and 1.632 kg). Max radial error [mm] at the "
         f"nominal k_t for eps = 0 / 0.1 ms / 1 ms: the min-gain PDC {eps3('PDC min_gain', 0.816)}"
         f" at 0.816 kg and {eps3('PDC min_gain', 1.632)} at 1.632 kg, the CTC "
-        f"{eps3('CTC', 0.816)} and {eps3('CTC', 1.632)}."
+        f"{eps3('CTC', 0.816)} and {eps3('CTC', 1.632)}. Between eps = 0 and 0.1 ms the maximum "
+        f"radial errors differ by at most {iterate * 100:.1f} % in every cell of the study."
     )
 
 
@@ -1136,7 +1162,7 @@ def render_robustness_preview(results: Path = RESULTS) -> str:
         for e in (1e-3, 1e-4):
             cells = [f"{_um(by[(c, e, 0.0, p)]['IAE'])} / {_um(by[(c, e, 0.0, p)]['IAE_tracking'])}"
                      for p in ("on", "off")]  # fmt: skip
-            lines.append(f"| {c.upper()} | {_eps(e)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {c.upper()} | {e * 1e3:g} ms | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

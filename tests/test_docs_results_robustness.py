@@ -38,7 +38,11 @@ def test_a_stored_summary_number_changed_makes_its_region_stale(tmp_path):
     s = json.loads((results / "robustness.json").read_text())
     s["mc"]["CTC"]["p_lost"] /= 2
     (results / "robustness.json").write_text(json.dumps(s))
-    assert docs_results.stale(root, results) == [f"{PAGE}: robustness-mc"]
+    # the answer's table and the Monte Carlo's quote it
+    assert docs_results.stale(root, results) == [
+        f"{PAGE}: robustness-answer",
+        f"{PAGE}: robustness-mc",
+    ]
     assert docs_results.render_all(root, results) == [PAGE]
     assert docs_results.stale(root, results) == []
 
@@ -123,3 +127,51 @@ def test_the_grid_and_k_t_readings_hold_the_stored_results():
             assert r["max_radial_error"] > ctc, (v, p, k)
         if v == "PDC payload-aware" and p > 0:
             assert r["max_radial_error"] < ctc, (v, p, k)
+
+
+def test_the_eps_readings_hold_the_stored_results():
+    rows = [r for r in docs_results.load_csv("robustness_cells.csv") if r["study"] == "kt"]
+    by = {(r["variant"], r["options.payload"], r["plant.k_t"], docs_results._kt_label(r)): r
+          for r in rows}  # fmt: skip
+    # eps = 0 and 0.1 ms: a few per cent at most, more than 1 % only where the path is lost
+    for (v, p, k, e), r in by.items():
+        if e == "0":
+            d = abs(r["max_radial_error"] / by[(v, p, k, "0.1 ms")]["max_radial_error"] - 1)
+            assert d < 0.05, (v, p, k, d)
+            assert d < 0.01 or r["lost"] == "True", (v, p, k, d)
+    # the CTC at 1.632 kg, nominal k_t: twice as far off at 0.1 ms and 0 as at 1 ms, lost at all
+    ctc = {e: by[("CTC", 1.632, 3880.0, e)] for e in ("0", "0.1 ms", "1 ms")}
+    assert all(r["lost"] == "True" for r in ctc.values())
+    for e in ("0", "0.1 ms"):
+        assert ctc[e]["max_radial_error"] > 1.8 * ctc["1 ms"]["max_radial_error"]
+
+
+def test_the_preview_readings_hold_the_stored_results():
+    rows = [r for r in docs_results.load_csv("robustness_cells.csv") if r["study"] == "preview"]
+    by = {(r["options.controller"], r["options.eps"], r["options.payload"],
+           r["options.preview"]): r for r in rows}  # fmt: skip
+
+    def change(c: str, p: str) -> float:
+        return by[(c, 1e-3, 0.0, p)]["IAE_tracking"] / by[(c, 1e-4, 0.0, p)]["IAE_tracking"] - 1
+
+    for c in ("pdc", "ctc"):
+        # most of the tracking IAE's change between the steps is the preview's
+        assert abs(change(c, "on")) > 4 * abs(change(c, "off")), c
+        for e in (1e-3, 1e-4):
+            on, off = by[(c, e, 0.0, "on")]["IAE"], by[(c, e, 0.0, "off")]["IAE"]
+            assert abs(on / off - 1) < 0.005, (c, e)  # the radial IAE unchanged at 0 kg
+            for m in (0.816, 1.632):
+                on, off = (by[(c, e, m, p)]["max_radial_error"] for p in ("on", "off"))
+                assert abs(on / off - 1) < 0.05, (c, e, m)
+
+
+def test_the_monte_carlo_readings_hold_the_stored_results():
+    s = docs_results.load_json("robustness.json")
+    mc, by_payload = s["mc"], s["mc_payload"]
+    # only the payload-aware CTC leaves the workspace
+    assert [v for v, o in mc.items() if o["diverged"]] == ["CTC payload-aware"]
+    # a variant that loses the path: only above a few tenths of a kg, most heavy plants lost
+    for v, o in by_payload.items():
+        if mc[v]["lost"]:
+            assert o["lightest_lost_kg"] >= 0.2, v
+            assert o["heavy_kept"] < 0.3 * o["heavy"], v
