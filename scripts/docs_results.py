@@ -1179,14 +1179,17 @@ def render_robustness_preview_text(results: Path = RESULTS) -> str:
                    for e in (1e-3, 1e-4) for m in (0.816, 1.632))  # fmt: skip
 
     ctc_on, ctc_off = (by[("ctc", 1e-3, 1.632, p)]["max_radial_error"] for p in ("on", "off"))
+
+    def pc(c: str, p: str) -> str:
+        d = change(c, p)
+        return f"{abs(d) * 100:.1f} % {'lower' if d < 0 else 'higher'}"
+
     return (
-        f"Between 1 ms and 0.1 ms the PDC's tracking IAE at 0 kg changes by "
-        f"{change('pdc', 'on') * 100:.1f} % with the preview and {change('pdc', 'off') * 100:.1f}"
-        f" % without it (the CTC: {change('ctc', 'on') * 100:.1f} % and "
-        f"{change('ctc', 'off') * 100:.1f} %). With a payload the preview moves the maximum "
-        f"radial error by at most {moved('ctc') * 100:.1f} % for the CTC (1.632 kg, 1 ms: "
-        f"{_mm(ctc_on)} mm with it, {_mm(ctc_off)} mm without) and {moved('pdc') * 100:.1f} % "
-        "for the PDC."
+        f"At 0 kg the PDC's tracking IAE is {pc('pdc', 'on')} at 1 ms than at 0.1 ms with the "
+        f"preview and {pc('pdc', 'off')} without it (the CTC: {pc('ctc', 'on')} and "
+        f"{pc('ctc', 'off')}). With a payload the preview moves the maximum radial error by at "
+        f"most {moved('ctc') * 100:.1f} % for the CTC (1.632 kg, 1 ms: {_mm(ctc_on)} mm with "
+        f"it, {_mm(ctc_off)} mm without) and {moved('pdc') * 100:.1f} % for the PDC."
     )
 
 
