@@ -1915,6 +1915,12 @@ def main(argv: list[str] | None = None) -> int:
                       "('paper' and its repeats only with the whole regeneration)",
                       file=sys.stderr)  # fmt: skip
                 return 2
+        if a.robustness and (a.runs or a.inprocess or a.importers):
+            print(
+                "--robustness: give it alone (not with --runs, --inprocess or --importers)",
+                file=sys.stderr,
+            )
+            return 2
         if a.importers and (a.runs or a.inprocess):
             print("--importers: give it alone (not with --runs or --inprocess)", file=sys.stderr)
             return 2

@@ -1,10 +1,10 @@
 """Every figure the docs show has its units on both axes.
 
 Read from the figures' PNG text chunk ``Axes`` (each axis's labels, written by the plotting
-code: :func:`cosim.sweep.analysis.axes_metadata`, :mod:`biglide.plots`): the figures stored in
-``docs/figures/`` that carry it, and the robustness report's figures drawn here from a
-synthetic table (their stored PNGs come from studies of thousands of runs, not rerun by a
-test). The per-run figures and the studies' figures have their own tests
+code: :func:`cosim.sweep.analysis.axes_metadata`, :mod:`biglide.plots`): every figure stored in
+``docs/figures/`` must carry it, and the robustness report's drawing functions are checked on
+a synthetic table too (so that a change of the report fails here without rerunning its
+studies). The per-run figures and the studies' figures have their own tests
 (tests/test_run_figures.py, tests/test_study_figures.py).
 """
 
@@ -26,14 +26,6 @@ FIGURES = REPO / "docs" / "figures"
 UNIT = re.compile(r"\[[^\]]+\]")
 #: axes whose ticks are names, not numbers: no unit to state
 CATEGORIES = {"controller variant"}
-#: the stored figures drawn by the robustness report, whose data are not in the repository:
-#: the report's drawing functions are checked below instead
-REPORT_FIGURES = {
-    "robustness_grid.png",
-    "robustness_ratio.png",
-    "robustness_kt.png",
-    "robustness_mc.png",
-}
 
 
 def _label_problems(axes: list[dict], where: str) -> list[str]:
@@ -56,7 +48,7 @@ def _chunk(path: Path) -> list[dict] | None:
     return json.loads(text["Axes"]) if "Axes" in text else None
 
 
-def test_every_stored_figure_states_its_units_or_is_drawn_by_a_checked_function():
+def test_every_stored_figure_states_its_units():
     pngs = sorted(FIGURES.rglob("*.png"))
     assert pngs, "docs/figures holds no figure"
     problems = []
@@ -64,8 +56,7 @@ def test_every_stored_figure_states_its_units_or_is_drawn_by_a_checked_function(
         axes = _chunk(p)
         rel = p.relative_to(REPO).as_posix()
         if axes is None:
-            if p.name not in REPORT_FIGURES:
-                problems.append(f"{rel}: no 'Axes' text chunk (save it with axes_metadata)")
+            problems.append(f"{rel}: no 'Axes' text chunk (save it with axes_metadata)")
             continue
         problems += _label_problems(axes, rel)
     assert not problems, "\n".join(problems)
