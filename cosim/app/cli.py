@@ -730,7 +730,9 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     partial = stream.partial_path(
         out / ("results.parquet" if args.format == "parquet" else "results.csv")
     )
-    rows = stream.salvage(partial)
+    # a writer killed before it created its file leaves none: nothing to salvage or to list
+    written = partial.exists()
+    rows = stream.salvage(partial) if written else 0
     stream.release_reserve(out)  # the room for what follows, if the disk is full
     metrics: dict[str, Any] = dict(
         result.metrics(),
@@ -743,7 +745,7 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
     if result.status != "error":
         metrics["status"] = "error"
         metrics["message"] = f"results incomplete: {error}"
-    files = ["metrics.json", partial.name]
+    files = ["metrics.json", *([partial.name] if written else [])]
     for name, write in (
         ("units.json", lambda p: stream.write_units(p, s, s.record)),
         (results.LOG_TXT, lambda p: results.write_log(p, result)),
@@ -766,7 +768,9 @@ def _stream_failed(args, s, out: Path, result, earlier: set[str]) -> str:
         said = f"metrics.json could not be written either: {e.strerror or e}"
     _remove_stale(out, earlier, metrics["files"])
     kept = (
-        f"{rows} rows kept in {partial}"
+        f"{partial} not written: its writer stopped before it created the file (no rows kept)"
+        if not written
+        else f"{rows} rows kept in {partial}"
         if rows is not None
         else f"{partial} kept, not readable (no Parquet footer: its writer stopped before it "
         f"could write one)"

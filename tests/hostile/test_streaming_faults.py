@@ -71,15 +71,20 @@ def _writers(marker: str) -> list[int]:
     return pids
 
 
-def _when_streaming(tmp: Path, action, after_s: float = 1.5) -> None:
-    """Call ``action()`` once a writer process of this case has run ``after_s`` seconds (in
-    a thread: the case's command runs meanwhile)."""
+def _rows_on_disk(tmp: Path) -> bool:
+    """Whether a partial results file of this case holds bytes (its writer has written rows)."""
+    return any(p.stat().st_size > 0 for p in (tmp / "out").glob("*.partial.*") if p.is_file())
+
+
+def _when_streaming(tmp: Path, action, after_s: float = 1.5, ready=None) -> None:
+    """Call ``action()`` once a writer process of this case has run ``after_s`` seconds (and
+    ``ready()`` is true, when given) (in a thread: the case's command runs meanwhile)."""
 
     def watch() -> None:
         deadline = time.monotonic() + 120
         seen = None
         while time.monotonic() < deadline:
-            if _writers(str(tmp)):
+            if _writers(str(tmp)) and (ready is None or ready()):
                 seen = seen or time.monotonic()
                 if time.monotonic() - seen >= after_s:
                     action()
@@ -90,7 +95,13 @@ def _when_streaming(tmp: Path, action, after_s: float = 1.5) -> None:
 
 
 def _kill_writer(tmp: Path) -> None:
-    _when_streaming(tmp, lambda: [os.kill(pid, signal.SIGKILL) for pid in _writers(str(tmp))])
+    # killed once it has written rows: on a loaded machine a writer may take longer than the
+    # 1.5 s to write its first ones (the case is about the rows it leaves)
+    _when_streaming(
+        tmp,
+        lambda: [os.kill(pid, signal.SIGKILL) for pid in _writers(str(tmp))],
+        ready=lambda: _rows_on_disk(tmp),
+    )
 
 
 def _incomplete(name: str, readable: bool = True):
