@@ -28,6 +28,7 @@ MODULE_TIERS: dict[str, str] = {
     # unit tests: the model, the scenario's logic, the master's algorithms, sources read as text
     "test_adapter_policy.py": "fast",
     "test_adapter_tables.py": "fast",
+    "test_adaptive_mutants.py": "fast",
     "test_algorithm_interface.py": "fast",
     "test_algorithm_mutants.py": "fast",
     "test_c_front_source.py": "fast",
@@ -42,6 +43,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_kinematics.py": "fast",
     "test_kinematics_mutants.py": "fast",
     "test_limits.py": "fast",
+    "test_loops_mutants.py": "fast",
     "test_master_rules.py": "fast",
     "test_metrics.py": "fast",
     "test_metrics_edges.py": "fast",
