@@ -19,7 +19,6 @@ import pytest
 from cosim.algorithm.connections import Connections
 from cosim.algorithm.fixed_step import ALGORITHMS
 from cosim.algorithm.loops import (
-    AlgebraicLoop,
     LoopSolver,
     LoopStats,
     _tarjan,
