@@ -571,6 +571,122 @@ def test_the_start_is_the_delay_value_then_a_quadratic_extrapolation():
     assert g.sv.history == [[2.0], [4.0], [8.0]]
 
 
+def three_way(**kw):
+    """A loop with three torn inputs from two sources and a member with two forward sources:
+    a.y = 0.2 u + 0.3 v - 0.1 x + 1; b.y = p / 2, b.z = p + 2; c.y = p - q, c.w = q / 2 + 1;
+    a.y -> b.p, a.y -> c.p, b.y -> c.q forward; c.y -> a.u, b.z -> a.v, c.w -> a.x torn."""
+    a = LiveInstance(
+        "a",
+        0,
+        inputs=["u", "v", "x"],
+        outputs={"y": lambda t, u: 0.2 * u["u"] + 0.3 * u["v"] - 0.1 * u["x"] + 1.0},
+    )
+    b = LiveInstance(
+        "b",
+        1,
+        inputs=["p"],
+        outputs={"y": lambda t, u: 0.5 * u["p"], "z": lambda t, u: u["p"] + 2.0},
+    )
+    c = LiveInstance(
+        "c",
+        2,
+        inputs=["p", "q"],
+        outputs={"y": lambda t, u: u["p"] - u["q"], "w": lambda t, u: 0.5 * u["q"] + 1.0},
+    )
+    links = [
+        Connection("a", "y", "b", "p"),
+        Connection("a", "y", "c", "p"),
+        Connection("b", "y", "c", "q"),
+        Connection("c", "y", "a", "u"),
+        Connection("b", "z", "a", "v"),
+        Connection("c", "w", "a", "x"),
+    ]
+    s = FakeScenario({"a": 1, "b": 1, "c": 1}, links)
+    s.coupling = coupling(**kw)
+    s._models = {
+        "a": md(["u", "v", "x"], ["y"]),
+        "b": md(["p"], ["y", "z"]),
+        "c": md(["p", "q"], ["y", "w"], {"y": ["p", "q"], "w": ["q"]}),
+    }
+    insts = [a, b, c]
+    conns = Connections(s, insts)
+    [lp] = find_loops(s)
+    stats = LoopStats()
+    sv = LoopSolver(lp, conns, s.coupling, stats)
+    return SimpleNamespace(s=s, a=a, b=b, c=c, insts=insts, conns=conns, lp=lp, sv=sv, st=stats)
+
+
+def three_way_g(u):
+    """G by hand: Y = a.y; G = (c.y, b.z, c.w) = (Y / 2, Y + 2, Y / 4 + 1)."""
+    y = 0.2 * u[0] + 0.3 * u[1] - 0.1 * u[2] + 1.0
+    return [0.5 * y, y + 2.0, 0.25 * y + 1.0]
+
+
+def test_a_loop_with_several_sources_and_torn_inputs_maps_each_value_to_its_place():
+    g = three_way()
+    sv = g.sv
+    assert sv.names == ["a.u", "a.v", "a.x"] and sv.n == 3
+    assert [c.target_name for c in g.lp.torn] == ["a.u", "a.v", "a.x"]
+    for u in ([0.0, 0.0, 0.0], [1.0, -2.0, 3.5], [10.0, 0.25, -7.0]):
+        assert sv.evaluate(u).tolist() == pytest.approx(three_way_g(u), rel=1e-15)
+        assert (g.a.values["u"], g.a.values["v"], g.a.values["x"]) == tuple(u)
+        y = three_way_g(u)[0] * 2.0
+        assert (g.b.values["p"], g.c.values["p"], g.c.values["q"]) == pytest.approx((y, y, 0.5 * y))
+    # in order: a's inputs set; b: a.y got, b.p set; c: a.y and b.y got (one call per
+    # source), c's inputs set in one call; then the torn sources per source: c (y, w), b (z)
+    assert g.a.calls[:3] == [("set", ["u", "v", "x"]), ("get", ["y"]), ("get", ["y"])]
+    assert g.b.calls[:3] == [("set", ["p"]), ("get", ["y"]), ("get", ["z"])]
+    assert g.c.calls[:2] == [("set", ["p", "q"]), ("get", ["y", "w"])]
+    # the delay mode's values are read from the algorithm's input buffers, each in its place
+    buf = g.conns.inputs[0][0].buffer
+    names = [c.target_var for c in g.conns.conns[0][0]]
+    for k, name in enumerate(names):
+        buf[k] = {"u": 1.5, "v": -2.5, "x": 4.0}[name]
+    assert sv.current().tolist() == [1.5, -2.5, 4.0]
+    # the fixed point G(u) = u: linear, so Newton's three evaluations per unknown pass
+    A = np.array([[0.5 * w for w in (0.2, 0.3, -0.1)], [0.2, 0.3, -0.1], [0.05, 0.075, -0.025]])
+    b = np.array([0.5, 3.0, 1.25])
+    want = np.linalg.solve(np.eye(3) - A, b)
+    for method in ("fixed-point", "newton"):
+        g = three_way(method=method, acceleration="aitken", tolerance=1e-13)
+        u = g.sv.solve(0.0)
+        assert list(u) == pytest.approx(list(want), rel=1e-9), method
+        # left set in the instances and copied into the algorithm's buffers
+        assert (g.a.values["u"], g.a.values["v"], g.a.values["x"]) == tuple(u)
+        inputs = g.conns.inputs
+        assert [inputs[0][0].buffer[k] for k in range(3)] == [
+            {"u": u[0], "v": u[1], "x": u[2]}[n] for n in names
+        ]
+        y = 2.0 * u[0]
+        assert [inputs[2][0].buffer[k] for k in range(2)] == pytest.approx([y, 0.5 * y])
+        assert inputs[1][0].buffer[0] == pytest.approx(y)
+    # Newton: per iteration a residual and 3 Jacobian columns; the forward-difference Jacobian
+    # is exact to about 1e-8, so a second iteration reaches 1e-13, then the last residual
+    assert g.st.max == 2 * (1 + 3) + 1
+
+
+def test_newton_on_a_nonlinear_loop_converges_as_with_the_exact_derivative():
+    # a.y = cos(a.u) closed through b: u = cos u; Newton by hand with the derivative
+    g = gain_loop(method="newton", tolerance=1e-12)
+    g.a._functions["y"] = lambda t, u: math.cos(u["u"])
+    [u] = g.sv.solve(0.0)
+    x, n = 0.0, 0
+    while True:
+        n += 1
+        r = math.cos(x) - x
+        if abs(r) <= 1e-12 * (1 + abs(x)):
+            break
+        x -= r / (-math.sin(x) - 1.0)
+    assert u == pytest.approx(x, abs=1e-12) and u == pytest.approx(0.7390851332151607)
+    assert g.st.max == 2 * n - 1  # per iteration a residual and a Jacobian column
+    # far from 1 the difference step is relative: u = cos(u / 1e6) 1e6 near u = 1e6 (0.74)
+    g = gain_loop(method="newton", tolerance=1e-12)
+    g.a._functions["y"] = lambda t, u: 1e6 * math.cos(u["u"] / 1e6)
+    [u] = g.sv.solve(0.0)
+    assert u == pytest.approx(0.7390851332151607e6, rel=1e-11)
+    assert g.st.max == 2 * n - 1
+
+
 def test_a_failing_get_or_set_in_the_loop_stops_naming_the_instance():
     for who, attr, what in (
         ("a", "set_status", "setting inputs (algebraic loop)"),

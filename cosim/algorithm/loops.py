@@ -349,6 +349,7 @@ class LoopSolver:
                 (insts[si].raw("fmi2GetReal"), insts[si].component, svrs, len(group), view, si)
             )
             self.out_order.extend(group)
+            off += len(group)
         self.perm_list = (
             [int(k) for k in np.argsort(np.array(self.out_order, dtype=int))] if self.n else []
         )
