@@ -263,14 +263,13 @@ def test_a_rejected_step_shrinks_by_the_factor_and_does_not_grow_when_taken():
         assert h * h / 2 <= 0.0078125
 
 
-def reference(atol, t_end, base, h_max=None):
+def reference(atol, t_end, interval, h_max, min_step=0.0):
     """The controller by its definition, for x' = 2t (error H^2 / 2, rtol 0): the accepted
-    steps and the rejection count over one record interval per base step."""
-    h_max = h_max or base
+    steps and the rejection count, record points every ``interval``."""
     t, h, out, rejected = 0.0, h_max, [], 0
-    n_rec = round(t_end / base)
+    n_rec = round(t_end / interval)
     for n in range(1, n_rec + 1):
-        t_rec = n * base
+        t_rec = n * interval
         while t < t_rec:
             rest = t_rec - t
             lands = h >= rest * (1 - 1e-12)
@@ -280,28 +279,49 @@ def reference(atol, t_end, base, h_max=None):
                 err = hh * hh / 2 / atol
                 if err <= 1.0:
                     f = _factor(err)
-                    proposed = hh * (min(1.0, f) if was_rejected else f)
+                    proposed = max(min_step, hh * (min(1.0, f) if was_rejected else f))
                     break
                 rejected += 1
                 was_rejected = True
-                hh = hh * _factor(err)
+                hh = max(min_step, hh * _factor(err))
             out.append((t, hh))
             t = t_rec if lands and hh == h_try else t + hh
             h = min(h_max, proposed if hh < h_try or not lands else max(proposed, h))
     return out, rejected
 
 
-@pytest.mark.parametrize("atol", [0.03125, 0.01, 0.0078125, 0.002, 0.0005])
-def test_the_steps_chosen_for_a_known_local_error(atol):
+@pytest.mark.parametrize(
+    "atol, record, max_step, min_step",
+    [
+        (0.03125, 1, 0.0, 1e-6),
+        (0.01, 1, 0.0, 1e-6),
+        (0.0078125, 1, 0.0, 1e-6),
+        (0.002, 1, 0.0, 1e-6),
+        (0.0005, 1, 0.0, 1e-6),
+        (0.01, 4, 0.5, 1e-6),
+        (0.002, 4, 1.0, 1e-6),
+        (0.03125, 4, 0.0, 0.24),  # proposals below the minimum step raised to it
+        (0.02, 2, 0.5, 0.15),
+    ],
+)
+def test_the_steps_chosen_for_a_known_local_error(atol, record, max_step, min_step):
     e = ramp()
-    stats, rec = run([e], atol=atol, n_steps=4)
-    want, rejected = reference(atol, 1.0, 0.25)
+    stats, rec = run([e], atol=atol, n_steps=4, record=record, max_step=max_step, min_step=min_step)
+    want, rejected = reference(atol, 1.0, 0.25 * record, max_step or 0.25, min_step)
     got = accepted(e)
     assert [t for t, _ in got] == pytest.approx([t for t, _ in want], rel=1e-12)
     assert [h for _, h in got] == pytest.approx([h for _, h in want], rel=1e-12)
     assert stats.rejected == rejected and stats.accepted == len(want)
-    assert rec.times == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert rec.times == [0.25 * record * k for k in range(4 // record + 1)]
+    assert rec.samples == rec.rows
     assert sum(h for _, h in got) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_the_last_record_interval_may_be_short_and_ends_at_the_stop_time():
+    e = ramp()
+    stats, rec = run([e], atol=1.0, n_steps=5, record=2)
+    assert rec.times == [0.0, 0.5, 1.0, 1.25]
+    assert accepted(e) == [(0.25 * n, 0.25) for n in range(5)]
 
 
 def test_the_step_grows_up_to_the_maximum_step_and_not_beyond():
@@ -570,6 +590,14 @@ def test_the_refusal_names_every_reason():
         f"{what} estimates the error of the Real outputs that are connected or recorded and "
         "do not depend directly on an input; this scenario has none (name them in "
         "coupling.error_outputs)"
+    )
+    # FMUs that cannot save their state: that is said, not that there is nothing to estimate
+    s._models["plant"].coSimulation = SimpleNamespace(canGetAndSetFMUstate=False)
+    with pytest.raises(ScenarioError) as e:
+        check_adaptive(s)
+    assert str(e.value) == (
+        f"{what} repeats each step from the saved FMU states; these cannot get and set their "
+        "state (canGetAndSetFMUstate): plant (plant.fmu)"
     )
     # not asked for: nothing is checked
     s.coupling.adaptive = False

@@ -38,13 +38,13 @@ OK = 0
 class LiveInstance(FakeInstance):
     """A fake instance whose outputs are recomputed from its inputs whenever they are read
     (direct feedthrough, as an FMU's getter), at the time of its last communication point.
-    ``calls`` logs every typed get/set as ``("get" | "set", [names])``; ``get_status`` and
-    ``set_status`` are what those calls return."""
+    ``calls`` logs every typed get/set as ``("get" | "set", [names])``; ``get_status``,
+    ``set_status`` and ``step_status`` are what those calls (and a step taken) return."""
 
     def __init__(self, *args, **kwargs):
         self.t = kwargs.get("t0", 0.0)
         self.calls: list = []
-        self.get_status = self.set_status = OK
+        self.get_status = self.set_status = self.step_status = OK
         super().__init__(*args, **kwargs)
 
     def do_step(self, t, h):
@@ -59,7 +59,8 @@ class LiveInstance(FakeInstance):
 
     def raw(self, fname):
         if fname == "fmi2DoStep":
-            return super().raw(fname)
+            inner = super().raw(fname)
+            return lambda comp, t, h, flag: inner(comp, t, h, flag) or self.step_status
 
         def get(comp, vrs, n, out):
             assert comp is self.component
@@ -108,7 +109,7 @@ def coupling(method="fixed-point", acceleration="none", tolerance=1e-10, max_ite
     )
 
 
-def gain_loop(k=0.5, c=1.0, extra=None, **kw):
+def gain_loop(k=0.5, c=1.0, extra=None, tail=False, algorithm="gauss-seidel", **kw):
     """a.y = k a.u + c, b.y = b.u, a.y -> b.u, b.y -> a.u: the solution is u = c / (1 - k).
     ``extra``: a source ``src.y`` (a function of t) into ``a.w`` (not in the loop)."""
     insts = []
@@ -124,18 +125,36 @@ def gain_loop(k=0.5, c=1.0, extra=None, **kw):
     a = LiveInstance("a", len(insts), inputs=a_inputs, outputs={"y": lambda t, u: k * u["u"] + c})
     b = LiveInstance("b", len(insts) + 1, inputs=["u"], outputs={"y": lambda t, u: u["u"]})
     insts += [a, b]
-    s = FakeScenario(multiples, links)
+    if tail:  # d.y = d.u + d.v outside the loop, d.u from b.y, d.v from src.y
+        d = LiveInstance(
+            "d", len(insts), inputs=["u", "v"], outputs={"y": lambda t, u: u["u"] + u["v"]}
+        )
+        insts.append(d)
+        links += [Connection("b", "y", "d", "u"), Connection("src", "y", "d", "v")]
+        multiples = {**multiples, "d": 1}
+    s = FakeScenario(multiples, links, algorithm=algorithm)
     s.coupling = coupling(**kw)
     s._models = {
         "a": md(a_inputs, ["y"], {"y": ["u"]}),
         "b": md(["u"], ["y"], {"y": ["u"]}),
         "src": md([], ["y"]),
+        "d": md(["u", "v"], ["y"]),
     }
     conns = Connections(s, insts)
     [lp] = find_loops(s)
     stats = LoopStats(iterated=True)
     solver = LoopSolver(lp, conns, s.coupling, stats)
-    return SimpleNamespace(s=s, a=a, b=b, insts=insts, conns=conns, lp=lp, sv=solver, st=stats)
+    return SimpleNamespace(
+        s=s,
+        a=a,
+        b=b,
+        insts=insts,
+        conns=conns,
+        lp=lp,
+        sv=solver,
+        st=stats,
+        by={i.name: i for i in insts},
+    )
 
 
 def by_hand(k, c, u, tol, cap):
@@ -758,3 +777,58 @@ def test_a_failing_step_in_the_loop_stops_naming_the_step():
     assert (e.value.status, e.value.instance, e.value.fmi_status) == (ERROR, 1, FMI2_ERROR)
     assert e.value.message == "fmi2DoStep(t=0.5, h=0.25) returned Error"
     assert len(g.a.steps) == 3 and len(g.b.steps) == 2
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_an_instance_after_the_loop_reads_the_solution_and_is_checked(algorithm):
+    g = gain_loop(k=0.5, c=1.0, extra=lambda t, u: t, tail=True, algorithm=algorithm)
+    g.a._functions["y"] = lambda t, u: 0.5 * u["u"] + 1.0
+    run_loop(g, 3)
+    d = g.by["d"]
+    # b.y is the loop's solution 2 at every point; src.y is t at the end of its step
+    # (Gauss-Seidel) or at its start (Jacobi)
+    lag = 0.25 if algorithm == "gauss-seidel" else 0.0
+    du = [u["u"] for _, _, u in d.steps]
+    if algorithm == "gauss-seidel":
+        assert du == pytest.approx([2.0] * 3, abs=1e-9)
+    else:  # read before the step's solve: at 0 s the value the initialization left
+        assert du[1:] == pytest.approx([2.0] * 2, abs=1e-9) and du[0] < 2.0 - 1e-3
+    assert [u["v"] for _, _, u in d.steps] == [0.25 * n + lag for n in range(3)]
+    # the forward connection a.y -> b.u is read by the solve only, whatever the algorithm
+    assert g.a.calls.count(("get", ["y"])) == g.st.total
+    g = gain_loop(extra=lambda t, u: math.nan if t > 0.3 else t, tail=True, algorithm=algorithm)
+    with pytest.raises(Stop) as e:
+        run_loop(g, 4)
+    assert (e.value.status, e.value.instance) == (DIVERGED, 0)
+    # a, the loop's first instance, is checked after the solve, before d steps
+    assert e.value.message == "non-finite value: src.y = nan (into a.w)"
+    assert len(g.a.steps) == (1 if algorithm == "gauss-seidel" else 2)
+    # d alone: the loop's instances without src's input
+    g = gain_loop(extra=lambda t, u: t, tail=True, algorithm=algorithm)
+    g.s.connections.remove(Connection("src", "y", "a", "w"))
+    g.conns = Connections(g.s, g.insts)
+    [lp] = find_loops(g.s)
+    g.sv = LoopSolver(lp, g.conns, g.s.coupling, g.st)
+    g.by["src"]._functions["y"] = lambda t, u: math.inf if t > 0.3 else t
+    with pytest.raises(Stop) as e:
+        run_loop(g, 4)
+    assert e.value.message == "non-finite value: src.y = inf (into d.v)"
+    assert e.value.instance == 0
+
+
+def test_warnings_from_a_step_are_no_failure_and_a_newton_solution_is_remembered():
+    g = gain_loop(method="newton")
+    g.a.step_status = g.b.step_status = FMI2_WARNING
+    run_loop(g, 4)
+    assert len(g.a.steps) == len(g.b.steps) == 4 and g.st.newton_points == 4
+    assert len(g.sv.history) == 3 and g.sv.history[-1] == pytest.approx([2.0])
+
+
+def test_aitken_without_a_change_of_the_residual_keeps_its_relaxation_until_the_cap():
+    # G(u) = u + 1: the residual is 1 at every u; no relaxation can be computed from it
+    g = gain_loop(k=1.0, c=1.0, acceleration="aitken", max_iterations=6)
+    with pytest.raises(Stop) as e:
+        g.sv.solve(0.0)
+    assert "residual 1 after 6 iterations (fixed-point iteration: iteration cap reached;" in (
+        e.value.message
+    )
