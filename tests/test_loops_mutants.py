@@ -19,6 +19,7 @@ import pytest
 from cosim.algorithm.connections import Connections
 from cosim.algorithm.fixed_step import ALGORITHMS
 from cosim.algorithm.loops import (
+    LoopFailed,
     LoopSolver,
     LoopStats,
     _tarjan,
@@ -38,14 +39,30 @@ OK = 0
 class LiveInstance(FakeInstance):
     """A fake instance whose outputs are recomputed from its inputs whenever they are read
     (direct feedthrough, as an FMU's getter), at the time of its last communication point.
-    ``calls`` logs every typed get/set as ``("get" | "set", [names])``; ``get_status``,
-    ``set_status`` and ``step_status`` are what those calls (and a step taken) return."""
+    ``calls`` logs every typed get/set as ``("get" | "set", [names])`` and every transfer of
+    the connections as ``("read" | "put", [names])``; ``get_status``, ``set_status`` and
+    ``step_status`` are what those calls (and a step taken) return; ``flags``: every
+    fmi2DoStep's noSetFMUStatePriorToCurrentPoint."""
 
     def __init__(self, *args, **kwargs):
         self.t = kwargs.get("t0", 0.0)
         self.calls: list = []
         self.get_status = self.set_status = self.step_status = OK
+        self.flags: list = []
         super().__init__(*args, **kwargs)
+
+    def raw_untyped(self, fname):
+        # the connections' transfers (read, put), logged apart from the solve's calls
+        inner = super().raw_untyped(fname)
+        tag, status = ("read", "get_status") if fname == "fmi2GetReal" else ("put", "set_status")
+
+        def call(comp, vrs, n, buf):
+            assert comp is self.component
+            self.calls.append((tag, [self._by_vr[vrs[k]] for k in range(n.value)]))
+            inner(comp, vrs, n, buf)
+            return getattr(self, status)
+
+        return call
 
     def do_step(self, t, h):
         st = super().do_step(t, h)
@@ -60,7 +77,13 @@ class LiveInstance(FakeInstance):
     def raw(self, fname):
         if fname == "fmi2DoStep":
             inner = super().raw(fname)
-            return lambda comp, t, h, flag: inner(comp, t, h, flag) or self.step_status
+
+            def dostep(comp, t, h, flag):
+                assert comp is self.component, "fmi2DoStep passed another component"
+                self.flags.append(flag)
+                return inner(comp, t, h, flag) or self.step_status
+
+            return dostep
 
         def get(comp, vrs, n, out):
             assert comp is self.component
@@ -719,7 +742,7 @@ def test_a_failing_get_or_set_in_the_loop_stops_naming_the_instance():
         with pytest.raises(Stop) as e:
             g.sv.evaluate([1.0])
         assert (e.value.instance, e.value.fmi_status) == (inst.index, FMI2_ERROR), who
-        assert what in e.value.message, (who, attr)
+        assert e.value.message == f"{what} returned Error", (who, attr)
         # a warning is no failure
         setattr(inst, attr, FMI2_WARNING)
         assert list(g.sv.evaluate([1.0])) == [1.5]
@@ -733,6 +756,8 @@ def run_loop(g, n_steps=None):
     s = g.s
     sched = schedule(s, {i.name: i.index for i in g.insts})
     g.conns.propagate_initial([i.index for i in g.insts])
+    for inst in g.insts:
+        inst.calls.clear()  # the calls of the run only
     alg = ALGORITHMS[s.algorithm](g.conns)
     step = loop_stepper(alg, sched, g.conns, [g.sv])
     for n in range(sched.n_steps if n_steps is None else n_steps):
@@ -749,8 +774,11 @@ def test_in_a_run_each_loop_instance_steps_with_the_solution():
         assert ua["u"] == pytest.approx(2.0, abs=1e-12) and ub["u"] == ua["u"]
     assert g.st.points == 4
     # the loop's forward connection is not read outside the solve: every get of a.y is one
-    # evaluation of the loop
+    # evaluation of the loop; the torn connection b.y -> a.u is read (its delay value)
     assert g.a.calls.count(("get", ["y"])) == g.st.total
+    assert ("read", ["y"]) not in g.a.calls and g.b.calls.count(("read", ["y"])) == 4
+    # every step: fmi2True (the loop instances are not rolled back), its own component
+    assert g.a.flags == g.b.flags == [1] * 4 and all(type(f) is int for f in g.a.flags)
 
 
 def test_an_outside_input_of_a_loop_instance_is_read_before_the_solve_and_checked():
@@ -832,3 +860,100 @@ def test_aitken_without_a_change_of_the_residual_keeps_its_relaxation_until_the_
     assert "residual 1 after 6 iterations (fixed-point iteration: iteration cap reached;" in (
         e.value.message
     )
+
+
+def test_two_loops_in_one_run_each_skip_their_forward_connections():
+    a = LiveInstance("a", 0, inputs=["u"], outputs={"y": lambda t, u: 0.5 * u["u"] + 1.0})
+    b = LiveInstance("b", 1, inputs=["u"], outputs={"y": lambda t, u: u["u"]})
+    c = LiveInstance("c", 2, inputs=["u"], outputs={"y": lambda t, u: 0.25 * u["u"] + 3.0})
+    d = LiveInstance("d", 3, inputs=["u"], outputs={"y": lambda t, u: u["u"]})
+    links = [
+        Connection("a", "y", "b", "u"),
+        Connection("b", "y", "a", "u"),
+        Connection("c", "y", "d", "u"),
+        Connection("d", "y", "c", "u"),
+    ]
+    for algorithm in ("gauss-seidel", "jacobi"):
+        s = FakeScenario({"a": 1, "b": 1, "c": 1, "d": 1}, links, algorithm=algorithm)
+        s.coupling = coupling(acceleration="aitken")
+        s._models = {n: md(["u"], ["y"], {"y": ["u"]}) for n in "abcd"}
+        insts = [a, b, c, d]
+        for inst in insts:
+            inst.calls.clear()
+            inst.steps.clear()
+        conns = Connections(s, insts)
+        stats = LoopStats()
+        solvers = [LoopSolver(lp, conns, s.coupling, stats) for lp in find_loops(s)]
+        sched = schedule(s, {i.name: i.index for i in insts})
+        step = loop_stepper(ALGORITHMS[algorithm](conns), sched, conns, solvers)
+        for n in range(3):
+            step(n, n * 0.25, sched.phases[n % sched.period].due)
+        assert ("read", ["y"]) not in a.calls and ("read", ["y"]) not in c.calls, algorithm
+        assert b.calls.count(("read", ["y"])) == d.calls.count(("read", ["y"])) == 3
+        assert [u["u"] for _, _, u in a.steps] == pytest.approx([2.0] * 3)
+        assert [u["u"] for _, _, u in c.steps] == pytest.approx([4.0] * 3)
+        assert stats.points == 6
+
+
+def test_failures_in_a_run_name_the_instance_and_the_time():
+    # a loop instance refusing its inputs before the solve (the torn connection's value)
+    g = gain_loop(extra=lambda t, u: t)
+    step, sched = run_loop(g, 1)
+    g.a.set_status = FMI2_ERROR
+    with pytest.raises(Stop) as e:
+        step(1, 0.25, sched.phases[0].due)
+    assert (e.value.instance, e.value.message) == (1, "setting inputs returned Error")
+    assert g.a.calls[-1] == ("put", ["u", "w"])
+    # an instance outside the loop refusing its inputs
+    g = gain_loop(extra=lambda t, u: t, tail=True)
+    step, sched = run_loop(g, 1)
+    g.by["d"].set_status = FMI2_ERROR
+    with pytest.raises(Stop) as e:
+        step(1, 0.25, sched.phases[0].due)
+    assert (e.value.instance, e.value.message) == (3, "setting inputs returned Error")
+    # the loop not converging at the second point: its time is named
+    g = gain_loop(k=0.5, c=1.0, max_iterations=60, tolerance=1e-12)
+    step, sched = run_loop(g, 1)
+    g.a._functions["y"] = lambda t, u: 2.0 * u["u"] + 1.0
+    g.s.coupling.max_iterations = 3
+    with pytest.raises(Stop, match=r"did not converge at t = 0\.25: residual"):
+        step(1, 0.25, sched.phases[0].due)
+
+
+def test_an_instance_outside_the_loop_on_a_longer_step_is_cut_at_the_stop_time():
+    g = gain_loop(extra=lambda t, u: t)
+    g.s.multiples["src"] = 2
+    g.s.n_steps = 3
+    run_loop(g)
+    src = g.by["src"]
+    assert [(t, h) for t, h, _ in src.steps] == [(0.0, 0.5), (0.5, 0.25)]
+    assert [(t, h) for t, h, _ in g.a.steps] == [(0.25 * n, 0.25) for n in range(3)]
+
+
+def test_a_loop_failure_says_how_it_failed():
+    e = LoopFailed(0.5, 7, "Newton: singular Jacobian")
+    assert str(e) == "Newton: singular Jacobian"
+    assert (e.residual, e.iterations, e.how) == (0.5, 7, "Newton: singular Jacobian")
+
+
+def test_newton_stops_at_the_tolerance_relative_to_one_plus_the_value():
+    # k = 2, c = 1 from u = 3: r = 4, the bound tol (1 + 3)
+    for tol, evaluations in ((1.0, 1), (0.9, 3)):
+        g = gain_loop(k=2.0, c=1.0, method="newton", tolerance=tol)
+        g.conns.inputs[0][0].buffer[0] = 3.0
+        g.sv.solve(0.0)
+        assert g.st.max == evaluations, tol
+
+
+def test_a_relaxation_just_above_ten_is_not_kept():
+    g = gain_loop(k=0.905, c=1.0, acceleration="aitken")  # 1 / (1 - k) = 10.5
+    [u] = g.sv.solve(0.0)
+    assert u == pytest.approx(1.0 / 0.095) and g.sv.omega == 1.0
+
+
+def test_divergence_is_a_residual_a_million_times_the_first():
+    # k = 2 from u = 0: r_n = c 2^n; with c = 20.5865, r_20 = 2.1586e7 is just above
+    # 1e6 (1 + c) = 2.1586e7 (by 4e-7 relative): diverged at the 21st evaluation
+    g = gain_loop(k=2.0, c=20.5865, max_iterations=50)
+    with pytest.raises(Stop, match=r"after 21 iterations \(fixed-point iteration diverges"):
+        g.sv.solve(0.0)
