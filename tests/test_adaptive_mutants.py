@@ -80,10 +80,11 @@ class Euler(StatefulInstance):
 
 
 class Recorder:
-    def __init__(self):
-        self.rows, self.times, self.samples = 0, [], 0
+    def __init__(self, order=(0,)):
+        self.rows, self.times, self.samples, self.order = 0, [], 0, list(order)
 
     def sample(self, order):
+        assert list(order) == self.order, "sampled in another order"
         self.samples += 1
 
     def record(self, t):
@@ -92,12 +93,20 @@ class Recorder:
 
 
 def scenario(
-    n_steps=4, record=1, rtol=0.0, atol=1e-3, min_step=1e-6, max_step=0.0, retry=False, names=("e",)
+    n_steps=4,
+    record=1,
+    rtol=0.0,
+    atol=1e-3,
+    min_step=1e-6,
+    max_step=0.0,
+    retry=False,
+    names=("e",),
+    t0=0.0,
 ):
     s = FakeScenario(
         {n: 1 for n in names}, [], n_steps=n_steps, record_multiple=record, base_step=0.25
     )
-    s.start_time, s.stop_time = 0.0, n_steps * 0.25
+    s.start_time, s.stop_time = t0, t0 + n_steps * 0.25
     s.coupling = SimpleNamespace(
         rtol=rtol,
         atol=atol,
@@ -118,7 +127,7 @@ def setup(insts, **kw):
 
 def run(insts, progress=None, **kw):
     s, sched, conns = setup(insts, **kw)
-    rec = Recorder()
+    rec = Recorder(sched.order)
     stats = AdaptiveStats()
     control = RunControl(s, sched, rec, progress=progress)
     n = adaptive_loop(s, conns, sched, rec, control, stats)
@@ -164,6 +173,7 @@ def test_the_next_step_lands_on_the_record_point_without_a_sliver():
     # a step short of the rest by rounding only lands
     assert _next_step(1.0 - 1e-13, 0.0, 1.0) == (1.0, True)
     assert _next_step(1.0 - 1e-11, 0.0, 1.0) == (0.5, False)
+    assert _next_step(1.0 * (1 - 1e-12), 0.0, 1.0) == (1.0, True)  # the bound itself lands
 
 
 def test_adaptive_statistics():
@@ -472,7 +482,7 @@ def test_the_inputs_pass_between_instances_in_every_trial_step():
     s, sched, conns = setup([src, dst], atol=1.0)
     s.connections.append(Connection("src", "y", "dst", "u"))
     conns = Connections(s, [src, dst])
-    rec = Recorder()
+    rec = Recorder(sched.order)
     adaptive_loop(s, conns, sched, rec, RunControl(s, sched, rec), AdaptiveStats())
     # every kept half step of dst saw src's value at the end of the same half step
     assert [u["u"] for _, _, u in dst.steps] == [0.125 * (k + 1) for k in range(8)]
@@ -481,7 +491,7 @@ def test_the_inputs_pass_between_instances_in_every_trial_step():
 def test_the_algorithm_class_runs_the_loop_with_its_statistics():
     e = ramp()
     s, sched, conns = setup([e], atol=0.03125)
-    rec = Recorder()
+    rec = Recorder(sched.order)
     alg = AdaptiveLoop()
     stats = LoopStats(adaptive=AdaptiveStats())
     alg.setup(SimpleNamespace(scenario=s), stats)
@@ -561,7 +571,8 @@ def test_the_estimated_outputs_are_the_connected_or_recorded_real_ones_not_fed_t
 def test_the_refusal_names_every_reason():
     s = checked()
     s._models["ctl"] = model([var("y", "input"), var("c", "output")], can=False)
-    s.steps_multiple = {"plant": 2, "ctl": 1}.__getitem__
+    s._models["plant"].coSimulation = SimpleNamespace(canGetAndSetFMUstate=False)
+    s.steps_multiple = {"plant": 2, "ctl": 3}.__getitem__
     s.coupling.iterate = True
     s.coupling.error_outputs = ["plant.n", "nope.x"]
     with pytest.raises(ScenarioError) as e:
@@ -570,8 +581,9 @@ def test_the_refusal_names_every_reason():
     allowed = "plant.x, plant.f, plant.q, ctl.c"
     assert str(e.value) == (
         f"{what} repeats each step from the saved FMU states; these cannot get and set their "
-        f"state (canGetAndSetFMUstate): ctl (ctl.fmu); {what} needs every instance to step "
-        f"at the base step (single-rate); these do not: plant; {what} cannot be combined "
+        f"state (canGetAndSetFMUstate): plant (plant.fmu), ctl (ctl.fmu); {what} needs every "
+        f"instance to step at the base step (single-rate); these do not: plant, ctl; {what} "
+        "cannot be combined "
         f'with algebraic_loops = "iterate" or waveform = true (allowed: algebraic_loops = '
         f"\"delay\", waveform = false); coupling.error_outputs[0]: 'plant.n' is not a Real "
         f"output of the scenario's instances (allowed: {allowed}); coupling.error_outputs[1]: "
@@ -616,3 +628,27 @@ def test_the_allowed_outputs_are_listed_up_to_twelve():
     with pytest.raises(ScenarioError) as e:
         check_adaptive(s)
     assert str(e.value).endswith(f"(allowed: {listed})")
+
+
+def test_a_run_from_a_start_time_other_than_zero_records_on_its_own_grid():
+    # the record points are start_time + n base_step, and each step that lands on one starts
+    # the next interval there
+    e = ramp()
+    stats, rec = run([e], atol=1.0, n_steps=8, t0=0.1)
+    assert [t for t, _ in accepted(e)] == [0.1 + n * 0.25 for n in range(8)]
+    assert rec.times == [0.1 + n * 0.25 for n in range(9)]
+    assert stats.accepted == 8
+
+
+def test_the_estimated_outputs_are_read_by_name_and_a_warning_is_no_failure():
+    from cosim.algorithm.adaptive import _Outputs
+
+    e = Euler("e", 0, rate=lambda t, x, u: 0.0, x0=3.0)
+    e.variables["body.x"] = e.variables.pop("y")
+    e.variables["body.x"].name = "body.x"
+    e._by_vr[e.variables["body.x"].valueReference] = "body.x"
+    e.values["body.x"] = 5.0
+    out = _Outputs(["e.body.x", "e.x"], [e])
+    assert out.names == ["e.body.x", "e.x"] and out.values().tolist() == [5.0, 3.0]
+    e.real_status = 1  # fmi2Warning
+    assert out.values().tolist() == [5.0, 3.0]
