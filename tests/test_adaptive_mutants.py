@@ -312,6 +312,7 @@ def reference(atol, t_end, interval, h_max, min_step=0.0):
         (0.002, 4, 1.0, 1e-6),
         (0.03125, 4, 0.0, 0.24),  # proposals below the minimum step raised to it
         (0.02, 2, 0.5, 0.15),
+        (0.02, 1, 0.0, 1e-6),  # the first try's ratio 1.5625: rejected
     ],
 )
 def test_the_steps_chosen_for_a_known_local_error(atol, record, max_step, min_step):
@@ -624,7 +625,11 @@ def test_the_allowed_outputs_are_listed_up_to_twelve():
         check_adaptive(s)
     listed = ", ".join(["plant.x", "plant.f", "plant.q"] + [f"ctl.o{k}" for k in range(9)])
     assert str(e.value).endswith(f"(allowed: {listed}, ...)")
-    s._models["ctl"] = model([var(f"o{k}", "output") for k in range(9)])
+    s._models["ctl"] = model([var(f"o{k}", "output") for k in range(10)])  # 13 in all
+    with pytest.raises(ScenarioError) as e:
+        check_adaptive(s)
+    assert str(e.value).endswith(f"(allowed: {listed}, ...)")
+    s._models["ctl"] = model([var(f"o{k}", "output") for k in range(9)])  # 12
     with pytest.raises(ScenarioError) as e:
         check_adaptive(s)
     assert str(e.value).endswith(f"(allowed: {listed})")

@@ -957,3 +957,31 @@ def test_divergence_is_a_residual_a_million_times_the_first():
     g = gain_loop(k=2.0, c=20.5865, max_iterations=50)
     with pytest.raises(Stop, match=r"after 21 iterations \(fixed-point iteration diverges"):
         g.sv.solve(0.0)
+
+
+def test_torn_inputs_from_three_sources_each_read_into_their_place():
+    # a.y = (u1 + 2 u2 + 4 u3) / 16 + 1 into b, c, d; b.y = u, c.y = 2 u, d.y = 3 u back into a
+    a = LiveInstance(
+        "a",
+        0,
+        inputs=["u1", "u2", "u3"],
+        outputs={"y": lambda t, u: (u["u1"] + 2 * u["u2"] + 4 * u["u3"]) / 16 + 1.0},
+    )
+    others = [
+        LiveInstance(n, i, inputs=["u"], outputs={"y": lambda t, u, f=f: f * u["u"]})
+        for i, (n, f) in enumerate((("b", 1.0), ("c", 2.0), ("d", 3.0)), start=1)
+    ]
+    links = [Connection("a", "y", o.name, "u") for o in others] + [
+        Connection(o.name, "y", "a", f"u{k}") for k, o in enumerate(others, start=1)
+    ]
+    s = FakeScenario({"a": 1, "b": 1, "c": 1, "d": 1}, links)
+    s.coupling = coupling(method="newton", tolerance=1e-13)
+    s._models = {"a": md(["u1", "u2", "u3"], ["y"]), **{o.name: md(["u"], ["y"]) for o in others}}
+    conns = Connections(s, [a, *others])
+    [lp] = find_loops(s)
+    sv = LoopSolver(lp, conns, s.coupling, LoopStats())
+    assert sv.names == ["a.u1", "a.u2", "a.u3"]
+    y = (1.0 + 2 * 5.0 + 4 * 9.0) / 16 + 1.0
+    assert sv.evaluate([1.0, 5.0, 9.0]).tolist() == [y, 2 * y, 3 * y]
+    # the fixed point: Y = (Y + 4 Y + 12 Y) / 16 + 1 = 17 Y / 16 + 1, Y = -16
+    assert list(sv.solve(0.0)) == pytest.approx([-16.0, -32.0, -48.0], rel=1e-9)
