@@ -61,6 +61,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_stability.py": "fast",
     "test_tiers.py": "fast",
     "test_trajectory.py": "fast",
+    "test_trajectory_mutants.py": "fast",
     "test_waveform_mutants.py": "fast",
     "test_waveform_refusal_lists.py": "fast",
     # FMUs built or loaded in the test process
