@@ -18,6 +18,13 @@ NAN, INF = float("nan"), float("inf")
 R = trj.DEFAULT_RADIUS
 
 
+@pytest.fixture(autouse=True)
+def no_set_checked_yet(monkeypatch):
+    """Each test starts with an empty cache of checked parameter sets, so that its
+    constructions run the checks whatever ran before in the process."""
+    monkeypatch.setattr(trj, "_VALID", set())
+
+
 def test_error_message_with_and_without_a_reason():
     """'trajectory parameter F=V: [WHY; ]allowed: A', and field, value, allowed kept as given."""
     e = TrajectoryError("radius", 0.02, "radius > 0 m", "too big")
