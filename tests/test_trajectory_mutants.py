@@ -266,6 +266,9 @@ def _sampled_peak(tr, n):
         dict(),
         dict(t_start=0.1, t_approach=0.25),
         dict(period=3.0, t_approach=0.05),  # the approach is the faster segment
+        # n = 2, 3: the approach's grid continued one step would land inside the revolution
+        # (at tau = 0.4, 0.27), faster there than at any of the revolution's own samples
+        dict(t_approach=0.4),
     ],
 )
 @pytest.mark.parametrize("n", [2, 3, 5, 7])
