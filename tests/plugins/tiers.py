@@ -59,6 +59,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_performance_page.py": "fast",
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
+    "test_plant_mutants.py": "fast",
     "test_robustness_mc_figure.py": "fast",
     "test_rollback_waveform_edges.py": "fast",
     "test_rollback_mutants.py": "fast",
