@@ -41,6 +41,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_docs_wording.py": "fast",
     "test_docstrings.py": "fast",
     "test_dynamics.py": "fast",
+    "test_dynamics_mutants.py": "fast",
     "test_fake_instance.py": "fast",
     "test_kinematics.py": "fast",
     "test_kinematics_mutants.py": "fast",
