@@ -42,6 +42,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_docstrings.py": "fast",
     "test_dynamics.py": "fast",
     "test_dynamics_mutants.py": "fast",
+    "test_dynamics_vectors_mutants.py": "fast",
     "test_fake_instance.py": "fast",
     "test_kinematics.py": "fast",
     "test_kinematics_mutants.py": "fast",
