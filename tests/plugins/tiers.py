@@ -32,6 +32,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_algorithm_mutants.py": "fast",
     "test_c_front_source.py": "fast",
     "test_connections_mutants.py": "fast",
+    "test_control_edges_mutants.py": "fast",
     "test_control_mutants.py": "fast",
     "test_control_vectors_mutants.py": "fast",
     "test_ctc.py": "fast",
