@@ -33,6 +33,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_c_front_source.py": "fast",
     "test_connections_mutants.py": "fast",
     "test_control_edges_mutants.py": "fast",
+    "test_control_loop_mutants.py": "fast",
     "test_control_mutants.py": "fast",
     "test_control_vectors_mutants.py": "fast",
     "test_ctc.py": "fast",
