@@ -35,6 +35,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_control_edges_mutants.py": "fast",
     "test_control_loop_mutants.py": "fast",
     "test_control_mutants.py": "fast",
+    "test_control_overflow_mutants.py": "fast",
     "test_control_vectors_mutants.py": "fast",
     "test_ctc.py": "fast",
     "test_delays_mutants.py": "fast",
