@@ -1,0 +1,79 @@
+"""Edges of the TS model's checks that mutation testing found unstated (docs/mutation.md): the
+constant-legs check reads each slider's own friction and keeps the worst deviation over the whole
+grid (not the last point's), the leg forces scale every bound, and the bounds' refinement
+converges on a premise that is flat in absolute terms (its tolerances are tight enough)."""
+
+import pytest
+
+import biglide.ts_model as ts
+from biglide.dynamics import legs_model
+from biglide.kinematics import WORKSPACE_Q1, WORKSPACE_Q2
+from biglide.parameters import NOMINAL
+from biglide.ts_model import LambdaBounds, compute_lambda_bounds
+
+P = NOMINAL
+
+
+def test_constant_legs_check_reads_each_sliders_friction():
+    """With b1 != b2 the constant N_q is diag(b1, b2): no deviation over the grid."""
+    p = P.with_(b1=1.3, b2=2.1)
+    assert ts.check_constant_legs_matrices(p, n=2) < 1e-12
+
+
+@pytest.mark.parametrize(
+    "point",
+    [
+        (WORKSPACE_Q1[0], WORKSPACE_Q2[0], 0.0, 0.0, 0.0),  # the first point visited
+        (WORKSPACE_Q1[1], WORKSPACE_Q2[0], 0.3, -0.3, 0.0),
+        (WORKSPACE_Q1[0], WORKSPACE_Q2[1], 0.3, 0.3, "total"),
+    ],
+)
+def test_constant_legs_check_keeps_the_worst_deviation_of_the_grid(monkeypatch, point):
+    """A deviation of 0.25 at one early or middle grid point is what the check returns: the
+    points visited after it (all exact) do not replace it."""
+    q1, q2, dq1, dq2, dm = point
+    dm = P.total_mass if dm == "total" else dm
+
+    def bumped(body, a, b, c, d):
+        lm = legs_model(body, a, b, c, d)
+        at = (round(a, 12), round(b, 12), c, d, round(body.mX - P.m, 12))
+        if at == (round(q1, 12), round(q2, 12), dq1, dq2, round(dm, 12)):
+            lm = lm._replace(M_q=(lm.M_q[0] + 0.25, *lm.M_q[1:]))
+        return lm
+
+    monkeypatch.setattr(ts, "legs_model", bumped)
+    assert ts.check_constant_legs_matrices(P, n=2, qdot_max=0.3) == pytest.approx(0.25, abs=1e-12)
+
+
+def test_leg_forces_scale_every_bound():
+    """a * lambda for each of the four bounds [N]."""
+    lb = LambdaBounds(-3.0, 5.0, -7.0, 11.0)
+    assert lb.leg_forces(0.07) == pytest.approx((-0.21, 0.35, -0.49, 0.77), rel=1e-12)
+
+
+def test_refinement_converges_on_a_flat_premise(monkeypatch):
+    """A premise whose peak off the grid is only 3e-8 above the grid's best (gradients of about
+    1e-6 per unit of q and payload): the refinement still reaches the peak, to 1e-11."""
+    peak, scale = (0.071, 0.137, 0.5), 1e-7
+
+    def flat(body, q1, q2, qdot_max, Gamma_max):
+        dm = body.mX - P.m
+        bump = -scale * (
+            ((q1 - peak[0]) ** 2) * 1e4 + ((q2 - peak[1]) ** 2) * 1e4 + (dm - peak[2]) ** 2
+        )
+        l1 = 100.0 * q1 - 50.0 * q2 + 3.0 * dm
+        return (l1 - 1.0, l1 + 1.0, bump - 2.0, bump + 2.0)
+
+    monkeypatch.setattr(ts, "lambda_extremes_at", flat)
+    lb = compute_lambda_bounds(
+        P,
+        q1_range=(0.055, 0.085),
+        q2_range=(0.125, 0.15),
+        delta_m_max=1.0,
+        grid=3,
+        n_payload=2,
+        refine=1,
+    )
+    assert lb.raw[3] == pytest.approx(2.0, abs=1e-11)
+    assert lb.where["hi2"][:2] == pytest.approx(peak[:2], abs=1e-4)
+    assert lb.where["hi2"][2] == pytest.approx(peak[2], abs=1e-2)
