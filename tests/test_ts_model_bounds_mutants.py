@@ -3,6 +3,8 @@ constant-legs check reads each slider's own friction and keeps the worst deviati
 grid (not the last point's), the leg forces scale every bound, and the bounds' refinement
 converges on a premise that is flat in absolute terms (its tolerances are tight enough)."""
 
+import warnings
+
 import pytest
 
 import biglide.ts_model as ts
@@ -53,7 +55,8 @@ def test_leg_forces_scale_every_bound():
 
 def test_refinement_converges_on_a_flat_premise(monkeypatch):
     """A premise whose peak off the grid is only 3e-8 above the grid's best (gradients of about
-    1e-6 per unit of q and payload): the refinement still reaches the peak, to 1e-11."""
+    1e-6 per unit of q and payload): the refinement still reaches the peak, to 1e-11, and the
+    optimiser is given only options it knows (no warning)."""
     peak, scale = (0.071, 0.137, 0.5), 1e-7
 
     def flat(body, q1, q2, qdot_max, Gamma_max):
@@ -65,15 +68,27 @@ def test_refinement_converges_on_a_flat_premise(monkeypatch):
         return (l1 - 1.0, l1 + 1.0, bump - 2.0, bump + 2.0)
 
     monkeypatch.setattr(ts, "lambda_extremes_at", flat)
-    lb = compute_lambda_bounds(
-        P,
-        q1_range=(0.055, 0.085),
-        q2_range=(0.125, 0.15),
-        delta_m_max=1.0,
-        grid=3,
-        n_payload=2,
-        refine=1,
-    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lb = compute_lambda_bounds(
+            P,
+            q1_range=(0.055, 0.085),
+            q2_range=(0.125, 0.15),
+            delta_m_max=1.0,
+            grid=3,
+            n_payload=2,
+            refine=1,
+        )
     assert lb.raw[3] == pytest.approx(2.0, abs=1e-11)
     assert lb.where["hi2"][:2] == pytest.approx(peak[:2], abs=1e-4)
     assert lb.where["hi2"][2] == pytest.approx(peak[2], abs=1e-2)
+
+
+@pytest.mark.parametrize("kwargs", [{"Gamma_max": 0.5}, {"qdot_max": 0.01}])
+def test_bounds_search_accepts_small_positive_bounds(kwargs):
+    """Any positive velocity and force bound is accepted (the refusal is at 0 and below), and
+    the box's bounds are the ones recorded."""
+    lb = compute_lambda_bounds(P, grid=2, n_payload=2, refine=1, **kwargs)
+    assert lb.lo1 < lb.hi1 and lb.lo2 < lb.hi2
+    for k, v in kwargs.items():
+        assert getattr(lb, k) == v
