@@ -92,3 +92,39 @@ def test_bounds_search_accepts_small_positive_bounds(kwargs):
     assert lb.lo1 < lb.hi1 and lb.lo2 < lb.hi2
     for k, v in kwargs.items():
         assert getattr(lb, k) == v
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_the_recorded_refinement_gain_is_the_largest_of_the_four(monkeypatch, k):
+    """Only extreme k (lo1, hi1, lo2, hi2) lies off the grid: the gain the method records is its
+    refinement over the grid's best, relative to its premise's range."""
+    import numpy as np
+
+    peak = (0.071, 0.137, 0.5)
+    sign = (-1.0, 1.0, -1.0, 1.0)
+
+    def premise(q1, q2, dm):
+        lin = 100.0 * q1 - 50.0 * q2 + 3.0 * dm
+        out = [lin - 1.0, lin + 1.0, lin - 2.0, lin + 2.0]
+        bump = -(((q1 - peak[0]) ** 2) * 1e4 + ((q2 - peak[1]) ** 2) * 1e4 + (dm - peak[2]) ** 2)
+        out[k] = sign[k] * 5.0 * (bump + 1.0)  # extreme at the peak, off the grid
+        return tuple(out)
+
+    monkeypatch.setattr(
+        ts, "lambda_extremes_at", lambda body, q1, q2, qd, G: premise(q1, q2, body.mX - P.m)
+    )
+    q1r, q2r = (0.055, 0.085), (0.125, 0.15)
+    lb = compute_lambda_bounds(
+        P, q1_range=q1r, q2_range=q2r, delta_m_max=1.0, grid=3, n_payload=2, refine=1
+    )
+    grid = [
+        premise(a, b, c)
+        for c in (0.0, 1.0)
+        for a in np.linspace(*q1r, 3)
+        for b in np.linspace(*q2r, 3)
+    ]
+    best = min(g[k] for g in grid) if sign[k] < 0 else max(g[k] for g in grid)
+    width = lb.raw[1] - lb.raw[0] if k < 2 else lb.raw[3] - lb.raw[2]
+    assert abs(lb.raw[k] - best) > 0.1
+    txt = lb.method.split("largest refinement gain ")[1].split(" ")[0]
+    assert float(txt) == pytest.approx(abs(lb.raw[k] - best) / width, rel=1e-2)
