@@ -128,3 +128,11 @@ def test_the_recorded_refinement_gain_is_the_largest_of_the_four(monkeypatch, k)
     assert abs(lb.raw[k] - best) > 0.1
     txt = lb.method.split("largest refinement gain ")[1].split(" ")[0]
     assert float(txt) == pytest.approx(abs(lb.raw[k] - best) / width, rel=1e-2)
+
+
+def test_memberships_clamp_a_premise_just_past_its_upper_bound():
+    """lambda2 a quarter of its range above hi2 (w = 1.25): clamped to hi2 all the same."""
+    *h, violated = ts.memberships(5.0, 20.0, -10.0, 10.0, -5.0, 15.0)
+    assert h == pytest.approx((0.0, 0.25, 0.0, 0.75), abs=1e-12) and violated
+    *h, violated = ts.memberships(15.0, 0.0, -10.0, 10.0, -5.0, 15.0)
+    assert h == pytest.approx((0.0, 0.0, 0.75, 0.25), abs=1e-12) and violated
