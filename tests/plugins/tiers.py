@@ -79,6 +79,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_rollback_mutants.py": "fast",
     "test_schedule_mutants.py": "fast",
     "test_stability.py": "fast",
+    "test_stability_mutants.py": "fast",
     "test_ts_model_bounds_mutants.py": "fast",
     "test_ts_model_mutants.py": "fast",
     "test_tiers.py": "fast",
