@@ -202,3 +202,28 @@ def test_stiff_transmission_accepts_any_stiffness_above_zero():
     p = stiff_transmission(NOMINAL, 0.5)
     assert p.k_t == 0.5
     assert p.b_t == pytest.approx(NOMINAL.b_t * math.sqrt(0.5 / NOMINAL.k_t), rel=1e-15)
+
+
+ACCURACY_CASES = [
+    (controller, design, rigid, delta_m, aware)
+    for controller, design in [("ctc", "min_gain"), ("pdc", "min_gain"), ("pdc", "matched")]
+    for rigid in (False, True)
+    for delta_m, aware in [(0.0, False), (0.816, False), (1.632, True)]
+]
+
+
+def test_numeric_steps_balance_truncation_and_rounding():
+    """The numeric method's steps (1e-7 m for positions, 1e-6 m/s for velocities, 1e-7/omega for
+    the integrators) give each column of the closed-loop matrix to 1e-10 of its largest entry
+    (3.5e-11 measured): a step 10 times larger on the positions leaves a truncation error of
+    about 4e-10, 10 times smaller a rounding error of 2e-10, and 1e-7/omega on the velocities
+    1e-8."""
+    worst = 0.0
+    for controller, design, rigid, delta_m, aware in ACCURACY_CASES:
+        p = NOMINAL.with_(delta_m=delta_m)
+        model = p.nominal().with_(m=p.m + delta_m) if aware else None
+        kw = dict(design=design, params=p, model=model, rigid=rigid)
+        a = closed_loop_margin(controller, 50.0, **kw)["A"]
+        n = closed_loop_margin(controller, 50.0, method="numeric", **kw)["A"]
+        worst = max(worst, np.max(np.abs(a - n) / np.abs(a).max(axis=0)))
+    assert worst < 1e-10
