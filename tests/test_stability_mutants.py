@@ -215,9 +215,9 @@ ACCURACY_CASES = [
 def test_numeric_steps_balance_truncation_and_rounding():
     """The numeric method's steps (1e-7 m for positions, 1e-6 m/s for velocities, 1e-7/omega for
     the integrators) give each column of the closed-loop matrix to 1e-10 of its largest entry
-    (3.5e-11 measured): a step 10 times larger on the positions leaves a truncation error of
-    about 4e-10, 10 times smaller a rounding error of 2e-10, and 1e-7/omega on the velocities
-    1e-8."""
+    (3.5e-11 measured): the positions' step 10 times larger leaves a truncation error of about
+    4e-10, the velocities' 10 times smaller a rounding error of 2e-10, and 1e-7/omega for the
+    velocities 1e-8."""
     worst = 0.0
     for controller, design, rigid, delta_m, aware in ACCURACY_CASES:
         p = NOMINAL.with_(delta_m=delta_m)
