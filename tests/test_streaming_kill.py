@@ -242,8 +242,10 @@ def test_a_decimated_read_strides_and_keeps_both_ends(tmp_path):
 @pytest.mark.rule("master-stream-flush")
 def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
     """A paced run records 50 rows a second: its first chunk (256 rows) would wait 5 s for
-    the writer; after FLUSH_SECONDS (1 s) the rows go anyway, so ``kill -9`` at about 3 s
-    leaves the rows of the first 2 s at least."""
+    the writer; after FLUSH_SECONDS (1 s) the rows go anyway, so the file holds rows well
+    before a chunk is full, and ``kill -9`` keeps them. Timed by what the file holds, not by
+    the wall clock alone: on a loaded machine the FMUs take longer to load and a paced run
+    may fall behind real time (both only make the first hand-over smaller)."""
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
@@ -270,19 +272,35 @@ def test_a_slow_run_hands_its_rows_to_the_writer_every_second(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
+    partial = out / "results.partial.csv"
+
+    def rows() -> int:
+        try:
+            with open(partial, newline="", encoding="utf-8") as f:
+                lines = f.read().split("\n")
+        except FileNotFoundError:
+            return 0
+        return max(0, len(lines) - 2)  # less the header and the (possibly partial) last line
+
     deadline = time.monotonic() + 60
     while not _children(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     writers = _children(proc.pid)
-    time.sleep(3.5)  # the writer starts with the run's first row (after the FMUs load)
+    while rows() == 0 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    first = rows()
+    assert proc.poll() is None, proc.communicate()
+    # handed over by the time rule: a full chunk would be 256 rows (5 s of the run)
+    assert 0 < first < 256, first
+    time.sleep(1.5)  # one more hand-over
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGKILL)
     proc.communicate()
     while not all(_gone(p) for p in writers) and time.monotonic() < deadline:
         time.sleep(0.05)
-    with open(out / "results.partial.csv", newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))[1:]
-    assert len(rows) >= 100, len(rows)  # 2 s of rows at 50 a second
+    with open(partial, newline="", encoding="utf-8") as f:
+        kept = list(csv.reader(f))[1:]
+    assert len(kept) >= first, (len(kept), first)  # what was handed over stays on disk
 
 
 @pytest.mark.rule("master-stream-flush")
