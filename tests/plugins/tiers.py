@@ -51,6 +51,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_execution_mutants.py": "fast",
     "test_dynamics_mutants.py": "fast",
     "test_dynamics_vectors_mutants.py": "fast",
+    "test_dynamics_state_mutants.py": "fast",
     "test_fake_instance.py": "fast",
     "test_kinematics.py": "fast",
     "test_kinematics_mutants.py": "fast",
