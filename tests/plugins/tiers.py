@@ -72,6 +72,7 @@ MODULE_TIERS: dict[str, str] = {
     "test_plant_model.py": "fast",
     "test_plant_modes.py": "fast",
     "test_plant_mutants.py": "fast",
+    "test_plant_survivors_mutants.py": "fast",
     "test_robustness_mc_figure.py": "fast",
     "test_figure_units.py": "fast",
     "test_reference_docs.py": "fast",
