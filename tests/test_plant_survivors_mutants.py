@@ -179,3 +179,73 @@ def test_workspace_refusals_while_moving_name_the_moving_state():
     with pytest.raises(WorkspaceError) as err:
         p.step(0.001, 0.0, 0.0)
     assert "dq=(" in err.value.state and "at rest" not in err.value.state
+
+
+def test_linearisation_is_taken_under_the_holding_force():
+    """Against an independent linearisation (central differences of the right-hand side with one
+    step for every state, under the holding force of the dynamics): the same eigenvalues to 1e-7
+    of the largest; a wrong input force degrades the differences by its rounding."""
+    import numpy as np
+
+    from biglide.dynamics import holding_forces
+
+    p = NOMINAL.with_(Gamma_fs=0.0, Gamma_fc=0.0)
+    plant = AugmentedPlant(p, X0, Y0)
+    s0 = np.array(plant._s)
+    G = holding_forces(plant.body, s0[0], s0[1])
+    J = np.zeros((8, 8))
+    for i in range(8):
+        d = np.zeros(8)
+        d[i] = 1e-6
+        fp = np.array(plant._rhs(tuple(s0 + d), 1, 1, *G)[0])
+        fm = np.array(plant._rhs(tuple(s0 - d), 1, 1, *G)[0])
+        J[:, i] = (fp - fm) / 2e-6
+    ref = np.linalg.eigvals(J)
+    ref = ref[np.argsort(np.abs(ref))]
+    ev = pl.linearised_eigenvalues(NOMINAL, X0, Y0)
+    assert np.max(np.abs(ev - ref)) < 1e-7 * np.max(np.abs(ref))
+
+
+def _refusal(**changes):
+    with pytest.raises(ValueError) as err:
+        AugmentedPlant(NOMINAL.with_(**changes), X0, Y0)
+    return str(err.value)
+
+
+def _number(msg, before, after):
+    return float(msg.split(before, 1)[1].split(after, 1)[0])
+
+
+def test_preload_refusal_numbers_and_its_allowed_bound():
+    """k_t too soft: the message's deflection is |Gt| / k_t, its bound the k_t whose deflection
+    is the stroke; just above the bound the plant is built, just below it is refused."""
+    from biglide.dynamics import holding_forces, linkage_body
+
+    p = NOMINAL.with_(k_t=1.0)
+    q1, q2 = inverse_kinematics(p.a, X0, Y0)
+    Gt = holding_forces(linkage_body(p), q1, q2)[0]
+    lo, hi = _plant().stroke[0]
+    msg = _refusal(k_t=1.0)
+    assert f"holding force {Gt:.6g} N at the start is {abs(Gt) / 1.0:.6g} m" in msg
+    bound = _number(msg, "allowed: k_t >= ", " N/m here")
+    assert bound == pytest.approx(abs(Gt) / (hi - lo), rel=1e-5)
+    assert "at the start is" in _refusal(k_t=0.98 * bound)
+    AugmentedPlant(NOMINAL.with_(k_t=1.02 * bound), X0, Y0)
+
+
+@pytest.mark.parametrize("b_t", [17.48, 1e7])
+def test_fast_mode_refusal_names_the_k_t_bound_it_means(b_t):
+    """k_t too stiff: the k_t the hint allows with this b_t is built (just under it), and one just
+    over it is refused."""
+    msg = _refusal(k_t=1e18, b_t=b_t)
+    bound = _number(msg, "with this b_t, k_t <= ", " N/m)")
+    AugmentedPlant(NOMINAL.with_(k_t=0.999 * bound, b_t=b_t), X0, Y0)
+    assert "(with this b_t, k_t <= " in _refusal(k_t=1.001 * bound, b_t=b_t)
+
+
+def test_fast_mode_refusal_names_the_b_t_bound_it_means():
+    """b_t alone too large (1e9 N.s/m): the hint's bound on b_t, just under it built."""
+    msg = _refusal(b_t=1e9)
+    bound = _number(msg, "b_t alone exceeds it: b_t < ", " N.s/m)")
+    AugmentedPlant(NOMINAL.with_(k_t=20.0, b_t=0.999 * bound), X0, Y0)
+    assert "omega_max" in _refusal(k_t=20.0, b_t=1.001 * bound)
