@@ -221,12 +221,12 @@ def test_preload_refusal_numbers_and_its_allowed_bound():
     is the stroke; just above the bound the plant is built, just below it is refused."""
     from biglide.dynamics import holding_forces, linkage_body
 
-    p = NOMINAL.with_(k_t=1.0)
+    p = NOMINAL.with_(k_t=2.0)
     q1, q2 = inverse_kinematics(p.a, X0, Y0)
     Gt = holding_forces(linkage_body(p), q1, q2)[0]
     lo, hi = _plant().stroke[0]
-    msg = _refusal(k_t=1.0)
-    assert f"holding force {Gt:.6g} N at the start is {abs(Gt) / 1.0:.6g} m" in msg
+    msg = _refusal(k_t=2.0)
+    assert f"holding force {Gt:.6g} N at the start is {abs(Gt) / 2.0:.6g} m" in msg
     bound = _number(msg, "allowed: k_t >= ", " N/m here")
     assert bound == pytest.approx(abs(Gt) / (hi - lo), rel=1e-5)
     assert "at the start is" in _refusal(k_t=0.98 * bound)
