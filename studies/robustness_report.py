@@ -326,10 +326,8 @@ def kt_figure(df, figdir: Path) -> dict:
 def mc_figure(df, figdir: Path) -> dict:
     """Draw ``robustness_mc.png`` (see :func:`mc_draw`) into ``figdir``; its PNG text chunk
     ``Axes`` holds each axis's labels (JSON), so that a test can read what it shows."""
-    from cosim.sweep.analysis import axes_metadata
-
     fig, out = mc_draw(df)
-    fig.savefig(figdir / "robustness_mc.png", dpi=110, metadata=axes_metadata(fig))
+    fig.savefig(figdir / "robustness_mc.png", dpi=110, metadata=_axes_chunk(fig))
     return out
 
 

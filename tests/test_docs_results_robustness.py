@@ -10,26 +10,12 @@ statements the page's prose makes about the stored numbers hold them.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-import shutil
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("docs_results", ROOT / "scripts" / "docs_results.py")
-docs_results = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(docs_results)
+# the script loaded once, and the copy of its pages and stored files, as the region tests do
+from tests.test_docs_results import ROOT, _copy, docs_results
 
 PAGE = "docs/robustness.md"
-
-
-def _copy(tmp_path: Path) -> tuple[Path, Path]:
-    for page in docs_results.PAGES:
-        (tmp_path / page).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(ROOT / page, tmp_path / page)
-    results = tmp_path / "results"
-    shutil.copytree(docs_results.RESULTS, results)
-    return tmp_path, results
 
 
 def test_a_stored_summary_number_changed_makes_its_region_stale(tmp_path):
